@@ -1,0 +1,716 @@
+//! Ephemerides: one object's samples with their epoch, frame, centre and units, and the
+//! readers and writers for CSV, CCSDS OEM (KVN and XML) and SP3.
+//!
+//! Units inside kappa are km, km/s and km/s^2 whatever the file used. Time is an absolute
+//! [`Epoch`] `origin` (in the file's time scale) plus integer nanoseconds per sample, so that
+//! epochs round-trip exactly and a ten-day arc keeps nanosecond resolution.
+
+pub mod csv;
+pub mod detect;
+pub mod oem;
+pub mod oem_xml;
+pub mod sp3;
+pub mod time;
+
+use std::path::{Path, PathBuf};
+
+use hifitime::{Epoch, TimeScale};
+use nalgebra::{Matrix6, Vector3};
+use serde::Serialize;
+
+use crate::error::{Column, IngestError, InputError, InputErrorKind};
+
+/// How a frame behaves, as far as later stages care.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrameKind {
+    /// Inertial or quasi-inertial (EME2000, GCRF, ICRF).
+    Inertial,
+    /// Rotating with the Earth (ITRF realisations, IGS frames, WGS84).
+    EarthFixed,
+    /// A rotating barycentric frame (CR3BP), normalised or in km.
+    Rotating,
+    /// A frame attached to another object (Hill / RTN / LVLH of a target).
+    Relative,
+    /// Not declared, or a name kappa does not recognise.
+    Unknown,
+}
+
+impl std::fmt::Display for FrameKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FrameKind::Inertial => "inertial",
+            FrameKind::EarthFixed => "Earth-fixed",
+            FrameKind::Rotating => "rotating",
+            FrameKind::Relative => "relative",
+            FrameKind::Unknown => "unknown",
+        })
+    }
+}
+
+/// A reference frame: the name as the file gives it, and its kind.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Frame {
+    pub name: String,
+    pub kind: FrameKind,
+}
+
+impl Frame {
+    /// Classifies a frame by name. Earth-fixed: names starting ITRF/ITR/IGS/IGB, WGS84, ECEF,
+    /// EFG, ITRS. Inertial: EME2000, J2000, GCRF, GCRS, ICRF*, ICRS. Rotating: CR3BP*, names
+    /// with ROTATING. Relative: HILL, RTN, RIC, RSW, LVLH, CW. Otherwise unknown.
+    pub fn from_name(name: &str) -> Frame {
+        let n = name.trim().to_ascii_uppercase();
+        let kind = if n.starts_with("ITR")
+            || n.starts_with("IGS")
+            || n.starts_with("IGB")
+            || n.starts_with("WGS")
+            || n == "ECEF"
+            || n == "EFG"
+        {
+            FrameKind::EarthFixed
+        } else if matches!(n.as_str(), "EME2000" | "J2000" | "GCRF" | "GCRS" | "ICRS")
+            || n.starts_with("ICRF")
+        {
+            FrameKind::Inertial
+        } else if n.starts_with("CR3BP") || n.contains("ROTATING") {
+            FrameKind::Rotating
+        } else if matches!(n.as_str(), "HILL" | "RTN" | "RIC" | "RSW" | "LVLH" | "CW") {
+            FrameKind::Relative
+        } else {
+            FrameKind::Unknown
+        };
+        Frame {
+            name: name.trim().to_string(),
+            kind,
+        }
+    }
+}
+
+/// The file formats kappa reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Format {
+    Csv,
+    OemKvn,
+    OemXml,
+    Sp3,
+}
+
+impl Format {
+    /// The name used by `--format`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::OemKvn => "oem",
+            Format::OemXml => "oem-xml",
+            Format::Sp3 => "sp3",
+        }
+    }
+
+    /// Parses a `--format` value.
+    pub fn from_name(s: &str) -> Option<Format> {
+        match s.to_ascii_lowercase().as_str() {
+            "csv" => Some(Format::Csv),
+            "oem" | "oem-kvn" | "kvn" => Some(Format::OemKvn),
+            "oem-xml" | "xml" => Some(Format::OemXml),
+            "sp3" => Some(Format::Sp3),
+            _ => None,
+        }
+    }
+}
+
+/// A 6x6 position-velocity covariance (km^2, km^2/s, km^2/s^2) at its own epoch.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Covariance {
+    /// Nanoseconds from the ephemeris origin.
+    pub offset_ns: i64,
+    /// The covariance's frame when it differs from the states' (COV_REF_FRAME).
+    pub frame: Option<String>,
+    #[serde(skip)]
+    pub matrix: Matrix6<f64>,
+    /// 1-based line where the block starts.
+    pub line: usize,
+}
+
+/// Where an ephemeris came from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Source {
+    pub path: PathBuf,
+    pub format: Format,
+    /// 0-based segment (OEM) or object order (SP3, CSV) in the file.
+    pub segment: usize,
+    /// The column that holds the epoch, for messages about time order.
+    #[serde(skip)]
+    pub time_column: Option<Column>,
+}
+
+/// One object's samples: absolute epochs in one time scale, positions (km), optional
+/// velocities (km/s), accelerations (km/s^2) and covariances, in one frame about one centre.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ephemeris {
+    /// Object identifier (OEM OBJECT_NAME, SP3 satellite id, CSV `object`).
+    pub object: String,
+    /// Another identifier the file gives for the object (OEM OBJECT_ID).
+    pub object_alias: Option<String>,
+    pub frame: Frame,
+    /// Centre of the frame, upper case (EARTH, MARS BARYCENTER, ...).
+    pub center: String,
+    /// Time origin of `offsets_ns`, in the file's time scale. For CSV with a `t` column it is
+    /// the epoch of `t = 0`; otherwise the first sample's epoch.
+    pub origin: Epoch,
+    /// Per sample, nanoseconds from `origin`.
+    pub offsets_ns: Vec<i64>,
+    /// Per sample, km.
+    pub positions: Vec<Vector3<f64>>,
+    /// Per sample, km/s.
+    pub velocities: Option<Vec<Vector3<f64>>>,
+    /// Per sample, km/s^2.
+    pub accelerations: Option<Vec<Vector3<f64>>>,
+    pub covariances: Vec<Covariance>,
+    /// Per sample, the 1-based line of the file it came from (0 for computed samples).
+    pub lines: Vec<u32>,
+    /// Metadata as `(KEY, value)` in file order: OEM metadata (INTERPOLATION, ...), SP3 header.
+    pub metadata: Vec<(String, String)>,
+    /// Comment lines, in file order.
+    pub comments: Vec<String>,
+    /// Whether the time base came from the file's own `t` column.
+    pub native_time: bool,
+    pub source: Source,
+}
+
+/// Minimum, median and maximum of the sample spacing, seconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepStats {
+    pub min_s: f64,
+    pub median_s: f64,
+    pub max_s: f64,
+}
+
+/// A gap in the sampling.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Gap {
+    /// Index of the last sample before the gap.
+    pub after: usize,
+    /// Seconds from origin of the last sample before the gap.
+    pub start_s: f64,
+    /// Length of the gap, seconds.
+    pub duration_s: f64,
+}
+
+/// Plausible distance from Earth's centre, km: below 100 km a position is not an orbit about
+/// Earth in km (wrong unit or wrong centre); above 1e7 km (beyond the Earth's Hill sphere,
+/// ~1.5e6 km, with margin) it is most likely in metres.
+pub const EARTH_RADIUS_PLAUSIBLE_KM: (f64, f64) = (100.0, 1.0e7);
+
+impl Ephemeris {
+    /// An empty ephemeris with the given identity.
+    pub fn new(
+        object: impl Into<String>,
+        frame: Frame,
+        center: impl Into<String>,
+        origin: Epoch,
+        source: Source,
+    ) -> Ephemeris {
+        Ephemeris {
+            object: object.into(),
+            object_alias: None,
+            frame,
+            center: center.into().trim().to_ascii_uppercase(),
+            origin,
+            offsets_ns: Vec::new(),
+            positions: Vec::new(),
+            velocities: None,
+            accelerations: None,
+            covariances: Vec::new(),
+            lines: Vec::new(),
+            metadata: Vec::new(),
+            comments: Vec::new(),
+            native_time: false,
+            source,
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.offsets_ns.len()
+    }
+
+    /// True when there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.offsets_ns.is_empty()
+    }
+
+    /// The time scale of the epochs.
+    pub fn time_scale(&self) -> TimeScale {
+        self.origin.time_scale
+    }
+
+    /// Absolute epoch of sample `i`, in the file's scale.
+    pub fn epoch(&self, i: usize) -> Epoch {
+        time::add_ns(self.origin, self.offsets_ns[i])
+    }
+
+    /// Seconds from `origin` of sample `i`.
+    pub fn t_s(&self, i: usize) -> f64 {
+        self.offsets_ns[i] as f64 * 1e-9
+    }
+
+    /// Seconds from `origin` of every sample.
+    pub fn times_s(&self) -> Vec<f64> {
+        self.offsets_ns.iter().map(|&n| n as f64 * 1e-9).collect()
+    }
+
+    /// Metadata value by key (case-insensitive).
+    pub fn meta(&self, key: &str) -> Option<&str> {
+        self.metadata
+            .iter()
+            .find(|(k, _)| k.eq_ignore_ascii_case(key))
+            .map(|(_, v)| v.as_str())
+    }
+
+    /// Step statistics; `None` with fewer than two samples.
+    pub fn step_stats(&self) -> Option<StepStats> {
+        if self.len() < 2 {
+            return None;
+        }
+        let mut steps: Vec<f64> = self
+            .offsets_ns
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as f64 * 1e-9)
+            .collect();
+        steps.sort_by(f64::total_cmp);
+        let n = steps.len();
+        let median = if n % 2 == 1 {
+            steps[n / 2]
+        } else {
+            0.5 * (steps[n / 2 - 1] + steps[n / 2])
+        };
+        Some(StepStats {
+            min_s: steps[0],
+            median_s: median,
+            max_s: steps[n - 1],
+        })
+    }
+
+    /// Gaps longer than `factor` times the median step.
+    pub fn gaps(&self, factor: f64) -> Vec<Gap> {
+        let Some(stats) = self.step_stats() else {
+            return Vec::new();
+        };
+        let limit = factor * stats.median_s;
+        self.offsets_ns
+            .windows(2)
+            .enumerate()
+            .filter_map(|(i, w)| {
+                let d = (w[1] - w[0]) as f64 * 1e-9;
+                (d > limit).then(|| Gap {
+                    after: i,
+                    start_s: w[0] as f64 * 1e-9,
+                    duration_s: d,
+                })
+            })
+            .collect()
+    }
+
+    /// Splits into arcs at gaps longer than `factor` times the median step (the default
+    /// factor is 10). Returns the arcs and the gaps that separated them.
+    pub fn split_arcs(&self, factor: f64) -> (Vec<Ephemeris>, Vec<Gap>) {
+        let gaps = self.gaps(factor);
+        if gaps.is_empty() {
+            return (vec![self.clone()], gaps);
+        }
+        let mut bounds = vec![0];
+        bounds.extend(gaps.iter().map(|g| g.after + 1));
+        bounds.push(self.len());
+        let arcs = bounds.windows(2).map(|w| self.slice(w[0], w[1])).collect();
+        (arcs, gaps)
+    }
+
+    /// Samples `start..end` as a new ephemeris (same origin, covariances inside the span).
+    pub fn slice(&self, start: usize, end: usize) -> Ephemeris {
+        let (lo, hi) = (self.offsets_ns[start], self.offsets_ns[end - 1]);
+        Ephemeris {
+            offsets_ns: self.offsets_ns[start..end].to_vec(),
+            positions: self.positions[start..end].to_vec(),
+            velocities: self.velocities.as_ref().map(|v| v[start..end].to_vec()),
+            accelerations: self.accelerations.as_ref().map(|v| v[start..end].to_vec()),
+            covariances: self
+                .covariances
+                .iter()
+                .filter(|c| c.offset_ns >= lo && c.offset_ns <= hi)
+                .cloned()
+                .collect(),
+            lines: self.lines[start..end].to_vec(),
+            ..self.clone_meta()
+        }
+    }
+
+    /// A copy with identity and metadata but no samples.
+    fn clone_meta(&self) -> Ephemeris {
+        Ephemeris {
+            object: self.object.clone(),
+            object_alias: self.object_alias.clone(),
+            frame: self.frame.clone(),
+            center: self.center.clone(),
+            origin: self.origin,
+            offsets_ns: Vec::new(),
+            positions: Vec::new(),
+            velocities: None,
+            accelerations: None,
+            covariances: Vec::new(),
+            lines: Vec::new(),
+            metadata: self.metadata.clone(),
+            comments: self.comments.clone(),
+            native_time: self.native_time,
+            source: self.source.clone(),
+        }
+    }
+
+    /// Minimum and maximum of |r|, km.
+    pub fn radius_range_km(&self) -> Option<(f64, f64)> {
+        self.positions.iter().map(|r| r.norm()).fold(None, |acc, r| {
+            Some(match acc {
+                None => (r, r),
+                Some((lo, hi)) => (f64::min(lo, r), f64::max(hi, r)),
+            })
+        })
+    }
+
+    /// Error unless there are at least `needed` samples for `purpose`.
+    pub fn require_samples(&self, needed: usize, purpose: &str) -> Result<(), IngestError> {
+        if self.len() < needed {
+            return Err(IngestError::TooFewSamples {
+                path: self.source.path.clone(),
+                object: self.object.clone(),
+                found: self.len(),
+                needed,
+                purpose: purpose.to_string(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Appends a sample.
+    pub fn push(
+        &mut self,
+        offset_ns: i64,
+        position: Vector3<f64>,
+        velocity: Option<Vector3<f64>>,
+        acceleration: Option<Vector3<f64>>,
+        line: usize,
+    ) {
+        self.offsets_ns.push(offset_ns);
+        self.positions.push(position);
+        if let Some(v) = velocity {
+            self.velocities.get_or_insert_with(Vec::new).push(v);
+        }
+        if let Some(a) = acceleration {
+            self.accelerations.get_or_insert_with(Vec::new).push(a);
+        }
+        self.lines.push(line as u32);
+    }
+
+    /// Moves the time origin to the first sample (keeping absolute epochs).
+    pub fn rebase_to_first(&mut self) {
+        if let Some(&first) = self.offsets_ns.first() {
+            if first != 0 {
+                self.origin = time::add_ns(self.origin, first);
+                for o in &mut self.offsets_ns {
+                    *o -= first;
+                }
+                for c in &mut self.covariances {
+                    c.offset_ns -= first;
+                }
+            }
+        }
+    }
+
+    fn input_error(&self, kind: InputErrorKind, line: usize, text: String, expected: &str) -> InputError {
+        InputError::new(
+            kind,
+            &self.source.path,
+            line,
+            self.source.time_column.clone(),
+            text,
+            expected,
+        )
+    }
+
+    /// Checks that epochs strictly increase. With `sort`, out-of-order samples are sorted
+    /// (stably); with `dedupe`, samples at an epoch already seen are dropped (the first is
+    /// kept). Returns what was done, for the user.
+    pub fn check_time_order(&mut self, sort: bool, dedupe: bool) -> Result<Vec<String>, IngestError> {
+        let mut notes = Vec::new();
+        let unsorted = self.offsets_ns.windows(2).position(|w| w[1] < w[0]);
+        if let Some(i) = unsorted {
+            if !sort {
+                let e = self.input_error(
+                    InputErrorKind::NonMonotonic,
+                    self.lines[i + 1] as usize,
+                    time::format_calendar(self.epoch(i + 1), 3),
+                    &format!(
+                        "an epoch after {} (line {})",
+                        time::format_calendar(self.epoch(i), 3),
+                        self.lines[i]
+                    ),
+                );
+                return Err(e.with_hint("pass --sort to sort the samples by epoch").into());
+            }
+            let mut idx: Vec<usize> = (0..self.len()).collect();
+            idx.sort_by_key(|&k| self.offsets_ns[k]);
+            let moved = idx.iter().enumerate().filter(|(a, b)| a != *b).count();
+            self.permute(&idx);
+            notes.push(format!(
+                "{}: object {}: sorted by epoch ({moved} samples moved)",
+                self.source.path.display(),
+                self.object
+            ));
+        }
+        let dup = self.offsets_ns.windows(2).position(|w| w[1] == w[0]);
+        if let Some(i) = dup {
+            if !dedupe {
+                let e = self.input_error(
+                    InputErrorKind::DuplicateEpoch,
+                    self.lines[i + 1] as usize,
+                    time::format_calendar(self.epoch(i + 1), 3),
+                    &format!("an epoch after the one at line {}", self.lines[i]),
+                );
+                return Err(e.with_hint("pass --dedupe to keep the first sample at each epoch").into());
+            }
+            let mut keep = Vec::with_capacity(self.len());
+            let mut worst = 0.0f64;
+            let mut dropped = 0usize;
+            for k in 0..self.len() {
+                if k > 0 && self.offsets_ns[k] == self.offsets_ns[*keep.last().unwrap_or(&0)] {
+                    let prev: usize = *keep.last().unwrap();
+                    let d: f64 = (self.positions[k] - self.positions[prev]).norm();
+                    worst = worst.max(d);
+                    dropped += 1;
+                } else {
+                    keep.push(k);
+                }
+            }
+            self.permute(&keep);
+            notes.push(format!(
+                "{}: object {}: dropped {dropped} samples at repeated epochs (kept the first; largest position difference {worst:.6} km)",
+                self.source.path.display(),
+                self.object
+            ));
+        }
+        Ok(notes)
+    }
+
+    /// Reorders (or selects) samples by index.
+    fn permute(&mut self, idx: &[usize]) {
+        self.offsets_ns = idx.iter().map(|&k| self.offsets_ns[k]).collect();
+        self.positions = idx.iter().map(|&k| self.positions[k]).collect();
+        self.lines = idx.iter().map(|&k| self.lines[k]).collect();
+        if let Some(v) = &self.velocities {
+            self.velocities = Some(idx.iter().map(|&k| v[k]).collect());
+        }
+        if let Some(a) = &self.accelerations {
+            self.accelerations = Some(idx.iter().map(|&k| a[k]).collect());
+        }
+    }
+
+    /// Checks that positions about the Earth have a plausible size for km.
+    pub fn check_plausible(&self) -> Result<(), IngestError> {
+        if self.center != "EARTH"
+            || matches!(self.frame.kind, FrameKind::Relative | FrameKind::Rotating)
+        {
+            return Ok(());
+        }
+        let (lo, hi) = EARTH_RADIUS_PLAUSIBLE_KM;
+        for (i, r) in self.positions.iter().enumerate() {
+            let n = r.norm();
+            if n < lo {
+                let e = InputError::new(
+                    InputErrorKind::ImplausibleRadius,
+                    &self.source.path,
+                    self.lines[i] as usize,
+                    None,
+                    format!("|r| = {n:.6} km"),
+                    format!("a distance from the Earth's centre of at least {lo} km"),
+                )
+                .with_hint(
+                    "positions are read as km; if the file uses another unit, name it in the \
+                     column header (x_m, x[m]), or declare the centre and frame (# center:, # frame:)",
+                );
+                return Err(e.into());
+            }
+            if n > hi {
+                let e = InputError::new(
+                    InputErrorKind::ImplausibleRadius,
+                    &self.source.path,
+                    self.lines[i] as usize,
+                    None,
+                    format!("|r| = {n:.6e} km"),
+                    format!("a distance from the Earth's centre below {hi:e} km"),
+                )
+                .with_hint("these look like metres: name the unit in the header (x_m or x[m])");
+                return Err(e.into());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How SP3 velocity records are scaled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum VelocityUnits {
+    /// Decimetres per second (the SP3 standard).
+    DmPerS,
+    /// Metres per second (some DORIS producers).
+    MPerS,
+    /// Kilometres per second.
+    KmPerS,
+}
+
+impl VelocityUnits {
+    /// Factor to km/s.
+    pub fn to_km_s(self) -> f64 {
+        match self {
+            VelocityUnits::DmPerS => 1e-4,
+            VelocityUnits::MPerS => 1e-3,
+            VelocityUnits::KmPerS => 1.0,
+        }
+    }
+
+    /// Parses `dm/s`, `m/s`, `km/s`.
+    pub fn from_name(s: &str) -> Option<VelocityUnits> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "dm/s" | "dm_s" => Some(VelocityUnits::DmPerS),
+            "m/s" | "m_s" => Some(VelocityUnits::MPerS),
+            "km/s" | "km_s" => Some(VelocityUnits::KmPerS),
+            _ => None,
+        }
+    }
+
+    /// The unit's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            VelocityUnits::DmPerS => "dm/s",
+            VelocityUnits::MPerS => "m/s",
+            VelocityUnits::KmPerS => "km/s",
+        }
+    }
+}
+
+/// Settings of a read. Every field has a documented default (see [`ReadOptions::default`]).
+#[derive(Debug, Clone)]
+pub struct ReadOptions {
+    /// Force a format instead of detecting it from the content. Default: detect.
+    pub format: Option<Format>,
+    /// CSV: epoch of `t = 0`; overrides a `# epoch:` comment. Default: the comment, else
+    /// 2000-01-01T12:00:00 TT.
+    pub epoch: Option<Epoch>,
+    /// CSV field delimiter. Default `,`.
+    pub delimiter: u8,
+    /// CSV: frame name when the file does not declare one (`# frame:`). Default: none.
+    pub frame: Option<String>,
+    /// CSV: centre when the file does not declare one (`# center:`). Default `EARTH`.
+    pub center: Option<String>,
+    /// Sort samples by epoch instead of rejecting out-of-order ones. Default false.
+    pub sort: bool,
+    /// Drop samples at repeated epochs instead of rejecting them. Default false.
+    pub dedupe: bool,
+    /// SP3 velocity units; default: decided from the file and reported.
+    pub velocity_units: Option<VelocityUnits>,
+    /// Check that Earth-centred positions have a plausible size in km. Default true.
+    pub check_radius: bool,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        ReadOptions {
+            format: None,
+            epoch: None,
+            delimiter: b',',
+            frame: None,
+            center: None,
+            sort: false,
+            dedupe: false,
+            velocity_units: None,
+            check_radius: true,
+        }
+    }
+}
+
+/// What a read produced: one ephemeris per object (per segment for OEM), and warnings for
+/// the user (things the reader decided or repaired).
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    pub format: Format,
+    pub ephemerides: Vec<Ephemeris>,
+    pub warnings: Vec<String>,
+}
+
+/// Reads an ephemeris file, detecting the format from the content unless forced, and
+/// validates it (time order, plausibility).
+pub fn read(path: &Path, options: &ReadOptions) -> Result<Loaded, IngestError> {
+    let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    read_bytes(path, &bytes, options)
+}
+
+/// As [`read`], from bytes already in memory (`path` is used in messages).
+pub fn read_bytes(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, IngestError> {
+    if detect::is_blank(bytes) {
+        return Err(InputError::new(
+            InputErrorKind::Empty,
+            path,
+            0,
+            None,
+            "",
+            "an ephemeris (CSV with a header row, CCSDS OEM, or SP3)",
+        )
+        .into());
+    }
+    let format = match options.format {
+        Some(f) => f,
+        None => detect::detect(path, bytes)?,
+    };
+    let mut loaded = match format {
+        Format::Csv => csv::read(path, bytes, options)?,
+        Format::OemKvn => oem::read(path, bytes)?,
+        Format::OemXml => oem_xml::read(path, bytes)?,
+        Format::Sp3 => sp3::read(path, bytes, options)?,
+    };
+    let mut notes = Vec::new();
+    for e in &mut loaded.ephemerides {
+        notes.extend(e.check_time_order(options.sort, options.dedupe)?);
+        if options.check_radius {
+            e.check_plausible()?;
+        }
+    }
+    loaded.warnings.extend(notes);
+    Ok(loaded)
+}
+
+/// Picks one object from a read (by id or name), or the only one.
+pub fn select(loaded: Loaded, object: Option<&str>, path: &Path) -> Result<Vec<Ephemeris>, IngestError> {
+    match object {
+        None => Ok(loaded.ephemerides),
+        Some(id) => {
+            let chosen: Vec<Ephemeris> = loaded
+                .ephemerides
+                .iter()
+                .filter(|e| e.object == id || e.object_alias.as_deref() == Some(id))
+                .cloned()
+                .collect();
+            if chosen.is_empty() {
+                let mut names: Vec<&str> = loaded.ephemerides.iter().map(|e| e.object.as_str()).collect();
+                names.dedup();
+                return Err(IngestError::NoSuchObject {
+                    path: path.to_path_buf(),
+                    object: id.to_string(),
+                    available: names.join(", "),
+                });
+            }
+            Ok(chosen)
+        }
+    }
+}

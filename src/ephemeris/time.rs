@@ -1,0 +1,373 @@
+//! Calendar epochs as they appear in ephemeris files, and time-scale names.
+//!
+//! Absolute time is a [`hifitime::Epoch`] with its time scale explicit. Epoch text is parsed
+//! here (not by hifitime's general parser) so that every accepted form is documented and every
+//! rejected one gets a precise message:
+//!
+//! - calendar: `YYYY-MM-DDThh:mm:ss[.fffffffff]`
+//! - day of year: `YYYY-DDDThh:mm:ss[.fffffffff]` (CCSDS, e.g. `2022-042T12:00:00.000`)
+//! - either, followed by `Z` (UTC) when the caller allows a suffix.
+//!
+//! Seconds keep up to nine decimals (1 ns); more digits are an error rather than being
+//! silently rounded.
+
+use hifitime::{Duration, Epoch, TimeScale};
+
+/// A broken-down calendar time, seconds split into whole seconds and nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CalendarTime {
+    pub year: i32,
+    pub month: u8,
+    pub day: u8,
+    pub hour: u8,
+    pub minute: u8,
+    pub second: u8,
+    pub nanos: u32,
+}
+
+impl CalendarTime {
+    /// The epoch in the given scale, or `None` for an impossible date.
+    pub fn to_epoch(self, scale: TimeScale) -> Option<Epoch> {
+        if self.second == 60 {
+            // A leap second label (23:59:60) is only meaningful in UTC.
+            if scale != TimeScale::UTC || self.hour != 23 || self.minute != 59 {
+                return None;
+            }
+            let e = Epoch::maybe_from_gregorian(
+                self.year, self.month, self.day, 23, 59, 59, self.nanos, scale,
+            )
+            .ok()?;
+            return Some(e + Duration::from_seconds(1.0));
+        }
+        Epoch::maybe_from_gregorian(
+            self.year,
+            self.month,
+            self.day,
+            self.hour,
+            self.minute,
+            self.second,
+            self.nanos,
+            scale,
+        )
+        .ok()
+    }
+}
+
+fn digits(s: &[u8]) -> Option<u32> {
+    if s.is_empty() || !s.iter().all(u8::is_ascii_digit) {
+        return None;
+    }
+    s.iter()
+        .try_fold(0u32, |acc, &b| acc.checked_mul(10)?.checked_add(u32::from(b - b'0')))
+}
+
+fn is_leap(year: i32) -> bool {
+    (year % 4 == 0 && year % 100 != 0) || year % 400 == 0
+}
+
+/// Month and day of a 1-based day of year.
+fn month_day(year: i32, doy: u32) -> Option<(u8, u8)> {
+    let lengths = [
+        31,
+        if is_leap(year) { 29 } else { 28 },
+        31,
+        30,
+        31,
+        30,
+        31,
+        31,
+        30,
+        31,
+        30,
+        31,
+    ];
+    let mut d = doy;
+    if d == 0 {
+        return None;
+    }
+    for (m, &len) in lengths.iter().enumerate() {
+        if d <= len {
+            return Some((m as u8 + 1, d as u8));
+        }
+        d -= len;
+    }
+    None
+}
+
+/// Parses `seconds[.fraction]` into whole seconds and nanoseconds.
+fn seconds(s: &[u8]) -> Option<(u8, u32)> {
+    let (whole, frac) = match s.iter().position(|&b| b == b'.') {
+        Some(p) => (&s[..p], &s[p + 1..]),
+        None => (s, &b""[..]),
+    };
+    if whole.len() != 2 || frac.len() > 9 {
+        return None;
+    }
+    let w = digits(whole)?;
+    if w > 60 {
+        return None;
+    }
+    let mut nanos = 0u32;
+    if !frac.is_empty() {
+        nanos = digits(frac)?;
+        for _ in frac.len()..9 {
+            nanos *= 10;
+        }
+    }
+    Some((w as u8, nanos))
+}
+
+/// Parses a CCSDS/ISO epoch without time scale. Returns the calendar time and whether a
+/// trailing `Z` was present.
+pub fn parse_calendar(text: &str) -> Option<(CalendarTime, bool)> {
+    let b = text.trim().as_bytes();
+    let (b, zulu) = match b.last() {
+        Some(b'Z') | Some(b'z') => (&b[..b.len() - 1], true),
+        _ => (b, false),
+    };
+    let t = b.iter().position(|&c| c == b'T' || c == b't')?;
+    let (date, time) = (&b[..t], &b[t + 1..]);
+    let dash = date.iter().position(|&c| c == b'-')?;
+    let year = digits(&date[..dash])? as i32;
+    if dash != 4 {
+        return None;
+    }
+    let rest = &date[dash + 1..];
+    let (month, day) = if rest.len() == 3 {
+        month_day(year, digits(rest)?)?
+    } else if rest.len() == 5 && rest[2] == b'-' {
+        let m = digits(&rest[..2])?;
+        let d = digits(&rest[3..])?;
+        if !(1..=12).contains(&m) || !(1..=31).contains(&d) {
+            return None;
+        }
+        (m as u8, d as u8)
+    } else {
+        return None;
+    };
+    if time.len() < 8 || time[2] != b':' || time[5] != b':' {
+        return None;
+    }
+    let hour = digits(&time[..2])?;
+    let minute = digits(&time[3..5])?;
+    if hour > 23 || minute > 59 {
+        return None;
+    }
+    let (second, nanos) = seconds(&time[6..])?;
+    Some((
+        CalendarTime {
+            year,
+            month,
+            day,
+            hour: hour as u8,
+            minute: minute as u8,
+            second,
+            nanos,
+        },
+        zulu,
+    ))
+}
+
+/// The time scales kappa reads, by the names files use (CCSDS TIME_SYSTEM, SP3 `%c`, CSV).
+///
+/// `GLO` (GLONASS system time) is UTC(SU) + 3 h and is not supported as a scale of its own;
+/// UT1, TCB, TCG, MET and spacecraft clocks are rejected with a message.
+pub fn scale_from_name(name: &str) -> Option<TimeScale> {
+    match name.trim().to_ascii_uppercase().as_str() {
+        "UTC" | "Z" => Some(TimeScale::UTC),
+        "TAI" => Some(TimeScale::TAI),
+        "TT" | "TDT" => Some(TimeScale::TT),
+        "TDB" => Some(TimeScale::TDB),
+        "GPS" | "GPST" => Some(TimeScale::GPST),
+        "GAL" | "GST" => Some(TimeScale::GST),
+        "BDT" | "BDS" => Some(TimeScale::BDT),
+        "QZS" | "QZSST" => Some(TimeScale::QZSST),
+        _ => None,
+    }
+}
+
+/// Names accepted by [`scale_from_name`], for messages.
+pub const SCALE_NAMES: &str = "UTC, TAI, TT, TDB, GPS, GST (GAL), BDT, QZSST";
+
+/// The name kappa writes for a scale (CCSDS spelling where one exists).
+pub fn scale_name(scale: TimeScale) -> &'static str {
+    match scale {
+        TimeScale::UTC => "UTC",
+        TimeScale::TAI => "TAI",
+        TimeScale::TT => "TT",
+        TimeScale::TDB => "TDB",
+        TimeScale::ET => "ET",
+        TimeScale::GPST => "GPS",
+        TimeScale::GST => "GST",
+        TimeScale::BDT => "BDT",
+        TimeScale::QZSST => "QZSST",
+        _ => "TAI",
+    }
+}
+
+/// Formats an epoch in its own scale as `YYYY-MM-DDThh:mm:ss.fffffffff`, trimming trailing
+/// zeros of the fraction but keeping at least `min_decimals` digits. The text parses back
+/// to the same epoch to the nanosecond.
+pub fn format_calendar(epoch: Epoch, min_decimals: usize) -> String {
+    let (y, mo, d, h, mi, s, ns) = epoch.to_gregorian(epoch.time_scale);
+    let mut frac = format!("{ns:09}");
+    while frac.len() > min_decimals && frac.ends_with('0') {
+        frac.pop();
+    }
+    if frac.is_empty() {
+        format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}")
+    } else {
+        format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{frac}")
+    }
+}
+
+/// Parses a decimal number of seconds into integer nanoseconds exactly (no binary rounding
+/// for plain decimals up to nine fraction digits). Exponent forms go through `f64`.
+pub fn parse_seconds_ns(text: &[u8]) -> Option<i64> {
+    let t = trim_ascii(text);
+    if t.is_empty() {
+        return None;
+    }
+    if t.iter().any(|&c| c == b'e' || c == b'E') {
+        let v: f64 = fast_float2::parse(t).ok()?;
+        if !v.is_finite() || v.abs() > 9.2e9 {
+            return None;
+        }
+        return Some((v * 1e9).round() as i64);
+    }
+    let (neg, body) = match t[0] {
+        b'-' => (true, &t[1..]),
+        b'+' => (false, &t[1..]),
+        _ => (false, t),
+    };
+    let (whole, frac) = match body.iter().position(|&c| c == b'.') {
+        Some(p) => (&body[..p], &body[p + 1..]),
+        None => (body, &b""[..]),
+    };
+    if whole.is_empty() && frac.is_empty() {
+        return None;
+    }
+    if !whole.iter().all(u8::is_ascii_digit) || !frac.iter().all(u8::is_ascii_digit) {
+        return None;
+    }
+    let mut ns: i64 = 0;
+    for &c in whole {
+        ns = ns.checked_mul(10)?.checked_add(i64::from(c - b'0'))?;
+    }
+    ns = ns.checked_mul(1_000_000_000)?;
+    let mut scale = 100_000_000i64;
+    let mut round_up = false;
+    for (i, &c) in frac.iter().enumerate() {
+        if i < 9 {
+            ns += i64::from(c - b'0') * scale;
+            scale /= 10;
+        } else {
+            if i == 9 {
+                round_up = c >= b'5';
+            }
+            break;
+        }
+    }
+    if round_up {
+        ns += 1;
+    }
+    Some(if neg { -ns } else { ns })
+}
+
+/// Formats integer nanoseconds as decimal seconds, exactly, with no trailing zeros.
+pub fn format_seconds_ns(ns: i64) -> String {
+    let neg = ns < 0;
+    let a = ns.unsigned_abs();
+    let whole = a / 1_000_000_000;
+    let frac = a % 1_000_000_000;
+    let mut s = if neg { String::from("-") } else { String::new() };
+    s.push_str(&whole.to_string());
+    if frac != 0 {
+        let mut f = format!("{frac:09}");
+        while f.ends_with('0') {
+            f.pop();
+        }
+        s.push('.');
+        s.push_str(&f);
+    }
+    s
+}
+
+/// ASCII whitespace trimmed from both ends.
+pub fn trim_ascii(b: &[u8]) -> &[u8] {
+    let start = b.iter().position(|c| !c.is_ascii_whitespace()).unwrap_or(b.len());
+    let end = b
+        .iter()
+        .rposition(|c| !c.is_ascii_whitespace())
+        .map_or(start, |p| p + 1);
+    &b[start..end]
+}
+
+/// Nanoseconds from `origin` to `epoch` (time-scale independent: both are absolute).
+pub fn offset_ns(origin: Epoch, epoch: Epoch) -> Option<i64> {
+    i64::try_from((epoch - origin).total_nanoseconds()).ok()
+}
+
+/// `origin + ns`.
+pub fn add_ns(origin: Epoch, ns: i64) -> Epoch {
+    origin + Duration::from_total_nanoseconds(i128::from(ns))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn calendar_and_day_of_year_agree() {
+        let (a, za) = parse_calendar("2022-042T12:00:00.000Z").unwrap();
+        let (b, zb) = parse_calendar("2022-02-11T12:00:00").unwrap();
+        assert!(za && !zb);
+        assert_eq!(a, b);
+        let (c, _) = parse_calendar("2024-366T00:00:00").unwrap();
+        assert_eq!((c.month, c.day), (12, 31));
+        assert!(parse_calendar("2023-366T00:00:00").is_none());
+    }
+
+    #[test]
+    fn fractions_to_nanoseconds() {
+        let (c, _) = parse_calendar("1996-12-18T12:00:00.331").unwrap();
+        assert_eq!(c.nanos, 331_000_000);
+        let (c, _) = parse_calendar("1996-12-18T12:00:07.123456789").unwrap();
+        assert_eq!((c.second, c.nanos), (7, 123_456_789));
+        assert!(parse_calendar("1996-12-18T12:00:07.1234567891").is_none());
+        assert!(parse_calendar("1996-13-18T12:00:07").is_none());
+        assert!(parse_calendar("1996-12-18 12:00:07").is_none());
+    }
+
+    #[test]
+    fn format_parses_back() {
+        let (c, _) = parse_calendar("2020-06-24T23:45:00.000000001").unwrap();
+        let e = c.to_epoch(TimeScale::GPST).unwrap();
+        let s = format_calendar(e, 3);
+        assert_eq!(s, "2020-06-24T23:45:00.000000001");
+        let (c2, _) = parse_calendar(&s).unwrap();
+        assert_eq!(c2.to_epoch(TimeScale::GPST).unwrap(), e);
+    }
+
+    #[test]
+    fn seconds_exact() {
+        assert_eq!(parse_seconds_ns(b"9999990.123456789"), Some(9_999_990_123_456_789));
+        assert_eq!(parse_seconds_ns(b" -0.5 "), Some(-500_000_000));
+        assert_eq!(parse_seconds_ns(b"1.5e3"), Some(1_500_000_000_000));
+        assert_eq!(parse_seconds_ns(b"12."), Some(12_000_000_000));
+        assert_eq!(parse_seconds_ns(b"abc"), None);
+        assert_eq!(parse_seconds_ns(b"nan"), None);
+        assert_eq!(format_seconds_ns(9_999_990_123_456_789), "9999990.123456789");
+        assert_eq!(format_seconds_ns(-500_000_000), "-0.5");
+        assert_eq!(format_seconds_ns(60_000_000_000), "60");
+    }
+
+    #[test]
+    fn leap_second_label() {
+        let (c, _) = parse_calendar("2016-12-31T23:59:60.5").unwrap();
+        let e = c.to_epoch(TimeScale::UTC).unwrap();
+        let (c2, _) = parse_calendar("2017-01-01T00:00:00").unwrap();
+        let e2 = c2.to_epoch(TimeScale::UTC).unwrap();
+        assert!(((e2 - e).to_seconds() - 0.5).abs() < 1e-9);
+    }
+}

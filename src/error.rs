@@ -1,0 +1,267 @@
+//! The crate's error type: one variant per stage, each wrapping that stage's enum.
+//!
+//! Input errors carry what a person needs to fix the file: the path, the 1-based line, the
+//! column, the offending text and what was expected ([`InputError`]). "Infeasible" and "no
+//! manoeuvre found" are results, not errors.
+
+use std::fmt;
+use std::path::PathBuf;
+
+/// Top-level error of the library.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Reading or validating an ephemeris.
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    /// Earth orientation data and frame transformations.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    /// Writing outputs.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+/// Where in a line the problem sits.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Column {
+    /// A delimited field: 1-based field number and its header name.
+    Field { number: usize, name: String },
+    /// A fixed-format character range, 1-based inclusive (SP3, finals2000A), with its name.
+    Chars { first: usize, last: usize, name: String },
+    /// A 1-based character column (XML), with the element or keyword name.
+    At { column: usize, name: String },
+}
+
+impl fmt::Display for Column {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Column::Field { number, name } => write!(f, "column {number} ({name})"),
+            Column::Chars { first, last, name } => write!(f, "columns {first}-{last} ({name})"),
+            Column::At { column, name } => write!(f, "column {column} ({name})"),
+        }
+    }
+}
+
+/// The class of an input problem; tests and callers match on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputErrorKind {
+    /// The file holds no data at all.
+    Empty,
+    /// A required column or keyword is absent.
+    MissingColumn,
+    /// A column or keyword kappa does not know.
+    UnknownColumn,
+    /// Text that should be a number, epoch, or keyword value is not.
+    Malformed,
+    /// A number that is NaN or infinite.
+    NonFinite,
+    /// A line with more or fewer fields than the header.
+    FieldCount,
+    /// The file ends in the middle of a record or block.
+    Truncated,
+    /// An epoch earlier than the one before it.
+    NonMonotonic,
+    /// An epoch equal to the one before it.
+    DuplicateEpoch,
+    /// Frames or time scales that change inside one segment.
+    Mixed,
+    /// A position whose size is not plausible for the centre and unit.
+    ImplausibleRadius,
+    /// Content that is well formed but that kappa does not support (a time system, a version).
+    Unsupported,
+    /// Units that cannot be decided from the file (SP3 velocities).
+    AmbiguousUnits,
+}
+
+impl InputErrorKind {
+    fn label(self) -> &'static str {
+        match self {
+            InputErrorKind::Empty => "empty input",
+            InputErrorKind::MissingColumn => "missing column",
+            InputErrorKind::UnknownColumn => "unknown column",
+            InputErrorKind::Malformed => "malformed value",
+            InputErrorKind::NonFinite => "non-finite value",
+            InputErrorKind::FieldCount => "wrong number of fields",
+            InputErrorKind::Truncated => "truncated file",
+            InputErrorKind::NonMonotonic => "epochs out of order",
+            InputErrorKind::DuplicateEpoch => "duplicate epoch",
+            InputErrorKind::Mixed => "mixed frames or time scales",
+            InputErrorKind::ImplausibleRadius => "implausible position",
+            InputErrorKind::Unsupported => "unsupported content",
+            InputErrorKind::AmbiguousUnits => "ambiguous units",
+        }
+    }
+}
+
+/// A problem in an input file, located precisely.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputError {
+    /// Class of problem.
+    pub kind: InputErrorKind,
+    /// The file.
+    pub path: PathBuf,
+    /// 1-based line number (0 when the problem is the file as a whole).
+    pub line: usize,
+    /// Where in the line, when it can be said.
+    pub column: Option<Column>,
+    /// The offending text, verbatim (shortened to 80 characters).
+    pub text: String,
+    /// What was expected instead.
+    pub expected: String,
+    /// A hint on how to fix it, when there is one.
+    pub hint: Option<String>,
+}
+
+impl InputError {
+    /// A new error; `text` is shortened to 80 characters.
+    pub fn new(
+        kind: InputErrorKind,
+        path: impl Into<PathBuf>,
+        line: usize,
+        column: Option<Column>,
+        text: impl AsRef<str>,
+        expected: impl Into<String>,
+    ) -> Self {
+        let text = text.as_ref();
+        let text = if text.chars().count() > 80 {
+            let mut s: String = text.chars().take(77).collect();
+            s.push_str("...");
+            s
+        } else {
+            text.to_string()
+        };
+        InputError {
+            kind,
+            path: path.into(),
+            line,
+            column,
+            text,
+            expected: expected.into(),
+            hint: None,
+        }
+    }
+
+    /// Adds a hint.
+    pub fn with_hint(mut self, hint: impl Into<String>) -> Self {
+        self.hint = Some(hint.into());
+        self
+    }
+}
+
+impl fmt::Display for InputError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.path.display())?;
+        if self.line > 0 {
+            write!(f, ":{}", self.line)?;
+        }
+        write!(f, ": {}", self.kind.label())?;
+        if let Some(c) = &self.column {
+            write!(f, " in {c}")?;
+        }
+        write!(f, ": found `{}`, expected {}", self.text, self.expected)?;
+        if let Some(h) = &self.hint {
+            write!(f, " (hint: {h})")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for InputError {}
+
+/// Errors of the ingest stage.
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    /// The file could not be read.
+    #[error("{}: cannot read: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A located problem in the file's content.
+    #[error("{0}")]
+    Input(Box<InputError>),
+    /// Fewer samples than the requested stage needs.
+    #[error(
+        "{}: object {object}: {found} samples, but {purpose} needs at least {needed}",
+        path.display()
+    )]
+    TooFewSamples {
+        path: PathBuf,
+        object: String,
+        found: usize,
+        needed: usize,
+        purpose: String,
+    },
+    /// The requested object is not in the file.
+    #[error("{}: no object `{object}`; the file holds: {available}", path.display())]
+    NoSuchObject {
+        path: PathBuf,
+        object: String,
+        available: String,
+    },
+}
+
+impl From<InputError> for IngestError {
+    fn from(e: InputError) -> Self {
+        IngestError::Input(Box::new(e))
+    }
+}
+
+impl IngestError {
+    /// The located input error, if this is one.
+    pub fn input(&self) -> Option<&InputError> {
+        match self {
+            IngestError::Input(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// Errors of Earth orientation data and frame transformations.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// The EOP file could not be read or parsed.
+    #[error(transparent)]
+    Eop(#[from] IngestError),
+    /// The EOP table does not cover an epoch that needs it.
+    #[error(
+        "Earth orientation data cover MJD {first_mjd:.1} to {last_mjd:.1} (UTC) but sample {sample} is at MJD {mjd:.5}"
+    )]
+    EopCoverage {
+        sample: usize,
+        mjd: f64,
+        first_mjd: f64,
+        last_mjd: f64,
+    },
+    /// No transformation exists from this frame to an inertial one.
+    #[error(
+        "frame `{frame}` ({kind}) has no transformation to an inertial frame; kappa knows Earth-fixed (ITRF, IGS, WGS84) and inertial (EME2000, GCRF, ICRF) frames"
+    )]
+    NoInertial { frame: String, kind: String },
+}
+
+/// Errors while writing outputs.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// Writing failed; nothing was left at `path`.
+    #[error("{}: cannot write: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The output would overwrite an input.
+    #[error("{}: refusing to overwrite an input file", path.display())]
+    WouldOverwriteInput { path: PathBuf },
+    /// The data cannot be represented in the requested format.
+    #[error("{}: cannot write as {format}: {reason}", path.display())]
+    Unrepresentable {
+        path: PathBuf,
+        format: String,
+        reason: String,
+    },
+}
+
+/// Result alias of the crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,60 @@
+//! # kappa: orbit determination and inverse dynamics from curvature
+//!
+//! kappa takes an ephemeris (CSV, CCSDS OEM, SP3) and asks what hidden acceleration acted on
+//! the object, when, how large, in which direction and how sure we are; and, for candidate
+//! trajectories, whether a propulsion system can fly them. The method is Garber's (2012):
+//! describe a trajectory by its curvature history and invert the Udwadia-Kalaba fundamental
+//! equation of constrained motion.
+//!
+//! ## The method in a page
+//!
+//! Curvature of a trajectory with velocity `v` and acceleration `a`:
+//! `kappa = |v x a| / |v|^3`, signed about the angular momentum for planar motion; torsion
+//! `tau = ((v x a) . j) / |v x a|^2` with jerk `j`.
+//!
+//! The fundamental equation: an unconstrained system `M q'' = F` subject to constraints
+//! `A(q, q', t) q'' = b(q, q', t)` moves as
+//!
+//! ```text
+//! q'' = a + M^(-1/2) (A M^(-1/2))^+ (b - A a),    a = M^(-1) F
+//! ```
+//!
+//! and `u = A^+ (b - A a)` (for `M = m I`) is the minimum-norm acceleration that makes the
+//! body satisfy the constraints. Forward, the constraints prescribe a curvature history and
+//! `u` is the control; inverse, the constraints are the observed curvature and rate and `u`
+//! is the hidden perturbation relative to a dynamics model.
+//!
+//! Thrust feasibility is a second-order cone program: per sample `k`, find `u_k` with
+//! `A_k u_k = c_k`, `|u_k| <= T_max / m_k` (and pointing cones, per-axis limits), minimising
+//! `sum |u_k| dt_k`.
+//!
+//! ## Pipeline and modules
+//!
+//! | stage | module | produces |
+//! |---|---|---|
+//! | ingest | [`ephemeris`] | [`ephemeris::Ephemeris`] |
+//! | Earth orientation | [`frames`] | ITRS <-> GCRS rotation, [`ephemeris::Ephemeris::to_inertial`] |
+//! | outputs | [`report`] | atomic writes, provenance |
+//!
+//! Units: km, s, kg everywhere inside; frames and time scales are explicit
+//! ([`ephemeris::Frame`], [`hifitime::Epoch`]).
+//!
+//! ## Example
+//!
+//! ```
+//! use kappa::ephemeris::{read_bytes, ReadOptions};
+//! use std::path::Path;
+//!
+//! let csv = "# epoch: 2024-03-01T00:00:00 UTC\n# frame: EME2000\nt,x,y,z\n0,7000,0,0\n10,6999.6,75,0\n";
+//! let loaded = read_bytes(Path::new("inline.csv"), csv.as_bytes(), &ReadOptions::default()).unwrap();
+//! let e = &loaded.ephemerides[0];
+//! assert_eq!(e.len(), 2);
+//! assert_eq!(e.step_stats().unwrap().median_s, 10.0);
+//! ```
+
+pub mod ephemeris;
+pub mod error;
+pub mod frames;
+pub mod report;
+
+pub use error::{Error, Result};

@@ -1,0 +1,398 @@
+//! The `kappa` command: parses arguments, builds a validated run configuration, calls the
+//! library and maps results to exit codes (0 success, 2 error; `screen` will add 1 for
+//! "some candidates infeasible").
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use hifitime::Epoch;
+use serde::Serialize;
+
+use kappa::ephemeris::{self, time, Ephemeris, Format, ReadOptions, VelocityUnits};
+use kappa::error::{Error, IngestError, InputError, InputErrorKind};
+use kappa::frames::EopTable;
+use kappa::report;
+
+#[derive(Parser)]
+#[command(name = "kappa", version, about = "Orbit determination and inverse dynamics from curvature (Garber 2012)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Summarise an ephemeris: objects, spans, steps, gaps, frame, centre, time scale, radii.
+    Inspect(InspectArgs),
+    /// Convert an ephemeris to CSV or CCSDS OEM (KVN), optionally to an inertial frame.
+    Convert(ConvertArgs),
+    /// (reserved) Recover hidden perturbations from an ephemeris.
+    Analyze(Reserved),
+    /// (reserved) Smoothing fit of an ephemeris.
+    Fit(Reserved),
+    /// (reserved) Curvature history of an ephemeris.
+    Curvature(Reserved),
+    /// (reserved) Curvature templates.
+    Template(Reserved),
+    /// (reserved) Thrust-feasibility screening.
+    Screen(Reserved),
+    /// (reserved) Simulate a scenario.
+    Simulate(Reserved),
+    /// (reserved) Forward control with the fundamental equation.
+    Control(Reserved),
+    /// (reserved) Generalized Transfer Equation.
+    Gte(Reserved),
+}
+
+#[derive(Args)]
+struct Reserved {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    rest: Vec<String>,
+}
+
+/// How to read an input file.
+#[derive(Args, Clone)]
+struct ReadArgs {
+    /// Force the input format instead of detecting it: csv, oem, oem-xml, sp3.
+    #[arg(long, value_name = "FORMAT")]
+    format: Option<String>,
+    /// CSV: epoch of t = 0, e.g. "2024-03-01T00:00:00 UTC" (overrides a `# epoch:` comment).
+    #[arg(long, value_name = "EPOCH")]
+    epoch: Option<String>,
+    /// CSV field delimiter (one character; `tab` for a tab).
+    #[arg(long, value_name = "CHAR", default_value = ",")]
+    delimiter: String,
+    /// CSV: frame name when the file does not declare one (e.g. EME2000, ITRF).
+    #[arg(long, value_name = "NAME")]
+    frame: Option<String>,
+    /// CSV: centre when the file does not declare one (default EARTH).
+    #[arg(long, value_name = "NAME")]
+    center: Option<String>,
+    /// Sort samples by epoch instead of rejecting out-of-order epochs.
+    #[arg(long)]
+    sort: bool,
+    /// Keep the first sample at a repeated epoch instead of rejecting the file.
+    #[arg(long)]
+    dedupe: bool,
+    /// SP3 velocity units (dm/s is the standard; some producers write m/s).
+    #[arg(long, value_name = "UNITS")]
+    velocity_units: Option<String>,
+    /// IERS finals2000A file for Earth orientation (UT1-UTC, polar motion).
+    #[arg(long, value_name = "FILE")]
+    eop: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct InspectArgs {
+    /// Ephemeris files.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Machine-readable JSON on stdout instead of the text summary.
+    #[arg(long)]
+    json: bool,
+    /// A gap is a step longer than this many median steps.
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
+    gap_factor: f64,
+    #[command(flatten)]
+    read: ReadArgs,
+}
+
+#[derive(Args)]
+struct ConvertArgs {
+    /// Input ephemeris.
+    input: PathBuf,
+    /// Output file; the format follows --to, else the extension (.csv, or .oem/.kvn).
+    output: PathBuf,
+    /// Only this object (id or name).
+    #[arg(long, value_name = "ID")]
+    object: Option<String>,
+    /// Output format: csv or oem.
+    #[arg(long, value_name = "FORMAT")]
+    to: Option<String>,
+    /// Rotate Earth-fixed input to the inertial GCRF (use --eop for full accuracy).
+    #[arg(long)]
+    inertial: bool,
+    #[command(flatten)]
+    read: ReadArgs,
+}
+
+/// Errors of the command line itself (bad flag values), reported like input errors.
+fn usage(flag: &str, text: &str, expected: &str) -> Error {
+    Error::Ingest(IngestError::Input(Box::new(InputError::new(
+        InputErrorKind::Malformed,
+        format!("command line: {flag}"),
+        0,
+        None,
+        text,
+        expected,
+    ))))
+}
+
+impl ReadArgs {
+    fn options(&self) -> Result<ReadOptions, Error> {
+        let mut o = ReadOptions::default();
+        if let Some(f) = &self.format {
+            o.format = Some(Format::from_name(f).ok_or_else(|| usage("--format", f, "csv, oem, oem-xml or sp3"))?);
+        }
+        if let Some(e) = &self.epoch {
+            o.epoch = Some(parse_cli_epoch(e).ok_or_else(|| {
+                usage("--epoch", e, "an ISO 8601 epoch with a time scale, e.g. \"2024-03-01T00:00:00 UTC\"")
+            })?);
+        }
+        o.delimiter = match self.delimiter.as_str() {
+            "tab" | "\\t" => b'\t',
+            d if d.len() == 1 && d.is_ascii() => d.as_bytes()[0],
+            d => return Err(usage("--delimiter", d, "one ASCII character, or `tab`")),
+        };
+        o.frame = self.frame.clone();
+        o.center = self.center.clone();
+        o.sort = self.sort;
+        o.dedupe = self.dedupe;
+        if let Some(u) = &self.velocity_units {
+            o.velocity_units = Some(VelocityUnits::from_name(u).ok_or_else(|| usage("--velocity-units", u, "dm/s, m/s or km/s"))?);
+        }
+        Ok(o)
+    }
+
+    fn eop(&self) -> Result<Option<EopTable>, Error> {
+        match &self.eop {
+            Some(p) => Ok(Some(EopTable::read(p)?)),
+            None => Ok(None),
+        }
+    }
+}
+
+fn parse_cli_epoch(text: &str) -> Option<Epoch> {
+    let t = text.trim();
+    if let Some((c, true)) = time::parse_calendar(t) {
+        return c.to_epoch(hifitime::TimeScale::UTC);
+    }
+    let (date, scale) = t.rsplit_once(char::is_whitespace)?;
+    let (c, _) = time::parse_calendar(date)?;
+    c.to_epoch(time::scale_from_name(scale)?)
+}
+
+fn warn_all(warnings: &[String]) {
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
+#[derive(Serialize)]
+struct ObjectSummary {
+    object: String,
+    alias: Option<String>,
+    frame: String,
+    frame_kind: ephemeris::FrameKind,
+    center: String,
+    time_scale: String,
+    start_epoch: String,
+    stop_epoch: String,
+    span_s: f64,
+    samples: usize,
+    step: Option<ephemeris::StepStats>,
+    gaps: Vec<ephemeris::Gap>,
+    arcs: usize,
+    velocities: bool,
+    accelerations: bool,
+    covariances: usize,
+    radius_min_km: f64,
+    radius_max_km: f64,
+    metadata: Vec<(String, String)>,
+}
+
+#[derive(Serialize)]
+struct FileSummary {
+    file: String,
+    sha256: String,
+    format: Format,
+    objects: Vec<ObjectSummary>,
+    warnings: Vec<String>,
+}
+
+fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
+    let (rmin, rmax) = e.radius_range_km().unwrap_or((0.0, 0.0));
+    let gaps = e.gaps(gap_factor);
+    let scale = time::scale_name(e.time_scale());
+    ObjectSummary {
+        object: e.object.clone(),
+        alias: e.object_alias.clone(),
+        frame: e.frame.name.clone(),
+        frame_kind: e.frame.kind,
+        center: e.center.clone(),
+        time_scale: scale.to_string(),
+        start_epoch: format!("{} {scale}", time::format_calendar(e.epoch(0), 3)),
+        stop_epoch: format!("{} {scale}", time::format_calendar(e.epoch(e.len() - 1), 3)),
+        span_s: (e.offsets_ns[e.len() - 1] - e.offsets_ns[0]) as f64 * 1e-9,
+        samples: e.len(),
+        step: e.step_stats(),
+        arcs: gaps.len() + 1,
+        gaps,
+        velocities: e.velocities.is_some(),
+        accelerations: e.accelerations.is_some(),
+        covariances: e.covariances.len(),
+        radius_min_km: rmin,
+        radius_max_km: rmax,
+        metadata: e.metadata.clone(),
+    }
+}
+
+fn inspect(args: &InspectArgs) -> Result<(), Error> {
+    let options = args.read.options()?;
+    let mut summaries = Vec::new();
+    for path in &args.files {
+        let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let loaded = ephemeris::read_bytes(path, &bytes, &options)?;
+        summaries.push(FileSummary {
+            file: path.display().to_string(),
+            sha256: report::sha256_hex(&bytes),
+            format: loaded.format,
+            objects: loaded.ephemerides.iter().map(|e| summarise(e, args.gap_factor)).collect(),
+            warnings: loaded.warnings,
+        });
+    }
+    for s in &summaries {
+        warn_all(&s.warnings);
+    }
+    if args.json {
+        let text = serde_json::to_string_pretty(&summaries).expect("summary serialises");
+        println!("{text}");
+        return Ok(());
+    }
+    for s in &summaries {
+        print_summary(s);
+    }
+    Ok(())
+}
+
+fn print_summary(s: &FileSummary) {
+    println!("{} ({}, {} object{})", s.file, s.format.name(), s.objects.len(), if s.objects.len() == 1 { "" } else { "s" });
+    let Some(first) = s.objects.first() else { return };
+    let uniform = s
+        .objects
+        .iter()
+        .all(|o| o.frame == first.frame && o.center == first.center && o.time_scale == first.time_scale);
+    if uniform {
+        println!("  frame {} ({}), centre {}, time scale {}", first.frame, first.frame_kind_name(), first.center, first.time_scale);
+    }
+    println!(
+        "  {:<14} {:>7} {:<27} {:<27} {:>21} {:>5} {:>3} {:>21}",
+        "object", "samples", "start", "stop", "step min/med/max s", "gaps", "v/a", "radius km"
+    );
+    for o in &s.objects {
+        let step = o
+            .step
+            .map(|st| format!("{}/{}/{}", short(st.min_s), short(st.median_s), short(st.max_s)))
+            .unwrap_or_else(|| "-".into());
+        let va = format!("{}{}", if o.velocities { "v" } else { "-" }, if o.accelerations { "a" } else { "-" });
+        println!(
+            "  {:<14} {:>7} {:<27} {:<27} {:>21} {:>5} {:>3} {:>21}",
+            o.object,
+            o.samples,
+            o.start_epoch,
+            o.stop_epoch,
+            step,
+            o.gaps.len(),
+            va,
+            format!("{:.1}-{:.1}", o.radius_min_km, o.radius_max_km)
+        );
+        if !uniform {
+            println!("    frame {} ({}), centre {}, time scale {}", o.frame, o.frame_kind_name(), o.center, o.time_scale);
+        }
+        for g in o.gaps.iter().take(5) {
+            println!("    gap of {} s after t = {} s (sample {}): arc split there", short(g.duration_s), short(g.start_s), g.after);
+        }
+        if o.gaps.len() > 5 {
+            println!("    ... {} more gaps", o.gaps.len() - 5);
+        }
+        if o.covariances > 0 {
+            println!("    {} covariance matrices", o.covariances);
+        }
+    }
+}
+
+impl ObjectSummary {
+    fn frame_kind_name(&self) -> String {
+        self.frame_kind.to_string()
+    }
+}
+
+fn short(x: f64) -> String {
+    if (x - x.round()).abs() < 1e-9 {
+        format!("{x:.0}")
+    } else {
+        format!("{x:.3}")
+    }
+}
+
+fn convert(args: &ConvertArgs) -> Result<(), Error> {
+    let options = args.read.options()?;
+    report::guard_inputs(&args.output, std::slice::from_ref(&args.input))?;
+    let loaded = ephemeris::read(&args.input, &options)?;
+    warn_all(&loaded.warnings);
+    let mut chosen = ephemeris::select(loaded, args.object.as_deref(), &args.input)?;
+    if args.inertial {
+        let eop = args.read.eop()?;
+        let mut out = Vec::with_capacity(chosen.len());
+        for e in &chosen {
+            let (i, note) = e.to_inertial(eop.as_ref())?;
+            warn_all(&note.warnings);
+            out.push(i);
+        }
+        chosen = out;
+    }
+    let to = match &args.to {
+        Some(t) => t.to_ascii_lowercase(),
+        None => match args.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+            Some("csv") => "csv".into(),
+            Some("oem") | Some("kvn") => "oem".into(),
+            other => return Err(usage("OUT", other.unwrap_or(""), "an output name ending .csv, .oem or .kvn, or --to csv|oem")),
+        },
+    };
+    let path: &Path = &args.output;
+    match to.as_str() {
+        "csv" => report::write_atomic(path, |f| ephemeris::csv::write(f, &chosen, path))?,
+        "oem" => {
+            let now = Epoch::now().map(|e| time::format_calendar(e.to_time_scale(hifitime::TimeScale::UTC), 0)).unwrap_or_default();
+            report::write_atomic(path, |f| ephemeris::oem::write(f, &chosen, path, &now))?
+        }
+        other => return Err(usage("--to", other, "csv or oem")),
+    }
+    eprintln!("wrote {} ({} object{})", path.display(), chosen.len(), if chosen.len() == 1 { "" } else { "s" });
+    Ok(())
+}
+
+fn reserved(name: &str) -> Result<(), Error> {
+    Err(usage(
+        name,
+        name,
+        "a subcommand this version implements (inspect, convert); this name is reserved for a later release",
+    ))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Inspect(a) => inspect(a),
+        Command::Convert(a) => convert(a),
+        Command::Analyze(_) => reserved("analyze"),
+        Command::Fit(_) => reserved("fit"),
+        Command::Curvature(_) => reserved("curvature"),
+        Command::Template(_) => reserved("template"),
+        Command::Screen(_) => reserved("screen"),
+        Command::Simulate(_) => reserved("simulate"),
+        Command::Control(_) => reserved("control"),
+        Command::Gte(_) => reserved("gte"),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

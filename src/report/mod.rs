@@ -1,0 +1,94 @@
+//! Writing outputs: atomically (completely or not at all), never over an input, with the
+//! provenance (tool version, input hashes) that makes a run reproducible.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+
+use crate::error::OutputError;
+
+/// The tool version written into every output.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Hex sha256 of a file's bytes.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    let digest = Sha256::digest(bytes);
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Refuses `out` when it is one of `inputs` (same file after resolving links).
+pub fn guard_inputs(out: &Path, inputs: &[PathBuf]) -> Result<(), OutputError> {
+    let out_c = fs::canonicalize(out).ok();
+    for input in inputs {
+        let same = match (&out_c, fs::canonicalize(input).ok()) {
+            (Some(a), Some(b)) => *a == b,
+            _ => out == input.as_path(),
+        };
+        if same {
+            return Err(OutputError::WouldOverwriteInput {
+                path: out.to_path_buf(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Writes a file atomically: the content goes to a temporary file beside `path`, which is
+/// renamed over `path` only when `fill` succeeded and the data reached the disk. On error
+/// nothing is left behind.
+pub fn write_atomic<F>(path: &Path, fill: F) -> Result<(), OutputError>
+where
+    F: FnOnce(&mut fs::File) -> Result<(), OutputError>,
+{
+    let io = |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.kappa-tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = fs::File::create(&tmp).map_err(io)?;
+        fill(&mut f)?;
+        f.flush().map_err(io)?;
+        f.sync_all().map_err(io)?;
+        drop(f);
+        fs::rename(&tmp, path).map_err(io)
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failed_write_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.csv");
+        let r = write_atomic(&p, |f| {
+            f.write_all(b"partial").unwrap();
+            Err(OutputError::Unrepresentable {
+                path: p.clone(),
+                format: "csv".into(),
+                reason: "test".into(),
+            })
+        });
+        assert!(r.is_err());
+        assert!(!p.exists());
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn sha256_known_value() {
+        assert_eq!(sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+    }
+}
