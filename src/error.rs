@@ -19,6 +19,9 @@ pub enum Error {
     /// Writing outputs.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// A subcommand whose name is reserved for a stage not built yet.
+    #[error("`kappa {command}` is reserved for a later release; this version implements inspect and convert")]
+    Reserved { command: &'static str },
 }
 
 /// Where in a line the problem sits.

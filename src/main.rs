@@ -224,7 +224,7 @@ fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
         time_scale: scale.to_string(),
         start_epoch: format!("{} {scale}", time::format_calendar(e.epoch(0), 3)),
         stop_epoch: format!("{} {scale}", time::format_calendar(e.epoch(e.len() - 1), 3)),
-        span_s: (e.offsets_ns[e.len() - 1] - e.offsets_ns[0]) as f64 * 1e-9,
+        span_s: (e.offsets_ns[e.len() - 1] - e.offsets_ns[0]) as f64 / 1e9,
         samples: e.len(),
         step: e.step_stats(),
         arcs: gaps.len() + 1,
@@ -357,7 +357,7 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
     match to.as_str() {
         "csv" => report::write_atomic(path, |f| ephemeris::csv::write(f, &chosen, path))?,
         "oem" => {
-            let now = Epoch::now().map(|e| time::format_calendar(e.to_time_scale(hifitime::TimeScale::UTC), 0)).unwrap_or_default();
+            let now = Epoch::now().map(|e| time::format_calendar(e.to_time_scale(hifitime::TimeScale::UTC).round(hifitime::Unit::Second * 1), 0)).unwrap_or_default();
             report::write_atomic(path, |f| ephemeris::oem::write(f, &chosen, path, &now))?
         }
         other => return Err(usage("--to", other, "csv or oem")),
@@ -366,12 +366,8 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
     Ok(())
 }
 
-fn reserved(name: &str) -> Result<(), Error> {
-    Err(usage(
-        name,
-        name,
-        "a subcommand this version implements (inspect, convert); this name is reserved for a later release",
-    ))
+fn reserved(name: &'static str) -> Result<(), Error> {
+    Err(Error::Reserved { command: name })
 }
 
 fn main() -> ExitCode {

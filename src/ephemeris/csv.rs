@@ -181,7 +181,10 @@ fn for_each_field(line: &[u8], delim: u8, mut f: impl FnMut(usize, &[u8]) -> Res
             Some(p) => (&rest[..p], Some(&rest[p + 1..])),
             None => (rest, None),
         };
-        let mut field = trim_ascii(field);
+        let mut field = field;
+        if field.first().is_some_and(|c| c.is_ascii_whitespace()) || field.last().is_some_and(|c| c.is_ascii_whitespace()) {
+            field = trim_ascii(field);
+        }
         if field.len() >= 2 && field[0] == b'"' && field[field.len() - 1] == b'"' {
             field = &field[1..field.len() - 1];
         }

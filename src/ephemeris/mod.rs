@@ -253,12 +253,12 @@ impl Ephemeris {
 
     /// Seconds from `origin` of sample `i`.
     pub fn t_s(&self, i: usize) -> f64 {
-        self.offsets_ns[i] as f64 * 1e-9
+        self.offsets_ns[i] as f64 / 1e9
     }
 
     /// Seconds from `origin` of every sample.
     pub fn times_s(&self) -> Vec<f64> {
-        self.offsets_ns.iter().map(|&n| n as f64 * 1e-9).collect()
+        self.offsets_ns.iter().map(|&n| n as f64 / 1e9).collect()
     }
 
     /// Metadata value by key (case-insensitive).
@@ -277,7 +277,7 @@ impl Ephemeris {
         let mut steps: Vec<f64> = self
             .offsets_ns
             .windows(2)
-            .map(|w| (w[1] - w[0]) as f64 * 1e-9)
+            .map(|w| (w[1] - w[0]) as f64 / 1e9)
             .collect();
         steps.sort_by(f64::total_cmp);
         let n = steps.len();
@@ -303,10 +303,10 @@ impl Ephemeris {
             .windows(2)
             .enumerate()
             .filter_map(|(i, w)| {
-                let d = (w[1] - w[0]) as f64 * 1e-9;
+                let d = (w[1] - w[0]) as f64 / 1e9;
                 (d > limit).then(|| Gap {
                     after: i,
-                    start_s: w[0] as f64 * 1e-9,
+                    start_s: w[0] as f64 / 1e9,
                     duration_s: d,
                 })
             })

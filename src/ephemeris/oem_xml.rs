@@ -10,6 +10,7 @@ use hifitime::TimeScale;
 use nalgebra::Vector3;
 use roxmltree::{Document, Node};
 
+
 use super::oem::{self, SegmentMeta};
 use super::{Covariance, Ephemeris, Format, Loaded};
 use crate::error::{Column, IngestError, InputError, InputErrorKind};
@@ -17,15 +18,18 @@ use crate::error::{Column, IngestError, InputError, InputErrorKind};
 const STATE: [&str; 9] = ["X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT"];
 const COV_AXES: [&str; 6] = ["X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT"];
 
-struct Ctx<'a, 'i> {
+struct Ctx<'a> {
     path: &'a Path,
-    doc: &'a Document<'i>,
+    /// Byte offset of the start of each line (roxmltree's own position lookup scans from
+    /// the start of the document, which is quadratic over a file).
+    line_starts: Vec<usize>,
 }
 
-impl Ctx<'_, '_> {
+impl Ctx<'_> {
     fn pos(&self, n: Node) -> (usize, usize) {
-        let p = self.doc.text_pos_at(n.range().start);
-        (p.row as usize, p.col as usize)
+        let at = n.range().start;
+        let line = self.line_starts.partition_point(|&s| s <= at);
+        (line, at - self.line_starts[line - 1] + 1)
     }
 
     fn err(&self, kind: InputErrorKind, n: Node, text: &str, expected: impl Into<String>) -> InputError {
@@ -115,7 +119,9 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             format!("well-formed XML ({e})"),
         )
     })?;
-    let ctx = Ctx { path, doc: &doc };
+    let mut line_starts = vec![0];
+    line_starts.extend(memchr::memchr_iter(b'\n', bytes).map(|p| p + 1));
+    let ctx = Ctx { path, line_starts };
     let root = doc.root_element();
     let oem_node = if root.tag_name().name() == "oem" {
         root

@@ -408,7 +408,7 @@ fn velocity_units(
     let candidates = [VelocityUnits::DmPerS, VelocityUnits::MPerS, VelocityUnits::KmPerS];
     let mut ratios: Vec<f64> = (1..eph.len())
         .filter_map(|i| {
-            let dt = (eph.offsets_ns[i] - eph.offsets_ns[i - 1]) as f64 * 1e-9;
+            let dt = (eph.offsets_ns[i] - eph.offsets_ns[i - 1]) as f64 / 1e9;
             let speed_raw = 0.5 * (raw[i].norm() + raw[i - 1].norm());
             (dt > 0.0 && dt <= 1800.0 && speed_raw > 0.0)
                 .then(|| (eph.positions[i] - eph.positions[i - 1]).norm() / dt / speed_raw)

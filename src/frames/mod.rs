@@ -50,7 +50,7 @@ fn two_part_jd(epoch: Epoch, j2000: Epoch, extra_s: f64) -> (f64, f64) {
     let day = 86_400_000_000_000i128;
     let whole = ns.div_euclid(day);
     let rem = ns.rem_euclid(day);
-    (2_451_545.0 + whole as f64, (rem as f64 * 1e-9 + extra_s) / 86_400.0)
+    (2_451_545.0 + whole as f64, (rem as f64 / 1e9 + extra_s) / 86_400.0)
 }
 
 /// The ITRS -> GCRS rotation at one epoch, split as SOFA does.

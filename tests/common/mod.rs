@@ -1,0 +1,34 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// `../shared/data/real` from the repository root. Panics (never skips) when it is absent:
+/// these tests exist to check kappa against the real files.
+pub fn real_data() -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real");
+    assert!(
+        p.join("PROVENANCE.md").is_file(),
+        "the real-data tests need ../shared/data/real (with PROVENANCE.md) beside the repository; it is missing at {}",
+        p.display()
+    );
+    p
+}
+
+/// The one float assertion: passes when |actual - expected| <= max(abs, rel * |expected|),
+/// and otherwise prints expected, actual, absolute and relative error.
+#[track_caller]
+pub fn assert_close(what: &str, expected: f64, actual: f64, abs: f64, rel: f64) {
+    let err = (actual - expected).abs();
+    let tol = abs.max(rel * expected.abs());
+    assert!(
+        err <= tol && actual.is_finite(),
+        "{what}: expected {expected:e}, actual {actual:e}, abs error {err:e}, rel error {:e}, tolerance {tol:e}",
+        err / expected.abs().max(f64::MIN_POSITIVE)
+    );
+}
+
+/// The path of the built `kappa` binary.
+pub fn kappa_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_kappa"))
+}
