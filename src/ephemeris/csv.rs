@@ -36,6 +36,8 @@ enum Role {
     T,
     Epoch,
     Object,
+    /// Frame name per row (must not change within the file).
+    Frame,
     /// Component `k` (0..9) of x, y, z, vx, vy, vz, ax, ay, az.
     State(usize),
 }
@@ -43,7 +45,7 @@ enum Role {
 const STATE_NAMES: [&str; 9] = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az"];
 
 /// The accepted column names, for messages.
-const KNOWN: &str = "t or epoch; x, y, z; optional vx, vy, vz, ax, ay, az, object";
+const KNOWN: &str = "t or epoch; x, y, z; optional vx, vy, vz, ax, ay, az, object, frame";
 
 #[derive(Debug, Clone)]
 struct ColumnSpec {
@@ -107,6 +109,7 @@ fn column_spec(raw: &str, number: usize, path: &Path, line: usize) -> Result<Col
         "t" => Role::T,
         "epoch" => Role::Epoch,
         "object" => Role::Object,
+        "frame" => Role::Frame,
         b => match STATE_NAMES.iter().position(|&s| s == b) {
             Some(k) => Role::State(k),
             None => {
@@ -121,7 +124,7 @@ fn column_spec(raw: &str, number: usize, path: &Path, line: usize) -> Result<Col
         (Role::T, Some("min")) => 60.0,
         (Role::T, Some("h")) => 3600.0,
         (Role::T, Some("d")) => 86400.0,
-        (Role::Epoch | Role::Object, None) => 1.0,
+        (Role::Epoch | Role::Object | Role::Frame, None) => 1.0,
         (Role::State(k), u) => match (k / 3, u) {
             (0, None | Some("km")) => 1.0,
             (0, Some("m")) => 1e-3,
@@ -215,6 +218,8 @@ struct Plan<'p> {
     time_scale_ns: f64,
     /// For `epoch` columns: the origin and scale all rows must share.
     epoch_origin: Option<Epoch>,
+    /// For a `frame` column: the first row's frame, which all rows must share.
+    first_frame: Option<Vec<u8>>,
 }
 
 struct ChunkOut {
@@ -363,6 +368,20 @@ impl Plan<'_> {
                                 "an epoch within 292 years of the first row",
                             )
                         })?;
+                    }
+                    Role::Frame => {
+                        if self.first_frame.as_deref() != Some(field) {
+                            return Err(self.field_error(
+                                InputErrorKind::Mixed,
+                                this_line,
+                                idx,
+                                field,
+                                &format!(
+                                    "the frame of the first row ({}); write one frame per file",
+                                    String::from_utf8_lossy(self.first_frame.as_deref().unwrap_or(b""))
+                                ),
+                            ));
+                        }
                     }
                     Role::Object => {
                         if let Some(id) = last_name.filter(|&id| names[id as usize] == field) {
@@ -563,6 +582,10 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     } else {
         None
     };
+    let first_frame = columns
+        .iter()
+        .position(|c| c.role == Role::Frame)
+        .and_then(|k| first_field(data, delim, k).map(|(f, _)| f));
     let origin = if has_epoch {
         epoch_origin
     } else {
@@ -581,6 +604,7 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         time_scale_ns: columns[time_idx].scale,
         columns,
         epoch_origin,
+        first_frame: first_frame.clone(),
     };
 
     // 3. Split into chunks at line boundaries and parse in parallel.
@@ -724,10 +748,11 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     }
 
     let origin = origin.expect("origin set");
+    let column_frame = first_frame.map(|f| String::from_utf8_lossy(&f).into_owned());
     let frame = Frame::from_name(
-        options
-            .frame
+        column_frame
             .as_deref()
+            .or(options.frame.as_deref())
             .or(meta.frame.as_deref())
             .unwrap_or("UNSPECIFIED"),
     );
@@ -806,6 +831,25 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     })
 }
 
+/// Field `k` of the first data row, and the row's offset (in lines) from the data start.
+fn first_field(data: &[u8], delim: u8, k: usize) -> Option<(Vec<u8>, usize)> {
+    for (n, line) in data.split(|&c| c == b'\n').enumerate() {
+        let t = trim_ascii(line);
+        if t.is_empty() || t[0] == b'#' {
+            continue;
+        }
+        let mut found = None;
+        let _ = for_each_field(t, delim, |idx, field| {
+            if idx == k {
+                found = Some(field.to_vec());
+            }
+            Ok(())
+        });
+        return found.map(|f| (f, n));
+    }
+    None
+}
+
 /// The epoch of the first data row, which fixes the origin and time scale of an `epoch`
 /// column.
 fn first_epoch(
@@ -816,35 +860,23 @@ fn first_epoch(
     time_idx: usize,
     columns: &[ColumnSpec],
 ) -> Result<Option<Epoch>, InputError> {
-    for (k, line) in data.split(|&c| c == b'\n').enumerate() {
-        let t = trim_ascii(line);
-        if t.is_empty() || t[0] == b'#' {
-            continue;
-        }
-        let mut found = None;
-        for_each_field(t, delim, |idx, field| {
-            if idx == time_idx {
-                found = Some(field.to_vec());
-            }
-            Ok(())
-        })?;
-        let Some(field) = found else { return Ok(None) };
-        let text = String::from_utf8_lossy(&field);
-        return parse_epoch_with_scale(&text).map(Some).ok_or_else(|| {
-            InputError::new(
-                InputErrorKind::Malformed,
-                path,
-                first_line + k,
-                Some(Column::Field {
-                    number: time_idx + 1,
-                    name: columns[time_idx].name.clone(),
-                }),
-                text,
-                "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
-            )
-        });
-    }
-    Ok(None)
+    let Some((field, k)) = first_field(data, delim, time_idx) else {
+        return Ok(None);
+    };
+    let text = String::from_utf8_lossy(&field);
+    parse_epoch_with_scale(&text).map(Some).ok_or_else(|| {
+        InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            first_line + k,
+            Some(Column::Field {
+                number: time_idx + 1,
+                name: columns[time_idx].name.clone(),
+            }),
+            text,
+            "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
+        )
+    })
 }
 
 /// Writes ephemerides as kappa CSV: `# object/frame/center/epoch` comments, a `t` column

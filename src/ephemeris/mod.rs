@@ -199,9 +199,10 @@ pub struct Gap {
 }
 
 /// Plausible distance from Earth's centre, km: below 100 km a position is not an orbit about
-/// Earth in km (wrong unit or wrong centre); above 1e7 km (beyond the Earth's Hill sphere,
-/// ~1.5e6 km, with margin) it is most likely in metres.
-pub const EARTH_RADIUS_PLAUSIBLE_KM: (f64, f64) = (100.0, 1.0e7);
+/// Earth in km (wrong unit or wrong centre); above 5e6 km it is most likely in metres (a LEO
+/// in metres reads as 6.5e6 "km"; Earth-centred Sun-Earth L2 orbits reach 1.8e6 km, the
+/// Earth's Hill sphere is 1.5e6 km).
+pub const EARTH_RADIUS_PLAUSIBLE_KM: (f64, f64) = (100.0, 5.0e6);
 
 impl Ephemeris {
     /// An empty ephemeris with the given identity.
