@@ -85,7 +85,7 @@ fn grg_two_consecutive_days() {
     // Day 177 starts one step (900 s) after day 176 ends, for every satellite in both.
     for ea in &a.ephemerides {
         let eb = b.ephemerides.iter().find(|e| e.object == ea.object).expect("same satellites on both days");
-        let gap = (eb.epoch(0) - ea.epoch(ea.len() - 1)).to_seconds();
+        let gap = kappa::ephemeris::time::elapsed(ea.epoch(ea.len() - 1), eb.epoch(0)).to_seconds();
         assert_eq!(gap, 900.0, "{}", ea.object);
     }
 }
@@ -152,7 +152,8 @@ fn iss_oem_xml() {
     assert!(st.min_s < 240.0, "irregular steps around events");
     assert!(e.comments.iter().any(|c| c.contains("GMT057 Reboost")), "event table kept in comments");
     // The reboost window is sampled at 2 s from 2022-057T01:37:00.
-    let t0 = (kappa::ephemeris::time::parse_calendar("2022-057T01:37:00").unwrap().0.to_epoch(TimeScale::UTC).unwrap() - e.origin).to_seconds();
+    let burn = kappa::ephemeris::time::parse_calendar("2022-057T01:37:00").unwrap().0.to_epoch(TimeScale::UTC).unwrap();
+    let t0 = kappa::ephemeris::time::offset_ns(e.origin, burn).unwrap() as f64 / 1e9;
     let inside = e.times_s().windows(2).filter(|w| w[0] >= t0 && w[1] <= t0 + 236.9 && (w[1] - w[0] - 2.0).abs() < 1e-9).count();
     assert!(inside > 100, "2 s sampling through the reboost, got {inside} steps");
     let (lo, hi) = e.radius_range_km().unwrap();

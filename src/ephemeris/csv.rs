@@ -158,10 +158,16 @@ struct HeaderMeta {
 }
 
 fn parse_epoch_with_scale(text: &str) -> Option<Epoch> {
+    parse_epoch_and_scale(text).map(|(e, _)| e)
+}
+
+/// An epoch and the time scale its text declares (a leap-second instant comes back in TAI,
+/// see [`time::CalendarTime::to_epoch`], but keeps its declared scale here).
+fn parse_epoch_and_scale(text: &str) -> Option<(Epoch, TimeScale)> {
     let t = text.trim();
     if let Some((cal, zulu)) = time::parse_calendar(t) {
         if zulu {
-            return cal.to_epoch(TimeScale::UTC);
+            return cal.to_epoch(TimeScale::UTC).map(|e| (e, TimeScale::UTC));
         }
         return None;
     }
@@ -171,7 +177,7 @@ fn parse_epoch_with_scale(text: &str) -> Option<Epoch> {
     if zulu {
         return None;
     }
-    cal.to_epoch(scale)
+    cal.to_epoch(scale).map(|e| (e, scale))
 }
 
 /// Splits a line into fields at `delim`, stripping surrounding quotes.
@@ -338,7 +344,7 @@ impl Plan<'_> {
                     Role::Epoch => {
                         let text = std::str::from_utf8(field).unwrap_or("");
                         let origin = self.epoch_origin.expect("epoch column has an origin");
-                        let e = parse_epoch_with_scale(text).ok_or_else(|| {
+                        let (e, declared) = parse_epoch_and_scale(text).ok_or_else(|| {
                             self.field_error(
                                 InputErrorKind::Malformed,
                                 this_line,
@@ -347,7 +353,7 @@ impl Plan<'_> {
                                 "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
                             )
                         })?;
-                        if e.time_scale != origin.time_scale {
+                        if declared != origin.time_scale {
                             return Err(self.field_error(
                                 InputErrorKind::Mixed,
                                 this_line,

@@ -159,7 +159,8 @@ pub struct Ephemeris {
     /// Time origin of `offsets_ns`, in the file's time scale. For CSV with a `t` column it is
     /// the epoch of `t = 0`; otherwise the first sample's epoch.
     pub origin: Epoch,
-    /// Per sample, nanoseconds from `origin`.
+    /// Per sample, elapsed nanoseconds from `origin`, counted in the file's scale (in TAI for
+    /// UTC files, so that leap seconds count; see [`time::counting_scale`]).
     pub offsets_ns: Vec<i64>,
     /// Per sample, km.
     pub positions: Vec<Vector3<f64>>,

@@ -33,11 +33,13 @@ impl CalendarTime {
             if scale != TimeScale::UTC || self.hour != 23 || self.minute != 59 {
                 return None;
             }
+            // hifitime's UTC cannot hold an instant inside a leap second, so it is returned
+            // in TAI (the same instant); offsets are computed in TAI anyway.
             let e = Epoch::maybe_from_gregorian(
                 self.year, self.month, self.day, 23, 59, 59, self.nanos, scale,
             )
             .ok()?;
-            return Some(e + Duration::from_seconds(1.0));
+            return Some(e.to_time_scale(TimeScale::TAI) + Duration::from_seconds(1.0));
         }
         Epoch::maybe_from_gregorian(
             self.year,
@@ -303,14 +305,35 @@ pub fn trim_ascii(b: &[u8]) -> &[u8] {
     &b[start..end]
 }
 
-/// Nanoseconds from `origin` to `epoch` (time-scale independent: both are absolute).
-pub fn offset_ns(origin: Epoch, epoch: Epoch) -> Option<i64> {
-    i64::try_from((epoch - origin).total_nanoseconds()).ok()
+/// The scale in which elapsed time is counted for epochs of scale `s`: the scale itself,
+/// except UTC, which is counted in TAI.
+///
+/// hifitime subtracts epochs in the left operand's own scale; in UTC that scale skips leap
+/// seconds (2007-04-05 minus 2000-01-01 comes out one second short), so UTC epochs are moved
+/// to TAI first and leap seconds inside an arc count as the SI seconds they are. TDB (and
+/// ET) epochs are counted in TDB itself: that is the argument of dynamical ephemerides, and
+/// hifitime's TDB <-> TAI conversion is not exact to the nanosecond.
+pub fn counting_scale(s: TimeScale) -> TimeScale {
+    if s == TimeScale::UTC { TimeScale::TAI } else { s }
 }
 
-/// `origin + ns`.
+/// Elapsed nanoseconds from `origin` to `epoch` in `origin`'s counting scale
+/// ([`counting_scale`]).
+pub fn offset_ns(origin: Epoch, epoch: Epoch) -> Option<i64> {
+    i64::try_from(elapsed(origin, epoch).total_nanoseconds()).ok()
+}
+
+/// Elapsed duration from `from` to `to` in `from`'s counting scale ([`counting_scale`]).
+pub fn elapsed(from: Epoch, to: Epoch) -> Duration {
+    let sc = counting_scale(from.time_scale);
+    to.to_time_scale(sc) - from.to_time_scale(sc)
+}
+
+/// The epoch `ns` elapsed nanoseconds (in `origin`'s counting scale) after `origin`, in
+/// `origin`'s time scale.
 pub fn add_ns(origin: Epoch, ns: i64) -> Epoch {
-    origin + Duration::from_total_nanoseconds(i128::from(ns))
+    let sc = counting_scale(origin.time_scale);
+    (origin.to_time_scale(sc) + Duration::from_total_nanoseconds(i128::from(ns))).to_time_scale(origin.time_scale)
 }
 
 #[cfg(test)]
@@ -368,6 +391,18 @@ mod tests {
         let e = c.to_epoch(TimeScale::UTC).unwrap();
         let (c2, _) = parse_calendar("2017-01-01T00:00:00").unwrap();
         let e2 = c2.to_epoch(TimeScale::UTC).unwrap();
-        assert!(((e2 - e).to_seconds() - 0.5).abs() < 1e-9);
+        assert_eq!(offset_ns(e, e2), Some(500_000_000));
+        // Elapsed time across the 2016 leap second: 23:59:59 to 00:00:00 is two SI seconds.
+        let (c3, _) = parse_calendar("2016-12-31T23:59:59").unwrap();
+        assert_eq!(offset_ns(c3.to_epoch(TimeScale::UTC).unwrap(), e2), Some(2_000_000_000));
+    }
+
+    #[test]
+    fn elapsed_time_counts_leap_seconds() {
+        // 2000-01-01 to 2007-04-05, both 12:00 UTC: 2651 days and the 2005 leap second.
+        let a = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::UTC);
+        let b = Epoch::from_gregorian(2007, 4, 5, 12, 0, 0, 0, TimeScale::UTC);
+        assert_eq!(offset_ns(a, b), Some((2651 * 86_400 + 1) * 1_000_000_000));
+        assert_eq!(add_ns(a, (2651 * 86_400 + 1) * 1_000_000_000), b);
     }
 }

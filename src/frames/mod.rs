@@ -46,7 +46,7 @@ fn mat(m: [[f64; 3]; 3]) -> Matrix3<f64> {
 /// A two-part Julian date (days + fraction of day) of `epoch` counted in a uniform scale
 /// whose reading at `j2000` is 2451545.0, plus `extra_s` seconds.
 fn two_part_jd(epoch: Epoch, j2000: Epoch, extra_s: f64) -> (f64, f64) {
-    let ns = (epoch - j2000).total_nanoseconds();
+    let ns = crate::ephemeris::time::elapsed(j2000, epoch).total_nanoseconds();
     let day = 86_400_000_000_000i128;
     let whole = ns.div_euclid(day);
     let rem = ns.rem_euclid(day);
@@ -252,7 +252,10 @@ mod tests {
         let (a, b) = two_part_jd(e, tt, 0.0);
         let (c, d) = two_part_jd(e, tai, v.ut1_minus_tai_s);
         let c2t = mat(sofars::pnp::c2t06a(a, b, c, d, v.xp_rad, v.yp_rad));
-        assert!((c2t.transpose() - m).norm() < 1e-15);
+        // c2t06a builds X, Y from the full precession-nutation matrix; xy06 evaluates the
+        // series for X, Y directly. SOFA states they agree to ~1 microarcsecond (5e-12 rad).
+        let diff = (c2t.transpose() - m).norm();
+        assert!(diff < 1e-11, "{diff:e}");
     }
 
     #[test]
