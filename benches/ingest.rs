@@ -11,8 +11,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use kappa::ephemeris::{read_bytes, ReadOptions};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use kappa::ephemeris::{ReadOptions, read_bytes};
 
 struct Counting;
 static CURRENT: AtomicUsize = AtomicUsize::new(0);
@@ -41,7 +41,11 @@ const ROWS: usize = 1_000_000;
 /// A LEO-like circular orbit sampled every 10 s, written at full (shortest round-trip) precision.
 fn make_csv(path: &Path) {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    writeln!(f, "# epoch: 2024-03-01T00:00:00 UTC\n# frame: EME2000\nt,x,y,z,vx,vy,vz").unwrap();
+    writeln!(
+        f,
+        "# epoch: 2024-03-01T00:00:00 UTC\n# frame: EME2000\nt,x,y,z,vx,vy,vz"
+    )
+    .unwrap();
     let (r, w) = (7000.123456789_f64, 0.001078_f64);
     for i in 0..ROWS {
         let t = i as f64 * 10.0;
@@ -75,7 +79,9 @@ struct Row {
 }
 
 fn csv_serde(bytes: &[u8]) -> usize {
-    let mut rdr = csv::ReaderBuilder::new().comment(Some(b'#')).from_reader(bytes);
+    let mut rdr = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .from_reader(bytes);
     let mut n = 0;
     let mut sum = 0.0;
     for row in rdr.deserialize::<Row>() {
@@ -127,8 +133,12 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("csv_1e6_rows");
     g.sample_size(10);
     g.throughput(Throughput::Bytes(bytes.len() as u64));
-    g.bench_function("kappa", |b| b.iter(|| black_box(read_bytes(&path, &bytes, &options).unwrap())));
-    g.bench_function("csv_crate_serde", |b| b.iter(|| black_box(csv_serde(&bytes))));
+    g.bench_function("kappa", |b| {
+        b.iter(|| black_box(read_bytes(&path, &bytes, &options).unwrap()))
+    });
+    g.bench_function("csv_crate_serde", |b| {
+        b.iter(|| black_box(csv_serde(&bytes)))
+    });
     g.finish();
 
     if let Some(sp3) = largest_sp3() {
@@ -136,9 +146,10 @@ fn bench(c: &mut Criterion) {
         let mut g = c.benchmark_group("sp3_largest");
         g.sample_size(10);
         g.throughput(Throughput::Bytes(sbytes.len() as u64));
-        g.bench_function(sp3.file_name().unwrap().to_string_lossy().into_owned(), |b| {
-            b.iter(|| black_box(read_bytes(&sp3, &sbytes, &options).unwrap()))
-        });
+        g.bench_function(
+            sp3.file_name().unwrap().to_string_lossy().into_owned(),
+            |b| b.iter(|| black_box(read_bytes(&sp3, &sbytes, &options).unwrap())),
+        );
         g.finish();
     } else {
         panic!("../shared/data/real/ is missing: the SP3 benchmark needs it");

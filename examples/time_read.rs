@@ -13,5 +13,9 @@ fn main() {
         best = best.min(t.elapsed().as_secs_f64());
         std::hint::black_box(l);
     }
-    println!("best of {n}: {:.1} ms, {:.0} MB/s", best * 1e3, bytes.len() as f64 / best / 1e6);
+    println!(
+        "best of {n}: {:.1} ms, {:.0} MB/s",
+        best * 1e3,
+        bytes.len() as f64 / best / 1e6
+    );
 }

@@ -20,7 +20,9 @@ pub enum Error {
     #[error(transparent)]
     Output(#[from] OutputError),
     /// A subcommand whose name is reserved for a stage not built yet.
-    #[error("`kappa {command}` is reserved for a later release; this version implements inspect and convert")]
+    #[error(
+        "`kappa {command}` is reserved for a later release; this version implements inspect and convert"
+    )]
     Reserved { command: &'static str },
 }
 
@@ -30,7 +32,11 @@ pub enum Column {
     /// A delimited field: 1-based field number and its header name.
     Field { number: usize, name: String },
     /// A fixed-format character range, 1-based inclusive (SP3, finals2000A), with its name.
-    Chars { first: usize, last: usize, name: String },
+    Chars {
+        first: usize,
+        last: usize,
+        name: String,
+    },
     /// A 1-based character column (XML), with the element or keyword name.
     At { column: usize, name: String },
 }

@@ -52,6 +52,10 @@
 //! assert_eq!(e.step_stats().unwrap().median_s, 10.0);
 //! ```
 
+// Input errors carry the path, the offending text and what was expected, so they are large;
+// they are built only on the cold path, and boxing every one would only add allocations.
+#![allow(clippy::result_large_err)]
+
 pub mod ephemeris;
 pub mod error;
 pub mod frames;

@@ -9,13 +9,17 @@ use clap::{Args, Parser, Subcommand};
 use hifitime::Epoch;
 use serde::Serialize;
 
-use kappa::ephemeris::{self, time, Ephemeris, Format, ReadOptions, VelocityUnits};
+use kappa::ephemeris::{self, Ephemeris, Format, ReadOptions, VelocityUnits, time};
 use kappa::error::{Error, IngestError, InputError, InputErrorKind};
 use kappa::frames::EopTable;
 use kappa::report;
 
 #[derive(Parser)]
-#[command(name = "kappa", version, about = "Orbit determination and inverse dynamics from curvature (Garber 2012)")]
+#[command(
+    name = "kappa",
+    version,
+    about = "Orbit determination and inverse dynamics from curvature (Garber 2012)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -133,11 +137,18 @@ impl ReadArgs {
     fn options(&self) -> Result<ReadOptions, Error> {
         let mut o = ReadOptions::default();
         if let Some(f) = &self.format {
-            o.format = Some(Format::from_name(f).ok_or_else(|| usage("--format", f, "csv, oem, oem-xml or sp3"))?);
+            o.format = Some(
+                Format::from_name(f)
+                    .ok_or_else(|| usage("--format", f, "csv, oem, oem-xml or sp3"))?,
+            );
         }
         if let Some(e) = &self.epoch {
             o.epoch = Some(parse_cli_epoch(e).ok_or_else(|| {
-                usage("--epoch", e, "an ISO 8601 epoch with a time scale, e.g. \"2024-03-01T00:00:00 UTC\"")
+                usage(
+                    "--epoch",
+                    e,
+                    "an ISO 8601 epoch with a time scale, e.g. \"2024-03-01T00:00:00 UTC\"",
+                )
             })?);
         }
         o.delimiter = match self.delimiter.as_str() {
@@ -150,7 +161,10 @@ impl ReadArgs {
         o.sort = self.sort;
         o.dedupe = self.dedupe;
         if let Some(u) = &self.velocity_units {
-            o.velocity_units = Some(VelocityUnits::from_name(u).ok_or_else(|| usage("--velocity-units", u, "dm/s, m/s or km/s"))?);
+            o.velocity_units = Some(
+                VelocityUnits::from_name(u)
+                    .ok_or_else(|| usage("--velocity-units", u, "dm/s, m/s or km/s"))?,
+            );
         }
         Ok(o)
     }
@@ -251,7 +265,11 @@ fn inspect(args: &InspectArgs) -> Result<(), Error> {
             file: path.display().to_string(),
             sha256: report::sha256_hex(&bytes),
             format: loaded.format,
-            objects: loaded.ephemerides.iter().map(|e| summarise(e, args.gap_factor)).collect(),
+            objects: loaded
+                .ephemerides
+                .iter()
+                .map(|e| summarise(e, args.gap_factor))
+                .collect(),
             warnings: loaded.warnings,
         });
     }
@@ -270,14 +288,27 @@ fn inspect(args: &InspectArgs) -> Result<(), Error> {
 }
 
 fn print_summary(s: &FileSummary) {
-    println!("{} ({}, {} object{})", s.file, s.format.name(), s.objects.len(), if s.objects.len() == 1 { "" } else { "s" });
-    let Some(first) = s.objects.first() else { return };
-    let uniform = s
-        .objects
-        .iter()
-        .all(|o| o.frame == first.frame && o.center == first.center && o.time_scale == first.time_scale);
+    println!(
+        "{} ({}, {} object{})",
+        s.file,
+        s.format.name(),
+        s.objects.len(),
+        if s.objects.len() == 1 { "" } else { "s" }
+    );
+    let Some(first) = s.objects.first() else {
+        return;
+    };
+    let uniform = s.objects.iter().all(|o| {
+        o.frame == first.frame && o.center == first.center && o.time_scale == first.time_scale
+    });
     if uniform {
-        println!("  frame {} ({}), centre {}, time scale {}", first.frame, first.frame_kind_name(), first.center, first.time_scale);
+        println!(
+            "  frame {} ({}), centre {}, time scale {}",
+            first.frame,
+            first.frame_kind_name(),
+            first.center,
+            first.time_scale
+        );
     }
     println!(
         "  {:<14} {:>7} {:<27} {:<27} {:>21} {:>5} {:>3} {:>21}",
@@ -286,9 +317,20 @@ fn print_summary(s: &FileSummary) {
     for o in &s.objects {
         let step = o
             .step
-            .map(|st| format!("{}/{}/{}", short(st.min_s), short(st.median_s), short(st.max_s)))
+            .map(|st| {
+                format!(
+                    "{}/{}/{}",
+                    short(st.min_s),
+                    short(st.median_s),
+                    short(st.max_s)
+                )
+            })
             .unwrap_or_else(|| "-".into());
-        let va = format!("{}{}", if o.velocities { "v" } else { "-" }, if o.accelerations { "a" } else { "-" });
+        let va = format!(
+            "{}{}",
+            if o.velocities { "v" } else { "-" },
+            if o.accelerations { "a" } else { "-" }
+        );
         println!(
             "  {:<14} {:>7} {:<27} {:<27} {:>21} {:>5} {:>3} {:>21}",
             o.object,
@@ -301,10 +343,21 @@ fn print_summary(s: &FileSummary) {
             format!("{:.1}-{:.1}", o.radius_min_km, o.radius_max_km)
         );
         if !uniform {
-            println!("    frame {} ({}), centre {}, time scale {}", o.frame, o.frame_kind_name(), o.center, o.time_scale);
+            println!(
+                "    frame {} ({}), centre {}, time scale {}",
+                o.frame,
+                o.frame_kind_name(),
+                o.center,
+                o.time_scale
+            );
         }
         for g in o.gaps.iter().take(5) {
-            println!("    gap of {} s after t = {} s (sample {}): arc split there", short(g.duration_s), short(g.start_s), g.after);
+            println!(
+                "    gap of {} s after t = {} s (sample {}): arc split there",
+                short(g.duration_s),
+                short(g.start_s),
+                g.after
+            );
         }
         if o.gaps.len() > 5 {
             println!("    ... {} more gaps", o.gaps.len() - 5);
@@ -347,22 +400,47 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
     }
     let to = match &args.to {
         Some(t) => t.to_ascii_lowercase(),
-        None => match args.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        None => match args
+            .output
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
             Some("csv") => "csv".into(),
             Some("oem") | Some("kvn") => "oem".into(),
-            other => return Err(usage("OUT", other.unwrap_or(""), "an output name ending .csv, .oem or .kvn, or --to csv|oem")),
+            other => {
+                return Err(usage(
+                    "OUT",
+                    other.unwrap_or(""),
+                    "an output name ending .csv, .oem or .kvn, or --to csv|oem",
+                ));
+            }
         },
     };
     let path: &Path = &args.output;
     match to.as_str() {
         "csv" => report::write_atomic(path, |f| ephemeris::csv::write(f, &chosen, path))?,
         "oem" => {
-            let now = Epoch::now().map(|e| time::format_calendar(e.to_time_scale(hifitime::TimeScale::UTC).round(hifitime::Unit::Second * 1), 0)).unwrap_or_default();
+            let now = Epoch::now()
+                .map(|e| {
+                    time::format_calendar(
+                        e.to_time_scale(hifitime::TimeScale::UTC)
+                            .round(hifitime::Unit::Second * 1),
+                        0,
+                    )
+                })
+                .unwrap_or_default();
             report::write_atomic(path, |f| ephemeris::oem::write(f, &chosen, path, &now))?
         }
         other => return Err(usage("--to", other, "csv or oem")),
     }
-    eprintln!("wrote {} ({} object{})", path.display(), chosen.len(), if chosen.len() == 1 { "" } else { "s" });
+    eprintln!(
+        "wrote {} ({} object{})",
+        path.display(),
+        chosen.len(),
+        if chosen.len() == 1 { "" } else { "s" }
+    );
     Ok(())
 }
 

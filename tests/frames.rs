@@ -4,10 +4,9 @@ mod common;
 
 use common::{assert_close, real_data};
 use hifitime::{Epoch, TimeScale};
-use kappa::ephemeris::{read, FrameKind, ReadOptions};
+use kappa::ephemeris::{FrameKind, ReadOptions, read};
 use kappa::frames::eop::ARCSEC_TO_RAD;
 use kappa::frames::{EarthRotation, EopTable, EopValues};
-
 
 fn eop() -> EopTable {
     EopTable::read(&real_data().join("eop/finals2000A.all")).expect("finals2000A.all parses")
@@ -17,7 +16,18 @@ fn eop() -> EopTable {
 fn eop_nodes_are_the_file_values() {
     let t = eop();
     // Row "18 5 6 58244.00 I  0.073263 ... 0.441099 ... I 0.0976177" of finals2000A.all.
-    let v = t.at(Epoch::from_gregorian(2018, 5, 6, 0, 0, 0, 0, TimeScale::UTC)).unwrap();
+    let v = t
+        .at(Epoch::from_gregorian(
+            2018,
+            5,
+            6,
+            0,
+            0,
+            0,
+            0,
+            TimeScale::UTC,
+        ))
+        .unwrap();
     assert_close("x_p", 0.073263 * ARCSEC_TO_RAD, v.xp_rad, 1e-15, 0.0);
     assert_close("y_p", 0.441099 * ARCSEC_TO_RAD, v.yp_rad, 1e-15, 0.0);
     // UT1-TAI = (UT1-UTC) - (TAI-UTC = 37 s in 2018).
@@ -32,10 +42,38 @@ fn eop_nodes_are_the_file_values() {
 fn ut1_interpolation_is_continuous_across_a_leap_second() {
     // 2016-12-31 had a leap second: UT1-UTC jumps by +1 s, UT1-TAI does not.
     let t = eop();
-    let before = t.at(Epoch::from_gregorian(2016, 12, 31, 23, 59, 0, 0, TimeScale::UTC)).unwrap();
-    let after = t.at(Epoch::from_gregorian(2017, 1, 1, 0, 1, 0, 0, TimeScale::UTC)).unwrap();
+    let before = t
+        .at(Epoch::from_gregorian(
+            2016,
+            12,
+            31,
+            23,
+            59,
+            0,
+            0,
+            TimeScale::UTC,
+        ))
+        .unwrap();
+    let after = t
+        .at(Epoch::from_gregorian(
+            2017,
+            1,
+            1,
+            0,
+            1,
+            0,
+            0,
+            TimeScale::UTC,
+        ))
+        .unwrap();
     // UT1 drifts by ~1e-3 s/day; two minutes move it by < 1e-5 s.
-    assert_close("UT1-TAI across the leap second", before.ut1_minus_tai_s, after.ut1_minus_tai_s, 1e-5, 0.0);
+    assert_close(
+        "UT1-TAI across the leap second",
+        before.ut1_minus_tai_s,
+        after.ut1_minus_tai_s,
+        1e-5,
+        0.0,
+    );
 }
 
 #[test]
@@ -49,7 +87,12 @@ fn rotation_matches_sofa_c2t06a_with_hand_made_julian_dates() {
     let e = Epoch::from_gregorian(2007, 4, 5, 12, 0, 0, 0, TimeScale::UTC);
     let xp = 0.0349282 * ARCSEC_TO_RAD;
     let yp = 0.4833163 * ARCSEC_TO_RAD;
-    let v = EopValues { xp_rad: xp, yp_rad: yp, ut1_minus_tai_s: -0.072073685 - 33.0, ..Default::default() };
+    let v = EopValues {
+        xp_rad: xp,
+        yp_rad: yp,
+        ut1_minus_tai_s: -0.072073685 - 33.0,
+        ..Default::default()
+    };
     let m = EarthRotation::at(e, &v).itrs_to_gcrs().transpose();
     let tt2 = (12.0 * 3600.0 + 65.184) / 86_400.0;
     let ut2 = (12.0 * 3600.0 - 0.072073685) / 86_400.0;
@@ -58,20 +101,30 @@ fn rotation_matches_sofa_c2t06a_with_hand_made_julian_dates() {
         for j in 0..3 {
             // Different splits of the same dates: agreement to rounding (1e-16 in the date
             // fraction moves the Earth rotation angle by ~6e-11 rad).
-            assert_close(&format!("rc2t[{i}][{j}]"), sofa[i][j], m[(i, j)], 1e-10, 0.0);
+            assert_close(
+                &format!("rc2t[{i}][{j}]"),
+                sofa[i][j],
+                m[(i, j)],
+                1e-10,
+                0.0,
+            );
         }
     }
 }
 
 #[test]
 fn leo_in_gcrf_has_consistent_velocities_and_nearly_constant_energy() {
-    let l = read(&real_data().join("ssas3a20.b18358.e19003.DG_.sp3"), &ReadOptions::default()).unwrap();
+    let l = read(
+        &real_data().join("ssas3a20.b18358.e19003.DG_.sp3"),
+        &ReadOptions::default(),
+    )
+    .unwrap();
     let itrf = &l.ephemerides[0];
     let (gcrf, note) = itrf.to_inertial(Some(&eop())).unwrap();
     assert!(note.used_eop && note.warnings.is_empty());
     assert_eq!(gcrf.frame.kind, FrameKind::Inertial);
     let v = gcrf.velocities.as_ref().unwrap();
-    let mu = 398_600.4418;
+    let mu = 398_600.441_8;
     let energy = |i: usize| 0.5 * v[i].norm_squared() - mu / gcrf.positions[i].norm();
     let e0 = energy(0);
     let mut worst_fd = 0.0f64;
@@ -83,20 +136,34 @@ fn leo_in_gcrf_has_consistent_velocities_and_nearly_constant_energy() {
     }
     // Central differences over +-60 s on a 6000 s orbit err by (n dt)^2 / 6 = 6.6e-4; the
     // Earth-rotation term, if wrong, would show as ~0.5 km/s (7 %).
-    assert!(worst_fd < 1.0e-3, "velocity vs central difference of GCRF positions: {worst_fd:e}");
+    assert!(
+        worst_fd < 1.0e-3,
+        "velocity vs central difference of GCRF positions: {worst_fd:e}"
+    );
     // J2 makes the two-body energy oscillate by ~ J2 mu Re^2 / r^3 / |E| ~ 2e-3 relative;
     // in the Earth-fixed frame it would vary by ~15 %.
-    assert!(worst_e < 3.0e-3, "two-body energy variation in GCRF: {worst_e:e}");
+    assert!(
+        worst_e < 3.0e-3,
+        "two-body energy variation in GCRF: {worst_e:e}"
+    );
 }
 
 #[test]
 fn gnss_without_eop_differs_by_the_ut1_and_polar_motion_rotation() {
-    let l = read(&real_data().join("COD0MGXFIN_20181260000_01D_05M_ORB.SP3"), &ReadOptions::default()).unwrap();
+    let l = read(
+        &real_data().join("COD0MGXFIN_20181260000_01D_05M_ORB.SP3"),
+        &ReadOptions::default(),
+    )
+    .unwrap();
     let g01 = &l.ephemerides[0];
     let (with, _) = g01.to_inertial(Some(&eop())).unwrap();
     let (without, note) = g01.to_inertial(None).unwrap();
     assert!(!note.used_eop);
-    assert!(note.warnings[0].contains("no Earth orientation data"), "{:?}", note.warnings);
+    assert!(
+        note.warnings[0].contains("no Earth orientation data"),
+        "{:?}",
+        note.warnings
+    );
     let t = eop();
     for i in [0, 144, 288] {
         let v = t.at(g01.epoch(i)).unwrap();
@@ -104,19 +171,34 @@ fn gnss_without_eop_differs_by_the_ut1_and_polar_motion_rotation() {
         let r = &g01.positions[i];
         let rxy = (r.x * r.x + r.y * r.y).sqrt();
         // Rotation by w dUT1 about the pole plus the polar-motion tilt (x_p, y_p) of r.
-        let spin = kappa::frames::EARTH_ROTATION_RATE_RAD_S * 86_400.0 / (2.0 * std::f64::consts::PI) * 2.0 * std::f64::consts::PI / 86_400.0 * dut1;
+        let spin = kappa::frames::EARTH_ROTATION_RATE_RAD_S * 86_400.0
+            / (2.0 * std::f64::consts::PI)
+            * 2.0
+            * std::f64::consts::PI
+            / 86_400.0
+            * dut1;
         let spin = spin * 1.002_737_811_911_354_5 * rxy;
         let tilt = (v.xp_rad.powi(2) + v.yp_rad.powi(2)).sqrt() * r.norm();
         let d = (with.positions[i] - without.positions[i]).norm();
-        assert!(d <= spin + tilt + 1e-3 && d >= (spin - tilt).abs() - 1e-3, "sample {i}: difference {d} km, spin {spin}, tilt {tilt}");
+        assert!(
+            d <= spin + tilt + 1e-3 && d >= (spin - tilt).abs() - 1e-3,
+            "sample {i}: difference {d} km, spin {spin}, tilt {tilt}"
+        );
     }
 }
 
 #[test]
 fn eop_coverage_is_checked() {
-    let l = read(&real_data().join("ssaja102.b03007.e03017.DGS.sp3"), &ReadOptions::default()).unwrap();
+    let l = read(
+        &real_data().join("ssaja102.b03007.e03017.DGS.sp3"),
+        &ReadOptions::default(),
+    )
+    .unwrap();
     let mut t = eop();
     t.rows.retain(|r| r.mjd_utc < 52_650.0); // ends 2003-01-09, inside the 2003-01-07..17 arc
     let err = l.ephemerides[0].to_inertial(Some(&t)).unwrap_err();
-    assert!(err.to_string().contains("Earth orientation data cover"), "{err}");
+    assert!(
+        err.to_string().contains("Earth orientation data cover"),
+        "{err}"
+    );
 }

@@ -3,12 +3,15 @@
 
 use std::path::Path;
 
-use kappa::ephemeris::{read_bytes, Format, ReadOptions};
+use kappa::ephemeris::{Format, ReadOptions, read_bytes};
 use kappa::error::{Column, IngestError, InputError, InputErrorKind};
 
 fn fails(name: &str, content: &str, options: &ReadOptions) -> InputError {
     match read_bytes(Path::new(name), content.as_bytes(), options) {
-        Ok(l) => panic!("{name} should fail, read {} ephemerides", l.ephemerides.len()),
+        Ok(l) => panic!(
+            "{name} should fail, read {} ephemerides",
+            l.ephemerides.len()
+        ),
         Err(IngestError::Input(e)) => *e,
         Err(other) => panic!("{name}: expected a located input error, got {other}"),
     }
@@ -24,14 +27,20 @@ fn check(e: &InputError, kind: InputErrorKind, line: usize, column: Option<&str>
     let msg = e.to_string();
     assert_eq!(e.kind, kind, "{msg}");
     assert_eq!(e.line, line, "{msg}");
-    assert!(msg.contains(&format!("{}:{line}", e.path.display())), "message names file and line: {msg}");
+    assert!(
+        msg.contains(&format!("{}:{line}", e.path.display())),
+        "message names file and line: {msg}"
+    );
     if let Some(c) = column {
         let col = e.column.as_ref().map(|c| c.to_string()).unwrap_or_default();
         assert!(col.contains(c), "column `{c}` expected in `{col}` ({msg})");
         assert!(msg.contains(c), "message names the column: {msg}");
     }
     assert!(msg.contains(text), "message quotes `{text}`: {msg}");
-    assert!(msg.contains("expected"), "message says what was expected: {msg}");
+    assert!(
+        msg.contains("expected"),
+        "message says what was expected: {msg}"
+    );
 }
 
 const HEAD: &str = "# epoch: 2024-03-01T00:00:00 UTC\n# frame: EME2000\n";
@@ -59,15 +68,33 @@ fn missing_oem_keyword() {
 #[test]
 fn unknown_column() {
     let e = csv_fails(&format!("{HEAD}t,x,y,z,speed\n0,7000,0,0,7.5\n"));
-    check(&e, InputErrorKind::UnknownColumn, 3, Some("column 5 (speed)"), "speed");
+    check(
+        &e,
+        InputErrorKind::UnknownColumn,
+        3,
+        Some("column 5 (speed)"),
+        "speed",
+    );
     let e = csv_fails(&format!("{HEAD}t,x_ft,y,z\n0,7000,0,0\n"));
-    check(&e, InputErrorKind::UnknownColumn, 3, Some("column 2 (x_ft)"), "x_ft");
+    check(
+        &e,
+        InputErrorKind::UnknownColumn,
+        3,
+        Some("column 2 (x_ft)"),
+        "x_ft",
+    );
 }
 
 #[test]
 fn non_numeric_value() {
     let e = csv_fails(&format!("{HEAD}t,x,y,z\n0,7000,0,0\n10,7000,abc,0\n"));
-    check(&e, InputErrorKind::Malformed, 5, Some("column 3 (y)"), "abc");
+    check(
+        &e,
+        InputErrorKind::Malformed,
+        5,
+        Some("column 3 (y)"),
+        "abc",
+    );
     let e = csv_fails(&format!("{HEAD}t,x,y,z\n0,7000,0,0\n1O,7000,1,0\n"));
     check(&e, InputErrorKind::Malformed, 5, Some("column 1 (t)"), "1O");
 }
@@ -76,23 +103,51 @@ fn non_numeric_value() {
 fn non_numeric_sp3() {
     let sp3 = sp3_text().replace("PG01  21763.265041", "PG01  21763.2x5041");
     let e = fails("bad.sp3", &sp3, &ReadOptions::default());
-    check(&e, InputErrorKind::Malformed, 24, Some("columns 5-18 (position x)"), "21763.2x5041");
+    check(
+        &e,
+        InputErrorKind::Malformed,
+        24,
+        Some("columns 5-18 (position x)"),
+        "21763.2x5041",
+    );
 }
 
 #[test]
 fn nan_and_infinity() {
     let e = csv_fails(&format!("{HEAD}t,x,y,z\n0,7000,0,0\n10,NaN,1,0\n"));
-    check(&e, InputErrorKind::NonFinite, 5, Some("column 2 (x)"), "NaN");
+    check(
+        &e,
+        InputErrorKind::NonFinite,
+        5,
+        Some("column 2 (x)"),
+        "NaN",
+    );
     let e = csv_fails(&format!("{HEAD}t,x,y,z\n0,7000,0,inf\n"));
-    check(&e, InputErrorKind::NonFinite, 4, Some("column 4 (z)"), "inf");
+    check(
+        &e,
+        InputErrorKind::NonFinite,
+        4,
+        Some("column 4 (z)"),
+        "inf",
+    );
     let e = csv_fails(&format!("{HEAD}t,x,y,z\nnan,7000,0,0\n"));
-    check(&e, InputErrorKind::NonFinite, 4, Some("column 1 (t)"), "nan");
+    check(
+        &e,
+        InputErrorKind::NonFinite,
+        4,
+        Some("column 1 (t)"),
+        "nan",
+    );
 }
 
 #[test]
 fn empty_file() {
     for content in ["", "   \n\n", "# just a comment\n"] {
-        let e = match read_bytes(Path::new("empty.csv"), content.as_bytes(), &ReadOptions::default()) {
+        let e = match read_bytes(
+            Path::new("empty.csv"),
+            content.as_bytes(),
+            &ReadOptions::default(),
+        ) {
             Err(IngestError::Input(e)) => e,
             other => panic!("expected an empty-file error, got {other:?}"),
         };
@@ -105,57 +160,129 @@ fn empty_file() {
 
 #[test]
 fn fewer_samples_than_needed() {
-    let l = read_bytes(Path::new("short.csv"), format!("{HEAD}t,x,y,z\n0,7000,0,0\n10,7000,1,0\n").as_bytes(), &ReadOptions::default()).unwrap();
-    let err = l.ephemerides[0].require_samples(10, "the smoothing fit").unwrap_err();
+    let l = read_bytes(
+        Path::new("short.csv"),
+        format!("{HEAD}t,x,y,z\n0,7000,0,0\n10,7000,1,0\n").as_bytes(),
+        &ReadOptions::default(),
+    )
+    .unwrap();
+    let err = l.ephemerides[0]
+        .require_samples(10, "the smoothing fit")
+        .unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("short.csv") && msg.contains("2 samples") && msg.contains("at least 10"), "{msg}");
+    assert!(
+        msg.contains("short.csv") && msg.contains("2 samples") && msg.contains("at least 10"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn non_monotonic_epochs_and_sort() {
     let text = format!("{HEAD}t,x,y,z\n0,7000,0,0\n20,7000,2,0\n10,7000,1,0\n");
     let e = csv_fails(&text);
-    check(&e, InputErrorKind::NonMonotonic, 6, Some("column 1 (t)"), "2024-03-01T00:00:10");
+    check(
+        &e,
+        InputErrorKind::NonMonotonic,
+        6,
+        Some("column 1 (t)"),
+        "2024-03-01T00:00:10",
+    );
     assert!(e.hint.as_deref().unwrap().contains("--sort"));
-    let opts = ReadOptions { sort: true, ..Default::default() };
+    let opts = ReadOptions {
+        sort: true,
+        ..Default::default()
+    };
     let l = read_bytes(Path::new("bad.csv"), text.as_bytes(), &opts).unwrap();
-    assert_eq!(l.ephemerides[0].offsets_ns, vec![0, 10_000_000_000, 20_000_000_000]);
-    assert!(l.warnings.iter().any(|w| w.contains("sorted by epoch")), "{:?}", l.warnings);
+    assert_eq!(
+        l.ephemerides[0].offsets_ns,
+        vec![0, 10_000_000_000, 20_000_000_000]
+    );
+    assert!(
+        l.warnings.iter().any(|w| w.contains("sorted by epoch")),
+        "{:?}",
+        l.warnings
+    );
 }
 
 #[test]
 fn duplicate_epochs_and_dedupe() {
     let text = format!("{HEAD}t,x,y,z\n0,7000,0,0\n10,7000,1,0\n10,7000,1.001,0\n20,7000,2,0\n");
     let e = csv_fails(&text);
-    check(&e, InputErrorKind::DuplicateEpoch, 6, Some("column 1 (t)"), "2024-03-01T00:00:10");
-    let opts = ReadOptions { dedupe: true, ..Default::default() };
+    check(
+        &e,
+        InputErrorKind::DuplicateEpoch,
+        6,
+        Some("column 1 (t)"),
+        "2024-03-01T00:00:10",
+    );
+    let opts = ReadOptions {
+        dedupe: true,
+        ..Default::default()
+    };
     let l = read_bytes(Path::new("bad.csv"), text.as_bytes(), &opts).unwrap();
     let eph = &l.ephemerides[0];
     assert_eq!(eph.len(), 3);
-    assert_eq!(eph.positions[1].y, 1.0, "the first sample at the epoch is kept");
-    assert!(l.warnings.iter().any(|w| w.contains("dropped 1 samples")), "{:?}", l.warnings);
+    assert_eq!(
+        eph.positions[1].y, 1.0,
+        "the first sample at the epoch is kept"
+    );
+    assert!(
+        l.warnings.iter().any(|w| w.contains("dropped 1 samples")),
+        "{:?}",
+        l.warnings
+    );
 }
 
 #[test]
 fn mixed_time_scales_and_frames() {
-    let e = csv_fails("epoch,x,y,z\n2024-03-01T00:00:00 UTC,7000,0,0\n2024-03-01T00:00:10 TAI,7000,1,0\n");
-    check(&e, InputErrorKind::Mixed, 3, Some("column 1 (epoch)"), "2024-03-01T00:00:10 TAI");
+    let e = csv_fails(
+        "epoch,x,y,z\n2024-03-01T00:00:00 UTC,7000,0,0\n2024-03-01T00:00:10 TAI,7000,1,0\n",
+    );
+    check(
+        &e,
+        InputErrorKind::Mixed,
+        3,
+        Some("column 1 (epoch)"),
+        "2024-03-01T00:00:10 TAI",
+    );
     let e = csv_fails("t,frame,x,y,z\n0,EME2000,7000,0,0\n10,ITRF,7000,1,0\n");
-    check(&e, InputErrorKind::Mixed, 3, Some("column 2 (frame)"), "ITRF");
+    check(
+        &e,
+        InputErrorKind::Mixed,
+        3,
+        Some("column 2 (frame)"),
+        "ITRF",
+    );
 }
 
 #[test]
 fn implausible_radius_points_to_the_unit_suffix() {
     // Metres in a column read as km.
     let e = csv_fails(&format!("{HEAD}t,x,y,z\n0,7000000,0,0\n"));
-    check(&e, InputErrorKind::ImplausibleRadius, 4, None, "|r| = 7.000000e6 km");
+    check(
+        &e,
+        InputErrorKind::ImplausibleRadius,
+        4,
+        None,
+        "|r| = 7.000000e6 km",
+    );
     assert!(e.hint.as_deref().unwrap().contains("x_m"), "{e}");
     // Too small to be a position about Earth's centre in km.
     let e = csv_fails(&format!("{HEAD}t,x,y,z\n0,7.0,0,0\n"));
-    check(&e, InputErrorKind::ImplausibleRadius, 4, None, "|r| = 7.000000 km");
+    check(
+        &e,
+        InputErrorKind::ImplausibleRadius,
+        4,
+        None,
+        "|r| = 7.000000 km",
+    );
     assert!(e.hint.as_deref().unwrap().contains("unit"), "{e}");
     // The same numbers in a declared relative frame are fine.
-    let ok = read_bytes(Path::new("hill.csv"), b"# frame: HILL\nt,x,y,z\n0,7.0,0,0\n", &ReadOptions::default());
+    let ok = read_bytes(
+        Path::new("hill.csv"),
+        b"# frame: HILL\nt,x,y,z\n0,7.0,0,0\n",
+        &ReadOptions::default(),
+    );
     assert!(ok.is_ok());
 }
 
@@ -168,8 +295,10 @@ fn truncated_files() {
     let e = fails("cut.sp3", cut, &ReadOptions::default());
     assert_eq!(e.kind, InputErrorKind::Truncated, "{e}");
     assert!(e.to_string().contains("EOF"), "{e}");
-    let xml = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/sample10.oem"))
-        .expect("../shared/data/real/sample10.oem is needed by this test");
+    let xml = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/sample10.oem"),
+    )
+    .expect("../shared/data/real/sample10.oem is needed by this test");
     let cut = &xml[..xml.len() / 2];
     let e = fails("cut.xml", cut, &ReadOptions::default());
     assert_eq!(e.kind, InputErrorKind::Truncated, "{e}");
@@ -188,37 +317,73 @@ fn too_many_and_too_few_fields() {
     check(&e, InputErrorKind::FieldCount, 4, None, "0,7000,0");
     let oem = good_oem().replace("7000 0 0 0 7.5 0\n2024", "7000 0 0 0 7.5\n2024");
     let e = fails("bad.oem", &oem, &ReadOptions::default());
-    check(&e, InputErrorKind::FieldCount, 12, None, "2024-01-01T00:00:00 7000 0 0 0 7.5");
+    check(
+        &e,
+        InputErrorKind::FieldCount,
+        12,
+        None,
+        "2024-01-01T00:00:00 7000 0 0 0 7.5",
+    );
 }
 
 #[test]
 fn unsupported_time_system_and_version() {
     let oem = good_oem().replace("TIME_SYSTEM = UTC", "TIME_SYSTEM = MET");
     let e = fails("bad.oem", &oem, &ReadOptions::default());
-    check(&e, InputErrorKind::Unsupported, 8, Some("TIME_SYSTEM"), "MET");
+    check(
+        &e,
+        InputErrorKind::Unsupported,
+        8,
+        Some("TIME_SYSTEM"),
+        "MET",
+    );
     let oem = good_oem().replace("CCSDS_OEM_VERS = 2.0", "CCSDS_OEM_VERS = 9.9");
     let e = fails("bad.oem", &oem, &ReadOptions::default());
-    check(&e, InputErrorKind::Unsupported, 1, Some("CCSDS_OEM_VERS"), "9.9");
+    check(
+        &e,
+        InputErrorKind::Unsupported,
+        1,
+        Some("CCSDS_OEM_VERS"),
+        "9.9",
+    );
 }
 
 #[test]
 fn bad_epoch_text() {
     let oem = good_oem().replace("2024-01-01T00:01:00 7000", "2024-01-01T00:61:00 7000");
     let e = fails("bad.oem", &oem, &ReadOptions::default());
-    check(&e, InputErrorKind::Malformed, 13, Some("EPOCH"), "2024-01-01T00:61:00");
-    let e = csv_fails("epoch,x,y,z\n2024-03-01T00:00:00 UTC,7000,0,0\n2024-03-01 00:00:10,7000,1,0\n");
-    check(&e, InputErrorKind::Malformed, 3, Some("column 1 (epoch)"), "2024-03-01 00:00:10");
+    check(
+        &e,
+        InputErrorKind::Malformed,
+        13,
+        Some("EPOCH"),
+        "2024-01-01T00:61:00",
+    );
+    let e =
+        csv_fails("epoch,x,y,z\n2024-03-01T00:00:00 UTC,7000,0,0\n2024-03-01 00:00:10,7000,1,0\n");
+    check(
+        &e,
+        InputErrorKind::Malformed,
+        3,
+        Some("column 1 (epoch)"),
+        "2024-03-01 00:00:10",
+    );
 }
 
 #[test]
 fn xml_errors_are_located() {
-    let xml = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/sample10.oem"))
-        .expect("../shared/data/real/sample10.oem is needed by this test");
+    let xml = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/sample10.oem"),
+    )
+    .expect("../shared/data/real/sample10.oem is needed by this test");
     let bad = xml.replacen("<Y>-280.0</Y>", "<Y>-28o.0</Y>", 1);
     let e = fails("bad.xml", &bad, &ReadOptions::default());
     assert_eq!(e.kind, InputErrorKind::Malformed);
     assert_eq!(e.line, 30, "{e}");
-    assert!(matches!(&e.column, Some(Column::At { name, .. }) if name == "<Y>"), "{e}");
+    assert!(
+        matches!(&e.column, Some(Column::At { name, .. }) if name == "<Y>"),
+        "{e}"
+    );
     assert!(e.to_string().contains("-28o.0"));
 }
 
@@ -229,30 +394,63 @@ fn sp3_velocity_units_can_be_forced_and_ambiguity_is_an_error() {
     let e = fails("one.sp3", one, &ReadOptions::default());
     assert_eq!(e.kind, InputErrorKind::AmbiguousUnits, "{e}");
     assert!(e.hint.as_deref().unwrap().contains("--velocity-units"));
-    let opts = ReadOptions { velocity_units: Some(kappa::ephemeris::VelocityUnits::DmPerS), ..Default::default() };
+    let opts = ReadOptions {
+        velocity_units: Some(kappa::ephemeris::VelocityUnits::DmPerS),
+        ..Default::default()
+    };
     let l = read_bytes(Path::new("one.sp3"), one.as_bytes(), &opts).unwrap();
     let v = l.ephemerides[0].velocities.as_ref().unwrap()[0];
-    assert_eq!(v, nalgebra::Vector3::new(59518.998110, 11168.857706, -44673.836982) * 1e-4);
+    assert_eq!(
+        v,
+        nalgebra::Vector3::new(59518.998110, 11168.857706, -44673.836982) * 1e-4
+    );
 }
 
 #[test]
 fn sp3_missing_positions_are_not_the_origin() {
-    let sp3 = sp3_text().replace("PG02 -11581.422746 -21183.154731  11907.458511", "PG02      0.000000      0.000000      0.000000");
-    let l = read_bytes(Path::new("gap.sp3"), sp3.as_bytes(), &ReadOptions::default()).unwrap();
+    let sp3 = sp3_text().replace(
+        "PG02 -11581.422746 -21183.154731  11907.458511",
+        "PG02      0.000000      0.000000      0.000000",
+    );
+    let l = read_bytes(
+        Path::new("gap.sp3"),
+        sp3.as_bytes(),
+        &ReadOptions::default(),
+    )
+    .unwrap();
     let g02 = l.ephemerides.iter().find(|e| e.object == "G02").unwrap();
     assert_eq!(g02.len(), 1, "the 0.000000 record is dropped");
     assert!(g02.positions.iter().all(|r| r.norm() > 20_000.0));
-    assert!(l.warnings.iter().any(|w| w.contains("G02") && w.contains("skipped")), "{:?}", l.warnings);
+    assert!(
+        l.warnings
+            .iter()
+            .any(|w| w.contains("G02") && w.contains("skipped")),
+        "{:?}",
+        l.warnings
+    );
 }
 
 #[test]
 fn format_is_detected_from_content_not_extension() {
-    let l = read_bytes(Path::new("looks_like.csv"), sp3_text().as_bytes(), &ReadOptions::default()).unwrap();
+    let l = read_bytes(
+        Path::new("looks_like.csv"),
+        sp3_text().as_bytes(),
+        &ReadOptions::default(),
+    )
+    .unwrap();
     assert_eq!(l.format, Format::Sp3);
-    let l = read_bytes(Path::new("looks_like.sp3"), good_oem().as_bytes(), &ReadOptions::default()).unwrap();
+    let l = read_bytes(
+        Path::new("looks_like.sp3"),
+        good_oem().as_bytes(),
+        &ReadOptions::default(),
+    )
+    .unwrap();
     assert_eq!(l.format, Format::OemKvn);
     // Forcing a wrong format gives that format's error, located.
-    let opts = ReadOptions { format: Some(Format::Csv), ..Default::default() };
+    let opts = ReadOptions {
+        format: Some(Format::Csv),
+        ..Default::default()
+    };
     let e = fails("forced.csv", &good_oem(), &opts);
     assert_eq!(e.line, 1, "{e}");
 }

@@ -5,7 +5,7 @@ mod common;
 
 use common::{assert_close, real_data};
 use hifitime::TimeScale;
-use kappa::ephemeris::{read, Ephemeris, Format, FrameKind, Loaded, ReadOptions};
+use kappa::ephemeris::{Ephemeris, Format, FrameKind, Loaded, ReadOptions, read};
 
 fn load(name: &str) -> Loaded {
     let p = real_data().join(name);
@@ -25,7 +25,10 @@ fn radius(l: &Loaded, prefix: char) -> (f64, f64) {
 }
 
 fn count(l: &Loaded, prefix: char) -> usize {
-    l.ephemerides.iter().filter(|e| e.object.starts_with(prefix)).count()
+    l.ephemerides
+        .iter()
+        .filter(|e| e.object.starts_with(prefix))
+        .count()
 }
 
 #[test]
@@ -33,7 +36,16 @@ fn code_mgex_sp3() {
     let l = load("COD0MGXFIN_20181260000_01D_05M_ORB.SP3");
     assert_eq!(l.format, Format::Sp3);
     assert_eq!(l.ephemerides.len(), 81);
-    assert_eq!((count(&l, 'G'), count(&l, 'R'), count(&l, 'E'), count(&l, 'C'), count(&l, 'J')), (32, 21, 17, 9, 2));
+    assert_eq!(
+        (
+            count(&l, 'G'),
+            count(&l, 'R'),
+            count(&l, 'E'),
+            count(&l, 'C'),
+            count(&l, 'J')
+        ),
+        (32, 21, 17, 9, 2)
+    );
     for e in &l.ephemerides {
         assert_eq!(e.frame.name, "IGS14");
         assert_eq!(e.frame.kind, FrameKind::EarthFixed);
@@ -49,13 +61,26 @@ fn code_mgex_sp3() {
     let (lo, hi) = radius(&l, 'G');
     assert_close("GPS min radius", 25_912.0, lo, 1.0, 0.0);
     assert_close("GPS max radius", 27_210.0, hi, 1.0, 0.0);
-    let ecc: Vec<&Ephemeris> = l.ephemerides.iter().filter(|e| e.object == "E14" || e.object == "E18").collect();
-    let lo = ecc.iter().map(|e| e.radius_range_km().unwrap().0).fold(f64::MAX, f64::min);
-    let hi = ecc.iter().map(|e| e.radius_range_km().unwrap().1).fold(0.0, f64::max);
+    let ecc: Vec<&Ephemeris> = l
+        .ephemerides
+        .iter()
+        .filter(|e| e.object == "E14" || e.object == "E18")
+        .collect();
+    let lo = ecc
+        .iter()
+        .map(|e| e.radius_range_km().unwrap().0)
+        .fold(f64::MAX, f64::min);
+    let hi = ecc
+        .iter()
+        .map(|e| e.radius_range_km().unwrap().1)
+        .fold(0.0, f64::max);
     assert_close("E14/E18 min radius", 23_361.0, lo, 1.0, 0.0);
     assert_close("E14/E18 max radius", 32_594.0, hi, 1.0, 0.0);
     let (_, bds) = radius(&l, 'C');
-    assert!(bds > 41_000.0 && bds < 43_000.0, "BeiDou GEO/IGSO about 42,000 km, got {bds}");
+    assert!(
+        bds > 41_000.0 && bds < 43_000.0,
+        "BeiDou GEO/IGSO about 42,000 km, got {bds}"
+    );
 }
 
 #[test]
@@ -80,11 +105,19 @@ fn grg_two_consecutive_days() {
     for l in [&a, &b] {
         assert_eq!(l.ephemerides.len(), 75);
         assert_eq!((count(l, 'E'), count(l, 'G'), count(l, 'R')), (24, 30, 21));
-        assert!(l.ephemerides.iter().all(|e| e.frame.name == "IGb14" && e.len() == 96));
+        assert!(
+            l.ephemerides
+                .iter()
+                .all(|e| e.frame.name == "IGb14" && e.len() == 96)
+        );
     }
     // Day 177 starts one step (900 s) after day 176 ends, for every satellite in both.
     for ea in &a.ephemerides {
-        let eb = b.ephemerides.iter().find(|e| e.object == ea.object).expect("same satellites on both days");
+        let eb = b
+            .ephemerides
+            .iter()
+            .find(|e| e.object == ea.object)
+            .expect("same satellites on both days");
         let gap = kappa::ephemeris::time::elapsed(ea.epoch(ea.len() - 1), eb.epoch(0)).to_seconds();
         assert_eq!(gap, 900.0, "{}", ea.object);
     }
@@ -115,20 +148,43 @@ fn doris(name: &str, id: &str, samples: usize, frame: &str, r: (f64, f64), units
 
 #[test]
 fn sentinel3a_sp3_with_velocities() {
-    doris("ssas3a20.b18358.e19003.DG_.sp3", "L74", 13_109, "ITRF", (7_172.0, 7_189.0), "dm/s");
+    doris(
+        "ssas3a20.b18358.e19003.DG_.sp3",
+        "L74",
+        13_109,
+        "ITRF",
+        (7_172.0, 7_189.0),
+        "dm/s",
+    );
 }
 
 #[test]
 fn jason1_sp3_with_velocities() {
-    doris("ssaja102.b03007.e03017.DGS.sp3", "L08", 14_308, "ITRF", (7_714.0, 7_718.0), "dm/s");
+    doris(
+        "ssaja102.b03007.e03017.DGS.sp3",
+        "L08",
+        14_308,
+        "ITRF",
+        (7_714.0, 7_718.0),
+        "dm/s",
+    );
 }
 
 #[test]
 fn jason2_sp3_velocities_in_metres_per_second_are_detected_and_reported() {
     let l = load("grgja203.b08243.e08247.D_S.sp3");
-    doris("grgja203.b08243.e08247.D_S.sp3", "L27", 5_406, "ITR05", (7_715.0, 7_718.0), "m/s");
+    doris(
+        "grgja203.b08243.e08247.D_S.sp3",
+        "L27",
+        5_406,
+        "ITR05",
+        (7_715.0, 7_718.0),
+        "m/s",
+    );
     assert!(
-        l.warnings.iter().any(|w| w.contains("m/s") && w.contains("not the standard dm/s")),
+        l.warnings
+            .iter()
+            .any(|w| w.contains("m/s") && w.contains("not the standard dm/s")),
         "the non-standard unit must be reported: {:?}",
         l.warnings
     );
@@ -150,12 +206,26 @@ fn iss_oem_xml() {
     let st = e.step_stats().unwrap();
     assert_eq!(st.median_s, 240.0);
     assert!(st.min_s < 240.0, "irregular steps around events");
-    assert!(e.comments.iter().any(|c| c.contains("GMT057 Reboost")), "event table kept in comments");
+    assert!(
+        e.comments.iter().any(|c| c.contains("GMT057 Reboost")),
+        "event table kept in comments"
+    );
     // The reboost window is sampled at 2 s from 2022-057T01:37:00.
-    let burn = kappa::ephemeris::time::parse_calendar("2022-057T01:37:00").unwrap().0.to_epoch(TimeScale::UTC).unwrap();
+    let burn = kappa::ephemeris::time::parse_calendar("2022-057T01:37:00")
+        .unwrap()
+        .0
+        .to_epoch(TimeScale::UTC)
+        .unwrap();
     let t0 = kappa::ephemeris::time::offset_ns(e.origin, burn).unwrap() as f64 / 1e9;
-    let inside = e.times_s().windows(2).filter(|w| w[0] >= t0 && w[1] <= t0 + 236.9 && (w[1] - w[0] - 2.0).abs() < 1e-9).count();
-    assert!(inside > 100, "2 s sampling through the reboost, got {inside} steps");
+    let inside = e
+        .times_s()
+        .windows(2)
+        .filter(|w| w[0] >= t0 && w[1] <= t0 + 236.9 && (w[1] - w[0] - 2.0).abs() < 1e-9)
+        .count();
+    assert!(
+        inside > 100,
+        "2 s sampling through the reboost, got {inside} steps"
+    );
     let (lo, hi) = e.radius_range_km().unwrap();
     assert!(lo > 6_780.0 && hi < 6_810.0, "ISS radius {lo}..{hi}");
 }

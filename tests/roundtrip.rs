@@ -6,7 +6,9 @@ mod common;
 use std::path::Path;
 
 use hifitime::{Epoch, TimeScale};
-use kappa::ephemeris::{self, csv, oem, read_bytes, Covariance, Ephemeris, Format, Frame, ReadOptions, Source};
+use kappa::ephemeris::{
+    self, Covariance, Ephemeris, Format, Frame, ReadOptions, Source, csv, oem, read_bytes,
+};
 use nalgebra::{Matrix6, Vector3};
 use proptest::prelude::*;
 
@@ -48,7 +50,13 @@ fn same(a: &Ephemeris, b: &Ephemeris) -> Result<(), TestCaseError> {
 }
 
 fn scale_strategy() -> impl Strategy<Value = TimeScale> {
-    prop_oneof![Just(TimeScale::UTC), Just(TimeScale::TAI), Just(TimeScale::TT), Just(TimeScale::GPST), Just(TimeScale::TDB)]
+    prop_oneof![
+        Just(TimeScale::UTC),
+        Just(TimeScale::TAI),
+        Just(TimeScale::TT),
+        Just(TimeScale::GPST),
+        Just(TimeScale::TDB)
+    ]
 }
 
 /// A coordinate of an Earth orbit (|component| up to 1e5 km) with full-precision digits.
@@ -143,7 +151,13 @@ fn oem_matrix(v: &[f64]) -> Matrix6<f64> {
 #[test]
 fn real_files_round_trip_through_csv_and_oem() {
     let dir = common::real_data();
-    for name in ["ISS.OEM_J2K_EPH.xml", "sample04.oem", "sample10.oem", "ssas3a20.b18358.e19003.DG_.sp3", "COD0MGXFIN_20181260000_01D_05M_ORB.SP3"] {
+    for name in [
+        "ISS.OEM_J2K_EPH.xml",
+        "sample04.oem",
+        "sample10.oem",
+        "ssas3a20.b18358.e19003.DG_.sp3",
+        "COD0MGXFIN_20181260000_01D_05M_ORB.SP3",
+    ] {
         let l = ephemeris::read(&dir.join(name), &ReadOptions::default()).unwrap();
         // Objects sharing frame, centre and scale go to one CSV.
         let back = reread(&write_csv(&l.ephemerides), "rt.csv");
@@ -164,7 +178,10 @@ fn real_files_round_trip_through_csv_and_oem() {
                 assert_eq!(a.covariances.len(), b.covariances.len());
                 for (ca, cb) in a.covariances.iter().zip(&b.covariances) {
                     assert_eq!(ca.matrix, cb.matrix);
-                    assert_eq!(ephemeris::time::add_ns(a.origin, ca.offset_ns), ephemeris::time::add_ns(b.origin, cb.offset_ns));
+                    assert_eq!(
+                        ephemeris::time::add_ns(a.origin, ca.offset_ns),
+                        ephemeris::time::add_ns(b.origin, cb.offset_ns)
+                    );
                 }
             }
         }

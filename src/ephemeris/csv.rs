@@ -11,7 +11,8 @@
 //!   `s`, `min`, `h` or `d`;
 //! - optional `object` for several objects in one file;
 //! - comment lines start with `#`; before the header, `# key: value` comments set `epoch`,
-//!   `frame`, `center` (or `centre`) and `object`.
+//!   `frame`, `center` (or `centre`) and `object`; `# comment TEXT` lines are kept as the
+//!   ephemeris' comments (OEM COMMENT lines are written this way).
 //!
 //! The reader is built for speed on large numeric files: the file is split at line
 //! boundaries and the pieces are parsed in parallel straight into preallocated columns, with
@@ -89,7 +90,12 @@ fn normalise_unit(u: &str) -> String {
     u
 }
 
-fn column_spec(raw: &str, number: usize, path: &Path, line: usize) -> Result<ColumnSpec, InputError> {
+fn column_spec(
+    raw: &str,
+    number: usize,
+    path: &Path,
+    line: usize,
+) -> Result<ColumnSpec, InputError> {
     let cleaned = raw.trim().trim_matches('"');
     let (base, unit) = split_unit(cleaned);
     let err = |expected: String| {
@@ -182,7 +188,11 @@ fn parse_epoch_and_scale(text: &str) -> Option<(Epoch, TimeScale)> {
 
 /// Splits a line into fields at `delim`, stripping surrounding quotes.
 #[inline]
-fn for_each_field(line: &[u8], delim: u8, mut f: impl FnMut(usize, &[u8]) -> Result<(), InputError>) -> Result<usize, InputError> {
+fn for_each_field(
+    line: &[u8],
+    delim: u8,
+    mut f: impl FnMut(usize, &[u8]) -> Result<(), InputError>,
+) -> Result<usize, InputError> {
     let mut idx = 0;
     let mut rest = line;
     loop {
@@ -191,7 +201,9 @@ fn for_each_field(line: &[u8], delim: u8, mut f: impl FnMut(usize, &[u8]) -> Res
             None => (rest, None),
         };
         let mut field = field;
-        if field.first().is_some_and(|c| c.is_ascii_whitespace()) || field.last().is_some_and(|c| c.is_ascii_whitespace()) {
+        if field.first().is_some_and(|c| c.is_ascii_whitespace())
+            || field.last().is_some_and(|c| c.is_ascii_whitespace())
+        {
             field = trim_ascii(field);
         }
         if field.len() >= 2 && field[0] == b'"' && field[field.len() - 1] == b'"' {
@@ -235,7 +247,14 @@ struct ChunkOut {
 }
 
 impl Plan<'_> {
-    fn field_error(&self, kind: InputErrorKind, line: usize, idx: usize, text: &[u8], expected: &str) -> InputError {
+    fn field_error(
+        &self,
+        kind: InputErrorKind,
+        line: usize,
+        idx: usize,
+        text: &[u8],
+        expected: &str,
+    ) -> InputError {
         InputError::new(
             kind,
             self.path,
@@ -249,7 +268,12 @@ impl Plan<'_> {
         )
     }
 
-    fn parse_chunk(&self, data: &[u8], first_line: usize, cols: Cols<'_>) -> Result<ChunkOut, InputError> {
+    fn parse_chunk(
+        &self,
+        data: &[u8],
+        first_line: usize,
+        cols: Cols<'_>,
+    ) -> Result<ChunkOut, InputError> {
         let Cols {
             offsets,
             pos,
@@ -384,7 +408,9 @@ impl Plan<'_> {
                                 field,
                                 &format!(
                                     "the frame of the first row ({}); write one frame per file",
-                                    String::from_utf8_lossy(self.first_frame.as_deref().unwrap_or(b""))
+                                    String::from_utf8_lossy(
+                                        self.first_frame.as_deref().unwrap_or(b"")
+                                    )
                                 ),
                             ));
                         }
@@ -422,7 +448,8 @@ impl Plan<'_> {
                     format!("{ncols} fields as in the header, found {count}"),
                 );
                 if kind == InputErrorKind::Truncated {
-                    e = e.with_hint("the last line is incomplete; the file may have been cut short");
+                    e = e
+                        .with_hint("the last line is incomplete; the file may have been cut short");
                 }
                 return Err(e);
             }
@@ -489,7 +516,12 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                     _ => {}
                 }
             }
-            meta.comments.push(text);
+            if let Some(c) = text
+                .strip_prefix("comment ")
+                .or(text.strip_prefix("comment"))
+            {
+                meta.comments.push(c.to_string());
+            }
             continue;
         }
         header = Some((line, line_no));
@@ -524,7 +556,10 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                 e
             }
         })?;
-        if let Some(prev) = columns.iter().position(|c: &ColumnSpec| c.role == spec.role) {
+        if let Some(prev) = columns
+            .iter()
+            .position(|c: &ColumnSpec| c.role == spec.role)
+        {
             return Err(InputError::new(
                 InputErrorKind::UnknownColumn,
                 path,
@@ -563,7 +598,11 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     let (has_t, has_epoch) = (has(Role::T), has(Role::Epoch));
     if has_t == has_epoch {
         return Err(InputError::new(
-            if has_t { InputErrorKind::UnknownColumn } else { InputErrorKind::MissingColumn },
+            if has_t {
+                InputErrorKind::UnknownColumn
+            } else {
+                InputErrorKind::MissingColumn
+            },
             path,
             header_no,
             None,
@@ -574,7 +613,10 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     }
     let has_vel = group(1) == 3;
     let has_acc = group(2) == 3;
-    let time_idx = columns.iter().position(|c| matches!(c.role, Role::T | Role::Epoch)).unwrap();
+    let time_idx = columns
+        .iter()
+        .position(|c| matches!(c.role, Role::T | Role::Epoch))
+        .unwrap();
     let time_column = Column::Field {
         number: time_idx + 1,
         name: columns[time_idx].name.clone(),
@@ -615,7 +657,11 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
 
     // 3. Split into chunks at line boundaries and parse in parallel.
     let threads = rayon::current_num_threads().max(1);
-    let nchunks = if data.len() > (1 << 20) { threads * 4 } else { 1 };
+    let nchunks = if data.len() > (1 << 20) {
+        threads * 4
+    } else {
+        1
+    };
     let mut bounds = vec![0usize];
     for k in 1..nchunks {
         let target = data.len() * k / nchunks;
@@ -635,7 +681,10 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     }
     bounds.push(data.len());
     let pieces: Vec<&[u8]> = bounds.windows(2).map(|w| &data[w[0]..w[1]]).collect();
-    let newline_counts: Vec<usize> = pieces.par_iter().map(|p| memchr::memchr_iter(b'\n', p).count()).collect();
+    let newline_counts: Vec<usize> = pieces
+        .par_iter()
+        .map(|p| memchr::memchr_iter(b'\n', p).count())
+        .collect();
     let caps: Vec<usize> = pieces
         .iter()
         .zip(&newline_counts)
@@ -651,10 +700,22 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
 
     let mut offsets = vec![0i64; total];
     let mut positions = vec![Vector3::zeros(); total];
-    let mut velocities = if has_vel { vec![Vector3::zeros(); total] } else { Vec::new() };
-    let mut accelerations = if has_acc { vec![Vector3::zeros(); total] } else { Vec::new() };
+    let mut velocities = if has_vel {
+        vec![Vector3::zeros(); total]
+    } else {
+        Vec::new()
+    };
+    let mut accelerations = if has_acc {
+        vec![Vector3::zeros(); total]
+    } else {
+        Vec::new()
+    };
     let mut lines = vec![0u32; total];
-    let mut objects = if has_object { vec![0u32; total] } else { Vec::new() };
+    let mut objects = if has_object {
+        vec![0u32; total]
+    } else {
+        Vec::new()
+    };
 
     let outs: Vec<Result<ChunkOut, InputError>> = {
         let mut jobs = Vec::with_capacity(pieces.len());
@@ -670,9 +731,21 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
             let (o1, o2) = o.split_at_mut(cap);
             let (p1, p2) = p.split_at_mut(cap);
             let (l1, l2) = l.split_at_mut(cap);
-            let (v1, v2) = if has_vel { v.split_at_mut(cap) } else { (&mut [][..], v) };
-            let (a1, a2) = if has_acc { a.split_at_mut(cap) } else { (&mut [][..], a) };
-            let (ob1, ob2) = if has_object { ob.split_at_mut(cap) } else { (&mut [][..], ob) };
+            let (v1, v2) = if has_vel {
+                v.split_at_mut(cap)
+            } else {
+                (&mut [][..], v)
+            };
+            let (a1, a2) = if has_acc {
+                a.split_at_mut(cap)
+            } else {
+                (&mut [][..], a)
+            };
+            let (ob1, ob2) = if has_object {
+                ob.split_at_mut(cap)
+            } else {
+                (&mut [][..], ob)
+            };
             jobs.push((
                 pieces[i],
                 first_lines[i],
@@ -889,18 +962,27 @@ fn first_epoch(
 /// (exact decimal seconds from `# epoch`), positions, and velocities and accelerations when
 /// every ephemeris has them; an `object` column when there are several objects. Floats are
 /// written in their shortest form that reads back to the same `f64`.
-pub fn write<W: Write>(out: &mut W, ephemerides: &[Ephemeris], path: &Path) -> Result<(), OutputError> {
+pub fn write<W: Write>(
+    out: &mut W,
+    ephemerides: &[Ephemeris],
+    path: &Path,
+) -> Result<(), OutputError> {
     let io = |source| OutputError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let first = ephemerides.first().ok_or_else(|| OutputError::Unrepresentable {
-        path: path.to_path_buf(),
-        format: "csv".into(),
-        reason: "no ephemeris to write".into(),
-    })?;
+    let first = ephemerides
+        .first()
+        .ok_or_else(|| OutputError::Unrepresentable {
+            path: path.to_path_buf(),
+            format: "csv".into(),
+            reason: "no ephemeris to write".into(),
+        })?;
     for e in ephemerides {
-        if e.time_scale() != first.time_scale() || e.frame.name != first.frame.name || e.center != first.center {
+        if e.time_scale() != first.time_scale()
+            || e.frame.name != first.frame.name
+            || e.center != first.center
+        {
             return Err(OutputError::Unrepresentable {
                 path: path.to_path_buf(),
                 format: "csv".into(),
@@ -911,7 +993,11 @@ pub fn write<W: Write>(out: &mut W, ephemerides: &[Ephemeris], path: &Path) -> R
             });
         }
     }
-    let origin = ephemerides.iter().map(|e| e.origin).min_by(|a, b| a.partial_cmp(b).unwrap()).unwrap();
+    let origin = ephemerides
+        .iter()
+        .map(|e| e.origin)
+        .min_by(|a, b| a.partial_cmp(b).unwrap())
+        .unwrap();
     let multi = ephemerides.len() > 1;
     let has_vel = ephemerides.iter().all(|e| e.velocities.is_some());
     let has_acc = ephemerides.iter().all(|e| e.accelerations.is_some());
@@ -919,6 +1005,9 @@ pub fn write<W: Write>(out: &mut W, ephemerides: &[Ephemeris], path: &Path) -> R
     writeln!(w, "# kappa {} ephemeris", env!("CARGO_PKG_VERSION")).map_err(io)?;
     if !multi {
         writeln!(w, "# object: {}", first.object).map_err(io)?;
+        for c in &first.comments {
+            writeln!(w, "# comment {c}").map_err(io)?;
+        }
     }
     writeln!(w, "# frame: {}", first.frame.name).map_err(io)?;
     writeln!(w, "# center: {}", first.center).map_err(io)?;
@@ -986,7 +1075,10 @@ mod tests {
         let l = read_str("# epoch: 2024-03-01T00:00:00 UTC\n# frame: EME2000\nT,X_m,y[m],Z (m),VX_m_s,vy[km/s],vz\n0,7000000,0,0,0,7.5,0\n10,7000000,75000,0,0,7.5,0\n").unwrap();
         let e = &l.ephemerides[0];
         assert_eq!(e.positions[1], Vector3::new(7000.0, 75.0, 0.0));
-        assert_eq!(e.velocities.as_ref().unwrap()[0], Vector3::new(0.0, 7.5, 0.0));
+        assert_eq!(
+            e.velocities.as_ref().unwrap()[0],
+            Vector3::new(0.0, 7.5, 0.0)
+        );
         assert_eq!(e.offsets_ns[1], 10_000_000_000);
         assert_eq!(e.frame.kind, super::super::FrameKind::Inertial);
         assert_eq!(e.time_scale(), TimeScale::UTC);
@@ -1004,7 +1096,10 @@ mod tests {
 
     #[test]
     fn mixed_time_scales_rejected() {
-        let e = read_str("epoch,x,y,z\n2024-03-01T12:00:00 UTC,7000,0,0\n2024-03-01T12:00:10 TAI,7000,1,0\n").unwrap_err();
+        let e = read_str(
+            "epoch,x,y,z\n2024-03-01T12:00:00 UTC,7000,0,0\n2024-03-01T12:00:10 TAI,7000,1,0\n",
+        )
+        .unwrap_err();
         let e = e.input().unwrap();
         assert_eq!(e.kind, InputErrorKind::Mixed);
         assert_eq!(e.line, 3);

@@ -371,12 +371,15 @@ impl Ephemeris {
 
     /// Minimum and maximum of |r|, km.
     pub fn radius_range_km(&self) -> Option<(f64, f64)> {
-        self.positions.iter().map(|r| r.norm()).fold(None, |acc, r| {
-            Some(match acc {
-                None => (r, r),
-                Some((lo, hi)) => (f64::min(lo, r), f64::max(hi, r)),
+        self.positions
+            .iter()
+            .map(|r| r.norm())
+            .fold(None, |acc, r| {
+                Some(match acc {
+                    None => (r, r),
+                    Some((lo, hi)) => (f64::min(lo, r), f64::max(hi, r)),
+                })
             })
-        })
     }
 
     /// Error unless there are at least `needed` samples for `purpose`.
@@ -415,8 +418,8 @@ impl Ephemeris {
 
     /// Moves the time origin to the first sample (keeping absolute epochs).
     pub fn rebase_to_first(&mut self) {
-        if let Some(&first) = self.offsets_ns.first() {
-            if first != 0 {
+        if let Some(&first) = self.offsets_ns.first()
+            && first != 0 {
                 self.origin = time::add_ns(self.origin, first);
                 for o in &mut self.offsets_ns {
                     *o -= first;
@@ -425,10 +428,15 @@ impl Ephemeris {
                     c.offset_ns -= first;
                 }
             }
-        }
     }
 
-    fn input_error(&self, kind: InputErrorKind, line: usize, text: String, expected: &str) -> InputError {
+    fn input_error(
+        &self,
+        kind: InputErrorKind,
+        line: usize,
+        text: String,
+        expected: &str,
+    ) -> InputError {
         InputError::new(
             kind,
             &self.source.path,
@@ -442,7 +450,11 @@ impl Ephemeris {
     /// Checks that epochs strictly increase. With `sort`, out-of-order samples are sorted
     /// (stably); with `dedupe`, samples at an epoch already seen are dropped (the first is
     /// kept). Returns what was done, for the user.
-    pub fn check_time_order(&mut self, sort: bool, dedupe: bool) -> Result<Vec<String>, IngestError> {
+    pub fn check_time_order(
+        &mut self,
+        sort: bool,
+        dedupe: bool,
+    ) -> Result<Vec<String>, IngestError> {
         let mut notes = Vec::new();
         let unsorted = self.offsets_ns.windows(2).position(|w| w[1] < w[0]);
         if let Some(i) = unsorted {
@@ -457,7 +469,9 @@ impl Ephemeris {
                         self.lines[i]
                     ),
                 );
-                return Err(e.with_hint("pass --sort to sort the samples by epoch").into());
+                return Err(e
+                    .with_hint("pass --sort to sort the samples by epoch")
+                    .into());
             }
             let mut idx: Vec<usize> = (0..self.len()).collect();
             idx.sort_by_key(|&k| self.offsets_ns[k]);
@@ -478,7 +492,9 @@ impl Ephemeris {
                     time::format_calendar(self.epoch(i + 1), 3),
                     &format!("an epoch after the one at line {}", self.lines[i]),
                 );
-                return Err(e.with_hint("pass --dedupe to keep the first sample at each epoch").into());
+                return Err(e
+                    .with_hint("pass --dedupe to keep the first sample at each epoch")
+                    .into());
             }
             let mut keep = Vec::with_capacity(self.len());
             let mut worst = 0.0f64;
@@ -693,7 +709,11 @@ pub fn read_bytes(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Lo
 }
 
 /// Picks one object from a read (by id or name), or the only one.
-pub fn select(loaded: Loaded, object: Option<&str>, path: &Path) -> Result<Vec<Ephemeris>, IngestError> {
+pub fn select(
+    loaded: Loaded,
+    object: Option<&str>,
+    path: &Path,
+) -> Result<Vec<Ephemeris>, IngestError> {
     match object {
         None => Ok(loaded.ephemerides),
         Some(id) => {
@@ -704,7 +724,11 @@ pub fn select(loaded: Loaded, object: Option<&str>, path: &Path) -> Result<Vec<E
                 .cloned()
                 .collect();
             if chosen.is_empty() {
-                let mut names: Vec<&str> = loaded.ephemerides.iter().map(|e| e.object.as_str()).collect();
+                let mut names: Vec<&str> = loaded
+                    .ephemerides
+                    .iter()
+                    .map(|e| e.object.as_str())
+                    .collect();
                 names.dedup();
                 return Err(IngestError::NoSuchObject {
                     path: path.to_path_buf(),

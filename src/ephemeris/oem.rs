@@ -59,7 +59,10 @@ pub fn start_segment(
                 meta.line,
                 None,
                 "META_START",
-                format!("the keyword {key} in the metadata block (required: {})", REQUIRED_META.join(", ")),
+                format!(
+                    "the keyword {key} in the metadata block (required: {})",
+                    REQUIRED_META.join(", ")
+                ),
             ));
         }
     }
@@ -99,7 +102,12 @@ pub fn start_segment(
     e.metadata = meta
         .items
         .iter()
-        .filter(|(k, _, _)| !matches!(k.as_str(), "OBJECT_NAME" | "OBJECT_ID" | "CENTER_NAME" | "REF_FRAME" | "TIME_SYSTEM"))
+        .filter(|(k, _, _)| {
+            !matches!(
+                k.as_str(),
+                "OBJECT_NAME" | "OBJECT_ID" | "CENTER_NAME" | "REF_FRAME" | "TIME_SYSTEM"
+            )
+        })
         .map(|(k, v, _)| (k.clone(), v.clone()))
         .collect();
     e.comments = meta.comments.clone();
@@ -107,7 +115,13 @@ pub fn start_segment(
 }
 
 /// Parses an OEM epoch in the segment's scale.
-pub fn parse_epoch(path: &Path, text: &str, line: usize, name: &str, scale: TimeScale) -> Result<Epoch, InputError> {
+pub fn parse_epoch(
+    path: &Path,
+    text: &str,
+    line: usize,
+    name: &str,
+    scale: TimeScale,
+) -> Result<Epoch, InputError> {
     time::parse_calendar(text)
         .and_then(|(c, _)| c.to_epoch(scale))
         .ok_or_else(|| {
@@ -126,11 +140,30 @@ pub fn parse_epoch(path: &Path, text: &str, line: usize, name: &str, scale: Time
 }
 
 /// Parses one finite number.
-pub fn parse_number(path: &Path, text: &str, line: usize, column: Column) -> Result<f64, InputError> {
+pub fn parse_number(
+    path: &Path,
+    text: &str,
+    line: usize,
+    column: Column,
+) -> Result<f64, InputError> {
     match fast_float2::parse::<f64, _>(text.trim()) {
         Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => Err(InputError::new(InputErrorKind::NonFinite, path, line, Some(column), text, "a finite number")),
-        Err(_) => Err(InputError::new(InputErrorKind::Malformed, path, line, Some(column), text, "a decimal number")),
+        Ok(_) => Err(InputError::new(
+            InputErrorKind::NonFinite,
+            path,
+            line,
+            Some(column),
+            text,
+            "a finite number",
+        )),
+        Err(_) => Err(InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            line,
+            Some(column),
+            text,
+            "a decimal number",
+        )),
     }
 }
 
@@ -150,7 +183,14 @@ pub fn lower_triangular(values: &[f64]) -> Matrix6<f64> {
 
 fn checked_offset(path: &Path, origin: Epoch, e: Epoch, line: usize) -> Result<i64, InputError> {
     time::offset_ns(origin, e).ok_or_else(|| {
-        InputError::new(InputErrorKind::Malformed, path, line, None, format_calendar(e, 3), "an epoch within 292 years of START_TIME")
+        InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            line,
+            None,
+            format_calendar(e, 3),
+            "an epoch within 292 years of START_TIME",
+        )
     })
 }
 
@@ -161,7 +201,9 @@ enum State {
     Covariance,
 }
 
-const STATE_FIELDS: [&str; 10] = ["EPOCH", "X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT"];
+const STATE_FIELDS: [&str; 10] = [
+    "EPOCH", "X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT",
+];
 
 /// Reads an OEM in KVN form.
 pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
@@ -177,7 +219,10 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
     let ends_with_newline = bytes.last() == Some(&b'\n');
     let line_count = text.lines().count();
 
-    let finish_cov = |cov: &mut Option<(i64, Option<String>, Vec<f64>, usize)>, seg: &mut Ephemeris, line: usize| -> Result<(), InputError> {
+    let finish_cov = |cov: &mut Option<(i64, Option<String>, Vec<f64>, usize)>,
+                      seg: &mut Ephemeris,
+                      line: usize|
+     -> Result<(), InputError> {
         if let Some((off, frame, values, start)) = cov.take() {
             if values.len() != 21 {
                 return Err(InputError::new(
@@ -211,7 +256,11 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             None => (line.split_whitespace().next().unwrap_or(""), None),
         };
         if keyword == "COMMENT" || line.starts_with("COMMENT") {
-            let c = line.strip_prefix("COMMENT").unwrap_or("").trim().to_string();
+            let c = line
+                .strip_prefix("COMMENT")
+                .unwrap_or("")
+                .trim()
+                .to_string();
             match (&mut state, &mut current) {
                 (State::Meta(m), _) => m.comments.push(c),
                 (_, Some((seg, _))) => seg.comments.push(c),
@@ -239,7 +288,10 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                             InputErrorKind::Unsupported,
                             path,
                             line_no,
-                            Some(Column::At { column: 1, name: "CCSDS_OEM_VERS".into() }),
+                            Some(Column::At {
+                                column: 1,
+                                name: "CCSDS_OEM_VERS".into(),
+                            }),
                             v,
                             format!("an OEM version kappa reads ({})", VERSIONS.join(", ")),
                         )
@@ -364,7 +416,12 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                 if keyword == "EPOCH" {
                     finish_cov(&mut cov, seg, line_no)?;
                     let e = parse_epoch(path, value.unwrap_or(""), line_no, "EPOCH", *scale)?;
-                    cov = Some((checked_offset(path, seg.origin, e, line_no)?, None, Vec::with_capacity(21), line_no));
+                    cov = Some((
+                        checked_offset(path, seg.origin, e, line_no)?,
+                        None,
+                        Vec::with_capacity(21),
+                        line_no,
+                    ));
                     continue;
                 }
                 if keyword == "COV_REF_FRAME" {
@@ -385,7 +442,15 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                     .into());
                 };
                 for (k, f) in line.split_whitespace().enumerate() {
-                    let x = parse_number(path, f, line_no, Column::Field { number: k + 1, name: "covariance".into() })?;
+                    let x = parse_number(
+                        path,
+                        f,
+                        line_no,
+                        Column::Field {
+                            number: k + 1,
+                            name: "covariance".into(),
+                        },
+                    )?;
                     c.2.push(x);
                 }
                 if c.2.len() > 21 {
@@ -404,9 +469,16 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
     }
     match state {
         State::Meta(_) => {
-            return Err(InputError::new(InputErrorKind::Truncated, path, last_line, None, "", "META_STOP to close the metadata block")
-                .with_hint("the file may have been cut short")
-                .into());
+            return Err(InputError::new(
+                InputErrorKind::Truncated,
+                path,
+                last_line,
+                None,
+                "",
+                "META_STOP to close the metadata block",
+            )
+            .with_hint("the file may have been cut short")
+            .into());
         }
         State::Covariance => {
             return Err(InputError::new(
@@ -421,7 +493,15 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             .into());
         }
         State::Header => {
-            return Err(InputError::new(InputErrorKind::Empty, path, last_line, None, "", "at least one META_START ... META_STOP segment with data").into());
+            return Err(InputError::new(
+                InputErrorKind::Empty,
+                path,
+                last_line,
+                None,
+                "",
+                "at least one META_START ... META_STOP segment with data",
+            )
+            .into());
         }
         State::Data => {}
     }
@@ -456,7 +536,12 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
 
 /// Writes ephemerides as an OEM 2.0 KVN message, one segment each. OEM requires velocities;
 /// accelerations are written when present. `creation_date` is the CREATION_DATE text.
-pub fn write<W: Write>(out: &mut W, ephemerides: &[Ephemeris], path: &Path, creation_date: &str) -> Result<(), OutputError> {
+pub fn write<W: Write>(
+    out: &mut W,
+    ephemerides: &[Ephemeris],
+    path: &Path,
+    creation_date: &str,
+) -> Result<(), OutputError> {
     let io = |source| OutputError::Io {
         path: path.to_path_buf(),
         source,
@@ -466,7 +551,10 @@ pub fn write<W: Write>(out: &mut W, ephemerides: &[Ephemeris], path: &Path, crea
             return Err(OutputError::Unrepresentable {
                 path: path.to_path_buf(),
                 format: "CCSDS OEM".into(),
-                reason: format!("object {} has no velocities, which OEM requires; write CSV instead", e.object),
+                reason: format!(
+                    "object {} has no velocities, which OEM requires; write CSV instead",
+                    e.object
+                ),
             });
         }
         if e.is_empty() {
@@ -485,14 +573,30 @@ pub fn write<W: Write>(out: &mut W, ephemerides: &[Ephemeris], path: &Path, crea
     for e in ephemerides {
         writeln!(w, "\nMETA_START").map_err(io)?;
         writeln!(w, "OBJECT_NAME = {}", e.object).map_err(io)?;
-        writeln!(w, "OBJECT_ID = {}", e.object_alias.as_deref().unwrap_or(&e.object)).map_err(io)?;
+        writeln!(
+            w,
+            "OBJECT_ID = {}",
+            e.object_alias.as_deref().unwrap_or(&e.object)
+        )
+        .map_err(io)?;
         writeln!(w, "CENTER_NAME = {}", e.center).map_err(io)?;
         writeln!(w, "REF_FRAME = {}", e.frame.name).map_err(io)?;
         writeln!(w, "TIME_SYSTEM = {}", scale_name(e.time_scale())).map_err(io)?;
         writeln!(w, "START_TIME = {}", format_calendar(e.epoch(0), 3)).map_err(io)?;
-        writeln!(w, "STOP_TIME = {}", format_calendar(e.epoch(e.len() - 1), 3)).map_err(io)?;
+        writeln!(
+            w,
+            "STOP_TIME = {}",
+            format_calendar(e.epoch(e.len() - 1), 3)
+        )
+        .map_err(io)?;
         for (k, v) in &e.metadata {
-            if matches!(k.as_str(), "USEABLE_START_TIME" | "USEABLE_STOP_TIME" | "INTERPOLATION" | "INTERPOLATION_DEGREE") {
+            if matches!(
+                k.as_str(),
+                "USEABLE_START_TIME"
+                    | "USEABLE_STOP_TIME"
+                    | "INTERPOLATION"
+                    | "INTERPOLATION_DEGREE"
+            ) {
                 writeln!(w, "{k} = {v}").map_err(io)?;
             }
         }
@@ -517,12 +621,19 @@ pub fn write<W: Write>(out: &mut W, ephemerides: &[Ephemeris], path: &Path, crea
         if !e.covariances.is_empty() {
             writeln!(w, "\nCOVARIANCE_START").map_err(io)?;
             for c in &e.covariances {
-                writeln!(w, "EPOCH = {}", format_calendar(time::add_ns(e.origin, c.offset_ns), 3)).map_err(io)?;
+                writeln!(
+                    w,
+                    "EPOCH = {}",
+                    format_calendar(time::add_ns(e.origin, c.offset_ns), 3)
+                )
+                .map_err(io)?;
                 if let Some(f) = &c.frame {
                     writeln!(w, "COV_REF_FRAME = {f}").map_err(io)?;
                 }
                 for i in 0..6 {
-                    let row: Vec<String> = (0..=i).map(|j| buf.format(c.matrix[(i, j)]).to_string()).collect();
+                    let row: Vec<String> = (0..=i)
+                        .map(|j| buf.format(c.matrix[(i, j)]).to_string())
+                        .collect();
                     writeln!(w, "{}", row.join(" ")).map_err(io)?;
                 }
             }

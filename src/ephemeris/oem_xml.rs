@@ -10,12 +10,13 @@ use hifitime::TimeScale;
 use nalgebra::Vector3;
 use roxmltree::{Document, Node};
 
-
 use super::oem::{self, SegmentMeta};
 use super::{Covariance, Ephemeris, Format, Loaded};
 use crate::error::{Column, IngestError, InputError, InputErrorKind};
 
-const STATE: [&str; 9] = ["X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT"];
+const STATE: [&str; 9] = [
+    "X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT",
+];
 const COV_AXES: [&str; 6] = ["X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT"];
 
 struct Ctx<'a> {
@@ -32,7 +33,13 @@ impl Ctx<'_> {
         (line, at - self.line_starts[line - 1] + 1)
     }
 
-    fn err(&self, kind: InputErrorKind, n: Node, text: &str, expected: impl Into<String>) -> InputError {
+    fn err(
+        &self,
+        kind: InputErrorKind,
+        n: Node,
+        text: &str,
+        expected: impl Into<String>,
+    ) -> InputError {
         let (line, col) = self.pos(n);
         InputError::new(
             kind,
@@ -52,8 +59,11 @@ impl Ctx<'_> {
     }
 
     fn number(&self, n: Node, allowed_units: &[&str]) -> Result<f64, InputError> {
-        if let Some(u) = n.attribute("units") {
-            if !allowed_units.iter().any(|a| a.eq_ignore_ascii_case(u.trim())) {
+        if let Some(u) = n.attribute("units")
+            && !allowed_units
+                .iter()
+                .any(|a| a.eq_ignore_ascii_case(u.trim()))
+            {
                 return Err(self.err(
                     InputErrorKind::Unsupported,
                     n,
@@ -61,7 +71,6 @@ impl Ctx<'_> {
                     format!("units=\"{}\"", allowed_units[0]),
                 ));
             }
-        }
         let (line, col) = self.pos(n);
         oem::parse_number(
             self.path,
@@ -98,15 +107,28 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
     let text = std::str::from_utf8(bytes).map_err(|e| {
         let upto = &bytes[..e.valid_up_to()];
         let line = upto.iter().filter(|&&c| c == b'\n').count() + 1;
-        InputError::new(InputErrorKind::Malformed, path, line, None, "<invalid UTF-8>", "UTF-8 text")
+        InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            line,
+            None,
+            "<invalid UTF-8>",
+            "UTF-8 text",
+        )
     })?;
     let doc = Document::parse(text).map_err(|e| {
         let p = e.pos();
         let kind = match e {
-            roxmltree::Error::UnexpectedEndOfStream | roxmltree::Error::UnclosedRootNode => InputErrorKind::Truncated,
+            roxmltree::Error::UnexpectedEndOfStream | roxmltree::Error::UnclosedRootNode => {
+                InputErrorKind::Truncated
+            }
             _ => InputErrorKind::Malformed,
         };
-        let line_text = text.lines().nth((p.row as usize).saturating_sub(1)).unwrap_or("").trim();
+        let line_text = text
+            .lines()
+            .nth((p.row as usize).saturating_sub(1))
+            .unwrap_or("")
+            .trim();
         InputError::new(
             kind,
             path,
@@ -128,7 +150,14 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
     } else {
         root.descendants()
             .find(|n| n.is_element() && n.tag_name().name() == "oem")
-            .ok_or_else(|| ctx.err(InputErrorKind::MissingColumn, root, root.tag_name().name(), "an <oem> element"))?
+            .ok_or_else(|| {
+                ctx.err(
+                    InputErrorKind::MissingColumn,
+                    root,
+                    root.tag_name().name(),
+                    "an <oem> element",
+                )
+            })?
     };
     let version = oem_node.attribute("version").unwrap_or("");
     if !oem::VERSIONS.contains(&version) {
@@ -141,13 +170,30 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             )
             .into());
     }
-    let body = child(oem_node, "body").ok_or_else(|| ctx.err(InputErrorKind::MissingColumn, oem_node, "oem", "a <body> element"))?;
+    let body = child(oem_node, "body").ok_or_else(|| {
+        ctx.err(
+            InputErrorKind::MissingColumn,
+            oem_node,
+            "oem",
+            "a <body> element",
+        )
+    })?;
     let mut ephemerides = Vec::new();
-    for (index, seg) in elements(body).filter(|n| n.tag_name().name() == "segment").enumerate() {
+    for (index, seg) in elements(body)
+        .filter(|n| n.tag_name().name() == "segment")
+        .enumerate()
+    {
         ephemerides.push(read_segment(&ctx, seg, index)?);
     }
     if ephemerides.is_empty() {
-        return Err(ctx.err(InputErrorKind::Empty, body, "body", "at least one <segment>").into());
+        return Err(ctx
+            .err(
+                InputErrorKind::Empty,
+                body,
+                "body",
+                "at least one <segment>",
+            )
+            .into());
     }
     Ok(Loaded {
         format: Format::OemXml,
@@ -157,7 +203,14 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
 }
 
 fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputError> {
-    let md = child(seg, "metadata").ok_or_else(|| ctx.err(InputErrorKind::MissingColumn, seg, "segment", "a <metadata> element"))?;
+    let md = child(seg, "metadata").ok_or_else(|| {
+        ctx.err(
+            InputErrorKind::MissingColumn,
+            seg,
+            "segment",
+            "a <metadata> element",
+        )
+    })?;
     let mut meta = SegmentMeta {
         line: ctx.pos(md).0,
         ..Default::default()
@@ -167,18 +220,33 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
         if name == "COMMENT" {
             meta.comments.push(ctx.text(n).to_string());
         } else {
-            meta.items.push((name.to_string(), ctx.text(n).to_string(), ctx.pos(n).0));
+            meta.items
+                .push((name.to_string(), ctx.text(n).to_string(), ctx.pos(n).0));
         }
     }
     let (mut e, scale) = oem::start_segment(ctx.path, &meta, Format::OemXml, index)?;
-    let data = child(seg, "data").ok_or_else(|| ctx.err(InputErrorKind::MissingColumn, seg, "segment", "a <data> element"))?;
+    let data = child(seg, "data").ok_or_else(|| {
+        ctx.err(
+            InputErrorKind::MissingColumn,
+            seg,
+            "segment",
+            "a <data> element",
+        )
+    })?;
     let mut has_acc: Option<bool> = None;
     for n in elements(data) {
         match n.tag_name().name() {
             "COMMENT" => e.comments.push(ctx.text(n).to_string()),
             "stateVector" => {
                 let (line, _) = ctx.pos(n);
-                let epoch_node = child(n, "EPOCH").ok_or_else(|| ctx.err(InputErrorKind::MissingColumn, n, "stateVector", "an <EPOCH>"))?;
+                let epoch_node = child(n, "EPOCH").ok_or_else(|| {
+                    ctx.err(
+                        InputErrorKind::MissingColumn,
+                        n,
+                        "stateVector",
+                        "an <EPOCH>",
+                    )
+                })?;
                 let epoch = epoch_of(ctx, epoch_node, scale)?;
                 let mut v = [0.0; 9];
                 let mut present = [false; 9];
@@ -188,17 +256,32 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                         continue;
                     }
                     let Some(k) = STATE.iter().position(|&s| s == name) else {
-                        return Err(ctx.err(InputErrorKind::UnknownColumn, c, name, format!("one of EPOCH, {}", STATE.join(", "))));
+                        return Err(ctx.err(
+                            InputErrorKind::UnknownColumn,
+                            c,
+                            name,
+                            format!("one of EPOCH, {}", STATE.join(", ")),
+                        ));
                     };
                     v[k] = ctx.number(c, units_for(name))?;
                     present[k] = true;
                 }
                 if let Some(k) = (0..6).find(|&k| !present[k]) {
-                    return Err(ctx.err(InputErrorKind::MissingColumn, n, "stateVector", format!("an <{}> element", STATE[k])));
+                    return Err(ctx.err(
+                        InputErrorKind::MissingColumn,
+                        n,
+                        "stateVector",
+                        format!("an <{}> element", STATE[k]),
+                    ));
                 }
                 let acc = present[6..].iter().any(|&p| p);
                 if acc && !present[6..].iter().all(|&p| p) {
-                    return Err(ctx.err(InputErrorKind::MissingColumn, n, "stateVector", "all of X_DDOT, Y_DDOT, Z_DDOT, or none"));
+                    return Err(ctx.err(
+                        InputErrorKind::MissingColumn,
+                        n,
+                        "stateVector",
+                        "all of X_DDOT, Y_DDOT, Z_DDOT, or none",
+                    ));
                 }
                 match has_acc {
                     None => has_acc = Some(acc),
@@ -223,7 +306,14 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
             }
             "covarianceMatrix" => {
                 let (line, _) = ctx.pos(n);
-                let epoch_node = child(n, "EPOCH").ok_or_else(|| ctx.err(InputErrorKind::MissingColumn, n, "covarianceMatrix", "an <EPOCH>"))?;
+                let epoch_node = child(n, "EPOCH").ok_or_else(|| {
+                    ctx.err(
+                        InputErrorKind::MissingColumn,
+                        n,
+                        "covarianceMatrix",
+                        "an <EPOCH>",
+                    )
+                })?;
                 let epoch = epoch_of(ctx, epoch_node, scale)?;
                 let frame = child(n, "COV_REF_FRAME").map(|f| ctx.text(f).to_string());
                 let mut values = [f64::NAN; 21];
@@ -233,16 +323,34 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                         continue;
                     }
                     let idx = covariance_index(name).ok_or_else(|| {
-                        ctx.err(InputErrorKind::UnknownColumn, c, name, "a covariance element such as CX_X, CY_X, CZ_DOT_Z_DOT")
+                        ctx.err(
+                            InputErrorKind::UnknownColumn,
+                            c,
+                            name,
+                            "a covariance element such as CX_X, CY_X, CZ_DOT_Z_DOT",
+                        )
                     })?;
-                    values[idx] = ctx.number(c, &["km**2", "km**2/s", "km**2/s**2", "km^2", "km^2/s", "km^2/s^2"])?;
+                    values[idx] = ctx.number(
+                        c,
+                        &[
+                            "km**2",
+                            "km**2/s",
+                            "km**2/s**2",
+                            "km^2",
+                            "km^2/s",
+                            "km^2/s^2",
+                        ],
+                    )?;
                 }
                 if let Some(k) = values.iter().position(|v| v.is_nan()) {
                     return Err(ctx.err(
                         InputErrorKind::MissingColumn,
                         n,
                         "covarianceMatrix",
-                        format!("all 21 lower-triangular elements (missing {})", covariance_name(k)),
+                        format!(
+                            "all 21 lower-triangular elements (missing {})",
+                            covariance_name(k)
+                        ),
                     ));
                 }
                 let off = offset(ctx, &e, epoch, epoch_node)?;
@@ -254,12 +362,22 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                 });
             }
             other => {
-                return Err(ctx.err(InputErrorKind::UnknownColumn, n, other, "COMMENT, stateVector or covarianceMatrix"));
+                return Err(ctx.err(
+                    InputErrorKind::UnknownColumn,
+                    n,
+                    other,
+                    "COMMENT, stateVector or covarianceMatrix",
+                ));
             }
         }
     }
     if e.is_empty() {
-        return Err(ctx.err(InputErrorKind::Empty, data, "data", "at least one <stateVector>"));
+        return Err(ctx.err(
+            InputErrorKind::Empty,
+            data,
+            "data",
+            "at least one <stateVector>",
+        ));
     }
     e.rebase_to_first();
     Ok(e)
@@ -271,8 +389,14 @@ fn epoch_of(ctx: &Ctx, n: Node, scale: TimeScale) -> Result<hifitime::Epoch, Inp
 }
 
 fn offset(ctx: &Ctx, e: &Ephemeris, epoch: hifitime::Epoch, n: Node) -> Result<i64, InputError> {
-    super::time::offset_ns(e.origin, epoch)
-        .ok_or_else(|| ctx.err(InputErrorKind::Malformed, n, ctx.text(n), "an epoch within 292 years of START_TIME"))
+    super::time::offset_ns(e.origin, epoch).ok_or_else(|| {
+        ctx.err(
+            InputErrorKind::Malformed,
+            n,
+            ctx.text(n),
+            "an epoch within 292 years of START_TIME",
+        )
+    })
 }
 
 /// Index in row-major lower-triangular order of `C<row>_<col>`.
@@ -281,14 +405,8 @@ fn covariance_index(name: &str) -> Option<usize> {
 }
 
 fn covariance_name(k: usize) -> String {
-    let mut idx = 0;
-    for i in 0..6 {
-        for j in 0..=i {
-            if idx == k {
-                return format!("C{}_{}", COV_AXES[i], COV_AXES[j]);
-            }
-            idx += 1;
-        }
-    }
-    String::new()
+    // Row-major lower triangle: k = i (i + 1) / 2 + j with j <= i.
+    let i = (0..6).rev().find(|&i| i * (i + 1) / 2 <= k).unwrap_or(0);
+    let j = k - i * (i + 1) / 2;
+    format!("C{}_{}", COV_AXES[i], COV_AXES[j.min(i)])
 }

@@ -21,7 +21,7 @@ use super::time::{self, CalendarTime};
 use super::{Ephemeris, Format, Frame, FrameKind, Loaded, ReadOptions, Source, VelocityUnits};
 use crate::error::{Column, IngestError, InputError, InputErrorKind};
 
-fn field<'a>(line: &'a str, first: usize, last: usize) -> Option<&'a str> {
+fn field(line: &str, first: usize, last: usize) -> Option<&str> {
     // 1-based inclusive columns.
     if line.len() < first {
         return None;
@@ -51,7 +51,12 @@ fn normalise_id(raw: &str) -> String {
     s.replace(' ', "0")
 }
 
-fn parse_epoch_line(path: &Path, line: &str, line_no: usize, scale: TimeScale) -> Result<Epoch, InputError> {
+fn parse_epoch_line(
+    path: &Path,
+    line: &str,
+    line_no: usize,
+    scale: TimeScale,
+) -> Result<Epoch, InputError> {
     let err = || {
         InputError::new(
             InputErrorKind::Malformed,
@@ -71,18 +76,28 @@ fn parse_epoch_line(path: &Path, line: &str, line_no: usize, scale: TimeScale) -
         return Err(err());
     }
     let num = |s: &str| s.parse::<u32>().ok();
-    let (Some(y), Some(mo), Some(d), Some(h), Some(mi)) = (num(parts[0]), num(parts[1]), num(parts[2]), num(parts[3]), num(parts[4])) else {
+    let (Some(y), Some(mo), Some(d), Some(h), Some(mi)) = (
+        num(parts[0]),
+        num(parts[1]),
+        num(parts[2]),
+        num(parts[3]),
+        num(parts[4]),
+    ) else {
         return Err(err());
     };
     let secs = parts[5];
     let (whole, frac) = secs.split_once('.').unwrap_or((secs, ""));
-    let Some(s) = num(whole) else { return Err(err()) };
+    let Some(s) = num(whole) else {
+        return Err(err());
+    };
     let mut nanos = 0u32;
     for (i, c) in frac.chars().enumerate() {
         if i >= 9 {
             break;
         }
-        let Some(dg) = c.to_digit(10) else { return Err(err()) };
+        let Some(dg) = c.to_digit(10) else {
+            return Err(err());
+        };
         nanos += dg * 10u32.pow(8 - i as u32);
     }
     if mo == 0 || mo > 12 || d == 0 || d > 31 || h > 23 || mi > 59 || s > 60 {
@@ -124,10 +139,24 @@ fn parse_xyz(path: &Path, line: &str, line_no: usize, what: &str) -> Result<[f64
         out[k] = match fast_float2::parse::<f64, _>(text) {
             Ok(v) if v.is_finite() => v,
             Ok(_) => {
-                return Err(InputError::new(InputErrorKind::NonFinite, path, line_no, Some(col), text, "a finite number"));
+                return Err(InputError::new(
+                    InputErrorKind::NonFinite,
+                    path,
+                    line_no,
+                    Some(col),
+                    text,
+                    "a finite number",
+                ));
             }
             Err(_) => {
-                return Err(InputError::new(InputErrorKind::Malformed, path, line_no, Some(col), text, "a number (F14.6)"));
+                return Err(InputError::new(
+                    InputErrorKind::Malformed,
+                    path,
+                    line_no,
+                    Some(col),
+                    text,
+                    "a number (F14.6)",
+                ));
             }
         };
     }
@@ -137,7 +166,10 @@ fn parse_xyz(path: &Path, line: &str, line_no: usize, what: &str) -> Result<[f64
 /// Reads an SP3 file.
 pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, IngestError> {
     let text = String::from_utf8_lossy(bytes);
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
     let (_, first) = lines.next().unwrap_or((1, ""));
     let version = first.chars().nth(1).unwrap_or(' ');
     let has_velocity_flag = first.chars().nth(2) == Some('V');
@@ -145,9 +177,18 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     let declared_epochs: Option<usize> = field(first, 33, 39).and_then(|s| s.parse().ok());
     let mut metadata = vec![
         ("SP3_VERSION".to_string(), version.to_string()),
-        ("DATA_USED".to_string(), field(first, 41, 45).unwrap_or("").to_string()),
-        ("ORBIT_TYPE".to_string(), field(first, 53, 55).unwrap_or("").to_string()),
-        ("AGENCY".to_string(), field(first, 57, 60).unwrap_or("").to_string()),
+        (
+            "DATA_USED".to_string(),
+            field(first, 41, 45).unwrap_or("").to_string(),
+        ),
+        (
+            "ORBIT_TYPE".to_string(),
+            field(first, 53, 55).unwrap_or("").to_string(),
+        ),
+        (
+            "AGENCY".to_string(),
+            field(first, 57, 60).unwrap_or("").to_string(),
+        ),
     ];
     let mut sats: Vec<Sat> = Vec::new();
     let mut declared_sats: Option<usize> = None;
@@ -167,7 +208,15 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         last_line = line_no;
         if saw_eof {
             if !line.trim().is_empty() {
-                return Err(InputError::new(InputErrorKind::Malformed, path, line_no, None, line, "nothing after the EOF line").into());
+                return Err(InputError::new(
+                    InputErrorKind::Malformed,
+                    path,
+                    line_no,
+                    None,
+                    line,
+                    "nothing after the EOF line",
+                )
+                .into());
             }
             continue;
         }
@@ -189,7 +238,11 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                         InputErrorKind::Malformed,
                         path,
                         line_no,
-                        Some(Column::Chars { first: 4, last: 6, name: "number of satellites".into() }),
+                        Some(Column::Chars {
+                            first: 4,
+                            last: 6,
+                            name: "number of satellites".into(),
+                        }),
                         line,
                         "the number of satellites",
                     )
@@ -198,7 +251,9 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
             }
             let ids = rest.get(8..).unwrap_or("");
             for k in 0..17 {
-                let Some(raw) = ids.get(3 * k..3 * k + 3) else { break };
+                let Some(raw) = ids.get(3 * k..3 * k + 3) else {
+                    break;
+                };
                 let t = raw.trim();
                 if t.is_empty() || t == "0" || t == "00" {
                     continue;
@@ -226,13 +281,20 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                             InputErrorKind::Unsupported,
                             path,
                             line_no,
-                            Some(Column::Chars { first: 10, last: 12, name: "time system".into() }),
+                            Some(Column::Chars {
+                                first: 10,
+                                last: 12,
+                                name: "time system".into(),
+                            }),
                             ts,
                             format!("a time system kappa supports: {}", time::SCALE_NAMES),
                         )
                     })?
                 });
-                metadata.push(("FILE_TYPE".into(), field(line, 4, 5).unwrap_or("").to_string()));
+                metadata.push((
+                    "FILE_TYPE".into(),
+                    field(line, 4, 5).unwrap_or("").to_string(),
+                ));
             }
             continue;
         }
@@ -248,7 +310,14 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
             let e = parse_epoch_line(path, line, line_no, sc)?;
             let o = *origin.get_or_insert(e);
             current_epoch = Some(time::offset_ns(o, e).ok_or_else(|| {
-                InputError::new(InputErrorKind::Malformed, path, line_no, None, line, "an epoch within 292 years of the first")
+                InputError::new(
+                    InputErrorKind::Malformed,
+                    path,
+                    line_no,
+                    None,
+                    line,
+                    "an epoch within 292 years of the first",
+                )
             })?);
             epochs_seen += 1;
             for s in &mut sats {
@@ -262,7 +331,15 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         let kind = line.chars().next().unwrap_or(' ');
         if kind == 'P' || kind == 'V' {
             let Some(off) = current_epoch else {
-                return Err(InputError::new(InputErrorKind::Malformed, path, line_no, None, line, "an epoch line (`*  YYYY ...`) before the first record").into());
+                return Err(InputError::new(
+                    InputErrorKind::Malformed,
+                    path,
+                    line_no,
+                    None,
+                    line,
+                    "an epoch line (`*  YYYY ...`) before the first record",
+                )
+                .into());
             };
             let id = normalise_id(line.get(1..4).unwrap_or(""));
             let Some(si) = find(&sats, &id) else {
@@ -270,14 +347,23 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                     InputErrorKind::UnknownColumn,
                     path,
                     line_no,
-                    Some(Column::Chars { first: 2, last: 4, name: "satellite id".into() }),
+                    Some(Column::Chars {
+                        first: 2,
+                        last: 4,
+                        name: "satellite id".into(),
+                    }),
                     &id,
                     "a satellite listed in the header's + lines",
                 )
                 .into());
             };
-            let xyz = parse_xyz(path, line, line_no, if kind == 'P' { "position" } else { "velocity" })?;
-            let missing = xyz.iter().any(|&c| c == 0.0);
+            let xyz = parse_xyz(
+                path,
+                line,
+                line_no,
+                if kind == 'P' { "position" } else { "velocity" },
+            )?;
+            let missing = xyz.contains(&0.0);
             let sat = &mut sats[si];
             if kind == 'P' {
                 if missing {
@@ -296,7 +382,11 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                             path: path.to_path_buf(),
                             format: Format::Sp3,
                             segment: si,
-                            time_column: Some(Column::Chars { first: 4, last: 31, name: "epoch".into() }),
+                            time_column: Some(Column::Chars {
+                                first: 4,
+                                last: 31,
+                                name: "epoch".into(),
+                            }),
                         },
                     );
                     e.metadata = metadata.clone();
@@ -332,22 +422,35 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
             InputErrorKind::Malformed,
             path,
             line_no,
-            Some(Column::Chars { first: 1, last: 2, name: "record type".into() }),
+            Some(Column::Chars {
+                first: 1,
+                last: 2,
+                name: "record type".into(),
+            }),
             line,
             "an SP3 record (#, +, ++, %c, %f, %i, /*, *, P, V, EP, EV, EOF)",
         )
         .into());
     }
     if !saw_eof {
-        return Err(InputError::new(InputErrorKind::Truncated, path, last_line, None, "", "the EOF line that ends an SP3 file")
-            .with_hint("the file may have been cut short")
-            .into());
+        return Err(InputError::new(
+            InputErrorKind::Truncated,
+            path,
+            last_line,
+            None,
+            "",
+            "the EOF line that ends an SP3 file",
+        )
+        .with_hint("the file may have been cut short")
+        .into());
     }
-    if let Some(n) = declared_epochs {
-        if n != epochs_seen {
-            warnings.push(format!("{}: header declares {n} epochs, the file has {epochs_seen}", path.display()));
+    if let Some(n) = declared_epochs
+        && n != epochs_seen {
+            warnings.push(format!(
+                "{}: header declares {n} epochs, the file has {epochs_seen}",
+                path.display()
+            ));
         }
-    }
     if frame.kind != FrameKind::EarthFixed {
         warnings.push(format!(
             "{}: SP3 coordinate system `{frame_name}` is not a known Earth-fixed frame name; kept as given",
@@ -378,17 +481,32 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                 )
                 .into());
             }
-            let units = velocity_units(path, &eph, &sat.raw_velocities, options.velocity_units, &mut warnings)?;
+            let units = velocity_units(
+                path,
+                &eph,
+                &sat.raw_velocities,
+                options.velocity_units,
+                &mut warnings,
+            )?;
             let f = units.to_km_s();
             eph.velocities = Some(sat.raw_velocities.iter().map(|v| v * f).collect());
-            eph.metadata.push(("VELOCITY_UNITS".into(), units.name().into()));
+            eph.metadata
+                .push(("VELOCITY_UNITS".into(), units.name().into()));
         }
         eph.comments = comments.clone();
         eph.rebase_to_first();
         ephemerides.push(eph);
     }
     if ephemerides.is_empty() {
-        return Err(InputError::new(InputErrorKind::Empty, path, last_line, None, "", "at least one satellite with a valid position").into());
+        return Err(InputError::new(
+            InputErrorKind::Empty,
+            path,
+            last_line,
+            None,
+            "",
+            "at least one satellite with a valid position",
+        )
+        .into());
     }
     Ok(Loaded {
         format: Format::Sp3,
@@ -405,7 +523,11 @@ fn velocity_units(
     forced: Option<VelocityUnits>,
     warnings: &mut Vec<String>,
 ) -> Result<VelocityUnits, InputError> {
-    let candidates = [VelocityUnits::DmPerS, VelocityUnits::MPerS, VelocityUnits::KmPerS];
+    let candidates = [
+        VelocityUnits::DmPerS,
+        VelocityUnits::MPerS,
+        VelocityUnits::KmPerS,
+    ];
     let mut ratios: Vec<f64> = (1..eph.len())
         .filter_map(|i| {
             let dt = (eph.offsets_ns[i] - eph.offsets_ns[i - 1]) as f64 / 1e9;
@@ -416,7 +538,11 @@ fn velocity_units(
         .collect();
     ratios.sort_by(f64::total_cmp);
     let ratio = ratios.get(ratios.len() / 2).copied();
-    let decided = ratio.and_then(|r| candidates.into_iter().find(|u| (r / u.to_km_s()).ln().abs() < 1.5f64.ln()));
+    let decided = ratio.and_then(|r| {
+        candidates
+            .into_iter()
+            .find(|u| (r / u.to_km_s()).ln().abs() < 1.5f64.ln())
+    });
     let describe = |r: Option<f64>| match r {
         Some(r) => format!("|dr/dt| / |v| = {r:.3e} km/s per file unit"),
         None => "no pair of epochs closer than 30 minutes to compare".to_string(),
@@ -452,7 +578,10 @@ fn velocity_units(
             eph.lines[0] as usize,
             None,
             &eph.object,
-            format!("velocities consistent with the positions in dm/s, m/s or km/s ({})", describe(ratio)),
+            format!(
+                "velocities consistent with the positions in dm/s, m/s or km/s ({})",
+                describe(ratio)
+            ),
         )
         .with_hint("pass --velocity-units dm/s|m/s|km/s")),
     }

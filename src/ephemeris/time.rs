@@ -59,8 +59,9 @@ fn digits(s: &[u8]) -> Option<u32> {
     if s.is_empty() || !s.iter().all(u8::is_ascii_digit) {
         return None;
     }
-    s.iter()
-        .try_fold(0u32, |acc, &b| acc.checked_mul(10)?.checked_add(u32::from(b - b'0')))
+    s.iter().try_fold(0u32, |acc, &b| {
+        acc.checked_mul(10)?.checked_add(u32::from(b - b'0'))
+    })
 }
 
 fn is_leap(year: i32) -> bool {
@@ -282,7 +283,11 @@ pub fn format_seconds_ns(ns: i64) -> String {
     let a = ns.unsigned_abs();
     let whole = a / 1_000_000_000;
     let frac = a % 1_000_000_000;
-    let mut s = if neg { String::from("-") } else { String::new() };
+    let mut s = if neg {
+        String::from("-")
+    } else {
+        String::new()
+    };
     s.push_str(&whole.to_string());
     if frac != 0 {
         let mut f = format!("{frac:09}");
@@ -297,7 +302,10 @@ pub fn format_seconds_ns(ns: i64) -> String {
 
 /// ASCII whitespace trimmed from both ends.
 pub fn trim_ascii(b: &[u8]) -> &[u8] {
-    let start = b.iter().position(|c| !c.is_ascii_whitespace()).unwrap_or(b.len());
+    let start = b
+        .iter()
+        .position(|c| !c.is_ascii_whitespace())
+        .unwrap_or(b.len());
     let end = b
         .iter()
         .rposition(|c| !c.is_ascii_whitespace())
@@ -314,7 +322,11 @@ pub fn trim_ascii(b: &[u8]) -> &[u8] {
 /// ET) epochs are counted in TDB itself: that is the argument of dynamical ephemerides, and
 /// hifitime's TDB <-> TAI conversion is not exact to the nanosecond.
 pub fn counting_scale(s: TimeScale) -> TimeScale {
-    if s == TimeScale::UTC { TimeScale::TAI } else { s }
+    if s == TimeScale::UTC {
+        TimeScale::TAI
+    } else {
+        s
+    }
 }
 
 /// Elapsed nanoseconds from `origin` to `epoch` in `origin`'s counting scale
@@ -333,7 +345,8 @@ pub fn elapsed(from: Epoch, to: Epoch) -> Duration {
 /// `origin`'s time scale.
 pub fn add_ns(origin: Epoch, ns: i64) -> Epoch {
     let sc = counting_scale(origin.time_scale);
-    (origin.to_time_scale(sc) + Duration::from_total_nanoseconds(i128::from(ns))).to_time_scale(origin.time_scale)
+    (origin.to_time_scale(sc) + Duration::from_total_nanoseconds(i128::from(ns)))
+        .to_time_scale(origin.time_scale)
 }
 
 #[cfg(test)]
@@ -374,13 +387,19 @@ mod tests {
 
     #[test]
     fn seconds_exact() {
-        assert_eq!(parse_seconds_ns(b"9999990.123456789"), Some(9_999_990_123_456_789));
+        assert_eq!(
+            parse_seconds_ns(b"9999990.123456789"),
+            Some(9_999_990_123_456_789)
+        );
         assert_eq!(parse_seconds_ns(b" -0.5 "), Some(-500_000_000));
         assert_eq!(parse_seconds_ns(b"1.5e3"), Some(1_500_000_000_000));
         assert_eq!(parse_seconds_ns(b"12."), Some(12_000_000_000));
         assert_eq!(parse_seconds_ns(b"abc"), None);
         assert_eq!(parse_seconds_ns(b"nan"), None);
-        assert_eq!(format_seconds_ns(9_999_990_123_456_789), "9999990.123456789");
+        assert_eq!(
+            format_seconds_ns(9_999_990_123_456_789),
+            "9999990.123456789"
+        );
         assert_eq!(format_seconds_ns(-500_000_000), "-0.5");
         assert_eq!(format_seconds_ns(60_000_000_000), "60");
     }
@@ -394,7 +413,10 @@ mod tests {
         assert_eq!(offset_ns(e, e2), Some(500_000_000));
         // Elapsed time across the 2016 leap second: 23:59:59 to 00:00:00 is two SI seconds.
         let (c3, _) = parse_calendar("2016-12-31T23:59:59").unwrap();
-        assert_eq!(offset_ns(c3.to_epoch(TimeScale::UTC).unwrap(), e2), Some(2_000_000_000));
+        assert_eq!(
+            offset_ns(c3.to_epoch(TimeScale::UTC).unwrap(), e2),
+            Some(2_000_000_000)
+        );
     }
 
     #[test]

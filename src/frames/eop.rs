@@ -58,7 +58,9 @@ pub struct EopTable {
 }
 
 fn cols(line: &str, first: usize, last: usize) -> &str {
-    line.get(first - 1..last.min(line.len())).unwrap_or("").trim()
+    line.get(first - 1..last.min(line.len()))
+        .unwrap_or("")
+        .trim()
 }
 
 impl EopTable {
@@ -79,7 +81,11 @@ impl EopTable {
             if line.trim().is_empty() {
                 continue;
             }
-            let num = |first: usize, last: usize, name: &str, required: bool| -> Result<Option<f64>, InputError> {
+            let num = |first: usize,
+                       last: usize,
+                       name: &str,
+                       required: bool|
+             -> Result<Option<f64>, InputError> {
                 let t = cols(line, first, last);
                 if t.is_empty() {
                     if required {
@@ -104,16 +110,28 @@ impl EopTable {
                 }
             };
             let Some(mjd) = num(8, 15, "MJD", true)? else {
-                return Err(InputError::new(InputErrorKind::Malformed, path, line_no, None, line, "an MJD in columns 8-15").into());
+                return Err(InputError::new(
+                    InputErrorKind::Malformed,
+                    path,
+                    line_no,
+                    None,
+                    line,
+                    "an MJD in columns 8-15",
+                )
+                .into());
             };
-            let (Some(xp), Some(yp), Some(dut1)) = (num(19, 27, "PM-x", true)?, num(38, 46, "PM-y", true)?, num(59, 68, "UT1-UTC", true)?) else {
+            let (Some(xp), Some(yp), Some(dut1)) = (
+                num(19, 27, "PM-x", true)?,
+                num(38, 46, "PM-y", true)?,
+                num(59, 68, "UT1-UTC", true)?,
+            ) else {
                 break;
             };
             let lod_ms = num(80, 86, "LOD", false)?.unwrap_or(0.0);
             let dx = num(98, 106, "dX", false)?.unwrap_or(0.0);
             let dy = num(117, 125, "dY", false)?.unwrap_or(0.0);
-            if let Some(prev) = rows.last() {
-                if (mjd - prev.mjd_utc - 1.0).abs() > 1e-6 {
+            if let Some(prev) = rows.last()
+                && (mjd - prev.mjd_utc - 1.0).abs() > 1e-6 {
                     return Err(InputError::new(
                         InputErrorKind::NonMonotonic,
                         path,
@@ -128,7 +146,6 @@ impl EopTable {
                     )
                     .into());
                 }
-            }
             let tai_utc = Epoch::from_mjd_utc(mjd).leap_seconds(true).unwrap_or(0.0);
             rows.push(EopRow {
                 mjd_utc: mjd,
@@ -181,7 +198,8 @@ impl EopTable {
             -(x + 1.0) * x * (x - 2.0) / 2.0,
             (x + 1.0) * x * (x - 1.0) / 6.0,
         ];
-        let interp = |f: fn(&EopRow) -> f64| r.iter().zip(&w).map(|(row, wk)| f(row) * wk).sum::<f64>();
+        let interp =
+            |f: fn(&EopRow) -> f64| r.iter().zip(&w).map(|(row, wk)| f(row) * wk).sum::<f64>();
         Some(EopValues {
             xp_rad: interp(|r| r.xp_arcsec) * ARCSEC_TO_RAD,
             yp_rad: interp(|r| r.yp_arcsec) * ARCSEC_TO_RAD,

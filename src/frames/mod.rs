@@ -40,7 +40,9 @@ pub const EARTH_ROTATION_RATE_RAD_S: f64 = 7.292_115_146_706_979e-5;
 pub const GCRF: &str = "GCRF";
 
 fn mat(m: [[f64; 3]; 3]) -> Matrix3<f64> {
-    Matrix3::new(m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2])
+    Matrix3::new(
+        m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+    )
 }
 
 /// A two-part Julian date (days + fraction of day) of `epoch` counted in a uniform scale
@@ -50,7 +52,10 @@ fn two_part_jd(epoch: Epoch, j2000: Epoch, extra_s: f64) -> (f64, f64) {
     let day = 86_400_000_000_000i128;
     let whole = ns.div_euclid(day);
     let rem = ns.rem_euclid(day);
-    (2_451_545.0 + whole as f64, (rem as f64 / 1e9 + extra_s) / 86_400.0)
+    (
+        2_451_545.0 + whole as f64,
+        (rem as f64 / 1e9 + extra_s) / 86_400.0,
+    )
 }
 
 /// The ITRS -> GCRS rotation at one epoch, split as SOFA does.
@@ -146,7 +151,10 @@ impl Ephemeris {
     /// precession-nutation, the Earth rotation angle from UT1 and polar motion, taking
     /// UT1-UTC, x_p, y_p, LOD and dX, dY from `eop` (see the module docs for what is lost
     /// without it). Covariances are not rotated and are dropped from Earth-fixed input.
-    pub fn to_inertial(&self, eop: Option<&EopTable>) -> Result<(Ephemeris, InertialNote), FrameError> {
+    pub fn to_inertial(
+        &self,
+        eop: Option<&EopTable>,
+    ) -> Result<(Ephemeris, InertialNote), FrameError> {
         match self.frame.kind {
             FrameKind::Inertial => {
                 return Ok((

@@ -1,0 +1,206 @@
+//! The real binary, run in a temporary directory: outputs, messages, exit codes.
+
+mod common;
+
+use std::process::{Command, Output};
+
+use common::{kappa_bin, real_data};
+
+fn kappa(args: &[&str], dir: &std::path::Path) -> Output {
+    Command::new(kappa_bin())
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("kappa runs")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn inspect_real_sp3_and_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = real_data().join("COD0MGXFIN_20181260000_01D_05M_ORB.SP3");
+    let out = kappa(&["inspect", f.to_str().unwrap()], dir.path());
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let s = text(&out.stdout);
+    assert!(s.contains("(sp3, 81 objects)"), "{s}");
+    assert!(
+        s.contains("frame IGS14 (Earth-fixed), centre EARTH, time scale GPS"),
+        "{s}"
+    );
+    assert!(s.contains("G01"), "{s}");
+    let out = kappa(&["inspect", "--json", f.to_str().unwrap()], dir.path());
+    assert_eq!(out.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON only");
+    let objects = v[0]["objects"].as_array().unwrap();
+    assert_eq!(objects.len(), 81);
+    assert_eq!(objects[0]["samples"], 289);
+    assert_eq!(objects[0]["step"]["median_s"], 300.0);
+    assert_eq!(objects[0]["frame_kind"], "earth-fixed");
+    assert_eq!(
+        v[0]["sha256"],
+        "6580f53c761f23082defd0d1a56609c4361414bdfdca4e3271204da8ba8eee56"
+    );
+}
+
+#[test]
+fn warnings_go_to_stderr_and_stdout_stays_clean() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = real_data().join("grgja203.b08243.e08247.D_S.sp3");
+    let out = kappa(&["inspect", "--json", f.to_str().unwrap()], dir.path());
+    assert_eq!(out.status.code(), Some(0));
+    assert!(text(&out.stderr).contains("warning:") && text(&out.stderr).contains("m/s"));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON only");
+    assert_eq!(v[0]["warnings"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn bad_input_exits_2_with_a_located_message() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("bad.csv"),
+        "# frame: EME2000\nt,x,y,z\n0,7000,0,0\n10,7000,zz,0\n",
+    )
+    .unwrap();
+    let out = kappa(&["inspect", "bad.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    let e = text(&out.stderr);
+    assert!(
+        e.contains("bad.csv:4") && e.contains("column 3 (y)") && e.contains("`zz`"),
+        "{e}"
+    );
+    assert!(out.stdout.is_empty());
+    assert!(!e.contains("panicked"));
+}
+
+#[test]
+fn missing_file_and_bad_flags_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = kappa(&["inspect", "nope.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("nope.csv"));
+    let f = real_data().join("sample04.oem");
+    let out = kappa(
+        &["inspect", "--format", "fits", f.to_str().unwrap()],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("--format"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = kappa(
+        &["inspect", "--no-such-flag", f.to_str().unwrap()],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn convert_round_trips_and_writes_atomically() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = real_data().join("ISS.OEM_J2K_EPH.xml");
+    let out = kappa(&["convert", f.to_str().unwrap(), "iss.oem"], dir.path());
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let out = kappa(&["convert", "iss.oem", "iss.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let out = kappa(&["convert", "iss.csv", "iss2.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(0));
+    let a = std::fs::read(dir.path().join("iss.csv")).unwrap();
+    let b = std::fs::read(dir.path().join("iss2.csv")).unwrap();
+    assert_eq!(a, b, "CSV -> CSV is a fixed point");
+    // No temporary files are left behind.
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains("kappa-tmp")), "{names:?}");
+}
+
+#[test]
+fn convert_never_overwrites_its_input_and_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = real_data().join("sample04.oem");
+    std::fs::copy(&src, dir.path().join("in.oem")).unwrap();
+    let out = kappa(&["convert", "in.oem", "in.oem"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("refusing to overwrite an input"));
+    assert_eq!(
+        std::fs::read(dir.path().join("in.oem")).unwrap(),
+        std::fs::read(&src).unwrap()
+    );
+    // Positions-only SP3 cannot be an OEM: error, and no output file at all.
+    let sp3 = real_data().join("ESA0OPSRAP_20232390000_01D_15M_ORB.SP3");
+    let out = kappa(&["convert", sp3.to_str().unwrap(), "out.oem"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("no velocities"));
+    assert!(!dir.path().join("out.oem").exists());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
+
+#[test]
+fn convert_one_object_to_inertial() {
+    let dir = tempfile::tempdir().unwrap();
+    let sp3 = real_data().join("COD0MGXFIN_20181260000_01D_05M_ORB.SP3");
+    let eop = real_data().join("eop/finals2000A.all");
+    let out = kappa(
+        &[
+            "convert",
+            sp3.to_str().unwrap(),
+            "g05.csv",
+            "--object",
+            "G05",
+            "--inertial",
+            "--eop",
+            eop.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let csv = std::fs::read_to_string(dir.path().join("g05.csv")).unwrap();
+    assert!(
+        csv.contains("# object: G05") && csv.contains("# frame: GCRF"),
+        "{csv:.300}"
+    );
+    assert_eq!(csv.lines().filter(|l| !l.starts_with('#')).count(), 290);
+    let out = kappa(
+        &["convert", sp3.to_str().unwrap(), "x.csv", "--object", "G99"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("no object `G99`"));
+}
+
+#[test]
+fn reserved_subcommands_say_so() {
+    let dir = tempfile::tempdir().unwrap();
+    for cmd in [
+        "analyze",
+        "fit",
+        "curvature",
+        "template",
+        "screen",
+        "simulate",
+        "control",
+        "gte",
+    ] {
+        let out = kappa(&[cmd, "x"], dir.path());
+        assert_eq!(out.status.code(), Some(2), "{cmd}");
+        assert!(
+            text(&out.stderr).contains("reserved"),
+            "{cmd}: {}",
+            text(&out.stderr)
+        );
+    }
+}
+
+#[test]
+fn the_readme_main_command_runs_on_the_shipped_fixture() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = kappa(&["inspect", "fixtures/iss.csv"], root);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("ISS"));
+}
