@@ -56,9 +56,11 @@
 // they are built only on the cold path, and boxing every one would only add allocations.
 #![allow(clippy::result_large_err)]
 
+pub mod dynamics;
 pub mod ephemeris;
 pub mod error;
 pub mod frames;
 pub mod report;
+pub mod simulate;
 
 pub use error::{Error, Result};

@@ -75,13 +75,11 @@ impl EarthRotation {
     /// The rotation at `epoch` (any time scale) with the given EOP values (zeros when none).
     pub fn at(epoch: Epoch, eop: &EopValues) -> EarthRotation {
         let tt_j2000 = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT);
-        let tai_j2000 = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TAI);
         let (tt1, tt2) = two_part_jd(epoch, tt_j2000, 0.0);
-        let (ut1, ut2) = two_part_jd(epoch, tai_j2000, eop.ut1_minus_tai_s);
         let (x, y) = sofars::pnp::xy06(tt1, tt2);
         let s = sofars::pnp::s06(tt1, tt2, x, y);
         let rc2i = mat(sofars::pnp::c2ixys(x + eop.dx_rad, y + eop.dy_rad, s));
-        let era = sofars::erst::era00(ut1, ut2);
+        let era = Self::earth_rotation_angle(epoch, eop);
         let sp = sofars::pnp::sp00(tt1, tt2);
         let rpom = mat(sofars::pnp::pom00(eop.xp_rad, eop.yp_rad, sp));
         EarthRotation {
@@ -90,6 +88,13 @@ impl EarthRotation {
             rpom,
             omega: EARTH_ROTATION_RATE_RAD_S * (1.0 - eop.lod_s / 86_400.0),
         }
+    }
+
+    /// The Earth rotation angle (rad) at `epoch`, from UT1 = TAI + (UT1-TAI) (SOFA `era00`).
+    pub fn earth_rotation_angle(epoch: Epoch, eop: &EopValues) -> f64 {
+        let tai_j2000 = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TAI);
+        let (ut1, ut2) = two_part_jd(epoch, tai_j2000, eop.ut1_minus_tai_s);
+        sofars::erst::era00(ut1, ut2)
     }
 
     /// Values with no EOP: UT1 = UTC (UT1-TAI = -(TAI-UTC)), no polar motion.

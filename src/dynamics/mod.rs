@@ -1,0 +1,195 @@
+//! Force models and local frames: what "known" dynamics means when kappa subtracts gravity
+//! from an observed trajectory, and what the simulator integrates.
+//!
+//! Every model implements [`ForceModel`]: the acceleration (km/s^2) at an epoch, position
+//! (km) and velocity (km/s) in an inertial, Earth-centred frame (GCRF ~ EME2000), and
+//! optionally its partial derivatives (the reference-orbit fit needs them; the default is a
+//! central finite difference). A [`Dynamics`] is a sum of models.
+//!
+//! Models: [`gravity::TwoBody`], [`gravity::Zonal`] (J2..J6), [`gravity::Field`] (EGM2008 to
+//! degree and order 8, evaluated in the Earth-fixed frame), [`bodies::ThirdBody`] (Sun, Moon,
+//! analytical ephemerides), [`nongrav::Srp`] (cannonball with conical or cylindrical shadow),
+//! [`nongrav::Drag`] (exponential atmosphere rotating with the Earth), [`nongrav::Thrust`]
+//! (constant or piecewise, RTN or VNC, with mass flow) and [`nongrav::ConstantAccel`].
+
+pub mod bodies;
+pub mod kepler;
+pub mod gravity;
+pub mod local;
+pub mod nongrav;
+
+use hifitime::Epoch;
+use nalgebra::{Matrix3, Vector3};
+
+/// Earth's gravitational parameter, km^3/s^2 (EGM2008: 3.986004415e14 m^3/s^2; Pavlis et al.
+/// 2012). The same value is used by every Earth model so that the field is consistent.
+pub const MU_EARTH: f64 = 398_600.441_5;
+/// Earth's equatorial radius of EGM2008, km (6378136.3 m).
+pub const R_EARTH: f64 = 6_378.136_3;
+/// Sun's gravitational parameter, km^3/s^2 (IAU 2015 nominal / DE440: 1.32712440041e20 m^3/s^2).
+pub const MU_SUN: f64 = 1.327_124_400_41e11;
+/// Moon's gravitational parameter, km^3/s^2 (DE440: 4902.800118 km^3/s^2).
+pub const MU_MOON: f64 = 4_902.800_118;
+/// Astronomical unit, km (IAU 2012 Resolution B2).
+pub const AU_KM: f64 = 149_597_870.7;
+/// Solar radiation pressure at 1 AU on an absorbing surface, N/m^2 (solar constant
+/// 1361 W/m^2 / c; Kopp & Lean 2011).
+pub const SOLAR_PRESSURE_1AU: f64 = 4.56e-6;
+/// Standard gravity for Isp, m/s^2 (CGPM 1901).
+pub const G0: f64 = 9.806_65;
+/// Sun radius, km (IAU 2015 nominal).
+pub const R_SUN: f64 = 695_700.0;
+
+/// Where and when a force is evaluated.
+#[derive(Debug, Clone, Copy)]
+pub struct StateContext {
+    /// Absolute epoch.
+    pub epoch: Epoch,
+    /// Seconds from the start of the run (the integrator's variable).
+    pub t_s: f64,
+    /// Position, km, inertial Earth-centred.
+    pub r: Vector3<f64>,
+    /// Velocity, km/s.
+    pub v: Vector3<f64>,
+    /// Mass, kg.
+    pub mass_kg: f64,
+}
+
+/// A force model. Accelerations are km/s^2 in the inertial Earth-centred frame.
+pub trait ForceModel: Send + Sync {
+    /// A short name for reports (`two-body`, `zonal:6`, `sun`, ...).
+    fn name(&self) -> String;
+
+    /// The acceleration.
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64>;
+
+    /// Mass flow, kg/s (negative when mass is expelled). Default 0.
+    fn mass_rate(&self, _ctx: &StateContext) -> f64 {
+        0.0
+    }
+
+    /// Partial derivatives (d a / d r, d a / d v). The default is a central difference with
+    /// steps of 1e-3 km and 1e-6 km/s, accurate to ~1e-6 relative for the smooth models.
+    fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        let mut dr = Matrix3::zeros();
+        let mut dv = Matrix3::zeros();
+        for k in 0..3 {
+            let (hr, hv) = (1e-3, 1e-6);
+            let mut p = *ctx;
+            let mut m = *ctx;
+            p.r[k] += hr;
+            m.r[k] -= hr;
+            dr.set_column(k, &((self.acceleration(&p) - self.acceleration(&m)) / (2.0 * hr)));
+            let mut p = *ctx;
+            let mut m = *ctx;
+            p.v[k] += hv;
+            m.v[k] -= hv;
+            dv.set_column(k, &((self.acceleration(&p) - self.acceleration(&m)) / (2.0 * hv)));
+        }
+        (dr, dv)
+    }
+
+    /// Times (s from the run start) where the force is discontinuous (burn edges); the
+    /// integrator stops exactly there.
+    fn breakpoints(&self) -> Vec<f64> {
+        Vec::new()
+    }
+
+    /// A function of the state whose sign changes where the force is discontinuous in a
+    /// state-dependent way (shadow boundaries), or `None`.
+    fn switching_function(&self, _ctx: &StateContext) -> Option<f64> {
+        None
+    }
+}
+
+/// A sum of force models.
+#[derive(Default)]
+pub struct Dynamics {
+    pub models: Vec<Box<dyn ForceModel>>,
+}
+
+impl Dynamics {
+    /// A sum of the given models.
+    pub fn new(models: Vec<Box<dyn ForceModel>>) -> Dynamics {
+        Dynamics { models }
+    }
+
+    /// Total acceleration.
+    pub fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        self.models.iter().map(|m| m.acceleration(ctx)).sum()
+    }
+
+    /// Total mass flow.
+    pub fn mass_rate(&self, ctx: &StateContext) -> f64 {
+        self.models.iter().map(|m| m.mass_rate(ctx)).sum()
+    }
+
+    /// Names of the models, joined by commas.
+    pub fn name(&self) -> String {
+        self.models.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
+    }
+
+    /// All breakpoints, sorted.
+    pub fn breakpoints(&self) -> Vec<f64> {
+        let mut b: Vec<f64> = self.models.iter().flat_map(|m| m.breakpoints()).collect();
+        b.sort_by(f64::total_cmp);
+        b.dedup();
+        b
+    }
+
+    /// The product of the models' switching functions (changes sign at each boundary of any).
+    pub fn switching_function(&self, ctx: &StateContext) -> Option<f64> {
+        let mut any = false;
+        let mut g = 1.0;
+        for m in &self.models {
+            if let Some(s) = m.switching_function(ctx) {
+                any = true;
+                g *= s;
+            }
+        }
+        any.then_some(g)
+    }
+}
+
+/// Errors of a model specification (`--model` text or a scenario's model list).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("model `{text}`: {reason}; known: two-body, j2, zonal:N (2..6), field:N (2..8), sun, moon")]
+pub struct ModelSpecError {
+    pub text: String,
+    pub reason: String,
+}
+
+/// Parses a known-model list such as `two-body`, `j2`, `zonal:6,sun,moon`, `field:8,sun,moon`.
+/// Two-body is always included; `j2` means `zonal:2`.
+pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, ModelSpecError> {
+    let mut models: Vec<Box<dyn ForceModel>> = vec![Box::new(gravity::TwoBody { mu: MU_EARTH })];
+    for raw in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let lower = raw.to_ascii_lowercase();
+        let err = |reason: &str| ModelSpecError {
+            text: raw.to_string(),
+            reason: reason.to_string(),
+        };
+        let (name, arg) = match lower.split_once(':') {
+            Some((n, a)) => (n.to_string(), Some(a.to_string())),
+            None => (lower.clone(), None),
+        };
+        let degree = |lo: usize, hi: usize| -> Result<usize, ModelSpecError> {
+            let a = arg.as_deref().ok_or_else(|| err("needs a degree, e.g. zonal:6"))?;
+            let n: usize = a.parse().map_err(|_| err("the degree must be an integer"))?;
+            if !(lo..=hi).contains(&n) {
+                return Err(err(&format!("degree must be {lo}..{hi}")));
+            }
+            Ok(n)
+        };
+        match name.as_str() {
+            "two-body" | "twobody" | "kepler" => {}
+            "j2" => models.push(Box::new(gravity::Zonal::new(2))),
+            "zonal" => models.push(Box::new(gravity::Zonal::new(degree(2, 6)?))),
+            "field" => models.push(Box::new(gravity::Field::new(degree(2, 8)?))),
+            "sun" => models.push(Box::new(bodies::ThirdBody::sun())),
+            "moon" => models.push(Box::new(bodies::ThirdBody::moon())),
+            _ => return Err(err("unknown model")),
+        }
+    }
+    Ok(models)
+}

@@ -1,0 +1,549 @@
+//! Simulation: integrate a scenario's dynamics with DOP853, stopping exactly at
+//! discontinuities, and write an ephemeris (optionally noisy) with the truth of its hidden
+//! acceleration.
+//!
+//! A scenario (TOML) names the epoch and time scale, the frame, the initial state (Cartesian
+//! or Keplerian), the span and output step, the force models that count as "known" and the
+//! hidden forces. The truth at each output time is the sum of the hidden forces evaluated on
+//! the noise-free state.
+//!
+//! ```toml
+//! name = "leo-thrust"
+//! epoch = "2024-03-01T00:00:00 UTC"
+//! frame = "EME2000"
+//! span_s = 21600.0
+//! step_s = 10.0
+//! mass_kg = 500.0
+//! known = "zonal:6"                 # two-body is always included
+//!
+//! [initial.keplerian]                # or [initial.cartesian] position_km, velocity_km_s
+//! a_km = 7078.1363
+//! e = 0.001
+//! i_deg = 98.2
+//! raan_deg = 30.0
+//! argp_deg = 0.0
+//! nu_deg = 0.0
+//!
+//! [[hidden]]
+//! type = "thrust"
+//! arcs = [{ start_s = 3600.0, stop_s = 14400.0, thrust_n = 0.1, isp_s = 1500.0, frame = "rtn", direction = [0.0, 1.0, 0.0] }]
+//! ```
+//!
+//! Hidden force types: `thrust` (arcs), `srp` (cr, area_to_mass_m2_kg, shadow =
+//! conical|cylindrical|none), `drag` (cd, area_to_mass_m2_kg), `constant-accel` (frame,
+//! accel_km_s2, optional start_s, stop_s), `gravity` (spec, e.g. `"sun,moon"`: models that
+//! are real but not "known").
+
+use std::io::Write;
+use std::path::Path;
+
+use differential_equations::ode::ODE;
+use differential_equations::prelude::*;
+use differential_equations::solout::{CrossingDirection, Event, EventConfig};
+use hifitime::Epoch;
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use serde::Deserialize;
+
+use crate::dynamics::kepler::Elements;
+use crate::dynamics::nongrav::{ConstantAccel, Drag, Srp, Thrust, ThrustArc};
+use crate::dynamics::{self, Dynamics, ForceModel, StateContext, MU_EARTH};
+use crate::ephemeris::time::{self, add_ns};
+use crate::ephemeris::{Ephemeris, Format, Frame, Source};
+use crate::error::{Column, InputError, InputErrorKind};
+
+/// Integrator settings.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSettings {
+    /// Relative tolerance of DOP853. Default 1e-12.
+    #[serde(default = "default_rtol")]
+    pub rtol: f64,
+    /// Absolute tolerance (km, km/s, kg). Default 1e-12.
+    #[serde(default = "default_atol")]
+    pub atol: f64,
+    /// Largest step, s. Default 600 s.
+    #[serde(default = "default_hmax")]
+    pub max_step_s: f64,
+}
+
+fn default_rtol() -> f64 {
+    1e-12
+}
+fn default_atol() -> f64 {
+    1e-12
+}
+fn default_hmax() -> f64 {
+    600.0
+}
+
+impl Default for IntegratorSettings {
+    fn default() -> Self {
+        IntegratorSettings {
+            rtol: default_rtol(),
+            atol: default_atol(),
+            max_step_s: default_hmax(),
+        }
+    }
+}
+
+/// Initial state.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum Initial {
+    Cartesian { position_km: [f64; 3], velocity_km_s: [f64; 3] },
+    Keplerian(Elements),
+}
+
+/// A hidden force of a scenario.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Hidden {
+    Thrust { arcs: Vec<ThrustArc> },
+    Srp(Srp),
+    Drag(Drag),
+    ConstantAccel(ConstantAccel),
+    Gravity { spec: String },
+}
+
+/// A scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    /// ISO 8601 epoch with a time scale, e.g. `2024-03-01T00:00:00 UTC`.
+    pub epoch: String,
+    /// Frame of the output (an inertial, Earth-centred frame). Default EME2000.
+    #[serde(default = "default_frame")]
+    pub frame: String,
+    pub span_s: f64,
+    pub step_s: f64,
+    /// Initial mass, kg. Default 1000.
+    #[serde(default = "default_mass")]
+    pub mass_kg: f64,
+    /// Known models beyond two-body (`--model` syntax). Default: two-body only.
+    #[serde(default)]
+    pub known: String,
+    pub initial: Initial,
+    #[serde(default)]
+    pub hidden: Vec<Hidden>,
+    #[serde(default)]
+    pub integrator: IntegratorSettings,
+}
+
+fn default_frame() -> String {
+    "EME2000".into()
+}
+fn default_mass() -> f64 {
+    1000.0
+}
+
+/// Errors of the simulation stage.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    /// The scenario file is unreadable or invalid.
+    #[error(transparent)]
+    Scenario(Box<InputError>),
+    /// The integrator failed.
+    #[error("integration failed at t = {t_s} s: {reason}")]
+    Integration { t_s: f64, reason: String },
+}
+
+impl From<InputError> for SimulateError {
+    fn from(e: InputError) -> Self {
+        SimulateError::Scenario(Box::new(e))
+    }
+}
+
+fn scenario_error(path: &Path, text: &str, line: usize, col: usize, found: &str, expected: impl Into<String>) -> InputError {
+    let _ = text;
+    InputError::new(
+        InputErrorKind::Malformed,
+        path,
+        line,
+        Some(Column::At {
+            column: col,
+            name: "scenario".into(),
+        }),
+        found,
+        expected,
+    )
+}
+
+/// A parsed scenario with its dynamics built.
+pub struct Prepared {
+    pub scenario: Scenario,
+    pub epoch: Epoch,
+    pub known: Dynamics,
+    pub hidden: Dynamics,
+    pub r0: Vector3<f64>,
+    pub v0: Vector3<f64>,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn read(path: &Path) -> Result<Prepared, SimulateError> {
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            InputError::new(InputErrorKind::Empty, path, 0, None, e.to_string(), "a readable scenario TOML file")
+        })?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses scenario text (`path` for messages).
+    pub fn parse(path: &Path, text: &str) -> Result<Prepared, SimulateError> {
+        let locate = |offset: usize| {
+            let before = &text[..offset.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = offset - before.rfind('\n').map_or(0, |p| p + 1) + 1;
+            (line, col)
+        };
+        let scenario: Scenario = toml::from_str(text).map_err(|e| {
+            let (line, col, found) = match e.span() {
+                Some(s) => {
+                    let (l, c) = locate(s.start);
+                    (l, c, text.get(s.clone()).unwrap_or("").to_string())
+                }
+                None => (0, 0, String::new()),
+            };
+            scenario_error(path, text, line, col, &found, format!("a valid scenario ({})", e.message()))
+        })?;
+        let find = |key: &str| text.find(key).map(|o| locate(o)).unwrap_or((0, 0));
+        let epoch = parse_epoch(&scenario.epoch).ok_or_else(|| {
+            let (l, c) = find("epoch");
+            scenario_error(path, text, l, c, &scenario.epoch, "an epoch with a time scale, e.g. 2024-03-01T00:00:00 UTC")
+        })?;
+        let positive = |v: f64, key: &str| -> Result<(), InputError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                let (l, c) = find(key);
+                Err(scenario_error(path, text, l, c, &v.to_string(), format!("{key} > 0")))
+            }
+        };
+        positive(scenario.span_s, "span_s")?;
+        positive(scenario.step_s, "step_s")?;
+        positive(scenario.mass_kg, "mass_kg")?;
+        let known = dynamics::parse_gravity_models(&scenario.known).map_err(|e| {
+            let (l, c) = find("known");
+            scenario_error(path, text, l, c, &e.text, e.to_string())
+        })?;
+        let mut hidden: Vec<Box<dyn ForceModel>> = Vec::new();
+        for h in &scenario.hidden {
+            match h {
+                Hidden::Thrust { arcs } => {
+                    for a in arcs {
+                        if !(a.stop_s > a.start_s) || Vector3::from(a.direction).norm() == 0.0 || !(a.thrust_n >= 0.0) {
+                            let (l, c) = find("arcs");
+                            return Err(scenario_error(path, text, l, c, &format!("{a:?}"), "stop_s > start_s, thrust_n >= 0 and a non-zero direction").into());
+                        }
+                    }
+                    hidden.push(Box::new(Thrust { arcs: arcs.clone() }));
+                }
+                Hidden::Srp(s) => hidden.push(Box::new(*s)),
+                Hidden::Drag(d) => hidden.push(Box::new(*d)),
+                Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),
+                Hidden::Gravity { spec } => {
+                    let models = dynamics::parse_gravity_models(spec).map_err(|e| {
+                        let (l, c) = find("spec");
+                        scenario_error(path, text, l, c, &e.text, e.to_string())
+                    })?;
+                    // parse_gravity_models always starts with two-body: drop it here.
+                    hidden.extend(models.into_iter().skip(1));
+                }
+            }
+        }
+        let (r0, v0) = match &scenario.initial {
+            Initial::Cartesian { position_km, velocity_km_s } => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
+            Initial::Keplerian(el) => el.to_state(MU_EARTH).map_err(|e| {
+                let (l, c) = find("keplerian");
+                scenario_error(path, text, l, c, &format!("{el:?}"), e.to_string())
+            })?,
+        };
+        Ok(Prepared {
+            epoch,
+            known: Dynamics::new(known),
+            hidden: Dynamics::new(hidden),
+            r0,
+            v0,
+            scenario,
+        })
+    }
+}
+
+fn parse_epoch(text: &str) -> Option<Epoch> {
+    let t = text.trim();
+    if let Some((c, true)) = time::parse_calendar(t) {
+        return c.to_epoch(hifitime::TimeScale::UTC);
+    }
+    let (date, scale) = t.rsplit_once(char::is_whitespace)?;
+    let (c, _) = time::parse_calendar(date)?;
+    c.to_epoch(time::scale_from_name(scale)?)
+}
+
+/// State vector of the integrator: position (km), velocity (km/s), mass (kg).
+pub type State7 = [f64; 7];
+
+struct Rhs<'a> {
+    models: &'a [&'a Dynamics],
+    epoch: Epoch,
+}
+
+impl Rhs<'_> {
+    fn context(&self, t: f64, y: &State7) -> StateContext {
+        StateContext {
+            epoch: add_ns(self.epoch, (t * 1e9).round() as i64),
+            t_s: t,
+            r: Vector3::new(y[0], y[1], y[2]),
+            v: Vector3::new(y[3], y[4], y[5]),
+            mass_kg: y[6],
+        }
+    }
+}
+
+impl ODE<f64, State7> for Rhs<'_> {
+    fn diff(&self, t: f64, y: &State7, dydt: &mut State7) {
+        let ctx = self.context(t, y);
+        let mut a = Vector3::zeros();
+        let mut mdot = 0.0;
+        for d in self.models {
+            a += d.acceleration(&ctx);
+            mdot += d.mass_rate(&ctx);
+        }
+        *dydt = [y[3], y[4], y[5], a.x, a.y, a.z, mdot];
+    }
+}
+
+struct Switch<'a> {
+    rhs: &'a Rhs<'a>,
+}
+
+impl Event<f64, State7> for Switch<'_> {
+    fn config(&self) -> EventConfig {
+        EventConfig::new(CrossingDirection::Both, Some(1))
+    }
+
+    fn event(&self, t: f64, y: &State7) -> f64 {
+        let ctx = self.rhs.context(t, y);
+        self.rhs.models.iter().filter_map(|d| d.switching_function(&ctx)).product()
+    }
+}
+
+/// An integrated trajectory at the requested output times.
+#[derive(Debug, Clone)]
+pub struct Trajectory {
+    pub t_s: Vec<f64>,
+    pub states: Vec<State7>,
+    /// Accepted integrator steps, function evaluations, and stops at discontinuities.
+    pub steps: usize,
+    pub evaluations: usize,
+    pub stops: usize,
+}
+
+/// Integrates `models` (summed) from `y0` at `t = 0` (`epoch`) and returns the states at
+/// `outputs` (sorted, >= 0). Every output time, every breakpoint (burn edges) and every sign
+/// change of the models' switching functions (shadow boundaries) ends an integrator step
+/// exactly: outputs are step end points, never interpolated. (The dense output of the DOP853
+/// in `differential-equations` 0.7 was measured here to be far less accurate than its steps:
+/// 3.6e-5 km against 1.7e-8 km at the step points on a LEO orbit at rtol 1e-12.)
+pub fn integrate(models: &[&Dynamics], epoch: Epoch, y0: State7, outputs: &[f64], settings: &IntegratorSettings) -> Result<Trajectory, SimulateError> {
+    let rhs = Rhs { models, epoch };
+    let end = outputs.last().copied().unwrap_or(0.0);
+    let tol = 1e-9;
+    // Targets: outputs and breakpoints, sorted; `true` marks an output.
+    let mut targets: Vec<(f64, bool)> = outputs.iter().map(|&o| (o, true)).collect();
+    targets.extend(models.iter().flat_map(|d| d.breakpoints()).filter(|&b| b > 0.0 && b < end).map(|b| (b, false)));
+    targets.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let has_switch = models.iter().any(|d| d.switching_function(&rhs.context(0.0, &y0)).is_some());
+    let mut traj = Trajectory {
+        t_s: Vec::with_capacity(outputs.len()),
+        states: Vec::with_capacity(outputs.len()),
+        steps: 0,
+        evaluations: 0,
+        stops: 0,
+    };
+    let mut t = 0.0;
+    let mut y = y0;
+    let mut quiet_until = f64::NEG_INFINITY;
+    for &(target, is_output) in &targets {
+        while t < target - tol {
+            // Right after a stop at a switching boundary, one short stretch without event
+            // detection, so that the boundary just crossed is not found again.
+            let quiet = t < quiet_until;
+            let seg_end = if quiet { quiet_until.min(target) } else { target };
+            let method = ExplicitRungeKutta::dop853()
+                .rtol(settings.rtol)
+                .atol(settings.atol)
+                .h_max(settings.max_step_s)
+                .h0((seg_end - t).min(settings.max_step_s))
+                .max_steps(10_000_000);
+            let ivp = IVP::ode(&rhs, t, seg_end, y).method(method);
+            let solution = if has_switch && !quiet {
+                let sw = Switch { rhs: &rhs };
+                ivp.event(&sw).solve()
+            } else {
+                ivp.solve()
+            }
+            .map_err(|e| SimulateError::Integration { t_s: t, reason: format!("{e:?}") })?;
+            traj.steps += solution.steps.accepted;
+            traj.evaluations += solution.evals.function;
+            let interrupted = matches!(solution.status, Status::Interrupted);
+            let (t_last, y_last) = match (solution.t.last(), solution.y.last()) {
+                (Some(&tl), Some(yl)) => (tl, *yl),
+                _ => return Err(SimulateError::Integration { t_s: t, reason: "no output from the integrator".into() }),
+            };
+            if interrupted && t_last < seg_end - tol {
+                traj.stops += 1;
+                quiet_until = t_last + 1.0;
+            } else if t_last < seg_end - tol {
+                return Err(SimulateError::Integration { t_s: t_last, reason: "the integrator stopped early".into() });
+            }
+            t = if interrupted { t_last } else { seg_end };
+            y = y_last;
+        }
+        if is_output {
+            traj.t_s.push(target);
+            traj.states.push(y);
+        } else {
+            traj.stops += 1;
+        }
+    }
+    Ok(traj)
+}
+
+/// Output of a simulation.
+pub struct Simulated {
+    /// The (possibly noisy) ephemeris.
+    pub ephemeris: Ephemeris,
+    /// Noise-free states.
+    pub truth_states: Vec<State7>,
+    /// Hidden acceleration at each output time, km/s^2.
+    pub hidden_accel: Vec<Vector3<f64>>,
+    pub trajectory: Trajectory,
+}
+
+/// Noise to add to the output.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Noise {
+    /// 1-sigma on each position coordinate, km.
+    pub sigma_km: f64,
+    /// 1-sigma on each velocity coordinate, km/s (only with `velocities`).
+    pub sigma_km_s: f64,
+    pub seed: u64,
+    /// Write velocities even when noisy.
+    pub velocities: bool,
+}
+
+/// Runs a prepared scenario.
+pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, SimulateError> {
+    let s = &p.scenario;
+    let n = (s.span_s / s.step_s).floor() as usize + 1;
+    let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
+    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
+    let traj = integrate(&[&p.known, &p.hidden], p.epoch, y0, &outputs, &s.integrator)?;
+    let rhs = Rhs { models: &[&p.hidden], epoch: p.epoch };
+    let hidden_accel: Vec<Vector3<f64>> = traj.t_s.iter().zip(&traj.states).map(|(&t, y)| p.hidden.acceleration(&rhs.context(t, y))).collect();
+    let mut e = Ephemeris::new(
+        s.name.clone(),
+        Frame::from_name(&s.frame),
+        "EARTH",
+        p.epoch,
+        Source {
+            path: source.to_path_buf(),
+            format: Format::Csv,
+            segment: 0,
+            time_column: None,
+        },
+    );
+    e.native_time = true;
+    let noisy = noise.sigma_km > 0.0 || noise.sigma_km_s > 0.0;
+    let with_vel = !noisy || noise.velocities;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(noise.seed);
+    let pos_noise = Normal::new(0.0, noise.sigma_km.max(0.0)).map_err(|e| SimulateError::Integration { t_s: 0.0, reason: e.to_string() })?;
+    let vel_noise = Normal::new(0.0, noise.sigma_km_s.max(0.0)).map_err(|e| SimulateError::Integration { t_s: 0.0, reason: e.to_string() })?;
+    for (&t, y) in traj.t_s.iter().zip(&traj.states) {
+        let mut r = Vector3::new(y[0], y[1], y[2]);
+        let mut v = Vector3::new(y[3], y[4], y[5]);
+        if noise.sigma_km > 0.0 {
+            r += Vector3::new(pos_noise.sample(&mut rng), pos_noise.sample(&mut rng), pos_noise.sample(&mut rng));
+        }
+        if with_vel && noise.sigma_km_s > 0.0 {
+            v += Vector3::new(vel_noise.sample(&mut rng), vel_noise.sample(&mut rng), vel_noise.sample(&mut rng));
+        }
+        e.push((t * 1e9).round() as i64, r, with_vel.then_some(v), None, 0);
+    }
+    e.comments = vec![
+        format!("scenario {}", s.name),
+        format!("known {}", p.known.name()),
+        format!("hidden {}", if p.hidden.models.is_empty() { "none".to_string() } else { p.hidden.name() }),
+        format!(
+            "noise sigma_km {} sigma_km_s {} seed {}",
+            noise.sigma_km, noise.sigma_km_s, noise.seed
+        ),
+        format!(
+            "integrator dop853 rtol {:e} atol {:e}, {} steps, {} evaluations, {} stops at discontinuities",
+            s.integrator.rtol, s.integrator.atol, traj.steps, traj.evaluations, traj.stops
+        ),
+    ];
+    Ok(Simulated {
+        ephemeris: e,
+        truth_states: traj.states.clone(),
+        hidden_accel,
+        trajectory: traj,
+    })
+}
+
+/// Writes the truth file: `t,ax,ay,az` (km/s^2, output frame) with the ephemeris' header.
+pub fn write_truth<W: Write>(out: &mut W, sim: &Simulated, path: &Path) -> Result<(), crate::error::OutputError> {
+    let io = |source| crate::error::OutputError::Io { path: path.to_path_buf(), source };
+    let e = &sim.ephemeris;
+    let mut w = std::io::BufWriter::new(out);
+    writeln!(w, "# kappa {} truth: hidden acceleration, km/s^2", env!("CARGO_PKG_VERSION")).map_err(io)?;
+    writeln!(w, "# object: {}", e.object).map_err(io)?;
+    writeln!(w, "# frame: {}", e.frame.name).map_err(io)?;
+    writeln!(w, "# epoch: {} {}", time::format_calendar(e.origin, 3), time::scale_name(e.time_scale())).map_err(io)?;
+    for c in &e.comments {
+        writeln!(w, "# comment {c}").map_err(io)?;
+    }
+    writeln!(w, "t,ax,ay,az").map_err(io)?;
+    let mut b = ryu::Buffer::new();
+    for (k, a) in sim.hidden_accel.iter().enumerate() {
+        let t = time::format_seconds_ns(e.offsets_ns[k]);
+        let (x, y, z) = (b.format(a.x).to_string(), b.format(a.y).to_string(), b.format(a.z).to_string());
+        writeln!(w, "{t},{x},{y},{z}").map_err(io)?;
+    }
+    w.flush().map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::gravity::TwoBody;
+    use crate::dynamics::kepler;
+
+    fn two_body() -> Dynamics {
+        Dynamics::new(vec![Box::new(TwoBody { mu: MU_EARTH })])
+    }
+
+    #[test]
+    fn two_body_matches_kepler_and_conserves_integrals() {
+        let el = Elements { a_km: 7078.0, e: 0.01, i_deg: 51.6, raan_deg: 10.0, argp_deg: 20.0, nu_deg: 0.0 };
+        let (r0, v0) = el.to_state(MU_EARTH).unwrap();
+        let period = 2.0 * std::f64::consts::PI * (el.a_km.powi(3) / MU_EARTH).sqrt();
+        let outputs: Vec<f64> = (0..=100).map(|k| k as f64 * period / 10.0).collect();
+        let d = two_body();
+        let epoch = Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, hifitime::TimeScale::TT);
+        let traj = integrate(&[&d], epoch, [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0], &outputs, &IntegratorSettings::default()).unwrap();
+        let energy = |y: &State7| 0.5 * (y[3] * y[3] + y[4] * y[4] + y[5] * y[5]) - MU_EARTH / (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt();
+        let h = |y: &State7| Vector3::new(y[0], y[1], y[2]).cross(&Vector3::new(y[3], y[4], y[5])).norm();
+        let (e0, h0) = (energy(&traj.states[0]), h(&traj.states[0]));
+        for (t, y) in traj.t_s.iter().zip(&traj.states) {
+            // Ten orbits at rtol 1e-12: integrals to 1e-12 relative (the issue's target).
+            assert!(((energy(y) - e0) / e0).abs() < 1e-12, "energy at {t}: {:e}", (energy(y) - e0) / e0);
+            assert!(((h(y) - h0) / h0).abs() < 1e-12, "h at {t}");
+            let (rk, _) = kepler::propagate(&r0, &v0, MU_EARTH, *t);
+            // Position error grows ~linearly; 1e-12 relative per orbit is ~7e-8 km after ten.
+            assert!((Vector3::new(y[0], y[1], y[2]) - rk).norm() < 1e-6, "position at {t}: {}", (Vector3::new(y[0], y[1], y[2]) - rk).norm());
+        }
+    }
+}
