@@ -19,9 +19,12 @@ pub enum Error {
     /// Writing outputs.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// Simulation (scenario or integration).
+    #[error(transparent)]
+    Simulate(#[from] crate::simulate::SimulateError),
     /// A subcommand whose name is reserved for a stage not built yet.
     #[error(
-        "`kappa {command}` is reserved for a later release; this version implements inspect and convert"
+        "`kappa {command}` is reserved for a later release; this version implements inspect, convert and simulate"
     )]
     Reserved { command: &'static str },
 }

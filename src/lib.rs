@@ -55,6 +55,9 @@
 // Input errors carry the path, the offending text and what was expected, so they are large;
 // they are built only on the cold path, and boxing every one would only add allocations.
 #![allow(clippy::result_large_err)]
+// Numerical code indexes arrays as the equations do (V[n][m], C[n][m]); iterator rewrites
+// would hide the recursions.
+#![allow(clippy::needless_range_loop)]
 
 pub mod dynamics;
 pub mod ephemeris;

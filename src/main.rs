@@ -41,12 +41,36 @@ enum Command {
     Template(Reserved),
     /// (reserved) Thrust-feasibility screening.
     Screen(Reserved),
-    /// (reserved) Simulate a scenario.
-    Simulate(Reserved),
+    /// Simulate a scenario: an ephemeris (optionally noisy) and the truth of its hidden forces.
+    Simulate(SimulateArgs),
     /// (reserved) Forward control with the fundamental equation.
     Control(Reserved),
     /// (reserved) Generalized Transfer Equation.
     Gte(Reserved),
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    /// Scenario file (TOML; see `kappa::simulate` docs and fixtures/scenarios/).
+    scenario: PathBuf,
+    /// Output ephemeris (kappa CSV).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Truth file: the hidden acceleration t,ax,ay,az (km/s^2) at every output time.
+    #[arg(long, value_name = "FILE")]
+    truth: Option<PathBuf>,
+    /// Gaussian noise on each position coordinate, km (1 sigma).
+    #[arg(long, value_name = "SIGMA", default_value_t = 0.0)]
+    noise_km: f64,
+    /// Gaussian noise on each velocity coordinate, km/s (1 sigma); implies --velocities.
+    #[arg(long, value_name = "SIGMA", default_value_t = 0.0)]
+    noise_km_s: f64,
+    /// Seed of the noise generator (ChaCha8), recorded in the output header.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    seed: u64,
+    /// Write velocities even when the output is noisy.
+    #[arg(long)]
+    velocities: bool,
 }
 
 #[derive(Args)]
@@ -444,6 +468,64 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
     Ok(())
 }
 
+fn simulate(args: &SimulateArgs) -> Result<(), Error> {
+    for (flag, v) in [
+        ("--noise-km", args.noise_km),
+        ("--noise-km-s", args.noise_km_s),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(usage(flag, &v.to_string(), "a finite noise sigma >= 0"));
+        }
+    }
+    let inputs = [args.scenario.clone()];
+    report::guard_inputs(&args.out, &inputs)?;
+    if let Some(t) = &args.truth {
+        report::guard_inputs(t, &inputs)?;
+        if t == &args.out {
+            return Err(usage(
+                "--truth",
+                &t.display().to_string(),
+                "a path different from --out",
+            ));
+        }
+    }
+    let prepared = kappa::simulate::Scenario::read(&args.scenario)?;
+    let noise = kappa::simulate::Noise {
+        sigma_km: args.noise_km,
+        sigma_km_s: args.noise_km_s,
+        seed: args.seed,
+        velocities: args.velocities || args.noise_km_s > 0.0,
+    };
+    let sim = kappa::simulate::run(&prepared, &noise, &args.scenario)?;
+    let out = args.out.clone();
+    let mut files: Vec<(PathBuf, report::Filler<'_>)> = Vec::new();
+    let eph = std::slice::from_ref(&sim.ephemeris);
+    files.push((
+        out.clone(),
+        Box::new(|f| ephemeris::csv::write(f, eph, &out)),
+    ));
+    if let Some(t) = &args.truth {
+        let sim_ref = &sim;
+        files.push((
+            t.clone(),
+            Box::new(move |f| kappa::simulate::write_truth(f, sim_ref, t)),
+        ));
+    }
+    report::write_atomic_all(files)?;
+    eprintln!(
+        "wrote {} ({} samples{}); {} integrator steps, {} stops at discontinuities",
+        args.out.display(),
+        sim.ephemeris.len(),
+        args.truth
+            .as_ref()
+            .map(|t| format!(", truth {}", t.display()))
+            .unwrap_or_default(),
+        sim.trajectory.steps,
+        sim.trajectory.stops
+    );
+    Ok(())
+}
+
 fn reserved(name: &'static str) -> Result<(), Error> {
     Err(Error::Reserved { command: name })
 }
@@ -458,7 +540,7 @@ fn main() -> ExitCode {
         Command::Curvature(_) => reserved("curvature"),
         Command::Template(_) => reserved("template"),
         Command::Screen(_) => reserved("screen"),
-        Command::Simulate(_) => reserved("simulate"),
+        Command::Simulate(a) => simulate(a),
         Command::Control(_) => reserved("control"),
         Command::Gte(_) => reserved("gte"),
     };

@@ -10,7 +10,7 @@
 use hifitime::{Epoch, TimeScale};
 use nalgebra::Vector3;
 
-use super::{ForceModel, StateContext, MU_MOON, MU_SUN};
+use super::{ForceModel, MU_MOON, MU_SUN, StateContext};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 const ARCSEC: f64 = DEG / 3600.0;
@@ -55,7 +55,8 @@ pub fn moon_ecliptic(t: f64, of_date: bool) -> (f64, f64, f64) {
     let d = (297.850_27 + 445_267.111_35 * t) * DEG;
     let s = f64::sin;
     let lon = l0
-        + (22_640.0 * s(l) + 769.0 * s(2.0 * l) - 4_586.0 * s(l - 2.0 * d) + 2_370.0 * s(2.0 * d) - 668.0 * s(lp)
+        + (22_640.0 * s(l) + 769.0 * s(2.0 * l) - 4_586.0 * s(l - 2.0 * d) + 2_370.0 * s(2.0 * d)
+            - 668.0 * s(lp)
             - 412.0 * s(2.0 * f)
             - 212.0 * s(2.0 * l - 2.0 * d)
             - 206.0 * s(l + lp - 2.0 * d)
@@ -66,7 +67,8 @@ pub fn moon_ecliptic(t: f64, of_date: bool) -> (f64, f64, f64) {
             - 110.0 * s(l + lp)
             - 55.0 * s(2.0 * f - 2.0 * d))
             * ARCSEC;
-    let lat = (18_520.0 * s(f + lon - l0 + (412.0 * s(2.0 * f) + 541.0 * s(lp)) * ARCSEC) - 526.0 * s(f - 2.0 * d)
+    let lat = (18_520.0 * s(f + lon - l0 + (412.0 * s(2.0 * f) + 541.0 * s(lp)) * ARCSEC)
+        - 526.0 * s(f - 2.0 * d)
         + 44.0 * s(l + f - 2.0 * d)
         - 31.0 * s(-l + f - 2.0 * d)
         - 25.0 * s(-2.0 * l + f)
@@ -75,7 +77,11 @@ pub fn moon_ecliptic(t: f64, of_date: bool) -> (f64, f64, f64) {
         + 11.0 * s(-lp + f - 2.0 * d))
         * ARCSEC;
     let c = f64::cos;
-    let r = 385_000.0 - 20_905.0 * c(l) - 3_699.0 * c(2.0 * d - l) - 2_956.0 * c(2.0 * d) - 570.0 * c(2.0 * l)
+    let r = 385_000.0
+        - 20_905.0 * c(l)
+        - 3_699.0 * c(2.0 * d - l)
+        - 2_956.0 * c(2.0 * d)
+        - 570.0 * c(2.0 * l)
         + 246.0 * c(2.0 * l - 2.0 * d)
         - 205.0 * c(lp - 2.0 * d)
         - 171.0 * c(l + 2.0 * d)
@@ -108,12 +114,18 @@ pub struct ThirdBody {
 impl ThirdBody {
     /// The Sun.
     pub fn sun() -> ThirdBody {
-        ThirdBody { body: Body::Sun, mu: MU_SUN }
+        ThirdBody {
+            body: Body::Sun,
+            mu: MU_SUN,
+        }
     }
 
     /// The Moon.
     pub fn moon() -> ThirdBody {
-        ThirdBody { body: Body::Moon, mu: MU_MOON }
+        ThirdBody {
+            body: Body::Moon,
+            mu: MU_MOON,
+        }
     }
 
     /// The body's position at an epoch.
@@ -164,7 +176,11 @@ mod tests {
         let dlon = if dlon > 180.0 { dlon - 360.0 } else { dlon };
         // Montenbruck & Gill: several arcminutes, ~500 km.
         assert!(dlon.abs() < 0.1, "longitude off by {dlon} deg");
-        assert!((lat / DEG + 3.229_126).abs() < 0.05, "latitude {}", lat / DEG);
+        assert!(
+            (lat / DEG + 3.229_126).abs() < 0.05,
+            "latitude {}",
+            lat / DEG
+        );
         assert!((r - 368_409.7).abs() < 500.0, "distance {r}");
     }
 
@@ -180,13 +196,20 @@ mod tests {
         let dlon = if dlon > 180.0 { dlon - 360.0 } else { dlon };
         // Measured 0.023 deg (1.4 arcmin), inside the series' arcminute class; 3 arcmin bound.
         assert!(dlon.abs() < 0.05, "longitude off by {dlon} deg");
-        assert!((r / super::super::AU_KM - 0.997_66).abs() < 1e-4, "distance {} AU", r / super::super::AU_KM);
+        assert!(
+            (r / super::super::AU_KM - 0.997_66).abs() < 1e-4,
+            "distance {} AU",
+            r / super::super::AU_KM
+        );
     }
 
     #[test]
     fn indirect_term_cancels_far_from_the_satellite() {
         // A satellite at the Earth's centre feels no tidal acceleration.
         let s = Vector3::new(1.5e8, 0.0, 0.0);
-        assert_eq!(third_body_acceleration(MU_SUN, &s, &Vector3::zeros()), Vector3::zeros());
+        assert_eq!(
+            third_body_acceleration(MU_SUN, &s, &Vector3::zeros()),
+            Vector3::zeros()
+        );
     }
 }

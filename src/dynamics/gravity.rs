@@ -11,7 +11,7 @@ use std::sync::Mutex;
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
 
-use super::{ForceModel, StateContext, MU_EARTH, R_EARTH};
+use super::{ForceModel, MU_EARTH, R_EARTH, StateContext};
 use crate::frames::EarthRotation;
 
 /// EGM2008 fully normalised coefficients (n, m, C_nm, S_nm) to degree and order 8, tide-free,
@@ -107,7 +107,12 @@ impl Coefficients {
 
 /// Acceleration of the harmonics n = 2..nmax (without the central term) at `r` in the
 /// body-fixed frame of the coefficients (Montenbruck & Gill eq. 3.33).
-pub fn harmonic_acceleration(coef: &Coefficients, r: &Vector3<f64>, mu: f64, radius: f64) -> Vector3<f64> {
+pub fn harmonic_acceleration(
+    coef: &Coefficients,
+    r: &Vector3<f64>,
+    mu: f64,
+    radius: f64,
+) -> Vector3<f64> {
     let nmax = coef.nmax;
     let size = nmax + 2;
     let mut v = [[0.0f64; MAX_DEGREE + 3]; MAX_DEGREE + 3];
@@ -145,8 +150,10 @@ pub fn harmonic_acceleration(coef: &Coefficients, r: &Vector3<f64>, mu: f64, rad
                 az -= (n + 1) as f64 * c * v[n + 1][0];
             } else {
                 let fac = ((n - m + 2) * (n - m + 1)) as f64;
-                ax += 0.5 * (-c * v[n + 1][m + 1] - s * w[n + 1][m + 1]) + 0.5 * fac * (c * v[n + 1][m - 1] + s * w[n + 1][m - 1]);
-                ay += 0.5 * (-c * w[n + 1][m + 1] + s * v[n + 1][m + 1]) + 0.5 * fac * (-c * w[n + 1][m - 1] + s * v[n + 1][m - 1]);
+                ax += 0.5 * (-c * v[n + 1][m + 1] - s * w[n + 1][m + 1])
+                    + 0.5 * fac * (c * v[n + 1][m - 1] + s * w[n + 1][m - 1]);
+                ay += 0.5 * (-c * w[n + 1][m + 1] + s * v[n + 1][m + 1])
+                    + 0.5 * fac * (-c * w[n + 1][m - 1] + s * v[n + 1][m - 1]);
                 az += (n - m + 1) as f64 * (-c * v[n + 1][m] - s * w[n + 1][m]);
             }
         }
@@ -205,7 +212,11 @@ impl Zonal {
 
 impl ForceModel for Zonal {
     fn name(&self) -> String {
-        if self.degree == 2 { "j2".into() } else { format!("zonal:{}", self.degree) }
+        if self.degree == 2 {
+            "j2".into()
+        } else {
+            format!("zonal:{}", self.degree)
+        }
     }
 
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
@@ -245,7 +256,12 @@ impl Field {
     fn rotation(&self, epoch: Epoch) -> EarthRotation {
         let mut guard = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         let fresh = match *guard {
-            Some(c) => crate::ephemeris::time::elapsed(c.epoch, epoch).to_seconds().abs() <= 3600.0,
+            Some(c) => {
+                crate::ephemeris::time::elapsed(c.epoch, epoch)
+                    .to_seconds()
+                    .abs()
+                    <= 3600.0
+            }
             None => false,
         };
         let values = EarthRotation::no_eop_values(epoch);
@@ -298,7 +314,10 @@ mod tests {
         let f = 5.0 * zz * zz / (rn * rn);
         let expected = Vector3::new(k * x * (1.0 - f), k * y * (1.0 - f), k * zz * (3.0 - f));
         // Recursion and closed form differ only by rounding (~1e-16 relative).
-        assert!((a - expected).norm() < 1e-14 * expected.norm(), "{a} vs {expected}");
+        assert!(
+            (a - expected).norm() < 1e-14 * expected.norm(),
+            "{a} vs {expected}"
+        );
         // EGM2008 tide-free: J2 = -sqrt(5) C20 = 1.0826261738522e-3 (THEORY's 1.08262668e-3 is
         // the zero-tide value; the 5e-10 difference is the permanent tide).
         assert!((z.j(2) - 1.082_626_173_852_2e-3).abs() < 1e-15);
@@ -317,7 +336,9 @@ mod tests {
             for n in 2..=4 {
                 for m in 0..=n {
                     let ml = m as f64 * lon;
-                    u += (R_EARTH / rn).powi(n as i32) * p[n][m] * (coef.c[n][m] * ml.cos() + coef.s[n][m] * ml.sin());
+                    u += (R_EARTH / rn).powi(n as i32)
+                        * p[n][m]
+                        * (coef.c[n][m] * ml.cos() + coef.s[n][m] * ml.sin());
                 }
             }
             MU_EARTH / rn * u
@@ -349,7 +370,8 @@ mod tests {
         }
         for m in 0..=nmax {
             for n in (m + 2)..=nmax {
-                p[n][m] = ((2 * n - 1) as f64 * x * p[n - 1][m] - (n + m - 1) as f64 * p[n - 2][m]) / (n - m) as f64;
+                p[n][m] = ((2 * n - 1) as f64 * x * p[n - 1][m] - (n + m - 1) as f64 * p[n - 2][m])
+                    / (n - m) as f64;
             }
         }
         p

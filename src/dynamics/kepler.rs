@@ -23,7 +23,7 @@ pub struct ElementsError(pub String);
 impl Elements {
     /// Position (km) and velocity (km/s) in the frame of the elements.
     pub fn to_state(&self, mu: f64) -> Result<(Vector3<f64>, Vector3<f64>), ElementsError> {
-        if !(self.a_km > 0.0) || !(0.0..1.0).contains(&self.e) {
+        if self.a_km.is_nan() || self.a_km <= 0.0 || !(0.0..1.0).contains(&self.e) {
             return Err(ElementsError(format!(
                 "need a > 0 km and 0 <= e < 1 (elliptic), got a = {} km, e = {}",
                 self.a_km, self.e
@@ -58,7 +58,12 @@ pub fn perifocal_to_inertial(raan: f64, i: f64, argp: f64) -> Matrix3<f64> {
 
 /// Propagates an elliptic two-body state by `dt` seconds with Kepler's equation
 /// (Lagrange f and g functions, eccentric anomaly solved by Newton to 1e-15 rad).
-pub fn propagate(r0: &Vector3<f64>, v0: &Vector3<f64>, mu: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
+pub fn propagate(
+    r0: &Vector3<f64>,
+    v0: &Vector3<f64>,
+    mu: f64,
+    dt: f64,
+) -> (Vector3<f64>, Vector3<f64>) {
     let r0n = r0.norm();
     let energy = 0.5 * v0.norm_squared() - mu / r0n;
     let a = -mu / (2.0 * energy);
@@ -91,7 +96,14 @@ mod tests {
 
     #[test]
     fn one_period_returns_to_the_start() {
-        let el = Elements { a_km: 7000.0, e: 0.1, i_deg: 30.0, raan_deg: 40.0, argp_deg: 50.0, nu_deg: 60.0 };
+        let el = Elements {
+            a_km: 7000.0,
+            e: 0.1,
+            i_deg: 30.0,
+            raan_deg: 40.0,
+            argp_deg: 50.0,
+            nu_deg: 60.0,
+        };
         let mu = 398_600.441_5;
         let (r, v) = el.to_state(mu).unwrap();
         let period = 2.0 * std::f64::consts::PI * (7000.0f64.powi(3) / mu).sqrt();

@@ -13,8 +13,8 @@
 //! (constant or piecewise, RTN or VNC, with mass flow) and [`nongrav::ConstantAccel`].
 
 pub mod bodies;
-pub mod kepler;
 pub mod gravity;
+pub mod kepler;
 pub mod local;
 pub mod nongrav;
 
@@ -79,12 +79,18 @@ pub trait ForceModel: Send + Sync {
             let mut m = *ctx;
             p.r[k] += hr;
             m.r[k] -= hr;
-            dr.set_column(k, &((self.acceleration(&p) - self.acceleration(&m)) / (2.0 * hr)));
+            dr.set_column(
+                k,
+                &((self.acceleration(&p) - self.acceleration(&m)) / (2.0 * hr)),
+            );
             let mut p = *ctx;
             let mut m = *ctx;
             p.v[k] += hv;
             m.v[k] -= hv;
-            dv.set_column(k, &((self.acceleration(&p) - self.acceleration(&m)) / (2.0 * hv)));
+            dv.set_column(
+                k,
+                &((self.acceleration(&p) - self.acceleration(&m)) / (2.0 * hv)),
+            );
         }
         (dr, dv)
     }
@@ -95,10 +101,10 @@ pub trait ForceModel: Send + Sync {
         Vec::new()
     }
 
-    /// A function of the state whose sign changes where the force is discontinuous in a
-    /// state-dependent way (shadow boundaries), or `None`.
-    fn switching_function(&self, _ctx: &StateContext) -> Option<f64> {
-        None
+    /// Functions of the state whose signs change where the force is discontinuous (or has a
+    /// kink) in a state-dependent way: shadow boundaries. Empty when there are none.
+    fn switching_functions(&self, _ctx: &StateContext) -> Vec<f64> {
+        Vec::new()
     }
 }
 
@@ -126,7 +132,11 @@ impl Dynamics {
 
     /// Names of the models, joined by commas.
     pub fn name(&self) -> String {
-        self.models.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
+        self.models
+            .iter()
+            .map(|m| m.name())
+            .collect::<Vec<_>>()
+            .join(",")
     }
 
     /// All breakpoints, sorted.
@@ -137,17 +147,12 @@ impl Dynamics {
         b
     }
 
-    /// The product of the models' switching functions (changes sign at each boundary of any).
-    pub fn switching_function(&self, ctx: &StateContext) -> Option<f64> {
-        let mut any = false;
-        let mut g = 1.0;
-        for m in &self.models {
-            if let Some(s) = m.switching_function(ctx) {
-                any = true;
-                g *= s;
-            }
-        }
-        any.then_some(g)
+    /// All the models' switching functions, in a fixed order.
+    pub fn switching_functions(&self, ctx: &StateContext) -> Vec<f64> {
+        self.models
+            .iter()
+            .flat_map(|m| m.switching_functions(ctx))
+            .collect()
     }
 }
 
@@ -174,8 +179,12 @@ pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, Mode
             None => (lower.clone(), None),
         };
         let degree = |lo: usize, hi: usize| -> Result<usize, ModelSpecError> {
-            let a = arg.as_deref().ok_or_else(|| err("needs a degree, e.g. zonal:6"))?;
-            let n: usize = a.parse().map_err(|_| err("the degree must be an integer"))?;
+            let a = arg
+                .as_deref()
+                .ok_or_else(|| err("needs a degree, e.g. zonal:6"))?;
+            let n: usize = a
+                .parse()
+                .map_err(|_| err("the degree must be an integer"))?;
             if !(lo..=hi).contains(&n) {
                 return Err(err(&format!("degree must be {lo}..{hi}")));
             }

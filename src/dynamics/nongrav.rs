@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::bodies::sun_position;
 use super::local::LocalFrame;
-use super::{ForceModel, StateContext, AU_KM, G0, R_EARTH, R_SUN, SOLAR_PRESSURE_1AU};
+use super::{AU_KM, ForceModel, G0, R_EARTH, R_SUN, SOLAR_PRESSURE_1AU, StateContext};
 use crate::frames::EARTH_ROTATION_RATE_RAD_S;
 
 /// Earth shadow model.
@@ -22,19 +22,23 @@ pub enum Shadow {
     None,
 }
 
-/// The fraction of the solar disc visible from `r` (1 sunlit, 0 umbra), and a switching
-/// function whose sign changes at every shadow boundary.
-pub fn sunlit_fraction(shadow: Shadow, r: &Vector3<f64>, sun: &Vector3<f64>) -> (f64, f64) {
+/// The fraction of the solar disc visible from `r` (1 sunlit, 0 umbra), and the switching
+/// functions whose signs change at the shadow boundaries (conical: penumbra, then umbra;
+/// cylindrical: the shadow cylinder's wall).
+pub fn sunlit_fraction(shadow: Shadow, r: &Vector3<f64>, sun: &Vector3<f64>) -> (f64, [f64; 2]) {
     match shadow {
-        Shadow::None => (1.0, 1.0),
+        Shadow::None => (1.0, [1.0, 1.0]),
         Shadow::Cylindrical => {
             let u = sun.normalize();
             let along = r.dot(&u);
             let perp = (r - along * u).norm();
             if along >= 0.0 {
-                (1.0, 1.0 + along)
+                (1.0, [1.0 + along, 1.0])
             } else {
-                (if perp < R_EARTH { 0.0 } else { 1.0 }, perp - R_EARTH)
+                (
+                    if perp < R_EARTH { 0.0 } else { 1.0 },
+                    [perp - R_EARTH, 1.0],
+                )
             }
         }
         Shadow::Conical => {
@@ -42,7 +46,7 @@ pub fn sunlit_fraction(shadow: Shadow, r: &Vector3<f64>, sun: &Vector3<f64>) -> 
             let a = (R_SUN / d.norm()).asin();
             let b = (R_EARTH / r.norm()).asin();
             let c = (-r.dot(&d) / (r.norm() * d.norm())).clamp(-1.0, 1.0).acos();
-            let g = (c - (a + b)) * (c - (a - b).abs());
+            let g = [c - (a + b), c - (a - b).abs()];
             let nu = if c >= a + b {
                 1.0
             } else if c <= b - a {
@@ -52,7 +56,9 @@ pub fn sunlit_fraction(shadow: Shadow, r: &Vector3<f64>, sun: &Vector3<f64>) -> 
             } else {
                 let x = (c * c + a * a - b * b) / (2.0 * c);
                 let y = (a * a - x * x).max(0.0).sqrt();
-                let area = a * a * (x / a).clamp(-1.0, 1.0).acos() + b * b * ((c - x) / b).clamp(-1.0, 1.0).acos() - c * y;
+                let area = a * a * (x / a).clamp(-1.0, 1.0).acos()
+                    + b * b * ((c - x) / b).clamp(-1.0, 1.0).acos()
+                    - c * y;
                 1.0 - area / (std::f64::consts::PI * a * a)
             };
             (nu, g)
@@ -86,12 +92,22 @@ impl ForceModel for Srp {
         let d = ctx.r - sun;
         let dn = d.norm();
         // N/m^2 * m^2/kg = m/s^2; 1e-3 to km/s^2.
-        let mag = nu * SOLAR_PRESSURE_1AU * (AU_KM / dn).powi(2) * self.cr * self.area_to_mass_m2_kg * 1e-3;
+        let mag = nu
+            * SOLAR_PRESSURE_1AU
+            * (AU_KM / dn).powi(2)
+            * self.cr
+            * self.area_to_mass_m2_kg
+            * 1e-3;
         mag * d / dn
     }
 
-    fn switching_function(&self, ctx: &StateContext) -> Option<f64> {
-        (self.shadow != Shadow::None).then(|| sunlit_fraction(self.shadow, &ctx.r, &sun_position(ctx.epoch)).1)
+    fn switching_functions(&self, ctx: &StateContext) -> Vec<f64> {
+        if self.shadow == Shadow::None {
+            return Vec::new();
+        }
+        sunlit_fraction(self.shadow, &ctx.r, &sun_position(ctx.epoch))
+            .1
+            .to_vec()
     }
 }
 
@@ -131,7 +147,11 @@ pub const EXPONENTIAL_ATMOSPHERE: [(f64, f64, f64); 28] = [
 /// Density (kg/m^3) of the exponential atmosphere at a height above the spherical Earth (km).
 pub fn exponential_density(height_km: f64) -> f64 {
     let h = height_km.max(0.0);
-    let row = EXPONENTIAL_ATMOSPHERE.iter().rev().find(|(h0, _, _)| h >= *h0).unwrap_or(&EXPONENTIAL_ATMOSPHERE[0]);
+    let row = EXPONENTIAL_ATMOSPHERE
+        .iter()
+        .rev()
+        .find(|(h0, _, _)| h >= *h0)
+        .unwrap_or(&EXPONENTIAL_ATMOSPHERE[0]);
     row.1 * (-(h - row.0) / row.2).exp()
 }
 
@@ -204,13 +224,20 @@ impl ForceModel for Thrust {
 
     fn mass_rate(&self, ctx: &StateContext) -> f64 {
         match self.active(ctx.t_s) {
-            Some(ThrustArc { thrust_n, isp_s: Some(isp), .. }) if isp.is_finite() && *isp > 0.0 => -thrust_n / (isp * G0),
+            Some(ThrustArc {
+                thrust_n,
+                isp_s: Some(isp),
+                ..
+            }) if isp.is_finite() && *isp > 0.0 => -thrust_n / (isp * G0),
             _ => 0.0,
         }
     }
 
     fn breakpoints(&self) -> Vec<f64> {
-        self.arcs.iter().flat_map(|a| [a.start_s, a.stop_s]).collect()
+        self.arcs
+            .iter()
+            .flat_map(|a| [a.start_s, a.stop_s])
+            .collect()
     }
 }
 
@@ -232,7 +259,8 @@ impl ForceModel for ConstantAccel {
     }
 
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
-        let on = self.start_s.is_none_or(|s| ctx.t_s >= s) && self.stop_s.is_none_or(|s| ctx.t_s < s);
+        let on =
+            self.start_s.is_none_or(|s| ctx.t_s >= s) && self.stop_s.is_none_or(|s| ctx.t_s < s);
         match (on, self.frame.axes(&ctx.r, &ctx.v)) {
             (true, Some(m)) => m * Vector3::from(self.accel_km_s2),
             _ => Vector3::zeros(),
@@ -252,16 +280,28 @@ mod tests {
     fn conical_shadow_limits() {
         let sun = Vector3::new(AU_KM, 0.0, 0.0);
         // Sunlit side, behind the Earth on the axis (umbra), and far to the side.
-        assert_eq!(sunlit_fraction(Shadow::Conical, &Vector3::new(7000.0, 0.0, 0.0), &sun).0, 1.0);
-        assert_eq!(sunlit_fraction(Shadow::Conical, &Vector3::new(-7000.0, 0.0, 0.0), &sun).0, 0.0);
-        assert_eq!(sunlit_fraction(Shadow::Conical, &Vector3::new(-7000.0, 7000.0, 0.0), &sun).0, 1.0);
+        assert_eq!(
+            sunlit_fraction(Shadow::Conical, &Vector3::new(7000.0, 0.0, 0.0), &sun).0,
+            1.0
+        );
+        assert_eq!(
+            sunlit_fraction(Shadow::Conical, &Vector3::new(-7000.0, 0.0, 0.0), &sun).0,
+            0.0
+        );
+        assert_eq!(
+            sunlit_fraction(Shadow::Conical, &Vector3::new(-7000.0, 7000.0, 0.0), &sun).0,
+            1.0
+        );
         // A point on the umbra/penumbra edge region is partially lit.
         let mut lit = Vec::new();
         for k in 0..2000 {
             let y = 6300.0 + k as f64 * 0.1;
             lit.push(sunlit_fraction(Shadow::Conical, &Vector3::new(-7000.0, y, 0.0), &sun).0);
         }
-        assert!(lit.windows(2).all(|w| w[1] >= w[0] - 1e-12), "monotone across the penumbra");
+        assert!(
+            lit.windows(2).all(|w| w[1] >= w[0] - 1e-12),
+            "monotone across the penumbra"
+        );
         assert!(lit.iter().any(|&f| f > 0.0 && f < 1.0));
     }
 

@@ -419,15 +419,16 @@ impl Ephemeris {
     /// Moves the time origin to the first sample (keeping absolute epochs).
     pub fn rebase_to_first(&mut self) {
         if let Some(&first) = self.offsets_ns.first()
-            && first != 0 {
-                self.origin = time::add_ns(self.origin, first);
-                for o in &mut self.offsets_ns {
-                    *o -= first;
-                }
-                for c in &mut self.covariances {
-                    c.offset_ns -= first;
-                }
+            && first != 0
+        {
+            self.origin = time::add_ns(self.origin, first);
+            for o in &mut self.offsets_ns {
+                *o -= first;
             }
+            for c in &mut self.covariances {
+                c.offset_ns -= first;
+            }
+        }
     }
 
     fn input_error(

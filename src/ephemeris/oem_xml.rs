@@ -63,14 +63,14 @@ impl Ctx<'_> {
             && !allowed_units
                 .iter()
                 .any(|a| a.eq_ignore_ascii_case(u.trim()))
-            {
-                return Err(self.err(
-                    InputErrorKind::Unsupported,
-                    n,
-                    u,
-                    format!("units=\"{}\"", allowed_units[0]),
-                ));
-            }
+        {
+            return Err(self.err(
+                InputErrorKind::Unsupported,
+                n,
+                u,
+                format!("units=\"{}\"", allowed_units[0]),
+            ));
+        }
         let (line, col) = self.pos(n);
         oem::parse_number(
             self.path,

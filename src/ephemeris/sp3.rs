@@ -445,12 +445,13 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         .into());
     }
     if let Some(n) = declared_epochs
-        && n != epochs_seen {
-            warnings.push(format!(
-                "{}: header declares {n} epochs, the file has {epochs_seen}",
-                path.display()
-            ));
-        }
+        && n != epochs_seen
+    {
+        warnings.push(format!(
+            "{}: header declares {n} epochs, the file has {epochs_seen}",
+            path.display()
+        ));
+    }
     if frame.kind != FrameKind::EarthFixed {
         warnings.push(format!(
             "{}: SP3 coordinate system `{frame_name}` is not a known Earth-fixed frame name; kept as given",

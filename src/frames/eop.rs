@@ -131,21 +131,22 @@ impl EopTable {
             let dx = num(98, 106, "dX", false)?.unwrap_or(0.0);
             let dy = num(117, 125, "dY", false)?.unwrap_or(0.0);
             if let Some(prev) = rows.last()
-                && (mjd - prev.mjd_utc - 1.0).abs() > 1e-6 {
-                    return Err(InputError::new(
-                        InputErrorKind::NonMonotonic,
-                        path,
-                        line_no,
-                        Some(Column::Chars {
-                            first: 8,
-                            last: 15,
-                            name: "MJD".into(),
-                        }),
-                        cols(line, 8, 15),
-                        format!("the day after MJD {:.2}", prev.mjd_utc),
-                    )
-                    .into());
-                }
+                && (mjd - prev.mjd_utc - 1.0).abs() > 1e-6
+            {
+                return Err(InputError::new(
+                    InputErrorKind::NonMonotonic,
+                    path,
+                    line_no,
+                    Some(Column::Chars {
+                        first: 8,
+                        last: 15,
+                        name: "MJD".into(),
+                    }),
+                    cols(line, 8, 15),
+                    format!("the day after MJD {:.2}", prev.mjd_utc),
+                )
+                .into());
+            }
             let tai_utc = Epoch::from_mjd_utc(mjd).leap_seconds(true).unwrap_or(0.0);
             rows.push(EopRow {
                 mjd_utc: mjd,

@@ -42,31 +42,57 @@ pub fn write_atomic<F>(path: &Path, fill: F) -> Result<(), OutputError>
 where
     F: FnOnce(&mut fs::File) -> Result<(), OutputError>,
 {
-    let io = |source| OutputError::Io {
-        path: path.to_path_buf(),
-        source,
+    write_atomic_all(vec![(path.to_path_buf(), Box::new(fill))])
+}
+
+/// A file-filling function for [`write_atomic_all`].
+pub type Filler<'a> = Box<dyn FnOnce(&mut fs::File) -> Result<(), OutputError> + 'a>;
+
+/// Writes several files so that either all appear or none: each is filled into a temporary
+/// file beside its destination, and only when all succeeded are they renamed into place.
+pub fn write_atomic_all(files: Vec<(PathBuf, Filler<'_>)>) -> Result<(), OutputError> {
+    let mut temps: Vec<(PathBuf, PathBuf)> = Vec::new();
+    let cleanup = |temps: &[(PathBuf, PathBuf)]| {
+        for (tmp, _) in temps {
+            let _ = fs::remove_file(tmp);
+        }
     };
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.kappa-tmp-{}", std::process::id()));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp).map_err(io)?;
-        fill(&mut f)?;
-        f.flush().map_err(io)?;
-        f.sync_all().map_err(io)?;
-        drop(f);
-        fs::rename(&tmp, path).map_err(io)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
+    for (path, fill) in files {
+        let io = |source| OutputError::Io {
+            path: path.clone(),
+            source,
+        };
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into());
+        let tmp = dir.join(format!(".{name}.kappa-tmp-{}", std::process::id()));
+        let result = (|| {
+            let mut f = fs::File::create(&tmp).map_err(io)?;
+            fill(&mut f)?;
+            f.flush().map_err(io)?;
+            f.sync_all().map_err(io)
+        })();
+        temps.push((tmp, path.clone()));
+        if let Err(e) = result {
+            cleanup(&temps);
+            return Err(e);
+        }
     }
-    result
+    for (tmp, path) in &temps {
+        if let Err(source) = fs::rename(tmp, path) {
+            cleanup(&temps);
+            return Err(OutputError::Io {
+                path: path.clone(),
+                source,
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

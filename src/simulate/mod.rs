@@ -39,7 +39,6 @@ use std::path::Path;
 
 use differential_equations::ode::ODE;
 use differential_equations::prelude::*;
-use differential_equations::solout::{CrossingDirection, Event, EventConfig};
 use hifitime::Epoch;
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -48,7 +47,7 @@ use serde::Deserialize;
 
 use crate::dynamics::kepler::Elements;
 use crate::dynamics::nongrav::{ConstantAccel, Drag, Srp, Thrust, ThrustArc};
-use crate::dynamics::{self, Dynamics, ForceModel, StateContext, MU_EARTH};
+use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH, StateContext};
 use crate::ephemeris::time::{self, add_ns};
 use crate::ephemeris::{Ephemeris, Format, Frame, Source};
 use crate::error::{Column, InputError, InputErrorKind};
@@ -92,7 +91,10 @@ impl Default for IntegratorSettings {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(rename_all = "lowercase", deny_unknown_fields)]
 pub enum Initial {
-    Cartesian { position_km: [f64; 3], velocity_km_s: [f64; 3] },
+    Cartesian {
+        position_km: [f64; 3],
+        velocity_km_s: [f64; 3],
+    },
     Keplerian(Elements),
 }
 
@@ -156,7 +158,14 @@ impl From<InputError> for SimulateError {
     }
 }
 
-fn scenario_error(path: &Path, text: &str, line: usize, col: usize, found: &str, expected: impl Into<String>) -> InputError {
+fn scenario_error(
+    path: &Path,
+    text: &str,
+    line: usize,
+    col: usize,
+    found: &str,
+    expected: impl Into<String>,
+) -> InputError {
     let _ = text;
     InputError::new(
         InputErrorKind::Malformed,
@@ -185,7 +194,14 @@ impl Scenario {
     /// Reads and validates a scenario file.
     pub fn read(path: &Path) -> Result<Prepared, SimulateError> {
         let text = std::fs::read_to_string(path).map_err(|e| {
-            InputError::new(InputErrorKind::Empty, path, 0, None, e.to_string(), "a readable scenario TOML file")
+            InputError::new(
+                InputErrorKind::Empty,
+                path,
+                0,
+                None,
+                e.to_string(),
+                "a readable scenario TOML file",
+            )
         })?;
         Self::parse(path, &text)
     }
@@ -206,19 +222,40 @@ impl Scenario {
                 }
                 None => (0, 0, String::new()),
             };
-            scenario_error(path, text, line, col, &found, format!("a valid scenario ({})", e.message()))
+            scenario_error(
+                path,
+                text,
+                line,
+                col,
+                &found,
+                format!("a valid scenario ({})", e.message()),
+            )
         })?;
-        let find = |key: &str| text.find(key).map(|o| locate(o)).unwrap_or((0, 0));
+        let find = |key: &str| text.find(key).map(&locate).unwrap_or((0, 0));
         let epoch = parse_epoch(&scenario.epoch).ok_or_else(|| {
             let (l, c) = find("epoch");
-            scenario_error(path, text, l, c, &scenario.epoch, "an epoch with a time scale, e.g. 2024-03-01T00:00:00 UTC")
+            scenario_error(
+                path,
+                text,
+                l,
+                c,
+                &scenario.epoch,
+                "an epoch with a time scale, e.g. 2024-03-01T00:00:00 UTC",
+            )
         })?;
         let positive = |v: f64, key: &str| -> Result<(), InputError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
                 let (l, c) = find(key);
-                Err(scenario_error(path, text, l, c, &v.to_string(), format!("{key} > 0")))
+                Err(scenario_error(
+                    path,
+                    text,
+                    l,
+                    c,
+                    &v.to_string(),
+                    format!("{key} > 0"),
+                ))
             }
         };
         positive(scenario.span_s, "span_s")?;
@@ -233,9 +270,22 @@ impl Scenario {
             match h {
                 Hidden::Thrust { arcs } => {
                     for a in arcs {
-                        if !(a.stop_s > a.start_s) || Vector3::from(a.direction).norm() == 0.0 || !(a.thrust_n >= 0.0) {
+                        if a.stop_s.is_nan()
+                            || a.stop_s <= a.start_s
+                            || Vector3::from(a.direction).norm() == 0.0
+                            || a.thrust_n.is_nan()
+                            || a.thrust_n < 0.0
+                        {
                             let (l, c) = find("arcs");
-                            return Err(scenario_error(path, text, l, c, &format!("{a:?}"), "stop_s > start_s, thrust_n >= 0 and a non-zero direction").into());
+                            return Err(scenario_error(
+                                path,
+                                text,
+                                l,
+                                c,
+                                &format!("{a:?}"),
+                                "stop_s > start_s, thrust_n >= 0 and a non-zero direction",
+                            )
+                            .into());
                         }
                     }
                     hidden.push(Box::new(Thrust { arcs: arcs.clone() }));
@@ -254,7 +304,10 @@ impl Scenario {
             }
         }
         let (r0, v0) = match &scenario.initial {
-            Initial::Cartesian { position_km, velocity_km_s } => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
+            Initial::Cartesian {
+                position_km,
+                velocity_km_s,
+            } => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
             Initial::Keplerian(el) => el.to_state(MU_EARTH).map_err(|e| {
                 let (l, c) = find("keplerian");
                 scenario_error(path, text, l, c, &format!("{el:?}"), e.to_string())
@@ -314,21 +367,6 @@ impl ODE<f64, State7> for Rhs<'_> {
     }
 }
 
-struct Switch<'a> {
-    rhs: &'a Rhs<'a>,
-}
-
-impl Event<f64, State7> for Switch<'_> {
-    fn config(&self) -> EventConfig {
-        EventConfig::new(CrossingDirection::Both, Some(1))
-    }
-
-    fn event(&self, t: f64, y: &State7) -> f64 {
-        let ctx = self.rhs.context(t, y);
-        self.rhs.models.iter().filter_map(|d| d.switching_function(&ctx)).product()
-    }
-}
-
 /// An integrated trajectory at the requested output times.
 #[derive(Debug, Clone)]
 pub struct Trajectory {
@@ -338,68 +376,107 @@ pub struct Trajectory {
     pub steps: usize,
     pub evaluations: usize,
     pub stops: usize,
+    /// Times (s) where a switching function changed sign (shadow entries and exits).
+    pub events_s: Vec<f64>,
 }
 
 /// Integrates `models` (summed) from `y0` at `t = 0` (`epoch`) and returns the states at
 /// `outputs` (sorted, >= 0). Every output time, every breakpoint (burn edges) and every sign
 /// change of the models' switching functions (shadow boundaries) ends an integrator step
 /// exactly: outputs are step end points, never interpolated. (The dense output of the DOP853
-/// in `differential-equations` 0.7 was measured here to be far less accurate than its steps:
-/// 3.6e-5 km against 1.7e-8 km at the step points on a LEO orbit at rtol 1e-12.)
-pub fn integrate(models: &[&Dynamics], epoch: Epoch, y0: State7, outputs: &[f64], settings: &IntegratorSettings) -> Result<Trajectory, SimulateError> {
+/// in `differential-equations` 0.7 was measured here to be far less accurate than its steps,
+/// 3.6e-5 km against 1.7e-8 km at the step points on a LEO orbit at rtol 1e-12, and its event
+/// detection reported spurious events on restarts inside a penumbra; so kappa locates
+/// switching times itself, by bisection on re-integrated sub-intervals, to 1e-6 s.)
+pub fn integrate(
+    models: &[&Dynamics],
+    epoch: Epoch,
+    y0: State7,
+    outputs: &[f64],
+    settings: &IntegratorSettings,
+) -> Result<Trajectory, SimulateError> {
     let rhs = Rhs { models, epoch };
     let end = outputs.last().copied().unwrap_or(0.0);
     let tol = 1e-9;
     // Targets: outputs and breakpoints, sorted; `true` marks an output.
     let mut targets: Vec<(f64, bool)> = outputs.iter().map(|&o| (o, true)).collect();
-    targets.extend(models.iter().flat_map(|d| d.breakpoints()).filter(|&b| b > 0.0 && b < end).map(|b| (b, false)));
+    targets.extend(
+        models
+            .iter()
+            .flat_map(|d| d.breakpoints())
+            .filter(|&b| b > 0.0 && b < end)
+            .map(|b| (b, false)),
+    );
     targets.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let has_switch = models.iter().any(|d| d.switching_function(&rhs.context(0.0, &y0)).is_some());
+    let switches = |t: f64, y: &State7| -> Vec<f64> {
+        let ctx = rhs.context(t, y);
+        models
+            .iter()
+            .flat_map(|d| d.switching_functions(&ctx))
+            .collect()
+    };
     let mut traj = Trajectory {
         t_s: Vec::with_capacity(outputs.len()),
         states: Vec::with_capacity(outputs.len()),
         steps: 0,
         evaluations: 0,
         stops: 0,
+        events_s: Vec::new(),
     };
     let mut t = 0.0;
     let mut y = y0;
-    let mut quiet_until = f64::NEG_INFINITY;
+    let mut g = switches(t, &y);
     for &(target, is_output) in &targets {
-        while t < target - tol {
-            // Right after a stop at a switching boundary, one short stretch without event
-            // detection, so that the boundary just crossed is not found again.
-            let quiet = t < quiet_until;
-            let seg_end = if quiet { quiet_until.min(target) } else { target };
-            let method = ExplicitRungeKutta::dop853()
-                .rtol(settings.rtol)
-                .atol(settings.atol)
-                .h_max(settings.max_step_s)
-                .h0((seg_end - t).min(settings.max_step_s))
-                .max_steps(10_000_000);
-            let ivp = IVP::ode(&rhs, t, seg_end, y).method(method);
-            let solution = if has_switch && !quiet {
-                let sw = Switch { rhs: &rhs };
-                ivp.event(&sw).solve()
-            } else {
-                ivp.solve()
-            }
-            .map_err(|e| SimulateError::Integration { t_s: t, reason: format!("{e:?}") })?;
-            traj.steps += solution.steps.accepted;
-            traj.evaluations += solution.evals.function;
-            let interrupted = matches!(solution.status, Status::Interrupted);
-            let (t_last, y_last) = match (solution.t.last(), solution.y.last()) {
-                (Some(&tl), Some(yl)) => (tl, *yl),
-                _ => return Err(SimulateError::Integration { t_s: t, reason: "no output from the integrator".into() }),
-            };
-            if interrupted && t_last < seg_end - tol {
+        if target > t + tol {
+            let mut y_end = step(&rhs, t, target, &y, settings, &mut traj)?;
+            let mut g_end = switches(target, &y_end);
+            // A switching function changed sign: find the first crossing, stop there, go on.
+            loop {
+                let changed: Vec<usize> = (0..g.len())
+                    .filter(|&k| g[k].signum() != g_end[k].signum() && g[k] != 0.0)
+                    .collect();
+                if changed.is_empty() {
+                    break;
+                }
+                // The earliest crossing among the functions that changed sign.
+                let mut first: Option<(f64, usize)> = None;
+                for &k in &changed {
+                    let (mut lo, mut hi) = (t, target);
+                    let sign = g[k].signum();
+                    while hi - lo > 1e-6 {
+                        let mid = 0.5 * (lo + hi);
+                        let ym = step(&rhs, t, mid, &y, settings, &mut traj)?;
+                        if switches(mid, &ym)[k].signum() == sign {
+                            lo = mid
+                        } else {
+                            hi = mid
+                        }
+                    }
+                    if first.is_none_or(|(tf, _)| hi < tf) {
+                        first = Some((hi, k));
+                    }
+                }
+                let (hi, k) = first.expect("at least one change");
+                let sign = g[k].signum();
+                let y_event = step(&rhs, t, hi, &y, settings, &mut traj)?;
+                traj.events_s.push(hi);
                 traj.stops += 1;
-                quiet_until = t_last + 1.0;
-            } else if t_last < seg_end - tol {
-                return Err(SimulateError::Integration { t_s: t_last, reason: "the integrator stopped early".into() });
+                t = hi;
+                y = y_event;
+                g = switches(t, &y);
+                // At the crossing the function is ~0: take the side it is heading to.
+                g[k] = -sign;
+                if target > t + tol {
+                    y_end = step(&rhs, t, target, &y, settings, &mut traj)?;
+                    g_end = switches(target, &y_end);
+                } else {
+                    y_end = y;
+                    g_end = g.clone();
+                }
             }
-            t = if interrupted { t_last } else { seg_end };
-            y = y_last;
+            t = target;
+            y = y_end;
+            g = g_end;
         }
         if is_output {
             traj.t_s.push(target);
@@ -409,6 +486,43 @@ pub fn integrate(models: &[&Dynamics], epoch: Epoch, y0: State7, outputs: &[f64]
         }
     }
     Ok(traj)
+}
+
+/// One DOP853 integration from `t0` to `t1`, returning the state at `t1` exactly.
+fn step(
+    rhs: &Rhs,
+    t0: f64,
+    t1: f64,
+    y0: &State7,
+    settings: &IntegratorSettings,
+    traj: &mut Trajectory,
+) -> Result<State7, SimulateError> {
+    let method = ExplicitRungeKutta::dop853()
+        .rtol(settings.rtol)
+        .atol(settings.atol)
+        .h_max(settings.max_step_s)
+        .h0((t1 - t0).min(settings.max_step_s))
+        .max_steps(10_000_000);
+    let solution = IVP::ode(rhs, t0, t1, *y0)
+        .method(method)
+        .solve()
+        .map_err(|e| SimulateError::Integration {
+            t_s: t0,
+            reason: format!("{e:?}"),
+        })?;
+    traj.steps += solution.steps.accepted;
+    traj.evaluations += solution.evals.function;
+    match (solution.t.last(), solution.y.last()) {
+        (Some(&tl), Some(yl)) if (tl - t1).abs() <= 1e-9 * t1.abs().max(1.0) => Ok(*yl),
+        (Some(&tl), _) => Err(SimulateError::Integration {
+            t_s: tl,
+            reason: format!("stopped before t = {t1} s"),
+        }),
+        _ => Err(SimulateError::Integration {
+            t_s: t0,
+            reason: "no output from the integrator".into(),
+        }),
+    }
 }
 
 /// Output of a simulation.
@@ -441,8 +555,16 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
     let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
     let traj = integrate(&[&p.known, &p.hidden], p.epoch, y0, &outputs, &s.integrator)?;
-    let rhs = Rhs { models: &[&p.hidden], epoch: p.epoch };
-    let hidden_accel: Vec<Vector3<f64>> = traj.t_s.iter().zip(&traj.states).map(|(&t, y)| p.hidden.acceleration(&rhs.context(t, y))).collect();
+    let rhs = Rhs {
+        models: &[&p.hidden],
+        epoch: p.epoch,
+    };
+    let hidden_accel: Vec<Vector3<f64>> = traj
+        .t_s
+        .iter()
+        .zip(&traj.states)
+        .map(|(&t, y)| p.hidden.acceleration(&rhs.context(t, y)))
+        .collect();
     let mut e = Ephemeris::new(
         s.name.clone(),
         Frame::from_name(&s.frame),
@@ -459,23 +581,46 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     let noisy = noise.sigma_km > 0.0 || noise.sigma_km_s > 0.0;
     let with_vel = !noisy || noise.velocities;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(noise.seed);
-    let pos_noise = Normal::new(0.0, noise.sigma_km.max(0.0)).map_err(|e| SimulateError::Integration { t_s: 0.0, reason: e.to_string() })?;
-    let vel_noise = Normal::new(0.0, noise.sigma_km_s.max(0.0)).map_err(|e| SimulateError::Integration { t_s: 0.0, reason: e.to_string() })?;
+    let pos_noise =
+        Normal::new(0.0, noise.sigma_km.max(0.0)).map_err(|e| SimulateError::Integration {
+            t_s: 0.0,
+            reason: e.to_string(),
+        })?;
+    let vel_noise =
+        Normal::new(0.0, noise.sigma_km_s.max(0.0)).map_err(|e| SimulateError::Integration {
+            t_s: 0.0,
+            reason: e.to_string(),
+        })?;
     for (&t, y) in traj.t_s.iter().zip(&traj.states) {
         let mut r = Vector3::new(y[0], y[1], y[2]);
         let mut v = Vector3::new(y[3], y[4], y[5]);
         if noise.sigma_km > 0.0 {
-            r += Vector3::new(pos_noise.sample(&mut rng), pos_noise.sample(&mut rng), pos_noise.sample(&mut rng));
+            r += Vector3::new(
+                pos_noise.sample(&mut rng),
+                pos_noise.sample(&mut rng),
+                pos_noise.sample(&mut rng),
+            );
         }
         if with_vel && noise.sigma_km_s > 0.0 {
-            v += Vector3::new(vel_noise.sample(&mut rng), vel_noise.sample(&mut rng), vel_noise.sample(&mut rng));
+            v += Vector3::new(
+                vel_noise.sample(&mut rng),
+                vel_noise.sample(&mut rng),
+                vel_noise.sample(&mut rng),
+            );
         }
         e.push((t * 1e9).round() as i64, r, with_vel.then_some(v), None, 0);
     }
     e.comments = vec![
         format!("scenario {}", s.name),
         format!("known {}", p.known.name()),
-        format!("hidden {}", if p.hidden.models.is_empty() { "none".to_string() } else { p.hidden.name() }),
+        format!(
+            "hidden {}",
+            if p.hidden.models.is_empty() {
+                "none".to_string()
+            } else {
+                p.hidden.name()
+            }
+        ),
         format!(
             "noise sigma_km {} sigma_km_s {} seed {}",
             noise.sigma_km, noise.sigma_km_s, noise.seed
@@ -494,14 +639,32 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
 }
 
 /// Writes the truth file: `t,ax,ay,az` (km/s^2, output frame) with the ephemeris' header.
-pub fn write_truth<W: Write>(out: &mut W, sim: &Simulated, path: &Path) -> Result<(), crate::error::OutputError> {
-    let io = |source| crate::error::OutputError::Io { path: path.to_path_buf(), source };
+pub fn write_truth<W: Write>(
+    out: &mut W,
+    sim: &Simulated,
+    path: &Path,
+) -> Result<(), crate::error::OutputError> {
+    let io = |source| crate::error::OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let e = &sim.ephemeris;
     let mut w = std::io::BufWriter::new(out);
-    writeln!(w, "# kappa {} truth: hidden acceleration, km/s^2", env!("CARGO_PKG_VERSION")).map_err(io)?;
+    writeln!(
+        w,
+        "# kappa {} truth: hidden acceleration, km/s^2",
+        env!("CARGO_PKG_VERSION")
+    )
+    .map_err(io)?;
     writeln!(w, "# object: {}", e.object).map_err(io)?;
     writeln!(w, "# frame: {}", e.frame.name).map_err(io)?;
-    writeln!(w, "# epoch: {} {}", time::format_calendar(e.origin, 3), time::scale_name(e.time_scale())).map_err(io)?;
+    writeln!(
+        w,
+        "# epoch: {} {}",
+        time::format_calendar(e.origin, 3),
+        time::scale_name(e.time_scale())
+    )
+    .map_err(io)?;
     for c in &e.comments {
         writeln!(w, "# comment {c}").map_err(io)?;
     }
@@ -509,7 +672,11 @@ pub fn write_truth<W: Write>(out: &mut W, sim: &Simulated, path: &Path) -> Resul
     let mut b = ryu::Buffer::new();
     for (k, a) in sim.hidden_accel.iter().enumerate() {
         let t = time::format_seconds_ns(e.offsets_ns[k]);
-        let (x, y, z) = (b.format(a.x).to_string(), b.format(a.y).to_string(), b.format(a.z).to_string());
+        let (x, y, z) = (
+            b.format(a.x).to_string(),
+            b.format(a.y).to_string(),
+            b.format(a.z).to_string(),
+        );
         writeln!(w, "{t},{x},{y},{z}").map_err(io)?;
     }
     w.flush().map_err(io)
@@ -527,23 +694,52 @@ mod tests {
 
     #[test]
     fn two_body_matches_kepler_and_conserves_integrals() {
-        let el = Elements { a_km: 7078.0, e: 0.01, i_deg: 51.6, raan_deg: 10.0, argp_deg: 20.0, nu_deg: 0.0 };
+        let el = Elements {
+            a_km: 7078.0,
+            e: 0.01,
+            i_deg: 51.6,
+            raan_deg: 10.0,
+            argp_deg: 20.0,
+            nu_deg: 0.0,
+        };
         let (r0, v0) = el.to_state(MU_EARTH).unwrap();
         let period = 2.0 * std::f64::consts::PI * (el.a_km.powi(3) / MU_EARTH).sqrt();
         let outputs: Vec<f64> = (0..=100).map(|k| k as f64 * period / 10.0).collect();
         let d = two_body();
         let epoch = Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, hifitime::TimeScale::TT);
-        let traj = integrate(&[&d], epoch, [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0], &outputs, &IntegratorSettings::default()).unwrap();
-        let energy = |y: &State7| 0.5 * (y[3] * y[3] + y[4] * y[4] + y[5] * y[5]) - MU_EARTH / (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt();
-        let h = |y: &State7| Vector3::new(y[0], y[1], y[2]).cross(&Vector3::new(y[3], y[4], y[5])).norm();
+        let traj = integrate(
+            &[&d],
+            epoch,
+            [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0],
+            &outputs,
+            &IntegratorSettings::default(),
+        )
+        .unwrap();
+        let energy = |y: &State7| {
+            0.5 * (y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
+                - MU_EARTH / (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt()
+        };
+        let h = |y: &State7| {
+            Vector3::new(y[0], y[1], y[2])
+                .cross(&Vector3::new(y[3], y[4], y[5]))
+                .norm()
+        };
         let (e0, h0) = (energy(&traj.states[0]), h(&traj.states[0]));
         for (t, y) in traj.t_s.iter().zip(&traj.states) {
             // Ten orbits at rtol 1e-12: integrals to 1e-12 relative (the target).
-            assert!(((energy(y) - e0) / e0).abs() < 1e-12, "energy at {t}: {:e}", (energy(y) - e0) / e0);
+            assert!(
+                ((energy(y) - e0) / e0).abs() < 1e-12,
+                "energy at {t}: {:e}",
+                (energy(y) - e0) / e0
+            );
             assert!(((h(y) - h0) / h0).abs() < 1e-12, "h at {t}");
             let (rk, _) = kepler::propagate(&r0, &v0, MU_EARTH, *t);
             // Position error grows ~linearly; 1e-12 relative per orbit is ~7e-8 km after ten.
-            assert!((Vector3::new(y[0], y[1], y[2]) - rk).norm() < 1e-6, "position at {t}: {}", (Vector3::new(y[0], y[1], y[2]) - rk).norm());
+            assert!(
+                (Vector3::new(y[0], y[1], y[2]) - rk).norm() < 1e-6,
+                "position at {t}: {}",
+                (Vector3::new(y[0], y[1], y[2]) - rk).norm()
+            );
         }
     }
 }

@@ -1,0 +1,349 @@
+//! The simulator: integrator accuracy on known solutions, force-model physics, the truth
+//! file, noise statistics, and byte-for-byte regeneration of the fixtures.
+
+mod common;
+
+use std::path::Path;
+
+use common::assert_close;
+use hifitime::{Epoch, TimeScale};
+use kappa::dynamics::gravity::{TwoBody, Zonal};
+use kappa::dynamics::kepler::Elements;
+use kappa::dynamics::nongrav::{Shadow, Srp, sunlit_fraction};
+use kappa::dynamics::{Dynamics, MU_EARTH, R_EARTH, StateContext, bodies, kepler};
+use kappa::ephemeris::{ReadOptions, read};
+use kappa::simulate::{IntegratorSettings, Noise, Scenario, integrate};
+use nalgebra::Vector3;
+
+fn epoch() -> Epoch {
+    Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, TimeScale::UTC)
+}
+
+fn state(el: &Elements, mass: f64) -> [f64; 7] {
+    let (r, v) = el.to_state(MU_EARTH).unwrap();
+    [r.x, r.y, r.z, v.x, v.y, v.z, mass]
+}
+
+#[test]
+fn j2_nodal_regression_matches_the_secular_rate() {
+    let el = Elements {
+        a_km: 7078.1363,
+        e: 0.001,
+        i_deg: 60.0,
+        raan_deg: 30.0,
+        argp_deg: 0.0,
+        nu_deg: 0.0,
+    };
+    let d = Dynamics::new(vec![
+        Box::new(TwoBody { mu: MU_EARTH }),
+        Box::new(Zonal::new(2)),
+    ]);
+    let n = (MU_EARTH / el.a_km.powi(3)).sqrt();
+    let period = 2.0 * std::f64::consts::PI / n;
+    let span = 80.0 * period; // ~5.5 days: the secular drift dwarfs the short-period terms
+    let traj = integrate(
+        &[&d],
+        epoch(),
+        state(&el, 1.0),
+        &[0.0, span],
+        &IntegratorSettings::default(),
+    )
+    .unwrap();
+    let raan = |y: &[f64; 7]| {
+        let h = Vector3::new(y[0], y[1], y[2]).cross(&Vector3::new(y[3], y[4], y[5]));
+        h.x.atan2(-h.y)
+    };
+    let drift = (raan(&traj.states[1]) - raan(&traj.states[0])) / span;
+    let p = el.a_km * (1.0 - el.e * el.e);
+    let j2 = Zonal::new(2).j(2);
+    let expected = -1.5 * n * j2 * (R_EARTH / p).powi(2) * (el.i_deg.to_radians()).cos();
+    // The bound: 1 %. Osculating versus mean elements differ by O(J2) ~ 1e-3.
+    assert_close("nodal rate rad/s", expected, drift, 0.0, 0.01);
+}
+
+#[test]
+fn along_track_thrust_raises_a_as_gauss_says() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenarios/leo-thrust.toml"),
+    )
+    .unwrap();
+    let text = text.replace("known = \"zonal:6\"", "known = \"\"");
+    let p = Scenario::parse(Path::new("leo-thrust.toml"), &text).unwrap();
+    let sim = kappa::simulate::run(&p, &Noise::default(), Path::new("mem")).unwrap();
+    let a_of = |y: &[f64; 7]| {
+        let r = Vector3::new(y[0], y[1], y[2]).norm();
+        let v2 = y[3] * y[3] + y[4] * y[4] + y[5] * y[5];
+        1.0 / (2.0 / r - v2 / MU_EARTH)
+    };
+    let k0 = sim
+        .trajectory
+        .t_s
+        .iter()
+        .position(|&t| t == 3600.0)
+        .unwrap();
+    let k1 = sim
+        .trajectory
+        .t_s
+        .iter()
+        .position(|&t| t == 14400.0)
+        .unwrap();
+    let (a0, a1) = (a_of(&sim.truth_states[k0]), a_of(&sim.truth_states[k1]));
+    // Gauss: da/dt = 2 a^2 v a_t / mu, for a near-circular orbit 2 a_t / n; with the mass
+    // falling from 500 kg at 0.1 N / (1500 s g0), integrate a_t = T/m(t) exactly.
+    let mdot = 0.1 / (1500.0 * kappa::dynamics::G0);
+    let dt = 10_800.0;
+    let mean_accel = 0.1 * 1e-3 / mdot * (500.0f64.ln() - (500.0 - mdot * dt).ln()) / dt;
+    let n = (MU_EARTH / a0.powi(3)).sqrt();
+    let expected = 2.0 * mean_accel / n * dt;
+    // e = 0.001 and the change of n along the way: O(1e-3) of the estimate.
+    assert_close("delta a km", expected, a1 - a0, 0.0, 0.01);
+    // Mass bookkeeping.
+    assert_close(
+        "final mass",
+        500.0 - mdot * dt,
+        sim.truth_states.last().unwrap()[6],
+        1e-9,
+        0.0,
+    );
+}
+
+#[test]
+fn shadow_entries_and_exits_are_where_the_sunlit_fraction_switches() {
+    // LEO with SRP and a conical shadow: the integrator must stop at each penumbra and umbra
+    // boundary. Check against an independent search on the Kepler orbit (SRP moves the
+    // satellite by metres per orbit: ~1 ms in boundary time).
+    let el = Elements {
+        a_km: 7078.1363,
+        e: 0.001,
+        i_deg: 51.6,
+        raan_deg: 0.0,
+        argp_deg: 0.0,
+        nu_deg: 0.0,
+    };
+    let srp = Srp {
+        cr: 1.3,
+        area_to_mass_m2_kg: 0.02,
+        shadow: Shadow::Conical,
+    };
+    let d = Dynamics::new(vec![Box::new(TwoBody { mu: MU_EARTH }), Box::new(srp)]);
+    let period = 2.0 * std::f64::consts::PI * (el.a_km.powi(3) / MU_EARTH).sqrt();
+    let outputs: Vec<f64> = (0..=(2.0 * period / 60.0) as usize)
+        .map(|k| k as f64 * 60.0)
+        .collect();
+    let traj = integrate(
+        &[&d],
+        epoch(),
+        state(&el, 1.0),
+        &outputs,
+        &IntegratorSettings::default(),
+    )
+    .unwrap();
+    assert!(
+        traj.events_s.len() >= 4,
+        "two orbits cross penumbra and umbra twice each: {:?}",
+        traj.events_s
+    );
+    let (r0, v0) = el.to_state(MU_EARTH).unwrap();
+    let g = |t: f64| {
+        let (r, _) = kepler::propagate(&r0, &v0, MU_EARTH, t);
+        let e = kappa::ephemeris::time::add_ns(epoch(), (t * 1e9).round() as i64);
+        sunlit_fraction(Shadow::Conical, &r, &bodies::sun_position(e)).1[0]
+            * sunlit_fraction(Shadow::Conical, &r, &bodies::sun_position(e)).1[1]
+    };
+    for &te in &traj.events_s {
+        // Bisection on the Kepler orbit in a 2 s bracket (umbra and penumbra edges are ~8 s
+        // apart in LEO) around the integrator's event.
+        let (mut lo, mut hi) = (te - 1.0, te + 1.0);
+        assert!(
+            g(lo).signum() != g(hi).signum(),
+            "a boundary lies near {te}"
+        );
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if g(mid).signum() == g(lo).signum() {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        assert_close("shadow boundary time s", lo, te, 0.05, 0.0);
+    }
+}
+
+#[test]
+fn truth_is_the_hidden_models_on_the_noise_free_states() {
+    for name in ["gnss-srp", "geo-rtn"] {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("fixtures/scenarios/{name}.toml"));
+        let p = Scenario::read(&path).unwrap();
+        let truth = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("fixtures/sim/{name}-truth.csv")),
+        )
+        .unwrap();
+        let eph = &read(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("fixtures/sim/{name}.csv")),
+            &ReadOptions::default(),
+        )
+        .unwrap()
+        .ephemerides[0];
+        let rows: Vec<Vec<f64>> = truth
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
+            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), eph.len());
+        let v = eph.velocities.as_ref().unwrap();
+        for (k, row) in rows.iter().enumerate() {
+            let ctx = StateContext {
+                epoch: eph.epoch(k),
+                t_s: eph.t_s(k),
+                r: eph.positions[k],
+                v: v[k],
+                mass_kg: p.scenario.mass_kg,
+            };
+            let a = p.hidden.acceleration(&ctx);
+            // The files hold shortest round-trip floats: equality to the last bit.
+            assert_eq!(Vector3::new(row[1], row[2], row[3]), a, "{name} row {k}");
+            assert_eq!(row[0], eph.t_s(k));
+        }
+        if name == "gnss-srp" {
+            // Sun + Moon + SRP on a GPS orbit: ~5e-9 km/s^2 lunisolar, ~1e-10 SRP.
+            let mean = rows
+                .iter()
+                .map(|r| (r[1] * r[1] + r[2] * r[2] + r[3] * r[3]).sqrt())
+                .sum::<f64>()
+                / rows.len() as f64;
+            assert!(
+                mean > 1e-9 && mean < 1e-8,
+                "hidden acceleration magnitude {mean:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn position_noise_has_the_requested_sigma() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim");
+    let clean = &read(&dir.join("leo-coast.csv"), &ReadOptions::default())
+        .unwrap()
+        .ephemerides[0];
+    for (file, sigma) in [("leo-coast-1m.csv", 0.001), ("leo-coast-10m.csv", 0.010)] {
+        let noisy = &read(&dir.join(file), &ReadOptions::default())
+            .unwrap()
+            .ephemerides[0];
+        assert!(
+            noisy.velocities.is_none(),
+            "noisy output carries t, x, y, z only"
+        );
+        let d: Vec<f64> = noisy
+            .positions
+            .iter()
+            .zip(&clean.positions)
+            .flat_map(|(a, b)| (a - b).iter().copied().collect::<Vec<_>>())
+            .collect();
+        let n = d.len() as f64;
+        let mean = d.iter().sum::<f64>() / n;
+        let sd = (d.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0)).sqrt();
+        // 6483 draws: the sample sd has relative sd 1/sqrt(2n) = 0.9 %; 5 of those. The mean
+        // has sd sigma/sqrt(n) = 1.2 % of sigma; 5 of those.
+        assert_close(
+            &format!("{file} sd"),
+            sigma,
+            sd,
+            0.0,
+            5.0 / (2.0 * n).sqrt(),
+        );
+        assert!(mean.abs() < 5.0 * sigma / n.sqrt(), "{file} mean {mean}");
+        let text = std::fs::read_to_string(dir.join(file)).unwrap();
+        assert!(text.contains("seed"), "the seed is recorded in the header");
+    }
+}
+
+#[test]
+fn simulate_regenerates_every_fixture_byte_for_byte() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for entry in std::fs::read_dir(root.join("fixtures/scenarios")).unwrap() {
+        let s = entry.unwrap().path();
+        let name = s.file_stem().unwrap().to_string_lossy().into_owned();
+        let runs: [(&str, Vec<&str>); 3] = [
+            ("", vec![]),
+            ("-1m", vec!["--noise-km", "0.001", "--seed", "1"]),
+            ("-10m", vec!["--noise-km", "0.010", "--seed", "2"]),
+        ];
+        for (suffix, extra) in runs {
+            let out = tmp.path().join(format!("{name}{suffix}.csv"));
+            let truth = tmp.path().join(format!("{name}-truth.csv"));
+            let mut args: Vec<String> = vec![
+                "simulate".into(),
+                s.to_string_lossy().into(),
+                "--out".into(),
+                out.to_string_lossy().into(),
+            ];
+            if suffix.is_empty() {
+                args.push("--truth".into());
+                args.push(truth.to_string_lossy().into());
+            }
+            args.extend(extra.iter().map(|x| x.to_string()));
+            let st = std::process::Command::new(common::kappa_bin())
+                .args(&args)
+                .output()
+                .unwrap();
+            assert_eq!(
+                st.status.code(),
+                Some(0),
+                "{}",
+                String::from_utf8_lossy(&st.stderr)
+            );
+            let expect =
+                std::fs::read(root.join(format!("fixtures/sim/{name}{suffix}.csv"))).unwrap();
+            assert!(
+                std::fs::read(&out).unwrap() == expect,
+                "fixtures/sim/{name}{suffix}.csv differs; run fixtures/regenerate.sh"
+            );
+            if suffix.is_empty() {
+                let expect =
+                    std::fs::read(root.join(format!("fixtures/sim/{name}-truth.csv"))).unwrap();
+                assert!(
+                    std::fs::read(&truth).unwrap() == expect,
+                    "fixtures/sim/{name}-truth.csv differs"
+                );
+            }
+            checked += 1;
+        }
+        // Every fixture is under 1 MB.
+        for f in std::fs::read_dir(root.join("fixtures/sim")).unwrap() {
+            assert!(f.unwrap().metadata().unwrap().len() < 1_000_000);
+        }
+    }
+    assert!(checked >= 15, "{checked}");
+}
+
+#[test]
+fn scenario_errors_are_located() {
+    let bad = "name = \"x\"\nepoch = \"2024-03-01T00:00:00 UTC\"\nspan_s = 100.0\nstep_s = -1.0\n[initial.keplerian]\na_km = 7000.0\ne = 0.0\ni_deg = 0.0\nraan_deg = 0.0\nargp_deg = 0.0\nnu_deg = 0.0\n";
+    let err = match Scenario::parse(Path::new("bad.toml"), bad) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("negative step accepted"),
+    };
+    assert!(
+        err.contains("bad.toml:4") && err.contains("step_s > 0"),
+        "{err}"
+    );
+    let bad = bad.replace("step_s = -1.0", "step_s = 10.0\nwarp = 9");
+    let err = match Scenario::parse(Path::new("bad.toml"), &bad) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("unknown key accepted"),
+    };
+    assert!(err.contains("bad.toml:5") && err.contains("warp"), "{err}");
+    let bad = bad.replace("warp = 9\n", "known = \"zonal:9\"\n");
+    let err = match Scenario::parse(Path::new("bad.toml"), &bad) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("zonal:9 accepted"),
+    };
+    assert!(
+        err.contains("bad.toml:5") && err.contains("degree must be 2..6"),
+        "{err}"
+    );
+}
