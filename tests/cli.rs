@@ -183,7 +183,6 @@ fn reserved_subcommands_say_so() {
         "curvature",
         "template",
         "screen",
-        "simulate",
         "control",
         "gte",
     ] {
