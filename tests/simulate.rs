@@ -347,3 +347,160 @@ fn scenario_errors_are_located() {
         "{err}"
     );
 }
+
+#[test]
+fn cr3bp_conserves_the_jacobi_constant() {
+    use kappa::dynamics::special::Cr3bp;
+    let sys = Cr3bp::earth_moon();
+    let d = Dynamics::new(vec![Box::new(sys)]);
+    let (r, v) = sys.to_km(
+        &Vector3::new(0.507_849_415, 0.866_025_403_784_439, 0.0),
+        &Vector3::zeros(),
+    );
+    let outputs: Vec<f64> = (0..=90).map(|k| k as f64 * 86_400.0).collect();
+    let traj = integrate(
+        &[&d],
+        epoch(),
+        [r.x, r.y, r.z, v.x, v.y, v.z, 1.0],
+        &outputs,
+        &IntegratorSettings::default(),
+    )
+    .unwrap();
+    let c = |y: &[f64; 7]| {
+        let (rn, vn) = sys.to_normalised(
+            &Vector3::new(y[0], y[1], y[2]),
+            &Vector3::new(y[3], y[4], y[5]),
+        );
+        sys.jacobi(&rn, &vn)
+    };
+    let c0 = c(&traj.states[0]);
+    for (t, y) in traj.t_s.iter().zip(&traj.states) {
+        // The bound, 1e-10 relative, at rtol 1e-12 over 90 days (21 normalised time units).
+        assert_close(&format!("Jacobi constant at {t} s"), c0, c(y), 0.0, 1e-10);
+    }
+    // A tadpole: the libration stays on the L4 side, between the Moon (0 deg) and L3
+    // (180 deg) as seen from the barycentre, and at about the Moon's distance.
+    for y in &traj.states {
+        let (rn, _) = sys.to_normalised(&Vector3::new(y[0], y[1], y[2]), &Vector3::zeros());
+        let angle = rn.y.atan2(rn.x).to_degrees();
+        assert!(
+            angle > 10.0 && angle < 170.0,
+            "left the tadpole region: {angle} deg"
+        );
+        // Measured: 0.897 to 1.065 L over the 90 days.
+        assert!((rn.norm() - 1.0).abs() < 0.15, "{}", rn.norm());
+    }
+}
+
+#[test]
+fn clohessy_wiltshire_closed_form_matches_integration_and_the_exact_dynamics() {
+    use kappa::dynamics::special::Hill;
+    let a = 42_164.17;
+    let lin = Hill {
+        a_km: a,
+        mu: MU_EARTH,
+        linear: true,
+    };
+    let exact = Hill {
+        a_km: a,
+        mu: MU_EARTH,
+        linear: false,
+    };
+    let (r0, v0) = (
+        Vector3::new(1.0, -2.0, 0.5),
+        Vector3::new(1e-5, -2e-4, 3e-5),
+    );
+    let outputs: Vec<f64> = (0..=24).map(|k| k as f64 * 3600.0).collect();
+    let y0 = [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0];
+    let d_lin = Dynamics::new(vec![Box::new(lin)]);
+    let d_ex = Dynamics::new(vec![Box::new(exact)]);
+    let tl = integrate(
+        &[&d_lin],
+        epoch(),
+        y0,
+        &outputs,
+        &IntegratorSettings::default(),
+    )
+    .unwrap();
+    let te = integrate(
+        &[&d_ex],
+        epoch(),
+        y0,
+        &outputs,
+        &IntegratorSettings::default(),
+    )
+    .unwrap();
+    for k in 0..outputs.len() {
+        let (rc, _) = lin.cw_solution(&r0, &v0, outputs[k]);
+        let yl = &tl.states[k];
+        let rl = Vector3::new(yl[0], yl[1], yl[2]);
+        // Integration of the linear equations against their closed form: tolerance-level.
+        assert!(
+            (rl - rc).norm() < 1e-8,
+            "t {}: {}",
+            outputs[k],
+            (rl - rc).norm()
+        );
+        // The exact relative dynamics depart from CW by O(rho^2 / a): a few metres at most
+        // for a 2 km separation over a day (rho^2/a = 1e-4 km, grown by the drift terms).
+        let ye = &te.states[k];
+        let re = Vector3::new(ye[0], ye[1], ye[2]);
+        assert!(
+            (re - rc).norm() < 5e-3,
+            "t {}: exact vs CW {}",
+            outputs[k],
+            (re - rc).norm()
+        );
+    }
+}
+
+#[test]
+fn earth_fixed_integration_with_rotation_terms_matches_inertial() {
+    use kappa::dynamics::special::RotatingFrame;
+    let w = Vector3::new(0.0, 0.0, kappa::frames::EARTH_ROTATION_RATE_RAD_S);
+    let el = Elements {
+        a_km: 7000.0,
+        e: 0.01,
+        i_deg: 40.0,
+        raan_deg: 0.0,
+        argp_deg: 0.0,
+        nu_deg: 0.0,
+    };
+    let (r0, v0) = el.to_state(MU_EARTH).unwrap();
+    // Frames coincide at t = 0; the rotating velocity lacks w x r.
+    let vr0 = v0 - w.cross(&r0);
+    let outputs: Vec<f64> = (0..=12).map(|k| k as f64 * 600.0).collect();
+    let inertial = Dynamics::new(vec![Box::new(TwoBody { mu: MU_EARTH })]);
+    let rotating = Dynamics::new(vec![
+        Box::new(TwoBody { mu: MU_EARTH }),
+        Box::new(RotatingFrame { omega_rad_s: w }),
+    ]);
+    let ti = integrate(
+        &[&inertial],
+        epoch(),
+        [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0],
+        &outputs,
+        &IntegratorSettings::default(),
+    )
+    .unwrap();
+    let tr = integrate(
+        &[&rotating],
+        epoch(),
+        [r0.x, r0.y, r0.z, vr0.x, vr0.y, vr0.z, 1.0],
+        &outputs,
+        &IntegratorSettings::default(),
+    )
+    .unwrap();
+    for k in 0..outputs.len() {
+        let th = w.z * outputs[k];
+        let (s, c) = th.sin_cos();
+        let y = &tr.states[k];
+        let back = Vector3::new(c * y[0] - s * y[1], s * y[0] + c * y[1], y[2]);
+        let yi = &ti.states[k];
+        assert!(
+            (back - Vector3::new(yi[0], yi[1], yi[2])).norm() < 1e-7,
+            "t {}",
+            outputs[k]
+        );
+    }
+}

@@ -17,6 +17,7 @@ pub mod gravity;
 pub mod kepler;
 pub mod local;
 pub mod nongrav;
+pub mod special;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};

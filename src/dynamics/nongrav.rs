@@ -111,6 +111,80 @@ impl ForceModel for Srp {
     }
 }
 
+/// How a flat sail's normal is steered.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "law", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum SailNormal {
+    /// Normal along the Sun-to-sail line (maximum push, straight away from the Sun).
+    SunLine,
+    /// Normal tilted from the Sun line by `cone_deg` towards the velocity (in the plane of
+    /// the Sun line and the velocity): the classic orbit-raising law.
+    Cone { cone_deg: f64 },
+}
+
+/// A flat solar sail: force along the normal n (pointing away from the Sun) with magnitude
+/// (1 + rho) P (AU/d)^2 A cos^2(theta), theta the angle between n and the Sun-to-sail line
+/// (THEORY section 6: the paper's model; a sail can never push sunward). Earth shadow conical.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sail {
+    pub area_m2: f64,
+    /// Reflectivity rho in [0, 1].
+    pub reflectivity: f64,
+    #[serde(flatten)]
+    pub normal: SailNormal,
+}
+
+impl Sail {
+    /// The unit normal at a state, pointing away from the Sun, and the Sun-to-sail unit line.
+    pub fn normal_at(
+        &self,
+        r: &Vector3<f64>,
+        v: &Vector3<f64>,
+        sun: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let u = (r - sun).normalize();
+        let n = match self.normal {
+            SailNormal::SunLine => u,
+            SailNormal::Cone { cone_deg } => {
+                let perp = v - v.dot(&u) * u;
+                if perp.norm() == 0.0 {
+                    u
+                } else {
+                    let (s, c) = cone_deg.to_radians().sin_cos();
+                    c * u + s * perp.normalize()
+                }
+            }
+        };
+        (n, u)
+    }
+}
+
+impl ForceModel for Sail {
+    fn name(&self) -> String {
+        "sail".into()
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        let sun = sun_position(ctx.epoch);
+        let (nu, _) = sunlit_fraction(Shadow::Conical, &ctx.r, &sun);
+        let (n, u) = self.normal_at(&ctx.r, &ctx.v, &sun);
+        let cos = n.dot(&u);
+        if nu == 0.0 || cos <= 0.0 {
+            return Vector3::zeros();
+        }
+        let d = (ctx.r - sun).norm();
+        let p = SOLAR_PRESSURE_1AU * (AU_KM / d).powi(2);
+        nu * (1.0 + self.reflectivity) * p * self.area_m2 / ctx.mass_kg * cos * cos * 1e-3 * n
+    }
+
+    fn switching_functions(&self, ctx: &StateContext) -> Vec<f64> {
+        sunlit_fraction(Shadow::Conical, &ctx.r, &sun_position(ctx.epoch))
+            .1
+            .to_vec()
+    }
+}
+
 /// Exponential atmosphere: base altitude (km), density (kg/m^3), scale height (km). Vallado,
 /// *Fundamentals of Astrodynamics and Applications* (4th ed., 2013), table 8-4.
 pub const EXPONENTIAL_ATMOSPHERE: [(f64, f64, f64); 28] = [
@@ -303,6 +377,36 @@ mod tests {
             "monotone across the penumbra"
         );
         assert!(lit.iter().any(|&f| f > 0.0 && f < 1.0));
+    }
+
+    #[test]
+    fn sail_never_pushes_sunward_and_peaks_on_the_sun_line() {
+        let ctx = StateContext {
+            epoch: hifitime::Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, hifitime::TimeScale::TT),
+            t_s: 0.0,
+            r: Vector3::new(42_164.0, 0.0, 0.0),
+            v: Vector3::new(0.0, 3.07, 0.0),
+            mass_kg: 10.0,
+        };
+        let sun = sun_position(ctx.epoch);
+        let lightsail = |cone: f64| Sail {
+            area_m2: 35.0,
+            reflectivity: 0.999,
+            normal: SailNormal::Cone { cone_deg: cone },
+        };
+        let a0 = lightsail(0.0).acceleration(&ctx);
+        let away = (ctx.r - sun).normalize();
+        assert!(a0.dot(&away) > 0.0);
+        // cos^2 law: 60 deg gives a quarter of the thrust.
+        let a60 = lightsail(60.0).acceleration(&ctx);
+        assert!((a60.norm() / a0.norm() - 0.25).abs() < 1e-12);
+        for cone in [0.0, 30.0, 60.0, 89.0, 90.0, 120.0] {
+            assert!(
+                lightsail(cone).acceleration(&ctx).dot(&away) >= 0.0,
+                "cone {cone}"
+            );
+        }
+        assert_eq!(lightsail(120.0).acceleration(&ctx), Vector3::zeros());
     }
 
     #[test]

@@ -46,7 +46,8 @@ use rand_distr::{Distribution, Normal};
 use serde::Deserialize;
 
 use crate::dynamics::kepler::Elements;
-use crate::dynamics::nongrav::{ConstantAccel, Drag, Srp, Thrust, ThrustArc};
+use crate::dynamics::nongrav::{ConstantAccel, Drag, Sail, Srp, Thrust, ThrustArc};
+use crate::dynamics::special::{Cr3bp, Hill};
 use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH, StateContext};
 use crate::ephemeris::time::{self, add_ns};
 use crate::ephemeris::{Ephemeris, Format, Frame, Source};
@@ -96,6 +97,36 @@ pub enum Initial {
         velocity_km_s: [f64; 3],
     },
     Keplerian(Elements),
+    /// CR3BP normalised units (length L, time 1/n), rotating frame.
+    Normalised {
+        position: [f64; 3],
+        velocity: [f64; 3],
+    },
+}
+
+/// Which world the scenario lives in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum World {
+    /// Earth-centred inertial (EME2000/GCRF), km and s.
+    #[default]
+    Earth,
+    /// The Earth-Moon CR3BP, rotating barycentric frame, in km and s (initial state may be
+    /// given normalised).
+    Cr3bp,
+    /// Hill frame of a target on a circular orbit (`[hill]` table).
+    Hill,
+}
+
+/// The Hill-frame target.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HillTarget {
+    /// Radius of the target's circular orbit, km.
+    pub target_a_km: f64,
+    /// Use the linear Clohessy-Wiltshire equations instead of the exact relative dynamics.
+    #[serde(default)]
+    pub linear: bool,
 }
 
 /// A hidden force of a scenario.
@@ -106,6 +137,7 @@ pub enum Hidden {
     Srp(Srp),
     Drag(Drag),
     ConstantAccel(ConstantAccel),
+    Sail(Sail),
     Gravity { spec: String },
 }
 
@@ -124,9 +156,16 @@ pub struct Scenario {
     /// Initial mass, kg. Default 1000.
     #[serde(default = "default_mass")]
     pub mass_kg: f64,
-    /// Known models beyond two-body (`--model` syntax). Default: two-body only.
+    /// Known models beyond two-body (`--model` syntax). Default: two-body only. Ignored
+    /// (must be empty) for the CR3BP and Hill worlds, whose dynamics are the known model.
     #[serde(default)]
     pub known: String,
+    /// Earth (default), cr3bp or hill.
+    #[serde(default)]
+    pub world: World,
+    /// The target of the Hill world.
+    #[serde(default)]
+    pub hill: Option<HillTarget>,
     pub initial: Initial,
     #[serde(default)]
     pub hidden: Vec<Hidden>,
@@ -261,10 +300,45 @@ impl Scenario {
         positive(scenario.span_s, "span_s")?;
         positive(scenario.step_s, "step_s")?;
         positive(scenario.mass_kg, "mass_kg")?;
-        let known = dynamics::parse_gravity_models(&scenario.known).map_err(|e| {
-            let (l, c) = find("known");
-            scenario_error(path, text, l, c, &e.text, e.to_string())
-        })?;
+        let known: Vec<Box<dyn ForceModel>> = match scenario.world {
+            World::Earth => dynamics::parse_gravity_models(&scenario.known).map_err(|e| {
+                let (l, c) = find("known");
+                scenario_error(path, text, l, c, &e.text, e.to_string())
+            })?,
+            World::Cr3bp | World::Hill if !scenario.known.trim().is_empty() => {
+                let (l, c) = find("known");
+                return Err(scenario_error(
+                    path,
+                    text,
+                    l,
+                    c,
+                    &scenario.known,
+                    "no `known` list: the CR3BP or Hill dynamics are the known model",
+                )
+                .into());
+            }
+            World::Cr3bp => vec![Box::new(Cr3bp::earth_moon())],
+            World::Hill => {
+                let Some(h) = scenario.hill else {
+                    let (l, c) = find("world");
+                    return Err(scenario_error(
+                        path,
+                        text,
+                        l,
+                        c,
+                        "hill",
+                        "a [hill] table with target_a_km",
+                    )
+                    .into());
+                };
+                positive(h.target_a_km, "target_a_km")?;
+                vec![Box::new(Hill {
+                    a_km: h.target_a_km,
+                    mu: MU_EARTH,
+                    linear: h.linear,
+                })]
+            }
+        };
         let mut hidden: Vec<Box<dyn ForceModel>> = Vec::new();
         for h in &scenario.hidden {
             match h {
@@ -290,7 +364,14 @@ impl Scenario {
                     }
                     hidden.push(Box::new(Thrust { arcs: arcs.clone() }));
                 }
+                Hidden::Srp(_) | Hidden::Sail(_) | Hidden::Drag(_) | Hidden::Gravity { .. }
+                    if scenario.world != World::Earth =>
+                {
+                    let (l, c) = find("[[hidden]]");
+                    return Err(scenario_error(path, text, l, c, &format!("{h:?}"), "thrust or constant-accel hidden forces in the CR3BP and Hill worlds (the others need Earth-centred inertial states)").into());
+                }
                 Hidden::Srp(s) => hidden.push(Box::new(*s)),
+                Hidden::Sail(s) => hidden.push(Box::new(*s)),
                 Hidden::Drag(d) => hidden.push(Box::new(*d)),
                 Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),
                 Hidden::Gravity { spec } => {
@@ -308,6 +389,21 @@ impl Scenario {
                 position_km,
                 velocity_km_s,
             } => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
+            Initial::Normalised { position, velocity } => {
+                if scenario.world != World::Cr3bp {
+                    let (l, c) = find("normalised");
+                    return Err(scenario_error(
+                        path,
+                        text,
+                        l,
+                        c,
+                        "normalised",
+                        "a normalised initial state only in the cr3bp world",
+                    )
+                    .into());
+                }
+                Cr3bp::earth_moon().to_km(&Vector3::from(*position), &Vector3::from(*velocity))
+            }
             Initial::Keplerian(el) => el.to_state(MU_EARTH).map_err(|e| {
                 let (l, c) = find("keplerian");
                 scenario_error(path, text, l, c, &format!("{el:?}"), e.to_string())
@@ -565,10 +661,15 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
         .zip(&traj.states)
         .map(|(&t, y)| p.hidden.acceleration(&rhs.context(t, y)))
         .collect();
+    let (frame, center) = match s.world {
+        World::Earth => (s.frame.as_str(), "EARTH"),
+        World::Cr3bp => ("CR3BP-EARTH-MOON", "EARTH-MOON BARYCENTER"),
+        World::Hill => ("HILL", "TARGET"),
+    };
     let mut e = Ephemeris::new(
         s.name.clone(),
-        Frame::from_name(&s.frame),
-        "EARTH",
+        Frame::from_name(frame),
+        center,
         p.epoch,
         Source {
             path: source.to_path_buf(),

@@ -1,0 +1,300 @@
+//! Dynamics with frames of their own: the Earth-Moon circular restricted three-body problem
+//! in the rotating barycentric frame, Hill-frame relative motion (Clohessy-Wiltshire and the
+//! exact nonlinear form), and the Coriolis and centrifugal terms of a uniformly rotating frame
+//! (an Earth-fixed frame). Also the transformations into and out of these frames.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{ForceModel, MU_EARTH, MU_MOON, StateContext};
+
+/// Mean Earth-Moon distance used as the CR3BP length unit, km.
+pub const EARTH_MOON_DISTANCE_KM: f64 = 384_400.0;
+
+/// An Earth-Moon CR3BP: mass parameter and units. Normalised units: length `length_km`,
+/// time `time_s` = 1 / n (n the mean motion), so that the primaries are fixed at
+/// (-mu, 0, 0) (Earth) and (1 - mu, 0, 0) (Moon) and the frame rotates at unit rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cr3bp {
+    pub mu: f64,
+    pub length_km: f64,
+    pub time_s: f64,
+}
+
+impl Cr3bp {
+    /// The Earth-Moon system with mu = GM_Moon / (GM_Earth + GM_Moon) = 0.012150585 (the paper
+    /// uses 1/82.3 Earth masses, 0.01215) and L = 384400 km.
+    pub fn earth_moon() -> Cr3bp {
+        let gm = MU_EARTH + MU_MOON;
+        let l = EARTH_MOON_DISTANCE_KM;
+        Cr3bp {
+            mu: MU_MOON / gm,
+            length_km: l,
+            time_s: (l * l * l / gm).sqrt(),
+        }
+    }
+
+    /// Velocity unit, km/s.
+    pub fn velocity_km_s(&self) -> f64 {
+        self.length_km / self.time_s
+    }
+
+    /// Normalised (r, v) to km and km/s.
+    pub fn to_km(&self, r: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (r * self.length_km, v * self.velocity_km_s())
+    }
+
+    /// km and km/s to normalised (r, v).
+    pub fn to_normalised(
+        &self,
+        r: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        (r / self.length_km, v / self.velocity_km_s())
+    }
+
+    /// Acceleration in normalised units (rotating frame):
+    /// x'' = 2y' + x - (1-mu)(x+mu)/r1^3 - mu(x-1+mu)/r2^3, y'' = -2x' + y - (1-mu)y/r1^3 - mu y/r2^3,
+    /// z'' = -(1-mu)z/r1^3 - mu z/r2^3.
+    pub fn acceleration_normalised(&self, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        let mu = self.mu;
+        let r1 = Vector3::new(r.x + mu, r.y, r.z).norm();
+        let r2 = Vector3::new(r.x - 1.0 + mu, r.y, r.z).norm();
+        let (k1, k2) = ((1.0 - mu) / r1.powi(3), mu / r2.powi(3));
+        Vector3::new(
+            2.0 * v.y + r.x - k1 * (r.x + mu) - k2 * (r.x - 1.0 + mu),
+            -2.0 * v.x + r.y - k1 * r.y - k2 * r.y,
+            -k1 * r.z - k2 * r.z,
+        )
+    }
+
+    /// The Jacobi constant C = x^2 + y^2 + 2(1-mu)/r1 + 2 mu/r2 - |v|^2 (normalised).
+    pub fn jacobi(&self, r: &Vector3<f64>, v: &Vector3<f64>) -> f64 {
+        let mu = self.mu;
+        let r1 = Vector3::new(r.x + mu, r.y, r.z).norm();
+        let r2 = Vector3::new(r.x - 1.0 + mu, r.y, r.z).norm();
+        r.x * r.x + r.y * r.y + 2.0 * (1.0 - mu) / r1 + 2.0 * mu / r2 - v.norm_squared()
+    }
+
+    /// The triangular point L4 (normalised).
+    pub fn l4(&self) -> Vector3<f64> {
+        Vector3::new(0.5 - self.mu, 3.0f64.sqrt() / 2.0, 0.0)
+    }
+
+    /// Barycentric inertial (normalised, axes aligned with the rotating frame at t = 0) to
+    /// rotating, at normalised time `tau`.
+    pub fn inertial_to_rotating(
+        &self,
+        tau: f64,
+        r: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let m = rot_z(-tau);
+        let rr = m * r;
+        let w = Vector3::new(0.0, 0.0, 1.0);
+        (rr, m * v - w.cross(&rr))
+    }
+
+    /// Rotating to barycentric inertial (normalised), at normalised time `tau`.
+    pub fn rotating_to_inertial(
+        &self,
+        tau: f64,
+        r: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let m = rot_z(tau);
+        let w = Vector3::new(0.0, 0.0, 1.0);
+        (m * r, m * (v + w.cross(r)))
+    }
+}
+
+fn rot_z(a: f64) -> Matrix3<f64> {
+    let (s, c) = a.sin_cos();
+    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+impl ForceModel for Cr3bp {
+    fn name(&self) -> String {
+        "cr3bp".into()
+    }
+
+    /// In km and s, in the rotating frame.
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        let (r, v) = self.to_normalised(&ctx.r, &ctx.v);
+        self.acceleration_normalised(&r, &v) * (self.length_km / (self.time_s * self.time_s))
+    }
+}
+
+/// Relative motion in the Hill frame of a target on a circular orbit of radius `a_km`
+/// (x radial out, y along-track, z along the orbit normal; the frame rotates at n).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hill {
+    pub a_km: f64,
+    pub mu: f64,
+    /// Linear Clohessy-Wiltshire equations when true; the exact nonlinear relative dynamics
+    /// otherwise.
+    pub linear: bool,
+}
+
+impl Hill {
+    /// Mean motion of the target, rad/s.
+    pub fn n(&self) -> f64 {
+        (self.mu / self.a_km.powi(3)).sqrt()
+    }
+
+    /// The closed-form Clohessy-Wiltshire solution from (r0, v0) after `t` seconds.
+    pub fn cw_solution(
+        &self,
+        r0: &Vector3<f64>,
+        v0: &Vector3<f64>,
+        t: f64,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let n = self.n();
+        let (s, c) = (n * t).sin_cos();
+        let (x0, y0, z0) = (r0.x, r0.y, r0.z);
+        let (u0, w0, q0) = (v0.x, v0.y, v0.z);
+        let x = (4.0 - 3.0 * c) * x0 + s / n * u0 + 2.0 / n * (1.0 - c) * w0;
+        let y = 6.0 * (s - n * t) * x0 + y0 - 2.0 / n * (1.0 - c) * u0
+            + (4.0 * s - 3.0 * n * t) / n * w0;
+        let z = z0 * c + q0 / n * s;
+        let u = 3.0 * n * s * x0 + c * u0 + 2.0 * s * w0;
+        let w = 6.0 * n * (c - 1.0) * x0 - 2.0 * s * u0 + (4.0 * c - 3.0) * w0;
+        let q = -z0 * n * s + q0 * c;
+        (Vector3::new(x, y, z), Vector3::new(u, w, q))
+    }
+}
+
+impl ForceModel for Hill {
+    fn name(&self) -> String {
+        if self.linear {
+            "cw".into()
+        } else {
+            "hill".into()
+        }
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        let n = self.n();
+        let (r, v) = (&ctx.r, &ctx.v);
+        if self.linear {
+            return Vector3::new(
+                3.0 * n * n * r.x + 2.0 * n * v.y,
+                -2.0 * n * v.x,
+                -n * n * r.z,
+            );
+        }
+        // Chaser at (a + x, y, z) in the rotating frame; target gravity balanced by the
+        // frame's rotation: x'' = 2n y' + n^2 (a + x) - mu (a + x)/rc^3, etc.
+        let p = Vector3::new(self.a_km + r.x, r.y, r.z);
+        let rc3 = p.norm().powi(3);
+        Vector3::new(
+            2.0 * n * v.y + n * n * p.x - self.mu * p.x / rc3,
+            -2.0 * n * v.x + n * n * p.y - self.mu * p.y / rc3,
+            -self.mu * p.z / rc3,
+        )
+    }
+}
+
+/// Coriolis and centrifugal accelerations of a frame rotating uniformly at `omega` (rad/s):
+/// a = -2 w x v - w x (w x r). With w = (0, 0, 7.292115e-5) this turns inertial forces into
+/// those of an Earth-fixed frame (precession, nutation and polar motion neglected).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotatingFrame {
+    pub omega_rad_s: Vector3<f64>,
+}
+
+impl ForceModel for RotatingFrame {
+    fn name(&self) -> String {
+        "rotating-frame".into()
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        let w = self.omega_rad_s;
+        -2.0 * w.cross(&ctx.v) - w.cross(&w.cross(&ctx.r))
+    }
+}
+
+/// The Hill (RTN) frame of a target state: the chaser's relative position and velocity,
+/// with the frame's rotation (rate |h|/r^2 about the normal) taken out of the velocity.
+pub fn inertial_to_hill(
+    target_r: &Vector3<f64>,
+    target_v: &Vector3<f64>,
+    r: &Vector3<f64>,
+    v: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let m = super::local::rtn(target_r, target_v)?;
+    let w = Vector3::new(
+        0.0,
+        0.0,
+        target_r.cross(target_v).norm() / target_r.norm_squared(),
+    );
+    let rho = m.transpose() * (r - target_r);
+    let rho_dot = m.transpose() * (v - target_v) - w.cross(&rho);
+    Some((rho, rho_dot))
+}
+
+/// The inverse of [`inertial_to_hill`].
+pub fn hill_to_inertial(
+    target_r: &Vector3<f64>,
+    target_v: &Vector3<f64>,
+    rho: &Vector3<f64>,
+    rho_dot: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let m = super::local::rtn(target_r, target_v)?;
+    let w = Vector3::new(
+        0.0,
+        0.0,
+        target_r.cross(target_v).norm() / target_r.norm_squared(),
+    );
+    Some((target_r + m * rho, target_v + m * (rho_dot + w.cross(rho))))
+}
+
+/// A state in a local orbital frame of itself has no meaning; this gives the components of
+/// an inertial vector `x` in the RTN or VNC axes of the state (r, v).
+pub fn vector_in_local(
+    frame: super::local::LocalFrame,
+    r: &Vector3<f64>,
+    v: &Vector3<f64>,
+    x: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    Some(frame.axes(r, v)?.transpose() * x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cr3bp_units_round_trip_and_l4_is_an_equilibrium() {
+        let s = Cr3bp::earth_moon();
+        assert!((s.mu - 0.012_150_58).abs() < 1e-7, "{}", s.mu);
+        // T = 1/n = 4.34 days for the Earth-Moon system.
+        assert!(
+            (s.time_s / 86_400.0 - 4.342).abs() < 0.01,
+            "{}",
+            s.time_s / 86_400.0
+        );
+        let (r, v) = (Vector3::new(0.3, -0.2, 0.1), Vector3::new(0.01, 0.5, -0.02));
+        let (rk, vk) = s.to_km(&r, &v);
+        let (r2, v2) = s.to_normalised(&rk, &vk);
+        assert!((r2 - r).norm() < 1e-15 && (v2 - v).norm() < 1e-15);
+        assert!(s.acceleration_normalised(&s.l4(), &Vector3::zeros()).norm() < 1e-15);
+        let (ri, vi) = s.rotating_to_inertial(0.7, &r, &v);
+        let (rr, vr) = s.inertial_to_rotating(0.7, &ri, &vi);
+        assert!((rr - r).norm() < 1e-15 && (vr - v).norm() < 1e-15);
+    }
+
+    #[test]
+    fn hill_frame_round_trip() {
+        let (tr, tv) = (
+            Vector3::new(42_164.0, 10.0, 0.0),
+            Vector3::new(0.0, 3.0747, 0.01),
+        );
+        let (r, v) = (
+            tr + Vector3::new(1.0, 2.0, -3.0),
+            tv + Vector3::new(1e-4, -2e-4, 3e-4),
+        );
+        let (rho, rd) = inertial_to_hill(&tr, &tv, &r, &v).unwrap();
+        let (r2, v2) = hill_to_inertial(&tr, &tv, &rho, &rd).unwrap();
+        assert!((r2 - r).norm() < 1e-9 && (v2 - v).norm() < 1e-15);
+    }
+}
