@@ -1,6 +1,8 @@
 //! The simulator: integrator accuracy on known solutions, force-model physics, the truth
 //! file, noise statistics, and byte-for-byte regeneration of the fixtures.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use std::path::Path;
