@@ -62,6 +62,7 @@
 pub mod dynamics;
 pub mod ephemeris;
 pub mod error;
+pub mod fit;
 pub mod frames;
 pub mod report;
 pub mod simulate;

@@ -1,0 +1,222 @@
+//! Symmetric positive definite banded matrices: LDL^T factorisation, solves, and the
+//! selected inverse (the entries of A^-1 inside the band) by the Takahashi recursion.
+//!
+//! Written here rather than taken from faer because the smoothing fit needs the band of the
+//! inverse (for the trace of the hat matrix and for the Bayesian variance of every derivative)
+//! in O(n w^2), which no crate provides; faer's dense inverse is the reference in the tests.
+
+/// A symmetric banded matrix of order `n` and half-bandwidth `w`, stored by rows:
+/// `band[i * (w + 1) + k] = A[i][i - k]` for k = 0..=w.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Banded {
+    pub n: usize,
+    pub w: usize,
+    pub band: Vec<f64>,
+}
+
+/// The matrix is not positive definite: the pivot at `index` was `pivot`.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("banded matrix not positive definite: pivot {pivot:e} at row {index}")]
+pub struct NotPositiveDefinite {
+    pub index: usize,
+    pub pivot: f64,
+}
+
+impl Banded {
+    /// A zero matrix.
+    pub fn zeros(n: usize, w: usize) -> Banded {
+        Banded {
+            n,
+            w,
+            band: vec![0.0; n * (w + 1)],
+        }
+    }
+
+    /// Entry (i, j) with |i - j| <= w (0 outside the band).
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let (i, j) = if i >= j { (i, j) } else { (j, i) };
+        let k = i - j;
+        if k > self.w { 0.0 } else { self.band[i * (self.w + 1) + k] }
+    }
+
+    /// Adds `x` to entries (i, j) and (j, i), |i - j| <= w.
+    #[inline]
+    pub fn add(&mut self, i: usize, j: usize, x: f64) {
+        let (i, j) = if i >= j { (i, j) } else { (j, i) };
+        self.band[i * (self.w + 1) + (i - j)] += x;
+    }
+
+    /// `self + s * other` (other's bandwidth must not exceed self's).
+    pub fn plus_scaled(&self, s: f64, other: &Banded) -> Banded {
+        let mut out = self.clone();
+        for i in 0..self.n {
+            for k in 0..=other.w.min(i) {
+                out.band[i * (self.w + 1) + k] += s * other.band[i * (other.w + 1) + k];
+            }
+        }
+        out
+    }
+
+    /// The trace of `self * other` for two symmetric banded matrices (sum of elementwise
+    /// products over the common band).
+    pub fn trace_product(&self, other: &Banded) -> f64 {
+        let w = self.w.min(other.w);
+        let mut t = 0.0;
+        for i in 0..self.n {
+            for k in 0..=w.min(i) {
+                let p = self.band[i * (self.w + 1) + k] * other.band[i * (other.w + 1) + k];
+                t += if k == 0 { p } else { 2.0 * p };
+            }
+        }
+        t
+    }
+
+    /// The factorisation A = L D L^T.
+    pub fn ldlt(&self) -> Result<Ldlt, NotPositiveDefinite> {
+        let (n, w) = (self.n, self.w);
+        let mut l = vec![0.0; n * (w + 1)]; // l[i*(w+1)+k] = L[i][i-k], k >= 1
+        let mut d = vec![0.0; n];
+        let scale = (0..n).map(|i| self.get(i, i).abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        for j in 0..n {
+            let lo = j.saturating_sub(w);
+            let mut dj = self.get(j, j);
+            for k in lo..j {
+                let ljk = l[j * (w + 1) + (j - k)];
+                dj -= ljk * ljk * d[k];
+            }
+            if dj.is_nan() || dj <= 1e-15 * scale {
+                return Err(NotPositiveDefinite { index: j, pivot: dj });
+            }
+            d[j] = dj;
+            for i in (j + 1)..(j + w + 1).min(n) {
+                let lo_i = i.saturating_sub(w);
+                let mut s = self.get(i, j);
+                for k in lo_i.max(lo)..j {
+                    s -= l[i * (w + 1) + (i - k)] * l[j * (w + 1) + (j - k)] * d[k];
+                }
+                l[i * (w + 1) + (i - j)] = s / dj;
+            }
+        }
+        Ok(Ldlt { n, w, l, d })
+    }
+}
+
+/// An LDL^T factorisation of a banded SPD matrix.
+#[derive(Debug, Clone)]
+pub struct Ldlt {
+    pub n: usize,
+    pub w: usize,
+    l: Vec<f64>,
+    d: Vec<f64>,
+}
+
+impl Ldlt {
+    #[inline]
+    fn lij(&self, i: usize, j: usize) -> f64 {
+        self.l[i * (self.w + 1) + (i - j)]
+    }
+
+    /// Solves A x = b in place.
+    pub fn solve_in_place(&self, b: &mut [f64]) {
+        let (n, w) = (self.n, self.w);
+        for i in 0..n {
+            let mut s = b[i];
+            for k in i.saturating_sub(w)..i {
+                s -= self.lij(i, k) * b[k];
+            }
+            b[i] = s;
+        }
+        for i in 0..n {
+            b[i] /= self.d[i];
+        }
+        for i in (0..n).rev() {
+            let mut s = b[i];
+            for k in (i + 1)..(i + w + 1).min(n) {
+                s -= self.lij(k, i) * b[k];
+            }
+            b[i] = s;
+        }
+    }
+
+    /// log det A.
+    pub fn log_det(&self) -> f64 {
+        self.d.iter().map(|d| d.ln()).sum()
+    }
+
+    /// The entries of A^-1 within the band (Takahashi et al. 1973): from the last row up,
+    /// S_ij = -sum_{k>i} L_ki S_kj (j > i) and S_ii = 1/d_i - sum_{k>i} L_ki S_ki.
+    pub fn selected_inverse(&self) -> Banded {
+        let (n, w) = (self.n, self.w);
+        let mut s = Banded::zeros(n, w);
+        for i in (0..n).rev() {
+            let hi = (i + w + 1).min(n);
+            for j in ((i + 1)..hi).rev() {
+                let mut acc = 0.0;
+                for k in (i + 1)..hi {
+                    acc -= self.lij(k, i) * s.get(k, j);
+                }
+                s.band[j * (w + 1) + (j - i)] = acc;
+            }
+            let mut acc = 1.0 / self.d[i];
+            for k in (i + 1)..hi {
+                acc -= self.lij(k, i) * s.get(k, i);
+            }
+            s.band[i * (w + 1)] = acc;
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_spd(n: usize, w: usize, seed: u64) -> Banded {
+        let mut x = seed;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((x >> 11) as f64) / (1u64 << 53) as f64 - 0.5
+        };
+        let mut a = Banded::zeros(n, w);
+        for i in 0..n {
+            for k in 1..=w.min(i) {
+                a.add(i, i - k, next());
+            }
+            a.add(i, i, 2.0 * w as f64 + 1.0 + next());
+        }
+        a
+    }
+
+    #[test]
+    fn solve_and_selected_inverse_match_a_dense_inverse() {
+        let (n, w) = (40, 5);
+        let a = random_spd(n, w, 7);
+        let dense = faer::Mat::<f64>::from_fn(n, n, |i, j| a.get(i, j));
+        let inv = dense.partial_piv_lu().inverse();
+        let f = a.ldlt().unwrap();
+        let s = f.selected_inverse();
+        for i in 0..n {
+            for j in i.saturating_sub(w)..=i {
+                assert!((s.get(i, j) - inv[(i, j)]).abs() < 1e-13, "({i},{j})");
+            }
+        }
+        let mut b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let x_ref: Vec<f64> = (0..n).map(|i| (0..n).map(|j| inv[(i, j)] * b[j]).sum()).collect();
+        f.solve_in_place(&mut b);
+        for i in 0..n {
+            assert!((b[i] - x_ref[i]).abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn indefinite_matrices_are_reported_with_the_row() {
+        let mut a = Banded::zeros(3, 1);
+        a.add(0, 0, 1.0);
+        a.add(1, 1, 1.0);
+        a.add(1, 0, 2.0);
+        a.add(2, 2, 1.0);
+        let e = a.ldlt().unwrap_err();
+        assert_eq!(e.index, 1);
+    }
+}

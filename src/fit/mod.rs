@@ -1,0 +1,699 @@
+//! Smoothing fit of positions (and velocities): an [`Ephemeris`] arc becomes a
+//! [`SmoothTrajectory`] giving r, v, a and jerk, each with its 1-sigma, at any time in the arc.
+//!
+//! Generic mode: a penalised B-spline of degree 5 (a P-spline, Eilers & Marx 1996) on uniform
+//! knots, one per median sampling step, with a 5th-order difference penalty. The penalty's
+//! null space is the quartics, so no end condition forces the acceleration or the jerk to
+//! zero (the trap of natural cubic splines). Time is scaled to knot units and positions to O(1)
+//! (mean removed, divided by their RMS spread) before anything is assembled. The normal
+//! equations (B^T W B + lambda P) c = B^T W y are banded (half-bandwidth 5) and solved by a
+//! banded LDL^T in O(N); the band of the inverse (Takahashi recursion) gives both the trace of
+//! the hat matrix and the Bayesian (Wahba 1983) variance of every derivative.
+//!
+//! The smoothing weight: first the one that minimises the unbiased risk estimate
+//! `RSS + 2 sigma^2 tr(H)` (Mallows' C_p) when the noise sigma is known, given (`--sigma-km`)
+//! or estimated, or generalised cross-validation `N RSS / (N - tr H)^2` on request; then, for
+//! Earth orbits in an inertial frame, the one that minimises the mean squared *acceleration*
+//! error (bias measured on a Kepler proxy of the arc, plus the Bayesian variance), which is
+//! several decades heavier: the position-optimal weight leaves the acceleration noisy. The noise
+//! estimate, when not given, comes from the data: the k-th differences of each coordinate on
+//! uniformly spaced stretches have variance C(2k, k) sigma^2 for white noise, while the orbit's
+//! contribution falls as (n dt)^k; sigma is the smallest of the robust (MAD-based) estimates
+//! for k = 3..=16, which is the first k where the orbit no longer dominates.
+//!
+//! Robustness: iteratively reweighted least squares with Huber weights (k = 1.345) on the
+//! largest standardised residual of each sample; samples beyond 5 sigma are listed as
+//! outliers.
+
+pub mod banded;
+pub mod bspline;
+
+use hifitime::Epoch;
+use nalgebra::{Matrix4, Vector3};
+use serde::Serialize;
+
+use banded::{Banded, Ldlt};
+use bspline::{basis, difference_penalty, DEGREE};
+
+use crate::dynamics::{kepler, MU_EARTH};
+use crate::ephemeris::{Ephemeris, Frame, FrameKind};
+
+/// How the smoothing weight is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Smoothing {
+    /// Minimise the unbiased risk estimate with the known or estimated noise (default).
+    Ubre,
+    /// Generalised cross-validation (no noise level needed).
+    Gcv,
+}
+
+/// Settings of the fit. Defaults in [`FitSettings::default`].
+#[derive(Debug, Clone, Serialize)]
+pub struct FitSettings {
+    /// Position noise (1 sigma per coordinate), km. Default: estimated from the data.
+    pub sigma_km: Option<f64>,
+    /// Velocity noise, km/s. Default: estimated from the data when velocities are used.
+    pub sigma_km_s: Option<f64>,
+    /// Default UBRE.
+    pub smoothing: Smoothing,
+    /// Order of the difference penalty. Default 5 (quartic null space): measured on the LEO
+    /// fixtures at 1 m, it halves the end-dominated acceleration error of order 4.
+    pub penalty_order: usize,
+    /// Knot spacing, s. Default: the median sampling step.
+    pub knot_spacing_s: Option<f64>,
+    /// Fit velocities jointly when the ephemeris has them. Default true.
+    pub use_velocities: bool,
+    /// Huber-weighted IRLS. Default true.
+    pub robust: bool,
+    /// Standardised residual beyond which a sample is listed as an outlier. Default 5.
+    pub outlier_sigma: f64,
+    /// Choose the smoothing for the acceleration (see [`fit_generic`]) when the arc is an
+    /// Earth orbit in an inertial frame. Default true.
+    pub target_acceleration: bool,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        FitSettings {
+            sigma_km: None,
+            sigma_km_s: None,
+            smoothing: Smoothing::Ubre,
+            penalty_order: 5,
+            knot_spacing_s: None,
+            use_velocities: true,
+            robust: true,
+            outlier_sigma: 5.0,
+            target_acceleration: true,
+        }
+    }
+}
+
+/// Why a fit could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("object {object}: {found} samples; the smoothing fit needs at least {needed}")]
+    TooFewSamples { object: String, found: usize, needed: usize },
+    #[error("object {object}: the normal equations are singular at knot {index} (pivot {pivot:e}); the data do not constrain that part of the arc")]
+    Singular { object: String, index: usize, pivot: f64 },
+    #[error("object {object}: {quantity} is {value}, expected {expected}")]
+    BadSetting { object: String, quantity: String, value: f64, expected: String },
+}
+
+/// The noise level used, and how it was obtained.
+#[derive(Debug, Clone, Serialize)]
+pub struct NoiseEstimate {
+    /// The position sigma used, km.
+    pub sigma_km: f64,
+    /// `given` or `differences:K` (the difference order that gave the estimate).
+    pub method: String,
+    /// sqrt(RSS / (N - tr H)) after the fit, km: a check on the estimate.
+    pub residual_sigma_km: f64,
+    /// Velocity sigma used, km/s, when velocities were fitted.
+    pub sigma_km_s: Option<f64>,
+}
+
+/// A sample whose residual exceeded the outlier threshold.
+#[derive(Debug, Clone, Serialize)]
+pub struct Outlier {
+    pub index: usize,
+    pub t_s: f64,
+    /// Largest standardised residual of the sample's coordinates.
+    pub sigmas: f64,
+}
+
+/// r, v, a, jerk at one time, with per-coordinate 4x4 covariances of (r, v, a, j).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Derivatives {
+    pub t_s: f64,
+    pub r: Vector3<f64>,
+    pub v: Vector3<f64>,
+    pub a: Vector3<f64>,
+    pub j: Vector3<f64>,
+    /// Covariance of (r_c, v_c, a_c, j_c) for each coordinate c; coordinates are independent.
+    pub cov: [Matrix4<f64>; 3],
+}
+
+impl Derivatives {
+    /// 1-sigma of derivative `order` (0 position .. 3 jerk) for each coordinate.
+    pub fn sigma(&self, order: usize) -> Vector3<f64> {
+        Vector3::new(self.cov[0][(order, order)].sqrt(), self.cov[1][(order, order)].sqrt(), self.cov[2][(order, order)].sqrt())
+    }
+}
+
+/// A smooth trajectory fitted to one arc.
+#[derive(Debug, Clone)]
+pub struct SmoothTrajectory {
+    pub object: String,
+    pub frame: Frame,
+    pub center: String,
+    /// The ephemeris' time origin; times are seconds from it.
+    pub origin: Epoch,
+    /// Times of the fitted samples, s.
+    pub sample_times_s: Vec<f64>,
+    /// First knot time and knot spacing, s.
+    pub t0_s: f64,
+    pub h_s: f64,
+    pub intervals: usize,
+    mean_km: Vector3<f64>,
+    scale_km: f64,
+    coef: [Vec<f64>; 3],
+    inverse_band: Banded,
+    /// Noise sigma in scaled units (sigma_km / scale).
+    sigma_scaled: f64,
+    /// log10 of the smoothing weight used (relative to tr G / tr P).
+    pub log10_lambda: f64,
+    /// log10 of the weight that minimises the position risk (UBRE or GCV).
+    pub log10_lambda_position: f64,
+    /// `acceleration` or `position`: which criterion chose `log10_lambda`.
+    pub lambda_choice: String,
+    /// Effective degrees of freedom tr(H) per coordinate.
+    pub effective_dof: f64,
+    pub noise: NoiseEstimate,
+    pub outliers: Vec<Outlier>,
+    pub settings: FitSettings,
+}
+
+/// Minimum number of samples for a fit.
+pub const MIN_SAMPLES: usize = 20;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// Robust white-noise sigma of a series from its k-th differences on uniformly spaced
+/// stretches (steps equal to the median within 1e-6), minimised over k = 3..=16. Returns
+/// (sigma, k), or None with too few uniform stretches.
+pub fn difference_noise(t: &[f64], x: &[f64]) -> Option<(f64, usize)> {
+    let steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let h = median(steps.clone());
+    let uniform: Vec<bool> = steps.iter().map(|s| ((s - h) / h).abs() < 1e-6).collect();
+    let mut best: Option<(f64, usize)> = None;
+    for k in 3..=16usize {
+        let norm = (1..=k).fold(1.0, |acc, i| acc * (k + i) as f64 / i as f64).sqrt(); // sqrt(C(2k,k))
+        let mut diffs = Vec::new();
+        let mut i = 0;
+        while i + k < x.len() {
+            if uniform[i..i + k].iter().all(|&u| u) {
+                let mut d = 0.0;
+                let mut c = 1.0f64;
+                for m in 0..=k {
+                    // (-1)^(k-m) C(k, m) x_{i+m}
+                    let sign = if (k - m) % 2 == 0 { 1.0 } else { -1.0 };
+                    d += sign * c * x[i + m];
+                    c = c * (k - m) as f64 / (m + 1) as f64;
+                }
+                diffs.push(d.abs());
+            }
+            i += 1;
+        }
+        if diffs.len() < 10 {
+            continue;
+        }
+        let sigma = 1.4826 * median(diffs) / norm;
+        if best.is_none_or(|(b, _)| sigma < b) {
+            best = Some((sigma, k));
+        }
+    }
+    best
+}
+
+struct Problem<'a> {
+    u: Vec<f64>,
+    y: [Vec<f64>; 3],
+    /// Velocity observations in scaled units (dx/du) and their weight.
+    vel: Option<([Vec<f64>; 3], f64)>,
+    weights: Vec<f64>,
+    intervals: usize,
+    penalty: Banded,
+    object: &'a str,
+}
+
+impl Problem<'_> {
+    fn n_coef(&self) -> usize {
+        self.intervals + DEGREE
+    }
+
+    fn normal_matrix(&self) -> (Banded, [Vec<f64>; 3]) {
+        let k = self.n_coef();
+        let mut g = Banded::zeros(k, DEGREE);
+        let mut rhs = [vec![0.0; k], vec![0.0; k], vec![0.0; k]];
+        for (i, &u) in self.u.iter().enumerate() {
+            let (m, b) = basis(u, self.intervals);
+            let w = self.weights[i];
+            for a in 0..=DEGREE {
+                for c in 0..=a {
+                    let mut x = w * b[0][a] * b[0][c];
+                    if let Some((_, wv)) = &self.vel {
+                        x += w * wv * b[1][a] * b[1][c];
+                    }
+                    g.add(m + a, m + c, x);
+                }
+                for d in 0..3 {
+                    let mut r = w * b[0][a] * self.y[d][i];
+                    if let Some((v, wv)) = &self.vel {
+                        r += w * wv * b[1][a] * v[d][i];
+                    }
+                    rhs[d][m + a] += r;
+                }
+            }
+        }
+        (g, rhs)
+    }
+
+    /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
+    fn solve(&self, g: &Banded, rhs: &[Vec<f64>; 3], lambda: f64) -> Result<([Vec<f64>; 3], Ldlt, f64, f64), FitError> {
+        let a = g.plus_scaled(lambda, &self.penalty);
+        let f = a.ldlt().map_err(|e| FitError::Singular {
+            object: self.object.to_string(),
+            index: e.index,
+            pivot: e.pivot,
+        })?;
+        let mut coef = rhs.clone();
+        for c in &mut coef {
+            f.solve_in_place(c);
+        }
+        let rss = self.rss(&coef);
+        let tr = f.selected_inverse().trace_product(g);
+        Ok((coef, f, rss, tr))
+    }
+
+    fn residuals(&self, coef: &[Vec<f64>; 3], i: usize) -> ([f64; 3], [f64; 3]) {
+        let (m, b) = basis(self.u[i], self.intervals);
+        let mut rp = [0.0; 3];
+        let mut rv = [0.0; 3];
+        for d in 0..3 {
+            let c = &coef[d][m..m + DEGREE + 1];
+            let fit: f64 = (0..=DEGREE).map(|r| b[0][r] * c[r]).sum();
+            rp[d] = self.y[d][i] - fit;
+            if let Some((v, _)) = &self.vel {
+                let fv: f64 = (0..=DEGREE).map(|r| b[1][r] * c[r]).sum();
+                rv[d] = v[d][i] - fv;
+            }
+        }
+        (rp, rv)
+    }
+
+    fn rss(&self, coef: &[Vec<f64>; 3]) -> f64 {
+        let wv = self.vel.as_ref().map_or(0.0, |(_, w)| *w);
+        (0..self.u.len())
+            .map(|i| {
+                let (rp, rv) = self.residuals(coef, i);
+                self.weights[i] * (rp.iter().map(|x| x * x).sum::<f64>() + wv * rv.iter().map(|x| x * x).sum::<f64>())
+            })
+            .sum()
+    }
+}
+
+/// Fits one arc (generic mode). The ephemeris should be a single arc (see
+/// [`Ephemeris::split_arcs`]).
+pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajectory, FitError> {
+    let n = e.len();
+    if n < MIN_SAMPLES {
+        return Err(FitError::TooFewSamples {
+            object: e.object.clone(),
+            found: n,
+            needed: MIN_SAMPLES,
+        });
+    }
+    let t = e.times_s();
+    let t0 = t[0];
+    let span = t[n - 1] - t0;
+    let steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    let h = settings.knot_spacing_s.unwrap_or_else(|| median(steps));
+    if !(h.is_finite() && h > 0.0) {
+        return Err(FitError::BadSetting {
+            object: e.object.clone(),
+            quantity: "knot spacing (s)".into(),
+            value: h,
+            expected: "a positive number of seconds".into(),
+        });
+    }
+    let intervals = ((span / h).ceil() as usize).max(1);
+    let mean = e.positions.iter().sum::<Vector3<f64>>() / n as f64;
+    let scale = (e.positions.iter().map(|r| (r - mean).norm_squared()).sum::<f64>() / n as f64).sqrt().max(1e-3);
+    let u: Vec<f64> = t.iter().map(|&ti| (ti - t0) / h).collect();
+    let coords = |d: usize| -> Vec<f64> { e.positions.iter().map(|r| (r[d] - mean[d]) / scale).collect() };
+    let y = [coords(0), coords(1), coords(2)];
+
+    // Noise.
+    let (sigma_km, method) = match settings.sigma_km {
+        Some(s) => (s, "given".to_string()),
+        None => {
+            let mut est: Vec<(f64, usize)> = (0..3)
+                .filter_map(|d| difference_noise(&t, &e.positions.iter().map(|r| r[d]).collect::<Vec<_>>()))
+                .collect();
+            est.sort_by(|a, b| a.0.total_cmp(&b.0));
+            match est.get(est.len() / 2) {
+                Some(&(s, k)) => (s, format!("differences:{k}")),
+                None => (0.0, "none".to_string()),
+            }
+        }
+    };
+    if !(sigma_km.is_finite() && sigma_km >= 0.0) {
+        return Err(FitError::BadSetting {
+            object: e.object.clone(),
+            quantity: "position sigma (km)".into(),
+            value: sigma_km,
+            expected: "a finite non-negative noise level".into(),
+        });
+    }
+    // Noise-free input: a floor at 1e-12 of the scale keeps the fit well posed.
+    let sigma_s = (sigma_km / scale).max(1e-12);
+
+    let vel = match (&e.velocities, settings.use_velocities) {
+        (Some(v), true) => {
+            let sv = match settings.sigma_km_s {
+                Some(s) => s,
+                None => {
+                    let mut est: Vec<f64> = (0..3)
+                        .filter_map(|d| difference_noise(&t, &v.iter().map(|x| x[d]).collect::<Vec<_>>()).map(|x| x.0))
+                        .collect();
+                    est.sort_by(f64::total_cmp);
+                    est.get(est.len() / 2).copied().unwrap_or(0.0)
+                }
+            };
+            let sv_scaled = (sv * h / scale).max(sigma_s * 1e-6);
+            let conv = |d: usize| -> Vec<f64> { v.iter().map(|x| x[d] * h / scale).collect() };
+            Some(([conv(0), conv(1), conv(2)], (sigma_s / sv_scaled).powi(2), sv))
+        }
+        _ => None,
+    };
+    let mut problem = Problem {
+        u,
+        y,
+        vel: vel.as_ref().map(|(v, w, _)| (v.clone(), *w)),
+        weights: vec![1.0; n],
+        intervals,
+        penalty: difference_penalty(intervals + DEGREE, settings.penalty_order),
+        object: &e.object,
+    };
+    let n_obs = (3 * n * if problem.vel.is_some() { 2 } else { 1 }) as f64;
+
+    let mut outliers = Vec::new();
+    let mut iterations = if settings.robust { 4 } else { 0 };
+    let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
+    loop {
+        let (g, rhs) = problem.normal_matrix();
+        let base = g.trace_product(&identity_like(&g)) / problem.penalty.trace_product(&identity_like(&problem.penalty)).max(f64::MIN_POSITIVE);
+        let criterion = |rss: f64, tr: f64| match settings.smoothing {
+            Smoothing::Ubre => rss + 2.0 * sigma_s * sigma_s * 3.0 * tr,
+            Smoothing::Gcv => n_obs * rss / (n_obs - 3.0 * tr).powi(2),
+        };
+        // A lambda too small to make the system positive definite (more coefficients than
+        // data near the ends) is simply not a candidate.
+        let eval = |s: f64| -> Result<f64, FitError> {
+            match problem.solve(&g, &rhs, base * 10f64.powf(s)) {
+                Ok((_, _, rss, tr)) => Ok(criterion(rss, tr)),
+                Err(FitError::Singular { .. }) => Ok(f64::INFINITY),
+                Err(e) => Err(e),
+            }
+        };
+        // Coarse grid over 30 decades, then golden section in the best bracket.
+        let grid: Vec<f64> = (0..16).map(|k| -10.0 + 2.0 * k as f64).collect();
+        let mut values = Vec::with_capacity(grid.len());
+        for &s in &grid {
+            values.push(eval(s)?);
+        }
+        let best = (0..grid.len()).min_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap();
+        let (mut lo, mut hi) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
+        let phi = 0.5 * (5f64.sqrt() - 1.0);
+        let mut x1 = hi - phi * (hi - lo);
+        let mut x2 = lo + phi * (hi - lo);
+        let (mut f1, mut f2) = (eval(x1)?, eval(x2)?);
+        while hi - lo > 0.05 {
+            if f1 < f2 {
+                hi = x2;
+                x2 = x1;
+                f2 = f1;
+                x1 = hi - phi * (hi - lo);
+                f1 = eval(x1)?;
+            } else {
+                lo = x1;
+                x1 = x2;
+                f1 = f2;
+                x2 = lo + phi * (hi - lo);
+                f2 = eval(x2)?;
+            }
+        }
+        log_lambda = 0.5 * (lo + hi);
+        (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
+        // Robust reweighting.
+        let mut changed = false;
+        outliers.clear();
+        let mut new_w = Vec::with_capacity(n);
+        for i in 0..n {
+            let (rp, _) = problem.residuals(&coef, i);
+            let z = rp.iter().map(|x| x.abs()).fold(0.0, f64::max) / sigma_s;
+            if z > settings.outlier_sigma {
+                outliers.push(Outlier { index: i, t_s: t[i], sigmas: z });
+            }
+            let w = if settings.robust && z > 1.345 { 1.345 / z } else { 1.0 };
+            if (w - problem.weights[i]).abs() > 1e-3 {
+                changed = true;
+            }
+            new_w.push(w);
+        }
+        if iterations == 0 || !changed {
+            break;
+        }
+        iterations -= 1;
+        problem.weights = new_w;
+    }
+    let log_lambda_position = log_lambda;
+    let mut lambda_choice = "position".to_string();
+    if settings.target_acceleration && e.center == "EARTH" && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown) {
+        let (g, rhs) = problem.normal_matrix();
+        let base = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
+        if let Some((s_best, proxy_rhs_coef)) = acceleration_lambda(&problem, &g, base, log_lambda, &coef, &t, h, scale, mean, sigma_s)? {
+            log_lambda = s_best;
+            let _ = proxy_rhs_coef;
+            (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
+            lambda_choice = "acceleration".to_string();
+        }
+    }
+    let dof = (n_obs - 3.0 * tr).max(1.0);
+    let residual_sigma_km = (rss / dof).sqrt() * scale;
+    Ok(SmoothTrajectory {
+        object: e.object.clone(),
+        frame: e.frame.clone(),
+        center: e.center.clone(),
+        origin: e.origin,
+        sample_times_s: t,
+        t0_s: t0,
+        h_s: h,
+        intervals,
+        mean_km: mean,
+        scale_km: scale,
+        coef,
+        inverse_band: factor.selected_inverse(),
+        sigma_scaled: sigma_s,
+        log10_lambda: log_lambda,
+        log10_lambda_position: log_lambda_position,
+        lambda_choice,
+        effective_dof: tr,
+        noise: NoiseEstimate {
+            sigma_km,
+            method,
+            residual_sigma_km,
+            sigma_km_s: vel.map(|v| v.2),
+        },
+        outliers,
+        settings: settings.clone(),
+    })
+}
+
+fn trace(b: &Banded) -> f64 {
+    (0..b.n).map(|i| b.get(i, i)).sum()
+}
+
+/// The smoothing weight that minimises the mean squared acceleration error, bias plus
+/// variance. The bias of each candidate is measured exactly on a proxy: the Kepler orbit
+/// through the position-optimal fit's state at mid-arc, sampled at the data times, smoothed
+/// with the candidate and compared with its own -mu r/|r|^3 (ends included). The variance is
+/// the Bayesian variance of the fitted acceleration. Searched from the position optimum up
+/// by 12 decades. Returns None when the proxy cannot be built (a non-elliptic state).
+#[allow(clippy::too_many_arguments)]
+fn acceleration_lambda(
+    problem: &Problem,
+    g: &Banded,
+    base: f64,
+    s0: f64,
+    pilot: &[Vec<f64>; 3],
+    t: &[f64],
+    h: f64,
+    scale: f64,
+    mean: Vector3<f64>,
+    sigma_s: f64,
+) -> Result<Option<(f64, ())>, FitError> {
+    let n = t.len();
+    let mid = n / 2;
+    let (m, b) = basis(problem.u[mid], problem.intervals);
+    let val = |k: usize, d: usize| -> f64 { (0..=DEGREE).map(|r| b[k][r] * pilot[d][m + r]).sum() };
+    let r_mid = Vector3::new(val(0, 0), val(0, 1), val(0, 2)) * scale + mean;
+    let v_mid = Vector3::new(val(1, 0), val(1, 1), val(1, 2)) * (scale / h);
+    let energy = 0.5 * v_mid.norm_squared() - MU_EARTH / r_mid.norm();
+    if !(energy < 0.0) || r_mid.norm() < 100.0 {
+        return Ok(None);
+    }
+    let mut proxy_y = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+    let mut proxy_v = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+    let mut proxy_a = Vec::with_capacity(n);
+    for i in 0..n {
+        let (r, v) = kepler::propagate(&r_mid, &v_mid, MU_EARTH, t[i] - t[mid]);
+        for d in 0..3 {
+            proxy_y[d][i] = (r[d] - mean[d]) / scale;
+            proxy_v[d][i] = v[d] * h / scale;
+        }
+        proxy_a.push(-MU_EARTH / r.norm().powi(3) * r);
+    }
+    let wv = problem.vel.as_ref().map(|(_, w)| *w);
+    let k = problem.n_coef();
+    let mut rhs = [vec![0.0; k], vec![0.0; k], vec![0.0; k]];
+    for i in 0..n {
+        let (m, b) = basis(problem.u[i], problem.intervals);
+        let w = problem.weights[i];
+        for a in 0..=DEGREE {
+            for d in 0..3 {
+                let mut x = w * b[0][a] * proxy_y[d][i];
+                if let Some(wv) = wv {
+                    x += w * wv * b[1][a] * proxy_v[d][i];
+                }
+                rhs[d][m + a] += x;
+            }
+        }
+    }
+    let acc_factor = scale / (h * h);
+    let risk = |s: f64| -> Result<f64, FitError> {
+        let a = g.plus_scaled(base * 10f64.powf(s), &problem.penalty);
+        let f = match a.ldlt() {
+            Ok(f) => f,
+            Err(_) => return Ok(f64::INFINITY),
+        };
+        let mut c = rhs.clone();
+        for x in &mut c {
+            f.solve_in_place(x);
+        }
+        let inv = f.selected_inverse();
+        let mut total = 0.0;
+        for i in 0..n {
+            let (m, b) = basis(problem.u[i], problem.intervals);
+            let mut var = 0.0;
+            for r in 0..=DEGREE {
+                for q in 0..=DEGREE {
+                    var += b[2][r] * inv.get(m + r, m + q) * b[2][q];
+                }
+            }
+            for d in 0..3 {
+                let fit: f64 = (0..=DEGREE).map(|r| b[2][r] * c[d][m + r]).sum::<f64>() * acc_factor;
+                let bias = fit - proxy_a[i][d];
+                total += bias * bias + sigma_s * sigma_s * var * acc_factor * acc_factor;
+            }
+        }
+        Ok(total / n as f64)
+    };
+    let grid: Vec<f64> = (0..=12).map(|k| s0 + k as f64).collect();
+    let mut values = Vec::with_capacity(grid.len());
+    for &s in &grid {
+        values.push(risk(s)?);
+    }
+    let best = (0..grid.len()).min_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap();
+    let (mut lo, mut hi) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let mut x1 = hi - phi * (hi - lo);
+    let mut x2 = lo + phi * (hi - lo);
+    let (mut f1, mut f2) = (risk(x1)?, risk(x2)?);
+    while hi - lo > 0.05 {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - phi * (hi - lo);
+            f1 = risk(x1)?;
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + phi * (hi - lo);
+            f2 = risk(x2)?;
+        }
+    }
+    Ok(Some((0.5 * (lo + hi), ())))
+}
+
+fn identity_like(b: &Banded) -> Banded {
+    let mut i = Banded::zeros(b.n, 0);
+    for k in 0..b.n {
+        i.add(k, k, 1.0);
+    }
+    i
+}
+
+/// A time outside the fitted arc.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("t = {t_s} s is outside the fitted arc [{start_s}, {stop_s}] s")]
+pub struct OutsideArc {
+    pub t_s: f64,
+    pub start_s: f64,
+    pub stop_s: f64,
+}
+
+impl SmoothTrajectory {
+    /// First and last fitted times, s.
+    pub fn span_s(&self) -> (f64, f64) {
+        (self.sample_times_s[0], *self.sample_times_s.last().unwrap())
+    }
+
+    /// r, v, a, jerk and their covariances at time `t_s` inside the arc.
+    pub fn eval(&self, t_s: f64) -> Result<Derivatives, OutsideArc> {
+        let (start_s, stop_s) = self.span_s();
+        if !(t_s >= start_s - 1e-9 && t_s <= stop_s + 1e-9) {
+            return Err(OutsideArc { t_s, start_s, stop_s });
+        }
+        let u = (t_s - self.t0_s) / self.h_s;
+        let (m, b) = basis(u, self.intervals);
+        let mut vals = [[0.0f64; 4]; 3];
+        for d in 0..3 {
+            let c = &self.coef[d][m..m + DEGREE + 1];
+            for k in 0..4 {
+                vals[d][k] = (0..=DEGREE).map(|r| b[k][r] * c[r]).sum();
+            }
+        }
+        // Bayesian covariance of the four derivatives: sigma^2 B_k S B_l^T (scaled units).
+        let mut cov_u = Matrix4::zeros();
+        for k in 0..4 {
+            for l in 0..=k {
+                let mut acc = 0.0;
+                for r in 0..=DEGREE {
+                    for s in 0..=DEGREE {
+                        acc += b[k][r] * self.inverse_band.get(m + r, m + s) * b[l][s];
+                    }
+                }
+                cov_u[(k, l)] = acc;
+                cov_u[(l, k)] = acc;
+            }
+        }
+        let factors = [self.scale_km, self.scale_km / self.h_s, self.scale_km / (self.h_s * self.h_s), self.scale_km / self.h_s.powi(3)];
+        let f = Matrix4::from_diagonal(&nalgebra::Vector4::from(factors));
+        let cov = f * cov_u * f * (self.sigma_scaled * self.sigma_scaled);
+        let vec = |k: usize| Vector3::new(vals[0][k], vals[1][k], vals[2][k]) * factors[k];
+        Ok(Derivatives {
+            t_s,
+            r: vec(0) + self.mean_km,
+            v: vec(1),
+            a: vec(2),
+            j: vec(3),
+            cov: [cov, cov, cov],
+        })
+    }
+
+    /// The fitted derivatives at every sample time.
+    pub fn samples(&self) -> impl Iterator<Item = Derivatives> + '_ {
+        self.sample_times_s.iter().map(|&t| self.eval(t).expect("sample times are inside the arc"))
+    }
+}
