@@ -22,9 +22,15 @@ pub enum Error {
     /// Simulation (scenario or integration).
     #[error(transparent)]
     Simulate(#[from] crate::simulate::SimulateError),
+    /// The smoothing fit.
+    #[error(transparent)]
+    Fit(#[from] crate::fit::FitError),
+    /// A feature named on the command line that this version does not have yet.
+    #[error("{feature} is not available in this version: {advice}")]
+    NotYet { feature: &'static str, advice: &'static str },
     /// A subcommand whose name is reserved for a stage not built yet.
     #[error(
-        "`kappa {command}` is reserved for a later release; this version implements inspect, convert and simulate"
+        "`kappa {command}` is reserved for a later release; this version implements inspect, convert, simulate, fit and curvature"
     )]
     Reserved { command: &'static str },
 }

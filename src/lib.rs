@@ -59,6 +59,7 @@
 // would hide the recursions.
 #![allow(clippy::needless_range_loop)]
 
+pub mod curvature;
 pub mod dynamics;
 pub mod ephemeris;
 pub mod error;

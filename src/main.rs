@@ -33,10 +33,10 @@ enum Command {
     Convert(ConvertArgs),
     /// (reserved) Recover hidden perturbations from an ephemeris.
     Analyze(Reserved),
-    /// (reserved) Smoothing fit of an ephemeris.
-    Fit(Reserved),
-    /// (reserved) Curvature history of an ephemeris.
-    Curvature(Reserved),
+    /// Smoothing fit: r, v, a and jerk with 1-sigma at every sample.
+    Fit(FitArgs),
+    /// Curvature history: kappa, tau, rho, Frenet frame, speed rate, alpha, with 1-sigma.
+    Curvature(CurvatureArgs),
     /// (reserved) Curvature templates.
     Template(Reserved),
     /// (reserved) Thrust-feasibility screening.
@@ -71,6 +71,53 @@ struct SimulateArgs {
     /// Write velocities even when the output is noisy.
     #[arg(long)]
     velocities: bool,
+}
+
+/// Options of the smoothing fit.
+#[derive(Args, Clone)]
+struct FitOptions {
+    /// Only this object (id or name); required when the file holds several.
+    #[arg(long, value_name = "ID")]
+    object: Option<String>,
+    /// Known dynamics for the reference-orbit mode (not available yet in this version).
+    #[arg(long, value_name = "MODEL")]
+    model: Option<String>,
+    /// Position noise, km (1 sigma per coordinate); default: estimated from the data.
+    #[arg(long, value_name = "X")]
+    sigma_km: Option<f64>,
+    /// Smoothing weight criterion: ubre (default, with the noise level) or gcv.
+    #[arg(long, value_name = "CRITERION", default_value = "ubre")]
+    smoothing: String,
+    /// A gap longer than this many median steps splits the arc.
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
+    gap_factor: f64,
+    #[command(flatten)]
+    read: ReadArgs,
+}
+
+#[derive(Args)]
+struct FitArgs {
+    /// Input ephemeris.
+    file: PathBuf,
+    /// Output table (CSV).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    #[command(flatten)]
+    fit: FitOptions,
+}
+
+#[derive(Args)]
+struct CurvatureArgs {
+    /// Input ephemeris.
+    file: PathBuf,
+    /// Output table (CSV).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Also write an SVG plot of curvature and radius of curvature versus time.
+    #[arg(long, value_name = "PATH.svg")]
+    plot: Option<PathBuf>,
+    #[command(flatten)]
+    fit: FitOptions,
 }
 
 #[derive(Args)]
@@ -526,6 +573,116 @@ fn simulate(args: &SimulateArgs) -> Result<(), Error> {
     Ok(())
 }
 
+/// Reads the input, picks one object, splits it into arcs and fits each arc.
+fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
+    if o.model.is_some() {
+        return Err(Error::NotYet {
+            feature: "the reference-orbit fit (--model)",
+            advice: "omit --model to use the generic smoothing fit",
+        });
+    }
+    let options = o.read.options()?;
+    let loaded = ephemeris::read(file, &options)?;
+    warn_all(&loaded.warnings);
+    let mut chosen = ephemeris::select(loaded, o.object.as_deref(), file)?;
+    let names: Vec<String> = chosen.iter().map(|e| e.object.clone()).collect();
+    if names.iter().any(|n| n != &names[0]) {
+        let mut uniq = names.clone();
+        uniq.dedup();
+        return Err(Error::Ingest(IngestError::NoSuchObject {
+            path: file.to_path_buf(),
+            object: "(none given)".into(),
+            available: format!("{} -- pass --object to choose one", uniq.join(", ")),
+        }));
+    }
+    let smoothing = match o.smoothing.as_str() {
+        "ubre" => kappa::fit::Smoothing::Ubre,
+        "gcv" => kappa::fit::Smoothing::Gcv,
+        other => return Err(usage("--smoothing", other, "ubre or gcv")),
+    };
+    if let Some(s) = o.sigma_km {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(usage("--sigma-km", &s.to_string(), "a positive noise level in km"));
+        }
+    }
+    let settings = kappa::fit::FitSettings { sigma_km: o.sigma_km, smoothing, ..Default::default() };
+    let mut fits = Vec::new();
+    for e in chosen.drain(..) {
+        let (arcs, gaps) = e.split_arcs(o.gap_factor);
+        for g in &gaps {
+            eprintln!("warning: {}: gap of {:.3} s after t = {:.3} s: arcs fitted separately", file.display(), g.duration_s, g.start_s);
+        }
+        for arc in arcs {
+            if arc.len() < kappa::fit::MIN_SAMPLES {
+                eprintln!(
+                    "warning: {}: arc of {} samples from t = {:.3} s skipped (the fit needs {})",
+                    file.display(),
+                    arc.len(),
+                    arc.t_s(0),
+                    kappa::fit::MIN_SAMPLES
+                );
+                continue;
+            }
+            fits.push(kappa::fit::fit_generic(&arc, &settings)?);
+        }
+    }
+    if fits.is_empty() {
+        return Err(Error::Fit(kappa::fit::FitError::TooFewSamples {
+            object: names[0].clone(),
+            found: 0,
+            needed: kappa::fit::MIN_SAMPLES,
+        }));
+    }
+    for f in &fits {
+        eprintln!(
+            "fit {}: noise {:.3e} km ({}), residual {:.3e} km, log10 lambda {:.2} ({}), dof {:.1}, {} outliers",
+            f.object, f.noise.sigma_km, f.noise.method, f.noise.residual_sigma_km, f.log10_lambda, f.lambda_choice, f.effective_dof, f.outliers.len()
+        );
+    }
+    Ok(fits)
+}
+
+fn fit(args: &FitArgs) -> Result<(), Error> {
+    report::guard_inputs(&args.out, std::slice::from_ref(&args.file))?;
+    let fits = fit_arcs(&args.file, &args.fit)?;
+    let out = &args.out;
+    report::write_atomic(out, |f| report::tables::write_fit(f, &fits, out))?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
+    let inputs = [args.file.clone()];
+    report::guard_inputs(&args.out, &inputs)?;
+    if let Some(p) = &args.plot {
+        report::guard_inputs(p, &inputs)?;
+    }
+    let fits = fit_arcs(&args.file, &args.fit)?;
+    let hist: Vec<kappa::curvature::CurvatureHistory> = fits.iter().map(kappa::curvature::history).collect();
+    let origin = fits[0].origin;
+    let out = args.out.clone();
+    let mut files: Vec<(PathBuf, report::Filler<'_>)> = Vec::new();
+    let h = &hist;
+    files.push((out.clone(), Box::new(move |f| report::tables::write_curvature(f, h, origin, &out))));
+    if let Some(p) = &args.plot {
+        let svg = report::plot::curvature_svg(&hist, p)?;
+        files.push((p.clone(), Box::new(move |f| {
+            use std::io::Write;
+            f.write_all(svg.as_bytes()).map_err(|source| kappa::error::OutputError::Io { path: p.clone(), source })
+        })));
+    }
+    report::write_atomic_all(files)?;
+    let flagged = hist.iter().flat_map(|h| &h.samples).filter(|s| s.flag_speed || s.flag_straight).count();
+    println!(
+        "wrote {}{}; {} samples, {} flagged undefined",
+        args.out.display(),
+        args.plot.as_ref().map(|p| format!(" and {}", p.display())).unwrap_or_default(),
+        hist.iter().map(|h| h.samples.len()).sum::<usize>(),
+        flagged
+    );
+    Ok(())
+}
+
 fn reserved(name: &'static str) -> Result<(), Error> {
     Err(Error::Reserved { command: name })
 }
@@ -536,8 +693,8 @@ fn main() -> ExitCode {
         Command::Inspect(a) => inspect(a),
         Command::Convert(a) => convert(a),
         Command::Analyze(_) => reserved("analyze"),
-        Command::Fit(_) => reserved("fit"),
-        Command::Curvature(_) => reserved("curvature"),
+        Command::Fit(a) => fit(a),
+        Command::Curvature(a) => curvature(a),
         Command::Template(_) => reserved("template"),
         Command::Screen(_) => reserved("screen"),
         Command::Simulate(a) => simulate(a),

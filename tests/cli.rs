@@ -179,8 +179,6 @@ fn reserved_subcommands_say_so() {
     let dir = tempfile::tempdir().unwrap();
     for cmd in [
         "analyze",
-        "fit",
-        "curvature",
         "template",
         "screen",
         "control",

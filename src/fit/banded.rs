@@ -171,6 +171,7 @@ impl Ldlt {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use faer::linalg::solvers::DenseSolveCore;
 
     fn random_spd(n: usize, w: usize, seed: u64) -> Banded {
         let mut x = seed;

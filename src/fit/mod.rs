@@ -21,9 +21,10 @@
 //! contribution falls as (n dt)^k; sigma is the smallest of the robust (MAD-based) estimates
 //! for k = 3..=16, which is the first k where the orbit no longer dominates.
 //!
-//! Robustness: iteratively reweighted least squares with Huber weights (k = 1.345) on the
-//! largest standardised residual of each sample; samples beyond 5 sigma are listed as
-//! outliers.
+//! Robustness: iteratively reweighted least squares with Huber weights on the norm of each
+//! sample's residual vector in sigmas (threshold 2.8, the 95 % point of chi with 3 degrees of
+//! freedom); samples beyond `outlier_sigma` (default 5, a chi-3 tail probability of 1e-5) are
+//! listed as outliers.
 
 pub mod banded;
 pub mod bspline;
@@ -66,7 +67,7 @@ pub struct FitSettings {
     pub use_velocities: bool,
     /// Huber-weighted IRLS. Default true.
     pub robust: bool,
-    /// Standardised residual beyond which a sample is listed as an outlier. Default 5.
+    /// Residual norm (in sigmas) beyond which a sample is listed as an outlier. Default 5.
     pub outlier_sigma: f64,
     /// Choose the smoothing for the acceleration (see [`fit_generic`]) when the arc is an
     /// Earth orbit in an inertial frame. Default true.
@@ -118,7 +119,7 @@ pub struct NoiseEstimate {
 pub struct Outlier {
     pub index: usize,
     pub t_s: f64,
-    /// Largest standardised residual of the sample's coordinates.
+    /// Norm of the sample's residual vector, in sigmas.
     pub sigmas: f64,
 }
 
@@ -173,6 +174,10 @@ pub struct SmoothTrajectory {
     pub outliers: Vec<Outlier>,
     pub settings: FitSettings,
 }
+
+/// Huber threshold on the residual norm in sigmas: the 95 % point of the chi distribution
+/// with 3 degrees of freedom (2.80), so that 95 % of clean samples keep full weight.
+pub const HUBER_CHI3: f64 = 2.8;
 
 /// Minimum number of samples for a fit.
 pub const MIN_SAMPLES: usize = 20;
@@ -449,11 +454,13 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         let mut new_w = Vec::with_capacity(n);
         for i in 0..n {
             let (rp, _) = problem.residuals(&coef, i);
-            let z = rp.iter().map(|x| x.abs()).fold(0.0, f64::max) / sigma_s;
+            // The residual vector's norm in sigmas (chi with 3 degrees of freedom for Gaussian
+            // noise; rotation-invariant, unlike the largest component).
+            let z = (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s;
             if z > settings.outlier_sigma {
                 outliers.push(Outlier { index: i, t_s: t[i], sigmas: z });
             }
-            let w = if settings.robust && z > 1.345 { 1.345 / z } else { 1.0 };
+            let w = if settings.robust && z > HUBER_CHI3 { HUBER_CHI3 / z } else { 1.0 };
             if (w - problem.weights[i]).abs() > 1e-3 {
                 changed = true;
             }

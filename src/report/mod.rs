@@ -7,6 +7,9 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+pub mod plot;
+pub mod tables;
+
 use crate::error::OutputError;
 
 /// The tool version written into every output.

@@ -1,0 +1,216 @@
+//! Curvature history of a smooth trajectory: curvature, torsion, radius of curvature, the
+//! Frenet frame, the speed rate and the angular-momentum rate, each with its 1-sigma.
+//!
+//! With T = v/|v|, B = (v x a)/|v x a|, N = B x T (THEORY section 1):
+//! kappa = |v x a| / |v|^3 (signed about the mean angular-momentum direction h_m when the arc is
+//! near-planar: kappa = ((v x a) . h_m) / |v|^3, positive counter-clockwise), tau =
+//! ((v x a) . j) / |v x a|^2, rho = 1/|kappa|, speed rate v . a / |v|, and alpha = d|h|/dt =
+//! (r x a) . h/|h|. Nothing here depends on the frame: the same code serves inertial, rotating
+//! and Hill frames.
+//!
+//! Uncertainties are propagated linearly from the fit's per-coordinate covariances of
+//! (r, v, a, j), with gradients by central differences (a test checks them against Monte
+//! Carlo). Where a quantity is undefined (speed ~ 0: everything; v x a ~ 0: torsion, N, B and
+//! a finite radius) the sample is flagged and the value is absent, never NaN.
+
+use nalgebra::{Matrix4, Vector3, Vector4};
+use serde::Serialize;
+
+use crate::fit::{Derivatives, SmoothTrajectory};
+
+/// Below this speed (km/s) nothing is defined.
+pub const MIN_SPEED_KM_S: f64 = 1e-9;
+/// Below this |v x a| / (|v| |a|) the flight is straight: no binormal, no torsion.
+pub const STRAIGHT_SINE: f64 = 1e-10;
+/// Angle (deg) within which every angular-momentum direction must lie of the mean for the
+/// arc to count as near-planar (signed curvature).
+pub const PLANAR_DEG: f64 = 2.0;
+
+/// One sample of the history.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CurvatureSample {
+    pub t_s: f64,
+    pub speed_km_s: f64,
+    pub speed_rate_km_s2: Option<f64>,
+    pub sigma_speed_rate_km_s2: Option<f64>,
+    /// 1/km; signed for near-planar arcs.
+    pub kappa_1_km: Option<f64>,
+    pub sigma_kappa_1_km: Option<f64>,
+    pub tau_1_km: Option<f64>,
+    pub sigma_tau_1_km: Option<f64>,
+    pub rho_km: Option<f64>,
+    pub sigma_rho_km: Option<f64>,
+    /// d|h|/dt, km^2/s^2.
+    pub alpha_km2_s2: Option<f64>,
+    pub sigma_alpha_km2_s2: Option<f64>,
+    pub tangent: Option<Vector3<f64>>,
+    pub normal: Option<Vector3<f64>>,
+    pub binormal: Option<Vector3<f64>>,
+    /// Speed below MIN_SPEED_KM_S.
+    pub flag_speed: bool,
+    /// Straight flight: v x a ~ 0.
+    pub flag_straight: bool,
+}
+
+impl CurvatureSample {
+    /// Flag letters for tables: `s` (no speed), `b` (no binormal); empty when all is defined.
+    pub fn flags(&self) -> String {
+        let mut s = String::new();
+        if self.flag_speed {
+            s.push('s');
+        }
+        if self.flag_straight {
+            s.push('b');
+        }
+        s
+    }
+}
+
+/// The curvature history of an arc.
+#[derive(Debug, Clone, Serialize)]
+pub struct CurvatureHistory {
+    pub object: String,
+    pub frame: String,
+    pub samples: Vec<CurvatureSample>,
+    /// True when the curvature is signed about `mean_h`.
+    pub planar: bool,
+    pub mean_h: Option<[f64; 3]>,
+}
+
+/// State derivatives of one sample, as inputs.
+#[derive(Debug, Clone, Copy)]
+pub struct Kinematics {
+    pub r: Vector3<f64>,
+    pub v: Vector3<f64>,
+    pub a: Vector3<f64>,
+    pub j: Vector3<f64>,
+}
+
+/// Scalar quantities, in a fixed order, for propagation.
+fn scalars(k: &Kinematics, hm: Option<&Vector3<f64>>) -> [f64; 5] {
+    let s = k.v.norm();
+    let c = k.v.cross(&k.a);
+    let kappa = match hm {
+        Some(h) => c.dot(h) / (s * s * s),
+        None => c.norm() / (s * s * s),
+    };
+    let tau = c.dot(&k.j) / c.norm_squared();
+    let h = k.r.cross(&k.v);
+    let alpha = k.r.cross(&k.a).dot(&(h / h.norm()));
+    [kappa, tau, k.v.dot(&k.a) / s, alpha, 1.0 / kappa.abs()]
+}
+
+/// `k` with derivative `order` (0 r, 1 v, 2 a, 3 j) of coordinate `c` moved by `h`.
+fn perturbed(k: &Kinematics, order: usize, c: usize, h: f64) -> Kinematics {
+    let mut out = *k;
+    match order {
+        0 => out.r[c] += h,
+        1 => out.v[c] += h,
+        2 => out.a[c] += h,
+        _ => out.j[c] += h,
+    }
+    out
+}
+
+/// 1-sigma of the five scalars by linear propagation of per-coordinate covariances
+/// (gradients by central differences with steps of 1e-6 of each vector's norm).
+fn sigmas(k: &Kinematics, cov: &[Matrix4<f64>; 3], hm: Option<&Vector3<f64>>) -> [f64; 5] {
+    let norms = [k.r.norm(), k.v.norm(), k.a.norm(), k.j.norm()];
+    let mut var = [0.0f64; 5];
+    for c in 0..3 {
+        let mut grad = [Vector4::<f64>::zeros(); 5];
+        for order in 0..4 {
+            let h = 1e-6 * norms[order].max(1e-300);
+            let fp = scalars(&perturbed(k, order, c, h), hm);
+            let fm = scalars(&perturbed(k, order, c, -h), hm);
+            for q in 0..5 {
+                grad[q][order] = (fp[q] - fm[q]) / (2.0 * h);
+            }
+        }
+        for q in 0..5 {
+            var[q] += (grad[q].transpose() * cov[c] * grad[q])[(0, 0)];
+        }
+    }
+    var.map(|v| v.max(0.0).sqrt())
+}
+
+/// The history at the trajectory's sample times.
+pub fn history(traj: &SmoothTrajectory) -> CurvatureHistory {
+    let d: Vec<Derivatives> = traj.samples().collect();
+    from_derivatives(&traj.object, &traj.frame.name, &d)
+}
+
+/// The history from fitted derivatives (with covariances).
+pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> CurvatureHistory {
+    let hs: Vec<Vector3<f64>> = d.iter().map(|x| x.r.cross(&x.v)).filter(|h| h.norm() > 0.0).map(|h| h.normalize()).collect();
+    let mean = hs.iter().sum::<Vector3<f64>>();
+    let mean_h = (mean.norm() > 0.0).then(|| mean.normalize());
+    let planar = match mean_h {
+        Some(m) => hs.iter().all(|h| h.dot(&m).clamp(-1.0, 1.0).acos().to_degrees() <= PLANAR_DEG),
+        None => false,
+    };
+    let hm = if planar { mean_h } else { None };
+    let samples = d
+        .iter()
+        .map(|x| sample(x.t_s, &Kinematics { r: x.r, v: x.v, a: x.a, j: x.j }, Some(&x.cov), hm.as_ref()))
+        .collect();
+    CurvatureHistory {
+        object: object.to_string(),
+        frame: frame.to_string(),
+        samples,
+        planar,
+        mean_h: mean_h.map(|m| [m.x, m.y, m.z]),
+    }
+}
+
+/// One sample from kinematics; `cov` gives uncertainties when present, `hm` the signing axis.
+pub fn sample(t_s: f64, k: &Kinematics, cov: Option<&[Matrix4<f64>; 3]>, hm: Option<&Vector3<f64>>) -> CurvatureSample {
+    let s = k.v.norm();
+    let c = k.v.cross(&k.a);
+    let flag_speed = !(s >= MIN_SPEED_KM_S);
+    let flag_straight = flag_speed || c.norm() <= STRAIGHT_SINE * s * k.a.norm() || c.norm() == 0.0;
+    let h = k.r.cross(&k.v);
+    let mut out = CurvatureSample {
+        t_s,
+        speed_km_s: s,
+        speed_rate_km_s2: None,
+        sigma_speed_rate_km_s2: None,
+        kappa_1_km: None,
+        sigma_kappa_1_km: None,
+        tau_1_km: None,
+        sigma_tau_1_km: None,
+        rho_km: None,
+        sigma_rho_km: None,
+        alpha_km2_s2: None,
+        sigma_alpha_km2_s2: None,
+        tangent: None,
+        normal: None,
+        binormal: None,
+        flag_speed,
+        flag_straight,
+    };
+    if flag_speed {
+        return out;
+    }
+    let q = scalars(k, hm);
+    let sg = cov.map(|cv| sigmas(k, cv, hm));
+    out.tangent = Some(k.v / s);
+    out.speed_rate_km_s2 = Some(q[2]);
+    out.sigma_speed_rate_km_s2 = sg.map(|x| x[2]);
+    out.kappa_1_km = Some(if flag_straight { 0.0 } else { q[0] });
+    out.sigma_kappa_1_km = sg.map(|x| x[0]);
+    if h.norm() > 0.0 {
+        out.alpha_km2_s2 = Some(q[3]);
+        out.sigma_alpha_km2_s2 = sg.map(|x| x[3]);
+    }
+    if !flag_straight {
+        let b = c / c.norm();
+        out.binormal = Some(b);
+        out.normal = Some(b.cross(&(k.v / s)));
+        out.tau_1_km = Some(q[1]);
+        out.sigma_tau_1_km = sg.map(|x| x[1]);
+        out.rho_km = Some(q[4]);
+        out.sigma_rho_km = sg.map(|x| x[4]);
+    }
+    out
+}

@@ -1,0 +1,60 @@
+//! SVG plots (plotters): curvature and radius of curvature versus time with their 1-sigma
+//! bands, as in the paper's mission-planning figures (circles flat, ellipses oscillating,
+//! spirals drifting).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::curvature::CurvatureHistory;
+use crate::error::OutputError;
+
+fn plot_err(path: &Path, e: impl std::fmt::Display) -> OutputError {
+    OutputError::Unrepresentable { path: path.to_path_buf(), format: "svg".into(), reason: e.to_string() }
+}
+
+/// Renders the SVG text of the curvature plot (two panels).
+pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, OutputError> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1000, 700)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let panels = root.split_evenly((2, 1));
+        let series = |f: &dyn Fn(&crate::curvature::CurvatureSample) -> Option<(f64, f64)>| -> Vec<Vec<(f64, f64, f64)>> {
+            arcs.iter()
+                .map(|h| h.samples.iter().filter_map(|s| f(s).map(|(v, sg)| (s.t_s / 3600.0, v, sg))).collect())
+                .collect()
+        };
+        let kappa = series(&|s| s.kappa_1_km.map(|k| (k, s.sigma_kappa_1_km.unwrap_or(0.0))));
+        let rho = series(&|s| s.rho_km.map(|r| (r, s.sigma_rho_km.unwrap_or(0.0))));
+        for (panel, (data, label)) in panels.iter().zip([(kappa, "curvature kappa (1/km)"), (rho, "radius of curvature rho (km)")]) {
+            let all: Vec<&(f64, f64, f64)> = data.iter().flatten().collect();
+            if all.is_empty() {
+                continue;
+            }
+            let (t0, t1) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+            let (lo, hi) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1 - p.2), b.max(p.1 + p.2)));
+            let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
+            let mut chart = ChartBuilder::on(panel)
+                .margin(10)
+                .caption(label, ("sans-serif", 18))
+                .x_label_area_size(35)
+                .y_label_area_size(90)
+                .build_cartesian_2d(t0..t1.max(t0 + 1e-9), (lo - pad)..(hi + pad))
+                .map_err(|e| plot_err(path, e))?;
+            chart
+                .configure_mesh()
+                .x_desc("time (h)")
+                .y_label_formatter(&|v| format!("{v:.4e}"))
+                .draw()
+                .map_err(|e| plot_err(path, e))?;
+            for arc in &data {
+                let band: Vec<(f64, f64)> = arc.iter().map(|p| (p.0, p.1 + p.2)).chain(arc.iter().rev().map(|p| (p.0, p.1 - p.2))).collect();
+                chart.draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2)))).map_err(|e| plot_err(path, e))?;
+                chart.draw_series(LineSeries::new(arc.iter().map(|p| (p.0, p.1)), &BLUE)).map_err(|e| plot_err(path, e))?;
+            }
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}

@@ -1,0 +1,136 @@
+//! CSV tables of the fit and the curvature history.
+//!
+//! `fit.csv`: `t,x,y,z,vx,vy,vz,ax,ay,az,jx,jy,jz` then the 1-sigma of each
+//! (`sigma_x` .. `sigma_jz`) and `arc`; km, km/s, km/s^2, km/s^3; `t` in seconds from the
+//! input's time origin (`# epoch:`).
+//!
+//! `curvature.csv`: `t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,
+//! sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc`; 1/km, km, km/s,
+//! km/s^2, km^2/s^2. Undefined values are empty fields and `flags` says why (`s`: speed ~ 0,
+//! `b`: straight flight, no binormal).
+
+use std::io::Write;
+use std::path::Path;
+
+use hifitime::Epoch;
+
+use crate::curvature::CurvatureHistory;
+use crate::ephemeris::time;
+use crate::error::OutputError;
+use crate::fit::SmoothTrajectory;
+
+fn io_err(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io { path: path.to_path_buf(), source }
+}
+
+fn push(line: &mut String, buf: &mut ryu::Buffer, x: Option<f64>) {
+    line.push(',');
+    if let Some(v) = x.filter(|v| v.is_finite()) {
+        line.push_str(buf.format(v));
+    }
+}
+
+fn header_comments<W: Write>(w: &mut W, path: &Path, what: &str, object: &str, frame: &str, origin: Epoch) -> Result<(), OutputError> {
+    let io = io_err(path);
+    writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION")).map_err(&io)?;
+    writeln!(w, "# object: {object}").map_err(&io)?;
+    writeln!(w, "# frame: {frame}").map_err(&io)?;
+    writeln!(w, "# epoch: {} {}", time::format_calendar(origin, 3), time::scale_name(origin.time_scale)).map_err(&io)?;
+    Ok(())
+}
+
+/// Writes the fit table of one or more arcs.
+pub fn write_fit<W: Write>(out: &mut W, arcs: &[SmoothTrajectory], path: &Path) -> Result<(), OutputError> {
+    let io = io_err(path);
+    let mut w = std::io::BufWriter::new(out);
+    if let Some(f) = arcs.first() {
+        header_comments(&mut w, path, "smoothing fit", &f.object, &f.frame.name, f.origin)?;
+    }
+    for (k, f) in arcs.iter().enumerate() {
+        writeln!(
+            w,
+            "# comment arc {k}: noise sigma {:.6e} km ({}), residual sigma {:.6e} km, log10 lambda {:.3} ({}; position optimum {:.3}), effective dof {:.1}, {} outliers",
+            f.noise.sigma_km, f.noise.method, f.noise.residual_sigma_km, f.log10_lambda, f.lambda_choice, f.log10_lambda_position, f.effective_dof, f.outliers.len()
+        )
+        .map_err(&io)?;
+        for o in &f.outliers {
+            writeln!(w, "# comment arc {k}: outlier at t = {} s (sample {}), {:.1} sigma", o.t_s, o.index, o.sigmas).map_err(&io)?;
+        }
+    }
+    let names = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "jx", "jy", "jz"];
+    let mut header = String::from("t");
+    for n in names {
+        header.push(',');
+        header.push_str(n);
+    }
+    for n in names {
+        header.push_str(",sigma_");
+        header.push_str(n);
+    }
+    header.push_str(",arc");
+    writeln!(w, "{header}").map_err(&io)?;
+    let mut buf = ryu::Buffer::new();
+    let mut line = String::with_capacity(512);
+    for (k, f) in arcs.iter().enumerate() {
+        for d in f.samples() {
+            line.clear();
+            line.push_str(buf.format(d.t_s));
+            for v in [d.r, d.v, d.a, d.j] {
+                for c in 0..3 {
+                    push(&mut line, &mut buf, Some(v[c]));
+                }
+            }
+            for order in 0..4 {
+                let s = d.sigma(order);
+                for c in 0..3 {
+                    push(&mut line, &mut buf, Some(s[c]));
+                }
+            }
+            line.push(',');
+            line.push_str(&k.to_string());
+            writeln!(w, "{line}").map_err(&io)?;
+        }
+    }
+    w.flush().map_err(&io)
+}
+
+/// Writes the curvature table of one or more arcs.
+pub fn write_curvature<W: Write>(out: &mut W, arcs: &[CurvatureHistory], origin: Epoch, path: &Path) -> Result<(), OutputError> {
+    let io = io_err(path);
+    let mut w = std::io::BufWriter::new(out);
+    if let Some(h) = arcs.first() {
+        header_comments(&mut w, path, "curvature history", &h.object, &h.frame, origin)?;
+    }
+    for (k, h) in arcs.iter().enumerate() {
+        writeln!(
+            w,
+            "# comment arc {k}: {} curvature{}",
+            if h.planar { "signed" } else { "unsigned" },
+            h.mean_h.map(|m| format!(" about mean h = ({:.9}, {:.9}, {:.9})", m[0], m[1], m[2])).unwrap_or_default()
+        )
+        .map_err(&io)?;
+    }
+    writeln!(w, "t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc").map_err(&io)?;
+    let mut buf = ryu::Buffer::new();
+    let mut line = String::with_capacity(512);
+    for (k, h) in arcs.iter().enumerate() {
+        for s in &h.samples {
+            line.clear();
+            line.push_str(buf.format(s.t_s));
+            for x in [s.kappa_1_km, s.sigma_kappa_1_km, s.tau_1_km, s.sigma_tau_1_km, s.rho_km, s.sigma_rho_km, Some(s.speed_km_s), s.speed_rate_km_s2, s.sigma_speed_rate_km_s2, s.alpha_km2_s2, s.sigma_alpha_km2_s2] {
+                push(&mut line, &mut buf, x);
+            }
+            for v in [s.tangent, s.normal, s.binormal] {
+                for c in 0..3 {
+                    push(&mut line, &mut buf, v.map(|v| v[c]));
+                }
+            }
+            line.push(',');
+            line.push_str(&s.flags());
+            line.push(',');
+            line.push_str(&k.to_string());
+            writeln!(w, "{line}").map_err(&io)?;
+        }
+    }
+    w.flush().map_err(&io)
+}
