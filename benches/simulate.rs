@@ -6,8 +6,8 @@
 use std::hint::black_box;
 use std::path::Path;
 
-use criterion::{criterion_group, criterion_main, Criterion};
-use kappa::simulate::{run, Noise, Scenario};
+use criterion::{Criterion, criterion_group, criterion_main};
+use kappa::simulate::{Noise, Scenario, run};
 
 const SCENARIO: &str = r#"
 name = "bench-leo-day"

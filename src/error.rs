@@ -27,7 +27,10 @@ pub enum Error {
     Fit(#[from] crate::fit::FitError),
     /// A feature named on the command line that this version does not have yet.
     #[error("{feature} is not available in this version: {advice}")]
-    NotYet { feature: &'static str, advice: &'static str },
+    NotYet {
+        feature: &'static str,
+        advice: &'static str,
+    },
     /// A subcommand whose name is reserved for a stage not built yet.
     #[error(
         "`kappa {command}` is reserved for a later release; this version implements inspect, convert, simulate, fit and curvature"

@@ -600,17 +600,30 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
         "gcv" => kappa::fit::Smoothing::Gcv,
         other => return Err(usage("--smoothing", other, "ubre or gcv")),
     };
-    if let Some(s) = o.sigma_km {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(usage("--sigma-km", &s.to_string(), "a positive noise level in km"));
-        }
+    if let Some(s) = o.sigma_km
+        && !(s.is_finite() && s > 0.0)
+    {
+        return Err(usage(
+            "--sigma-km",
+            &s.to_string(),
+            "a positive noise level in km",
+        ));
     }
-    let settings = kappa::fit::FitSettings { sigma_km: o.sigma_km, smoothing, ..Default::default() };
+    let settings = kappa::fit::FitSettings {
+        sigma_km: o.sigma_km,
+        smoothing,
+        ..Default::default()
+    };
     let mut fits = Vec::new();
     for e in chosen.drain(..) {
         let (arcs, gaps) = e.split_arcs(o.gap_factor);
         for g in &gaps {
-            eprintln!("warning: {}: gap of {:.3} s after t = {:.3} s: arcs fitted separately", file.display(), g.duration_s, g.start_s);
+            eprintln!(
+                "warning: {}: gap of {:.3} s after t = {:.3} s: arcs fitted separately",
+                file.display(),
+                g.duration_s,
+                g.start_s
+            );
         }
         for arc in arcs {
             if arc.len() < kappa::fit::MIN_SAMPLES {
@@ -636,7 +649,14 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
     for f in &fits {
         eprintln!(
             "fit {}: noise {:.3e} km ({}), residual {:.3e} km, log10 lambda {:.2} ({}), dof {:.1}, {} outliers",
-            f.object, f.noise.sigma_km, f.noise.method, f.noise.residual_sigma_km, f.log10_lambda, f.lambda_choice, f.effective_dof, f.outliers.len()
+            f.object,
+            f.noise.sigma_km,
+            f.noise.method,
+            f.noise.residual_sigma_km,
+            f.log10_lambda,
+            f.lambda_choice,
+            f.effective_dof,
+            f.outliers.len()
         );
     }
     Ok(fits)
@@ -658,25 +678,43 @@ fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
         report::guard_inputs(p, &inputs)?;
     }
     let fits = fit_arcs(&args.file, &args.fit)?;
-    let hist: Vec<kappa::curvature::CurvatureHistory> = fits.iter().map(kappa::curvature::history).collect();
+    let hist: Vec<kappa::curvature::CurvatureHistory> =
+        fits.iter().map(kappa::curvature::history).collect();
     let origin = fits[0].origin;
     let out = args.out.clone();
     let mut files: Vec<(PathBuf, report::Filler<'_>)> = Vec::new();
     let h = &hist;
-    files.push((out.clone(), Box::new(move |f| report::tables::write_curvature(f, h, origin, &out))));
+    files.push((
+        out.clone(),
+        Box::new(move |f| report::tables::write_curvature(f, h, origin, &out)),
+    ));
     if let Some(p) = &args.plot {
         let svg = report::plot::curvature_svg(&hist, p)?;
-        files.push((p.clone(), Box::new(move |f| {
-            use std::io::Write;
-            f.write_all(svg.as_bytes()).map_err(|source| kappa::error::OutputError::Io { path: p.clone(), source })
-        })));
+        files.push((
+            p.clone(),
+            Box::new(move |f| {
+                use std::io::Write;
+                f.write_all(svg.as_bytes())
+                    .map_err(|source| kappa::error::OutputError::Io {
+                        path: p.clone(),
+                        source,
+                    })
+            }),
+        ));
     }
     report::write_atomic_all(files)?;
-    let flagged = hist.iter().flat_map(|h| &h.samples).filter(|s| s.flag_speed || s.flag_straight).count();
+    let flagged = hist
+        .iter()
+        .flat_map(|h| &h.samples)
+        .filter(|s| s.flag_speed || s.flag_straight)
+        .count();
     println!(
         "wrote {}{}; {} samples, {} flagged undefined",
         args.out.display(),
-        args.plot.as_ref().map(|p| format!(" and {}", p.display())).unwrap_or_default(),
+        args.plot
+            .as_ref()
+            .map(|p| format!(" and {}", p.display()))
+            .unwrap_or_default(),
         hist.iter().map(|h| h.samples.len()).sum::<usize>(),
         flagged
     );

@@ -2,8 +2,8 @@
 //! Frenet frame, the speed rate and the angular-momentum rate, each with its 1-sigma.
 //!
 //! With T = v/|v|, B = (v x a)/|v x a|, N = B x T (THEORY section 1):
-//! kappa = |v x a| / |v|^3 (signed about the mean angular-momentum direction h_m when the arc is
-//! near-planar: kappa = ((v x a) . h_m) / |v|^3, positive counter-clockwise), tau =
+//! kappa = |v x a| / |v|^3 (signed when the arc is near-planar: positive for motion
+//! counter-clockwise about the mean angular momentum; see [`from_derivatives`]), tau =
 //! ((v x a) . j) / |v x a|^2, rho = 1/|kappa|, speed rate v . a / |v|, and alpha = d|h|/dt =
 //! (r x a) . h/|h|. Nothing here depends on the frame: the same code serves inertial, rotating
 //! and Hill frames.
@@ -74,6 +74,7 @@ pub struct CurvatureHistory {
     pub samples: Vec<CurvatureSample>,
     /// True when the curvature is signed about `mean_h`.
     pub planar: bool,
+    /// The signing axis: the mean binormal, oriented along the mean angular momentum.
     pub mean_h: Option<[f64; 3]>,
 }
 
@@ -86,13 +87,15 @@ pub struct Kinematics {
     pub j: Vector3<f64>,
 }
 
-/// Scalar quantities, in a fixed order, for propagation.
-fn scalars(k: &Kinematics, hm: Option<&Vector3<f64>>) -> [f64; 5] {
+/// Scalar quantities, in a fixed order, for propagation: kappa (signed by `axis` when
+/// given), tau, speed rate, alpha, rho.
+fn scalars(k: &Kinematics, axis: Option<&Vector3<f64>>) -> [f64; 5] {
     let s = k.v.norm();
     let c = k.v.cross(&k.a);
-    let kappa = match hm {
-        Some(h) => c.dot(h) / (s * s * s),
-        None => c.norm() / (s * s * s),
+    let magnitude = c.norm() / (s * s * s);
+    let kappa = match axis {
+        Some(ax) if c.dot(ax) < 0.0 => -magnitude,
+        _ => magnitude,
     };
     let tau = c.dot(&k.j) / c.norm_squared();
     let h = k.r.cross(&k.v);
@@ -141,33 +144,67 @@ pub fn history(traj: &SmoothTrajectory) -> CurvatureHistory {
 }
 
 /// The history from fitted derivatives (with covariances).
+///
+/// Near-planar test and signing axis use the binormals B = (v x a)/|v x a|, which do not
+/// depend on the origin: the axis is their mean, oriented along the mean angular momentum
+/// (so that motion counter-clockwise about the centre is positive, THEORY eq. 12), and the
+/// arc is near-planar when every B lies within `PLANAR_DEG` of it. The signed curvature is
+/// then sign((v x a) . axis) |v x a| / |v|^3: its magnitude is the unsigned curvature.
 pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> CurvatureHistory {
-    let hs: Vec<Vector3<f64>> = d.iter().map(|x| x.r.cross(&x.v)).filter(|h| h.norm() > 0.0).map(|h| h.normalize()).collect();
-    let mean = hs.iter().sum::<Vector3<f64>>();
-    let mean_h = (mean.norm() > 0.0).then(|| mean.normalize());
-    let planar = match mean_h {
-        Some(m) => hs.iter().all(|h| h.dot(&m).clamp(-1.0, 1.0).acos().to_degrees() <= PLANAR_DEG),
+    let bs: Vec<Vector3<f64>> = d
+        .iter()
+        .map(|x| x.v.cross(&x.a))
+        .filter(|c| c.norm() > 0.0)
+        .map(|c| c.normalize())
+        .collect();
+    let h_sum: Vector3<f64> = d.iter().map(|x| x.r.cross(&x.v)).sum();
+    let b_sum: Vector3<f64> = bs.iter().sum();
+    let axis = (b_sum.norm() > 0.0).then(|| {
+        let a = b_sum.normalize();
+        if a.dot(&h_sum) < 0.0 { -a } else { a }
+    });
+    let planar = match axis {
+        Some(m) => bs
+            .iter()
+            .all(|b| b.dot(&m).abs().clamp(-1.0, 1.0).acos().to_degrees() <= PLANAR_DEG),
         None => false,
     };
-    let hm = if planar { mean_h } else { None };
+    let signing = if planar { axis } else { None };
     let samples = d
         .iter()
-        .map(|x| sample(x.t_s, &Kinematics { r: x.r, v: x.v, a: x.a, j: x.j }, Some(&x.cov), hm.as_ref()))
+        .map(|x| {
+            sample(
+                x.t_s,
+                &Kinematics {
+                    r: x.r,
+                    v: x.v,
+                    a: x.a,
+                    j: x.j,
+                },
+                Some(&x.cov),
+                signing.as_ref(),
+            )
+        })
         .collect();
     CurvatureHistory {
         object: object.to_string(),
         frame: frame.to_string(),
         samples,
         planar,
-        mean_h: mean_h.map(|m| [m.x, m.y, m.z]),
+        mean_h: axis.map(|m| [m.x, m.y, m.z]),
     }
 }
 
 /// One sample from kinematics; `cov` gives uncertainties when present, `hm` the signing axis.
-pub fn sample(t_s: f64, k: &Kinematics, cov: Option<&[Matrix4<f64>; 3]>, hm: Option<&Vector3<f64>>) -> CurvatureSample {
+pub fn sample(
+    t_s: f64,
+    k: &Kinematics,
+    cov: Option<&[Matrix4<f64>; 3]>,
+    hm: Option<&Vector3<f64>>,
+) -> CurvatureSample {
     let s = k.v.norm();
     let c = k.v.cross(&k.a);
-    let flag_speed = !(s >= MIN_SPEED_KM_S);
+    let flag_speed = s.is_nan() || s < MIN_SPEED_KM_S;
     let flag_straight = flag_speed || c.norm() <= STRAIGHT_SINE * s * k.a.norm() || c.norm() == 0.0;
     let h = k.r.cross(&k.v);
     let mut out = CurvatureSample {

@@ -37,7 +37,11 @@ impl Banded {
     pub fn get(&self, i: usize, j: usize) -> f64 {
         let (i, j) = if i >= j { (i, j) } else { (j, i) };
         let k = i - j;
-        if k > self.w { 0.0 } else { self.band[i * (self.w + 1) + k] }
+        if k > self.w {
+            0.0
+        } else {
+            self.band[i * (self.w + 1) + k]
+        }
     }
 
     /// Adds `x` to entries (i, j) and (j, i), |i - j| <= w.
@@ -77,7 +81,10 @@ impl Banded {
         let (n, w) = (self.n, self.w);
         let mut l = vec![0.0; n * (w + 1)]; // l[i*(w+1)+k] = L[i][i-k], k >= 1
         let mut d = vec![0.0; n];
-        let scale = (0..n).map(|i| self.get(i, i).abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        let scale = (0..n)
+            .map(|i| self.get(i, i).abs())
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE);
         for j in 0..n {
             let lo = j.saturating_sub(w);
             let mut dj = self.get(j, j);
@@ -86,7 +93,10 @@ impl Banded {
                 dj -= ljk * ljk * d[k];
             }
             if dj.is_nan() || dj <= 1e-15 * scale {
-                return Err(NotPositiveDefinite { index: j, pivot: dj });
+                return Err(NotPositiveDefinite {
+                    index: j,
+                    pivot: dj,
+                });
             }
             d[j] = dj;
             for i in (j + 1)..(j + w + 1).min(n) {
@@ -176,7 +186,9 @@ mod tests {
     fn random_spd(n: usize, w: usize, seed: u64) -> Banded {
         let mut x = seed;
         let mut next = || {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((x >> 11) as f64) / (1u64 << 53) as f64 - 0.5
         };
         let mut a = Banded::zeros(n, w);
@@ -203,7 +215,9 @@ mod tests {
             }
         }
         let mut b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
-        let x_ref: Vec<f64> = (0..n).map(|i| (0..n).map(|j| inv[(i, j)] * b[j]).sum()).collect();
+        let x_ref: Vec<f64> = (0..n)
+            .map(|i| (0..n).map(|j| inv[(i, j)] * b[j]).sum())
+            .collect();
         f.solve_in_place(&mut b);
         for i in 0..n {
             assert!((b[i] - x_ref[i]).abs() < 1e-13);

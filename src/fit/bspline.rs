@@ -32,7 +32,9 @@ pub fn basis(u: f64, intervals: usize) -> (usize, [[f64; DEGREE + 1]; 4]) {
                 // N_{m-p+r+i, p-k} sits at index r' = r + i - k of level p-k.
                 let rp = r as isize + i as isize - k as isize;
                 if rp >= 0 && rp as usize <= lower {
-                    acc += binomial(k, i) * if i % 2 == 0 { 1.0 } else { -1.0 } * levels[lower][rp as usize];
+                    acc += binomial(k, i)
+                        * if i % 2 == 0 { 1.0 } else { -1.0 }
+                        * levels[lower][rp as usize];
                 }
             }
             out[k][r] = acc;
@@ -48,11 +50,13 @@ fn binomial(n: usize, k: usize) -> f64 {
 /// The q-th order difference penalty D^T D on `n` coefficients, as a banded matrix.
 pub fn difference_penalty(n: usize, q: usize) -> super::banded::Banded {
     let mut p = super::banded::Banded::zeros(n, q);
-    let coef: Vec<f64> = (0..=q).map(|k| binomial(q, k) * if (q - k) % 2 == 0 { 1.0 } else { -1.0 }).collect();
+    let coef: Vec<f64> = (0..=q)
+        .map(|k| binomial(q, k) * if (q - k).is_multiple_of(2) { 1.0 } else { -1.0 })
+        .collect();
     for row in 0..n.saturating_sub(q) {
         for a in 0..=q {
             for b in 0..=a {
-                p.add(row + a, row + b, coef[a] * coef[b] * if a == b { 1.0 } else { 1.0 });
+                p.add(row + a, row + b, coef[a] * coef[b]);
             }
         }
     }
@@ -69,7 +73,10 @@ mod tests {
             let (_, b) = basis(u, 10);
             assert!((b[0].iter().sum::<f64>() - 1.0).abs() < 1e-14);
             for k in 1..=3 {
-                assert!(b[k].iter().sum::<f64>().abs() < 1e-12, "derivatives of 1 vanish");
+                assert!(
+                    b[k].iter().sum::<f64>().abs() < 1e-12,
+                    "derivatives of 1 vanish"
+                );
             }
             let h = 1e-5;
             let (m1, bp) = basis(u + h, 10);
@@ -78,7 +85,11 @@ mod tests {
                 for r in 0..=DEGREE {
                     for k in 0..3 {
                         let fd = (bp[k][r] - bm[k][r]) / (2.0 * h);
-                        assert!((fd - b[k + 1][r]).abs() < 1e-6, "u {u} r {r} k {k}: {fd} vs {}", b[k + 1][r]);
+                        assert!(
+                            (fd - b[k + 1][r]).abs() < 1e-6,
+                            "u {u} r {r} k {k}: {fd} vs {}",
+                            b[k + 1][r]
+                        );
                     }
                 }
             }
@@ -89,10 +100,12 @@ mod tests {
     fn penalty_annihilates_low_degree_coefficient_sequences() {
         let p = difference_penalty(20, 4);
         // A cubic sequence has zero fourth differences.
-        let c: Vec<f64> = (0..20).map(|i| {
-            let x = i as f64;
-            1.0 + 2.0 * x - 0.5 * x * x + 0.1 * x * x * x
-        }).collect();
+        let c: Vec<f64> = (0..20)
+            .map(|i| {
+                let x = i as f64;
+                1.0 + 2.0 * x - 0.5 * x * x + 0.1 * x * x * x
+            })
+            .collect();
         for i in 0..20 {
             let row: f64 = (0..20).map(|j| p.get(i, j) * c[j]).sum();
             assert!(row.abs() < 1e-9, "{i}: {row}");

@@ -34,9 +34,9 @@ use nalgebra::{Matrix4, Vector3};
 use serde::Serialize;
 
 use banded::{Banded, Ldlt};
-use bspline::{basis, difference_penalty, DEGREE};
+use bspline::{DEGREE, basis, difference_penalty};
 
-use crate::dynamics::{kepler, MU_EARTH};
+use crate::dynamics::{MU_EARTH, kepler};
 use crate::ephemeris::{Ephemeris, Frame, FrameKind};
 
 /// How the smoothing weight is chosen.
@@ -69,6 +69,8 @@ pub struct FitSettings {
     pub robust: bool,
     /// Residual norm (in sigmas) beyond which a sample is listed as an outlier. Default 5.
     pub outlier_sigma: f64,
+    /// A fixed smoothing weight (log10, relative to tr G / tr P) instead of a search.
+    pub log10_lambda: Option<f64>,
     /// Choose the smoothing for the acceleration (see [`fit_generic`]) when the arc is an
     /// Earth orbit in an inertial frame. Default true.
     pub target_acceleration: bool,
@@ -86,6 +88,7 @@ impl Default for FitSettings {
             robust: true,
             outlier_sigma: 5.0,
             target_acceleration: true,
+            log10_lambda: None,
         }
     }
 }
@@ -94,11 +97,26 @@ impl Default for FitSettings {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FitError {
     #[error("object {object}: {found} samples; the smoothing fit needs at least {needed}")]
-    TooFewSamples { object: String, found: usize, needed: usize },
-    #[error("object {object}: the normal equations are singular at knot {index} (pivot {pivot:e}); the data do not constrain that part of the arc")]
-    Singular { object: String, index: usize, pivot: f64 },
+    TooFewSamples {
+        object: String,
+        found: usize,
+        needed: usize,
+    },
+    #[error(
+        "object {object}: the normal equations are singular at knot {index} (pivot {pivot:e}); the data do not constrain that part of the arc"
+    )]
+    Singular {
+        object: String,
+        index: usize,
+        pivot: f64,
+    },
     #[error("object {object}: {quantity} is {value}, expected {expected}")]
-    BadSetting { object: String, quantity: String, value: f64, expected: String },
+    BadSetting {
+        object: String,
+        quantity: String,
+        value: f64,
+        expected: String,
+    },
 }
 
 /// The noise level used, and how it was obtained.
@@ -138,7 +156,11 @@ pub struct Derivatives {
 impl Derivatives {
     /// 1-sigma of derivative `order` (0 position .. 3 jerk) for each coordinate.
     pub fn sigma(&self, order: usize) -> Vector3<f64> {
-        Vector3::new(self.cov[0][(order, order)].sqrt(), self.cov[1][(order, order)].sqrt(), self.cov[2][(order, order)].sqrt())
+        Vector3::new(
+            self.cov[0][(order, order)].sqrt(),
+            self.cov[1][(order, order)].sqrt(),
+            self.cov[2][(order, order)].sqrt(),
+        )
     }
 }
 
@@ -188,7 +210,11 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// Robust white-noise sigma of a series from its k-th differences on uniformly spaced
@@ -200,7 +226,9 @@ pub fn difference_noise(t: &[f64], x: &[f64]) -> Option<(f64, usize)> {
     let uniform: Vec<bool> = steps.iter().map(|s| ((s - h) / h).abs() < 1e-6).collect();
     let mut best: Option<(f64, usize)> = None;
     for k in 3..=16usize {
-        let norm = (1..=k).fold(1.0, |acc, i| acc * (k + i) as f64 / i as f64).sqrt(); // sqrt(C(2k,k))
+        let norm = (1..=k)
+            .fold(1.0, |acc, i| acc * (k + i) as f64 / i as f64)
+            .sqrt(); // sqrt(C(2k,k))
         let mut diffs = Vec::new();
         let mut i = 0;
         while i + k < x.len() {
@@ -227,6 +255,9 @@ pub fn difference_noise(t: &[f64], x: &[f64]) -> Option<(f64, usize)> {
     }
     best
 }
+
+/// Coefficients per coordinate, the factorisation, the weighted RSS and tr(H).
+type Solved = ([Vec<f64>; 3], Ldlt, f64, f64);
 
 struct Problem<'a> {
     u: Vec<f64>,
@@ -272,7 +303,7 @@ impl Problem<'_> {
     }
 
     /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
-    fn solve(&self, g: &Banded, rhs: &[Vec<f64>; 3], lambda: f64) -> Result<([Vec<f64>; 3], Ldlt, f64, f64), FitError> {
+    fn solve(&self, g: &Banded, rhs: &[Vec<f64>; 3], lambda: f64) -> Result<Solved, FitError> {
         let a = g.plus_scaled(lambda, &self.penalty);
         let f = a.ldlt().map_err(|e| FitError::Singular {
             object: self.object.to_string(),
@@ -309,7 +340,9 @@ impl Problem<'_> {
         (0..self.u.len())
             .map(|i| {
                 let (rp, rv) = self.residuals(coef, i);
-                self.weights[i] * (rp.iter().map(|x| x * x).sum::<f64>() + wv * rv.iter().map(|x| x * x).sum::<f64>())
+                self.weights[i]
+                    * (rp.iter().map(|x| x * x).sum::<f64>()
+                        + wv * rv.iter().map(|x| x * x).sum::<f64>())
             })
             .sum()
     }
@@ -339,11 +372,27 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             expected: "a positive number of seconds".into(),
         });
     }
-    let intervals = ((span / h).ceil() as usize).max(1);
+    // At most N - p - 1 intervals (N - 1 coefficients): the least-squares problem stays
+    // overdetermined as lambda -> 0, so that noise-free data can be fitted as closely as the
+    // spline allows instead of leaving the end coefficients to the penalty.
+    let intervals = ((span / h).ceil() as usize).clamp(1, n - DEGREE - 1);
+    let h = span / intervals as f64;
     let mean = e.positions.iter().sum::<Vector3<f64>>() / n as f64;
-    let scale = (e.positions.iter().map(|r| (r - mean).norm_squared()).sum::<f64>() / n as f64).sqrt().max(1e-3);
+    let scale = (e
+        .positions
+        .iter()
+        .map(|r| (r - mean).norm_squared())
+        .sum::<f64>()
+        / n as f64)
+        .sqrt()
+        .max(1e-3);
     let u: Vec<f64> = t.iter().map(|&ti| (ti - t0) / h).collect();
-    let coords = |d: usize| -> Vec<f64> { e.positions.iter().map(|r| (r[d] - mean[d]) / scale).collect() };
+    let coords = |d: usize| -> Vec<f64> {
+        e.positions
+            .iter()
+            .map(|r| (r[d] - mean[d]) / scale)
+            .collect()
+    };
     let y = [coords(0), coords(1), coords(2)];
 
     // Noise.
@@ -351,7 +400,9 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         Some(s) => (s, "given".to_string()),
         None => {
             let mut est: Vec<(f64, usize)> = (0..3)
-                .filter_map(|d| difference_noise(&t, &e.positions.iter().map(|r| r[d]).collect::<Vec<_>>()))
+                .filter_map(|d| {
+                    difference_noise(&t, &e.positions.iter().map(|r| r[d]).collect::<Vec<_>>())
+                })
                 .collect();
             est.sort_by(|a, b| a.0.total_cmp(&b.0));
             match est.get(est.len() / 2) {
@@ -377,7 +428,10 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 Some(s) => s,
                 None => {
                     let mut est: Vec<f64> = (0..3)
-                        .filter_map(|d| difference_noise(&t, &v.iter().map(|x| x[d]).collect::<Vec<_>>()).map(|x| x.0))
+                        .filter_map(|d| {
+                            difference_noise(&t, &v.iter().map(|x| x[d]).collect::<Vec<_>>())
+                                .map(|x| x.0)
+                        })
                         .collect();
                     est.sort_by(f64::total_cmp);
                     est.get(est.len() / 2).copied().unwrap_or(0.0)
@@ -385,7 +439,11 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             };
             let sv_scaled = (sv * h / scale).max(sigma_s * 1e-6);
             let conv = |d: usize| -> Vec<f64> { v.iter().map(|x| x[d] * h / scale).collect() };
-            Some(([conv(0), conv(1), conv(2)], (sigma_s / sv_scaled).powi(2), sv))
+            Some((
+                [conv(0), conv(1), conv(2)],
+                (sigma_s / sv_scaled).powi(2),
+                sv,
+            ))
         }
         _ => None,
     };
@@ -405,7 +463,11 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
     loop {
         let (g, rhs) = problem.normal_matrix();
-        let base = g.trace_product(&identity_like(&g)) / problem.penalty.trace_product(&identity_like(&problem.penalty)).max(f64::MIN_POSITIVE);
+        let base = g.trace_product(&identity_like(&g))
+            / problem
+                .penalty
+                .trace_product(&identity_like(&problem.penalty))
+                .max(f64::MIN_POSITIVE);
         let criterion = |rss: f64, tr: f64| match settings.smoothing {
             Smoothing::Ubre => rss + 2.0 * sigma_s * sigma_s * 3.0 * tr,
             Smoothing::Gcv => n_obs * rss / (n_obs - 3.0 * tr).powi(2),
@@ -419,35 +481,45 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 Err(e) => Err(e),
             }
         };
-        // Coarse grid over 30 decades, then golden section in the best bracket.
-        let grid: Vec<f64> = (0..16).map(|k| -10.0 + 2.0 * k as f64).collect();
-        let mut values = Vec::with_capacity(grid.len());
-        for &s in &grid {
-            values.push(eval(s)?);
-        }
-        let best = (0..grid.len()).min_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap();
-        let (mut lo, mut hi) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
-        let phi = 0.5 * (5f64.sqrt() - 1.0);
-        let mut x1 = hi - phi * (hi - lo);
-        let mut x2 = lo + phi * (hi - lo);
-        let (mut f1, mut f2) = (eval(x1)?, eval(x2)?);
-        while hi - lo > 0.05 {
-            if f1 < f2 {
-                hi = x2;
-                x2 = x1;
-                f2 = f1;
-                x1 = hi - phi * (hi - lo);
-                f1 = eval(x1)?;
-            } else {
-                lo = x1;
-                x1 = x2;
-                f1 = f2;
-                x2 = lo + phi * (hi - lo);
-                f2 = eval(x2)?;
+        if let Some(fixed) = settings.log10_lambda {
+            log_lambda = fixed;
+            (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
+        } else {
+            // Coarse grid over 34 decades, then golden section in the best bracket.
+            let grid: Vec<f64> = (0..18).map(|k| -14.0 + 2.0 * k as f64).collect();
+            let mut values = Vec::with_capacity(grid.len());
+            for &s in &grid {
+                values.push(eval(s)?);
             }
+            let best = (0..grid.len())
+                .min_by(|&a, &b| values[a].total_cmp(&values[b]))
+                .unwrap();
+            let (mut lo, mut hi) = (
+                grid[best.saturating_sub(1)],
+                grid[(best + 1).min(grid.len() - 1)],
+            );
+            let phi = 0.5 * (5f64.sqrt() - 1.0);
+            let mut x1 = hi - phi * (hi - lo);
+            let mut x2 = lo + phi * (hi - lo);
+            let (mut f1, mut f2) = (eval(x1)?, eval(x2)?);
+            while hi - lo > 0.05 {
+                if f1 < f2 {
+                    hi = x2;
+                    x2 = x1;
+                    f2 = f1;
+                    x1 = hi - phi * (hi - lo);
+                    f1 = eval(x1)?;
+                } else {
+                    lo = x1;
+                    x1 = x2;
+                    f1 = f2;
+                    x2 = lo + phi * (hi - lo);
+                    f2 = eval(x2)?;
+                }
+            }
+            log_lambda = 0.5 * (lo + hi);
+            (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
         }
-        log_lambda = 0.5 * (lo + hi);
-        (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
         // Robust reweighting.
         let mut changed = false;
         outliers.clear();
@@ -458,9 +530,17 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             // noise; rotation-invariant, unlike the largest component).
             let z = (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s;
             if z > settings.outlier_sigma {
-                outliers.push(Outlier { index: i, t_s: t[i], sigmas: z });
+                outliers.push(Outlier {
+                    index: i,
+                    t_s: t[i],
+                    sigmas: z,
+                });
             }
-            let w = if settings.robust && z > HUBER_CHI3 { HUBER_CHI3 / z } else { 1.0 };
+            let w = if settings.robust && z > HUBER_CHI3 {
+                HUBER_CHI3 / z
+            } else {
+                1.0
+            };
             if (w - problem.weights[i]).abs() > 1e-3 {
                 changed = true;
             }
@@ -474,12 +554,17 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     }
     let log_lambda_position = log_lambda;
     let mut lambda_choice = "position".to_string();
-    if settings.target_acceleration && e.center == "EARTH" && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown) {
+    if settings.log10_lambda.is_none()
+        && settings.target_acceleration
+        && e.center == "EARTH"
+        && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown)
+    {
         let (g, rhs) = problem.normal_matrix();
         let base = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
-        if let Some((s_best, proxy_rhs_coef)) = acceleration_lambda(&problem, &g, base, log_lambda, &coef, &t, h, scale, mean, sigma_s)? {
+        if let Some(s_best) = acceleration_lambda(
+            &problem, &g, base, log_lambda, &coef, &t, h, scale, mean, sigma_s,
+        )? {
             log_lambda = s_best;
-            let _ = proxy_rhs_coef;
             (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
             lambda_choice = "acceleration".to_string();
         }
@@ -537,7 +622,7 @@ fn acceleration_lambda(
     scale: f64,
     mean: Vector3<f64>,
     sigma_s: f64,
-) -> Result<Option<(f64, ())>, FitError> {
+) -> Result<Option<f64>, FitError> {
     let n = t.len();
     let mid = n / 2;
     let (m, b) = basis(problem.u[mid], problem.intervals);
@@ -545,7 +630,7 @@ fn acceleration_lambda(
     let r_mid = Vector3::new(val(0, 0), val(0, 1), val(0, 2)) * scale + mean;
     let v_mid = Vector3::new(val(1, 0), val(1, 1), val(1, 2)) * (scale / h);
     let energy = 0.5 * v_mid.norm_squared() - MU_EARTH / r_mid.norm();
-    if !(energy < 0.0) || r_mid.norm() < 100.0 {
+    if energy.is_nan() || energy >= 0.0 || r_mid.norm() < 100.0 {
         return Ok(None);
     }
     let mut proxy_y = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
@@ -597,7 +682,8 @@ fn acceleration_lambda(
                 }
             }
             for d in 0..3 {
-                let fit: f64 = (0..=DEGREE).map(|r| b[2][r] * c[d][m + r]).sum::<f64>() * acc_factor;
+                let fit: f64 =
+                    (0..=DEGREE).map(|r| b[2][r] * c[d][m + r]).sum::<f64>() * acc_factor;
                 let bias = fit - proxy_a[i][d];
                 total += bias * bias + sigma_s * sigma_s * var * acc_factor * acc_factor;
             }
@@ -609,8 +695,13 @@ fn acceleration_lambda(
     for &s in &grid {
         values.push(risk(s)?);
     }
-    let best = (0..grid.len()).min_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap();
-    let (mut lo, mut hi) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
+    let best = (0..grid.len())
+        .min_by(|&a, &b| values[a].total_cmp(&values[b]))
+        .unwrap();
+    let (mut lo, mut hi) = (
+        grid[best.saturating_sub(1)],
+        grid[(best + 1).min(grid.len() - 1)],
+    );
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let mut x1 = hi - phi * (hi - lo);
     let mut x2 = lo + phi * (hi - lo);
@@ -630,7 +721,7 @@ fn acceleration_lambda(
             f2 = risk(x2)?;
         }
     }
-    Ok(Some((0.5 * (lo + hi), ())))
+    Ok(Some(0.5 * (lo + hi)))
 }
 
 fn identity_like(b: &Banded) -> Banded {
@@ -660,7 +751,11 @@ impl SmoothTrajectory {
     pub fn eval(&self, t_s: f64) -> Result<Derivatives, OutsideArc> {
         let (start_s, stop_s) = self.span_s();
         if !(t_s >= start_s - 1e-9 && t_s <= stop_s + 1e-9) {
-            return Err(OutsideArc { t_s, start_s, stop_s });
+            return Err(OutsideArc {
+                t_s,
+                start_s,
+                stop_s,
+            });
         }
         let u = (t_s - self.t0_s) / self.h_s;
         let (m, b) = basis(u, self.intervals);
@@ -685,7 +780,12 @@ impl SmoothTrajectory {
                 cov_u[(l, k)] = acc;
             }
         }
-        let factors = [self.scale_km, self.scale_km / self.h_s, self.scale_km / (self.h_s * self.h_s), self.scale_km / self.h_s.powi(3)];
+        let factors = [
+            self.scale_km,
+            self.scale_km / self.h_s,
+            self.scale_km / (self.h_s * self.h_s),
+            self.scale_km / self.h_s.powi(3),
+        ];
         let f = Matrix4::from_diagonal(&nalgebra::Vector4::from(factors));
         let cov = f * cov_u * f * (self.sigma_scaled * self.sigma_scaled);
         let vec = |k: usize| Vector3::new(vals[0][k], vals[1][k], vals[2][k]) * factors[k];
@@ -701,6 +801,8 @@ impl SmoothTrajectory {
 
     /// The fitted derivatives at every sample time.
     pub fn samples(&self) -> impl Iterator<Item = Derivatives> + '_ {
-        self.sample_times_s.iter().map(|&t| self.eval(t).expect("sample times are inside the arc"))
+        self.sample_times_s
+            .iter()
+            .map(|&t| self.eval(t).expect("sample times are inside the arc"))
     }
 }

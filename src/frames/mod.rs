@@ -143,7 +143,11 @@ impl EarthRotation {
 
 impl EarthRotation {
     /// The inverse of [`EarthRotation::to_gcrs`]: GCRS position and velocity to ITRS.
-    pub fn to_itrs(&self, r: &Vector3<f64>, v: Option<&Vector3<f64>>) -> (Vector3<f64>, Option<Vector3<f64>>) {
+    pub fn to_itrs(
+        &self,
+        r: &Vector3<f64>,
+        v: Option<&Vector3<f64>>,
+    ) -> (Vector3<f64>, Option<Vector3<f64>>) {
         let w = self.rpom.transpose();
         let q = self.rc2i.transpose() * self.r3_inverse();
         let omega = Vector3::new(0.0, 0.0, self.omega);
@@ -286,9 +290,17 @@ mod tests {
     #[test]
     fn itrs_gcrs_round_trip() {
         let e = Epoch::from_gregorian(2019, 1, 1, 3, 0, 0, 0, TimeScale::TAI);
-        let v = EopValues { xp_rad: 1e-6, yp_rad: 2e-6, ut1_minus_tai_s: -37.2, ..Default::default() };
+        let v = EopValues {
+            xp_rad: 1e-6,
+            yp_rad: 2e-6,
+            ut1_minus_tai_s: -37.2,
+            ..Default::default()
+        };
         let rot = EarthRotation::at(e, &v);
-        let (r, vel) = (Vector3::new(-4380.4, 769.4, -5647.2), Vector3::new(5.95, 1.12, -4.47));
+        let (r, vel) = (
+            Vector3::new(-4380.4, 769.4, -5647.2),
+            Vector3::new(5.95, 1.12, -4.47),
+        );
         let (ri, vi, _) = rot.to_gcrs(&r, Some(&vel), None);
         let (rb, vb) = rot.to_itrs(&ri, vi.as_ref());
         assert!((rb - r).norm() < 1e-9 && (vb.unwrap() - vel).norm() < 1e-12);

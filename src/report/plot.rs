@@ -10,7 +10,11 @@ use crate::curvature::CurvatureHistory;
 use crate::error::OutputError;
 
 fn plot_err(path: &Path, e: impl std::fmt::Display) -> OutputError {
-    OutputError::Unrepresentable { path: path.to_path_buf(), format: "svg".into(), reason: e.to_string() }
+    OutputError::Unrepresentable {
+        path: path.to_path_buf(),
+        format: "svg".into(),
+        reason: e.to_string(),
+    }
 }
 
 /// Renders the SVG text of the curvature plot (two panels).
@@ -27,13 +31,20 @@ pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, O
         };
         let kappa = series(&|s| s.kappa_1_km.map(|k| (k, s.sigma_kappa_1_km.unwrap_or(0.0))));
         let rho = series(&|s| s.rho_km.map(|r| (r, s.sigma_rho_km.unwrap_or(0.0))));
-        for (panel, (data, label)) in panels.iter().zip([(kappa, "curvature kappa (1/km)"), (rho, "radius of curvature rho (km)")]) {
+        for (panel, (data, label)) in panels.iter().zip([
+            (kappa, "curvature kappa (1/km)"),
+            (rho, "radius of curvature rho (km)"),
+        ]) {
             let all: Vec<&(f64, f64, f64)> = data.iter().flatten().collect();
             if all.is_empty() {
                 continue;
             }
-            let (t0, t1) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-            let (lo, hi) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1 - p.2), b.max(p.1 + p.2)));
+            let (t0, t1) = all
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+            let (lo, hi) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+                (a.min(p.1 - p.2), b.max(p.1 + p.2))
+            });
             let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
             let mut chart = ChartBuilder::on(panel)
                 .margin(10)
@@ -49,9 +60,17 @@ pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, O
                 .draw()
                 .map_err(|e| plot_err(path, e))?;
             for arc in &data {
-                let band: Vec<(f64, f64)> = arc.iter().map(|p| (p.0, p.1 + p.2)).chain(arc.iter().rev().map(|p| (p.0, p.1 - p.2))).collect();
-                chart.draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2)))).map_err(|e| plot_err(path, e))?;
-                chart.draw_series(LineSeries::new(arc.iter().map(|p| (p.0, p.1)), &BLUE)).map_err(|e| plot_err(path, e))?;
+                let band: Vec<(f64, f64)> = arc
+                    .iter()
+                    .map(|p| (p.0, p.1 + p.2))
+                    .chain(arc.iter().rev().map(|p| (p.0, p.1 - p.2)))
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2))))
+                    .map_err(|e| plot_err(path, e))?;
+                chart
+                    .draw_series(LineSeries::new(arc.iter().map(|p| (p.0, p.1)), &BLUE))
+                    .map_err(|e| plot_err(path, e))?;
             }
         }
         root.present().map_err(|e| plot_err(path, e))?;

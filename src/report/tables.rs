@@ -20,7 +20,10 @@ use crate::error::OutputError;
 use crate::fit::SmoothTrajectory;
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io { path: path.to_path_buf(), source }
+    move |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 fn push(line: &mut String, buf: &mut ryu::Buffer, x: Option<f64>) {
@@ -30,21 +33,45 @@ fn push(line: &mut String, buf: &mut ryu::Buffer, x: Option<f64>) {
     }
 }
 
-fn header_comments<W: Write>(w: &mut W, path: &Path, what: &str, object: &str, frame: &str, origin: Epoch) -> Result<(), OutputError> {
+fn header_comments<W: Write>(
+    w: &mut W,
+    path: &Path,
+    what: &str,
+    object: &str,
+    frame: &str,
+    origin: Epoch,
+) -> Result<(), OutputError> {
     let io = io_err(path);
     writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION")).map_err(&io)?;
     writeln!(w, "# object: {object}").map_err(&io)?;
     writeln!(w, "# frame: {frame}").map_err(&io)?;
-    writeln!(w, "# epoch: {} {}", time::format_calendar(origin, 3), time::scale_name(origin.time_scale)).map_err(&io)?;
+    writeln!(
+        w,
+        "# epoch: {} {}",
+        time::format_calendar(origin, 3),
+        time::scale_name(origin.time_scale)
+    )
+    .map_err(&io)?;
     Ok(())
 }
 
 /// Writes the fit table of one or more arcs.
-pub fn write_fit<W: Write>(out: &mut W, arcs: &[SmoothTrajectory], path: &Path) -> Result<(), OutputError> {
+pub fn write_fit<W: Write>(
+    out: &mut W,
+    arcs: &[SmoothTrajectory],
+    path: &Path,
+) -> Result<(), OutputError> {
     let io = io_err(path);
     let mut w = std::io::BufWriter::new(out);
     if let Some(f) = arcs.first() {
-        header_comments(&mut w, path, "smoothing fit", &f.object, &f.frame.name, f.origin)?;
+        header_comments(
+            &mut w,
+            path,
+            "smoothing fit",
+            &f.object,
+            &f.frame.name,
+            f.origin,
+        )?;
     }
     for (k, f) in arcs.iter().enumerate() {
         writeln!(
@@ -54,10 +81,17 @@ pub fn write_fit<W: Write>(out: &mut W, arcs: &[SmoothTrajectory], path: &Path) 
         )
         .map_err(&io)?;
         for o in &f.outliers {
-            writeln!(w, "# comment arc {k}: outlier at t = {} s (sample {}), {:.1} sigma", o.t_s, o.index, o.sigmas).map_err(&io)?;
+            writeln!(
+                w,
+                "# comment arc {k}: outlier at t = {} s (sample {}), {:.1} sigma",
+                o.t_s, o.index, o.sigmas
+            )
+            .map_err(&io)?;
         }
     }
-    let names = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "jx", "jy", "jz"];
+    let names = [
+        "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "jx", "jy", "jz",
+    ];
     let mut header = String::from("t");
     for n in names {
         header.push(',');
@@ -95,18 +129,32 @@ pub fn write_fit<W: Write>(out: &mut W, arcs: &[SmoothTrajectory], path: &Path) 
 }
 
 /// Writes the curvature table of one or more arcs.
-pub fn write_curvature<W: Write>(out: &mut W, arcs: &[CurvatureHistory], origin: Epoch, path: &Path) -> Result<(), OutputError> {
+pub fn write_curvature<W: Write>(
+    out: &mut W,
+    arcs: &[CurvatureHistory],
+    origin: Epoch,
+    path: &Path,
+) -> Result<(), OutputError> {
     let io = io_err(path);
     let mut w = std::io::BufWriter::new(out);
     if let Some(h) = arcs.first() {
-        header_comments(&mut w, path, "curvature history", &h.object, &h.frame, origin)?;
+        header_comments(
+            &mut w,
+            path,
+            "curvature history",
+            &h.object,
+            &h.frame,
+            origin,
+        )?;
     }
     for (k, h) in arcs.iter().enumerate() {
         writeln!(
             w,
             "# comment arc {k}: {} curvature{}",
             if h.planar { "signed" } else { "unsigned" },
-            h.mean_h.map(|m| format!(" about mean h = ({:.9}, {:.9}, {:.9})", m[0], m[1], m[2])).unwrap_or_default()
+            h.mean_h
+                .map(|m| format!(" about mean h = ({:.9}, {:.9}, {:.9})", m[0], m[1], m[2]))
+                .unwrap_or_default()
         )
         .map_err(&io)?;
     }
@@ -117,7 +165,19 @@ pub fn write_curvature<W: Write>(out: &mut W, arcs: &[CurvatureHistory], origin:
         for s in &h.samples {
             line.clear();
             line.push_str(buf.format(s.t_s));
-            for x in [s.kappa_1_km, s.sigma_kappa_1_km, s.tau_1_km, s.sigma_tau_1_km, s.rho_km, s.sigma_rho_km, Some(s.speed_km_s), s.speed_rate_km_s2, s.sigma_speed_rate_km_s2, s.alpha_km2_s2, s.sigma_alpha_km2_s2] {
+            for x in [
+                s.kappa_1_km,
+                s.sigma_kappa_1_km,
+                s.tau_1_km,
+                s.sigma_tau_1_km,
+                s.rho_km,
+                s.sigma_rho_km,
+                Some(s.speed_km_s),
+                s.speed_rate_km_s2,
+                s.sigma_speed_rate_km_s2,
+                s.alpha_km2_s2,
+                s.sigma_alpha_km2_s2,
+            ] {
                 push(&mut line, &mut buf, x);
             }
             for v in [s.tangent, s.normal, s.binormal] {
