@@ -217,6 +217,15 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// At most this many differences per order enter the noise estimate (evenly spread): the
+/// median's relative standard error is then ~1 %.
+pub const MAX_NOISE_DIFFERENCES: usize = 20_000;
+
+/// Arcs longer than this choose their smoothing weight on their central part of this many
+/// samples: the criteria are local (per knot), so the weight carries over, and the full arc
+/// is then solved once with it.
+pub const WEIGHT_SEARCH_SAMPLES: usize = 20_000;
+
 /// Robust white-noise sigma of a series from its k-th differences on uniformly spaced
 /// stretches (steps equal to the median within 1e-6), minimised over k = 3..=16. Returns
 /// (sigma, k), or None with too few uniform stretches.
@@ -229,7 +238,8 @@ pub fn difference_noise(t: &[f64], x: &[f64]) -> Option<(f64, usize)> {
         let norm = (1..=k)
             .fold(1.0, |acc, i| acc * (k + i) as f64 / i as f64)
             .sqrt(); // sqrt(C(2k,k))
-        let mut diffs = Vec::new();
+        let mut diffs = Vec::with_capacity(x.len().min(MAX_NOISE_DIFFERENCES));
+        let stride = (x.len() / MAX_NOISE_DIFFERENCES).max(1);
         let mut i = 0;
         while i + k < x.len() {
             if uniform[i..i + k].iter().all(|&u| u) {
@@ -243,12 +253,14 @@ pub fn difference_noise(t: &[f64], x: &[f64]) -> Option<(f64, usize)> {
                 }
                 diffs.push(d.abs());
             }
-            i += 1;
+            i += stride;
         }
         if diffs.len() < 10 {
             continue;
         }
-        let sigma = 1.4826 * median(diffs) / norm;
+        let mid = diffs.len() / 2;
+        let (_, med, _) = diffs.select_nth_unstable_by(mid, f64::total_cmp);
+        let sigma = 1.4826 * *med / norm;
         if best.is_none_or(|(b, _)| sigma < b) {
             best = Some((sigma, k));
         }
@@ -259,8 +271,13 @@ pub fn difference_noise(t: &[f64], x: &[f64]) -> Option<(f64, usize)> {
 /// Coefficients per coordinate, the factorisation, the weighted RSS and tr(H).
 type Solved = ([Vec<f64>; 3], Ldlt, f64, f64);
 
+/// The first basis index and the values of orders 0..=2 at one sample.
+type SampleBasis = (usize, [[f64; DEGREE + 1]; 3]);
+
 struct Problem<'a> {
     u: Vec<f64>,
+    /// Basis at every sample, computed once (orders 0..=2).
+    basis: Vec<SampleBasis>,
     y: [Vec<f64>; 3],
     /// Velocity observations in scaled units (dx/du) and their weight.
     vel: Option<([Vec<f64>; 3], f64)>,
@@ -279,8 +296,8 @@ impl Problem<'_> {
         let k = self.n_coef();
         let mut g = Banded::zeros(k, DEGREE);
         let mut rhs = [vec![0.0; k], vec![0.0; k], vec![0.0; k]];
-        for (i, &u) in self.u.iter().enumerate() {
-            let (m, b) = basis(u, self.intervals);
+        for (i, (m, b)) in self.basis.iter().enumerate() {
+            let (m, b) = (*m, b);
             let w = self.weights[i];
             for a in 0..=DEGREE {
                 for c in 0..=a {
@@ -320,7 +337,8 @@ impl Problem<'_> {
     }
 
     fn residuals(&self, coef: &[Vec<f64>; 3], i: usize) -> ([f64; 3], [f64; 3]) {
-        let (m, b) = basis(self.u[i], self.intervals);
+        let (m, b) = &self.basis[i];
+        let m = *m;
         let mut rp = [0.0; 3];
         let mut rv = [0.0; 3];
         for d in 0..3 {
@@ -358,6 +376,23 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             found: n,
             needed: MIN_SAMPLES,
         });
+    }
+    if n > WEIGHT_SEARCH_SAMPLES && settings.log10_lambda.is_none() {
+        let start = (n - WEIGHT_SEARCH_SAMPLES) / 2;
+        let central = e.slice(start, start + WEIGHT_SEARCH_SAMPLES);
+        let pilot = fit_generic(&central, settings)?;
+        let fixed = FitSettings {
+            log10_lambda: Some(pilot.log10_lambda),
+            ..settings.clone()
+        };
+        let mut full = fit_generic(e, &fixed)?;
+        full.log10_lambda_position = pilot.log10_lambda_position;
+        full.lambda_choice = format!(
+            "{} (searched on the central {} samples)",
+            pilot.lambda_choice, WEIGHT_SEARCH_SAMPLES
+        );
+        full.settings = settings.clone();
+        return Ok(full);
     }
     let t = e.times_s();
     let t0 = t[0];
@@ -447,7 +482,15 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         }
         _ => None,
     };
+    let basis_cache: Vec<SampleBasis> = u
+        .iter()
+        .map(|&x| {
+            let (m, b) = basis(x, intervals);
+            (m, [b[0], b[1], b[2]])
+        })
+        .collect();
     let mut problem = Problem {
+        basis: basis_cache,
         u,
         y,
         vel: vel.as_ref().map(|(v, w, _)| (v.clone(), *w)),
@@ -460,6 +503,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
 
     let mut outliers = Vec::new();
     let mut iterations = if settings.robust { 4 } else { 0 };
+    let mut searched: Option<f64> = None;
     let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
     loop {
         let (g, rhs) = problem.normal_matrix();
@@ -481,12 +525,14 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 Err(e) => Err(e),
             }
         };
-        if let Some(fixed) = settings.log10_lambda {
+        // The weight is searched once, on the first pass; reweighting passes reuse it.
+        let fixed = settings.log10_lambda.or(searched);
+        if let Some(fixed) = fixed {
             log_lambda = fixed;
             (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
         } else {
-            // Coarse grid over 34 decades, then golden section in the best bracket.
-            let grid: Vec<f64> = (0..18).map(|k| -14.0 + 2.0 * k as f64).collect();
+            // Coarse grid over 32 decades in steps of 4, then golden section to 0.1 decade.
+            let grid: Vec<f64> = (0..9).map(|k| -14.0 + 4.0 * k as f64).collect();
             let mut values = Vec::with_capacity(grid.len());
             for &s in &grid {
                 values.push(eval(s)?);
@@ -502,7 +548,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             let mut x1 = hi - phi * (hi - lo);
             let mut x2 = lo + phi * (hi - lo);
             let (mut f1, mut f2) = (eval(x1)?, eval(x2)?);
-            while hi - lo > 0.05 {
+            while hi - lo > 0.1 {
                 if f1 < f2 {
                     hi = x2;
                     x2 = x1;
@@ -518,6 +564,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 }
             }
             log_lambda = 0.5 * (lo + hi);
+            searched = Some(log_lambda);
             (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
         }
         // Robust reweighting.
@@ -553,7 +600,11 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         problem.weights = new_w;
     }
     let log_lambda_position = log_lambda;
-    let mut lambda_choice = "position".to_string();
+    let mut lambda_choice = if settings.log10_lambda.is_some() {
+        "fixed".to_string()
+    } else {
+        "position".to_string()
+    };
     if settings.log10_lambda.is_none()
         && settings.target_acceleration
         && e.center == "EARTH"
@@ -648,7 +699,8 @@ fn acceleration_lambda(
     let k = problem.n_coef();
     let mut rhs = [vec![0.0; k], vec![0.0; k], vec![0.0; k]];
     for i in 0..n {
-        let (m, b) = basis(problem.u[i], problem.intervals);
+        let (m, b) = &problem.basis[i];
+        let m = *m;
         let w = problem.weights[i];
         for a in 0..=DEGREE {
             for d in 0..3 {
@@ -674,7 +726,8 @@ fn acceleration_lambda(
         let inv = f.selected_inverse();
         let mut total = 0.0;
         for i in 0..n {
-            let (m, b) = basis(problem.u[i], problem.intervals);
+            let (m, b) = &problem.basis[i];
+            let m = *m;
             let mut var = 0.0;
             for r in 0..=DEGREE {
                 for q in 0..=DEGREE {
@@ -690,7 +743,7 @@ fn acceleration_lambda(
         }
         Ok(total / n as f64)
     };
-    let grid: Vec<f64> = (0..=12).map(|k| s0 + k as f64).collect();
+    let grid: Vec<f64> = (0..=6).map(|k| s0 + 2.0 * k as f64).collect();
     let mut values = Vec::with_capacity(grid.len());
     for &s in &grid {
         values.push(risk(s)?);
@@ -706,7 +759,7 @@ fn acceleration_lambda(
     let mut x1 = hi - phi * (hi - lo);
     let mut x2 = lo + phi * (hi - lo);
     let (mut f1, mut f2) = (risk(x1)?, risk(x2)?);
-    while hi - lo > 0.05 {
+    while hi - lo > 0.1 {
         if f1 < f2 {
             hi = x2;
             x2 = x1;
