@@ -541,8 +541,13 @@ impl Ephemeris {
             return Ok(());
         }
         let (lo, hi) = EARTH_RADIUS_PLAUSIBLE_KM;
+        let (lo2, hi2) = (lo * lo, hi * hi);
         for (i, r) in self.positions.iter().enumerate() {
-            let n = r.norm();
+            let n2 = r.norm_squared();
+            if n2 >= lo2 && n2 <= hi2 {
+                continue;
+            }
+            let n = n2.sqrt();
             if n < lo {
                 let e = InputError::new(
                     InputErrorKind::ImplausibleRadius,
