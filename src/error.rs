@@ -214,6 +214,9 @@ pub enum IngestError {
         needed: usize,
         purpose: String,
     },
+    /// The file holds several objects and the command needs one.
+    #[error("{}: holds several objects; pass --object with one of: {available}", path.display())]
+    ObjectRequired { path: PathBuf, available: String },
     /// The requested object is not in the file.
     #[error("{}: no object `{object}`; the file holds: {available}", path.display())]
     NoSuchObject {

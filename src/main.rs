@@ -589,10 +589,9 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
     if names.iter().any(|n| n != &names[0]) {
         let mut uniq = names.clone();
         uniq.dedup();
-        return Err(Error::Ingest(IngestError::NoSuchObject {
+        return Err(Error::Ingest(IngestError::ObjectRequired {
             path: file.to_path_buf(),
-            object: "(none given)".into(),
-            available: format!("{} -- pass --object to choose one", uniq.join(", ")),
+            available: uniq.join(", "),
         }));
     }
     let smoothing = match o.smoothing.as_str() {

@@ -195,3 +195,43 @@ fn the_readme_main_command_runs_on_the_shipped_fixture() {
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     assert!(text(&out.stdout).contains("ISS"));
 }
+
+#[test]
+fn fit_and_curvature_run_on_fixtures_and_real_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let fixture = root.join("fixtures/sim/leo-thrust-1m.csv");
+    let out = kappa(&["fit", fixture.to_str().unwrap(), "--out", "fit.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let fit = std::fs::read_to_string(dir.path().join("fit.csv")).unwrap();
+    let header = fit.lines().find(|l| l.starts_with("t,")).unwrap();
+    assert!(header.starts_with("t,x,y,z,vx,vy,vz,ax,ay,az,jx,jy,jz,sigma_x"), "{header}");
+    assert_eq!(fit.lines().filter(|l| !l.starts_with('#')).count(), 2162);
+    let out = kappa(&["curvature", fixture.to_str().unwrap(), "--out", "c.csv", "--plot", "c.svg"], dir.path());
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let c = std::fs::read_to_string(dir.path().join("c.csv")).unwrap();
+    assert!(c.contains("t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate"));
+    assert!(std::fs::read_to_string(dir.path().join("c.svg")).unwrap().starts_with("<svg"));
+    // Real files: the ISS OEM, a DORIS SP3 with velocities, one GNSS satellite.
+    for (file, extra) in [
+        ("ISS.OEM_J2K_EPH.xml", vec![]),
+        ("ssas3a20.b18358.e19003.DG_.sp3", vec![]),
+        ("COD0MGXFIN_20181260000_01D_05M_ORB.SP3", vec!["--object", "G05"]),
+    ] {
+        let f = real_data().join(file);
+        let mut args = vec!["curvature", f.to_str().unwrap(), "--out", "real.csv"];
+        args.extend(extra);
+        let out = kappa(&args, dir.path());
+        assert_eq!(out.status.code(), Some(0), "{file}: {}", text(&out.stderr));
+    }
+    // Several objects and no --object: a clear error.
+    let f = real_data().join("COD0MGXFIN_20181260000_01D_05M_ORB.SP3");
+    let out = kappa(&["fit", f.to_str().unwrap(), "--out", "x.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("pass --object"), "{}", text(&out.stderr));
+    assert!(!dir.path().join("x.csv").exists());
+    // The reference-orbit mode says it is not there yet, rather than doing something else.
+    let out = kappa(&["fit", fixture.to_str().unwrap(), "--model", "j2", "--out", "y.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("not available in this version"));
+}
