@@ -79,7 +79,8 @@ struct FitOptions {
     /// Only this object (id or name); required when the file holds several.
     #[arg(long, value_name = "ID")]
     object: Option<String>,
-    /// Known dynamics for the reference-orbit mode (not available yet in this version).
+    /// Known dynamics for the reference-orbit mode (two-body, j2, zonal:N, field:N, sun, moon;
+    /// comma-separated): fit an orbit of this model, smooth only the residual.
     #[arg(long, value_name = "MODEL")]
     model: Option<String>,
     /// Position noise, km (1 sigma per coordinate); default: estimated from the data.
@@ -575,12 +576,13 @@ fn simulate(args: &SimulateArgs) -> Result<(), Error> {
 
 /// Reads the input, picks one object, splits it into arcs and fits each arc.
 fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
-    if o.model.is_some() {
-        return Err(Error::NotYet {
-            feature: "the reference-orbit fit (--model)",
-            advice: "omit --model to use the generic smoothing fit",
-        });
-    }
+    let known = match &o.model {
+        Some(spec) => Some(kappa::dynamics::Dynamics::new(
+            kappa::dynamics::parse_gravity_models(spec)
+                .map_err(|e| usage("--model", &e.text, &e.to_string()))?,
+        )),
+        None => None,
+    };
     let options = o.read.options()?;
     let loaded = ephemeris::read(file, &options)?;
     warn_all(&loaded.warnings);
@@ -635,7 +637,15 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
                 );
                 continue;
             }
-            fits.push(kappa::fit::fit_generic(&arc, &settings)?);
+            match &known {
+                Some(models) => fits.extend(kappa::fit::reference::fit_segments(
+                    &arc,
+                    models,
+                    &settings,
+                    &kappa::fit::reference::ReferenceSettings::default(),
+                )?),
+                None => fits.push(kappa::fit::fit_generic(&arc, &settings)?),
+            }
         }
     }
     if fits.is_empty() {
@@ -646,6 +656,12 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
         }));
     }
     for f in &fits {
+        if let Some(r) = &f.reference {
+            eprintln!(
+                "reference orbit {}: model {}, {} Gauss-Newton iterations, RMS position residual {:.3e} km",
+                f.object, r.model, r.iterations, r.rms_residual_km
+            );
+        }
         eprintln!(
             "fit {}: noise {:.3e} km ({}), residual {:.3e} km, log10 lambda {:.2} ({}), dof {:.1}, {} outliers",
             f.object,

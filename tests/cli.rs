@@ -201,22 +201,45 @@ fn fit_and_curvature_run_on_fixtures_and_real_files() {
     let dir = tempfile::tempdir().unwrap();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let fixture = root.join("fixtures/sim/leo-thrust-1m.csv");
-    let out = kappa(&["fit", fixture.to_str().unwrap(), "--out", "fit.csv"], dir.path());
+    let out = kappa(
+        &["fit", fixture.to_str().unwrap(), "--out", "fit.csv"],
+        dir.path(),
+    );
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let fit = std::fs::read_to_string(dir.path().join("fit.csv")).unwrap();
     let header = fit.lines().find(|l| l.starts_with("t,")).unwrap();
-    assert!(header.starts_with("t,x,y,z,vx,vy,vz,ax,ay,az,jx,jy,jz,sigma_x"), "{header}");
+    assert!(
+        header.starts_with("t,x,y,z,vx,vy,vz,ax,ay,az,jx,jy,jz,sigma_x"),
+        "{header}"
+    );
     assert_eq!(fit.lines().filter(|l| !l.starts_with('#')).count(), 2162);
-    let out = kappa(&["curvature", fixture.to_str().unwrap(), "--out", "c.csv", "--plot", "c.svg"], dir.path());
+    let out = kappa(
+        &[
+            "curvature",
+            fixture.to_str().unwrap(),
+            "--out",
+            "c.csv",
+            "--plot",
+            "c.svg",
+        ],
+        dir.path(),
+    );
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let c = std::fs::read_to_string(dir.path().join("c.csv")).unwrap();
     assert!(c.contains("t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate"));
-    assert!(std::fs::read_to_string(dir.path().join("c.svg")).unwrap().starts_with("<svg"));
+    assert!(
+        std::fs::read_to_string(dir.path().join("c.svg"))
+            .unwrap()
+            .starts_with("<svg")
+    );
     // Real files: the ISS OEM, a DORIS SP3 with velocities, one GNSS satellite.
     for (file, extra) in [
         ("ISS.OEM_J2K_EPH.xml", vec![]),
         ("ssas3a20.b18358.e19003.DG_.sp3", vec![]),
-        ("COD0MGXFIN_20181260000_01D_05M_ORB.SP3", vec!["--object", "G05"]),
+        (
+            "COD0MGXFIN_20181260000_01D_05M_ORB.SP3",
+            vec!["--object", "G05"],
+        ),
     ] {
         let f = real_data().join(file);
         let mut args = vec!["curvature", f.to_str().unwrap(), "--out", "real.csv"];
@@ -228,10 +251,64 @@ fn fit_and_curvature_run_on_fixtures_and_real_files() {
     let f = real_data().join("COD0MGXFIN_20181260000_01D_05M_ORB.SP3");
     let out = kappa(&["fit", f.to_str().unwrap(), "--out", "x.csv"], dir.path());
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("pass --object"), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("pass --object"),
+        "{}",
+        text(&out.stderr)
+    );
     assert!(!dir.path().join("x.csv").exists());
-    // The reference-orbit mode says it is not there yet, rather than doing something else.
-    let out = kappa(&["fit", fixture.to_str().unwrap(), "--model", "j2", "--out", "y.csv"], dir.path());
+    // The reference-orbit mode.
+    let out = kappa(
+        &[
+            "fit",
+            fixture.to_str().unwrap(),
+            "--model",
+            "zonal:6",
+            "--out",
+            "y.csv",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("reference orbit leo-thrust: model two-body,zonal:6"),
+        "{}",
+        text(&out.stderr)
+    );
+    let out = kappa(
+        &[
+            "fit",
+            fixture.to_str().unwrap(),
+            "--model",
+            "zonal:9",
+            "--out",
+            "z.csv",
+        ],
+        dir.path(),
+    );
     assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("not available in this version"));
+    assert!(
+        text(&out.stderr).contains("degree must be 2..6"),
+        "{}",
+        text(&out.stderr)
+    );
+    // Earth-fixed input is refused in reference-orbit mode, with the way out.
+    let sp3 = real_data().join("ssas3a20.b18358.e19003.DG_.sp3");
+    let out = kappa(
+        &[
+            "fit",
+            sp3.to_str().unwrap(),
+            "--model",
+            "j2",
+            "--out",
+            "w.csv",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("--inertial"),
+        "{}",
+        text(&out.stderr)
+    );
 }

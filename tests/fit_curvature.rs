@@ -365,3 +365,72 @@ fn straight_flight_and_rest_are_flagged_not_nan() {
             .all(|s| s.flag_speed && s.kappa_1_km.is_none())
     );
 }
+
+#[test]
+fn reference_orbit_mode_reaches_the_noise_bound_on_the_coast_fixture() {
+    use kappa::dynamics::{Dynamics, StateContext, parse_gravity_models};
+    use kappa::fit::reference::{ReferenceSettings, fit_segments};
+    use kappa::simulate::{Noise, Scenario, run};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let p = Scenario::read(&root.join("fixtures/scenarios/leo-coast.toml")).unwrap();
+    let sim = run(&p, &Noise::default(), Path::new("truth")).unwrap();
+    let truth: Vec<Vector3<f64>> = sim
+        .trajectory
+        .t_s
+        .iter()
+        .zip(&sim.truth_states)
+        .map(|(&t, y)| {
+            let ctx = StateContext {
+                epoch: kappa::ephemeris::time::add_ns(p.epoch, (t * 1e9).round() as i64),
+                t_s: t,
+                r: Vector3::new(y[0], y[1], y[2]),
+                v: Vector3::new(y[3], y[4], y[5]),
+                mass_kg: y[6],
+            };
+            p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx)
+        })
+        .collect();
+    let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
+    for (file, sigma) in [("leo-coast-1m.csv", 0.001), ("leo-coast-10m.csv", 0.01)] {
+        let e = &read(
+            &root.join("fixtures/sim").join(file),
+            &ReadOptions::default(),
+        )
+        .unwrap()
+        .ephemerides[0];
+        let fits = fit_segments(
+            e,
+            &known,
+            &FitSettings::default(),
+            &ReferenceSettings::default(),
+        )
+        .unwrap();
+        assert_eq!(fits.len(), 1, "a 6 h arc is one segment");
+        let f = &fits[0];
+        assert_close(
+            &format!("{file} noise estimate"),
+            sigma,
+            f.noise.sigma_km,
+            0.0,
+            0.10,
+        );
+        let (mut se, mut var) = (0.0, 0.0);
+        for (i, d) in f.samples().enumerate() {
+            se += (d.a - truth[i]).norm_squared();
+            var += d.sigma(2).norm_squared();
+        }
+        let n = 3.0 * e.len() as f64;
+        let rms = (se / n).sqrt();
+        let s_a = (var / n).sqrt();
+        let t_eff = (720.0 * sigma * sigma * 10.0 / (s_a * s_a)).powf(0.2);
+        let bound = (720.0 * sigma * sigma * 10.0 / t_eff.powi(5)).sqrt();
+        eprintln!(
+            "{file}: reference-orbit mode: RMS {rms:e} km/s^2, T {t_eff:.0} s, bound {bound:e}"
+        );
+        // The target: within 2x of the bound at an effective window of 10 minutes or
+        // shorter (measured: 0.74 of the bound at T = 600 s; the cap is found by bisection to
+        // 1e-9 decades, so T may exceed 600 s by rounding only: 1 s allowed).
+        assert!(rms <= 2.0 * bound, "{file}: {rms:e} vs bound {bound:e}");
+        assert!(t_eff <= 601.0, "{file}: T = {t_eff}");
+    }
+}

@@ -28,6 +28,7 @@
 
 pub mod banded;
 pub mod bspline;
+pub mod reference;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix4, Vector3};
@@ -109,6 +110,15 @@ pub enum FitError {
         object: String,
         index: usize,
         pivot: f64,
+    },
+    #[error(
+        "object {object}: the reference orbit did not converge: RMS position residual {rms_km:.3} km after {iterations} iterations (limit {limit_km} km); the arc is too long for one orbit of the model, or the model is wrong"
+    )]
+    NotConverged {
+        object: String,
+        iterations: usize,
+        rms_km: f64,
+        limit_km: f64,
     },
     #[error("object {object}: {quantity} is {value}, expected {expected}")]
     BadSetting {
@@ -195,6 +205,8 @@ pub struct SmoothTrajectory {
     pub noise: NoiseEstimate,
     pub outliers: Vec<Outlier>,
     pub settings: FitSettings,
+    /// In reference-orbit mode, the fitted reference orbit: the spline then holds the residual.
+    pub reference: Option<reference::Reference>,
 }
 
 /// Huber threshold on the residual norm in sigmas: the 95 % point of the chi distribution
@@ -648,6 +660,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         },
         outliers,
         settings: settings.clone(),
+        reference: None,
     })
 }
 
@@ -842,12 +855,16 @@ impl SmoothTrajectory {
         let f = Matrix4::from_diagonal(&nalgebra::Vector4::from(factors));
         let cov = f * cov_u * f * (self.sigma_scaled * self.sigma_scaled);
         let vec = |k: usize| Vector3::new(vals[0][k], vals[1][k], vals[2][k]) * factors[k];
+        let base = match &self.reference {
+            Some(r) => reference::hermite(r, t_s),
+            None => [Vector3::zeros(); 4],
+        };
         Ok(Derivatives {
             t_s,
-            r: vec(0) + self.mean_km,
-            v: vec(1),
-            a: vec(2),
-            j: vec(3),
+            r: vec(0) + self.mean_km + base[0],
+            v: vec(1) + base[1],
+            a: vec(2) + base[2],
+            j: vec(3) + base[3],
             cov: [cov, cov, cov],
         })
     }

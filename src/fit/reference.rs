@@ -1,0 +1,451 @@
+//! Reference-orbit mode: fit an orbit of the named dynamics to the arc by batch least squares
+//! on its initial state (integrator plus variational equations), then smooth only the
+//! residual r_obs - r_ref, which is small and smooth, with the generic P-spline.
+//!
+//! The fitted trajectory is r = r_ref + dr, v = v_ref + dr', a = a_model(r_ref) + dr''
+//! (exact kinematics), jerk = j_ref + dr'''. The hidden acceleration that a later stage takes,
+//! a - a_model(r), then carries the gravity-gradient term -G dr of THEORY section 8 by itself.
+//!
+//! The residual's smoothing weight is the position optimum (UBRE), capped so that the
+//! acceleration's effective window T = (720 sigma^2 dt / s_a^2)^(1/5) is at most `window_s`
+//! (default 600 s): a coasting arc's residual is pure noise, for which UBRE would smooth
+//! without end.
+
+use differential_equations::ode::ODE;
+use differential_equations::prelude::*;
+use hifitime::Epoch;
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+
+use super::{FitError, FitSettings, SmoothTrajectory, fit_generic};
+use crate::dynamics::{Dynamics, StateContext};
+use crate::ephemeris::time::add_ns;
+use crate::ephemeris::{Ephemeris, FrameKind};
+
+/// Settings of the reference-orbit mode.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReferenceSettings {
+    /// Largest effective window of the acceleration, s. Default 600.
+    pub window_s: f64,
+    /// Gauss-Newton iterations at most. Default 8.
+    pub max_iterations: usize,
+    /// Stop when the position correction is below this, km. Default 1e-8.
+    pub tolerance_km: f64,
+    /// Longer arcs are fitted in equal segments of at most this length, s (a single orbit of
+    /// the known model drifts from a real one over days: drag, manoeuvres). Default 21600.
+    pub max_segment_s: f64,
+    /// A reference orbit whose RMS position residual exceeds this (km) after the iterations
+    /// is an error, not a result. Default 50 km.
+    pub max_rms_km: f64,
+}
+
+impl Default for ReferenceSettings {
+    fn default() -> Self {
+        ReferenceSettings {
+            window_s: 600.0,
+            max_iterations: 8,
+            tolerance_km: 1e-8,
+            max_segment_s: 21_600.0,
+            max_rms_km: 50.0,
+        }
+    }
+}
+
+/// The fitted reference orbit at the sample times.
+#[derive(Debug, Clone)]
+pub struct Reference {
+    pub t_s: Vec<f64>,
+    pub r: Vec<Vector3<f64>>,
+    pub v: Vec<Vector3<f64>>,
+    /// Model acceleration on the reference, km/s^2.
+    pub a: Vec<Vector3<f64>>,
+    /// Its time derivative (jerk of the reference), km/s^3.
+    pub j: Vec<Vector3<f64>>,
+    /// Gauss-Newton iterations used and the RMS position residual, km.
+    pub iterations: usize,
+    pub rms_residual_km: f64,
+    pub model: String,
+}
+
+struct StmRhs<'a> {
+    models: &'a Dynamics,
+    epoch: Epoch,
+}
+
+type State42 = [f64; 42];
+
+/// A state (r, v) and its 6x6 transition matrix from the initial state.
+type StateAndStm = (Vector6<f64>, Matrix6<f64>);
+
+impl StmRhs<'_> {
+    fn context(&self, t: f64, y: &[f64]) -> StateContext {
+        StateContext {
+            epoch: add_ns(self.epoch, (t * 1e9).round() as i64),
+            t_s: t,
+            r: Vector3::new(y[0], y[1], y[2]),
+            v: Vector3::new(y[3], y[4], y[5]),
+            mass_kg: 1000.0,
+        }
+    }
+}
+
+impl ODE<f64, State42> for StmRhs<'_> {
+    fn diff(&self, t: f64, y: &State42, d: &mut State42) {
+        let ctx = self.context(t, y);
+        let a = self.models.acceleration(&ctx);
+        let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
+        for m in &self.models.models {
+            let (r, v) = m.partials(&ctx);
+            gr += r;
+            gv += v;
+        }
+        d[..3].copy_from_slice(&y[3..6]);
+        d[3] = a.x;
+        d[4] = a.y;
+        d[5] = a.z;
+        // Phi' = [[0, I], [G_r, G_v]] Phi, Phi row-major 6x6 in y[6..42].
+        let phi = Matrix6::from_row_slice(&y[6..42]);
+        let mut f = Matrix6::zeros();
+        f.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&Matrix3::identity());
+        f.fixed_view_mut::<3, 3>(3, 0).copy_from(&gr);
+        f.fixed_view_mut::<3, 3>(3, 3).copy_from(&gv);
+        let dphi = f * phi;
+        for i in 0..6 {
+            for k in 0..6 {
+                d[6 + 6 * i + k] = dphi[(i, k)];
+            }
+        }
+    }
+}
+
+/// States and state-transition matrices at `times` (seconds from `epoch`, the first 0).
+fn propagate_stm(
+    models: &Dynamics,
+    epoch: Epoch,
+    x0: &Vector6<f64>,
+    times: &[f64],
+) -> Result<Vec<StateAndStm>, FitError> {
+    let rhs = StmRhs { models, epoch };
+    let mut y: State42 = [0.0; 42];
+    y[..6].copy_from_slice(x0.as_slice());
+    for i in 0..6 {
+        y[6 + 7 * i] = 1.0;
+    }
+    let mut out = Vec::with_capacity(times.len());
+    let mut t = 0.0;
+    let unpack = |y: &State42| {
+        (
+            Vector6::from_row_slice(&y[..6]),
+            Matrix6::from_row_slice(&y[6..42]),
+        )
+    };
+    for &target in times {
+        if target > t {
+            let method = ExplicitRungeKutta::dop853()
+                .rtol(1e-12)
+                .atol(1e-12)
+                .h_max(600.0)
+                .h0((target - t).min(600.0));
+            let sol = IVP::ode(&rhs, t, target, y)
+                .method(method)
+                .solve()
+                .map_err(|e| FitError::BadSetting {
+                    object: "reference orbit".into(),
+                    quantity: format!("integration to t = {target} s ({e:?})"),
+                    value: target,
+                    expected: "a successful integration".into(),
+                })?;
+            y = *sol.y.last().expect("integrator output");
+            t = target;
+        }
+        out.push(unpack(&y));
+    }
+    Ok(out)
+}
+
+/// Fits the reference orbit of `models` to the arc.
+pub fn fit_reference_orbit(
+    e: &Ephemeris,
+    models: &Dynamics,
+    settings: &ReferenceSettings,
+) -> Result<Reference, FitError> {
+    if e.center != "EARTH" || !matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown) {
+        return Err(FitError::BadSetting {
+            object: e.object.clone(),
+            quantity: format!("frame {} about {}", e.frame.name, e.center),
+            value: f64::NAN,
+            expected: "an inertial Earth-centred ephemeris for the reference-orbit mode (convert Earth-fixed input with `kappa convert --inertial`)".into(),
+        });
+    }
+    let t: Vec<f64> = e.times_s();
+    let t0 = t[0];
+    let rel: Vec<f64> = t.iter().map(|x| x - t0).collect();
+    let epoch0 = add_ns(e.origin, e.offsets_ns[0]);
+    // First guess: position and velocity of a generic fit at the first sample.
+    let pilot = fit_generic(
+        e,
+        &FitSettings {
+            target_acceleration: false,
+            ..Default::default()
+        },
+    )?;
+    let d0 = pilot.eval(t0).expect("inside the arc");
+    let mut x0 = Vector6::new(d0.r.x, d0.r.y, d0.r.z, d0.v.x, d0.v.y, d0.v.z);
+    let mut iterations = 0;
+    let mut rms = f64::INFINITY;
+    let mut states = Vec::new();
+    for it in 0..settings.max_iterations {
+        iterations = it + 1;
+        states = propagate_stm(models, epoch0, &x0, &rel)?;
+        let mut n = Matrix6::zeros();
+        let mut b = Vector6::zeros();
+        let mut sse = 0.0;
+        for (k, (x, phi)) in states.iter().enumerate() {
+            let h = phi.fixed_view::<3, 6>(0, 0).into_owned();
+            let y = e.positions[k] - Vector3::new(x[0], x[1], x[2]);
+            sse += y.norm_squared();
+            n += h.transpose() * h;
+            b += h.transpose() * y;
+        }
+        rms = (sse / (3.0 * e.len() as f64)).sqrt();
+        let Some(dx) = n.cholesky().map(|c| c.solve(&b)) else {
+            return Err(FitError::Singular {
+                object: e.object.clone(),
+                index: 0,
+                pivot: 0.0,
+            });
+        };
+        x0 += dx;
+        if dx.fixed_rows::<3>(0).norm() < settings.tolerance_km {
+            states = propagate_stm(models, epoch0, &x0, &rel)?;
+            break;
+        }
+    }
+    if rms.is_nan() || rms > settings.max_rms_km {
+        return Err(FitError::NotConverged {
+            object: e.object.clone(),
+            iterations,
+            rms_km: rms,
+            limit_km: settings.max_rms_km,
+        });
+    }
+    let mut r = Vec::with_capacity(t.len());
+    let mut v = Vec::with_capacity(t.len());
+    let mut a = Vec::with_capacity(t.len());
+    let mut j = Vec::with_capacity(t.len());
+    let rhs = StmRhs {
+        models,
+        epoch: epoch0,
+    };
+    for (k, (x, _)) in states.iter().enumerate() {
+        let ctx = rhs.context(rel[k], x.as_slice());
+        r.push(ctx.r);
+        v.push(ctx.v);
+        a.push(models.acceleration(&ctx));
+        // Jerk of the reference: (d a / d r) v + (d a / d v) a.
+        let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
+        for m in &models.models {
+            let (pr, pv) = m.partials(&ctx);
+            gr += pr;
+            gv += pv;
+        }
+        j.push(gr * ctx.v + gv * models.acceleration(&ctx));
+    }
+    Ok(Reference {
+        t_s: t,
+        r,
+        v,
+        a,
+        j,
+        iterations,
+        rms_residual_km: rms,
+        model: models.name(),
+    })
+}
+
+/// The full reference-orbit fit: reference orbit, then the smoothed residual.
+pub fn fit_with_reference(
+    e: &Ephemeris,
+    models: &Dynamics,
+    settings: &FitSettings,
+    reference_settings: &ReferenceSettings,
+) -> Result<SmoothTrajectory, FitError> {
+    let reference = fit_reference_orbit(e, models, reference_settings)?;
+    // The residual as an ephemeris about a pseudo-centre (no Kepler proxy for it).
+    let mut res = e.clone();
+    res.center = "RESIDUAL".into();
+    res.velocities = e
+        .velocities
+        .as_ref()
+        .map(|vs| vs.iter().zip(&reference.v).map(|(a, b)| a - b).collect());
+    res.positions = e
+        .positions
+        .iter()
+        .zip(&reference.r)
+        .map(|(a, b)| a - b)
+        .collect();
+    let mut fit = fit_generic(
+        &res,
+        &FitSettings {
+            target_acceleration: false,
+            ..settings.clone()
+        },
+    )?;
+    // Cap the weight so that the acceleration's effective window stays within window_s.
+    let sigma = fit.noise.sigma_km;
+    let dt = fit.h_s;
+    let window = |f: &SmoothTrajectory| -> f64 {
+        // Every sample (ends included, as in docs/accuracy.md's definition of T) up to
+        // 20,000, then evenly spread ones.
+        let n = f.sample_times_s.len();
+        let step = (n / 20_000).max(1);
+        let (mut var, mut cnt) = (0.0, 0.0);
+        for i in (0..n).step_by(step) {
+            let s = f.eval(f.sample_times_s[i]).expect("inside").sigma(2);
+            var += s.norm_squared() / 3.0;
+            cnt += 1.0;
+        }
+        (720.0 * sigma * sigma * dt / (var / cnt)).powf(0.2)
+    };
+    if window(&fit) > reference_settings.window_s && settings.log10_lambda.is_none() {
+        let (mut lo, mut hi) = (fit.log10_lambda - 20.0, fit.log10_lambda);
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            let trial = fit_generic(
+                &res,
+                &FitSettings {
+                    target_acceleration: false,
+                    log10_lambda: Some(mid),
+                    ..settings.clone()
+                },
+            )?;
+            if window(&trial) > reference_settings.window_s {
+                hi = mid
+            } else {
+                lo = mid
+            }
+        }
+        let log_position = fit.log10_lambda_position;
+        fit = fit_generic(
+            &res,
+            &FitSettings {
+                target_acceleration: false,
+                log10_lambda: Some(lo),
+                ..settings.clone()
+            },
+        )?;
+        fit.log10_lambda_position = log_position;
+        fit.lambda_choice = format!("window {} s", reference_settings.window_s);
+    } else if settings.log10_lambda.is_none() {
+        fit.lambda_choice = "position (residual)".into();
+    }
+    fit.center = e.center.clone();
+    fit.reference = Some(reference);
+    fit.settings = settings.clone();
+    Ok(fit)
+}
+
+/// Quintic Hermite interpolation of the reference between samples k and k+1: value and the
+/// first three derivatives at `t`, from position, velocity and acceleration at both ends.
+pub fn hermite(reference: &Reference, t: f64) -> [Vector3<f64>; 4] {
+    let ts = &reference.t_s;
+    let k = match ts.binary_search_by(|x| x.total_cmp(&t)) {
+        Ok(k) => {
+            return [
+                reference.r[k],
+                reference.v[k],
+                reference.a[k],
+                reference.j[k],
+            ];
+        }
+        Err(0) => 0,
+        Err(k) if k >= ts.len() => ts.len() - 2,
+        Err(k) => k - 1,
+    };
+    let (t0, t1) = (ts[k], ts[k + 1]);
+    let h = t1 - t0;
+    let s = (t - t0) / h;
+    let (p0, v0, a0) = (reference.r[k], reference.v[k] * h, reference.a[k] * h * h);
+    let (p1, v1, a1) = (
+        reference.r[k + 1],
+        reference.v[k + 1] * h,
+        reference.a[k + 1] * h * h,
+    );
+    // Quintic Hermite basis and its derivatives in s.
+    let b = |s: f64| -> [[f64; 6]; 4] {
+        let (s2, s3, s4, s5) = (s * s, s * s * s, s.powi(4), s.powi(5));
+        [
+            [
+                1.0 - 10.0 * s3 + 15.0 * s4 - 6.0 * s5,
+                s - 6.0 * s3 + 8.0 * s4 - 3.0 * s5,
+                0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5,
+                10.0 * s3 - 15.0 * s4 + 6.0 * s5,
+                -4.0 * s3 + 7.0 * s4 - 3.0 * s5,
+                0.5 * s3 - s4 + 0.5 * s5,
+            ],
+            [
+                -30.0 * s2 + 60.0 * s3 - 30.0 * s4,
+                1.0 - 18.0 * s2 + 32.0 * s3 - 15.0 * s4,
+                s - 4.5 * s2 + 6.0 * s3 - 2.5 * s4,
+                30.0 * s2 - 60.0 * s3 + 30.0 * s4,
+                -12.0 * s2 + 28.0 * s3 - 15.0 * s4,
+                1.5 * s2 - 4.0 * s3 + 2.5 * s4,
+            ],
+            [
+                -60.0 * s + 180.0 * s2 - 120.0 * s3,
+                -36.0 * s + 96.0 * s2 - 60.0 * s3,
+                1.0 - 9.0 * s + 18.0 * s2 - 10.0 * s3,
+                60.0 * s - 180.0 * s2 + 120.0 * s3,
+                -24.0 * s + 84.0 * s2 - 60.0 * s3,
+                3.0 * s - 12.0 * s2 + 10.0 * s3,
+            ],
+            [
+                -60.0 + 360.0 * s - 360.0 * s2,
+                -36.0 + 192.0 * s - 180.0 * s2,
+                -9.0 + 36.0 * s - 30.0 * s2,
+                60.0 - 360.0 * s + 360.0 * s2,
+                -24.0 + 168.0 * s - 180.0 * s2,
+                3.0 - 24.0 * s + 30.0 * s2,
+            ],
+        ]
+    };
+    let w = b(s);
+    let mut out = [Vector3::zeros(); 4];
+    for d in 0..4 {
+        let c = &w[d];
+        out[d] = (p0 * c[0] + v0 * c[1] + a0 * c[2] + p1 * c[3] + v1 * c[4] + a1 * c[5])
+            / h.powi(d as i32);
+    }
+    out
+}
+
+/// The reference-orbit fit of an arc in segments of at most `max_segment_s` (see
+/// [`ReferenceSettings`]); each segment gets its own reference orbit and residual fit.
+pub fn fit_segments(
+    e: &Ephemeris,
+    models: &Dynamics,
+    settings: &FitSettings,
+    reference_settings: &ReferenceSettings,
+) -> Result<Vec<SmoothTrajectory>, FitError> {
+    let n = e.len();
+    let span = e.t_s(n - 1) - e.t_s(0);
+    let parts = ((span / reference_settings.max_segment_s).ceil() as usize).max(1);
+    let mut out = Vec::with_capacity(parts);
+    let mut start = 0;
+    for p in 1..=parts {
+        let end = if p == parts {
+            n
+        } else {
+            let t_cut = e.t_s(0) + span * p as f64 / parts as f64;
+            e.offsets_ns.partition_point(|&o| (o as f64) / 1e9 < t_cut)
+        };
+        out.push(fit_with_reference(
+            &e.slice(start, end),
+            models,
+            settings,
+            reference_settings,
+        )?);
+        start = end;
+    }
+    Ok(out)
+}
