@@ -256,13 +256,56 @@ fn spline_derivatives_match_finite_differences_of_its_values() {
     assert!(f.eval(-1.0).is_err() && f.eval(1e9).is_err());
 }
 
+/// The exact total acceleration of the `leo-coast` fixture at its output times: the
+/// scenario's known and hidden models on the simulator's noise-free states.
+fn coast_truth() -> Vec<Vector3<f64>> {
+    use kappa::dynamics::StateContext;
+    use kappa::simulate::{Noise, Scenario, run};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let p = Scenario::read(&root.join("fixtures/scenarios/leo-coast.toml")).unwrap();
+    let sim = run(&p, &Noise::default(), Path::new("truth")).unwrap();
+    sim.trajectory
+        .t_s
+        .iter()
+        .zip(&sim.truth_states)
+        .map(|(&t, y)| {
+            let ctx = StateContext {
+                epoch: kappa::ephemeris::time::add_ns(p.epoch, (t * 1e9).round() as i64),
+                t_s: t,
+                r: Vector3::new(y[0], y[1], y[2]),
+                v: Vector3::new(y[3], y[4], y[5]),
+                mass_kg: y[6],
+            };
+            p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx)
+        })
+        .collect()
+}
+
+/// RMS per-axis acceleration error, RMS of error/sigma, and the effective window of a fit.
+fn acceleration_stats(
+    f: &kappa::fit::SmoothTrajectory,
+    truth: &[Vector3<f64>],
+    sigma: f64,
+) -> (f64, f64, f64) {
+    let (mut se, mut z2, mut var, mut n) = (0.0, 0.0, 0.0, 0.0);
+    for (i, d) in f.samples().enumerate() {
+        let err = d.a - truth[i];
+        se += err.norm_squared();
+        let s = d.sigma(2);
+        for k in 0..3 {
+            z2 += (err[k] / s[k]).powi(2);
+            var += s[k] * s[k];
+        }
+        n += 3.0;
+    }
+    let t_eff = (720.0 * sigma * sigma * 10.0 / (var / n)).powf(0.2);
+    ((se / n).sqrt(), (z2 / n).sqrt(), t_eff)
+}
+
 #[test]
-fn noise_estimate_and_acceleration_accuracy_on_the_leo_fixtures() {
+fn noise_estimate_accuracy_and_calibration_on_the_leo_fixtures() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim");
-    let clean = &read(&dir.join("leo-coast.csv"), &ReadOptions::default())
-        .unwrap()
-        .ephemerides[0];
-    let v = clean.velocities.as_ref().unwrap();
+    let truth = coast_truth();
     for (file, sigma) in [("leo-coast-1m.csv", 0.001), ("leo-coast-10m.csv", 0.01)] {
         let e = &read(&dir.join(file), &ReadOptions::default())
             .unwrap()
@@ -276,26 +319,14 @@ fn noise_estimate_and_acceleration_accuracy_on_the_leo_fixtures() {
             0.0,
             0.10,
         );
-        let mut sse = 0.0;
-        let mut z2 = 0.0;
-        let mut n = 0.0;
-        for (i, d) in f.samples().enumerate().skip(1).take(e.len() - 2) {
-            // Truth: central difference of the noise-free velocity over +-10 s; its own error
-            // is (n dt)^2/6 |a| ~ 1.5e-7 km/s^2 at LEO, below the fit's.
-            let a = (v[i + 1] - v[i - 1]) / 20.0;
-            sse += (d.a - a).norm_squared();
-            let s = d.sigma(2);
-            for k in 0..3 {
-                z2 += ((d.a[k] - a[k]) / s[k]).powi(2);
-            }
-            n += 1.0;
-        }
-        let rms = (sse / (3.0 * n)).sqrt();
-        let z = (z2 / (3.0 * n)).sqrt();
-        eprintln!("{file}: acceleration error {rms:e} km/s^2 per axis, rms(error/sigma) {z:.2}");
-        // Measured 2.4e-7 (1 m) and 8.4e-7 (10 m) RMS of the vector error; bounds with margin.
+        let (rms, z, t) = acceleration_stats(&f, &truth, sigma);
+        eprintln!(
+            "{file}: generic: acceleration error {rms:e} km/s^2 per axis, rms(error/sigma) {z:.2}, T {t:.0} s"
+        );
+        // Generic-mode goal at 1 m, 10 s: 5e-7 overall (measured 1.2e-7); scaled for 10 m.
         assert!(rms < 5e-7 * sigma / 0.001, "{file}: {rms:e}");
-        assert!(z > 0.6 && z < 1.5, "{file}: rms(error/sigma) {z}");
+        // Calibration, the band (measured 1.01 and 1.12).
+        assert!(z > 0.8 && z < 1.25, "{file}: rms(error/sigma) {z}");
     }
 }
 
@@ -333,11 +364,11 @@ fn propagated_curvature_sigma_agrees_with_monte_carlo() {
     let m = values.iter().sum::<f64>() / 200.0;
     let sd = (values.iter().map(|x| (x - m).powi(2)).sum::<f64>() / 199.0).sqrt();
     let p = predicted.iter().sum::<f64>() / 200.0;
-    // 200 trials: the sample sd has 5 % relative sd. The Bayesian sigma also carries the
-    // prior's allowance for bias, so it may exceed the frequentist spread: accept 0.8..1.6.
+    // 200 trials: the sample sd has 5 % relative sd; 4 of those, and the linearisation of
+    // kappa (its second-order terms are ~ (sigma_a / a)^2 ~ 1e-8 here): accept 0.8..1.2.
     let ratio = p / sd;
     eprintln!("curvature sigma: predicted {p:e}, Monte Carlo {sd:e}, ratio {ratio:.3}");
-    assert!(ratio > 0.8 && ratio < 1.6, "ratio {ratio}");
+    assert!(ratio > 0.8 && ratio < 1.2, "ratio {ratio}");
 }
 
 #[test]
@@ -368,28 +399,10 @@ fn straight_flight_and_rest_are_flagged_not_nan() {
 
 #[test]
 fn reference_orbit_mode_reaches_the_noise_bound_on_the_coast_fixture() {
-    use kappa::dynamics::{Dynamics, StateContext, parse_gravity_models};
+    use kappa::dynamics::{Dynamics, parse_gravity_models};
     use kappa::fit::reference::{ReferenceSettings, fit_segments};
-    use kappa::simulate::{Noise, Scenario, run};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let p = Scenario::read(&root.join("fixtures/scenarios/leo-coast.toml")).unwrap();
-    let sim = run(&p, &Noise::default(), Path::new("truth")).unwrap();
-    let truth: Vec<Vector3<f64>> = sim
-        .trajectory
-        .t_s
-        .iter()
-        .zip(&sim.truth_states)
-        .map(|(&t, y)| {
-            let ctx = StateContext {
-                epoch: kappa::ephemeris::time::add_ns(p.epoch, (t * 1e9).round() as i64),
-                t_s: t,
-                r: Vector3::new(y[0], y[1], y[2]),
-                v: Vector3::new(y[3], y[4], y[5]),
-                mass_kg: y[6],
-            };
-            p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx)
-        })
-        .collect();
+    let truth = coast_truth();
     let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
     for (file, sigma) in [("leo-coast-1m.csv", 0.001), ("leo-coast-10m.csv", 0.01)] {
         let e = &read(
@@ -414,23 +427,77 @@ fn reference_orbit_mode_reaches_the_noise_bound_on_the_coast_fixture() {
             0.0,
             0.10,
         );
-        let (mut se, mut var) = (0.0, 0.0);
-        for (i, d) in f.samples().enumerate() {
-            se += (d.a - truth[i]).norm_squared();
-            var += d.sigma(2).norm_squared();
-        }
-        let n = 3.0 * e.len() as f64;
-        let rms = (se / n).sqrt();
-        let s_a = (var / n).sqrt();
-        let t_eff = (720.0 * sigma * sigma * 10.0 / (s_a * s_a)).powf(0.2);
+        let (rms, z, t_eff) = acceleration_stats(f, &truth, sigma);
         let bound = (720.0 * sigma * sigma * 10.0 / t_eff.powi(5)).sqrt();
         eprintln!(
-            "{file}: reference-orbit mode: RMS {rms:e} km/s^2, T {t_eff:.0} s, bound {bound:e}"
+            "{file}: reference-orbit mode: RMS {rms:e} km/s^2, T {t_eff:.0} s, bound {bound:e}, rms(error/sigma) {z:.2}"
         );
-        // The target: within 2x of the bound at an effective window of 10 minutes or
-        // shorter (measured: 0.74 of the bound at T = 600 s; the cap is found by bisection to
-        // 1e-9 decades, so T may exceed 600 s by rounding only: 1 s allowed).
+        // The targets: within 2x of the bound at an effective window of 10 minutes or
+        // shorter (measured 1.08 and 1.11 of the bound at T = 600 s; the cap uses the
+        // estimated sigma, which moves T by (sigma / sigma_est)^(2/5): 620 s allowed), and
+        // calibrated sigmas (measured 0.92 and 1.14).
         assert!(rms <= 2.0 * bound, "{file}: {rms:e} vs bound {bound:e}");
-        assert!(t_eff <= 601.0, "{file}: T = {t_eff}");
+        assert!(t_eff <= 620.0, "{file}: T = {t_eff}");
+        assert!(z > 0.8 && z < 1.25, "{file}: rms(error/sigma) {z}");
+    }
+}
+
+#[test]
+fn targets_hold_over_several_seeds() {
+    use kappa::dynamics::{Dynamics, parse_gravity_models};
+    use kappa::fit::reference::{ReferenceSettings, fit_segments};
+    use kappa::simulate::{Noise, Scenario, run};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let p = Scenario::read(&root.join("fixtures/scenarios/leo-coast.toml")).unwrap();
+    let truth = coast_truth();
+    let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
+    let sigma = 0.001;
+    for seed in 11..16 {
+        let sim = run(
+            &p,
+            &Noise {
+                sigma_km: sigma,
+                seed,
+                ..Default::default()
+            },
+            Path::new("seeded"),
+        )
+        .unwrap();
+        let e = &sim.ephemeris;
+        let generic = fit_generic(e, &FitSettings::default()).unwrap();
+        // 6483 coordinates: the MAD-based estimate has ~1.5 % relative sd; 10 % is > 6 sd.
+        assert_close(
+            &format!("seed {seed} noise"),
+            sigma,
+            generic.noise.sigma_km,
+            0.0,
+            0.10,
+        );
+        let (_, z, _) = acceleration_stats(&generic, &truth, sigma);
+        // rms(error/sigma) over 6483 correlated errors (about 25 independent windows per
+        // axis): its own spread is ~10 %; the band 0.8-1.25 is the issue's.
+        assert!(
+            z > 0.8 && z < 1.25,
+            "seed {seed}: generic rms(error/sigma) {z}"
+        );
+        let f = &fit_segments(
+            e,
+            &known,
+            &FitSettings::default(),
+            &ReferenceSettings::default(),
+        )
+        .unwrap()[0];
+        let (rms, z, t_eff) = acceleration_stats(f, &truth, sigma);
+        let bound = (720.0 * sigma * sigma * 10.0 / t_eff.powi(5)).sqrt();
+        // T is capped at 600 s with the estimated sigma; with the true one it moves by
+        // (sigma / sigma_est)^(2/5): 1 % for a 2.5 % estimate error. 620 s allowed.
+        assert!(
+            rms <= 2.0 * bound && t_eff <= 620.0,
+            "seed {seed}: {rms:e} vs {bound:e} at T {t_eff}"
+        );
+        assert!(
+            z > 0.8 && z < 1.25,
+            "seed {seed}: reference rms(error/sigma) {z}"
+        );
     }
 }

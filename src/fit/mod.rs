@@ -207,6 +207,11 @@ pub struct SmoothTrajectory {
     pub settings: FitSettings,
     /// In reference-orbit mode, the fitted reference orbit: the spline then holds the residual.
     pub reference: Option<reference::Reference>,
+    /// Per derivative order (r, v, a, j): the ratio of the frequentist variance
+    /// sigma^2 b^T A^-1 G A^-1 b to the Bayesian sigma^2 b^T A^-1 b, computed exactly on an
+    /// equivalent uniform problem (see [`frequentist_ratio`]); the reported covariances are
+    /// the Bayesian ones scaled by these ratios.
+    pub variance_ratio: [f64; 4],
 }
 
 /// Huber threshold on the residual norm in sigmas: the 95 % point of the chi distribution
@@ -634,6 +639,10 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     }
     let dof = (n_obs - 3.0 * tr).max(1.0);
     let residual_sigma_km = (rss / dof).sqrt() * scale;
+    let base_lambda = {
+        let (g, _) = problem.normal_matrix();
+        trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE)
+    };
     Ok(SmoothTrajectory {
         object: e.object.clone(),
         frame: e.frame.clone(),
@@ -658,10 +667,76 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             residual_sigma_km,
             sigma_km_s: vel.map(|v| v.2),
         },
+        variance_ratio: frequentist_ratio(&problem, base_lambda * 10f64.powf(log_lambda)),
         outliers,
         settings: settings.clone(),
         reference: None,
     })
+}
+
+/// Samples per side of the centre used by [`frequentist_ratio`]'s equivalent problem.
+const RATIO_HALF_WIDTH: usize = 150;
+
+/// Frequentist-to-Bayesian variance ratios of the four derivative orders at the centre of an
+/// equivalent problem: the central `2 * RATIO_HALF_WIDTH + 1` samples of this one (same
+/// sampling, weights, penalty and lambda), where A^-1 and A^-1 G A^-1 are formed densely.
+/// The Bayesian variance also counts the prior's allowance for bias; the frequentist one is
+/// the spread of the estimate over noise realisations, which is what the error statistics of
+/// a fixture measure.
+fn frequentist_ratio(problem: &Problem, lambda: f64) -> [f64; 4] {
+    let n = problem.u.len();
+    let (lo, hi) = if n > 2 * RATIO_HALF_WIDTH + 1 {
+        (n / 2 - RATIO_HALF_WIDTH, n / 2 + RATIO_HALF_WIDTH + 1)
+    } else {
+        (0, n)
+    };
+    let m_lo = problem.basis[lo].0;
+    let m_hi = problem.basis[hi - 1].0 + DEGREE + 1;
+    let k = m_hi - m_lo;
+    let mut g = nalgebra::DMatrix::<f64>::zeros(k, k);
+    let wv = problem.vel.as_ref().map_or(0.0, |(_, w)| *w);
+    for i in lo..hi {
+        let (m, b) = &problem.basis[i];
+        let w = problem.weights[i];
+        for a in 0..=DEGREE {
+            for c in 0..=DEGREE {
+                g[(m - m_lo + a, m - m_lo + c)] += w * (b[0][a] * b[0][c] + wv * b[1][a] * b[1][c]);
+            }
+        }
+    }
+    let mut a = g.clone();
+    for r in 0..k {
+        for c in r.saturating_sub(problem.penalty.w)..=r {
+            let p = problem.penalty.get(r + m_lo, c + m_lo);
+            a[(r, c)] += lambda * p;
+            if c != r {
+                a[(c, r)] += lambda * p;
+            }
+        }
+    }
+    let Some(chol) = a.cholesky() else {
+        return [1.0; 4];
+    };
+    let inv = chol.inverse();
+    let sandwich = &inv * &g * &inv;
+    let centre = (lo + hi) / 2;
+    let (m, _) = problem.basis[centre];
+    let (_, full) = basis(problem.u[centre], problem.intervals);
+    let mut out = [1.0; 4];
+    for order in 0..4 {
+        let (mut bayes, mut freq) = (0.0, 0.0);
+        for r in 0..=DEGREE {
+            for c in 0..=DEGREE {
+                let (i, j) = (m - m_lo + r, m - m_lo + c);
+                bayes += full[order][r] * inv[(i, j)] * full[order][c];
+                freq += full[order][r] * sandwich[(i, j)] * full[order][c];
+            }
+        }
+        if bayes > 0.0 && freq > 0.0 {
+            out[order] = (freq / bayes).min(1.0);
+        }
+    }
+    out
 }
 
 fn trace(b: &Banded) -> f64 {
@@ -852,7 +927,8 @@ impl SmoothTrajectory {
             self.scale_km / (self.h_s * self.h_s),
             self.scale_km / self.h_s.powi(3),
         ];
-        let f = Matrix4::from_diagonal(&nalgebra::Vector4::from(factors));
+        let f = Matrix4::from_diagonal(&nalgebra::Vector4::from(factors))
+            * Matrix4::from_diagonal(&nalgebra::Vector4::from(self.variance_ratio.map(f64::sqrt)));
         let cov = f * cov_u * f * (self.sigma_scaled * self.sigma_scaled);
         let vec = |k: usize| Vector3::new(vals[0][k], vals[1][k], vals[2][k]) * factors[k];
         let base = match &self.reference {
