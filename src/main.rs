@@ -587,6 +587,27 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
     let loaded = ephemeris::read(file, &options)?;
     warn_all(&loaded.warnings);
     let mut chosen = ephemeris::select(loaded, o.object.as_deref(), file)?;
+    // The reference orbit is integrated in the GCRF: Earth-fixed input is rotated first.
+    if known.is_some()
+        && chosen
+            .iter()
+            .any(|e| e.frame.kind == ephemeris::FrameKind::EarthFixed)
+    {
+        let eop = o.read.eop()?;
+        let mut rotated = Vec::with_capacity(chosen.len());
+        for e in &chosen {
+            let (i, note) = e.to_inertial(eop.as_ref())?;
+            warn_all(&note.warnings);
+            eprintln!(
+                "note: {}: {} rotated from {} to GCRF for the reference orbit",
+                file.display(),
+                e.object,
+                e.frame.name
+            );
+            rotated.push(i);
+        }
+        chosen = rotated;
+    }
     let names: Vec<String> = chosen.iter().map(|e| e.object.clone()).collect();
     if names.iter().any(|n| n != &names[0]) {
         let mut uniq = names.clone();

@@ -292,23 +292,37 @@ fn fit_and_curvature_run_on_fixtures_and_real_files() {
         "{}",
         text(&out.stderr)
     );
-    // Earth-fixed input is refused in reference-orbit mode, with the way out.
-    let sp3 = real_data().join("ssas3a20.b18358.e19003.DG_.sp3");
+    // Earth-fixed input in reference-orbit mode is rotated to the GCRF first (with the EOP),
+    // and long arcs are fitted in 6 h segments: a GNSS day is four.
+    let sp3 = real_data().join("COD0MGXFIN_20181260000_01D_05M_ORB.SP3");
+    let eop = real_data().join("eop/finals2000A.all");
     let out = kappa(
         &[
             "fit",
             sp3.to_str().unwrap(),
+            "--object",
+            "G05",
             "--model",
-            "j2",
+            "field:8,sun,moon",
+            "--eop",
+            eop.to_str().unwrap(),
             "--out",
             "w.csv",
         ],
         dir.path(),
     );
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     assert!(
-        text(&out.stderr).contains("--inertial"),
+        text(&out.stderr).contains("rotated from IGS14 to GCRF"),
         "{}",
         text(&out.stderr)
     );
+    let w = std::fs::read_to_string(dir.path().join("w.csv")).unwrap();
+    assert!(w.contains("# frame: GCRF"));
+    let arcs: std::collections::BTreeSet<String> = w
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
+        .map(|l| l.rsplit(',').next().unwrap().to_string())
+        .collect();
+    assert_eq!(arcs.len(), 4);
 }

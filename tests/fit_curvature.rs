@@ -501,3 +501,39 @@ fn targets_hold_over_several_seeds() {
         );
     }
 }
+
+#[test]
+fn generic_mode_without_tuning_on_1e4_samples_of_leo() {
+    // The goal: 1e4 samples, 1 m, 10 s LEO, no hand tuning: acceleration error at
+    // most 1e-7 km/s^2 RMS in the interior and 5e-7 overall. Truth: -mu r/|r|^3 of the
+    // Kepler orbit sampled.
+    let el = Elements {
+        a_km: 7078.1363,
+        e: 0.001,
+        i_deg: 98.19,
+        raan_deg: 30.0,
+        argp_deg: 90.0,
+        nu_deg: 0.0,
+    };
+    let (t, r, _) = kepler_arc(&el, 10_000, 10.0);
+    let f = fit_generic(
+        &ephemeris("leo-1e4", &t, &noisy(&r, 0.001, 77)),
+        &FitSettings::default(),
+    )
+    .unwrap();
+    let n = t.len();
+    let (mut se, mut si, mut ni) = (0.0, 0.0, 0.0);
+    for (i, d) in f.samples().enumerate() {
+        let truth = -MU_EARTH / r[i].norm().powi(3) * r[i];
+        let e2 = (d.a - truth).norm_squared() / 3.0;
+        se += e2;
+        if i >= n / 10 && i < n - n / 10 {
+            si += e2;
+            ni += 1.0;
+        }
+    }
+    let (overall, interior) = ((se / n as f64).sqrt(), (si / ni).sqrt());
+    eprintln!("1e4 samples: acceleration RMS interior {interior:e}, overall {overall:e} km/s^2");
+    assert!(interior <= 1e-7, "interior {interior:e}");
+    assert!(overall <= 5e-7, "overall {overall:e}");
+}
