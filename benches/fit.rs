@@ -85,10 +85,18 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::from_parameter(n), &e, |b, e| {
             b.iter(|| black_box(fit_generic(e, &FitSettings::default()).unwrap()))
         });
+        let base = CURRENT.load(Ordering::Relaxed);
+        PEAK.store(base, Ordering::Relaxed);
         let f = fit_generic(&e, &FitSettings::default()).unwrap();
+        let peak = PEAK.load(Ordering::Relaxed) - base;
         eprintln!(
-            "n = {n}: log10 lambda {:.2} ({}), dof {:.0}, noise {:.4e} km",
-            f.log10_lambda, f.lambda_choice, f.effective_dof, f.noise.sigma_km
+            "n = {n}: log10 lambda {:.2} ({}), dof {:.0}, noise {:.4e} km; peak heap of the fit {:.1} MB = {:.0} bytes/sample",
+            f.log10_lambda,
+            f.lambda_choice,
+            f.effective_dof,
+            f.noise.sigma_km,
+            peak as f64 / 1e6,
+            peak as f64 / n as f64
         );
     }
     g.finish();

@@ -221,9 +221,9 @@ fn for_each_field(
 /// Output columns of one chunk.
 struct Cols<'a> {
     offsets: &'a mut [i64],
-    pos: &'a mut [Vector3<f64>],
-    vel: Option<&'a mut [Vector3<f64>]>,
-    acc: Option<&'a mut [Vector3<f64>]>,
+    pos: &'a mut [[f64; 3]],
+    vel: Option<&'a mut [[f64; 3]]>,
+    acc: Option<&'a mut [[f64; 3]]>,
     lines: &'a mut [u32],
     objects: Option<&'a mut [u32]>,
 }
@@ -454,12 +454,12 @@ impl Plan<'_> {
                 return Err(e);
             }
             offsets[n] = t_ns;
-            pos[n] = Vector3::new(state[0], state[1], state[2]);
+            pos[n] = [state[0], state[1], state[2]];
             if let Some(v) = vel.as_deref_mut() {
-                v[n] = Vector3::new(state[3], state[4], state[5]);
+                v[n] = [state[3], state[4], state[5]];
             }
             if let Some(a) = acc.as_deref_mut() {
-                a[n] = Vector3::new(state[6], state[7], state[8]);
+                a[n] = [state[6], state[7], state[8]];
             }
             lines[n] = this_line as u32;
             if let Some(o) = objects.as_deref_mut() {
@@ -699,14 +699,14 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     }
 
     let mut offsets = vec![0i64; total];
-    let mut positions = vec![Vector3::zeros(); total];
+    let mut positions = vec![[0.0f64; 3]; total];
     let mut velocities = if has_vel {
-        vec![Vector3::zeros(); total]
+        vec![[0.0f64; 3]; total]
     } else {
         Vec::new()
     };
     let mut accelerations = if has_acc {
-        vec![Vector3::zeros(); total]
+        vec![[0.0f64; 3]; total]
     } else {
         Vec::new()
     };
@@ -814,6 +814,13 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     velocities.truncate(write);
     accelerations.truncate(write);
     objects.truncate(write);
+    // Plain [f64; 3] arrays come zeroed from calloc (pages are first touched by the parallel
+    // parsers, not by a serial memset); they become Vector3 columns in place (same size and
+    // alignment, so the collect reuses the allocation).
+    let to_vectors = |v: Vec<[f64; 3]>| -> Vec<Vector3<f64>> { v.into_iter().map(Vector3::from).collect() };
+    let positions = to_vectors(positions);
+    let velocities = to_vectors(velocities);
+    let accelerations = to_vectors(accelerations);
     if write == 0 {
         return Err(InputError::new(
             InputErrorKind::Empty,
