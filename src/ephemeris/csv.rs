@@ -817,7 +817,8 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     // Plain [f64; 3] arrays come zeroed from calloc (pages are first touched by the parallel
     // parsers, not by a serial memset); they become Vector3 columns in place (same size and
     // alignment, so the collect reuses the allocation).
-    let to_vectors = |v: Vec<[f64; 3]>| -> Vec<Vector3<f64>> { v.into_iter().map(Vector3::from).collect() };
+    let to_vectors =
+        |v: Vec<[f64; 3]>| -> Vec<Vector3<f64>> { v.into_iter().map(Vector3::from).collect() };
     let positions = to_vectors(positions);
     let velocities = to_vectors(velocities);
     let accelerations = to_vectors(accelerations);
