@@ -65,6 +65,7 @@ pub mod ephemeris;
 pub mod error;
 pub mod fit;
 pub mod frames;
+pub mod fundamental;
 pub mod report;
 pub mod simulate;
 

@@ -45,8 +45,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// (reserved) Forward control with the fundamental equation.
     Control(Reserved),
-    /// (reserved) Generalized Transfer Equation.
-    Gte(Reserved),
+    /// Generalized Transfer Equation: the speed and delta-V to leave a circle on a target curve.
+    Gte(GteArgs),
 }
 
 #[derive(Args)]
@@ -119,6 +119,31 @@ struct CurvatureArgs {
     plot: Option<PathBuf>,
     #[command(flatten)]
     fit: FitOptions,
+}
+
+#[derive(Args)]
+struct GteArgs {
+    /// Radius of the departure circle, km.
+    #[arg(long, value_name = "KM")]
+    radius_km: f64,
+    /// Target family: circle, conic, log-spiral.
+    #[arg(long, value_name = "FAMILY")]
+    family: String,
+    /// Conic eccentricity.
+    #[arg(long, value_name = "E")]
+    e: Option<f64>,
+    /// Conic true anomaly at the meeting point, deg (0: periapsis).
+    #[arg(long, value_name = "DEG", default_value_t = 0.0)]
+    nu_deg: f64,
+    /// Logarithmic spiral growth b (r = c e^(b theta)).
+    #[arg(long, value_name = "B")]
+    b: Option<f64>,
+    /// Gravitational parameter, km^3/s^2 (default: EGM2008 Earth).
+    #[arg(long, value_name = "MU")]
+    mu: Option<f64>,
+    /// JSON on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -757,6 +782,49 @@ fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
     Ok(())
 }
 
+fn gte(args: &GteArgs) -> Result<(), Error> {
+    use kappa::fundamental::gte::{Target, from_circle};
+    let need = |x: Option<f64>, flag: &str| {
+        x.ok_or_else(|| usage(flag, "(missing)", "a value for this family"))
+    };
+    let target = match args.family.as_str() {
+        "circle" => Target::Circle,
+        "conic" => Target::Conic {
+            e: need(args.e, "--e")?,
+            nu_deg: args.nu_deg,
+        },
+        "log-spiral" => Target::LogSpiral {
+            b: need(args.b, "--b")?,
+        },
+        other => return Err(usage("--family", other, "circle, conic or log-spiral")),
+    };
+    let mu = args.mu.unwrap_or(kappa::dynamics::MU_EARTH);
+    let t = from_circle(mu, args.radius_km, &target).map_err(|e| {
+        usage(
+            "kappa gte",
+            &e.to_string(),
+            "valid departure and target parameters",
+        )
+    })?;
+    if args.json {
+        println!("{}", serde_json::json!({ "target": target, "transfer": t }));
+    } else {
+        println!(
+            "departure circle r = {} km: v0 = {:.6} km/s, |a| = {:.6e} km/s^2, kappa0 = {:.6e} 1/km",
+            t.radius_km, t.speed_0_km_s, t.accel_km_s2, t.kappa_0_1_km
+        );
+        println!(
+            "target {}: kappa_f = {:.6e} 1/km, flight-path angle {:.4} deg",
+            args.family, t.kappa_f_1_km, t.gamma_f_deg
+        );
+        println!(
+            "speed needed v_f = {:.6} km/s; speed change {:.6} km/s; vector delta-V {:.6} km/s",
+            t.speed_f_km_s, t.speed_change_km_s, t.delta_v_km_s
+        );
+    }
+    Ok(())
+}
+
 fn reserved(name: &'static str) -> Result<(), Error> {
     Err(Error::Reserved { command: name })
 }
@@ -773,7 +841,7 @@ fn main() -> ExitCode {
         Command::Screen(_) => reserved("screen"),
         Command::Simulate(a) => simulate(a),
         Command::Control(_) => reserved("control"),
-        Command::Gte(_) => reserved("gte"),
+        Command::Gte(a) => gte(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

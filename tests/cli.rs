@@ -326,3 +326,35 @@ fn fit_and_curvature_run_on_fixtures_and_real_files() {
         .collect();
     assert_eq!(arcs.len(), 4);
 }
+
+#[test]
+fn gte_reproduces_table_6() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = kappa(
+        &[
+            "gte",
+            "--radius-km",
+            "6578",
+            "--family",
+            "conic",
+            "--e",
+            "0.73",
+            "--mu",
+            "398600",
+            "--json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let t = &v["transfer"];
+    assert!((t["kappa_f_1_km"].as_f64().unwrap() - 8.7879e-5).abs() < 1e-4 * 8.7879e-5);
+    assert!((t["speed_f_km_s"].as_f64().unwrap() - 10.24).abs() < 0.005);
+    assert!((t["speed_change_km_s"].as_f64().unwrap() - 2.45).abs() < 0.005);
+    let out = kappa(
+        &["gte", "--radius-km", "6578", "--family", "conic"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("--e"));
+}

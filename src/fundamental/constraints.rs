@@ -1,0 +1,148 @@
+//! Constraint rows (A, b) at a state, for one body in 3-D (THEORY section 3): each returns
+//! the rows of A q'' = b in the coordinates of the state's frame.
+
+use nalgebra::{Matrix3, RowVector3, Vector3};
+
+/// A block of constraint rows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rows {
+    pub a: Vec<RowVector3<f64>>,
+    pub b: Vec<f64>,
+}
+
+impl Rows {
+    /// Stacks several blocks.
+    pub fn stack(blocks: &[Rows]) -> Rows {
+        Rows {
+            a: blocks.iter().flat_map(|r| r.a.clone()).collect(),
+            b: blocks.iter().flat_map(|r| r.b.clone()).collect(),
+        }
+    }
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Planar curvature about the z axis (THEORY eqs. 20-21): (v x q'') . z = kappa |v|^3, i.e.
+/// A1 = [-y', x', 0], b1 = kappa (x'^2 + y'^2)^(3/2).
+pub fn planar_curvature(v: &Vector3<f64>, kappa: f64) -> Rows {
+    let s = (v.x * v.x + v.y * v.y).sqrt();
+    Rows {
+        a: vec![RowVector3::new(-v.y, v.x, 0.0)],
+        b: vec![kappa * s * s * s],
+    }
+}
+
+/// Planar angular-momentum rate about z (THEORY eqs. 26-27): d/dt (x y' - y x') = alpha, i.e.
+/// A2 = [-y, x, 0], b2 = alpha (alpha = 0: torque-free).
+pub fn planar_angular_momentum_rate(r: &Vector3<f64>, alpha: f64) -> Rows {
+    Rows {
+        a: vec![RowVector3::new(-r.y, r.x, 0.0)],
+        b: vec![alpha],
+    }
+}
+
+/// 3-D curvature with a desired unit binormal: [v]x q'' = kappa |v|^3 B_d (3 rows, rank 2).
+pub fn curvature_with_binormal(v: &Vector3<f64>, kappa: f64, binormal: &Vector3<f64>) -> Rows {
+    let m = skew(v);
+    let rhs = binormal.normalize() * (kappa * v.norm().powi(3));
+    Rows {
+        a: (0..3).map(|i| m.row(i).into_owned()).collect(),
+        b: rhs.iter().copied().collect(),
+    }
+}
+
+/// Rate of |h| about its own direction: (h_hat x r) . q'' = alpha.
+pub fn angular_momentum_rate(r: &Vector3<f64>, v: &Vector3<f64>, alpha: f64) -> Rows {
+    let h = r.cross(v).normalize();
+    Rows {
+        a: vec![h.cross(r).transpose()],
+        b: vec![alpha],
+    }
+}
+
+/// Speed rate: v_hat . q'' = s_dot.
+pub fn speed_rate(v: &Vector3<f64>, s_dot: f64) -> Rows {
+    Rows {
+        a: vec![v.normalize().transpose()],
+        b: vec![s_dot],
+    }
+}
+
+/// Baumgarte stabilisation gains: phi'' + 2 zeta w phi' + w^2 phi = 0 is folded into b.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Baumgarte {
+    pub zeta: f64,
+    pub omega_rad_s: f64,
+}
+
+impl Baumgarte {
+    /// No stabilisation.
+    pub const NONE: Baumgarte = Baumgarte {
+        zeta: 0.0,
+        omega_rad_s: 0.0,
+    };
+}
+
+/// Hold the radius: phi = |r|^2 - R^2 = 0, phi'' = 2 (|v|^2 + r . q''), so
+/// r . q'' = -|v|^2 - zeta w (2 r . v) - w^2 (|r|^2 - R^2) / 2.
+pub fn hold_radius(r: &Vector3<f64>, v: &Vector3<f64>, radius_km: f64, g: Baumgarte) -> Rows {
+    let phi = r.norm_squared() - radius_km * radius_km;
+    let phi_dot = 2.0 * r.dot(v);
+    let b = -v.norm_squared()
+        - g.zeta * g.omega_rad_s * phi_dot
+        - 0.5 * g.omega_rad_s * g.omega_rad_s * phi;
+    Rows {
+        a: vec![r.transpose()],
+        b: vec![b],
+    }
+}
+
+/// Hold the orbit plane of unit normal n: phi = n . r = 0, so n . q'' = -2 zeta w (n . v) - w^2 (n . r).
+pub fn hold_plane(r: &Vector3<f64>, v: &Vector3<f64>, normal: &Vector3<f64>, g: Baumgarte) -> Rows {
+    let n = normal.normalize();
+    let b = -2.0 * g.zeta * g.omega_rad_s * n.dot(v) - g.omega_rad_s * g.omega_rad_s * n.dot(r);
+    Rows {
+        a: vec![n.transpose()],
+        b: vec![b],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fundamental::{Tolerance, solve_body};
+    use nalgebra::{SMatrix, SVector};
+
+    #[test]
+    fn a_keplerian_orbit_constrained_to_its_own_curvature_and_momentum_needs_no_control() {
+        let mu = crate::dynamics::MU_EARTH;
+        let (r, v): (Vector3<f64>, Vector3<f64>) =
+            (Vector3::new(7000.0, 0.0, 0.0), Vector3::new(0.0, 7.2, 1.0));
+        let a = -mu / r.norm().powi(3) * r;
+        let kappa = v.cross(&a).norm() / v.norm().powi(3);
+        let binormal = v.cross(&a).normalize();
+        let rows = Rows::stack(&[
+            curvature_with_binormal(&v, kappa, &binormal),
+            angular_momentum_rate(&r, &v, 0.0),
+            speed_rate(&v, v.dot(&a) / v.norm()),
+        ]);
+        let am = SMatrix::<f64, 5, 3>::from_fn(|i, j| rows.a[i][j]);
+        let b = SVector::<f64, 5>::from_fn(|i, _| rows.b[i]);
+        let (u, rank, res) = solve_body(&am, &b, &a, &Tolerance::default());
+        assert_eq!(rank, 3);
+        assert!(u.norm() < 1e-15, "{u}");
+        assert!(res < 1e-12);
+    }
+
+    #[test]
+    fn planar_rows_are_the_papers() {
+        let v = Vector3::new(3.0, 4.0, 0.0);
+        let c = planar_curvature(&v, 0.01);
+        assert_eq!(c.a[0], RowVector3::new(-4.0, 3.0, 0.0));
+        assert!((c.b[0] - 0.01 * 125.0).abs() < 1e-15);
+        let h = planar_angular_momentum_rate(&Vector3::new(1.0, 2.0, 0.0), 0.0);
+        assert_eq!(h.a[0], RowVector3::new(-2.0, 1.0, 0.0));
+    }
+}

@@ -1,0 +1,382 @@
+//! The Udwadia-Kalaba fundamental equation of constrained motion, the one place that owns
+//! pseudoinverses.
+//!
+//! For M q'' = F with constraints A q'' = b (THEORY section 2):
+//! `q'' = a + M^(-1/2) (A M^(-1/2))^+ (b - A a)`, a = M^-1 F, and the constraint force is
+//! `Fc = M^(1/2) (A M^(-1/2))^+ (b - A a)`. For M = m I the control acceleration
+//! u = A^+ (b - A a) is the minimum-norm acceleration that satisfies the constraints
+//! (Gauss's principle). Rank deficiency (redundant or dependent rows) is handled by the SVD
+//! with a `{abs, rel}` tolerance.
+
+pub mod constraints;
+pub mod gte;
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use serde::Serialize;
+
+/// The one tolerance type: singular values below `max(abs, rel * sigma_max)` are dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Tolerance {
+    pub abs: f64,
+    pub rel: f64,
+}
+
+impl Default for Tolerance {
+    /// abs 0, rel 1e-12: an f64 SVD resolves singular values to ~1e-16 of the largest; 1e-12
+    /// keeps four decades of margin for rows that are dependent only to rounding.
+    fn default() -> Self {
+        Tolerance {
+            abs: 0.0,
+            rel: 1e-12,
+        }
+    }
+}
+
+impl Tolerance {
+    /// The threshold for a largest singular value `smax`.
+    pub fn threshold(&self, smax: f64) -> f64 {
+        self.abs.max(self.rel * smax)
+    }
+}
+
+/// What the solver found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// Constrained acceleration q''.
+    pub qdd: DVector<f64>,
+    /// Constraint force Fc (M-weighted).
+    pub force: DVector<f64>,
+    /// The control acceleration M^-1 Fc = q'' - a.
+    pub control: DVector<f64>,
+    /// |A q'' - b|.
+    pub residual: f64,
+    /// Numerical rank of A M^(-1/2).
+    pub rank: usize,
+    /// Singular values of A M^(-1/2), largest first.
+    pub singular_values: Vec<f64>,
+}
+
+impl Solution {
+    /// True when the constraints were met: |A q'' - b| <= `rel` * (|b| + |A| |q''|).
+    pub fn consistent(&self, b_norm: f64, rel: f64) -> bool {
+        self.residual
+            <= rel
+                * (b_norm + self.singular_values.first().copied().unwrap_or(0.0) * self.qdd.norm())
+                    .max(f64::MIN_POSITIVE)
+    }
+}
+
+/// Why the solver could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FundamentalError {
+    #[error(
+        "dimensions: M is {m_rows}x{m_cols}, A is {a_rows}x{a_cols}, b has {b_len}, a has {acc_len}"
+    )]
+    Dimensions {
+        m_rows: usize,
+        m_cols: usize,
+        a_rows: usize,
+        a_cols: usize,
+        b_len: usize,
+        acc_len: usize,
+    },
+    #[error(
+        "the mass matrix is not symmetric positive definite (smallest eigenvalue {min_eigenvalue:e})"
+    )]
+    MassNotPositive { min_eigenvalue: f64 },
+    #[error("a non-finite value in {what}")]
+    NonFinite { what: &'static str },
+    #[error("the SVD of A M^(-1/2) failed")]
+    Svd,
+}
+
+/// The pseudoinverse of `b` by SVD with `tol`: returns (B^+, rank, singular values).
+pub fn pseudoinverse(
+    b: &DMatrix<f64>,
+    tol: &Tolerance,
+) -> Result<(DMatrix<f64>, usize, Vec<f64>), FundamentalError> {
+    let (rows, cols) = b.shape();
+    if rows == 0 || cols == 0 {
+        return Ok((DMatrix::zeros(cols, rows), 0, Vec::new()));
+    }
+    let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| b[(i, j)]);
+    let svd = fm.thin_svd().map_err(|_| FundamentalError::Svd)?;
+    let s = svd.S().column_vector();
+    let k = s.nrows();
+    let values: Vec<f64> = (0..k).map(|i| s[i]).collect();
+    let smax = values.first().copied().unwrap_or(0.0);
+    let thr = tol.threshold(smax);
+    let (u, v) = (svd.U(), svd.V());
+    let mut pinv = DMatrix::<f64>::zeros(cols, rows);
+    let mut rank = 0;
+    for (i, &si) in values.iter().enumerate() {
+        if si > thr && si > 0.0 {
+            rank += 1;
+            for r in 0..cols {
+                let vr = v[(r, i)] / si;
+                for c in 0..rows {
+                    pinv[(r, c)] += vr * u[(c, i)];
+                }
+            }
+        }
+    }
+    Ok((pinv, rank, values))
+}
+
+/// The general solver: mass matrix `m` (n x n, SPD), constraint matrix `a_mat` (k x n),
+/// right-hand side `b` (k), unconstrained acceleration `a` (n).
+pub fn solve(
+    m: &DMatrix<f64>,
+    a_mat: &DMatrix<f64>,
+    b: &DVector<f64>,
+    a: &DVector<f64>,
+    tol: &Tolerance,
+) -> Result<Solution, FundamentalError> {
+    let n = a.len();
+    if m.shape() != (n, n) || a_mat.ncols() != n || a_mat.nrows() != b.len() {
+        return Err(FundamentalError::Dimensions {
+            m_rows: m.nrows(),
+            m_cols: m.ncols(),
+            a_rows: a_mat.nrows(),
+            a_cols: a_mat.ncols(),
+            b_len: b.len(),
+            acc_len: n,
+        });
+    }
+    for (what, ok) in [
+        ("M", m.iter().all(|x| x.is_finite())),
+        ("A", a_mat.iter().all(|x| x.is_finite())),
+        ("b", b.iter().all(|x| x.is_finite())),
+        ("a", a.iter().all(|x| x.is_finite())),
+    ] {
+        if !ok {
+            return Err(FundamentalError::NonFinite { what });
+        }
+    }
+    let eig = m.clone().symmetric_eigen();
+    let min_eig = eig
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    if min_eig.is_nan() || min_eig <= 0.0 {
+        return Err(FundamentalError::MassNotPositive {
+            min_eigenvalue: min_eig,
+        });
+    }
+    let q = &eig.eigenvectors;
+    let sqrt = DMatrix::from_diagonal(&eig.eigenvalues.map(f64::sqrt));
+    let inv_sqrt = DMatrix::from_diagonal(&eig.eigenvalues.map(|x| 1.0 / x.sqrt()));
+    let m_half = q * &sqrt * q.transpose();
+    let m_inv_half = q * &inv_sqrt * q.transpose();
+    let bm = a_mat * &m_inv_half;
+    let (pinv, rank, values) = pseudoinverse(&bm, tol)?;
+    let force = &m_half * (&pinv * (b - a_mat * a));
+    let control = &m_inv_half * (&pinv * (b - a_mat * a));
+    let qdd = a + &control;
+    let residual = (a_mat * &qdd - b).norm();
+    Ok(Solution {
+        qdd,
+        force,
+        control,
+        residual,
+        rank,
+        singular_values: values,
+    })
+}
+
+/// The fast path for one body of unit (or any scalar) mass with `K` constraint rows:
+/// u = A^+ (b - A a) through the 3x3 symmetric eigenproblem of A^T A (A^+ = (A^T A)^+ A^T,
+/// singular values sqrt(lambda)), all on the stack. Same answer as [`solve`] with M = m I
+/// for well-conditioned rows (it squares the condition number, so prefer [`solve`] when the
+/// rows are nearly dependent beyond the tolerance).
+pub fn solve_body<const K: usize>(
+    a_mat: &SMatrix<f64, K, 3>,
+    b: &SVector<f64, K>,
+    a: &SVector<f64, 3>,
+    tol: &Tolerance,
+) -> (SVector<f64, 3>, usize, f64) {
+    let ata = a_mat.transpose() * a_mat;
+    let eig = ata.symmetric_eigen();
+    let smax = eig
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(0.0, f64::max)
+        .max(0.0)
+        .sqrt();
+    let thr = tol.threshold(smax);
+    let mut pinv = nalgebra::Matrix3::<f64>::zeros();
+    let mut rank = 0;
+    for i in 0..3 {
+        let l = eig.eigenvalues[i];
+        if l > 0.0 && l.sqrt() > thr {
+            rank += 1;
+            let v = eig.eigenvectors.column(i);
+            pinv += v * v.transpose() / l;
+        }
+    }
+    let rhs = b - a_mat * a;
+    let u = pinv * (a_mat.transpose() * rhs);
+    let residual = (a_mat * (a + u) - b).norm();
+    (u, rank, residual)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rng(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed;
+        move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((x >> 11) as f64) / (1u64 << 53) as f64 - 0.5
+        }
+    }
+
+    #[test]
+    fn consistent_constraints_are_met_and_the_control_is_minimum_norm() {
+        let mut r = rng(3);
+        let n = 6;
+        let a_mat = DMatrix::from_fn(3, n, |_, _| r());
+        let q_star = DVector::from_fn(n, |_, _| r());
+        let b = &a_mat * &q_star;
+        let a = DVector::from_fn(n, |_, _| r());
+        let m = DMatrix::identity(n, n) * 2.5;
+        let s = solve(&m, &a_mat, &b, &a, &Tolerance::default()).unwrap();
+        assert!(s.residual <= 1e-12 * b.norm(), "{}", s.residual);
+        assert_eq!(s.rank, 3);
+        // Any other solution a + u + w with A w = 0 has a larger |u + w|.
+        // A null-space direction: (I - A^+ A) z for some z.
+        let (pinv, _, _) = pseudoinverse(&a_mat, &Tolerance::default()).unwrap();
+        let z = DVector::from_fn(n, |_, _| r());
+        let null = &z - &pinv * (&a_mat * &z);
+        assert!((&a_mat * &null).norm() < 1e-12 && null.norm() > 0.1);
+        for scale in [1e-3, 0.1, 1.0] {
+            assert!((&s.control + &null * scale).norm() > s.control.norm());
+        }
+    }
+
+    #[test]
+    fn redundant_rows_give_the_same_answer_as_the_reduced_set() {
+        let mut r = rng(5);
+        let a2 = DMatrix::from_fn(2, 3, |_, _| r());
+        let b2 = DVector::from_fn(2, |_, _| r());
+        let mut a4 = DMatrix::zeros(4, 3);
+        let mut b4 = DVector::zeros(4);
+        for j in 0..3 {
+            a4[(0, j)] = a2[(0, j)];
+            a4[(1, j)] = a2[(1, j)];
+            a4[(2, j)] = 2.0 * a2[(0, j)] - a2[(1, j)];
+            a4[(3, j)] = -3.0 * a2[(1, j)];
+        }
+        b4[0] = b2[0];
+        b4[1] = b2[1];
+        b4[2] = 2.0 * b2[0] - b2[1];
+        b4[3] = -3.0 * b2[1];
+        let a = DVector::from_vec(vec![0.1, -0.2, 0.3]);
+        let m = DMatrix::identity(3, 3);
+        let s2 = solve(&m, &a2, &b2, &a, &Tolerance::default()).unwrap();
+        let s4 = solve(&m, &a4, &b4, &a, &Tolerance::default()).unwrap();
+        assert_eq!(s4.rank, 2);
+        assert!((&s2.qdd - &s4.qdd).norm() < 1e-12);
+    }
+
+    #[test]
+    fn fast_path_equals_the_general_solver_and_mass_weighting_is_right() {
+        let mut r = rng(9);
+        let a3 = SMatrix::<f64, 2, 3>::from_fn(|_, _| r());
+        let b = SVector::<f64, 2>::from_fn(|_, _| r());
+        let a = SVector::<f64, 3>::from_fn(|_, _| r());
+        let (u, rank, res) = solve_body(&a3, &b, &a, &Tolerance::default());
+        let s = solve(
+            &(DMatrix::identity(3, 3) * 7.0),
+            &DMatrix::from_fn(2, 3, |i, j| a3[(i, j)]),
+            &DVector::from_fn(2, |i, _| b[i]),
+            &DVector::from_fn(3, |i, _| a[i]),
+            &Tolerance::default(),
+        )
+        .unwrap();
+        assert_eq!(rank, 2);
+        assert!(res < 1e-14);
+        for i in 0..3 {
+            assert!((u[i] - s.control[i]).abs() < 1e-13);
+            assert!((s.force[i] - 7.0 * s.control[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_decoupled_formation_equals_the_per_body_solutions() {
+        let mut r = rng(11);
+        let bodies: Vec<(SMatrix<f64, 2, 3>, SVector<f64, 2>, SVector<f64, 3>)> = (0..3)
+            .map(|_| {
+                (
+                    SMatrix::from_fn(|_, _| r()),
+                    SVector::from_fn(|_, _| r()),
+                    SVector::from_fn(|_, _| r()),
+                )
+            })
+            .collect();
+        let mut a_mat = DMatrix::zeros(6, 9);
+        let mut b = DVector::zeros(6);
+        let mut acc = DVector::zeros(9);
+        for (k, (ak, bk, ck)) in bodies.iter().enumerate() {
+            for i in 0..2 {
+                for j in 0..3 {
+                    a_mat[(2 * k + i, 3 * k + j)] = ak[(i, j)];
+                }
+                b[2 * k + i] = bk[i];
+            }
+            for j in 0..3 {
+                acc[3 * k + j] = ck[j];
+            }
+        }
+        let s = solve(
+            &DMatrix::identity(9, 9),
+            &a_mat,
+            &b,
+            &acc,
+            &Tolerance::default(),
+        )
+        .unwrap();
+        for (k, (ak, bk, ck)) in bodies.iter().enumerate() {
+            let one = solve(
+                &DMatrix::identity(3, 3),
+                &DMatrix::from_fn(2, 3, |i, j| ak[(i, j)]),
+                &DVector::from_fn(2, |i, _| bk[i]),
+                &DVector::from_fn(3, |i, _| ck[i]),
+                &Tolerance::default(),
+            )
+            .unwrap();
+            for j in 0..3 {
+                assert!((s.control[3 * k + j] - one.control[j]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let m = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, -1.0]);
+        let a = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+        let e = solve(
+            &m,
+            &a,
+            &DVector::from_vec(vec![1.0]),
+            &DVector::zeros(2),
+            &Tolerance::default(),
+        )
+        .unwrap_err();
+        assert!(matches!(e, FundamentalError::MassNotPositive { .. }));
+        let e = solve(
+            &DMatrix::identity(2, 2),
+            &a,
+            &DVector::from_vec(vec![f64::NAN]),
+            &DVector::zeros(2),
+            &Tolerance::default(),
+        )
+        .unwrap_err();
+        assert!(matches!(e, FundamentalError::NonFinite { what: "b" }));
+    }
+}
