@@ -33,7 +33,7 @@ pub enum Error {
     },
     /// A subcommand whose name is reserved for a stage not built yet.
     #[error(
-        "`kappa {command}` is reserved for a later release; this version implements inspect, convert, simulate, fit, curvature and gte"
+        "`kappa {command}` is reserved for a later release; this version implements inspect, convert, simulate, fit, curvature, control and gte"
     )]
     Reserved { command: &'static str },
 }

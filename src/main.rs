@@ -43,8 +43,8 @@ enum Command {
     Screen(Reserved),
     /// Simulate a scenario: an ephemeris (optionally noisy) and the truth of its hidden forces.
     Simulate(SimulateArgs),
-    /// (reserved) Forward control with the fundamental equation.
-    Control(Reserved),
+    /// Forward control with the fundamental equation: integrate a + u with u = A^+ (b - A a).
+    Control(ControlArgs),
     /// Generalized Transfer Equation: the speed and delta-V to leave a circle on a target curve.
     Gte(GteArgs),
 }
@@ -119,6 +119,21 @@ struct CurvatureArgs {
     plot: Option<PathBuf>,
     #[command(flatten)]
     fit: FitOptions,
+}
+
+#[derive(Args)]
+struct ControlArgs {
+    /// Scenario file (TOML, as for simulate, with [[constraint]] tables).
+    scenario: PathBuf,
+    /// Controlled trajectory (kappa CSV).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Control history: t,ux,uy,uz,ur,ut,un,u,dv,rank,residual.
+    #[arg(long, value_name = "FILE")]
+    control: PathBuf,
+    /// Directory for control.svg and curvature.svg.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -782,6 +797,97 @@ fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
     Ok(())
 }
 
+fn control(args: &ControlArgs) -> Result<(), Error> {
+    let inputs = [args.scenario.clone()];
+    report::guard_inputs(&args.out, &inputs)?;
+    report::guard_inputs(&args.control, &inputs)?;
+    let text = std::fs::read_to_string(&args.scenario).map_err(|source| IngestError::Io {
+        path: args.scenario.clone(),
+        source,
+    })?;
+    let run = kappa::simulate::run_controlled(&args.scenario, &text)?;
+    let e = &run.ephemeris;
+    let mut files: Vec<(PathBuf, report::Filler<'_>)> = Vec::new();
+    let (out, ctl) = (args.out.clone(), args.control.clone());
+    let eph = std::slice::from_ref(e);
+    files.push((
+        out.clone(),
+        Box::new(move |f| ephemeris::csv::write(f, eph, &out)),
+    ));
+    let run_ref = &run;
+    files.push((
+        ctl.clone(),
+        Box::new(move |f| kappa::simulate::write_control(f, run_ref, &ctl)),
+    ));
+    if let Some(dir) = &args.plot {
+        std::fs::create_dir_all(dir).map_err(|source| kappa::error::OutputError::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        let t = e.times_s();
+        let comp = |k: usize| run.control.iter().map(|u| u[k]).collect::<Vec<f64>>();
+        let norm: Vec<f64> = run.control.iter().map(|u| u.norm()).collect();
+        let cpath = dir.join("control.svg");
+        let svg = report::plot::series_svg(
+            "control acceleration",
+            "km/s^2",
+            &t,
+            &[
+                ("ux", comp(0)),
+                ("uy", comp(1)),
+                ("uz", comp(2)),
+                ("|u|", norm),
+            ],
+            &cpath,
+        )?;
+        let vel = e.velocities.as_ref().expect("velocities");
+        let samples: Vec<kappa::curvature::CurvatureSample> = (0..e.len())
+            .map(|k| {
+                let kin = kappa::curvature::Kinematics {
+                    r: e.positions[k],
+                    v: vel[k],
+                    a: run.acceleration[k],
+                    j: nalgebra::Vector3::zeros(),
+                };
+                kappa::curvature::sample(t[k], &kin, None, None)
+            })
+            .collect();
+        let hist = vec![kappa::curvature::CurvatureHistory {
+            object: e.object.clone(),
+            frame: e.frame.name.clone(),
+            samples,
+            planar: false,
+            mean_h: None,
+        }];
+        let kpath = dir.join("curvature.svg");
+        let ksvg = report::plot::curvature_svg(&hist, &kpath)?;
+        for (p, text) in [(cpath, svg), (kpath, ksvg)] {
+            files.push((
+                p.clone(),
+                Box::new(move |f| {
+                    use std::io::Write;
+                    f.write_all(text.as_bytes())
+                        .map_err(|source| kappa::error::OutputError::Io {
+                            path: p.clone(),
+                            source,
+                        })
+                }),
+            ));
+        }
+    }
+    report::write_atomic_all(files)?;
+    let worst = run.residual.iter().copied().fold(0.0, f64::max);
+    println!(
+        "wrote {} and {}: {} states, delta-V {:.6} km/s, largest constraint residual {:.3e}",
+        args.out.display(),
+        args.control.display(),
+        e.len(),
+        run.delta_v_km_s.last().copied().unwrap_or(0.0),
+        worst
+    );
+    Ok(())
+}
+
 fn gte(args: &GteArgs) -> Result<(), Error> {
     use kappa::fundamental::gte::{Target, from_circle};
     let need = |x: Option<f64>, flag: &str| {
@@ -840,7 +946,7 @@ fn main() -> ExitCode {
         Command::Template(_) => reserved("template"),
         Command::Screen(_) => reserved("screen"),
         Command::Simulate(a) => simulate(a),
-        Command::Control(_) => reserved("control"),
+        Command::Control(a) => control(a),
         Command::Gte(a) => gte(a),
     };
     match result {

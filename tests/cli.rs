@@ -177,7 +177,7 @@ fn convert_one_object_to_inertial() {
 #[test]
 fn reserved_subcommands_say_so() {
     let dir = tempfile::tempdir().unwrap();
-    for cmd in ["analyze", "template", "screen", "control"] {
+    for cmd in ["analyze", "template", "screen"] {
         let out = kappa(&[cmd, "x"], dir.path());
         assert_eq!(out.status.code(), Some(2), "{cmd}");
         assert!(

@@ -9,6 +9,7 @@
 //! with a `{abs, rel}` tolerance.
 
 pub mod constraints;
+pub mod control;
 pub mod gte;
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
@@ -185,40 +186,20 @@ pub fn solve(
     })
 }
 
-/// The fast path for one body of unit (or any scalar) mass with `K` constraint rows:
-/// u = A^+ (b - A a) through the 3x3 symmetric eigenproblem of A^T A (A^+ = (A^T A)^+ A^T,
-/// singular values sqrt(lambda)), all on the stack. Same answer as [`solve`] with M = m I
-/// for well-conditioned rows (it squares the condition number, so prefer [`solve`] when the
-/// rows are nearly dependent beyond the tolerance).
+/// The path for one body of unit (or any scalar) mass with `K` constraint rows:
+/// u = A^+ (b - A a) by the SVD of the K x 3 matrix, without the mass square roots of
+/// [`solve`]. Same answer as [`solve`] with M = m I.
 pub fn solve_body<const K: usize>(
     a_mat: &SMatrix<f64, K, 3>,
     b: &SVector<f64, K>,
     a: &SVector<f64, 3>,
     tol: &Tolerance,
 ) -> (SVector<f64, 3>, usize, f64) {
-    let ata = a_mat.transpose() * a_mat;
-    let eig = ata.symmetric_eigen();
-    let smax = eig
-        .eigenvalues
-        .iter()
-        .copied()
-        .fold(0.0, f64::max)
-        .max(0.0)
-        .sqrt();
-    let thr = tol.threshold(smax);
-    let mut pinv = nalgebra::Matrix3::<f64>::zeros();
-    let mut rank = 0;
-    for i in 0..3 {
-        let l = eig.eigenvalues[i];
-        if l > 0.0 && l.sqrt() > thr {
-            rank += 1;
-            let v = eig.eigenvectors.column(i);
-            pinv += v * v.transpose() / l;
-        }
-    }
-    let rhs = b - a_mat * a;
-    let u = pinv * (a_mat.transpose() * rhs);
-    let residual = (a_mat * (a + u) - b).norm();
+    let rows = constraints::Rows {
+        a: (0..K).map(|i| a_mat.row(i).into_owned()).collect(),
+        b: b.iter().copied().collect(),
+    };
+    let (u, rank, residual) = control::solve_rows(&rows, a, tol);
     (u, rank, residual)
 }
 

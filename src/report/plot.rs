@@ -77,3 +77,64 @@ pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, O
     }
     Ok(svg)
 }
+
+/// Renders an SVG of named time series (time in hours on x).
+pub fn series_svg(
+    title: &str,
+    y_label: &str,
+    t_s: &[f64],
+    series: &[(&str, Vec<f64>)],
+    path: &Path,
+) -> Result<String, OutputError> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1000, 450)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let t: Vec<f64> = t_s.iter().map(|x| x / 3600.0).collect();
+        let (t0, t1) = (
+            t.first().copied().unwrap_or(0.0),
+            t.last().copied().unwrap_or(1.0),
+        );
+        let all = series
+            .iter()
+            .flat_map(|(_, v)| v.iter().copied())
+            .filter(|v| v.is_finite());
+        let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
+        let (lo, hi) = if lo > hi { (0.0, 1.0) } else { (lo, hi) };
+        let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
+        let mut chart = ChartBuilder::on(&root)
+            .margin(10)
+            .caption(title, ("sans-serif", 18))
+            .x_label_area_size(35)
+            .y_label_area_size(90)
+            .build_cartesian_2d(t0..t1.max(t0 + 1e-9), (lo - pad)..(hi + pad))
+            .map_err(|e| plot_err(path, e))?;
+        chart
+            .configure_mesh()
+            .x_desc("time (h)")
+            .y_desc(y_label)
+            .y_label_formatter(&|v| format!("{v:.3e}"))
+            .draw()
+            .map_err(|e| plot_err(path, e))?;
+        let colors = [RED, GREEN, BLUE, BLACK, MAGENTA, CYAN];
+        for (k, (name, values)) in series.iter().enumerate() {
+            let c = colors[k % colors.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    t.iter().copied().zip(values.iter().copied()),
+                    &c,
+                ))
+                .map_err(|e| plot_err(path, e))?
+                .label(*name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| plot_err(path, e))?;
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}

@@ -169,6 +169,10 @@ pub struct Scenario {
     pub initial: Initial,
     #[serde(default)]
     pub hidden: Vec<Hidden>,
+    /// Constraints of a `kappa control` scenario (the forward engine); `simulate` ignores none
+    /// of them silently: it refuses a scenario that has any.
+    #[serde(default)]
+    pub constraint: Vec<crate::fundamental::control::ConstraintSpec>,
     #[serde(default)]
     pub integrator: IntegratorSettings,
 }
@@ -647,6 +651,16 @@ pub struct Noise {
 /// Runs a prepared scenario.
 pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, SimulateError> {
     let s = &p.scenario;
+    if !s.constraint.is_empty() {
+        return Err(SimulateError::Scenario(Box::new(InputError::new(
+            InputErrorKind::Unsupported,
+            source,
+            0,
+            None,
+            "[[constraint]]",
+            "a scenario without constraints for `kappa simulate` (run constrained scenarios with `kappa control`)",
+        ))));
+    }
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
     let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
@@ -779,6 +793,183 @@ pub fn write_truth<W: Write>(
             b.format(a.z).to_string(),
         );
         writeln!(w, "{t},{x},{y},{z}").map_err(io)?;
+    }
+    w.flush().map_err(io)
+}
+
+/// A controlled run: the trajectory under a + u and the control history.
+pub struct Controlled {
+    pub ephemeris: Ephemeris,
+    /// Control acceleration at each output time, km/s^2 (frame of the scenario).
+    pub control: Vec<Vector3<f64>>,
+    /// Total acceleration a + u at each output time.
+    pub acceleration: Vec<Vector3<f64>>,
+    /// Numerical rank of A and the constraint residual |A q'' - b| at each output time.
+    pub rank: Vec<usize>,
+    pub residual: Vec<f64>,
+    /// Accumulated delta-V, km/s (trapezoidal in time).
+    pub delta_v_km_s: Vec<f64>,
+    pub trajectory: Trajectory,
+}
+
+/// Runs a `kappa control` scenario: the text is parsed twice so that the control owns its own
+/// copy of the natural dynamics (known plus hidden) from which it forms b - A a.
+pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateError> {
+    use crate::fundamental::control::ConstraintControl;
+    let p = Scenario::parse(path, text)?;
+    let q = Scenario::parse(path, text)?;
+    if p.scenario.constraint.is_empty() {
+        return Err(SimulateError::Scenario(Box::new(InputError::new(
+            InputErrorKind::MissingColumn,
+            path,
+            0,
+            None,
+            "",
+            "at least one [[constraint]] for `kappa control`",
+        ))));
+    }
+    let s = &p.scenario;
+    let mut natural = q.known.models;
+    natural.extend(q.hidden.models);
+    let normal = p.r0.cross(&p.v0).normalize();
+    let control = Dynamics::new(vec![Box::new(ConstraintControl {
+        known: Dynamics::new(natural),
+        constraints: s.constraint.clone(),
+        normal,
+        tolerance: crate::fundamental::Tolerance::default(),
+    })]);
+    let n = (s.span_s / s.step_s).floor() as usize + 1;
+    let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
+    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
+    let traj = integrate(
+        &[&p.known, &p.hidden, &control],
+        p.epoch,
+        y0,
+        &outputs,
+        &s.integrator,
+    )?;
+    let rhs = Rhs {
+        models: &[&p.known, &p.hidden],
+        epoch: p.epoch,
+    };
+    // The same control law, evaluated again at the output states for the history.
+    let r = Scenario::parse(path, text)?;
+    let mut natural_again = r.known.models;
+    natural_again.extend(r.hidden.models);
+    let law = ConstraintControl {
+        known: Dynamics::new(natural_again),
+        constraints: s.constraint.clone(),
+        normal,
+        tolerance: crate::fundamental::Tolerance::default(),
+    };
+    let (mut u, mut acc, mut rank, mut residual, mut dv) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (world_frame, center) = match s.world {
+        World::Earth => (s.frame.as_str(), "EARTH"),
+        World::Cr3bp => ("CR3BP-EARTH-MOON", "EARTH-MOON BARYCENTER"),
+        World::Hill => ("HILL", "TARGET"),
+    };
+    let mut e = Ephemeris::new(
+        s.name.clone(),
+        Frame::from_name(world_frame),
+        center,
+        p.epoch,
+        Source {
+            path: path.to_path_buf(),
+            format: Format::Csv,
+            segment: 0,
+            time_column: None,
+        },
+    );
+    e.native_time = true;
+    for (k, (&t, y)) in traj.t_s.iter().zip(&traj.states).enumerate() {
+        let ctx = rhs.context(t, y);
+        let (uk, rk, res) = law.control(&ctx);
+        let natural = p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx);
+        let prev = dv.last().copied().unwrap_or(0.0);
+        let step = if k == 0 {
+            0.0
+        } else {
+            0.5 * (u.last().map(|x: &Vector3<f64>| x.norm()).unwrap_or(0.0) + uk.norm())
+                * (t - traj.t_s[k - 1])
+        };
+        dv.push(prev + step);
+        u.push(uk);
+        acc.push(natural + uk);
+        rank.push(rk);
+        residual.push(res);
+        e.push((t * 1e9).round() as i64, ctx.r, Some(ctx.v), None, 0);
+    }
+    e.comments = vec![
+        format!("scenario {}", s.name),
+        format!(
+            "controlled by {} constraints; natural forces {}",
+            s.constraint.len(),
+            law.known.name()
+        ),
+    ];
+    Ok(Controlled {
+        ephemeris: e,
+        control: u,
+        acceleration: acc,
+        rank,
+        residual,
+        delta_v_km_s: dv,
+        trajectory: traj,
+    })
+}
+
+/// Writes the control history: `t,ux,uy,uz,ur,ut,un,u,dv,rank,residual` (km/s^2, km/s;
+/// u in the scenario's frame and in RTN of the controlled state).
+pub fn write_control<W: Write>(
+    out: &mut W,
+    run: &Controlled,
+    path: &Path,
+) -> Result<(), crate::error::OutputError> {
+    let io = |source| crate::error::OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let e = &run.ephemeris;
+    let mut w = std::io::BufWriter::new(out);
+    writeln!(w, "# kappa {} control history", env!("CARGO_PKG_VERSION")).map_err(io)?;
+    writeln!(w, "# object: {}", e.object).map_err(io)?;
+    writeln!(w, "# frame: {}", e.frame.name).map_err(io)?;
+    writeln!(
+        w,
+        "# epoch: {} {}",
+        time::format_calendar(e.origin, 3),
+        time::scale_name(e.time_scale())
+    )
+    .map_err(io)?;
+    writeln!(w, "t,ux,uy,uz,ur,ut,un,u,dv,rank,residual").map_err(io)?;
+    let mut b = ryu::Buffer::new();
+    let vel = e
+        .velocities
+        .as_ref()
+        .expect("controlled runs carry velocities");
+    for k in 0..e.len() {
+        let u = run.control[k];
+        let rtn = crate::dynamics::local::rtn(&e.positions[k], &vel[k])
+            .map(|m| m.transpose() * u)
+            .unwrap_or_else(Vector3::zeros);
+        let mut line = time::format_seconds_ns(e.offsets_ns[k]);
+        for x in [
+            u.x,
+            u.y,
+            u.z,
+            rtn.x,
+            rtn.y,
+            rtn.z,
+            u.norm(),
+            run.delta_v_km_s[k],
+        ] {
+            line.push(',');
+            line.push_str(b.format(x));
+        }
+        line.push_str(&format!(",{},", run.rank[k]));
+        line.push_str(b.format(run.residual[k]));
+        writeln!(w, "{line}").map_err(io)?;
     }
     w.flush().map_err(io)
 }

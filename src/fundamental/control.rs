@@ -1,0 +1,138 @@
+//! Forward control with the fundamental equation: at every integrator evaluation the
+//! constraint rows of the state give u = A^+ (b - A a), a the known dynamics, and the body
+//! moves under a + u. The control is a [`ForceModel`], so the simulator integrates it like
+//! any other force.
+
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+use super::Tolerance;
+use super::constraints::{self, Baumgarte, Rows};
+use crate::dynamics::{Dynamics, ForceModel, StateContext};
+
+/// A constraint of a control scenario.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ConstraintSpec {
+    /// Curvature about the orbit normal of the initial state (planar): a constant kappa
+    /// (1/km), or a logarithmic spiral r = c e^(b theta) (kappa = 1/(|r| sqrt(1 + b^2))), or a
+    /// circle of radius `radius_km`.
+    Curvature {
+        #[serde(default)]
+        kappa_1_km: Option<f64>,
+        #[serde(default)]
+        log_spiral_b: Option<f64>,
+        #[serde(default)]
+        radius_km: Option<f64>,
+    },
+    /// d|h|/dt = alpha (km^2/s^2); 0 is torque-free.
+    AngularMomentumRate { alpha_km2_s2: f64 },
+    /// d|v|/dt = value (km/s^2).
+    SpeedRate { km_s2: f64 },
+    /// |r| = radius_km, Baumgarte-stabilised.
+    HoldRadius {
+        radius_km: f64,
+        #[serde(default)]
+        zeta: f64,
+        #[serde(default)]
+        omega_rad_s: f64,
+    },
+    /// The orbit plane of the initial state, Baumgarte-stabilised.
+    HoldPlane {
+        #[serde(default)]
+        zeta: f64,
+        #[serde(default)]
+        omega_rad_s: f64,
+    },
+}
+
+/// The control force: the known dynamics are evaluated to form b - A a.
+pub struct ConstraintControl {
+    pub known: Dynamics,
+    pub constraints: Vec<ConstraintSpec>,
+    /// The initial orbit normal (planar curvature axis and plane hold).
+    pub normal: Vector3<f64>,
+    pub tolerance: Tolerance,
+}
+
+impl ConstraintControl {
+    /// The rows at a state.
+    pub fn rows(&self, ctx: &StateContext) -> Rows {
+        let (r, v) = (&ctx.r, &ctx.v);
+        let blocks: Vec<Rows> = self
+            .constraints
+            .iter()
+            .map(|c| match *c {
+                ConstraintSpec::Curvature {
+                    kappa_1_km,
+                    log_spiral_b,
+                    radius_km,
+                } => {
+                    let kappa = match (kappa_1_km, log_spiral_b, radius_km) {
+                        (Some(k), _, _) => k,
+                        (None, Some(b), _) => 1.0 / (r.norm() * (1.0 + b * b).sqrt()),
+                        (None, None, Some(rad)) => 1.0 / rad,
+                        _ => 0.0,
+                    };
+                    constraints::curvature_with_binormal(v, kappa, &self.normal)
+                }
+                ConstraintSpec::AngularMomentumRate { alpha_km2_s2 } => {
+                    constraints::angular_momentum_rate(r, v, alpha_km2_s2)
+                }
+                ConstraintSpec::SpeedRate { km_s2 } => constraints::speed_rate(v, km_s2),
+                ConstraintSpec::HoldRadius {
+                    radius_km,
+                    zeta,
+                    omega_rad_s,
+                } => constraints::hold_radius(r, v, radius_km, Baumgarte { zeta, omega_rad_s }),
+                ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
+                    constraints::hold_plane(r, v, &self.normal, Baumgarte { zeta, omega_rad_s })
+                }
+            })
+            .collect();
+        Rows::stack(&blocks)
+    }
+
+    /// The control acceleration, its rank and the constraint residual at a state.
+    pub fn control(&self, ctx: &StateContext) -> (Vector3<f64>, usize, f64) {
+        let rows = self.rows(ctx);
+        let a = self.known.acceleration(ctx);
+        solve_rows(&rows, &a, &self.tolerance)
+    }
+}
+
+/// u = A^+ (b - A a) for the rows of one body, by an SVD of the k x 3 matrix (the
+/// eigenproblem of A^T A would square the condition number: the zero singular value of
+/// [v]x would come back as sqrt(1e-16) of the others and be kept).
+pub fn solve_rows(rows: &Rows, a: &Vector3<f64>, tol: &Tolerance) -> (Vector3<f64>, usize, f64) {
+    let k = rows.a.len();
+    let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j]);
+    let rhs = nalgebra::DVector::from_fn(k, |i, _| rows.b[i] - (rows.a[i] * a)[(0, 0)]);
+    let svd = am.clone().svd(true, true);
+    let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
+    let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
+    let rank = svd.singular_values.iter().filter(|&&s| s > thr).count();
+    let x = svd
+        .solve(&rhs, thr)
+        .unwrap_or_else(|_| nalgebra::DVector::zeros(3));
+    let u = Vector3::new(x[0], x[1], x[2]);
+    let qdd = a + u;
+    let residual = rows
+        .a
+        .iter()
+        .zip(&rows.b)
+        .map(|(row, &b)| ((row * qdd)[(0, 0)] - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    (u, rank, residual)
+}
+
+impl ForceModel for ConstraintControl {
+    fn name(&self) -> String {
+        "control".into()
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        self.control(ctx).0
+    }
+}
