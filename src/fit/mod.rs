@@ -550,37 +550,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         } else {
             // Coarse grid over 32 decades in steps of 4, then golden section to 0.1 decade.
             let grid: Vec<f64> = (0..9).map(|k| -14.0 + 4.0 * k as f64).collect();
-            let mut values = Vec::with_capacity(grid.len());
-            for &s in &grid {
-                values.push(eval(s)?);
-            }
-            let best = (0..grid.len())
-                .min_by(|&a, &b| values[a].total_cmp(&values[b]))
-                .unwrap();
-            let (mut lo, mut hi) = (
-                grid[best.saturating_sub(1)],
-                grid[(best + 1).min(grid.len() - 1)],
-            );
-            let phi = 0.5 * (5f64.sqrt() - 1.0);
-            let mut x1 = hi - phi * (hi - lo);
-            let mut x2 = lo + phi * (hi - lo);
-            let (mut f1, mut f2) = (eval(x1)?, eval(x2)?);
-            while hi - lo > 0.1 {
-                if f1 < f2 {
-                    hi = x2;
-                    x2 = x1;
-                    f2 = f1;
-                    x1 = hi - phi * (hi - lo);
-                    f1 = eval(x1)?;
-                } else {
-                    lo = x1;
-                    x1 = x2;
-                    f1 = f2;
-                    x2 = lo + phi * (hi - lo);
-                    f2 = eval(x2)?;
-                }
-            }
-            log_lambda = 0.5 * (lo + hi);
+            log_lambda = grid_then_golden(&grid, 0.1, eval)?;
             searched = Some(log_lambda);
             (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
         }
@@ -739,6 +709,46 @@ fn frequentist_ratio(problem: &Problem, lambda: f64) -> [f64; 4] {
     out
 }
 
+/// Minimises `f` over a coarse `grid` (sorted), then by golden section in the bracket around
+/// the best grid point, down to a bracket of `tol`; returns the bracket's midpoint.
+fn grid_then_golden(
+    grid: &[f64],
+    tol: f64,
+    mut f: impl FnMut(f64) -> Result<f64, FitError>,
+) -> Result<f64, FitError> {
+    let mut values = Vec::with_capacity(grid.len());
+    for &x in grid {
+        values.push(f(x)?);
+    }
+    let best = (0..grid.len())
+        .min_by(|&a, &b| values[a].total_cmp(&values[b]))
+        .unwrap_or(0);
+    let (mut lo, mut hi) = (
+        grid[best.saturating_sub(1)],
+        grid[(best + 1).min(grid.len() - 1)],
+    );
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let mut x1 = hi - phi * (hi - lo);
+    let mut x2 = lo + phi * (hi - lo);
+    let (mut f1, mut f2) = (f(x1)?, f(x2)?);
+    while hi - lo > tol {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - phi * (hi - lo);
+            f1 = f(x1)?;
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + phi * (hi - lo);
+            f2 = f(x2)?;
+        }
+    }
+    Ok(0.5 * (lo + hi))
+}
+
 fn trace(b: &Banded) -> f64 {
     (0..b.n).map(|i| b.get(i, i)).sum()
 }
@@ -832,37 +842,7 @@ fn acceleration_lambda(
         Ok(total / n as f64)
     };
     let grid: Vec<f64> = (0..=6).map(|k| s0 + 2.0 * k as f64).collect();
-    let mut values = Vec::with_capacity(grid.len());
-    for &s in &grid {
-        values.push(risk(s)?);
-    }
-    let best = (0..grid.len())
-        .min_by(|&a, &b| values[a].total_cmp(&values[b]))
-        .unwrap();
-    let (mut lo, mut hi) = (
-        grid[best.saturating_sub(1)],
-        grid[(best + 1).min(grid.len() - 1)],
-    );
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
-    let mut x1 = hi - phi * (hi - lo);
-    let mut x2 = lo + phi * (hi - lo);
-    let (mut f1, mut f2) = (risk(x1)?, risk(x2)?);
-    while hi - lo > 0.1 {
-        if f1 < f2 {
-            hi = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = hi - phi * (hi - lo);
-            f1 = risk(x1)?;
-        } else {
-            lo = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = lo + phi * (hi - lo);
-            f2 = risk(x2)?;
-        }
-    }
-    Ok(Some(0.5 * (lo + hi)))
+    Ok(Some(grid_then_golden(&grid, 0.1, risk)?))
 }
 
 fn identity_like(b: &Banded) -> Banded {

@@ -753,6 +753,19 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     })
 }
 
+/// The comment lines that open the simulator's tables: tool, what, object, frame, epoch.
+fn table_header<W: Write>(w: &mut W, what: &str, e: &Ephemeris) -> std::io::Result<()> {
+    writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION"))?;
+    writeln!(w, "# object: {}", e.object)?;
+    writeln!(w, "# frame: {}", e.frame.name)?;
+    writeln!(
+        w,
+        "# epoch: {} {}",
+        time::format_calendar(e.origin, 3),
+        time::scale_name(e.time_scale())
+    )
+}
+
 /// Writes the truth file: `t,ax,ay,az` (km/s^2, output frame) with the ephemeris' header.
 pub fn write_truth<W: Write>(
     out: &mut W,
@@ -765,21 +778,7 @@ pub fn write_truth<W: Write>(
     };
     let e = &sim.ephemeris;
     let mut w = std::io::BufWriter::new(out);
-    writeln!(
-        w,
-        "# kappa {} truth: hidden acceleration, km/s^2",
-        env!("CARGO_PKG_VERSION")
-    )
-    .map_err(io)?;
-    writeln!(w, "# object: {}", e.object).map_err(io)?;
-    writeln!(w, "# frame: {}", e.frame.name).map_err(io)?;
-    writeln!(
-        w,
-        "# epoch: {} {}",
-        time::format_calendar(e.origin, 3),
-        time::scale_name(e.time_scale())
-    )
-    .map_err(io)?;
+    table_header(&mut w, "truth: hidden acceleration, km/s^2", e).map_err(io)?;
     for c in &e.comments {
         writeln!(w, "# comment {c}").map_err(io)?;
     }
@@ -932,16 +931,7 @@ pub fn write_control<W: Write>(
     };
     let e = &run.ephemeris;
     let mut w = std::io::BufWriter::new(out);
-    writeln!(w, "# kappa {} control history", env!("CARGO_PKG_VERSION")).map_err(io)?;
-    writeln!(w, "# object: {}", e.object).map_err(io)?;
-    writeln!(w, "# frame: {}", e.frame.name).map_err(io)?;
-    writeln!(
-        w,
-        "# epoch: {} {}",
-        time::format_calendar(e.origin, 3),
-        time::scale_name(e.time_scale())
-    )
-    .map_err(io)?;
+    table_header(&mut w, "control history", e).map_err(io)?;
     writeln!(w, "t,ux,uy,uz,ur,ut,un,u,dv,rank,residual").map_err(io)?;
     let mut b = ryu::Buffer::new();
     let vel = e
