@@ -3,9 +3,7 @@
 //!
 //! Run: `cargo bench --bench fit`.
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use hifitime::{Epoch, TimeScale};
@@ -17,27 +15,8 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
-struct Counting;
-static CURRENT: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            let now = CURRENT.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
-            PEAK.fetch_max(now, Ordering::Relaxed);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) };
-        CURRENT.fetch_sub(layout.size(), Ordering::Relaxed);
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "common/alloc.rs"]
+mod alloc;
 
 fn arc(n: usize) -> Ephemeris {
     let el = Elements {
@@ -85,10 +64,9 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::from_parameter(n), &e, |b, e| {
             b.iter(|| black_box(fit_generic(e, &FitSettings::default()).unwrap()))
         });
-        let base = CURRENT.load(Ordering::Relaxed);
-        PEAK.store(base, Ordering::Relaxed);
+        let base = alloc::reset_peak();
         let f = fit_generic(&e, &FitSettings::default()).unwrap();
-        let peak = PEAK.load(Ordering::Relaxed) - base;
+        let peak = alloc::peak_since(base);
         eprintln!(
             "n = {n}: log10 lambda {:.2} ({}), dof {:.0}, noise {:.4e} km; peak heap of the fit {:.1} MB = {:.0} bytes/sample",
             f.log10_lambda,

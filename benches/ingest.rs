@@ -5,36 +5,15 @@
 //!
 //! Run: `cargo bench --bench ingest`.
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use kappa::ephemeris::{ReadOptions, read_bytes};
 
-struct Counting;
-static CURRENT: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            let now = CURRENT.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
-            PEAK.fetch_max(now, Ordering::Relaxed);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) };
-        CURRENT.fetch_sub(layout.size(), Ordering::Relaxed);
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "common/alloc.rs"]
+mod alloc;
 
 const ROWS: usize = 1_000_000;
 
@@ -116,10 +95,9 @@ fn bench(c: &mut Criterion) {
     let options = ReadOptions::default();
 
     // Peak heap growth of one read beyond the file bytes already held.
-    let base = CURRENT.load(Ordering::Relaxed);
-    PEAK.store(base, Ordering::Relaxed);
+    let base = alloc::reset_peak();
     let loaded = read_bytes(&path, &bytes, &options).unwrap();
-    let peak = PEAK.load(Ordering::Relaxed) - base;
+    let peak = alloc::peak_since(base);
     let n = loaded.ephemerides[0].len();
     assert_eq!(n, ROWS);
     drop(loaded);
