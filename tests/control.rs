@@ -140,3 +140,110 @@ fn control_cli_writes_trajectory_history_and_plots() {
         .expect("refused");
     assert!(err.to_string().contains("kappa control"), "{err}");
 }
+
+#[test]
+fn a_hill_frame_circle_needs_the_clohessy_wiltshire_closed_form_control() {
+    // A chaser held on a 5 km circle about a GEO target, in the target's radial/along-track
+    // plane, at a constant rate, under the linear CW dynamics. On rho = R (cos wt, sin wt, 0)
+    // the required acceleration is -w^2 rho, so the control is
+    // u = -w^2 rho - (3 n^2 x + 2 n y', -2 n x', -n^2 z).
+    let (r, w) = (5.0_f64, 2e-4_f64);
+    let text = format!(
+        r#"
+name = "hill-circle"
+world = "hill"
+epoch = "2024-03-01T00:00:00 UTC"
+span_s = 86400.0
+step_s = 300.0
+[hill]
+target_a_km = 42164.17
+linear = true
+[initial.cartesian]
+position_km = [{r}, 0.0, 0.0]
+velocity_km_s = [0.0, {v}, 0.0]
+[[constraint]]
+type = "hold-radius"
+radius_km = {r}
+zeta = 1.0
+omega_rad_s = 0.001
+[[constraint]]
+type = "hold-plane"
+zeta = 1.0
+omega_rad_s = 0.001
+[[constraint]]
+type = "speed-rate"
+km_s2 = 0.0
+"#,
+        v = r * w
+    );
+    let run = run_controlled(Path::new("hill-circle.toml"), &text).unwrap();
+    let n = (kappa::dynamics::MU_EARTH / 42_164.17f64.powi(3)).sqrt();
+    let e = &run.ephemeris;
+    let vel = e.velocities.as_ref().unwrap();
+    let mut worst = 0.0f64;
+    for k in 0..e.len() {
+        let (p, v) = (e.positions[k], vel[k]);
+        let cw = nalgebra::Vector3::new(
+            3.0 * n * n * p.x + 2.0 * n * v.y,
+            -2.0 * n * v.x,
+            -n * n * p.z,
+        );
+        let expected = -w * w * p - cw;
+        worst = worst.max((run.control[k] - expected).norm() / expected.norm());
+    }
+    // The held circle stays exact to the integration (radius drift < 1e-9 km), so the
+    // control matches the closed form to ~1e-9 relative; 1e-6 allowed.
+    assert!(worst < 1e-6, "largest relative difference {worst:e}");
+    let drift = e
+        .positions
+        .iter()
+        .map(|p| (p.norm() - r).abs())
+        .fold(0.0, f64::max);
+    assert!(drift < 1e-9, "radius drift {drift:e} km");
+}
+
+#[test]
+fn a_latitude_controlled_orbit_stays_on_its_parallel() {
+    // Start at 30 deg N moving east at the local circular speed, hold latitude, radius and speed:
+    // a small circle of latitude, which gravity alone cannot keep.
+    let (r, lat) = (7000.0_f64, 30.0_f64.to_radians());
+    let v = (kappa::dynamics::MU_EARTH / r).sqrt();
+    let text = format!(
+        r#"
+name = "latitude"
+epoch = "2024-03-01T00:00:00 UTC"
+span_s = 21600.0
+step_s = 60.0
+[initial.cartesian]
+position_km = [{x}, 0.0, {z}]
+velocity_km_s = [0.0, {v}, 0.0]
+[[constraint]]
+type = "hold-latitude"
+latitude_deg = 30.0
+zeta = 1.0
+omega_rad_s = 0.01
+[[constraint]]
+type = "hold-radius"
+radius_km = {r}
+zeta = 1.0
+omega_rad_s = 0.01
+[[constraint]]
+type = "speed-rate"
+km_s2 = 0.0
+"#,
+        x = r * lat.cos(),
+        z = r * lat.sin()
+    );
+    let run = run_controlled(Path::new("latitude.toml"), &text).unwrap();
+    let drift = run
+        .ephemeris
+        .positions
+        .iter()
+        .map(|p| (p.z / p.norm() - lat.sin()).abs())
+        .fold(0.0, f64::max);
+    assert!(drift < 1e-9, "latitude drift {drift:e}");
+    // The control supplies the missing centripetal part along the Earth's axis: |u| is about
+    // (v^2 / (r cos lat)) sin(lat) ~ 4.6e-3 km/s^2 in that direction plus the balance of gravity.
+    let u0 = run.control[0].norm();
+    assert!(u0 > 1e-3 && u0 < 1e-2, "|u| {u0:e}");
+}

@@ -109,6 +109,26 @@ pub fn hold_plane(r: &Vector3<f64>, v: &Vector3<f64>, normal: &Vector3<f64>, g: 
     }
 }
 
+/// Hold a latitude: s = z/|r| = sin(latitude), a latitude-controlled orbit. With
+/// r' = (r . v)/|r| and r'' = (|v|^2 + r . q'' - r'^2)/|r|:
+/// s'' = (e_z/|r| - z r/|r|^3) . q'' - 2 z' r'/|r|^2 - z (|v|^2 - r'^2)/|r|^3 + 2 z r'^2/|r|^3,
+/// set to -2 zeta w s' - w^2 (s - sin(latitude)).
+pub fn hold_latitude(r: &Vector3<f64>, v: &Vector3<f64>, latitude_deg: f64, g: Baumgarte) -> Rows {
+    let rn = r.norm();
+    let rdot = r.dot(v) / rn;
+    let s = r.z / rn;
+    let sdot = v.z / rn - r.z * rdot / (rn * rn);
+    let a = Vector3::new(0.0, 0.0, 1.0) / rn - r * (r.z / rn.powi(3));
+    let free = -2.0 * v.z * rdot / (rn * rn) - r.z * (v.norm_squared() - rdot * rdot) / rn.powi(3)
+        + 2.0 * r.z * rdot * rdot / rn.powi(3);
+    let target = -2.0 * g.zeta * g.omega_rad_s * sdot
+        - g.omega_rad_s * g.omega_rad_s * (s - latitude_deg.to_radians().sin());
+    Rows {
+        a: vec![a.transpose()],
+        b: vec![target - free],
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -134,6 +154,27 @@ mod tests {
         assert_eq!(rank, 3);
         assert!(u.norm() < 1e-15, "{u}");
         assert!(res < 1e-12);
+    }
+
+    #[test]
+    fn latitude_row_matches_the_second_derivative_of_z_over_r() {
+        // For any q'', A q'' - (b without stabilisation) equals d^2/dt^2 (z/|r|), checked by
+        // finite differences of a trajectory r(t) = r0 + v0 t + q'' t^2/2.
+        let (r0, v0, qdd) = (
+            Vector3::new(5000.0, 3000.0, 4000.0),
+            Vector3::new(-3.0, 5.0, 2.0),
+            Vector3::new(1e-3, -2e-3, 5e-4),
+        );
+        let rows = hold_latitude(&r0, &v0, 0.0, Baumgarte::NONE);
+        // With w = 0 the target is 0, so b = -free and A q'' - b = s''.
+        let sdd = (rows.a[0] * qdd)[(0, 0)] - rows.b[0];
+        let s = |t: f64| {
+            let r = r0 + v0 * t + qdd * (0.5 * t * t);
+            r.z / r.norm()
+        };
+        let h = 1.0;
+        let fd = (s(h) - 2.0 * s(0.0) + s(-h)) / (h * h);
+        assert!((sdd - fd).abs() < 1e-12, "{sdd:e} vs {fd:e}");
     }
 
     #[test]

@@ -37,6 +37,14 @@ pub enum ConstraintSpec {
         #[serde(default)]
         omega_rad_s: f64,
     },
+    /// z/|r| = sin(latitude_deg), Baumgarte-stabilised.
+    HoldLatitude {
+        latitude_deg: f64,
+        #[serde(default)]
+        zeta: f64,
+        #[serde(default)]
+        omega_rad_s: f64,
+    },
     /// The orbit plane of the initial state, Baumgarte-stabilised.
     HoldPlane {
         #[serde(default)]
@@ -85,6 +93,13 @@ impl ConstraintControl {
                     zeta,
                     omega_rad_s,
                 } => constraints::hold_radius(r, v, radius_km, Baumgarte { zeta, omega_rad_s }),
+                ConstraintSpec::HoldLatitude {
+                    latitude_deg,
+                    zeta,
+                    omega_rad_s,
+                } => {
+                    constraints::hold_latitude(r, v, latitude_deg, Baumgarte { zeta, omega_rad_s })
+                }
                 ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
                     constraints::hold_plane(r, v, &self.normal, Baumgarte { zeta, omega_rad_s })
                 }
