@@ -1,6 +1,8 @@
 //! The forward engine: zero control for a Keplerian orbit held to its own geometry, the J2
 //! part a held circle must cancel, Baumgarte stabilisation, and the CLI.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use std::path::Path;
