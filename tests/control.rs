@@ -249,3 +249,31 @@ km_s2 = 0.0
     let u0 = run.control[0].norm();
     assert!(u0 > 1e-3 && u0 < 1e-2, "|u| {u0:e}");
 }
+
+#[test]
+fn the_ed_tether_spiral_case_reaches_about_1700_km_in_5_days() {
+    let scenario =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/paper/ed-tether-spiral.toml");
+    let run = run_controlled(&scenario, &std::fs::read_to_string(&scenario).unwrap()).unwrap();
+    let r_end = run.ephemeris.positions.last().unwrap().norm();
+    // docs/paper-cases.md: 8071.7 km after 5 days (1693 km altitude).
+    assert!((r_end - 8071.7).abs() < 1.0, "{r_end}");
+    // A spiral at circular speed costs exactly the change of circular speed.
+    let mu = kappa::dynamics::MU_EARTH;
+    let expected = (mu / 7078.1363f64).sqrt() - (mu / r_end).sqrt();
+    let dv = *run.delta_v_km_s.last().unwrap();
+    assert!(
+        (dv - expected).abs() < 0.01 * expected,
+        "dv {dv} vs {expected}"
+    );
+    // The plane stays frozen.
+    let n0 = run.ephemeris.positions[0]
+        .cross(&run.ephemeris.velocities.as_ref().unwrap()[0])
+        .normalize();
+    assert!(
+        run.ephemeris
+            .positions
+            .iter()
+            .all(|p| (p.dot(&n0)).abs() < 1e-6)
+    );
+}

@@ -25,6 +25,11 @@ pub enum ConstraintSpec {
         #[serde(default)]
         radius_km: Option<f64>,
     },
+    /// A logarithmic spiral r = c e^(b theta) flown at the local circular speed: curvature
+    /// 1/(|r| sqrt(1 + b^2)) about the initial normal and d|h|/dt = (mu / (2 |r|)) sin(g) cos(g),
+    /// g = atan(b) (|h| = sqrt(mu |r|) cos g along the spiral). Start on it: speed
+    /// sqrt(mu/|r|), flight-path angle atan(b).
+    LogSpiral { b: f64 },
     /// d|h|/dt = alpha (km^2/s^2); 0 is torque-free.
     AngularMomentumRate { alpha_km2_s2: f64 },
     /// d|v|/dt = value (km/s^2).
@@ -83,6 +88,16 @@ impl ConstraintControl {
                         _ => 0.0,
                     };
                     constraints::curvature_with_binormal(v, kappa, &self.normal)
+                }
+                ConstraintSpec::LogSpiral { b } => {
+                    let g = b.atan();
+                    let rn = r.norm();
+                    let kappa = 1.0 / (rn * (1.0 + b * b).sqrt());
+                    let alpha = crate::dynamics::MU_EARTH / (2.0 * rn) * g.sin() * g.cos();
+                    Rows::stack(&[
+                        constraints::curvature_with_binormal(v, kappa, &self.normal),
+                        constraints::angular_momentum_rate(r, v, alpha),
+                    ])
                 }
                 ConstraintSpec::AngularMomentumRate { alpha_km2_s2 } => {
                     constraints::angular_momentum_rate(r, v, alpha_km2_s2)
