@@ -524,11 +524,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
     loop {
         let (g, rhs) = problem.normal_matrix();
-        let base = g.trace_product(&identity_like(&g))
-            / problem
-                .penalty
-                .trace_product(&identity_like(&problem.penalty))
-                .max(f64::MIN_POSITIVE);
+        let base = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
         let criterion = |rss: f64, tr: f64| match settings.smoothing {
             Smoothing::Ubre => rss + 2.0 * sigma_s * sigma_s * 3.0 * tr,
             Smoothing::Gcv => n_obs * rss / (n_obs - 3.0 * tr).powi(2),
@@ -843,14 +839,6 @@ fn acceleration_lambda(
     };
     let grid: Vec<f64> = (0..=6).map(|k| s0 + 2.0 * k as f64).collect();
     Ok(Some(grid_then_golden(&grid, 0.1, risk)?))
-}
-
-fn identity_like(b: &Banded) -> Banded {
-    let mut i = Banded::zeros(b.n, 0);
-    for k in 0..b.n {
-        i.add(k, k, 1.0);
-    }
-    i
 }
 
 /// A time outside the fitted arc.
