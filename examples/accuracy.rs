@@ -5,7 +5,6 @@
 
 use std::path::Path;
 
-use kappa::dynamics::StateContext;
 use kappa::dynamics::{Dynamics, parse_gravity_models};
 use kappa::ephemeris::{ReadOptions, read};
 use kappa::fit::reference::{ReferenceSettings, fit_segments};
@@ -89,22 +88,7 @@ fn main() {
         let p = Scenario::read(&root.join(format!("fixtures/scenarios/{scenario}.toml")))
             .expect("scenario");
         let sim = run(&p, &Noise::default(), Path::new("truth")).expect("simulation");
-        let truth: Vec<Vector3<f64>> = sim
-            .trajectory
-            .t_s
-            .iter()
-            .zip(&sim.truth_states)
-            .map(|(&t, y)| {
-                let ctx = StateContext {
-                    epoch: kappa::ephemeris::time::add_ns(p.epoch, (t * 1e9).round() as i64),
-                    t_s: t,
-                    r: Vector3::new(y[0], y[1], y[2]),
-                    v: Vector3::new(y[3], y[4], y[5]),
-                    mass_kg: y[6],
-                };
-                p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx)
-            })
-            .collect();
+        let truth = sim.total_acceleration(&p);
         for (suffix, sigma) in [("1m", 0.001), ("10m", 0.010)] {
             let file = root.join(format!("fixtures/sim/{scenario}-{suffix}.csv"));
             let e = &read(&file, &ReadOptions::default())

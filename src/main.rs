@@ -255,7 +255,7 @@ impl ReadArgs {
             );
         }
         if let Some(e) = &self.epoch {
-            o.epoch = Some(parse_cli_epoch(e).ok_or_else(|| {
+            o.epoch = Some(time::parse_epoch_with_scale(e).ok_or_else(|| {
                 usage(
                     "--epoch",
                     e,
@@ -287,16 +287,6 @@ impl ReadArgs {
             None => Ok(None),
         }
     }
-}
-
-fn parse_cli_epoch(text: &str) -> Option<Epoch> {
-    let t = text.trim();
-    if let Some((c, true)) = time::parse_calendar(t) {
-        return c.to_epoch(hifitime::TimeScale::UTC);
-    }
-    let (date, scale) = t.rsplit_once(char::is_whitespace)?;
-    let (c, _) = time::parse_calendar(date)?;
-    c.to_epoch(time::scale_from_name(scale)?)
 }
 
 fn warn_all(warnings: &[String]) {

@@ -259,26 +259,12 @@ fn spline_derivatives_match_finite_differences_of_its_values() {
 /// The exact total acceleration of the `leo-coast` fixture at its output times: the
 /// scenario's known and hidden models on the simulator's noise-free states.
 fn coast_truth() -> Vec<Vector3<f64>> {
-    use kappa::dynamics::StateContext;
     use kappa::simulate::{Noise, Scenario, run};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let p = Scenario::read(&root.join("fixtures/scenarios/leo-coast.toml")).unwrap();
-    let sim = run(&p, &Noise::default(), Path::new("truth")).unwrap();
-    sim.trajectory
-        .t_s
-        .iter()
-        .zip(&sim.truth_states)
-        .map(|(&t, y)| {
-            let ctx = StateContext {
-                epoch: kappa::ephemeris::time::add_ns(p.epoch, (t * 1e9).round() as i64),
-                t_s: t,
-                r: Vector3::new(y[0], y[1], y[2]),
-                v: Vector3::new(y[3], y[4], y[5]),
-                mass_kg: y[6],
-            };
-            p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx)
-        })
-        .collect()
+    run(&p, &Noise::default(), Path::new("truth"))
+        .unwrap()
+        .total_acceleration(&p)
 }
 
 /// RMS per-axis acceleration error, RMS of error/sigma, and the effective window of a fit.

@@ -213,6 +213,20 @@ impl ForceModel for RotatingFrame {
     }
 }
 
+/// The RTN axes of a target and the frame's rotation vector in those axes (|h|/r^2 about N).
+fn hill_axes(
+    target_r: &Vector3<f64>,
+    target_v: &Vector3<f64>,
+) -> Option<(Matrix3<f64>, Vector3<f64>)> {
+    let m = super::local::rtn(target_r, target_v)?;
+    let w = Vector3::new(
+        0.0,
+        0.0,
+        target_r.cross(target_v).norm() / target_r.norm_squared(),
+    );
+    Some((m, w))
+}
+
 /// The Hill (RTN) frame of a target state: the chaser's relative position and velocity,
 /// with the frame's rotation (rate |h|/r^2 about the normal) taken out of the velocity.
 pub fn inertial_to_hill(
@@ -221,12 +235,7 @@ pub fn inertial_to_hill(
     r: &Vector3<f64>,
     v: &Vector3<f64>,
 ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-    let m = super::local::rtn(target_r, target_v)?;
-    let w = Vector3::new(
-        0.0,
-        0.0,
-        target_r.cross(target_v).norm() / target_r.norm_squared(),
-    );
+    let (m, w) = hill_axes(target_r, target_v)?;
     let rho = m.transpose() * (r - target_r);
     let rho_dot = m.transpose() * (v - target_v) - w.cross(&rho);
     Some((rho, rho_dot))
@@ -239,12 +248,7 @@ pub fn hill_to_inertial(
     rho: &Vector3<f64>,
     rho_dot: &Vector3<f64>,
 ) -> Option<(Vector3<f64>, Vector3<f64>)> {
-    let m = super::local::rtn(target_r, target_v)?;
-    let w = Vector3::new(
-        0.0,
-        0.0,
-        target_r.cross(target_v).norm() / target_r.norm_squared(),
-    );
+    let (m, w) = hill_axes(target_r, target_v)?;
     Some((target_r + m * rho, target_v + m * (rho_dot + w.cross(rho))))
 }
 

@@ -163,29 +163,6 @@ struct HeaderMeta {
     comments: Vec<String>,
 }
 
-fn parse_epoch_with_scale(text: &str) -> Option<Epoch> {
-    parse_epoch_and_scale(text).map(|(e, _)| e)
-}
-
-/// An epoch and the time scale its text declares (a leap-second instant comes back in TAI,
-/// see [`time::CalendarTime::to_epoch`], but keeps its declared scale here).
-fn parse_epoch_and_scale(text: &str) -> Option<(Epoch, TimeScale)> {
-    let t = text.trim();
-    if let Some((cal, zulu)) = time::parse_calendar(t) {
-        if zulu {
-            return cal.to_epoch(TimeScale::UTC).map(|e| (e, TimeScale::UTC));
-        }
-        return None;
-    }
-    let (date, scale) = t.rsplit_once(char::is_whitespace)?;
-    let scale = time::scale_from_name(scale)?;
-    let (cal, zulu) = time::parse_calendar(date)?;
-    if zulu {
-        return None;
-    }
-    cal.to_epoch(scale).map(|e| (e, scale))
-}
-
 /// Splits a line into fields at `delim`, stripping surrounding quotes.
 #[inline]
 fn for_each_field(
@@ -368,7 +345,7 @@ impl Plan<'_> {
                     Role::Epoch => {
                         let text = std::str::from_utf8(field).unwrap_or("");
                         let origin = self.epoch_origin.expect("epoch column has an origin");
-                        let (e, declared) = parse_epoch_and_scale(text).ok_or_else(|| {
+                        let (e, declared) = time::parse_epoch_and_scale(text).ok_or_else(|| {
                             self.field_error(
                                 InputErrorKind::Malformed,
                                 this_line,
@@ -495,7 +472,7 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                 let v = v.trim().to_string();
                 match k.trim().to_ascii_lowercase().as_str() {
                     "epoch" => {
-                        let e = parse_epoch_with_scale(&v).ok_or_else(|| {
+                        let e = time::parse_epoch_with_scale(&v).ok_or_else(|| {
                             InputError::new(
                                 InputErrorKind::Malformed,
                                 path,
@@ -951,7 +928,7 @@ fn first_epoch(
         return Ok(None);
     };
     let text = String::from_utf8_lossy(&field);
-    parse_epoch_with_scale(&text).map(Some).ok_or_else(|| {
+    time::parse_epoch_with_scale(&text).map(Some).ok_or_else(|| {
         InputError::new(
             InputErrorKind::Malformed,
             path,

@@ -171,6 +171,31 @@ pub fn parse_calendar(text: &str) -> Option<(CalendarTime, bool)> {
     ))
 }
 
+/// An epoch with its time scale as users write it: `2024-03-01T12:00:00.000 UTC` (any name of
+/// [`scale_from_name`]) or `2024-03-01T12:00:00Z` for UTC.
+pub fn parse_epoch_with_scale(text: &str) -> Option<Epoch> {
+    parse_epoch_and_scale(text).map(|(e, _)| e)
+}
+
+/// As [`parse_epoch_with_scale`], with the scale the text declares (a leap-second instant
+/// comes back in TAI, see [`CalendarTime::to_epoch`], but keeps its declared scale here).
+pub fn parse_epoch_and_scale(text: &str) -> Option<(Epoch, TimeScale)> {
+    let t = text.trim();
+    if let Some((cal, zulu)) = parse_calendar(t) {
+        if zulu {
+            return cal.to_epoch(TimeScale::UTC).map(|e| (e, TimeScale::UTC));
+        }
+        return None;
+    }
+    let (date, scale) = t.rsplit_once(char::is_whitespace)?;
+    let scale = scale_from_name(scale)?;
+    let (cal, zulu) = parse_calendar(date)?;
+    if zulu {
+        return None;
+    }
+    cal.to_epoch(scale).map(|e| (e, scale))
+}
+
 /// The time scales kappa reads, by the names files use (CCSDS TIME_SYSTEM, SP3 `%c`, CSV).
 ///
 /// `GLO` (GLONASS system time) is UTC(SU) + 3 h and is not supported as a scale of its own;

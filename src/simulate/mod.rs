@@ -275,7 +275,7 @@ impl Scenario {
             )
         })?;
         let find = |key: &str| text.find(key).map(&locate).unwrap_or((0, 0));
-        let epoch = parse_epoch(&scenario.epoch).ok_or_else(|| {
+        let epoch = time::parse_epoch_with_scale(&scenario.epoch).ok_or_else(|| {
             let (l, c) = find("epoch");
             scenario_error(
                 path,
@@ -422,16 +422,6 @@ impl Scenario {
             scenario,
         })
     }
-}
-
-fn parse_epoch(text: &str) -> Option<Epoch> {
-    let t = text.trim();
-    if let Some((c, true)) = time::parse_calendar(t) {
-        return c.to_epoch(hifitime::TimeScale::UTC);
-    }
-    let (date, scale) = t.rsplit_once(char::is_whitespace)?;
-    let (c, _) = time::parse_calendar(date)?;
-    c.to_epoch(time::scale_from_name(scale)?)
 }
 
 /// State vector of the integrator: position (km), velocity (km/s), mass (kg).
@@ -634,6 +624,26 @@ pub struct Simulated {
     /// Hidden acceleration at each output time, km/s^2.
     pub hidden_accel: Vec<Vector3<f64>>,
     pub trajectory: Trajectory,
+}
+
+impl Simulated {
+    /// The total acceleration, known plus hidden forces, on the noise-free states at the
+    /// output times (km/s^2): the truth against which fitted accelerations are measured.
+    pub fn total_acceleration(&self, p: &Prepared) -> Vec<Vector3<f64>> {
+        let rhs = Rhs {
+            models: &[&p.known, &p.hidden],
+            epoch: p.epoch,
+        };
+        self.trajectory
+            .t_s
+            .iter()
+            .zip(&self.truth_states)
+            .map(|(&t, y)| {
+                let ctx = rhs.context(t, y);
+                p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx)
+            })
+            .collect()
+    }
 }
 
 /// Noise to add to the output.
