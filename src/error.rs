@@ -25,6 +25,9 @@ pub enum Error {
     /// The smoothing fit.
     #[error(transparent)]
     Fit(#[from] crate::fit::FitError),
+    /// Hidden-acceleration recovery, manoeuvre detection, attribution.
+    #[error(transparent)]
+    Inverse(#[from] crate::inverse::InverseError),
     /// A feature named on the command line that this version does not have yet.
     #[error("{feature} is not available in this version: {advice}")]
     NotYet {

@@ -66,6 +66,7 @@ pub mod error;
 pub mod fit;
 pub mod frames;
 pub mod fundamental;
+pub mod inverse;
 pub mod report;
 pub mod simulate;
 

@@ -31,8 +31,8 @@ enum Command {
     Inspect(InspectArgs),
     /// Convert an ephemeris to CSV or CCSDS OEM (KVN), optionally to an inertial frame.
     Convert(ConvertArgs),
-    /// (reserved) Recover hidden perturbations from an ephemeris.
-    Analyze(Reserved),
+    /// Recover the hidden acceleration of an ephemeris, detect manoeuvres, attribute the rest.
+    Analyze(AnalyzeArgs),
     /// Smoothing fit: r, v, a and jerk with 1-sigma at every sample.
     Fit(FitArgs),
     /// Curvature history: kappa, tau, rho, Frenet frame, speed rate, alpha, with 1-sigma.
@@ -89,6 +89,46 @@ struct FitOptions {
     /// Smoothing weight criterion: ubre (default, with the noise level) or gcv.
     #[arg(long, value_name = "CRITERION", default_value = "ubre")]
     smoothing: String,
+    /// A gap longer than this many median steps splits the arc.
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
+    gap_factor: f64,
+    #[command(flatten)]
+    read: ReadArgs,
+}
+
+#[derive(Args)]
+struct AnalyzeArgs {
+    /// Input ephemeris (CSV, CCSDS OEM KVN/XML, SP3).
+    file: PathBuf,
+    /// Output directory: accel.csv, curvature.csv, report.json, accel_rtn.svg, curvature.svg.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Only this object (id or name); required when the file holds several.
+    #[arg(long, value_name = "ID")]
+    object: Option<String>,
+    /// Known forces: two-body, j2, zonal:N, field:N, sun, moon, and srp / drag (their
+    /// area-to-mass then estimated in every fit), comma-separated.
+    #[arg(long, value_name = "MODEL", default_value = "zonal:6")]
+    model: String,
+    /// Position noise, km (1 sigma per coordinate), or `auto` to estimate it.
+    #[arg(long, value_name = "X|auto", default_value = "auto")]
+    sigma_km: String,
+    /// Probability of reporting a manoeuvre in an arc without one.
+    #[arg(long, value_name = "P", default_value_t = 1e-3)]
+    false_alarm: f64,
+    /// Candidate forces for attribution (constant-rtn, once-per-rev-rtn, srp, drag), or `none`.
+    #[arg(
+        long,
+        value_name = "LIST",
+        default_value = "constant-rtn,once-per-rev-rtn,srp,drag"
+    )]
+    candidates: String,
+    /// Significance level at which a candidate force is retained.
+    #[arg(long, value_name = "P", default_value_t = 1e-3)]
+    attribution_level: f64,
+    /// Batch segment length, s (default: max(6 h, 3 orbital periods)).
+    #[arg(long, value_name = "S")]
+    segment_s: Option<f64>,
     /// A gap longer than this many median steps splits the arc.
     #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
     gap_factor: f64,
@@ -604,26 +644,26 @@ fn simulate(args: &SimulateArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// Reads the input, picks one object, splits it into arcs and fits each arc.
-fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
-    let known = match &o.model {
-        Some(spec) => Some(kappa::dynamics::Dynamics::new(
-            kappa::dynamics::parse_gravity_models(spec)
-                .map_err(|e| usage("--model", &e.text, &e.to_string()))?,
-        )),
-        None => None,
-    };
-    let options = o.read.options()?;
+/// Reads the input, picks one object (rotated to the GCRF when `inertial` and the file is
+/// Earth-fixed), and splits it into arcs of at least the fit's minimum length.
+fn load_arcs(
+    file: &Path,
+    object: Option<&str>,
+    read: &ReadArgs,
+    gap_factor: f64,
+    inertial: bool,
+) -> Result<Vec<Ephemeris>, Error> {
+    let options = read.options()?;
     let loaded = ephemeris::read(file, &options)?;
     warn_all(&loaded.warnings);
-    let mut chosen = ephemeris::select(loaded, o.object.as_deref(), file)?;
+    let mut chosen = ephemeris::select(loaded, object, file)?;
     // The reference orbit is integrated in the GCRF: Earth-fixed input is rotated first.
-    if known.is_some()
+    if inertial
         && chosen
             .iter()
             .any(|e| e.frame.kind == ephemeris::FrameKind::EarthFixed)
     {
-        let eop = o.read.eop()?;
+        let eop = read.eop()?;
         let mut rotated = Vec::with_capacity(chosen.len());
         for e in &chosen {
             let (i, note) = e.to_inertial(eop.as_ref())?;
@@ -647,28 +687,9 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
             available: uniq.join(", "),
         }));
     }
-    let smoothing = match o.smoothing.as_str() {
-        "ubre" => kappa::fit::Smoothing::Ubre,
-        "gcv" => kappa::fit::Smoothing::Gcv,
-        other => return Err(usage("--smoothing", other, "ubre or gcv")),
-    };
-    if let Some(s) = o.sigma_km
-        && !(s.is_finite() && s > 0.0)
-    {
-        return Err(usage(
-            "--sigma-km",
-            &s.to_string(),
-            "a positive noise level in km",
-        ));
-    }
-    let settings = kappa::fit::FitSettings {
-        sigma_km: o.sigma_km,
-        smoothing,
-        ..Default::default()
-    };
-    let mut fits = Vec::new();
+    let mut arcs_out = Vec::new();
     for e in chosen.drain(..) {
-        let (arcs, gaps) = e.split_arcs(o.gap_factor);
+        let (arcs, gaps) = e.split_arcs(gap_factor);
         for g in &gaps {
             eprintln!(
                 "warning: {}: gap of {:.3} s after t = {:.3} s: arcs fitted separately",
@@ -688,23 +709,70 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
                 );
                 continue;
             }
-            match &known {
-                Some(models) => fits.extend(kappa::fit::reference::fit_segments(
-                    &arc,
-                    models,
-                    &settings,
-                    &kappa::fit::reference::ReferenceSettings::default(),
-                )?),
-                None => fits.push(kappa::fit::fit_generic(&arc, &settings)?),
-            }
+            arcs_out.push(arc);
         }
     }
-    if fits.is_empty() {
+    if arcs_out.is_empty() {
         return Err(Error::Fit(kappa::fit::FitError::TooFewSamples {
             object: names[0].clone(),
             found: 0,
             needed: kappa::fit::MIN_SAMPLES,
         }));
+    }
+    Ok(arcs_out)
+}
+
+/// Validates `--sigma-km`.
+fn sigma_flag(sigma: Option<f64>) -> Result<Option<f64>, Error> {
+    if let Some(s) = sigma
+        && !(s.is_finite() && s > 0.0)
+    {
+        return Err(usage(
+            "--sigma-km",
+            &s.to_string(),
+            "a positive noise level in km",
+        ));
+    }
+    Ok(sigma)
+}
+
+/// Reads the input, picks one object, splits it into arcs and fits each arc.
+fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
+    let known = match &o.model {
+        Some(spec) => Some(kappa::dynamics::Dynamics::new(
+            kappa::dynamics::parse_gravity_models(spec)
+                .map_err(|e| usage("--model", &e.text, &e.to_string()))?,
+        )),
+        None => None,
+    };
+    let mut chosen = load_arcs(
+        file,
+        o.object.as_deref(),
+        &o.read,
+        o.gap_factor,
+        known.is_some(),
+    )?;
+    let smoothing = match o.smoothing.as_str() {
+        "ubre" => kappa::fit::Smoothing::Ubre,
+        "gcv" => kappa::fit::Smoothing::Gcv,
+        other => return Err(usage("--smoothing", other, "ubre or gcv")),
+    };
+    let settings = kappa::fit::FitSettings {
+        sigma_km: sigma_flag(o.sigma_km)?,
+        smoothing,
+        ..Default::default()
+    };
+    let mut fits = Vec::new();
+    for arc in chosen.drain(..) {
+        match &known {
+            Some(models) => fits.extend(kappa::fit::reference::fit_segments(
+                &arc,
+                models,
+                &settings,
+                &kappa::fit::reference::ReferenceSettings::default(),
+            )?),
+            None => fits.push(kappa::fit::fit_generic(&arc, &settings)?),
+        }
     }
     for f in &fits {
         if let Some(r) = &f.reference {
@@ -878,6 +946,391 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
     Ok(())
 }
 
+/// Parses an analysis model: gravity and third bodies are known; `srp` and `drag` are
+/// estimated.
+fn analysis_model(
+    spec: &str,
+) -> Result<
+    (
+        kappa::dynamics::Dynamics,
+        Vec<kappa::inverse::batch::Empirical>,
+    ),
+    Error,
+> {
+    use kappa::inverse::batch::Empirical;
+    let mut gravity = Vec::new();
+    let mut forced = Vec::new();
+    for raw in spec.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+        match raw.to_ascii_lowercase().as_str() {
+            "srp" => forced.push(Empirical::Srp),
+            "drag" => forced.push(Empirical::Drag),
+            _ => gravity.push(raw),
+        }
+    }
+    let models = kappa::dynamics::parse_gravity_models(&gravity.join(","))
+        .map_err(|e| usage("--model", &e.text, &format!("{e} (or srp, drag)")))?;
+    Ok((kappa::dynamics::Dynamics::new(models), forced))
+}
+
+fn candidates_flag(text: &str) -> Result<Vec<kappa::inverse::batch::Empirical>, Error> {
+    use kappa::inverse::batch::Empirical;
+    if text.trim() == "none" {
+        return Ok(Vec::new());
+    }
+    text.split(',')
+        .map(str::trim)
+        .filter(|x| !x.is_empty())
+        .map(|c| {
+            Empirical::ALL
+                .into_iter()
+                .find(|m| m.name() == c)
+                .ok_or_else(|| {
+                    usage(
+                        "--candidates",
+                        c,
+                        "constant-rtn, once-per-rev-rtn, srp, drag (comma-separated) or none",
+                    )
+                })
+        })
+        .collect()
+}
+
+struct Progress(indicatif::ProgressBar);
+
+impl kappa::inverse::Observer for Progress {
+    fn stage(&self, name: &str) {
+        self.0.set_message(name.to_string());
+    }
+}
+
+fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
+    use kappa::inverse::{self, AnalyzeSettings};
+    let (known, forced) = analysis_model(&args.model)?;
+    let sigma_km = match args.sigma_km.trim() {
+        "auto" => None,
+        t => Some(
+            t.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| usage("--sigma-km", t, "a positive noise level in km, or auto"))?,
+        ),
+    };
+    for (flag, p) in [
+        ("--false-alarm", args.false_alarm),
+        ("--attribution-level", args.attribution_level),
+    ] {
+        if !(p > 0.0 && p < 1.0) {
+            return Err(usage(flag, &p.to_string(), "a probability between 0 and 1"));
+        }
+    }
+    if let Some(l) = args.segment_s
+        && !(l.is_finite() && l > 0.0)
+    {
+        return Err(usage(
+            "--segment-s",
+            &l.to_string(),
+            "a positive length in s",
+        ));
+    }
+    let names = [
+        "accel.csv",
+        "curvature.csv",
+        "report.json",
+        "accel_rtn.svg",
+        "curvature.svg",
+    ];
+    let paths: Vec<PathBuf> = names.iter().map(|n| args.out.join(n)).collect();
+    let inputs = [args.file.clone()];
+    for p in &paths {
+        report::guard_inputs(p, &inputs)?;
+    }
+    let arcs = load_arcs(
+        &args.file,
+        args.object.as_deref(),
+        &args.read,
+        args.gap_factor,
+        true,
+    )?;
+    let mut settings = AnalyzeSettings::default();
+    settings.fit.sigma_km = sigma_km;
+    settings.detect.false_alarm = args.false_alarm;
+    settings.attribution_level = args.attribution_level;
+    settings.candidates = candidates_flag(&args.candidates)?;
+    settings.segment_s = args.segment_s;
+    settings.forced = forced;
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let mut results = Vec::with_capacity(arcs.len());
+    for (k, arc) in arcs.iter().enumerate() {
+        bar.set_prefix(format!("arc {}/{}", k + 1, arcs.len()));
+        let progress = Progress(bar.clone());
+        results.push(inverse::analyze_arc(arc, &known, &settings, &progress)?);
+    }
+    bar.finish_and_clear();
+    // Manoeuvre numbering across arcs.
+    let mut offsets = Vec::with_capacity(results.len());
+    let mut count = 0;
+    for r in &results {
+        offsets.push(count);
+        count += r.manoeuvres.len();
+    }
+    let input_bytes = std::fs::read(&args.file).map_err(|source| IngestError::Io {
+        path: args.file.clone(),
+        source,
+    })?;
+    let report_json = analysis_report(args, &known, &settings, &arcs, &results, &input_bytes);
+    let hist: Vec<kappa::curvature::CurvatureHistory> =
+        results.iter().map(|r| r.curvature.clone()).collect();
+    let accel_svg = report::plot::band_panels_svg(
+        &format!(
+            "hidden acceleration of {} (RTN, km/s^2; blue: estimate and 1-sigma, grey: raw, orange: manoeuvres)",
+            arcs[0].object
+        ),
+        &["radial", "along-track (transverse)", "cross-track (normal)"]
+            .iter()
+            .enumerate()
+            .map(|(j, label)| report::plot::BandPanel {
+                label: label.to_string(),
+                arcs: results
+                    .iter()
+                    .map(|r| {
+                        r.samples
+                            .iter()
+                            .map(|s| (s.t_s, s.rtn[j], s.sigma_rtn[j], s.raw_rtn[j]))
+                            .collect()
+                    })
+                    .collect(),
+            })
+            .collect::<Vec<_>>(),
+        &results
+            .iter()
+            .flat_map(|r| r.manoeuvres.iter().map(|m| (m.start_s, m.stop_s)))
+            .collect::<Vec<_>>(),
+        &paths[3],
+    )?;
+    let curvature_svg = report::plot::curvature_svg(&hist, &paths[4])?;
+    std::fs::create_dir_all(&args.out).map_err(|source| kappa::error::OutputError::Io {
+        path: args.out.clone(),
+        source,
+    })?;
+    let origin = arcs[0].origin;
+    let text_file = |p: &PathBuf, text: String| -> (PathBuf, report::Filler<'_>) {
+        let path = p.clone();
+        (
+            p.clone(),
+            Box::new(move |f| {
+                use std::io::Write;
+                f.write_all(text.as_bytes())
+                    .map_err(|source| kappa::error::OutputError::Io {
+                        path: path.clone(),
+                        source,
+                    })
+            }),
+        )
+    };
+    let (r, o, h) = (&results, &offsets, &hist);
+    let (p0, p1) = (&paths[0], &paths[1]);
+    let files: Vec<(PathBuf, report::Filler<'_>)> = vec![
+        (
+            paths[0].clone(),
+            Box::new(move |f| report::tables::write_accel(f, r, o, p0)),
+        ),
+        (
+            paths[1].clone(),
+            Box::new(move |f| report::tables::write_curvature(f, h, origin, p1)),
+        ),
+        text_file(
+            &paths[2],
+            serde_json::to_string_pretty(&report_json).expect("JSON of plain data") + "\n",
+        ),
+        text_file(&paths[3], accel_svg),
+        text_file(&paths[4], curvature_svg),
+    ];
+    report::write_atomic_all(files)?;
+    print_analysis(args, &known, &arcs, &results);
+    Ok(())
+}
+
+fn analysis_report(
+    args: &AnalyzeArgs,
+    known: &kappa::dynamics::Dynamics,
+    settings: &kappa::inverse::AnalyzeSettings,
+    arcs: &[Ephemeris],
+    results: &[kappa::inverse::ArcAnalysis],
+    input_bytes: &[u8],
+) -> serde_json::Value {
+    use serde_json::json;
+    let e0 = &arcs[0];
+    let mut manoeuvres = Vec::new();
+    let mut attribution = Vec::new();
+    let mut arc_list = Vec::new();
+    for (k, (arc, r)) in arcs.iter().zip(results).enumerate() {
+        for m in &r.manoeuvres {
+            let mut v = serde_json::to_value(m).expect("plain data");
+            v["arc"] = json!(k);
+            manoeuvres.push(v);
+        }
+        for a in &r.attribution {
+            let mut v = serde_json::to_value(a).expect("plain data");
+            v["arc"] = json!(k);
+            attribution.push(v);
+        }
+        arc_list.push(json!({
+            "index": k,
+            "samples": arc.len(),
+            "start_s": arc.t_s(0),
+            "stop_s": arc.t_s(arc.len() - 1),
+            "start_epoch": format!("{} {}", time::format_calendar(arc.epoch(0), 3), time::scale_name(arc.time_scale())),
+            "frame": arc.frame.name,
+            "noise": r.noise,
+            "raw_window_s": r.window_s,
+            "batch_segments_s": r.segments_s,
+            "detection": r.detection.iter().map(|d| json!({
+                "scale": d.scale,
+                "independent_tests": d.tests,
+                "per_test_level": d.per_test_level,
+                "threshold_chi2_3": d.threshold,
+                "candidates": d.candidates,
+            })).collect::<Vec<_>>(),
+            "residual": r.residual,
+        }));
+    }
+    json!({
+        "tool": {"name": "kappa", "version": env!("CARGO_PKG_VERSION")},
+        "command": "analyze",
+        "inputs": [{
+            "path": args.file.display().to_string(),
+            "sha256": report::sha256_hex(input_bytes),
+            "format": e0.source.format.name(),
+            "object": e0.object,
+        }],
+        "eop": args.read.eop.as_ref().map(|p| p.display().to_string()),
+        "model": known.name(),
+        "model_spec": args.model,
+        "frame": {
+            "analysis": e0.frame.name,
+            "axes": "accel.csv a* are in the analysis frame's inertial axes; a_r, a_t, a_n in RTN of the fitted state",
+        },
+        "time_base": {
+            "t": if e0.native_time { "the input's t column" } else { "seconds from the first epoch" },
+            "origin": format!("{} {}", time::format_calendar(e0.origin, 3), time::scale_name(e0.time_scale())),
+        },
+        "units": {"acceleration": "km/s^2", "time": "s", "delta_v": "km/s"},
+        "settings": settings,
+        "noise": results.iter().map(|r| &r.noise).collect::<Vec<_>>(),
+        "manoeuvres": manoeuvres,
+        "attribution": attribution,
+        "residual": results.iter().map(|r| &r.residual).collect::<Vec<_>>(),
+        "arcs": arc_list,
+        "outputs": ["accel.csv", "curvature.csv", "report.json", "accel_rtn.svg", "curvature.svg"],
+    })
+}
+
+fn print_analysis(
+    args: &AnalyzeArgs,
+    known: &kappa::dynamics::Dynamics,
+    arcs: &[Ephemeris],
+    results: &[kappa::inverse::ArcAnalysis],
+) {
+    let e0 = &arcs[0];
+    let n: usize = arcs.iter().map(|a| a.len()).sum();
+    println!(
+        "kappa analyze {}: {} ({} samples, {} arc{}, {}, {})",
+        args.file.display(),
+        e0.object,
+        n,
+        arcs.len(),
+        if arcs.len() == 1 { "" } else { "s" },
+        e0.frame.name,
+        time::scale_name(e0.time_scale())
+    );
+    println!(
+        "known model {}; noise {:.3e} km ({}); raw estimate window {:.0} s",
+        known.name(),
+        results[0].noise.sigma_km,
+        results[0].noise.method,
+        results[0].window_s
+    );
+    let total: usize = results.iter().map(|r| r.manoeuvres.len()).sum();
+    println!(
+        "manoeuvres: {total} at false-alarm rate {:e} per arc",
+        args.false_alarm
+    );
+    if total > 0 {
+        println!(
+            "  {:>2} {:>3} {:<29} {:>14} {:>24} {:>22} {:>26} {:>9}",
+            "#", "arc", "start epoch", "duration s", "|a| km/s^2", "dv m/s", "direction RTN", "p"
+        );
+    }
+    let mut k = 0;
+    for (arc, r) in results.iter().enumerate() {
+        for m in &r.manoeuvres {
+            println!(
+                "  {:>2} {:>3} {:<29} {:>14} {:>24} {:>22} {:>26} {:>9.1e}",
+                k,
+                arc,
+                m.start_epoch,
+                format!("{:.1}±{:.1}", m.duration_s, m.sigma_duration_s),
+                format!(
+                    "{:.5e}±{:.1e}",
+                    m.mean_accel_km_s2, m.sigma_mean_accel_km_s2
+                ),
+                format!(
+                    "{:.4}±{:.4}",
+                    m.delta_v_km_s * 1e3,
+                    m.sigma_delta_v_km_s * 1e3
+                ),
+                format!(
+                    "({:+.3} {:+.3} {:+.3})",
+                    m.direction_rtn[0], m.direction_rtn[1], m.direction_rtn[2]
+                ),
+                m.p_value
+            );
+            k += 1;
+        }
+    }
+    for (arc, r) in results.iter().enumerate() {
+        let tested: Vec<String> = r
+            .attribution
+            .iter()
+            .map(|a| {
+                format!(
+                    "{} {} (p {:.1e})",
+                    a.model,
+                    if a.retained { "RETAINED" } else { "no" },
+                    a.p_value
+                )
+            })
+            .collect();
+        if !tested.is_empty() {
+            println!("attribution arc {arc}: {}", tested.join(", "));
+        }
+        for a in r.attribution.iter().filter(|a| a.retained) {
+            for p in &a.parameters {
+                println!(
+                    "  {} {} = {:.4e} ± {:.1e} {}",
+                    a.model, p.name, p.value, p.sigma, p.unit
+                );
+            }
+        }
+        let s = &r.residual;
+        println!(
+            "residual arc {arc}: position RMS {:.3e} km; hidden accel outside manoeuvres RMS RTN ({:.2e}, {:.2e}, {:.2e}) km/s^2, rms(a/sigma) ({:.2}, {:.2}, {:.2})",
+            s.position_rms_km,
+            s.accel_rms_rtn_km_s2[0],
+            s.accel_rms_rtn_km_s2[1],
+            s.accel_rms_rtn_km_s2[2],
+            s.accel_rms_over_sigma_rtn[0],
+            s.accel_rms_over_sigma_rtn[1],
+            s.accel_rms_over_sigma_rtn[2]
+        );
+    }
+    println!(
+        "wrote {}/{{accel.csv, curvature.csv, report.json, accel_rtn.svg, curvature.svg}}",
+        args.out.display()
+    );
+}
+
 fn gte(args: &GteArgs) -> Result<(), Error> {
     use kappa::fundamental::gte::{Target, from_circle};
     let need = |x: Option<f64>, flag: &str| {
@@ -930,7 +1383,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Inspect(a) => inspect(a),
         Command::Convert(a) => convert(a),
-        Command::Analyze(_) => reserved("analyze"),
+        Command::Analyze(a) => analyze(a),
         Command::Fit(a) => fit(a),
         Command::Curvature(a) => curvature(a),
         Command::Template(_) => reserved("template"),

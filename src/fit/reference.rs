@@ -271,6 +271,18 @@ pub fn fit_with_reference(
     reference_settings: &ReferenceSettings,
 ) -> Result<SmoothTrajectory, FitError> {
     let reference = fit_reference_orbit(e, models, reference_settings)?;
+    smooth_residual(e, reference, settings, reference_settings)
+}
+
+/// Smooths the residual of `e` about a given reference (r, v, a, jerk at the sample times;
+/// `a` is whatever acceleration the reference obeys, known forces plus any fitted ones), with
+/// the weight rule of [`fit_with_reference`]. The result's acceleration is `a_ref + dr''`.
+pub fn smooth_residual(
+    e: &Ephemeris,
+    reference: Reference,
+    settings: &FitSettings,
+    reference_settings: &ReferenceSettings,
+) -> Result<SmoothTrajectory, FitError> {
     // The residual as an ephemeris about a pseudo-centre (no Kepler proxy for it).
     let mut res = e.clone();
     res.center = "RESIDUAL".into();

@@ -138,3 +138,90 @@ pub fn series_svg(
     }
     Ok(svg)
 }
+
+/// One panel of [`band_panels_svg`]: a label and per arc the points (t_s, value, sigma, raw).
+pub struct BandPanel {
+    pub label: String,
+    pub arcs: Vec<Vec<(f64, f64, f64, f64)>>,
+}
+
+/// Renders stacked panels of a best estimate with its 1-sigma band (blue), the raw estimate
+/// (grey) and shaded intervals (orange, e.g. manoeuvres), time in hours. The y range follows
+/// the best estimate and its band, so that a large raw excursion does not flatten it.
+pub fn band_panels_svg(
+    title: &str,
+    panels: &[BandPanel],
+    shaded_s: &[(f64, f64)],
+    path: &Path,
+) -> Result<String, OutputError> {
+    let mut svg = String::new();
+    {
+        let height = 60 + 300 * panels.len() as u32;
+        let root = SVGBackend::with_string(&mut svg, (1000, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let root = root
+            .titled(title, ("sans-serif", 20))
+            .map_err(|e| plot_err(path, e))?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        for (area, panel) in areas.iter().zip(panels) {
+            let all: Vec<&(f64, f64, f64, f64)> = panel.arcs.iter().flatten().collect();
+            if all.is_empty() {
+                continue;
+            }
+            let (t0, t1) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+                (a.min(p.0 / 3600.0), b.max(p.0 / 3600.0))
+            });
+            let (lo, hi) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+                (a.min(p.1 - p.2), b.max(p.1 + p.2))
+            });
+            let pad = ((hi - lo) * 0.08).max(hi.abs() * 1e-9).max(1e-300);
+            let (lo, hi) = (lo - pad, hi + pad);
+            let mut chart = ChartBuilder::on(area)
+                .margin(10)
+                .caption(&panel.label, ("sans-serif", 16))
+                .x_label_area_size(35)
+                .y_label_area_size(90)
+                .build_cartesian_2d(t0..t1.max(t0 + 1e-9), lo..hi)
+                .map_err(|e| plot_err(path, e))?;
+            chart
+                .configure_mesh()
+                .x_desc("time (h)")
+                .y_label_formatter(&|v| format!("{v:.3e}"))
+                .draw()
+                .map_err(|e| plot_err(path, e))?;
+            for (a, b) in shaded_s {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(a / 3600.0, lo), (b / 3600.0, hi)],
+                        RGBColor(255, 165, 0).mix(0.25).filled(),
+                    )))
+                    .map_err(|e| plot_err(path, e))?;
+            }
+            for arc in &panel.arcs {
+                let clip = |v: f64| v.clamp(lo, hi);
+                chart
+                    .draw_series(LineSeries::new(
+                        arc.iter().map(|p| (p.0 / 3600.0, clip(p.3))),
+                        RGBColor(150, 150, 150),
+                    ))
+                    .map_err(|e| plot_err(path, e))?;
+                let band: Vec<(f64, f64)> = arc
+                    .iter()
+                    .map(|p| (p.0 / 3600.0, p.1 + p.2))
+                    .chain(arc.iter().rev().map(|p| (p.0 / 3600.0, p.1 - p.2)))
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2))))
+                    .map_err(|e| plot_err(path, e))?;
+                chart
+                    .draw_series(LineSeries::new(
+                        arc.iter().map(|p| (p.0 / 3600.0, p.1)),
+                        &BLUE,
+                    ))
+                    .map_err(|e| plot_err(path, e))?;
+            }
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}

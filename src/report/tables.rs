@@ -194,3 +194,85 @@ pub fn write_curvature<W: Write>(
     }
     w.flush().map_err(&io)
 }
+
+/// The header of `accel.csv` (the first ten columns are a contract; see [`write_accel`]).
+pub const ACCEL_HEADER: &str = "t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an,sigma_ar,sigma_at,sigma_an,raw_ax,raw_ay,raw_az,raw_sigma_ax,raw_sigma_ay,raw_sigma_az,raw_ar,raw_at,raw_an,normal_ax,normal_ay,normal_az,tangential_a,flags,manoeuvre,arc,epoch";
+
+/// Writes `accel.csv`: the header line first (no comment lines, so that any CSV reader takes
+/// it), then one row per sample of every arc.
+///
+/// Columns: `t` (s, the input's `t` when it has one, else from the first epoch); the best
+/// estimate of the hidden acceleration `ax..az` (km/s^2, inertial axes of the analysis), its
+/// 1-sigma, its RTN components and their 1-sigma; the raw per-sample estimate (`raw_*`); the
+/// fundamental-equation split of the raw estimate into the normal-plane part implied by the
+/// observed curvature (`normal_a*`) and the tangential part implied by the observed speed rate
+/// (`tangential_a`), empty where undefined; `flags` (`s` speed ~ 0, `b` straight flight: the
+/// split is undefined there); `manoeuvre` (index into the report's list, empty outside burns);
+/// `arc`; `epoch` (calendar, the input's time scale).
+pub fn write_accel<W: Write>(
+    out: &mut W,
+    arcs: &[crate::inverse::ArcAnalysis],
+    manoeuvre_offset: &[usize],
+    path: &Path,
+) -> Result<(), OutputError> {
+    let io = io_err(path);
+    let mut w = std::io::BufWriter::new(out);
+    writeln!(w, "{ACCEL_HEADER}").map_err(&io)?;
+    let mut buf = ryu::Buffer::new();
+    let mut line = String::with_capacity(640);
+    for (k, arc) in arcs.iter().enumerate() {
+        for s in &arc.samples {
+            line.clear();
+            line.push_str(buf.format(s.t_s));
+            let sig_rtn = s.sigma_rtn;
+            for x in [
+                s.a.x,
+                s.a.y,
+                s.a.z,
+                s.sigma.x,
+                s.sigma.y,
+                s.sigma.z,
+                s.rtn.x,
+                s.rtn.y,
+                s.rtn.z,
+                sig_rtn.x,
+                sig_rtn.y,
+                sig_rtn.z,
+                s.raw.x,
+                s.raw.y,
+                s.raw.z,
+                s.raw_sigma.x,
+                s.raw_sigma.y,
+                s.raw_sigma.z,
+                s.raw_rtn.x,
+                s.raw_rtn.y,
+                s.raw_rtn.z,
+            ] {
+                push(&mut line, &mut buf, Some(x));
+            }
+            for x in [
+                s.normal_part.map(|v| v.x),
+                s.normal_part.map(|v| v.y),
+                s.normal_part.map(|v| v.z),
+                s.tangential_part,
+            ] {
+                push(&mut line, &mut buf, x);
+            }
+            line.push(',');
+            line.push_str(&s.flags);
+            line.push(',');
+            if let Some(m) = s.manoeuvre {
+                line.push_str(&(m + manoeuvre_offset[k]).to_string());
+            }
+            line.push(',');
+            line.push_str(&k.to_string());
+            line.push(',');
+            line.push_str(&time::format_calendar(s.epoch, 3));
+            line.push(' ');
+            line.push_str(time::scale_name(s.epoch.time_scale));
+            writeln!(w, "{line}").map_err(&io)?;
+        }
+    }
+    w.flush().map_err(&io)?;
+    Ok(())
+}

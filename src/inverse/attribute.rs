@@ -1,0 +1,193 @@
+//! Attribution: which physical or empirical force explains what the known model and the
+//! fitted burns leave.
+//!
+//! Forward selection over the candidate models ([`Empirical`]), each fitted as shared
+//! parameters of the batch (jointly with the segments' initial states and the burns). A
+//! candidate enters when its nested F-test against the current model,
+//! F = ((SSE_0 - SSE_1) / k) / (SSE_1 / (N - p_1)) with k its parameter count, has a p-value
+//! below the level (default 1e-3) and it lowers the Bayesian information criterion
+//! BIC = N ln(SSE / N) + p ln N; the best such candidate enters first, then the others are
+//! tested again against the enlarged model. Confidence intervals are 95 % Student-t ones.
+
+use serde::Serialize;
+use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
+
+use super::InverseError;
+use super::batch::{self, BatchSettings, BatchSolution, Empirical, Segment};
+use crate::dynamics::Dynamics;
+use crate::ephemeris::Ephemeris;
+
+/// One fitted parameter.
+#[derive(Debug, Clone, Serialize)]
+pub struct Parameter {
+    pub name: String,
+    pub unit: String,
+    pub value: f64,
+    pub sigma: f64,
+    /// 95 % confidence interval.
+    pub ci95: [f64; 2],
+}
+
+/// One candidate force as tested.
+#[derive(Debug, Clone, Serialize)]
+pub struct Attribution {
+    pub model: String,
+    pub parameters: Vec<Parameter>,
+    /// The nested F statistic, its degrees of freedom and p-value (the last test made).
+    pub f_statistic: f64,
+    pub df_numerator: usize,
+    pub df_denominator: usize,
+    pub p_value: f64,
+    /// BIC of the model with the candidate minus BIC without it (negative favours it).
+    pub delta_bic: f64,
+    pub retained: bool,
+    /// Why the candidate could not be tested, when it could not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+fn bic(sol: &BatchSolution) -> f64 {
+    let n = sol.observations as f64;
+    n * (sol.sse_km2 / n).ln() + sol.parameters as f64 * n.ln()
+}
+
+fn parameters(sol: &BatchSolution, model: Empirical) -> Vec<Parameter> {
+    let dof = (sol.observations - sol.parameters) as f64;
+    let t = StudentsT::new(0.0, 1.0, dof.max(1.0))
+        .map(|d| d.inverse_cdf(0.975))
+        .unwrap_or(1.96);
+    let Some(est) = sol.empirical.iter().find(|x| x.model == model) else {
+        return Vec::new();
+    };
+    model
+        .parameters()
+        .iter()
+        .zip(est.values.iter().zip(&est.sigmas))
+        .map(|((name, unit), (v, s))| Parameter {
+            name: name.to_string(),
+            unit: unit.to_string(),
+            value: *v,
+            sigma: *s,
+            ci95: [v - t * s, v + t * s],
+        })
+        .collect()
+}
+
+/// Forward selection. Returns every candidate's record and, when any was retained, the batch
+/// solution with the retained models.
+pub fn select(
+    e: &Ephemeris,
+    known: &Dynamics,
+    segments: &[Segment],
+    base: &BatchSolution,
+    forced: &[Empirical],
+    candidates: &[Empirical],
+    level: f64,
+    settings: &BatchSettings,
+) -> Result<(Vec<Attribution>, Option<BatchSolution>), InverseError> {
+    let mut current: Vec<Empirical> = forced.to_vec();
+    let mut best_sol: Option<BatchSolution> = None;
+    let mut records: Vec<(Empirical, Attribution)> = Vec::new();
+    let mut remaining: Vec<Empirical> = candidates.to_vec();
+    loop {
+        let reference = best_sol.as_ref().unwrap_or(base);
+        let mut trials: Vec<(Empirical, Result<BatchSolution, InverseError>)> = Vec::new();
+        for m in &remaining {
+            let mut models = current.clone();
+            models.push(*m);
+            trials.push((*m, batch::fit(e, known, segments, &models, settings)));
+        }
+        let mut scored: Vec<(Empirical, Attribution, Option<BatchSolution>)> = Vec::new();
+        for (m, r) in trials {
+            match r {
+                Ok(sol) => {
+                    let k = m.count();
+                    let df2 = sol.observations - sol.parameters;
+                    let f =
+                        ((reference.sse_km2 - sol.sse_km2) / k as f64) / (sol.sse_km2 / df2 as f64);
+                    let p = if f > 0.0 {
+                        FisherSnedecor::new(k as f64, df2 as f64)
+                            .map(|d| d.sf(f))
+                            .unwrap_or(1.0)
+                    } else {
+                        1.0
+                    };
+                    let a = Attribution {
+                        model: m.name().to_string(),
+                        parameters: parameters(&sol, m),
+                        f_statistic: f,
+                        df_numerator: k,
+                        df_denominator: df2,
+                        p_value: p,
+                        delta_bic: bic(&sol) - bic(reference),
+                        retained: false,
+                        note: None,
+                    };
+                    scored.push((m, a, Some(sol)));
+                }
+                Err(err) => scored.push((
+                    m,
+                    Attribution {
+                        model: m.name().to_string(),
+                        parameters: Vec::new(),
+                        f_statistic: f64::NAN,
+                        df_numerator: m.count(),
+                        df_denominator: 0,
+                        p_value: 1.0,
+                        delta_bic: f64::NAN,
+                        retained: false,
+                        note: Some(err.to_string()),
+                    },
+                    None,
+                )),
+            }
+        }
+        let pick = scored
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, a, s))| s.is_some() && a.p_value < level && a.delta_bic < 0.0)
+            .min_by(|a, b| a.1.1.p_value.total_cmp(&b.1.1.p_value))
+            .map(|(i, _)| i);
+        match pick {
+            Some(i) => {
+                let (m, mut a, s) = scored.swap_remove(i);
+                a.retained = true;
+                records.retain(|(x, _)| *x != m);
+                records.push((m, a));
+                current.push(m);
+                best_sol = s;
+                remaining.retain(|x| *x != m);
+                // Keep the latest test of the others.
+                for (m, a, _) in scored {
+                    records.retain(|(x, _)| *x != m);
+                    records.push((m, a));
+                }
+                if remaining.is_empty() {
+                    break;
+                }
+            }
+            None => {
+                for (m, a, _) in scored {
+                    records.retain(|(x, _)| *x != m);
+                    records.push((m, a));
+                }
+                break;
+            }
+        }
+    }
+    // Retained models report their values from the final joint solution.
+    if let Some(sol) = &best_sol {
+        for (m, a) in records.iter_mut() {
+            if a.retained {
+                a.parameters = parameters(sol, *m);
+            }
+        }
+    }
+    let mut out: Vec<Attribution> = Vec::new();
+    for c in candidates {
+        if let Some((_, a)) = records.iter().find(|(m, _)| m == c) {
+            out.push(a.clone());
+        }
+    }
+    Ok((out, best_sol))
+}

@@ -1,0 +1,825 @@
+//! Batch least squares of an orbit with hidden-force parameters: the precise estimator of
+//! THEORY section 8 ("a finite burn fitted jointly with the reference orbit, force models with
+//! few parameters for the rest").
+//!
+//! The arc is cut into segments, each with its own initial state (6 parameters), its finite
+//! burns (constant acceleration in a local frame between a start and a stop: 3 + 2
+//! parameters) and shared empirical force parameters ([`Empirical`]: constant and
+//! once-per-revolution RTN accelerations, an SRP area-to-mass, a drag ballistic coefficient),
+//! linear in their parameters. Positions are integrated with DOP853 together with their
+//! sensitivities: the state-transition matrix and the parameter sensitivities S' = F S + [0; B]
+//! (F the known model's gravity gradient, B the basis of the linear parameters). The burn
+//! edges enter through the exact partials dx(t)/dt_start = -Phi(t, t_start) [0; a_burn] and
+//! dx(t)/dt_stop = +Phi(t, t_stop) [0; a_burn] for t past the edge. Gauss-Newton on the
+//! positions, with the normal matrix column-scaled before its Cholesky factorisation; the
+//! covariance is the inverse normal matrix times the a-posteriori variance of unit weight.
+
+use differential_equations::ode::ODE;
+use differential_equations::prelude::*;
+use hifitime::Epoch;
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
+use serde::Serialize;
+
+use crate::dynamics::local::{LocalFrame, rtn};
+use crate::dynamics::nongrav::{Drag, Shadow, Srp};
+use crate::dynamics::{Dynamics, ForceModel, StateContext};
+use crate::ephemeris::Ephemeris;
+use crate::ephemeris::time::add_ns;
+
+use super::InverseError;
+
+/// A finite burn: a constant acceleration in a local frame from `start_s` to `stop_s`
+/// (seconds in the arc's time base).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Burn {
+    pub start_s: f64,
+    pub stop_s: f64,
+    pub frame: LocalFrame,
+    /// Components in `frame`, km/s^2.
+    pub accel_km_s2: [f64; 3],
+}
+
+impl Burn {
+    fn accel(&self, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        self.frame
+            .axes(r, v)
+            .map(|m| m * Vector3::from(self.accel_km_s2))
+            .unwrap_or_else(Vector3::zeros)
+    }
+}
+
+/// An empirical force linear in its parameters, shared by all segments of a batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Empirical {
+    /// Constant acceleration in RTN: (a_r, a_t, a_n), km/s^2.
+    ConstantRtn,
+    /// Once-per-revolution acceleration in RTN: for each axis a cos(u) and a sin(u) term,
+    /// km/s^2, with u the in-plane angle of r measured from the inertial x axis projected on
+    /// the orbit plane (from y for orbits whose normal is within 1 deg of x).
+    OncePerRevRtn,
+    /// Cannonball solar radiation pressure, conical shadow: Cr A/m, m^2/kg.
+    Srp,
+    /// Drag in the exponential atmosphere of [`crate::dynamics::nongrav::Drag`]: Cd A/m, m^2/kg.
+    Drag,
+}
+
+impl Empirical {
+    /// Every candidate, in the order attribution tries them.
+    pub const ALL: [Empirical; 4] = [
+        Empirical::ConstantRtn,
+        Empirical::OncePerRevRtn,
+        Empirical::Srp,
+        Empirical::Drag,
+    ];
+
+    /// Number of parameters.
+    pub fn count(self) -> usize {
+        match self {
+            Empirical::ConstantRtn => 3,
+            Empirical::OncePerRevRtn => 6,
+            Empirical::Srp | Empirical::Drag => 1,
+        }
+    }
+
+    /// The name in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Empirical::ConstantRtn => "constant-rtn",
+            Empirical::OncePerRevRtn => "once-per-rev-rtn",
+            Empirical::Srp => "srp",
+            Empirical::Drag => "drag",
+        }
+    }
+
+    /// Parameter names and units.
+    pub fn parameters(self) -> Vec<(&'static str, &'static str)> {
+        match self {
+            Empirical::ConstantRtn => vec![("a_r", "km/s^2"), ("a_t", "km/s^2"), ("a_n", "km/s^2")],
+            Empirical::OncePerRevRtn => vec![
+                ("a_r_cos", "km/s^2"),
+                ("a_r_sin", "km/s^2"),
+                ("a_t_cos", "km/s^2"),
+                ("a_t_sin", "km/s^2"),
+                ("a_n_cos", "km/s^2"),
+                ("a_n_sin", "km/s^2"),
+            ],
+            Empirical::Srp => vec![("cr_area_to_mass", "m^2/kg")],
+            Empirical::Drag => vec![("cd_area_to_mass", "m^2/kg")],
+        }
+    }
+
+    /// The acceleration per unit of each parameter at a state (inertial km/s^2).
+    pub fn basis(self, ctx: &StateContext, out: &mut Vec<Vector3<f64>>) {
+        match self {
+            Empirical::ConstantRtn => match rtn(&ctx.r, &ctx.v) {
+                Some(m) => out.extend((0..3).map(|k| m.column(k).into_owned())),
+                None => out.extend([Vector3::zeros(); 3]),
+            },
+            Empirical::OncePerRevRtn => match rtn(&ctx.r, &ctx.v) {
+                Some(m) => {
+                    let u = in_plane_angle(&ctx.r, &m.column(2).into_owned());
+                    for k in 0..3 {
+                        let c = m.column(k).into_owned();
+                        out.push(c * u.cos());
+                        out.push(c * u.sin());
+                    }
+                }
+                None => out.extend([Vector3::zeros(); 6]),
+            },
+            Empirical::Srp => out.push(
+                Srp {
+                    cr: 1.0,
+                    area_to_mass_m2_kg: 1.0,
+                    shadow: Shadow::Conical,
+                }
+                .acceleration(ctx),
+            ),
+            Empirical::Drag => out.push(
+                Drag {
+                    cd: 1.0,
+                    area_to_mass_m2_kg: 1.0,
+                }
+                .acceleration(ctx),
+            ),
+        }
+    }
+}
+
+/// The in-plane angle of `r` about the unit normal `n` from the inertial x axis projected on
+/// the plane (y when the normal is within 1 deg of x).
+pub fn in_plane_angle(r: &Vector3<f64>, n: &Vector3<f64>) -> f64 {
+    let x = if n.x.abs() < 0.9998 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = (x - n * n.dot(&x)).normalize();
+    let e2 = n.cross(&e1);
+    r.dot(&e2).atan2(r.dot(&e1))
+}
+
+/// One segment of the batch: samples `start..end` of the arc, a first guess of the state at
+/// the first sample and the burns inside it.
+#[derive(Debug, Clone)]
+pub struct Segment {
+    pub start: usize,
+    pub end: usize,
+    /// (r, v) at the first sample, km and km/s: the first guess.
+    pub x0: Vector6<f64>,
+    pub burns: Vec<Burn>,
+}
+
+/// Settings of the batch estimator.
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchSettings {
+    /// Gauss-Newton iterations at most. Default 25.
+    pub max_iterations: usize,
+    /// Converged when every position correction is below this, km, and every edge moves less
+    /// than `edge_tolerance_s`. Default 1e-7 km.
+    pub tolerance_km: f64,
+    /// Default 1e-3 s.
+    pub edge_tolerance_s: f64,
+    /// Estimate the burn edges (else they are held). Default true.
+    pub fit_edges: bool,
+    /// Shortest burn, s; edges are kept at least this far apart. Default 1.
+    pub min_burn_s: f64,
+}
+
+impl Default for BatchSettings {
+    fn default() -> Self {
+        BatchSettings {
+            max_iterations: 25,
+            tolerance_km: 1e-7,
+            edge_tolerance_s: 1e-3,
+            fit_edges: true,
+            min_burn_s: 1.0,
+        }
+    }
+}
+
+/// A burn as estimated, with its 1-sigma.
+#[derive(Debug, Clone, Serialize)]
+pub struct BurnEstimate {
+    pub burn: Burn,
+    /// 1-sigma of the three components, km/s^2.
+    pub sigma_accel_km_s2: [f64; 3],
+    /// 1-sigma of the edges, s (0 when the edge was held).
+    pub sigma_start_s: f64,
+    pub sigma_stop_s: f64,
+    /// Covariance of (a1, a2, a3, start, stop) in km/s^2 and s.
+    #[serde(skip)]
+    pub covariance: nalgebra::Matrix5<f64>,
+    /// Whether each edge was estimated (false: held, e.g. at a segment end).
+    pub start_fitted: bool,
+    pub stop_fitted: bool,
+}
+
+/// An empirical force as estimated.
+#[derive(Debug, Clone, Serialize)]
+pub struct EmpiricalEstimate {
+    pub model: Empirical,
+    pub values: Vec<f64>,
+    pub sigmas: Vec<f64>,
+}
+
+/// The result of a batch fit.
+#[derive(Debug, Clone)]
+pub struct BatchSolution {
+    /// Per segment, the estimated initial state and burns.
+    pub x0: Vec<Vector6<f64>>,
+    pub burns: Vec<Vec<BurnEstimate>>,
+    pub empirical: Vec<EmpiricalEstimate>,
+    pub segments: Vec<(usize, usize)>,
+    /// Sum of squared position residuals, km^2, over `observations` scalar observations.
+    pub sse_km2: f64,
+    pub observations: usize,
+    pub parameters: usize,
+    /// A-posteriori sigma of unit weight, km per coordinate: sqrt(sse / (observations - parameters)).
+    pub sigma_post_km: f64,
+    pub iterations: usize,
+    /// Per sample of the covered range: fitted position, velocity, known acceleration, the
+    /// hidden (burns plus empirical) acceleration and its 1-sigma per inertial axis, and the
+    /// jerk of the total model.
+    pub r: Vec<Vector3<f64>>,
+    pub v: Vec<Vector3<f64>>,
+    pub a_known: Vec<Vector3<f64>>,
+    pub a_hidden: Vec<Vector3<f64>>,
+    pub sigma_hidden: Vec<Vector3<f64>>,
+    pub jerk: Vec<Vector3<f64>>,
+    /// Index of the burn active at each sample, as (segment, burn).
+    pub active_burn: Vec<Option<(usize, usize)>>,
+}
+
+struct Rhs<'a> {
+    known: &'a Dynamics,
+    epoch: Epoch,
+    burns: Vec<Burn>,
+    active: Vec<bool>,
+    empirical: &'a [(Empirical, Vec<f64>)],
+    /// Number of linear parameter columns: 3 per burn then the empirical ones.
+    lin: usize,
+}
+
+impl Rhs<'_> {
+    fn context(&self, t: f64, y: &[f64]) -> StateContext {
+        StateContext {
+            epoch: add_ns(self.epoch, (t * 1e9).round() as i64),
+            t_s: t,
+            r: Vector3::new(y[0], y[1], y[2]),
+            v: Vector3::new(y[3], y[4], y[5]),
+            mass_kg: 1000.0,
+        }
+    }
+
+    /// Known, hidden acceleration and the basis columns of the linear parameters.
+    fn evaluate(&self, ctx: &StateContext) -> (Vector3<f64>, Vector3<f64>, Vec<Vector3<f64>>) {
+        let known = self.known.acceleration(ctx);
+        let mut basis = Vec::with_capacity(self.lin);
+        let mut hidden = Vector3::zeros();
+        for (b, on) in self.burns.iter().zip(&self.active) {
+            let m = b.frame.axes(&ctx.r, &ctx.v);
+            match (on, m) {
+                (true, Some(m)) => {
+                    hidden += m * Vector3::from(b.accel_km_s2);
+                    basis.extend((0..3).map(|k| m.column(k).into_owned()));
+                }
+                _ => basis.extend([Vector3::zeros(); 3]),
+            }
+        }
+        for (model, values) in self.empirical {
+            let at = basis.len();
+            model.basis(ctx, &mut basis);
+            for (k, p) in values.iter().enumerate() {
+                hidden += basis[at + k] * *p;
+            }
+        }
+        (known, hidden, basis)
+    }
+
+    fn gradient(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
+        for m in &self.known.models {
+            let (r, v) = m.partials(ctx);
+            gr += r;
+            gv += v;
+        }
+        (gr, gv)
+    }
+}
+
+impl ODE<f64, Vec<f64>> for Rhs<'_> {
+    fn diff(&self, t: f64, y: &Vec<f64>, d: &mut Vec<f64>) {
+        let ctx = self.context(t, y);
+        let (known, hidden, basis) = self.evaluate(&ctx);
+        let a = known + hidden;
+        let (gr, gv) = self.gradient(&ctx);
+        d[..3].copy_from_slice(&y[3..6]);
+        d[3] = a.x;
+        d[4] = a.y;
+        d[5] = a.z;
+        // Y = [Phi | S], 6 x (6 + lin), row-major from y[6].
+        let cols = 6 + self.lin;
+        for c in 0..cols {
+            let at = |i: usize| y[6 + i * cols + c];
+            let (pr, pv) = (
+                Vector3::new(at(0), at(1), at(2)),
+                Vector3::new(at(3), at(4), at(5)),
+            );
+            let mut acc = gr * pr + gv * pv;
+            if c >= 6 {
+                acc += basis[c - 6];
+            }
+            for i in 0..3 {
+                d[6 + i * cols + c] = pv[i];
+                d[6 + (i + 3) * cols + c] = acc[i];
+            }
+        }
+    }
+}
+
+/// States and sensitivities of one segment at its samples.
+struct Propagation {
+    /// Per sample: state and [Phi | S] (6 x (6 + lin)).
+    samples: Vec<(Vector6<f64>, DMatrix<f64>)>,
+    /// Per burn: the edge vectors w = Phi(t_edge)^-1 [0; a_burn] for start and stop (None
+    /// when the edge lies outside the segment).
+    edges: Vec<[Option<Vector6<f64>>; 2]>,
+}
+
+fn integrate(
+    rhs: &Rhs<'_>,
+    t0: f64,
+    t1: f64,
+    y: Vec<f64>,
+    object: &str,
+) -> Result<Vec<f64>, InverseError> {
+    if t1 <= t0 {
+        return Ok(y);
+    }
+    let method = ExplicitRungeKutta::dop853()
+        .rtol(1e-12)
+        .atol(1e-12)
+        .h_max(300.0)
+        .h0((t1 - t0).min(60.0));
+    let sol = IVP::ode(rhs, t0, t1, y)
+        .method(method)
+        .solve()
+        .map_err(|e| InverseError::Integration {
+            object: object.to_string(),
+            t_s: t1,
+            reason: format!("{e:?}"),
+        })?;
+    Ok(sol.y.last().expect("integrator output").clone())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn propagate(
+    known: &Dynamics,
+    epoch: Epoch,
+    x0: &Vector6<f64>,
+    times: &[f64],
+    burns: &[Burn],
+    empirical: &[(Empirical, Vec<f64>)],
+    object: &str,
+) -> Result<Propagation, InverseError> {
+    let lin = 3 * burns.len() + empirical.iter().map(|(m, _)| m.count()).sum::<usize>();
+    let cols = 6 + lin;
+    let mut y = vec![0.0; 6 + 6 * cols];
+    y[..6].copy_from_slice(x0.as_slice());
+    for i in 0..6 {
+        y[6 + i * cols + i] = 1.0;
+    }
+    let mut rhs = Rhs {
+        known,
+        epoch,
+        burns: burns.to_vec(),
+        active: vec![false; burns.len()],
+        empirical,
+        lin,
+    };
+    // Events: sample times and burn edges, in order.
+    let t_end = *times.last().expect("non-empty segment");
+    let mut edges: Vec<(f64, usize, usize)> = Vec::new();
+    for (b, burn) in burns.iter().enumerate() {
+        for (k, te) in [burn.start_s, burn.stop_s].into_iter().enumerate() {
+            if te > 0.0 && te < t_end {
+                edges.push((te, b, k));
+            }
+        }
+    }
+    edges.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let unpack = |y: &[f64]| {
+        (
+            Vector6::from_row_slice(&y[..6]),
+            DMatrix::from_row_slice(6, cols, &y[6..]),
+        )
+    };
+    let mut out = Propagation {
+        samples: Vec::with_capacity(times.len()),
+        edges: vec![[None, None]; burns.len()],
+    };
+    let mut t = 0.0;
+    let mut e = 0;
+    let set_active = |rhs: &mut Rhs<'_>, a: f64, b: f64| {
+        let mid = 0.5 * (a + b);
+        for (k, burn) in burns.iter().enumerate() {
+            rhs.active[k] = mid >= burn.start_s && mid < burn.stop_s;
+        }
+    };
+    for &target in times {
+        while e < edges.len() && edges[e].0 <= target {
+            let (te, b, k) = edges[e];
+            set_active(&mut rhs, t, te);
+            y = integrate(&rhs, t, te, y, object)?;
+            t = te;
+            let (x, m) = unpack(&y);
+            let phi = Matrix6::from_fn(|i, j| m[(i, j)]);
+            let a = burns[b].accel(
+                &Vector3::new(x[0], x[1], x[2]),
+                &Vector3::new(x[3], x[4], x[5]),
+            );
+            let kick = Vector6::new(0.0, 0.0, 0.0, a.x, a.y, a.z);
+            let w = phi.lu().solve(&kick).ok_or(InverseError::Singular {
+                object: object.to_string(),
+                quantity: format!("state-transition matrix at the burn edge t = {te} s"),
+            })?;
+            out.edges[b][k] = Some(w);
+            e += 1;
+        }
+        set_active(&mut rhs, t, target);
+        y = integrate(&rhs, t, target, y, object)?;
+        t = target;
+        out.samples.push(unpack(&y));
+    }
+    Ok(out)
+}
+
+/// Layout of one segment's parameters in the global vector.
+struct Layout {
+    x0: usize,
+    /// Per burn: index of its 3 acceleration columns and of its edge columns (if fitted).
+    burns: Vec<(usize, Option<usize>, Option<usize>)>,
+}
+
+/// Fits the batch. `e` must be inertial and Earth-centred; `segments` must tile a
+/// contiguous range of samples in order; `empirical` lists the shared models (with first
+/// guesses, usually zero).
+pub fn fit(
+    e: &Ephemeris,
+    known: &Dynamics,
+    segments: &[Segment],
+    empirical: &[Empirical],
+    settings: &BatchSettings,
+) -> Result<BatchSolution, InverseError> {
+    let object = e.object.as_str();
+    // A burn without a first guess of its acceleration gives its edges no sensitivity:
+    // estimate the accelerations with the edges held first.
+    if settings.fit_edges
+        && segments
+            .iter()
+            .flat_map(|s| &s.burns)
+            .any(|b| b.accel_km_s2 == [0.0; 3])
+    {
+        let held = fit(
+            e,
+            known,
+            segments,
+            empirical,
+            &BatchSettings {
+                fit_edges: false,
+                ..settings.clone()
+            },
+        )?;
+        let seeded: Vec<Segment> = segments
+            .iter()
+            .enumerate()
+            .map(|(s, seg)| Segment {
+                x0: held.x0[s],
+                burns: held.burns[s].iter().map(|b| b.burn).collect(),
+                ..seg.clone()
+            })
+            .collect();
+        return fit(e, known, &seeded, empirical, settings);
+    }
+    let mut seg_x0: Vec<Vector6<f64>> = segments.iter().map(|s| s.x0).collect();
+    let mut seg_burns: Vec<Vec<Burn>> = segments.iter().map(|s| s.burns.clone()).collect();
+    let mut emp: Vec<(Empirical, Vec<f64>)> = empirical
+        .iter()
+        .map(|m| (*m, vec![0.0; m.count()]))
+        .collect();
+    // Which edges are fitted: inside the segment by more than one sample step.
+    let mut layouts = Vec::with_capacity(segments.len());
+    let mut n = 0;
+    for (s, seg) in segments.iter().enumerate() {
+        let (t0, t1) = (e.t_s(seg.start), e.t_s(seg.end - 1));
+        let x0 = n;
+        n += 6;
+        let mut burns = Vec::new();
+        for b in &seg_burns[s] {
+            let a = n;
+            n += 3;
+            let start = (settings.fit_edges && b.start_s > t0).then(|| {
+                n += 1;
+                n - 1
+            });
+            let stop = (settings.fit_edges && b.stop_s < t1).then(|| {
+                n += 1;
+                n - 1
+            });
+            burns.push((a, start, stop));
+        }
+        layouts.push(Layout { x0, burns });
+    }
+    let emp_at = n;
+    n += emp.iter().map(|(m, _)| m.count()).sum::<usize>();
+    let observations: usize = segments.iter().map(|s| 3 * (s.end - s.start)).sum();
+    if observations <= n {
+        return Err(InverseError::TooFewSamples {
+            object: object.to_string(),
+            observations,
+            parameters: n,
+        });
+    }
+    let mut iterations = 0;
+    let mut small_step = false;
+    let (cov_unit, sse, props) = loop {
+        let (normal, rhs_vec, sse, props) = assemble(
+            e, known, segments, &seg_x0, &seg_burns, &emp, &layouts, n, emp_at,
+        )?;
+        // Column scaling, then Cholesky.
+        let scale: Vec<f64> = (0..n)
+            .map(|i| {
+                let d = normal[(i, i)];
+                if d > 0.0 { 1.0 / d.sqrt() } else { 0.0 }
+            })
+            .collect();
+        if let Some(i) = scale.iter().position(|s| *s == 0.0) {
+            return Err(InverseError::Singular {
+                object: object.to_string(),
+                quantity: format!("batch parameter {i} has no sensitivity (no data constrain it)"),
+            });
+        }
+        let scaled = DMatrix::from_fn(n, n, |i, j| normal[(i, j)] * scale[i] * scale[j]);
+        let Some(chol) = scaled.cholesky() else {
+            return Err(InverseError::Singular {
+                object: object.to_string(),
+                quantity: "batch normal matrix (parameters not separable by the data)".into(),
+            });
+        };
+        if small_step || iterations == settings.max_iterations {
+            let inv = chol.inverse();
+            let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j]);
+            break (cov, sse, props);
+        }
+        let g = DVector::from_fn(n, |i, _| rhs_vec[i] * scale[i]);
+        let z = chol.solve(&g);
+        let dx = DVector::from_fn(n, |i, _| z[i] * scale[i]);
+        iterations += 1;
+        // Apply the step; edges move at most a quarter of the burn (and 120 s) per iteration.
+        let mut max_pos: f64 = 0.0;
+        let mut max_edge: f64 = 0.0;
+        for (s, lay) in layouts.iter().enumerate() {
+            for k in 0..6 {
+                seg_x0[s][k] += dx[lay.x0 + k];
+            }
+            max_pos = max_pos.max(Vector3::new(dx[lay.x0], dx[lay.x0 + 1], dx[lay.x0 + 2]).norm());
+            let (t0, t1) = (e.t_s(segments[s].start), e.t_s(segments[s].end - 1));
+            for (b, (a, start, stop)) in lay.burns.iter().enumerate() {
+                let burn = &mut seg_burns[s][b];
+                for k in 0..3 {
+                    burn.accel_km_s2[k] += dx[a + k];
+                }
+                let limit = (0.25 * (burn.stop_s - burn.start_s))
+                    .max(settings.min_burn_s)
+                    .min(120.0);
+                if let Some(c) = start {
+                    let step = dx[*c].clamp(-limit, limit);
+                    burn.start_s =
+                        (burn.start_s + step).clamp(t0 + 1e-3, burn.stop_s - settings.min_burn_s);
+                    max_edge = max_edge.max(step.abs());
+                }
+                if let Some(c) = stop {
+                    let step = dx[*c].clamp(-limit, limit);
+                    burn.stop_s =
+                        (burn.stop_s + step).clamp(burn.start_s + settings.min_burn_s, t1 - 1e-3);
+                    max_edge = max_edge.max(step.abs());
+                }
+            }
+        }
+        let mut at = emp_at;
+        for (_, values) in emp.iter_mut() {
+            for v in values.iter_mut() {
+                *v += dx[at];
+                at += 1;
+            }
+        }
+        small_step = max_pos < settings.tolerance_km && max_edge < settings.edge_tolerance_s;
+    };
+    if !small_step {
+        return Err(InverseError::NotConverged {
+            object: object.to_string(),
+            iterations,
+            rms_km: (sse / observations as f64).sqrt(),
+        });
+    }
+    let dof = (observations - n) as f64;
+    let var_post = sse / dof;
+    let sigma_post_km = var_post.sqrt();
+    let cov = cov_unit * var_post;
+    // Per-sample outputs.
+    let total: usize = segments.iter().map(|s| s.end - s.start).sum();
+    let mut sol = BatchSolution {
+        x0: seg_x0.clone(),
+        burns: Vec::new(),
+        empirical: Vec::new(),
+        segments: segments.iter().map(|s| (s.start, s.end)).collect(),
+        sse_km2: sse,
+        observations,
+        parameters: n,
+        sigma_post_km,
+        iterations,
+        r: Vec::with_capacity(total),
+        v: Vec::with_capacity(total),
+        a_known: Vec::with_capacity(total),
+        a_hidden: Vec::with_capacity(total),
+        sigma_hidden: Vec::with_capacity(total),
+        jerk: Vec::with_capacity(total),
+        active_burn: Vec::with_capacity(total),
+    };
+    let mut at = emp_at;
+    for (m, values) in &emp {
+        let sig = (0..m.count())
+            .map(|k| cov[(at + k, at + k)].sqrt())
+            .collect();
+        sol.empirical.push(EmpiricalEstimate {
+            model: *m,
+            values: values.clone(),
+            sigmas: sig,
+        });
+        at += m.count();
+    }
+    for (s, lay) in layouts.iter().enumerate() {
+        let mut list = Vec::new();
+        for (b, (a, start, stop)) in lay.burns.iter().enumerate() {
+            let idx: [Option<usize>; 5] = [Some(*a), Some(a + 1), Some(a + 2), *start, *stop];
+            let c5 = nalgebra::Matrix5::from_fn(|i, j| match (idx[i], idx[j]) {
+                (Some(p), Some(q)) => cov[(p, q)],
+                _ => 0.0,
+            });
+            list.push(BurnEstimate {
+                burn: seg_burns[s][b],
+                sigma_accel_km_s2: [c5[(0, 0)].sqrt(), c5[(1, 1)].sqrt(), c5[(2, 2)].sqrt()],
+                sigma_start_s: c5[(3, 3)].sqrt(),
+                sigma_stop_s: c5[(4, 4)].sqrt(),
+                covariance: c5,
+                start_fitted: start.is_some(),
+                stop_fitted: stop.is_some(),
+            });
+        }
+        sol.burns.push(list);
+    }
+    for (s, (seg, p)) in segments.iter().zip(&props).enumerate() {
+        let t_seg = e.t_s(seg.start);
+        let lay = &layouts[s];
+        for (k, (x, _)) in p.samples.iter().enumerate() {
+            let i = seg.start + k;
+            let t = e.t_s(i);
+            let r = Vector3::new(x[0], x[1], x[2]);
+            let v = Vector3::new(x[3], x[4], x[5]);
+            let ctx = StateContext {
+                epoch: e.epoch(i),
+                t_s: t - t_seg,
+                r,
+                v,
+                mass_kg: 1000.0,
+            };
+            let active = seg_burns[s]
+                .iter()
+                .position(|b| t >= b.start_s && t < b.stop_s);
+            // Hidden acceleration and its linear sensitivity to the parameters.
+            let mut hidden = Vector3::zeros();
+            let mut cols: Vec<(usize, Vector3<f64>)> = Vec::new();
+            if let Some(b) = active {
+                let burn = &seg_burns[s][b];
+                hidden += burn.accel(&r, &v);
+                if let Some(m) = burn.frame.axes(&r, &v) {
+                    for k in 0..3 {
+                        cols.push((lay.burns[b].0 + k, m.column(k).into_owned()));
+                    }
+                }
+            }
+            let mut basis = Vec::new();
+            let mut at = emp_at;
+            for (m, values) in &emp {
+                basis.clear();
+                m.basis(&ctx, &mut basis);
+                for (k, p) in values.iter().enumerate() {
+                    hidden += basis[k] * *p;
+                    cols.push((at + k, basis[k]));
+                }
+                at += m.count();
+            }
+            let mut var = Vector3::zeros();
+            for (ci, vi) in &cols {
+                for (cj, vj) in &cols {
+                    var += vi.component_mul(vj) * cov[(*ci, *cj)];
+                }
+            }
+            let known_a = known.acceleration(&ctx);
+            let mut gr = Matrix3::zeros();
+            let mut gv = Matrix3::zeros();
+            for m in &known.models {
+                let (pr, pv) = m.partials(&ctx);
+                gr += pr;
+                gv += pv;
+            }
+            sol.r.push(r);
+            sol.v.push(v);
+            sol.a_known.push(known_a);
+            sol.a_hidden.push(hidden);
+            sol.sigma_hidden.push(var.map(|x| x.max(0.0).sqrt()));
+            sol.jerk.push(gr * v + gv * (known_a + hidden));
+            sol.active_burn.push(active.map(|b| (s, b)));
+        }
+    }
+    Ok(sol)
+}
+
+/// The normal equations, residual sum of squares and propagations at the current values.
+#[allow(clippy::too_many_arguments)]
+fn assemble(
+    e: &Ephemeris,
+    known: &Dynamics,
+    segments: &[Segment],
+    seg_x0: &[Vector6<f64>],
+    seg_burns: &[Vec<Burn>],
+    emp: &[(Empirical, Vec<f64>)],
+    layouts: &[Layout],
+    n: usize,
+    emp_at: usize,
+) -> Result<(DMatrix<f64>, DVector<f64>, f64, Vec<Propagation>), InverseError> {
+    let object = e.object.as_str();
+    let mut normal = DMatrix::<f64>::zeros(n, n);
+    let mut rhs_vec = DVector::<f64>::zeros(n);
+    let mut sse = 0.0;
+    let mut props = Vec::with_capacity(segments.len());
+    for (s, seg) in segments.iter().enumerate() {
+        let t_seg = e.t_s(seg.start);
+        let epoch = e.epoch(seg.start);
+        let times: Vec<f64> = (seg.start..seg.end).map(|i| e.t_s(i) - t_seg).collect();
+        let rel_burns: Vec<Burn> = seg_burns[s]
+            .iter()
+            .map(|b| Burn {
+                start_s: b.start_s - t_seg,
+                stop_s: b.stop_s - t_seg,
+                ..*b
+            })
+            .collect();
+        let p = propagate(known, epoch, &seg_x0[s], &times, &rel_burns, emp, object)?;
+        let lay = &layouts[s];
+        // Global column indices of this segment's Y = [Phi | S] columns, then edges.
+        let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();
+        for (a, _, _) in &lay.burns {
+            index.extend(*a..*a + 3);
+        }
+        index.extend(emp_at..n);
+        let mut cols: Vec<(usize, Vector3<f64>)> = Vec::new();
+        for (k, (x, y)) in p.samples.iter().enumerate() {
+            let i = seg.start + k;
+            let resid = e.positions[i] - Vector3::new(x[0], x[1], x[2]);
+            sse += resid.norm_squared();
+            cols.clear();
+            cols.extend(
+                (0..y.ncols()).map(|c| (index[c], Vector3::new(y[(0, c)], y[(1, c)], y[(2, c)]))),
+            );
+            let phi = y.columns(0, 6);
+            for (b, (_, start, stop)) in lay.burns.iter().enumerate() {
+                let edge_t = [rel_burns[b].start_s, rel_burns[b].stop_s];
+                for (edge, col, sign) in [(0, start, -1.0), (1, stop, 1.0)] {
+                    if let (Some(c), Some(w)) = (col, p.edges[b][edge])
+                        && times[k] > edge_t[edge]
+                    {
+                        let d = phi * w * sign;
+                        cols.push((*c, Vector3::new(d[0], d[1], d[2])));
+                    }
+                }
+            }
+            for (ci, vi) in &cols {
+                rhs_vec[*ci] += vi.dot(&resid);
+                for (cj, vj) in &cols {
+                    if cj <= ci {
+                        normal[(*ci, *cj)] += vi.dot(vj);
+                    }
+                }
+            }
+        }
+        props.push(p);
+    }
+    for i in 0..n {
+        for j in 0..i {
+            normal[(j, i)] = normal[(i, j)];
+        }
+    }
+    Ok((normal, rhs_vec, sse, props))
+}

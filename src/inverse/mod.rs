@@ -1,0 +1,751 @@
+//! Hidden-acceleration recovery, manoeuvre detection and attribution (THEORY section 8):
+//! what `kappa analyze` computes.
+
+pub mod batch;
+
+pub mod attribute;
+pub mod detect;
+
+use hifitime::Epoch;
+use nalgebra::{Matrix3, Vector3, Vector6};
+use serde::Serialize;
+use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
+
+use crate::curvature::{self, CurvatureHistory};
+use crate::dynamics::local::{LocalFrame, rtn};
+use crate::dynamics::{Dynamics, MU_EARTH, StateContext};
+use crate::ephemeris::{Ephemeris, time};
+use crate::fit::reference::{self, Reference, ReferenceSettings};
+use crate::fit::{Derivatives, FitError, FitSettings, NoiseEstimate, SmoothTrajectory};
+use crate::fundamental::{Tolerance, solve_body};
+use batch::{BatchSettings, BatchSolution, Burn, Empirical, Segment};
+use detect::{DetectSettings, Detection};
+
+/// Settings of an analysis. Every field is written into the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct AnalyzeSettings {
+    /// The smoothing fit of the residuals.
+    pub fit: FitSettings,
+    /// The reference-orbit smoothing (window cap, segments of the evidence fit).
+    pub reference: ReferenceSettings,
+    pub detect: DetectSettings,
+    pub batch: BatchSettings,
+    /// Length of the batch segments, s (each has its own initial state). Default: the arc
+    /// up to max(6 h, 3 orbital periods), then equal segments no longer than that.
+    pub segment_s: Option<f64>,
+    /// Frame of the finite-burn accelerations. Default RTN.
+    pub burn_frame: LocalFrame,
+    /// Detection and confirmation passes at most. Default 3.
+    pub max_passes: usize,
+    /// Candidate force models for attribution. Default: every [`Empirical`] model; drag only
+    /// when the arc comes below 1500 km altitude.
+    pub candidates: Vec<Empirical>,
+    /// Significance level at which a candidate force is retained. Default 1e-3.
+    pub attribution_level: f64,
+    /// Force models whose parameters are always estimated (`srp` or `drag` named in the
+    /// model). Default none.
+    pub forced: Vec<Empirical>,
+}
+
+impl Default for AnalyzeSettings {
+    fn default() -> Self {
+        AnalyzeSettings {
+            fit: FitSettings {
+                target_acceleration: false,
+                ..FitSettings::default()
+            },
+            reference: ReferenceSettings::default(),
+            detect: DetectSettings::default(),
+            batch: BatchSettings::default(),
+            segment_s: None,
+            burn_frame: LocalFrame::Rtn,
+            max_passes: 3,
+            candidates: Empirical::ALL.to_vec(),
+            attribution_level: 1e-3,
+            forced: Vec::new(),
+        }
+    }
+}
+
+/// Errors of the inverse stage.
+#[derive(Debug, thiserror::Error)]
+pub enum InverseError {
+    #[error("{object}: integration of the batch orbit failed before t = {t_s} s: {reason}")]
+    Integration {
+        object: String,
+        t_s: f64,
+        reason: String,
+    },
+    #[error("{object}: {quantity} is singular")]
+    Singular { object: String, quantity: String },
+    #[error("{object}: {observations} observations cannot determine {parameters} batch parameters")]
+    TooFewSamples {
+        object: String,
+        observations: usize,
+        parameters: usize,
+    },
+    #[error(
+        "{object}: the batch fit did not converge in {iterations} iterations (RMS position residual {rms_km:.3e} km)"
+    )]
+    NotConverged {
+        object: String,
+        iterations: usize,
+        rms_km: f64,
+    },
+    #[error("{object}: {what}")]
+    Input { object: String, what: String },
+    #[error(transparent)]
+    Fit(#[from] FitError),
+}
+
+/// A manoeuvre: a finite burn fitted jointly with the orbit.
+#[derive(Debug, Clone, Serialize)]
+pub struct Manoeuvre {
+    /// Edges in the time base of `accel.csv`'s `t`, s.
+    pub start_s: f64,
+    pub stop_s: f64,
+    pub start_epoch: String,
+    pub stop_epoch: String,
+    pub duration_s: f64,
+    /// |a|, km/s^2.
+    pub mean_accel_km_s2: f64,
+    /// Unit vector of the acceleration in RTN.
+    pub direction_rtn: [f64; 3],
+    /// Acceleration in RTN, km/s^2, and its 1-sigma.
+    pub accel_rtn_km_s2: [f64; 3],
+    pub sigma_accel_rtn_km_s2: [f64; 3],
+    /// |a| times the duration, km/s.
+    pub delta_v_km_s: f64,
+    pub sigma_start_s: f64,
+    pub sigma_stop_s: f64,
+    pub sigma_duration_s: f64,
+    pub sigma_mean_accel_km_s2: f64,
+    /// 1-sigma of the direction (angle), deg.
+    pub sigma_direction_deg: f64,
+    pub sigma_delta_v_km_s: f64,
+    /// Wald statistic a^T C^-1 a (3 degrees of freedom) and the p-value corrected for the
+    /// number of independent places the detector looked (Bonferroni).
+    pub wald_statistic: f64,
+    pub p_value: f64,
+    /// The p-value as a two-sided Gaussian significance, sigmas.
+    pub significance_sigma: f64,
+    /// Whether each edge was estimated (false: it lies at a segment end and was held).
+    pub start_estimated: bool,
+    pub stop_estimated: bool,
+}
+
+/// One sample of the recovered hidden acceleration.
+#[derive(Debug, Clone)]
+pub struct AccelSample {
+    pub t_s: f64,
+    pub epoch: Epoch,
+    /// Best estimate (inertial axes of the input), km/s^2, its 1-sigma and its RTN components.
+    pub a: Vector3<f64>,
+    pub sigma: Vector3<f64>,
+    pub rtn: Vector3<f64>,
+    pub sigma_rtn: Vector3<f64>,
+    /// The raw per-sample estimate (reference-orbit smoothing against the known model only).
+    pub raw: Vector3<f64>,
+    pub raw_sigma: Vector3<f64>,
+    pub raw_rtn: Vector3<f64>,
+    /// The fundamental-equation split of the raw estimate: the part in the normal plane
+    /// implied by the observed curvature and the tangential part implied by the observed
+    /// speed rate; None where the curvature or the tangent is undefined.
+    pub normal_part: Option<Vector3<f64>>,
+    pub tangential_part: Option<f64>,
+    /// `s`: speed ~ 0, `b`: straight flight (from the curvature history).
+    pub flags: String,
+    /// The manoeuvre (index into `manoeuvres`) active at this sample.
+    pub manoeuvre: Option<usize>,
+}
+
+/// Summary of what is left.
+#[derive(Debug, Clone, Serialize)]
+pub struct ResidualSummary {
+    /// RMS of the batch fit's position residual per coordinate, km.
+    pub position_rms_km: f64,
+    /// A-posteriori sigma of unit weight of the batch, km.
+    pub sigma_post_km: f64,
+    pub batch_iterations: usize,
+    pub batch_parameters: usize,
+    pub observations: usize,
+    /// Outside manoeuvres: RMS and mean of the best-estimate hidden acceleration, RTN km/s^2,
+    /// and rms(a / sigma) per axis.
+    pub accel_rms_rtn_km_s2: [f64; 3],
+    pub accel_mean_rtn_km_s2: [f64; 3],
+    pub accel_rms_over_sigma_rtn: [f64; 3],
+}
+
+/// The analysis of one arc.
+#[derive(Debug, Clone)]
+pub struct ArcAnalysis {
+    pub object: String,
+    pub frame: String,
+    pub origin: Epoch,
+    pub samples: Vec<AccelSample>,
+    pub curvature: CurvatureHistory,
+    pub manoeuvres: Vec<Manoeuvre>,
+    pub attribution: Vec<attribute::Attribution>,
+    pub detection: Vec<Detection>,
+    pub noise: NoiseEstimate,
+    pub residual: ResidualSummary,
+    /// Batch segments as (start_s, stop_s).
+    pub segments_s: Vec<(f64, f64)>,
+    /// Effective window of the raw estimate, s.
+    pub window_s: f64,
+}
+
+/// Where the analysis is, for a progress display.
+pub trait Observer: Sync {
+    fn stage(&self, _name: &str) {}
+}
+
+/// An observer that ignores everything.
+pub struct Quiet;
+impl Observer for Quiet {}
+
+fn rtn_of(r: &Vector3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
+    rtn(r, v).unwrap_or_else(Matrix3::identity)
+}
+
+/// Per-axis 1-sigma rotated to RTN (diagonal propagation).
+fn sigma_to_rtn(m: &Matrix3<f64>, s: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::from_fn(|k, _| {
+        (0..3)
+            .map(|j| (m[(j, k)] * s[j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    })
+}
+
+/// Effective window of a fit: T = (720 sigma^2 dt / s_a^2)^(1/5) (THEORY section 8).
+fn window_of(fit: &SmoothTrajectory, d: &[Derivatives]) -> f64 {
+    let var = d
+        .iter()
+        .map(|x| x.sigma(2).norm_squared() / 3.0)
+        .sum::<f64>()
+        / d.len() as f64;
+    let s = fit.noise.sigma_km;
+    (720.0 * s * s * fit.h_s / var).powf(0.2)
+}
+
+/// The raw estimate: per sample, the smoothed acceleration minus the known model at the
+/// smoothed position, with the fit's 1-sigma. Also the effective window and the fits.
+struct Evidence {
+    d: Vec<Derivatives>,
+    hidden: Vec<Vector3<f64>>,
+    sigma: Vec<Vector3<f64>>,
+    window_s: f64,
+    noise: NoiseEstimate,
+}
+
+fn evidence(
+    e: &Ephemeris,
+    known: &Dynamics,
+    fits: &[SmoothTrajectory],
+    minus: Option<&[Vector3<f64>]>,
+) -> Evidence {
+    let mut d = Vec::with_capacity(e.len());
+    let mut windows = Vec::new();
+    for f in fits {
+        let part: Vec<Derivatives> = f.samples().collect();
+        windows.push((window_of(f, &part), part.len()));
+        d.extend(part);
+    }
+    let mut hidden = Vec::with_capacity(d.len());
+    let mut sigma = Vec::with_capacity(d.len());
+    for (i, x) in d.iter().enumerate() {
+        let ctx = StateContext {
+            epoch: e.epoch(i),
+            t_s: x.t_s,
+            r: x.r,
+            v: x.v,
+            mass_kg: 1000.0,
+        };
+        let mut h = x.a - known.acceleration(&ctx);
+        if let Some(m) = minus {
+            h -= m[i];
+        }
+        hidden.push(h);
+        sigma.push(x.sigma(2));
+    }
+    let total: usize = windows.iter().map(|w| w.1).sum();
+    let window_s = windows.iter().map(|w| w.0 * w.1 as f64).sum::<f64>() / total as f64;
+    Evidence {
+        d,
+        hidden,
+        sigma,
+        window_s,
+        noise: fits[0].noise.clone(),
+    }
+}
+
+/// Orbital period from a state (vis-viva), s; None when unbound.
+fn period_s(r: &Vector3<f64>, v: &Vector3<f64>) -> Option<f64> {
+    let energy = 0.5 * v.norm_squared() - MU_EARTH / r.norm();
+    (energy < 0.0).then(|| {
+        let a = -MU_EARTH / (2.0 * energy);
+        std::f64::consts::TAU * (a * a * a / MU_EARTH).sqrt()
+    })
+}
+
+/// Cuts the arc into batch segments no longer than `len_s`, moving cuts out of the
+/// intervals `busy` (guessed burns with a margin).
+fn segment_bounds(t: &[f64], len_s: f64, busy: &[(f64, f64)]) -> Vec<(usize, usize)> {
+    let n = t.len();
+    let span = t[n - 1] - t[0];
+    let parts = ((span / len_s).ceil() as usize).max(1);
+    let mut cuts = Vec::new();
+    for p in 1..parts {
+        let mut tc = t[0] + span * p as f64 / parts as f64;
+        for (a, b) in busy {
+            if tc > *a && tc < *b {
+                tc = *b;
+            }
+        }
+        let i = t.partition_point(|x| *x < tc);
+        // Keep segments of at least 50 samples.
+        let last = cuts.last().copied().unwrap_or(0);
+        if i >= last + 50 && i + 50 <= n {
+            cuts.push(i);
+        }
+    }
+    let mut out = Vec::new();
+    let mut start = 0;
+    for c in cuts {
+        out.push((start, c));
+        start = c;
+    }
+    out.push((start, n));
+    out
+}
+
+/// Analyses one arc of an inertial Earth-centred ephemeris against the known model.
+pub fn analyze_arc(
+    e: &Ephemeris,
+    known: &Dynamics,
+    settings: &AnalyzeSettings,
+    observer: &dyn Observer,
+) -> Result<ArcAnalysis, InverseError> {
+    let t: Vec<f64> = e.times_s();
+    let n = e.len();
+    observer.stage("reference-orbit smoothing");
+    let fits = reference::fit_segments(e, known, &settings.fit, &settings.reference)?;
+    let raw = evidence(e, known, &fits, None);
+    let frames: Vec<Matrix3<f64>> = raw.d.iter().map(|x| rtn_of(&x.r, &x.v)).collect();
+    let raw_rtn: Vec<Vector3<f64>> = (0..n)
+        .map(|i| frames[i].transpose() * raw.hidden[i])
+        .collect();
+    let raw_sig_rtn: Vec<Vector3<f64>> = (0..n)
+        .map(|i| sigma_to_rtn(&frames[i], &raw.sigma[i]))
+        .collect();
+    observer.stage("manoeuvre detection");
+    let mut detections = Vec::new();
+    let first = detect::detect(
+        &t,
+        &raw_rtn,
+        &raw_sig_rtn,
+        raw.window_s,
+        &vec![false; n],
+        &settings.detect,
+    );
+    let tests = first.tests;
+    let dt = e.step_stats().map(|s| s.median_s).unwrap_or(1.0);
+    let mut guesses: Vec<(f64, f64)> = first
+        .candidates
+        .iter()
+        .map(|c| (c.start_s - 0.5 * dt, c.stop_s + 0.5 * dt))
+        .collect();
+    detections.push(first);
+    // Batch segments.
+    let len_s = settings.segment_s.unwrap_or_else(|| {
+        let p = period_s(&raw.d[0].r, &raw.d[0].v).unwrap_or(0.0);
+        (3.0 * p).max(21_600.0)
+    });
+    let margin = raw.window_s.max(3.0 * dt);
+    let mut solution: Option<BatchSolution> = None;
+    for pass in 0..settings.max_passes.max(1) {
+        let busy: Vec<(f64, f64)> = guesses
+            .iter()
+            .map(|(a, b)| (a - margin, b + margin))
+            .collect();
+        let bounds = segment_bounds(&t, len_s, &busy);
+        let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
+        observer.stage(&format!("batch fit, pass {}", pass + 1));
+        let mut sol = batch::fit(e, known, &segments, &settings.forced, &settings.batch)?;
+        // Confirm each burn; drop those that are not significant and refit.
+        let insignificant: Vec<(f64, f64)> = sol
+            .burns
+            .iter()
+            .flatten()
+            .filter(|b| wald(b, tests).1 >= settings.detect.false_alarm)
+            .map(|b| (b.burn.start_s, b.burn.stop_s))
+            .collect();
+        if !insignificant.is_empty() {
+            let before = guesses.len();
+            guesses = sol
+                .burns
+                .iter()
+                .flatten()
+                .filter(|b| wald(b, tests).1 < settings.detect.false_alarm)
+                .map(|b| (b.burn.start_s, b.burn.stop_s))
+                .collect();
+            debug_assert!(guesses.len() < before);
+            let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
+            sol = batch::fit(e, known, &segments, &settings.forced, &settings.batch)?;
+        }
+        let kept: Vec<(f64, f64)> = sol
+            .burns
+            .iter()
+            .flatten()
+            .map(|b| (b.burn.start_s, b.burn.stop_s))
+            .collect();
+        // Look for what the burns do not explain.
+        observer.stage("remainder smoothing");
+        let rem_fits = smooth_about(e, &sol, known, settings)?;
+        let rem = evidence(e, known, &rem_fits, Some(&sol.a_hidden));
+        let exclude: Vec<bool> = t
+            .iter()
+            .map(|x| {
+                kept.iter()
+                    .any(|(a, b)| *x >= a - margin && *x <= b + margin)
+            })
+            .collect();
+        let rem_rtn: Vec<Vector3<f64>> = (0..n)
+            .map(|i| frames[i].transpose() * rem.hidden[i])
+            .collect();
+        let rem_sig: Vec<Vector3<f64>> = (0..n)
+            .map(|i| sigma_to_rtn(&frames[i], &rem.sigma[i]))
+            .collect();
+        let next = detect::detect(
+            &t,
+            &rem_rtn,
+            &rem_sig,
+            rem.window_s,
+            &exclude,
+            &settings.detect,
+        );
+        let fresh: Vec<(f64, f64)> = next
+            .candidates
+            .iter()
+            .map(|c| (c.start_s - 0.5 * dt, c.stop_s + 0.5 * dt))
+            .collect();
+        detections.push(next);
+        solution = Some(sol);
+        if fresh.is_empty() || pass + 1 == settings.max_passes {
+            break;
+        }
+        guesses = kept.clone();
+        guesses.extend(fresh);
+        guesses.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    let mut sol = solution.expect("one pass at least");
+    // Attribution of what is left, with the burns in the model.
+    observer.stage("attribution");
+    let candidates: Vec<Empirical> = settings
+        .candidates
+        .iter()
+        .copied()
+        .filter(|m| !settings.forced.contains(m))
+        .filter(|m| {
+            *m != Empirical::Drag
+                || raw
+                    .d
+                    .iter()
+                    .any(|x| x.r.norm() - crate::dynamics::R_EARTH < 1500.0)
+        })
+        .collect();
+    let segments: Vec<Segment> = sol
+        .segments
+        .iter()
+        .enumerate()
+        .map(|(s, (a, b))| Segment {
+            start: *a,
+            end: *b,
+            x0: sol.x0[s],
+            burns: sol.burns[s].iter().map(|x| x.burn).collect(),
+        })
+        .collect();
+    let (attribution, retained) = attribute::select(
+        e,
+        known,
+        &segments,
+        &sol,
+        &settings.forced,
+        &candidates,
+        settings.attribution_level,
+        &settings.batch,
+    )?;
+    if let Some(s) = retained {
+        sol = s;
+    }
+    // The best estimate: the fitted models plus the smoothed remainder.
+    observer.stage("final smoothing");
+    let fin_fits = smooth_about(e, &sol, known, settings)?;
+    let fin = evidence(e, known, &fin_fits, None);
+    let hist = curvature::from_derivatives(&e.object, &e.frame.name, &fin.d);
+    let manoeuvres: Vec<Manoeuvre> = sol
+        .burns
+        .iter()
+        .flatten()
+        .map(|b| manoeuvre(e, b, tests))
+        .collect();
+    let burn_index: Vec<(usize, usize)> = sol
+        .burns
+        .iter()
+        .enumerate()
+        .flat_map(|(s, list)| (0..list.len()).map(move |b| (s, b)))
+        .collect();
+    let tol = Tolerance::default();
+    let mut samples = Vec::with_capacity(n);
+    for i in 0..n {
+        let m = frames[i];
+        let man = sol.active_burn[i].and_then(|sb| burn_index.iter().position(|x| *x == sb));
+        let (a, sigma) = match man {
+            Some(_) => (sol.a_hidden[i], sol.sigma_hidden[i]),
+            None => (
+                fin.hidden[i],
+                (fin.sigma[i].component_mul(&fin.sigma[i])
+                    + sol.sigma_hidden[i].component_mul(&sol.sigma_hidden[i]))
+                .map(f64::sqrt),
+            ),
+        };
+        // The fundamental-equation split of the raw estimate.
+        let cs = &hist.samples[i];
+        let ctx = StateContext {
+            epoch: e.epoch(i),
+            t_s: t[i],
+            r: raw.d[i].r,
+            v: raw.d[i].v,
+            mass_kg: 1000.0,
+        };
+        let a_model = known.acceleration(&ctx);
+        let a_obs = raw.d[i].a;
+        let (mut normal_part, mut tangential_part) = (None, None);
+        if let Some(tan) = cs.tangent {
+            let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
+            let (u, _, _) = solve_body::<1>(
+                &rate,
+                &nalgebra::SVector::<f64, 1>::new(tan.dot(&a_obs)),
+                &a_model,
+                &tol,
+            );
+            tangential_part = Some(u.dot(&tan));
+            if !cs.flag_straight {
+                // Shape rows: the normal-plane projector P = I - t t^T, b = P a_obs (the
+                // observed kappa |v|^2 N).
+                let p = Matrix3::identity() - tan * tan.transpose();
+                let (u, _, _) = solve_body::<3>(&p, &(p * a_obs), &a_model, &tol);
+                normal_part = Some(u);
+            }
+        }
+        samples.push(AccelSample {
+            t_s: t[i],
+            epoch: e.epoch(i),
+            a,
+            sigma,
+            rtn: m.transpose() * a,
+            sigma_rtn: sigma_to_rtn(&m, &sigma),
+            raw: raw.hidden[i],
+            raw_sigma: raw.sigma[i],
+            raw_rtn: raw_rtn[i],
+            normal_part,
+            tangential_part,
+            flags: cs.flags(),
+            manoeuvre: man,
+        });
+    }
+    let residual = summarise(&sol, &samples, &frames);
+    Ok(ArcAnalysis {
+        object: e.object.clone(),
+        frame: e.frame.name.clone(),
+        origin: e.origin,
+        samples,
+        curvature: hist,
+        manoeuvres,
+        attribution,
+        detection: detections,
+        noise: raw.noise,
+        residual,
+        segments_s: sol
+            .segments
+            .iter()
+            .map(|(a, b)| (t[*a], t[*b - 1]))
+            .collect(),
+        window_s: raw.window_s,
+    })
+}
+
+fn make_segments(
+    e: &Ephemeris,
+    d: &[Derivatives],
+    bounds: &[(usize, usize)],
+    guesses: &[(f64, f64)],
+    frame: LocalFrame,
+) -> Vec<Segment> {
+    bounds
+        .iter()
+        .map(|(a, b)| {
+            let (t0, t1) = (e.t_s(*a), e.t_s(*b - 1));
+            Segment {
+                start: *a,
+                end: *b,
+                x0: Vector6::new(
+                    d[*a].r.x, d[*a].r.y, d[*a].r.z, d[*a].v.x, d[*a].v.y, d[*a].v.z,
+                ),
+                burns: guesses
+                    .iter()
+                    .filter(|(s, p)| *p > t0 && *s < t1)
+                    .map(|(s, p)| Burn {
+                        start_s: s.max(t0),
+                        stop_s: p.min(t1),
+                        frame,
+                        accel_km_s2: [0.0; 3],
+                    })
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
+/// Smooths the residual about the batch solution, segment by segment.
+fn smooth_about(
+    e: &Ephemeris,
+    sol: &BatchSolution,
+    known: &Dynamics,
+    settings: &AnalyzeSettings,
+) -> Result<Vec<SmoothTrajectory>, InverseError> {
+    let mut out = Vec::new();
+    let mut at = 0;
+    for (a, b) in &sol.segments {
+        let part = e.slice(*a, *b);
+        let k = b - a;
+        let reference = Reference {
+            t_s: part.times_s(),
+            r: sol.r[at..at + k].to_vec(),
+            v: sol.v[at..at + k].to_vec(),
+            a: (at..at + k)
+                .map(|i| sol.a_known[i] + sol.a_hidden[i])
+                .collect(),
+            j: sol.jerk[at..at + k].to_vec(),
+            iterations: sol.iterations,
+            rms_residual_km: sol.sigma_post_km,
+            model: known.name(),
+        };
+        out.push(reference::smooth_residual(
+            &part,
+            reference,
+            &settings.fit,
+            &settings.reference,
+        )?);
+        at += k;
+    }
+    Ok(out)
+}
+
+/// Wald statistic of a burn's acceleration and its scan-corrected p-value.
+fn wald(b: &batch::BurnEstimate, tests: f64) -> (f64, f64) {
+    let c = b.covariance.fixed_view::<3, 3>(0, 0).into_owned();
+    let a = Vector3::from(b.burn.accel_km_s2);
+    let w = match c.try_inverse() {
+        Some(ci) => (a.transpose() * ci * a)[(0, 0)],
+        None => 0.0,
+    };
+    let p = ChiSquared::new(3.0).expect("dof 3").sf(w);
+    (w, (p * tests).min(1.0))
+}
+
+fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64) -> Manoeuvre {
+    let burn = &b.burn;
+    let a = Vector3::from(burn.accel_km_s2);
+    let mag = a.norm();
+    let dir = if mag > 0.0 { a / mag } else { a };
+    let c = &b.covariance;
+    let ca = c.fixed_view::<3, 3>(0, 0).into_owned();
+    let var_mag = (dir.transpose() * ca * dir)[(0, 0)].max(0.0);
+    // Direction: the covariance of a projected on the plane normal to it, over |a|^2.
+    let p = Matrix3::identity() - dir * dir.transpose();
+    let var_dir = (p * ca * p).trace() / (mag * mag).max(1e-300);
+    let duration = burn.stop_s - burn.start_s;
+    let var_dur = (c[(3, 3)] + c[(4, 4)] - 2.0 * c[(3, 4)]).max(0.0);
+    // dv = |a| T: gradient (dir T, -|a|, +|a|) over (a, start, stop).
+    let g = nalgebra::Vector5::new(
+        dir.x * duration,
+        dir.y * duration,
+        dir.z * duration,
+        -mag,
+        mag,
+    );
+    let var_dv = (g.transpose() * c * g)[(0, 0)].max(0.0);
+    let (w, p_value) = wald(b, tests);
+    let sig = if p_value > 0.0 {
+        Normal::standard().inverse_cdf(1.0 - 0.5 * p_value)
+    } else {
+        f64::INFINITY
+    };
+    let epoch_of = |ts: f64| {
+        let ep = time::add_ns(e.origin, (ts * 1e9).round() as i64);
+        format!(
+            "{} {}",
+            time::format_calendar(ep, 3),
+            time::scale_name(ep.time_scale)
+        )
+    };
+    Manoeuvre {
+        start_s: burn.start_s,
+        stop_s: burn.stop_s,
+        start_epoch: epoch_of(burn.start_s),
+        stop_epoch: epoch_of(burn.stop_s),
+        duration_s: duration,
+        mean_accel_km_s2: mag,
+        direction_rtn: [dir.x, dir.y, dir.z],
+        accel_rtn_km_s2: burn.accel_km_s2,
+        sigma_accel_rtn_km_s2: b.sigma_accel_km_s2,
+        delta_v_km_s: mag * duration,
+        sigma_start_s: b.sigma_start_s,
+        sigma_stop_s: b.sigma_stop_s,
+        sigma_duration_s: var_dur.sqrt(),
+        sigma_mean_accel_km_s2: var_mag.sqrt(),
+        sigma_direction_deg: var_dir.sqrt().to_degrees(),
+        sigma_delta_v_km_s: var_dv.sqrt(),
+        wald_statistic: w,
+        p_value,
+        significance_sigma: sig.min(40.0),
+        start_estimated: b.start_fitted,
+        stop_estimated: b.stop_fitted,
+    }
+}
+
+fn summarise(
+    sol: &BatchSolution,
+    samples: &[AccelSample],
+    frames: &[Matrix3<f64>],
+) -> ResidualSummary {
+    let free: Vec<&AccelSample> = samples.iter().filter(|s| s.manoeuvre.is_none()).collect();
+    let k = free.len().max(1) as f64;
+    let mut rms = [0.0; 3];
+    let mut mean = [0.0; 3];
+    let mut ratio = [0.0; 3];
+    for (s, m) in samples.iter().zip(frames) {
+        if s.manoeuvre.is_some() {
+            continue;
+        }
+        let _ = m;
+        let sig = s.sigma_rtn;
+        for j in 0..3 {
+            rms[j] += s.rtn[j] * s.rtn[j];
+            mean[j] += s.rtn[j];
+            ratio[j] += (s.rtn[j] / sig[j].max(1e-300)).powi(2);
+        }
+    }
+    ResidualSummary {
+        position_rms_km: (sol.sse_km2 / sol.observations as f64).sqrt(),
+        sigma_post_km: sol.sigma_post_km,
+        batch_iterations: sol.iterations,
+        batch_parameters: sol.parameters,
+        observations: sol.observations,
+        accel_rms_rtn_km_s2: rms.map(|x| (x / k).sqrt()),
+        accel_mean_rtn_km_s2: mean.map(|x| x / k),
+        accel_rms_over_sigma_rtn: ratio.map(|x| (x / k).sqrt()),
+    }
+}
