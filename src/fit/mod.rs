@@ -542,7 +542,26 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         let fixed = settings.log10_lambda.or(searched);
         if let Some(fixed) = fixed {
             log_lambda = fixed;
-            (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
+            // A searched weight at the edge of positive definiteness (a pure-noise residual
+            // drives UBRE to the largest weight the factorisation takes) can fail after
+            // reweighting: back off a decade at a time.
+            let mut attempt = 0;
+            loop {
+                match problem.solve(&g, &rhs, base * 10f64.powf(log_lambda)) {
+                    Ok(v) => {
+                        (coef, factor, rss, tr) = v;
+                        break;
+                    }
+                    Err(FitError::Singular { .. })
+                        if attempt < 12 && settings.log10_lambda.is_none() =>
+                    {
+                        attempt += 1;
+                        log_lambda -= 1.0;
+                        searched = Some(log_lambda);
+                    }
+                    Err(e) => return Err(e),
+                }
+            }
         } else {
             // Coarse grid over 32 decades in steps of 4, then golden section to 0.1 decade.
             let grid: Vec<f64> = (0..9).map(|k| -14.0 + 4.0 * k as f64).collect();

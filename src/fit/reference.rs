@@ -330,11 +330,12 @@ pub fn smooth_residual(
                     log10_lambda: Some(mid),
                     ..settings.clone()
                 },
-            )?;
-            if window(&trial) > reference_settings.window_s {
-                hi = mid
-            } else {
-                lo = mid
+            );
+            match trial {
+                Ok(trial) if window(&trial) <= reference_settings.window_s => lo = mid,
+                // Too smooth, or beyond what the factorisation takes (even smoother).
+                Ok(_) | Err(FitError::Singular { .. }) => hi = mid,
+                Err(e) => return Err(e),
             }
         }
         let log_position = fit.log10_lambda_position;

@@ -73,6 +73,7 @@ fn parameters(sol: &BatchSolution, model: Empirical) -> Vec<Parameter> {
         .collect()
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Forward selection. Returns every candidate's record and, when any was retained, the batch
 /// solution with the retained models.
 pub fn select(

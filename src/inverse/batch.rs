@@ -259,6 +259,7 @@ struct Rhs<'a> {
     empirical: &'a [(Empirical, Vec<f64>)],
     /// Number of linear parameter columns: 3 per burn then the empirical ones.
     lin: usize,
+    j2: crate::dynamics::gravity::Zonal,
 }
 
 impl Rhs<'_> {
@@ -297,10 +298,19 @@ impl Rhs<'_> {
         (known, hidden, basis)
     }
 
+    /// The gravity gradient of the variational equations: every model's own partials, except
+    /// that a degree-n field contributes the J2 gradient only (its finite-difference partials
+    /// would cost 12 field evaluations per step). The residuals use the full model, so
+    /// Gauss-Newton converges to the same minimum; the neglected tesseral and higher zonal
+    /// gradients (1e-3 of J2's) slow convergence and change the covariance by about as much.
     fn gradient(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
         let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
         for m in &self.known.models {
-            let (r, v) = m.partials(ctx);
+            let (r, v) = if m.name().starts_with("field:") {
+                self.j2.partials(ctx)
+            } else {
+                m.partials(ctx)
+            };
             gr += r;
             gv += v;
         }
@@ -397,6 +407,7 @@ fn propagate(
         active: vec![false; burns.len()],
         empirical,
         lin,
+        j2: crate::dynamics::gravity::Zonal::new(2),
     };
     // Events: sample times and burn edges, in order.
     let t_end = *times.last().expect("non-empty segment");
@@ -543,10 +554,56 @@ pub fn fit(
     }
     let mut iterations = 0;
     let mut small_step = false;
+    // Step control: a step that raises the residual (or whose orbit cannot be integrated) is
+    // halved from the last accepted point, at most 12 times.
+    type Point = (
+        Vec<Vector6<f64>>,
+        Vec<Vec<Burn>>,
+        Vec<(Empirical, Vec<f64>)>,
+    );
+    let mut accepted: Option<(Point, f64, DVector<f64>)> = None;
+    let mut halvings = 0;
+    let mut fraction = 1.0;
+    let mut accepted_sse: Option<f64> = None;
     let (cov_unit, sse, props) = loop {
-        let (normal, rhs_vec, sse, props) = assemble(
+        let evaluated = assemble(
             e, known, segments, &seg_x0, &seg_burns, &emp, &layouts, n, emp_at,
-        )?;
+        );
+        let worse = match (&evaluated, &accepted) {
+            (Err(_), Some(_)) => true,
+            (Ok((_, _, sse, _)), Some((_, prev, _))) => *sse > prev * (1.0 + 1e-9) + 1e-18,
+            _ => false,
+        };
+        if worse {
+            let (point, _, dx) = accepted.as_ref().expect("an accepted point");
+            if halvings == 12 {
+                // No fraction of the Gauss-Newton step lowers the residual: the accepted point
+                // is the minimum to working precision (or a bound of an edge holds).
+                (seg_x0, seg_burns, emp) = point.clone();
+                small_step = true;
+                accepted = None;
+                continue;
+            }
+            halvings += 1;
+            fraction *= 0.5;
+            (seg_x0, seg_burns, emp) = point.clone();
+            let dx = dx * fraction;
+            apply_step(
+                e,
+                segments,
+                &layouts,
+                emp_at,
+                settings,
+                &dx,
+                &mut seg_x0,
+                &mut seg_burns,
+                &mut emp,
+            );
+            continue;
+        }
+        let (normal, rhs_vec, sse, props) = evaluated?;
+        halvings = 0;
+        fraction = 1.0;
         // Column scaling, then Cholesky.
         let scale: Vec<f64> = (0..n)
             .map(|i| {
@@ -575,46 +632,36 @@ pub fn fit(
         let g = DVector::from_fn(n, |i, _| rhs_vec[i] * scale[i]);
         let z = chol.solve(&g);
         let dx = DVector::from_fn(n, |i, _| z[i] * scale[i]);
+        // Every correction below 1 % of its parameter's sigma also counts as converged (with
+        // an imperfect known model the absolute tolerances may be unreachable).
+        let var_post = sse / (observations - n) as f64;
+        let inv = chol.clone().inverse();
+        let below_sigma =
+            (0..n).all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i]);
         iterations += 1;
-        // Apply the step; edges move at most a quarter of the burn (and 120 s) per iteration.
-        let mut max_pos: f64 = 0.0;
-        let mut max_edge: f64 = 0.0;
-        for (s, lay) in layouts.iter().enumerate() {
-            for k in 0..6 {
-                seg_x0[s][k] += dx[lay.x0 + k];
-            }
-            max_pos = max_pos.max(Vector3::new(dx[lay.x0], dx[lay.x0 + 1], dx[lay.x0 + 2]).norm());
-            let (t0, t1) = (e.t_s(segments[s].start), e.t_s(segments[s].end - 1));
-            for (b, (a, start, stop)) in lay.burns.iter().enumerate() {
-                let burn = &mut seg_burns[s][b];
-                for k in 0..3 {
-                    burn.accel_km_s2[k] += dx[a + k];
-                }
-                let limit = (0.25 * (burn.stop_s - burn.start_s))
-                    .max(settings.min_burn_s)
-                    .min(120.0);
-                if let Some(c) = start {
-                    let step = dx[*c].clamp(-limit, limit);
-                    burn.start_s =
-                        (burn.start_s + step).clamp(t0 + 1e-3, burn.stop_s - settings.min_burn_s);
-                    max_edge = max_edge.max(step.abs());
-                }
-                if let Some(c) = stop {
-                    let step = dx[*c].clamp(-limit, limit);
-                    burn.stop_s =
-                        (burn.stop_s + step).clamp(burn.start_s + settings.min_burn_s, t1 - 1e-3);
-                    max_edge = max_edge.max(step.abs());
-                }
-            }
-        }
-        let mut at = emp_at;
-        for (_, values) in emp.iter_mut() {
-            for v in values.iter_mut() {
-                *v += dx[at];
-                at += 1;
-            }
-        }
-        small_step = max_pos < settings.tolerance_km && max_edge < settings.edge_tolerance_s;
+        accepted = Some((
+            (seg_x0.clone(), seg_burns.clone(), emp.clone()),
+            sse,
+            dx.clone(),
+        ));
+        let (max_pos, max_edge) = apply_step(
+            e,
+            segments,
+            &layouts,
+            emp_at,
+            settings,
+            &dx,
+            &mut seg_x0,
+            &mut seg_burns,
+            &mut emp,
+        );
+        // The residual no longer falls (relative change below 1e-5) also ends the iterations:
+        // with model errors the last fractions of a sigma cost many slow steps.
+        let stalled = accepted_sse.is_some_and(|p: f64| (p - sse).abs() <= 1e-5 * sse);
+        accepted_sse = Some(sse);
+        small_step = below_sigma
+            || stalled
+            || (max_pos < settings.tolerance_km && max_edge < settings.edge_tolerance_s);
     };
     if !small_step {
         return Err(InverseError::NotConverged {
@@ -746,6 +793,63 @@ pub fn fit(
     Ok(sol)
 }
 
+/// Applies a Gauss-Newton step; edges move at most a quarter of the burn (and 120 s).
+/// Returns the largest position correction (km) and edge move (s).
+#[allow(clippy::too_many_arguments)]
+fn apply_step(
+    e: &Ephemeris,
+    segments: &[Segment],
+    layouts: &[Layout],
+    emp_at: usize,
+    settings: &BatchSettings,
+    dx: &DVector<f64>,
+    seg_x0: &mut [Vector6<f64>],
+    seg_burns: &mut [Vec<Burn>],
+    emp: &mut [(Empirical, Vec<f64>)],
+) -> (f64, f64) {
+    let mut max_pos: f64 = 0.0;
+    let mut max_edge: f64 = 0.0;
+    for (s, lay) in layouts.iter().enumerate() {
+        for k in 0..6 {
+            seg_x0[s][k] += dx[lay.x0 + k];
+        }
+        max_pos = max_pos.max(Vector3::new(dx[lay.x0], dx[lay.x0 + 1], dx[lay.x0 + 2]).norm());
+        let (t0, t1) = (e.t_s(segments[s].start), e.t_s(segments[s].end - 1));
+        for (b, (a, start, stop)) in lay.burns.iter().enumerate() {
+            let burn = &mut seg_burns[s][b];
+            for k in 0..3 {
+                burn.accel_km_s2[k] += dx[a + k];
+            }
+            let limit = (0.25 * (burn.stop_s - burn.start_s))
+                .max(settings.min_burn_s)
+                .min(120.0);
+            if let Some(c) = start {
+                let step = dx[*c].clamp(-limit, limit);
+                burn.start_s =
+                    (burn.start_s + step).clamp(t0 + 1e-3, burn.stop_s - settings.min_burn_s);
+                max_edge = max_edge.max(step.abs());
+            }
+            if let Some(c) = stop {
+                let step = dx[*c].clamp(-limit, limit);
+                burn.stop_s =
+                    (burn.stop_s + step).clamp(burn.start_s + settings.min_burn_s, t1 - 1e-3);
+                max_edge = max_edge.max(step.abs());
+            }
+        }
+    }
+    let mut at = emp_at;
+    for (_, values) in emp.iter_mut() {
+        for v in values.iter_mut() {
+            *v += dx[at];
+            at += 1;
+        }
+    }
+    (max_pos, max_edge)
+}
+
+/// Normal matrix, right-hand side, residual sum of squares and propagations.
+type Assembled = (DMatrix<f64>, DVector<f64>, f64, Vec<Propagation>);
+
 /// The normal equations, residual sum of squares and propagations at the current values.
 #[allow(clippy::too_many_arguments)]
 fn assemble(
@@ -758,7 +862,7 @@ fn assemble(
     layouts: &[Layout],
     n: usize,
     emp_at: usize,
-) -> Result<(DMatrix<f64>, DVector<f64>, f64, Vec<Propagation>), InverseError> {
+) -> Result<Assembled, InverseError> {
     let object = e.object.as_str();
     let mut normal = DMatrix::<f64>::zeros(n, n);
     let mut rhs_vec = DVector::<f64>::zeros(n);

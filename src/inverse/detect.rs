@@ -12,6 +12,12 @@
 //!   holds about n = D / T independent tests; each is run at p = alpha / n (Bonferroni), so
 //!   the probability of any false alarm per arc is at most alpha.
 //!
+//! - heavy tails: the threshold is the larger of the chi-square one and an extrapolation of
+//!   the series' own tail (an exponential fitted to the excesses over its 90 % quantile, on
+//!   the samples away from the runs above the chi-square threshold). On Gaussian residuals
+//!   the two agree within ~10 %; on residuals dominated by unmodelled forces (a predicted ISS
+//!   ephemeris against a degree-8 field) the tail's is the larger.
+//!
 //! A run of samples above the threshold is a candidate. Its edges are first guesses for the
 //! finite-burn fit: where the acceleration projected on the run's peak direction falls below
 //! half of its peak, extended by one sample. The candidates then go to the batch fit, which
@@ -26,8 +32,10 @@ use statrs::distribution::{ChiSquared, ContinuousCDF};
 pub struct DetectSettings {
     /// Probability of reporting a manoeuvre in an arc that has none. Default 1e-3.
     pub false_alarm: f64,
-    /// Candidates whose guessed intervals come closer than this (s) are merged. Default 0:
-    /// only overlapping ones.
+    /// Candidates whose guessed intervals come closer than this (s), or than the smoothing
+    /// window if that is longer, are merged: the smoothed acceleration rings on either side of
+    /// a strong burn, and two burns closer than the window are not resolved by it anyway (the
+    /// batch fit of the merged interval then shows the structure). Default 0.
     pub merge_gap_s: f64,
 }
 
@@ -64,8 +72,11 @@ pub struct Detection {
     /// Independent tests n and the per-test level alpha / n.
     pub tests: f64,
     pub per_test_level: f64,
-    /// Threshold on q / c^2.
+    /// Threshold on q / c^2: the larger of the Gaussian one (chi-square) and the empirical
+    /// tail's.
     pub threshold: f64,
+    pub gaussian_threshold: f64,
+    pub tail_threshold: f64,
 }
 
 /// Chi-square(3) quantile at probability 0.25.
@@ -106,9 +117,33 @@ pub fn detect(
     let span = t.last().copied().unwrap_or(0.0) - t.first().copied().unwrap_or(0.0);
     let tests = (span / window_s.max(1e-9)).max(1.0);
     let per_test_level = settings.false_alarm / tests;
-    let threshold = ChiSquared::new(3.0)
+    let gaussian = ChiSquared::new(3.0)
         .expect("dof 3")
         .inverse_cdf(1.0 - per_test_level);
+    // The empirical tail: outside the runs above the Gaussian threshold (with a margin of one
+    // window), P(q > x) ~ 0.1 exp(-(x - u) / beta) above the 90 % quantile u, beta the mean
+    // excess (the exponential tail of a chi-square, heavier for heavy-tailed residuals).
+    let mut quiet = vec![true; n];
+    for i in 0..n {
+        if exclude[i] || q[i] / scale > gaussian {
+            let lo = t[i] - window_s;
+            let hi = t[i] + window_s;
+            let a = t.partition_point(|x| *x < lo);
+            let b = t.partition_point(|x| *x <= hi);
+            quiet[a..b].iter_mut().for_each(|x| *x = false);
+        }
+    }
+    let mut rest: Vec<f64> = (0..n).filter(|&i| quiet[i]).map(|i| q[i] / scale).collect();
+    rest.sort_by(f64::total_cmp);
+    let tail = if rest.len() >= 100 {
+        let u = rest[rest.len() * 9 / 10];
+        let ex: Vec<f64> = rest.iter().filter(|x| **x > u).map(|x| x - u).collect();
+        let beta = ex.iter().sum::<f64>() / ex.len().max(1) as f64;
+        u + beta * (0.1 / per_test_level).ln()
+    } else {
+        gaussian
+    };
+    let threshold = gaussian.max(tail);
     let above: Vec<bool> = (0..n)
         .map(|i| !exclude[i] && q[i] / scale > threshold)
         .collect();
@@ -148,11 +183,20 @@ pub fn detect(
         });
         i = j.max(b) + 1;
     }
-    // Merge overlapping (or close) candidates.
+    // Merge candidates closer than the window (or merge_gap_s).
     let mut merged: Vec<Candidate> = Vec::new();
     for c in candidates {
         match merged.last_mut() {
-            Some(m) if c.start_s <= m.stop_s + settings.merge_gap_s => {
+            Some(m) if c.start_s <= m.stop_s + settings.merge_gap_s.max(window_s) => {
+                // A run with a tenth of its neighbour's peak is the neighbour's side lobe: the
+                // neighbour's edges stand. Otherwise the union.
+                if c.peak < 0.1 * m.peak {
+                    continue;
+                }
+                if m.peak < 0.1 * c.peak {
+                    *m = c;
+                    continue;
+                }
                 m.last = m.last.max(c.last);
                 m.stop_s = m.stop_s.max(c.stop_s);
                 if c.peak > m.peak {
@@ -169,6 +213,8 @@ pub fn detect(
         tests,
         per_test_level,
         threshold,
+        gaussian_threshold: gaussian,
+        tail_threshold: tail,
     }
 }
 

@@ -350,12 +350,19 @@ pub fn analyze_arc(
         &settings.detect,
     );
     let tests = first.tests;
+    let inflation = first.scale;
     let dt = e.step_stats().map(|s| s.median_s).unwrap_or(1.0);
-    let mut guesses: Vec<(f64, f64)> = first
-        .candidates
-        .iter()
-        .map(|c| (c.start_s - 0.5 * dt, c.stop_s + 0.5 * dt))
-        .collect();
+    // First guesses of the edges: half-way to the neighbouring samples.
+    let edges_of = |c: &detect::Candidate| {
+        let before = if c.first > 0 { t[c.first - 1] } else { t[0] };
+        let after = if c.last + 1 < n {
+            t[c.last + 1]
+        } else {
+            t[n - 1]
+        };
+        (0.5 * (before + c.start_s), 0.5 * (c.stop_s + after))
+    };
+    let mut guesses: Vec<(f64, f64)> = first.candidates.iter().map(edges_of).collect();
     detections.push(first);
     // Batch segments.
     let len_s = settings.segment_s.unwrap_or_else(|| {
@@ -370,27 +377,49 @@ pub fn analyze_arc(
             .map(|(a, b)| (a - margin, b + margin))
             .collect();
         let bounds = segment_bounds(&t, len_s, &busy);
+        // Confirmation: the segments with candidates, edges held (linear in the burn
+        // accelerations, so it converges in two or three iterations), then a Wald test of
+        // each burn with its covariance inflated by the detector's scale.
+        let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
+        let busy_segments: Vec<Segment> = segments
+            .iter()
+            .filter(|s| !s.burns.is_empty())
+            .cloned()
+            .collect();
+        if !busy_segments.is_empty() {
+            observer.stage(&format!("burn confirmation, pass {}", pass + 1));
+            let held = batch::fit(
+                e,
+                known,
+                &busy_segments,
+                &settings.forced,
+                &BatchSettings {
+                    fit_edges: false,
+                    ..settings.batch.clone()
+                },
+            )?;
+            guesses = held
+                .burns
+                .iter()
+                .flatten()
+                .filter(|b| wald(b, tests, inflation).1 < settings.detect.false_alarm)
+                .map(|b| (b.burn.start_s, b.burn.stop_s))
+                .collect();
+        }
         let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
         observer.stage(&format!("batch fit, pass {}", pass + 1));
         let mut sol = batch::fit(e, known, &segments, &settings.forced, &settings.batch)?;
-        // Confirm each burn; drop those that are not significant and refit.
-        let insignificant: Vec<(f64, f64)> = sol
-            .burns
-            .iter()
-            .flatten()
-            .filter(|b| wald(b, tests).1 >= settings.detect.false_alarm)
-            .map(|b| (b.burn.start_s, b.burn.stop_s))
-            .collect();
-        if !insignificant.is_empty() {
-            let before = guesses.len();
+        // With their edges free, burns are tested again; those no longer significant go.
+        let significant =
+            |b: &batch::BurnEstimate| wald(b, tests, inflation).1 < settings.detect.false_alarm;
+        if sol.burns.iter().flatten().any(|b| !significant(b)) {
             guesses = sol
                 .burns
                 .iter()
                 .flatten()
-                .filter(|b| wald(b, tests).1 < settings.detect.false_alarm)
+                .filter(|b| significant(b))
                 .map(|b| (b.burn.start_s, b.burn.stop_s))
                 .collect();
-            debug_assert!(guesses.len() < before);
             let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
             sol = batch::fit(e, known, &segments, &settings.forced, &settings.batch)?;
         }
@@ -425,11 +454,7 @@ pub fn analyze_arc(
             &exclude,
             &settings.detect,
         );
-        let fresh: Vec<(f64, f64)> = next
-            .candidates
-            .iter()
-            .map(|c| (c.start_s - 0.5 * dt, c.stop_s + 0.5 * dt))
-            .collect();
+        let fresh: Vec<(f64, f64)> = next.candidates.iter().map(edges_of).collect();
         detections.push(next);
         solution = Some(sol);
         if fresh.is_empty() || pass + 1 == settings.max_passes {
@@ -488,7 +513,7 @@ pub fn analyze_arc(
         .burns
         .iter()
         .flatten()
-        .map(|b| manoeuvre(e, b, tests))
+        .map(|b| manoeuvre(e, b, tests, inflation))
         .collect();
     let burn_index: Vec<(usize, usize)> = sol
         .burns
@@ -644,18 +669,18 @@ fn smooth_about(
 }
 
 /// Wald statistic of a burn's acceleration and its scan-corrected p-value.
-fn wald(b: &batch::BurnEstimate, tests: f64) -> (f64, f64) {
+fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64, f64) {
     let c = b.covariance.fixed_view::<3, 3>(0, 0).into_owned();
     let a = Vector3::from(b.burn.accel_km_s2);
     let w = match c.try_inverse() {
-        Some(ci) => (a.transpose() * ci * a)[(0, 0)],
+        Some(ci) => (a.transpose() * ci * a)[(0, 0)] / inflation,
         None => 0.0,
     };
     let p = ChiSquared::new(3.0).expect("dof 3").sf(w);
     (w, (p * tests).min(1.0))
 }
 
-fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64) -> Manoeuvre {
+fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64) -> Manoeuvre {
     let burn = &b.burn;
     let a = Vector3::from(burn.accel_km_s2);
     let mag = a.norm();
@@ -677,7 +702,7 @@ fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64) -> Manoeuvre {
         mag,
     );
     let var_dv = (g.transpose() * c * g)[(0, 0)].max(0.0);
-    let (w, p_value) = wald(b, tests);
+    let (w, p_value) = wald(b, tests, inflation);
     let sig = if p_value > 0.0 {
         Normal::standard().inverse_cdf(1.0 - 0.5 * p_value)
     } else {
