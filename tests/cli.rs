@@ -177,7 +177,7 @@ fn convert_one_object_to_inertial() {
 #[test]
 fn reserved_subcommands_say_so() {
     let dir = tempfile::tempdir().unwrap();
-    for cmd in ["analyze", "template", "screen"] {
+    for cmd in ["template", "screen"] {
         let out = kappa(&[cmd, "x"], dir.path());
         assert_eq!(out.status.code(), Some(2), "{cmd}");
         assert!(
@@ -190,10 +190,91 @@ fn reserved_subcommands_say_so() {
 
 #[test]
 fn the_readme_main_command_runs_on_the_shipped_fixture() {
+    // The README's main command: kappa analyze on the three-burn LEO fixture.
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = kappa(&["inspect", "fixtures/iss.csv"], root);
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = root.join("fixtures/sim/leo-burns-1m.csv");
+    let out_dir = dir.path().join("out");
+    let out = kappa(
+        &[
+            "analyze",
+            fixture.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+        root,
+    );
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
-    assert!(text(&out.stdout).contains("ISS"));
+    let stdout = text(&out.stdout);
+    assert!(stdout.contains("manoeuvres: 3"), "{stdout}");
+    for name in [
+        "accel.csv",
+        "curvature.csv",
+        "report.json",
+        "accel_rtn.svg",
+        "curvature.svg",
+    ] {
+        assert!(out_dir.join(name).is_file(), "{name} missing");
+    }
+    let accel = std::fs::read_to_string(out_dir.join("accel.csv")).unwrap();
+    let mut lines = accel.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .starts_with("t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an"),
+        "the header is the first line"
+    );
+    assert_eq!(lines.count(), 2161);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
+            .unwrap();
+    let m = report["manoeuvres"].as_array().unwrap();
+    assert_eq!(m.len(), 3);
+    for key in [
+        "start_s",
+        "stop_s",
+        "start_epoch",
+        "duration_s",
+        "mean_accel_km_s2",
+        "direction_rtn",
+        "delta_v_km_s",
+        "sigma_delta_v_km_s",
+        "p_value",
+    ] {
+        assert!(!m[0][key].is_null(), "manoeuvre key {key}");
+    }
+    assert_eq!(report["attribution"].as_array().unwrap().len(), 4);
+    assert_eq!(
+        report["inputs"][0]["sha256"].as_str().unwrap().len(),
+        64,
+        "input hash"
+    );
+    assert!(report["settings"]["detect"]["false_alarm"].as_f64() == Some(1e-3));
+}
+
+#[test]
+fn analyze_bad_input_exits_2_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("bad.csv"),
+        "t,x,y,z\n0,7000,0,0\n10,7000,abc,0\n",
+    )
+    .unwrap();
+    let out = kappa(&["analyze", "bad.csv", "--out", "out"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(err.contains("bad.csv:3") && err.contains("abc"), "{err}");
+    assert!(
+        !dir.path().join("out").exists(),
+        "no output directory on error"
+    );
+    let out = kappa(
+        &["analyze", "bad.csv", "--out", "out", "--model", "zonal:9"],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("zonal:9"));
 }
 
 #[test]
@@ -324,7 +405,8 @@ fn fit_and_curvature_run_on_fixtures_and_real_files() {
         .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
         .map(|l| l.rsplit(',').next().unwrap().to_string())
         .collect();
-    assert_eq!(arcs.len(), 4);
+    // One day of a 12-hour orbit: segments of at least one period, so two.
+    assert_eq!(arcs.len(), 2);
 }
 
 #[test]

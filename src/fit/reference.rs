@@ -26,6 +26,10 @@ use crate::ephemeris::{Ephemeris, FrameKind};
 pub struct ReferenceSettings {
     /// Largest effective window of the acceleration, s. Default 600.
     pub window_s: f64,
+    /// ... but never less than this many median sample steps. Default 6.
+    pub min_window_steps: f64,
+    /// Segments are at least this many orbital periods long. Default 1.
+    pub min_segment_periods: f64,
     /// Gauss-Newton iterations at most. Default 8.
     pub max_iterations: usize,
     /// Stop when the position correction is below this, km. Default 1e-8.
@@ -42,6 +46,8 @@ impl Default for ReferenceSettings {
     fn default() -> Self {
         ReferenceSettings {
             window_s: 600.0,
+            min_window_steps: 6.0,
+            min_segment_periods: 1.0,
             max_iterations: 8,
             tolerance_km: 1e-8,
             max_segment_s: 21_600.0,
@@ -319,7 +325,12 @@ pub fn smooth_residual(
         }
         (720.0 * sigma * sigma * dt / (var / cnt)).powf(0.2)
     };
-    if window(&fit) > reference_settings.window_s && settings.log10_lambda.is_none() {
+    // The cap never goes below a few sample steps: sparser data (GNSS orbits every 15 min)
+    // cannot resolve a shorter window at all.
+    let cap = reference_settings
+        .window_s
+        .max(reference_settings.min_window_steps * dt);
+    if window(&fit) > cap && settings.log10_lambda.is_none() {
         let (mut lo, mut hi) = (fit.log10_lambda - 20.0, fit.log10_lambda);
         for _ in 0..30 {
             let mid = 0.5 * (lo + hi);
@@ -332,7 +343,7 @@ pub fn smooth_residual(
                 },
             );
             match trial {
-                Ok(trial) if window(&trial) <= reference_settings.window_s => lo = mid,
+                Ok(trial) if window(&trial) <= cap => lo = mid,
                 // Too smooth, or beyond what the factorisation takes (even smoother).
                 Ok(_) | Err(FitError::Singular { .. }) => hi = mid,
                 Err(e) => return Err(e),
@@ -348,7 +359,7 @@ pub fn smooth_residual(
             },
         )?;
         fit.log10_lambda_position = log_position;
-        fit.lambda_choice = format!("window {} s", reference_settings.window_s);
+        fit.lambda_choice = format!("window {cap} s");
     } else if settings.log10_lambda.is_none() {
         fit.lambda_choice = "position (residual)".into();
     }
@@ -442,7 +453,26 @@ pub fn fit_segments(
 ) -> Result<Vec<SmoothTrajectory>, FitError> {
     let n = e.len();
     let span = e.t_s(n - 1) - e.t_s(0);
-    let parts = ((span / reference_settings.max_segment_s).ceil() as usize).max(1);
+    // Segments span at least `min_segment_periods` orbital periods (vis-viva on the first
+    // two samples' chord: a GNSS orbit of 12 h sampled every 15 min needs a whole
+    // revolution per segment, a LEO arc does not).
+    let period = {
+        let dt = e.t_s(1) - e.t_s(0);
+        let v = (e.positions[1] - e.positions[0]) / dt;
+        let r = (0.5 * (e.positions[1] + e.positions[0])).norm();
+        let energy = 0.5 * v.norm_squared() - crate::dynamics::MU_EARTH / r;
+        if energy < 0.0 && dt > 0.0 {
+            let a = -crate::dynamics::MU_EARTH / (2.0 * energy);
+            std::f64::consts::TAU * (a * a * a / crate::dynamics::MU_EARTH).sqrt()
+        } else {
+            0.0
+        }
+    };
+    let segment = reference_settings
+        .max_segment_s
+        .max(reference_settings.min_segment_periods * period);
+    // Equal segments no shorter than `segment` (within 1e-6 for spans that divide evenly).
+    let parts = ((span / segment + 1e-6).floor() as usize).max(1);
     let mut out = Vec::with_capacity(parts);
     let mut start = 0;
     for p in 1..=parts {

@@ -1,0 +1,88 @@
+//! The inverse stage on real GNSS orbits (`../shared/data/real/`): after subtracting two-body
+//! and the EGM2008 degree-8 field in the GCRF built with the IERS EOP file, the magnitude of
+//! the recovered hidden acceleration of every GPS satellite matches the magnitude of the Sun
+//! plus Moon third-body acceleration (~5e-9 km/s^2) to within 10 % RMS of the latter (issue 6);
+//! it comes out at 1.4 to 2.1 %. What is left: SRP (~1e-10 km/s^2 on GPS), the field beyond
+//! degree 8, solid tides, the analytical Sun and Moon ephemerides. Without polar motion the
+//! frame error adds ~2e-10 km/s^2 and several satellites fail.
+
+mod common;
+
+use kappa::dynamics::bodies::ThirdBody;
+use kappa::dynamics::{Dynamics, ForceModel, StateContext, parse_gravity_models};
+use kappa::ephemeris::{ReadOptions, read};
+use kappa::fit::FitSettings;
+use kappa::fit::reference::{ReferenceSettings, fit_segments};
+use kappa::frames::EopTable;
+
+/// Per GPS satellite: RMS(|h| - |a_sun + a_moon|) / RMS(|a_sun + a_moon|).
+fn relative_rms(file: &str, with_eop: bool) -> Vec<(String, f64)> {
+    let dir = common::real_data();
+    let eop = EopTable::read(&dir.join("eop/finals2000A.all")).unwrap();
+    let loaded = read(&dir.join(file), &ReadOptions::default()).unwrap();
+    let known = Dynamics::new(parse_gravity_models("field:8").unwrap());
+    let (sun, moon) = (ThirdBody::sun(), ThirdBody::moon());
+    let settings = FitSettings {
+        target_acceleration: false,
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    for e in loaded
+        .ephemerides
+        .iter()
+        .filter(|e| e.object.starts_with('G'))
+    {
+        let (inertial, _) = e.to_inertial(with_eop.then_some(&eop)).unwrap();
+        let fits =
+            fit_segments(&inertial, &known, &settings, &ReferenceSettings::default()).unwrap();
+        let (mut err2, mut ref2) = (0.0, 0.0);
+        let mut k = 0;
+        for f in &fits {
+            for d in f.samples() {
+                let ctx = StateContext {
+                    epoch: inertial.epoch(k),
+                    t_s: d.t_s,
+                    r: d.r,
+                    v: d.v,
+                    mass_kg: 1000.0,
+                };
+                let hidden = d.a - known.acceleration(&ctx);
+                let third = sun.acceleration(&ctx) + moon.acceleration(&ctx);
+                err2 += (hidden.norm() - third.norm()).powi(2);
+                ref2 += third.norm_squared();
+                k += 1;
+            }
+        }
+        assert_eq!(k, inertial.len());
+        out.push((e.object.clone(), (err2 / ref2).sqrt()));
+    }
+    out
+}
+
+#[test]
+fn gps_hidden_acceleration_is_the_lunisolar_one_within_ten_percent() {
+    for file in [
+        "COD0MGXFIN_20181260000_01D_05M_ORB.SP3",
+        "ESA0OPSRAP_20232390000_01D_15M_ORB.SP3",
+        "GRG0MGXFIN_20201760000_01D_15M_ORB.SP3",
+    ] {
+        let r = relative_rms(file, true);
+        assert!(r.len() >= 30, "{file}: {} GPS satellites", r.len());
+        for (sat, x) in &r {
+            assert!(*x < 0.10, "{file} {sat}: relative RMS {x:.4}");
+        }
+        // The degree-8 field leaves about 2 %: a regression guard well inside the target.
+        let worst = r.iter().map(|x| x.1).fold(0.0, f64::max);
+        assert!(worst < 0.04, "{file}: worst {worst:.4}");
+    }
+}
+
+#[test]
+fn without_polar_motion_several_gps_satellites_fail() {
+    let r = relative_rms("COD0MGXFIN_20181260000_01D_05M_ORB.SP3", false);
+    let failing = r.iter().filter(|x| x.1 >= 0.10).count();
+    assert!(
+        failing >= 3,
+        "only {failing} satellites fail without EOP: {r:?}"
+    );
+}
