@@ -1268,7 +1268,7 @@ fn print_analysis(
     for (arc, r) in results.iter().enumerate() {
         for m in &r.manoeuvres {
             println!(
-                "  {:>2} {:>3} {:<29} {:>14} {:>24} {:>22} {:>26} {:>9.1e}",
+                "  {:>2} {:>3} {:<29} {:>14} {:>24} {:>22} {:>26} {:>9}",
                 k,
                 arc,
                 m.start_epoch,
@@ -1286,7 +1286,11 @@ fn print_analysis(
                     "({:+.3} {:+.3} {:+.3})",
                     m.direction_rtn[0], m.direction_rtn[1], m.direction_rtn[2]
                 ),
-                m.p_value
+                if m.p_value < 1e-16 {
+                    "<1e-16".to_string()
+                } else {
+                    format!("{:.1e}", m.p_value)
+                }
             );
             k += 1;
         }
