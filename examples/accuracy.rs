@@ -58,7 +58,9 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     println!("# Accuracy of the smoothing fit\n");
     println!("Regenerate with `cargo run --release --example accuracy > docs/accuracy.md`.\n");
-    println!("The accuracy of `kappa analyze` (manoeuvres, attribution, false alarms) is in [analyze-accuracy.md](analyze-accuracy.md).\n");
+    println!(
+        "The accuracy of `kappa analyze` (manoeuvres, attribution, false alarms) is in [analyze-accuracy.md](analyze-accuracy.md).\n"
+    );
     println!(
         "Inputs: the LEO fixtures of `fixtures/sim/` (700 km, 10 s sampling, 6 h, 2161 samples) with"
     );

@@ -86,3 +86,32 @@ fn without_polar_motion_several_gps_satellites_fail() {
         "only {failing} satellites fail without EOP: {r:?}"
     );
 }
+
+#[test]
+fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
+    // The file's event table: "GMT057 Reboost 057:01:37:00.000, DV 0.4 m/s"; its 2-s
+    // sampling runs from 01:37:00 to 01:40:56.869 (236.9 s, PROVENANCE.md). The predicted
+    // trajectory was made with JSC's own force model: against the degree-8 field the batch
+    // residual is ~24 m RMS over 6 h, not noise, and it limits the edges to a sigma of ~10 s.
+    // Tolerances: start 40 s and duration 60 s (about 4 such sigmas), delta-V 10 % (the file
+    // gives one significant digit). The other events of the table (launches, arrivals) have
+    // no delta-V and must not show up.
+    let dir = common::real_data();
+    let e = read(&dir.join("ISS.OEM_J2K_EPH.xml"), &ReadOptions::default())
+        .unwrap()
+        .ephemerides
+        .remove(0);
+    let known = Dynamics::new(parse_gravity_models("field:8").unwrap());
+    let mut settings = kappa::inverse::AnalyzeSettings::default();
+    settings.candidates.clear();
+    let a = kappa::inverse::analyze_arc(&e, &known, &settings, &kappa::inverse::Quiet).unwrap();
+    assert_eq!(a.manoeuvres.len(), 1, "{:#?}", a.manoeuvres);
+    let m = &a.manoeuvres[0];
+    let tig = kappa::ephemeris::time::parse_epoch_with_scale("2022-02-26T01:37:00 UTC").unwrap();
+    let tig_s = kappa::ephemeris::time::elapsed(e.origin, tig).to_seconds();
+    common::assert_close("reboost start (s)", tig_s, m.start_s, 40.0, 0.0);
+    common::assert_close("reboost duration (s)", 236.869, m.duration_s, 60.0, 0.0);
+    common::assert_close("reboost delta-V (km/s)", 4e-4, m.delta_v_km_s, 0.0, 0.10);
+    // Along-track, prograde.
+    assert!(m.direction_rtn[1] > 0.99, "{:?}", m.direction_rtn);
+}

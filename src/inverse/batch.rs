@@ -184,6 +184,9 @@ pub struct BatchSettings {
     pub fit_edges: bool,
     /// Shortest burn, s; edges are kept at least this far apart. Default 1.
     pub min_burn_s: f64,
+    /// Return the last iterate (with `converged` false) instead of an error when the
+    /// iterations run out. Default false.
+    pub accept_unconverged: bool,
 }
 
 impl Default for BatchSettings {
@@ -194,6 +197,7 @@ impl Default for BatchSettings {
             edge_tolerance_s: 1e-3,
             fit_edges: true,
             min_burn_s: 1.0,
+            accept_unconverged: false,
         }
     }
 }
@@ -238,6 +242,8 @@ pub struct BatchSolution {
     /// A-posteriori sigma of unit weight, km per coordinate: sqrt(sse / (observations - parameters)).
     pub sigma_post_km: f64,
     pub iterations: usize,
+    /// Whether the convergence test was met (see [`BatchSettings::accept_unconverged`]).
+    pub converged: bool,
     /// Per sample of the covered range: fitted position, velocity, known acceleration, the
     /// hidden (burns plus empirical) acceleration and its 1-sigma per inertial axis, and the
     /// jerk of the total model.
@@ -663,7 +669,7 @@ pub fn fit(
             || stalled
             || (max_pos < settings.tolerance_km && max_edge < settings.edge_tolerance_s);
     };
-    if !small_step {
+    if !small_step && !settings.accept_unconverged {
         return Err(InverseError::NotConverged {
             object: object.to_string(),
             iterations,
@@ -686,6 +692,7 @@ pub fn fit(
         parameters: n,
         sigma_post_km,
         iterations,
+        converged: small_step,
         r: Vec::with_capacity(total),
         v: Vec::with_capacity(total),
         a_known: Vec::with_capacity(total),

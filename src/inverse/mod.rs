@@ -370,6 +370,7 @@ pub fn analyze_arc(
         (3.0 * p).max(21_600.0)
     });
     let margin = raw.window_s.max(3.0 * dt);
+    let period = period_s(&raw.d[0].r, &raw.d[0].v).unwrap_or(5400.0);
     let mut solution: Option<BatchSolution> = None;
     for pass in 0..settings.max_passes.max(1) {
         let busy: Vec<(f64, f64)> = guesses
@@ -406,10 +407,21 @@ pub fn analyze_arc(
                 .map(|b| (b.burn.start_s, b.burn.stop_s))
                 .collect();
         }
+        // The edges, on local windows of one orbital period either side of each group of
+        // burns (a long segment lets the known model's errors pull the edges), then the whole
+        // arc with the edges held there.
+        observer.stage(&format!("burn edges, pass {}", pass + 1));
+        let edges = refine_edges(e, known, &raw.d, &guesses, period, settings);
+        guesses = edges.iter().map(|x| x.edges).collect();
         let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
         observer.stage(&format!("batch fit, pass {}", pass + 1));
-        let mut sol = batch::fit(e, known, &segments, &settings.forced, &settings.batch)?;
-        // With their edges free, burns are tested again; those no longer significant go.
+        let held_edges = BatchSettings {
+            fit_edges: false,
+            ..settings.batch.clone()
+        };
+        let mut sol = batch::fit(e, known, &segments, &settings.forced, &held_edges)?;
+        attach_edges(&mut sol, &edges);
+        // With their edges estimated, burns are tested again; those no longer significant go.
         let significant =
             |b: &batch::BurnEstimate| wald(b, tests, inflation).1 < settings.detect.false_alarm;
         if sol.burns.iter().flatten().any(|b| !significant(b)) {
@@ -421,7 +433,8 @@ pub fn analyze_arc(
                 .map(|b| (b.burn.start_s, b.burn.stop_s))
                 .collect();
             let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
-            sol = batch::fit(e, known, &segments, &settings.forced, &settings.batch)?;
+            sol = batch::fit(e, known, &segments, &settings.forced, &held_edges)?;
+            attach_edges(&mut sol, &edges);
         }
         let kept: Vec<(f64, f64)> = sol
             .burns
@@ -599,6 +612,104 @@ pub fn analyze_arc(
             .collect(),
         window_s: raw.window_s,
     })
+}
+
+/// A burn's edges as refined on its local window, with their covariance (s^2).
+struct Edges {
+    edges: (f64, f64),
+    /// Var(start), Var(stop), Cov(start, stop); None when the local fit failed and the
+    /// detector's guesses stand.
+    covariance: Option<[f64; 3]>,
+}
+
+/// Estimates the edges of the burns on windows of `period` either side of each group of
+/// burns whose windows overlap (one batch segment per group, edges free).
+fn refine_edges(
+    e: &Ephemeris,
+    known: &Dynamics,
+    d: &[Derivatives],
+    guesses: &[(f64, f64)],
+    period: f64,
+    settings: &AnalyzeSettings,
+) -> Vec<Edges> {
+    let mut out: Vec<Edges> = Vec::with_capacity(guesses.len());
+    let n = e.len();
+    let t0 = e.t_s(0);
+    let t1 = e.t_s(n - 1);
+    let mut k = 0;
+    while k < guesses.len() {
+        let mut last = k;
+        while last + 1 < guesses.len() && guesses[last + 1].0 - period <= guesses[last].1 + period {
+            last += 1;
+        }
+        let group = &guesses[k..=last];
+        let (w0, w1) = (
+            (group[0].0 - period).max(t0),
+            (group[group.len() - 1].1 + period).min(t1),
+        );
+        let i0 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 < w0);
+        let i1 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 <= w1);
+        let local = e.slice(i0, i1);
+        let segment = Segment {
+            start: 0,
+            end: local.len(),
+            x0: Vector6::new(
+                d[i0].r.x, d[i0].r.y, d[i0].r.z, d[i0].v.x, d[i0].v.y, d[i0].v.z,
+            ),
+            burns: group
+                .iter()
+                .map(|(a, b)| Burn {
+                    start_s: *a,
+                    stop_s: *b,
+                    frame: settings.burn_frame,
+                    accel_km_s2: [0.0; 3],
+                })
+                .collect(),
+        };
+        // The edges of a burn that ends in a sampling gap trade against its acceleration
+        // and converge slowly: the last iterate stands after 50 iterations.
+        let local_settings = BatchSettings {
+            max_iterations: 50,
+            accept_unconverged: true,
+            ..settings.batch.clone()
+        };
+        match batch::fit(&local, known, &[segment], &settings.forced, &local_settings) {
+            Ok(sol) => out.extend(sol.burns[0].iter().map(|b| {
+                let c = &b.covariance;
+                Edges {
+                    edges: (b.burn.start_s, b.burn.stop_s),
+                    covariance: Some([c[(3, 3)], c[(4, 4)], c[(3, 4)]]),
+                }
+            })),
+            Err(_) => out.extend(group.iter().map(|g| Edges {
+                edges: *g,
+                covariance: None,
+            })),
+        }
+        k = last + 1;
+    }
+    out
+}
+
+/// Puts the locally estimated edge covariances into the burns of a held-edge solution.
+fn attach_edges(sol: &mut BatchSolution, edges: &[Edges]) {
+    for b in sol.burns.iter_mut().flatten() {
+        let Some(x) = edges.iter().find(|x| {
+            (x.edges.0 - b.burn.start_s).abs() < 1e-6 && (x.edges.1 - b.burn.stop_s).abs() < 1e-6
+        }) else {
+            continue;
+        };
+        if let Some([ss, pp, sp]) = x.covariance {
+            b.covariance[(3, 3)] = ss;
+            b.covariance[(4, 4)] = pp;
+            b.covariance[(3, 4)] = sp;
+            b.covariance[(4, 3)] = sp;
+            b.sigma_start_s = ss.max(0.0).sqrt();
+            b.sigma_stop_s = pp.max(0.0).sqrt();
+            b.start_fitted = ss > 0.0;
+            b.stop_fitted = pp > 0.0;
+        }
+    }
 }
 
 fn make_segments(
