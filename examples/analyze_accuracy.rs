@@ -3,7 +3,9 @@
 
 use std::path::Path;
 
-use kappa::dynamics::{Dynamics, parse_gravity_models};
+use kappa::dynamics::bodies::ThirdBody;
+use kappa::dynamics::{Dynamics, ForceModel, StateContext, parse_gravity_models};
+use kappa::ephemeris::{ReadOptions, read};
 use kappa::inverse::{AnalyzeSettings, Quiet, analyze_arc};
 use kappa::simulate::{Hidden, Noise, Scenario, run};
 use nalgebra::Vector3;
@@ -166,5 +168,109 @@ fn main() {
     println!(
         "{trials} seeded 6-hour coasting LEO arcs (1 m noise, seeds 200..{}), default false-alarm setting 1e-3 per arc: {alarms} arcs with a reported manoeuvre.",
         200 + trials - 1
+    );
+
+    real_data(root);
+}
+
+/// The real files of ../shared/data/real: the ISS reboost and the GNSS lunisolar check.
+fn real_data(root: &Path) {
+    let dir = root.join("../shared/data/real");
+    println!("\n## Real data\n");
+    let e = read(&dir.join("ISS.OEM_J2K_EPH.xml"), &ReadOptions::default())
+        .unwrap()
+        .ephemerides
+        .remove(0);
+    println!(
+        "ISS OEM (JSC predicted trajectory, 15 days, 5524 states): the file lists a reboost at 2022-02-26T01:37:00 UTC of 0.4 m/s, and its 2-s sampling spans 236.9 s.\n"
+    );
+    println!("| model | manoeuvres | start epoch | duration (s) | delta-V (m/s) | direction RTN |");
+    println!("|---|---|---|---|---|---|");
+    for model in ["zonal:6", "field:8"] {
+        let known = Dynamics::new(parse_gravity_models(model).unwrap());
+        let mut settings = AnalyzeSettings::default();
+        settings.candidates.clear();
+        let a = analyze_arc(&e, &known, &settings, &Quiet).unwrap();
+        for m in &a.manoeuvres {
+            println!(
+                "| {model} | {} | {} | {:.1} ± {:.1} | {:.4} ± {:.4} | ({:+.3}, {:+.3}, {:+.3}) |",
+                a.manoeuvres.len(),
+                m.start_epoch,
+                m.duration_s,
+                m.sigma_duration_s,
+                m.delta_v_km_s * 1e3,
+                m.sigma_delta_v_km_s * 1e3,
+                m.direction_rtn[0],
+                m.direction_rtn[1],
+                m.direction_rtn[2]
+            );
+        }
+    }
+    println!(
+        "\nGPS satellites: per satellite, RMS(|hidden| - |a_sun + a_moon|) / RMS(|a_sun + a_moon|) of the raw estimate (reference-orbit smoothing against two-body plus the degree-8 field, in the GCRF built with finals2000A).\n"
+    );
+    println!("| file | satellites | mean | worst | worst without EOP |");
+    println!("|---|---|---|---|---|");
+    let eop = kappa::frames::EopTable::read(&dir.join("eop/finals2000A.all")).unwrap();
+    let known = Dynamics::new(parse_gravity_models("field:8").unwrap());
+    let (sun, moon) = (ThirdBody::sun(), ThirdBody::moon());
+    for file in [
+        "COD0MGXFIN_20181260000_01D_05M_ORB.SP3",
+        "ESA0OPSRAP_20232390000_01D_15M_ORB.SP3",
+        "GRG0MGXFIN_20201760000_01D_15M_ORB.SP3",
+        "GRG0MGXFIN_20201770000_01D_15M_ORB.SP3",
+    ] {
+        let loaded = read(&dir.join(file), &ReadOptions::default()).unwrap();
+        let mut stats = [Vec::new(), Vec::new()];
+        for (k, use_eop) in [true, false].into_iter().enumerate() {
+            for e in loaded
+                .ephemerides
+                .iter()
+                .filter(|e| e.object.starts_with('G'))
+            {
+                let (i, _) = e.to_inertial(use_eop.then_some(&eop)).unwrap();
+                let fits = kappa::fit::reference::fit_segments(
+                    &i,
+                    &known,
+                    &kappa::fit::FitSettings {
+                        target_acceleration: false,
+                        ..Default::default()
+                    },
+                    &Default::default(),
+                )
+                .unwrap();
+                let (mut se, mut st) = (0.0, 0.0);
+                let mut j = 0;
+                for f in &fits {
+                    for d in f.samples() {
+                        let ctx = StateContext {
+                            epoch: i.epoch(j),
+                            t_s: d.t_s,
+                            r: d.r,
+                            v: d.v,
+                            mass_kg: 1000.0,
+                        };
+                        let h = d.a - known.acceleration(&ctx);
+                        let tb = sun.acceleration(&ctx) + moon.acceleration(&ctx);
+                        se += (h.norm() - tb.norm()).powi(2);
+                        st += tb.norm_squared();
+                        j += 1;
+                    }
+                }
+                stats[k].push((se / st).sqrt());
+            }
+        }
+        let mean = stats[0].iter().sum::<f64>() / stats[0].len() as f64;
+        let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        println!(
+            "| {file} | {} | {:.2} % | {:.2} % | {:.1} % |",
+            stats[0].len(),
+            100.0 * mean,
+            100.0 * worst(&stats[0]),
+            100.0 * worst(&stats[1])
+        );
+    }
+    println!(
+        "\nThe target is 10 %. What is left at ~1.5 %: SRP (~1e-10 km/s^2 on GPS), the field beyond degree 8, solid-Earth tides, and the analytical Sun and Moon ephemerides."
     );
 }

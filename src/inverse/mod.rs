@@ -372,6 +372,7 @@ pub fn analyze_arc(
     let margin = raw.window_s.max(3.0 * dt);
     let period = period_s(&raw.d[0].r, &raw.d[0].v).unwrap_or(5400.0);
     let mut solution: Option<BatchSolution> = None;
+    let mut edges: Vec<Edges> = Vec::new();
     for pass in 0..settings.max_passes.max(1) {
         let busy: Vec<(f64, f64)> = guesses
             .iter()
@@ -411,7 +412,7 @@ pub fn analyze_arc(
         // burns (a long segment lets the known model's errors pull the edges), then the whole
         // arc with the edges held there.
         observer.stage(&format!("burn edges, pass {}", pass + 1));
-        let edges = refine_edges(e, known, &raw.d, &guesses, period, settings);
+        edges = refine_edges(e, known, &raw.d, &guesses, period, settings);
         guesses = edges.iter().map(|x| x.edges).collect();
         let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
         observer.stage(&format!("batch fit, pass {}", pass + 1));
@@ -512,10 +513,15 @@ pub fn analyze_arc(
         &settings.forced,
         &candidates,
         settings.attribution_level,
-        &settings.batch,
+        // The burn edges stay where the burn fit put them.
+        &BatchSettings {
+            fit_edges: false,
+            ..settings.batch.clone()
+        },
     )?;
     if let Some(s) = retained {
         sol = s;
+        attach_edges(&mut sol, &edges);
     }
     // The best estimate: the fitted models plus the smoothed remainder.
     observer.stage("final smoothing");
