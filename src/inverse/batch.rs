@@ -214,6 +214,10 @@ pub struct BurnEstimate {
     /// Covariance of (a1, a2, a3, start, stop) in km/s^2 and s.
     #[serde(skip)]
     pub covariance: nalgebra::Matrix5<f64>,
+    /// The covariance of a joint fit of the acceleration and the edges made elsewhere (the
+    /// analysis' local window), when the edges were held here.
+    #[serde(skip)]
+    pub joint_covariance: Option<nalgebra::Matrix5<f64>>,
     /// Whether each edge was estimated (false: held, e.g. at a segment end).
     pub start_fitted: bool,
     pub stop_fitted: bool,
@@ -727,6 +731,7 @@ pub fn fit(
                 sigma_start_s: c5[(3, 3)].sqrt(),
                 sigma_stop_s: c5[(4, 4)].sqrt(),
                 covariance: c5,
+                joint_covariance: None,
                 start_fitted: start.is_some(),
                 stop_fitted: stop.is_some(),
             });

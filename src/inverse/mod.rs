@@ -1,5 +1,19 @@
 //! Hidden-acceleration recovery, manoeuvre detection and attribution (THEORY section 8):
 //! what `kappa analyze` computes.
+//!
+//! [`analyze_arc`] on one inertial, Earth-centred arc:
+//! 1. the raw estimate: reference-orbit smoothing against the known model (segments of at
+//!    least 6 h and one period), h = a - a_model(r) per sample with its sigma;
+//! 2. detection ([`detect`]) of candidate intervals on h;
+//! 3. confirmation: the candidates as finite burns with held edges in the batch
+//!    ([`batch`]), kept by a Wald test at the false-alarm level;
+//! 4. edges: each group of burns refitted with free edges on a window of one orbital period
+//!    either side, then the whole arc with the edges held there;
+//! 5. the remainder (smoothing about the batch orbit) searched again, up to `max_passes`;
+//! 6. attribution ([`attribute`]) of what is left by forward selection of force models;
+//! 7. the best estimate per sample (the burn inside burns, elsewhere the retained models
+//!    plus the smoothed remainder), the curvature history and the fundamental-equation split
+//!    of the raw estimate into its normal (curvature) and tangential (speed-rate) parts.
 
 pub mod batch;
 
@@ -123,8 +137,10 @@ pub struct Manoeuvre {
     /// 1-sigma of the direction (angle), deg.
     pub sigma_direction_deg: f64,
     pub sigma_delta_v_km_s: f64,
-    /// Wald statistic a^T C^-1 a (3 degrees of freedom) and the p-value corrected for the
-    /// number of independent places the detector looked (Bonferroni).
+    /// Wald statistic a^T C^-1 a / c^2 (3 degrees of freedom; c^2 the detector's scale, the
+    /// factor by which the scatter of the raw estimate exceeds its formal sigma) and the
+    /// p-value corrected for the number of independent places the detector looked
+    /// (Bonferroni).
     pub wald_statistic: f64,
     pub p_value: f64,
     /// The p-value as a two-sided Gaussian significance, sigmas.
@@ -623,9 +639,10 @@ pub fn analyze_arc(
 /// A burn's edges as refined on its local window, with their covariance (s^2).
 struct Edges {
     edges: (f64, f64),
-    /// Var(start), Var(stop), Cov(start, stop); None when the local fit failed and the
-    /// detector's guesses stand.
-    covariance: Option<[f64; 3]>,
+    /// Covariance of (a1, a2, a3, start, stop) from the local fit, where the edges and the
+    /// acceleration were estimated together (their correlation makes delta-V far better
+    /// determined than either); None when the local fit failed and the guesses stand.
+    covariance: Option<nalgebra::Matrix5<f64>>,
 }
 
 /// Estimates the edges of the burns on windows of `period` either side of each group of
@@ -680,12 +697,9 @@ fn refine_edges(
             ..settings.batch.clone()
         };
         match batch::fit(&local, known, &[segment], &settings.forced, &local_settings) {
-            Ok(sol) => out.extend(sol.burns[0].iter().map(|b| {
-                let c = &b.covariance;
-                Edges {
-                    edges: (b.burn.start_s, b.burn.stop_s),
-                    covariance: Some([c[(3, 3)], c[(4, 4)], c[(3, 4)]]),
-                }
+            Ok(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
+                edges: (b.burn.start_s, b.burn.stop_s),
+                covariance: Some(b.covariance),
             })),
             Err(_) => out.extend(group.iter().map(|g| Edges {
                 edges: *g,
@@ -697,7 +711,7 @@ fn refine_edges(
     out
 }
 
-/// Puts the locally estimated edge covariances into the burns of a held-edge solution.
+/// Puts the local fits' edge covariances into the burns of a held-edge solution.
 fn attach_edges(sol: &mut BatchSolution, edges: &[Edges]) {
     for b in sol.burns.iter_mut().flatten() {
         let Some(x) = edges.iter().find(|x| {
@@ -705,15 +719,15 @@ fn attach_edges(sol: &mut BatchSolution, edges: &[Edges]) {
         }) else {
             continue;
         };
-        if let Some([ss, pp, sp]) = x.covariance {
-            b.covariance[(3, 3)] = ss;
-            b.covariance[(4, 4)] = pp;
-            b.covariance[(3, 4)] = sp;
-            b.covariance[(4, 3)] = sp;
-            b.sigma_start_s = ss.max(0.0).sqrt();
-            b.sigma_stop_s = pp.max(0.0).sqrt();
-            b.start_fitted = ss > 0.0;
-            b.stop_fitted = pp > 0.0;
+        if let Some(c) = x.covariance {
+            // The reported sigmas come from the local joint fit of acceleration and edges;
+            // the Wald test keeps the arc fit's acceleration block at the held edges.
+            b.joint_covariance = Some(c);
+            b.sigma_accel_km_s2 = [0, 1, 2].map(|k| c[(k, k)].max(0.0).sqrt());
+            b.sigma_start_s = c[(3, 3)].max(0.0).sqrt();
+            b.sigma_stop_s = c[(4, 4)].max(0.0).sqrt();
+            b.start_fitted = c[(3, 3)] > 0.0;
+            b.stop_fitted = c[(4, 4)] > 0.0;
         }
     }
 }
@@ -802,7 +816,7 @@ fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64)
     let a = Vector3::from(burn.accel_km_s2);
     let mag = a.norm();
     let dir = if mag > 0.0 { a / mag } else { a };
-    let c = &b.covariance;
+    let c = b.joint_covariance.as_ref().unwrap_or(&b.covariance);
     let ca = c.fixed_view::<3, 3>(0, 0).into_owned();
     let var_mag = (dir.transpose() * ca * dir)[(0, 0)].max(0.0);
     // Direction: the covariance of a projected on the plane normal to it, over |a|^2.
