@@ -10,6 +10,20 @@ use kappa::inverse::{AnalyzeSettings, Quiet, analyze_arc};
 use kappa::simulate::{Hidden, Noise, Scenario, run};
 use nalgebra::Vector3;
 
+/// The scenario simulated with 1 m position noise at `seed`.
+fn noisy(p: &kappa::simulate::Prepared, path: &Path, seed: u64) -> kappa::simulate::Simulated {
+    run(
+        p,
+        &Noise {
+            sigma_km: 1e-3,
+            seed,
+            ..Default::default()
+        },
+        path,
+    )
+    .unwrap()
+}
+
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     println!("# Accuracy of `kappa analyze`\n");
@@ -44,16 +58,7 @@ fn main() {
             .unwrap();
         let known = Dynamics::new(parse_gravity_models(&p.scenario.known).unwrap());
         for seed in seeds {
-            let s = run(
-                &p,
-                &Noise {
-                    sigma_km: 1e-3,
-                    seed,
-                    ..Default::default()
-                },
-                &path,
-            )
-            .unwrap();
+            let s = noisy(&p, &path, seed);
             let mut settings = AnalyzeSettings::default();
             settings.candidates.clear();
             let a = analyze_arc(&s.ephemeris, &known, &settings, &Quiet).unwrap();
@@ -103,16 +108,7 @@ fn main() {
     println!("|---|---|---|---|---|---|---|");
     let truth = [1e-10, 2e-10, -1e-10];
     for seed in [2u64, 31, 32] {
-        let s = run(
-            &p,
-            &Noise {
-                sigma_km: 1e-3,
-                seed,
-                ..Default::default()
-            },
-            &path,
-        )
-        .unwrap();
+        let s = noisy(&p, &path, seed);
         let a = analyze_arc(&s.ephemeris, &known, &AnalyzeSettings::default(), &Quiet).unwrap();
         let c = a
             .attribution
@@ -152,16 +148,7 @@ fn main() {
     let mut alarms = 0;
     let trials = 20;
     for seed in 200..200 + trials {
-        let s = run(
-            &p,
-            &Noise {
-                sigma_km: 1e-3,
-                seed,
-                ..Default::default()
-            },
-            &path,
-        )
-        .unwrap();
+        let s = noisy(&p, &path, seed);
         let a = analyze_arc(&s.ephemeris, &known, &settings, &Quiet).unwrap();
         alarms += usize::from(!a.manoeuvres.is_empty());
     }
@@ -229,33 +216,20 @@ fn real_data(root: &Path) {
                 .filter(|e| e.object.starts_with('G'))
             {
                 let (i, _) = e.to_inertial(use_eop.then_some(&eop)).unwrap();
-                let fits = kappa::fit::reference::fit_segments(
-                    &i,
-                    &known,
-                    &kappa::fit::FitSettings {
-                        target_acceleration: false,
-                        ..Default::default()
-                    },
-                    &Default::default(),
-                )
-                .unwrap();
+                let raw =
+                    kappa::inverse::raw_estimate(&i, &known, &AnalyzeSettings::default()).unwrap();
                 let (mut se, mut st) = (0.0, 0.0);
-                let mut j = 0;
-                for f in &fits {
-                    for d in f.samples() {
-                        let ctx = StateContext {
-                            epoch: i.epoch(j),
-                            t_s: d.t_s,
-                            r: d.r,
-                            v: d.v,
-                            mass_kg: 1000.0,
-                        };
-                        let h = d.a - known.acceleration(&ctx);
-                        let tb = sun.acceleration(&ctx) + moon.acceleration(&ctx);
-                        se += (h.norm() - tb.norm()).powi(2);
-                        st += tb.norm_squared();
-                        j += 1;
-                    }
+                for (j, (d, h)) in raw.derivatives.iter().zip(&raw.hidden).enumerate() {
+                    let ctx = StateContext {
+                        epoch: i.epoch(j),
+                        t_s: d.t_s,
+                        r: d.r,
+                        v: d.v,
+                        mass_kg: 1000.0,
+                    };
+                    let tb = sun.acceleration(&ctx) + moon.acceleration(&ctx);
+                    se += (h.norm() - tb.norm()).powi(2);
+                    st += tb.norm_squared();
                 }
                 stats[k].push((se / st).sqrt());
             }

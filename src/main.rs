@@ -645,16 +645,23 @@ fn simulate(args: &SimulateArgs) -> Result<(), Error> {
 }
 
 /// Reads the input, picks one object (rotated to the GCRF when `inertial` and the file is
-/// Earth-fixed), and splits it into arcs of at least the fit's minimum length.
+/// Earth-fixed), and splits it into arcs of at least the fit's minimum length. Also returns
+/// the sha256 of the file's bytes, for reports.
 fn load_arcs(
     file: &Path,
     object: Option<&str>,
     read: &ReadArgs,
     gap_factor: f64,
     inertial: bool,
-) -> Result<Vec<Ephemeris>, Error> {
+) -> Result<(Vec<Ephemeris>, String), Error> {
     let options = read.options()?;
-    let loaded = ephemeris::read(file, &options)?;
+    let bytes = std::fs::read(file).map_err(|source| IngestError::Io {
+        path: file.to_path_buf(),
+        source,
+    })?;
+    let loaded = ephemeris::read_bytes(file, &bytes, &options)?;
+    let sha256 = report::sha256_hex(&bytes);
+    drop(bytes);
     warn_all(&loaded.warnings);
     let mut chosen = ephemeris::select(loaded, object, file)?;
     // The reference orbit is integrated in the GCRF: Earth-fixed input is rotated first.
@@ -719,7 +726,7 @@ fn load_arcs(
             needed: kappa::fit::MIN_SAMPLES,
         }));
     }
-    Ok(arcs_out)
+    Ok((arcs_out, sha256))
 }
 
 /// Validates `--sigma-km`.
@@ -745,7 +752,7 @@ fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTraject
         )),
         None => None,
     };
-    let mut chosen = load_arcs(
+    let (mut chosen, _) = load_arcs(
         file,
         o.object.as_deref(),
         &o.read,
@@ -823,18 +830,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
         Box::new(move |f| report::tables::write_curvature(f, h, origin, &out)),
     ));
     if let Some(p) = &args.plot {
-        let svg = report::plot::curvature_svg(&hist, p)?;
-        files.push((
-            p.clone(),
-            Box::new(move |f| {
-                use std::io::Write;
-                f.write_all(svg.as_bytes())
-                    .map_err(|source| kappa::error::OutputError::Io {
-                        path: p.clone(),
-                        source,
-                    })
-            }),
-        ));
+        files.push(report::text_file(p, report::plot::curvature_svg(&hist, p)?));
     }
     report::write_atomic_all(files)?;
     let flagged = hist
@@ -919,19 +915,8 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         }];
         let kpath = dir.join("curvature.svg");
         let ksvg = report::plot::curvature_svg(&hist, &kpath)?;
-        for (p, text) in [(cpath, svg), (kpath, ksvg)] {
-            files.push((
-                p.clone(),
-                Box::new(move |f| {
-                    use std::io::Write;
-                    f.write_all(text.as_bytes())
-                        .map_err(|source| kappa::error::OutputError::Io {
-                            path: p.clone(),
-                            source,
-                        })
-                }),
-            ));
-        }
+        files.push(report::text_file(&cpath, svg));
+        files.push(report::text_file(&kpath, ksvg));
     }
     report::write_atomic_all(files)?;
     let worst = run.residual.iter().copied().fold(0.0, f64::max);
@@ -1044,7 +1029,7 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
     for p in &paths {
         report::guard_inputs(p, &inputs)?;
     }
-    let arcs = load_arcs(
+    let (arcs, input_sha256) = load_arcs(
         &args.file,
         args.object.as_deref(),
         &args.read,
@@ -1074,11 +1059,7 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
         offsets.push(count);
         count += r.manoeuvres.len();
     }
-    let input_bytes = std::fs::read(&args.file).map_err(|source| IngestError::Io {
-        path: args.file.clone(),
-        source,
-    })?;
-    let report_json = analysis_report(args, &known, &settings, &arcs, &results, &input_bytes);
+    let report_json = analysis_report(args, &known, &settings, &arcs, &results, &input_sha256);
     let hist: Vec<kappa::curvature::CurvatureHistory> =
         results.iter().map(|r| r.curvature.clone()).collect();
     let accel_svg = report::plot::band_panels_svg(
@@ -1114,20 +1095,6 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
         source,
     })?;
     let origin = arcs[0].origin;
-    let text_file = |p: &PathBuf, text: String| -> (PathBuf, report::Filler<'_>) {
-        let path = p.clone();
-        (
-            p.clone(),
-            Box::new(move |f| {
-                use std::io::Write;
-                f.write_all(text.as_bytes())
-                    .map_err(|source| kappa::error::OutputError::Io {
-                        path: path.clone(),
-                        source,
-                    })
-            }),
-        )
-    };
     let (r, o, h) = (&results, &offsets, &hist);
     let (p0, p1) = (&paths[0], &paths[1]);
     let files: Vec<(PathBuf, report::Filler<'_>)> = vec![
@@ -1139,12 +1106,12 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
             paths[1].clone(),
             Box::new(move |f| report::tables::write_curvature(f, h, origin, p1)),
         ),
-        text_file(
+        report::text_file(
             &paths[2],
             serde_json::to_string_pretty(&report_json).expect("JSON of plain data") + "\n",
         ),
-        text_file(&paths[3], accel_svg),
-        text_file(&paths[4], curvature_svg),
+        report::text_file(&paths[3], accel_svg),
+        report::text_file(&paths[4], curvature_svg),
     ];
     report::write_atomic_all(files)?;
     print_analysis(args, &known, &arcs, &results);
@@ -1157,7 +1124,7 @@ fn analysis_report(
     settings: &kappa::inverse::AnalyzeSettings,
     arcs: &[Ephemeris],
     results: &[kappa::inverse::ArcAnalysis],
-    input_bytes: &[u8],
+    input_sha256: &str,
 ) -> serde_json::Value {
     use serde_json::json;
     let e0 = &arcs[0];
@@ -1202,7 +1169,7 @@ fn analysis_report(
         "command": "analyze",
         "inputs": [{
             "path": args.file.display().to_string(),
-            "sha256": report::sha256_hex(input_bytes),
+            "sha256": input_sha256,
             "format": e0.source.format.name(),
             "object": e0.object,
         }],

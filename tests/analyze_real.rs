@@ -11,8 +11,6 @@ mod common;
 use kappa::dynamics::bodies::ThirdBody;
 use kappa::dynamics::{Dynamics, ForceModel, StateContext, parse_gravity_models};
 use kappa::ephemeris::{ReadOptions, read};
-use kappa::fit::FitSettings;
-use kappa::fit::reference::{ReferenceSettings, fit_segments};
 use kappa::frames::EopTable;
 
 /// Per GPS satellite: RMS(|h| - |a_sun + a_moon|) / RMS(|a_sun + a_moon|).
@@ -22,10 +20,7 @@ fn relative_rms(file: &str, with_eop: bool) -> Vec<(String, f64)> {
     let loaded = read(&dir.join(file), &ReadOptions::default()).unwrap();
     let known = Dynamics::new(parse_gravity_models("field:8").unwrap());
     let (sun, moon) = (ThirdBody::sun(), ThirdBody::moon());
-    let settings = FitSettings {
-        target_acceleration: false,
-        ..Default::default()
-    };
+    let settings = kappa::inverse::AnalyzeSettings::default();
     let mut out = Vec::new();
     for e in loaded
         .ephemerides
@@ -33,27 +28,21 @@ fn relative_rms(file: &str, with_eop: bool) -> Vec<(String, f64)> {
         .filter(|e| e.object.starts_with('G'))
     {
         let (inertial, _) = e.to_inertial(with_eop.then_some(&eop)).unwrap();
-        let fits =
-            fit_segments(&inertial, &known, &settings, &ReferenceSettings::default()).unwrap();
+        let raw = kappa::inverse::raw_estimate(&inertial, &known, &settings).unwrap();
+        assert_eq!(raw.derivatives.len(), inertial.len());
         let (mut err2, mut ref2) = (0.0, 0.0);
-        let mut k = 0;
-        for f in &fits {
-            for d in f.samples() {
-                let ctx = StateContext {
-                    epoch: inertial.epoch(k),
-                    t_s: d.t_s,
-                    r: d.r,
-                    v: d.v,
-                    mass_kg: 1000.0,
-                };
-                let hidden = d.a - known.acceleration(&ctx);
-                let third = sun.acceleration(&ctx) + moon.acceleration(&ctx);
-                err2 += (hidden.norm() - third.norm()).powi(2);
-                ref2 += third.norm_squared();
-                k += 1;
-            }
+        for (k, (d, hidden)) in raw.derivatives.iter().zip(&raw.hidden).enumerate() {
+            let ctx = StateContext {
+                epoch: inertial.epoch(k),
+                t_s: d.t_s,
+                r: d.r,
+                v: d.v,
+                mass_kg: 1000.0,
+            };
+            let third = sun.acceleration(&ctx) + moon.acceleration(&ctx);
+            err2 += (hidden.norm() - third.norm()).powi(2);
+            ref2 += third.norm_squared();
         }
-        assert_eq!(k, inertial.len());
         out.push((e.object.clone(), (err2 / ref2).sqrt()));
     }
     out

@@ -51,6 +51,15 @@ fn rot_x(a: f64) -> Matrix3<f64> {
     Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 }
 
+/// Period of the osculating orbit of a state (vis-viva), s; None when the state is unbound.
+pub fn period_s(r: &Vector3<f64>, v: &Vector3<f64>, mu: f64) -> Option<f64> {
+    let energy = 0.5 * v.norm_squared() - mu / r.norm();
+    (energy < 0.0).then(|| {
+        let a = -mu / (2.0 * energy);
+        std::f64::consts::TAU * (a * a * a / mu).sqrt()
+    })
+}
+
 /// R3(raan) R1(i) R3(argp).
 pub fn perifocal_to_inertial(raan: f64, i: f64, argp: f64) -> Matrix3<f64> {
     rot_z(raan) * rot_x(i) * rot_z(argp)

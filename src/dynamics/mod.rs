@@ -56,6 +56,20 @@ pub struct StateContext {
     pub mass_kg: f64,
 }
 
+impl StateContext {
+    /// The context of an integrator state `y` = (r, v, ...) at `t_s` seconds from `epoch`
+    /// (nanosecond-rounded), with the given mass.
+    pub fn from_state(epoch: Epoch, t_s: f64, y: &[f64], mass_kg: f64) -> StateContext {
+        StateContext {
+            epoch: crate::ephemeris::time::add_ns(epoch, (t_s * 1e9).round() as i64),
+            t_s,
+            r: Vector3::new(y[0], y[1], y[2]),
+            v: Vector3::new(y[3], y[4], y[5]),
+            mass_kg,
+        }
+    }
+}
+
 /// A force model. Accelerations are km/s^2 in the inertial Earth-centred frame.
 pub trait ForceModel: Send + Sync {
     /// A short name for reports (`two-body`, `zonal:6`, `sun`, ...).
@@ -124,6 +138,17 @@ impl Dynamics {
     /// Total acceleration.
     pub fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
         self.models.iter().map(|m| m.acceleration(ctx)).sum()
+    }
+
+    /// Total partial derivatives (d a / d r, d a / d v): the sum of the models' own.
+    pub fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
+        for m in &self.models {
+            let (r, v) = m.partials(ctx);
+            gr += r;
+            gv += v;
+        }
+        (gr, gv)
     }
 
     /// Total mass flow.

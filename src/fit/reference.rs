@@ -84,13 +84,7 @@ type StateAndStm = (Vector6<f64>, Matrix6<f64>);
 
 impl StmRhs<'_> {
     fn context(&self, t: f64, y: &[f64]) -> StateContext {
-        StateContext {
-            epoch: add_ns(self.epoch, (t * 1e9).round() as i64),
-            t_s: t,
-            r: Vector3::new(y[0], y[1], y[2]),
-            v: Vector3::new(y[3], y[4], y[5]),
-            mass_kg: 1000.0,
-        }
+        StateContext::from_state(self.epoch, t, y, 1000.0)
     }
 }
 
@@ -98,12 +92,7 @@ impl ODE<f64, State42> for StmRhs<'_> {
     fn diff(&self, t: f64, y: &State42, d: &mut State42) {
         let ctx = self.context(t, y);
         let a = self.models.acceleration(&ctx);
-        let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
-        for m in &self.models.models {
-            let (r, v) = m.partials(&ctx);
-            gr += r;
-            gv += v;
-        }
+        let (gr, gv) = self.models.partials(&ctx);
         d[..3].copy_from_slice(&y[3..6]);
         d[3] = a.x;
         d[4] = a.y;
@@ -249,12 +238,7 @@ pub fn fit_reference_orbit(
         v.push(ctx.v);
         a.push(models.acceleration(&ctx));
         // Jerk of the reference: (d a / d r) v + (d a / d v) a.
-        let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
-        for m in &models.models {
-            let (pr, pv) = m.partials(&ctx);
-            gr += pr;
-            gv += pv;
-        }
+        let (gr, gv) = models.partials(&ctx);
         j.push(gr * ctx.v + gv * models.acceleration(&ctx));
     }
     Ok(Reference {
@@ -267,6 +251,13 @@ pub fn fit_reference_orbit(
         rms_residual_km: rms,
         model: models.name(),
     })
+}
+
+/// The effective window of an acceleration estimate: the window T over which a quadratic fit
+/// to samples of noise `sigma_km` every `dt_s` would have the per-axis acceleration variance
+/// `accel_variance` (km^2/s^4): T = (720 sigma^2 dt / s_a^2)^(1/5) (THEORY section 8).
+pub fn effective_window_s(sigma_km: f64, dt_s: f64, accel_variance: f64) -> f64 {
+    (720.0 * sigma_km * sigma_km * dt_s / accel_variance).powf(0.2)
 }
 
 /// The full reference-orbit fit: reference orbit, then the smoothed residual.
@@ -323,7 +314,7 @@ pub fn smooth_residual(
             var += s.norm_squared() / 3.0;
             cnt += 1.0;
         }
-        (720.0 * sigma * sigma * dt / (var / cnt)).powf(0.2)
+        effective_window_s(sigma, dt, var / cnt)
     };
     // The cap never goes below a few sample steps: sparser data (GNSS orbits every 15 min)
     // cannot resolve a shorter window at all.
@@ -459,14 +450,8 @@ pub fn fit_segments(
     let period = {
         let dt = e.t_s(1) - e.t_s(0);
         let v = (e.positions[1] - e.positions[0]) / dt;
-        let r = (0.5 * (e.positions[1] + e.positions[0])).norm();
-        let energy = 0.5 * v.norm_squared() - crate::dynamics::MU_EARTH / r;
-        if energy < 0.0 && dt > 0.0 {
-            let a = -crate::dynamics::MU_EARTH / (2.0 * energy);
-            std::f64::consts::TAU * (a * a * a / crate::dynamics::MU_EARTH).sqrt()
-        } else {
-            0.0
-        }
+        let r = 0.5 * (e.positions[1] + e.positions[0]);
+        crate::dynamics::kepler::period_s(&r, &v, crate::dynamics::MU_EARTH).unwrap_or(0.0)
     };
     let segment = reference_settings
         .max_segment_s

@@ -24,7 +24,6 @@ use crate::dynamics::local::{LocalFrame, rtn};
 use crate::dynamics::nongrav::{Drag, Shadow, Srp};
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
 use crate::ephemeris::Ephemeris;
-use crate::ephemeris::time::add_ns;
 
 use super::InverseError;
 
@@ -274,13 +273,7 @@ struct Rhs<'a> {
 
 impl Rhs<'_> {
     fn context(&self, t: f64, y: &[f64]) -> StateContext {
-        StateContext {
-            epoch: add_ns(self.epoch, (t * 1e9).round() as i64),
-            t_s: t,
-            r: Vector3::new(y[0], y[1], y[2]),
-            v: Vector3::new(y[3], y[4], y[5]),
-            mass_kg: 1000.0,
-        }
+        StateContext::from_state(self.epoch, t, y, 1000.0)
     }
 
     /// Known, hidden acceleration and the basis columns of the linear parameters.
@@ -786,13 +779,7 @@ pub fn fit(
                 }
             }
             let known_a = known.acceleration(&ctx);
-            let mut gr = Matrix3::zeros();
-            let mut gv = Matrix3::zeros();
-            for m in &known.models {
-                let (pr, pv) = m.partials(&ctx);
-                gr += pr;
-                gv += pv;
-            }
+            let (gr, gv) = known.partials(&ctx);
             sol.r.push(r);
             sol.v.push(v);
             sol.a_known.push(known_a);

@@ -27,7 +27,7 @@ use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
 
 use crate::curvature::{self, CurvatureHistory};
 use crate::dynamics::local::{LocalFrame, rtn};
-use crate::dynamics::{Dynamics, MU_EARTH, StateContext};
+use crate::dynamics::{Dynamics, MU_EARTH, StateContext, kepler};
 use crate::ephemeris::{Ephemeris, time};
 use crate::fit::reference::{self, Reference, ReferenceSettings};
 use crate::fit::{Derivatives, FitError, FitSettings, NoiseEstimate, SmoothTrajectory};
@@ -241,18 +241,30 @@ fn window_of(fit: &SmoothTrajectory, d: &[Derivatives]) -> f64 {
         .map(|x| x.sigma(2).norm_squared() / 3.0)
         .sum::<f64>()
         / d.len() as f64;
-    let s = fit.noise.sigma_km;
-    (720.0 * s * s * fit.h_s / var).powf(0.2)
+    reference::effective_window_s(fit.noise.sigma_km, fit.h_s, var)
 }
 
 /// The raw estimate: per sample, the smoothed acceleration minus the known model at the
-/// smoothed position, with the fit's 1-sigma. Also the effective window and the fits.
-struct Evidence {
-    d: Vec<Derivatives>,
-    hidden: Vec<Vector3<f64>>,
-    sigma: Vec<Vector3<f64>>,
-    window_s: f64,
-    noise: NoiseEstimate,
+/// smoothed position, with the fit's 1-sigma; also the fits' mean effective window.
+pub struct Evidence {
+    /// The fitted r, v, a, jerk per sample.
+    pub derivatives: Vec<Derivatives>,
+    /// a - a_model(r), km/s^2 (inertial), and its 1-sigma per axis.
+    pub hidden: Vec<Vector3<f64>>,
+    pub sigma: Vec<Vector3<f64>>,
+    pub window_s: f64,
+    pub noise: NoiseEstimate,
+}
+
+/// The raw estimate of step 1: the reference-orbit smoothing of `e` (inertial,
+/// Earth-centred) against `known`, with the settings' fit and reference options.
+pub fn raw_estimate(
+    e: &Ephemeris,
+    known: &Dynamics,
+    settings: &AnalyzeSettings,
+) -> Result<Evidence, InverseError> {
+    let fits = reference::fit_segments(e, known, &settings.fit, &settings.reference)?;
+    Ok(evidence(e, known, &fits, None))
 }
 
 fn evidence(
@@ -288,21 +300,12 @@ fn evidence(
     let total: usize = windows.iter().map(|w| w.1).sum();
     let window_s = windows.iter().map(|w| w.0 * w.1 as f64).sum::<f64>() / total as f64;
     Evidence {
-        d,
+        derivatives: d,
         hidden,
         sigma,
         window_s,
         noise: fits[0].noise.clone(),
     }
-}
-
-/// Orbital period from a state (vis-viva), s; None when unbound.
-fn period_s(r: &Vector3<f64>, v: &Vector3<f64>) -> Option<f64> {
-    let energy = 0.5 * v.norm_squared() - MU_EARTH / r.norm();
-    (energy < 0.0).then(|| {
-        let a = -MU_EARTH / (2.0 * energy);
-        std::f64::consts::TAU * (a * a * a / MU_EARTH).sqrt()
-    })
 }
 
 /// Cuts the arc into batch segments no longer than `len_s`, moving cuts out of the
@@ -346,9 +349,8 @@ pub fn analyze_arc(
     let t: Vec<f64> = e.times_s();
     let n = e.len();
     observer.stage("reference-orbit smoothing");
-    let fits = reference::fit_segments(e, known, &settings.fit, &settings.reference)?;
-    let raw = evidence(e, known, &fits, None);
-    let frames: Vec<Matrix3<f64>> = raw.d.iter().map(|x| rtn_of(&x.r, &x.v)).collect();
+    let raw = raw_estimate(e, known, settings)?;
+    let frames: Vec<Matrix3<f64>> = raw.derivatives.iter().map(|x| rtn_of(&x.r, &x.v)).collect();
     let raw_rtn: Vec<Vector3<f64>> = (0..n)
         .map(|i| frames[i].transpose() * raw.hidden[i])
         .collect();
@@ -381,12 +383,12 @@ pub fn analyze_arc(
     let mut guesses: Vec<(f64, f64)> = first.candidates.iter().map(edges_of).collect();
     detections.push(first);
     // Batch segments.
-    let len_s = settings.segment_s.unwrap_or_else(|| {
-        let p = period_s(&raw.d[0].r, &raw.d[0].v).unwrap_or(0.0);
-        (3.0 * p).max(21_600.0)
-    });
+    let orbit_period = kepler::period_s(&raw.derivatives[0].r, &raw.derivatives[0].v, MU_EARTH);
+    let len_s = settings
+        .segment_s
+        .unwrap_or_else(|| (3.0 * orbit_period.unwrap_or(0.0)).max(21_600.0));
     let margin = raw.window_s.max(3.0 * dt);
-    let period = period_s(&raw.d[0].r, &raw.d[0].v).unwrap_or(5400.0);
+    let period = orbit_period.unwrap_or(5400.0);
     let mut solution: Option<BatchSolution> = None;
     let mut edges: Vec<Edges> = Vec::new();
     for pass in 0..settings.max_passes.max(1) {
@@ -398,7 +400,7 @@ pub fn analyze_arc(
         // Confirmation: the segments with candidates, edges held (linear in the burn
         // accelerations, so it converges in two or three iterations), then a Wald test of
         // each burn with its covariance inflated by the detector's scale.
-        let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
+        let segments = make_segments(e, &raw.derivatives, &bounds, &guesses, settings.burn_frame);
         let busy_segments: Vec<Segment> = segments
             .iter()
             .filter(|s| !s.burns.is_empty())
@@ -428,9 +430,9 @@ pub fn analyze_arc(
         // burns (a long segment lets the known model's errors pull the edges), then the whole
         // arc with the edges held there.
         observer.stage(&format!("burn edges, pass {}", pass + 1));
-        edges = refine_edges(e, known, &raw.d, &guesses, period, settings);
+        edges = refine_edges(e, known, &raw.derivatives, &guesses, period, settings);
         guesses = edges.iter().map(|x| x.edges).collect();
-        let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
+        let segments = make_segments(e, &raw.derivatives, &bounds, &guesses, settings.burn_frame);
         observer.stage(&format!("batch fit, pass {}", pass + 1));
         let held_edges = BatchSettings {
             fit_edges: false,
@@ -449,7 +451,8 @@ pub fn analyze_arc(
                 .filter(|b| significant(b))
                 .map(|b| (b.burn.start_s, b.burn.stop_s))
                 .collect();
-            let segments = make_segments(e, &raw.d, &bounds, &guesses, settings.burn_frame);
+            let segments =
+                make_segments(e, &raw.derivatives, &bounds, &guesses, settings.burn_frame);
             sol = batch::fit(e, known, &segments, &settings.forced, &held_edges)?;
             attach_edges(&mut sol, &edges);
         }
@@ -505,7 +508,7 @@ pub fn analyze_arc(
         .filter(|m| {
             *m != Empirical::Drag
                 || raw
-                    .d
+                    .derivatives
                     .iter()
                     .any(|x| x.r.norm() - crate::dynamics::R_EARTH < 1500.0)
         })
@@ -543,7 +546,7 @@ pub fn analyze_arc(
     observer.stage("final smoothing");
     let fin_fits = smooth_about(e, &sol, known, settings)?;
     let fin = evidence(e, known, &fin_fits, None);
-    let hist = curvature::from_derivatives(&e.object, &e.frame.name, &fin.d);
+    let hist = curvature::from_derivatives(&e.object, &e.frame.name, &fin.derivatives);
     let manoeuvres: Vec<Manoeuvre> = sol
         .burns
         .iter()
@@ -575,12 +578,12 @@ pub fn analyze_arc(
         let ctx = StateContext {
             epoch: e.epoch(i),
             t_s: t[i],
-            r: raw.d[i].r,
-            v: raw.d[i].v,
+            r: raw.derivatives[i].r,
+            v: raw.derivatives[i].v,
             mass_kg: 1000.0,
         };
         let a_model = known.acceleration(&ctx);
-        let a_obs = raw.d[i].a;
+        let a_obs = raw.derivatives[i].a;
         let (mut normal_part, mut tangential_part) = (None, None);
         if let Some(tan) = cs.tangent {
             let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
@@ -615,7 +618,7 @@ pub fn analyze_arc(
             manoeuvre: man,
         });
     }
-    let residual = summarise(&sol, &samples, &frames);
+    let residual = summarise(&sol, &samples);
     Ok(ArcAnalysis {
         object: e.object.clone(),
         frame: e.frame.name.clone(),
@@ -872,26 +875,17 @@ fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64)
     }
 }
 
-fn summarise(
-    sol: &BatchSolution,
-    samples: &[AccelSample],
-    frames: &[Matrix3<f64>],
-) -> ResidualSummary {
+fn summarise(sol: &BatchSolution, samples: &[AccelSample]) -> ResidualSummary {
     let free: Vec<&AccelSample> = samples.iter().filter(|s| s.manoeuvre.is_none()).collect();
     let k = free.len().max(1) as f64;
     let mut rms = [0.0; 3];
     let mut mean = [0.0; 3];
     let mut ratio = [0.0; 3];
-    for (s, m) in samples.iter().zip(frames) {
-        if s.manoeuvre.is_some() {
-            continue;
-        }
-        let _ = m;
-        let sig = s.sigma_rtn;
+    for s in &free {
         for j in 0..3 {
             rms[j] += s.rtn[j] * s.rtn[j];
             mean[j] += s.rtn[j];
-            ratio[j] += (s.rtn[j] / sig[j].max(1e-300)).powi(2);
+            ratio[j] += (s.rtn[j] / s.sigma_rtn[j].max(1e-300)).powi(2);
         }
     }
     ResidualSummary {

@@ -51,6 +51,19 @@ where
 /// A file-filling function for [`write_atomic_all`].
 pub type Filler<'a> = Box<dyn FnOnce(&mut fs::File) -> Result<(), OutputError> + 'a>;
 
+/// A [`Filler`] that writes `text` to `path` (an SVG, a JSON report), with the I/O error
+/// located at `path`.
+pub fn text_file(path: &Path, text: String) -> (PathBuf, Filler<'static>) {
+    let at = path.to_path_buf();
+    (
+        path.to_path_buf(),
+        Box::new(move |f| {
+            f.write_all(text.as_bytes())
+                .map_err(|source| OutputError::Io { path: at, source })
+        }),
+    )
+}
+
 /// Writes several files so that either all appear or none: each is filled into a temporary
 /// file beside its destination, and only when all succeeded are they renamed into place.
 pub fn write_atomic_all(files: Vec<(PathBuf, Filler<'_>)>) -> Result<(), OutputError> {

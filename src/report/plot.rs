@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::curvature::CurvatureHistory;
@@ -15,6 +16,61 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> OutputError {
         format: "svg".into(),
         reason: e.to_string(),
     }
+}
+
+/// A chart of one drawing area.
+type TimeChart<'a, 'b> =
+    ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The axes every plot here shares: time in hours on x, a value on y with `decimals` in
+/// scientific notation, the mesh drawn.
+#[allow(clippy::too_many_arguments)]
+fn time_chart<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    caption_size: u32,
+    t: (f64, f64),
+    y: (f64, f64),
+    y_desc: Option<&str>,
+    decimals: usize,
+    path: &Path,
+) -> Result<TimeChart<'a, 'b>, OutputError> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(10)
+        .caption(caption, ("sans-serif", caption_size))
+        .x_label_area_size(35)
+        .y_label_area_size(90)
+        .build_cartesian_2d(t.0..t.1.max(t.0 + 1e-9), y.0..y.1)
+        .map_err(|e| plot_err(path, e))?;
+    let formatter = |v: &f64| format!("{v:.decimals$e}");
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("time (h)").y_label_formatter(&formatter);
+    if let Some(d) = y_desc {
+        mesh.y_desc(d);
+    }
+    mesh.draw().map_err(|e| plot_err(path, e))?;
+    Ok(chart)
+}
+
+/// A value (blue line) with its 1-sigma band, from points (t, value, sigma) in the chart's
+/// units.
+fn draw_band(
+    chart: &mut TimeChart<'_, '_>,
+    points: &[(f64, f64, f64)],
+    path: &Path,
+) -> Result<(), OutputError> {
+    let band: Vec<(f64, f64)> = points
+        .iter()
+        .map(|p| (p.0, p.1 + p.2))
+        .chain(points.iter().rev().map(|p| (p.0, p.1 - p.2)))
+        .collect();
+    chart
+        .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2))))
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.1)), &BLUE))
+        .map_err(|e| plot_err(path, e))?;
+    Ok(())
 }
 
 /// Renders the SVG text of the curvature plot (two panels).
@@ -46,31 +102,18 @@ pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, O
                 (a.min(p.1 - p.2), b.max(p.1 + p.2))
             });
             let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
-            let mut chart = ChartBuilder::on(panel)
-                .margin(10)
-                .caption(label, ("sans-serif", 18))
-                .x_label_area_size(35)
-                .y_label_area_size(90)
-                .build_cartesian_2d(t0..t1.max(t0 + 1e-9), (lo - pad)..(hi + pad))
-                .map_err(|e| plot_err(path, e))?;
-            chart
-                .configure_mesh()
-                .x_desc("time (h)")
-                .y_label_formatter(&|v| format!("{v:.4e}"))
-                .draw()
-                .map_err(|e| plot_err(path, e))?;
+            let mut chart = time_chart(
+                panel,
+                label,
+                18,
+                (t0, t1),
+                (lo - pad, hi + pad),
+                None,
+                4,
+                path,
+            )?;
             for arc in &data {
-                let band: Vec<(f64, f64)> = arc
-                    .iter()
-                    .map(|p| (p.0, p.1 + p.2))
-                    .chain(arc.iter().rev().map(|p| (p.0, p.1 - p.2)))
-                    .collect();
-                chart
-                    .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2))))
-                    .map_err(|e| plot_err(path, e))?;
-                chart
-                    .draw_series(LineSeries::new(arc.iter().map(|p| (p.0, p.1)), &BLUE))
-                    .map_err(|e| plot_err(path, e))?;
+                draw_band(&mut chart, arc, path)?;
             }
         }
         root.present().map_err(|e| plot_err(path, e))?;
@@ -102,20 +145,16 @@ pub fn series_svg(
         let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
         let (lo, hi) = if lo > hi { (0.0, 1.0) } else { (lo, hi) };
         let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
-        let mut chart = ChartBuilder::on(&root)
-            .margin(10)
-            .caption(title, ("sans-serif", 18))
-            .x_label_area_size(35)
-            .y_label_area_size(90)
-            .build_cartesian_2d(t0..t1.max(t0 + 1e-9), (lo - pad)..(hi + pad))
-            .map_err(|e| plot_err(path, e))?;
-        chart
-            .configure_mesh()
-            .x_desc("time (h)")
-            .y_desc(y_label)
-            .y_label_formatter(&|v| format!("{v:.3e}"))
-            .draw()
-            .map_err(|e| plot_err(path, e))?;
+        let mut chart = time_chart(
+            &root,
+            title,
+            18,
+            (t0, t1),
+            (lo - pad, hi + pad),
+            Some(y_label),
+            3,
+            path,
+        )?;
         let colors = [RED, GREEN, BLUE, BLACK, MAGENTA, CYAN];
         for (k, (name, values)) in series.iter().enumerate() {
             let c = colors[k % colors.len()];
@@ -176,19 +215,7 @@ pub fn band_panels_svg(
             });
             let pad = ((hi - lo) * 0.08).max(hi.abs() * 1e-9).max(1e-300);
             let (lo, hi) = (lo - pad, hi + pad);
-            let mut chart = ChartBuilder::on(area)
-                .margin(10)
-                .caption(&panel.label, ("sans-serif", 16))
-                .x_label_area_size(35)
-                .y_label_area_size(90)
-                .build_cartesian_2d(t0..t1.max(t0 + 1e-9), lo..hi)
-                .map_err(|e| plot_err(path, e))?;
-            chart
-                .configure_mesh()
-                .x_desc("time (h)")
-                .y_label_formatter(&|v| format!("{v:.3e}"))
-                .draw()
-                .map_err(|e| plot_err(path, e))?;
+            let mut chart = time_chart(area, &panel.label, 16, (t0, t1), (lo, hi), None, 3, path)?;
             for (a, b) in shaded_s {
                 chart
                     .draw_series(std::iter::once(Rectangle::new(
@@ -205,20 +232,9 @@ pub fn band_panels_svg(
                         RGBColor(150, 150, 150),
                     ))
                     .map_err(|e| plot_err(path, e))?;
-                let band: Vec<(f64, f64)> = arc
-                    .iter()
-                    .map(|p| (p.0 / 3600.0, p.1 + p.2))
-                    .chain(arc.iter().rev().map(|p| (p.0 / 3600.0, p.1 - p.2)))
-                    .collect();
-                chart
-                    .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2))))
-                    .map_err(|e| plot_err(path, e))?;
-                chart
-                    .draw_series(LineSeries::new(
-                        arc.iter().map(|p| (p.0 / 3600.0, p.1)),
-                        &BLUE,
-                    ))
-                    .map_err(|e| plot_err(path, e))?;
+                let hours: Vec<(f64, f64, f64)> =
+                    arc.iter().map(|p| (p.0 / 3600.0, p.1, p.2)).collect();
+                draw_band(&mut chart, &hours, path)?;
             }
         }
         root.present().map_err(|e| plot_err(path, e))?;

@@ -49,7 +49,7 @@ use crate::dynamics::kepler::Elements;
 use crate::dynamics::nongrav::{ConstantAccel, Drag, Sail, Srp, Thrust, ThrustArc};
 use crate::dynamics::special::{Cr3bp, Hill};
 use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH, StateContext};
-use crate::ephemeris::time::{self, add_ns};
+use crate::ephemeris::time;
 use crate::ephemeris::{Ephemeris, Format, Frame, Source};
 use crate::error::{Column, InputError, InputErrorKind};
 
@@ -434,13 +434,7 @@ struct Rhs<'a> {
 
 impl Rhs<'_> {
     fn context(&self, t: f64, y: &State7) -> StateContext {
-        StateContext {
-            epoch: add_ns(self.epoch, (t * 1e9).round() as i64),
-            t_s: t,
-            r: Vector3::new(y[0], y[1], y[2]),
-            v: Vector3::new(y[3], y[4], y[5]),
-            mass_kg: y[6],
-        }
+        StateContext::from_state(self.epoch, t, y, y[6])
     }
 }
 
