@@ -28,6 +28,9 @@ pub enum Error {
     /// Hidden-acceleration recovery, manoeuvre detection, attribution.
     #[error(transparent)]
     Inverse(#[from] crate::inverse::InverseError),
+    /// Thrust-feasibility screening (never an "infeasible" verdict, which is a result).
+    #[error(transparent)]
+    Feasibility(#[from] crate::feasibility::FeasibilityError),
     /// A feature named on the command line that this version does not have yet.
     #[error("{feature} is not available in this version: {advice}")]
     NotYet {
@@ -292,3 +295,76 @@ pub enum OutputError {
 
 /// Result alias of the crate.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// A TOML document being validated: turns byte offsets and keys into located
+/// [`InputError`]s, for scenario and capability files alike.
+pub struct TomlSource<'a> {
+    pub path: &'a std::path::Path,
+    pub text: &'a str,
+    /// What the file is, for messages ("scenario", "capability").
+    pub what: &'static str,
+}
+
+impl TomlSource<'_> {
+    /// The 1-based (line, column) of a byte offset.
+    pub fn locate(&self, offset: usize) -> (usize, usize) {
+        let before = &self.text[..offset.min(self.text.len())];
+        let line = before.matches('\n').count() + 1;
+        let col = offset - before.rfind('\n').map_or(0, |p| p + 1) + 1;
+        (line, col)
+    }
+
+    /// The (line, column) of the first occurrence of `key`, (0, 0) when absent.
+    pub fn find(&self, key: &str) -> (usize, usize) {
+        self.text
+            .find(key)
+            .map(|o| self.locate(o))
+            .unwrap_or((0, 0))
+    }
+
+    /// An error at (line, column).
+    pub fn error(
+        &self,
+        line: usize,
+        col: usize,
+        found: &str,
+        expected: impl Into<String>,
+    ) -> InputError {
+        InputError::new(
+            InputErrorKind::Malformed,
+            self.path,
+            line,
+            Some(Column::At {
+                column: col,
+                name: self.what.into(),
+            }),
+            found,
+            expected,
+        )
+    }
+
+    /// An error at the first occurrence of `key`.
+    pub fn error_at_key(&self, key: &str, found: &str, expected: impl Into<String>) -> InputError {
+        let (l, c) = self.find(key);
+        self.error(l, c, found, expected)
+    }
+
+    /// Deserialises the document, locating a syntax or schema error.
+    pub fn parse<T: serde::de::DeserializeOwned>(&self) -> Result<T, InputError> {
+        toml::from_str(self.text).map_err(|e| {
+            let (line, col, found) = match e.span() {
+                Some(s) => {
+                    let (l, c) = self.locate(s.start);
+                    (l, c, self.text.get(s.clone()).unwrap_or("").to_string())
+                }
+                None => (0, 0, String::new()),
+            };
+            self.error(
+                line,
+                col,
+                &found,
+                format!("a valid {} ({})", self.what, e.message()),
+            )
+        })
+    }
+}

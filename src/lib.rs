@@ -63,6 +63,7 @@ pub mod curvature;
 pub mod dynamics;
 pub mod ephemeris;
 pub mod error;
+pub mod feasibility;
 pub mod fit;
 pub mod frames;
 pub mod fundamental;

@@ -51,7 +51,7 @@ use crate::dynamics::special::{Cr3bp, Hill};
 use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH, StateContext};
 use crate::ephemeris::time;
 use crate::ephemeris::{Ephemeris, Format, Frame, Source};
-use crate::error::{Column, InputError, InputErrorKind};
+use crate::error::{InputError, InputErrorKind};
 
 /// Integrator settings.
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -201,28 +201,6 @@ impl From<InputError> for SimulateError {
     }
 }
 
-fn scenario_error(
-    path: &Path,
-    text: &str,
-    line: usize,
-    col: usize,
-    found: &str,
-    expected: impl Into<String>,
-) -> InputError {
-    let _ = text;
-    InputError::new(
-        InputErrorKind::Malformed,
-        path,
-        line,
-        Some(Column::At {
-            column: col,
-            name: "scenario".into(),
-        }),
-        found,
-        expected,
-    )
-}
-
 /// A parsed scenario with its dynamics built.
 pub struct Prepared {
     pub scenario: Scenario,
@@ -251,35 +229,15 @@ impl Scenario {
 
     /// Parses scenario text (`path` for messages).
     pub fn parse(path: &Path, text: &str) -> Result<Prepared, SimulateError> {
-        let locate = |offset: usize| {
-            let before = &text[..offset.min(text.len())];
-            let line = before.matches('\n').count() + 1;
-            let col = offset - before.rfind('\n').map_or(0, |p| p + 1) + 1;
-            (line, col)
+        let src = crate::error::TomlSource {
+            path,
+            text,
+            what: "scenario",
         };
-        let scenario: Scenario = toml::from_str(text).map_err(|e| {
-            let (line, col, found) = match e.span() {
-                Some(s) => {
-                    let (l, c) = locate(s.start);
-                    (l, c, text.get(s.clone()).unwrap_or("").to_string())
-                }
-                None => (0, 0, String::new()),
-            };
-            scenario_error(
-                path,
-                text,
-                line,
-                col,
-                &found,
-                format!("a valid scenario ({})", e.message()),
-            )
-        })?;
-        let find = |key: &str| text.find(key).map(&locate).unwrap_or((0, 0));
+        let scenario: Scenario = src.parse()?;
         let epoch = time::parse_epoch_with_scale(&scenario.epoch).ok_or_else(|| {
-            let (l, c) = find("epoch");
-            scenario_error(
-                path,
-                text,
+            let (l, c) = src.find("epoch");
+            src.error(
                 l,
                 c,
                 &scenario.epoch,
@@ -290,15 +248,8 @@ impl Scenario {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                let (l, c) = find(key);
-                Err(scenario_error(
-                    path,
-                    text,
-                    l,
-                    c,
-                    &v.to_string(),
-                    format!("{key} > 0"),
-                ))
+                let (l, c) = src.find(key);
+                Err(src.error(l, c, &v.to_string(), format!("{key} > 0")))
             }
         };
         positive(scenario.span_s, "span_s")?;
@@ -306,34 +257,27 @@ impl Scenario {
         positive(scenario.mass_kg, "mass_kg")?;
         let known: Vec<Box<dyn ForceModel>> = match scenario.world {
             World::Earth => dynamics::parse_gravity_models(&scenario.known).map_err(|e| {
-                let (l, c) = find("known");
-                scenario_error(path, text, l, c, &e.text, e.to_string())
+                let (l, c) = src.find("known");
+                src.error(l, c, &e.text, e.to_string())
             })?,
             World::Cr3bp | World::Hill if !scenario.known.trim().is_empty() => {
-                let (l, c) = find("known");
-                return Err(scenario_error(
-                    path,
-                    text,
-                    l,
-                    c,
-                    &scenario.known,
-                    "no `known` list: the CR3BP or Hill dynamics are the known model",
-                )
-                .into());
+                let (l, c) = src.find("known");
+                return Err(src
+                    .error(
+                        l,
+                        c,
+                        &scenario.known,
+                        "no `known` list: the CR3BP or Hill dynamics are the known model",
+                    )
+                    .into());
             }
             World::Cr3bp => vec![Box::new(Cr3bp::earth_moon())],
             World::Hill => {
                 let Some(h) = scenario.hill else {
-                    let (l, c) = find("world");
-                    return Err(scenario_error(
-                        path,
-                        text,
-                        l,
-                        c,
-                        "hill",
-                        "a [hill] table with target_a_km",
-                    )
-                    .into());
+                    let (l, c) = src.find("world");
+                    return Err(src
+                        .error(l, c, "hill", "a [hill] table with target_a_km")
+                        .into());
                 };
                 positive(h.target_a_km, "target_a_km")?;
                 vec![Box::new(Hill {
@@ -354,16 +298,15 @@ impl Scenario {
                             || a.thrust_n.is_nan()
                             || a.thrust_n < 0.0
                         {
-                            let (l, c) = find("arcs");
-                            return Err(scenario_error(
-                                path,
-                                text,
-                                l,
-                                c,
-                                &format!("{a:?}"),
-                                "stop_s > start_s, thrust_n >= 0 and a non-zero direction",
-                            )
-                            .into());
+                            let (l, c) = src.find("arcs");
+                            return Err(src
+                                .error(
+                                    l,
+                                    c,
+                                    &format!("{a:?}"),
+                                    "stop_s > start_s, thrust_n >= 0 and a non-zero direction",
+                                )
+                                .into());
                         }
                     }
                     hidden.push(Box::new(Thrust { arcs: arcs.clone() }));
@@ -371,8 +314,8 @@ impl Scenario {
                 Hidden::Srp(_) | Hidden::Sail(_) | Hidden::Drag(_) | Hidden::Gravity { .. }
                     if scenario.world != World::Earth =>
                 {
-                    let (l, c) = find("[[hidden]]");
-                    return Err(scenario_error(path, text, l, c, &format!("{h:?}"), "thrust or constant-accel hidden forces in the CR3BP and Hill worlds (the others need Earth-centred inertial states)").into());
+                    let (l, c) = src.find("[[hidden]]");
+                    return Err(src.error(l, c, &format!("{h:?}"), "thrust or constant-accel hidden forces in the CR3BP and Hill worlds (the others need Earth-centred inertial states)").into());
                 }
                 Hidden::Srp(s) => hidden.push(Box::new(*s)),
                 Hidden::Sail(s) => hidden.push(Box::new(*s)),
@@ -380,8 +323,8 @@ impl Scenario {
                 Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),
                 Hidden::Gravity { spec } => {
                     let models = dynamics::parse_gravity_models(spec).map_err(|e| {
-                        let (l, c) = find("spec");
-                        scenario_error(path, text, l, c, &e.text, e.to_string())
+                        let (l, c) = src.find("spec");
+                        src.error(l, c, &e.text, e.to_string())
                     })?;
                     // parse_gravity_models always starts with two-body: drop it here.
                     hidden.extend(models.into_iter().skip(1));
@@ -395,22 +338,21 @@ impl Scenario {
             } => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
             Initial::Normalised { position, velocity } => {
                 if scenario.world != World::Cr3bp {
-                    let (l, c) = find("normalised");
-                    return Err(scenario_error(
-                        path,
-                        text,
-                        l,
-                        c,
-                        "normalised",
-                        "a normalised initial state only in the cr3bp world",
-                    )
-                    .into());
+                    let (l, c) = src.find("normalised");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            "normalised",
+                            "a normalised initial state only in the cr3bp world",
+                        )
+                        .into());
                 }
                 Cr3bp::earth_moon().to_km(&Vector3::from(*position), &Vector3::from(*velocity))
             }
             Initial::Keplerian(el) => el.to_state(MU_EARTH).map_err(|e| {
-                let (l, c) = find("keplerian");
-                scenario_error(path, text, l, c, &format!("{el:?}"), e.to_string())
+                let (l, c) = src.find("keplerian");
+                src.error(l, c, &format!("{el:?}"), e.to_string())
             })?,
         };
         Ok(Prepared {
@@ -813,6 +755,12 @@ pub struct Controlled {
     /// Accumulated delta-V, km/s (trapezoidal in time).
     pub delta_v_km_s: Vec<f64>,
     pub trajectory: Trajectory,
+    /// The constraint rows at each output state and the natural acceleration (known plus
+    /// hidden forces) there: the control must satisfy `A u = b - A a_natural`.
+    pub rows: Vec<crate::fundamental::constraints::Rows>,
+    pub natural: Vec<Vector3<f64>>,
+    /// True for the Earth world (Earth-centred inertial states).
+    pub earth_inertial: bool,
 }
 
 /// Runs a `kappa control` scenario: the text is parsed twice so that the control owns its own
@@ -867,6 +815,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     };
     let (mut u, mut acc, mut rank, mut residual, mut dv) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut rows, mut naturals) = (Vec::new(), Vec::new());
     let (world_frame, center) = match s.world {
         World::Earth => (s.frame.as_str(), "EARTH"),
         World::Cr3bp => ("CR3BP-EARTH-MOON", "EARTH-MOON BARYCENTER"),
@@ -899,6 +848,8 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         dv.push(prev + step);
         u.push(uk);
         acc.push(natural + uk);
+        rows.push(law.rows(&ctx));
+        naturals.push(natural);
         rank.push(rk);
         residual.push(res);
         e.push((t * 1e9).round() as i64, ctx.r, Some(ctx.v), None, 0);
@@ -919,6 +870,9 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         residual,
         delta_v_km_s: dv,
         trajectory: traj,
+        rows,
+        natural: naturals,
+        earth_inertial: s.world == World::Earth,
     })
 }
 

@@ -1,0 +1,806 @@
+//! Thrust-feasibility screening: can a propulsion system fly a candidate trajectory, and if
+//! not, where and by how much does it fall short (THEORY section 9)?
+//!
+//! A candidate is a sampled trajectory with, at every sample `k`, the rows `A_k u_k = c_k`
+//! it prescribes for the control `u_k` (km/s^2, Earth-centred inertial axes): the complete
+//! set `u_k = a_obs - a_model` for an ephemeris (the inverse machinery's raw estimate), or
+//! the constraint rows of a `kappa control` scenario evaluated along its minimum-norm
+//! trajectory (`c_k = b_k - A_k a_natural`). The achievable set of the [`Capability`] at
+//! sample `k` is the sum of the engine's ball `|u_e| <= T / m_k` (with per-axis limits),
+//! the sail's cone and the tether's disc. The screening program is
+//!
+//! ```text
+//! minimise   sum_k |u_e,k| dt_k
+//! subject to A_k (u_e,k + u_s,k + u_t,k) = c_k,  u_e,k in E_k(m_k),  u_s,k in S_k,  u_t,k in T_k
+//!            sum_k |u_e,k| dt_k <= dV_budget
+//! ```
+//!
+//! **Separation.** Without the budget the program separates into one small cone program per
+//! sample. With it, the Lagrangian with multiplier `lambda >= 0` on the budget is
+//! `(1 + lambda) sum_k |u_e,k| dt_k - lambda dV_budget`, whose minimisers are the
+//! per-sample minimisers for every `lambda`: the budget is either slack (`lambda = 0`) or
+//! violated by the separable optimum, which is then the proof of infeasibility. No coupled
+//! program is ever needed.
+//!
+//! **Mass.** The engine's limits grow as propellant is spent (`m(t) = m0 exp(-dV(t) / (g0
+//! Isp))`). kappa uses a stated conservative bound rather than a convexification: the limits
+//! at sample `k` are evaluated at `m0 exp(-dV_lo(t_k) / (g0 Isp))`, with `dV_lo` a lower
+//! bound on the delta-V any admissible control has spent by `t_k`: for an engine-only
+//! capability `|u_e| >= |A^+ c|` (the minimum-norm control), so `dV_lo` is its integral;
+//! with a sail or tether present the engine may spend nothing, so `dV_lo = 0` (initial
+//! mass). Every control kappa calls feasible is therefore flyable at its true mass; an
+//! infeasible verdict is exact when the candidate prescribes the control completely
+//! (there is then one control and one mass history) and otherwise holds for every control
+//! that does not burn more propellant than needed before the failing sample.
+//!
+//! **Sail.** The flat sail's achievable set (force along the sail normal, magnitude
+//! `(1 + rho) P A cos^2 theta`, theta the angle from the Sun line, never sunward) is not
+//! convex; kappa uses the inner convex approximation `{u : u . s >= |u| cos theta_max,
+//! |u| <= (1 + rho) P A cos^2 theta_max / m}`, with `s` the anti-Sun direction, P the
+//! solar pressure scaled by the inverse square of the distance and zero in umbra (conical
+//! shadow). It assumes the sail can lower its force below the flat-sail value in a given
+//! direction (reflectivity control, as IKAROS flew); the set lies inside the true one, so a
+//! feasible verdict is safe.
+//!
+//! **Tether.** `u_t` perpendicular to the local field of the IGRF-13 tilted dipole, with
+//! `|u_t| <= I L |B| / m` (the tether can be oriented freely within the plane).
+//!
+//! **Uncertainty.** With a confidence level, the demand is `|u| + z sigma <= u_max` (z the
+//! one-sided normal quantile from statrs, sigma the largest per-axis 1-sigma of the
+//! required control from the fit); see [`program`] for how the margin enters the cones.
+
+pub mod capability;
+pub mod program;
+
+use hifitime::Epoch;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use serde::Serialize;
+
+pub use capability::Capability;
+use capability::Limits;
+use program::{BlockOutcome, Goal, Prescribed, SampleProblem, SolverStats, Split};
+
+use crate::fundamental::Tolerance;
+use crate::fundamental::constraints::Rows;
+
+/// A failure of the screening (never a verdict).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FeasibilityError {
+    /// The prescribed rows contradict each other (rank-deficient and inconsistent).
+    #[error(
+        "candidate {candidate}: the prescribed rows are inconsistent at sample {sample} (t = {t_s} s): |A A^+ c - c| = {residual:.3e} km/s^2 against |c| = {scale:.3e}"
+    )]
+    Inconsistent {
+        candidate: String,
+        sample: usize,
+        t_s: f64,
+        residual: f64,
+        scale: f64,
+    },
+    /// A quantity the capability needs is undefined at a sample.
+    #[error("candidate {candidate}: {quantity} is undefined at sample {sample} (t = {t_s} s)")]
+    Degenerate {
+        candidate: String,
+        sample: usize,
+        t_s: f64,
+        quantity: &'static str,
+    },
+    /// Clarabel stopped without a solution or a certificate.
+    #[error(
+        "candidate {candidate}: the cone program failed at sample {sample} (t = {t_s} s): clarabel status {status}"
+    )]
+    Solver {
+        candidate: String,
+        sample: usize,
+        t_s: f64,
+        status: String,
+    },
+    /// A returned solution violates its constraints in physical units.
+    #[error(
+        "candidate {candidate}: inaccurate solution at sample {sample} (t = {t_s} s): {quantity} violated by {violation:.3e} of the sample's scale"
+    )]
+    Inaccurate {
+        candidate: String,
+        sample: usize,
+        t_s: f64,
+        quantity: &'static str,
+        violation: f64,
+    },
+    /// The closed form was requested where it does not give the optimum.
+    #[error(
+        "candidate {candidate}: the closed form needs an engine-only capability without per-axis limits, or a completely prescribed control and a single subsystem; use --method cone"
+    )]
+    NotClosedForm { candidate: String },
+    /// The candidate's states are not Earth-centred inertial, which the sail and tether need.
+    #[error(
+        "candidate {candidate}: a sail or tether capability needs Earth-centred inertial states; this candidate is in {frame}"
+    )]
+    NotEarthInertial { candidate: String, frame: String },
+    /// The settings are out of range.
+    #[error("screen settings: {0}")]
+    Settings(String),
+}
+
+/// One sample of a candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Demand {
+    /// Seconds in the candidate's time base (its `t` column, or from its first epoch).
+    pub t_s: f64,
+    pub epoch: Epoch,
+    /// Earth-centred inertial state, km and km/s.
+    pub r: Vector3<f64>,
+    pub v: Vector3<f64>,
+    pub prescribed: Prescribed,
+    /// 1-sigma of the required control, km/s^2 (largest axis; 0 when exact).
+    pub sigma_km_s2: f64,
+}
+
+/// Where a candidate came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CandidateKind {
+    /// An ephemeris: the complete control from the inverse machinery.
+    Ephemeris,
+    /// A `kappa control` scenario: its constraint rows along its trajectory.
+    Scenario,
+}
+
+/// A candidate trajectory and what it demands of the propulsion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    pub name: String,
+    pub kind: CandidateKind,
+    /// The frame of the states; sail and tether need an Earth-centred inertial one.
+    pub frame: String,
+    pub earth_inertial: bool,
+    pub samples: Vec<Demand>,
+}
+
+/// Reduces rows `A u = c` to the minimum-norm solution and an orthonormal basis of the row
+/// space (SVD of the k x 3 matrix), or returns the inconsistency `|A A^+ c - c|` and `|c|`.
+pub fn prescribe(rows: &Rows, tol: &Tolerance) -> Result<Prescribed, (f64, f64)> {
+    let k = rows.a.len();
+    if k == 0 {
+        return Ok(Prescribed {
+            u_min: Vector3::zeros(),
+            basis: [Vector3::x(), Vector3::y(), Vector3::z()],
+            rank: 0,
+        });
+    }
+    let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j]);
+    let c = nalgebra::DVector::from_column_slice(&rows.b);
+    let svd = am.clone().svd(true, true);
+    let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
+    let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
+    let x = svd
+        .solve(&c, thr)
+        .unwrap_or_else(|_| nalgebra::DVector::zeros(3));
+    let u_min = Vector3::new(x[0], x[1], x[2]);
+    let residual = (&am * &x - &c).norm();
+    let scale = c.norm().max(smax * u_min.norm());
+    if residual > 1e-9 * scale.max(f64::MIN_POSITIVE) {
+        return Err((residual, c.norm()));
+    }
+    let vt = svd.v_t.expect("V^T requested");
+    let mut basis = [Vector3::zeros(); 3];
+    let mut rank = 0;
+    for (i, &s) in svd.singular_values.iter().enumerate() {
+        if s > thr && rank < 3 {
+            basis[rank] = Vector3::new(vt[(i, 0)], vt[(i, 1)], vt[(i, 2)]);
+            rank += 1;
+        }
+    }
+    Ok(Prescribed { u_min, basis, rank })
+}
+
+/// A completely prescribed control (`u = c`).
+pub fn complete(u: Vector3<f64>) -> Prescribed {
+    Prescribed {
+        u_min: u,
+        basis: [Vector3::x(), Vector3::y(), Vector3::z()],
+        rank: 3,
+    }
+}
+
+/// How the per-sample problems are solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The closed form where it is exact, else the cone program.
+    #[default]
+    Auto,
+    /// Always clarabel.
+    Cone,
+    /// The closed form (an error where it does not apply).
+    ClosedForm,
+}
+
+/// Settings of a screening run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScreenSettings {
+    /// Confidence of the uncertainty-aware check, in (0.5, 1); `None` (default) demands
+    /// |u| <= u_max for the required control itself.
+    pub confidence: Option<f64>,
+    /// Default [`Method::Auto`].
+    pub method: Method,
+    /// Samples per clarabel program. Default 64.
+    pub block: usize,
+    /// Rank tolerance of the prescribed rows. Default `{abs 0, rel 1e-12}`.
+    #[serde(skip)]
+    pub tolerance: Tolerance,
+}
+
+impl Default for ScreenSettings {
+    fn default() -> Self {
+        ScreenSettings {
+            confidence: None,
+            method: Method::Auto,
+            block: 64,
+            tolerance: Tolerance::default(),
+        }
+    }
+}
+
+impl ScreenSettings {
+    /// The normal quantile z of the confidence (0 without).
+    pub fn z(&self) -> Result<f64, FeasibilityError> {
+        use statrs::distribution::{ContinuousCDF, Normal};
+        match self.confidence {
+            None => Ok(0.0),
+            Some(c) if c > 0.5 && c < 1.0 => Ok(Normal::standard().inverse_cdf(c)),
+            Some(c) => Err(FeasibilityError::Settings(format!(
+                "confidence {c} is not in (0.5, 1)"
+            ))),
+        }
+    }
+}
+
+/// Why a stretch of a candidate is infeasible.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cause {
+    /// The required acceleration exceeds what is available (ratio > 1).
+    Magnitude,
+    /// No scale of the achievable set contains it: a sunward demand on a sail, a demand
+    /// along the field on a tether, or no subsystem able to act (a sail in umbra).
+    Direction,
+    /// The delta-V budget is spent.
+    Budget,
+}
+
+/// A maximal run of infeasible samples.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Interval {
+    pub start_s: f64,
+    pub stop_s: f64,
+    pub start_epoch: String,
+    pub stop_epoch: String,
+    pub first_sample: usize,
+    pub samples: usize,
+    /// Largest ratio of required to available acceleration in the run (`null`: direction).
+    pub worst_ratio: Option<f64>,
+    pub cause: Cause,
+}
+
+/// The verdict on one candidate.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    pub feasible: bool,
+    /// The method that was used.
+    pub method: Method,
+    pub samples: usize,
+    /// Largest ratio of required to available acceleration (`None`: infinite, a direction
+    /// the achievable set never reaches), its sample, time and epoch.
+    pub worst_ratio: Option<f64>,
+    pub worst_sample: usize,
+    pub worst_t_s: f64,
+    pub worst_epoch: String,
+    /// 1 - worst ratio: the fraction of the available acceleration left at the tightest
+    /// sample (negative when infeasible; `None` with an infinite ratio).
+    pub margin: Option<f64>,
+    pub infeasible_intervals: Vec<Interval>,
+    /// Engine delta-V of the control (trapezoidal), km/s, the budget and what is left.
+    pub delta_v_km_s: f64,
+    pub dv_budget_km_s: Option<f64>,
+    pub dv_margin_km_s: Option<f64>,
+    /// Mass at the end of the candidate for that delta-V, kg.
+    pub final_mass_kg: f64,
+    /// The normal quantile of the uncertainty option (0 without).
+    pub z: f64,
+    pub solver: SolverStats,
+    /// Per sample: the ratio (infinite for a direction failure) and the engine
+    /// acceleration, km/s^2.
+    #[serde(skip)]
+    pub ratio: Vec<f64>,
+    #[serde(skip)]
+    pub engine_km_s2: Vec<f64>,
+}
+
+/// What one sample came to.
+#[derive(Debug, Clone, Copy)]
+struct SampleResult {
+    feasible: bool,
+    split: Split,
+}
+
+/// Cumulative trapezoidal integral of `f` over the sample times.
+fn cumulative(t: &[f64], f: &[f64]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(t.len());
+    let mut acc = 0.0;
+    for k in 0..t.len() {
+        if k > 0 {
+            acc += 0.5 * (f[k - 1] + f[k]) * (t[k] - t[k - 1]);
+        }
+        out.push(acc);
+    }
+    out
+}
+
+/// The closed-form membership check of an engine-only capability without per-axis limits:
+/// the ratio (|u_k| + margin_k) / (T / m_k) at every sample, with m_k the rocket-equation
+/// mass of the control's own delta-V. Returns the ratios and the total delta-V, km/s. This
+/// is the hot loop the benchmark measures.
+pub fn closed_form_engine(
+    t_s: &[f64],
+    u_norm: &[f64],
+    margin: &[f64],
+    thrust_n: f64,
+    mass_kg: f64,
+    exhaust_km_s: f64,
+    ratio: &mut [f64],
+) -> f64 {
+    let thrust_km = thrust_n / 1000.0;
+    let mut dv = 0.0;
+    let mut prev = 0.0;
+    for k in 0..t_s.len() {
+        if k > 0 {
+            dv += 0.5 * (prev + u_norm[k]) * (t_s[k] - t_s[k - 1]);
+        }
+        prev = u_norm[k];
+        let m = mass_kg * (-dv / exhaust_km_s).exp();
+        ratio[k] = (u_norm[k] + margin[k]) * m / thrust_km;
+    }
+    dv
+}
+
+/// Screens one candidate against a capability.
+pub fn screen(
+    c: &Candidate,
+    cap: &Capability,
+    settings: &ScreenSettings,
+) -> Result<Verdict, FeasibilityError> {
+    let z = settings.z()?;
+    if settings.block == 0 {
+        return Err(FeasibilityError::Settings("block must be >= 1".into()));
+    }
+    if (cap.sail.is_some() || cap.tether.is_some()) && !c.earth_inertial {
+        return Err(FeasibilityError::NotEarthInertial {
+            candidate: c.name.clone(),
+            frame: c.frame.clone(),
+        });
+    }
+    let n = c.samples.len();
+    let t: Vec<f64> = c.samples.iter().map(|s| s.t_s).collect();
+    let margin: Vec<f64> = c.samples.iter().map(|s| z * s.sigma_km_s2).collect();
+    let u_norm: Vec<f64> = c
+        .samples
+        .iter()
+        .map(|s| s.prescribed.u_min.norm())
+        .collect();
+    let exhaust = cap.exhaust_km_s();
+    let complete_all = c.samples.iter().all(|s| s.prescribed.rank == 3);
+    let single = [
+        cap.max_thrust_n > 0.0,
+        cap.sail.is_some(),
+        cap.tether.is_some(),
+    ]
+    .iter()
+    .filter(|&&x| x)
+    .count()
+        == 1;
+    let ball_only = cap.engine_only() && cap.per_axis.is_none();
+    let closed_ok = ball_only || (single && complete_all);
+    let method = match settings.method {
+        Method::Auto if closed_ok => Method::ClosedForm,
+        Method::Auto => Method::Cone,
+        Method::ClosedForm if !closed_ok => {
+            return Err(FeasibilityError::NotClosedForm {
+                candidate: c.name.clone(),
+            });
+        }
+        m => m,
+    };
+    // Mass upper bound from the delta-V lower bound.
+    let dv_lo = if cap.engine_only() {
+        cumulative(&t, &u_norm)
+    } else {
+        vec![0.0; n]
+    };
+    let limits: Vec<Limits> = c
+        .samples
+        .par_iter()
+        .zip(&dv_lo)
+        .map(|(s, &d)| cap.limits(s.epoch, &s.r, &s.v, cap.mass_kg * (-d / exhaust).exp()))
+        .collect();
+    if cap.per_axis.is_some()
+        && let Some(k) = limits
+            .iter()
+            .position(|l| l.engine.as_ref().is_some_and(|e| e.axes.is_none()))
+    {
+        return Err(FeasibilityError::Degenerate {
+            candidate: c.name.clone(),
+            sample: k,
+            t_s: t[k],
+            quantity: "the per-axis local frame (zero angular momentum or speed)",
+        });
+    }
+    let problems: Vec<SampleProblem<'_>> = c
+        .samples
+        .iter()
+        .zip(&limits)
+        .zip(&margin)
+        .map(|((s, l), &m)| SampleProblem {
+            prescribed: &s.prescribed,
+            limits: l,
+            margin: m,
+        })
+        .collect();
+    let mut stats = SolverStats::default();
+    let results: Vec<SampleResult> = match method {
+        Method::ClosedForm | Method::Auto => problems.iter().map(closed_form_sample).collect(),
+        Method::Cone => {
+            let parts: Vec<Result<(Vec<SampleResult>, SolverStats), FeasibilityError>> = problems
+                .par_chunks(settings.block)
+                .enumerate()
+                .map(|(b, chunk)| solve_chunk(c, b * settings.block, chunk))
+                .collect();
+            let mut all = Vec::with_capacity(n);
+            for p in parts {
+                let (r, s) = p?;
+                all.extend(r);
+                stats.add(&s);
+            }
+            all
+        }
+    };
+    Ok(verdict(c, cap, method, z, &t, results, stats))
+}
+
+/// The closed form at one sample: the minimum-norm control is the optimum (an engine
+/// ball), or the only control (complete rows, one subsystem).
+fn closed_form_sample(p: &SampleProblem<'_>) -> SampleResult {
+    let u = p.prescribed.u_min;
+    let l = p.limits;
+    let mut split = Split::default();
+    let mut direction_ok = true;
+    if l.engine.is_some() {
+        split.engine = u;
+    } else if let Some(s) = &l.sail {
+        split.sail = u;
+        direction_ok = u.norm() == 0.0 || s.away.dot(&u) >= s.cos_cone * u.norm() * (1.0 - 1e-12);
+    } else if let Some(tt) = &l.tether {
+        split.tether = u;
+        direction_ok = tt.field.dot(&u).abs() <= 1e-9 * u.norm();
+    }
+    split.ratio = if direction_ok {
+        program::split_ratio(&split, p)
+    } else {
+        f64::INFINITY
+    };
+    SampleResult {
+        feasible: split.ratio <= 1.0,
+        split,
+    }
+}
+
+/// Solves a block of samples; re-solves sample by sample when the block is infeasible or
+/// fails, and measures infeasible samples with the gauge program.
+fn solve_chunk(
+    c: &Candidate,
+    first: usize,
+    chunk: &[SampleProblem<'_>],
+) -> Result<(Vec<SampleResult>, SolverStats), FeasibilityError> {
+    let mut stats = SolverStats::default();
+    let solvable: Vec<bool> = chunk
+        .iter()
+        .map(|p| p.limits.engine.is_some() || sail_or_tether_active(p.limits))
+        .collect();
+    if solvable.iter().all(|&x| x)
+        && let BlockOutcome::Solved(splits) =
+            program::solve_block(chunk, Goal::MinDeltaV, &mut stats)
+    {
+        let out = checked(c, first, chunk, splits, &mut stats)?;
+        return Ok((out, stats));
+    }
+    if chunk.len() > 1 {
+        stats.fallbacks += 1;
+    }
+    let mut out = Vec::with_capacity(chunk.len());
+    for (i, p) in chunk.iter().enumerate() {
+        let k = first + i;
+        let t_s = c.samples[k].t_s;
+        let one = std::slice::from_ref(p);
+        if !solvable[i] {
+            // Nothing can act here: feasible only for a zero demand.
+            let zero = p.prescribed.u_min.norm() == 0.0;
+            out.push(SampleResult {
+                feasible: zero,
+                split: Split {
+                    ratio: if zero { 0.0 } else { f64::INFINITY },
+                    ..Default::default()
+                },
+            });
+            continue;
+        }
+        let fail = |status: clarabel::solver::SolverStatus| FeasibilityError::Solver {
+            candidate: c.name.clone(),
+            sample: k,
+            t_s,
+            status: format!("{status:?}"),
+        };
+        let status = match program::solve_block(one, Goal::MinDeltaV, &mut stats) {
+            BlockOutcome::Solved(s) => {
+                out.extend(checked(c, k, one, s, &mut stats)?);
+                continue;
+            }
+            BlockOutcome::Infeasible => clarabel::solver::SolverStatus::PrimalInfeasible,
+            BlockOutcome::Failed(st) => st,
+        };
+        // Infeasible, or a reduced-accuracy certificate of it: the gauge program (always
+        // feasible thanks to its elastic slack) must confirm it with a solution.
+        if !matches!(
+            status,
+            clarabel::solver::SolverStatus::PrimalInfeasible
+                | clarabel::solver::SolverStatus::AlmostPrimalInfeasible
+        ) {
+            return Err(fail(status));
+        }
+        let split = match program::solve_block(one, Goal::Gauge, &mut stats) {
+            BlockOutcome::Solved(s) if s[0].ratio >= 1.0 - 1e-4 => s[0],
+            // The certificate and the gauge disagree: no verdict can be trusted.
+            BlockOutcome::Solved(_) => return Err(fail(status)),
+            BlockOutcome::Infeasible => {
+                return Err(fail(clarabel::solver::SolverStatus::PrimalInfeasible));
+            }
+            BlockOutcome::Failed(st) => return Err(fail(st)),
+        };
+        out.push(SampleResult {
+            feasible: false,
+            split,
+        });
+    }
+    Ok((out, stats))
+}
+
+fn sail_or_tether_active(l: &Limits) -> bool {
+    l.sail.as_ref().is_some_and(|s| s.radius > 0.0)
+        || l.tether.as_ref().is_some_and(|t| t.radius > 0.0)
+}
+
+/// Checks solved splits against the true constraints in physical units.
+fn checked(
+    c: &Candidate,
+    first: usize,
+    chunk: &[SampleProblem<'_>],
+    splits: Vec<Split>,
+    stats: &mut SolverStats,
+) -> Result<Vec<SampleResult>, FeasibilityError> {
+    let mut out = Vec::with_capacity(splits.len());
+    for (i, (s, p)) in splits.into_iter().zip(chunk).enumerate() {
+        let v = program::violation(&s, p);
+        stats.max_violation_rel = stats.max_violation_rel.max(v);
+        let over = s.ratio - 1.0;
+        if v > program::CHECK_TOLERANCE || over > program::CHECK_TOLERANCE {
+            return Err(FeasibilityError::Inaccurate {
+                candidate: c.name.clone(),
+                sample: first + i,
+                t_s: c.samples[first + i].t_s,
+                quantity: if v > program::CHECK_TOLERANCE {
+                    "a prescribed row, the pointing cone or the tether plane"
+                } else {
+                    "a magnitude limit"
+                },
+                violation: v.max(over),
+            });
+        }
+        out.push(SampleResult {
+            feasible: true,
+            split: Split {
+                ratio: s.ratio.min(1.0),
+                ..s
+            },
+        });
+    }
+    Ok(out)
+}
+
+fn epoch_text(e: Epoch) -> String {
+    format!("{e}")
+}
+
+fn verdict(
+    c: &Candidate,
+    cap: &Capability,
+    method: Method,
+    z: f64,
+    t: &[f64],
+    results: Vec<SampleResult>,
+    solver: SolverStats,
+) -> Verdict {
+    let n = results.len();
+    let ratio: Vec<f64> = results.iter().map(|r| r.split.ratio).collect();
+    let engine: Vec<f64> = results
+        .iter()
+        .zip(&c.samples)
+        .map(|(r, s)| {
+            if r.feasible || r.split.ratio.is_finite() {
+                r.split.engine.norm()
+            } else if cap.max_thrust_n > 0.0 {
+                s.prescribed.u_min.norm()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let dv_cum = cumulative(t, &engine);
+    let delta_v = dv_cum.last().copied().unwrap_or(0.0);
+    let mut bad: Vec<Option<Cause>> = results
+        .iter()
+        .map(|r| {
+            (!r.feasible).then_some(if r.split.ratio.is_finite() {
+                Cause::Magnitude
+            } else {
+                Cause::Direction
+            })
+        })
+        .collect();
+    if let Some(budget) = cap.dv_budget_km_s
+        && let Some(k) = dv_cum.iter().position(|&d| d > budget)
+    {
+        for b in bad.iter_mut().skip(k) {
+            b.get_or_insert(Cause::Budget);
+        }
+    }
+    let mut intervals = Vec::new();
+    let mut k = 0;
+    while k < n {
+        let Some(cause) = bad[k] else {
+            k += 1;
+            continue;
+        };
+        let start = k;
+        let mut worst: Option<f64> = Some(0.0);
+        while k < n && bad[k] == Some(cause) {
+            worst = match (worst, ratio[k].is_finite()) {
+                (Some(w), true) => Some(w.max(ratio[k])),
+                _ => None,
+            };
+            k += 1;
+        }
+        intervals.push(Interval {
+            start_s: t[start],
+            stop_s: t[k - 1],
+            start_epoch: epoch_text(c.samples[start].epoch),
+            stop_epoch: epoch_text(c.samples[k - 1].epoch),
+            first_sample: start,
+            samples: k - start,
+            worst_ratio: if cause == Cause::Budget { None } else { worst },
+            cause,
+        });
+    }
+    let (mut wk, mut wr) = (0, 0.0_f64);
+    for (k, &r) in ratio.iter().enumerate() {
+        if r > wr || (r.is_infinite() && wr.is_finite()) {
+            wk = k;
+            wr = r;
+        }
+    }
+    let finite = wr.is_finite();
+    let feasible = bad.iter().all(Option::is_none);
+    Verdict {
+        feasible,
+        method,
+        samples: n,
+        worst_ratio: finite.then_some(wr),
+        worst_sample: wk,
+        worst_t_s: t.get(wk).copied().unwrap_or(0.0),
+        worst_epoch: c
+            .samples
+            .get(wk)
+            .map(|s| epoch_text(s.epoch))
+            .unwrap_or_default(),
+        margin: finite.then_some(1.0 - wr),
+        infeasible_intervals: intervals,
+        delta_v_km_s: delta_v,
+        dv_budget_km_s: cap.dv_budget_km_s,
+        dv_margin_km_s: cap.dv_budget_km_s.map(|b| b - delta_v),
+        final_mass_kg: cap.mass_kg * (-delta_v / cap.exhaust_km_s()).exp(),
+        z,
+        solver,
+        ratio,
+        engine_km_s2: engine,
+    }
+}
+
+impl Candidate {
+    /// A `kappa control` scenario's run: at each output state the control must satisfy
+    /// the scenario's rows `A u = b - A a_natural`.
+    pub fn from_controlled(
+        name: &str,
+        run: &crate::simulate::Controlled,
+        tol: &Tolerance,
+    ) -> Result<Candidate, FeasibilityError> {
+        let e = &run.ephemeris;
+        let vel = e.velocities.as_deref().unwrap_or(&[]);
+        let mut samples = Vec::with_capacity(e.len());
+        for k in 0..e.len() {
+            let rows = &run.rows[k];
+            let a = run.natural[k];
+            let reduced = Rows {
+                a: rows.a.clone(),
+                b: rows
+                    .a
+                    .iter()
+                    .zip(&rows.b)
+                    .map(|(row, &b)| b - (row * a)[(0, 0)])
+                    .collect(),
+            };
+            let prescribed = prescribe(&reduced, tol).map_err(|(residual, scale)| {
+                FeasibilityError::Inconsistent {
+                    candidate: name.to_string(),
+                    sample: k,
+                    t_s: e.t_s(k),
+                    residual,
+                    scale,
+                }
+            })?;
+            samples.push(Demand {
+                t_s: e.t_s(k),
+                epoch: e.epoch(k),
+                r: e.positions[k],
+                v: vel.get(k).copied().unwrap_or_default(),
+                prescribed,
+                sigma_km_s2: 0.0,
+            });
+        }
+        Ok(Candidate {
+            name: name.to_string(),
+            kind: CandidateKind::Scenario,
+            frame: e.frame.name.clone(),
+            earth_inertial: run.earth_inertial,
+            samples,
+        })
+    }
+
+    /// An observed arc (Earth-centred inertial) and its raw estimate: the control must be
+    /// the hidden acceleration itself, known to its sigma.
+    pub fn from_evidence(
+        name: &str,
+        arcs: &[(&crate::ephemeris::Ephemeris, &crate::inverse::Evidence)],
+    ) -> Candidate {
+        let mut samples = Vec::new();
+        let mut frame = String::new();
+        for (e, ev) in arcs {
+            frame = e.frame.name.clone();
+            for (k, d) in ev.derivatives.iter().enumerate() {
+                let s = ev.sigma[k];
+                samples.push(Demand {
+                    t_s: e.t_s(k),
+                    epoch: e.epoch(k),
+                    r: d.r,
+                    v: d.v,
+                    prescribed: complete(ev.hidden[k]),
+                    sigma_km_s2: s.x.max(s.y).max(s.z),
+                });
+            }
+        }
+        Candidate {
+            name: name.to_string(),
+            kind: CandidateKind::Ephemeris,
+            frame,
+            earth_inertial: true,
+            samples,
+        }
+    }
+}
