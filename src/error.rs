@@ -39,7 +39,7 @@ pub enum Error {
     },
     /// A subcommand whose name is reserved for a stage not built yet.
     #[error(
-        "`kappa {command}` is reserved for a later release; this version implements inspect, convert, simulate, fit, curvature, control and gte"
+        "`kappa {command}` is reserved for a later release; this version implements inspect, convert, analyze, simulate, fit, curvature, control, gte and screen"
     )]
     Reserved { command: &'static str },
 }

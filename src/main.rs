@@ -14,6 +14,8 @@ use kappa::error::{Error, IngestError, InputError, InputErrorKind};
 use kappa::frames::EopTable;
 use kappa::report;
 
+mod screen_cli;
+
 #[derive(Parser)]
 #[command(
     name = "kappa",
@@ -39,8 +41,8 @@ enum Command {
     Curvature(CurvatureArgs),
     /// (reserved) Curvature templates.
     Template(Reserved),
-    /// (reserved) Thrust-feasibility screening.
-    Screen(Reserved),
+    /// Thrust-feasibility screening of candidate trajectories (a cone program per sample).
+    Screen(screen_cli::ScreenArgs),
     /// Simulate a scenario: an ephemeris (optionally noisy) and the truth of its hidden forces.
     Simulate(SimulateArgs),
     /// Forward control with the fundamental equation: integrate a + u with u = A^+ (b - A a).
@@ -644,14 +646,12 @@ fn simulate(args: &SimulateArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// Reads the input, picks one object (rotated to the GCRF when `inertial` and the file is
-/// Earth-fixed), and splits it into arcs of at least the fit's minimum length. Also returns
-/// the sha256 of the file's bytes, for reports.
-fn load_arcs(
+/// Reads the input and picks the object (all objects without `object`), rotated to the
+/// GCRF when `inertial` and the file is Earth-fixed; with the sha256 of the file's bytes.
+fn load_objects(
     file: &Path,
     object: Option<&str>,
     read: &ReadArgs,
-    gap_factor: f64,
     inertial: bool,
 ) -> Result<(Vec<Ephemeris>, String), Error> {
     let options = read.options()?;
@@ -685,6 +685,20 @@ fn load_arcs(
         }
         chosen = rotated;
     }
+    Ok((chosen, sha256))
+}
+
+/// Reads the input, picks one object (rotated to the GCRF when `inertial` and the file is
+/// Earth-fixed), and splits it into arcs of at least the fit's minimum length. Also returns
+/// the sha256 of the file's bytes, for reports.
+fn load_arcs(
+    file: &Path,
+    object: Option<&str>,
+    read: &ReadArgs,
+    gap_factor: f64,
+    inertial: bool,
+) -> Result<(Vec<Ephemeris>, String), Error> {
+    let (mut chosen, sha256) = load_objects(file, object, read, inertial)?;
     let names: Vec<String> = chosen.iter().map(|e| e.object.clone()).collect();
     if names.iter().any(|n| n != &names[0]) {
         let mut uniq = names.clone();
@@ -1360,7 +1374,10 @@ fn main() -> ExitCode {
         Command::Fit(a) => fit(a),
         Command::Curvature(a) => curvature(a),
         Command::Template(_) => reserved("template"),
-        Command::Screen(_) => reserved("screen"),
+        Command::Screen(a) => match screen_cli::run(a) {
+            Ok(code) => return ExitCode::from(code),
+            Err(e) => Err(e),
+        },
         Command::Simulate(a) => simulate(a),
         Command::Control(a) => control(a),
         Command::Gte(a) => gte(a),

@@ -232,3 +232,154 @@ fn the_limit_grows_as_propellant_is_spent() {
     let expected = c_km_s * 1.001_f64.ln() / 1.001e-5;
     assert_close("end of the infeasible stretch", expected, stop, 20.0, 0.0);
 }
+
+/// A scenario text: a logarithmic spiral of parameter b from a circular equatorial orbit at
+/// 7000 km entered at the local circular speed with its flight-path angle atan(b).
+fn log_spiral_scenario(b: f64, span_s: f64, shape_only: bool) -> String {
+    let r = 7000.0_f64;
+    let s = (MU / r).sqrt();
+    let g = b.atan();
+    let constraint = if shape_only {
+        format!("type = \"curvature\"\nlog_spiral_b = {b:e}")
+    } else {
+        format!("type = \"log-spiral\"\nb = {b:e}")
+    };
+    format!(
+        "name = \"spiral\"\nepoch = \"2024-03-01T00:00:00 UTC\"\nspan_s = {span_s}\nstep_s = 60.0\nmass_kg = 500.0\nknown = \"\"\n\n[initial.cartesian]\nposition_km = [{r}, 0.0, 0.0]\nvelocity_km_s = [{}, {}, 0.0]\n\n[[constraint]]\n{constraint}\n",
+        s * g.sin(),
+        s * g.cos()
+    )
+}
+
+fn scenario_candidate(text: &str) -> Candidate {
+    let path = std::path::Path::new("spiral.toml");
+    let run = kappa::simulate::run_controlled(path, text).unwrap();
+    Candidate::from_controlled("spiral", &run, &Default::default()).unwrap()
+}
+
+/// A family of LEO log spirals under a fixed thrust: the required along-track acceleration
+/// at the start is about mu b / (2 r^2), so feasibility ends at b* = 2 r^2 T / (m mu)
+/// (4.92e-5 for 0.1 N on 500 kg at 7000 km). Over one orbit the radius grows by
+/// ~b 2 pi r (2 km at b*), lowering the need, and the mass falls: the start decides.
+#[test]
+fn log_spiral_family_feasibility_ends_at_the_closed_form_estimate() {
+    let cap = engine(0.1, 500.0);
+    let b_star = 2.0 * 7000.0_f64.powi(2) * (0.1 / 500.0 / 1000.0) / MU;
+    let mut verdicts = Vec::new();
+    for f in [0.5, 0.8, 0.95, 0.99, 1.01, 1.05, 1.2, 2.0] {
+        let c = scenario_candidate(&log_spiral_scenario(f * b_star, 6000.0, false));
+        let v = screen(&c, &cap, &settings(Method::Auto)).unwrap();
+        // The estimate holds to O(b^2) and to the (tiny) radial part of the control.
+        assert_close(
+            &format!("worst ratio at b = {f} b*"),
+            f,
+            v.worst_ratio.unwrap(),
+            0.0,
+            2e-3,
+        );
+        verdicts.push((f, v.feasible));
+    }
+    for (f, ok) in verdicts {
+        assert_eq!(ok, f < 1.0, "b = {f} b*");
+    }
+}
+
+/// Shape only (the curvature rows, speed free) needs no more delta-V than the full
+/// log-spiral constraint set's minimum-norm control along the same states, in the closed
+/// form and in the cone program.
+#[test]
+fn shape_only_needs_no_more_delta_v_than_the_full_set() {
+    let b = 3e-5;
+    let text = log_spiral_scenario(b, 6000.0, false);
+    let run = kappa::simulate::run_controlled(std::path::Path::new("s.toml"), &text).unwrap();
+    let full = Candidate::from_controlled("full", &run, &Default::default()).unwrap();
+    // The same states with only the curvature rows.
+    let mut shape = full.clone();
+    for (k, s) in shape.samples.iter_mut().enumerate() {
+        let (r, v) = (run.ephemeris.positions[k], s.v);
+        let normal = Vector3::z();
+        let kappa = 1.0 / (r.norm() * (1.0 + b * b).sqrt());
+        let mut rows = kappa::fundamental::constraints::curvature_with_binormal(&v, kappa, &normal);
+        let a = run.natural[k];
+        for (row, rhs) in rows.a.iter().zip(rows.b.iter_mut()) {
+            *rhs -= (row * a)[(0, 0)];
+        }
+        // The terms of c are |v|^3 kappa and |v| |a| (per unit row): rounding is 1e-16 of them.
+        let scale = v.norm().powi(3) * kappa / v.norm() + a.norm();
+        s.prescribed = kappa::feasibility::prescribe(&rows, scale, &Default::default()).unwrap();
+        assert_eq!(s.prescribed.rank, 2);
+    }
+    let mut cap = engine(0.1, 500.0);
+    cap.per_axis = Some(PerAxis {
+        frame: AxisFrame::Rtn,
+        max_n: [0.1, 0.1, 0.1],
+    });
+    let dv_full = screen(&full, &cap, &settings(Method::Cone))
+        .unwrap()
+        .delta_v_km_s;
+    let dv_shape = screen(&shape, &cap, &settings(Method::Cone))
+        .unwrap()
+        .delta_v_km_s;
+    let dv_shape_closed = screen(&shape, &engine(0.1, 500.0), &settings(Method::ClosedForm))
+        .unwrap()
+        .delta_v_km_s;
+    assert!(dv_full > 0.0);
+    // 1e-6 relative: the program's tolerance on |u_e| (LIMIT_SAFETY and clarabel's 1e-8).
+    assert!(
+        dv_shape <= dv_full * (1.0 + 1e-6),
+        "shape {dv_shape} full {dv_full}"
+    );
+    assert!(dv_shape_closed <= dv_full * (1.0 + 1e-12));
+    // Freeing the speed removes the along-track part: far less delta-V.
+    assert!(dv_shape < 0.5 * dv_full, "shape {dv_shape} full {dv_full}");
+}
+
+/// The paper's ED-tether transfer (Table 7: 700 -> 1700 km log spiral, b = 3.17e-4, plane
+/// held, 5 days) against 3 km of tether at 1 A on 300 kg: infeasible over the whole arc.
+/// The plane hold and the spiral need force along the field, which a tether cannot give,
+/// and even ignoring direction the demand is several times I L |B| / m.
+#[test]
+fn the_paper_tether_case_is_infeasible_by_direction_and_magnitude() {
+    let path = std::path::Path::new("fixtures/paper/ed-tether-spiral.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let run = kappa::simulate::run_controlled(path, &text).unwrap();
+    let c = Candidate::from_controlled("ed-tether", &run, &Default::default()).unwrap();
+    let cap =
+        Capability::from_file(std::path::Path::new("fixtures/capability/ed-tether.toml")).unwrap();
+    let v = screen(&c, &cap, &settings(Method::Auto)).unwrap();
+    assert!(!v.feasible);
+    assert_eq!(v.infeasible_intervals.len(), 1);
+    assert_eq!(v.infeasible_intervals[0].cause, Cause::Direction);
+    assert_eq!(v.infeasible_intervals[0].samples, c.samples.len());
+    // mu b / (2 r^2) at 7078 km is 1.26e-6 km/s^2; I L |B| / m is 2.3e-7 to 4.6e-7 there
+    // (|B| 23-46 uT): a ratio of 2.7 to 5.5 at the start, more as the field weakens (r^-3)
+    // faster than the need (r^-2).
+    assert!(
+        v.magnitude_ratio > 2.7,
+        "magnitude ratio {}",
+        v.magnitude_ratio
+    );
+}
+
+/// A delta-V budget spent before the end makes the rest infeasible (cause budget), from
+/// the sample where the cumulative delta-V crosses it.
+#[test]
+fn a_spent_budget_is_an_infeasible_interval() {
+    let mut cap = engine(0.1, 500.0);
+    // 1e-7 km/s^2 for 3000 s is 0.3 m/s; a 0.2 m/s budget runs out at 2000 s.
+    cap.dv_budget_km_s = Some(2e-4);
+    let c = circular(301, 10.0, 7000.0, |_, _, v| v.normalize() * 1e-7);
+    for method in [Method::ClosedForm, Method::Cone] {
+        let v = screen(&c, &cap, &settings(method)).unwrap();
+        assert!(!v.feasible);
+        assert_eq!(v.infeasible_intervals.len(), 1);
+        let i = &v.infeasible_intervals[0];
+        assert_eq!(i.cause, Cause::Budget);
+        assert_eq!(i.start_s, 2010.0, "{method:?}");
+        assert_eq!(i.stop_s, 3000.0);
+        assert_close("delta-V", 3e-4, v.delta_v_km_s, 0.0, 1e-6);
+        assert!(v.dv_margin_km_s.unwrap() < 0.0);
+        // The acceleration itself is within the engine's reach.
+        assert!(v.worst_ratio.unwrap() < 0.51);
+    }
+}

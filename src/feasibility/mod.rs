@@ -69,7 +69,7 @@ use crate::fundamental::constraints::Rows;
 pub enum FeasibilityError {
     /// The prescribed rows contradict each other (rank-deficient and inconsistent).
     #[error(
-        "candidate {candidate}: the prescribed rows are inconsistent at sample {sample} (t = {t_s} s): |A A^+ c - c| = {residual:.3e} km/s^2 against |c| = {scale:.3e}"
+        "candidate {candidate}: the prescribed rows are inconsistent at sample {sample} (t = {t_s} s): |A A^+ c - c| = {residual:.3e} km/s^2 against terms of {scale:.3e}"
     )]
     Inconsistent {
         candidate: String,
@@ -158,8 +158,12 @@ pub struct Candidate {
 }
 
 /// Reduces rows `A u = c` to the minimum-norm solution and an orthonormal basis of the row
-/// space (SVD of the k x 3 matrix), or returns the inconsistency `|A A^+ c - c|` and `|c|`.
-pub fn prescribe(rows: &Rows, tol: &Tolerance) -> Result<Prescribed, (f64, f64)> {
+/// space (SVD of the k x 3 matrix, rows normalised first), or returns the inconsistency
+/// `|A A^+ c - c|` (normalised rows) and its scale. `rhs_scale` is the size of the terms
+/// `c` was formed from (|b| + |A| |a| for `c = b - A a`, per unit row): rows that are
+/// dependent (the curvature's `[v]x` has rank 2) are consistent to rounding of those
+/// terms, 1e-9 of them, not of `c` after their cancellation.
+pub fn prescribe(rows: &Rows, rhs_scale: f64, tol: &Tolerance) -> Result<Prescribed, (f64, f64)> {
     let k = rows.a.len();
     if k == 0 {
         return Ok(Prescribed {
@@ -168,8 +172,10 @@ pub fn prescribe(rows: &Rows, tol: &Tolerance) -> Result<Prescribed, (f64, f64)>
             rank: 0,
         });
     }
-    let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j]);
-    let c = nalgebra::DVector::from_column_slice(&rows.b);
+    let norms: Vec<f64> = rows.a.iter().map(|r| r.norm()).collect();
+    let unit = |i: usize| if norms[i] > 0.0 { 1.0 / norms[i] } else { 1.0 };
+    let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j] * unit(i));
+    let c = nalgebra::DVector::from_fn(k, |i, _| rows.b[i] * unit(i));
     let svd = am.clone().svd(true, true);
     let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
     let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
@@ -178,9 +184,9 @@ pub fn prescribe(rows: &Rows, tol: &Tolerance) -> Result<Prescribed, (f64, f64)>
         .unwrap_or_else(|_| nalgebra::DVector::zeros(3));
     let u_min = Vector3::new(x[0], x[1], x[2]);
     let residual = (&am * &x - &c).norm();
-    let scale = c.norm().max(smax * u_min.norm());
+    let scale = c.norm().max(smax * u_min.norm()).max(rhs_scale);
     if residual > 1e-9 * scale.max(f64::MIN_POSITIVE) {
-        return Err((residual, c.norm()));
+        return Err((residual, scale));
     }
     let vt = svd.v_t.expect("V^T requested");
     let mut basis = [Vector3::zeros(); 3];
@@ -300,6 +306,10 @@ pub struct Verdict {
     /// sample (negative when infeasible; `None` with an infinite ratio).
     pub margin: Option<f64>,
     pub infeasible_intervals: Vec<Interval>,
+    /// Largest ratio of the minimum-norm demand |A^+ c| to the sum of the subsystems'
+    /// largest accelerations, directions ignored: how far the magnitude alone falls short
+    /// (informative where the worst ratio is a direction failure).
+    pub magnitude_ratio: f64,
     /// Engine delta-V of the control (trapezoidal), km/s, the budget and what is left.
     pub delta_v_km_s: f64,
     pub dv_budget_km_s: Option<f64>,
@@ -464,7 +474,7 @@ pub fn screen(
             all
         }
     };
-    Ok(verdict(c, cap, method, z, &t, results, stats))
+    Ok(verdict(c, cap, method, z, &t, &limits, results, stats))
 }
 
 /// The closed form at one sample: the minimum-norm control is the optimum (an engine
@@ -494,83 +504,125 @@ fn closed_form_sample(p: &SampleProblem<'_>) -> SampleResult {
     }
 }
 
-/// Solves a block of samples; re-solves sample by sample when the block is infeasible or
-/// fails, and measures infeasible samples with the gauge program.
+/// Solves a block of samples. A block is first solved fast (clarabel without iterative
+/// refinement); a solution that fails the check in physical units, or a failed solve, is
+/// retried with refinement; a block that is infeasible (or still fails) is bisected, so
+/// that k infeasible samples in a block of B cost O(k log B) programs. A single infeasible
+/// sample is measured with the gauge program.
 fn solve_chunk(
     c: &Candidate,
     first: usize,
     chunk: &[SampleProblem<'_>],
 ) -> Result<(Vec<SampleResult>, SolverStats), FeasibilityError> {
     let mut stats = SolverStats::default();
-    let solvable: Vec<bool> = chunk
-        .iter()
-        .map(|p| p.limits.engine.is_some() || sail_or_tether_active(p.limits))
-        .collect();
-    if solvable.iter().all(|&x| x)
-        && let BlockOutcome::Solved(splits) =
-            program::solve_block(chunk, Goal::MinDeltaV, &mut stats)
-    {
-        let out = checked(c, first, chunk, splits, &mut stats)?;
-        return Ok((out, stats));
+    let mut out = Vec::with_capacity(chunk.len());
+    solve_range(c, first, chunk, &mut stats, &mut out)?;
+    Ok((out, stats))
+}
+
+fn solve_range(
+    c: &Candidate,
+    first: usize,
+    chunk: &[SampleProblem<'_>],
+    stats: &mut SolverStats,
+    out: &mut Vec<SampleResult>,
+) -> Result<(), FeasibilityError> {
+    use clarabel::solver::SolverStatus;
+    let bisect = |stats: &mut SolverStats, out: &mut Vec<SampleResult>| {
+        stats.fallbacks += 1;
+        let half = chunk.len() / 2;
+        solve_range(c, first, &chunk[..half], stats, out)?;
+        solve_range(c, first + half, &chunk[half..], stats, out)
+    };
+    let solvable =
+        |p: &SampleProblem<'_>| p.limits.engine.is_some() || sail_or_tether_active(p.limits);
+    if chunk.len() == 1 && !solvable(&chunk[0]) {
+        // Nothing can act here: feasible only for a zero demand.
+        let zero = chunk[0].prescribed.u_min.norm() == 0.0;
+        out.push(SampleResult {
+            feasible: zero,
+            split: Split {
+                ratio: if zero { 0.0 } else { f64::INFINITY },
+                ..Default::default()
+            },
+        });
+        return Ok(());
+    }
+    if !chunk.iter().all(solvable) {
+        return bisect(stats, out);
+    }
+    let mut last = SolverStatus::Unsolved;
+    let mut inaccurate = None;
+    for accurate in [false, true] {
+        match program::solve_block(chunk, Goal::MinDeltaV, accurate, stats) {
+            BlockOutcome::Solved(splits) => match checked(chunk, &splits, stats) {
+                Ok(results) => {
+                    out.extend(results);
+                    return Ok(());
+                }
+                Err(e) => inaccurate = Some(e),
+            },
+            BlockOutcome::Infeasible => {
+                last = SolverStatus::PrimalInfeasible;
+                break;
+            }
+            BlockOutcome::Failed(st) => last = st,
+        }
     }
     if chunk.len() > 1 {
-        stats.fallbacks += 1;
+        return bisect(stats, out);
     }
-    let mut out = Vec::with_capacity(chunk.len());
-    for (i, p) in chunk.iter().enumerate() {
-        let k = first + i;
-        let t_s = c.samples[k].t_s;
-        let one = std::slice::from_ref(p);
-        if !solvable[i] {
-            // Nothing can act here: feasible only for a zero demand.
-            let zero = p.prescribed.u_min.norm() == 0.0;
-            out.push(SampleResult {
-                feasible: zero,
-                split: Split {
-                    ratio: if zero { 0.0 } else { f64::INFINITY },
-                    ..Default::default()
-                },
-            });
-            continue;
-        }
-        let fail = |status: clarabel::solver::SolverStatus| FeasibilityError::Solver {
+    let k = first;
+    let t_s = c.samples[k].t_s;
+    let fail = |status: SolverStatus| FeasibilityError::Solver {
+        candidate: c.name.clone(),
+        sample: k,
+        t_s,
+        status: format!("{status:?}"),
+    };
+    if let Some((quantity, violation)) = inaccurate
+        && last == SolverStatus::Unsolved
+    {
+        return Err(FeasibilityError::Inaccurate {
             candidate: c.name.clone(),
             sample: k,
             t_s,
-            status: format!("{status:?}"),
-        };
-        let status = match program::solve_block(one, Goal::MinDeltaV, &mut stats) {
-            BlockOutcome::Solved(s) => {
-                out.extend(checked(c, k, one, s, &mut stats)?);
-                continue;
-            }
-            BlockOutcome::Infeasible => clarabel::solver::SolverStatus::PrimalInfeasible,
-            BlockOutcome::Failed(st) => st,
-        };
-        // Infeasible, or a reduced-accuracy certificate of it: the gauge program (always
-        // feasible thanks to its elastic slack) must confirm it with a solution.
-        if !matches!(
-            status,
-            clarabel::solver::SolverStatus::PrimalInfeasible
-                | clarabel::solver::SolverStatus::AlmostPrimalInfeasible
-        ) {
-            return Err(fail(status));
-        }
-        let split = match program::solve_block(one, Goal::Gauge, &mut stats) {
-            BlockOutcome::Solved(s) if s[0].ratio >= 1.0 - 1e-4 => s[0],
-            // The certificate and the gauge disagree: no verdict can be trusted.
-            BlockOutcome::Solved(_) => return Err(fail(status)),
-            BlockOutcome::Infeasible => {
-                return Err(fail(clarabel::solver::SolverStatus::PrimalInfeasible));
-            }
-            BlockOutcome::Failed(st) => return Err(fail(st)),
-        };
-        out.push(SampleResult {
-            feasible: false,
-            split,
+            quantity,
+            violation,
         });
     }
-    Ok((out, stats))
+    // Infeasible, or the solver stopped short: the gauge program (always feasible thanks
+    // to its elastic slack) decides with a solution that is checked like any other.
+    let gauge = match program::solve_block(chunk, Goal::Gauge, true, stats) {
+        BlockOutcome::Solved(s) => s[0],
+        BlockOutcome::Infeasible => return Err(fail(SolverStatus::PrimalInfeasible)),
+        BlockOutcome::Failed(st) => return Err(fail(st)),
+    };
+    if gauge.ratio > 1.0 {
+        out.push(SampleResult {
+            feasible: false,
+            split: gauge,
+        });
+        return Ok(());
+    }
+    if last == SolverStatus::PrimalInfeasible && gauge.ratio < 1.0 - 1e-4 {
+        // The certificate and the gauge disagree: no verdict can be trusted.
+        return Err(fail(last));
+    }
+    // The minimum-delta-V solve failed but the gauge found a control within the limits:
+    // feasible, with that (not delta-V-optimal, so conservative) control.
+    let mut results = checked(chunk, &[gauge], stats).map_err(|(quantity, violation)| {
+        FeasibilityError::Inaccurate {
+            candidate: c.name.clone(),
+            sample: k,
+            t_s,
+            quantity,
+            violation,
+        }
+    })?;
+    stats.gauge_substitutions += 1;
+    out.append(&mut results);
+    Ok(())
 }
 
 fn sail_or_tether_active(l: &Limits) -> bool {
@@ -578,37 +630,29 @@ fn sail_or_tether_active(l: &Limits) -> bool {
         || l.tether.as_ref().is_some_and(|t| t.radius > 0.0)
 }
 
-/// Checks solved splits against the true constraints in physical units.
+/// Checks solved splits against the true constraints in physical units; on failure, the
+/// quantity and its violation.
 fn checked(
-    c: &Candidate,
-    first: usize,
     chunk: &[SampleProblem<'_>],
-    splits: Vec<Split>,
+    splits: &[Split],
     stats: &mut SolverStats,
-) -> Result<Vec<SampleResult>, FeasibilityError> {
+) -> Result<Vec<SampleResult>, (&'static str, f64)> {
     let mut out = Vec::with_capacity(splits.len());
-    for (i, (s, p)) in splits.into_iter().zip(chunk).enumerate() {
-        let v = program::violation(&s, p);
+    for (s, p) in splits.iter().zip(chunk) {
+        let v = program::violation(s, p);
         stats.max_violation_rel = stats.max_violation_rel.max(v);
         let over = s.ratio - 1.0;
-        if v > program::CHECK_TOLERANCE || over > program::CHECK_TOLERANCE {
-            return Err(FeasibilityError::Inaccurate {
-                candidate: c.name.clone(),
-                sample: first + i,
-                t_s: c.samples[first + i].t_s,
-                quantity: if v > program::CHECK_TOLERANCE {
-                    "a prescribed row, the pointing cone or the tether plane"
-                } else {
-                    "a magnitude limit"
-                },
-                violation: v.max(over),
-            });
+        if v > program::CHECK_TOLERANCE {
+            return Err(("a prescribed row, the pointing cone or the tether plane", v));
+        }
+        if over > program::CHECK_TOLERANCE {
+            return Err(("a magnitude limit", over));
         }
         out.push(SampleResult {
             feasible: true,
             split: Split {
                 ratio: s.ratio.min(1.0),
-                ..s
+                ..*s
             },
         });
     }
@@ -619,12 +663,14 @@ fn epoch_text(e: Epoch) -> String {
     format!("{e}")
 }
 
+#[allow(clippy::too_many_arguments)]
 fn verdict(
     c: &Candidate,
     cap: &Capability,
     method: Method,
     z: f64,
     t: &[f64],
+    limits: &[Limits],
     results: Vec<SampleResult>,
     solver: SolverStats,
 ) -> Verdict {
@@ -698,6 +744,24 @@ fn verdict(
     }
     let finite = wr.is_finite();
     let feasible = bad.iter().all(Option::is_none);
+    let magnitude_ratio = c
+        .samples
+        .iter()
+        .zip(limits)
+        .map(|(s, l)| {
+            let avail = l.engine.as_ref().map_or(0.0, |e| e.radius)
+                + l.sail.as_ref().map_or(0.0, |x| x.radius)
+                + l.tether.as_ref().map_or(0.0, |x| x.radius);
+            let need = s.prescribed.u_min.norm();
+            if need == 0.0 {
+                0.0
+            } else if avail > 0.0 {
+                need / avail
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(0.0, f64::max);
     Verdict {
         feasible,
         method,
@@ -712,6 +776,7 @@ fn verdict(
             .unwrap_or_default(),
         margin: finite.then_some(1.0 - wr),
         infeasible_intervals: intervals,
+        magnitude_ratio,
         delta_v_km_s: delta_v,
         dv_budget_km_s: cap.dv_budget_km_s,
         dv_margin_km_s: cap.dv_budget_km_s.map(|b| b - delta_v),
@@ -721,6 +786,23 @@ fn verdict(
         ratio,
         engine_km_s2: engine,
     }
+}
+
+/// Velocities by central differences of the positions (one-sided at the ends), for the
+/// local axes of per-axis limits when the ephemeris has none: 1 m noise over 10 s tilts
+/// the axes by ~1e-5 rad.
+fn differenced_velocity(e: &crate::ephemeris::Ephemeris) -> Vec<Vector3<f64>> {
+    let n = e.len();
+    (0..n)
+        .map(|k| {
+            let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+            if a == b {
+                Vector3::zeros()
+            } else {
+                (e.positions[b] - e.positions[a]) / (e.t_s(b) - e.t_s(a))
+            }
+        })
+        .collect()
 }
 
 impl Candidate {
@@ -737,6 +819,19 @@ impl Candidate {
         for k in 0..e.len() {
             let rows = &run.rows[k];
             let a = run.natural[k];
+            let rhs_scale = rows
+                .a
+                .iter()
+                .zip(&rows.b)
+                .map(|(row, &b)| {
+                    let n = row.norm();
+                    if n > 0.0 {
+                        (b.abs() + n * a.norm()) / n
+                    } else {
+                        b.abs()
+                    }
+                })
+                .fold(0.0, f64::max);
             let reduced = Rows {
                 a: rows.a.clone(),
                 b: rows
@@ -746,7 +841,7 @@ impl Candidate {
                     .map(|(row, &b)| b - (row * a)[(0, 0)])
                     .collect(),
             };
-            let prescribed = prescribe(&reduced, tol).map_err(|(residual, scale)| {
+            let prescribed = prescribe(&reduced, rhs_scale, tol).map_err(|(residual, scale)| {
                 FeasibilityError::Inconsistent {
                     candidate: name.to_string(),
                     sample: k,
@@ -773,8 +868,44 @@ impl Candidate {
         })
     }
 
+    /// Observed arcs (Earth-centred inertial) and their analyses: the control must be the
+    /// best estimate of the hidden acceleration (inside a fitted burn, the burn; elsewhere
+    /// the retained force models plus the smoothed remainder), known to its sigma.
+    pub fn from_analysis(
+        name: &str,
+        arcs: &[(&crate::ephemeris::Ephemeris, &crate::inverse::ArcAnalysis)],
+    ) -> Candidate {
+        let mut samples = Vec::new();
+        let mut frame = String::new();
+        for (e, an) in arcs {
+            frame = e.frame.name.clone();
+            let vel = e
+                .velocities
+                .clone()
+                .unwrap_or_else(|| differenced_velocity(e));
+            for (k, a) in an.samples.iter().enumerate() {
+                let s = a.sigma;
+                samples.push(Demand {
+                    t_s: a.t_s,
+                    epoch: a.epoch,
+                    r: e.positions[k],
+                    v: vel[k],
+                    prescribed: complete(a.a),
+                    sigma_km_s2: s.x.max(s.y).max(s.z),
+                });
+            }
+        }
+        Candidate {
+            name: name.to_string(),
+            kind: CandidateKind::Ephemeris,
+            frame,
+            earth_inertial: true,
+            samples,
+        }
+    }
+
     /// An observed arc (Earth-centred inertial) and its raw estimate: the control must be
-    /// the hidden acceleration itself, known to its sigma.
+    /// the raw per-sample hidden acceleration, known to its sigma.
     pub fn from_evidence(
         name: &str,
         arcs: &[(&crate::ephemeris::Ephemeris, &crate::inverse::Evidence)],

@@ -95,6 +95,9 @@ pub struct SolverStats {
     pub solve_time_s: f64,
     /// Blocks re-solved sample by sample after an infeasible or failed block.
     pub fallbacks: usize,
+    /// Samples whose minimum-delta-V solve failed but whose gauge program found a control
+    /// within the limits, which is then used (feasible, not delta-V-optimal).
+    pub gauge_substitutions: usize,
     /// Largest violation of a constraint by a returned solution, in physical units
     /// relative to the sample's reference acceleration.
     pub max_violation_rel: f64,
@@ -107,6 +110,7 @@ impl SolverStats {
         self.max_iterations = self.max_iterations.max(o.max_iterations);
         self.solve_time_s += o.solve_time_s;
         self.fallbacks += o.fallbacks;
+        self.gauge_substitutions += o.gauge_substitutions;
         self.max_violation_rel = self.max_violation_rel.max(o.max_violation_rel);
     }
 }
@@ -242,37 +246,53 @@ impl Builder {
         self.cone(SupportedConeT::SecondOrderConeT(4));
     }
 
-    /// Appends one sample's program with its variables from `base`.
-    fn sample(&mut self, p: &SampleProblem<'_>, goal: Goal, base: usize, lay: &Layout) -> f64 {
+    /// Appends one sample's program with its variables from `base`; returns the scales of
+    /// the engine, sail and tether variables (u_i = scale_i x_i).
+    fn sample(&mut self, p: &SampleProblem<'_>, goal: Goal, base: usize, lay: &Layout) -> [f64; 3] {
         let a_ref = reference_acceleration(p);
         let l = p.limits;
-        let scale = (1.0 - LIMIT_SAFETY) / a_ref;
-        let margin = p.margin / a_ref;
+        // Each subsystem's variable is its acceleration over its own radius, so that every
+        // magnitude limit is 1 and holds to clarabel's tolerance relative to that limit.
+        let scales = [
+            l.engine.as_ref().map_or(1.0, |e| e.radius),
+            l.sail.as_ref().map_or(1.0, |s| s.radius),
+            l.tether.as_ref().map_or(1.0, |t| t.radius),
+        ];
+        let one = 1.0 - LIMIT_SAFETY;
         let carrier = margin_carrier(l);
-        let m_of = |k: usize| if k == carrier { margin } else { 0.0 };
-        let s_col = lay.gauge.map(|g| base + g);
-        // A limit `radius`: constant term and gauge term of its expression.
-        let bound = |radius: f64, k: usize| -> (f64, Vec<(usize, f64)>) {
-            match s_col {
-                Some(s) => (-m_of(k), vec![(s, radius * scale)]),
-                None => (radius * scale - m_of(k), vec![]),
+        let m_of = |k: usize| {
+            if k == carrier {
+                p.margin / scales[k]
+            } else {
+                0.0
             }
         };
-        // Zero cone: prescribed rows and the tether plane.
+        let s_col = lay.gauge.map(|g| base + g);
+        let e_col = lay.elastic.map(|e| base + e);
+        // A limit `level` (in the subsystem's units): constant and gauge terms.
+        let bound = |level: f64, k: usize| -> (f64, Vec<(usize, f64)>) {
+            match s_col {
+                Some(s) => (-m_of(k), vec![(s, level * one)]),
+                None => (level * one - m_of(k), vec![]),
+            }
+        };
+        let parts = [(lay.engine, 0), (lay.sail, 1), (lay.tether, 2)];
+        // Zero cone: prescribed rows (in units of a_ref) and the tether plane.
         let pr = p.prescribed;
         let mut zeros = 0;
         for w in pr.basis.iter().take(pr.rank) {
             let target = w.dot(&pr.u_min) / a_ref;
             let mut terms = Vec::new();
-            for off in [lay.engine, lay.sail, lay.tether].into_iter().flatten() {
-                for i in 0..3 {
-                    terms.push((base + off + i, w[i]));
+            for (off, k) in parts {
+                if let Some(off) = off {
+                    for i in 0..3 {
+                        terms.push((base + off + i, w[i] * scales[k] / a_ref));
+                    }
                 }
             }
             self.row(&terms, target);
             zeros += 1;
         }
-        let e_col = lay.elastic.map(|e| base + e);
         if let (Some(off), Some(t), None) = (lay.tether, &l.tether, e_col) {
             let terms: Vec<(usize, f64)> = (0..3).map(|i| (base + off + i, t.field[i])).collect();
             self.row(&terms, 0.0);
@@ -284,7 +304,7 @@ impl Builder {
         // Non-negative rows.
         let mut nonneg = 0;
         if let (Some(off), Some(e)) = (lay.engine, &l.engine) {
-            let (c0, mut terms) = bound(e.radius, 0);
+            let (c0, mut terms) = bound(1.0, 0);
             terms.push((base + off + 3, -1.0));
             self.expr(c0, &terms);
             nonneg += 1;
@@ -292,7 +312,7 @@ impl Builder {
                 for (i, &lim_i) in lim.iter().enumerate() {
                     let axis = axes.column(i);
                     for sign in [1.0, -1.0] {
-                        let (c0, mut terms) = bound(lim_i, 0);
+                        let (c0, mut terms) = bound(lim_i / e.radius, 0);
                         for j in 0..3 {
                             terms.push((base + off + j, -sign * axis[j]));
                         }
@@ -341,12 +361,12 @@ impl Builder {
                 head.extend(&elastic_term);
                 self.soc(0.0, &head, base + off);
             }
-            let (c0, terms) = bound(s.radius, 1);
+            let (c0, terms) = bound(1.0, 1);
             self.soc(c0, &terms, base + off);
         }
-        if let (Some(off), Some(t)) = (lay.tether, &l.tether) {
-            let (c0, terms) = bound(t.radius, 2);
-            self.soc(c0, &terms, base + off);
+        if lay.tether.is_some() {
+            let (c0, terms) = bound(1.0, 2);
+            self.soc(c0, &terms, base + lay.tether.unwrap_or(0));
         }
         // Objective.
         match (goal, lay.engine, s_col) {
@@ -359,14 +379,18 @@ impl Builder {
             (Goal::MinDeltaV, Some(off), _) => self.q[base + off + 3] = 1.0,
             _ => {}
         }
-        a_ref
+        scales
     }
 }
 
 /// Solves a block of independent sample programs as one clarabel problem.
+/// `accurate` turns on clarabel's iterative refinement of the KKT solves (about 1.5 times
+/// the cost; the fast solve is checked in physical units and retried accurately when it
+/// fails the check).
 pub fn solve_block(
     problems: &[SampleProblem<'_>],
     goal: Goal,
+    accurate: bool,
     stats: &mut SolverStats,
 ) -> BlockOutcome {
     let layouts: Vec<Layout> = problems.iter().map(|p| layout(p.limits, goal)).collect();
@@ -394,6 +418,7 @@ pub fn solve_block(
         .verbose(false)
         .max_iter(100)
         .presolve_enable(false)
+        .iterative_refinement_enable(accurate)
         .build()
         .expect("valid clarabel settings");
     let mut solver = match DefaultSolver::new(&p, &bld.q, &a, &bld.b, &bld.cones, settings) {
@@ -416,15 +441,16 @@ pub fn solve_block(
         .zip(&layouts)
         .zip(bases.iter().zip(&refs))
         .map(|((p, lay), (&base, &a_ref))| {
-            let v3 = |off: Option<usize>| {
+            let v3 = |off: Option<usize>, k: usize| {
                 off.map_or(Vector3::zeros(), |o| {
-                    Vector3::new(sol.x[base + o], sol.x[base + o + 1], sol.x[base + o + 2]) * a_ref
+                    Vector3::new(sol.x[base + o], sol.x[base + o + 1], sol.x[base + o + 2])
+                        * a_ref[k]
                 })
             };
             let mut split = Split {
-                engine: v3(lay.engine),
-                sail: v3(lay.sail),
-                tether: v3(lay.tether),
+                engine: v3(lay.engine, 0),
+                sail: v3(lay.sail, 1),
+                tether: v3(lay.tether, 2),
                 ratio: 0.0,
             };
             split.ratio = match (lay.gauge, lay.elastic) {
