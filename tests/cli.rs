@@ -177,7 +177,7 @@ fn convert_one_object_to_inertial() {
 #[test]
 fn reserved_subcommands_say_so() {
     let dir = tempfile::tempdir().unwrap();
-    for cmd in ["template", "screen"] {
+    for cmd in ["template"] {
         let out = kappa(&[cmd, "x"], dir.path());
         assert_eq!(out.status.code(), Some(2), "{cmd}");
         assert!(
@@ -439,4 +439,198 @@ fn gte_reproduces_table_6() {
     );
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("--e"));
+}
+
+fn write(dir: &std::path::Path, name: &str, body: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, body).unwrap();
+    p
+}
+
+/// An observed low-thrust arc (0.1 N on 500 kg for 3 h, 1 m noise) screened from the CLI:
+/// a 0.2 N engine flies it (exit 0); a 0.075 N one does not, exactly during the burn, by
+/// the ratio 0.1 / 0.075 (exit 1); the JSON and CSV contracts hold; a batch with a bad
+/// capability value is an error with its location (exit 2) and writes nothing.
+#[test]
+fn screen_exit_codes_reports_and_intervals() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let fixture = root.join("fixtures/sim/leo-thrust-1m.csv");
+    let f = fixture.to_str().unwrap();
+    let big = write(
+        dir.path(),
+        "big.toml",
+        "max_thrust_n = 0.2\nmass_kg = 500.0\nisp_s = 1500.0\n",
+    );
+    let small = write(
+        dir.path(),
+        "small.toml",
+        "max_thrust_n = 0.075\nmass_kg = 500.0\nisp_s = 1500.0\n",
+    );
+    let out = kappa(
+        &["screen", f, "--capability", big.to_str().unwrap()],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stdout).contains("1 of 1 candidates feasible"),
+        "{}",
+        text(&out.stdout)
+    );
+    let out = kappa(
+        &[
+            "screen",
+            f,
+            "--capability",
+            small.to_str().unwrap(),
+            "--out",
+            "screen.json",
+            "--csv",
+            "table.csv",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("screen.json")).unwrap()).unwrap();
+    for key in [
+        "tool",
+        "version",
+        "inputs",
+        "capability",
+        "settings",
+        "summary",
+        "candidates",
+    ] {
+        assert!(v.get(key).is_some(), "report.json lacks {key}");
+    }
+    assert_eq!(v["inputs"][0]["sha256"].as_str().unwrap().len(), 64);
+    let c = &v["candidates"][0];
+    assert_eq!(c["verdict"], "infeasible");
+    let iv = c["infeasible_intervals"].as_array().unwrap();
+    let span = |i: &serde_json::Value| {
+        (
+            i["start_s"].as_f64().unwrap(),
+            i["stop_s"].as_f64().unwrap(),
+        )
+    };
+    // The burn is 3600-14400 s and the best estimate holds its edges to about a second
+    // (docs/analyze-accuracy.md); 10 s sampling.
+    let burn: Vec<&serde_json::Value> = iv
+        .iter()
+        .filter(|i| span(i).0 < 14400.0 && span(i).1 > 3600.0)
+        .collect();
+    assert_eq!(burn.len(), 1, "{iv:?}");
+    let (start, stop) = span(burn[0]);
+    assert!(
+        (start - 3600.0).abs() <= 10.0 && (stop - 14400.0).abs() <= 10.0,
+        "{start} {stop}"
+    );
+    // Elsewhere the best estimate is the smoothed remainder, whose sigma at the arc's two
+    // ends is 5e-8 to 9e-8 km/s^2 per axis over the first and last minute (60 % of the
+    // limit): a demand there may exceed the limit; nowhere else.
+    for i in iv
+        .iter()
+        .filter(|i| span(i).1 < 3600.0 || span(i).0 > 14400.0)
+    {
+        let (a, b) = span(i);
+        assert!(
+            b <= 120.0 || a >= 21600.0 - 120.0,
+            "an interval away from the ends: {a} {b}"
+        );
+    }
+    // Ratio 0.1 / 0.075 at the start of the burn (3 h of 0.1 N at Isp 1500 s burns 0.07 kg
+    // of 500 kg, 1.5e-4 of the ratio): 1.3333 to within the estimate's 0.1 % accuracy.
+    let worst = burn[0]["worst_ratio"].as_f64().unwrap();
+    assert!((worst - 4.0 / 3.0).abs() < 2e-3, "worst ratio {worst}");
+    assert!(c["margin"].as_f64().unwrap() < 0.0);
+    let csv = std::fs::read_to_string(dir.path().join("table.csv")).unwrap();
+    assert!(
+        csv.starts_with("candidate,path,kind,verdict,margin,worst_ratio,"),
+        "{csv}"
+    );
+    assert!(
+        csv.lines()
+            .nth(1)
+            .unwrap()
+            .contains(",ephemeris,infeasible,"),
+        "{csv}"
+    );
+    // A bad value: error with the file, line and key; exit 2; no output written.
+    let bad = write(
+        dir.path(),
+        "bad.toml",
+        "max_thrust_n = 0.1\nmass_kg = -5.0\nisp_s = 300.0\n",
+    );
+    let out = kappa(
+        &[
+            "screen",
+            f,
+            "--capability",
+            bad.to_str().unwrap(),
+            "--out",
+            "bad.json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("bad.toml:2:") && err.contains("`-5`") && err.contains("mass_kg > 0"),
+        "{err}"
+    );
+    assert!(!dir.path().join("bad.json").exists());
+}
+
+/// A directory is a batch: scenario candidates sorted feasible first by margin; one
+/// infeasible candidate makes the exit code 1.
+#[test]
+fn screen_a_directory_batch_of_scenarios() {
+    let dir = tempfile::tempdir().unwrap();
+    let batch = dir.path().join("batch");
+    std::fs::create_dir(&batch).unwrap();
+    let mu = 398_600.441_5_f64;
+    for (name, b) in [("gentle", 1e-5), ("steep", 2e-4), ("middle", 3e-5)] {
+        let r = 7000.0_f64;
+        let (s, g) = ((mu / r).sqrt(), f64::atan(b));
+        write(
+            &batch,
+            &format!("{name}.toml"),
+            &format!(
+                "name = \"{name}\"\nepoch = \"2024-03-01T00:00:00 UTC\"\nspan_s = 3000.0\nstep_s = 60.0\n\n[initial.cartesian]\nposition_km = [{r}, 0.0, 0.0]\nvelocity_km_s = [{}, {}, 0.0]\n\n[[constraint]]\ntype = \"log-spiral\"\nb = {b:e}\n",
+                s * g.sin(),
+                s * g.cos()
+            ),
+        );
+    }
+    let cap = write(
+        dir.path(),
+        "cap.toml",
+        "max_thrust_n = 0.1\nmass_kg = 500.0\nisp_s = 3000.0\n",
+    );
+    let out = kappa(
+        &[
+            "screen",
+            "batch",
+            "--capability",
+            cap.to_str().unwrap(),
+            "--out",
+            "s.json",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("s.json")).unwrap()).unwrap();
+    let names: Vec<&str> = v["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    // b* = 4.9e-5 for 0.1 N on 500 kg at 7000 km: gentle (margin 0.8) before middle (0.4),
+    // then steep (ratio 4).
+    assert_eq!(names, ["gentle", "middle", "steep"]);
+    assert_eq!(v["summary"]["feasible"], 2);
+    assert_eq!(v["summary"]["infeasible"], 1);
 }
