@@ -50,7 +50,10 @@ fn candidate(n: usize, a_km: f64, span_s: f64, cap: &Capability) -> Candidate {
             let v = Vector3::new(-a_km * w * s, a_km * w * c * ci, a_km * w * c * si);
             let epoch = e0 + t.seconds();
             let l = cap.limits(epoch, &r, &v, cap.mass_kg);
-            let u = l.sail.as_ref().map_or(Vector3::zeros(), |x| x.away * 0.5 * x.radius);
+            let u = l
+                .sail
+                .as_ref()
+                .map_or(Vector3::zeros(), |x| x.away * 0.5 * x.radius);
             let vh = v.normalize();
             let h = r.cross(&v).normalize();
             let nrm = h.cross(&vh);
@@ -124,7 +127,9 @@ fn bench(c: &mut Criterion) {
 
     let n = 1_000_000;
     let t: Vec<f64> = (0..n).map(|k| k as f64).collect();
-    let u: Vec<f64> = (0..n).map(|k| 1e-7 * (1.0 + 0.5 * ((k % 97) as f64 / 97.0))).collect();
+    let u: Vec<f64> = (0..n)
+        .map(|k| 1e-7 * (1.0 + 0.5 * ((k % 97) as f64 / 97.0)))
+        .collect();
     let margin = vec![0.0; n];
     let mut ratio = vec![0.0; n];
     let mut g = c.benchmark_group("closed_form");

@@ -24,9 +24,19 @@
 //! `u` is the control; inverse, the constraints are the observed curvature and rate and `u`
 //! is the hidden perturbation relative to a dynamics model.
 //!
-//! Thrust feasibility is a second-order cone program: per sample `k`, find `u_k` with
-//! `A_k u_k = c_k`, `|u_k| <= T_max / m_k` (and pointing cones, per-axis limits), minimising
-//! `sum |u_k| dt_k`.
+//! Thrust feasibility is a second-order cone program ([`feasibility`]):
+//!
+//! ```text
+//! minimise   sum_k |u_e,k| dt_k                       (engine delta-V)
+//! subject to A_k (u_e,k + u_s,k + u_t,k) = c_k        (the rows the candidate prescribes)
+//!            |u_e,k| <= T / m_k, |e_i . u_e,k| <= F_i / m_k     (engine, per-axis limits)
+//!            u_s,k . s_k >= |u_s,k| cos(theta), |u_s,k| <= a_sail,k   (sail cone)
+//!            u_t,k . B_k = 0, |u_t,k| <= I L |B_k| / m_k              (tether)
+//!            sum_k |u_e,k| dt_k <= dV_budget
+//! ```
+//!
+//! It separates into one small program per sample (the budget's multiplier leaves the
+//! per-sample minimisers unchanged), each scaled to O(1) and solved by clarabel.
 //!
 //! ## Pipeline and modules
 //!
@@ -34,6 +44,13 @@
 //! |---|---|---|
 //! | ingest | [`ephemeris`] | [`ephemeris::Ephemeris`] |
 //! | Earth orientation | [`frames`] | ITRS <-> GCRS rotation, [`ephemeris::Ephemeris::to_inertial`] |
+//! | force models | [`dynamics`] | accelerations, partials, local frames |
+//! | simulation | [`simulate`] | ephemerides with truth, controlled runs |
+//! | smoothing fit | [`fit`] | r, v, a, jerk with sigmas |
+//! | curvature | [`curvature`] | kappa, tau, rho, Frenet frame, alpha |
+//! | fundamental equation | [`fundamental`] | constraint forces, forward control, GTE |
+//! | inverse problem | [`inverse`] | hidden acceleration, manoeuvres, attribution |
+//! | feasibility | [`feasibility`] | verdicts with intervals and margins |
 //! | outputs | [`report`] | atomic writes, provenance |
 //!
 //! Units: km, s, kg everywhere inside; frames and time scales are explicit

@@ -177,15 +177,13 @@ fn convert_one_object_to_inertial() {
 #[test]
 fn reserved_subcommands_say_so() {
     let dir = tempfile::tempdir().unwrap();
-    for cmd in ["template"] {
-        let out = kappa(&[cmd, "x"], dir.path());
-        assert_eq!(out.status.code(), Some(2), "{cmd}");
-        assert!(
-            text(&out.stderr).contains("reserved"),
-            "{cmd}: {}",
-            text(&out.stderr)
-        );
-    }
+    let out = kappa(&["template", "x"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("reserved"),
+        "{}",
+        text(&out.stderr)
+    );
 }
 
 #[test]

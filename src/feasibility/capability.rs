@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dynamics::local::LocalFrame;
 use crate::dynamics::nongrav::{Shadow, sunlit_fraction};
-use crate::dynamics::{AU_KM, G0, R_EARTH, SOLAR_PRESSURE_1AU};
+use crate::dynamics::{AU_KM, G0, SOLAR_PRESSURE_1AU};
 use crate::error::{InputError, TomlSource};
 use crate::frames::EarthRotation;
 
@@ -291,7 +291,3 @@ impl Capability {
         }
     }
 }
-
-/// The radius below which the Earth's surface makes a state implausible for a sail or
-/// tether (the models need an orbit), km.
-pub const MIN_RADIUS_KM: f64 = R_EARTH;
