@@ -805,6 +805,34 @@ fn differenced_velocity(e: &crate::ephemeris::Ephemeris) -> Vec<Vector3<f64>> {
         .collect()
 }
 
+/// A sample of an observed candidate: the control is the estimate `a`, known to the
+/// largest of its per-axis sigmas.
+fn observed_demand(
+    (t_s, epoch): (f64, Epoch),
+    (r, v): (Vector3<f64>, Vector3<f64>),
+    a: Vector3<f64>,
+    sigma: &Vector3<f64>,
+) -> Demand {
+    Demand {
+        t_s,
+        epoch,
+        r,
+        v,
+        prescribed: complete(a),
+        sigma_km_s2: sigma.x.max(sigma.y).max(sigma.z),
+    }
+}
+
+fn observed(name: &str, frame: String, samples: Vec<Demand>) -> Candidate {
+    Candidate {
+        name: name.to_string(),
+        kind: CandidateKind::Ephemeris,
+        frame,
+        earth_inertial: true,
+        samples,
+    }
+}
+
 impl Candidate {
     /// A `kappa control` scenario's run: at each output state the control must satisfy
     /// the scenario's rows `A u = b - A a_natural`.
@@ -884,24 +912,15 @@ impl Candidate {
                 .clone()
                 .unwrap_or_else(|| differenced_velocity(e));
             for (k, a) in an.samples.iter().enumerate() {
-                let s = a.sigma;
-                samples.push(Demand {
-                    t_s: a.t_s,
-                    epoch: a.epoch,
-                    r: e.positions[k],
-                    v: vel[k],
-                    prescribed: complete(a.a),
-                    sigma_km_s2: s.x.max(s.y).max(s.z),
-                });
+                samples.push(observed_demand(
+                    (a.t_s, a.epoch),
+                    (e.positions[k], vel[k]),
+                    a.a,
+                    &a.sigma,
+                ));
             }
         }
-        Candidate {
-            name: name.to_string(),
-            kind: CandidateKind::Ephemeris,
-            frame,
-            earth_inertial: true,
-            samples,
-        }
+        observed(name, frame, samples)
     }
 
     /// An observed arc (Earth-centred inertial) and its raw estimate: the control must be
@@ -915,23 +934,14 @@ impl Candidate {
         for (e, ev) in arcs {
             frame = e.frame.name.clone();
             for (k, d) in ev.derivatives.iter().enumerate() {
-                let s = ev.sigma[k];
-                samples.push(Demand {
-                    t_s: e.t_s(k),
-                    epoch: e.epoch(k),
-                    r: d.r,
-                    v: d.v,
-                    prescribed: complete(ev.hidden[k]),
-                    sigma_km_s2: s.x.max(s.y).max(s.z),
-                });
+                samples.push(observed_demand(
+                    (e.t_s(k), e.epoch(k)),
+                    (d.r, d.v),
+                    ev.hidden[k],
+                    &ev.sigma[k],
+                ));
             }
         }
-        Candidate {
-            name: name.to_string(),
-            kind: CandidateKind::Ephemeris,
-            frame,
-            earth_inertial: true,
-            samples,
-        }
+        observed(name, frame, samples)
     }
 }
