@@ -383,3 +383,38 @@ fn a_spent_budget_is_an_infeasible_interval() {
         assert!(v.worst_ratio.unwrap() < 0.51);
     }
 }
+
+/// The uncertainty-aware check: a demand at 90 % of the limit with a 1-sigma of 8 % of the
+/// limit passes as a point value but fails at 95 % confidence (0.90 + 1.645 * 0.08 = 1.03),
+/// and passes at 80 % (0.90 + 0.842 * 0.08 = 0.967), in both methods.
+#[test]
+fn confidence_demands_the_sigma_margin() {
+    let cap = engine(0.1, 500.0); // 2e-7 km/s^2
+    let mut c = circular(50, 10.0, 7000.0, |_, _, v| v.normalize() * 1.8e-7);
+    for s in &mut c.samples {
+        s.sigma_km_s2 = 0.16e-7;
+    }
+    for method in [Method::ClosedForm, Method::Cone] {
+        let at = |confidence: Option<f64>| {
+            let s = ScreenSettings {
+                confidence,
+                method,
+                ..Default::default()
+            };
+            screen(&c, &cap, &s).unwrap()
+        };
+        assert!(at(None).feasible);
+        let strict = at(Some(0.95));
+        assert!(!strict.feasible, "{method:?}");
+        assert_close("z at 95 %", 1.6448536, strict.z, 1e-6, 0.0);
+        // Ratio (|u| + z sigma) m / T, the mass barely changed (0.09 mm/s spent).
+        assert_close(
+            "ratio at 95 %",
+            0.9 + 1.6448536 * 0.08,
+            strict.worst_ratio.unwrap(),
+            0.0,
+            1e-5,
+        );
+        assert!(at(Some(0.8)).feasible, "{method:?}");
+    }
+}
