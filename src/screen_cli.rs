@@ -531,14 +531,18 @@ fn print_table(rows: &[Row], cap: &Capability) {
             ""
         },
     );
+    let w = rows
+        .iter()
+        .map(|r| r.name.chars().count())
+        .fold(9, usize::max);
     println!(
-        "{:<28} {:<10} {:>9} {:>11} {:>12} {:>12} {:>9}",
+        "{:<w$} {:<10} {:>9} {:>11} {:>12} {:>12} {:>9}",
         "candidate", "verdict", "margin", "worst ratio", "at t (s)", "dV (km/s)", "intervals"
     );
     for r in rows {
         match &r.outcome {
             Ok(v) => println!(
-                "{:<28} {:<10} {:>9} {:>11} {:>12.1} {:>12.6} {:>9}",
+                "{:<w$} {:<10} {:>9} {:>11} {:>12.1} {:>12.6} {:>9}",
                 r.name,
                 verdict_word(r),
                 v.margin.map_or("-".into(), |m| format!("{m:.4}")),
@@ -548,7 +552,7 @@ fn print_table(rows: &[Row], cap: &Capability) {
                 v.delta_v_km_s,
                 v.infeasible_intervals.len()
             ),
-            Err(_) => println!("{:<28} {:<10} (see the error above)", r.name, "error"),
+            Err(_) => println!("{:<w$} {:<10} (see the error above)", r.name, "error"),
         }
     }
     let feasible = rows

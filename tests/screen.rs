@@ -418,3 +418,23 @@ fn confidence_demands_the_sigma_margin() {
         assert!(at(Some(0.8)).feasible, "{method:?}");
     }
 }
+
+/// Regression: rows that are dependent (the curvature's [v]x) agree along an integrated
+/// trajectory only to the integrator's drift (2e-9 of their terms after 18 minutes here);
+/// that must not be called an inconsistent constraint set, while a real contradiction is.
+#[test]
+fn integrator_drift_is_not_an_inconsistency_but_a_contradiction_is() {
+    let path = std::path::Path::new("fixtures/control/leo-log-spiral.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let run = kappa::simulate::run_controlled(path, &text).unwrap();
+    let c = Candidate::from_controlled("leo-log-spiral", &run, &Default::default()).unwrap();
+    assert_eq!(c.samples.len(), run.ephemeris.len());
+    // Two rows demanding different speed rates along the same direction: a contradiction.
+    let v = Vector3::new(0.0, 7.5, 0.0);
+    let rows = kappa::fundamental::constraints::Rows::stack(&[
+        kappa::fundamental::constraints::speed_rate(&v, 1e-7),
+        kappa::fundamental::constraints::speed_rate(&v, 2e-7),
+    ]);
+    let err = kappa::feasibility::prescribe(&rows, 2e-7, &Default::default()).unwrap_err();
+    assert!(err.0 > 1e-8, "residual {err:?}");
+}

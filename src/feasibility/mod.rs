@@ -157,12 +157,18 @@ pub struct Candidate {
     pub samples: Vec<Demand>,
 }
 
+/// Relative tolerance of the consistency of prescribed rows (see [`prescribe`]).
+pub const CONSISTENCY: f64 = 1e-6;
+
 /// Reduces rows `A u = c` to the minimum-norm solution and an orthonormal basis of the row
 /// space (SVD of the k x 3 matrix, rows normalised first), or returns the inconsistency
 /// `|A A^+ c - c|` (normalised rows) and its scale. `rhs_scale` is the size of the terms
 /// `c` was formed from (|b| + |A| |a| for `c = b - A a`, per unit row): rows that are
-/// dependent (the curvature's `[v]x` has rank 2) are consistent to rounding of those
-/// terms, 1e-9 of them, not of `c` after their cancellation.
+/// dependent (the curvature's `[v]x` has rank 2) must agree to 1e-6 of those terms, not of
+/// `c` after their cancellation. Along an integrated trajectory they agree only to the
+/// integrator's drift (a velocity leaving the held plane by 2e-9 of the terms after 18
+/// minutes in `fixtures/control/leo-log-spiral.toml`); contradictory constraints miss by
+/// O(1). Within the tolerance the least-squares `u_min` is the forward engine's control.
 pub fn prescribe(rows: &Rows, rhs_scale: f64, tol: &Tolerance) -> Result<Prescribed, (f64, f64)> {
     let k = rows.a.len();
     if k == 0 {
@@ -185,7 +191,7 @@ pub fn prescribe(rows: &Rows, rhs_scale: f64, tol: &Tolerance) -> Result<Prescri
     let u_min = Vector3::new(x[0], x[1], x[2]);
     let residual = (&am * &x - &c).norm();
     let scale = c.norm().max(smax * u_min.norm()).max(rhs_scale);
-    if residual > 1e-9 * scale.max(f64::MIN_POSITIVE) {
+    if residual > CONSISTENCY * scale.max(f64::MIN_POSITIVE) {
         return Err((residual, scale));
     }
     let vt = svd.v_t.expect("V^T requested");
