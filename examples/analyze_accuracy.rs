@@ -62,16 +62,8 @@ fn main() {
             let mut settings = AnalyzeSettings::default();
             settings.candidates.clear();
             let a = analyze_arc(&s.ephemeris, &known, &settings, &Quiet).unwrap();
-            let t = &s.trajectory.t_s;
             for (k, arc) in arcs.iter().enumerate() {
-                let inside: Vec<usize> = (0..t.len())
-                    .filter(|&i| t[i] >= arc.start_s && t[i] < arc.stop_s)
-                    .collect();
-                let mean = inside
-                    .iter()
-                    .map(|&i| s.hidden_accel[i].norm())
-                    .sum::<f64>()
-                    / inside.len() as f64;
+                let mean = s.mean_hidden_norm(arc.start_s, arc.stop_s);
                 let dv = mean * (arc.stop_s - arc.start_s);
                 let dir = Vector3::from(arc.direction).normalize();
                 match a

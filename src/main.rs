@@ -914,7 +914,7 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
                 let kin = kappa::curvature::Kinematics {
                     r: e.positions[k],
                     v: vel[k],
-                    a: run.acceleration[k],
+                    a: run.natural[k] + run.control[k],
                     j: nalgebra::Vector3::zeros(),
                 };
                 kappa::curvature::sample(t[k], &kin, None, None)
@@ -1161,7 +1161,7 @@ fn analysis_report(
             "samples": arc.len(),
             "start_s": arc.t_s(0),
             "stop_s": arc.t_s(arc.len() - 1),
-            "start_epoch": format!("{} {}", time::format_calendar(arc.epoch(0), 3), time::scale_name(arc.time_scale())),
+            "start_epoch": time::format_epoch(arc.epoch(0)),
             "frame": arc.frame.name,
             "noise": r.noise,
             "raw_window_s": r.window_s,
@@ -1196,7 +1196,7 @@ fn analysis_report(
         },
         "time_base": {
             "t": if e0.native_time { "the input's t column" } else { "seconds from the first epoch" },
-            "origin": format!("{} {}", time::format_calendar(e0.origin, 3), time::scale_name(e0.time_scale())),
+            "origin": time::format_epoch(e0.origin),
         },
         "units": {"acceleration": "km/s^2", "time": "s", "delta_v": "km/s"},
         "settings": settings,

@@ -202,10 +202,23 @@ fn method_flag(text: &str) -> Result<Method, Error> {
     }
 }
 
-fn capability(args: &ScreenArgs) -> Result<Capability, Error> {
-    let text = std::fs::read_to_string(&args.capability).map_err(|source| IngestError::Io {
+/// The capability file with the flags' overrides, and the sha256 of its bytes.
+fn capability(args: &ScreenArgs) -> Result<(Capability, String), Error> {
+    let bytes = std::fs::read(&args.capability).map_err(|source| IngestError::Io {
         path: args.capability.clone(),
         source,
+    })?;
+    let sha = report::sha256_hex(&bytes);
+    let text = String::from_utf8(bytes).map_err(|e| {
+        usage(
+            "--capability",
+            &format!(
+                "{} (invalid UTF-8 at byte {})",
+                args.capability.display(),
+                e.utf8_error().valid_up_to()
+            ),
+            "a UTF-8 TOML file",
+        )
     })?;
     let mut cap = Capability::parse(&args.capability, &text)
         .map_err(|e| Error::Ingest(IngestError::Input(Box::new(e))))?;
@@ -243,13 +256,13 @@ fn capability(args: &ScreenArgs) -> Result<Capability, Error> {
             "a thrust > 0, or a [sail] or [tether] in the capability",
         ));
     }
-    Ok(cap)
+    Ok((cap, sha))
 }
 
 /// Runs `kappa screen`; the exit code is 0 when every candidate is feasible, 1 when some
 /// are not, 2 on any error.
 pub fn run(args: &ScreenArgs) -> Result<u8, Error> {
-    let cap = capability(args)?;
+    let (cap, cap_sha) = capability(args)?;
     let settings = ScreenSettings {
         confidence: args.confidence,
         method: method_flag(&args.method)?,
@@ -285,7 +298,6 @@ pub fn run(args: &ScreenArgs) -> Result<u8, Error> {
     for out in [&args.out, &args.csv].into_iter().flatten() {
         report::guard_inputs(out, &inputs)?;
     }
-    let cap_sha = report::sha256_hex(&std::fs::read(&args.capability).unwrap_or_default());
     let bar = indicatif::ProgressBar::new(files.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {wide_msg}")

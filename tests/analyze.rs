@@ -66,17 +66,9 @@ fn truth_burns(p: &Prepared, s: &kappa::simulate::Simulated) -> Vec<TruthBurn> {
         _ => None,
     });
     let arcs = arcs.expect("a thrust scenario");
-    let t = &s.trajectory.t_s;
     arcs.iter()
         .map(|arc| {
-            let inside: Vec<usize> = (0..t.len())
-                .filter(|&i| t[i] >= arc.start_s && t[i] < arc.stop_s)
-                .collect();
-            let mean = inside
-                .iter()
-                .map(|&i| s.hidden_accel[i].norm())
-                .sum::<f64>()
-                / inside.len() as f64;
+            let mean = s.mean_hidden_norm(arc.start_s, arc.stop_s);
             TruthBurn {
                 start_s: arc.start_s,
                 stop_s: arc.stop_s,

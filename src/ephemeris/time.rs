@@ -233,6 +233,16 @@ pub fn scale_name(scale: TimeScale) -> &'static str {
     }
 }
 
+/// An epoch as reports write it: the calendar in its own scale with at least millisecond
+/// digits, then the scale, e.g. `2024-03-01T01:37:18.000 UTC`.
+pub fn format_epoch(epoch: Epoch) -> String {
+    format!(
+        "{} {}",
+        format_calendar(epoch, 3),
+        scale_name(epoch.time_scale)
+    )
+}
+
 /// Formats an epoch in its own scale as `YYYY-MM-DDThh:mm:ss.fffffffff`, trimming trailing
 /// zeros of the fraction but keeping at least `min_decimals` digits. The text parses back
 /// to the same epoch to the nanosecond.

@@ -61,6 +61,7 @@ pub use capability::Capability;
 use capability::Limits;
 use program::{BlockOutcome, Goal, Prescribed, SampleProblem, SolverStats, Split};
 
+use crate::ephemeris::time::format_epoch;
 use crate::fundamental::Tolerance;
 use crate::fundamental::constraints::Rows;
 
@@ -325,12 +326,9 @@ pub struct Verdict {
     /// The normal quantile of the uncertainty option (0 without).
     pub z: f64,
     pub solver: SolverStats,
-    /// Per sample: the ratio (infinite for a direction failure) and the engine
-    /// acceleration, km/s^2.
+    /// Per sample: the ratio (infinite for a direction failure).
     #[serde(skip)]
     pub ratio: Vec<f64>,
-    #[serde(skip)]
-    pub engine_km_s2: Vec<f64>,
 }
 
 /// What one sample came to.
@@ -464,6 +462,30 @@ pub fn screen(
         .collect();
     let mut stats = SolverStats::default();
     let results: Vec<SampleResult> = match method {
+        Method::ClosedForm if ball_only => {
+            let mut ratio = vec![0.0; n];
+            closed_form_engine(
+                &t,
+                &u_norm,
+                &margin,
+                cap.max_thrust_n,
+                cap.mass_kg,
+                exhaust,
+                &mut ratio,
+            );
+            c.samples
+                .iter()
+                .zip(ratio)
+                .map(|(s, r)| SampleResult {
+                    feasible: r <= 1.0,
+                    split: Split {
+                        engine: s.prescribed.u_min,
+                        ratio: r,
+                        ..Default::default()
+                    },
+                })
+                .collect()
+        }
         Method::ClosedForm | Method::Auto => problems.iter().map(closed_form_sample).collect(),
         Method::Cone => {
             let parts: Vec<Result<(Vec<SampleResult>, SolverStats), FeasibilityError>> = problems
@@ -483,8 +505,8 @@ pub fn screen(
     Ok(verdict(c, cap, method, z, &t, &limits, results, stats))
 }
 
-/// The closed form at one sample: the minimum-norm control is the optimum (an engine
-/// ball), or the only control (complete rows, one subsystem).
+/// The closed form at one sample whose control is completely prescribed, for a single
+/// subsystem (the engine ball alone goes through [`closed_form_engine`]).
 fn closed_form_sample(p: &SampleProblem<'_>) -> SampleResult {
     let u = p.prescribed.u_min;
     let l = p.limits;
@@ -665,10 +687,6 @@ fn checked(
     Ok(out)
 }
 
-fn epoch_text(e: Epoch) -> String {
-    format!("{e}")
-}
-
 #[allow(clippy::too_many_arguments)]
 fn verdict(
     c: &Candidate,
@@ -733,8 +751,8 @@ fn verdict(
         intervals.push(Interval {
             start_s: t[start],
             stop_s: t[k - 1],
-            start_epoch: epoch_text(c.samples[start].epoch),
-            stop_epoch: epoch_text(c.samples[k - 1].epoch),
+            start_epoch: format_epoch(c.samples[start].epoch),
+            stop_epoch: format_epoch(c.samples[k - 1].epoch),
             first_sample: start,
             samples: k - start,
             worst_ratio: if cause == Cause::Budget { None } else { worst },
@@ -778,7 +796,7 @@ fn verdict(
         worst_epoch: c
             .samples
             .get(wk)
-            .map(|s| epoch_text(s.epoch))
+            .map(|s| format_epoch(s.epoch))
             .unwrap_or_default(),
         margin: finite.then_some(1.0 - wr),
         infeasible_intervals: intervals,
@@ -790,7 +808,6 @@ fn verdict(
         z,
         solver,
         ratio,
-        engine_km_s2: engine,
     }
 }
 

@@ -364,9 +364,9 @@ impl Builder {
             let (c0, terms) = bound(1.0, 1);
             self.soc(c0, &terms, base + off);
         }
-        if lay.tether.is_some() {
+        if let Some(off) = lay.tether {
             let (c0, terms) = bound(1.0, 2);
-            self.soc(c0, &terms, base + lay.tether.unwrap_or(0));
+            self.soc(c0, &terms, base + off);
         }
         // Objective.
         match (goal, lay.engine, s_col) {

@@ -125,9 +125,18 @@ impl ConstraintControl {
 
     /// The control acceleration, its rank and the constraint residual at a state.
     pub fn control(&self, ctx: &StateContext) -> (Vector3<f64>, usize, f64) {
+        self.control_with_rows(ctx).0
+    }
+
+    /// [`Self::control`] together with the rows it satisfies and the known acceleration
+    /// it was formed against.
+    pub fn control_with_rows(
+        &self,
+        ctx: &StateContext,
+    ) -> ((Vector3<f64>, usize, f64), Rows, Vector3<f64>) {
         let rows = self.rows(ctx);
         let a = self.known.acceleration(ctx);
-        solve_rows(&rows, &a, &self.tolerance)
+        (solve_rows(&rows, &a, &self.tolerance), rows, a)
     }
 }
 

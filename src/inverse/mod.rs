@@ -842,14 +842,7 @@ fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64)
     } else {
         f64::INFINITY
     };
-    let epoch_of = |ts: f64| {
-        let ep = time::add_ns(e.origin, (ts * 1e9).round() as i64);
-        format!(
-            "{} {}",
-            time::format_calendar(ep, 3),
-            time::scale_name(ep.time_scale)
-        )
-    };
+    let epoch_of = |ts: f64| time::format_epoch(time::add_ns(e.origin, (ts * 1e9).round() as i64));
     Manoeuvre {
         start_s: burn.start_s,
         stop_s: burn.stop_s,

@@ -563,6 +563,24 @@ pub struct Simulated {
 }
 
 impl Simulated {
+    /// The mean |hidden acceleration| over the output times in [start_s, stop_s), km/s^2
+    /// (the truth of a burn's mean acceleration); NaN-free: 0 when no output falls inside.
+    pub fn mean_hidden_norm(&self, start_s: f64, stop_s: f64) -> f64 {
+        let inside: Vec<f64> = self
+            .trajectory
+            .t_s
+            .iter()
+            .zip(&self.hidden_accel)
+            .filter(|(t, _)| **t >= start_s && **t < stop_s)
+            .map(|(_, a)| a.norm())
+            .collect();
+        if inside.is_empty() {
+            0.0
+        } else {
+            inside.iter().sum::<f64>() / inside.len() as f64
+        }
+    }
+
     /// The total acceleration, known plus hidden forces, on the noise-free states at the
     /// output times (km/s^2): the truth against which fitted accelerations are measured.
     pub fn total_acceleration(&self, p: &Prepared) -> Vec<Vector3<f64>> {
@@ -747,8 +765,6 @@ pub struct Controlled {
     pub ephemeris: Ephemeris,
     /// Control acceleration at each output time, km/s^2 (frame of the scenario).
     pub control: Vec<Vector3<f64>>,
-    /// Total acceleration a + u at each output time.
-    pub acceleration: Vec<Vector3<f64>>,
     /// Numerical rank of A and the constraint residual |A q'' - b| at each output time.
     pub rank: Vec<usize>,
     pub residual: Vec<f64>,
@@ -756,7 +772,8 @@ pub struct Controlled {
     pub delta_v_km_s: Vec<f64>,
     pub trajectory: Trajectory,
     /// The constraint rows at each output state and the natural acceleration (known plus
-    /// hidden forces) there: the control must satisfy `A u = b - A a_natural`.
+    /// hidden forces) there: the control must satisfy `A u = b - A a_natural`, and the
+    /// total acceleration is `natural + control`.
     pub rows: Vec<crate::fundamental::constraints::Rows>,
     pub natural: Vec<Vector3<f64>>,
     /// True for the Earth world (Earth-centred inertial states).
@@ -813,8 +830,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         normal,
         tolerance: crate::fundamental::Tolerance::default(),
     };
-    let (mut u, mut acc, mut rank, mut residual, mut dv) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut u, mut rank, mut residual, mut dv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut rows, mut naturals) = (Vec::new(), Vec::new());
     let (world_frame, center) = match s.world {
         World::Earth => (s.frame.as_str(), "EARTH"),
@@ -836,7 +852,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     e.native_time = true;
     for (k, (&t, y)) in traj.t_s.iter().zip(&traj.states).enumerate() {
         let ctx = rhs.context(t, y);
-        let (uk, rk, res) = law.control(&ctx);
+        let ((uk, rk, res), rows_k, _) = law.control_with_rows(&ctx);
         let natural = p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx);
         let prev = dv.last().copied().unwrap_or(0.0);
         let step = if k == 0 {
@@ -847,8 +863,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         };
         dv.push(prev + step);
         u.push(uk);
-        acc.push(natural + uk);
-        rows.push(law.rows(&ctx));
+        rows.push(rows_k);
         naturals.push(natural);
         rank.push(rk);
         residual.push(res);
@@ -865,7 +880,6 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     Ok(Controlled {
         ephemeris: e,
         control: u,
-        acceleration: acc,
         rank,
         residual,
         delta_v_km_s: dv,
