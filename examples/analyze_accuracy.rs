@@ -218,6 +218,8 @@ fn real_data(root: &Path) {
                         r: d.r,
                         v: d.v,
                         mass_kg: 1000.0,
+                        arc_km: 0.0,
+                        angle_rad: 0.0,
                     };
                     let tb = sun.acceleration(&ctx) + moon.acceleration(&ctx);
                     se += (h.norm() - tb.norm()).powi(2);

@@ -909,7 +909,7 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
             &cpath,
         )?;
         let vel = e.velocities.as_ref().expect("velocities");
-        let samples: Vec<kappa::curvature::CurvatureSample> = (0..e.len())
+        let mut samples: Vec<kappa::curvature::CurvatureSample> = (0..e.len())
             .map(|k| {
                 let kin = kappa::curvature::Kinematics {
                     r: e.positions[k],
@@ -920,6 +920,10 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
                 kappa::curvature::sample(t[k], &kin, None, None)
             })
             .collect();
+        let kin: Vec<_> = (0..e.len())
+            .map(|k| (e.positions[k], vel[k], run.natural[k] + run.control[k]))
+            .collect();
+        kappa::curvature::accumulate_path(&mut samples, &kin, None);
         let hist = vec![kappa::curvature::CurvatureHistory {
             object: e.object.clone(),
             frame: e.frame.name.clone(),

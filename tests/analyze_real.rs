@@ -38,6 +38,8 @@ fn relative_rms(file: &str, with_eop: bool) -> Vec<(String, f64)> {
                 r: d.r,
                 v: d.v,
                 mass_kg: 1000.0,
+                arc_km: 0.0,
+                angle_rad: 0.0,
             };
             let third = sun.acceleration(&ctx) + moon.acceleration(&ctx);
             err2 += (hidden.norm() - third.norm()).powi(2);

@@ -50,6 +50,8 @@ fn a_circle_held_under_j2_cancels_exactly_the_j2_it_removes() {
         r: e.positions[0],
         v: v[0],
         mass_kg: 1000.0,
+        arc_km: 0.0,
+        angle_rad: 0.0,
     };
     let aj2 = Zonal::new(2).acceleration(&ctx);
     // On the exact circle the three rows fix q'' to the two-body centripetal acceleration, so

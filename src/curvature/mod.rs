@@ -50,6 +50,13 @@ pub struct CurvatureSample {
     pub flag_speed: bool,
     /// Straight flight: v x a ~ 0.
     pub flag_straight: bool,
+    /// Distance from the frame's origin, km (the centre of the central-body templates).
+    pub radius_km: f64,
+    /// Arc length from the arc's first sample, km.
+    pub arc_km: f64,
+    /// Angle swept by the position vector from the arc's first sample, rad: signed about the
+    /// signing axis for near-planar arcs, else the sum of the unsigned step angles.
+    pub angle_rad: f64,
 }
 
 impl CurvatureSample {
@@ -170,7 +177,7 @@ pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> Curvatu
         None => false,
     };
     let signing = if planar { axis } else { None };
-    let samples = d
+    let mut samples: Vec<CurvatureSample> = d
         .iter()
         .map(|x| {
             sample(
@@ -186,12 +193,48 @@ pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> Curvatu
             )
         })
         .collect();
+    let kin: Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> =
+        d.iter().map(|x| (x.r, x.v, x.a)).collect();
+    accumulate_path(&mut samples, &kin, signing.as_ref());
     CurvatureHistory {
         object: object.to_string(),
         frame: frame.to_string(),
         samples,
         planar,
         mean_h: axis.map(|m| [m.x, m.y, m.z]),
+    }
+}
+
+/// Fills `arc_km` and `angle_rad` of consecutive samples from their (r, v, a). The arc
+/// length uses the Hermite (corrected trapezoid) rule with the speed rate v . a / |v|:
+/// ds = h (s0 + s1) / 2 + h^2 (s0' - s1') / 12, fourth order in the step. The swept angle of
+/// a step is the exact angle between the two position vectors (atan2 of their cross and dot
+/// products), signed about `axis` when one is given.
+pub fn accumulate_path(
+    samples: &mut [CurvatureSample],
+    kin: &[(Vector3<f64>, Vector3<f64>, Vector3<f64>)],
+    axis: Option<&Vector3<f64>>,
+) {
+    let rate = |v: &Vector3<f64>, a: &Vector3<f64>| {
+        let s = v.norm();
+        if s > 0.0 { v.dot(a) / s } else { 0.0 }
+    };
+    let (mut arc, mut angle) = (0.0, 0.0);
+    for k in 0..samples.len().min(kin.len()) {
+        if k > 0 {
+            let (r0, v0, a0) = &kin[k - 1];
+            let (r1, v1, a1) = &kin[k];
+            let h = samples[k].t_s - samples[k - 1].t_s;
+            arc += 0.5 * h * (v0.norm() + v1.norm()) + h * h / 12.0 * (rate(v0, a0) - rate(v1, a1));
+            let c = r0.cross(r1);
+            let step = c.norm().atan2(r0.dot(r1));
+            angle += match axis {
+                Some(ax) if c.dot(ax) < 0.0 => -step,
+                _ => step,
+            };
+        }
+        samples[k].arc_km = arc;
+        samples[k].angle_rad = angle;
     }
 }
 
@@ -225,6 +268,9 @@ pub fn sample(
         binormal: None,
         flag_speed,
         flag_straight,
+        radius_km: k.r.norm(),
+        arc_km: 0.0,
+        angle_rad: 0.0,
     };
     if flag_speed {
         return out;

@@ -300,6 +300,8 @@ mod tests {
             r,
             v: Vector3::zeros(),
             mass_kg: 1.0,
+            arc_km: 0.0,
+            angle_rad: 0.0,
         }
     }
 

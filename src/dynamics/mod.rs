@@ -54,18 +54,28 @@ pub struct StateContext {
     pub v: Vector3<f64>,
     /// Mass, kg.
     pub mass_kg: f64,
+    /// Arc length flown since the start of the run, km (integrated with the state; 0 where
+    /// the context is not an integrator's).
+    pub arc_km: f64,
+    /// Angle swept by the position vector since the start, rad: the integral of
+    /// |r x v| / |r|^2 (the polar angle of planar motion; 0 outside an integrator).
+    pub angle_rad: f64,
 }
 
 impl StateContext {
     /// The context of an integrator state `y` = (r, v, ...) at `t_s` seconds from `epoch`
-    /// (nanosecond-rounded), with the given mass.
+    /// (nanosecond-rounded), with the given mass. A state of 9 components carries the arc
+    /// length and the swept angle in `y[7]` and `y[8]` (see [`crate::simulate::State`]).
     pub fn from_state(epoch: Epoch, t_s: f64, y: &[f64], mass_kg: f64) -> StateContext {
+        let (arc_km, angle_rad) = if y.len() >= 9 { (y[7], y[8]) } else { (0.0, 0.0) };
         StateContext {
             epoch: crate::ephemeris::time::add_ns(epoch, (t_s * 1e9).round() as i64),
             t_s,
             r: Vector3::new(y[0], y[1], y[2]),
             v: Vector3::new(y[3], y[4], y[5]),
             mass_kg,
+            arc_km,
+            angle_rad,
         }
     }
 }

@@ -387,6 +387,8 @@ mod tests {
             r: Vector3::new(42_164.0, 0.0, 0.0),
             v: Vector3::new(0.0, 3.07, 0.0),
             mass_kg: 10.0,
+            arc_km: 0.0,
+            angle_rad: 0.0,
         };
         let sun = sun_position(ctx.epoch);
         let lightsail = |cone: f64| Sail {

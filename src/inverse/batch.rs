@@ -745,6 +745,8 @@ pub fn fit(
                 r,
                 v,
                 mass_kg: 1000.0,
+                arc_km: 0.0,
+                angle_rad: 0.0,
             };
             let active = seg_burns[s]
                 .iter()

@@ -289,6 +289,8 @@ fn evidence(
             r: x.r,
             v: x.v,
             mass_kg: 1000.0,
+            arc_km: 0.0,
+            angle_rad: 0.0,
         };
         let mut h = x.a - known.acceleration(&ctx);
         if let Some(m) = minus {
@@ -581,6 +583,8 @@ pub fn analyze_arc(
             r: raw.derivatives[i].r,
             v: raw.derivatives[i].v,
             mass_kg: 1000.0,
+            arc_km: 0.0,
+            angle_rad: 0.0,
         };
         let a_model = known.acceleration(&ctx);
         let a_obs = raw.derivatives[i].a;

@@ -5,8 +5,10 @@
 //! input's time origin (`# epoch:`).
 //!
 //! `curvature.csv`: `t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,
-//! sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc`; 1/km, km, km/s,
-//! km/s^2, km^2/s^2. Undefined values are empty fields and `flags` says why (`s`: speed ~ 0,
+//! sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc,r,s,theta`; 1/km,
+//! km, km/s, km/s^2, km^2/s^2; `r` the distance from the frame's origin (km), `s` the arc
+//! length and `theta` the swept angle (rad) from the arc's first sample (what curvature
+//! templates take as their variables). Undefined values are empty fields and `flags` says why (`s`: speed ~ 0,
 //! `b`: straight flight, no binormal).
 
 use std::io::Write;
@@ -158,7 +160,7 @@ pub fn write_curvature<W: Write>(
         )
         .map_err(&io)?;
     }
-    writeln!(w, "t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc").map_err(&io)?;
+    writeln!(w, "t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc,r,s,theta").map_err(&io)?;
     let mut buf = ryu::Buffer::new();
     let mut line = String::with_capacity(512);
     for (k, h) in arcs.iter().enumerate() {
@@ -189,6 +191,9 @@ pub fn write_curvature<W: Write>(
             line.push_str(&s.flags());
             line.push(',');
             line.push_str(&k.to_string());
+            for x in [s.radius_km, s.arc_km, s.angle_rad] {
+                push(&mut line, &mut buf, Some(x));
+            }
             writeln!(w, "{line}").map_err(&io)?;
         }
     }

@@ -366,8 +366,11 @@ impl Scenario {
     }
 }
 
-/// State vector of the integrator: position (km), velocity (km/s), mass (kg).
-pub type State7 = [f64; 7];
+/// State vector of the integrator: position (km), velocity (km/s), mass (kg), and two path
+/// quantities integrated alongside so that constraints can depend on them: the arc length
+/// flown (km, d/dt = |v|) and the angle swept by the position vector (rad,
+/// d/dt = |r x v| / |r|^2). Both start at 0.
+pub type State = [f64; 9];
 
 struct Rhs<'a> {
     models: &'a [&'a Dynamics],
@@ -375,13 +378,13 @@ struct Rhs<'a> {
 }
 
 impl Rhs<'_> {
-    fn context(&self, t: f64, y: &State7) -> StateContext {
+    fn context(&self, t: f64, y: &State) -> StateContext {
         StateContext::from_state(self.epoch, t, y, y[6])
     }
 }
 
-impl ODE<f64, State7> for Rhs<'_> {
-    fn diff(&self, t: f64, y: &State7, dydt: &mut State7) {
+impl ODE<f64, State> for Rhs<'_> {
+    fn diff(&self, t: f64, y: &State, dydt: &mut State) {
         let ctx = self.context(t, y);
         let mut a = Vector3::zeros();
         let mut mdot = 0.0;
@@ -389,7 +392,10 @@ impl ODE<f64, State7> for Rhs<'_> {
             a += d.acceleration(&ctx);
             mdot += d.mass_rate(&ctx);
         }
-        *dydt = [y[3], y[4], y[5], a.x, a.y, a.z, mdot];
+        let (r, v) = (ctx.r, ctx.v);
+        let r2 = r.norm_squared();
+        let sweep = if r2 > 0.0 { r.cross(&v).norm() / r2 } else { 0.0 };
+        *dydt = [y[3], y[4], y[5], a.x, a.y, a.z, mdot, v.norm(), sweep];
     }
 }
 
@@ -397,7 +403,7 @@ impl ODE<f64, State7> for Rhs<'_> {
 #[derive(Debug, Clone)]
 pub struct Trajectory {
     pub t_s: Vec<f64>,
-    pub states: Vec<State7>,
+    pub states: Vec<State>,
     /// Accepted integrator steps, function evaluations, and stops at discontinuities.
     pub steps: usize,
     pub evaluations: usize,
@@ -417,7 +423,7 @@ pub struct Trajectory {
 pub fn integrate(
     models: &[&Dynamics],
     epoch: Epoch,
-    y0: State7,
+    y0: State,
     outputs: &[f64],
     settings: &IntegratorSettings,
 ) -> Result<Trajectory, SimulateError> {
@@ -434,7 +440,7 @@ pub fn integrate(
             .map(|b| (b, false)),
     );
     targets.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let switches = |t: f64, y: &State7| -> Vec<f64> {
+    let switches = |t: f64, y: &State| -> Vec<f64> {
         let ctx = rhs.context(t, y);
         models
             .iter()
@@ -519,10 +525,10 @@ fn step(
     rhs: &Rhs,
     t0: f64,
     t1: f64,
-    y0: &State7,
+    y0: &State,
     settings: &IntegratorSettings,
     traj: &mut Trajectory,
-) -> Result<State7, SimulateError> {
+) -> Result<State, SimulateError> {
     let method = ExplicitRungeKutta::dop853()
         .rtol(settings.rtol)
         .atol(settings.atol)
@@ -556,7 +562,7 @@ pub struct Simulated {
     /// The (possibly noisy) ephemeris.
     pub ephemeris: Ephemeris,
     /// Noise-free states.
-    pub truth_states: Vec<State7>,
+    pub truth_states: Vec<State>,
     /// Hidden acceleration at each output time, km/s^2.
     pub hidden_accel: Vec<Vector3<f64>>,
     pub trajectory: Trajectory,
@@ -627,7 +633,7 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     }
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
-    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
+    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0];
     let traj = integrate(&[&p.known, &p.hidden], p.epoch, y0, &outputs, &s.integrator)?;
     let rhs = Rhs {
         models: &[&p.hidden],
@@ -808,7 +814,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     })]);
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
-    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
+    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0];
     let traj = integrate(
         &[&p.known, &p.hidden, &control],
         p.epoch,
@@ -964,16 +970,16 @@ mod tests {
         let traj = integrate(
             &[&d],
             epoch,
-            [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0],
+            [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0, 0.0, 0.0],
             &outputs,
             &IntegratorSettings::default(),
         )
         .unwrap();
-        let energy = |y: &State7| {
+        let energy = |y: &State| {
             0.5 * (y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
                 - MU_EARTH / (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt()
         };
-        let h = |y: &State7| {
+        let h = |y: &State| {
             Vector3::new(y[0], y[1], y[2])
                 .cross(&Vector3::new(y[3], y[4], y[5]))
                 .norm()
@@ -993,6 +999,36 @@ mod tests {
                 (Vector3::new(y[0], y[1], y[2]) - rk).norm() < 1e-6,
                 "position at {t}: {}",
                 (Vector3::new(y[0], y[1], y[2]) - rk).norm()
+            );
+        }
+        // The path quantities: after k whole orbits the swept angle is 2 pi k, and the arc
+        // length k times the ellipse's perimeter (Simpson's rule over the eccentric anomaly
+        // with 2000 intervals: error ~1e-13 relative for this smooth periodic integrand).
+        let (a, e) = (el.a_km, el.e);
+        let b = a * (1.0 - e * e).sqrt();
+        let n = 2000;
+        let f = |u: f64| (a * a * u.sin().powi(2) + b * b * u.cos().powi(2)).sqrt();
+        let hstep = 2.0 * std::f64::consts::PI / n as f64;
+        let perimeter = (0..n)
+            .map(|i| {
+                let u = i as f64 * hstep;
+                hstep / 6.0 * (f(u) + 4.0 * f(u + 0.5 * hstep) + f(u + hstep))
+            })
+            .sum::<f64>();
+        for k in 1..=10 {
+            let y = &traj.states[10 * k];
+            let turns = k as f64;
+            // Integrated at rtol 1e-12 over k orbits: 1e-10 relative leaves margin.
+            assert!(
+                (y[8] - 2.0 * std::f64::consts::PI * turns).abs() < 1e-10 * y[8],
+                "angle after {k} orbits: {}",
+                y[8]
+            );
+            assert!(
+                (y[7] - perimeter * turns).abs() < 1e-10 * y[7],
+                "arc after {k} orbits: {} vs {}",
+                y[7],
+                perimeter * turns
             );
         }
     }
