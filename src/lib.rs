@@ -87,5 +87,6 @@ pub mod fundamental;
 pub mod inverse;
 pub mod report;
 pub mod simulate;
+pub mod template;
 
 pub use error::{Error, Result};

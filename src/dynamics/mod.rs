@@ -67,7 +67,11 @@ impl StateContext {
     /// (nanosecond-rounded), with the given mass. A state of 9 components carries the arc
     /// length and the swept angle in `y[7]` and `y[8]` (see [`crate::simulate::State`]).
     pub fn from_state(epoch: Epoch, t_s: f64, y: &[f64], mass_kg: f64) -> StateContext {
-        let (arc_km, angle_rad) = if y.len() >= 9 { (y[7], y[8]) } else { (0.0, 0.0) };
+        let (arc_km, angle_rad) = if y.len() >= 9 {
+            (y[7], y[8])
+        } else {
+            (0.0, 0.0)
+        };
         StateContext {
             epoch: crate::ephemeris::time::add_ns(epoch, (t_s * 1e9).round() as i64),
             t_s,

@@ -394,7 +394,11 @@ impl ODE<f64, State> for Rhs<'_> {
         }
         let (r, v) = (ctx.r, ctx.v);
         let r2 = r.norm_squared();
-        let sweep = if r2 > 0.0 { r.cross(&v).norm() / r2 } else { 0.0 };
+        let sweep = if r2 > 0.0 {
+            r.cross(&v).norm() / r2
+        } else {
+            0.0
+        };
         *dydt = [y[3], y[4], y[5], a.x, a.y, a.z, mdot, v.norm(), sweep];
     }
 }
@@ -633,7 +637,9 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     }
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
-    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0];
+    let y0 = [
+        p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0,
+    ];
     let traj = integrate(&[&p.known, &p.hidden], p.epoch, y0, &outputs, &s.integrator)?;
     let rhs = Rhs {
         models: &[&p.hidden],
@@ -814,7 +820,9 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     })]);
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
-    let y0 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0];
+    let y0 = [
+        p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0,
+    ];
     let traj = integrate(
         &[&p.known, &p.hidden, &control],
         p.epoch,
