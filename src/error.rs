@@ -28,6 +28,9 @@ pub enum Error {
     /// Hidden-acceleration recovery, manoeuvre detection, attribution.
     #[error(transparent)]
     Inverse(#[from] crate::inverse::InverseError),
+    /// Curvature templates: reading, fitting, using.
+    #[error(transparent)]
+    Template(#[from] crate::template::TemplateError),
     /// Thrust-feasibility screening (never an "infeasible" verdict, which is a result).
     #[error(transparent)]
     Feasibility(#[from] crate::feasibility::FeasibilityError),
@@ -37,11 +40,6 @@ pub enum Error {
         feature: &'static str,
         advice: &'static str,
     },
-    /// A subcommand whose name is reserved for a stage not built yet.
-    #[error(
-        "`kappa {command}` is reserved for a later release; this version implements inspect, convert, analyze, simulate, fit, curvature, control, gte and screen"
-    )]
-    Reserved { command: &'static str },
 }
 
 /// Where in a line the problem sits.

@@ -15,6 +15,7 @@ use kappa::frames::EopTable;
 use kappa::report;
 
 mod screen_cli;
+mod template_cli;
 
 #[derive(Parser)]
 #[command(
@@ -39,8 +40,8 @@ enum Command {
     Fit(FitArgs),
     /// Curvature history: kappa, tau, rho, Frenet frame, speed rate, alpha, with 1-sigma.
     Curvature(CurvatureArgs),
-    /// (reserved) Curvature templates.
-    Template(Reserved),
+    /// Curvature templates: fit a curve family or a profile, show one, match a library.
+    Template(template_cli::TemplateArgs),
     /// Thrust-feasibility screening of candidate trajectories (a cone program per sample).
     Screen(screen_cli::ScreenArgs),
     /// Simulate a scenario: an ephemeris (optionally noisy) and the truth of its hidden forces.
@@ -77,7 +78,7 @@ struct SimulateArgs {
 
 /// Options of the smoothing fit.
 #[derive(Args, Clone)]
-struct FitOptions {
+pub(crate) struct FitOptions {
     /// Only this object (id or name); required when the file holds several.
     #[arg(long, value_name = "ID")]
     object: Option<String>,
@@ -176,6 +177,13 @@ struct ControlArgs {
     /// Directory for control.svg and curvature.svg.
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
+    /// Write the trajectory as observed: Gaussian noise of this 1-sigma (km) on each position
+    /// coordinate, velocities left out (the control history stays exact).
+    #[arg(long, value_name = "SIGMA", default_value_t = 0.0)]
+    noise_km: f64,
+    /// Seed of the noise generator (ChaCha8).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    seed: u64,
 }
 
 #[derive(Args)]
@@ -201,12 +209,6 @@ struct GteArgs {
     /// JSON on stdout.
     #[arg(long)]
     json: bool,
-}
-
-#[derive(Args)]
-struct Reserved {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-    rest: Vec<String>,
 }
 
 /// How to read an input file.
@@ -758,7 +760,7 @@ fn sigma_flag(sigma: Option<f64>) -> Result<Option<f64>, Error> {
 }
 
 /// Reads the input, picks one object, splits it into arcs and fits each arc.
-fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
+pub(crate) fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
     let known = match &o.model {
         Some(spec) => Some(kappa::dynamics::Dynamics::new(
             kappa::dynamics::parse_gravity_models(spec)
@@ -875,9 +877,17 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
     })?;
     let run = kappa::simulate::run_controlled(&args.scenario, &text)?;
     let e = &run.ephemeris;
-    let mut files: Vec<(PathBuf, report::Filler<'_>)> = Vec::new();
     let (out, ctl) = (args.out.clone(), args.control.clone());
-    let eph = std::slice::from_ref(e);
+    if !(args.noise_km >= 0.0 && args.noise_km.is_finite()) {
+        return Err(usage(
+            "--noise-km",
+            &args.noise_km.to_string(),
+            "a 1-sigma >= 0 km",
+        ));
+    }
+    let written = kappa::simulate::observed(e, args.noise_km, args.seed)?;
+    let eph = std::slice::from_ref(&written);
+    let mut files: Vec<(PathBuf, report::Filler<'_>)> = Vec::new();
     files.push((
         out.clone(),
         Box::new(move |f| ephemeris::csv::write(f, eph, &out)),
@@ -1365,10 +1375,6 @@ fn gte(args: &GteArgs) -> Result<(), Error> {
     Ok(())
 }
 
-fn reserved(name: &'static str) -> Result<(), Error> {
-    Err(Error::Reserved { command: name })
-}
-
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -1377,7 +1383,7 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze(a),
         Command::Fit(a) => fit(a),
         Command::Curvature(a) => curvature(a),
-        Command::Template(_) => reserved("template"),
+        Command::Template(a) => template_cli::run(a),
         Command::Screen(a) => match screen_cli::run(a) {
             Ok(code) => return ExitCode::from(code),
             Err(e) => Err(e),

@@ -175,15 +175,13 @@ fn convert_one_object_to_inertial() {
 }
 
 #[test]
-fn reserved_subcommands_say_so() {
+fn an_unknown_template_subcommand_is_a_usage_error() {
     let dir = tempfile::tempdir().unwrap();
     let out = kappa(&["template", "x"], dir.path());
     assert_eq!(out.status.code(), Some(2));
-    assert!(
-        text(&out.stderr).contains("reserved"),
-        "{}",
-        text(&out.stderr)
-    );
+    // clap names the subcommands there are.
+    let err = text(&out.stderr);
+    assert!(err.contains("unrecognized subcommand") && err.contains("'x'"), "{err}");
 }
 
 #[test]

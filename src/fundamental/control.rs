@@ -57,6 +57,42 @@ pub enum ConstraintSpec {
         #[serde(default)]
         omega_rad_s: f64,
     },
+    /// Curvature from a template file (`kappa template fit` writes them; see
+    /// `kappa::template`), about the initial orbit normal: a shape's curvature at the
+    /// distance from the frame's origin, or a profile's at the arc length, swept angle or
+    /// time flown since the start (plus `offset`, the profile variable's value at the start;
+    /// default the profile's own start). Only the shape of the path is constrained: pair it
+    /// with a rate constraint (speed rate, angular-momentum rate) or leave the rate to the
+    /// natural dynamics.
+    Template {
+        file: std::path::PathBuf,
+        #[serde(default)]
+        offset: Option<f64>,
+        /// The template, loaded when the scenario is read.
+        #[serde(skip)]
+        loaded: Option<std::sync::Arc<crate::template::Template>>,
+    },
+}
+
+impl ConstraintSpec {
+    /// A template constraint from a template in memory.
+    pub fn template(t: crate::template::Template, offset: Option<f64>) -> ConstraintSpec {
+        ConstraintSpec::Template {
+            file: std::path::PathBuf::new(),
+            offset,
+            loaded: Some(std::sync::Arc::new(t)),
+        }
+    }
+}
+
+/// Where a state is along its path, for templates.
+pub fn path_point(ctx: &StateContext) -> crate::template::PathPoint {
+    crate::template::PathPoint {
+        radius_km: ctx.r.norm(),
+        arc_km: ctx.arc_km,
+        angle_rad: ctx.angle_rad,
+        t_s: ctx.t_s,
+    }
 }
 
 /// The control force: the known dynamics are evaluated to form b - A a.
@@ -118,6 +154,17 @@ impl ConstraintControl {
                 ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
                     constraints::hold_plane(r, v, &self.normal, Baumgarte { zeta, omega_rad_s })
                 }
+                ConstraintSpec::Template {
+                    ref loaded, offset, ..
+                } => match loaded {
+                    Some(t) => {
+                        let kappa = t.kappa(&path_point(ctx), offset);
+                        constraints::curvature_with_binormal(v, kappa, &self.normal)
+                    }
+                    // Scenario::parse loads every template; one built in code without its
+                    // template constrains nothing rather than something wrong.
+                    None => Rows::stack(&[]),
+                },
             })
             .collect();
         Rows::stack(&blocks)

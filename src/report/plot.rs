@@ -35,6 +35,22 @@ fn time_chart<'a, 'b>(
     decimals: usize,
     path: &Path,
 ) -> Result<TimeChart<'a, 'b>, OutputError> {
+    xy_chart(area, caption, caption_size, "time (h)", t, y, y_desc, decimals, path)
+}
+
+/// [`time_chart`] with any quantity on x.
+#[allow(clippy::too_many_arguments)]
+fn xy_chart<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    caption_size: u32,
+    x_desc: &str,
+    t: (f64, f64),
+    y: (f64, f64),
+    y_desc: Option<&str>,
+    decimals: usize,
+    path: &Path,
+) -> Result<TimeChart<'a, 'b>, OutputError> {
     let mut chart = ChartBuilder::on(area)
         .margin(10)
         .caption(caption, ("sans-serif", caption_size))
@@ -44,7 +60,7 @@ fn time_chart<'a, 'b>(
         .map_err(|e| plot_err(path, e))?;
     let formatter = |v: &f64| format!("{v:.decimals$e}");
     let mut mesh = chart.configure_mesh();
-    mesh.x_desc("time (h)").y_label_formatter(&formatter);
+    mesh.x_desc(x_desc).y_label_formatter(&formatter);
     if let Some(d) = y_desc {
         mesh.y_desc(d);
     }
@@ -236,6 +252,54 @@ pub fn band_panels_svg(
                     arc.iter().map(|p| (p.0 / 3600.0, p.1, p.2)).collect();
                 draw_band(&mut chart, &hours, path)?;
             }
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}
+
+/// Stacked panels of values with optional 1-sigma bands against one x quantity (a template's
+/// curvature and radius of curvature against its variable, for example). Each panel is a
+/// caption and points (x, value, sigma); non-finite values are left out.
+pub fn xy_panels_svg(
+    x_desc: &str,
+    panels: &[(String, Vec<(f64, f64, f64)>)],
+    path: &Path,
+) -> Result<String, OutputError> {
+    let mut svg = String::new();
+    {
+        let height = 60 + 320 * panels.len().max(1) as u32;
+        let root = SVGBackend::with_string(&mut svg, (1000, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        for (area, (label, points)) in areas.iter().zip(panels) {
+            let pts: Vec<(f64, f64, f64)> = points
+                .iter()
+                .copied()
+                .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            let (x0, x1) = pts
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+            let (lo, hi) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+                (a.min(p.1 - p.2), b.max(p.1 + p.2))
+            });
+            let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
+            let mut chart = xy_chart(
+                area,
+                label,
+                18,
+                x_desc,
+                (x0, x1),
+                (lo - pad, hi + pad),
+                None,
+                4,
+                path,
+            )?;
+            draw_band(&mut chart, &pts, path)?;
         }
         root.present().map_err(|e| plot_err(path, e))?;
     }

@@ -234,7 +234,21 @@ impl Scenario {
             text,
             what: "scenario",
         };
-        let scenario: Scenario = src.parse()?;
+        let mut scenario: Scenario = src.parse()?;
+        // Template constraints: load each file (relative to the scenario's directory).
+        for c in &mut scenario.constraint {
+            if let crate::fundamental::control::ConstraintSpec::Template { file, loaded, .. } = c {
+                let full = path.parent().unwrap_or(Path::new(".")).join(&*file);
+                let t = crate::template::Template::read(&full).map_err(|e| match e {
+                    crate::template::TemplateError::Input(b) => *b,
+                    other => {
+                        let (l, c) = src.find("file");
+                        src.error(l, c, &file.display().to_string(), other.to_string())
+                    }
+                })?;
+                *loaded = Some(std::sync::Arc::new(t));
+            }
+        }
         let epoch = time::parse_epoch_with_scale(&scenario.epoch).ok_or_else(|| {
             let (l, c) = src.find("epoch");
             src.error(
@@ -622,6 +636,38 @@ pub struct Noise {
     pub velocities: bool,
 }
 
+/// An observed copy of a trajectory: Gaussian noise of 1-sigma `sigma_km` on each position
+/// coordinate (ChaCha8 from `seed`), velocities dropped (they would not be observed with the
+/// same precision), and a comment saying so. `sigma_km = 0` returns the trajectory unchanged.
+pub fn observed(e: &Ephemeris, sigma_km: f64, seed: u64) -> Result<Ephemeris, SimulateError> {
+    if sigma_km == 0.0 {
+        return Ok(e.clone());
+    }
+    let noise = Normal::new(0.0, sigma_km).map_err(|err| {
+        SimulateError::Scenario(Box::new(InputError::new(
+            InputErrorKind::Malformed,
+            "--noise-km",
+            0,
+            None,
+            sigma_km.to_string(),
+            format!("a noise 1-sigma >= 0 km ({err})"),
+        )))
+    })?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = e.clone();
+    for r in &mut out.positions {
+        *r += Vector3::new(
+            noise.sample(&mut rng),
+            noise.sample(&mut rng),
+            noise.sample(&mut rng),
+        );
+    }
+    out.velocities = None;
+    out.comments
+        .push(format!("noise sigma_km {sigma_km} sigma_km_s 0 seed {seed}"));
+    Ok(out)
+}
+
 /// Runs a prepared scenario.
 pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, SimulateError> {
     let s = &p.scenario;
@@ -891,6 +937,34 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             law.known.name()
         ),
     ];
+    // A template evaluated outside its range takes its nearest end: say where that happened.
+    for c in &s.constraint {
+        if let crate::fundamental::control::ConstraintSpec::Template {
+            file,
+            offset,
+            loaded: Some(t),
+        } = c
+        {
+            let outside: Vec<f64> = traj
+                .t_s
+                .iter()
+                .zip(&traj.states)
+                .filter(|(tk, y)| {
+                    let ctx = rhs.context(**tk, y);
+                    !t.in_range(&crate::fundamental::control::path_point(&ctx), *offset)
+                })
+                .map(|(tk, _)| *tk)
+                .collect();
+            if let (Some(first), Some(last)) = (outside.first(), outside.last()) {
+                e.comments.push(format!(
+                    "template {}: {} of {} samples outside its range (t = {first} to {last} s); its nearest end was used there",
+                    file.display(),
+                    outside.len(),
+                    traj.t_s.len()
+                ));
+            }
+        }
+    }
     Ok(Controlled {
         ephemeris: e,
         control: u,

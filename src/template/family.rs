@@ -457,7 +457,8 @@ impl Shape {
     /// first brought into [`Self::radius_range`].
     pub fn kappa_at_radius(&self, r_km: f64) -> f64 {
         let (lo, hi) = self.radius_range();
-        let r = r_km.clamp(lo, hi);
+        // max/min rather than clamp: never a panic, whatever the parameters.
+        let r = r_km.max(lo).min(hi);
         match *self {
             Shape::Circle { radius_km } => 1.0 / radius_km,
             Shape::Ellipse { a_km: a, b_km: b } => {

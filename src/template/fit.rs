@@ -245,6 +245,10 @@ struct Problem<'a> {
 impl Problem<'_> {
     fn res(&self, q: &[f64]) -> Vec<f64> {
         let s = shape_of(self.kind, q, self.obs);
+        if s.validate().is_err() {
+            // Outside the family's range: a huge residual turns the step down.
+            return vec![1e30; self.obs.len()];
+        }
         residuals(&s, self.obs)
             .into_iter()
             .map(|r| if r.is_finite() { r } else { 1e30 })
@@ -379,7 +383,11 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     let np = kind.params().len();
     need(o, np)?;
     let cost = |q: &[f64]| -> f64 {
-        residuals(&shape_of(kind, q, o), o)
+        let s = shape_of(kind, q, o);
+        if s.validate().is_err() {
+            return f64::INFINITY;
+        }
+        residuals(&s, o)
             .iter()
             .map(|r| if r.is_finite() { r * r } else { f64::INFINITY })
             .sum()
