@@ -760,7 +760,10 @@ fn sigma_flag(sigma: Option<f64>) -> Result<Option<f64>, Error> {
 }
 
 /// Reads the input, picks one object, splits it into arcs and fits each arc.
-pub(crate) fn fit_arcs(file: &Path, o: &FitOptions) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
+pub(crate) fn fit_arcs(
+    file: &Path,
+    o: &FitOptions,
+) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
     let known = match &o.model {
         Some(spec) => Some(kappa::dynamics::Dynamics::new(
             kappa::dynamics::parse_gravity_models(spec)

@@ -50,12 +50,17 @@ struct FitArgs {
     /// The variable of a profile: arc-length, angle or time.
     #[arg(long, default_value = "arc-length", value_name = "VARIABLE")]
     variable: String,
-    /// Knot intervals of a profile (default min(200, max(4, n/4))).
+    /// Knot intervals of a profile (default: the fewest of n/16, n/8, n/4, n/2, n-5 that
+    /// reproduce the curvature within its 1-sigma).
     #[arg(long, value_name = "N")]
     knots: Option<usize>,
     /// Smoothing weight of a profile (default: chosen by UBRE).
     #[arg(long, value_name = "LAMBDA")]
     profile_smoothing: Option<f64>,
+    /// Knot placement of a profile: adaptive (half even, half where curvature changes) or
+    /// uniform.
+    #[arg(long, default_value = "adaptive", value_name = "PLACEMENT")]
+    knot_placement: String,
     /// A name for the template (default: the input's object).
     #[arg(long, value_name = "TEXT")]
     label: Option<String>,
@@ -127,7 +132,8 @@ fn observe(s: &SourceArgs) -> Result<(Observations, template::SourceInfo, Option
             )
         })?;
         let h = kappa::curvature::history(f);
-        let span = h.samples.last().map_or(0.0, |x| x.t_s) - h.samples.first().map_or(0.0, |x| x.t_s);
+        let span =
+            h.samples.last().map_or(0.0, |x| x.t_s) - h.samples.first().map_or(0.0, |x| x.t_s);
         (
             Observations::from_history(&h),
             f.object.clone(),
@@ -199,7 +205,13 @@ fn fit_cmd(a: &FitArgs) -> Result<(), Error> {
         "profile" => {
             let variable = Variable::parse(&a.variable)
                 .ok_or_else(|| usage("--variable", &a.variable, "arc-length, angle or time"))?;
-            let (p, summary) = fit::fit_profile(&obs, variable, a.knots, a.profile_smoothing)?;
+            let uniform = match a.knot_placement.as_str() {
+                "uniform" => true,
+                "adaptive" => false,
+                other => return Err(usage("--knot-placement", other, "adaptive or uniform")),
+            };
+            let (p, summary) =
+                fit::fit_profile(&obs, variable, a.knots, a.profile_smoothing, uniform)?;
             let mut t = Template::from_profile(p);
             t.fit = Some(summary);
             t
@@ -296,7 +308,11 @@ fn observed_svg(t: &Template, o: &Observations, path: &Path) -> Result<String, E
     let model: Vec<(f64, f64, f64)> = (0..o.len())
         .map(|i| {
             let at = o.point(i);
-            (o.t_s[i], t.kappa(&at, None), t.sigma(&at, None).unwrap_or(0.0))
+            (
+                o.t_s[i],
+                t.kappa(&at, None),
+                t.sigma(&at, None).unwrap_or(0.0),
+            )
         })
         .collect();
     let resid: Vec<(f64, f64, f64)> = obs
@@ -308,7 +324,10 @@ fn observed_svg(t: &Template, o: &Observations, path: &Path) -> Result<String, E
         "time from the arc's start (s)",
         &[
             ("observed curvature (1/km) with 1-sigma".into(), obs),
-            (format!("{} template curvature (1/km)", t.family_name()), model),
+            (
+                format!("{} template curvature (1/km)", t.family_name()),
+                model,
+            ),
             ("observed - template (1/km), observed 1-sigma".into(), resid),
         ],
         path,
@@ -454,9 +473,11 @@ fn match_cmd(a: &MatchArgs) -> Result<(), Error> {
         println!(
             "  {:<4} {:<28} {:<18} {:>14.4e} {:>12.3e} {:>10.3}",
             k + 1,
-            t.label
-                .clone()
-                .unwrap_or_else(|| f.file_name().unwrap_or_default().to_string_lossy().into()),
+            t.label.clone().unwrap_or_else(|| f
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into()),
             t.family_name(),
             s.reduced_chi2,
             s.rms_residual_1_km,

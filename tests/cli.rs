@@ -181,7 +181,10 @@ fn an_unknown_template_subcommand_is_a_usage_error() {
     assert_eq!(out.status.code(), Some(2));
     // clap names the subcommands there are.
     let err = text(&out.stderr);
-    assert!(err.contains("unrecognized subcommand") && err.contains("'x'"), "{err}");
+    assert!(
+        err.contains("unrecognized subcommand") && err.contains("'x'"),
+        "{err}"
+    );
 }
 
 #[test]

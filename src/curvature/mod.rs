@@ -52,6 +52,8 @@ pub struct CurvatureSample {
     pub flag_straight: bool,
     /// Distance from the frame's origin, km (the centre of the central-body templates).
     pub radius_km: f64,
+    /// Its 1-sigma, km (from the fit's position covariance; absent without one).
+    pub sigma_radius_km: Option<f64>,
     /// Arc length from the arc's first sample, km.
     pub arc_km: f64,
     /// Angle swept by the position vector from the arc's first sample, rad: signed about the
@@ -269,6 +271,14 @@ pub fn sample(
         flag_speed,
         flag_straight,
         radius_km: k.r.norm(),
+        sigma_radius_km: cov.map(|cv| {
+            let u = k.r / k.r.norm().max(f64::MIN_POSITIVE);
+            (0..3)
+                .map(|c| u[c] * u[c] * cv[c][(0, 0)])
+                .sum::<f64>()
+                .max(0.0)
+                .sqrt()
+        }),
         arc_km: 0.0,
         angle_rad: 0.0,
     };

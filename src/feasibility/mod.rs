@@ -183,24 +183,23 @@ pub fn prescribe(rows: &Rows, rhs_scale: f64, tol: &Tolerance) -> Result<Prescri
     let unit = |i: usize| if norms[i] > 0.0 { 1.0 / norms[i] } else { 1.0 };
     let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j] * unit(i));
     let c = nalgebra::DVector::from_fn(k, |i, _| rows.b[i] * unit(i));
-    let svd = am.clone().svd(true, true);
-    let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
+    let Ok(svd) = crate::fundamental::svd(&am) else {
+        return Err((f64::INFINITY, rhs_scale));
+    };
+    let smax = svd.s.iter().copied().fold(0.0, f64::max);
     let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
-    let x = svd
-        .solve(&c, thr)
-        .unwrap_or_else(|_| nalgebra::DVector::zeros(3));
+    let x = svd.solve(&c, thr);
     let u_min = Vector3::new(x[0], x[1], x[2]);
     let residual = (&am * &x - &c).norm();
     let scale = c.norm().max(smax * u_min.norm()).max(rhs_scale);
     if residual > CONSISTENCY * scale.max(f64::MIN_POSITIVE) {
         return Err((residual, scale));
     }
-    let vt = svd.v_t.expect("V^T requested");
     let mut basis = [Vector3::zeros(); 3];
     let mut rank = 0;
-    for (i, &s) in svd.singular_values.iter().enumerate() {
+    for (i, &s) in svd.s.iter().enumerate() {
         if s > thr && rank < 3 {
-            basis[rank] = Vector3::new(vt[(i, 0)], vt[(i, 1)], vt[(i, 2)]);
+            basis[rank] = Vector3::new(svd.v[(0, i)], svd.v[(1, i)], svd.v[(2, i)]);
             rank += 1;
         }
     }

@@ -617,9 +617,28 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         if let Some(s_best) = acceleration_lambda(
             &problem, &g, base, log_lambda, &coef, &t, h, scale, mean, sigma_s,
         )? {
-            log_lambda = s_best;
-            (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
-            lambda_choice = "acceleration".to_string();
+            // The acceleration criterion takes two-body gravity as its proxy. On a trajectory
+            // far from an orbit (a strongly controlled flight) that proxy is wrong and can ask
+            // for a weight that no longer fits the positions, or that the factorisation
+            // refuses: keep the position choice then. Accepted: a residual sum of squares at
+            // most 4 times the position choice's (an rms residual at most twice).
+            match problem.solve(&g, &rhs, base * 10f64.powf(s_best)) {
+                Ok(v) if v.2 <= 4.0 * rss => {
+                    log_lambda = s_best;
+                    (coef, factor, rss, tr) = v;
+                    lambda_choice = "acceleration".to_string();
+                }
+                Ok(_) => {
+                    lambda_choice =
+                        "position (the acceleration criterion's weight did not fit the positions)"
+                            .to_string()
+                }
+                Err(FitError::Singular { .. }) => {
+                    lambda_choice =
+                        "position (the acceleration criterion's weight was singular)".to_string()
+                }
+                Err(e) => return Err(e),
+            }
         }
     }
     let dof = (n_obs - 3.0 * tr).max(1.0);

@@ -194,13 +194,16 @@ pub fn solve_rows(rows: &Rows, a: &Vector3<f64>, tol: &Tolerance) -> (Vector3<f6
     let k = rows.a.len();
     let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j]);
     let rhs = nalgebra::DVector::from_fn(k, |i, _| rows.b[i] - (rows.a[i] * a)[(0, 0)]);
-    let svd = am.clone().svd(true, true);
-    let smax = svd.singular_values.iter().copied().fold(0.0, f64::max);
-    let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
-    let rank = svd.singular_values.iter().filter(|&&s| s > thr).count();
-    let x = svd
-        .solve(&rhs, thr)
-        .unwrap_or_else(|_| nalgebra::DVector::zeros(3));
+    let (x, rank) = match super::svd(&am) {
+        Ok(svd) => {
+            let smax = svd.s.iter().copied().fold(0.0, f64::max);
+            let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
+            let rank = svd.s.iter().filter(|&&s| s > thr).count();
+            (svd.solve(&rhs, thr), rank)
+        }
+        // No decomposition: no control, rank 0, and the residual below says how far off.
+        Err(_) => (nalgebra::DVector::zeros(3), 0),
+    };
     let u = Vector3::new(x[0], x[1], x[2]);
     let qdd = a + u;
     let residual = rows

@@ -91,6 +91,53 @@ pub enum FundamentalError {
     Svd,
 }
 
+/// A thin singular value decomposition A = U diag(s) V^T (s descending).
+#[derive(Debug, Clone)]
+pub struct Svd {
+    pub u: DMatrix<f64>,
+    pub s: Vec<f64>,
+    pub v: DMatrix<f64>,
+}
+
+impl Svd {
+    /// x = A^+ c with singular values at or below `thr` dropped.
+    pub fn solve(&self, c: &DVector<f64>, thr: f64) -> DVector<f64> {
+        let mut x = DVector::zeros(self.v.nrows());
+        for (i, &si) in self.s.iter().enumerate() {
+            if si > thr && si > 0.0 {
+                let coef = self.u.column(i).dot(c) / si;
+                x += self.v.column(i) * coef;
+            }
+        }
+        x
+    }
+}
+
+/// The thin SVD by faer. (nalgebra 0.35's SVD was measured to lose accuracy on some small
+/// consistent systems: on the 4 x 3 rows of a curvature-plus-speed-rate constraint its
+/// solution left a residual of 4e-6 against a right-hand side of 1e-4; faer's is at rounding
+/// level, and every solver of kappa uses it.)
+pub fn svd(a: &DMatrix<f64>) -> Result<Svd, FundamentalError> {
+    let (rows, cols) = a.shape();
+    if rows == 0 || cols == 0 {
+        return Ok(Svd {
+            u: DMatrix::zeros(rows, 0),
+            s: Vec::new(),
+            v: DMatrix::zeros(cols, 0),
+        });
+    }
+    let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| a[(i, j)]);
+    let d = fm.thin_svd().map_err(|_| FundamentalError::Svd)?;
+    let sv = d.S().column_vector();
+    let k = sv.nrows();
+    let (u, v) = (d.U(), d.V());
+    Ok(Svd {
+        u: DMatrix::from_fn(rows, k, |i, j| u[(i, j)]),
+        s: (0..k).map(|i| sv[i]).collect(),
+        v: DMatrix::from_fn(cols, k, |i, j| v[(i, j)]),
+    })
+}
+
 /// The pseudoinverse of `b` by SVD with `tol`: returns (B^+, rank, singular values).
 pub fn pseudoinverse(
     b: &DMatrix<f64>,

@@ -35,7 +35,17 @@ fn time_chart<'a, 'b>(
     decimals: usize,
     path: &Path,
 ) -> Result<TimeChart<'a, 'b>, OutputError> {
-    xy_chart(area, caption, caption_size, "time (h)", t, y, y_desc, decimals, path)
+    xy_chart(
+        area,
+        caption,
+        caption_size,
+        "time (h)",
+        t,
+        y,
+        y_desc,
+        decimals,
+        path,
+    )
 }
 
 /// [`time_chart`] with any quantity on x.

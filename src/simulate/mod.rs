@@ -663,8 +663,9 @@ pub fn observed(e: &Ephemeris, sigma_km: f64, seed: u64) -> Result<Ephemeris, Si
         );
     }
     out.velocities = None;
-    out.comments
-        .push(format!("noise sigma_km {sigma_km} sigma_km_s 0 seed {seed}"));
+    out.comments.push(format!(
+        "noise sigma_km {sigma_km} sigma_km_s 0 seed {seed}"
+    ));
     Ok(out)
 }
 
@@ -857,7 +858,27 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     let s = &p.scenario;
     let mut natural = q.known.models;
     natural.extend(q.hidden.models);
-    let normal = p.r0.cross(&p.v0).normalize();
+    let h0 = p.r0.cross(&p.v0);
+    if !(h0.norm() > 1e-12 * p.r0.norm() * p.v0.norm()) || h0.norm() == 0.0 {
+        let (l, c) = crate::error::TomlSource {
+            path,
+            text,
+            what: "scenario",
+        }
+        .find("[initial");
+        return Err(SimulateError::Scenario(Box::new(InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            l,
+            Some(crate::error::Column::At {
+                column: c,
+                name: "initial".into(),
+            }),
+            format!("r0 x v0 = {:e} km^2/s", h0.norm()),
+            "an initial state with an orbit normal (r x v != 0: not at rest, not moving radially); the planar constraints are about that normal",
+        ))));
+    }
+    let normal = h0.normalize();
     let control = Dynamics::new(vec![Box::new(ConstraintControl {
         known: Dynamics::new(natural),
         constraints: s.constraint.clone(),

@@ -19,6 +19,14 @@
 //! with one L for all (that of the best-fitting family, so that a poor fit's correlated misfit
 //! cannot shrink its own penalty); the evidence is Delta BIC and the Schwarz weights
 //! exp(-Delta/2) / sum.
+//!
+//! **Unresolved radius.** The radius and the curvature of a sample are computed from the same
+//! smoothed positions, so their errors are correlated: where the radius hardly varies along
+//! the arc (a circle), a family with a steep kappa(r) can fit that correlated noise, and it
+//! did (a hypotrochoid chosen over the true circle by Delta BIC 20-80 at 1 m noise). When the
+//! radius spans fewer than [`super::RESOLVED_RADIUS_SIGMAS`] of its own 1-sigma, the data
+//! determine the curvature at one radius only, and `auto` compares the one-parameter
+//! families only (and says so).
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::DMatrix;
@@ -443,17 +451,22 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     };
     let cols = problem.jac(&q);
     let j = DMatrix::from_fn(o.len(), np, |i, c| cols[c][i]);
-    let svd = (j.transpose() * &j).svd(true, true);
-    let smax = svd.singular_values.max();
-    let rank = svd
-        .singular_values
-        .iter()
-        .filter(|&&s| s > 1e-12 * smax)
-        .count();
+    // Singular values of J itself (not J^T J, whose conditioning is the square).
+    let svd = crate::fundamental::svd(&j).map_err(|e| TemplateError::Data {
+        what: format!("the {} fit's Jacobian: {e}", kind.name()),
+    })?;
+    let smax = svd.s.iter().copied().fold(0.0, f64::max);
+    let thr = 1e-8 * smax;
+    let rank = svd.s.iter().filter(|&&s| s > thr).count();
     let summary = summarize(kind.name(), &z, o, np, l, rank, converged, evaluations);
-    let inv = svd
-        .pseudo_inverse(1e-12 * smax)
-        .unwrap_or_else(|_| DMatrix::zeros(np, np));
+    // (J^T J)^+ = V diag(1/s^2) V^T over the kept singular values.
+    let mut inv = DMatrix::zeros(np, np);
+    for (i, &si) in svd.s.iter().enumerate() {
+        if si > thr {
+            let vi = svd.v.column(i);
+            inv += vi * vi.transpose() / (si * si);
+        }
+    }
     let scale = l * summary.reduced_chi2.max(1.0);
     // d physical / d internal by central differences.
     let p0 = physical(kind, &q);
@@ -516,10 +529,28 @@ pub fn fit_auto(
     o: &Observations,
 ) -> Result<(ShapeFit, Vec<Ranked>, Vec<(Kind, String)>), TemplateError> {
     use rayon::prelude::*;
+    let mut failed = Vec::new();
+    let resolved = o.radius_resolved();
+    let kinds: Vec<Kind> = kinds
+        .iter()
+        .copied()
+        .filter(|k| {
+            let keep = resolved || k.params().len() == 1 || kinds.len() == 1;
+            if !keep {
+                failed.push((
+                    *k,
+                    format!(
+                        "the radius varies by less than {} of its 1-sigma along the arc, so curvature as a function of radius is not resolved; only one-parameter families are compared",
+                        super::RESOLVED_RADIUS_SIGMAS
+                    ),
+                ));
+            }
+            keep
+        })
+        .collect();
     let results: Vec<(Kind, Result<ShapeFit, TemplateError>)> =
         kinds.par_iter().map(|&k| (k, fit_shape(k, o))).collect();
     let mut fits = Vec::new();
-    let mut failed = Vec::new();
     for (k, r) in results {
         match r {
             Ok(f) => fits.push(f),
@@ -579,13 +610,15 @@ pub fn fit_profile(
     variable: Variable,
     intervals: Option<usize>,
     smoothing: Option<f64>,
+    uniform: bool,
 ) -> Result<(Profile, FitSummary), TemplateError> {
     need(o, 6)?;
     let x = o.variable(variable);
-    let p = Profile::fit(variable, x, &o.kappa, &o.sigma, intervals, smoothing).map_err(|e| {
-        TemplateError::Data {
-            what: e.to_string(),
-        }
+    let p = Profile::fit(
+        variable, x, &o.kappa, &o.sigma, intervals, smoothing, uniform,
+    )
+    .map_err(|e| TemplateError::Data {
+        what: e.to_string(),
     })?;
     let z: Vec<f64> = (0..o.len())
         .map(|i| (o.kappa[i] - p.kappa_at(x[i])) / o.sigma[i])

@@ -347,6 +347,10 @@ pub fn describe(shape: &Shape, cov: Option<&[Vec<f64>]>) -> Vec<Parameter> {
         .collect()
 }
 
+/// How many 1-sigma of the radius its range along the arc must span for curvature as a
+/// function of radius to be resolved (see [`fit::fit_auto`]).
+pub const RESOLVED_RADIUS_SIGMAS: f64 = 100.0;
+
 /// Curvature observations along an arc, the input of every fit.
 #[derive(Debug, Clone, Default)]
 pub struct Observations {
@@ -356,6 +360,8 @@ pub struct Observations {
     pub angle_rad: Vec<f64>,
     pub kappa: Vec<f64>,
     pub sigma: Vec<f64>,
+    /// 1-sigma of the radius (0 when the source does not say).
+    pub sigma_radius_km: Vec<f64>,
     /// Whether the curvature is signed (near-planar source).
     pub signed: bool,
     pub normal: Option<[f64; 3]>,
@@ -390,6 +396,7 @@ impl Observations {
                     o.angle_rad.push(s.angle_rad);
                     o.kappa.push(k);
                     o.sigma.push(sg);
+                    o.sigma_radius_km.push(s.sigma_radius_km.unwrap_or(0.0));
                 }
                 (Some(w), _, _) => o.dropped.push((i, w)),
                 _ => o.dropped.push((i, "no curvature sigma")),
@@ -413,6 +420,23 @@ impl Observations {
             angle_rad: self.angle_rad[i],
             t_s: self.t_s[i],
         }
+    }
+
+    /// Whether the distance from the origin varies enough along the arc to resolve curvature
+    /// as a function of it: its range against the median 1-sigma of the radius (true when
+    /// the source gives no sigma).
+    pub fn radius_resolved(&self) -> bool {
+        let mut s: Vec<f64> = self.sigma_radius_km.clone();
+        if s.is_empty() {
+            return true;
+        }
+        s.sort_by(f64::total_cmp);
+        let sigma = s[s.len() / 2];
+        let (lo, hi) = self
+            .radius_km
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &r| (a.min(r), b.max(r)));
+        sigma <= 0.0 || hi - lo > RESOLVED_RADIUS_SIGMAS * sigma
     }
 
     /// The variable of a profile at every sample.
@@ -553,6 +577,7 @@ pub fn read_curvature_csv(path: &Path, arc: usize) -> Result<Observations, Templ
                 o.kappa.push(k);
                 o.sigma.push(s);
                 o.radius_km.push(num(5, false)?.expect("required"));
+                o.sigma_radius_km.push(0.0);
                 o.arc_km.push(num(6, false)?.expect("required"));
                 o.angle_rad.push(num(7, false)?.expect("required"));
             }

@@ -1,7 +1,13 @@
 //! Profile templates: curvature as a smooth function of arc length, swept angle or time,
 //! a penalised quintic B-spline fitted to any curvature history.
 //!
-//! The spline has `intervals` uniform knot intervals on [start, end]; its coefficients
+//! The spline has `intervals` knot intervals on [start, end], uniform in the knot index u and
+//! linear in x within each interval (x_j <= x < x_j+1 maps to u = j + (x - x_j)/(x_j+1 - x_j)).
+//! By default the knots are adaptive: half of them spread evenly over the samples, half by the
+//! total variation of the observed curvature, so that knots gather where curvature changes fast
+//! (the start of a flight from rest, a close approach); `uniform` spaces them evenly. The
+//! curvature is continuous everywhere, its derivatives in u too, and its derivative in x jumps
+//! at a knot by the ratio of the neighbouring interval lengths. Its coefficients
 //! minimise sum_i ((kappa_i - B(x_i) c) / sigma_i)^2 + lambda c^T P c, with P the third-order
 //! difference penalty. Unless given, lambda minimises the unbiased risk estimate
 //! (UBRE: chi^2 / n + 2 edf / n, the sigmas taken as known), searched on a log grid and refined
@@ -55,8 +61,10 @@ pub struct Profile {
     /// The variable's range, in its unit. Outside it the end values hold.
     pub start: f64,
     pub end: f64,
-    /// Uniform knot intervals on [start, end].
+    /// Knot intervals on [start, end].
     pub intervals: usize,
+    /// The knots x_0 = start < x_1 < ... < x_intervals = end.
+    pub knots: Vec<f64>,
     /// Spline degree (5).
     pub degree: usize,
     /// The smoothing weight lambda, and whether it was chosen by UBRE.
@@ -80,7 +88,9 @@ pub enum ProfileError {
 
 impl Profile {
     fn unit(&self, x: f64) -> f64 {
-        (x - self.start) / (self.end - self.start) * self.intervals as f64
+        let k = &self.knots;
+        let j = k.partition_point(|&kj| kj <= x).clamp(1, k.len() - 1) - 1;
+        j as f64 + (x - k[j]) / (k[j + 1] - k[j])
     }
 
     /// The basis row at x (first coefficient index, values).
@@ -125,6 +135,24 @@ impl Profile {
         if self.intervals == 0 {
             return Err("intervals = 0: expected at least 1".into());
         }
+        if self.knots.len() != self.intervals + 1 {
+            return Err(format!(
+                "{} knots: expected intervals + 1 = {}",
+                self.knots.len(),
+                self.intervals + 1
+            ));
+        }
+        if let Some(j) = (1..self.knots.len())
+            .find(|&j| !(self.knots[j] > self.knots[j - 1] && self.knots[j].is_finite()))
+        {
+            return Err(format!(
+                "knot {j} = {}: expected finite knots increasing from start to end",
+                self.knots[j]
+            ));
+        }
+        if self.knots[0] != self.start || self.knots[self.intervals] != self.end {
+            return Err("the first and last knots must equal start and end".into());
+        }
         let n = self.intervals + DEGREE;
         if self.coefficients.len() != n {
             return Err(format!(
@@ -151,8 +179,15 @@ impl Profile {
         Ok(())
     }
 
-    /// Fits a profile to samples (x_i increasing, kappa_i, sigma_i > 0). `intervals`
-    /// defaults to min(200, max(4, n / 4)); `smoothing` to the UBRE choice.
+    /// Fits a profile to samples (x_i increasing, kappa_i, sigma_i > 0); `smoothing`
+    /// defaults to the UBRE choice and the knots are adaptive unless `uniform`.
+    ///
+    /// Without `intervals`, the knot count is chosen by the data: n/16, n/8, n/4, n/2 and
+    /// n - 5 intervals are tried in turn (at least 4) and the first whose fit is consistent
+    /// with the samples' 1-sigma (chi^2 / (n - edf) <= 1.2) is kept, else the finest. A
+    /// profile is meant to reproduce its source within the source's uncertainty, and how many
+    /// knots that takes depends on how precise and how structured the curvature is (a CR3BP
+    /// arc known to 1e-5 of its curvature needs nearly one knot per sample).
     pub fn fit(
         variable: Variable,
         x: &[f64],
@@ -160,6 +195,45 @@ impl Profile {
         sigma: &[f64],
         intervals: Option<usize>,
         smoothing: Option<f64>,
+        uniform: bool,
+    ) -> Result<Profile, ProfileError> {
+        if let Some(k) = intervals {
+            return Self::fit_fixed(variable, x, kappa, sigma, k, smoothing, uniform);
+        }
+        let n = x.len();
+        let mut ladder: Vec<usize> = [n / 16, n / 8, n / 4, n / 2, n.saturating_sub(DEGREE)]
+            .iter()
+            .map(|&k| k.max(4))
+            .collect();
+        ladder.dedup();
+        let mut last = None;
+        for k in ladder {
+            if k + DEGREE > n && last.is_some() {
+                break;
+            }
+            let p = Self::fit_fixed(variable, x, kappa, sigma, k, smoothing, uniform)?;
+            let chi2: f64 = (0..n)
+                .map(|i| ((kappa[i] - p.kappa_at(x[i])) / sigma[i]).powi(2))
+                .sum();
+            let consistent = chi2 / (n as f64 - p.edf).max(1.0) <= 1.2;
+            last = Some(p);
+            if consistent {
+                break;
+            }
+        }
+        Ok(last.expect("at least one rung"))
+    }
+
+    /// [`Self::fit`] with a given number of knot intervals.
+    #[allow(clippy::too_many_arguments)]
+    fn fit_fixed(
+        variable: Variable,
+        x: &[f64],
+        kappa: &[f64],
+        sigma: &[f64],
+        intervals: usize,
+        smoothing: Option<f64>,
+        uniform: bool,
     ) -> Result<Profile, ProfileError> {
         let n = x.len();
         let data = |what: String| ProfileError::Data { what };
@@ -183,18 +257,25 @@ impl Profile {
                 sigma[k]
             )));
         }
-        let intervals = intervals.unwrap_or((n / 4).clamp(4, 200));
-        if intervals + DEGREE > n {
+        if intervals == 0 || intervals + DEGREE > n {
             return Err(data(format!(
                 "{intervals} knot intervals need {} samples; {n} given",
                 intervals + DEGREE
             )));
         }
+        let knots = if uniform {
+            (0..=intervals)
+                .map(|j| x[0] + (x[n - 1] - x[0]) * j as f64 / intervals as f64)
+                .collect()
+        } else {
+            adaptive_knots(x, kappa, sigma, intervals)
+        };
         let mut p = Profile {
             variable,
             start: x[0],
             end: x[n - 1],
             intervals,
+            knots,
             degree: DEGREE,
             smoothing: 0.0,
             smoothing_chosen: smoothing.is_none(),
@@ -311,6 +392,53 @@ impl Profile {
     }
 }
 
+/// Knots at equal steps of G(x_i) = i/(n-1)/2 + TV(x_i)/TV/2 (half by the samples' density,
+/// half by the curvature's change), TV(x) the relative total
+/// variation of the observed curvature up to x (each step's change over the sum of the two
+/// magnitudes and twice the larger 1-sigma: a change of scale counts wherever it happens,
+/// noise no more than about 1/2 per step, and a poorly determined sample cannot draw the
+/// knots), interpolated linearly between samples.
+fn adaptive_knots(x: &[f64], kappa: &[f64], sigma: &[f64], intervals: usize) -> Vec<f64> {
+    let n = x.len();
+    let mut tv = vec![0.0; n];
+    for i in 1..n {
+        let scale = kappa[i].abs() + kappa[i - 1].abs() + 2.0 * sigma[i].max(sigma[i - 1]);
+        tv[i] = tv[i - 1] + (kappa[i] - kappa[i - 1]).abs() / scale;
+    }
+    let (span, total) = (x[n - 1] - x[0], tv[n - 1]);
+    let g: Vec<f64> = (0..n)
+        .map(|i| {
+            let lin = i as f64 / (n - 1) as f64;
+            if total > 0.0 {
+                0.5 * lin + 0.5 * tv[i] / total
+            } else {
+                lin
+            }
+        })
+        .collect();
+    let mut knots = Vec::with_capacity(intervals + 1);
+    knots.push(x[0]);
+    let mut i = 0;
+    for j in 1..intervals {
+        let target = j as f64 / intervals as f64;
+        while i + 1 < n && g[i + 1] < target {
+            i += 1;
+        }
+        let (g0, g1) = (g[i], g[(i + 1).min(n - 1)]);
+        let f = if g1 > g0 {
+            ((target - g0) / (g1 - g0)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let k = x[i] + f * (x[(i + 1).min(n - 1)] - x[i]);
+        // G is strictly increasing (its linear half is), so are the knots; guard rounding.
+        let prev = *knots.last().expect("first knot");
+        knots.push(if k > prev { k } else { prev + 1e-9 * span });
+    }
+    knots.push(x[n - 1]);
+    knots
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -329,7 +457,7 @@ mod tests {
             .iter()
             .map(|&xi| truth(xi) + noise.sample(&mut rng))
             .collect();
-        let p = Profile::fit(Variable::ArcLength, &x, &k, &sigma, None, None).unwrap();
+        let p = Profile::fit(Variable::ArcLength, &x, &k, &sigma, None, None, false).unwrap();
         p.validate().unwrap();
         let mut z2 = 0.0;
         for &xi in &x {
@@ -349,9 +477,10 @@ mod tests {
         let x = [0.0, 1.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
         let k = [1.0; 9];
         let s = [0.1; 9];
-        let e = Profile::fit(Variable::Time, &x, &k, &s, Some(1), None).unwrap_err();
+        let e = Profile::fit(Variable::Time, &x, &k, &s, Some(1), None, false).unwrap_err();
         assert!(e.to_string().contains("sample 2"), "{e}");
-        let e = Profile::fit(Variable::Time, &x[..5], &k[..5], &s[..5], None, None).unwrap_err();
+        let e =
+            Profile::fit(Variable::Time, &x[..5], &k[..5], &s[..5], None, None, false).unwrap_err();
         assert!(e.to_string().contains("at least"), "{e}");
     }
 }
