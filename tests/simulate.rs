@@ -21,9 +21,9 @@ fn epoch() -> Epoch {
     Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, TimeScale::UTC)
 }
 
-fn state(el: &Elements, mass: f64) -> kappa::simulate::State {
+fn state(el: &Elements, mass: f64) -> kappa::simulate::State7 {
     let (r, v) = el.to_state(MU_EARTH).unwrap();
-    [r.x, r.y, r.z, v.x, v.y, v.z, mass, 0.0, 0.0]
+    [r.x, r.y, r.z, v.x, v.y, v.z, mass]
 }
 
 #[test]
@@ -51,7 +51,7 @@ fn j2_nodal_regression_matches_the_secular_rate() {
         &IntegratorSettings::default(),
     )
     .unwrap();
-    let raan = |y: &kappa::simulate::State| {
+    let raan = |y: &kappa::simulate::State7| {
         let h = Vector3::new(y[0], y[1], y[2]).cross(&Vector3::new(y[3], y[4], y[5]));
         h.x.atan2(-h.y)
     };
@@ -72,7 +72,7 @@ fn along_track_thrust_raises_a_as_gauss_says() {
     let text = text.replace("known = \"zonal:6\"", "known = \"\"");
     let p = Scenario::parse(Path::new("leo-thrust.toml"), &text).unwrap();
     let sim = kappa::simulate::run(&p, &Noise::default(), Path::new("mem")).unwrap();
-    let a_of = |y: &kappa::simulate::State| {
+    let a_of = |y: &kappa::simulate::State7| {
         let r = Vector3::new(y[0], y[1], y[2]).norm();
         let v2 = y[3] * y[3] + y[4] * y[4] + y[5] * y[5];
         1.0 / (2.0 / r - v2 / MU_EARTH)
@@ -365,12 +365,12 @@ fn cr3bp_conserves_the_jacobi_constant() {
     let traj = integrate(
         &[&d],
         epoch(),
-        [r.x, r.y, r.z, v.x, v.y, v.z, 1.0, 0.0, 0.0],
+        [r.x, r.y, r.z, v.x, v.y, v.z, 1.0],
         &outputs,
         &IntegratorSettings::default(),
     )
     .unwrap();
-    let c = |y: &kappa::simulate::State| {
+    let c = |y: &kappa::simulate::State7| {
         let (rn, vn) = sys.to_normalised(
             &Vector3::new(y[0], y[1], y[2]),
             &Vector3::new(y[3], y[4], y[5]),
@@ -415,7 +415,7 @@ fn clohessy_wiltshire_closed_form_matches_integration_and_the_exact_dynamics() {
         Vector3::new(1e-5, -2e-4, 3e-5),
     );
     let outputs: Vec<f64> = (0..=24).map(|k| k as f64 * 3600.0).collect();
-    let y0 = [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0, 0.0, 0.0];
+    let y0 = [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0];
     let d_lin = Dynamics::new(vec![Box::new(lin)]);
     let d_ex = Dynamics::new(vec![Box::new(exact)]);
     let tl = integrate(
@@ -482,7 +482,7 @@ fn earth_fixed_integration_with_rotation_terms_matches_inertial() {
     let ti = integrate(
         &[&inertial],
         epoch(),
-        [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0, 0.0, 0.0],
+        [r0.x, r0.y, r0.z, v0.x, v0.y, v0.z, 1.0],
         &outputs,
         &IntegratorSettings::default(),
     )
@@ -490,7 +490,7 @@ fn earth_fixed_integration_with_rotation_terms_matches_inertial() {
     let tr = integrate(
         &[&rotating],
         epoch(),
-        [r0.x, r0.y, r0.z, vr0.x, vr0.y, vr0.z, 1.0, 0.0, 0.0],
+        [r0.x, r0.y, r0.z, vr0.x, vr0.y, vr0.z, 1.0],
         &outputs,
         &IntegratorSettings::default(),
     )

@@ -380,11 +380,15 @@ impl Scenario {
     }
 }
 
-/// State vector of the integrator: position (km), velocity (km/s), mass (kg), and two path
-/// quantities integrated alongside so that constraints can depend on them: the arc length
-/// flown (km, d/dt = |v|) and the angle swept by the position vector (rad,
-/// d/dt = |r x v| / |r|^2). Both start at 0.
-pub type State = [f64; 9];
+/// State vector of the integrator: position (km), velocity (km/s), mass (kg).
+pub type State7 = [f64; 7];
+
+/// [`State7`] and two path quantities integrated alongside so that constraints can depend on
+/// them (`kappa control`): the arc length flown (km, d/dt = |v|) and the angle swept by the
+/// position vector (rad, d/dt = |r x v| / |r|^2), both from 0. (Runs without constraints keep
+/// the 7 components: the integrator's error norm counts every component, so adding two would
+/// change their step sequence and their output at the rounding level.)
+pub type State9 = [f64; 9];
 
 struct Rhs<'a> {
     models: &'a [&'a Dynamics],
@@ -392,13 +396,13 @@ struct Rhs<'a> {
 }
 
 impl Rhs<'_> {
-    fn context(&self, t: f64, y: &State) -> StateContext {
+    fn context(&self, t: f64, y: &[f64]) -> StateContext {
         StateContext::from_state(self.epoch, t, y, y[6])
     }
 }
 
-impl ODE<f64, State> for Rhs<'_> {
-    fn diff(&self, t: f64, y: &State, dydt: &mut State) {
+impl<const N: usize> ODE<f64, [f64; N]> for Rhs<'_> {
+    fn diff(&self, t: f64, y: &[f64; N], dydt: &mut [f64; N]) {
         let ctx = self.context(t, y);
         let mut a = Vector3::zeros();
         let mut mdot = 0.0;
@@ -406,22 +410,23 @@ impl ODE<f64, State> for Rhs<'_> {
             a += d.acceleration(&ctx);
             mdot += d.mass_rate(&ctx);
         }
-        let (r, v) = (ctx.r, ctx.v);
-        let r2 = r.norm_squared();
-        let sweep = if r2 > 0.0 {
-            r.cross(&v).norm() / r2
-        } else {
-            0.0
-        };
-        *dydt = [y[3], y[4], y[5], a.x, a.y, a.z, mdot, v.norm(), sweep];
+        let mut d = [0.0; N];
+        d[..7].copy_from_slice(&[y[3], y[4], y[5], a.x, a.y, a.z, mdot]);
+        if N >= 9 {
+            let (r, v) = (ctx.r, ctx.v);
+            let r2 = r.norm_squared();
+            d[7] = v.norm();
+            d[8] = if r2 > 0.0 { r.cross(&v).norm() / r2 } else { 0.0 };
+        }
+        *dydt = d;
     }
 }
 
 /// An integrated trajectory at the requested output times.
 #[derive(Debug, Clone)]
-pub struct Trajectory {
+pub struct Trajectory<const N: usize = 7> {
     pub t_s: Vec<f64>,
-    pub states: Vec<State>,
+    pub states: Vec<[f64; N]>,
     /// Accepted integrator steps, function evaluations, and stops at discontinuities.
     pub steps: usize,
     pub evaluations: usize,
@@ -438,13 +443,13 @@ pub struct Trajectory {
 /// 3.6e-5 km against 1.7e-8 km at the step points on a LEO orbit at rtol 1e-12, and its event
 /// detection reported spurious events on restarts inside a penumbra; so kappa locates
 /// switching times itself, by bisection on re-integrated sub-intervals, to 1e-6 s.)
-pub fn integrate(
+pub fn integrate<const N: usize>(
     models: &[&Dynamics],
     epoch: Epoch,
-    y0: State,
+    y0: [f64; N],
     outputs: &[f64],
     settings: &IntegratorSettings,
-) -> Result<Trajectory, SimulateError> {
+) -> Result<Trajectory<N>, SimulateError> {
     let rhs = Rhs { models, epoch };
     let end = outputs.last().copied().unwrap_or(0.0);
     let tol = 1e-9;
@@ -458,7 +463,7 @@ pub fn integrate(
             .map(|b| (b, false)),
     );
     targets.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let switches = |t: f64, y: &State| -> Vec<f64> {
+    let switches = |t: f64, y: &[f64; N]| -> Vec<f64> {
         let ctx = rhs.context(t, y);
         models
             .iter()
@@ -539,14 +544,14 @@ pub fn integrate(
 }
 
 /// One DOP853 integration from `t0` to `t1`, returning the state at `t1` exactly.
-fn step(
+fn step<const N: usize>(
     rhs: &Rhs,
     t0: f64,
     t1: f64,
-    y0: &State,
+    y0: &[f64; N],
     settings: &IntegratorSettings,
-    traj: &mut Trajectory,
-) -> Result<State, SimulateError> {
+    traj: &mut Trajectory<N>,
+) -> Result<[f64; N], SimulateError> {
     let method = ExplicitRungeKutta::dop853()
         .rtol(settings.rtol)
         .atol(settings.atol)
@@ -580,7 +585,7 @@ pub struct Simulated {
     /// The (possibly noisy) ephemeris.
     pub ephemeris: Ephemeris,
     /// Noise-free states.
-    pub truth_states: Vec<State>,
+    pub truth_states: Vec<State7>,
     /// Hidden acceleration at each output time, km/s^2.
     pub hidden_accel: Vec<Vector3<f64>>,
     pub trajectory: Trajectory,
@@ -684,9 +689,7 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     }
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
-    let y0 = [
-        p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0,
-    ];
+    let y0: State7 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
     let traj = integrate(&[&p.known, &p.hidden], p.epoch, y0, &outputs, &s.integrator)?;
     let rhs = Rhs {
         models: &[&p.hidden],
@@ -829,7 +832,7 @@ pub struct Controlled {
     pub residual: Vec<f64>,
     /// Accumulated delta-V, km/s (trapezoidal in time).
     pub delta_v_km_s: Vec<f64>,
-    pub trajectory: Trajectory,
+    pub trajectory: Trajectory<9>,
     /// The constraint rows at each output state and the natural acceleration (known plus
     /// hidden forces) there: the control must satisfy `A u = b - A a_natural`, and the
     /// total acceleration is `natural + control`.
@@ -887,7 +890,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     })]);
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
-    let y0 = [
+    let y0: State9 = [
         p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0,
     ];
     let traj = integrate(
@@ -971,7 +974,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
                 .iter()
                 .zip(&traj.states)
                 .filter(|(tk, y)| {
-                    let ctx = rhs.context(**tk, y);
+                    let ctx = rhs.context(**tk, *y);
                     !t.in_range(&crate::fundamental::control::path_point(&ctx), *offset)
                 })
                 .map(|(tk, _)| *tk)
@@ -1078,11 +1081,11 @@ mod tests {
             &IntegratorSettings::default(),
         )
         .unwrap();
-        let energy = |y: &State| {
+        let energy = |y: &State9| {
             0.5 * (y[3] * y[3] + y[4] * y[4] + y[5] * y[5])
                 - MU_EARTH / (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt()
         };
-        let h = |y: &State| {
+        let h = |y: &State9| {
             Vector3::new(y[0], y[1], y[2])
                 .cross(&Vector3::new(y[3], y[4], y[5]))
                 .norm()
