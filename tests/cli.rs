@@ -633,3 +633,190 @@ fn screen_a_directory_batch_of_scenarios() {
     assert_eq!(v["summary"]["feasible"], 2);
     assert_eq!(v["summary"]["infeasible"], 1);
 }
+
+#[test]
+fn template_fit_show_match_and_use_as_constraint() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scenario = root.join("fixtures/paper/hypotrochoid.toml");
+    // Observe the paper's hypotrochoid flight at 1 m noise.
+    let out = kappa(
+        &[
+            "control",
+            scenario.to_str().unwrap(),
+            "--out",
+            "obs.csv",
+            "--control",
+            "u.csv",
+            "--noise-km",
+            "0.001",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    // Fit: auto picks the hypotrochoid and recovers a, b, h within 3 sigma.
+    let out = kappa(
+        &[
+            "template",
+            "fit",
+            "obs.csv",
+            "--out",
+            "fitted.json",
+            "--plot",
+            "fit.svg",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stdout).contains("hypotrochoid template"),
+        "{}",
+        text(&out.stdout)
+    );
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("fitted.json")).unwrap()).unwrap();
+    assert_eq!(t["format"], "kappa-template");
+    assert_eq!(t["shape"]["family"], "hypotrochoid");
+    assert_eq!(t["ranking"][0]["family"], "hypotrochoid");
+    for (k, truth) in [20000.0, 8000.0, 20000.0].iter().enumerate() {
+        let p = &t["parameters"][k];
+        let (v, s) = (p["value"].as_f64().unwrap(), p["sigma"].as_f64().unwrap());
+        assert!((v - truth).abs() <= 3.0 * s, "{}: {v} +- {s}", p["name"]);
+    }
+    assert!(d.join("fit.svg").exists());
+    // Show, with its plot.
+    let out = kappa(
+        &["template", "show", "fitted.json", "--plot", "show.svg"],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("h_km"), "{}", text(&out.stdout));
+    assert!(
+        std::fs::read_to_string(d.join("show.svg"))
+            .unwrap()
+            .contains("<svg")
+    );
+    // Match against the shipped library: the paper's template first.
+    let lib = root.join("fixtures/templates");
+    let out = kappa(
+        &[
+            "template",
+            "match",
+            "obs.csv",
+            "--library",
+            lib.to_str().unwrap(),
+            "--out",
+            "rank.json",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("rank.json")).unwrap()).unwrap();
+    assert_eq!(r["ranking"][0]["label"], "paper-table-3-hypotrochoid");
+    assert_eq!(r["ranking"].as_array().unwrap().len(), 4);
+    // A profile template, flown by `kappa control` from a state of the observed arc.
+    let out = kappa(
+        &[
+            "template",
+            "fit",
+            "obs.csv",
+            "--family",
+            "profile",
+            "--variable",
+            "time",
+            "--out",
+            "prof.json",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let scen = write(
+        d,
+        "regen.toml",
+        "name = \"regen\"\nepoch = \"2024-03-01T00:00:00 TT\"\nspan_s = 3600.0\nstep_s = 60.0\nknown = \"\"\n\
+         [initial.cartesian]\nposition_km = [32000.0, 0.0, 0.0]\nvelocity_km_s = [0.0, 3.52, 0.0]\n\
+         [[constraint]]\ntype = \"template\"\nfile = \"prof.json\"\n",
+    );
+    let out = kappa(
+        &[
+            "control",
+            scen.to_str().unwrap(),
+            "--out",
+            "regen.csv",
+            "--control",
+            "regen-u.csv",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    // Screening accepts the template scenario as a candidate: the ion engine cannot fly it.
+    let cap = root.join("fixtures/capability/ion-engine.toml");
+    let out = kappa(
+        &[
+            "screen",
+            scenario.to_str().unwrap(),
+            "--capability",
+            cap.to_str().unwrap(),
+        ],
+        d,
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
+    // Errors: an unknown family, a bad template file, a scenario naming a missing template.
+    let out = kappa(
+        &[
+            "template", "fit", "obs.csv", "--family", "blob", "--out", "x.json",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("log-spiral"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(!d.join("x.json").exists());
+    write(
+        d,
+        "bad.json",
+        "{\n  \"format\": \"kappa-template\",\n  \"version\": 1,\n  \"shape\": { \"family\": \"circle\", \"radius_km\": -5 }\n}\n",
+    );
+    let out = kappa(&["template", "show", "bad.json"], d);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("bad.json:4:"),
+        "{}",
+        text(&out.stderr)
+    );
+    let scen = write(
+        d,
+        "missing.toml",
+        "name = \"m\"\nepoch = \"2024-03-01T00:00:00 TT\"\nspan_s = 60.0\nstep_s = 60.0\nknown = \"\"\n\
+         [initial.cartesian]\nposition_km = [32000.0, 0.0, 0.0]\nvelocity_km_s = [0.0, 3.52, 0.0]\n\
+         [[constraint]]\ntype = \"template\"\nfile = \"nowhere.json\"\n",
+    );
+    let out = kappa(
+        &[
+            "control",
+            scen.to_str().unwrap(),
+            "--out",
+            "m.csv",
+            "--control",
+            "mu.csv",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("nowhere.json"),
+        "{}",
+        text(&out.stderr)
+    );
+}

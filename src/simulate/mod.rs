@@ -416,7 +416,11 @@ impl<const N: usize> ODE<f64, [f64; N]> for Rhs<'_> {
             let (r, v) = (ctx.r, ctx.v);
             let r2 = r.norm_squared();
             d[7] = v.norm();
-            d[8] = if r2 > 0.0 { r.cross(&v).norm() / r2 } else { 0.0 };
+            d[8] = if r2 > 0.0 {
+                r.cross(&v).norm() / r2
+            } else {
+                0.0
+            };
         }
         *dydt = d;
     }

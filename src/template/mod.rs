@@ -311,6 +311,12 @@ impl Template {
                 what,
             )
         })?;
+        let mut t = t;
+        if t.parameters.is_empty()
+            && let Some(s) = &t.shape
+        {
+            t.parameters = describe(s, None);
+        }
         Ok(t)
     }
 
