@@ -346,11 +346,11 @@ fn observe_fit_a_profile_regenerate_and_compare() {
     let at = |t: f64| err[(t / 60.0) as usize];
     // The error starts at the fitted first state's (~ the noise, metres) and grows as the
     // initial velocity error and the profile's curvature error integrate. Measured here:
-    // see docs/templates.md. Bounds: 1 km after 1 h, 50 km after the 6 h arc (0.03 % and
-    // 0.4 % of the ~1.3e5 km flown).
+    // docs/templates.md (0.23 km after 1 h, 2.3 km after 6 h, dominated by the first state's
+    // velocity error of 7.5e-5 km/s times the elapsed time). Bounds: four times that.
     assert!(err[0] < 0.01, "initial {}", err[0]);
     assert!(at(3600.0) < 1.0, "after 1 h: {} km", at(3600.0));
-    assert!(at(21600.0) < 50.0, "after 6 h: {} km", at(21600.0));
+    assert!(at(21600.0) < 10.0, "after 6 h: {} km", at(21600.0));
     // And it is a growth, not noise: later errors exceed the initial one.
     assert!(at(21600.0) > err[0]);
 }
