@@ -181,25 +181,34 @@ pub fn prescribe(rows: &Rows, rhs_scale: f64, tol: &Tolerance) -> Result<Prescri
     }
     let norms: Vec<f64> = rows.a.iter().map(|r| r.norm()).collect();
     let unit = |i: usize| if norms[i] > 0.0 { 1.0 / norms[i] } else { 1.0 };
-    let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j] * unit(i));
-    let c = nalgebra::DVector::from_fn(k, |i, _| rows.b[i] * unit(i));
-    let Ok(svd) = crate::fundamental::svd(&am) else {
-        return Err((f64::INFINITY, rhs_scale));
-    };
-    let smax = svd.s.iter().copied().fold(0.0, f64::max);
+    let scaled: Vec<nalgebra::RowVector3<f64>> = (0..k).map(|i| rows.a[i] * unit(i)).collect();
+    let c: Vec<f64> = (0..k).map(|i| rows.b[i] * unit(i)).collect();
+    let (sv, v, w) = crate::fundamental::svd_rows3(&scaled);
+    let smax = sv[0];
     let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
-    let x = svd.solve(&c, thr);
-    let u_min = Vector3::new(x[0], x[1], x[2]);
-    let residual = (&am * &x - &c).norm();
-    let scale = c.norm().max(smax * u_min.norm()).max(rhs_scale);
+    let mut u_min = Vector3::zeros();
+    for j in 0..3 {
+        if sv[j] > thr {
+            let proj: f64 = w.iter().zip(&c).map(|(r, ci)| r[j] * ci).sum();
+            u_min += v[j] * (proj / (sv[j] * sv[j]));
+        }
+    }
+    let residual = scaled
+        .iter()
+        .zip(&c)
+        .map(|(r, ci)| ((r * u_min)[(0, 0)] - ci).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let c_norm = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let scale = c_norm.max(smax * u_min.norm()).max(rhs_scale);
     if residual > CONSISTENCY * scale.max(f64::MIN_POSITIVE) {
         return Err((residual, scale));
     }
     let mut basis = [Vector3::zeros(); 3];
     let mut rank = 0;
-    for (i, &s) in svd.s.iter().enumerate() {
+    for (i, &s) in sv.iter().enumerate() {
         if s > thr && rank < 3 {
-            basis[rank] = Vector3::new(svd.v[(0, i)], svd.v[(1, i)], svd.v[(2, i)]);
+            basis[rank] = v[i];
             rank += 1;
         }
     }

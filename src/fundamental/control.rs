@@ -191,20 +191,21 @@ impl ConstraintControl {
 /// eigenproblem of A^T A would square the condition number: the zero singular value of
 /// [v]x would come back as sqrt(1e-16) of the others and be kept).
 pub fn solve_rows(rows: &Rows, a: &Vector3<f64>, tol: &Tolerance) -> (Vector3<f64>, usize, f64) {
-    let k = rows.a.len();
-    let am = nalgebra::DMatrix::from_fn(k, 3, |i, j| rows.a[i][j]);
-    let rhs = nalgebra::DVector::from_fn(k, |i, _| rows.b[i] - (rows.a[i] * a)[(0, 0)]);
-    let (x, rank) = match super::svd(&am) {
-        Ok(svd) => {
-            let smax = svd.s.iter().copied().fold(0.0, f64::max);
-            let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
-            let rank = svd.s.iter().filter(|&&s| s > thr).count();
-            (svd.solve(&rhs, thr), rank)
+    let rhs: Vec<f64> = (0..rows.a.len())
+        .map(|i| rows.b[i] - (rows.a[i] * a)[(0, 0)])
+        .collect();
+    let (s, v, w) = super::svd_rows3(&rows.a);
+    let thr = tol.threshold(s[0]).max(f64::MIN_POSITIVE);
+    let mut u = Vector3::zeros();
+    let mut rank = 0;
+    for j in 0..3 {
+        if s[j] > thr {
+            rank += 1;
+            // U_j^T c / s_j with U_j = (A V)_j / s_j.
+            let proj: f64 = w.iter().zip(&rhs).map(|(r, c)| r[j] * c).sum();
+            u += v[j] * (proj / (s[j] * s[j]));
         }
-        // No decomposition: no control, rank 0, and the residual below says how far off.
-        Err(_) => (nalgebra::DVector::zeros(3), 0),
-    };
-    let u = Vector3::new(x[0], x[1], x[2]);
+    }
     let qdd = a + u;
     let residual = rows
         .a

@@ -12,7 +12,7 @@ pub mod constraints;
 pub mod control;
 pub mod gte;
 
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{DMatrix, DVector, RowVector3, SMatrix, SVector, Vector3};
 use serde::Serialize;
 
 /// The one tolerance type: singular values below `max(abs, rel * sigma_max)` are dropped.
@@ -113,10 +113,64 @@ impl Svd {
     }
 }
 
+/// The SVD of a k x 3 matrix given by its rows, by one-sided (Hestenes) Jacobi: plane
+/// rotations orthogonalise the three columns until every pair is orthogonal to 1e-15 of
+/// their norms; the singular values are then the column norms, V the accumulated rotations
+/// and U the normalised columns. Accurate to rounding relative to the largest singular value
+/// (the unit test checks it against faer), and fast: the one-body solve of 5 rows takes
+/// 0.47 us with it against 2.50 us with faer's general SVD (`cargo bench --bench fundamental`).
+/// Returns (singular values, descending; V's columns; A V's columns, i.e. U diag(s)).
+pub fn svd_rows3(rows: &[RowVector3<f64>]) -> ([f64; 3], [Vector3<f64>; 3], Vec<[f64; 3]>) {
+    // w[r] = row r of A V (so column j of A V is (w[r][j])_r).
+    let mut w: Vec<[f64; 3]> = rows.iter().map(|r| [r[0], r[1], r[2]]).collect();
+    let mut v = [Vector3::x(), Vector3::y(), Vector3::z()];
+    for _sweep in 0..40 {
+        let mut rotated = false;
+        for (p, q) in [(0usize, 1usize), (0, 2), (1, 2)] {
+            let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
+            for r in &w {
+                alpha += r[p] * r[p];
+                beta += r[q] * r[q];
+                gamma += r[p] * r[q];
+            }
+            if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
+                continue;
+            }
+            rotated = true;
+            let zeta = (beta - alpha) / (2.0 * gamma);
+            let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+            let c = 1.0 / (1.0 + t * t).sqrt();
+            let s = c * t;
+            for r in &mut w {
+                let (x, y) = (r[p], r[q]);
+                r[p] = c * x - s * y;
+                r[q] = s * x + c * y;
+            }
+            let (vp, vq) = (v[p], v[q]);
+            v[p] = vp * c - vq * s;
+            v[q] = vp * s + vq * c;
+        }
+        if !rotated {
+            break;
+        }
+    }
+    let mut sv = [0.0; 3];
+    for (j, s) in sv.iter_mut().enumerate() {
+        *s = w.iter().map(|r| r[j] * r[j]).sum::<f64>().sqrt();
+    }
+    // Descending order.
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| sv[b].total_cmp(&sv[a]));
+    let sv_sorted = order.map(|j| sv[j]);
+    let v_sorted = order.map(|j| v[j]);
+    let w_sorted: Vec<[f64; 3]> = w.iter().map(|r| order.map(|j| r[j])).collect();
+    (sv_sorted, v_sorted, w_sorted)
+}
+
 /// The thin SVD by faer. (nalgebra 0.35's SVD was measured to lose accuracy on some small
 /// consistent systems: on the 4 x 3 rows of a curvature-plus-speed-rate constraint its
-/// solution left a residual of 4e-6 against a right-hand side of 1e-4; faer's is at rounding
-/// level, and every solver of kappa uses it.)
+/// solution left a residual of 4e-6 against a right-hand side of 1e-4. kappa uses faer's, or
+/// [`svd_rows3`] for k x 3 systems.)
 pub fn svd(a: &DMatrix<f64>) -> Result<Svd, FundamentalError> {
     let (rows, cols) = a.shape();
     if rows == 0 || cols == 0 {
@@ -252,6 +306,64 @@ pub fn solve_body<const K: usize>(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn jacobi_svd_of_k_by_3_matches_faer_and_solves_to_rounding() {
+        // Random k x 3 matrices (k = 1..8, some rank-deficient): singular values against
+        // faer's to 1e-13 of the largest, and A V = U diag(s) with orthogonal columns.
+        let mut x = 12345u64;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((x >> 11) as f64) / (1u64 << 53) as f64 - 0.5
+        };
+        for trial in 0..300 {
+            let k = 1 + trial % 8;
+            let mut rows: Vec<RowVector3<f64>> = (0..k)
+                .map(|_| RowVector3::new(next(), next(), next()))
+                .collect();
+            if trial % 5 == 0 && k > 1 {
+                rows[k - 1] = rows[0] * 2.0;
+            }
+            let (s, v, w) = svd_rows3(&rows);
+            let am = DMatrix::from_fn(k, 3, |i, j| rows[i][j]);
+            let reference = svd(&am).unwrap();
+            for (i, &sr) in reference.s.iter().enumerate() {
+                assert!(
+                    (s[i] - sr).abs() < 1e-13 * s[0],
+                    "trial {trial}: {s:?} vs {:?}",
+                    reference.s
+                );
+            }
+            for a in 0..3 {
+                assert!((v[a].norm() - 1.0).abs() < 1e-14);
+                for b in 0..a {
+                    assert!(v[a].dot(&v[b]).abs() < 1e-14);
+                    let dot: f64 = w.iter().map(|r| r[a] * r[b]).sum();
+                    assert!(dot.abs() < 1e-13 * s[0] * s[0], "columns {a}, {b}: {dot}");
+                }
+            }
+        }
+        // The 4 x 3 curvature-plus-speed-rate system on which nalgebra 0.35's SVD left a
+        // residual of 4.4e-6 (right-hand side 1e-4): solved to rounding.
+        let v = Vector3::new(0.9229946976896186, 2.01989366447842, 7.984008715161472e-15);
+        let sp = v.norm();
+        let rows = constraints::Rows {
+            a: vec![
+                RowVector3::new(0.0, -v.z, v.y),
+                RowVector3::new(v.z, 0.0, -v.x),
+                RowVector3::new(-v.y, v.x, 0.0),
+                RowVector3::new(v.x / sp, v.y / sp, v.z / sp),
+            ],
+            b: vec![0.0, 0.0, 1e-5 * sp.powi(3), 0.0],
+        };
+        let (_, rank, residual) =
+            control::solve_rows(&rows, &Vector3::zeros(), &Tolerance::default());
+        assert_eq!(rank, 3);
+        assert!(residual < 1e-18, "{residual:e}");
+    }
+
     use super::*;
 
     fn rng(seed: u64) -> impl FnMut() -> f64 {
