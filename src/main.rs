@@ -959,6 +959,19 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         run.delta_v_km_s.last().copied().unwrap_or(0.0),
         worst
     );
+    for d in &run.drift {
+        println!(
+            "  drift of {} (Baumgarte zeta {}, omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
+            d.constraint,
+            d.zeta,
+            d.omega_rad_s,
+            d.max_abs,
+            d.unit,
+            d.max_abs_t_s,
+            d.final_value,
+            d.unit
+        );
+    }
     Ok(())
 }
 

@@ -79,11 +79,30 @@ fn baumgarte_stabilisation_reduces_the_radius_drift() {
                 "[[constraint]]\ntype = \"hold-radius\"\nradius_km = 7000.0\nzeta = {zeta}\nomega_rad_s = {omega}\n[[constraint]]\ntype = \"angular-momentum-rate\"\nalpha_km2_s2 = 0.0\n"
             );
         let run = run_controlled(Path::new("circle.toml"), &text).unwrap();
-        run.ephemeris
+        let drift = run
+            .ephemeris
             .positions
             .iter()
             .map(|r| (r.norm() - 7000.0).abs())
-            .fold(0.0, f64::max)
+            .fold(0.0, f64::max);
+        // The run reports the same drift (its states are the ephemeris's).
+        assert_eq!(run.drift.len(), 1);
+        let d = &run.drift[0];
+        assert_eq!((d.constraint, d.unit, d.zeta), ("hold-radius", "km", zeta));
+        assert!(
+            (d.max_abs - drift).abs() <= 1e-12 * 7000.0,
+            "{} vs {drift}",
+            d.max_abs
+        );
+        assert!(
+            run.ephemeris
+                .comments
+                .iter()
+                .any(|c| c.starts_with("drift of hold-radius")),
+            "{:?}",
+            run.ephemeris.comments
+        );
+        drift
     };
     let free = hold(0.0, 0.0);
     let held = hold(1.0, 0.01);
@@ -204,6 +223,49 @@ km_s2 = 0.0
         .map(|p| (p.norm() - r).abs())
         .fold(0.0, f64::max);
     assert!(drift < 1e-9, "radius drift {drift:e} km");
+}
+
+#[test]
+fn a_fixed_hill_offset_needs_the_clohessy_wiltshire_closed_form_control() {
+    // Held at rest at an offset (2, -3, 1) km from a GEO target under linear CW: the natural
+    // relative acceleration at rest is (3 n^2 x, 0, -n^2 z), so the control is its negative.
+    let text = r#"
+name = "hill-offset"
+world = "hill"
+epoch = "2024-03-01T00:00:00 UTC"
+span_s = 86400.0
+step_s = 600.0
+[hill]
+target_a_km = 42164.17
+linear = true
+[initial.cartesian]
+position_km = [2.0, -3.0, 1.0]
+velocity_km_s = [0.0, 1e-9, 0.0]
+[[constraint]]
+type = "hold-offset"
+offset_km = [2.0, -3.0, 1.0]
+zeta = 1.0
+omega_rad_s = 0.001
+"#;
+    let run = run_controlled(Path::new("hill-offset.toml"), text).unwrap();
+    let n = (kappa::dynamics::MU_EARTH / 42_164.17f64.powi(3)).sqrt();
+    let expected = nalgebra::Vector3::new(-3.0 * n * n * 2.0, 0.0, n * n * 1.0);
+    // The initial 1e-9 km/s (needed for an orbit normal) is damped within ~1e4 s; after a
+    // half day the state is at rest to rounding and the control equals the closed form to
+    // 1e-9 relative (1e-6 allowed).
+    for (k, t) in run.ephemeris.times_s().iter().enumerate() {
+        if *t >= 43200.0 {
+            let u = run.control[k];
+            assert!(
+                (u - expected).norm() < 1e-6 * expected.norm(),
+                "t = {t}: {u:?} vs {expected:?}"
+            );
+        }
+    }
+    let d = &run.drift[0];
+    assert_eq!(d.constraint, "hold-offset");
+    // Drift: at most the initial velocity's excursion before damping, 1e-9 km/s x ~1e3 s.
+    assert!(d.max_abs < 1e-5 && d.final_value.abs() < 1e-9, "{d:?}");
 }
 
 #[test]

@@ -109,6 +109,25 @@ pub fn hold_plane(r: &Vector3<f64>, v: &Vector3<f64>, normal: &Vector3<f64>, g: 
     }
 }
 
+/// Hold a fixed offset from the frame's origin (in the Hill frame: a fixed position relative
+/// to the target): phi = r - offset = 0 (three rows), so q'' = -2 zeta w v - w^2 (r - offset).
+pub fn hold_offset(
+    r: &Vector3<f64>,
+    v: &Vector3<f64>,
+    offset: &Vector3<f64>,
+    g: Baumgarte,
+) -> Rows {
+    let b = -v * (2.0 * g.zeta * g.omega_rad_s) - (r - offset) * (g.omega_rad_s * g.omega_rad_s);
+    Rows {
+        a: vec![
+            Vector3::x().transpose(),
+            Vector3::y().transpose(),
+            Vector3::z().transpose(),
+        ],
+        b: vec![b.x, b.y, b.z],
+    }
+}
+
 /// Hold a latitude: s = z/|r| = sin(latitude), a latitude-controlled orbit. With
 /// r' = (r . v)/|r| and r'' = (|v|^2 + r . q'' - r'^2)/|r|:
 /// s'' = (e_z/|r| - z r/|r|^3) . q'' - 2 z' r'/|r|^2 - z (|v|^2 - r'^2)/|r|^3 + 2 z r'^2/|r|^3,

@@ -50,6 +50,16 @@ pub enum ConstraintSpec {
         #[serde(default)]
         omega_rad_s: f64,
     },
+    /// A fixed offset `offset_km` from the frame's origin (in the Hill world: a fixed position
+    /// relative to the target), Baumgarte-stabilised. (A circle about the target is
+    /// `hold-radius` with `hold-plane` in the Hill world.)
+    HoldOffset {
+        offset_km: [f64; 3],
+        #[serde(default)]
+        zeta: f64,
+        #[serde(default)]
+        omega_rad_s: f64,
+    },
     /// The orbit plane of the initial state, Baumgarte-stabilised.
     HoldPlane {
         #[serde(default)]
@@ -74,7 +84,68 @@ pub enum ConstraintSpec {
     },
 }
 
+/// What a holonomic constraint leaves after integration: its violation phi along the
+/// trajectory, in the constraint's own unit.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Drift {
+    pub constraint: &'static str,
+    pub unit: &'static str,
+    /// Baumgarte gains (0, 0: unstabilised).
+    pub zeta: f64,
+    pub omega_rad_s: f64,
+    pub max_abs: f64,
+    pub max_abs_t_s: f64,
+    pub final_value: f64,
+}
+
 impl ConstraintSpec {
+    /// The violation of a holonomic constraint at a state (|r| - R in km for a radius,
+    /// n . r in km for a plane, latitude error in deg, |r - offset| in km), with its name,
+    /// unit and Baumgarte gains; None for the acceleration-level (non-holonomic) ones.
+    pub fn violation(
+        &self,
+        r: &Vector3<f64>,
+        normal: &Vector3<f64>,
+    ) -> Option<(&'static str, &'static str, f64, f64, f64)> {
+        match *self {
+            ConstraintSpec::HoldRadius {
+                radius_km,
+                zeta,
+                omega_rad_s,
+            } => Some(("hold-radius", "km", r.norm() - radius_km, zeta, omega_rad_s)),
+            ConstraintSpec::HoldPlane { zeta, omega_rad_s } => Some((
+                "hold-plane",
+                "km",
+                normal.normalize().dot(r),
+                zeta,
+                omega_rad_s,
+            )),
+            ConstraintSpec::HoldLatitude {
+                latitude_deg,
+                zeta,
+                omega_rad_s,
+            } => Some((
+                "hold-latitude",
+                "deg",
+                (r.z / r.norm()).clamp(-1.0, 1.0).asin().to_degrees() - latitude_deg,
+                zeta,
+                omega_rad_s,
+            )),
+            ConstraintSpec::HoldOffset {
+                offset_km,
+                zeta,
+                omega_rad_s,
+            } => Some((
+                "hold-offset",
+                "km",
+                (r - Vector3::from(offset_km)).norm(),
+                zeta,
+                omega_rad_s,
+            )),
+            _ => None,
+        }
+    }
+
     /// A template constraint from a template in memory.
     pub fn template(t: crate::template::Template, offset: Option<f64>) -> ConstraintSpec {
         ConstraintSpec::Template {
@@ -154,6 +225,16 @@ impl ConstraintControl {
                 ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
                     constraints::hold_plane(r, v, &self.normal, Baumgarte { zeta, omega_rad_s })
                 }
+                ConstraintSpec::HoldOffset {
+                    offset_km,
+                    zeta,
+                    omega_rad_s,
+                } => constraints::hold_offset(
+                    r,
+                    v,
+                    &Vector3::from(offset_km),
+                    Baumgarte { zeta, omega_rad_s },
+                ),
                 ConstraintSpec::Template {
                     ref loaded, offset, ..
                 } => match loaded {

@@ -844,6 +844,8 @@ pub struct Controlled {
     pub natural: Vec<Vector3<f64>>,
     /// True for the Earth world (Earth-centred inertial states).
     pub earth_inertial: bool,
+    /// The drift each holonomic constraint leaves (Baumgarte-stabilised or not).
+    pub drift: Vec<crate::fundamental::control::Drift>,
 }
 
 /// Runs a `kappa control` scenario: the text is parsed twice so that the control owns its own
@@ -965,6 +967,37 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             law.known.name()
         ),
     ];
+    // The drift each holonomic constraint leaves.
+    let mut drift = Vec::new();
+    for c in &s.constraint {
+        let mut d: Option<crate::fundamental::control::Drift> = None;
+        for (tk, y) in traj.t_s.iter().zip(&traj.states) {
+            let r = Vector3::new(y[0], y[1], y[2]);
+            if let Some((name, unit, phi, zeta, omega)) = c.violation(&r, &normal) {
+                let e = d.get_or_insert(crate::fundamental::control::Drift {
+                    constraint: name,
+                    unit,
+                    zeta,
+                    omega_rad_s: omega,
+                    max_abs: 0.0,
+                    max_abs_t_s: 0.0,
+                    final_value: 0.0,
+                });
+                if phi.abs() > e.max_abs {
+                    e.max_abs = phi.abs();
+                    e.max_abs_t_s = *tk;
+                }
+                e.final_value = phi;
+            }
+        }
+        if let Some(d) = d {
+            e.comments.push(format!(
+                "drift of {} (Baumgarte zeta {} omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
+                d.constraint, d.zeta, d.omega_rad_s, d.max_abs, d.unit, d.max_abs_t_s, d.final_value, d.unit
+            ));
+            drift.push(d);
+        }
+    }
     // A template evaluated outside its range takes its nearest end: say where that happened.
     for c in &s.constraint {
         if let crate::fundamental::control::ConstraintSpec::Template {
@@ -1003,6 +1036,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         rows,
         natural: naturals,
         earth_inertial: s.world == World::Earth,
+        drift,
     })
 }
 
