@@ -341,3 +341,25 @@ fn the_ed_tether_spiral_case_reaches_about_1700_km_in_5_days() {
             .all(|p| (p.dot(&n0)).abs() < 1e-6)
     );
 }
+
+#[test]
+fn the_leo_to_geo_spiral_costs_the_change_of_circular_speed() {
+    // fixtures/paper/leo-geo-spiral.toml: a log spiral flown at circular speed; its delta-V
+    // must equal sqrt(mu/r0) - sqrt(mu/r_end) (the control is along-track and the speed stays
+    // circular). Integrated at rtol 1e-12 with the trapezoid delta-V at 600 s: 1e-4 relative
+    // allowed (the trapezoid's error on the smooth |u| is ~1e-7 of it).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/leo-geo-spiral.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let run = run_controlled(&path, &text).unwrap();
+    let mu = kappa::dynamics::MU_EARTH;
+    let r_end = run.ephemeris.positions.last().unwrap().norm();
+    let expected = (mu / 6578.0).sqrt() - (mu / r_end).sqrt();
+    let dv = *run.delta_v_km_s.last().unwrap();
+    assert!(
+        (dv - expected).abs() < 1e-4 * expected,
+        "{dv} vs {expected}"
+    );
+    // It reaches GEO radius within the last sample's climb (dr/dt there ~ 0.03 km/s x 600 s).
+    assert!((r_end - 42164.17).abs() < 40.0, "{r_end}");
+}
