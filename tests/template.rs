@@ -382,3 +382,46 @@ fn template_files_are_validated_with_their_location() {
     let e = Template::read(&p).unwrap_err().to_string();
     assert!(e.contains("bad.json:1:") && e.contains("blob"), "{e}");
 }
+
+#[test]
+fn a_cr3bp_sail_flight_held_to_its_natural_curvature_profile() {
+    // fixtures/paper/cr3bp-sail-profile.toml and its baseline without the sail.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let run = |name: &str| {
+        let p = root.join("fixtures/paper").join(name);
+        let text = std::fs::read_to_string(&p).unwrap();
+        kappa::simulate::run_controlled(&p, &text).unwrap()
+    };
+    let natural = kappa::ephemeris::read(
+        &root.join("fixtures/sim/cr3bp-tadpole.csv"),
+        &Default::default(),
+    )
+    .unwrap()
+    .ephemerides
+    .remove(0);
+    // Baseline: the profile replays the natural arc. Measured: control at most 2.2e-10
+    // km/s^2 and 0.5 km from the natural flight over 28 days; bounds 1e-9 and 5 km.
+    let base = run("cr3bp-profile-baseline.toml");
+    let umax = base.control.iter().map(|u| u.norm()).fold(0.0, f64::max);
+    assert!(umax < 1e-9, "baseline control {umax:e}");
+    for (k, p) in base.ephemeris.positions.iter().enumerate() {
+        // The natural fixture is hourly from t = 0; the flight starts at day 2.
+        let nat = natural.positions[k + 48];
+        assert!(
+            (p - nat).norm() < 5.0,
+            "sample {k}: {} km",
+            (p - nat).norm()
+        );
+    }
+    // With the sail (3.19e-8 km/s^2 away from the Sun) the control keeps the shape: of the
+    // sail's order (measured mean 3.5e-8, 1.1 times it), never zero, and the flight leaves
+    // the natural one in time while it keeps its shape.
+    let sail = run("cr3bp-sail-profile.toml");
+    let a_sail = 1.999 * kappa::dynamics::SOLAR_PRESSURE_1AU * 35.0 / 10.0 * 1e-3;
+    let mean = sail.control.iter().map(|u| u.norm()).sum::<f64>() / sail.control.len() as f64;
+    assert!(
+        mean > 0.5 * a_sail && mean < 3.0 * a_sail,
+        "mean control {mean:e} against the sail's {a_sail:e}"
+    );
+    assert!(sail.residual.iter().all(|r| *r < 1e-15));
+}

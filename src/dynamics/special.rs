@@ -124,6 +124,48 @@ impl ForceModel for Cr3bp {
     }
 }
 
+/// A flat solar sail facing the Sun in the Earth-Moon CR3BP's rotating frame: acceleration
+/// (1 + rho) P A / m away from the Sun, P the solar pressure at 1 AU (the Earth-Moon system's
+/// distance from the Sun varies by 3 % over a year, which this leaves out, as it leaves out
+/// the Earth's and Moon's shadows). In the rotating frame the Sun turns clockwise at the
+/// synodic rate n_EM - n_sun (one turn in 29.5 days), from `sun_angle_deg` (the Sun's
+/// direction from +x at t = 0, in the xy plane).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cr3bpSail {
+    pub area_m2: f64,
+    /// Reflectivity rho in [0, 1].
+    pub reflectivity: f64,
+    #[serde(default)]
+    pub sun_angle_deg: f64,
+}
+
+/// Sidereal year, s (365.25636 days).
+const SIDEREAL_YEAR_S: f64 = 365.25636 * 86400.0;
+
+impl Cr3bpSail {
+    /// The unit vector to the Sun at `t_s` in the rotating frame.
+    pub fn sun_direction(&self, t_s: f64) -> Vector3<f64> {
+        let cr = Cr3bp::earth_moon();
+        let synodic = 1.0 / cr.time_s - std::f64::consts::TAU / SIDEREAL_YEAR_S;
+        let th = self.sun_angle_deg.to_radians() - synodic * t_s;
+        Vector3::new(th.cos(), th.sin(), 0.0)
+    }
+}
+
+impl ForceModel for Cr3bpSail {
+    fn name(&self) -> String {
+        "cr3bp-sail".into()
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        // N/m^2 x m^2 / kg = m/s^2; 1e-3 to km/s^2.
+        let a = (1.0 + self.reflectivity) * super::SOLAR_PRESSURE_1AU * self.area_m2 / ctx.mass_kg
+            * 1e-3;
+        -self.sun_direction(ctx.t_s) * a
+    }
+}
+
 /// Relative motion in the Hill frame of a target on a circular orbit of radius `a_km`
 /// (x radial out, y along-track, z along the orbit normal; the frame rotates at n).
 #[derive(Debug, Clone, Copy, PartialEq)]

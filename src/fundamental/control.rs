@@ -78,10 +78,25 @@ pub enum ConstraintSpec {
         file: std::path::PathBuf,
         #[serde(default)]
         offset: Option<f64>,
+        /// The axis about which the template's signed curvature is applied: `initial` (the
+        /// initial orbit normal, default: the template's shape flown in the new orbit plane)
+        /// or `template` (the template's own normal, in the scenario's frame: for replaying
+        /// an arc whose angular momentum about the origin changes sign, as a libration does).
+        #[serde(default)]
+        axis: TemplateAxis,
         /// The template, loaded when the scenario is read.
         #[serde(skip)]
         loaded: Option<std::sync::Arc<crate::template::Template>>,
     },
+}
+
+/// See [`ConstraintSpec::Template`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TemplateAxis {
+    #[default]
+    Initial,
+    Template,
 }
 
 /// What a holonomic constraint leaves after integration: its violation phi along the
@@ -151,6 +166,7 @@ impl ConstraintSpec {
         ConstraintSpec::Template {
             file: std::path::PathBuf::new(),
             offset,
+            axis: TemplateAxis::Initial,
             loaded: Some(std::sync::Arc::new(t)),
         }
     }
@@ -236,11 +252,18 @@ impl ConstraintControl {
                     Baumgarte { zeta, omega_rad_s },
                 ),
                 ConstraintSpec::Template {
-                    ref loaded, offset, ..
+                    ref loaded,
+                    offset,
+                    axis,
+                    ..
                 } => match loaded {
                     Some(t) => {
                         let kappa = t.kappa(&path_point(ctx), offset);
-                        constraints::curvature_with_binormal(v, kappa, &self.normal)
+                        let n = match (axis, t.normal) {
+                            (TemplateAxis::Template, Some(n)) => Vector3::from(n),
+                            _ => self.normal,
+                        };
+                        constraints::curvature_with_binormal(v, kappa, &n)
                     }
                     // Scenario::parse loads every template; one built in code without its
                     // template constrains nothing rather than something wrong.

@@ -133,12 +133,18 @@ pub struct HillTarget {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Hidden {
-    Thrust { arcs: Vec<ThrustArc> },
+    Thrust {
+        arcs: Vec<ThrustArc>,
+    },
     Srp(Srp),
     Drag(Drag),
     ConstantAccel(ConstantAccel),
     Sail(Sail),
-    Gravity { spec: String },
+    Gravity {
+        spec: String,
+    },
+    /// A Sun-facing flat sail in the CR3BP world (see [`crate::dynamics::special::Cr3bpSail`]).
+    Cr3bpSail(crate::dynamics::special::Cr3bpSail),
 }
 
 /// A scenario file.
@@ -330,6 +336,22 @@ impl Scenario {
                 {
                     let (l, c) = src.find("[[hidden]]");
                     return Err(src.error(l, c, &format!("{h:?}"), "thrust or constant-accel hidden forces in the CR3BP and Hill worlds (the others need Earth-centred inertial states)").into());
+                }
+                Hidden::Cr3bpSail(c) => {
+                    if scenario.world != World::Cr3bp
+                        || !(c.area_m2 > 0.0 && (0.0..=1.0).contains(&c.reflectivity))
+                    {
+                        let (l, col) = src.find("cr3bp-sail");
+                        return Err(src
+                            .error(
+                                l,
+                                col,
+                                &format!("{c:?}"),
+                                "a cr3bp-sail in the cr3bp world, with area_m2 > 0 and reflectivity in [0, 1]",
+                            )
+                            .into());
+                    }
+                    hidden.push(Box::new(*c));
                 }
                 Hidden::Srp(s) => hidden.push(Box::new(*s)),
                 Hidden::Sail(s) => hidden.push(Box::new(*s)),
@@ -1004,6 +1026,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             file,
             offset,
             loaded: Some(t),
+            ..
         } = c
         {
             let outside: Vec<f64> = traj
