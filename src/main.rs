@@ -961,8 +961,12 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
     );
     for d in &run.drift {
         println!(
-            "  drift of {} (Baumgarte zeta {}, omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
+            "  drift of {}{} (Baumgarte zeta {}, omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
             d.constraint,
+            d.phase
+                .as_ref()
+                .map(|p| format!(" in {p}"))
+                .unwrap_or_default(),
             d.zeta,
             d.omega_rad_s,
             d.max_abs,

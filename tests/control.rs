@@ -363,3 +363,56 @@ fn the_leo_to_geo_spiral_costs_the_change_of_circular_speed() {
     // It reaches GEO radius within the last sample's climb (dr/dt there ~ 0.03 km/s x 600 s).
     assert!((r_end - 42164.17).abs() < 40.0, "{r_end}");
 }
+
+#[test]
+fn the_hill_frame_rendezvous_sequence_runs_its_phases() {
+    // fixtures/paper/rpo-hill.toml (Table 8): four phases, 100 km -> 50 km -> 5 km.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/rpo-hill.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let run = run_controlled(&path, &text).unwrap();
+    let e = &run.ephemeris;
+    let radius_at = |t: f64| e.positions[(t / 300.0) as usize].norm();
+    // At each phase end the Baumgarte-held radius has settled to rounding (the transients
+    // at phase entry decay as exp(-1e-3 t): e^-86 by the end of a phase).
+    for (t, r) in [
+        (86400.0, 100.0),
+        (172800.0, 50.0),
+        (259200.0, 50.0),
+        (345600.0, 5.0),
+    ] {
+        assert!(
+            (radius_at(t) - r).abs() < 1e-9,
+            "t = {t}: {} km",
+            radius_at(t)
+        );
+    }
+    // Mid-spiral the radius is the geometric mean of its ends (a log spiral at constant rate).
+    assert!((radius_at(129600.0) - (100.0f64 * 50.0).sqrt()).abs() < 1e-6);
+    // One drift entry per holonomic constraint and phase: the plane, two holds, two profiles.
+    let names: Vec<(&str, Option<&str>)> = run
+        .drift
+        .iter()
+        .map(|d| (d.constraint, d.phase.as_deref()))
+        .collect();
+    assert_eq!(
+        names,
+        [
+            ("hold-plane", None),
+            ("hold-radius", Some("loiter at 100 km")),
+            ("radius-profile", Some("spiral 100 to 50 km")),
+            ("hold-radius", Some("loiter at 50 km")),
+            ("radius-profile", Some("spiral 50 to 5 km")),
+        ]
+    );
+    // A phase list out of order is refused with its line.
+    let bad = text.replacen("until_s = 172800.0", "until_s = 1000.0", 1);
+    let err = match run_controlled(&path, &bad) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("accepted phases out of order"),
+    };
+    assert!(
+        err.contains("rpo-hill.toml:") && err.contains("increasing order"),
+        "{err}"
+    );
+}

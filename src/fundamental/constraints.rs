@@ -109,6 +109,48 @@ pub fn hold_plane(r: &Vector3<f64>, v: &Vector3<f64>, normal: &Vector3<f64>, g: 
     }
 }
 
+/// Follow a radius profile R(t) (km) with its first two derivatives: phi = |r| - R(t), and
+/// with r' = (r . v)/|r|, r'' = (|v|^2 + r . q'' - r'^2)/|r|, the row
+/// (r/|r|) . q'' = R'' - 2 zeta w (r' - R') - w^2 (|r| - R) - (|v|^2 - r'^2)/|r|.
+pub fn follow_radius(
+    r: &Vector3<f64>,
+    v: &Vector3<f64>,
+    target: (f64, f64, f64),
+    g: Baumgarte,
+) -> Rows {
+    let rn = r.norm();
+    let rdot = r.dot(v) / rn;
+    let (rt, rt_dot, rt_ddot) = target;
+    let b = rt_ddot
+        - 2.0 * g.zeta * g.omega_rad_s * (rdot - rt_dot)
+        - g.omega_rad_s * g.omega_rad_s * (rn - rt)
+        - (v.norm_squared() - rdot * rdot) / rn;
+    Rows {
+        a: vec![(r / rn).transpose()],
+        b: vec![b],
+    }
+}
+
+/// Hold the angular rate about the unit normal n at omega (rad/s): phi = (r x v) . n - omega
+/// |r_p|^2 with r_p the position in the plane normal to n; phi' = (n x r) . q'' - 2 omega
+/// (r_p . v_p) = -k phi (first-order damping at rate k = `gain_1_s`).
+pub fn angular_rate(
+    r: &Vector3<f64>,
+    v: &Vector3<f64>,
+    normal: &Vector3<f64>,
+    omega: f64,
+    gain_1_s: f64,
+) -> Rows {
+    let n = normal.normalize();
+    let rp = r - n * n.dot(r);
+    let vp = v - n * n.dot(v);
+    let phi = r.cross(v).dot(&n) - omega * rp.norm_squared();
+    Rows {
+        a: vec![n.cross(r).transpose()],
+        b: vec![2.0 * omega * rp.dot(&vp) - gain_1_s * phi],
+    }
+}
+
 /// Hold a fixed offset from the frame's origin (in the Hill frame: a fixed position relative
 /// to the target): phi = r - offset = 0 (three rows), so q'' = -2 zeta w v - w^2 (r - offset).
 pub fn hold_offset(

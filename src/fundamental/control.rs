@@ -60,6 +60,26 @@ pub enum ConstraintSpec {
         #[serde(default)]
         omega_rad_s: f64,
     },
+    /// |r| follows a geometric (exponential) profile from `from_km` at `start_s` to `to_km`
+    /// at `stop_s` (held at the ends outside), Baumgarte-stabilised. With `angular-rate` it
+    /// flies a logarithmic spiral r = R0 e^(b theta), b = ln(to/from) / (omega (stop - start)).
+    RadiusProfile {
+        from_km: f64,
+        to_km: f64,
+        start_s: f64,
+        stop_s: f64,
+        #[serde(default)]
+        zeta: f64,
+        #[serde(default)]
+        omega_rad_s: f64,
+    },
+    /// The angular rate about the initial orbit normal held at `omega_rad_s` (rad/s), its
+    /// error damped at `gain_1_s` (1/s, default 0).
+    AngularRate {
+        omega_rad_s: f64,
+        #[serde(default)]
+        gain_1_s: f64,
+    },
     /// The orbit plane of the initial state, Baumgarte-stabilised.
     HoldPlane {
         #[serde(default)]
@@ -104,6 +124,8 @@ pub enum TemplateAxis {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Drift {
     pub constraint: &'static str,
+    /// The phase it belongs to (its name, or `phase N` from 1), none for the run's own.
+    pub phase: Option<String>,
     pub unit: &'static str,
     /// Baumgarte gains (0, 0: unstabilised).
     pub zeta: f64,
@@ -114,13 +136,15 @@ pub struct Drift {
 }
 
 impl ConstraintSpec {
-    /// The violation of a holonomic constraint at a state (|r| - R in km for a radius,
+    /// The violation of a holonomic constraint at a state and time (|r| - R in km for a radius
+    /// or a radius profile,
     /// n . r in km for a plane, latitude error in deg, |r - offset| in km), with its name,
     /// unit and Baumgarte gains; None for the acceleration-level (non-holonomic) ones.
     pub fn violation(
         &self,
         r: &Vector3<f64>,
         normal: &Vector3<f64>,
+        t_s: f64,
     ) -> Option<(&'static str, &'static str, f64, f64, f64)> {
         match *self {
             ConstraintSpec::HoldRadius {
@@ -143,6 +167,20 @@ impl ConstraintSpec {
                 "hold-latitude",
                 "deg",
                 (r.z / r.norm()).clamp(-1.0, 1.0).asin().to_degrees() - latitude_deg,
+                zeta,
+                omega_rad_s,
+            )),
+            ConstraintSpec::RadiusProfile {
+                from_km,
+                to_km,
+                start_s,
+                stop_s,
+                zeta,
+                omega_rad_s,
+            } => Some((
+                "radius-profile",
+                "km",
+                r.norm() - radius_profile(from_km, to_km, start_s, stop_s, t_s).0,
                 zeta,
                 omega_rad_s,
             )),
@@ -172,6 +210,19 @@ impl ConstraintSpec {
     }
 }
 
+/// The geometric radius profile of [`ConstraintSpec::RadiusProfile`] at t: (R, R', R'').
+pub fn radius_profile(from: f64, to: f64, start: f64, stop: f64, t: f64) -> (f64, f64, f64) {
+    if t <= start {
+        return (from, 0.0, 0.0);
+    }
+    if t >= stop {
+        return (to, 0.0, 0.0);
+    }
+    let lambda = (to / from).ln() / (stop - start);
+    let r = from * (lambda * (t - start)).exp();
+    (r, lambda * r, lambda * lambda * r)
+}
+
 /// Where a state is along its path, for templates.
 pub fn path_point(ctx: &StateContext) -> crate::template::PathPoint {
     crate::template::PathPoint {
@@ -185,19 +236,44 @@ pub fn path_point(ctx: &StateContext) -> crate::template::PathPoint {
 /// The control force: the known dynamics are evaluated to form b - A a.
 pub struct ConstraintControl {
     pub known: Dynamics,
+    /// Constraints active for the whole run.
     pub constraints: Vec<ConstraintSpec>,
+    /// Phases: each phase's constraints are active from the previous phase's end (0 for the
+    /// first) to its own `until_s` (inclusive; the integrator stops exactly there).
+    pub phases: Vec<Phase>,
     /// The initial orbit normal (planar curvature axis and plane hold).
     pub normal: Vector3<f64>,
     pub tolerance: Tolerance,
 }
 
+/// A phase of a `kappa control` scenario: constraints active until `until_s`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Phase {
+    #[serde(default)]
+    pub name: Option<String>,
+    /// End of the phase, s from the start (the last phase may run past the scenario's span).
+    pub until_s: f64,
+    #[serde(default)]
+    pub constraint: Vec<ConstraintSpec>,
+}
+
 impl ConstraintControl {
     /// The rows at a state.
+    /// The constraints active at `t_s`: the run's and the current phase's.
+    pub fn active(&self, t_s: f64) -> impl Iterator<Item = &ConstraintSpec> {
+        let phase = self.phases.iter().position(|p| t_s <= p.until_s);
+        self.constraints.iter().chain(
+            phase
+                .into_iter()
+                .flat_map(|k| self.phases[k].constraint.iter()),
+        )
+    }
+
     pub fn rows(&self, ctx: &StateContext) -> Rows {
         let (r, v) = (&ctx.r, &ctx.v);
         let blocks: Vec<Rows> = self
-            .constraints
-            .iter()
+            .active(ctx.t_s)
             .map(|c| match *c {
                 ConstraintSpec::Curvature {
                     kappa_1_km,
@@ -241,6 +317,23 @@ impl ConstraintControl {
                 ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
                     constraints::hold_plane(r, v, &self.normal, Baumgarte { zeta, omega_rad_s })
                 }
+                ConstraintSpec::RadiusProfile {
+                    from_km,
+                    to_km,
+                    start_s,
+                    stop_s,
+                    zeta,
+                    omega_rad_s,
+                } => constraints::follow_radius(
+                    r,
+                    v,
+                    radius_profile(from_km, to_km, start_s, stop_s, ctx.t_s),
+                    Baumgarte { zeta, omega_rad_s },
+                ),
+                ConstraintSpec::AngularRate {
+                    omega_rad_s,
+                    gain_1_s,
+                } => constraints::angular_rate(r, v, &self.normal, omega_rad_s, gain_1_s),
                 ConstraintSpec::HoldOffset {
                     offset_km,
                     zeta,
@@ -328,5 +421,10 @@ impl ForceModel for ConstraintControl {
 
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
         self.control(ctx).0
+    }
+
+    /// Phase ends: the constraint set changes there.
+    fn breakpoints(&self) -> Vec<f64> {
+        self.phases.iter().map(|p| p.until_s).collect()
     }
 }

@@ -179,6 +179,10 @@ pub struct Scenario {
     /// of them silently: it refuses a scenario that has any.
     #[serde(default)]
     pub constraint: Vec<crate::fundamental::control::ConstraintSpec>,
+    /// Phases of a `kappa control` scenario (`[[phase]]` with `until_s` and its own
+    /// `[[phase.constraint]]` tables), in order.
+    #[serde(default)]
+    pub phase: Vec<crate::fundamental::control::Phase>,
     #[serde(default)]
     pub integrator: IntegratorSettings,
 }
@@ -241,8 +245,28 @@ impl Scenario {
             what: "scenario",
         };
         let mut scenario: Scenario = src.parse()?;
+        // Phases end in increasing order, after the start.
+        let mut last_end = 0.0;
+        for ph in &scenario.phase {
+            if !(ph.until_s.is_finite() && ph.until_s > last_end) {
+                let (l, c) = src.find("until_s");
+                return Err(src
+                    .error(
+                        l,
+                        c,
+                        &ph.until_s.to_string(),
+                        "phases ending in increasing order after t = 0 (until_s, s from the start)",
+                    )
+                    .into());
+            }
+            last_end = ph.until_s;
+        }
         // Template constraints: load each file (relative to the scenario's directory).
-        for c in &mut scenario.constraint {
+        let phase_constraints = scenario
+            .phase
+            .iter_mut()
+            .flat_map(|p| p.constraint.iter_mut());
+        for c in scenario.constraint.iter_mut().chain(phase_constraints) {
             if let crate::fundamental::control::ConstraintSpec::Template { file, loaded, .. } = c {
                 let full = path.parent().unwrap_or(Path::new(".")).join(&*file);
                 let t = crate::template::Template::read(&full).map_err(|e| match e {
@@ -703,13 +727,13 @@ pub fn observed(e: &Ephemeris, sigma_km: f64, seed: u64) -> Result<Ephemeris, Si
 /// Runs a prepared scenario.
 pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, SimulateError> {
     let s = &p.scenario;
-    if !s.constraint.is_empty() {
+    if !s.constraint.is_empty() || !s.phase.is_empty() {
         return Err(SimulateError::Scenario(Box::new(InputError::new(
             InputErrorKind::Unsupported,
             source,
             0,
             None,
-            "[[constraint]]",
+            "[[constraint]] or [[phase]]",
             "a scenario without constraints for `kappa simulate` (run constrained scenarios with `kappa control`)",
         ))));
     }
@@ -876,14 +900,16 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     use crate::fundamental::control::ConstraintControl;
     let p = Scenario::parse(path, text)?;
     let q = Scenario::parse(path, text)?;
-    if p.scenario.constraint.is_empty() {
+    if p.scenario.constraint.is_empty()
+        && p.scenario.phase.iter().all(|ph| ph.constraint.is_empty())
+    {
         return Err(SimulateError::Scenario(Box::new(InputError::new(
             InputErrorKind::MissingColumn,
             path,
             0,
             None,
             "",
-            "at least one [[constraint]] for `kappa control`",
+            "at least one [[constraint]] (or [[phase.constraint]]) for `kappa control`",
         ))));
     }
     let s = &p.scenario;
@@ -913,6 +939,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     let control = Dynamics::new(vec![Box::new(ConstraintControl {
         known: Dynamics::new(natural),
         constraints: s.constraint.clone(),
+        phases: s.phase.clone(),
         normal,
         tolerance: crate::fundamental::Tolerance::default(),
     })]);
@@ -939,6 +966,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     let law = ConstraintControl {
         known: Dynamics::new(natural_again),
         constraints: s.constraint.clone(),
+        phases: s.phase.clone(),
         normal,
         tolerance: crate::fundamental::Tolerance::default(),
     };
@@ -981,23 +1009,59 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         residual.push(res);
         e.push((t * 1e9).round() as i64, ctx.r, Some(ctx.v), None, 0);
     }
+    // Every constraint with the window where it is active: the run's throughout, a phase's
+    // from the previous phase's end (exclusive) to its own (inclusive).
+    type Window<'a> = (
+        &'a crate::fundamental::control::ConstraintSpec,
+        f64,
+        f64,
+        Option<String>,
+    );
+    let mut windows: Vec<Window> = s
+        .constraint
+        .iter()
+        .map(|c| (c, f64::NEG_INFINITY, f64::INFINITY, None))
+        .collect();
+    let mut from = f64::NEG_INFINITY;
+    for (k, ph) in s.phase.iter().enumerate() {
+        let label = ph
+            .name
+            .clone()
+            .unwrap_or_else(|| format!("phase {}", k + 1));
+        windows.extend(
+            ph.constraint
+                .iter()
+                .map(|c| (c, from, ph.until_s, Some(label.clone()))),
+        );
+        from = ph.until_s;
+    }
     e.comments = vec![
         format!("scenario {}", s.name),
         format!(
-            "controlled by {} constraints; natural forces {}",
-            s.constraint.len(),
+            "controlled by {} constraints{}; natural forces {}",
+            windows.len(),
+            if s.phase.is_empty() {
+                String::new()
+            } else {
+                format!(" in {} phases", s.phase.len())
+            },
             law.known.name()
         ),
     ];
-    // The drift each holonomic constraint leaves.
+    // The drift each holonomic constraint leaves while it is active.
     let mut drift = Vec::new();
-    for c in &s.constraint {
+    for (c, lo, hi, label) in &windows {
+        let (lo, hi) = (*lo, *hi);
         let mut d: Option<crate::fundamental::control::Drift> = None;
         for (tk, y) in traj.t_s.iter().zip(&traj.states) {
+            if !(*tk > lo && *tk <= hi) {
+                continue;
+            }
             let r = Vector3::new(y[0], y[1], y[2]);
-            if let Some((name, unit, phi, zeta, omega)) = c.violation(&r, &normal) {
+            if let Some((name, unit, phi, zeta, omega)) = c.violation(&r, &normal, *tk) {
                 let e = d.get_or_insert(crate::fundamental::control::Drift {
                     constraint: name,
+                    phase: label.clone(),
                     unit,
                     zeta,
                     omega_rad_s: omega,
@@ -1014,14 +1078,22 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         }
         if let Some(d) = d {
             e.comments.push(format!(
-                "drift of {} (Baumgarte zeta {} omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
-                d.constraint, d.zeta, d.omega_rad_s, d.max_abs, d.unit, d.max_abs_t_s, d.final_value, d.unit
+                "drift of {}{} (Baumgarte zeta {} omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
+                d.constraint,
+                d.phase.as_ref().map(|p| format!(" in {p}")).unwrap_or_default(),
+                d.zeta,
+                d.omega_rad_s,
+                d.max_abs,
+                d.unit,
+                d.max_abs_t_s,
+                d.final_value,
+                d.unit
             ));
             drift.push(d);
         }
     }
     // A template evaluated outside its range takes its nearest end: say where that happened.
-    for c in &s.constraint {
+    for &(c, lo, hi, _) in &windows {
         if let crate::fundamental::control::ConstraintSpec::Template {
             file,
             offset,
@@ -1033,6 +1105,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
                 .t_s
                 .iter()
                 .zip(&traj.states)
+                .filter(|(tk, _)| **tk > lo && **tk <= hi)
                 .filter(|(tk, y)| {
                     let ctx = rhs.context(**tk, *y);
                     !t.in_range(&crate::fundamental::control::path_point(&ctx), *offset)
