@@ -351,7 +351,7 @@ fn show(a: &ShowArgs) -> Result<(), Error> {
             .unwrap_or_default()
     );
     print_parameters(&t);
-    let mut panels: Vec<(String, Vec<(f64, f64, f64)>)> = Vec::new();
+    let mut panels: Vec<report::plot::XyPanel> = Vec::new();
     let x_desc;
     match (&t.shape, &t.profile) {
         (Some(s), _) => {

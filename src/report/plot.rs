@@ -268,14 +268,13 @@ pub fn band_panels_svg(
     Ok(svg)
 }
 
+/// One panel of [`xy_panels_svg`]: a caption and points (x, value, sigma).
+pub type XyPanel = (String, Vec<(f64, f64, f64)>);
+
 /// Stacked panels of values with optional 1-sigma bands against one x quantity (a template's
 /// curvature and radius of curvature against its variable, for example). Each panel is a
 /// caption and points (x, value, sigma); non-finite values are left out.
-pub fn xy_panels_svg(
-    x_desc: &str,
-    panels: &[(String, Vec<(f64, f64, f64)>)],
-    path: &Path,
-) -> Result<String, OutputError> {
+pub fn xy_panels_svg(x_desc: &str, panels: &[XyPanel], path: &Path) -> Result<String, OutputError> {
     let mut svg = String::new();
     {
         let height = 60 + 320 * panels.len().max(1) as u32;

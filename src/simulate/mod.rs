@@ -916,7 +916,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     let mut natural = q.known.models;
     natural.extend(q.hidden.models);
     let h0 = p.r0.cross(&p.v0);
-    if !(h0.norm() > 1e-12 * p.r0.norm() * p.v0.norm()) || h0.norm() == 0.0 {
+    if h0.norm() <= 1e-12 * p.r0.norm() * p.v0.norm() || h0.norm() == 0.0 || h0.norm().is_nan() {
         let (l, c) = crate::error::TomlSource {
             path,
             text,

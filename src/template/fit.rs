@@ -335,6 +335,7 @@ fn p_value(chi2: f64, dof: f64, l: f64) -> f64 {
 
 /// Statistics of residuals `z` (normalised) from `k` free parameters, with correlation
 /// length `l`.
+#[allow(clippy::too_many_arguments)]
 fn summarize(
     family: &str,
     z: &[f64],
@@ -521,13 +522,13 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     })
 }
 
+/// What `auto` returns: the best fit, the ranking, and the families left out with why.
+pub type AutoFit = (ShapeFit, Vec<Ranked>, Vec<(Kind, String)>);
+
 /// Fits every family in `kinds` and ranks them by BIC with a common correlation length.
 /// Families whose fit fails are left out of the ranking (with the reason in the second
 /// list).
-pub fn fit_auto(
-    kinds: &[Kind],
-    o: &Observations,
-) -> Result<(ShapeFit, Vec<Ranked>, Vec<(Kind, String)>), TemplateError> {
+pub fn fit_auto(kinds: &[Kind], o: &Observations) -> Result<AutoFit, TemplateError> {
     use rayon::prelude::*;
     let mut failed = Vec::new();
     let resolved = o.radius_resolved();
