@@ -292,6 +292,20 @@ fn fit_cmd(a: &FitArgs) -> Result<(), Error> {
             );
         }
     }
+    let close: Vec<&str> = t
+        .ranking
+        .iter()
+        .skip(1)
+        .filter(|r| r.delta_bic < 2.0)
+        .map(|r| r.family.as_str())
+        .collect();
+    if !close.is_empty() {
+        println!(
+            "  note: the data do not distinguish {} from {} (Delta BIC < 2): the arc does not cover enough of the curve to tell them apart",
+            t.family_name(),
+            close.join(", ")
+        );
+    }
     if !obs.signed {
         println!(
             "  note: the arc is not near-planar; its curvature is unsigned and was fitted as |kappa|"
