@@ -685,6 +685,26 @@ fn template_fit_show_match_and_use_as_constraint() {
         assert!((v - truth).abs() <= 3.0 * s, "{}: {v} +- {s}", p["name"]);
     }
     assert!(d.join("fit.svg").exists());
+    // The same fit from the curvature.csv of the same smoothing: the same parameters (the
+    // table's shortest round-trip floats carry every bit the fit used).
+    let out = kappa(&["curvature", "obs.csv", "--out", "curv.csv"], d);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let out = kappa(
+        &["template", "fit", "curv.csv", "--out", "from-csv.json"],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("from-csv.json")).unwrap()).unwrap();
+    assert_eq!(c["shape"]["family"], "hypotrochoid");
+    assert_eq!(c["signed"], true);
+    for k in 0..3 {
+        let (a, b) = (
+            t["parameters"][k]["value"].as_f64().unwrap(),
+            c["parameters"][k]["value"].as_f64().unwrap(),
+        );
+        assert!((a - b).abs() < 1e-9 * a, "parameter {k}: {a} vs {b}");
+    }
     // Show, with its plot.
     let out = kappa(
         &["template", "show", "fitted.json", "--plot", "show.svg"],

@@ -5,8 +5,9 @@
 //! input's time origin (`# epoch:`).
 //!
 //! `curvature.csv`: `t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,
-//! sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc,r,s,theta`; 1/km,
-//! km, km/s, km/s^2, km^2/s^2; `r` the distance from the frame's origin (km), `s` the arc
+//! sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc,r,s,theta,sigma_r`;
+//! 1/km, km, km/s, km/s^2, km^2/s^2; `r` the distance from the frame's origin (km) and
+//! `sigma_r` its 1-sigma, `s` the arc
 //! length and `theta` the swept angle (rad) from the arc's first sample (what curvature
 //! templates take as their variables). Undefined values are empty fields and `flags` says why (`s`: speed ~ 0,
 //! `b`: straight flight, no binormal).
@@ -160,7 +161,7 @@ pub fn write_curvature<W: Write>(
         )
         .map_err(&io)?;
     }
-    writeln!(w, "t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc,r,s,theta").map_err(&io)?;
+    writeln!(w, "t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc,r,s,theta,sigma_r").map_err(&io)?;
     let mut buf = ryu::Buffer::new();
     let mut line = String::with_capacity(512);
     for (k, h) in arcs.iter().enumerate() {
@@ -194,6 +195,7 @@ pub fn write_curvature<W: Write>(
             for x in [s.radius_km, s.arc_km, s.angle_rad] {
                 push(&mut line, &mut buf, Some(x));
             }
+            push(&mut line, &mut buf, s.sigma_radius_km);
             writeln!(w, "{line}").map_err(&io)?;
         }
     }

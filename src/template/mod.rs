@@ -140,14 +140,37 @@ impl From<InputError> for TemplateError {
 impl Template {
     /// A template of a shape with no fit attached.
     pub fn from_shape(shape: Shape) -> Template {
-        let parameters = describe(&shape, None);
+        Template::bare(Some(shape), None, describe(&shape, None))
+    }
+
+    /// A template of a profile.
+    pub fn from_profile(profile: Profile) -> Template {
+        let described = |name: &str, range: &str, value: f64| Parameter {
+            name: name.into(),
+            unit: "1".into(),
+            range: range.into(),
+            value,
+            sigma: None,
+        };
+        let parameters = vec![
+            described("intervals", ">= 1", profile.intervals as f64),
+            described("smoothing", ">= 0", profile.smoothing),
+        ];
+        Template::bare(None, Some(profile), parameters)
+    }
+
+    fn bare(
+        shape: Option<Shape>,
+        profile: Option<Profile>,
+        parameters: Vec<Parameter>,
+    ) -> Template {
         Template {
             format: FORMAT.into(),
             version: VERSION,
             tool: Some(format!("kappa {}", env!("CARGO_PKG_VERSION"))),
             label: None,
-            shape: Some(shape),
-            profile: None,
+            shape,
+            profile,
             parameters,
             covariance: None,
             frame: None,
@@ -158,30 +181,6 @@ impl Template {
             source: None,
             ranking: Vec::new(),
         }
-    }
-
-    /// A template of a profile.
-    pub fn from_profile(profile: Profile) -> Template {
-        let mut t = Template::from_shape(Shape::Circle { radius_km: 1.0 });
-        t.shape = None;
-        t.parameters = vec![
-            Parameter {
-                name: "intervals".into(),
-                unit: "1".into(),
-                range: ">= 1".into(),
-                value: profile.intervals as f64,
-                sigma: None,
-            },
-            Parameter {
-                name: "smoothing".into(),
-                unit: "1".into(),
-                range: ">= 0".into(),
-                value: profile.smoothing,
-                sigma: None,
-            },
-        ];
-        t.profile = Some(profile);
-        t
     }
 
     /// The family's name (`profile` for profiles).
@@ -456,8 +455,8 @@ impl Observations {
 }
 
 /// Reads a `curvature.csv` as written by `kappa curvature` or `kappa analyze` (columns `t`,
-/// `kappa`, `sigma_kappa`, `flags`, `arc`, `r`, `s`, `theta`; comment lines `#`), keeping
-/// arc `arc`. Errors give the file, line, column and text.
+/// `kappa`, `sigma_kappa`, `flags`, `arc`, `r`, `s`, `theta`, and `sigma_r` when present;
+/// comment lines `#`), keeping arc `arc`. Errors give the file, line, column and text.
 pub fn read_curvature_csv(path: &Path, arc: usize) -> Result<Observations, TemplateError> {
     let text = std::fs::read_to_string(path).map_err(|e| {
         InputError::new(
@@ -469,10 +468,12 @@ pub fn read_curvature_csv(path: &Path, arc: usize) -> Result<Observations, Templ
             "a readable curvature.csv",
         )
     })?;
+    // The arc's own comment line: `# comment arc K: signed curvature about mean h = (...)`.
+    let arc_tag = format!("arc {arc}: ");
     let mut o = Observations {
         signed: text
             .lines()
-            .any(|l| l.starts_with('#') && l.contains(": signed curvature")),
+            .any(|l| l.starts_with('#') && l.contains(&format!("{arc_tag}signed curvature"))),
         ..Default::default()
     };
     let mut header: Option<Vec<String>> = None;
@@ -487,11 +488,16 @@ pub fn read_curvature_csv(path: &Path, arc: usize) -> Result<Observations, Templ
         "theta",
     ];
     let mut idx = [0usize; 8];
+    // Optional (written since the radius sigma was added): sigma_r.
+    let mut idx_sigma_r: Option<usize> = None;
     let mut t0 = None;
     let mut sample = 0usize;
     for (ln, line) in text.lines().enumerate() {
         let lnum = ln + 1;
         if line.starts_with('#') {
+            if !line.contains(&arc_tag) {
+                continue;
+            }
             if let Some(rest) = line.split("about mean h = (").nth(1) {
                 let v: Vec<f64> = rest
                     .trim_end_matches(')')
@@ -524,6 +530,7 @@ pub fn read_curvature_csv(path: &Path, arc: usize) -> Result<Observations, Templ
                     )
                 })?;
             }
+            idx_sigma_r = names.iter().position(|n| n == "sigma_r");
             header = Some(names);
             continue;
         };
@@ -583,7 +590,12 @@ pub fn read_curvature_csv(path: &Path, arc: usize) -> Result<Observations, Templ
                 o.kappa.push(k);
                 o.sigma.push(s);
                 o.radius_km.push(num(5, false)?.expect("required"));
-                o.sigma_radius_km.push(0.0);
+                o.sigma_radius_km.push(
+                    idx_sigma_r
+                        .and_then(|k| fields[k].trim().parse::<f64>().ok())
+                        .filter(|v| v.is_finite() && *v >= 0.0)
+                        .unwrap_or(0.0),
+                );
                 o.arc_km.push(num(6, false)?.expect("required"));
                 o.angle_rad.push(num(7, false)?.expect("required"));
             }
