@@ -266,48 +266,51 @@ pub fn parse_seconds_ns(text: &[u8]) -> Option<i64> {
     if t.is_empty() {
         return None;
     }
-    if t.iter().any(|&c| c == b'e' || c == b'E') {
-        let v: f64 = fast_float2::parse(t).ok()?;
-        if !v.is_finite() || v.abs() > 9.2e9 {
-            return None;
-        }
-        return Some((v * 1e9).round() as i64);
-    }
     let (neg, body) = match t[0] {
         b'-' => (true, &t[1..]),
         b'+' => (false, &t[1..]),
         _ => (false, t),
     };
-    let (whole, frac) = match body.iter().position(|&c| c == b'.') {
-        Some(p) => (&body[..p], &body[p + 1..]),
-        None => (body, &b""[..]),
-    };
-    if whole.is_empty() && frac.is_empty() {
-        return None;
-    }
-    if !whole.iter().all(u8::is_ascii_digit) || !frac.iter().all(u8::is_ascii_digit) {
-        return None;
-    }
+    // One pass: whole digits, an optional '.', fraction digits (nine kept, the tenth rounds
+    // half up). An exponent sends the field to the float parser; anything else is refused.
     let mut ns: i64 = 0;
-    for &c in whole {
-        ns = ns.checked_mul(10)?.checked_add(i64::from(c - b'0'))?;
+    let mut digits = 0usize;
+    let mut k = 0usize;
+    while k < body.len() && body[k].is_ascii_digit() {
+        ns = ns.checked_mul(10)?.checked_add(i64::from(body[k] - b'0'))?;
+        k += 1;
+        digits += 1;
     }
     ns = ns.checked_mul(1_000_000_000)?;
-    let mut scale = 100_000_000i64;
-    let mut round_up = false;
-    for (i, &c) in frac.iter().enumerate() {
-        if i < 9 {
-            ns += i64::from(c - b'0') * scale;
-            scale /= 10;
-        } else {
-            if i == 9 {
-                round_up = c >= b'5';
+    if k < body.len() && body[k] == b'.' {
+        k += 1;
+        let mut scale = 100_000_000i64;
+        let mut i = 0usize;
+        while k < body.len() && body[k].is_ascii_digit() {
+            let d = i64::from(body[k] - b'0');
+            if i < 9 {
+                ns += d * scale;
+                scale /= 10;
+            } else if i == 9 && d >= 5 {
+                ns += 1;
             }
-            break;
+            i += 1;
+            k += 1;
+            digits += 1;
         }
     }
-    if round_up {
-        ns += 1;
+    if k < body.len() {
+        if body[k] == b'e' || body[k] == b'E' {
+            let v: f64 = fast_float2::parse(t).ok()?;
+            if !v.is_finite() || v.abs() > 9.2e9 {
+                return None;
+            }
+            return Some((v * 1e9).round() as i64);
+        }
+        return None;
+    }
+    if digits == 0 {
+        return None;
     }
     Some(if neg { -ns } else { ns })
 }
