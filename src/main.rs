@@ -764,6 +764,16 @@ pub(crate) fn fit_arcs(
     file: &Path,
     o: &FitOptions,
 ) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
+    fit_arcs_in(file, o, o.model.is_some())
+}
+
+/// [`fit_arcs`], with Earth-fixed inputs taken to an inertial frame first when `inertial`
+/// (always so in the reference-orbit mode, whose dynamics are inertial).
+pub(crate) fn fit_arcs_in(
+    file: &Path,
+    o: &FitOptions,
+    inertial: bool,
+) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
     let known = match &o.model {
         Some(spec) => Some(kappa::dynamics::Dynamics::new(
             kappa::dynamics::parse_gravity_models(spec)
@@ -776,7 +786,7 @@ pub(crate) fn fit_arcs(
         o.object.as_deref(),
         &o.read,
         o.gap_factor,
-        known.is_some(),
+        inertial || known.is_some(),
     )?;
     let smoothing = match o.smoothing.as_str() {
         "ubre" => kappa::fit::Smoothing::Ubre,

@@ -7,7 +7,7 @@ use kappa::error::Error;
 use kappa::report;
 use kappa::template::{self, Kind, Observations, Template, Variable, fit};
 
-use super::{FitOptions, fit_arcs, usage};
+use super::{FitOptions, fit_arcs_in, usage};
 
 #[derive(Args)]
 pub struct TemplateArgs {
@@ -34,6 +34,10 @@ struct SourceArgs {
     /// Which arc of the input (0-based) when it has several.
     #[arg(long, default_value_t = 0, value_name = "K")]
     arc: usize,
+    /// Keep an Earth-fixed input in its own frame (by default it is taken to the inertial
+    /// frame first, where an orbit's shape is a conic: curvature depends on the frame).
+    #[arg(long)]
+    frame_as_given: bool,
     #[command(flatten)]
     fit: FitOptions,
 }
@@ -122,7 +126,7 @@ fn observe(s: &SourceArgs) -> Result<(Observations, template::SourceInfo, Option
         let span = o.t_s.last().copied().unwrap_or(0.0);
         (o, String::new(), None, span, None)
     } else {
-        let fits = fit_arcs(&s.input, &s.fit)?;
+        let fits = fit_arcs_in(&s.input, &s.fit, !s.frame_as_given)?;
         let n = fits.len();
         let f = fits.get(s.arc).ok_or_else(|| {
             usage(
