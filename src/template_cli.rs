@@ -105,11 +105,16 @@ pub fn run(args: &TemplateArgs) -> Result<(), Error> {
     }
 }
 
+/// Whether a file is a curvature.csv: its first 16 KiB (the header comments and the column
+/// line) say so.
 fn is_curvature_csv(path: &Path) -> bool {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return false;
-    };
-    text.lines()
+    use std::io::Read;
+    let mut head = Vec::with_capacity(16 * 1024);
+    let read = std::fs::File::open(path)
+        .and_then(|f| f.take(16 * 1024).read_to_end(&mut head))
+        .is_ok();
+    read && String::from_utf8_lossy(&head)
+        .lines()
         .take(40)
         .any(|l| l.starts_with("t,kappa,sigma_kappa") || l.contains("curvature history"))
 }

@@ -789,7 +789,21 @@ fn template_fit_show_match_and_use_as_constraint() {
         text(&out.stdout),
         text(&out.stderr)
     );
-    // Errors: an unknown family, a bad template file, a scenario naming a missing template.
+    // Errors: a malformed curvature.csv (file, line, column, text), an unknown family, a bad
+    // template file, a scenario naming a missing template.
+    write(
+        d,
+        "bad-curv.csv",
+        "# kappa 0.1.0 curvature history\nt,kappa,sigma_kappa,flags,arc,r,s,theta\n0,1e-4,1e-9,,0,7000,0,0\n60,abc,1e-9,,0,7000,1,0.01\n",
+    );
+    let out = kappa(&["template", "fit", "bad-curv.csv", "--out", "y.json"], d);
+    assert_eq!(out.status.code(), Some(2));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("bad-curv.csv:4") && err.contains("kappa") && err.contains("abc"),
+        "{err}"
+    );
+    assert!(!d.join("y.json").exists());
     let out = kappa(
         &[
             "template", "fit", "obs.csv", "--family", "blob", "--out", "x.json",
