@@ -166,6 +166,21 @@ impl InputError {
         }
     }
 
+    /// Reads a text file; an unreadable one is an error naming the file and `expected`
+    /// (what the file should have been).
+    pub fn read_text(path: &std::path::Path, expected: &str) -> Result<String, InputError> {
+        std::fs::read_to_string(path).map_err(|e| {
+            InputError::new(
+                InputErrorKind::Empty,
+                path,
+                0,
+                None,
+                e.to_string(),
+                expected,
+            )
+        })
+    }
+
     /// Adds a hint.
     pub fn with_hint(mut self, hint: impl Into<String>) -> Self {
         self.hint = Some(hint.into());

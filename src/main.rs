@@ -764,16 +764,17 @@ pub(crate) fn fit_arcs(
     file: &Path,
     o: &FitOptions,
 ) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
-    fit_arcs_in(file, o, o.model.is_some())
+    fit_arcs_in(file, o, o.model.is_some()).map(|(fits, _)| fits)
 }
 
 /// [`fit_arcs`], with Earth-fixed inputs taken to an inertial frame first when `inertial`
-/// (always so in the reference-orbit mode, whose dynamics are inertial).
+/// (always so in the reference-orbit mode, whose dynamics are inertial), and the input's
+/// sha256.
 pub(crate) fn fit_arcs_in(
     file: &Path,
     o: &FitOptions,
     inertial: bool,
-) -> Result<Vec<kappa::fit::SmoothTrajectory>, Error> {
+) -> Result<(Vec<kappa::fit::SmoothTrajectory>, String), Error> {
     let known = match &o.model {
         Some(spec) => Some(kappa::dynamics::Dynamics::new(
             kappa::dynamics::parse_gravity_models(spec)
@@ -781,7 +782,7 @@ pub(crate) fn fit_arcs_in(
         )),
         None => None,
     };
-    let (mut chosen, _) = load_arcs(
+    let (mut chosen, sha256) = load_arcs(
         file,
         o.object.as_deref(),
         &o.read,
@@ -829,7 +830,7 @@ pub(crate) fn fit_arcs_in(
             f.outliers.len()
         );
     }
-    Ok(fits)
+    Ok((fits, sha256))
 }
 
 fn fit(args: &FitArgs) -> Result<(), Error> {
@@ -970,21 +971,7 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         worst
     );
     for d in &run.drift {
-        println!(
-            "  drift of {}{} (Baumgarte zeta {}, omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
-            d.constraint,
-            d.phase
-                .as_ref()
-                .map(|p| format!(" in {p}"))
-                .unwrap_or_default(),
-            d.zeta,
-            d.omega_rad_s,
-            d.max_abs,
-            d.unit,
-            d.max_abs_t_s,
-            d.final_value,
-            d.unit
-        );
+        println!("  {d}");
     }
     Ok(())
 }

@@ -121,17 +121,15 @@ fn is_curvature_csv(path: &Path) -> bool {
 
 /// The observations of the chosen arc, and a description of the source.
 fn observe(s: &SourceArgs) -> Result<(Observations, template::SourceInfo, Option<String>), Error> {
-    let bytes = std::fs::read(&s.input).map_err(|source| kappa::error::IngestError::Io {
-        path: s.input.clone(),
-        source,
-    })?;
-    let sha = report::sha256_hex(&bytes);
-    let (obs, object, frame, span, arcs) = if is_curvature_csv(&s.input) {
-        let o = template::read_curvature_csv(&s.input, s.arc)?;
+    let (obs, object, frame, span, arcs, sha) = if is_curvature_csv(&s.input) {
+        let text = kappa::error::InputError::read_text(&s.input, "a readable curvature.csv")
+            .map_err(kappa::template::TemplateError::from)?;
+        let o = template::parse_curvature_csv(&s.input, &text, s.arc)?;
         let span = o.t_s.last().copied().unwrap_or(0.0);
-        (o, String::new(), None, span, None)
+        let sha = report::sha256_hex(text.as_bytes());
+        (o, String::new(), None, span, None, sha)
     } else {
-        let fits = fit_arcs_in(&s.input, &s.fit, !s.frame_as_given)?;
+        let (fits, sha) = fit_arcs_in(&s.input, &s.fit, !s.frame_as_given)?;
         let n = fits.len();
         let f = fits.get(s.arc).ok_or_else(|| {
             usage(
@@ -149,6 +147,7 @@ fn observe(s: &SourceArgs) -> Result<(Observations, template::SourceInfo, Option
             Some(f.frame.name.clone()),
             span,
             Some(n),
+            sha,
         )
     };
     if let Some(n) = arcs.filter(|&n| n > 1) {

@@ -150,16 +150,7 @@ pub struct TetherLimits {
 impl Capability {
     /// Reads and validates a capability file.
     pub fn from_file(path: &Path) -> Result<Capability, InputError> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            InputError::new(
-                crate::error::InputErrorKind::Empty,
-                path,
-                0,
-                None,
-                e.to_string(),
-                "a readable capability TOML file",
-            )
-        })?;
+        let text = InputError::read_text(path, "a readable capability TOML file")?;
         Self::parse(path, &text)
     }
 

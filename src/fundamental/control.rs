@@ -135,6 +135,27 @@ pub struct Drift {
     pub final_value: f64,
 }
 
+impl std::fmt::Display for Drift {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "drift of {}{} (Baumgarte zeta {}, omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
+            self.constraint,
+            self.phase
+                .as_ref()
+                .map(|p| format!(" in {p}"))
+                .unwrap_or_default(),
+            self.zeta,
+            self.omega_rad_s,
+            self.max_abs,
+            self.unit,
+            self.max_abs_t_s,
+            self.final_value,
+            self.unit
+        )
+    }
+}
+
 impl ConstraintSpec {
     /// The violation of a holonomic constraint at a state and time (|r| - R in km for a radius
     /// or a radius profile,
@@ -391,18 +412,9 @@ pub fn solve_rows(rows: &Rows, a: &Vector3<f64>, tol: &Tolerance) -> (Vector3<f6
     let rhs: Vec<f64> = (0..rows.a.len())
         .map(|i| rows.b[i] - (rows.a[i] * a)[(0, 0)])
         .collect();
-    let (s, v, w) = super::svd_rows3(&rows.a);
-    let thr = tol.threshold(s[0]).max(f64::MIN_POSITIVE);
-    let mut u = Vector3::zeros();
-    let mut rank = 0;
-    for j in 0..3 {
-        if s[j] > thr {
-            rank += 1;
-            // U_j^T c / s_j with U_j = (A V)_j / s_j.
-            let proj: f64 = w.iter().zip(&rhs).map(|(r, c)| r[j] * c).sum();
-            u += v[j] * (proj / (s[j] * s[j]));
-        }
-    }
+    let svd = super::svd_rows3(&rows.a);
+    let thr = tol.threshold(svd.0[0]).max(f64::MIN_POSITIVE);
+    let (u, rank) = super::pinv_rows3(&svd, &rhs, thr);
     let qdd = a + u;
     let residual = rows
         .a

@@ -99,20 +99,6 @@ pub struct Svd {
     pub v: DMatrix<f64>,
 }
 
-impl Svd {
-    /// x = A^+ c with singular values at or below `thr` dropped.
-    pub fn solve(&self, c: &DVector<f64>, thr: f64) -> DVector<f64> {
-        let mut x = DVector::zeros(self.v.nrows());
-        for (i, &si) in self.s.iter().enumerate() {
-            if si > thr && si > 0.0 {
-                let coef = self.u.column(i).dot(c) / si;
-                x += self.v.column(i) * coef;
-            }
-        }
-        x
-    }
-}
-
 /// The SVD of a k x 3 matrix given by its rows, by one-sided (Hestenes) Jacobi: plane
 /// rotations orthogonalise the three columns until every pair is orthogonal to 1e-15 of
 /// their norms; the singular values are then the column norms, V the accumulated rotations
@@ -167,6 +153,25 @@ pub fn svd_rows3(rows: &[RowVector3<f64>]) -> ([f64; 3], [Vector3<f64>; 3], Vec<
     (sv_sorted, v_sorted, w_sorted)
 }
 
+/// x = A^+ c from [`svd_rows3`]'s (s, V, A V), singular values at or below `thr` dropped,
+/// and the rank kept: x = sum_j V_j (A V)_j . c / s_j^2.
+pub fn pinv_rows3(
+    (s, v, w): &([f64; 3], [Vector3<f64>; 3], Vec<[f64; 3]>),
+    c: &[f64],
+    thr: f64,
+) -> (Vector3<f64>, usize) {
+    let mut x = Vector3::zeros();
+    let mut rank = 0;
+    for j in 0..3 {
+        if s[j] > thr {
+            rank += 1;
+            let proj: f64 = w.iter().zip(c).map(|(r, ci)| r[j] * ci).sum();
+            x += v[j] * (proj / (s[j] * s[j]));
+        }
+    }
+    (x, rank)
+}
+
 /// The thin SVD by faer. (nalgebra 0.35's SVD was measured to lose accuracy on some small
 /// consistent systems: on the 4 x 3 rows of a curvature-plus-speed-rate constraint its
 /// solution left a residual of 4e-6 against a right-hand side of 1e-4. kappa uses faer's, or
@@ -198,31 +203,23 @@ pub fn pseudoinverse(
     tol: &Tolerance,
 ) -> Result<(DMatrix<f64>, usize, Vec<f64>), FundamentalError> {
     let (rows, cols) = b.shape();
-    if rows == 0 || cols == 0 {
-        return Ok((DMatrix::zeros(cols, rows), 0, Vec::new()));
-    }
-    let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| b[(i, j)]);
-    let svd = fm.thin_svd().map_err(|_| FundamentalError::Svd)?;
-    let s = svd.S().column_vector();
-    let k = s.nrows();
-    let values: Vec<f64> = (0..k).map(|i| s[i]).collect();
-    let smax = values.first().copied().unwrap_or(0.0);
+    let d = svd(b)?;
+    let smax = d.s.first().copied().unwrap_or(0.0);
     let thr = tol.threshold(smax);
-    let (u, v) = (svd.U(), svd.V());
     let mut pinv = DMatrix::<f64>::zeros(cols, rows);
     let mut rank = 0;
-    for (i, &si) in values.iter().enumerate() {
+    for (i, &si) in d.s.iter().enumerate() {
         if si > thr && si > 0.0 {
             rank += 1;
             for r in 0..cols {
-                let vr = v[(r, i)] / si;
+                let vr = d.v[(r, i)] / si;
                 for c in 0..rows {
-                    pinv[(r, c)] += vr * u[(c, i)];
+                    pinv[(r, c)] += vr * d.u[(c, i)];
                 }
             }
         }
     }
-    Ok((pinv, rank, values))
+    Ok((pinv, rank, d.s))
 }
 
 /// The general solver: mass matrix `m` (n x n, SPD), constraint matrix `a_mat` (k x n),

@@ -78,6 +78,21 @@ fn xy_chart<'a, 'b>(
     Ok(chart)
 }
 
+/// The x range of points (x, value, sigma) and the y range of their 1-sigma band, padded by
+/// 5 % (at least 1e-9 of the top, so that a flat series still has a height).
+fn band_extent<'p>(
+    points: impl Iterator<Item = &'p (f64, f64, f64)> + Clone,
+) -> ((f64, f64), (f64, f64)) {
+    let (x0, x1) = points
+        .clone()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (lo, hi) = points.fold((f64::MAX, f64::MIN), |(a, b), p| {
+        (a.min(p.1 - p.2), b.max(p.1 + p.2))
+    });
+    let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
+    ((x0, x1), (lo - pad, hi + pad))
+}
+
 /// A value (blue line) with its 1-sigma band, from points (t, value, sigma) in the chart's
 /// units.
 fn draw_band(
@@ -121,23 +136,8 @@ pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, O
             if all.is_empty() {
                 continue;
             }
-            let (t0, t1) = all
-                .iter()
-                .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-            let (lo, hi) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
-                (a.min(p.1 - p.2), b.max(p.1 + p.2))
-            });
-            let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
-            let mut chart = time_chart(
-                panel,
-                label,
-                18,
-                (t0, t1),
-                (lo - pad, hi + pad),
-                None,
-                4,
-                path,
-            )?;
+            let (t, y) = band_extent(all.iter().copied());
+            let mut chart = time_chart(panel, label, 18, t, y, None, 4, path)?;
             for arc in &data {
                 draw_band(&mut chart, arc, path)?;
             }
@@ -290,24 +290,8 @@ pub fn xy_panels_svg(x_desc: &str, panels: &[XyPanel], path: &Path) -> Result<St
             if pts.is_empty() {
                 continue;
             }
-            let (x0, x1) = pts
-                .iter()
-                .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-            let (lo, hi) = pts.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
-                (a.min(p.1 - p.2), b.max(p.1 + p.2))
-            });
-            let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
-            let mut chart = xy_chart(
-                area,
-                label,
-                18,
-                x_desc,
-                (x0, x1),
-                (lo - pad, hi + pad),
-                None,
-                4,
-                path,
-            )?;
+            let (x, y) = band_extent(pts.iter());
+            let mut chart = xy_chart(area, label, 18, x_desc, x, y, None, 4, path)?;
             draw_band(&mut chart, &pts, path)?;
         }
         root.present().map_err(|e| plot_err(path, e))?;

@@ -224,21 +224,19 @@ pub struct Prepared {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn read(path: &Path) -> Result<Prepared, SimulateError> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            InputError::new(
-                InputErrorKind::Empty,
-                path,
-                0,
-                None,
-                e.to_string(),
-                "a readable scenario TOML file",
-            )
-        })?;
+        let text = InputError::read_text(path, "a readable scenario TOML file")?;
         Self::parse(path, &text)
     }
 
     /// Parses scenario text (`path` for messages).
     pub fn parse(path: &Path, text: &str) -> Result<Prepared, SimulateError> {
+        Self::parse_with(path, text, true)
+    }
+
+    /// [`Self::parse`], loading the template files of template constraints or not (a
+    /// second parse that only wants its own copy of the force models need not read them
+    /// again).
+    fn parse_with(path: &Path, text: &str, templates: bool) -> Result<Prepared, SimulateError> {
         let src = crate::error::TomlSource {
             path,
             text,
@@ -266,7 +264,8 @@ impl Scenario {
             .phase
             .iter_mut()
             .flat_map(|p| p.constraint.iter_mut());
-        for c in scenario.constraint.iter_mut().chain(phase_constraints) {
+        let all = scenario.constraint.iter_mut().chain(phase_constraints);
+        for c in all.filter(|_| templates) {
             if let crate::fundamental::control::ConstraintSpec::Template { file, loaded, .. } = c {
                 let full = path.parent().unwrap_or(Path::new(".")).join(&*file);
                 let t = crate::template::Template::read(&full).map_err(|e| match e {
@@ -894,12 +893,14 @@ pub struct Controlled {
     pub drift: Vec<crate::fundamental::control::Drift>,
 }
 
-/// Runs a `kappa control` scenario: the text is parsed twice so that the control owns its own
-/// copy of the natural dynamics (known plus hidden) from which it forms b - A a.
+/// Runs a `kappa control` scenario: the text is parsed three times so that the control and
+/// the history each own a copy of the natural dynamics (known plus hidden) from which it forms b - A a.
 pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateError> {
     use crate::fundamental::control::ConstraintControl;
     let p = Scenario::parse(path, text)?;
-    let q = Scenario::parse(path, text)?;
+    // Own copies of the natural force models (Box<dyn ForceModel> does not clone) for the
+    // control law and for the history below; their template files are already loaded in p.
+    let q = Scenario::parse_with(path, text, false)?;
     if p.scenario.constraint.is_empty()
         && p.scenario.phase.iter().all(|ph| ph.constraint.is_empty())
     {
@@ -960,7 +961,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         epoch: p.epoch,
     };
     // The same control law, evaluated again at the output states for the history.
-    let r = Scenario::parse(path, text)?;
+    let r = Scenario::parse_with(path, text, false)?;
     let mut natural_again = r.known.models;
     natural_again.extend(r.hidden.models);
     let law = ConstraintControl {
@@ -1077,18 +1078,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             }
         }
         if let Some(d) = d {
-            e.comments.push(format!(
-                "drift of {}{} (Baumgarte zeta {} omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
-                d.constraint,
-                d.phase.as_ref().map(|p| format!(" in {p}")).unwrap_or_default(),
-                d.zeta,
-                d.omega_rad_s,
-                d.max_abs,
-                d.unit,
-                d.max_abs_t_s,
-                d.final_value,
-                d.unit
-            ));
+            e.comments.push(d.to_string());
             drift.push(d);
         }
     }

@@ -263,22 +263,35 @@ impl Problem<'_> {
             .collect()
     }
 
-    fn jac(&self, q: &[f64]) -> Vec<Vec<f64>> {
-        (0..q.len())
-            .map(|j| {
-                let h = 1e-6 * q[j].abs().max(1e-3);
-                let mut qp = q.to_vec();
-                let mut qm = q.to_vec();
-                qp[j] += h;
-                qm[j] -= h;
-                let (rp, rm) = (self.res(&qp), self.res(&qm));
-                rp.iter()
-                    .zip(&rm)
-                    .map(|(a, b)| (a - b) / (2.0 * h))
-                    .collect()
-            })
-            .collect()
+    fn jac(&self, q: &[f64]) -> DMatrix<f64> {
+        central_jacobian(|x| self.res(x), q, 1e-6, 1e-3)
     }
+}
+
+/// The Jacobian of `f` at `x` by central differences, one column per component of `x`, with
+/// steps `rel` |x_j| (at least `rel` `floor`).
+fn central_jacobian(
+    f: impl Fn(&[f64]) -> Vec<f64>,
+    x: &[f64],
+    rel: f64,
+    floor: f64,
+) -> DMatrix<f64> {
+    let cols: Vec<Vec<f64>> = (0..x.len())
+        .map(|j| {
+            let h = rel * x[j].abs().max(floor);
+            let mut xp = x.to_vec();
+            let mut xm = x.to_vec();
+            xp[j] += h;
+            xm[j] -= h;
+            let (fp, fm) = (f(&xp), f(&xm));
+            fp.iter()
+                .zip(&fm)
+                .map(|(a, b)| (a - b) / (2.0 * h))
+                .collect()
+        })
+        .collect();
+    let rows = cols.first().map_or(0, Vec::len);
+    DMatrix::from_fn(rows, x.len(), |i, j| cols[j][i])
 }
 
 impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
@@ -296,11 +309,12 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
         Some(LmVector::from_vec(self.res(self.q.as_slice())))
     }
     fn jacobian(&self) -> Option<nalgebra_lm::DMatrix<f64>> {
-        let cols = self.jac(self.q.as_slice());
-        let n = self.obs.len();
-        Some(nalgebra_lm::DMatrix::from_fn(n, cols.len(), |i, j| {
-            cols[j][i]
-        }))
+        let j = self.jac(self.q.as_slice());
+        Some(nalgebra_lm::DMatrix::from_fn(
+            j.nrows(),
+            j.ncols(),
+            |r, c| j[(r, c)],
+        ))
     }
 }
 
@@ -450,8 +464,7 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
         obs: o,
         q: LmVector::from_vec(q.clone()),
     };
-    let cols = problem.jac(&q);
-    let j = DMatrix::from_fn(o.len(), np, |i, c| cols[c][i]);
+    let j = problem.jac(&q);
     // Singular values of J itself (not J^T J, whose conditioning is the square).
     let svd = crate::fundamental::svd(&j).map_err(|e| TemplateError::Data {
         what: format!("the {} fit's Jacobian: {e}", kind.name()),
@@ -471,18 +484,7 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     let scale = l * summary.reduced_chi2.max(1.0);
     // d physical / d internal by central differences.
     let p0 = physical(kind, &q);
-    let mut dmap = DMatrix::zeros(np, np);
-    for c in 0..np {
-        let h = 1e-7 * q[c].abs().max(1e-3);
-        let mut qp = q.clone();
-        let mut qm = q.clone();
-        qp[c] += h;
-        qm[c] -= h;
-        let (vp, vm) = (physical(kind, &qp), physical(kind, &qm));
-        for r in 0..np {
-            dmap[(r, c)] = (vp[r] - vm[r]) / (2.0 * h);
-        }
-    }
+    let dmap = central_jacobian(|x| physical(kind, x), &q, 1e-7, 1e-3);
     let mut cov = &dmap * inv * dmap.transpose() * scale;
     if rank < np {
         // Undetermined directions: an infinite variance, never a spuriously small one.
@@ -494,20 +496,7 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     // covariance follows by the same delta method on the swap.
     let canonical = shape.canonical();
     let covariance = if canonical != shape {
-        let v0 = p0;
-        let canon_of = |v: &[f64]| kind.shape(v).canonical().values();
-        let mut d = DMatrix::zeros(np, np);
-        for c in 0..np {
-            let h = 1e-7 * v0[c].abs().max(1e-9);
-            let mut vp = v0.clone();
-            let mut vm = v0.clone();
-            vp[c] += h;
-            vm[c] -= h;
-            let (a, b) = (canon_of(&vp), canon_of(&vm));
-            for r in 0..np {
-                d[(r, c)] = (a[r] - b[r]) / (2.0 * h);
-            }
-        }
+        let d = central_jacobian(|v| kind.shape(v).canonical().values(), &p0, 1e-7, 1e-9);
         &d * cov * d.transpose()
     } else {
         cov

@@ -248,16 +248,7 @@ impl Template {
 
     /// Reads and validates a template file; errors give the file, line, column and text.
     pub fn read(path: &Path) -> Result<Template, TemplateError> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            InputError::new(
-                InputErrorKind::Empty,
-                path,
-                0,
-                None,
-                e.to_string(),
-                "a readable kappa template (JSON)",
-            )
-        })?;
+        let text = InputError::read_text(path, "a readable kappa template (JSON)")?;
         Template::parse(path, &text)
     }
 
@@ -454,20 +445,15 @@ impl Observations {
     }
 }
 
-/// Reads a `curvature.csv` as written by `kappa curvature` or `kappa analyze` (columns `t`,
+/// Parses a `curvature.csv` as written by `kappa curvature` or `kappa analyze` (columns `t`,
 /// `kappa`, `sigma_kappa`, `flags`, `arc`, `r`, `s`, `theta`, and `sigma_r` when present;
 /// comment lines `#`), keeping arc `arc`. Errors give the file, line, column and text.
-pub fn read_curvature_csv(path: &Path, arc: usize) -> Result<Observations, TemplateError> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        InputError::new(
-            InputErrorKind::Empty,
-            path,
-            0,
-            None,
-            e.to_string(),
-            "a readable curvature.csv",
-        )
-    })?;
+/// `path` names the file in messages.
+pub fn parse_curvature_csv(
+    path: &Path,
+    text: &str,
+    arc: usize,
+) -> Result<Observations, TemplateError> {
     // The arc's own comment line: `# comment arc K: signed curvature about mean h = (...)`.
     let arc_tag = format!("arc {arc}: ");
     let mut o = Observations {
