@@ -3,18 +3,26 @@
 //! candidate forces, final smoothing, curvature and the fundamental-equation split) on
 //! - the 6-hour three-burn LEO fixture (2161 samples at 10 s, 1 m noise), and
 //! - one day of LEO with a 10-minute along-track burn (8641 samples at 10 s, 1 m noise),
-//!   in reference-orbit mode against zonal:6.
+//!   in reference-orbit mode against zonal:6;
+//!
+//! and in generic mode (generic smoothing, multi-scale detection, burns from the series,
+//! attribution with the block covariance, curvature and the split) on 1e4, 1e5 and 1e6
+//! samples of LEO at 10 s with 1 m noise and the three 10-minute burns of the fixture,
+//! against zonal:6. It also prints the peak heap of one generic analysis per size.
 //!
 //! Run: `cargo bench --bench analyze`.
 
 use std::hint::black_box;
 use std::path::Path;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use kappa::dynamics::{Dynamics, parse_gravity_models};
 use kappa::ephemeris::{ReadOptions, read};
-use kappa::inverse::{AnalyzeSettings, Quiet, analyze_arc};
+use kappa::inverse::{AnalyzeSettings, Quiet, analyze_arc, analyze_generic};
 use kappa::simulate::{Noise, Scenario, run};
+
+#[path = "common/alloc.rs"]
+mod alloc;
 
 const DAY: &str = r#"
 name = "bench-leo-day-burn"
@@ -70,6 +78,49 @@ fn bench(c: &mut Criterion) {
     g.bench_function("leo_day_8641", |b| {
         b.iter(|| black_box(analyze_arc(&day, &known, &settings, &Quiet).unwrap()))
     });
+    g.finish();
+    // Generic mode: the fixture's scenario stretched to n samples.
+    let scenario = std::fs::read_to_string(root.join("fixtures/scenarios/leo-burns.toml")).unwrap();
+    let generic = AnalyzeSettings {
+        fit: kappa::fit::FitSettings::default(),
+        ..AnalyzeSettings::default()
+    };
+    let mut g = c.benchmark_group("analyze_generic");
+    g.sample_size(10);
+    for n in [10_000usize, 100_000, 1_000_000] {
+        let text = scenario.replace(
+            "span_s = 21600.0",
+            &format!("span_s = {:.1}", (n - 1) as f64 * 10.0),
+        );
+        let p = Scenario::parse(Path::new("bench.toml"), &text).unwrap();
+        let e = run(
+            &p,
+            &Noise {
+                sigma_km: 1e-3,
+                seed: 5,
+                ..Default::default()
+            },
+            Path::new("bench.toml"),
+        )
+        .unwrap()
+        .ephemeris;
+        assert_eq!(e.len(), n);
+        let base = alloc::reset_peak();
+        let a = analyze_generic(&e, &known, &generic, &Quiet).unwrap();
+        let peak = alloc::peak_since(base);
+        eprintln!(
+            "generic n = {n}: {} manoeuvres, window {:.0} s; peak heap {:.1} MB = {:.0} bytes/sample",
+            a.manoeuvres.len(),
+            a.window_s,
+            peak as f64 / 1e6,
+            peak as f64 / n as f64
+        );
+        drop(a);
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &e, |b, e| {
+            b.iter(|| black_box(analyze_generic(e, &known, &generic, &Quiet).unwrap()))
+        });
+    }
     g.finish();
 }
 

@@ -5,8 +5,9 @@ use std::path::Path;
 
 use kappa::dynamics::bodies::ThirdBody;
 use kappa::dynamics::{Dynamics, ForceModel, StateContext, parse_gravity_models};
+use kappa::ephemeris::Ephemeris;
 use kappa::ephemeris::{ReadOptions, read};
-use kappa::inverse::{AnalyzeSettings, Quiet, analyze_arc};
+use kappa::inverse::{AnalyzeSettings, ArcAnalysis, Quiet, analyze_arc, analyze_generic};
 use kappa::simulate::{Hidden, Noise, Scenario, run};
 use nalgebra::Vector3;
 
@@ -24,6 +25,23 @@ fn noisy(p: &kappa::simulate::Prepared, path: &Path, seed: u64) -> kappa::simula
     .unwrap()
 }
 
+/// The analysis in one of the two modes, with the default settings (attribution only when
+/// `attribution`).
+fn analysis(e: &Ephemeris, known: &Dynamics, generic: bool, attribution: bool) -> ArcAnalysis {
+    let mut settings = AnalyzeSettings::default();
+    if !attribution {
+        settings.candidates.clear();
+    }
+    if generic {
+        settings.fit.target_acceleration = true;
+        analyze_generic(e, known, &settings, &Quiet).unwrap()
+    } else {
+        analyze_arc(e, known, &settings, &Quiet).unwrap()
+    }
+}
+
+const MODES: [(&str, bool); 2] = [("reference-orbit", false), ("generic", true)];
+
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     println!("# Accuracy of `kappa analyze`\n");
@@ -31,62 +49,65 @@ fn main() {
         "Regenerate with `cargo run --release --example analyze_accuracy > docs/analyze-accuracy.md`.\n"
     );
     println!(
-        "Each row: one fixture scenario simulated with 1 m position noise per coordinate at the seed shown, analysed with the default settings against the scenario's known model (zonal:6 for LEO, zonal:4 for GEO). Truth: the simulator's burn edges, and the mean of its hidden acceleration over the burn's output samples (mass flow makes it grow slightly during the burn); delta-V truth = mean |a| x duration.\n"
+        "Each row: one fixture scenario simulated with 1 m position noise per coordinate at the seed shown, analysed with the default settings against the scenario's known model (zonal:6 for LEO, zonal:4 for GEO), in the default reference-orbit mode and in generic mode (`--mode generic`). The issue's targets are the reference-orbit mode's; generic mode is the O(N) one, its figures are what it reaches. Truth: the simulator's burn edges, and the mean of its hidden acceleration over the burn's output samples (mass flow makes it grow slightly during the burn); delta-V truth = mean |a| x duration.\n"
     );
     println!(
-        "| scenario | seed | burn | found | start err (s) | stop err (s) | sigma start/stop (s) | accel err (%) | direction err (deg) | dv err (%) | target |"
+        "| mode | scenario | seed | burn | found | start err (s) | stop err (s) | sigma start/stop (s) | accel err (%) | direction err (deg) | dv err (%) | sigma dv (%) | target |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    for (name, seeds, target) in [
-        (
-            "leo-thrust",
-            vec![11u64, 12, 13],
-            "edges 30 s, a 0.1 %, dir 0.1 deg, dv 0.1 %",
-        ),
-        ("leo-burns", vec![21, 22], "edges 20 s, dv 1 %"),
-    ] {
-        let path = root.join(format!("fixtures/scenarios/{name}.toml"));
-        let p = Scenario::read(&path).unwrap();
-        let arcs = p
-            .scenario
-            .hidden
-            .iter()
-            .find_map(|h| match h {
-                Hidden::Thrust { arcs } => Some(arcs.clone()),
-                _ => None,
-            })
-            .unwrap();
-        let known = Dynamics::new(parse_gravity_models(&p.scenario.known).unwrap());
-        for seed in seeds {
-            let s = noisy(&p, &path, seed);
-            let mut settings = AnalyzeSettings::default();
-            settings.candidates.clear();
-            let a = analyze_arc(&s.ephemeris, &known, &settings, &Quiet).unwrap();
-            for (k, arc) in arcs.iter().enumerate() {
-                let mean = s.mean_hidden_norm(arc.start_s, arc.stop_s);
-                let dv = mean * (arc.stop_s - arc.start_s);
-                let dir = Vector3::from(arc.direction).normalize();
-                match a
-                    .manoeuvres
-                    .iter()
-                    .find(|m| m.start_s < arc.stop_s && m.stop_s > arc.start_s)
-                {
-                    Some(m) => println!(
-                        "| {name} | {seed} | {k} | yes | {:+.2} | {:+.2} | {:.2} / {:.2} | {:+.4} | {:.4} | {:+.4} | {target} |",
-                        m.start_s - arc.start_s,
-                        m.stop_s - arc.stop_s,
-                        m.sigma_start_s,
-                        m.sigma_stop_s,
-                        100.0 * (m.mean_accel_km_s2 - mean) / mean,
-                        Vector3::from(m.direction_rtn).angle(&dir).to_degrees(),
-                        100.0 * (m.delta_v_km_s - dv) / dv
-                    ),
-                    None => println!("| {name} | {seed} | {k} | NO | | | | | | | {target} |"),
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (mode, generic) in MODES {
+        for (name, seeds, target) in [
+            (
+                "leo-thrust",
+                vec![11u64, 12, 13],
+                "edges 30 s, a 0.1 %, dir 0.1 deg, dv 0.1 %",
+            ),
+            ("leo-burns", vec![21, 22], "edges 20 s, dv 1 %"),
+        ] {
+            let path = root.join(format!("fixtures/scenarios/{name}.toml"));
+            let p = Scenario::read(&path).unwrap();
+            let arcs = p
+                .scenario
+                .hidden
+                .iter()
+                .find_map(|h| match h {
+                    Hidden::Thrust { arcs } => Some(arcs.clone()),
+                    _ => None,
+                })
+                .unwrap();
+            let known = Dynamics::new(parse_gravity_models(&p.scenario.known).unwrap());
+            for seed in seeds {
+                let s = noisy(&p, &path, seed);
+                let a = analysis(&s.ephemeris, &known, generic, false);
+                for (k, arc) in arcs.iter().enumerate() {
+                    let mean = s.mean_hidden_norm(arc.start_s, arc.stop_s);
+                    let dv = mean * (arc.stop_s - arc.start_s);
+                    let dir = Vector3::from(arc.direction).normalize();
+                    match a
+                        .manoeuvres
+                        .iter()
+                        .find(|m| m.start_s < arc.stop_s && m.stop_s > arc.start_s)
+                    {
+                        Some(m) => println!(
+                            "| {mode} | {name} | {seed} | {k} | yes | {:+.2} | {:+.2} | {:.2} / {:.2} | {:+.4} | {:.4} | {:+.4} | {:.4} | {target} |",
+                            m.start_s - arc.start_s,
+                            m.stop_s - arc.stop_s,
+                            m.sigma_start_s,
+                            m.sigma_stop_s,
+                            100.0 * (m.mean_accel_km_s2 - mean) / mean,
+                            Vector3::from(m.direction_rtn).angle(&dir).to_degrees(),
+                            100.0 * (m.delta_v_km_s - dv) / dv,
+                            100.0 * m.sigma_delta_v_km_s / dv
+                        ),
+                        None => println!(
+                            "| {mode} | {name} | {seed} | {k} | NO | | | | | | | | {target} |"
+                        ),
+                    }
                 }
-            }
-            let extra = a.manoeuvres.len().saturating_sub(arcs.len());
-            if extra > 0 {
-                println!("| {name} | {seed} | - | {extra} spurious | | | | | | | |");
+                let extra = a.manoeuvres.len().saturating_sub(arcs.len());
+                if extra > 0 {
+                    println!("| {mode} | {name} | {seed} | - | {extra} spurious | | | | | | | | |");
+                }
             }
         }
     }
@@ -95,59 +116,61 @@ fn main() {
     let p = Scenario::read(&path).unwrap();
     let known = Dynamics::new(parse_gravity_models("zonal:4").unwrap());
     println!(
-        "| seed | a_r (km/s^2) | a_t | a_n | (value - truth)/sigma (r, t, n) | p-value | retained |"
+        "| mode | seed | a_r (km/s^2) | a_t | a_n | (value - truth)/sigma (r, t, n) | p-value | retained |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     let truth = [1e-10, 2e-10, -1e-10];
-    for seed in [2u64, 31, 32] {
-        let s = noisy(&p, &path, seed);
-        let a = analyze_arc(&s.ephemeris, &known, &AnalyzeSettings::default(), &Quiet).unwrap();
-        let c = a
-            .attribution
-            .iter()
-            .find(|x| x.model == "constant-rtn")
-            .unwrap();
-        let f = |k: usize| {
-            format!(
-                "{:.4e} ± {:.1e}",
-                c.parameters[k].value, c.parameters[k].sigma
-            )
-        };
-        let z: Vec<String> = (0..3)
-            .map(|k| {
+    for (mode, generic) in MODES {
+        for seed in [2u64, 31, 32] {
+            let s = noisy(&p, &path, seed);
+            let a = analysis(&s.ephemeris, &known, generic, true);
+            let c = a
+                .attribution
+                .iter()
+                .find(|x| x.model == "constant-rtn")
+                .unwrap();
+            let f = |k: usize| {
                 format!(
-                    "{:+.2}",
-                    (c.parameters[k].value - truth[k]) / c.parameters[k].sigma
+                    "{:.4e} ± {:.1e}",
+                    c.parameters[k].value, c.parameters[k].sigma
                 )
-            })
-            .collect();
-        println!(
-            "| {seed} | {} | {} | {} | {} | {:.1e} | {} |",
-            f(0),
-            f(1),
-            f(2),
-            z.join(", "),
-            c.p_value,
-            c.retained
-        );
+            };
+            let z: Vec<String> = (0..3)
+                .map(|k| {
+                    format!(
+                        "{:+.2}",
+                        (c.parameters[k].value - truth[k]) / c.parameters[k].sigma
+                    )
+                })
+                .collect();
+            println!(
+                "| {mode} | {seed} | {} | {} | {} | {} | {:.1e} | {} |",
+                f(0),
+                f(1),
+                f(2),
+                z.join(", "),
+                c.p_value,
+                c.retained
+            );
+        }
     }
     println!("\n## Coasting arcs: false alarms\n");
     let path = root.join("fixtures/scenarios/leo-coast.toml");
     let p = Scenario::read(&path).unwrap();
     let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
-    let mut settings = AnalyzeSettings::default();
-    settings.candidates.clear();
-    let mut alarms = 0;
     let trials = 20;
-    for seed in 200..200 + trials {
-        let s = noisy(&p, &path, seed);
-        let a = analyze_arc(&s.ephemeris, &known, &settings, &Quiet).unwrap();
-        alarms += usize::from(!a.manoeuvres.is_empty());
+    for (mode, generic) in MODES {
+        let mut alarms = 0;
+        for seed in 200..200 + trials {
+            let s = noisy(&p, &path, seed);
+            let a = analysis(&s.ephemeris, &known, generic, false);
+            alarms += usize::from(!a.manoeuvres.is_empty());
+        }
+        println!(
+            "{mode} mode: {trials} seeded 6-hour coasting LEO arcs (1 m noise, seeds 200..{}), default false-alarm setting 1e-3 per arc: {alarms} arcs with a reported manoeuvre.\n",
+            200 + trials - 1
+        );
     }
-    println!(
-        "{trials} seeded 6-hour coasting LEO arcs (1 m noise, seeds 200..{}), default false-alarm setting 1e-3 per arc: {alarms} arcs with a reported manoeuvre.",
-        200 + trials - 1
-    );
 
     real_data(root);
 }
@@ -163,16 +186,22 @@ fn real_data(root: &Path) {
     println!(
         "ISS OEM (JSC predicted trajectory, 15 days, 5524 states): the file lists a reboost at 2022-02-26T01:37:00 UTC of 0.4 m/s, and its 2-s sampling spans 236.9 s.\n"
     );
-    println!("| model | manoeuvres | start epoch | duration (s) | delta-V (m/s) | direction RTN |");
-    println!("|---|---|---|---|---|---|");
-    for model in ["zonal:6", "field:8"] {
+    println!(
+        "| mode | model | manoeuvres | start epoch | duration (s) | delta-V (m/s) | direction RTN |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut windows = Vec::new();
+    for (mode, model, generic) in [
+        ("reference-orbit", "zonal:6", false),
+        ("reference-orbit", "field:8", false),
+        ("generic", "field:8", true),
+    ] {
         let known = Dynamics::new(parse_gravity_models(model).unwrap());
-        let mut settings = AnalyzeSettings::default();
-        settings.candidates.clear();
-        let a = analyze_arc(&e, &known, &settings, &Quiet).unwrap();
+        let a = analysis(&e, &known, generic, false);
+        windows.push((mode, a.window_s));
         for m in &a.manoeuvres {
             println!(
-                "| {model} | {} | {} | {:.1} ± {:.1} | {:.4} ± {:.4} | ({:+.3}, {:+.3}, {:+.3}) |",
+                "| {mode} | {model} | {} | {} | {:.1} ± {:.1} | {:.4} ± {:.4} | ({:+.3}, {:+.3}, {:+.3}) |",
                 a.manoeuvres.len(),
                 m.start_epoch,
                 m.duration_s,
@@ -185,6 +214,14 @@ fn real_data(root: &Path) {
             );
         }
     }
+    println!(
+        "\nRaw-estimate windows: {}. A burn shorter than the window is not resolved by the generic mode: its edge sigmas say so, and its delta-V comes from a smoothing whose knots sit one median step apart on a file sampled at 2 s only around the events.",
+        windows
+            .iter()
+            .map(|(m, w)| format!("{m} {w:.0} s"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     println!(
         "\nGPS satellites: per satellite, RMS(|hidden| - |a_sun + a_moon|) / RMS(|a_sun + a_moon|) of the raw estimate (reference-orbit smoothing against two-body plus the degree-8 field, in the GCRF built with finals2000A).\n"
     );

@@ -135,6 +135,11 @@ struct AnalyzeArgs {
     /// A gap longer than this many median steps splits the arc.
     #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
     gap_factor: f64,
+    /// reference-orbit: smoothing about a fitted orbit of the model and burns fitted with
+    /// the orbit (the most precise). generic: the generic smoothing fit alone and burns from
+    /// the series, O(N), for long inputs or a first look.
+    #[arg(long, value_name = "MODE", default_value = "reference-orbit", value_parser = ["reference-orbit", "reference", "generic"])]
+    mode: String,
     #[command(flatten)]
     read: ReadArgs,
 }
@@ -1088,13 +1093,22 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
     settings.candidates = candidates_flag(&args.candidates)?;
     settings.segment_s = args.segment_s;
     settings.forced = forced;
+    let generic = args.mode == "generic";
+    if generic {
+        // The raw estimate is the result there: smoothing chosen for the acceleration.
+        settings.fit.target_acceleration = true;
+    }
     let bar = indicatif::ProgressBar::new_spinner();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     let mut results = Vec::with_capacity(arcs.len());
     for (k, arc) in arcs.iter().enumerate() {
         bar.set_prefix(format!("arc {}/{}", k + 1, arcs.len()));
         let progress = Progress(bar.clone());
-        results.push(inverse::analyze_arc(arc, &known, &settings, &progress)?);
+        results.push(if generic {
+            inverse::analyze_generic(arc, &known, &settings, &progress)?
+        } else {
+            inverse::analyze_arc(arc, &known, &settings, &progress)?
+        });
     }
     bar.finish_and_clear();
     // Manoeuvre numbering across arcs.
@@ -1221,6 +1235,7 @@ fn analysis_report(
         "eop": args.read.eop.as_ref().map(|p| p.display().to_string()),
         "model": known.name(),
         "model_spec": args.model,
+        "mode": results[0].mode.name(),
         "frame": {
             "analysis": e0.frame.name,
             "axes": "accel.csv a* are in the analysis frame's inertial axes; a_r, a_t, a_n in RTN of the fitted state",
@@ -1259,7 +1274,8 @@ fn print_analysis(
         time::scale_name(e0.time_scale())
     );
     println!(
-        "known model {}; noise {:.3e} km ({}); raw estimate window {:.0} s",
+        "{} mode; known model {}; noise {:.3e} km ({}); raw estimate window {:.0} s",
+        results[0].mode.name(),
         known.name(),
         results[0].noise.sigma_km,
         results[0].noise.method,

@@ -253,6 +253,65 @@ fn the_readme_main_command_runs_on_the_shipped_fixture() {
 }
 
 #[test]
+fn analyze_in_generic_mode_writes_the_same_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let fixture = root.join("fixtures/sim/leo-burns-1m.csv");
+    let out = kappa(
+        &[
+            "analyze",
+            fixture.to_str().unwrap(),
+            "--mode",
+            "generic",
+            "--out",
+            "g",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("generic mode") && stdout.contains("manoeuvres: 3"),
+        "{stdout}"
+    );
+    for f in [
+        "accel.csv",
+        "curvature.csv",
+        "report.json",
+        "accel_rtn.svg",
+        "curvature.svg",
+    ] {
+        assert!(dir.path().join("g").join(f).exists(), "{f}");
+    }
+    let accel = std::fs::read_to_string(dir.path().join("g/accel.csv")).unwrap();
+    assert!(accel.starts_with("t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an"));
+    // The end zones and the blur around burns are flagged.
+    assert!(accel.lines().any(|l| l.contains(",e,") || l.contains("e,")));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("g/report.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["mode"], "generic");
+    assert_eq!(report["manoeuvres"].as_array().unwrap().len(), 3);
+    assert!(report["residual"][0].get("batch_iterations").is_none());
+    // More than one detection scale.
+    assert!(report["arcs"][0]["detection"].as_array().unwrap().len() > 1);
+    let out = kappa(
+        &[
+            "analyze",
+            fixture.to_str().unwrap(),
+            "--mode",
+            "batch",
+            "--out",
+            "h",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("batch"));
+    assert!(!dir.path().join("h").exists());
+}
+
+#[test]
 fn analyze_bad_input_exits_2_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(

@@ -20,6 +20,9 @@ use crate::fit::{Derivatives, SmoothTrajectory};
 
 /// Below this speed (km/s) nothing is defined.
 pub const MIN_SPEED_KM_S: f64 = 1e-9;
+/// A speed below this many of its per-axis 1-sigma counts as zero: for a body at rest the
+/// fitted |v| / sigma follows a chi with 3 degrees of freedom, above 4 with probability 1e-3.
+pub const SPEED_SIGMAS: f64 = 4.0;
 /// Below this |v x a| / (|v| |a|) the flight is straight: no binormal, no torsion.
 pub const STRAIGHT_SINE: f64 = 1e-10;
 /// Angle (deg) within which every angular-momentum direction must lie of the mean for the
@@ -157,15 +160,23 @@ pub fn history(traj: &SmoothTrajectory) -> CurvatureHistory {
 /// Near-planar test and signing axis use the binormals B = (v x a)/|v x a|, which do not
 /// depend on the origin: the axis is their mean, oriented along the mean angular momentum
 /// (so that motion counter-clockwise about the centre is positive, THEORY eq. 12), and the
-/// arc is near-planar when every B lies within `PLANAR_DEG` of it. The signed curvature is
+/// arc is near-planar when every B lies within `PLANAR_DEG`, or within 3 of its own angular
+/// sigma, of it (each B whose v x a is significant: above 3 sigma). The signed curvature is
 /// then sign((v x a) . axis) |v x a| / |v|^3: its magnitude is the unsigned curvature.
 pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> CurvatureHistory {
-    let bs: Vec<Vector3<f64>> = d
+    // Each binormal with its angular 1-sigma, sigma(v x a) / |v x a| with sigma(v x a) about
+    // |v| sigma_a + |a| sigma_v; only those the data determine (|v x a| above 3 sigma) count.
+    // Near an inflection (kappa ~ 0), or at low speed, the binormal is mostly noise, and one
+    // such sample used to decide the whole arc.
+    let (bs, tilt_sigma): (Vec<Vector3<f64>>, Vec<f64>) = d
         .iter()
-        .map(|x| x.v.cross(&x.a))
-        .filter(|c| c.norm() > 0.0)
-        .map(|c| c.normalize())
-        .collect();
+        .filter_map(|x| {
+            let rms = |k: usize| ((0..3).map(|c| x.cov[c][(k, k)]).sum::<f64>() / 3.0).sqrt();
+            let sigma = x.v.norm() * rms(2) + x.a.norm() * rms(1);
+            let c = x.v.cross(&x.a);
+            (c.norm() > 3.0 * sigma).then(|| (c.normalize(), sigma / c.norm()))
+        })
+        .unzip();
     let h_sum: Vector3<f64> = d.iter().map(|x| x.r.cross(&x.v)).sum();
     let b_sum: Vector3<f64> = bs.iter().sum();
     let axis = (b_sum.norm() > 0.0).then(|| {
@@ -173,9 +184,10 @@ pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> Curvatu
         if a.dot(&h_sum) < 0.0 { -a } else { a }
     });
     let planar = match axis {
-        Some(m) => bs
-            .iter()
-            .all(|b| b.dot(&m).abs().clamp(-1.0, 1.0).acos().to_degrees() <= PLANAR_DEG),
+        Some(m) => bs.iter().zip(&tilt_sigma).all(|(b, s)| {
+            b.dot(&m).abs().clamp(-1.0, 1.0).acos().to_degrees()
+                <= PLANAR_DEG.max(3.0 * s.to_degrees())
+        }),
         None => false,
     };
     let signing = if planar { axis } else { None };
@@ -249,7 +261,15 @@ pub fn sample(
 ) -> CurvatureSample {
     let s = k.v.norm();
     let c = k.v.cross(&k.a);
-    let flag_speed = s.is_nan() || s < MIN_SPEED_KM_S;
+    // Speed ~ 0: below MIN_SPEED_KM_S, or (with a covariance) below SPEED_SIGMAS of the
+    // velocity's own 1-sigma, where the direction of motion, and so every curvature quantity,
+    // is noise (a body starting from rest: kappa ~ 1 / t there).
+    let sigma_v = cov.map_or(0.0, |cv| {
+        ((0..3).map(|c| cv[c][(1, 1)]).sum::<f64>() / 3.0)
+            .max(0.0)
+            .sqrt()
+    });
+    let flag_speed = s.is_nan() || s < MIN_SPEED_KM_S || s < SPEED_SIGMAS * sigma_v;
     let flag_straight = flag_speed || c.norm() <= STRAIGHT_SINE * s * k.a.norm() || c.norm() == 0.0;
     let h = k.r.cross(&k.v);
     let mut out = CurvatureSample {

@@ -76,6 +76,38 @@ impl Banded {
         t
     }
 
+    /// The residual `rhs - g x - s (p x)` of the system (g + s p) x = rhs, for iterative
+    /// refinement. `p x` is summed with compensated (error-free) products and sums, as if in
+    /// twice the working precision (Ogita, Rump & Oishi 2005): with a heavy smoothing weight
+    /// the penalty's rows, of integer entries up to C(2q, q), cancel to ~1e-9 of their terms
+    /// on a smooth x, and in plain arithmetic that rounding is as large as the data's own
+    /// residual. `g x` has no such cancellation and is summed plainly.
+    pub fn refinement_residual(rhs: &[f64], g: &Banded, s: f64, p: &Banded, x: &[f64]) -> Vec<f64> {
+        let n = g.n;
+        (0..n)
+            .map(|i| {
+                let gx: f64 = (i.saturating_sub(g.w)..(i + g.w + 1).min(n))
+                    .map(|j| g.get(i, j) * x[j])
+                    .sum();
+                let (mut hi, mut lo) = (0.0, 0.0);
+                for j in i.saturating_sub(p.w)..(i + p.w + 1).min(n) {
+                    let a = p.get(i, j);
+                    let prod = a * x[j];
+                    let perr = a.mul_add(x[j], -prod);
+                    let (sum, serr) = two_sum(hi, prod);
+                    hi = sum;
+                    lo += serr + perr;
+                }
+                let (px, pe) = two_sum(hi, lo);
+                let spx = s * px;
+                let sperr = s.mul_add(px, -spx) + s * pe;
+                let (r1, e1) = two_sum(rhs[i], -gx);
+                let (r2, e2) = two_sum(r1, -spx);
+                r2 + (e1 + e2 - sperr)
+            })
+            .collect()
+    }
+
     /// The factorisation A = L D L^T.
     pub fn ldlt(&self) -> Result<Ldlt, NotPositiveDefinite> {
         let (n, w) = (self.n, self.w);
@@ -110,6 +142,14 @@ impl Banded {
         }
         Ok(Ldlt { n, w, l, d })
     }
+}
+
+/// a + b as an unevaluated sum (sum, error), exactly (Knuth's TwoSum).
+#[inline]
+fn two_sum(a: f64, b: f64) -> (f64, f64) {
+    let s = a + b;
+    let bb = s - a;
+    (s, (a - (s - bb)) + (b - bb))
 }
 
 /// An LDL^T factorisation of a banded SPD matrix.

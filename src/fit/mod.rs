@@ -14,8 +14,13 @@
 //! `RSS + 2 sigma^2 tr(H)` (Mallows' C_p) when the noise sigma is known, given (`--sigma-km`)
 //! or estimated, or generalised cross-validation `N RSS / (N - tr H)^2` on request; then, for
 //! Earth orbits in an inertial frame, the one that minimises the mean squared *acceleration*
-//! error (bias measured on a Kepler proxy of the arc, plus the Bayesian variance), which is
-//! several decades heavier: the position-optimal weight leaves the acceleration noisy. The noise
+//! error over the arc (bias measured on a Kepler proxy of the arc, plus the Bayesian
+//! variance). It is lighter than the position choice, by 0.6 to 0.9 decades on the fixtures:
+//! the ends, where the bias of a derivative grows fastest, weigh in the mean. Elsewhere the
+//! position choice is shifted by the median of those shifts ([`ACCELERATION_SHIFT_DECADES`]).
+//! Every solve is refined iteratively with a compensated residual
+//! ([`banded::Banded::refinement_residual`]); without that, rounding in the heavily weighted
+//! penalty mimicked bias, and the choices came out 1 to 2 decades off. The noise
 //! estimate, when not given, comes from the data: the k-th differences of each coordinate on
 //! uniformly spaced stretches have variance C(2k, k) sigma^2 for white noise, while the orbit's
 //! contribution falls as (n dt)^k; sigma is the smallest of the robust (MAD-based) estimates
@@ -291,6 +296,18 @@ type Solved = ([Vec<f64>; 3], Ldlt, f64, f64);
 /// The first basis index and the values of orders 0..=2 at one sample.
 type SampleBasis = (usize, [[f64; DEGREE + 1]; 3]);
 
+/// Shift (decades) from the position-optimal smoothing weight to the acceleration-optimal
+/// one where no Kepler proxy measures it: the median of the shifts the acceleration
+/// criterion makes on the Earth-orbit fixtures at 1 m and 10 m noise (measured with exact
+/// solves: leo-coast -0.88 / -0.88, leo-burns 1 m -0.79, leo-thrust 10 m -0.88, geo-rtn
+/// -0.74 / -0.82, gnss-srp -0.93 / -0.57; `kappa fit` prints both weights). A derivative is
+/// estimated best with a lighter weight than the positions, by a factor that depends on the
+/// penalty order and the derivative more than on the trajectory.
+pub const ACCELERATION_SHIFT_DECADES: f64 = -0.8;
+
+/// Iterative refinement steps of a solve at most (see [`Problem::solve`]).
+const REFINEMENT_STEPS: usize = 4;
+
 struct Problem<'a> {
     u: Vec<f64>,
     /// Basis at every sample, computed once (orders 0..=2).
@@ -344,13 +361,37 @@ impl Problem<'_> {
             index: e.index,
             pivot: e.pivot,
         })?;
-        let mut coef = rhs.clone();
-        for c in &mut coef {
-            f.solve_in_place(c);
-        }
+        let coef = self.solve_with(&f, g, rhs, lambda);
         let rss = self.rss(&coef);
         let tr = f.selected_inverse().trace_product(g);
         Ok((coef, f, rss, tr))
+    }
+
+    /// The coefficients for the right-hand sides `rhs` with the factorisation `f` of
+    /// g + lambda P, refined iteratively with the compensated residual: the factorisation of
+    /// a matrix whose entries reach lambda C(10, 5) is only a preconditioner for the smooth
+    /// part of the solution. Measured before this: the weighted RSS was not monotonic in
+    /// lambda, and on 2e4 LEO samples at 1 m the fit left a 1 m systematic. Each step gains
+    /// the factor's accuracy; it stops when the correction is at the coefficients' rounding.
+    fn solve_with(&self, f: &Ldlt, g: &Banded, rhs: &[Vec<f64>; 3], lambda: f64) -> [Vec<f64>; 3] {
+        let mut coef = rhs.clone();
+        for (c, b) in coef.iter_mut().zip(rhs) {
+            f.solve_in_place(c);
+            let size = c
+                .iter()
+                .fold(0.0f64, |m, x| m.max(x.abs()))
+                .max(f64::MIN_POSITIVE);
+            for _ in 0..REFINEMENT_STEPS {
+                let mut delta = Banded::refinement_residual(b, g, lambda, &self.penalty, c);
+                f.solve_in_place(&mut delta);
+                let worst = delta.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                c.iter_mut().zip(&delta).for_each(|(x, d)| *x += d);
+                if worst <= 4.0 * f64::EPSILON * size {
+                    break;
+                }
+            }
+        }
+        coef
     }
 
     fn residuals(&self, coef: &[Vec<f64>; 3], i: usize) -> ([f64; 3], [f64; 3]) {
@@ -607,16 +648,29 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     } else {
         "position".to_string()
     };
-    if settings.log10_lambda.is_none()
-        && settings.target_acceleration
-        && e.center == "EARTH"
-        && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown)
-    {
+    if settings.log10_lambda.is_none() && settings.target_acceleration {
         let (g, rhs) = problem.normal_matrix();
         let base = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
-        if let Some(s_best) = acceleration_lambda(
-            &problem, &g, base, log_lambda, &coef, &t, h, scale, mean, sigma_s,
-        )? {
+        let earth_orbit =
+            e.center == "EARTH" && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown);
+        let proxy = if earth_orbit {
+            acceleration_lambda(
+                &problem, &g, base, log_lambda, &coef, &t, h, scale, mean, sigma_s,
+            )?
+        } else {
+            None
+        };
+        // Without a Kepler proxy (other centres and frames, or an arc that is not a bound
+        // orbit): the position choice shifted by the median shift the criterion makes on
+        // Earth orbits.
+        let (choice, s_target) = match proxy {
+            Some(s) => ("acceleration", Some(s)),
+            None => (
+                "acceleration (position optimum shifted by the Earth-orbit median)",
+                Some(log_lambda + ACCELERATION_SHIFT_DECADES),
+            ),
+        };
+        if let Some(s_best) = s_target {
             // The acceleration criterion takes two-body gravity as its proxy. On a trajectory
             // far from an orbit (a strongly controlled flight) that proxy is wrong and can ask
             // for a weight that no longer fits the positions, or that the factorisation
@@ -626,7 +680,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 Ok(v) if v.2 <= 4.0 * rss => {
                     log_lambda = s_best;
                     (coef, factor, rss, tr) = v;
-                    lambda_choice = "acceleration".to_string();
+                    lambda_choice = choice.to_string();
                 }
                 Ok(_) => {
                     lambda_choice =
@@ -846,15 +900,13 @@ fn acceleration_lambda(
     }
     let acc_factor = scale / (h * h);
     let risk = |s: f64| -> Result<f64, FitError> {
-        let a = g.plus_scaled(base * 10f64.powf(s), &problem.penalty);
+        let lambda = base * 10f64.powf(s);
+        let a = g.plus_scaled(lambda, &problem.penalty);
         let f = match a.ldlt() {
             Ok(f) => f,
             Err(_) => return Ok(f64::INFINITY),
         };
-        let mut c = rhs.clone();
-        for x in &mut c {
-            f.solve_in_place(x);
-        }
+        let c = problem.solve_with(&f, g, &rhs, lambda);
         let inv = f.selected_inverse();
         let mut total = 0.0;
         for i in 0..n {
@@ -875,7 +927,10 @@ fn acceleration_lambda(
         }
         Ok(total / n as f64)
     };
-    let grid: Vec<f64> = (0..=6).map(|k| s0 + 2.0 * k as f64).collect();
+    // From 4 decades lighter than the position choice to 8 heavier: with exact solves the
+    // two choices can be close, and the acceleration's can be the lighter (the ends, where
+    // the bias of a heavy weight grows fastest, count in the mean).
+    let grid: Vec<f64> = (-2..=4).map(|k| s0 + 2.0 * k as f64).collect();
     Ok(Some(grid_then_golden(&grid, 0.1, risk)?))
 }
 

@@ -19,6 +19,9 @@ pub mod batch;
 
 pub mod attribute;
 pub mod detect;
+pub mod generic;
+
+pub use generic::analyze_generic;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3, Vector6};
@@ -169,7 +172,9 @@ pub struct AccelSample {
     /// speed rate; None where the curvature or the tangent is undefined.
     pub normal_part: Option<Vector3<f64>>,
     pub tangential_part: Option<f64>,
-    /// `s`: speed ~ 0, `b`: straight flight (from the curvature history).
+    /// `s`: speed ~ 0, `b`: straight flight (from the curvature history); `w` (generic
+    /// mode): outside a manoeuvre but within 3 smoothing windows of it, where the smoothed
+    /// estimate still carries the burn's blur.
     pub flags: String,
     /// The manoeuvre (index into `manoeuvres`) active at this sample.
     pub manoeuvre: Option<usize>,
@@ -178,12 +183,17 @@ pub struct AccelSample {
 /// Summary of what is left.
 #[derive(Debug, Clone, Serialize)]
 pub struct ResidualSummary {
-    /// RMS of the batch fit's position residual per coordinate, km.
+    /// RMS of the batch fit's position residual per coordinate, km (generic mode: of the
+    /// smoothing fit's).
     pub position_rms_km: f64,
-    /// A-posteriori sigma of unit weight of the batch, km.
+    /// A-posteriori sigma of unit weight of the batch, km (generic mode: the smoothing fit's
+    /// residual sigma).
     pub sigma_post_km: f64,
-    pub batch_iterations: usize,
-    pub batch_parameters: usize,
+    /// Reference-orbit mode only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batch_iterations: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batch_parameters: Option<usize>,
     pub observations: usize,
     /// Outside manoeuvres: RMS and mean of the best-estimate hidden acceleration, RTN km/s^2,
     /// and rms(a / sigma) per axis.
@@ -192,12 +202,34 @@ pub struct ResidualSummary {
     pub accel_rms_over_sigma_rtn: [f64; 3],
 }
 
+/// How the raw estimate and the manoeuvres are obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Smoothing about a fitted orbit of the known model, burns fitted in a batch with the
+    /// orbit ([`analyze_arc`]).
+    ReferenceOrbit,
+    /// The generic smoothing fit alone, burns estimated from the series, O(N)
+    /// ([`analyze_generic`]).
+    Generic,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::ReferenceOrbit => "reference-orbit",
+            Mode::Generic => "generic",
+        }
+    }
+}
+
 /// The analysis of one arc.
 #[derive(Debug, Clone)]
 pub struct ArcAnalysis {
     pub object: String,
     pub frame: String,
     pub origin: Epoch,
+    pub mode: Mode,
     pub samples: Vec<AccelSample>,
     pub curvature: CurvatureHistory,
     pub manoeuvres: Vec<Manoeuvre>,
@@ -576,7 +608,6 @@ pub fn analyze_arc(
             ),
         };
         // The fundamental-equation split of the raw estimate.
-        let cs = &hist.samples[i];
         let ctx = StateContext {
             epoch: e.epoch(i),
             t_s: t[i],
@@ -586,26 +617,8 @@ pub fn analyze_arc(
             arc_km: 0.0,
             angle_rad: 0.0,
         };
-        let a_model = known.acceleration(&ctx);
-        let a_obs = raw.derivatives[i].a;
-        let (mut normal_part, mut tangential_part) = (None, None);
-        if let Some(tan) = cs.tangent {
-            let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
-            let (u, _, _) = solve_body::<1>(
-                &rate,
-                &nalgebra::SVector::<f64, 1>::new(tan.dot(&a_obs)),
-                &a_model,
-                &tol,
-            );
-            tangential_part = Some(u.dot(&tan));
-            if !cs.flag_straight {
-                // Shape rows: the normal-plane projector P = I - t t^T, b = P a_obs (the
-                // observed kappa |v|^2 N).
-                let p = Matrix3::identity() - tan * tan.transpose();
-                let (u, _, _) = solve_body::<3>(&p, &(p * a_obs), &a_model, &tol);
-                normal_part = Some(u);
-            }
-        }
+        let (normal_part, tangential_part) =
+            fundamental_split(known, &ctx, &raw.derivatives[i], &hist.samples[i], &tol);
         samples.push(AccelSample {
             t_s: t[i],
             epoch: e.epoch(i),
@@ -618,7 +631,7 @@ pub fn analyze_arc(
             raw_rtn: raw_rtn[i],
             normal_part,
             tangential_part,
-            flags: cs.flags(),
+            flags: hist.samples[i].flags(),
             manoeuvre: man,
         });
     }
@@ -627,6 +640,7 @@ pub fn analyze_arc(
         object: e.object.clone(),
         frame: e.frame.name.clone(),
         origin: e.origin,
+        mode: Mode::ReferenceOrbit,
         samples,
         curvature: hist,
         manoeuvres,
@@ -872,8 +886,57 @@ fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64)
     }
 }
 
+/// The fundamental-equation split of the raw estimate at one sample: the control that the
+/// observed curvature (normal plane) and the observed speed rate (tangent) each demand
+/// against the known model at the fitted state; None where the tangent, or for the normal
+/// part the curvature, is undefined.
+fn fundamental_split(
+    known: &Dynamics,
+    ctx: &StateContext,
+    d: &Derivatives,
+    cs: &curvature::CurvatureSample,
+    tol: &Tolerance,
+) -> (Option<Vector3<f64>>, Option<f64>) {
+    let Some(tan) = cs.tangent else {
+        return (None, None);
+    };
+    let a_model = known.acceleration(ctx);
+    let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
+    let (u, _, _) = solve_body::<1>(
+        &rate,
+        &nalgebra::SVector::<f64, 1>::new(tan.dot(&d.a)),
+        &a_model,
+        tol,
+    );
+    let tangential = Some(u.dot(&tan));
+    if cs.flag_straight {
+        return (None, tangential);
+    }
+    // Shape rows: the normal-plane projector P = I - t t^T, b = P a_obs (the observed
+    // kappa |v|^2 N).
+    let p = Matrix3::identity() - tan * tan.transpose();
+    let (u, _, _) = solve_body::<3>(&p, &(p * d.a), &a_model, tol);
+    (Some(u), tangential)
+}
+
 fn summarise(sol: &BatchSolution, samples: &[AccelSample]) -> ResidualSummary {
-    let free: Vec<&AccelSample> = samples.iter().filter(|s| s.manoeuvre.is_none()).collect();
+    ResidualSummary {
+        position_rms_km: (sol.sse_km2 / sol.observations as f64).sqrt(),
+        sigma_post_km: sol.sigma_post_km,
+        batch_iterations: Some(sol.iterations),
+        batch_parameters: Some(sol.parameters),
+        observations: sol.observations,
+        ..summarise_samples(samples, |s| s.manoeuvre.is_none())
+    }
+}
+
+/// The acceleration statistics over the samples `keep` accepts, outside manoeuvres (position
+/// fields left at zero).
+fn summarise_samples(
+    samples: &[AccelSample],
+    keep: impl Fn(&AccelSample) -> bool,
+) -> ResidualSummary {
+    let free: Vec<&AccelSample> = samples.iter().filter(|s| keep(s)).collect();
     let k = free.len().max(1) as f64;
     let mut rms = [0.0; 3];
     let mut mean = [0.0; 3];
@@ -886,11 +949,11 @@ fn summarise(sol: &BatchSolution, samples: &[AccelSample]) -> ResidualSummary {
         }
     }
     ResidualSummary {
-        position_rms_km: (sol.sse_km2 / sol.observations as f64).sqrt(),
-        sigma_post_km: sol.sigma_post_km,
-        batch_iterations: sol.iterations,
-        batch_parameters: sol.parameters,
-        observations: sol.observations,
+        position_rms_km: 0.0,
+        sigma_post_km: 0.0,
+        batch_iterations: None,
+        batch_parameters: None,
+        observations: 0,
         accel_rms_rtn_km_s2: rms.map(|x| (x / k).sqrt()),
         accel_mean_rtn_km_s2: mean.map(|x| x / k),
         accel_rms_over_sigma_rtn: ratio.map(|x| (x / k).sqrt()),

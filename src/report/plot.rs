@@ -95,11 +95,50 @@ fn band_extent<'p>(
 
 /// A value (blue line) with its 1-sigma band, from points (t, value, sigma) in the chart's
 /// units.
+/// Buckets of a thinned series (see [`thin`]): twice the plots' width in pixels.
+const THIN_BUCKETS: usize = 2000;
+
+/// The points of a series worth drawing: when it has more than 4 points per bucket, per
+/// bucket of equal x range the first and last points and those holding the minimum and the
+/// maximum of each `keys` value, in their order. A line through them has the full series'
+/// envelope at the plot's resolution, and a 10^6-sample arc plots in a few hundred kB.
+pub fn thin<T: Copy>(points: &[T], x: impl Fn(&T) -> f64, keys: &[&dyn Fn(&T) -> f64]) -> Vec<T> {
+    if points.len() <= 4 * THIN_BUCKETS {
+        return points.to_vec();
+    }
+    let (x0, x1) = (x(&points[0]), x(&points[points.len() - 1]));
+    let width = (x1 - x0) / THIN_BUCKETS as f64;
+    if width.is_nan() || width <= 0.0 {
+        return points.to_vec();
+    }
+    let mut out = Vec::with_capacity(THIN_BUCKETS * (2 + 2 * keys.len()));
+    let mut start = 0;
+    while start < points.len() {
+        let bucket = ((x(&points[start]) - x0) / width).floor();
+        let mut end = start + 1;
+        while end < points.len() && ((x(&points[end]) - x0) / width).floor() <= bucket {
+            end += 1;
+        }
+        let mut pick = vec![start, end - 1];
+        for key in keys {
+            let by = |a: &usize, b: &usize| key(&points[*a]).total_cmp(&key(&points[*b]));
+            pick.extend((start..end).min_by(by));
+            pick.extend((start..end).max_by(by));
+        }
+        pick.sort_unstable();
+        pick.dedup();
+        out.extend(pick.into_iter().map(|i| points[i]));
+        start = end;
+    }
+    out
+}
+
 fn draw_band(
     chart: &mut TimeChart<'_, '_>,
     points: &[(f64, f64, f64)],
     path: &Path,
 ) -> Result<(), OutputError> {
+    let points = &thin(points, |p| p.0, &[&|p| p.1, &|p| p.1 + p.2, &|p| p.1 - p.2]);
     let band: Vec<(f64, f64)> = points
         .iter()
         .map(|p| (p.0, p.1 + p.2))
@@ -254,7 +293,9 @@ pub fn band_panels_svg(
                 let clip = |v: f64| v.clamp(lo, hi);
                 chart
                     .draw_series(LineSeries::new(
-                        arc.iter().map(|p| (p.0 / 3600.0, clip(p.3))),
+                        thin(arc, |p| p.0, &[&|p| p.3])
+                            .iter()
+                            .map(|p| (p.0 / 3600.0, clip(p.3))),
                         RGBColor(150, 150, 150),
                     ))
                     .map_err(|e| plot_err(path, e))?;
@@ -297,4 +338,32 @@ pub fn xy_panels_svg(x_desc: &str, panels: &[XyPanel], path: &Path) -> Result<St
         root.present().map_err(|e| plot_err(path, e))?;
     }
     Ok(svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thinning_keeps_the_envelope_and_the_ends() {
+        // 1e5 samples of a sine with one spike: the thinned series keeps at most
+        // 2 + 2 keys points per bucket, the spike, the ends, and the extremes of the sine
+        // (both within one bucket's step of +-1).
+        let n = 100_000;
+        let mut pts: Vec<(f64, f64)> = (0..n)
+            .map(|i| (i as f64, (i as f64 * 0.001).sin()))
+            .collect();
+        pts[54_321].1 = 7.0;
+        let out = thin(&pts, |p| p.0, &[&|p| p.1]);
+        assert!(out.len() <= THIN_BUCKETS * 4 + 4, "{}", out.len());
+        assert!(out.len() >= THIN_BUCKETS, "{}", out.len());
+        assert_eq!(out.first(), pts.first());
+        assert_eq!(out.last(), pts.last());
+        assert!(out.iter().any(|p| p.1 == 7.0));
+        let lo = out.iter().map(|p| p.1).fold(f64::MAX, f64::min);
+        assert!(lo < -0.999_99, "{lo}");
+        assert!(out.windows(2).all(|w| w[0].0 < w[1].0));
+        // Short series are left alone.
+        assert_eq!(thin(&pts[..100], |p| p.0, &[&|p| p.1]).len(), 100);
+    }
 }

@@ -401,6 +401,18 @@ fn need(o: &Observations, k: usize) -> Result<(), TemplateError> {
     Ok(())
 }
 
+/// Starting points (the lowest-cost ones of the grid) from which Levenberg-Marquardt runs.
+/// Three for most families. The trochoids' cost is multi-modal in the ratio k, and the cost
+/// at a start says little about its basin: on one seed of the family test the five cheapest
+/// epitrochoid starts (a wrong radius split) all went to the cusp h = b at reduced chi^2 1e6,
+/// while a start 8x costlier converged to the truth. They run from every start.
+fn start_trials(kind: Kind) -> usize {
+    match kind {
+        Kind::Hypotrochoid | Kind::Epitrochoid => usize::MAX,
+        _ => 3,
+    }
+}
+
 /// Fits one family.
 pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError> {
     let np = kind.params().len();
@@ -432,7 +444,7 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
         });
     }
     let mut best: Option<(f64, Vec<f64>, bool, usize)> = None;
-    for (_, q0) in cands.into_iter().take(3) {
+    for (_, q0) in cands.into_iter().take(start_trials(kind)) {
         let problem = Problem {
             kind,
             obs: o,

@@ -1,0 +1,872 @@
+//! Generic mode of `analyze`: the hidden acceleration from the generic smoothing fit alone,
+//! with no reference orbit and no batch. Its cost is O(N), so it is the mode for long inputs
+//! (10^5 to 10^6 samples) and a quick first look. It also applies to trajectories that are
+//! not orbits of the known model.
+//!
+//! 1. The raw estimate: the generic P-spline fit ([`crate::fit::fit_generic`], smoothing
+//!    chosen for the acceleration), h = a - a_model(r) per sample with the fit's 1-sigma.
+//! 2. Detection ([`super::detect`]) on h in RTN, with the same false-alarm control as the
+//!    reference-orbit mode, except within [`END_WINDOWS`] windows of the arc's ends, where
+//!    the spline's end effect dominates; a burn there is not searched for.
+//! 3. Each candidate re-estimated as a finite burn, constant in RTN, from the series:
+//!    - Edges. The smoothed acceleration is the true one convolved with the fit's equivalent
+//!      kernel. That kernel is symmetric and integrates to one, so on a burn longer than the
+//!      window T a blurred edge crosses half the plateau at the true edge. Each edge is the
+//!      half-plateau crossing of h projected on the burn's direction, interpolated between
+//!      samples. Its 1-sigma is the projection's sigma over the slope there.
+//!    - Delta-V. The integral of h over the burn widened by 3 T either side (the kernel's
+//!      support), so the blur loses nothing. The 1-sigma follows from the fit's velocity
+//!      sigma at the two ends of the window: the integral of a is a difference of velocities.
+//!      The rotation of RTN during the window adds a term of omega^2 W T sigma_v^2.
+//!    - The mean acceleration is delta-V over the duration. Its covariance, with the edges',
+//!      goes into the same manoeuvre record as the reference mode's; the Wald test uses the
+//!      detector's scale and multiplicity.
+//! 4. Attribution ([`select_series`]): the candidate forces fitted by weighted least squares
+//!    to h outside the manoeuvres. The covariance is a batch-means (block) sandwich, because
+//!    h's errors are correlated over the window: positively at short lags and negatively
+//!    beyond, since their integral is a velocity error. A naive least-squares covariance
+//!    would be wrong in either direction.
+//!
+//! The best estimate per sample is the burn inside manoeuvres and the raw estimate elsewhere;
+//! within 3 windows of a manoeuvre the raw estimate still carries the burn's blur, and those
+//! samples are flagged `w`; within [`END_WINDOWS`] windows of the arc's ends it carries the
+//! spline's end effect, flagged `e`. Both are left out of the residual statistics and of
+//! attribution.
+//! It is less precise than the reference-orbit mode: the raw estimate there uses windows of
+//! up to 10 min against about 4 to 5 min here, and burns are fitted to the positions jointly
+//! with the orbit there.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix5, Vector3};
+use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
+
+use super::attribute::{Attribution, Parameter};
+use super::batch::{Burn, BurnEstimate, Empirical};
+use super::detect::{self, Candidate};
+use super::{
+    AccelSample, AnalyzeSettings, ArcAnalysis, InverseError, Observer, evidence, fundamental_split,
+    manoeuvre, rtn_of, sigma_to_rtn, summarise_samples,
+};
+use crate::curvature;
+use crate::dynamics::local::LocalFrame;
+use crate::dynamics::{Dynamics, StateContext};
+use crate::ephemeris::Ephemeris;
+use crate::fit::fit_generic;
+use crate::fundamental::Tolerance;
+
+/// Windows at either end of the arc that detection does not search (see
+/// [`analyze_generic`]).
+pub const END_WINDOWS: f64 = 2.0;
+
+/// Analyses one arc in generic mode (see the module docs).
+pub fn analyze_generic(
+    e: &Ephemeris,
+    known: &Dynamics,
+    settings: &AnalyzeSettings,
+    observer: &dyn Observer,
+) -> Result<ArcAnalysis, InverseError> {
+    let t = e.times_s();
+    let n = e.len();
+    observer.stage("smoothing fit (generic)");
+    let fit = fit_generic(e, &settings.fit)?;
+    let raw = evidence(e, known, std::slice::from_ref(&fit), None);
+    let frames: Vec<Matrix3<f64>> = raw.derivatives.iter().map(|x| rtn_of(&x.r, &x.v)).collect();
+    let raw_rtn: Vec<Vector3<f64>> = (0..n)
+        .map(|i| frames[i].transpose() * raw.hidden[i])
+        .collect();
+    let raw_sig_rtn: Vec<Vector3<f64>> = (0..n)
+        .map(|i| sigma_to_rtn(&frames[i], &raw.sigma[i]))
+        .collect();
+    // The ends: within END_WINDOWS windows of either end the spline's acceleration leans on
+    // its penalty's null space (quartics) and its bias exceeds the Bayesian sigma. Measured
+    // on 1e6 LEO coast samples at 1 m: both ends, 250 s and 450 s long at a 425 s window,
+    // crossed the threshold. Those samples neither trigger nor calibrate the detector.
+    let (t_first, t_last) = (t[0], t[n - 1]);
+    let end_zone = END_WINDOWS * raw.window_s;
+    let ends: Vec<bool> = t
+        .iter()
+        .map(|x| *x < t_first + end_zone || *x > t_last - end_zone)
+        .collect();
+    let sigma_v: Vec<Vector3<f64>> = (0..n)
+        .map(|i| sigma_to_rtn(&frames[i], &raw.derivatives[i].sigma(1)))
+        .collect();
+    let rate: Vec<f64> = raw
+        .derivatives
+        .iter()
+        .map(|d| d.r.cross(&d.v).norm() / d.r.norm_squared().max(1e-300))
+        .collect();
+    let mut cum = Vec::with_capacity(n);
+    cum.push(Vector3::zeros());
+    for i in 1..n {
+        cum.push(cum[i - 1] + 0.5 * (raw_rtn[i] + raw_rtn[i - 1]) * (t[i] - t[i - 1]));
+    }
+    let series = Series {
+        t: &t,
+        h: &raw_rtn,
+        sigma: &raw_sig_rtn,
+        sigma_v: &sigma_v,
+        rate: &rate,
+        cum: &cum,
+        window_s: raw.window_s,
+    };
+    // Detection on the raw series and on its box averages over 2, 4, 8, ... windows (up to
+    // an eighth of the arc): a long weak burn that no sample shows stands out in the
+    // averages, whose noise is a velocity difference over the box. The false-alarm rate is
+    // shared equally between the scales (Bonferroni).
+    observer.stage("manoeuvre detection");
+    let span = t_last - t_first - 2.0 * end_zone;
+    let mut scales = vec![raw.window_s];
+    while scales.last().copied().unwrap_or(f64::MAX) * 2.0 <= span / 8.0 {
+        scales.push(scales.last().copied().unwrap_or(0.0) * 2.0);
+    }
+    let per_scale = detect::DetectSettings {
+        false_alarm: settings.detect.false_alarm / scales.len() as f64,
+        ..settings.detect.clone()
+    };
+    let mut found: Vec<(Candidate, f64, f64)> = Vec::new();
+    let mut detections = Vec::new();
+    for (j, &len) in scales.iter().enumerate() {
+        let d = if j == 0 {
+            detect::detect(&t, &raw_rtn, &raw_sig_rtn, raw.window_s, &ends, &per_scale)
+        } else {
+            let (hb, sb, exclude) = series.boxed(len, end_zone);
+            detect::detect(&t, &hb, &sb, len, &exclude, &per_scale)
+        };
+        for c in &d.candidates {
+            // A coarser scale adds only what the finer ones did not find (widened by its box).
+            let seen = found
+                .iter()
+                .any(|(f, ..)| c.start_s <= f.stop_s + len && c.stop_s >= f.start_s - len);
+            if !seen {
+                found.push((c.clone(), d.tests * scales.len() as f64, d.scale));
+            }
+        }
+        detections.push(d);
+    }
+    found.sort_by(|a, b| a.0.start_s.total_cmp(&b.0.start_s));
+    let mut burns: Vec<(BurnEstimate, f64, f64)> = Vec::new();
+    for (k, (c, tests, scale)) in found.iter().enumerate() {
+        // The burn's samples may not reach into its neighbours' halves.
+        let lo = if k == 0 {
+            0
+        } else {
+            (found[k - 1].0.last + c.first).div_ceil(2)
+        };
+        let hi = match found.get(k + 1) {
+            Some(next) => (c.last + next.0.first) / 2,
+            None => n - 1,
+        };
+        let null = NullIntegrals {
+            busy: found
+                .iter()
+                .map(|(f, ..)| {
+                    (
+                        f.start_s - 4.0 * raw.window_s,
+                        f.stop_s + 4.0 * raw.window_s,
+                    )
+                })
+                .collect(),
+            from_s: t_first + end_zone,
+            to_s: t_last - end_zone,
+        };
+        // The detector's test, at the false-alarm level shared by the scales, is the test of
+        // a manoeuvre here; the Wald test of the estimated burn is reported with it. (Its
+        // delta-V sigma allows for the model's errors integrated over the burn's window, which
+        // can exceed the burn while the burn's edges stand out sharply: the ISS reboost
+        // against a degree-8 field.)
+        if let Some(b) = series_burn(&series, c, lo, hi, *scale, &null) {
+            let (w, _) = super::wald(&b, *tests, *scale);
+            if w.is_finite() {
+                burns.push((b, *tests, *scale));
+            }
+        }
+    }
+    let manoeuvres: Vec<_> = burns
+        .iter()
+        .map(|(b, tests, scale)| manoeuvre(e, b, *tests, *scale))
+        .collect();
+    let burns: Vec<BurnEstimate> = burns.into_iter().map(|x| x.0).collect();
+    // Attribution outside the manoeuvres, widened by the kernel's support.
+    observer.stage("attribution");
+    let margin = 3.0 * raw.window_s;
+    let near: Vec<bool> = t
+        .iter()
+        .map(|x| {
+            burns
+                .iter()
+                .any(|b| *x >= b.burn.start_s - margin && *x <= b.burn.stop_s + margin)
+        })
+        .collect();
+    let free: Vec<bool> = (0..n).map(|i| !near[i] && !ends[i]).collect();
+    let contexts = |i: usize| StateContext {
+        epoch: e.epoch(i),
+        t_s: t[i],
+        r: raw.derivatives[i].r,
+        v: raw.derivatives[i].v,
+        mass_kg: 1000.0,
+        arc_km: 0.0,
+        angle_rad: 0.0,
+    };
+    let candidates: Vec<Empirical> = settings
+        .candidates
+        .iter()
+        .copied()
+        .filter(|m| !settings.forced.contains(m))
+        .filter(|m| {
+            *m != Empirical::Drag
+                || raw
+                    .derivatives
+                    .iter()
+                    .any(|x| x.r.norm() - crate::dynamics::R_EARTH < 1500.0)
+        })
+        .collect();
+    let attribution = select_series(
+        &SeriesFit {
+            t: &t,
+            h: &raw.hidden,
+            sigma: &raw.sigma,
+            free: &free,
+            block_s: (4.0 * raw.window_s).max(10.0 * e.step_stats().map_or(1.0, |s| s.median_s)),
+        },
+        &contexts,
+        &settings.forced,
+        &candidates,
+        settings.attribution_level,
+    );
+    observer.stage("curvature");
+    let hist = curvature::from_derivatives(&e.object, &e.frame.name, &raw.derivatives);
+    let tol = Tolerance::default();
+    let mut samples = Vec::with_capacity(n);
+    for i in 0..n {
+        let m = frames[i];
+        let man = burns
+            .iter()
+            .position(|b| t[i] >= b.burn.start_s && t[i] <= b.burn.stop_s);
+        let (a, sigma) = match man {
+            Some(k) => {
+                let b = &burns[k];
+                (
+                    m * Vector3::from(b.burn.accel_km_s2),
+                    sigma_from_rtn(&m, &Vector3::from(b.sigma_accel_km_s2)),
+                )
+            }
+            None => (raw.hidden[i], raw.sigma[i]),
+        };
+        let (normal_part, tangential_part) = fundamental_split(
+            known,
+            &contexts(i),
+            &raw.derivatives[i],
+            &hist.samples[i],
+            &tol,
+        );
+        samples.push(AccelSample {
+            t_s: t[i],
+            epoch: e.epoch(i),
+            a,
+            sigma,
+            rtn: m.transpose() * a,
+            sigma_rtn: sigma_to_rtn(&m, &sigma),
+            raw: raw.hidden[i],
+            raw_sigma: raw.sigma[i],
+            raw_rtn: raw_rtn[i],
+            normal_part,
+            tangential_part,
+            flags: {
+                let mut f = hist.samples[i].flags();
+                if man.is_none() && near[i] {
+                    f.push('w');
+                }
+                if ends[i] {
+                    f.push('e');
+                }
+                f
+            },
+            manoeuvre: man,
+        });
+    }
+    let mut residual = summarise_samples(&samples, |s| {
+        s.manoeuvre.is_none() && !s.flags.contains('w') && !s.flags.contains('e')
+    });
+    residual.position_rms_km = fit.noise.residual_sigma_km;
+    residual.sigma_post_km = fit.noise.residual_sigma_km;
+    residual.observations = 3 * n;
+    Ok(ArcAnalysis {
+        object: e.object.clone(),
+        frame: e.frame.name.clone(),
+        origin: e.origin,
+        mode: super::Mode::Generic,
+        samples,
+        curvature: hist,
+        manoeuvres,
+        attribution,
+        detection: detections,
+        noise: raw.noise,
+        residual,
+        segments_s: Vec::new(),
+        window_s: raw.window_s,
+    })
+}
+
+/// Per-axis sigmas of a vector given in RTN, in the inertial axes (m the RTN axes).
+fn sigma_from_rtn(m: &Matrix3<f64>, s: &Vector3<f64>) -> Vector3<f64> {
+    sigma_to_rtn(&m.transpose(), s)
+}
+
+/// The RTN series a burn is estimated from.
+struct Series<'a> {
+    t: &'a [f64],
+    /// Hidden acceleration and its 1-sigma, RTN.
+    h: &'a [Vector3<f64>],
+    sigma: &'a [Vector3<f64>],
+    /// 1-sigma of the fitted velocity, RTN.
+    sigma_v: &'a [Vector3<f64>],
+    /// Angular rate of the RTN frame, |r x v| / r^2, rad/s.
+    rate: &'a [f64],
+    /// Running integral of h (trapezoid), km/s.
+    cum: &'a [Vector3<f64>],
+    window_s: f64,
+}
+
+impl Series<'_> {
+    /// The running integral at time `x` (linear between samples, clamped to the arc).
+    fn cum_at(&self, x: f64) -> Vector3<f64> {
+        let n = self.t.len();
+        let k = self.t.partition_point(|v| *v <= x);
+        if k == 0 {
+            return self.cum[0];
+        }
+        if k >= n {
+            return self.cum[n - 1];
+        }
+        let f = (x - self.t[k - 1]) / (self.t[k] - self.t[k - 1]);
+        self.cum[k - 1] + f * (self.cum[k] - self.cum[k - 1])
+    }
+
+    /// Variance per axis of the integral of h between samples `a` and `b`: the velocity
+    /// errors at both ends, plus the rotation of RTN over the span (omega^2 span T sigma_v^2).
+    fn integral_variance(&self, a: usize, b: usize) -> Vector3<f64> {
+        let (va, vb) = (
+            self.sigma_v[a].component_mul(&self.sigma_v[a]),
+            self.sigma_v[b].component_mul(&self.sigma_v[b]),
+        );
+        let w = 0.5 * (self.rate[a] + self.rate[b]);
+        let span = (self.t[b] - self.t[a]).abs();
+        va + vb + 0.5 * (va + vb) * (w * w * span * self.window_s)
+    }
+
+    /// The box average of h over `len` seconds centred on each sample, its 1-sigma per axis,
+    /// and which samples are excluded (the box reaches within `end_zone` of an end).
+    fn boxed(&self, len: f64, end_zone: f64) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<bool>) {
+        let n = self.t.len();
+        let (lo_t, hi_t) = (self.t[0] + end_zone, self.t[n - 1] - end_zone);
+        let mut h = Vec::with_capacity(n);
+        let mut sd = Vec::with_capacity(n);
+        let mut exclude = Vec::with_capacity(n);
+        for i in 0..n {
+            let (a, b) = (self.t[i] - 0.5 * len, self.t[i] + 0.5 * len);
+            h.push((self.cum_at(b) - self.cum_at(a)) / len);
+            let ia = self.t.partition_point(|v| *v < a).min(n - 1);
+            let ib = self.t.partition_point(|v| *v < b).min(n - 1);
+            sd.push(self.integral_variance(ia, ib).map(f64::sqrt) / len);
+            exclude.push(a < lo_t || b > hi_t);
+        }
+        (h, sd, exclude)
+    }
+}
+
+/// Where the scatter of the integral of h over burn-free stretches is measured.
+struct NullIntegrals {
+    /// Candidate intervals widened by 4 windows.
+    busy: Vec<(f64, f64)>,
+    /// The searched part of the arc.
+    from_s: f64,
+    to_s: f64,
+}
+
+impl NullIntegrals {
+    /// Per axis, the mean square of the integral of h over consecutive stretches of `len`
+    /// seconds clear of every candidate: the variance of a burn's delta-V from everything
+    /// but the burn. None with fewer than 4 such stretches.
+    fn variance(&self, s: &Series, len: f64) -> Option<Vector3<f64>> {
+        let mut sum = Vector3::zeros();
+        let mut count = 0usize;
+        let mut a = self.from_s;
+        while a + len <= self.to_s {
+            let b = a + len;
+            match self.busy.iter().find(|(x, y)| a < *y && b > *x) {
+                Some((_, y)) => a = a.max(*y),
+                None => {
+                    let d = s.cum_at(b) - s.cum_at(a);
+                    sum += d.component_mul(&d);
+                    count += 1;
+                    a = b;
+                }
+            }
+        }
+        (count >= 4).then(|| sum / count as f64)
+    }
+}
+
+/// The half-plateau crossing between sample `i` (above `half`) and its neighbour `j`
+/// (below) of the series `p` with 1-sigma `sp`: its time and 1-sigma.
+fn crossing(t: &[f64], p: &[f64], sp: &[f64], i: usize, j: usize, half: f64) -> (f64, f64) {
+    let (pi, pj) = (p[i], p[j]);
+    let f = ((pi - half) / (pi - pj)).clamp(0.0, 1.0);
+    let tc = t[i] + f * (t[j] - t[i]);
+    let slope = ((pi - pj) / (t[j] - t[i])).abs();
+    let sigma_p = (1.0 - f) * sp[i] + f * sp[j];
+    (tc, sigma_p / slope.max(1e-300))
+}
+
+/// Plateau-to-noise ratio the edge search asks of its series (see [`series_burn`]).
+const EDGE_SNR: f64 = 30.0;
+
+/// A candidate as a finite burn constant in RTN, on samples `lo..=hi` at most (see the
+/// module docs). None when the series gives no plateau or no duration.
+///
+/// The edges are searched on the projection of h on the burn's direction, box-averaged over
+/// M seconds: the shortest of 0, T, 2T, 4T, ... (at most half the guessed duration) whose
+/// plateau stands EDGE_SNR sigmas above the noise. A box is symmetric, so the half-plateau
+/// crossings stay at the edges; it only widens the blur.
+fn series_burn(
+    s: &Series,
+    c: &Candidate,
+    lo: usize,
+    hi: usize,
+    scale: f64,
+    null: &NullIntegrals,
+) -> Option<BurnEstimate> {
+    let mean = Vector3::from(c.mean_rtn);
+    let dir = mean.try_normalize(0.0)?;
+    let n = s.t.len();
+    let raw_p: Vec<f64> = s.h.iter().map(|x| x.dot(&dir)).collect();
+    let raw_sp: Vec<f64> = s
+        .sigma
+        .iter()
+        .map(|x| dir.component_mul(x).norm())
+        .collect();
+    let median_of = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let guess = mean.norm();
+    let duration_guess = (c.stop_s - c.start_s).max(s.window_s);
+    let mut width = 0.0;
+    let noise_raw = median_of(&mut raw_sp[c.first..=c.last].to_vec());
+    if guess < EDGE_SNR * noise_raw {
+        let sv = median_of(
+            &mut (c.first..=c.last)
+                .map(|k| dir.component_mul(&s.sigma_v[k]).norm())
+                .collect(),
+        );
+        let mut m = s.window_s;
+        while m <= 0.5 * duration_guess {
+            width = m;
+            if guess >= EDGE_SNR * std::f64::consts::SQRT_2 * sv / m {
+                break;
+            }
+            m *= 2.0;
+        }
+    }
+    let (p, sp): (Vec<f64>, Vec<f64>) = if width > 0.0 {
+        let (hb, sb, _) = s.boxed(width, 0.0);
+        (
+            hb.iter().map(|x| x.dot(&dir)).collect(),
+            sb.iter().map(|x| dir.component_mul(x).norm()).collect(),
+        )
+    } else {
+        (raw_p, raw_sp)
+    };
+    let blur = s.window_s + width;
+    // The plateau: the median of the projection over the guessed interval; then again over
+    // the interval between the edges, less the blur at either end, when there is one.
+    let median = |a: usize, b: usize| median_of(&mut p[a..=b].to_vec());
+    let mut level = median(c.first, c.last);
+    let mut edges = None;
+    for _ in 0..3 {
+        if level <= 0.0 {
+            return None;
+        }
+        let half = 0.5 * level;
+        let peak = (c.first..=c.last).max_by(|a, b| p[*a].total_cmp(&p[*b]))?;
+        let (mut a, mut b) = (peak, peak);
+        while a > lo && p[a - 1] > half {
+            a -= 1;
+        }
+        while b < hi && p[b + 1] > half {
+            b += 1;
+        }
+        // An edge that reaches the bound (the arc's end, or half-way to the next candidate)
+        // is held there.
+        let start = if a > lo {
+            (crossing(s.t, &p, &sp, a, a - 1, half), true)
+        } else {
+            ((s.t[a], 0.0), false)
+        };
+        let stop = if b < hi {
+            (crossing(s.t, &p, &sp, b, b + 1, half), true)
+        } else {
+            ((s.t[b], 0.0), false)
+        };
+        edges = Some((start, stop));
+        let (t0, t1) = (start.0.0 + blur, stop.0.0 - blur);
+        let ia = s.t.partition_point(|x| *x < t0);
+        let ib = s.t.partition_point(|x| *x <= t1);
+        if ib > ia + 2 {
+            level = median(ia, ib - 1);
+        } else {
+            break;
+        }
+    }
+    let (((t0, s0), start_fitted), ((t1, s1), stop_fitted)) = edges?;
+    let duration = t1 - t0;
+    if duration.is_nan() || duration <= 0.0 {
+        return None;
+    }
+    // The edges' sigmas: scaled by the detector's factor (the series' scatter over its formal
+    // sigma); and a burn shorter than the window is not resolved: its half-plateau width is
+    // the window's, and each edge is uncertain by half the difference.
+    let unresolved = (0.5 * (s.window_s - duration)).max(0.0);
+    let s0 = (s0 * scale.sqrt()).max(unresolved);
+    let s1 = (s1 * scale.sqrt()).max(unresolved);
+    // Delta-V: the integral of h over the burn widened by 3 windows, within lo..=hi.
+    let w = 3.0 * s.window_s;
+    let ia = s.t.partition_point(|x| *x < t0 - w).max(lo);
+    let ib = (s.t.partition_point(|x| *x <= t1 + w).saturating_sub(1)).min(hi);
+    if ib <= ia || ib >= n {
+        return None;
+    }
+    let dv = s.cum[ib] - s.cum[ia];
+    // The formal variance, or the scatter of the same integral over burn-free stretches of
+    // the arc when that is larger (model errors integrate too: on the ISS ephemeris against a
+    // degree-8 field the scatter is the larger).
+    let formal = s.integral_variance(ia, ib);
+    let var_dv = match null.variance(s, s.t[ib] - s.t[ia]) {
+        Some(v) => formal.zip_map(&v, f64::max),
+        None => formal,
+    };
+    let a = dv / duration;
+    // Covariance of (a, start, stop): a = dv / (stop - start).
+    let mut cov = Matrix5::zeros();
+    let var_dur = s0 * s0 + s1 * s1;
+    for r in 0..3 {
+        for q in 0..3 {
+            cov[(r, q)] = a[r] * a[q] * var_dur / (duration * duration);
+        }
+        cov[(r, r)] += var_dv[r] / (duration * duration);
+        cov[(r, 3)] = a[r] / duration * s0 * s0;
+        cov[(3, r)] = cov[(r, 3)];
+        cov[(r, 4)] = -a[r] / duration * s1 * s1;
+        cov[(4, r)] = cov[(r, 4)];
+    }
+    cov[(3, 3)] = s0 * s0;
+    cov[(4, 4)] = s1 * s1;
+    Some(BurnEstimate {
+        burn: Burn {
+            start_s: t0,
+            stop_s: t1,
+            frame: LocalFrame::Rtn,
+            accel_km_s2: [a.x, a.y, a.z],
+        },
+        sigma_accel_km_s2: [0, 1, 2].map(|k| cov[(k, k)].sqrt()),
+        sigma_start_s: s0,
+        sigma_stop_s: s1,
+        covariance: cov,
+        joint_covariance: None,
+        start_fitted,
+        stop_fitted,
+    })
+}
+
+/// The series that attribution fits: hidden acceleration h and its 1-sigma per sample
+/// (inertial axes), which samples are free of manoeuvres, and the block length of the
+/// batch-means covariance.
+pub struct SeriesFit<'a> {
+    pub t: &'a [f64],
+    pub h: &'a [Vector3<f64>],
+    pub sigma: &'a [Vector3<f64>],
+    pub free: &'a [bool],
+    pub block_s: f64,
+}
+
+/// Per block of the series: X^T X and X^T y of the whitened rows, over every parameter of
+/// `models`.
+struct Blocks {
+    xtx: Vec<DMatrix<f64>>,
+    xty: Vec<DVector<f64>>,
+}
+
+fn accumulate(s: &SeriesFit, ctx: &dyn Fn(usize) -> StateContext, models: &[Empirical]) -> Blocks {
+    let p: usize = models.iter().map(|m| m.count()).sum();
+    let mut out = Blocks {
+        xtx: Vec::new(),
+        xty: Vec::new(),
+    };
+    let mut current: Option<i64> = None;
+    let t0 = s.t.first().copied().unwrap_or(0.0);
+    let mut basis = Vec::with_capacity(p);
+    for i in 0..s.t.len() {
+        if !s.free[i] {
+            continue;
+        }
+        let b = ((s.t[i] - t0) / s.block_s).floor() as i64;
+        if current != Some(b) {
+            current = Some(b);
+            out.xtx.push(DMatrix::zeros(p, p));
+            out.xty.push(DVector::zeros(p));
+        }
+        let c = ctx(i);
+        basis.clear();
+        for m in models {
+            m.basis(&c, &mut basis);
+        }
+        let k = out.xty.len() - 1;
+        for axis in 0..3 {
+            let w = 1.0 / s.sigma[i][axis].max(1e-300);
+            let y = s.h[i][axis] * w;
+            for a in 0..p {
+                let xa = basis[a][axis] * w;
+                out.xty[k][a] += xa * y;
+                for q in 0..=a {
+                    out.xtx[k][(a, q)] += xa * basis[q][axis] * w;
+                }
+            }
+        }
+    }
+    for m in &mut out.xtx {
+        for a in 0..p {
+            for q in 0..a {
+                m[(q, a)] = m[(a, q)];
+            }
+        }
+    }
+    out
+}
+
+/// A fit of the parameters `cols` (indices into the accumulated set): estimates and their
+/// sandwich covariance. None when the normal matrix is singular.
+struct SubFit {
+    beta: DVector<f64>,
+    cov: DMatrix<f64>,
+}
+
+fn sub_fit(b: &Blocks, cols: &[usize]) -> Option<SubFit> {
+    let p = cols.len();
+    let nb = b.xty.len();
+    let pick = |m: &DMatrix<f64>| DMatrix::from_fn(p, p, |r, c| m[(cols[r], cols[c])]);
+    let pickv = |v: &DVector<f64>| DVector::from_fn(p, |r, _| v[cols[r]]);
+    let a: DMatrix<f64> = b
+        .xtx
+        .iter()
+        .map(pick)
+        .fold(DMatrix::zeros(p, p), |x, y| x + y);
+    let g: DVector<f64> = b
+        .xty
+        .iter()
+        .map(pickv)
+        .fold(DVector::zeros(p), |x, y| x + y);
+    let chol = a.clone().cholesky()?;
+    let beta = chol.solve(&g);
+    let mut meat = DMatrix::zeros(p, p);
+    for k in 0..nb {
+        let score = pickv(&b.xty[k]) - pick(&b.xtx[k]) * &beta;
+        meat += &score * score.transpose();
+    }
+    if nb > p {
+        meat *= nb as f64 / (nb - p) as f64;
+    }
+    let ainv = chol.inverse();
+    let cov = &ainv * meat * &ainv;
+    Some(SubFit { beta, cov })
+}
+
+/// Forward selection of force models fitted to the series (generic mode): a candidate
+/// enters when its Wald test W with the batch-means covariance, as Hotelling's T^2 scaled to
+/// F(k, nb - p - k + 1) with nb blocks and p parameters in the enlarged model, has a p-value
+/// below `level`, and it lowers the BIC: Delta BIC = k ln nb - W, the Wald statistic
+/// standing for the likelihood ratio under the sandwich covariance and the blocks for the
+/// independent observations. (A BIC from the weighted SSE would weigh the candidate against
+/// the per-sample noise, most of which lies at periods shorter than the window and says
+/// nothing about a slow force.) The best such candidate enters first.
+pub fn select_series(
+    s: &SeriesFit,
+    ctx: &dyn Fn(usize) -> StateContext,
+    forced: &[Empirical],
+    candidates: &[Empirical],
+    level: f64,
+) -> Vec<Attribution> {
+    let mut models: Vec<Empirical> = forced.to_vec();
+    models.extend(candidates.iter().filter(|m| !forced.contains(m)));
+    let blocks = accumulate(s, ctx, &models);
+    let nb = blocks.xty.len();
+    let mut offsets = Vec::with_capacity(models.len());
+    let mut o = 0;
+    for m in &models {
+        offsets.push(o);
+        o += m.count();
+    }
+    let cols_of = |set: &[Empirical]| -> Vec<usize> {
+        set.iter()
+            .flat_map(|m| {
+                let k = models.iter().position(|x| x == m).expect("accumulated");
+                offsets[k]..offsets[k] + m.count()
+            })
+            .collect()
+    };
+    let untestable = |m: Empirical, why: String| Attribution {
+        model: m.name().to_string(),
+        parameters: Vec::new(),
+        f_statistic: 0.0,
+        df_numerator: m.count(),
+        df_denominator: 0,
+        p_value: 1.0,
+        delta_bic: 0.0,
+        retained: false,
+        note: Some(why),
+    };
+    let params = |f: &SubFit, cols: &[usize], m: Empirical, dof: f64| -> Vec<Parameter> {
+        let tq = StudentsT::new(0.0, 1.0, dof.max(1.0))
+            .map(|d| d.inverse_cdf(0.975))
+            .unwrap_or(1.96);
+        let first = cols_of(&[m])[0];
+        let at = cols.iter().position(|c| *c == first).expect("in the fit");
+        m.parameters()
+            .iter()
+            .enumerate()
+            .map(|(j, (name, unit))| {
+                let v = f.beta[at + j];
+                let sd = f.cov[(at + j, at + j)].max(0.0).sqrt();
+                Parameter {
+                    name: name.to_string(),
+                    unit: unit.to_string(),
+                    value: v,
+                    sigma: sd,
+                    ci95: [v - tq * sd, v + tq * sd],
+                }
+            })
+            .collect()
+    };
+    let mut current: Vec<Empirical> = forced.to_vec();
+    let mut records: Vec<(Empirical, Attribution)> = Vec::new();
+    let mut remaining: Vec<Empirical> = candidates
+        .iter()
+        .copied()
+        .filter(|m| !forced.contains(m))
+        .collect();
+    let mut base = sub_fit(&blocks, &cols_of(&current));
+    loop {
+        let mut scored: Vec<(Empirical, Attribution, Option<SubFit>)> = Vec::new();
+        for &m in &remaining {
+            let mut set = current.clone();
+            set.push(m);
+            let cols = cols_of(&set);
+            let p = cols.len();
+            let k = m.count();
+            if nb < p + k + 2 {
+                scored.push((
+                    m,
+                    untestable(
+                        m,
+                        format!(
+                            "{nb} blocks of {:.0} s cannot test {p} parameters (the arc is too short for generic-mode attribution)",
+                            s.block_s
+                        ),
+                    ),
+                    None,
+                ));
+                continue;
+            }
+            let Some(f) = sub_fit(&blocks, &cols) else {
+                scored.push((
+                    m,
+                    untestable(m, "its parameters are not separable from the others' on this arc (singular normal matrix)".into()),
+                    None,
+                ));
+                continue;
+            };
+            let at = cols.len() - k;
+            let bm = f.beta.rows(at, k).into_owned();
+            let cm = f.cov.view((at, at), (k, k)).into_owned();
+            let w = cm
+                .clone()
+                .cholesky()
+                .map(|c| bm.dot(&c.solve(&bm)))
+                .unwrap_or(0.0);
+            let nu = (nb - p) as f64;
+            let df2 = nu - k as f64 + 1.0;
+            let fstat = w * df2 / (nu * k as f64);
+            let pv = FisherSnedecor::new(k as f64, df2)
+                .map(|d| d.sf(fstat))
+                .unwrap_or(1.0);
+            let a = Attribution {
+                model: m.name().to_string(),
+                parameters: params(&f, &cols, m, nu),
+                f_statistic: fstat,
+                df_numerator: k,
+                df_denominator: df2 as usize,
+                p_value: pv,
+                delta_bic: k as f64 * (nb as f64).ln() - w,
+                retained: false,
+                note: None,
+            };
+            scored.push((m, a, Some(f)));
+        }
+        let pick = scored
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, a, f))| f.is_some() && a.p_value < level && a.delta_bic < 0.0)
+            .min_by(|a, b| a.1.1.p_value.total_cmp(&b.1.1.p_value))
+            .map(|(i, _)| i);
+        let done = pick.is_none();
+        if let Some(i) = pick {
+            let (m, mut a, f) = scored.swap_remove(i);
+            a.retained = true;
+            current.push(m);
+            remaining.retain(|x| *x != m);
+            records.retain(|(x, _)| *x != m);
+            records.push((m, a));
+            base = f;
+        }
+        for (m, a, _) in scored {
+            records.retain(|(x, _)| *x != m);
+            records.push((m, a));
+        }
+        if done || remaining.is_empty() {
+            break;
+        }
+    }
+    // Retained models report their values from the final joint fit; forced ones too.
+    if let Some(f) = &base {
+        let cols = cols_of(&current);
+        let dof = nb as f64 - cols.len() as f64;
+        for (m, a) in records.iter_mut() {
+            if a.retained {
+                a.parameters = params(f, &cols, *m, dof);
+            }
+        }
+        for m in forced {
+            records.push((
+                *m,
+                Attribution {
+                    model: m.name().to_string(),
+                    parameters: params(f, &cols, *m, dof),
+                    f_statistic: 0.0,
+                    df_numerator: m.count(),
+                    df_denominator: 0,
+                    p_value: 0.0,
+                    delta_bic: 0.0,
+                    retained: true,
+                    note: Some("named in the model: always estimated".into()),
+                },
+            ));
+        }
+    }
+    let mut out = Vec::new();
+    for c in forced.iter().chain(candidates) {
+        if let Some((_, a)) = records.iter().find(|(m, _)| m == c)
+            && !out.iter().any(|x: &Attribution| x.model == a.model)
+        {
+            out.push(a.clone());
+        }
+    }
+    out
+}
