@@ -120,36 +120,18 @@ fn main() {
         "(DOP853 with variational equations). Only the residual is smoothed. Its weight is the"
     );
     println!("position optimum, capped so that the effective window stays at 600 s or less.\n");
-    println!(
-        "How to read it. The noise estimate (k-th differences, MAD) comes within about 1.5 % of the"
-    );
-    println!(
-        "truth. Generic mode: the weight chosen for the acceleration gives windows of 4 to 5 minutes."
-    );
-    println!(
-        "The error sits at that window's noise bound (ratio near 1), and the generic-mode goal for"
-    );
-    println!(
-        "1 m at 10 s (1e-7 km/s^2 interior, 5e-7 overall) holds on these 6-hour arcs. Reference-orbit"
-    );
-    println!(
-        "mode: the coast arc's error is below the bound at windows of about 10 minutes (the window"
-    );
-    println!(
-        "is capped at 600 s on subsampled sigmas; T here counts the ends' larger sigmas too). The"
-    );
-    println!(
-        "issue's target, within 2x of the bound at 10 minutes or shorter, is met. On the thrust arc"
-    );
-    println!(
-        "the residual carries the burn, the position optimum is shorter than the cap, and the burn"
-    );
-    println!(
-        "edges at 1 h and 4 h are smeared over that window; the analysis stage's change-point"
-    );
-    println!("detection is the remedy. In both modes the reported sigmas are conservative:");
-    println!(
-        "rms(error/sigma) comes out at 0.6 to 0.85, under the issue's 0.8-1.25 band, because the"
-    );
-    println!("Bayesian variance also counts the prior's allowance for bias.");
+    let text = "How to read it. The noise estimate (k-th differences, MAD) comes within about \
+1.5 % of the truth. Generic mode: the weight chosen for the acceleration gives windows of \
+4.4 minutes at 1 m and 6.4 minutes at 10 m. In the interior the error is 0.8 of that window's \
+bound; the ends, where the spline's derivatives lean on its penalty, bring the whole arc to \
+1.5 to 1.6 times the bound. The generic-mode goal for 1 m at 10 s (1e-7 km/s^2 interior, 5e-7 \
+overall) holds on these 6-hour arcs, and rms(error/sigma) is 0.99 to 1.02. Reference-orbit \
+mode: the coast arc's error is within 1.1 of the bound at windows of 10 minutes (the window \
+is capped at 600 s on subsampled sigmas; T here counts the ends' larger sigmas too), which \
+meets the issue's target, within 2x of the bound at 10 minutes or shorter. On the thrust \
+arc at 1 m the residual carries the burn, and at the capped window its edges at 1 h and 4 h \
+are smeared: the error is 1.8 times the bound and rms(error/sigma) 1.31, the burn's blur, \
+which the sigma does not count. The analysis stage fits the burn itself (analyze-accuracy.md). \
+Everywhere else rms(error/sigma) is 0.92 to 1.14, inside the issue's 0.8-1.25 band.";
+    println!("{text}");
 }

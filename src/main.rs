@@ -1409,6 +1409,14 @@ fn gte(args: &GteArgs) -> Result<(), Error> {
 }
 
 fn main() -> ExitCode {
+    // Rust ignores SIGPIPE, so printing into a closed pipe (`kappa ... | head`) would panic in
+    // println!. The default action ends the process quietly, as for other Unix tools; output
+    // files are written before the summary, each complete or not at all.
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to its default before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Inspect(a) => inspect(a),

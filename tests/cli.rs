@@ -913,3 +913,28 @@ fn template_fit_show_match_and_use_as_constraint() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn a_closed_stdout_ends_quietly_without_a_panic() {
+    // `kappa control ... | head -c 1`: head closes the pipe after one byte, and kappa's
+    // summary lines then go nowhere. The process must end (SIGPIPE, as other Unix tools)
+    // without a panic message.
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scenario = root.join("fixtures/paper/geo-cluster-150m.toml");
+    let script = format!(
+        "'{}' control '{}' --out t.csv --control c.csv | head -c 1 > /dev/null",
+        kappa_bin().display(),
+        scenario.display()
+    );
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(&script)
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let err = text(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    // The outputs were written before the summary.
+    assert!(dir.path().join("t.csv").exists() && dir.path().join("c.csv").exists());
+}

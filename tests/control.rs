@@ -416,3 +416,79 @@ fn the_hill_frame_rendezvous_sequence_runs_its_phases() {
         "{err}"
     );
 }
+
+#[test]
+fn the_geo_cluster_rings_cost_the_closed_form_delta_v_per_day() {
+    // The paper's Table 9 cluster, one satellite per ring (fixtures/paper/geo-cluster-*.toml):
+    // a circle of radius R about the node, in a disk tilted phi from the y-z plane (normal
+    // towards 30 deg N), turning at the node's mean motion n. Along that circle the
+    // Clohessy-Wiltshire control is u = n^2 R (sin(nt) (2 + 4 sin phi), -cos(nt) (1 + 2 sin
+    // phi), 0), so the day's delta-V is n^2 R times the integral of its norm. The exact
+    // relative dynamics differ from CW by ~R / a = 4e-6; the integration and the Baumgarte
+    // terms by far less: 1e-4 allowed. The cost is linear in R.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let n = (kappa::dynamics::MU_EARTH / 42_164.17f64.powi(3)).sqrt();
+    let re = kappa::dynamics::R_EARTH;
+    let phi = (re * 0.5).atan2(42_164.17 - re * 30f64.to_radians().cos());
+    let (a, b) = (2.0 + 4.0 * phi.sin(), 1.0 + 2.0 * phi.sin());
+    // Simpson's rule on 20000 intervals over one day.
+    let m = 20_000;
+    let h = 86_400.0 / m as f64;
+    let integral: f64 = (0..=m)
+        .map(|k| {
+            let t = k as f64 * h;
+            let w = if k == 0 || k == m {
+                1.0
+            } else if k % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
+            w * ((a * (n * t).sin()).powi(2) + (b * (n * t).cos()).powi(2)).sqrt()
+        })
+        .sum::<f64>()
+        * h
+        / 3.0;
+    let mut per_metre = Vec::new();
+    for ring in [50, 100, 150] {
+        let path = root.join(format!("fixtures/paper/geo-cluster-{ring}m.toml"));
+        let run = run_controlled(&path, &std::fs::read_to_string(&path).unwrap()).unwrap();
+        let dv = *run.delta_v_km_s.last().unwrap();
+        let r_km = ring as f64 * 1e-3;
+        let expected = n * n * r_km * integral;
+        assert!(
+            (dv / expected - 1.0).abs() < 1e-4,
+            "ring {ring} m: {dv:e} km/s vs closed form {expected:e}"
+        );
+        per_metre.push(dv / ring as f64);
+    }
+    assert!(
+        (per_metre[2] / per_metre[0] - 1.0).abs() < 1e-4,
+        "{per_metre:?}"
+    );
+    // J2 and SRP act on the node and the satellites alike; what differs is their change
+    // across the ring. For J2: |a_J2(node + d) - a_J2(node)| with |d| = 150 m, over a day,
+    // is below 1e-4 of the outer ring's cost. (SRP on identical satellites differs only
+    // with their orientation to the Sun, which the paper does not give.)
+    let zonal = Zonal::new(2);
+    let node = nalgebra::Vector3::new(42_164.17, 0.0, 0.0);
+    let ctx = |r: nalgebra::Vector3<f64>| StateContext {
+        epoch: hifitime::Epoch::from_gregorian_utc_at_midnight(2024, 3, 1),
+        t_s: 0.0,
+        r,
+        v: nalgebra::Vector3::new(0.0, 3.0747, 0.0),
+        mass_kg: 100.0,
+        arc_km: 0.0,
+        angle_rad: 0.0,
+    };
+    let worst = [
+        nalgebra::Vector3::new(0.15, 0.0, 0.0),
+        nalgebra::Vector3::new(0.0, 0.15, 0.0),
+        nalgebra::Vector3::new(0.0, 0.0, 0.15),
+    ]
+    .iter()
+    .map(|d| (zonal.acceleration(&ctx(node + d)) - zonal.acceleration(&ctx(node))).norm())
+    .fold(0.0, f64::max);
+    let outer = per_metre[2] * 150.0;
+    assert!(worst * 86_400.0 < 1e-4 * outer, "{worst:e} km/s^2");
+}

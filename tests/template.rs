@@ -193,9 +193,15 @@ fn every_family_is_fitted_back_within_three_sigma() {
         if let Shape::LogSpiral { b, .. } = f.shape {
             assert!(b > 0.0, "outward spiral: b = {b}");
         }
+        eprintln!(
+            "{:?}: reduced chi2 {:.2}",
+            case.shape.kind(),
+            f.summary.reduced_chi2
+        );
         // The fit is consistent with the noise: reduced chi^2 near 1. (The smoothing fit's
-        // curvature sigma leaves out its bias where curvature changes fast: 2.2 was measured
-        // on the epitrochoid's loops; a wrong family is orders of magnitude above 3.)
+        // curvature sigma leaves out its bias where curvature changes fast: at most 2.4 was
+        // measured, on the hyperbolic spiral and the parabola; a wrong family is orders of
+        // magnitude above 3.)
         assert!(
             f.summary.reduced_chi2 < 3.0,
             "{:?}: reduced chi2 {}",

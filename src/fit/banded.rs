@@ -77,30 +77,41 @@ impl Banded {
     }
 
     /// The residual `rhs - g x - s (p x)` of the system (g + s p) x = rhs, for iterative
-    /// refinement. `p x` is summed with compensated (error-free) products and sums, as if in
+    /// refinement. `p x` is summed with error-free products and compensated sums, as if in
     /// twice the working precision (Ogita, Rump & Oishi 2005): with a heavy smoothing weight
     /// the penalty's rows, of integer entries up to C(2q, q), cancel to ~1e-9 of their terms
     /// on a smooth x, and in plain arithmetic that rounding is as large as the data's own
-    /// residual. `g x` has no such cancellation and is summed plainly.
+    /// residual. The products are exact without a fused multiply-add: x is split into two
+    /// halves of 26 bits (Veltkamp), and an integer entry below 2^26 times either half is
+    /// exact. `g x` has no such cancellation and is summed plainly.
     pub fn refinement_residual(rhs: &[f64], g: &Banded, s: f64, p: &Banded, x: &[f64]) -> Vec<f64> {
         let n = g.n;
+        let (xh, xl): (Vec<f64>, Vec<f64>) = x.iter().map(|&v| split(v)).unzip();
+        let entry = |m: &Banded, i: usize, j: usize| -> f64 {
+            if i >= j {
+                m.band[i * (m.w + 1) + (i - j)]
+            } else {
+                m.band[j * (m.w + 1) + (j - i)]
+            }
+        };
         (0..n)
             .map(|i| {
-                let gx: f64 = (i.saturating_sub(g.w)..(i + g.w + 1).min(n))
-                    .map(|j| g.get(i, j) * x[j])
-                    .sum();
+                let mut gx = 0.0;
+                for j in i.saturating_sub(g.w)..(i + g.w + 1).min(n) {
+                    gx += entry(g, i, j) * x[j];
+                }
                 let (mut hi, mut lo) = (0.0, 0.0);
                 for j in i.saturating_sub(p.w)..(i + p.w + 1).min(n) {
-                    let a = p.get(i, j);
-                    let prod = a * x[j];
-                    let perr = a.mul_add(x[j], -prod);
-                    let (sum, serr) = two_sum(hi, prod);
-                    hi = sum;
-                    lo += serr + perr;
+                    let a = entry(p, i, j);
+                    for prod in [a * xh[j], a * xl[j]] {
+                        let (sum, err) = two_sum(hi, prod);
+                        hi = sum;
+                        lo += err;
+                    }
                 }
                 let (px, pe) = two_sum(hi, lo);
-                let spx = s * px;
-                let sperr = s.mul_add(px, -spx) + s * pe;
+                let (spx, sperr) = two_prod(s, px);
+                let sperr = sperr + s * pe;
                 let (r1, e1) = two_sum(rhs[i], -gx);
                 let (r2, e2) = two_sum(r1, -spx);
                 r2 + (e1 + e2 - sperr)
@@ -150,6 +161,24 @@ fn two_sum(a: f64, b: f64) -> (f64, f64) {
     let s = a + b;
     let bb = s - a;
     (s, (a - (s - bb)) + (b - bb))
+}
+
+/// Veltkamp's split: a = hi + lo exactly, each with at most 26 significant bits.
+#[inline]
+fn split(a: f64) -> (f64, f64) {
+    const FACTOR: f64 = 134_217_729.0; // 2^27 + 1
+    let c = FACTOR * a;
+    let hi = c - (c - a);
+    (hi, a - hi)
+}
+
+/// a b as an unevaluated sum (product, error), exactly (Dekker's TwoProduct, no FMA).
+#[inline]
+fn two_prod(a: f64, b: f64) -> (f64, f64) {
+    let p = a * b;
+    let (ah, al) = split(a);
+    let (bh, bl) = split(b);
+    (p, ((ah * bh - p) + ah * bl + al * bh) + al * bl)
 }
 
 /// An LDL^T factorisation of a banded SPD matrix.
@@ -222,6 +251,51 @@ impl Ldlt {
 mod tests {
     use super::*;
     use faer::linalg::solvers::DenseSolveCore;
+
+    #[test]
+    fn refinement_residual_is_exact_on_a_cancelling_penalty() {
+        // x: a smooth quartic-plus-sine in [0.3, 1) at full precision, as exact multiples of
+        // 2^-52, so that P x (P the 5th-difference penalty, integer entries) is computed
+        // exactly in i128 and
+        // compared: the compensated residual equals it to the last bit of the result, while
+        // plain summation loses about 1e-4 of it to the cancellation of terms ~1e4 larger.
+        let n = 200;
+        let p = crate::fit::bspline::difference_penalty(n, 5);
+        let scale = (1u64 << 52) as f64;
+        let k: Vec<i128> = (0..n)
+            .map(|i| {
+                let t = i as f64 / n as f64;
+                ((0.3 + t - 0.7 * t.powi(4) + 1e-6 * (40.0 * t).sin()) * scale).round() as i128
+            })
+            .collect();
+        let x: Vec<f64> = k.iter().map(|v| *v as f64 / scale).collect();
+        let g = Banded::zeros(n, 5);
+        let r = Banded::refinement_residual(&vec![0.0; n], &g, 1.0, &p, &x);
+        let mut plain_worst = 0.0f64;
+        for i in 0..n {
+            let exact: i128 = (i.saturating_sub(5)..(i + 6).min(n))
+                .map(|j| p.get(i, j) as i128 * k[j])
+                .sum();
+            let exact = -(exact as f64) / scale;
+            assert!(
+                (r[i] - exact).abs() <= exact.abs() * 2.0 * f64::EPSILON,
+                "row {i}: {} vs {exact}",
+                r[i]
+            );
+            let plain: f64 = (i.saturating_sub(5)..(i + 6).min(n))
+                .map(|j| p.get(i, j) * x[j])
+                .sum();
+            if exact != 0.0 {
+                plain_worst = plain_worst.max(((-plain - exact) / exact).abs());
+            }
+        }
+        // The plain sum is measurably worse (this is what the refinement is for).
+        assert!(plain_worst > 1e-9, "{plain_worst:e}");
+        // Dekker's product against an exact integer one.
+        let (a, b) = (123_456_789.0_f64, 987_654_321.0_f64);
+        let (pr, e) = two_prod(a, b);
+        assert_eq!(pr as i128 + e as i128, 123_456_789_i128 * 987_654_321_i128);
+    }
 
     fn random_spd(n: usize, w: usize, seed: u64) -> Banded {
         let mut x = seed;

@@ -305,8 +305,10 @@ type SampleBasis = (usize, [[f64; DEGREE + 1]; 3]);
 /// penalty order and the derivative more than on the trajectory.
 pub const ACCELERATION_SHIFT_DECADES: f64 = -0.8;
 
-/// Iterative refinement steps of a solve at most (see [`Problem::solve`]).
+/// Iterative refinement steps of a solve at most (see [`Problem::solve`]), and the relative
+/// size of a correction at which it stops.
 const REFINEMENT_STEPS: usize = 4;
+const REFINEMENT_TOLERANCE: f64 = 1e-10;
 
 struct Problem<'a> {
     u: Vec<f64>,
@@ -372,7 +374,8 @@ impl Problem<'_> {
     /// a matrix whose entries reach lambda C(10, 5) is only a preconditioner for the smooth
     /// part of the solution. Measured before this: the weighted RSS was not monotonic in
     /// lambda, and on 2e4 LEO samples at 1 m the fit left a 1 m systematic. Each step gains
-    /// the factor's accuracy; it stops when the correction is at the coefficients' rounding.
+    /// the factor's accuracy; it stops when the correction falls below 1e-10 of the
+    /// coefficients.
     fn solve_with(&self, f: &Ldlt, g: &Banded, rhs: &[Vec<f64>; 3], lambda: f64) -> [Vec<f64>; 3] {
         let mut coef = rhs.clone();
         for (c, b) in coef.iter_mut().zip(rhs) {
@@ -386,7 +389,10 @@ impl Problem<'_> {
                 f.solve_in_place(&mut delta);
                 let worst = delta.iter().fold(0.0f64, |m, x| m.max(x.abs()));
                 c.iter_mut().zip(&delta).for_each(|(x, d)| *x += d);
-                if worst <= 4.0 * f64::EPSILON * size {
+                // Each step shrinks the error by ~1e-4 (measured on the LEO fixtures: first
+                // corrections of 1e-5 to 1e-2 of the coefficients, then 1e-9, then 1e-13), so
+                // after a correction of 1e-10 what is left is ~1e-14: nanometres in position.
+                if worst <= REFINEMENT_TOLERANCE * size {
                     break;
                 }
             }
