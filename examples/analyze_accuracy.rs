@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use kappa::dynamics::bodies::ThirdBody;
-use kappa::dynamics::{Dynamics, ForceModel, StateContext, parse_gravity_models};
+use kappa::dynamics::{Dynamics, ForceModel, parse_gravity_models};
 use kappa::ephemeris::Ephemeris;
 use kappa::ephemeris::{ReadOptions, read};
 use kappa::inverse::{AnalyzeSettings, ArcAnalysis, Quiet, analyze_arc, analyze_generic};
@@ -249,15 +249,7 @@ fn real_data(root: &Path) {
                     kappa::inverse::raw_estimate(&i, &known, &AnalyzeSettings::default()).unwrap();
                 let (mut se, mut st) = (0.0, 0.0);
                 for (j, (d, h)) in raw.derivatives.iter().zip(&raw.hidden).enumerate() {
-                    let ctx = StateContext {
-                        epoch: i.epoch(j),
-                        t_s: d.t_s,
-                        r: d.r,
-                        v: d.v,
-                        mass_kg: 1000.0,
-                        arc_km: 0.0,
-                        angle_rad: 0.0,
-                    };
+                    let ctx = kappa::inverse::fitted_context(&i, j, d);
                     let tb = sun.acceleration(&ctx) + moon.acceleration(&ctx);
                     se += (h.norm() - tb.norm()).powi(2);
                     st += tb.norm_squared();

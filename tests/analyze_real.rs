@@ -9,7 +9,7 @@
 mod common;
 
 use kappa::dynamics::bodies::ThirdBody;
-use kappa::dynamics::{Dynamics, ForceModel, StateContext, parse_gravity_models};
+use kappa::dynamics::{Dynamics, ForceModel, parse_gravity_models};
 use kappa::ephemeris::{ReadOptions, read};
 use kappa::frames::EopTable;
 
@@ -32,15 +32,7 @@ fn relative_rms(file: &str, with_eop: bool) -> Vec<(String, f64)> {
         assert_eq!(raw.derivatives.len(), inertial.len());
         let (mut err2, mut ref2) = (0.0, 0.0);
         for (k, (d, hidden)) in raw.derivatives.iter().zip(&raw.hidden).enumerate() {
-            let ctx = StateContext {
-                epoch: inertial.epoch(k),
-                t_s: d.t_s,
-                r: d.r,
-                v: d.v,
-                mass_kg: 1000.0,
-                arc_km: 0.0,
-                angle_rad: 0.0,
-            };
+            let ctx = kappa::inverse::fitted_context(&inertial, k, d);
             let third = sun.acceleration(&ctx) + moon.acceleration(&ctx);
             err2 += (hidden.norm() - third.norm()).powi(2);
             ref2 += third.norm_squared();

@@ -43,15 +43,14 @@ use super::attribute::{Attribution, Parameter};
 use super::batch::{Burn, BurnEstimate, Empirical};
 use super::detect::{self, Candidate};
 use super::{
-    AccelSample, AnalyzeSettings, ArcAnalysis, InverseError, Observer, evidence, fundamental_split,
-    manoeuvre, rtn_of, sigma_to_rtn, summarise_samples,
+    AnalyzeSettings, ArcAnalysis, InverseError, Observer, attribution_candidates, evidence,
+    fitted_context, manoeuvre, sigma_to_rtn, summarise_samples,
 };
 use crate::curvature;
 use crate::dynamics::local::LocalFrame;
 use crate::dynamics::{Dynamics, StateContext};
 use crate::ephemeris::Ephemeris;
 use crate::fit::fit_generic;
-use crate::fundamental::Tolerance;
 
 /// Windows at either end of the arc that detection does not search (see
 /// [`analyze_generic`]).
@@ -69,13 +68,7 @@ pub fn analyze_generic(
     observer.stage("smoothing fit (generic)");
     let fit = fit_generic(e, &settings.fit)?;
     let raw = evidence(e, known, std::slice::from_ref(&fit), None);
-    let frames: Vec<Matrix3<f64>> = raw.derivatives.iter().map(|x| rtn_of(&x.r, &x.v)).collect();
-    let raw_rtn: Vec<Vector3<f64>> = (0..n)
-        .map(|i| frames[i].transpose() * raw.hidden[i])
-        .collect();
-    let raw_sig_rtn: Vec<Vector3<f64>> = (0..n)
-        .map(|i| sigma_to_rtn(&frames[i], &raw.sigma[i]))
-        .collect();
+    let (frames, raw_rtn, raw_sig_rtn) = raw.in_rtn();
     // The ends: within END_WINDOWS windows of either end the spline's acceleration leans on
     // its penalty's null space (quartics) and its bias exceeds the Bayesian sigma. Measured
     // on 1e6 LEO coast samples at 1 m: both ends, 250 s and 450 s long at a 425 s window,
@@ -197,28 +190,8 @@ pub fn analyze_generic(
         })
         .collect();
     let free: Vec<bool> = (0..n).map(|i| !near[i] && !ends[i]).collect();
-    let contexts = |i: usize| StateContext {
-        epoch: e.epoch(i),
-        t_s: t[i],
-        r: raw.derivatives[i].r,
-        v: raw.derivatives[i].v,
-        mass_kg: 1000.0,
-        arc_km: 0.0,
-        angle_rad: 0.0,
-    };
-    let candidates: Vec<Empirical> = settings
-        .candidates
-        .iter()
-        .copied()
-        .filter(|m| !settings.forced.contains(m))
-        .filter(|m| {
-            *m != Empirical::Drag
-                || raw
-                    .derivatives
-                    .iter()
-                    .any(|x| x.r.norm() - crate::dynamics::R_EARTH < 1500.0)
-        })
-        .collect();
+    let contexts = |i: usize| fitted_context(e, i, &raw.derivatives[i]);
+    let candidates = attribution_candidates(settings, &raw.derivatives);
     let attribution = select_series(
         &SeriesFit {
             t: &t,
@@ -234,7 +207,6 @@ pub fn analyze_generic(
     );
     observer.stage("curvature");
     let hist = curvature::from_derivatives(&e.object, &e.frame.name, &raw.derivatives);
-    let tol = Tolerance::default();
     let mut samples = Vec::with_capacity(n);
     for i in 0..n {
         let m = frames[i];
@@ -251,37 +223,17 @@ pub fn analyze_generic(
             }
             None => (raw.hidden[i], raw.sigma[i]),
         };
-        let (normal_part, tangential_part) = fundamental_split(
-            known,
-            &contexts(i),
-            &raw.derivatives[i],
-            &hist.samples[i],
-            &tol,
-        );
-        samples.push(AccelSample {
-            t_s: t[i],
-            epoch: e.epoch(i),
-            a,
-            sigma,
-            rtn: m.transpose() * a,
-            sigma_rtn: sigma_to_rtn(&m, &sigma),
-            raw: raw.hidden[i],
-            raw_sigma: raw.sigma[i],
-            raw_rtn: raw_rtn[i],
-            normal_part,
-            tangential_part,
-            flags: {
-                let mut f = hist.samples[i].flags();
-                if man.is_none() && near[i] {
-                    f.push('w');
-                }
-                if ends[i] {
-                    f.push('e');
-                }
-                f
-            },
-            manoeuvre: man,
-        });
+        let flags = {
+            let mut f = hist.samples[i].flags();
+            if man.is_none() && near[i] {
+                f.push('w');
+            }
+            if ends[i] {
+                f.push('e');
+            }
+            f
+        };
+        samples.push(raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man));
     }
     let mut residual = summarise_samples(&samples, |s| {
         s.manoeuvre.is_none() && !s.flags.contains('w') && !s.flags.contains('e')

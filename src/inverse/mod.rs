@@ -315,16 +315,7 @@ fn evidence(
     let mut hidden = Vec::with_capacity(d.len());
     let mut sigma = Vec::with_capacity(d.len());
     for (i, x) in d.iter().enumerate() {
-        let ctx = StateContext {
-            epoch: e.epoch(i),
-            t_s: x.t_s,
-            r: x.r,
-            v: x.v,
-            mass_kg: 1000.0,
-            arc_km: 0.0,
-            angle_rad: 0.0,
-        };
-        let mut h = x.a - known.acceleration(&ctx);
+        let mut h = x.a - known.acceleration(&fitted_context(e, i, x));
         if let Some(m) = minus {
             h -= m[i];
         }
@@ -340,6 +331,97 @@ fn evidence(
         window_s,
         noise: fits[0].noise.clone(),
     }
+}
+
+impl Evidence {
+    /// Per sample: the RTN axes of the fitted state, and the raw estimate and its 1-sigma in
+    /// them.
+    #[allow(clippy::type_complexity)]
+    fn in_rtn(&self) -> (Vec<Matrix3<f64>>, Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let frames: Vec<Matrix3<f64>> = self
+            .derivatives
+            .iter()
+            .map(|x| rtn_of(&x.r, &x.v))
+            .collect();
+        let h = (0..frames.len())
+            .map(|i| frames[i].transpose() * self.hidden[i])
+            .collect();
+        let s = (0..frames.len())
+            .map(|i| sigma_to_rtn(&frames[i], &self.sigma[i]))
+            .collect();
+        (frames, h, s)
+    }
+
+    /// The record of sample `i`: the best estimate `best` (a, sigma; inertial axes) in
+    /// inertial and RTN axes (`m` the RTN axes), this raw estimate beside it, and the
+    /// fundamental-equation split of the raw estimate.
+    #[allow(clippy::too_many_arguments)]
+    fn sample(
+        &self,
+        e: &Ephemeris,
+        i: usize,
+        known: &Dynamics,
+        hist: &CurvatureHistory,
+        m: &Matrix3<f64>,
+        best: (Vector3<f64>, Vector3<f64>),
+        flags: String,
+        manoeuvre: Option<usize>,
+    ) -> AccelSample {
+        let (a, sigma) = best;
+        let d = &self.derivatives[i];
+        let (normal_part, tangential_part) = fundamental_split(
+            known,
+            &fitted_context(e, i, d),
+            d,
+            &hist.samples[i],
+            &Tolerance::default(),
+        );
+        AccelSample {
+            t_s: d.t_s,
+            epoch: e.epoch(i),
+            a,
+            sigma,
+            rtn: m.transpose() * a,
+            sigma_rtn: sigma_to_rtn(m, &sigma),
+            raw: self.hidden[i],
+            raw_sigma: self.sigma[i],
+            raw_rtn: m.transpose() * self.hidden[i],
+            normal_part,
+            tangential_part,
+            flags,
+            manoeuvre,
+        }
+    }
+}
+
+/// The state context of sample `i` of `e` at its fitted state `d` (mass and path unused by
+/// the analysis' force models).
+pub fn fitted_context(e: &Ephemeris, i: usize, d: &Derivatives) -> StateContext {
+    StateContext {
+        epoch: e.epoch(i),
+        t_s: d.t_s,
+        r: d.r,
+        v: d.v,
+        mass_kg: 1000.0,
+        arc_km: 0.0,
+        angle_rad: 0.0,
+    }
+}
+
+/// The candidate forces attribution tests: the settings' candidates not already forced, drag
+/// only when the arc comes below 1500 km altitude.
+fn attribution_candidates(settings: &AnalyzeSettings, d: &[Derivatives]) -> Vec<Empirical> {
+    settings
+        .candidates
+        .iter()
+        .copied()
+        .filter(|m| !settings.forced.contains(m))
+        .filter(|m| {
+            *m != Empirical::Drag
+                || d.iter()
+                    .any(|x| x.r.norm() - crate::dynamics::R_EARTH < 1500.0)
+        })
+        .collect()
 }
 
 /// Cuts the arc into batch segments no longer than `len_s`, moving cuts out of the
@@ -384,13 +466,7 @@ pub fn analyze_arc(
     let n = e.len();
     observer.stage("reference-orbit smoothing");
     let raw = raw_estimate(e, known, settings)?;
-    let frames: Vec<Matrix3<f64>> = raw.derivatives.iter().map(|x| rtn_of(&x.r, &x.v)).collect();
-    let raw_rtn: Vec<Vector3<f64>> = (0..n)
-        .map(|i| frames[i].transpose() * raw.hidden[i])
-        .collect();
-    let raw_sig_rtn: Vec<Vector3<f64>> = (0..n)
-        .map(|i| sigma_to_rtn(&frames[i], &raw.sigma[i]))
-        .collect();
+    let (frames, raw_rtn, raw_sig_rtn) = raw.in_rtn();
     observer.stage("manoeuvre detection");
     let mut detections = Vec::new();
     let first = detect::detect(
@@ -534,19 +610,7 @@ pub fn analyze_arc(
     let mut sol = solution.expect("one pass at least");
     // Attribution of what is left, with the burns in the model.
     observer.stage("attribution");
-    let candidates: Vec<Empirical> = settings
-        .candidates
-        .iter()
-        .copied()
-        .filter(|m| !settings.forced.contains(m))
-        .filter(|m| {
-            *m != Empirical::Drag
-                || raw
-                    .derivatives
-                    .iter()
-                    .any(|x| x.r.norm() - crate::dynamics::R_EARTH < 1500.0)
-        })
-        .collect();
+    let candidates = attribution_candidates(settings, &raw.derivatives);
     let segments: Vec<Segment> = sol
         .segments
         .iter()
@@ -593,7 +657,6 @@ pub fn analyze_arc(
         .enumerate()
         .flat_map(|(s, list)| (0..list.len()).map(move |b| (s, b)))
         .collect();
-    let tol = Tolerance::default();
     let mut samples = Vec::with_capacity(n);
     for i in 0..n {
         let m = frames[i];
@@ -607,33 +670,16 @@ pub fn analyze_arc(
                 .map(f64::sqrt),
             ),
         };
-        // The fundamental-equation split of the raw estimate.
-        let ctx = StateContext {
-            epoch: e.epoch(i),
-            t_s: t[i],
-            r: raw.derivatives[i].r,
-            v: raw.derivatives[i].v,
-            mass_kg: 1000.0,
-            arc_km: 0.0,
-            angle_rad: 0.0,
-        };
-        let (normal_part, tangential_part) =
-            fundamental_split(known, &ctx, &raw.derivatives[i], &hist.samples[i], &tol);
-        samples.push(AccelSample {
-            t_s: t[i],
-            epoch: e.epoch(i),
-            a,
-            sigma,
-            rtn: m.transpose() * a,
-            sigma_rtn: sigma_to_rtn(&m, &sigma),
-            raw: raw.hidden[i],
-            raw_sigma: raw.sigma[i],
-            raw_rtn: raw_rtn[i],
-            normal_part,
-            tangential_part,
-            flags: hist.samples[i].flags(),
-            manoeuvre: man,
-        });
+        samples.push(raw.sample(
+            e,
+            i,
+            known,
+            &hist,
+            &m,
+            (a, sigma),
+            hist.samples[i].flags(),
+            man,
+        ));
     }
     let residual = summarise(&sol, &samples);
     Ok(ArcAnalysis {
