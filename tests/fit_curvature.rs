@@ -523,3 +523,40 @@ fn generic_mode_without_tuning_on_1e4_samples_of_leo() {
     assert!(interior <= 1e-7, "interior {interior:e}");
     assert!(overall <= 5e-7, "overall {overall:e}");
 }
+
+#[test]
+fn heavy_weights_fit_long_arcs_to_the_noise() {
+    // 2e4 LEO samples at 1 m, 10 s, with the weights the fit chooses on such arcs held fixed
+    // (log10 lambda 9 to 9.4). With exact solves the residual sigma is the noise's,
+    // sqrt(RSS / (N - tr H)) ~ 1 m within its own spread (~0.4 % on 6e4 coordinates), and the
+    // RSS grows with lambda. Before the solves were refined, rounding in the penalty made the
+    // residual 1.12 m at 9.4 and the RSS not monotonic (src/fit/mod.rs): 1 % is allowed.
+    let el = Elements {
+        a_km: 7078.1363,
+        e: 0.001,
+        i_deg: 98.19,
+        raan_deg: 30.0,
+        argp_deg: 90.0,
+        nu_deg: 0.0,
+    };
+    let (t, r, _) = kepler_arc(&el, 20_000, 10.0);
+    let e = ephemeris("leo-2e4", &t, &noisy(&r, 0.001, 78));
+    let mut last_rss = 0.0;
+    for l in [9.0, 9.2, 9.4] {
+        let f = fit_generic(
+            &e,
+            &FitSettings {
+                log10_lambda: Some(l),
+                sigma_km: Some(0.001),
+                robust: false,
+                ..FitSettings::default()
+            },
+        )
+        .unwrap();
+        let s = f.noise.residual_sigma_km;
+        assert!((s / 0.001 - 1.0).abs() < 0.01, "log10 lambda {l}: residual {s:e} km");
+        let rss = s * s * (3.0 * t.len() as f64 - 3.0 * f.effective_dof);
+        assert!(rss >= last_rss, "RSS fell from {last_rss:e} to {rss:e} at {l}");
+        last_rss = rss;
+    }
+}
