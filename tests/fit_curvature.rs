@@ -554,9 +554,15 @@ fn heavy_weights_fit_long_arcs_to_the_noise() {
         )
         .unwrap();
         let s = f.noise.residual_sigma_km;
-        assert!((s / 0.001 - 1.0).abs() < 0.01, "log10 lambda {l}: residual {s:e} km");
+        assert!(
+            (s / 0.001 - 1.0).abs() < 0.01,
+            "log10 lambda {l}: residual {s:e} km"
+        );
         let rss = s * s * (3.0 * t.len() as f64 - 3.0 * f.effective_dof);
-        assert!(rss >= last_rss, "RSS fell from {last_rss:e} to {rss:e} at {l}");
+        assert!(
+            rss >= last_rss,
+            "RSS fell from {last_rss:e} to {rss:e} at {l}"
+        );
         last_rss = rss;
     }
 }
