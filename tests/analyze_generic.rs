@@ -110,6 +110,8 @@ fn short_burns_are_found_with_edges_and_delta_v_within_their_sigmas() {
                 "seed {seed} burn {k} direction {dir:?}"
             );
             assert!(m.start_estimated && m.stop_estimated);
+            // The detection's p-value, over every place and scale looked at.
+            assert!(m.p_value < 1e-3, "seed {seed} burn {k}: p {}", m.p_value);
         }
         // The samples inside burns carry the burn; those near them are flagged.
         assert!(a.samples.iter().any(|x| x.flags.contains('w')));

@@ -19,8 +19,9 @@
 //!      sigma at the two ends of the window: the integral of a is a difference of velocities.
 //!      The rotation of RTN during the window adds a term of omega^2 W T sigma_v^2.
 //!    - The mean acceleration is delta-V over the duration. Its covariance, with the edges',
-//!      goes into the same manoeuvre record as the reference mode's; the Wald test uses the
-//!      detector's scale and multiplicity.
+//!      goes into the same manoeuvre record as the reference mode's. The record's p-value is
+//!      the detection's (the chi-square tail of its peak statistic, Bonferroni over all the
+//!      places and scales looked at); the Wald statistic of the estimated burn is beside it.
 //! 4. Attribution ([`select_series`]): the candidate forces fitted by weighted least squares
 //!    to h outside the manoeuvres. The covariance is a batch-means (block) sandwich, because
 //!    h's errors are correlated over the window: positively at short lags and negatively
@@ -37,7 +38,7 @@
 //! with the orbit there.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix5, Vector3};
-use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
+use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
 
 use super::attribute::{Attribution, Parameter};
 use super::batch::{Burn, BurnEstimate, Empirical};
@@ -136,7 +137,7 @@ pub fn analyze_generic(
         detections.push(d);
     }
     found.sort_by(|a, b| a.0.start_s.total_cmp(&b.0.start_s));
-    let mut burns: Vec<(BurnEstimate, f64, f64)> = Vec::new();
+    let mut burns: Vec<(BurnEstimate, f64, f64, f64)> = Vec::new();
     for (k, (c, tests, scale)) in found.iter().enumerate() {
         // The burn's samples may not reach into its neighbours' halves.
         let lo = if k == 0 {
@@ -169,13 +170,28 @@ pub fn analyze_generic(
         if let Some(b) = series_burn(&series, c, lo, hi, *scale, &null) {
             let (w, _) = super::wald(&b, *tests, *scale);
             if w.is_finite() {
-                burns.push((b, *tests, *scale));
+                burns.push((b, *tests, *scale, c.peak));
             }
         }
     }
+    // Each manoeuvre's p-value is its detection's: the chi-square(3) tail of its peak
+    // statistic, times the places looked at over all scales (Bonferroni). The Wald statistic
+    // of the estimated burn is reported beside it.
+    let chi3 = ChiSquared::new(3.0).expect("dof 3");
     let manoeuvres: Vec<_> = burns
         .iter()
-        .map(|(b, tests, scale)| manoeuvre(e, b, *tests, *scale))
+        .map(|(b, tests, scale, peak)| {
+            let mut m = manoeuvre(e, b, *tests, *scale);
+            m.p_value = (chi3.sf(*peak) * tests).min(1.0);
+            m.significance_sigma = if m.p_value > 0.0 {
+                Normal::standard()
+                    .inverse_cdf(1.0 - 0.5 * m.p_value)
+                    .min(40.0)
+            } else {
+                40.0
+            };
+            m
+        })
         .collect();
     let burns: Vec<BurnEstimate> = burns.into_iter().map(|x| x.0).collect();
     // Attribution outside the manoeuvres, widened by the kernel's support.
