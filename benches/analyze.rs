@@ -81,10 +81,7 @@ fn bench(c: &mut Criterion) {
     g.finish();
     // Generic mode: the fixture's scenario stretched to n samples.
     let scenario = std::fs::read_to_string(root.join("fixtures/scenarios/leo-burns.toml")).unwrap();
-    let generic = AnalyzeSettings {
-        fit: kappa::fit::FitSettings::default(),
-        ..AnalyzeSettings::default()
-    };
+    let generic = AnalyzeSettings::generic();
     let mut g = c.benchmark_group("analyze_generic");
     g.sample_size(10);
     for n in [10_000usize, 100_000, 1_000_000] {

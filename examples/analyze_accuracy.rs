@@ -28,12 +28,15 @@ fn noisy(p: &kappa::simulate::Prepared, path: &Path, seed: u64) -> kappa::simula
 /// The analysis in one of the two modes, with the default settings (attribution only when
 /// `attribution`).
 fn analysis(e: &Ephemeris, known: &Dynamics, generic: bool, attribution: bool) -> ArcAnalysis {
-    let mut settings = AnalyzeSettings::default();
+    let mut settings = if generic {
+        AnalyzeSettings::generic()
+    } else {
+        AnalyzeSettings::default()
+    };
     if !attribution {
         settings.candidates.clear();
     }
     if generic {
-        settings.fit.target_acceleration = true;
         analyze_generic(e, known, &settings, &Quiet).unwrap()
     } else {
         analyze_arc(e, known, &settings, &Quiet).unwrap()

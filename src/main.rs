@@ -1086,18 +1086,18 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
         args.gap_factor,
         true,
     )?;
-    let mut settings = AnalyzeSettings::default();
+    let generic = args.mode == "generic";
+    let mut settings = if generic {
+        AnalyzeSettings::generic()
+    } else {
+        AnalyzeSettings::default()
+    };
     settings.fit.sigma_km = sigma_km;
     settings.detect.false_alarm = args.false_alarm;
     settings.attribution_level = args.attribution_level;
     settings.candidates = candidates_flag(&args.candidates)?;
     settings.segment_s = args.segment_s;
     settings.forced = forced;
-    let generic = args.mode == "generic";
-    if generic {
-        // The raw estimate is the result there: smoothing chosen for the acceleration.
-        settings.fit.target_acceleration = true;
-    }
     let bar = indicatif::ProgressBar::new_spinner();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
     let mut results = Vec::with_capacity(arcs.len());

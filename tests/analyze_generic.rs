@@ -9,7 +9,6 @@ use std::path::PathBuf;
 
 use kappa::dynamics::{Dynamics, parse_gravity_models};
 use kappa::ephemeris::{ReadOptions, read};
-use kappa::fit::FitSettings;
 use kappa::inverse::{AnalyzeSettings, ArcAnalysis, Quiet, analyze_generic};
 use kappa::simulate::{Noise, run};
 use nalgebra::Vector3;
@@ -19,10 +18,7 @@ fn root() -> PathBuf {
 }
 
 fn generic(e: &kappa::ephemeris::Ephemeris, model: &str) -> ArcAnalysis {
-    let settings = AnalyzeSettings {
-        fit: FitSettings::default(),
-        ..AnalyzeSettings::default()
-    };
+    let settings = AnalyzeSettings::generic();
     let known = Dynamics::new(parse_gravity_models(model).unwrap());
     analyze_generic(e, &known, &settings, &Quiet).unwrap()
 }

@@ -488,19 +488,24 @@ fn targets_hold_over_several_seeds() {
     }
 }
 
-#[test]
-fn generic_mode_without_tuning_on_1e4_samples_of_leo() {
-    // The goal: 1e4 samples, 1 m, 10 s LEO, no hand tuning: acceleration error at
-    // most 1e-7 km/s^2 RMS in the interior and 5e-7 overall. Truth: -mu r/|r|^3 of the
-    // Kepler orbit sampled.
-    let el = Elements {
+/// The LEO orbit of the fixtures (`fixtures/scenarios/leo-*.toml`): 700 km, sun-synchronous.
+fn fixture_leo() -> Elements {
+    Elements {
         a_km: 7078.1363,
         e: 0.001,
         i_deg: 98.19,
         raan_deg: 30.0,
         argp_deg: 90.0,
         nu_deg: 0.0,
-    };
+    }
+}
+
+#[test]
+fn generic_mode_without_tuning_on_1e4_samples_of_leo() {
+    // The goal: 1e4 samples, 1 m, 10 s LEO, no hand tuning: acceleration error at
+    // most 1e-7 km/s^2 RMS in the interior and 5e-7 overall. Truth: -mu r/|r|^3 of the
+    // Kepler orbit sampled.
+    let el = fixture_leo();
     let (t, r, _) = kepler_arc(&el, 10_000, 10.0);
     let f = fit_generic(
         &ephemeris("leo-1e4", &t, &noisy(&r, 0.001, 77)),
@@ -531,14 +536,7 @@ fn heavy_weights_fit_long_arcs_to_the_noise() {
     // sqrt(RSS / (N - tr H)) ~ 1 m within its own spread (~0.4 % on 6e4 coordinates), and the
     // RSS grows with lambda. Before the solves were refined, rounding in the penalty made the
     // residual 1.12 m at 9.4 and the RSS not monotonic (src/fit/mod.rs): 1 % is allowed.
-    let el = Elements {
-        a_km: 7078.1363,
-        e: 0.001,
-        i_deg: 98.19,
-        raan_deg: 30.0,
-        argp_deg: 90.0,
-        nu_deg: 0.0,
-    };
+    let el = fixture_leo();
     let (t, r, _) = kepler_arc(&el, 20_000, 10.0);
     let e = ephemeris("leo-2e4", &t, &noisy(&r, 0.001, 78));
     let mut last_rss = 0.0;

@@ -654,14 +654,24 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     } else {
         "position".to_string()
     };
+    // The normal matrix with the final robust weights, and the weights' unit.
+    let (g, rhs) = problem.normal_matrix();
+    let base_lambda = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
     if settings.log10_lambda.is_none() && settings.target_acceleration {
-        let (g, rhs) = problem.normal_matrix();
-        let base = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
         let earth_orbit =
             e.center == "EARTH" && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown);
         let proxy = if earth_orbit {
             acceleration_lambda(
-                &problem, &g, base, log_lambda, &coef, &t, h, scale, mean, sigma_s,
+                &problem,
+                &g,
+                base_lambda,
+                log_lambda,
+                &coef,
+                &t,
+                h,
+                scale,
+                mean,
+                sigma_s,
             )?
         } else {
             None
@@ -669,44 +679,38 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         // Without a Kepler proxy (other centres and frames, or an arc that is not a bound
         // orbit): the position choice shifted by the median shift the criterion makes on
         // Earth orbits.
-        let (choice, s_target) = match proxy {
-            Some(s) => ("acceleration", Some(s)),
+        let (choice, s_best) = match proxy {
+            Some(s) => ("acceleration", s),
             None => (
                 "acceleration (position optimum shifted by the Earth-orbit median)",
-                Some(log_lambda + ACCELERATION_SHIFT_DECADES),
+                log_lambda + ACCELERATION_SHIFT_DECADES,
             ),
         };
-        if let Some(s_best) = s_target {
-            // The acceleration criterion takes two-body gravity as its proxy. On a trajectory
-            // far from an orbit (a strongly controlled flight) that proxy is wrong and can ask
-            // for a weight that no longer fits the positions, or that the factorisation
-            // refuses: keep the position choice then. Accepted: a residual sum of squares at
-            // most 4 times the position choice's (an rms residual at most twice).
-            match problem.solve(&g, &rhs, base * 10f64.powf(s_best)) {
-                Ok(v) if v.2 <= 4.0 * rss => {
-                    log_lambda = s_best;
-                    (coef, factor, rss, tr) = v;
-                    lambda_choice = choice.to_string();
-                }
-                Ok(_) => {
-                    lambda_choice =
-                        "position (the acceleration criterion's weight did not fit the positions)"
-                            .to_string()
-                }
-                Err(FitError::Singular { .. }) => {
-                    lambda_choice =
-                        "position (the acceleration criterion's weight was singular)".to_string()
-                }
-                Err(e) => return Err(e),
+        // The acceleration criterion takes two-body gravity as its proxy. On a trajectory
+        // far from an orbit (a strongly controlled flight) that proxy is wrong and can ask
+        // for a weight that no longer fits the positions, or that the factorisation
+        // refuses: keep the position choice then. Accepted: a residual sum of squares at
+        // most 4 times the position choice's (an rms residual at most twice).
+        match problem.solve(&g, &rhs, base_lambda * 10f64.powf(s_best)) {
+            Ok(v) if v.2 <= 4.0 * rss => {
+                log_lambda = s_best;
+                (coef, factor, rss, tr) = v;
+                lambda_choice = choice.to_string();
             }
+            Ok(_) => {
+                lambda_choice =
+                    "position (the acceleration criterion's weight did not fit the positions)"
+                        .to_string()
+            }
+            Err(FitError::Singular { .. }) => {
+                lambda_choice =
+                    "position (the acceleration criterion's weight was singular)".to_string()
+            }
+            Err(e) => return Err(e),
         }
     }
     let dof = (n_obs - 3.0 * tr).max(1.0);
     let residual_sigma_km = (rss / dof).sqrt() * scale;
-    let base_lambda = {
-        let (g, _) = problem.normal_matrix();
-        trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE)
-    };
     Ok(SmoothTrajectory {
         object: e.object.clone(),
         frame: e.frame.clone(),

@@ -73,6 +73,20 @@ fn parameters(sol: &BatchSolution, model: Empirical) -> Vec<Parameter> {
         .collect()
 }
 
+/// The candidate that enters next in a forward selection: of those fitted, significant at
+/// `level` and lowering the BIC, the one with the smallest p-value.
+pub fn best_entrant<T>(
+    scored: &[(Empirical, Attribution, Option<T>)],
+    level: f64,
+) -> Option<usize> {
+    scored
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, a, s))| s.is_some() && a.p_value < level && a.delta_bic < 0.0)
+        .min_by(|a, b| a.1.1.p_value.total_cmp(&b.1.1.p_value))
+        .map(|(i, _)| i)
+}
+
 #[allow(clippy::too_many_arguments)]
 /// Forward selection. Returns every candidate's record and, when any was retained, the batch
 /// solution with the retained models.
@@ -143,13 +157,7 @@ pub fn select(
                 )),
             }
         }
-        let pick = scored
-            .iter()
-            .enumerate()
-            .filter(|(_, (_, a, s))| s.is_some() && a.p_value < level && a.delta_bic < 0.0)
-            .min_by(|a, b| a.1.1.p_value.total_cmp(&b.1.1.p_value))
-            .map(|(i, _)| i);
-        match pick {
+        match best_entrant(&scored, level) {
             Some(i) => {
                 let (m, mut a, s) = scored.swap_remove(i);
                 a.retained = true;

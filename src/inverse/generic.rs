@@ -122,7 +122,7 @@ pub fn analyze_generic(
         let d = if j == 0 {
             detect::detect(&t, &raw_rtn, &raw_sig_rtn, raw.window_s, &ends, &per_scale)
         } else {
-            let (hb, sb, exclude) = series.boxed(len, end_zone);
+            let (hb, sb, exclude) = series.boxed(len, end_zone, 0..=n - 1);
             detect::detect(&t, &hb, &sb, len, &exclude, &per_scale)
         };
         for c in &d.candidates {
@@ -297,8 +297,12 @@ struct Series<'a> {
 impl Series<'_> {
     /// The running integral at time `x` (linear between samples, clamped to the arc).
     fn cum_at(&self, x: f64) -> Vector3<f64> {
+        self.cum_near(self.t.partition_point(|v| *v < x), x)
+    }
+
+    /// The running integral at `x`, given k, the first sample at or after x.
+    fn cum_near(&self, k: usize, x: f64) -> Vector3<f64> {
         let n = self.t.len();
-        let k = self.t.partition_point(|v| *v <= x);
         if k == 0 {
             return self.cum[0];
         }
@@ -321,21 +325,41 @@ impl Series<'_> {
         va + vb + 0.5 * (va + vb) * (w * w * span * self.window_s)
     }
 
-    /// The box average of h over `len` seconds centred on each sample, its 1-sigma per axis,
-    /// and which samples are excluded (the box reaches within `end_zone` of an end).
-    fn boxed(&self, len: f64, end_zone: f64) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<bool>) {
+    /// The box average of h over `len` seconds centred on each sample of `range`, its
+    /// 1-sigma per axis, and which samples are excluded (the box reaches within `end_zone` of
+    /// an end; samples outside `range` are excluded and zero). The box's ends move forward
+    /// with the samples, so one sweep finds them.
+    #[allow(clippy::type_complexity)]
+    fn boxed(
+        &self,
+        len: f64,
+        end_zone: f64,
+        range: std::ops::RangeInclusive<usize>,
+    ) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<bool>) {
         let n = self.t.len();
         let (lo_t, hi_t) = (self.t[0] + end_zone, self.t[n - 1] - end_zone);
-        let mut h = Vec::with_capacity(n);
-        let mut sd = Vec::with_capacity(n);
-        let mut exclude = Vec::with_capacity(n);
-        for i in 0..n {
+        let mut h = vec![Vector3::zeros(); n];
+        let mut sd = vec![Vector3::zeros(); n];
+        let mut exclude = vec![true; n];
+        let first = *range.start();
+        let (mut ka, mut kb) = (
+            self.t.partition_point(|v| *v < self.t[first] - 0.5 * len),
+            self.t.partition_point(|v| *v < self.t[first] + 0.5 * len),
+        );
+        for i in range {
             let (a, b) = (self.t[i] - 0.5 * len, self.t[i] + 0.5 * len);
-            h.push((self.cum_at(b) - self.cum_at(a)) / len);
-            let ia = self.t.partition_point(|v| *v < a).min(n - 1);
-            let ib = self.t.partition_point(|v| *v < b).min(n - 1);
-            sd.push(self.integral_variance(ia, ib).map(f64::sqrt) / len);
-            exclude.push(a < lo_t || b > hi_t);
+            while ka < n && self.t[ka] < a {
+                ka += 1;
+            }
+            while kb < n && self.t[kb] < b {
+                kb += 1;
+            }
+            h[i] = (self.cum_near(kb, b) - self.cum_near(ka, a)) / len;
+            sd[i] = self
+                .integral_variance(ka.min(n - 1), kb.min(n - 1))
+                .map(f64::sqrt)
+                / len;
+            exclude[i] = a < lo_t || b > hi_t;
         }
         (h, sd, exclude)
     }
@@ -436,7 +460,7 @@ fn series_burn(
         }
     }
     let (p, sp): (Vec<f64>, Vec<f64>) = if width > 0.0 {
-        let (hb, sb, _) = s.boxed(width, 0.0);
+        let (hb, sb, _) = s.boxed(width, 0.0, lo..=hi);
         (
             hb.iter().map(|x| x.dot(&dir)).collect(),
             sb.iter().map(|x| dir.component_mul(x).norm()).collect(),
@@ -778,12 +802,7 @@ pub fn select_series(
             };
             scored.push((m, a, Some(f)));
         }
-        let pick = scored
-            .iter()
-            .enumerate()
-            .filter(|(_, (_, a, f))| f.is_some() && a.p_value < level && a.delta_bic < 0.0)
-            .min_by(|a, b| a.1.1.p_value.total_cmp(&b.1.1.p_value))
-            .map(|(i, _)| i);
+        let pick = super::attribute::best_entrant(&scored, level);
         let done = pick.is_none();
         if let Some(i) = pick {
             let (m, mut a, f) = scored.swap_remove(i);

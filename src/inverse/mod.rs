@@ -84,6 +84,16 @@ impl Default for AnalyzeSettings {
     }
 }
 
+impl AnalyzeSettings {
+    /// The defaults of generic mode ([`analyze_generic`]): as [`Default`], with the smoothing
+    /// weight chosen for the acceleration, since the raw estimate is the result there.
+    pub fn generic() -> Self {
+        let mut s = AnalyzeSettings::default();
+        s.fit.target_acceleration = true;
+        s
+    }
+}
+
 /// Errors of the inverse stage.
 #[derive(Debug, thiserror::Error)]
 pub enum InverseError {
