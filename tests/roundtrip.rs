@@ -187,3 +187,72 @@ fn real_files_round_trip_through_csv_and_oem() {
         }
     }
 }
+
+/// One number as a CSV field, in one of the spellings a producer might use.
+fn spelled(x: f64, style: u8) -> String {
+    match style % 4 {
+        0 => format!("{x:?}"),
+        1 => format!("{x:e}"),
+        2 => format!("{x:.6}"),
+        _ => format!("{:+.17e}", x),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// The reader's single-pass path (numbers parsed in place, each ending at the delimiter)
+    /// and its general path (line split first, fields trimmed and unquoted) must read the
+    /// same rows to the same bits. Padding every field with a space sends every line down
+    /// the general path; the plain file goes down the fast one wherever it can. Times are
+    /// integer nanoseconds in both, so they compare exactly too.
+    #[test]
+    fn single_pass_and_general_paths_agree(
+        rows in proptest::collection::vec(
+            (0u64..10_000_000_000_000, any::<u8>(), (coord(), coord(), coord()),
+             (-10.0f64..10.0, -10.0f64..10.0, -10.0f64..10.0), 0u8..3, any::<u8>()),
+            1..30),
+        crlf in any::<bool>(),
+        final_newline in any::<bool>(),
+        with_object in any::<bool>(),
+    ) {
+        let eol = if crlf { "\r\n" } else { "\n" };
+        let header = if with_object { "t,x,y,z,vx,vy,vz,object" } else { "t,x,y,z,vx,vy,vz" };
+        let mut plain = format!("# frame: EME2000{eol}{header}{eol}");
+        let mut padded = plain.clone();
+        let mut t_ns = 0u64;
+        for (k, (step, style, p, v, obj, tstyle)) in rows.iter().enumerate() {
+            t_ns += step + 1;
+            // Whole seconds, nine fraction digits, or a tenth digit that rounds.
+            let t = match tstyle % 3 {
+                0 => format!("{}", t_ns / 1_000_000_000),
+                1 => format!("{}.{:09}", t_ns / 1_000_000_000, t_ns % 1_000_000_000),
+                _ => format!("{}.{:09}7", t_ns / 1_000_000_000, t_ns % 1_000_000_000),
+            };
+            let mut fields = vec![t];
+            for (j, x) in [p.0, p.1, p.2, v.0, v.1, v.2].into_iter().enumerate() {
+                fields.push(spelled(x, style.wrapping_add(j as u8)));
+            }
+            if with_object {
+                fields.push(format!("SAT{obj}"));
+            }
+            let end = if k + 1 < rows.len() || final_newline { eol } else { "" };
+            plain.push_str(&fields.join(","));
+            plain.push_str(end);
+            let pad: Vec<String> = fields.iter().map(|f| format!(" {f} ")).collect();
+            padded.push_str(&pad.join(","));
+            padded.push_str(end);
+            if k % 7 == 3 && !end.is_empty() {
+                plain.push_str(&format!("# a comment{eol}{eol}"));
+                padded.push_str(&format!("# a comment{eol}{eol}"));
+            }
+        }
+        let a = reread(plain.as_bytes(), "fast.csv");
+        let b = reread(padded.as_bytes(), "fast.csv");
+        prop_assert_eq!(a.len(), b.len());
+        for (ea, eb) in a.iter().zip(&b) {
+            same(ea, eb)?;
+            prop_assert_eq!(&ea.lines, &eb.lines);
+        }
+    }
+}

@@ -16,8 +16,12 @@
 //!
 //! The reader is built for speed on large numeric files: the file is split at line
 //! boundaries and the pieces are parsed in parallel straight into preallocated columns, with
-//! no allocation per field and fast float parsing (`fast-float2`). Times in `t` are parsed as
-//! exact decimals into integer nanoseconds.
+//! no allocation per field and fast float parsing (`fast-float2`). Each row is read in one
+//! pass: every number is parsed where it stands and must end at the delimiter, so the bytes
+//! are not scanned for delimiters first; a line that does not fit that shape (a comment, a
+//! blank, padding, quotes, an error) goes to the general path, which splits it into trimmed
+//! fields and alone reports errors. Times in `t` are parsed as exact decimals into integer
+//! nanoseconds.
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -245,6 +249,184 @@ impl Plan<'_> {
         )
     }
 
+    /// The time field in integer nanoseconds, scaled from the column's unit.
+    #[inline]
+    fn scaled_ns(&self, ns: i64) -> Option<i64> {
+        if self.time_scale_ns == 1.0 {
+            return Some(ns);
+        }
+        let v = ns as f64 * self.time_scale_ns;
+        (v.abs() < 9.2e18).then_some(v.round() as i64)
+    }
+
+    /// Reads field `idx` (already split off and trimmed) of line `line` into `row`.
+    fn field(
+        &self,
+        idx: usize,
+        field: &[u8],
+        line: usize,
+        row: &mut Row,
+        names: &mut Names,
+    ) -> Result<(), InputError> {
+        let spec = &self.columns[idx];
+        match spec.role {
+            Role::State(k) => {
+                let v: f64 = fast_float2::parse(field).map_err(|_| {
+                    self.field_error(
+                        InputErrorKind::Malformed,
+                        line,
+                        idx,
+                        field,
+                        "a decimal number",
+                    )
+                })?;
+                if !v.is_finite() {
+                    return Err(self.field_error(
+                        InputErrorKind::NonFinite,
+                        line,
+                        idx,
+                        field,
+                        "a finite number",
+                    ));
+                }
+                row.state[k] = v * spec.scale;
+            }
+            Role::T => {
+                row.t_ns = match parse_seconds_ns(field).and_then(|ns| self.scaled_ns(ns)) {
+                    Some(ns) => ns,
+                    None => {
+                        let lower = String::from_utf8_lossy(field).to_ascii_lowercase();
+                        let kind = if lower.contains("nan") || lower.contains("inf") {
+                            InputErrorKind::NonFinite
+                        } else {
+                            InputErrorKind::Malformed
+                        };
+                        return Err(self.field_error(
+                            kind,
+                            line,
+                            idx,
+                            field,
+                            "a time in seconds (a finite decimal number)",
+                        ));
+                    }
+                };
+            }
+            Role::Epoch => {
+                let text = std::str::from_utf8(field).unwrap_or("");
+                let origin = self.epoch_origin.expect("epoch column has an origin");
+                let (e, declared) = time::parse_epoch_and_scale(text).ok_or_else(|| {
+                    self.field_error(
+                        InputErrorKind::Malformed,
+                        line,
+                        idx,
+                        field,
+                        "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
+                    )
+                })?;
+                if declared != origin.time_scale {
+                    return Err(self.field_error(
+                        InputErrorKind::Mixed,
+                        line,
+                        idx,
+                        field,
+                        &format!(
+                            "the time scale of the first row ({})",
+                            time::scale_name(origin.time_scale)
+                        ),
+                    ));
+                }
+                row.t_ns = time::offset_ns(origin, e).ok_or_else(|| {
+                    self.field_error(
+                        InputErrorKind::Malformed,
+                        line,
+                        idx,
+                        field,
+                        "an epoch within 292 years of the first row",
+                    )
+                })?;
+            }
+            Role::Frame => {
+                if self.first_frame.as_deref() != Some(field) {
+                    return Err(self.field_error(
+                        InputErrorKind::Mixed,
+                        line,
+                        idx,
+                        field,
+                        &format!(
+                            "the frame of the first row ({}); write one frame per file",
+                            String::from_utf8_lossy(self.first_frame.as_deref().unwrap_or(b""))
+                        ),
+                    ));
+                }
+            }
+            Role::Object => row.object = names.id(field),
+        }
+        Ok(())
+    }
+
+    /// The fast path: one row read straight from the bytes in a single pass, each number by a
+    /// prefix parse that must stop exactly at the delimiter (or at the line's end, for the
+    /// last field). Returns the bytes used, newline included, or `None` to hand the line to
+    /// the general path, which alone reports errors and handles comments, blank lines,
+    /// padding, quotes and field-count mistakes. A row it accepts is one the general path
+    /// reads to the same values (the same parsers on the same field text).
+    #[inline]
+    fn fast_row(&self, rest: &[u8], row: &mut Row, names: &mut Names) -> Option<usize> {
+        let ncols = self.columns.len();
+        let mut p = 0usize;
+        for (idx, spec) in self.columns.iter().enumerate() {
+            let here = &rest[p..];
+            let used = match spec.role {
+                Role::State(k) => {
+                    let (v, used) = fast_float2::parse_partial::<f64, _>(here).ok()?;
+                    if used == 0 || !v.is_finite() {
+                        return None;
+                    }
+                    row.state[k] = v * spec.scale;
+                    used
+                }
+                Role::T => {
+                    let (ns, used) = time::parse_seconds_prefix(here)?;
+                    row.t_ns = self.scaled_ns(ns)?;
+                    used
+                }
+                Role::Epoch | Role::Frame | Role::Object => {
+                    let mut end = memchr::memchr2(self.delim, b'\n', here).unwrap_or(here.len());
+                    if idx + 1 == ncols && end > 0 && here[end - 1] == b'\r' {
+                        end -= 1;
+                    }
+                    let text = &here[..end];
+                    if text.is_empty()
+                        || text[0].is_ascii_whitespace()
+                        || text[end - 1].is_ascii_whitespace()
+                        || text[0] == b'"'
+                    {
+                        return None;
+                    }
+                    self.field(idx, text, 0, row, names).ok()?;
+                    end
+                }
+            };
+            p += used;
+            if idx + 1 < ncols {
+                if rest.get(p) != Some(&self.delim) {
+                    return None;
+                }
+                p += 1;
+            }
+        }
+        match rest.get(p) {
+            None => Some(p),
+            Some(b'\n') => Some(p + 1),
+            Some(b'\r') => match rest.get(p + 1) {
+                None => Some(p + 1),
+                Some(b'\n') => Some(p + 2),
+                Some(_) => None,
+            },
+            Some(_) => None,
+        }
+    }
+
     fn parse_chunk(
         &self,
         data: &[u8],
@@ -259,178 +441,62 @@ impl Plan<'_> {
             lines,
             mut objects,
         } = cols;
-        let mut names: Vec<Vec<u8>> = Vec::new();
-        let mut last_name: Option<u32> = None;
+        let mut names = Names::default();
         let mut n = 0usize;
         let mut line_no = first_line;
         let mut rest = data;
         let ncols = self.columns.len();
         while !rest.is_empty() {
-            let (mut line, next, had_newline) = match memchr::memchr(b'\n', rest) {
-                Some(p) => (&rest[..p], &rest[p + 1..], true),
-                None => (rest, &b""[..], false),
-            };
-            rest = next;
             let this_line = line_no;
             line_no += 1;
-            if let Some(b'\r') = line.last() {
-                line = &line[..line.len() - 1];
-            }
-            let first = line.iter().position(|c| !c.is_ascii_whitespace());
-            let Some(first) = first else { continue };
-            if line[first] == b'#' {
-                continue;
-            }
-            let mut state = [0.0f64; 9];
-            let mut t_ns: i64 = 0;
-            let mut name_id = 0u32;
-            let count = for_each_field(line, self.delim, |idx, field| {
-                if idx >= ncols {
-                    return Ok(());
-                }
-                let spec = &self.columns[idx];
-                match spec.role {
-                    Role::State(k) => {
-                        let v: f64 = match fast_float2::parse(field) {
-                            Ok(v) => v,
-                            Err(_) => {
-                                return Err(self.field_error(
-                                    InputErrorKind::Malformed,
-                                    this_line,
-                                    idx,
-                                    field,
-                                    "a decimal number",
-                                ));
-                            }
-                        };
-                        if !v.is_finite() {
-                            return Err(self.field_error(
-                                InputErrorKind::NonFinite,
-                                this_line,
-                                idx,
-                                field,
-                                "a finite number",
-                            ));
-                        }
-                        state[k] = v * spec.scale;
-                    }
-                    Role::T => {
-                        let ns = if self.time_scale_ns == 1.0 {
-                            parse_seconds_ns(field)
-                        } else {
-                            parse_seconds_ns(field).and_then(|ns| {
-                                let v = ns as f64 * self.time_scale_ns;
-                                (v.abs() < 9.2e18).then_some(v.round() as i64)
-                            })
-                        };
-                        t_ns = match ns {
-                            Some(ns) => ns,
-                            None => {
-                                let lower = String::from_utf8_lossy(field).to_ascii_lowercase();
-                                let kind = if lower.contains("nan") || lower.contains("inf") {
-                                    InputErrorKind::NonFinite
-                                } else {
-                                    InputErrorKind::Malformed
-                                };
-                                return Err(self.field_error(
-                                    kind,
-                                    this_line,
-                                    idx,
-                                    field,
-                                    "a time in seconds (a finite decimal number)",
-                                ));
-                            }
-                        };
-                    }
-                    Role::Epoch => {
-                        let text = std::str::from_utf8(field).unwrap_or("");
-                        let origin = self.epoch_origin.expect("epoch column has an origin");
-                        let (e, declared) = time::parse_epoch_and_scale(text).ok_or_else(|| {
-                            self.field_error(
-                                InputErrorKind::Malformed,
-                                this_line,
-                                idx,
-                                field,
-                                "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
-                            )
-                        })?;
-                        if declared != origin.time_scale {
-                            return Err(self.field_error(
-                                InputErrorKind::Mixed,
-                                this_line,
-                                idx,
-                                field,
-                                &format!(
-                                    "the time scale of the first row ({})",
-                                    time::scale_name(origin.time_scale)
-                                ),
-                            ));
-                        }
-                        t_ns = time::offset_ns(origin, e).ok_or_else(|| {
-                            self.field_error(
-                                InputErrorKind::Malformed,
-                                this_line,
-                                idx,
-                                field,
-                                "an epoch within 292 years of the first row",
-                            )
-                        })?;
-                    }
-                    Role::Frame => {
-                        if self.first_frame.as_deref() != Some(field) {
-                            return Err(self.field_error(
-                                InputErrorKind::Mixed,
-                                this_line,
-                                idx,
-                                field,
-                                &format!(
-                                    "the frame of the first row ({}); write one frame per file",
-                                    String::from_utf8_lossy(
-                                        self.first_frame.as_deref().unwrap_or(b"")
-                                    )
-                                ),
-                            ));
-                        }
-                    }
-                    Role::Object => {
-                        if let Some(id) = last_name.filter(|&id| names[id as usize] == field) {
-                            name_id = id;
-                        } else {
-                            let id = match names.iter().position(|nm| nm == field) {
-                                Some(p) => p as u32,
-                                None => {
-                                    names.push(field.to_vec());
-                                    (names.len() - 1) as u32
-                                }
-                            };
-                            last_name = Some(id);
-                            name_id = id;
-                        }
-                    }
-                }
-                Ok(())
-            })?;
-            if count != ncols {
-                let kind = if !had_newline && count < ncols {
-                    InputErrorKind::Truncated
-                } else {
-                    InputErrorKind::FieldCount
+            let mut row = Row::default();
+            if let Some(used) = self.fast_row(rest, &mut row, &mut names) {
+                rest = &rest[used..];
+            } else {
+                let (mut line, next, had_newline) = match memchr::memchr(b'\n', rest) {
+                    Some(p) => (&rest[..p], &rest[p + 1..], true),
+                    None => (rest, &b""[..], false),
                 };
-                let mut e = InputError::new(
-                    kind,
-                    self.path,
-                    this_line,
-                    None,
-                    String::from_utf8_lossy(line),
-                    format!("{ncols} fields as in the header, found {count}"),
-                );
-                if kind == InputErrorKind::Truncated {
-                    e = e
-                        .with_hint("the last line is incomplete; the file may have been cut short");
+                rest = next;
+                if let Some(b'\r') = line.last() {
+                    line = &line[..line.len() - 1];
                 }
-                return Err(e);
+                let first = line.iter().position(|c| !c.is_ascii_whitespace());
+                let Some(first) = first else { continue };
+                if line[first] == b'#' {
+                    continue;
+                }
+                row = Row::default();
+                let count = for_each_field(line, self.delim, |idx, field| {
+                    if idx >= ncols {
+                        return Ok(());
+                    }
+                    self.field(idx, field, this_line, &mut row, &mut names)
+                })?;
+                if count != ncols {
+                    let kind = if !had_newline && count < ncols {
+                        InputErrorKind::Truncated
+                    } else {
+                        InputErrorKind::FieldCount
+                    };
+                    let mut e = InputError::new(
+                        kind,
+                        self.path,
+                        this_line,
+                        None,
+                        String::from_utf8_lossy(line),
+                        format!("{ncols} fields as in the header, found {count}"),
+                    );
+                    if kind == InputErrorKind::Truncated {
+                        e = e.with_hint(
+                            "the last line is incomplete; the file may have been cut short",
+                        );
+                    }
+                    return Err(e);
+                }
             }
-            offsets[n] = t_ns;
+            let state = &row.state;
+            offsets[n] = row.t_ns;
             pos[n] = [state[0], state[1], state[2]];
             if let Some(v) = vel.as_deref_mut() {
                 v[n] = [state[3], state[4], state[5]];
@@ -440,11 +506,48 @@ impl Plan<'_> {
             }
             lines[n] = this_line as u32;
             if let Some(o) = objects.as_deref_mut() {
-                o[n] = name_id;
+                o[n] = row.object;
             }
             n += 1;
         }
-        Ok(ChunkOut { filled: n, names })
+        Ok(ChunkOut {
+            filled: n,
+            names: names.list,
+        })
+    }
+}
+
+/// One row's values as read.
+#[derive(Default)]
+struct Row {
+    state: [f64; 9],
+    t_ns: i64,
+    object: u32,
+}
+
+/// A chunk's object names, in order of first appearance, with the last one cached (rows of
+/// one object usually come together).
+#[derive(Default)]
+struct Names {
+    list: Vec<Vec<u8>>,
+    last: Option<u32>,
+}
+
+impl Names {
+    #[inline]
+    fn id(&mut self, name: &[u8]) -> u32 {
+        if let Some(id) = self.last.filter(|&id| self.list[id as usize] == name) {
+            return id;
+        }
+        let id = match self.list.iter().position(|nm| nm == name) {
+            Some(p) => p as u32,
+            None => {
+                self.list.push(name.to_vec());
+                (self.list.len() - 1) as u32
+            }
+        };
+        self.last = Some(id);
+        id
     }
 }
 

@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 
 use hifitime::{Epoch, TimeScale};
 use nalgebra::{Matrix6, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Column, IngestError, InputError, InputErrorKind};
@@ -457,6 +458,15 @@ impl Ephemeris {
         dedupe: bool,
     ) -> Result<Vec<String>, IngestError> {
         let mut notes = Vec::new();
+        // The common case, strictly increasing epochs, in one parallel pass.
+        if self
+            .offsets_ns
+            .par_windows(2)
+            .with_min_len(PARALLEL_MIN)
+            .all(|w| w[1] > w[0])
+        {
+            return Ok(notes);
+        }
         let unsorted = self.offsets_ns.windows(2).position(|w| w[1] < w[0]);
         if let Some(i) = unsorted {
             if !sort {
@@ -542,12 +552,19 @@ impl Ephemeris {
         }
         let (lo, hi) = EARTH_RADIUS_PLAUSIBLE_KM;
         let (lo2, hi2) = (lo * lo, hi * hi);
-        for (i, r) in self.positions.iter().enumerate() {
-            let n2 = r.norm_squared();
-            if n2 >= lo2 && n2 <= hi2 {
-                continue;
-            }
-            let n = n2.sqrt();
+        let outside = self
+            .positions
+            .par_iter()
+            .with_min_len(PARALLEL_MIN)
+            .position_first(|r| {
+                let n2 = r.norm_squared();
+                (n2 < lo2 || n2 > hi2) && {
+                    let n = n2.sqrt();
+                    n < lo || n > hi
+                }
+            });
+        if let Some(i) = outside {
+            let n = self.positions[i].norm();
             if n < lo {
                 let e = InputError::new(
                     InputErrorKind::ImplausibleRadius,
@@ -579,6 +596,9 @@ impl Ephemeris {
         Ok(())
     }
 }
+
+/// Samples per task in the parallel validation passes (smaller arrays run on one thread).
+const PARALLEL_MIN: usize = 1 << 16;
 
 /// How SP3 velocity records are scaled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

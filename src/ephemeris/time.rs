@@ -263,31 +263,45 @@ pub fn format_calendar(epoch: Epoch, min_decimals: usize) -> String {
 /// for plain decimals up to nine fraction digits). Exponent forms go through `f64`.
 pub fn parse_seconds_ns(text: &[u8]) -> Option<i64> {
     let t = trim_ascii(text);
-    if t.is_empty() {
-        return None;
+    let (ns, used) = parse_seconds_prefix(t)?;
+    if used == t.len() {
+        return Some(ns);
     }
-    let (neg, body) = match t[0] {
-        b'-' => (true, &t[1..]),
-        b'+' => (false, &t[1..]),
-        _ => (false, t),
+    if t[used] == b'e' || t[used] == b'E' {
+        let v: f64 = fast_float2::parse(t).ok()?;
+        if !v.is_finite() || v.abs() > 9.2e9 {
+            return None;
+        }
+        return Some((v * 1e9).round() as i64);
+    }
+    None
+}
+
+/// The plain decimal (optional sign, digits, optional '.' and fraction digits) at the start
+/// of `t`, as integer nanoseconds, and the bytes it used; `None` without a digit or on
+/// overflow. Nine fraction digits are kept, the tenth rounds half up, and further ones are
+/// read and dropped. The caller decides what may follow (an exponent, a delimiter).
+#[inline]
+pub fn parse_seconds_prefix(t: &[u8]) -> Option<(i64, usize)> {
+    let (neg, mut k) = match t.first() {
+        Some(b'-') => (true, 1),
+        Some(b'+') => (false, 1),
+        _ => (false, 0),
     };
-    // One pass: whole digits, an optional '.', fraction digits (nine kept, the tenth rounds
-    // half up). An exponent sends the field to the float parser; anything else is refused.
     let mut ns: i64 = 0;
     let mut digits = 0usize;
-    let mut k = 0usize;
-    while k < body.len() && body[k].is_ascii_digit() {
-        ns = ns.checked_mul(10)?.checked_add(i64::from(body[k] - b'0'))?;
+    while k < t.len() && t[k].is_ascii_digit() {
+        ns = ns.checked_mul(10)?.checked_add(i64::from(t[k] - b'0'))?;
         k += 1;
         digits += 1;
     }
     ns = ns.checked_mul(1_000_000_000)?;
-    if k < body.len() && body[k] == b'.' {
+    if k < t.len() && t[k] == b'.' {
         k += 1;
         let mut scale = 100_000_000i64;
         let mut i = 0usize;
-        while k < body.len() && body[k].is_ascii_digit() {
-            let d = i64::from(body[k] - b'0');
+        while k < t.len() && t[k].is_ascii_digit() {
+            let d = i64::from(t[k] - b'0');
             if i < 9 {
                 ns += d * scale;
                 scale /= 10;
@@ -299,20 +313,10 @@ pub fn parse_seconds_ns(text: &[u8]) -> Option<i64> {
             digits += 1;
         }
     }
-    if k < body.len() {
-        if body[k] == b'e' || body[k] == b'E' {
-            let v: f64 = fast_float2::parse(t).ok()?;
-            if !v.is_finite() || v.abs() > 9.2e9 {
-                return None;
-            }
-            return Some((v * 1e9).round() as i64);
-        }
-        return None;
-    }
     if digits == 0 {
         return None;
     }
-    Some(if neg { -ns } else { ns })
+    Some((if neg { -ns } else { ns }, k))
 }
 
 /// Formats integer nanoseconds as decimal seconds, exactly, with no trailing zeros.
