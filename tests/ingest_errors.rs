@@ -156,6 +156,10 @@ fn empty_file() {
     }
     let e = csv_fails(&format!("{HEAD}t,x,y,z\n"));
     check(&e, InputErrorKind::Empty, 3, None, "t,x,y,z");
+    // Only comments after an epoch-column header (a fuzzer find: the single-pass row reader
+    // once took the comment for a row and had no epoch origin for it).
+    let e = csv_fails("epoch,x,y,z,frame\n#\0");
+    check(&e, InputErrorKind::Empty, 1, None, "epoch,x,y,z,frame");
 }
 
 #[test]

@@ -313,7 +313,17 @@ impl Plan<'_> {
             }
             Role::Epoch => {
                 let text = std::str::from_utf8(field).unwrap_or("");
-                let origin = self.epoch_origin.expect("epoch column has an origin");
+                // The origin is the first data row's epoch, so every data row has one; a
+                // row seen without it is refused rather than trusted.
+                let Some(origin) = self.epoch_origin else {
+                    return Err(self.field_error(
+                        InputErrorKind::Malformed,
+                        line,
+                        idx,
+                        field,
+                        "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
+                    ));
+                };
                 let (e, declared) = time::parse_epoch_and_scale(text).ok_or_else(|| {
                     self.field_error(
                         InputErrorKind::Malformed,
@@ -373,6 +383,13 @@ impl Plan<'_> {
     #[inline]
     fn fast_row(&self, rest: &[u8], row: &mut Row, names: &mut Names) -> Option<usize> {
         let ncols = self.columns.len();
+        // Comments and blank or padded lines are the general path's.
+        if rest
+            .first()
+            .is_none_or(|&c| c == b'#' || c.is_ascii_whitespace())
+        {
+            return None;
+        }
         let mut p = 0usize;
         for (idx, spec) in self.columns.iter().enumerate() {
             let here = &rest[p..];
