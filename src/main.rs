@@ -975,6 +975,12 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         run.delta_v_km_s.last().copied().unwrap_or(0.0),
         worst
     );
+    for ph in &run.phases {
+        println!("  {ph}");
+    }
+    for note in &run.notes {
+        println!("  {note}");
+    }
     for d in &run.drift {
         println!("  {d}");
     }

@@ -492,3 +492,185 @@ fn the_geo_cluster_rings_cost_the_closed_form_delta_v_per_day() {
     let outer = per_metre[2] * 150.0;
     assert!(worst * 86_400.0 < 1e-4 * outer, "{worst:e} km/s^2");
 }
+
+/// The Moon's state and the vehicle's relative to it at `t` (the run's phased Moon).
+fn relative_to_moon(
+    run: &kappa::simulate::Controlled,
+    k: usize,
+) -> (
+    nalgebra::Vector3<f64>,
+    nalgebra::Vector3<f64>,
+    nalgebra::Vector3<f64>,
+) {
+    let e = &run.ephemeris;
+    let t = e.offsets_ns[k] as f64 * 1e-9;
+    let (sm, sv) = run.moon.expect("a moon").state(t);
+    let vel = e.velocities.as_ref().unwrap();
+    (sm, e.positions[k] - sm, vel[k] - sv)
+}
+
+#[test]
+fn the_moonsail_capture_phases_the_moon_and_inserts_at_the_earth_moon_line() {
+    // The paper's Table 5 (fixtures/paper/moonsail-capture.toml): hold the Earth-centred
+    // circle R = 376310 km until the Earth-Moon line, then circle the Moon at its local
+    // circular speed. The Moon's state at insertion is the paper's, so kappa phases it.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/moonsail-capture.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let run = run_controlled(&path, &text).unwrap();
+    let e = &run.ephemeris;
+    assert_eq!(run.phases.len(), 2);
+    let (approach, insertion) = (&run.phases[0], &run.phases[1]);
+    assert_eq!(approach.event, Some("earth-moon-line"));
+    let t_ins = approach.end_s;
+    assert_eq!(insertion.start_s, t_ins);
+    // The phasing: the Moon is at its given state when the approach ends. The root is found
+    // to PHASING_TOL_S, so the Moon is within its speed times that of the given position.
+    let moon = run.moon.unwrap();
+    assert!((moon.t_ref_s - t_ins).abs() <= kappa::simulate::phases::PHASING_TOL_S);
+    let (sm, sv) = moon.state(t_ins);
+    assert!((sm - nalgebra::Vector3::new(382_050.0, 0.0, 0.0)).norm() < 1.1e-5 * 1.0215);
+    assert!((sv - nalgebra::Vector3::new(0.0, 1.021_429_85, 0.0)).norm() < 1e-9);
+    // The insertion state is a sample, on the Earth-Moon line: the event is located to
+    // 1e-6 s, in which the vehicle moves 2.2e-6 km across the line.
+    let k_ins = e
+        .offsets_ns
+        .iter()
+        .position(|&ns| (ns as f64 * 1e-9 - t_ins).abs() < 1e-6)
+        .expect("the insertion is a sample");
+    let r_ins = e.positions[k_ins];
+    assert!(sm.cross(&r_ins).norm() / sm.norm() < 1e-5, "{r_ins}");
+    assert!(r_ins.dot(&sm) > 0.0);
+    // Curvature alone keeps the approach on a circle of radius R through the initial state,
+    // whose centre is off the Earth's by |r0| - R (0.202 km) and R gamma0 (0.353 km, the
+    // printed state's flight-path angle): |r| stays within their sum of R.
+    let (r0, v0) = (e.positions[0], e.velocities.as_ref().unwrap()[0]);
+    let gamma0 = (r0.dot(&v0) / (r0.norm() * v0.norm())).asin();
+    let bound = (r0.norm() - 376_310.0).abs() + 376_310.0 * gamma0.abs() + 1e-3;
+    for k in 0..=k_ins {
+        let dr = e.positions[k].norm() - 376_310.0;
+        assert!(
+            dr.abs() <= bound,
+            "sample {k}: |r| - R = {dr} km, bound {bound}"
+        );
+    }
+    // So the insertion is where the approach circle meets the Earth-Moon line: 382050 -
+    // 376310 = 5740 km from the Moon, within the same bound (the paper: 4000 km altitude).
+    let d_ins = insertion.moon_distance_km.unwrap();
+    assert!((d_ins - 5740.0).abs() <= bound, "{d_ins}");
+    let (_, dr, dv) = relative_to_moon(&run, k_ins);
+    assert!((dr.norm() - d_ins).abs() < 1e-9);
+    assert!((dv.norm() - insertion.moon_speed_km_s.unwrap()).abs() < 1e-12);
+    // About the Moon the vehicle moves clockwise (it overtakes the Moon from the inside), so
+    // the insertion circle is about -z.
+    assert!(dr.cross(&dv).z < 0.0);
+    // After 48 h (48 time constants of the speed correction, e^-48 of the arrival's excess
+    // left) the vehicle circles the Moon: |h| = sqrt(mu d) to 1e-6 (the radial velocity
+    // of the neutrally stable circle is what is left), the distance within 1 km of the
+    // insertion's (measured 0.27 km: a circle held by curvature alone keeps any
+    // flight-path error it is given).
+    let last = e.len() - 1;
+    assert!((e.offsets_ns[last] as f64 * 1e-9 - (t_ins + 172_800.0)).abs() < 1e-6);
+    let (_, dr, dv) = relative_to_moon(&run, last);
+    let h_spiral = (moon.mu * dr.norm()).sqrt();
+    assert!(
+        (dr.cross(&dv).norm() / h_spiral - 1.0).abs() < 1e-6,
+        "{}",
+        dr.cross(&dv).norm() / h_spiral
+    );
+    for k in k_ins..e.len() {
+        let (_, dr, _) = relative_to_moon(&run, k);
+        assert!(
+            (dr.norm() - d_ins).abs() < 1.0,
+            "sample {k}: {} km",
+            dr.norm()
+        );
+    }
+    // The constraints are met throughout, and the phases' delta-V add up to the run's.
+    assert!(run.residual.iter().all(|&r| r < 1e-12));
+    let total = run.delta_v_km_s[last];
+    assert!((approach.delta_v_km_s + insertion.delta_v_km_s - total).abs() < 1e-12);
+    // The approach must cancel the Moon's pull across the circle: its control grows as the
+    // Moon nears, largest at insertion.
+    let u_ins = run.control[k_ins].norm();
+    assert!(run.control[..k_ins].iter().all(|u| u.norm() <= u_ins));
+}
+
+#[test]
+fn the_moonsail_capture_with_the_printed_b_leaves_the_moon() {
+    // moonsail-capture-b05.toml: the insertion spiral's b as printed, 0.5, about the orbit
+    // normal relative to the Moon: an outward spiral at 26.6 deg of flight-path angle.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/moonsail-capture-b05.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let run = run_controlled(&path, &text).unwrap();
+    let d_ins = run.phases[1].moon_distance_km.unwrap();
+    let last = run.ephemeris.len() - 1;
+    let (_, dr, dv) = relative_to_moon(&run, last);
+    assert!(dr.norm() > 5.0 * d_ins, "{} km", dr.norm());
+    assert!(dr.dot(&dv) > 0.0, "moving outward at the end");
+    assert!(run.residual.iter().all(|&r| r < 1e-12));
+}
+
+#[test]
+fn phases_by_duration_run_as_phases_by_time() {
+    // The rendezvous sequence with each phase's until_s rewritten as its for_s: the same
+    // ends, so the same integration, bit for bit.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/rpo-hill.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut by_duration = text.clone();
+    for (until, dur) in [
+        ("until_s = 86400.0", "for_s = 86400.0"),
+        ("until_s = 172800.0", "for_s = 86400.0"),
+        ("until_s = 259200.0", "for_s = 86400.0"),
+        ("until_s = 345600.0", "for_s = 86400.0"),
+    ] {
+        assert!(by_duration.contains(until));
+        by_duration = by_duration.replacen(until, dur, 1);
+    }
+    let a = run_controlled(&path, &text).unwrap();
+    let b = run_controlled(&path, &by_duration).unwrap();
+    assert_eq!(a.ephemeris.positions, b.ephemeris.positions);
+    assert_eq!(a.control, b.control);
+    let ends: Vec<f64> = b.phases.iter().map(|p| p.end_s).collect();
+    assert_eq!(ends, [86400.0, 172800.0, 259200.0, 345600.0]);
+}
+
+#[test]
+fn bad_phases_and_moons_are_refused_with_their_place() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/moonsail-capture.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let refused = |t: &str| match run_controlled(&path, t) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("accepted:\n{t}"),
+    };
+    // Two ends for one phase.
+    let err = refused(&text.replacen("for_s = 172800.0", "for_s = 172800.0\nuntil_s = 3e5", 1));
+    assert!(
+        err.contains("moonsail-capture.toml:") && err.contains("one end"),
+        "{err}"
+    );
+    // Constraints about a Moon the scenario does not have, and an event that needs one.
+    let no_moon = {
+        let a = text.find("[moon]").unwrap();
+        let b = text.find("[[phase]]").unwrap();
+        format!("{}{}", &text[..a], &text[b..])
+    };
+    let err = refused(&no_moon);
+    assert!(err.contains("[moon]"), "{err}");
+    // An approach that cannot reach the line before its latest end: no phasing exists.
+    let err = refused(&text.replacen("until_s = 250000.0", "until_s = 1000.0", 1));
+    assert!(err.contains("no Moon reference time"), "{err}");
+    // With the Moon given at t = 0 instead, the event simply does not happen in time.
+    let fixed = text.replacen("at_phase = \"insertion spiral\"", "at_s = 0.0", 1);
+    let err = refused(&fixed.replacen("until_s = 250000.0", "until_s = 1000.0", 1));
+    assert!(err.contains("no earth-moon-line event"), "{err}");
+    // A phasing that names no phase.
+    let err = refused(&text.replacen("at_phase = \"insertion spiral\"", "at_phase = \"x\"", 1));
+    assert!(
+        err.contains("at_phase") || err.contains("[[phase]]"),
+        "{err}"
+    );
+}

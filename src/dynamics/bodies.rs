@@ -158,6 +158,65 @@ impl ForceModel for ThirdBody {
     }
 }
 
+/// A Moon on a Keplerian orbit about a fixed Earth, given by its state at one time of the
+/// run: the paper's model of the MoonSail capture (Table 5), whose Moon circles the Earth at
+/// sqrt(mu_Earth / r) (its 1.02142985 km/s at 382050 km is exactly that). Its pull on the
+/// vehicle is the direct term mu ((s - r)/|s - r|^3); the indirect term -mu s/|s|^3 (the
+/// Earth's own acceleration toward the Moon) is added only if `indirect`: in the paper's
+/// model the Earth does not move, so its frame is inertial and there is no indirect term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeplerMoon {
+    /// The Moon's gravitational parameter, km^3/s^2.
+    pub mu: f64,
+    /// The Earth's, for the Moon's orbit, km^3/s^2.
+    pub mu_central: f64,
+    /// The Moon's Earth-centred position (km) and velocity (km/s) at `t_ref_s`.
+    pub r_ref: Vector3<f64>,
+    pub v_ref: Vector3<f64>,
+    /// Seconds from the run start at which the state above holds.
+    pub t_ref_s: f64,
+    pub indirect: bool,
+}
+
+impl KeplerMoon {
+    /// The Moon's position and velocity at `t_s` seconds from the run start.
+    pub fn state(&self, t_s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        super::kepler::propagate(
+            &self.r_ref,
+            &self.v_ref,
+            self.mu_central,
+            t_s - self.t_ref_s,
+        )
+    }
+
+    /// The Moon's own acceleration at `t_s` (its Kepler orbit's), km/s^2: what a frame
+    /// centred on it accelerates at.
+    pub fn acceleration_of_centre(&self, t_s: f64) -> Vector3<f64> {
+        let (s, _) = self.state(t_s);
+        -self.mu_central * s / s.norm().powi(3)
+    }
+}
+
+impl ForceModel for KeplerMoon {
+    fn name(&self) -> String {
+        if self.indirect {
+            "moon-kepler".into()
+        } else {
+            "moon-kepler(direct)".into()
+        }
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        let (s, _) = self.state(ctx.t_s);
+        if self.indirect {
+            third_body_acceleration(self.mu, &s, &ctx.r)
+        } else {
+            let d = s - ctx.r;
+            self.mu * d / d.norm().powi(3)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -24,23 +24,38 @@ pub enum ConstraintSpec {
         log_spiral_b: Option<f64>,
         #[serde(default)]
         radius_km: Option<f64>,
+        /// The centre the path is measured about (`origin`, default, or `moon`).
+        #[serde(default)]
+        about: About,
     },
     /// A logarithmic spiral r = c e^(b theta) flown at the local circular speed: curvature
     /// 1/(|r| sqrt(1 + b^2)) about the initial normal and d|h|/dt = (mu / (2 |r|)) sin(g) cos(g),
     /// g = atan(b) (|h| = sqrt(mu |r|) cos g along the spiral). Start on it: speed
-    /// sqrt(mu/|r|), flight-path angle atan(b).
-    LogSpiral { b: f64 },
+    /// sqrt(mu/|r|), flight-path angle atan(b). About the Moon (`about = "moon"`) r, v and mu
+    /// are the Moon's: the spiral is flown in the frame that moves with the Moon, about the
+    /// orbit normal relative to the Moon at the start of the phase. With `gain_1_s` > 0 an
+    /// |h| off the spiral's is brought onto it: d|h|/dt gets -gain (|h| - sqrt(mu |r|) cos g),
+    /// which removes an arrival's excess speed at that rate.
+    LogSpiral {
+        b: f64,
+        #[serde(default)]
+        about: About,
+        #[serde(default)]
+        gain_1_s: f64,
+    },
     /// d|h|/dt = alpha (km^2/s^2); 0 is torque-free.
     AngularMomentumRate { alpha_km2_s2: f64 },
     /// d|v|/dt = value (km/s^2).
     SpeedRate { km_s2: f64 },
-    /// |r| = radius_km, Baumgarte-stabilised.
+    /// |r| = radius_km, Baumgarte-stabilised (about the Moon with `about = "moon"`).
     HoldRadius {
         radius_km: f64,
         #[serde(default)]
         zeta: f64,
         #[serde(default)]
         omega_rad_s: f64,
+        #[serde(default)]
+        about: About,
     },
     /// z/|r| = sin(latitude_deg), Baumgarte-stabilised.
     HoldLatitude {
@@ -110,6 +125,61 @@ pub enum ConstraintSpec {
     },
 }
 
+/// The centre a constraint's geometry is measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum About {
+    /// The frame's origin (the Earth's centre in the Earth world).
+    #[default]
+    #[serde(alias = "earth")]
+    Origin,
+    /// The scenario's `[moon]`: positions and velocities relative to it, and the constraint
+    /// met by the acceleration relative to it (A (q'' - a_moon) = b).
+    Moon,
+}
+
+impl ConstraintSpec {
+    /// The centre the constraint is measured about.
+    pub fn about(&self) -> About {
+        match *self {
+            ConstraintSpec::Curvature { about, .. }
+            | ConstraintSpec::LogSpiral { about, .. }
+            | ConstraintSpec::HoldRadius { about, .. } => about,
+            _ => About::Origin,
+        }
+    }
+}
+
+/// An event that ends a phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Event {
+    /// The vehicle crosses the line from the Earth's centre through the Moon, on the Moon's
+    /// side (its angle from the Moon's direction, about the run's orbit normal, passes zero).
+    EarthMoonLine,
+}
+
+impl Event {
+    /// The switching function whose zero is the event, and whether a zero there counts (a
+    /// sign change of the angle's sine also happens opposite the Moon).
+    pub fn function(
+        &self,
+        r: &Vector3<f64>,
+        moon: &Vector3<f64>,
+        normal: &Vector3<f64>,
+    ) -> (f64, bool) {
+        match self {
+            Event::EarthMoonLine => (moon.cross(r).dot(normal), moon.dot(r) > 0.0),
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Event::EarthMoonLine => "earth-moon-line",
+        }
+    }
+}
+
 /// See [`ConstraintSpec::Template`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -172,6 +242,7 @@ impl ConstraintSpec {
                 radius_km,
                 zeta,
                 omega_rad_s,
+                ..
             } => Some(("hold-radius", "km", r.norm() - radius_km, zeta, omega_rad_s)),
             ConstraintSpec::HoldPlane { zeta, omega_rad_s } => Some((
                 "hold-plane",
@@ -260,46 +331,167 @@ pub struct ConstraintControl {
     /// Constraints active for the whole run.
     pub constraints: Vec<ConstraintSpec>,
     /// Phases: each phase's constraints are active from the previous phase's end (0 for the
-    /// first) to its own `until_s` (inclusive; the integrator stops exactly there).
+    /// first) to its own resolved `end_s` (inclusive; the integrator stops exactly there).
     pub phases: Vec<Phase>,
     /// The initial orbit normal (planar curvature axis and plane hold).
     pub normal: Vector3<f64>,
     pub tolerance: Tolerance,
+    /// The scenario's Moon, for constraints about it.
+    pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
 }
 
-/// A phase of a `kappa control` scenario: constraints active until `until_s`.
+/// A phase of a `kappa control` scenario: constraints active until its end, which is a time
+/// (`until_s`, s from the run start), a duration (`for_s`, from the phase's start) or an
+/// event (`until_event`, with `until_s` or `for_s` as the latest end allowed).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Phase {
     #[serde(default)]
     pub name: Option<String>,
     /// End of the phase, s from the start (the last phase may run past the scenario's span).
-    pub until_s: f64,
+    #[serde(default)]
+    pub until_s: Option<f64>,
+    /// Length of the phase, s.
+    #[serde(default)]
+    pub for_s: Option<f64>,
+    /// The event that ends the phase.
+    #[serde(default)]
+    pub until_event: Option<Event>,
     #[serde(default)]
     pub constraint: Vec<ConstraintSpec>,
+    /// The resolved end, s from the run start (set when the run resolves its phases).
+    #[serde(skip)]
+    pub end_s: f64,
+    /// The orbit normal relative to the Moon at the phase's start (set when the phase is
+    /// resolved), the axis of its constraints about the Moon.
+    #[serde(skip)]
+    pub moon_normal: Option<Vector3<f64>>,
+}
+
+impl Phase {
+    /// A phase ending at `end_s` (s from the run start).
+    pub fn until(name: Option<String>, end_s: f64, constraint: Vec<ConstraintSpec>) -> Phase {
+        Phase {
+            name,
+            until_s: Some(end_s),
+            for_s: None,
+            until_event: None,
+            constraint,
+            end_s,
+            moon_normal: None,
+        }
+    }
+
+    /// The phase's name for messages: its own, or `phase N` (from 1).
+    pub fn label(&self, index: usize) -> String {
+        self.name
+            .clone()
+            .unwrap_or_else(|| format!("phase {}", index + 1))
+    }
+
+    /// The latest end a phase starting at `start_s` may have: its time or its duration's end.
+    pub fn latest_end(&self, start_s: f64) -> Option<f64> {
+        self.until_s.or(self.for_s.map(|d| start_s + d))
+    }
+}
+
+/// A state relative to a constraint's centre: position, velocity, the centre's own
+/// acceleration (zero for the origin) and its gravitational parameter.
+struct Centred {
+    r: Vector3<f64>,
+    v: Vector3<f64>,
+    a_centre: Vector3<f64>,
+    mu: f64,
 }
 
 impl ConstraintControl {
     /// The rows at a state.
     /// The constraints active at `t_s`: the run's and the current phase's.
-    pub fn active(&self, t_s: f64) -> impl Iterator<Item = &ConstraintSpec> {
-        let phase = self.phases.iter().position(|p| t_s <= p.until_s);
-        self.constraints.iter().chain(
-            phase
-                .into_iter()
-                .flat_map(|k| self.phases[k].constraint.iter()),
-        )
+    /// The constraints active at `t_s` (the run's and the current phase's), each with the
+    /// axis of its planar constraints.
+    pub fn active(&self, t_s: f64) -> impl Iterator<Item = (&ConstraintSpec, Vector3<f64>)> {
+        let phase = self.phases.iter().position(|p| t_s <= p.end_s);
+        let run = self.constraints.iter().map(move |c| (c, self.normal));
+        run.chain(phase.into_iter().flat_map(move |k| {
+            let ph = &self.phases[k];
+            ph.constraint.iter().map(move |c| {
+                let n = match c.about() {
+                    About::Moon => ph.moon_normal.unwrap_or(self.normal),
+                    About::Origin => self.normal,
+                };
+                (c, n)
+            })
+        }))
     }
 
+    /// The state relative to a constraint's centre; None for the Moon when the scenario has
+    /// none.
+    fn relative(&self, about: About, ctx: &StateContext) -> Option<Centred> {
+        match about {
+            About::Origin => Some(Centred {
+                r: ctx.r,
+                v: ctx.v,
+                a_centre: Vector3::zeros(),
+                mu: crate::dynamics::MU_EARTH,
+            }),
+            About::Moon => {
+                let m = self.moon.as_ref()?;
+                let (s, sv) = m.state(ctx.t_s);
+                Some(Centred {
+                    r: ctx.r - s,
+                    v: ctx.v - sv,
+                    a_centre: m.acceleration_of_centre(ctx.t_s),
+                    mu: m.mu,
+                })
+            }
+        }
+    }
+
+    /// The rows at a state.
     pub fn rows(&self, ctx: &StateContext) -> Rows {
-        let (r, v) = (&ctx.r, &ctx.v);
         let blocks: Vec<Rows> = self
             .active(ctx.t_s)
-            .map(|c| match *c {
+            .map(|(c, normal)| {
+                let Some(Centred {
+                    r: rr,
+                    v: vv,
+                    a_centre,
+                    mu,
+                }) = self.relative(c.about(), ctx)
+                else {
+                    // Scenario::parse refuses constraints about a Moon it does not have.
+                    return Rows::stack(&[]);
+                };
+                let mut rows = self.rows_of(c, ctx, &rr, &vv, &normal, mu);
+                // Met by the acceleration relative to the centre: A (q'' - a_c) = b.
+                if a_centre != Vector3::zeros() {
+                    for (row, b) in rows.a.iter().zip(rows.b.iter_mut()) {
+                        *b += (row * a_centre)[(0, 0)];
+                    }
+                }
+                rows
+            })
+            .collect();
+        Rows::stack(&blocks)
+    }
+
+    /// One constraint's rows for the state (r, v) relative to its centre.
+    fn rows_of(
+        &self,
+        c: &ConstraintSpec,
+        ctx: &StateContext,
+        r: &Vector3<f64>,
+        v: &Vector3<f64>,
+        normal: &Vector3<f64>,
+        mu: f64,
+    ) -> Rows {
+        {
+            match *c {
                 ConstraintSpec::Curvature {
                     kappa_1_km,
                     log_spiral_b,
                     radius_km,
+                    ..
                 } => {
                     let kappa = match (kappa_1_km, log_spiral_b, radius_km) {
                         (Some(k), _, _) => k,
@@ -307,15 +499,18 @@ impl ConstraintControl {
                         (None, None, Some(rad)) => 1.0 / rad,
                         _ => 0.0,
                     };
-                    constraints::curvature_with_binormal(v, kappa, &self.normal)
+                    constraints::curvature_with_binormal(v, kappa, normal)
                 }
-                ConstraintSpec::LogSpiral { b } => {
+                ConstraintSpec::LogSpiral { b, gain_1_s, .. } => {
                     let g = b.atan();
                     let rn = r.norm();
                     let kappa = 1.0 / (rn * (1.0 + b * b).sqrt());
-                    let alpha = crate::dynamics::MU_EARTH / (2.0 * rn) * g.sin() * g.cos();
+                    let mut alpha = mu / (2.0 * rn) * g.sin() * g.cos();
+                    if gain_1_s != 0.0 {
+                        alpha -= gain_1_s * (r.cross(v).norm() - (mu * rn).sqrt() * g.cos());
+                    }
                     Rows::stack(&[
-                        constraints::curvature_with_binormal(v, kappa, &self.normal),
+                        constraints::curvature_with_binormal(v, kappa, normal),
                         constraints::angular_momentum_rate(r, v, alpha),
                     ])
                 }
@@ -327,6 +522,7 @@ impl ConstraintControl {
                     radius_km,
                     zeta,
                     omega_rad_s,
+                    ..
                 } => constraints::hold_radius(r, v, radius_km, Baumgarte { zeta, omega_rad_s }),
                 ConstraintSpec::HoldLatitude {
                     latitude_deg,
@@ -336,7 +532,7 @@ impl ConstraintControl {
                     constraints::hold_latitude(r, v, latitude_deg, Baumgarte { zeta, omega_rad_s })
                 }
                 ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
-                    constraints::hold_plane(r, v, &self.normal, Baumgarte { zeta, omega_rad_s })
+                    constraints::hold_plane(r, v, normal, Baumgarte { zeta, omega_rad_s })
                 }
                 ConstraintSpec::RadiusProfile {
                     from_km,
@@ -354,7 +550,7 @@ impl ConstraintControl {
                 ConstraintSpec::AngularRate {
                     omega_rad_s,
                     gain_1_s,
-                } => constraints::angular_rate(r, v, &self.normal, omega_rad_s, gain_1_s),
+                } => constraints::angular_rate(r, v, normal, omega_rad_s, gain_1_s),
                 ConstraintSpec::HoldOffset {
                     offset_km,
                     zeta,
@@ -375,7 +571,7 @@ impl ConstraintControl {
                         let kappa = t.kappa(&path_point(ctx), offset);
                         let n = match (axis, t.normal) {
                             (TemplateAxis::Template, Some(n)) => Vector3::from(n),
-                            _ => self.normal,
+                            _ => *normal,
                         };
                         constraints::curvature_with_binormal(v, kappa, &n)
                     }
@@ -383,9 +579,8 @@ impl ConstraintControl {
                     // template constrains nothing rather than something wrong.
                     None => Rows::stack(&[]),
                 },
-            })
-            .collect();
-        Rows::stack(&blocks)
+            }
+        }
     }
 
     /// The control acceleration, its rank and the constraint residual at a state.
@@ -437,6 +632,6 @@ impl ForceModel for ConstraintControl {
 
     /// Phase ends: the constraint set changes there.
     fn breakpoints(&self) -> Vec<f64> {
-        self.phases.iter().map(|p| p.until_s).collect()
+        self.phases.iter().map(|p| p.end_s).collect()
     }
 }

@@ -53,6 +53,8 @@ use crate::ephemeris::time;
 use crate::ephemeris::{Ephemeris, Format, Frame, Source};
 use crate::error::{InputError, InputErrorKind};
 
+pub mod phases;
+
 /// Integrator settings.
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -185,6 +187,38 @@ pub struct Scenario {
     pub phase: Vec<crate::fundamental::control::Phase>,
     #[serde(default)]
     pub integrator: IntegratorSettings,
+    /// A Moon on a Kepler orbit about the Earth (Earth world only): its pull joins the known
+    /// dynamics and constraints may be measured about it (`about = "moon"`).
+    #[serde(default)]
+    pub moon: Option<MoonSpec>,
+}
+
+/// The `[moon]` table of a scenario: the Moon's Earth-centred state at one time, propagated
+/// on its Kepler orbit about the Earth (see [`crate::dynamics::bodies::KeplerMoon`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MoonSpec {
+    pub position_km: [f64; 3],
+    pub velocity_km_s: [f64; 3],
+    /// The time the state holds, s from the start (default 0) ...
+    #[serde(default)]
+    pub at_s: Option<f64>,
+    /// ... or the start of the named phase: `kappa control` then finds the Moon's phasing for
+    /// which the phase starts when the Moon is there (a root of start(T) - T, by regula falsi
+    /// to 1e-6 s).
+    #[serde(default)]
+    pub at_phase: Option<String>,
+    /// km^3/s^2; default DE440's 4902.800118.
+    #[serde(default = "default_mu_moon")]
+    pub mu_km3_s2: f64,
+    /// Add the indirect term (the Earth's acceleration toward the Moon). Default false: the
+    /// Moon's orbit is about a fixed Earth, whose frame is then inertial.
+    #[serde(default)]
+    pub indirect: bool,
+}
+
+fn default_mu_moon() -> f64 {
+    crate::dynamics::MU_MOON
 }
 
 fn default_frame() -> String {
@@ -219,6 +253,20 @@ pub struct Prepared {
     pub hidden: Dynamics,
     pub r0: Vector3<f64>,
     pub v0: Vector3<f64>,
+    /// The scenario's Moon (its reference time `at_s`, or 0 until a control run phases it).
+    pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
+}
+
+impl Prepared {
+    /// The Moon as a force model (empty without one).
+    fn moon_dynamics(&self, moon: Option<crate::dynamics::bodies::KeplerMoon>) -> Dynamics {
+        let _ = self;
+        Dynamics::new(
+            moon.into_iter()
+                .map(|m| Box::new(m) as Box<dyn ForceModel>)
+                .collect(),
+        )
+    }
 }
 
 impl Scenario {
@@ -243,22 +291,131 @@ impl Scenario {
             what: "scenario",
         };
         let mut scenario: Scenario = src.parse()?;
-        // Phases end in increasing order, after the start.
+        // Each phase ends at a time, after a duration, or at an event (capped by a time or a
+        // duration); the times that are known now increase, after the start.
         let mut last_end = 0.0;
-        for ph in &scenario.phase {
-            if !(ph.until_s.is_finite() && ph.until_s > last_end) {
-                let (l, c) = src.find("until_s");
+        for (k, ph) in scenario.phase.iter_mut().enumerate() {
+            let label = ph.label(k);
+            let ends = usize::from(ph.until_s.is_some()) + usize::from(ph.for_s.is_some());
+            if ends > 1 || (ends == 0 && ph.until_event.is_none()) {
+                let (l, c) = src.find("[[phase]]");
                 return Err(src
                     .error(
                         l,
                         c,
-                        &ph.until_s.to_string(),
-                        "phases ending in increasing order after t = 0 (until_s, s from the start)",
+                        &label,
+                        "a phase with one end: until_s, for_s, or until_event (with at most one of until_s and for_s as its latest end)",
                     )
                     .into());
             }
-            last_end = ph.until_s;
+            if let Some(d) = ph.for_s
+                && !(d.is_finite() && d > 0.0)
+            {
+                let (l, c) = src.find("for_s");
+                return Err(src.error(l, c, &d.to_string(), "for_s > 0 (s)").into());
+            }
+            if let Some(u) = ph.until_s {
+                if !(u.is_finite() && u > last_end) {
+                    let (l, c) = src.find("until_s");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            &u.to_string(),
+                            "phases ending in increasing order after t = 0 (until_s, s from the start)",
+                        )
+                        .into());
+                }
+                last_end = u;
+            }
+            if let (Some(u), None, None) = (ph.until_s, ph.for_s, ph.until_event) {
+                ph.end_s = u;
+            }
+            if ph.until_event.is_some() && scenario.moon.is_none() {
+                let (l, c) = src.find("until_event");
+                return Err(src
+                    .error(l, c, &label, "a [moon] table for the earth-moon-line event")
+                    .into());
+            }
         }
+        let about_moon = scenario
+            .constraint
+            .iter()
+            .chain(scenario.phase.iter().flat_map(|p| p.constraint.iter()))
+            .any(|c| c.about() == crate::fundamental::control::About::Moon);
+        if about_moon && scenario.moon.is_none() {
+            let (l, c) = src.find("about");
+            return Err(src
+                .error(
+                    l,
+                    c,
+                    "moon",
+                    "a [moon] table for constraints about the Moon",
+                )
+                .into());
+        }
+        let moon = match &scenario.moon {
+            None => None,
+            Some(m) => {
+                if scenario.world != World::Earth {
+                    let (l, c) = src.find("[moon]");
+                    return Err(src
+                        .error(l, c, "[moon]", "a [moon] table only in the Earth world")
+                        .into());
+                }
+                let r = Vector3::from(m.position_km);
+                let v = Vector3::from(m.velocity_km_s);
+                let energy = 0.5 * v.norm_squared() - MU_EARTH / r.norm();
+                let h = r.cross(&v).norm();
+                if !(energy < 0.0 && h > 0.0 && r.iter().chain(v.iter()).all(|x| x.is_finite())) {
+                    let (l, c) = src.find("position_km");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            &format!("{:?} km, {:?} km/s", m.position_km, m.velocity_km_s),
+                            "a bound, non-radial Earth orbit for the Moon (the Kepler propagation is elliptic)",
+                        )
+                        .into());
+                }
+                if !(m.mu_km3_s2.is_finite() && m.mu_km3_s2 > 0.0) {
+                    let (l, c) = src.find("mu_km3_s2");
+                    return Err(src
+                        .error(l, c, &m.mu_km3_s2.to_string(), "mu_km3_s2 > 0")
+                        .into());
+                }
+                if m.at_s.is_some() && m.at_phase.is_some() {
+                    let (l, c) = src.find("at_phase");
+                    return Err(src
+                        .error(l, c, "at_s and at_phase", "one of at_s and at_phase")
+                        .into());
+                }
+                if let Some(name) = &m.at_phase
+                    && !scenario
+                        .phase
+                        .iter()
+                        .any(|p| p.name.as_deref() == Some(name.as_str()))
+                {
+                    let (l, c) = src.find("at_phase");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            name,
+                            "the name of one of the scenario's [[phase]] tables",
+                        )
+                        .into());
+                }
+                Some(crate::dynamics::bodies::KeplerMoon {
+                    mu: m.mu_km3_s2,
+                    mu_central: MU_EARTH,
+                    r_ref: r,
+                    v_ref: v,
+                    t_ref_s: m.at_s.unwrap_or(0.0),
+                    indirect: m.indirect,
+                })
+            }
+        };
         // Template constraints: load each file (relative to the scenario's directory).
         let phase_constraints = scenario
             .phase
@@ -421,6 +578,7 @@ impl Scenario {
             r0,
             v0,
             scenario,
+            moon,
         })
     }
 }
@@ -499,8 +657,20 @@ pub fn integrate<const N: usize>(
     outputs: &[f64],
     settings: &IntegratorSettings,
 ) -> Result<Trajectory<N>, SimulateError> {
+    integrate_from(models, epoch, 0.0, y0, outputs, settings)
+}
+
+/// [`integrate`] from the state `y0` at `t0` seconds after `epoch` (outputs >= t0).
+pub fn integrate_from<const N: usize>(
+    models: &[&Dynamics],
+    epoch: Epoch,
+    t0: f64,
+    y0: [f64; N],
+    outputs: &[f64],
+    settings: &IntegratorSettings,
+) -> Result<Trajectory<N>, SimulateError> {
     let rhs = Rhs { models, epoch };
-    let end = outputs.last().copied().unwrap_or(0.0);
+    let end = outputs.last().copied().unwrap_or(t0);
     let tol = 1e-9;
     // Targets: outputs and breakpoints, sorted; `true` marks an output.
     let mut targets: Vec<(f64, bool)> = outputs.iter().map(|&o| (o, true)).collect();
@@ -508,7 +678,7 @@ pub fn integrate<const N: usize>(
         models
             .iter()
             .flat_map(|d| d.breakpoints())
-            .filter(|&b| b > 0.0 && b < end)
+            .filter(|&b| b > t0 && b < end)
             .map(|b| (b, false)),
     );
     targets.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -527,7 +697,7 @@ pub fn integrate<const N: usize>(
         stops: 0,
         events_s: Vec::new(),
     };
-    let mut t = 0.0;
+    let mut t = t0;
     let mut y = y0;
     let mut g = switches(t, &y);
     for &(target, is_output) in &targets {
@@ -672,7 +842,9 @@ impl Simulated {
             .zip(&self.truth_states)
             .map(|(&t, y)| {
                 let ctx = rhs.context(t, y);
-                p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx)
+                p.known.acceleration(&ctx)
+                    + p.hidden.acceleration(&ctx)
+                    + p.moon.map_or(Vector3::zeros(), |m| m.acceleration(&ctx))
             })
             .collect()
     }
@@ -739,7 +911,24 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
     let y0: State7 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
-    let traj = integrate(&[&p.known, &p.hidden], p.epoch, y0, &outputs, &s.integrator)?;
+    if s.moon.as_ref().is_some_and(|m| m.at_phase.is_some()) {
+        return Err(SimulateError::Scenario(Box::new(InputError::new(
+            InputErrorKind::Unsupported,
+            source,
+            0,
+            None,
+            "at_phase",
+            "a [moon] state at a time (at_s) for `kappa simulate`, which has no phases",
+        ))));
+    }
+    let moon = p.moon_dynamics(p.moon);
+    let traj = integrate(
+        &[&p.known, &p.hidden, &moon],
+        p.epoch,
+        y0,
+        &outputs,
+        &s.integrator,
+    )?;
     let rhs = Rhs {
         models: &[&p.hidden],
         epoch: p.epoch,
@@ -891,16 +1080,19 @@ pub struct Controlled {
     pub earth_inertial: bool,
     /// The drift each holonomic constraint leaves (Baumgarte-stabilised or not).
     pub drift: Vec<crate::fundamental::control::Drift>,
+    /// The phases as run (start, end, the event that ended each, delta-V in each).
+    pub phases: Vec<phases::PhaseRun>,
+    /// The run's Moon (phased, when the scenario asked for it) and what was done.
+    pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
+    pub notes: Vec<String>,
 }
 
-/// Runs a `kappa control` scenario: the text is parsed three times so that the control and
-/// the history each own a copy of the natural dynamics (known plus hidden) from which it forms b - A a.
+/// Runs a `kappa control` scenario: phases are resolved (and a `[moon]` phased) on the
+/// controlled trajectory, then the run is integrated once with every phase end a breakpoint.
+/// The control law and the history each own a copy of the natural dynamics (known, hidden
+/// and the Moon), from which they form b - A a ([`phases::control_law`]).
 pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateError> {
-    use crate::fundamental::control::ConstraintControl;
     let p = Scenario::parse(path, text)?;
-    // Own copies of the natural force models (Box<dyn ForceModel> does not clone) for the
-    // control law and for the history below; their template files are already loaded in p.
-    let q = Scenario::parse_with(path, text, false)?;
     if p.scenario.constraint.is_empty()
         && p.scenario.phase.iter().all(|ph| ph.constraint.is_empty())
     {
@@ -914,8 +1106,6 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         ))));
     }
     let s = &p.scenario;
-    let mut natural = q.known.models;
-    natural.extend(q.hidden.models);
     let h0 = p.r0.cross(&p.v0);
     if h0.norm() <= 1e-12 * p.r0.norm() * p.v0.norm() || h0.norm() == 0.0 || h0.norm().is_nan() {
         let (l, c) = crate::error::TomlSource {
@@ -937,20 +1127,58 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         ))));
     }
     let normal = h0.normalize();
-    let control = Dynamics::new(vec![Box::new(ConstraintControl {
-        known: Dynamics::new(natural),
-        constraints: s.constraint.clone(),
-        phases: s.phase.clone(),
-        normal,
-        tolerance: crate::fundamental::Tolerance::default(),
-    })]);
-    let n = (s.span_s / s.step_s).floor() as usize + 1;
-    let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
     let y0: State9 = [
         p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0,
     ];
+    // The Moon's phasing, then every phase's end on the controlled trajectory.
+    let (moon, moon_note) = phases::phase_moon(&p, path, text, normal, y0)?;
+    let resolved = phases::resolve(&p, path, text, moon, normal, y0, None)?;
+    if let Some((k, from, to)) = resolved.missing {
+        let ph = &s.phase[k];
+        return Err(SimulateError::Scenario(Box::new(InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            0,
+            None,
+            format!(
+                "phase {}: no {} event between t = {from} and {to} s",
+                ph.label(k),
+                ph.until_event.map_or("", |e| e.name())
+            ),
+            "an event within the phase's latest end (until_s, for_s, or the scenario's span_s)",
+        ))));
+    }
+    let run_phases = resolved.phases;
+    // The run ends at span_s, or where the last phase ends if a duration or an event ends it.
+    let run_end = match run_phases.last() {
+        Some(last) if last.for_s.is_some() || last.until_event.is_some() => {
+            s.span_s.min(last.end_s)
+        }
+        _ => s.span_s,
+    };
+    let n = (run_end / s.step_s).floor() as usize + 1;
+    let mut outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
+    // Phase ends are samples too (the control changes there), and so is the run's end.
+    outputs.extend(
+        run_phases
+            .iter()
+            .map(|ph| ph.end_s)
+            .chain(std::iter::once(run_end))
+            .filter(|&t| t > 0.0 && t <= run_end),
+    );
+    outputs.sort_by(f64::total_cmp);
+    outputs.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+    let control = Dynamics::new(vec![Box::new(phases::control_law(
+        &p,
+        path,
+        text,
+        run_phases.clone(),
+        normal,
+        moon,
+    )?)]);
+    let moon_dyn = p.moon_dynamics(moon);
     let traj = integrate(
-        &[&p.known, &p.hidden, &control],
+        &[&p.known, &p.hidden, &moon_dyn, &control],
         p.epoch,
         y0,
         &outputs,
@@ -961,16 +1189,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         epoch: p.epoch,
     };
     // The same control law, evaluated again at the output states for the history.
-    let r = Scenario::parse_with(path, text, false)?;
-    let mut natural_again = r.known.models;
-    natural_again.extend(r.hidden.models);
-    let law = ConstraintControl {
-        known: Dynamics::new(natural_again),
-        constraints: s.constraint.clone(),
-        phases: s.phase.clone(),
-        normal,
-        tolerance: crate::fundamental::Tolerance::default(),
-    };
+    let law = phases::control_law(&p, path, text, run_phases.clone(), normal, moon)?;
     let (mut u, mut rank, mut residual, mut dv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut rows, mut naturals) = (Vec::new(), Vec::new());
     let (world_frame, center) = match s.world {
@@ -991,16 +1210,26 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         },
     );
     e.native_time = true;
+    // |u| just after the previous sample, for the trapezoid: at a phase end, the next
+    // phase's control (the law evaluated a nanosecond on).
+    let mut u_after_prev = 0.0;
     for (k, (&t, y)) in traj.t_s.iter().zip(&traj.states).enumerate() {
         let ctx = rhs.context(t, y);
         let ((uk, rk, res), rows_k, _) = law.control_with_rows(&ctx);
-        let natural = p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx);
+        let natural =
+            p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx) + moon_dyn.acceleration(&ctx);
         let prev = dv.last().copied().unwrap_or(0.0);
         let step = if k == 0 {
             0.0
         } else {
-            0.5 * (u.last().map(|x: &Vector3<f64>| x.norm()).unwrap_or(0.0) + uk.norm())
-                * (t - traj.t_s[k - 1])
+            0.5 * (u_after_prev + uk.norm()) * (t - traj.t_s[k - 1])
+        };
+        u_after_prev = if run_phases.iter().any(|ph| (ph.end_s - t).abs() < 1e-6) {
+            let mut after = ctx;
+            after.t_s = t + 1e-9;
+            law.control(&after).0.norm()
+        } else {
+            uk.norm()
         };
         dv.push(prev + step);
         u.push(uk);
@@ -1024,17 +1253,14 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         .map(|c| (c, f64::NEG_INFINITY, f64::INFINITY, None))
         .collect();
     let mut from = f64::NEG_INFINITY;
-    for (k, ph) in s.phase.iter().enumerate() {
-        let label = ph
-            .name
-            .clone()
-            .unwrap_or_else(|| format!("phase {}", k + 1));
+    for (k, ph) in run_phases.iter().enumerate() {
+        let label = ph.label(k);
         windows.extend(
             ph.constraint
                 .iter()
-                .map(|c| (c, from, ph.until_s, Some(label.clone()))),
+                .map(|c| (c, from, ph.end_s, Some(label.clone()))),
         );
-        from = ph.until_s;
+        from = ph.end_s;
     }
     e.comments = vec![
         format!("scenario {}", s.name),
@@ -1112,6 +1338,49 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             }
         }
     }
+    // The phases as run, with the delta-V of each and, about a Moon, the arrival there.
+    let sample_at = |t: f64| traj.t_s.iter().position(|&tk| (tk - t).abs() < 1e-6);
+    let mut phase_runs = Vec::with_capacity(run_phases.len());
+    let mut start = 0.0;
+    for (k, ph) in run_phases.iter().enumerate() {
+        if start >= run_end {
+            break;
+        }
+        let end = ph.end_s.min(run_end);
+        let (i0, i1) = (sample_at(start), sample_at(end));
+        let mut pr = phases::PhaseRun {
+            name: ph.label(k),
+            start_s: start,
+            end_s: ph.end_s,
+            event: ph
+                .until_event
+                .filter(|_| ph.end_s < ph.latest_end(start).unwrap_or(f64::INFINITY))
+                .map(|e| e.name()),
+            delta_v_km_s: match (i0, i1) {
+                (Some(a), Some(b)) => dv[b] - dv[a],
+                _ => f64::NAN,
+            },
+            moon_distance_km: None,
+            moon_speed_km_s: None,
+            moon_circular_km_s: None,
+        };
+        if let (Some(m), Some(a)) = (moon, i0) {
+            let (sm, sv) = m.state(start);
+            let d = (e.positions[a] - sm).norm();
+            let vel = e
+                .velocities
+                .as_ref()
+                .expect("controlled runs carry velocities");
+            pr.moon_distance_km = Some(d);
+            pr.moon_speed_km_s = Some((vel[a] - sv).norm());
+            pr.moon_circular_km_s = Some((m.mu / d).sqrt());
+        }
+        e.comments.push(pr.to_string());
+        phase_runs.push(pr);
+        start = ph.end_s;
+    }
+    let notes: Vec<String> = moon_note.into_iter().collect();
+    e.comments.extend(notes.iter().cloned());
     Ok(Controlled {
         ephemeris: e,
         control: u,
@@ -1123,6 +1392,9 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         natural: naturals,
         earth_inertial: s.world == World::Earth,
         drift,
+        phases: phase_runs,
+        moon,
+        notes,
     })
 }
 
