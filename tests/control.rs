@@ -674,3 +674,65 @@ fn bad_phases_and_moons_are_refused_with_their_place() {
         "{err}"
     );
 }
+
+#[test]
+fn the_moonsail_departure_spiral_follows_its_closed_form_despite_the_moon() {
+    // fixtures/paper/moonsail-departure.toml: from GEO (entered on the spiral by the GTE's
+    // 9.22 m/s), the log spiral b = 0.003 at circular speed for a year, the paper's Moon
+    // pulling. At circular speed the radius obeys (2/3)(r^1.5 - r0^1.5) = sin(atan b)
+    // sqrt(mu) t whatever else acts, since the control enforces the geometry; the
+    // integrator's 1e-12 tolerance over 8766 hourly samples allows 1e-8 relative (measured
+    // 1.5e-10).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/moonsail-departure.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let run = run_controlled(&path, &text).unwrap();
+    let e = &run.ephemeris;
+    let mu = kappa::dynamics::MU_EARTH;
+    let g = 0.003f64.atan();
+    let r0 = e.positions[0].norm();
+    for (k, p) in e.positions.iter().enumerate() {
+        let t = e.offsets_ns[k] as f64 * 1e-9;
+        let rc = (r0.powf(1.5) + 1.5 * g.sin() * mu.sqrt() * t).powf(2.0 / 3.0);
+        assert!(
+            (p.norm() / rc - 1.0).abs() < 1e-8,
+            "t = {t}: {} vs {rc}",
+            p.norm()
+        );
+    }
+    // Without the Moon the delta-V is the change of circular speed between the end radii
+    // (1e-4 as for the LEO-GEO spiral); the Moon's pull, cancelled where the constraints
+    // see it, costs more.
+    let r1 = e.positions.last().unwrap().norm();
+    let dv_circular = (mu / r0).sqrt() - (mu / r1).sqrt();
+    let no_moon = {
+        let a = text.find("[moon]").unwrap();
+        let b = text.find("[[constraint]]").unwrap();
+        format!("{}{}", &text[..a], &text[b..])
+    };
+    let free = run_controlled(&path, &no_moon).unwrap();
+    let dv_free = *free.delta_v_km_s.last().unwrap();
+    assert!(
+        (dv_free / dv_circular - 1.0).abs() < 1e-4,
+        "{dv_free} vs {dv_circular}"
+    );
+    assert!(*run.delta_v_km_s.last().unwrap() > dv_free);
+    // Entered on the spiral, no warning; from the paper's circular GEO state, one, and the
+    // cost it warns of (|h| runs away while the path turns to atan b).
+    assert!(!run.notes.iter().any(|n| n.contains("off the spiral")));
+    let circular = no_moon.replacen(
+        "velocity_km_s = [0.009224449602647023, 3.0748165342156746, 0.0]",
+        "velocity_km_s = [0.0, 3.074829, 0.0]",
+        1,
+    );
+    assert_ne!(circular, no_moon);
+    let off = run_controlled(&path, &circular).unwrap();
+    assert!(
+        off.notes
+            .iter()
+            .any(|n| n.contains("entered off the spiral")),
+        "{:?}",
+        off.notes
+    );
+    assert!(*off.delta_v_km_s.last().unwrap() > 100.0 * dv_free);
+}

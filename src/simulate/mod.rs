@@ -1379,7 +1379,40 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         phase_runs.push(pr);
         start = ph.end_s;
     }
-    let notes: Vec<String> = moon_note.into_iter().collect();
+    let mut notes: Vec<String> = moon_note.into_iter().collect();
+    // A log spiral entered off the spiral drifts: its constraints fix the curvature and the
+    // rate of |h|, not |h| itself, so say so where a window of one starts off it.
+    for &(c, lo, _, ref label) in &windows {
+        let crate::fundamental::control::ConstraintSpec::LogSpiral {
+            b, about, gain_1_s, ..
+        } = *c
+        else {
+            continue;
+        };
+        let start = lo.max(0.0);
+        let Some(k) = sample_at(start) else { continue };
+        let vel = e
+            .velocities
+            .as_ref()
+            .expect("controlled runs carry velocities");
+        let (mut r, mut v, mut mu) = (e.positions[k], vel[k], MU_EARTH);
+        if about == crate::fundamental::control::About::Moon
+            && let Some(m) = moon
+        {
+            let (sm, sv) = m.state(start);
+            (r, v, mu) = (r - sm, v - sv, m.mu);
+        }
+        let gamma = (r.dot(&v) / (r.norm() * v.norm())).asin();
+        let speed = v.norm() / (mu / r.norm()).sqrt();
+        if gain_1_s == 0.0 && ((gamma - b.atan()).abs() > 1e-4 || (speed - 1.0).abs() > 1e-4) {
+            notes.push(format!(
+                "log-spiral b = {b}{}: entered off the spiral at t = {start} s (flight-path angle {:.4} deg against atan b = {:.4} deg, speed {speed:.6} of circular); its constraints hold the curvature and the rate of |h|, not |h|, so the error stays or grows: enter on it (kappa gte gives the burn) or set gain_1_s",
+                label.as_ref().map(|l| format!(" in {l}")).unwrap_or_default(),
+                gamma.to_degrees(),
+                b.atan().to_degrees()
+            ));
+        }
+    }
     e.comments.extend(notes.iter().cloned());
     Ok(Controlled {
         ephemeris: e,
