@@ -35,6 +35,10 @@ use super::time::{self, format_seconds_ns, parse_seconds_ns, trim_ascii};
 use super::{Ephemeris, Format, Frame, Loaded, ReadOptions, Source};
 use crate::error::{Column, IngestError, InputError, InputErrorKind, OutputError};
 
+/// What an `epoch` field must be.
+const EPOCH_EXPECTED: &str =
+    "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z";
+
 /// What a column holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Role {
@@ -321,17 +325,11 @@ impl Plan<'_> {
                         line,
                         idx,
                         field,
-                        "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
+                        EPOCH_EXPECTED,
                     ));
                 };
                 let (e, declared) = time::parse_epoch_and_scale(text).ok_or_else(|| {
-                    self.field_error(
-                        InputErrorKind::Malformed,
-                        line,
-                        idx,
-                        field,
-                        "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
-                    )
+                    self.field_error(InputErrorKind::Malformed, line, idx, field, EPOCH_EXPECTED)
                 })?;
                 if declared != origin.time_scale {
                     return Err(self.field_error(
@@ -1048,19 +1046,21 @@ fn first_epoch(
         return Ok(None);
     };
     let text = String::from_utf8_lossy(&field);
-    time::parse_epoch_with_scale(&text).map(Some).ok_or_else(|| {
-        InputError::new(
-            InputErrorKind::Malformed,
-            path,
-            first_line + k,
-            Some(Column::Field {
-                number: time_idx + 1,
-                name: columns[time_idx].name.clone(),
-            }),
-            text,
-            "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z",
-        )
-    })
+    time::parse_epoch_with_scale(&text)
+        .map(Some)
+        .ok_or_else(|| {
+            InputError::new(
+                InputErrorKind::Malformed,
+                path,
+                first_line + k,
+                Some(Column::Field {
+                    number: time_idx + 1,
+                    name: columns[time_idx].name.clone(),
+                }),
+                text,
+                EPOCH_EXPECTED,
+            )
+        })
 }
 
 /// Writes ephemerides as kappa CSV: `# object/frame/center/epoch` comments, a `t` column

@@ -148,6 +148,11 @@ pub fn resolve(
     let mut phases = s.phase.clone();
     let limit = limit.unwrap_or(phases.len()).min(phases.len());
     let moon_dyn = p.moon_dynamics(moon);
+    // The control law with the phases as resolved so far, as a force model.
+    let controller = |phases: &[Phase]| -> Result<Dynamics, SimulateError> {
+        let law = control_law(p, path, text, phases.to_vec(), normal, moon)?;
+        Ok(Dynamics::new(vec![Box::new(law)]))
+    };
     let (mut t0, mut y) = (0.0, y0);
     let mut starts = Vec::with_capacity(limit);
     for k in 0..limit {
@@ -202,14 +207,7 @@ pub fn resolve(
                     });
                 }
                 phases[k].end_s = cap;
-                let ctl = Dynamics::new(vec![Box::new(control_law(
-                    p,
-                    path,
-                    text,
-                    phases.clone(),
-                    normal,
-                    moon,
-                )?)]);
+                let ctl = controller(&phases)?;
                 let watch = Dynamics::new(vec![Box::new(EventWatch {
                     event,
                     moon: m,
@@ -256,14 +254,7 @@ pub fn resolve(
             t0 = end;
             continue;
         }
-        let ctl = Dynamics::new(vec![Box::new(control_law(
-            p,
-            path,
-            text,
-            phases.clone(),
-            normal,
-            moon,
-        )?)]);
+        let ctl = controller(&phases)?;
         let at = integrate_from(
             &[&p.known, &p.hidden, &moon_dyn, &ctl],
             p.epoch,
