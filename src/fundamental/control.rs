@@ -449,30 +449,34 @@ impl ConstraintControl {
 
     /// The rows at a state.
     pub fn rows(&self, ctx: &StateContext) -> Rows {
-        let blocks: Vec<Rows> = self
-            .active(ctx.t_s)
-            .map(|(c, normal)| {
-                let Some(Centred {
-                    r: rr,
-                    v: vv,
-                    a_centre,
-                    mu,
-                }) = self.relative(c.about(), ctx)
-                else {
-                    // Scenario::parse refuses constraints about a Moon it does not have.
-                    return Rows::stack(&[]);
-                };
-                let mut rows = self.rows_of(c, ctx, &rr, &vv, &normal, mu);
-                // Met by the acceleration relative to the centre: A (q'' - a_c) = b.
-                if a_centre != Vector3::zeros() {
-                    for (row, b) in rows.a.iter().zip(rows.b.iter_mut()) {
-                        *b += (row * a_centre)[(0, 0)];
-                    }
+        // One block per constraint, moved into one set of rows (this runs at every
+        // integrator evaluation: no second copy).
+        let mut out = Rows {
+            a: Vec::with_capacity(8),
+            b: Vec::with_capacity(8),
+        };
+        for (c, normal) in self.active(ctx.t_s) {
+            // Scenario::parse refuses constraints about a Moon it does not have.
+            let Some(Centred {
+                r: rr,
+                v: vv,
+                a_centre,
+                mu,
+            }) = self.relative(c.about(), ctx)
+            else {
+                continue;
+            };
+            let mut rows = self.rows_of(c, ctx, &rr, &vv, &normal, mu);
+            // Met by the acceleration relative to the centre: A (q'' - a_c) = b.
+            if a_centre != Vector3::zeros() {
+                for (row, b) in rows.a.iter().zip(rows.b.iter_mut()) {
+                    *b += (row * a_centre)[(0, 0)];
                 }
-                rows
-            })
-            .collect();
-        Rows::stack(&blocks)
+            }
+            out.a.append(&mut rows.a);
+            out.b.append(&mut rows.b);
+        }
+        out
     }
 
     /// One constraint's rows for the state (r, v) relative to its centre.
