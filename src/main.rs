@@ -179,7 +179,8 @@ struct ControlArgs {
     /// Control history: t,ux,uy,uz,ur,ut,un,u,dv,rank,residual.
     #[arg(long, value_name = "FILE")]
     control: PathBuf,
-    /// Directory for control.svg and curvature.svg.
+    /// Directory for control.svg and curvature.svg (and moon.svg, the distance from the
+    /// Moon, when the scenario has a [moon]).
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
     /// Write the trajectory as observed: Gaussian noise of this 1-sigma (km) on each position
@@ -964,6 +965,21 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         let ksvg = report::plot::curvature_svg(&hist, &kpath)?;
         files.push(report::text_file(&cpath, svg));
         files.push(report::text_file(&kpath, ksvg));
+        // With a Moon, the distance from it (the paper's Fig. 10 shows the lunar altitude).
+        if let Some(m) = run.moon {
+            let d: Vec<f64> = (0..e.len())
+                .map(|k| (e.positions[k] - m.state(t[k]).0).norm())
+                .collect();
+            let mpath = dir.join("moon.svg");
+            let msvg = report::plot::series_svg(
+                "distance from the Moon's centre",
+                "km",
+                &t,
+                &[("|r - r_moon|", d)],
+                &mpath,
+            )?;
+            files.push(report::text_file(&mpath, msvg));
+        }
     }
     report::write_atomic_all(files)?;
     let worst = run.residual.iter().copied().fold(0.0, f64::max);

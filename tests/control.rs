@@ -162,6 +162,47 @@ fn control_cli_writes_trajectory_history_and_plots() {
         .err()
         .expect("refused");
     assert!(err.to_string().contains("kappa control"), "{err}");
+    // No Moon, no moon.svg.
+    assert!(!dir.path().join("plots/moon.svg").exists());
+}
+
+#[test]
+fn control_cli_reports_phases_and_plots_the_distance_from_the_moon() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/paper/moonsail-capture.toml");
+    let out = std::process::Command::new(common::kappa_bin())
+        .args([
+            "control",
+            scenario.to_str().unwrap(),
+            "--out",
+            "t.csv",
+            "--control",
+            "c.csv",
+            "--plot",
+            "plots",
+        ])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("phase approach circle: t = 0.000000 to ")
+            && stdout.contains("(ended by the earth-moon-line event)")
+            && stdout.contains("phase insertion spiral:")
+            && stdout.contains("moon: phased so that phase insertion spiral starts"),
+        "{stdout}"
+    );
+    assert!(dir.path().join("plots/moon.svg").exists());
+    // The trajectory file carries the same lines as comments.
+    let t = std::fs::read_to_string(dir.path().join("t.csv")).unwrap();
+    assert!(t.contains("# comment phase insertion spiral:"), "{t:.2000}");
 }
 
 #[test]
