@@ -508,3 +508,59 @@ fn earth_fixed_integration_with_rotation_terms_matches_inertial() {
         );
     }
 }
+
+#[test]
+fn a_scenario_moon_carries_a_lunar_orbiter_along_its_kepler_orbit() {
+    // A [moon] on its circular Earth orbit (the MoonSail Moon), and a vehicle on a circle of
+    // d = 2000 km about it. After one lunar period (2 pi sqrt(d^3 / mu_Moon) = 8026 s) the
+    // vehicle is back where it started relative to the Moon, up to the Earth's tide
+    // (2 mu_E d / R^3 = 2.9e-8 km/s^2, over T^2 = 6.4e7 s^2: about 2 km; measured 0.18 km):
+    // 20 km allowed. A
+    // static Moon, a Moon moving the wrong way or a wrong sign of its pull would leave the
+    // vehicle thousands of km off (the Moon moves 8200 km in that time).
+    let (d, mu_m) = (2000.0f64, 4902.78f64);
+    let (big_r, w) = (382_050.0f64, 1.021_429_85f64 / 382_050.0);
+    let vc = (mu_m / d).sqrt();
+    let period = 2.0 * std::f64::consts::PI * (d.powi(3) / mu_m).sqrt();
+    let text = format!(
+        r#"name = "lunar-orbiter"
+epoch = "2024-03-01T00:00:00 UTC"
+span_s = {period}
+step_s = {period}
+known = ""
+[initial.cartesian]
+position_km = [{}, 0.0, 0.0]
+velocity_km_s = [0.0, {}, 0.0]
+[moon]
+position_km = [{big_r}, 0.0, 0.0]
+velocity_km_s = [0.0, 1.02142985, 0.0]
+mu_km3_s2 = {mu_m}
+"#,
+        big_r + d,
+        1.021_429_85 + vc
+    );
+    let path = Path::new("lunar-orbiter.toml");
+    let p = Scenario::parse(path, &text).unwrap();
+    let sim = kappa::simulate::run(&p, &Noise::default(), path).unwrap();
+    let e = &sim.ephemeris;
+    let last = e.len() - 1;
+    let t = e.offsets_ns[last] as f64 * 1e-9;
+    assert!((t - period).abs() < 1e-6);
+    let moon = Vector3::new(big_r * (w * t).cos(), big_r * (w * t).sin(), 0.0);
+    let rel = e.positions[last] - moon;
+    assert!(
+        (rel - Vector3::new(d, 0.0, 0.0)).norm() < 20.0,
+        "relative position after one lunar period: {rel}"
+    );
+    // A Moon given at the start of a phase the scenario does not have is refused (and
+    // `kappa simulate` refuses phases).
+    let phased = text.replace("mu_km3_s2", "at_phase = \"x\"\nmu_km3_s2");
+    let err = Scenario::parse(path, &phased)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        err.contains("lunar-orbiter.toml:") && err.contains("[[phase]]"),
+        "{err}"
+    );
+}

@@ -911,16 +911,6 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
     let y0: State7 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
-    if s.moon.as_ref().is_some_and(|m| m.at_phase.is_some()) {
-        return Err(SimulateError::Scenario(Box::new(InputError::new(
-            InputErrorKind::Unsupported,
-            source,
-            0,
-            None,
-            "at_phase",
-            "a [moon] state at a time (at_s) for `kappa simulate`, which has no phases",
-        ))));
-    }
     let moon = p.moon_dynamics(p.moon);
     let traj = integrate(
         &[&p.known, &p.hidden, &moon],
