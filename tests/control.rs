@@ -116,11 +116,10 @@ fn baumgarte_stabilisation_reduces_the_radius_drift() {
     );
 }
 
-#[test]
-fn control_cli_writes_trajectory_history_and_plots() {
+/// Runs `kappa control SCENARIO --out t.csv --control c.csv --plot plots` in a fresh
+/// directory, asserts it succeeded, and returns the directory and the standard output.
+fn control_cli(scenario: &Path) -> (tempfile::TempDir, String) {
     let dir = tempfile::tempdir().unwrap();
-    let scenario =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/control/circle-hold-j2.toml");
     let out = std::process::Command::new(common::kappa_bin())
         .args([
             "control",
@@ -141,6 +140,14 @@ fn control_cli_writes_trajectory_history_and_plots() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    (dir, String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+#[test]
+fn control_cli_writes_trajectory_history_and_plots() {
+    let scenario =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/control/circle-hold-j2.toml");
+    let (dir, _) = control_cli(&scenario);
     let c = std::fs::read_to_string(dir.path().join("c.csv")).unwrap();
     assert!(c.contains("t,ux,uy,uz,ur,ut,un,u,dv,rank,residual"));
     assert!(
@@ -168,30 +175,9 @@ fn control_cli_writes_trajectory_history_and_plots() {
 
 #[test]
 fn control_cli_reports_phases_and_plots_the_distance_from_the_moon() {
-    let dir = tempfile::tempdir().unwrap();
     let scenario =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/paper/moonsail-capture.toml");
-    let out = std::process::Command::new(common::kappa_bin())
-        .args([
-            "control",
-            scenario.to_str().unwrap(),
-            "--out",
-            "t.csv",
-            "--control",
-            "c.csv",
-            "--plot",
-            "plots",
-        ])
-        .current_dir(dir.path())
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (dir, stdout) = control_cli(&scenario);
     assert!(
         stdout.contains("phase approach circle: t = 0.000000 to ")
             && stdout.contains("(ended by the earth-moon-line event)")
