@@ -189,6 +189,17 @@ impl KeplerMoon {
         )
     }
 
+    /// A state (position, velocity) at `t_s` relative to the Moon.
+    pub fn relative(
+        &self,
+        t_s: f64,
+        r: &Vector3<f64>,
+        v: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let (s, sv) = self.state(t_s);
+        (r - s, v - sv)
+    }
+
     /// The Moon's own acceleration at `t_s` (its Kepler orbit's), km/s^2: what a frame
     /// centred on it accelerates at.
     pub fn acceleration_of_centre(&self, t_s: f64) -> Vector3<f64> {

@@ -369,19 +369,6 @@ pub struct Phase {
 }
 
 impl Phase {
-    /// A phase ending at `end_s` (s from the run start).
-    pub fn until(name: Option<String>, end_s: f64, constraint: Vec<ConstraintSpec>) -> Phase {
-        Phase {
-            name,
-            until_s: Some(end_s),
-            for_s: None,
-            until_event: None,
-            constraint,
-            end_s,
-            moon_normal: None,
-        }
-    }
-
     /// The phase's name for messages: its own, or `phase N` (from 1).
     pub fn label(&self, index: usize) -> String {
         self.name
@@ -405,8 +392,6 @@ struct Centred {
 }
 
 impl ConstraintControl {
-    /// The rows at a state.
-    /// The constraints active at `t_s`: the run's and the current phase's.
     /// The constraints active at `t_s` (the run's and the current phase's), each with the
     /// axis of its planar constraints.
     pub fn active(&self, t_s: f64) -> impl Iterator<Item = (&ConstraintSpec, Vector3<f64>)> {
@@ -436,10 +421,10 @@ impl ConstraintControl {
             }),
             About::Moon => {
                 let m = self.moon.as_ref()?;
-                let (s, sv) = m.state(ctx.t_s);
+                let (r, v) = m.relative(ctx.t_s, &ctx.r, &ctx.v);
                 Some(Centred {
-                    r: ctx.r - s,
-                    v: ctx.v - sv,
+                    r,
+                    v,
                     a_centre: m.acceleration_of_centre(ctx.t_s),
                     mu: m.mu,
                 })
@@ -489,101 +474,97 @@ impl ConstraintControl {
         normal: &Vector3<f64>,
         mu: f64,
     ) -> Rows {
-        {
-            match *c {
-                ConstraintSpec::Curvature {
-                    kappa_1_km,
-                    log_spiral_b,
-                    radius_km,
-                    ..
-                } => {
-                    let kappa = match (kappa_1_km, log_spiral_b, radius_km) {
-                        (Some(k), _, _) => k,
-                        (None, Some(b), _) => 1.0 / (r.norm() * (1.0 + b * b).sqrt()),
-                        (None, None, Some(rad)) => 1.0 / rad,
-                        _ => 0.0,
-                    };
-                    constraints::curvature_with_binormal(v, kappa, normal)
-                }
-                ConstraintSpec::LogSpiral { b, gain_1_s, .. } => {
-                    let g = b.atan();
-                    let rn = r.norm();
-                    let kappa = 1.0 / (rn * (1.0 + b * b).sqrt());
-                    let mut alpha = mu / (2.0 * rn) * g.sin() * g.cos();
-                    if gain_1_s != 0.0 {
-                        alpha -= gain_1_s * (r.cross(v).norm() - (mu * rn).sqrt() * g.cos());
-                    }
-                    Rows::stack(&[
-                        constraints::curvature_with_binormal(v, kappa, normal),
-                        constraints::angular_momentum_rate(r, v, alpha),
-                    ])
-                }
-                ConstraintSpec::AngularMomentumRate { alpha_km2_s2 } => {
-                    constraints::angular_momentum_rate(r, v, alpha_km2_s2)
-                }
-                ConstraintSpec::SpeedRate { km_s2 } => constraints::speed_rate(v, km_s2),
-                ConstraintSpec::HoldRadius {
-                    radius_km,
-                    zeta,
-                    omega_rad_s,
-                    ..
-                } => constraints::hold_radius(r, v, radius_km, Baumgarte { zeta, omega_rad_s }),
-                ConstraintSpec::HoldLatitude {
-                    latitude_deg,
-                    zeta,
-                    omega_rad_s,
-                } => {
-                    constraints::hold_latitude(r, v, latitude_deg, Baumgarte { zeta, omega_rad_s })
-                }
-                ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
-                    constraints::hold_plane(r, v, normal, Baumgarte { zeta, omega_rad_s })
-                }
-                ConstraintSpec::RadiusProfile {
-                    from_km,
-                    to_km,
-                    start_s,
-                    stop_s,
-                    zeta,
-                    omega_rad_s,
-                } => constraints::follow_radius(
-                    r,
-                    v,
-                    radius_profile(from_km, to_km, start_s, stop_s, ctx.t_s),
-                    Baumgarte { zeta, omega_rad_s },
-                ),
-                ConstraintSpec::AngularRate {
-                    omega_rad_s,
-                    gain_1_s,
-                } => constraints::angular_rate(r, v, normal, omega_rad_s, gain_1_s),
-                ConstraintSpec::HoldOffset {
-                    offset_km,
-                    zeta,
-                    omega_rad_s,
-                } => constraints::hold_offset(
-                    r,
-                    v,
-                    &Vector3::from(offset_km),
-                    Baumgarte { zeta, omega_rad_s },
-                ),
-                ConstraintSpec::Template {
-                    ref loaded,
-                    offset,
-                    axis,
-                    ..
-                } => match loaded {
-                    Some(t) => {
-                        let kappa = t.kappa(&path_point(ctx), offset);
-                        let n = match (axis, t.normal) {
-                            (TemplateAxis::Template, Some(n)) => Vector3::from(n),
-                            _ => *normal,
-                        };
-                        constraints::curvature_with_binormal(v, kappa, &n)
-                    }
-                    // Scenario::parse loads every template; one built in code without its
-                    // template constrains nothing rather than something wrong.
-                    None => Rows::stack(&[]),
-                },
+        match *c {
+            ConstraintSpec::Curvature {
+                kappa_1_km,
+                log_spiral_b,
+                radius_km,
+                ..
+            } => {
+                let kappa = match (kappa_1_km, log_spiral_b, radius_km) {
+                    (Some(k), _, _) => k,
+                    (None, Some(b), _) => 1.0 / (r.norm() * (1.0 + b * b).sqrt()),
+                    (None, None, Some(rad)) => 1.0 / rad,
+                    _ => 0.0,
+                };
+                constraints::curvature_with_binormal(v, kappa, normal)
             }
+            ConstraintSpec::LogSpiral { b, gain_1_s, .. } => {
+                let g = b.atan();
+                let rn = r.norm();
+                let kappa = 1.0 / (rn * (1.0 + b * b).sqrt());
+                let mut alpha = mu / (2.0 * rn) * g.sin() * g.cos();
+                if gain_1_s != 0.0 {
+                    alpha -= gain_1_s * (r.cross(v).norm() - (mu * rn).sqrt() * g.cos());
+                }
+                Rows::stack(&[
+                    constraints::curvature_with_binormal(v, kappa, normal),
+                    constraints::angular_momentum_rate(r, v, alpha),
+                ])
+            }
+            ConstraintSpec::AngularMomentumRate { alpha_km2_s2 } => {
+                constraints::angular_momentum_rate(r, v, alpha_km2_s2)
+            }
+            ConstraintSpec::SpeedRate { km_s2 } => constraints::speed_rate(v, km_s2),
+            ConstraintSpec::HoldRadius {
+                radius_km,
+                zeta,
+                omega_rad_s,
+                ..
+            } => constraints::hold_radius(r, v, radius_km, Baumgarte { zeta, omega_rad_s }),
+            ConstraintSpec::HoldLatitude {
+                latitude_deg,
+                zeta,
+                omega_rad_s,
+            } => constraints::hold_latitude(r, v, latitude_deg, Baumgarte { zeta, omega_rad_s }),
+            ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
+                constraints::hold_plane(r, v, normal, Baumgarte { zeta, omega_rad_s })
+            }
+            ConstraintSpec::RadiusProfile {
+                from_km,
+                to_km,
+                start_s,
+                stop_s,
+                zeta,
+                omega_rad_s,
+            } => constraints::follow_radius(
+                r,
+                v,
+                radius_profile(from_km, to_km, start_s, stop_s, ctx.t_s),
+                Baumgarte { zeta, omega_rad_s },
+            ),
+            ConstraintSpec::AngularRate {
+                omega_rad_s,
+                gain_1_s,
+            } => constraints::angular_rate(r, v, normal, omega_rad_s, gain_1_s),
+            ConstraintSpec::HoldOffset {
+                offset_km,
+                zeta,
+                omega_rad_s,
+            } => constraints::hold_offset(
+                r,
+                v,
+                &Vector3::from(offset_km),
+                Baumgarte { zeta, omega_rad_s },
+            ),
+            ConstraintSpec::Template {
+                ref loaded,
+                offset,
+                axis,
+                ..
+            } => match loaded {
+                Some(t) => {
+                    let kappa = t.kappa(&path_point(ctx), offset);
+                    let n = match (axis, t.normal) {
+                        (TemplateAxis::Template, Some(n)) => Vector3::from(n),
+                        _ => *normal,
+                    };
+                    constraints::curvature_with_binormal(v, kappa, &n)
+                }
+                // Scenario::parse loads every template; one built in code without its
+                // template constrains nothing rather than something wrong.
+                None => Rows::stack(&[]),
+            },
         }
     }
 

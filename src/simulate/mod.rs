@@ -205,7 +205,7 @@ pub struct MoonSpec {
     pub at_s: Option<f64>,
     /// ... or the start of the named phase: `kappa control` then finds the Moon's phasing for
     /// which the phase starts when the Moon is there (a root of start(T) - T, by regula falsi
-    /// to 1e-6 s).
+    /// to `phases::PHASING_TOL_S`, 1e-5 s).
     #[serde(default)]
     pub at_phase: Option<String>,
     /// km^3/s^2; default DE440's 4902.800118.
@@ -257,16 +257,13 @@ pub struct Prepared {
     pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
 }
 
-impl Prepared {
-    /// The Moon as a force model (empty without one).
-    fn moon_dynamics(&self, moon: Option<crate::dynamics::bodies::KeplerMoon>) -> Dynamics {
-        let _ = self;
-        Dynamics::new(
-            moon.into_iter()
-                .map(|m| Box::new(m) as Box<dyn ForceModel>)
-                .collect(),
-        )
-    }
+/// The Moon as a force model (empty without one).
+fn moon_dynamics(moon: Option<crate::dynamics::bodies::KeplerMoon>) -> Dynamics {
+    Dynamics::new(
+        moon.into_iter()
+            .map(|m| Box::new(m) as Box<dyn ForceModel>)
+            .collect(),
+    )
 }
 
 impl Scenario {
@@ -327,9 +324,6 @@ impl Scenario {
                         .into());
                 }
                 last_end = u;
-            }
-            if let (Some(u), None, None) = (ph.until_s, ph.for_s, ph.until_event) {
-                ph.end_s = u;
             }
             if ph.until_event.is_some() && scenario.moon.is_none() {
                 let (l, c) = src.find("until_event");
@@ -911,7 +905,7 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     let n = (s.span_s / s.step_s).floor() as usize + 1;
     let outputs: Vec<f64> = (0..n).map(|k| k as f64 * s.step_s).collect();
     let y0: State7 = [p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg];
-    let moon = p.moon_dynamics(p.moon);
+    let moon = moon_dynamics(p.moon);
     let traj = integrate(
         &[&p.known, &p.hidden, &moon],
         p.epoch,
@@ -1166,7 +1160,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         normal,
         moon,
     )?)]);
-    let moon_dyn = p.moon_dynamics(moon);
+    let moon_dyn = moon_dynamics(moon);
     let traj = integrate(
         &[&p.known, &p.hidden, &moon_dyn, &control],
         p.epoch,
@@ -1355,14 +1349,14 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             moon_circular_km_s: None,
         };
         if let (Some(m), Some(a)) = (moon, i0) {
-            let (sm, sv) = m.state(start);
-            let d = (e.positions[a] - sm).norm();
             let vel = e
                 .velocities
                 .as_ref()
                 .expect("controlled runs carry velocities");
+            let (dr, dv) = m.relative(start, &e.positions[a], &vel[a]);
+            let d = dr.norm();
             pr.moon_distance_km = Some(d);
-            pr.moon_speed_km_s = Some((vel[a] - sv).norm());
+            pr.moon_speed_km_s = Some(dv.norm());
             pr.moon_circular_km_s = Some((m.mu / d).sqrt());
         }
         e.comments.push(pr.to_string());
@@ -1389,8 +1383,8 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         if about == crate::fundamental::control::About::Moon
             && let Some(m) = moon
         {
-            let (sm, sv) = m.state(start);
-            (r, v, mu) = (r - sm, v - sv, m.mu);
+            (r, v) = m.relative(start, &r, &v);
+            mu = m.mu;
         }
         let gamma = (r.dot(&v) / (r.norm() * v.norm())).asin();
         let speed = v.norm() / (mu / r.norm()).sqrt();

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{Prepared, Scenario, SimulateError, State9, integrate_from};
+use super::{Prepared, Scenario, SimulateError, State9, integrate_from, moon_dynamics};
 use crate::dynamics::bodies::KeplerMoon;
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
 use crate::error::{InputError, InputErrorKind};
@@ -116,8 +116,6 @@ pub fn control_law(
 /// Phases resolved up to some index, or the phase whose event did not happen.
 pub struct Resolution {
     pub phases: Vec<Phase>,
-    /// Start of each resolved phase, s.
-    pub starts: Vec<f64>,
     /// (phase, from, to): the event of this phase did not happen between these times.
     pub missing: Option<(usize, f64, f64)>,
 }
@@ -133,8 +131,8 @@ fn degenerate(path: &Path, what: String, expected: &str) -> SimulateError {
     )))
 }
 
-/// Resolves the ends of phases `0..limit` (all with `None`) and their normals about the
-/// Moon, for the Moon `moon`.
+/// Resolves the ends of phases `0..limit` (all of them with `None`) and their normals about
+/// the Moon, for the Moon `moon`.
 pub fn resolve(
     p: &Prepared,
     path: &Path,
@@ -147,16 +145,14 @@ pub fn resolve(
     let s = &p.scenario;
     let mut phases = s.phase.clone();
     let limit = limit.unwrap_or(phases.len()).min(phases.len());
-    let moon_dyn = p.moon_dynamics(moon);
+    let moon_dyn = moon_dynamics(moon);
     // The control law with the phases as resolved so far, as a force model.
     let controller = |phases: &[Phase]| -> Result<Dynamics, SimulateError> {
         let law = control_law(p, path, text, phases.to_vec(), normal, moon)?;
         Ok(Dynamics::new(vec![Box::new(law)]))
     };
     let (mut t0, mut y) = (0.0, y0);
-    let mut starts = Vec::with_capacity(limit);
     for k in 0..limit {
-        starts.push(t0);
         let label = phases[k].label(k);
         if let Some(m) = moon
             && phases[k]
@@ -164,10 +160,10 @@ pub fn resolve(
                 .iter()
                 .any(|c| c.about() == About::Moon)
         {
-            let (sm, sv) = m.state(t0);
-            let (dr, dv) = (
-                Vector3::new(y[0], y[1], y[2]) - sm,
-                Vector3::new(y[3], y[4], y[5]) - sv,
+            let (dr, dv) = m.relative(
+                t0,
+                &Vector3::new(y[0], y[1], y[2]),
+                &Vector3::new(y[3], y[4], y[5]),
             );
             let h = dr.cross(&dv);
             if h.norm().is_nan() || h.norm() <= 1e-12 * dr.norm() * dv.norm() {
@@ -202,7 +198,6 @@ pub fn resolve(
                 if cap <= t0 {
                     return Ok(Resolution {
                         phases,
-                        starts,
                         missing: Some((k, t0, cap)),
                     });
                 }
@@ -219,7 +214,9 @@ pub fn resolve(
                     .collect();
                 let models = [&p.known, &p.hidden, &moon_dyn, &ctl, &watch];
                 let traj = integrate_from(&models, p.epoch, t0, y, &grid, &s.integrator)?;
-                // The first zero on the event's own side (a sine also vanishes opposite).
+                // The first zero on the event's own side (a sine also vanishes opposite),
+                // with the state there (the watch adds no force, so it is the state at the
+                // phase's end).
                 let mut found = None;
                 for &te in &traj.events_s {
                     let at = integrate_from(&models, p.epoch, t0, y, &[te], &s.integrator)?;
@@ -229,16 +226,19 @@ pub fn resolve(
                         .function(&Vector3::new(ye[0], ye[1], ye[2]), &sm, &normal)
                         .1
                     {
-                        found = Some(te);
+                        found = Some((te, ye));
                         break;
                     }
                 }
                 match found {
-                    Some(te) => te,
+                    Some((te, ye)) => {
+                        phases[k].end_s = te;
+                        (t0, y) = (te, ye);
+                        continue;
+                    }
                     None => {
                         return Ok(Resolution {
                             phases,
-                            starts,
                             missing: Some((k, t0, cap)),
                         });
                     }
@@ -268,7 +268,6 @@ pub fn resolve(
     }
     Ok(Resolution {
         phases,
-        starts,
         missing: None,
     })
 }
