@@ -624,6 +624,27 @@ fn the_moonsail_capture_phases_the_moon_and_inserts_at_the_earth_moon_line() {
 }
 
 #[test]
+fn a_radius_held_about_the_moon_reports_its_drift_about_the_moon() {
+    // The capture with its lunar circle also held by a stabilised radius about the Moon at
+    // the insertion distance: the drift reported is |r - r_moon| - R, which the hold keeps
+    // within the 1 km the circle alone keeps (not the 3.8e5 km of |r| about the Earth).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = root.join("fixtures/paper/moonsail-capture.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let held = format!(
+        "{text}\n[[phase.constraint]]\ntype = \"hold-radius\"\nabout = \"moon\"\nradius_km = 5739.93\nzeta = 1.0\nomega_rad_s = 0.001\n"
+    );
+    let run = run_controlled(&path, &held).unwrap();
+    let d = run
+        .drift
+        .iter()
+        .find(|d| d.constraint == "hold-radius")
+        .expect("a hold-radius drift");
+    assert_eq!(d.phase.as_deref(), Some("insertion spiral"));
+    assert!(d.max_abs < 1.0, "{d}");
+}
+
+#[test]
 fn the_moonsail_capture_with_the_printed_b_leaves_the_moon() {
     // moonsail-capture-b05.toml: the insertion spiral's b as printed, 0.5, about the orbit
     // normal relative to the Moon: an outward spiral at 26.6 deg of flight-path angle.

@@ -1268,7 +1268,13 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             if !(*tk > lo && *tk <= hi) {
                 continue;
             }
-            let r = Vector3::new(y[0], y[1], y[2]);
+            // Measured about the constraint's own centre.
+            let mut r = Vector3::new(y[0], y[1], y[2]);
+            if c.about() == crate::fundamental::control::About::Moon
+                && let Some(m) = moon
+            {
+                r -= m.state(*tk).0;
+            }
             if let Some((name, unit, phi, zeta, omega)) = c.violation(&r, &normal, *tk) {
                 let e = d.get_or_insert(crate::fundamental::control::Drift {
                     constraint: name,
