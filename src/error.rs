@@ -304,6 +304,35 @@ pub enum OutputError {
         format: String,
         reason: String,
     },
+    /// Two outputs of one run reach one destination.
+    #[error(
+        "{} and {}: two outputs of one run would go to one file; give each its own path",
+        first.display(),
+        second.display()
+    )]
+    SamePath { first: PathBuf, second: PathBuf },
+    /// An output file's name is a folder.
+    #[error("{}: is a folder; expected a file name for this output", path.display())]
+    IsDirectory { path: PathBuf },
+    /// An output folder's name is a file or a special file.
+    #[error("{}: is not a folder; expected a folder (absent, empty, or a previous run's outputs)", path.display())]
+    NotAFolder { path: PathBuf },
+    /// The folder an output should go into does not exist or is not a folder.
+    #[error("{}: the folder {} does not exist (or is not a folder)", path.display(), folder.display())]
+    NoFolder { path: PathBuf, folder: PathBuf },
+    /// An output folder holds files kappa did not write; replacing it would lose them.
+    #[error(
+        "{}: the output folder holds `{found}`, which kappa does not write there (it writes {expected}); choose a new or empty folder",
+        path.display()
+    )]
+    FolderInUse {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+    /// Symbolic links that do not end.
+    #[error("{}: more than {limit} symbolic links to follow (a loop?)", path.display())]
+    LinkLoop { path: PathBuf, limit: usize },
 }
 
 /// Result alias of the crate.

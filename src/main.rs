@@ -339,6 +339,34 @@ impl ReadArgs {
     }
 }
 
+/// Set when an output goes to standard output: the summary lines then go to stderr.
+static DATA_ON_STDOUT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Prints a summary line on stdout, or on stderr when stdout carries an output (`-`).
+macro_rules! say {
+    ($($arg:tt)*) => {
+        if $crate::DATA_ON_STDOUT.load(std::sync::atomic::Ordering::Relaxed) {
+            eprintln!($($arg)*);
+        } else {
+            println!($($arg)*);
+        }
+    };
+}
+pub(crate) use say;
+
+/// Checks a run's outputs before any work: none is an input, none is a folder or lacks its
+/// folder, no two reach one destination. Notes an output on stdout for [`say`].
+pub(crate) fn guard_outputs(outputs: &[&Path], inputs: &[PathBuf]) -> Result<(), Error> {
+    for o in outputs {
+        report::guard_inputs(o, inputs)?;
+    }
+    report::check_distinct(outputs)?;
+    if outputs.iter().any(|o| report::output::is_std_stream(o)) {
+        DATA_ON_STDOUT.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+    Ok(())
+}
+
 fn warn_all(warnings: &[String]) {
     for w in warnings {
         eprintln!("warning: {w}");
@@ -406,15 +434,22 @@ fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
 
 fn inspect(args: &InspectArgs) -> Result<(), Error> {
     let options = args.read.options()?;
+    if args
+        .files
+        .iter()
+        .filter(|f| ephemeris::source::is_stdin(f))
+        .count()
+        > 1
+    {
+        return Err(usage("FILE", "-", "standard input (`-`) at most once"));
+    }
     let mut summaries = Vec::new();
     for path in &args.files {
-        let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
-            path: path.clone(),
-            source,
-        })?;
-        let loaded = ephemeris::read_bytes(path, &bytes, &options)?;
+        let bytes = ephemeris::source::read_input(path)?;
+        let shown = ephemeris::source::shown(path);
+        let loaded = ephemeris::read_bytes(&shown, &bytes, &options)?;
         summaries.push(FileSummary {
-            file: path.display().to_string(),
+            file: shown.display().to_string(),
             sha256: report::sha256_hex(&bytes),
             format: loaded.format,
             objects: loaded
@@ -536,7 +571,7 @@ fn short(x: f64) -> String {
 
 fn convert(args: &ConvertArgs) -> Result<(), Error> {
     let options = args.read.options()?;
-    report::guard_inputs(&args.output, std::slice::from_ref(&args.input))?;
+    guard_outputs(&[&args.output], std::slice::from_ref(&args.input))?;
     let loaded = ephemeris::read(&args.input, &options)?;
     warn_all(&loaded.warnings);
     let mut chosen = ephemeris::select(loaded, args.object.as_deref(), &args.input)?;
@@ -606,17 +641,9 @@ fn simulate(args: &SimulateArgs) -> Result<(), Error> {
         }
     }
     let inputs = [args.scenario.clone()];
-    report::guard_inputs(&args.out, &inputs)?;
-    if let Some(t) = &args.truth {
-        report::guard_inputs(t, &inputs)?;
-        if t == &args.out {
-            return Err(usage(
-                "--truth",
-                &t.display().to_string(),
-                "a path different from --out",
-            ));
-        }
-    }
+    let mut outputs = vec![args.out.as_path()];
+    outputs.extend(args.truth.as_deref());
+    guard_outputs(&outputs, &inputs)?;
     let prepared = kappa::simulate::Scenario::read(&args.scenario)?;
     let noise = kappa::simulate::Noise {
         sigma_km: args.noise_km,
@@ -663,11 +690,8 @@ fn load_objects(
     inertial: bool,
 ) -> Result<(Vec<Ephemeris>, String), Error> {
     let options = read.options()?;
-    let bytes = std::fs::read(file).map_err(|source| IngestError::Io {
-        path: file.to_path_buf(),
-        source,
-    })?;
-    let loaded = ephemeris::read_bytes(file, &bytes, &options)?;
+    let bytes = ephemeris::source::read_input(file)?;
+    let loaded = ephemeris::read_bytes(&ephemeris::source::shown(file), &bytes, &options)?;
     let sha256 = report::sha256_hex(&bytes);
     drop(bytes);
     warn_all(&loaded.warnings);
@@ -840,20 +864,19 @@ pub(crate) fn fit_arcs_in(
 }
 
 fn fit(args: &FitArgs) -> Result<(), Error> {
-    report::guard_inputs(&args.out, std::slice::from_ref(&args.file))?;
+    guard_outputs(&[&args.out], std::slice::from_ref(&args.file))?;
     let fits = fit_arcs(&args.file, &args.fit)?;
     let out = &args.out;
     report::write_atomic(out, |f| report::tables::write_fit(f, &fits, out))?;
-    println!("wrote {}", out.display());
+    say!("wrote {}", out.display());
     Ok(())
 }
 
 fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
     let inputs = [args.file.clone()];
-    report::guard_inputs(&args.out, &inputs)?;
-    if let Some(p) = &args.plot {
-        report::guard_inputs(p, &inputs)?;
-    }
+    let mut outputs = vec![args.out.as_path()];
+    outputs.extend(args.plot.as_deref());
+    guard_outputs(&outputs, &inputs)?;
     let fits = fit_arcs(&args.file, &args.fit)?;
     let hist: Vec<kappa::curvature::CurvatureHistory> =
         fits.iter().map(kappa::curvature::history).collect();
@@ -874,7 +897,7 @@ fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
         .flat_map(|h| &h.samples)
         .filter(|s| s.flag_speed || s.flag_straight)
         .count();
-    println!(
+    say!(
         "wrote {}{}; {} samples, {} flagged undefined",
         args.out.display(),
         args.plot
@@ -889,15 +912,6 @@ fn curvature(args: &CurvatureArgs) -> Result<(), Error> {
 
 fn control(args: &ControlArgs) -> Result<(), Error> {
     let inputs = [args.scenario.clone()];
-    report::guard_inputs(&args.out, &inputs)?;
-    report::guard_inputs(&args.control, &inputs)?;
-    let text = std::fs::read_to_string(&args.scenario).map_err(|source| IngestError::Io {
-        path: args.scenario.clone(),
-        source,
-    })?;
-    let run = kappa::simulate::run_controlled(&args.scenario, &text)?;
-    let e = &run.ephemeris;
-    let (out, ctl) = (args.out.clone(), args.control.clone());
     if !(args.noise_km >= 0.0 && args.noise_km.is_finite()) {
         return Err(usage(
             "--noise-km",
@@ -905,6 +919,30 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
             "a 1-sigma >= 0 km",
         ));
     }
+    let mut outputs = vec![args.out.clone(), args.control.clone()];
+    if let Some(dir) = &args.plot {
+        match std::fs::metadata(dir) {
+            // An existing plot folder: its files must not clash with the other outputs. (A
+            // folder still to be created holds no other output: those need their folder.)
+            Ok(m) if m.is_dir() => outputs.extend(
+                ["control.svg", "curvature.svg", "moon.svg"]
+                    .iter()
+                    .map(|n| dir.join(n)),
+            ),
+            Ok(_) => {
+                return Err(kappa::error::OutputError::NotAFolder { path: dir.clone() }.into());
+            }
+            Err(_) => {}
+        }
+    }
+    guard_outputs(
+        &outputs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+        &inputs,
+    )?;
+    let text = ephemeris::source::read_input_text(&args.scenario, "a control scenario (TOML)")?;
+    let run = kappa::simulate::run_controlled(&args.scenario, &text)?;
+    let e = &run.ephemeris;
+    let (out, ctl) = (args.out.clone(), args.control.clone());
     let written = kappa::simulate::observed(e, args.noise_km, args.seed)?;
     let eph = std::slice::from_ref(&written);
     let mut files: Vec<(PathBuf, report::Filler<'_>)> = Vec::new();
@@ -983,7 +1021,7 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
     }
     report::write_atomic_all(files)?;
     let worst = run.residual.iter().copied().fold(0.0, f64::max);
-    println!(
+    say!(
         "wrote {} and {}: {} states, delta-V {:.6} km/s, largest constraint residual {:.3e}",
         args.out.display(),
         args.control.display(),
@@ -992,13 +1030,13 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         worst
     );
     for ph in &run.phases {
-        println!("  {ph}");
+        say!("  {ph}");
     }
     for note in &run.notes {
-        println!("  {note}");
+        say!("  {note}");
     }
     for d in &run.drift {
-        println!("  {d}");
+        say!("  {d}");
     }
     Ok(())
 }
@@ -1096,7 +1134,8 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
         "accel_rtn.svg",
         "curvature.svg",
     ];
-    let paths: Vec<PathBuf> = names.iter().map(|n| args.out.join(n)).collect();
+    let out_dir = report::OutputDir::prepare(&args.out, &names)?;
+    let paths: Vec<PathBuf> = names.iter().map(|n| out_dir.file(n)).collect();
     let inputs = [args.file.clone()];
     for p in &paths {
         report::guard_inputs(p, &inputs)?;
@@ -1171,30 +1210,30 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
         &paths[3],
     )?;
     let curvature_svg = report::plot::curvature_svg(&hist, &paths[4])?;
-    std::fs::create_dir_all(&args.out).map_err(|source| kappa::error::OutputError::Io {
-        path: args.out.clone(),
-        source,
-    })?;
     let origin = arcs[0].origin;
     let (r, o, h) = (&results, &offsets, &hist);
     let (p0, p1) = (&paths[0], &paths[1]);
-    let files: Vec<(PathBuf, report::Filler<'_>)> = vec![
+    let text = |k: usize, t: String| report::text_file(&paths[k], t).1;
+    let files: Vec<(&str, report::Filler<'_>)> = vec![
         (
-            paths[0].clone(),
+            names[0],
             Box::new(move |f| report::tables::write_accel(f, r, o, p0)),
         ),
         (
-            paths[1].clone(),
+            names[1],
             Box::new(move |f| report::tables::write_curvature(f, h, origin, p1)),
         ),
-        report::text_file(
-            &paths[2],
-            serde_json::to_string_pretty(&report_json).expect("JSON of plain data") + "\n",
+        (
+            names[2],
+            text(
+                2,
+                serde_json::to_string_pretty(&report_json).expect("JSON of plain data") + "\n",
+            ),
         ),
-        report::text_file(&paths[3], accel_svg),
-        report::text_file(&paths[4], curvature_svg),
+        (names[3], text(3, accel_svg)),
+        (names[4], text(4, curvature_svg)),
     ];
-    report::write_atomic_all(files)?;
+    out_dir.write(files)?;
     print_analysis(args, &known, &arcs, &results);
     Ok(())
 }

@@ -8,7 +8,7 @@ use kappa::feasibility::{self, Candidate, Capability, Method, ScreenSettings, Ve
 use kappa::report;
 use rayon::prelude::*;
 
-use super::{ReadArgs, analysis_model, load_objects, usage};
+use super::{ReadArgs, analysis_model, guard_outputs, load_objects, say, usage};
 
 #[derive(Args)]
 pub struct ScreenArgs {
@@ -292,12 +292,16 @@ pub fn run(args: &ScreenArgs) -> Result<u8, Error> {
     if !matches!(args.estimate.as_str(), "best" | "raw") {
         return Err(usage("--estimate", &args.estimate, "best or raw"));
     }
+    let outputs: Vec<&Path> = [&args.out, &args.csv]
+        .into_iter()
+        .flatten()
+        .map(PathBuf::as_path)
+        .collect();
+    report::check_distinct(&outputs)?;
     let files = expand(&args.candidates)?;
     let mut inputs: Vec<PathBuf> = files.clone();
     inputs.push(args.capability.clone());
-    for out in [&args.out, &args.csv].into_iter().flatten() {
-        report::guard_inputs(out, &inputs)?;
-    }
+    guard_outputs(&outputs, &inputs)?;
     let bar = indicatif::ProgressBar::new(files.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {wide_msg}")
@@ -528,7 +532,7 @@ fn report_json(
 }
 
 fn print_table(rows: &[Row], cap: &Capability) {
-    println!(
+    say!(
         "capability: {} N, {} kg, Isp {} s{}{}{}{}",
         cap.max_thrust_n,
         cap.mass_kg,
@@ -547,13 +551,19 @@ fn print_table(rows: &[Row], cap: &Capability) {
         .iter()
         .map(|r| r.name.chars().count())
         .fold(9, usize::max);
-    println!(
+    say!(
         "{:<w$} {:<10} {:>9} {:>11} {:>12} {:>12} {:>9}",
-        "candidate", "verdict", "margin", "worst ratio", "at t (s)", "dV (km/s)", "intervals"
+        "candidate",
+        "verdict",
+        "margin",
+        "worst ratio",
+        "at t (s)",
+        "dV (km/s)",
+        "intervals"
     );
     for r in rows {
         match &r.outcome {
-            Ok(v) => println!(
+            Ok(v) => say!(
                 "{:<w$} {:<10} {:>9} {:>11} {:>12.1} {:>12.6} {:>9}",
                 r.name,
                 verdict_word(r),
@@ -564,12 +574,12 @@ fn print_table(rows: &[Row], cap: &Capability) {
                 v.delta_v_km_s,
                 v.infeasible_intervals.len()
             ),
-            Err(_) => println!("{:<w$} {:<10} (see the error above)", r.name, "error"),
+            Err(_) => say!("{:<w$} {:<10} (see the error above)", r.name, "error"),
         }
     }
     let feasible = rows
         .iter()
         .filter(|r| verdict_word(r) == "feasible")
         .count();
-    println!("{feasible} of {} candidates feasible", rows.len());
+    say!("{feasible} of {} candidates feasible", rows.len());
 }

@@ -7,7 +7,7 @@ use kappa::error::Error;
 use kappa::report;
 use kappa::template::{self, Kind, Observations, Template, Variable, fit};
 
-use super::{FitOptions, fit_arcs_in, usage};
+use super::{FitOptions, fit_arcs_in, guard_outputs, say, usage};
 
 #[derive(Args)]
 pub struct TemplateArgs {
@@ -182,15 +182,18 @@ fn print_parameters(t: &Template) {
             Some(_) => " (not determined by the data)".into(),
             None => String::new(),
         };
-        println!(
+        say!(
             "  {:<10} = {:.9e}{sigma} {}  (valid {})",
-            p.name, p.value, p.unit, p.range
+            p.name,
+            p.value,
+            p.unit,
+            p.range
         );
     }
 }
 
 fn print_summary(s: &fit::FitSummary) {
-    println!(
+    say!(
         "  chi2 {:.1} on {:.0} dof (reduced {:.3}), residual correlation {:.1} samples, p = {:.3}, rms {:.3e} 1/km, max |z| {:.1}",
         s.chi2,
         s.dof,
@@ -204,10 +207,9 @@ fn print_summary(s: &fit::FitSummary) {
 
 fn fit_cmd(a: &FitArgs) -> Result<(), Error> {
     let inputs = [a.source.input.clone()];
-    report::guard_inputs(&a.out, &inputs)?;
-    if let Some(p) = &a.plot {
-        report::guard_inputs(p, &inputs)?;
-    }
+    let mut outputs = vec![a.out.as_path()];
+    outputs.extend(a.plot.as_deref());
+    guard_outputs(&outputs, &inputs)?;
     let (obs, info, frame) = observe(&a.source)?;
     let mut t = match a.family.as_str() {
         "profile" => {
@@ -271,7 +273,7 @@ fn fit_cmd(a: &FitArgs) -> Result<(), Error> {
         files.push(report::text_file(p, observed_svg(&t, &obs, p)?));
     }
     report::write_atomic_all(files)?;
-    println!(
+    say!(
         "{} template from {} ({} samples{}): written to {}",
         t.family_name(),
         a.source.input.display(),
@@ -288,15 +290,23 @@ fn fit_cmd(a: &FitArgs) -> Result<(), Error> {
         print_summary(s);
     }
     if !t.ranking.is_empty() {
-        println!("  ranking (BIC with the common residual correlation):");
-        println!(
+        say!("  ranking (BIC with the common residual correlation):");
+        say!(
             "    {:<18} {:>12} {:>10} {:>10} {:>9}",
-            "family", "chi2", "dBIC", "weight", "p"
+            "family",
+            "chi2",
+            "dBIC",
+            "weight",
+            "p"
         );
         for r in t.ranking.iter().take(6) {
-            println!(
+            say!(
                 "    {:<18} {:>12.1} {:>10.2} {:>10.3e} {:>9.3}",
-                r.family, r.chi2, r.delta_bic, r.weight, r.p_value
+                r.family,
+                r.chi2,
+                r.delta_bic,
+                r.weight,
+                r.p_value
             );
         }
     }
@@ -308,14 +318,14 @@ fn fit_cmd(a: &FitArgs) -> Result<(), Error> {
         .map(|r| r.family.as_str())
         .collect();
     if !close.is_empty() {
-        println!(
+        say!(
             "  note: the data do not distinguish {} from {} (Delta BIC < 2): the arc does not cover enough of the curve to tell them apart",
             t.family_name(),
             close.join(", ")
         );
     }
     if !obs.signed {
-        println!(
+        say!(
             "  note: the arc is not near-planar; its curvature is unsigned and was fitted as |kappa|"
         );
     }
@@ -359,9 +369,9 @@ fn observed_svg(t: &Template, o: &Observations, path: &Path) -> Result<String, E
 fn show(a: &ShowArgs) -> Result<(), Error> {
     let t = Template::read(&a.file)?;
     if let Some(p) = &a.plot {
-        report::guard_inputs(p, std::slice::from_ref(&a.file))?;
+        guard_outputs(&[p], std::slice::from_ref(&a.file))?;
     }
-    println!(
+    say!(
         "{}: {} template (format {} version {}{})",
         a.file.display(),
         t.family_name(),
@@ -378,7 +388,7 @@ fn show(a: &ShowArgs) -> Result<(), Error> {
     match (&t.shape, &t.profile) {
         (Some(s), _) => {
             let (lo, hi) = s.radius_range();
-            println!(
+            say!(
                 "  radius range {lo:.6e} to {hi:.6e} km from the frame's origin; curvature for counter-clockwise travel"
             );
             let (name, unit) = s.parameter();
@@ -400,7 +410,7 @@ fn show(a: &ShowArgs) -> Result<(), Error> {
             ));
         }
         (None, Some(p)) => {
-            println!(
+            say!(
                 "  {} from {} to {} {}; {} knot intervals, degree {}, smoothing {:.3e}{}, {:.1} effective degrees of freedom",
                 p.variable.name(),
                 p.start,
@@ -433,7 +443,7 @@ fn show(a: &ShowArgs) -> Result<(), Error> {
         print_summary(s);
     }
     if let Some(src) = &t.source {
-        println!(
+        say!(
             "  fitted to {} (arc {}, {} samples over {:.0} s, sha256 {})",
             src.path,
             src.arc,
@@ -445,14 +455,14 @@ fn show(a: &ShowArgs) -> Result<(), Error> {
     if let Some(p) = &a.plot {
         let svg = report::plot::xy_panels_svg(&x_desc, &panels, p)?;
         report::write_atomic_all(vec![report::text_file(p, svg)])?;
-        println!("  plot written to {}", p.display());
+        say!("  plot written to {}", p.display());
     }
     Ok(())
 }
 
 fn match_cmd(a: &MatchArgs) -> Result<(), Error> {
     if let Some(out) = &a.out {
-        report::guard_inputs(out, std::slice::from_ref(&a.source.input))?;
+        guard_outputs(&[out], std::slice::from_ref(&a.source.input))?;
     }
     let mut files: Vec<PathBuf> = std::fs::read_dir(&a.library)
         .map_err(|source| kappa::error::IngestError::Io {
@@ -480,19 +490,24 @@ fn match_cmd(a: &MatchArgs) -> Result<(), Error> {
         .map(|(f, t)| fit::assess(&t, &obs).map(|s| (f, t, s)))
         .collect::<Result<_, _>>()?;
     rows.sort_by(|x, y| x.2.reduced_chi2.total_cmp(&y.2.reduced_chi2));
-    println!(
+    say!(
         "{} templates against {} (arc {}, {} samples); best first:",
         rows.len(),
         a.source.input.display(),
         a.source.arc,
         obs.len()
     );
-    println!(
+    say!(
         "  {:<4} {:<28} {:<18} {:>14} {:>12} {:>10}",
-        "rank", "template", "family", "reduced chi2", "rms (1/km)", "p"
+        "rank",
+        "template",
+        "family",
+        "reduced chi2",
+        "rms (1/km)",
+        "p"
     );
     for (k, (f, t, s)) in rows.iter().enumerate() {
-        println!(
+        say!(
             "  {:<4} {:<28} {:<18} {:>14.4e} {:>12.3e} {:>10.3}",
             k + 1,
             t.label.clone().unwrap_or_else(|| f

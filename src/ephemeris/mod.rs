@@ -9,6 +9,7 @@ pub mod csv;
 pub mod detect;
 pub mod oem;
 pub mod oem_xml;
+pub mod source;
 pub mod sp3;
 pub mod time;
 
@@ -690,14 +691,11 @@ pub struct Loaded {
     pub warnings: Vec<String>,
 }
 
-/// Reads an ephemeris file, detecting the format from the content unless forced, and
+/// Reads an ephemeris file (`-`: standard input), detecting the format from the content unless forced, and
 /// validates it (time order, plausibility).
 pub fn read(path: &Path, options: &ReadOptions) -> Result<Loaded, IngestError> {
-    let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    read_bytes(path, &bytes, options)
+    let bytes = source::read_input(path)?;
+    read_bytes(&source::shown(path), &bytes, options)
 }
 
 /// As [`read`], from bytes already in memory (`path` is used in messages).
