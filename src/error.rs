@@ -269,10 +269,13 @@ pub enum FrameError {
     Eop(#[from] IngestError),
     /// The EOP table does not cover an epoch that needs it.
     #[error(
-        "Earth orientation data cover MJD {first_mjd:.1} to {last_mjd:.1} (UTC) but sample {sample} is at MJD {mjd:.5}"
+        "{}: the Earth orientation data cover MJD {first_mjd:.1} to {last_mjd:.1} (UTC) but sample {sample} is at MJD {mjd:.5} ({epoch}); use a finals2000A file that spans the arc with a day to spare on each side",
+        eop.display()
     )]
     EopCoverage {
+        eop: PathBuf,
         sample: usize,
+        epoch: hifitime::Epoch,
         mjd: f64,
         first_mjd: f64,
         last_mjd: f64,
@@ -357,9 +360,22 @@ impl TomlSource<'_> {
     }
 
     /// The (line, column) of the first occurrence of `key`, (0, 0) when absent.
+    ///
+    /// A key is found where it is written as one: at the start of a line or after `{` or
+    /// `,` (an inline table), followed by `=`; not in a comment or inside another word.
+    /// Text that is not a key (`[[phase]]`, a value) is found where it first occurs.
     pub fn find(&self, key: &str) -> (usize, usize) {
-        self.text
-            .find(key)
+        let as_key = self.text.match_indices(key).map(|(o, _)| o).find(|&o| {
+            let before = self.text[..o].trim_end_matches([' ', '\t']);
+            let after = self.text[o + key.len()..].trim_start_matches([' ', '\t']);
+            let starts = before.is_empty()
+                || before.ends_with('\n')
+                || before.ends_with('{')
+                || before.ends_with(',');
+            starts && after.starts_with('=')
+        });
+        as_key
+            .or_else(|| self.text.find(key))
             .map(|o| self.locate(o))
             .unwrap_or((0, 0))
     }

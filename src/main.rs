@@ -86,14 +86,15 @@ pub(crate) struct FitOptions {
     /// comma-separated): fit an orbit of this model, smooth only the residual.
     #[arg(long, value_name = "MODEL")]
     model: Option<String>,
-    /// Position noise, km (1 sigma per coordinate); default: estimated from the data.
-    #[arg(long, value_name = "X")]
+    /// Position noise, km (1 sigma per coordinate, 1e-12 to 1000); default: estimated from
+    /// the data.
+    #[arg(long, value_name = "X", value_parser = sigma_km_arg)]
     sigma_km: Option<f64>,
     /// Smoothing weight criterion: ubre (default, with the noise level) or gcv.
     #[arg(long, value_name = "CRITERION", default_value = "ubre")]
     smoothing: String,
     /// A gap longer than this many median steps splits the arc.
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
     gap_factor: f64,
     #[command(flatten)]
     read: ReadArgs,
@@ -133,7 +134,7 @@ struct AnalyzeArgs {
     #[arg(long, value_name = "S")]
     segment_s: Option<f64>,
     /// A gap longer than this many median steps splits the arc.
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
     gap_factor: f64,
     /// reference-orbit: smoothing about a fitted orbit of the model and burns fitted with
     /// the orbit (the most precise). generic: the generic smoothing fit alone and burns from
@@ -258,7 +259,7 @@ struct InspectArgs {
     #[arg(long)]
     json: bool,
     /// A gap is a step longer than this many median steps.
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
     gap_factor: f64,
     #[command(flatten)]
     read: ReadArgs,
@@ -281,6 +282,41 @@ struct ConvertArgs {
     inertial: bool,
     #[command(flatten)]
     read: ReadArgs,
+}
+
+/// `--gap-factor`: a gap is a step longer than this many median steps, so it is finite and
+/// at least 1 (below 1 every step would be a gap; NaN would switch splitting off).
+pub(crate) fn gap_factor_arg(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 1.0 => Ok(x),
+        _ => Err(format!(
+            "`{text}`: expected a finite factor >= 1 (median steps)"
+        )),
+    }
+}
+
+/// A finite number > 0.
+pub(crate) fn positive_arg(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("`{text}`: expected a finite number > 0")),
+    }
+}
+
+/// The domain of a position noise sigma, km: above 1 nm (the resolution of an f64 at an
+/// orbit's radius, 7000 km x 2.2e-16 = 1.6e-12 km) and at most 1000 km (beyond, the noise
+/// outgrows the orbit; and its square stays far from overflow).
+const SIGMA_KM_RANGE: (f64, f64) = (1e-12, 1e3);
+
+/// `--sigma-km`: a position noise within [`SIGMA_KM_RANGE`].
+pub(crate) fn sigma_km_arg(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if x >= SIGMA_KM_RANGE.0 && x <= SIGMA_KM_RANGE.1 => Ok(x),
+        _ => Err(format!(
+            "`{text}`: expected a noise level in km between {:e} and {:e}",
+            SIGMA_KM_RANGE.0, SIGMA_KM_RANGE.1
+        )),
+    }
 }
 
 /// Errors of the command line itself (bad flag values), reported like input errors.
@@ -775,20 +811,6 @@ fn load_arcs(
     Ok((arcs_out, sha256))
 }
 
-/// Validates `--sigma-km`.
-fn sigma_flag(sigma: Option<f64>) -> Result<Option<f64>, Error> {
-    if let Some(s) = sigma
-        && !(s.is_finite() && s > 0.0)
-    {
-        return Err(usage(
-            "--sigma-km",
-            &s.to_string(),
-            "a positive noise level in km",
-        ));
-    }
-    Ok(sigma)
-}
-
 /// Reads the input, picks one object, splits it into arcs and fits each arc.
 pub(crate) fn fit_arcs(
     file: &Path,
@@ -825,7 +847,7 @@ pub(crate) fn fit_arcs_in(
         other => return Err(usage("--smoothing", other, "ubre or gcv")),
     };
     let settings = kappa::fit::FitSettings {
-        sigma_km: sigma_flag(o.sigma_km)?,
+        sigma_km: o.sigma_km,
         smoothing,
         ..Default::default()
     };
@@ -1056,11 +1078,24 @@ fn analysis_model(
     let mut gravity = Vec::new();
     let mut forced = Vec::new();
     for raw in spec.split(',').map(str::trim).filter(|x| !x.is_empty()) {
-        match raw.to_ascii_lowercase().as_str() {
-            "srp" => forced.push(Empirical::Srp),
-            "drag" => forced.push(Empirical::Drag),
-            _ => gravity.push(raw),
+        let m = match raw.to_ascii_lowercase().as_str() {
+            "srp" => Empirical::Srp,
+            "drag" => Empirical::Drag,
+            _ => {
+                gravity.push(raw);
+                continue;
+            }
+        };
+        if forced.contains(&m) {
+            return Err(usage(
+                "--model",
+                raw,
+                &format!(
+                    "`{raw}` once: it is estimated in every fit, and twice would count it twice"
+                ),
+            ));
         }
+        forced.push(m);
     }
     let models = kappa::dynamics::parse_gravity_models(&gravity.join(","))
         .map_err(|e| usage("--model", &e.text, &format!("{e} (or srp, drag)")))?;
@@ -1072,22 +1107,24 @@ fn candidates_flag(text: &str) -> Result<Vec<kappa::inverse::batch::Empirical>, 
     if text.trim() == "none" {
         return Ok(Vec::new());
     }
-    text.split(',')
-        .map(str::trim)
-        .filter(|x| !x.is_empty())
-        .map(|c| {
-            Empirical::ALL
-                .into_iter()
-                .find(|m| m.name() == c)
-                .ok_or_else(|| {
-                    usage(
-                        "--candidates",
-                        c,
-                        "constant-rtn, once-per-rev-rtn, srp, drag (comma-separated) or none",
-                    )
-                })
-        })
-        .collect()
+    let mut out: Vec<Empirical> = Vec::new();
+    for c in text.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+        let m = Empirical::ALL
+            .into_iter()
+            .find(|m| m.name() == c)
+            .ok_or_else(|| {
+                usage(
+                    "--candidates",
+                    c,
+                    "constant-rtn, once-per-rev-rtn, srp, drag (comma-separated) or none",
+                )
+            })?;
+        if out.contains(&m) {
+            return Err(usage("--candidates", c, "each candidate force once"));
+        }
+        out.push(m);
+    }
+    Ok(out)
 }
 
 struct Progress(indicatif::ProgressBar);
@@ -1103,12 +1140,7 @@ fn analyze(args: &AnalyzeArgs) -> Result<(), Error> {
     let (known, forced) = analysis_model(&args.model)?;
     let sigma_km = match args.sigma_km.trim() {
         "auto" => None,
-        t => Some(
-            t.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| usage("--sigma-km", t, "a positive noise level in km, or auto"))?,
-        ),
+        t => Some(sigma_km_arg(t).map_err(|e| usage("--sigma-km", t, &format!("{e}, or auto")))?),
     };
     for (flag, p) in [
         ("--false-alarm", args.false_alarm),

@@ -62,7 +62,7 @@ pub struct ScreenArgs {
     #[arg(long, value_name = "ID")]
     object: Option<String>,
     /// A gap is a step longer than this many median steps (ephemeris candidates).
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR")]
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = super::gap_factor_arg)]
     gap_factor: f64,
     #[command(flatten)]
     read: ReadArgs,

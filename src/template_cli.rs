@@ -59,7 +59,7 @@ struct FitArgs {
     #[arg(long, value_name = "N")]
     knots: Option<usize>,
     /// Smoothing weight of a profile (default: chosen by UBRE).
-    #[arg(long, value_name = "LAMBDA")]
+    #[arg(long, value_name = "LAMBDA", value_parser = super::positive_arg)]
     profile_smoothing: Option<f64>,
     /// Knot placement of a profile: adaptive (half even, half where curvature changes) or
     /// uniform.

@@ -204,11 +204,68 @@ pub struct ModelSpecError {
     pub reason: String,
 }
 
+/// The force a model-list entry stands for, for the overlap check: the Earth's field beyond
+/// two-body, or a third body. `None` for two-body and for names the parser refuses anyway.
+fn model_term(raw: &str) -> Option<&'static str> {
+    let lower = raw.to_ascii_lowercase();
+    let name = lower.split_once(':').map_or(lower.as_str(), |(n, _)| n);
+    match name {
+        "j2" | "zonal" | "field" => Some("Earth's gravity field beyond two-body"),
+        "sun" => Some("Sun's attraction"),
+        "moon" => Some("Moon's attraction"),
+        _ => None,
+    }
+}
+
+/// Refuses two model lists that name one force (a scenario's `known` and a `[[hidden]]`
+/// gravity term): the force would be counted twice.
+pub fn check_disjoint_models(first: &str, second: &str) -> Result<(), ModelSpecError> {
+    let items = |s: &str| -> Vec<String> {
+        s.split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty())
+            .map(String::from)
+            .collect()
+    };
+    for a in items(first) {
+        for b in items(second) {
+            if let (Some(ta), Some(tb)) = (model_term(&a), model_term(&b))
+                && ta == tb
+            {
+                return Err(ModelSpecError {
+                    text: b.clone(),
+                    reason: format!(
+                        "`{b}` and `{a}` (in the other list) both hold the {ta}: name each force once"
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Parses a known-model list such as `two-body`, `j2`, `zonal:6,sun,moon`, `field:8,sun,moon`.
 /// Two-body is always included; `j2` means `zonal:2`.
+///
+/// Each force enters once: the Earth's field beyond two-body is one of `j2`, `zonal:N`,
+/// `field:N` (each holds J2), and `sun` and `moon` at most once each; a list that names a
+/// force twice (`zonal:6,zonal:6`, `j2,zonal:6`, `sun,sun`) is refused, since it would count
+/// that force twice. (`two-body` may be repeated: it is always there once.)
 pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, ModelSpecError> {
     let mut models: Vec<Box<dyn ForceModel>> = vec![Box::new(gravity::TwoBody { mu: MU_EARTH })];
+    let mut seen: Vec<(&'static str, String)> = Vec::new();
     for raw in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        if let Some(term) = model_term(raw) {
+            if let Some((_, first)) = seen.iter().find(|(t, _)| *t == term) {
+                return Err(ModelSpecError {
+                    text: raw.to_string(),
+                    reason: format!(
+                        "`{raw}` and `{first}` both hold the {term}: name each force once"
+                    ),
+                });
+            }
+            seen.push((term, raw.to_string()));
+        }
         let lower = raw.to_ascii_lowercase();
         let err = |reason: &str| ModelSpecError {
             text: raw.to_string(),
@@ -241,4 +298,38 @@ pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, Mode
         }
     }
     Ok(models)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_force_named_twice_is_refused() {
+        for spec in [
+            "zonal:6,zonal:6",
+            "two-body,j2,zonal:6",
+            "j2,j2",
+            "field:8,zonal:4",
+            "sun,moon,SUN",
+            "moon, moon",
+        ] {
+            let e = parse_gravity_models(spec).err();
+            assert!(
+                e.as_ref()
+                    .is_some_and(|e| e.reason.contains("name each force once")),
+                "{spec}: {e:?}"
+            );
+        }
+        for spec in [
+            "two-body,two-body",
+            "two-body,zonal:6,sun,moon",
+            "field:8,sun",
+        ] {
+            assert!(parse_gravity_models(spec).is_ok(), "{spec}");
+        }
+        assert!(check_disjoint_models("zonal:6", "sun,moon").is_ok());
+        assert!(check_disjoint_models("zonal:6,sun", "sun").is_err());
+        assert!(check_disjoint_models("j2", "field:8").is_err());
+    }
 }

@@ -12,7 +12,9 @@
 //! | 117-125 | dY wrt IAU 2000A (Bulletin A) | mas |
 //!
 //! Rows are daily at 0h UTC. The table stops at the first row without polar motion or
-//! UT1-UTC (the far end of the predictions). Values are interpolated with a 4-point Lagrange
+//! UT1-UTC (the far end of the predictions). Each row is validated: complete fields, and
+//! |PM| <= 1 arcsec, |UT1-UTC| <= 0.9 s, |LOD| <= 10 ms, |dX|, |dY| <= 50 mas (far outside
+//! what the Earth has done since 1973; they catch fill values such as 9.9999999). Values are interpolated with a 4-point Lagrange
 //! polynomial; UT1 is interpolated as UT1-TAI, which has no leap-second steps.
 
 use std::path::Path;
@@ -57,6 +59,81 @@ pub struct EopTable {
     pub path: std::path::PathBuf,
 }
 
+/// A fixed-column field of a finals2000A row and the bound of its absolute value.
+struct Field {
+    first: usize,
+    last: usize,
+    name: &'static str,
+    unit: &'static str,
+    bound: f64,
+    why: &'static str,
+}
+
+const MJD_FIELD: Field = Field {
+    first: 8,
+    last: 15,
+    name: "MJD",
+    unit: "d",
+    bound: f64::INFINITY,
+    why: "",
+};
+
+/// The Bulletin A fields kappa reads, in order PM-x, PM-y, UT1-UTC, LOD, dX, dY, with the
+/// physical bounds of their absolute values. The bounds are far outside what the Earth has
+/// done (the IERS finals2000A.all of 1973-2026 in `../shared/data/real/eop` reaches 0.33" and
+/// 0.60" of polar motion, 0.81 s of UT1-UTC, 4.0 ms of LOD, 8.7 and 3.5 mas of dX, dY) and
+/// catch fill values such as 9.9999999.
+const FIELDS: [Field; 6] = [
+    Field {
+        first: 19,
+        last: 27,
+        name: "PM-x",
+        unit: "arcsec",
+        bound: 1.0,
+        why: "the pole wanders within about 0.6 arcsec",
+    },
+    Field {
+        first: 38,
+        last: 46,
+        name: "PM-y",
+        unit: "arcsec",
+        bound: 1.0,
+        why: "the pole wanders within about 0.6 arcsec",
+    },
+    Field {
+        first: 59,
+        last: 68,
+        name: "UT1-UTC",
+        unit: "s",
+        bound: 0.9,
+        why: "leap seconds keep |UT1-UTC| below 0.9 s",
+    },
+    Field {
+        first: 80,
+        last: 86,
+        name: "LOD",
+        unit: "ms",
+        bound: 10.0,
+        why: "the excess length of day stays within a few ms",
+    },
+    Field {
+        first: 98,
+        last: 106,
+        name: "dX",
+        unit: "mas",
+        bound: 50.0,
+        why: "celestial pole offsets stay within tens of mas",
+    },
+    Field {
+        first: 117,
+        last: 125,
+        name: "dY",
+        unit: "mas",
+        bound: 50.0,
+        why: "celestial pole offsets stay within tens of mas",
+    },
+];
+
 fn cols(line: &str, first: usize, last: usize) -> &str {
     line.get(first - 1..last.min(line.len()))
         .unwrap_or("")
@@ -64,98 +141,141 @@ fn cols(line: &str, first: usize, last: usize) -> &str {
 }
 
 impl EopTable {
-    /// Reads a finals2000A file.
+    /// Reads a finals2000A file (`-`: standard input).
     pub fn read(path: &Path) -> Result<EopTable, IngestError> {
-        let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse(path, &String::from_utf8_lossy(&bytes))
+        let text = crate::ephemeris::source::read_input_text(path, "an IERS finals2000A file")?;
+        Self::parse(&crate::ephemeris::source::shown(path), &text)
     }
 
     /// Parses finals2000A text (`path` is used in messages).
+    ///
+    /// Every row is checked: its fields complete (a line may end only where a field ends,
+    /// since the format's numbers are right-justified), its values within the physical
+    /// bounds listed in the module docs, its MJD the day after the previous row's. The table ends at
+    /// the first row whose polar motion and UT1-UTC are all blank (the far end of the
+    /// predictions); a row with some of them only, or data after that end, is an error.
     pub fn parse(path: &Path, text: &str) -> Result<EopTable, IngestError> {
         let mut rows: Vec<EopRow> = Vec::new();
+        let mut ended_at: Option<usize> = None;
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         for (i, line) in text.lines().enumerate() {
             let line_no = i + 1;
             if line.trim().is_empty() {
                 continue;
             }
-            let num = |first: usize,
-                       last: usize,
-                       name: &str,
-                       required: bool|
-             -> Result<Option<f64>, InputError> {
-                let t = cols(line, first, last);
+            let at = |f: &Field| {
+                Some(Column::Chars {
+                    first: f.first,
+                    last: f.last,
+                    name: f.name.into(),
+                })
+            };
+            let err = |kind, f: &Field, text: &str, expected: String| -> IngestError {
+                InputError::new(kind, path, line_no, at(f), text, expected).into()
+            };
+            // A line cut inside a field would read a truncated number.
+            let used = line.trim_end().len();
+            if let Some(f) = FIELDS.iter().find(|f| {
+                used >= f.first && used < f.last && !cols(line, f.first, f.last).is_empty()
+            }) {
+                return Err(err(
+                    InputErrorKind::Truncated,
+                    f,
+                    cols(line, f.first, used),
+                    format!(
+                        "the whole field in columns {}-{} (the row is cut short)",
+                        f.first, f.last
+                    ),
+                ));
+            }
+            let mut values = [None; 6];
+            for (k, f) in FIELDS.iter().enumerate() {
+                let t = cols(line, f.first, f.last);
                 if t.is_empty() {
-                    if required {
-                        return Ok(None);
+                    continue;
+                }
+                let v = match t.parse::<f64>() {
+                    Ok(v) if v.is_finite() => v,
+                    _ => {
+                        return Err(err(
+                            InputErrorKind::Malformed,
+                            f,
+                            t,
+                            "a number in the finals2000A fixed-column format".into(),
+                        ));
                     }
-                    return Ok(Some(0.0));
-                }
-                match t.parse::<f64>() {
-                    Ok(v) if v.is_finite() => Ok(Some(v)),
-                    _ => Err(InputError::new(
+                };
+                if v.abs() > f.bound {
+                    return Err(err(
                         InputErrorKind::Malformed,
-                        path,
-                        line_no,
-                        Some(Column::Chars {
-                            first,
-                            last,
-                            name: name.into(),
-                        }),
+                        f,
                         t,
-                        "a number in the finals2000A fixed-column format",
-                    )),
+                        format!("|{}| <= {} {} ({})", f.name, f.bound, f.unit, f.why),
+                    ));
+                }
+                values[k] = Some(v);
+            }
+            let mjd_field = &MJD_FIELD;
+            let mjd_text = cols(line, mjd_field.first, mjd_field.last);
+            let mjd = match mjd_text.parse::<f64>() {
+                Ok(v) if v.is_finite() && v > 0.0 => v,
+                _ => {
+                    return Err(err(
+                        InputErrorKind::Malformed,
+                        mjd_field,
+                        if mjd_text.is_empty() { line } else { mjd_text },
+                        "an MJD in columns 8-15".into(),
+                    ));
                 }
             };
-            let Some(mjd) = num(8, 15, "MJD", true)? else {
-                return Err(InputError::new(
+            let [xp, yp, dut1, lod_ms, dx, dy] = values;
+            let required = [xp, yp, dut1];
+            let present = required.iter().filter(|v| v.is_some()).count();
+            if present == 0 {
+                // The end of the predictions: only the date from here on.
+                ended_at.get_or_insert(line_no);
+                continue;
+            }
+            if let Some(end) = ended_at {
+                return Err(err(
                     InputErrorKind::Malformed,
-                    path,
-                    line_no,
-                    None,
-                    line,
-                    "an MJD in columns 8-15",
-                )
-                .into());
-            };
-            let (Some(xp), Some(yp), Some(dut1)) = (
-                num(19, 27, "PM-x", true)?,
-                num(38, 46, "PM-y", true)?,
-                num(59, 68, "UT1-UTC", true)?,
-            ) else {
-                break;
-            };
-            let lod_ms = num(80, 86, "LOD", false)?.unwrap_or(0.0);
-            let dx = num(98, 106, "dX", false)?.unwrap_or(0.0);
-            let dy = num(117, 125, "dY", false)?.unwrap_or(0.0);
+                    mjd_field,
+                    mjd_text,
+                    format!("no data after line {end}, where polar motion and UT1-UTC ended"),
+                ));
+            }
+            if present < 3 {
+                let k = required.iter().position(|v| v.is_none()).unwrap_or(0);
+                let f = &FIELDS[k];
+                return Err(err(
+                    InputErrorKind::Truncated,
+                    f,
+                    "",
+                    format!(
+                        "{} in columns {}-{} (a row with some of PM-x, PM-y, UT1-UTC needs all three)",
+                        f.name, f.first, f.last
+                    ),
+                ));
+            }
             if let Some(prev) = rows.last()
                 && (mjd - prev.mjd_utc - 1.0).abs() > 1e-6
             {
-                return Err(InputError::new(
+                return Err(err(
                     InputErrorKind::NonMonotonic,
-                    path,
-                    line_no,
-                    Some(Column::Chars {
-                        first: 8,
-                        last: 15,
-                        name: "MJD".into(),
-                    }),
-                    cols(line, 8, 15),
+                    mjd_field,
+                    mjd_text,
                     format!("the day after MJD {:.2}", prev.mjd_utc),
-                )
-                .into());
+                ));
             }
             let tai_utc = Epoch::from_mjd_utc(mjd).leap_seconds(true).unwrap_or(0.0);
             rows.push(EopRow {
                 mjd_utc: mjd,
-                xp_arcsec: xp,
-                yp_arcsec: yp,
-                ut1_minus_tai_s: dut1 - tai_utc,
-                lod_s: lod_ms * 1e-3,
-                dx_mas: dx,
-                dy_mas: dy,
+                xp_arcsec: xp.unwrap_or(0.0),
+                yp_arcsec: yp.unwrap_or(0.0),
+                ut1_minus_tai_s: dut1.unwrap_or(0.0) - tai_utc,
+                lod_s: lod_ms.unwrap_or(0.0) * 1e-3,
+                dx_mas: dx.unwrap_or(0.0),
+                dy_mas: dy.unwrap_or(0.0),
             });
         }
         if rows.len() < 4 {

@@ -218,7 +218,9 @@ impl Ephemeris {
                 Some(t) => t.at(epoch).ok_or_else(|| {
                     let (first_mjd, last_mjd) = t.span_mjd();
                     FrameError::EopCoverage {
+                        eop: t.path.clone(),
                         sample: i,
+                        epoch,
                         mjd: epoch.to_mjd_utc_days(),
                         first_mjd: first_mjd + 1.0,
                         last_mjd: last_mjd - 2.0,

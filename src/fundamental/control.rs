@@ -125,6 +125,156 @@ pub enum ConstraintSpec {
     },
 }
 
+/// A constraint's number outside its domain: the key, the value as found, and the domain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DomainError {
+    pub key: &'static str,
+    pub found: String,
+    pub expected: String,
+}
+
+impl ConstraintSpec {
+    /// Checks every number of the constraint against its domain: lengths and radii finite
+    /// and > 0, rates and curvatures finite, Baumgarte gains finite and >= 0 (a negative
+    /// gain makes the violation grow instead of decay), latitudes in [-90, 90] deg, and
+    /// exactly one of a curvature's three forms.
+    pub fn check_domain(&self) -> Result<(), DomainError> {
+        let fail = |key: &'static str, v: f64, expected: &str| {
+            Err(DomainError {
+                key,
+                found: v.to_string(),
+                expected: format!("{key} {expected}"),
+            })
+        };
+        let finite = |key: &'static str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                fail(key, v, "finite")
+            }
+        };
+        let positive = |key: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                fail(key, v, "finite and > 0")
+            }
+        };
+        let gain = |key: &'static str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                fail(
+                    key,
+                    v,
+                    "finite and >= 0 (a negative gain amplifies the error)",
+                )
+            }
+        };
+        let baumgarte = |zeta: f64, omega: f64| {
+            gain("zeta", zeta)?;
+            gain("omega_rad_s", omega)
+        };
+        match *self {
+            ConstraintSpec::Curvature {
+                kappa_1_km,
+                log_spiral_b,
+                radius_km,
+                ..
+            } => {
+                let given = [kappa_1_km, log_spiral_b, radius_km]
+                    .iter()
+                    .filter(|x| x.is_some())
+                    .count();
+                if given != 1 {
+                    return Err(DomainError {
+                        key: "curvature",
+                        found: format!("{given} of kappa_1_km, log_spiral_b, radius_km"),
+                        expected: "exactly one of kappa_1_km, log_spiral_b, radius_km".into(),
+                    });
+                }
+                if let Some(k) = kappa_1_km {
+                    finite("kappa_1_km", k)?;
+                }
+                if let Some(b) = log_spiral_b {
+                    finite("log_spiral_b", b)?;
+                }
+                if let Some(r) = radius_km {
+                    // A signed curvature is kappa_1_km; a radius is a length.
+                    positive("radius_km", r)?;
+                }
+                Ok(())
+            }
+            ConstraintSpec::LogSpiral { b, gain_1_s, .. } => {
+                finite("b", b)?;
+                gain("gain_1_s", gain_1_s)
+            }
+            ConstraintSpec::AngularMomentumRate { alpha_km2_s2 } => {
+                finite("alpha_km2_s2", alpha_km2_s2)
+            }
+            ConstraintSpec::SpeedRate { km_s2 } => finite("km_s2", km_s2),
+            ConstraintSpec::HoldRadius {
+                radius_km,
+                zeta,
+                omega_rad_s,
+                ..
+            } => {
+                positive("radius_km", radius_km)?;
+                baumgarte(zeta, omega_rad_s)
+            }
+            ConstraintSpec::HoldLatitude {
+                latitude_deg,
+                zeta,
+                omega_rad_s,
+            } => {
+                if !(-90.0..=90.0).contains(&latitude_deg) {
+                    return fail("latitude_deg", latitude_deg, "in [-90, 90] deg");
+                }
+                baumgarte(zeta, omega_rad_s)
+            }
+            ConstraintSpec::HoldOffset {
+                offset_km,
+                zeta,
+                omega_rad_s,
+            } => {
+                for x in offset_km {
+                    finite("offset_km", x)?;
+                }
+                baumgarte(zeta, omega_rad_s)
+            }
+            ConstraintSpec::RadiusProfile {
+                from_km,
+                to_km,
+                start_s,
+                stop_s,
+                zeta,
+                omega_rad_s,
+            } => {
+                positive("from_km", from_km)?;
+                positive("to_km", to_km)?;
+                finite("start_s", start_s)?;
+                finite("stop_s", stop_s)?;
+                if stop_s <= start_s {
+                    return fail("stop_s", stop_s, "after start_s");
+                }
+                baumgarte(zeta, omega_rad_s)
+            }
+            ConstraintSpec::AngularRate {
+                omega_rad_s,
+                gain_1_s,
+            } => {
+                finite("omega_rad_s", omega_rad_s)?;
+                gain("gain_1_s", gain_1_s)
+            }
+            ConstraintSpec::HoldPlane { zeta, omega_rad_s } => baumgarte(zeta, omega_rad_s),
+            ConstraintSpec::Template { offset, .. } => match offset {
+                Some(o) => finite("offset", o),
+                None => Ok(()),
+            },
+        }
+    }
+}
+
 /// The centre a constraint's geometry is measured from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]

@@ -77,6 +77,7 @@ pub fn target_geometry(target: &Target, r: f64) -> Result<(f64, f64), GteError> 
         Target::Circle => Ok((1.0 / r, 0.0)),
         Target::Conic { e, nu_deg } => {
             check("e", e, e >= 0.0, "an eccentricity >= 0")?;
+            check("nu (deg)", nu_deg, true, "a finite true anomaly")?;
             let nu = nu_deg.to_radians();
             let k = 1.0 + e * nu.cos();
             check(
@@ -89,7 +90,10 @@ pub fn target_geometry(target: &Target, r: f64) -> Result<(f64, f64), GteError> 
             let rho = p * (1.0 + 2.0 * e * nu.cos() + e * e).powf(1.5) / k.powi(3);
             Ok((1.0 / rho, (e * nu.sin() / k).atan()))
         }
-        Target::LogSpiral { b } => Ok((1.0 / (r * (1.0 + b * b).sqrt()), b.atan())),
+        Target::LogSpiral { b } => {
+            check("b", b, true, "a finite spiral growth b")?;
+            Ok((1.0 / (r * (1.0 + b * b).sqrt()), b.atan()))
+        }
     }
 }
 
@@ -115,6 +119,15 @@ pub fn transfer(
     gamma0: f64,
     target: &Target,
 ) -> Result<Transfer, GteError> {
+    check("radius (km)", r_km, r_km > 0.0, "a positive radius")?;
+    check(
+        "mu (km^3/s^2)",
+        mu,
+        mu > 0.0,
+        "a positive gravitational parameter",
+    )?;
+    check("speed (km/s)", v0, v0 >= 0.0, "a speed >= 0")?;
+    check("flight-path angle (rad)", gamma0, true, "a finite angle")?;
     let accel = mu / (r_km * r_km);
     let (kf, gf) = target_geometry(target, r_km)?;
     if kf.abs() < 1e-300 {

@@ -714,31 +714,24 @@ mod tests {
         ));
     }
 
+    fn fill(bytes: &'static [u8]) -> Filler<'static> {
+        Box::new(move |f: &mut fs::File| {
+            f.write_all(bytes).map_err(|e| io_error(Path::new("t"), e))
+        })
+    }
+
     #[test]
     fn an_output_folder_is_swapped_whole() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("a/b/out");
         let names = ["one.txt", "two.txt"];
         let set = OutputDir::prepare(&out, &names).unwrap();
-        set.write(vec![
-            (
-                "one.txt",
-                Box::new(|f: &mut fs::File| Ok(f.write_all(b"1").unwrap())),
-            ),
-            (
-                "two.txt",
-                Box::new(|f: &mut fs::File| Ok(f.write_all(b"2").unwrap())),
-            ),
-        ])
-        .unwrap();
+        set.write(vec![("one.txt", fill(b"1")), ("two.txt", fill(b"2"))])
+            .unwrap();
         assert_eq!(fs::read_to_string(out.join("two.txt")).unwrap(), "2");
         // A second set with one file fewer replaces the first whole.
         let set = OutputDir::prepare(&out, &names).unwrap();
-        set.write(vec![(
-            "one.txt",
-            Box::new(|f: &mut fs::File| Ok(f.write_all(b"new").unwrap())),
-        )])
-        .unwrap();
+        set.write(vec![("one.txt", fill(b"new"))]).unwrap();
         assert_eq!(fs::read_to_string(out.join("one.txt")).unwrap(), "new");
         assert!(!out.join("two.txt").exists());
         // Nothing is left beside it.

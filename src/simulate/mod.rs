@@ -54,6 +54,9 @@ use crate::ephemeris::{Ephemeris, Format, Frame, Source};
 use crate::error::{InputError, InputErrorKind};
 
 pub mod phases;
+mod validate;
+
+pub use validate::MAX_OUTPUT_SAMPLES;
 
 /// Integrator settings.
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -288,6 +291,19 @@ impl Scenario {
             what: "scenario",
         };
         let mut scenario: Scenario = src.parse()?;
+        validate::numbers(&scenario, &src)?;
+        if scenario.world == World::Earth {
+            let frame = Frame::from_name(&scenario.frame);
+            if frame.kind != crate::ephemeris::FrameKind::Inertial {
+                return Err(src
+                    .error_at_key(
+                        "frame",
+                        &scenario.frame,
+                        "an inertial Earth-centred frame for the Earth world (EME2000, J2000, GCRF, ICRF): the dynamics are integrated in inertial axes",
+                    )
+                    .into());
+            }
+        }
         // Each phase ends at a time, after a duration, or at an event (capped by a time or a
         // duration); the times that are known now increase, after the start.
         let mut last_end = 0.0;
@@ -446,9 +462,6 @@ impl Scenario {
                 Err(src.error(l, c, &v.to_string(), format!("{key} > 0")))
             }
         };
-        positive(scenario.span_s, "span_s")?;
-        positive(scenario.step_s, "step_s")?;
-        positive(scenario.mass_kg, "mass_kg")?;
         let known: Vec<Box<dyn ForceModel>> = match scenario.world {
             World::Earth => dynamics::parse_gravity_models(&scenario.known).map_err(|e| {
                 let (l, c) = src.find("known");
@@ -532,10 +545,14 @@ impl Scenario {
                 Hidden::Drag(d) => hidden.push(Box::new(*d)),
                 Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),
                 Hidden::Gravity { spec } => {
-                    let models = dynamics::parse_gravity_models(spec).map_err(|e| {
-                        let (l, c) = src.find("spec");
-                        src.error(l, c, &e.text, e.to_string())
-                    })?;
+                    let models = dynamics::parse_gravity_models(spec)
+                        .and_then(|m| {
+                            dynamics::check_disjoint_models(&scenario.known, spec).map(|()| m)
+                        })
+                        .map_err(|e| {
+                            let (l, c) = src.find("spec");
+                            src.error(l, c, &e.text, e.to_string())
+                        })?;
                     // parse_gravity_models always starts with two-body: drop it here.
                     hidden.extend(models.into_iter().skip(1));
                 }
@@ -699,7 +716,15 @@ pub fn integrate_from<const N: usize>(
             let mut y_end = step(&rhs, t, target, &y, settings, &mut traj)?;
             let mut g_end = switches(target, &y_end);
             // A switching function changed sign: find the first crossing, stop there, go on.
-            loop {
+            for events in 0.. {
+                if events >= MAX_EVENTS_PER_INTERVAL {
+                    return Err(SimulateError::Integration {
+                        t_s: t,
+                        reason: format!(
+                            "more than {MAX_EVENTS_PER_INTERVAL} switching events (shadow entries and exits) before t = {target} s: the switching functions chatter"
+                        ),
+                    });
+                }
                 let changed: Vec<usize> = (0..g.len())
                     .filter(|&k| g[k].signum() != g_end[k].signum() && g[k] != 0.0)
                     .collect();
@@ -711,7 +736,11 @@ pub fn integrate_from<const N: usize>(
                 for &k in &changed {
                     let (mut lo, mut hi) = (t, target);
                     let sign = g[k].signum();
-                    while hi - lo > 1e-6 {
+                    // To 1e-6 s, or to the resolution of f64 at this time (60 halvings).
+                    for _ in 0..60 {
+                        if hi - lo <= 1e-6 {
+                            break;
+                        }
                         let mid = 0.5 * (lo + hi);
                         let ym = step(&rhs, t, mid, &y, settings, &mut traj)?;
                         if switches(mid, &ym)[k].signum() == sign {
@@ -756,6 +785,13 @@ pub fn integrate_from<const N: usize>(
     Ok(traj)
 }
 
+/// The most accepted DOP853 steps of one run (a LEO day at rtol 1e-12 takes about 3,000;
+/// a year, about a million): beyond, the run ends with an error instead of never returning.
+pub const MAX_STEPS: usize = 20_000_000;
+
+/// The most switching events located between two consecutive output times.
+const MAX_EVENTS_PER_INTERVAL: usize = 10_000;
+
 /// One DOP853 integration from `t0` to `t1`, returning the state at `t1` exactly.
 fn step<const N: usize>(
     rhs: &Rhs,
@@ -765,12 +801,21 @@ fn step<const N: usize>(
     settings: &IntegratorSettings,
     traj: &mut Trajectory<N>,
 ) -> Result<[f64; N], SimulateError> {
+    let budget = MAX_STEPS.saturating_sub(traj.steps);
+    if budget == 0 {
+        return Err(SimulateError::Integration {
+            t_s: t0,
+            reason: format!(
+                "more than {MAX_STEPS} integrator steps: the dynamics are too stiff for the tolerances (large Baumgarte gains, a close approach?)"
+            ),
+        });
+    }
     let method = ExplicitRungeKutta::dop853()
         .rtol(settings.rtol)
         .atol(settings.atol)
         .h_max(settings.max_step_s)
         .h0((t1 - t0).min(settings.max_step_s))
-        .max_steps(10_000_000);
+        .max_steps(budget);
     let solution = IVP::ode(rhs, t0, t1, *y0)
         .method(method)
         .solve()
