@@ -166,18 +166,19 @@ impl InputError {
         }
     }
 
-    /// Reads a text file; an unreadable one is an error naming the file and `expected`
-    /// (what the file should have been).
+    /// Reads a text file (`-`: standard input) within kappa's input bounds; an unreadable
+    /// one is an error naming the file and `expected` (what the file should have been).
     pub fn read_text(path: &std::path::Path, expected: &str) -> Result<String, InputError> {
-        std::fs::read_to_string(path).map_err(|e| {
-            InputError::new(
+        crate::ephemeris::source::read_input_text(path, expected).map_err(|e| match e {
+            IngestError::Input(b) => *b,
+            other => InputError::new(
                 InputErrorKind::Empty,
-                path,
+                crate::ephemeris::source::shown(path),
                 0,
                 None,
-                e.to_string(),
+                other.to_string(),
                 expected,
-            )
+            ),
         })
     }
 

@@ -132,10 +132,7 @@ fn load(
     settings: &ScreenSettings,
 ) -> Result<(Vec<Candidate>, String), Error> {
     if is_scenario(file) {
-        let bytes = std::fs::read(file).map_err(|source| IngestError::Io {
-            path: file.to_path_buf(),
-            source,
-        })?;
+        let bytes = kappa::ephemeris::source::read_input(file)?;
         let sha = report::sha256_hex(&bytes);
         let text = String::from_utf8_lossy(&bytes);
         let run = kappa::simulate::run_controlled(file, &text)?;
@@ -204,22 +201,11 @@ fn method_flag(text: &str) -> Result<Method, Error> {
 
 /// The capability file with the flags' overrides, and the sha256 of its bytes.
 fn capability(args: &ScreenArgs) -> Result<(Capability, String), Error> {
-    let bytes = std::fs::read(&args.capability).map_err(|source| IngestError::Io {
-        path: args.capability.clone(),
-        source,
-    })?;
-    let sha = report::sha256_hex(&bytes);
-    let text = String::from_utf8(bytes).map_err(|e| {
-        usage(
-            "--capability",
-            &format!(
-                "{} (invalid UTF-8 at byte {})",
-                args.capability.display(),
-                e.utf8_error().valid_up_to()
-            ),
-            "a UTF-8 TOML file",
-        )
-    })?;
+    let text = kappa::ephemeris::source::read_input_text(
+        &args.capability,
+        "a propulsion capability (TOML)",
+    )?;
+    let sha = report::sha256_hex(text.as_bytes());
     let mut cap = Capability::parse(&args.capability, &text)
         .map_err(|e| Error::Ingest(IngestError::Input(Box::new(e))))?;
     let positive = |flag: &str, v: f64, zero_ok: bool| {

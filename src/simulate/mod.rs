@@ -281,6 +281,12 @@ impl Scenario {
         Self::parse_with(path, text, true)
     }
 
+    /// [`Self::parse`] without reading the template files of template constraints (their
+    /// `loaded` stays empty): the schema and every number validated, the dynamics built.
+    pub fn parse_schema(path: &Path, text: &str) -> Result<Prepared, SimulateError> {
+        Self::parse_with(path, text, false)
+    }
+
     /// [`Self::parse`], loading the template files of template constraints or not (a
     /// second parse that only wants its own copy of the force models need not read them
     /// again).

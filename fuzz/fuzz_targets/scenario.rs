@@ -1,0 +1,17 @@
+//! Fuzz target: the scenario reader (schema, numbers, phases, constraints, the Moon) must
+//! return a prepared scenario or a located error, never panic or hang; a prepared scenario
+//! has a finite initial state.
+#![no_main]
+
+use kappa::simulate::Scenario;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    if let Ok(p) = Scenario::parse_schema(std::path::Path::new("fuzz.toml"), text) {
+        assert!(p.r0.iter().chain(p.v0.iter()).all(|x| x.is_finite()));
+        assert!(p.scenario.step_s > 0.0 && p.scenario.span_s > 0.0);
+    }
+});
