@@ -386,16 +386,31 @@ fn opt(x: Option<f64>) -> String {
 
 /// The CSV table: one row per candidate.
 fn table_csv(rows: &[Row]) -> String {
-    let mut s = String::from(
-        "candidate,path,kind,verdict,margin,worst_ratio,worst_t_s,worst_epoch,delta_v_km_s,dv_budget_km_s,dv_margin_km_s,infeasible_intervals,infeasible_s,samples,method,error\n",
-    );
-    let quote = |t: &str| {
-        if t.contains([',', '"', '\n']) {
-            format!("\"{}\"", t.replace('"', "\"\""))
-        } else {
-            t.to_string()
-        }
+    // RFC 4180 through the csv crate: names, paths and error messages may hold commas,
+    // quotes and line ends.
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = [
+        "candidate",
+        "path",
+        "kind",
+        "verdict",
+        "margin",
+        "worst_ratio",
+        "worst_t_s",
+        "worst_epoch",
+        "delta_v_km_s",
+        "dv_budget_km_s",
+        "dv_margin_km_s",
+        "infeasible_intervals",
+        "infeasible_s",
+        "samples",
+        "method",
+        "error",
+    ];
+    let record = |w: &mut csv::Writer<Vec<u8>>, fields: &[String]| {
+        w.write_record(fields).expect("writing to memory");
     };
+    record(&mut w, &header.map(String::from));
     for r in rows {
         let kind = match r.kind {
             Some(feasibility::CandidateKind::Ephemeris) => "ephemeris",
@@ -431,16 +446,16 @@ fn table_csv(rows: &[Row]) -> String {
             }
         };
         let mut line = vec![
-            quote(&r.name),
-            quote(&r.path.display().to_string()),
+            r.name.clone(),
+            r.path.display().to_string(),
             kind.to_string(),
             verdict_word(r).to_string(),
         ];
-        line.extend(fields.iter().map(|f| quote(f)));
-        s.push_str(&line.join(","));
-        s.push('\n');
+        line.extend(fields);
+        record(&mut w, &line);
     }
-    s
+    let bytes = w.into_inner().expect("writing to memory");
+    String::from_utf8(bytes).expect("UTF-8 fields give UTF-8 CSV")
 }
 
 fn method_name(m: Method) -> &'static str {

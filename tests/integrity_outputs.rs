@@ -350,3 +350,27 @@ fn an_analysis_folder_is_the_old_set_or_the_new_set() {
     // The aborted run left its old set in a stage folder; the next run does not add one.
     assert!(beside.len() <= 1, "{beside:?}");
 }
+
+#[test]
+fn the_screen_table_quotes_names_paths_and_messages() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scen = fs::read_to_string(fixture("control/circle-hold-j2.toml")).unwrap();
+    let odd = "c, \"x\".toml";
+    fs::write(d.join(odd), scen).unwrap();
+    // A candidate that fails: its message holds the path with its comma and quotes.
+    fs::write(d.join("bad, \"y\".toml"), "name = 3\n").unwrap();
+    let cap = fixture("capability/ion-engine.toml");
+    let out = kappa(
+        &["screen", odd, "bad, \"y\".toml", "--capability", cap.to_str().unwrap(), "--csv", "t.csv"],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    let mut r = csv::Reader::from_path(d.join("t.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    assert_eq!(rows.len(), 2);
+    assert!(rows.iter().all(|x| x.len() == 16));
+    // The candidate is named by its file's stem.
+    assert!(rows.iter().any(|x| &x[0] == "c, \"x\"" && x[1].ends_with(odd)), "{rows:?}");
+    assert!(rows.iter().any(|x| &x[3] == "error" && x[15].contains("bad, \"y\".toml")), "{rows:?}");
+}
