@@ -105,6 +105,8 @@ struct AnalyzeArgs {
     /// Input ephemeris (CSV, CCSDS OEM KVN/XML, SP3).
     file: PathBuf,
     /// Output directory: accel.csv, curvature.csv, report.json, accel_rtn.svg, curvature.svg.
+    /// Created, or replaced whole when it holds only a previous run's outputs (anything else
+    /// in it is refused before the analysis).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Only this object (id or name); required when the file holds several.
