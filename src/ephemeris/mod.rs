@@ -7,6 +7,7 @@
 
 pub mod csv;
 pub mod detect;
+pub mod frame_names;
 pub mod oem;
 pub mod oem_xml;
 pub mod sp3;

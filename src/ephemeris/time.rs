@@ -171,6 +171,29 @@ pub fn parse_calendar(text: &str) -> Option<(CalendarTime, bool)> {
     ))
 }
 
+/// [`parse_calendar`] then [`CalendarTime::to_epoch`] in `scale`, where seconds may carry
+/// more than nine decimals: they are rounded to the nanosecond (half up). Returns the epoch,
+/// whether a trailing `Z` was present, and whether digits were rounded away (for a warning).
+pub fn parse_calendar_rounded(text: &str, scale: TimeScale) -> Option<(Epoch, bool, bool)> {
+    let t = text.trim();
+    let body = t.strip_suffix(['Z', 'z']).unwrap_or(t);
+    if let Some(dot) = body.rfind('.') {
+        let frac = &body.as_bytes()[dot + 1..];
+        if frac.len() > 9 && frac.iter().all(u8::is_ascii_digit) {
+            let (cal, _) = parse_calendar(&body[..dot + 10])?;
+            let epoch = cal.to_epoch(scale)?;
+            let epoch = if frac[9] >= b'5' {
+                add_ns(epoch, 1)
+            } else {
+                epoch
+            };
+            return Some((epoch, body.len() != t.len(), true));
+        }
+    }
+    let (cal, zulu) = parse_calendar(t)?;
+    Some((cal.to_epoch(scale)?, zulu, false))
+}
+
 /// An epoch with its time scale as users write it: `2024-03-01T12:00:00.000 UTC` (any name of
 /// [`scale_from_name`]) or `2024-03-01T12:00:00Z` for UTC.
 pub fn parse_epoch_with_scale(text: &str) -> Option<Epoch> {
@@ -415,6 +438,19 @@ mod tests {
         assert!(parse_calendar("1996-12-18T12:00:07.1234567891").is_none());
         assert!(parse_calendar("1996-13-18T12:00:07").is_none());
         assert!(parse_calendar("1996-12-18 12:00:07").is_none());
+    }
+
+    #[test]
+    fn more_than_nine_decimals_round_to_the_nanosecond() {
+        let exact = |t: &str| parse_calendar_rounded(t, TimeScale::TAI).unwrap();
+        let (e, z, r) = exact("2020-06-24T23:59:59.9999999996Z");
+        assert!(z && r);
+        assert_eq!(e, exact("2020-06-25T00:00:00").0);
+        let (e, _, r) = exact("2020-06-24T12:00:00.1234567894");
+        assert!(r);
+        assert_eq!(e, exact("2020-06-24T12:00:00.123456789").0);
+        assert!(!exact("2020-06-24T12:00:00.123456789").2);
+        assert!(parse_calendar_rounded("2020-06-24T12:00:00.12345678x4", TimeScale::TAI).is_none());
     }
 
     #[test]
