@@ -1,6 +1,8 @@
 //! Format detection from content (the extension is not trusted).
 //!
-//! - SP3: the first line is `#` + version letter (`a`..`d`) + `P` or `V` + a 4-digit year.
+//! - SP3: the first line is `#` + a version letter + `P` or `V` + a 4-digit year. Any letter
+//!   counts, so that `#eP2024...` reaches the SP3 reader and is refused there as an
+//!   unsupported version at line 1 (not read as a CSV whose `#` lines are comments).
 //! - OEM KVN: the first keyword line is `CCSDS_OEM_VERS = ...`.
 //! - OEM XML: the document starts with `<` and has an `<oem` element.
 //! - CSV: anything else whose first non-comment line is a header row with an `x` column.
@@ -8,15 +10,52 @@
 use std::path::Path;
 
 use super::Format;
-use crate::error::{InputError, InputErrorKind};
+use crate::error::{Column, InputError, InputErrorKind};
 
 /// True when the bytes hold nothing but whitespace.
 pub fn is_blank(bytes: &[u8]) -> bool {
     bytes.iter().all(|b| b.is_ascii_whitespace())
 }
 
-fn strip_bom(b: &[u8]) -> &[u8] {
+/// The bytes without a leading UTF-8 byte-order mark.
+pub fn strip_bom(b: &[u8]) -> &[u8] {
     b.strip_prefix(&[0xEF, 0xBB, 0xBF][..]).unwrap_or(b)
+}
+
+/// Error at the first line longer than `cap` bytes (`what` names the format and its cap's
+/// reason, for the message). One pass with `memchr` over the bytes, before any parsing, so
+/// that a hostile line (a stream of NULs, a file with no newline) is refused by its number.
+pub fn check_line_lengths(
+    path: &Path,
+    bytes: &[u8],
+    cap: usize,
+    what: &str,
+) -> Result<(), InputError> {
+    let mut start = 0;
+    let mut line = 1;
+    for end in memchr::memchr_iter(b'\n', bytes).chain(std::iter::once(bytes.len())) {
+        if end - start > cap {
+            let head = String::from_utf8_lossy(&bytes[start..start + 60]);
+            return Err(InputError::new(
+                InputErrorKind::Malformed,
+                path,
+                line,
+                Some(Column::Chars {
+                    first: cap + 1,
+                    last: end - start,
+                    name: "line length".into(),
+                }),
+                head.escape_debug().to_string(),
+                format!(
+                    "a line of at most {cap} bytes ({what}); this one has {}",
+                    end - start
+                ),
+            ));
+        }
+        start = end + 1;
+        line += 1;
+    }
+    Ok(())
 }
 
 /// Detects the format of `bytes`.
@@ -27,7 +66,7 @@ pub fn detect(path: &Path, bytes: &[u8]) -> Result<Format, InputError> {
     let first_line = head.split(|&c| c == b'\n').next().unwrap_or(b"");
     if first_line.len() >= 7
         && first_line[0] == b'#'
-        && matches!(first_line[1], b'a'..=b'd')
+        && first_line[1].is_ascii_alphabetic()
         && matches!(first_line[2], b'P' | b'V')
         && first_line[3..7].iter().all(u8::is_ascii_digit)
     {
