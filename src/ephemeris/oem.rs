@@ -3,8 +3,21 @@
 //!
 //! Kept from each segment: OBJECT_NAME (the ephemeris' `object`), OBJECT_ID (`object_alias`),
 //! CENTER_NAME, REF_FRAME, TIME_SYSTEM, every other metadata keyword in order (START_TIME,
-//! USEABLE_*, INTERPOLATION, INTERPOLATION_DEGREE, ...), comments, optional accelerations and
-//! the covariance blocks (EPOCH, COV_REF_FRAME and the 21 lower-triangular values).
+//! USEABLE_*, STOP_TIME, INTERPOLATION, INTERPOLATION_DEGREE, ...), comments (the header's,
+//! the metadata's and the data's, in that order), optional accelerations and the covariance
+//! blocks (EPOCH, COV_REF_FRAME and the 21 lower-triangular values).
+//!
+//! What the reader refuses, each at its line: a keyword the standard does not define for the
+//! header or the metadata, or given twice; a REF_FRAME or CENTER_NAME kappa does not
+//! understand ([`super::frame_names`]) or that do not go together; a state outside
+//! [START_TIME, STOP_TIME], a USEABLE_START_TIME or USEABLE_STOP_TIME outside them, a
+//! STOP_TIME before START_TIME; a line longer than [`MAX_LINE_BYTES`]. A UTF-8 byte-order
+//! mark is skipped.
+//!
+//! What it decides and says in [`Loaded::warnings`]: epochs with more than nine decimals of
+//! seconds are rounded to the nanosecond; accelerations are optional per state line in
+//! CCSDS, but an [`Ephemeris`] holds them for all samples or none, so when only some states
+//! of a segment carry them they are dropped (never filled in), naming the lines.
 
 use std::io::Write;
 use std::path::Path;
@@ -12,12 +25,19 @@ use std::path::Path;
 use hifitime::{Epoch, TimeScale};
 use nalgebra::{Matrix6, Vector3};
 
+use super::detect;
+use super::frame_names;
 use super::time::{self, format_calendar, scale_name};
-use super::{Covariance, Ephemeris, Format, Frame, Loaded, Source};
+use super::{Covariance, Ephemeris, Format, Loaded, Source};
 use crate::error::{Column, IngestError, InputError, InputErrorKind, OutputError};
 
 /// OEM versions kappa reads.
 pub const VERSIONS: [&str; 3] = ["1.0", "2.0", "3.0"];
+
+/// Longest KVN line kappa reads, bytes. A keyword line or a state line is under 300
+/// characters (an epoch and nine numbers of at most 25 characters each); 64 KiB is two
+/// hundred times that, and bounds what a stream without newlines can make one line.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
 /// Metadata keywords every segment must have.
 pub const REQUIRED_META: [&str; 6] = [
@@ -27,6 +47,42 @@ pub const REQUIRED_META: [&str; 6] = [
     "REF_FRAME",
     "TIME_SYSTEM",
     "START_TIME",
+];
+
+/// The metadata keywords of an OEM segment (502.0-B-2 table 5-3, 502.0-B-3 table 5-3), in
+/// the standard's order; COMMENT lines are kept apart.
+pub const META_KEYWORDS: [&str; 12] = [
+    "OBJECT_NAME",
+    "OBJECT_ID",
+    "CENTER_NAME",
+    "REF_FRAME",
+    "REF_FRAME_EPOCH",
+    "TIME_SYSTEM",
+    "START_TIME",
+    "USEABLE_START_TIME",
+    "USEABLE_STOP_TIME",
+    "STOP_TIME",
+    "INTERPOLATION",
+    "INTERPOLATION_DEGREE",
+];
+
+/// The header keywords of an OEM after CCSDS_OEM_VERS (CLASSIFICATION and MESSAGE_ID are
+/// 502.0-B-3's); COMMENT lines are kept apart.
+pub const HEADER_KEYWORDS: [&str; 4] = [
+    "CREATION_DATE",
+    "ORIGINATOR",
+    "CLASSIFICATION",
+    "MESSAGE_ID",
+];
+
+/// The time systems kappa writes: the CCSDS names of the scales it reads. Files in other
+/// scales (Galileo, BeiDou, QZSS system time from SP3) have no CCSDS TIME_SYSTEM value.
+const WRITABLE_SCALES: [TimeScale; 5] = [
+    TimeScale::UTC,
+    TimeScale::TAI,
+    TimeScale::TT,
+    TimeScale::TDB,
+    TimeScale::GPST,
 ];
 
 /// One segment's metadata, with the line of each keyword.
@@ -42,15 +98,79 @@ impl SegmentMeta {
     pub fn get(&self, key: &str) -> Option<&(String, String, usize)> {
         self.items.iter().find(|(k, _, _)| k == key)
     }
+
+    /// Adds a keyword; one the standard does not define for the metadata, or one already
+    /// given, is an error at its line (`column` locates it, for XML).
+    pub fn push(
+        &mut self,
+        path: &Path,
+        key: &str,
+        value: &str,
+        line: usize,
+        column: Column,
+    ) -> Result<(), InputError> {
+        if !META_KEYWORDS.contains(&key) {
+            return Err(InputError::new(
+                InputErrorKind::UnknownColumn,
+                path,
+                line,
+                Some(column),
+                key,
+                format!(
+                    "an OEM metadata keyword: COMMENT, {}, or META_STOP",
+                    META_KEYWORDS.join(", ")
+                ),
+            ));
+        }
+        if let Some((_, _, first)) = self.get(key) {
+            return Err(InputError::new(
+                InputErrorKind::Malformed,
+                path,
+                line,
+                Some(column),
+                format!("{key} = {value}"),
+                format!("{key} once per metadata block (it is given at line {first})"),
+            ));
+        }
+        self.items.push((key.to_string(), value.to_string(), line));
+        Ok(())
+    }
 }
 
-/// Validates a segment's metadata and builds the (empty) ephemeris and its time scale.
+/// A segment being read: the ephemeris, its time scale and span, and what the reader must
+/// settle at the end (accelerations on some lines only, rounded epochs).
+#[derive(Debug)]
+pub struct Segment {
+    pub eph: Ephemeris,
+    pub scale: TimeScale,
+    /// START_TIME's line.
+    start_line: usize,
+    /// STOP_TIME, ns from START_TIME, and its line.
+    stop: Option<(i64, usize)>,
+    /// Per state, the acceleration the line gave.
+    accelerations: Vec<Option<Vector3<f64>>>,
+    /// Lines of epochs rounded to the nanosecond.
+    rounded: Vec<usize>,
+    /// Line of META_START (or of the XML metadata element).
+    meta_line: usize,
+}
+
+fn keyword_column(key: &str) -> Column {
+    Column::At {
+        column: 1,
+        name: key.into(),
+    }
+}
+
+/// Validates a segment's metadata and starts the segment. `column_of` gives the column of a
+/// keyword's value (1 for KVN; the element's for XML), for errors.
 pub fn start_segment(
     path: &Path,
     meta: &SegmentMeta,
     format: Format,
     segment: usize,
-) -> Result<(Ephemeris, TimeScale), InputError> {
+    column_of: &dyn Fn(&str) -> Column,
+) -> Result<Segment, InputError> {
     for key in REQUIRED_META {
         if meta.get(key).is_none() {
             return Err(InputError::new(
@@ -66,39 +186,132 @@ pub fn start_segment(
             ));
         }
     }
-    let (_, ts, ts_line) = meta.get("TIME_SYSTEM").unwrap();
-    let scale = time::scale_from_name(ts).ok_or_else(|| {
+    let value = |key: &str| meta.get(key).unwrap();
+    let unsupported = |key: &str, expected: String| {
+        let (_, v, line) = value(key);
         InputError::new(
             InputErrorKind::Unsupported,
             path,
-            *ts_line,
-            Some(Column::At {
-                column: 1,
-                name: "TIME_SYSTEM".into(),
-            }),
-            ts,
+            *line,
+            Some(column_of(key)),
+            v,
+            expected,
+        )
+    };
+    let (_, ts, _) = value("TIME_SYSTEM");
+    let scale = time::scale_from_name(ts).ok_or_else(|| {
+        unsupported(
+            "TIME_SYSTEM",
             format!("a time system kappa supports: {}", time::SCALE_NAMES),
         )
     })?;
-    let (_, start, start_line) = meta.get("START_TIME").unwrap();
-    let origin = parse_epoch(path, start, *start_line, "START_TIME", scale)?;
-    let object = meta.get("OBJECT_NAME").unwrap().1.clone();
+    let (_, frame_name, _) = value("REF_FRAME");
+    let frame = frame_names::frame(frame_name)
+        .map_err(|r| unsupported("REF_FRAME", frame_names::expected(r)))?;
+    let (_, center, _) = value("CENTER_NAME");
+    if !frame_names::center_known(center) {
+        return Err(unsupported(
+            "CENTER_NAME",
+            format!("a centre kappa understands: {}", frame_names::CENTERS),
+        ));
+    }
+    frame_names::check_center(frame_name, center).map_err(|e| unsupported("CENTER_NAME", e))?;
+
+    let mut rounded = Vec::new();
+    let mut epoch_of = |key: &str| -> Result<Option<(Epoch, usize)>, InputError> {
+        let Some((_, text, line)) = meta.get(key) else {
+            return Ok(None);
+        };
+        let (e, r) = parse_epoch_rounded(path, text, *line, column_of(key), scale)?;
+        if r {
+            rounded.push(*line);
+        }
+        Ok(Some((e, *line)))
+    };
+    let (origin, start_line) = epoch_of("START_TIME")?.expect("START_TIME is required");
+    let stop = epoch_of("STOP_TIME")?;
+    let useable_start = epoch_of("USEABLE_START_TIME")?;
+    let useable_stop = epoch_of("USEABLE_STOP_TIME")?;
+    epoch_of("REF_FRAME_EPOCH")?;
+    let span_error = |key: &str, expected: String| {
+        let (_, v, line) = value(key);
+        InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            *line,
+            Some(column_of(key)),
+            v,
+            expected,
+        )
+    };
+    let offset = |e: Epoch, key: &str| {
+        time::offset_ns(origin, e)
+            .ok_or_else(|| span_error(key, "an epoch within 292 years of START_TIME".into()))
+    };
+    let stop = match stop {
+        Some((e, line)) => {
+            let off = offset(e, "STOP_TIME")?;
+            if off < 0 {
+                return Err(span_error(
+                    "STOP_TIME",
+                    format!("a STOP_TIME at or after START_TIME (line {start_line})"),
+                ));
+            }
+            Some((off, line))
+        }
+        None => None,
+    };
+    let bounds = span_text(start_line, stop.map(|s| s.1));
+    let mut useable = [0i64; 2];
+    for (k, (key, given)) in [
+        ("USEABLE_START_TIME", useable_start),
+        ("USEABLE_STOP_TIME", useable_stop),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if let Some((e, _)) = given {
+            let off = offset(e, key)?;
+            if off < 0 || stop.is_some_and(|(s, _)| off > s) {
+                return Err(span_error(key, format!("an epoch within {bounds}")));
+            }
+            useable[k] = off;
+        }
+    }
+    if let (Some(_), Some(_)) = (useable_start, useable_stop)
+        && useable[1] < useable[0]
+    {
+        return Err(span_error(
+            "USEABLE_STOP_TIME",
+            "a USEABLE_STOP_TIME at or after USEABLE_START_TIME".into(),
+        ));
+    }
+    if let Some((_, text, line)) = meta.get("INTERPOLATION_DEGREE")
+        && text.parse::<u32>().is_err()
+    {
+        return Err(InputError::new(
+            InputErrorKind::Malformed,
+            path,
+            *line,
+            Some(column_of("INTERPOLATION_DEGREE")),
+            text,
+            "a whole number of degrees of interpolation",
+        ));
+    }
+
     let mut e = Ephemeris::new(
-        object,
-        Frame::from_name(&meta.get("REF_FRAME").unwrap().1),
-        meta.get("CENTER_NAME").unwrap().1.clone(),
+        value("OBJECT_NAME").1.clone(),
+        frame,
+        center.clone(),
         origin,
         Source {
             path: path.to_path_buf(),
             format,
             segment,
-            time_column: Some(Column::At {
-                column: 1,
-                name: "EPOCH".into(),
-            }),
+            time_column: Some(keyword_column("EPOCH")),
         },
     );
-    e.object_alias = Some(meta.get("OBJECT_ID").unwrap().1.clone());
+    e.object_alias = Some(value("OBJECT_ID").1.clone());
     e.metadata = meta
         .items
         .iter()
@@ -111,10 +324,192 @@ pub fn start_segment(
         .map(|(k, v, _)| (k.clone(), v.clone()))
         .collect();
     e.comments = meta.comments.clone();
-    Ok((e, scale))
+    Ok(Segment {
+        eph: e,
+        scale,
+        start_line,
+        stop,
+        accelerations: Vec::new(),
+        rounded,
+        meta_line: meta.line,
+    })
 }
 
-/// Parses an OEM epoch in the segment's scale.
+/// "START_TIME (line 9) and STOP_TIME (line 12)", or with no STOP_TIME.
+fn span_text(start_line: usize, stop_line: Option<usize>) -> String {
+    match stop_line {
+        Some(l) => format!("START_TIME (line {start_line}) and STOP_TIME (line {l})"),
+        None => format!("START_TIME (line {start_line}) and later"),
+    }
+}
+
+impl Segment {
+    /// Parses an epoch of this segment as ns from START_TIME (a state's or a covariance's;
+    /// more than nine decimals are rounded and counted for the warning).
+    pub fn offset(
+        &mut self,
+        path: &Path,
+        text: &str,
+        line: usize,
+        column: Column,
+    ) -> Result<i64, InputError> {
+        let (e, rounded) = parse_epoch_rounded(path, text, line, column.clone(), self.scale)?;
+        if rounded {
+            self.rounded.push(line);
+        }
+        time::offset_ns(self.eph.origin, e).ok_or_else(|| {
+            InputError::new(
+                InputErrorKind::Malformed,
+                path,
+                line,
+                Some(column),
+                text,
+                "an epoch within 292 years of START_TIME",
+            )
+        })
+    }
+
+    /// Adds a state at `offset_ns` from START_TIME; one outside [START_TIME, STOP_TIME] is
+    /// an error at its line (CCSDS 502.0: the data lie within the segment's span).
+    #[allow(clippy::too_many_arguments)]
+    pub fn push_state(
+        &mut self,
+        path: &Path,
+        text: &str,
+        line: usize,
+        column: Column,
+        offset_ns: i64,
+        state: [Vector3<f64>; 2],
+        acceleration: Option<Vector3<f64>>,
+    ) -> Result<(), InputError> {
+        if offset_ns < 0 || self.stop.is_some_and(|(s, _)| offset_ns > s) {
+            return Err(InputError::new(
+                InputErrorKind::Malformed,
+                path,
+                line,
+                Some(column),
+                text,
+                format!(
+                    "an epoch within {} (CCSDS 502.0: states lie within the segment's span)",
+                    span_text(self.start_line, self.stop.map(|s| s.1))
+                ),
+            )
+            .with_hint("correct START_TIME / STOP_TIME, or move the state to its own segment"));
+        }
+        self.eph
+            .push(offset_ns, state[0], Some(state[1]), None, line);
+        self.accelerations.push(acceleration);
+        Ok(())
+    }
+
+    /// Settles the accelerations (kept when every state has one, dropped with a warning when
+    /// only some do), reports rounded epochs, and returns the ephemeris, rebased to its first
+    /// state. A segment without states is an error at its metadata line.
+    pub fn finish(mut self, warnings: &mut Vec<String>) -> Result<Ephemeris, InputError> {
+        let e = &mut self.eph;
+        if e.is_empty() {
+            return Err(InputError::new(
+                InputErrorKind::Empty,
+                &e.source.path,
+                self.meta_line,
+                None,
+                &e.object,
+                "at least one state vector in every segment",
+            ));
+        }
+        let what = format!(
+            "{}: segment {} ({})",
+            e.source.path.display(),
+            e.source.segment + 1,
+            e.object
+        );
+        let with: Vec<usize> = self
+            .accelerations
+            .iter()
+            .zip(&e.lines)
+            .filter(|(a, _)| a.is_some())
+            .map(|(_, &l)| l as usize)
+            .collect();
+        if !with.is_empty() && with.len() == e.len() {
+            e.accelerations = Some(self.accelerations.iter().map(|a| a.unwrap()).collect());
+        } else if !with.is_empty() {
+            warnings.push(format!(
+                "{what}: accelerations dropped: only {} of {} states give them ({}); \
+                 kappa keeps accelerations only when every state of a segment has them",
+                with.len(),
+                e.len(),
+                describe_lines(&with)
+            ));
+        }
+        if !self.rounded.is_empty() {
+            warnings.push(format!(
+                "{what}: {} with more than 9 decimals of seconds rounded to the nanosecond ({})",
+                plural(self.rounded.len(), "epoch"),
+                describe_lines(&self.rounded)
+            ));
+        }
+        self.eph.rebase_to_first();
+        Ok(self.eph)
+    }
+}
+
+/// A list of line numbers for a message, "line 7" or "lines 7, 9": all of them up to six,
+/// else the first five, the count and the last.
+pub fn describe_lines(lines: &[usize]) -> String {
+    let list = |ls: &[usize]| {
+        ls.iter()
+            .map(usize::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if lines.len() == 1 {
+        format!("line {}", lines[0])
+    } else if lines.len() <= 6 {
+        format!("lines {}", list(lines))
+    } else {
+        format!(
+            "lines {}, ... ({} in all), {}",
+            list(&lines[..5]),
+            lines.len(),
+            lines[lines.len() - 1]
+        )
+    }
+}
+
+/// "1 epoch", "2 epochs".
+pub fn plural(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
+/// Parses an OEM epoch in the segment's scale; more than nine decimals of seconds are
+/// rounded to the nanosecond (the flag says so).
+pub fn parse_epoch_rounded(
+    path: &Path,
+    text: &str,
+    line: usize,
+    column: Column,
+    scale: TimeScale,
+) -> Result<(Epoch, bool), InputError> {
+    time::parse_calendar_rounded(text, scale)
+        .map(|(e, _, rounded)| (e, rounded))
+        .ok_or_else(|| {
+            InputError::new(
+                InputErrorKind::Malformed,
+                path,
+                line,
+                Some(column),
+                text,
+                "an epoch YYYY-MM-DDThh:mm:ss[.f] or YYYY-DDDThh:mm:ss[.f]",
+            )
+        })
+}
+
+/// Parses an OEM epoch in the segment's scale (no rounding flag; see
+/// [`parse_epoch_rounded`]).
 pub fn parse_epoch(
     path: &Path,
     text: &str,
@@ -122,21 +517,7 @@ pub fn parse_epoch(
     name: &str,
     scale: TimeScale,
 ) -> Result<Epoch, InputError> {
-    time::parse_calendar(text)
-        .and_then(|(c, _)| c.to_epoch(scale))
-        .ok_or_else(|| {
-            InputError::new(
-                InputErrorKind::Malformed,
-                path,
-                line,
-                Some(Column::At {
-                    column: 1,
-                    name: name.into(),
-                }),
-                text,
-                "an epoch YYYY-MM-DDThh:mm:ss[.f] or YYYY-DDDThh:mm:ss[.f]",
-            )
-        })
+    parse_epoch_rounded(path, text, line, keyword_column(name), scale).map(|(e, _)| e)
 }
 
 /// Parses one finite number.
@@ -181,17 +562,17 @@ pub fn lower_triangular(values: &[f64]) -> Matrix6<f64> {
     m
 }
 
-fn checked_offset(path: &Path, origin: Epoch, e: Epoch, line: usize) -> Result<i64, InputError> {
-    time::offset_ns(origin, e).ok_or_else(|| {
-        InputError::new(
-            InputErrorKind::Malformed,
-            path,
-            line,
-            None,
-            format_calendar(e, 3),
-            "an epoch within 292 years of START_TIME",
-        )
-    })
+/// The message's text: UTF-8 without a byte-order mark, every line within
+/// [`MAX_LINE_BYTES`].
+fn text_of<'b>(path: &Path, bytes: &'b [u8]) -> Result<std::borrow::Cow<'b, str>, InputError> {
+    let bytes = detect::strip_bom(bytes);
+    detect::check_line_lengths(
+        path,
+        bytes,
+        MAX_LINE_BYTES,
+        "an OEM KVN line is a keyword or one state",
+    )?;
+    Ok(String::from_utf8_lossy(bytes))
 }
 
 enum State {
@@ -207,12 +588,13 @@ const STATE_FIELDS: [&str; 10] = [
 
 /// Reads an OEM in KVN form.
 pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
-    let text = String::from_utf8_lossy(bytes);
+    let text = text_of(path, bytes)?;
     let mut state = State::Header;
     let mut version_seen = false;
+    let mut header_comments: Vec<String> = Vec::new();
     let mut segments: Vec<Ephemeris> = Vec::new();
-    let mut current: Option<(Ephemeris, TimeScale)> = None;
-    let mut data_fields: Option<usize> = None;
+    let mut warnings = Vec::new();
+    let mut current: Option<Segment> = None;
     // Covariance in progress: epoch offset, frame, values, start line.
     let mut cov: Option<(i64, Option<String>, Vec<f64>, usize)> = None;
     let mut last_line = 0;
@@ -255,15 +637,12 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             Some((k, v)) => (k.trim(), Some(v.trim())),
             None => (line.split_whitespace().next().unwrap_or(""), None),
         };
-        if keyword == "COMMENT" || line.starts_with("COMMENT") {
-            let c = line
-                .strip_prefix("COMMENT")
-                .unwrap_or("")
-                .trim()
-                .to_string();
+        if line.split_whitespace().next() == Some("COMMENT") {
+            let c = line["COMMENT".len()..].trim().to_string();
             match (&mut state, &mut current) {
+                (State::Header, _) => header_comments.push(c),
                 (State::Meta(m), _) => m.comments.push(c),
-                (_, Some((seg, _))) => seg.comments.push(c),
+                (_, Some(seg)) => seg.eph.comments.push(c),
                 _ => {}
             }
             continue;
@@ -288,10 +667,7 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                             InputErrorKind::Unsupported,
                             path,
                             line_no,
-                            Some(Column::At {
-                                column: 1,
-                                name: "CCSDS_OEM_VERS".into(),
-                            }),
+                            Some(keyword_column("CCSDS_OEM_VERS")),
                             v,
                             format!("an OEM version kappa reads ({})", VERSIONS.join(", ")),
                         )
@@ -318,12 +694,29 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                     )
                     .into());
                 }
+                if !HEADER_KEYWORDS.contains(&keyword) {
+                    return Err(InputError::new(
+                        InputErrorKind::UnknownColumn,
+                        path,
+                        line_no,
+                        Some(keyword_column(keyword)),
+                        keyword,
+                        format!(
+                            "an OEM header keyword: COMMENT, {}, or META_START",
+                            HEADER_KEYWORDS.join(", ")
+                        ),
+                    )
+                    .into());
+                }
             }
             State::Meta(m) => {
                 if keyword == "META_STOP" {
-                    let (seg, scale) = start_segment(path, m, Format::OemKvn, segments.len())?;
-                    current = Some((seg, scale));
-                    data_fields = None;
+                    let mut seg =
+                        start_segment(path, m, Format::OemKvn, segments.len(), &keyword_column)?;
+                    let mut comments = header_comments.clone();
+                    comments.append(&mut seg.eph.comments);
+                    seg.eph.comments = comments;
+                    current = Some(seg);
                     state = State::Data;
                     continue;
                 }
@@ -338,12 +731,12 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                     )
                     .into());
                 };
-                m.items.push((keyword.to_string(), v.to_string(), line_no));
+                m.push(path, keyword, v, line_no, keyword_column(keyword))?;
             }
             State::Data => {
                 if keyword == "META_START" {
-                    let (seg, _) = current.take().expect("segment open");
-                    segments.push(seg);
+                    let seg = current.take().expect("segment open");
+                    segments.push(seg.finish(&mut warnings)?);
                     state = State::Meta(SegmentMeta {
                         line: line_no,
                         ..Default::default()
@@ -354,7 +747,7 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                     state = State::Covariance;
                     continue;
                 }
-                let (seg, scale) = current.as_mut().expect("segment open");
+                let seg = current.as_mut().expect("segment open");
                 let fields: Vec<&str> = line.split_whitespace().collect();
                 let n = fields.len();
                 if n != 7 && n != 10 {
@@ -369,23 +762,7 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                     )
                     .into());
                 }
-                match data_fields {
-                    None => data_fields = Some(n),
-                    Some(m) if m != n => {
-                        return Err(InputError::new(
-                            InputErrorKind::FieldCount,
-                            path,
-                            line_no,
-                            None,
-                            line,
-                            format!("{m} fields like the segment's first data line"),
-                        )
-                        .into());
-                    }
-                    _ => {}
-                }
-                let epoch = parse_epoch(path, fields[0], line_no, "EPOCH", *scale)?;
-                let off = checked_offset(path, seg.origin, epoch, line_no)?;
+                let off = seg.offset(path, fields[0], line_no, keyword_column("EPOCH"))?;
                 let mut v = [0.0; 9];
                 for k in 1..n {
                     v[k - 1] = parse_number(
@@ -398,30 +775,31 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
                         },
                     )?;
                 }
-                seg.push(
-                    off,
-                    Vector3::new(v[0], v[1], v[2]),
-                    Some(Vector3::new(v[3], v[4], v[5])),
-                    (n == 10).then(|| Vector3::new(v[6], v[7], v[8])),
+                seg.push_state(
+                    path,
+                    fields[0],
                     line_no,
-                );
+                    keyword_column("EPOCH"),
+                    off,
+                    [
+                        Vector3::new(v[0], v[1], v[2]),
+                        Vector3::new(v[3], v[4], v[5]),
+                    ],
+                    (n == 10).then(|| Vector3::new(v[6], v[7], v[8])),
+                )?;
             }
             State::Covariance => {
-                let (seg, scale) = current.as_mut().expect("segment open");
+                let seg = current.as_mut().expect("segment open");
                 if keyword == "COVARIANCE_STOP" {
-                    finish_cov(&mut cov, seg, line_no)?;
+                    finish_cov(&mut cov, &mut seg.eph, line_no)?;
                     state = State::Data;
                     continue;
                 }
                 if keyword == "EPOCH" {
-                    finish_cov(&mut cov, seg, line_no)?;
-                    let e = parse_epoch(path, value.unwrap_or(""), line_no, "EPOCH", *scale)?;
-                    cov = Some((
-                        checked_offset(path, seg.origin, e, line_no)?,
-                        None,
-                        Vec::with_capacity(21),
-                        line_no,
-                    ));
+                    finish_cov(&mut cov, &mut seg.eph, line_no)?;
+                    let off =
+                        seg.offset(path, value.unwrap_or(""), line_no, keyword_column("EPOCH"))?;
+                    cov = Some((off, None, Vec::with_capacity(21), line_no));
                     continue;
                 }
                 if keyword == "COV_REF_FRAME" {
@@ -505,37 +883,119 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
         }
         State::Data => {}
     }
-    if let Some((seg, _)) = current.take() {
-        segments.push(seg);
-    }
-    for s in &segments {
-        if s.is_empty() {
-            return Err(InputError::new(
-                InputErrorKind::Empty,
-                path,
-                s.source.segment + 1,
-                None,
-                &s.object,
-                "at least one state vector in every segment",
-            )
-            .into());
-        }
-    }
-    for s in &mut segments {
-        let shift = s.offsets_ns[0];
-        if shift != 0 {
-            s.rebase_to_first();
-        }
+    if let Some(seg) = current.take() {
+        segments.push(seg.finish(&mut warnings)?);
     }
     Ok(Loaded {
         format: Format::OemKvn,
         ephemerides: segments,
-        warnings: Vec::new(),
+        warnings,
+    })
+}
+
+/// What the writer puts in one segment's metadata, decided before anything is written.
+struct SegmentPlan {
+    ref_frame: &'static str,
+    /// A COMMENT saying which frame the input named, when REF_FRAME spells it otherwise.
+    frame_note: Option<String>,
+    time_system: &'static str,
+    start: String,
+    useable_start: Option<String>,
+    useable_stop: Option<String>,
+    stop: String,
+}
+
+/// Decides a segment's metadata: the SANA frame name, the CCSDS time system, and the span.
+/// START_TIME and STOP_TIME are the input's when they enclose the states (an OEM read
+/// keeps its span, covariances and USEABLE_* times included), else the first and last
+/// states'; USEABLE_* are written when they lie within that span.
+fn plan(e: &Ephemeris, path: &Path) -> Result<SegmentPlan, OutputError> {
+    let refuse = |reason: String| OutputError::Unrepresentable {
+        path: path.to_path_buf(),
+        format: "CCSDS OEM".into(),
+        reason: format!("object {}: {reason}", e.object),
+    };
+    if e.velocities.is_none() {
+        return Err(refuse(
+            "no velocities, which OEM requires; write CSV instead".into(),
+        ));
+    }
+    if e.is_empty() {
+        return Err(refuse("no samples".into()));
+    }
+    let (ref_frame, frame_note) = frame_names::sana_for_writing(&e.frame.name).map_err(refuse)?;
+    if !frame_names::center_known(&e.center) {
+        return Err(refuse(format!(
+            "centre `{}` is not one kappa understands ({})",
+            e.center,
+            frame_names::CENTERS
+        )));
+    }
+    frame_names::check_center(ref_frame, &e.center).map_err(|need| {
+        refuse(format!(
+            "centre `{}` does not go with the frame: it needs {need}",
+            e.center
+        ))
+    })?;
+    let scale = e.time_scale();
+    if !WRITABLE_SCALES.contains(&scale) {
+        return Err(refuse(format!(
+            "time scale {} has no CCSDS TIME_SYSTEM (OEM takes UTC, TAI, TT, TDB, GPS)",
+            scale_name(scale)
+        )));
+    }
+    let (first, last) = (e.epoch(0), e.epoch(e.len() - 1));
+    let given = |key: &str| {
+        e.meta(key)
+            .and_then(|t| time::parse_calendar_rounded(t, scale))
+            .map(|(ep, _, _)| ep)
+    };
+    let not_after = |a: Epoch, b: Epoch| time::offset_ns(a, b).is_some_and(|d| d >= 0);
+    let start = given("START_TIME")
+        .filter(|&s| not_after(s, first))
+        .unwrap_or(first);
+    let stop = given("STOP_TIME")
+        .filter(|&s| not_after(last, s))
+        .unwrap_or(last);
+    let text = |ep: Epoch| format_calendar(ep.to_time_scale(scale), 3);
+    let mut useable = [None, None];
+    for (k, key) in ["USEABLE_START_TIME", "USEABLE_STOP_TIME"]
+        .iter()
+        .enumerate()
+    {
+        if let Some(raw) = e.meta(key) {
+            match given(key) {
+                Some(u) if not_after(start, u) && not_after(u, stop) => useable[k] = Some(text(u)),
+                _ => {
+                    return Err(refuse(format!(
+                        "{key} `{raw}` is not an epoch within START_TIME {} and STOP_TIME {}",
+                        text(start),
+                        text(stop)
+                    )));
+                }
+            }
+        }
+    }
+    let [useable_start, useable_stop] = useable;
+    Ok(SegmentPlan {
+        ref_frame,
+        frame_note,
+        time_system: scale_name(scale),
+        start: text(start),
+        useable_start,
+        useable_stop,
+        stop: text(stop),
     })
 }
 
 /// Writes ephemerides as an OEM 2.0 KVN message, one segment each. OEM requires velocities;
-/// accelerations are written when present. `creation_date` is the CREATION_DATE text.
+/// accelerations are written when present. The metadata follow CCSDS 502.0 order (OBJECT_NAME,
+/// OBJECT_ID, CENTER_NAME, REF_FRAME, REF_FRAME_EPOCH, TIME_SYSTEM, START_TIME,
+/// USEABLE_START_TIME, USEABLE_STOP_TIME, STOP_TIME, INTERPOLATION, INTERPOLATION_DEGREE);
+/// REF_FRAME is the frame's SANA name ([`frame_names`]), with a COMMENT naming the input's
+/// frame when that is spelled otherwise; a frame, centre or time scale with no CCSDS name is
+/// refused before anything is written. The ephemeris' comments follow META_STOP.
+/// `creation_date` is the CREATION_DATE text.
 pub fn write<W: Write>(
     out: &mut W,
     ephemerides: &[Ephemeris],
@@ -546,32 +1006,20 @@ pub fn write<W: Write>(
         path: path.to_path_buf(),
         source,
     };
-    for e in ephemerides {
-        if e.velocities.is_none() {
-            return Err(OutputError::Unrepresentable {
-                path: path.to_path_buf(),
-                format: "CCSDS OEM".into(),
-                reason: format!(
-                    "object {} has no velocities, which OEM requires; write CSV instead",
-                    e.object
-                ),
-            });
-        }
-        if e.is_empty() {
-            return Err(OutputError::Unrepresentable {
-                path: path.to_path_buf(),
-                format: "CCSDS OEM".into(),
-                reason: format!("object {} has no samples", e.object),
-            });
-        }
-    }
+    let plans: Vec<SegmentPlan> = ephemerides
+        .iter()
+        .map(|e| plan(e, path))
+        .collect::<Result<_, _>>()?;
     let mut w = std::io::BufWriter::new(out);
     let mut buf = ryu::Buffer::new();
     writeln!(w, "CCSDS_OEM_VERS = 2.0").map_err(io)?;
     writeln!(w, "CREATION_DATE = {creation_date}").map_err(io)?;
     writeln!(w, "ORIGINATOR = kappa {}", env!("CARGO_PKG_VERSION")).map_err(io)?;
-    for e in ephemerides {
+    for (e, p) in ephemerides.iter().zip(&plans) {
         writeln!(w, "\nMETA_START").map_err(io)?;
+        if let Some(note) = &p.frame_note {
+            writeln!(w, "COMMENT {note}").map_err(io)?;
+        }
         writeln!(w, "OBJECT_NAME = {}", e.object).map_err(io)?;
         writeln!(
             w,
@@ -580,31 +1028,29 @@ pub fn write<W: Write>(
         )
         .map_err(io)?;
         writeln!(w, "CENTER_NAME = {}", e.center).map_err(io)?;
-        writeln!(w, "REF_FRAME = {}", e.frame.name).map_err(io)?;
-        writeln!(w, "TIME_SYSTEM = {}", scale_name(e.time_scale())).map_err(io)?;
-        writeln!(w, "START_TIME = {}", format_calendar(e.epoch(0), 3)).map_err(io)?;
-        writeln!(
-            w,
-            "STOP_TIME = {}",
-            format_calendar(e.epoch(e.len() - 1), 3)
-        )
-        .map_err(io)?;
-        for (k, v) in &e.metadata {
-            if matches!(
-                k.as_str(),
-                "USEABLE_START_TIME"
-                    | "USEABLE_STOP_TIME"
-                    | "INTERPOLATION"
-                    | "INTERPOLATION_DEGREE"
-            ) {
-                writeln!(w, "{k} = {v}").map_err(io)?;
+        writeln!(w, "REF_FRAME = {}", p.ref_frame).map_err(io)?;
+        if let Some(v) = e.meta("REF_FRAME_EPOCH") {
+            writeln!(w, "REF_FRAME_EPOCH = {v}").map_err(io)?;
+        }
+        writeln!(w, "TIME_SYSTEM = {}", p.time_system).map_err(io)?;
+        writeln!(w, "START_TIME = {}", p.start).map_err(io)?;
+        if let Some(u) = &p.useable_start {
+            writeln!(w, "USEABLE_START_TIME = {u}").map_err(io)?;
+        }
+        if let Some(u) = &p.useable_stop {
+            writeln!(w, "USEABLE_STOP_TIME = {u}").map_err(io)?;
+        }
+        writeln!(w, "STOP_TIME = {}", p.stop).map_err(io)?;
+        for key in ["INTERPOLATION", "INTERPOLATION_DEGREE"] {
+            if let Some(v) = e.meta(key) {
+                writeln!(w, "{key} = {v}").map_err(io)?;
             }
         }
         writeln!(w, "META_STOP\n").map_err(io)?;
         for c in &e.comments {
             writeln!(w, "COMMENT {c}").map_err(io)?;
         }
-        let vel = e.velocities.as_ref().unwrap();
+        let vel = e.velocities.as_ref().expect("checked by plan");
         let mut line = String::with_capacity(200);
         for i in 0..e.len() {
             line.clear();

@@ -1,18 +1,28 @@
 //! CCSDS OEM in XML form (NDM/XML, versions 2.0 and 3.0), read with `roxmltree`.
 //!
 //! The `<oem>` element may be the root or sit inside an `<ndm>` combined message. Each
-//! `<segment>` gives one ephemeris; metadata and covariance are kept as for KVN. A `units`
-//! attribute, when present, must name the standard unit (km, km/s, km/s**2).
+//! `<segment>` gives one ephemeris; metadata, comments and covariance are kept, and checked,
+//! as for KVN ([`super::oem`]: the same keywords, frames, centres, span and optional
+//! accelerations). A `units` attribute, when present, must name the standard unit (km, km/s,
+//! km/s**2). An element the schema does not place where it stands is an error at its line
+//! and column. A UTF-8 byte-order mark is skipped; a line longer than [`MAX_LINE_BYTES`] is
+//! refused.
 
 use std::path::Path;
 
-use hifitime::TimeScale;
 use nalgebra::Vector3;
 use roxmltree::{Document, Node};
 
+use super::detect;
 use super::oem::{self, SegmentMeta};
 use super::{Covariance, Ephemeris, Format, Loaded};
 use crate::error::{Column, IngestError, InputError, InputErrorKind};
+
+/// Longest XML line kappa reads, bytes. Pretty-printed NDM/XML has one element per line
+/// (under 200 characters); a producer may put a whole state vector, or more, on one line,
+/// so the cap is generous: 1 MiB, which still bounds what a stream without newlines can
+/// make one line. A whole message minified onto one line above that is refused with a hint.
+pub const MAX_LINE_BYTES: usize = 1 << 20;
 
 const STATE: [&str; 9] = [
     "X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT",
@@ -52,6 +62,33 @@ impl Ctx<'_> {
             text,
             expected,
         )
+    }
+
+    fn column(&self, n: Node) -> Column {
+        Column::At {
+            column: self.pos(n).1,
+            name: format!("<{}>", n.tag_name().name()),
+        }
+    }
+
+    /// Error unless every child element of `n` is one of `allowed`.
+    fn only(&self, n: Node, allowed: &[&str]) -> Result<(), InputError> {
+        for c in elements(n) {
+            let name = c.tag_name().name();
+            if !allowed.contains(&name) {
+                return Err(self.err(
+                    InputErrorKind::UnknownColumn,
+                    c,
+                    name,
+                    format!(
+                        "one of {} inside <{}>",
+                        allowed.join(", "),
+                        n.tag_name().name()
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn text<'n>(&self, n: Node<'n, '_>) -> &'n str {
@@ -104,6 +141,13 @@ fn units_for(name: &str) -> &'static [&'static str] {
 
 /// Reads an OEM in XML form.
 pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
+    let bytes = detect::strip_bom(bytes);
+    detect::check_line_lengths(
+        path,
+        bytes,
+        MAX_LINE_BYTES,
+        "pretty-print the XML, e.g. with `xmllint --format`",
+    )?;
     let text = std::str::from_utf8(bytes).map_err(|e| {
         let upto = &bytes[..e.valid_up_to()];
         let line = upto.iter().filter(|&&c| c == b'\n').count() + 1;
@@ -170,6 +214,17 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             )
             .into());
     }
+    ctx.only(oem_node, &["header", "body"])?;
+    let mut header_comments = Vec::new();
+    if let Some(header) = child(oem_node, "header") {
+        let mut allowed = vec!["COMMENT"];
+        allowed.extend(oem::HEADER_KEYWORDS);
+        ctx.only(header, &allowed)?;
+        header_comments = elements(header)
+            .filter(|n| n.tag_name().name() == "COMMENT")
+            .map(|n| ctx.text(n).to_string())
+            .collect();
+    }
     let body = child(oem_node, "body").ok_or_else(|| {
         ctx.err(
             InputErrorKind::MissingColumn,
@@ -178,12 +233,15 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             "a <body> element",
         )
     })?;
+    ctx.only(body, &["segment"])?;
     let mut ephemerides = Vec::new();
-    for (index, seg) in elements(body)
-        .filter(|n| n.tag_name().name() == "segment")
-        .enumerate()
-    {
-        ephemerides.push(read_segment(&ctx, seg, index)?);
+    let mut warnings = Vec::new();
+    for (index, seg) in elements(body).enumerate() {
+        let mut e = read_segment(&ctx, seg, index, &mut warnings)?;
+        let mut comments = header_comments.clone();
+        comments.append(&mut e.comments);
+        e.comments = comments;
+        ephemerides.push(e);
     }
     if ephemerides.is_empty() {
         return Err(ctx
@@ -198,11 +256,17 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
     Ok(Loaded {
         format: Format::OemXml,
         ephemerides,
-        warnings: Vec::new(),
+        warnings,
     })
 }
 
-fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputError> {
+fn read_segment(
+    ctx: &Ctx,
+    seg: Node,
+    index: usize,
+    warnings: &mut Vec<String>,
+) -> Result<Ephemeris, InputError> {
+    ctx.only(seg, &["metadata", "data"])?;
     let md = child(seg, "metadata").ok_or_else(|| {
         ctx.err(
             InputErrorKind::MissingColumn,
@@ -215,16 +279,27 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
         line: ctx.pos(md).0,
         ..Default::default()
     };
+    let mut columns: Vec<(String, Column)> = Vec::new();
     for n in elements(md) {
         let name = n.tag_name().name();
         if name == "COMMENT" {
             meta.comments.push(ctx.text(n).to_string());
         } else {
-            meta.items
-                .push((name.to_string(), ctx.text(n).to_string(), ctx.pos(n).0));
+            meta.push(ctx.path, name, ctx.text(n), ctx.pos(n).0, ctx.column(n))?;
+            columns.push((name.to_string(), ctx.column(n)));
         }
     }
-    let (mut e, scale) = oem::start_segment(ctx.path, &meta, Format::OemXml, index)?;
+    let column_of = |key: &str| {
+        columns
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, c)| c.clone())
+            .unwrap_or(Column::At {
+                column: 1,
+                name: format!("<{key}>"),
+            })
+    };
+    let mut seg_state = oem::start_segment(ctx.path, &meta, Format::OemXml, index, &column_of)?;
     let data = child(seg, "data").ok_or_else(|| {
         ctx.err(
             InputErrorKind::MissingColumn,
@@ -233,10 +308,9 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
             "a <data> element",
         )
     })?;
-    let mut has_acc: Option<bool> = None;
     for n in elements(data) {
         match n.tag_name().name() {
-            "COMMENT" => e.comments.push(ctx.text(n).to_string()),
+            "COMMENT" => seg_state.eph.comments.push(ctx.text(n).to_string()),
             "stateVector" => {
                 let (line, _) = ctx.pos(n);
                 let epoch_node = child(n, "EPOCH").ok_or_else(|| {
@@ -247,12 +321,21 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                         "an <EPOCH>",
                     )
                 })?;
-                let epoch = epoch_of(ctx, epoch_node, scale)?;
                 let mut v = [0.0; 9];
                 let mut present = [false; 9];
+                let mut epochs = 0;
                 for c in elements(n) {
                     let name = c.tag_name().name();
                     if name == "EPOCH" {
+                        epochs += 1;
+                        if epochs > 1 {
+                            return Err(ctx.err(
+                                InputErrorKind::Malformed,
+                                c,
+                                name,
+                                "one <EPOCH> per stateVector",
+                            ));
+                        }
                         continue;
                     }
                     let Some(k) = STATE.iter().position(|&s| s == name) else {
@@ -263,6 +346,14 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                             format!("one of EPOCH, {}", STATE.join(", ")),
                         ));
                     };
+                    if present[k] {
+                        return Err(ctx.err(
+                            InputErrorKind::Malformed,
+                            c,
+                            name,
+                            format!("one <{name}> per stateVector"),
+                        ));
+                    }
                     v[k] = ctx.number(c, units_for(name))?;
                     present[k] = true;
                 }
@@ -283,26 +374,24 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                         "all of X_DDOT, Y_DDOT, Z_DDOT, or none",
                     ));
                 }
-                match has_acc {
-                    None => has_acc = Some(acc),
-                    Some(a) if a != acc => {
-                        return Err(ctx.err(
-                            InputErrorKind::FieldCount,
-                            n,
-                            "stateVector",
-                            "the same elements as the segment's first stateVector (accelerations in all or none)",
-                        ));
-                    }
-                    _ => {}
-                }
-                let off = offset(ctx, &e, epoch, epoch_node)?;
-                e.push(
+                let (epoch_line, _) = ctx.pos(epoch_node);
+                let epoch_text = ctx.text(epoch_node);
+                let off =
+                    seg_state.offset(ctx.path, epoch_text, epoch_line, ctx.column(epoch_node))?;
+                seg_state.push_state(
+                    ctx.path,
+                    epoch_text,
+                    epoch_line,
+                    ctx.column(epoch_node),
                     off,
-                    Vector3::new(v[0], v[1], v[2]),
-                    Some(Vector3::new(v[3], v[4], v[5])),
+                    [
+                        Vector3::new(v[0], v[1], v[2]),
+                        Vector3::new(v[3], v[4], v[5]),
+                    ],
                     acc.then(|| Vector3::new(v[6], v[7], v[8])),
-                    line,
-                );
+                )?;
+                // The sample's line is the stateVector's.
+                *seg_state.eph.lines.last_mut().expect("just pushed") = line as u32;
             }
             "covarianceMatrix" => {
                 let (line, _) = ctx.pos(n);
@@ -314,7 +403,13 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                         "an <EPOCH>",
                     )
                 })?;
-                let epoch = epoch_of(ctx, epoch_node, scale)?;
+                let (epoch_line, _) = ctx.pos(epoch_node);
+                let off = seg_state.offset(
+                    ctx.path,
+                    ctx.text(epoch_node),
+                    epoch_line,
+                    ctx.column(epoch_node),
+                )?;
                 let frame = child(n, "COV_REF_FRAME").map(|f| ctx.text(f).to_string());
                 let mut values = [f64::NAN; 21];
                 for c in elements(n) {
@@ -353,8 +448,7 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
                         ),
                     ));
                 }
-                let off = offset(ctx, &e, epoch, epoch_node)?;
-                e.covariances.push(Covariance {
+                seg_state.eph.covariances.push(Covariance {
                     offset_ns: off,
                     frame,
                     matrix: oem::lower_triangular(&values),
@@ -371,7 +465,7 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
             }
         }
     }
-    if e.is_empty() {
+    if seg_state.eph.is_empty() {
         return Err(ctx.err(
             InputErrorKind::Empty,
             data,
@@ -379,24 +473,7 @@ fn read_segment(ctx: &Ctx, seg: Node, index: usize) -> Result<Ephemeris, InputEr
             "at least one <stateVector>",
         ));
     }
-    e.rebase_to_first();
-    Ok(e)
-}
-
-fn epoch_of(ctx: &Ctx, n: Node, scale: TimeScale) -> Result<hifitime::Epoch, InputError> {
-    let (line, _) = ctx.pos(n);
-    oem::parse_epoch(ctx.path, ctx.text(n), line, "EPOCH", scale)
-}
-
-fn offset(ctx: &Ctx, e: &Ephemeris, epoch: hifitime::Epoch, n: Node) -> Result<i64, InputError> {
-    super::time::offset_ns(e.origin, epoch).ok_or_else(|| {
-        ctx.err(
-            InputErrorKind::Malformed,
-            n,
-            ctx.text(n),
-            "an epoch within 292 years of START_TIME",
-        )
-    })
+    seg_state.finish(warnings)
 }
 
 /// Index in row-major lower-triangular order of `C<row>_<col>`.
