@@ -392,22 +392,25 @@ fn xml_errors_are_located() {
 }
 
 #[test]
-fn sp3_velocity_units_can_be_forced_and_ambiguity_is_an_error() {
-    // A single epoch cannot say which unit velocities are in.
+fn sp3_velocity_units_default_to_the_standard_and_can_be_forced() {
+    // A single epoch cannot say which unit velocities are in: the SP3 standard's dm/s is
+    // assumed, without a warning (issue 16: it used to be refused as "ambiguous units").
     let one = "#cV2018 12 24 21 56  0.00000000       1 ORBIT ITRF  FIT CNES\n## 2033 165360.00000000    60.00000000 58476 0.9138888888889\n+    1   L74  0  0  0  0  0  0  0  0  0  0  0  0  0  0  0  0\n%c L  cc TAI ccc cccc cccc cccc cccc ccccc ccccc ccccc ccccc\n*  2018 12 24 21 56  0.00000000\nPL74  -4380.408826    769.413868  -5647.173482 999999.999999\nVL74  59518.998110  11168.857706 -44673.836982 999999.999999\nEOF\n";
-    let e = fails("one.sp3", one, &ReadOptions::default());
-    assert_eq!(e.kind, InputErrorKind::AmbiguousUnits, "{e}");
-    assert!(e.hint.as_deref().unwrap().contains("--velocity-units"));
+    let raw = nalgebra::Vector3::new(59518.998110, 11168.857706, -44673.836982);
+    let l = read_bytes(
+        Path::new("one.sp3"),
+        one.as_bytes(),
+        &ReadOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(l.ephemerides[0].velocities.as_ref().unwrap()[0], raw * 1e-4);
+    assert!(l.warnings.is_empty(), "{:?}", l.warnings);
     let opts = ReadOptions {
-        velocity_units: Some(kappa::ephemeris::VelocityUnits::DmPerS),
+        velocity_units: Some(kappa::ephemeris::VelocityUnits::MPerS),
         ..Default::default()
     };
     let l = read_bytes(Path::new("one.sp3"), one.as_bytes(), &opts).unwrap();
-    let v = l.ephemerides[0].velocities.as_ref().unwrap()[0];
-    assert_eq!(
-        v,
-        nalgebra::Vector3::new(59518.998110, 11168.857706, -44673.836982) * 1e-4
-    );
+    assert_eq!(l.ephemerides[0].velocities.as_ref().unwrap()[0], raw * 1e-3);
 }
 
 #[test]
