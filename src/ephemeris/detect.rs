@@ -32,8 +32,8 @@ pub fn check_line_lengths(
     what: &str,
 ) -> Result<(), InputError> {
     let mut start = 0;
-    let mut line = 1;
-    for end in memchr::memchr_iter(b'\n', bytes).chain(std::iter::once(bytes.len())) {
+    let ends = memchr::memchr_iter(b'\n', bytes).chain(std::iter::once(bytes.len()));
+    for (line, end) in (1..).zip(ends) {
         if end - start > cap {
             let head = String::from_utf8_lossy(&bytes[start..start + 60]);
             return Err(InputError::new(
@@ -53,7 +53,6 @@ pub fn check_line_lengths(
             ));
         }
         start = end + 1;
-        line += 1;
     }
     Ok(())
 }

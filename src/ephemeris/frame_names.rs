@@ -190,7 +190,10 @@ pub fn expected(refusal: Refusal) -> String {
 /// when that differs; `Err` with the reason when no SANA name is true of the frame.
 pub fn sana_for_writing(name: &str) -> Result<(&'static str, Option<String>), String> {
     let class = classify(name).map_err(|r| match r {
-        Refusal::Unknown => format!("frame `{name}` is not one kappa understands"),
+        Refusal::Unknown => format!(
+            "frame `{name}` is not one kappa understands ({UNDERSTOOD}); declare it (CSV: \
+             `# frame:` or --frame)"
+        ),
         Refusal::Unsupported(why) => format!("frame `{name}`: {why}"),
     })?;
     let given = name.trim();
