@@ -282,6 +282,15 @@ struct ConvertArgs {
     /// Rotate Earth-fixed input to the inertial GCRF (use --eop for full accuracy).
     #[arg(long)]
     inertial: bool,
+    /// Give a positions-only input (an SP3 without velocity records) the velocities of the
+    /// smoothing fit of its positions (in the input's frame; a header comment gives their
+    /// largest 1-sigma). OEM needs velocities; this is how to write one from such a file.
+    #[arg(long)]
+    velocities_from_fit: bool,
+    /// A gap longer than this many median steps splits the arcs fitted for
+    /// --velocities-from-fit.
+    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
+    gap_factor: f64,
     #[command(flatten)]
     read: ReadArgs,
 }
@@ -613,6 +622,25 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
     let loaded = ephemeris::read(&args.input, &options)?;
     warn_all(&loaded.warnings);
     let mut chosen = ephemeris::select(loaded, args.object.as_deref(), &args.input)?;
+    if args.velocities_from_fit {
+        let settings = kappa::fit::FitSettings::default();
+        let mut out = Vec::with_capacity(chosen.len());
+        for e in &chosen {
+            let (with, note) =
+                kappa::fit::velocities::with_fitted_velocities(e, args.gap_factor, &settings)?;
+            if let Some(n) = note {
+                eprintln!(
+                    "note: {}: velocities from the smoothing fit ({} arc{}), largest 1-sigma {:.3e} km/s",
+                    e.object,
+                    n.arcs,
+                    if n.arcs == 1 { "" } else { "s" },
+                    n.max_sigma_km_s
+                );
+            }
+            out.push(with);
+        }
+        chosen = out;
+    }
     if args.inertial {
         let eop = args.read.eop()?;
         let mut out = Vec::with_capacity(chosen.len());

@@ -362,7 +362,15 @@ fn the_screen_table_quotes_names_paths_and_messages() {
     fs::write(d.join("bad, \"y\".toml"), "name = 3\n").unwrap();
     let cap = fixture("capability/ion-engine.toml");
     let out = kappa(
-        &["screen", odd, "bad, \"y\".toml", "--capability", cap.to_str().unwrap(), "--csv", "t.csv"],
+        &[
+            "screen",
+            odd,
+            "bad, \"y\".toml",
+            "--capability",
+            cap.to_str().unwrap(),
+            "--csv",
+            "t.csv",
+        ],
         d,
     );
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
@@ -371,6 +379,91 @@ fn the_screen_table_quotes_names_paths_and_messages() {
     assert_eq!(rows.len(), 2);
     assert!(rows.iter().all(|x| x.len() == 16));
     // The candidate is named by its file's stem.
-    assert!(rows.iter().any(|x| &x[0] == "c, \"x\"" && x[1].ends_with(odd)), "{rows:?}");
-    assert!(rows.iter().any(|x| &x[3] == "error" && x[15].contains("bad, \"y\".toml")), "{rows:?}");
+    assert!(
+        rows.iter()
+            .any(|x| &x[0] == "c, \"x\"" && x[1].ends_with(odd)),
+        "{rows:?}"
+    );
+    assert!(
+        rows.iter()
+            .any(|x| &x[3] == "error" && x[15].contains("bad, \"y\".toml")),
+        "{rows:?}"
+    );
+}
+
+#[test]
+fn a_positions_only_sp3_converts_to_oem_with_the_fits_velocities() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // The Sentinel-3A DORIS orbit (60 s, with velocity records), its V records removed.
+    let full = common::real_data().join("ssas3a20.b18358.e19003.DG_.sp3");
+    let original = fs::read_to_string(&full).unwrap();
+    let positions_only: String = original
+        .lines()
+        .filter(|l| !l.starts_with('V'))
+        .enumerate()
+        .map(|(k, l)| {
+            if k == 0 {
+                l.replacen("#cV", "#cP", 1) + "\n"
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    fs::write(d.join("p.sp3"), positions_only).unwrap();
+    let out = kappa(&["convert", "p.sp3", "p.oem"], d);
+    refused_with(&out, "--velocities-from-fit");
+    let out = kappa(&["convert", "p.sp3", "p.oem", "--velocities-from-fit"], d);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    // The fitted velocities against the file's own (dm/s in the SP3: 1e-7 km/s resolution).
+    let out = kappa(&["convert", "p.oem", "fit.csv"], d);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let out = kappa(&["convert", full.to_str().unwrap(), "file.csv"], d);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let v = |name: &str| -> Vec<[f64; 3]> {
+        let body: String = fs::read_to_string(d.join(name))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let mut r = csv::Reader::from_reader(body.as_bytes());
+        r.records()
+            .map(|x| {
+                let x = x.unwrap();
+                [4, 5, 6].map(|k| x[k].parse::<f64>().unwrap())
+            })
+            .collect()
+    };
+    let (fit, file) = (v("fit.csv"), v("file.csv"));
+    assert_eq!(fit.len(), file.len());
+    let comment = fs::read_to_string(d.join("p.oem")).unwrap();
+    let line = comment
+        .lines()
+        .find(|l| l.contains("largest 1-sigma"))
+        .expect("the OEM says where its velocities came from");
+    let sigma: f64 = line
+        .rsplit("1-sigma ")
+        .next()
+        .unwrap()
+        .trim_end_matches(" km/s")
+        .parse()
+        .unwrap();
+    // Away from the arc's ends (where a smoothing spline is biased; 10 samples each side)
+    // the fitted velocity is within 3 of its largest sigma of the file's, per component.
+    let n = fit.len();
+    let worst = (10..n - 10)
+        .flat_map(|k| (0..3).map(move |j| (k, j)))
+        .map(|(k, j)| (fit[k][j] - file[k][j]).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst <= 3.0 * sigma,
+        "worst {worst:e} km/s against 1-sigma {sigma:e}"
+    );
+}
+
+#[track_caller]
+fn refused_with(out: &Output, needle: &str) {
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains(needle), "{}", text(&out.stderr));
 }

@@ -917,7 +917,7 @@ fn plan(e: &Ephemeris, path: &Path) -> Result<SegmentPlan, OutputError> {
     };
     if e.velocities.is_none() {
         return Err(refuse(
-            "no velocities, which OEM requires; write CSV instead".into(),
+            "no velocities, which OEM requires; write CSV instead, or give `convert --velocities-from-fit` the velocities of the smoothing fit".into(),
         ));
     }
     if e.is_empty() {

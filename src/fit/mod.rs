@@ -34,6 +34,7 @@
 pub mod banded;
 pub mod bspline;
 pub mod reference;
+pub mod velocities;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix4, Vector3};
