@@ -377,7 +377,7 @@ struct FileSummary {
     warnings: Vec<String>,
 }
 
-fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
+fn summarise(e: &Ephemeris, gap_factor: ephemeris::GapFactor) -> ObjectSummary {
     let (rmin, rmax) = e.radius_range_km().unwrap_or((0.0, 0.0));
     let gaps = e.gaps(gap_factor);
     let scale = time::scale_name(e.time_scale());
@@ -388,8 +388,8 @@ fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
         frame_kind: e.frame.kind,
         center: e.center.clone(),
         time_scale: scale.to_string(),
-        start_epoch: format!("{} {scale}", time::format_calendar(e.epoch(0), 3)),
-        stop_epoch: format!("{} {scale}", time::format_calendar(e.epoch(e.len() - 1), 3)),
+        start_epoch: format!("{} {scale}", e.epoch_text(0, 3)),
+        stop_epoch: format!("{} {scale}", e.epoch_text(e.len() - 1, 3)),
         span_s: (e.offsets_ns[e.len() - 1] - e.offsets_ns[0]) as f64 / 1e9,
         samples: e.len(),
         step: e.step_stats(),
@@ -406,6 +406,7 @@ fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
 
 fn inspect(args: &InspectArgs) -> Result<(), Error> {
     let options = args.read.options()?;
+    let gap_factor = ephemeris::GapFactor::new(args.gap_factor)?;
     let mut summaries = Vec::new();
     for path in &args.files {
         let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
@@ -420,7 +421,7 @@ fn inspect(args: &InspectArgs) -> Result<(), Error> {
             objects: loaded
                 .ephemerides
                 .iter()
-                .map(|e| summarise(e, args.gap_factor))
+                .map(|e| summarise(e, gap_factor))
                 .collect(),
             warnings: loaded.warnings,
         });
@@ -718,7 +719,7 @@ fn load_arcs(
     }
     let mut arcs_out = Vec::new();
     for e in chosen.drain(..) {
-        let (arcs, gaps) = e.split_arcs(gap_factor);
+        let (arcs, gaps) = e.split_arcs(ephemeris::GapFactor::new(gap_factor)?);
         for g in &gaps {
             eprintln!(
                 "warning: {}: gap of {:.3} s after t = {:.3} s: arcs fitted separately",

@@ -154,7 +154,7 @@ fn load(
     for name in names {
         let mut arcs = Vec::new();
         for e in objects.iter().filter(|e| e.object == name) {
-            let (parts, _gaps) = e.split_arcs(args.gap_factor);
+            let (parts, _gaps) = e.split_arcs(kappa::ephemeris::GapFactor::new(args.gap_factor)?);
             arcs.extend(
                 parts
                     .into_iter()

@@ -256,7 +256,7 @@ fn ccsds_samples() {
     assert_eq!(e.covariances.len(), 1);
     assert_eq!(e.covariances[0].frame.as_deref(), Some("ITRF-97"));
     // Three at 60 s, then one ten days later: one gap, two arcs.
-    let (arcs, gaps) = e.split_arcs(10.0);
+    let (arcs, gaps) = e.split_arcs(kappa::ephemeris::GapFactor::DEFAULT);
     assert_eq!((arcs.len(), gaps.len()), (2, 1));
     assert_eq!(arcs[0].len(), 3);
 }

@@ -204,13 +204,15 @@ proptest! {
     /// The reader's single-pass path (numbers parsed in place, each ending at the delimiter)
     /// and its general path (line split first, fields trimmed and unquoted) must read the
     /// same rows to the same bits. Padding every field with a space sends every line down
-    /// the general path; the plain file goes down the fast one wherever it can. Times are
+    /// the general path, and so does quoting every field (RFC 4180, `""` for a quote); the
+    /// plain file goes down the fast one wherever it can. Object names with the delimiter,
+    /// quotes or `#` are quoted in the plain file as the writer quotes them. Times are
     /// integer nanoseconds in both, so they compare exactly too.
     #[test]
     fn single_pass_and_general_paths_agree(
         rows in proptest::collection::vec(
             (0u64..10_000_000_000_000, any::<u8>(), (coord(), coord(), coord()),
-             (-10.0f64..10.0, -10.0f64..10.0, -10.0f64..10.0), 0u8..3, any::<u8>()),
+             (-10.0f64..10.0, -10.0f64..10.0, -10.0f64..10.0), 0u8..8, any::<u8>()),
             1..30),
         crlf in any::<bool>(),
         final_newline in any::<bool>(),
@@ -220,39 +222,56 @@ proptest! {
         let header = if with_object { "t,x,y,z,vx,vy,vz,object" } else { "t,x,y,z,vx,vy,vz" };
         let mut plain = format!("# frame: EME2000{eol}{header}{eol}");
         let mut padded = plain.clone();
+        let mut quoted = plain.clone();
         let mut t_ns = 0u64;
         for (k, (step, style, p, v, obj, tstyle)) in rows.iter().enumerate() {
             t_ns += step + 1;
-            // Whole seconds, nine fraction digits, or a tenth digit that rounds.
-            let t = match tstyle % 3 {
+            // Whole seconds, nine fraction digits, a tenth digit that rounds, a tie that
+            // rounds to even, or nanoseconds with an exponent.
+            let t = match tstyle % 5 {
                 0 => format!("{}", t_ns / 1_000_000_000),
                 1 => format!("{}.{:09}", t_ns / 1_000_000_000, t_ns % 1_000_000_000),
-                _ => format!("{}.{:09}7", t_ns / 1_000_000_000, t_ns % 1_000_000_000),
+                2 => format!("{}.{:09}7", t_ns / 1_000_000_000, t_ns % 1_000_000_000),
+                3 => format!("{}.{:09}50", t_ns / 1_000_000_000, t_ns % 1_000_000_000),
+                _ => format!("{t_ns}e-9"),
             };
             let mut fields = vec![t];
             for (j, x) in [p.0, p.1, p.2, v.0, v.1, v.2].into_iter().enumerate() {
                 fields.push(spelled(x, style.wrapping_add(j as u8)));
             }
-            if with_object {
-                fields.push(format!("SAT{obj}"));
-            }
             let end = if k + 1 < rows.len() || final_newline { eol } else { "" };
-            plain.push_str(&fields.join(","));
+            let quote = |f: &str| format!("\"{}\"", f.replace('"', "\"\""));
+            let mut plain_fields = fields.clone();
+            if with_object {
+                let name = ["SAT", "SAT, \"A\"", "#SAT", "SAT,"][*obj as usize % 4].to_string()
+                    + &obj.to_string();
+                let mut written = String::new();
+                csv::push_field(&mut written, &name);
+                plain_fields.push(written);
+                fields.push(name);
+            }
+            plain.push_str(&plain_fields.join(","));
             plain.push_str(end);
-            let pad: Vec<String> = fields.iter().map(|f| format!(" {f} ")).collect();
+            let pad: Vec<String> = fields.iter().map(|f| format!(" {} ", quote(f))).collect();
             padded.push_str(&pad.join(","));
             padded.push_str(end);
+            let all: Vec<String> = fields.iter().map(|f| quote(f)).collect();
+            quoted.push_str(&all.join(","));
+            quoted.push_str(end);
             if k % 7 == 3 && !end.is_empty() {
-                plain.push_str(&format!("# a comment{eol}{eol}"));
-                padded.push_str(&format!("# a comment{eol}{eol}"));
+                for text in [&mut plain, &mut padded, &mut quoted] {
+                    text.push_str(&format!("# a comment{eol}{eol}"));
+                }
             }
         }
         let a = reread(plain.as_bytes(), "fast.csv");
-        let b = reread(padded.as_bytes(), "fast.csv");
-        prop_assert_eq!(a.len(), b.len());
-        for (ea, eb) in a.iter().zip(&b) {
-            same(ea, eb)?;
-            prop_assert_eq!(&ea.lines, &eb.lines);
+        for other in [&padded, &quoted] {
+            let b = reread(other.as_bytes(), "fast.csv");
+            prop_assert_eq!(a.len(), b.len());
+            for (ea, eb) in a.iter().zip(&b) {
+                same(ea, eb)?;
+                prop_assert_eq!(&ea.lines, &eb.lines);
+            }
         }
     }
 }

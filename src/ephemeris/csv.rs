@@ -22,6 +22,25 @@
 //! blank, padding, quotes, an error) goes to the general path, which splits it into trimmed
 //! fields and alone reports errors. Times in `t` are parsed as exact decimals into integer
 //! nanoseconds.
+//!
+//! Fields follow RFC 4180: a field in double quotes may hold the delimiter, `#` and spaces,
+//! and `""` inside it stands for one quote. Two limits are kappa's own: a record is one line
+//! (a line break inside a quoted field is refused with its line), and a line holds at most
+//! [`MAX_LINE_BYTES`] bytes (so that a stream without line breaks is refused rather than
+//! read without end). Unquoted fields are trimmed of ASCII whitespace. The writer quotes with
+//! the `csv` crate ([`push_field`]); a header comment value (`# object: ...`) is quoted the
+//! same way when it has leading or trailing spaces or starts with a quote, and a name with
+//! a line break cannot be written (a comment with line breaks becomes several `# comment`
+//! lines).
+//!
+//! Epochs and times with more than nine decimals of a second are rounded to the nanosecond
+//! (ties to even) and the read warns once, with the count and the first line.
+//!
+//! The frame and centre: the file's declaration (`# frame:`, a `frame` column, `# center:`)
+//! names them; [`ReadOptions::frame`] and [`ReadOptions::center`] name them for a file that
+//! declares none, and a read where they disagree with the file's declaration is refused
+//! (naming both), since one of the two is wrong and kappa cannot tell which. Frame names
+//! must be ones kappa understands ([`Frame::parse`]).
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -31,9 +50,14 @@ use hifitime::{Epoch, TimeScale};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
-use super::time::{self, format_seconds_ns, parse_seconds_ns, trim_ascii};
+use super::time::{self, RoundingTally, format_seconds_ns, trim_ascii};
 use super::{Ephemeris, Format, Frame, Loaded, ReadOptions, Source};
 use crate::error::{Column, IngestError, InputError, InputErrorKind, OutputError};
+
+/// The longest line the reader accepts, bytes (64 KiB, newline excluded): far above any
+/// ephemeris row (a row of 20 numbers at full precision is under 500 bytes) and small
+/// enough that a stream without line breaks is stopped early.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
 /// What an `epoch` field must be.
 const EPOCH_EXPECTED: &str =
@@ -104,7 +128,7 @@ fn column_spec(
     path: &Path,
     line: usize,
 ) -> Result<ColumnSpec, InputError> {
-    let cleaned = raw.trim().trim_matches('"');
+    let cleaned = raw.trim();
     let (base, unit) = split_unit(cleaned);
     let err = |expected: String| {
         InputError::new(
@@ -164,43 +188,199 @@ fn column_spec(
 /// Header comments that set metadata.
 #[derive(Debug, Default)]
 struct HeaderMeta {
-    epoch: Option<(Epoch, usize)>,
-    frame: Option<String>,
-    center: Option<String>,
+    /// The `# epoch:` instant, the scale it names, and its line.
+    epoch: Option<(Epoch, TimeScale, usize)>,
+    /// Values of `# frame:`, `# center:`, `# object:` with their lines.
+    frame: Option<(String, usize)>,
+    center: Option<(String, usize)>,
     object: Option<String>,
     comments: Vec<String>,
 }
 
-/// Splits a line into fields at `delim`, stripping surrounding quotes.
+/// How a quoted field went wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum QuoteProblem {
+    /// No closing quote on the line.
+    Unclosed,
+    /// Text other than spaces between the closing quote and the delimiter.
+    TextAfter,
+}
+
+impl QuoteProblem {
+    fn expected(self) -> &'static str {
+        match self {
+            QuoteProblem::Unclosed => {
+                "a closing quote on the same line (kappa CSV holds one record per line, so a quoted field cannot span lines)"
+            }
+            QuoteProblem::TextAfter => {
+                "the delimiter right after the closing quote (a quote inside a quoted field is written as two quotes)"
+            }
+        }
+    }
+}
+
+/// Splits a line (without its line break) into fields at `delim` as RFC 4180 does: a field
+/// that starts with a double quote ends at the next lone quote, may hold the delimiter, and
+/// has `""` for each quote inside; unquoted fields are trimmed of ASCII whitespace (a quote
+/// inside one is kept as text). `f` gets each field's index and text: a slice of the line
+/// except for a quoted field with a doubled quote, which is copied once. `bad_quote` makes
+/// the error for a quoted field that does not close on the line or is followed by text.
 #[inline]
 fn for_each_field(
     line: &[u8],
     delim: u8,
     mut f: impl FnMut(usize, &[u8]) -> Result<(), InputError>,
+    bad_quote: impl Fn(usize, QuoteProblem) -> InputError,
 ) -> Result<usize, InputError> {
     let mut idx = 0;
-    let mut rest = line;
+    let mut p = 0;
+    let mut unescaped = Vec::new();
     loop {
-        let (field, next) = match memchr::memchr(delim, rest) {
-            Some(p) => (&rest[..p], Some(&rest[p + 1..])),
-            None => (rest, None),
+        let mut q = p;
+        while q < line.len() && line[q] != delim && line[q].is_ascii_whitespace() {
+            q += 1;
+        }
+        let next = if line.get(q) == Some(&b'"') {
+            let mut r = q + 1;
+            let mut doubled = false;
+            let close = loop {
+                let Some(o) = memchr::memchr(b'"', &line[r..]) else {
+                    return Err(bad_quote(idx, QuoteProblem::Unclosed));
+                };
+                if line.get(r + o + 1) == Some(&b'"') {
+                    doubled = true;
+                    r += o + 2;
+                } else {
+                    break r + o;
+                }
+            };
+            let mut e = close + 1;
+            while e < line.len() && line[e] != delim && line[e].is_ascii_whitespace() {
+                e += 1;
+            }
+            let next = match line.get(e) {
+                None => None,
+                Some(&c) if c == delim => Some(e + 1),
+                Some(_) => return Err(bad_quote(idx, QuoteProblem::TextAfter)),
+            };
+            let content = &line[q + 1..close];
+            if doubled {
+                unescaped.clear();
+                let mut k = 0;
+                while k < content.len() {
+                    unescaped.push(content[k]);
+                    k += if content[k] == b'"' { 2 } else { 1 };
+                }
+                f(idx, &unescaped)?;
+            } else {
+                f(idx, content)?;
+            }
+            next
+        } else {
+            let (field, next) = match memchr::memchr(delim, &line[p..]) {
+                Some(o) => (&line[p..p + o], Some(p + o + 1)),
+                None => (&line[p..], None),
+            };
+            let field = if field.first().is_some_and(|c| c.is_ascii_whitespace())
+                || field.last().is_some_and(|c| c.is_ascii_whitespace())
+            {
+                trim_ascii(field)
+            } else {
+                field
+            };
+            f(idx, field)?;
+            next
         };
-        let mut field = field;
-        if field.first().is_some_and(|c| c.is_ascii_whitespace())
-            || field.last().is_some_and(|c| c.is_ascii_whitespace())
-        {
-            field = trim_ascii(field);
-        }
-        if field.len() >= 2 && field[0] == b'"' && field[field.len() - 1] == b'"' {
-            field = &field[1..field.len() - 1];
-        }
-        f(idx, field)?;
         idx += 1;
         match next {
-            Some(n) => rest = n,
+            Some(n) => p = n,
             None => return Ok(idx),
         }
     }
+}
+
+/// Appends `field` to a CSV line as RFC 4180 requires and kappa's reader reads back to the
+/// same text: as it is when it can be, else in double quotes with each quote doubled, by the
+/// `csv` crate's writer. It is quoted when it holds a comma, a quote, a line break or `#`
+/// (a line starting with `#` would read as a comment), when it is empty, or when it starts
+/// or ends with whitespace (unquoted fields are trimmed). For other writers of CSV tables:
+/// push each text field with this (numbers need no quoting), separated by `,`.
+pub fn push_field(line: &mut String, field: &str) {
+    let b = field.as_bytes();
+    let edge_space = b.first().is_some_and(u8::is_ascii_whitespace)
+        || b.last().is_some_and(u8::is_ascii_whitespace);
+    let special = b
+        .iter()
+        .any(|&c| matches!(c, b',' | b'"' | b'\r' | b'\n' | b'#'));
+    if !b.is_empty() && !edge_space && !special {
+        line.push_str(field);
+        return;
+    }
+    let mut w = ::csv::WriterBuilder::new()
+        .has_headers(false)
+        .quote_style(if special {
+            ::csv::QuoteStyle::Necessary
+        } else {
+            ::csv::QuoteStyle::Always
+        })
+        .comment(Some(b'#'))
+        .terminator(::csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::with_capacity(b.len() + 8));
+    // Writing to a Vec cannot fail, and the text is valid UTF-8 with quotes added.
+    let encoded = w
+        .write_record([b])
+        .ok()
+        .and_then(|()| w.into_inner().ok())
+        .and_then(|v| String::from_utf8(v).ok());
+    match encoded {
+        Some(mut text) => {
+            text.pop();
+            line.push_str(&text);
+        }
+        None => {
+            line.push('"');
+            line.push_str(&field.replace('"', "\"\""));
+            line.push('"');
+        }
+    }
+}
+
+/// Writes one CSV record (the fields joined by `,`, each through [`push_field`], and a line
+/// break).
+pub fn write_record<W: Write>(w: &mut W, fields: &[&str]) -> std::io::Result<()> {
+    let mut line = String::new();
+    for (k, f) in fields.iter().enumerate() {
+        if k > 0 {
+            line.push(',');
+        }
+        push_field(&mut line, f);
+    }
+    line.push('\n');
+    w.write_all(line.as_bytes())
+}
+
+/// A header comment's value read back: a value in double quotes (as [`push_field`] writes
+/// one) is unquoted; any other text is taken as it is.
+fn comment_value(v: &str) -> String {
+    let b = v.as_bytes();
+    if b.first() == Some(&b'"') {
+        let mut out = None;
+        let ok = for_each_field(
+            b,
+            0,
+            |_, f| {
+                out = Some(String::from_utf8_lossy(f).into_owned());
+                Ok(())
+            },
+            |_, _| InputError::new(InputErrorKind::Malformed, "", 0, None, "", ""),
+        );
+        if ok.is_ok_and(|n| n == 1)
+            && let Some(o) = out
+        {
+            return o;
+        }
+    }
+    v.to_string()
 }
 
 /// Output columns of one chunk.
@@ -218,7 +398,8 @@ struct Plan<'p> {
     path: &'p Path,
     delim: u8,
     columns: Vec<ColumnSpec>,
-    time_scale_ns: f64,
+    /// Nanoseconds per unit of the `t` column (1e9 for seconds).
+    time_unit_ns: i64,
     /// For `epoch` columns: the origin and scale all rows must share.
     epoch_origin: Option<Epoch>,
     /// For a `frame` column: the first row's frame, which all rows must share.
@@ -227,6 +408,8 @@ struct Plan<'p> {
 
 struct ChunkOut {
     filled: usize,
+    /// Times and epochs rounded to the nanosecond.
+    rounding: RoundingTally,
     /// Local object names, in order of first appearance in the chunk.
     names: Vec<Vec<u8>>,
 }
@@ -253,14 +436,25 @@ impl Plan<'_> {
         )
     }
 
-    /// The time field in integer nanoseconds, scaled from the column's unit.
-    #[inline]
-    fn scaled_ns(&self, ns: i64) -> Option<i64> {
-        if self.time_scale_ns == 1.0 {
-            return Some(ns);
-        }
-        let v = ns as f64 * self.time_scale_ns;
-        (v.abs() < 9.2e18).then_some(v.round() as i64)
+    /// The error for a badly quoted field `idx` of `line`.
+    fn quote_error(
+        &self,
+        line_no: usize,
+        idx: usize,
+        line: &[u8],
+        problem: QuoteProblem,
+    ) -> InputError {
+        InputError::new(
+            InputErrorKind::Malformed,
+            self.path,
+            line_no,
+            self.columns.get(idx).map(|c| Column::Field {
+                number: idx + 1,
+                name: c.name.clone(),
+            }),
+            String::from_utf8_lossy(line),
+            problem.expected(),
+        )
     }
 
     /// Reads field `idx` (already split off and trimmed) of line `line` into `row`.
@@ -296,8 +490,13 @@ impl Plan<'_> {
                 row.state[k] = v * spec.scale;
             }
             Role::T => {
-                row.t_ns = match parse_seconds_ns(field).and_then(|ns| self.scaled_ns(ns)) {
-                    Some(ns) => ns,
+                let parsed = time::parse_time_prefix(field, self.time_unit_ns)
+                    .filter(|d| d.used == field.len());
+                row.t_ns = match parsed {
+                    Some(d) => {
+                        row.rounded |= d.rounded;
+                        d.ns
+                    }
                     None => {
                         let lower = String::from_utf8_lossy(field).to_ascii_lowercase();
                         let kind = if lower.contains("nan") || lower.contains("inf") {
@@ -328,9 +527,11 @@ impl Plan<'_> {
                         EPOCH_EXPECTED,
                     ));
                 };
-                let (e, declared) = time::parse_epoch_and_scale(text).ok_or_else(|| {
+                let parsed = time::parse_scaled_epoch(text).ok_or_else(|| {
                     self.field_error(InputErrorKind::Malformed, line, idx, field, EPOCH_EXPECTED)
                 })?;
+                let (e, declared) = (parsed.epoch, parsed.scale);
+                row.rounded |= parsed.rounded;
                 if declared != origin.time_scale {
                     return Err(self.field_error(
                         InputErrorKind::Mixed,
@@ -401,9 +602,10 @@ impl Plan<'_> {
                     used
                 }
                 Role::T => {
-                    let (ns, used) = time::parse_seconds_prefix(here)?;
-                    row.t_ns = self.scaled_ns(ns)?;
-                    used
+                    let d = time::parse_time_prefix(here, self.time_unit_ns)?;
+                    row.t_ns = d.ns;
+                    row.rounded |= d.rounded;
+                    d.used
                 }
                 Role::Epoch | Role::Frame | Role::Object => {
                     let mut end = memchr::memchr2(self.delim, b'\n', here).unwrap_or(here.len());
@@ -429,6 +631,9 @@ impl Plan<'_> {
                 }
                 p += 1;
             }
+        }
+        if p > MAX_LINE_BYTES {
+            return None;
         }
         match rest.get(p) {
             None => Some(p),
@@ -457,6 +662,7 @@ impl Plan<'_> {
             mut objects,
         } = cols;
         let mut names = Names::default();
+        let mut rounding = RoundingTally::default();
         let mut n = 0usize;
         let mut line_no = first_line;
         let mut rest = data;
@@ -476,18 +682,26 @@ impl Plan<'_> {
                 if let Some(b'\r') = line.last() {
                     line = &line[..line.len() - 1];
                 }
+                if line.len() > MAX_LINE_BYTES {
+                    return Err(too_long(self.path, this_line, line));
+                }
                 let first = line.iter().position(|c| !c.is_ascii_whitespace());
                 let Some(first) = first else { continue };
                 if line[first] == b'#' {
                     continue;
                 }
                 row = Row::default();
-                let count = for_each_field(line, self.delim, |idx, field| {
-                    if idx >= ncols {
-                        return Ok(());
-                    }
-                    self.field(idx, field, this_line, &mut row, &mut names)
-                })?;
+                let count = for_each_field(
+                    line,
+                    self.delim,
+                    |idx, field| {
+                        if idx >= ncols {
+                            return Ok(());
+                        }
+                        self.field(idx, field, this_line, &mut row, &mut names)
+                    },
+                    |idx, problem| self.quote_error(this_line, idx, line, problem),
+                )?;
                 if count != ncols {
                     let kind = if !had_newline && count < ncols {
                         InputErrorKind::Truncated
@@ -523,10 +737,14 @@ impl Plan<'_> {
             if let Some(o) = objects.as_deref_mut() {
                 o[n] = row.object;
             }
+            if row.rounded {
+                rounding.note(this_line);
+            }
             n += 1;
         }
         Ok(ChunkOut {
             filled: n,
+            rounding,
             names: names.list,
         })
     }
@@ -538,6 +756,25 @@ struct Row {
     state: [f64; 9],
     t_ns: i64,
     object: u32,
+    /// The time or epoch was rounded to the nanosecond.
+    rounded: bool,
+}
+
+/// The error for a line longer than [`MAX_LINE_BYTES`].
+fn too_long(path: &Path, line_no: usize, line: &[u8]) -> InputError {
+    let shown = String::from_utf8_lossy(&line[..line.len().min(80)]).into_owned();
+    InputError::new(
+        InputErrorKind::Malformed,
+        path,
+        line_no,
+        None,
+        shown,
+        format!(
+            "a line of at most {MAX_LINE_BYTES} bytes; this one has {}",
+            line.len()
+        ),
+    )
+    .with_hint("is this a CSV ephemeris? a row holds a time and a few numbers")
 }
 
 /// A chunk's object names, in order of first appearance, with the last one cached (rows of
@@ -575,11 +812,15 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     let mut line_no = 0usize;
     let mut pos = 0usize;
     let mut header: Option<(&[u8], usize)> = None;
+    let mut rounding = RoundingTally::default();
     while pos < bytes.len() {
         let end = memchr::memchr(b'\n', &bytes[pos..]).map_or(bytes.len(), |p| pos + p);
         let line = &bytes[pos..end];
         pos = (end + 1).min(bytes.len());
         line_no += 1;
+        if line.strip_suffix(b"\r").unwrap_or(line).len() > MAX_LINE_BYTES {
+            return Err(too_long(path, line_no, line).into());
+        }
         let t = trim_ascii(line);
         if t.is_empty() {
             continue;
@@ -590,7 +831,7 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                 let v = v.trim().to_string();
                 match k.trim().to_ascii_lowercase().as_str() {
                     "epoch" => {
-                        let e = time::parse_epoch_with_scale(&v).ok_or_else(|| {
+                        let e = time::parse_scaled_epoch(&v).ok_or_else(|| {
                             InputError::new(
                                 InputErrorKind::Malformed,
                                 path,
@@ -603,11 +844,14 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                                 "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T00:00:00 UTC",
                             )
                         })?;
-                        meta.epoch = Some((e, line_no));
+                        if e.rounded {
+                            rounding.note(line_no);
+                        }
+                        meta.epoch = Some((e.epoch, e.scale, line_no));
                     }
-                    "frame" => meta.frame = Some(v),
-                    "center" | "centre" => meta.center = Some(v),
-                    "object" => meta.object = Some(v),
+                    "frame" => meta.frame = Some((comment_value(&v), line_no)),
+                    "center" | "centre" => meta.center = Some((comment_value(&v), line_no)),
+                    "object" => meta.object = Some(comment_value(&v)),
                     _ => {}
                 }
             }
@@ -633,10 +877,33 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         )
         .into());
     };
+    let header_line = header_line.strip_suffix(b"\r").unwrap_or(header_line);
     let header_text = String::from_utf8_lossy(header_line);
-    let header_text = header_text.trim_end_matches('\r');
+    let header_text = header_text.as_ref();
+    let mut raw_names = Vec::new();
+    for_each_field(
+        header_line,
+        delim,
+        |_, f| {
+            raw_names.push(String::from_utf8_lossy(f).into_owned());
+            Ok(())
+        },
+        |idx, problem| {
+            InputError::new(
+                InputErrorKind::Malformed,
+                path,
+                header_no,
+                Some(Column::Field {
+                    number: idx + 1,
+                    name: "header".into(),
+                }),
+                header_text,
+                problem.expected(),
+            )
+        },
+    )?;
     let mut columns = Vec::new();
-    for (i, raw) in header_text.split(delim as char).enumerate() {
+    for (i, raw) in raw_names.iter().enumerate() {
         let spec = column_spec(raw, i + 1, path, header_no).map_err(|e| {
             if raw.trim().parse::<f64>().is_ok() {
                 InputError::new(
@@ -725,29 +992,39 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     } else {
         None
     };
-    let first_frame = columns
-        .iter()
-        .position(|c| c.role == Role::Frame)
-        .and_then(|k| first_field(data, delim, k).map(|(f, _)| f));
+    let frame_idx = columns.iter().position(|c| c.role == Role::Frame);
+    let first_frame = match frame_idx {
+        Some(k) => first_field(path, data, data_first_line, delim, k, &columns)?,
+        None => None,
+    };
+    // The origin of `t`: the epoch option, else `# epoch:`, else J2000 TT. An origin inside
+    // a UTC leap second is held as the UTC second before it, one second earlier, and every
+    // `t` is moved by that second (see `time::origin_in`).
+    let mut t_shift_ns = 0i64;
     let origin = if has_epoch {
         epoch_origin
     } else {
-        Some(
-            options
-                .epoch
-                .or(meta.epoch.map(|(e, _)| e))
-                .unwrap_or_else(|| Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT)),
-        )
+        let (instant, scale) = match (options.epoch, meta.epoch) {
+            (Some(e), _) => (e, e.time_scale),
+            (None, Some((e, scale, _))) => (e, scale),
+            (None, None) => {
+                let e = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT);
+                (e, TimeScale::TT)
+            }
+        };
+        let (o, shift) = time::origin_in(instant, scale);
+        t_shift_ns = shift;
+        Some(o)
     };
 
     let has_object = has(Role::Object);
     let plan = Plan {
         path,
         delim,
-        time_scale_ns: columns[time_idx].scale,
+        time_unit_ns: (columns[time_idx].scale * 1e9).round() as i64,
         columns,
         epoch_origin,
-        first_frame: first_frame.clone(),
+        first_frame: first_frame.as_ref().map(|(f, _)| f.clone()),
     };
 
     // 3. Split into chunks at line boundaries and parse in parallel.
@@ -861,7 +1138,9 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     };
     let mut chunk_outs = Vec::with_capacity(outs.len());
     for o in outs {
-        chunk_outs.push(o?);
+        let o = o?;
+        rounding.merge(o.rounding);
+        chunk_outs.push(o);
     }
 
     // 4. Compact the chunks and map local object ids to global ones.
@@ -904,6 +1183,11 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         read_base += cap;
     }
     offsets.truncate(write);
+    if t_shift_ns != 0 {
+        for o in &mut offsets {
+            *o = o.saturating_add(t_shift_ns);
+        }
+    }
     positions.truncate(write);
     lines.truncate(write);
     velocities.truncate(write);
@@ -930,19 +1214,45 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     }
 
     let origin = origin.expect("origin set");
-    let column_frame = first_frame.map(|f| String::from_utf8_lossy(&f).into_owned());
-    let frame = Frame::from_name(
-        column_frame
-            .as_deref()
-            .or(options.frame.as_deref())
-            .or(meta.frame.as_deref())
-            .unwrap_or("UNSPECIFIED"),
-    );
-    let center = options
-        .center
-        .clone()
-        .or(meta.center.clone())
-        .unwrap_or_else(|| "EARTH".to_string());
+    let column_frame = first_frame.map(|(f, line)| {
+        let k = frame_idx.expect("a frame column");
+        (
+            String::from_utf8_lossy(&f).into_owned(),
+            line,
+            Column::Field {
+                number: k + 1,
+                name: plan.columns[k].name.clone(),
+            },
+        )
+    });
+    let frame = frame_of(
+        path,
+        column_frame,
+        meta.frame.as_ref(),
+        options.frame.as_deref(),
+    )?;
+    let center = match (&meta.center, &options.center) {
+        (Some((c, line)), Some(o)) if !c.trim().eq_ignore_ascii_case(o.trim()) => {
+            return Err(InputError::new(
+                InputErrorKind::Mixed,
+                path,
+                *line,
+                Some(Column::At {
+                    column: 1,
+                    name: "# center".into(),
+                }),
+                c,
+                format!(
+                    "the centre given as an option ({o}), which names the centre of a file that declares none"
+                ),
+            )
+            .with_hint("drop the centre option (--center), or correct the file's `# center:`")
+            .into());
+        }
+        (Some((c, _)), _) => c.clone(),
+        (None, Some(o)) => o.clone(),
+        (None, None) => "EARTH".to_string(),
+    };
     let default_object = meta.object.clone().unwrap_or_else(|| {
         path.file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -1000,6 +1310,7 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         }
     }
     let mut warnings = Vec::new();
+    warnings.extend(rounding.warning(path));
     if frame.kind == super::FrameKind::Unknown {
         warnings.push(format!(
             "{}: no frame declared (add `# frame: NAME` or pass --frame); later stages treat it as inertial",
@@ -1013,27 +1324,120 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
     })
 }
 
-/// Field `k` of the first data row, and the row's offset (in lines) from the data start.
-fn first_field(data: &[u8], delim: u8, k: usize) -> Option<(Vec<u8>, usize)> {
+/// The frame of a CSV file: its declaration (a `frame` column, `# frame:`), else the
+/// option (`--frame`), else unspecified. Declarations that disagree, or an option that
+/// disagrees with the declaration, are refused: one of the two is wrong and kappa cannot tell
+/// which. The name must be one kappa understands ([`Frame::parse`]).
+fn frame_of(
+    path: &Path,
+    column: Option<(String, usize, Column)>,
+    comment: Option<&(String, usize)>,
+    option: Option<&str>,
+) -> Result<Frame, InputError> {
+    let comment_column = || Column::At {
+        column: 1,
+        name: "# frame".into(),
+    };
+    let declared = match (column, comment) {
+        (Some((name, line, col)), Some((other, other_line))) => {
+            if !name.trim().eq_ignore_ascii_case(other.trim()) {
+                return Err(InputError::new(
+                    InputErrorKind::Mixed,
+                    path,
+                    line,
+                    Some(col),
+                    &name,
+                    format!("the frame that `# frame:` declares at line {other_line} ({other})"),
+                ));
+            }
+            Some((name, line, col))
+        }
+        (Some(c), None) => Some(c),
+        (None, Some((name, line))) => Some((name.clone(), *line, comment_column())),
+        (None, None) => None,
+    };
+    match (declared, option) {
+        (Some((name, line, col)), Some(o)) if !o.trim().eq_ignore_ascii_case(name.trim()) => {
+            Err(InputError::new(
+                InputErrorKind::Mixed,
+                path,
+                line,
+                Some(col),
+                &name,
+                format!(
+                    "the frame given as an option ({o}), which names the frame of a file that declares none"
+                ),
+            )
+            .with_hint("drop the frame option (--frame), or correct the file's declaration"))
+        }
+        (Some((name, line, col)), _) => {
+            Frame::parse(&name).map_err(|r| r.at(path, line, Some(col), &name))
+        }
+        (None, Some(o)) => Frame::parse(o).map_err(|r| {
+            r.at(
+                path,
+                0,
+                Some(Column::At {
+                    column: 0,
+                    name: "frame option (--frame)".into(),
+                }),
+                o,
+            )
+        }),
+        (None, None) => Ok(Frame::unspecified()),
+    }
+}
+
+/// Field `k` of the first data row and the row's line, or `None` without data rows.
+fn first_field(
+    path: &Path,
+    data: &[u8],
+    first_line: usize,
+    delim: u8,
+    k: usize,
+    columns: &[ColumnSpec],
+) -> Result<Option<(Vec<u8>, usize)>, InputError> {
     for (n, line) in data.split(|&c| c == b'\n').enumerate() {
+        let line_no = first_line + n;
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        if line.len() > MAX_LINE_BYTES {
+            return Err(too_long(path, line_no, line));
+        }
         let t = trim_ascii(line);
         if t.is_empty() || t[0] == b'#' {
             continue;
         }
         let mut found = None;
-        let _ = for_each_field(t, delim, |idx, field| {
-            if idx == k {
-                found = Some(field.to_vec());
-            }
-            Ok(())
-        });
-        return found.map(|f| (f, n));
+        for_each_field(
+            line,
+            delim,
+            |idx, field| {
+                if idx == k {
+                    found = Some(field.to_vec());
+                }
+                Ok(())
+            },
+            |idx, problem| {
+                InputError::new(
+                    InputErrorKind::Malformed,
+                    path,
+                    line_no,
+                    columns.get(idx).map(|c| Column::Field {
+                        number: idx + 1,
+                        name: c.name.clone(),
+                    }),
+                    String::from_utf8_lossy(line),
+                    problem.expected(),
+                )
+            },
+        )?;
+        return Ok(found.map(|f| (f, line_no)));
     }
-    None
+    Ok(None)
 }
 
-/// The epoch of the first data row, which fixes the origin and time scale of an `epoch`
-/// column.
+/// The origin of an `epoch` column: the first data row's epoch, in the scale it names (for a
+/// first row inside a UTC leap second, the UTC second before it: `time::origin_in`).
 fn first_epoch(
     path: &Path,
     data: &[u8],
@@ -1042,17 +1446,17 @@ fn first_epoch(
     time_idx: usize,
     columns: &[ColumnSpec],
 ) -> Result<Option<Epoch>, InputError> {
-    let Some((field, k)) = first_field(data, delim, time_idx) else {
+    let Some((field, line)) = first_field(path, data, first_line, delim, time_idx, columns)? else {
         return Ok(None);
     };
     let text = String::from_utf8_lossy(&field);
-    time::parse_epoch_with_scale(&text)
-        .map(Some)
+    time::parse_scaled_epoch(&text)
+        .map(|p| Some(time::origin_in(p.epoch, p.scale).0))
         .ok_or_else(|| {
             InputError::new(
                 InputErrorKind::Malformed,
                 path,
-                first_line + k,
+                line,
                 Some(Column::Field {
                     number: time_idx + 1,
                     name: columns[time_idx].name.clone(),
@@ -1063,10 +1467,52 @@ fn first_epoch(
         })
 }
 
+/// A header comment value as written: as it is, or in quotes ([`push_field`]) when it
+/// starts or ends with whitespace or starts with a quote (the reader trims comment values and
+/// unquotes a quoted one); a line break cannot be written in a one-line comment.
+fn header_value(what: &str, value: &str, path: &Path) -> Result<String, OutputError> {
+    if value.contains(['\n', '\r']) {
+        return Err(OutputError::Unrepresentable {
+            path: path.to_path_buf(),
+            format: "csv".into(),
+            reason: format!(
+                "the {what} {value:?} holds a line break, which a CSV header comment cannot"
+            ),
+        });
+    }
+    let b = value.as_bytes();
+    if b.is_empty()
+        || b[0] == b'"'
+        || b[0].is_ascii_whitespace()
+        || b[b.len() - 1].is_ascii_whitespace()
+    {
+        let mut out = String::new();
+        let mut w = ::csv::WriterBuilder::new()
+            .has_headers(false)
+            .quote_style(::csv::QuoteStyle::Always)
+            .terminator(::csv::Terminator::Any(b'\n'))
+            .from_writer(Vec::new());
+        let io = |e: ::csv::Error| OutputError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        };
+        w.write_record([b]).map_err(io)?;
+        let bytes = w.into_inner().map_err(|e| OutputError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e.to_string()),
+        })?;
+        out.push_str(String::from_utf8_lossy(&bytes).trim_end_matches('\n'));
+        return Ok(out);
+    }
+    Ok(value.to_string())
+}
+
 /// Writes ephemerides as kappa CSV: `# object/frame/center/epoch` comments, a `t` column
 /// (exact decimal seconds from `# epoch`), positions, and velocities and accelerations when
 /// every ephemeris has them; an `object` column when there are several objects. Floats are
-/// written in their shortest form that reads back to the same `f64`.
+/// written in their shortest form that reads back to the same `f64`; object names are
+/// quoted as RFC 4180 needs ([`push_field`]). A name (object, frame, centre) with a line
+/// break is refused; a comment with line breaks is written as one `# comment` line each.
 pub fn write<W: Write>(
     out: &mut W,
     ephemerides: &[Ephemeris],
@@ -1103,24 +1549,43 @@ pub fn write<W: Write>(
         .map(|e| e.origin)
         .min_by(|a, b| a.partial_cmp(b).unwrap())
         .unwrap();
+    let scale = first.time_scale();
     let multi = ephemerides.len() > 1;
     let has_vel = ephemerides.iter().all(|e| e.velocities.is_some());
     let has_acc = ephemerides.iter().all(|e| e.accelerations.is_some());
+    let frame = header_value("frame name", &first.frame.name, path)?;
+    let center = header_value("centre name", &first.center, path)?;
+    // Each object's name as its field (or header value), encoded once.
+    let mut names = Vec::with_capacity(ephemerides.len());
+    for e in ephemerides {
+        let checked = header_value("object name", &e.object, path)?;
+        names.push(if multi {
+            let mut f = String::new();
+            push_field(&mut f, &e.object);
+            f
+        } else {
+            checked
+        });
+    }
     let mut w = std::io::BufWriter::with_capacity(1 << 20, out);
     writeln!(w, "# kappa {} ephemeris", env!("CARGO_PKG_VERSION")).map_err(io)?;
     if !multi {
-        writeln!(w, "# object: {}", first.object).map_err(io)?;
+        writeln!(w, "# object: {}", names[0]).map_err(io)?;
         for c in &first.comments {
-            writeln!(w, "# comment {c}").map_err(io)?;
+            for l in c.split(['\n', '\r']).filter(|l| !l.is_empty()) {
+                writeln!(w, "# comment {l}").map_err(io)?;
+            }
         }
     }
-    writeln!(w, "# frame: {}", first.frame.name).map_err(io)?;
-    writeln!(w, "# center: {}", first.center).map_err(io)?;
+    if first.frame.kind != super::FrameKind::Unknown || first.frame.name != "UNSPECIFIED" {
+        writeln!(w, "# frame: {frame}").map_err(io)?;
+    }
+    writeln!(w, "# center: {center}").map_err(io)?;
     writeln!(
         w,
         "# epoch: {} {}",
-        time::format_calendar(origin, 3),
-        time::scale_name(origin.time_scale)
+        time::format_calendar_in(origin, scale, 3),
+        time::scale_name(scale)
     )
     .map_err(io)?;
     let mut header = String::new();
@@ -1137,12 +1602,12 @@ pub fn write<W: Write>(
     writeln!(w, "{header}").map_err(io)?;
     let mut buf = ryu::Buffer::new();
     let mut line = String::with_capacity(256);
-    for e in ephemerides {
+    for (e, name) in ephemerides.iter().zip(&names) {
         let shift = time::offset_ns(origin, e.origin).unwrap_or(0);
         for i in 0..e.len() {
             line.clear();
             if multi {
-                line.push_str(&e.object);
+                line.push_str(name);
                 line.push(',');
             }
             line.push_str(&format_seconds_ns(e.offsets_ns[i] + shift));
@@ -1208,6 +1673,81 @@ mod tests {
         let e = e.input().unwrap();
         assert_eq!(e.kind, InputErrorKind::Mixed);
         assert_eq!(e.line, 3);
+    }
+
+    #[test]
+    fn fields_are_quoted_only_when_needed() {
+        let q = |f: &str| {
+            let mut s = String::new();
+            push_field(&mut s, f);
+            s
+        };
+        assert_eq!(q("SAT1"), "SAT1");
+        assert_eq!(q("MGS, \"A\""), "\"MGS, \"\"A\"\"\"");
+        assert_eq!(q("#B"), "\"#B\"");
+        assert_eq!(q(" C"), "\" C\"");
+        assert_eq!(q(""), "\"\"");
+        for f in ["SAT1", "MGS, \"A\"", "#B", " C ", "", "\"", "a\"b"] {
+            let mut got = Vec::new();
+            let n = for_each_field(
+                q(f).as_bytes(),
+                b',',
+                |_, x| {
+                    got.push(String::from_utf8(x.to_vec()).unwrap());
+                    Ok(())
+                },
+                |_, p| panic!("{f:?}: {p:?}"),
+            )
+            .unwrap();
+            assert_eq!((n, got[0].as_str()), (1, f));
+            assert_eq!(
+                comment_value(&header_value("x", f, Path::new("m")).unwrap()),
+                f
+            );
+        }
+    }
+
+    #[test]
+    fn quoting_errors_are_told_apart() {
+        let split = |line: &str| {
+            for_each_field(
+                line.as_bytes(),
+                b',',
+                |_, _| Ok(()),
+                |idx, p| {
+                    InputError::new(
+                        InputErrorKind::Malformed,
+                        "m",
+                        1,
+                        None,
+                        format!("{idx}"),
+                        p.expected(),
+                    )
+                },
+            )
+        };
+        assert_eq!(split("a, \"b,c\" ,d").unwrap(), 3);
+        let e = split("a,\"b").unwrap_err();
+        assert!(e.expected.contains("same line") && e.text == "1");
+        let e = split("a,\"b\"c,d").unwrap_err();
+        assert!(e.expected.contains("two quotes") && e.text == "1");
+    }
+
+    #[test]
+    fn tab_delimited_fields_keep_their_tabs_apart() {
+        let mut got = Vec::new();
+        let n = for_each_field(
+            b" 1\t\"a\tb\"\t 3 ",
+            b'\t',
+            |_, x| {
+                got.push(x.to_vec());
+                Ok(())
+            },
+            |_, p| panic!("{p:?}"),
+        )
+        .unwrap();
+        assert_eq!(n, 3);
+        assert_eq!(got, [b"1".to_vec(), b"a\tb".to_vec(), b"3".to_vec()]);
     }
 
     #[test]

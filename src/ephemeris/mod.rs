@@ -56,34 +56,113 @@ pub struct Frame {
     pub kind: FrameKind,
 }
 
+/// The frame names [`Frame::parse`] understands, for messages.
+pub const FRAME_NAMES: &str = "inertial: EME2000, J2000, GCRF, GCRS, ICRF (ICRF2, ICRF3, ...), ICRS; \
+     Earth-fixed: ITRF and its realisations (ITRF2014, ITRF-93, ...), ITRS, IGS and IGb frames \
+     (IGS14, IGb08, ...), WGS84, ECEF, EFG; rotating: CR3BP..., names with ROTATING; \
+     relative: HILL, RTN, RIC, RSW, LVLH, CW";
+
+/// Why [`Frame::parse`] refused a name: what was expected, ready to be located in a file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameRefusal {
+    /// `Unsupported` for a frame kappa knows but does not handle (TEME), `Malformed` for a
+    /// name it does not know.
+    pub kind: InputErrorKind,
+    /// What was expected instead.
+    pub expected: String,
+    /// How to fix it.
+    pub hint: Option<String>,
+}
+
+impl FrameRefusal {
+    /// The refusal as an error at `line` (and `column`) of `path`, `text` being the name.
+    pub fn at(self, path: &Path, line: usize, column: Option<Column>, text: &str) -> InputError {
+        let e = InputError::new(self.kind, path, line, column, text, self.expected);
+        match self.hint {
+            Some(h) => e.with_hint(h),
+            None => e,
+        }
+    }
+}
+
+/// The classification of [`Frame::from_name`], `None` for a name it does not know.
+fn frame_kind(n: &str) -> Option<FrameKind> {
+    if n.starts_with("ITR")
+        || n.starts_with("IGS")
+        || n.starts_with("IGB")
+        || n.starts_with("WGS")
+        || n == "ECEF"
+        || n == "EFG"
+    {
+        Some(FrameKind::EarthFixed)
+    } else if matches!(n, "EME2000" | "J2000" | "GCRF" | "GCRS" | "ICRS") || n.starts_with("ICRF") {
+        Some(FrameKind::Inertial)
+    } else if n.starts_with("CR3BP") || n.contains("ROTATING") {
+        Some(FrameKind::Rotating)
+    } else if matches!(n, "HILL" | "RTN" | "RIC" | "RSW" | "LVLH" | "CW") {
+        Some(FrameKind::Relative)
+    } else {
+        None
+    }
+}
+
 impl Frame {
-    /// Classifies a frame by name. Earth-fixed: names starting ITRF/ITR/IGS/IGB, WGS84, ECEF,
-    /// EFG, ITRS. Inertial: EME2000, J2000, GCRF, GCRS, ICRF*, ICRS. Rotating: CR3BP*, names
-    /// with ROTATING. Relative: HILL, RTN, RIC, RSW, LVLH, CW. Otherwise unknown.
+    /// The name kappa gives the frame of a file that declares none (kind `Unknown`).
+    pub const UNSPECIFIED: &'static str = "UNSPECIFIED";
+
+    /// The frame of a file that declares none: later stages treat it as inertial, and the
+    /// readers warn.
+    pub fn unspecified() -> Frame {
+        Frame {
+            name: Frame::UNSPECIFIED.to_string(),
+            kind: FrameKind::Unknown,
+        }
+    }
+
+    /// Classifies a frame by name, leniently: a name it does not know becomes
+    /// `FrameKind::Unknown`, which later stages treat as inertial. Earth-fixed: names starting
+    /// ITRF/ITR/IGS/IGB, WGS84, ECEF, EFG, ITRS. Inertial: EME2000, J2000, GCRF, GCRS, ICRF*,
+    /// ICRS. Rotating: CR3BP*, names with ROTATING. Relative: HILL, RTN, RIC, RSW, LVLH, CW.
+    /// Readers of files use [`Frame::parse`], which refuses unknown names.
     pub fn from_name(name: &str) -> Frame {
         let n = name.trim().to_ascii_uppercase();
-        let kind = if n.starts_with("ITR")
-            || n.starts_with("IGS")
-            || n.starts_with("IGB")
-            || n.starts_with("WGS")
-            || n == "ECEF"
-            || n == "EFG"
-        {
-            FrameKind::EarthFixed
-        } else if matches!(n.as_str(), "EME2000" | "J2000" | "GCRF" | "GCRS" | "ICRS")
-            || n.starts_with("ICRF")
-        {
-            FrameKind::Inertial
-        } else if n.starts_with("CR3BP") || n.contains("ROTATING") {
-            FrameKind::Rotating
-        } else if matches!(n.as_str(), "HILL" | "RTN" | "RIC" | "RSW" | "LVLH" | "CW") {
-            FrameKind::Relative
-        } else {
-            FrameKind::Unknown
-        };
         Frame {
             name: name.trim().to_string(),
-            kind,
+            kind: frame_kind(&n).unwrap_or(FrameKind::Unknown),
+        }
+    }
+
+    /// A frame name from a file: one of [`FRAME_NAMES`] (case-insensitive, classified as
+    /// [`Frame::from_name`] does), or [`Frame::UNSPECIFIED`] (what kappa writes for a frame no
+    /// file declared). TEME (true equator, mean equinox: TLE/SGP4 output) is refused as
+    /// unsupported, since treating it as inertial GCRF is wrong by the precession since J2000
+    /// (6e-3 rad by 2024, 40 km at a LEO radius); any other name is refused with the list of names kappa
+    /// understands.
+    pub fn parse(name: &str) -> Result<Frame, FrameRefusal> {
+        let n = name.trim().to_ascii_uppercase();
+        if n == Frame::UNSPECIFIED {
+            return Ok(Frame::unspecified());
+        }
+        if n == "TEME" {
+            return Err(FrameRefusal {
+                kind: InputErrorKind::Unsupported,
+                expected: "a frame kappa supports (TEME is not supported; convert to GCRF/EME2000 first)".into(),
+                hint: Some(
+                    "TEME (SGP4 output) rotates with precession and nutation; rotate it to GCRF with SGP4 tooling before reading it"
+                        .into(),
+                ),
+            });
+        }
+        match frame_kind(&n) {
+            Some(kind) => Ok(Frame {
+                name: name.trim().to_string(),
+                kind,
+            }),
+            None => Err(FrameRefusal {
+                kind: InputErrorKind::Malformed,
+                expected: format!("a frame name kappa understands ({FRAME_NAMES})"),
+                hint: None,
+            }),
         }
     }
 }
@@ -158,7 +237,9 @@ pub struct Ephemeris {
     /// Centre of the frame, upper case (EARTH, MARS BARYCENTER, ...).
     pub center: String,
     /// Time origin of `offsets_ns`, in the file's time scale. For CSV with a `t` column it is
-    /// the epoch of `t = 0`; otherwise the first sample's epoch.
+    /// the epoch of `t = 0`; otherwise the first sample's epoch. A UTC origin is never inside
+    /// a leap second (hifitime's UTC cannot hold one): an origin there is the second before,
+    /// with offsets one second larger ([`time::origin_in`]).
     pub origin: Epoch,
     /// Per sample, elapsed nanoseconds from `origin`, counted in the file's scale (in TAI for
     /// UTC files, so that leap seconds count; see [`time::counting_scale`]).
@@ -179,6 +260,45 @@ pub struct Ephemeris {
     /// Whether the time base came from the file's own `t` column.
     pub native_time: bool,
     pub source: Source,
+}
+
+/// How many median steps a step must exceed to be a gap, where arcs are split: a finite
+/// number of at least 1 (below 1 about half of any sampling would be gaps; NaN would
+/// silently find none). Default 10 ([`GapFactor::DEFAULT`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GapFactor(f64);
+
+impl GapFactor {
+    /// Ten median steps.
+    pub const DEFAULT: GapFactor = GapFactor(10.0);
+
+    /// A gap factor, or an error naming the value unless it is finite and at least 1.
+    pub fn new(factor: f64) -> Result<GapFactor, IngestError> {
+        if factor.is_finite() && factor >= 1.0 {
+            Ok(GapFactor(factor))
+        } else {
+            Err(InputError::new(
+                InputErrorKind::Malformed,
+                "gap factor",
+                0,
+                None,
+                factor.to_string(),
+                "a finite number of median steps, at least 1 (a step longer than that many median steps is a gap)",
+            )
+            .into())
+        }
+    }
+
+    /// The factor.
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+
+impl Default for GapFactor {
+    fn default() -> Self {
+        GapFactor::DEFAULT
+    }
 }
 
 /// Minimum, median and maximum of the sample spacing, seconds.
@@ -249,9 +369,17 @@ impl Ephemeris {
         self.origin.time_scale
     }
 
-    /// Absolute epoch of sample `i`, in the file's scale.
+    /// Absolute epoch of sample `i`, in the file's scale; a UTC sample inside a leap second
+    /// comes back in TAI (the same instant, [`time::add_ns`]). Text for it in the file's
+    /// scale is [`Ephemeris::epoch_text`].
     pub fn epoch(&self, i: usize) -> Epoch {
         time::add_ns(self.origin, self.offsets_ns[i])
+    }
+
+    /// The epoch of sample `i` as calendar text in the file's scale (`23:59:60.x` inside a
+    /// UTC leap second), with at least `min_decimals` decimals ([`time::format_calendar_in`]).
+    pub fn epoch_text(&self, i: usize, min_decimals: usize) -> String {
+        time::format_calendar_in(self.epoch(i), self.time_scale(), min_decimals)
     }
 
     /// Seconds from `origin` of sample `i`.
@@ -296,12 +424,12 @@ impl Ephemeris {
         })
     }
 
-    /// Gaps longer than `factor` times the median step.
-    pub fn gaps(&self, factor: f64) -> Vec<Gap> {
+    /// Gaps: steps longer than `factor` times the median step.
+    pub fn gaps(&self, factor: GapFactor) -> Vec<Gap> {
         let Some(stats) = self.step_stats() else {
             return Vec::new();
         };
-        let limit = factor * stats.median_s;
+        let limit = factor.get() * stats.median_s;
         self.offsets_ns
             .windows(2)
             .enumerate()
@@ -316,9 +444,9 @@ impl Ephemeris {
             .collect()
     }
 
-    /// Splits into arcs at gaps longer than `factor` times the median step (the default
-    /// factor is 10). Returns the arcs and the gaps that separated them.
-    pub fn split_arcs(&self, factor: f64) -> (Vec<Ephemeris>, Vec<Gap>) {
+    /// Splits into arcs at gaps longer than `factor` times the median step
+    /// ([`GapFactor::DEFAULT`] is 10). Returns the arcs and the gaps that separated them.
+    pub fn split_arcs(&self, factor: GapFactor) -> (Vec<Ephemeris>, Vec<Gap>) {
         let gaps = self.gaps(factor);
         if gaps.is_empty() {
             return (vec![self.clone()], gaps);
@@ -417,17 +545,24 @@ impl Ephemeris {
         self.lines.push(line as u32);
     }
 
-    /// Moves the time origin to the first sample (keeping absolute epochs).
+    /// Moves the time origin to the first sample (keeping absolute epochs); for a first sample
+    /// inside a UTC leap second, to the second before it ([`time::origin_in`]).
     pub fn rebase_to_first(&mut self) {
         if let Some(&first) = self.offsets_ns.first()
             && first != 0
         {
-            self.origin = time::add_ns(self.origin, first);
+            let instant = time::add_ns(self.origin, first);
+            let (origin, after) = time::origin_in(instant, self.time_scale());
+            let shift = first - after;
+            if shift == 0 {
+                return;
+            }
+            self.origin = origin;
             for o in &mut self.offsets_ns {
-                *o -= first;
+                *o -= shift;
             }
             for c in &mut self.covariances {
-                c.offset_ns -= first;
+                c.offset_ns -= shift;
             }
         }
     }
@@ -473,10 +608,10 @@ impl Ephemeris {
                 let e = self.input_error(
                     InputErrorKind::NonMonotonic,
                     self.lines[i + 1] as usize,
-                    time::format_calendar(self.epoch(i + 1), 3),
+                    self.epoch_text(i + 1, 3),
                     &format!(
                         "an epoch after {} (line {})",
-                        time::format_calendar(self.epoch(i), 3),
+                        self.epoch_text(i, 3),
                         self.lines[i]
                     ),
                 );
@@ -500,7 +635,7 @@ impl Ephemeris {
                 let e = self.input_error(
                     InputErrorKind::DuplicateEpoch,
                     self.lines[i + 1] as usize,
-                    time::format_calendar(self.epoch(i + 1), 3),
+                    self.epoch_text(i + 1, 3),
                     &format!("an epoch after the one at line {}", self.lines[i]),
                 );
                 return Err(e
@@ -541,6 +676,108 @@ impl Ephemeris {
         if let Some(a) = &self.accelerations {
             self.accelerations = Some(idx.iter().map(|&k| a[k]).collect());
         }
+    }
+
+    /// The ratio |v| / |dr/dt| at interior sample `i`, where dr/dt is the central difference
+    /// of the positions, or `None` where that difference is not a good estimate of the
+    /// velocity. The difference over an arc that turns by 2*phi (phi: the angle between the
+    /// two chords) is short of |v| by phi^2/6 relative (chord against arc), and with unequal
+    /// steps h1, h2 it is the velocity at the interval's middle, off by phi*|h2-h1|/(h1+h2)
+    /// relative; the sample is used when their sum is below [`VELOCITY_DIFFERENCE_BOUND`].
+    /// Noise that dominates a chord turns it at random, so such samples drop out too.
+    fn velocity_ratio(&self, i: usize, velocities: &[Vector3<f64>]) -> Option<f64> {
+        let (t0, t1, t2) = (
+            self.offsets_ns[i - 1],
+            self.offsets_ns[i],
+            self.offsets_ns[i + 1],
+        );
+        let (h1, h2) = ((t1 - t0) as f64 / 1e9, (t2 - t1) as f64 / 1e9);
+        if !(h1 > 0.0 && h2 > 0.0) {
+            return None;
+        }
+        let c1 = self.positions[i] - self.positions[i - 1];
+        let c2 = self.positions[i + 1] - self.positions[i];
+        let (n1, n2) = (c1.norm(), c2.norm());
+        if !(n1 > 0.0 && n2 > 0.0) {
+            return None;
+        }
+        let phi = (c1.dot(&c2) / (n1 * n2)).clamp(-1.0, 1.0).acos();
+        let error = phi * phi / 6.0 + phi * (h2 - h1).abs() / (h1 + h2);
+        if !(error <= VELOCITY_DIFFERENCE_BOUND) {
+            return None;
+        }
+        let difference = (c1 + c2).norm() / (h1 + h2);
+        let ratio = velocities[i].norm() / difference;
+        ratio.is_finite().then_some(ratio)
+    }
+
+    /// Checks that velocities agree with the positions: the median of |v| / |dr/dt| (the
+    /// central difference of positions, where it is a good estimate: see `velocity_ratio`)
+    /// must lie within a factor [`VELOCITY_RATIO_LIMIT`] of 1. A wrong velocity unit (m/s
+    /// read as km/s: 1000) is far outside; a correct one is within the difference's error
+    /// ([`VELOCITY_DIFFERENCE_BOUND`], 10 %) plus noise. The decision needs at least
+    /// [`VELOCITY_CHECK_MIN_SAMPLES`] usable samples and half of those looked at (noise or
+    /// coarse sampling makes differences meaningless, and then nothing is decided); at most
+    /// [`VELOCITY_CHECK_SAMPLES`] samples, evenly spread, are looked at. The error names the
+    /// first sample out of bounds and the factor found.
+    pub fn check_velocities(&self) -> Result<(), IngestError> {
+        let Some(velocities) = self.velocities.as_deref() else {
+            return Ok(());
+        };
+        let n = self.len();
+        if n < 3 {
+            return Ok(());
+        }
+        let stride = ((n - 2) / VELOCITY_CHECK_SAMPLES).max(1);
+        let mut considered = 0usize;
+        let mut ratios = Vec::with_capacity((n - 2) / stride + 1);
+        for i in (1..n - 1).step_by(stride) {
+            considered += 1;
+            ratios.extend(self.velocity_ratio(i, velocities));
+        }
+        if ratios.len() < VELOCITY_CHECK_MIN_SAMPLES || 2 * ratios.len() < considered {
+            return Ok(());
+        }
+        let mid = ratios.len() / 2;
+        let (_, &mut median, _) = ratios.select_nth_unstable_by(mid, f64::total_cmp);
+        let limit = VELOCITY_RATIO_LIMIT;
+        if (1.0 / limit..=limit).contains(&median) {
+            return Ok(());
+        }
+        let out = (1..n - 1)
+            .find(|&i| {
+                self.velocity_ratio(i, velocities)
+                    .is_some_and(|r| !(1.0 / limit..=limit).contains(&r))
+            })
+            .unwrap_or(1);
+        let speed = velocities[out].norm();
+        let difference = (self.positions[out + 1] - self.positions[out - 1]).norm()
+            / ((self.offsets_ns[out + 1] - self.offsets_ns[out - 1]) as f64 / 1e9);
+        let near = |f: f64| (median / f - 1.0).abs() < 0.2;
+        let hint = if near(1e3) {
+            "velocities 1000x too large: m/s under a km/s header? name the unit (vx_m_s, vx[m/s])"
+        } else if near(1e-3) {
+            "velocities 1000x too small: km/s where m/s were declared, or positions in m read as km?"
+        } else if near(1e4) || near(1e-4) {
+            "a factor of 1e4: velocities in dm/s (the SP3 unit) read as km/s?"
+        } else if near(60.0) || near(3600.0) || near(86_400.0) {
+            "velocities per minute, hour or day read as per second?"
+        } else {
+            "velocities and positions disagree: a unit, a time column in another unit, or velocities of another object or frame?"
+        };
+        Err(InputError::new(
+            InputErrorKind::AmbiguousUnits,
+            &self.source.path,
+            self.lines[out] as usize,
+            None,
+            format!("|v| = {speed:.6e} km/s where the positions move at {difference:.6e} km/s"),
+            format!(
+                "velocities that match the position differences; they are {median:.4}x them (median over {} samples)",
+                ratios.len()
+            ),
+        )
+        .with_hint(hint)
+        .into())
     }
 
     /// Checks that positions about the Earth have a plausible size for km.
@@ -596,6 +833,23 @@ impl Ephemeris {
         Ok(())
     }
 }
+
+/// Largest relative error of a central difference of positions as an estimate of the
+/// velocity for the velocity check to use it (see `Ephemeris::velocity_ratio`): 10 %, far
+/// inside [`VELOCITY_RATIO_LIMIT`] so that a correct file passes with margin.
+pub const VELOCITY_DIFFERENCE_BOUND: f64 = 0.1;
+
+/// Velocities whose median |v| / |dr/dt| is beyond this factor of 1 (either way) are refused:
+/// 2, between the difference's error bound (1.1) and the smallest unit slip (dm/s against
+/// m/s, 10).
+pub const VELOCITY_RATIO_LIMIT: f64 = 2.0;
+
+/// Usable samples the velocity check needs to decide anything.
+pub const VELOCITY_CHECK_MIN_SAMPLES: usize = 3;
+
+/// Most samples the velocity check looks at (evenly spread): the median of 4097 ratios is
+/// as good a decision as that of a million.
+pub const VELOCITY_CHECK_SAMPLES: usize = 4097;
 
 /// Samples per task in the parallel validation passes (smaller arrays run on one thread).
 const PARALLEL_MIN: usize = 1 << 16;
@@ -729,6 +983,10 @@ pub fn read_bytes(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Lo
         if options.check_radius {
             e.check_plausible()?;
         }
+        // SP3 checks its velocities itself, while deciding their unit.
+        if format != Format::Sp3 {
+            e.check_velocities()?;
+        }
     }
     loaded.warnings.extend(notes);
     Ok(loaded)
@@ -764,5 +1022,126 @@ pub fn select(
             }
             Ok(chosen)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gap_factor_is_finite_and_at_least_one() {
+        for bad in [f64::NAN, f64::INFINITY, -1.0, 0.0, 0.999] {
+            let e = GapFactor::new(bad).unwrap_err();
+            assert_eq!(e.input().unwrap().kind, InputErrorKind::Malformed, "{bad}");
+        }
+        assert_eq!(GapFactor::new(1.0).unwrap().get(), 1.0);
+        assert_eq!(GapFactor::default(), GapFactor::DEFAULT);
+        assert_eq!(GapFactor::DEFAULT.get(), 10.0);
+    }
+
+    #[test]
+    fn frame_names_are_understood_or_refused() {
+        for (name, kind) in [
+            ("EME2000", FrameKind::Inertial),
+            ("gcrf", FrameKind::Inertial),
+            ("ICRF3", FrameKind::Inertial),
+            ("ITRF2014", FrameKind::EarthFixed),
+            ("ITRF-93", FrameKind::EarthFixed),
+            ("IGb08", FrameKind::EarthFixed),
+            ("WGS84", FrameKind::EarthFixed),
+            ("CR3BP-EARTH-MOON", FrameKind::Rotating),
+            ("RTN", FrameKind::Relative),
+            ("UNSPECIFIED", FrameKind::Unknown),
+        ] {
+            let f = Frame::parse(&format!(" {name} ")).unwrap();
+            assert_eq!((f.name.as_str(), f.kind), (name, kind));
+            // The lenient classification agrees on every name parse accepts.
+            assert_eq!(Frame::from_name(name).kind, kind);
+        }
+        let teme = Frame::parse("TEME").unwrap_err();
+        assert_eq!(teme.kind, InputErrorKind::Unsupported);
+        assert!(teme.expected.contains("convert to GCRF/EME2000 first"));
+        for unknown in ["TOD", "MOD", "MARSIAU", ""] {
+            let r = Frame::parse(unknown).unwrap_err();
+            assert_eq!(r.kind, InputErrorKind::Malformed, "{unknown}");
+            assert!(r.expected.contains(FRAME_NAMES));
+        }
+    }
+
+    fn sample(object: &str) -> Ephemeris {
+        Ephemeris::new(
+            object,
+            Frame::from_name("EME2000"),
+            "EARTH",
+            Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, TimeScale::UTC),
+            Source {
+                path: "mem".into(),
+                format: Format::Csv,
+                segment: 0,
+                time_column: None,
+            },
+        )
+    }
+
+    /// A circular orbit of 7000 km sampled at `step_s`, velocities times `factor`.
+    fn orbit(n: usize, step_s: f64, factor: f64) -> Ephemeris {
+        let mut e = sample("leo");
+        let mean_motion = (398_600.4418f64 / 7000f64.powi(3)).sqrt();
+        for k in 0..n {
+            let t = k as f64 * step_s;
+            let (s, c) = (mean_motion * t).sin_cos();
+            let r = Vector3::new(7000.0 * c, 7000.0 * s, 0.0);
+            let v = Vector3::new(-s, c, 0.0) * 7000.0 * mean_motion * factor;
+            e.push((t * 1e9) as i64, r, Some(v), None, k + 1);
+        }
+        e
+    }
+
+    #[test]
+    fn velocity_ratio_is_within_its_stated_bound() {
+        // At 240 s steps the chords turn by phi = n h = 0.26 rad: the difference is short of
+        // |v| by sin(phi)/phi - 1 = -1.1 %, within phi^2/6 (1.1 %) and the 10 % bound.
+        let e = orbit(10, 240.0, 1.0);
+        let v = e.velocities.as_ref().unwrap();
+        let ratio = e.velocity_ratio(5, v).unwrap();
+        let phi = 240.0 * (398_600.4418f64 / 7000f64.powi(3)).sqrt();
+        let expected = phi / phi.sin();
+        assert!((ratio - expected).abs() < 1e-9, "{ratio} vs {expected}");
+        // At 1200 s steps phi = 1.3 rad: the difference is no estimate; not used.
+        let coarse = orbit(10, 1200.0, 1.0);
+        assert!(
+            coarse
+                .velocity_ratio(5, coarse.velocities.as_ref().unwrap())
+                .is_none()
+        );
+        assert!(coarse.check_velocities().is_ok());
+        assert!(orbit(10, 240.0, 1.0).check_velocities().is_ok());
+        for factor in [1e3, 1e-3, 1e4, 60.0, 0.0] {
+            let e = orbit(10, 240.0, factor).check_velocities().unwrap_err();
+            assert_eq!(e.input().unwrap().line, 2, "{factor}");
+        }
+    }
+
+    #[test]
+    fn rebase_keeps_a_utc_origin_out_of_a_leap_second() {
+        let origin = time::parse_epoch_with_scale("2016-12-31T23:59:58 UTC").unwrap();
+        let mut e = sample("a");
+        e.origin = origin;
+        for k in 2..5 {
+            e.push(
+                k * 1_000_000_000,
+                Vector3::new(7000.0, 0.0, 0.0),
+                None,
+                None,
+                0,
+            );
+        }
+        e.rebase_to_first();
+        assert_eq!(e.time_scale(), TimeScale::UTC);
+        assert_eq!(e.epoch_text(0, 0), "2016-12-31T23:59:60");
+        assert_eq!(e.epoch_text(1, 0), "2017-01-01T00:00:00");
+        assert_eq!(e.offsets_ns[0], 1_000_000_000);
+        assert_eq!(time::format_calendar(e.origin, 0), "2016-12-31T23:59:59");
     }
 }

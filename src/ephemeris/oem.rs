@@ -582,13 +582,8 @@ pub fn write<W: Write>(
         writeln!(w, "CENTER_NAME = {}", e.center).map_err(io)?;
         writeln!(w, "REF_FRAME = {}", e.frame.name).map_err(io)?;
         writeln!(w, "TIME_SYSTEM = {}", scale_name(e.time_scale())).map_err(io)?;
-        writeln!(w, "START_TIME = {}", format_calendar(e.epoch(0), 3)).map_err(io)?;
-        writeln!(
-            w,
-            "STOP_TIME = {}",
-            format_calendar(e.epoch(e.len() - 1), 3)
-        )
-        .map_err(io)?;
+        writeln!(w, "START_TIME = {}", e.epoch_text(0, 3)).map_err(io)?;
+        writeln!(w, "STOP_TIME = {}", e.epoch_text(e.len() - 1, 3)).map_err(io)?;
         for (k, v) in &e.metadata {
             if matches!(
                 k.as_str(),
@@ -608,7 +603,7 @@ pub fn write<W: Write>(
         let mut line = String::with_capacity(200);
         for i in 0..e.len() {
             line.clear();
-            line.push_str(&format_calendar(e.epoch(i), 3));
+            line.push_str(&e.epoch_text(i, 3));
             let vals = [e.positions[i], vel[i]];
             for v in vals.iter().chain(e.accelerations.as_ref().map(|a| &a[i])) {
                 for k in 0..3 {
@@ -624,7 +619,11 @@ pub fn write<W: Write>(
                 writeln!(
                     w,
                     "EPOCH = {}",
-                    format_calendar(time::add_ns(e.origin, c.offset_ns), 3)
+                    time::format_calendar_in(
+                        time::add_ns(e.origin, c.offset_ns),
+                        e.time_scale(),
+                        3
+                    )
                 )
                 .map_err(io)?;
                 if let Some(f) = &c.frame {

@@ -274,9 +274,9 @@ pub fn write_accel<W: Write>(
             line.push(',');
             line.push_str(&k.to_string());
             line.push(',');
-            line.push_str(&time::format_calendar(s.epoch, 3));
+            line.push_str(&time::format_calendar_in(s.epoch, arc.origin.time_scale, 3));
             line.push(' ');
-            line.push_str(time::scale_name(s.epoch.time_scale));
+            line.push_str(time::scale_name(arc.origin.time_scale));
             writeln!(w, "{line}").map_err(&io)?;
         }
     }
