@@ -623,3 +623,16 @@ fn circular_orbit_helper_is_circular() {
     common::assert_close("speed", (MU_KM3_S2 / 7000.0).sqrt(), v.norm(), 0.0, 1e-14);
     let _ = Epoch::from_gregorian(2024, 1, 1, 0, 0, 0, 0, TimeScale::UTC);
 }
+
+/// Without EOP, UT1 is taken as UTC, so UT1-TAI is -(TAI-UTC): -36 s ten seconds before the
+/// 2016 leap second (hifitime's leap-second count, which the old code used, is already 37
+/// there, turning the Earth by one second too many: 0.5 km at a LEO radius).
+#[test]
+fn no_eop_ut1_is_utc_right_up_to_a_leap_second() {
+    let before = ephemeris::time::parse_epoch_with_scale("2016-12-31T23:59:50 UTC").unwrap();
+    let after = ephemeris::time::parse_epoch_with_scale("2017-01-01T00:00:10 UTC").unwrap();
+    for (epoch, tai_minus_utc) in [(before, 36.0), (after, 37.0)] {
+        let v = kappa::frames::EarthRotation::no_eop_values(epoch);
+        assert_eq!(v.ut1_minus_tai_s, -tai_minus_utc, "{epoch}");
+    }
+}

@@ -245,8 +245,8 @@ proptest! {
             if with_object {
                 let name = ["SAT", "SAT, \"A\"", "#SAT", "SAT,"][*obj as usize % 4].to_string()
                     + &obj.to_string();
-                let mut written = String::new();
-                csv::push_field(&mut written, &name);
+                // Quoted where RFC 4180 (or a leading `#`) needs it, as the writer does.
+                let written = if name.contains([',', '"', '#']) { quote(&name) } else { name.clone() };
                 plain_fields.push(written);
                 fields.push(name);
             }

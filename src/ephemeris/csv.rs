@@ -63,6 +63,17 @@ pub const MAX_LINE_BYTES: usize = 64 * 1024;
 const EPOCH_EXPECTED: &str =
     "an ISO 8601 epoch with a time scale, e.g. 2024-03-01T12:00:00.000 UTC or 2024-03-01T12:00:00Z";
 
+/// An epoch error with a hint when the text has a second 60.
+fn leap_hint(e: InputError) -> InputError {
+    if e.text.contains(":60") {
+        e.with_hint(
+            "23:59:60 exists only in UTC, at the end of a day with a leap second (1972-2016, IERS Bulletin C)",
+        )
+    } else {
+        e
+    }
+}
+
 /// What a column holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Role {
@@ -528,7 +539,13 @@ impl Plan<'_> {
                     ));
                 };
                 let parsed = time::parse_scaled_epoch(text).ok_or_else(|| {
-                    self.field_error(InputErrorKind::Malformed, line, idx, field, EPOCH_EXPECTED)
+                    leap_hint(self.field_error(
+                        InputErrorKind::Malformed,
+                        line,
+                        idx,
+                        field,
+                        EPOCH_EXPECTED,
+                    ))
                 })?;
                 let (e, declared) = (parsed.epoch, parsed.scale);
                 row.rounded |= parsed.rounded;
@@ -1453,7 +1470,7 @@ fn first_epoch(
     time::parse_scaled_epoch(&text)
         .map(|p| Some(time::origin_in(p.epoch, p.scale).0))
         .ok_or_else(|| {
-            InputError::new(
+            leap_hint(InputError::new(
                 InputErrorKind::Malformed,
                 path,
                 line,
@@ -1463,7 +1480,7 @@ fn first_epoch(
                 }),
                 text,
                 EPOCH_EXPECTED,
-            )
+            ))
         })
 }
 

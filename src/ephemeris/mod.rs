@@ -905,9 +905,12 @@ pub struct ReadOptions {
     pub epoch: Option<Epoch>,
     /// CSV field delimiter. Default `,`.
     pub delimiter: u8,
-    /// CSV: frame name when the file does not declare one (`# frame:`). Default: none.
+    /// CSV: frame name when the file does not declare one (`# frame:` or a `frame` column);
+    /// one that disagrees with the file's declaration is an error naming both. Must be a
+    /// name [`Frame::parse`] understands. Default: none.
     pub frame: Option<String>,
-    /// CSV: centre when the file does not declare one (`# center:`). Default `EARTH`.
+    /// CSV: centre when the file does not declare one (`# center:`); one that disagrees with
+    /// the declaration is an error naming both. Default `EARTH`.
     pub center: Option<String>,
     /// Sort samples by epoch instead of rejecting out-of-order ones. Default false.
     pub sort: bool,
@@ -945,7 +948,8 @@ pub struct Loaded {
 }
 
 /// Reads an ephemeris file, detecting the format from the content unless forced, and
-/// validates it (time order, plausibility).
+/// validates it (time order, plausibility, and for CSV and OEM velocities against position
+/// differences: [`Ephemeris::check_velocities`]).
 pub fn read(path: &Path, options: &ReadOptions) -> Result<Loaded, IngestError> {
     let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
         path: path.to_path_buf(),

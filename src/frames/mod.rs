@@ -100,7 +100,7 @@ impl EarthRotation {
     /// Values with no EOP: UT1 = UTC (UT1-TAI = -(TAI-UTC)), no polar motion.
     pub fn no_eop_values(epoch: Epoch) -> EopValues {
         EopValues {
-            ut1_minus_tai_s: -epoch.leap_seconds(true).unwrap_or(0.0),
+            ut1_minus_tai_s: -(crate::ephemeris::time::tai_minus_utc_s(epoch).unwrap_or(0) as f64),
             ..Default::default()
         }
     }
