@@ -61,7 +61,7 @@ fn text(b: &[u8]) -> String {
 }
 
 /// Earth's GM, km^3/s^2 (EGM2008 / WGS 84 value 398600.4418).
-const MU_KM3_S2: f64 = 398_600.4418;
+const MU_KM3_S2: f64 = 398_600.441_8;
 
 /// A circular equatorial orbit of radius `r_km`: position and velocity at `t_s`.
 fn circular(r_km: f64, t_s: f64) -> (Vector3<f64>, Vector3<f64>) {

@@ -1594,7 +1594,7 @@ pub fn write<W: Write>(
             }
         }
     }
-    if first.frame.kind != super::FrameKind::Unknown || first.frame.name != "UNSPECIFIED" {
+    if first.frame.kind != super::FrameKind::Unknown || first.frame.name != Frame::UNSPECIFIED {
         writeln!(w, "# frame: {frame}").map_err(io)?;
     }
     writeln!(w, "# center: {center}").map_err(io)?;

@@ -33,7 +33,8 @@ pub enum FrameKind {
     Rotating,
     /// A frame attached to another object (Hill / RTN / LVLH of a target).
     Relative,
-    /// Not declared, or a name kappa does not recognise.
+    /// Not declared (a CSV without `# frame:`, named [`Frame::UNSPECIFIED`]), or a name the
+    /// lenient [`Frame::from_name`] does not recognise ([`Frame::parse`] refuses those).
     Unknown,
 }
 
@@ -703,7 +704,7 @@ impl Ephemeris {
         }
         let phi = (c1.dot(&c2) / (n1 * n2)).clamp(-1.0, 1.0).acos();
         let error = phi * phi / 6.0 + phi * (h2 - h1).abs() / (h1 + h2);
-        if !(error <= VELOCITY_DIFFERENCE_BOUND) {
+        if error.is_nan() || error > VELOCITY_DIFFERENCE_BOUND {
             return None;
         }
         let difference = (c1 + c2).norm() / (h1 + h2);
@@ -1091,7 +1092,7 @@ mod tests {
     /// A circular orbit of 7000 km sampled at `step_s`, velocities times `factor`.
     fn orbit(n: usize, step_s: f64, factor: f64) -> Ephemeris {
         let mut e = sample("leo");
-        let mean_motion = (398_600.4418f64 / 7000f64.powi(3)).sqrt();
+        let mean_motion = (398_600.441_8_f64 / 7000f64.powi(3)).sqrt();
         for k in 0..n {
             let t = k as f64 * step_s;
             let (s, c) = (mean_motion * t).sin_cos();
@@ -1109,7 +1110,7 @@ mod tests {
         let e = orbit(10, 240.0, 1.0);
         let v = e.velocities.as_ref().unwrap();
         let ratio = e.velocity_ratio(5, v).unwrap();
-        let phi = 240.0 * (398_600.4418f64 / 7000f64.powi(3)).sqrt();
+        let phi = 240.0 * (398_600.441_8_f64 / 7000f64.powi(3)).sqrt();
         let expected = phi / phi.sin();
         assert!((ratio - expected).abs() < 1e-9, "{ratio} vs {expected}");
         // At 1200 s steps phi = 1.3 rad: the difference is no estimate; not used.

@@ -21,8 +21,11 @@
 //! - hifitime converts TAI to UTC by looking its leap-second table up with the TAI count,
 //!   whose steps are dated by UTC labels, so an instant in the TAI-UTC seconds (36 or 37)
 //!   before each leap second comes out one second early (2016-12-31T23:59:50 UTC became
-//!   23:59:49). [`in_scale`], [`add_ns`] and the formatters convert TAI to UTC with kappa's
-//!   table instead. (UTC to TAI, which looks up by label, is right in hifitime.)
+//!   23:59:49); its UTC to TAI looks up by label but in `f64` seconds, which puts the last
+//!   half microsecond before each step one second late. [`in_scale`], [`to_tai`],
+//!   [`add_ns`], [`elapsed`] and the formatters convert with kappa's table instead, in
+//!   integer nanoseconds. Code that converts a UTC epoch with hifitime's `to_time_scale`
+//!   keeps that half-microsecond defect; [`to_tai`] first avoids it.
 //! - a UTC [`Epoch`] cannot hold an instant inside a leap second (`23:59:60.x`): every UTC
 //!   count maps to an instant outside it. Such an instant is carried as a TAI epoch (the same
 //!   instant), and [`format_calendar_in`] writes it as `23:59:60.x` in UTC. An ephemeris'
@@ -1053,6 +1056,18 @@ mod tests {
             };
             assert_eq!(tai_text, expected);
         }
+    }
+
+    #[test]
+    fn utc_to_tai_is_exact_up_to_a_step() {
+        // 100 ns before the 2017 step TAI-UTC is still 36 s.
+        let utc = Epoch::from_gregorian(2016, 12, 31, 23, 59, 59, 999_999_900, TimeScale::UTC);
+        assert_eq!(
+            format_calendar_in(to_tai(utc), TimeScale::TAI, 0),
+            "2017-01-01T00:00:35.9999999"
+        );
+        assert_eq!(tai_minus_utc_s(utc), Some(36));
+        // (hifitime 4.3.2's `to_time_scale(TAI)` gives 00:00:36.9999999 here: module docs.)
     }
 
     #[test]
