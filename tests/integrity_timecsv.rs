@@ -636,3 +636,18 @@ fn no_eop_ut1_is_utc_right_up_to_a_leap_second() {
         assert_eq!(v.ut1_minus_tai_s, -tai_minus_utc, "{epoch}");
     }
 }
+
+/// A step longer than an i64 of nanoseconds (t from -9e9 s to +9e9 s) gives step
+/// statistics and a velocity check instead of an overflow (a panic in debug builds, a
+/// wrapped step in release).
+#[test]
+fn a_time_span_beyond_i64_nanoseconds_does_not_overflow() {
+    let l = read_ok(
+        "span.csv",
+        "# epoch: 2024-03-01T00:00:00 TAI\n# frame: EME2000\nt,x,y,z,vx,vy,vz\n\
+         -9e9,7000,0,0,0,7.5,0\n9e9,0,7000,0,-7.5,0,0\n9.2e9,-7000,0,0,0,-7.5,0\n",
+    );
+    let st = l.ephemerides[0].step_stats().unwrap();
+    // Steps of 1.8e10 s and 2e8 s; as f64 from exact i128 differences.
+    assert_eq!((st.min_s, st.max_s), (2e8, 1.8e10));
+}

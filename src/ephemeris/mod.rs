@@ -409,7 +409,7 @@ impl Ephemeris {
         let mut steps: Vec<f64> = self
             .offsets_ns
             .windows(2)
-            .map(|w| (w[1] - w[0]) as f64 / 1e9)
+            .map(|w| (i128::from(w[1]) - i128::from(w[0])) as f64 / 1e9)
             .collect();
         steps.sort_by(f64::total_cmp);
         let n = steps.len();
@@ -435,7 +435,7 @@ impl Ephemeris {
             .windows(2)
             .enumerate()
             .filter_map(|(i, w)| {
-                let d = (w[1] - w[0]) as f64 / 1e9;
+                let d = (i128::from(w[1]) - i128::from(w[0])) as f64 / 1e9;
                 (d > limit).then(|| Gap {
                     after: i,
                     start_s: w[0] as f64 / 1e9,
@@ -692,7 +692,9 @@ impl Ephemeris {
             self.offsets_ns[i],
             self.offsets_ns[i + 1],
         );
-        let (h1, h2) = ((t1 - t0) as f64 / 1e9, (t2 - t1) as f64 / 1e9);
+        // In i128: offsets are only known to increase, and may span more than i64 can hold.
+        let step_s = |a: i64, b: i64| (i128::from(b) - i128::from(a)) as f64 / 1e9;
+        let (h1, h2) = (step_s(t0, t1), step_s(t1, t2));
         if !(h1 > 0.0 && h2 > 0.0) {
             return None;
         }
@@ -752,8 +754,9 @@ impl Ephemeris {
             })
             .unwrap_or(1);
         let speed = velocities[out].norm();
-        let difference = (self.positions[out + 1] - self.positions[out - 1]).norm()
-            / ((self.offsets_ns[out + 1] - self.offsets_ns[out - 1]) as f64 / 1e9);
+        let span_ns = i128::from(self.offsets_ns[out + 1]) - i128::from(self.offsets_ns[out - 1]);
+        let difference =
+            (self.positions[out + 1] - self.positions[out - 1]).norm() / (span_ns as f64 / 1e9);
         let near = |f: f64| (median / f - 1.0).abs() < 0.2;
         let hint = if near(1e3) {
             "velocities 1000x too large: m/s under a km/s header? name the unit (vx_m_s, vx[m/s])"
