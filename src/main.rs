@@ -94,8 +94,8 @@ pub(crate) struct FitOptions {
     #[arg(long, value_name = "CRITERION", default_value = "ubre")]
     smoothing: String,
     /// A gap longer than this many median steps splits the arc.
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
-    gap_factor: f64,
+    #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = gap_factor_arg)]
+    gap_factor: ephemeris::GapFactor,
     #[command(flatten)]
     read: ReadArgs,
 }
@@ -136,8 +136,8 @@ struct AnalyzeArgs {
     #[arg(long, value_name = "S")]
     segment_s: Option<f64>,
     /// A gap longer than this many median steps splits the arc.
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
-    gap_factor: f64,
+    #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = gap_factor_arg)]
+    gap_factor: ephemeris::GapFactor,
     /// reference-orbit: smoothing about a fitted orbit of the model and burns fitted with
     /// the orbit (the most precise). generic: the generic smoothing fit alone and burns from
     /// the series, O(N), for long inputs or a first look.
@@ -261,8 +261,8 @@ struct InspectArgs {
     #[arg(long)]
     json: bool,
     /// A gap is a step longer than this many median steps.
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
-    gap_factor: f64,
+    #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = gap_factor_arg)]
+    gap_factor: ephemeris::GapFactor,
     #[command(flatten)]
     read: ReadArgs,
 }
@@ -289,21 +289,20 @@ struct ConvertArgs {
     velocities_from_fit: bool,
     /// A gap longer than this many median steps splits the arcs fitted for
     /// --velocities-from-fit.
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = gap_factor_arg)]
-    gap_factor: f64,
+    #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = gap_factor_arg)]
+    gap_factor: ephemeris::GapFactor,
     #[command(flatten)]
     read: ReadArgs,
 }
 
 /// `--gap-factor`: a gap is a step longer than this many median steps, so it is finite and
 /// at least 1 (below 1 every step would be a gap; NaN would switch splitting off).
-pub(crate) fn gap_factor_arg(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(x) if x.is_finite() && x >= 1.0 => Ok(x),
-        _ => Err(format!(
-            "`{text}`: expected a finite factor >= 1 (median steps)"
-        )),
-    }
+pub(crate) fn gap_factor_arg(text: &str) -> Result<ephemeris::GapFactor, String> {
+    text.trim()
+        .parse::<f64>()
+        .ok()
+        .and_then(|x| ephemeris::GapFactor::new(x).ok())
+        .ok_or_else(|| format!("`{text}`: expected a finite factor >= 1 (median steps)"))
 }
 
 /// A finite number > 0.
@@ -452,7 +451,7 @@ struct FileSummary {
     warnings: Vec<String>,
 }
 
-fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
+fn summarise(e: &Ephemeris, gap_factor: ephemeris::GapFactor) -> ObjectSummary {
     let (rmin, rmax) = e.radius_range_km().unwrap_or((0.0, 0.0));
     let gaps = e.gaps(gap_factor);
     let scale = time::scale_name(e.time_scale());
@@ -463,8 +462,8 @@ fn summarise(e: &Ephemeris, gap_factor: f64) -> ObjectSummary {
         frame_kind: e.frame.kind,
         center: e.center.clone(),
         time_scale: scale.to_string(),
-        start_epoch: format!("{} {scale}", time::format_calendar(e.epoch(0), 3)),
-        stop_epoch: format!("{} {scale}", time::format_calendar(e.epoch(e.len() - 1), 3)),
+        start_epoch: format!("{} {scale}", e.epoch_text(0, 3)),
+        stop_epoch: format!("{} {scale}", e.epoch_text(e.len() - 1, 3)),
         span_s: (e.offsets_ns[e.len() - 1] - e.offsets_ns[0]) as f64 / 1e9,
         samples: e.len(),
         step: e.step_stats(),
@@ -490,6 +489,7 @@ fn inspect(args: &InspectArgs) -> Result<(), Error> {
     {
         return Err(usage("FILE", "-", "standard input (`-`) at most once"));
     }
+    let gap_factor = args.gap_factor;
     let mut summaries = Vec::new();
     for path in &args.files {
         let bytes = ephemeris::source::read_input(path)?;
@@ -502,7 +502,7 @@ fn inspect(args: &InspectArgs) -> Result<(), Error> {
             objects: loaded
                 .ephemerides
                 .iter()
-                .map(|e| summarise(e, args.gap_factor))
+                .map(|e| summarise(e, gap_factor))
                 .collect(),
             warnings: loaded.warnings,
         });
@@ -675,13 +675,11 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
     match to.as_str() {
         "csv" => report::write_atomic(path, |f| ephemeris::csv::write(f, &chosen, path))?,
         "oem" => {
+            // The clock, on the UTC calendar of kappa's leap-second table, to the second.
             let now = Epoch::now()
                 .map(|e| {
-                    time::format_calendar(
-                        e.to_time_scale(hifitime::TimeScale::UTC)
-                            .round(hifitime::Unit::Second * 1),
-                        0,
-                    )
+                    let tai = time::to_tai(e).round(hifitime::Unit::Second * 1);
+                    time::format_calendar_in(tai, hifitime::TimeScale::UTC, 0)
                 })
                 .unwrap_or_default();
             report::write_atomic(path, |f| ephemeris::oem::write(f, &chosen, path, &now))?
@@ -793,7 +791,7 @@ fn load_arcs(
     file: &Path,
     object: Option<&str>,
     read: &ReadArgs,
-    gap_factor: f64,
+    gap_factor: ephemeris::GapFactor,
     inertial: bool,
 ) -> Result<(Vec<Ephemeris>, String), Error> {
     let (mut chosen, sha256) = load_objects(file, object, read, inertial)?;

@@ -62,8 +62,8 @@ pub struct ScreenArgs {
     #[arg(long, value_name = "ID")]
     object: Option<String>,
     /// A gap is a step longer than this many median steps (ephemeris candidates).
-    #[arg(long, default_value_t = 10.0, value_name = "FACTOR", value_parser = super::gap_factor_arg)]
-    gap_factor: f64,
+    #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = super::gap_factor_arg)]
+    gap_factor: kappa::ephemeris::GapFactor,
     #[command(flatten)]
     read: ReadArgs,
 }

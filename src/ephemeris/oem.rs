@@ -27,7 +27,7 @@ use nalgebra::{Matrix6, Vector3};
 
 use super::detect;
 use super::frame_names;
-use super::time::{self, format_calendar, scale_name};
+use super::time::{self, scale_name};
 use super::{Covariance, Ephemeris, Format, Loaded, Source};
 use crate::error::{Column, IngestError, InputError, InputErrorKind, OutputError};
 
@@ -957,7 +957,7 @@ fn plan(e: &Ephemeris, path: &Path) -> Result<SegmentPlan, OutputError> {
     let stop = given("STOP_TIME")
         .filter(|&s| not_after(last, s))
         .unwrap_or(last);
-    let text = |ep: Epoch| format_calendar(ep.to_time_scale(scale), 3);
+    let text = |ep: Epoch| time::format_calendar_in(ep, scale, 3);
     let mut useable = [None, None];
     for (k, key) in ["USEABLE_START_TIME", "USEABLE_STOP_TIME"]
         .iter()
@@ -1054,7 +1054,7 @@ pub fn write<W: Write>(
         let mut line = String::with_capacity(200);
         for i in 0..e.len() {
             line.clear();
-            line.push_str(&format_calendar(e.epoch(i), 3));
+            line.push_str(&e.epoch_text(i, 3));
             let vals = [e.positions[i], vel[i]];
             for v in vals.iter().chain(e.accelerations.as_ref().map(|a| &a[i])) {
                 for k in 0..3 {
@@ -1070,7 +1070,11 @@ pub fn write<W: Write>(
                 writeln!(
                     w,
                     "EPOCH = {}",
-                    format_calendar(time::add_ns(e.origin, c.offset_ns), 3)
+                    time::format_calendar_in(
+                        time::add_ns(e.origin, c.offset_ns),
+                        e.time_scale(),
+                        3
+                    )
                 )
                 .map_err(io)?;
                 if let Some(f) = &c.frame {

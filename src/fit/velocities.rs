@@ -4,7 +4,7 @@
 //! that frame holds).
 
 use super::{FitError, FitSettings, MIN_SAMPLES, fit_generic};
-use crate::ephemeris::Ephemeris;
+use crate::ephemeris::{Ephemeris, GapFactor};
 
 /// What [`with_fitted_velocities`] did: the largest 1-sigma of a fitted velocity
 /// component, km/s, and the number of arcs fitted.
@@ -20,7 +20,7 @@ pub struct FittedVelocities {
 /// velocities is returned unchanged with `None`.
 pub fn with_fitted_velocities(
     e: &Ephemeris,
-    gap_factor: f64,
+    gap_factor: GapFactor,
     settings: &FitSettings,
 ) -> Result<(Ephemeris, Option<FittedVelocities>), FitError> {
     if e.velocities.is_some() {
