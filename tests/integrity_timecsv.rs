@@ -443,8 +443,9 @@ fn teme_is_refused() {
     assert_eq!(e.line, 2);
     assert_eq!(e.text, "TEME");
     assert!(
-        e.to_string()
-            .contains("kappa has no TEME to GCRF rotation: convert the states to GCRF or EME2000 first"),
+        e.to_string().contains(
+            "kappa has no TEME to GCRF rotation: convert the states to GCRF or EME2000 first"
+        ),
         "{e}"
     );
 }

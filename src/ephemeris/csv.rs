@@ -1487,7 +1487,7 @@ fn first_epoch(
 /// A header comment value as written: as it is, or in quotes ([`push_field`]) when it
 /// starts or ends with whitespace or starts with a quote (the reader trims comment values and
 /// unquotes a quoted one); a line break cannot be written in a one-line comment.
-fn header_value(what: &str, value: &str, path: &Path) -> Result<String, OutputError> {
+pub fn header_value(what: &str, value: &str, path: &Path) -> Result<String, OutputError> {
     if value.contains(['\n', '\r']) {
         return Err(OutputError::Unrepresentable {
             path: path.to_path_buf(),

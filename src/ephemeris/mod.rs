@@ -127,7 +127,8 @@ impl Frame {
             expected: frame_names::expected(r),
             hint: None,
         })
-    }}
+    }
+}
 
 /// The file formats kappa reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -1027,8 +1028,16 @@ mod tests {
         }
         let teme = Frame::parse("TEME").unwrap_err();
         assert_eq!(teme.kind, InputErrorKind::Unsupported);
-        assert!(teme.expected.contains("convert to GCRF/EME2000 first"));
-        for unknown in ["TOD", "MOD", "MARSIAU", ""] {
+        assert!(
+            teme.expected
+                .contains("convert the states to GCRF or EME2000 first")
+        );
+        // Of-date frames: known, and refused as unsupported.
+        for of_date in ["TOD", "MOD"] {
+            let r = Frame::parse(of_date).unwrap_err();
+            assert_eq!(r.kind, InputErrorKind::Unsupported, "{of_date}");
+        }
+        for unknown in ["MARSIAU", "XYZ", ""] {
             let r = Frame::parse(unknown).unwrap_err();
             assert_eq!(r.kind, InputErrorKind::Malformed, "{unknown}");
             assert!(r.expected.contains(FRAME_NAMES));

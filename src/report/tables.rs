@@ -46,6 +46,8 @@ fn header_comments<W: Write>(
 ) -> Result<(), OutputError> {
     let io = io_err(path);
     writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION")).map_err(&io)?;
+    let object = crate::ephemeris::csv::header_value("object", object, path)?;
+    let frame = crate::ephemeris::csv::header_value("frame", frame, path)?;
     writeln!(w, "# object: {object}").map_err(&io)?;
     writeln!(w, "# frame: {frame}").map_err(&io)?;
     writeln!(

@@ -1053,16 +1053,29 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
 }
 
 /// The comment lines that open the simulator's tables: tool, what, object, frame, epoch.
-fn table_header<W: Write>(w: &mut W, what: &str, e: &Ephemeris) -> std::io::Result<()> {
-    writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION"))?;
-    writeln!(w, "# object: {}", e.object)?;
-    writeln!(w, "# frame: {}", e.frame.name)?;
-    writeln!(
-        w,
-        "# epoch: {} {}",
-        time::format_calendar(e.origin, 3),
-        time::scale_name(e.time_scale())
-    )
+fn table_header<W: Write>(
+    w: &mut W,
+    what: &str,
+    e: &Ephemeris,
+    path: &Path,
+) -> Result<(), crate::error::OutputError> {
+    let object = crate::ephemeris::csv::header_value("object", &e.object, path)?;
+    let frame = crate::ephemeris::csv::header_value("frame", &e.frame.name, path)?;
+    (|| {
+        writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION"))?;
+        writeln!(w, "# object: {object}")?;
+        writeln!(w, "# frame: {frame}")?;
+        writeln!(
+            w,
+            "# epoch: {} {}",
+            time::format_calendar(e.origin, 3),
+            time::scale_name(e.time_scale())
+        )
+    })()
+    .map_err(|source| crate::error::OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Writes the truth file: `t,ax,ay,az` (km/s^2, output frame) with the ephemeris' header.
@@ -1077,9 +1090,10 @@ pub fn write_truth<W: Write>(
     };
     let e = &sim.ephemeris;
     let mut w = std::io::BufWriter::new(out);
-    table_header(&mut w, "truth: hidden acceleration, km/s^2", e).map_err(io)?;
-    for c in &e.comments {
-        writeln!(w, "# comment {c}").map_err(io)?;
+    table_header(&mut w, "truth: hidden acceleration, km/s^2", e, path)?;
+    // A comment with line breaks becomes several comment lines, as in the ephemeris.
+    for line in e.comments.iter().flat_map(|c| c.lines()) {
+        writeln!(w, "# comment {line}").map_err(io)?;
     }
     writeln!(w, "t,ax,ay,az").map_err(io)?;
     let mut b = ryu::Buffer::new();
@@ -1485,7 +1499,7 @@ pub fn write_control<W: Write>(
     };
     let e = &run.ephemeris;
     let mut w = std::io::BufWriter::new(out);
-    table_header(&mut w, "control history", e).map_err(io)?;
+    table_header(&mut w, "control history", e, path)?;
     writeln!(w, "t,ux,uy,uz,ur,ut,un,u,dv,rank,residual").map_err(io)?;
     let mut b = ryu::Buffer::new();
     let vel = e
