@@ -574,7 +574,7 @@ fn gap_factor_must_be_finite_and_at_least_one() {
         );
         assert_eq!(out.status.code(), Some(2), "{bad}: {}", text(&out.stdout));
         assert!(
-            text(&out.stderr).contains("gap factor"),
+            text(&out.stderr).contains("--gap-factor"),
             "{}",
             text(&out.stderr)
         );

@@ -26,7 +26,7 @@ pub(crate) fn positive<'a>(key: &'a str, value: f64) -> Check<'a> {
         key,
         value,
         ok: value.is_finite() && value > 0.0,
-        expected: "a finite value > 0",
+        expected: "> 0 and finite",
     }
 }
 
@@ -36,7 +36,7 @@ pub(crate) fn non_negative<'a>(key: &'a str, value: f64) -> Check<'a> {
         key,
         value,
         ok: value.is_finite() && value >= 0.0,
-        expected: "a finite value >= 0",
+        expected: ">= 0 and finite",
     }
 }
 
@@ -46,7 +46,7 @@ pub(crate) fn finite<'a>(key: &'a str, value: f64) -> Check<'a> {
         key,
         value,
         ok: value.is_finite(),
-        expected: "a finite number",
+        expected: "finite",
     }
 }
 
@@ -57,7 +57,7 @@ pub(crate) fn first_failure(src: &TomlSource, checks: &[Check]) -> Result<(), In
         Some(c) => Err(src.error_at_key(
             c.key,
             &c.value.to_string(),
-            format!("{} = {}", c.key, c.expected),
+            format!("{} {}", c.key, c.expected),
         )),
     }
 }
@@ -74,7 +74,7 @@ pub(crate) fn numbers(scenario: &Scenario, src: &TomlSource) -> Result<(), Input
             key: "rtol",
             value: i.rtol,
             ok: i.rtol.is_finite() && i.rtol > 0.0 && i.rtol < 1.0,
-            expected: "a relative tolerance in (0, 1)",
+            expected: "in (0, 1) (a relative tolerance)",
         },
         positive("atol", i.atol),
         positive("max_step_s", i.max_step_s),
@@ -84,7 +84,7 @@ pub(crate) fn numbers(scenario: &Scenario, src: &TomlSource) -> Result<(), Input
         key: "step_s",
         value: s.step_s,
         ok: samples <= MAX_OUTPUT_SAMPLES,
-        expected: "a step giving at most 1e7 output samples over span_s (span_s / step_s + 1)",
+        expected: "giving at most 1e7 output samples over span_s (span_s / step_s + 1)",
     });
     match &s.initial {
         Initial::Cartesian {
@@ -101,7 +101,7 @@ pub(crate) fn numbers(scenario: &Scenario, src: &TomlSource) -> Result<(), Input
                 key: "position_km",
                 value: Vector3::from(*position_km).norm(),
                 ok: Vector3::from(*position_km).norm() > 0.0 || s.world == World::Hill,
-                expected: "a position away from the centre (|r| > 0)",
+                expected: "away from the centre (|r| > 0)",
             });
         }
         Initial::Normalised { position, velocity } => {
@@ -151,13 +151,13 @@ fn hidden_checks(h: &Hidden) -> Vec<Check<'static>> {
                         key: "isp_s",
                         value: a.isp_s.unwrap_or(1.0),
                         ok: a.isp_s.is_none_or(|x| x > 0.0 && !x.is_nan()),
-                        expected: "an isp_s > 0 (or absent, or inf: no mass flow)",
+                        expected: "> 0 (or absent, or inf: no mass flow)",
                     },
                     Check {
                         key: "direction",
                         value: d.norm(),
                         ok: d.iter().all(|x| x.is_finite()) && d.norm() > 0.0,
-                        expected: "a finite, non-zero direction",
+                        expected: "finite and non-zero",
                     },
                 ]
             })
@@ -187,7 +187,7 @@ fn hidden_checks(h: &Hidden) -> Vec<Check<'static>> {
                     key: "reflectivity",
                     value: p.reflectivity,
                     ok: (0.0..=1.0).contains(&p.reflectivity),
-                    expected: "a reflectivity in [0, 1]",
+                    expected: "in [0, 1]",
                 },
             ];
             if let crate::dynamics::nongrav::SailNormal::Cone { cone_deg } = p.normal {
@@ -195,7 +195,7 @@ fn hidden_checks(h: &Hidden) -> Vec<Check<'static>> {
                     key: "cone_deg",
                     value: cone_deg,
                     ok: (-90.0..=90.0).contains(&cone_deg),
-                    expected: "a cone angle in [-90, 90] deg",
+                    expected: "in [-90, 90] deg",
                 });
             }
             v
