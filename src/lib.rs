@@ -76,17 +76,27 @@
 // would hide the recursions.
 #![allow(clippy::needless_range_loop)]
 
+// Leaves: they import nothing of the crate.
+pub mod input;
+pub mod output;
+pub mod time;
+
+// Stages, each importing only stages above it (ARCHITECTURE.md).
+pub mod ephemeris;
+pub mod frames;
+pub mod load;
+
 pub mod curvature;
 pub mod dynamics;
-pub mod ephemeris;
-pub mod error;
 pub mod feasibility;
 pub mod fit;
-pub mod frames;
 pub mod fundamental;
 pub mod inverse;
 pub mod report;
 pub mod simulate;
 pub mod template;
+
+// The aggregate of every stage's error: imported by no stage.
+pub mod error;
 
 pub use error::{Error, Result};

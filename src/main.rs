@@ -9,9 +9,11 @@ use clap::{Args, Parser, Subcommand};
 use hifitime::Epoch;
 use serde::Serialize;
 
+use kappa::ephemeris::IngestError;
 use kappa::ephemeris::{self, Ephemeris, Format, ReadOptions, VelocityUnits, time};
-use kappa::error::{Error, IngestError, InputError, InputErrorKind};
+use kappa::error::Error;
 use kappa::frames::EopTable;
+use kappa::input::{InputError, InputErrorKind};
 use kappa::report;
 
 mod screen_cli;
@@ -407,7 +409,7 @@ pub(crate) fn guard_outputs(outputs: &[&Path], inputs: &[PathBuf]) -> Result<(),
         report::guard_inputs(o, inputs)?;
     }
     report::check_distinct(outputs)?;
-    if outputs.iter().any(|o| report::output::is_std_stream(o)) {
+    if outputs.iter().any(|o| kappa::output::is_std_stream(o)) {
         DATA_ON_STDOUT.store(true, std::sync::atomic::Ordering::Relaxed);
     }
     Ok(())
@@ -483,7 +485,7 @@ fn inspect(args: &InspectArgs) -> Result<(), Error> {
     if args
         .files
         .iter()
-        .filter(|f| ephemeris::source::is_stdin(f))
+        .filter(|f| kappa::input::is_stdin(f))
         .count()
         > 1
     {
@@ -492,8 +494,8 @@ fn inspect(args: &InspectArgs) -> Result<(), Error> {
     let gap_factor = args.gap_factor;
     let mut summaries = Vec::new();
     for path in &args.files {
-        let bytes = ephemeris::source::read_input(path)?;
-        let shown = ephemeris::source::shown(path);
+        let bytes = kappa::input::read_input(path)?;
+        let shown = kappa::input::shown(path);
         let loaded = ephemeris::read_bytes(&shown, &bytes, &options)?;
         summaries.push(FileSummary {
             file: shown.display().to_string(),
@@ -754,8 +756,8 @@ fn load_objects(
     inertial: bool,
 ) -> Result<(Vec<Ephemeris>, String), Error> {
     let options = read.options()?;
-    let bytes = ephemeris::source::read_input(file)?;
-    let loaded = ephemeris::read_bytes(&ephemeris::source::shown(file), &bytes, &options)?;
+    let bytes = kappa::input::read_input(file)?;
+    let loaded = ephemeris::read_bytes(&kappa::input::shown(file), &bytes, &options)?;
     let sha256 = report::sha256_hex(&bytes);
     drop(bytes);
     warn_all(&loaded.warnings);
@@ -980,7 +982,7 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
                     .map(|n| dir.join(n)),
             ),
             Ok(_) => {
-                return Err(kappa::error::OutputError::NotAFolder { path: dir.clone() }.into());
+                return Err(kappa::output::OutputError::NotAFolder { path: dir.clone() }.into());
             }
             Err(_) => {}
         }
@@ -989,7 +991,7 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         &outputs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
         &inputs,
     )?;
-    let text = ephemeris::source::read_input_text(&args.scenario, "a control scenario (TOML)")?;
+    let text = kappa::input::read_input_text(&args.scenario, "a control scenario (TOML)")?;
     let run = kappa::simulate::run_controlled(&args.scenario, &text)?;
     let e = &run.ephemeris;
     let (out, ctl) = (args.out.clone(), args.control.clone());
@@ -1006,7 +1008,7 @@ fn control(args: &ControlArgs) -> Result<(), Error> {
         Box::new(move |f| kappa::simulate::write_control(f, run_ref, &ctl)),
     ));
     if let Some(dir) = &args.plot {
-        std::fs::create_dir_all(dir).map_err(|source| kappa::error::OutputError::Io {
+        std::fs::create_dir_all(dir).map_err(|source| kappa::output::OutputError::Io {
             path: dir.clone(),
             source,
         })?;

@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use kappa::error::{Error, IngestError};
+use kappa::ephemeris::IngestError;
+use kappa::error::Error;
 use kappa::feasibility::{self, Candidate, Capability, Method, ScreenSettings, Verdict};
 use kappa::report;
 use rayon::prelude::*;
@@ -132,7 +133,7 @@ fn load(
     settings: &ScreenSettings,
 ) -> Result<(Vec<Candidate>, String), Error> {
     if is_scenario(file) {
-        let bytes = kappa::ephemeris::source::read_input(file)?;
+        let bytes = kappa::input::read_input(file)?;
         let sha = report::sha256_hex(&bytes);
         let text = String::from_utf8_lossy(&bytes);
         let run = kappa::simulate::run_controlled(file, &text)?;
@@ -201,10 +202,7 @@ fn method_flag(text: &str) -> Result<Method, Error> {
 
 /// The capability file with the flags' overrides, and the sha256 of its bytes.
 fn capability(args: &ScreenArgs) -> Result<(Capability, String), Error> {
-    let text = kappa::ephemeris::source::read_input_text(
-        &args.capability,
-        "a propulsion capability (TOML)",
-    )?;
+    let text = kappa::input::read_input_text(&args.capability, "a propulsion capability (TOML)")?;
     let sha = report::sha256_hex(text.as_bytes());
     let mut cap = Capability::parse(&args.capability, &text)
         .map_err(|e| Error::Ingest(IngestError::Input(Box::new(e))))?;

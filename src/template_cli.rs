@@ -122,7 +122,7 @@ fn is_curvature_csv(path: &Path) -> bool {
 /// The observations of the chosen arc, and a description of the source.
 fn observe(s: &SourceArgs) -> Result<(Observations, template::SourceInfo, Option<String>), Error> {
     let (obs, object, frame, span, arcs, sha) = if is_curvature_csv(&s.input) {
-        let text = kappa::error::InputError::read_text(&s.input, "a readable curvature.csv")
+        let text = kappa::input::InputError::read_text(&s.input, "a readable curvature.csv")
             .map_err(kappa::template::TemplateError::from)?;
         let o = template::parse_curvature_csv(&s.input, &text, s.arc)?;
         let span = o.t_s.last().copied().unwrap_or(0.0);
@@ -465,7 +465,7 @@ fn match_cmd(a: &MatchArgs) -> Result<(), Error> {
         guard_outputs(&[out], std::slice::from_ref(&a.source.input))?;
     }
     let mut files: Vec<PathBuf> = std::fs::read_dir(&a.library)
-        .map_err(|source| kappa::error::IngestError::Io {
+        .map_err(|source| kappa::ephemeris::IngestError::Io {
             path: a.library.clone(),
             source,
         })?

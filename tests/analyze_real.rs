@@ -90,8 +90,8 @@ fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
     let a = kappa::inverse::analyze_arc(&e, &known, &settings, &kappa::inverse::Quiet).unwrap();
     assert_eq!(a.manoeuvres.len(), 1, "{:#?}", a.manoeuvres);
     let m = &a.manoeuvres[0];
-    let tig = kappa::ephemeris::time::parse_epoch_with_scale("2022-02-26T01:37:00 UTC").unwrap();
-    let tig_s = kappa::ephemeris::time::elapsed(e.origin, tig).to_seconds();
+    let tig = kappa::time::parse_epoch_with_scale("2022-02-26T01:37:00 UTC").unwrap();
+    let tig_s = kappa::time::elapsed(e.origin, tig).to_seconds();
     common::assert_close("reboost start (s)", tig_s, m.start_s, 40.0, 0.0);
     common::assert_close("reboost duration (s)", 236.869, m.duration_s, 60.0, 0.0);
     common::assert_close("reboost delta-V (km/s)", 4e-4, m.delta_v_km_s, 0.0, 0.10);

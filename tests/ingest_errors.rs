@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
+use kappa::ephemeris::IngestError;
 use kappa::ephemeris::{Format, ReadOptions, read_bytes};
-use kappa::error::{Column, IngestError, InputError, InputErrorKind};
+use kappa::input::{Column, InputError, InputErrorKind};
 
 fn fails(name: &str, content: &str, options: &ReadOptions) -> InputError {
     match read_bytes(Path::new(name), content.as_bytes(), options) {

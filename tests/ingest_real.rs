@@ -118,7 +118,7 @@ fn grg_two_consecutive_days() {
             .iter()
             .find(|e| e.object == ea.object)
             .expect("same satellites on both days");
-        let gap = kappa::ephemeris::time::elapsed(ea.epoch(ea.len() - 1), eb.epoch(0)).to_seconds();
+        let gap = kappa::time::elapsed(ea.epoch(ea.len() - 1), eb.epoch(0)).to_seconds();
         assert_eq!(gap, 900.0, "{}", ea.object);
     }
 }
@@ -211,12 +211,12 @@ fn iss_oem_xml() {
         "event table kept in comments"
     );
     // The reboost window is sampled at 2 s from 2022-057T01:37:00.
-    let burn = kappa::ephemeris::time::parse_calendar("2022-057T01:37:00")
+    let burn = kappa::time::parse_calendar("2022-057T01:37:00")
         .unwrap()
         .0
         .to_epoch(TimeScale::UTC)
         .unwrap();
-    let t0 = kappa::ephemeris::time::offset_ns(e.origin, burn).unwrap() as f64 / 1e9;
+    let t0 = kappa::time::offset_ns(e.origin, burn).unwrap() as f64 / 1e9;
     let inside = e
         .times_s()
         .windows(2)

@@ -12,8 +12,10 @@ mod common;
 
 use std::path::Path;
 
+use kappa::ephemeris::IngestError;
 use kappa::ephemeris::{Ephemeris, Format, FrameKind, Loaded, ReadOptions, oem, read, read_bytes};
-use kappa::error::{Column, IngestError, InputError, InputErrorKind, OutputError};
+use kappa::input::{Column, InputError, InputErrorKind};
+use kappa::output::OutputError;
 
 fn load(name: &str, content: &[u8]) -> Loaded {
     read_bytes(Path::new(name), content, &ReadOptions::default())

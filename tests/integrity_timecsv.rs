@@ -12,8 +12,9 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 use hifitime::{Epoch, TimeScale};
+use kappa::ephemeris::IngestError;
 use kappa::ephemeris::{self, Ephemeris, Loaded, ReadOptions, csv, oem, read_bytes};
-use kappa::error::{IngestError, InputError, InputErrorKind};
+use kappa::input::{InputError, InputErrorKind};
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};

@@ -148,7 +148,7 @@ fn shadow_entries_and_exits_are_where_the_sunlit_fraction_switches() {
     let (r0, v0) = el.to_state(MU_EARTH).unwrap();
     let g = |t: f64| {
         let (r, _) = kepler::propagate(&r0, &v0, MU_EARTH, t);
-        let e = kappa::ephemeris::time::add_ns(epoch(), (t * 1e9).round() as i64);
+        let e = kappa::time::add_ns(epoch(), (t * 1e9).round() as i64);
         sunlit_fraction(Shadow::Conical, &r, &bodies::sun_position(e)).1[0]
             * sunlit_fraction(Shadow::Conical, &r, &bodies::sun_position(e)).1[1]
     };

@@ -52,7 +52,9 @@ use rayon::prelude::*;
 
 use super::time::{self, RoundingTally, format_seconds_ns, trim_ascii};
 use super::{Ephemeris, Format, Frame, Loaded, ReadOptions, Source};
-use crate::error::{Column, IngestError, InputError, InputErrorKind, OutputError};
+use crate::ephemeris::IngestError;
+use crate::input::{Column, InputError, InputErrorKind};
+use crate::output::OutputError;
 
 /// The longest line the reader accepts, bytes (64 KiB, newline excluded): far above any
 /// ephemeris row (a row of 20 numbers at full precision is under 500 bytes) and small

@@ -10,7 +10,7 @@
 use std::path::Path;
 
 use super::Format;
-use crate::error::{Column, InputError, InputErrorKind};
+use crate::input::{Column, InputError, InputErrorKind};
 
 /// True when the bytes hold nothing but whitespace.
 pub fn is_blank(bytes: &[u8]) -> bool {

@@ -28,7 +28,7 @@
 //! of CCSDS 502.0-B-2 annex A and of the SANA registry of reference frames that 502.0-B-3
 //! points to. An IGS realisation (IGS14, IGb14) is aligned with its ITRF to the millimetre;
 //! it is written as that ITRF with a COMMENT naming the IGS frame. A frame of which no SANA
-//! name is true is refused by the writer ([`crate::error::OutputError::Unrepresentable`]):
+//! name is true is refused by the writer ([`crate::output::OutputError::Unrepresentable`]):
 //! writing the nearest name would state a frame the data are not in. Where only the generic
 //! `ITRF` is true (a realisation SANA does not list, or none stated), `ITRF` is written with
 //! a COMMENT naming what the input said: less specific, never false.

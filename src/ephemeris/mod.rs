@@ -10,9 +10,13 @@ pub mod detect;
 pub mod frame_names;
 pub mod oem;
 pub mod oem_xml;
-pub mod source;
 pub mod sp3;
-pub mod time;
+
+mod error;
+pub use error::IngestError;
+
+// Until every stage names `crate::time` itself.
+pub use crate::time;
 
 use std::path::{Path, PathBuf};
 
@@ -21,7 +25,7 @@ use nalgebra::{Matrix6, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::error::{Column, IngestError, InputError, InputErrorKind};
+use crate::input::{Column, InputError, InputErrorKind};
 
 /// How a frame behaves, as far as later stages care.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -917,8 +921,8 @@ pub struct Loaded {
 /// unless forced, and validates it (time order, plausibility, and for CSV and OEM velocities
 /// against position differences: [`Ephemeris::check_velocities`]).
 pub fn read(path: &Path, options: &ReadOptions) -> Result<Loaded, IngestError> {
-    let bytes = source::read_input(path)?;
-    read_bytes(&source::shown(path), &bytes, options)
+    let bytes = crate::input::read_input(path)?;
+    read_bytes(&crate::input::shown(path), &bytes, options)
 }
 
 /// As [`read`], from bytes already in memory (`path` is used in messages).

@@ -29,7 +29,9 @@ use super::detect;
 use super::frame_names;
 use super::time::{self, scale_name};
 use super::{Covariance, Ephemeris, Format, Loaded, Source};
-use crate::error::{Column, IngestError, InputError, InputErrorKind, OutputError};
+use crate::ephemeris::IngestError;
+use crate::input::{Column, InputError, InputErrorKind};
+use crate::output::OutputError;
 
 /// OEM versions kappa reads.
 pub const VERSIONS: [&str; 3] = ["1.0", "2.0", "3.0"];

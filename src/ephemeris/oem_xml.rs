@@ -16,7 +16,8 @@ use roxmltree::{Document, Node};
 use super::detect;
 use super::oem::{self, SegmentMeta};
 use super::{Covariance, Ephemeris, Format, Loaded};
-use crate::error::{Column, IngestError, InputError, InputErrorKind};
+use crate::ephemeris::IngestError;
+use crate::input::{Column, InputError, InputErrorKind};
 
 /// Longest XML line kappa reads, bytes. Pretty-printed NDM/XML has one element per line
 /// (under 200 characters); a producer may put a whole state vector, or more, on one line,

@@ -35,7 +35,8 @@ use super::time::{self, CalendarTime};
 use super::{
     Ephemeris, Format, FrameKind, Loaded, ReadOptions, Source, VelocityUnits, detect, frame_names,
 };
-use crate::error::{Column, IngestError, InputError, InputErrorKind};
+use crate::ephemeris::IngestError;
+use crate::input::{Column, InputError, InputErrorKind};
 
 /// Longest SP3 line kappa reads, bytes. SP3 lines are 80 columns (60 in files older than
 /// SP3-c); some producers pad with blanks. 4 KiB is fifty times the standard's width, and

@@ -30,8 +30,8 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::local::LocalFrame;
 use crate::dynamics::nongrav::{Shadow, sunlit_fraction};
 use crate::dynamics::{AU_KM, G0, SOLAR_PRESSURE_1AU};
-use crate::error::{InputError, TomlSource};
 use crate::frames::EarthRotation;
+use crate::input::{InputError, TomlSource};
 
 /// A flat solar sail.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

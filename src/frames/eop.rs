@@ -21,7 +21,8 @@ use std::path::Path;
 
 use hifitime::Epoch;
 
-use crate::error::{Column, IngestError, InputError, InputErrorKind};
+use crate::ephemeris::IngestError;
+use crate::input::{Column, InputError, InputErrorKind};
 
 /// Arcseconds to radians.
 pub const ARCSEC_TO_RAD: f64 = std::f64::consts::PI / (180.0 * 3600.0);
@@ -143,8 +144,8 @@ fn cols(line: &str, first: usize, last: usize) -> &str {
 impl EopTable {
     /// Reads a finals2000A file (`-`: standard input).
     pub fn read(path: &Path) -> Result<EopTable, IngestError> {
-        let text = crate::ephemeris::source::read_input_text(path, "an IERS finals2000A file")?;
-        Self::parse(&crate::ephemeris::source::shown(path), &text)
+        let text = crate::input::read_input_text(path, "an IERS finals2000A file")?;
+        Self::parse(&crate::input::shown(path), &text)
     }
 
     /// Parses finals2000A text (`path` is used in messages).

@@ -30,7 +30,6 @@ use nalgebra::{Matrix3, Vector3};
 pub use eop::{EopTable, EopValues};
 
 use crate::ephemeris::{Ephemeris, Frame, FrameKind};
-use crate::error::FrameError;
 
 /// Nominal Earth rotation rate, rad/s of UT1 (IERS Conventions 2010, eq. 5.15 rate:
 /// 2 pi 1.00273781191135448 / 86400).
@@ -321,4 +320,30 @@ mod tests {
         let expected = EARTH_ROTATION_RATE_RAD_S.powi(2) * 6378.137;
         assert!((acc - expected).abs() < 1e-15 * 1e3);
     }
+}
+
+/// Errors of Earth orientation data and frame transformations.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// The EOP file could not be read or parsed.
+    #[error(transparent)]
+    Eop(#[from] crate::ephemeris::IngestError),
+    /// The EOP table does not cover an epoch that needs it.
+    #[error(
+        "{}: the Earth orientation data cover MJD {first_mjd:.1} to {last_mjd:.1} (UTC) but sample {sample} is at MJD {mjd:.5} ({epoch}); use a finals2000A file that spans the arc with a day to spare on each side",
+        eop.display()
+    )]
+    EopCoverage {
+        eop: std::path::PathBuf,
+        sample: usize,
+        epoch: hifitime::Epoch,
+        mjd: f64,
+        first_mjd: f64,
+        last_mjd: f64,
+    },
+    /// No transformation exists from this frame to an inertial one.
+    #[error(
+        "frame `{frame}` ({kind}) has no transformation to an inertial frame; kappa knows Earth-fixed (ITRF, IGS, WGS84) and inertial (EME2000, GCRF, ICRF) frames"
+    )]
+    NoInertial { frame: String, kind: String },
 }

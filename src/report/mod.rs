@@ -1,25 +1,16 @@
 //! Writing outputs: atomically (completely or not at all), never over an input, with the
 //! provenance (tool version, input hashes) that makes a run reproducible.
 
-use sha2::{Digest, Sha256};
-
-pub mod output;
 pub mod plot;
 pub mod tables;
 
-pub use output::{
-    Destination, Filler, OutputDir, check_distinct, guard_inputs, text_file, write_atomic,
-    write_atomic_all,
+pub use crate::output::{
+    Destination, Filler, OutputDir, check_distinct, guard_inputs, sha256_hex, text_file,
+    write_atomic, write_atomic_all,
 };
 
 /// The tool version written into every output.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-
-/// Hex sha256 of a file's bytes.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    let digest = Sha256::digest(bytes);
-    digest.iter().map(|b| format!("{b:02x}")).collect()
-}
 
 #[cfg(test)]
 mod tests {

@@ -8,7 +8,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::curvature::CurvatureHistory;
-use crate::error::OutputError;
+use crate::output::OutputError;
 
 fn plot_err(path: &Path, e: impl std::fmt::Display) -> OutputError {
     OutputError::Unrepresentable {

@@ -19,8 +19,8 @@ use hifitime::Epoch;
 
 use crate::curvature::CurvatureHistory;
 use crate::ephemeris::time;
-use crate::error::OutputError;
 use crate::fit::SmoothTrajectory;
+use crate::output::OutputError;
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
     move |source| OutputError::Io {

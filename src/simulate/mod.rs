@@ -51,7 +51,7 @@ use crate::dynamics::special::{Cr3bp, Hill};
 use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH, StateContext};
 use crate::ephemeris::time;
 use crate::ephemeris::{Ephemeris, Format, Frame, Source};
-use crate::error::{InputError, InputErrorKind};
+use crate::input::{InputError, InputErrorKind};
 
 pub mod phases;
 mod validate;
@@ -291,7 +291,7 @@ impl Scenario {
     /// second parse that only wants its own copy of the force models need not read them
     /// again).
     fn parse_with(path: &Path, text: &str, templates: bool) -> Result<Prepared, SimulateError> {
-        let src = crate::error::TomlSource {
+        let src = crate::input::TomlSource {
             path,
             text,
             what: "scenario",
@@ -1058,7 +1058,7 @@ fn table_header<W: Write>(
     what: &str,
     e: &Ephemeris,
     path: &Path,
-) -> Result<(), crate::error::OutputError> {
+) -> Result<(), crate::output::OutputError> {
     let object = crate::ephemeris::csv::header_value("object", &e.object, path)?;
     let frame = crate::ephemeris::csv::header_value("frame", &e.frame.name, path)?;
     (|| {
@@ -1072,7 +1072,7 @@ fn table_header<W: Write>(
             time::scale_name(e.time_scale())
         )
     })()
-    .map_err(|source| crate::error::OutputError::Io {
+    .map_err(|source| crate::output::OutputError::Io {
         path: path.to_path_buf(),
         source,
     })
@@ -1083,8 +1083,8 @@ pub fn write_truth<W: Write>(
     out: &mut W,
     sim: &Simulated,
     path: &Path,
-) -> Result<(), crate::error::OutputError> {
-    let io = |source| crate::error::OutputError::Io {
+) -> Result<(), crate::output::OutputError> {
+    let io = |source| crate::output::OutputError::Io {
         path: path.to_path_buf(),
         source,
     };
@@ -1157,7 +1157,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     let s = &p.scenario;
     let h0 = p.r0.cross(&p.v0);
     if h0.norm() <= 1e-12 * p.r0.norm() * p.v0.norm() || h0.norm() == 0.0 || h0.norm().is_nan() {
-        let (l, c) = crate::error::TomlSource {
+        let (l, c) = crate::input::TomlSource {
             path,
             text,
             what: "scenario",
@@ -1167,7 +1167,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
             InputErrorKind::Malformed,
             path,
             l,
-            Some(crate::error::Column::At {
+            Some(crate::input::Column::At {
                 column: c,
                 name: "initial".into(),
             }),
@@ -1492,8 +1492,8 @@ pub fn write_control<W: Write>(
     out: &mut W,
     run: &Controlled,
     path: &Path,
-) -> Result<(), crate::error::OutputError> {
-    let io = |source| crate::error::OutputError::Io {
+) -> Result<(), crate::output::OutputError> {
+    let io = |source| crate::output::OutputError::Io {
         path: path.to_path_buf(),
         source,
     };

@@ -16,8 +16,8 @@ use nalgebra::Vector3;
 use super::{Prepared, Scenario, SimulateError, State9, integrate_from, moon_dynamics};
 use crate::dynamics::bodies::KeplerMoon;
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
-use crate::error::{InputError, InputErrorKind};
 use crate::fundamental::control::{About, ConstraintControl, Event, Phase};
+use crate::input::{InputError, InputErrorKind};
 
 /// Tolerance of the Moon's phasing: the phase starts within this of the Moon's reference
 /// time (s). The event itself is located to 1e-6 s.

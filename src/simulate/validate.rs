@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 
 use super::{Hidden, Initial, Scenario, World};
-use crate::error::{InputError, TomlSource};
+use crate::input::{InputError, TomlSource};
 
 /// The most output samples a scenario may ask for (`span_s / step_s + 1`): the trajectory,
 /// the ephemeris and the truth take about 200 bytes a sample in memory, so 2 GB at this

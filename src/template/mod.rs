@@ -41,7 +41,7 @@ pub use family::{Kind, Shape};
 pub use profile::{Profile, Variable};
 
 use crate::curvature::CurvatureHistory;
-use crate::error::{InputError, InputErrorKind};
+use crate::input::{InputError, InputErrorKind};
 
 /// The `format` value of every template file.
 pub const FORMAT: &str = "kappa-template";
@@ -264,7 +264,7 @@ impl Template {
                 },
                 path,
                 e.line(),
-                Some(crate::error::Column::At {
+                Some(crate::input::Column::At {
                     column: e.column(),
                     name: "template".into(),
                 }),
@@ -282,7 +282,7 @@ impl Template {
             } else {
                 "\"shape\""
             };
-            let (line, col) = crate::error::TomlSource {
+            let (line, col) = crate::input::TomlSource {
                 path,
                 text,
                 what: "template",
@@ -293,7 +293,7 @@ impl Template {
                 InputErrorKind::Malformed,
                 path,
                 line,
-                Some(crate::error::Column::At {
+                Some(crate::input::Column::At {
                     column: col,
                     name: key.trim_matches('"').into(),
                 }),
@@ -536,7 +536,7 @@ pub fn parse_curvature_csv(
             if f.is_empty() && allow_empty {
                 return Ok(None);
             }
-            let col = Some(crate::error::Column::Field {
+            let col = Some(crate::input::Column::Field {
                 number: idx[k] + 1,
                 name: need[k].into(),
             });

@@ -1,5 +1,5 @@
 //! Where outputs go and how they get there: completely or not at all, never over an input,
-//! never replacing a special file.
+//! never replacing a special file. A leaf: it imports nothing of the crate.
 //!
 //! - `-` is standard output (kappa never creates a file named `-`; write `./-` for that).
 //! - A symbolic link is followed: the output replaces the link's final target, and the link
@@ -27,7 +27,63 @@ use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::error::OutputError;
+/// Errors while writing outputs.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// Writing failed; nothing was left at `path`.
+    #[error("{}: cannot write: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The output would overwrite an input.
+    #[error("{}: refusing to overwrite an input file", path.display())]
+    WouldOverwriteInput { path: PathBuf },
+    /// The data cannot be represented in the requested format.
+    #[error("{}: cannot write as {format}: {reason}", path.display())]
+    Unrepresentable {
+        path: PathBuf,
+        format: String,
+        reason: String,
+    },
+    /// Two outputs of one run reach one destination.
+    #[error(
+        "{} and {}: two outputs of one run would go to one file; give each its own path",
+        first.display(),
+        second.display()
+    )]
+    SamePath { first: PathBuf, second: PathBuf },
+    /// An output file's name is a folder.
+    #[error("{}: is a folder; expected a file name for this output", path.display())]
+    IsDirectory { path: PathBuf },
+    /// An output folder's name is a file or a special file.
+    #[error("{}: is not a folder; expected a folder (absent, empty, or a previous run's outputs)", path.display())]
+    NotAFolder { path: PathBuf },
+    /// The folder an output should go into does not exist or is not a folder.
+    #[error("{}: the folder {} does not exist (or is not a folder)", path.display(), folder.display())]
+    NoFolder { path: PathBuf, folder: PathBuf },
+    /// An output folder holds files kappa did not write; replacing it would lose them.
+    #[error(
+        "{}: the output folder holds `{found}`, which kappa does not write there (it writes {expected}); choose a new or empty folder",
+        path.display()
+    )]
+    FolderInUse {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+    /// Symbolic links that do not end.
+    #[error("{}: more than {limit} symbolic links to follow (a loop?)", path.display())]
+    LinkLoop { path: PathBuf, limit: usize },
+}
+
+/// Hex sha256 of a file's bytes.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::{Digest, Sha256};
+    let digest = Sha256::digest(bytes);
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
 
 /// Symbolic links followed before a destination is given up as a loop (Linux's own limit).
 const MAX_LINKS: usize = 40;
