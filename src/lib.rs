@@ -78,6 +78,7 @@
 
 // Leaves: they import nothing of the crate.
 pub mod input;
+pub mod numeric;
 pub mod output;
 pub mod time;
 

@@ -183,11 +183,11 @@ pub fn prescribe(rows: &Rows, rhs_scale: f64, tol: &Tolerance) -> Result<Prescri
     let unit = |i: usize| if norms[i] > 0.0 { 1.0 / norms[i] } else { 1.0 };
     let scaled: Vec<nalgebra::RowVector3<f64>> = (0..k).map(|i| rows.a[i] * unit(i)).collect();
     let c: Vec<f64> = (0..k).map(|i| rows.b[i] * unit(i)).collect();
-    let svd = crate::fundamental::svd_rows3(&scaled);
+    let svd = crate::numeric::svd_rows3(&scaled);
     let (sv, v) = (svd.0, svd.1);
     let smax = sv[0];
     let thr = tol.threshold(smax).max(f64::MIN_POSITIVE);
-    let (u_min, _) = crate::fundamental::pinv_rows3(&svd, &c, thr);
+    let (u_min, _) = crate::numeric::pinv_rows3(&svd, &c, thr);
     let residual = scaled
         .iter()
         .zip(&c)

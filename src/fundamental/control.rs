@@ -742,9 +742,9 @@ pub fn solve_rows(rows: &Rows, a: &Vector3<f64>, tol: &Tolerance) -> (Vector3<f6
     let rhs: Vec<f64> = (0..rows.a.len())
         .map(|i| rows.b[i] - (rows.a[i] * a)[(0, 0)])
         .collect();
-    let svd = super::svd_rows3(&rows.a);
+    let svd = crate::numeric::svd_rows3(&rows.a);
     let thr = tol.threshold(svd.0[0]).max(f64::MIN_POSITIVE);
-    let (u, rank) = super::pinv_rows3(&svd, &rhs, thr);
+    let (u, rank) = crate::numeric::pinv_rows3(&svd, &rhs, thr);
     let qdd = a + u;
     let residual = rows
         .a

@@ -12,33 +12,10 @@ pub mod constraints;
 pub mod control;
 pub mod gte;
 
-use nalgebra::{DMatrix, DVector, RowVector3, SMatrix, SVector, Vector3};
-use serde::Serialize;
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
-/// The one tolerance type: singular values below `max(abs, rel * sigma_max)` are dropped.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Tolerance {
-    pub abs: f64,
-    pub rel: f64,
-}
-
-impl Default for Tolerance {
-    /// abs 0, rel 1e-12: an f64 SVD resolves singular values to ~1e-16 of the largest; 1e-12
-    /// keeps four decades of margin for rows that are dependent only to rounding.
-    fn default() -> Self {
-        Tolerance {
-            abs: 0.0,
-            rel: 1e-12,
-        }
-    }
-}
-
-impl Tolerance {
-    /// The threshold for a largest singular value `smax`.
-    pub fn threshold(&self, smax: f64) -> f64 {
-        self.abs.max(self.rel * smax)
-    }
-}
+pub use crate::numeric::Tolerance;
+use crate::numeric::pseudoinverse;
 
 /// What the solver found.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,139 +64,8 @@ pub enum FundamentalError {
     MassNotPositive { min_eigenvalue: f64 },
     #[error("a non-finite value in {what}")]
     NonFinite { what: &'static str },
-    #[error("the SVD of A M^(-1/2) failed")]
-    Svd,
-}
-
-/// A thin singular value decomposition A = U diag(s) V^T (s descending).
-#[derive(Debug, Clone)]
-pub struct Svd {
-    pub u: DMatrix<f64>,
-    pub s: Vec<f64>,
-    pub v: DMatrix<f64>,
-}
-
-/// The SVD of a k x 3 matrix given by its rows, by one-sided (Hestenes) Jacobi: plane
-/// rotations orthogonalise the three columns until every pair is orthogonal to 1e-15 of
-/// their norms; the singular values are then the column norms, V the accumulated rotations
-/// and U the normalised columns. Accurate to rounding relative to the largest singular value
-/// (the unit test checks it against faer), and fast: the one-body solve of 5 rows takes
-/// 0.47 us with it against 2.50 us with faer's general SVD (`cargo bench --bench fundamental`).
-/// Returns (singular values, descending; V's columns; A V's columns, i.e. U diag(s)).
-pub fn svd_rows3(rows: &[RowVector3<f64>]) -> ([f64; 3], [Vector3<f64>; 3], Vec<[f64; 3]>) {
-    // w[r] = row r of A V (so column j of A V is (w[r][j])_r).
-    let mut w: Vec<[f64; 3]> = rows.iter().map(|r| [r[0], r[1], r[2]]).collect();
-    let mut v = [Vector3::x(), Vector3::y(), Vector3::z()];
-    for _sweep in 0..40 {
-        let mut rotated = false;
-        for (p, q) in [(0usize, 1usize), (0, 2), (1, 2)] {
-            let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
-            for r in &w {
-                alpha += r[p] * r[p];
-                beta += r[q] * r[q];
-                gamma += r[p] * r[q];
-            }
-            if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
-                continue;
-            }
-            rotated = true;
-            let zeta = (beta - alpha) / (2.0 * gamma);
-            let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
-            let c = 1.0 / (1.0 + t * t).sqrt();
-            let s = c * t;
-            for r in &mut w {
-                let (x, y) = (r[p], r[q]);
-                r[p] = c * x - s * y;
-                r[q] = s * x + c * y;
-            }
-            let (vp, vq) = (v[p], v[q]);
-            v[p] = vp * c - vq * s;
-            v[q] = vp * s + vq * c;
-        }
-        if !rotated {
-            break;
-        }
-    }
-    let mut sv = [0.0; 3];
-    for (j, s) in sv.iter_mut().enumerate() {
-        *s = w.iter().map(|r| r[j] * r[j]).sum::<f64>().sqrt();
-    }
-    // Descending order.
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| sv[b].total_cmp(&sv[a]));
-    let sv_sorted = order.map(|j| sv[j]);
-    let v_sorted = order.map(|j| v[j]);
-    let w_sorted: Vec<[f64; 3]> = w.iter().map(|r| order.map(|j| r[j])).collect();
-    (sv_sorted, v_sorted, w_sorted)
-}
-
-/// x = A^+ c from [`svd_rows3`]'s (s, V, A V), singular values at or below `thr` dropped,
-/// and the rank kept: x = sum_j V_j (A V)_j . c / s_j^2.
-pub fn pinv_rows3(
-    (s, v, w): &([f64; 3], [Vector3<f64>; 3], Vec<[f64; 3]>),
-    c: &[f64],
-    thr: f64,
-) -> (Vector3<f64>, usize) {
-    let mut x = Vector3::zeros();
-    let mut rank = 0;
-    for j in 0..3 {
-        if s[j] > thr {
-            rank += 1;
-            let proj: f64 = w.iter().zip(c).map(|(r, ci)| r[j] * ci).sum();
-            x += v[j] * (proj / (s[j] * s[j]));
-        }
-    }
-    (x, rank)
-}
-
-/// The thin SVD by faer. (nalgebra 0.35's SVD was measured to lose accuracy on some small
-/// consistent systems: on the 4 x 3 rows of a curvature-plus-speed-rate constraint its
-/// solution left a residual of 4e-6 against a right-hand side of 1e-4. kappa uses faer's, or
-/// [`svd_rows3`] for k x 3 systems.)
-pub fn svd(a: &DMatrix<f64>) -> Result<Svd, FundamentalError> {
-    let (rows, cols) = a.shape();
-    if rows == 0 || cols == 0 {
-        return Ok(Svd {
-            u: DMatrix::zeros(rows, 0),
-            s: Vec::new(),
-            v: DMatrix::zeros(cols, 0),
-        });
-    }
-    let fm = faer::Mat::<f64>::from_fn(rows, cols, |i, j| a[(i, j)]);
-    let d = fm.thin_svd().map_err(|_| FundamentalError::Svd)?;
-    let sv = d.S().column_vector();
-    let k = sv.nrows();
-    let (u, v) = (d.U(), d.V());
-    Ok(Svd {
-        u: DMatrix::from_fn(rows, k, |i, j| u[(i, j)]),
-        s: (0..k).map(|i| sv[i]).collect(),
-        v: DMatrix::from_fn(cols, k, |i, j| v[(i, j)]),
-    })
-}
-
-/// The pseudoinverse of `b` by SVD with `tol`: returns (B^+, rank, singular values).
-pub fn pseudoinverse(
-    b: &DMatrix<f64>,
-    tol: &Tolerance,
-) -> Result<(DMatrix<f64>, usize, Vec<f64>), FundamentalError> {
-    let (rows, cols) = b.shape();
-    let d = svd(b)?;
-    let smax = d.s.first().copied().unwrap_or(0.0);
-    let thr = tol.threshold(smax);
-    let mut pinv = DMatrix::<f64>::zeros(cols, rows);
-    let mut rank = 0;
-    for (i, &si) in d.s.iter().enumerate() {
-        if si > thr && si > 0.0 {
-            rank += 1;
-            for r in 0..cols {
-                let vr = d.v[(r, i)] / si;
-                for c in 0..rows {
-                    pinv[(r, c)] += vr * d.u[(c, i)];
-                }
-            }
-        }
-    }
-    Ok((pinv, rank, d.s))
+    #[error("the SVD of A M^(-1/2): {0}")]
+    Svd(#[from] crate::numeric::NumericError),
 }
 
 /// The general solver: mass matrix `m` (n x n, SPD), constraint matrix `a_mat` (k x n),
@@ -304,44 +150,10 @@ pub fn solve_body<const K: usize>(
 #[cfg(test)]
 mod tests {
 
+    use nalgebra::{RowVector3, Vector3};
+
     #[test]
-    fn jacobi_svd_of_k_by_3_matches_faer_and_solves_to_rounding() {
-        // Random k x 3 matrices (k = 1..8, some rank-deficient): singular values against
-        // faer's to 1e-13 of the largest, and A V = U diag(s) with orthogonal columns.
-        let mut x = 12345u64;
-        let mut next = || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((x >> 11) as f64) / (1u64 << 53) as f64 - 0.5
-        };
-        for trial in 0..300 {
-            let k = 1 + trial % 8;
-            let mut rows: Vec<RowVector3<f64>> = (0..k)
-                .map(|_| RowVector3::new(next(), next(), next()))
-                .collect();
-            if trial % 5 == 0 && k > 1 {
-                rows[k - 1] = rows[0] * 2.0;
-            }
-            let (s, v, w) = svd_rows3(&rows);
-            let am = DMatrix::from_fn(k, 3, |i, j| rows[i][j]);
-            let reference = svd(&am).unwrap();
-            for (i, &sr) in reference.s.iter().enumerate() {
-                assert!(
-                    (s[i] - sr).abs() < 1e-13 * s[0],
-                    "trial {trial}: {s:?} vs {:?}",
-                    reference.s
-                );
-            }
-            for a in 0..3 {
-                assert!((v[a].norm() - 1.0).abs() < 1e-14);
-                for b in 0..a {
-                    assert!(v[a].dot(&v[b]).abs() < 1e-14);
-                    let dot: f64 = w.iter().map(|r| r[a] * r[b]).sum();
-                    assert!(dot.abs() < 1e-13 * s[0] * s[0], "columns {a}, {b}: {dot}");
-                }
-            }
-        }
+    fn the_nalgebra_failure_case_is_solved_to_rounding() {
         // The 4 x 3 curvature-plus-speed-rate system on which nalgebra 0.35's SVD left a
         // residual of 4.4e-6 (right-hand side 1e-4): solved to rounding.
         let v = Vector3::new(0.9229946976896186, 2.01989366447842, 7.984008715161472e-15);

@@ -478,7 +478,7 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     };
     let j = problem.jac(&q);
     // Singular values of J itself (not J^T J, whose conditioning is the square).
-    let svd = crate::fundamental::svd(&j).map_err(|e| TemplateError::Data {
+    let svd = crate::numeric::svd(&j).map_err(|e| TemplateError::Data {
         what: format!("the {} fit's Jacobian: {e}", kind.name()),
     })?;
     let smax = svd.s.iter().copied().fold(0.0, f64::max);
