@@ -17,6 +17,18 @@ pub enum Error {
     /// Reading or validating an ephemeris.
     #[error(transparent)]
     Ingest(#[from] crate::ephemeris::IngestError),
+    /// A force-model list (`--model`, a scenario's `known`).
+    #[error(transparent)]
+    Model(#[from] crate::dynamics::ModelSpecError),
+    /// Keplerian elements that give no state.
+    #[error(transparent)]
+    Elements(#[from] crate::dynamics::kepler::ElementsError),
+    /// The fundamental-equation solver.
+    #[error(transparent)]
+    Fundamental(#[from] crate::fundamental::FundamentalError),
+    /// The Generalized Transfer Equation.
+    #[error(transparent)]
+    Gte(#[from] crate::fundamental::gte::GteError),
     /// Earth orientation data and frame transformations.
     #[error(transparent)]
     Frame(#[from] crate::frames::FrameError),

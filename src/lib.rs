@@ -94,6 +94,9 @@ pub mod fit;
 pub mod fundamental;
 pub mod inverse;
 pub mod report;
+
+// The library side of the command line: settings in, outputs written, summaries out.
+pub mod commands;
 pub mod simulate;
 pub mod template;
 

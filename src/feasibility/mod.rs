@@ -121,6 +121,21 @@ pub enum FeasibilityError {
     /// The settings are out of range.
     #[error("screen settings: {0}")]
     Settings(String),
+    /// A number given to override the capability, or a setting, is outside its domain.
+    #[error("{quantity} is {value}; expected {expected}")]
+    Override {
+        quantity: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
+    /// A candidate folder holds no candidate.
+    #[error("{}: a folder without candidate files", path.display())]
+    EmptyFolder { path: std::path::PathBuf },
+    /// The screen's model names a force that only `analyze` estimates.
+    #[error(
+        "model `{spec}`: known forces only (gravity, sun, moon): srp and drag are estimated by analyze, and the screen's required control is everything the model leaves out"
+    )]
+    EstimatedForceInModel { spec: String },
 }
 
 /// One sample of a candidate.

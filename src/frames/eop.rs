@@ -58,6 +58,8 @@ pub struct EopValues {
 pub struct EopTable {
     pub rows: Vec<EopRow>,
     pub path: std::path::PathBuf,
+    /// Hex sha256 of the file's text, for provenance.
+    pub sha256: String,
 }
 
 /// A fixed-column field of a finals2000A row and the bound of its absolute value.
@@ -158,8 +160,8 @@ impl EopTable {
     pub fn parse(path: &Path, text: &str) -> Result<EopTable, IngestError> {
         let mut rows: Vec<EopRow> = Vec::new();
         let mut ended_at: Option<usize> = None;
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        for (i, line) in text.lines().enumerate() {
+        let body = text.strip_prefix('\u{feff}').unwrap_or(text);
+        for (i, line) in body.lines().enumerate() {
             let line_no = i + 1;
             if line.trim().is_empty() {
                 continue;
@@ -293,6 +295,7 @@ impl EopTable {
         Ok(EopTable {
             rows,
             path: path.to_path_buf(),
+            sha256: crate::output::sha256_hex(text.as_bytes()),
         })
     }
 
@@ -356,6 +359,7 @@ mod tests {
         let t = EopTable {
             rows,
             path: "mem".into(),
+            sha256: String::new(),
         };
         let e = Epoch::from_mjd_utc(58003.25);
         let v = t.at(e).unwrap();

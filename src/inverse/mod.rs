@@ -20,6 +20,7 @@ pub mod batch;
 pub mod attribute;
 pub mod detect;
 pub mod generic;
+pub mod model;
 
 pub use generic::analyze_generic;
 

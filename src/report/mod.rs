@@ -1,7 +1,10 @@
 //! Writing outputs: atomically (completely or not at all), never over an input, with the
 //! provenance (tool version, input hashes) that makes a run reproducible.
 
+pub mod analysis;
+pub mod control_plots;
 pub mod plot;
+pub mod provenance;
 pub mod tables;
 
 pub use crate::output::{

@@ -240,6 +240,13 @@ pub enum SimulateError {
     /// The integrator failed.
     #[error("integration failed at t = {t_s} s: {reason}")]
     Integration { t_s: f64, reason: String },
+    /// A setting outside its domain.
+    #[error("{quantity} is {value}; expected {expected}")]
+    Setting {
+        quantity: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
 }
 
 impl From<InputError> for SimulateError {
@@ -905,6 +912,25 @@ pub struct Noise {
     pub seed: u64,
     /// Write velocities even when noisy.
     pub velocities: bool,
+}
+
+impl Noise {
+    /// Refuses a sigma that is negative or not finite.
+    pub fn check(&self) -> Result<(), SimulateError> {
+        for (quantity, value) in [
+            ("position noise sigma (km)", self.sigma_km),
+            ("velocity noise sigma (km/s)", self.sigma_km_s),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(SimulateError::Setting {
+                    quantity,
+                    value,
+                    expected: "a finite sigma >= 0",
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// An observed copy of a trajectory: Gaussian noise of 1-sigma `sigma_km` on each position

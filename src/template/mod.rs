@@ -129,6 +129,23 @@ pub enum TemplateError {
     /// The data cannot support the fit (too few samples, degenerate geometry, ...).
     #[error("{what}")]
     Data { what: String },
+    /// The arc asked for is not in the input.
+    #[error("{}: no arc {arc}: the input has {arcs} (arcs are numbered from 0)", path.display())]
+    NoSuchArc {
+        path: std::path::PathBuf,
+        arc: usize,
+        arcs: usize,
+    },
+    /// No sample of the arc has a defined curvature.
+    #[error("{}: arc {arc} has no sample with a defined curvature ({flagged} flagged)", path.display())]
+    NoDefinedCurvature {
+        path: std::path::PathBuf,
+        arc: usize,
+        flagged: usize,
+    },
+    /// A template library folder without templates.
+    #[error("{}: no template files (*.json) in this folder", path.display())]
+    EmptyLibrary { path: std::path::PathBuf },
 }
 
 impl From<InputError> for TemplateError {

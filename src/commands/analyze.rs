@@ -1,0 +1,219 @@
+//! `kappa analyze`: the hidden acceleration of each arc, manoeuvres and attribution,
+//! written as one folder.
+
+use std::fmt;
+use std::path::PathBuf;
+
+use super::Messages;
+use crate::ephemeris::{Ephemeris, GapFactor};
+use crate::error::Error;
+use crate::fit;
+use crate::inverse::model::AnalysisModel;
+use crate::inverse::{self, AnalyzeSettings, ArcAnalysis, Mode, Observer};
+use crate::load::{self, LoadOptions};
+use crate::output::{self, OutputDir};
+use crate::report::analysis::{self, AnalysisRecord, OUTPUTS};
+use crate::time;
+
+/// Settings of `analyze`.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub input: PathBuf,
+    /// The output folder ([`OutputDir`]: absent, empty, or a previous run's outputs).
+    pub out: PathBuf,
+    /// How to read, which object, the EOP table (Earth-fixed input always goes to the GCRF).
+    pub load: LoadOptions,
+    /// Gaps that split the arcs. Default 10 median steps.
+    pub gap_factor: GapFactor,
+    /// The model list (`--model` syntax, `srp` and `drag` estimated). Default `zonal:6`.
+    pub model: String,
+    pub mode: Mode,
+    /// The analysis settings; `AnalyzeSettings::generic()` is the generic mode's default.
+    pub analysis: AnalyzeSettings,
+    /// The command line, for the report's provenance.
+    pub command_line: Vec<String>,
+}
+
+/// What `analyze` did.
+pub struct AnalyzeRun {
+    pub input: PathBuf,
+    pub out: PathBuf,
+    pub arcs: Vec<Ephemeris>,
+    pub results: Vec<ArcAnalysis>,
+    /// The known model's name.
+    pub model: String,
+    pub false_alarm: f64,
+    pub messages: Messages,
+}
+
+/// Checks the output folder, loads the arcs, analyses each and writes the folder.
+pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
+    let model = AnalysisModel::parse(&s.model)?;
+    let out_dir = OutputDir::prepare(&s.out, &OUTPUTS)?;
+    for n in OUTPUTS {
+        output::guard_inputs(&out_dir.file(n), std::slice::from_ref(&s.input))?;
+    }
+    let options = LoadOptions {
+        to_inertial: true,
+        ..s.load.clone()
+    };
+    let loaded = load::arcs(&s.input, &options, s.gap_factor, fit::MIN_SAMPLES)?;
+    let mut settings = s.analysis.clone();
+    settings.forced = model.forced.clone();
+    let arcs = loaded.ephemerides;
+    let mut results = Vec::with_capacity(arcs.len());
+    for arc in &arcs {
+        results.push(match s.mode {
+            Mode::Generic => inverse::analyze_generic(arc, &model.known, &settings, observer)?,
+            Mode::ReferenceOrbit => inverse::analyze_arc(arc, &model.known, &settings, observer)?,
+        });
+    }
+    let record = AnalysisRecord {
+        provenance: analysis::provenance(
+            &s.command_line,
+            &loaded.path,
+            &loaded.sha256,
+            &arcs,
+            s.load.eop.as_ref(),
+        ),
+        arcs: &arcs,
+        results: &results,
+        model: model.known.name(),
+        model_spec: &s.model,
+        settings: &settings,
+        eop: s.load.eop.as_ref(),
+    };
+    analysis::write(&out_dir, &record)?;
+    Ok(AnalyzeRun {
+        input: loaded.path,
+        out: s.out.clone(),
+        model: model.known.name(),
+        false_alarm: settings.detect.false_alarm,
+        arcs,
+        results,
+        messages: Messages {
+            warnings: loaded.warnings,
+            notes: loaded.notes,
+        },
+    })
+}
+
+/// The console summary of `kappa analyze`.
+impl fmt::Display for AnalyzeRun {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (arcs, results) = (&self.arcs, &self.results);
+        let e0 = &arcs[0];
+        let n: usize = arcs.iter().map(|a| a.len()).sum();
+        writeln!(
+            f,
+            "kappa analyze {}: {} ({} samples, {} arc{}, {}, {})",
+            self.input.display(),
+            e0.object,
+            n,
+            arcs.len(),
+            if arcs.len() == 1 { "" } else { "s" },
+            e0.frame.name,
+            time::scale_name(e0.time_scale())
+        )?;
+        writeln!(
+            f,
+            "{} mode; known model {}; noise {:.3e} km ({}); raw estimate window {:.0} s",
+            results[0].mode.name(),
+            self.model,
+            results[0].noise.sigma_km,
+            results[0].noise.method,
+            results[0].window_s
+        )?;
+        let total: usize = results.iter().map(|r| r.manoeuvres.len()).sum();
+        writeln!(
+            f,
+            "manoeuvres: {total} at false-alarm rate {:e} per arc",
+            self.false_alarm
+        )?;
+        if total > 0 {
+            writeln!(
+                f,
+                "  {:>2} {:>3} {:<29} {:>14} {:>24} {:>22} {:>26} {:>9}",
+                "#",
+                "arc",
+                "start epoch",
+                "duration s",
+                "|a| km/s^2",
+                "dv m/s",
+                "direction RTN",
+                "p"
+            )?;
+        }
+        let mut k = 0;
+        for (arc, r) in results.iter().enumerate() {
+            for m in &r.manoeuvres {
+                writeln!(
+                    f,
+                    "  {:>2} {:>3} {:<29} {:>14} {:>24} {:>22} {:>26} {:>9}",
+                    k,
+                    arc,
+                    m.start_epoch,
+                    format!("{:.1}±{:.1}", m.duration_s, m.sigma_duration_s),
+                    format!(
+                        "{:.5e}±{:.1e}",
+                        m.mean_accel_km_s2, m.sigma_mean_accel_km_s2
+                    ),
+                    format!(
+                        "{:.4}±{:.4}",
+                        m.delta_v_km_s * 1e3,
+                        m.sigma_delta_v_km_s * 1e3
+                    ),
+                    format!(
+                        "({:+.3} {:+.3} {:+.3})",
+                        m.direction_rtn[0], m.direction_rtn[1], m.direction_rtn[2]
+                    ),
+                    if m.p_value < 1e-16 {
+                        "<1e-16".to_string()
+                    } else {
+                        format!("{:.1e}", m.p_value)
+                    }
+                )?;
+                k += 1;
+            }
+        }
+        for (arc, r) in results.iter().enumerate() {
+            let tested: Vec<String> = r
+                .attribution
+                .iter()
+                .map(|a| {
+                    format!(
+                        "{} {} (p {:.1e})",
+                        a.model,
+                        if a.retained { "RETAINED" } else { "no" },
+                        a.p_value
+                    )
+                })
+                .collect();
+            if !tested.is_empty() {
+                writeln!(f, "attribution arc {arc}: {}", tested.join(", "))?;
+            }
+            for a in r.attribution.iter().filter(|a| a.retained) {
+                for p in &a.parameters {
+                    writeln!(
+                        f,
+                        "  {} {} = {:.4e} ± {:.1e} {}",
+                        a.model, p.name, p.value, p.sigma, p.unit
+                    )?;
+                }
+            }
+            let s = &r.residual;
+            writeln!(
+                f,
+                "residual arc {arc}: position RMS {:.3e} km; hidden accel outside manoeuvres RMS RTN ({:.2e}, {:.2e}, {:.2e}) km/s^2, rms(a/sigma) ({:.2}, {:.2}, {:.2})",
+                s.position_rms_km,
+                s.accel_rms_rtn_km_s2[0],
+                s.accel_rms_rtn_km_s2[1],
+                s.accel_rms_rtn_km_s2[2],
+                s.accel_rms_over_sigma_rtn[0],
+                s.accel_rms_over_sigma_rtn[1],
+                s.accel_rms_over_sigma_rtn[2]
+            )?;
+        }
+        writeln!(f, "wrote {}/{{{}}}", self.out.display(), OUTPUTS.join(", "))
+    }
+}

@@ -1,0 +1,124 @@
+//! `kappa control`: the forward engine: a scenario's constraints flown with the fundamental
+//! equation, the trajectory and its control history written together.
+
+use std::fmt;
+use std::path::PathBuf;
+
+use super::guard_outputs;
+use crate::ephemeris;
+use crate::error::Error;
+use crate::output::{self, Filler, OutputError};
+use crate::report;
+use crate::simulate::{self as sim, Controlled};
+
+/// Settings of `control`.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    pub scenario: PathBuf,
+    /// The controlled trajectory (kappa CSV).
+    pub out: PathBuf,
+    /// The control history.
+    pub control: PathBuf,
+    /// A folder for the plots.
+    pub plot: Option<PathBuf>,
+    /// The trajectory written as observed: this 1-sigma (km) of Gaussian noise on each
+    /// position coordinate, velocities left out. Default 0.
+    pub noise_km: f64,
+    /// Seed of that noise (ChaCha8). Default 1.
+    pub seed: u64,
+}
+
+/// What `control` did.
+pub struct ControlRun {
+    pub out: PathBuf,
+    pub control: PathBuf,
+    pub run: Controlled,
+    pub to_stdout: bool,
+}
+
+impl fmt::Display for ControlRun {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let run = &self.run;
+        let worst = run.residual.iter().copied().fold(0.0, f64::max);
+        writeln!(
+            f,
+            "wrote {} and {}: {} states, delta-V {:.6} km/s, largest constraint residual {:.3e}",
+            self.out.display(),
+            self.control.display(),
+            run.ephemeris.len(),
+            run.delta_v_km_s.last().copied().unwrap_or(0.0),
+            worst
+        )?;
+        for ph in &run.phases {
+            writeln!(f, "  {ph}")?;
+        }
+        for note in &run.notes {
+            writeln!(f, "  {note}")?;
+        }
+        for d in &run.drift {
+            writeln!(f, "  {d}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks the outputs, flies the scenario and writes the trajectory, the control history
+/// and the plots together.
+pub fn run(s: &Settings) -> Result<ControlRun, Error> {
+    if !(s.noise_km >= 0.0 && s.noise_km.is_finite()) {
+        return Err(sim::SimulateError::Setting {
+            quantity: "position noise sigma (km)",
+            value: s.noise_km,
+            expected: "a finite sigma >= 0",
+        }
+        .into());
+    }
+    let mut outputs = vec![s.out.clone(), s.control.clone()];
+    if let Some(dir) = &s.plot {
+        match std::fs::metadata(dir) {
+            // An existing plot folder: its files must not clash with the other outputs. (A
+            // folder still to be created holds no other output: those need their folder.)
+            Ok(m) if m.is_dir() => {
+                outputs.extend(report::control_plots::NAMES.iter().map(|n| dir.join(n)))
+            }
+            Ok(_) => return Err(OutputError::NotAFolder { path: dir.clone() }.into()),
+            Err(_) => {}
+        }
+    }
+    let to_stdout = guard_outputs(
+        &outputs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+        std::slice::from_ref(&s.scenario),
+    )?;
+    let text = crate::input::read_input_text(&s.scenario, "a control scenario (TOML)")?;
+    let run = sim::run_controlled(&s.scenario, &text)?;
+    let written = sim::observed(&run.ephemeris, s.noise_km, s.seed)?;
+    let eph = std::slice::from_ref(&written);
+    let (out, ctl) = (s.out.clone(), s.control.clone());
+    let run_ref = &run;
+    let mut files: Vec<(PathBuf, Filler<'_>)> = vec![
+        (
+            out.clone(),
+            Box::new(move |f| ephemeris::csv::write(f, eph, &out)),
+        ),
+        (
+            ctl.clone(),
+            Box::new(move |f| sim::write_control(f, run_ref, &ctl)),
+        ),
+    ];
+    if let Some(dir) = &s.plot {
+        std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        for (path, svg) in report::control_plots::control_plots(&run, dir)? {
+            files.push(output::text_file(&path, svg));
+        }
+    }
+    output::write_atomic_all(files)?;
+    Ok(ControlRun {
+        out: s.out.clone(),
+        control: s.control.clone(),
+        run,
+        to_stdout,
+    })
+}

@@ -1,0 +1,192 @@
+//! The outputs of an analysis: `accel.csv`, `curvature.csv`, `report.json`,
+//! `accel_rtn.svg`, `curvature.svg`, written into one folder as one set.
+
+use std::path::Path;
+
+use serde_json::json;
+
+use super::provenance::{InputRecord, Provenance};
+use super::{plot, tables};
+use crate::curvature::CurvatureHistory;
+use crate::ephemeris::Ephemeris;
+use crate::frames::EopTable;
+use crate::inverse::{AnalyzeSettings, ArcAnalysis};
+use crate::output::{Filler, OutputDir, OutputError};
+use crate::time;
+
+/// The files of an analysis folder, in the order `report.json` lists them.
+pub const OUTPUTS: [&str; 5] = [
+    "accel.csv",
+    "curvature.csv",
+    "report.json",
+    "accel_rtn.svg",
+    "curvature.svg",
+];
+
+/// An analysis as the report writes it.
+pub struct AnalysisRecord<'a> {
+    pub provenance: Provenance,
+    /// The arcs analysed and their results, in order.
+    pub arcs: &'a [Ephemeris],
+    pub results: &'a [ArcAnalysis],
+    /// The known model's name and the list as given.
+    pub model: String,
+    pub model_spec: &'a str,
+    pub settings: &'a AnalyzeSettings,
+    pub eop: Option<&'a EopTable>,
+}
+
+/// The provenance of an analysis of `path` (its sha256), with its EOP table.
+pub fn provenance(
+    command_line: &[String],
+    path: &Path,
+    sha256: &str,
+    arcs: &[Ephemeris],
+    eop: Option<&EopTable>,
+) -> Provenance {
+    let mut input = InputRecord::new(path, sha256, "ephemeris");
+    if let Some(e0) = arcs.first() {
+        input.format = Some(e0.source.format.name());
+        input.object = Some(e0.object.clone());
+    }
+    let mut p = Provenance::new("analyze", command_line).input(input);
+    if let Some(t) = eop {
+        p = p.input(InputRecord::new(&t.path, &t.sha256, "eop"));
+    }
+    p
+}
+
+/// `report.json`.
+pub fn report_json(a: &AnalysisRecord) -> serde_json::Value {
+    let e0 = &a.arcs[0];
+    let mut manoeuvres = Vec::new();
+    let mut attribution = Vec::new();
+    let mut arc_list = Vec::new();
+    for (k, (arc, r)) in a.arcs.iter().zip(a.results).enumerate() {
+        for m in &r.manoeuvres {
+            let mut v = serde_json::to_value(m).expect("plain data");
+            v["arc"] = json!(k);
+            manoeuvres.push(v);
+        }
+        for at in &r.attribution {
+            let mut v = serde_json::to_value(at).expect("plain data");
+            v["arc"] = json!(k);
+            attribution.push(v);
+        }
+        arc_list.push(json!({
+            "index": k,
+            "samples": arc.len(),
+            "start_s": arc.t_s(0),
+            "stop_s": arc.t_s(arc.len() - 1),
+            "start_epoch": time::format_epoch(arc.epoch(0)),
+            "frame": arc.frame.name,
+            "noise": r.noise,
+            "raw_window_s": r.window_s,
+            "batch_segments_s": r.segments_s,
+            "detection": r.detection.iter().map(|d| json!({
+                "scale": d.scale,
+                "independent_tests": d.tests,
+                "per_test_level": d.per_test_level,
+                "threshold": d.threshold,
+                "gaussian_threshold": d.gaussian_threshold,
+                "tail_threshold": d.tail_threshold,
+                "candidates": d.candidates,
+            })).collect::<Vec<_>>(),
+            "residual": r.residual,
+        }));
+    }
+    let mut out = a.provenance.json();
+    let rest = json!({
+        "eop": a.eop.map(|t| t.path.display().to_string()),
+        "model": a.model,
+        "model_spec": a.model_spec,
+        "mode": a.results[0].mode.name(),
+        "frame": {
+            "analysis": e0.frame.name,
+            "axes": "accel.csv a* are in the analysis frame's inertial axes; a_r, a_t, a_n in RTN of the fitted state",
+        },
+        "time_base": {
+            "t": if e0.native_time { "the input's t column" } else { "seconds from the first epoch" },
+            "origin": time::format_epoch(e0.origin),
+        },
+        "units": {"acceleration": "km/s^2", "time": "s", "delta_v": "km/s"},
+        "settings": a.settings,
+        "noise": a.results.iter().map(|r| &r.noise).collect::<Vec<_>>(),
+        "manoeuvres": manoeuvres,
+        "attribution": attribution,
+        "residual": a.results.iter().map(|r| &r.residual).collect::<Vec<_>>(),
+        "arcs": arc_list,
+        "outputs": OUTPUTS,
+    });
+    if let serde_json::Value::Object(m) = rest {
+        out.extend(m);
+    }
+    serde_json::Value::Object(out)
+}
+
+/// The RTN panels of the hidden acceleration with its 1-sigma band, the raw estimate and
+/// the manoeuvres.
+pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
+    plot::band_panels_svg(
+        &format!(
+            "hidden acceleration of {} (RTN, km/s^2; blue: estimate and 1-sigma, grey: raw, orange: manoeuvres)",
+            a.arcs[0].object
+        ),
+        &["radial", "along-track (transverse)", "cross-track (normal)"]
+            .iter()
+            .enumerate()
+            .map(|(j, label)| plot::BandPanel {
+                label: label.to_string(),
+                arcs: a
+                    .results
+                    .iter()
+                    .map(|r| {
+                        r.samples
+                            .iter()
+                            .map(|s| (s.t_s, s.rtn[j], s.sigma_rtn[j], s.raw_rtn[j]))
+                            .collect()
+                    })
+                    .collect(),
+            })
+            .collect::<Vec<_>>(),
+        &a.results
+            .iter()
+            .flat_map(|r| r.manoeuvres.iter().map(|m| (m.start_s, m.stop_s)))
+            .collect::<Vec<_>>(),
+        path,
+    )
+}
+
+/// Writes the analysis folder as one set (see [`OutputDir::write`]).
+pub fn write(dir: &OutputDir, a: &AnalysisRecord) -> Result<(), OutputError> {
+    let paths = OUTPUTS.map(|n| dir.file(n));
+    // Manoeuvre numbering across arcs.
+    let mut offsets = Vec::with_capacity(a.results.len());
+    let mut count = 0;
+    for r in a.results {
+        offsets.push(count);
+        count += r.manoeuvres.len();
+    }
+    let hist: Vec<CurvatureHistory> = a.results.iter().map(|r| r.curvature.clone()).collect();
+    let accel = accel_svg(a, &paths[3])?;
+    let curvature = plot::curvature_svg(&hist, &paths[4])?;
+    let json = serde_json::to_string_pretty(&report_json(a)).expect("JSON of plain data") + "\n";
+    let origin = a.arcs[0].origin;
+    let (r, o, h) = (a.results, &offsets, &hist);
+    let (p0, p1) = (&paths[0], &paths[1]);
+    let text = |k: usize, t: String| crate::output::text_file(&paths[k], t).1;
+    let files: Vec<(&str, Filler<'_>)> = vec![
+        (
+            OUTPUTS[0],
+            Box::new(move |f| tables::write_accel(f, r, o, p0)),
+        ),
+        (
+            OUTPUTS[1],
+            Box::new(move |f| tables::write_curvature(f, h, origin, p1)),
+        ),
+        (OUTPUTS[2], text(2, json)),
+        (OUTPUTS[3], text(3, accel)),
+        (OUTPUTS[4], text(4, curvature)),
+    ];
+    dir.write(files)
+}
