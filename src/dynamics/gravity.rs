@@ -1,16 +1,24 @@
-//! Earth gravity: two-body, zonal harmonics J2..J6, and the EGM2008 field to degree and
-//! order 8.
+//! Earth gravity: two-body, zonal harmonics, and spherical-harmonic fields (the typed-in
+//! EGM2008 to degree and order 8, the built-in JGM-3 to 70, or a field read from a file).
 //!
-//! Harmonics are evaluated with the Cunningham recursion for the V_nm, W_nm functions
-//! (Montenbruck & Gill, *Satellite Orbits*, 2000, sec. 3.2.4-3.2.5, eqs. 3.30-3.33), which is
-//! stable at these degrees; the normalised EGM2008 coefficients are de-normalised once with
-//! N_nm = sqrt((2 - d_m0)(2n+1)(n-m)!/(n+m)!).
+//! Three evaluators, each where it serves best:
+//! - [`harmonic_acceleration`]: the un-normalised Cunningham recursion for the V_nm, W_nm
+//!   functions (Montenbruck & Gill, *Satellite Orbits*, 2000, sec. 3.2.4-3.2.5, eqs.
+//!   3.30-3.33). Exact enough to degree 8 (the typed-in EGM2008, whose results it keeps bit for
+//!   bit), but its V_nm grow like (2m-1)!! and its de-normalised C_nm shrink like 1/(n+m)!, so
+//!   it loses digits and then overflows at high degree; it is limited to [`MAX_DEGREE`].
+//! - [`SphericalHarmonics`]: the same recursion on fully normalised V_nm, W_nm, stable to
+//!   [`MAX_EVALUATED_DEGREE`] (every file field and JGM-3).
+//! - [`zonal_acceleration`]: columns m = 0 and 1 of the Cunningham recursion only, for the
+//!   zonal models [`Zonal`] (`j2`, `zonal:N`): no tesseral recursion and no Earth rotation.
 
+use std::cell::RefCell;
 use std::sync::Mutex;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
 
+use super::field_file::GravityField;
 use super::{ForceModel, MU_EARTH, R_EARTH, StateContext};
 use crate::frames::EarthRotation;
 
@@ -62,10 +70,21 @@ pub const EGM2008: [(usize, usize, f64, f64); 42] = [
     (8, 8, -0.124022771917136e-06, 0.120551889384997e-06),
 ];
 
-/// Largest degree kappa carries.
+/// Largest degree of the typed-in EGM2008 field and of the un-normalised
+/// [`harmonic_acceleration`] (whose work arrays are fixed at this size).
 pub const MAX_DEGREE: usize = 8;
 
-/// The de-normalisation factor N_nm.
+/// Largest degree [`SphericalHarmonics`] evaluates (`field:N` with a file of higher degree
+/// stops here). The normalised recursion neither overflows nor loses digits at any degree;
+/// its one weakness is underflow of the sectorial V_bar_mm ~ cos^m(phi) below 1e-308, which
+/// Holmes & Featherstone (2002, J. Geodesy 76, 279-299) rescale away for degrees in the
+/// thousands. Up to degree 360 it happens only within 8 deg of the poles, where the terms it
+/// drops are smaller than 1e-100 of the field. Degree 360 resolves 55 km on the ground, far
+/// finer than any orbit kappa analyses feels.
+pub const MAX_EVALUATED_DEGREE: usize = 360;
+
+/// The de-normalisation factor N_nm = sqrt((2 - d_m0)(2n+1)(n-m)!/(n+m)!), C_nm = N_nm C_bar_nm
+/// (Montenbruck & Gill eq. 3.39). Underflows beyond n + m = 170.
 pub fn normalisation(n: usize, m: usize) -> f64 {
     let mut ratio = 1.0; // (n-m)! / (n+m)!
     for k in (n - m + 1)..=(n + m) {
@@ -75,7 +94,8 @@ pub fn normalisation(n: usize, m: usize) -> f64 {
     (delta * (2 * n + 1) as f64 * ratio).sqrt()
 }
 
-/// Un-normalised C, S to degree `nmax` and order `mmax`, indexed [n][m].
+/// Un-normalised C, S to degree `nmax` and order `mmax` (both at most [`MAX_DEGREE`]),
+/// indexed [n][m].
 #[derive(Debug, Clone)]
 pub struct Coefficients {
     pub c: Vec<Vec<f64>>,
@@ -90,6 +110,27 @@ impl Coefficients {
         let mut c = vec![vec![0.0; MAX_DEGREE + 2]; MAX_DEGREE + 2];
         let mut s = c.clone();
         for &(n, m, cn, sn) in &EGM2008 {
+            if n <= nmax && m <= mmax {
+                let f = normalisation(n, m);
+                c[n][m] = cn * f;
+                s[n][m] = sn * f;
+            }
+        }
+        Coefficients { c, s, nmax, mmax }
+    }
+
+    /// A field's coefficients, de-normalised, truncated at degree `nmax` and order `mmax`.
+    ///
+    /// # Panics
+    /// If `nmax` exceeds [`MAX_DEGREE`] or `mmax` exceeds `nmax`.
+    pub fn from_field(field: &GravityField, nmax: usize, mmax: usize) -> Coefficients {
+        assert!(
+            nmax <= MAX_DEGREE && mmax <= nmax,
+            "degree {nmax}, order {mmax}"
+        );
+        let mut c = vec![vec![0.0; MAX_DEGREE + 2]; MAX_DEGREE + 2];
+        let mut s = c.clone();
+        for (n, m, cn, sn) in field.terms() {
             if n <= nmax && m <= mmax {
                 let f = normalisation(n, m);
                 c[n][m] = cn * f;
@@ -161,6 +202,363 @@ pub fn harmonic_acceleration(
     Vector3::new(ax, ay, az) * (mu / (radius * radius))
 }
 
+/// Acceleration of the zonal harmonics n = 2..`c_n0.len() - 1` (un-normalised C_n0 indexed by
+/// n; entries 0 and 1 unused) at `r` in a frame whose z axis is the field's pole: columns
+/// m = 0 and 1 of the Cunningham recursion (Montenbruck & Gill eqs. 3.30-3.33), the only ones
+/// a zonal term reads, generated row by row without storage. The operations are those of
+/// [`harmonic_acceleration`] with `mmax = 0`, in the same order, so the two agree bit for bit
+/// (tested). The un-normalised zonal recursion is stable at any degree: V_n0 is
+/// (R/r)^(n+1) P_n, bounded by 1, and V_n1, W_n1 by n + 1.
+pub fn zonal_acceleration(c_n0: &[f64], r: &Vector3<f64>, mu: f64, radius: f64) -> Vector3<f64> {
+    let nmax = c_n0.len().saturating_sub(1);
+    let r2 = r.norm_squared();
+    let rho = radius * radius / r2;
+    let (x0, y0, z0) = (radius * r.x / r2, radius * r.y / r2, radius * r.z / r2);
+    let v00 = radius / r2.sqrt();
+    let w00 = 0.0;
+    // Rows k - 2 and k - 1 of column 0 (V) and column 1 (V, W).
+    let mut v0 = [v00, 1.0 * z0 * v00];
+    let v11 = 1.0 * (x0 * v00 - y0 * w00);
+    let w11 = 1.0 * (x0 * w00 + y0 * v00);
+    let mut v1 = [v11, 3.0 * z0 * v11];
+    let mut w1 = [w11, 3.0 * z0 * w11];
+    let (mut ax, mut ay, mut az) = (0.0, 0.0, 0.0);
+    for k in 2..=nmax + 1 {
+        let a = (2 * k - 1) as f64 / k as f64;
+        let b = (k - 1) as f64 / k as f64;
+        let v0k = a * z0 * v0[1] - b * rho * v0[0];
+        // Column 1, row k: row 2 is the start (3 z0 V_11), held in v1[1]; rows from 3 recur.
+        let (v1k, w1k) = if k == 2 {
+            (v1[1], w1[1])
+        } else {
+            let a = (2 * k - 1) as f64 / (k - 1) as f64;
+            let b = k as f64 / (k - 1) as f64;
+            let v = a * z0 * v1[1] - b * rho * v1[0];
+            let w = a * z0 * w1[1] - b * rho * w1[0];
+            v1 = [v1[1], v];
+            w1 = [w1[1], w];
+            (v, w)
+        };
+        v0 = [v0[1], v0k];
+        let n = k - 1;
+        if n >= 2 {
+            let c = c_n0[n];
+            ax -= c * v1k;
+            ay -= c * w1k;
+            az -= (n + 1) as f64 * c * v0k;
+        }
+    }
+    Vector3::new(ax, ay, az) * (mu / (radius * radius))
+}
+
+/// The potential energy per unit mass of the zonal harmonics n = 2.. (as in
+/// [`zonal_acceleration`]), km^2/s^2: Phi = -(mu/R) sum_n C_n0 V_n0, so that a = -grad Phi.
+pub fn zonal_potential(c_n0: &[f64], r: &Vector3<f64>, mu: f64, radius: f64) -> f64 {
+    let r2 = r.norm_squared();
+    let rho = radius * radius / r2;
+    let z0 = radius * r.z / r2;
+    let mut v = [radius / r2.sqrt(), 0.0];
+    v[1] = z0 * v[0];
+    let mut u = 0.0;
+    for n in 2..c_n0.len() {
+        let a = (2 * n - 1) as f64 / n as f64;
+        let b = (n - 1) as f64 / n as f64;
+        let vn = a * z0 * v[1] - b * rho * v[0];
+        v = [v[1], vn];
+        u += c_n0[n] * vn;
+    }
+    -mu / radius * u
+}
+
+/// One coefficient of [`SphericalHarmonics`] with the factors of its acceleration terms
+/// folded in (one cache line per term).
+#[derive(Debug, Clone, Copy, Default)]
+struct Term {
+    /// C_bar, S_bar times the factor of the V_(n+1, m+1) terms.
+    cu: f64,
+    su: f64,
+    /// C_bar, S_bar times the factor of the V_(n+1, m-1) terms (0 for m = 0).
+    cd: f64,
+    sd: f64,
+    /// C_bar, S_bar times the factor of the V_(n+1, m) term (z).
+    cz: f64,
+    sz: f64,
+    /// C_bar, S_bar (the potential).
+    c: f64,
+    s: f64,
+}
+
+thread_local! {
+    /// Work space of [`SphericalHarmonics`]: three columns of V and W, grown once per thread
+    /// to the largest degree met, so that an evaluation allocates nothing.
+    static SCRATCH: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A spherical-harmonic field truncated at a degree and order, evaluated with the Cunningham
+/// recursion on fully normalised functions.
+///
+/// With V_bar_nm + i W_bar_nm = (R/r)^(n+1) P_bar_nm(sin phi) e^(i m lambda) (P_bar fully
+/// normalised, P_bar = P / N_nm with N_nm of [`normalisation`]), the recursions of Montenbruck &
+/// Gill eqs. 3.30-3.31 become
+///
+/// ```text
+/// V_bar_mm       = f_m (x0 V_bar_m-1,m-1 - y0 W_bar_m-1,m-1),  f_1 = sqrt 3, f_m = sqrt((2m+1)/(2m))
+/// V_bar_m+1,m    = sqrt(2m+3) z0 V_bar_mm
+/// V_bar_nm       = a_nm z0 V_bar_n-1,m - b_nm rho V_bar_n-2,m
+///   a_nm = sqrt((2n-1)(2n+1) / ((n-m)(n+m)))
+///   b_nm = sqrt((2n+1)(n+m-1)(n-m-1) / ((2n-3)(n+m)(n-m)))
+/// ```
+///
+/// (x0, y0, z0) = R r / r^2, rho = R^2 / r^2; the W_bar likewise. These are the standard
+/// normalised column recursions (Holmes & Featherstone 2002, J. Geodesy 76, eqs. 11-13, there
+/// for P_bar alone); every V_bar stays within [0, sqrt(2(2n+1))] times (R/r)^(n+1), so nothing
+/// overflows and no digits are lost to de-normalisation. The acceleration, eq. 3.33 with
+/// C_nm V_n+1,k = C_bar_nm V_bar_n+1,k N_nm / N_n+1,k:
+///
+/// ```text
+/// m = 0: ax = -g C_bar V_bar_n+1,1,  ay = -g C_bar W_bar_n+1,1,   g = sqrt((2n+1)(n+1)(n+2) / (2(2n+3)))
+/// m > 0: ax = -u (C_bar V_bar_n+1,m+1 + S_bar W_bar_n+1,m+1) + d (C_bar V_bar_n+1,m-1 + S_bar W_bar_n+1,m-1)
+///        ay =  u (S_bar V_bar_n+1,m+1 - C_bar W_bar_n+1,m+1) + d (S_bar V_bar_n+1,m-1 - C_bar W_bar_n+1,m-1)
+///   u = sqrt((2n+1)(n+m+1)(n+m+2) / (2n+3)) / 2,  d = sqrt(k (2n+1)(n-m+1)(n-m+2) / (2n+3)) / 2, k = 2 if m = 1 else 1
+/// all m: az = -z (C_bar V_bar_n+1,m + S_bar W_bar_n+1,m),  z = sqrt((2n+1)(n+m+1)(n-m+1) / (2n+3))
+/// ```
+///
+/// times GM / R^2. Columns are generated in order m = 0, 1, ..., order + 1 and order m's terms
+/// are summed once column m + 1 exists, so only three columns are kept (O(degree) work space,
+/// per thread). Cost: about 20 floating-point operations per (n, m), no square roots, no
+/// trigonometry, no division but one.
+///
+/// **GM and R.** The harmonics use the field's own GM and R, to which its C_bar, S_bar refer.
+/// kappa's central term is always [`TwoBody`] with [`MU_EARTH`] (one central term for every
+/// model list, so that runs with different fields differ only by their harmonics). For a field
+/// whose GM differs from MU_EARTH, the sum MU_EARTH/r + harmonics(GM_file, R_file) is the
+/// file's field with its C_bar_nm scaled by GM_file / MU_EARTH; the readers admit a GM within
+/// 1e-5 of the Earth's (published fields are within 3e-8), so the harmonics differ from the
+/// file's intent by less than 1e-5 relative (3e-13 km/s^2 on J2 in LEO for the published
+/// GMs), against 2.4e-10 km/s^2 if the central term took the file's GM instead.
+#[derive(Debug, Clone)]
+pub struct SphericalHarmonics {
+    degree: usize,
+    order: usize,
+    gm_km3_s2: f64,
+    radius_km: f64,
+    /// f_k of the sectorial step, k = 0..=order + 1 (entry 0 unused).
+    diag: Vec<f64>,
+    /// sqrt(2k + 3), k = 0..=order + 1.
+    sub: Vec<f64>,
+    /// (a_nk, b_nk) for k = 0..=order + 1, n = k + 2..=degree + 1; column k from rec_start[k].
+    rec: Vec<(f64, f64)>,
+    rec_start: Vec<usize>,
+    /// Terms for m = 0..=order, n = m..=degree; column m from term_start[m].
+    terms: Vec<Term>,
+    term_start: Vec<usize>,
+}
+
+impl SphericalHarmonics {
+    /// `field` truncated at `degree` and `order`.
+    ///
+    /// # Panics
+    /// If `degree` exceeds the field's degree or [`MAX_EVALUATED_DEGREE`], or `order` exceeds
+    /// `degree` (the model parser checks these first).
+    pub fn new(field: &GravityField, degree: usize, order: usize) -> SphericalHarmonics {
+        assert!(
+            degree <= field.degree() && degree <= MAX_EVALUATED_DEGREE && order <= degree,
+            "degree {degree}, order {order} of a field of degree {}",
+            field.degree()
+        );
+        let sqrt = |x: f64| x.sqrt();
+        let top = degree + 1;
+        let kmax = order + 1;
+        let mut diag = vec![0.0; kmax + 1];
+        let mut sub = vec![0.0; kmax + 1];
+        let mut rec = Vec::new();
+        let mut rec_start = Vec::with_capacity(kmax + 1);
+        for k in 0..=kmax {
+            let kf = k as f64;
+            diag[k] = match k {
+                0 => 0.0,
+                1 => sqrt(3.0),
+                _ => sqrt((2.0 * kf + 1.0) / (2.0 * kf)),
+            };
+            sub[k] = sqrt(2.0 * kf + 3.0);
+            rec_start.push(rec.len());
+            for n in k + 2..=top {
+                let (nf, kf) = (n as f64, k as f64);
+                let a = sqrt((2.0 * nf - 1.0) * (2.0 * nf + 1.0) / ((nf - kf) * (nf + kf)));
+                let b = sqrt(
+                    (2.0 * nf + 1.0) * (nf + kf - 1.0) * (nf - kf - 1.0)
+                        / ((2.0 * nf - 3.0) * (nf + kf) * (nf - kf)),
+                );
+                rec.push((a, b));
+            }
+        }
+        let mut terms = Vec::new();
+        let mut term_start = Vec::with_capacity(order + 1);
+        for m in 0..=order {
+            term_start.push(terms.len());
+            for n in m..=degree {
+                let (c, s) = if n >= 2 {
+                    (field.c(n, m), field.s(n, m))
+                } else {
+                    (0.0, 0.0)
+                };
+                let (nf, mf) = (n as f64, m as f64);
+                let q = (2.0 * nf + 1.0) / (2.0 * nf + 3.0);
+                let z = sqrt(q * (nf + mf + 1.0) * (nf - mf + 1.0));
+                let (up, down) = if m == 0 {
+                    (sqrt(q * (nf + 1.0) * (nf + 2.0) / 2.0), 0.0)
+                } else {
+                    let k = if m == 1 { 2.0 } else { 1.0 };
+                    (
+                        0.5 * sqrt(q * (nf + mf + 1.0) * (nf + mf + 2.0)),
+                        0.5 * sqrt(k * q * (nf - mf + 1.0) * (nf - mf + 2.0)),
+                    )
+                };
+                terms.push(Term {
+                    cu: c * up,
+                    su: s * up,
+                    cd: c * down,
+                    sd: s * down,
+                    cz: c * z,
+                    sz: s * z,
+                    c,
+                    s,
+                });
+            }
+        }
+        SphericalHarmonics {
+            degree,
+            order,
+            gm_km3_s2: field.gm_km3_s2(),
+            radius_km: field.radius_km(),
+            diag,
+            sub,
+            rec,
+            rec_start,
+            terms,
+            term_start,
+        }
+    }
+
+    /// The degree.
+    pub fn degree(&self) -> usize {
+        self.degree
+    }
+
+    /// The order.
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// The acceleration of the harmonics n = 2..=degree (without the central term), km/s^2, at
+    /// `r` (km) in the field's body-fixed frame.
+    pub fn acceleration(&self, r: &Vector3<f64>) -> Vector3<f64> {
+        self.with_scratch(|s| self.evaluate::<false>(r, s).0)
+    }
+
+    /// The potential energy per unit mass of the harmonics n = 2..=degree, km^2/s^2, at `r`
+    /// (km, body-fixed): Phi = -(GM/R) sum (C_bar V_bar_nm + S_bar W_bar_nm), so that the
+    /// [`acceleration`](Self::acceleration) is -grad Phi (the geodesists' U is -Phi).
+    pub fn potential(&self, r: &Vector3<f64>) -> f64 {
+        self.with_scratch(|s| self.evaluate::<true>(r, s).1)
+    }
+
+    /// Acceleration and potential together.
+    pub fn acceleration_and_potential(&self, r: &Vector3<f64>) -> (Vector3<f64>, f64) {
+        self.with_scratch(|s| self.evaluate::<true>(r, s))
+    }
+
+    fn with_scratch<T>(&self, f: impl FnOnce(&mut [f64]) -> T) -> T {
+        let len = 6 * (self.degree + 2);
+        SCRATCH.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut v) => {
+                if v.len() < len {
+                    v.resize(len, 0.0);
+                }
+                f(&mut v[..len])
+            }
+            // Re-entered on this thread (not done by kappa): a private work space.
+            Err(_) => f(&mut vec![0.0; len]),
+        })
+    }
+
+    fn evaluate<const POTENTIAL: bool>(
+        &self,
+        r: &Vector3<f64>,
+        scratch: &mut [f64],
+    ) -> (Vector3<f64>, f64) {
+        let top = self.degree + 1;
+        let rows = top + 1;
+        let (v, w) = scratch.split_at_mut(3 * rows);
+        let re = self.radius_km;
+        let r2 = r.norm_squared();
+        let rho = re * re / r2;
+        let (x0, y0, z0) = (re * r.x / r2, re * r.y / r2, re * r.z / r2);
+        let (mut sv, mut sw) = (re / r2.sqrt(), 0.0);
+        let (mut ax, mut ay, mut az, mut u) = (0.0, 0.0, 0.0, 0.0);
+        for k in 0..=self.order + 1 {
+            if k > 0 {
+                let f = self.diag[k];
+                (sv, sw) = (f * (x0 * sv - y0 * sw), f * (x0 * sw + y0 * sv));
+            }
+            let base = (k % 3) * rows;
+            {
+                let cv = &mut v[base..base + rows];
+                let cw = &mut w[base..base + rows];
+                cv[k] = sv;
+                cw[k] = sw;
+                if k < top {
+                    let f = self.sub[k] * z0;
+                    cv[k + 1] = f * sv;
+                    cw[k + 1] = f * sw;
+                }
+                let rec = &self.rec[self.rec_start[k]..];
+                for (n, &(a, b)) in (k + 2..=top).zip(rec) {
+                    let (az0, brho) = (a * z0, b * rho);
+                    cv[n] = az0 * cv[n - 1] - brho * cv[n - 2];
+                    cw[n] = az0 * cw[n - 1] - brho * cw[n - 2];
+                }
+            }
+            if k == 0 {
+                continue;
+            }
+            // Order m = k - 1: columns m - 1, m, m + 1 are in the ring.
+            let m = k - 1;
+            let col = |j: usize| (j % 3) * rows;
+            let (c0, c1) = (col(m), col(k));
+            let terms = &self.terms[self.term_start[m]..];
+            let first = m.max(2);
+            if m == 0 {
+                for n in first..=self.degree {
+                    let t = &terms[n - m];
+                    ax -= t.cu * v[c1 + n + 1];
+                    ay -= t.cu * w[c1 + n + 1];
+                    az -= t.cz * v[c0 + n + 1];
+                    if POTENTIAL {
+                        u += t.c * v[c0 + n];
+                    }
+                }
+            } else {
+                let cm = col(m - 1);
+                for n in first..=self.degree {
+                    let t = &terms[n - m];
+                    let (vm, wm) = (v[cm + n + 1], w[cm + n + 1]);
+                    let (v0, w0) = (v[c0 + n + 1], w[c0 + n + 1]);
+                    let (vp, wp) = (v[c1 + n + 1], w[c1 + n + 1]);
+                    ax += t.cd * vm + t.sd * wm - t.cu * vp - t.su * wp;
+                    ay += t.sd * vm - t.cd * wm + t.su * vp - t.cu * wp;
+                    az -= t.cz * v0 + t.sz * w0;
+                    if POTENTIAL {
+                        u += t.c * v[c0 + n] + t.s * w[c0 + n];
+                    }
+                }
+            }
+        }
+        let g = self.gm_km3_s2 / (re * re);
+        (Vector3::new(ax, ay, az) * g, -self.gm_km3_s2 / re * u)
+    }
+}
+
 /// Point-mass gravity a = -mu r / |r|^3.
 #[derive(Debug, Clone, Copy)]
 pub struct TwoBody {
@@ -186,27 +584,59 @@ impl ForceModel for TwoBody {
     }
 }
 
-/// Zonal harmonics J2..Jn of EGM2008 about the inertial z axis (the Earth's pole, ignoring
+/// Zonal harmonics J2..Jn about the inertial z axis (the Earth's pole, ignoring
 /// precession-nutation: the pole of date and the EME2000 z differ by < 0.1 deg over decades,
-/// which tilts the J2 force by as much; use [`Field`] when that matters).
+/// which tilts the J2 force by as much; use [`Field`] when that matters). Evaluated by
+/// [`zonal_acceleration`]: no Earth rotation and no tesseral recursion.
 #[derive(Debug, Clone)]
 pub struct Zonal {
     pub degree: usize,
-    coef: Coefficients,
+    /// Un-normalised C_n0, n = 0..=degree (0 and 1 unused).
+    c_n0: Vec<f64>,
+    gm_km3_s2: f64,
+    radius_km: f64,
 }
 
 impl Zonal {
-    /// J2 to J`degree` (2..=6).
+    /// J2 to J`degree` (2..=6) of the typed-in EGM2008, with [`MU_EARTH`] and [`R_EARTH`].
     pub fn new(degree: usize) -> Zonal {
+        let coef = Coefficients::egm2008(degree, 0);
         Zonal {
             degree,
-            coef: Coefficients::egm2008(degree, 0),
+            c_n0: (0..=degree).map(|n| coef.c[n][0]).collect(),
+            gm_km3_s2: MU_EARTH,
+            radius_km: R_EARTH,
+        }
+    }
+
+    /// J2 to J`degree` of `field`, with the field's GM and R (see [`SphericalHarmonics`] on
+    /// GM).
+    ///
+    /// # Panics
+    /// If `degree` is below 2 or above the field's degree.
+    pub fn from_field(field: &GravityField, degree: usize) -> Zonal {
+        assert!(
+            (2..=field.degree()).contains(&degree),
+            "zonal degree {degree}"
+        );
+        Zonal {
+            degree,
+            c_n0: (0..=degree)
+                .map(|n| field.c(n, 0) * normalisation(n, 0))
+                .collect(),
+            gm_km3_s2: field.gm_km3_s2(),
+            radius_km: field.radius_km(),
         }
     }
 
     /// J_n of the model.
     pub fn j(&self, n: usize) -> f64 {
-        self.coef.j(n)
+        -self.c_n0[n]
+    }
+
+    /// The potential energy per unit mass of the zonal terms at `ctx`, km^2/s^2 (a = -grad Phi).
+    pub fn potential(&self, ctx: &StateContext) -> f64 {
+        zonal_potential(&self.c_n0, &ctx.r, self.gm_km3_s2, self.radius_km)
     }
 }
 
@@ -220,7 +650,7 @@ impl ForceModel for Zonal {
     }
 
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
-        harmonic_acceleration(&self.coef, &ctx.r, MU_EARTH, R_EARTH)
+        zonal_acceleration(&self.c_n0, &ctx.r, self.gm_km3_s2, self.radius_km)
     }
 }
 
@@ -233,24 +663,70 @@ struct RotationCache {
     rotation: EarthRotation,
 }
 
-/// The EGM2008 field to degree and order `degree` (2..=8) without its central term, evaluated
-/// in the Earth-fixed frame (ITRS with UT1 = UTC and no polar motion: simulated and analysed
-/// data use the same convention) and rotated to the GCRF.
+/// A spherical-harmonic field to degree and order `degree` without its central term,
+/// evaluated in the Earth-fixed frame (ITRS with UT1 = UTC and no polar motion: simulated and
+/// analysed data use the same convention) and rotated to the GCRF.
+///
+/// [`Field::new`] (degree 2..=8) is the typed-in EGM2008 with the un-normalised
+/// [`harmonic_acceleration`], as in earlier versions of kappa, bit for bit; [`Field::from_field`]
+/// is any [`GravityField`] with [`SphericalHarmonics`]. The two evaluators agree to 1e-15
+/// relative on the same coefficients (test `normalised_recursion_matches_cunningham`).
 #[derive(Debug)]
 pub struct Field {
     pub degree: usize,
-    coef: Coefficients,
+    /// The field's name, for reports.
+    field_name: String,
+    harmonics: SphericalHarmonics,
+    /// The un-normalised coefficients, when the Cunningham evaluator is used.
+    cunningham: Option<Coefficients>,
     cache: Mutex<Option<RotationCache>>,
 }
 
 impl Field {
-    /// Degree and order `degree`.
+    /// The typed-in EGM2008 to degree and order `degree` (2..=8).
     pub fn new(degree: usize) -> Field {
+        let egm = GravityField::egm2008();
         Field {
             degree,
-            coef: Coefficients::egm2008(degree, degree),
+            field_name: egm.name().into(),
+            harmonics: SphericalHarmonics::new(&egm, degree, degree),
+            cunningham: Some(Coefficients::egm2008(degree, degree)),
             cache: Mutex::new(None),
         }
+    }
+
+    /// `field` to degree and order `degree`, with the field's GM and R.
+    ///
+    /// # Panics
+    /// If `degree` exceeds the field's degree or [`MAX_EVALUATED_DEGREE`].
+    pub fn from_field(field: &GravityField, degree: usize) -> Field {
+        Field {
+            degree,
+            field_name: field.name().into(),
+            harmonics: SphericalHarmonics::new(field, degree, degree.min(field.order())),
+            cunningham: None,
+            cache: Mutex::new(None),
+        }
+    }
+
+    /// The name of the field (`EGM2008 (degree 8, typed in)`, `JGM-3`, a file's model name).
+    pub fn field_name(&self) -> &str {
+        &self.field_name
+    }
+
+    /// The acceleration at `r` (km) in the Earth-fixed frame, km/s^2, Earth-fixed.
+    pub fn acceleration_fixed(&self, r: &Vector3<f64>) -> Vector3<f64> {
+        match &self.cunningham {
+            Some(coef) => harmonic_acceleration(coef, r, MU_EARTH, R_EARTH),
+            None => self.harmonics.acceleration(r),
+        }
+    }
+
+    /// The potential energy per unit mass of the harmonics at `ctx`, km^2/s^2 (a = -grad Phi;
+    /// the central term is [`TwoBody`]'s, -mu/r).
+    pub fn potential(&self, ctx: &StateContext) -> f64 {
+        let m = self.rotation(ctx.epoch).itrs_to_gcrs();
+        self.harmonics.potential(&(m.transpose() * ctx.r))
     }
 
     fn rotation(&self, epoch: Epoch) -> EarthRotation {
@@ -285,7 +761,7 @@ impl ForceModel for Field {
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
         let m = self.rotation(ctx.epoch).itrs_to_gcrs();
         let r_fixed = m.transpose() * ctx.r;
-        m * harmonic_acceleration(&self.coef, &r_fixed, MU_EARTH, R_EARTH)
+        m * self.acceleration_fixed(&r_fixed)
     }
 }
 
@@ -323,6 +799,66 @@ mod tests {
         // EGM2008 tide-free: J2 = -sqrt(5) C20 = 1.0826261738522e-3 (THEORY's 1.08262668e-3 is
         // the zero-tide value; the 5e-10 difference is the permanent tide).
         assert!((z.j(2) - 1.082_626_173_852_2e-3).abs() < 1e-15);
+    }
+
+    fn sample_points() -> Vec<Vector3<f64>> {
+        vec![
+            Vector3::new(5000.0, 3000.0, 4000.0),
+            Vector3::new(-6678.0, 10.0, -1.0),
+            Vector3::new(0.3, -0.2, 7000.0),
+            Vector3::new(-26_000.0, 12_000.0, -9_000.0),
+            Vector3::new(4000.0, -5200.0, 2500.0),
+        ]
+    }
+
+    #[test]
+    fn zonal_path_is_bit_identical_to_the_full_recursion() {
+        // The zonal models of earlier versions ran harmonic_acceleration with mmax = 0; the
+        // dedicated path does the same operations in the same order on columns 0 and 1.
+        for degree in 2..=MAX_DEGREE {
+            let coef = Coefficients::egm2008(degree, 0);
+            let z = Zonal::new(degree);
+            for r in sample_points() {
+                let a = z.acceleration(&ctx(r));
+                let b = harmonic_acceleration(&coef, &r, MU_EARTH, R_EARTH);
+                for k in 0..3 {
+                    assert_eq!(a[k].to_bits(), b[k].to_bits(), "degree {degree}, {r}");
+                }
+            }
+        }
+        // The typed-in field:N keeps harmonic_acceleration on EGM2008 (bit for bit by
+        // construction); its normalised evaluator serves the potential only.
+        let f = Field::new(8);
+        let r = Vector3::new(5000.0, 3000.0, 4000.0);
+        let b = harmonic_acceleration(&Coefficients::egm2008(8, 8), &r, MU_EARTH, R_EARTH);
+        assert_eq!(f.acceleration_fixed(&r), b);
+    }
+
+    #[test]
+    fn zonal_path_is_stable_at_degree_70() {
+        // JGM-3's zonals to degree 70 by the un-normalised zonal path and by the normalised
+        // evaluator on the zonal-only field: both are stable recursions, rounding apart
+        // (1e-15 of |a|).
+        let jgm3 = GravityField::jgm3();
+        let zonal_terms: Vec<_> = jgm3.terms().filter(|t| t.1 == 0).collect();
+        let zonal_field = GravityField::from_terms(
+            "zonal",
+            jgm3.gm_km3_s2(),
+            jgm3.radius_km(),
+            70,
+            &zonal_terms,
+        );
+        let h = SphericalHarmonics::new(&zonal_field, 70, 70);
+        let z = Zonal::from_field(jgm3, 70);
+        for r in sample_points() {
+            let (a, b) = (z.acceleration(&ctx(r)), h.acceleration(&r));
+            assert!((a - b).norm() <= 1e-15 * b.norm(), "{a} vs {b} at {r}");
+            // The potential to 1e-15 of the J2 term's size, mu J2 / r (the sum itself can be
+            // much smaller where P_2 crosses zero).
+            let (pa, pb) = (z.potential(&ctx(r)), h.potential(&r));
+            let scale = MU_EARTH * z.j(2) / r.norm();
+            assert!((pa - pb).abs() <= 1e-15 * scale, "{pa} vs {pb} at {r}");
+        }
     }
 
     #[test]

@@ -6,13 +6,15 @@
 //! optionally its partial derivatives (the reference-orbit fit needs them; the default is a
 //! central finite difference). A [`Dynamics`] is a sum of models.
 //!
-//! Models: [`gravity::TwoBody`], [`gravity::Zonal`] (J2..J6), [`gravity::Field`] (EGM2008 to
-//! degree and order 8, evaluated in the Earth-fixed frame), [`bodies::ThirdBody`] (Sun, Moon,
+//! Models: [`gravity::TwoBody`], [`gravity::Zonal`] (J2..Jn), [`gravity::Field`] (EGM2008 to
+//! degree and order 8, JGM-3 to 70, or a [`GravityField`] read from a GMAT `.cof` or ICGEM
+//! `.gfc` file, evaluated in the Earth-fixed frame), [`bodies::ThirdBody`] (Sun, Moon,
 //! analytical ephemerides), [`nongrav::Srp`] (cannonball with conical or cylindrical shadow),
 //! [`nongrav::Drag`] (exponential atmosphere rotating with the Earth), [`nongrav::Thrust`]
 //! (constant or piecewise, RTN or VNC, with mass flow) and [`nongrav::ConstantAccel`].
 
 pub mod bodies;
+pub mod field_file;
 pub mod gravity;
 pub mod kepler;
 pub mod local;
@@ -21,6 +23,8 @@ pub mod special;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
+
+pub use field_file::GravityField;
 
 /// Earth's gravitational parameter, km^3/s^2 (EGM2008: 3.986004415e14 m^3/s^2; Pavlis et al.
 /// 2012). The same value is used by every Earth model so that the field is consistent.
@@ -198,7 +202,9 @@ impl Dynamics {
 
 /// Errors of a model specification (`--model` text or a scenario's model list).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("model `{text}`: {reason}; known: two-body, j2, zonal:N (2..6), field:N (2..8), sun, moon")]
+#[error(
+    "model `{text}`: {reason}; known: two-body, j2, zonal:N (2..6), field:N (2..70, or up to the degree of the gravity file in use), sun, moon"
+)]
 pub struct ModelSpecError {
     pub text: String,
     pub reason: String,
@@ -244,14 +250,31 @@ pub fn check_disjoint_models(first: &str, second: &str) -> Result<(), ModelSpecE
     Ok(())
 }
 
-/// Parses a known-model list such as `two-body`, `j2`, `zonal:6,sun,moon`, `field:8,sun,moon`.
-/// Two-body is always included; `j2` means `zonal:2`.
+/// Parses a known-model list such as `two-body`, `j2`, `zonal:6,sun,moon`, `field:8,sun,moon`
+/// with kappa's built-in fields ([`parse_gravity_models_with`] without a field).
+pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, ModelSpecError> {
+    parse_gravity_models_with(spec, None)
+}
+
+/// Parses a known-model list. Two-body ([`MU_EARTH`]) is always included; `j2` means
+/// `zonal:2`.
+///
+/// The Earth's field beyond two-body:
+/// - without `field`: `j2` and `zonal:N` (2..=6) are the typed-in EGM2008 zonals; `field:N` is
+///   the typed-in EGM2008 for N <= 8 (evaluated as in earlier versions, bit for bit) and the
+///   built-in JGM-3 ([`GravityField::jgm3`]) for 8 < N <= 70;
+/// - with `field` (a file, [`GravityField::read`]): `j2`, `zonal:N` and `field:N` all take
+///   its coefficients, GM and R, with N up to its degree (`field:N` also up to
+///   [`gravity::MAX_EVALUATED_DEGREE`]); a larger N is refused.
 ///
 /// Each force enters once: the Earth's field beyond two-body is one of `j2`, `zonal:N`,
 /// `field:N` (each holds J2), and `sun` and `moon` at most once each; a list that names a
 /// force twice (`zonal:6,zonal:6`, `j2,zonal:6`, `sun,sun`) is refused, since it would count
 /// that force twice. (`two-body` may be repeated: it is always there once.)
-pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, ModelSpecError> {
+pub fn parse_gravity_models_with(
+    spec: &str,
+    field: Option<&GravityField>,
+) -> Result<Vec<Box<dyn ForceModel>>, ModelSpecError> {
     let mut models: Vec<Box<dyn ForceModel>> = vec![Box::new(gravity::TwoBody { mu: MU_EARTH })];
     let mut seen: Vec<(&'static str, String)> = Vec::new();
     for raw in spec.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -275,7 +298,7 @@ pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, Mode
             Some((n, a)) => (n.to_string(), Some(a.to_string())),
             None => (lower.clone(), None),
         };
-        let degree = |lo: usize, hi: usize| -> Result<usize, ModelSpecError> {
+        let degree = |lo: usize, hi: usize, why: &str| -> Result<usize, ModelSpecError> {
             let a = arg
                 .as_deref()
                 .ok_or_else(|| err("needs a degree, e.g. zonal:6"))?;
@@ -283,17 +306,49 @@ pub fn parse_gravity_models(spec: &str) -> Result<Vec<Box<dyn ForceModel>>, Mode
                 .parse()
                 .map_err(|_| err("the degree must be an integer"))?;
             if !(lo..=hi).contains(&n) {
-                return Err(err(&format!("degree must be {lo}..{hi}")));
+                return Err(err(&format!("degree must be {lo}..{hi}{why}")));
             }
             Ok(n)
         };
-        match name.as_str() {
-            "two-body" | "twobody" | "kepler" => {}
-            "j2" => models.push(Box::new(gravity::Zonal::new(2))),
-            "zonal" => models.push(Box::new(gravity::Zonal::new(degree(2, 6)?))),
-            "field" => models.push(Box::new(gravity::Field::new(degree(2, 8)?))),
-            "sun" => models.push(Box::new(bodies::ThirdBody::sun())),
-            "moon" => models.push(Box::new(bodies::ThirdBody::moon())),
+        // "(the degree of JGM-3 in data/gravity/JGM3.cof)", for the refusals with a file.
+        let of_file = |f: &GravityField, limit: usize| {
+            if limit < f.degree() {
+                format!(
+                    " (kappa evaluates fields to degree {limit}; {} in {} has {})",
+                    f.name(),
+                    f.source().display(),
+                    f.degree()
+                )
+            } else {
+                format!(" (the degree of {} in {})", f.name(), f.source().display())
+            }
+        };
+        match (name.as_str(), field) {
+            ("two-body" | "twobody" | "kepler", _) => {}
+            ("j2", None) => models.push(Box::new(gravity::Zonal::new(2))),
+            ("j2", Some(f)) => models.push(Box::new(gravity::Zonal::from_field(f, 2))),
+            ("zonal", None) => models.push(Box::new(gravity::Zonal::new(degree(2, 6, "")?))),
+            ("zonal", Some(f)) => {
+                let n = degree(2, f.degree(), &of_file(f, f.degree()))?;
+                models.push(Box::new(gravity::Zonal::from_field(f, n)));
+            }
+            ("field", None) => {
+                let jgm3 = GravityField::jgm3();
+                let why = " (2..8: EGM2008 as typed in; 9..70: the built-in JGM-3)";
+                let n = degree(2, jgm3.degree(), why)?;
+                if n <= gravity::MAX_DEGREE {
+                    models.push(Box::new(gravity::Field::new(n)));
+                } else {
+                    models.push(Box::new(gravity::Field::from_field(jgm3, n)));
+                }
+            }
+            ("field", Some(f)) => {
+                let hi = f.degree().min(gravity::MAX_EVALUATED_DEGREE);
+                let n = degree(2, hi, &of_file(f, hi))?;
+                models.push(Box::new(gravity::Field::from_field(f, n)));
+            }
+            ("sun", _) => models.push(Box::new(bodies::ThirdBody::sun())),
+            ("moon", _) => models.push(Box::new(bodies::ThirdBody::moon())),
             _ => return Err(err("unknown model")),
         }
     }
