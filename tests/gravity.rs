@@ -3,6 +3,10 @@
 //! independent potential (finite differences), against the un-normalised Cunningham recursion
 //! at degree 8, and against the field's own degree variances (Parseval) at 700 km.
 
+// The Legendre functions are indexed as the equations write them (P[n][m]); the readers'
+// errors are the crate's InputError, large by design (see src/lib.rs).
+#![allow(clippy::needless_range_loop, clippy::result_large_err)]
+
 mod common;
 
 use std::path::Path;

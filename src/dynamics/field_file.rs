@@ -51,9 +51,9 @@ pub const MAX_LINE_CHARS: usize = 4096;
 
 /// The Earth's GM a field must carry, m^3/s^2 (EGM2008 / JGM-3: 3.986004415e14) ...
 pub const GM_EARTH_M3_S2: f64 = 3.986_004_415e14;
-/// ... within this relative range: published Earth fields use 3.986004405e14 to
-/// 3.9860044418e14 (GEM-T1 to WGS 84 with the atmosphere), all within 3e-8; 1e-5 also admits
-/// older fields and refuses a GM given in km^3/s^2 or another body's.
+/// ... within this relative range: published Earth fields use 3.98600436e14 (GEM-T2) to
+/// 3.986004418e14 (WGS 84, with the atmosphere), within 2e-8 of it; 1e-5 also admits older
+/// fields and refuses a GM given in km^3/s^2 or another body's.
 pub const GM_RELATIVE_RANGE: f64 = 1e-5;
 /// The Earth's reference radius, m (EGM2008 / JGM-3: 6378136.3) ...
 pub const RADIUS_EARTH_M: f64 = 6_378_136.3;
@@ -384,7 +384,7 @@ struct Builder<'a> {
     s: Vec<f64>,
     /// The line of each (n, m) seen (0: not yet).
     seen: Vec<usize>,
-    /// Degrees 0 and 1 as read (checked, then dropped): (line, n, m).
+    /// The line of each degree-0 and degree-1 term seen (checked, then dropped), packed.
     low: Vec<usize>,
 }
 
@@ -650,7 +650,7 @@ fn parse_cof(text: &str, path: &Path) -> Result<GravityField, InputError> {
     /// Columns first..=last (1-based) of an ASCII line, or "" beyond its end.
     fn slice(line: &str, first: usize, last: usize) -> &str {
         let end = last.min(line.len());
-        if first - 1 >= end {
+        if first > end {
             ""
         } else {
             &line[first - 1..end]

@@ -291,7 +291,7 @@ struct Term {
 thread_local! {
     /// Work space of [`SphericalHarmonics`]: three columns of V and W, grown once per thread
     /// to the largest degree met, so that an evaluation allocates nothing.
-    static SCRATCH: RefCell<Vec<f64>> = const { RefCell::new(Vec::new()) };
+    static SCRATCH: RefCell<Vec<[f64; 2]>> = const { RefCell::new(Vec::new()) };
 }
 
 /// A spherical-harmonic field truncated at a degree and order, evaluated with the Cunningham
@@ -310,9 +310,11 @@ thread_local! {
 /// ```
 ///
 /// (x0, y0, z0) = R r / r^2, rho = R^2 / r^2; the W_bar likewise. These are the standard
-/// normalised column recursions (Holmes & Featherstone 2002, J. Geodesy 76, eqs. 11-13, there
-/// for P_bar alone); every V_bar stays within [0, sqrt(2(2n+1))] times (R/r)^(n+1), so nothing
-/// overflows and no digits are lost to de-normalisation. The acceleration, eq. 3.33 with
+/// normalised column recursions (the "forward column" method of Holmes & Featherstone 2002,
+/// J. Geodesy 76, 279-299, there for P_bar alone) carried on the Cartesian V, W of
+/// Cunningham (1970, Celestial Mechanics 2, 207-216) as in Montenbruck & Gill; every
+/// |V_bar_nm| stays below sqrt(2(2n+1)) (R/r)^(n+1), so nothing overflows and no digits are
+/// lost to de-normalisation. The acceleration, eq. 3.33 with
 /// C_nm V_n+1,k = C_bar_nm V_bar_n+1,k N_nm / N_n+1,k:
 ///
 /// ```text
@@ -325,17 +327,19 @@ thread_local! {
 ///
 /// times GM / R^2. Columns are generated in order m = 0, 1, ..., order + 1 and order m's terms
 /// are summed once column m + 1 exists, so only three columns are kept (O(degree) work space,
-/// per thread). Cost: about 20 floating-point operations per (n, m), no square roots, no
-/// trigonometry, no division but one.
+/// per thread, grown once: an evaluation allocates nothing). Cost: about 30 floating-point
+/// operations per (n, m), no trigonometry, one square root per evaluation; 13 us at degree
+/// 70 (`cargo bench --bench gravity`).
 ///
 /// **GM and R.** The harmonics use the field's own GM and R, to which its C_bar, S_bar refer.
 /// kappa's central term is always [`TwoBody`] with [`MU_EARTH`] (one central term for every
 /// model list, so that runs with different fields differ only by their harmonics). For a field
 /// whose GM differs from MU_EARTH, the sum MU_EARTH/r + harmonics(GM_file, R_file) is the
-/// file's field with its C_bar_nm scaled by GM_file / MU_EARTH; the readers admit a GM within
-/// 1e-5 of the Earth's (published fields are within 3e-8), so the harmonics differ from the
-/// file's intent by less than 1e-5 relative (3e-13 km/s^2 on J2 in LEO for the published
-/// GMs), against 2.4e-10 km/s^2 if the central term took the file's GM instead.
+/// file's own field except for its central term, GM_file/r: in MU_EARTH's terms, the file's
+/// C_bar_nm scaled by GM_file / MU_EARTH, each harmonic exactly as the file defines it. The
+/// readers admit a GM within 1e-5 of the Earth's (published fields are within 2e-8 of
+/// MU_EARTH); a 2e-8 difference is 3e-13 km/s^2 on J2 in LEO, against 1.6e-10 km/s^2 had the
+/// central term taken the file's GM instead.
 #[derive(Debug, Clone)]
 pub struct SphericalHarmonics {
     degree: usize,
@@ -468,28 +472,27 @@ impl SphericalHarmonics {
         self.with_scratch(|s| self.evaluate::<true>(r, s))
     }
 
-    fn with_scratch<T>(&self, f: impl FnOnce(&mut [f64]) -> T) -> T {
-        let len = 6 * (self.degree + 2);
+    fn with_scratch<T>(&self, f: impl FnOnce(&mut [[f64; 2]]) -> T) -> T {
+        let len = 3 * (self.degree + 2);
         SCRATCH.with(|cell| match cell.try_borrow_mut() {
             Ok(mut v) => {
                 if v.len() < len {
-                    v.resize(len, 0.0);
+                    v.resize(len, [0.0; 2]);
                 }
                 f(&mut v[..len])
             }
             // Re-entered on this thread (not done by kappa): a private work space.
-            Err(_) => f(&mut vec![0.0; len]),
+            Err(_) => f(&mut vec![[0.0; 2]; len]),
         })
     }
 
     fn evaluate<const POTENTIAL: bool>(
         &self,
         r: &Vector3<f64>,
-        scratch: &mut [f64],
+        ring: &mut [[f64; 2]],
     ) -> (Vector3<f64>, f64) {
         let top = self.degree + 1;
         let rows = top + 1;
-        let (v, w) = scratch.split_at_mut(3 * rows);
         let re = self.radius_km;
         let r2 = r.norm_squared();
         let rho = re * re / r2;
@@ -501,55 +504,54 @@ impl SphericalHarmonics {
                 let f = self.diag[k];
                 (sv, sw) = (f * (x0 * sv - y0 * sw), f * (x0 * sw + y0 * sv));
             }
-            let base = (k % 3) * rows;
-            {
-                let cv = &mut v[base..base + rows];
-                let cw = &mut w[base..base + rows];
-                cv[k] = sv;
-                cw[k] = sw;
-                if k < top {
-                    let f = self.sub[k] * z0;
-                    cv[k + 1] = f * sv;
-                    cw[k + 1] = f * sw;
-                }
-                let rec = &self.rec[self.rec_start[k]..];
-                for (n, &(a, b)) in (k + 2..=top).zip(rec) {
+            // Column k (V, W in pairs) into its slot of the ring, from the sectorial value.
+            let col = &mut ring[(k % 3) * rows..(k % 3 + 1) * rows];
+            col[k] = [sv, sw];
+            if k < top {
+                let f = self.sub[k] * z0;
+                let (mut p1, mut p2) = ([f * sv, f * sw], [sv, sw]);
+                col[k + 1] = p1;
+                let start = self.rec_start[k];
+                let rec = &self.rec[start..start + (top - k - 1)];
+                for (slot, &(a, b)) in col[k + 2..].iter_mut().zip(rec) {
                     let (az0, brho) = (a * z0, b * rho);
-                    cv[n] = az0 * cv[n - 1] - brho * cv[n - 2];
-                    cw[n] = az0 * cw[n - 1] - brho * cw[n - 2];
+                    let next = [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]];
+                    *slot = next;
+                    (p2, p1) = (p1, next);
                 }
             }
             if k == 0 {
                 continue;
             }
-            // Order m = k - 1: columns m - 1, m, m + 1 are in the ring.
+            // Order m = k - 1, rows n = first..=degree: it reads rows n + 1 of columns m - 1,
+            // m, m + 1 (and row n of column m for the potential), all in the ring.
             let m = k - 1;
-            let col = |j: usize| (j % 3) * rows;
-            let (c0, c1) = (col(m), col(k));
-            let terms = &self.terms[self.term_start[m]..];
             let first = m.max(2);
+            if first > self.degree {
+                continue;
+            }
+            let len = self.degree + 1 - first;
+            let slot = |j: usize, row: usize| &ring[(j % 3) * rows + row..][..len];
+            let terms = &self.terms[self.term_start[m] + first - m..][..len];
+            let (own, mid, hi) = (slot(m, first), slot(m, first + 1), slot(k, first + 1));
             if m == 0 {
-                for n in first..=self.degree {
-                    let t = &terms[n - m];
-                    ax -= t.cu * v[c1 + n + 1];
-                    ay -= t.cu * w[c1 + n + 1];
-                    az -= t.cz * v[c0 + n + 1];
+                for (((t, o), v0), vp) in terms.iter().zip(own).zip(mid).zip(hi) {
+                    ax -= t.cu * vp[0];
+                    ay -= t.cu * vp[1];
+                    az -= t.cz * v0[0];
                     if POTENTIAL {
-                        u += t.c * v[c0 + n];
+                        u += t.c * o[0];
                     }
                 }
             } else {
-                let cm = col(m - 1);
-                for n in first..=self.degree {
-                    let t = &terms[n - m];
-                    let (vm, wm) = (v[cm + n + 1], w[cm + n + 1]);
-                    let (v0, w0) = (v[c0 + n + 1], w[c0 + n + 1]);
-                    let (vp, wp) = (v[c1 + n + 1], w[c1 + n + 1]);
-                    ax += t.cd * vm + t.sd * wm - t.cu * vp - t.su * wp;
-                    ay += t.sd * vm - t.cd * wm + t.su * vp - t.cu * wp;
-                    az -= t.cz * v0 + t.sz * w0;
+                let lo = slot(m - 1, first + 1);
+                let rows_of_m = terms.iter().zip(own).zip(lo).zip(mid).zip(hi);
+                for ((((t, o), vm), v0), vp) in rows_of_m {
+                    ax += t.cd * vm[0] + t.sd * vm[1] - t.cu * vp[0] - t.su * vp[1];
+                    ay += t.sd * vm[0] - t.cd * vm[1] + t.su * vp[0] - t.cu * vp[1];
+                    az -= t.cz * v0[0] + t.sz * v0[1];
                     if POTENTIAL {
-                        u += t.c * v[c0 + n] + t.s * w[c0 + n];
+                        u += t.c * o[0] + t.s * o[1];
                     }
                 }
             }
