@@ -388,7 +388,7 @@ END\n";
 /// The same as an ICGEM file written by hand: Fortran D exponents, other mantissa forms,
 /// sigmas on one line, degree 0, a free-text preamble.
 const SMALL_GFC: &str = "JGM-3 to degree and order 3, typed for kappa's tests\n\
-from lines 8-14 of data/gravity/JGM3.cof\n\
+radius here is free text before begin_of_head, no keyword (lines 8-14 of data/gravity/JGM3.cof)\n\
 \n\
 begin_of_head ==============================================\n\
 product_type              gravity_field\n\

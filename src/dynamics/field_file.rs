@@ -26,12 +26,13 @@
 //! another keyword, text beyond column 59 of a `RECOEF` line, a second `POTFIELD`.
 //!
 //! **ICGEM `.gfc`** (Barthelmes & Förste, *The ICGEM-format*, GFZ Potsdam, 2011): free text,
-//! then the header up to `end_of_head` (`begin_of_head` optional). Keywords (case-insensitive,
-//! first word of a line; other header lines are free text): `product_type` (must be
-//! `gravity_field`), `earth_gravity_constant` (m^3/s^2), `radius` (m), `max_degree` (all
-//! required), `modelname`, `norm` (`fully_normalized`, the default, or `unnormalized`),
-//! `tide_system`, `errors`, `format` (optional). Data lines `gfc n m C S [sigma...]` (4 to 8
-//! numbers); Fortran `D` exponents are accepted. Time-variable terms (`gfct`, `trnd`, `dot`,
+//! then the header up to `end_of_head` (`begin_of_head` optional; before it no word is a
+//! keyword). Keywords (case-insensitive, first word of a line; other header lines are free
+//! text): `product_type` (must be `gravity_field`), `earth_gravity_constant` (m^3/s^2),
+//! `radius` (m), `max_degree` (all required), `modelname`, `norm` (`fully_normalized`, the
+//! default, or `unnormalized`, then n + m <= 170), `tide_system` (optional; `errors` and
+//! `format` are ignored). Data lines `gfc n m C S [sigma...]` (4 to 8 numbers); Fortran `D`
+//! exponents are accepted. Time-variable terms (`gfct`, `trnd`, `dot`,
 //! `acos`, `asin`) are refused: kappa evaluates static fields only.
 
 use std::path::{Path, PathBuf};
@@ -858,6 +859,11 @@ fn parse_icgem(text: &str, path: &Path) -> Result<GravityField, InputError> {
             head_end = Some(number);
             break;
         }
+        // The text before `begin_of_head` is free: a word there is not a keyword.
+        if lower == "begin_of_head" {
+            keys.clear();
+            continue;
+        }
         if let Some(&k) = KNOWN.iter().find(|&&k| k == lower) {
             if let Some((_, first, _)) = keys.iter().find(|(key, ..)| *key == k) {
                 return Err(err(
@@ -1024,17 +1030,18 @@ fn parse_icgem(text: &str, path: &Path) -> Result<GravityField, InputError> {
             })?;
         }
         if unnormalised && n <= degree && m <= n {
-            // C = N_nm C_bar (Montenbruck & Gill eq. 3.39).
-            let f = super::gravity::normalisation(n, m);
-            if !f.is_normal() {
+            // C = N_nm C_bar (Montenbruck & Gill eq. 3.39). (n-m)!/(n+m)! leaves the normal
+            // f64 range beyond n + m = 170 (1/171! < 1e-308).
+            if n + m > 170 {
                 return Err(err(
                     Unsupported,
                     number,
                     Some(FIELDS[0]),
                     words[1],
-                    "an unnormalized field of degree <= 80 (beyond, N_nm underflows); use a fully_normalized file",
+                    "unnormalized coefficients with n + m <= 170 (beyond, N_nm is out of the f64 range); use a fully_normalized file",
                 ));
             }
+            let f = super::gravity::normalisation(n, m);
             c /= f;
             s /= f;
         }

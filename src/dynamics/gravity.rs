@@ -84,7 +84,8 @@ pub const MAX_DEGREE: usize = 8;
 pub const MAX_EVALUATED_DEGREE: usize = 360;
 
 /// The de-normalisation factor N_nm = sqrt((2 - d_m0)(2n+1)(n-m)!/(n+m)!), C_nm = N_nm C_bar_nm
-/// (Montenbruck & Gill eq. 3.39). Underflows beyond n + m = 170.
+/// (Montenbruck & Gill eq. 3.39). For n + m > 170, (n-m)!/(n+m)! leaves the normal f64
+/// range: use fully normalised coefficients there.
 pub fn normalisation(n: usize, m: usize) -> f64 {
     let mut ratio = 1.0; // (n-m)! / (n+m)!
     for k in (n - m + 1)..=(n + m) {
@@ -328,8 +329,8 @@ thread_local! {
 /// times GM / R^2. Columns are generated in order m = 0, 1, ..., order + 1 and order m's terms
 /// are summed once column m + 1 exists, so only three columns are kept (O(degree) work space,
 /// per thread, grown once: an evaluation allocates nothing). Cost: about 30 floating-point
-/// operations per (n, m), no trigonometry, one square root per evaluation; 13 us at degree
-/// 70 (`cargo bench --bench gravity`).
+/// operations per (n, m), no trigonometry, one square root per evaluation: 0.24 us at degree
+/// 8, 12 us at 70, 37 us at 120 (`cargo bench --bench gravity`, a shared 2-core AMD EPYC).
 ///
 /// **GM and R.** The harmonics use the field's own GM and R, to which its C_bar, S_bar refer.
 /// kappa's central term is always [`TwoBody`] with [`MU_EARTH`] (one central term for every
