@@ -17,7 +17,7 @@ use kappa::dynamics::gravity::{Coefficients, SphericalHarmonics, harmonic_accele
 use kappa::dynamics::{
     GravityField, MU_EARTH, R_EARTH, parse_gravity_models, parse_gravity_models_with,
 };
-use kappa::error::InputErrorKind;
+use kappa::input::InputErrorKind;
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
@@ -411,11 +411,11 @@ gfc    3    1  2.03013720555300D-06     2.48130798255610D-07  1.0D-12  1.0D-12\n
 gfc    3    2  9.04706341272910D-07    -6.18922846478490D-07\n\
 gfc    3    3  7.21144939823090D-07     1.41420398473540D-06\n";
 
-fn cof(text: &str) -> Result<GravityField, kappa::error::InputError> {
+fn cof(text: &str) -> Result<GravityField, kappa::input::InputError> {
     GravityField::parse_cof(text, Path::new("t.cof"))
 }
 
-fn gfc(text: &str) -> Result<GravityField, kappa::error::InputError> {
+fn gfc(text: &str) -> Result<GravityField, kappa::input::InputError> {
     GravityField::parse_icgem(text, Path::new("t.gfc"))
 }
 
@@ -521,7 +521,7 @@ fn gfc_with(line: usize, by: Option<&str>) -> String {
 /// Checks a located error: kind, line, the column's display and a piece of the message.
 #[track_caller]
 fn located(
-    result: Result<GravityField, kappa::error::InputError>,
+    result: Result<GravityField, kappa::input::InputError>,
     kind: InputErrorKind,
     line: usize,
     column: Option<&str>,
@@ -963,7 +963,7 @@ proptest! {
     #[test]
     fn damaged_files_never_panic(at in 0usize..2000, byte in 0u8..128, drop_line in any::<bool>()) {
         for (text, parse) in [
-            (SMALL_COF, cof as fn(&str) -> Result<GravityField, kappa::error::InputError>),
+            (SMALL_COF, cof as fn(&str) -> Result<GravityField, kappa::input::InputError>),
             (SMALL_GFC, gfc),
         ] {
             let damaged = if drop_line {

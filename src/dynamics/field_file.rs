@@ -40,7 +40,8 @@ use std::sync::OnceLock;
 
 use sha2::{Digest, Sha256};
 
-use crate::error::{Column, IngestError, InputError, InputErrorKind};
+use crate::ephemeris::IngestError;
+use crate::input::{Column, InputError, InputErrorKind};
 
 /// The largest degree a field file may declare (EGM2008's 2190; 38 MB of coefficients). The
 /// evaluator's own limit is [`super::gravity::MAX_EVALUATED_DEGREE`].
@@ -180,8 +181,8 @@ impl GravityField {
     /// extension, else by the content (a `POTFIELD` line, or an `end_of_head` line).
     pub fn read(path: &Path) -> Result<GravityField, IngestError> {
         let what = "a gravity-field file (GMAT .cof or ICGEM .gfc)";
-        let text = crate::ephemeris::source::read_input_text(path, what)?;
-        let shown = crate::ephemeris::source::shown(path);
+        let text = crate::input::read_input_text(path, what)?;
+        let shown = crate::input::shown(path);
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
