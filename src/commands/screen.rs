@@ -97,6 +97,8 @@ impl ScreenRun {
 
 /// Something to tell the caller how far the batch is.
 pub trait Progress: Sync {
+    /// The number of candidate files, once the folders are expanded.
+    fn total(&self, _files: usize) {}
     /// A candidate file is being screened.
     fn started(&self, _file: &Path) {}
     /// A candidate file is done.
@@ -304,6 +306,7 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
     let mut inputs: Vec<PathBuf> = files.clone();
     inputs.push(s.capability.clone());
     let to_stdout = guard_outputs(&outputs, &inputs)?;
+    progress.total(files.len());
     let started = std::time::Instant::now();
     let known = &model.known;
     let per_file: Vec<Vec<Row>> = files

@@ -23,6 +23,7 @@ pub mod special;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
+use std::sync::Arc;
 
 pub use field_file::GravityField;
 
@@ -142,15 +143,30 @@ pub trait ForceModel: Send + Sync {
 }
 
 /// A sum of force models.
-#[derive(Default)]
+#[derive(Clone, Default)]
 pub struct Dynamics {
-    pub models: Vec<Box<dyn ForceModel>>,
+    /// Shared, so that a copy of the dynamics (a control law's, a phase's) costs a few
+    /// reference counts, not a rebuild.
+    pub models: Vec<Arc<dyn ForceModel>>,
 }
 
 impl Dynamics {
     /// A sum of the given models.
     pub fn new(models: Vec<Box<dyn ForceModel>>) -> Dynamics {
+        Dynamics {
+            models: models.into_iter().map(Arc::from).collect(),
+        }
+    }
+
+    /// A sum of shared models.
+    pub fn from_shared(models: Vec<Arc<dyn ForceModel>>) -> Dynamics {
         Dynamics { models }
+    }
+
+    /// This sum and `other`'s models.
+    pub fn with(mut self, other: &Dynamics) -> Dynamics {
+        self.models.extend(other.models.iter().cloned());
+        self
     }
 
     /// Total acceleration.

@@ -1206,8 +1206,8 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         p.r0.x, p.r0.y, p.r0.z, p.v0.x, p.v0.y, p.v0.z, s.mass_kg, 0.0, 0.0,
     ];
     // The Moon's phasing, then every phase's end on the controlled trajectory.
-    let (moon, moon_note) = phases::phase_moon(&p, path, text, normal, y0)?;
-    let resolved = phases::resolve(&p, path, text, moon, normal, y0, None)?;
+    let (moon, moon_note) = phases::phase_moon(&p, path, normal, y0)?;
+    let resolved = phases::resolve(&p, path, moon, normal, y0, None)?;
     if let Some((k, from, to)) = resolved.missing {
         let ph = &s.phase[k];
         return Err(SimulateError::Scenario(Box::new(InputError::new(
@@ -1245,12 +1245,10 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
     outputs.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
     let control = Dynamics::new(vec![Box::new(phases::control_law(
         &p,
-        path,
-        text,
         run_phases.clone(),
         normal,
         moon,
-    )?)]);
+    ))]);
     let moon_dyn = moon_dynamics(moon);
     let traj = integrate(
         &[&p.known, &p.hidden, &moon_dyn, &control],
@@ -1264,7 +1262,7 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, SimulateErr
         epoch: p.epoch,
     };
     // The same control law, evaluated again at the output states for the history.
-    let law = phases::control_law(&p, path, text, run_phases.clone(), normal, moon)?;
+    let law = phases::control_law(&p, run_phases.clone(), normal, moon);
     let (mut u, mut rank, mut residual, mut dv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut rows, mut naturals) = (Vec::new(), Vec::new());
     let (world_frame, center) = match s.world {

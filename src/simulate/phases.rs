@@ -13,7 +13,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{Prepared, Scenario, SimulateError, State9, integrate_from, moon_dynamics};
+use super::{Prepared, SimulateError, State9, integrate_from, moon_dynamics};
 use crate::dynamics::bodies::KeplerMoon;
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
 use crate::fundamental::control::{About, ConstraintControl, Event, Phase};
@@ -88,29 +88,24 @@ impl ForceModel for EventWatch {
     }
 }
 
-/// The control law of a run: the natural forces (known, hidden and the Moon, each an own
-/// copy, from a parse of the scenario text without its template files) and the constraints
-/// (the run's from `p`, whose templates are loaded, and `phases`).
+/// The control law of a run: the natural forces (known, hidden and the Moon, shared with
+/// the run's own dynamics) and the constraints (the run's from `p`, whose templates are
+/// loaded, and `phases`).
 pub fn control_law(
     p: &Prepared,
-    path: &Path,
-    text: &str,
     phases: Vec<Phase>,
     normal: Vector3<f64>,
     moon: Option<KeplerMoon>,
-) -> Result<ConstraintControl, SimulateError> {
-    let q = Scenario::parse_with(path, text, false)?;
-    let mut natural = q.known.models;
-    natural.extend(q.hidden.models);
-    natural.extend(moon.map(|m| Box::new(m) as Box<dyn ForceModel>));
-    Ok(ConstraintControl {
-        known: Dynamics::new(natural),
+) -> ConstraintControl {
+    let natural = p.known.clone().with(&p.hidden).with(&moon_dynamics(moon));
+    ConstraintControl {
+        known: natural,
         constraints: p.scenario.constraint.clone(),
         phases,
         normal,
         tolerance: crate::fundamental::Tolerance::default(),
         moon,
-    })
+    }
 }
 
 /// Phases resolved up to some index, or the phase whose event did not happen.
@@ -136,7 +131,6 @@ fn degenerate(path: &Path, what: String, expected: &str) -> SimulateError {
 pub fn resolve(
     p: &Prepared,
     path: &Path,
-    text: &str,
     moon: Option<KeplerMoon>,
     normal: Vector3<f64>,
     y0: State9,
@@ -148,7 +142,7 @@ pub fn resolve(
     let moon_dyn = moon_dynamics(moon);
     // The control law with the phases as resolved so far, as a force model.
     let controller = |phases: &[Phase]| -> Result<Dynamics, SimulateError> {
-        let law = control_law(p, path, text, phases.to_vec(), normal, moon)?;
+        let law = control_law(p, phases.to_vec(), normal, moon);
         Ok(Dynamics::new(vec![Box::new(law)]))
     };
     let (mut t0, mut y) = (0.0, y0);
@@ -277,7 +271,6 @@ pub fn resolve(
 pub fn phase_moon(
     p: &Prepared,
     path: &Path,
-    text: &str,
     normal: Vector3<f64>,
     y0: State9,
 ) -> Result<(Option<KeplerMoon>, Option<String>), SimulateError> {
@@ -306,7 +299,7 @@ pub fn phase_moon(
             t_ref_s: t_ref,
             ..m
         };
-        let r = resolve(p, path, text, Some(mm), normal, y0, Some(idx))?;
+        let r = resolve(p, path, Some(mm), normal, y0, Some(idx))?;
         Ok(match r.missing {
             Some(_) => None,
             None => Some(r.phases[idx - 1].end_s),

@@ -1,0 +1,128 @@
+//! `kappa analyze FILE --out DIR`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, ValueEnum};
+use kappa::commands::analyze::{self, Settings};
+use kappa::ephemeris::GapFactor;
+use kappa::inverse::batch::Empirical;
+use kappa::inverse::{AnalyzeSettings, Mode, Observer};
+
+use crate::args::{ReadArgs, SigmaArg, gap_factor, model, positive, probability, sigma_km_or_auto};
+use crate::{Outcome, tell};
+
+/// Analysis modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Smoothing about a fitted orbit of the model, burns fitted with the orbit.
+    #[value(alias = "reference")]
+    ReferenceOrbit,
+    /// The generic smoothing fit alone, burns from the series, O(N).
+    Generic,
+}
+
+/// A list of candidate forces.
+#[derive(Debug, Clone)]
+pub struct Candidates(Vec<Empirical>);
+
+/// `--candidates`: a list of candidate forces, each once, or `none`.
+fn candidates(text: &str) -> Result<Candidates, String> {
+    kappa::inverse::model::parse_candidates(text)
+        .map(Candidates)
+        .map_err(|e| e.to_string())
+}
+
+#[derive(Args)]
+pub struct AnalyzeArgs {
+    /// Input ephemeris (CSV, CCSDS OEM KVN/XML, SP3; `-`: standard input).
+    file: PathBuf,
+    /// Output directory: accel.csv, curvature.csv, report.json, accel_rtn.svg, curvature.svg.
+    /// Created, or replaced whole when it holds only a previous run's outputs (anything else
+    /// in it is refused before the analysis).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Only this object (id or name); required when the file holds several.
+    #[arg(long, value_name = "ID")]
+    object: Option<String>,
+    /// Known forces: two-body, j2, zonal:N, field:N, sun, moon, and srp / drag (their
+    /// area-to-mass then estimated in every fit), comma-separated.
+    #[arg(long, value_name = "MODEL", default_value = "zonal:6", value_parser = model)]
+    model: String,
+    /// Position noise, km (1 sigma per coordinate), or `auto` to estimate it.
+    #[arg(long, value_name = "X|auto", default_value = "auto", value_parser = sigma_km_or_auto)]
+    sigma_km: SigmaArg,
+    /// Probability of reporting a manoeuvre in an arc without one.
+    #[arg(long, value_name = "P", default_value_t = 1e-3, value_parser = probability)]
+    false_alarm: f64,
+    /// Candidate forces for attribution (constant-rtn, once-per-rev-rtn, srp, drag), or `none`.
+    #[arg(
+        long,
+        value_name = "LIST",
+        default_value = "constant-rtn,once-per-rev-rtn,srp,drag",
+        value_parser = candidates
+    )]
+    candidates: Candidates,
+    /// Significance level at which a candidate force is retained.
+    #[arg(long, value_name = "P", default_value_t = 1e-3, value_parser = probability)]
+    attribution_level: f64,
+    /// Batch segment length, s (default: max(6 h, 3 orbital periods)).
+    #[arg(long, value_name = "S", value_parser = positive)]
+    segment_s: Option<f64>,
+    /// A gap longer than this many median steps splits the arc.
+    #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = gap_factor)]
+    gap_factor: GapFactor,
+    /// reference-orbit: smoothing about a fitted orbit of the model and burns fitted with
+    /// the orbit (the most precise). generic: the generic smoothing fit alone and burns from
+    /// the series, O(N), for long inputs or a first look.
+    #[arg(long, value_name = "MODE", default_value = "reference-orbit")]
+    mode: ModeArg,
+    #[command(flatten)]
+    read: ReadArgs,
+}
+
+/// The stage of the analysis on a spinner.
+struct Progress(indicatif::ProgressBar);
+
+impl Observer for Progress {
+    fn stage(&self, name: &str) {
+        self.0.set_message(name.to_string());
+    }
+}
+
+pub fn run(a: &AnalyzeArgs) -> Outcome {
+    let mode = match a.mode {
+        ModeArg::ReferenceOrbit => Mode::ReferenceOrbit,
+        ModeArg::Generic => Mode::Generic,
+    };
+    let mut analysis = match mode {
+        Mode::Generic => AnalyzeSettings::generic(),
+        Mode::ReferenceOrbit => AnalyzeSettings::default(),
+    };
+    analysis.fit.sigma_km = match a.sigma_km {
+        SigmaArg::Auto => None,
+        SigmaArg::Km(x) => Some(x),
+    };
+    analysis.detect.false_alarm = a.false_alarm;
+    analysis.attribution_level = a.attribution_level;
+    analysis.candidates = a.candidates.0.clone();
+    analysis.segment_s = a.segment_s;
+    let settings = Settings {
+        input: a.file.clone(),
+        out: a.out.clone(),
+        load: a.read.load(a.object.clone())?,
+        gap_factor: a.gap_factor,
+        model: a.model.clone(),
+        mode,
+        analysis,
+        command_line: crate::command_line(),
+    };
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let result = analyze::run(&settings, &Progress(bar.clone()));
+    bar.finish_and_clear();
+    let done = result?;
+    tell(&done.messages);
+    print!("{done}");
+    Ok(ExitCode::SUCCESS)
+}
