@@ -14,13 +14,34 @@ pub struct Banded {
     pub band: Vec<f64>,
 }
 
-/// The matrix is not positive definite: the pivot at `index` was `pivot`.
+/// The matrix is not positive definite to working precision: the pivot at `index` was
+/// `pivot`, `relative` times the row's diagonal entry.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-#[error("banded matrix not positive definite: pivot {pivot:e} at row {index}")]
+#[error(
+    "banded matrix not positive definite to working precision: pivot {pivot:e} at row {index}, {relative:e} of its diagonal"
+)]
 pub struct NotPositiveDefinite {
     pub index: usize,
     pub pivot: f64,
+    /// The pivot over the diagonal entry of its row of the matrix factored.
+    pub relative: f64,
 }
+
+/// LDL^T: a pivot at most this many machine epsilons of its row's diagonal is lost to the
+/// rounding of the elimination that produced it (each of the w <= 15 eliminated terms adds
+/// about one epsilon of the diagonal), so the matrix is not positive definite to working
+/// precision, whatever its sign.
+pub const LDLT_PIVOT_EPSILONS: f64 = 64.0;
+
+/// QR: the smallest pivot r_jj^2 of R^T R = A accepted, relative to A's diagonal entry A_jj
+/// (the sum of squares of column j). The factor itself stays accurate far below it (rotations
+/// never form A), but the selected inverse computed from it (the trace of the hat matrix,
+/// every Bayesian variance) loses about epsilon / (r_jj^2 / A_jj) of its relative accuracy:
+/// measured on a LEO residual fit, the effective degrees of freedom stop falling with the
+/// weight (20 % off) at relative pivots of 6e-16 and the variances go negative at 6e-17,
+/// while at 6e-14 both agree with a fit one decade lighter. At 1e-14 the selected inverse
+/// is good to about 2 %; a heavier weight is refused with its row and relative pivot.
+pub const QR_RELATIVE_PIVOT: f64 = 1e-14;
 
 impl Banded {
     /// A zero matrix.
@@ -135,10 +156,15 @@ impl Banded {
                 let ljk = l[j * (w + 1) + (j - k)];
                 dj -= ljk * ljk * d[k];
             }
-            if dj.is_nan() || dj <= 1e-15 * scale {
+            let diagonal = self.get(j, j);
+            if dj.is_nan()
+                || dj <= 1e-15 * scale
+                || dj <= LDLT_PIVOT_EPSILONS * f64::EPSILON * diagonal.abs()
+            {
                 return Err(NotPositiveDefinite {
                     index: j,
                     pivot: dj,
+                    relative: dj / diagonal.abs().max(f64::MIN_POSITIVE),
                 });
             }
             d[j] = dj;
@@ -244,6 +270,132 @@ impl Ldlt {
             s.band[i * (w + 1)] = acc;
         }
         s
+    }
+}
+
+/// Largest half-bandwidth [`BandedQr`] takes (its working row lives on the stack).
+pub const QR_MAX_BANDWIDTH: usize = 15;
+
+/// The upper-triangular factor R of a banded least-squares matrix, R^T R = A, built row by
+/// row with Givens rotations. Unlike an LDL^T of A formed explicitly, it never squares the
+/// condition number: with a heavy smoothing weight the penalty rows are ~1e9 times the data
+/// rows, A's entries ~1e18 times the data's information on the penalty's null space, and
+/// forming A already rounds that information away (a negative pivot was the symptom); the
+/// rotations keep it; what limits the weight is then the selected inverse
+/// ([`QR_RELATIVE_PIVOT`]).
+///
+/// Rows must be added in nondecreasing order of their first column: then no fill reaches
+/// beyond a row's own band, and each row costs at most (w + 1)^2 multiply-adds.
+/// Stored by rows: `r[i * (w + 1) + k] = R[i][i + k]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandedQr {
+    pub n: usize,
+    pub w: usize,
+    r: Vec<f64>,
+    /// Per column, the sum of squares of the rows added: the diagonal of A = R^T R.
+    column_squares: Vec<f64>,
+    /// First column of the last row added (rows must come in order).
+    last_first: usize,
+}
+
+impl BandedQr {
+    /// An empty factor (no rows) of order `n` and half-bandwidth `w` <= [`QR_MAX_BANDWIDTH`].
+    pub fn zeros(n: usize, w: usize) -> BandedQr {
+        assert!(
+            w <= QR_MAX_BANDWIDTH,
+            "half-bandwidth {w} above {QR_MAX_BANDWIDTH}"
+        );
+        BandedQr {
+            n,
+            w,
+            r: vec![0.0; n * (w + 1)],
+            column_squares: vec![0.0; n],
+            last_first: 0,
+        }
+    }
+
+    /// Entry R[i][j] (0 outside the upper band).
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        if j < i || j - i > self.w {
+            0.0
+        } else {
+            self.r[i * (self.w + 1) + (j - i)]
+        }
+    }
+
+    /// Rotates the row whose entries at columns `first..first + values.len()` are `values`
+    /// (at most w + 1 of them, inside the matrix) into R. Rows must come in nondecreasing
+    /// order of `first`.
+    pub fn add_row(&mut self, first: usize, values: &[f64]) {
+        let (n, w) = (self.n, self.w);
+        let len = values.len();
+        assert!(len <= w + 1 && first + len <= n, "row outside the band");
+        assert!(first >= self.last_first, "rows out of order");
+        self.last_first = first;
+        // The working row: x[k] is its entry at column first + k, k = 0..=w (the rotations
+        // fill it up to column first + w at most, since R's rows beyond it are still empty).
+        let mut x = [0.0f64; QR_MAX_BANDWIDTH + 1];
+        x[..len].copy_from_slice(values);
+        for (c, v) in values.iter().enumerate() {
+            self.column_squares[first + c] += v * v;
+        }
+        let end = (first + w + 1).min(n);
+        for j in first..end {
+            let b = x[j - first];
+            if b == 0.0 {
+                continue;
+            }
+            let row = j * (w + 1);
+            let a = self.r[row];
+            let h = a.hypot(b);
+            let (c, s) = (a / h, b / h);
+            self.r[row] = h;
+            x[j - first] = 0.0;
+            // R row j spans columns j..=j+w; the working row spans j+1..end.
+            for k in 1..=w.min(n - 1 - j) {
+                let col = j + k;
+                let xi = if col < first + w + 1 {
+                    x[col - first]
+                } else {
+                    0.0
+                };
+                let ri = self.r[row + k];
+                self.r[row + k] = c * ri + s * xi;
+                if col < first + w + 1 {
+                    x[col - first] = c * xi - s * ri;
+                }
+            }
+        }
+    }
+
+    /// The factorisation A = L D L^T with L = R^T diag(1/r_jj) and d_j = r_jj^2, for the
+    /// banded solves and the selected inverse of [`Ldlt`]. Refused (with the row and the
+    /// pivot relative to A's diagonal) where r_jj^2 is at most [`QR_RELATIVE_PIVOT`] of the
+    /// column's sum of squares.
+    pub fn ldlt(&self) -> Result<Ldlt, NotPositiveDefinite> {
+        let (n, w) = (self.n, self.w);
+        let mut l = vec![0.0; n * (w + 1)];
+        let mut d = vec![0.0; n];
+        for j in 0..n {
+            let rjj = self.r[j * (w + 1)];
+            let pivot = rjj * rjj;
+            let diagonal = self.column_squares[j];
+            let relative = pivot / diagonal.max(f64::MIN_POSITIVE);
+            if !(relative > QR_RELATIVE_PIVOT) || !pivot.is_finite() {
+                return Err(NotPositiveDefinite {
+                    index: j,
+                    pivot,
+                    relative,
+                });
+            }
+            d[j] = pivot;
+            for k in 1..=w.min(n - 1 - j) {
+                // L[j + k][j] = R[j][j + k] / r_jj.
+                l[(j + k) * (w + 1) + k] = self.r[j * (w + 1) + k] / rjj;
+            }
+        }
+        Ok(Ldlt { n, w, l, d })
     }
 }
 

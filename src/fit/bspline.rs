@@ -43,7 +43,7 @@ pub fn basis(u: f64, intervals: usize) -> (usize, [[f64; DEGREE + 1]; 4]) {
     (m, out)
 }
 
-fn binomial(n: usize, k: usize) -> f64 {
+pub(crate) fn binomial(n: usize, k: usize) -> f64 {
     (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
 }
 

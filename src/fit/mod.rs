@@ -39,7 +39,7 @@ use hifitime::Epoch;
 use nalgebra::{Matrix4, Vector3};
 use serde::Serialize;
 
-use banded::{Banded, Ldlt};
+use banded::{Banded, BandedQr, Ldlt};
 use bspline::{DEGREE, basis, difference_penalty};
 
 use crate::dynamics::{MU_EARTH, kepler};
@@ -80,6 +80,9 @@ pub struct FitSettings {
     /// Choose the smoothing for the acceleration (see [`fit_generic`]) when the arc is an
     /// Earth orbit in an inertial frame. Default true.
     pub target_acceleration: bool,
+    /// The smallest noise the fit assumes, per observation type. Default: [`noise_floor`] of
+    /// the input (a residual fit about a reference orbit takes the original input's).
+    pub noise_floor: Option<NoiseFloor>,
 }
 
 impl Default for FitSettings {
@@ -95,6 +98,7 @@ impl Default for FitSettings {
             outlier_sigma: 5.0,
             target_acceleration: true,
             log10_lambda: None,
+            noise_floor: None,
         }
     }
 }
@@ -109,12 +113,27 @@ pub enum FitError {
         needed: usize,
     },
     #[error(
-        "object {object}: the normal equations are singular at knot {index} (pivot {pivot:e}); the data do not constrain that part of the arc"
+        "object {object}: the normal equations are singular to working precision at knot {index} (pivot {pivot:e}, {relative:e} of its diagonal): the data do not constrain that part of the arc at this smoothing weight"
     )]
     Singular {
         object: String,
         index: usize,
         pivot: f64,
+        /// The pivot over the diagonal entry of the normal matrix in its row.
+        relative: f64,
+    },
+    #[error("object {object}: {quantity} is singular: {detail}")]
+    Degenerate {
+        object: String,
+        quantity: String,
+        detail: String,
+    },
+    #[error("object {object}: {what} did not converge in {iterations} iterations: {detail}")]
+    NoConvergence {
+        object: String,
+        what: String,
+        iterations: usize,
+        detail: String,
     },
     #[error(
         "object {object}: the reference orbit did not converge: RMS position residual {rms_km:.3} km after {iterations} iterations (limit {limit_km} km); the arc is too long for one orbit of the model, or the model is wrong"
@@ -139,12 +158,154 @@ pub enum FitError {
 pub struct NoiseEstimate {
     /// The position sigma used, km.
     pub sigma_km: f64,
-    /// `given` or `differences:K` (the difference order that gave the estimate).
+    /// `given` or `differences:K` (the difference order that gave the estimate), followed by
+    /// `, raised to the floor` when the floor exceeded it.
     pub method: String,
     /// sqrt(RSS / (N - tr H)) after the fit, km: a check on the estimate.
     pub residual_sigma_km: f64,
     /// Velocity sigma used, km/s, when velocities were fitted.
     pub sigma_km_s: Option<f64>,
+    /// How the velocity sigma was obtained, as `method`; or why the velocities of the input
+    /// were not fitted. None when the input has none (or `use_velocities` is off).
+    pub velocity_method: Option<String>,
+    /// The floor applied (see [`noise_floor`]).
+    pub floor: NoiseFloor,
+}
+
+/// The smallest noise an input can be assumed to have, per coordinate, from what limits any
+/// comparison of it with a model orbit:
+///
+/// - the printed digits: a value printed with d decimals carries a rounding error uniform
+///   over +-10^-d / 2, of standard deviation q = 10^-d / sqrt(12); printed to full double
+///   precision (the shortest round-trip form kappa writes) the spacing of doubles at the
+///   largest coordinate takes the place of 10^-d;
+/// - the integrator: the reference orbit and the batch are integrated by DOP853 at relative
+///   tolerance [`INTEGRATOR_RTOL`] (absolute the same, in km), which keeps each step's local
+///   error per coordinate below about rtol |r|; two integrations of one orbit (a simulated
+///   input and kappa's model of it) cannot be trusted to agree better. Measured: noise-free
+///   two-body LEO over 6 h fitted with two-body, RMS position residual 2.5e-11 km; GEO over
+///   3 days, 1.4e-10 km; against rtol R = 7.1e-9 and 4.2e-8 km: the floor is conservative.
+///
+/// floor = sqrt(q^2 + (rtol R)^2), R the largest |r| of the arc; for velocities the same with
+/// their own printed digits and the largest |v|. A noise estimate (or a given sigma) below it
+/// is raised to it, and no effect on the positions smaller than it is called significant.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NoiseFloor {
+    /// Position floor per coordinate, km.
+    pub position_km: f64,
+    /// Resolution of the printed positions, km: 10^-d with d the most decimals any sampled
+    /// coordinate needs, or 0 when printed to full double precision.
+    pub position_resolution_km: f64,
+    /// Velocity floor per coordinate, km/s (None without velocities).
+    pub velocity_km_s: Option<f64>,
+    /// Resolution of the printed velocities, km/s (0: full double precision).
+    pub velocity_resolution_km_s: Option<f64>,
+}
+
+/// Relative (and absolute, km and km/s) tolerance of every DOP853 integration the fit and the
+/// inverse stage make: the reference orbit ([`reference`]) and the batch
+/// ([`crate::inverse::batch`]). `kappa simulate` integrates at the same tolerance.
+pub const INTEGRATOR_RTOL: f64 = 1e-12;
+
+/// At most this many values per coordinate are read by [`decimal_resolution`] (evenly
+/// spread): the most decimals any of them needs is the file's resolution, and 1e4 values
+/// with d decimals all ending in 0 has probability 1e-10000.
+const RESOLUTION_SAMPLES: usize = 10_000;
+
+/// The resolution of printed values (10^-d, d the most decimals any of them needs, d <= 17),
+/// or 0 when some value needs more digits than a double resolves at its magnitude (printed to
+/// full precision). A value x needs d decimals when x 10^d is an integer to within the
+/// rounding of the product (4 of its ulps); the test is made only while x 10^d < 2^42, so
+/// that an ulp of the product stays below 1e-3 and "integer" keeps its meaning.
+pub fn decimal_resolution(values: impl Iterator<Item = f64> + Clone) -> f64 {
+    let count = values.clone().count();
+    let stride = (count / RESOLUTION_SAMPLES).max(1);
+    let mut most = 0i32;
+    for x in values.step_by(stride) {
+        if !x.is_finite() {
+            continue;
+        }
+        let mut found = None;
+        let mut scale = 1.0f64;
+        for d in 0..=17 {
+            let p = x.abs() * scale;
+            if p >= (1u64 << 42) as f64 {
+                break;
+            }
+            let ulp = if p > 0.0 {
+                f64::EPSILON * p
+            } else {
+                f64::MIN_POSITIVE
+            };
+            if (p - p.round()).abs() <= 4.0 * ulp {
+                found = Some(d);
+                break;
+            }
+            scale *= 10.0;
+        }
+        match found {
+            Some(d) => most = most.max(d),
+            None => return 0.0,
+        }
+    }
+    10f64.powi(-most)
+}
+
+/// The spacing of doubles at `x` (its ulp).
+fn ulp(x: f64) -> f64 {
+    let x = x.abs();
+    if x == 0.0 || !x.is_finite() {
+        return 0.0;
+    }
+    let next = f64::from_bits(x.to_bits() + 1);
+    next - x
+}
+
+/// The floor for one observation type: values `v` (vectors), their largest norm.
+fn type_floor(v: &[Vector3<f64>]) -> (f64, f64) {
+    let coords = v.iter().flat_map(|x| [x.x, x.y, x.z]);
+    let resolution = decimal_resolution(coords.clone());
+    let largest = v.iter().map(|x| x.norm()).fold(0.0, f64::max);
+    let largest_coordinate = coords.map(f64::abs).fold(0.0, f64::max);
+    let spacing = resolution.max(ulp(largest_coordinate));
+    let quantisation = spacing / 12f64.sqrt();
+    let integrator = INTEGRATOR_RTOL * largest;
+    (quantisation.hypot(integrator), resolution)
+}
+
+/// The noise floor of an ephemeris (see [`NoiseFloor`]).
+pub fn noise_floor(e: &Ephemeris) -> NoiseFloor {
+    let (position_km, position_resolution_km) = type_floor(&e.positions);
+    let vel = e.velocities.as_ref().map(|v| type_floor(v));
+    NoiseFloor {
+        position_km,
+        position_resolution_km,
+        velocity_km_s: vel.map(|x| x.0),
+        velocity_resolution_km_s: vel.map(|x| x.1),
+    }
+}
+
+/// Refuses a noise level whose square overflows or underflows (to zero or a subnormal), in
+/// its own unit or in the fit's scaled units (`scale`: the unit's size in the fit), or that
+/// is negative or not finite. 0 is allowed (noise-free: the floor applies).
+pub fn check_sigma(object: &str, quantity: &str, value: f64, scale: f64) -> Result<(), FitError> {
+    let square_ok = |x: f64| {
+        let q = x * x;
+        x == 0.0 || (q.is_finite() && q >= f64::MIN_POSITIVE)
+    };
+    if value.is_finite() && value >= 0.0 && square_ok(value) && square_ok(value / scale) {
+        return Ok(());
+    }
+    Err(FitError::BadSetting {
+        object: object.to_string(),
+        quantity: quantity.to_string(),
+        value,
+        expected: format!(
+            "0 or a positive noise level whose square is a finite normal number ({:.1e} to {:.1e}), also relative to the data's scale {scale:e}",
+            f64::MIN_POSITIVE.sqrt(),
+            f64::MAX.sqrt()
+        ),
+    })
 }
 
 /// A sample whose residual exceeded the outlier threshold.
@@ -225,6 +386,20 @@ pub const HUBER_CHI3: f64 = 2.8;
 
 /// Minimum number of samples for a fit.
 pub const MIN_SAMPLES: usize = 20;
+
+/// Passes of the robust reweighting at most (the first with the weight search). Huber's
+/// iteratively reweighted least squares converges linearly; it has settled when no weight
+/// moves by 1e-3 or the fit moves by at most [`ROBUST_FIT_CHANGE`] sigma at every sample
+/// between two passes. Measured: 3 to 5 passes on the noisy fixtures; 17 on the noise-free
+/// LEO coast without velocities, where the ends' smoothing bias is 10 to 20 times the
+/// floor and those samples lose weight by a factor 0.6 a pass. Not settled after this many
+/// is an error naming how many weights still move.
+pub const ROBUST_PASSES: usize = 30;
+
+/// The reweighting has settled when the fitted positions move by at most this many sigmas
+/// (at any sample) from one pass to the next: a hundredth of the noise changes nothing a
+/// later stage can see.
+pub const ROBUST_FIT_CHANGE: f64 = 1e-2;
 
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
@@ -309,6 +484,17 @@ pub const ACCELERATION_SHIFT_DECADES: f64 = -0.8;
 /// size of a correction at which it stops.
 const REFINEMENT_STEPS: usize = 4;
 const REFINEMENT_TOLERANCE: f64 = 1e-10;
+/// A solve whose last refinement step still corrected the coefficients by more than this
+/// fraction of their size has not converged (the factor is no preconditioner there): an
+/// error, not a result.
+const REFINEMENT_FAILURE: f64 = 1e-6;
+
+/// The normal equations of one set of weights and the QR factor of their data rows.
+struct Normal {
+    g: Banded,
+    rhs: [Vec<f64>; 3],
+    data: BandedQr,
+}
 
 struct Problem<'a> {
     u: Vec<f64>,
@@ -320,6 +506,7 @@ struct Problem<'a> {
     weights: Vec<f64>,
     intervals: usize,
     penalty: Banded,
+    penalty_order: usize,
     object: &'a str,
 }
 
@@ -328,10 +515,26 @@ impl Problem<'_> {
         self.intervals + DEGREE
     }
 
-    fn normal_matrix(&self) -> (Banded, [Vec<f64>; 3]) {
+    /// The normal matrix G = B^T W B, the right-hand sides B^T W y, and the QR factor of the
+    /// weighted data rows (R_G^T R_G = G), from which every smoothing weight's factor is
+    /// made ([`Problem::factor`]).
+    fn normal_matrix(&self) -> Normal {
         let k = self.n_coef();
         let mut g = Banded::zeros(k, DEGREE);
         let mut rhs = [vec![0.0; k], vec![0.0; k], vec![0.0; k]];
+        let mut data = BandedQr::zeros(k, DEGREE);
+        let mut row = [0.0; DEGREE + 1];
+        for (i, (m, b)) in self.basis.iter().enumerate() {
+            let w = self.weights[i];
+            let root = w.sqrt();
+            row.iter_mut().zip(&b[0]).for_each(|(x, v)| *x = root * v);
+            data.add_row(*m, &row);
+            if let Some((_, wv)) = &self.vel {
+                let root = (w * wv).sqrt();
+                row.iter_mut().zip(&b[1]).for_each(|(x, v)| *x = root * v);
+                data.add_row(*m, &row);
+            }
+        }
         for (i, (m, b)) in self.basis.iter().enumerate() {
             let (m, b) = (*m, b);
             let w = self.weights[i];
@@ -352,20 +555,49 @@ impl Problem<'_> {
                 }
             }
         }
-        (g, rhs)
+        Normal { g, rhs, data }
     }
 
-    /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
-    fn solve(&self, g: &Banded, rhs: &[Vec<f64>; 3], lambda: f64) -> Result<Solved, FitError> {
-        let a = g.plus_scaled(lambda, &self.penalty);
-        let f = a.ldlt().map_err(|e| FitError::Singular {
+    /// The factorisation of G + lambda P: the data rows' factor R_G and the penalty's
+    /// difference rows sqrt(lambda) D, merged in column order and rotated into one R (see
+    /// [`BandedQr`]); never by forming G + lambda P, whose rounding at heavy weights made
+    /// negative pivots of a positive definite matrix.
+    fn factor(&self, data: &BandedQr, lambda: f64) -> Result<Ldlt, FitError> {
+        let k = self.n_coef();
+        let q = self.penalty_order;
+        let root = lambda.sqrt();
+        let difference: Vec<f64> = (0..=q)
+            .map(|i| {
+                let c = bspline::binomial(q, i);
+                root * if (q - i) % 2 == 0 { c } else { -c }
+            })
+            .collect();
+        let mut r = BandedQr::zeros(k, DEGREE);
+        let mut row = [0.0; DEGREE + 1];
+        for j in 0..k {
+            let len = (DEGREE + 1).min(k - j);
+            for (c, x) in row[..len].iter_mut().enumerate() {
+                *x = data.get(j, j + c);
+            }
+            r.add_row(j, &row[..len]);
+            if j + q < k && root > 0.0 {
+                r.add_row(j, &difference);
+            }
+        }
+        r.ldlt().map_err(|e| FitError::Singular {
             object: self.object.to_string(),
             index: e.index,
             pivot: e.pivot,
-        })?;
-        let coef = self.solve_with(&f, g, rhs, lambda);
+            relative: e.relative,
+        })
+    }
+
+    /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
+    fn solve(&self, normal: &Normal, lambda: f64) -> Result<Solved, FitError> {
+        let f = self.factor(&normal.data, lambda)?;
+        let coef = self.solve_with(&f, &normal.g, &normal.rhs, lambda)?;
         let rss = self.rss(&coef);
-        let tr = f.selected_inverse().trace_product(g);
+        let tr = f.selected_inverse().trace_product(&normal.g);
         Ok((coef, f, rss, tr))
     }
 
@@ -376,19 +608,27 @@ impl Problem<'_> {
     /// lambda, and on 2e4 LEO samples at 1 m the fit left a 1 m systematic. Each step gains
     /// the factor's accuracy; it stops when the correction falls below 1e-10 of the
     /// coefficients.
-    fn solve_with(&self, f: &Ldlt, g: &Banded, rhs: &[Vec<f64>; 3], lambda: f64) -> [Vec<f64>; 3] {
+    fn solve_with(
+        &self,
+        f: &Ldlt,
+        g: &Banded,
+        rhs: &[Vec<f64>; 3],
+        lambda: f64,
+    ) -> Result<[Vec<f64>; 3], FitError> {
         let mut coef = rhs.clone();
-        for (c, b) in coef.iter_mut().zip(rhs) {
+        for (d, (c, b)) in coef.iter_mut().zip(rhs).enumerate() {
             f.solve_in_place(c);
             let size = c
                 .iter()
                 .fold(0.0f64, |m, x| m.max(x.abs()))
                 .max(f64::MIN_POSITIVE);
+            let mut last = f64::INFINITY;
             for _ in 0..REFINEMENT_STEPS {
                 let mut delta = Banded::refinement_residual(b, g, lambda, &self.penalty, c);
                 f.solve_in_place(&mut delta);
                 let worst = delta.iter().fold(0.0f64, |m, x| m.max(x.abs()));
                 c.iter_mut().zip(&delta).for_each(|(x, d)| *x += d);
+                last = worst;
                 // Each step shrinks the error by ~1e-4 (measured on the LEO fixtures: first
                 // corrections of 1e-5 to 1e-2 of the coefficients, then 1e-9, then 1e-13), so
                 // after a correction of 1e-10 what is left is ~1e-14: nanometres in position.
@@ -396,8 +636,21 @@ impl Problem<'_> {
                     break;
                 }
             }
+            if !(last <= REFINEMENT_FAILURE * size) {
+                return Err(FitError::NoConvergence {
+                    object: self.object.to_string(),
+                    what: format!(
+                        "iterative refinement of the smoothing solve (coordinate {d}, lambda {lambda:e})"
+                    ),
+                    iterations: REFINEMENT_STEPS,
+                    detail: format!(
+                        "the last correction was {:e} of the coefficients' size (converged below {REFINEMENT_TOLERANCE:e})",
+                        last / size
+                    ),
+                });
+            }
         }
-        coef
+        Ok(coef)
     }
 
     fn residuals(&self, coef: &[Vec<f64>; 3], i: usize) -> ([f64; 3], [f64; 3]) {
@@ -441,13 +694,26 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             needed: MIN_SAMPLES,
         });
     }
+    if !(1..=DEGREE).contains(&settings.penalty_order) {
+        return Err(FitError::BadSetting {
+            object: e.object.clone(),
+            quantity: "penalty order".into(),
+            value: settings.penalty_order as f64,
+            expected: format!("1 to {DEGREE} (the spline's degree)"),
+        });
+    }
     if n > WEIGHT_SEARCH_SAMPLES && settings.log10_lambda.is_none() {
         let start = (n - WEIGHT_SEARCH_SAMPLES) / 2;
         let central = e.slice(start, start + WEIGHT_SEARCH_SAMPLES);
-        let pilot = fit_generic(&central, settings)?;
+        // The floor is the whole arc's (its largest radius, its digits).
+        let whole = FitSettings {
+            noise_floor: Some(settings.noise_floor.unwrap_or_else(|| noise_floor(e))),
+            ..settings.clone()
+        };
+        let pilot = fit_generic(&central, &whole)?;
         let fixed = FitSettings {
             log10_lambda: Some(pilot.log10_lambda),
-            ..settings.clone()
+            ..whole
         };
         let mut full = fit_generic(e, &fixed)?;
         full.log10_lambda_position = pilot.log10_lambda_position;
@@ -494,8 +760,10 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     };
     let y = [coords(0), coords(1), coords(2)];
 
-    // Noise.
-    let (sigma_km, method) = match settings.sigma_km {
+    // Noise: per observation type, estimated (or given) and floored at what the printed
+    // digits and the integrator allow (see [`NoiseFloor`]).
+    let floor = settings.noise_floor.unwrap_or_else(|| noise_floor(e));
+    let (estimate_km, mut method) = match settings.sigma_km {
         Some(s) => (s, "given".to_string()),
         None => {
             let mut est: Vec<(f64, usize)> = (0..3)
@@ -510,39 +778,65 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             }
         }
     };
-    if !(sigma_km.is_finite() && sigma_km >= 0.0) {
-        return Err(FitError::BadSetting {
-            object: e.object.clone(),
-            quantity: "position sigma (km)".into(),
-            value: sigma_km,
-            expected: "a finite non-negative noise level".into(),
-        });
+    check_sigma(&e.object, "position sigma (km)", estimate_km, scale)?;
+    // The floor, and 1e-12 of the data's scale (which it exceeds for any orbit): the fit
+    // stays well posed on data that the floor does not describe (all at one point).
+    let sigma_km = estimate_km.max(floor.position_km).max(1e-12 * scale);
+    if sigma_km > estimate_km {
+        method.push_str(", raised to the floor");
     }
-    // Noise-free input: a floor at 1e-12 of the scale keeps the fit well posed.
-    let sigma_s = (sigma_km / scale).max(1e-12);
+    let sigma_s = sigma_km / scale;
+    check_sigma(&e.object, "position sigma (km)", sigma_km, scale)?;
 
+    let mut velocity_method = None;
     let vel = match (&e.velocities, settings.use_velocities) {
         (Some(v), true) => {
-            let sv = match settings.sigma_km_s {
-                Some(s) => s,
+            let (estimate, how) = match settings.sigma_km_s {
+                Some(s) => (Some(s), "given".to_string()),
                 None => {
-                    let mut est: Vec<f64> = (0..3)
+                    let mut est: Vec<(f64, usize)> = (0..3)
                         .filter_map(|d| {
                             difference_noise(&t, &v.iter().map(|x| x[d]).collect::<Vec<_>>())
-                                .map(|x| x.0)
                         })
                         .collect();
-                    est.sort_by(f64::total_cmp);
-                    est.get(est.len() / 2).copied().unwrap_or(0.0)
+                    est.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    match est.get(est.len() / 2) {
+                        Some(&(s, k)) => (Some(s), format!("differences:{k}")),
+                        None => (None, String::new()),
+                    }
                 }
             };
-            let sv_scaled = (sv * h / scale).max(sigma_s * 1e-6);
-            let conv = |d: usize| -> Vec<f64> { v.iter().map(|x| x[d] * h / scale).collect() };
-            Some((
-                [conv(0), conv(1), conv(2)],
-                (sigma_s / sv_scaled).powi(2),
-                sv,
-            ))
+            match estimate {
+                // Velocities whose noise is unknown would get an arbitrary weight against the
+                // positions: they are left out, and the estimate says so.
+                None => {
+                    velocity_method = Some(
+                        "ignored: the velocity noise could not be estimated (fewer than 10 uniformly spaced stretches) and was not given"
+                            .to_string(),
+                    );
+                    None
+                }
+                Some(sv) => {
+                    let unit = scale / h;
+                    check_sigma(&e.object, "velocity sigma (km/s)", sv, unit)?;
+                    let floor_v = floor.velocity_km_s.unwrap_or(0.0).max(1e-12 * unit);
+                    let used = sv.max(floor_v);
+                    let mut how = how;
+                    if used > sv {
+                        how.push_str(", raised to the floor");
+                    }
+                    velocity_method = Some(how);
+                    // Each type weighted by its own noise: w_v = (sigma_r / sigma_v)^2 in the
+                    // scaled units (positions / scale, velocities * h / scale).
+                    let sv_scaled = used / unit;
+                    let conv = |d: usize| -> Vec<f64> { v.iter().map(|x| x[d] / unit).collect() };
+                    Some((
+                        [conv(0), conv(1), conv(2)],
+                        (sigma_s / sv_scaled).powi(2),
+                        used,
+                    ))
+                }
+            }
         }
         _ => None,
     };
@@ -561,17 +855,20 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         weights: vec![1.0; n],
         intervals,
         penalty: difference_penalty(intervals + DEGREE, settings.penalty_order),
+        penalty_order: settings.penalty_order,
         object: &e.object,
     };
     let n_obs = (3 * n * if problem.vel.is_some() { 2 } else { 1 }) as f64;
 
     let mut outliers = Vec::new();
-    let mut iterations = if settings.robust { 4 } else { 0 };
     let mut searched: Option<f64> = None;
     let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
+    let mut pass = 0;
+    let mut previous_residuals: Vec<[f64; 3]> = Vec::new();
     loop {
-        let (g, rhs) = problem.normal_matrix();
-        let base = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
+        pass += 1;
+        let normal = problem.normal_matrix();
+        let base = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
         let criterion = |rss: f64, tr: f64| match settings.smoothing {
             Smoothing::Ubre => rss + 2.0 * sigma_s * sigma_s * 3.0 * tr,
             Smoothing::Gcv => n_obs * rss / (n_obs - 3.0 * tr).powi(2),
@@ -579,9 +876,11 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         // A lambda too small to make the system positive definite (more coefficients than
         // data near the ends) is simply not a candidate.
         let eval = |s: f64| -> Result<f64, FitError> {
-            match problem.solve(&g, &rhs, base * 10f64.powf(s)) {
+            match problem.solve(&normal, base * 10f64.powf(s)) {
                 Ok((_, _, rss, tr)) => Ok(criterion(rss, tr)),
-                Err(FitError::Singular { .. }) => Ok(f64::INFINITY),
+                Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => {
+                    Ok(f64::INFINITY)
+                }
                 Err(e) => Err(e),
             }
         };
@@ -594,7 +893,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             // reweighting: back off a decade at a time.
             let mut attempt = 0;
             loop {
-                match problem.solve(&g, &rhs, base * 10f64.powf(log_lambda)) {
+                match problem.solve(&normal, base * 10f64.powf(log_lambda)) {
                     Ok(v) => {
                         (coef, factor, rss, tr) = v;
                         break;
@@ -612,16 +911,27 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         } else {
             // Coarse grid over 32 decades in steps of 4, then golden section to 0.1 decade.
             let grid: Vec<f64> = (0..9).map(|k| -14.0 + 4.0 * k as f64).collect();
-            log_lambda = grid_then_golden(&grid, 0.1, eval)?;
+            log_lambda =
+                grid_then_golden(&grid, 0.1, &e.object, "the position smoothing weight", eval)?;
             searched = Some(log_lambda);
-            (coef, factor, rss, tr) = problem.solve(&g, &rhs, base * 10f64.powf(log_lambda))?;
+            (coef, factor, rss, tr) = problem.solve(&normal, base * 10f64.powf(log_lambda))?;
         }
-        // Robust reweighting.
-        let mut changed = false;
+        // Robust reweighting, until no weight moves by more than 1e-3 or the fit itself no
+        // longer moves by more than ROBUST_FIT_CHANGE sigma at any sample.
+        let mut changed = 0usize;
+        let mut largest_change = 0.0f64;
+        let mut fit_change = 0.0f64;
         outliers.clear();
         let mut new_w = Vec::with_capacity(n);
+        let mut residuals = Vec::with_capacity(n);
         for i in 0..n {
             let (rp, _) = problem.residuals(&coef, i);
+            if let Some(prev) = previous_residuals.get(i) {
+                let d: [f64; 3] = std::array::from_fn(|k| rp[k] - prev[k]);
+                fit_change =
+                    fit_change.max((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / sigma_s);
+            }
+            residuals.push(rp);
             // The residual vector's norm in sigmas (chi with 3 degrees of freedom for Gaussian
             // noise; rotation-invariant, unlike the largest component).
             let z = (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s;
@@ -637,16 +947,29 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             } else {
                 1.0
             };
-            if (w - problem.weights[i]).abs() > 1e-3 {
-                changed = true;
+            let change = (w - problem.weights[i]).abs();
+            if change > 1e-3 {
+                changed += 1;
+                largest_change = largest_change.max(change);
             }
             new_w.push(w);
         }
-        if iterations == 0 || !changed {
+        let settled = pass > 1 && fit_change <= ROBUST_FIT_CHANGE;
+        if !settings.robust || changed == 0 || settled {
             break;
         }
-        iterations -= 1;
+        if pass == ROBUST_PASSES {
+            return Err(FitError::NoConvergence {
+                object: e.object.clone(),
+                what: "the robust (Huber) reweighting".into(),
+                iterations: pass,
+                detail: format!(
+                    "{changed} weights still moved by more than 1e-3 (the largest by {largest_change:.3}) and the fit by {fit_change:.3} sigma"
+                ),
+            });
+        }
         problem.weights = new_w;
+        previous_residuals = residuals;
     }
     let log_lambda_position = log_lambda;
     let mut lambda_choice = if settings.log10_lambda.is_some() {
@@ -655,15 +978,15 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         "position".to_string()
     };
     // The normal matrix with the final robust weights, and the weights' unit.
-    let (g, rhs) = problem.normal_matrix();
-    let base_lambda = trace(&g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
+    let normal = problem.normal_matrix();
+    let base_lambda = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
     if settings.log10_lambda.is_none() && settings.target_acceleration {
         let earth_orbit =
             e.center == "EARTH" && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown);
         let proxy = if earth_orbit {
             acceleration_lambda(
                 &problem,
-                &g,
+                &normal,
                 base_lambda,
                 log_lambda,
                 &coef,
@@ -691,7 +1014,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         // for a weight that no longer fits the positions, or that the factorisation
         // refuses: keep the position choice then. Accepted: a residual sum of squares at
         // most 4 times the position choice's (an rms residual at most twice).
-        match problem.solve(&g, &rhs, base_lambda * 10f64.powf(s_best)) {
+        match problem.solve(&normal, base_lambda * 10f64.powf(s_best)) {
             Ok(v) if v.2 <= 4.0 * rss => {
                 log_lambda = s_best;
                 (coef, factor, rss, tr) = v;
@@ -734,8 +1057,10 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             method,
             residual_sigma_km,
             sigma_km_s: vel.map(|v| v.2),
+            velocity_method,
+            floor,
         },
-        variance_ratio: frequentist_ratio(&problem, base_lambda * 10f64.powf(log_lambda)),
+        variance_ratio: frequentist_ratio(&problem, base_lambda * 10f64.powf(log_lambda))?,
         outliers,
         settings: settings.clone(),
         reference: None,
@@ -747,11 +1072,13 @@ const RATIO_HALF_WIDTH: usize = 150;
 
 /// Frequentist-to-Bayesian variance ratios of the four derivative orders at the centre of an
 /// equivalent problem: the central `2 * RATIO_HALF_WIDTH + 1` samples of this one (same
-/// sampling, weights, penalty and lambda), where A^-1 and A^-1 G A^-1 are formed densely.
+/// sampling, weights, penalty and lambda). With x = A^-1 b for the basis row b of each
+/// derivative at the centre, the Bayesian variance is b^T x and the frequentist one
+/// x^T G x: two banded solves, no dense inverse.
 /// The Bayesian variance also counts the prior's allowance for bias; the frequentist one is
 /// the spread of the estimate over noise realisations, which is what the error statistics of
 /// a fixture measure.
-fn frequentist_ratio(problem: &Problem, lambda: f64) -> [f64; 4] {
+fn frequentist_ratio(problem: &Problem, lambda: f64) -> Result<[f64; 4], FitError> {
     let n = problem.u.len();
     let (lo, hi) = if n > 2 * RATIO_HALF_WIDTH + 1 {
         (n / 2 - RATIO_HALF_WIDTH, n / 2 + RATIO_HALF_WIDTH + 1)
@@ -761,57 +1088,87 @@ fn frequentist_ratio(problem: &Problem, lambda: f64) -> [f64; 4] {
     let m_lo = problem.basis[lo].0;
     let m_hi = problem.basis[hi - 1].0 + DEGREE + 1;
     let k = m_hi - m_lo;
-    let mut g = nalgebra::DMatrix::<f64>::zeros(k, k);
     let wv = problem.vel.as_ref().map_or(0.0, |(_, w)| *w);
+    // The local penalty: the difference rows that touch the window, cut to it (the principal
+    // submatrix of P), merged with the data rows in column order.
+    let q = problem.penalty_order;
+    let root = lambda.sqrt();
+    let difference: Vec<f64> = (0..=q)
+        .map(|i| {
+            let c = bspline::binomial(q, i);
+            root * if (q - i) % 2 == 0 { c } else { -c }
+        })
+        .collect();
+    let total = problem.n_coef();
+    let mut rows: Vec<(usize, [f64; DEGREE + 1], usize)> = Vec::new();
     for i in lo..hi {
         let (m, b) = &problem.basis[i];
         let w = problem.weights[i];
-        for a in 0..=DEGREE {
-            for c in 0..=DEGREE {
-                g[(m - m_lo + a, m - m_lo + c)] += w * (b[0][a] * b[0][c] + wv * b[1][a] * b[1][c]);
-            }
+        rows.push((m - m_lo, b[0].map(|x| x * w.sqrt()), DEGREE + 1));
+        if wv > 0.0 {
+            rows.push((m - m_lo, b[1].map(|x| x * (w * wv).sqrt()), DEGREE + 1));
         }
     }
-    let mut a = g.clone();
-    for r in 0..k {
-        for c in r.saturating_sub(problem.penalty.w)..=r {
-            let p = problem.penalty.get(r + m_lo, c + m_lo);
-            a[(r, c)] += lambda * p;
-            if c != r {
-                a[(c, r)] += lambda * p;
-            }
+    for first in m_lo.saturating_sub(q)..m_hi.min(total.saturating_sub(q)) {
+        let (a, b) = (first.max(m_lo), (first + q + 1).min(m_hi));
+        if a >= b || root == 0.0 {
+            continue;
         }
+        let mut row = [0.0; DEGREE + 1];
+        row[..b - a].copy_from_slice(&difference[a - first..b - first]);
+        rows.push((a - m_lo, row, b - a));
     }
-    let Some(chol) = a.cholesky() else {
-        return [1.0; 4];
-    };
-    let inv = chol.inverse();
-    let sandwich = &inv * &g * &inv;
+    rows.sort_by_key(|r| r.0);
+    let mut qr = BandedQr::zeros(k, DEGREE);
+    for (first, row, len) in &rows {
+        let len = (*len).min(k - first);
+        qr.add_row(*first, &row[..len]);
+    }
+    let f = qr.ldlt().map_err(|e| FitError::Singular {
+        object: problem.object.to_string(),
+        index: e.index + m_lo,
+        pivot: e.pivot,
+        relative: e.relative,
+    })?;
     let centre = (lo + hi) / 2;
     let (m, _) = problem.basis[centre];
     let (_, full) = basis(problem.u[centre], problem.intervals);
     let mut out = [1.0; 4];
-    for order in 0..4 {
-        let (mut bayes, mut freq) = (0.0, 0.0);
+    for (order, ratio) in out.iter_mut().enumerate() {
+        let mut x = vec![0.0; k];
         for r in 0..=DEGREE {
-            for c in 0..=DEGREE {
-                let (i, j) = (m - m_lo + r, m - m_lo + c);
-                bayes += full[order][r] * inv[(i, j)] * full[order][c];
-                freq += full[order][r] * sandwich[(i, j)] * full[order][c];
-            }
+            x[m - m_lo + r] = full[order][r];
+        }
+        f.solve_in_place(&mut x);
+        let bayes: f64 = (0..=DEGREE).map(|r| full[order][r] * x[m - m_lo + r]).sum();
+        let mut freq = 0.0;
+        for i in lo..hi {
+            let (mi, b) = &problem.basis[i];
+            let at = mi - m_lo;
+            let p: f64 = (0..=DEGREE).map(|r| b[0][r] * x[at + r]).sum();
+            let v: f64 = (0..=DEGREE).map(|r| b[1][r] * x[at + r]).sum();
+            freq += problem.weights[i] * (p * p + wv * v * v);
         }
         if bayes > 0.0 && freq > 0.0 {
-            out[order] = (freq / bayes).min(1.0);
+            *ratio = (freq / bayes).min(1.0);
         }
     }
-    out
+    Ok(out)
 }
 
+/// Golden-section steps at most in [`grid_then_golden`]: the bracket shrinks by 0.618 a step,
+/// so 200 steps take any bracket of doubles below any positive tolerance.
+const GOLDEN_STEPS: usize = 200;
+
 /// Minimises `f` over a coarse `grid` (sorted), then by golden section in the bracket around
-/// the best grid point, down to a bracket of `tol`; returns the bracket's midpoint.
+/// the best grid point, down to a bracket of `tol`; returns the best point evaluated (never
+/// an unevaluated midpoint: at the edge of what the factorisation takes, that could be
+/// inadmissible). An error when no grid point is admissible (all infinite), naming `what`.
 fn grid_then_golden(
     grid: &[f64],
     tol: f64,
+    object: &str,
+    what: &str,
     mut f: impl FnMut(f64) -> Result<f64, FitError>,
 ) -> Result<f64, FitError> {
     let mut values = Vec::with_capacity(grid.len());
@@ -821,6 +1178,18 @@ fn grid_then_golden(
     let best = (0..grid.len())
         .min_by(|&a, &b| values[a].total_cmp(&values[b]))
         .unwrap_or(0);
+    if !values[best].is_finite() {
+        return Err(FitError::NoConvergence {
+            object: object.to_string(),
+            what: format!("the search for {what}"),
+            iterations: grid.len(),
+            detail: format!(
+                "no weight on the grid {:?} (log10, relative to tr G / tr P) gave a finite criterion: the factorisation refused every one",
+                [grid[0], grid[grid.len() - 1]]
+            ),
+        });
+    }
+    let (mut best_x, mut best_f) = (grid[best], values[best]);
     let (mut lo, mut hi) = (
         grid[best.saturating_sub(1)],
         grid[(best + 1).min(grid.len() - 1)],
@@ -829,7 +1198,25 @@ fn grid_then_golden(
     let mut x1 = hi - phi * (hi - lo);
     let mut x2 = lo + phi * (hi - lo);
     let (mut f1, mut f2) = (f(x1)?, f(x2)?);
-    while hi - lo > tol {
+    let mut steps = 0;
+    loop {
+        for (x, v) in [(x1, f1), (x2, f2)] {
+            if v < best_f {
+                (best_x, best_f) = (x, v);
+            }
+        }
+        if hi - lo <= tol {
+            break;
+        }
+        steps += 1;
+        if steps > GOLDEN_STEPS {
+            return Err(FitError::NoConvergence {
+                object: object.to_string(),
+                what: format!("the golden-section search for {what}"),
+                iterations: GOLDEN_STEPS,
+                detail: format!("the bracket [{lo}, {hi}] is still wider than {tol}"),
+            });
+        }
         if f1 < f2 {
             hi = x2;
             x2 = x1;
@@ -844,7 +1231,7 @@ fn grid_then_golden(
             f2 = f(x2)?;
         }
     }
-    Ok(0.5 * (lo + hi))
+    Ok(best_x)
 }
 
 fn trace(b: &Banded) -> f64 {
@@ -860,7 +1247,7 @@ fn trace(b: &Banded) -> f64 {
 #[allow(clippy::too_many_arguments)]
 fn acceleration_lambda(
     problem: &Problem,
-    g: &Banded,
+    normal: &Normal,
     base: f64,
     s0: f64,
     pilot: &[Vec<f64>; 3],
@@ -911,12 +1298,15 @@ fn acceleration_lambda(
     let acc_factor = scale / (h * h);
     let risk = |s: f64| -> Result<f64, FitError> {
         let lambda = base * 10f64.powf(s);
-        let a = g.plus_scaled(lambda, &problem.penalty);
-        let f = match a.ldlt() {
+        let f = match problem.factor(&normal.data, lambda) {
             Ok(f) => f,
             Err(_) => return Ok(f64::INFINITY),
         };
-        let c = problem.solve_with(&f, g, &rhs, lambda);
+        let c = match problem.solve_with(&f, &normal.g, &rhs, lambda) {
+            Ok(c) => c,
+            Err(FitError::NoConvergence { .. }) => return Ok(f64::INFINITY),
+            Err(e) => return Err(e),
+        };
         let inv = f.selected_inverse();
         let mut total = 0.0;
         for i in 0..n {
@@ -941,7 +1331,13 @@ fn acceleration_lambda(
     // two choices can be close, and the acceleration's can be the lighter (the ends, where
     // the bias of a heavy weight grows fastest, count in the mean).
     let grid: Vec<f64> = (-2..=4).map(|k| s0 + 2.0 * k as f64).collect();
-    Ok(Some(grid_then_golden(&grid, 0.1, risk)?))
+    Ok(Some(grid_then_golden(
+        &grid,
+        0.1,
+        problem.object,
+        "the acceleration smoothing weight",
+        risk,
+    )?))
 }
 
 /// A time outside the fitted arc.

@@ -16,7 +16,7 @@ use differential_equations::prelude::*;
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
-use super::{FitError, FitSettings, SmoothTrajectory, fit_generic};
+use super::{FitError, FitSettings, INTEGRATOR_RTOL, SmoothTrajectory, fit_generic, noise_floor};
 use crate::dynamics::{Dynamics, StateContext};
 use crate::ephemeris::time::add_ns;
 use crate::ephemeris::{Ephemeris, FrameKind};
@@ -30,9 +30,11 @@ pub struct ReferenceSettings {
     pub min_window_steps: f64,
     /// Segments are at least this many orbital periods long. Default 1.
     pub min_segment_periods: f64,
-    /// Gauss-Newton iterations at most. Default 8.
+    /// Gauss-Newton iterations at most; not converged by then is an error. Default 8.
     pub max_iterations: usize,
-    /// Stop when the position correction is below this, km. Default 1e-8.
+    /// Converged when the position correction is below this (km), or below the noise floor
+    /// of the input ([`super::NoiseFloor`]: the integrator resolves no better), or below
+    /// 1e-2 of its own formal sigma. Default 1e-8.
     pub tolerance_km: f64,
     /// Longer arcs are fitted in equal segments of at most this length, s (a single orbit of
     /// the known model drifts from a real one over days: drag, manoeuvres). Default 21600.
@@ -137,8 +139,8 @@ fn propagate_stm(
     for &target in times {
         if target > t {
             let method = ExplicitRungeKutta::dop853()
-                .rtol(1e-12)
-                .atol(1e-12)
+                .rtol(INTEGRATOR_RTOL)
+                .atol(INTEGRATOR_RTOL)
                 .h_max(600.0)
                 .h0((target - t).min(600.0));
             let sol = IVP::ode(&rhs, t, target, y)
@@ -189,6 +191,9 @@ pub fn fit_reference_orbit(
     let mut iterations = 0;
     let mut rms = f64::INFINITY;
     let mut states = Vec::new();
+    let floor_km = noise_floor(e).position_km;
+    let mut converged = false;
+    let mut last_correction = f64::INFINITY;
     for it in 0..settings.max_iterations {
         iterations = it + 1;
         states = propagate_stm(models, epoch0, &x0, &rel)?;
@@ -203,18 +208,48 @@ pub fn fit_reference_orbit(
             b += h.transpose() * y;
         }
         rms = (sse / (3.0 * e.len() as f64)).sqrt();
-        let Some(dx) = n.cholesky().map(|c| c.solve(&b)) else {
-            return Err(FitError::Singular {
+        // Column scaling (position and velocity columns differ by ~1e3), then Cholesky.
+        let d = Vector6::from_fn(|i, _| 1.0 / n[(i, i)].max(f64::MIN_POSITIVE).sqrt());
+        let scaled = Matrix6::from_fn(|i, j| n[(i, j)] * d[i] * d[j]);
+        let Some(chol) = scaled.cholesky() else {
+            return Err(FitError::Degenerate {
                 object: e.object.clone(),
-                index: 0,
-                pivot: 0.0,
+                quantity: "the reference orbit's 6x6 normal matrix".into(),
+                detail: format!(
+                    "the positions do not determine the initial state (iteration {iterations}, RMS residual {rms:.3e} km)"
+                ),
             });
         };
+        let dx = chol.solve(&b.component_mul(&d)).component_mul(&d);
         x0 += dx;
-        if dx.fixed_rows::<3>(0).norm() < settings.tolerance_km {
+        // The position correction against its formal sigma (the RMS residual per coordinate
+        // as the noise): a step well inside the uncertainty changes nothing measurable.
+        let inverse = chol.inverse();
+        let sigma_pos = (0..3)
+            .map(|i| inverse[(i, i)] * d[i] * d[i])
+            .sum::<f64>()
+            .max(0.0)
+            .sqrt()
+            * rms;
+        last_correction = dx.fixed_rows::<3>(0).norm();
+        if last_correction < settings.tolerance_km.max(floor_km)
+            || last_correction < 1e-2 * sigma_pos
+        {
             states = propagate_stm(models, epoch0, &x0, &rel)?;
+            converged = true;
             break;
         }
+    }
+    if !converged && rms.is_finite() && rms <= settings.max_rms_km {
+        return Err(FitError::NoConvergence {
+            object: e.object.clone(),
+            what: format!("the reference orbit's Gauss-Newton fit ({})", models.name()),
+            iterations,
+            detail: format!(
+                "the last position correction was {last_correction:.3e} km (tolerance {:.3e} km), RMS residual {rms:.3e} km",
+                settings.tolerance_km.max(floor_km)
+            ),
+        });
     }
     if rms.is_nan() || rms > settings.max_rms_km {
         return Err(FitError::NotConverged {
@@ -293,6 +328,11 @@ pub fn smooth_residual(
         .zip(&reference.r)
         .map(|(a, b)| a - b)
         .collect();
+    // The residual's noise floor is the input's (its digits, its radius), not the residual's.
+    let settings = &FitSettings {
+        noise_floor: Some(settings.noise_floor.unwrap_or_else(|| noise_floor(e))),
+        ..settings.clone()
+    };
     let mut fit = fit_generic(
         &res,
         &FitSettings {
@@ -321,7 +361,19 @@ pub fn smooth_residual(
     let cap = reference_settings
         .window_s
         .max(reference_settings.min_window_steps * dt);
-    if window(&fit) > cap && settings.log10_lambda.is_none() {
+    let first = window(&fit);
+    if !(first.is_finite() && first > 0.0) {
+        return Err(FitError::Degenerate {
+            object: e.object.clone(),
+            quantity: "the residual fit's acceleration variance".into(),
+            detail: format!(
+                "its effective window is {first} s (noise {sigma:e} km, log10 lambda {:.2})",
+                fit.log10_lambda
+            ),
+        });
+    }
+    if first > cap && settings.log10_lambda.is_none() {
+        // Bisection on log10 lambda over 20 decades: 30 halvings leave 2e-8 decade.
         let (mut lo, mut hi) = (fit.log10_lambda - 20.0, fit.log10_lambda);
         for _ in 0..30 {
             let mid = 0.5 * (lo + hi);
@@ -336,7 +388,7 @@ pub fn smooth_residual(
             match trial {
                 Ok(trial) if window(&trial) <= cap => lo = mid,
                 // Too smooth, or beyond what the factorisation takes (even smoother).
-                Ok(_) | Err(FitError::Singular { .. }) => hi = mid,
+                Ok(_) | Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => hi = mid,
                 Err(e) => return Err(e),
             }
         }
@@ -349,6 +401,19 @@ pub fn smooth_residual(
                 ..settings.clone()
             },
         )?;
+        let reached = window(&fit);
+        if !(reached <= cap * (1.0 + 1e-6)) {
+            return Err(FitError::NoConvergence {
+                object: e.object.clone(),
+                what: format!(
+                    "the bisection for the residual's smoothing weight (window cap {cap} s)"
+                ),
+                iterations: 30,
+                detail: format!(
+                    "the lightest weight tried (log10 {lo:.2}) still gives a window of {reached:.1} s"
+                ),
+            });
+        }
         fit.log10_lambda_position = log_position;
         fit.lambda_choice = format!("window {cap} s");
     } else if settings.log10_lambda.is_none() {

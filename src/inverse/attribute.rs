@@ -104,7 +104,8 @@ pub fn select(
     let mut best_sol: Option<BatchSolution> = None;
     let mut records: Vec<(Empirical, Attribution)> = Vec::new();
     let mut remaining: Vec<Empirical> = candidates.to_vec();
-    loop {
+    // Each pass retains one candidate or stops: at most one pass per candidate, and one more.
+    for _ in 0..=candidates.len() {
         let reference = best_sol.as_ref().unwrap_or(base);
         let mut trials: Vec<(Empirical, Result<BatchSolution, InverseError>)> = Vec::new();
         for m in &remaining {
@@ -118,9 +119,18 @@ pub fn select(
                 Ok(sol) => {
                     let k = m.count();
                     let df2 = sol.observations - sol.parameters;
-                    let f =
-                        ((reference.sse_km2 - sol.sse_km2) / k as f64) / (sol.sse_km2 / df2 as f64);
-                    let p = if f > 0.0 {
+                    // The residual variance is never taken below the input's noise floor
+                    // (noise-free input leaves integrator error, not white noise), and a
+                    // candidate whose effect on the positions, the RMS per coordinate of the
+                    // change it makes to the fitted orbit (sqrt(dSSE / N) for a linear fit),
+                    // is below the floor is not significant at all.
+                    let floor = sol.floor_km;
+                    let drop = reference.sse_km2 - sol.sse_km2;
+                    let variance = (sol.sse_km2 / df2 as f64).max(floor * floor);
+                    let f = (drop / k as f64) / variance;
+                    let effect = (drop.max(0.0) / sol.observations as f64).sqrt();
+                    let below_floor = !(effect >= floor);
+                    let p = if f > 0.0 && !below_floor {
                         FisherSnedecor::new(k as f64, df2 as f64)
                             .map(|d| d.sf(f))
                             .unwrap_or(1.0)
@@ -136,7 +146,11 @@ pub fn select(
                         p_value: p,
                         delta_bic: bic(&sol) - bic(reference),
                         retained: false,
-                        note: None,
+                        note: below_floor.then(|| {
+                            format!(
+                                "its effect on the positions, {effect:.2e} km RMS, is below the noise floor {floor:.2e} km"
+                            )
+                        }),
                     };
                     scored.push((m, a, Some(sol)));
                 }

@@ -220,6 +220,15 @@ pub struct BurnEstimate {
     /// Whether each edge was estimated (false: held, e.g. at a segment end).
     pub start_fitted: bool,
     pub stop_fitted: bool,
+    /// The burn's effect on the positions, km: the RMS per coordinate, over its segment's
+    /// samples, of the part of its position signature that no other parameter absorbs,
+    /// sqrt(a^T C_aa^-1 a / n) with C_aa the acceleration block of the unscaled inverse
+    /// normal matrix (exact for the linearised fit; generic mode: 1/2 |a| T^2, the
+    /// displacement over the burn itself).
+    pub effect_rms_km: f64,
+    /// The input's noise floor, km ([`crate::fit::NoiseFloor`]): a burn whose effect is
+    /// below it is not significant, whatever its statistic.
+    pub floor_km: f64,
 }
 
 /// An empirical force as estimated.
@@ -242,8 +251,11 @@ pub struct BatchSolution {
     pub sse_km2: f64,
     pub observations: usize,
     pub parameters: usize,
-    /// A-posteriori sigma of unit weight, km per coordinate: sqrt(sse / (observations - parameters)).
+    /// A-posteriori sigma of unit weight, km per coordinate: sqrt(sse / (observations -
+    /// parameters)), and never below the input's noise floor (`floor_km`).
     pub sigma_post_km: f64,
+    /// The input's noise floor, km ([`crate::fit::NoiseFloor`]).
+    pub floor_km: f64,
     pub iterations: usize,
     /// Whether the convergence test was met (see [`BatchSettings::accept_unconverged`]).
     pub converged: bool,
@@ -371,8 +383,8 @@ fn integrate(
         return Ok(y);
     }
     let method = ExplicitRungeKutta::dop853()
-        .rtol(1e-12)
-        .atol(1e-12)
+        .rtol(crate::fit::INTEGRATOR_RTOL)
+        .atol(crate::fit::INTEGRATOR_RTOL)
         .h_max(300.0)
         .h0((t1 - t0).min(60.0));
     let sol = IVP::ode(rhs, t0, t1, y)
@@ -555,8 +567,12 @@ pub fn fit(
             parameters: n,
         });
     }
+    // Noise-free input leaves residuals at the integrator's level, which are not white noise:
+    // the variance of unit weight is never taken below the input's floor.
+    let floor_km = crate::fit::noise_floor(e).position_km;
     let mut iterations = 0;
     let mut small_step = false;
+    let mut last_step = (f64::NAN, f64::NAN);
     // Step control: a step that raises the residual (or whose orbit cannot be integrated) is
     // halved from the last accepted point, at most 12 times.
     type Point = (
@@ -637,7 +653,7 @@ pub fn fit(
         let dx = DVector::from_fn(n, |i, _| z[i] * scale[i]);
         // Every correction below 1 % of its parameter's sigma also counts as converged (with
         // an imperfect known model the absolute tolerances may be unreachable).
-        let var_post = sse / (observations - n) as f64;
+        let var_post = (sse / (observations - n) as f64).max(floor_km * floor_km);
         let inv = chol.clone().inverse();
         let below_sigma =
             (0..n).all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i]);
@@ -662,6 +678,7 @@ pub fn fit(
         // with model errors the last fractions of a sigma cost many slow steps.
         let stalled = accepted_sse.is_some_and(|p: f64| (p - sse).abs() <= 1e-5 * sse);
         accepted_sse = Some(sse);
+        last_step = (max_pos, max_edge);
         small_step = below_sigma
             || stalled
             || (max_pos < settings.tolerance_km && max_edge < settings.edge_tolerance_s);
@@ -671,12 +688,14 @@ pub fn fit(
             object: object.to_string(),
             iterations,
             rms_km: (sse / observations as f64).sqrt(),
+            position_km: last_step.0,
+            edge_s: last_step.1,
         });
     }
     let dof = (observations - n) as f64;
-    let var_post = sse / dof;
+    let var_post = (sse / dof).max(floor_km * floor_km);
     let sigma_post_km = var_post.sqrt();
-    let cov = cov_unit * var_post;
+    let cov = &cov_unit * var_post;
     // Per-sample outputs.
     let total: usize = segments.iter().map(|s| s.end - s.start).sum();
     let mut sol = BatchSolution {
@@ -685,6 +704,7 @@ pub fn fit(
         empirical: Vec::new(),
         segments: segments.iter().map(|s| (s.start, s.end)).collect(),
         sse_km2: sse,
+        floor_km,
         observations,
         parameters: n,
         sigma_post_km,
@@ -718,7 +738,17 @@ pub fn fit(
                 (Some(p), Some(q)) => cov[(p, q)],
                 _ => 0.0,
             });
+            // The burn's own position signature, beyond what the other parameters absorb.
+            let block = cov_unit.view((*a, *a), (3, 3)).into_owned();
+            let acc = DVector::from_column_slice(&seg_burns[s][b].accel_km_s2);
+            let energy = block
+                .cholesky()
+                .map(|c| acc.dot(&c.solve(&acc)))
+                .unwrap_or(0.0);
+            let samples = (segments[s].end - segments[s].start) as f64;
             list.push(BurnEstimate {
+                effect_rms_km: (energy.max(0.0) / (3.0 * samples)).sqrt(),
+                floor_km,
                 burn: seg_burns[s][b],
                 sigma_accel_km_s2: [c5[(0, 0)].sqrt(), c5[(1, 1)].sqrt(), c5[(2, 2)].sqrt()],
                 sigma_start_s: c5[(3, 3)].sqrt(),

@@ -64,11 +64,23 @@ pub fn analyze_generic(
     settings: &AnalyzeSettings,
     observer: &dyn Observer,
 ) -> Result<ArcAnalysis, InverseError> {
+    super::check_settings(e, settings)?;
     let t = e.times_s();
     let n = e.len();
     observer.stage("smoothing fit (generic)");
     let fit = fit_generic(e, &settings.fit)?;
     let raw = evidence(e, known, std::slice::from_ref(&fit), None);
+    // Every scale and box below is a multiple of the window: it must be a positive length.
+    if !(raw.window_s.is_finite() && raw.window_s > 0.0) {
+        return Err(InverseError::Input {
+            object: e.object.clone(),
+            what: format!(
+                "the smoothing fit's effective window is {} s (noise {:e} km): no scale to search on",
+                raw.window_s, raw.noise.sigma_km
+            ),
+        });
+    }
+    let floor_km = fit.noise.floor.position_km;
     let (frames, raw_rtn, raw_sig_rtn) = raw.in_rtn();
     // The ends: within END_WINDOWS windows of either end the spline's acceleration leans on
     // its penalty's null space (quartics) and its bias exceeds the Bayesian sigma. Measured
@@ -108,8 +120,9 @@ pub fn analyze_generic(
     // shared equally between the scales (Bonferroni).
     observer.stage("manoeuvre detection");
     let span = t_last - t_first - 2.0 * end_zone;
+    // Doublings of a positive window: at most 64 before any span of doubles is passed.
     let mut scales = vec![raw.window_s];
-    while scales.last().copied().unwrap_or(f64::MAX) * 2.0 <= span / 8.0 {
+    while scales.len() < 64 && scales.last().copied().unwrap_or(f64::MAX) * 2.0 <= span / 8.0 {
         scales.push(scales.last().copied().unwrap_or(0.0) * 2.0);
     }
     let per_scale = detect::DetectSettings {
@@ -167,9 +180,10 @@ pub fn analyze_generic(
         // delta-V sigma allows for the model's errors integrated over the burn's window, which
         // can exceed the burn while the burn's edges stand out sharply: the ISS reboost
         // against a degree-8 field.)
-        if let Some(b) = series_burn(&series, c, lo, hi, *scale, &null) {
+        if let Some(b) = series_burn(&series, c, lo, hi, *scale, &null, floor_km) {
             let (w, _) = super::wald(&b, *tests, *scale);
-            if w.is_finite() {
+            // A burn whose displacement is below the noise floor is rounding, not a burn.
+            if w.is_finite() && b.effect_rms_km >= floor_km {
                 burns.push((b, *tests, *scale, c.peak));
             }
         }
@@ -215,6 +229,7 @@ pub fn analyze_generic(
             sigma: &raw.sigma,
             free: &free,
             block_s: (4.0 * raw.window_s).max(10.0 * e.step_stats().map_or(1.0, |s| s.median_s)),
+            floor_km,
         },
         &contexts,
         &settings.forced,
@@ -382,7 +397,15 @@ impl NullIntegrals {
         let mut sum = Vector3::zeros();
         let mut count = 0usize;
         let mut a = self.from_s;
-        while a + len <= self.to_s {
+        // Each pass moves a forward by len or past a busy interval: bounded by both counts
+        // (and a length too short to move a at all is no stretch).
+        if !(len > 0.0 && self.from_s + len > self.from_s) {
+            return None;
+        }
+        let most = ((self.to_s - self.from_s) / len).max(0.0) as usize + self.busy.len() + 1;
+        let mut passes = 0;
+        while a + len <= self.to_s && passes <= most {
+            passes += 1;
             let b = a + len;
             match self.busy.iter().find(|(x, y)| a < *y && b > *x) {
                 Some((_, y)) => a = a.max(*y),
@@ -426,6 +449,7 @@ fn series_burn(
     hi: usize,
     scale: f64,
     null: &NullIntegrals,
+    floor_km: f64,
 ) -> Option<BurnEstimate> {
     let mean = Vector3::from(c.mean_rtn);
     let dir = mean.try_normalize(0.0)?;
@@ -451,7 +475,10 @@ fn series_burn(
                 .collect(),
         );
         let mut m = s.window_s;
-        while m <= 0.5 * duration_guess {
+        // Doublings of the (positive) window up to half the duration: at most 64.
+        let mut doublings = 0;
+        while m <= 0.5 * duration_guess && doublings < 64 {
+            doublings += 1;
             width = m;
             if guess >= EDGE_SNR * std::f64::consts::SQRT_2 * sv / m {
                 break;
@@ -566,6 +593,8 @@ fn series_burn(
         joint_covariance: None,
         start_fitted,
         stop_fitted,
+        effect_rms_km: 0.5 * a.norm() * duration * duration,
+        floor_km,
     })
 }
 
@@ -578,6 +607,9 @@ pub struct SeriesFit<'a> {
     pub sigma: &'a [Vector3<f64>],
     pub free: &'a [bool],
     pub block_s: f64,
+    /// The input's noise floor, km ([`crate::fit::NoiseFloor`]): a candidate whose
+    /// acceleration displaces the positions by less over the arc is not significant.
+    pub floor_km: f64,
 }
 
 /// Per block of the series: X^T X and X^T y of the whitened rows, over every parameter of
@@ -669,6 +701,38 @@ fn sub_fit(b: &Blocks, cols: &[usize]) -> Option<SubFit> {
     let ainv = chol.inverse();
     let cov = &ainv * meat * &ainv;
     Some(SubFit { beta, cov })
+}
+
+/// Samples at most over which [`displacement`] averages a candidate's acceleration.
+const DISPLACEMENT_SAMPLES: usize = 2000;
+
+/// The displacement a candidate force with parameters `beta` makes over the free part of the
+/// arc: 1/2 rms|a| D^2, D the span of the free samples, rms over (at most
+/// [`DISPLACEMENT_SAMPLES`] evenly spread) free samples. An upper bound on what it can do to
+/// the positions (a fitted orbit absorbs part of it): below the noise floor it cannot be
+/// significant.
+fn displacement(
+    s: &SeriesFit,
+    ctx: &dyn Fn(usize) -> StateContext,
+    m: Empirical,
+    beta: &[f64],
+) -> f64 {
+    let free: Vec<usize> = (0..s.t.len()).filter(|&i| s.free[i]).collect();
+    let (Some(&first), Some(&last)) = (free.first(), free.last()) else {
+        return 0.0;
+    };
+    let span = s.t[last] - s.t[first];
+    let stride = (free.len() / DISPLACEMENT_SAMPLES).max(1);
+    let (mut sum, mut count) = (0.0, 0.0);
+    let mut basis = Vec::with_capacity(beta.len());
+    for &i in free.iter().step_by(stride) {
+        basis.clear();
+        m.basis(&ctx(i), &mut basis);
+        let a: Vector3<f64> = basis.iter().zip(beta).map(|(b, x)| b * *x).sum();
+        sum += a.norm_squared();
+        count += 1.0;
+    }
+    0.5 * (sum / count).sqrt() * span * span
 }
 
 /// Forward selection of force models fitted to the series (generic mode): a candidate
@@ -786,9 +850,15 @@ pub fn select_series(
             let nu = (nb - p) as f64;
             let df2 = nu - k as f64 + 1.0;
             let fstat = w * df2 / (nu * k as f64);
-            let pv = FisherSnedecor::new(k as f64, df2)
-                .map(|d| d.sf(fstat))
-                .unwrap_or(1.0);
+            let effect = displacement(s, ctx, m, bm.as_slice());
+            let below_floor = !(effect >= s.floor_km);
+            let pv = if below_floor {
+                1.0
+            } else {
+                FisherSnedecor::new(k as f64, df2)
+                    .map(|d| d.sf(fstat))
+                    .unwrap_or(1.0)
+            };
             let a = Attribution {
                 model: m.name().to_string(),
                 parameters: params(&f, &cols, m, nu),
@@ -798,7 +868,12 @@ pub fn select_series(
                 p_value: pv,
                 delta_bic: k as f64 * (nb as f64).ln() - w,
                 retained: false,
-                note: None,
+                note: below_floor.then(|| {
+                    format!(
+                        "its displacement over the arc, {effect:.2e} km, is below the noise floor {:.2e} km",
+                        s.floor_km
+                    )
+                }),
             };
             scored.push((m, a, Some(f)));
         }

@@ -112,12 +112,14 @@ pub enum InverseError {
         parameters: usize,
     },
     #[error(
-        "{object}: the batch fit did not converge in {iterations} iterations (RMS position residual {rms_km:.3e} km)"
+        "{object}: the batch fit did not converge in {iterations} iterations (RMS position residual {rms_km:.3e} km; last corrections: position {position_km:.3e} km, edge {edge_s:.3e} s)"
     )]
     NotConverged {
         object: String,
         iterations: usize,
         rms_km: f64,
+        position_km: f64,
+        edge_s: f64,
     },
     #[error("{object}: {what}")]
     Input { object: String, what: String },
@@ -472,6 +474,7 @@ pub fn analyze_arc(
     settings: &AnalyzeSettings,
     observer: &dyn Observer,
 ) -> Result<ArcAnalysis, InverseError> {
+    check_settings(e, settings)?;
     let t: Vec<f64> = e.times_s();
     let n = e.len();
     observer.stage("reference-orbit smoothing");
@@ -876,7 +879,9 @@ fn smooth_about(
     Ok(out)
 }
 
-/// Wald statistic of a burn's acceleration and its scan-corrected p-value.
+/// Wald statistic of a burn's acceleration and its scan-corrected p-value. A burn whose
+/// effect on the positions is below the input's noise floor ([`crate::fit::NoiseFloor`]) gets
+/// p = 1: no statistic makes rounding or integrator error significant.
 fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64, f64) {
     let c = b.covariance.fixed_view::<3, 3>(0, 0).into_owned();
     let a = Vector3::from(b.burn.accel_km_s2);
@@ -884,8 +889,26 @@ fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64, f64) {
         Some(ci) => (a.transpose() * ci * a)[(0, 0)] / inflation,
         None => 0.0,
     };
+    if !(b.effect_rms_km >= b.floor_km) {
+        return (w, 1.0);
+    }
     let p = ChiSquared::new(3.0).expect("dof 3").sf(w);
     (w, (p * tests).min(1.0))
+}
+
+/// Refuses the settings' noise levels whose squares overflow or underflow (see
+/// [`crate::fit::check_sigma`]), at the entry of an analysis.
+pub(crate) fn check_settings(
+    e: &Ephemeris,
+    settings: &AnalyzeSettings,
+) -> Result<(), InverseError> {
+    if let Some(s) = settings.fit.sigma_km {
+        crate::fit::check_sigma(&e.object, "position sigma (km)", s, 1.0)?;
+    }
+    if let Some(s) = settings.fit.sigma_km_s {
+        crate::fit::check_sigma(&e.object, "velocity sigma (km/s)", s, 1.0)?;
+    }
+    Ok(())
 }
 
 fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64) -> Manoeuvre {
