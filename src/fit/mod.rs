@@ -6,9 +6,17 @@
 //! null space is the quartics, so no end condition forces the acceleration or the jerk to
 //! zero (the trap of natural cubic splines). Time is scaled to knot units and positions to O(1)
 //! (mean removed, divided by their RMS spread) before anything is assembled. The normal
-//! equations (B^T W B + lambda P) c = B^T W y are banded (half-bandwidth 5) and solved by a
-//! banded LDL^T in O(N); the band of the inverse (Takahashi recursion) gives both the trace of
-//! the hat matrix and the Bayesian (Wahba 1983) variance of every derivative.
+//! equations (B^T W B + lambda P) c = B^T W y are banded (half-bandwidth 5); their factor is
+//! the R of a banded Givens QR of the weighted data rows and the penalty's difference rows
+//! sqrt(lambda) D ([`banded::BandedQr`], O(N)), never an LDL^T of the formed matrix, whose
+//! rounding at heavy weights (or with velocity rows 1e4 times the positions') gave negative
+//! pivots; the band of the inverse (Takahashi recursion) gives both the trace of the hat
+//! matrix and the Bayesian (Wahba 1983) variance of every derivative.
+//!
+//! Velocities, when the input has them, are rows of their own, weighted by their own noise:
+//! w_v = (sigma_r / sigma_v)^2 in the scaled units, each sigma estimated from its own series
+//! (or given) and floored at its own [`NoiseFloor`]. Velocities whose noise cannot be
+//! estimated are left out, and [`NoiseEstimate::velocity_method`] says so.
 //!
 //! The smoothing weight: first the one that minimises the unbiased risk estimate
 //! `RSS + 2 sigma^2 tr(H)` (Mallows' C_p) when the noise sigma is known, given (`--sigma-km`)
@@ -24,7 +32,10 @@
 //! estimate, when not given, comes from the data: the k-th differences of each coordinate on
 //! uniformly spaced stretches have variance C(2k, k) sigma^2 for white noise, while the orbit's
 //! contribution falls as (n dt)^k; sigma is the smallest of the robust (MAD-based) estimates
-//! for k = 3..=16, which is the first k where the orbit no longer dominates.
+//! for k = 3..=16, which is the first k where the orbit no longer dominates. No sigma, given
+//! or estimated, is taken below the input's [`NoiseFloor`] (its printed digits and the
+//! integrator's tolerance); one whose square overflows or underflows is refused
+//! ([`check_sigma`]).
 //!
 //! Robustness: iteratively reweighted least squares with Huber weights on the norm of each
 //! sample's residual vector in sigmas (threshold 2.8, the 95 % point of chi with 3 degrees of
@@ -390,10 +401,11 @@ pub const MIN_SAMPLES: usize = 20;
 /// Passes of the robust reweighting at most (the first with the weight search). Huber's
 /// iteratively reweighted least squares converges linearly; it has settled when no weight
 /// moves by 1e-3 or the fit moves by at most [`ROBUST_FIT_CHANGE`] sigma at every sample
-/// between two passes. Measured: 3 to 5 passes on the noisy fixtures; 17 on the noise-free
-/// LEO coast without velocities, where the ends' smoothing bias is 10 to 20 times the
-/// floor and those samples lose weight by a factor 0.6 a pass. Not settled after this many
-/// is an error naming how many weights still move.
+/// between two passes. Measured (`kappa fit` on `fixtures/sim`): 3 to 6 passes on the
+/// noisy fixtures; 15 on the noise-free LEO coast without velocities, where the ends'
+/// smoothing bias is 10 to 20 times the floor and those samples' weights fall by a factor of
+/// about 0.6 a pass. Not settled after this many is an error naming how many weights still
+/// move.
 pub const ROBUST_PASSES: usize = 30;
 
 /// The reweighting has settled when the fitted positions move by at most this many sigmas
@@ -1161,9 +1173,10 @@ fn frequentist_ratio(problem: &Problem, lambda: f64) -> Result<[f64; 4], FitErro
 const GOLDEN_STEPS: usize = 200;
 
 /// Minimises `f` over a coarse `grid` (sorted), then by golden section in the bracket around
-/// the best grid point, down to a bracket of `tol`; returns the best point evaluated (never
-/// an unevaluated midpoint: at the edge of what the factorisation takes, that could be
-/// inadmissible). An error when no grid point is admissible (all infinite), naming `what`.
+/// the best grid point, down to a bracket of `tol`; returns the bracket's midpoint when it is
+/// admissible (its criterion finite), else the best point evaluated: at the edge of what the
+/// factorisation takes, the midpoint can be refused. An error when no grid point is
+/// admissible (all infinite), naming `what`.
 fn grid_then_golden(
     grid: &[f64],
     tol: f64,
@@ -1231,7 +1244,8 @@ fn grid_then_golden(
             f2 = f(x2)?;
         }
     }
-    Ok(best_x)
+    let mid = 0.5 * (lo + hi);
+    Ok(if f(mid)?.is_finite() { mid } else { best_x })
 }
 
 fn trace(b: &Banded) -> f64 {

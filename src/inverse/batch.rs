@@ -229,6 +229,10 @@ pub struct BurnEstimate {
     /// The input's noise floor, km ([`crate::fit::NoiseFloor`]): a burn whose effect is
     /// below it is not significant, whatever its statistic.
     pub floor_km: f64,
+    /// Whether the fit that estimated the edges met its convergence test (false: its
+    /// iterations ran out and the last iterate stands, see
+    /// [`BatchSettings::accept_unconverged`]).
+    pub edges_converged: bool,
 }
 
 /// An empirical force as estimated.
@@ -749,6 +753,7 @@ pub fn fit(
             list.push(BurnEstimate {
                 effect_rms_km: (energy.max(0.0) / (3.0 * samples)).sqrt(),
                 floor_km,
+                edges_converged: small_step,
                 burn: seg_burns[s][b],
                 sigma_accel_km_s2: [c5[(0, 0)].sqrt(), c5[(1, 1)].sqrt(), c5[(2, 2)].sqrt()],
                 sigma_start_s: c5[(3, 3)].sqrt(),

@@ -595,6 +595,7 @@ fn series_burn(
         stop_fitted,
         effect_rms_km: 0.5 * a.norm() * duration * duration,
         floor_km,
+        edges_converged: true,
     })
 }
 

@@ -163,6 +163,10 @@ pub struct Manoeuvre {
     /// Whether each edge was estimated (false: it lies at a segment end and was held).
     pub start_estimated: bool,
     pub stop_estimated: bool,
+    /// Whether the local fit of the edges converged; false when its 50 iterations ran out
+    /// (a burn ending in a sampling gap trades its edge against its acceleration) and its
+    /// last iterate stands, or when it failed and the detector's guesses stand.
+    pub edges_converged: bool,
 }
 
 /// One sample of the recovered hidden acceleration.
@@ -723,6 +727,8 @@ struct Edges {
     /// acceleration were estimated together (their correlation makes delta-V far better
     /// determined than either); None when the local fit failed and the guesses stand.
     covariance: Option<nalgebra::Matrix5<f64>>,
+    /// Whether the local fit converged (see [`Manoeuvre::edges_converged`]).
+    converged: bool,
 }
 
 /// Estimates the edges of the burns on windows of `period` either side of each group of
@@ -780,10 +786,12 @@ fn refine_edges(
             Ok(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
                 edges: (b.burn.start_s, b.burn.stop_s),
                 covariance: Some(b.covariance),
+                converged: sol.converged,
             })),
             Err(_) => out.extend(group.iter().map(|g| Edges {
                 edges: *g,
                 covariance: None,
+                converged: false,
             })),
         }
         k = last + 1;
@@ -799,6 +807,7 @@ fn attach_edges(sol: &mut BatchSolution, edges: &[Edges]) {
         }) else {
             continue;
         };
+        b.edges_converged = x.converged;
         if let Some(c) = x.covariance {
             // The reported sigmas come from the local joint fit of acceleration and edges;
             // the Wald test keeps the arc fit's acceleration block at the held edges.
@@ -962,6 +971,7 @@ fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64)
         significance_sigma: sig.min(40.0),
         start_estimated: b.start_fitted,
         stop_estimated: b.stop_fitted,
+        edges_converged: b.edges_converged,
     }
 }
 
