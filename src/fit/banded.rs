@@ -140,8 +140,15 @@ impl Banded {
             .collect()
     }
 
-    /// The factorisation A = L D L^T.
+    /// The factorisation A = L D L^T, refused where a pivot is lost to rounding (see
+    /// [`LDLT_PIVOT_EPSILONS`]).
     pub fn ldlt(&self) -> Result<Ldlt, NotPositiveDefinite> {
+        self.ldlt_with(0.0)
+    }
+
+    /// [`Banded::ldlt`], refused also where a pivot is at most `smallest_relative_pivot` of
+    /// its row's diagonal entry.
+    pub fn ldlt_with(&self, smallest_relative_pivot: f64) -> Result<Ldlt, NotPositiveDefinite> {
         let (n, w) = (self.n, self.w);
         let mut l = vec![0.0; n * (w + 1)]; // l[i*(w+1)+k] = L[i][i-k], k >= 1
         let mut d = vec![0.0; n];
@@ -159,7 +166,9 @@ impl Banded {
             let diagonal = self.get(j, j);
             if dj.is_nan()
                 || dj <= 1e-15 * scale
-                || dj <= LDLT_PIVOT_EPSILONS * f64::EPSILON * diagonal.abs()
+                || dj
+                    <= (LDLT_PIVOT_EPSILONS * f64::EPSILON).max(smallest_relative_pivot)
+                        * diagonal.abs()
             {
                 return Err(NotPositiveDefinite {
                     index: j,
@@ -276,23 +285,27 @@ impl Ldlt {
 /// Largest half-bandwidth [`BandedQr`] takes (its working row lives on the stack).
 pub const QR_MAX_BANDWIDTH: usize = 15;
 
-/// The upper-triangular factor R of a banded least-squares matrix, R^T R = A, built row by
-/// row with Givens rotations. Unlike an LDL^T of A formed explicitly, it never squares the
-/// condition number: with a heavy smoothing weight the penalty rows are ~1e9 times the data
-/// rows, A's entries ~1e18 times the data's information on the penalty's null space, and
-/// forming A already rounds that information away (a negative pivot was the symptom); the
-/// rotations keep it; what limits the weight is then the selected inverse
+/// The triangular factor of a banded least-squares matrix, A = R^T R = U^T D U with U unit
+/// upper triangular, built row by row with Givens rotations in Gentleman's square-root-free
+/// form (Gentleman 1973: each rotation costs one division and no square root; the same
+/// rotations as R's, carried as D and U). Unlike an LDL^T of A formed explicitly, it never
+/// squares the condition number: with a heavy smoothing weight the penalty rows are ~1e9
+/// times the data rows, A's entries ~1e18 times the data's information on the penalty's null
+/// space, and forming A already rounds that information away (a negative pivot was the
+/// symptom); the rotations keep it. What limits the weight is then the selected inverse
 /// ([`QR_RELATIVE_PIVOT`]).
 ///
 /// Rows must be added in nondecreasing order of their first column: then no fill reaches
-/// beyond a row's own band, and each row costs at most (w + 1)^2 multiply-adds.
-/// Stored by rows: `r[i * (w + 1) + k] = R[i][i + k]`.
+/// beyond a row's own band, and each row costs at most (w + 1)^2 / 2 rotated pairs.
+/// Stored by rows: `u[i * (w + 1) + k] = U[i][i + k]` (k >= 1; the unit diagonal is not
+/// stored) and `d[i]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BandedQr {
     pub n: usize,
     pub w: usize,
-    r: Vec<f64>,
-    /// Per column, the sum of squares of the rows added: the diagonal of A = R^T R.
+    u: Vec<f64>,
+    d: Vec<f64>,
+    /// Per column, the weighted sum of squares of the rows added: the diagonal of A.
     column_squares: Vec<f64>,
     /// First column of the last row added (rows must come in order).
     last_first: usize,
@@ -308,94 +321,132 @@ impl BandedQr {
         BandedQr {
             n,
             w,
-            r: vec![0.0; n * (w + 1)],
+            u: vec![0.0; n * (w + 1)],
+            d: vec![0.0; n],
             column_squares: vec![0.0; n],
             last_first: 0,
         }
     }
 
-    /// Entry R[i][j] (0 outside the upper band).
-    #[inline]
+    /// Entry R[i][j] = sqrt(d_i) U[i][j] of the square-root form (0 outside the upper band).
     pub fn get(&self, i: usize, j: usize) -> f64 {
         if j < i || j - i > self.w {
             0.0
+        } else if j == i {
+            self.d[i].sqrt()
         } else {
-            self.r[i * (self.w + 1) + (j - i)]
+            self.d[i].sqrt() * self.u[i * (self.w + 1) + (j - i)]
         }
+    }
+
+    /// Row `i` of the factor as a weighted row: its weight d_i and its entries (1, U[i][i+1],
+    /// ...) from column i, as many as the band and the matrix hold. Added to another factor
+    /// with that weight, it contributes R[i]^T R[i].
+    pub fn weighted_row(&self, i: usize, out: &mut [f64]) -> (f64, usize) {
+        let len = (self.w + 1).min(self.n - i).min(out.len());
+        out[0] = 1.0;
+        out[1..len].copy_from_slice(&self.u[i * (self.w + 1) + 1..i * (self.w + 1) + len]);
+        (self.d[i], len)
     }
 
     /// Rotates the row whose entries at columns `first..first + values.len()` are `values`
-    /// (at most w + 1 of them, inside the matrix) into R. Rows must come in nondecreasing
-    /// order of `first`.
+    /// (at most w + 1 of them, inside the matrix) into the factor with weight 1.
     pub fn add_row(&mut self, first: usize, values: &[f64]) {
+        self.add_weighted_row(first, values, 1.0);
+    }
+
+    /// Rotates the row `values` (from column `first`) with weight `weight` >= 0 (the row
+    /// sqrt(weight) values) into the factor. Rows must come in nondecreasing order of
+    /// `first`.
+    pub fn add_weighted_row(&mut self, first: usize, values: &[f64], weight: f64) {
         let (n, w) = (self.n, self.w);
         let len = values.len();
         assert!(len <= w + 1 && first + len <= n, "row outside the band");
-        assert!(first >= self.last_first, "rows out of order");
+        debug_assert!(first >= self.last_first, "rows out of order");
         self.last_first = first;
+        if !(weight > 0.0) {
+            return;
+        }
         // The working row: x[k] is its entry at column first + k, k = 0..=w (the rotations
-        // fill it up to column first + w at most, since R's rows beyond it are still empty).
+        // fill it up to column first + w at most, since the factor's rows are still empty
+        // beyond it).
         let mut x = [0.0f64; QR_MAX_BANDWIDTH + 1];
         x[..len].copy_from_slice(values);
+        let mut norm = 0.0;
         for (c, v) in values.iter().enumerate() {
-            self.column_squares[first + c] += v * v;
+            self.column_squares[first + c] += weight * v * v;
+            norm += weight * v * v;
         }
-        let end = (first + w + 1).min(n);
-        for j in first..end {
-            let b = x[j - first];
-            if b == 0.0 {
+        // What is left of the row below epsilon of its own norm is its rounding: rotating it
+        // into an empty row of the factor would make that row of U (R / sqrt(d)) as large as
+        // 1 / epsilon and amplify it in every later rotation. It is dropped, a perturbation of
+        // the row within its own rounding.
+        let negligible = f64::EPSILON * f64::EPSILON * norm;
+        let last = (first + w).min(n - 1);
+        let mut delta = weight;
+        for j in first..=last {
+            let xj = x[j - first];
+            if xj == 0.0 || delta * xj * xj <= negligible {
                 continue;
             }
+            let dj = self.d[j];
+            let dp = dj + delta * xj * xj;
+            if !(dp.is_normal() && dp.is_finite()) {
+                continue;
+            }
+            let inverse = 1.0 / dp;
+            let (c, s) = (dj * inverse, delta * xj * inverse);
+            delta *= c;
+            self.d[j] = dp;
             let row = j * (w + 1);
-            let a = self.r[row];
-            let h = a.hypot(b);
-            let (c, s) = (a / h, b / h);
-            self.r[row] = h;
-            x[j - first] = 0.0;
-            // R row j spans columns j..=j+w; the working row spans j+1..end.
-            for k in 1..=w.min(n - 1 - j) {
-                let col = j + k;
-                let xi = if col < first + w + 1 {
-                    x[col - first]
-                } else {
-                    0.0
-                };
-                let ri = self.r[row + k];
-                self.r[row + k] = c * ri + s * xi;
-                if col < first + w + 1 {
-                    x[col - first] = c * xi - s * ri;
-                }
+            // U row j spans columns j+1..=j+w, but beyond the working row's last column it is
+            // still zero (rows come in order of their first column): only j+1..=last rotate.
+            let u_row = &mut self.u[row + 1..=row + (last - j)];
+            for (uk, xk) in u_row.iter_mut().zip(&mut x[j + 1 - first..=last - first]) {
+                let (uv, xv) = (*uk, *xk);
+                *xk = xv - xj * uv;
+                *uk = c * uv + s * xv;
+            }
+            if delta == 0.0 {
+                // The row is absorbed (it met an empty row of the factor).
+                break;
             }
         }
     }
 
-    /// The factorisation A = L D L^T with L = R^T diag(1/r_jj) and d_j = r_jj^2, for the
-    /// banded solves and the selected inverse of [`Ldlt`]. Refused (with the row and the
-    /// pivot relative to A's diagonal) where r_jj^2 is at most [`QR_RELATIVE_PIVOT`] of the
-    /// column's sum of squares.
+    /// The factorisation A = L D L^T with L = U^T, for the banded solves and the selected
+    /// inverse of [`Ldlt`]. Refused (with the row and the pivot relative to A's diagonal)
+    /// where a pivot d_j is at most [`QR_RELATIVE_PIVOT`] of the column's weighted sum of
+    /// squares.
     pub fn ldlt(&self) -> Result<Ldlt, NotPositiveDefinite> {
+        self.ldlt_with(QR_RELATIVE_PIVOT)
+    }
+
+    /// [`BandedQr::ldlt`] with another smallest relative pivot (0: any positive pivot).
+    pub fn ldlt_with(&self, smallest_relative_pivot: f64) -> Result<Ldlt, NotPositiveDefinite> {
         let (n, w) = (self.n, self.w);
         let mut l = vec![0.0; n * (w + 1)];
-        let mut d = vec![0.0; n];
         for j in 0..n {
-            let rjj = self.r[j * (w + 1)];
-            let pivot = rjj * rjj;
-            let diagonal = self.column_squares[j];
-            let relative = pivot / diagonal.max(f64::MIN_POSITIVE);
-            if !(relative > QR_RELATIVE_PIVOT) || !pivot.is_finite() {
+            let pivot = self.d[j];
+            let relative = pivot / self.column_squares[j].max(f64::MIN_POSITIVE);
+            if !(relative > smallest_relative_pivot) || !pivot.is_finite() {
                 return Err(NotPositiveDefinite {
                     index: j,
                     pivot,
                     relative,
                 });
             }
-            d[j] = pivot;
             for k in 1..=w.min(n - 1 - j) {
-                // L[j + k][j] = R[j][j + k] / r_jj.
-                l[(j + k) * (w + 1) + k] = self.r[j * (w + 1) + k] / rjj;
+                // L[j + k][j] = U[j][j + k].
+                l[(j + k) * (w + 1) + k] = self.u[j * (w + 1) + k];
             }
         }
-        Ok(Ldlt { n, w, l, d })
+        Ok(Ldlt {
+            n,
+            w,
+            l,
+            d: self.d.clone(),
+        })
     }
 }
 
@@ -488,6 +539,141 @@ mod tests {
         for i in 0..n {
             assert!((b[i] - x_ref[i]).abs() < 1e-13);
         }
+    }
+
+    /// Rows of a least-squares problem in band form: `count` rows of `w + 1` entries at
+    /// nondecreasing first columns, pseudo-random, of magnitudes spread over `spread` decades.
+    fn random_rows(
+        n: usize,
+        w: usize,
+        count: usize,
+        spread: f64,
+        seed: u64,
+    ) -> Vec<(usize, Vec<f64>)> {
+        let mut x = seed;
+        let mut next = || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((x >> 11) as f64) / (1u64 << 53) as f64
+        };
+        (0..count)
+            .map(|k| {
+                let first = (k * (n - w)) / count;
+                let scale = 10f64.powf(spread * next());
+                (first, (0..=w).map(|_| scale * (next() - 0.5)).collect())
+            })
+            .collect()
+    }
+
+    fn normal_of(n: usize, w: usize, rows: &[(usize, Vec<f64>)]) -> Banded {
+        let mut a = Banded::zeros(n, w);
+        for (first, v) in rows {
+            for (i, x) in v.iter().enumerate() {
+                for (j, y) in v.iter().enumerate().take(i + 1) {
+                    a.add(first + i, first + j, x * y);
+                }
+            }
+        }
+        a
+    }
+
+    #[test]
+    fn qr_factor_reproduces_the_normal_matrix_and_its_solves() {
+        // R^T R = A to rounding: each entry within 50 epsilon of sqrt(A_ii A_jj) (a few
+        // dozen rotations touch each entry, each rounding by about an epsilon of the row);
+        // and its solves agree with an LDL^T of the formed A, which is well conditioned
+        // here (rows within one decade), to 1e-12.
+        let (n, w) = (60, 5);
+        let rows = random_rows(n, w, 200, 1.0, 3);
+        let mut qr = BandedQr::zeros(n, w);
+        for (first, v) in &rows {
+            qr.add_row(*first, v);
+        }
+        let a = normal_of(n, w, &rows);
+        for i in 0..n {
+            for j in i.saturating_sub(w)..=i {
+                let rtr: f64 = (0..=j).map(|k| qr.get(k, i) * qr.get(k, j)).sum();
+                let tol = 50.0 * f64::EPSILON * (a.get(i, i) * a.get(j, j)).sqrt();
+                assert!(
+                    (rtr - a.get(i, j)).abs() <= tol,
+                    "({i},{j}): {rtr} vs {}",
+                    a.get(i, j)
+                );
+            }
+        }
+        let (f, g) = (qr.ldlt().unwrap(), a.ldlt().unwrap());
+        let mut x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).cos()).collect();
+        let mut y = x.clone();
+        f.solve_in_place(&mut x);
+        g.solve_in_place(&mut y);
+        for i in 0..n {
+            assert!(
+                (x[i] - y[i]).abs() <= 1e-12 * y[i].abs().max(1.0),
+                "{i}: {} vs {}",
+                x[i],
+                y[i]
+            );
+        }
+    }
+
+    #[test]
+    fn qr_keeps_a_heavy_penalty_positive_where_the_formed_matrix_breaks_down() {
+        // A smoothing problem: data rows of O(1) and sqrt(lambda) times the 5th differences,
+        // lambda = 1e16. Formed, G + lambda P has entries ~1e18 and G's information on the
+        // penalty's null space (the quartic sequences, c^T G c ~ 10 to 100) is below its
+        // rounding: its LDL^T is refused (a pivot at most 64 epsilon of its diagonal, or
+        // negative). The rotations keep that information: for c a quartic sequence,
+        // |R c|^2 = c^T (G + lambda P) c = c^T G c, here to 1e-6 relative (each entry of R
+        // carries an error of about epsilon times the heavy rows' size, 1e-7 against the
+        // O(1) entries that hold the data's information), and every pivot is positive. The
+        // weight is beyond what the selected inverse resolves, so the default check refuses
+        // it, with a positive pivot below 1e-14 of its diagonal.
+        let (n, w, q) = (80, 5, 5);
+        let data = random_rows(n, w, 200, 0.0, 9);
+        let lambda = 1e16f64;
+        let diff: Vec<f64> = (0..=q)
+            .map(|i| {
+                let c = crate::fit::bspline::binomial(q, i);
+                if (q - i) % 2 == 0 { c } else { -c }
+            })
+            .collect();
+        let mut rows: Vec<(usize, Vec<f64>)> = data.clone();
+        rows.extend((0..n - q).map(|k| (k, diff.iter().map(|d| d * lambda.sqrt()).collect())));
+        rows.sort_by_key(|r| r.0);
+        let mut qr = BandedQr::zeros(n, w);
+        for (first, v) in &rows {
+            qr.add_row(*first, v);
+        }
+        let g = normal_of(n, w, &data);
+        let p = crate::fit::bspline::difference_penalty(n, q);
+        assert!(
+            g.plus_scaled(lambda, &p).ldlt().is_err(),
+            "the formed matrix was factored"
+        );
+        for degree in 0..=4 {
+            let c: Vec<f64> = (0..n).map(|i| (i as f64 / n as f64).powi(degree)).collect();
+            let rc: f64 = (0..n)
+                .map(|i| {
+                    let v: f64 = (i..(i + w + 1).min(n)).map(|j| qr.get(i, j) * c[j]).sum();
+                    v * v
+                })
+                .sum();
+            let gc: f64 = (0..n)
+                .map(|i| c[i] * (0..n).map(|j| g.get(i, j) * c[j]).sum::<f64>())
+                .sum();
+            assert!(
+                (rc - gc).abs() <= 1e-6 * gc,
+                "degree {degree}: |Rc|^2 {rc} vs c'Gc {gc}"
+            );
+        }
+        let f = qr.ldlt_with(0.0).expect("the rotations' factor");
+        assert!(f.d.iter().all(|d| *d > 0.0));
+        let refused = qr.ldlt().unwrap_err();
+        assert!(
+            refused.pivot > 0.0 && refused.relative <= QR_RELATIVE_PIVOT,
+            "{refused}"
+        );
     }
 
     #[test]

@@ -501,12 +501,23 @@ const REFINEMENT_TOLERANCE: f64 = 1e-10;
 /// error, not a result.
 const REFINEMENT_FAILURE: f64 = 1e-6;
 
-/// The normal equations of one set of weights and the QR factor of their data rows.
+/// The normal equations of one set of weights and, made when first needed, the QR factor
+/// of their data rows.
 struct Normal {
     g: Banded,
     rhs: [Vec<f64>; 3],
-    data: BandedQr,
+    data: std::cell::OnceCell<BandedQr>,
 }
+
+/// The smallest pivot, relative to its row's diagonal, at which the LDL^T of the formed
+/// normal matrix G + lambda P is used. Forming and eliminating perturb the matrix by about
+/// 10 epsilon of its diagonal, so a pivot of 1e-11 of it is good to ~2e-4, and so are the
+/// selected inverse's entries that hang on it (the variances, the trace of the hat matrix;
+/// the solves are refined anyway); below, the factor is made by rotations
+/// ([`banded::BandedQr`]), whose perturbation is relative to each row and keeps the small
+/// pivots' information that forming the matrix rounds away. The LDL^T costs a fraction of
+/// the rotations, so it serves wherever it is good enough.
+const LDLT_SAFE_RELATIVE_PIVOT: f64 = 1e-11;
 
 struct Problem<'a> {
     u: Vec<f64>,
@@ -527,26 +538,26 @@ impl Problem<'_> {
         self.intervals + DEGREE
     }
 
-    /// The normal matrix G = B^T W B, the right-hand sides B^T W y, and the QR factor of the
-    /// weighted data rows (R_G^T R_G = G), from which every smoothing weight's factor is
-    /// made ([`Problem::factor`]).
+    /// The QR factor of the weighted data rows (R_G^T R_G = G), from which the factor of a
+    /// heavy smoothing weight is made ([`Problem::factor`]).
+    fn data_factor(&self) -> BandedQr {
+        let k = self.n_coef();
+        let mut data = BandedQr::zeros(k, DEGREE);
+        for (i, (m, b)) in self.basis.iter().enumerate() {
+            let w = self.weights[i];
+            data.add_weighted_row(*m, &b[0], w);
+            if let Some((_, wv)) = &self.vel {
+                data.add_weighted_row(*m, &b[1], w * wv);
+            }
+        }
+        data
+    }
+
+    /// The normal matrix G = B^T W B and the right-hand sides B^T W y.
     fn normal_matrix(&self) -> Normal {
         let k = self.n_coef();
         let mut g = Banded::zeros(k, DEGREE);
         let mut rhs = [vec![0.0; k], vec![0.0; k], vec![0.0; k]];
-        let mut data = BandedQr::zeros(k, DEGREE);
-        let mut row = [0.0; DEGREE + 1];
-        for (i, (m, b)) in self.basis.iter().enumerate() {
-            let w = self.weights[i];
-            let root = w.sqrt();
-            row.iter_mut().zip(&b[0]).for_each(|(x, v)| *x = root * v);
-            data.add_row(*m, &row);
-            if let Some((_, wv)) = &self.vel {
-                let root = (w * wv).sqrt();
-                row.iter_mut().zip(&b[1]).for_each(|(x, v)| *x = root * v);
-                data.add_row(*m, &row);
-            }
-        }
         for (i, (m, b)) in self.basis.iter().enumerate() {
             let (m, b) = (*m, b);
             let w = self.weights[i];
@@ -567,33 +578,44 @@ impl Problem<'_> {
                 }
             }
         }
-        Normal { g, rhs, data }
+        Normal {
+            g,
+            rhs,
+            data: std::cell::OnceCell::new(),
+        }
     }
 
-    /// The factorisation of G + lambda P: the data rows' factor R_G and the penalty's
-    /// difference rows sqrt(lambda) D, merged in column order and rotated into one R (see
-    /// [`BandedQr`]); never by forming G + lambda P, whose rounding at heavy weights made
-    /// negative pivots of a positive definite matrix.
-    fn factor(&self, data: &BandedQr, lambda: f64) -> Result<Ldlt, FitError> {
+    /// The factorisation of G + lambda P: the LDL^T of the formed matrix while its pivots
+    /// stay above [`LDLT_SAFE_RELATIVE_PIVOT`] of their diagonals; else the data rows' factor
+    /// R_G and the penalty's difference rows sqrt(lambda) D, merged in column order and
+    /// rotated into one R (see [`BandedQr`]). Forming G + lambda P at heavy weights (or with
+    /// velocity rows 1e4 times the positions') rounds away the data's information on the
+    /// penalty's null space: its LDL^T then gave negative pivots of a positive definite
+    /// matrix.
+    fn factor(&self, normal: &Normal, lambda: f64) -> Result<Ldlt, FitError> {
+        if let Ok(f) = normal
+            .g
+            .plus_scaled(lambda, &self.penalty)
+            .ldlt_with(LDLT_SAFE_RELATIVE_PIVOT)
+        {
+            return Ok(f);
+        }
+        let data = normal.data.get_or_init(|| self.data_factor());
         let k = self.n_coef();
         let q = self.penalty_order;
-        let root = lambda.sqrt();
         let difference: Vec<f64> = (0..=q)
             .map(|i| {
                 let c = bspline::binomial(q, i);
-                root * if (q - i) % 2 == 0 { c } else { -c }
+                if (q - i) % 2 == 0 { c } else { -c }
             })
             .collect();
         let mut r = BandedQr::zeros(k, DEGREE);
         let mut row = [0.0; DEGREE + 1];
         for j in 0..k {
-            let len = (DEGREE + 1).min(k - j);
-            for (c, x) in row[..len].iter_mut().enumerate() {
-                *x = data.get(j, j + c);
-            }
-            r.add_row(j, &row[..len]);
-            if j + q < k && root > 0.0 {
-                r.add_row(j, &difference);
+            let (weight, len) = data.weighted_row(j, &mut row);
+            r.add_weighted_row(j, &row[..len], weight);
+            if j + q < k {
+                r.add_weighted_row(j, &difference, lambda);
             }
         }
         r.ldlt().map_err(|e| FitError::Singular {
@@ -606,7 +628,7 @@ impl Problem<'_> {
 
     /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
     fn solve(&self, normal: &Normal, lambda: f64) -> Result<Solved, FitError> {
-        let f = self.factor(&normal.data, lambda)?;
+        let f = self.factor(normal, lambda)?;
         let coef = self.solve_with(&f, &normal.g, &normal.rhs, lambda)?;
         let rss = self.rss(&coef);
         let tr = f.selected_inverse().trace_product(&normal.g);
@@ -1104,37 +1126,37 @@ fn frequentist_ratio(problem: &Problem, lambda: f64) -> Result<[f64; 4], FitErro
     // The local penalty: the difference rows that touch the window, cut to it (the principal
     // submatrix of P), merged with the data rows in column order.
     let q = problem.penalty_order;
-    let root = lambda.sqrt();
     let difference: Vec<f64> = (0..=q)
         .map(|i| {
             let c = bspline::binomial(q, i);
-            root * if (q - i) % 2 == 0 { c } else { -c }
+            if (q - i) % 2 == 0 { c } else { -c }
         })
         .collect();
     let total = problem.n_coef();
-    let mut rows: Vec<(usize, [f64; DEGREE + 1], usize)> = Vec::new();
+    // (first column, entries, how many, weight)
+    let mut rows: Vec<(usize, [f64; DEGREE + 1], usize, f64)> = Vec::new();
     for i in lo..hi {
         let (m, b) = &problem.basis[i];
         let w = problem.weights[i];
-        rows.push((m - m_lo, b[0].map(|x| x * w.sqrt()), DEGREE + 1));
+        rows.push((m - m_lo, b[0], DEGREE + 1, w));
         if wv > 0.0 {
-            rows.push((m - m_lo, b[1].map(|x| x * (w * wv).sqrt()), DEGREE + 1));
+            rows.push((m - m_lo, b[1], DEGREE + 1, w * wv));
         }
     }
     for first in m_lo.saturating_sub(q)..m_hi.min(total.saturating_sub(q)) {
         let (a, b) = (first.max(m_lo), (first + q + 1).min(m_hi));
-        if a >= b || root == 0.0 {
+        if a >= b {
             continue;
         }
         let mut row = [0.0; DEGREE + 1];
         row[..b - a].copy_from_slice(&difference[a - first..b - first]);
-        rows.push((a - m_lo, row, b - a));
+        rows.push((a - m_lo, row, b - a, lambda));
     }
     rows.sort_by_key(|r| r.0);
     let mut qr = BandedQr::zeros(k, DEGREE);
-    for (first, row, len) in &rows {
+    for (first, row, len, weight) in &rows {
         let len = (*len).min(k - first);
-        qr.add_row(*first, &row[..len]);
+        qr.add_weighted_row(*first, &row[..len], *weight);
     }
     let f = qr.ldlt().map_err(|e| FitError::Singular {
         object: problem.object.to_string(),
@@ -1173,10 +1195,11 @@ fn frequentist_ratio(problem: &Problem, lambda: f64) -> Result<[f64; 4], FitErro
 const GOLDEN_STEPS: usize = 200;
 
 /// Minimises `f` over a coarse `grid` (sorted), then by golden section in the bracket around
-/// the best grid point, down to a bracket of `tol`; returns the bracket's midpoint when it is
-/// admissible (its criterion finite), else the best point evaluated: at the edge of what the
-/// factorisation takes, the midpoint can be refused. An error when no grid point is
-/// admissible (all infinite), naming `what`.
+/// the best grid point, down to a bracket of `tol`; returns the bracket's midpoint when the
+/// two last points, which straddle it, are admissible (their criteria finite: the weights the
+/// factorisation takes form an interval, so the midpoint is one of them), else the best
+/// point evaluated: at the edge of what the factorisation takes, the midpoint could be
+/// refused. An error when no grid point is admissible (all infinite), naming `what`.
 fn grid_then_golden(
     grid: &[f64],
     tol: f64,
@@ -1244,8 +1267,11 @@ fn grid_then_golden(
             f2 = f(x2)?;
         }
     }
-    let mid = 0.5 * (lo + hi);
-    Ok(if f(mid)?.is_finite() { mid } else { best_x })
+    Ok(if f1.is_finite() && f2.is_finite() {
+        0.5 * (lo + hi)
+    } else {
+        best_x
+    })
 }
 
 fn trace(b: &Banded) -> f64 {
@@ -1312,7 +1338,7 @@ fn acceleration_lambda(
     let acc_factor = scale / (h * h);
     let risk = |s: f64| -> Result<f64, FitError> {
         let lambda = base * 10f64.powf(s);
-        let f = match problem.factor(&normal.data, lambda) {
+        let f = match problem.factor(normal, lambda) {
             Ok(f) => f,
             Err(_) => return Ok(f64::INFINITY),
         };
