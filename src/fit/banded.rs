@@ -253,6 +253,11 @@ impl Ldlt {
         }
     }
 
+    /// The pivots d_j.
+    pub fn pivots(&self) -> &[f64] {
+        &self.d
+    }
+
     /// log det A.
     pub fn log_det(&self) -> f64 {
         self.d.iter().map(|d| d.ln()).sum()
@@ -337,6 +342,12 @@ impl BandedQr {
         } else {
             self.d[i].sqrt() * self.u[i * (self.w + 1) + (j - i)]
         }
+    }
+
+    /// The diagonal entry A_jj of the matrix factored (the weighted sum of squares of column
+    /// j of the rows added).
+    pub fn diagonal(&self, j: usize) -> f64 {
+        self.column_squares[j]
     }
 
     /// Row `i` of the factor as a weighted row: its weight d_i and its entries (1, U[i][i+1],

@@ -389,6 +389,8 @@ pub struct SmoothTrajectory {
     /// equivalent uniform problem (see [`frequentist_ratio`]); the reported covariances are
     /// the Bayesian ones scaled by these ratios.
     pub variance_ratio: [f64; 4],
+    /// How the robust reweighting ended (see [`ROBUST_PASSES`]).
+    pub reweighting: Reweighting,
 }
 
 /// Huber threshold on the residual norm in sigmas: the 95 % point of the chi distribution
@@ -398,20 +400,29 @@ pub const HUBER_CHI3: f64 = 2.8;
 /// Minimum number of samples for a fit.
 pub const MIN_SAMPLES: usize = 20;
 
-/// Passes of the robust reweighting at most (the first with the weight search). Huber's
-/// iteratively reweighted least squares converges linearly; it has settled when no weight
-/// moves by 1e-3 or the fit moves by at most [`ROBUST_FIT_CHANGE`] sigma at every sample
-/// between two passes. Measured (`kappa fit` on `fixtures/sim`): 3 to 6 passes on the
-/// noisy fixtures; 15 on the noise-free LEO coast without velocities, where the ends'
-/// smoothing bias is 10 to 20 times the floor and those samples' weights fall by a factor of
-/// about 0.6 a pass. Not settled after this many is an error naming how many weights still
-/// move.
-pub const ROBUST_PASSES: usize = 30;
+/// Passes of the robust reweighting at most (the first with the weight search): a fixed
+/// budget, as Huber's iteratively reweighted least squares is an approximation here, not a
+/// solve to convergence. It has settled when no weight moves by 1e-3 (3 to 6 passes on the
+/// noisy fixtures). Where it does not settle within the budget the fit stands, and
+/// [`SmoothTrajectory::reweighting`] says so with how many weights still move: measured on
+/// the ISS OEM, the weights of a segment whose misfit is 200 times its noise estimate
+/// oscillate without end (119 still moving after 50 passes), and a robust scale that makes
+/// them settle moves the reboost's start by 60 s; an error would refuse an analysis that
+/// finds the reboost to 18 s.
+pub const ROBUST_PASSES: usize = 5;
 
-/// The reweighting has settled when the fitted positions move by at most this many sigmas
-/// (at any sample) from one pass to the next: a hundredth of the noise changes nothing a
-/// later stage can see.
-pub const ROBUST_FIT_CHANGE: f64 = 1e-2;
+/// How the robust reweighting ended.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Reweighting {
+    /// Passes made (the first with the weight search).
+    pub passes: usize,
+    /// Whether no weight moved by more than 1e-3 in the last pass (always true when the fit
+    /// is not robust).
+    pub settled: bool,
+    /// Weights that moved by more than 1e-3 in the last pass, and the largest move.
+    pub weights_moving: usize,
+    pub largest_change: f64,
+}
 
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
@@ -493,13 +504,20 @@ type SampleBasis = (usize, [[f64; DEGREE + 1]; 3]);
 pub const ACCELERATION_SHIFT_DECADES: f64 = -0.8;
 
 /// Iterative refinement steps of a solve at most (see [`Problem::solve`]), and the relative
-/// size of a correction at which it stops.
-const REFINEMENT_STEPS: usize = 4;
+/// size of a correction at which it stops (or when a step no longer halves the correction:
+/// it has stalled at what the factor resolves). Most solves stop after two or three.
+const REFINEMENT_STEPS: usize = 8;
 const REFINEMENT_TOLERANCE: f64 = 1e-10;
-/// A solve whose last refinement step still corrected the coefficients by more than this
-/// fraction of their size has not converged (the factor is no preconditioner there): an
-/// error, not a result.
+
+/// A solve whose last refinement step still moved the coefficients (and so the fit, a convex
+/// combination of them) by more than REFINEMENT_FAILURE of their size and by more than
+/// REFINEMENT_FAILURE_SIGMAS noise sigmas has not converged: the factor is no
+/// preconditioner at that weight. An error, not a result; the weight searches take it as
+/// inadmissible. A correction that stalls below them (at the rounding the normal equations
+/// allow: measured up to 1.4e-6 of the coefficients on the real GPS residual fits at their
+/// lightest weights, 1e-4 of their noise) is the solve's working precision.
 const REFINEMENT_FAILURE: f64 = 1e-6;
+const REFINEMENT_FAILURE_SIGMAS: f64 = 1e-2;
 
 /// The normal equations of one set of weights and, made when first needed, the QR factor
 /// of their data rows.
@@ -530,6 +548,8 @@ struct Problem<'a> {
     intervals: usize,
     penalty: Banded,
     penalty_order: usize,
+    /// The noise sigma in the scaled units of the positions.
+    sigma_scaled: f64,
     object: &'a str,
 }
 
@@ -618,12 +638,31 @@ impl Problem<'_> {
                 r.add_weighted_row(j, &difference, lambda);
             }
         }
-        r.ldlt().map_err(|e| FitError::Singular {
+        let f = r.ldlt().map_err(|e| FitError::Singular {
             object: self.object.to_string(),
             index: e.index,
             pivot: e.pivot,
             relative: e.relative,
-        })
+        })?;
+        // A pivot below 1e-15 of the data's largest diagonal entry determines its coefficient
+        // no better than the rounding of G x, which the refinement computes plainly: refused,
+        // as the LDL^T of the formed matrix refuses one below 1e-15 of its own largest
+        // diagonal (a coefficient the data barely reach, at a light weight).
+        let largest = (0..k).map(|j| normal.g.get(j, j)).fold(0.0, f64::max);
+        if let Some((j, d)) = f
+            .pivots()
+            .iter()
+            .enumerate()
+            .find(|(_, d)| **d <= 1e-15 * largest)
+        {
+            return Err(FitError::Singular {
+                object: self.object.to_string(),
+                index: j,
+                pivot: *d,
+                relative: *d / r.diagonal(j).max(f64::MIN_POSITIVE),
+            });
+        }
+        Ok(f)
     }
 
     /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
@@ -662,15 +701,19 @@ impl Problem<'_> {
                 f.solve_in_place(&mut delta);
                 let worst = delta.iter().fold(0.0f64, |m, x| m.max(x.abs()));
                 c.iter_mut().zip(&delta).for_each(|(x, d)| *x += d);
-                last = worst;
                 // Each step shrinks the error by ~1e-4 (measured on the LEO fixtures: first
                 // corrections of 1e-5 to 1e-2 of the coefficients, then 1e-9, then 1e-13), so
                 // after a correction of 1e-10 what is left is ~1e-14: nanometres in position.
-                if worst <= REFINEMENT_TOLERANCE * size {
+                // A step that no longer halves the correction has met the rounding floor.
+                let stalled = worst > 0.5 * last;
+                last = worst;
+                if worst <= REFINEMENT_TOLERANCE * size || stalled {
                     break;
                 }
             }
-            if !(last <= REFINEMENT_FAILURE * size) {
+            if !(last <= REFINEMENT_FAILURE * size
+                || last <= REFINEMENT_FAILURE_SIGMAS * self.sigma_scaled)
+            {
                 return Err(FitError::NoConvergence {
                     object: self.object.to_string(),
                     what: format!(
@@ -678,8 +721,9 @@ impl Problem<'_> {
                     ),
                     iterations: REFINEMENT_STEPS,
                     detail: format!(
-                        "the last correction was {:e} of the coefficients' size (converged below {REFINEMENT_TOLERANCE:e})",
-                        last / size
+                        "the last correction was {:e} of the coefficients' size and {:e} noise sigmas (accepted below {REFINEMENT_FAILURE:e} of the size or {REFINEMENT_FAILURE_SIGMAS:e} sigma)",
+                        last / size,
+                        last / self.sigma_scaled
                     ),
                 });
             }
@@ -890,6 +934,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         intervals,
         penalty: difference_penalty(intervals + DEGREE, settings.penalty_order),
         penalty_order: settings.penalty_order,
+        sigma_scaled: sigma_s,
         object: &e.object,
     };
     let n_obs = (3 * n * if problem.vel.is_some() { 2 } else { 1 }) as f64;
@@ -898,7 +943,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     let mut searched: Option<f64> = None;
     let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
     let mut pass = 0;
-    let mut previous_residuals: Vec<[f64; 3]> = Vec::new();
+    let mut reweighting;
     loop {
         pass += 1;
         let normal = problem.normal_matrix();
@@ -919,53 +964,50 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             }
         };
         // The weight is searched once, on the first pass; reweighting passes reuse it.
-        let fixed = settings.log10_lambda.or(searched);
-        if let Some(fixed) = fixed {
-            log_lambda = fixed;
-            // A searched weight at the edge of positive definiteness (a pure-noise residual
-            // drives UBRE to the largest weight the factorisation takes) can fail after
-            // reweighting: back off a decade at a time.
-            let mut attempt = 0;
-            loop {
-                match problem.solve(&normal, base * 10f64.powf(log_lambda)) {
-                    Ok(v) => {
-                        (coef, factor, rss, tr) = v;
-                        break;
-                    }
-                    Err(FitError::Singular { .. })
-                        if attempt < 12 && settings.log10_lambda.is_none() =>
-                    {
-                        attempt += 1;
-                        log_lambda -= 1.0;
-                        searched = Some(log_lambda);
-                    }
-                    Err(e) => return Err(e),
-                }
+        let start = match settings.log10_lambda.or(searched) {
+            Some(fixed) => fixed,
+            None => {
+                // Coarse grid over 32 decades in steps of 4, then golden section to 0.1
+                // decade.
+                let grid: Vec<f64> = (0..9).map(|k| -14.0 + 4.0 * k as f64).collect();
+                grid_then_golden(&grid, 0.1, &e.object, "the position smoothing weight", eval)?
             }
-        } else {
-            // Coarse grid over 32 decades in steps of 4, then golden section to 0.1 decade.
-            let grid: Vec<f64> = (0..9).map(|k| -14.0 + 4.0 * k as f64).collect();
-            log_lambda =
-                grid_then_golden(&grid, 0.1, &e.object, "the position smoothing weight", eval)?;
-            searched = Some(log_lambda);
-            (coef, factor, rss, tr) = problem.solve(&normal, base * 10f64.powf(log_lambda))?;
+        };
+        // A searched weight at the edge of what the factorisation and the refinement take (a
+        // pure-noise residual drives UBRE to the heaviest, noise-free data to the lightest)
+        // can fail after reweighting: the nearest weight that does not, a decade at a time
+        // either side, at most 12 decades off. A given weight is taken or refused.
+        let mut attempt = 0usize;
+        log_lambda = start;
+        loop {
+            match problem.solve(&normal, base * 10f64.powf(log_lambda)) {
+                Ok(v) => {
+                    (coef, factor, rss, tr) = v;
+                    searched = Some(log_lambda);
+                    break;
+                }
+                Err(FitError::Singular { .. } | FitError::NoConvergence { .. })
+                    if attempt < 24 && settings.log10_lambda.is_none() =>
+                {
+                    attempt += 1;
+                    let step = attempt.div_ceil(2) as f64;
+                    log_lambda = if attempt % 2 == 1 {
+                        start - step
+                    } else {
+                        start + step
+                    };
+                }
+                Err(e) => return Err(e),
+            }
         }
-        // Robust reweighting, until no weight moves by more than 1e-3 or the fit itself no
-        // longer moves by more than ROBUST_FIT_CHANGE sigma at any sample.
+        // Robust reweighting, until no weight moves by more than 1e-3, for at most
+        // ROBUST_PASSES passes.
         let mut changed = 0usize;
         let mut largest_change = 0.0f64;
-        let mut fit_change = 0.0f64;
         outliers.clear();
         let mut new_w = Vec::with_capacity(n);
-        let mut residuals = Vec::with_capacity(n);
         for i in 0..n {
             let (rp, _) = problem.residuals(&coef, i);
-            if let Some(prev) = previous_residuals.get(i) {
-                let d: [f64; 3] = std::array::from_fn(|k| rp[k] - prev[k]);
-                fit_change =
-                    fit_change.max((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() / sigma_s);
-            }
-            residuals.push(rp);
             // The residual vector's norm in sigmas (chi with 3 degrees of freedom for Gaussian
             // noise; rotation-invariant, unlike the largest component).
             let z = (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s;
@@ -988,22 +1030,16 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             }
             new_w.push(w);
         }
-        let settled = pass > 1 && fit_change <= ROBUST_FIT_CHANGE;
-        if !settings.robust || changed == 0 || settled {
+        reweighting = Reweighting {
+            passes: pass,
+            settled: !settings.robust || changed == 0,
+            weights_moving: changed,
+            largest_change,
+        };
+        if reweighting.settled || pass == ROBUST_PASSES {
             break;
         }
-        if pass == ROBUST_PASSES {
-            return Err(FitError::NoConvergence {
-                object: e.object.clone(),
-                what: "the robust (Huber) reweighting".into(),
-                iterations: pass,
-                detail: format!(
-                    "{changed} weights still moved by more than 1e-3 (the largest by {largest_change:.3}) and the fit by {fit_change:.3} sigma"
-                ),
-            });
-        }
         problem.weights = new_w;
-        previous_residuals = residuals;
     }
     let log_lambda_position = log_lambda;
     let mut lambda_choice = if settings.log10_lambda.is_some() {
@@ -1059,7 +1095,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                     "position (the acceleration criterion's weight did not fit the positions)"
                         .to_string()
             }
-            Err(FitError::Singular { .. }) => {
+            Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => {
                 lambda_choice =
                     "position (the acceleration criterion's weight was singular)".to_string()
             }
@@ -1098,6 +1134,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         outliers,
         settings: settings.clone(),
         reference: None,
+        reweighting,
     })
 }
 

@@ -33,8 +33,8 @@ pub struct ReferenceSettings {
     /// Gauss-Newton iterations at most; not converged by then is an error. Default 8.
     pub max_iterations: usize,
     /// Converged when the position correction is below this (km), or below the noise floor
-    /// of the input ([`super::NoiseFloor`]: the integrator resolves no better), or below
-    /// 1e-2 of its own formal sigma. Default 1e-8.
+    /// of the input ([`super::NoiseFloor`]: the integrator resolves no better), or, once the
+    /// RMS residual has stopped falling, below 1e-2 of its own formal sigma. Default 1e-8.
     pub tolerance_km: f64,
     /// Longer arcs are fitted in equal segments of at most this length, s (a single orbit of
     /// the known model drifts from a real one over days: drag, manoeuvres). Default 21600.
@@ -194,6 +194,7 @@ pub fn fit_reference_orbit(
     let floor_km = noise_floor(e).position_km;
     let mut converged = false;
     let mut last_correction = f64::INFINITY;
+    let mut previous_rms = f64::INFINITY;
     for it in 0..settings.max_iterations {
         iterations = it + 1;
         states = propagate_stm(models, epoch0, &x0, &rel)?;
@@ -223,7 +224,11 @@ pub fn fit_reference_orbit(
         let dx = chol.solve(&b.component_mul(&d)).component_mul(&d);
         x0 += dx;
         // The position correction against its formal sigma (the RMS residual per coordinate
-        // as the noise): a step well inside the uncertainty changes nothing measurable.
+        // as the noise): a step well inside the uncertainty changes nothing measurable. Only
+        // once the residual has stopped falling (by 1e-3 relative): before that the RMS is the
+        // first guess's error, not noise, and says nothing of the sigma.
+        let settled = (previous_rms - rms).abs() <= 1e-3 * rms;
+        previous_rms = rms;
         let inverse = chol.inverse();
         let sigma_pos = (0..3)
             .map(|i| inverse[(i, i)] * d[i] * d[i])
@@ -233,7 +238,7 @@ pub fn fit_reference_orbit(
             * rms;
         last_correction = dx.fixed_rows::<3>(0).norm();
         if last_correction < settings.tolerance_km.max(floor_km)
-            || last_correction < 1e-2 * sigma_pos
+            || (settled && last_correction < 1e-2 * sigma_pos)
         {
             states = propagate_stm(models, epoch0, &x0, &rel)?;
             converged = true;
