@@ -113,12 +113,14 @@ pub enum InverseError {
         parameters: usize,
     },
     #[error(
-        "{object}: the batch fit did not converge in {iterations} iterations (RMS position residual {rms_km:.3e} km)"
+        "{object}: the batch fit did not converge in {iterations} iterations (RMS position residual {rms_km:.3e} km; last corrections: position {position_km:.3e} km, edge {edge_s:.3e} s)"
     )]
     NotConverged {
         object: String,
         iterations: usize,
         rms_km: f64,
+        position_km: f64,
+        edge_s: f64,
     },
     #[error("{object}: {what}")]
     Input { object: String, what: String },
@@ -162,6 +164,10 @@ pub struct Manoeuvre {
     /// Whether each edge was estimated (false: it lies at a segment end and was held).
     pub start_estimated: bool,
     pub stop_estimated: bool,
+    /// Whether the local fit of the edges converged; false when its 50 iterations ran out
+    /// (a burn ending in a sampling gap trades its edge against its acceleration) and its
+    /// last iterate stands, or when it failed and the detector's guesses stand.
+    pub edges_converged: bool,
 }
 
 /// One sample of the recovered hidden acceleration.
@@ -473,6 +479,7 @@ pub fn analyze_arc(
     settings: &AnalyzeSettings,
     observer: &dyn Observer,
 ) -> Result<ArcAnalysis, InverseError> {
+    check_settings(e, settings)?;
     let t: Vec<f64> = e.times_s();
     let n = e.len();
     observer.stage("reference-orbit smoothing");
@@ -721,6 +728,8 @@ struct Edges {
     /// acceleration were estimated together (their correlation makes delta-V far better
     /// determined than either); None when the local fit failed and the guesses stand.
     covariance: Option<nalgebra::Matrix5<f64>>,
+    /// Whether the local fit converged (see [`Manoeuvre::edges_converged`]).
+    converged: bool,
 }
 
 /// Estimates the edges of the burns on windows of `period` either side of each group of
@@ -778,10 +787,12 @@ fn refine_edges(
             Ok(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
                 edges: (b.burn.start_s, b.burn.stop_s),
                 covariance: Some(b.covariance),
+                converged: sol.converged,
             })),
             Err(_) => out.extend(group.iter().map(|g| Edges {
                 edges: *g,
                 covariance: None,
+                converged: false,
             })),
         }
         k = last + 1;
@@ -797,6 +808,7 @@ fn attach_edges(sol: &mut BatchSolution, edges: &[Edges]) {
         }) else {
             continue;
         };
+        b.edges_converged = x.converged;
         if let Some(c) = x.covariance {
             // The reported sigmas come from the local joint fit of acceleration and edges;
             // the Wald test keeps the arc fit's acceleration block at the held edges.
@@ -877,7 +889,9 @@ fn smooth_about(
     Ok(out)
 }
 
-/// Wald statistic of a burn's acceleration and its scan-corrected p-value.
+/// Wald statistic of a burn's acceleration and its scan-corrected p-value. A burn whose
+/// effect on the positions is below the input's noise floor ([`crate::fit::NoiseFloor`]) gets
+/// p = 1: no statistic makes rounding or integrator error significant.
 fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64, f64) {
     let c = b.covariance.fixed_view::<3, 3>(0, 0).into_owned();
     let a = Vector3::from(b.burn.accel_km_s2);
@@ -885,8 +899,26 @@ fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64, f64) {
         Some(ci) => (a.transpose() * ci * a)[(0, 0)] / inflation,
         None => 0.0,
     };
+    if !(b.effect_rms_km >= b.floor_km) {
+        return (w, 1.0);
+    }
     let p = ChiSquared::new(3.0).expect("dof 3").sf(w);
     (w, (p * tests).min(1.0))
+}
+
+/// Refuses the settings' noise levels whose squares overflow or underflow (see
+/// [`crate::fit::check_sigma`]), at the entry of an analysis.
+pub(crate) fn check_settings(
+    e: &Ephemeris,
+    settings: &AnalyzeSettings,
+) -> Result<(), InverseError> {
+    if let Some(s) = settings.fit.sigma_km {
+        crate::fit::check_sigma(&e.object, "position sigma (km)", s, 1.0)?;
+    }
+    if let Some(s) = settings.fit.sigma_km_s {
+        crate::fit::check_sigma(&e.object, "velocity sigma (km/s)", s, 1.0)?;
+    }
+    Ok(())
 }
 
 fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64) -> Manoeuvre {
@@ -940,6 +972,7 @@ fn manoeuvre(e: &Ephemeris, b: &batch::BurnEstimate, tests: f64, inflation: f64)
         significance_sigma: sig.min(40.0),
         start_estimated: b.start_fitted,
         stop_estimated: b.stop_fitted,
+        edges_converged: b.edges_converged,
     }
 }
 
