@@ -407,7 +407,7 @@ pub fn smooth_residual(
             },
         )?;
         let reached = window(&fit);
-        if !(reached <= cap * (1.0 + 1e-6)) {
+        if reached.is_nan() || reached > cap * (1.0 + 1e-6) {
             return Err(FitError::NoConvergence {
                 object: e.object.clone(),
                 what: format!(

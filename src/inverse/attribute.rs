@@ -129,7 +129,7 @@ pub fn select(
                     let variance = (sol.sse_km2 / df2 as f64).max(floor * floor);
                     let f = (drop / k as f64) / variance;
                     let effect = (drop.max(0.0) / sol.observations as f64).sqrt();
-                    let below_floor = !(effect >= floor);
+                    let below_floor = effect.is_nan() || effect < floor;
                     let p = if f > 0.0 && !below_floor {
                         FisherSnedecor::new(k as f64, df2 as f64)
                             .map(|d| d.sf(f))

@@ -852,7 +852,7 @@ pub fn select_series(
             let df2 = nu - k as f64 + 1.0;
             let fstat = w * df2 / (nu * k as f64);
             let effect = displacement(s, ctx, m, bm.as_slice());
-            let below_floor = !(effect >= s.floor_km);
+            let below_floor = effect.is_nan() || effect < s.floor_km;
             let pv = if below_floor {
                 1.0
             } else {

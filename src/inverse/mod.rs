@@ -899,7 +899,7 @@ fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64, f64) {
         Some(ci) => (a.transpose() * ci * a)[(0, 0)] / inflation,
         None => 0.0,
     };
-    if !(b.effect_rms_km >= b.floor_km) {
+    if b.effect_rms_km.is_nan() || b.effect_rms_km < b.floor_km {
         return (w, 1.0);
     }
     let p = ChiSquared::new(3.0).expect("dof 3").sf(w);

@@ -5,6 +5,9 @@
 use nalgebra::{DMatrix, RowVector3, Vector3};
 use serde::Serialize;
 
+pub mod banded;
+pub mod bspline;
+
 /// Why a numerical building block could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NumericError {

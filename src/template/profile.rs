@@ -16,8 +16,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::fit::banded::Banded;
-use crate::fit::bspline::{DEGREE, basis, difference_penalty};
+use crate::numeric::banded::Banded;
+use crate::numeric::bspline::{DEGREE, basis, difference_penalty};
 
 /// What a profile's curvature is a function of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

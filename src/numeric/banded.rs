@@ -375,7 +375,7 @@ impl BandedQr {
         assert!(len <= w + 1 && first + len <= n, "row outside the band");
         debug_assert!(first >= self.last_first, "rows out of order");
         self.last_first = first;
-        if !(weight > 0.0) {
+        if weight.is_nan() || weight <= 0.0 {
             return;
         }
         // The working row: x[k] is its entry at column first + k, k = 0..=w (the rotations
@@ -440,7 +440,7 @@ impl BandedQr {
         for j in 0..n {
             let pivot = self.d[j];
             let relative = pivot / self.column_squares[j].max(f64::MIN_POSITIVE);
-            if !(relative > smallest_relative_pivot) || !pivot.is_finite() {
+            if relative.is_nan() || relative <= smallest_relative_pivot || !pivot.is_finite() {
                 return Err(NotPositiveDefinite {
                     index: j,
                     pivot,
@@ -474,7 +474,7 @@ mod tests {
         // compared: the compensated residual equals it to the last bit of the result, while
         // plain summation loses about 1e-4 of it to the cancellation of terms ~1e4 larger.
         let n = 200;
-        let p = crate::fit::bspline::difference_penalty(n, 5);
+        let p = crate::numeric::bspline::difference_penalty(n, 5);
         let scale = (1u64 << 52) as f64;
         let k: Vec<i128> = (0..n)
             .map(|i| {
@@ -645,7 +645,7 @@ mod tests {
         let lambda = 1e16f64;
         let diff: Vec<f64> = (0..=q)
             .map(|i| {
-                let c = crate::fit::bspline::binomial(q, i);
+                let c = crate::numeric::bspline::binomial(q, i);
                 if (q - i) % 2 == 0 { c } else { -c }
             })
             .collect();
@@ -657,7 +657,7 @@ mod tests {
             qr.add_row(*first, v);
         }
         let g = normal_of(n, w, &data);
-        let p = crate::fit::bspline::difference_penalty(n, q);
+        let p = crate::numeric::bspline::difference_penalty(n, q);
         assert!(
             g.plus_scaled(lambda, &p).ldlt().is_err(),
             "the formed matrix was factored"
