@@ -7,6 +7,7 @@
 
 mod common;
 
+use kappa::numeric::Tolerance;
 use std::path::PathBuf;
 
 use common::assert_close;
@@ -92,10 +93,20 @@ fn low_thrust_arc_is_recovered_to_the_issue_targets_over_three_seeds() {
         assert_eq!(a.manoeuvres.len(), 1, "seed {seed}: {:#?}", a.manoeuvres);
         let m = &a.manoeuvres[0];
         let t = &truth[0];
-        assert_close("start (s)", t.start_s, m.start_s, 30.0, 0.0);
-        assert_close("stop (s)", t.stop_s, m.stop_s, 30.0, 0.0);
-        assert_close("mean accel", t.mean_accel, m.mean_accel_km_s2, 0.0, 1e-3);
-        assert_close("delta-V", t.delta_v, m.delta_v_km_s, 0.0, 1e-3);
+        assert_close("start (s)", t.start_s, m.start_s, Tolerance::new(30.0, 0.0));
+        assert_close("stop (s)", t.stop_s, m.stop_s, Tolerance::new(30.0, 0.0));
+        assert_close(
+            "mean accel",
+            t.mean_accel,
+            m.mean_accel_km_s2,
+            Tolerance::new(0.0, 1e-3),
+        );
+        assert_close(
+            "delta-V",
+            t.delta_v,
+            m.delta_v_km_s,
+            Tolerance::new(0.0, 1e-3),
+        );
         let angle = Vector3::from(m.direction_rtn)
             .angle(&Vector3::new(0.0, 1.0, 0.0))
             .to_degrees();
@@ -115,14 +126,23 @@ fn short_burns_in_three_directions_are_each_found() {
         let a = analyze(&s.ephemeris, "zonal:6", false);
         assert_eq!(a.manoeuvres.len(), 3, "seed {seed}: {:#?}", a.manoeuvres);
         for (k, (m, t)) in a.manoeuvres.iter().zip(&truth).enumerate() {
-            assert_close(&format!("burn {k} start"), t.start_s, m.start_s, 20.0, 0.0);
-            assert_close(&format!("burn {k} stop"), t.stop_s, m.stop_s, 20.0, 0.0);
+            assert_close(
+                &format!("burn {k} start"),
+                t.start_s,
+                m.start_s,
+                Tolerance::new(20.0, 0.0),
+            );
+            assert_close(
+                &format!("burn {k} stop"),
+                t.stop_s,
+                m.stop_s,
+                Tolerance::new(20.0, 0.0),
+            );
             assert_close(
                 &format!("burn {k} dv"),
                 t.delta_v,
                 m.delta_v_km_s,
-                0.0,
-                0.01,
+                Tolerance::new(0.0, 0.01),
             );
             // Radial, along-track, cross-track in order.
             let dir = Vector3::from(m.direction_rtn);
@@ -146,7 +166,7 @@ fn coasting_arcs_show_no_manoeuvre_and_a_hidden_acceleration_consistent_with_zer
             "{name}: {:#?}",
             a.attribution
         );
-        assert_close("noise", sigma, a.noise.sigma_km, 0.0, 0.05);
+        assert_close("noise", sigma, a.noise.sigma_km, Tolerance::new(0.0, 0.05));
         // Zero within the sigma: rms(a / sigma) per RTN axis near 1 (the smoothed samples are
         // correlated over the ~10-minute window, so ~36 independent values: the RMS of 36
         // unit normals lies in [0.6, 1.4] with probability > 0.999).

@@ -12,6 +12,7 @@ use kappa::dynamics::bodies::ThirdBody;
 use kappa::dynamics::{Dynamics, ForceModel, parse_gravity_models};
 use kappa::ephemeris::{ReadOptions, read};
 use kappa::frames::EopTable;
+use kappa::numeric::Tolerance;
 
 /// Per GPS satellite: RMS(|h| - |a_sun + a_moon|) / RMS(|a_sun + a_moon|).
 fn relative_rms(file: &str, with_eop: bool) -> Vec<(String, f64)> {
@@ -92,9 +93,24 @@ fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
     let m = &a.manoeuvres[0];
     let tig = kappa::time::parse_epoch_with_scale("2022-02-26T01:37:00 UTC").unwrap();
     let tig_s = kappa::time::elapsed(e.origin, tig).to_seconds();
-    common::assert_close("reboost start (s)", tig_s, m.start_s, 40.0, 0.0);
-    common::assert_close("reboost duration (s)", 236.869, m.duration_s, 60.0, 0.0);
-    common::assert_close("reboost delta-V (km/s)", 4e-4, m.delta_v_km_s, 0.0, 0.10);
+    common::assert_close(
+        "reboost start (s)",
+        tig_s,
+        m.start_s,
+        Tolerance::new(40.0, 0.0),
+    );
+    common::assert_close(
+        "reboost duration (s)",
+        236.869,
+        m.duration_s,
+        Tolerance::new(60.0, 0.0),
+    );
+    common::assert_close(
+        "reboost delta-V (km/s)",
+        4e-4,
+        m.delta_v_km_s,
+        Tolerance::new(0.0, 0.10),
+    );
     // Along-track, prograde.
     assert!(m.direction_rtn[1] > 0.99, "{:?}", m.direction_rtn);
 }

@@ -6,6 +6,7 @@
 
 mod common;
 
+use kappa::numeric::Tolerance;
 use std::path::Path;
 
 use common::assert_close;
@@ -90,8 +91,7 @@ fn circle_curvature_is_one_over_r() {
             &format!("kappa at {}", s.t_s),
             1.0 / 7000.0,
             s.kappa_1_km.unwrap(),
-            0.0,
-            tol,
+            Tolerance::new(0.0, tol),
         );
     }
 }
@@ -181,13 +181,17 @@ fn curvature_is_invariant_under_rotation_translation_and_time_shift() {
             for (a, b) in base.samples.iter().zip(&other.samples) {
                 let (ka, kb) = (a.kappa_1_km.unwrap().abs(), b.kappa_1_km.unwrap().abs());
                 if exact {
-                    assert_close(&format!("{name} |kappa| at {}", a.t_s), ka, kb, 0.0, 1e-8);
+                    assert_close(
+                        &format!("{name} |kappa| at {}", a.t_s),
+                        ka,
+                        kb,
+                        Tolerance::new(0.0, 1e-8),
+                    );
                     assert_close(
                         &format!("{name} sigma kappa"),
                         a.sigma_kappa_1_km.unwrap(),
                         b.sigma_kappa_1_km.unwrap(),
-                        0.0,
-                        1e-6,
+                        Tolerance::new(0.0, 1e-6),
                     );
                 } else {
                     assert!(
@@ -248,9 +252,24 @@ fn spline_derivatives_match_finite_differences_of_its_values() {
         );
         for k in 0..3 {
             // Central differences: O(h^2) ~ 1e-6 s^2 times the next derivative.
-            assert_close("v", c.v[k], (p.r[k] - m.r[k]) / (2.0 * h), 1e-9, 1e-7);
-            assert_close("a", c.a[k], (p.v[k] - m.v[k]) / (2.0 * h), 1e-12, 1e-6);
-            assert_close("j", c.j[k], (p.a[k] - m.a[k]) / (2.0 * h), 1e-14, 1e-5);
+            assert_close(
+                "v",
+                c.v[k],
+                (p.r[k] - m.r[k]) / (2.0 * h),
+                Tolerance::new(1e-9, 1e-7),
+            );
+            assert_close(
+                "a",
+                c.a[k],
+                (p.v[k] - m.v[k]) / (2.0 * h),
+                Tolerance::new(1e-12, 1e-6),
+            );
+            assert_close(
+                "j",
+                c.j[k],
+                (p.a[k] - m.a[k]) / (2.0 * h),
+                Tolerance::new(1e-14, 1e-5),
+            );
         }
     }
     assert!(f.eval(-1.0).is_err() && f.eval(1e9).is_err());
@@ -302,8 +321,7 @@ fn noise_estimate_accuracy_and_calibration_on_the_leo_fixtures() {
             &format!("{file} noise estimate"),
             sigma,
             f.noise.sigma_km,
-            0.0,
-            0.10,
+            Tolerance::new(0.0, 0.10),
         );
         let (rms, z, t) = acceleration_stats(&f, &truth, sigma);
         eprintln!(
@@ -410,8 +428,7 @@ fn reference_orbit_mode_reaches_the_noise_bound_on_the_coast_fixture() {
             &format!("{file} noise estimate"),
             sigma,
             f.noise.sigma_km,
-            0.0,
-            0.10,
+            Tolerance::new(0.0, 0.10),
         );
         let (rms, z, t_eff) = acceleration_stats(f, &truth, sigma);
         let bound = (720.0 * sigma * sigma * 10.0 / t_eff.powi(5)).sqrt();
@@ -456,8 +473,7 @@ fn targets_hold_over_several_seeds() {
             &format!("seed {seed} noise"),
             sigma,
             generic.noise.sigma_km,
-            0.0,
-            0.10,
+            Tolerance::new(0.0, 0.10),
         );
         let (_, z, _) = acceleration_stats(&generic, &truth, sigma);
         // rms(error/sigma) over 6483 correlated errors (about 25 independent windows per

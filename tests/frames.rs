@@ -7,6 +7,7 @@ use hifitime::{Epoch, TimeScale};
 use kappa::ephemeris::{FrameKind, ReadOptions, read};
 use kappa::frames::eop::ARCSEC_TO_RAD;
 use kappa::frames::{EarthRotation, EopTable, EopValues};
+use kappa::numeric::Tolerance;
 
 fn eop() -> EopTable {
     EopTable::read(&real_data().join("eop/finals2000A.all")).expect("finals2000A.all parses")
@@ -28,11 +29,26 @@ fn eop_nodes_are_the_file_values() {
             TimeScale::UTC,
         ))
         .unwrap();
-    assert_close("x_p", 0.073263 * ARCSEC_TO_RAD, v.xp_rad, 1e-15, 0.0);
-    assert_close("y_p", 0.441099 * ARCSEC_TO_RAD, v.yp_rad, 1e-15, 0.0);
+    assert_close(
+        "x_p",
+        0.073263 * ARCSEC_TO_RAD,
+        v.xp_rad,
+        Tolerance::new(1e-15, 0.0),
+    );
+    assert_close(
+        "y_p",
+        0.441099 * ARCSEC_TO_RAD,
+        v.yp_rad,
+        Tolerance::new(1e-15, 0.0),
+    );
     // UT1-TAI = (UT1-UTC) - (TAI-UTC = 37 s in 2018).
-    assert_close("UT1-TAI", 0.0976177 - 37.0, v.ut1_minus_tai_s, 1e-12, 0.0);
-    assert_close("LOD", 0.6567e-3, v.lod_s, 1e-15, 0.0);
+    assert_close(
+        "UT1-TAI",
+        0.0976177 - 37.0,
+        v.ut1_minus_tai_s,
+        Tolerance::new(1e-12, 0.0),
+    );
+    assert_close("LOD", 0.6567e-3, v.lod_s, Tolerance::new(1e-15, 0.0));
     let (first, last) = t.span_mjd();
     assert_eq!(first, 41684.0, "1973-01-02");
     assert!(last > 61_000.0, "predictions a year ahead");
@@ -71,8 +87,7 @@ fn ut1_interpolation_is_continuous_across_a_leap_second() {
         "UT1-TAI across the leap second",
         before.ut1_minus_tai_s,
         after.ut1_minus_tai_s,
-        1e-5,
-        0.0,
+        Tolerance::new(1e-5, 0.0),
     );
 }
 
@@ -105,8 +120,7 @@ fn rotation_matches_sofa_c2t06a_with_hand_made_julian_dates() {
                 &format!("rc2t[{i}][{j}]"),
                 sofa[i][j],
                 m[(i, j)],
-                1e-10,
-                0.0,
+                Tolerance::new(1e-10, 0.0),
             );
         }
     }

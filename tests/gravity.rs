@@ -9,6 +9,7 @@
 
 mod common;
 
+use kappa::numeric::Tolerance;
 use std::path::Path;
 
 use common::assert_close;
@@ -155,12 +156,16 @@ fn independent_legendre_functions_have_their_closed_forms() {
         "P20",
         5f64.sqrt() * (3.0 * t * t - 1.0) / 2.0,
         p[2][0],
-        1e-15,
-        0.0,
+        Tolerance::new(1e-15, 0.0),
     );
-    assert_close("P22", 15f64.sqrt() / 2.0 * u * u, p[2][2], 1e-15, 0.0);
+    assert_close(
+        "P22",
+        15f64.sqrt() / 2.0 * u * u,
+        p[2][2],
+        Tolerance::new(1e-15, 0.0),
+    );
     let p31 = 42f64.sqrt() / 4.0 * u * (5.0 * t * t - 1.0);
-    assert_close("P31", p31, p[3][1], 1e-15, 0.0);
+    assert_close("P31", p31, p[3][1], Tolerance::new(1e-15, 0.0));
 }
 
 #[test]
@@ -180,7 +185,12 @@ fn degree_70_acceleration_is_minus_the_gradient_of_the_potential() {
             // terms' magnitudes bounds it (the library and the direct sum, two different
             // recursions, differ by at most 7.4 eps of it here).
             let rounding = 16.0 * f64::EPSILON * potential_and_magnitude(field, lo, 70, &r).1;
-            assert_close("potential", phi(&r), h.potential(&r), rounding, 0.0);
+            assert_close(
+                "potential",
+                phi(&r),
+                h.potential(&r),
+                Tolerance::new(rounding, 0.0),
+            );
             for k in 0..3 {
                 let (mut p, mut m) = (r, r);
                 p[k] += step;
@@ -193,7 +203,7 @@ fn degree_70_acceleration_is_minus_the_gradient_of_the_potential() {
                 let truncation = step * step / 6.0 * third_derivative(&phi, &r, k).abs();
                 let tol = 3.0 * truncation + rounding / step;
                 let what = format!("a[{k}] at {r:?}, degrees {lo}..70");
-                assert_close(&what, g, a[k], tol, 0.0);
+                assert_close(&what, g, a[k], Tolerance::new(tol, 0.0));
             }
         }
     }
@@ -214,7 +224,7 @@ fn normalised_recursion_matches_cunningham_at_degree_8() {
             let b = harmonic_acceleration(&coef, &r, field.gm_km3_s2(), field.radius_km());
             for k in 0..3 {
                 let what = format!("{} a[{k}] at {r:?}", field.name());
-                assert_close(&what, b[k], a[k], 2e-15 * b.norm(), 0.0);
+                assert_close(&what, b[k], a[k], Tolerance::new(2e-15 * b.norm(), 0.0));
             }
         }
     }
@@ -270,8 +280,7 @@ fn degree_120_is_the_gradient_of_its_potential() {
             "potential, degree 120",
             phi(&r),
             h.potential(&r),
-            rounding,
-            0.0,
+            Tolerance::new(rounding, 0.0),
         );
         for k in 0..3 {
             let (mut p, mut m) = (r, r);
@@ -284,8 +293,7 @@ fn degree_120_is_the_gradient_of_its_potential() {
                 &format!("a[{k}] at lat {lat}, degree 120"),
                 g,
                 a[k],
-                tol,
-                0.0,
+                Tolerance::new(tol, 0.0),
             );
         }
     }
@@ -321,15 +329,13 @@ fn harmonics_use_the_fields_own_gm_and_radius() {
                 "GM scaling",
                 scaled,
                 hg.acceleration(&r)[k],
-                1e-15 * a.norm(),
-                0.0,
+                Tolerance::new(1e-15 * a.norm(), 0.0),
             );
             assert_close(
                 "R invariance",
                 a[k],
                 hr.acceleration(&r)[k],
-                4e-15 * a.norm(),
-                0.0,
+                Tolerance::new(4e-15 * a.norm(), 0.0),
             );
         }
     }
@@ -369,7 +375,12 @@ fn shipped_jgm3_is_the_byte_copy_with_its_known_coefficients() {
     // two fields are 12 years apart); a misread C20 would be off by far more.
     let j2 = -5f64.sqrt() * jgm3().c(2, 0);
     let j2_egm2008 = kappa::dynamics::gravity::Zonal::new(2).j(2);
-    assert_close("J2 of JGM-3 against EGM2008's", j2_egm2008, j2, 1e-9, 0.0);
+    assert_close(
+        "J2 of JGM-3 against EGM2008's",
+        j2_egm2008,
+        j2,
+        Tolerance::new(1e-9, 0.0),
+    );
 }
 
 /// JGM-3 to degree 3 as a `.cof`: lines 8-14 of the real file, with its header.
@@ -456,8 +467,8 @@ fn the_icgem_file_reads_to_the_same_coefficients_as_the_cof() {
     }
     let c = gfc(&un).unwrap();
     for ((n, m, c1, s1), (_, _, c2, s2)) in b.terms().zip(c.terms()) {
-        assert_close(&format!("C{n}{m}"), c1, c2, 0.0, 4.5e-16);
-        assert_close(&format!("S{n}{m}"), s1, s2, 0.0, 4.5e-16);
+        assert_close(&format!("C{n}{m}"), c1, c2, Tolerance::new(0.0, 4.5e-16));
+        assert_close(&format!("S{n}{m}"), s1, s2, Tolerance::new(0.0, 4.5e-16));
     }
 }
 
@@ -850,8 +861,7 @@ fn field_degree_follows_the_field_in_use() {
             "J2 from the file",
             typed[k] * j2_file / j2_egm,
             from_file[k],
-            1e-15 * typed.norm(),
-            0.0,
+            Tolerance::new(1e-15 * typed.norm(), 0.0),
         );
     }
 }
@@ -893,8 +903,7 @@ fn degrees_9_to_70_carry_about_3e_8_km_s2_at_700_km() {
         "RMS of degrees 9..70 at 700 km, against Parseval",
         parseval,
         rms,
-        0.0,
-        1e-3,
+        Tolerance::new(0.0, 1e-3),
     );
     // Kaula's rule (4.5e-8 here) is an order of magnitude; the real field is within a
     // factor 3 of it.

@@ -6,6 +6,7 @@ mod common;
 use common::{assert_close, real_data};
 use hifitime::TimeScale;
 use kappa::ephemeris::{Ephemeris, Format, FrameKind, Loaded, ReadOptions, read};
+use kappa::numeric::Tolerance;
 
 fn load(name: &str) -> Loaded {
     let p = real_data().join(name);
@@ -59,8 +60,8 @@ fn code_mgex_sp3() {
     assert_eq!(g01.step_stats().unwrap().median_s, 300.0);
     // PROVENANCE: GPS 25,912 to 27,210 km; Galileo E14/E18 23,361 to 32,594 km (rounded to 1 km).
     let (lo, hi) = radius(&l, 'G');
-    assert_close("GPS min radius", 25_912.0, lo, 1.0, 0.0);
-    assert_close("GPS max radius", 27_210.0, hi, 1.0, 0.0);
+    assert_close("GPS min radius", 25_912.0, lo, Tolerance::new(1.0, 0.0));
+    assert_close("GPS max radius", 27_210.0, hi, Tolerance::new(1.0, 0.0));
     let ecc: Vec<&Ephemeris> = l
         .ephemerides
         .iter()
@@ -74,8 +75,8 @@ fn code_mgex_sp3() {
         .iter()
         .map(|e| e.radius_range_km().unwrap().1)
         .fold(0.0, f64::max);
-    assert_close("E14/E18 min radius", 23_361.0, lo, 1.0, 0.0);
-    assert_close("E14/E18 max radius", 32_594.0, hi, 1.0, 0.0);
+    assert_close("E14/E18 min radius", 23_361.0, lo, Tolerance::new(1.0, 0.0));
+    assert_close("E14/E18 max radius", 32_594.0, hi, Tolerance::new(1.0, 0.0));
     let (_, bds) = radius(&l, 'C');
     assert!(
         bds > 41_000.0 && bds < 43_000.0,
@@ -134,15 +135,15 @@ fn doris(name: &str, id: &str, samples: usize, frame: &str, r: (f64, f64), units
     assert_eq!(e.step_stats().unwrap().max_s, 60.0, "no gaps");
     assert_eq!(e.meta("VELOCITY_UNITS"), Some(units));
     let (lo, hi) = e.radius_range_km().unwrap();
-    assert_close("min radius", r.0, lo, 1.0, 0.0);
-    assert_close("max radius", r.1, hi, 1.0, 0.0);
+    assert_close("min radius", r.0, lo, Tolerance::new(1.0, 0.0));
+    assert_close("max radius", r.1, hi, Tolerance::new(1.0, 0.0));
     // Velocities in km/s agree with the position differences (60 s chords, Earth-fixed).
     let v = e.velocities.as_ref().unwrap();
     for i in (1..e.len()).step_by(97) {
         let fd = (e.positions[i] - e.positions[i - 1]).norm() / 60.0;
         let mean = 0.5 * (v[i].norm() + v[i - 1].norm());
         // A 60 s chord of a ~6000 s orbit is shorter than the arc by (w dt)^2/24 ~ 4e-3.
-        assert_close("speed vs chord", mean, fd, 0.0, 1e-2);
+        assert_close("speed vs chord", mean, fd, Tolerance::new(0.0, 1e-2));
     }
 }
 

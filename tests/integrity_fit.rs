@@ -9,6 +9,7 @@
 
 mod common;
 
+use kappa::numeric::Tolerance;
 use std::path::PathBuf;
 
 use common::assert_close;
@@ -106,15 +107,13 @@ fn noise_free_velocities_give_a_fit_within_its_sigmas() {
         "position floor",
         INTEGRATOR_RTOL * rmax,
         floor.position_km,
-        0.0,
-        1e-3,
+        Tolerance::new(0.0, 1e-3),
     );
     assert_close(
         "position sigma",
         floor.position_km,
         fit.noise.sigma_km,
-        0.0,
-        1e-12,
+        Tolerance::new(0.0, 1e-12),
     );
 }
 
@@ -187,13 +186,17 @@ fn noisy_velocities_analyse_like_positions_alone_within_their_sigmas() {
         };
         let with = analyze_arc(&e, &known("zonal:6"), &settings, &Quiet)
             .unwrap_or_else(|err| panic!("seed {seed}: {err}"));
-        assert_close("position noise", 1e-3, with.noise.sigma_km, 0.0, 0.05);
+        assert_close(
+            "position noise",
+            1e-3,
+            with.noise.sigma_km,
+            Tolerance::new(0.0, 0.05),
+        );
         assert_close(
             "velocity noise",
             1e-6,
             with.noise.sigma_km_s.expect("velocities fitted"),
-            0.0,
-            0.05,
+            Tolerance::new(0.0, 0.05),
         );
         let mut bare = e.clone();
         bare.velocities = None;
@@ -238,7 +241,11 @@ fn velocities_of_unknown_noise_are_left_out_and_said_so() {
     }
     e.velocities = Some(velocities);
     let fit = fit_generic(&e, &FitSettings::default()).unwrap();
-    let how = fit.noise.velocity_method.clone().unwrap_or_default();
+    let how = fit
+        .noise
+        .velocity_method
+        .map(|m| m.to_string())
+        .unwrap_or_default();
     assert!(how.starts_with("ignored"), "{how}");
     assert!(fit.noise.sigma_km_s.is_none());
 }
@@ -305,7 +312,12 @@ fn printed_digits_set_the_floor() {
     assert_eq!(floor.position_resolution_km, 1e-6);
     let rmax = e.positions.iter().map(|r| r.norm()).fold(0.0, f64::max);
     let expected = (1e-6 / 12f64.sqrt()).hypot(INTEGRATOR_RTOL * rmax);
-    assert_close("floor", expected, floor.position_km, 0.0, 1e-9);
+    assert_close(
+        "floor",
+        expected,
+        floor.position_km,
+        Tolerance::new(0.0, 1e-9),
+    );
     let fit = fit_generic(&e, &FitSettings::default()).unwrap();
     assert!(fit.noise.sigma_km >= floor.position_km);
     // Full precision: the spacing of doubles takes the place of the digits.

@@ -10,6 +10,7 @@
 
 mod common;
 
+use kappa::numeric::Tolerance;
 use std::path::Path;
 
 use kappa::ephemeris::IngestError;
@@ -450,8 +451,7 @@ fn sp3_velocities_without_close_epochs_default_to_dm_s() {
         "|v| km/s",
         raw * 1e-4,
         e.velocities.as_ref().unwrap()[0].norm(),
-        1e-12,
-        0.0,
+        Tolerance::new(1e-12, 0.0),
     );
     assert!(l.warnings.is_empty(), "{:?}", l.warnings);
 }

@@ -8,6 +8,7 @@
 
 mod common;
 
+use kappa::numeric::Tolerance;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -620,9 +621,14 @@ fn overlong_lines_are_refused_with_their_number() {
 #[test]
 fn circular_orbit_helper_is_circular() {
     let (r, v) = circular(7000.0, 1234.5);
-    common::assert_close("radius", 7000.0, r.norm(), 1e-9, 0.0);
+    common::assert_close("radius", 7000.0, r.norm(), Tolerance::new(1e-9, 0.0));
     // |v| = sqrt(mu / r); f64 rounding only.
-    common::assert_close("speed", (MU_KM3_S2 / 7000.0).sqrt(), v.norm(), 0.0, 1e-14);
+    common::assert_close(
+        "speed",
+        (MU_KM3_S2 / 7000.0).sqrt(),
+        v.norm(),
+        Tolerance::new(0.0, 1e-14),
+    );
     let _ = Epoch::from_gregorian(2024, 1, 1, 0, 0, 0, 0, TimeScale::UTC);
 }
 

@@ -9,6 +9,7 @@ use kappa::feasibility::capability::{AxisFrame, PerAxis, Sail};
 use kappa::feasibility::{
     Candidate, CandidateKind, Capability, Cause, Demand, Method, ScreenSettings, complete, screen,
 };
+use kappa::numeric::Tolerance;
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -130,7 +131,12 @@ fn closed_form_agrees_with_the_program_on_random_instances() {
                 if r.is_finite() {
                     // The gauge program and the closed form give the same ratio (1e-6:
                     // clarabel's 1e-8 on the scaled problem, plus LIMIT_SAFETY).
-                    assert_close(&format!("ratio at {k}"), r, cone.ratio[k], 0.0, 1e-5);
+                    assert_close(
+                        &format!("ratio at {k}"),
+                        r,
+                        cone.ratio[k],
+                        Tolerance::new(0.0, 1e-5),
+                    );
                 } else {
                     assert!(cone.ratio[k].is_infinite());
                 }
@@ -230,7 +236,12 @@ fn the_limit_grows_as_propellant_is_spent() {
     let stop = f.infeasible_intervals[0].stop_s;
     // m(t) = m0 exp(-a t / c) reaches m0 / 1.001 at t = c ln(1.001) / a (10 s sampling).
     let expected = c_km_s * 1.001_f64.ln() / 1.001e-5;
-    assert_close("end of the infeasible stretch", expected, stop, 20.0, 0.0);
+    assert_close(
+        "end of the infeasible stretch",
+        expected,
+        stop,
+        Tolerance::new(20.0, 0.0),
+    );
 }
 
 /// A scenario text: a logarithmic spiral of parameter b from a circular equatorial orbit at
@@ -274,8 +285,7 @@ fn log_spiral_family_feasibility_ends_at_the_closed_form_estimate() {
             &format!("worst ratio at b = {f} b*"),
             f,
             v.worst_ratio.unwrap(),
-            0.0,
-            2e-3,
+            Tolerance::new(0.0, 2e-3),
         );
         verdicts.push((f, v.feasible));
     }
@@ -377,7 +387,7 @@ fn a_spent_budget_is_an_infeasible_interval() {
         assert_eq!(i.cause, Cause::Budget);
         assert_eq!(i.start_s, 2010.0, "{method:?}");
         assert_eq!(i.stop_s, 3000.0);
-        assert_close("delta-V", 3e-4, v.delta_v_km_s, 0.0, 1e-6);
+        assert_close("delta-V", 3e-4, v.delta_v_km_s, Tolerance::new(0.0, 1e-6));
         assert!(v.dv_margin_km_s.unwrap() < 0.0);
         // The acceleration itself is within the engine's reach.
         assert!(v.worst_ratio.unwrap() < 0.51);
@@ -406,14 +416,13 @@ fn confidence_demands_the_sigma_margin() {
         assert!(at(None).feasible);
         let strict = at(Some(0.95));
         assert!(!strict.feasible, "{method:?}");
-        assert_close("z at 95 %", 1.6448536, strict.z, 1e-6, 0.0);
+        assert_close("z at 95 %", 1.6448536, strict.z, Tolerance::new(1e-6, 0.0));
         // Ratio (|u| + z sigma) m / T, the mass barely changed (0.09 mm/s spent).
         assert_close(
             "ratio at 95 %",
             0.9 + 1.6448536 * 0.08,
             strict.worst_ratio.unwrap(),
-            0.0,
-            1e-5,
+            Tolerance::new(0.0, 1e-5),
         );
         assert!(at(Some(0.8)).feasible, "{method:?}");
     }

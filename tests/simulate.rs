@@ -5,6 +5,7 @@
 
 mod common;
 
+use kappa::numeric::Tolerance;
 use std::path::Path;
 
 use common::assert_close;
@@ -60,7 +61,12 @@ fn j2_nodal_regression_matches_the_secular_rate() {
     let j2 = Zonal::new(2).j(2);
     let expected = -1.5 * n * j2 * (R_EARTH / p).powi(2) * (el.i_deg.to_radians()).cos();
     // The bound: 1 %. Osculating versus mean elements differ by O(J2) ~ 1e-3.
-    assert_close("nodal rate rad/s", expected, drift, 0.0, 0.01);
+    assert_close(
+        "nodal rate rad/s",
+        expected,
+        drift,
+        Tolerance::new(0.0, 0.01),
+    );
 }
 
 #[test]
@@ -98,14 +104,13 @@ fn along_track_thrust_raises_a_as_gauss_says() {
     let n = (MU_EARTH / a0.powi(3)).sqrt();
     let expected = 2.0 * mean_accel / n * dt;
     // e = 0.001 and the change of n along the way: O(1e-3) of the estimate.
-    assert_close("delta a km", expected, a1 - a0, 0.0, 0.01);
+    assert_close("delta a km", expected, a1 - a0, Tolerance::new(0.0, 0.01));
     // Mass bookkeeping.
     assert_close(
         "final mass",
         500.0 - mdot * dt,
         sim.truth_states.last().unwrap()[6],
-        1e-9,
-        0.0,
+        Tolerance::new(1e-9, 0.0),
     );
 }
 
@@ -168,7 +173,7 @@ fn shadow_entries_and_exits_are_where_the_sunlit_fraction_switches() {
                 hi = mid
             }
         }
-        assert_close("shadow boundary time s", lo, te, 0.05, 0.0);
+        assert_close("shadow boundary time s", lo, te, Tolerance::new(0.05, 0.0));
     }
 }
 
@@ -254,8 +259,7 @@ fn position_noise_has_the_requested_sigma() {
             &format!("{file} sd"),
             sigma,
             sd,
-            0.0,
-            5.0 / (2.0 * n).sqrt(),
+            Tolerance::new(0.0, 5.0 / (2.0 * n).sqrt()),
         );
         assert!(mean.abs() < 5.0 * sigma / n.sqrt(), "{file} mean {mean}");
         let text = std::fs::read_to_string(dir.join(file)).unwrap();
@@ -380,7 +384,12 @@ fn cr3bp_conserves_the_jacobi_constant() {
     let c0 = c(&traj.states[0]);
     for (t, y) in traj.t_s.iter().zip(&traj.states) {
         // The bound, 1e-10 relative, at rtol 1e-12 over 90 days (21 normalised time units).
-        assert_close(&format!("Jacobi constant at {t} s"), c0, c(y), 0.0, 1e-10);
+        assert_close(
+            &format!("Jacobi constant at {t} s"),
+            c0,
+            c(y),
+            Tolerance::new(0.0, 1e-10),
+        );
     }
     // A tadpole: the libration stays on the L4 side, between the Moon (0 deg) and L3
     // (180 deg) as seen from the barycentre, and at about the Moon's distance.

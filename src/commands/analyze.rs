@@ -152,7 +152,7 @@ impl fmt::Display for AnalyzeRun {
                     "  {:>2} {:>3} {:<29} {:>14} {:>24} {:>22} {:>26} {:>9}",
                     k,
                     arc,
-                    m.start_epoch,
+                    crate::time::format_epoch(m.start_epoch),
                     format!("{:.1}±{:.1}", m.duration_s, m.sigma_duration_s),
                     format!(
                         "{:.5e}±{:.1e}",

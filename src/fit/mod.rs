@@ -58,8 +58,8 @@ pub mod velocities;
 use serde::Serialize;
 
 pub use noise::{
-    INTEGRATOR_RTOL, MAX_NOISE_DIFFERENCES, NoiseEstimate, NoiseFloor, check_sigma,
-    decimal_resolution, difference_noise, noise_floor,
+    INTEGRATOR_RTOL, MAX_NOISE_DIFFERENCES, NoiseEstimate, NoiseFloor, NoiseMethod, NoiseSource,
+    check_sigma, decimal_resolution, difference_noise, noise_floor,
 };
 pub use smoothing::{
     ACCELERATION_SHIFT_DECADES, HUBER_CHI3, MIN_SAMPLES, ROBUST_PASSES, WEIGHT_SEARCH_SAMPLES,

@@ -7,21 +7,78 @@ use serde::Serialize;
 use super::FitError;
 use crate::ephemeris::Ephemeris;
 
+/// Where a noise sigma came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoiseSource {
+    /// Given by the user (`--sigma-km`, `--sigma-km-s`).
+    Given,
+    /// Estimated from the k-th differences of the series ([`difference_noise`]).
+    Differences { order: usize },
+    /// Not estimable (too few uniformly spaced stretches) and not given: positions then rest
+    /// on the floor alone.
+    None,
+    /// Velocities not fitted: their noise could not be estimated and was not given.
+    Ignored,
+}
+
+/// How a noise sigma was obtained: its source, and whether the floor raised it. Written (in
+/// tables and `report.json`) as `given`, `differences:K`, `none` or the reason velocities
+/// were ignored, followed by `, raised to the floor` when it was raised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NoiseMethod {
+    pub source: NoiseSource,
+    pub raised_to_floor: bool,
+}
+
+impl NoiseMethod {
+    pub fn new(source: NoiseSource) -> Self {
+        NoiseMethod {
+            source,
+            raised_to_floor: false,
+        }
+    }
+}
+
+impl std::fmt::Display for NoiseMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.source {
+            NoiseSource::Given => write!(f, "given")?,
+            NoiseSource::Differences { order } => write!(f, "differences:{order}")?,
+            NoiseSource::None => write!(f, "none")?,
+            NoiseSource::Ignored => write!(
+                f,
+                "ignored: the velocity noise could not be estimated (fewer than 10 uniformly spaced stretches) and was not given"
+            )?,
+        }
+        if self.raised_to_floor {
+            write!(f, ", raised to the floor")?;
+        }
+        Ok(())
+    }
+}
+
+impl Serialize for NoiseMethod {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 /// The noise level used, and how it was obtained.
 #[derive(Debug, Clone, Serialize)]
 pub struct NoiseEstimate {
     /// The position sigma used, km.
     pub sigma_km: f64,
-    /// `given` or `differences:K` (the difference order that gave the estimate), followed by
-    /// `, raised to the floor` when the floor exceeded it.
-    pub method: String,
+    /// How it was obtained (written `given`, `differences:K` or `none`, followed by
+    /// `, raised to the floor` when the floor exceeded it).
+    pub method: NoiseMethod,
     /// sqrt(RSS / (N - tr H)) after the fit, km: a check on the estimate.
     pub residual_sigma_km: f64,
     /// Velocity sigma used, km/s, when velocities were fitted.
     pub sigma_km_s: Option<f64>,
     /// How the velocity sigma was obtained, as `method`; or why the velocities of the input
-    /// were not fitted. None when the input has none (or `use_velocities` is off).
-    pub velocity_method: Option<String>,
+    /// were not fitted ([`NoiseSource::Ignored`]). None when the input has none (or
+    /// `use_velocities` is off).
+    pub velocity_method: Option<NoiseMethod>,
     /// The floor applied (see [`noise_floor`]).
     pub floor: NoiseFloor,
 }

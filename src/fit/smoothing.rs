@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use super::noise::{check_sigma, difference_noise, median, noise_floor};
 use super::pspline::{Normal, Problem, SampleBasis, frequentist_ratio, trace};
 use super::trajectory::{Outlier, Reweighting, SmoothTrajectory};
-use super::{FitError, FitSettings, NoiseEstimate, Smoothing};
+use super::{FitError, FitSettings, NoiseEstimate, NoiseMethod, NoiseSource, Smoothing};
 use crate::dynamics::{MU_EARTH, kepler};
 use crate::ephemeris::{Ephemeris, FrameKind};
 use crate::numeric::bspline::{DEGREE, basis, difference_penalty};
@@ -124,7 +124,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     // digits and the integrator allow (see [`NoiseFloor`]).
     let floor = settings.noise_floor.unwrap_or_else(|| noise_floor(e));
     let (estimate_km, mut method) = match settings.sigma_km {
-        Some(s) => (s, "given".to_string()),
+        Some(s) => (s, NoiseMethod::new(NoiseSource::Given)),
         None => {
             let mut est: Vec<(f64, usize)> = (0..3)
                 .filter_map(|d| {
@@ -133,8 +133,8 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 .collect();
             est.sort_by(|a, b| a.0.total_cmp(&b.0));
             match est.get(est.len() / 2) {
-                Some(&(s, k)) => (s, format!("differences:{k}")),
-                None => (0.0, "none".to_string()),
+                Some(&(s, k)) => (s, NoiseMethod::new(NoiseSource::Differences { order: k })),
+                None => (0.0, NoiseMethod::new(NoiseSource::None)),
             }
         }
     };
@@ -143,7 +143,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     // stays well posed on data that the floor does not describe (all at one point).
     let sigma_km = estimate_km.max(floor.position_km).max(1e-12 * scale);
     if sigma_km > estimate_km {
-        method.push_str(", raised to the floor");
+        method.raised_to_floor = true;
     }
     let sigma_s = sigma_km / scale;
     check_sigma(&e.object, "position sigma (km)", sigma_km, scale)?;
@@ -152,7 +152,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     let vel = match (&e.velocities, settings.use_velocities) {
         (Some(v), true) => {
             let (estimate, how) = match settings.sigma_km_s {
-                Some(s) => (Some(s), "given".to_string()),
+                Some(s) => (Some(s), NoiseMethod::new(NoiseSource::Given)),
                 None => {
                     let mut est: Vec<(f64, usize)> = (0..3)
                         .filter_map(|d| {
@@ -161,8 +161,11 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                         .collect();
                     est.sort_by(|a, b| a.0.total_cmp(&b.0));
                     match est.get(est.len() / 2) {
-                        Some(&(s, k)) => (Some(s), format!("differences:{k}")),
-                        None => (None, String::new()),
+                        Some(&(s, k)) => (
+                            Some(s),
+                            NoiseMethod::new(NoiseSource::Differences { order: k }),
+                        ),
+                        None => (None, NoiseMethod::new(NoiseSource::None)),
                     }
                 }
             };
@@ -170,10 +173,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 // Velocities whose noise is unknown would get an arbitrary weight against the
                 // positions: they are left out, and the estimate says so.
                 None => {
-                    velocity_method = Some(
-                        "ignored: the velocity noise could not be estimated (fewer than 10 uniformly spaced stretches) and was not given"
-                            .to_string(),
-                    );
+                    velocity_method = Some(NoiseMethod::new(NoiseSource::Ignored));
                     None
                 }
                 Some(sv) => {
@@ -183,7 +183,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                     let used = sv.max(floor_v);
                     let mut how = how;
                     if used > sv {
-                        how.push_str(", raised to the floor");
+                        how.raised_to_floor = true;
                     }
                     velocity_method = Some(how);
                     // Each type weighted by its own noise: w_v = (sigma_r / sigma_v)^2 in the

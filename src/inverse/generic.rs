@@ -72,12 +72,10 @@ pub fn analyze_generic(
     let raw = evidence(e, known, std::slice::from_ref(&fit), None);
     // Every scale and box below is a multiple of the window: it must be a positive length.
     if !(raw.window_s.is_finite() && raw.window_s > 0.0) {
-        return Err(InverseError::Input {
+        return Err(InverseError::NoWindow {
             object: e.object.clone(),
-            what: format!(
-                "the smoothing fit's effective window is {} s (noise {:e} km): no scale to search on",
-                raw.window_s, raw.noise.sigma_km
-            ),
+            window_s: raw.window_s,
+            sigma_km: raw.noise.sigma_km,
         });
     }
     let floor_km = fit.noise.floor.position_km;

@@ -35,9 +35,21 @@ impl Default for Tolerance {
 }
 
 impl Tolerance {
-    /// The threshold for a largest singular value `smax`.
-    pub fn threshold(&self, smax: f64) -> f64 {
-        self.abs.max(self.rel * smax)
+    /// A tolerance of `abs` or `rel` of a scale, whichever is larger.
+    pub const fn new(abs: f64, rel: f64) -> Self {
+        Tolerance { abs, rel }
+    }
+
+    /// The threshold for a scale `scale` (a largest singular value, a reference value's
+    /// magnitude): max(abs, rel * scale).
+    pub fn threshold(&self, scale: f64) -> f64 {
+        self.abs.max(self.rel * scale)
+    }
+
+    /// Whether `actual` is within the tolerance of `expected`: finite, and
+    /// |actual - expected| <= max(abs, rel * |expected|).
+    pub fn admits(&self, expected: f64, actual: f64) -> bool {
+        actual.is_finite() && (actual - expected).abs() <= self.threshold(expected.abs())
     }
 }
 
@@ -177,6 +189,15 @@ pub fn pseudoinverse(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tolerance_admits_within_its_bound_and_never_a_non_finite_value() {
+        let t = Tolerance::new(1e-3, 1e-6);
+        // Near zero the absolute part bounds, far from it the relative part.
+        assert!(t.admits(0.0, 9e-4) && !t.admits(0.0, 1.1e-3));
+        assert!(t.admits(1e4, 1e4 + 9e-3) && !t.admits(1e4, 1e4 + 1.1e-2));
+        assert!(!t.admits(1.0, f64::NAN) && !t.admits(1.0, f64::INFINITY));
+    }
 
     #[test]
     fn jacobi_svd_of_k_by_3_matches_faer_and_solves_to_rounding() {

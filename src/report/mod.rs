@@ -12,9 +12,6 @@ pub use crate::output::{
     write_atomic, write_atomic_all,
 };
 
-/// The tool version written into every output.
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-
 #[cfg(test)]
 mod tests {
     use super::*;

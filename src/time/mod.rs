@@ -617,6 +617,11 @@ pub fn format_epoch(epoch: Epoch) -> String {
     format_epoch_in(epoch, epoch.time_scale)
 }
 
+/// Serialises an epoch as [`format_epoch`] writes it (for `#[serde(serialize_with)]`).
+pub fn serialize_epoch<S: serde::Serializer>(epoch: &Epoch, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&format_epoch(*epoch))
+}
+
 /// As [`format_epoch`], in the given scale (`23:59:60.x` for an instant inside a UTC leap
 /// second).
 pub fn format_epoch_in(epoch: Epoch, scale: TimeScale) -> String {

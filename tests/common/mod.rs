@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+use kappa::numeric::Tolerance;
+
 /// `../shared/data/real` from the repository root. Panics (never skips) when it is absent:
 /// these tests exist to check kappa against the real files.
 pub fn real_data() -> PathBuf {
@@ -15,16 +17,17 @@ pub fn real_data() -> PathBuf {
     p
 }
 
-/// The one float assertion: passes when |actual - expected| <= max(abs, rel * |expected|),
-/// and otherwise prints expected, actual, absolute and relative error.
+/// The one float assertion: passes when |actual - expected| <= max(abs, rel * |expected|)
+/// (the crate's [`Tolerance`], [`Tolerance::admits`]) and `actual` is finite, and otherwise
+/// prints expected, actual, absolute and relative error.
 #[track_caller]
-pub fn assert_close(what: &str, expected: f64, actual: f64, abs: f64, rel: f64) {
+pub fn assert_close(what: &str, expected: f64, actual: f64, tol: Tolerance) {
     let err = (actual - expected).abs();
-    let tol = abs.max(rel * expected.abs());
     assert!(
-        err <= tol && actual.is_finite(),
-        "{what}: expected {expected:e}, actual {actual:e}, abs error {err:e}, rel error {:e}, tolerance {tol:e}",
-        err / expected.abs().max(f64::MIN_POSITIVE)
+        tol.admits(expected, actual),
+        "{what}: expected {expected:e}, actual {actual:e}, abs error {err:e}, rel error {:e}, tolerance {:e}",
+        err / expected.abs().max(f64::MIN_POSITIVE),
+        tol.threshold(expected.abs())
     );
 }
 

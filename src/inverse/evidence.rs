@@ -1,0 +1,203 @@
+//! The raw estimate of the hidden acceleration (the smoothed acceleration minus the known
+//! model, per sample, with its sigma) and the fundamental-equation split of it.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::{AccelSample, AnalyzeSettings, InverseError};
+use crate::curvature::{self, CurvatureHistory};
+use crate::dynamics::local::rtn;
+use crate::dynamics::{Dynamics, StateContext};
+use crate::ephemeris::Ephemeris;
+use crate::fit::reference;
+use crate::fit::{Derivatives, NoiseEstimate, SmoothTrajectory};
+use crate::fundamental::solve_body;
+use crate::numeric::Tolerance;
+
+fn rtn_of(r: &Vector3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
+    rtn(r, v).unwrap_or_else(Matrix3::identity)
+}
+
+/// Per-axis 1-sigma rotated to RTN (diagonal propagation).
+pub(crate) fn sigma_to_rtn(m: &Matrix3<f64>, s: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::from_fn(|k, _| {
+        (0..3)
+            .map(|j| (m[(j, k)] * s[j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    })
+}
+
+/// Effective window of a fit: T = (720 sigma^2 dt / s_a^2)^(1/5) (THEORY section 8).
+fn window_of(fit: &SmoothTrajectory, d: &[Derivatives]) -> f64 {
+    let var = d
+        .iter()
+        .map(|x| x.sigma(2).norm_squared() / 3.0)
+        .sum::<f64>()
+        / d.len() as f64;
+    reference::effective_window_s(fit.noise.sigma_km, fit.h_s, var)
+}
+
+/// The raw estimate: per sample, the smoothed acceleration minus the known model at the
+/// smoothed position, with the fit's 1-sigma; also the fits' mean effective window.
+pub struct Evidence {
+    /// The fitted r, v, a, jerk per sample.
+    pub derivatives: Vec<Derivatives>,
+    /// a - a_model(r), km/s^2 (inertial), and its 1-sigma per axis.
+    pub hidden: Vec<Vector3<f64>>,
+    pub sigma: Vec<Vector3<f64>>,
+    pub window_s: f64,
+    pub noise: NoiseEstimate,
+}
+
+/// The raw estimate of step 1: the reference-orbit smoothing of `e` (inertial,
+/// Earth-centred) against `known`, with the settings' fit and reference options.
+pub fn raw_estimate(
+    e: &Ephemeris,
+    known: &Dynamics,
+    settings: &AnalyzeSettings,
+) -> Result<Evidence, InverseError> {
+    let fits = reference::fit_segments(e, known, &settings.fit, &settings.reference)?;
+    Ok(evidence(e, known, &fits, None))
+}
+
+pub(crate) fn evidence(
+    e: &Ephemeris,
+    known: &Dynamics,
+    fits: &[SmoothTrajectory],
+    minus: Option<&[Vector3<f64>]>,
+) -> Evidence {
+    let mut d = Vec::with_capacity(e.len());
+    let mut windows = Vec::new();
+    for f in fits {
+        let part: Vec<Derivatives> = f.samples().collect();
+        windows.push((window_of(f, &part), part.len()));
+        d.extend(part);
+    }
+    let mut hidden = Vec::with_capacity(d.len());
+    let mut sigma = Vec::with_capacity(d.len());
+    for (i, x) in d.iter().enumerate() {
+        let mut h = x.a - known.acceleration(&fitted_context(e, i, x));
+        if let Some(m) = minus {
+            h -= m[i];
+        }
+        hidden.push(h);
+        sigma.push(x.sigma(2));
+    }
+    let total: usize = windows.iter().map(|w| w.1).sum();
+    let window_s = windows.iter().map(|w| w.0 * w.1 as f64).sum::<f64>() / total as f64;
+    Evidence {
+        derivatives: d,
+        hidden,
+        sigma,
+        window_s,
+        noise: fits[0].noise.clone(),
+    }
+}
+
+impl Evidence {
+    /// Per sample: the RTN axes of the fitted state, and the raw estimate and its 1-sigma in
+    /// them.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn in_rtn(&self) -> (Vec<Matrix3<f64>>, Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let frames: Vec<Matrix3<f64>> = self
+            .derivatives
+            .iter()
+            .map(|x| rtn_of(&x.r, &x.v))
+            .collect();
+        let h = (0..frames.len())
+            .map(|i| frames[i].transpose() * self.hidden[i])
+            .collect();
+        let s = (0..frames.len())
+            .map(|i| sigma_to_rtn(&frames[i], &self.sigma[i]))
+            .collect();
+        (frames, h, s)
+    }
+
+    /// The record of sample `i`: the best estimate `best` (a, sigma; inertial axes) in
+    /// inertial and RTN axes (`m` the RTN axes), this raw estimate beside it, and the
+    /// fundamental-equation split of the raw estimate.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn sample(
+        &self,
+        e: &Ephemeris,
+        i: usize,
+        known: &Dynamics,
+        hist: &CurvatureHistory,
+        m: &Matrix3<f64>,
+        best: (Vector3<f64>, Vector3<f64>),
+        flags: String,
+        manoeuvre: Option<usize>,
+    ) -> AccelSample {
+        let (a, sigma) = best;
+        let d = &self.derivatives[i];
+        let (normal_part, tangential_part) = fundamental_split(
+            known,
+            &fitted_context(e, i, d),
+            d,
+            &hist.samples[i],
+            &Tolerance::default(),
+        );
+        AccelSample {
+            t_s: d.t_s,
+            epoch: e.epoch(i),
+            a,
+            sigma,
+            rtn: m.transpose() * a,
+            sigma_rtn: sigma_to_rtn(m, &sigma),
+            raw: self.hidden[i],
+            raw_sigma: self.sigma[i],
+            raw_rtn: m.transpose() * self.hidden[i],
+            normal_part,
+            tangential_part,
+            flags,
+            manoeuvre,
+        }
+    }
+}
+
+/// The state context of sample `i` of `e` at its fitted state `d` (mass and path unused by
+/// the analysis' force models).
+pub fn fitted_context(e: &Ephemeris, i: usize, d: &Derivatives) -> StateContext {
+    StateContext {
+        epoch: e.epoch(i),
+        t_s: d.t_s,
+        r: d.r,
+        v: d.v,
+        mass_kg: 1000.0,
+        arc_km: 0.0,
+        angle_rad: 0.0,
+    }
+}
+
+/// The fundamental-equation split of the raw estimate at one sample: the control that the
+/// observed curvature (normal plane) and the observed speed rate (tangent) each demand
+/// against the known model at the fitted state; None where the tangent, or for the normal
+/// part the curvature, is undefined.
+fn fundamental_split(
+    known: &Dynamics,
+    ctx: &StateContext,
+    d: &Derivatives,
+    cs: &curvature::CurvatureSample,
+    tol: &Tolerance,
+) -> (Option<Vector3<f64>>, Option<f64>) {
+    let Some(tan) = cs.tangent else {
+        return (None, None);
+    };
+    let a_model = known.acceleration(ctx);
+    let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
+    let (u, _, _) = solve_body::<1>(
+        &rate,
+        &nalgebra::SVector::<f64, 1>::new(tan.dot(&d.a)),
+        &a_model,
+        tol,
+    );
+    let tangential = Some(u.dot(&tan));
+    if cs.flag_straight {
+        return (None, tangential);
+    }
+    // Shape rows: the normal-plane projector P = I - t t^T, b = P a_obs (the observed
+    // kappa |v|^2 N).
+    let p = Matrix3::identity() - tan * tan.transpose();
+    let (u, _, _) = solve_body::<3>(&p, &(p * d.a), &a_model, tol);
+    (Some(u), tangential)
+}

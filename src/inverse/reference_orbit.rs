@@ -1,0 +1,731 @@
+//! The reference-orbit mode of `analyze` ([`analyze_arc`]): the stages of the module docs of
+//! [`crate::inverse`], one method of [`ArcRun`] each.
+
+use nalgebra::{Matrix3, Vector3, Vector6};
+use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
+
+use super::batch::{self, BatchSettings, BatchSolution, Burn, Empirical, Segment};
+use super::detect::{self, Detection};
+use super::evidence::{Evidence, evidence, raw_estimate, sigma_to_rtn};
+use super::{
+    AccelSample, AnalyzeSettings, ArcAnalysis, InverseError, Manoeuvre, Mode, Observer,
+    ResidualSummary, attribute, check_settings, summarise_samples,
+};
+use crate::curvature;
+use crate::dynamics::local::LocalFrame;
+use crate::dynamics::{Dynamics, MU_EARTH, kepler};
+use crate::ephemeris::Ephemeris;
+use crate::fit::reference::{self, Reference};
+use crate::fit::{Derivatives, SmoothTrajectory};
+use crate::time;
+
+/// Analyses one arc of an inertial Earth-centred ephemeris against the known model: the
+/// stages of the module docs, in order. Stages 3 to 5 repeat, at most `max_passes` times,
+/// while the remainder shows candidates the burns do not explain.
+pub fn analyze_arc(
+    e: &Ephemeris,
+    known: &Dynamics,
+    settings: &AnalyzeSettings,
+    observer: &dyn Observer,
+) -> Result<ArcAnalysis, InverseError> {
+    check_settings(e, settings)?;
+    // 1. The raw estimate.
+    observer.stage("reference-orbit smoothing");
+    let raw = raw_estimate(e, known, settings)?;
+    // 2. Detection on the raw estimate; its number of tests and scale serve every later test.
+    observer.stage("manoeuvre detection");
+    let run = ArcRun::new(e, known, settings, raw);
+    let first = run.detect(
+        &run.raw_rtn,
+        &run.raw_sigma_rtn,
+        run.raw.window_s,
+        &vec![false; e.len()],
+    );
+    let (tests, inflation) = (first.tests, first.scale);
+    let run = ArcRun {
+        tests,
+        inflation,
+        ..run
+    };
+    let mut guesses: Vec<(f64, f64)> = first.candidates.iter().map(|c| run.edges_of(c)).collect();
+    let mut detections = vec![first];
+    let mut solution: Option<BatchSolution> = None;
+    let mut edges: Vec<Edges> = Vec::new();
+    for pass in 0..settings.max_passes.max(1) {
+        let bounds = run.segment_bounds(&guesses);
+        // 3. Confirmation of the candidates with held edges.
+        guesses = run.confirm(&bounds, guesses, pass, observer)?;
+        // 4. Their edges on local windows, then the whole arc with the edges held there.
+        observer.stage(&format!("burn edges, pass {}", pass + 1));
+        edges = run.refine_edges(&guesses);
+        guesses = edges.iter().map(|x| x.edges).collect();
+        observer.stage(&format!("batch fit, pass {}", pass + 1));
+        let sol = run.fit_held(&bounds, &guesses, &edges)?;
+        let kept = burn_intervals(&sol);
+        // 5. What the burns do not explain.
+        observer.stage("remainder smoothing");
+        let next = run.search_remainder(&sol, &kept)?;
+        let fresh: Vec<(f64, f64)> = next.candidates.iter().map(|c| run.edges_of(c)).collect();
+        detections.push(next);
+        solution = Some(sol);
+        if fresh.is_empty() || pass + 1 == settings.max_passes {
+            break;
+        }
+        guesses = kept;
+        guesses.extend(fresh);
+        guesses.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    let sol = solution.expect("one pass at least");
+    // 6. Attribution of what is left, with the burns in the model.
+    observer.stage("attribution");
+    let (attribution, sol) = run.attribute(sol, &edges)?;
+    // 7. The best estimate per sample.
+    observer.stage("final smoothing");
+    run.best_estimate(sol, attribution, detections)
+}
+
+/// What the stages of one arc's analysis share: the arc, the model, the settings, the raw
+/// estimate in RTN, and the quantities fixed by the first detection.
+struct ArcRun<'a> {
+    e: &'a Ephemeris,
+    known: &'a Dynamics,
+    settings: &'a AnalyzeSettings,
+    t: Vec<f64>,
+    raw: Evidence,
+    /// The RTN axes of each fitted state; the raw estimate and its 1-sigma in them.
+    frames: Vec<Matrix3<f64>>,
+    raw_rtn: Vec<Vector3<f64>>,
+    raw_sigma_rtn: Vec<Vector3<f64>>,
+    /// The first detection's number of independent tests (Bonferroni) and scale (the factor
+    /// by which the raw estimate's scatter exceeds its sigma): every Wald test uses them.
+    tests: f64,
+    inflation: f64,
+    /// Batch segment length, s; the margin about a burn kept free of cuts and of the
+    /// remainder's search, s; the orbital period of the local edge windows, s.
+    len_s: f64,
+    margin_s: f64,
+    period_s: f64,
+}
+
+impl<'a> ArcRun<'a> {
+    fn new(
+        e: &'a Ephemeris,
+        known: &'a Dynamics,
+        settings: &'a AnalyzeSettings,
+        raw: Evidence,
+    ) -> Self {
+        let (frames, raw_rtn, raw_sigma_rtn) = raw.in_rtn();
+        let dt = e.step_stats().map(|s| s.median_s).unwrap_or(1.0);
+        let orbit_period = kepler::period_s(&raw.derivatives[0].r, &raw.derivatives[0].v, MU_EARTH);
+        let len_s = settings
+            .segment_s
+            .unwrap_or_else(|| (3.0 * orbit_period.unwrap_or(0.0)).max(21_600.0));
+        let margin_s = raw.window_s.max(3.0 * dt);
+        ArcRun {
+            e,
+            known,
+            settings,
+            t: e.times_s(),
+            frames,
+            raw_rtn,
+            raw_sigma_rtn,
+            tests: 1.0,
+            inflation: 1.0,
+            len_s,
+            margin_s,
+            period_s: orbit_period.unwrap_or(5400.0),
+            raw,
+        }
+    }
+
+    fn detect(
+        &self,
+        h_rtn: &[Vector3<f64>],
+        sigma_rtn: &[Vector3<f64>],
+        window_s: f64,
+        exclude: &[bool],
+    ) -> Detection {
+        detect::detect(
+            &self.t,
+            h_rtn,
+            sigma_rtn,
+            window_s,
+            exclude,
+            &self.settings.detect,
+        )
+    }
+
+    /// First guesses of a candidate's edges: half-way to the neighbouring samples.
+    fn edges_of(&self, c: &detect::Candidate) -> (f64, f64) {
+        let (t, n) = (&self.t, self.t.len());
+        let before = if c.first > 0 { t[c.first - 1] } else { t[0] };
+        let after = if c.last + 1 < n {
+            t[c.last + 1]
+        } else {
+            t[n - 1]
+        };
+        (0.5 * (before + c.start_s), 0.5 * (c.stop_s + after))
+    }
+
+    /// Whether a burn's Wald test passes the false-alarm level.
+    fn significant(&self, b: &batch::BurnEstimate) -> bool {
+        wald(b, self.tests, self.inflation).1 < self.settings.detect.false_alarm
+    }
+
+    /// The batch settings with the burn edges held.
+    fn held_edges(&self) -> BatchSettings {
+        BatchSettings {
+            fit_edges: false,
+            ..self.settings.batch.clone()
+        }
+    }
+
+    /// The batch segments, their cuts kept a margin away from the guessed burns.
+    fn segment_bounds(&self, guesses: &[(f64, f64)]) -> Vec<(usize, usize)> {
+        let busy: Vec<(f64, f64)> = guesses
+            .iter()
+            .map(|(a, b)| (a - self.margin_s, b + self.margin_s))
+            .collect();
+        segment_bounds(&self.t, self.len_s, &busy)
+    }
+
+    fn segments(&self, bounds: &[(usize, usize)], guesses: &[(f64, f64)]) -> Vec<Segment> {
+        make_segments(
+            self.e,
+            &self.raw.derivatives,
+            bounds,
+            guesses,
+            self.settings.burn_frame,
+        )
+    }
+
+    /// Stage 3: the segments with candidates fitted with the edges held (linear in the burn
+    /// accelerations, so it converges in two or three iterations); the burns whose Wald test
+    /// (covariance inflated by the detector's scale) passes are kept.
+    fn confirm(
+        &self,
+        bounds: &[(usize, usize)],
+        guesses: Vec<(f64, f64)>,
+        pass: usize,
+        observer: &dyn Observer,
+    ) -> Result<Vec<(f64, f64)>, InverseError> {
+        let busy: Vec<Segment> = self
+            .segments(bounds, &guesses)
+            .into_iter()
+            .filter(|s| !s.burns.is_empty())
+            .collect();
+        if busy.is_empty() {
+            return Ok(guesses);
+        }
+        observer.stage(&format!("burn confirmation, pass {}", pass + 1));
+        let held = batch::fit(
+            self.e,
+            self.known,
+            &busy,
+            &self.settings.forced,
+            &self.held_edges(),
+        )?;
+        Ok(held
+            .burns
+            .iter()
+            .flatten()
+            .filter(|b| self.significant(b))
+            .map(|b| (b.burn.start_s, b.burn.stop_s))
+            .collect())
+    }
+
+    /// Stage 4, first half: the edges, on local windows of one orbital period either side of
+    /// each group of burns (a long segment lets the known model's errors pull the edges).
+    fn refine_edges(&self, guesses: &[(f64, f64)]) -> Vec<Edges> {
+        refine_edges(
+            self.e,
+            self.known,
+            &self.raw.derivatives,
+            guesses,
+            self.period_s,
+            self.settings,
+        )
+    }
+
+    /// Stage 4, second half: the whole arc with the edges held where the local fits put
+    /// them; burns no longer significant with their edges estimated are dropped and the arc
+    /// fitted again without them.
+    fn fit_held(
+        &self,
+        bounds: &[(usize, usize)],
+        guesses: &[(f64, f64)],
+        edges: &[Edges],
+    ) -> Result<BatchSolution, InverseError> {
+        let fit = |guesses: &[(f64, f64)]| -> Result<BatchSolution, InverseError> {
+            let mut sol = batch::fit(
+                self.e,
+                self.known,
+                &self.segments(bounds, guesses),
+                &self.settings.forced,
+                &self.held_edges(),
+            )?;
+            attach_edges(&mut sol, edges);
+            Ok(sol)
+        };
+        let sol = fit(guesses)?;
+        if sol.burns.iter().flatten().all(|b| self.significant(b)) {
+            return Ok(sol);
+        }
+        let kept: Vec<(f64, f64)> = sol
+            .burns
+            .iter()
+            .flatten()
+            .filter(|b| self.significant(b))
+            .map(|b| (b.burn.start_s, b.burn.stop_s))
+            .collect();
+        fit(&kept)
+    }
+
+    /// Stage 5: the residual smoothed about the batch orbit and searched again, away from
+    /// the kept burns (a margin either side).
+    fn search_remainder(
+        &self,
+        sol: &BatchSolution,
+        kept: &[(f64, f64)],
+    ) -> Result<Detection, InverseError> {
+        let n = self.t.len();
+        let fits = smooth_about(self.e, sol, self.known, self.settings)?;
+        let rem = evidence(self.e, self.known, &fits, Some(&sol.a_hidden));
+        let exclude: Vec<bool> = self
+            .t
+            .iter()
+            .map(|x| {
+                kept.iter()
+                    .any(|(a, b)| *x >= a - self.margin_s && *x <= b + self.margin_s)
+            })
+            .collect();
+        let rtn: Vec<Vector3<f64>> = (0..n)
+            .map(|i| self.frames[i].transpose() * rem.hidden[i])
+            .collect();
+        let sigma: Vec<Vector3<f64>> = (0..n)
+            .map(|i| sigma_to_rtn(&self.frames[i], &rem.sigma[i]))
+            .collect();
+        Ok(self.detect(&rtn, &sigma, rem.window_s, &exclude))
+    }
+
+    /// Stage 6: forward selection of the candidate forces with the burns in the model (their
+    /// edges where the burn fit put them); returns the attribution and the solution with the
+    /// retained forces.
+    fn attribute(
+        &self,
+        mut sol: BatchSolution,
+        edges: &[Edges],
+    ) -> Result<(Vec<attribute::Attribution>, BatchSolution), InverseError> {
+        let candidates = attribution_candidates(self.settings, &self.raw.derivatives);
+        let segments: Vec<Segment> = sol
+            .segments
+            .iter()
+            .enumerate()
+            .map(|(s, (a, b))| Segment {
+                start: *a,
+                end: *b,
+                x0: sol.x0[s],
+                burns: sol.burns[s].iter().map(|x| x.burn).collect(),
+            })
+            .collect();
+        let (attribution, retained) = attribute::select(
+            self.e,
+            self.known,
+            &segments,
+            &sol,
+            &self.settings.forced,
+            &candidates,
+            self.settings.attribution_level,
+            &self.held_edges(),
+        )?;
+        if let Some(s) = retained {
+            sol = s;
+            attach_edges(&mut sol, edges);
+        }
+        Ok((attribution, sol))
+    }
+
+    /// Stage 7: the best estimate per sample (the burn inside burns, elsewhere the retained
+    /// models plus the smoothed remainder), the curvature history and the manoeuvres.
+    fn best_estimate(
+        &self,
+        sol: BatchSolution,
+        attribution: Vec<attribute::Attribution>,
+        detection: Vec<Detection>,
+    ) -> Result<ArcAnalysis, InverseError> {
+        let (e, n, t) = (self.e, self.t.len(), &self.t);
+        let fits = smooth_about(e, &sol, self.known, self.settings)?;
+        let fin = evidence(e, self.known, &fits, None);
+        let hist = curvature::from_derivatives(&e.object, &e.frame.name, &fin.derivatives);
+        let manoeuvres: Vec<Manoeuvre> = sol
+            .burns
+            .iter()
+            .flatten()
+            .map(|b| manoeuvre(e, b, self.tests, self.inflation))
+            .collect();
+        let burn_index: Vec<(usize, usize)> = sol
+            .burns
+            .iter()
+            .enumerate()
+            .flat_map(|(s, list)| (0..list.len()).map(move |b| (s, b)))
+            .collect();
+        let mut samples = Vec::with_capacity(n);
+        for i in 0..n {
+            let man = sol.active_burn[i].and_then(|sb| burn_index.iter().position(|x| *x == sb));
+            let (a, sigma) = match man {
+                Some(_) => (sol.a_hidden[i], sol.sigma_hidden[i]),
+                None => (
+                    fin.hidden[i],
+                    (fin.sigma[i].component_mul(&fin.sigma[i])
+                        + sol.sigma_hidden[i].component_mul(&sol.sigma_hidden[i]))
+                    .map(f64::sqrt),
+                ),
+            };
+            samples.push(self.raw.sample(
+                e,
+                i,
+                self.known,
+                &hist,
+                &self.frames[i],
+                (a, sigma),
+                hist.samples[i].flags(),
+                man,
+            ));
+        }
+        let residual = summarise(&sol, &samples);
+        Ok(ArcAnalysis {
+            object: e.object.clone(),
+            frame: e.frame.name.clone(),
+            origin: e.origin,
+            mode: Mode::ReferenceOrbit,
+            samples,
+            curvature: hist,
+            manoeuvres,
+            attribution,
+            detection,
+            noise: self.raw.noise.clone(),
+            residual,
+            segments_s: sol
+                .segments
+                .iter()
+                .map(|(a, b)| (t[*a], t[*b - 1]))
+                .collect(),
+            window_s: self.raw.window_s,
+        })
+    }
+}
+
+/// The (start, stop) of every burn of a solution, s.
+fn burn_intervals(sol: &BatchSolution) -> Vec<(f64, f64)> {
+    sol.burns
+        .iter()
+        .flatten()
+        .map(|b| (b.burn.start_s, b.burn.stop_s))
+        .collect()
+}
+
+/// The candidate forces attribution tests: the settings' candidates not already forced, drag
+/// only when the arc comes below 1500 km altitude.
+pub(crate) fn attribution_candidates(
+    settings: &AnalyzeSettings,
+    d: &[Derivatives],
+) -> Vec<Empirical> {
+    settings
+        .candidates
+        .iter()
+        .copied()
+        .filter(|m| !settings.forced.contains(m))
+        .filter(|m| {
+            *m != Empirical::Drag
+                || d.iter()
+                    .any(|x| x.r.norm() - crate::dynamics::R_EARTH < 1500.0)
+        })
+        .collect()
+}
+
+/// Cuts the arc into batch segments no longer than `len_s`, moving cuts out of the
+/// intervals `busy` (guessed burns with a margin).
+fn segment_bounds(t: &[f64], len_s: f64, busy: &[(f64, f64)]) -> Vec<(usize, usize)> {
+    let n = t.len();
+    let span = t[n - 1] - t[0];
+    let parts = ((span / len_s).ceil() as usize).max(1);
+    let mut cuts = Vec::new();
+    for p in 1..parts {
+        let mut tc = t[0] + span * p as f64 / parts as f64;
+        for (a, b) in busy {
+            if tc > *a && tc < *b {
+                tc = *b;
+            }
+        }
+        let i = t.partition_point(|x| *x < tc);
+        // Keep segments of at least 50 samples.
+        let last = cuts.last().copied().unwrap_or(0);
+        if i >= last + 50 && i + 50 <= n {
+            cuts.push(i);
+        }
+    }
+    let mut out = Vec::new();
+    let mut start = 0;
+    for c in cuts {
+        out.push((start, c));
+        start = c;
+    }
+    out.push((start, n));
+    out
+}
+
+/// A burn's edges as refined on its local window, with their covariance (s^2).
+struct Edges {
+    edges: (f64, f64),
+    /// Covariance of (a1, a2, a3, start, stop) from the local fit, where the edges and the
+    /// acceleration were estimated together (their correlation makes delta-V far better
+    /// determined than either); None when the local fit failed and the guesses stand.
+    covariance: Option<nalgebra::Matrix5<f64>>,
+    /// Whether the local fit converged (see [`Manoeuvre::edges_converged`]).
+    converged: bool,
+}
+
+/// Estimates the edges of the burns on windows of `period` either side of each group of
+/// burns whose windows overlap (one batch segment per group, edges free).
+fn refine_edges(
+    e: &Ephemeris,
+    known: &Dynamics,
+    d: &[Derivatives],
+    guesses: &[(f64, f64)],
+    period: f64,
+    settings: &AnalyzeSettings,
+) -> Vec<Edges> {
+    let mut out: Vec<Edges> = Vec::with_capacity(guesses.len());
+    let n = e.len();
+    let t0 = e.t_s(0);
+    let t1 = e.t_s(n - 1);
+    let mut k = 0;
+    while k < guesses.len() {
+        let mut last = k;
+        while last + 1 < guesses.len() && guesses[last + 1].0 - period <= guesses[last].1 + period {
+            last += 1;
+        }
+        let group = &guesses[k..=last];
+        let (w0, w1) = (
+            (group[0].0 - period).max(t0),
+            (group[group.len() - 1].1 + period).min(t1),
+        );
+        let i0 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 < w0);
+        let i1 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 <= w1);
+        let local = e.slice(i0, i1);
+        let segment = Segment {
+            start: 0,
+            end: local.len(),
+            x0: Vector6::new(
+                d[i0].r.x, d[i0].r.y, d[i0].r.z, d[i0].v.x, d[i0].v.y, d[i0].v.z,
+            ),
+            burns: group
+                .iter()
+                .map(|(a, b)| Burn {
+                    start_s: *a,
+                    stop_s: *b,
+                    frame: settings.burn_frame,
+                    accel_km_s2: [0.0; 3],
+                })
+                .collect(),
+        };
+        // The edges of a burn that ends in a sampling gap trade against its acceleration
+        // and converge slowly: the last iterate stands after 50 iterations.
+        let local_settings = BatchSettings {
+            max_iterations: 50,
+            accept_unconverged: true,
+            ..settings.batch.clone()
+        };
+        match batch::fit(&local, known, &[segment], &settings.forced, &local_settings) {
+            Ok(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
+                edges: (b.burn.start_s, b.burn.stop_s),
+                covariance: Some(b.covariance),
+                converged: sol.converged,
+            })),
+            Err(_) => out.extend(group.iter().map(|g| Edges {
+                edges: *g,
+                covariance: None,
+                converged: false,
+            })),
+        }
+        k = last + 1;
+    }
+    out
+}
+
+/// Puts the local fits' edge covariances into the burns of a held-edge solution.
+fn attach_edges(sol: &mut BatchSolution, edges: &[Edges]) {
+    for b in sol.burns.iter_mut().flatten() {
+        let Some(x) = edges.iter().find(|x| {
+            (x.edges.0 - b.burn.start_s).abs() < 1e-6 && (x.edges.1 - b.burn.stop_s).abs() < 1e-6
+        }) else {
+            continue;
+        };
+        b.edges_converged = x.converged;
+        if let Some(c) = x.covariance {
+            // The reported sigmas come from the local joint fit of acceleration and edges;
+            // the Wald test keeps the arc fit's acceleration block at the held edges.
+            b.joint_covariance = Some(c);
+            b.sigma_accel_km_s2 = [0, 1, 2].map(|k| c[(k, k)].max(0.0).sqrt());
+            b.sigma_start_s = c[(3, 3)].max(0.0).sqrt();
+            b.sigma_stop_s = c[(4, 4)].max(0.0).sqrt();
+            b.start_fitted = c[(3, 3)] > 0.0;
+            b.stop_fitted = c[(4, 4)] > 0.0;
+        }
+    }
+}
+
+fn make_segments(
+    e: &Ephemeris,
+    d: &[Derivatives],
+    bounds: &[(usize, usize)],
+    guesses: &[(f64, f64)],
+    frame: LocalFrame,
+) -> Vec<Segment> {
+    bounds
+        .iter()
+        .map(|(a, b)| {
+            let (t0, t1) = (e.t_s(*a), e.t_s(*b - 1));
+            Segment {
+                start: *a,
+                end: *b,
+                x0: Vector6::new(
+                    d[*a].r.x, d[*a].r.y, d[*a].r.z, d[*a].v.x, d[*a].v.y, d[*a].v.z,
+                ),
+                burns: guesses
+                    .iter()
+                    .filter(|(s, p)| *p > t0 && *s < t1)
+                    .map(|(s, p)| Burn {
+                        start_s: s.max(t0),
+                        stop_s: p.min(t1),
+                        frame,
+                        accel_km_s2: [0.0; 3],
+                    })
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
+/// Smooths the residual about the batch solution, segment by segment.
+fn smooth_about(
+    e: &Ephemeris,
+    sol: &BatchSolution,
+    known: &Dynamics,
+    settings: &AnalyzeSettings,
+) -> Result<Vec<SmoothTrajectory>, InverseError> {
+    let mut out = Vec::new();
+    let mut at = 0;
+    for (a, b) in &sol.segments {
+        let part = e.slice(*a, *b);
+        let k = b - a;
+        let reference = Reference {
+            t_s: part.times_s(),
+            r: sol.r[at..at + k].to_vec(),
+            v: sol.v[at..at + k].to_vec(),
+            a: (at..at + k)
+                .map(|i| sol.a_known[i] + sol.a_hidden[i])
+                .collect(),
+            j: sol.jerk[at..at + k].to_vec(),
+            iterations: sol.iterations,
+            rms_residual_km: sol.sigma_post_km,
+            model: known.name(),
+        };
+        out.push(reference::smooth_residual(
+            &part,
+            reference,
+            &settings.fit,
+            &settings.reference,
+        )?);
+        at += k;
+    }
+    Ok(out)
+}
+
+/// Wald statistic of a burn's acceleration and its scan-corrected p-value. A burn whose
+/// effect on the positions is below the input's noise floor ([`crate::fit::NoiseFloor`]) gets
+/// p = 1: no statistic makes rounding or integrator error significant.
+pub(crate) fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64, f64) {
+    let c = b.covariance.fixed_view::<3, 3>(0, 0).into_owned();
+    let a = Vector3::from(b.burn.accel_km_s2);
+    let w = match c.try_inverse() {
+        Some(ci) => (a.transpose() * ci * a)[(0, 0)] / inflation,
+        None => 0.0,
+    };
+    if b.effect_rms_km.is_nan() || b.effect_rms_km < b.floor_km {
+        return (w, 1.0);
+    }
+    let p = ChiSquared::new(3.0).expect("dof 3").sf(w);
+    (w, (p * tests).min(1.0))
+}
+
+pub(crate) fn manoeuvre(
+    e: &Ephemeris,
+    b: &batch::BurnEstimate,
+    tests: f64,
+    inflation: f64,
+) -> Manoeuvre {
+    let burn = &b.burn;
+    let a = Vector3::from(burn.accel_km_s2);
+    let mag = a.norm();
+    let dir = if mag > 0.0 { a / mag } else { a };
+    let c = b.joint_covariance.as_ref().unwrap_or(&b.covariance);
+    let ca = c.fixed_view::<3, 3>(0, 0).into_owned();
+    let var_mag = (dir.transpose() * ca * dir)[(0, 0)].max(0.0);
+    // Direction: the covariance of a projected on the plane normal to it, over |a|^2.
+    let p = Matrix3::identity() - dir * dir.transpose();
+    let var_dir = (p * ca * p).trace() / (mag * mag).max(1e-300);
+    let duration = burn.stop_s - burn.start_s;
+    let var_dur = (c[(3, 3)] + c[(4, 4)] - 2.0 * c[(3, 4)]).max(0.0);
+    // dv = |a| T: gradient (dir T, -|a|, +|a|) over (a, start, stop).
+    let g = nalgebra::Vector5::new(
+        dir.x * duration,
+        dir.y * duration,
+        dir.z * duration,
+        -mag,
+        mag,
+    );
+    let var_dv = (g.transpose() * c * g)[(0, 0)].max(0.0);
+    let (w, p_value) = wald(b, tests, inflation);
+    let sig = if p_value > 0.0 {
+        Normal::standard().inverse_cdf(1.0 - 0.5 * p_value)
+    } else {
+        f64::INFINITY
+    };
+    let epoch_of = |ts: f64| time::add_ns(e.origin, (ts * 1e9).round() as i64);
+    Manoeuvre {
+        start_s: burn.start_s,
+        stop_s: burn.stop_s,
+        start_epoch: epoch_of(burn.start_s),
+        stop_epoch: epoch_of(burn.stop_s),
+        duration_s: duration,
+        mean_accel_km_s2: mag,
+        direction_rtn: [dir.x, dir.y, dir.z],
+        accel_rtn_km_s2: burn.accel_km_s2,
+        sigma_accel_rtn_km_s2: b.sigma_accel_km_s2,
+        delta_v_km_s: mag * duration,
+        sigma_start_s: b.sigma_start_s,
+        sigma_stop_s: b.sigma_stop_s,
+        sigma_duration_s: var_dur.sqrt(),
+        sigma_mean_accel_km_s2: var_mag.sqrt(),
+        sigma_direction_deg: var_dir.sqrt().to_degrees(),
+        sigma_delta_v_km_s: var_dv.sqrt(),
+        wald_statistic: w,
+        p_value,
+        significance_sigma: sig.min(40.0),
+        start_estimated: b.start_fitted,
+        stop_estimated: b.stop_fitted,
+        edges_converged: b.edges_converged,
+    }
+}
+
+fn summarise(sol: &BatchSolution, samples: &[AccelSample]) -> ResidualSummary {
+    ResidualSummary {
+        position_rms_km: (sol.sse_km2 / sol.observations as f64).sqrt(),
+        sigma_post_km: sol.sigma_post_km,
+        batch_iterations: Some(sol.iterations),
+        batch_parameters: Some(sol.parameters),
+        observations: sol.observations,
+        ..summarise_samples(samples, |s| s.manoeuvre.is_none())
+    }
+}
