@@ -7,8 +7,8 @@ use std::path::Path;
 
 use kappa::dynamics::{Dynamics, parse_gravity_models};
 use kappa::ephemeris::{ReadOptions, read};
-use kappa::fit::reference::{ReferenceSettings, fit_segments};
 use kappa::fit::{FitSettings, SmoothTrajectory, fit_generic};
+use kappa::fit::{ReferenceSettings, fit_segments};
 use kappa::simulate::{Noise, Scenario, run};
 use nalgebra::Vector3;
 

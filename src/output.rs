@@ -27,6 +27,27 @@ use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// The tool that wrote an output.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Tool {
+    pub name: &'static str,
+    pub version: &'static str,
+}
+
+/// kappa, this version: the tool of every output (the provenance of JSON reports, the first
+/// line of CSV tables, an OEM's ORIGINATOR).
+pub const TOOL: Tool = Tool {
+    name: "kappa",
+    version: env!("CARGO_PKG_VERSION"),
+};
+
+impl Tool {
+    /// The first line of a CSV table: `# kappa VERSION what`.
+    pub fn csv_line(&self, what: &str) -> String {
+        format!("# {} {} {what}", self.name, self.version)
+    }
+}
+
 /// Errors while writing outputs.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {

@@ -404,7 +404,7 @@ fn straight_flight_and_rest_are_flagged_not_nan() {
 #[test]
 fn reference_orbit_mode_reaches_the_noise_bound_on_the_coast_fixture() {
     use kappa::dynamics::{Dynamics, parse_gravity_models};
-    use kappa::fit::reference::{ReferenceSettings, fit_segments};
+    use kappa::fit::{ReferenceSettings, fit_segments};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let truth = coast_truth();
     let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
@@ -448,7 +448,7 @@ fn reference_orbit_mode_reaches_the_noise_bound_on_the_coast_fixture() {
 #[test]
 fn targets_hold_over_several_seeds() {
     use kappa::dynamics::{Dynamics, parse_gravity_models};
-    use kappa::fit::reference::{ReferenceSettings, fit_segments};
+    use kappa::fit::{ReferenceSettings, fit_segments};
     use kappa::simulate::{Noise, Scenario, run};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let p = Scenario::read(&root.join("fixtures/scenarios/leo-coast.toml")).unwrap();

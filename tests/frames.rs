@@ -5,7 +5,7 @@ mod common;
 use common::{assert_close, real_data};
 use hifitime::{Epoch, TimeScale};
 use kappa::ephemeris::{FrameKind, ReadOptions, read};
-use kappa::frames::eop::ARCSEC_TO_RAD;
+use kappa::frames::ARCSEC_TO_RAD;
 use kappa::frames::{EarthRotation, EopTable, EopValues};
 use kappa::numeric::Tolerance;
 

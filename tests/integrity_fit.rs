@@ -15,8 +15,8 @@ use std::path::PathBuf;
 use common::assert_close;
 use kappa::dynamics::{Dynamics, MU_EARTH, kepler, parse_gravity_models};
 use kappa::ephemeris::{Ephemeris, ReadOptions, read};
-use kappa::fit::reference::{ReferenceSettings, fit_segments};
 use kappa::fit::{FitError, FitSettings, INTEGRATOR_RTOL, fit_generic, noise_floor};
+use kappa::fit::{ReferenceSettings, fit_segments};
 use kappa::inverse::{
     AnalyzeSettings, ArcAnalysis, InverseError, Quiet, analyze_arc, analyze_generic,
 };

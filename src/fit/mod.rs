@@ -50,10 +50,10 @@
 
 mod noise;
 mod pspline;
-pub mod reference;
+pub(crate) mod reference;
 mod smoothing;
 mod trajectory;
-pub mod velocities;
+pub(crate) mod velocities;
 
 use serde::Serialize;
 
@@ -61,11 +61,13 @@ pub use noise::{
     INTEGRATOR_RTOL, MAX_NOISE_DIFFERENCES, NoiseEstimate, NoiseFloor, NoiseMethod, NoiseSource,
     check_sigma, decimal_resolution, difference_noise, noise_floor,
 };
+pub use reference::{Reference, ReferenceSettings, fit_reference_orbit, fit_segments};
 pub use smoothing::{
     ACCELERATION_SHIFT_DECADES, HUBER_CHI3, MIN_SAMPLES, ROBUST_PASSES, WEIGHT_SEARCH_SAMPLES,
     fit_generic,
 };
 pub use trajectory::{Derivatives, Outlier, OutsideArc, Reweighting, SmoothTrajectory};
+pub use velocities::{FittedVelocities, with_fitted_velocities};
 
 /// How the smoothing weight is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -22,12 +22,12 @@
 //! lunisolar signal), and UT1-UTC (up to 0.9 s) rotates the whole arc about the pole by up to
 //! 6.6e-5 rad (1.7 km at GNSS radius, a constant rotation).
 
-pub mod eop;
+pub(crate) mod eop;
 
 use hifitime::{Epoch, TimeScale};
 use nalgebra::{Matrix3, Vector3};
 
-pub use eop::{EopTable, EopValues};
+pub use eop::{ARCSEC_TO_RAD, EopRow, EopTable, EopValues};
 
 use crate::ephemeris::{Ephemeris, Frame, FrameKind};
 

@@ -22,17 +22,22 @@
 //! (the O(N) mode), [`batch`] (the orbit-and-burn least squares), [`detect`], [`attribute`]
 //! and [`model`] (the analysis model from its specification).
 
-pub mod attribute;
-pub mod batch;
-pub mod detect;
+pub(crate) mod attribute;
+pub(crate) mod batch;
+pub(crate) mod detect;
 mod evidence;
-pub mod generic;
-pub mod model;
+pub(crate) mod generic;
+pub(crate) mod model;
 mod reference_orbit;
 mod result;
 
+pub use attribute::{Attribution, Parameter};
+pub use batch::{BatchSettings, Burn, Empirical};
+pub use detect::{Candidate, DetectSettings, Detection};
 pub use evidence::{Evidence, fitted_context, raw_estimate};
+pub use generic::END_WINDOWS;
 pub use generic::analyze_generic;
+pub use model::{AnalysisModel, CandidatesError, parse_candidates};
 pub use reference_orbit::analyze_arc;
 pub use result::{AccelSample, ArcAnalysis, Manoeuvre, Mode, Observer, Quiet, ResidualSummary};
 
@@ -46,8 +51,6 @@ use crate::dynamics::local::LocalFrame;
 use crate::ephemeris::Ephemeris;
 use crate::fit::reference::ReferenceSettings;
 use crate::fit::{FitError, FitSettings};
-use batch::{BatchSettings, Empirical};
-use detect::DetectSettings;
 
 /// Settings of an analysis. Every field is written into the report.
 #[derive(Debug, Clone, Serialize)]

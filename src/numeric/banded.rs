@@ -258,11 +258,6 @@ impl Ldlt {
         &self.d
     }
 
-    /// log det A.
-    pub fn log_det(&self) -> f64 {
-        self.d.iter().map(|d| d.ln()).sum()
-    }
-
     /// The entries of A^-1 within the band (Takahashi et al. 1973): from the last row up,
     /// S_ij = -sum_{k>i} L_ki S_kj (j > i) and S_ii = 1/d_i - sum_{k>i} L_ki S_ki.
     pub fn selected_inverse(&self) -> Banded {
@@ -334,6 +329,7 @@ impl BandedQr {
     }
 
     /// Entry R[i][j] = sqrt(d_i) U[i][j] of the square-root form (0 outside the upper band).
+    #[cfg(test)]
     pub fn get(&self, i: usize, j: usize) -> f64 {
         if j < i || j - i > self.w {
             0.0
@@ -342,6 +338,13 @@ impl BandedQr {
         } else {
             self.d[i].sqrt() * self.u[i * (self.w + 1) + (j - i)]
         }
+    }
+
+    /// Rotates the row whose entries at columns `first..first + values.len()` are `values`
+    /// (at most w + 1 of them, inside the matrix) into the factor with weight 1.
+    #[cfg(test)]
+    pub fn add_row(&mut self, first: usize, values: &[f64]) {
+        self.add_weighted_row(first, values, 1.0);
     }
 
     /// The diagonal entry A_jj of the matrix factored (the weighted sum of squares of column
@@ -358,12 +361,6 @@ impl BandedQr {
         out[0] = 1.0;
         out[1..len].copy_from_slice(&self.u[i * (self.w + 1) + 1..i * (self.w + 1) + len]);
         (self.d[i], len)
-    }
-
-    /// Rotates the row whose entries at columns `first..first + values.len()` are `values`
-    /// (at most w + 1 of them, inside the matrix) into the factor with weight 1.
-    pub fn add_row(&mut self, first: usize, values: &[f64]) {
-        self.add_weighted_row(first, values, 1.0);
     }
 
     /// Rotates the row `values` (from column `first`) with weight `weight` >= 0 (the row

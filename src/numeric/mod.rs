@@ -5,8 +5,8 @@
 use nalgebra::{DMatrix, RowVector3, Vector3};
 use serde::Serialize;
 
-pub mod banded;
-pub mod bspline;
+pub(crate) mod banded;
+pub(crate) mod bspline;
 
 /// Why a numerical building block could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

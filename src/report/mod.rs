@@ -1,11 +1,11 @@
 //! Writing outputs: atomically (completely or not at all), never over an input, with the
 //! provenance (tool version, input hashes) that makes a run reproducible.
 
-pub mod analysis;
-pub mod control_plots;
-pub mod plot;
-pub mod provenance;
-pub mod tables;
+pub(crate) mod analysis;
+pub(crate) mod control_plots;
+pub(crate) mod plot;
+pub(crate) mod provenance;
+pub(crate) mod tables;
 
 pub use crate::output::{
     Destination, Filler, OutputDir, check_distinct, guard_inputs, sha256_hex, text_file,

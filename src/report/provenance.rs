@@ -6,18 +6,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-/// The tool that wrote an output.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Tool {
-    pub name: &'static str,
-    pub version: &'static str,
-}
-
-/// kappa, this version.
-pub const TOOL: Tool = Tool {
-    name: "kappa",
-    version: env!("CARGO_PKG_VERSION"),
-};
+pub use crate::output::{TOOL, Tool};
 
 /// One input of a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -86,10 +75,5 @@ impl Provenance {
             Ok(serde_json::Value::Object(m)) => m,
             _ => unreachable!("a struct serialises to an object"),
         }
-    }
-
-    /// The first line of a CSV table: `# kappa VERSION what`.
-    pub fn csv_line(what: &str) -> String {
-        format!("# {} {} {what}", TOOL.name, TOOL.version)
     }
 }

@@ -45,7 +45,7 @@ fn header_comments<W: Write>(
     origin: Epoch,
 ) -> Result<(), OutputError> {
     let io = io_err(path);
-    writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION")).map_err(&io)?;
+    writeln!(w, "{}", crate::output::TOOL.csv_line(what)).map_err(&io)?;
     let object = crate::ephemeris::csv::header_value("object", object, path)?;
     let frame = crate::ephemeris::csv::header_value("frame", frame, path)?;
     writeln!(w, "# object: {object}").map_err(&io)?;

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Args, ValueEnum};
 use kappa::commands::analyze::{self, Settings};
 use kappa::ephemeris::GapFactor;
-use kappa::inverse::batch::Empirical;
+use kappa::inverse::Empirical;
 use kappa::inverse::{AnalyzeSettings, Mode, Observer};
 
 use crate::args::{ReadArgs, SigmaArg, gap_factor, model, positive, probability, sigma_km_or_auto};
@@ -28,7 +28,7 @@ pub struct Candidates(Vec<Empirical>);
 
 /// `--candidates`: a list of candidate forces, each once, or `none`.
 fn candidates(text: &str) -> Result<Candidates, String> {
-    kappa::inverse::model::parse_candidates(text)
+    kappa::inverse::parse_candidates(text)
         .map(Candidates)
         .map_err(|e| e.to_string())
 }

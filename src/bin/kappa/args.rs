@@ -105,7 +105,7 @@ pub fn delimiter(text: &str) -> Result<u8, String> {
 /// `--model`: a force list, checked now (names, degrees, a force named twice) so that a
 /// mistake is a command-line error before any work.
 pub fn model(text: &str) -> Result<String, String> {
-    kappa::inverse::model::AnalysisModel::parse(text)
+    kappa::inverse::AnalysisModel::parse(text)
         .map(|_| text.to_string())
         .map_err(|e| e.to_string())
 }
