@@ -127,6 +127,57 @@ impl Default for FitSettings {
     }
 }
 
+impl FitSettings {
+    /// Checks every number against its domain; the fit's entry calls it, so a setting out
+    /// of range is refused before any work, naming the setting and its value.
+    pub fn validate(&self, object: &str) -> Result<(), FitError> {
+        let bad = |quantity: &str, value: f64, expected: String| {
+            Err(FitError::BadSetting {
+                object: object.to_string(),
+                quantity: quantity.into(),
+                value,
+                expected,
+            })
+        };
+        let degree = crate::numeric::bspline::DEGREE;
+        if !(1..=degree).contains(&self.penalty_order) {
+            return bad(
+                "penalty order",
+                self.penalty_order as f64,
+                format!("1 to {degree} (the spline's degree)"),
+            );
+        }
+        if let Some(h) = self.knot_spacing_s
+            && !(h.is_finite() && h > 0.0)
+        {
+            return bad("knot spacing (s)", h, "a positive number of seconds".into());
+        }
+        if !(self.outlier_sigma.is_finite() && self.outlier_sigma > 0.0) {
+            return bad(
+                "outlier threshold (sigmas)",
+                self.outlier_sigma,
+                "a positive number of sigmas".into(),
+            );
+        }
+        if let Some(l) = self.log10_lambda
+            && !(l.is_finite() && l.abs() <= 40.0)
+        {
+            return bad(
+                "log10 smoothing weight",
+                l,
+                "a finite log10 within +-40 (the weight search spans -14 to 18)".into(),
+            );
+        }
+        if let Some(s) = self.sigma_km {
+            check_sigma(object, "position sigma (km)", s, 1.0)?;
+        }
+        if let Some(s) = self.sigma_km_s {
+            check_sigma(object, "velocity sigma (km/s)", s, 1.0)?;
+        }
+        Ok(())
+    }
+}
+
 /// Why a fit could not be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FitError {

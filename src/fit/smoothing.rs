@@ -54,14 +54,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             needed: MIN_SAMPLES,
         });
     }
-    if !(1..=DEGREE).contains(&settings.penalty_order) {
-        return Err(FitError::BadSetting {
-            object: e.object.clone(),
-            quantity: "penalty order".into(),
-            value: settings.penalty_order as f64,
-            expected: format!("1 to {DEGREE} (the spline's degree)"),
-        });
-    }
+    settings.validate(&e.object)?;
     if n > WEIGHT_SEARCH_SAMPLES && settings.log10_lambda.is_none() {
         let start = (n - WEIGHT_SEARCH_SAMPLES) / 2;
         let central = e.slice(start, start + WEIGHT_SEARCH_SAMPLES);

@@ -64,7 +64,7 @@ pub fn analyze_generic(
     settings: &AnalyzeSettings,
     observer: &dyn Observer,
 ) -> Result<ArcAnalysis, InverseError> {
-    super::check_settings(e, settings)?;
+    settings.validate(&e.object)?;
     let t = e.times_s();
     let n = e.len();
     observer.stage("smoothing fit (generic)");

@@ -48,7 +48,6 @@ pub(crate) use result::summarise_samples;
 use serde::Serialize;
 
 use crate::dynamics::local::LocalFrame;
-use crate::ephemeris::Ephemeris;
 use crate::fit::reference::ReferenceSettings;
 use crate::fit::{FitError, FitSettings};
 
@@ -143,21 +142,115 @@ pub enum InverseError {
         window_s: f64,
         sigma_km: f64,
     },
+    #[error("{object}: {quantity} is {value}, expected {expected}")]
+    Setting {
+        object: String,
+        quantity: String,
+        value: f64,
+        expected: String,
+    },
     #[error(transparent)]
     Fit(#[from] FitError),
 }
 
-/// Refuses the settings' noise levels whose squares overflow or underflow (see
-/// [`crate::fit::check_sigma`]), at the entry of an analysis.
-pub(crate) fn check_settings(
-    e: &Ephemeris,
-    settings: &AnalyzeSettings,
-) -> Result<(), InverseError> {
-    if let Some(s) = settings.fit.sigma_km {
-        crate::fit::check_sigma(&e.object, "position sigma (km)", s, 1.0)?;
+impl AnalyzeSettings {
+    /// Checks every number against its domain (the fit's through
+    /// [`FitSettings::validate`], noise levels whose squares overflow included); both modes
+    /// call it at their entry, so a setting out of range is refused before any work.
+    pub fn validate(&self, object: &str) -> Result<(), InverseError> {
+        self.fit.validate(object)?;
+        let bad = |quantity: &str, value: f64, expected: &str| {
+            Err(InverseError::Setting {
+                object: object.to_string(),
+                quantity: quantity.into(),
+                value,
+                expected: expected.into(),
+            })
+        };
+        let probability = |p: f64| p.is_finite() && p > 0.0 && p < 1.0;
+        if !probability(self.detect.false_alarm) {
+            return bad(
+                "false-alarm probability",
+                self.detect.false_alarm,
+                "a probability strictly between 0 and 1",
+            );
+        }
+        if !probability(self.attribution_level) {
+            return bad(
+                "attribution significance level",
+                self.attribution_level,
+                "a probability strictly between 0 and 1",
+            );
+        }
+        if !(self.detect.merge_gap_s.is_finite() && self.detect.merge_gap_s >= 0.0) {
+            return bad(
+                "detection merge gap (s)",
+                self.detect.merge_gap_s,
+                "a finite number of seconds >= 0",
+            );
+        }
+        if let Some(s) = self.segment_s
+            && !(s.is_finite() && s > 0.0)
+        {
+            return bad(
+                "batch segment length (s)",
+                s,
+                "a positive number of seconds",
+            );
+        }
+        if self.max_passes == 0 {
+            return bad("detection passes", 0.0, "at least 1");
+        }
+        Ok(())
     }
-    if let Some(s) = settings.fit.sigma_km_s {
-        crate::fit::check_sigma(&e.object, "velocity sigma (km/s)", s, 1.0)?;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_out_of_their_domain_are_refused_with_their_value() {
+        assert!(AnalyzeSettings::default().validate("X").is_ok());
+        let cases: Vec<(AnalyzeSettings, &str)> = vec![
+            {
+                let mut s = AnalyzeSettings::default();
+                s.detect.false_alarm = 1.0;
+                (s, "false-alarm probability is 1")
+            },
+            (
+                AnalyzeSettings {
+                    attribution_level: f64::NAN,
+                    ..AnalyzeSettings::default()
+                },
+                "attribution significance level is NaN",
+            ),
+            (
+                AnalyzeSettings {
+                    segment_s: Some(-1.0),
+                    ..AnalyzeSettings::default()
+                },
+                "batch segment length (s) is -1",
+            ),
+            {
+                let mut s = AnalyzeSettings::default();
+                s.fit.outlier_sigma = 0.0;
+                (s, "outlier threshold (sigmas) is 0")
+            },
+            {
+                let mut s = AnalyzeSettings::default();
+                s.fit.penalty_order = 9;
+                (s, "penalty order is 9")
+            },
+            {
+                let mut s = AnalyzeSettings::default();
+                s.fit.log10_lambda = Some(f64::INFINITY);
+                (s, "log10 smoothing weight is inf")
+            },
+        ];
+        for (s, expected) in cases {
+            let message = s.validate("X").expect_err(expected).to_string();
+            assert!(message.contains(expected), "{message}");
+        }
     }
-    Ok(())
 }

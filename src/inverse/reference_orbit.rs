@@ -9,7 +9,7 @@ use super::detect::{self, Detection};
 use super::evidence::{Evidence, evidence, raw_estimate, sigma_to_rtn};
 use super::{
     AccelSample, AnalyzeSettings, ArcAnalysis, InverseError, Manoeuvre, Mode, Observer,
-    ResidualSummary, attribute, check_settings, summarise_samples,
+    ResidualSummary, attribute, summarise_samples,
 };
 use crate::curvature;
 use crate::dynamics::local::LocalFrame;
@@ -28,7 +28,7 @@ pub fn analyze_arc(
     settings: &AnalyzeSettings,
     observer: &dyn Observer,
 ) -> Result<ArcAnalysis, InverseError> {
-    check_settings(e, settings)?;
+    settings.validate(&e.object)?;
     // 1. The raw estimate.
     observer.stage("reference-orbit smoothing");
     let raw = raw_estimate(e, known, settings)?;
