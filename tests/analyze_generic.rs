@@ -110,8 +110,8 @@ fn short_burns_are_found_with_edges_and_delta_v_within_their_sigmas() {
             assert!(m.p_value < 1e-3, "seed {seed} burn {k}: p {}", m.p_value);
         }
         // The samples inside burns carry the burn; those near them are flagged.
-        assert!(a.samples.iter().any(|x| x.flags.contains('w')));
-        assert!(a.samples.iter().any(|x| x.flags.contains('e')));
+        assert!(a.samples.iter().any(|x| x.flags.near_manoeuvre));
+        assert!(a.samples.iter().any(|x| x.flags.arc_end));
     }
 }
 

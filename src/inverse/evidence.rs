@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{AccelSample, AnalyzeSettings, InverseError};
+use super::{AccelSample, AnalyzeSettings, InverseError, SampleFlags};
 use crate::curvature::{self, CurvatureHistory};
 use crate::dynamics::local::rtn;
 use crate::dynamics::{Dynamics, StateContext};
@@ -125,7 +125,7 @@ impl Evidence {
         hist: &CurvatureHistory,
         m: &Matrix3<f64>,
         best: (Vector3<f64>, Vector3<f64>),
-        flags: String,
+        flags: SampleFlags,
         manoeuvre: Option<usize>,
     ) -> AccelSample {
         let (a, sigma) = best;

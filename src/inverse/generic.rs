@@ -44,8 +44,8 @@ use super::attribute::{Attribution, Parameter};
 use super::batch::{Burn, BurnEstimate, Empirical};
 use super::detect::{self, Candidate};
 use super::{
-    AnalyzeSettings, ArcAnalysis, InverseError, Observer, attribution_candidates, evidence,
-    fitted_context, manoeuvre, sigma_to_rtn, summarise_samples,
+    AnalyzeSettings, ArcAnalysis, InverseError, Observer, SampleFlags, attribution_candidates,
+    evidence, fitted_context, manoeuvre, sigma_to_rtn, summarise_samples,
 };
 use crate::curvature;
 use crate::dynamics::local::LocalFrame;
@@ -252,20 +252,15 @@ pub fn analyze_generic(
             }
             None => (raw.hidden[i], raw.sigma[i]),
         };
-        let flags = {
-            let mut f = hist.samples[i].flags();
-            if man.is_none() && near[i] {
-                f.push('w');
-            }
-            if ends[i] {
-                f.push('e');
-            }
-            f
+        let flags = SampleFlags {
+            near_manoeuvre: man.is_none() && near[i],
+            arc_end: ends[i],
+            ..SampleFlags::of_curvature(&hist.samples[i])
         };
         samples.push(raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man));
     }
     let mut residual = summarise_samples(&samples, |s| {
-        s.manoeuvre.is_none() && !s.flags.contains('w') && !s.flags.contains('e')
+        s.manoeuvre.is_none() && !s.flags.near_manoeuvre && !s.flags.arc_end
     });
     residual.position_rms_km = fit.noise.residual_sigma_km;
     residual.sigma_post_km = fit.noise.residual_sigma_km;

@@ -39,7 +39,9 @@ pub use generic::END_WINDOWS;
 pub use generic::analyze_generic;
 pub use model::{AnalysisModel, CandidatesError, parse_candidates};
 pub use reference_orbit::analyze_arc;
-pub use result::{AccelSample, ArcAnalysis, Manoeuvre, Mode, Observer, Quiet, ResidualSummary};
+pub use result::{
+    AccelSample, ArcAnalysis, Manoeuvre, Mode, Observer, Quiet, ResidualSummary, SampleFlags,
+};
 
 pub(crate) use evidence::{evidence, sigma_to_rtn};
 pub(crate) use reference_orbit::{attribution_candidates, manoeuvre, wald};
@@ -208,6 +210,24 @@ impl AnalyzeSettings {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sample_flags_are_written_as_their_letters_in_order() {
+        let all = SampleFlags {
+            no_speed: true,
+            straight: true,
+            near_manoeuvre: true,
+            arc_end: true,
+        };
+        assert_eq!(all.to_string(), "sbwe");
+        assert_eq!(SampleFlags::default().to_string(), "");
+        let some = SampleFlags {
+            straight: true,
+            arc_end: true,
+            ..SampleFlags::default()
+        };
+        assert_eq!(some.to_string(), "be");
+    }
 
     #[test]
     fn settings_out_of_their_domain_are_refused_with_their_value() {

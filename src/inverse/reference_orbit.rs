@@ -9,7 +9,7 @@ use super::detect::{self, Detection};
 use super::evidence::{Evidence, evidence, raw_estimate, sigma_to_rtn};
 use super::{
     AccelSample, AnalyzeSettings, ArcAnalysis, InverseError, Manoeuvre, Mode, Observer,
-    ResidualSummary, attribute, summarise_samples,
+    ResidualSummary, SampleFlags, attribute, summarise_samples,
 };
 use crate::curvature;
 use crate::dynamics::local::LocalFrame;
@@ -388,7 +388,7 @@ impl<'a> ArcRun<'a> {
                 &hist,
                 &self.frames[i],
                 (a, sigma),
-                hist.samples[i].flags(),
+                SampleFlags::of_curvature(&hist.samples[i]),
                 man,
             ));
         }

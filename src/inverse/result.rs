@@ -57,6 +57,48 @@ pub struct Manoeuvre {
     pub edges_converged: bool,
 }
 
+/// What is special about one sample of the hidden acceleration; written in `accel.csv`'s
+/// `flags` column as the letters `s`, `b`, `w`, `e` of the set ones, in that order (empty
+/// when none is).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SampleFlags {
+    /// `s`: speed ~ 0 (the curvature history is undefined).
+    pub no_speed: bool,
+    /// `b`: straight flight (no binormal).
+    pub straight: bool,
+    /// `w` (generic mode): outside a manoeuvre but within 3 smoothing windows of one.
+    pub near_manoeuvre: bool,
+    /// `e` (generic mode): within the end windows, where the spline's end effect dominates.
+    pub arc_end: bool,
+}
+
+impl SampleFlags {
+    /// The curvature history's flags of a sample.
+    pub fn of_curvature(c: &crate::curvature::CurvatureSample) -> Self {
+        SampleFlags {
+            no_speed: c.flag_speed,
+            straight: c.flag_straight,
+            ..SampleFlags::default()
+        }
+    }
+}
+
+impl std::fmt::Display for SampleFlags {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (set, letter) in [
+            (self.no_speed, "s"),
+            (self.straight, "b"),
+            (self.near_manoeuvre, "w"),
+            (self.arc_end, "e"),
+        ] {
+            if set {
+                f.write_str(letter)?;
+            }
+        }
+        Ok(())
+    }
+}
+
 /// One sample of the recovered hidden acceleration.
 #[derive(Debug, Clone)]
 pub struct AccelSample {
@@ -79,7 +121,7 @@ pub struct AccelSample {
     /// `s`: speed ~ 0, `b`: straight flight (from the curvature history); `w` (generic
     /// mode): outside a manoeuvre but within 3 smoothing windows of it, where the smoothed
     /// estimate still carries the burn's blur.
-    pub flags: String,
+    pub flags: SampleFlags,
     /// The manoeuvre (index into `manoeuvres`) active at this sample.
     pub manoeuvre: Option<usize>,
 }

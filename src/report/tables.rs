@@ -268,7 +268,7 @@ pub fn write_accel<W: Write>(
                 push(&mut line, &mut buf, x);
             }
             line.push(',');
-            line.push_str(&s.flags);
+            line.push_str(&s.flags.to_string());
             line.push(',');
             if let Some(m) = s.manoeuvre {
                 line.push_str(&(m + manoeuvre_offset[k]).to_string());
