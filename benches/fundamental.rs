@@ -59,7 +59,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("control");
     g.sample_size(10);
     g.bench_function("circle_hold_j2_1day_60s", |b| {
-        b.iter(|| black_box(kappa::simulate::run_controlled(&scenario, &text).unwrap()))
+        b.iter(|| black_box(kappa::control::run_controlled(&scenario, &text).unwrap()))
     });
     g.finish();
 }

@@ -19,7 +19,7 @@ fn bench(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let spath = root.join("fixtures/paper/hypotrochoid.toml");
     let text = std::fs::read_to_string(&spath).unwrap();
-    let truth = kappa::simulate::run_controlled(&spath, &text).unwrap();
+    let truth = kappa::control::run_controlled(&spath, &text).unwrap();
     let noisy = kappa::simulate::observed(&truth.ephemeris, 1e-3, 1).unwrap();
     let hypo = observations_of(&noisy);
     let tadpole = kappa::ephemeris::read(

@@ -14,7 +14,7 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let spath = root.join("fixtures/paper/hypotrochoid.toml");
     let text = std::fs::read_to_string(&spath).expect("the paper scenario");
-    let truth = kappa::simulate::run_controlled(&spath, &text).expect("the true flight");
+    let truth = kappa::control::run_controlled(&spath, &text).expect("the true flight");
     let noisy = kappa::simulate::observed(&truth.ephemeris, 1e-3, 3).expect("noise");
     let smooth = kappa::fit::fit_generic(&noisy, &kappa::fit::FitSettings::default())
         .expect("smoothing fit");
@@ -68,7 +68,7 @@ fn main() {
         );
         let rpath = dir.path().join(format!("r{k}.toml"));
         std::fs::write(&rpath, &toml).expect("write");
-        let regen = kappa::simulate::run_controlled(&rpath, &toml).expect("regenerated flight");
+        let regen = kappa::control::run_controlled(&rpath, &toml).expect("regenerated flight");
         print!("| {name} |");
         for tt in times {
             let i = (tt / 60.0) as usize;

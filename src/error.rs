@@ -38,6 +38,9 @@ pub enum Error {
     /// Simulation (scenario or integration).
     #[error(transparent)]
     Simulate(#[from] crate::simulate::SimulateError),
+    /// Forward control (its scenario tables, its phases, its run).
+    #[error(transparent)]
+    Control(#[from] crate::control::ControlError),
     /// The smoothing fit.
     #[error(transparent)]
     Fit(#[from] crate::fit::FitError),

@@ -44,11 +44,12 @@
 //! |---|---|---|
 //! | ingest | [`ephemeris`] | [`ephemeris::Ephemeris`] |
 //! | Earth orientation | [`frames`] | ITRS <-> GCRS rotation, [`ephemeris::Ephemeris::to_inertial`] |
-//! | force models | [`dynamics`] | accelerations, partials, local frames |
-//! | simulation | [`simulate`] | ephemerides with truth, controlled runs |
+//! | force models | [`dynamics`] | accelerations, partials, local frames, the propagator |
+//! | simulation | [`simulate`] | ephemerides with truth |
 //! | smoothing fit | [`fit`] | r, v, a, jerk with sigmas |
 //! | curvature | [`curvature`] | kappa, tau, rho, Frenet frame, alpha |
-//! | fundamental equation | [`fundamental`] | constraint forces, forward control, GTE |
+//! | fundamental equation | [`fundamental`] | constraint rows and forces, GTE |
+//! | forward control | [`control`] | controlled runs: trajectory, control history, drift |
 //! | inverse problem | [`inverse`] | hidden acceleration, manoeuvres, attribution |
 //! | feasibility | [`feasibility`] | verdicts with intervals and margins |
 //! | outputs | [`report`] | atomic writes, provenance |
@@ -97,6 +98,7 @@ pub mod report;
 
 // The library side of the command line: settings in, outputs written, summaries out.
 pub mod commands;
+pub mod control;
 pub mod simulate;
 pub mod template;
 

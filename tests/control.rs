@@ -7,9 +7,9 @@ mod common;
 
 use std::path::Path;
 
+use kappa::control::run_controlled;
 use kappa::dynamics::gravity::Zonal;
 use kappa::dynamics::{ForceModel, StateContext};
-use kappa::simulate::run_controlled;
 
 const CIRCLE: &str = r#"
 name = "circle"
@@ -522,7 +522,7 @@ fn the_geo_cluster_rings_cost_the_closed_form_delta_v_per_day() {
 
 /// The Moon's state and the vehicle's relative to it at `t` (the run's phased Moon).
 fn relative_to_moon(
-    run: &kappa::simulate::Controlled,
+    run: &kappa::control::Controlled,
     k: usize,
 ) -> (
     nalgebra::Vector3<f64>,
@@ -554,7 +554,7 @@ fn the_moonsail_capture_phases_the_moon_and_inserts_at_the_earth_moon_line() {
     // The phasing: the Moon is at its given state when the approach ends. The root is found
     // to PHASING_TOL_S, so the Moon is within its speed times that of the given position.
     let moon = run.moon.unwrap();
-    assert!((moon.t_ref_s - t_ins).abs() <= kappa::simulate::phases::PHASING_TOL_S);
+    assert!((moon.t_ref_s - t_ins).abs() <= kappa::control::PHASING_TOL_S);
     let (sm, sv) = moon.state(t_ins);
     assert!((sm - nalgebra::Vector3::new(382_050.0, 0.0, 0.0)).norm() < 1.1e-5 * 1.0215);
     assert!((sv - nalgebra::Vector3::new(0.0, 1.021_429_85, 0.0)).norm() < 1e-9);

@@ -253,7 +253,7 @@ fn log_spiral_scenario(b: f64, span_s: f64, shape_only: bool) -> String {
 
 fn scenario_candidate(text: &str) -> Candidate {
     let path = std::path::Path::new("spiral.toml");
-    let run = kappa::simulate::run_controlled(path, text).unwrap();
+    let run = kappa::control::run_controlled(path, text).unwrap();
     Candidate::from_controlled("spiral", &run, &Default::default()).unwrap()
 }
 
@@ -291,7 +291,7 @@ fn log_spiral_family_feasibility_ends_at_the_closed_form_estimate() {
 fn shape_only_needs_no_more_delta_v_than_the_full_set() {
     let b = 3e-5;
     let text = log_spiral_scenario(b, 6000.0, false);
-    let run = kappa::simulate::run_controlled(std::path::Path::new("s.toml"), &text).unwrap();
+    let run = kappa::control::run_controlled(std::path::Path::new("s.toml"), &text).unwrap();
     let full = Candidate::from_controlled("full", &run, &Default::default()).unwrap();
     // The same states with only the curvature rows.
     let mut shape = full.clone();
@@ -342,7 +342,7 @@ fn shape_only_needs_no_more_delta_v_than_the_full_set() {
 fn the_paper_tether_case_is_infeasible_by_direction_and_magnitude() {
     let path = std::path::Path::new("fixtures/paper/ed-tether-spiral.toml");
     let text = std::fs::read_to_string(path).unwrap();
-    let run = kappa::simulate::run_controlled(path, &text).unwrap();
+    let run = kappa::control::run_controlled(path, &text).unwrap();
     let c = Candidate::from_controlled("ed-tether", &run, &Default::default()).unwrap();
     let cap =
         Capability::from_file(std::path::Path::new("fixtures/capability/ed-tether.toml")).unwrap();
@@ -426,7 +426,7 @@ fn confidence_demands_the_sigma_margin() {
 fn integrator_drift_is_not_an_inconsistency_but_a_contradiction_is() {
     let path = std::path::Path::new("fixtures/control/leo-log-spiral.toml");
     let text = std::fs::read_to_string(path).unwrap();
-    let run = kappa::simulate::run_controlled(path, &text).unwrap();
+    let run = kappa::control::run_controlled(path, &text).unwrap();
     let c = Candidate::from_controlled("leo-log-spiral", &run, &Default::default()).unwrap();
     assert_eq!(c.samples.len(), run.ephemeris.len());
     // Two rows demanding different speed rates along the same direction: a contradiction.

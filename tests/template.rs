@@ -142,7 +142,7 @@ fn fly(case: &Case, dir: &Path) -> Ephemeris {
     );
     let spath = dir.join(format!("{name}.toml"));
     std::fs::write(&spath, &toml).unwrap();
-    let run = kappa::simulate::run_controlled(&spath, &toml).unwrap();
+    let run = kappa::control::run_controlled(&spath, &toml).unwrap();
     // The forward engine held the curvature to the integrator's tolerance.
     assert!(
         run.residual.iter().all(|r| *r < 1e-12),
@@ -339,7 +339,7 @@ fn observe_fit_a_profile_regenerate_and_compare() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let spath = root.join("fixtures/paper/hypotrochoid.toml");
     let text = std::fs::read_to_string(&spath).unwrap();
-    let truth = kappa::simulate::run_controlled(&spath, &text).unwrap();
+    let truth = kappa::control::run_controlled(&spath, &text).unwrap();
     let noisy = kappa::simulate::observed(&truth.ephemeris, NOISE_KM, 3).unwrap();
     let smooth = kappa::fit::fit_generic(&noisy, &kappa::fit::FitSettings::default()).unwrap();
     let o = Observations::from_history(&kappa::curvature::history(&smooth));
@@ -359,7 +359,7 @@ fn observe_fit_a_profile_regenerate_and_compare() {
     );
     let rpath = dir.path().join("regenerated.toml");
     std::fs::write(&rpath, &toml).unwrap();
-    let regen = kappa::simulate::run_controlled(&rpath, &toml).unwrap();
+    let regen = kappa::control::run_controlled(&rpath, &toml).unwrap();
     let err: Vec<f64> = truth
         .ephemeris
         .positions
@@ -414,7 +414,7 @@ fn a_cr3bp_sail_flight_held_to_its_natural_curvature_profile() {
     let run = |name: &str| {
         let p = root.join("fixtures/paper").join(name);
         let text = std::fs::read_to_string(&p).unwrap();
-        kappa::simulate::run_controlled(&p, &text).unwrap()
+        kappa::control::run_controlled(&p, &text).unwrap()
     };
     let natural = kappa::ephemeris::read(
         &root.join("fixtures/sim/cr3bp-tadpole.csv"),

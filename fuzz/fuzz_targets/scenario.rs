@@ -3,14 +3,15 @@
 //! has a finite initial state.
 #![no_main]
 
-use kappa::simulate::Scenario;
+use kappa::control::ControlScenario;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    if let Ok(p) = Scenario::parse_schema(std::path::Path::new("fuzz.toml"), text) {
+    if let Ok(c) = ControlScenario::parse_schema(std::path::Path::new("fuzz.toml"), text) {
+        let p = &c.prepared;
         assert!(p.r0.iter().chain(p.v0.iter()).all(|x| x.is_finite()));
         assert!(p.scenario.step_s > 0.0 && p.scenario.span_s > 0.0);
     }

@@ -5,11 +5,12 @@ use std::fmt;
 use std::path::PathBuf;
 
 use super::guard_outputs;
+use crate::control::{self, Controlled};
 use crate::ephemeris;
 use crate::error::Error;
 use crate::output::{self, Filler, OutputError};
 use crate::report;
-use crate::simulate::{self as sim, Controlled};
+use crate::simulate as sim;
 
 /// Settings of `control`.
 #[derive(Debug, Clone)]
@@ -90,7 +91,7 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
         std::slice::from_ref(&s.scenario),
     )?;
     let text = crate::input::read_input_text(&s.scenario, "a control scenario (TOML)")?;
-    let run = sim::run_controlled(&s.scenario, &text)?;
+    let run = control::run_controlled(&s.scenario, &text)?;
     let written = sim::observed(&run.ephemeris, s.noise_km, s.seed)?;
     let eph = std::slice::from_ref(&written);
     let (out, ctl) = (s.out.clone(), s.control.clone());
@@ -102,7 +103,7 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
         ),
         (
             ctl.clone(),
-            Box::new(move |f| sim::write_control(f, run_ref, &ctl)),
+            Box::new(move |f| control::write_control(f, run_ref, &ctl)),
         ),
     ];
     if let Some(dir) = &s.plot {

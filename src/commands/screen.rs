@@ -211,7 +211,7 @@ fn load_candidates(
     if is_scenario(file) {
         let text = crate::input::read_input_text(file, "a control scenario (TOML)")?;
         let sha = output::sha256_hex(text.as_bytes());
-        let run = crate::simulate::run_controlled(file, &text)?;
+        let run = crate::control::run_controlled(file, &text)?;
         let name = file
             .file_stem()
             .and_then(|s| s.to_str())

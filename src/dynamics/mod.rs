@@ -19,6 +19,7 @@ pub mod gravity;
 pub mod kepler;
 pub mod local;
 pub mod nongrav;
+pub mod propagate;
 pub mod special;
 
 use hifitime::Epoch;
@@ -26,6 +27,7 @@ use nalgebra::{Matrix3, Vector3};
 use std::sync::Arc;
 
 pub use field_file::GravityField;
+pub use propagate::{IntegrationError, IntegratorSettings};
 
 /// Earth's gravitational parameter, km^3/s^2 (EGM2008: 3.986004415e14 m^3/s^2; Pavlis et al.
 /// 2012). The same value is used by every Earth model so that the field is consistent.

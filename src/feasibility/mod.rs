@@ -879,7 +879,7 @@ impl Candidate {
     /// the scenario's rows `A u = b - A a_natural`.
     pub fn from_controlled(
         name: &str,
-        run: &crate::simulate::Controlled,
+        run: &crate::control::Controlled,
         tol: &Tolerance,
     ) -> Result<Candidate, FeasibilityError> {
         let e = &run.ephemeris;

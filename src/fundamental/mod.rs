@@ -9,7 +9,6 @@
 //! with a `{abs, rel}` tolerance.
 
 pub mod constraints;
-pub mod control;
 pub mod gte;
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
@@ -143,7 +142,32 @@ pub fn solve_body<const K: usize>(
         a: (0..K).map(|i| a_mat.row(i).into_owned()).collect(),
         b: b.iter().copied().collect(),
     };
-    let (u, rank, residual) = control::solve_rows(&rows, a, tol);
+    let (u, rank, residual) = solve_rows(&rows, a, tol);
+    (u, rank, residual)
+}
+
+/// u = A^+ (b - A a) for the rows of one body, by an SVD of the k x 3 matrix (the
+/// eigenproblem of A^T A would square the condition number: the zero singular value of
+/// [v]x would come back as sqrt(1e-16) of the others and be kept).
+pub fn solve_rows(
+    rows: &constraints::Rows,
+    a: &nalgebra::Vector3<f64>,
+    tol: &Tolerance,
+) -> (nalgebra::Vector3<f64>, usize, f64) {
+    let rhs: Vec<f64> = (0..rows.a.len())
+        .map(|i| rows.b[i] - (rows.a[i] * a)[(0, 0)])
+        .collect();
+    let svd = crate::numeric::svd_rows3(&rows.a);
+    let thr = tol.threshold(svd.0[0]).max(f64::MIN_POSITIVE);
+    let (u, rank) = crate::numeric::pinv_rows3(&svd, &rhs, thr);
+    let qdd = a + u;
+    let residual = rows
+        .a
+        .iter()
+        .zip(&rows.b)
+        .map(|(row, &b)| ((row * qdd)[(0, 0)] - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
     (u, rank, residual)
 }
 
@@ -167,8 +191,7 @@ mod tests {
             ],
             b: vec![0.0, 0.0, 1e-5 * sp.powi(3), 0.0],
         };
-        let (_, rank, residual) =
-            control::solve_rows(&rows, &Vector3::zeros(), &Tolerance::default());
+        let (_, rank, residual) = solve_rows(&rows, &Vector3::zeros(), &Tolerance::default());
         assert_eq!(rank, 3);
         assert!(residual < 1e-18, "{residual:e}");
     }

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 
 use super::plot;
+use crate::control::Controlled;
 use crate::curvature::{self, CurvatureHistory, CurvatureSample, Kinematics};
 use crate::output::OutputError;
-use crate::simulate::Controlled;
 
 /// The names of the plots a controlled run may write into its plot folder.
 pub const NAMES: [&str; 3] = ["control.svg", "curvature.svg", "moon.svg"];

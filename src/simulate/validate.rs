@@ -1,6 +1,7 @@
 //! The domain of every number of a scenario: finite, of the right sign, within range, and
 //! outputs of a size that can be held. A value outside its domain is a located error, never
-//! a run that integrates nonsense, hangs or exhausts memory.
+//! a run that integrates nonsense, hangs or exhausts memory. (The numbers of a control
+//! scenario's constraints are checked by the control stage.)
 
 use nalgebra::Vector3;
 
@@ -70,15 +71,17 @@ pub(crate) fn numbers(scenario: &Scenario, src: &TomlSource) -> Result<(), Input
         positive("span_s", s.span_s),
         positive("step_s", s.step_s),
         positive("mass_kg", s.mass_kg),
-        Check {
-            key: "rtol",
-            value: i.rtol,
-            ok: i.rtol.is_finite() && i.rtol > 0.0 && i.rtol < 1.0,
-            expected: "in (0, 1) (a relative tolerance)",
-        },
-        positive("atol", i.atol),
-        positive("max_step_s", i.max_step_s),
     ];
+    // The integrator's own domain (rtol, atol, initial_step_s, max_step_s, max_steps), at
+    // its place among the others.
+    if let Err(e) = i.validate() {
+        checks.push(Check {
+            key: e.key,
+            value: e.value,
+            ok: false,
+            expected: e.expected,
+        });
+    }
     let samples = (s.span_s / s.step_s).floor() + 1.0;
     checks.push(Check {
         key: "step_s",
@@ -124,15 +127,6 @@ pub(crate) fn numbers(scenario: &Scenario, src: &TomlSource) -> Result<(), Input
     first_failure(src, &checks)?;
     for h in &s.hidden {
         first_failure(src, &hidden_checks(h))?;
-    }
-    let constraints = s
-        .constraint
-        .iter()
-        .chain(s.phase.iter().flat_map(|p| p.constraint.iter()));
-    for c in constraints {
-        if let Err(d) = c.check_domain() {
-            return Err(src.error_at_key(d.key, &d.found, d.expected));
-        }
     }
     Ok(())
 }

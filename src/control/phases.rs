@@ -13,11 +13,13 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{Prepared, SimulateError, State9, integrate_from, moon_dynamics};
+use super::ControlError;
+use super::law::ConstraintControl;
+use super::scenario::{About, ControlScenario, Event, Phase};
 use crate::dynamics::bodies::KeplerMoon;
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
-use crate::fundamental::control::{About, ConstraintControl, Event, Phase};
 use crate::input::{InputError, InputErrorKind};
+use crate::simulate::{State9, integrate_from, moon_dynamics};
 
 /// Tolerance of the Moon's phasing: the phase starts within this of the Moon's reference
 /// time (s). The event itself is located to 1e-6 s.
@@ -89,18 +91,19 @@ impl ForceModel for EventWatch {
 }
 
 /// The control law of a run: the natural forces (known, hidden and the Moon, shared with
-/// the run's own dynamics) and the constraints (the run's from `p`, whose templates are
+/// the run's own dynamics) and the constraints (the run's from `c`, whose templates are
 /// loaded, and `phases`).
 pub fn control_law(
-    p: &Prepared,
+    c: &ControlScenario,
     phases: Vec<Phase>,
     normal: Vector3<f64>,
     moon: Option<KeplerMoon>,
 ) -> ConstraintControl {
+    let p = &c.prepared;
     let natural = p.known.clone().with(&p.hidden).with(&moon_dynamics(moon));
     ConstraintControl {
         known: natural,
-        constraints: p.scenario.constraint.clone(),
+        constraints: c.constraints.clone(),
         phases,
         normal,
         tolerance: crate::fundamental::Tolerance::default(),
@@ -115,8 +118,8 @@ pub struct Resolution {
     pub missing: Option<(usize, f64, f64)>,
 }
 
-fn degenerate(path: &Path, what: String, expected: &str) -> SimulateError {
-    SimulateError::Scenario(Box::new(InputError::new(
+fn degenerate(path: &Path, what: String, expected: &str) -> ControlError {
+    ControlError::Scenario(Box::new(InputError::new(
         InputErrorKind::Malformed,
         path,
         0,
@@ -129,20 +132,21 @@ fn degenerate(path: &Path, what: String, expected: &str) -> SimulateError {
 /// Resolves the ends of phases `0..limit` (all of them with `None`) and their normals about
 /// the Moon, for the Moon `moon`.
 pub fn resolve(
-    p: &Prepared,
+    c: &ControlScenario,
     path: &Path,
     moon: Option<KeplerMoon>,
     normal: Vector3<f64>,
     y0: State9,
     limit: Option<usize>,
-) -> Result<Resolution, SimulateError> {
+) -> Result<Resolution, ControlError> {
+    let p = &c.prepared;
     let s = &p.scenario;
-    let mut phases = s.phase.clone();
+    let mut phases = c.phases.clone();
     let limit = limit.unwrap_or(phases.len()).min(phases.len());
     let moon_dyn = moon_dynamics(moon);
     // The control law with the phases as resolved so far, as a force model.
-    let controller = |phases: &[Phase]| -> Result<Dynamics, SimulateError> {
-        let law = control_law(p, phases.to_vec(), normal, moon);
+    let controller = |phases: &[Phase]| -> Result<Dynamics, ControlError> {
+        let law = control_law(c, phases.to_vec(), normal, moon);
         Ok(Dynamics::new(vec![Box::new(law)]))
     };
     let (mut t0, mut y) = (0.0, y0);
@@ -269,17 +273,18 @@ pub fn resolve(
 /// The Moon of a run: as given, or, with `at_phase`, phased so that the named phase starts
 /// when the Moon is at its given state. Returns it with a note saying what was done.
 pub fn phase_moon(
-    p: &Prepared,
+    c: &ControlScenario,
     path: &Path,
     normal: Vector3<f64>,
     y0: State9,
-) -> Result<(Option<KeplerMoon>, Option<String>), SimulateError> {
+) -> Result<(Option<KeplerMoon>, Option<String>), ControlError> {
+    let p = &c.prepared;
     let s = &p.scenario;
     let (Some(m), Some(name)) = (p.moon, s.moon.as_ref().and_then(|m| m.at_phase.clone())) else {
         return Ok((p.moon, None));
     };
-    let idx = s
-        .phase
+    let idx = c
+        .phases
         .iter()
         .position(|ph| ph.name.as_deref() == Some(name.as_str()))
         .expect("at_phase names a phase (checked at parse)");
@@ -293,19 +298,19 @@ pub fn phase_moon(
     }
     // F(T) = start of the phase with the Moon there at T, minus T. When the event before it
     // does not happen the start is taken as late (F > 0).
-    let latest = s.phase[idx - 1].until_s.unwrap_or(s.span_s);
-    let start = |t_ref: f64| -> Result<Option<f64>, SimulateError> {
+    let latest = c.phases[idx - 1].until_s.unwrap_or(s.span_s);
+    let start = |t_ref: f64| -> Result<Option<f64>, ControlError> {
         let mm = KeplerMoon {
             t_ref_s: t_ref,
             ..m
         };
-        let r = resolve(p, path, Some(mm), normal, y0, Some(idx))?;
+        let r = resolve(c, path, Some(mm), normal, y0, Some(idx))?;
         Ok(match r.missing {
             Some(_) => None,
             None => Some(r.phases[idx - 1].end_s),
         })
     };
-    let f = |t_ref: f64| -> Result<(f64, bool), SimulateError> {
+    let f = |t_ref: f64| -> Result<(f64, bool), ControlError> {
         Ok(match start(t_ref)? {
             Some(st) => (st - t_ref, true),
             None => (latest + 1.0 - t_ref, false),

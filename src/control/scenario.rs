@@ -1,14 +1,17 @@
-//! Forward control with the fundamental equation: at every integrator evaluation the
-//! constraint rows of the state give u = A^+ (b - A a), a the known dynamics, and the body
-//! moves under a + u. The control is a [`ForceModel`], so the simulator integrates it like
-//! any other force.
+//! A control scenario: a simulation scenario ([`crate::simulate::Scenario`]) with
+//! `[[constraint]]` tables (active for the whole run) and `[[phase]]` tables (each with its
+//! own constraints, ending at a time, after a duration or at an event). The simulation stage
+//! keeps these tables as TOML; they are read here, from the scenario text, with located
+//! errors, and the template files of template constraints are loaded once.
+
+use std::path::Path;
 
 use nalgebra::Vector3;
 use serde::Deserialize;
 
-use super::Tolerance;
-use super::constraints::{self, Baumgarte, Rows};
-use crate::dynamics::{Dynamics, ForceModel, StateContext};
+use super::ControlError;
+use crate::input::{InputError, TomlSource};
+use crate::simulate::{Prepared, Scenario};
 
 /// A constraint of a control scenario.
 #[derive(Debug, Clone, Deserialize)]
@@ -339,43 +342,6 @@ pub enum TemplateAxis {
     Template,
 }
 
-/// What a holonomic constraint leaves after integration: its violation phi along the
-/// trajectory, in the constraint's own unit.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Drift {
-    pub constraint: &'static str,
-    /// The phase it belongs to (its name, or `phase N` from 1), none for the run's own.
-    pub phase: Option<String>,
-    pub unit: &'static str,
-    /// Baumgarte gains (0, 0: unstabilised).
-    pub zeta: f64,
-    pub omega_rad_s: f64,
-    pub max_abs: f64,
-    pub max_abs_t_s: f64,
-    pub final_value: f64,
-}
-
-impl std::fmt::Display for Drift {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "drift of {}{} (Baumgarte zeta {}, omega {} rad/s): largest |phi| {:.3e} {} at t = {} s, final {:.3e} {}",
-            self.constraint,
-            self.phase
-                .as_ref()
-                .map(|p| format!(" in {p}"))
-                .unwrap_or_default(),
-            self.zeta,
-            self.omega_rad_s,
-            self.max_abs,
-            self.unit,
-            self.max_abs_t_s,
-            self.final_value,
-            self.unit
-        )
-    }
-}
-
 impl ConstraintSpec {
     /// The violation of a holonomic constraint at a state and time (|r| - R in km for a radius
     /// or a radius profile,
@@ -465,31 +431,6 @@ pub fn radius_profile(from: f64, to: f64, start: f64, stop: f64, t: f64) -> (f64
     (r, lambda * r, lambda * lambda * r)
 }
 
-/// Where a state is along its path, for templates.
-pub fn path_point(ctx: &StateContext) -> crate::template::PathPoint {
-    crate::template::PathPoint {
-        radius_km: ctx.r.norm(),
-        arc_km: ctx.arc_km,
-        angle_rad: ctx.angle_rad,
-        t_s: ctx.t_s,
-    }
-}
-
-/// The control force: the known dynamics are evaluated to form b - A a.
-pub struct ConstraintControl {
-    pub known: Dynamics,
-    /// Constraints active for the whole run.
-    pub constraints: Vec<ConstraintSpec>,
-    /// Phases: each phase's constraints are active from the previous phase's end (0 for the
-    /// first) to its own resolved `end_s` (inclusive; the integrator stops exactly there).
-    pub phases: Vec<Phase>,
-    /// The initial orbit normal (planar curvature axis and plane hold).
-    pub normal: Vector3<f64>,
-    pub tolerance: Tolerance,
-    /// The scenario's Moon, for constraints about it.
-    pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
-}
-
 /// A phase of a `kappa control` scenario: constraints active until its end, which is a time
 /// (`until_s`, s from the run start), a duration (`for_s`, from the phase's start) or an
 /// event (`until_event`, with `until_s` or `for_s` as the latest end allowed).
@@ -532,241 +473,149 @@ impl Phase {
     }
 }
 
-/// A state relative to a constraint's centre: position, velocity, the centre's own
-/// acceleration (zero for the origin) and its gravitational parameter.
-struct Centred {
-    r: Vector3<f64>,
-    v: Vector3<f64>,
-    a_centre: Vector3<f64>,
-    mu: f64,
+/// The control tables of a scenario (the rest of the document is the simulation's, checked
+/// by [`Scenario::parse`]).
+#[derive(Debug, Deserialize)]
+struct ControlTables {
+    #[serde(default)]
+    constraint: Vec<ConstraintSpec>,
+    #[serde(default)]
+    phase: Vec<Phase>,
 }
 
-impl ConstraintControl {
-    /// The constraints active at `t_s` (the run's and the current phase's), each with the
-    /// axis of its planar constraints.
-    pub fn active(&self, t_s: f64) -> impl Iterator<Item = (&ConstraintSpec, Vector3<f64>)> {
-        let phase = self.phases.iter().position(|p| t_s <= p.end_s);
-        let run = self.constraints.iter().map(move |c| (c, self.normal));
-        run.chain(phase.into_iter().flat_map(move |k| {
-            let ph = &self.phases[k];
-            ph.constraint.iter().map(move |c| {
-                let n = match c.about() {
-                    About::Moon => ph.moon_normal.unwrap_or(self.normal),
-                    About::Origin => self.normal,
-                };
-                (c, n)
-            })
-        }))
+/// A parsed control scenario: the simulation's scenario with its dynamics built, and its
+/// constraints and phases (template constraints loaded).
+pub struct ControlScenario {
+    pub prepared: Prepared,
+    /// Constraints active for the whole run.
+    pub constraints: Vec<ConstraintSpec>,
+    /// Phases, in order (their ends still to be resolved on the run).
+    pub phases: Vec<Phase>,
+}
+
+impl ControlScenario {
+    /// Reads, validates and prepares a control scenario file.
+    pub fn read(path: &Path) -> Result<ControlScenario, ControlError> {
+        let text = InputError::read_text(path, "a readable scenario TOML file")?;
+        Self::parse(path, &text)
     }
 
-    /// The state relative to a constraint's centre; None for the Moon when the scenario has
-    /// none.
-    fn relative(&self, about: About, ctx: &StateContext) -> Option<Centred> {
-        match about {
-            About::Origin => Some(Centred {
-                r: ctx.r,
-                v: ctx.v,
-                a_centre: Vector3::zeros(),
-                mu: crate::dynamics::MU_EARTH,
-            }),
-            About::Moon => {
-                let m = self.moon.as_ref()?;
-                let (r, v) = m.relative(ctx.t_s, &ctx.r, &ctx.v);
-                Some(Centred {
-                    r,
-                    v,
-                    a_centre: m.acceleration_of_centre(ctx.t_s),
-                    mu: m.mu,
-                })
-            }
-        }
+    /// Parses scenario text (`path` for messages and for the template files, which are
+    /// relative to the scenario's folder).
+    pub fn parse(path: &Path, text: &str) -> Result<ControlScenario, ControlError> {
+        Self::parse_with(path, text, true)
     }
 
-    /// The rows at a state.
-    pub fn rows(&self, ctx: &StateContext) -> Rows {
-        // One block per constraint, moved into one set of rows (this runs at every
-        // integrator evaluation: no second copy).
-        let mut out = Rows {
-            a: Vec::with_capacity(8),
-            b: Vec::with_capacity(8),
+    /// [`Self::parse`] without reading the template files of template constraints (their
+    /// `loaded` stays empty): the schema and every number validated, the dynamics built.
+    pub fn parse_schema(path: &Path, text: &str) -> Result<ControlScenario, ControlError> {
+        Self::parse_with(path, text, false)
+    }
+
+    fn parse_with(
+        path: &Path,
+        text: &str,
+        templates: bool,
+    ) -> Result<ControlScenario, ControlError> {
+        let prepared = Scenario::parse(path, text)?;
+        let src = TomlSource {
+            path,
+            text,
+            what: "scenario",
         };
-        for (c, normal) in self.active(ctx.t_s) {
-            // Scenario::parse refuses constraints about a Moon it does not have.
-            let Some(Centred {
-                r: rr,
-                v: vv,
-                a_centre,
-                mu,
-            }) = self.relative(c.about(), ctx)
-            else {
-                continue;
-            };
-            let mut rows = self.rows_of(c, ctx, &rr, &vv, &normal, mu);
-            // Met by the acceleration relative to the centre: A (q'' - a_c) = b.
-            if a_centre != Vector3::zeros() {
-                for (row, b) in rows.a.iter().zip(rows.b.iter_mut()) {
-                    *b += (row * a_centre)[(0, 0)];
-                }
+        let mut tables: ControlTables = src.parse()?;
+        let constraints = tables
+            .constraint
+            .iter()
+            .chain(tables.phase.iter().flat_map(|p| p.constraint.iter()));
+        for c in constraints {
+            if let Err(d) = c.check_domain() {
+                return Err(src.error_at_key(d.key, &d.found, d.expected).into());
             }
-            out.a.append(&mut rows.a);
-            out.b.append(&mut rows.b);
         }
-        out
-    }
-
-    /// One constraint's rows for the state (r, v) relative to its centre.
-    fn rows_of(
-        &self,
-        c: &ConstraintSpec,
-        ctx: &StateContext,
-        r: &Vector3<f64>,
-        v: &Vector3<f64>,
-        normal: &Vector3<f64>,
-        mu: f64,
-    ) -> Rows {
-        match *c {
-            ConstraintSpec::Curvature {
-                kappa_1_km,
-                log_spiral_b,
-                radius_km,
-                ..
-            } => {
-                let kappa = match (kappa_1_km, log_spiral_b, radius_km) {
-                    (Some(k), _, _) => k,
-                    (None, Some(b), _) => 1.0 / (r.norm() * (1.0 + b * b).sqrt()),
-                    (None, None, Some(rad)) => 1.0 / rad,
-                    _ => 0.0,
-                };
-                constraints::curvature_with_binormal(v, kappa, normal)
+        // Each phase ends at a time, after a duration, or at an event (capped by a time or a
+        // duration); the times that are known now increase, after the start.
+        let mut last_end = 0.0;
+        for (k, ph) in tables.phase.iter().enumerate() {
+            let label = ph.label(k);
+            let ends = usize::from(ph.until_s.is_some()) + usize::from(ph.for_s.is_some());
+            if ends > 1 || (ends == 0 && ph.until_event.is_none()) {
+                let (l, c) = src.find("[[phase]]");
+                return Err(src
+                    .error(
+                        l,
+                        c,
+                        &label,
+                        "a phase with one end: until_s, for_s, or until_event (with at most one of until_s and for_s as its latest end)",
+                    )
+                    .into());
             }
-            ConstraintSpec::LogSpiral { b, gain_1_s, .. } => {
-                let g = b.atan();
-                let rn = r.norm();
-                let kappa = 1.0 / (rn * (1.0 + b * b).sqrt());
-                let mut alpha = mu / (2.0 * rn) * g.sin() * g.cos();
-                if gain_1_s != 0.0 {
-                    alpha -= gain_1_s * (r.cross(v).norm() - (mu * rn).sqrt() * g.cos());
+            if let Some(d) = ph.for_s
+                && !(d.is_finite() && d > 0.0)
+            {
+                let (l, c) = src.find("for_s");
+                return Err(src.error(l, c, &d.to_string(), "for_s > 0 (s)").into());
+            }
+            if let Some(u) = ph.until_s {
+                if !(u.is_finite() && u > last_end) {
+                    let (l, c) = src.find("until_s");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            &u.to_string(),
+                            "phases ending in increasing order after t = 0 (until_s, s from the start)",
+                        )
+                        .into());
                 }
-                Rows::stack(&[
-                    constraints::curvature_with_binormal(v, kappa, normal),
-                    constraints::angular_momentum_rate(r, v, alpha),
-                ])
+                last_end = u;
             }
-            ConstraintSpec::AngularMomentumRate { alpha_km2_s2 } => {
-                constraints::angular_momentum_rate(r, v, alpha_km2_s2)
+            if ph.until_event.is_some() && prepared.scenario.moon.is_none() {
+                let (l, c) = src.find("until_event");
+                return Err(src
+                    .error(l, c, &label, "a [moon] table for the earth-moon-line event")
+                    .into());
             }
-            ConstraintSpec::SpeedRate { km_s2 } => constraints::speed_rate(v, km_s2),
-            ConstraintSpec::HoldRadius {
-                radius_km,
-                zeta,
-                omega_rad_s,
-                ..
-            } => constraints::hold_radius(r, v, radius_km, Baumgarte { zeta, omega_rad_s }),
-            ConstraintSpec::HoldLatitude {
-                latitude_deg,
-                zeta,
-                omega_rad_s,
-            } => constraints::hold_latitude(r, v, latitude_deg, Baumgarte { zeta, omega_rad_s }),
-            ConstraintSpec::HoldPlane { zeta, omega_rad_s } => {
-                constraints::hold_plane(r, v, normal, Baumgarte { zeta, omega_rad_s })
-            }
-            ConstraintSpec::RadiusProfile {
-                from_km,
-                to_km,
-                start_s,
-                stop_s,
-                zeta,
-                omega_rad_s,
-            } => constraints::follow_radius(
-                r,
-                v,
-                radius_profile(from_km, to_km, start_s, stop_s, ctx.t_s),
-                Baumgarte { zeta, omega_rad_s },
-            ),
-            ConstraintSpec::AngularRate {
-                omega_rad_s,
-                gain_1_s,
-            } => constraints::angular_rate(r, v, normal, omega_rad_s, gain_1_s),
-            ConstraintSpec::HoldOffset {
-                offset_km,
-                zeta,
-                omega_rad_s,
-            } => constraints::hold_offset(
-                r,
-                v,
-                &Vector3::from(offset_km),
-                Baumgarte { zeta, omega_rad_s },
-            ),
-            ConstraintSpec::Template {
-                ref loaded,
-                offset,
-                axis,
-                ..
-            } => match loaded {
-                Some(t) => {
-                    let kappa = t.kappa(&path_point(ctx), offset);
-                    let n = match (axis, t.normal) {
-                        (TemplateAxis::Template, Some(n)) => Vector3::from(n),
-                        _ => *normal,
-                    };
-                    constraints::curvature_with_binormal(v, kappa, &n)
-                }
-                // Scenario::parse loads every template; one built in code without its
-                // template constrains nothing rather than something wrong.
-                None => Rows::stack(&[]),
-            },
         }
-    }
-
-    /// The control acceleration, its rank and the constraint residual at a state.
-    pub fn control(&self, ctx: &StateContext) -> (Vector3<f64>, usize, f64) {
-        self.control_with_rows(ctx).0
-    }
-
-    /// [`Self::control`] together with the rows it satisfies and the known acceleration
-    /// it was formed against.
-    pub fn control_with_rows(
-        &self,
-        ctx: &StateContext,
-    ) -> ((Vector3<f64>, usize, f64), Rows, Vector3<f64>) {
-        let rows = self.rows(ctx);
-        let a = self.known.acceleration(ctx);
-        (solve_rows(&rows, &a, &self.tolerance), rows, a)
-    }
-}
-
-/// u = A^+ (b - A a) for the rows of one body, by an SVD of the k x 3 matrix (the
-/// eigenproblem of A^T A would square the condition number: the zero singular value of
-/// [v]x would come back as sqrt(1e-16) of the others and be kept).
-pub fn solve_rows(rows: &Rows, a: &Vector3<f64>, tol: &Tolerance) -> (Vector3<f64>, usize, f64) {
-    let rhs: Vec<f64> = (0..rows.a.len())
-        .map(|i| rows.b[i] - (rows.a[i] * a)[(0, 0)])
-        .collect();
-    let svd = crate::numeric::svd_rows3(&rows.a);
-    let thr = tol.threshold(svd.0[0]).max(f64::MIN_POSITIVE);
-    let (u, rank) = crate::numeric::pinv_rows3(&svd, &rhs, thr);
-    let qdd = a + u;
-    let residual = rows
-        .a
-        .iter()
-        .zip(&rows.b)
-        .map(|(row, &b)| ((row * qdd)[(0, 0)] - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    (u, rank, residual)
-}
-
-impl ForceModel for ConstraintControl {
-    fn name(&self) -> String {
-        "control".into()
-    }
-
-    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
-        self.control(ctx).0
-    }
-
-    /// Phase ends: the constraint set changes there.
-    fn breakpoints(&self) -> Vec<f64> {
-        self.phases.iter().map(|p| p.end_s).collect()
+        let about_moon = tables
+            .constraint
+            .iter()
+            .chain(tables.phase.iter().flat_map(|p| p.constraint.iter()))
+            .any(|c| c.about() == About::Moon);
+        if about_moon && prepared.scenario.moon.is_none() {
+            let (l, c) = src.find("about");
+            return Err(src
+                .error(
+                    l,
+                    c,
+                    "moon",
+                    "a [moon] table for constraints about the Moon",
+                )
+                .into());
+        }
+        // Template constraints: load each file (relative to the scenario's directory).
+        let phase_constraints = tables
+            .phase
+            .iter_mut()
+            .flat_map(|p| p.constraint.iter_mut());
+        let all = tables.constraint.iter_mut().chain(phase_constraints);
+        for c in all.filter(|_| templates) {
+            if let ConstraintSpec::Template { file, loaded, .. } = c {
+                let full = path.parent().unwrap_or(Path::new(".")).join(&*file);
+                let t = crate::template::Template::read(&full).map_err(|e| match e {
+                    crate::template::TemplateError::Input(b) => *b,
+                    other => {
+                        let (l, c) = src.find("file");
+                        src.error(l, c, &file.display().to_string(), other.to_string())
+                    }
+                })?;
+                *loaded = Some(std::sync::Arc::new(t));
+            }
+        }
+        Ok(ControlScenario {
+            prepared,
+            constraints: tables.constraint,
+            phases: tables.phase,
+        })
     }
 }

@@ -1,0 +1,660 @@
+//! The one propagator of kappa: DOP853 with its settings ([`IntegratorSettings`]), with or
+//! without the variational equations.
+//!
+//! Every integration of the crate goes through an [`Integrator`]: the simulator's
+//! event-locating driver (`simulate`), the forward control (`control`), the reference-orbit
+//! fit (`fit`) and the batch least squares (`inverse`). Each user keeps its own settings
+//! (the values it had before they were gathered here, so that its results are unchanged)
+//! and writes them into its report.
+//!
+//! [`Integrator::advance`] integrates any right-hand side from `t0` to `t1` and returns the
+//! state at `t1` exactly (a step end point, never an interpolation). [`propagate`] gives the
+//! states of a [`Dynamics`] at output times; [`propagate_stm`] the states and their
+//! state-transition matrices. [`VariationalEquations`] is the right-hand side of the state
+//! with its sensitivities `Y = [Phi | S]` for any [`Variational`] model: Phi' = F Phi and
+//! S' = F S + [0; B], F = [[0, I], [G_r, G_v]] the model's gradient and B the columns
+//! d a / d p of its linear parameters.
+
+use differential_equations::ode::ODE;
+use differential_equations::prelude::{ExplicitRungeKutta, IVP};
+use differential_equations::traits::State;
+use hifitime::Epoch;
+use nalgebra::{DMatrix, Matrix3, Matrix6, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+use super::{Dynamics, StateContext};
+
+/// The integration method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Dormand and Prince's explicit Runge-Kutta pair of order 8(5,3) (Hairer, Norsett and
+    /// Wanner 1993, section II.10), adaptive steps. The only method.
+    #[default]
+    Dop853,
+}
+
+impl Method {
+    /// The method's name in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Dop853 => "dop853",
+        }
+    }
+}
+
+/// Settings of the integrator.
+///
+/// The defaults are those of the [`Default`] impl, stated once here:
+///
+/// | field | default |
+/// |---|---|
+/// | `method` | `dop853` |
+/// | `rtol` | 1e-12 |
+/// | `atol` | 1e-12 (km, km/s, kg and the variational components alike) |
+/// | `initial_step_s` | none: the largest step (each interval's first step is the smaller of this and the interval) |
+/// | `max_step_s` | 600 s |
+/// | `max_steps` | 20,000,000 accepted steps over one propagation |
+///
+/// A scenario's `[integrator]` table sets them by these names (missing keys take the
+/// defaults); [`IntegratorSettings::builder`] builds validated settings in code, and
+/// [`IntegratorSettings::validate`] refuses non-finite, non-positive or out-of-range values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IntegratorSettings {
+    /// The method. Default `dop853`.
+    pub method: Method,
+    /// Relative tolerance, in (0, 1). Default 1e-12.
+    pub rtol: f64,
+    /// Absolute tolerance (km, km/s, kg), > 0. Default 1e-12.
+    pub atol: f64,
+    /// The first step tried on each interval, s (> 0; the smaller of this and the interval).
+    /// Default none: the largest step.
+    pub initial_step_s: Option<f64>,
+    /// The largest step, s (> 0). Default 600 s.
+    pub max_step_s: f64,
+    /// The most accepted steps of one propagation (all its intervals together): beyond, the
+    /// propagation ends with an error instead of never returning. A LEO day at rtol 1e-12
+    /// takes about 3,000; a year about a million. Default 20,000,000.
+    pub max_steps: usize,
+}
+
+impl Default for IntegratorSettings {
+    fn default() -> Self {
+        IntegratorSettings {
+            method: Method::Dop853,
+            rtol: 1e-12,
+            atol: 1e-12,
+            initial_step_s: None,
+            max_step_s: 600.0,
+            max_steps: 20_000_000,
+        }
+    }
+}
+
+/// An integrator setting outside its domain: the field, its value and the domain.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("integrator setting {key} = {value}: expected {key} {expected}")]
+pub struct IntegratorSettingsError {
+    /// The field (and scenario key): `rtol`, `atol`, `initial_step_s`, `max_step_s`,
+    /// `max_steps`.
+    pub key: &'static str,
+    pub value: f64,
+    /// The domain, e.g. `> 0 and finite`.
+    pub expected: &'static str,
+}
+
+impl IntegratorSettings {
+    /// A builder from the defaults, validated by [`IntegratorSettingsBuilder::build`].
+    pub fn builder() -> IntegratorSettingsBuilder {
+        IntegratorSettingsBuilder(IntegratorSettings::default())
+    }
+
+    /// Checks every field against its domain (in the order rtol, atol, initial_step_s,
+    /// max_step_s, max_steps) and returns the first that fails.
+    pub fn validate(&self) -> Result<(), IntegratorSettingsError> {
+        let positive = "> 0 and finite";
+        let checks = [
+            (
+                "rtol",
+                self.rtol,
+                self.rtol.is_finite() && self.rtol > 0.0 && self.rtol < 1.0,
+                "in (0, 1) (a relative tolerance)",
+            ),
+            (
+                "atol",
+                self.atol,
+                self.atol.is_finite() && self.atol > 0.0,
+                positive,
+            ),
+            (
+                "initial_step_s",
+                self.initial_step_s.unwrap_or(1.0),
+                self.initial_step_s.is_none_or(|h| h.is_finite() && h > 0.0),
+                "> 0 and finite (or absent: the largest step)",
+            ),
+            (
+                "max_step_s",
+                self.max_step_s,
+                self.max_step_s.is_finite() && self.max_step_s > 0.0,
+                positive,
+            ),
+            (
+                "max_steps",
+                self.max_steps as f64,
+                self.max_steps > 0,
+                "> 0 (accepted steps of one propagation)",
+            ),
+        ];
+        match checks.into_iter().find(|c| !c.2) {
+            None => Ok(()),
+            Some((key, value, _, expected)) => Err(IntegratorSettingsError {
+                key,
+                value,
+                expected,
+            }),
+        }
+    }
+
+    /// The first step of an interval of `length_s`.
+    fn first_step(&self, length_s: f64) -> f64 {
+        length_s.min(self.initial_step_s.unwrap_or(self.max_step_s))
+    }
+}
+
+/// Builds validated [`IntegratorSettings`] (after Clarabel's settings builder).
+#[derive(Debug, Clone, Copy)]
+pub struct IntegratorSettingsBuilder(IntegratorSettings);
+
+impl IntegratorSettingsBuilder {
+    pub fn rtol(mut self, rtol: f64) -> Self {
+        self.0.rtol = rtol;
+        self
+    }
+    pub fn atol(mut self, atol: f64) -> Self {
+        self.0.atol = atol;
+        self
+    }
+    pub fn initial_step_s(mut self, h0_s: f64) -> Self {
+        self.0.initial_step_s = Some(h0_s);
+        self
+    }
+    pub fn max_step_s(mut self, h_max_s: f64) -> Self {
+        self.0.max_step_s = h_max_s;
+        self
+    }
+    pub fn max_steps(mut self, max_steps: usize) -> Self {
+        self.0.max_steps = max_steps;
+        self
+    }
+    /// The settings, or the first field outside its domain.
+    pub fn build(self) -> Result<IntegratorSettings, IntegratorSettingsError> {
+        self.0.validate().map(|()| self.0)
+    }
+}
+
+/// What the DOP853 implementation reported when it gave up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolverFailure {
+    #[error("the solver refused its input: {message}")]
+    BadInput { message: String },
+    #[error("its step limit was reached at t = {t_s} s")]
+    MaxSteps { t_s: f64 },
+    #[error("its step size became too small at t = {t_s} s")]
+    StepSize { t_s: f64 },
+    #[error("it detected stiffness at t = {t_s} s")]
+    Stiffness { t_s: f64 },
+    #[error("it failed at t = {t_s} s ({what})")]
+    Other { t_s: f64, what: &'static str },
+}
+
+impl<Y: State<f64>> From<differential_equations::error::Error<f64, Y>> for SolverFailure {
+    fn from(e: differential_equations::error::Error<f64, Y>) -> Self {
+        use differential_equations::error::Error as E;
+        match e {
+            E::BadInput { msg } => SolverFailure::BadInput { message: msg },
+            E::MaxSteps { t, .. } => SolverFailure::MaxSteps { t_s: t },
+            E::StepSize { t, .. } => SolverFailure::StepSize { t_s: t },
+            E::Stiffness { t, .. } => SolverFailure::Stiffness { t_s: t },
+            E::LinearAlgebra { t, .. } => SolverFailure::Other {
+                t_s: t,
+                what: "linear algebra",
+            },
+            E::OutOfBounds { t_curr, .. } => SolverFailure::Other {
+                t_s: t_curr,
+                what: "interpolation out of bounds",
+            },
+            E::NoLags | E::InsufficientHistory { .. } => SolverFailure::Other {
+                t_s: f64::NAN,
+                what: "delay-equation history",
+            },
+        }
+    }
+}
+
+/// Why an integration failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum IntegrationError {
+    /// The settings are outside their domain.
+    #[error("{0}")]
+    Settings(#[source] IntegratorSettingsError),
+    /// The solver gave up on an interval.
+    #[error("{method} from t = {from_s} s to {to_s} s: {source}")]
+    Solver {
+        method: &'static str,
+        from_s: f64,
+        to_s: f64,
+        #[source]
+        source: SolverFailure,
+    },
+    /// The propagation spent its step budget ([`IntegratorSettings::max_steps`]).
+    #[error(
+        "more than {max_steps} integrator steps by t = {t_s} s: the dynamics are too stiff for the tolerances (large Baumgarte gains, a close approach?)"
+    )]
+    StepBudget { t_s: f64, max_steps: usize },
+    /// The solver returned before the end of its interval.
+    #[error("the integrator stopped at t = {t_s} s, before t = {to_s} s")]
+    Stopped { t_s: f64, to_s: f64 },
+    /// The solver returned no state.
+    #[error("no output from the integrator from t = {from_s} s")]
+    NoOutput { from_s: f64 },
+}
+
+/// One propagation: its settings and the steps and right-hand-side evaluations spent so far.
+#[derive(Debug, Clone)]
+pub struct Integrator {
+    settings: IntegratorSettings,
+    /// Accepted steps so far.
+    pub steps: usize,
+    /// Right-hand-side evaluations so far.
+    pub evaluations: usize,
+}
+
+impl Integrator {
+    /// A propagation with validated settings.
+    pub fn new(settings: &IntegratorSettings) -> Result<Integrator, IntegrationError> {
+        settings.validate().map_err(IntegrationError::Settings)?;
+        Ok(Integrator {
+            settings: *settings,
+            steps: 0,
+            evaluations: 0,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &IntegratorSettings {
+        &self.settings
+    }
+
+    /// Integrates `rhs` from the state `y0` at `t0` to `t1` and returns the state at `t1`
+    /// exactly (`y0` itself when `t1 <= t0`).
+    pub fn advance<Y, F>(&mut self, rhs: &F, t0: f64, t1: f64, y0: Y) -> Result<Y, IntegrationError>
+    where
+        Y: State<f64>,
+        F: ODE<f64, Y>,
+    {
+        if t1 <= t0 {
+            return Ok(y0);
+        }
+        let s = &self.settings;
+        let budget = s.max_steps.saturating_sub(self.steps);
+        if budget == 0 {
+            return Err(IntegrationError::StepBudget {
+                t_s: t0,
+                max_steps: s.max_steps,
+            });
+        }
+        let method = match s.method {
+            Method::Dop853 => ExplicitRungeKutta::dop853()
+                .rtol(s.rtol)
+                .atol(s.atol)
+                .h_max(s.max_step_s)
+                .h0(s.first_step(t1 - t0))
+                .max_steps(budget),
+        };
+        let solution = IVP::ode(rhs, t0, t1, y0)
+            .method(method)
+            .solve()
+            .map_err(|e| IntegrationError::Solver {
+                method: s.method.name(),
+                from_s: t0,
+                to_s: t1,
+                source: e.into(),
+            })?;
+        self.steps += solution.steps.accepted;
+        self.evaluations += solution.evals.function;
+        match (solution.t.last(), solution.y.last()) {
+            (Some(&tl), Some(yl)) if (tl - t1).abs() <= 1e-9 * t1.abs().max(1.0) => Ok(yl.clone()),
+            (Some(&tl), _) => Err(IntegrationError::Stopped { t_s: tl, to_s: t1 }),
+            _ => Err(IntegrationError::NoOutput { from_s: t0 }),
+        }
+    }
+}
+
+/// A model with the variational equations' ingredients: its acceleration, gradient and the
+/// sensitivity columns of its linear parameters.
+pub trait Variational {
+    /// The number of linear parameters (columns of S beyond the 6 of Phi). Default 0.
+    fn parameters(&self) -> usize {
+        0
+    }
+
+    /// Where the model is evaluated for the state (r, v) = `x` at `t_s`.
+    fn context(&self, t_s: f64, x: &[f64]) -> StateContext;
+
+    /// The acceleration a, its gradient (d a / d r, d a / d v), and d a / d p for each
+    /// linear parameter p pushed onto `basis` (which arrives empty).
+    fn evaluate(
+        &self,
+        ctx: &StateContext,
+        basis: &mut Vec<Vector3<f64>>,
+    ) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>);
+}
+
+/// The right-hand side of the state and its sensitivities: `y = [x | Y]`, x = (r, v) and
+/// Y = [Phi | S] (6 x (6 + parameters)) row-major from `y[6]`.
+pub struct VariationalEquations<'a, V: Variational + ?Sized>(pub &'a V);
+
+impl<V: Variational + ?Sized> VariationalEquations<'_, V> {
+    /// The initial `y`: the state `x0`, Phi = I and S = 0.
+    pub fn initial(&self, x0: &Vector6<f64>) -> Vec<f64> {
+        let cols = 6 + self.0.parameters();
+        let mut y = vec![0.0; 6 + 6 * cols];
+        y[..6].copy_from_slice(x0.as_slice());
+        for i in 0..6 {
+            y[6 + i * cols + i] = 1.0;
+        }
+        y
+    }
+
+    /// The state and [Phi | S] of `y`.
+    pub fn unpack(&self, y: &[f64]) -> (Vector6<f64>, DMatrix<f64>) {
+        let cols = 6 + self.0.parameters();
+        (
+            Vector6::from_row_slice(&y[..6]),
+            DMatrix::from_row_slice(6, cols, &y[6..6 + 6 * cols]),
+        )
+    }
+}
+
+impl<V: Variational + ?Sized> ODE<f64, Vec<f64>> for VariationalEquations<'_, V> {
+    fn diff(&self, t: f64, y: &Vec<f64>, d: &mut Vec<f64>) {
+        let model = self.0;
+        let ctx = model.context(t, &y[..6]);
+        let lin = model.parameters();
+        let mut basis = Vec::with_capacity(lin);
+        let (a, gr, gv) = model.evaluate(&ctx, &mut basis);
+        d[..3].copy_from_slice(&y[3..6]);
+        d[3] = a.x;
+        d[4] = a.y;
+        d[5] = a.z;
+        let cols = 6 + lin;
+        for c in 0..cols {
+            let at = |i: usize| y[6 + i * cols + c];
+            let (pr, pv) = (
+                Vector3::new(at(0), at(1), at(2)),
+                Vector3::new(at(3), at(4), at(5)),
+            );
+            let mut acc = gr * pr + gv * pv;
+            if c >= 6 {
+                acc += basis[c - 6];
+            }
+            for i in 0..3 {
+                d[6 + i * cols + c] = pv[i];
+                d[6 + (i + 3) * cols + c] = acc[i];
+            }
+        }
+    }
+}
+
+/// A [`Dynamics`] as a [`Variational`] model without parameters: its own partials, at a
+/// fixed mass.
+pub struct Natural<'a> {
+    pub dynamics: &'a Dynamics,
+    pub epoch: Epoch,
+    pub mass_kg: f64,
+}
+
+impl Variational for Natural<'_> {
+    fn context(&self, t_s: f64, x: &[f64]) -> StateContext {
+        StateContext::from_state(self.epoch, t_s, x, self.mass_kg)
+    }
+
+    fn evaluate(
+        &self,
+        ctx: &StateContext,
+        _basis: &mut Vec<Vector3<f64>>,
+    ) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
+        let (gr, gv) = self.dynamics.partials(ctx);
+        (self.dynamics.acceleration(ctx), gr, gv)
+    }
+}
+
+/// The mass of the variational propagations, kg: the models of an orbit fit have no
+/// mass-dependent force, so any mass serves; this one is the simulator's default.
+pub const VARIATIONAL_MASS_KG: f64 = 1000.0;
+
+struct Plain<'a> {
+    dynamics: &'a Dynamics,
+    epoch: Epoch,
+}
+
+impl ODE<f64, [f64; 6]> for Plain<'_> {
+    fn diff(&self, t: f64, y: &[f64; 6], d: &mut [f64; 6]) {
+        let ctx = StateContext::from_state(self.epoch, t, y, VARIATIONAL_MASS_KG);
+        let a = self.dynamics.acceleration(&ctx);
+        *d = [y[3], y[4], y[5], a.x, a.y, a.z];
+    }
+}
+
+/// The states (r, v) of `dynamics` from `x0` at `t = 0` (`epoch`) at `times` (sorted, s from
+/// `epoch`), each a step end point.
+pub fn propagate(
+    dynamics: &Dynamics,
+    epoch: Epoch,
+    x0: &Vector6<f64>,
+    times: &[f64],
+    settings: &IntegratorSettings,
+) -> Result<Vec<Vector6<f64>>, IntegrationError> {
+    let rhs = Plain { dynamics, epoch };
+    let mut integrator = Integrator::new(settings)?;
+    let (mut t, mut y) = (0.0, [x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]]);
+    let mut out = Vec::with_capacity(times.len());
+    for &target in times {
+        y = integrator.advance(&rhs, t, target, y)?;
+        t = t.max(target);
+        out.push(Vector6::from_row_slice(&y));
+    }
+    Ok(out)
+}
+
+/// A state (r, v) and its 6x6 state-transition matrix from the initial state.
+pub type StateAndStm = (Vector6<f64>, Matrix6<f64>);
+
+/// The states (r, v) of `dynamics` from `x0` at `t = 0` (`epoch`) and their 6x6
+/// state-transition matrices from `x0`, at `times` (sorted, s from `epoch`).
+pub fn propagate_stm(
+    dynamics: &Dynamics,
+    epoch: Epoch,
+    x0: &Vector6<f64>,
+    times: &[f64],
+    settings: &IntegratorSettings,
+) -> Result<Vec<StateAndStm>, IntegrationError> {
+    let model = Natural {
+        dynamics,
+        epoch,
+        mass_kg: VARIATIONAL_MASS_KG,
+    };
+    let rhs = VariationalEquations(&model);
+    let mut integrator = Integrator::new(settings)?;
+    let (mut t, mut y) = (0.0, rhs.initial(x0));
+    let mut out = Vec::with_capacity(times.len());
+    for &target in times {
+        y = integrator.advance(&rhs, t, target, y)?;
+        t = t.max(target);
+        let (x, m) = rhs.unpack(&y);
+        out.push((x, Matrix6::from_fn(|i, j| m[(i, j)])));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::MU_EARTH;
+    use crate::dynamics::gravity::{TwoBody, Zonal};
+    use crate::dynamics::kepler::{self, Elements};
+
+    fn epoch() -> Epoch {
+        Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, hifitime::TimeScale::TT)
+    }
+
+    fn leo() -> Vector6<f64> {
+        let el = Elements {
+            a_km: 7000.0,
+            e: 0.01,
+            i_deg: 51.6,
+            raan_deg: 10.0,
+            argp_deg: 20.0,
+            nu_deg: 30.0,
+        };
+        let (r, v) = el.to_state(MU_EARTH).unwrap();
+        Vector6::new(r.x, r.y, r.z, v.x, v.y, v.z)
+    }
+
+    #[test]
+    fn defaults_are_valid_and_stated_once() {
+        let d = IntegratorSettings::default();
+        assert_eq!(d.validate(), Ok(()));
+        assert_eq!(IntegratorSettings::builder().build(), Ok(d));
+        // A scenario's empty [integrator] table takes the same defaults.
+        let parsed: IntegratorSettings = toml::from_str("").unwrap();
+        assert_eq!(parsed, d);
+        let parsed: IntegratorSettings = toml::from_str("max_step_s = 60.0").unwrap();
+        assert_eq!(parsed.max_step_s, 60.0);
+        assert_eq!(parsed.rtol, d.rtol);
+    }
+
+    #[test]
+    fn non_finite_negative_and_out_of_range_settings_are_refused() {
+        let b = IntegratorSettings::builder;
+        let refused = [
+            (b().rtol(f64::NAN).build(), "rtol"),
+            (b().rtol(0.0).build(), "rtol"),
+            (b().rtol(1.0).build(), "rtol"),
+            (b().rtol(-1e-9).build(), "rtol"),
+            (b().atol(f64::INFINITY).build(), "atol"),
+            (b().atol(-1e-12).build(), "atol"),
+            (b().initial_step_s(0.0).build(), "initial_step_s"),
+            (b().initial_step_s(f64::NAN).build(), "initial_step_s"),
+            (b().max_step_s(-600.0).build(), "max_step_s"),
+            (b().max_step_s(f64::INFINITY).build(), "max_step_s"),
+            (b().max_steps(0).build(), "max_steps"),
+        ];
+        for (result, key) in refused {
+            let e = result.expect_err(key);
+            assert_eq!(e.key, key);
+            let message = e.to_string();
+            assert!(
+                message.contains(key) && message.contains("expected"),
+                "{message}"
+            );
+        }
+        // The propagator refuses them too, before integrating anything.
+        let bad = IntegratorSettings {
+            atol: -1.0,
+            ..Default::default()
+        };
+        let d = Dynamics::new(vec![Box::new(TwoBody { mu: MU_EARTH })]);
+        let err = propagate(&d, epoch(), &leo(), &[10.0], &bad).unwrap_err();
+        assert!(matches!(err, IntegrationError::Settings(ref s) if s.key == "atol"));
+        assert!(std::error::Error::source(&err).is_some());
+    }
+
+    #[test]
+    fn two_body_states_match_kepler() {
+        let d = Dynamics::new(vec![Box::new(TwoBody { mu: MU_EARTH })]);
+        let x0 = leo();
+        let times: Vec<f64> = (0..=20).map(|k| k as f64 * 600.0).collect();
+        let states = propagate(&d, epoch(), &x0, &times, &IntegratorSettings::default()).unwrap();
+        let (r0, v0) = (x0.fixed_rows::<3>(0).into(), x0.fixed_rows::<3>(3).into());
+        for (t, x) in times.iter().zip(&states) {
+            let (rk, _) = kepler::propagate(&r0, &v0, MU_EARTH, *t);
+            // rtol 1e-12 over two orbits: 1e-12 of 7000 km per step accumulates to well
+            // below 1e-6 km (measured ~1e-8).
+            let err = (x.fixed_rows::<3>(0) - rk).norm();
+            assert!(err < 1e-6, "t = {t}: {err:e} km");
+        }
+        // With the STM the states are the same integration's (a finer error norm over 42
+        // components, so equal to the integrator tolerance, not bit for bit).
+        let with = propagate_stm(&d, epoch(), &x0, &times, &IntegratorSettings::default()).unwrap();
+        for ((x, _), y) in with.iter().zip(&states) {
+            assert!((x - y).norm() < 1e-6, "{:e}", (x - y).norm());
+        }
+    }
+
+    #[test]
+    fn stm_matches_central_differences_of_the_propagation() {
+        // J2 so that the gradient is not two-body's alone.
+        let d = Dynamics::new(vec![
+            Box::new(TwoBody { mu: MU_EARTH }),
+            Box::new(Zonal::new(2)),
+        ]);
+        let settings = IntegratorSettings::default();
+        let x0 = leo();
+        let times = [0.0, 1500.0, 3000.0, 6000.0];
+        let stm = propagate_stm(&d, epoch(), &x0, &times, &settings).unwrap();
+        assert_eq!(stm[0].1, Matrix6::identity());
+        // Steps of 1e-3 km and 1e-6 km/s: the central difference's truncation error,
+        // ~h^2 |x'''| / 6, is ~1e-9 of the columns, and the integrator's error (rtol 1e-12
+        // of |r| = 7000 km, ~1e-8 km per propagation, amplified by 1/(2h)) is ~1e-5 of a
+        // position column (entries ~1) and ~1e-2 of a velocity column's 1e-3-per-km/s
+        // scale... so the tolerance below is 1e-4 of each column's largest entry, the
+        // integrator's term with a margin of 10 for the position columns; the velocity columns
+        // (h = 1e-6 km/s) see 1e-8 / 2e-6 = 5e-3 km per km/s against entries ~6000 s:
+        // ~1e-6 relative.
+        for (c, h) in [
+            (0, 1e-3),
+            (1, 1e-3),
+            (2, 1e-3),
+            (3, 1e-6),
+            (4, 1e-6),
+            (5, 1e-6),
+        ] {
+            let mut plus = x0;
+            let mut minus = x0;
+            plus[c] += h;
+            minus[c] -= h;
+            let p = propagate(&d, epoch(), &plus, &times, &settings).unwrap();
+            let m = propagate(&d, epoch(), &minus, &times, &settings).unwrap();
+            for k in 1..times.len() {
+                let fd = (p[k] - m[k]) / (2.0 * h);
+                let col = stm[k].1.column(c).into_owned();
+                let scale = col.amax().max(1.0);
+                let err = (fd - col).amax();
+                assert!(
+                    err <= 1e-4 * scale,
+                    "column {c} at t = {}: |fd - stm| = {err:e}, scale {scale:e}",
+                    times[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_step_budget_ends_a_propagation_with_a_typed_error() {
+        let d = Dynamics::new(vec![Box::new(TwoBody { mu: MU_EARTH })]);
+        let few = IntegratorSettings::builder().max_steps(3).build().unwrap();
+        let err = propagate(&d, epoch(), &leo(), &[6000.0, 12000.0], &few).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                IntegrationError::Solver {
+                    source: SolverFailure::MaxSteps { .. },
+                    ..
+                } | IntegrationError::StepBudget { .. }
+            ),
+            "{err:?}"
+        );
+    }
+}

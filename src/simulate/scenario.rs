@@ -1,0 +1,432 @@
+//! The scenario file: its schema, its parsing with located errors and the dynamics it
+//! names ([`Prepared`]). The domain of every number is checked in `validate`.
+
+use std::path::Path;
+
+use hifitime::Epoch;
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+use super::{SimulateError, validate};
+use crate::dynamics::kepler::Elements;
+use crate::dynamics::nongrav::{ConstantAccel, Drag, Sail, Srp, Thrust, ThrustArc};
+pub use crate::dynamics::propagate::IntegratorSettings;
+use crate::dynamics::special::{Cr3bp, Hill};
+use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH};
+use crate::ephemeris::{Frame, time};
+use crate::input::InputError;
+
+/// Initial state.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum Initial {
+    Cartesian {
+        position_km: [f64; 3],
+        velocity_km_s: [f64; 3],
+    },
+    Keplerian(Elements),
+    /// CR3BP normalised units (length L, time 1/n), rotating frame.
+    Normalised {
+        position: [f64; 3],
+        velocity: [f64; 3],
+    },
+}
+
+/// Which world the scenario lives in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum World {
+    /// Earth-centred inertial (EME2000/GCRF), km and s.
+    #[default]
+    Earth,
+    /// The Earth-Moon CR3BP, rotating barycentric frame, in km and s (initial state may be
+    /// given normalised).
+    Cr3bp,
+    /// Hill frame of a target on a circular orbit (`[hill]` table).
+    Hill,
+}
+
+/// The Hill-frame target.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HillTarget {
+    /// Radius of the target's circular orbit, km.
+    pub target_a_km: f64,
+    /// Use the linear Clohessy-Wiltshire equations instead of the exact relative dynamics.
+    #[serde(default)]
+    pub linear: bool,
+}
+
+/// A hidden force of a scenario.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Hidden {
+    Thrust {
+        arcs: Vec<ThrustArc>,
+    },
+    Srp(Srp),
+    Drag(Drag),
+    ConstantAccel(ConstantAccel),
+    Sail(Sail),
+    Gravity {
+        spec: String,
+    },
+    /// A Sun-facing flat sail in the CR3BP world (see [`crate::dynamics::special::Cr3bpSail`]).
+    Cr3bpSail(crate::dynamics::special::Cr3bpSail),
+}
+
+/// A scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    /// ISO 8601 epoch with a time scale, e.g. `2024-03-01T00:00:00 UTC`.
+    pub epoch: String,
+    /// Frame of the output (an inertial, Earth-centred frame). Default EME2000.
+    #[serde(default = "default_frame")]
+    pub frame: String,
+    pub span_s: f64,
+    pub step_s: f64,
+    /// Initial mass, kg. Default 1000.
+    #[serde(default = "default_mass")]
+    pub mass_kg: f64,
+    /// Known models beyond two-body (`--model` syntax). Default: two-body only. Ignored
+    /// (must be empty) for the CR3BP and Hill worlds, whose dynamics are the known model.
+    #[serde(default)]
+    pub known: String,
+    /// Earth (default), cr3bp or hill.
+    #[serde(default)]
+    pub world: World,
+    /// The target of the Hill world.
+    #[serde(default)]
+    pub hill: Option<HillTarget>,
+    pub initial: Initial,
+    #[serde(default)]
+    pub hidden: Vec<Hidden>,
+    /// The `[[constraint]]` tables of a `kappa control` scenario, kept as TOML: the control
+    /// stage ([`crate::control`]) reads them from the scenario text with located errors;
+    /// `simulate` ignores none of them silently: it refuses a scenario that has any.
+    #[serde(default)]
+    pub constraint: Vec<toml::Value>,
+    /// The `[[phase]]` tables of a `kappa control` scenario, in order (read by the control
+    /// stage like `constraint`).
+    #[serde(default)]
+    pub phase: Vec<toml::Value>,
+    /// The `[integrator]` table (see [`IntegratorSettings`] for its keys and defaults).
+    #[serde(default)]
+    pub integrator: IntegratorSettings,
+    /// A Moon on a Kepler orbit about the Earth (Earth world only): its pull joins the known
+    /// dynamics and constraints may be measured about it (`about = "moon"`).
+    #[serde(default)]
+    pub moon: Option<MoonSpec>,
+}
+
+/// The `[moon]` table of a scenario: the Moon's Earth-centred state at one time, propagated
+/// on its Kepler orbit about the Earth (see [`crate::dynamics::bodies::KeplerMoon`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MoonSpec {
+    pub position_km: [f64; 3],
+    pub velocity_km_s: [f64; 3],
+    /// The time the state holds, s from the start (default 0) ...
+    #[serde(default)]
+    pub at_s: Option<f64>,
+    /// ... or the start of the named phase: `kappa control` then finds the Moon's phasing for
+    /// which the phase starts when the Moon is there (a root of start(T) - T, by regula falsi
+    /// to `control::phases::PHASING_TOL_S`, 1e-5 s).
+    #[serde(default)]
+    pub at_phase: Option<String>,
+    /// km^3/s^2; default DE440's 4902.800118.
+    #[serde(default = "default_mu_moon")]
+    pub mu_km3_s2: f64,
+    /// Add the indirect term (the Earth's acceleration toward the Moon). Default false: the
+    /// Moon's orbit is about a fixed Earth, whose frame is then inertial.
+    #[serde(default)]
+    pub indirect: bool,
+}
+
+fn default_mu_moon() -> f64 {
+    crate::dynamics::MU_MOON
+}
+
+fn default_frame() -> String {
+    "EME2000".into()
+}
+fn default_mass() -> f64 {
+    1000.0
+}
+
+/// A parsed scenario with its dynamics built.
+pub struct Prepared {
+    pub scenario: Scenario,
+    pub epoch: Epoch,
+    pub known: Dynamics,
+    pub hidden: Dynamics,
+    pub r0: Vector3<f64>,
+    pub v0: Vector3<f64>,
+    /// The scenario's Moon (its reference time `at_s`, or 0 until a control run phases it).
+    pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
+}
+
+impl Prepared {
+    /// The scenario's frame and centre names as written: the Earth world's own frame, the
+    /// CR3BP's rotating barycentric frame, the Hill frame of the target.
+    pub fn frame_and_center(&self) -> (&str, &'static str) {
+        let s = &self.scenario;
+        match s.world {
+            World::Earth => (s.frame.as_str(), "EARTH"),
+            World::Cr3bp => ("CR3BP-EARTH-MOON", "EARTH-MOON BARYCENTER"),
+            World::Hill => ("HILL", "TARGET"),
+        }
+    }
+}
+
+/// The Moon as a force model (empty without one).
+pub fn moon_dynamics(moon: Option<crate::dynamics::bodies::KeplerMoon>) -> Dynamics {
+    Dynamics::new(
+        moon.into_iter()
+            .map(|m| Box::new(m) as Box<dyn ForceModel>)
+            .collect(),
+    )
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn read(path: &Path) -> Result<Prepared, SimulateError> {
+        let text = InputError::read_text(path, "a readable scenario TOML file")?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and validates scenario text (`path` for messages) and builds its dynamics.
+    /// The `[[constraint]]` and `[[phase]]` tables are kept as TOML (see
+    /// [`crate::control`]).
+    pub fn parse(path: &Path, text: &str) -> Result<Prepared, SimulateError> {
+        let src = crate::input::TomlSource {
+            path,
+            text,
+            what: "scenario",
+        };
+        let scenario: Scenario = src.parse()?;
+        validate::numbers(&scenario, &src)?;
+        if scenario.world == World::Earth {
+            let frame = Frame::from_name(&scenario.frame);
+            if frame.kind != crate::ephemeris::FrameKind::Inertial {
+                return Err(src
+                    .error_at_key(
+                        "frame",
+                        &scenario.frame,
+                        "an inertial Earth-centred frame for the Earth world (EME2000, J2000, GCRF, ICRF): the dynamics are integrated in inertial axes",
+                    )
+                    .into());
+            }
+        }
+        let moon = match &scenario.moon {
+            None => None,
+            Some(m) => {
+                if scenario.world != World::Earth {
+                    let (l, c) = src.find("[moon]");
+                    return Err(src
+                        .error(l, c, "[moon]", "a [moon] table only in the Earth world")
+                        .into());
+                }
+                let r = Vector3::from(m.position_km);
+                let v = Vector3::from(m.velocity_km_s);
+                let energy = 0.5 * v.norm_squared() - MU_EARTH / r.norm();
+                let h = r.cross(&v).norm();
+                if !(energy < 0.0 && h > 0.0 && r.iter().chain(v.iter()).all(|x| x.is_finite())) {
+                    let (l, c) = src.find("position_km");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            &format!("{:?} km, {:?} km/s", m.position_km, m.velocity_km_s),
+                            "a bound, non-radial Earth orbit for the Moon (the Kepler propagation is elliptic)",
+                        )
+                        .into());
+                }
+                if !(m.mu_km3_s2.is_finite() && m.mu_km3_s2 > 0.0) {
+                    let (l, c) = src.find("mu_km3_s2");
+                    return Err(src
+                        .error(l, c, &m.mu_km3_s2.to_string(), "mu_km3_s2 > 0")
+                        .into());
+                }
+                if m.at_s.is_some() && m.at_phase.is_some() {
+                    let (l, c) = src.find("at_phase");
+                    return Err(src
+                        .error(l, c, "at_s and at_phase", "one of at_s and at_phase")
+                        .into());
+                }
+                if let Some(name) = &m.at_phase
+                    && !scenario
+                        .phase
+                        .iter()
+                        .any(|p| p.get("name").and_then(toml::Value::as_str) == Some(name.as_str()))
+                {
+                    let (l, c) = src.find("at_phase");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            name,
+                            "the name of one of the scenario's [[phase]] tables",
+                        )
+                        .into());
+                }
+                Some(crate::dynamics::bodies::KeplerMoon {
+                    mu: m.mu_km3_s2,
+                    mu_central: MU_EARTH,
+                    r_ref: r,
+                    v_ref: v,
+                    t_ref_s: m.at_s.unwrap_or(0.0),
+                    indirect: m.indirect,
+                })
+            }
+        };
+        let epoch = time::parse_epoch_with_scale(&scenario.epoch).ok_or_else(|| {
+            let (l, c) = src.find("epoch");
+            src.error(
+                l,
+                c,
+                &scenario.epoch,
+                "an epoch with a time scale, e.g. 2024-03-01T00:00:00 UTC",
+            )
+        })?;
+        let positive = |v: f64, key: &str| -> Result<(), InputError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                let (l, c) = src.find(key);
+                Err(src.error(l, c, &v.to_string(), format!("{key} > 0")))
+            }
+        };
+        let known: Vec<Box<dyn ForceModel>> = match scenario.world {
+            World::Earth => dynamics::parse_gravity_models(&scenario.known).map_err(|e| {
+                let (l, c) = src.find("known");
+                src.error(l, c, &e.text, e.to_string())
+            })?,
+            World::Cr3bp | World::Hill if !scenario.known.trim().is_empty() => {
+                let (l, c) = src.find("known");
+                return Err(src
+                    .error(
+                        l,
+                        c,
+                        &scenario.known,
+                        "no `known` list: the CR3BP or Hill dynamics are the known model",
+                    )
+                    .into());
+            }
+            World::Cr3bp => vec![Box::new(Cr3bp::earth_moon())],
+            World::Hill => {
+                let Some(h) = scenario.hill else {
+                    let (l, c) = src.find("world");
+                    return Err(src
+                        .error(l, c, "hill", "a [hill] table with target_a_km")
+                        .into());
+                };
+                positive(h.target_a_km, "target_a_km")?;
+                vec![Box::new(Hill {
+                    a_km: h.target_a_km,
+                    mu: MU_EARTH,
+                    linear: h.linear,
+                })]
+            }
+        };
+        let mut hidden: Vec<Box<dyn ForceModel>> = Vec::new();
+        for h in &scenario.hidden {
+            match h {
+                Hidden::Thrust { arcs } => {
+                    for a in arcs {
+                        if a.stop_s.is_nan()
+                            || a.stop_s <= a.start_s
+                            || Vector3::from(a.direction).norm() == 0.0
+                            || a.thrust_n.is_nan()
+                            || a.thrust_n < 0.0
+                        {
+                            let (l, c) = src.find("arcs");
+                            return Err(src
+                                .error(
+                                    l,
+                                    c,
+                                    &format!("{a:?}"),
+                                    "stop_s > start_s, thrust_n >= 0 and a non-zero direction",
+                                )
+                                .into());
+                        }
+                    }
+                    hidden.push(Box::new(Thrust { arcs: arcs.clone() }));
+                }
+                Hidden::Srp(_) | Hidden::Sail(_) | Hidden::Drag(_) | Hidden::Gravity { .. }
+                    if scenario.world != World::Earth =>
+                {
+                    let (l, c) = src.find("[[hidden]]");
+                    return Err(src.error(l, c, &format!("{h:?}"), "thrust or constant-accel hidden forces in the CR3BP and Hill worlds (the others need Earth-centred inertial states)").into());
+                }
+                Hidden::Cr3bpSail(c) => {
+                    if scenario.world != World::Cr3bp
+                        || !(c.area_m2 > 0.0 && (0.0..=1.0).contains(&c.reflectivity))
+                    {
+                        let (l, col) = src.find("cr3bp-sail");
+                        return Err(src
+                            .error(
+                                l,
+                                col,
+                                &format!("{c:?}"),
+                                "a cr3bp-sail in the cr3bp world, with area_m2 > 0 and reflectivity in [0, 1]",
+                            )
+                            .into());
+                    }
+                    hidden.push(Box::new(*c));
+                }
+                Hidden::Srp(s) => hidden.push(Box::new(*s)),
+                Hidden::Sail(s) => hidden.push(Box::new(*s)),
+                Hidden::Drag(d) => hidden.push(Box::new(*d)),
+                Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),
+                Hidden::Gravity { spec } => {
+                    let models = dynamics::parse_gravity_models(spec)
+                        .and_then(|m| {
+                            dynamics::check_disjoint_models(&scenario.known, spec).map(|()| m)
+                        })
+                        .map_err(|e| {
+                            let (l, c) = src.find("spec");
+                            src.error(l, c, &e.text, e.to_string())
+                        })?;
+                    // parse_gravity_models always starts with two-body: drop it here.
+                    hidden.extend(models.into_iter().skip(1));
+                }
+            }
+        }
+        let (r0, v0) = match &scenario.initial {
+            Initial::Cartesian {
+                position_km,
+                velocity_km_s,
+            } => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
+            Initial::Normalised { position, velocity } => {
+                if scenario.world != World::Cr3bp {
+                    let (l, c) = src.find("normalised");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            "normalised",
+                            "a normalised initial state only in the cr3bp world",
+                        )
+                        .into());
+                }
+                Cr3bp::earth_moon().to_km(&Vector3::from(*position), &Vector3::from(*velocity))
+            }
+            Initial::Keplerian(el) => el.to_state(MU_EARTH).map_err(|e| {
+                let (l, c) = src.find("keplerian");
+                src.error(l, c, &format!("{el:?}"), e.to_string())
+            })?,
+        };
+        Ok(Prepared {
+            epoch,
+            known: Dynamics::new(known),
+            hidden: Dynamics::new(hidden),
+            r0,
+            v0,
+            scenario,
+            moon,
+        })
+    }
+}
