@@ -45,6 +45,8 @@ pub struct Fitted {
     /// Hex sha256 of the input's bytes.
     pub sha256: String,
     pub messages: Messages,
+    /// The integrator of the reference orbits (with a model), for the table's header.
+    pub integrator: Option<dynamics::IntegratorSettings>,
 }
 
 /// Reads the input, splits it into arcs and fits each: about an orbit of the model when one
@@ -64,13 +66,11 @@ pub fn fit_input(s: &FitInput) -> Result<Fitted, Error> {
         notes: loaded.notes,
     };
     let mut fits = Vec::new();
+    let reference = fit::reference::ReferenceSettings::default();
     for arc in &loaded.ephemerides {
         match &known {
             Some(models) => fits.extend(fit::reference::fit_segments(
-                arc,
-                models,
-                &s.fit,
-                &fit::reference::ReferenceSettings::default(),
+                arc, models, &s.fit, &reference,
             )?),
             None => fits.push(fit::fit_generic(arc, &s.fit)?),
         }
@@ -78,8 +78,8 @@ pub fn fit_input(s: &FitInput) -> Result<Fitted, Error> {
     for f in &fits {
         if let Some(r) = &f.reference {
             messages.notes.push(format!(
-                "reference orbit {}: model {}, {} Gauss-Newton iterations, RMS position residual {:.3e} km",
-                f.object, r.model, r.iterations, r.rms_residual_km
+                "reference orbit {}: model {}, {} Gauss-Newton iterations, RMS position residual {:.3e} km, integrator {}",
+                f.object, r.model, r.iterations, r.rms_residual_km, reference.integrator
             ));
         }
         messages.notes.push(format!(
@@ -98,6 +98,7 @@ pub fn fit_input(s: &FitInput) -> Result<Fitted, Error> {
         fits,
         sha256: loaded.sha256,
         messages,
+        integrator: known.is_some().then_some(reference.integrator),
     })
 }
 
@@ -130,7 +131,7 @@ pub fn run(s: &Settings) -> Result<FitRun, Error> {
     let fitted = fit_input(&s.input)?;
     let out = &s.out;
     crate::output::write_atomic(out, |f| {
-        crate::report::tables::write_fit(f, &fitted.fits, out)
+        crate::report::tables::write_fit(f, &fitted.fits, fitted.integrator.as_ref(), out)
     })?;
     Ok(FitRun {
         out: s.out.clone(),

@@ -162,6 +162,24 @@ impl IntegratorSettings {
     }
 }
 
+/// Every field, for a report: `dop853 rtol 1e-12 atol 1e-12 initial_step_s none max_step_s
+/// 600 max_steps 20000000`.
+impl std::fmt::Display for IntegratorSettings {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} rtol {:e} atol {:e} initial_step_s {} max_step_s {} max_steps {}",
+            self.method.name(),
+            self.rtol,
+            self.atol,
+            self.initial_step_s
+                .map_or_else(|| "none".to_string(), |h| h.to_string()),
+            self.max_step_s,
+            self.max_steps
+        )
+    }
+}
+
 /// Builds validated [`IntegratorSettings`] (after Clarabel's settings builder).
 #[derive(Debug, Clone, Copy)]
 pub struct IntegratorSettingsBuilder(IntegratorSettings);
@@ -605,14 +623,14 @@ mod tests {
         let times = [0.0, 1500.0, 3000.0, 6000.0];
         let stm = propagate_stm(&d, epoch(), &x0, &times, &settings).unwrap();
         assert_eq!(stm[0].1, Matrix6::identity());
-        // Steps of 1e-3 km and 1e-6 km/s: the central difference's truncation error,
-        // ~h^2 |x'''| / 6, is ~1e-9 of the columns, and the integrator's error (rtol 1e-12
-        // of |r| = 7000 km, ~1e-8 km per propagation, amplified by 1/(2h)) is ~1e-5 of a
-        // position column (entries ~1) and ~1e-2 of a velocity column's 1e-3-per-km/s
-        // scale... so the tolerance below is 1e-4 of each column's largest entry, the
-        // integrator's term with a margin of 10 for the position columns; the velocity columns
-        // (h = 1e-6 km/s) see 1e-8 / 2e-6 = 5e-3 km per km/s against entries ~6000 s:
-        // ~1e-6 relative.
+        // The tolerance, from the integrator's: each propagation's position error is at
+        // most about rtol |r| = 1e-12 x 7000 km = 7e-9 km, so a central difference with step h
+        // carries at most 7e-9 / h of it (uncorrelated worst case; the two propagations'
+        // errors are in fact nearly equal): 7e-6 for the position columns (h = 1e-3 km,
+        // entries of order 1 to 10) and 7e-3 km per km/s for the velocity columns (h = 1e-6
+        // km/s, entries of order t ~ 1e3 s), i.e. below 1e-5 of each column's largest entry.
+        // The difference's own truncation error, h^2 |d^3 x / d x0^3| / 6, is ~1e-12 of it.
+        // So 1e-4 of the column's largest entry (at least 1) leaves a margin of 10.
         for (c, h) in [
             (0, 1e-3),
             (1, 1e-3),

@@ -11,12 +11,11 @@
 //! (default 600 s): a coasting arc's residual is pure noise, for which UBRE would smooth
 //! without end.
 
-use differential_equations::ode::ODE;
-use differential_equations::prelude::*;
 use hifitime::Epoch;
-use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix6, Vector3, Vector6};
 
 use super::{FitError, FitSettings, INTEGRATOR_RTOL, SmoothTrajectory, fit_generic, noise_floor};
+use crate::dynamics::propagate::{IntegratorSettings, VARIATIONAL_MASS_KG};
 use crate::dynamics::{Dynamics, StateContext};
 use crate::ephemeris::time::add_ns;
 use crate::ephemeris::{Ephemeris, FrameKind};
@@ -42,6 +41,11 @@ pub struct ReferenceSettings {
     /// A reference orbit whose RMS position residual exceeds this (km) after the iterations
     /// is an error, not a result. Default 50 km.
     pub max_rms_km: f64,
+    /// The integrator of the orbit and its variational equations. Default: rtol = atol =
+    /// [`INTEGRATOR_RTOL`] (1e-12, the tolerance the noise floor assumes), and the
+    /// propagator's defaults otherwise (largest step 600 s, each interval's first step the
+    /// interval up to 600 s).
+    pub integrator: IntegratorSettings,
 }
 
 impl Default for ReferenceSettings {
@@ -54,6 +58,12 @@ impl Default for ReferenceSettings {
             tolerance_km: 1e-8,
             max_segment_s: 21_600.0,
             max_rms_km: 50.0,
+            integrator: IntegratorSettings {
+                rtol: INTEGRATOR_RTOL,
+                atol: INTEGRATOR_RTOL,
+                max_step_s: 600.0,
+                ..IntegratorSettings::default()
+            },
         }
     }
 }
@@ -74,90 +84,26 @@ pub struct Reference {
     pub model: String,
 }
 
-struct StmRhs<'a> {
-    models: &'a Dynamics,
-    epoch: Epoch,
-}
-
-type State42 = [f64; 42];
-
 /// A state (r, v) and its 6x6 transition matrix from the initial state.
-type StateAndStm = (Vector6<f64>, Matrix6<f64>);
+type StateAndStm = crate::dynamics::propagate::StateAndStm;
 
-impl StmRhs<'_> {
-    fn context(&self, t: f64, y: &[f64]) -> StateContext {
-        StateContext::from_state(self.epoch, t, y, 1000.0)
-    }
-}
-
-impl ODE<f64, State42> for StmRhs<'_> {
-    fn diff(&self, t: f64, y: &State42, d: &mut State42) {
-        let ctx = self.context(t, y);
-        let a = self.models.acceleration(&ctx);
-        let (gr, gv) = self.models.partials(&ctx);
-        d[..3].copy_from_slice(&y[3..6]);
-        d[3] = a.x;
-        d[4] = a.y;
-        d[5] = a.z;
-        // Phi' = [[0, I], [G_r, G_v]] Phi, Phi row-major 6x6 in y[6..42].
-        let phi = Matrix6::from_row_slice(&y[6..42]);
-        let mut f = Matrix6::zeros();
-        f.fixed_view_mut::<3, 3>(0, 3)
-            .copy_from(&Matrix3::identity());
-        f.fixed_view_mut::<3, 3>(3, 0).copy_from(&gr);
-        f.fixed_view_mut::<3, 3>(3, 3).copy_from(&gv);
-        let dphi = f * phi;
-        for i in 0..6 {
-            for k in 0..6 {
-                d[6 + 6 * i + k] = dphi[(i, k)];
-            }
-        }
-    }
-}
-
-/// States and state-transition matrices at `times` (seconds from `epoch`, the first 0).
+/// States and state-transition matrices at `times` (seconds from `epoch`, the first 0): the
+/// one propagator with the variational equations.
 fn propagate_stm(
     models: &Dynamics,
     epoch: Epoch,
     x0: &Vector6<f64>,
     times: &[f64],
+    settings: &IntegratorSettings,
 ) -> Result<Vec<StateAndStm>, FitError> {
-    let rhs = StmRhs { models, epoch };
-    let mut y: State42 = [0.0; 42];
-    y[..6].copy_from_slice(x0.as_slice());
-    for i in 0..6 {
-        y[6 + 7 * i] = 1.0;
-    }
-    let mut out = Vec::with_capacity(times.len());
-    let mut t = 0.0;
-    let unpack = |y: &State42| {
-        (
-            Vector6::from_row_slice(&y[..6]),
-            Matrix6::from_row_slice(&y[6..42]),
-        )
-    };
-    for &target in times {
-        if target > t {
-            let method = ExplicitRungeKutta::dop853()
-                .rtol(INTEGRATOR_RTOL)
-                .atol(INTEGRATOR_RTOL)
-                .h_max(600.0)
-                .h0((target - t).min(600.0));
-            let sol = IVP::ode(&rhs, t, target, y)
-                .method(method)
-                .solve()
-                .map_err(|e| FitError::BadSetting {
-                    object: "reference orbit".into(),
-                    quantity: format!("integration to t = {target} s ({e:?})"),
-                    value: target,
-                    expected: "a successful integration".into(),
-                })?;
-            y = *sol.y.last().expect("integrator output");
-            t = target;
+    crate::dynamics::propagate::propagate_stm(models, epoch, x0, times, settings).map_err(|e| {
+        FitError::BadSetting {
+            object: "reference orbit".into(),
+            quantity: format!("the integration of the orbit and its variational equations ({e})"),
+            value: times.last().copied().unwrap_or(0.0),
+            expected: "a successful integration".into(),
         }
-        out.push(unpack(&y));
-    }
-    Ok(out)
+    })
 }
 
 /// Fits the reference orbit of `models` to the arc.
@@ -197,7 +143,7 @@ pub fn fit_reference_orbit(
     let mut previous_rms = f64::INFINITY;
     for it in 0..settings.max_iterations {
         iterations = it + 1;
-        states = propagate_stm(models, epoch0, &x0, &rel)?;
+        states = propagate_stm(models, epoch0, &x0, &rel, &settings.integrator)?;
         let mut n = Matrix6::zeros();
         let mut b = Vector6::zeros();
         let mut sse = 0.0;
@@ -240,7 +186,7 @@ pub fn fit_reference_orbit(
         if last_correction < settings.tolerance_km.max(floor_km)
             || (settled && last_correction < 1e-2 * sigma_pos)
         {
-            states = propagate_stm(models, epoch0, &x0, &rel)?;
+            states = propagate_stm(models, epoch0, &x0, &rel, &settings.integrator)?;
             converged = true;
             break;
         }
@@ -268,12 +214,8 @@ pub fn fit_reference_orbit(
     let mut v = Vec::with_capacity(t.len());
     let mut a = Vec::with_capacity(t.len());
     let mut j = Vec::with_capacity(t.len());
-    let rhs = StmRhs {
-        models,
-        epoch: epoch0,
-    };
     for (k, (x, _)) in states.iter().enumerate() {
-        let ctx = rhs.context(rel[k], x.as_slice());
+        let ctx = StateContext::from_state(epoch0, rel[k], x.as_slice(), VARIATIONAL_MASS_KG);
         r.push(ctx.r);
         v.push(ctx.v);
         a.push(models.acceleration(&ctx));

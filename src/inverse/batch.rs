@@ -14,14 +14,15 @@
 //! positions, with the normal matrix column-scaled before its Cholesky factorisation; the
 //! covariance is the inverse normal matrix times the a-posteriori variance of unit weight.
 
-use differential_equations::ode::ODE;
-use differential_equations::prelude::*;
 use hifitime::Epoch;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
 use serde::Serialize;
 
 use crate::dynamics::local::{LocalFrame, rtn};
 use crate::dynamics::nongrav::{Drag, Shadow, Srp};
+use crate::dynamics::propagate::{
+    Integrator, IntegratorSettings, VARIATIONAL_MASS_KG, Variational, VariationalEquations,
+};
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
 use crate::ephemeris::Ephemeris;
 
@@ -186,6 +187,10 @@ pub struct BatchSettings {
     /// Return the last iterate (with `converged` false) instead of an error when the
     /// iterations run out. Default false.
     pub accept_unconverged: bool,
+    /// The integrator of the orbits and their sensitivities. Default: rtol = atol =
+    /// [`crate::fit::INTEGRATOR_RTOL`] (1e-12), largest step 300 s, each interval's first
+    /// step at most 60 s (the propagator's defaults otherwise).
+    pub integrator: IntegratorSettings,
 }
 
 impl Default for BatchSettings {
@@ -197,6 +202,13 @@ impl Default for BatchSettings {
             fit_edges: true,
             min_burn_s: 1.0,
             accept_unconverged: false,
+            integrator: IntegratorSettings {
+                rtol: crate::fit::INTEGRATOR_RTOL,
+                atol: crate::fit::INTEGRATOR_RTOL,
+                initial_step_s: Some(60.0),
+                max_step_s: 300.0,
+                ..IntegratorSettings::default()
+            },
         }
     }
 }
@@ -288,10 +300,6 @@ struct Rhs<'a> {
 }
 
 impl Rhs<'_> {
-    fn context(&self, t: f64, y: &[f64]) -> StateContext {
-        StateContext::from_state(self.epoch, t, y, 1000.0)
-    }
-
     /// Known, hidden acceleration and the basis columns of the linear parameters.
     fn evaluate(&self, ctx: &StateContext) -> (Vector3<f64>, Vector3<f64>, Vec<Vector3<f64>>) {
         let known = self.known.acceleration(ctx);
@@ -337,33 +345,28 @@ impl Rhs<'_> {
     }
 }
 
-impl ODE<f64, Vec<f64>> for Rhs<'_> {
-    fn diff(&self, t: f64, y: &Vec<f64>, d: &mut Vec<f64>) {
-        let ctx = self.context(t, y);
-        let (known, hidden, basis) = self.evaluate(&ctx);
-        let a = known + hidden;
-        let (gr, gv) = self.gradient(&ctx);
-        d[..3].copy_from_slice(&y[3..6]);
-        d[3] = a.x;
-        d[4] = a.y;
-        d[5] = a.z;
-        // Y = [Phi | S], 6 x (6 + lin), row-major from y[6].
-        let cols = 6 + self.lin;
-        for c in 0..cols {
-            let at = |i: usize| y[6 + i * cols + c];
-            let (pr, pv) = (
-                Vector3::new(at(0), at(1), at(2)),
-                Vector3::new(at(3), at(4), at(5)),
-            );
-            let mut acc = gr * pr + gv * pv;
-            if c >= 6 {
-                acc += basis[c - 6];
-            }
-            for i in 0..3 {
-                d[6 + i * cols + c] = pv[i];
-                d[6 + (i + 3) * cols + c] = acc[i];
-            }
-        }
+/// The batch's variational equations: the known and hidden accelerations, the gradient of
+/// [`Rhs::gradient`] and the basis columns of the linear parameters (3 per burn, then the
+/// empirical ones), integrated by the one propagator.
+impl Variational for Rhs<'_> {
+    fn parameters(&self) -> usize {
+        self.lin
+    }
+
+    fn context(&self, t_s: f64, x: &[f64]) -> StateContext {
+        StateContext::from_state(self.epoch, t_s, x, VARIATIONAL_MASS_KG)
+    }
+
+    fn evaluate(
+        &self,
+        ctx: &StateContext,
+        basis: &mut Vec<Vector3<f64>>,
+    ) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
+        // The inherent `Rhs::evaluate` (known, hidden, basis), not this trait method.
+        let (known, hidden, columns) = Rhs::evaluate(self, ctx);
+        basis.extend(columns);
+        let (gr, gv) = self.gradient(ctx);
+        (known + hidden, gr, gv)
     }
 }
 
@@ -378,28 +381,19 @@ struct Propagation {
 
 fn integrate(
     rhs: &Rhs<'_>,
+    integrator: &mut Integrator,
     t0: f64,
     t1: f64,
     y: Vec<f64>,
     object: &str,
 ) -> Result<Vec<f64>, InverseError> {
-    if t1 <= t0 {
-        return Ok(y);
-    }
-    let method = ExplicitRungeKutta::dop853()
-        .rtol(crate::fit::INTEGRATOR_RTOL)
-        .atol(crate::fit::INTEGRATOR_RTOL)
-        .h_max(300.0)
-        .h0((t1 - t0).min(60.0));
-    let sol = IVP::ode(rhs, t0, t1, y)
-        .method(method)
-        .solve()
+    integrator
+        .advance(&VariationalEquations(rhs), t0, t1, y)
         .map_err(|e| InverseError::Integration {
             object: object.to_string(),
             t_s: t1,
-            reason: format!("{e:?}"),
-        })?;
-    Ok(sol.y.last().expect("integrator output").clone())
+            reason: e.to_string(),
+        })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -411,7 +405,13 @@ fn propagate(
     burns: &[Burn],
     empirical: &[(Empirical, Vec<f64>)],
     object: &str,
+    settings: &IntegratorSettings,
 ) -> Result<Propagation, InverseError> {
+    let mut integrator = Integrator::new(settings).map_err(|e| InverseError::Integration {
+        object: object.to_string(),
+        t_s: 0.0,
+        reason: e.to_string(),
+    })?;
     let lin = 3 * burns.len() + empirical.iter().map(|(m, _)| m.count()).sum::<usize>();
     let cols = 6 + lin;
     let mut y = vec![0.0; 6 + 6 * cols];
@@ -461,7 +461,7 @@ fn propagate(
         while e < edges.len() && edges[e].0 <= target {
             let (te, b, k) = edges[e];
             set_active(&mut rhs, t, te);
-            y = integrate(&rhs, t, te, y, object)?;
+            y = integrate(&rhs, &mut integrator, t, te, y, object)?;
             t = te;
             let (x, m) = unpack(&y);
             let phi = Matrix6::from_fn(|i, j| m[(i, j)]);
@@ -478,7 +478,7 @@ fn propagate(
             e += 1;
         }
         set_active(&mut rhs, t, target);
-        y = integrate(&rhs, t, target, y, object)?;
+        y = integrate(&rhs, &mut integrator, t, target, y, object)?;
         t = target;
         out.samples.push(unpack(&y));
     }
@@ -590,7 +590,16 @@ pub fn fit(
     let mut accepted_sse: Option<f64> = None;
     let (cov_unit, sse, props) = loop {
         let evaluated = assemble(
-            e, known, segments, &seg_x0, &seg_burns, &emp, &layouts, n, emp_at,
+            e,
+            known,
+            segments,
+            &seg_x0,
+            &seg_burns,
+            &emp,
+            &layouts,
+            n,
+            emp_at,
+            &settings.integrator,
         );
         let worse = match (&evaluated, &accepted) {
             (Err(_), Some(_)) => true,
@@ -898,6 +907,7 @@ fn assemble(
     layouts: &[Layout],
     n: usize,
     emp_at: usize,
+    integrator: &IntegratorSettings,
 ) -> Result<Assembled, InverseError> {
     let object = e.object.as_str();
     let mut normal = DMatrix::<f64>::zeros(n, n);
@@ -916,7 +926,9 @@ fn assemble(
                 ..*b
             })
             .collect();
-        let p = propagate(known, epoch, &seg_x0[s], &times, &rel_burns, emp, object)?;
+        let p = propagate(
+            known, epoch, &seg_x0[s], &times, &rel_burns, emp, object, integrator,
+        )?;
         let lay = &layouts[s];
         // Global column indices of this segment's Y = [Phi | S] columns, then edges.
         let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();

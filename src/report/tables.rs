@@ -61,9 +61,11 @@ fn header_comments<W: Write>(
 }
 
 /// Writes the fit table of one or more arcs.
+/// `integrator` is the reference orbits' (none for generic fits).
 pub fn write_fit<W: Write>(
     out: &mut W,
     arcs: &[SmoothTrajectory],
+    integrator: Option<&crate::dynamics::IntegratorSettings>,
     path: &Path,
 ) -> Result<(), OutputError> {
     let io = io_err(path);
@@ -77,6 +79,9 @@ pub fn write_fit<W: Write>(
             &f.frame.name,
             f.origin,
         )?;
+    }
+    if let Some(i) = integrator {
+        writeln!(w, "# comment reference-orbit integrator {i}").map_err(&io)?;
     }
     for (k, f) in arcs.iter().enumerate() {
         writeln!(
