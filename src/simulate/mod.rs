@@ -38,7 +38,7 @@
 //! `validate` (the domain of every number), [`driver`] (the event-locating integration
 //! driver), this module (the plain simulation: [`run`], noise, [`observed`]) and [`write`]
 //! (the tables). Forward control, which flies a scenario's constraints on this driver, is the
-//! next stage, [`crate::control`].
+//! next stage, `control`.
 
 use std::path::Path;
 

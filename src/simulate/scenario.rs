@@ -104,7 +104,7 @@ pub struct Scenario {
     #[serde(default)]
     pub hidden: Vec<Hidden>,
     /// The `[[constraint]]` tables of a `kappa control` scenario, kept as TOML: the control
-    /// stage ([`crate::control`]) reads them from the scenario text with located errors;
+    /// stage (`control`) reads them from the scenario text with located errors;
     /// `simulate` ignores none of them silently: it refuses a scenario that has any.
     #[serde(default)]
     pub constraint: Vec<toml::Value>,
@@ -198,8 +198,7 @@ impl Scenario {
     }
 
     /// Parses and validates scenario text (`path` for messages) and builds its dynamics.
-    /// The `[[constraint]]` and `[[phase]]` tables are kept as TOML (see
-    /// [`crate::control`]).
+    /// The `[[constraint]]` and `[[phase]]` tables are kept as TOML for the control stage.
     pub fn parse(path: &Path, text: &str) -> Result<Prepared, SimulateError> {
         let src = crate::input::TomlSource {
             path,
