@@ -40,19 +40,27 @@
 //!
 //! ## Pipeline and modules
 //!
-//! | stage | module | produces |
-//! |---|---|---|
-//! | ingest | [`ephemeris`] | [`ephemeris::Ephemeris`] |
-//! | Earth orientation | [`frames`] | ITRS <-> GCRS rotation, [`ephemeris::Ephemeris::to_inertial`] |
-//! | force models | [`dynamics`] | accelerations, partials, local frames, the propagator |
-//! | simulation | [`simulate`] | ephemerides with truth |
-//! | smoothing fit | [`fit`] | r, v, a, jerk with sigmas |
-//! | curvature | [`curvature`] | kappa, tau, rho, Frenet frame, alpha |
-//! | fundamental equation | [`fundamental`] | constraint rows and forces, GTE |
-//! | forward control | [`control`] | controlled runs: trajectory, control history, drift |
-//! | inverse problem | [`inverse`] | hidden acceleration, manoeuvres, attribution |
-//! | feasibility | [`feasibility`] | verdicts with intervals and margins |
-//! | outputs | [`report`] | atomic writes, provenance |
+//! In the order of the pipeline; each stage imports only the stages above it
+//! (`ARCHITECTURE.md`, checked by `tests/architecture.rs`).
+//!
+//! | rank | stage | module | produces |
+//! |---|---|---|---|
+//! | 0 | leaves | [`input`], [`numeric`], [`output`], [`time`] | located input errors; Tolerance, SVD, banded solvers, B-splines; atomic outputs; epochs and scales |
+//! | 1 | ingest | [`ephemeris`] | [`ephemeris::Ephemeris`] from CSV, OEM, SP3; the writers |
+//! | 2 | Earth orientation | [`frames`] | ITRS <-> GCRS rotation, [`ephemeris::Ephemeris::to_inertial`] |
+//! | 3 | loading | [`load`] | the objects and arcs of an input, inertial |
+//! | 4 | force models | [`dynamics`] | accelerations, partials, local frames, the one propagator |
+//! | 5 | smoothing fit | [`fit`] | [`fit::SmoothTrajectory`]: r, v, a, jerk with sigmas |
+//! | 6 | curvature | [`curvature`] | kappa, tau, rho, Frenet frame, alpha |
+//! | 7 | templates | [`template`] | curve families and profiles fitted to a history |
+//! | 8 | fundamental equation | [`fundamental`] | constraint rows and forces, GTE |
+//! | 9 | simulation | [`simulate`] | ephemerides with truth |
+//! | 10 | forward control | [`control`] | controlled runs: trajectory, control history, drift |
+//! | 11 | inverse problem | [`inverse`] | hidden acceleration, manoeuvres, attribution |
+//! | 12 | feasibility | [`feasibility`] | verdicts with intervals and margins |
+//! | 13 | outputs | [`report`] | provenance, tables, report.json, plots |
+//! | 14 | errors | [`error`] | the aggregate of every stage's error (for the command layer) |
+//! | 15 | commands | [`commands`] | the library side of each subcommand |
 //!
 //! Units: km, s, kg everywhere inside; frames and time scales are explicit
 //! ([`ephemeris::Frame`], [`hifitime::Epoch`]).
@@ -83,26 +91,37 @@ pub mod numeric;
 pub mod output;
 pub mod time;
 
-// Stages, each importing only stages above it (ARCHITECTURE.md).
+// Stages in pipeline order, each importing only those above it (ARCHITECTURE.md).
 pub mod ephemeris;
+
 pub mod frames;
+
 pub mod load;
 
-pub mod curvature;
 pub mod dynamics;
-pub mod feasibility;
+
 pub mod fit;
+
+pub mod curvature;
+
+pub mod template;
+
 pub mod fundamental;
+
+pub mod simulate;
+
+pub mod control;
+
 pub mod inverse;
+
+pub mod feasibility;
+
 pub mod report;
+
+// The aggregate of every stage's error: imported by no stage, only by the command layer.
+pub mod error;
 
 // The library side of the command line: settings in, outputs written, summaries out.
 pub mod commands;
-pub mod control;
-pub mod simulate;
-pub mod template;
-
-// The aggregate of every stage's error: imported by no stage.
-pub mod error;
 
 pub use error::{Error, Result};
