@@ -19,11 +19,11 @@
 //! - [`run`](mod@run): the controlled run and what it left (drift, phases as run, notes);
 //! - [`write`]: the control history table.
 
-pub mod law;
-pub mod phases;
-pub mod run;
-pub mod scenario;
-pub mod write;
+pub(crate) mod law;
+pub(crate) mod phases;
+pub(crate) mod run;
+pub(crate) mod scenario;
+pub(crate) mod write;
 
 pub use law::ConstraintControl;
 pub use phases::{PHASING_TOL_S, PhaseRun};

@@ -51,10 +51,10 @@ use crate::dynamics::propagate::IntegrationError;
 use crate::ephemeris::{Ephemeris, Format, Frame, Source};
 use crate::input::{InputError, InputErrorKind};
 
-pub mod driver;
-pub mod scenario;
+pub(crate) mod driver;
+pub(crate) mod scenario;
 mod validate;
-pub mod write;
+pub(crate) mod write;
 
 pub use driver::{State7, State9, Trajectory, integrate, integrate_from};
 pub use scenario::{
