@@ -134,6 +134,55 @@ impl Frame {
     }
 }
 
+/// The centre of an ephemeris' frame, by name: trimmed and upper case, as the readers keep
+/// it (EARTH, MARS BARYCENTER, ...; [`frame_names::CENTERS`] lists those kappa understands).
+/// [`Ephemeris::center`] holds the name as text; this type is how the ephemeris stage asks
+/// about it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Center(String);
+
+impl Center {
+    /// The name of the Earth's centre.
+    pub const EARTH: &'static str = "EARTH";
+
+    /// A centre by name (any case, surrounding blanks ignored).
+    pub fn new(name: &str) -> Center {
+        Center(name.trim().to_ascii_uppercase())
+    }
+
+    /// The Earth's centre: what a file that names no centre is about.
+    pub fn earth() -> Center {
+        Center(Center::EARTH.to_string())
+    }
+
+    /// Whether `name` (as [`Ephemeris::center`] holds it) is the Earth's centre.
+    pub fn is_earth_name(name: &str) -> bool {
+        name == Center::EARTH
+    }
+
+    /// Whether this is the Earth's centre.
+    pub fn is_earth(&self) -> bool {
+        Center::is_earth_name(&self.0)
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for Center {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl From<Center> for String {
+    fn from(c: Center) -> String {
+        c.0
+    }
+}
+
 /// The file formats kappa reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -334,6 +383,11 @@ impl Ephemeris {
     /// The time scale of the epochs.
     pub fn time_scale(&self) -> TimeScale {
         self.origin.time_scale
+    }
+
+    /// Whether the frame's centre is the Earth's ([`Center::is_earth`]).
+    pub fn is_earth_centred(&self) -> bool {
+        Center::is_earth_name(&self.center)
     }
 
     /// Absolute epoch of sample `i`, in the file's scale; a UTC sample inside a leap second
@@ -752,7 +806,7 @@ impl Ephemeris {
 
     /// Checks that positions about the Earth have a plausible size for km.
     pub fn check_plausible(&self) -> Result<(), IngestError> {
-        if self.center != "EARTH"
+        if !self.is_earth_centred()
             || matches!(self.frame.kind, FrameKind::Relative | FrameKind::Rotating)
         {
             return Ok(());

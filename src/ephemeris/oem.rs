@@ -577,6 +577,7 @@ fn text_of<'b>(path: &Path, bytes: &'b [u8]) -> Result<std::borrow::Cow<'b, str>
     Ok(String::from_utf8_lossy(bytes))
 }
 
+/// Where a KVN reader is in the message.
 enum State {
     Header,
     Meta(SegmentMeta),
@@ -588,310 +589,403 @@ const STATE_FIELDS: [&str; 10] = [
     "EPOCH", "X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT", "X_DDOT", "Y_DDOT", "Z_DDOT",
 ];
 
-/// Reads an OEM in KVN form.
+/// Reads an OEM in KVN form: line by line through the header, each segment's metadata,
+/// data and covariance blocks, then the checks of how the message ends.
 pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
     let text = text_of(path, bytes)?;
-    let mut state = State::Header;
-    let mut version_seen = false;
-    let mut header_comments: Vec<String> = Vec::new();
-    let mut segments: Vec<Ephemeris> = Vec::new();
-    let mut warnings = Vec::new();
-    let mut current: Option<Segment> = None;
-    // Covariance in progress: epoch offset, frame, values, start line.
-    let mut cov: Option<(i64, Option<String>, Vec<f64>, usize)> = None;
-    let mut last_line = 0;
-    let ends_with_newline = bytes.last() == Some(&b'\n');
-    let line_count = text.lines().count();
-
-    let finish_cov = |cov: &mut Option<(i64, Option<String>, Vec<f64>, usize)>,
-                      seg: &mut Ephemeris,
-                      line: usize|
-     -> Result<(), InputError> {
-        if let Some((off, frame, values, start)) = cov.take() {
-            if values.len() != 21 {
-                return Err(InputError::new(
-                    InputErrorKind::FieldCount,
-                    path,
-                    line,
-                    None,
-                    format!("{} values", values.len()),
-                    format!("21 lower-triangular covariance values for the block at line {start}"),
-                ));
-            }
-            seg.covariances.push(Covariance {
-                offset_ns: off,
-                frame,
-                matrix: lower_triangular(&values),
-                line: start,
-            });
-        }
-        Ok(())
+    let mut reader = KvnReader {
+        path,
+        state: State::Header,
+        version_seen: false,
+        header_comments: Vec::new(),
+        segments: Vec::new(),
+        warnings: Vec::new(),
+        current: None,
+        covariance: None,
+        line_count: text.lines().count(),
+        ends_with_newline: bytes.last() == Some(&b'\n'),
     };
-
+    let mut last_line = 0;
     for (i, raw) in text.lines().enumerate() {
-        let line_no = i + 1;
-        last_line = line_no;
-        let line = raw.trim();
+        last_line = i + 1;
+        reader.read_line(i + 1, raw.trim())?;
+    }
+    Ok(reader.finish(last_line)?)
+}
+
+/// A covariance block being read.
+struct CovarianceBlock {
+    /// Its EPOCH, ns from START_TIME.
+    offset_ns: i64,
+    /// COV_REF_FRAME, when given.
+    frame: Option<String>,
+    /// The lower-triangular values so far.
+    values: Vec<f64>,
+    /// The line of its EPOCH.
+    line: usize,
+}
+
+/// An OEM KVN message as it is read.
+struct KvnReader<'p> {
+    path: &'p Path,
+    state: State,
+    version_seen: bool,
+    header_comments: Vec<String>,
+    /// The segments read so far.
+    segments: Vec<Ephemeris>,
+    warnings: Vec<String>,
+    /// The segment being read.
+    current: Option<Segment>,
+    covariance: Option<CovarianceBlock>,
+    /// The number of lines, and whether the last ends with a line break (a state line cut
+    /// short at the end of the message is then a truncation).
+    line_count: usize,
+    ends_with_newline: bool,
+}
+
+impl KvnReader<'_> {
+    fn error(
+        &self,
+        kind: InputErrorKind,
+        line_no: usize,
+        line: &str,
+        expected: &str,
+    ) -> InputError {
+        InputError::new(kind, self.path, line_no, None, line, expected)
+    }
+
+    /// One line (trimmed): a COMMENT goes to where the reader is; any other line to the
+    /// reader of its block.
+    fn read_line(&mut self, line_no: usize, line: &str) -> Result<(), InputError> {
         if line.is_empty() {
-            continue;
+            return Ok(());
         }
         let (keyword, value) = match line.split_once('=') {
             Some((k, v)) => (k.trim(), Some(v.trim())),
             None => (line.split_whitespace().next().unwrap_or(""), None),
         };
         if line.split_whitespace().next() == Some("COMMENT") {
-            let c = line["COMMENT".len()..].trim().to_string();
-            match (&mut state, &mut current) {
-                (State::Header, _) => header_comments.push(c),
-                (State::Meta(m), _) => m.comments.push(c),
-                (_, Some(seg)) => seg.eph.comments.push(c),
-                _ => {}
-            }
-            continue;
+            self.comment(line["COMMENT".len()..].trim().to_string());
+            return Ok(());
         }
-        match &mut state {
-            State::Header => {
-                if !version_seen {
-                    if keyword != "CCSDS_OEM_VERS" {
-                        return Err(InputError::new(
-                            InputErrorKind::MissingColumn,
-                            path,
-                            line_no,
-                            None,
-                            line,
-                            "CCSDS_OEM_VERS = <version> as the first keyword",
-                        )
-                        .into());
-                    }
-                    let v = value.unwrap_or("");
-                    if !VERSIONS.contains(&v) {
-                        return Err(InputError::new(
-                            InputErrorKind::Unsupported,
-                            path,
-                            line_no,
-                            Some(keyword_column("CCSDS_OEM_VERS")),
-                            v,
-                            format!("an OEM version kappa reads ({})", VERSIONS.join(", ")),
-                        )
-                        .into());
-                    }
-                    version_seen = true;
-                    continue;
-                }
-                if keyword == "META_START" {
-                    state = State::Meta(SegmentMeta {
-                        line: line_no,
-                        ..Default::default()
-                    });
-                    continue;
-                }
-                if value.is_none() {
-                    return Err(InputError::new(
-                        InputErrorKind::Malformed,
-                        path,
-                        line_no,
-                        None,
-                        line,
-                        "a header line KEYWORD = value, or META_START",
-                    )
-                    .into());
-                }
-                if !HEADER_KEYWORDS.contains(&keyword) {
-                    return Err(InputError::new(
-                        InputErrorKind::UnknownColumn,
-                        path,
-                        line_no,
-                        Some(keyword_column(keyword)),
-                        keyword,
-                        format!(
-                            "an OEM header keyword: COMMENT, {}, or META_START",
-                            HEADER_KEYWORDS.join(", ")
-                        ),
-                    )
-                    .into());
-                }
-            }
-            State::Meta(m) => {
-                if keyword == "META_STOP" {
-                    let mut seg =
-                        start_segment(path, m, Format::OemKvn, segments.len(), &keyword_column)?;
-                    let mut comments = header_comments.clone();
-                    comments.append(&mut seg.eph.comments);
-                    seg.eph.comments = comments;
-                    current = Some(seg);
-                    state = State::Data;
-                    continue;
-                }
-                let Some(v) = value else {
-                    return Err(InputError::new(
-                        InputErrorKind::Malformed,
-                        path,
-                        line_no,
-                        None,
-                        line,
-                        "a metadata line KEYWORD = value, or META_STOP",
-                    )
-                    .into());
-                };
-                m.push(path, keyword, v, line_no, keyword_column(keyword))?;
-            }
-            State::Data => {
-                if keyword == "META_START" {
-                    let seg = current.take().expect("segment open");
-                    segments.push(seg.finish(&mut warnings)?);
-                    state = State::Meta(SegmentMeta {
-                        line: line_no,
-                        ..Default::default()
-                    });
-                    continue;
-                }
-                if keyword == "COVARIANCE_START" {
-                    state = State::Covariance;
-                    continue;
-                }
-                let seg = current.as_mut().expect("segment open");
-                let fields: Vec<&str> = line.split_whitespace().collect();
-                let n = fields.len();
-                if n != 7 && n != 10 {
-                    let truncated = line_no == line_count && !ends_with_newline;
-                    return Err(InputError::new(
-                        if truncated { InputErrorKind::Truncated } else { InputErrorKind::FieldCount },
-                        path,
-                        line_no,
-                        None,
-                        line,
-                        format!("an epoch and 6 state values (or 9 with accelerations), found {n} fields"),
-                    )
-                    .into());
-                }
-                let off = seg.offset(path, fields[0], line_no, keyword_column("EPOCH"))?;
-                let mut v = [0.0; 9];
-                for k in 1..n {
-                    v[k - 1] = parse_number(
-                        path,
-                        fields[k],
-                        line_no,
-                        Column::Field {
-                            number: k + 1,
-                            name: STATE_FIELDS[k].into(),
-                        },
-                    )?;
-                }
-                seg.push_state(
-                    path,
-                    fields[0],
+        let state = std::mem::replace(&mut self.state, State::Header);
+        self.state = match state {
+            State::Header => self.header_line(line_no, line, keyword, value)?,
+            State::Meta(m) => self.meta_line(m, line_no, line, keyword, value)?,
+            State::Data => self.data_line(line_no, line, keyword)?,
+            State::Covariance => self.covariance_line(line_no, line, keyword, value)?,
+        };
+        Ok(())
+    }
+
+    /// A COMMENT: the header's, the metadata block's, or the segment's data's.
+    fn comment(&mut self, c: String) {
+        match (&mut self.state, &mut self.current) {
+            (State::Header, _) => self.header_comments.push(c),
+            (State::Meta(m), _) => m.comments.push(c),
+            (_, Some(seg)) => seg.eph.comments.push(c),
+            _ => {}
+        }
+    }
+
+    /// A header line: CCSDS_OEM_VERS first, then header keywords, until META_START.
+    fn header_line(
+        &mut self,
+        line_no: usize,
+        line: &str,
+        keyword: &str,
+        value: Option<&str>,
+    ) -> Result<State, InputError> {
+        if !self.version_seen {
+            if keyword != "CCSDS_OEM_VERS" {
+                return Err(self.error(
+                    InputErrorKind::MissingColumn,
                     line_no,
-                    keyword_column("EPOCH"),
-                    off,
-                    [
-                        Vector3::new(v[0], v[1], v[2]),
-                        Vector3::new(v[3], v[4], v[5]),
-                    ],
-                    (n == 10).then(|| Vector3::new(v[6], v[7], v[8])),
-                )?;
+                    line,
+                    "CCSDS_OEM_VERS = <version> as the first keyword",
+                ));
             }
-            State::Covariance => {
-                let seg = current.as_mut().expect("segment open");
-                if keyword == "COVARIANCE_STOP" {
-                    finish_cov(&mut cov, &mut seg.eph, line_no)?;
-                    state = State::Data;
-                    continue;
-                }
-                if keyword == "EPOCH" {
-                    finish_cov(&mut cov, &mut seg.eph, line_no)?;
-                    let off =
-                        seg.offset(path, value.unwrap_or(""), line_no, keyword_column("EPOCH"))?;
-                    cov = Some((off, None, Vec::with_capacity(21), line_no));
-                    continue;
-                }
-                if keyword == "COV_REF_FRAME" {
-                    if let Some(c) = cov.as_mut() {
-                        c.1 = value.map(str::to_string);
-                    }
-                    continue;
-                }
-                let Some(c) = cov.as_mut() else {
-                    return Err(InputError::new(
-                        InputErrorKind::Malformed,
-                        path,
-                        line_no,
-                        None,
-                        line,
-                        "EPOCH = <epoch> to start a covariance matrix",
-                    )
-                    .into());
-                };
-                for (k, f) in line.split_whitespace().enumerate() {
-                    let x = parse_number(
-                        path,
-                        f,
-                        line_no,
-                        Column::Field {
-                            number: k + 1,
-                            name: "covariance".into(),
-                        },
-                    )?;
-                    c.2.push(x);
-                }
-                if c.2.len() > 21 {
-                    return Err(InputError::new(
-                        InputErrorKind::FieldCount,
-                        path,
-                        line_no,
-                        None,
-                        line,
-                        "21 lower-triangular covariance values per matrix",
-                    )
-                    .into());
-                }
+            let v = value.unwrap_or("");
+            if !VERSIONS.contains(&v) {
+                return Err(InputError::new(
+                    InputErrorKind::Unsupported,
+                    self.path,
+                    line_no,
+                    Some(keyword_column("CCSDS_OEM_VERS")),
+                    v,
+                    format!("an OEM version kappa reads ({})", VERSIONS.join(", ")),
+                ));
             }
+            self.version_seen = true;
+            return Ok(State::Header);
         }
-    }
-    match state {
-        State::Meta(_) => {
+        if keyword == "META_START" {
+            return Ok(meta_start(line_no));
+        }
+        if value.is_none() {
+            return Err(self.error(
+                InputErrorKind::Malformed,
+                line_no,
+                line,
+                "a header line KEYWORD = value, or META_START",
+            ));
+        }
+        if !HEADER_KEYWORDS.contains(&keyword) {
             return Err(InputError::new(
-                InputErrorKind::Truncated,
+                InputErrorKind::UnknownColumn,
+                self.path,
+                line_no,
+                Some(keyword_column(keyword)),
+                keyword,
+                format!(
+                    "an OEM header keyword: COMMENT, {}, or META_START",
+                    HEADER_KEYWORDS.join(", ")
+                ),
+            ));
+        }
+        Ok(State::Header)
+    }
+
+    /// A metadata line, until META_STOP starts the segment ([`start_segment`]).
+    fn meta_line(
+        &mut self,
+        mut m: SegmentMeta,
+        line_no: usize,
+        line: &str,
+        keyword: &str,
+        value: Option<&str>,
+    ) -> Result<State, InputError> {
+        if keyword == "META_STOP" {
+            let mut seg = start_segment(
+                self.path,
+                &m,
+                Format::OemKvn,
+                self.segments.len(),
+                &keyword_column,
+            )?;
+            let mut comments = self.header_comments.clone();
+            comments.append(&mut seg.eph.comments);
+            seg.eph.comments = comments;
+            self.current = Some(seg);
+            return Ok(State::Data);
+        }
+        let Some(v) = value else {
+            return Err(self.error(
+                InputErrorKind::Malformed,
+                line_no,
+                line,
+                "a metadata line KEYWORD = value, or META_STOP",
+            ));
+        };
+        m.push(self.path, keyword, v, line_no, keyword_column(keyword))?;
+        Ok(State::Meta(m))
+    }
+
+    /// A data line: a state vector, COVARIANCE_START, or META_START (the next segment).
+    fn data_line(
+        &mut self,
+        line_no: usize,
+        line: &str,
+        keyword: &str,
+    ) -> Result<State, InputError> {
+        if keyword == "META_START" {
+            let seg = self.current.take().expect("segment open");
+            self.segments.push(seg.finish(&mut self.warnings)?);
+            return Ok(meta_start(line_no));
+        }
+        if keyword == "COVARIANCE_START" {
+            return Ok(State::Covariance);
+        }
+        self.state_vector(line_no, line)?;
+        Ok(State::Data)
+    }
+
+    /// A state vector: an epoch and 6 values, or 9 with accelerations.
+    fn state_vector(&mut self, line_no: usize, line: &str) -> Result<(), InputError> {
+        let path = self.path;
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        let n = fields.len();
+        if n != 7 && n != 10 {
+            let truncated = line_no == self.line_count && !self.ends_with_newline;
+            return Err(self.error(
+                if truncated {
+                    InputErrorKind::Truncated
+                } else {
+                    InputErrorKind::FieldCount
+                },
+                line_no,
+                line,
+                &format!("an epoch and 6 state values (or 9 with accelerations), found {n} fields"),
+            ));
+        }
+        let seg = self.current.as_mut().expect("segment open");
+        let off = seg.offset(path, fields[0], line_no, keyword_column("EPOCH"))?;
+        let mut v = [0.0; 9];
+        for k in 1..n {
+            v[k - 1] = parse_number(
                 path,
+                fields[k],
+                line_no,
+                Column::Field {
+                    number: k + 1,
+                    name: STATE_FIELDS[k].into(),
+                },
+            )?;
+        }
+        seg.push_state(
+            path,
+            fields[0],
+            line_no,
+            keyword_column("EPOCH"),
+            off,
+            [
+                Vector3::new(v[0], v[1], v[2]),
+                Vector3::new(v[3], v[4], v[5]),
+            ],
+            (n == 10).then(|| Vector3::new(v[6], v[7], v[8])),
+        )
+    }
+
+    /// A line of a covariance block: EPOCH (a new matrix), COV_REF_FRAME, values, or
+    /// COVARIANCE_STOP.
+    fn covariance_line(
+        &mut self,
+        line_no: usize,
+        line: &str,
+        keyword: &str,
+        value: Option<&str>,
+    ) -> Result<State, InputError> {
+        if keyword == "COVARIANCE_STOP" {
+            self.finish_covariance(line_no)?;
+            return Ok(State::Data);
+        }
+        if keyword == "EPOCH" {
+            self.finish_covariance(line_no)?;
+            let seg = self.current.as_mut().expect("segment open");
+            let off = seg.offset(
+                self.path,
+                value.unwrap_or(""),
+                line_no,
+                keyword_column("EPOCH"),
+            )?;
+            self.covariance = Some(CovarianceBlock {
+                offset_ns: off,
+                frame: None,
+                values: Vec::with_capacity(21),
+                line: line_no,
+            });
+            return Ok(State::Covariance);
+        }
+        if keyword == "COV_REF_FRAME" {
+            if let Some(c) = self.covariance.as_mut() {
+                c.frame = value.map(str::to_string);
+            }
+            return Ok(State::Covariance);
+        }
+        let path = self.path;
+        let Some(c) = self.covariance.as_mut() else {
+            return Err(self.error(
+                InputErrorKind::Malformed,
+                line_no,
+                line,
+                "EPOCH = <epoch> to start a covariance matrix",
+            ));
+        };
+        for (k, f) in line.split_whitespace().enumerate() {
+            let x = parse_number(
+                path,
+                f,
+                line_no,
+                Column::Field {
+                    number: k + 1,
+                    name: "covariance".into(),
+                },
+            )?;
+            c.values.push(x);
+        }
+        if c.values.len() > 21 {
+            return Err(self.error(
+                InputErrorKind::FieldCount,
+                line_no,
+                line,
+                "21 lower-triangular covariance values per matrix",
+            ));
+        }
+        Ok(State::Covariance)
+    }
+
+    /// Ends the covariance matrix being read, if any (at line `line`): 21 values, kept with
+    /// the segment.
+    fn finish_covariance(&mut self, line: usize) -> Result<(), InputError> {
+        let Some(c) = self.covariance.take() else {
+            return Ok(());
+        };
+        if c.values.len() != 21 {
+            return Err(InputError::new(
+                InputErrorKind::FieldCount,
+                self.path,
+                line,
+                None,
+                format!("{} values", c.values.len()),
+                format!(
+                    "21 lower-triangular covariance values for the block at line {}",
+                    c.line
+                ),
+            ));
+        }
+        let seg = self.current.as_mut().expect("segment open");
+        seg.eph.covariances.push(Covariance {
+            offset_ns: c.offset_ns,
+            frame: c.frame,
+            matrix: lower_triangular(&c.values),
+            line: c.line,
+        });
+        Ok(())
+    }
+
+    /// The end of the message (`last_line` its last line): no block left open, at least one
+    /// segment; the last segment finished.
+    fn finish(mut self, last_line: usize) -> Result<Loaded, InputError> {
+        let open = |expected: &str| {
+            InputError::new(
+                InputErrorKind::Truncated,
+                self.path,
                 last_line,
                 None,
                 "",
-                "META_STOP to close the metadata block",
+                expected,
             )
             .with_hint("the file may have been cut short")
-            .into());
+        };
+        match self.state {
+            State::Meta(_) => return Err(open("META_STOP to close the metadata block")),
+            State::Covariance => return Err(open("COVARIANCE_STOP to close the covariance block")),
+            State::Header => {
+                return Err(self.error(
+                    InputErrorKind::Empty,
+                    last_line,
+                    "",
+                    "at least one META_START ... META_STOP segment with data",
+                ));
+            }
+            State::Data => {}
         }
-        State::Covariance => {
-            return Err(InputError::new(
-                InputErrorKind::Truncated,
-                path,
-                last_line,
-                None,
-                "",
-                "COVARIANCE_STOP to close the covariance block",
-            )
-            .with_hint("the file may have been cut short")
-            .into());
+        if let Some(seg) = self.current.take() {
+            self.segments.push(seg.finish(&mut self.warnings)?);
         }
-        State::Header => {
-            return Err(InputError::new(
-                InputErrorKind::Empty,
-                path,
-                last_line,
-                None,
-                "",
-                "at least one META_START ... META_STOP segment with data",
-            )
-            .into());
-        }
-        State::Data => {}
+        Ok(Loaded {
+            format: Format::OemKvn,
+            ephemerides: self.segments,
+            warnings: self.warnings,
+        })
     }
-    if let Some(seg) = current.take() {
-        segments.push(seg.finish(&mut warnings)?);
-    }
-    Ok(Loaded {
-        format: Format::OemKvn,
-        ephemerides: segments,
-        warnings,
+}
+
+/// The state at META_START (line `line_no`): an empty metadata block.
+fn meta_start(line_no: usize) -> State {
+    State::Meta(SegmentMeta {
+        line: line_no,
+        ..Default::default()
     })
 }
 

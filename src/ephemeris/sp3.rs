@@ -33,7 +33,8 @@ use nalgebra::Vector3;
 use super::oem::{describe_lines, plural};
 use super::time::{self, CalendarTime};
 use super::{
-    Ephemeris, Format, FrameKind, Loaded, ReadOptions, Source, VelocityUnits, detect, frame_names,
+    Center, Ephemeris, Format, Frame, FrameKind, Loaded, ReadOptions, Source, VelocityUnits,
+    detect, frame_names,
 };
 use crate::ephemeris::IngestError;
 use crate::input::{Column, InputError, InputErrorKind};
@@ -235,7 +236,8 @@ fn parse_xyz(path: &Path, line: &str, line_no: usize, what: &str) -> Result<[f64
     Ok(out)
 }
 
-/// Reads an SP3 file.
+/// Reads an SP3 file: the header's first two lines, then every line in turn, then the
+/// checks of the whole file against its header, then one ephemeris per satellite.
 pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, IngestError> {
     let bytes = detect::strip_bom(bytes);
     detect::check_line_lengths(path, bytes, MAX_LINE_BYTES, "SP3 lines are 80 columns")?;
@@ -245,63 +247,120 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
     let (_, first) = lines.next().unwrap_or((1, ""));
-    let header_error = |kind, line: usize, column, text: &str, expected: String| {
-        InputError::new(kind, path, line, column, text, expected)
+    let start = read_line_one(path, first)?;
+    let Some((_, second)) = lines.next() else {
+        return Err(InputError::new(
+            InputErrorKind::Truncated,
+            path,
+            1,
+            None,
+            "",
+            "the header's line 2 (`##`) and the rest of the file",
+        )
+        .with_hint("the file may have been cut short")
+        .into());
     };
+    let (interval_ns, interval_text) = read_interval(path, second)?;
+    let mut body = Body::new(path, &start, interval_ns, interval_text);
+    for (line_no, line) in lines {
+        body.read_line(line_no, line)?;
+    }
+    body.check_complete()?;
+    let mut warnings = body.warnings();
+    let ephemerides = body.into_ephemerides(options, &mut warnings)?;
+    Ok(Loaded {
+        format: Format::Sp3,
+        ephemerides,
+        warnings,
+    })
+}
+
+/// What line 1 of the header says.
+struct LineOne<'t> {
+    /// The line, for messages.
+    text: &'t str,
+    version: char,
+    /// `V`: the file has velocity records.
+    has_velocity_flag: bool,
+    /// The start epoch, whether it was rounded to the nanosecond, and whether up.
+    start: CalendarTime,
+    start_rounded: bool,
+    start_up: bool,
+    declared_epochs: usize,
+    frame: Frame,
+}
+
+/// Line 1: `#`, the version, P or V, the start epoch, the number of epochs and the
+/// coordinate system.
+fn read_line_one<'t>(path: &Path, first: &'t str) -> Result<LineOne<'t>, InputError> {
     if !first.starts_with('#') {
-        return Err(header_error(
+        return Err(InputError::new(
             InputErrorKind::Malformed,
+            path,
             1,
             chars(1, 1, "header"),
             first,
-            "an SP3 header line `#cP2024 ...` (`#`, the version letter, P or V, the start epoch)"
-                .into(),
-        )
-        .into());
+            "an SP3 header line `#cP2024 ...` (`#`, the version letter, P or V, the start epoch)",
+        ));
     }
     let version = first[1..].chars().next().unwrap_or(' ');
     if !VERSIONS.contains(&version) {
-        return Err(header_error(
+        return Err(InputError::new(
             InputErrorKind::Unsupported,
+            path,
             1,
             Some(Column::At {
                 column: 2,
                 name: "SP3 version".into(),
             }),
-            &version.to_string(),
-            "an SP3 version kappa reads (a, b, c or d)".into(),
-        )
-        .into());
+            version.to_string(),
+            "an SP3 version kappa reads (a, b, c or d)",
+        ));
     }
     let has_velocity_flag = match first[1..].chars().nth(1) {
         Some('P') => false,
         Some('V') => true,
         other => {
-            return Err(header_error(
+            return Err(InputError::new(
                 InputErrorKind::Malformed,
+                path,
                 1,
                 chars(3, 3, "position/velocity flag"),
-                &other.map(String::from).unwrap_or_default(),
-                "P (positions) or V (positions and velocities)".into(),
-            )
-            .into());
+                other.map(String::from).unwrap_or_default(),
+                "P (positions) or V (positions and velocities)",
+            ));
         }
     };
-    let (start_cal, start_rounded, start_up) =
-        parse_calendar_fields(path, first, 1, "a start epoch")?;
+    let (start, start_rounded, start_up) = parse_calendar_fields(path, first, 1, "a start epoch")?;
     let declared_epochs: usize = field(first, 33, 39)
         .and_then(|s| s.parse().ok())
         .ok_or_else(|| {
-            header_error(
+            InputError::new(
                 InputErrorKind::Malformed,
+                path,
                 1,
                 chars(33, 39, "number of epochs"),
                 field(first, 33, 39).unwrap_or(""),
-                "the number of epochs (I7)".into(),
+                "the number of epochs (I7)",
             )
         })?;
+    Ok(LineOne {
+        text: first,
+        version,
+        has_velocity_flag,
+        start,
+        start_rounded,
+        start_up,
+        declared_epochs,
+        frame: coordinate_system(path, first)?,
+    })
+}
+
+/// The coordinate system of line 1 (columns 47-51): an Earth-fixed or inertial frame kappa
+/// understands.
+fn coordinate_system(path: &Path, first: &str) -> Result<Frame, InputError> {
     let frame_name = field(first, 47, 51).unwrap_or("").to_string();
-    let frame = frame_names::frame(&frame_name)
+    frame_names::frame(&frame_name)
         .ok()
         .filter(|f| matches!(f.kind, FrameKind::EarthFixed | FrameKind::Inertial))
         .ok_or_else(|| {
@@ -312,25 +371,19 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
                     f.kind
                 ),
             };
-            header_error(
+            InputError::new(
                 InputErrorKind::Unsupported,
+                path,
                 1,
                 chars(47, 51, "coordinate system"),
                 &frame_name,
                 expected,
             )
-        })?;
-    let Some((_, second)) = lines.next() else {
-        return Err(header_error(
-            InputErrorKind::Truncated,
-            1,
-            None,
-            "",
-            "the header's line 2 (`##`) and the rest of the file".into(),
-        )
-        .with_hint("the file may have been cut short")
-        .into());
-    };
+        })
+}
+
+/// Line 2 (`##`): the epoch interval (columns 25-38), ns above 0, and its text.
+fn read_interval<'t>(path: &Path, second: &'t str) -> Result<(i64, &'t str), InputError> {
     let interval_text = field(second, 25, 38).unwrap_or("");
     let interval_ns = second
         .starts_with("##")
@@ -338,414 +391,537 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         .flatten()
         .filter(|&ns| ns > 0)
         .ok_or_else(|| {
-            header_error(
+            InputError::new(
                 InputErrorKind::Malformed,
+                path,
                 2,
                 chars(25, 38, "epoch interval"),
                 second,
-                "line 2 `## GPS-week seconds-of-week epoch-interval MJD fraction`, with an epoch interval above 0 s in columns 25-38".into(),
+                "line 2 `## GPS-week seconds-of-week epoch-interval MJD fraction`, with an epoch interval above 0 s in columns 25-38",
             )
         })?;
-    let mut metadata = vec![
-        ("SP3_VERSION".to_string(), version.to_string()),
-        (
-            "DATA_USED".to_string(),
-            field(first, 41, 45).unwrap_or("").to_string(),
-        ),
-        (
-            "ORBIT_TYPE".to_string(),
-            field(first, 53, 55).unwrap_or("").to_string(),
-        ),
-        (
-            "AGENCY".to_string(),
-            field(first, 57, 60).unwrap_or("").to_string(),
-        ),
-        ("EPOCH_INTERVAL".to_string(), interval_text.to_string()),
-    ];
-    let mut sats: Vec<Sat> = Vec::new();
-    // The declared number of satellites and the line of the first `+` line.
-    let mut declared_sats: Option<(usize, usize)> = None;
-    let mut list_checked = false;
-    let mut scale: Option<TimeScale> = None;
-    let mut comments = Vec::new();
-    let mut current_epoch: Option<i64> = None;
-    let mut origin: Option<Epoch> = None;
-    let mut grid_start: Option<Epoch> = None;
-    let mut epochs_seen = 0usize;
-    let mut saw_eof = false;
-    let mut last_line = 2;
-    let mut warnings = Vec::new();
-    let mut rounded_lines: Vec<usize> = if start_rounded { vec![1] } else { vec![] };
-    // Records of satellites the header does not list: id and lines.
-    let mut unlisted: Vec<(String, Vec<usize>)> = Vec::new();
+    Ok((interval_ns, interval_text))
+}
 
-    let find = |sats: &Vec<Sat>, id: &str| sats.iter().position(|s| s.id == id);
-    let check_list =
-        |sats: &Vec<Sat>, declared: Option<(usize, usize)>, line_no: usize| match declared {
+/// What a line after line 2 is, by its first characters.
+enum Record<'l> {
+    Eof,
+    /// A `+` line, with what follows the `+`.
+    SatelliteList(&'l str),
+    /// A `%c` line.
+    TimeSystem,
+    /// A `/*` line, with what follows the `/*`.
+    Comment(&'l str),
+    /// An epoch line (`*`).
+    Epoch,
+    /// A position or velocity record (`P`, `V`).
+    State,
+    /// What kappa does not use: accuracies (`++`), `%f`, `%i`, `%/`, `EP`, `EV`, blank lines.
+    Skipped,
+    Unknown,
+}
+
+impl<'l> Record<'l> {
+    fn of(line: &'l str) -> Record<'l> {
+        if line.starts_with("EOF") {
+            Record::Eof
+        } else if line.starts_with("++") {
+            Record::Skipped
+        } else if let Some(rest) = line.strip_prefix('+') {
+            Record::SatelliteList(rest)
+        } else if line.starts_with("%c") {
+            Record::TimeSystem
+        } else if line.starts_with("%f") || line.starts_with("%i") || line.starts_with("%/") {
+            Record::Skipped
+        } else if let Some(c) = line.strip_prefix("/*") {
+            Record::Comment(c)
+        } else if line.starts_with('*') {
+            Record::Epoch
+        } else if line.starts_with("EP") || line.starts_with("EV") {
+            Record::Skipped
+        } else if matches!(line.chars().next(), Some('P' | 'V')) {
+            Record::State
+        } else if line.trim().is_empty() {
+            Record::Skipped
+        } else {
+            Record::Unknown
+        }
+    }
+}
+
+/// The rest of the file as it is read, line by line.
+struct Body<'a> {
+    path: &'a Path,
+    start: &'a LineOne<'a>,
+    interval_ns: i64,
+    /// The header's values, kept as each ephemeris' metadata.
+    metadata: Vec<(String, String)>,
+    sats: Vec<Sat>,
+    /// The declared number of satellites and the line of the first `+` line.
+    declared_sats: Option<(usize, usize)>,
+    list_checked: bool,
+    scale: Option<TimeScale>,
+    comments: Vec<String>,
+    /// The current epoch, ns from the origin.
+    current_epoch: Option<i64>,
+    /// The first epoch.
+    origin: Option<Epoch>,
+    /// The start epoch of line 1, in the file's time scale.
+    grid_start: Option<Epoch>,
+    epochs_seen: usize,
+    saw_eof: bool,
+    last_line: usize,
+    /// Lines of epochs rounded to the nanosecond.
+    rounded_lines: Vec<usize>,
+    /// Records of satellites the header does not list: id and lines.
+    unlisted: Vec<(String, Vec<usize>)>,
+}
+
+impl<'a> Body<'a> {
+    fn new(path: &'a Path, start: &'a LineOne<'a>, interval_ns: i64, interval_text: &str) -> Self {
+        let first = start.text;
+        Body {
+            path,
+            start,
+            interval_ns,
+            metadata: vec![
+                ("SP3_VERSION".to_string(), start.version.to_string()),
+                (
+                    "DATA_USED".to_string(),
+                    field(first, 41, 45).unwrap_or("").to_string(),
+                ),
+                (
+                    "ORBIT_TYPE".to_string(),
+                    field(first, 53, 55).unwrap_or("").to_string(),
+                ),
+                (
+                    "AGENCY".to_string(),
+                    field(first, 57, 60).unwrap_or("").to_string(),
+                ),
+                ("EPOCH_INTERVAL".to_string(), interval_text.to_string()),
+            ],
+            sats: Vec::new(),
+            declared_sats: None,
+            list_checked: false,
+            scale: None,
+            comments: Vec::new(),
+            current_epoch: None,
+            origin: None,
+            grid_start: None,
+            epochs_seen: 0,
+            saw_eof: false,
+            last_line: 2,
+            rounded_lines: if start.start_rounded { vec![1] } else { vec![] },
+            unlisted: Vec::new(),
+        }
+    }
+
+    fn error(
+        &self,
+        line_no: usize,
+        column: Option<Column>,
+        text: &str,
+        expected: &str,
+    ) -> InputError {
+        InputError::new(
+            InputErrorKind::Malformed,
+            self.path,
+            line_no,
+            column,
+            text,
+            expected,
+        )
+    }
+
+    /// Reads one line after line 2, by its record type.
+    fn read_line(&mut self, line_no: usize, line: &str) -> Result<(), InputError> {
+        self.last_line = line_no;
+        if self.saw_eof {
+            if !line.trim().is_empty() {
+                return Err(self.error(line_no, None, line, "nothing after the EOF line"));
+            }
+            return Ok(());
+        }
+        match Record::of(line) {
+            Record::Eof => self.saw_eof = true,
+            Record::SatelliteList(rest) => self.satellite_list(line_no, line, rest)?,
+            Record::TimeSystem => self.time_system(line_no, line)?,
+            Record::Comment(c) => self.comments.push(c.trim().to_string()),
+            Record::Epoch => self.epoch_line(line_no, line)?,
+            Record::State => self.record(line_no, line)?,
+            Record::Skipped => {}
+            Record::Unknown => {
+                return Err(self.error(
+                    line_no,
+                    chars(1, 2, "record type"),
+                    line,
+                    "an SP3 record (#, +, ++, %c, %f, %i, /*, *, P, V, EP, EV, EOF)",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// A `+` line of the satellite list (`rest` after the `+`); the first gives the number
+    /// of satellites.
+    fn satellite_list(&mut self, line_no: usize, line: &str, rest: &str) -> Result<(), InputError> {
+        if self.epochs_seen > 0 {
+            return Err(self.error(
+                line_no,
+                chars(1, 1, "record type"),
+                line,
+                "the satellite list (`+` lines) in the header, before the first epoch",
+            ));
+        }
+        if self.declared_sats.is_none() {
+            let n = field(line, 4, 6)
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| {
+                    self.error(
+                        line_no,
+                        chars(4, 6, "number of satellites"),
+                        line,
+                        "the number of satellites",
+                    )
+                })?;
+            self.declared_sats = Some((n, line_no));
+        }
+        let ids = rest.get(8..).unwrap_or("");
+        for k in 0..17 {
+            let Some(raw) = ids.get(3 * k..3 * k + 3) else {
+                break;
+            };
+            let t = raw.trim();
+            if t.is_empty() || t == "0" || t == "00" {
+                continue;
+            }
+            self.sats.push(Sat {
+                id: normalise_id(raw),
+                eph: None,
+                raw_velocities: Vec::new(),
+                missing: 0,
+                pending_velocity: false,
+            });
+        }
+        Ok(())
+    }
+
+    /// A `%c` line: the first gives the time system (columns 10-12) and the file type.
+    fn time_system(&mut self, line_no: usize, line: &str) -> Result<(), InputError> {
+        if self.scale.is_some() {
+            return Ok(());
+        }
+        let ts = field(line, 10, 12).unwrap_or("");
+        self.scale = Some(if ts.is_empty() || ts == "ccc" {
+            TimeScale::GPST
+        } else {
+            time::scale_from_name(ts).ok_or_else(|| {
+                InputError::new(
+                    InputErrorKind::Unsupported,
+                    self.path,
+                    line_no,
+                    chars(10, 12, "time system"),
+                    ts,
+                    format!("a time system kappa supports: {}", time::SCALE_NAMES),
+                )
+            })?
+        });
+        self.metadata.push((
+            "FILE_TYPE".into(),
+            field(line, 4, 5).unwrap_or("").to_string(),
+        ));
+        Ok(())
+    }
+
+    /// The header's satellite list against the number it declares (at the first epoch, or
+    /// at the end of a file without one).
+    fn check_list(&mut self, line_no: usize) -> Result<(), InputError> {
+        self.list_checked = true;
+        match self.declared_sats {
             None => Err(InputError::new(
                 InputErrorKind::MissingColumn,
-                path,
+                self.path,
                 line_no,
                 None,
                 "",
                 "the header's satellite list (`+` lines) before the first epoch",
             )),
-            Some((n, line)) if n != sats.len() => Err(InputError::new(
+            Some((n, line)) if n != self.sats.len() => Err(InputError::new(
                 InputErrorKind::Malformed,
-                path,
+                self.path,
                 line,
                 chars(4, 6, "number of satellites"),
                 n.to_string(),
                 format!(
                     "the number of satellites the `+` lines list ({})",
-                    sats.len()
+                    self.sats.len()
                 ),
             )),
             Some(_) => Ok(()),
-        };
+        }
+    }
 
-    for (line_no, line) in lines {
-        last_line = line_no;
-        if saw_eof {
-            if !line.trim().is_empty() {
-                return Err(InputError::new(
-                    InputErrorKind::Malformed,
-                    path,
-                    line_no,
-                    None,
-                    line,
-                    "nothing after the EOF line",
-                )
-                .into());
-            }
-            continue;
+    /// An epoch line (`*  YYYY MM DD hh mm ss.ssssssss`): on the header's grid; the
+    /// records that follow are at it.
+    fn epoch_line(&mut self, line_no: usize, line: &str) -> Result<(), InputError> {
+        if !self.list_checked {
+            self.check_list(line_no)?;
         }
-        if line.starts_with("EOF") {
-            saw_eof = true;
-            continue;
+        let sc = *self.scale.get_or_insert(TimeScale::GPST);
+        let (e, rounded) = parse_epoch_fields(self.path, line, line_no, "an epoch line", sc)?;
+        if rounded {
+            self.rounded_lines.push(line_no);
         }
-        if line.starts_with("++") {
-            continue;
+        let t0 = self.grid_start(sc)?;
+        check_grid(self.path, line, line_no, t0, e, self.interval_ns)?;
+        let o = *self.origin.get_or_insert(e);
+        self.current_epoch = Some(time::offset_ns(o, e).ok_or_else(|| {
+            self.error(
+                line_no,
+                None,
+                line,
+                "an epoch within 292 years of the first",
+            )
+        })?);
+        self.epochs_seen += 1;
+        for s in &mut self.sats {
+            s.pending_velocity = false;
         }
-        if let Some(rest) = line.strip_prefix('+') {
-            if epochs_seen > 0 {
-                return Err(InputError::new(
-                    InputErrorKind::Malformed,
-                    path,
-                    line_no,
-                    chars(1, 1, "record type"),
-                    line,
-                    "the satellite list (`+` lines) in the header, before the first epoch",
-                )
-                .into());
-            }
-            if declared_sats.is_none() {
-                let n = field(line, 4, 6)
-                    .and_then(|s| s.parse().ok())
-                    .ok_or_else(|| {
-                        InputError::new(
-                            InputErrorKind::Malformed,
-                            path,
-                            line_no,
-                            chars(4, 6, "number of satellites"),
-                            line,
-                            "the number of satellites",
-                        )
-                    })?;
-                declared_sats = Some((n, line_no));
-            }
-            let ids = rest.get(8..).unwrap_or("");
-            for k in 0..17 {
-                let Some(raw) = ids.get(3 * k..3 * k + 3) else {
-                    break;
-                };
-                let t = raw.trim();
-                if t.is_empty() || t == "0" || t == "00" {
-                    continue;
-                }
-                sats.push(Sat {
-                    id: normalise_id(raw),
-                    eph: None,
-                    raw_velocities: Vec::new(),
-                    missing: 0,
-                    pending_velocity: false,
-                });
-            }
-            continue;
+        Ok(())
+    }
+
+    /// The start epoch of line 1 in the file's scale `sc`, settled at the first epoch line.
+    fn grid_start(&mut self, sc: TimeScale) -> Result<Epoch, InputError> {
+        if let Some(t) = self.grid_start {
+            return Ok(t);
         }
-        if line.starts_with("%c") {
-            if scale.is_none() {
-                let ts = field(line, 10, 12).unwrap_or("");
-                scale = Some(if ts.is_empty() || ts == "ccc" {
-                    TimeScale::GPST
-                } else {
-                    time::scale_from_name(ts).ok_or_else(|| {
-                        InputError::new(
-                            InputErrorKind::Unsupported,
-                            path,
-                            line_no,
-                            chars(10, 12, "time system"),
-                            ts,
-                            format!("a time system kappa supports: {}", time::SCALE_NAMES),
-                        )
-                    })?
-                });
-                metadata.push((
-                    "FILE_TYPE".into(),
-                    field(line, 4, 5).unwrap_or("").to_string(),
+        let start = self.start;
+        let t = start.start.to_epoch(sc).ok_or_else(|| {
+            InputError::new(
+                InputErrorKind::Malformed,
+                self.path,
+                1,
+                chars(4, 31, "start epoch"),
+                start.text,
+                format!("a start epoch that exists in {}", time::scale_name(sc)),
+            )
+        })?;
+        Ok(*self.grid_start.insert(if start.start_up {
+            time::add_ns(t, 1)
+        } else {
+            t
+        }))
+    }
+
+    /// A position (`P`) or velocity (`V`) record. A record of a satellite the header does
+    /// not list is noted and skipped; a position with a coordinate exactly 0 is a missing
+    /// sample, and the velocity that follows it goes with it.
+    fn record(&mut self, line_no: usize, line: &str) -> Result<(), InputError> {
+        let Some(off) = self.current_epoch else {
+            return Err(self.error(
+                line_no,
+                None,
+                line,
+                "an epoch line (`*  YYYY ...`) before the first record",
+            ));
+        };
+        let id = normalise_id(line.get(1..4).unwrap_or(""));
+        let Some(si) = self.sats.iter().position(|s| s.id == id) else {
+            match self.unlisted.iter_mut().find(|(u, _)| *u == id) {
+                Some((_, ls)) => ls.push(line_no),
+                None => self.unlisted.push((id, vec![line_no])),
+            }
+            return Ok(());
+        };
+        let is_position = line.starts_with('P');
+        let what = if is_position { "position" } else { "velocity" };
+        let xyz = parse_xyz(self.path, line, line_no, what)?;
+        let missing = xyz.contains(&0.0);
+        if is_position {
+            self.position(si, off, xyz, missing, line_no);
+            return Ok(());
+        }
+        let sat = &mut self.sats[si];
+        if !sat.pending_velocity {
+            // The position at this epoch was missing: the velocity goes with it.
+            return Ok(());
+        }
+        if missing {
+            return Err(self.error(
+                line_no,
+                None,
+                line,
+                "a velocity for a satellite whose position at this epoch is present",
+            ));
+        }
+        sat.raw_velocities.push(Vector3::from(xyz));
+        sat.pending_velocity = false;
+        Ok(())
+    }
+
+    /// The position `xyz` of satellite `si` at `off` ns from the origin (or a missing one).
+    fn position(&mut self, si: usize, off: i64, xyz: [f64; 3], missing: bool, line_no: usize) {
+        let sat = &mut self.sats[si];
+        if missing {
+            sat.missing += 1;
+            sat.pending_velocity = false;
+            return;
+        }
+        let o = self.origin.expect("origin set with the first epoch");
+        let eph = sat.eph.get_or_insert_with(|| {
+            let mut e = Ephemeris::new(
+                sat.id.clone(),
+                self.start.frame.clone(),
+                Center::earth(),
+                o,
+                Source {
+                    path: self.path.to_path_buf(),
+                    format: Format::Sp3,
+                    segment: si,
+                    time_column: chars(4, 31, "epoch"),
+                },
+            );
+            e.metadata = self.metadata.clone();
+            e
+        });
+        eph.push(off, Vector3::from(xyz), None, None, line_no);
+        sat.pending_velocity = true;
+    }
+
+    /// The file against its header: an EOF line, the satellite list, the number of epochs.
+    fn check_complete(&mut self) -> Result<(), InputError> {
+        if !self.saw_eof {
+            return Err(InputError::new(
+                InputErrorKind::Truncated,
+                self.path,
+                self.last_line,
+                None,
+                "",
+                "the EOF line that ends an SP3 file",
+            )
+            .with_hint("the file may have been cut short"));
+        }
+        if !self.list_checked {
+            self.check_list(self.last_line)?;
+        }
+        let declared = self.start.declared_epochs;
+        if declared != self.epochs_seen {
+            return Err(self.error(
+                1,
+                chars(33, 39, "number of epochs"),
+                &declared.to_string(),
+                &format!(
+                    "the number of epoch lines (`*`) in the file, {}",
+                    self.epochs_seen
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Warnings about the whole file: unlisted satellites, rounded epochs.
+    fn warnings(&self) -> Vec<String> {
+        let path = self.path.display();
+        let mut warnings = Vec::new();
+        for (id, ls) in &self.unlisted {
+            warnings.push(format!(
+                "{path}: satellite {id} is not in the header's list: {} skipped ({})",
+                plural(ls.len(), "record"),
+                describe_lines(ls)
+            ));
+        }
+        if !self.rounded_lines.is_empty() {
+            warnings.push(format!(
+                "{path}: {} with more than 9 decimals of seconds rounded to the nanosecond ({})",
+                plural(self.rounded_lines.len(), "epoch"),
+                describe_lines(&self.rounded_lines)
+            ));
+        }
+        warnings
+    }
+
+    /// One ephemeris per satellite with a position, in the header's order, velocities in
+    /// the unit [`velocity_units`] decides; satellites without one are left out, with a
+    /// warning.
+    fn into_ephemerides(
+        self,
+        options: &ReadOptions,
+        warnings: &mut Vec<String>,
+    ) -> Result<Vec<Ephemeris>, InputError> {
+        let path = self.path;
+        let mut ephemerides = Vec::new();
+        for sat in self.sats {
+            if sat.missing > 0 {
+                warnings.push(format!(
+                    "{}: {}: {} epochs with bad or absent positions (0.000000) skipped",
+                    path.display(),
+                    sat.id,
+                    sat.missing
                 ));
             }
-            continue;
-        }
-        if line.starts_with("%f") || line.starts_with("%i") || line.starts_with("%/") {
-            continue;
-        }
-        if let Some(c) = line.strip_prefix("/*") {
-            comments.push(c.trim().to_string());
-            continue;
-        }
-        if line.starts_with('*') {
-            if !list_checked {
-                check_list(&sats, declared_sats, line_no)?;
-                list_checked = true;
-            }
-            let sc = *scale.get_or_insert(TimeScale::GPST);
-            let (e, rounded) = parse_epoch_fields(path, line, line_no, "an epoch line", sc)?;
-            if rounded {
-                rounded_lines.push(line_no);
-            }
-            let t0 = match grid_start {
-                Some(t) => t,
-                None => {
-                    let t = start_cal.to_epoch(sc).ok_or_else(|| {
-                        InputError::new(
-                            InputErrorKind::Malformed,
-                            path,
-                            1,
-                            chars(4, 31, "start epoch"),
-                            first,
-                            format!("a start epoch that exists in {}", time::scale_name(sc)),
-                        )
-                    })?;
-                    *grid_start.insert(if start_up { time::add_ns(t, 1) } else { t })
-                }
-            };
-            check_grid(path, line, line_no, t0, e, interval_ns)?;
-            let o = *origin.get_or_insert(e);
-            current_epoch = Some(time::offset_ns(o, e).ok_or_else(|| {
-                InputError::new(
-                    InputErrorKind::Malformed,
-                    path,
-                    line_no,
-                    None,
-                    line,
-                    "an epoch within 292 years of the first",
-                )
-            })?);
-            epochs_seen += 1;
-            for s in &mut sats {
-                s.pending_velocity = false;
-            }
-            continue;
-        }
-        if line.starts_with("EP") || line.starts_with("EV") {
-            continue;
-        }
-        let kind = line.chars().next().unwrap_or(' ');
-        if kind == 'P' || kind == 'V' {
-            let Some(off) = current_epoch else {
-                return Err(InputError::new(
-                    InputErrorKind::Malformed,
-                    path,
-                    line_no,
-                    None,
-                    line,
-                    "an epoch line (`*  YYYY ...`) before the first record",
-                )
-                .into());
-            };
-            let id = normalise_id(line.get(1..4).unwrap_or(""));
-            let Some(si) = find(&sats, &id) else {
-                match unlisted.iter_mut().find(|(u, _)| *u == id) {
-                    Some((_, ls)) => ls.push(line_no),
-                    None => unlisted.push((id, vec![line_no])),
+            let Some(mut eph) = sat.eph else {
+                if sat.missing == 0 {
+                    warnings.push(format!(
+                        "{}: {}: listed in the header but without a position record; left out",
+                        path.display(),
+                        sat.id
+                    ));
                 }
                 continue;
             };
-            let xyz = parse_xyz(
-                path,
-                line,
-                line_no,
-                if kind == 'P' { "position" } else { "velocity" },
-            )?;
-            let missing = xyz.contains(&0.0);
-            let sat = &mut sats[si];
-            if kind == 'P' {
-                if missing {
-                    sat.missing += 1;
-                    sat.pending_velocity = false;
-                    continue;
-                }
-                let o = origin.expect("origin set with the first epoch");
-                let eph = sat.eph.get_or_insert_with(|| {
-                    let mut e = Ephemeris::new(
-                        id.clone(),
-                        frame.clone(),
-                        "EARTH",
-                        o,
-                        Source {
-                            path: path.to_path_buf(),
-                            format: Format::Sp3,
-                            segment: si,
-                            time_column: chars(4, 31, "epoch"),
-                        },
-                    );
-                    e.metadata = metadata.clone();
-                    e
-                });
-                eph.push(off, Vector3::from(xyz), None, None, line_no);
-                sat.pending_velocity = true;
-            } else {
-                if !sat.pending_velocity {
-                    // The position at this epoch was missing: the velocity goes with it.
-                    continue;
-                }
-                if missing {
-                    return Err(InputError::new(
-                        InputErrorKind::Malformed,
-                        path,
-                        line_no,
-                        None,
-                        line,
-                        "a velocity for a satellite whose position at this epoch is present",
-                    )
-                    .into());
-                }
-                sat.raw_velocities.push(Vector3::from(xyz));
-                sat.pending_velocity = false;
+            if self.start.has_velocity_flag || !sat.raw_velocities.is_empty() {
+                attach_velocities(
+                    path,
+                    &mut eph,
+                    &sat.id,
+                    &sat.raw_velocities,
+                    options,
+                    warnings,
+                )?;
             }
-            continue;
+            eph.comments = self.comments.clone();
+            eph.rebase_to_first();
+            ephemerides.push(eph);
         }
-        if line.trim().is_empty() {
-            continue;
-        }
-        return Err(InputError::new(
-            InputErrorKind::Malformed,
-            path,
-            line_no,
-            chars(1, 2, "record type"),
-            line,
-            "an SP3 record (#, +, ++, %c, %f, %i, /*, *, P, V, EP, EV, EOF)",
-        )
-        .into());
-    }
-    if !saw_eof {
-        return Err(InputError::new(
-            InputErrorKind::Truncated,
-            path,
-            last_line,
-            None,
-            "",
-            "the EOF line that ends an SP3 file",
-        )
-        .with_hint("the file may have been cut short")
-        .into());
-    }
-    if !list_checked {
-        check_list(&sats, declared_sats, last_line)?;
-    }
-    if declared_epochs != epochs_seen {
-        return Err(InputError::new(
-            InputErrorKind::Malformed,
-            path,
-            1,
-            chars(33, 39, "number of epochs"),
-            declared_epochs.to_string(),
-            format!("the number of epoch lines (`*`) in the file, {epochs_seen}"),
-        )
-        .into());
-    }
-    for (id, ls) in &unlisted {
-        warnings.push(format!(
-            "{}: satellite {id} is not in the header's list: {} skipped ({})",
-            path.display(),
-            plural(ls.len(), "record"),
-            describe_lines(ls)
-        ));
-    }
-    if !rounded_lines.is_empty() {
-        warnings.push(format!(
-            "{}: {} with more than 9 decimals of seconds rounded to the nanosecond ({})",
-            path.display(),
-            plural(rounded_lines.len(), "epoch"),
-            describe_lines(&rounded_lines)
-        ));
-    }
-
-    let mut ephemerides = Vec::new();
-    for sat in sats.into_iter() {
-        if sat.missing > 0 {
-            warnings.push(format!(
-                "{}: {}: {} epochs with bad or absent positions (0.000000) skipped",
-                path.display(),
-                sat.id,
-                sat.missing
+        if ephemerides.is_empty() {
+            return Err(InputError::new(
+                InputErrorKind::Empty,
+                path,
+                self.last_line,
+                None,
+                "",
+                "at least one satellite with a valid position",
             ));
         }
-        let Some(mut eph) = sat.eph else {
-            if sat.missing == 0 {
-                warnings.push(format!(
-                    "{}: {}: listed in the header but without a position record; left out",
-                    path.display(),
-                    sat.id
-                ));
-            }
-            continue;
-        };
-        if has_velocity_flag || !sat.raw_velocities.is_empty() {
-            if sat.raw_velocities.len() != eph.len() {
-                return Err(InputError::new(
-                    InputErrorKind::MissingColumn,
-                    path,
-                    eph.lines[sat.raw_velocities.len().min(eph.len() - 1)] as usize,
-                    None,
-                    &sat.id,
-                    "a V record after every P record (the header declares velocities)",
-                )
-                .into());
-            }
-            let units = velocity_units(
-                path,
-                &eph,
-                &sat.raw_velocities,
-                options.velocity_units,
-                &mut warnings,
-            );
-            let f = units.to_km_s();
-            eph.velocities = Some(sat.raw_velocities.iter().map(|v| v * f).collect());
-            eph.metadata
-                .push(("VELOCITY_UNITS".into(), units.name().into()));
-        }
-        eph.comments = comments.clone();
-        eph.rebase_to_first();
-        ephemerides.push(eph);
+        Ok(ephemerides)
     }
-    if ephemerides.is_empty() {
+}
+
+/// A satellite's velocities, one per position, in km/s.
+fn attach_velocities(
+    path: &Path,
+    eph: &mut Ephemeris,
+    id: &str,
+    raw: &[Vector3<f64>],
+    options: &ReadOptions,
+    warnings: &mut Vec<String>,
+) -> Result<(), InputError> {
+    if raw.len() != eph.len() {
         return Err(InputError::new(
-            InputErrorKind::Empty,
+            InputErrorKind::MissingColumn,
             path,
-            last_line,
+            eph.lines[raw.len().min(eph.len() - 1)] as usize,
             None,
-            "",
-            "at least one satellite with a valid position",
-        )
-        .into());
+            id,
+            "a V record after every P record (the header declares velocities)",
+        ));
     }
-    Ok(Loaded {
-        format: Format::Sp3,
-        ephemerides,
-        warnings,
-    })
+    let units = velocity_units(path, eph, raw, options.velocity_units, warnings);
+    let f = units.to_km_s();
+    eph.velocities = Some(raw.iter().map(|v| v * f).collect());
+    eph.metadata
+        .push(("VELOCITY_UNITS".into(), units.name().into()));
+    Ok(())
 }
 
 /// Error unless epoch `e` is start + k x interval, k >= 0, within [`grid_tolerance_ns`].
