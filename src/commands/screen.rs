@@ -64,6 +64,8 @@ pub struct Row {
     pub sha256: String,
     pub kind: Option<feasibility::CandidateKind>,
     pub outcome: Result<Verdict, String>,
+    /// How Clarabel ended when the candidate failed in the cone program.
+    pub solver_status: Option<feasibility::ClarabelStatus>,
 }
 
 /// What `screen` did.
@@ -289,6 +291,7 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
         }
         .into());
     }
+    s.screen.clarabel.validate()?;
     let model = AnalysisModel::parse(&s.model)?;
     if !model.forced.is_empty() {
         return Err(feasibility::FeasibilityError::EstimatedForceInModel {
@@ -321,7 +324,7 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
                         path: f.clone(),
                         sha256: sha.clone(),
                         kind: Some(c.kind),
-                        outcome: feasibility::screen(c, &cap, &s.screen).map_err(|e| e.to_string()),
+                        ..screened(feasibility::screen(c, &cap, &s.screen))
                     })
                     .collect(),
                 Err(e) => vec![Row {
@@ -334,6 +337,7 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
                     sha256: String::new(),
                     kind: None,
                     outcome: Err(e.to_string()),
+                    solver_status: None,
                 }],
             };
             progress.finished(f);
@@ -381,6 +385,22 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
         to_stdout,
         messages,
     })
+}
+
+/// A row's outcome and solver status from a screening (name, path, hash and kind to fill).
+fn screened(result: Result<Verdict, feasibility::FeasibilityError>) -> Row {
+    let solver_status = match &result {
+        Err(feasibility::FeasibilityError::Solver { status, .. }) => Some(*status),
+        _ => None,
+    };
+    Row {
+        name: String::new(),
+        path: PathBuf::new(),
+        sha256: String::new(),
+        kind: None,
+        outcome: result.map_err(|e| e.to_string()),
+        solver_status,
+    }
 }
 
 fn verdict_word(r: &Row) -> &'static str {
@@ -502,6 +522,9 @@ pub fn report_json(
                 Ok(v) => serde_json::to_value(v).expect("plain data"),
                 Err(e) => json!({"error": e}),
             };
+            if let Some(status) = r.solver_status {
+                v["clarabel_status"] = json!(status.name());
+            }
             v["name"] = json!(r.name);
             v["path"] = json!(r.path.display().to_string());
             v["sha256"] = json!(r.sha256);
@@ -525,6 +548,7 @@ pub fn report_json(
             "gap_factor": s.gap_factor,
             "limit_safety": feasibility::program::LIMIT_SAFETY,
             "check_tolerance": feasibility::program::CHECK_TOLERANCE,
+            "clarabel": settings.clarabel,
             "mass_model": if cap.engine_only() {
                 "limits at m0 exp(-dV_min(t) / (g0 Isp)), dV_min the minimum-norm control's delta-V (an upper bound on the mass)"
             } else {

@@ -51,6 +51,7 @@
 
 pub mod capability;
 pub mod program;
+pub mod solver;
 
 use hifitime::Epoch;
 use nalgebra::Vector3;
@@ -60,10 +61,11 @@ use serde::Serialize;
 pub use capability::Capability;
 use capability::Limits;
 use program::{BlockOutcome, Goal, Prescribed, SampleProblem, SolverStats, Split};
+pub use solver::{ClarabelSettings, ClarabelStatus};
 
 use crate::ephemeris::time::format_epoch;
-use crate::fundamental::Tolerance;
 use crate::fundamental::constraints::Rows;
+use crate::numeric::Tolerance;
 
 /// A failure of the screening (never a verdict).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -95,7 +97,7 @@ pub enum FeasibilityError {
         candidate: String,
         sample: usize,
         t_s: f64,
-        status: String,
+        status: ClarabelStatus,
     },
     /// A returned solution violates its constraints in physical units.
     #[error(
@@ -118,9 +120,19 @@ pub enum FeasibilityError {
         "candidate {candidate}: a sail or tether capability needs Earth-centred inertial states; this candidate is in {frame}"
     )]
     NotEarthInertial { candidate: String, frame: String },
-    /// The settings are out of range.
-    #[error("screen settings: {0}")]
-    Settings(String),
+    /// The confidence of the uncertainty option is outside (0.5, 1).
+    #[error("screen settings: confidence {value} is not in (0.5, 1)")]
+    Confidence { value: f64 },
+    /// Blocks of no sample.
+    #[error("screen settings: block must be >= 1")]
+    Block { block: usize },
+    /// A Clarabel setting ([`ClarabelSettings`]) is outside its range.
+    #[error("screen settings: clarabel {setting} is {value}; expected {expected}")]
+    SolverSetting {
+        setting: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
     /// A number given to override the capability, or a setting, is outside its domain.
     #[error("{quantity} is {value}; expected {expected}")]
     Override {
@@ -173,8 +185,33 @@ pub struct Candidate {
     pub samples: Vec<Demand>,
 }
 
-/// Relative tolerance of the consistency of prescribed rows (see [`prescribe`]).
-pub const CONSISTENCY: f64 = 1e-6;
+/// Tolerance of the consistency of prescribed rows, relative to the size of their terms
+/// (see [`prescribe`]): `{abs 0, rel 1e-6}`.
+pub const CONSISTENCY: Tolerance = Tolerance {
+    abs: 0.0,
+    rel: 1e-6,
+};
+
+/// How far outside its pointing cone the closed form lets a sail's control lie, relative
+/// to the cone's bound `cos(cone) |u|`: `{abs 0, rel 1e-12}`, rounding of the dot product.
+pub const SAIL_CONE: Tolerance = Tolerance {
+    abs: 0.0,
+    rel: 1e-12,
+};
+
+/// How far out of the plane perpendicular to the field the closed form lets a tether's
+/// control lie, relative to |u|: `{abs 0, rel 1e-9}`.
+pub const TETHER_PLANE: Tolerance = Tolerance {
+    abs: 0.0,
+    rel: 1e-9,
+};
+
+/// How far below 1 the gauge of a sample with a certificate of infeasibility may lie
+/// before the two are said to disagree: `{abs 1e-4, rel 0}` (of a ratio of 1).
+pub const GAUGE_AGREEMENT: Tolerance = Tolerance {
+    abs: 1e-4,
+    rel: 0.0,
+};
 
 /// Reduces rows `A u = c` to the minimum-norm solution and an orthonormal basis of the row
 /// space (SVD of the k x 3 matrix, rows normalised first), or returns the inconsistency
@@ -211,7 +248,7 @@ pub fn prescribe(rows: &Rows, rhs_scale: f64, tol: &Tolerance) -> Result<Prescri
         .sqrt();
     let c_norm = c.iter().map(|x| x * x).sum::<f64>().sqrt();
     let scale = c_norm.max(smax * u_min.norm()).max(rhs_scale);
-    if residual > CONSISTENCY * scale.max(f64::MIN_POSITIVE) {
+    if residual > CONSISTENCY.threshold(scale.max(f64::MIN_POSITIVE)) {
         return Err((residual, scale));
     }
     let mut basis = [Vector3::zeros(); 3];
@@ -260,6 +297,8 @@ pub struct ScreenSettings {
     /// Rank tolerance of the prescribed rows. Default `{abs 0, rel 1e-12}`.
     #[serde(skip)]
     pub tolerance: Tolerance,
+    /// The settings of every Clarabel program. Default [`ClarabelSettings::DEFAULT`].
+    pub clarabel: ClarabelSettings,
 }
 
 impl Default for ScreenSettings {
@@ -269,6 +308,7 @@ impl Default for ScreenSettings {
             method: Method::Auto,
             block: 64,
             tolerance: Tolerance::default(),
+            clarabel: ClarabelSettings::DEFAULT,
         }
     }
 }
@@ -280,10 +320,18 @@ impl ScreenSettings {
         match self.confidence {
             None => Ok(0.0),
             Some(c) if c > 0.5 && c < 1.0 => Ok(Normal::standard().inverse_cdf(c)),
-            Some(c) => Err(FeasibilityError::Settings(format!(
-                "confidence {c} is not in (0.5, 1)"
-            ))),
+            Some(c) => Err(FeasibilityError::Confidence { value: c }),
         }
+    }
+
+    /// The settings, or the first one out of its range: the confidence, the block size,
+    /// Clarabel's settings.
+    pub fn validate(&self) -> Result<(), FeasibilityError> {
+        self.z()?;
+        if self.block == 0 {
+            return Err(FeasibilityError::Block { block: self.block });
+        }
+        self.clarabel.validate()
     }
 }
 
@@ -402,10 +450,8 @@ pub fn screen(
     cap: &Capability,
     settings: &ScreenSettings,
 ) -> Result<Verdict, FeasibilityError> {
+    settings.validate()?;
     let z = settings.z()?;
-    if settings.block == 0 {
-        return Err(FeasibilityError::Settings("block must be >= 1".into()));
-    }
     if (cap.sail.is_some() || cap.tether.is_some()) && !c.earth_inertial {
         return Err(FeasibilityError::NotEarthInertial {
             candidate: c.name.clone(),
@@ -509,7 +555,7 @@ pub fn screen(
             let parts: Vec<Result<(Vec<SampleResult>, SolverStats), FeasibilityError>> = problems
                 .par_chunks(settings.block)
                 .enumerate()
-                .map(|(b, chunk)| solve_chunk(c, b * settings.block, chunk))
+                .map(|(b, chunk)| solve_chunk(c, b * settings.block, chunk, &settings.clarabel))
                 .collect();
             let mut all = Vec::with_capacity(n);
             for p in parts {
@@ -534,10 +580,11 @@ fn closed_form_sample(p: &SampleProblem<'_>) -> SampleResult {
         split.engine = u;
     } else if let Some(s) = &l.sail {
         split.sail = u;
-        direction_ok = u.norm() == 0.0 || s.away.dot(&u) >= s.cos_cone * u.norm() * (1.0 - 1e-12);
+        direction_ok =
+            u.norm() == 0.0 || s.away.dot(&u) >= s.cos_cone * u.norm() * (1.0 - SAIL_CONE.rel);
     } else if let Some(tt) = &l.tether {
         split.tether = u;
-        direction_ok = tt.field.dot(&u).abs() <= 1e-9 * u.norm();
+        direction_ok = tt.field.dot(&u).abs() <= TETHER_PLANE.threshold(u.norm());
     }
     split.ratio = if direction_ok {
         program::split_ratio(&split, p)
@@ -559,10 +606,11 @@ fn solve_chunk(
     c: &Candidate,
     first: usize,
     chunk: &[SampleProblem<'_>],
+    settings: &ClarabelSettings,
 ) -> Result<(Vec<SampleResult>, SolverStats), FeasibilityError> {
     let mut stats = SolverStats::default();
     let mut out = Vec::with_capacity(chunk.len());
-    solve_range(c, first, chunk, &mut stats, &mut out)?;
+    solve_range(c, first, chunk, settings, &mut stats, &mut out)?;
     Ok((out, stats))
 }
 
@@ -570,15 +618,16 @@ fn solve_range(
     c: &Candidate,
     first: usize,
     chunk: &[SampleProblem<'_>],
+    settings: &ClarabelSettings,
     stats: &mut SolverStats,
     out: &mut Vec<SampleResult>,
 ) -> Result<(), FeasibilityError> {
-    use clarabel::solver::SolverStatus;
+    use ClarabelStatus as SolverStatus;
     let bisect = |stats: &mut SolverStats, out: &mut Vec<SampleResult>| {
         stats.fallbacks += 1;
         let half = chunk.len() / 2;
-        solve_range(c, first, &chunk[..half], stats, out)?;
-        solve_range(c, first + half, &chunk[half..], stats, out)
+        solve_range(c, first, &chunk[..half], settings, stats, out)?;
+        solve_range(c, first + half, &chunk[half..], settings, stats, out)
     };
     let solvable =
         |p: &SampleProblem<'_>| p.limits.engine.is_some() || sail_or_tether_active(p.limits);
@@ -600,7 +649,7 @@ fn solve_range(
     let mut last = SolverStatus::Unsolved;
     let mut inaccurate = None;
     for accurate in [false, true] {
-        match program::solve_block(chunk, Goal::MinDeltaV, accurate, stats) {
+        match program::solve_block(chunk, Goal::MinDeltaV, settings, accurate, stats) {
             BlockOutcome::Solved(splits) => match checked(chunk, &splits, stats) {
                 Ok(results) => {
                     out.extend(results);
@@ -624,7 +673,7 @@ fn solve_range(
         candidate: c.name.clone(),
         sample: k,
         t_s,
-        status: format!("{status:?}"),
+        status,
     };
     if let Some((quantity, violation)) = inaccurate
         && last == SolverStatus::Unsolved
@@ -639,7 +688,7 @@ fn solve_range(
     }
     // Infeasible, or the solver stopped short: the gauge program (always feasible thanks
     // to its elastic slack) decides with a solution that is checked like any other.
-    let gauge = match program::solve_block(chunk, Goal::Gauge, true, stats) {
+    let gauge = match program::solve_block(chunk, Goal::Gauge, settings, true, stats) {
         BlockOutcome::Solved(s) => s[0],
         BlockOutcome::Infeasible => return Err(fail(SolverStatus::PrimalInfeasible)),
         BlockOutcome::Failed(st) => return Err(fail(st)),
@@ -651,7 +700,8 @@ fn solve_range(
         });
         return Ok(());
     }
-    if last == SolverStatus::PrimalInfeasible && gauge.ratio < 1.0 - 1e-4 {
+    if last == SolverStatus::PrimalInfeasible && gauge.ratio < 1.0 - GAUGE_AGREEMENT.threshold(1.0)
+    {
         // The certificate and the gauge disagree: no verdict can be trusted.
         return Err(fail(last));
     }

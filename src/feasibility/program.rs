@@ -27,12 +27,11 @@
 //! solution is feasible for every control within z sigma of the required one.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::Vector3;
 
 use super::capability::Limits;
+use super::solver::{ClarabelSettings, ClarabelStatus};
 
 /// The prescribed rows of one sample, reduced: the minimum-norm control `u_min = A^+ c` and
 /// an orthonormal basis of the row space (the first `rank` of `basis`).
@@ -80,7 +79,7 @@ pub enum BlockOutcome {
     /// Clarabel's certificate of primal infeasibility.
     Infeasible,
     /// Any other status (reduced accuracy, iteration or time limit, numerical error).
-    Failed(SolverStatus),
+    Failed(ClarabelStatus),
 }
 
 /// Solver statistics, summed over programs.
@@ -383,13 +382,14 @@ impl Builder {
     }
 }
 
-/// Solves a block of independent sample programs as one clarabel problem.
+/// Solves a block of independent sample programs as one clarabel problem, with `settings`.
 /// `accurate` turns on clarabel's iterative refinement of the KKT solves (about 1.5 times
 /// the cost; the fast solve is checked in physical units and retried accurately when it
 /// fails the check).
 pub fn solve_block(
     problems: &[SampleProblem<'_>],
     goal: Goal,
+    settings: &ClarabelSettings,
     accurate: bool,
     stats: &mut SolverStats,
 ) -> BlockOutcome {
@@ -410,20 +410,15 @@ pub fn solve_block(
     let m = bld.b.len();
     if n == 0 {
         // Nothing to choose: every sample has no subsystem able to act.
-        return BlockOutcome::Failed(SolverStatus::Unsolved);
+        return BlockOutcome::Failed(ClarabelStatus::Unsolved);
     }
     let a = CscMatrix::new_from_triplets(m, n, bld.rows, bld.cols, bld.vals);
     let p = CscMatrix::zeros((n, n));
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(100)
-        .presolve_enable(false)
-        .iterative_refinement_enable(accurate)
-        .build()
-        .expect("valid clarabel settings");
-    let mut solver = match DefaultSolver::new(&p, &bld.q, &a, &bld.b, &bld.cones, settings) {
+    let clarabel_settings = settings.to_clarabel(accurate);
+    let mut solver = match DefaultSolver::new(&p, &bld.q, &a, &bld.b, &bld.cones, clarabel_settings)
+    {
         Ok(s) => s,
-        Err(_) => return BlockOutcome::Failed(SolverStatus::NumericalError),
+        Err(_) => return BlockOutcome::Failed(ClarabelStatus::NumericalError),
     };
     solver.solve();
     let sol = &solver.solution;
@@ -434,7 +429,7 @@ pub fn solve_block(
     match sol.status {
         SolverStatus::Solved => {}
         SolverStatus::PrimalInfeasible => return BlockOutcome::Infeasible,
-        other => return BlockOutcome::Failed(other),
+        other => return BlockOutcome::Failed(other.into()),
     }
     let splits = problems
         .iter()
