@@ -37,6 +37,36 @@ use statrs::distribution::{ChiSquared, ContinuousCDF};
 use super::family::{Kind, Shape};
 use super::profile::{Profile, Variable};
 use super::{Observations, TemplateError};
+use crate::numeric::Tolerance;
+
+/// Singular values of a fit's Jacobian below `rel` times the largest are rank-deficient
+/// directions (their variance is infinite): `{abs 0, rel 1e-8}`; 1e-8 of J's largest
+/// singular value is 1e-16 of J^T J's, the resolution of f64.
+pub const RANK_TOLERANCE: Tolerance = Tolerance {
+    abs: 0.0,
+    rel: 1e-8,
+};
+
+/// The finite-difference step of the residuals' Jacobian in internal parameters:
+/// `max(abs, rel |q|)` with rel 1e-6 and abs 1e-6 x 1e-3 (a parameter near 0 stepped as
+/// if it were 1e-3).
+const RESIDUAL_STEP: Tolerance = Tolerance {
+    abs: 1e-6 * 1e-3,
+    rel: 1e-6,
+};
+
+/// The step of the map from internal to physical parameters: rel 1e-7, abs 1e-7 x 1e-3.
+const MAP_STEP: Tolerance = Tolerance {
+    abs: 1e-7 * 1e-3,
+    rel: 1e-7,
+};
+
+/// The step of the map to the canonical representation (physical parameters, km): rel
+/// 1e-7, abs 1e-7 x 1e-9.
+const CANONICAL_STEP: Tolerance = Tolerance {
+    abs: 1e-7 * 1e-9,
+    rel: 1e-7,
+};
 
 /// Statistics of a fit (or of a fixed template against data).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -264,21 +294,16 @@ impl Problem<'_> {
     }
 
     fn jac(&self, q: &[f64]) -> DMatrix<f64> {
-        central_jacobian(|x| self.res(x), q, 1e-6, 1e-3)
+        central_jacobian(|x| self.res(x), q, &RESIDUAL_STEP)
     }
 }
 
 /// The Jacobian of `f` at `x` by central differences, one column per component of `x`, with
-/// steps `rel` |x_j| (at least `rel` `floor`).
-fn central_jacobian(
-    f: impl Fn(&[f64]) -> Vec<f64>,
-    x: &[f64],
-    rel: f64,
-    floor: f64,
-) -> DMatrix<f64> {
+/// steps `step.threshold(|x_j|)` = max(abs, rel |x_j|).
+fn central_jacobian(f: impl Fn(&[f64]) -> Vec<f64>, x: &[f64], step: &Tolerance) -> DMatrix<f64> {
     let cols: Vec<Vec<f64>> = (0..x.len())
         .map(|j| {
-            let h = rel * x[j].abs().max(floor);
+            let h = step.threshold(x[j].abs());
             let mut xp = x.to_vec();
             let mut xm = x.to_vec();
             xp[j] += h;
@@ -385,17 +410,12 @@ fn summarize(
 
 fn need(o: &Observations, k: usize) -> Result<(), TemplateError> {
     if o.len() < k + 3 {
-        return Err(TemplateError::Data {
-            what: format!(
-                "{} usable curvature samples (of {} dropped: {}): a fit of {k} parameters needs at least {}",
-                o.len(),
-                o.dropped.len(),
-                o.dropped
-                    .first()
-                    .map(|(i, w)| format!("first at sample {i}, {w}"))
-                    .unwrap_or_else(|| "none".into()),
-                k + 3
-            ),
+        return Err(TemplateError::TooFewSamples {
+            usable: o.len(),
+            dropped: o.dropped.len(),
+            first_dropped: o.dropped.first().copied(),
+            parameters: k,
+            needed: k + 3,
         });
     }
     Ok(())
@@ -436,11 +456,8 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
         .collect();
     cands.sort_by(|a, b| a.0.total_cmp(&b.0));
     if cands.is_empty() {
-        return Err(TemplateError::Data {
-            what: format!(
-                "no starting point of the {} family gives a finite curvature on this arc",
-                kind.name()
-            ),
+        return Err(TemplateError::NoStartingPoint {
+            family: kind.name(),
         });
     }
     let mut best: Option<(f64, Vec<f64>, bool, usize)> = None;
@@ -464,8 +481,8 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
             ));
         }
     }
-    let (_, q, converged, evaluations) = best.ok_or_else(|| TemplateError::Data {
-        what: format!("the {} fit diverged from every start", kind.name()),
+    let (_, q, converged, evaluations) = best.ok_or(TemplateError::Diverged {
+        family: kind.name(),
     })?;
     let shape = shape_of(kind, &q, o);
     let z = residuals(&shape, o);
@@ -478,11 +495,12 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     };
     let j = problem.jac(&q);
     // Singular values of J itself (not J^T J, whose conditioning is the square).
-    let svd = crate::numeric::svd(&j).map_err(|e| TemplateError::Data {
-        what: format!("the {} fit's Jacobian: {e}", kind.name()),
+    let svd = crate::numeric::svd(&j).map_err(|source| TemplateError::Jacobian {
+        family: kind.name(),
+        source,
     })?;
     let smax = svd.s.iter().copied().fold(0.0, f64::max);
-    let thr = 1e-8 * smax;
+    let thr = RANK_TOLERANCE.threshold(smax);
     let rank = svd.s.iter().filter(|&&s| s > thr).count();
     let summary = summarize(kind.name(), &z, o, np, l, rank, converged, evaluations);
     // (J^T J)^+ = V diag(1/s^2) V^T over the kept singular values.
@@ -496,7 +514,7 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     let scale = l * summary.reduced_chi2.max(1.0);
     // d physical / d internal by central differences.
     let p0 = physical(kind, &q);
-    let dmap = central_jacobian(|x| physical(kind, x), &q, 1e-7, 1e-3);
+    let dmap = central_jacobian(|x| physical(kind, x), &q, &MAP_STEP);
     let mut cov = &dmap * inv * dmap.transpose() * scale;
     if rank < np {
         // Undetermined directions: an infinite variance, never a spuriously small one.
@@ -508,7 +526,7 @@ pub fn fit_shape(kind: Kind, o: &Observations) -> Result<ShapeFit, TemplateError
     // covariance follows by the same delta method on the swap.
     let canonical = shape.canonical();
     let covariance = if canonical != shape {
-        let d = central_jacobian(|v| kind.shape(v).canonical().values(), &p0, 1e-7, 1e-9);
+        let d = central_jacobian(|v| kind.shape(v).canonical().values(), &p0, &CANONICAL_STEP);
         &d * cov * d.transpose()
     } else {
         cov
@@ -560,15 +578,8 @@ pub fn fit_auto(kinds: &[Kind], o: &Observations) -> Result<AutoFit, TemplateErr
         }
     }
     if fits.is_empty() {
-        return Err(TemplateError::Data {
-            what: format!(
-                "no family could be fitted: {}",
-                failed
-                    .iter()
-                    .map(|(k, e)| format!("{}: {e}", k.name()))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            ),
+        return Err(TemplateError::NoFamily {
+            failures: failed.iter().map(|(k, e)| (k.name(), e.clone())).collect(),
         });
     }
     let best_chi2 = fits
@@ -619,9 +630,7 @@ pub fn fit_profile(
     let p = Profile::fit(
         variable, x, &o.kappa, &o.sigma, intervals, smoothing, uniform,
     )
-    .map_err(|e| TemplateError::Data {
-        what: e.to_string(),
-    })?;
+    .map_err(TemplateError::Profile)?;
     let z: Vec<f64> = (0..o.len())
         .map(|i| (o.kappa[i] - p.kappa_at(x[i])) / o.sigma[i])
         .collect();

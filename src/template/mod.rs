@@ -120,15 +120,52 @@ pub struct PathPoint {
     pub t_s: f64,
 }
 
+/// The slack of [`Template::in_range`]: `{abs 0, rel 1e-6}` of the range's larger bound.
+pub const RANGE_SLACK: crate::numeric::Tolerance = crate::numeric::Tolerance {
+    abs: 0.0,
+    rel: 1e-6,
+};
+
 /// Why a template cannot be made, read or used.
 #[derive(Debug, thiserror::Error)]
 pub enum TemplateError {
     /// An unreadable or invalid file.
     #[error(transparent)]
     Input(Box<InputError>),
-    /// The data cannot support the fit (too few samples, degenerate geometry, ...).
-    #[error("{what}")]
-    Data { what: String },
+    /// Too few samples with a defined curvature for a fit of `parameters` parameters.
+    #[error(
+        "{usable} usable curvature samples (of {dropped} dropped: {}): a fit of {parameters} parameters needs at least {needed}",
+        first_dropped_text(first_dropped)
+    )]
+    TooFewSamples {
+        usable: usize,
+        dropped: usize,
+        /// The first dropped sample and why it was dropped.
+        first_dropped: Option<(usize, &'static str)>,
+        parameters: usize,
+        needed: usize,
+    },
+    /// No starting point of a family's grid gives a finite curvature along the arc.
+    #[error("no starting point of the {family} family gives a finite curvature on this arc")]
+    NoStartingPoint { family: &'static str },
+    /// Levenberg-Marquardt diverged from every starting point of a family.
+    #[error("the {family} fit diverged from every start")]
+    Diverged { family: &'static str },
+    /// The SVD of a fit's Jacobian failed.
+    #[error("the {family} fit's Jacobian: {source}")]
+    Jacobian {
+        family: &'static str,
+        #[source]
+        source: crate::numeric::NumericError,
+    },
+    /// Every family failed; each with why.
+    #[error("no family could be fitted: {}", failures_text(failures))]
+    NoFamily {
+        failures: Vec<(&'static str, String)>,
+    },
+    /// The profile fit failed.
+    #[error(transparent)]
+    Profile(#[from] profile::ProfileError),
     /// The arc asked for is not in the input.
     #[error("{}: no arc {arc}: the input has {arcs} (arcs are numbered from 0)", path.display())]
     NoSuchArc {
@@ -146,6 +183,22 @@ pub enum TemplateError {
     /// A template library folder without templates.
     #[error("{}: no template files (*.json) in this folder", path.display())]
     EmptyLibrary { path: std::path::PathBuf },
+}
+
+/// "first at sample 7, no curvature sigma", or "none".
+fn first_dropped_text(first: &Option<(usize, &'static str)>) -> String {
+    first
+        .map(|(i, w)| format!("first at sample {i}, {w}"))
+        .unwrap_or_else(|| "none".into())
+}
+
+/// "circle: why; ellipse: why".
+fn failures_text(failures: &[(&'static str, String)]) -> String {
+    failures
+        .iter()
+        .map(|(k, e)| format!("{k}: {e}"))
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 impl From<InputError> for TemplateError {
@@ -223,7 +276,7 @@ impl Template {
     /// range of a profile, each with a relative slack of 1e-6).
     pub fn in_range(&self, at: &PathPoint, offset: Option<f64>) -> bool {
         let inside = |x: f64, lo: f64, hi: f64| {
-            let slack = 1e-6 * lo.abs().max(hi.abs()).max(1e-300);
+            let slack = RANGE_SLACK.threshold(lo.abs().max(hi.abs()).max(1e-300));
             x >= lo - slack && x <= hi + slack
         };
         match (&self.shape, &self.profile) {
