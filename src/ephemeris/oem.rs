@@ -173,139 +173,21 @@ pub fn start_segment(
     segment: usize,
     column_of: &dyn Fn(&str) -> Column,
 ) -> Result<Segment, InputError> {
-    for key in REQUIRED_META {
-        if meta.get(key).is_none() {
-            return Err(InputError::new(
-                InputErrorKind::MissingColumn,
-                path,
-                meta.line,
-                None,
-                "META_START",
-                format!(
-                    "the keyword {key} in the metadata block (required: {})",
-                    REQUIRED_META.join(", ")
-                ),
-            ));
-        }
-    }
-    let value = |key: &str| meta.get(key).unwrap();
-    let unsupported = |key: &str, expected: String| {
-        let (_, v, line) = value(key);
-        InputError::new(
-            InputErrorKind::Unsupported,
-            path,
-            *line,
-            Some(column_of(key)),
-            v,
-            expected,
-        )
+    check_required(path, meta)?;
+    let keywords = Keywords {
+        path,
+        meta,
+        column_of,
     };
-    let (_, ts, _) = value("TIME_SYSTEM");
-    let scale = time::scale_from_name(ts).ok_or_else(|| {
-        unsupported(
-            "TIME_SYSTEM",
-            format!("a time system kappa supports: {}", time::SCALE_NAMES),
-        )
-    })?;
-    let (_, frame_name, _) = value("REF_FRAME");
-    let frame = frame_names::frame(frame_name)
-        .map_err(|r| unsupported("REF_FRAME", frame_names::expected(r)))?;
-    let (_, center, _) = value("CENTER_NAME");
-    if !frame_names::center_known(center) {
-        return Err(unsupported(
-            "CENTER_NAME",
-            format!("a centre kappa understands: {}", frame_names::CENTERS),
-        ));
-    }
-    frame_names::check_center(frame_name, center).map_err(|e| unsupported("CENTER_NAME", e))?;
-
-    let mut rounded = Vec::new();
-    let mut epoch_of = |key: &str| -> Result<Option<(Epoch, usize)>, InputError> {
-        let Some((_, text, line)) = meta.get(key) else {
-            return Ok(None);
-        };
-        let (e, r) = parse_epoch_rounded(path, text, *line, column_of(key), scale)?;
-        if r {
-            rounded.push(*line);
-        }
-        Ok(Some((e, *line)))
-    };
-    let (origin, start_line) = epoch_of("START_TIME")?.expect("START_TIME is required");
-    let stop = epoch_of("STOP_TIME")?;
-    let useable_start = epoch_of("USEABLE_START_TIME")?;
-    let useable_stop = epoch_of("USEABLE_STOP_TIME")?;
-    epoch_of("REF_FRAME_EPOCH")?;
-    let span_error = |key: &str, expected: String| {
-        let (_, v, line) = value(key);
-        InputError::new(
-            InputErrorKind::Malformed,
-            path,
-            *line,
-            Some(column_of(key)),
-            v,
-            expected,
-        )
-    };
-    let offset = |e: Epoch, key: &str| {
-        time::offset_ns(origin, e)
-            .ok_or_else(|| span_error(key, "an epoch within 292 years of START_TIME".into()))
-    };
-    let stop = match stop {
-        Some((e, line)) => {
-            let off = offset(e, "STOP_TIME")?;
-            if off < 0 {
-                return Err(span_error(
-                    "STOP_TIME",
-                    format!("a STOP_TIME at or after START_TIME (line {start_line})"),
-                ));
-            }
-            Some((off, line))
-        }
-        None => None,
-    };
-    let bounds = span_text(start_line, stop.map(|s| s.1));
-    let mut useable = [0i64; 2];
-    for (k, (key, given)) in [
-        ("USEABLE_START_TIME", useable_start),
-        ("USEABLE_STOP_TIME", useable_stop),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        if let Some((e, _)) = given {
-            let off = offset(e, key)?;
-            if off < 0 || stop.is_some_and(|(s, _)| off > s) {
-                return Err(span_error(key, format!("an epoch within {bounds}")));
-            }
-            useable[k] = off;
-        }
-    }
-    if let (Some(_), Some(_)) = (useable_start, useable_stop)
-        && useable[1] < useable[0]
-    {
-        return Err(span_error(
-            "USEABLE_STOP_TIME",
-            "a USEABLE_STOP_TIME at or after USEABLE_START_TIME".into(),
-        ));
-    }
-    if let Some((_, text, line)) = meta.get("INTERPOLATION_DEGREE")
-        && text.parse::<u32>().is_err()
-    {
-        return Err(InputError::new(
-            InputErrorKind::Malformed,
-            path,
-            *line,
-            Some(column_of("INTERPOLATION_DEGREE")),
-            text,
-            "a whole number of degrees of interpolation",
-        ));
-    }
-
+    let (scale, frame) = keywords.scale_and_frame()?;
+    let span = keywords.span(scale)?;
+    keywords.check_interpolation_degree()?;
+    let value = |key: &str| meta.get(key).unwrap().1.clone();
     let mut e = Ephemeris::new(
-        value("OBJECT_NAME").1.clone(),
+        value("OBJECT_NAME"),
         frame,
-        center.clone(),
-        origin,
+        value("CENTER_NAME"),
+        span.origin,
         Source {
             path: path.to_path_buf(),
             format,
@@ -313,7 +195,7 @@ pub fn start_segment(
             time_column: Some(keyword_column("EPOCH")),
         },
     );
-    e.object_alias = Some(value("OBJECT_ID").1.clone());
+    e.object_alias = Some(value("OBJECT_ID"));
     e.metadata = meta
         .items
         .iter()
@@ -329,12 +211,194 @@ pub fn start_segment(
     Ok(Segment {
         eph: e,
         scale,
-        start_line,
-        stop,
+        start_line: span.start_line,
+        stop: span.stop,
         accelerations: Vec::new(),
-        rounded,
+        rounded: span.rounded,
         meta_line: meta.line,
     })
+}
+
+/// Every keyword of [`REQUIRED_META`] is there.
+fn check_required(path: &Path, meta: &SegmentMeta) -> Result<(), InputError> {
+    for key in REQUIRED_META {
+        if meta.get(key).is_none() {
+            return Err(InputError::new(
+                InputErrorKind::MissingColumn,
+                path,
+                meta.line,
+                None,
+                "META_START",
+                format!(
+                    "the keyword {key} in the metadata block (required: {})",
+                    REQUIRED_META.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A segment's metadata with where to point errors at.
+struct Keywords<'a> {
+    path: &'a Path,
+    meta: &'a SegmentMeta,
+    column_of: &'a dyn Fn(&str) -> Column,
+}
+
+/// A segment's span as its metadata gives it.
+struct Span {
+    /// START_TIME, and its line.
+    origin: Epoch,
+    start_line: usize,
+    /// STOP_TIME, ns from START_TIME, and its line.
+    stop: Option<(i64, usize)>,
+    /// Lines of epochs rounded to the nanosecond.
+    rounded: Vec<usize>,
+}
+
+impl Keywords<'_> {
+    /// The value and line of a keyword that is there.
+    fn value(&self, key: &str) -> (&str, usize) {
+        let (_, v, line) = self.meta.get(key).unwrap();
+        (v, *line)
+    }
+
+    /// An error of `kind` at the value of `key`.
+    fn error(&self, kind: InputErrorKind, key: &str, expected: String) -> InputError {
+        let (v, line) = self.value(key);
+        InputError::new(
+            kind,
+            self.path,
+            line,
+            Some((self.column_of)(key)),
+            v,
+            expected,
+        )
+    }
+
+    /// TIME_SYSTEM, REF_FRAME and CENTER_NAME: ones kappa understands, and a centre that
+    /// goes with the frame.
+    fn scale_and_frame(&self) -> Result<(TimeScale, super::Frame), InputError> {
+        let unsupported =
+            |key: &str, expected: String| self.error(InputErrorKind::Unsupported, key, expected);
+        let (ts, _) = self.value("TIME_SYSTEM");
+        let scale = time::scale_from_name(ts).ok_or_else(|| {
+            unsupported(
+                "TIME_SYSTEM",
+                format!("a time system kappa supports: {}", time::SCALE_NAMES),
+            )
+        })?;
+        let (frame_name, _) = self.value("REF_FRAME");
+        let frame = frame_names::frame(frame_name)
+            .map_err(|r| unsupported("REF_FRAME", frame_names::expected(r)))?;
+        let (center, _) = self.value("CENTER_NAME");
+        if !frame_names::center_known(center) {
+            return Err(unsupported(
+                "CENTER_NAME",
+                format!("a centre kappa understands: {}", frame_names::CENTERS),
+            ));
+        }
+        frame_names::check_center(frame_name, center).map_err(|e| unsupported("CENTER_NAME", e))?;
+        Ok((scale, frame))
+    }
+
+    /// The epoch of `key` in `scale`, if given, with its line (a rounded one noted).
+    fn epoch(
+        &self,
+        key: &str,
+        scale: TimeScale,
+        rounded: &mut Vec<usize>,
+    ) -> Result<Option<(Epoch, usize)>, InputError> {
+        let Some((_, text, line)) = self.meta.get(key) else {
+            return Ok(None);
+        };
+        let (e, r) = parse_epoch_rounded(self.path, text, *line, (self.column_of)(key), scale)?;
+        if r {
+            rounded.push(*line);
+        }
+        Ok(Some((e, *line)))
+    }
+
+    /// START_TIME, STOP_TIME at or after it, USEABLE_START_TIME and USEABLE_STOP_TIME
+    /// within them and in order; REF_FRAME_EPOCH an epoch.
+    fn span(&self, scale: TimeScale) -> Result<Span, InputError> {
+        let mut rounded = Vec::new();
+        let (origin, start_line) = self
+            .epoch("START_TIME", scale, &mut rounded)?
+            .expect("START_TIME is required");
+        let stop = self.epoch("STOP_TIME", scale, &mut rounded)?;
+        let useable_start = self.epoch("USEABLE_START_TIME", scale, &mut rounded)?;
+        let useable_stop = self.epoch("USEABLE_STOP_TIME", scale, &mut rounded)?;
+        self.epoch("REF_FRAME_EPOCH", scale, &mut rounded)?;
+        let span_error =
+            |key: &str, expected: String| self.error(InputErrorKind::Malformed, key, expected);
+        let offset = |e: Epoch, key: &str| {
+            time::offset_ns(origin, e)
+                .ok_or_else(|| span_error(key, "an epoch within 292 years of START_TIME".into()))
+        };
+        let stop = match stop {
+            Some((e, line)) => {
+                let off = offset(e, "STOP_TIME")?;
+                if off < 0 {
+                    return Err(span_error(
+                        "STOP_TIME",
+                        format!("a STOP_TIME at or after START_TIME (line {start_line})"),
+                    ));
+                }
+                Some((off, line))
+            }
+            None => None,
+        };
+        let bounds = span_text(start_line, stop.map(|s| s.1));
+        let mut useable = [0i64; 2];
+        for (k, (key, given)) in [
+            ("USEABLE_START_TIME", useable_start),
+            ("USEABLE_STOP_TIME", useable_stop),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if let Some((e, _)) = given {
+                let off = offset(e, key)?;
+                if off < 0 || stop.is_some_and(|(s, _)| off > s) {
+                    return Err(span_error(key, format!("an epoch within {bounds}")));
+                }
+                useable[k] = off;
+            }
+        }
+        if let (Some(_), Some(_)) = (useable_start, useable_stop)
+            && useable[1] < useable[0]
+        {
+            return Err(span_error(
+                "USEABLE_STOP_TIME",
+                "a USEABLE_STOP_TIME at or after USEABLE_START_TIME".into(),
+            ));
+        }
+        Ok(Span {
+            origin,
+            start_line,
+            stop,
+            rounded,
+        })
+    }
+
+    /// INTERPOLATION_DEGREE, if given, a whole number.
+    fn check_interpolation_degree(&self) -> Result<(), InputError> {
+        if let Some((_, text, line)) = self.meta.get("INTERPOLATION_DEGREE")
+            && text.parse::<u32>().is_err()
+        {
+            return Err(InputError::new(
+                InputErrorKind::Malformed,
+                self.path,
+                *line,
+                Some((self.column_of)("INTERPOLATION_DEGREE")),
+                text,
+                "a whole number of degrees of interpolation",
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// "START_TIME (line 9) and STOP_TIME (line 12)", or with no STOP_TIME.
