@@ -105,7 +105,7 @@ pub(super) fn for_each_field(
     }
 }
 
-/// A header comment's value read back: a value in double quotes (as [`push_field`] writes
+/// A header comment's value read back: a value in double quotes (as `push_field` writes
 /// one) is unquoted; any other text is taken as it is.
 pub(super) fn comment_value(v: &str) -> String {
     let b = v.as_bytes();

@@ -42,12 +42,12 @@
 //! (naming both), since one of the two is wrong and kappa cannot tell which. Frame names
 //! must be ones kappa understands ([`Frame::parse`]).
 //!
-//! The reader goes in steps, one module each: [`header`] reads the comments before the
-//! header row and the row itself, [`columns`] maps the header's names to roles and units and
-//! checks them, [`origin`] settles the time base from the first data row and the options,
-//! [`rows`] reads the data rows in parallel, and [`identity`] names the frame and centre;
+//! The reader goes in steps, one (private) module each: `header` reads the comments before
+//! the header row and the row itself, `columns` maps the header's names to roles and units
+//! and checks them, `origin` settles the time base from the first data row and the options,
+//! `rows` reads the data rows in parallel, and `identity` names the frame and centre;
 //! [`read`] puts them together into one ephemeris per object. The line splitter is in
-//! [`fields`] and the writer in [`write`].
+//! `fields` and the writer in `write` ([`write()`], [`push_field`], [`header_value`]).
 
 mod columns;
 mod fields;
