@@ -41,7 +41,7 @@ fn contexts() -> Vec<StateContext> {
         .into_iter()
         .enumerate()
         .map(|(i, r)| StateContext {
-            epoch: kappa::ephemeris::time::add_ns(epoch, i as i64 * 10_000_000_000),
+            epoch: kappa::time::add_ns(epoch, i as i64 * 10_000_000_000),
             t_s: i as f64 * 10.0,
             r,
             v: Vector3::zeros(),

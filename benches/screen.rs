@@ -10,8 +10,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use hifitime::{Epoch, TimeScale, TimeUnits};
-use kappa::feasibility::capability::{AxisFrame, PerAxis, Sail};
-use kappa::feasibility::program::Prescribed;
+use kappa::feasibility::Prescribed;
+use kappa::feasibility::{AxisFrame, PerAxis, Sail};
 use kappa::feasibility::{
     Candidate, CandidateKind, Capability, Demand, Method, ScreenSettings, closed_form_engine,
     screen,

@@ -142,8 +142,8 @@ fn every_second_across_two_leap_seconds_round_trips_csv_oem_csv() {
             assert_eq!(a.time_scale(), TimeScale::UTC, "pass {k}");
             assert_eq!(a.positions, b.positions, "pass {k}");
             for i in 0..a.len() {
-                let ta = ephemeris::time::offset_ns(origin, a.epoch(i)).unwrap();
-                let tb = ephemeris::time::offset_ns(origin, b.epoch(i)).unwrap();
+                let ta = kappa::time::offset_ns(origin, a.epoch(i)).unwrap();
+                let tb = kappa::time::offset_ns(origin, b.epoch(i)).unwrap();
                 assert_eq!(ta, i as i64 * 1_000_000_000, "pass {k} sample {i}");
                 assert_eq!(ta, tb, "pass {k} sample {i}");
             }
@@ -637,8 +637,8 @@ fn circular_orbit_helper_is_circular() {
 /// there, turning the Earth by one second too many: 0.5 km at a LEO radius).
 #[test]
 fn no_eop_ut1_is_utc_right_up_to_a_leap_second() {
-    let before = ephemeris::time::parse_epoch_with_scale("2016-12-31T23:59:50 UTC").unwrap();
-    let after = ephemeris::time::parse_epoch_with_scale("2017-01-01T00:00:10 UTC").unwrap();
+    let before = kappa::time::parse_epoch_with_scale("2016-12-31T23:59:50 UTC").unwrap();
+    let after = kappa::time::parse_epoch_with_scale("2017-01-01T00:00:10 UTC").unwrap();
     for (epoch, tai_minus_utc) in [(before, 36.0), (after, 37.0)] {
         let v = kappa::frames::EarthRotation::no_eop_values(epoch);
         assert_eq!(v.ut1_minus_tai_s, -tai_minus_utc, "{epoch}");

@@ -39,8 +39,8 @@ fn same(a: &Ephemeris, b: &Ephemeris) -> Result<(), TestCaseError> {
     prop_assert_eq!(a.len(), b.len());
     for i in 0..a.len() {
         // Absolute epochs compared as elapsed TAI nanoseconds from a's origin.
-        let ta = ephemeris::time::offset_ns(a.origin, a.epoch(i));
-        let tb = ephemeris::time::offset_ns(a.origin, b.epoch(i));
+        let ta = kappa::time::offset_ns(a.origin, a.epoch(i));
+        let tb = kappa::time::offset_ns(a.origin, b.epoch(i));
         prop_assert_eq!(ta, tb, "epoch {}: {} vs {}", i, a.epoch(i), b.epoch(i));
     }
     prop_assert_eq!(&a.positions, &b.positions);
@@ -179,8 +179,8 @@ fn real_files_round_trip_through_csv_and_oem() {
                 for (ca, cb) in a.covariances.iter().zip(&b.covariances) {
                     assert_eq!(ca.matrix, cb.matrix);
                     assert_eq!(
-                        ephemeris::time::add_ns(a.origin, ca.offset_ns),
-                        ephemeris::time::add_ns(b.origin, cb.offset_ns)
+                        kappa::time::add_ns(a.origin, ca.offset_ns),
+                        kappa::time::add_ns(b.origin, cb.offset_ns)
                     );
                 }
             }

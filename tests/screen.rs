@@ -5,7 +5,7 @@ mod common;
 
 use common::assert_close;
 use hifitime::{Epoch, TimeScale, TimeUnits};
-use kappa::feasibility::capability::{AxisFrame, PerAxis, Sail};
+use kappa::feasibility::{AxisFrame, PerAxis, Sail};
 use kappa::feasibility::{
     Candidate, CandidateKind, Capability, Cause, Demand, Method, ScreenSettings, complete, screen,
 };

@@ -6,8 +6,8 @@ use std::path::Path;
 use nalgebra::Vector3;
 
 use super::Controlled;
-use crate::ephemeris::time;
 use crate::simulate::{integrator_comment, table_header};
+use crate::time;
 
 /// Writes the control history: `t,ux,uy,uz,ur,ut,un,u,dv,rank,residual` (km/s^2, km/s;
 /// u in the scenario's frame and in RTN of the controlled state).

@@ -20,7 +20,7 @@ pub const OBLIQUITY_J2000_DEG: f64 = 23.439_291_11;
 /// Julian centuries of TT since J2000.
 pub fn centuries_tt(epoch: Epoch) -> f64 {
     let j2000 = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT);
-    crate::ephemeris::time::elapsed(j2000, epoch).to_seconds() / (36_525.0 * 86_400.0)
+    crate::time::elapsed(j2000, epoch).to_seconds() / (36_525.0 * 86_400.0)
 }
 
 fn ecliptic_to_equator(lon: f64, lat: f64, dist: f64) -> Vector3<f64> {

@@ -735,12 +735,7 @@ impl Field {
     fn rotation(&self, epoch: Epoch) -> EarthRotation {
         let mut guard = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         let fresh = match *guard {
-            Some(c) => {
-                crate::ephemeris::time::elapsed(c.epoch, epoch)
-                    .to_seconds()
-                    .abs()
-                    <= 3600.0
-            }
+            Some(c) => crate::time::elapsed(c.epoch, epoch).to_seconds().abs() <= 3600.0,
             None => false,
         };
         let values = EarthRotation::no_eop_values(epoch);

@@ -80,7 +80,7 @@ impl StateContext {
             (0.0, 0.0)
         };
         StateContext {
-            epoch: crate::ephemeris::time::add_ns(epoch, (t_s * 1e9).round() as i64),
+            epoch: crate::time::add_ns(epoch, (t_s * 1e9).round() as i64),
             t_s,
             r: Vector3::new(y[0], y[1], y[2]),
             v: Vector3::new(y[3], y[4], y[5]),

@@ -6,21 +6,20 @@
 //! epochs round-trip exactly and a ten-day arc keeps nanosecond resolution.
 
 pub mod csv;
-pub mod detect;
-pub mod frame_names;
+pub(crate) mod detect;
+pub(crate) mod frame_names;
 pub mod oem;
-pub mod oem_xml;
-pub mod sp3;
+pub(crate) mod oem_xml;
+pub(crate) mod sp3;
 
 mod error;
 pub use error::IngestError;
 
-// Until every stage names `crate::time` itself.
-pub use crate::time;
-
 use std::path::{Path, PathBuf};
 
 use hifitime::{Epoch, TimeScale};
+
+use crate::time;
 use nalgebra::{Matrix6, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;

@@ -27,11 +27,11 @@ use nalgebra::{Matrix6, Vector3};
 
 use super::detect;
 use super::frame_names;
-use super::time::{self, scale_name};
 use super::{Covariance, Ephemeris, Format, Loaded, Source};
 use crate::ephemeris::IngestError;
 use crate::input::{Column, InputError, InputErrorKind};
 use crate::output::OutputError;
+use crate::time::{self, scale_name};
 
 /// OEM versions kappa reads.
 pub const VERSIONS: [&str; 3] = ["1.0", "2.0", "3.0"];
@@ -572,18 +572,6 @@ pub fn parse_epoch_rounded(
                 "an epoch YYYY-MM-DDThh:mm:ss[.f] or YYYY-DDDThh:mm:ss[.f]",
             )
         })
-}
-
-/// Parses an OEM epoch in the segment's scale (no rounding flag; see
-/// [`parse_epoch_rounded`]).
-pub fn parse_epoch(
-    path: &Path,
-    text: &str,
-    line: usize,
-    name: &str,
-    scale: TimeScale,
-) -> Result<Epoch, InputError> {
-    parse_epoch_rounded(path, text, line, keyword_column(name), scale).map(|(e, _)| e)
 }
 
 /// Parses one finite number.

@@ -31,13 +31,13 @@ use hifitime::{Epoch, TimeScale};
 use nalgebra::Vector3;
 
 use super::oem::{describe_lines, plural};
-use super::time::{self, CalendarTime};
 use super::{
     Center, Ephemeris, Format, Frame, FrameKind, Loaded, ReadOptions, Source, VelocityUnits,
     detect, frame_names,
 };
 use crate::ephemeris::IngestError;
 use crate::input::{Column, InputError, InputErrorKind};
+use crate::time::{self, CalendarTime};
 
 /// Longest SP3 line kappa reads, bytes. SP3 lines are 80 columns (60 in files older than
 /// SP3-c); some producers pad with blanks. 4 KiB is fifty times the standard's width, and

@@ -49,23 +49,24 @@
 //! one-sided normal quantile from statrs, sigma the largest per-axis 1-sigma of the
 //! required control from the fit); see [`program`] for how the margin enters the cones.
 
-pub mod capability;
-pub mod program;
-pub mod solver;
+pub(crate) mod capability;
+pub(crate) mod program;
+pub(crate) mod solver;
 
 use hifitime::Epoch;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-pub use capability::Capability;
 use capability::Limits;
-use program::{BlockOutcome, Goal, Prescribed, SampleProblem, SolverStats, Split};
+pub use capability::{AxisFrame, Capability, PerAxis, Sail};
+pub use program::Prescribed;
+use program::{BlockOutcome, Goal, SampleProblem, SolverStats, Split};
 pub use solver::{ClarabelSettings, ClarabelStatus};
 
-use crate::ephemeris::time::format_epoch;
 use crate::fundamental::constraints::Rows;
 use crate::numeric::Tolerance;
+use crate::time::format_epoch;
 
 /// A failure of the screening (never a verdict).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

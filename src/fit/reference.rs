@@ -17,8 +17,8 @@ use nalgebra::{Matrix6, Vector3, Vector6};
 use super::{FitError, FitSettings, INTEGRATOR_RTOL, SmoothTrajectory, fit_generic, noise_floor};
 use crate::dynamics::propagate::{IntegratorSettings, VARIATIONAL_MASS_KG};
 use crate::dynamics::{Dynamics, StateContext};
-use crate::ephemeris::time::add_ns;
 use crate::ephemeris::{Ephemeris, FrameKind};
+use crate::time::add_ns;
 
 /// Settings of the reference-orbit mode.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -112,7 +112,7 @@ pub fn fit_reference_orbit(
     models: &Dynamics,
     settings: &ReferenceSettings,
 ) -> Result<Reference, FitError> {
-    if e.center != "EARTH" || !matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown) {
+    if !e.is_earth_centred() || !matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown) {
         return Err(FitError::BadSetting {
             object: e.object.clone(),
             quantity: format!("frame {} about {}", e.frame.name, e.center),

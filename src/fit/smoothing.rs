@@ -326,8 +326,8 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     let normal = problem.normal_matrix();
     let base_lambda = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
     if settings.log10_lambda.is_none() && settings.target_acceleration {
-        let earth_orbit =
-            e.center == "EARTH" && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown);
+        let earth_orbit = e.is_earth_centred()
+            && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown);
         let proxy = if earth_orbit {
             acceleration_lambda(
                 &problem,

@@ -47,7 +47,7 @@ fn mat(m: [[f64; 3]; 3]) -> Matrix3<f64> {
 /// A two-part Julian date (days + fraction of day) of `epoch` counted in a uniform scale
 /// whose reading at `j2000` is 2451545.0, plus `extra_s` seconds.
 fn two_part_jd(epoch: Epoch, j2000: Epoch, extra_s: f64) -> (f64, f64) {
-    let ns = crate::ephemeris::time::elapsed(j2000, epoch).total_nanoseconds();
+    let ns = crate::time::elapsed(j2000, epoch).total_nanoseconds();
     let day = 86_400_000_000_000i128;
     let whole = ns.div_euclid(day);
     let rem = ns.rem_euclid(day);
@@ -99,7 +99,7 @@ impl EarthRotation {
     /// Values with no EOP: UT1 = UTC (UT1-TAI = -(TAI-UTC)), no polar motion.
     pub fn no_eop_values(epoch: Epoch) -> EopValues {
         EopValues {
-            ut1_minus_tai_s: -(crate::ephemeris::time::tai_minus_utc_s(epoch).unwrap_or(0) as f64),
+            ut1_minus_tai_s: -(crate::time::tai_minus_utc_s(epoch).unwrap_or(0) as f64),
             ..Default::default()
         }
     }

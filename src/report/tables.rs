@@ -18,9 +18,9 @@ use std::path::Path;
 use hifitime::Epoch;
 
 use crate::curvature::CurvatureHistory;
-use crate::ephemeris::time;
 use crate::fit::SmoothTrajectory;
 use crate::output::OutputError;
+use crate::time;
 
 fn io_err(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
     move |source| OutputError::Io {

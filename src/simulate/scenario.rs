@@ -13,8 +13,9 @@ use crate::dynamics::nongrav::{ConstantAccel, Drag, Sail, Srp, Thrust, ThrustArc
 pub use crate::dynamics::propagate::IntegratorSettings;
 use crate::dynamics::special::{Cr3bp, Hill};
 use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH};
-use crate::ephemeris::{Frame, time};
+use crate::ephemeris::Frame;
 use crate::input::InputError;
+use crate::time;
 
 /// Initial state.
 #[derive(Debug, Clone, Deserialize)]

@@ -5,7 +5,8 @@ use std::io::Write;
 use std::path::Path;
 
 use super::Simulated;
-use crate::ephemeris::{Ephemeris, time};
+use crate::ephemeris::Ephemeris;
+use crate::time;
 
 /// The comment lines that open the simulator's tables: tool, what, object, frame, epoch.
 pub fn table_header<W: Write>(

@@ -29,9 +29,9 @@
 //! the order of `parameters`. `fit`, `source` and `ranking` are present when the template was
 //! fitted (`kappa template fit`). A reader refuses any other `format` or a newer `version`.
 
-pub mod family;
+pub(crate) mod family;
 pub mod fit;
-pub mod profile;
+pub(crate) mod profile;
 
 use std::path::Path;
 

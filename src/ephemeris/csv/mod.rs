@@ -57,7 +57,7 @@ mod origin;
 mod rows;
 mod write;
 
-pub use write::{header_value, push_field, write, write_record};
+pub use write::{header_value, write};
 
 use std::path::Path;
 
@@ -344,7 +344,7 @@ mod tests {
     fn fields_are_quoted_only_when_needed() {
         let q = |f: &str| {
             let mut s = String::new();
-            push_field(&mut s, f);
+            super::write::push_field(&mut s, f);
             s
         };
         assert_eq!(q("SAT1"), "SAT1");

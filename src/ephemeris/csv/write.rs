@@ -56,20 +56,6 @@ pub fn push_field(line: &mut String, field: &str) {
     }
 }
 
-/// Writes one CSV record (the fields joined by `,`, each through [`push_field`], and a line
-/// break).
-pub fn write_record<W: Write>(w: &mut W, fields: &[&str]) -> std::io::Result<()> {
-    let mut line = String::new();
-    for (k, f) in fields.iter().enumerate() {
-        if k > 0 {
-            line.push(',');
-        }
-        push_field(&mut line, f);
-    }
-    line.push('\n');
-    w.write_all(line.as_bytes())
-}
-
 /// A header comment value as written: as it is, or in quotes ([`push_field`]) when it
 /// starts or ends with whitespace or starts with a quote (the reader trims comment values and
 /// unquotes a quoted one); a line break cannot be written in a one-line comment.
