@@ -563,6 +563,11 @@ fn screen_exit_codes_reports_and_intervals() {
         assert!(v.get(key).is_some(), "report.json lacks {key}");
     }
     assert_eq!(v["inputs"][0]["sha256"].as_str().unwrap().len(), 64);
+    // The one provenance record: the command line as given and the same inputs.
+    assert_eq!(v["provenance"]["command"], "screen");
+    assert_eq!(v["provenance"]["command_line"][1], "screen");
+    assert_eq!(v["provenance"]["inputs"], v["inputs"]);
+    assert_eq!(v["provenance"]["tool"]["version"], v["version"]);
     let c = &v["candidates"][0];
     assert_eq!(c["verdict"], "infeasible");
     let iv = c["infeasible_intervals"].as_array().unwrap();

@@ -15,6 +15,7 @@ use crate::feasibility::{self, Candidate, Capability, Method, ScreenSettings, Ve
 use crate::inverse::model::AnalysisModel;
 use crate::load::{self, LoadOptions};
 use crate::output;
+use crate::report::provenance::{InputRecord, Provenance};
 
 /// How the required control of an ephemeris candidate is estimated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -507,14 +508,16 @@ pub fn report_json(
 ) -> serde_json::Value {
     let settings = &s.screen;
     use serde_json::json;
-    let mut inputs: Vec<serde_json::Value> = Vec::new();
+    // The one provenance record; its inputs are also the report's `inputs` (as before).
+    let mut provenance = Provenance::new("screen", &s.command_line);
     let mut seen = std::collections::BTreeSet::new();
     for r in rows {
         if seen.insert(r.path.clone()) {
-            inputs.push(json!({"path": r.path.display().to_string(), "sha256": r.sha256, "role": "candidate"}));
+            provenance = provenance.input(InputRecord::new(&r.path, &r.sha256, "candidate"));
         }
     }
-    inputs.push(json!({"path": s.capability.display().to_string(), "sha256": cap_sha, "role": "capability"}));
+    provenance = provenance.input(InputRecord::new(&s.capability, cap_sha, "capability"));
+    let inputs = &provenance.inputs;
     let candidates: Vec<serde_json::Value> = rows
         .iter()
         .map(|r| {
@@ -535,9 +538,10 @@ pub fn report_json(
         .collect();
     let count = |w: &str| rows.iter().filter(|r| verdict_word(r) == w).count();
     json!({
-        "tool": "kappa",
-        "version": env!("CARGO_PKG_VERSION"),
+        "tool": provenance.tool.name,
+        "version": provenance.tool.version,
         "command": "screen",
+        "provenance": provenance,
         "inputs": inputs,
         "capability": cap,
         "settings": {

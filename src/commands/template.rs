@@ -568,7 +568,7 @@ pub fn match_library(a: &MatchSettings) -> Result<TemplateRun, Error> {
             ));
         }
         let json = serde_json::json!({
-            "tool": format!("kappa {}", env!("CARGO_PKG_VERSION")),
+            "tool": format!("{} {}", crate::output::TOOL.name, crate::output::TOOL.version),
             "provenance": provenance,
             "input": info,
             "library": a.library.display().to_string(),

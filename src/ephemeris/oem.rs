@@ -1162,7 +1162,13 @@ pub fn write<W: Write>(
     let mut buf = ryu::Buffer::new();
     writeln!(w, "CCSDS_OEM_VERS = 2.0").map_err(io)?;
     writeln!(w, "CREATION_DATE = {creation_date}").map_err(io)?;
-    writeln!(w, "ORIGINATOR = kappa {}", env!("CARGO_PKG_VERSION")).map_err(io)?;
+    writeln!(
+        w,
+        "ORIGINATOR = {} {}",
+        crate::output::TOOL.name,
+        crate::output::TOOL.version
+    )
+    .map_err(io)?;
     for (e, p) in ephemerides.iter().zip(&plans) {
         writeln!(w, "\nMETA_START").map_err(io)?;
         if let Some(note) = &p.frame_note {

@@ -18,7 +18,7 @@ pub fn table_header<W: Write>(
     let object = crate::ephemeris::csv::header_value("object", &e.object, path)?;
     let frame = crate::ephemeris::csv::header_value("frame", &e.frame.name, path)?;
     (|| {
-        writeln!(w, "# kappa {} {what}", env!("CARGO_PKG_VERSION"))?;
+        writeln!(w, "{}", crate::output::TOOL.csv_line(what))?;
         writeln!(w, "# object: {object}")?;
         writeln!(w, "# frame: {frame}")?;
         writeln!(

@@ -237,7 +237,11 @@ impl Template {
         Template {
             format: FORMAT.into(),
             version: VERSION,
-            tool: Some(format!("kappa {}", env!("CARGO_PKG_VERSION"))),
+            tool: Some(format!(
+                "{} {}",
+                crate::output::TOOL.name,
+                crate::output::TOOL.version
+            )),
             label: None,
             shape,
             profile,

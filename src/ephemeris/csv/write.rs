@@ -157,7 +157,7 @@ pub fn write<W: Write>(
         });
     }
     let mut w = std::io::BufWriter::with_capacity(1 << 20, out);
-    writeln!(w, "# kappa {} ephemeris", env!("CARGO_PKG_VERSION")).map_err(io)?;
+    writeln!(w, "{}", crate::output::TOOL.csv_line("ephemeris")).map_err(io)?;
     if !multi {
         writeln!(w, "# object: {}", names[0]).map_err(io)?;
         for c in &first.comments {
