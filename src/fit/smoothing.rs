@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 
 use super::noise::{check_sigma, difference_noise, median, noise_floor};
-use super::pspline::{Normal, Problem, SampleBasis, frequentist_ratio, trace};
+use super::pspline::{Normal, Problem, SampleBasis, Solved, frequentist_ratio, trace};
 use super::trajectory::{Outlier, Reweighting, SmoothTrajectory};
 use super::{FitError, FitSettings, NoiseEstimate, NoiseMethod, NoiseSource, Smoothing};
 use crate::dynamics::{MU_EARTH, kepler};
@@ -56,26 +56,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     }
     settings.validate(&e.object)?;
     if n > WEIGHT_SEARCH_SAMPLES && settings.log10_lambda.is_none() {
-        let start = (n - WEIGHT_SEARCH_SAMPLES) / 2;
-        let central = e.slice(start, start + WEIGHT_SEARCH_SAMPLES);
-        // The floor is the whole arc's (its largest radius, its digits).
-        let whole = FitSettings {
-            noise_floor: Some(settings.noise_floor.unwrap_or_else(|| noise_floor(e))),
-            ..settings.clone()
-        };
-        let pilot = fit_generic(&central, &whole)?;
-        let fixed = FitSettings {
-            log10_lambda: Some(pilot.log10_lambda),
-            ..whole
-        };
-        let mut full = fit_generic(e, &fixed)?;
-        full.log10_lambda_position = pilot.log10_lambda_position;
-        full.lambda_choice = format!(
-            "{} (searched on the central {} samples)",
-            pilot.lambda_choice, WEIGHT_SEARCH_SAMPLES
-        );
-        full.settings = settings.clone();
-        return Ok(full);
+        return fit_central_then_whole(e, settings);
     }
     let t = e.times_s();
     let t0 = t[0];
@@ -214,6 +195,100 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     };
     let n_obs = (3 * n * if problem.vel.is_some() { 2 } else { 1 }) as f64;
 
+    // The position weight, searched once, and the robust reweighting.
+    let (position, log_lambda_position, outliers, reweighting) =
+        weight_and_reweight(&mut problem, settings, sigma_s, n_obs, &t, &e.object)?;
+    // The normal matrix with the final robust weights, and the weights' unit.
+    let normal = problem.normal_matrix();
+    let base_lambda = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
+    // Then the weight for the acceleration, where it is searched for.
+    let ((coef, factor, rss, tr), log_lambda, lambda_choice) = acceleration_weight(
+        e,
+        settings,
+        &problem,
+        &normal,
+        base_lambda,
+        (position, log_lambda_position),
+        (&t, h, scale, mean, sigma_s),
+    )?;
+    let dof = (n_obs - 3.0 * tr).max(1.0);
+    let residual_sigma_km = (rss / dof).sqrt() * scale;
+    Ok(SmoothTrajectory {
+        object: e.object.clone(),
+        frame: e.frame.clone(),
+        center: e.center.clone(),
+        origin: e.origin,
+        sample_times_s: t,
+        t0_s: t0,
+        h_s: h,
+        intervals,
+        mean_km: mean,
+        scale_km: scale,
+        coef,
+        inverse_band: factor.selected_inverse(),
+        sigma_scaled: sigma_s,
+        log10_lambda: log_lambda,
+        log10_lambda_position: log_lambda_position,
+        lambda_choice,
+        effective_dof: tr,
+        noise: NoiseEstimate {
+            sigma_km,
+            method,
+            residual_sigma_km,
+            sigma_km_s: vel.map(|v| v.2),
+            velocity_method,
+            floor,
+        },
+        variance_ratio: frequentist_ratio(&problem, base_lambda * 10f64.powf(log_lambda))?,
+        outliers,
+        settings: settings.clone(),
+        reference: None,
+        reweighting,
+    })
+}
+
+/// An arc longer than [`WEIGHT_SEARCH_SAMPLES`]: the weight searched on its central part,
+/// then the whole arc solved once with it (the floor is the whole arc's).
+fn fit_central_then_whole(
+    e: &Ephemeris,
+    settings: &FitSettings,
+) -> Result<SmoothTrajectory, FitError> {
+    let n = e.len();
+    let start = (n - WEIGHT_SEARCH_SAMPLES) / 2;
+    let central = e.slice(start, start + WEIGHT_SEARCH_SAMPLES);
+    // The floor is the whole arc's (its largest radius, its digits).
+    let whole = FitSettings {
+        noise_floor: Some(settings.noise_floor.unwrap_or_else(|| noise_floor(e))),
+        ..settings.clone()
+    };
+    let pilot = fit_generic(&central, &whole)?;
+    let fixed = FitSettings {
+        log10_lambda: Some(pilot.log10_lambda),
+        ..whole
+    };
+    let mut full = fit_generic(e, &fixed)?;
+    full.log10_lambda_position = pilot.log10_lambda_position;
+    full.lambda_choice = format!(
+        "{} (searched on the central {} samples)",
+        pilot.lambda_choice, WEIGHT_SEARCH_SAMPLES
+    );
+    full.settings = settings.clone();
+    Ok(full)
+}
+
+/// The position smoothing weight (searched on the first pass unless given) and the robust
+/// reweighting, for at most [`ROBUST_PASSES`] passes: the solve at the weight, its log10
+/// weight, the outliers and how the reweighting ended.
+#[allow(clippy::type_complexity)]
+fn weight_and_reweight(
+    problem: &mut Problem,
+    settings: &FitSettings,
+    sigma_s: f64,
+    n_obs: f64,
+    t: &[f64],
+    object: &str,
+) -> Result<(Solved, f64, Vec<Outlier>, Reweighting), FitError> {
+    let n = problem.u.len();
     let mut outliers = Vec::new();
     let mut searched: Option<f64> = None;
     let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
@@ -245,7 +320,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 // Coarse grid over 32 decades in steps of 4, then golden section to 0.1
                 // decade.
                 let grid: Vec<f64> = (0..9).map(|k| -14.0 + 4.0 * k as f64).collect();
-                grid_then_golden(&grid, 0.1, &e.object, "the position smoothing weight", eval)?
+                grid_then_golden(&grid, 0.1, object, "the position smoothing weight", eval)?
             }
         };
         // A searched weight at the edge of what the factorisation and the refinement take (a
@@ -316,26 +391,40 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         }
         problem.weights = new_w;
     }
-    let log_lambda_position = log_lambda;
+    Ok(((coef, factor, rss, tr), log_lambda, outliers, reweighting))
+}
+
+/// The weight for the acceleration (see the module docs) in place of the position choice
+/// `position` (its solve and log10 weight), when the weight is searched for and the
+/// acceleration is the target; `arc` is (times, knot spacing, position scale, mean, sigma in
+/// scaled units). Returns the solve, its log10 weight and how it was chosen.
+fn acceleration_weight(
+    e: &Ephemeris,
+    settings: &FitSettings,
+    problem: &Problem,
+    normal: &Normal,
+    base_lambda: f64,
+    position: (Solved, f64),
+    arc: (&[f64], f64, f64, Vector3<f64>, f64),
+) -> Result<(Solved, f64, String), FitError> {
+    let ((mut coef, mut factor, mut rss, mut tr), mut log_lambda) = position;
+    let (t, h, scale, mean, sigma_s) = arc;
     let mut lambda_choice = if settings.log10_lambda.is_some() {
         "fixed".to_string()
     } else {
         "position".to_string()
     };
-    // The normal matrix with the final robust weights, and the weights' unit.
-    let normal = problem.normal_matrix();
-    let base_lambda = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
     if settings.log10_lambda.is_none() && settings.target_acceleration {
         let earth_orbit = e.is_earth_centred()
             && matches!(e.frame.kind, FrameKind::Inertial | FrameKind::Unknown);
         let proxy = if earth_orbit {
             acceleration_lambda(
-                &problem,
-                &normal,
+                problem,
+                normal,
                 base_lambda,
                 log_lambda,
                 &coef,
-                &t,
+                t,
                 h,
                 scale,
                 mean,
@@ -359,7 +448,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         // for a weight that no longer fits the positions, or that the factorisation
         // refuses: keep the position choice then. Accepted: a residual sum of squares at
         // most 4 times the position choice's (an rms residual at most twice).
-        match problem.solve(&normal, base_lambda * 10f64.powf(s_best)) {
+        match problem.solve(normal, base_lambda * 10f64.powf(s_best)) {
             Ok(v) if v.2 <= 4.0 * rss => {
                 log_lambda = s_best;
                 (coef, factor, rss, tr) = v;
@@ -377,40 +466,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
             Err(e) => return Err(e),
         }
     }
-    let dof = (n_obs - 3.0 * tr).max(1.0);
-    let residual_sigma_km = (rss / dof).sqrt() * scale;
-    Ok(SmoothTrajectory {
-        object: e.object.clone(),
-        frame: e.frame.clone(),
-        center: e.center.clone(),
-        origin: e.origin,
-        sample_times_s: t,
-        t0_s: t0,
-        h_s: h,
-        intervals,
-        mean_km: mean,
-        scale_km: scale,
-        coef,
-        inverse_band: factor.selected_inverse(),
-        sigma_scaled: sigma_s,
-        log10_lambda: log_lambda,
-        log10_lambda_position: log_lambda_position,
-        lambda_choice,
-        effective_dof: tr,
-        noise: NoiseEstimate {
-            sigma_km,
-            method,
-            residual_sigma_km,
-            sigma_km_s: vel.map(|v| v.2),
-            velocity_method,
-            floor,
-        },
-        variance_ratio: frequentist_ratio(&problem, base_lambda * 10f64.powf(log_lambda))?,
-        outliers,
-        settings: settings.clone(),
-        reference: None,
-        reweighting,
-    })
+    Ok(((coef, factor, rss, tr), log_lambda, lambda_choice))
 }
 
 /// Golden-section steps at most in [`grid_then_golden`]: the bracket shrinks by 0.618 a step,
