@@ -11,12 +11,12 @@
 //!
 //! The stage, by idea:
 //!
-//! - [`scenario`]: the `[[constraint]]` and `[[phase]]` tables of a scenario, read with
+//! - `scenario`: the `[[constraint]]` and `[[phase]]` tables of a scenario, read with
 //!   located errors, and their domains -> [`ControlScenario`];
-//! - [`law`]: the constraint rows of a state and the control law -> [`ConstraintControl`];
-//! - [`phases`]: the phases' ends resolved on the controlled trajectory (events), and a Moon
+//! - `law`: the constraint rows of a state and the control law -> [`ConstraintControl`];
+//! - `phases`: the phases' ends resolved on the controlled trajectory (events), and a Moon
 //!   phased to a phase's start;
-//! - [`run`](mod@run): the controlled run and what it left (drift, phases as run, notes);
+//! - `run`: the controlled run and what it left (drift, phases as run, notes);
 //! - [`write`]: the control history table.
 
 pub(crate) mod law;

@@ -86,7 +86,7 @@ pub struct Controlled {
 /// Runs a `kappa control` scenario: phases are resolved (and a `[moon]` phased) on the
 /// controlled trajectory, then the run is integrated once with every phase end a breakpoint.
 /// The control law and the history each own a copy of the natural dynamics (known, hidden
-/// and the Moon), from which they form b - A a ([`phases::control_law`]).
+/// and the Moon), from which they form b - A a (`phases::control_law`).
 pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, ControlError> {
     let c = ControlScenario::parse(path, text)?;
     run(&c, path, text)

@@ -96,7 +96,7 @@ pub fn normalisation(n: usize, m: usize) -> f64 {
 }
 
 /// Un-normalised C, S to degree `nmax` and order `mmax` (both at most [`MAX_DEGREE`]),
-/// indexed [n][m].
+/// indexed \[n\]\[m\].
 #[derive(Debug, Clone)]
 pub struct Coefficients {
     pub c: Vec<Vec<f64>>,

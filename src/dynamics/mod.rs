@@ -72,7 +72,7 @@ pub struct StateContext {
 impl StateContext {
     /// The context of an integrator state `y` = (r, v, ...) at `t_s` seconds from `epoch`
     /// (nanosecond-rounded), with the given mass. A state of 9 components carries the arc
-    /// length and the swept angle in `y[7]` and `y[8]` (see [`crate::simulate::State`]).
+    /// length and the swept angle in `y[7]` and `y[8]` (see [`crate::simulate::State9`]).
     pub fn from_state(epoch: Epoch, t_s: f64, y: &[f64], mass_kg: f64) -> StateContext {
         let (arc_km, angle_rad) = if y.len() >= 9 {
             (y[7], y[8])

@@ -101,7 +101,7 @@ impl Frame {
         }
     }
 
-    /// Classifies a frame by name ([`frame_names::classify`]), leniently: a name it does not
+    /// Classifies a frame by name (`frame_names::classify`), leniently: a name it does not
     /// understand becomes `FrameKind::Unknown`. For names kappa itself gives (the CR3BP and
     /// Hill worlds of a simulation); readers of files and users' names go through
     /// [`Frame::parse`], which refuses what it does not understand.
@@ -112,7 +112,7 @@ impl Frame {
         }
     }
 
-    /// A frame name from a file or a user: one [`frame_names::classify`] understands
+    /// A frame name from a file or a user: one `frame_names::classify` understands
     /// (case-insensitive), or [`Frame::UNSPECIFIED`] (what kappa writes for a frame no file
     /// declared). TEME (true equator, mean equinox: TLE/SGP4 output) and the of-date frames
     /// are refused as unsupported, since treating TEME as inertial GCRF is wrong by the
@@ -134,7 +134,7 @@ impl Frame {
 }
 
 /// The centre of an ephemeris' frame, by name: trimmed and upper case, as the readers keep
-/// it (EARTH, MARS BARYCENTER, ...; [`frame_names::CENTERS`] lists those kappa understands).
+/// it (EARTH, MARS BARYCENTER, ...; `frame_names::CENTERS` lists those kappa understands).
 /// [`Ephemeris::center`] holds the name as text; this type is how the ephemeris stage asks
 /// about it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]

@@ -1,5 +1,5 @@
 //! CCSDS Orbit Ephemeris Message (502.0-B-2 and -B-3), KVN form: reader and writer; and the
-//! segment logic shared with the XML reader ([`super::oem_xml`]).
+//! segment logic shared with the XML reader (`super::oem_xml`).
 //!
 //! Kept from each segment: OBJECT_NAME (the ephemeris' `object`), OBJECT_ID (`object_alias`),
 //! CENTER_NAME, REF_FRAME, TIME_SYSTEM, every other metadata keyword in order (START_TIME,
@@ -9,7 +9,7 @@
 //!
 //! What the reader refuses, each at its line: a keyword the standard does not define for the
 //! header or the metadata, or given twice; a REF_FRAME or CENTER_NAME kappa does not
-//! understand ([`super::frame_names`]) or that do not go together; a state outside
+//! understand (`super::frame_names`) or that do not go together; a state outside
 //! [START_TIME, STOP_TIME], a USEABLE_START_TIME or USEABLE_STOP_TIME outside them, a
 //! STOP_TIME before START_TIME; a line longer than [`MAX_LINE_BYTES`]. A UTF-8 byte-order
 //! mark is skipped.
@@ -1140,7 +1140,7 @@ fn plan(e: &Ephemeris, path: &Path) -> Result<SegmentPlan, OutputError> {
 /// accelerations are written when present. The metadata follow CCSDS 502.0 order (OBJECT_NAME,
 /// OBJECT_ID, CENTER_NAME, REF_FRAME, REF_FRAME_EPOCH, TIME_SYSTEM, START_TIME,
 /// USEABLE_START_TIME, USEABLE_STOP_TIME, STOP_TIME, INTERPOLATION, INTERPOLATION_DEGREE);
-/// REF_FRAME is the frame's SANA name ([`frame_names`]), with a COMMENT naming the input's
+/// REF_FRAME is the frame's SANA name (`frame_names`), with a COMMENT naming the input's
 /// frame when that is spelled otherwise; a frame, centre or time scale with no CCSDS name is
 /// refused before anything is written. The ephemeris' comments follow META_STOP.
 /// `creation_date` is the CREATION_DATE text.

@@ -47,7 +47,7 @@
 //!
 //! **Uncertainty.** With a confidence level, the demand is `|u| + z sigma <= u_max` (z the
 //! one-sided normal quantile from statrs, sigma the largest per-axis 1-sigma of the
-//! required control from the fit); see [`program`] for how the margin enters the cones.
+//! required control from the fit); see `program` for how the margin enters the cones.
 
 pub(crate) mod capability;
 pub(crate) mod program;

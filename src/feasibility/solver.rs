@@ -10,7 +10,7 @@ use super::FeasibilityError;
 /// states the defaults; [`ClarabelSettings::validate`] checks a value before a run.
 ///
 /// The tolerances apply to the program scaled to O(1) (each sample divided by its reference
-/// acceleration, [`super::program`]). Iterative refinement of the KKT solves is not a
+/// acceleration, `super::program`). Iterative refinement of the KKT solves is not a
 /// setting: the first solve of a block runs without it (fast), and a block whose solution
 /// fails the check in physical units, or whose solve fails, is solved again with it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

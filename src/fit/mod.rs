@@ -1,4 +1,4 @@
-//! Smoothing fit of positions (and velocities): an [`Ephemeris`] arc becomes a
+//! Smoothing fit of positions (and velocities): an `Ephemeris` arc becomes a
 //! [`SmoothTrajectory`] giving r, v, a and jerk, each with its 1-sigma, at any time in the arc.
 //!
 //! Generic mode: a penalised B-spline of degree 5 (a P-spline, Eilers & Marx 1996) on uniform
@@ -8,7 +8,7 @@
 //! (mean removed, divided by their RMS spread) before anything is assembled. The normal
 //! equations (B^T W B + lambda P) c = B^T W y are banded (half-bandwidth 5); their factor is
 //! the R of a banded Givens QR of the weighted data rows and the penalty's difference rows
-//! sqrt(lambda) D ([`BandedQr`](crate::numeric::banded::BandedQr), O(N)), never an LDL^T of the formed matrix, whose
+//! sqrt(lambda) D (`BandedQr`, O(N)), never an LDL^T of the formed matrix, whose
 //! rounding at heavy weights (or with velocity rows 1e4 times the positions') gave negative
 //! pivots; the band of the inverse (Takahashi recursion) gives both the trace of the hat
 //! matrix and the Bayesian (Wahba 1983) variance of every derivative.
@@ -27,7 +27,7 @@
 //! the ends, where the bias of a derivative grows fastest, weigh in the mean. Elsewhere the
 //! position choice is shifted by the median of those shifts ([`ACCELERATION_SHIFT_DECADES`]).
 //! Every solve is refined iteratively with a compensated residual
-//! ([`Banded::refinement_residual`](crate::numeric::banded::Banded::refinement_residual)); without that, rounding in the heavily weighted
+//! (`Banded::refinement_residual`); without that, rounding in the heavily weighted
 //! penalty mimicked bias, and the choices came out 1 to 2 decades off. The noise
 //! estimate, when not given, comes from the data: the k-th differences of each coordinate on
 //! uniformly spaced stretches have variance C(2k, k) sigma^2 for white noise, while the orbit's
@@ -45,8 +45,8 @@
 //! The stage in files: [`noise`](self) (the noise estimate and its floor), `pspline` (the
 //! penalised B-spline problem: normal equations, factor, refined solve, variance ratios),
 //! `smoothing` (the choice of weight, the robust reweighting: [`fit_generic`]),
-//! `trajectory` (the product, [`SmoothTrajectory`], and its evaluator), [`reference`] (the
-//! reference-orbit mode) and [`velocities`].
+//! `trajectory` (the product, [`SmoothTrajectory`], and its evaluator), `reference` (the
+//! reference-orbit mode) and `velocities`.
 
 mod noise;
 mod pspline;

@@ -115,7 +115,7 @@ pub struct NoiseFloor {
 
 /// Relative (and absolute, km and km/s) tolerance of every DOP853 integration the fit and the
 /// inverse stage make: the reference orbit ([`reference`]) and the batch
-/// ([`crate::inverse::batch`]). `kappa simulate` integrates at the same tolerance.
+/// (`crate::inverse::batch`). `kappa simulate` integrates at the same tolerance.
 pub const INTEGRATOR_RTOL: f64 = 1e-12;
 
 /// At most this many values per coordinate are read by [`decimal_resolution`] (evenly

@@ -78,10 +78,10 @@ pub struct SmoothTrajectory {
     pub reference: Option<reference::Reference>,
     /// Per derivative order (r, v, a, j): the ratio of the frequentist variance
     /// sigma^2 b^T A^-1 G A^-1 b to the Bayesian sigma^2 b^T A^-1 b, computed exactly on an
-    /// equivalent uniform problem (see [`frequentist_ratio`]); the reported covariances are
+    /// equivalent uniform problem (see `frequentist_ratio`); the reported covariances are
     /// the Bayesian ones scaled by these ratios.
     pub variance_ratio: [f64; 4],
-    /// How the robust reweighting ended (see [`ROBUST_PASSES`]).
+    /// How the robust reweighting ended (see `ROBUST_PASSES`).
     pub reweighting: Reweighting,
 }
 

@@ -43,7 +43,7 @@ pub fn planar_angular_momentum_rate(r: &Vector3<f64>, alpha: f64) -> Rows {
     }
 }
 
-/// 3-D curvature with a desired unit binormal: [v]x q'' = kappa |v|^3 B_d (3 rows, rank 2).
+/// 3-D curvature with a desired unit binormal: \[v\]x q'' = kappa |v|^3 B_d (3 rows, rank 2).
 pub fn curvature_with_binormal(v: &Vector3<f64>, kappa: f64, binormal: &Vector3<f64>) -> Rows {
     let m = skew(v);
     let rhs = binormal.normalize() * (kappa * v.norm().powi(3));

@@ -148,7 +148,7 @@ pub fn solve_body<const K: usize>(
 
 /// u = A^+ (b - A a) for the rows of one body, by an SVD of the k x 3 matrix (the
 /// eigenproblem of A^T A would square the condition number: the zero singular value of
-/// [v]x would come back as sqrt(1e-16) of the others and be kept).
+/// \[v\]x would come back as sqrt(1e-16) of the others and be kept).
 pub fn solve_rows(
     rows: &constraints::Rows,
     a: &nalgebra::Vector3<f64>,

@@ -5,22 +5,22 @@
 //! stage):
 //! 1. the raw estimate: reference-orbit smoothing against the known model (segments of at
 //!    least 6 h and one period), h = a - a_model(r) per sample with its sigma;
-//! 2. detection ([`detect`]) of candidate intervals on h;
+//! 2. detection (`detect`) of candidate intervals on h;
 //! 3. confirmation: the candidates as finite burns with held edges in the batch
-//!    ([`batch`]), kept by a Wald test at the false-alarm level;
+//!    (`batch`), kept by a Wald test at the false-alarm level;
 //! 4. edges: each group of burns refitted with free edges on a window of one orbital period
 //!    either side, then the whole arc with the edges held there;
 //! 5. the remainder (smoothing about the batch orbit) searched again, up to `max_passes`;
-//! 6. attribution ([`attribute`]) of what is left by forward selection of force models;
+//! 6. attribution (`attribute`) of what is left by forward selection of force models;
 //! 7. the best estimate per sample (the burn inside burns, elsewhere the retained models
 //!    plus the smoothed remainder), the curvature history and the fundamental-equation split
 //!    of the raw estimate into its normal (curvature) and tangential (speed-rate) parts.
 
 //!
 //! The stage in files: `result` (what an analysis produces), `evidence` (the raw estimate
-//! and the fundamental-equation split), `reference_orbit` (the stages above), [`generic`]
-//! (the O(N) mode), [`batch`] (the orbit-and-burn least squares), [`detect`], [`attribute`]
-//! and [`model`] (the analysis model from its specification).
+//! and the fundamental-equation split), `reference_orbit` (the stages above), `generic`
+//! (the O(N) mode), `batch` (the orbit-and-burn least squares), `detect`, `attribute`
+//! and `model` (the analysis model from its specification).
 
 pub(crate) mod attribute;
 pub(crate) mod batch;

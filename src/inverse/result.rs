@@ -153,10 +153,10 @@ pub struct ResidualSummary {
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// Smoothing about a fitted orbit of the known model, burns fitted in a batch with the
-    /// orbit ([`analyze_arc`]).
+    /// orbit (`analyze_arc`).
     ReferenceOrbit,
     /// The generic smoothing fit alone, burns estimated from the series, O(N)
-    /// ([`analyze_generic`]).
+    /// (`analyze_generic`).
     Generic,
 }
 

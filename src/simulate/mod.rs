@@ -34,8 +34,8 @@
 //! accel_km_s2, optional start_s, stop_s), `gravity` (spec, e.g. `"sun,moon"`: models that
 //! are real but not "known").
 
-//! The stage is split by idea: [`scenario`] (the schema and its parsing into [`Prepared`]),
-//! `validate` (the domain of every number), [`driver`] (the event-locating integration
+//! The stage is split by idea: `scenario` (the schema and its parsing into [`Prepared`]),
+//! `validate` (the domain of every number), `driver` (the event-locating integration
 //! driver), this module (the plain simulation: [`run`], noise, [`observed`]) and [`write`]
 //! (the tables). Forward control, which flies a scenario's constraints on this driver, is the
 //! next stage, `control`.

@@ -2,9 +2,9 @@
 //! (THEORY sections 1, 4 and 7), fitted to observations, compared across objects, and used
 //! as the constraint that generates or controls a new trajectory.
 //!
-//! A template is either a **shape** of one of the curve families of [`family`] (curvature as
+//! A template is either a **shape** of one of the curve families of `family` (curvature as
 //! a function of the distance from the frame's origin, the curve's centre or focus) or a
-//! **profile** ([`profile`]): curvature as a spline of arc length, swept angle or time, built
+//! **profile** (`profile`): curvature as a spline of arc length, swept angle or time, built
 //! from any curvature history. Curvature values are for travel counter-clockwise about the
 //! template's normal (the source arc's mean angular momentum when fitted); the forward engine
 //! applies them about its own initial orbit normal.

@@ -28,7 +28,7 @@
 //! (a line break inside a quoted field is refused with its line), and a line holds at most
 //! [`MAX_LINE_BYTES`] bytes (so that a stream without line breaks is refused rather than
 //! read without end). Unquoted fields are trimmed of ASCII whitespace. The writer quotes with
-//! the `csv` crate ([`push_field`]); a header comment value (`# object: ...`) is quoted the
+//! the `csv` crate (`push_field`); a header comment value (`# object: ...`) is quoted the
 //! same way when it has leading or trailing spaces or starts with a quote, and a name with
 //! a line break cannot be written (a comment with line breaks becomes several `# comment`
 //! lines).
@@ -47,7 +47,7 @@
 //! and checks them, `origin` settles the time base from the first data row and the options,
 //! `rows` reads the data rows in parallel, and `identity` names the frame and centre;
 //! [`read`] puts them together into one ephemeris per object. The line splitter is in
-//! `fields` and the writer in `write` ([`write()`], [`push_field`], [`header_value`]).
+//! `fields` and the writer in `write` ([`write()`], `push_field`, [`header_value`]).
 
 mod columns;
 mod fields;

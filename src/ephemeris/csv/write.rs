@@ -56,7 +56,7 @@ pub fn push_field(line: &mut String, field: &str) {
     }
 }
 
-/// A header comment value as written: as it is, or in quotes ([`push_field`]) when it
+/// A header comment value as written: as it is, or in quotes (`push_field`) when it
 /// starts or ends with whitespace or starts with a quote (the reader trims comment values and
 /// unquotes a quoted one); a line break cannot be written in a one-line comment.
 pub fn header_value(what: &str, value: &str, path: &Path) -> Result<String, OutputError> {
@@ -100,7 +100,7 @@ pub fn header_value(what: &str, value: &str, path: &Path) -> Result<String, Outp
 /// (exact decimal seconds from `# epoch`), positions, and velocities and accelerations when
 /// every ephemeris has them; an `object` column when there are several objects. Floats are
 /// written in their shortest form that reads back to the same `f64`; object names are
-/// quoted as RFC 4180 needs ([`push_field`]). A name (object, frame, centre) with a line
+/// quoted as RFC 4180 needs (`push_field`). A name (object, frame, centre) with a line
 /// break is refused; a comment with line breaks is written as one `# comment` line each.
 pub fn write<W: Write>(
     out: &mut W,
