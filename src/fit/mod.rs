@@ -219,6 +219,15 @@ pub enum FitError {
         rms_km: f64,
         limit_km: f64,
     },
+    #[error(
+        "object {object}: the integration of the orbit and its variational equations to t = {t_s} s failed: {source}"
+    )]
+    Integration {
+        object: String,
+        t_s: f64,
+        #[source]
+        source: crate::dynamics::IntegrationError,
+    },
     #[error("object {object}: {quantity} is {value}, expected {expected}")]
     BadSetting {
         object: String,

@@ -96,14 +96,13 @@ fn propagate_stm(
     times: &[f64],
     settings: &IntegratorSettings,
 ) -> Result<Vec<StateAndStm>, FitError> {
-    crate::dynamics::propagate::propagate_stm(models, epoch, x0, times, settings).map_err(|e| {
-        FitError::BadSetting {
+    crate::dynamics::propagate::propagate_stm(models, epoch, x0, times, settings).map_err(
+        |source| FitError::Integration {
             object: "reference orbit".into(),
-            quantity: format!("the integration of the orbit and its variational equations ({e})"),
-            value: times.last().copied().unwrap_or(0.0),
-            expected: "a successful integration".into(),
-        }
-    })
+            t_s: times.last().copied().unwrap_or(0.0),
+            source,
+        },
+    )
 }
 
 /// Fits the reference orbit of `models` to the arc.

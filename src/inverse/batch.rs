@@ -389,10 +389,10 @@ fn integrate(
 ) -> Result<Vec<f64>, InverseError> {
     integrator
         .advance(&VariationalEquations(rhs), t0, t1, y)
-        .map_err(|e| InverseError::Integration {
+        .map_err(|source| InverseError::Integration {
             object: object.to_string(),
             t_s: t1,
-            reason: e.to_string(),
+            source,
         })
 }
 
@@ -407,10 +407,10 @@ fn propagate(
     object: &str,
     settings: &IntegratorSettings,
 ) -> Result<Propagation, InverseError> {
-    let mut integrator = Integrator::new(settings).map_err(|e| InverseError::Integration {
+    let mut integrator = Integrator::new(settings).map_err(|source| InverseError::Integration {
         object: object.to_string(),
         t_s: 0.0,
-        reason: e.to_string(),
+        source,
     })?;
     let lin = 3 * burns.len() + empirical.iter().map(|(m, _)| m.count()).sum::<usize>();
     let cols = 6 + lin;

@@ -112,11 +112,12 @@ impl AnalyzeSettings {
 /// Errors of the inverse stage.
 #[derive(Debug, thiserror::Error)]
 pub enum InverseError {
-    #[error("{object}: integration of the batch orbit failed before t = {t_s} s: {reason}")]
+    #[error("{object}: integration of the batch orbit failed before t = {t_s} s: {source}")]
     Integration {
         object: String,
         t_s: f64,
-        reason: String,
+        #[source]
+        source: crate::dynamics::IntegrationError,
     },
     #[error("{object}: {quantity} is singular")]
     Singular { object: String, quantity: String },
