@@ -225,7 +225,13 @@ proptest! {
         let mut quoted = plain.clone();
         let mut t_ns = 0u64;
         for (k, (step, style, p, v, obj, tstyle)) in rows.iter().enumerate() {
-            t_ns += step + 1;
+            // Strictly increasing as written: at least 2 ns apart (a tenth digit or a tie may
+            // round the previous one up by 1 ns), and a whole-second spelling moves the time
+            // up to its next whole second (truncating it could go back past the previous row).
+            t_ns += step + 2;
+            if tstyle % 5 == 0 {
+                t_ns = t_ns.div_ceil(1_000_000_000) * 1_000_000_000;
+            }
             // Whole seconds, nine fraction digits, a tenth digit that rounds, a tie that
             // rounds to even, or nanoseconds with an exponent.
             let t = match tstyle % 5 {
