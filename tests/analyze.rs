@@ -167,13 +167,29 @@ fn coasting_arcs_show_no_manoeuvre_and_a_hidden_acceleration_consistent_with_zer
             a.attribution
         );
         assert_close("noise", sigma, a.noise.sigma_km, Tolerance::new(0.0, 0.05));
-        // Zero within the sigma: rms(a / sigma) per RTN axis near 1 (the smoothed samples are
-        // correlated over the ~10-minute window, so ~36 independent values: the RMS of 36
-        // unit normals lies in [0.6, 1.4] with probability > 0.999).
+        // The raw estimate is zero within its sigma: rms(a / sigma) per RTN axis near 1 (the
+        // smoothed samples are correlated over the ~10-minute window, so ~36 independent
+        // values: the RMS of 36 unit normals lies in [0.6, 1.4] with probability > 0.999).
         for k in 0..3 {
-            let r = a.residual.accel_rms_over_sigma_rtn[k];
-            assert!((0.6..1.4).contains(&r), "{name}: axis {k} rms(a/sigma) {r}");
+            let r = a.residual.raw_accel_rms_over_sigma_rtn[k];
+            assert!(
+                (0.6..1.4).contains(&r),
+                "{name}: axis {k} raw rms(a/sigma) {r}"
+            );
         }
+        // The best estimate: the adaptive remainder is significant nowhere, or almost (its
+        // level is 1e-3 per arc, Bonferroni over the windows of the chosen length; 1 % of
+        // the samples is a loose bound that a remainder taken for noise would exceed), so
+        // it is the parametric part, here nothing.
+        let significant = a
+            .samples
+            .iter()
+            .filter(|s| s.remainder_significant == Some(true))
+            .count();
+        assert!(
+            significant * 100 <= a.samples.len(),
+            "{name}: {significant} samples with a significant remainder"
+        );
         let worst = a
             .samples
             .iter()

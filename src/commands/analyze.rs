@@ -213,6 +213,9 @@ impl fmt::Display for AnalyzeRun {
                 s.accel_rms_over_sigma_rtn[1],
                 s.accel_rms_over_sigma_rtn[2]
             )?;
+            if let Some(w) = &s.model_warning {
+                writeln!(f, "warning: arc {arc}: {w}")?;
+            }
         }
         writeln!(f, "wrote {}/{{{}}}", self.out.display(), OUTPUTS.join(", "))
     }

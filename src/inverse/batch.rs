@@ -294,8 +294,12 @@ struct Rhs<'a> {
     burns: Vec<Burn>,
     active: Vec<bool>,
     empirical: &'a [(Empirical, Vec<f64>)],
-    /// Number of linear parameter columns: 3 per burn then the empirical ones.
+    /// Number of linear parameter columns: 3 per burn, the empirical ones, then 3 per power
+    /// of the local polynomial basis.
     lin: usize,
+    /// Powers of the polynomial basis ([`local_sensitivities`]): columns for accelerations
+    /// (t / [`POWER_UNIT_S`])^k along the RTN axes, k < `powers`, with no value (0 in fits).
+    powers: usize,
     j2: crate::dynamics::gravity::Zonal,
 }
 
@@ -320,6 +324,15 @@ impl Rhs<'_> {
             model.basis(ctx, &mut basis);
             for (k, p) in values.iter().enumerate() {
                 hidden += basis[at + k] * *p;
+            }
+        }
+        if self.powers > 0 {
+            let m = rtn(&ctx.r, &ctx.v).unwrap_or_else(Matrix3::zeros);
+            let u = ctx.t_s / POWER_UNIT_S;
+            let mut w = 1.0;
+            for _ in 0..self.powers {
+                basis.extend((0..3).map(|k| m.column(k) * w));
+                w *= u;
             }
         }
         (known, hidden, basis)
@@ -404,6 +417,7 @@ fn propagate(
     times: &[f64],
     burns: &[Burn],
     empirical: &[(Empirical, Vec<f64>)],
+    powers: usize,
     object: &str,
     settings: &IntegratorSettings,
 ) -> Result<Propagation, InverseError> {
@@ -412,7 +426,8 @@ fn propagate(
         t_s: 0.0,
         source,
     })?;
-    let lin = 3 * burns.len() + empirical.iter().map(|(m, _)| m.count()).sum::<usize>();
+    let lin =
+        3 * burns.len() + empirical.iter().map(|(m, _)| m.count()).sum::<usize>() + 3 * powers;
     let cols = 6 + lin;
     let mut y = vec![0.0; 6 + 6 * cols];
     y[..6].copy_from_slice(x0.as_slice());
@@ -426,6 +441,7 @@ fn propagate(
         active: vec![false; burns.len()],
         empirical,
         lin,
+        powers,
         j2: crate::dynamics::gravity::Zonal::new(2),
     };
     // Events: sample times and burn edges, in order.
@@ -927,7 +943,7 @@ fn assemble(
             })
             .collect();
         let p = propagate(
-            known, epoch, &seg_x0[s], &times, &rel_burns, emp, object, integrator,
+            known, epoch, &seg_x0[s], &times, &rel_burns, emp, 0, object, integrator,
         )?;
         let lay = &layouts[s];
         // Global column indices of this segment's Y = [Phi | S] columns, then edges.
@@ -974,4 +990,65 @@ fn assemble(
         }
     }
     Ok((normal, rhs_vec, sse, props))
+}
+
+/// The time unit of the polynomial basis of [`local_sensitivities`], s.
+pub(crate) const POWER_UNIT_S: f64 = 3600.0;
+
+/// Per sample of segment `s` of a solution: the 6 x (6 + 3 `powers`) sensitivities of the
+/// state to the segment's initial state (the first 6 columns, Phi) and to
+/// accelerations (t / [`POWER_UNIT_S`])^k along the RTN axes of the orbit (columns 6 + 3k +
+/// axis, k < `powers`, t from the segment's first sample), integrated along the solution's
+/// orbit with its burns and empirical forces. Any acceleration polynomial in time in RTN is
+/// a combination of these columns plus a state change, whatever time it is centred on: the
+/// basis of the local remainder fits of [`super::adaptive`].
+pub(crate) fn local_sensitivities(
+    e: &Ephemeris,
+    known: &Dynamics,
+    sol: &BatchSolution,
+    s: usize,
+    powers: usize,
+    integrator: &IntegratorSettings,
+) -> Result<Vec<DMatrix<f64>>, InverseError> {
+    let (a, b) = sol.segments[s];
+    let t_seg = e.t_s(a);
+    let times: Vec<f64> = (a..b).map(|i| e.t_s(i) - t_seg).collect();
+    let burns: Vec<Burn> = sol.burns[s]
+        .iter()
+        .map(|x| Burn {
+            start_s: x.burn.start_s - t_seg,
+            stop_s: x.burn.stop_s - t_seg,
+            ..x.burn
+        })
+        .collect();
+    let emp: Vec<(Empirical, Vec<f64>)> = sol
+        .empirical
+        .iter()
+        .map(|x| (x.model, x.values.clone()))
+        .collect();
+    let p = propagate(
+        known,
+        e.epoch(a),
+        &sol.x0[s],
+        &times,
+        &burns,
+        &emp,
+        powers,
+        &e.object,
+        integrator,
+    )?;
+    let cols = 6 + 3 * powers;
+    Ok(p.samples
+        .into_iter()
+        .map(|(_, y)| {
+            let first = y.ncols() - 3 * powers;
+            DMatrix::from_fn(6, cols, |i, j| {
+                if j < 6 {
+                    y[(i, j)]
+                } else {
+                    y[(i, first + j - 6)]
+                }
+            })
+        })
+        .collect())
 }

@@ -147,10 +147,13 @@ impl Evidence {
             raw: self.hidden[i],
             raw_sigma: self.sigma[i],
             raw_rtn: m.transpose() * self.hidden[i],
+            raw_sigma_rtn: sigma_to_rtn(m, &self.sigma[i]),
             normal_part,
             tangential_part,
             flags,
             manoeuvre,
+            window_s: None,
+            remainder_significant: None,
         }
     }
 }

@@ -265,6 +265,25 @@ pub fn analyze_generic(
     residual.position_rms_km = fit.noise.residual_sigma_km;
     residual.sigma_post_km = fit.noise.residual_sigma_km;
     residual.observations = 3 * n;
+    // The best estimate outside manoeuvres is what the known model and the retained forces
+    // leave: its rms(a / sigma) is the measure of the model's completeness here.
+    let perigee = raw
+        .derivatives
+        .iter()
+        .map(|d| d.r.norm())
+        .fold(f64::INFINITY, f64::min)
+        - crate::dynamics::R_EARTH;
+    let retained: Vec<&str> = attribution
+        .iter()
+        .filter(|a| a.retained)
+        .map(|a| a.model.as_str())
+        .collect();
+    residual.model_warning = super::model_warning(
+        &known.name(),
+        &retained,
+        perigee,
+        residual.accel_rms_over_sigma_rtn,
+    );
     Ok(ArcAnalysis {
         object: e.object.clone(),
         frame: e.frame.name.clone(),

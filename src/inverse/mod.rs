@@ -22,6 +22,7 @@
 //! (the O(N) mode), `batch` (the orbit-and-burn least squares), `detect`, `attribute`
 //! and `model` (the analysis model from its specification).
 
+mod adaptive;
 pub(crate) mod attribute;
 pub(crate) mod batch;
 pub(crate) mod detect;
@@ -31,6 +32,7 @@ pub(crate) mod model;
 mod reference_orbit;
 mod result;
 
+pub use adaptive::AdaptiveSettings;
 pub use attribute::{Attribution, Parameter};
 pub use batch::{BatchSettings, Burn, Empirical};
 pub use detect::{Candidate, DetectSettings, Detection};
@@ -40,7 +42,8 @@ pub use generic::analyze_generic;
 pub use model::{AnalysisModel, CandidatesError, parse_candidates};
 pub use reference_orbit::analyze_arc;
 pub use result::{
-    AccelSample, ArcAnalysis, Manoeuvre, Mode, Observer, Quiet, ResidualSummary, SampleFlags,
+    AccelSample, ArcAnalysis, MODEL_WARNING_RATIO, Manoeuvre, Mode, Observer, Quiet,
+    ResidualSummary, SampleFlags, model_warning,
 };
 
 pub(crate) use evidence::{evidence, sigma_to_rtn};
@@ -58,6 +61,8 @@ use crate::fit::{FitError, FitSettings};
 pub struct AnalyzeSettings {
     /// The smoothing fit of the residuals.
     pub fit: FitSettings,
+    /// The remainder at the resolution the data support (reference-orbit mode).
+    pub adaptive: AdaptiveSettings,
     /// The reference-orbit smoothing (window cap, segments of the evidence fit).
     pub reference: ReferenceSettings,
     pub detect: DetectSettings,
@@ -86,6 +91,7 @@ impl Default for AnalyzeSettings {
                 target_acceleration: false,
                 ..FitSettings::default()
             },
+            adaptive: AdaptiveSettings::default(),
             reference: ReferenceSettings::default(),
             detect: DetectSettings::default(),
             batch: BatchSettings::default(),

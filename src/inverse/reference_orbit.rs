@@ -4,6 +4,7 @@
 use nalgebra::{Matrix3, Vector3, Vector6};
 use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
 
+use super::adaptive;
 use super::batch::{self, BatchSettings, BatchSolution, Burn, Empirical, Segment};
 use super::detect::{self, Detection};
 use super::evidence::{Evidence, evidence, raw_estimate, sigma_to_rtn};
@@ -345,6 +346,63 @@ impl<'a> ArcRun<'a> {
         Ok((attribution, sol))
     }
 
+    /// The residual summary: the batch's figures, the sample statistics outside manoeuvres,
+    /// and what neither the known model nor the parametric part explains, with the warning
+    /// when that is above [`super::result::MODEL_WARNING_RATIO`].
+    fn summarise(
+        &self,
+        sol: &BatchSolution,
+        samples: &[AccelSample],
+        remainder: &[adaptive::RemainderSample],
+        attribution: &[attribute::Attribution],
+    ) -> ResidualSummary {
+        let retained: Vec<&str> = attribution
+            .iter()
+            .filter(|a| a.retained)
+            .map(|a| a.model.as_str())
+            .collect();
+        let mut sum = [0.0; 3];
+        let mut rem = [0.0; 3];
+        let mut count = 0usize;
+        for (i, s) in samples.iter().enumerate() {
+            if s.manoeuvre.is_some() {
+                continue;
+            }
+            let parametric = self.frames[i].transpose() * sol.a_hidden[i];
+            for j in 0..3 {
+                sum[j] += ((s.raw_rtn[j] - parametric[j]) / s.raw_sigma_rtn[j].max(1e-300)).powi(2);
+                rem[j] += remainder[i].z_rtn[j].powi(2);
+            }
+            count += 1;
+        }
+        let unexplained = sum.map(|x| (x / count.max(1) as f64).sqrt());
+        let remainder_ratio = rem.map(|x| (x / count.max(1) as f64).sqrt());
+        let worst = [0, 1, 2].map(|j| unexplained[j].max(remainder_ratio[j]));
+        let perigee = self
+            .raw
+            .derivatives
+            .iter()
+            .map(|d| d.r.norm())
+            .fold(f64::INFINITY, f64::min)
+            - crate::dynamics::R_EARTH;
+        ResidualSummary {
+            position_rms_km: (sol.sse_km2 / sol.observations as f64).sqrt(),
+            sigma_post_km: sol.sigma_post_km,
+            batch_iterations: Some(sol.iterations),
+            batch_parameters: Some(sol.parameters),
+            observations: sol.observations,
+            unexplained_rms_over_sigma_rtn: Some(unexplained),
+            remainder_rms_over_sigma_rtn: Some(remainder_ratio),
+            model_warning: super::result::model_warning(
+                &self.known.name(),
+                &retained,
+                perigee,
+                worst,
+            ),
+            ..summarise_samples(samples, |s| s.manoeuvre.is_none())
+        }
+    }
+
     /// Stage 7: the best estimate per sample (the burn inside burns, elsewhere the retained
     /// models plus the smoothed remainder), the curvature history and the manoeuvres.
     fn best_estimate(
@@ -369,30 +427,36 @@ impl<'a> ArcRun<'a> {
             .enumerate()
             .flat_map(|(s, list)| (0..list.len()).map(move |b| (s, b)))
             .collect();
+        let remainder = adaptive::remainder(
+            e,
+            self.known,
+            &sol,
+            self.raw.noise.sigma_km,
+            &self.settings.adaptive,
+            &self.settings.batch.integrator,
+        )?;
         let mut samples = Vec::with_capacity(n);
         for i in 0..n {
             let man = sol.active_burn[i].and_then(|sb| burn_index.iter().position(|x| *x == sb));
-            let (a, sigma) = match man {
-                Some(_) => (sol.a_hidden[i], sol.sigma_hidden[i]),
-                None => (
-                    fin.hidden[i],
-                    (fin.sigma[i].component_mul(&fin.sigma[i])
-                        + sol.sigma_hidden[i].component_mul(&sol.sigma_hidden[i]))
-                    .map(f64::sqrt),
-                ),
-            };
-            samples.push(self.raw.sample(
+            let rem = &remainder[i];
+            let edge_var = edge_variance(&sol, i, t[i]);
+            let var = burn_variance(&sol, i) + rem.cov.diagonal() + edge_var;
+            let a = sol.a_hidden[i] + rem.a;
+            let mut sample = self.raw.sample(
                 e,
                 i,
                 self.known,
                 &hist,
                 &self.frames[i],
-                (a, sigma),
+                (a, var.map(|x| x.max(0.0).sqrt())),
                 SampleFlags::of_curvature(&hist.samples[i]),
                 man,
-            ));
+            );
+            sample.window_s = Some(rem.window_s);
+            sample.remainder_significant = Some(rem.significant);
+            samples.push(sample);
         }
-        let residual = summarise(&sol, &samples);
+        let residual = self.summarise(&sol, &samples, &remainder, &attribution);
         Ok(ArcAnalysis {
             object: e.object.clone(),
             frame: e.frame.name.clone(),
@@ -719,13 +783,56 @@ pub(crate) fn manoeuvre(
     }
 }
 
-fn summarise(sol: &BatchSolution, samples: &[AccelSample]) -> ResidualSummary {
-    ResidualSummary {
-        position_rms_km: (sol.sse_km2 / sol.observations as f64).sqrt(),
-        sigma_post_km: sol.sigma_post_km,
-        batch_iterations: Some(sol.iterations),
-        batch_parameters: Some(sol.parameters),
-        observations: sol.observations,
-        ..summarise_samples(samples, |s| s.manoeuvre.is_none())
+/// The variance per inertial axis, at time `t`, that the burns' edge uncertainties add: a
+/// sample within an edge's sigma of it may fall on either side of the true edge, where the
+/// acceleration is the burn's or nothing; with p the probability that the true edge lies on
+/// the other side of `t` (normal edge error), the expected squared error is p a_burn^2.
+fn edge_variance(sol: &BatchSolution, i: usize, t: f64) -> Vector3<f64> {
+    let normal = Normal::standard();
+    let mut var = Vector3::zeros();
+    for list in &sol.burns {
+        for b in list {
+            for (edge, sigma) in [
+                (b.burn.start_s, b.sigma_start_s),
+                (b.burn.stop_s, b.sigma_stop_s),
+            ] {
+                if sigma.is_nan() || sigma <= 0.0 || (t - edge).abs() > 8.0 * sigma {
+                    continue;
+                }
+                let p = normal.cdf(-(t - edge).abs() / sigma);
+                let a = b
+                    .burn
+                    .frame
+                    .axes(&sol.r[i], &sol.v[i])
+                    .map(|m| m * Vector3::from(b.burn.accel_km_s2));
+                if let Some(a) = a {
+                    var += a.component_mul(&a) * p;
+                }
+            }
+        }
     }
+    var
+}
+
+/// The variance per inertial axis of the parametric part at sample `i`: the held-edge
+/// solution's, except that inside a burn whose edges a local joint fit estimated, the burn's
+/// acceleration block is that fit's (acceleration and duration trade against each other
+/// there; the held-edge covariance knows nothing of it).
+fn burn_variance(sol: &BatchSolution, i: usize) -> Vector3<f64> {
+    let held = sol.sigma_hidden[i].component_mul(&sol.sigma_hidden[i]);
+    let Some((s, b)) = sol.active_burn[i] else {
+        return held;
+    };
+    let burn = &sol.burns[s][b];
+    let (Some(joint), Some(m)) = (
+        burn.joint_covariance.as_ref(),
+        burn.burn.frame.axes(&sol.r[i], &sol.v[i]),
+    ) else {
+        return held;
+    };
+    let inertial = |c: &nalgebra::Matrix5<f64>| {
+        let block = c.fixed_view::<3, 3>(0, 0).into_owned();
+        (m * block * m.transpose()).diagonal()
+    };
+    (held - inertial(&burn.covariance) + inertial(joint)).map(|x| x.max(0.0))
 }

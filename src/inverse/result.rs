@@ -113,6 +113,8 @@ pub struct AccelSample {
     pub raw: Vector3<f64>,
     pub raw_sigma: Vector3<f64>,
     pub raw_rtn: Vector3<f64>,
+    /// The raw estimate's 1-sigma along the RTN axes.
+    pub raw_sigma_rtn: Vector3<f64>,
     /// The fundamental-equation split of the raw estimate: the part in the normal plane
     /// implied by the observed curvature and the tangential part implied by the observed
     /// speed rate; None where the curvature or the tangent is undefined.
@@ -124,6 +126,12 @@ pub struct AccelSample {
     pub flags: SampleFlags,
     /// The manoeuvre (index into `manoeuvres`) active at this sample.
     pub manoeuvre: Option<usize>,
+    /// The window of the best estimate's remainder at this sample, s (reference-orbit mode:
+    /// the adaptive rule's choice, see [`super::AdaptiveSettings`]); None in generic mode.
+    pub window_s: Option<f64>,
+    /// Whether the remainder is significant at this sample (reference-orbit mode; where it
+    /// is not, the best estimate is the parametric part alone); None in generic mode.
+    pub remainder_significant: Option<bool>,
 }
 
 /// Summary of what is left.
@@ -146,6 +154,96 @@ pub struct ResidualSummary {
     pub accel_rms_rtn_km_s2: [f64; 3],
     pub accel_mean_rtn_km_s2: [f64; 3],
     pub accel_rms_over_sigma_rtn: [f64; 3],
+    /// Outside manoeuvres: rms(raw / raw sigma) per RTN axis, the raw estimate against the
+    /// known model alone (about 1 when the known model is complete and nothing is hidden).
+    pub raw_accel_rms_over_sigma_rtn: [f64; 3],
+    /// Reference-orbit mode: outside manoeuvres, rms((raw - parametric) / raw sigma) per RTN
+    /// axis, what neither the known model nor the burns and retained forces explain (about 1
+    /// when the model is complete).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unexplained_rms_over_sigma_rtn: Option<[f64; 3]>,
+    /// Reference-orbit mode: outside manoeuvres, rms(remainder / sigma) per RTN axis of the
+    /// adaptive remainder at its chosen windows, before its significance test (about 1 when
+    /// nothing remains; far more sensitive than the raw estimate to a slow remainder).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub remainder_rms_over_sigma_rtn: Option<[f64; 3]>,
+    /// Set when `unexplained_rms_over_sigma_rtn` or `remainder_rms_over_sigma_rtn` (generic
+    /// mode: `accel_rms_over_sigma_rtn`) exceeds
+    /// [`MODEL_WARNING_RATIO`] on an axis: the known model misses something, with the likely
+    /// terms.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_warning: Option<String>,
+}
+
+/// The rms(a / sigma) above which the known model is reported as too thin.
+pub const MODEL_WARNING_RATIO: f64 = 2.0;
+
+/// The warning of [`ResidualSummary::model_warning`] for an arc analysed against `known`
+/// (its name, e.g. `two-body,zonal:6`) with the attribution's `retained` forces (`srp`,
+/// `drag`, ...), whose perigee is `perigee_altitude_km` above the
+/// Earth's equatorial radius, when `ratio` exceeds [`MODEL_WARNING_RATIO`]; the likely terms
+/// are the forces of that altitude the model leaves out, largest first, with their sizes
+/// (derived: the Sun's and Moon's tidal accelerations 2 GM r / d^3, cannonball SRP at
+/// 1 AU of 4.56e-6 N/m^2 with Cr A/m = 0.02 m^2/kg, JGM-3's degrees 9 to 30 at 800 km).
+pub fn model_warning(
+    known: &str,
+    retained: &[&str],
+    perigee_altitude_km: f64,
+    ratio: [f64; 3],
+) -> Option<String> {
+    let worst = ratio.iter().copied().fold(0.0, f64::max);
+    if worst.is_nan() || worst <= MODEL_WARNING_RATIO {
+        return None;
+    }
+    let names: Vec<&str> = known.split(',').map(str::trim).collect();
+    let degree = names
+        .iter()
+        .filter_map(|n| {
+            n.strip_prefix("field:")
+                .or_else(|| n.strip_prefix("zonal:"))
+                .and_then(|d| d.parse::<usize>().ok())
+        })
+        .chain(names.iter().filter(|n| **n == "j2").map(|_| 2))
+        .max()
+        .unwrap_or(0);
+    let has = |n: &str| names.contains(&n) || retained.contains(&n);
+    let mut likely: Vec<String> = Vec::new();
+    if perigee_altitude_km < 2000.0 && degree < 40 {
+        likely.push(format!(
+            "the gravity field beyond degree {degree} (degrees 9 to 30 carry about 1e-8 km/s^2 at 800 km)"
+        ));
+    }
+    if perigee_altitude_km < 1000.0 && !has("drag") {
+        likely.push("atmospheric drag".into());
+    }
+    if !has("moon") || !has("sun") {
+        let r = crate::dynamics::R_EARTH + perigee_altitude_km.max(0.0);
+        let moon = 2.0 * 4902.8 * r / 384_400f64.powi(3);
+        let sun = 2.0 * 1.327_124e11 * r / 1.495_979e8f64.powi(3);
+        likely.push(format!(
+            "the Moon's and the Sun's attraction (tides of about {moon:.0e} and {sun:.0e} km/s^2 at this radius)"
+        ));
+    }
+    if !has("srp") && perigee_altitude_km > 600.0 {
+        likely.push("solar radiation pressure (about 1e-10 km/s^2 at Cr A/m = 0.02 m^2/kg)".into());
+    }
+    if likely.is_empty() {
+        likely.push(
+            "a force outside the candidates (check the frame, the time scale and the EOP)".into(),
+        );
+    }
+    let with = if retained.is_empty() {
+        String::new()
+    } else {
+        format!(" with the retained {}", retained.join(", "))
+    };
+    Some(format!(
+        "the known model ({known}){with} misses something: rms(a/sigma) outside manoeuvres is ({:.1}, {:.1}, {:.1}) in RTN, above {MODEL_WARNING_RATIO} for a complete model; likely: {}",
+        ratio[0],
+        ratio[1],
+        ratio[2],
+        likely.join("; ")
+    ))
 }
 
 /// How the raw estimate and the manoeuvres are obtained.
@@ -209,11 +307,13 @@ pub(crate) fn summarise_samples(
     let mut rms = [0.0; 3];
     let mut mean = [0.0; 3];
     let mut ratio = [0.0; 3];
+    let mut raw = [0.0; 3];
     for s in &free {
         for j in 0..3 {
             rms[j] += s.rtn[j] * s.rtn[j];
             mean[j] += s.rtn[j];
             ratio[j] += (s.rtn[j] / s.sigma_rtn[j].max(1e-300)).powi(2);
+            raw[j] += (s.raw_rtn[j] / s.raw_sigma_rtn[j].max(1e-300)).powi(2);
         }
     }
     ResidualSummary {
@@ -225,5 +325,37 @@ pub(crate) fn summarise_samples(
         accel_rms_rtn_km_s2: rms.map(|x| (x / k).sqrt()),
         accel_mean_rtn_km_s2: mean.map(|x| x / k),
         accel_rms_over_sigma_rtn: ratio.map(|x| (x / k).sqrt()),
+        raw_accel_rms_over_sigma_rtn: raw.map(|x| (x / k).sqrt()),
+        unexplained_rms_over_sigma_rtn: None,
+        remainder_rms_over_sigma_rtn: None,
+        model_warning: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_thin_model_is_named_with_the_terms_its_orbit_needs() {
+        // Below the threshold: no warning, whatever the model.
+        assert_eq!(model_warning("two-body", &[], 500.0, [1.9, 1.0, 1.0]), None);
+        // A LEO at degree 8 without third bodies: the field beyond 8, drag, Moon and Sun.
+        let w = model_warning("two-body,field:8", &[], 800.0, [30.0, 3.0, 1.0]).unwrap();
+        assert!(w.contains("beyond degree 8"), "{w}");
+        assert!(w.contains("drag"), "{w}");
+        assert!(w.contains("Moon"), "{w}");
+        assert!(w.contains("(30.0, 3.0, 1.0)"), "{w}");
+        // GNSS with the Sun, the Moon and a retained SRP: no term of the list is missing.
+        let w = model_warning(
+            "two-body,field:12,sun,moon",
+            &["srp"],
+            20_200.0,
+            [3.0, 1.0, 1.0],
+        )
+        .unwrap();
+        assert!(w.contains("with the retained srp"), "{w}");
+        assert!(w.contains("a force outside the candidates"), "{w}");
+        assert!(!w.contains("beyond degree"), "{w}");
     }
 }

@@ -210,7 +210,7 @@ pub fn write_curvature<W: Write>(
 }
 
 /// The header of `accel.csv` (the first ten columns are a contract; see [`write_accel`]).
-pub const ACCEL_HEADER: &str = "t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an,sigma_ar,sigma_at,sigma_an,raw_ax,raw_ay,raw_az,raw_sigma_ax,raw_sigma_ay,raw_sigma_az,raw_ar,raw_at,raw_an,normal_ax,normal_ay,normal_az,tangential_a,flags,manoeuvre,arc,epoch";
+pub const ACCEL_HEADER: &str = "t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an,sigma_ar,sigma_at,sigma_an,raw_ax,raw_ay,raw_az,raw_sigma_ax,raw_sigma_ay,raw_sigma_az,raw_ar,raw_at,raw_an,normal_ax,normal_ay,normal_az,tangential_a,flags,manoeuvre,arc,epoch,window_s,remainder";
 
 /// Writes `accel.csv`: the header line first (no comment lines, so that any CSV reader takes
 /// it), then one row per sample of every arc.
@@ -222,7 +222,10 @@ pub const ACCEL_HEADER: &str = "t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an,s
 /// observed curvature (`normal_a*`) and the tangential part implied by the observed speed rate
 /// (`tangential_a`), empty where undefined; `flags` (`s` speed ~ 0, `b` straight flight: the
 /// split is undefined there); `manoeuvre` (index into the report's list, empty outside burns);
-/// `arc`; `epoch` (calendar, the input's time scale).
+/// `arc`; `epoch` (calendar, the input's time scale); `window_s` (reference-orbit mode: the
+/// window, s, on which the adaptive rule estimated the remainder at this sample) and
+/// `remainder` (1 where that remainder is significant and part of the best estimate, 0 where
+/// the best estimate is the parametric part alone); both empty in generic mode.
 pub fn write_accel<W: Write>(
     out: &mut W,
     arcs: &[crate::inverse::ArcAnalysis],
@@ -284,6 +287,11 @@ pub fn write_accel<W: Write>(
             line.push_str(&time::format_calendar_in(s.epoch, arc.origin.time_scale, 3));
             line.push(' ');
             line.push_str(time::scale_name(arc.origin.time_scale));
+            push(&mut line, &mut buf, s.window_s);
+            line.push(',');
+            if let Some(r) = s.remainder_significant {
+                line.push(if r { '1' } else { '0' });
+            }
             writeln!(w, "{line}").map_err(&io)?;
         }
     }

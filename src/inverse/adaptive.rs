@@ -1,0 +1,474 @@
+//! The remainder at the resolution the data support (THEORY section 8): what the batch's
+//! burns and retained force models do not explain, estimated per sample on the window the
+//! data choose.
+//!
+//! **Local fits.** About the batch orbit of a segment, the position residual obeys
+//! dr'' = G dr + a_rem (G the gravity gradient). On a window of length T, a_rem is modelled as
+//! a polynomial of degree `degree` in time along the orbit's RTN axes, and fitted to the
+//! residual positions together with a free change of the segment's state: the columns are
+//! the position sensitivities of [`super::batch::local_sensitivities`] (6 for the state,
+//! 3 per power), which span every such polynomial whatever time it is centred on. The state
+//! columns absorb what the orbit's initial state could absorb, so the estimate is free of the
+//! batch orbit's own absorption of slow signals, and its covariance says how much of a slow
+//! remainder the window can tell from a change of orbit. For T well below an orbital period
+//! the variance at the window's centre is THEORY's 720 sigma^2 dt / T^5 for degree 0 and 1
+//! (the odd terms decouple), larger by a constant factor for degree 2.
+//!
+//! **The ladder and the rule.** Windows T_k = T_0 2^k, T_0 = `min_window_steps` median
+//! steps, up to the segment. Per sample and per RTN component, Lepski's intersection of
+//! confidence intervals: walking up the ladder, the intervals [a_k - gamma s_k, a_k + gamma
+//! s_k] keep a common point while the bias of the longer windows stays below their noise; the
+//! chosen scale is, among the consistent ones, that of the smallest sigma (the longest, unless
+//! a long window cannot separate the remainder from the orbit). Long windows are fitted at
+//! centres T/16 apart and interpolated between (the estimate of a window-T fit changes on the
+//! scale T).
+//!
+//! **Significance.** Where the chosen estimate is not significant (chi-square of its three
+//! components at `level`, Bonferroni over the arc's independent windows of that length),
+//! the remainder is set to zero and the best estimate is the parametric part alone.
+
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use serde::Serialize;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
+
+use super::InverseError;
+use super::batch::{self, BatchSolution, POWER_UNIT_S};
+use crate::dynamics::Dynamics;
+use crate::dynamics::local::rtn;
+use crate::ephemeris::Ephemeris;
+
+/// Settings of the adaptive remainder. Every field is written into the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct AdaptiveSettings {
+    /// Degree of the local polynomial in time of the remainder, 0..=3. Default 2 (the
+    /// centre's bias is of fourth order in T, so smooth signals allow long windows).
+    pub degree: usize,
+    /// Shortest window, median sample steps. Default 16.
+    pub min_window_steps: f64,
+    /// Longest window, s; None: the batch segment.
+    pub max_window_s: Option<f64>,
+    /// Lepski's threshold: a longer window is accepted while its estimate stays within
+    /// `kappa` sigmas (of the difference) of every shorter window's. Default 4 (about
+    /// sqrt(2 ln n) for the 1e4 to 1e5 comparisons of an arc: a noise excursion seldom stops
+    /// the climb).
+    pub kappa: f64,
+    /// Factor on the chosen window's sigma for the bias the rule lets through. Default 1.2.
+    pub widen: f64,
+    /// Significance level of a remainder, per arc. Default 1e-3.
+    pub level: f64,
+}
+
+impl Default for AdaptiveSettings {
+    fn default() -> Self {
+        AdaptiveSettings {
+            degree: 2,
+            min_window_steps: 16.0,
+            max_window_s: None,
+            kappa: 4.0,
+            widen: 1.2,
+            level: 1e-3,
+        }
+    }
+}
+
+/// The remainder at one sample.
+#[derive(Debug, Clone, Copy)]
+pub struct RemainderSample {
+    /// Estimate, km/s^2, inertial axes (zero where not significant).
+    pub a: Vector3<f64>,
+    /// Its covariance, inertial, km^2/s^4: the chosen window's, times `widen`^2 (also where
+    /// the estimate was set to zero: the size of what could remain unseen).
+    pub cov: Matrix3<f64>,
+    /// The chosen window, s (the shortest of the three components').
+    pub window_s: f64,
+    /// Whether the remainder is significant at this sample.
+    pub significant: bool,
+    /// The chosen estimate over its sigma per RTN axis, before the significance test (about
+    /// unit normal where nothing remains).
+    pub z_rtn: Vector3<f64>,
+}
+
+/// Per level, per sample: a local estimate (RTN) and its covariance; None where no fit.
+type Levels = Vec<Vec<Option<(Vector3<f64>, Matrix3<f64>)>>>;
+
+/// One window's fit: the polynomial coefficients (RTN, per power) about its centre and their
+/// covariance.
+struct WindowFit {
+    centre_h: f64,
+    half_h: f64,
+    coef: DVector<f64>,
+    cov: DMatrix<f64>,
+}
+
+impl WindowFit {
+    /// The estimate (RTN) and its covariance at time `u_h` (hours from the segment start).
+    fn at(&self, u_h: f64, powers: usize) -> (Vector3<f64>, Matrix3<f64>) {
+        let w = (u_h - self.centre_h) / self.half_h;
+        let mut l = DMatrix::<f64>::zeros(3, 3 * powers);
+        let mut wk = 1.0;
+        for k in 0..powers {
+            for a in 0..3 {
+                l[(a, 3 * k + a)] = wk;
+            }
+            wk *= w;
+        }
+        let x = &l * &self.coef;
+        let c = &l * &self.cov * l.transpose();
+        (
+            Vector3::new(x[0], x[1], x[2]),
+            Matrix3::from_fn(|i, j| c[(i, j)]),
+        )
+    }
+}
+
+/// The remainder of a batch solution at every sample it covers, with the noise `sigma_km`
+/// per coordinate.
+pub(crate) fn remainder(
+    e: &Ephemeris,
+    known: &Dynamics,
+    sol: &BatchSolution,
+    sigma_km: f64,
+    settings: &AdaptiveSettings,
+    integrator: &crate::dynamics::propagate::IntegratorSettings,
+) -> Result<Vec<RemainderSample>, InverseError> {
+    let powers = settings.degree + 1;
+    let dt = e.step_stats().map(|s| s.median_s).unwrap_or(1.0);
+    let span = e.t_s(e.len() - 1) - e.t_s(0);
+    let mut out = Vec::with_capacity(sol.r.len());
+    let mut at = 0;
+    for (s, &(a, b)) in sol.segments.iter().enumerate() {
+        let basis = batch::local_sensitivities(e, known, sol, s, powers, integrator)?;
+        let t0 = e.t_s(a);
+        let u: Vec<f64> = (a..b).map(|i| (e.t_s(i) - t0) / POWER_UNIT_S).collect();
+        let y: Vec<Vector3<f64>> = (a..b).map(|i| e.positions[i] - sol.r[at + i - a]).collect();
+        let frames: Vec<Matrix3<f64>> = (0..b - a)
+            .map(|k| rtn(&sol.r[at + k], &sol.v[at + k]).unwrap_or_else(Matrix3::identity))
+            .collect();
+        let levels = ladder(
+            &u,
+            dt * settings.min_window_steps,
+            settings.max_window_s,
+            powers,
+        );
+        let mut per_level: Levels = Vec::new();
+        for &t_window in &levels {
+            per_level.push(level_estimates(
+                &u,
+                &y,
+                &basis,
+                t_window / POWER_UNIT_S,
+                powers,
+                sigma_km,
+            ));
+        }
+        for k in 0..b - a {
+            let choice = choose(&per_level, k, settings.kappa);
+            let Some((est, cov, level)) = choice else {
+                return Err(InverseError::Singular {
+                    object: e.object.clone(),
+                    quantity: format!(
+                        "every local remainder fit at sample {} (t = {} s)",
+                        a + k,
+                        e.t_s(a + k)
+                    ),
+                });
+            };
+            let window_s = levels[level];
+            let chi2 = chi_square(&est, &cov);
+            let windows = (span / window_s).max(1.0);
+            let p = ChiSquared::new(3.0).expect("dof 3").sf(chi2) * windows;
+            let significant = p < settings.level;
+            let m = frames[k];
+            let cov_i = m * cov * m.transpose() * (settings.widen * settings.widen);
+            out.push(RemainderSample {
+                a: if significant {
+                    m * est
+                } else {
+                    Vector3::zeros()
+                },
+                cov: cov_i,
+                window_s,
+                significant,
+                z_rtn: Vector3::from_fn(|i, _| {
+                    let v = cov[(i, i)];
+                    if v > 0.0 { est[i] / v.sqrt() } else { 0.0 }
+                }),
+            });
+        }
+        at += b - a;
+    }
+    Ok(out)
+}
+
+/// The window lengths of a segment with sample times `u` (hours), s: T_0 2^k below the
+/// segment's span, then the span itself (or `max_s`).
+fn ladder(u: &[f64], t_min: f64, max_s: Option<f64>, powers: usize) -> Vec<f64> {
+    let span = (u[u.len() - 1] - u[0]) * POWER_UNIT_S;
+    let top = max_s.map_or(span, |m| m.min(span));
+    // A window must hold enough samples for the state and the polynomial.
+    let per_axis = 2 + powers + 2;
+    let n = u.len() as f64;
+    let t_min = t_min.max(span * per_axis as f64 / n.max(1.0));
+    let mut out = Vec::new();
+    let mut t = t_min;
+    while t < top * 0.75 && out.len() < 40 {
+        out.push(t);
+        t *= 2.0;
+    }
+    out.push(top.max(t_min.min(top)));
+    out
+}
+
+/// The estimates of one window length at every sample: fits at centres T/16 apart (every
+/// sample for short windows), shifted inside the segment at its ends, each evaluated at the
+/// samples between its centre and the next and interpolated linearly.
+fn level_estimates(
+    u: &[f64],
+    y: &[Vector3<f64>],
+    basis: &[DMatrix<f64>],
+    window_h: f64,
+    powers: usize,
+    sigma_km: f64,
+) -> Vec<Option<(Vector3<f64>, Matrix3<f64>)>> {
+    let n = u.len();
+    let (u0, u1) = (u[0], u[n - 1]);
+    let half = 0.5 * window_h;
+    let step = (window_h / 16.0).max(1e-9);
+    // Window centres: a grid from the first admissible centre to the last.
+    let (c0, c1) = if u1 - u0 <= window_h {
+        let c = 0.5 * (u0 + u1);
+        (c, c)
+    } else {
+        (u0 + half, u1 - half)
+    };
+    let count = if c1 > c0 {
+        (((c1 - c0) / step).ceil() as usize).max(1)
+    } else {
+        0
+    };
+    let grid: Vec<f64> = (0..=count)
+        .map(|m| c0 + (c1 - c0) * m as f64 / count.max(1) as f64)
+        .collect();
+    let fits: Vec<Option<WindowFit>> = grid
+        .iter()
+        .map(|&c| fit_window(u, y, basis, c, half.min(0.5 * (u1 - u0)), powers, sigma_km))
+        .collect();
+    (0..n)
+        .map(|i| {
+            let x = u[i];
+            let m = if grid.len() == 1 {
+                0
+            } else {
+                grid.partition_point(|g| *g <= x).clamp(1, grid.len() - 1) - 1
+            };
+            let (fa, fb) = (fits[m].as_ref(), fits.get(m + 1).and_then(|f| f.as_ref()));
+            match (fa, fb) {
+                (Some(fa), Some(fb)) if grid.len() > 1 => {
+                    let f = ((x - grid[m]) / (grid[m + 1] - grid[m])).clamp(0.0, 1.0);
+                    let (ea, ca) = fa.at(x, powers);
+                    let (eb, cb) = fb.at(x, powers);
+                    Some((ea * (1.0 - f) + eb * f, ca * (1.0 - f) + cb * f))
+                }
+                (Some(fa), _) => Some(fa.at(x, powers)),
+                (None, Some(fb)) => Some(fb.at(x, powers)),
+                (None, None) => None,
+            }
+        })
+        .collect()
+}
+
+/// The least-squares fit of the state change and the centred polynomial on the samples
+/// within `half_h` hours of `centre_h`; None when the window holds too few samples or its
+/// normal matrix is singular.
+fn fit_window(
+    u: &[f64],
+    y: &[Vector3<f64>],
+    basis: &[DMatrix<f64>],
+    centre_h: f64,
+    half_h: f64,
+    powers: usize,
+    sigma_km: f64,
+) -> Option<WindowFit> {
+    let eps = 1e-9 * half_h.max(1e-9);
+    let i0 = u.partition_point(|x| *x < centre_h - half_h - eps);
+    let i1 = u.partition_point(|x| *x <= centre_h + half_h + eps);
+    let p = 6 + 3 * powers;
+    if 3 * (i1 - i0) < 2 * p {
+        return None;
+    }
+    // Binomial re-centring: the response to w^k, w = (u - c) / h, from the responses to u^q.
+    let mut mix = vec![vec![0.0; powers]; powers];
+    for (k, row) in mix.iter_mut().enumerate() {
+        for (q, x) in row.iter_mut().enumerate().take(k + 1) {
+            *x = binomial(k, q) * (-centre_h).powi((k - q) as i32) / half_h.powi(k as i32);
+        }
+    }
+    // Re-based on the sample nearest the centre (the columns from the segment's start mix
+    // the state's directions and carry the homogeneous response accumulated since then): the
+    // state columns become Phi(t, t_m) and the forced ones start from zero at t_m.
+    let m = (u.partition_point(|x| *x < centre_h)).clamp(i0, i1 - 1);
+    let phi_m = basis[m].columns(0, 6).into_owned();
+    let inv_m = phi_m.lu().try_inverse()?;
+    let forced_m = &inv_m * basis[m].columns(6, 3 * powers);
+    let rows = 3 * (i1 - i0);
+    let mut design = DMatrix::<f64>::zeros(rows, p);
+    let mut obs = DVector::<f64>::zeros(rows);
+    for i in i0..i1 {
+        let s = &basis[i];
+        let phi = s.fixed_view::<3, 6>(0, 0);
+        let state = phi * &inv_m;
+        let forced = s.view((0, 6), (3, 3 * powers)) - phi * &forced_m;
+        for r in 0..3 {
+            let at = 3 * (i - i0) + r;
+            obs[at] = y[i][r];
+            for c in 0..6 {
+                design[(at, c)] = state[(r, c)];
+            }
+            for k in 0..powers {
+                for a in 0..3 {
+                    let mut v = 0.0;
+                    for (q, w) in mix[k].iter().enumerate().take(k + 1) {
+                        v += w * forced[(r, 3 * q + a)];
+                    }
+                    design[(at, 6 + 3 * k + a)] = v;
+                }
+            }
+        }
+    }
+    // Column scaling, then Householder QR of the design (the normal equations would square
+    // a condition number that reaches 1e7 on short windows).
+    let scale: Vec<f64> = (0..p)
+        .map(|j| {
+            let d = design.column(j).norm();
+            if d > 0.0 { 1.0 / d } else { 0.0 }
+        })
+        .collect();
+    if scale.contains(&0.0) {
+        return None;
+    }
+    for (j, sc) in scale.iter().enumerate() {
+        design.column_mut(j).scale_mut(*sc);
+    }
+    let qr = design.qr();
+    let r = qr.r();
+    if (0..p).any(|j| r[(j, j)].abs() < 1e-12 * r[(0, 0)].abs().max(1e-300)) {
+        return None;
+    }
+    let qty = qr.q().transpose() * obs;
+    let z = r.solve_upper_triangular(&qty)?;
+    let r_inv = r.solve_upper_triangular(&DMatrix::identity(p, p))?;
+    let inv = &r_inv * r_inv.transpose();
+    let q = 3 * powers;
+    let coef = DVector::from_fn(q, |i, _| z[6 + i] * scale[6 + i]);
+    let var = sigma_km * sigma_km;
+    let cov = DMatrix::from_fn(q, q, |i, j| {
+        inv[(6 + i, 6 + j)] * scale[6 + i] * scale[6 + j] * var
+    });
+    if !coef.iter().chain(cov.iter()).all(|x| x.is_finite()) {
+        return None;
+    }
+    Some(WindowFit {
+        centre_h,
+        half_h,
+        coef,
+        cov,
+    })
+}
+
+fn binomial(n: usize, k: usize) -> f64 {
+    (0..k).fold(1.0, |acc, j| acc * (n - j) as f64 / (j + 1) as f64)
+}
+
+/// Lepski's choice at sample `k`, per RTN component: among the levels whose estimate
+/// agrees with every shorter level's within `kappa` sigmas of their difference (nested
+/// windows: var(a_j - a_l) = |s_j^2 - s_l^2|), the one of the smallest sigma. Returns the
+/// estimate, its covariance (the chosen levels' variances, and their covariances where two
+/// components chose the same level) and the shortest chosen level.
+fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<(Vector3<f64>, Matrix3<f64>, usize)> {
+    let mut chosen = [usize::MAX; 3];
+    let available: Vec<(usize, Vector3<f64>, Matrix3<f64>)> = per_level
+        .iter()
+        .enumerate()
+        .filter_map(|(l, level)| level[k].map(|(a, c)| (l, a, c)))
+        .collect();
+    for (c, pick) in chosen.iter_mut().enumerate() {
+        let mut best = f64::INFINITY;
+        for (i, (l, a, cov)) in available.iter().enumerate() {
+            let s2 = cov[(c, c)].max(0.0);
+            let agrees = available[..i].iter().all(|(_, b, cb)| {
+                let t2 = cb[(c, c)].max(0.0);
+                let var = (t2 - s2).abs().max(1e-3 * (t2 + s2));
+                (a[c] - b[c]).abs() <= kappa * var.sqrt()
+            });
+            if agrees && s2 < best {
+                best = s2;
+                *pick = *l;
+            }
+        }
+    }
+    if chosen.contains(&usize::MAX) {
+        return None;
+    }
+    let mut est = Vector3::zeros();
+    let mut cov = Matrix3::zeros();
+    for i in 0..3 {
+        let (a, c) = per_level[chosen[i]][k].expect("chosen levels exist");
+        est[i] = a[i];
+        for j in 0..3 {
+            if chosen[j] == chosen[i] {
+                cov[(i, j)] = c[(i, j)];
+            }
+        }
+    }
+    Some((est, cov, *chosen.iter().min().expect("three")))
+}
+
+fn chi_square(a: &Vector3<f64>, cov: &Matrix3<f64>) -> f64 {
+    match cov.try_inverse() {
+        Some(ci) => (a.transpose() * ci * a)[(0, 0)].max(0.0),
+        None => (0..3)
+            .map(|i| {
+                let v = cov[(i, i)];
+                if v > 0.0 { a[i] * a[i] / v } else { 0.0 }
+            })
+            .sum(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn binomials_are_pascal_s() {
+        assert_eq!(binomial(4, 2), 6.0);
+        assert_eq!(binomial(3, 0), 1.0);
+        assert_eq!(binomial(5, 5), 1.0);
+    }
+
+    #[test]
+    fn the_ladder_doubles_up_to_the_span() {
+        let u: Vec<f64> = (0..2161).map(|i| i as f64 * 10.0 / 3600.0).collect();
+        let l = ladder(&u, 160.0, None, 3);
+        assert_eq!(l[0], 160.0);
+        assert!(l.windows(2).all(|w| w[1] > w[0]));
+        assert!((l[l.len() - 1] - 21600.0).abs() < 1e-6, "{l:?}");
+    }
+
+    #[test]
+    fn the_rule_keeps_the_longest_window_that_agrees_with_the_shorter_ones() {
+        let level = |a: f64, s: f64| vec![Some((Vector3::repeat(a), Matrix3::identity() * s * s))];
+        // Consistent up to the third level; the fourth departs from the third by 10 sigma of
+        // their difference (sqrt(1 - 0.25)).
+        let levels = vec![
+            level(0.0, 4.0),
+            level(1.0, 2.0),
+            level(0.5, 1.0),
+            level(10.0, 0.5),
+        ];
+        let (est, cov, l) = choose(&levels, 0, 4.0).expect("a choice");
+        assert_eq!(l, 2);
+        assert_eq!(est, Vector3::repeat(0.5));
+        assert_eq!(cov[(0, 0)], 1.0);
+    }
+}
