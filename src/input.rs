@@ -10,10 +10,16 @@
 //! - [`MAX_INPUT_BYTES`]: 4 GiB per input (a 7-column CSV of 3e7 samples; kappa holds
 //!   about 60 bytes per sample beside the file's bytes);
 //! - [`MAX_LINE_BYTES`]: 64 MiB without a line end (an XML OEM may be one long line).
+//!
+//! Reading kappa's own CSV tables back (`accel.csv`, truth files) by column name, every
+//! problem located: [`CsvTable`].
 
 use std::fmt;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+
+mod table;
+pub use table::{CsvTable, Row};
 
 /// Where in a line the problem sits.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -16,7 +16,7 @@ pub struct Settings {
     pub scenario: PathBuf,
     /// The ephemeris (kappa CSV).
     pub out: PathBuf,
-    /// The truth file `t,ax,ay,az`, if wanted.
+    /// The truth file `t,ax,ay,az` with the true burns (`simulate::write_truth`), if wanted.
     pub truth: Option<PathBuf>,
     /// Noise on the written states (none by default).
     pub noise: Noise,

@@ -37,7 +37,7 @@
 //! The stage is split by idea: `scenario` (the schema and its parsing into [`Prepared`]),
 //! `validate` (the domain of every number), `driver` (the event-locating integration
 //! driver), this module (the plain simulation: [`run`], noise, [`observed`]) and [`write`]
-//! (the tables). Forward control, which flies a scenario's constraints on this driver, is the
+//! (the tables), `truth` (the true burns, and the truth file read back). Forward control, which flies a scenario's constraints on this driver, is the
 //! next stage, `control`.
 
 use std::path::Path;
@@ -53,6 +53,7 @@ use crate::input::{InputError, InputErrorKind};
 
 pub(crate) mod driver;
 pub(crate) mod scenario;
+pub(crate) mod truth;
 mod validate;
 pub(crate) mod write;
 
@@ -61,6 +62,7 @@ pub use scenario::{
     Hidden, HillTarget, Initial, IntegratorSettings, MoonSpec, Prepared, Scenario, World,
     moon_dynamics,
 };
+pub use truth::{Truth, TruthBurn, TruthSample, burns, read_truth};
 pub use validate::MAX_OUTPUT_SAMPLES;
 pub use write::{table_header, write_truth};
 
@@ -138,6 +140,8 @@ pub struct Simulated {
     pub truth_states: Vec<State7>,
     /// Hidden acceleration at each output time, km/s^2.
     pub hidden_accel: Vec<Vector3<f64>>,
+    /// The true burns over the output span (see [`burns`]).
+    pub burns: Vec<TruthBurn>,
     pub trajectory: Trajectory,
 }
 
@@ -340,6 +344,7 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
         ephemeris: e,
         truth_states: traj.states.clone(),
         hidden_accel,
+        burns: burns(p, outputs.last().copied().unwrap_or(0.0)),
         trajectory: traj,
     })
 }

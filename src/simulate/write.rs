@@ -34,7 +34,9 @@ pub fn table_header<W: Write>(
     })
 }
 
-/// Writes the truth file: `t,ax,ay,az` (km/s^2, output frame) with the ephemeris' header.
+/// Writes the truth file: `t,ax,ay,az` (km/s^2, output frame) with the ephemeris' header,
+/// and the true burns as `# burns: N` and `# burn K: key=value ...` lines before the column
+/// header (format: the `truth` module; read back by [`super::read_truth`]).
 pub fn write_truth<W: Write>(
     out: &mut W,
     sim: &Simulated,
@@ -50,6 +52,9 @@ pub fn write_truth<W: Write>(
     // A comment with line breaks becomes several comment lines, as in the ephemeris.
     for line in e.comments.iter().flat_map(|c| c.lines()) {
         writeln!(w, "# comment {line}").map_err(io)?;
+    }
+    for line in super::truth::burn_lines(&sim.burns) {
+        writeln!(w, "# {line}").map_err(io)?;
     }
     writeln!(w, "t,ax,ay,az").map_err(io)?;
     let mut b = ryu::Buffer::new();

@@ -18,7 +18,10 @@ pub struct SimulateArgs {
     /// Output ephemeris (kappa CSV; `-`: standard output).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Truth file: the hidden acceleration t,ax,ay,az (km/s^2) at every output time.
+    /// Truth file: the hidden acceleration t,ax,ay,az (km/s^2) at every output time, and
+    /// the true burns (thrust arcs, windowed constant accelerations) as `# burns: N` and
+    /// `# burn K: start_s=.. stop_s=.. delta_v_km_s=.. frame=.. direction=..` comment lines
+    /// (what `kappa score` compares with).
     #[arg(long, value_name = "FILE")]
     truth: Option<PathBuf>,
     /// Gaussian noise on each position coordinate, km (1 sigma).
