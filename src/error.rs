@@ -53,6 +53,9 @@ pub enum Error {
     /// Thrust-feasibility screening (never an "infeasible" verdict, which is a result).
     #[error(transparent)]
     Feasibility(#[from] crate::feasibility::FeasibilityError),
+    /// Scoring an estimate against the truth (never "outside the limits", which is a result).
+    #[error(transparent)]
+    Score(#[from] crate::score::ScoreError),
 }
 
 /// Result alias of the crate.

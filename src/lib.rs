@@ -59,8 +59,9 @@
 //! | 11 | inverse problem | [`inverse`] | hidden acceleration, manoeuvres, attribution |
 //! | 12 | feasibility | [`feasibility`] | verdicts with intervals and margins |
 //! | 13 | outputs | [`report`] | provenance, tables, report.json, plots |
-//! | 14 | errors | [`error`] | the aggregate of every stage's error (for the command layer) |
-//! | 15 | commands | [`commands`] | the library side of each subcommand |
+//! | 14 | scoring | [`score`] | an analysis' accel.csv and report.json against a simulation's truth |
+//! | 15 | errors | [`error`] | the aggregate of every stage's error (for the command layer) |
+//! | 16 | commands | [`commands`] | the library side of each subcommand |
 //!
 //! Units: km, s, kg everywhere inside; frames and time scales are explicit
 //! ([`ephemeris::Frame`], [`hifitime::Epoch`]).
@@ -117,6 +118,8 @@ pub mod inverse;
 pub mod feasibility;
 
 pub mod report;
+
+pub mod score;
 
 // The aggregate of every stage's error: imported by no stage, only by the command layer.
 pub mod error;

@@ -31,8 +31,9 @@ const ORDER: &[(&str, usize)] = &[
     ("inverse", 11),
     ("feasibility", 12),
     ("report", 13),
-    ("error", 14),
-    ("commands", 15),
+    ("score", 14),
+    ("error", 15),
+    ("commands", 16),
 ];
 
 fn rank(module: &str) -> Option<usize> {

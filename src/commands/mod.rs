@@ -17,6 +17,7 @@ pub mod curvature;
 pub mod fit;
 pub mod gte;
 pub mod inspect;
+pub mod score;
 pub mod screen;
 pub mod simulate;
 pub mod template;

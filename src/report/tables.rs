@@ -209,7 +209,7 @@ pub fn write_curvature<W: Write>(
     w.flush().map_err(&io)
 }
 
-/// The header of `accel.csv` (the first ten columns are a contract; see [`write_accel`]).
+/// The header of `accel.csv` (the first ten columns are a contract; see `write_accel`).
 pub const ACCEL_HEADER: &str = "t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an,sigma_ar,sigma_at,sigma_an,raw_ax,raw_ay,raw_az,raw_sigma_ax,raw_sigma_ay,raw_sigma_az,raw_ar,raw_at,raw_an,normal_ax,normal_ay,normal_az,tangential_a,flags,manoeuvre,arc,epoch";
 
 /// Writes `accel.csv`: the header line first (no comment lines, so that any CSV reader takes

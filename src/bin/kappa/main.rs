@@ -1,7 +1,8 @@
 //! The `kappa` command: each subcommand parses its arguments into the library's validated
 //! settings (`kappa::commands`), calls one library function, prints its summary and maps
-//! the result to an exit code: 0 success, 1 `screen`'s "some candidates infeasible", 2 an
-//! error (a command-line mistake is clap's usage error, also 2).
+//! the result to an exit code: 0 success, 1 `screen`'s "some candidates infeasible" and
+//! `score`'s "outside the limits", 2 an error (a command-line mistake is clap's usage
+//! error, also 2).
 
 use std::fmt::Display;
 use std::process::ExitCode;
@@ -17,6 +18,7 @@ mod curvature;
 mod fit;
 mod gte;
 mod inspect;
+mod score;
 mod screen;
 mod simulate;
 mod template;
@@ -54,6 +56,11 @@ enum Command {
     Control(control::ControlArgs),
     /// Generalized Transfer Equation: the speed and delta-V to leave a circle on a target curve.
     Gte(gte::GteArgs),
+    /// Score a recovered hidden acceleration (analyze's accel.csv) against a simulation's
+    /// truth: RMS errors, rms(error/sigma), burns found, missed and false, edge and delta-V
+    /// errors; exit 0 within the given limits, 1 outside them, 2 on bad input.
+    #[command(after_help = score::DEFINITIONS)]
+    Score(score::ScoreArgs),
 }
 
 /// Why a subcommand stopped: a command-line mistake (clap's usage error) or a failed run.
@@ -121,6 +128,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => simulate::run(a),
         Command::Control(a) => control::run(a),
         Command::Gte(a) => gte::run(a),
+        Command::Score(a) => score::run(a),
     };
     match outcome {
         Ok(code) => code,
