@@ -210,7 +210,12 @@ fn limit_row(f: &mut fmt::Formatter<'_>, c: &LimitCheck) -> fmt::Result {
         "  {}  {} {}: {} = {}",
         if c.pass { "ok  " } else { "FAIL" },
         c.flag,
-        general(c.limit),
+        // The limit as given (shortest round-trip form).
+        if (1e-3..1e6).contains(&c.limit.abs()) || c.limit == 0.0 {
+            format!("{}", c.limit)
+        } else {
+            format!("{:e}", c.limit)
+        },
         c.what,
         c.value.map_or("none".into(), general)
     )
