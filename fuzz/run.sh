@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-600}
-targets=${2:-"csv oem_kvn oem_xml sp3 scenario capability eop"}
+targets=${2:-"csv oem_kvn oem_xml sp3 scenario capability eop score"}
 for t in $targets; do
   mkdir -p corpus/$t
   echo "== $t for ${secs}s"

@@ -598,3 +598,74 @@ arcs = [{ start_s = 3005.0, stop_s = 3605.0, thrust_n = 0.5, isp_s = 300.0, fram
     let outside = v["regions"]["outside"]["rms_km_s2"].as_f64().unwrap();
     assert!(outside < 1e-7, "outside RMS {outside:e}");
 }
+
+/// Any text through the three readers and, when two of them accept it, through the score:
+/// a value or a located error, never a panic (the fuzz target `score` does the same with
+/// coverage guidance).
+fn score_any(accel_body: &str, truth_body: &str) {
+    use kappa::score::{Inputs, Limits, burns_from_column, read_accel, read_report_burns};
+    let header = kappa::report::ACCEL_HEADER;
+    let accel_text = format!("{header}\n{accel_body}");
+    let truth_text = format!("# burns: 1\n# burn 0: start_s=0 stop_s=30\nt,ax,ay,az\n{truth_body}");
+    for raw in [accel_body, truth_body] {
+        let _ = read_report_burns(Path::new("r.json"), raw);
+        let _ = read_accel(Path::new("a.csv"), raw);
+        let _ = kappa::simulate::read_truth(Path::new("t.csv"), raw);
+    }
+    if let (Ok(a), Ok(t)) = (
+        read_accel(Path::new("a.csv"), &accel_text),
+        kappa::simulate::read_truth(Path::new("t.csv"), &truth_text),
+    ) {
+        let burns = burns_from_column(&a.samples);
+        let limits = Limits {
+            max_rms_km_s2: Some(1.0),
+            edge_tolerance_s: Some(1.0),
+            max_dv_error_percent: Some(1.0),
+            max_rms_z: Some(1.0),
+            ..Limits::default()
+        };
+        let inputs = Inputs {
+            accel_path: Path::new("a.csv"),
+            truth_path: Path::new("t.csv"),
+            estimate: &a.samples,
+            burns: &burns,
+            truth: &t,
+        };
+        if let Ok(s) = kappa::score::score(&inputs, &limits) {
+            let v = serde_json::to_value(&s).unwrap();
+            assert!(v.is_object());
+        }
+    }
+}
+
+proptest::proptest! {
+    #[test]
+    fn any_text_gives_a_score_or_a_located_error(body in "[-0-9eE+.,#: a-z_\n]{0,300}") {
+        score_any(&body, &body);
+    }
+
+    #[test]
+    fn any_rows_of_numbers_give_a_score_or_a_located_error(
+        rows in proptest::collection::vec(
+            (-1e3f64..1e3, -1.0f64..1.0, 0.0f64..1.0, proptest::option::of(0usize..3)),
+            0..20,
+        )
+    ) {
+        // Valid rows for both files (accel.csv: t, ax, sigma_ax, manoeuvre, zeros else;
+        // the truth: t, ax / 2): the score runs on them (sigma 0, burns from the column,
+        // repeated t refused as a located error).
+        let ncols = kappa::report::ACCEL_HEADER.split(',').count();
+        let (mut body, mut truth) = (String::new(), String::new());
+        for (t, a, s, m) in &rows {
+            truth.push_str(&format!("{t},{},0,0\n", a * 0.5));
+            let mut f = vec!["0".to_string(); ncols];
+            f[0] = t.to_string();
+            f[1] = a.to_string();
+            f[4] = s.to_string();
+            f[ncols - 3] = m.map(|m| m.to_string()).unwrap_or_default();
+            body.push_str(&f.join(","));
+            body.push('\n');
+        }
+        score_any(&body, &truth);
+    }
+}
