@@ -365,14 +365,17 @@ fn column_burns_have_midpoint_edges_and_the_mean_norm_times_duration() {
 #[test]
 fn accel_csv_and_report_json_are_read_with_located_errors() {
     let header = crate::report::ACCEL_HEADER;
-    let ncols = header.split(',').count();
+    let names: Vec<&str> = header.split(',').collect();
+    let ncols = names.len();
+    let at = |name: &str| names.iter().position(|n| *n == name).expect(name);
+    let (man, epoch) = (at("manoeuvre"), at("epoch"));
     let row = |t: &str, ax: &str, sig: &str, m: &str| {
         let mut f = vec!["0".to_string(); ncols];
         f[0] = t.into();
         f[1] = ax.into();
         f[4] = sig.into();
-        f[ncols - 3] = m.into();
-        f[ncols - 1] = "2024-03-01T00:00:00.000 UTC".into();
+        f[man] = m.into();
+        f[epoch] = "2024-03-01T00:00:00.000 UTC".into();
         f.join(",")
     };
     let text = format!(
@@ -388,7 +391,7 @@ fn accel_csv_and_report_json_are_read_with_located_errors() {
     for (bad, col) in [
         (row("0", "x", "1", ""), 2),
         (row("0", "1", "-1", ""), 5),
-        (row("0", "1", "1", "a"), ncols - 2),
+        (row("0", "1", "1", "a"), man + 1),
         (row("0", "", "1", ""), 2),
     ] {
         let e = read_accel(Path::new("accel.csv"), &format!("{header}\n{bad}\n")).unwrap_err();
