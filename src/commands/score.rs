@@ -245,6 +245,8 @@ impl fmt::Display for Scored {
         region_row(f, "whole arc", Some(s.regions.whole))?;
         region_row(f, "inside true burns", s.regions.inside)?;
         region_row(f, "outside true burns", s.regions.outside)?;
+        region_row(f, "  inside, off the edges", s.regions.inside_clear)?;
+        region_row(f, "  outside, off the edges", s.regions.outside_clear)?;
         region_row(
             f,
             &format!("within {} s of an edge", general(s.edge_window_s)),

@@ -240,6 +240,11 @@ pub struct Regions {
     pub inside: Option<Region>,
     pub outside: Option<Region>,
     pub edges: Option<Region>,
+    /// `inside` and `outside` without the `edges` samples: where the truth is not ambiguous
+    /// at the sample resolution (a sample on a true edge is on or off by a convention the
+    /// data cannot resolve to better than the edge's sigma).
+    pub inside_clear: Option<Region>,
+    pub outside_clear: Option<Region>,
 }
 
 /// A true burn and the estimated one paired with it.
@@ -523,6 +528,7 @@ pub fn score(input: &Inputs, limits: &Limits) -> Result<Score, ScoreError> {
         Sums::default(),
         Sums::default(),
     );
+    let (mut inside_clear, mut outside_clear) = (Sums::default(), Sums::default());
     for &(k, m) in &pairs {
         let (s, t) = (&est[k], &truth.samples[m]);
         let mut e2 = 0.0;
@@ -545,7 +551,8 @@ pub fn score(input: &Inputs, limits: &Limits) -> Result<Score, ScoreError> {
         Sums::add(&mut whole, e2, z2, terms);
         if let Some(burns) = truth_burns {
             let t_s = t.t_s;
-            if burns.iter().any(|b| t_s >= b.start_s && t_s < b.stop_s) {
+            let within = burns.iter().any(|b| t_s >= b.start_s && t_s < b.stop_s);
+            if within {
                 Sums::add(&mut inside, e2, z2, terms);
             } else {
                 Sums::add(&mut outside, e2, z2, terms);
@@ -554,6 +561,10 @@ pub fn score(input: &Inputs, limits: &Limits) -> Result<Score, ScoreError> {
                 (t_s - b.start_s).abs() <= edge_window_s || (t_s - b.stop_s).abs() <= edge_window_s
             }) {
                 Sums::add(&mut edges, e2, z2, terms);
+            } else if within {
+                Sums::add(&mut inside_clear, e2, z2, terms);
+            } else {
+                Sums::add(&mut outside_clear, e2, z2, terms);
             }
         }
     }
@@ -563,6 +574,8 @@ pub fn score(input: &Inputs, limits: &Limits) -> Result<Score, ScoreError> {
         inside: known.then(|| inside.region()),
         outside: known.then(|| outside.region()),
         edges: known.then(|| edges.region()),
+        inside_clear: known.then(|| inside_clear.region()),
+        outside_clear: known.then(|| outside_clear.region()),
     };
     let burns = burn_score(truth_burns, input.burns, limits.edge_tolerance_s);
     let checks = check_limits(limits, &regions, &counts, &burns);
