@@ -346,9 +346,82 @@ impl ForceModel for ConstantAccel {
     }
 }
 
+/// One sinusoid of a [`Harmonic`] force: `amplitude_km_s2 * sin(2 pi t / period_s + phase)`
+/// along one axis of the frame.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HarmonicTerm {
+    /// 0, 1, 2: the frame's first, second, third axis (RTN: radial, transverse, normal).
+    pub axis: usize,
+    pub amplitude_km_s2: f64,
+    pub period_s: f64,
+    #[serde(default)]
+    pub phase_deg: f64,
+}
+
+/// A smooth hidden acceleration: a sum of sinusoids in time along the axes of a local frame
+/// (an unmodelled force that no candidate model describes, e.g. for fixtures).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Harmonic {
+    pub frame: LocalFrame,
+    pub terms: Vec<HarmonicTerm>,
+}
+
+impl Harmonic {
+    /// The acceleration's components in the frame at time `t_s`.
+    pub fn local(&self, t_s: f64) -> Vector3<f64> {
+        let mut a = Vector3::zeros();
+        for k in &self.terms {
+            a[k.axis] += k.amplitude_km_s2
+                * (std::f64::consts::TAU * t_s / k.period_s + k.phase_deg.to_radians()).sin();
+        }
+        a
+    }
+}
+
+impl ForceModel for Harmonic {
+    fn name(&self) -> String {
+        "harmonic".into()
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        match self.frame.axes(&ctx.r, &ctx.v) {
+            Some(m) => m * self.local(ctx.t_s),
+            None => Vector3::zeros(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_harmonic_force_sums_its_sinusoids_on_their_axes() {
+        let h = Harmonic {
+            frame: LocalFrame::Rtn,
+            terms: vec![
+                HarmonicTerm {
+                    axis: 1,
+                    amplitude_km_s2: 2.0,
+                    period_s: 4.0,
+                    phase_deg: 0.0,
+                },
+                HarmonicTerm {
+                    axis: 2,
+                    amplitude_km_s2: 3.0,
+                    period_s: 8.0,
+                    phase_deg: 90.0,
+                },
+            ],
+        };
+        // t = 1: sin(pi/2) = 1 on T; sin(pi/4 + pi/2) = cos(pi/4) on N.
+        let a = h.local(1.0);
+        assert_eq!(a[0], 0.0);
+        assert!((a[1] - 2.0).abs() < 1e-15);
+        assert!((a[2] - 3.0 * std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15);
+    }
 
     #[test]
     fn conical_shadow_limits() {

@@ -76,8 +76,10 @@ impl Default for AdaptiveSettings {
 pub struct RemainderSample {
     /// Estimate, km/s^2, inertial axes (zero where not significant).
     pub a: Vector3<f64>,
-    /// Its covariance, inertial, km^2/s^4: the chosen window's, times `widen`^2 (also where
-    /// the estimate was set to zero: the size of what could remain unseen).
+    /// Its covariance, inertial, km^2/s^4: the chosen window's, times `widen`^2. Where the
+    /// remainder is significant, this is the covariance of the whole best estimate
+    /// (parametric part plus remainder): the local fits are made to the positions less the
+    /// parametric part and absorb its error.
     pub cov: Matrix3<f64>,
     /// The chosen window, s (the shortest of the three components').
     pub window_s: f64,
@@ -163,7 +165,13 @@ pub(crate) fn remainder(
         }
         for k in 0..b - a {
             let choice = choose(&per_level, k, settings.kappa);
-            let Some((est, cov, level)) = choice else {
+            let Some(Choice {
+                est,
+                cov,
+                level,
+                bias2,
+            }) = choice
+            else {
                 return Err(InverseError::Singular {
                     object: e.object.clone(),
                     quantity: format!(
@@ -179,7 +187,8 @@ pub(crate) fn remainder(
             let p = ChiSquared::new(3.0).expect("dof 3").sf(chi2) * windows;
             let significant = p < settings.level;
             let m = frames[k];
-            let cov_i = m * cov * m.transpose() * (settings.widen * settings.widen);
+            let total = cov * (settings.widen * settings.widen) + Matrix3::from_diagonal(&bias2);
+            let cov_i = m * total * m.transpose();
             out.push(RemainderSample {
                 a: if significant {
                     m * est
@@ -383,9 +392,10 @@ fn binomial(n: usize, k: usize) -> f64 {
 /// agrees with every shorter level's within `kappa` sigmas of their difference (nested
 /// windows: var(a_j - a_l) = |s_j^2 - s_l^2|), the one of the smallest sigma. Returns the
 /// estimate, its covariance (the chosen levels' variances, and their covariances where two
-/// components chose the same level) and the shortest chosen level.
-fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<(Vector3<f64>, Matrix3<f64>, usize)> {
+/// components chose the same level), the shortest chosen level and the bias estimate.
+fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<Choice> {
     let mut chosen = [usize::MAX; 3];
+    let mut bias2 = Vector3::zeros();
     let available: Vec<(usize, Vector3<f64>, Matrix3<f64>)> = per_level
         .iter()
         .enumerate()
@@ -403,6 +413,15 @@ fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<(Vector3<f64>, Mat
             if agrees && s2 < best {
                 best = s2;
                 *pick = *l;
+                // The bias the rule let through, estimated from the two next shorter windows:
+                // the larger squared difference less its expected noise (floored at 0).
+                bias2[c] = available[i.saturating_sub(2)..i]
+                    .iter()
+                    .map(|(_, b, cb)| {
+                        let t2 = cb[(c, c)].max(0.0);
+                        ((a[c] - b[c]).powi(2) - (t2 - s2).abs()).max(0.0)
+                    })
+                    .fold(0.0, f64::max);
             }
         }
     }
@@ -420,7 +439,21 @@ fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<(Vector3<f64>, Mat
             }
         }
     }
-    Some((est, cov, *chosen.iter().min().expect("three")))
+    Some(Choice {
+        est,
+        cov,
+        level: *chosen.iter().min().expect("three"),
+        bias2,
+    })
+}
+
+/// The rule's choice at one sample: the estimate (RTN), its noise covariance, the shortest
+/// chosen level, and the squared bias estimated per component.
+struct Choice {
+    est: Vector3<f64>,
+    cov: Matrix3<f64>,
+    level: usize,
+    bias2: Vector3<f64>,
 }
 
 fn chi_square(a: &Vector3<f64>, cov: &Matrix3<f64>) -> f64 {
@@ -466,9 +499,11 @@ mod tests {
             level(0.5, 1.0),
             level(10.0, 0.5),
         ];
-        let (est, cov, l) = choose(&levels, 0, 4.0).expect("a choice");
-        assert_eq!(l, 2);
-        assert_eq!(est, Vector3::repeat(0.5));
-        assert_eq!(cov[(0, 0)], 1.0);
+        let c = choose(&levels, 0, 4.0).expect("a choice");
+        assert_eq!(c.level, 2);
+        assert_eq!(c.est, Vector3::repeat(0.5));
+        assert_eq!(c.cov[(0, 0)], 1.0);
+        // The bias from the second level: 0.5^2 less the noise of the difference (4 - 1).
+        assert_eq!(c.bias2[0], 0.0);
     }
 }

@@ -440,7 +440,14 @@ impl<'a> ArcRun<'a> {
             let man = sol.active_burn[i].and_then(|sb| burn_index.iter().position(|x| *x == sb));
             let rem = &remainder[i];
             let edge_var = edge_variance(&sol, i, t[i]);
-            let var = burn_variance(&sol, i) + rem.cov.diagonal() + edge_var;
+            // A significant remainder is fitted to the positions less the parametric part, so
+            // it absorbs that part's error: its own variance is the estimate's. Elsewhere the
+            // estimate is the parametric part, with its variance.
+            let var = if rem.significant {
+                rem.cov.diagonal()
+            } else {
+                burn_variance(&sol, i)
+            } + edge_var;
             let a = sol.a_hidden[i] + rem.a;
             let mut sample = self.raw.sample(
                 e,

@@ -9,7 +9,7 @@ use serde::Deserialize;
 
 use super::{SimulateError, validate};
 use crate::dynamics::kepler::Elements;
-use crate::dynamics::nongrav::{ConstantAccel, Drag, Sail, Srp, Thrust, ThrustArc};
+use crate::dynamics::nongrav::{ConstantAccel, Drag, Harmonic, Sail, Srp, Thrust, ThrustArc};
 pub use crate::dynamics::propagate::IntegratorSettings;
 use crate::dynamics::special::{Cr3bp, Hill};
 use crate::dynamics::{self, Dynamics, ForceModel, MU_EARTH};
@@ -68,6 +68,8 @@ pub enum Hidden {
     Srp(Srp),
     Drag(Drag),
     ConstantAccel(ConstantAccel),
+    /// A sum of sinusoids along the axes of a local frame.
+    Harmonic(Harmonic),
     Sail(Sail),
     Gravity {
         spec: String,
@@ -381,6 +383,7 @@ impl Scenario {
                 Hidden::Sail(s) => hidden.push(Box::new(*s)),
                 Hidden::Drag(d) => hidden.push(Box::new(*d)),
                 Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),
+                Hidden::Harmonic(h) => hidden.push(Box::new(h.clone())),
                 Hidden::Gravity { spec } => {
                     let models = dynamics::parse_gravity_models(spec)
                         .and_then(|m| {

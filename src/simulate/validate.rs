@@ -174,6 +174,21 @@ fn hidden_checks(h: &Hidden) -> Vec<Check<'static>> {
             v.extend(c.stop_s.map(|x| finite("stop_s", x)));
             v
         }
+        Hidden::Harmonic(h) => {
+            let mut v = Vec::new();
+            for k in &h.terms {
+                v.push(Check {
+                    key: "axis",
+                    value: k.axis as f64,
+                    ok: k.axis < 3,
+                    expected: "0, 1 or 2",
+                });
+                v.push(finite("amplitude_km_s2", k.amplitude_km_s2));
+                v.push(positive("period_s", k.period_s));
+                v.push(finite("phase_deg", k.phase_deg));
+            }
+            v
+        }
         Hidden::Sail(p) => {
             let mut v = vec![
                 positive("area_m2", p.area_m2),
