@@ -41,9 +41,58 @@ pub struct Attribution {
     /// BIC of the model with the candidate minus BIC without it (negative favours it).
     pub delta_bic: f64,
     pub retained: bool,
+    /// Whether its parameters are physical ([`check_physical`]): a candidate that is not is
+    /// never retained, whatever its statistic.
+    pub physical: bool,
     /// Why the candidate could not be tested, when it could not.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
+}
+
+/// The largest Cr A/m (and Cd A/m) attribution retains, m^2/kg: A/m = 0.1 m^2/kg, far above
+/// a spacecraft without a sail (0.005 to 0.03), with Cr = 2 (Cd = 2.5 for drag: 0.25).
+pub const MAX_SRP_CR_AREA_TO_MASS: f64 = 0.2;
+pub const MAX_DRAG_CD_AREA_TO_MASS: f64 = 0.25;
+
+/// Checks a candidate's estimated parameters against their physical domain: SRP `Cr A/m`
+/// and drag `Cd A/m` are not negative, and not above [`MAX_SRP_CR_AREA_TO_MASS`] /
+/// [`MAX_DRAG_CD_AREA_TO_MASS`]. A negative estimate is the unconstrained least squares;
+/// under the bound `>= 0` the solution of a single added parameter is then 0, the model
+/// without it, so the candidate is not retained (the bounded least squares of the forward
+/// selection). Sets `physical` and, when false, says why in `note`.
+pub fn check_physical(a: &mut Attribution, m: Empirical) {
+    let (name, max) = match m {
+        Empirical::Srp => ("Cr A/m", MAX_SRP_CR_AREA_TO_MASS),
+        Empirical::Drag => ("Cd A/m", MAX_DRAG_CD_AREA_TO_MASS),
+        _ => {
+            a.physical = true;
+            return;
+        }
+    };
+    let Some(p) = a.parameters.first() else {
+        a.physical = true;
+        return;
+    };
+    let why = if p.value < 0.0 {
+        Some(format!(
+            "{name} = {:.3e} m^2/kg is negative: under the bound {name} >= 0 the fit is the one without it (the misfit it would absorb is something else)",
+            p.value
+        ))
+    } else if p.value > max {
+        Some(format!(
+            "{name} = {:.3e} m^2/kg is above {max} m^2/kg, implausible for a spacecraft without a sail",
+            p.value
+        ))
+    } else {
+        None
+    };
+    a.physical = why.is_none();
+    if let Some(w) = why {
+        a.note = Some(match a.note.take() {
+            Some(n) => format!("{n}; {w}"),
+            None => w,
+        });
+    }
 }
 
 fn bic(sol: &BatchSolution) -> f64 {
@@ -73,8 +122,8 @@ fn parameters(sol: &BatchSolution, model: Empirical) -> Vec<Parameter> {
         .collect()
 }
 
-/// The candidate that enters next in a forward selection: of those fitted, significant at
-/// `level` and lowering the BIC, the one with the smallest p-value.
+/// The candidate that enters next in a forward selection: of those fitted, physical,
+/// significant at `level` and lowering the BIC, the one with the smallest p-value.
 pub fn best_entrant<T>(
     scored: &[(Empirical, Attribution, Option<T>)],
     level: f64,
@@ -82,7 +131,9 @@ pub fn best_entrant<T>(
     scored
         .iter()
         .enumerate()
-        .filter(|(_, (_, a, s))| s.is_some() && a.p_value < level && a.delta_bic < 0.0)
+        .filter(|(_, (_, a, s))| {
+            s.is_some() && a.physical && a.p_value < level && a.delta_bic < 0.0
+        })
         .min_by(|a, b| a.1.1.p_value.total_cmp(&b.1.1.p_value))
         .map(|(i, _)| i)
 }
@@ -137,7 +188,7 @@ pub fn select(
                     } else {
                         1.0
                     };
-                    let a = Attribution {
+                    let mut a = Attribution {
                         model: m.name().to_string(),
                         parameters: parameters(&sol, m),
                         f_statistic: f,
@@ -146,12 +197,14 @@ pub fn select(
                         p_value: p,
                         delta_bic: bic(&sol) - bic(reference),
                         retained: false,
+                        physical: true,
                         note: below_floor.then(|| {
                             format!(
                                 "its effect on the positions, {effect:.2e} km RMS, is below the noise floor {floor:.2e} km"
                             )
                         }),
                     };
+                    check_physical(&mut a, m);
                     scored.push((m, a, Some(sol)));
                 }
                 Err(err) => scored.push((
@@ -165,6 +218,7 @@ pub fn select(
                         p_value: 1.0,
                         delta_bic: f64::NAN,
                         retained: false,
+                        physical: true,
                         note: Some(err.to_string()),
                     },
                     None,

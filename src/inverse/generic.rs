@@ -790,6 +790,7 @@ pub fn select_series(
         p_value: 1.0,
         delta_bic: 0.0,
         retained: false,
+        physical: true,
         note: Some(why),
     };
     let params = |f: &SubFit, cols: &[usize], m: Empirical, dof: f64| -> Vec<Parameter> {
@@ -872,7 +873,7 @@ pub fn select_series(
                     .map(|d| d.sf(fstat))
                     .unwrap_or(1.0)
             };
-            let a = Attribution {
+            let mut a = Attribution {
                 model: m.name().to_string(),
                 parameters: params(&f, &cols, m, nu),
                 f_statistic: fstat,
@@ -881,6 +882,7 @@ pub fn select_series(
                 p_value: pv,
                 delta_bic: k as f64 * (nb as f64).ln() - w,
                 retained: false,
+                physical: true,
                 note: below_floor.then(|| {
                     format!(
                         "its displacement over the arc, {effect:.2e} km, is below the noise floor {:.2e} km",
@@ -888,6 +890,7 @@ pub fn select_series(
                     )
                 }),
             };
+            super::attribute::check_physical(&mut a, m);
             scored.push((m, a, Some(f)));
         }
         let pick = super::attribute::best_entrant(&scored, level);
@@ -930,6 +933,7 @@ pub fn select_series(
                     p_value: 0.0,
                     delta_bic: 0.0,
                     retained: true,
+                    physical: true,
                     note: Some("named in the model: always estimated".into()),
                 },
             ));
