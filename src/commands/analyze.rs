@@ -5,6 +5,7 @@ use std::fmt;
 use std::path::PathBuf;
 
 use super::Messages;
+use crate::dynamics::{self, GravityField, ModelChoice};
 use crate::ephemeris::{Ephemeris, GapFactor};
 use crate::error::Error;
 use crate::fit;
@@ -25,8 +26,13 @@ pub struct Settings {
     pub load: LoadOptions,
     /// Gaps that split the arcs. Default 10 median steps.
     pub gap_factor: GapFactor,
-    /// The model list (`--model` syntax, `srp` and `drag` estimated). Default `zonal:6`.
+    /// The model list (`--model` syntax, `srp` and `drag` estimated), or `auto`: the model
+    /// the file declares, else the one the orbit calls for ([`dynamics::auto`], resolved once
+    /// from the object's first arc and used for all its arcs). Default `auto`.
     pub model: String,
+    /// A gravity-field file (GMAT `.cof`, ICGEM `.gfc`) whose coefficients `j2`, `zonal:N`
+    /// and `field:N` then take, N up to its degree. Default none: the built-in fields.
+    pub gravity: Option<PathBuf>,
     pub mode: Mode,
     /// The analysis settings; `AnalyzeSettings::generic()` is the generic mode's default.
     pub analysis: AnalyzeSettings,
@@ -42,22 +48,40 @@ pub struct AnalyzeRun {
     pub results: Vec<ArcAnalysis>,
     /// The known model's name.
     pub model: String,
+    /// The model asked for, the one used, and why.
+    pub choice: ModelChoice,
     pub false_alarm: f64,
     pub messages: Messages,
 }
 
 /// Checks the output folder, loads the arcs, analyses each and writes the folder.
 pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
-    let model = AnalysisModel::parse(&s.model)?;
+    let field = super::read_gravity(s.gravity.as_deref())?;
+    // A list is checked before any work; `auto` once the arcs are read.
+    if !dynamics::auto::is_auto(&s.model) {
+        AnalysisModel::parse_with(&s.model, field.as_ref())?;
+    }
     let out_dir = OutputDir::prepare(&s.out, &OUTPUTS)?;
+    let mut inputs = vec![s.input.clone()];
+    inputs.extend(s.gravity.clone());
     for n in OUTPUTS {
-        output::guard_inputs(&out_dir.file(n), std::slice::from_ref(&s.input))?;
+        output::guard_inputs(&out_dir.file(n), &inputs)?;
     }
     let options = LoadOptions {
         to_inertial: true,
         ..s.load.clone()
     };
     let loaded = load::arcs(&s.input, &options, s.gap_factor, fit::MIN_SAMPLES)?;
+    let mut messages = Messages {
+        warnings: loaded.warnings,
+        notes: loaded.notes,
+    };
+    let (choice, model) = choose_model(&s.model, &loaded.ephemerides[0], field.as_ref())?;
+    messages.extend(super::choice_messages(
+        &choice,
+        &loaded.ephemerides[0],
+        field.as_ref(),
+    ));
     let mut settings = s.analysis.clone();
     settings.forced = model.forced.clone();
     let arcs = loaded.ephemerides;
@@ -75,11 +99,14 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
             &loaded.sha256,
             &arcs,
             s.load.eop.as_ref(),
+            field.as_ref(),
         ),
         arcs: &arcs,
         results: &results,
         model: model.known.name(),
-        model_spec: &s.model,
+        model_spec: &choice.model,
+        model_choice: &choice,
+        gravity: field.as_ref(),
         settings: &settings,
         eop: s.load.eop.as_ref(),
     };
@@ -88,14 +115,24 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
         input: loaded.path,
         out: s.out.clone(),
         model: model.known.name(),
+        choice,
         false_alarm: settings.detect.false_alarm,
         arcs,
         results,
-        messages: Messages {
-            warnings: loaded.warnings,
-            notes: loaded.notes,
-        },
+        messages,
     })
+}
+
+/// The model of an object whose first arc is `arc`: `requested` resolved
+/// ([`dynamics::auto::resolve`]) and read with the gravity field in use.
+pub fn choose_model(
+    requested: &str,
+    arc: &Ephemeris,
+    field: Option<&GravityField>,
+) -> Result<(ModelChoice, AnalysisModel), Error> {
+    let choice = dynamics::auto::resolve(requested, arc, field)?;
+    let model = AnalysisModel::parse_with(&choice.model, field)?;
+    Ok((choice, model))
 }
 
 /// The console summary of `kappa analyze`.

@@ -52,7 +52,7 @@ impl fmt::Display for CurvatureRun {
 pub fn run(s: &Settings) -> Result<CurvatureRun, Error> {
     let mut outputs = vec![s.out.as_path()];
     outputs.extend(s.plot.as_deref());
-    let to_stdout = guard_outputs(&outputs, std::slice::from_ref(&s.input.input))?;
+    let to_stdout = guard_outputs(&outputs, &s.input.inputs())?;
     let fitted = fit_input(&s.input)?;
     let hist: Vec<CurvatureHistory> = fitted.fits.iter().map(curvature::history).collect();
     let origin = fitted.fits[0].origin;

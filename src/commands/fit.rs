@@ -5,7 +5,7 @@ use std::fmt;
 use std::path::PathBuf;
 
 use super::{Messages, guard_outputs};
-use crate::dynamics::{self, Dynamics};
+use crate::dynamics::{self, Dynamics, ModelChoice};
 use crate::ephemeris::GapFactor;
 use crate::error::Error;
 use crate::fit::{self, FitSettings, SmoothTrajectory};
@@ -20,12 +20,24 @@ pub struct FitInput {
     pub load: LoadOptions,
     /// Gaps that split the arcs. Default 10 median steps.
     pub gap_factor: GapFactor,
-    /// Known dynamics for the reference-orbit mode (`--model` syntax), or the generic fit.
+    /// Known dynamics for the reference-orbit mode (`--model` syntax, or `auto`:
+    /// [`dynamics::auto`], resolved from the object's first arc), or the generic fit.
     pub model: Option<String>,
+    /// A gravity-field file for `j2`, `zonal:N`, `field:N` (N up to its degree). Default
+    /// none: the built-in fields.
+    pub gravity: Option<PathBuf>,
     pub fit: FitSettings,
 }
 
 impl FitInput {
+    /// The files this input reads: the ephemeris and the gravity file (outputs must not
+    /// overwrite either).
+    pub fn inputs(&self) -> Vec<PathBuf> {
+        let mut v = vec![self.input.clone()];
+        v.extend(self.gravity.clone());
+        v
+    }
+
     /// `input`, read and fitted with the defaults (generic mode).
     pub fn new(input: PathBuf) -> FitInput {
         FitInput {
@@ -33,6 +45,7 @@ impl FitInput {
             load: LoadOptions::default(),
             gap_factor: GapFactor::DEFAULT,
             model: None,
+            gravity: None,
             fit: FitSettings::default(),
         }
     }
@@ -47,23 +60,43 @@ pub struct Fitted {
     pub messages: Messages,
     /// The integrator of the reference orbits (with a model), for the table's header.
     pub integrator: Option<dynamics::IntegratorSettings>,
+    /// The model asked for and the one used (with a model).
+    pub choice: Option<ModelChoice>,
 }
 
 /// Reads the input, splits it into arcs and fits each: about an orbit of the model when one
 /// is given (in segments of at most 6 h), else generically.
 pub fn fit_input(s: &FitInput) -> Result<Fitted, Error> {
-    let known = match &s.model {
-        Some(spec) => Some(Dynamics::new(dynamics::parse_gravity_models(spec)?)),
-        None => None,
-    };
+    let field = super::read_gravity(s.gravity.as_deref())?;
+    // A list is checked before any work; `auto` once the arcs are read.
+    if let Some(spec) = &s.model
+        && !dynamics::auto::is_auto(spec)
+    {
+        dynamics::parse_gravity_models_with(spec, field.as_ref())?;
+    }
     let options = LoadOptions {
-        to_inertial: s.load.to_inertial || known.is_some(),
+        to_inertial: s.load.to_inertial || s.model.is_some(),
         ..s.load.clone()
     };
     let loaded = load::arcs(&s.input, &options, s.gap_factor, fit::MIN_SAMPLES)?;
     let mut messages = Messages {
         warnings: loaded.warnings,
         notes: loaded.notes,
+    };
+    let mut choice = None;
+    let known = match &s.model {
+        Some(spec) => {
+            let arc = &loaded.ephemerides[0];
+            let c = dynamics::auto::resolve(spec, arc, field.as_ref())?;
+            let known = Dynamics::new(dynamics::parse_gravity_models_with(
+                &c.model,
+                field.as_ref(),
+            )?);
+            messages.extend(super::choice_messages(&c, arc, field.as_ref()));
+            choice = Some(c);
+            Some(known)
+        }
+        None => None,
     };
     let mut fits = Vec::new();
     let reference = fit::reference::ReferenceSettings::default();
@@ -99,6 +132,7 @@ pub fn fit_input(s: &FitInput) -> Result<Fitted, Error> {
         sha256: loaded.sha256,
         messages,
         integrator: known.is_some().then_some(reference.integrator),
+        choice,
     })
 }
 
@@ -127,7 +161,7 @@ impl fmt::Display for FitRun {
 
 /// Fits the input and writes the table.
 pub fn run(s: &Settings) -> Result<FitRun, Error> {
-    let to_stdout = guard_outputs(&[&s.out], std::slice::from_ref(&s.input.input))?;
+    let to_stdout = guard_outputs(&[&s.out], &s.input.inputs())?;
     let fitted = fit_input(&s.input)?;
     let out = &s.out;
     crate::output::write_atomic(out, |f| {

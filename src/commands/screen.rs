@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use super::{Messages, guard_outputs};
-use crate::dynamics::Dynamics;
+use crate::dynamics::{self, Dynamics, GravityField, ModelChoice};
 use crate::ephemeris::{GapFactor, IngestError};
 use crate::error::Error;
 use crate::feasibility::{self, Candidate, Capability, Method, ScreenSettings, Verdict};
@@ -42,9 +42,12 @@ pub struct Settings {
     pub candidates: Vec<PathBuf>,
     pub capability: PathBuf,
     pub overrides: CapabilityOverrides,
-    /// Known forces for ephemeris candidates (gravity and third bodies only). Default
-    /// `zonal:6`.
+    /// Known forces for ephemeris candidates (gravity and third bodies only), or `auto`
+    /// ([`dynamics::auto`], resolved per object of each file). Default `zonal:6`.
     pub model: String,
+    /// A gravity-field file for `j2`, `zonal:N`, `field:N` (N up to its degree). Default
+    /// none: the built-in fields.
+    pub gravity: Option<PathBuf>,
     pub screen: ScreenSettings,
     pub estimate: Estimate,
     /// How to read ephemeris candidates, and which object.
@@ -67,6 +70,8 @@ pub struct Row {
     pub outcome: Result<Verdict, String>,
     /// How Clarabel ended when the candidate failed in the cone program.
     pub solver_status: Option<feasibility::ClarabelStatus>,
+    /// The model of an ephemeris candidate under `--model auto`.
+    pub model_choice: Option<ModelChoice>,
 }
 
 /// What `screen` did.
@@ -205,12 +210,14 @@ fn is_scenario(p: &Path) -> bool {
         .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
 }
 
-/// The candidates of one file.
+/// The candidates of one file, each with its model choice under `auto`: the model is
+/// `known` when given, else resolved per object with `field`.
 fn load_candidates(
     file: &Path,
     s: &Settings,
-    known: &Dynamics,
-) -> Result<(Vec<Candidate>, String), Error> {
+    known: Option<&Dynamics>,
+    field: Option<&GravityField>,
+) -> Result<(Vec<(Candidate, Option<ModelChoice>)>, String), Error> {
     if is_scenario(file) {
         let text = crate::input::read_input_text(file, "a control scenario (TOML)")?;
         let sha = output::sha256_hex(text.as_bytes());
@@ -220,7 +227,7 @@ fn load_candidates(
             .and_then(|s| s.to_str())
             .unwrap_or("scenario");
         let c = Candidate::from_controlled(name, &run, &s.screen.tolerance)?;
-        return Ok((vec![c], sha));
+        return Ok((vec![(c, None)], sha));
     }
     let options = LoadOptions {
         to_inertial: true,
@@ -249,6 +256,17 @@ fn load_candidates(
                 needed: crate::fit::MIN_SAMPLES,
             }));
         }
+        let (choice, resolved) = match known {
+            Some(_) => (None, None),
+            None => {
+                let (c, m) = super::analyze::choose_model(&s.model, &arcs[0], field)?;
+                (Some(c), Some(m.known))
+            }
+        };
+        let known = resolved
+            .as_ref()
+            .or(known)
+            .expect("a model given or resolved");
         let stem = file.file_stem().and_then(|s| s.to_str()).unwrap_or("");
         let label = if objects.len() > 1 || s.load.object.is_some() {
             format!("{stem}:{name}")
@@ -262,7 +280,7 @@ fn load_candidates(
                     .map(|a| crate::inverse::raw_estimate(a, known, &analyze))
                     .collect::<Result<_, _>>()?;
                 let pairs: Vec<_> = arcs.iter().zip(&evidence).collect();
-                out.push(Candidate::from_evidence(&label, &pairs));
+                out.push((Candidate::from_evidence(&label, &pairs), choice));
             }
             Estimate::Best => {
                 let analyses: Vec<crate::inverse::ArcAnalysis> = arcs
@@ -272,7 +290,7 @@ fn load_candidates(
                     })
                     .collect::<Result<_, _>>()?;
                 let pairs: Vec<_> = arcs.iter().zip(&analyses).collect();
-                out.push(Candidate::from_analysis(&label, &pairs));
+                out.push((Candidate::from_analysis(&label, &pairs), choice));
             }
         }
     }
@@ -293,8 +311,13 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
         .into());
     }
     s.screen.clarabel.validate()?;
-    let model = AnalysisModel::parse(&s.model)?;
-    if !model.forced.is_empty() {
+    let field = super::read_gravity(s.gravity.as_deref())?;
+    let model = if dynamics::auto::is_auto(&s.model) {
+        None
+    } else {
+        Some(AnalysisModel::parse_with(&s.model, field.as_ref())?)
+    };
+    if model.as_ref().is_some_and(|m| !m.forced.is_empty()) {
         return Err(feasibility::FeasibilityError::EstimatedForceInModel {
             spec: s.model.clone(),
         }
@@ -309,23 +332,25 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
     let files = expand(&s.candidates)?;
     let mut inputs: Vec<PathBuf> = files.clone();
     inputs.push(s.capability.clone());
+    inputs.extend(s.gravity.clone());
     let to_stdout = guard_outputs(&outputs, &inputs)?;
     progress.total(files.len());
     let started = std::time::Instant::now();
-    let known = &model.known;
+    let known = model.as_ref().map(|m| &m.known);
     let per_file: Vec<Vec<Row>> = files
         .par_iter()
         .map(|f| {
             progress.started(f);
-            let rows = match load_candidates(f, s, known) {
+            let rows = match load_candidates(f, s, known, field.as_ref()) {
                 Ok((cands, sha)) => cands
-                    .iter()
-                    .map(|c| Row {
+                    .into_iter()
+                    .map(|(c, choice)| Row {
                         name: c.name.clone(),
                         path: f.clone(),
                         sha256: sha.clone(),
                         kind: Some(c.kind),
-                        ..screened(feasibility::screen(c, &cap, &s.screen))
+                        model_choice: choice,
+                        ..screened(feasibility::screen(&c, &cap, &s.screen))
                     })
                     .collect(),
                 Err(e) => vec![Row {
@@ -339,6 +364,7 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
                     kind: None,
                     outcome: Err(e.to_string()),
                     solver_status: None,
+                    model_choice: None,
                 }],
             };
             progress.finished(f);
@@ -367,11 +393,18 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
                 Ok(_) => None,
             })
             .collect(),
-        notes: Vec::new(),
+        notes: rows
+            .iter()
+            .filter_map(|r| {
+                r.model_choice
+                    .as_ref()
+                    .map(|c| format!("{}: {}", r.name, c.describe()))
+            })
+            .collect(),
     };
     let mut files_out: Vec<(PathBuf, output::Filler<'_>)> = Vec::new();
     if let Some(path) = &s.out {
-        let json = report_json(s, &cap, &cap_sha, &rows, elapsed_s);
+        let json = report_json(s, field.as_ref(), &cap, &cap_sha, &rows, elapsed_s);
         let text = serde_json::to_string_pretty(&json).expect("plain data") + "\n";
         files_out.push(output::text_file(path, text));
     }
@@ -401,6 +434,7 @@ fn screened(result: Result<Verdict, feasibility::FeasibilityError>) -> Row {
         kind: None,
         outcome: result.map_err(|e| e.to_string()),
         solver_status,
+        model_choice: None,
     }
 }
 
@@ -501,6 +535,7 @@ fn method_name(m: Method) -> &'static str {
 /// The JSON report.
 pub fn report_json(
     s: &Settings,
+    field: Option<&GravityField>,
     cap: &Capability,
     cap_sha: &str,
     rows: &[Row],
@@ -517,6 +552,9 @@ pub fn report_json(
         }
     }
     provenance = provenance.input(InputRecord::new(&s.capability, cap_sha, "capability"));
+    if let Some(r) = field.and_then(crate::report::gravity_input) {
+        provenance = provenance.input(r);
+    }
     let inputs = &provenance.inputs;
     let candidates: Vec<serde_json::Value> = rows
         .iter()
@@ -533,6 +571,9 @@ pub fn report_json(
             v["sha256"] = json!(r.sha256);
             v["kind"] = json!(r.kind);
             v["verdict"] = json!(verdict_word(r));
+            if let Some(c) = &r.model_choice {
+                v["model_choice"] = json!(c);
+            }
             v
         })
         .collect();
@@ -546,6 +587,7 @@ pub fn report_json(
         "capability": cap,
         "settings": {
             "model": s.model,
+            "gravity": crate::report::gravity_json(field),
             "confidence": settings.confidence,
             "method": settings.method,
             "block": settings.block,

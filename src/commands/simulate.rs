@@ -20,6 +20,10 @@ pub struct Settings {
     pub truth: Option<PathBuf>,
     /// Noise on the written states (none by default).
     pub noise: Noise,
+    /// A gravity-field file for the scenario's `j2`, `zonal:N`, `field:N` (N up to its
+    /// degree), recorded in the outputs' comments (`gravity-file sha256 ...`). Default none:
+    /// the built-in fields.
+    pub gravity: Option<PathBuf>,
 }
 
 /// What `simulate` did.
@@ -55,9 +59,22 @@ pub fn run(s: &Settings) -> Result<Simulated, Error> {
     s.noise.check()?;
     let mut outputs = vec![s.out.as_path()];
     outputs.extend(s.truth.as_deref());
-    let to_stdout = guard_outputs(&outputs, std::slice::from_ref(&s.scenario))?;
-    let prepared = sim::Scenario::read(&s.scenario)?;
-    let run = sim::run(&prepared, &s.noise, &s.scenario)?;
+    let mut inputs = vec![s.scenario.clone()];
+    inputs.extend(s.gravity.clone());
+    let to_stdout = guard_outputs(&outputs, &inputs)?;
+    let field = super::read_gravity(s.gravity.as_deref())?;
+    let prepared = sim::Scenario::read_with(&s.scenario, field.as_ref())?;
+    let mut run = sim::run(&prepared, &s.noise, &s.scenario)?;
+    if let Some(f) = &field {
+        // Read back by `Ephemeris::declared_gravity_sha256`: `auto` warns when an analysis
+        // uses another field than the one the file was made with.
+        run.ephemeris.comments.push(format!(
+            "gravity-file sha256 {} {} ({})",
+            f.sha256().unwrap_or("none"),
+            f.name(),
+            f.source().display()
+        ));
+    }
     let out = s.out.clone();
     let eph = std::slice::from_ref(&run.ephemeris);
     let mut files: Vec<(PathBuf, Filler<'_>)> = vec![(

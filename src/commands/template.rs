@@ -235,7 +235,7 @@ fn observed_svg(t: &Template, o: &Observations, path: &Path) -> Result<String, E
 pub fn fit(a: &FitSettings) -> Result<TemplateRun, Error> {
     let mut outputs = vec![a.out.as_path()];
     outputs.extend(a.plot.as_deref());
-    let to_stdout = guard_outputs(&outputs, std::slice::from_ref(&a.source.input.input))?;
+    let to_stdout = guard_outputs(&outputs, &a.source.input.inputs())?;
     let mut messages = Messages::default();
     let (obs, info, frame) = observe(&a.source, &mut messages)?;
     let mut t = match a.family {
@@ -517,7 +517,7 @@ pub fn rank(
 /// `template match`: ranks a library against an arc, prints the ranking, writes it as JSON.
 pub fn match_library(a: &MatchSettings) -> Result<TemplateRun, Error> {
     let to_stdout = match &a.out {
-        Some(out) => guard_outputs(&[out], std::slice::from_ref(&a.source.input.input))?,
+        Some(out) => guard_outputs(&[out], &a.source.input.inputs())?,
         None => false,
     };
     let templates = read_library(&a.library)?;

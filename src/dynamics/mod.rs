@@ -13,6 +13,7 @@
 //! [`nongrav::Drag`] (exponential atmosphere rotating with the Earth), [`nongrav::Thrust`]
 //! (constant or piecewise, RTN or VNC, with mass flow) and [`nongrav::ConstantAccel`].
 
+pub mod auto;
 pub mod bodies;
 pub mod field_file;
 pub mod gravity;
@@ -26,6 +27,7 @@ use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
 use std::sync::Arc;
 
+pub use auto::{ModelChoice, Regime};
 pub use field_file::GravityField;
 pub use propagate::{IntegrationError, IntegratorSettings};
 

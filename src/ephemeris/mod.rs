@@ -412,6 +412,27 @@ impl Ephemeris {
         self.offsets_ns.iter().map(|&n| n as f64 / 1e9).collect()
     }
 
+    /// The known model the file declares it was made with: the text of its `known LIST`
+    /// comment (`# comment known two-body,zonal:6` in CSV, `COMMENT known ...` in OEM), which
+    /// `kappa simulate` writes; the first such comment, trimmed, when not empty.
+    pub fn declared_model(&self) -> Option<&str> {
+        self.comments
+            .iter()
+            .find_map(|c| c.trim().strip_prefix("known "))
+            .map(str::trim)
+            .filter(|m| !m.is_empty())
+    }
+
+    /// The sha256 (hex) of the gravity-field file the file declares it was made with: the
+    /// `gravity-file sha256 HEX ...` comment `kappa simulate --gravity` writes.
+    pub fn declared_gravity_sha256(&self) -> Option<&str> {
+        self.comments.iter().find_map(|c| {
+            c.trim()
+                .strip_prefix("gravity-file sha256 ")
+                .and_then(|rest| rest.split_whitespace().next())
+        })
+    }
+
     /// Metadata value by key (case-insensitive).
     pub fn meta(&self, key: &str) -> Option<&str> {
         self.metadata

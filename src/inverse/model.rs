@@ -19,6 +19,15 @@ impl AnalysisModel {
     /// Reads a model list: gravity and third bodies as [`dynamics::parse_gravity_models`]
     /// reads them, `srp` and `drag` estimated; every force at most once.
     pub fn parse(spec: &str) -> Result<AnalysisModel, ModelSpecError> {
+        AnalysisModel::parse_with(spec, None)
+    }
+
+    /// [`AnalysisModel::parse`] with the gravity terms from `field` (a `--gravity` file) as
+    /// [`dynamics::parse_gravity_models_with`] takes them.
+    pub fn parse_with(
+        spec: &str,
+        field: Option<&dynamics::GravityField>,
+    ) -> Result<AnalysisModel, ModelSpecError> {
         let mut gravity = Vec::new();
         let mut forced = Vec::new();
         for raw in spec.split(',').map(str::trim).filter(|x| !x.is_empty()) {
@@ -41,9 +50,11 @@ impl AnalysisModel {
             forced.push(m);
         }
         let models =
-            dynamics::parse_gravity_models(&gravity.join(",")).map_err(|e| ModelSpecError {
-                reason: format!("{} (or srp, drag)", e.reason),
-                ..e
+            dynamics::parse_gravity_models_with(&gravity.join(","), field).map_err(|e| {
+                ModelSpecError {
+                    reason: format!("{} (or srp, drag)", e.reason),
+                    ..e
+                }
             })?;
         Ok(AnalysisModel {
             spec: spec.to_string(),

@@ -8,6 +8,7 @@ use serde_json::json;
 use super::provenance::{InputRecord, Provenance};
 use super::{plot, tables};
 use crate::curvature::CurvatureHistory;
+use crate::dynamics::{GravityField, ModelChoice};
 use crate::ephemeris::Ephemeris;
 use crate::frames::EopTable;
 use crate::inverse::{AnalyzeSettings, ArcAnalysis};
@@ -29,9 +30,14 @@ pub struct AnalysisRecord<'a> {
     /// The arcs analysed and their results, in order.
     pub arcs: &'a [Ephemeris],
     pub results: &'a [ArcAnalysis],
-    /// The known model's name and the list as given.
+    /// The known model's name and its list (`--model` syntax; the resolved list under
+    /// `auto`, which `model_choice` records).
     pub model: String,
     pub model_spec: &'a str,
+    /// The model asked for, the one used, and why (`settings.model_choice`).
+    pub model_choice: &'a ModelChoice,
+    /// The `--gravity` file (`settings.gravity`); `None`: the built-in fields.
+    pub gravity: Option<&'a GravityField>,
     pub settings: &'a AnalyzeSettings,
     pub eop: Option<&'a EopTable>,
 }
@@ -43,6 +49,7 @@ pub fn provenance(
     sha256: &str,
     arcs: &[Ephemeris],
     eop: Option<&EopTable>,
+    gravity: Option<&GravityField>,
 ) -> Provenance {
     let mut input = InputRecord::new(path, sha256, "ephemeris");
     if let Some(e0) = arcs.first() {
@@ -52,6 +59,9 @@ pub fn provenance(
     let mut p = Provenance::new("analyze", command_line).input(input);
     if let Some(t) = eop {
         p = p.input(InputRecord::new(&t.path, &t.sha256, "eop"));
+    }
+    if let Some(r) = gravity.and_then(super::gravity_input) {
+        p = p.input(r);
     }
     p
 }
@@ -95,6 +105,9 @@ pub fn report_json(a: &AnalysisRecord) -> serde_json::Value {
             "residual": r.residual,
         }));
     }
+    let mut settings = serde_json::to_value(a.settings).expect("plain data");
+    settings["model_choice"] = serde_json::to_value(a.model_choice).expect("plain data");
+    settings["gravity"] = super::gravity_json(a.gravity);
     let mut out = a.provenance.json();
     let rest = json!({
         "eop": a.eop.map(|t| t.path.display().to_string()),
@@ -110,7 +123,7 @@ pub fn report_json(a: &AnalysisRecord) -> serde_json::Value {
             "origin": time::format_epoch(e0.origin),
         },
         "units": {"acceleration": "km/s^2", "time": "s", "delta_v": "km/s"},
-        "settings": a.settings,
+        "settings": settings,
         "noise": a.results.iter().map(|r| &r.noise).collect::<Vec<_>>(),
         "manoeuvres": manoeuvres,
         "attribution": attribution,

@@ -7,6 +7,8 @@ pub(crate) mod plot;
 pub(crate) mod provenance;
 pub(crate) mod tables;
 
+pub(crate) use provenance::{gravity_input, gravity_json};
+
 pub use crate::output::{
     Destination, Filler, OutputDir, check_distinct, guard_inputs, sha256_hex, text_file,
     write_atomic, write_atomic_all,

@@ -6,6 +6,8 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::dynamics::GravityField;
+
 pub use crate::output::{TOOL, Tool};
 
 /// One input of a run.
@@ -35,6 +37,58 @@ impl InputRecord {
             role,
             format: None,
             object: None,
+        }
+    }
+}
+
+/// The input record of a `--gravity` file (role `gravity`); `None` for a field without a file
+/// (built in code).
+pub fn gravity_input(field: &GravityField) -> Option<InputRecord> {
+    let sha = field.sha256()?;
+    Some(InputRecord::new(field.source(), sha, "gravity"))
+}
+
+/// `settings.gravity` of a report: the `--gravity` file (path, sha256, model name, format,
+/// degree, order, GM, radius, tide system), or, without one, `file: null` and the built-in
+/// fields the model lists take.
+pub fn gravity_json(field: Option<&GravityField>) -> serde_json::Value {
+    use crate::dynamics::field_file::{FieldFormat, TideSystem};
+    match field {
+        Some(f) => serde_json::json!({
+            "file": f.source().display().to_string(),
+            "sha256": f.sha256(),
+            "name": f.name(),
+            "format": match f.format() {
+                FieldFormat::Cof => "gmat-cof",
+                FieldFormat::Icgem => "icgem-gfc",
+                FieldFormat::Source => "source",
+            },
+            "degree": f.degree(),
+            "order": f.order(),
+            "gm_km3_s2": f.gm_km3_s2(),
+            "radius_km": f.radius_km(),
+            "tide_system": match f.tide_system() {
+                TideSystem::TideFree => "tide-free",
+                TideSystem::ZeroTide => "zero-tide",
+                TideSystem::MeanTide => "mean-tide",
+                TideSystem::Unknown => "unknown",
+            },
+            "used_by": "j2, zonal:N and field:N (N up to its degree)",
+        }),
+        None => {
+            let jgm3 = GravityField::jgm3();
+            serde_json::json!({
+                "file": null,
+                "built_in": [
+                    {"name": GravityField::egm2008().name(), "used_by": "j2, zonal:2..6, field:2..8"},
+                    {
+                        "name": jgm3.name(),
+                        "file": jgm3.source().display().to_string(),
+                        "sha256": jgm3.sha256(),
+                        "used_by": "field:9..70",
+                    },
+                ],
+            })
         }
     }
 }

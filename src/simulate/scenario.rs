@@ -194,13 +194,31 @@ pub fn moon_dynamics(moon: Option<crate::dynamics::bodies::KeplerMoon>) -> Dynam
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn read(path: &Path) -> Result<Prepared, SimulateError> {
+        Self::read_with(path, None)
+    }
+
+    /// [`Scenario::read`] with the gravity terms of `known` and of a hidden `gravity` from
+    /// `field` (a `--gravity` file; [`dynamics::parse_gravity_models_with`]).
+    pub fn read_with(
+        path: &Path,
+        field: Option<&dynamics::GravityField>,
+    ) -> Result<Prepared, SimulateError> {
         let text = InputError::read_text(path, "a readable scenario TOML file")?;
-        Self::parse(path, &text)
+        Self::parse_with(path, &text, field)
     }
 
     /// Parses and validates scenario text (`path` for messages) and builds its dynamics.
     /// The `[[constraint]]` and `[[phase]]` tables are kept as TOML for the control stage.
     pub fn parse(path: &Path, text: &str) -> Result<Prepared, SimulateError> {
+        Self::parse_with(path, text, None)
+    }
+
+    /// [`Scenario::parse`] with the gravity terms from `field`.
+    pub fn parse_with(
+        path: &Path,
+        text: &str,
+        field: Option<&dynamics::GravityField>,
+    ) -> Result<Prepared, SimulateError> {
         let src = crate::input::TomlSource {
             path,
             text,
@@ -300,10 +318,12 @@ impl Scenario {
             }
         };
         let known: Vec<Box<dyn ForceModel>> = match scenario.world {
-            World::Earth => dynamics::parse_gravity_models(&scenario.known).map_err(|e| {
-                let (l, c) = src.find("known");
-                src.error(l, c, &e.text, e.to_string())
-            })?,
+            World::Earth => {
+                dynamics::parse_gravity_models_with(&scenario.known, field).map_err(|e| {
+                    let (l, c) = src.find("known");
+                    src.error(l, c, &e.text, e.to_string())
+                })?
+            }
             World::Cr3bp | World::Hill if !scenario.known.trim().is_empty() => {
                 let (l, c) = src.find("known");
                 return Err(src
@@ -382,7 +402,7 @@ impl Scenario {
                 Hidden::Drag(d) => hidden.push(Box::new(*d)),
                 Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),
                 Hidden::Gravity { spec } => {
-                    let models = dynamics::parse_gravity_models(spec)
+                    let models = dynamics::parse_gravity_models_with(spec, field)
                         .and_then(|m| {
                             dynamics::check_disjoint_models(&scenario.known, spec).map(|()| m)
                         })

@@ -46,9 +46,17 @@ pub struct AnalyzeArgs {
     #[arg(long, value_name = "ID")]
     object: Option<String>,
     /// Known forces: two-body, j2, zonal:N, field:N, sun, moon, and srp / drag (their
-    /// area-to-mass then estimated in every fit), comma-separated.
-    #[arg(long, value_name = "MODEL", default_value = "zonal:6", value_parser = model)]
+    /// area-to-mass then estimated in every fit), comma-separated; or auto: the model the
+    /// file declares (kappa simulate's `known` comment), else from the orbit: LEO (perigee
+    /// below 2000 km) field:40,sun,moon; GEO (period 23-25 h, e < 0.1) field:8,sun,moon;
+    /// MEO and the rest field:12,sun,moon.
+    #[arg(long, value_name = "MODEL", default_value = "auto", value_parser = model)]
     model: String,
+    /// Gravity-field file (GMAT .cof or ICGEM .gfc) for j2, zonal:N and field:N of --model
+    /// (N up to the file's degree); default: the built-in fields (EGM2008 to degree 8 as
+    /// typed in, JGM-3 to 70).
+    #[arg(long, value_name = "FILE")]
+    gravity: Option<std::path::PathBuf>,
     /// Position noise, km (1 sigma per coordinate), or `auto` to estimate it.
     #[arg(long, value_name = "X|auto", default_value = "auto", value_parser = sigma_km_or_auto)]
     sigma_km: SigmaArg,
@@ -113,6 +121,7 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
         load: a.read.load(a.object.clone())?,
         gap_factor: a.gap_factor,
         model: a.model.clone(),
+        gravity: a.gravity.clone(),
         mode,
         analysis,
         command_line: crate::command_line(),

@@ -102,20 +102,35 @@ pub fn delimiter(text: &str) -> Result<u8, String> {
     }
 }
 
-/// `--model`: a force list, checked now (names, degrees, a force named twice) so that a
-/// mistake is a command-line error before any work.
+/// Whether a refused model list might be right with a `--gravity` file: its degree is out of
+/// the built-in fields' range, which the run checks again against the file in use.
+fn degree_only(e: &kappa::dynamics::ModelSpecError) -> bool {
+    e.reason.starts_with("degree must be")
+}
+
+/// `--model`: `auto`, or a force list checked now (names, a force named twice) so that a
+/// mistake is a command-line error before any work; a degree is checked by the run, against
+/// the `--gravity` file when there is one.
 pub fn model(text: &str) -> Result<String, String> {
-    kappa::inverse::AnalysisModel::parse(text)
-        .map(|_| text.to_string())
-        .map_err(|e| e.to_string())
+    if kappa::dynamics::auto::is_auto(text) {
+        return Ok(text.to_string());
+    }
+    match kappa::inverse::AnalysisModel::parse(text) {
+        Err(e) if !degree_only(&e) => Err(format!("{e}; or auto")),
+        _ => Ok(text.to_string()),
+    }
 }
 
 /// `--model` of `fit`, `curvature` and `template` (known dynamics only: nothing is
-/// estimated there).
+/// estimated there), checked as [`model`].
 pub fn known_model(text: &str) -> Result<String, String> {
-    kappa::dynamics::parse_gravity_models(text)
-        .map(|_| text.to_string())
-        .map_err(|e| e.to_string())
+    if kappa::dynamics::auto::is_auto(text) {
+        return Ok(text.to_string());
+    }
+    match kappa::dynamics::parse_gravity_models(text) {
+        Err(e) if !degree_only(&e) => Err(format!("{e}; or auto")),
+        _ => Ok(text.to_string()),
+    }
 }
 
 /// The input formats of `--format`.
@@ -246,9 +261,14 @@ pub struct FitOptions {
     #[arg(long, value_name = "ID")]
     pub object: Option<String>,
     /// Known dynamics for the reference-orbit mode (two-body, j2, zonal:N, field:N, sun, moon;
-    /// comma-separated): fit an orbit of this model, smooth only the residual.
+    /// comma-separated; or auto: the file's declared model, else the orbit's, as in analyze):
+    /// fit an orbit of this model, smooth only the residual.
     #[arg(long, value_name = "MODEL", value_parser = known_model)]
     pub model: Option<String>,
+    /// Gravity-field file (GMAT .cof or ICGEM .gfc) for j2, zonal:N and field:N of --model
+    /// (N up to the file's degree); default: the built-in fields.
+    #[arg(long, value_name = "FILE")]
+    pub gravity: Option<PathBuf>,
     /// Position noise, km (1 sigma per coordinate, 1e-12 to 1000); default: estimated from
     /// the data.
     #[arg(long, value_name = "X", value_parser = sigma_km)]
@@ -271,6 +291,7 @@ impl FitOptions {
             load: self.read.load(self.object.clone())?,
             gap_factor: self.gap_factor,
             model: self.model.clone(),
+            gravity: self.gravity.clone(),
             fit: kappa::fit::FitSettings {
                 sigma_km: self.sigma_km,
                 smoothing: match self.smoothing {

@@ -59,9 +59,13 @@ pub struct ScreenArgs {
     #[arg(long, value_name = "FILE")]
     capability: PathBuf,
     /// Known forces for ephemeris candidates, as in `kappa analyze` (gravity and third
-    /// bodies; the required control is everything else).
+    /// bodies, or auto, chosen per object; the required control is everything else).
     #[arg(long, default_value = "zonal:6", value_name = "MODEL", value_parser = model)]
     model: String,
+    /// Gravity-field file (GMAT .cof or ICGEM .gfc) for j2, zonal:N and field:N of --model
+    /// (N up to the file's degree); default: the built-in fields.
+    #[arg(long, value_name = "FILE")]
+    gravity: Option<PathBuf>,
     /// JSON report.
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
@@ -129,6 +133,7 @@ pub fn run(a: &ScreenArgs) -> Outcome {
             dv_budget_km_s: a.dv_budget_km_s,
         },
         model: a.model.clone(),
+        gravity: a.gravity.clone(),
         screen: ScreenSettings {
             confidence: a.confidence,
             method: match a.method {

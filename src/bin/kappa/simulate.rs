@@ -33,6 +33,11 @@ pub struct SimulateArgs {
     /// Write velocities even when the output is noisy.
     #[arg(long)]
     velocities: bool,
+    /// Gravity-field file (GMAT .cof or ICGEM .gfc) for j2, zonal:N and field:N of the
+    /// scenario's known and hidden lists (N up to the file's degree); default: the built-in
+    /// fields. Recorded in the outputs' comments.
+    #[arg(long, value_name = "FILE")]
+    gravity: Option<PathBuf>,
 }
 
 pub fn run(a: &SimulateArgs) -> Outcome {
@@ -46,6 +51,7 @@ pub fn run(a: &SimulateArgs) -> Outcome {
             seed: a.seed,
             velocities: a.velocities || a.noise_km_s > 0.0,
         },
+        gravity: a.gravity.clone(),
     })?;
     // The summary goes to stderr: stdout may be the ephemeris.
     eprint!("{done}");
