@@ -120,6 +120,18 @@ fn points() -> Vec<Vector3<f64>> {
     out
 }
 
+/// Points at GEO radius (42,164 km): on the equator, at 10 deg and at 55 deg latitude (an
+/// inclined geosynchronous orbit's), where the field's high degrees have fallen by (R/r)^n.
+fn geo_points() -> Vec<Vector3<f64>> {
+    [(0.0f64, 75.0f64), (10.0, -120.0), (55.0, 10.0)]
+        .iter()
+        .map(|&(lat, lon)| {
+            let (la, lo) = (lat.to_radians(), lon.to_radians());
+            42_164.0 * Vector3::new(la.cos() * lo.cos(), la.cos() * lo.sin(), la.sin())
+        })
+        .collect()
+}
+
 /// Phi''' along axis k by a central third difference with step 0.5 km (its own truncation,
 /// s^2/4 |Phi^(5)|, is below 1 % of Phi''' for the degrees here: (70 s / r)^2 < 3e-5).
 fn third_derivative(f: &dyn Fn(&Vector3<f64>) -> f64, r: &Vector3<f64>, k: usize) -> f64 {
@@ -171,14 +183,16 @@ fn independent_legendre_functions_have_their_closed_forms() {
 #[test]
 fn degree_70_acceleration_is_minus_the_gradient_of_the_potential() {
     // The whole field 2..70 and its tail 9..70 alone (where the high degrees are not hidden
-    // under J2), each at 6 points from 300 to 700 km including 0.1 deg from the pole, against
-    // central differences of the direct potential with a 10 m step.
+    // under J2), each at 6 points from 300 to 700 km including 0.1 deg from the pole and at 3
+    // at GEO radius, against central differences of the direct potential (an independent
+    // evaluation: latitude recursion of the fully normalised P_nm, summed term by term) with
+    // a 10 m step.
     let tail = band(jgm3(), 9, 70);
     let step = 1e-2;
     for (field, lo) in [(jgm3(), 2), (&tail, 9)] {
         let h = SphericalHarmonics::new(field, 70, 70);
         let phi = |r: &Vector3<f64>| potential_direct(field, lo, 70, r);
-        for r in points() {
+        for r in points().into_iter().chain(geo_points()) {
             let a = h.acceleration(&r);
             // Rounding of either potential: each of its ~2500 terms is computed to a few ulp
             // and the sum is dominated by its largest terms, so 16 eps of the sum of the
@@ -203,6 +217,13 @@ fn degree_70_acceleration_is_minus_the_gradient_of_the_potential() {
                 let truncation = step * step / 6.0 * third_derivative(&phi, &r, k).abs();
                 let tol = 3.0 * truncation + rounding / step;
                 let what = format!("a[{k}] at {r:?}, degrees {lo}..70");
+                // The check means something everywhere, GEO included: the tolerance is far
+                // below the acceleration it checks.
+                assert!(
+                    tol < 1e-5 * a.norm(),
+                    "{what}: tolerance {tol:e} of |a| {:e}",
+                    a.norm()
+                );
                 assert_close(&what, g, a[k], Tolerance::new(tol, 0.0));
             }
         }
@@ -219,7 +240,7 @@ fn normalised_recursion_matches_cunningham_at_degree_8() {
     for field in [jgm3().clone(), GravityField::egm2008()] {
         let h = SphericalHarmonics::new(&field, 8, 8);
         let coef = Coefficients::from_field(&field, 8, 8);
-        for r in points() {
+        for r in points().into_iter().chain(geo_points()) {
             let a = h.acceleration(&r);
             let b = harmonic_acceleration(&coef, &r, field.gm_km3_s2(), field.radius_km());
             for k in 0..3 {

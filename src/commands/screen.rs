@@ -210,6 +210,9 @@ fn is_scenario(p: &Path) -> bool {
         .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
 }
 
+/// A candidate and the model it was estimated with, under `auto`.
+type ChosenCandidate = (Candidate, Option<ModelChoice>);
+
 /// The candidates of one file, each with its model choice under `auto`: the model is
 /// `known` when given, else resolved per object with `field`.
 fn load_candidates(
@@ -217,7 +220,7 @@ fn load_candidates(
     s: &Settings,
     known: Option<&Dynamics>,
     field: Option<&GravityField>,
-) -> Result<(Vec<(Candidate, Option<ModelChoice>)>, String), Error> {
+) -> Result<(Vec<ChosenCandidate>, String), Error> {
     if is_scenario(file) {
         let text = crate::input::read_input_text(file, "a control scenario (TOML)")?;
         let sha = output::sha256_hex(text.as_bytes());

@@ -19,8 +19,11 @@ pub const OBLIQUITY_J2000_DEG: f64 = 23.439_291_11;
 
 /// Julian centuries of TT since J2000.
 pub fn centuries_tt(epoch: Epoch) -> f64 {
-    let j2000 = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT);
-    crate::time::elapsed(j2000, epoch).to_seconds() / (36_525.0 * 86_400.0)
+    // Built once: the calendar conversion cost as much as the Sun's series (the integrators
+    // ask for the Sun and Moon at every stage).
+    static J2000: std::sync::LazyLock<Epoch> =
+        std::sync::LazyLock::new(|| Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT));
+    crate::time::elapsed(*J2000, epoch).to_seconds() / (36_525.0 * 86_400.0)
 }
 
 fn ecliptic_to_equator(lon: f64, lat: f64, dist: f64) -> Vector3<f64> {
@@ -128,12 +131,34 @@ impl ThirdBody {
         }
     }
 
-    /// The body's position at an epoch.
+    /// The body's position at an epoch. The last epoch's position of each body is kept per
+    /// thread: an integrator stage asks for the acceleration and then the partials at one
+    /// epoch, and the Moon's series is the costlier half of the lunisolar terms.
     pub fn position(&self, epoch: Epoch) -> Vector3<f64> {
-        match self.body {
-            Body::Sun => sun_position(epoch),
-            Body::Moon => moon_position(epoch),
+        /// The last epoch and position of the Sun and of the Moon.
+        type Kept = [Option<(Epoch, Vector3<f64>)>; 2];
+        thread_local! {
+            static LAST: std::cell::Cell<Kept> = const { std::cell::Cell::new([None, None]) };
         }
+        let k = match self.body {
+            Body::Sun => 0,
+            Body::Moon => 1,
+        };
+        LAST.with(|last| {
+            let mut kept = last.get();
+            if let Some((e, s)) = kept[k]
+                && e == epoch
+            {
+                return s;
+            }
+            let s = match self.body {
+                Body::Sun => sun_position(epoch),
+                Body::Moon => moon_position(epoch),
+            };
+            kept[k] = Some((epoch, s));
+            last.set(kept);
+            s
+        })
     }
 }
 
@@ -155,6 +180,12 @@ impl ForceModel for ThirdBody {
 
     fn acceleration(&self, ctx: &StateContext) -> nalgebra::Vector3<f64> {
         third_body_acceleration(self.mu, &self.position(ctx.epoch), &ctx.r)
+    }
+
+    /// The default's differences in position with the body's position computed once.
+    fn partials(&self, ctx: &StateContext) -> (nalgebra::Matrix3<f64>, nalgebra::Matrix3<f64>) {
+        let s = self.position(ctx.epoch);
+        super::position_partials(&ctx.r, |r| third_body_acceleration(self.mu, &s, r))
     }
 }
 

@@ -655,6 +655,13 @@ impl ForceModel for Zonal {
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
         zonal_acceleration(&self.c_n0, &ctx.r, self.gm_km3_s2, self.radius_km)
     }
+
+    /// The default's differences in position only (the field does not depend on velocity).
+    fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        super::position_partials(&ctx.r, |r| {
+            zonal_acceleration(&self.c_n0, r, self.gm_km3_s2, self.radius_km)
+        })
+    }
 }
 
 /// Rotation cache of the [`Field`]: precession-nutation and polar motion change by < 5e-8 rad
@@ -760,6 +767,15 @@ impl ForceModel for Field {
         let m = self.rotation(ctx.epoch).itrs_to_gcrs();
         let r_fixed = m.transpose() * ctx.r;
         m * self.acceleration_fixed(&r_fixed)
+    }
+
+    /// The default's differences in position with the Earth rotation computed once.
+    fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        let m = self.rotation(ctx.epoch).itrs_to_gcrs();
+        super::position_partials(&ctx.r, |r| {
+            let r_fixed = m.transpose() * r;
+            m * self.acceleration_fixed(&r_fixed)
+        })
     }
 }
 

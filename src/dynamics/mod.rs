@@ -146,6 +146,27 @@ pub trait ForceModel: Send + Sync {
     }
 }
 
+/// The partials of an acceleration `a(r)` that does not depend on the velocity: d a / d r by
+/// the central differences of [`ForceModel::partials`]'s default (steps 1e-3 km, the same
+/// numbers bit for bit), d a / d v = 0 (which the default's velocity differences give
+/// exactly), from 6 evaluations instead of 12. A model whose evaluation has an expensive
+/// part that depends on the epoch only (the Earth rotation, a body's ephemeris) does it once
+/// and passes the rest as `a`.
+pub(crate) fn position_partials(
+    r: &Vector3<f64>,
+    a: impl Fn(&Vector3<f64>) -> Vector3<f64>,
+) -> (Matrix3<f64>, Matrix3<f64>) {
+    let mut dr = Matrix3::zeros();
+    let hr = 1e-3;
+    for k in 0..3 {
+        let (mut p, mut m) = (*r, *r);
+        p[k] += hr;
+        m[k] -= hr;
+        dr.set_column(k, &((a(&p) - a(&m)) / (2.0 * hr)));
+    }
+    (dr, Matrix3::zeros())
+}
+
 /// A sum of force models.
 #[derive(Clone, Default)]
 pub struct Dynamics {
@@ -378,6 +399,56 @@ pub fn parse_gravity_models_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A model seen through its acceleration only: the trait's default partials.
+    struct DefaultPartials<'a>(&'a dyn ForceModel);
+
+    impl ForceModel for DefaultPartials<'_> {
+        fn name(&self) -> String {
+            self.0.name()
+        }
+        fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+            self.0.acceleration(ctx)
+        }
+    }
+
+    #[test]
+    fn position_only_partials_are_the_defaults_bit_for_bit() {
+        // The field, zonal and third-body partials skip the velocity differences (exactly
+        // zero) and do the epoch's rotation or ephemeris once: the same numbers as before.
+        let models: Vec<Box<dyn ForceModel>> = vec![
+            Box::new(gravity::Zonal::new(6)),
+            Box::new(gravity::Field::new(8)),
+            Box::new(gravity::Field::from_field(GravityField::jgm3(), 40)),
+            Box::new(bodies::ThirdBody::sun()),
+            Box::new(bodies::ThirdBody::moon()),
+        ];
+        let epoch = Epoch::from_gregorian_utc_at_midnight(2024, 3, 1);
+        for (k, r) in [
+            Vector3::new(6778.0, 10.0, -20.0),
+            Vector3::new(-3000.0, 5000.0, 4000.0),
+            Vector3::new(20_000.0, 10_000.0, 15_000.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let ctx = StateContext {
+                epoch: crate::time::add_ns(epoch, k as i64 * 5_000_000_000_000),
+                t_s: 0.0,
+                r,
+                v: Vector3::new(1.0, 7.0, -0.5),
+                mass_kg: 500.0,
+                arc_km: 0.0,
+                angle_rad: 0.0,
+            };
+            for m in &models {
+                let fast = m.partials(&ctx);
+                let default = DefaultPartials(m.as_ref()).partials(&ctx);
+                assert_eq!(fast, default, "{} at {r:?}", m.name());
+                assert_eq!(fast.1, Matrix3::zeros());
+            }
+        }
+    }
 
     #[test]
     fn a_force_named_twice_is_refused() {

@@ -57,6 +57,13 @@ fn two_part_jd(epoch: Epoch, j2000: Epoch, extra_s: f64) -> (f64, f64) {
     )
 }
 
+/// J2000 in TT and in TAI, built once: the calendar conversion cost as much as the rest of
+/// the Earth rotation angle, which a gravity field asks for at every integrator stage.
+static TT_J2000: std::sync::LazyLock<Epoch> =
+    std::sync::LazyLock::new(|| Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT));
+static TAI_J2000: std::sync::LazyLock<Epoch> =
+    std::sync::LazyLock::new(|| Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TAI));
+
 /// The ITRS -> GCRS rotation at one epoch, split as SOFA does.
 #[derive(Debug, Clone, Copy)]
 pub struct EarthRotation {
@@ -73,8 +80,7 @@ pub struct EarthRotation {
 impl EarthRotation {
     /// The rotation at `epoch` (any time scale) with the given EOP values (zeros when none).
     pub fn at(epoch: Epoch, eop: &EopValues) -> EarthRotation {
-        let tt_j2000 = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TT);
-        let (tt1, tt2) = two_part_jd(epoch, tt_j2000, 0.0);
+        let (tt1, tt2) = two_part_jd(epoch, *TT_J2000, 0.0);
         let (x, y) = sofars::pnp::xy06(tt1, tt2);
         let s = sofars::pnp::s06(tt1, tt2, x, y);
         let rc2i = mat(sofars::pnp::c2ixys(x + eop.dx_rad, y + eop.dy_rad, s));
@@ -91,8 +97,7 @@ impl EarthRotation {
 
     /// The Earth rotation angle (rad) at `epoch`, from UT1 = TAI + (UT1-TAI) (SOFA `era00`).
     pub fn earth_rotation_angle(epoch: Epoch, eop: &EopValues) -> f64 {
-        let tai_j2000 = Epoch::from_gregorian(2000, 1, 1, 12, 0, 0, 0, TimeScale::TAI);
-        let (ut1, ut2) = two_part_jd(epoch, tai_j2000, eop.ut1_minus_tai_s);
+        let (ut1, ut2) = two_part_jd(epoch, *TAI_J2000, eop.ut1_minus_tai_s);
         sofars::erst::era00(ut1, ut2)
     }
 
