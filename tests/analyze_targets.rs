@@ -1,0 +1,142 @@
+//! The per-sample accuracy targets of `kappa analyze` (reference-orbit mode, the defaults) on
+//! the shipped 1 m fixtures, measured from the CLI as a user's pipeline would: `kappa
+//! analyze FIXTURE --out DIR`, then `kappa score DIR/accel.csv TRUTH --json`.
+//!
+//! RMS is of the 3-D error norm per sample, km/s^2; "clear" regions leave out the samples
+//! within 5 s of a true edge (on a sample that falls on an edge the truth is on or off by a
+//! convention the data resolve only to the edge's sigma; those samples are the `edges`
+//! region, checked on their own).
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
+fn score(name: &str, dir: &Path) -> Value {
+    let kappa = common::kappa_bin();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = dir.join(name);
+    let run = Command::new(&kappa)
+        .arg("analyze")
+        .arg(root.join(format!("fixtures/sim/{name}-1m.csv")))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("kappa runs");
+    assert!(
+        run.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let s = Command::new(&kappa)
+        .arg("score")
+        .arg(out.join("accel.csv"))
+        .arg(root.join(format!("fixtures/sim/{name}-truth.csv")))
+        .args(["--json", "--edge-tolerance-s", "5"])
+        .output()
+        .expect("kappa runs");
+    assert!(
+        s.status.code() == Some(0),
+        "{name}: score {:?}: {}",
+        s.status,
+        String::from_utf8_lossy(&s.stderr)
+    );
+    serde_json::from_slice(&s.stdout).expect("score JSON")
+}
+
+fn rms(v: &Value, region: &str) -> f64 {
+    v["regions"][region]["rms_km_s2"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{region}: {}", v["regions"][region]))
+}
+
+fn rms_z(v: &Value, region: &str) -> Option<f64> {
+    v["regions"][region]["rms_z"].as_f64()
+}
+
+/// rms(error/sigma) of a region where the error is mostly noise: 0.8 to 1.25 (the issue's
+/// calibration band).
+fn calibrated(name: &str, v: &Value, region: &str) {
+    let z = rms_z(v, region).unwrap_or_else(|| panic!("{name} {region}: no rms_z"));
+    assert!(
+        (0.8..=1.25).contains(&z),
+        "{name} {region}: rms(error/sigma) {z}"
+    );
+}
+
+#[test]
+fn the_issue_targets_hold_on_the_shipped_fixtures() {
+    let dir = tempfile::tempdir().unwrap();
+
+    // Coasting LEO, nothing hidden: nothing retained and no remainder, the estimate is exact.
+    let v = score("leo-coast", dir.path());
+    assert!(rms(&v, "whole") <= 2e-10, "leo-coast {}", rms(&v, "whole"));
+
+    // Constant RTN on GEO over 3 days: the retained constant-RTN model, to 2e-11.
+    let v = score("geo-rtn", dir.path());
+    assert!(rms(&v, "whole") <= 2e-11, "geo-rtn {}", rms(&v, "whole"));
+    calibrated("geo-rtn", &v, "whole");
+
+    // A 3-h along-track arc: outside <= 3e-10, inside <= 1.5e-10, edges within 5 s.
+    let v = score("leo-thrust", dir.path());
+    assert!(
+        rms(&v, "outside_clear") <= 3e-10,
+        "{}",
+        rms(&v, "outside_clear")
+    );
+    assert!(
+        rms(&v, "inside_clear") <= 1.5e-10,
+        "{}",
+        rms(&v, "inside_clear")
+    );
+    assert_eq!(v["burns"]["found"], 1, "{}", v["burns"]);
+    // Inside one burn the error is one constant vector (3 numbers): rms(error/sigma) is
+    // sqrt(chi2_3 / 3), below 2.33 with probability 0.999.
+    let z = rms_z(&v, "inside_clear").unwrap();
+    assert!(z <= 2.33, "leo-thrust inside rms(error/sigma) {z}");
+    assert!(
+        rms_z(&v, "edges").unwrap() <= 2.0,
+        "{}",
+        v["regions"]["edges"]
+    );
+
+    // Three 10-minute burns: outside <= 5e-10, edges within 5 s, delta-V within 1 %, the
+    // sigmas calibrated inside and within 2 at the edges.
+    let v = score("leo-burns", dir.path());
+    assert!(
+        rms(&v, "outside_clear") <= 5e-10,
+        "{}",
+        rms(&v, "outside_clear")
+    );
+    assert_eq!(v["burns"]["found"], 3, "{}", v["burns"]);
+    for b in v["burns"]["matches"].as_array().expect("matches") {
+        let dv = b["delta_v_error_percent"].as_f64().expect("dv error");
+        assert!(dv.abs() <= 1.0, "{b}");
+        assert_eq!(b["edges_within_tolerance"], true, "{b}");
+    }
+    calibrated("leo-burns", &v, "inside_clear");
+    assert!(
+        rms_z(&v, "edges").unwrap() <= 2.0,
+        "{}",
+        v["regions"]["edges"]
+    );
+
+    // GNSS with the Sun, the Moon and SRP hidden: <= 5e-10, calibrated.
+    let v = score("gnss-srp", dir.path());
+    assert!(rms(&v, "whole") <= 5e-10, "gnss-srp {}", rms(&v, "whole"));
+    calibrated("gnss-srp", &v, "whole");
+
+    // A smooth signal no candidate describes (sinusoids of 1.3 to 5 h, 4.35e-8 km/s^2 RMS:
+    // sqrt((5e-8^2 + 2e-8^2 + 3e-8^2) / 2)): recovered to 10 % of its RMS, calibrated.
+    let v = score("leo-smooth", dir.path());
+    let signal = ((5e-8f64.powi(2) + 2e-8f64.powi(2) + 3e-8f64.powi(2)) / 2.0).sqrt();
+    assert!(
+        rms(&v, "whole") <= 0.1 * signal,
+        "leo-smooth {} against {}",
+        rms(&v, "whole"),
+        0.1 * signal
+    );
+    calibrated("leo-smooth", &v, "whole");
+}
