@@ -49,7 +49,7 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     println!("# Accuracy of `kappa analyze`\n");
     println!(
-        "Regenerate with `cargo run --release --example analyze_accuracy > docs/analyze-accuracy.md`.\n"
+        "Regenerate with `cargo run --release --example analyze_accuracy > docs/analyze-accuracy.md`. The per-sample accuracy of `accel.csv` against each fixture's truth (whole arc, inside and outside burns, rms(error/sigma), both modes) is in [analyze-accuracy-samples.md](analyze-accuracy-samples.md), from `fixtures/score-all.sh`.\n"
     );
     println!(
         "Each row: one fixture scenario simulated with 1 m position noise per coordinate at the seed shown, analysed with the default settings against the scenario's known model (zonal:6 for LEO, zonal:4 for GEO), in the default reference-orbit mode and in generic mode (`--mode generic`). The issue's targets are the reference-orbit mode's; generic mode is the O(N) one, its figures are what it reaches. Truth: the simulator's burn edges, and the mean of its hidden acceleration over the burn's output samples (mass flow makes it grow slightly during the burn); delta-V truth = mean |a| x duration.\n"

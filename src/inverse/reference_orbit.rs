@@ -442,11 +442,14 @@ impl<'a> ArcRun<'a> {
             let edge_var = edge_variance(&sol, i, t[i]);
             // A significant remainder is fitted to the positions less the parametric part, so
             // it absorbs that part's error: its own variance is the estimate's. Elsewhere the
-            // estimate is the parametric part, with its variance.
-            let var = if rem.significant {
+            // estimate is the parametric part, with its variance; where no parametric term
+            // acts (nothing retained, no burn) that is zero by construction, and the sigma is
+            // the remainder's at its chosen window: the size of what could remain unseen.
+            let parametric = burn_variance(&sol, i);
+            let var = if rem.significant || parametric == Vector3::zeros() {
                 rem.cov.diagonal()
             } else {
-                burn_variance(&sol, i)
+                parametric
             } + edge_var;
             let a = sol.a_hidden[i] + rem.a;
             let mut sample = self.raw.sample(
