@@ -144,12 +144,14 @@ fn every_prefix_of_the_noise_free_coast_fits_and_analyses() {
 }
 
 /// rms and largest |a - b| / sqrt(sa^2 + sb^2) over samples and RTN axes of two analyses.
+/// The raw per-sample estimates of two analyses, compared within their combined sigma (the
+/// best estimates of a coasting arc are the parametric part, nothing, in both).
 fn agreement(a: &ArcAnalysis, b: &ArcAnalysis) -> (f64, f64) {
     let (mut sum, mut count, mut worst) = (0.0, 0.0, 0.0f64);
     for (x, y) in a.samples.iter().zip(&b.samples) {
         for k in 0..3 {
-            let s = x.sigma_rtn[k].hypot(y.sigma_rtn[k]);
-            let z = (x.rtn[k] - y.rtn[k]) / s;
+            let s = x.raw_sigma_rtn[k].hypot(y.raw_sigma_rtn[k]);
+            let z = (x.raw_rtn[k] - y.raw_rtn[k]) / s;
             sum += z * z;
             count += 1.0;
             worst = worst.max(z.abs());
