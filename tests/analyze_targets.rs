@@ -102,6 +102,43 @@ fn the_issue_targets_hold_on_the_shipped_fixtures() {
         v["regions"]["edges"]
     );
 
+    // The same arc held along the velocity (VNC) and inertially fixed: the local edge fits
+    // choose the burn's frame, and the targets of the RTN arc hold.
+    for (name, frame) in [
+        ("leo-thrust-vnc", "vnc"),
+        ("leo-thrust-inertial", "inertial"),
+    ] {
+        let v = score(name, dir.path());
+        assert!(
+            rms(&v, "outside_clear") <= 3e-10,
+            "{name} {}",
+            rms(&v, "outside_clear")
+        );
+        assert!(
+            rms(&v, "inside_clear") <= 1.5e-10,
+            "{name} {}",
+            rms(&v, "inside_clear")
+        );
+        assert_eq!(v["burns"]["found"], 1, "{name} {}", v["burns"]);
+        assert_eq!(v["burns"]["false"], 0, "{name} {}", v["burns"]);
+        let z = rms_z(&v, "inside_clear").unwrap();
+        assert!(z <= 2.33, "{name} inside rms(error/sigma) {z}");
+        let report: Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(name).join("report.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(report["manoeuvres"][0]["frame"], frame, "{name}");
+        let b = &v["burns"]["matches"][0];
+        assert!(
+            b["start_error_s"].as_f64().unwrap().abs() <= 5.0,
+            "{name} {b}"
+        );
+        assert!(
+            b["stop_error_s"].as_f64().unwrap().abs() <= 5.0,
+            "{name} {b}"
+        );
+    }
+
     // Three 10-minute burns: outside <= 5e-10, edges within 5 s, delta-V within 1 %, the
     // sigmas calibrated inside and within 2 at the edges.
     let v = score("leo-burns", dir.path());

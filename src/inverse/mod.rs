@@ -70,8 +70,14 @@ pub struct AnalyzeSettings {
     /// Length of the batch segments, s (each has its own initial state). Default: the arc
     /// up to max(6 h, 3 orbital periods), then equal segments no longer than that.
     pub segment_s: Option<f64>,
-    /// Frame of the finite-burn accelerations. Default RTN.
+    /// Frame of the finite-burn accelerations while they are detected and confirmed, and the
+    /// first tried at their edges. Default RTN.
     pub burn_frame: LocalFrame,
+    /// The frames each burn's local edge fit tries (an engine held along the velocity is
+    /// constant in VNC, an inertially fixed one in the inertial axes); the fit of the
+    /// smallest residual keeps its frame for the rest of the analysis. Default RTN, VNC,
+    /// inertial.
+    pub burn_frames: Vec<LocalFrame>,
     /// Detection and confirmation passes at most. Default 3.
     pub max_passes: usize,
     /// Candidate force models for attribution. Default: every [`Empirical`] model; drag only
@@ -97,6 +103,7 @@ impl Default for AnalyzeSettings {
             batch: BatchSettings::default(),
             segment_s: None,
             burn_frame: LocalFrame::Rtn,
+            burn_frames: vec![LocalFrame::Rtn, LocalFrame::Vnc, LocalFrame::Inertial],
             max_passes: 3,
             candidates: Empirical::ALL.to_vec(),
             attribution_level: 1e-3,

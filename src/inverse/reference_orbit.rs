@@ -59,6 +59,9 @@ pub fn analyze_arc(
         // 4. Their edges on local windows, then the whole arc with the edges held there.
         observer.stage(&format!("burn edges, pass {}", pass + 1));
         edges = run.refine_edges(&guesses);
+        if let Some(merged) = merge_pieces(&edges, 3.0 * run.dt_s) {
+            edges = run.refine_edges(&merged);
+        }
         guesses = edges.iter().map(|x| x.edges).collect();
         observer.stage(&format!("batch fit, pass {}", pass + 1));
         let sol = run.fit_held(&bounds, &guesses, &edges)?;
@@ -106,6 +109,11 @@ struct ArcRun<'a> {
     len_s: f64,
     margin_s: f64,
     period_s: f64,
+    /// The frames the local edge fits chose, by the burns' (start, stop): the later fits
+    /// hold each burn in its frame.
+    burn_frames: std::cell::RefCell<Vec<((f64, f64), LocalFrame)>>,
+    /// The median sample step, s.
+    dt_s: f64,
 }
 
 impl<'a> ArcRun<'a> {
@@ -135,6 +143,8 @@ impl<'a> ArcRun<'a> {
             len_s,
             margin_s,
             period_s: orbit_period.unwrap_or(5400.0),
+            burn_frames: std::cell::RefCell::new(Vec::new()),
+            dt_s: dt,
             raw,
         }
     }
@@ -191,13 +201,14 @@ impl<'a> ArcRun<'a> {
     }
 
     fn segments(&self, bounds: &[(usize, usize)], guesses: &[(f64, f64)]) -> Vec<Segment> {
-        make_segments(
-            self.e,
-            &self.raw.derivatives,
-            bounds,
-            guesses,
-            self.settings.burn_frame,
-        )
+        let chosen = self.burn_frames.borrow();
+        let frame_of = |a: f64, b: f64| {
+            chosen
+                .iter()
+                .find(|((x, y), _)| (x - a).abs() < 1e-6 && (y - b).abs() < 1e-6)
+                .map_or(self.settings.burn_frame, |(_, f)| *f)
+        };
+        make_segments(self.e, &self.raw.derivatives, bounds, guesses, &frame_of)
     }
 
     /// Stage 3: the segments with candidates fitted with the edges held (linear in the burn
@@ -238,14 +249,18 @@ impl<'a> ArcRun<'a> {
     /// Stage 4, first half: the edges, on local windows of one orbital period either side of
     /// each group of burns (a long segment lets the known model's errors pull the edges).
     fn refine_edges(&self, guesses: &[(f64, f64)]) -> Vec<Edges> {
-        refine_edges(
+        let edges = refine_edges(
             self.e,
             self.known,
             &self.raw.derivatives,
             guesses,
             self.period_s,
             self.settings,
-        )
+        );
+        self.burn_frames
+            .borrow_mut()
+            .extend(edges.iter().map(|x| (x.edges, x.frame)));
+        edges
     }
 
     /// Stage 4, second half: the whole arc with the edges held where the local fits put
@@ -346,6 +361,24 @@ impl<'a> ArcRun<'a> {
         Ok((attribution, sol))
     }
 
+    /// A manoeuvre of a burn held in VNC or inertial axes: its acceleration, direction and
+    /// sigmas turned into the RTN axes of the orbit at the burn's middle.
+    fn to_rtn(&self, sol: &BatchSolution, m: &mut Manoeuvre) {
+        let mid = 0.5 * (m.start_s + m.stop_s);
+        let i = self.t.partition_point(|x| *x < mid).min(self.t.len() - 1);
+        let (r, v) = (sol.r[i], sol.v[i]);
+        let (Some(f), Some(q)) = (m.frame.axes(&r, &v), LocalFrame::Rtn.axes(&r, &v)) else {
+            return;
+        };
+        let rot = q.transpose() * f;
+        let a = rot * Vector3::from(m.accel_frame_km_s2);
+        let sigma = sigma_to_rtn(&rot.transpose(), &Vector3::from(m.sigma_accel_rtn_km_s2));
+        let dir = if a.norm() > 0.0 { a / a.norm() } else { a };
+        m.accel_rtn_km_s2 = [a.x, a.y, a.z];
+        m.direction_rtn = [dir.x, dir.y, dir.z];
+        m.sigma_accel_rtn_km_s2 = [sigma.x, sigma.y, sigma.z];
+    }
+
     /// The residual summary: the batch's figures, the sample statistics outside manoeuvres,
     /// and what neither the known model nor the parametric part explains, with the warning
     /// when that is above [`super::result::MODEL_WARNING_RATIO`].
@@ -419,7 +452,13 @@ impl<'a> ArcRun<'a> {
             .burns
             .iter()
             .flatten()
-            .map(|b| manoeuvre(e, b, self.tests, self.inflation))
+            .map(|b| {
+                let mut m = manoeuvre(e, b, self.tests, self.inflation);
+                if b.burn.frame != LocalFrame::Rtn {
+                    self.to_rtn(&sol, &mut m);
+                }
+                m
+            })
             .collect();
         let burn_index: Vec<(usize, usize)> = sol
             .burns
@@ -557,6 +596,48 @@ struct Edges {
     covariance: Option<nalgebra::Matrix5<f64>>,
     /// Whether the local fit converged (see [`Manoeuvre::edges_converged`]).
     converged: bool,
+    /// The frame the burn's acceleration is constant in: of the settings' `burn_frames`,
+    /// the one whose local fit leaves the smallest residual (the same number of parameters
+    /// in each, so the smallest residual is also the smallest BIC).
+    frame: LocalFrame,
+    /// The acceleration the local fit estimated, in `frame`, km/s^2.
+    accel: [f64; 3],
+}
+
+/// Merges neighbouring burns that are one burn cut in pieces: the same frame, a gap below
+/// `gap_s` (or below three of their edge sigmas) and accelerations that agree within five
+/// sigmas of their difference on every axis. (A long burn that the RTN detection saw as
+/// changing, e.g. one held inertially, is confirmed in pieces.) Returns the merged guesses
+/// when anything merged.
+fn merge_pieces(edges: &[Edges], gap_s: f64) -> Option<Vec<(f64, f64)>> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut merged = false;
+    let mut k = 0;
+    while k < edges.len() {
+        let (start, mut stop) = edges[k].edges;
+        let mut last = k;
+        while last + 1 < edges.len() {
+            let (a, b) = (&edges[last], &edges[last + 1]);
+            let (Some(ca), Some(cb)) = (a.covariance, b.covariance) else {
+                break;
+            };
+            let edge_sigma = ca[(4, 4)].max(0.0).sqrt() + cb[(3, 3)].max(0.0).sqrt();
+            let close = b.edges.0 - a.edges.1 <= gap_s.max(3.0 * edge_sigma);
+            let agree = (0..3).all(|i| {
+                let s = (ca[(i, i)] + cb[(i, i)]).max(0.0).sqrt();
+                (a.accel[i] - b.accel[i]).abs() <= 5.0 * s
+            });
+            if !(close && agree && a.frame == b.frame) {
+                break;
+            }
+            stop = b.edges.1;
+            last += 1;
+            merged = true;
+        }
+        out.push((start, stop));
+        k = last + 1;
+    }
+    merged.then_some(out)
 }
 
 /// Estimates the edges of the burns on windows of `period` either side of each group of
@@ -610,16 +691,36 @@ fn refine_edges(
             accept_unconverged: true,
             ..settings.batch.clone()
         };
-        match batch::fit(&local, known, &[segment], &settings.forced, &local_settings) {
-            Ok(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
+        let mut frames = vec![settings.burn_frame];
+        for f in &settings.burn_frames {
+            if !frames.contains(f) {
+                frames.push(*f);
+            }
+        }
+        let best = frames
+            .iter()
+            .filter_map(|f| {
+                let mut segment = segment.clone();
+                for b in &mut segment.burns {
+                    b.frame = *f;
+                }
+                batch::fit(&local, known, &[segment], &settings.forced, &local_settings).ok()
+            })
+            .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2));
+        match best {
+            Some(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
                 edges: (b.burn.start_s, b.burn.stop_s),
                 covariance: Some(b.covariance),
                 converged: sol.converged,
+                frame: b.burn.frame,
+                accel: b.burn.accel_km_s2,
             })),
-            Err(_) => out.extend(group.iter().map(|g| Edges {
+            None => out.extend(group.iter().map(|g| Edges {
                 edges: *g,
                 covariance: None,
                 converged: false,
+                frame: settings.burn_frame,
+                accel: [0.0; 3],
             })),
         }
         k = last + 1;
@@ -654,7 +755,7 @@ fn make_segments(
     d: &[Derivatives],
     bounds: &[(usize, usize)],
     guesses: &[(f64, f64)],
-    frame: LocalFrame,
+    frame_of: &dyn Fn(f64, f64) -> LocalFrame,
 ) -> Vec<Segment> {
     bounds
         .iter()
@@ -672,7 +773,7 @@ fn make_segments(
                     .map(|(s, p)| Burn {
                         start_s: s.max(t0),
                         stop_s: p.min(t1),
-                        frame,
+                        frame: frame_of(*s, *p),
                         accel_km_s2: [0.0; 3],
                     })
                     .collect(),
@@ -777,6 +878,8 @@ pub(crate) fn manoeuvre(
         direction_rtn: [dir.x, dir.y, dir.z],
         accel_rtn_km_s2: burn.accel_km_s2,
         sigma_accel_rtn_km_s2: b.sigma_accel_km_s2,
+        frame: burn.frame,
+        accel_frame_km_s2: burn.accel_km_s2,
         delta_v_km_s: mag * duration,
         sigma_start_s: b.sigma_start_s,
         sigma_stop_s: b.sigma_stop_s,

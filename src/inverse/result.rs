@@ -26,11 +26,16 @@ pub struct Manoeuvre {
     pub duration_s: f64,
     /// |a|, km/s^2.
     pub mean_accel_km_s2: f64,
-    /// Unit vector of the acceleration in RTN.
+    /// Unit vector of the acceleration in RTN (at the burn's middle when `frame` is not RTN).
     pub direction_rtn: [f64; 3],
-    /// Acceleration in RTN, km/s^2, and its 1-sigma.
+    /// Acceleration in RTN, km/s^2, and its 1-sigma (at the burn's middle when `frame` is
+    /// not RTN).
     pub accel_rtn_km_s2: [f64; 3],
     pub sigma_accel_rtn_km_s2: [f64; 3],
+    /// The frame the burn's acceleration is constant in (`rtn`, `vnc`, `inertial`), chosen by
+    /// the local fits, and its components there, km/s^2.
+    pub frame: crate::dynamics::local::LocalFrame,
+    pub accel_frame_km_s2: [f64; 3],
     /// |a| times the duration, km/s.
     pub delta_v_km_s: f64,
     pub sigma_start_s: f64,
