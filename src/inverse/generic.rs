@@ -267,17 +267,8 @@ pub fn analyze_generic(
     residual.observations = 3 * n;
     // The best estimate outside manoeuvres is what the known model and the retained forces
     // leave: its rms(a / sigma) is the measure of the model's completeness here.
-    let perigee = raw
-        .derivatives
-        .iter()
-        .map(|d| d.r.norm())
-        .fold(f64::INFINITY, f64::min)
-        - crate::dynamics::R_EARTH;
-    let retained: Vec<&str> = attribution
-        .iter()
-        .filter(|a| a.retained)
-        .map(|a| a.model.as_str())
-        .collect();
+    let perigee = super::result::perigee_altitude_km(&raw.derivatives);
+    let retained = super::result::retained_names(&attribution);
     residual.model_warning = super::model_warning(
         &known.name(),
         &retained,

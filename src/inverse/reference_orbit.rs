@@ -389,11 +389,7 @@ impl<'a> ArcRun<'a> {
         remainder: &[adaptive::RemainderSample],
         attribution: &[attribute::Attribution],
     ) -> ResidualSummary {
-        let retained: Vec<&str> = attribution
-            .iter()
-            .filter(|a| a.retained)
-            .map(|a| a.model.as_str())
-            .collect();
+        let retained = super::result::retained_names(attribution);
         let mut sum = [0.0; 3];
         let mut rem = [0.0; 3];
         let mut count = 0usize;
@@ -411,13 +407,7 @@ impl<'a> ArcRun<'a> {
         let unexplained = sum.map(|x| (x / count.max(1) as f64).sqrt());
         let remainder_ratio = rem.map(|x| (x / count.max(1) as f64).sqrt());
         let worst = [0, 1, 2].map(|j| unexplained[j].max(remainder_ratio[j]));
-        let perigee = self
-            .raw
-            .derivatives
-            .iter()
-            .map(|d| d.r.norm())
-            .fold(f64::INFINITY, f64::min)
-            - crate::dynamics::R_EARTH;
+        let perigee = super::result::perigee_altitude_km(&self.raw.derivatives);
         ResidualSummary {
             position_rms_km: (sol.sse_km2 / sol.observations as f64).sqrt(),
             sigma_post_km: sol.sigma_post_km,
@@ -446,8 +436,10 @@ impl<'a> ArcRun<'a> {
     ) -> Result<ArcAnalysis, InverseError> {
         let (e, n, t) = (self.e, self.t.len(), &self.t);
         let fits = smooth_about(e, &sol, self.known, self.settings)?;
-        let fin = evidence(e, self.known, &fits, None);
-        let hist = curvature::from_derivatives(&e.object, &e.frame.name, &fin.derivatives);
+        // The curvature history of the orbit smoothed about the batch solution (its
+        // derivatives only: the best estimate itself comes from the adaptive remainder).
+        let smoothed: Vec<Derivatives> = fits.iter().flat_map(|f| f.samples()).collect();
+        let hist = curvature::from_derivatives(&e.object, &e.frame.name, &smoothed);
         let manoeuvres: Vec<Manoeuvre> = sol
             .burns
             .iter()

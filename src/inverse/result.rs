@@ -180,6 +180,20 @@ pub struct ResidualSummary {
     pub model_warning: Option<String>,
 }
 
+/// The lowest altitude above the Earth's equatorial radius of the fitted states, km.
+pub(crate) fn perigee_altitude_km(d: &[crate::fit::Derivatives]) -> f64 {
+    d.iter().map(|x| x.r.norm()).fold(f64::INFINITY, f64::min) - crate::dynamics::R_EARTH
+}
+
+/// The names of the retained candidate forces.
+pub(crate) fn retained_names(attribution: &[super::Attribution]) -> Vec<&str> {
+    attribution
+        .iter()
+        .filter(|a| a.retained)
+        .map(|a| a.model.as_str())
+        .collect()
+}
+
 /// The rms(a / sigma) above which the known model is reported as too thin.
 pub const MODEL_WARNING_RATIO: f64 = 2.0;
 
