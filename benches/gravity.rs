@@ -2,7 +2,8 @@
 //! JGM-3 at degree and order 8, 20, 40 and 70 (and a synthetic degree 120), the
 //! un-normalised Cunningham recursion at degree 8 (the typed-in EGM2008's evaluator), the
 //! zonal path (`j2`, `zonal:6`, JGM-3's zonals to 70), and the force models as the
-//! integrator calls them (`field:8`, `field:70`: with the Earth rotation). Positions: 64
+//! integrator calls them (`field:8`, `field:70`: with the Earth rotation), and the known
+//! model `field:40,sun,moon` whole and along a path (`along_path`). Positions: 64
 //! points of a 700 km sphere, cycled. Also checks that an evaluation allocates nothing.
 //!
 //! Run: `cargo bench --bench gravity`.
@@ -11,10 +12,13 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use hifitime::{Epoch, TimeScale};
+use kappa::dynamics::along_path::Path;
 use kappa::dynamics::gravity::{
     Coefficients, Field, SphericalHarmonics, Zonal, harmonic_acceleration,
 };
-use kappa::dynamics::{ForceModel, GravityField, MU_EARTH, R_EARTH, StateContext};
+use kappa::dynamics::{
+    Dynamics, ForceModel, GravityField, MU_EARTH, R_EARTH, StateContext, parse_gravity_models,
+};
 use nalgebra::Vector3;
 
 #[path = "common/alloc.rs"]
@@ -167,6 +171,68 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
+
+    // The known model along a path (kappa::dynamics::along_path) against the whole one, at
+    // 64 states of a circular 700-km orbit between the samples of its path, 1 m off it.
+    let (path, on_orbit) = orbit_path();
+    let mut g = c.benchmark_group("along_path");
+    g.throughput(Throughput::Elements(POINTS as u64));
+    let whole = Dynamics::new(parse_gravity_models("field:40,sun,moon").expect("a model"));
+    let along = whole.along_path(&path);
+    for (name, d) in [
+        ("field40_sun_moon", &whole),
+        ("field40_sun_moon_along_path", &along),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                for c in &on_orbit {
+                    black_box(d.acceleration(black_box(c)));
+                }
+            })
+        });
+    }
+    g.finish();
+}
+
+/// A circular 700-km orbit at 51.6 deg sampled every 10 s for 3 h, and 64 states on it 1 m
+/// off the path, between samples.
+fn orbit_path() -> (Path, Vec<StateContext>) {
+    let epoch = Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, TimeScale::UTC);
+    let a = R_EARTH + 700.0;
+    let n0 = (MU_EARTH / (a * a * a)).sqrt();
+    let inc = 51.6_f64.to_radians();
+    let at = |t: f64| {
+        let u = n0 * t;
+        Vector3::new(
+            a * u.cos(),
+            a * u.sin() * inc.cos(),
+            a * u.sin() * inc.sin(),
+        )
+    };
+    let times_s: Vec<f64> = (0..=1080).map(|k| k as f64 * 10.0).collect();
+    let positions = times_s.iter().map(|&t| at(t)).collect();
+    let states = (0..POINTS)
+        .map(|i| {
+            let t = 600.0 + i as f64 * 137.3;
+            StateContext {
+                epoch: kappa::time::add_ns(epoch, (t * 1e9) as i64),
+                t_s: t,
+                r: at(t) + Vector3::new(1e-3, 0.0, 0.0),
+                v: Vector3::zeros(),
+                mass_kg: 1.0,
+                arc_km: 0.0,
+                angle_rad: 0.0,
+            }
+        })
+        .collect();
+    (
+        Path {
+            epoch,
+            times_s,
+            positions,
+        },
+        states,
+    )
 }
 
 criterion_group!(benches, bench);

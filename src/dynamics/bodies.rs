@@ -187,6 +187,13 @@ impl ForceModel for ThirdBody {
         let s = self.position(ctx.epoch);
         super::position_partials(&ctx.r, |r| third_body_acceleration(self.mu, &s, r))
     }
+
+    /// The body's positions tabulated over the path's span ([`super::along_path::BodyAlongPath`]).
+    fn along_path(&self, path: &super::along_path::Path) -> Option<std::sync::Arc<dyn ForceModel>> {
+        Some(std::sync::Arc::new(super::along_path::BodyAlongPath::new(
+            *self, path,
+        )))
+    }
 }
 
 /// A Moon on a Keplerian orbit about a fixed Earth, given by its state at one time of the

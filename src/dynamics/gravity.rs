@@ -13,7 +13,7 @@
 //!   zonal models [`Zonal`] (`j2`, `zonal:N`): no tesseral recursion and no Earth rotation.
 
 use std::cell::RefCell;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
@@ -690,6 +690,8 @@ pub struct Field {
     /// The un-normalised coefficients, when the Cunningham evaluator is used.
     cunningham: Option<Coefficients>,
     cache: Mutex<Option<RotationCache>>,
+    /// The field the harmonics come from (for [`Field::along_path`]).
+    source: Arc<GravityField>,
 }
 
 impl Field {
@@ -702,6 +704,7 @@ impl Field {
             harmonics: SphericalHarmonics::new(&egm, degree, degree),
             cunningham: Some(Coefficients::egm2008(degree, degree)),
             cache: Mutex::new(None),
+            source: Arc::new(egm),
         }
     }
 
@@ -716,6 +719,15 @@ impl Field {
             harmonics: SphericalHarmonics::new(field, degree, degree.min(field.order())),
             cunningham: None,
             cache: Mutex::new(None),
+            source: Arc::new(field.clone()),
+        }
+    }
+
+    /// The same field truncated at `degree` (at most this one's).
+    pub fn truncated(&self, degree: usize) -> Field {
+        match self.cunningham {
+            Some(_) => Field::new(degree.min(self.degree)),
+            None => Field::from_field(&self.source, degree.min(self.degree)),
         }
     }
 
@@ -767,6 +779,19 @@ impl ForceModel for Field {
         let m = self.rotation(ctx.epoch).itrs_to_gcrs();
         let r_fixed = m.transpose() * ctx.r;
         m * self.acceleration_fixed(&r_fixed)
+    }
+
+    /// A field above [`super::along_path::TABULATE_ABOVE_DEGREE`] tabulated along `path`.
+    fn along_path(&self, path: &super::along_path::Path) -> Option<Arc<dyn ForceModel>> {
+        use super::along_path::{FieldAlongPath, LOW_DEGREE, TABULATE_ABOVE_DEGREE};
+        (self.degree > TABULATE_ABOVE_DEGREE).then(|| {
+            Arc::new(FieldAlongPath::new(
+                self.truncated(self.degree),
+                self.truncated(LOW_DEGREE),
+                Zonal::from_field(&self.source, 2),
+                path,
+            )) as Arc<dyn ForceModel>
+        })
     }
 
     /// The default's differences in position with the Earth rotation computed once.

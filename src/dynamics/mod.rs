@@ -13,6 +13,7 @@
 //! [`nongrav::Drag`] (exponential atmosphere rotating with the Earth), [`nongrav::Thrust`]
 //! (constant or piecewise, RTN or VNC, with mass flow) and [`nongrav::ConstantAccel`].
 
+pub mod along_path;
 pub mod auto;
 pub mod bodies;
 pub mod field_file;
@@ -139,6 +140,12 @@ pub trait ForceModel: Send + Sync {
         Vec::new()
     }
 
+    /// The model along a known path ([`along_path`]): a cheaper equal within its stated
+    /// accuracy, or `None` (the default) to keep this one.
+    fn along_path(&self, _path: &along_path::Path) -> Option<Arc<dyn ForceModel>> {
+        None
+    }
+
     /// Functions of the state whose signs change where the force is discontinuous (or has a
     /// kink) in a state-dependent way: shadow boundaries. Empty when there are none.
     fn switching_functions(&self, _ctx: &StateContext) -> Vec<f64> {
@@ -192,6 +199,18 @@ impl Dynamics {
     pub fn with(mut self, other: &Dynamics) -> Dynamics {
         self.models.extend(other.models.iter().cloned());
         self
+    }
+
+    /// The same sum with each model replaced by its cheaper equal along `path`, where it has
+    /// one ([`ForceModel::along_path`]: a high-degree field).
+    pub fn along_path(&self, path: &along_path::Path) -> Dynamics {
+        Dynamics {
+            models: self
+                .models
+                .iter()
+                .map(|m| m.along_path(path).unwrap_or_else(|| m.clone()))
+                .collect(),
+        }
     }
 
     /// Total acceleration.

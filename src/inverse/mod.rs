@@ -88,6 +88,12 @@ pub struct AnalyzeSettings {
     /// Force models whose parameters are always estimated (`srp` or `drag` named in the
     /// model). Default none.
     pub forced: Vec<Empirical>,
+    /// Whether a gravity field above degree 12 is evaluated as its degrees up to 8 at the
+    /// state plus the higher degrees tabulated along the observed path
+    /// ([`crate::dynamics::along_path`]: the same accelerations to 3e-12 km/s^2, the whole
+    /// field wherever the state is more than 10 m from the path). Default true; `kappa
+    /// analyze --exact-field` sets it false.
+    pub tabulate_field: bool,
 }
 
 impl Default for AnalyzeSettings {
@@ -108,6 +114,7 @@ impl Default for AnalyzeSettings {
             candidates: Empirical::ALL.to_vec(),
             attribution_level: 1e-3,
             forced: Vec::new(),
+            tabulate_field: true,
         }
     }
 }

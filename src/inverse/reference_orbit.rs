@@ -13,6 +13,7 @@ use super::{
     ResidualSummary, SampleFlags, attribute, summarise_samples,
 };
 use crate::curvature;
+use crate::dynamics::along_path::Path;
 use crate::dynamics::local::LocalFrame;
 use crate::dynamics::{Dynamics, MU_EARTH, kepler};
 use crate::ephemeris::Ephemeris;
@@ -30,6 +31,19 @@ pub fn analyze_arc(
     observer: &dyn Observer,
 ) -> Result<ArcAnalysis, InverseError> {
     settings.validate(&e.object)?;
+    // The high degrees of the field along the observed path (every later integration stays
+    // near it; off it the whole field is evaluated).
+    let along;
+    let known = if settings.tabulate_field {
+        along = known.along_path(&Path {
+            epoch: e.origin,
+            times_s: e.times_s(),
+            positions: e.positions.clone(),
+        });
+        &along
+    } else {
+        known
+    };
     // 1. The raw estimate.
     observer.stage("reference-orbit smoothing");
     let raw = raw_estimate(e, known, settings)?;
@@ -393,8 +407,22 @@ impl<'a> ArcRun<'a> {
         let mut sum = [0.0; 3];
         let mut rem = [0.0; 3];
         let mut count = 0usize;
+        // The raw estimate smears a burn over its window: samples within one raw window of a
+        // manoeuvre sample say nothing of the model's completeness.
+        let burn_times: Vec<f64> = (0..samples.len())
+            .filter(|&i| samples[i].manoeuvre.is_some())
+            .map(|i| self.e.t_s(i))
+            .collect();
+        let near_burn = |t: f64| {
+            let k = burn_times.partition_point(|&b| b < t);
+            [k.checked_sub(1), Some(k)]
+                .into_iter()
+                .flatten()
+                .filter_map(|k| burn_times.get(k))
+                .any(|&b| (b - t).abs() <= self.raw.window_s)
+        };
         for (i, s) in samples.iter().enumerate() {
-            if s.manoeuvre.is_some() {
+            if s.manoeuvre.is_some() || near_burn(self.e.t_s(i)) {
                 continue;
             }
             let parametric = self.frames[i].transpose() * sol.a_hidden[i];
@@ -689,15 +717,46 @@ fn refine_edges(
                 frames.push(*f);
             }
         }
-        let best = frames
+        let fit = |segment: &Segment| {
+            batch::fit(
+                &local,
+                known,
+                std::slice::from_ref(segment),
+                &settings.forced,
+                &local_settings,
+            )
+            .ok()
+        };
+        let fits: Vec<BatchSolution> = frames
             .iter()
             .filter_map(|f| {
                 let mut segment = segment.clone();
                 for b in &mut segment.burns {
                     b.frame = *f;
                 }
-                batch::fit(&local, known, &[segment], &settings.forced, &local_settings).ok()
+                let sol = fit(&segment)?;
+                if sol.converged {
+                    return Some(sol);
+                }
+                // An iterate that has not converged is no minimum: once more from where it
+                // stopped (edges that cross a dense stretch of samples can take longer).
+                for (b, x) in segment.burns.iter_mut().zip(&sol.burns[0]) {
+                    (b.start_s, b.stop_s) = (x.burn.start_s, x.burn.stop_s);
+                    b.accel_km_s2 = x.burn.accel_km_s2;
+                }
+                segment.x0 = sol.x0[0];
+                Some(match fit(&segment) {
+                    Some(again) if again.converged || again.sse_km2 < sol.sse_km2 => again,
+                    _ => sol,
+                })
             })
+            .collect();
+        // The smallest residual among the converged fits (a frame's unconverged iterate is no
+        // minimum to compare); among all when none converged.
+        let any_converged = fits.iter().any(|f| f.converged);
+        let best = fits
+            .into_iter()
+            .filter(|f| f.converged || !any_converged)
             .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2));
         match best {
             Some(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {

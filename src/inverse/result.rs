@@ -162,12 +162,13 @@ pub struct ResidualSummary {
     /// Outside manoeuvres: rms(raw / raw sigma) per RTN axis, the raw estimate against the
     /// known model alone (about 1 when the known model is complete and nothing is hidden).
     pub raw_accel_rms_over_sigma_rtn: [f64; 3],
-    /// Reference-orbit mode: outside manoeuvres, rms((raw - parametric) / raw sigma) per RTN
-    /// axis, what neither the known model nor the burns and retained forces explain (about 1
-    /// when the model is complete).
+    /// Reference-orbit mode: outside manoeuvres and farther than one raw-estimate window
+    /// from them (the raw estimate smears a burn over its window), rms((raw - parametric) /
+    /// raw sigma) per RTN axis, what neither the known model nor the burns and retained
+    /// forces explain (about 1 when the model is complete).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unexplained_rms_over_sigma_rtn: Option<[f64; 3]>,
-    /// Reference-orbit mode: outside manoeuvres, rms(remainder / sigma) per RTN axis of the
+    /// Reference-orbit mode: on the same samples, rms(remainder / sigma) per RTN axis of the
     /// adaptive remainder at its chosen windows, before its significance test (about 1 when
     /// nothing remains; far more sensitive than the raw estimate to a slow remainder).
     #[serde(skip_serializing_if = "Option::is_none")]

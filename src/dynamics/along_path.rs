@@ -1,0 +1,550 @@
+//! Known forces along a known path: a high-degree gravity field with its low degrees
+//! evaluated where the state is and its high degrees read from a table along the path the
+//! object is known to fly ([`FieldAlongPath`]); the Sun and the Moon with their positions
+//! read from a table over the path's span ([`BodyAlongPath`]).
+//!
+//! ## Why
+//!
+//! An analysis integrates the same orbit many times (the reference-orbit smoothing, every
+//! batch fit of detection, edges and attribution), always within metres of the observed
+//! positions once the burns are found. A degree-40 field costs ~17 times a degree-8 one
+//! (4 us against 0.24 us, [`super::gravity::SphericalHarmonics`]), and it is evaluated at
+//! every integrator stage. Its degrees above 8 vary along the path at up to ~40 times the
+//! orbital rate, but hardly across it: so kappa evaluates them once, on a grid of a few
+//! seconds along the observed path, with their gradient, and adds them by interpolation in
+//! time, to first order in the distance from the path, to the degree-8 part evaluated at
+//! the actual state.
+//!
+//! ## Accuracy
+//!
+//! - Interpolation in time: 6-point Lagrange on a grid of step h = 0.45 / (N n0) (at most
+//!   [`NODE_STEP_S`], [`node_step_s`]): a degree-n term seen from the orbit varies at about
+//!   n times the mean motion n0, and the relative error of the interpolant is about
+//!   (N n0 h)^6 / 720 = 1.2e-5 at the highest degree N, on terms of at most 1e-8 km/s^2
+//!   (degrees 9..40 at 400 km): 1.2e-13 km/s^2. In LEO the step is 9.9 s at degree 40 and
+//!   5.7 s at 70.
+//! - Distance from the path: the table holds the high degrees' gradient at each node too
+//!   (central differences, 100-m steps), and adds it times the distance from the path. The
+//!   rest is second order: at 400 km, degrees 9..70, 1.3e-14 km/s^2 at 0.3 km, 4.4e-13 at
+//!   1 km and 4e-12 at [`PATH_TOLERANCE_KM`] (3 km), against 2.7e-10 at 1 km without the
+//!   gradient (measured by the test `near_the_path_to_first_order`). A fitted orbit sits
+//!   within the noise of the observations (metres); kilometres away, where the fit misses a
+//!   burn or has not converged, its misfit is a thousand times the table's error. Farther
+//!   than the tolerance (a data gap, the ends, an orbit far from converged) the whole field
+//!   is evaluated at the state, as without the table: the result never depends on the
+//!   table being right.
+//! - Two fields agree to 7e-13 km/s^2 only: each [`Field`] holds the Earth's
+//!   precession-nutation for an hour (3e-8 rad of drift on J2's 1e-5 km/s^2); the table and
+//!   the whole field differ on the path by that much (measured 2.8e-13 at degree 40).
+//! - The path: the observed positions, interpolated by 8-point Lagrange on the samples
+//!   (relative error ~(n0 dt)^8 / 8!: 3 cm at dt = 300 s, the largest spacing used;
+//!   none beyond [`MAX_SAMPLE_GAP_S`]). Noise on the positions is a distance from the path
+//!   like any other.
+//!
+//! ## Cost
+//!
+//! Building the table costs 7 evaluations of the whole field per node (the value and the
+//! gradient), in parallel chunks: at degree 40 in LEO, 8,700 nodes per day of arc, 61,000
+//! evaluations of about 4 us.
+//! After it, an evaluation near the path costs the degree-8 field plus the interpolation.
+
+use hifitime::Epoch;
+use nalgebra::{Matrix3, Vector3};
+
+use super::bodies::{ThirdBody, third_body_acceleration};
+use super::gravity::{Field, Zonal};
+use super::{ForceModel, StateContext};
+
+/// The largest grid step of the table, s ([`node_step_s`]).
+pub const NODE_STEP_S: f64 = 10.0;
+/// The largest distance from the path at which the table is used, km.
+pub const PATH_TOLERANCE_KM: f64 = 3.0;
+/// Step of the central differences of the high degrees' gradient at the nodes, km.
+const GRADIENT_STEP_KM: f64 = 0.1;
+/// The largest spacing of samples the path interpolates across, s; a longer gap ends a piece
+/// of the table (the whole field is evaluated inside the gap).
+pub const MAX_SAMPLE_GAP_S: f64 = 300.0;
+/// The degree of the part evaluated at the state.
+pub const LOW_DEGREE: usize = 8;
+/// Fields above this degree are tabulated; at or below it the whole field is cheap enough.
+pub const TABULATE_ABOVE_DEGREE: usize = 12;
+/// Points of the Lagrange interpolation in the table.
+const TABLE_POINTS: usize = 6;
+/// Points of the Lagrange interpolation of the samples.
+const PATH_POINTS: usize = 8;
+
+/// The observed path: sample epochs (absolute) and inertial positions, km.
+#[derive(Debug, Clone)]
+pub struct Path {
+    /// Time origin of `times_s`.
+    pub epoch: Epoch,
+    /// Seconds from `epoch`, increasing.
+    pub times_s: Vec<f64>,
+    /// Inertial, Earth-centred positions, km.
+    pub positions: Vec<Vector3<f64>>,
+}
+
+/// One stretch of the table: nodes `t0 + k h`.
+#[derive(Debug, Clone)]
+struct Piece {
+    t0: f64,
+    /// Per node: the path's position, the high degrees' acceleration there and its gradient.
+    r: Vec<Vector3<f64>>,
+    high: Vec<Vector3<f64>>,
+    gradient: Vec<Matrix3<f64>>,
+}
+
+/// The field of degree N > [`TABULATE_ABOVE_DEGREE`] along a [`Path`]: degrees up to
+/// [`LOW_DEGREE`] at the state, the rest from the table (module docs). Its name is the
+/// field's (`field:40`).
+pub struct FieldAlongPath {
+    full: Field,
+    low: Field,
+    /// J2 of the same field, whose partials stand for the low degrees' (as in the batch).
+    j2: Zonal,
+    epoch: Epoch,
+    /// The grid step, s ([`node_step_s`]).
+    step_s: f64,
+    pieces: Vec<Piece>,
+}
+
+/// The grid step for a field of `degree` on an orbit of mean radius `radius_km`: the
+/// 6-point Lagrange error (N n0 h)^6 / 720 at 1e-5 of the high degrees (N n0 h = 0.45), at
+/// most [`NODE_STEP_S`] and at least 1 s: 10 s at degree 40 in LEO, 5.7 s at 70.
+pub fn node_step_s(degree: usize, radius_km: f64) -> f64 {
+    let n0 = (super::MU_EARTH / radius_km.max(super::R_EARTH).powi(3)).sqrt();
+    (0.45 / (degree as f64 * n0)).clamp(1.0, NODE_STEP_S)
+}
+
+impl FieldAlongPath {
+    /// Tabulates `full` minus its degrees up to [`LOW_DEGREE`] along `path`. `low` is the same
+    /// field truncated at [`LOW_DEGREE`], `j2` its J2. Pieces need [`PATH_POINTS`] samples
+    /// spaced at most [`MAX_SAMPLE_GAP_S`]. The nodes are computed in parallel, in chunks of
+    /// an hour with fields of their own (each field holds its Earth rotation for an hour).
+    pub fn new(full: Field, low: Field, j2: Zonal, path: &Path) -> FieldAlongPath {
+        let n = path.times_s.len().min(path.positions.len());
+        let radius = if n == 0 {
+            super::R_EARTH
+        } else {
+            path.positions[..n].iter().map(|r| r.norm()).sum::<f64>() / n as f64
+        };
+        let step_s = node_step_s(full.degree, radius);
+        let mut pieces = Vec::new();
+        let mut start = 0;
+        while start < n {
+            let mut end = start + 1;
+            while end < n && path.times_s[end] - path.times_s[end - 1] <= MAX_SAMPLE_GAP_S {
+                end += 1;
+            }
+            if end - start >= PATH_POINTS {
+                pieces.push(Self::piece(&full, path, start, end, step_s));
+            }
+            start = end;
+        }
+        FieldAlongPath {
+            full,
+            low,
+            j2,
+            epoch: path.epoch,
+            step_s,
+            pieces,
+        }
+    }
+
+    fn piece(full: &Field, path: &Path, start: usize, end: usize, step_s: f64) -> Piece {
+        use rayon::prelude::*;
+        let t = &path.times_s[start..end];
+        let p = &path.positions[start..end];
+        let (t0, t1) = (t[0], t[t.len() - 1]);
+        let count = ((t1 - t0) / step_s).floor() as usize + 1;
+        let chunk = ((3600.0 / step_s) as usize).max(1);
+        let nodes: Vec<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> = (0..count.div_ceil(chunk))
+            .into_par_iter()
+            .flat_map_iter(|c| {
+                let (full, low) = (full.truncated(full.degree), full.truncated(LOW_DEGREE));
+                let range = c * chunk..((c + 1) * chunk).min(count);
+                let mut j = t.partition_point(|&x| x <= t0 + range.start as f64 * step_s);
+                j = j.saturating_sub(1);
+                range
+                    .map(|k| {
+                        let tk = t0 + k as f64 * step_s;
+                        while j + 1 < t.len() && t[j + 1] <= tk {
+                            j += 1;
+                        }
+                        // PATH_POINTS samples about tk, inside the piece.
+                        let first = (j + 1)
+                            .saturating_sub(PATH_POINTS / 2)
+                            .min(t.len() - PATH_POINTS);
+                        let span = first..first + PATH_POINTS;
+                        let rk = lagrange(&t[span.clone()], &p[span], tk);
+                        let ctx = StateContext {
+                            epoch: crate::time::add_ns(path.epoch, (tk * 1e9).round() as i64),
+                            t_s: tk,
+                            r: rk,
+                            v: Vector3::zeros(),
+                            mass_kg: 1.0,
+                            arc_km: 0.0,
+                            angle_rad: 0.0,
+                        };
+                        let at = |c: &StateContext| full.acceleration(c) - low.acceleration(c);
+                        let mut g = Matrix3::zeros();
+                        for axis in 0..3 {
+                            let (mut plus, mut minus) = (ctx, ctx);
+                            plus.r[axis] += GRADIENT_STEP_KM;
+                            minus.r[axis] -= GRADIENT_STEP_KM;
+                            g.set_column(
+                                axis,
+                                &((at(&plus) - at(&minus)) / (2.0 * GRADIENT_STEP_KM)),
+                            );
+                        }
+                        (rk, at(&ctx), g)
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        Piece {
+            t0,
+            r: nodes.iter().map(|x| x.0).collect(),
+            high: nodes.iter().map(|x| x.1).collect(),
+            gradient: nodes.iter().map(|x| x.2).collect(),
+        }
+    }
+
+    /// The number of table nodes (for reports and tests).
+    pub fn nodes(&self) -> usize {
+        self.pieces.iter().map(|p| p.r.len()).sum()
+    }
+
+    /// The table's (path position, high-degree acceleration) at `t` s from the path's
+    /// epoch, when `t` lies inside a piece.
+    fn lookup(&self, t: f64) -> Option<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> {
+        let k = self.pieces.partition_point(|p| p.t0 <= t).checked_sub(1)?;
+        let piece = &self.pieces[k];
+        let last = piece.r.len() - 1;
+        let x = (t - piece.t0) / self.step_s;
+        if !(0.0..=last as f64).contains(&x) || piece.r.len() < TABLE_POINTS {
+            return None;
+        }
+        let i = x.floor() as usize;
+        let first = (i + 1)
+            .saturating_sub(TABLE_POINTS / 2)
+            .min(piece.r.len() - TABLE_POINTS);
+        let w = uniform_weights(x - first as f64);
+        let (mut r, mut a, mut g) = (Vector3::zeros(), Vector3::zeros(), Matrix3::zeros());
+        for (m, wm) in w.iter().enumerate() {
+            r += piece.r[first + m] * *wm;
+            a += piece.high[first + m] * *wm;
+            g += piece.gradient[first + m] * *wm;
+        }
+        Some((r, a, g))
+    }
+
+    /// The high degrees at `ctx` from the table (to first order in the distance from the
+    /// path) and their gradient, or `None` where the table does not apply (outside its
+    /// pieces, or farther than [`PATH_TOLERANCE_KM`] from the path).
+    pub fn tabulated_high(&self, ctx: &StateContext) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let t = crate::time::elapsed(self.epoch, ctx.epoch).to_seconds();
+        let (r, a, g) = self.lookup(t)?;
+        let d = ctx.r - r;
+        (d.norm() <= PATH_TOLERANCE_KM).then(|| (a + g * d, g))
+    }
+}
+
+impl ForceModel for FieldAlongPath {
+    fn name(&self) -> String {
+        self.full.name()
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        match self.tabulated_high(ctx) {
+            Some((high, _)) => self.low.acceleration(ctx) + high,
+            None => self.full.acceleration(ctx),
+        }
+    }
+
+    /// Near the path, J2's partials plus the table's gradient of the high degrees: the
+    /// degrees 3..8 contribute ~1e-3 of J2's gradient, which the batch's variational
+    /// equations neglect for every field already (they slow the Gauss-Newton convergence a
+    /// little and move the jerk of the fitted states by ~1e-6 relative). Off the path, the
+    /// whole field's.
+    fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        match self.tabulated_high(ctx) {
+            Some((_, g)) => {
+                let (gr, gv) = self.j2.partials(ctx);
+                (gr + g, gv)
+            }
+            None => self.full.partials(ctx),
+        }
+    }
+}
+
+/// Grid step of the Sun's and Moon's positions along a path, s.
+pub const BODY_STEP_S: f64 = 600.0;
+
+/// The Sun or the Moon with its position read from a table over the span of a path: the
+/// analytical series (the Moon's is the costlier half of the lunisolar terms) evaluated every
+/// [`BODY_STEP_S`] and interpolated by 8-point Lagrange. The Moon moves 1.6e-3 rad in a step;
+/// its series' fastest terms have periods of days: the interpolation error is below 1e-12
+/// of the distance (test `bodies_along_the_path`), 1e-20 km/s^2 on the acceleration. Outside
+/// the span the series is evaluated.
+pub struct BodyAlongPath {
+    body: ThirdBody,
+    epoch: Epoch,
+    t0: f64,
+    positions: Vec<Vector3<f64>>,
+}
+
+impl BodyAlongPath {
+    /// The table over the path's span and 4 steps either side.
+    pub fn new(body: ThirdBody, path: &Path) -> BodyAlongPath {
+        let (first, last) = match (path.times_s.first(), path.times_s.last()) {
+            (Some(a), Some(b)) => (*a, *b),
+            _ => (0.0, 0.0),
+        };
+        let t0 = first - 4.0 * BODY_STEP_S;
+        let count = ((last - first) / BODY_STEP_S).ceil() as usize + 9;
+        let positions = (0..count)
+            .map(|k| {
+                let tk = t0 + k as f64 * BODY_STEP_S;
+                body.position(crate::time::add_ns(path.epoch, (tk * 1e9).round() as i64))
+            })
+            .collect();
+        BodyAlongPath {
+            body,
+            epoch: path.epoch,
+            t0,
+            positions,
+        }
+    }
+
+    /// The body's position at `epoch`, km.
+    pub fn position(&self, epoch: Epoch) -> Vector3<f64> {
+        const POINTS: usize = 8;
+        let t = crate::time::elapsed(self.epoch, epoch).to_seconds();
+        let x = (t - self.t0) / BODY_STEP_S;
+        let i = x.floor();
+        if !(i >= 3.0 && i + 4.0 < self.positions.len() as f64) {
+            return self.body.position(epoch);
+        }
+        let first = i as usize - 3;
+        let u = x - first as f64;
+        let mut out = Vector3::zeros();
+        for k in 0..POINTS {
+            let mut w = 1.0;
+            for m in 0..POINTS {
+                if m != k {
+                    w *= (u - m as f64) / (k as f64 - m as f64);
+                }
+            }
+            out += self.positions[first + k] * w;
+        }
+        out
+    }
+}
+
+impl ForceModel for BodyAlongPath {
+    fn name(&self) -> String {
+        self.body.name()
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        third_body_acceleration(self.body.mu, &self.position(ctx.epoch), &ctx.r)
+    }
+
+    fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        let s = self.position(ctx.epoch);
+        super::position_partials(&ctx.r, |r| third_body_acceleration(self.body.mu, &s, r))
+    }
+}
+
+/// The Lagrange interpolant through (t_k, p_k) at `t`.
+fn lagrange(t: &[f64], p: &[Vector3<f64>], x: f64) -> Vector3<f64> {
+    let mut out = Vector3::zeros();
+    for (k, (tk, pk)) in t.iter().zip(p).enumerate() {
+        let mut w = 1.0;
+        for (m, tm) in t.iter().enumerate() {
+            if m != k {
+                w *= (x - tm) / (tk - tm);
+            }
+        }
+        out += pk * w;
+    }
+    out
+}
+
+/// Lagrange weights of [`TABLE_POINTS`] nodes at 0, 1, ..., at abscissa `x`.
+fn uniform_weights(x: f64) -> [f64; TABLE_POINTS] {
+    let mut w = [1.0; TABLE_POINTS];
+    for (k, wk) in w.iter_mut().enumerate() {
+        for m in 0..TABLE_POINTS {
+            if m != k {
+                *wk *= (x - m as f64) / (k as f64 - m as f64);
+            }
+        }
+    }
+    w
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::{GravityField, MU_EARTH};
+    use hifitime::TimeScale;
+
+    /// A circular 400-km orbit at 51.6 deg sampled every `dt` s for `span` s.
+    fn path(dt: f64, span: f64) -> (Path, impl Fn(f64) -> Vector3<f64>) {
+        let a: f64 = 6378.0 + 400.0;
+        let n0 = (MU_EARTH / a.powi(3)).sqrt();
+        let inc = 51.6_f64.to_radians();
+        let at = move |t: f64| {
+            let u = n0 * t;
+            Vector3::new(
+                a * u.cos(),
+                a * u.sin() * inc.cos(),
+                a * u.sin() * inc.sin(),
+            )
+        };
+        let times_s: Vec<f64> = (0..=(span / dt) as usize).map(|k| k as f64 * dt).collect();
+        let positions = times_s.iter().map(|&t| at(t)).collect();
+        (
+            Path {
+                epoch: Epoch::from_gregorian(2022, 2, 26, 0, 0, 0, 0, TimeScale::UTC),
+                times_s,
+                positions,
+            },
+            at,
+        )
+    }
+
+    fn ctx(p: &Path, t: f64, r: Vector3<f64>) -> StateContext {
+        StateContext {
+            epoch: crate::time::add_ns(p.epoch, (t * 1e9).round() as i64),
+            t_s: t,
+            r,
+            v: Vector3::zeros(),
+            mass_kg: 1.0,
+            arc_km: 0.0,
+            angle_rad: 0.0,
+        }
+    }
+
+    fn j2() -> Zonal {
+        Zonal::from_field(GravityField::jgm3(), 2)
+    }
+
+    fn fields(degree: usize) -> (Field, Field) {
+        let f = GravityField::jgm3();
+        (
+            Field::from_field(f, degree),
+            Field::from_field(f, LOW_DEGREE),
+        )
+    }
+
+    /// On the path, between nodes and between samples, the table gives the whole field to
+    /// 5e-13 km/s^2 (the Lagrange bound of the module docs, 1.2e-13, plus the two fields'
+    /// Earth rotations, up to 7e-13 apart: measured 2.8e-13), with samples 60 s apart (the
+    /// SP3 spacing) and 10 s apart.
+    #[test]
+    fn on_the_path_the_table_is_the_whole_field() {
+        for (degree, dt) in [(40, 10.0), (40, 60.0), (70, 60.0)] {
+            let (p, at) = path(dt, 3.0 * 3600.0);
+            let (full, low) = fields(degree);
+            let table = FieldAlongPath::new(fields(degree).0, low, j2(), &p);
+            let mut worst: f64 = 0.0;
+            for k in 0..2000 {
+                let t = 300.0 + k as f64 * 4.567;
+                let c = ctx(&p, t, at(t));
+                assert!(table.tabulated_high(&c).is_some(), "t = {t}: on the path");
+                worst = worst.max((table.acceleration(&c) - full.acceleration(&c)).norm());
+            }
+            assert!(worst < 5e-13, "degree {degree}, dt {dt}: worst {worst:e}");
+        }
+    }
+
+    /// Near the path, to first order: the table's high degrees against the whole field's
+    /// minus the low ones, at 400 km, degrees 9..70, on the path and 0.3 to 3 km off it
+    /// ([`PATH_TOLERANCE_KM`]) in four directions. On the path the worst is 7e-13 km/s^2:
+    /// not the table's, the Earth rotation's (each [`Field`] holds its precession-nutation
+    /// for an hour, 3e-8 rad of drift on J2's 1e-5 km/s^2). Off it the linearisation adds
+    /// its second-order rest, measured: the module docs' figures, asserted with 50 % margin.
+    /// Without the gradient 1 km would cost 2.7e-10.
+    #[test]
+    fn near_the_path_to_first_order() {
+        let (p, at) = path(10.0, 6000.0);
+        let (full, low) = fields(70);
+        let table = FieldAlongPath::new(fields(70).0, low, j2(), &p);
+        let worst = |dist: f64, gradient: bool| {
+            let mut w: f64 = 0.0;
+            for k in 0..200 {
+                let t = 100.0 + k as f64 * 29.0;
+                for d in [Vector3::x(), Vector3::y(), Vector3::z(), -Vector3::x()] {
+                    let c = ctx(&p, t, at(t) + d * dist);
+                    let (high, g) = table.tabulated_high(&c).expect("within the tolerance");
+                    let high = if gradient { high } else { high - g * d * dist };
+                    let exact = full.acceleration(&c) - table.low.acceleration(&c);
+                    w = w.max((high - exact).norm());
+                }
+            }
+            w
+        };
+        let on = worst(0.0, true);
+        assert!(on < 1e-12, "on the path: {on:e}");
+        for (dist, bound) in [(0.3, 3e-14), (1.0, 7e-13), (2.99, 6e-12)] {
+            let rest = worst(dist, true) - on;
+            eprintln!("{dist} km: {rest:e} beyond the on-path {on:e}");
+            assert!(
+                rest < bound,
+                "{dist} km: {rest:e} beyond the on-path {on:e}"
+            );
+        }
+        let zeroth = worst(1.0, false);
+        assert!(zeroth > 2e-10, "without the gradient {zeroth:e}");
+    }
+
+    /// Off the path, in a gap and outside the pieces, the whole field is evaluated exactly.
+    #[test]
+    fn off_the_path_the_whole_field() {
+        let (mut p, at) = path(60.0, 3.0 * 3600.0);
+        // A gap of 600 s from sample 60 (3600 s) on.
+        p.times_s.drain(60..70);
+        p.positions.drain(60..70);
+        let (full, low) = fields(40);
+        let table = FieldAlongPath::new(fields(40).0, low, j2(), &p);
+        for (t, r) in [
+            (1000.0, at(1000.0) + Vector3::new(0.0, 0.0, 3.5)),
+            (3900.0, at(3900.0)),
+            (-100.0, at(-100.0)),
+            (4.0 * 3600.0, at(4.0 * 3600.0)),
+        ] {
+            let c = ctx(&p, t, r);
+            assert!(table.tabulated_high(&c).is_none(), "t = {t}");
+            assert_eq!(table.acceleration(&c), full.acceleration(&c), "t = {t}");
+        }
+        // 3 h in two pieces (0..=3540 s and 4200..=10800 s), at the step of degree 40 at
+        // 400 km (9.94 s).
+        let h = node_step_s(40, 6778.0);
+        assert!((h - 9.94).abs() < 0.01, "{h}");
+        let count = |span: f64| (span / h).floor() as usize + 1;
+        assert_eq!(table.nodes(), count(3540.0) + count(6600.0));
+    }
+
+    /// The tabulated Sun and Moon against their series, at 1,000 times over three days of a
+    /// path and outside it: within 1e-12 of the distance inside, exactly the series outside.
+    #[test]
+    fn bodies_along_the_path() {
+        let (p, _) = path(60.0, 3.0 * 86400.0);
+        for body in [ThirdBody::sun(), ThirdBody::moon()] {
+            let table = BodyAlongPath::new(body, &p);
+            let mut worst: f64 = 0.0;
+            for k in 0..1000 {
+                let t = k as f64 * 259.3;
+                let epoch = crate::time::add_ns(p.epoch, (t * 1e9).round() as i64);
+                let exact = body.position(epoch);
+                worst = worst.max((table.position(epoch) - exact).norm() / exact.norm());
+            }
+            assert!(worst < 1e-12, "{}: {worst:e}", body.name());
+            let outside = crate::time::add_ns(p.epoch, -86_400_000_000_000);
+            assert_eq!(table.position(outside), body.position(outside));
+        }
+    }
+}
