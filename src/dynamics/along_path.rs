@@ -88,10 +88,17 @@ pub struct Path {
 #[derive(Debug, Clone)]
 struct Piece {
     t0: f64,
-    /// Per node: the path's position, the high degrees' acceleration there and its gradient.
-    r: Vec<Vector3<f64>>,
-    high: Vec<Vector3<f64>>,
-    gradient: Vec<Matrix3<f64>>,
+    nodes: Vec<Node>,
+}
+
+/// One node of the table.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    /// The path's position.
+    r: Vector3<f64>,
+    /// The high degrees' acceleration there and its gradient.
+    high: Vector3<f64>,
+    gradient: Matrix3<f64>,
 }
 
 /// The field of degree N > [`TABULATE_ABOVE_DEGREE`] along a [`Path`]: degrees up to
@@ -158,7 +165,7 @@ impl FieldAlongPath {
         let (t0, t1) = (t[0], t[t.len() - 1]);
         let count = ((t1 - t0) / step_s).floor() as usize + 1;
         let chunk = ((3600.0 / step_s) as usize).max(1);
-        let nodes: Vec<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> = (0..count.div_ceil(chunk))
+        let nodes: Vec<Node> = (0..count.div_ceil(chunk))
             .into_par_iter()
             .flat_map_iter(|c| {
                 let (full, low) = (full.truncated(full.degree), full.truncated(LOW_DEGREE));
@@ -197,22 +204,21 @@ impl FieldAlongPath {
                                 &((at(&plus) - at(&minus)) / (2.0 * GRADIENT_STEP_KM)),
                             );
                         }
-                        (rk, at(&ctx), g)
+                        Node {
+                            r: rk,
+                            high: at(&ctx),
+                            gradient: g,
+                        }
                     })
                     .collect::<Vec<_>>()
             })
             .collect();
-        Piece {
-            t0,
-            r: nodes.iter().map(|x| x.0).collect(),
-            high: nodes.iter().map(|x| x.1).collect(),
-            gradient: nodes.iter().map(|x| x.2).collect(),
-        }
+        Piece { t0, nodes }
     }
 
     /// The number of table nodes (for reports and tests).
     pub fn nodes(&self) -> usize {
-        self.pieces.iter().map(|p| p.r.len()).sum()
+        self.pieces.iter().map(|p| p.nodes.len()).sum()
     }
 
     /// The table's (path position, high-degree acceleration) at `t` s from the path's
@@ -220,21 +226,22 @@ impl FieldAlongPath {
     fn lookup(&self, t: f64) -> Option<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> {
         let k = self.pieces.partition_point(|p| p.t0 <= t).checked_sub(1)?;
         let piece = &self.pieces[k];
-        let last = piece.r.len() - 1;
+        let count = piece.nodes.len();
         let x = (t - piece.t0) / self.step_s;
-        if !(0.0..=last as f64).contains(&x) || piece.r.len() < TABLE_POINTS {
+        if !(0.0..=(count - 1) as f64).contains(&x) || count < TABLE_POINTS {
             return None;
         }
         let i = x.floor() as usize;
         let first = (i + 1)
             .saturating_sub(TABLE_POINTS / 2)
-            .min(piece.r.len() - TABLE_POINTS);
-        let w = uniform_weights(x - first as f64);
+            .min(count - TABLE_POINTS);
+        let w = uniform_weights::<TABLE_POINTS>(x - first as f64);
         let (mut r, mut a, mut g) = (Vector3::zeros(), Vector3::zeros(), Matrix3::zeros());
         for (m, wm) in w.iter().enumerate() {
-            r += piece.r[first + m] * *wm;
-            a += piece.high[first + m] * *wm;
-            g += piece.gradient[first + m] * *wm;
+            let node = &piece.nodes[first + m];
+            r += node.r * *wm;
+            a += node.high * *wm;
+            g += node.gradient * *wm;
         }
         Some((r, a, g))
     }
@@ -327,18 +334,11 @@ impl BodyAlongPath {
             return self.body.position(epoch);
         }
         let first = i as usize - 3;
-        let u = x - first as f64;
-        let mut out = Vector3::zeros();
-        for k in 0..POINTS {
-            let mut w = 1.0;
-            for m in 0..POINTS {
-                if m != k {
-                    w *= (u - m as f64) / (k as f64 - m as f64);
-                }
-            }
-            out += self.positions[first + k] * w;
-        }
-        out
+        let w = uniform_weights::<POINTS>(x - first as f64);
+        w.iter()
+            .zip(&self.positions[first..first + POINTS])
+            .map(|(w, p)| p * *w)
+            .sum()
     }
 }
 
@@ -372,11 +372,11 @@ fn lagrange(t: &[f64], p: &[Vector3<f64>], x: f64) -> Vector3<f64> {
     out
 }
 
-/// Lagrange weights of [`TABLE_POINTS`] nodes at 0, 1, ..., at abscissa `x`.
-fn uniform_weights(x: f64) -> [f64; TABLE_POINTS] {
-    let mut w = [1.0; TABLE_POINTS];
+/// Lagrange weights of `N` nodes at 0, 1, ..., N - 1, at abscissa `x`.
+fn uniform_weights<const N: usize>(x: f64) -> [f64; N] {
+    let mut w = [1.0; N];
     for (k, wk) in w.iter_mut().enumerate() {
-        for m in 0..TABLE_POINTS {
+        for m in 0..N {
             if m != k {
                 *wk *= (x - m as f64) / (k as f64 - m as f64);
             }

@@ -713,21 +713,25 @@ impl Field {
     /// # Panics
     /// If `degree` exceeds the field's degree or [`MAX_EVALUATED_DEGREE`].
     pub fn from_field(field: &GravityField, degree: usize) -> Field {
+        Field::of_shared(Arc::new(field.clone()), degree)
+    }
+
+    fn of_shared(field: Arc<GravityField>, degree: usize) -> Field {
         Field {
             degree,
             field_name: field.name().into(),
-            harmonics: SphericalHarmonics::new(field, degree, degree.min(field.order())),
+            harmonics: SphericalHarmonics::new(&field, degree, degree.min(field.order())),
             cunningham: None,
             cache: Mutex::new(None),
-            source: Arc::new(field.clone()),
+            source: field,
         }
     }
 
-    /// The same field truncated at `degree` (at most this one's).
+    /// The same field truncated at `degree` (at most this one's), sharing its coefficients.
     pub fn truncated(&self, degree: usize) -> Field {
         match self.cunningham {
             Some(_) => Field::new(degree.min(self.degree)),
-            None => Field::from_field(&self.source, degree.min(self.degree)),
+            None => Field::of_shared(self.source.clone(), degree.min(self.degree)),
         }
     }
 

@@ -202,7 +202,7 @@ impl Dynamics {
     }
 
     /// The same sum with each model replaced by its cheaper equal along `path`, where it has
-    /// one ([`ForceModel::along_path`]: a high-degree field).
+    /// one ([`ForceModel::along_path`]: a high-degree field, the Sun, the Moon).
     pub fn along_path(&self, path: &along_path::Path) -> Dynamics {
         Dynamics {
             models: self

@@ -88,11 +88,12 @@ pub struct AnalyzeSettings {
     /// Force models whose parameters are always estimated (`srp` or `drag` named in the
     /// model). Default none.
     pub forced: Vec<Empirical>,
-    /// Whether a gravity field above degree 12 is evaluated as its degrees up to 8 at the
-    /// state plus the higher degrees tabulated along the observed path
-    /// ([`crate::dynamics::along_path`]: the same accelerations to 3e-12 km/s^2, the whole
-    /// field wherever the state is more than 10 m from the path). Default true; `kappa
-    /// analyze --exact-field` sets it false.
+    /// Whether the known model is evaluated along the observed path
+    /// ([`crate::dynamics::along_path`]): a gravity field above degree 12 as its degrees up
+    /// to 8 at the state plus the higher degrees tabulated with their gradient (the same
+    /// accelerations to 5e-13 km/s^2 within 1 km of the path, 4e-12 at 3 km, the whole field
+    /// farther), the Sun's and Moon's positions tabulated. Default true; `kappa analyze
+    /// --exact-field` sets it false.
     pub tabulate_field: bool,
 }
 

@@ -31,8 +31,9 @@ pub fn analyze_arc(
     observer: &dyn Observer,
 ) -> Result<ArcAnalysis, InverseError> {
     settings.validate(&e.object)?;
-    // The high degrees of the field along the observed path (every later integration stays
-    // near it; off it the whole field is evaluated).
+    // The known model along the observed path: the field's high degrees and the Sun's and
+    // Moon's positions tabulated (every later integration stays near the path; off it the
+    // whole field is evaluated).
     let along;
     let known = if settings.tabulate_field {
         along = known.along_path(&Path {

@@ -57,8 +57,9 @@ pub struct AnalyzeArgs {
     /// typed in, JGM-3 to 70).
     #[arg(long, value_name = "FILE")]
     gravity: Option<std::path::PathBuf>,
-    /// Evaluate a field above degree 12 whole at every step (default: its degrees above 8
-    /// tabulated along the observed path, the same to 3e-12 km/s^2 and 5-20 times faster).
+    /// Evaluate the known model whole at every step (default: a field's degrees above 8 and
+    /// the Sun's and Moon's positions tabulated along the observed path, the same to 5e-13
+    /// km/s^2 within 1 km of it; ISS OEM with the default model: 237.5 s CPU against 355.7).
     #[arg(long)]
     exact_field: bool,
     /// Position noise, km (1 sigma per coordinate), or `auto` to estimate it.
