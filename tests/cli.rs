@@ -2,21 +2,9 @@
 
 mod common;
 
-use std::process::{Command, Output};
+use std::process::Command;
 
-use common::{kappa_bin, real_data};
-
-fn kappa(args: &[&str], dir: &std::path::Path) -> Output {
-    Command::new(kappa_bin())
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("kappa runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
+use common::{kappa, kappa_bin, real_data, text};
 
 #[test]
 fn inspect_real_sp3_and_json() {

@@ -10,19 +10,7 @@ use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use common::kappa_bin;
-
-fn kappa(args: &[&str], dir: &Path) -> Output {
-    Command::new(kappa_bin())
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("kappa runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
+use common::{kappa, kappa_bin, text};
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

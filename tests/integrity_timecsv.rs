@@ -8,9 +8,9 @@
 
 mod common;
 
+use common::{kappa, text};
 use kappa::numeric::Tolerance;
 use std::path::Path;
-use std::process::{Command, Output};
 
 use hifitime::{Epoch, TimeScale};
 use kappa::ephemeris::IngestError;
@@ -48,18 +48,6 @@ fn write_oem(e: &[Ephemeris]) -> String {
     let mut out = Vec::new();
     oem::write(&mut out, e, Path::new("mem.oem"), "2026-01-01T00:00:00").unwrap();
     String::from_utf8(out).unwrap()
-}
-
-fn kappa(args: &[&str], dir: &Path) -> Output {
-    Command::new(common::kappa_bin())
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("kappa runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
 }
 
 /// Earth's GM, km^3/s^2 (EGM2008 / WGS 84 value 398600.4418).

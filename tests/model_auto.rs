@@ -5,7 +5,8 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
+use common::{kappa, text};
 
 use kappa::dynamics::auto::{self, Regime};
 use kappa::ephemeris::{Ephemeris, ReadOptions, read};
@@ -14,18 +15,6 @@ fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("fixtures")
         .join(name)
-}
-
-fn kappa(args: &[&str], dir: &Path) -> Output {
-    Command::new(common::kappa_bin())
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("kappa runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
 }
 
 fn ephemeris(name: &str) -> Ephemeris {

@@ -6,22 +6,10 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-use common::{assert_close, kappa_bin};
+use common::{assert_close, kappa, text};
 use kappa::numeric::Tolerance;
-
-fn kappa(args: &[&str], dir: &Path) -> Output {
-    Command::new(kappa_bin())
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("kappa runs")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
 
 fn json(out: &Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout)

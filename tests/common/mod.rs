@@ -35,3 +35,17 @@ pub fn assert_close(what: &str, expected: f64, actual: f64, tol: Tolerance) {
 pub fn kappa_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_kappa"))
 }
+
+/// Runs the built `kappa` with `args` in `dir`, output captured.
+pub fn kappa(args: &[&str], dir: &std::path::Path) -> std::process::Output {
+    std::process::Command::new(kappa_bin())
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("kappa runs")
+}
+
+/// Captured output as text.
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
