@@ -469,21 +469,33 @@ pub fn fit_segments(
         .max(reference_settings.min_segment_periods * period);
     // Equal segments no shorter than `segment` (within 1e-6 for spans that divide evenly).
     let parts = ((span / segment + 1e-6).floor() as usize).max(1);
+    // Each segment is fitted with an overlap of half an orbital period (at most a quarter
+    // of the segment) into its neighbours and keeps only its own samples: a velocity change
+    // at a cut would otherwise be absorbed whole by the two orbits on either side of it (an
+    // impulse on a cut vanished from the estimate), and the smoothing's end effects stay
+    // out of every kept sample.
+    let overlap_s = (0.5 * period).min(0.25 * segment);
+    let index_of = |t: f64| e.offsets_ns.partition_point(|&o| (o as f64) / 1e9 < t);
     let mut out = Vec::with_capacity(parts);
     let mut start = 0;
     for p in 1..=parts {
         let end = if p == parts {
             n
         } else {
-            let t_cut = e.t_s(0) + span * p as f64 / parts as f64;
-            e.offsets_ns.partition_point(|&o| (o as f64) / 1e9 < t_cut)
+            index_of(e.t_s(0) + span * p as f64 / parts as f64)
         };
-        out.push(fit_with_reference(
-            &e.slice(start, end),
-            models,
-            settings,
-            reference_settings,
-        )?);
+        let (first, last) = if parts == 1 {
+            (start, end)
+        } else {
+            (
+                index_of(e.t_s(start) - overlap_s),
+                index_of(e.t_s(end - 1) + overlap_s + 1e-6).max(end),
+            )
+        };
+        let mut fit =
+            fit_with_reference(&e.slice(first, last), models, settings, reference_settings)?;
+        fit.keep_samples(start - first, end - first);
+        out.push(fit);
         start = end;
     }
     Ok(out)

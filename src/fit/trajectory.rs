@@ -113,6 +113,16 @@ impl SmoothTrajectory {
         (self.sample_times_s[0], *self.sample_times_s.last().unwrap())
     }
 
+    /// Keeps samples `first..end` of those fitted (the fit itself is unchanged; times
+    /// outside the kept samples are then outside the arc, and outliers are renumbered).
+    pub fn keep_samples(&mut self, first: usize, end: usize) {
+        self.sample_times_s = self.sample_times_s[first..end].to_vec();
+        self.outliers.retain(|o| (first..end).contains(&o.index));
+        for o in &mut self.outliers {
+            o.index -= first;
+        }
+    }
+
     /// r, v, a, jerk and their covariances at time `t_s` inside the arc.
     pub fn eval(&self, t_s: f64) -> Result<Derivatives, OutsideArc> {
         let (start_s, stop_s) = self.span_s();
