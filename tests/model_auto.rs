@@ -174,13 +174,13 @@ fn report_json_records_the_choice_and_the_console_prints_it() {
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let err = text(&out.stderr);
     assert!(
-        err.contains("model field:40,sun,moon (auto: LEO: perigee altitude 69"),
+        err.contains("model field:40,sun,moon,tides (auto: LEO: perigee altitude 69"),
         "{err}"
     );
     let r = report(&d.join("b"));
     let c = &r["settings"]["model_choice"];
     assert_eq!(c["requested"], "auto");
-    assert_eq!(c["model"], "field:40,sun,moon");
+    assert_eq!(c["model"], "field:40,sun,moon,tides");
     assert_eq!(c["regime"], "leo");
     assert!(
         c["reason"]
@@ -192,8 +192,8 @@ fn report_json_records_the_choice_and_the_console_prints_it() {
     assert!(hp > 685.0 && hp < 700.0, "{hp}");
     assert!(c["period_s"].as_f64().unwrap() > 5900.0);
     assert!(c["eccentricity"].as_f64().unwrap() < 0.01);
-    assert_eq!(r["model"], "two-body,field:40,sun,moon");
-    assert_eq!(r["model_spec"], "field:40,sun,moon");
+    assert_eq!(r["model"], "two-body,field:40,sun,moon,tides");
+    assert_eq!(r["model_spec"], "field:40,sun,moon,tides");
     // Given: recorded as given.
     let out = kappa(
         &[

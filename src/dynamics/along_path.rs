@@ -324,6 +324,11 @@ impl BodyAlongPath {
         }
     }
 
+    /// The body's gravitational parameter, km^3/s^2.
+    pub fn mu(&self) -> f64 {
+        self.body.mu
+    }
+
     /// The body's position at `epoch`, km.
     pub fn position(&self, epoch: Epoch) -> Vector3<f64> {
         const POINTS: usize = 8;

@@ -9,12 +9,12 @@
 //! means under `auto` what it meant when it was made. Otherwise, from the osculating orbit of
 //! the arc's initial state ([`initial_state`]; two-body elements with [`super::MU_EARTH`]):
 //!
-//! | regime | condition                                        | model               |
-//! |--------|--------------------------------------------------|---------------------|
-//! | LEO    | perigee altitude < 2000 km                       | `field:40,sun,moon` |
-//! | GEO    | otherwise, period 23..=25 h and e < 0.1          | `field:8,sun,moon`  |
-//! | MEO    | otherwise, period < 20 h (GNSS, ...)             | `field:12,sun,moon` |
-//! | other  | otherwise (HEO, 20-23 h or > 25 h, cislunar, unbound) | `field:12,sun,moon` |
+//! | regime | condition                                        | model                     |
+//! |--------|--------------------------------------------------|---------------------------|
+//! | LEO    | perigee altitude < 2000 km                       | `field:40,sun,moon,tides` |
+//! | GEO    | otherwise, period 23..=25 h and e < 0.1          | `field:8,sun,moon`        |
+//! | MEO    | otherwise, period < 20 h (GNSS, ...)             | `field:12,sun,moon`       |
+//! | other  | otherwise (HEO, 20-23 h or > 25 h, cislunar, unbound) | `field:12,sun,moon`  |
 //!
 //! Why these degrees: the terms of degree n of the field fall as (R/r)^(n+2). In LEO, Kaula's
 //! rule (sigma_n ~ 1e-5/n^2 per coefficient) leaves ~2e-9 km/s^2 in degree 40 at 400 km and
@@ -23,7 +23,10 @@
 //! terms are below 1e-12 km/s^2, at GNSS radii below 1e-17: degree 12 leaves nothing there.
 //! At GEO, degree 8 is already far below the Sun's and Moon's perturbations and below SRP
 //! (~1e-10 km/s^2). The Sun and Moon (1e-9 km/s^2 in LEO, 5e-9 at GNSS, 1e-8 at GEO) are
-//! always known. Drag and SRP stay attribution candidates (drag only below 1500 km, as the
+//! always known. In LEO the solid Earth tide they raise (`tides`, about 3e-10 km/s^2 at
+//! 800 km, falling as r^-4: 1e-12 at GNSS radii) is known too: against a precise 800-km
+//! orbit (Sentinel-3A's 9-day DORIS SP3) it takes the RMS of what is left outside
+//! manoeuvres from (2.42, 1.07, 1.78)e-10 to (1.70, 0.81, 1.68)e-10 km/s^2 in RTN. Drag and SRP stay attribution candidates (drag only below 1500 km, as the
 //! candidates always are): they are estimated when the data show them, not assumed.
 //!
 //! The choice is one per object: `kappa analyze` resolves it from the first arc of its
@@ -40,7 +43,7 @@ use crate::ephemeris::{Ephemeris, FrameKind};
 pub const AUTO: &str = "auto";
 
 /// The model of a LEO: perigee altitude below [`LEO_PERIGEE_ALTITUDE_KM`].
-pub const LEO_MODEL: &str = "field:40,sun,moon";
+pub const LEO_MODEL: &str = "field:40,sun,moon,tides";
 /// The model of a MEO (period below [`MEO_PERIOD_H`]) and of any other orbit the rules do not
 /// name (HEO, cislunar, unbound).
 pub const MEO_MODEL: &str = "field:12,sun,moon";
@@ -174,7 +177,7 @@ pub struct ModelChoice {
 }
 
 impl ModelChoice {
-    /// The line the console shows: `model field:40,sun,moon (auto: LEO: perigee ...)`.
+    /// The line the console shows: `model field:40,sun,moon,tides (auto: LEO: perigee ...)`.
     pub fn describe(&self) -> String {
         if self.requested == self.model {
             format!("model {} (given)", self.model)

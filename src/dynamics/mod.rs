@@ -23,6 +23,7 @@ pub mod local;
 pub mod nongrav;
 pub mod propagate;
 pub mod special;
+pub mod tides;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
@@ -263,7 +264,7 @@ impl Dynamics {
 /// Errors of a model specification (`--model` text or a scenario's model list).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "model `{text}`: {reason}; known: two-body, j2, zonal:N (2..6), field:N (2..70, or up to the degree of the gravity file in use), sun, moon"
+    "model `{text}`: {reason}; known: two-body, j2, zonal:N (2..6), field:N (2..70, or up to the degree of the gravity file in use), sun, moon, tides (the solid Earth tide of the Sun and the Moon)"
 )]
 pub struct ModelSpecError {
     pub text: String,
@@ -279,6 +280,7 @@ fn model_term(raw: &str) -> Option<&'static str> {
         "j2" | "zonal" | "field" => Some("Earth's gravity field beyond two-body"),
         "sun" => Some("Sun's attraction"),
         "moon" => Some("Moon's attraction"),
+        "tides" => Some("solid Earth tide"),
         _ => None,
     }
 }
@@ -409,6 +411,7 @@ pub fn parse_gravity_models_with(
             }
             ("sun", _) => models.push(Box::new(bodies::ThirdBody::sun())),
             ("moon", _) => models.push(Box::new(bodies::ThirdBody::moon())),
+            ("tides", _) => models.push(Box::new(tides::SolidTides)),
             _ => return Err(err("unknown model")),
         }
     }

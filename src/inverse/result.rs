@@ -244,6 +244,18 @@ pub fn model_warning(
             "the Moon's and the Sun's attraction (tides of about {moon:.0e} and {sun:.0e} km/s^2 at this radius)"
         ));
     }
+    if perigee_altitude_km < 2000.0 && !has("tides") {
+        // 3 k2 GM R^5 / (d^3 r^4) of each body, k2 = 0.3 (crate::dynamics::tides).
+        let r = crate::dynamics::R_EARTH + perigee_altitude_km.max(0.0);
+        let tide = |mu: f64, d: f64| {
+            3.0 * crate::dynamics::tides::LOVE_K2 * mu * crate::dynamics::R_EARTH.powi(5)
+                / (d.powi(3) * r.powi(4))
+        };
+        let size = tide(4902.8, 384_400.0) + tide(1.327_124e11, 1.495_979e8);
+        likely.push(format!(
+            "the solid Earth tide (`tides`, about {size:.0e} km/s^2 at this radius)"
+        ));
+    }
     if !has("srp") && perigee_altitude_km > 600.0 {
         likely.push("solar radiation pressure (about 1e-10 km/s^2 at Cr A/m = 0.02 m^2/kg)".into());
     }
