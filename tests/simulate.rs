@@ -275,11 +275,14 @@ fn simulate_regenerates_every_fixture_byte_for_byte() {
     for entry in std::fs::read_dir(root.join("fixtures/scenarios")).unwrap() {
         let s = entry.unwrap().path();
         let name = s.file_stem().unwrap().to_string_lossy().into_owned();
-        let runs: [(&str, Vec<&str>); 3] = [
+        let mut runs: Vec<(&str, Vec<&str>)> = vec![
             ("", vec![]),
             ("-1m", vec!["--noise-km", "0.001", "--seed", "1"]),
             ("-10m", vec!["--noise-km", "0.010", "--seed", "2"]),
         ];
+        if name == "leo-doris-impulses" {
+            runs.push(("-2cm", vec!["--noise-km", "0.00002", "--seed", "3"]));
+        }
         for (suffix, extra) in runs {
             let out = tmp.path().join(format!("{name}{suffix}.csv"));
             let truth = tmp.path().join(format!("{name}-truth.csv"));

@@ -37,6 +37,16 @@ pub struct DetectSettings {
     /// a strong burn, and two burns closer than the window are not resolved by it anyway (the
     /// batch fit of the merged interval then shows the structure). Default 0.
     pub merge_gap_s: f64,
+    /// The model-error floor K: a burn is a manoeuvre only when its delta-V exceeds K times
+    /// the delta-V that the known model's own error gives over the burn's duration (or the raw
+    /// estimate's window, if longer). The model's error level is the raw estimate's scatter
+    /// beyond its sigma, per RTN axis, outside one window of the first candidates, taken in
+    /// the burn's direction. Against a complete model that level is zero and the floor
+    /// vanishes; against a real orbit it is what the field's, the tides' and the surface
+    /// forces' errors leave (about 2e-10 km/s^2 for a precise 800-km orbit against
+    /// `field:40,sun,moon`), whose excursions over tens of minutes a Wald test on the fit's
+    /// sigmas takes for burns. Default 8; 0 turns it off.
+    pub model_floor: f64,
 }
 
 impl Default for DetectSettings {
@@ -44,6 +54,7 @@ impl Default for DetectSettings {
         DetectSettings {
             false_alarm: 1e-3,
             merge_gap_s: 0.0,
+            model_floor: 8.0,
         }
     }
 }

@@ -213,6 +213,13 @@ impl AnalyzeSettings {
                 "a finite number of seconds >= 0",
             );
         }
+        if !(self.detect.model_floor.is_finite() && self.detect.model_floor >= 0.0) {
+            return bad(
+                "model-error floor",
+                self.detect.model_floor,
+                "a finite factor >= 0",
+            );
+        }
         if let Some(s) = self.segment_s
             && !(s.is_finite() && s > 0.0)
         {

@@ -58,9 +58,11 @@ pub fn analyze_arc(
         &vec![false; e.len()],
     );
     let (tests, inflation) = (first.tests, first.scale);
+    let model_error_rtn = run.model_error(&first.candidates);
     let run = ArcRun {
         tests,
         inflation,
+        model_error_rtn,
         ..run
     };
     let mut guesses: Vec<(f64, f64)> = first.candidates.iter().map(|c| run.edges_of(c)).collect();
@@ -119,6 +121,9 @@ struct ArcRun<'a> {
     /// by which the raw estimate's scatter exceeds its sigma): every Wald test uses them.
     tests: f64,
     inflation: f64,
+    /// The known model's error level per RTN axis, km/s^2 (see
+    /// [`detect::DetectSettings::model_floor`]); zero until the first detection sets it.
+    model_error_rtn: Vector3<f64>,
     /// Batch segment length, s; the margin about a burn kept free of cuts and of the
     /// remainder's search, s; the orbital period of the local edge windows, s.
     len_s: f64,
@@ -155,6 +160,7 @@ impl<'a> ArcRun<'a> {
             raw_sigma_rtn,
             tests: 1.0,
             inflation: 1.0,
+            model_error_rtn: Vector3::zeros(),
             len_s,
             margin_s,
             period_s: orbit_period.unwrap_or(5400.0),
@@ -193,9 +199,65 @@ impl<'a> ArcRun<'a> {
         (0.5 * (before + c.start_s), 0.5 * (c.stop_s + after))
     }
 
-    /// Whether a burn's Wald test passes the false-alarm level.
+    /// Whether a burn's Wald test passes the false-alarm level and its delta-V clears the
+    /// model-error floor.
     fn significant(&self, b: &batch::BurnEstimate) -> bool {
         wald(b, self.tests, self.inflation).1 < self.settings.detect.false_alarm
+            && delta_v_wald(b, self.tests, self.inflation) < self.settings.detect.false_alarm
+            && self.above_model_floor(&b.burn)
+    }
+
+    /// The known model's error level per RTN axis: from the raw estimate on the samples
+    /// farther than one raw window from every candidate, its lower quartile of squares over
+    /// the chi-square(1)'s (0.1015; the detector's scale, robust to the part of a long burn the
+    /// first candidates missed, up to three quarters of the samples) less the median
+    /// variance.
+    fn model_error(&self, candidates: &[detect::Candidate]) -> Vector3<f64> {
+        let w = self.raw.window_s;
+        let mut squares: [Vec<f64>; 3] = Default::default();
+        let mut variances: [Vec<f64>; 3] = Default::default();
+        for (i, t) in self.t.iter().enumerate() {
+            if candidates
+                .iter()
+                .any(|c| *t >= c.start_s - w && *t <= c.stop_s + w)
+            {
+                continue;
+            }
+            for k in 0..3 {
+                squares[k].push(self.raw_rtn[i][k].powi(2));
+                variances[k].push(self.raw_sigma_rtn[i][k].powi(2));
+            }
+        }
+        let quantile = |v: &mut Vec<f64>, p: f64| -> f64 {
+            if v.is_empty() {
+                return 0.0;
+            }
+            v.sort_by(f64::total_cmp);
+            v[((v.len() - 1) as f64 * p).round() as usize]
+        };
+        Vector3::from_fn(|k, _| {
+            let q25 = quantile(&mut squares[k], 0.25) / CHI2_1_Q25;
+            let var = quantile(&mut variances[k], 0.5);
+            (q25 - var).max(0.0).sqrt()
+        })
+    }
+
+    /// Whether a burn's delta-V exceeds [`detect::DetectSettings::model_floor`] times the
+    /// model error's over max(duration, raw window), in the burn's direction (RTN burns; a
+    /// burn in other axes is held to the largest axis' level).
+    fn above_model_floor(&self, burn: &batch::Burn) -> bool {
+        let k = self.settings.detect.model_floor;
+        let a = Vector3::from(burn.accel_km_s2);
+        let duration = burn.stop_s - burn.start_s;
+        let m = &self.model_error_rtn;
+        let level = match burn.frame {
+            LocalFrame::Rtn if a.norm() > 0.0 => {
+                let u = a / a.norm();
+                u.component_mul(m).norm()
+            }
+            _ => m.max(),
+        };
+        a.norm() * duration >= k * level * duration.max(self.raw.window_s)
     }
 
     /// The batch settings with the burn edges held.
@@ -270,6 +332,7 @@ impl<'a> ArcRun<'a> {
             &self.raw.derivatives,
             guesses,
             self.period_s,
+            self.raw.window_s,
             self.settings,
         );
         self.burn_frames
@@ -661,6 +724,13 @@ fn merge_pieces(edges: &[Edges], gap_s: f64) -> Option<Vec<(f64, f64)>> {
     merged.then_some(out)
 }
 
+/// The lower quartile of the chi-square distribution with one degree of freedom.
+const CHI2_1_Q25: f64 = 0.101_531;
+
+/// A guessed burn over at most this many samples is not resolved by the sampling (see
+/// `refine_edges`).
+const UNRESOLVED_SAMPLES: usize = 6;
+
 /// Estimates the edges of the burns on windows of `period` either side of each group of
 /// burns whose windows overlap (one batch segment per group, edges free).
 fn refine_edges(
@@ -669,6 +739,7 @@ fn refine_edges(
     d: &[Derivatives],
     guesses: &[(f64, f64)],
     period: f64,
+    raw_window_s: f64,
     settings: &AnalyzeSettings,
 ) -> Vec<Edges> {
     let mut out: Vec<Edges> = Vec::with_capacity(guesses.len());
@@ -728,35 +799,77 @@ fn refine_edges(
             )
             .ok()
         };
-        let fits: Vec<BatchSolution> = frames
-            .iter()
-            .filter_map(|f| {
-                let mut segment = segment.clone();
+        // A burn that neither the raw estimate nor the sampling resolves (guessed shorter
+        // than the raw window and over a few samples) may be an impulse between two samples: the fit from the guessed interval then shrinks
+        // it slowly (each edge crossing a sample bends the residual), so it also starts from
+        // one sample step at the guess's centre, and the smallest residual decides.
+        let step = local.step_stats().map_or(1.0, |s| s.median_s);
+        let mut starts = vec![segment.clone()];
+        let times = local.times_s();
+        let unresolved = |a: f64, b: f64| {
+            b - a <= raw_window_s
+                && times.iter().filter(|t| **t > a && **t < b).count() <= UNRESOLVED_SAMPLES
+        };
+        if group.iter().any(|(a, b)| unresolved(*a, *b)) {
+            let mut short = segment.clone();
+            for b in &mut short.burns {
+                if unresolved(b.start_s, b.stop_s) {
+                    let centre = 0.5 * (b.start_s + b.stop_s);
+                    b.start_s = (centre - 0.5 * step).max(w0);
+                    b.stop_s = (centre + 0.5 * step).min(w1);
+                }
+            }
+            starts.push(short);
+        }
+        let mut fits: Vec<(BatchSolution, Segment, bool)> = Vec::new();
+        for (k, start) in starts.iter().enumerate() {
+            // The short start in the main frame only: a frame is not told apart on a burn
+            // of one sample step.
+            for f in if k == 0 { &frames[..] } else { &frames[..1] } {
+                let mut segment = start.clone();
                 for b in &mut segment.burns {
                     b.frame = *f;
                 }
-                let sol = fit(&segment)?;
-                if sol.converged {
-                    return Some(sol);
+                if let Some(sol) = fit(&segment) {
+                    fits.push((sol, segment, false));
                 }
-                // An iterate that has not converged is no minimum: once more from where it
-                // stopped (edges that cross a dense stretch of samples can take longer).
-                for (b, x) in segment.burns.iter_mut().zip(&sol.burns[0]) {
-                    (b.start_s, b.stop_s) = (x.burn.start_s, x.burn.stop_s);
-                    b.accel_km_s2 = x.burn.accel_km_s2;
-                }
-                segment.x0 = sol.x0[0];
-                Some(match fit(&segment) {
-                    Some(again) if again.converged || again.sse_km2 < sol.sse_km2 => again,
-                    _ => sol,
-                })
-            })
-            .collect();
+            }
+        }
+        // An iterate that has not converged is no minimum: the smallest such residual, while
+        // it is below every converged one, is resumed once from where it stopped (edges that
+        // cross a dense stretch of samples can take longer). Resuming every frame's fit
+        // doubled the cost of the edge search for nothing.
+        for _ in 0..fits.len() {
+            let best_converged = fits
+                .iter()
+                .filter(|(s, _, _)| s.converged)
+                .map(|(s, _, _)| s.sse_km2)
+                .fold(f64::INFINITY, f64::min);
+            let Some((sol, segment, resumed)) = fits
+                .iter_mut()
+                .filter(|(s, _, r)| !s.converged && !*r && s.sse_km2 < best_converged)
+                .min_by(|a, b| a.0.sse_km2.total_cmp(&b.0.sse_km2))
+            else {
+                break;
+            };
+            *resumed = true;
+            for (b, x) in segment.burns.iter_mut().zip(&sol.burns[0]) {
+                (b.start_s, b.stop_s) = (x.burn.start_s, x.burn.stop_s);
+                b.accel_km_s2 = x.burn.accel_km_s2;
+            }
+            segment.x0 = sol.x0[0];
+            if let Some(again) = fit(segment)
+                && (again.converged || again.sse_km2 < sol.sse_km2)
+            {
+                *sol = again;
+            }
+        }
         // The smallest residual among the converged fits (a frame's unconverged iterate is no
         // minimum to compare); among all when none converged.
-        let any_converged = fits.iter().any(|f| f.converged);
+        let any_converged = fits.iter().any(|f| f.0.converged);
         let best = fits
             .into_iter()
+            .map(|f| f.0)
             .filter(|f| f.converged || !any_converged)
             .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2));
         match best {
@@ -884,6 +997,31 @@ pub(crate) fn wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> (f64,
     }
     let p = ChiSquared::new(3.0).expect("dof 3").sf(w);
     (w, (p * tests).min(1.0))
+}
+
+/// The Wald test of a burn's delta-V a (stop - start) with the covariance of the local
+/// joint fit of its acceleration and edges, corrected like [`wald`]: with its edges uncertain
+/// a short burn's acceleration can be large while its delta-V, the quantity the data tell,
+/// is not told from zero. 0 (no test) without a joint covariance.
+fn delta_v_wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> f64 {
+    let Some(c) = &b.joint_covariance else {
+        return 0.0;
+    };
+    let a = Vector3::from(b.burn.accel_km_s2);
+    let duration = b.burn.stop_s - b.burn.start_s;
+    let mut j = nalgebra::SMatrix::<f64, 3, 5>::zeros();
+    for k in 0..3 {
+        j[(k, k)] = duration;
+        j[(k, 3)] = -a[k];
+        j[(k, 4)] = a[k];
+    }
+    let v = j * c * j.transpose();
+    let dv = a * duration;
+    let w = match v.try_inverse() {
+        Some(vi) => (dv.transpose() * vi * dv)[(0, 0)] / inflation,
+        None => return 1.0,
+    };
+    (ChiSquared::new(3.0).expect("dof 3").sf(w) * tests).min(1.0)
 }
 
 pub(crate) fn manoeuvre(

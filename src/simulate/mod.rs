@@ -325,7 +325,11 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
     }
     e.comments = vec![
         format!("scenario {}", s.name),
-        format!("known {}", p.known.name()),
+        if s.declare_known {
+            format!("known {}", p.known.name())
+        } else {
+            format!("known-undeclared {}", p.known.name())
+        },
         format!(
             "hidden {}",
             if p.hidden.models.is_empty() {

@@ -97,6 +97,12 @@ pub struct Scenario {
     /// (must be empty) for the CR3BP and Hill worlds, whose dynamics are the known model.
     #[serde(default)]
     pub known: String,
+    /// Whether the output declares `known` as the model it was made with (its `known`
+    /// comment, which `analyze --model auto` follows). Default true. False makes a fixture
+    /// that is analysed like a real file, by the orbit's own regime (the model is still
+    /// recorded, as `known-undeclared`).
+    #[serde(default = "default_true")]
+    pub declare_known: bool,
     /// Earth (default), cr3bp or hill.
     #[serde(default)]
     pub world: World,
@@ -155,6 +161,10 @@ fn default_mu_moon() -> f64 {
 fn default_frame() -> String {
     "EME2000".into()
 }
+fn default_true() -> bool {
+    true
+}
+
 fn default_mass() -> f64 {
     1000.0
 }

@@ -9,7 +9,9 @@ use kappa::ephemeris::GapFactor;
 use kappa::inverse::Empirical;
 use kappa::inverse::{AnalyzeSettings, Mode, Observer};
 
-use crate::args::{ReadArgs, SigmaArg, gap_factor, model, positive, probability, sigma_km_or_auto};
+use crate::args::{
+    ReadArgs, SigmaArg, gap_factor, model, non_negative, positive, probability, sigma_km_or_auto,
+};
 use crate::{Outcome, tell};
 
 /// Analysis modes.
@@ -48,7 +50,7 @@ pub struct AnalyzeArgs {
     /// Known forces: two-body, j2, zonal:N, field:N, sun, moon, and srp / drag (their
     /// area-to-mass then estimated in every fit), comma-separated; or auto: the model the
     /// file declares (kappa simulate's `known` comment), else from the orbit: LEO (perigee
-    /// below 2000 km) field:40,sun,moon; GEO (period 23-25 h, e < 0.1) field:8,sun,moon;
+    /// below 2000 km) field:40,sun,moon,tides; GEO (period 23-25 h, e < 0.1) field:8,sun,moon;
     /// MEO and the rest field:12,sun,moon.
     #[arg(long, value_name = "MODEL", default_value = "auto", value_parser = model)]
     model: String,
@@ -68,6 +70,12 @@ pub struct AnalyzeArgs {
     /// Probability of reporting a manoeuvre in an arc without one.
     #[arg(long, value_name = "P", default_value_t = 1e-3, value_parser = probability)]
     false_alarm: f64,
+    /// The model-error floor K (reference-orbit mode): a burn is a manoeuvre only when its
+    /// delta-V exceeds K times what the known model's own error level (the raw estimate's
+    /// scatter beyond its sigma, in the burn's direction) gives over max(duration, raw
+    /// window). Zero against a complete model; 0 turns it off.
+    #[arg(long, value_name = "K", default_value_t = 8.0, value_parser = non_negative)]
+    model_floor: f64,
     /// Candidate forces for attribution (constant-rtn, once-per-rev-rtn, srp, drag), or `none`.
     #[arg(
         long,
@@ -117,6 +125,7 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
         SigmaArg::Km(x) => Some(x),
     };
     analysis.detect.false_alarm = a.false_alarm;
+    analysis.detect.model_floor = a.model_floor;
     analysis.attribution_level = a.attribution_level;
     analysis.candidates = a.candidates.0.clone();
     analysis.segment_s = a.segment_s;
