@@ -76,3 +76,71 @@ fn degree_eight_hides_them() {
         "the model warning names the field"
     );
 }
+
+/// The first `epochs` epochs of an SP3 file, as an SP3 file: the header's epoch count
+/// (columns 33-39 of line 1) set to match and the `EOF` line after the last record.
+fn first_epochs(sp3: &str, epochs: usize) -> String {
+    let mut out = String::new();
+    let mut seen = 0;
+    for line in sp3.lines() {
+        if line.starts_with('*') {
+            seen += 1;
+            if seen > epochs {
+                break;
+            }
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    out.push_str("EOF\n");
+    let count = format!("{epochs:>7}");
+    out.replace_range(32..39, &count);
+    out
+}
+
+#[test]
+fn a_precise_real_orbits_model_error_is_no_manoeuvre() {
+    // The first 12 h of Sentinel-3A's DORIS orbit (60 s, no manoeuvre in its operator's
+    // ledger). Against the LEO default the model leaves about 2e-10 km/s^2 (the field's
+    // errors, ocean tides, surface forces); a Wald test on the fit's sigmas called two
+    // excursions of it burns (0.3 and 0.6 mm/s over 2.3 and 3.6 h); the model-error floor and
+    // the delta-V test leave none.
+    let dir = tempfile::tempdir().unwrap();
+    let real = common::real_data();
+    let sp3 = std::fs::read_to_string(real.join("ssas3a20.b18358.e19003.DG_.sp3")).unwrap();
+    let cut = dir.path().join("s3a-12h.sp3");
+    std::fs::write(&cut, first_epochs(&sp3, 720)).unwrap();
+    let out = dir.path().join("out");
+    let eop = real.join("eop/finals2000A.all");
+    let run = common::kappa(
+        &[
+            "analyze",
+            cut.to_str().unwrap(),
+            "--eop",
+            eop.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert!(run.status.success(), "{}", common::text(&run.stderr));
+    let r: Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        r["manoeuvres"].as_array().unwrap().len(),
+        0,
+        "{:#?}",
+        r["manoeuvres"]
+    );
+    // The bound on what is left outside manoeuvres, 3e-9 km/s^2 per axis (measured
+    // 1.7e-10, 8.4e-11, 1.7e-10).
+    for (k, x) in r["residual"][0]["accel_rms_rtn_km_s2"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
+        let x = x.as_f64().unwrap();
+        assert!(x <= 3e-9, "axis {k}: {x:e} km/s^2");
+    }
+}
