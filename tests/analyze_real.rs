@@ -129,6 +129,11 @@ fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
     settings.candidates.clear();
     let a = kappa::inverse::analyze_arc(&e, &known, &settings, &kappa::inverse::Quiet).unwrap();
     assert_eq!(a.manoeuvres.len(), 1, "{:#?}", a.manoeuvres);
+    assert!(
+        a.manoeuvres[0].p_value < settings.detect.false_alarm,
+        "a listed manoeuvre passed its test: p {}",
+        a.manoeuvres[0].p_value
+    );
     let m = &a.manoeuvres[0];
     let tig = kappa::time::parse_epoch_with_scale("2022-02-26T01:37:00 UTC").unwrap();
     let tig_s = kappa::time::elapsed(e.origin, tig).to_seconds();

@@ -53,6 +53,9 @@ fn one_centimetre_per_second_burns_are_found_with_the_default_model() {
             (mid - centre).abs() <= 30.0,
             "centre {mid} s against {centre} s"
         );
+        // A listed manoeuvre passed its test at the false-alarm level (1e-3), after the
+        // attribution too.
+        assert!(b["p_value"].as_f64().unwrap() < 1e-3, "p {}", b["p_value"]);
         let dir_t = b["direction_rtn"][1].as_f64().unwrap();
         assert!(dir_t > 0.99, "along-track: {}", b["direction_rtn"]);
     }

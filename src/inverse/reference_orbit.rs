@@ -99,7 +99,22 @@ pub fn analyze_arc(
     let sol = solution.expect("one pass at least");
     // 6. Attribution of what is left, with the burns in the model.
     observer.stage("attribution");
-    let (attribution, sol) = run.attribute(sol, &edges)?;
+    let (mut attribution, mut sol) = run.attribute(sol, &edges)?;
+    // A force retained beside a burn can take what made the burn significant: the burns
+    // are tested again, and without those that fail the arc is fitted and attributed once
+    // more (once: a listed manoeuvre never shows a p above the level it was tested at).
+    if !sol.burns.iter().flatten().all(|b| run.significant(b)) {
+        let kept: Vec<(f64, f64)> = sol
+            .burns
+            .iter()
+            .flatten()
+            .filter(|b| run.significant(b))
+            .map(|b| (b.burn.start_s, b.burn.stop_s))
+            .collect();
+        let bounds = run.segment_bounds(&kept);
+        let held = run.fit_held(&bounds, &kept, &edges)?;
+        (attribution, sol) = run.attribute(held, &edges)?;
+    }
     // 7. The best estimate per sample.
     observer.stage("final smoothing");
     run.best_estimate(sol, attribution, detections)
