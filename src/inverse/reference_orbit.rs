@@ -103,14 +103,7 @@ pub fn analyze_arc(
     // A force retained beside a burn can take what made the burn significant: the burns
     // are tested again, and without those that fail the arc is fitted and attributed once
     // more (once: a listed manoeuvre never shows a p above the level it was tested at).
-    if !sol.burns.iter().flatten().all(|b| run.significant(b)) {
-        let kept: Vec<(f64, f64)> = sol
-            .burns
-            .iter()
-            .flatten()
-            .filter(|b| run.significant(b))
-            .map(|b| (b.burn.start_s, b.burn.stop_s))
-            .collect();
+    if let Some(kept) = run.failing_dropped(&sol) {
         let bounds = run.segment_bounds(&kept);
         let held = run.fit_held(&bounds, &kept, &edges)?;
         (attribution, sol) = run.attribute(held, &edges)?;
@@ -338,6 +331,21 @@ impl<'a> ArcRun<'a> {
             .collect())
     }
 
+    /// The (start, stop) of a solution's significant burns when some burn is not; None when
+    /// every one is.
+    fn failing_dropped(&self, sol: &BatchSolution) -> Option<Vec<(f64, f64)>> {
+        let burns = || sol.burns.iter().flatten();
+        if burns().all(|b| self.significant(b)) {
+            return None;
+        }
+        Some(
+            burns()
+                .filter(|b| self.significant(b))
+                .map(|b| (b.burn.start_s, b.burn.stop_s))
+                .collect(),
+        )
+    }
+
     /// Stage 4, first half: the edges, on local windows of one orbital period either side of
     /// each group of burns (a long segment lets the known model's errors pull the edges).
     fn refine_edges(&self, guesses: &[(f64, f64)]) -> Vec<Edges> {
@@ -377,17 +385,10 @@ impl<'a> ArcRun<'a> {
             Ok(sol)
         };
         let sol = fit(guesses)?;
-        if sol.burns.iter().flatten().all(|b| self.significant(b)) {
-            return Ok(sol);
+        match self.failing_dropped(&sol) {
+            None => Ok(sol),
+            Some(kept) => fit(&kept),
         }
-        let kept: Vec<(f64, f64)> = sol
-            .burns
-            .iter()
-            .flatten()
-            .filter(|b| self.significant(b))
-            .map(|b| (b.burn.start_s, b.burn.stop_s))
-            .collect();
-        fit(&kept)
     }
 
     /// Stage 5: the residual smoothed about the batch orbit and searched again, away from
