@@ -15,6 +15,14 @@ use std::process::Command;
 use serde_json::Value;
 
 fn score(name: &str, dir: &Path) -> Value {
+    let (v, code) = score_with(name, dir, &[]);
+    assert_eq!(code, Some(0), "{name}: score outside its limits: {v}");
+    v
+}
+
+/// `kappa analyze` of the fixture with extra flags into `dir/NAME`, then its score and the
+/// score's exit code (0 within the 5-s edge tolerance, 1 outside it).
+fn score_with(name: &str, dir: &Path, flags: &[&str]) -> (Value, Option<i32>) {
     let kappa = common::kappa_bin();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = dir.join(name);
@@ -23,6 +31,7 @@ fn score(name: &str, dir: &Path) -> Value {
         .arg(root.join(format!("fixtures/sim/{name}-1m.csv")))
         .arg("--out")
         .arg(&out)
+        .args(flags)
         .output()
         .expect("kappa runs");
     assert!(
@@ -38,12 +47,15 @@ fn score(name: &str, dir: &Path) -> Value {
         .output()
         .expect("kappa runs");
     assert!(
-        s.status.code() == Some(0),
+        matches!(s.status.code(), Some(0 | 1)),
         "{name}: score {:?}: {}",
         s.status,
         String::from_utf8_lossy(&s.stderr)
     );
-    serde_json::from_slice(&s.stdout).expect("score JSON")
+    (
+        serde_json::from_slice(&s.stdout).expect("score JSON"),
+        s.status.code(),
+    )
 }
 
 fn rms(v: &Value, region: &str) -> f64 {
@@ -176,4 +188,79 @@ fn the_issue_targets_hold_on_the_shipped_fixtures() {
         0.1 * signal
     );
     calibrated("leo-smooth", &v, "whole");
+}
+
+/// The report of the last analysis of a fixture in `dir`.
+fn report(name: &str, dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join(name).join("report.json")).unwrap())
+        .unwrap()
+}
+
+#[test]
+fn a_mass_flowing_engine_is_fitted_with_its_specific_impulse() {
+    // A monopropellant engine: 0.5 N on 250 kg, Isp 220 s, for 2 h; the acceleration grows
+    // by 0.67 % (1.3e-8 km/s^2) over the burn.
+    let dir = tempfile::tempdir().unwrap();
+    let name = "leo-thrust-massflow";
+    let v = score(name, dir.path());
+    let r = report(name, dir.path());
+    let m = &r["manoeuvres"][0];
+    assert_eq!(
+        r["manoeuvres"].as_array().unwrap().len(),
+        1,
+        "{}",
+        r["manoeuvres"]
+    );
+    // beta = mdot / m0 = 0.5 / (220 g0) / 250; its sigma from the fit (9.4e-10 measured).
+    let truth = 0.5 / (220.0 * 9.80665) / 250.0;
+    let beta = m["mass_flow_per_s"].as_f64().expect("a mass flow retained");
+    let sigma = m["sigma_mass_flow_per_s"].as_f64().unwrap();
+    assert!(
+        (beta - truth).abs() <= 4.0 * sigma,
+        "beta {beta} +- {sigma} against {truth}"
+    );
+    // Isp = |a0| / (beta g0): its relative sigma is beta's (0.1 %); within 4 of them.
+    let isp = m["isp_s"].as_f64().unwrap();
+    assert!(
+        (isp - 220.0).abs() <= 4.0 * 220.0 * sigma / beta,
+        "Isp {isp}"
+    );
+    // Inside the burn: the RTN arc's target, and the sigmas calibrated (719 samples, but one
+    // burn: the error is mostly its few parameters', see the leo-thrust case).
+    assert!(
+        rms(&v, "inside_clear") <= 1.5e-10,
+        "{}",
+        rms(&v, "inside_clear")
+    );
+    let z = rms_z(&v, "inside_clear").unwrap();
+    assert!(z <= 2.33, "inside rms(error/sigma) {z}");
+    assert!(
+        rms(&v, "outside_clear") <= 3e-10,
+        "{}",
+        rms(&v, "outside_clear")
+    );
+    // Nothing of the burn leaks into attribution.
+    let tested = r["attribution"].as_array().expect("attribution");
+    assert!(!tested.is_empty());
+    for a in tested {
+        assert_eq!(a["retained"], false, "{a}");
+    }
+    // The burn fits like the rest of the arc: its adequacy test passes, sigmas unwidened.
+    assert!(m["adequacy_p_value"].as_f64().unwrap() > 1e-3, "{m}");
+    assert_eq!(m["sigma_scale"], 1.0, "{m}");
+
+    // Held constant (--no-mass-flow) the same burn leaves 1e-8 km/s^2 inside, a hundred
+    // times more, and pulls the edges (measured 7 s and 9 s).
+    let (v, _) = score_with(name, dir.path(), &["--no-mass-flow"]);
+    assert!(
+        rms(&v, "inside_clear") >= 1e-9,
+        "{}",
+        rms(&v, "inside_clear")
+    );
+    let r = report(name, dir.path());
+    assert!(
+        r["manoeuvres"][0]["mass_flow_per_s"].is_null(),
+        "{}",
+        r["manoeuvres"]
+    );
 }

@@ -28,23 +28,71 @@ use crate::ephemeris::Ephemeris;
 
 use super::InverseError;
 
-/// A finite burn: a constant acceleration in a local frame from `start_s` to `stop_s`
-/// (seconds in the arc's time base).
+/// A finite burn: an acceleration fixed in a local frame from `start_s` to `stop_s`
+/// (seconds in the arc's time base), constant, or growing as an engine's mass falls.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Burn {
     pub start_s: f64,
     pub stop_s: f64,
     pub frame: LocalFrame,
-    /// Components in `frame`, km/s^2.
+    /// Components in `frame`, km/s^2: the acceleration at ignition (constant without mass
+    /// flow).
     pub accel_km_s2: [f64; 3],
+    /// The mass flow over the ignition mass, 1/s (m(t) = m0 (1 - beta (t - start))): when
+    /// `Some`, a parameter of the fit, and the acceleration is `accel_km_s2 / (1 - beta (t -
+    /// start))`, the constant thrust of an engine whose mass falls linearly. Kept in [0,
+    /// [`MAX_MASS_FRACTION`] / duration]: a thrusting engine only loses mass. `None`: no mass
+    /// flow (constant acceleration).
+    pub mass_flow_per_s: Option<f64>,
 }
 
+/// The largest fraction of its ignition mass a fitted burn may burn.
+pub const MAX_MASS_FRACTION: f64 = 0.9;
+
 impl Burn {
-    fn accel(&self, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    /// A constant-acceleration burn.
+    pub fn constant(start_s: f64, stop_s: f64, frame: LocalFrame, accel_km_s2: [f64; 3]) -> Self {
+        Burn {
+            start_s,
+            stop_s,
+            frame,
+            accel_km_s2,
+            mass_flow_per_s: None,
+        }
+    }
+
+    /// The factor m0 / m(t) = 1 / (1 - beta (t - start)) at `t` (1 without mass flow).
+    pub fn growth(&self, t: f64) -> f64 {
+        match self.mass_flow_per_s {
+            Some(beta) => 1.0 / (1.0 - beta * (t - self.start_s).max(0.0)),
+            None => 1.0,
+        }
+    }
+
+    /// The acceleration at `t` (inside the burn) in inertial axes at state (r, v).
+    pub fn accel_at(&self, t: f64, r: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
         self.frame
             .axes(r, v)
-            .map(|m| m * Vector3::from(self.accel_km_s2))
+            .map(|m| m * Vector3::from(self.accel_km_s2) * self.growth(t))
             .unwrap_or_else(Vector3::zeros)
+    }
+
+    /// The delta-V |a0| integral of m0 / m(t) over the burn, km/s: |a0| T without mass flow,
+    /// |a0| ln(1 / (1 - beta T)) / beta (the rocket equation) with it.
+    pub fn delta_v_km_s(&self) -> f64 {
+        let a = Vector3::from(self.accel_km_s2).norm();
+        let t = self.stop_s - self.start_s;
+        a * t * self.delta_v_factor()
+    }
+
+    /// The delta-V over |a0| T: 1 without mass flow, ln(1 / (1 - x)) / x with x = beta T.
+    pub fn delta_v_factor(&self) -> f64 {
+        let x = self.mass_flow_per_s.unwrap_or(0.0) * (self.stop_s - self.start_s);
+        if x.abs() < 1e-8 {
+            1.0 + 0.5 * x
+        } else {
+            -(-x).ln_1p() / x
+        }
     }
 }
 
@@ -225,6 +273,14 @@ pub struct BurnEstimate {
     /// Covariance of (a1, a2, a3, start, stop) in km/s^2 and s.
     #[serde(skip)]
     pub covariance: nalgebra::Matrix5<f64>,
+    /// 1-sigma of the mass flow over the ignition mass, 1/s, when it was estimated.
+    pub sigma_mass_flow_per_s: Option<f64>,
+    /// The factor (>= 1) by which the burn's adequacy test widened its sigmas: the position
+    /// residual inside the burn against the fit's noise (see the analysis' `adequacy`); 1
+    /// when the burn fits as well as the rest of the arc.
+    pub sigma_scale: f64,
+    /// The p-value of that adequacy test (None: not tested).
+    pub adequacy_p_value: Option<f64>,
     /// The covariance of a joint fit of the acceleration and the edges made elsewhere (the
     /// analysis' local window), when the edges were held here.
     #[serde(skip)]
@@ -311,12 +367,19 @@ impl Rhs<'_> {
         let mut hidden = Vector3::zeros();
         for (b, on) in self.burns.iter().zip(&self.active) {
             let m = b.frame.axes(&ctx.r, &ctx.v);
+            let flow = b.mass_flow_per_s.is_some();
             match (on, m) {
                 (true, Some(m)) => {
-                    hidden += m * Vector3::from(b.accel_km_s2);
-                    basis.extend((0..3).map(|k| m.column(k).into_owned()));
+                    let g = b.growth(ctx.t_s);
+                    let a = m * Vector3::from(b.accel_km_s2);
+                    hidden += a * g;
+                    basis.extend((0..3).map(|k| m.column(k) * g));
+                    if flow {
+                        // d/d beta of a0 / (1 - beta tau) = a0 tau g^2.
+                        basis.push(a * ((ctx.t_s - b.start_s).max(0.0) * g * g));
+                    }
                 }
-                _ => basis.extend([Vector3::zeros(); 3]),
+                _ => basis.extend(std::iter::repeat_n(Vector3::zeros(), 3 + usize::from(flow))),
             }
         }
         for (model, values) in self.empirical {
@@ -426,8 +489,9 @@ fn propagate(
         t_s: 0.0,
         source,
     })?;
-    let lin =
-        3 * burns.len() + empirical.iter().map(|(m, _)| m.count()).sum::<usize>() + 3 * powers;
+    let lin = burns.iter().map(burn_columns).sum::<usize>()
+        + empirical.iter().map(|(m, _)| m.count()).sum::<usize>()
+        + 3 * powers;
     let cols = 6 + lin;
     let mut y = vec![0.0; 6 + 6 * cols];
     y[..6].copy_from_slice(x0.as_slice());
@@ -481,7 +545,8 @@ fn propagate(
             t = te;
             let (x, m) = unpack(&y);
             let phi = Matrix6::from_fn(|i, j| m[(i, j)]);
-            let a = burns[b].accel(
+            let a = burns[b].accel_at(
+                te,
                 &Vector3::new(x[0], x[1], x[2]),
                 &Vector3::new(x[3], x[4], x[5]),
             );
@@ -501,11 +566,19 @@ fn propagate(
     Ok(out)
 }
 
+/// The linear columns of a burn: its 3 acceleration components, and its mass flow when
+/// estimated.
+fn burn_columns(b: &Burn) -> usize {
+    3 + usize::from(b.mass_flow_per_s.is_some())
+}
+
 /// Layout of one segment's parameters in the global vector.
 struct Layout {
     x0: usize,
     /// Per burn: index of its 3 acceleration columns and of its edge columns (if fitted).
     burns: Vec<(usize, Option<usize>, Option<usize>)>,
+    /// Per burn: index of its mass-flow column (if estimated).
+    flows: Vec<Option<usize>>,
 }
 
 /// Fits the batch. `e` must be inertial and Earth-centred; `segments` must tile a
@@ -519,18 +592,31 @@ pub fn fit(
     settings: &BatchSettings,
 ) -> Result<BatchSolution, InverseError> {
     let object = e.object.as_str();
-    // A burn without a first guess of its acceleration gives its edges no sensitivity:
-    // estimate the accelerations with the edges held first.
-    if settings.fit_edges
-        && segments
-            .iter()
-            .flat_map(|s| &s.burns)
-            .any(|b| b.accel_km_s2 == [0.0; 3])
+    // A burn without a first guess of its acceleration gives its edges and its mass flow no
+    // sensitivity: estimate the accelerations with the edges held and no mass flow first.
+    if segments
+        .iter()
+        .flat_map(|s| &s.burns)
+        .any(|b| b.accel_km_s2 == [0.0; 3] && (settings.fit_edges || b.mass_flow_per_s.is_some()))
     {
+        let constant: Vec<Segment> = segments
+            .iter()
+            .map(|seg| Segment {
+                burns: seg
+                    .burns
+                    .iter()
+                    .map(|b| Burn {
+                        mass_flow_per_s: None,
+                        ..*b
+                    })
+                    .collect(),
+                ..seg.clone()
+            })
+            .collect();
         let held = fit(
             e,
             known,
-            segments,
+            &constant,
             empirical,
             &BatchSettings {
                 fit_edges: false,
@@ -542,7 +628,14 @@ pub fn fit(
             .enumerate()
             .map(|(s, seg)| Segment {
                 x0: held.x0[s],
-                burns: held.burns[s].iter().map(|b| b.burn).collect(),
+                burns: held.burns[s]
+                    .iter()
+                    .zip(&seg.burns)
+                    .map(|(b, original)| Burn {
+                        mass_flow_per_s: original.mass_flow_per_s,
+                        ..b.burn
+                    })
+                    .collect(),
                 ..seg.clone()
             })
             .collect();
@@ -562,6 +655,7 @@ pub fn fit(
         let x0 = n;
         n += 6;
         let mut burns = Vec::new();
+        let mut flows = Vec::new();
         for b in &seg_burns[s] {
             let a = n;
             n += 3;
@@ -574,8 +668,12 @@ pub fn fit(
                 n - 1
             });
             burns.push((a, start, stop));
+            flows.push(b.mass_flow_per_s.map(|_| {
+                n += 1;
+                n - 1
+            }));
         }
-        layouts.push(Layout { x0, burns });
+        layouts.push(Layout { x0, burns, flows });
     }
     let emp_at = n;
     n += emp.iter().map(|(m, _)| m.count()).sum::<usize>();
@@ -775,7 +873,11 @@ pub fn fit(
                 .map(|c| acc.dot(&c.solve(&acc)))
                 .unwrap_or(0.0);
             let samples = (segments[s].end - segments[s].start) as f64;
+            let flow = lay.flows[b].map(|c| cov[(c, c)].max(0.0).sqrt());
             list.push(BurnEstimate {
+                sigma_mass_flow_per_s: flow,
+                sigma_scale: 1.0,
+                adequacy_p_value: None,
                 effect_rms_km: (energy.max(0.0) / (3.0 * samples)).sqrt(),
                 floor_km,
                 edges_converged: small_step,
@@ -816,10 +918,15 @@ pub fn fit(
             let mut cols: Vec<(usize, Vector3<f64>)> = Vec::new();
             if let Some(b) = active {
                 let burn = &seg_burns[s][b];
-                hidden += burn.accel(&r, &v);
+                let g = burn.growth(t);
+                hidden += burn.accel_at(t, &r, &v);
                 if let Some(m) = burn.frame.axes(&r, &v) {
                     for k in 0..3 {
-                        cols.push((lay.burns[b].0 + k, m.column(k).into_owned()));
+                        cols.push((lay.burns[b].0 + k, m.column(k) * g));
+                    }
+                    if let Some(c) = lay.flows[b] {
+                        let a0 = m * Vector3::from(burn.accel_km_s2);
+                        cols.push((c, a0 * ((t - burn.start_s) * g * g)));
                     }
                 }
             }
@@ -880,6 +987,13 @@ fn apply_step(
             let burn = &mut seg_burns[s][b];
             for k in 0..3 {
                 burn.accel_km_s2[k] += dx[a + k];
+            }
+            if let (Some(c), Some(beta)) = (lay.flows[b], burn.mass_flow_per_s.as_mut()) {
+                // The bounded least squares of one parameter: a step past the bound stops on
+                // it (the quadratic's minimum over the interval).
+                let most =
+                    MAX_MASS_FRACTION / (burn.stop_s - burn.start_s).max(settings.min_burn_s);
+                *beta = (*beta + dx[c]).clamp(0.0, most);
             }
             let limit = (0.25 * (burn.stop_s - burn.start_s))
                 .max(settings.min_burn_s)
@@ -948,8 +1062,9 @@ fn assemble(
         let lay = &layouts[s];
         // Global column indices of this segment's Y = [Phi | S] columns, then edges.
         let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();
-        for (a, _, _) in &lay.burns {
+        for ((a, _, _), flow) in lay.burns.iter().zip(&lay.flows) {
             index.extend(*a..*a + 3);
+            index.extend(*flow);
         }
         index.extend(emp_at..n);
         let mut cols: Vec<(usize, Vector3<f64>)> = Vec::new();

@@ -583,12 +583,10 @@ fn series_burn(
     cov[(3, 3)] = s0 * s0;
     cov[(4, 4)] = s1 * s1;
     Some(BurnEstimate {
-        burn: Burn {
-            start_s: t0,
-            stop_s: t1,
-            frame: LocalFrame::Rtn,
-            accel_km_s2: [a.x, a.y, a.z],
-        },
+        burn: Burn::constant(t0, t1, LocalFrame::Rtn, [a.x, a.y, a.z]),
+        sigma_mass_flow_per_s: None,
+        sigma_scale: 1.0,
+        adequacy_p_value: None,
         sigma_accel_km_s2: [0, 1, 2].map(|k| cov[(k, k)].sqrt()),
         sigma_start_s: s0,
         sigma_stop_s: s1,

@@ -78,6 +78,11 @@ pub struct AnalyzeSettings {
     /// smallest residual keeps its frame for the rest of the analysis. Default RTN, VNC,
     /// inertial.
     pub burn_frames: Vec<LocalFrame>,
+    /// Whether each resolved burn's local fit also tries a mass flow (the acceleration of a
+    /// constant thrust growing as the engine's mass falls, `a0 / (1 - beta t)`), kept when
+    /// its one-sided test passes `attribution_level`. Default true; `kappa analyze
+    /// --no-mass-flow` sets it false.
+    pub mass_flow: bool,
     /// Detection and confirmation passes at most. Default 3.
     pub max_passes: usize,
     /// Candidate force models for attribution. Default: every [`Empirical`] model; drag only
@@ -111,6 +116,7 @@ impl Default for AnalyzeSettings {
             segment_s: None,
             burn_frame: LocalFrame::Rtn,
             burn_frames: vec![LocalFrame::Rtn, LocalFrame::Vnc, LocalFrame::Inertial],
+            mass_flow: true,
             max_passes: 3,
             candidates: Empirical::ALL.to_vec(),
             attribution_level: 1e-3,

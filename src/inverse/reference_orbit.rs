@@ -108,6 +108,8 @@ pub fn analyze_arc(
         let held = run.fit_held(&bounds, &kept, &edges)?;
         (attribution, sol) = run.attribute(held, &edges)?;
     }
+    // Each burn's adequacy: its sigmas widened by what its residual shows.
+    run.adequacy(&mut sol);
     // 7. The best estimate per sample.
     observer.stage("final smoothing");
     run.best_estimate(sol, attribution, detections)
@@ -137,9 +139,10 @@ struct ArcRun<'a> {
     len_s: f64,
     margin_s: f64,
     period_s: f64,
-    /// The frames the local edge fits chose, by the burns' (start, stop): the later fits
-    /// hold each burn in its frame.
-    burn_frames: std::cell::RefCell<Vec<((f64, f64), LocalFrame)>>,
+    /// The frames (and mass flows) the local edge fits chose, by the burns' (start, stop):
+    /// the later fits hold each burn in its frame and estimate the mass flow of those whose
+    /// local fit retained one.
+    burn_frames: std::cell::RefCell<Vec<((f64, f64), BurnForm)>>,
     /// The median sample step, s.
     dt_s: f64,
 }
@@ -255,7 +258,7 @@ impl<'a> ArcRun<'a> {
     /// burn in other axes is held to the largest axis' level).
     fn above_model_floor(&self, burn: &batch::Burn) -> bool {
         let k = self.settings.detect.model_floor;
-        let a = Vector3::from(burn.accel_km_s2);
+        let a = Vector3::from(burn.accel_km_s2) * burn.delta_v_factor();
         let duration = burn.stop_s - burn.start_s;
         let m = &self.model_error_rtn;
         let level = match burn.frame {
@@ -266,6 +269,42 @@ impl<'a> ArcRun<'a> {
             _ => m.max(),
         };
         a.norm() * duration >= k * level * duration.max(self.raw.window_s)
+    }
+
+    /// Each burn's adequacy test: the position residual of the samples inside it against
+    /// the arc's a-posteriori variance, chi-square with 3 degrees of freedom per sample. A
+    /// burn whose model leaves more than the rest of the arc (a frame or a mass flow that no
+    /// fit chose, a thrust that varies) fails at the attribution level, and its sigmas are
+    /// widened by sqrt(chi2 / dof) (the Birge ratio); the Wald tests keep the fit's.
+    fn adequacy(&self, sol: &mut BatchSolution) {
+        let first = sol.segments.first().map_or(0, |s| s.0);
+        let var = sol.sigma_post_km.powi(2);
+        if var <= 0.0 {
+            return;
+        }
+        let level = self.settings.attribution_level;
+        for list in sol.burns.iter_mut() {
+            for b in list.iter_mut() {
+                let (mut chi2, mut n) = (0.0, 0usize);
+                for (i, t) in self.t.iter().enumerate() {
+                    if *t < b.burn.start_s || *t > b.burn.stop_s || i < first {
+                        continue;
+                    }
+                    let k = i - first;
+                    if k >= sol.r.len() {
+                        break;
+                    }
+                    chi2 += (self.e.positions[i] - sol.r[k]).norm_squared() / var;
+                    n += 1;
+                }
+                if n < 2 {
+                    continue;
+                }
+                let (p, scale) = adequacy_scale(chi2, 3.0 * n as f64, level);
+                b.adequacy_p_value = Some(p);
+                b.sigma_scale = scale;
+            }
+        }
     }
 
     /// The batch settings with the burn edges held.
@@ -291,7 +330,13 @@ impl<'a> ArcRun<'a> {
             chosen
                 .iter()
                 .find(|((x, y), _)| (x - a).abs() < 1e-6 && (y - b).abs() < 1e-6)
-                .map_or(self.settings.burn_frame, |(_, f)| *f)
+                .map_or(
+                    BurnForm {
+                        frame: self.settings.burn_frame,
+                        mass_flow_per_s: None,
+                    },
+                    |(_, f)| *f,
+                )
         };
         make_segments(self.e, &self.raw.derivatives, bounds, guesses, &frame_of)
     }
@@ -358,9 +403,15 @@ impl<'a> ArcRun<'a> {
             self.raw.window_s,
             self.settings,
         );
-        self.burn_frames
-            .borrow_mut()
-            .extend(edges.iter().map(|x| (x.edges, x.frame)));
+        self.burn_frames.borrow_mut().extend(edges.iter().map(|x| {
+            (
+                x.edges,
+                BurnForm {
+                    frame: x.frame,
+                    mass_flow_per_s: x.mass_flow_per_s,
+                },
+            )
+        }));
         edges
     }
 
@@ -584,7 +635,7 @@ impl<'a> ArcRun<'a> {
             // estimate is the parametric part, with its variance; where no parametric term
             // acts (nothing retained, no burn) that is zero by construction, and the sigma is
             // the remainder's at its chosen window: the size of what could remain unseen.
-            let parametric = burn_variance(&sol, i);
+            let parametric = burn_variance(&sol, i, t[i]);
             let var = if rem.significant || parametric == Vector3::zeros() {
                 rem.cov.diagonal()
             } else {
@@ -687,6 +738,14 @@ fn segment_bounds(t: &[f64], len_s: f64, busy: &[(f64, f64)]) -> Vec<(usize, usi
     out
 }
 
+/// How a burn is held in the fits: its frame, and its mass flow (a first guess, 1/s) when
+/// it is estimated.
+#[derive(Debug, Clone, Copy)]
+struct BurnForm {
+    frame: LocalFrame,
+    mass_flow_per_s: Option<f64>,
+}
+
 /// A burn's edges as refined on its local window, with their covariance (s^2).
 struct Edges {
     edges: (f64, f64),
@@ -702,6 +761,9 @@ struct Edges {
     frame: LocalFrame,
     /// The acceleration the local fit estimated, in `frame`, km/s^2.
     accel: [f64; 3],
+    /// The mass flow over the ignition mass, 1/s, when the local fits retained one (see
+    /// `mass_flow_tested`).
+    mass_flow_per_s: Option<f64>,
 }
 
 /// Merges neighbouring burns that are one burn cut in pieces: the same frame, a gap below
@@ -727,7 +789,9 @@ fn merge_pieces(edges: &[Edges], gap_s: f64) -> Option<Vec<(f64, f64)>> {
                 let s = (ca[(i, i)] + cb[(i, i)]).max(0.0).sqrt();
                 (a.accel[i] - b.accel[i]).abs() <= 5.0 * s
             });
-            if !(close && agree && a.frame == b.frame) {
+            let same_form =
+                a.frame == b.frame && a.mass_flow_per_s.is_none() && b.mass_flow_per_s.is_none();
+            if !(close && agree && same_form) {
                 break;
             }
             stop = b.edges.1;
@@ -738,6 +802,19 @@ fn merge_pieces(edges: &[Edges], gap_s: f64) -> Option<Vec<(f64, f64)>> {
         k = last + 1;
     }
     merged.then_some(out)
+}
+
+/// The adequacy test of a fit's part: the p-value of `chi2` with `dof` degrees of freedom
+/// (upper tail), and the factor its sigmas are widened by: sqrt(chi2 / dof) (the Birge
+/// ratio) when the test fails at `level`, else 1.
+fn adequacy_scale(chi2: f64, dof: f64, level: f64) -> (f64, f64) {
+    let p = ChiSquared::new(dof).map_or(1.0, |d| d.sf(chi2));
+    let scale = if p < level && chi2 > dof {
+        (chi2 / dof).sqrt()
+    } else {
+        1.0
+    };
+    (p, scale)
 }
 
 /// The lower quartile of the chi-square distribution with one degree of freedom.
@@ -784,12 +861,7 @@ fn refine_edges(
             ),
             burns: group
                 .iter()
-                .map(|(a, b)| Burn {
-                    start_s: *a,
-                    stop_s: *b,
-                    frame: settings.burn_frame,
-                    accel_km_s2: [0.0; 3],
-                })
+                .map(|(a, b)| Burn::constant(*a, *b, settings.burn_frame, [0.0; 3]))
                 .collect(),
         };
         // The edges of a burn that ends in a sampling gap trade against its acceleration
@@ -887,7 +959,11 @@ fn refine_edges(
             .into_iter()
             .map(|f| f.0)
             .filter(|f| f.converged || !any_converged)
-            .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2));
+            .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2))
+            .map(|sol| {
+                let resolved = |b: &Burn| settings.mass_flow && !unresolved(b.start_s, b.stop_s);
+                mass_flow_tested(sol, resolved, settings.attribution_level, &fit)
+            });
         match best {
             Some(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
                 edges: (b.burn.start_s, b.burn.stop_s),
@@ -895,6 +971,7 @@ fn refine_edges(
                 converged: sol.converged,
                 frame: b.burn.frame,
                 accel: b.burn.accel_km_s2,
+                mass_flow_per_s: b.burn.mass_flow_per_s,
             })),
             None => out.extend(group.iter().map(|g| Edges {
                 edges: *g,
@@ -902,11 +979,61 @@ fn refine_edges(
                 converged: false,
                 frame: settings.burn_frame,
                 accel: [0.0; 3],
+                mass_flow_per_s: None,
             })),
         }
         k = last + 1;
     }
     out
+}
+
+/// The mass flow as a model choice, tested like attribution: the local solution `sol` fitted
+/// again with a mass-flow parameter on each resolved burn (`resolved`); a burn keeps it when
+/// its estimate is positive and its one-sided test beta / sigma passes `level` (the
+/// attribution level). When only some pass, the fit is made once more with theirs alone.
+/// Returns `sol` unchanged when none passes or a fit fails.
+fn mass_flow_tested(
+    sol: BatchSolution,
+    resolved: impl Fn(&Burn) -> bool,
+    level: f64,
+    fit: &dyn Fn(&Segment) -> Option<BatchSolution>,
+) -> BatchSolution {
+    let z = Normal::standard().inverse_cdf(1.0 - level);
+    let segment_of = |sol: &BatchSolution, flow: &dyn Fn(usize, &Burn) -> bool| Segment {
+        start: sol.segments[0].0,
+        end: sol.segments[0].1,
+        x0: sol.x0[0],
+        burns: sol.burns[0]
+            .iter()
+            .enumerate()
+            .map(|(k, b)| Burn {
+                mass_flow_per_s: flow(k, &b.burn).then(|| b.burn.mass_flow_per_s.unwrap_or(0.0)),
+                ..b.burn
+            })
+            .collect(),
+    };
+    if !sol.burns[0].iter().any(|b| resolved(&b.burn)) {
+        return sol;
+    }
+    let Some(trial) = fit(&segment_of(&sol, &|_, b| resolved(b))) else {
+        return sol;
+    };
+    let passes = |b: &batch::BurnEstimate| match (b.burn.mass_flow_per_s, b.sigma_mass_flow_per_s) {
+        (Some(beta), Some(sigma)) => beta > 0.0 && sigma > 0.0 && beta / sigma > z,
+        _ => false,
+    };
+    let kept: Vec<bool> = trial.burns[0].iter().map(passes).collect();
+    if !kept.iter().any(|k| *k) {
+        return sol;
+    }
+    let tried: Vec<bool> = trial.burns[0]
+        .iter()
+        .map(|b| b.burn.mass_flow_per_s.is_some())
+        .collect();
+    if kept == tried {
+        return trial;
+    }
+    fit(&segment_of(&trial, &|k, _| kept[k])).unwrap_or(sol)
 }
 
 /// Puts the local fits' edge covariances into the burns of a held-edge solution.
@@ -936,7 +1063,7 @@ fn make_segments(
     d: &[Derivatives],
     bounds: &[(usize, usize)],
     guesses: &[(f64, f64)],
-    frame_of: &dyn Fn(f64, f64) -> LocalFrame,
+    frame_of: &dyn Fn(f64, f64) -> BurnForm,
 ) -> Vec<Segment> {
     bounds
         .iter()
@@ -951,11 +1078,12 @@ fn make_segments(
                 burns: guesses
                     .iter()
                     .filter(|(s, p)| *p > t0 && *s < t1)
-                    .map(|(s, p)| Burn {
-                        start_s: s.max(t0),
-                        stop_s: p.min(t1),
-                        frame: frame_of(*s, *p),
-                        accel_km_s2: [0.0; 3],
+                    .map(|(s, p)| {
+                        let form = frame_of(*s, *p);
+                        Burn {
+                            mass_flow_per_s: form.mass_flow_per_s,
+                            ..Burn::constant(s.max(t0), p.min(t1), form.frame, [0.0; 3])
+                        }
                     })
                     .collect(),
             }
@@ -1023,7 +1151,7 @@ fn delta_v_wald(b: &batch::BurnEstimate, tests: f64, inflation: f64) -> f64 {
     let Some(c) = &b.joint_covariance else {
         return 0.0;
     };
-    let a = Vector3::from(b.burn.accel_km_s2);
+    let a = Vector3::from(b.burn.accel_km_s2) * b.burn.delta_v_factor();
     let duration = b.burn.stop_s - b.burn.start_s;
     let mut j = nalgebra::SMatrix::<f64, 3, 5>::zeros();
     for k in 0..3 {
@@ -1047,26 +1175,48 @@ pub(crate) fn manoeuvre(
     inflation: f64,
 ) -> Manoeuvre {
     let burn = &b.burn;
-    let a = Vector3::from(burn.accel_km_s2);
+    // With mass flow the acceleration grows from its ignition value: the reported one is the
+    // mean over the burn (delta-V over duration), factor f times the ignition value.
+    let f = burn.delta_v_factor();
+    let a0 = Vector3::from(burn.accel_km_s2);
+    let a = a0 * f;
     let mag = a.norm();
     let dir = if mag > 0.0 { a / mag } else { a };
-    let c = b.joint_covariance.as_ref().unwrap_or(&b.covariance);
-    let ca = c.fixed_view::<3, 3>(0, 0).into_owned();
+    // Every sigma widened by the burn's adequacy scale (the Wald test keeps the fit's).
+    let c = b.joint_covariance.as_ref().unwrap_or(&b.covariance) * b.sigma_scale.powi(2);
+    let ca = c.fixed_view::<3, 3>(0, 0).into_owned() * (f * f);
     let var_mag = (dir.transpose() * ca * dir)[(0, 0)].max(0.0);
     // Direction: the covariance of a projected on the plane normal to it, over |a|^2.
     let p = Matrix3::identity() - dir * dir.transpose();
     let var_dir = (p * ca * p).trace() / (mag * mag).max(1e-300);
     let duration = burn.stop_s - burn.start_s;
     let var_dur = (c[(3, 3)] + c[(4, 4)] - 2.0 * c[(3, 4)]).max(0.0);
-    // dv = |a| T: gradient (dir T, -|a|, +|a|) over (a, start, stop).
+    // dv = |a0| f T: gradient (dir f T, -|a|, +|a|) over (a0, start, stop), and the mass
+    // flow's own part d(dv)/d(beta) sigma_beta, taken as independent of the rest.
     let g = nalgebra::Vector5::new(
-        dir.x * duration,
-        dir.y * duration,
-        dir.z * duration,
+        dir.x * duration * f,
+        dir.y * duration * f,
+        dir.z * duration * f,
         -mag,
         mag,
     );
-    let var_dv = (g.transpose() * c * g)[(0, 0)].max(0.0);
+    let sigma_beta = b.sigma_mass_flow_per_s.map(|x| x * b.sigma_scale);
+    let var_flow = match (burn.mass_flow_per_s, sigma_beta) {
+        (Some(beta), Some(sb)) => {
+            let h = (1e-3 * sb).max(1e-12 / duration.max(1.0));
+            let dv = |x: f64| {
+                Burn {
+                    mass_flow_per_s: Some(x.max(0.0)),
+                    ..*burn
+                }
+                .delta_v_km_s()
+            };
+            let d = (dv(beta + h) - dv((beta - h).max(0.0))) / (beta + h - (beta - h).max(0.0));
+            (d * sb).powi(2)
+        }
+        _ => 0.0,
+    };
+    let var_dv = (g.transpose() * c * g)[(0, 0)].max(0.0) + var_flow;
     let (w, p_value) = wald(b, tests, inflation);
     let sig = if p_value > 0.0 {
         Normal::standard().inverse_cdf(1.0 - 0.5 * p_value)
@@ -1082,13 +1232,13 @@ pub(crate) fn manoeuvre(
         duration_s: duration,
         mean_accel_km_s2: mag,
         direction_rtn: [dir.x, dir.y, dir.z],
-        accel_rtn_km_s2: burn.accel_km_s2,
-        sigma_accel_rtn_km_s2: b.sigma_accel_km_s2,
+        accel_rtn_km_s2: [a.x, a.y, a.z],
+        sigma_accel_rtn_km_s2: b.sigma_accel_km_s2.map(|x| x * f * b.sigma_scale),
         frame: burn.frame,
-        accel_frame_km_s2: burn.accel_km_s2,
+        accel_frame_km_s2: [a.x, a.y, a.z],
         delta_v_km_s: mag * duration,
-        sigma_start_s: b.sigma_start_s,
-        sigma_stop_s: b.sigma_stop_s,
+        sigma_start_s: b.sigma_start_s * b.sigma_scale,
+        sigma_stop_s: b.sigma_stop_s * b.sigma_scale,
         sigma_duration_s: var_dur.sqrt(),
         sigma_mean_accel_km_s2: var_mag.sqrt(),
         sigma_direction_deg: var_dir.sqrt().to_degrees(),
@@ -1099,6 +1249,14 @@ pub(crate) fn manoeuvre(
         start_estimated: b.start_fitted,
         stop_estimated: b.stop_fitted,
         edges_converged: b.edges_converged,
+        mass_flow_per_s: burn.mass_flow_per_s,
+        sigma_mass_flow_per_s: sigma_beta,
+        isp_s: burn
+            .mass_flow_per_s
+            .filter(|beta| *beta > 0.0)
+            .map(|beta| a0.norm() * 1e3 / (beta * crate::dynamics::G0)),
+        sigma_scale: b.sigma_scale,
+        adequacy_p_value: b.adequacy_p_value,
     }
 }
 
@@ -1119,14 +1277,8 @@ fn edge_variance(sol: &BatchSolution, i: usize, t: f64) -> Vector3<f64> {
                     continue;
                 }
                 let p = normal.cdf(-(t - edge).abs() / sigma);
-                let a = b
-                    .burn
-                    .frame
-                    .axes(&sol.r[i], &sol.v[i])
-                    .map(|m| m * Vector3::from(b.burn.accel_km_s2));
-                if let Some(a) = a {
-                    var += a.component_mul(&a) * p;
-                }
+                let a = b.burn.accel_at(edge, &sol.r[i], &sol.v[i]);
+                var += a.component_mul(&a) * p;
             }
         }
     }
@@ -1137,21 +1289,68 @@ fn edge_variance(sol: &BatchSolution, i: usize, t: f64) -> Vector3<f64> {
 /// solution's, except that inside a burn whose edges a local joint fit estimated, the burn's
 /// acceleration block is that fit's (acceleration and duration trade against each other
 /// there; the held-edge covariance knows nothing of it).
-fn burn_variance(sol: &BatchSolution, i: usize) -> Vector3<f64> {
+fn burn_variance(sol: &BatchSolution, i: usize, t: f64) -> Vector3<f64> {
     let held = sol.sigma_hidden[i].component_mul(&sol.sigma_hidden[i]);
     let Some((s, b)) = sol.active_burn[i] else {
         return held;
     };
     let burn = &sol.burns[s][b];
-    let (Some(joint), Some(m)) = (
-        burn.joint_covariance.as_ref(),
-        burn.burn.frame.axes(&sol.r[i], &sol.v[i]),
-    ) else {
+    let scale2 = burn.sigma_scale.powi(2);
+    let Some(m) = burn.burn.frame.axes(&sol.r[i], &sol.v[i]) else {
         return held;
     };
+    // The acceleration block at this sample: the components' times the mass-flow growth.
+    let g2 = burn.burn.growth(t).powi(2);
     let inertial = |c: &nalgebra::Matrix5<f64>| {
         let block = c.fixed_view::<3, 3>(0, 0).into_owned();
-        (m * block * m.transpose()).diagonal()
+        (m * block * m.transpose()).diagonal() * g2
     };
-    (held - inertial(&burn.covariance) + inertial(joint)).map(|x| x.max(0.0))
+    let own = inertial(&burn.covariance);
+    let block = burn.joint_covariance.as_ref().map_or(own, inertial);
+    // The held block replaced by the joint fit's, widened by the burn's adequacy scale.
+    (held - own + block * scale2).map(|x| x.max(0.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_burn_that_fits_like_the_arc_keeps_its_sigmas_and_one_that_does_not_is_widened() {
+        // 300 samples (900 degrees of freedom): chi2 at its mean passes, p ~ 0.5.
+        let (p, scale) = adequacy_scale(900.0, 900.0, 1e-3);
+        assert!((p - 0.5).abs() < 0.02 && scale == 1.0, "{p} {scale}");
+        // Twice the variance: p ~ 1e-80, every sigma widened by sqrt(2).
+        let (p, scale) = adequacy_scale(1800.0, 900.0, 1e-3);
+        assert!(
+            p < 1e-30 && (scale - 2f64.sqrt()).abs() < 1e-12,
+            "{p} {scale}"
+        );
+        // 10 % above the mean at 900 dof is 2.1 sigma (p ~ 0.02): passes at 1e-3.
+        let (p, scale) = adequacy_scale(990.0, 900.0, 1e-3);
+        assert!(p > 1e-3 && p < 0.05 && scale == 1.0, "{p} {scale}");
+    }
+
+    #[test]
+    fn the_rocket_equation_gives_the_delta_v_of_a_mass_flowing_burn() {
+        // 0.5 N on 250 kg at Isp 220 s for 7200 s: beta = mdot / m0.
+        let beta = 0.5 / (220.0 * crate::dynamics::G0) / 250.0;
+        let b = Burn {
+            mass_flow_per_s: Some(beta),
+            ..Burn::constant(0.0, 7200.0, LocalFrame::Rtn, [0.0, 2e-6, 0.0])
+        };
+        // dv = ve ln(m0 / m1), ve = Isp g0 (km/s).
+        let ve = 220.0 * crate::dynamics::G0 * 1e-3;
+        let dv = ve * (1.0 / (1.0 - beta * 7200.0)).ln();
+        assert!(
+            (b.delta_v_km_s() - dv).abs() < 1e-15 * dv.max(1.0),
+            "{} {dv}",
+            b.delta_v_km_s()
+        );
+        // The acceleration at cut-off is a0 m0 / m1.
+        assert!((b.growth(7200.0) - 1.0 / (1.0 - beta * 7200.0)).abs() < 1e-15);
+        // Without mass flow: |a| T.
+        let c = Burn::constant(0.0, 7200.0, LocalFrame::Rtn, [0.0, 2e-6, 0.0]);
+        assert_eq!(c.delta_v_km_s(), 2e-6 * 7200.0);
+    }
 }

@@ -60,6 +60,20 @@ pub struct Manoeuvre {
     /// (a burn ending in a sampling gap trades its edge against its acceleration) and its
     /// last iterate stands, or when it failed and the detector's guesses stand.
     pub edges_converged: bool,
+    /// The mass flow over the ignition mass, 1/s, and its 1-sigma, when the fits retained
+    /// one (the one-sided test beta / sigma at the attribution level): the acceleration grows
+    /// as a0 / (1 - beta (t - start)), and the accelerations above are its mean over the
+    /// burn. None: a constant acceleration fitted better.
+    pub mass_flow_per_s: Option<f64>,
+    pub sigma_mass_flow_per_s: Option<f64>,
+    /// The specific impulse the mass flow implies, s: |a0| / (beta g0), with a0 the
+    /// acceleration at ignition and g0 = 9.80665 m/s^2.
+    pub isp_s: Option<f64>,
+    /// The factor by which the burn's adequacy test widened every sigma above (>= 1; see
+    /// `adequacy_p_value`), and that test's p-value: the position residual inside the burn
+    /// against the arc's, chi-square with 3 per sample degrees of freedom. None: not tested.
+    pub sigma_scale: f64,
+    pub adequacy_p_value: Option<f64>,
 }
 
 /// What is special about one sample of the hidden acceleration; written in `accel.csv`'s

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
 use kappa::commands::analyze::{self, Settings};
+use kappa::dynamics::local::LocalFrame;
 use kappa::ephemeris::GapFactor;
 use kappa::inverse::Empirical;
 use kappa::inverse::{AnalyzeSettings, Mode, Observer};
@@ -22,6 +23,32 @@ pub enum ModeArg {
     ReferenceOrbit,
     /// The generic smoothing fit alone, burns from the series, O(N).
     Generic,
+}
+
+/// A list of burn frames.
+#[derive(Debug, Clone)]
+pub struct BurnFrames(Vec<LocalFrame>);
+
+/// `--burn-frames`: rtn, vnc, inertial, comma-separated, each once.
+fn burn_frames(text: &str) -> Result<BurnFrames, String> {
+    let mut out = Vec::new();
+    for word in text.split(',').map(str::trim) {
+        let f = match word.to_ascii_lowercase().as_str() {
+            "rtn" => LocalFrame::Rtn,
+            "vnc" => LocalFrame::Vnc,
+            "inertial" => LocalFrame::Inertial,
+            _ => {
+                return Err(format!(
+                    "`{word}`: expected rtn, vnc or inertial (comma-separated, each once)"
+                ));
+            }
+        };
+        if out.contains(&f) {
+            return Err(format!("`{word}` is listed twice"));
+        }
+        out.push(f);
+    }
+    Ok(BurnFrames(out))
 }
 
 /// A list of candidate forces.
@@ -76,6 +103,16 @@ pub struct AnalyzeArgs {
     /// window). Zero against a complete model; 0 turns it off.
     #[arg(long, value_name = "K", default_value_t = 8.0, value_parser = non_negative)]
     model_floor: f64,
+    /// Fit every burn with a constant acceleration: no mass-flow term (by default each
+    /// resolved burn's local fit also tries one, a0 / (1 - beta t), kept when its test passes
+    /// the attribution level; report.json then gives its mass_flow_per_s and isp_s).
+    #[arg(long)]
+    no_mass_flow: bool,
+    /// The frames a burn's acceleration may be fixed in, tried by each burn's local fit (the
+    /// smallest residual keeps its frame); the first is the frame of detection and
+    /// confirmation. rtn, vnc (along the velocity), inertial.
+    #[arg(long, value_name = "LIST", default_value = "rtn,vnc,inertial", value_parser = burn_frames)]
+    burn_frames: BurnFrames,
     /// Candidate forces for attribution (constant-rtn, once-per-rev-rtn, srp, drag), or `none`.
     #[arg(
         long,
@@ -130,6 +167,9 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
     analysis.candidates = a.candidates.0.clone();
     analysis.segment_s = a.segment_s;
     analysis.tabulate_field = !a.exact_field;
+    analysis.mass_flow = !a.no_mass_flow;
+    analysis.burn_frame = a.burn_frames.0[0];
+    analysis.burn_frames = a.burn_frames.0.clone();
     let settings = Settings {
         input: a.file.clone(),
         out: a.out.clone(),
