@@ -188,6 +188,79 @@ fn the_issue_targets_hold_on_the_shipped_fixtures() {
         0.1 * signal
     );
     calibrated("leo-smooth", &v, "whole");
+    // And within 3x the noise bound of the window its periods allow: per axis, the window
+    // T minimising bias^2 + variance of a local quadratic fit of the positions (1 m, 10 s;
+    // variance 720 sigma^2 dt / T^5, THEORY section 8), the oracle that knows the signal.
+    let bound = smooth_oracle_bound();
+    assert!(
+        rms(&v, "whole") <= 3.0 * bound,
+        "leo-smooth {} against 3 x {bound}",
+        rms(&v, "whole")
+    );
+}
+
+/// The 3-D noise bound of `leo-smooth` (see its test): per axis, over windows T from 5 to
+/// 360 min, the smallest mean squared error of the acceleration of a least-squares quadratic
+/// fit to T's positions at its centre, its bias averaged over centres every 5 min, summed
+/// over the axes (measured 1.53e-9 km/s^2: along-track T = 25 min, cross-track 42 min).
+fn smooth_oracle_bound() -> f64 {
+    use nalgebra::{Matrix3, Vector3};
+    let (sigma, dt, span) = (1e-3, 10.0, 43200.0);
+    // (amplitude km/s^2, period s, phase deg) per RTN axis, as the scenario has them.
+    let axes: [&[(f64, f64, f64)]; 2] = [
+        &[(5e-8, 10800.0, 20.0), (2e-8, 4680.0, 0.0)],
+        &[(3e-8, 18000.0, 60.0)],
+    ];
+    let mut total = 0.0;
+    for terms in axes {
+        let accel = |t: f64| -> f64 {
+            terms
+                .iter()
+                .map(|(a, p, ph)| a * (std::f64::consts::TAU * t / p + ph.to_radians()).sin())
+                .sum()
+        };
+        // The position whose second derivative is `accel`.
+        let position = |t: f64| -> f64 {
+            terms
+                .iter()
+                .map(|(a, p, ph)| {
+                    let w = std::f64::consts::TAU / p;
+                    -a / (w * w) * (w * t + ph.to_radians()).sin()
+                })
+                .sum()
+        };
+        let mut best = f64::INFINITY;
+        for k in 5..=360 {
+            let h = 30.0 * k as f64;
+            let n = (h / dt).round() as i64;
+            let tau: Vec<f64> = (-n..=n).map(|i| i as f64 * dt).collect();
+            let mut xtx = Matrix3::zeros();
+            for t in &tau {
+                let x = Vector3::new(1.0, *t, t * t);
+                xtx += x * x.transpose();
+            }
+            let inv = xtx.try_inverse().expect("quadratic fit");
+            // The acceleration 2 c2 as weights on the positions.
+            let w: Vec<f64> = tau
+                .iter()
+                .map(|t| 2.0 * (inv.row(2) * Vector3::new(1.0, *t, t * t))[(0, 0)])
+                .collect();
+            let var = sigma * sigma * w.iter().map(|x| x * x).sum::<f64>();
+            let (mut bias2, mut count) = (0.0, 0.0);
+            let mut c = h;
+            while c <= span - h {
+                let est: f64 = tau.iter().zip(&w).map(|(t, wi)| wi * position(c + t)).sum();
+                bias2 += (est - accel(c)).powi(2);
+                count += 1.0;
+                c += 300.0;
+            }
+            if count > 0.0 {
+                best = best.min(bias2 / count + var);
+            }
+        }
+        total += best;
+    }
+    total.sqrt()
 }
 
 /// The report of the last analysis of a fixture in `dir`.

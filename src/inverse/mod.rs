@@ -80,7 +80,8 @@ pub struct AnalyzeSettings {
     pub burn_frames: Vec<LocalFrame>,
     /// Whether each resolved burn's local fit also tries a mass flow (the acceleration of a
     /// constant thrust growing as the engine's mass falls, `a0 / (1 - beta t)`), kept when
-    /// its one-sided test passes `attribution_level`. Default true; `kappa analyze
+    /// beta is positive and beta / sigma exceeds sqrt(2) (Akaike's criterion). Default true;
+    /// `kappa analyze
     /// --no-mass-flow` sets it false.
     pub mass_flow: bool,
     /// Detection and confirmation passes at most. Default 3.

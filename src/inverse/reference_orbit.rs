@@ -962,7 +962,7 @@ fn refine_edges(
             .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2))
             .map(|sol| {
                 let resolved = |b: &Burn| settings.mass_flow && !unresolved(b.start_s, b.stop_s);
-                mass_flow_tested(sol, resolved, settings.attribution_level, &fit)
+                mass_flow_tested(sol, resolved, &fit)
             });
         match best {
             Some(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
@@ -987,18 +987,26 @@ fn refine_edges(
     out
 }
 
-/// The mass flow as a model choice, tested like attribution: the local solution `sol` fitted
-/// again with a mass-flow parameter on each resolved burn (`resolved`); a burn keeps it when
-/// its estimate is positive and its one-sided test beta / sigma passes `level` (the
-/// attribution level). When only some pass, the fit is made once more with theirs alone.
-/// Returns `sol` unchanged when none passes or a fit fails.
+/// The mass flow's model choice: kept when beta / sigma exceeds this, sqrt(2), where it
+/// lowers Akaike's criterion (chi2 falls by more than 2 for one parameter). The mass flow
+/// describes a burn, it claims nothing new: the criterion is the one of estimation accuracy,
+/// not a detection test. (At the attribution level, 3.09 one-sided, the 3-h 0.1 N arc at
+/// Isp 1500 s, z ~ 2.7, kept its constant fit, whose bias left the in-burn rms(error/sigma)
+/// at 1.38 pooled over 8 seeds, 0.87 with this rule, 0.82 for the same arc without mass
+/// flow; `fixtures/burn-calibration.sh`.)
+const MASS_FLOW_Z: f64 = std::f64::consts::SQRT_2;
+
+/// The mass flow as a model choice: the local solution `sol` fitted again with a mass-flow
+/// parameter on each resolved burn (`resolved`); a burn keeps it when its estimate is
+/// positive (a thrusting engine only loses mass) and beta / sigma exceeds [`MASS_FLOW_Z`].
+/// When only some pass, the fit is made once more with theirs alone. Returns `sol`
+/// unchanged when none passes or a fit fails.
 fn mass_flow_tested(
     sol: BatchSolution,
     resolved: impl Fn(&Burn) -> bool,
-    level: f64,
     fit: &dyn Fn(&Segment) -> Option<BatchSolution>,
 ) -> BatchSolution {
-    let z = Normal::standard().inverse_cdf(1.0 - level);
+    let z = MASS_FLOW_Z;
     let segment_of = |sol: &BatchSolution, flow: &dyn Fn(usize, &Burn) -> bool| Segment {
         start: sol.segments[0].0,
         end: sol.segments[0].1,

@@ -61,7 +61,7 @@ pub struct Manoeuvre {
     /// last iterate stands, or when it failed and the detector's guesses stand.
     pub edges_converged: bool,
     /// The mass flow over the ignition mass, 1/s, and its 1-sigma, when the fits retained
-    /// one (the one-sided test beta / sigma at the attribution level): the acceleration grows
+    /// one (beta > 0 and beta / sigma > sqrt(2), Akaike's criterion): the acceleration grows
     /// as a0 / (1 - beta (t - start)), and the accelerations above are its mean over the
     /// burn. None: a constant acceleration fitted better.
     pub mass_flow_per_s: Option<f64>,

@@ -104,8 +104,9 @@ pub struct AnalyzeArgs {
     #[arg(long, value_name = "K", default_value_t = 8.0, value_parser = non_negative)]
     model_floor: f64,
     /// Fit every burn with a constant acceleration: no mass-flow term (by default each
-    /// resolved burn's local fit also tries one, a0 / (1 - beta t), kept when its test passes
-    /// the attribution level; report.json then gives its mass_flow_per_s and isp_s).
+    /// resolved burn's local fit also tries one, a0 / (1 - beta t), kept when beta > 0 and
+    /// beta / sigma > sqrt(2), Akaike's criterion; report.json then gives its
+    /// mass_flow_per_s and isp_s).
     #[arg(long)]
     no_mass_flow: bool,
     /// The frames a burn's acceleration may be fixed in, tried by each burn's local fit (the
