@@ -178,6 +178,28 @@ fn main() {
     real_data(root);
 }
 
+/// The retained attribution models of an analysis, comma-separated (`-` when none).
+fn retained(a: &ArcAnalysis) -> String {
+    let names: Vec<String> = a
+        .attribution
+        .iter()
+        .filter(|x| x.retained)
+        .map(|x| {
+            let values: Vec<String> = x
+                .parameters
+                .iter()
+                .map(|p| format!("{} {:.3e}", p.name, p.value))
+                .collect();
+            format!("{} ({})", x.model, values.join(", "))
+        })
+        .collect();
+    if names.is_empty() {
+        "-".into()
+    } else {
+        names.join("; ")
+    }
+}
+
 /// The real files of ../shared/data/real: the ISS reboost and the GNSS lunisolar check.
 fn real_data(root: &Path) {
     let dir = root.join("../shared/data/real");
@@ -190,21 +212,29 @@ fn real_data(root: &Path) {
         "ISS OEM (JSC predicted trajectory, 15 days, 5524 states): the file lists a reboost at 2022-02-26T01:37:00 UTC of 0.4 m/s, and its 2-s sampling spans 236.9 s.\n"
     );
     println!(
-        "| mode | model | manoeuvres | start epoch | duration (s) | delta-V (m/s) | direction RTN |"
+        "| mode | model | attribution | manoeuvres | start epoch | duration (s) | delta-V (m/s) | direction RTN | retained |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let mut windows = Vec::new();
-    for (mode, model, generic) in [
-        ("reference-orbit", "zonal:6", false),
-        ("reference-orbit", "field:8", false),
-        ("generic", "field:8", true),
+    // The defaults (`kappa analyze FILE --out DIR`: auto's LEO model, attribution), then
+    // the degree-8 field of earlier versions, in both modes.
+    for (mode, model, generic, attribution) in [
+        (
+            "reference-orbit",
+            kappa::dynamics::auto::LEO_MODEL,
+            false,
+            true,
+        ),
+        ("reference-orbit", "field:8", false, false),
+        ("generic", "field:8", true, false),
     ] {
         let known = Dynamics::new(parse_gravity_models(model).unwrap());
-        let a = analysis(&e, &known, generic, false);
+        let a = analysis(&e, &known, generic, attribution);
         windows.push((mode, a.window_s));
         for m in &a.manoeuvres {
             println!(
-                "| {mode} | {model} | {} | {} | {:.1} ± {:.1} | {:.4} ± {:.4} | ({:+.3}, {:+.3}, {:+.3}) |",
+                "| {mode} | {model} | {} | {} | {} | {:.1} ± {:.1} | {:.4} ± {:.4} | ({:+.3}, {:+.3}, {:+.3}) | {} |",
+                if attribution { "yes" } else { "no" },
                 a.manoeuvres.len(),
                 m.start_epoch,
                 m.duration_s,
@@ -213,7 +243,8 @@ fn real_data(root: &Path) {
                 m.sigma_delta_v_km_s * 1e3,
                 m.direction_rtn[0],
                 m.direction_rtn[1],
-                m.direction_rtn[2]
+                m.direction_rtn[2],
+                retained(&a)
             );
         }
     }
@@ -226,13 +257,20 @@ fn real_data(root: &Path) {
             .join(", ")
     );
     println!(
-        "\nGPS satellites: per satellite, RMS(|hidden| - |a_sun + a_moon|) / RMS(|a_sun + a_moon|) of the raw estimate (reference-orbit smoothing against two-body plus the degree-8 field, in the GCRF built with finals2000A).\n"
+        "\nGPS satellites: per satellite, RMS(|hidden| - |a_sun + a_moon|) / RMS(|a_sun + a_moon|) of the raw estimate (reference-orbit smoothing against two-body plus auto's MEO field, degree 12, in the GCRF built with finals2000A), as it is and with a cannonball SRP (conical shadow) removed whose Cr A/m is fitted to what the Sun and Moon leave (linear least squares, held non-negative, as attribution estimates it).\n"
     );
-    println!("| file | satellites | mean | worst | worst without EOP |");
-    println!("|---|---|---|---|---|");
+    println!(
+        "| file | satellites | mean | worst | SRP removed: mean | worst | Cr A/m (m^2/kg) | worst without EOP |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
     let eop = kappa::frames::EopTable::read(&dir.join("eop/finals2000A.all")).unwrap();
-    let known = Dynamics::new(parse_gravity_models("field:8").unwrap());
+    let known = Dynamics::new(parse_gravity_models("field:12").unwrap());
     let (sun, moon) = (ThirdBody::sun(), ThirdBody::moon());
+    let unit = kappa::dynamics::nongrav::Srp {
+        cr: 1.0,
+        area_to_mass_m2_kg: 1.0,
+        shadow: kappa::dynamics::nongrav::Shadow::Conical,
+    };
     for file in [
         "COD0MGXFIN_20181260000_01D_05M_ORB.SP3",
         "ESA0OPSRAP_20232390000_01D_15M_ORB.SP3",
@@ -240,8 +278,10 @@ fn real_data(root: &Path) {
         "GRG0MGXFIN_20201770000_01D_15M_ORB.SP3",
     ] {
         let loaded = read(&dir.join(file), &ReadOptions::default()).unwrap();
-        let mut stats = [Vec::new(), Vec::new()];
-        for (k, use_eop) in [true, false].into_iter().enumerate() {
+        // [raw, SRP removed, raw without EOP], and the fitted Cr A/m.
+        let mut stats = [Vec::new(), Vec::new(), Vec::new()];
+        let mut cram = Vec::new();
+        for use_eop in [true, false] {
             for e in loaded
                 .ephemerides
                 .iter()
@@ -250,27 +290,54 @@ fn real_data(root: &Path) {
                 let (i, _) = e.to_inertial(use_eop.then_some(&eop)).unwrap();
                 let raw =
                     kappa::inverse::raw_estimate(&i, &known, &AnalyzeSettings::default()).unwrap();
-                let (mut se, mut st) = (0.0, 0.0);
-                for (j, (d, h)) in raw.derivatives.iter().zip(&raw.hidden).enumerate() {
-                    let ctx = kappa::inverse::fitted_context(&i, j, d);
-                    let tb = sun.acceleration(&ctx) + moon.acceleration(&ctx);
-                    se += (h.norm() - tb.norm()).powi(2);
-                    st += tb.norm_squared();
+                let rows: Vec<_> = raw
+                    .derivatives
+                    .iter()
+                    .zip(&raw.hidden)
+                    .enumerate()
+                    .map(|(j, (d, h))| {
+                        let ctx = kappa::inverse::fitted_context(&i, j, d);
+                        let tb = sun.acceleration(&ctx) + moon.acceleration(&ctx);
+                        (*h, tb, unit.acceleration(&ctx))
+                    })
+                    .collect();
+                let (num, den) = rows.iter().fold((0.0, 0.0), |(n, d), (h, t, u)| {
+                    (n + (h - t).dot(u), d + u.norm_squared())
+                });
+                let c = if den > 0.0 { (num / den).max(0.0) } else { 0.0 };
+                let rel = |c: f64| {
+                    let (mut se, mut st) = (0.0, 0.0);
+                    for (h, tb, u) in &rows {
+                        se += ((h - u * c).norm() - tb.norm()).powi(2);
+                        st += tb.norm_squared();
+                    }
+                    (se / st).sqrt()
+                };
+                if use_eop {
+                    stats[0].push(rel(0.0));
+                    stats[1].push(rel(c));
+                    cram.push(c);
+                } else {
+                    stats[2].push(rel(0.0));
                 }
-                stats[k].push((se / st).sqrt());
             }
         }
-        let mean = stats[0].iter().sum::<f64>() / stats[0].len() as f64;
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        let least = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
         println!(
-            "| {file} | {} | {:.2} % | {:.2} % | {:.1} % |",
+            "| {file} | {} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.4} to {:.4} | {:.1} % |",
             stats[0].len(),
-            100.0 * mean,
+            100.0 * mean(&stats[0]),
             100.0 * worst(&stats[0]),
-            100.0 * worst(&stats[1])
+            100.0 * mean(&stats[1]),
+            100.0 * worst(&stats[1]),
+            least(&cram),
+            worst(&cram),
+            100.0 * worst(&stats[2])
         );
     }
     println!(
-        "\nThe target is 10 %. What is left at ~1.5 %: SRP (~1e-10 km/s^2 on GPS), the field beyond degree 8, solid-Earth tides, and the analytical Sun and Moon ephemerides."
+        "\nThe target is 2 % per satellite (issue 18) with the defaults. Against the field alone what is left is mostly SRP (~1e-10 km/s^2 on GPS, 2 % of the Sun's and Moon's 5e-9); with it removed, the field beyond degree 12, solid-Earth tides and the analytical Sun and Moon ephemerides."
     );
 }

@@ -820,6 +820,10 @@ fn adequacy_scale(chi2: f64, dof: f64, level: f64) -> (f64, f64) {
 /// The lower quartile of the chi-square distribution with one degree of freedom.
 const CHI2_1_Q25: f64 = 0.101_531;
 
+/// The times a local edge window is widened past an edge pinned on its end (see
+/// `refine_edges`).
+const MAX_WIDENINGS: usize = 16;
+
 /// A guessed burn over at most this many samples is not resolved by the sampling (see
 /// `refine_edges`).
 const UNRESOLVED_SAMPLES: usize = 6;
@@ -845,125 +849,151 @@ fn refine_edges(
         while last + 1 < guesses.len() && guesses[last + 1].0 - period <= guesses[last].1 + period {
             last += 1;
         }
-        let group = &guesses[k..=last];
-        let (w0, w1) = (
-            (group[0].0 - period).max(t0),
-            (group[group.len() - 1].1 + period).min(t1),
-        );
-        let i0 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 < w0);
-        let i1 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 <= w1);
-        let local = e.slice(i0, i1);
-        let segment = Segment {
-            start: 0,
-            end: local.len(),
-            x0: Vector6::new(
-                d[i0].r.x, d[i0].r.y, d[i0].r.z, d[i0].v.x, d[i0].v.y, d[i0].v.z,
-            ),
-            burns: group
-                .iter()
-                .map(|(a, b)| Burn::constant(*a, *b, settings.burn_frame, [0.0; 3]))
-                .collect(),
-        };
-        // The edges of a burn that ends in a sampling gap trade against its acceleration
-        // and converge slowly: the last iterate stands after 50 iterations.
-        let local_settings = BatchSettings {
-            max_iterations: 50,
-            accept_unconverged: true,
-            ..settings.batch.clone()
-        };
-        let mut frames = vec![settings.burn_frame];
-        for f in &settings.burn_frames {
-            if !frames.contains(f) {
-                frames.push(*f);
-            }
-        }
-        let fit = |segment: &Segment| {
-            batch::fit(
-                &local,
-                known,
-                std::slice::from_ref(segment),
-                &settings.forced,
-                &local_settings,
-            )
-            .ok()
-        };
-        // A burn that neither the raw estimate nor the sampling resolves (guessed shorter
-        // than the raw window and over a few samples) may be an impulse between two samples: the fit from the guessed interval then shrinks
-        // it slowly (each edge crossing a sample bends the residual), so it also starts from
-        // one sample step at the guess's centre, and the smallest residual decides.
-        let step = local.step_stats().map_or(1.0, |s| s.median_s);
-        let mut starts = vec![segment.clone()];
-        let times = local.times_s();
-        let unresolved = |a: f64, b: f64| {
-            b - a <= raw_window_s
-                && times.iter().filter(|t| **t > a && **t < b).count() <= UNRESOLVED_SAMPLES
-        };
-        if group.iter().any(|(a, b)| unresolved(*a, *b)) {
-            let mut short = segment.clone();
-            for b in &mut short.burns {
-                if unresolved(b.start_s, b.stop_s) {
-                    let centre = 0.5 * (b.start_s + b.stop_s);
-                    b.start_s = (centre - 0.5 * step).max(w0);
-                    b.stop_s = (centre + 0.5 * step).min(w1);
-                }
-            }
-            starts.push(short);
-        }
-        let mut fits: Vec<(BatchSolution, Segment, bool)> = Vec::new();
-        for (k, start) in starts.iter().enumerate() {
-            // The short start in the main frame only: a frame is not told apart on a burn
-            // of one sample step.
-            for f in if k == 0 { &frames[..] } else { &frames[..1] } {
-                let mut segment = start.clone();
-                for b in &mut segment.burns {
-                    b.frame = *f;
-                }
-                if let Some(sol) = fit(&segment) {
-                    fits.push((sol, segment, false));
-                }
-            }
-        }
-        // An iterate that has not converged is no minimum: the smallest such residual, while
-        // it is below every converged one, is resumed once from where it stopped (edges that
-        // cross a dense stretch of samples can take longer). Resuming every frame's fit
-        // doubled the cost of the edge search for nothing.
-        for _ in 0..fits.len() {
-            let best_converged = fits
-                .iter()
-                .filter(|(s, _, _)| s.converged)
-                .map(|(s, _, _)| s.sse_km2)
-                .fold(f64::INFINITY, f64::min);
-            let Some((sol, segment, resumed)) = fits
-                .iter_mut()
-                .filter(|(s, _, r)| !s.converged && !*r && s.sse_km2 < best_converged)
-                .min_by(|a, b| a.0.sse_km2.total_cmp(&b.0.sse_km2))
-            else {
-                break;
+        // The window is widened past an edge that the fit pins on its end (a burn longer than
+        // the detector's first piece of it, e.g. one held inertially that RTN detection saw
+        // only in part: its stop at the window's end left the burn unfitted), at most
+        // MAX_WIDENINGS times.
+        let mut group: Vec<(f64, f64)> = guesses[k..=last].to_vec();
+        let mut widenings = 0;
+        let best = loop {
+            let (w0, w1) = (
+                (group[0].0 - period).max(t0),
+                (group[group.len() - 1].1 + period).min(t1),
+            );
+            let i0 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 < w0);
+            let i1 = e.offsets_ns.partition_point(|o| (*o as f64) / 1e9 <= w1);
+            let local = e.slice(i0, i1);
+            let segment = Segment {
+                start: 0,
+                end: local.len(),
+                x0: Vector6::new(
+                    d[i0].r.x, d[i0].r.y, d[i0].r.z, d[i0].v.x, d[i0].v.y, d[i0].v.z,
+                ),
+                burns: group
+                    .iter()
+                    .map(|(a, b)| Burn::constant(*a, *b, settings.burn_frame, [0.0; 3]))
+                    .collect(),
             };
-            *resumed = true;
-            for (b, x) in segment.burns.iter_mut().zip(&sol.burns[0]) {
-                (b.start_s, b.stop_s) = (x.burn.start_s, x.burn.stop_s);
-                b.accel_km_s2 = x.burn.accel_km_s2;
+            // The edges of a burn that ends in a sampling gap trade against its acceleration
+            // and converge slowly: the last iterate stands after 50 iterations.
+            let local_settings = BatchSettings {
+                max_iterations: 50,
+                accept_unconverged: true,
+                ..settings.batch.clone()
+            };
+            let mut frames = vec![settings.burn_frame];
+            for f in &settings.burn_frames {
+                if !frames.contains(f) {
+                    frames.push(*f);
+                }
             }
-            segment.x0 = sol.x0[0];
-            if let Some(again) = fit(segment)
-                && (again.converged || again.sse_km2 < sol.sse_km2)
-            {
-                *sol = again;
+            let fit = |segment: &Segment| {
+                batch::fit(
+                    &local,
+                    known,
+                    std::slice::from_ref(segment),
+                    &settings.forced,
+                    &local_settings,
+                )
+                .ok()
+            };
+            // A burn that neither the raw estimate nor the sampling resolves (guessed shorter
+            // than the raw window and over a few samples) may be an impulse between two samples: the fit from the guessed interval then shrinks
+            // it slowly (each edge crossing a sample bends the residual), so it also starts from
+            // one sample step at the guess's centre, and the smallest residual decides.
+            let step = local.step_stats().map_or(1.0, |s| s.median_s);
+            let mut starts = vec![segment.clone()];
+            let times = local.times_s();
+            let unresolved = |a: f64, b: f64| {
+                b - a <= raw_window_s
+                    && times.iter().filter(|t| **t > a && **t < b).count() <= UNRESOLVED_SAMPLES
+            };
+            if group.iter().any(|(a, b)| unresolved(*a, *b)) {
+                let mut short = segment.clone();
+                for b in &mut short.burns {
+                    if unresolved(b.start_s, b.stop_s) {
+                        let centre = 0.5 * (b.start_s + b.stop_s);
+                        b.start_s = (centre - 0.5 * step).max(w0);
+                        b.stop_s = (centre + 0.5 * step).min(w1);
+                    }
+                }
+                starts.push(short);
             }
-        }
-        // The smallest residual among the converged fits (a frame's unconverged iterate is no
-        // minimum to compare); among all when none converged.
-        let any_converged = fits.iter().any(|f| f.0.converged);
-        let best = fits
-            .into_iter()
-            .map(|f| f.0)
-            .filter(|f| f.converged || !any_converged)
-            .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2))
-            .map(|sol| {
-                let resolved = |b: &Burn| settings.mass_flow && !unresolved(b.start_s, b.stop_s);
-                mass_flow_tested(sol, resolved, &fit)
+            let mut fits: Vec<(BatchSolution, Segment, bool)> = Vec::new();
+            for (k, start) in starts.iter().enumerate() {
+                // The short start in the main frame only: a frame is not told apart on a burn
+                // of one sample step.
+                for f in if k == 0 { &frames[..] } else { &frames[..1] } {
+                    let mut segment = start.clone();
+                    for b in &mut segment.burns {
+                        b.frame = *f;
+                    }
+                    if let Some(sol) = fit(&segment) {
+                        fits.push((sol, segment, false));
+                    }
+                }
+            }
+            // An iterate that has not converged is no minimum: the smallest such residual, while
+            // it is below every converged one, is resumed once from where it stopped (edges that
+            // cross a dense stretch of samples can take longer). Resuming every frame's fit
+            // doubled the cost of the edge search for nothing.
+            for _ in 0..fits.len() {
+                let best_converged = fits
+                    .iter()
+                    .filter(|(s, _, _)| s.converged)
+                    .map(|(s, _, _)| s.sse_km2)
+                    .fold(f64::INFINITY, f64::min);
+                let Some((sol, segment, resumed)) = fits
+                    .iter_mut()
+                    .filter(|(s, _, r)| !s.converged && !*r && s.sse_km2 < best_converged)
+                    .min_by(|a, b| a.0.sse_km2.total_cmp(&b.0.sse_km2))
+                else {
+                    break;
+                };
+                *resumed = true;
+                for (b, x) in segment.burns.iter_mut().zip(&sol.burns[0]) {
+                    (b.start_s, b.stop_s) = (x.burn.start_s, x.burn.stop_s);
+                    b.accel_km_s2 = x.burn.accel_km_s2;
+                }
+                segment.x0 = sol.x0[0];
+                if let Some(again) = fit(segment)
+                    && (again.converged || again.sse_km2 < sol.sse_km2)
+                {
+                    *sol = again;
+                }
+            }
+            // The smallest residual among the converged fits (a frame's unconverged iterate is no
+            // minimum to compare); among all when none converged.
+            let any_converged = fits.iter().any(|f| f.0.converged);
+            let best = fits
+                .into_iter()
+                .map(|f| f.0)
+                .filter(|f| f.converged || !any_converged)
+                .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2))
+                .map(|sol| {
+                    let resolved =
+                        |b: &Burn| settings.mass_flow && !unresolved(b.start_s, b.stop_s);
+                    mass_flow_tested(sol, resolved, &fit)
+                });
+            let pinned = best.as_ref().is_some_and(|sol| {
+                let mut moved = false;
+                for (g, b) in group.iter_mut().zip(&sol.burns[0]) {
+                    if b.burn.stop_s >= w1 - step && w1 < t1 - step {
+                        *g = (g.0, w1);
+                        moved = true;
+                    }
+                    if b.burn.start_s <= w0 + step && w0 > t0 + step {
+                        *g = (w0, g.1);
+                        moved = true;
+                    }
+                }
+                moved
             });
+            if !pinned || widenings == MAX_WIDENINGS {
+                break best;
+            }
+            widenings += 1;
+        };
         match best {
             Some(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
                 edges: (b.burn.start_s, b.burn.stop_s),
