@@ -337,3 +337,68 @@ fn a_mass_flowing_engine_is_fitted_with_its_specific_impulse() {
         r["manoeuvres"]
     );
 }
+
+#[test]
+fn an_inertial_burn_the_detector_sees_in_part_is_fitted_whole() {
+    // The inertially fixed 3-h arc at seed 101: RTN detection saw its first 22 minutes, the
+    // local edge window (one period past that) pinned the stop on its end, and the burn was
+    // lost to attribution (constant and once-per-rev RTN, 0.38 km position RMS). The window
+    // is now widened past a pinned edge.
+    let kappa = common::kappa_bin();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("inertial-101.csv");
+    let sim = Command::new(&kappa)
+        .arg("simulate")
+        .arg(root.join("fixtures/scenarios/leo-thrust-inertial.toml"))
+        .arg("--out")
+        .arg(&input)
+        .args(["--noise-km", "0.001", "--seed", "101"])
+        .output()
+        .expect("kappa runs");
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let out = dir.path().join("out");
+    let run = Command::new(&kappa)
+        .arg("analyze")
+        .arg(&input)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("kappa runs");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let s = Command::new(&kappa)
+        .arg("score")
+        .arg(out.join("accel.csv"))
+        .arg(root.join("fixtures/sim/leo-thrust-inertial-truth.csv"))
+        .args(["--json", "--edge-tolerance-s", "5"])
+        .output()
+        .expect("kappa runs");
+    assert_eq!(
+        s.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&s.stderr)
+    );
+    let v: Value = serde_json::from_slice(&s.stdout).unwrap();
+    assert_eq!(v["burns"]["found"], 1, "{}", v["burns"]);
+    assert_eq!(v["burns"]["false"], 0, "{}", v["burns"]);
+    // The RTN arc's targets (measured 3.9e-11 inside, 5.0e-11 outside).
+    assert!(
+        rms(&v, "inside_clear") <= 1.5e-10,
+        "{}",
+        rms(&v, "inside_clear")
+    );
+    assert!(
+        rms(&v, "outside_clear") <= 3e-10,
+        "{}",
+        rms(&v, "outside_clear")
+    );
+}
