@@ -821,8 +821,11 @@ fn adequacy_scale(chi2: f64, dof: f64, level: f64) -> (f64, f64) {
 const CHI2_1_Q25: f64 = 0.101_531;
 
 /// The times a local edge window is widened past an edge pinned on its end (see
-/// `refine_edges`).
-const MAX_WIDENINGS: usize = 16;
+/// `refine_edges`). Each widening adds an orbital period on the pinned side, which covered
+/// the inertial arc's burn (seed 101: RTN detection saw 22 min of it); sixteen let a weak
+/// candidate of model error on the 12-h Sentinel-3A cut grow its window, each fit costlier
+/// than the last (8 CPU-minutes, 2.4 GB, against 1m51 with one).
+const MAX_WIDENINGS: usize = 1;
 
 /// A guessed burn over at most this many samples is not resolved by the sampling (see
 /// `refine_edges`).
@@ -852,9 +855,15 @@ fn refine_edges(
         // The window is widened past an edge that the fit pins on its end (a burn longer than
         // the detector's first piece of it, e.g. one held inertially that RTN detection saw
         // only in part: its stop at the window's end left the burn unfitted), at most
-        // MAX_WIDENINGS times.
+        // MAX_WIDENINGS times. The mass flow is tried on the last window's fit only.
         let mut group: Vec<(f64, f64)> = guesses[k..=last].to_vec();
         let mut widenings = 0;
+        let mut frames = vec![settings.burn_frame];
+        for f in &settings.burn_frames {
+            if !frames.contains(f) {
+                frames.push(*f);
+            }
+        }
         let best = loop {
             let (w0, w1) = (
                 (group[0].0 - period).max(t0),
@@ -881,12 +890,6 @@ fn refine_edges(
                 accept_unconverged: true,
                 ..settings.batch.clone()
             };
-            let mut frames = vec![settings.burn_frame];
-            for f in &settings.burn_frames {
-                if !frames.contains(f) {
-                    frames.push(*f);
-                }
-            }
             let fit = |segment: &Segment| {
                 batch::fit(
                     &local,
@@ -908,7 +911,7 @@ fn refine_edges(
                 b - a <= raw_window_s
                     && times.iter().filter(|t| **t > a && **t < b).count() <= UNRESOLVED_SAMPLES
             };
-            if group.iter().any(|(a, b)| unresolved(*a, *b)) {
+            if widenings == 0 && group.iter().any(|(a, b)| unresolved(*a, *b)) {
                 let mut short = segment.clone();
                 for b in &mut short.burns {
                     if unresolved(b.start_s, b.stop_s) {
@@ -969,12 +972,7 @@ fn refine_edges(
                 .into_iter()
                 .map(|f| f.0)
                 .filter(|f| f.converged || !any_converged)
-                .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2))
-                .map(|sol| {
-                    let resolved =
-                        |b: &Burn| settings.mass_flow && !unresolved(b.start_s, b.stop_s);
-                    mass_flow_tested(sol, resolved, &fit)
-                });
+                .min_by(|a, b| a.sse_km2.total_cmp(&b.sse_km2));
             let pinned = best.as_ref().is_some_and(|sol| {
                 let mut moved = false;
                 for (g, b) in group.iter_mut().zip(&sol.burns[0]) {
@@ -990,7 +988,19 @@ fn refine_edges(
                 moved
             });
             if !pinned || widenings == MAX_WIDENINGS {
-                break best;
+                break best.map(|sol| {
+                    let resolved = |b: &batch::BurnEstimate| {
+                        settings.mass_flow
+                            && !unresolved(b.burn.start_s, b.burn.stop_s)
+                            && wald(b, 1.0, 1.0).0 >= MASS_FLOW_MIN_WALD
+                    };
+                    mass_flow_tested(sol, resolved, &fit)
+                });
+            }
+            // A widened window is fitted in the frame the pinned fit chose, from the guesses
+            // alone (each widening costs one fit, not one per frame and start).
+            if let Some(f) = best.as_ref().and_then(|sol| sol.burns[0].first()) {
+                frames = vec![f.burn.frame];
             }
             widenings += 1;
         };
@@ -1026,6 +1036,13 @@ fn refine_edges(
 /// flow; `fixtures/burn-calibration.sh`.)
 const MASS_FLOW_Z: f64 = std::f64::consts::SQRT_2;
 
+/// A burn's mass flow is tried only when its acceleration stands this far above its sigma
+/// (Wald statistic |a|^2 / sigma^2, so 100 sigmas): a mass flow changes the acceleration by
+/// beta T, 1e-4 to 1e-2 of it, which a weaker burn cannot show. (A weak candidate of model
+/// error, hours long on a precise real orbit, made the trial's fit run 4x longer for
+/// nothing.)
+const MASS_FLOW_MIN_WALD: f64 = 1e4;
+
 /// The mass flow as a model choice: the local solution `sol` fitted again with a mass-flow
 /// parameter on each resolved burn (`resolved`); a burn keeps it when its estimate is
 /// positive (a thrusting engine only loses mass) and beta / sigma exceeds [`MASS_FLOW_Z`].
@@ -1033,7 +1050,7 @@ const MASS_FLOW_Z: f64 = std::f64::consts::SQRT_2;
 /// unchanged when none passes or a fit fails.
 fn mass_flow_tested(
     sol: BatchSolution,
-    resolved: impl Fn(&Burn) -> bool,
+    resolved: impl Fn(&batch::BurnEstimate) -> bool,
     fit: &dyn Fn(&Segment) -> Option<BatchSolution>,
 ) -> BatchSolution {
     let z = MASS_FLOW_Z;
@@ -1050,10 +1067,11 @@ fn mass_flow_tested(
             })
             .collect(),
     };
-    if !sol.burns[0].iter().any(|b| resolved(&b.burn)) {
+    let tried: Vec<bool> = sol.burns[0].iter().map(&resolved).collect();
+    if !tried.iter().any(|x| *x) {
         return sol;
     }
-    let Some(trial) = fit(&segment_of(&sol, &|_, b| resolved(b))) else {
+    let Some(trial) = fit(&segment_of(&sol, &|k, _| tried[k])) else {
         return sol;
     };
     let passes = |b: &batch::BurnEstimate| match (b.burn.mass_flow_per_s, b.sigma_mass_flow_per_s) {
@@ -1064,10 +1082,6 @@ fn mass_flow_tested(
     if !kept.iter().any(|k| *k) {
         return sol;
     }
-    let tried: Vec<bool> = trial.burns[0]
-        .iter()
-        .map(|b| b.burn.mass_flow_per_s.is_some())
-        .collect();
     if kept == tried {
         return trial;
     }
