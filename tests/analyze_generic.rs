@@ -158,18 +158,49 @@ fn a_long_weak_arc_is_found_by_the_averaged_scales() {
 #[test]
 fn coasting_arcs_raise_no_manoeuvre_and_their_residual_is_calibrated() {
     // Default false-alarm rate 1e-3 per arc: 4 seeds raise one with probability < 4e-3.
-    // Outside the flagged end zones, rms(hidden / sigma) per RTN axis is 1 within the spread
+    // Outside the flagged end zones, rms(raw / raw sigma) per RTN axis is 1 within the spread
     // of ~25 independent windows per axis (about 15 %): 0.75-1.3.
     for seed in [51, 52, 53, 54] {
         let (_, s) = simulate("leo-coast", seed);
         let a = generic(&s.ephemeris, "zonal:6");
         assert!(a.manoeuvres.is_empty(), "seed {seed}: {:#?}", a.manoeuvres);
-        for (k, z) in a.residual.accel_rms_over_sigma_rtn.iter().enumerate() {
+        for (k, z) in a.residual.raw_accel_rms_over_sigma_rtn.iter().enumerate() {
             assert!(
                 *z > 0.75 && *z < 1.3,
-                "seed {seed} axis {k}: rms(a/sigma) {z}"
+                "seed {seed} axis {k}: rms(raw/sigma) {z}"
             );
         }
+        // The adaptive remainder climbs to windows of 1 to 5 h (the rule finds nothing to
+        // stop it), so its rms(remainder / sigma) before the significance test rests on 4 to
+        // 20 independent windows per axis: 1 within 0.6-1.5 (measured 0.82-1.32 on these
+        // seeds).
+        let z = a
+            .residual
+            .remainder_rms_over_sigma_rtn
+            .expect("generic mode sets it");
+        assert!(
+            z.iter().all(|z| *z > 0.6 && *z < 1.5),
+            "seed {seed}: rms(remainder/sigma) {z:?}"
+        );
+        // The best estimate is zero wherever the remainder is not significant at 1e-3 per
+        // arc, so its error (the truth is zero) is the few false remainders: whole-arc RMS
+        // below 2e-9 km/s^2, the box average's sigma at 8 windows (sqrt 2 x 3.5e-6 km/s of
+        // velocity over 2100 s), against 2e-7 for the raw estimate at its 265-s window
+        // (measured 0 to 4.3e-10); and every sample's sigma covers its error (rms 0 to 0.11).
+        let n = a.samples.len() as f64;
+        let rms = (a.samples.iter().map(|x| x.a.norm_squared()).sum::<f64>() / n).sqrt();
+        assert!(rms < 2e-9, "seed {seed}: best-estimate RMS {rms:e}");
+        let z2 = a
+            .samples
+            .iter()
+            .map(|x| x.a.component_div(&x.sigma).norm_squared() / 3.0)
+            .sum::<f64>()
+            / n;
+        assert!(
+            z2.sqrt() < 1.25,
+            "seed {seed}: rms(error/sigma) {}",
+            z2.sqrt()
+        );
         // No force is attributed to a coasting arc at the default level 1e-3.
         assert!(
             a.attribution.iter().all(|x| !x.retained),
@@ -206,4 +237,34 @@ fn a_constant_rtn_force_on_geo_is_attributed_within_three_sigma() {
         .find(|x| x.model == "once-per-rev-rtn")
         .unwrap();
     assert!(!once.retained, "{once:#?}");
+}
+
+#[test]
+fn a_smooth_hidden_acceleration_is_resolved_at_the_windows_it_allows() {
+    // The smooth along- and cross-track signal of leo-smooth (periods 1 to 6 h, RMS 4.35e-8
+    // km/s^2), which no candidate describes. The raw estimate at the fit's 265-s window has
+    // an error of 1.6e-7 (3.7x the signal); the box averages the adaptive rule climbs to
+    // bring it to 8.2e-9 to 9.0e-9 on seeds 1 to 6, the same on every seed: bias (the
+    // reference-orbit mode's local quadratics reach 3.5e-9). Bound: a quarter of the
+    // signal's RMS. The sigmas count the bias the rule lets through: rms(error/sigma) 1
+    // within 0.8-1.25 (measured 0.96 to 1.10 on seeds 1 to 6).
+    for seed in [5, 6] {
+        let (_, s) = simulate("leo-smooth", seed);
+        let a = generic(&s.ephemeris, "zonal:6");
+        assert!(a.manoeuvres.is_empty(), "seed {seed}: {:#?}", a.manoeuvres);
+        let n = a.samples.len() as f64;
+        let signal = (s.hidden_accel.iter().map(|h| h.norm_squared()).sum::<f64>() / n).sqrt();
+        let (mut e2, mut z2) = (0.0, 0.0);
+        for (x, h) in a.samples.iter().zip(&s.hidden_accel) {
+            let e = x.a - h;
+            e2 += e.norm_squared();
+            z2 += e.component_div(&x.sigma).norm_squared() / 3.0;
+        }
+        let (rms, z) = ((e2 / n).sqrt(), (z2 / n).sqrt());
+        assert!(
+            rms < 0.25 * signal,
+            "seed {seed}: error RMS {rms:e} against the signal's {signal:e}"
+        );
+        assert!(z > 0.8 && z < 1.25, "seed {seed}: rms(error/sigma) {z}");
+    }
 }

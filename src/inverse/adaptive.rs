@@ -164,14 +164,7 @@ pub(crate) fn remainder(
             ));
         }
         for k in 0..b - a {
-            let choice = choose(&per_level, k, settings.kappa);
-            let Some(Choice {
-                est,
-                cov,
-                level,
-                bias2,
-            }) = choice
-            else {
+            let Some(choice) = choose(&per_level, k, settings.kappa) else {
                 return Err(InverseError::Singular {
                     object: e.object.clone(),
                     quantity: format!(
@@ -181,32 +174,55 @@ pub(crate) fn remainder(
                     ),
                 });
             };
-            let window_s = levels[level];
-            let chi2 = chi_square(&est, &cov);
-            let windows = (span / window_s).max(1.0);
-            let p = ChiSquared::new(3.0).expect("dof 3").sf(chi2) * windows;
-            let significant = p < settings.level;
+            let window_s = levels[choice.level];
+            let settled = settle(&choice, window_s, span, settings);
             let m = frames[k];
-            let total = cov * (settings.widen * settings.widen) + Matrix3::from_diagonal(&bias2);
-            let cov_i = m * total * m.transpose();
             out.push(RemainderSample {
-                a: if significant {
-                    m * est
-                } else {
-                    Vector3::zeros()
-                },
-                cov: cov_i,
+                a: m * settled.est,
+                cov: m * settled.cov * m.transpose(),
                 window_s,
-                significant,
-                z_rtn: Vector3::from_fn(|i, _| {
-                    let v = cov[(i, i)];
-                    if v > 0.0 { est[i] / v.sqrt() } else { 0.0 }
-                }),
+                significant: settled.significant,
+                z_rtn: settled.z,
             });
         }
         at += b - a;
     }
     Ok(out)
+}
+
+/// A choice of the rule tested and widened (RTN).
+pub(super) struct Settled {
+    /// The estimate where significant, else zero.
+    pub(super) est: Vector3<f64>,
+    /// The chosen window's covariance times `widen`^2, plus the bias the rule let through.
+    pub(super) cov: Matrix3<f64>,
+    pub(super) significant: bool,
+    /// The estimate over its sigma per axis, before the test.
+    pub(super) z: Vector3<f64>,
+}
+
+/// The significance test of a choice made at `window_s` on a span of `span_s` (chi-square
+/// of its three components at `settings.level`, Bonferroni over the span's independent
+/// windows of that length) and its covariance widened for the bias.
+pub(super) fn settle(
+    c: &Choice,
+    window_s: f64,
+    span_s: f64,
+    settings: &AdaptiveSettings,
+) -> Settled {
+    let chi2 = chi_square(&c.est, &c.cov);
+    let windows = (span_s / window_s).max(1.0);
+    let p = ChiSquared::new(3.0).expect("dof 3").sf(chi2) * windows;
+    let significant = p < settings.level;
+    Settled {
+        est: if significant { c.est } else { Vector3::zeros() },
+        cov: c.cov * (settings.widen * settings.widen) + Matrix3::from_diagonal(&c.bias2),
+        significant,
+        z: Vector3::from_fn(|i, _| {
+            let v = c.cov[(i, i)];
+            if v > 0.0 { c.est[i] / v.sqrt() } else { 0.0 }
+        }),
+    }
 }
 
 /// The window lengths of a segment with sample times `u` (hours), s: T_0 2^k below the
@@ -388,22 +404,32 @@ fn binomial(n: usize, k: usize) -> f64 {
     (0..k).fold(1.0, |acc, j| acc * (n - j) as f64 / (j + 1) as f64)
 }
 
-/// Lepski's choice at sample `k`, per RTN component: among the levels whose estimate
-/// agrees with every shorter level's within `kappa` sigmas of their difference (nested
-/// windows: var(a_j - a_l) = |s_j^2 - s_l^2|), the one of the smallest sigma. Returns the
-/// estimate, its covariance (the chosen levels' variances, and their covariances where two
-/// components chose the same level), the shortest chosen level and the bias estimate.
+/// Lepski's choice at sample `k`, per RTN component (see [`choose_among`]).
 fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<Choice> {
-    let mut chosen = [usize::MAX; 3];
-    let mut bias2 = Vector3::zeros();
     let available: Vec<(usize, Vector3<f64>, Matrix3<f64>)> = per_level
         .iter()
         .enumerate()
         .filter_map(|(l, level)| level[k].map(|(a, c)| (l, a, c)))
         .collect();
+    choose_among(&available, kappa)
+}
+
+/// Lepski's choice at one sample, per RTN component, among the estimates `available` there
+/// (level, estimate, covariance; shortest window first): among the levels whose estimate
+/// agrees with every shorter level's within `kappa` sigmas of their difference (nested
+/// windows: var(a_j - a_l) = |s_j^2 - s_l^2|), the one of the smallest sigma. Returns the
+/// estimate, its covariance (the chosen levels' variances, and their covariances where two
+/// components chose the same level), the shortest chosen level and the bias estimate; None
+/// when nothing is available.
+pub(super) fn choose_among(
+    available: &[(usize, Vector3<f64>, Matrix3<f64>)],
+    kappa: f64,
+) -> Option<Choice> {
+    let mut chosen = [usize::MAX; 3];
+    let mut bias2 = Vector3::zeros();
     for (c, pick) in chosen.iter_mut().enumerate() {
         let mut best = f64::INFINITY;
-        for (i, (l, a, cov)) in available.iter().enumerate() {
+        for (i, (_, a, cov)) in available.iter().enumerate() {
             let s2 = cov[(c, c)].max(0.0);
             let agrees = available[..i].iter().all(|(_, b, cb)| {
                 let t2 = cb[(c, c)].max(0.0);
@@ -412,7 +438,7 @@ fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<Choice> {
             });
             if agrees && s2 < best {
                 best = s2;
-                *pick = *l;
+                *pick = i;
                 // The bias the rule let through, estimated from the two next shorter windows:
                 // the larger squared difference less its expected noise (floored at 0).
                 bias2[c] = available[i.saturating_sub(2)..i]
@@ -431,7 +457,7 @@ fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<Choice> {
     let mut est = Vector3::zeros();
     let mut cov = Matrix3::zeros();
     for i in 0..3 {
-        let (a, c) = per_level[chosen[i]][k].expect("chosen levels exist");
+        let (_, a, c) = &available[chosen[i]];
         est[i] = a[i];
         for j in 0..3 {
             if chosen[j] == chosen[i] {
@@ -442,21 +468,22 @@ fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<Choice> {
     Some(Choice {
         est,
         cov,
-        level: *chosen.iter().min().expect("three"),
+        level: chosen.iter().map(|i| available[*i].0).min().expect("three"),
         bias2,
     })
 }
 
 /// The rule's choice at one sample: the estimate (RTN), its noise covariance, the shortest
 /// chosen level, and the squared bias estimated per component.
-struct Choice {
-    est: Vector3<f64>,
-    cov: Matrix3<f64>,
-    level: usize,
-    bias2: Vector3<f64>,
+pub(super) struct Choice {
+    pub(super) est: Vector3<f64>,
+    pub(super) cov: Matrix3<f64>,
+    pub(super) level: usize,
+    pub(super) bias2: Vector3<f64>,
 }
 
-fn chi_square(a: &Vector3<f64>, cov: &Matrix3<f64>) -> f64 {
+/// The chi-square of an estimate against its covariance (per axis where it is singular).
+pub(super) fn chi_square(a: &Vector3<f64>, cov: &Matrix3<f64>) -> f64 {
     match cov.try_inverse() {
         Some(ci) => (a.transpose() * ci * a)[(0, 0)].max(0.0),
         None => (0..3)

@@ -28,14 +28,21 @@
 //!    beyond, since their integral is a velocity error. A naive least-squares covariance
 //!    would be wrong in either direction.
 //!
-//! The best estimate per sample is the burn inside manoeuvres and the raw estimate elsewhere;
-//! within 3 windows of a manoeuvre the raw estimate still carries the burn's blur, and those
-//! samples are flagged `w`; within [`END_WINDOWS`] windows of the arc's ends it carries the
-//! spline's end effect, flagged `e`. Both are left out of the residual statistics and of
-//! attribution.
-//! It is less precise than the reference-orbit mode: the raw estimate there uses windows of
-//! up to 10 min against about 4 to 5 min here, and burns are fitted to the positions jointly
-//! with the orbit there.
+//! 5. The remainder ([`adaptive_series`]): h less the retained forces, at the resolution the
+//!    data support, by Lepski's rule over the raw estimate and its box averages over 2, 4,
+//!    8, ... windows (each a difference of the fit's velocities over the box length, so the
+//!    spline's acceleration errors inside the box cancel). Where it is not significant (at
+//!    the adaptive settings' level per arc) it is zero.
+//!
+//! The best estimate per sample is the burn inside manoeuvres and, elsewhere, the retained
+//! forces plus the significant remainder. Within 3 windows of a manoeuvre only the raw
+//! estimate is available, and it still carries the burn's blur: those samples are flagged
+//! `w`. Within [`END_WINDOWS`] windows of the arc's ends the raw estimate carries the
+//! spline's end effect and only box averages shifted inside the arc are used: flagged `e`.
+//! Both are left out of the residual statistics and of attribution.
+//! It is less precise than the reference-orbit mode: burns are fitted to the positions
+//! jointly with the orbit there, and the remainder's local quadratics have a smaller bias
+//! than box averages (on leo-smooth at 1 m, 3.5e-9 against 8.2e-9 km/s^2).
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix5, Vector3};
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
@@ -234,6 +241,32 @@ pub fn analyze_generic(
         &candidates,
         settings.attribution_level,
     );
+    // Step 5: the remainder (what the retained forces leave) at the resolution the data
+    // support.
+    observer.stage("adaptive remainder");
+    let parametric = parametric_series(&attribution, &contexts, n);
+    let rem_rtn: Vec<Vector3<f64>> = (0..n)
+        .map(|i| raw_rtn[i] - frames[i].transpose() * parametric[i].0)
+        .collect();
+    let mut rem_cum = Vec::with_capacity(n);
+    rem_cum.push(Vector3::zeros());
+    for i in 1..n {
+        rem_cum.push(rem_cum[i - 1] + 0.5 * (rem_rtn[i] + rem_rtn[i - 1]) * (t[i] - t[i - 1]));
+    }
+    let sigma_x: Vec<Vector3<f64>> = (0..n)
+        .map(|i| sigma_to_rtn(&frames[i], &raw.derivatives[i].sigma(0)))
+        .collect();
+    let remainder = adaptive_series(
+        &Series {
+            h: &rem_rtn,
+            cum: &rem_cum,
+            ..series
+        },
+        &sigma_x,
+        &near.iter().map(|x| !x).collect::<Vec<_>>(),
+        &ends,
+        &settings.adaptive,
+    );
     observer.stage("curvature");
     let hist = curvature::from_derivatives(&e.object, &e.frame.name, &raw.derivatives);
     let mut samples = Vec::with_capacity(n);
@@ -250,18 +283,57 @@ pub fn analyze_generic(
                     sigma_from_rtn(&m, &Vector3::from(b.sigma_accel_km_s2)),
                 )
             }
-            None => (raw.hidden[i], raw.sigma[i]),
+            None => {
+                // A significant remainder absorbs the parametric part's error (it is the raw
+                // estimate less that part, averaged), so its covariance is the estimate's.
+                // Elsewhere the estimate is the parametric part, whose error adds to what
+                // could remain unseen, the remainder's covariance at its chosen window.
+                // (The reference-orbit mode takes the parametric part's alone; here its
+                // insignificant samples of gnss-srp, with constant-rtn retained and the Sun
+                // and Moon unmodelled, had rms(error/sigma) 2.1 with it.)
+                let (p, p_cov) = &parametric[i];
+                let r = &remainder[i];
+                let rem_cov = m * r.cov * m.transpose();
+                let cov = if r.significant {
+                    rem_cov
+                } else {
+                    rem_cov + p_cov
+                };
+                (p + m * r.est, cov.diagonal().map(|x| x.max(0.0).sqrt()))
+            }
         };
         let flags = SampleFlags {
             near_manoeuvre: man.is_none() && near[i],
             arc_end: ends[i],
             ..SampleFlags::of_curvature(&hist.samples[i])
         };
-        samples.push(raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man));
+        let mut sample = raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man);
+        if man.is_none() {
+            sample.window_s = Some(remainder[i].window_s);
+            sample.remainder_significant = Some(remainder[i].significant);
+        }
+        samples.push(sample);
     }
     let mut residual = summarise_samples(&samples, |s| {
         s.manoeuvre.is_none() && !s.flags.near_manoeuvre && !s.flags.arc_end
     });
+    // What neither the known model nor the retained forces explain, on the same samples: the
+    // raw estimate less the parametric part over its sigma, and the adaptive remainder at
+    // its chosen windows over its sigma before the significance test.
+    let mut unexplained = [0.0; 3];
+    let mut rem_ratio = [0.0; 3];
+    let mut count = 0usize;
+    for i in (0..n).filter(|i| free[*i]) {
+        for j in 0..3 {
+            unexplained[j] += (rem_rtn[i][j] / raw_sig_rtn[i][j].max(1e-300)).powi(2);
+            rem_ratio[j] += remainder[i].z[j].powi(2);
+        }
+        count += 1;
+    }
+    let unexplained = unexplained.map(|x| (x / count.max(1) as f64).sqrt());
+    let rem_ratio = rem_ratio.map(|x| (x / count.max(1) as f64).sqrt());
+    residual.unexplained_rms_over_sigma_rtn = Some(unexplained);
+    residual.remainder_rms_over_sigma_rtn = Some(rem_ratio);
     residual.position_rms_km = fit.noise.residual_sigma_km;
     residual.sigma_post_km = fit.noise.residual_sigma_km;
     residual.observations = 3 * n;
@@ -273,7 +345,7 @@ pub fn analyze_generic(
         &known.name(),
         &retained,
         perigee,
-        residual.accel_rms_over_sigma_rtn,
+        [0, 1, 2].map(|j| unexplained[j].max(rem_ratio[j])),
     );
     Ok(ArcAnalysis {
         object: e.object.clone(),
@@ -382,6 +454,173 @@ impl Series<'_> {
         (h, sd, exclude)
     }
 }
+
+/// The retained forces' acceleration at every sample and its covariance, inertial km/s^2:
+/// the parametric part of the best estimate (zero when nothing is retained). The covariance
+/// takes the parameters' sigmas as independent (the attribution reports no correlations).
+fn parametric_series(
+    attribution: &[Attribution],
+    ctx: &dyn Fn(usize) -> StateContext,
+    n: usize,
+) -> Vec<(Vector3<f64>, Matrix3<f64>)> {
+    let retained: Vec<(Empirical, &[Parameter])> = attribution
+        .iter()
+        .filter(|a| a.retained)
+        .filter_map(|a| {
+            let m = Empirical::ALL.into_iter().find(|m| m.name() == a.model)?;
+            Some((m, a.parameters.as_slice()))
+        })
+        .collect();
+    if retained.is_empty() {
+        return vec![(Vector3::zeros(), Matrix3::zeros()); n];
+    }
+    let mut basis = Vec::new();
+    (0..n)
+        .map(|i| {
+            let c = ctx(i);
+            let (mut a, mut cov) = (Vector3::zeros(), Matrix3::zeros());
+            for (m, parameters) in &retained {
+                basis.clear();
+                m.basis(&c, &mut basis);
+                for (b, p) in basis.iter().zip(*parameters) {
+                    a += b * p.value;
+                    cov += b * b.transpose() * (p.sigma * p.sigma);
+                }
+            }
+            (a, cov)
+        })
+        .collect()
+}
+
+/// The adaptive remainder at one sample (generic mode), RTN.
+struct SeriesRemainder {
+    /// The estimate where significant, else zero, km/s^2.
+    est: Vector3<f64>,
+    /// Its covariance: the chosen window's, widened (see [`super::AdaptiveSettings`]).
+    cov: Matrix3<f64>,
+    /// The chosen window, s.
+    window_s: f64,
+    significant: bool,
+    /// The chosen estimate over its sigma per axis, before the significance test.
+    z: Vector3<f64>,
+}
+
+/// The remainder series `s.h` (RTN, the raw estimate less the parametric part) at the
+/// resolution the data support: Lepski's rule ([`super::adaptive`]) over the raw estimate
+/// (the fit's window) and its box averages over 2, 4, 8, ... windows up to the arc.
+///
+/// A box average is the remainder's integral over the box, a difference of the fit's
+/// velocities less the model's integral, over its length: the spline's acceleration inside
+/// the box (its end effect included) integrates exactly to that difference. Its variance per
+/// axis is (sigma_v(a)^2 + sigma_v(b)^2 + omega^2 (sigma_r(a)^2 + sigma_r(b)^2)) / T^2: the
+/// RTN axes rotate over the box, and integrating R(t) dv' by parts twice leaves the end
+/// velocities and positions (the remaining integral of R'' dr is smaller by about
+/// omega sqrt(W T) sigma_r / sigma_v). The box's ends keep [`BOX_END_WINDOWS`] windows from
+/// the arc's ends, where the fit's velocity is biased, and a box spans no sample that is not
+/// `usable` (near a manoeuvre, whose blur it would average).
+///
+/// At a sample of the end zones (`ends`) the raw estimate is left out (its bias exceeds its
+/// sigma there, see [`END_WINDOWS`]) and a box that does not fit centred is shifted inside
+/// the arc; the rule's comparisons between the levels bound the bias of that offset.
+fn adaptive_series(
+    s: &Series,
+    sigma_x: &[Vector3<f64>],
+    usable: &[bool],
+    ends: &[bool],
+    settings: &super::AdaptiveSettings,
+) -> Vec<SeriesRemainder> {
+    let n = s.t.len();
+    let margin = BOX_END_WINDOWS * s.window_s;
+    let (t0, t1) = (s.t[0] + margin, s.t[n - 1] - margin);
+    let span = s.t[n - 1] - s.t[0];
+    let top = settings.max_window_s.map_or(t1 - t0, |m| m.min(t1 - t0));
+    let mut lens = Vec::new();
+    let mut len = 2.0 * s.window_s;
+    while len <= top && lens.len() < 40 {
+        lens.push(len);
+        len *= 2.0;
+    }
+    let mut unusable = vec![0usize; n + 1];
+    for i in 0..n {
+        unusable[i + 1] = unusable[i] + usize::from(!usable[i]);
+    }
+    let sq = |v: &Vector3<f64>| v.component_mul(v);
+    let first = |x: f64| s.t.partition_point(|v| *v < x);
+    let mut available = Vec::with_capacity(lens.len() + 1);
+    let mut out = Vec::with_capacity(n);
+    // The boxes' first samples at or after their ends, per level: they move forward with the
+    // samples (shifted boxes stay put), so a sweep finds them.
+    let (mut ka, mut kb) = (vec![0usize; lens.len()], vec![0usize; lens.len()]);
+    for i in 0..n {
+        available.clear();
+        if !ends[i] {
+            available.push((0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i]))));
+        }
+        for (l, &len) in lens.iter().enumerate() {
+            let (mut a, mut b) = (s.t[i] - 0.5 * len, s.t[i] + 0.5 * len);
+            if ends[i] && a < t0 {
+                (a, b) = (t0, t0 + len);
+            } else if ends[i] && b > t1 {
+                (a, b) = (t1 - len, t1);
+            }
+            if a < t0 || b > t1 {
+                continue;
+            }
+            if ends[i] {
+                (ka[l], kb[l]) = (first(a), first(b));
+            } else {
+                while ka[l] < n && s.t[ka[l]] < a {
+                    ka[l] += 1;
+                }
+                while kb[l] < n && s.t[kb[l]] < b {
+                    kb[l] += 1;
+                }
+            }
+            let (lo, hi) = (ka[l].saturating_sub(1), kb[l].min(n - 1));
+            if unusable[hi + 1] > unusable[lo] {
+                continue;
+            }
+            let (ia, ib) = (ka[l].min(n - 1), hi);
+            let w = 0.5 * (s.rate[ia] + s.rate[ib]);
+            let var = sq(&s.sigma_v[ia])
+                + sq(&s.sigma_v[ib])
+                + (sq(&sigma_x[ia]) + sq(&sigma_x[ib])) * (w * w);
+            let est = (s.cum_near(kb[l], b) - s.cum_near(ka[l], a)) / len;
+            available.push((l + 1, est, Matrix3::from_diagonal(&(var / (len * len)))));
+        }
+        if available.is_empty() {
+            // An end sample of an arc too short for any box: the raw estimate after all.
+            available.push((0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i]))));
+        }
+        let mut choice =
+            super::adaptive::choose_among(&available, settings.kappa).expect("a level");
+        // The rule's bias estimate is the chosen level's difference from the next shorter
+        // ones. A box average's bias grows as T^2 (a'' T^2 / 24), so that difference is
+        // 3/4 of the chosen level's bias: its square is scaled by (4/3)^2. (The local
+        // quadratics of the reference-orbit mode have a T^4 bias: 15/16 of it.)
+        choice.bias2 *= 16.0 / 9.0;
+        let window_s = if choice.level == 0 {
+            s.window_s
+        } else {
+            lens[choice.level - 1]
+        };
+        let settled = super::adaptive::settle(&choice, window_s, span, settings);
+        out.push(SeriesRemainder {
+            est: settled.est,
+            cov: settled.cov,
+            window_s,
+            significant: settled.significant,
+            z: settled.z,
+        });
+    }
+    out
+}
+
+/// A box average's ends keep this many raw windows from the arc's ends (see
+/// [`adaptive_series`]). Measured on leo-coast at 1 m (265-s window): the fit's velocity
+/// error over its sigma has rms 1.7 to 1.9 on the 5 samples (50 s) at either end, 1.0 to 1.4
+/// from there to 450 s, 0.96 inside.
+const BOX_END_WINDOWS: f64 = 0.25;
 
 /// Where the scatter of the integral of h over burn-free stretches is measured.
 struct NullIntegrals {

@@ -145,11 +145,11 @@ pub struct AccelSample {
     pub flags: SampleFlags,
     /// The manoeuvre (index into `manoeuvres`) active at this sample.
     pub manoeuvre: Option<usize>,
-    /// The window of the best estimate's remainder at this sample, s (reference-orbit mode:
-    /// the adaptive rule's choice, see [`super::AdaptiveSettings`]); None in generic mode.
+    /// The window of the best estimate's remainder at this sample, s (the adaptive rule's
+    /// choice, see [`super::AdaptiveSettings`]); None inside a generic-mode manoeuvre.
     pub window_s: Option<f64>,
-    /// Whether the remainder is significant at this sample (reference-orbit mode; where it
-    /// is not, the best estimate is the parametric part alone); None in generic mode.
+    /// Whether the remainder is significant at this sample (where it is not, the best
+    /// estimate is the parametric part alone); None inside a generic-mode manoeuvre.
     pub remainder_significant: Option<bool>,
 }
 
@@ -176,19 +176,19 @@ pub struct ResidualSummary {
     /// Outside manoeuvres: rms(raw / raw sigma) per RTN axis, the raw estimate against the
     /// known model alone (about 1 when the known model is complete and nothing is hidden).
     pub raw_accel_rms_over_sigma_rtn: [f64; 3],
-    /// Reference-orbit mode: outside manoeuvres and farther than one raw-estimate window
-    /// from them (the raw estimate smears a burn over its window), rms((raw - parametric) /
-    /// raw sigma) per RTN axis, what neither the known model nor the burns and retained
-    /// forces explain (about 1 when the model is complete).
+    /// Outside manoeuvres and farther than one raw-estimate window from them (generic mode:
+    /// the samples attribution uses, clear of the burns' blur and the arc's ends; the raw
+    /// estimate smears a burn over its window), rms((raw - parametric) / raw sigma) per RTN
+    /// axis, what neither the known model nor the burns and retained forces explain (about 1
+    /// when the model is complete).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub unexplained_rms_over_sigma_rtn: Option<[f64; 3]>,
-    /// Reference-orbit mode: on the same samples, rms(remainder / sigma) per RTN axis of the
-    /// adaptive remainder at its chosen windows, before its significance test (about 1 when
-    /// nothing remains; far more sensitive than the raw estimate to a slow remainder).
+    /// On the same samples, rms(remainder / sigma) per RTN axis of the adaptive remainder
+    /// at its chosen windows, before its significance test (about 1 when nothing remains;
+    /// far more sensitive than the raw estimate to a slow remainder).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub remainder_rms_over_sigma_rtn: Option<[f64; 3]>,
-    /// Set when `unexplained_rms_over_sigma_rtn` or `remainder_rms_over_sigma_rtn` (generic
-    /// mode: `accel_rms_over_sigma_rtn`) exceeds
+    /// Set when `unexplained_rms_over_sigma_rtn` or `remainder_rms_over_sigma_rtn` exceeds
     /// [`MODEL_WARNING_RATIO`] on an axis: the known model misses something, with the likely
     /// terms.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -222,10 +222,11 @@ pub const ACCEL_HEADER: &str = "t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an,s
 /// observed curvature (`normal_a*`) and the tangential part implied by the observed speed rate
 /// (`tangential_a`), empty where undefined; `flags` (`s` speed ~ 0, `b` straight flight: the
 /// split is undefined there); `manoeuvre` (index into the report's list, empty outside burns);
-/// `arc`; `epoch` (calendar, the input's time scale); `window_s` (reference-orbit mode: the
-/// window, s, on which the adaptive rule estimated the remainder at this sample) and
-/// `remainder` (1 where that remainder is significant and part of the best estimate, 0 where
-/// the best estimate is the parametric part alone); both empty in generic mode.
+/// `arc`; `epoch` (calendar, the input's time scale); `window_s` (the window, s, on which the
+/// adaptive rule estimated the remainder at this sample: a local fit's in reference-orbit
+/// mode, a box average's or the raw estimate's in generic mode) and `remainder` (1 where that
+/// remainder is significant and part of the best estimate, 0 where the best estimate is the
+/// parametric part alone); both empty inside a generic-mode manoeuvre.
 pub fn write_accel<W: Write>(
     out: &mut W,
     arcs: &[crate::inverse::ArcAnalysis],
