@@ -105,11 +105,7 @@ pub fn analyze_generic(
         .iter()
         .map(|d| d.r.cross(&d.v).norm() / d.r.norm_squared().max(1e-300))
         .collect();
-    let mut cum = Vec::with_capacity(n);
-    cum.push(Vector3::zeros());
-    for i in 1..n {
-        cum.push(cum[i - 1] + 0.5 * (raw_rtn[i] + raw_rtn[i - 1]) * (t[i] - t[i - 1]));
-    }
+    let cum = running_integral(&t, &raw_rtn);
     let series = Series {
         t: &t,
         h: &raw_rtn,
@@ -248,11 +244,7 @@ pub fn analyze_generic(
     let rem_rtn: Vec<Vector3<f64>> = (0..n)
         .map(|i| raw_rtn[i] - frames[i].transpose() * parametric[i].0)
         .collect();
-    let mut rem_cum = Vec::with_capacity(n);
-    rem_cum.push(Vector3::zeros());
-    for i in 1..n {
-        rem_cum.push(rem_cum[i - 1] + 0.5 * (rem_rtn[i] + rem_rtn[i - 1]) * (t[i] - t[i - 1]));
-    }
+    let rem_cum = running_integral(&t, &rem_rtn);
     let sigma_x: Vec<Vector3<f64>> = (0..n)
         .map(|i| sigma_to_rtn(&frames[i], &raw.derivatives[i].sigma(0)))
         .collect();
@@ -292,7 +284,7 @@ pub fn analyze_generic(
                 // insignificant samples of gnss-srp, with constant-rtn retained and the Sun
                 // and Moon unmodelled, had rms(error/sigma) 2.1 with it.)
                 let (p, p_cov) = &parametric[i];
-                let r = &remainder[i];
+                let r = &remainder[i].settled;
                 let rem_cov = m * r.cov * m.transpose();
                 let cov = if r.significant {
                     rem_cov
@@ -310,7 +302,7 @@ pub fn analyze_generic(
         let mut sample = raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man);
         if man.is_none() {
             sample.window_s = Some(remainder[i].window_s);
-            sample.remainder_significant = Some(remainder[i].significant);
+            sample.remainder_significant = Some(remainder[i].settled.significant);
         }
         samples.push(sample);
     }
@@ -326,7 +318,7 @@ pub fn analyze_generic(
     for i in (0..n).filter(|i| free[*i]) {
         for j in 0..3 {
             unexplained[j] += (rem_rtn[i][j] / raw_sig_rtn[i][j].max(1e-300)).powi(2);
-            rem_ratio[j] += remainder[i].z[j].powi(2);
+            rem_ratio[j] += remainder[i].settled.z[j].powi(2);
         }
         count += 1;
     }
@@ -455,6 +447,16 @@ impl Series<'_> {
     }
 }
 
+/// The running integral of `h` over the sample times `t` (trapezoid), from zero at the first.
+fn running_integral(t: &[f64], h: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+    let mut cum = Vec::with_capacity(h.len());
+    cum.push(Vector3::zeros());
+    for i in 1..h.len() {
+        cum.push(cum[i - 1] + 0.5 * (h[i] + h[i - 1]) * (t[i] - t[i - 1]));
+    }
+    cum
+}
+
 /// The retained forces' acceleration at every sample and its covariance, inertial km/s^2:
 /// the parametric part of the best estimate (zero when nothing is retained). The covariance
 /// takes the parameters' sigmas as independent (the attribution reports no correlations).
@@ -492,17 +494,11 @@ fn parametric_series(
         .collect()
 }
 
-/// The adaptive remainder at one sample (generic mode), RTN.
+/// The adaptive remainder at one sample (generic mode), RTN: the rule's tested choice and
+/// the window it chose, s.
 struct SeriesRemainder {
-    /// The estimate where significant, else zero, km/s^2.
-    est: Vector3<f64>,
-    /// Its covariance: the chosen window's, widened (see [`super::AdaptiveSettings`]).
-    cov: Matrix3<f64>,
-    /// The chosen window, s.
+    settled: super::adaptive::Settled,
     window_s: f64,
-    significant: bool,
-    /// The chosen estimate over its sigma per axis, before the significance test.
-    z: Vector3<f64>,
 }
 
 /// The remainder series `s.h` (RTN, the raw estimate less the parametric part) at the
@@ -545,6 +541,7 @@ fn adaptive_series(
         unusable[i + 1] = unusable[i] + usize::from(!usable[i]);
     }
     let sq = |v: &Vector3<f64>| v.component_mul(v);
+    let raw = |i: usize| (0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i])));
     let first = |x: f64| s.t.partition_point(|v| *v < x);
     let mut available = Vec::with_capacity(lens.len() + 1);
     let mut out = Vec::with_capacity(n);
@@ -554,7 +551,7 @@ fn adaptive_series(
     for i in 0..n {
         available.clear();
         if !ends[i] {
-            available.push((0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i]))));
+            available.push(raw(i));
         }
         for (l, &len) in lens.iter().enumerate() {
             let (mut a, mut b) = (s.t[i] - 0.5 * len, s.t[i] + 0.5 * len);
@@ -590,7 +587,7 @@ fn adaptive_series(
         }
         if available.is_empty() {
             // An end sample of an arc too short for any box: the raw estimate after all.
-            available.push((0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i]))));
+            available.push(raw(i));
         }
         let mut choice =
             super::adaptive::choose_among(&available, settings.kappa).expect("a level");
@@ -604,13 +601,9 @@ fn adaptive_series(
         } else {
             lens[choice.level - 1]
         };
-        let settled = super::adaptive::settle(&choice, window_s, span, settings);
         out.push(SeriesRemainder {
-            est: settled.est,
-            cov: settled.cov,
+            settled: super::adaptive::settle(&choice, window_s, span, settings),
             window_s,
-            significant: settled.significant,
-            z: settled.z,
         });
     }
     out
