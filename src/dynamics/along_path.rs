@@ -358,7 +358,10 @@ impl ForceModel for BodyAlongPath {
 
     fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
         let s = self.position(ctx.epoch);
-        super::position_partials(&ctx.r, |r| third_body_acceleration(self.body.mu, &s, r))
+        (
+            super::bodies::third_body_gradient(self.body.mu, &s, &ctx.r),
+            Matrix3::zeros(),
+        )
     }
 }
 

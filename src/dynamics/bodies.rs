@@ -170,6 +170,15 @@ pub fn third_body_acceleration(mu: f64, s: &Vector3<f64>, r: &Vector3<f64>) -> V
     mu * (d / (dn * dn * dn) - s / (sn * sn * sn))
 }
 
+/// The gradient d a / d r of [`third_body_acceleration`] in closed form:
+/// mu (3 d d^T / |d|^5 - I / |d|^3), d = s - r (the indirect term does not depend on r).
+pub fn third_body_gradient(mu: f64, s: &Vector3<f64>, r: &Vector3<f64>) -> nalgebra::Matrix3<f64> {
+    let d = s - r;
+    let d2 = d.norm_squared();
+    let d3 = d2 * d2.sqrt();
+    (d * d.transpose() * (3.0 / d2) - nalgebra::Matrix3::identity()) * (mu / d3)
+}
+
 impl ForceModel for ThirdBody {
     fn name(&self) -> String {
         match self.body {
@@ -182,10 +191,13 @@ impl ForceModel for ThirdBody {
         third_body_acceleration(self.mu, &self.position(ctx.epoch), &ctx.r)
     }
 
-    /// The default's differences in position with the body's position computed once.
+    /// In closed form ([`third_body_gradient`]).
     fn partials(&self, ctx: &StateContext) -> (nalgebra::Matrix3<f64>, nalgebra::Matrix3<f64>) {
         let s = self.position(ctx.epoch);
-        super::position_partials(&ctx.r, |r| third_body_acceleration(self.mu, &s, r))
+        (
+            third_body_gradient(self.mu, &s, &ctx.r),
+            nalgebra::Matrix3::zeros(),
+        )
     }
 
     /// The body's positions tabulated over the path's span ([`super::along_path::BodyAlongPath`]).
@@ -269,6 +281,18 @@ impl ForceModel for KeplerMoon {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The closed-form third-body gradient against central differences of the acceleration
+    /// (their error is below 1e-6 of |J| for a LEO and the Moon).
+    #[test]
+    fn the_third_body_gradient_in_closed_form_matches_differences() {
+        let s = Vector3::new(-3.0e5, 2.0e5, 1.0e5);
+        let r = Vector3::new(3000.0, -4000.0, 5000.0);
+        let exact = third_body_gradient(4902.8, &s, &r);
+        let fd = super::super::position_partials(&r, |r| third_body_acceleration(4902.8, &s, r)).0;
+        let err = (exact - fd).norm() / exact.norm();
+        assert!(err < 1e-6, "relative error {err:e}");
+    }
 
     fn tt(y: i32, mo: u8, d: u8) -> Epoch {
         Epoch::from_gregorian(y, mo, d, 0, 0, 0, 0, TimeScale::TT)

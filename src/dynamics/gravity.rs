@@ -587,6 +587,28 @@ impl ForceModel for TwoBody {
     }
 }
 
+/// The gradient d a / d r of the J2 acceleration, in closed form (the Hessian of the J2
+/// potential): with k = -3/2 J2 mu R^2 and a = k (r / r^5 - 5 z^2 r / r^7 + 2 z e_z / r^5),
+/// J_ij = k (delta_ij (1 / r^5 - 5 z^2 / r^7) - 5 r_i r_j / r^7 + 35 z^2 r_i r_j / r^9
+/// - 10 z (r_i delta_jz + delta_iz r_j) / r^7 + 2 delta_iz delta_jz / r^5). Symmetric.
+pub fn j2_gradient(j2: f64, mu: f64, radius: f64, r: &Vector3<f64>) -> Matrix3<f64> {
+    let r2 = r.norm_squared();
+    let rn = r2.sqrt();
+    let r5 = r2 * r2 * rn;
+    let r7 = r5 * r2;
+    let r9 = r7 * r2;
+    let z = r.z;
+    let k = -1.5 * j2 * mu * radius * radius;
+    let ez = Vector3::z();
+    let rr = r * r.transpose();
+    let cross = r * ez.transpose() + ez * r.transpose();
+    let mut m = Matrix3::identity() * (1.0 / r5 - 5.0 * z * z / r7);
+    m += rr * (35.0 * z * z / r9 - 5.0 / r7);
+    m -= cross * (10.0 * z / r7);
+    m[(2, 2)] += 2.0 / r5;
+    m * k
+}
+
 /// Zonal harmonics J2..Jn about the inertial z axis (the Earth's pole, ignoring
 /// precession-nutation: the pole of date and the EME2000 z differ by < 0.1 deg over decades,
 /// which tilts the J2 force by as much; use [`Field`] when that matters). Evaluated by
@@ -637,6 +659,11 @@ impl Zonal {
         -self.c_n0[n]
     }
 
+    /// The gradient of the model's J2 term alone, in closed form ([`j2_gradient`]).
+    pub fn j2_gradient(&self, r: &Vector3<f64>) -> Matrix3<f64> {
+        j2_gradient(self.j(2), self.gm_km3_s2, self.radius_km, r)
+    }
+
     /// The potential energy per unit mass of the zonal terms at `ctx`, km^2/s^2 (a = -grad Phi).
     pub fn potential(&self, ctx: &StateContext) -> f64 {
         zonal_potential(&self.c_n0, &ctx.r, self.gm_km3_s2, self.radius_km)
@@ -656,8 +683,12 @@ impl ForceModel for Zonal {
         zonal_acceleration(&self.c_n0, &ctx.r, self.gm_km3_s2, self.radius_km)
     }
 
-    /// The default's differences in position only (the field does not depend on velocity).
+    /// J2 alone in closed form; higher degrees by the default's differences in position
+    /// only (the field does not depend on velocity).
     fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        if self.degree == 2 {
+            return (self.j2_gradient(&ctx.r), Matrix3::zeros());
+        }
         super::position_partials(&ctx.r, |r| {
             zonal_acceleration(&self.c_n0, r, self.gm_km3_s2, self.radius_km)
         })
@@ -811,6 +842,28 @@ impl ForceModel for Field {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The closed-form J2 gradient against the central differences of the J2 acceleration
+    /// that the partials used before (their truncation and rounding error is below 1e-6 of
+    /// |J| at these radii).
+    #[test]
+    fn the_j2_gradient_in_closed_form_matches_differences() {
+        let z = Zonal::new(2);
+        for r in [
+            Vector3::new(7000.0, 0.0, 0.0),
+            Vector3::new(3000.0, -4000.0, 5000.0),
+            Vector3::new(-100.0, 200.0, -6900.0),
+        ] {
+            let exact = z.j2_gradient(&r);
+            let fd = super::super::position_partials(&r, |r| {
+                zonal_acceleration(&z.c_n0, r, z.gm_km3_s2, z.radius_km)
+            })
+            .0;
+            let err = (exact - fd).norm() / exact.norm();
+            assert!(err < 1e-6, "at {r:?}: relative error {err:e}");
+            assert!((exact - exact.transpose()).norm() <= 1e-15 * exact.norm());
+        }
+    }
 
     fn ctx(r: Vector3<f64>) -> StateContext {
         StateContext {

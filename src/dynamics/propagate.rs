@@ -8,7 +8,9 @@
 //! and writes them into its report.
 //!
 //! [`Integrator::advance`] integrates any right-hand side from `t0` to `t1` and returns the
-//! state at `t1` exactly (a step end point, never an interpolation). [`propagate`] gives the
+//! state at `t1` exactly (a step end point, never an interpolation);
+//! [`Integrator::advance_sampled`] does the same in the method's own steps and gives the
+//! states at output times inside by its dense output. [`propagate`] gives the
 //! states of a [`Dynamics`] at output times; [`propagate_stm`] the states and their
 //! state-transition matrices. [`VariationalEquations`] is the right-hand side of the state
 //! with its sensitivities `Y = [Phi | S]` for any [`Variational`] model: Phi' = F Phi and
@@ -349,6 +351,202 @@ impl Integrator {
     }
 }
 
+/// The output of [`Integrator::advance_sampled`]: the states at `points` inside each step,
+/// from DOP853's continuous extension (Hairer, Norsett and Wanner 1993, section II.6:
+/// `P(s) = c0 + s (c1 + s1 (c2 + s (c3 + s1 (c4 + s (c5 + s1 (c6 + s c7))))))`, s1 = 1 - s).
+///
+/// The interpolant of differential-equations 0.7.0 evaluates its last four terms with s and
+/// s1 exchanged, `c4 + s1 (c5 + s (c6 + s1 c7))`: at 10-s samples of a LEO in ~2-min steps it
+/// is 5e-5 km off the step end points (test `dense_output_matches_step_end_points`). With
+/// A(s) = c0 + s (c1 + s1 (c2 + s c3)), its Hermite part (c0 = y0, c1 = y1 - y0,
+/// c2 = h f0 - c1, c3 = c1 - h f1 - c2, from the step's end points and their derivatives),
+/// the crate's P~ satisfies P~(1 - s) = A(1 - s) + s^2 s1^2 (c4 + s (c5 + s1 (c6 + s c7))),
+/// so P(s) = A(s) + P~(1 - s) - A(1 - s), at the cost of one derivative per step with output.
+struct Sampler<'a, F> {
+    rhs: &'a F,
+    points: &'a [f64],
+    next: usize,
+    /// The derivative at the last step end, kept for the next step's start.
+    derivative: Option<(f64, Vec<f64>)>,
+}
+
+impl<F> Sampler<'_, F> {
+    fn derivative<Y: State<f64>>(&mut self, t: f64, y: &Y) -> Y
+    where
+        F: ODE<f64, Y>,
+    {
+        let mut d = y.zeros_like();
+        if let Some((tc, dc)) = &self.derivative
+            && *tc == t
+            && dc.len() == y.len()
+        {
+            for (i, x) in dc.iter().enumerate() {
+                d.set_component(i, *x);
+            }
+            return d;
+        }
+        self.rhs.diff(t, y, &mut d);
+        d
+    }
+}
+
+impl<F, Y> differential_equations::solout::Solout<f64, Y> for Sampler<'_, F>
+where
+    Y: State<f64>,
+    F: ODE<f64, Y>,
+{
+    fn solout<I>(
+        &mut self,
+        t_curr: f64,
+        t_prev: f64,
+        y_curr: &Y,
+        y_prev: &Y,
+        interpolator: &mut I,
+        solution: &mut differential_equations::solution::Solution<f64, Y>,
+    ) -> differential_equations::control::ControlFlag<f64, Y>
+    where
+        I: differential_equations::interpolate::Interpolation<f64, Y> + ?Sized,
+    {
+        let h = t_curr - t_prev;
+        let inside = self.points[self.next..]
+            .iter()
+            .take_while(|t| **t <= t_curr)
+            .count();
+        if inside == 0 || h <= 0.0 {
+            return differential_equations::control::ControlFlag::Continue;
+        }
+        let f0 = self.derivative(t_prev, y_prev);
+        let f1 = self.derivative(t_curr, y_curr);
+        let c1 = y_curr.minus(y_prev);
+        let mut c2 = f0.scaled(h);
+        c2.add_scaled(-1.0, &c1);
+        let mut c3 = c1.clone();
+        c3.add_scaled(-h, &f1).add_scaled(-1.0, &c2);
+        let hermite = |s: f64| {
+            let mut a = c2.plus_scaled(s, &c3);
+            a.scale_by(1.0 - s);
+            a.add_scaled(1.0, &c1).scale_by(s);
+            a.add_scaled(1.0, y_prev);
+            a
+        };
+        for k in self.next..self.next + inside {
+            let t = self.points[k];
+            let y = if t == t_curr {
+                y_curr.clone()
+            } else {
+                let s = (t - t_prev) / h;
+                let mirrored = t_prev + (1.0 - s) * h;
+                match interpolator.interpolate(mirrored) {
+                    Ok(p) => {
+                        let mut y = p.minus(&hermite(1.0 - s));
+                        y.add_scaled(1.0, &hermite(s));
+                        y
+                    }
+                    Err(_) => return differential_equations::control::ControlFlag::Terminate,
+                }
+            };
+            solution.push(t, y);
+        }
+        self.next += inside;
+        self.derivative = Some((
+            t_curr,
+            (0..f1.len()).map(|i| f1.get_component(i)).collect(),
+        ));
+        differential_equations::control::ControlFlag::Continue
+    }
+}
+
+impl Integrator {
+    /// Integrates `rhs` from `y0` at `t0` to `t1` in the method's own steps and calls `out`
+    /// with the state at each of `times` (sorted, each in `[t0, t1]`): a time at `t0` gets
+    /// `y0`, a time at a step end its end point, any other the method's dense output
+    /// (DOP853's 7th-order continuous extension, whose error is of the order of the local
+    /// error the tolerances hold). Returns the state at `t1`, a step end point.
+    ///
+    /// Against [`Integrator::advance`] once per output time, the steps are not cut at every
+    /// output: a 10-s ephemeris of LEO is integrated in steps of about a minute.
+    pub fn advance_sampled<Y, F>(
+        &mut self,
+        rhs: &F,
+        t0: f64,
+        t1: f64,
+        y0: Y,
+        times: &[f64],
+        mut out: impl FnMut(f64, &Y),
+    ) -> Result<Y, IntegrationError>
+    where
+        Y: State<f64>,
+        F: ODE<f64, Y>,
+    {
+        let inside = times.partition_point(|t| *t <= t0);
+        for &t in &times[..inside] {
+            out(t, &y0);
+        }
+        let times = &times[inside..];
+        if t1 <= t0 {
+            return Ok(y0);
+        }
+        let s = &self.settings;
+        let budget = s.max_steps.saturating_sub(self.steps);
+        if budget == 0 {
+            return Err(IntegrationError::StepBudget {
+                t_s: t0,
+                max_steps: s.max_steps,
+            });
+        }
+        let method = match s.method {
+            Method::Dop853 => ExplicitRungeKutta::dop853()
+                .rtol(s.rtol)
+                .atol(s.atol)
+                .h_max(s.max_step_s)
+                .h0(s.first_step(t1 - t0))
+                .max_steps(budget),
+        };
+        let mut points: Vec<f64> = times.iter().copied().filter(|t| *t < t1).collect();
+        points.push(t1);
+        let sampler = Sampler {
+            rhs,
+            points: &points,
+            next: 0,
+            derivative: None,
+        };
+        let solution = IVP::ode(rhs, t0, t1, y0)
+            .solout(sampler)
+            .method(method)
+            .solve()
+            .map_err(|e| IntegrationError::Solver {
+                method: s.method.name(),
+                from_s: t0,
+                to_s: t1,
+                source: e.into(),
+            })?;
+        self.steps += solution.steps.accepted;
+        self.evaluations += solution.evals.function;
+        if solution.t.len() != points.len() {
+            return Err(match solution.t.last() {
+                Some(&tl) => IntegrationError::Stopped { t_s: tl, to_s: t1 },
+                None => IntegrationError::NoOutput { from_s: t0 },
+            });
+        }
+        let mut states = solution.y.into_iter();
+        let mut last = None;
+        for (k, t) in solution.t.iter().enumerate() {
+            let y = states.next().expect("one state per time");
+            if k + 1 < points.len() {
+                out(*t, &y);
+            } else {
+                last = Some(y);
+            }
+        }
+        let last = last.expect("the end point");
+        // Output times at t1 itself get the end point.
+        for &t in times.iter().filter(|t| **t >= t1) {
+            out(t, &last);
+        }
+        Ok(last)
+    }
+}
+
 /// A model with the variational equations' ingredients: its acceleration, gradient and the
 /// sensitivity columns of its linear parameters.
 pub trait Variational {
@@ -466,7 +664,7 @@ impl ODE<f64, [f64; 6]> for Plain<'_> {
 }
 
 /// The states (r, v) of `dynamics` from `x0` at `t = 0` (`epoch`) at `times` (sorted, s from
-/// `epoch`), each a step end point.
+/// `epoch`, none before 0), by [`Integrator::advance_sampled`].
 pub fn propagate(
     dynamics: &Dynamics,
     epoch: Epoch,
@@ -476,13 +674,12 @@ pub fn propagate(
 ) -> Result<Vec<Vector6<f64>>, IntegrationError> {
     let rhs = Plain { dynamics, epoch };
     let mut integrator = Integrator::new(settings)?;
-    let (mut t, mut y) = (0.0, [x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]]);
+    let y = [x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]];
     let mut out = Vec::with_capacity(times.len());
-    for &target in times {
-        y = integrator.advance(&rhs, t, target, y)?;
-        t = t.max(target);
-        out.push(Vector6::from_row_slice(&y));
-    }
+    let t1 = times.last().copied().unwrap_or(0.0);
+    integrator.advance_sampled(&rhs, 0.0, t1, y, times, |_, y| {
+        out.push(Vector6::from_row_slice(y))
+    })?;
     Ok(out)
 }
 
@@ -490,7 +687,8 @@ pub fn propagate(
 pub type StateAndStm = (Vector6<f64>, Matrix6<f64>);
 
 /// The states (r, v) of `dynamics` from `x0` at `t = 0` (`epoch`) and their 6x6
-/// state-transition matrices from `x0`, at `times` (sorted, s from `epoch`).
+/// state-transition matrices from `x0`, at `times` (sorted, s from `epoch`, none before 0),
+/// by [`Integrator::advance_sampled`].
 pub fn propagate_stm(
     dynamics: &Dynamics,
     epoch: Epoch,
@@ -505,14 +703,14 @@ pub fn propagate_stm(
     };
     let rhs = VariationalEquations(&model);
     let mut integrator = Integrator::new(settings)?;
-    let (mut t, mut y) = (0.0, rhs.initial(x0));
     let mut out = Vec::with_capacity(times.len());
-    for &target in times {
-        y = integrator.advance(&rhs, t, target, y)?;
-        t = t.max(target);
-        let (x, m) = rhs.unpack(&y);
-        out.push((x, Matrix6::from_fn(|i, j| m[(i, j)])));
-    }
+    let t1 = times.last().copied().unwrap_or(0.0);
+    integrator.advance_sampled(&rhs, 0.0, t1, rhs.initial(x0), times, |_, y| {
+        out.push((
+            Vector6::from_row_slice(&y[..6]),
+            Matrix6::from_row_slice(&y[6..42]),
+        ))
+    })?;
     Ok(out)
 }
 
@@ -674,5 +872,58 @@ mod tests {
             ),
             "{err:?}"
         );
+    }
+}
+
+#[cfg(test)]
+mod dense_tests {
+    use super::*;
+    use crate::dynamics::MU_EARTH;
+    use crate::dynamics::gravity::Zonal;
+    use crate::dynamics::kepler::Elements;
+
+    /// The dense output at 10-s samples against step end points at each sample (the
+    /// propagation cut at every output): a LEO under J2..J6 over 6 hours, rtol = atol = 1e-12.
+    #[test]
+    fn dense_output_matches_step_end_points() {
+        let el = Elements {
+            a_km: 7000.0,
+            e: 0.01,
+            i_deg: 51.6,
+            raan_deg: 10.0,
+            argp_deg: 20.0,
+            nu_deg: 30.0,
+        };
+        let (r, v) = el.to_state(MU_EARTH).unwrap();
+        let x0 = Vector6::new(r.x, r.y, r.z, v.x, v.y, v.z);
+        let dynamics = Dynamics::new(vec![
+            Box::new(crate::dynamics::gravity::TwoBody { mu: MU_EARTH }),
+            Box::new(Zonal::new(6)),
+        ]);
+        let epoch = Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, hifitime::TimeScale::TT);
+        let times: Vec<f64> = (0..2161).map(|k| k as f64 * 10.0).collect();
+        let s = IntegratorSettings {
+            initial_step_s: Some(60.0),
+            max_step_s: 300.0,
+            ..IntegratorSettings::default()
+        };
+        let dense = propagate(&dynamics, epoch, &x0, &times, &s).unwrap();
+        let rhs = Plain {
+            dynamics: &dynamics,
+            epoch,
+        };
+        let mut integrator = Integrator::new(&s).unwrap();
+        let (mut t, mut y) = (0.0, [x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]]);
+        let mut worst: f64 = 0.0;
+        for (k, &target) in times.iter().enumerate() {
+            y = integrator.advance(&rhs, t, target, y).unwrap();
+            t = target;
+            let d = (Vector3::new(y[0], y[1], y[2]) - dense[k].fixed_rows::<3>(0)).norm();
+            worst = worst.max(d);
+        }
+        // rtol 1e-12 over ~190 steps of ~2 min at 7000 km: a global error of at most
+        // 190 * 1e-12 * 7000 km = 1.3e-6 km; measured 5.1e-8, the natural-step integration's
+        // own end-point difference (the crate's uncorrected interpolant: 4.9e-5 km).
+        assert!(worst < 1.3e-6, "dense output off by {worst:e} km");
     }
 }

@@ -357,6 +357,8 @@ struct Rhs<'a> {
     /// (t / [`POWER_UNIT_S`])^k along the RTN axes, k < `powers`, with no value (0 in fits).
     powers: usize,
     j2: crate::dynamics::gravity::Zonal,
+    /// Per known model: whether its gradient is J2's alone ([`Rhs::gradient`]).
+    j2_only: Vec<bool>,
 }
 
 impl Rhs<'_> {
@@ -402,15 +404,16 @@ impl Rhs<'_> {
     }
 
     /// The gravity gradient of the variational equations: every model's own partials, except
-    /// that a degree-n field contributes the J2 gradient only (its finite-difference partials
-    /// would cost 12 field evaluations per step). The residuals use the full model, so
-    /// Gauss-Newton converges to the same minimum; the neglected tesseral and higher zonal
-    /// gradients (1e-3 of J2's) slow convergence and change the covariance by about as much.
+    /// that a degree-n field or zonal model contributes the J2 gradient only, in closed form
+    /// (its finite-difference partials would cost 6 to 12 evaluations of the model per step).
+    /// The residuals use the full model, so Gauss-Newton converges to the same minimum; the
+    /// neglected tesseral and higher zonal gradients (1e-3 of J2's) slow convergence and
+    /// change the covariance by about as much.
     fn gradient(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
         let (mut gr, mut gv) = (Matrix3::zeros(), Matrix3::zeros());
-        for m in &self.known.models {
-            let (r, v) = if m.name().starts_with("field:") {
-                self.j2.partials(ctx)
+        for (m, j2_only) in self.known.models.iter().zip(&self.j2_only) {
+            let (r, v) = if *j2_only {
+                (self.j2.j2_gradient(&ctx.r), Matrix3::zeros())
             } else {
                 m.partials(ctx)
             };
@@ -418,6 +421,43 @@ impl Rhs<'_> {
             gv += v;
         }
         (gr, gv)
+    }
+}
+
+impl Rhs<'_> {
+    /// The known and hidden acceleration alone (no basis, no gradient): the right-hand side
+    /// of [`StateOnly`].
+    fn total_acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        let mut a = self.known.acceleration(ctx);
+        for (b, on) in self.burns.iter().zip(&self.active) {
+            if *on && let Some(m) = b.frame.axes(&ctx.r, &ctx.v) {
+                a += m * Vector3::from(b.accel_km_s2) * b.growth(ctx.t_s);
+            }
+        }
+        let mut basis = Vec::new();
+        for (model, values) in self.empirical {
+            if values.iter().all(|p| *p == 0.0) {
+                continue;
+            }
+            basis.clear();
+            model.basis(ctx, &mut basis);
+            for (k, p) in values.iter().enumerate() {
+                a += basis[k] * *p;
+            }
+        }
+        a
+    }
+}
+
+/// The state (r, v) alone under [`Rhs::total_acceleration`]: the residual of a trial step
+/// costs one acceleration per stage, not the variational equations'.
+struct StateOnly<'a, 'b>(&'a Rhs<'b>);
+
+impl differential_equations::ode::ODE<f64, [f64; 6]> for StateOnly<'_, '_> {
+    fn diff(&self, t: f64, y: &[f64; 6], d: &mut [f64; 6]) {
+        let ctx = StateContext::from_state(self.0.epoch, t, y, VARIATIONAL_MASS_KG);
+        let a = self.0.total_acceleration(&ctx);
+        *d = [y[3], y[4], y[5], a.x, a.y, a.z];
     }
 }
 
@@ -446,6 +486,58 @@ impl Variational for Rhs<'_> {
     }
 }
 
+impl<'a> Rhs<'a> {
+    fn new(
+        known: &'a Dynamics,
+        epoch: Epoch,
+        burns: &[Burn],
+        empirical: &'a [(Empirical, Vec<f64>)],
+        lin: usize,
+        powers: usize,
+    ) -> Self {
+        Rhs {
+            known,
+            epoch,
+            burns: burns.to_vec(),
+            active: vec![false; burns.len()],
+            empirical,
+            lin,
+            powers,
+            j2: crate::dynamics::gravity::Zonal::new(2),
+            j2_only: known
+                .models
+                .iter()
+                .map(|m| {
+                    let name = m.name();
+                    name.starts_with("field:") || name.starts_with("zonal:")
+                })
+                .collect(),
+        }
+    }
+
+    /// Marks the burns active on (a, b), an interval between edges.
+    fn set_active(&mut self, a: f64, b: f64) {
+        let mid = 0.5 * (a + b);
+        for (on, burn) in self.active.iter_mut().zip(&self.burns) {
+            *on = mid >= burn.start_s && mid < burn.stop_s;
+        }
+    }
+
+    /// The edges of the burns inside (0, `t_end`), in order: (time, burn, 0 start / 1 stop).
+    fn edges(&self, t_end: f64) -> Vec<(f64, usize, usize)> {
+        let mut edges: Vec<(f64, usize, usize)> = Vec::new();
+        for (b, burn) in self.burns.iter().enumerate() {
+            for (k, te) in [burn.start_s, burn.stop_s].into_iter().enumerate() {
+                if te > 0.0 && te < t_end {
+                    edges.push((te, b, k));
+                }
+            }
+        }
+        edges.sort_by(|a, b| a.0.total_cmp(&b.0));
+        edges
+    }
+}
+
 /// States and sensitivities of one segment at its samples.
 struct Propagation {
     /// Per sample: state and [Phi | S] (6 x (6 + lin)).
@@ -453,23 +545,6 @@ struct Propagation {
     /// Per burn: the edge vectors w = Phi(t_edge)^-1 [0; a_burn] for start and stop (None
     /// when the edge lies outside the segment).
     edges: Vec<[Option<Vector6<f64>>; 2]>,
-}
-
-fn integrate(
-    rhs: &Rhs<'_>,
-    integrator: &mut Integrator,
-    t0: f64,
-    t1: f64,
-    y: Vec<f64>,
-    object: &str,
-) -> Result<Vec<f64>, InverseError> {
-    integrator
-        .advance(&VariationalEquations(rhs), t0, t1, y)
-        .map_err(|source| InverseError::Integration {
-            object: object.to_string(),
-            t_s: t1,
-            source,
-        })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -498,27 +573,10 @@ fn propagate(
     for i in 0..6 {
         y[6 + i * cols + i] = 1.0;
     }
-    let mut rhs = Rhs {
-        known,
-        epoch,
-        burns: burns.to_vec(),
-        active: vec![false; burns.len()],
-        empirical,
-        lin,
-        powers,
-        j2: crate::dynamics::gravity::Zonal::new(2),
-    };
+    let mut rhs = Rhs::new(known, epoch, burns, empirical, lin, powers);
     // Events: sample times and burn edges, in order.
     let t_end = *times.last().expect("non-empty segment");
-    let mut edges: Vec<(f64, usize, usize)> = Vec::new();
-    for (b, burn) in burns.iter().enumerate() {
-        for (k, te) in [burn.start_s, burn.stop_s].into_iter().enumerate() {
-            if te > 0.0 && te < t_end {
-                edges.push((te, b, k));
-            }
-        }
-    }
-    edges.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let edges = rhs.edges(t_end);
     let unpack = |y: &[f64]| {
         (
             Vector6::from_row_slice(&y[..6]),
@@ -529,41 +587,133 @@ fn propagate(
         samples: Vec::with_capacity(times.len()),
         edges: vec![[None, None]; burns.len()],
     };
+    // From edge to edge in the integrator's own steps, the samples inside by its dense output;
+    // a sample at an edge is taken before the burn switches (the state is continuous there).
     let mut t = 0.0;
-    let mut e = 0;
-    let set_active = |rhs: &mut Rhs<'_>, a: f64, b: f64| {
-        let mid = 0.5 * (a + b);
-        for (k, burn) in burns.iter().enumerate() {
-            rhs.active[k] = mid >= burn.start_s && mid < burn.stop_s;
-        }
-    };
-    for &target in times {
-        while e < edges.len() && edges[e].0 <= target {
-            let (te, b, k) = edges[e];
-            set_active(&mut rhs, t, te);
-            y = integrate(&rhs, &mut integrator, t, te, y, object)?;
-            t = te;
-            let (x, m) = unpack(&y);
-            let phi = Matrix6::from_fn(|i, j| m[(i, j)]);
-            let a = burns[b].accel_at(
-                te,
-                &Vector3::new(x[0], x[1], x[2]),
-                &Vector3::new(x[3], x[4], x[5]),
-            );
-            let kick = Vector6::new(0.0, 0.0, 0.0, a.x, a.y, a.z);
-            let w = phi.lu().solve(&kick).ok_or(InverseError::Singular {
+    let mut next = 0;
+    let boundaries = edges
+        .iter()
+        .map(|x| (x.0, Some((x.1, x.2))))
+        .chain(std::iter::once((t_end, None)));
+    for (tb, edge) in boundaries {
+        let k = next + times[next..].partition_point(|x| *x <= tb);
+        rhs.set_active(t, tb);
+        y = integrator
+            .advance_sampled(&VariationalEquations(&rhs), t, tb, y, &times[next..k], |_, y| {
+                out.samples.push(unpack(y))
+            })
+            .map_err(|source| InverseError::Integration {
                 object: object.to_string(),
-                quantity: format!("state-transition matrix at the burn edge t = {te} s"),
+                t_s: tb,
+                source,
             })?;
-            out.edges[b][k] = Some(w);
-            e += 1;
-        }
-        set_active(&mut rhs, t, target);
-        y = integrate(&rhs, &mut integrator, t, target, y, object)?;
-        t = target;
-        out.samples.push(unpack(&y));
+        next = k;
+        t = tb;
+        let Some((b, k)) = edge else { continue };
+        let (x, m) = unpack(&y);
+        let phi = Matrix6::from_fn(|i, j| m[(i, j)]);
+        let a = burns[b].accel_at(
+            tb,
+            &Vector3::new(x[0], x[1], x[2]),
+            &Vector3::new(x[3], x[4], x[5]),
+        );
+        let kick = Vector6::new(0.0, 0.0, 0.0, a.x, a.y, a.z);
+        let w = phi.lu().solve(&kick).ok_or(InverseError::Singular {
+            object: object.to_string(),
+            quantity: format!("state-transition matrix at the burn edge t = {tb} s"),
+        })?;
+        out.edges[b][k] = Some(w);
     }
     Ok(out)
+}
+
+/// The positions of one segment at its samples (`times` from the segment's start) under
+/// the known model, the burns and the empirical forces: [`propagate`] without the
+/// sensitivities.
+#[allow(clippy::too_many_arguments)]
+fn propagate_positions(
+    known: &Dynamics,
+    epoch: Epoch,
+    x0: &Vector6<f64>,
+    times: &[f64],
+    burns: &[Burn],
+    empirical: &[(Empirical, Vec<f64>)],
+    object: &str,
+    settings: &IntegratorSettings,
+) -> Result<Vec<Vector3<f64>>, InverseError> {
+    let failed = |t_s: f64| {
+        move |source| InverseError::Integration {
+            object: object.to_string(),
+            t_s,
+            source,
+        }
+    };
+    let mut integrator = Integrator::new(settings).map_err(failed(0.0))?;
+    let mut rhs = Rhs::new(known, epoch, burns, empirical, 0, 0);
+    let t_end = *times.last().expect("non-empty segment");
+    let edges = rhs.edges(t_end);
+    let mut out = Vec::with_capacity(times.len());
+    let mut y: [f64; 6] = [x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]];
+    let (mut t, mut next) = (0.0, 0);
+    for tb in edges.iter().map(|x| x.0).chain(std::iter::once(t_end)) {
+        let k = next + times[next..].partition_point(|x| *x <= tb);
+        rhs.set_active(t, tb);
+        y = integrator
+            .advance_sampled(&StateOnly(&rhs), t, tb, y, &times[next..k], |_, y| {
+                out.push(Vector3::new(y[0], y[1], y[2]))
+            })
+            .map_err(failed(tb))?;
+        (t, next) = (tb, k);
+    }
+    Ok(out)
+}
+
+/// The residual sum of squares, km^2, at the current values: [`assemble`]'s without its
+/// normal equations.
+fn residual_sse(
+    e: &Ephemeris,
+    known: &Dynamics,
+    segments: &[Segment],
+    seg_x0: &[Vector6<f64>],
+    seg_burns: &[Vec<Burn>],
+    emp: &[(Empirical, Vec<f64>)],
+    integrator: &IntegratorSettings,
+) -> Result<f64, InverseError> {
+    let mut sse = 0.0;
+    for (s, seg) in segments.iter().enumerate() {
+        let (times, rel_burns) = segment_times(e, seg, &seg_burns[s]);
+        let positions = propagate_positions(
+            known,
+            e.epoch(seg.start),
+            &seg_x0[s],
+            &times,
+            &rel_burns,
+            emp,
+            &e.object,
+            integrator,
+        )?;
+        sse += positions
+            .iter()
+            .zip(&e.positions[seg.start..seg.end])
+            .map(|(p, o)| (o - p).norm_squared())
+            .sum::<f64>();
+    }
+    Ok(sse)
+}
+
+/// A segment's sample times and its burns' edges, s from its first sample.
+fn segment_times(e: &Ephemeris, seg: &Segment, burns: &[Burn]) -> (Vec<f64>, Vec<Burn>) {
+    let t_seg = e.t_s(seg.start);
+    let times = (seg.start..seg.end).map(|i| e.t_s(i) - t_seg).collect();
+    let rel = burns
+        .iter()
+        .map(|b| Burn {
+            start_s: b.start_s - t_seg,
+            stop_s: b.stop_s - t_seg,
+            ..*b
+        })
+        .collect();
+    (times, rel)
 }
 
 /// The linear columns of a burn: its 3 acceleration components, and its mass flow when
@@ -703,23 +853,28 @@ pub fn fit(
     let mut fraction = 1.0;
     let mut accepted_sse: Option<f64> = None;
     let (cov_unit, sse, props) = loop {
-        let evaluated = assemble(
-            e,
-            known,
-            segments,
-            &seg_x0,
-            &seg_burns,
-            &emp,
-            &layouts,
-            n,
-            emp_at,
-            &settings.integrator,
-        );
-        let worse = match (&evaluated, &accepted) {
-            (Err(_), Some(_)) => true,
-            (Ok((_, _, sse, _)), Some((_, prev, _))) => *sse > prev * (1.0 + 1e-9) + 1e-18,
-            _ => false,
-        };
+        // A trial step is judged on its residual alone (the state without its
+        // sensitivities, a tenth of the cost); the normal equations are formed where it is
+        // accepted.
+        let worse = accepted.as_ref().is_some_and(|(_, prev, _)| {
+            residual_sse(e, known, segments, &seg_x0, &seg_burns, &emp, &settings.integrator)
+                .map_or(true, |sse| sse > prev * (1.0 + 1e-9) + 1e-18)
+        });
+        let evaluated = (!worse).then(|| {
+            assemble(
+                e,
+                known,
+                segments,
+                &seg_x0,
+                &seg_burns,
+                &emp,
+                &layouts,
+                n,
+                emp_at,
+                &settings.integrator,
+            )
+        });
+        let worse = worse || (accepted.is_some() && matches!(evaluated, Some(Err(_))));
         if worse {
             let (point, _, dx) = accepted.as_ref().expect("an accepted point");
             if halvings == 12 {
@@ -747,7 +902,7 @@ pub fn fit(
             );
             continue;
         }
-        let (normal, rhs_vec, sse, props) = evaluated?;
+        let (normal, rhs_vec, sse, props) = evaluated.expect("evaluated when not worse")?;
         halvings = 0;
         fraction = 1.0;
         // Column scaling, then Cholesky.
@@ -1045,17 +1200,8 @@ fn assemble(
     let mut sse = 0.0;
     let mut props = Vec::with_capacity(segments.len());
     for (s, seg) in segments.iter().enumerate() {
-        let t_seg = e.t_s(seg.start);
         let epoch = e.epoch(seg.start);
-        let times: Vec<f64> = (seg.start..seg.end).map(|i| e.t_s(i) - t_seg).collect();
-        let rel_burns: Vec<Burn> = seg_burns[s]
-            .iter()
-            .map(|b| Burn {
-                start_s: b.start_s - t_seg,
-                stop_s: b.stop_s - t_seg,
-                ..*b
-            })
-            .collect();
+        let (times, rel_burns) = segment_times(e, seg, &seg_burns[s]);
         let p = propagate(
             known, epoch, &seg_x0[s], &times, &rel_burns, emp, 0, object, integrator,
         )?;
