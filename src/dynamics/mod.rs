@@ -436,8 +436,11 @@ mod tests {
 
     #[test]
     fn position_only_partials_are_the_defaults_bit_for_bit() {
-        // The field, zonal and third-body partials skip the velocity differences (exactly
-        // zero) and do the epoch's rotation or ephemeris once: the same numbers as before.
+        // The field and zonal partials skip the velocity differences (exactly zero) and do
+        // the epoch's rotation once: the same numbers as before. The third bodies' (and
+        // J2's) are in closed form: the defaults' differences agree to 1e-4 of the gradient
+        // (the Sun's tidal gradient, 4e-14 /s^2, is a difference of accelerations of 6e-6
+        // km/s^2 whose rounding leaves the differences 1.5e-5 off).
         let models: Vec<Box<dyn ForceModel>> = vec![
             Box::new(gravity::Zonal::new(6)),
             Box::new(gravity::Field::new(8)),
@@ -466,7 +469,12 @@ mod tests {
             for m in &models {
                 let fast = m.partials(&ctx);
                 let default = DefaultPartials(m.as_ref()).partials(&ctx);
-                assert_eq!(fast, default, "{} at {r:?}", m.name());
+                if m.name() == "sun" || m.name() == "moon" {
+                    let err = (fast.0 - default.0).norm() / fast.0.norm();
+                    assert!(err < 1e-4, "{} at {r:?}: {err:e}", m.name());
+                } else {
+                    assert_eq!(fast, default, "{} at {r:?}", m.name());
+                }
                 assert_eq!(fast.1, Matrix3::zeros());
             }
         }
