@@ -14,7 +14,10 @@
 use hifitime::Epoch;
 use nalgebra::{Matrix6, Vector3, Vector6};
 
-use super::{FitError, FitSettings, INTEGRATOR_RTOL, SmoothTrajectory, fit_generic, noise_floor};
+use super::{
+    FitError, FitSettings, INTEGRATOR_RTOL, NoiseEstimate, SmoothTrajectory, fit_generic,
+    noise_floor,
+};
 use crate::dynamics::propagate::{IntegratorSettings, VARIATIONAL_MASS_KG};
 use crate::dynamics::{Dynamics, StateContext};
 use crate::ephemeris::{Ephemeris, FrameKind};
@@ -319,47 +322,48 @@ pub fn smooth_residual(
         });
     }
     if first > cap && settings.log10_lambda.is_none() {
-        // Bisection on log10 lambda over 20 decades: 30 halvings leave 2e-8 decade.
-        let (mut lo, mut hi) = (fit.log10_lambda - 20.0, fit.log10_lambda);
-        for _ in 0..30 {
-            let mid = 0.5 * (lo + hi);
-            let trial = fit_generic(
+        // The weight whose window meets the cap, searched over 20 decades below the first
+        // fit's. The trials keep the first fit's noise (their own estimate would be the same
+        // numbers at the same cost again).
+        let trial_settings = FitSettings {
+            target_acceleration: false,
+            sigma_km: Some(fit.noise.sigma_km),
+            sigma_km_s: fit.noise.sigma_km_s.or(settings.sigma_km_s),
+            ..settings.clone()
+        };
+        let trial = |s: f64| {
+            fit_generic(
                 &res,
                 &FitSettings {
-                    target_acceleration: false,
-                    log10_lambda: Some(mid),
-                    ..settings.clone()
+                    log10_lambda: Some(s),
+                    ..trial_settings.clone()
                 },
-            );
-            match trial {
-                Ok(trial) if window(&trial) <= cap => lo = mid,
-                // Too smooth, or beyond what the factorisation takes (even smoother).
-                Ok(_) | Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => hi = mid,
-                Err(e) => return Err(e),
-            }
-        }
+            )
+        };
         let log_position = fit.log10_lambda_position;
-        fit = fit_generic(
-            &res,
-            &FitSettings {
-                target_acceleration: false,
-                log10_lambda: Some(lo),
-                ..settings.clone()
-            },
-        )?;
+        let noise = fit.noise.clone();
+        let (lo, found) = window_weight(fit.log10_lambda, first, cap, &trial, &window)?;
+        fit = match found {
+            Some(f) => f,
+            None => trial(lo)?,
+        };
         let reached = window(&fit);
         if reached.is_nan() || reached > cap * (1.0 + 1e-6) {
             return Err(FitError::NoConvergence {
                 object: e.object.clone(),
                 what: format!(
-                    "the bisection for the residual's smoothing weight (window cap {cap} s)"
+                    "the search for the residual's smoothing weight (window cap {cap} s)"
                 ),
-                iterations: 30,
+                iterations: WINDOW_SEARCH_ITERATIONS,
                 detail: format!(
                     "the lightest weight tried (log10 {lo:.2}) still gives a window of {reached:.1} s"
                 ),
             });
         }
+        fit.noise = NoiseEstimate {
+            residual_sigma_km: fit.noise.residual_sigma_km,
+            ..noise
+        };
         fit.log10_lambda_position = log_position;
         fit.lambda_choice = format!("window {cap} s");
     } else if settings.log10_lambda.is_none() {
@@ -369,6 +373,81 @@ pub fn smooth_residual(
     fit.reference = Some(reference);
     fit.settings = settings.clone();
     Ok(fit)
+}
+
+/// The most trials of [`window_weight`].
+const WINDOW_SEARCH_ITERATIONS: usize = 40;
+
+/// The log10 weight at which the residual fit's window meets `cap`, searched below `hi`
+/// (whose window `hi_window` exceeds it) over 20 decades: regula falsi on
+/// g = ln(window / cap), which is smooth, increasing and close to linear in log10 lambda (the
+/// window of a penalised spline grows as a power of lambda), with Illinois' halving of the
+/// value kept twice at one end, and a bisection where g is not known at both ends (a trial
+/// the factorisation refused). Ends when the bracket is below 1e-4 decade or the feasible
+/// end's window is within 1e-5 of the cap, after at most [`WINDOW_SEARCH_ITERATIONS`]
+/// trials. Returns the feasible end (window at most `cap`) and its fit when one was made.
+/// (It replaced a 30-step bisection to 2e-8 decade: a handful of fits instead of 31, the
+/// window the same to 1e-5.)
+fn window_weight(
+    hi: f64,
+    hi_window: f64,
+    cap: f64,
+    trial: &dyn Fn(f64) -> Result<SmoothTrajectory, FitError>,
+    window: &dyn Fn(&SmoothTrajectory) -> f64,
+) -> Result<(f64, Option<SmoothTrajectory>), FitError> {
+    let g = |w: f64| (w / cap).ln();
+    // Each end: its log10 weight, g there (scaled by the Illinois halvings) and g itself.
+    let (mut a, mut b) = (hi - 20.0, hi);
+    let mut fb = g(hi_window);
+    let mut best: Option<SmoothTrajectory> = None;
+    let (mut fa, mut ga) = match trial(a) {
+        Ok(f) => {
+            let v = g(window(&f));
+            best = Some(f);
+            (v, v)
+        }
+        Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => (f64::NAN, f64::NAN),
+        Err(e) => return Err(e),
+    };
+    // Which end the last trial replaced: -1 the feasible, +1 the other.
+    let mut side = 0i8;
+    for _ in 0..WINDOW_SEARCH_ITERATIONS {
+        if b - a < 1e-4 || ga > -1e-5 {
+            break;
+        }
+        let c = if fa.is_finite() && fb.is_finite() && fa < 0.0 && fb > 0.0 {
+            let x = (a * fb - b * fa) / (fb - fa);
+            x.clamp(a + 1e-3 * (b - a), b - 1e-3 * (b - a))
+        } else {
+            0.5 * (a + b)
+        };
+        match trial(c) {
+            Ok(f) => {
+                let fc = g(window(&f));
+                if fc <= 0.0 {
+                    (a, fa, ga) = (c, fc, fc);
+                    best = Some(f);
+                    if side == -1 {
+                        fb *= 0.5;
+                    }
+                    side = -1;
+                } else {
+                    (b, fb) = (c, fc);
+                    if side == 1 {
+                        fa *= 0.5;
+                    }
+                    side = 1;
+                }
+            }
+            // Beyond what the factorisation takes (even smoother).
+            Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => {
+                (b, fb) = (c, f64::NAN);
+                side = 0;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok((a, best))
 }
 
 /// Quintic Hermite interpolation of the reference between samples k and k+1: value and the
