@@ -235,6 +235,12 @@ pub struct BatchSettings {
     /// Return the last iterate (with `converged` false) instead of an error when the
     /// iterations run out. Default false.
     pub accept_unconverged: bool,
+    /// A residual (km^2) to compare with: a fit that, at the rate its residual fell over
+    /// its last step, could not get below it within its remaining iterations even
+    /// [`ABANDON_MARGIN`] times faster ends there, unconverged (the analysis' edge search
+    /// compares a burn's frames by their residuals and drops unconverged fits). Default none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub abandon_above_km2: Option<f64>,
     /// The integrator of the orbits and their sensitivities. Default: rtol = atol =
     /// [`crate::fit::INTEGRATOR_RTOL`] (1e-12), largest step 300 s, each interval's first
     /// step at most 60 s (the propagator's defaults otherwise).
@@ -250,6 +256,7 @@ impl Default for BatchSettings {
             fit_edges: true,
             min_burn_s: 1.0,
             accept_unconverged: false,
+            abandon_above_km2: None,
             integrator: IntegratorSettings {
                 rtol: crate::fit::INTEGRATOR_RTOL,
                 atol: crate::fit::INTEGRATOR_RTOL,
@@ -260,6 +267,13 @@ impl Default for BatchSettings {
         }
     }
 }
+
+/// How much faster than over its last step a fit's residual would have to fall for
+/// [`BatchSettings::abandon_above_km2`] to let it go on: Gauss-Newton's decrements shrink as
+/// it converges, so a fit 10 times short at its current rate does not get there. (On the
+/// 6-hour three-burn fixture the inertial-axes fit of the RTN burns, 23 times the RTN fit's
+/// residual, fell by 2e-3 of it per iteration and ran its 50 iterations for nothing.)
+pub const ABANDON_MARGIN: f64 = 10.0;
 
 /// A burn as estimated, with its 1-sigma.
 #[derive(Debug, Clone, Serialize)]
@@ -925,7 +939,16 @@ pub fn fit(
                 quantity: "batch normal matrix (parameters not separable by the data)".into(),
             });
         };
-        if small_step || iterations == settings.max_iterations {
+        // A fit that cannot reach the residual it is compared with stops.
+        let abandoned = !small_step
+            && settings
+                .abandon_above_km2
+                .zip(accepted_sse)
+                .is_some_and(|(target, prev): (f64, f64)| {
+                    let remaining = settings.max_iterations.saturating_sub(iterations) as f64;
+                    sse - target > ABANDON_MARGIN * remaining * (prev - sse).max(0.0)
+                });
+        if small_step || abandoned || iterations == settings.max_iterations {
             let inv = chol.inverse();
             let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j]);
             break (cov, sse, props);

@@ -2,6 +2,7 @@
 //! [`crate::inverse`], one method of [`ArcRun`] each.
 
 use nalgebra::{Matrix3, Vector3, Vector6};
+use rayon::prelude::*;
 use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
 
 use super::adaptive;
@@ -890,16 +891,20 @@ fn refine_edges(
                 accept_unconverged: true,
                 ..settings.batch.clone()
             };
-            let fit = |segment: &Segment| {
+            let fit_below = |segment: &Segment, target: Option<f64>| {
                 batch::fit(
                     &local,
                     known,
                     std::slice::from_ref(segment),
                     &settings.forced,
-                    &local_settings,
+                    &BatchSettings {
+                        abandon_above_km2: target,
+                        ..local_settings.clone()
+                    },
                 )
                 .ok()
             };
+            let fit = |segment: &Segment| fit_below(segment, None);
             // A burn that neither the raw estimate nor the sampling resolves (guessed shorter
             // than the raw window and over a few samples) may be an impulse between two samples: the fit from the guessed interval then shrinks
             // it slowly (each edge crossing a sample bends the residual), so it also starts from
@@ -922,18 +927,35 @@ fn refine_edges(
                 }
                 starts.push(short);
             }
+            // The main frame from the guessed interval first; then, in parallel, the other
+            // frames and the short start (in the main frame only: a frame is not told apart on
+            // a burn of one sample step), each abandoned when it cannot get below the first's
+            // residual (it would not be chosen).
+            let with_frame = |start: &Segment, f: LocalFrame| {
+                let mut segment = start.clone();
+                for b in &mut segment.burns {
+                    b.frame = f;
+                }
+                segment
+            };
+            let first = with_frame(&starts[0], frames[0]);
             let mut fits: Vec<(BatchSolution, Segment, bool)> = Vec::new();
-            for (k, start) in starts.iter().enumerate() {
-                // The short start in the main frame only: a frame is not told apart on a burn
-                // of one sample step.
-                for f in if k == 0 { &frames[..] } else { &frames[..1] } {
-                    let mut segment = start.clone();
-                    for b in &mut segment.burns {
-                        b.frame = *f;
-                    }
-                    if let Some(sol) = fit(&segment) {
-                        fits.push((sol, segment, false));
-                    }
+            if let Some(sol) = fit(&first) {
+                fits.push((sol, first, false));
+            }
+            let target = fits.first().filter(|f| f.0.converged).map(|f| f.0.sse_km2);
+            let rest: Vec<Segment> = frames[1..]
+                .iter()
+                .map(|f| with_frame(&starts[0], *f))
+                .chain(starts[1..].iter().map(|s| with_frame(s, frames[0])))
+                .collect();
+            let solved: Vec<Option<BatchSolution>> = rest
+                .par_iter()
+                .map(|segment| fit_below(segment, target))
+                .collect();
+            for (sol, segment) in solved.into_iter().zip(rest) {
+                if let Some(sol) = sol {
+                    fits.push((sol, segment, false));
                 }
             }
             // An iterate that has not converged is no minimum: the smallest such residual, while
