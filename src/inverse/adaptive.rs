@@ -29,6 +29,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use serde::Serialize;
+use rayon::prelude::*;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use super::InverseError;
@@ -275,7 +276,7 @@ fn level_estimates(
         .map(|m| c0 + (c1 - c0) * m as f64 / count.max(1) as f64)
         .collect();
     let fits: Vec<Option<WindowFit>> = grid
-        .iter()
+        .par_iter()
         .map(|&c| fit_window(u, y, basis, c, half.min(0.5 * (u1 - u0)), powers, sigma_km))
         .collect();
     (0..n)
@@ -379,8 +380,10 @@ fn fit_window(
     if (0..p).any(|j| r[(j, j)].abs() < 1e-12 * r[(0, 0)].abs().max(1e-300)) {
         return None;
     }
-    let qty = qr.q().transpose() * obs;
-    let z = r.solve_upper_triangular(&qty)?;
+    // Q^T obs by the Householder reflections themselves (forming Q costs as much as the QR).
+    let mut qty = obs;
+    qr.q_tr_mul(&mut qty);
+    let z = r.solve_upper_triangular(&qty.rows(0, p).into_owned())?;
     let r_inv = r.solve_upper_triangular(&DMatrix::identity(p, p))?;
     let inv = &r_inv * r_inv.transpose();
     let q = 3 * powers;

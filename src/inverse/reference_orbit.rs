@@ -146,6 +146,9 @@ struct ArcRun<'a> {
     burn_frames: std::cell::RefCell<Vec<((f64, f64), BurnForm)>>,
     /// The median sample step, s.
     dt_s: f64,
+    /// The last residual smoothing about a batch solution, by [`orbit_key`]: the final
+    /// smoothing reuses the remainder search's when attribution left the orbit as it was.
+    smoothed: std::cell::RefCell<Option<(Vec<f64>, Vec<SmoothTrajectory>)>>,
 }
 
 impl<'a> ArcRun<'a> {
@@ -178,6 +181,7 @@ impl<'a> ArcRun<'a> {
             period_s: orbit_period.unwrap_or(5400.0),
             burn_frames: std::cell::RefCell::new(Vec::new()),
             dt_s: dt,
+            smoothed: std::cell::RefCell::new(None),
             raw,
         }
     }
@@ -443,6 +447,19 @@ impl<'a> ArcRun<'a> {
         }
     }
 
+    /// [`smooth_about`] the solution, or the last smoothing when it was about the same orbit.
+    fn smooth_about(&self, sol: &BatchSolution) -> Result<Vec<SmoothTrajectory>, InverseError> {
+        let key = orbit_key(sol);
+        if let Some((k, fits)) = self.smoothed.borrow().as_ref()
+            && *k == key
+        {
+            return Ok(fits.clone());
+        }
+        let fits = smooth_about(self.e, sol, self.known, self.settings)?;
+        *self.smoothed.borrow_mut() = Some((key, fits.clone()));
+        Ok(fits)
+    }
+
     /// Stage 5: the residual smoothed about the batch orbit and searched again, away from
     /// the kept burns (a margin either side).
     fn search_remainder(
@@ -451,7 +468,7 @@ impl<'a> ArcRun<'a> {
         kept: &[(f64, f64)],
     ) -> Result<Detection, InverseError> {
         let n = self.t.len();
-        let fits = smooth_about(self.e, sol, self.known, self.settings)?;
+        let fits = self.smooth_about(sol)?;
         let rem = evidence(self.e, self.known, &fits, Some(&sol.a_hidden));
         let exclude: Vec<bool> = self
             .t
@@ -595,7 +612,7 @@ impl<'a> ArcRun<'a> {
         detection: Vec<Detection>,
     ) -> Result<ArcAnalysis, InverseError> {
         let (e, n, t) = (self.e, self.t.len(), &self.t);
-        let fits = smooth_about(e, &sol, self.known, self.settings)?;
+        let fits = self.smooth_about(&sol)?;
         // The curvature history of the orbit smoothed about the batch solution (its
         // derivatives only: the best estimate itself comes from the adaptive remainder).
         let smoothed: Vec<Derivatives> = fits.iter().flat_map(|f| f.samples()).collect();
@@ -678,6 +695,27 @@ impl<'a> ArcRun<'a> {
             window_s: self.raw.window_s,
         })
     }
+}
+
+/// What fixes a batch solution's orbit: its segments, their initial states, the burns
+/// (edges, acceleration, frame, mass flow) and the empirical forces' values, as numbers.
+fn orbit_key(sol: &BatchSolution) -> Vec<f64> {
+    let mut key = Vec::new();
+    for ((a, b), x0) in sol.segments.iter().zip(&sol.x0) {
+        key.extend([*a as f64, *b as f64]);
+        key.extend(x0.iter());
+    }
+    for b in sol.burns.iter().flatten() {
+        let burn = &b.burn;
+        key.extend([burn.start_s, burn.stop_s, burn.frame as u8 as f64]);
+        key.extend(burn.accel_km_s2);
+        key.push(burn.mass_flow_per_s.unwrap_or(-1.0));
+    }
+    for x in &sol.empirical {
+        key.push(x.model as u8 as f64);
+        key.extend(&x.values);
+    }
+    key
 }
 
 /// The (start, stop) of every burn of a solution, s.
