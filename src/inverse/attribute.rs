@@ -9,6 +9,7 @@
 //! BIC = N ln(SSE / N) + p ln N; the best such candidate enters first, then the others are
 //! tested again against the enlarged model. Confidence intervals are 95 % Student-t ones.
 
+use rayon::prelude::*;
 use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
 
@@ -158,12 +159,15 @@ pub fn select(
     // Each pass retains one candidate or stops: at most one pass per candidate, and one more.
     for _ in 0..=candidates.len() {
         let reference = best_sol.as_ref().unwrap_or(base);
-        let mut trials: Vec<(Empirical, Result<BatchSolution, InverseError>)> = Vec::new();
-        for m in &remaining {
-            let mut models = current.clone();
-            models.push(*m);
-            trials.push((*m, batch::fit(e, known, segments, &models, settings)));
-        }
+        // The candidates' fits are independent: in parallel, in the candidates' order.
+        let trials: Vec<(Empirical, Result<BatchSolution, InverseError>)> = remaining
+            .par_iter()
+            .map(|m| {
+                let mut models = current.clone();
+                models.push(*m);
+                (*m, batch::fit(e, known, segments, &models, settings))
+            })
+            .collect();
         let mut scored: Vec<(Empirical, Attribution, Option<BatchSolution>)> = Vec::new();
         for (m, r) in trials {
             match r {
