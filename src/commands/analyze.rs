@@ -71,6 +71,7 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
         to_inertial: true,
         ..s.load.clone()
     };
+    observer.stage("reading the input");
     let loaded = load::arcs(&s.input, &options, s.gap_factor, fit::MIN_SAMPLES)?;
     let mut messages = Messages {
         warnings: loaded.warnings,
@@ -86,7 +87,8 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
     settings.forced = model.forced.clone();
     let arcs = loaded.ephemerides;
     let mut results = Vec::with_capacity(arcs.len());
-    for arc in &arcs {
+    for (k, arc) in arcs.iter().enumerate() {
+        observer.arc(k, arcs.len());
         results.push(match s.mode {
             Mode::Generic => inverse::analyze_generic(arc, &model.known, &settings, observer)?,
             Mode::ReferenceOrbit => inverse::analyze_arc(arc, &model.known, &settings, observer)?,
@@ -110,6 +112,7 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
         settings: &settings,
         eop: s.load.eop.as_ref(),
     };
+    observer.stage("writing the outputs");
     analysis::write(&out_dir, &record)?;
     Ok(AnalyzeRun {
         input: loaded.path,

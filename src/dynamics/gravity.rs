@@ -13,7 +13,7 @@
 //!   zonal models [`Zonal`] (`j2`, `zonal:N`): no tesseral recursion and no Earth rotation.
 
 use std::cell::RefCell;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use hifitime::Epoch;
 use nalgebra::{Matrix3, Vector3};
@@ -695,13 +695,18 @@ impl ForceModel for Zonal {
     }
 }
 
-/// Rotation cache of the [`Field`]: precession-nutation and polar motion change by < 5e-8 rad
-/// in an hour (precession 2.8e-8 rad/h, the 18.6-year nutation 2.8e-8 rad/h at most), so they
-/// are refreshed hourly; the Earth rotation angle is computed at every call.
-#[derive(Debug, Clone, Copy)]
-struct RotationCache {
-    epoch: Epoch,
-    rotation: EarthRotation,
+/// The step of the [`Field`]'s precession-nutation nodes, s: precession-nutation changes by
+/// < 5e-8 rad in an hour (precession 2.8e-8 rad/h, the 18.6-year nutation 2.8e-8 rad/h at
+/// most), so it is taken at the nearest whole TAI hour (at most 2.5e-8 rad off); the Earth
+/// rotation angle is computed at every call. A function of the epoch alone, whatever the
+/// order of the calls and the thread (it was a cache refreshed from the first epoch of each
+/// hour, which parallel fits at different epochs refilled at every call).
+const ROTATION_NODE_S: f64 = 3600.0;
+
+thread_local! {
+    /// The last node's rotation on this thread (a pure function of the node).
+    static ROTATION_NODE: std::cell::Cell<Option<(i64, EarthRotation)>> =
+        const { std::cell::Cell::new(None) };
 }
 
 /// A spherical-harmonic field to degree and order `degree` without its central term,
@@ -720,7 +725,6 @@ pub struct Field {
     harmonics: SphericalHarmonics,
     /// The un-normalised coefficients, when the Cunningham evaluator is used.
     cunningham: Option<Coefficients>,
-    cache: Mutex<Option<RotationCache>>,
     /// The field the harmonics come from (for [`Field::along_path`]).
     source: Arc<GravityField>,
 }
@@ -734,7 +738,6 @@ impl Field {
             field_name: egm.name().into(),
             harmonics: SphericalHarmonics::new(&egm, degree, degree),
             cunningham: Some(Coefficients::egm2008(degree, degree)),
-            cache: Mutex::new(None),
             source: Arc::new(egm),
         }
     }
@@ -753,7 +756,6 @@ impl Field {
             field_name: field.name().into(),
             harmonics: SphericalHarmonics::new(&field, degree, degree.min(field.order())),
             cunningham: None,
-            cache: Mutex::new(None),
             source: field,
         }
     }
@@ -787,19 +789,17 @@ impl Field {
     }
 
     fn rotation(&self, epoch: Epoch) -> EarthRotation {
-        let mut guard = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        let fresh = match *guard {
-            Some(c) => crate::time::elapsed(c.epoch, epoch).to_seconds().abs() <= 3600.0,
-            None => false,
+        let node = (epoch.to_tai_seconds() / ROTATION_NODE_S).round() as i64;
+        let mut rot = match ROTATION_NODE.get() {
+            Some((k, r)) if k == node => r,
+            _ => {
+                let at = Epoch::from_tai_seconds(node as f64 * ROTATION_NODE_S);
+                let r = EarthRotation::at(at, &EarthRotation::no_eop_values(at));
+                ROTATION_NODE.set(Some((node, r)));
+                r
+            }
         };
         let values = EarthRotation::no_eop_values(epoch);
-        if !fresh {
-            *guard = Some(RotationCache {
-                epoch,
-                rotation: EarthRotation::at(epoch, &values),
-            });
-        }
-        let mut rot = guard.expect("cache filled").rotation;
         rot.era = EarthRotation::earth_rotation_angle(epoch, &values);
         rot
     }

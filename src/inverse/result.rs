@@ -335,7 +335,10 @@ pub struct ArcAnalysis {
 
 /// Where the analysis is, for a progress display.
 pub trait Observer: Sync {
+    /// A stage of one arc's analysis begins (its name, e.g. `burn edges, pass 1`).
     fn stage(&self, _name: &str) {}
+    /// Arc `index` (from 0) of `count` begins: the count of the work, for an ETA.
+    fn arc(&self, _index: usize, _count: usize) {}
 }
 
 /// An observer that ignores everything.

@@ -136,17 +136,47 @@ pub struct AnalyzeArgs {
     /// the series, O(N), for long inputs or a first look.
     #[arg(long, value_name = "MODE", default_value = "reference-orbit")]
     mode: ModeArg,
+    /// No progress display on stderr (it is also off when stderr is not a terminal); the
+    /// summary and the warnings still print.
+    #[arg(long)]
+    quiet: bool,
     #[command(flatten)]
     read: ReadArgs,
 }
 
-/// The stage of the analysis on a spinner.
+/// The progress of the analysis on stderr: the elapsed time, the stage, and with several
+/// arcs a bar over them with an ETA.
 struct Progress(indicatif::ProgressBar);
 
 impl Observer for Progress {
     fn stage(&self, name: &str) {
         self.0.set_message(name.to_string());
     }
+    fn arc(&self, index: usize, count: usize) {
+        if count > 1 && self.0.length() != Some(count as u64) {
+            self.0.set_length(count as u64);
+            self.0.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{spinner} analyze [{elapsed_precise}] [{bar:25}] arc {pos}/{len}, ETA {eta}: {wide_msg}",
+                )
+                .expect("valid template")
+                .progress_chars("=> "),
+            );
+        }
+        self.0.set_position(index as u64);
+    }
+}
+
+/// A progress display on stderr, hidden with `quiet` or when stderr is not a terminal.
+pub(crate) fn progress_bar(quiet: bool, template: &str) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(indicatif::ProgressStyle::with_template(template).expect("valid template"));
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
 }
 
 pub fn run(a: &AnalyzeArgs) -> Outcome {
@@ -182,8 +212,7 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
         analysis,
         command_line: crate::command_line(),
     };
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let bar = progress_bar(a.quiet, "{spinner} analyze [{elapsed_precise}] {wide_msg}");
     let result = analyze::run(&settings, &Progress(bar.clone()));
     bar.finish_and_clear();
     let done = result?;

@@ -103,6 +103,9 @@ pub struct ScreenArgs {
     /// A gap is a step longer than this many median steps (ephemeris candidates).
     #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = gap_factor)]
     gap_factor: GapFactor,
+    /// No progress display on stderr (it is also off when stderr is not a terminal).
+    #[arg(long)]
+    quiet: bool,
     #[command(flatten)]
     read: ReadArgs,
 }
@@ -154,13 +157,10 @@ pub fn run(a: &ScreenArgs) -> Outcome {
         csv: a.csv.clone(),
         command_line: crate::command_line(),
     };
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {wide_msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
+    let bar = crate::analyze::progress_bar(
+        a.quiet,
+        "screen [{elapsed_precise}] [{bar:30}] {pos}/{len}, ETA {eta}: {wide_msg}",
     );
-    bar.set_prefix("screen");
     let result = screen::run(&settings, &Bar(bar.clone()));
     bar.finish_and_clear();
     let done = result?;
