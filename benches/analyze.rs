@@ -1,28 +1,64 @@
 //! `analyze` benchmark: the whole inverse pipeline (reference-orbit smoothing, detection,
-//! burn confirmation, batch fit with edges, remainder smoothing, attribution over four
-//! candidate forces, final smoothing, curvature and the fundamental-equation split) on
-//! - the 6-hour three-burn LEO fixture (2161 samples at 10 s, 1 m noise), and
+//! burn confirmation, edge search, batch fit with edges, remainder smoothing, attribution over
+//! four candidate forces, final smoothing, curvature and the fundamental-equation split), in
+//! reference-orbit mode against zonal:6, on
+//! - the 6-hour three-burn LEO fixture (2161 samples at 10 s, 1 m noise),
+//! - a 12-hour coasting LEO (4321 samples at 10 s, 1 m noise),
 //! - one day of LEO with a 10-minute along-track burn (8641 samples at 10 s, 1 m noise),
-//!   in reference-orbit mode against zonal:6;
 //!
-//! and in generic mode (generic smoothing, multi-scale detection, burns from the series,
-//! attribution with the block covariance, curvature and the split) on 1e4, 1e5 and 1e6
-//! samples of LEO at 10 s with 1 m noise and the three 10-minute burns of the fixture,
-//! against zonal:6. It also prints the peak heap of one generic analysis per size.
+//! and end to end as `kappa analyze` runs it (reading, the model `auto` chooses, writing the
+//! five outputs) on the ISS OEM of `../shared/data/real/` with the default model (5524
+//! states, 15 days, a reboost; `field:40,sun,moon,tides`). Then in generic mode (generic
+//! smoothing, multi-scale detection, burns from the series, attribution with the block
+//! covariance, curvature and the split) on 1e4, 1e5 and 1e6 samples of LEO at 10 s with 1 m
+//! noise and the three 10-minute burns of the fixture, against zonal:6. It prints the peak
+//! heap of one analysis of every case, and per sample.
 //!
-//! Run: `cargo bench --bench analyze`.
+//! Run: `cargo bench --bench analyze` (one group: `cargo bench --bench analyze -- iss`).
 
 use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use kappa::commands::analyze::{self, Settings};
 use kappa::dynamics::{Dynamics, parse_gravity_models};
-use kappa::ephemeris::{ReadOptions, read};
-use kappa::inverse::{AnalyzeSettings, Quiet, analyze_arc, analyze_generic};
+use kappa::ephemeris::{GapFactor, ReadOptions, read};
+use kappa::inverse::{AnalyzeSettings, Mode, Quiet, analyze_arc, analyze_generic};
+use kappa::load::LoadOptions;
 use kappa::simulate::{Noise, Scenario, run};
 
 #[path = "common/alloc.rs"]
 mod alloc;
+
+/// The peak heap of one run of `f`, in bytes, printed per sample.
+fn peak_heap<T>(name: &str, samples: usize, f: impl FnOnce() -> T) -> T {
+    let base = alloc::reset_peak();
+    let out = f();
+    let peak = alloc::peak_since(base);
+    eprintln!(
+        "{name}: peak heap {:.1} MB = {:.0} bytes/sample",
+        peak as f64 / 1e6,
+        peak as f64 / samples as f64
+    );
+    out
+}
+
+const COAST: &str = r#"
+name = "bench-leo-coast-12h"
+epoch = "2024-03-01T00:00:00 UTC"
+span_s = 43200.0
+step_s = 10.0
+mass_kg = 500.0
+known = "zonal:6"
+
+[initial.keplerian]
+a_km = 7078.1363
+e = 0.001
+i_deg = 98.19
+raan_deg = 30.0
+argp_deg = 90.0
+nu_deg = 0.0
+"#;
 
 const DAY: &str = r#"
 name = "bench-leo-day-burn"
@@ -58,25 +94,72 @@ fn bench(c: &mut Criterion) {
     .unwrap()
     .ephemerides
     .remove(0);
-    let p = Scenario::parse(Path::new("bench.toml"), DAY).unwrap();
-    let day = run(
-        &p,
-        &Noise {
-            sigma_km: 1e-3,
-            seed: 9,
-            ..Default::default()
-        },
-        Path::new("bench.toml"),
-    )
-    .unwrap()
-    .ephemeris;
+    let simulated = |text: &str| {
+        let p = Scenario::parse(Path::new("bench.toml"), text).unwrap();
+        run(
+            &p,
+            &Noise {
+                sigma_km: 1e-3,
+                seed: 9,
+                ..Default::default()
+            },
+            Path::new("bench.toml"),
+        )
+        .unwrap()
+        .ephemeris
+    };
+    let coast = simulated(COAST);
+    let day = simulated(DAY);
     let mut g = c.benchmark_group("analyze");
     g.sample_size(10);
-    g.bench_function("leo_burns_6h_2161", |b| {
-        b.iter(|| black_box(analyze_arc(&burns, &known, &settings, &Quiet).unwrap()))
+    for (name, e) in [
+        ("leo_burns_6h_2161", &burns),
+        ("leo_coast_12h_4321", &coast),
+        ("leo_day_8641", &day),
+    ] {
+        peak_heap(name, e.len(), || {
+            analyze_arc(e, &known, &settings, &Quiet).unwrap()
+        });
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(analyze_arc(e, &known, &settings, &Quiet).unwrap()))
+        });
+    }
+    g.finish();
+    // The ISS OEM end to end, as `kappa analyze FILE --out DIR` runs it.
+    let iss = root.join("../shared/data/real/ISS.OEM_J2K_EPH.xml");
+    assert!(
+        iss.exists(),
+        "{} is missing: the benchmark needs ../shared/data/real beside the repository",
+        iss.display()
+    );
+    let out = tempfile::tempdir().unwrap();
+    let command = Settings {
+        input: iss.clone(),
+        out: out.path().join("iss"),
+        load: LoadOptions::default(),
+        gap_factor: GapFactor::DEFAULT,
+        model: "auto".into(),
+        gravity: None,
+        mode: Mode::ReferenceOrbit,
+        analysis: AnalyzeSettings::default(),
+        command_line: vec!["kappa".into(), "analyze".into()],
+    };
+    let first = peak_heap("iss_oem_default_5524", 5524, || {
+        analyze::run(&command, &Quiet).unwrap()
     });
-    g.bench_function("leo_day_8641", |b| {
-        b.iter(|| black_box(analyze_arc(&day, &known, &settings, &Quiet).unwrap()))
+    eprintln!(
+        "iss_oem_default_5524: model {}, {} manoeuvre(s)",
+        first.model,
+        first
+            .results
+            .iter()
+            .map(|r| r.manoeuvres.len())
+            .sum::<usize>()
+    );
+    let mut g = c.benchmark_group("analyze_iss");
+    g.sample_size(10);
+    g.bench_function("iss_oem_default_5524", |b| {
+        b.iter(|| black_box(analyze::run(&command, &Quiet).unwrap()))
     });
     g.finish();
     // Generic mode: the fixture's scenario stretched to n samples.

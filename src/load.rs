@@ -67,8 +67,9 @@ pub struct Loaded {
 pub fn objects(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
     let bytes = crate::input::read_input(path).map_err(IngestError::from)?;
     let shown = crate::input::shown(path);
-    let read = ephemeris::read_bytes(&shown, &bytes, &options.read)?;
-    let sha256 = crate::output::sha256_hex(&bytes);
+    let (read, sha256) =
+        crate::output::parse_and_hash(&bytes, |b| ephemeris::read_bytes(&shown, b, &options.read));
+    let read = read?;
     drop(bytes);
     let format = read.format;
     let mut warnings = read.warnings.clone();

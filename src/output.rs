@@ -106,6 +106,13 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// `parse(bytes)` and the hex sha256 of `bytes`, the hash computed alongside the parse on
+/// another core (the hash runs at about 1 GB/s with the CPU's SHA extensions; on one core it
+/// was a third of `kappa inspect` on a 123-MB CSV).
+pub fn parse_and_hash<T: Send>(bytes: &[u8], parse: impl FnOnce(&[u8]) -> T + Send) -> (T, String) {
+    rayon::join(|| parse(bytes), || sha256_hex(bytes))
+}
+
 /// Symbolic links followed before a destination is given up as a loop (Linux's own limit).
 const MAX_LINKS: usize = 40;
 

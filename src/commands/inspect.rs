@@ -104,10 +104,12 @@ pub fn run(s: &Settings) -> Result<Vec<FileSummary>, InspectError> {
     for path in &s.files {
         let bytes = input::read_input(path).map_err(IngestError::from)?;
         let shown = input::shown(path);
-        let loaded = ephemeris::read_bytes(&shown, &bytes, &s.read)?;
+        let (loaded, sha256) =
+            crate::output::parse_and_hash(&bytes, |b| ephemeris::read_bytes(&shown, b, &s.read));
+        let loaded = loaded?;
         out.push(FileSummary {
             file: shown.display().to_string(),
-            sha256: crate::output::sha256_hex(&bytes),
+            sha256,
             format: loaded.format,
             objects: loaded
                 .ephemerides

@@ -448,10 +448,7 @@ where
             solution.push(t, y);
         }
         self.next += inside;
-        self.derivative = Some((
-            t_curr,
-            (0..f1.len()).map(|i| f1.get_component(i)).collect(),
-        ));
+        self.derivative = Some((t_curr, (0..f1.len()).map(|i| f1.get_component(i)).collect()));
         differential_equations::control::ControlFlag::Continue
     }
 }

@@ -28,8 +28,8 @@
 //! the remainder is set to zero and the best estimate is the parametric part alone.
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
-use serde::Serialize;
 use rayon::prelude::*;
+use serde::Serialize;
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use super::InverseError;

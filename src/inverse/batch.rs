@@ -613,9 +613,14 @@ fn propagate(
         let k = next + times[next..].partition_point(|x| *x <= tb);
         rhs.set_active(t, tb);
         y = integrator
-            .advance_sampled(&VariationalEquations(&rhs), t, tb, y, &times[next..k], |_, y| {
-                out.samples.push(unpack(y))
-            })
+            .advance_sampled(
+                &VariationalEquations(&rhs),
+                t,
+                tb,
+                y,
+                &times[next..k],
+                |_, y| out.samples.push(unpack(y)),
+            )
             .map_err(|source| InverseError::Integration {
                 object: object.to_string(),
                 t_s: tb,
@@ -871,8 +876,16 @@ pub fn fit(
         // sensitivities, a tenth of the cost); the normal equations are formed where it is
         // accepted.
         let worse = accepted.as_ref().is_some_and(|(_, prev, _)| {
-            residual_sse(e, known, segments, &seg_x0, &seg_burns, &emp, &settings.integrator)
-                .map_or(true, |sse| sse > prev * (1.0 + 1e-9) + 1e-18)
+            residual_sse(
+                e,
+                known,
+                segments,
+                &seg_x0,
+                &seg_burns,
+                &emp,
+                &settings.integrator,
+            )
+            .map_or(true, |sse| sse > prev * (1.0 + 1e-9) + 1e-18)
         });
         let evaluated = (!worse).then(|| {
             assemble(
@@ -941,13 +954,12 @@ pub fn fit(
         };
         // A fit that cannot reach the residual it is compared with stops.
         let abandoned = !small_step
-            && settings
-                .abandon_above_km2
-                .zip(accepted_sse)
-                .is_some_and(|(target, prev): (f64, f64)| {
+            && settings.abandon_above_km2.zip(accepted_sse).is_some_and(
+                |(target, prev): (f64, f64)| {
                     let remaining = settings.max_iterations.saturating_sub(iterations) as f64;
                     sse - target > ABANDON_MARGIN * remaining * (prev - sse).max(0.0)
-                });
+                },
+            );
         if small_step || abandoned || iterations == settings.max_iterations {
             let inv = chol.inverse();
             let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j]);
