@@ -43,10 +43,13 @@ fn peak_heap<T>(name: &str, samples: usize, f: impl FnOnce() -> T) -> T {
     out
 }
 
-const COAST: &str = r#"
-name = "bench-leo-coast-12h"
+/// A LEO at 10 s over `span_s` (the 12-hour coast, and the day, with `hidden` appended).
+fn leo(name: &str, span_s: f64, hidden: &str) -> String {
+    format!(
+        r#"
+name = "{name}"
 epoch = "2024-03-01T00:00:00 UTC"
-span_s = 43200.0
+span_s = {span_s:.1}
 step_s = 10.0
 mass_kg = 500.0
 known = "zonal:6"
@@ -58,24 +61,12 @@ i_deg = 98.19
 raan_deg = 30.0
 argp_deg = 90.0
 nu_deg = 0.0
-"#;
+{hidden}"#
+    )
+}
 
-const DAY: &str = r#"
-name = "bench-leo-day-burn"
-epoch = "2024-03-01T00:00:00 UTC"
-span_s = 86400.0
-step_s = 10.0
-mass_kg = 500.0
-known = "zonal:6"
-
-[initial.keplerian]
-a_km = 7078.1363
-e = 0.001
-i_deg = 98.19
-raan_deg = 30.0
-argp_deg = 90.0
-nu_deg = 0.0
-
+/// The day's 10-minute along-track burn.
+const DAY_BURN: &str = r#"
 [[hidden]]
 type = "thrust"
 arcs = [
@@ -108,8 +99,8 @@ fn bench(c: &mut Criterion) {
         .unwrap()
         .ephemeris
     };
-    let coast = simulated(COAST);
-    let day = simulated(DAY);
+    let coast = simulated(&leo("bench-leo-coast-12h", 43200.0, ""));
+    let day = simulated(&leo("bench-leo-day-burn", 86400.0, DAY_BURN));
     let mut g = c.benchmark_group("analyze");
     g.sample_size(10);
     for (name, e) in [

@@ -19,6 +19,7 @@ use super::scenario::{About, ControlScenario, Event, Phase};
 use crate::dynamics::bodies::KeplerMoon;
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
 use crate::input::{InputError, InputErrorKind};
+use crate::numeric::Illinois;
 use crate::simulate::{State9, integrate_from, moon_dynamics};
 
 /// Tolerance of the Moon's phasing: the phase starts within this of the Moon's reference
@@ -336,43 +337,35 @@ pub fn phase_moon(
             "a Moon phasing that starts the phase when the Moon is at its given state (check the [moon] state, the phase's event and its latest end)",
         )
     };
-    let Some((mut a, mut fa, mut b, mut fb)) = bracket else {
+    let Some((a, fa, b, fb)) = bracket else {
         return Err(no_phase(format!(
             "phase {name}: no Moon reference time in 0 to {latest} s makes the phase start then"
         )));
     };
     // Illinois regula falsi on the bracket.
-    let mut side = 0i8;
+    let mut r = Illinois::new(a, fa, b, fb);
     for _ in 0..200 {
-        if (b - a).abs() < PHASING_TOL_S || fb == 0.0 {
+        if (r.b - r.a).abs() < PHASING_TOL_S || r.fb == 0.0 {
             break;
         }
-        let c = (a * fb - b * fa) / (fb - fa);
-        let c = if c > a.min(b) && c < a.max(b) {
+        let c = r.secant();
+        let c = if c > r.a.min(r.b) && c < r.a.max(r.b) {
             c
         } else {
-            0.5 * (a + b)
+            0.5 * (r.a + r.b)
         };
         let (fc, ok) = f(c)?;
         if !ok || fc > 0.0 {
-            (a, fa) = (c, fc);
-            if side == -1 {
-                fb *= 0.5;
-            }
-            side = -1;
+            r.replace_a(c, fc);
         } else {
-            (b, fb) = (c, fc);
-            if side == 1 {
-                fa *= 0.5;
-            }
-            side = 1;
+            r.replace_b(c, fc);
         }
         if fc.abs() < PHASING_TOL_S && ok {
-            b = c;
+            r.b = c;
             break;
         }
     }
-    let t_ref = b;
+    let t_ref = r.b;
     let (residual, ok) = f(t_ref)?;
     if !(ok && residual.abs() < 1e-3) {
         return Err(no_phase(format!(

@@ -19,6 +19,8 @@
 
 use differential_equations::ode::ODE;
 use differential_equations::prelude::{ExplicitRungeKutta, IVP};
+use differential_equations::solout::{DefaultSolout, Solout};
+use differential_equations::solution::Solution;
 use differential_equations::traits::State;
 use hifitime::Epoch;
 use nalgebra::{DMatrix, Matrix3, Matrix6, Vector3, Vector6};
@@ -316,6 +318,29 @@ impl Integrator {
         if t1 <= t0 {
             return Ok(y0);
         }
+        let solution = self.solve(rhs, t0, t1, y0, DefaultSolout::new())?;
+        match (solution.t.last(), solution.y.last()) {
+            (Some(&tl), Some(yl)) if (tl - t1).abs() <= 1e-9 * t1.abs().max(1.0) => Ok(yl.clone()),
+            (Some(&tl), _) => Err(IntegrationError::Stopped { t_s: tl, to_s: t1 }),
+            _ => Err(IntegrationError::NoOutput { from_s: t0 }),
+        }
+    }
+
+    /// One solve of `rhs` from `y0` at `t0` to `t1` (> `t0`) with `solout` choosing the
+    /// output, within the step budget; the steps and evaluations are counted.
+    fn solve<Y, F, O>(
+        &mut self,
+        rhs: &F,
+        t0: f64,
+        t1: f64,
+        y0: Y,
+        solout: O,
+    ) -> Result<Solution<f64, Y>, IntegrationError>
+    where
+        Y: State<f64>,
+        F: ODE<f64, Y>,
+        O: Solout<f64, Y>,
+    {
         let s = &self.settings;
         let budget = s.max_steps.saturating_sub(self.steps);
         if budget == 0 {
@@ -333,6 +358,7 @@ impl Integrator {
                 .max_steps(budget),
         };
         let solution = IVP::ode(rhs, t0, t1, y0)
+            .solout(solout)
             .method(method)
             .solve()
             .map_err(|e| IntegrationError::Solver {
@@ -343,11 +369,7 @@ impl Integrator {
             })?;
         self.steps += solution.steps.accepted;
         self.evaluations += solution.evals.function;
-        match (solution.t.last(), solution.y.last()) {
-            (Some(&tl), Some(yl)) if (tl - t1).abs() <= 1e-9 * t1.abs().max(1.0) => Ok(yl.clone()),
-            (Some(&tl), _) => Err(IntegrationError::Stopped { t_s: tl, to_s: t1 }),
-            _ => Err(IntegrationError::NoOutput { from_s: t0 }),
-        }
+        Ok(solution)
     }
 }
 
@@ -362,35 +384,28 @@ impl Integrator {
 /// c2 = h f0 - c1, c3 = c1 - h f1 - c2, from the step's end points and their derivatives),
 /// the crate's P~ satisfies P~(1 - s) = A(1 - s) + s^2 s1^2 (c4 + s (c5 + s1 (c6 + s c7))),
 /// so P(s) = A(s) + P~(1 - s) - A(1 - s), at the cost of one derivative per step with output.
-struct Sampler<'a, F> {
+struct Sampler<'a, F, Y> {
     rhs: &'a F,
     points: &'a [f64],
     next: usize,
     /// The derivative at the last step end, kept for the next step's start.
-    derivative: Option<(f64, Vec<f64>)>,
+    derivative: Option<(f64, Y)>,
 }
 
-impl<F> Sampler<'_, F> {
-    fn derivative<Y: State<f64>>(&mut self, t: f64, y: &Y) -> Y
-    where
-        F: ODE<f64, Y>,
-    {
-        let mut d = y.zeros_like();
-        if let Some((tc, dc)) = &self.derivative
-            && *tc == t
-            && dc.len() == y.len()
-        {
-            for (i, x) in dc.iter().enumerate() {
-                d.set_component(i, *x);
+impl<F: ODE<f64, Y>, Y: State<f64>> Sampler<'_, F, Y> {
+    fn derivative(&self, t: f64, y: &Y) -> Y {
+        match &self.derivative {
+            Some((tc, d)) if *tc == t => d.clone(),
+            _ => {
+                let mut d = y.zeros_like();
+                self.rhs.diff(t, y, &mut d);
+                d
             }
-            return d;
         }
-        self.rhs.diff(t, y, &mut d);
-        d
     }
 }
 
-impl<F, Y> differential_equations::solout::Solout<f64, Y> for Sampler<'_, F>
+impl<F, Y> Solout<f64, Y> for Sampler<'_, F, Y>
 where
     Y: State<f64>,
     F: ODE<f64, Y>,
@@ -402,7 +417,7 @@ where
         y_curr: &Y,
         y_prev: &Y,
         interpolator: &mut I,
-        solution: &mut differential_equations::solution::Solution<f64, Y>,
+        solution: &mut Solution<f64, Y>,
     ) -> differential_equations::control::ControlFlag<f64, Y>
     where
         I: differential_equations::interpolate::Interpolation<f64, Y> + ?Sized,
@@ -448,7 +463,7 @@ where
             solution.push(t, y);
         }
         self.next += inside;
-        self.derivative = Some((t_curr, (0..f1.len()).map(|i| f1.get_component(i)).collect()));
+        self.derivative = Some((t_curr, f1));
         differential_equations::control::ControlFlag::Continue
     }
 }
@@ -483,22 +498,6 @@ impl Integrator {
         if t1 <= t0 {
             return Ok(y0);
         }
-        let s = &self.settings;
-        let budget = s.max_steps.saturating_sub(self.steps);
-        if budget == 0 {
-            return Err(IntegrationError::StepBudget {
-                t_s: t0,
-                max_steps: s.max_steps,
-            });
-        }
-        let method = match s.method {
-            Method::Dop853 => ExplicitRungeKutta::dop853()
-                .rtol(s.rtol)
-                .atol(s.atol)
-                .h_max(s.max_step_s)
-                .h0(s.first_step(t1 - t0))
-                .max_steps(budget),
-        };
         let mut points: Vec<f64> = times.iter().copied().filter(|t| *t < t1).collect();
         points.push(t1);
         let sampler = Sampler {
@@ -507,18 +506,7 @@ impl Integrator {
             next: 0,
             derivative: None,
         };
-        let solution = IVP::ode(rhs, t0, t1, y0)
-            .solout(sampler)
-            .method(method)
-            .solve()
-            .map_err(|e| IntegrationError::Solver {
-                method: s.method.name(),
-                from_s: t0,
-                to_s: t1,
-                source: e.into(),
-            })?;
-        self.steps += solution.steps.accepted;
-        self.evaluations += solution.evals.function;
+        let solution = self.solve(rhs, t0, t1, y0, sampler)?;
         if solution.t.len() != points.len() {
             return Err(match solution.t.last() {
                 Some(&tl) => IntegrationError::Stopped { t_s: tl, to_s: t1 },

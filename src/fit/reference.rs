@@ -21,6 +21,7 @@ use super::{
 use crate::dynamics::propagate::{IntegratorSettings, VARIATIONAL_MASS_KG};
 use crate::dynamics::{Dynamics, StateContext};
 use crate::ephemeris::{Ephemeris, FrameKind};
+use crate::numeric::Illinois;
 use crate::time::add_ns;
 
 /// Settings of the reference-orbit mode.
@@ -396,58 +397,48 @@ fn window_weight(
     window: &dyn Fn(&SmoothTrajectory) -> f64,
 ) -> Result<(f64, Option<SmoothTrajectory>), FitError> {
     let g = |w: f64| (w / cap).ln();
-    // Each end: its log10 weight, g there (scaled by the Illinois halvings) and g itself.
-    let (mut a, mut b) = (hi - 20.0, hi);
-    let mut fb = g(hi_window);
+    let a = hi - 20.0;
     let mut best: Option<SmoothTrajectory> = None;
-    let (mut fa, mut ga) = match trial(a) {
+    // g at the feasible end `a` itself (the bracket's value there is scaled by the halvings).
+    let mut ga = match trial(a) {
         Ok(f) => {
             let v = g(window(&f));
             best = Some(f);
-            (v, v)
+            v
         }
-        Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => (f64::NAN, f64::NAN),
+        Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => f64::NAN,
         Err(e) => return Err(e),
     };
-    // Which end the last trial replaced: -1 the feasible, +1 the other.
-    let mut side = 0i8;
+    let mut r = Illinois::new(a, ga, hi, g(hi_window));
     for _ in 0..WINDOW_SEARCH_ITERATIONS {
-        if b - a < 1e-4 || ga > -1e-5 {
+        if r.b - r.a < 1e-4 || ga > -1e-5 {
             break;
         }
-        let c = if fa.is_finite() && fb.is_finite() && fa < 0.0 && fb > 0.0 {
-            let x = (a * fb - b * fa) / (fb - fa);
-            x.clamp(a + 1e-3 * (b - a), b - 1e-3 * (b - a))
+        let width = r.b - r.a;
+        let c = if r.fa.is_finite() && r.fb.is_finite() && r.fa < 0.0 && r.fb > 0.0 {
+            r.secant().clamp(r.a + 1e-3 * width, r.b - 1e-3 * width)
         } else {
-            0.5 * (a + b)
+            0.5 * (r.a + r.b)
         };
         match trial(c) {
             Ok(f) => {
                 let fc = g(window(&f));
                 if fc <= 0.0 {
-                    (a, fa, ga) = (c, fc, fc);
+                    r.replace_a(c, fc);
+                    ga = fc;
                     best = Some(f);
-                    if side == -1 {
-                        fb *= 0.5;
-                    }
-                    side = -1;
                 } else {
-                    (b, fb) = (c, fc);
-                    if side == 1 {
-                        fa *= 0.5;
-                    }
-                    side = 1;
+                    r.replace_b(c, fc);
                 }
             }
             // Beyond what the factorisation takes (even smoother).
             Err(FitError::Singular { .. } | FitError::NoConvergence { .. }) => {
-                (b, fb) = (c, f64::NAN);
-                side = 0;
+                r.replace_b_unknown(c)
             }
             Err(e) => return Err(e),
         }
     }
-    Ok((a, best))
+    Ok((r.a, best))
 }
 
 /// Quintic Hermite interpolation of the reference between samples k and k+1: value and the

@@ -8,6 +8,61 @@ use serde::Serialize;
 pub(crate) mod banded;
 pub(crate) mod bspline;
 
+/// Regula falsi with Illinois' rule on a bracket [a, b] of a root (values `fa`, `fb` of
+/// opposite signs): [`Illinois::secant`] is the next point, [`Illinois::replace_a`] or
+/// [`Illinois::replace_b`] keeps it at one end, and a value kept at the other end twice in a
+/// row is halved there (so the bracket shrinks from both sides). The caller owns the loop, its
+/// bound and its stopping test.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Illinois {
+    pub a: f64,
+    pub fa: f64,
+    pub b: f64,
+    pub fb: f64,
+    /// Which end the last point replaced: -1 a, +1 b, 0 none yet.
+    side: i8,
+}
+
+impl Illinois {
+    pub fn new(a: f64, fa: f64, b: f64, fb: f64) -> Self {
+        Illinois {
+            a,
+            fa,
+            b,
+            fb,
+            side: 0,
+        }
+    }
+
+    /// The secant's zero through (a, fa) and (b, fb).
+    pub fn secant(&self) -> f64 {
+        (self.a * self.fb - self.b * self.fa) / (self.fb - self.fa)
+    }
+
+    pub fn replace_a(&mut self, c: f64, fc: f64) {
+        (self.a, self.fa) = (c, fc);
+        if self.side == -1 {
+            self.fb *= 0.5;
+        }
+        self.side = -1;
+    }
+
+    pub fn replace_b(&mut self, c: f64, fc: f64) {
+        (self.b, self.fb) = (c, fc);
+        if self.side == 1 {
+            self.fa *= 0.5;
+        }
+        self.side = 1;
+    }
+
+    /// `b` moved to `c`, where the function has no value (NaN: the caller bisects until the
+    /// bracket has values at both ends again).
+    pub fn replace_b_unknown(&mut self, c: f64) {
+        (self.b, self.fb) = (c, f64::NAN);
+        self.side = 0;
+    }
+}
+
 /// Why a numerical building block could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NumericError {
@@ -189,6 +244,30 @@ pub fn pseudoinverse(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// x^2 - 2 on [0, 2]: Illinois converges superlinearly, to 1e-12 in under 20 points.
+    #[test]
+    fn illinois_finds_a_root_from_both_sides() {
+        let f = |x: f64| x * x - 2.0;
+        let mut r = Illinois::new(0.0, f(0.0), 2.0, f(2.0));
+        let mut points = 0;
+        while (r.b - r.a).abs() > 1e-12 && points < 20 {
+            let c = r.secant();
+            let fc = f(c);
+            if fc < 0.0 {
+                r.replace_a(c, fc);
+            } else {
+                r.replace_b(c, fc);
+            }
+            points += 1;
+        }
+        assert!(
+            (r.b - r.a).abs() <= 1e-12,
+            "bracket {} after {points}",
+            r.b - r.a
+        );
+        assert!((r.a - 2f64.sqrt()).abs() <= 1e-12);
+    }
 
     #[test]
     fn a_tolerance_admits_within_its_bound_and_never_a_non_finite_value() {

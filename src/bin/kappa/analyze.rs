@@ -167,18 +167,6 @@ impl Observer for Progress {
     }
 }
 
-/// A progress display on stderr, hidden with `quiet` or when stderr is not a terminal.
-pub(crate) fn progress_bar(quiet: bool, template: &str) -> indicatif::ProgressBar {
-    use std::io::IsTerminal;
-    if quiet || !std::io::stderr().is_terminal() {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(indicatif::ProgressStyle::with_template(template).expect("valid template"));
-    bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    bar
-}
-
 pub fn run(a: &AnalyzeArgs) -> Outcome {
     let mode = match a.mode {
         ModeArg::ReferenceOrbit => Mode::ReferenceOrbit,
@@ -212,7 +200,7 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
         analysis,
         command_line: crate::command_line(),
     };
-    let bar = progress_bar(a.quiet, "{spinner} analyze [{elapsed_precise}] {wide_msg}");
+    let bar = crate::progress_bar(a.quiet, "{spinner} analyze [{elapsed_precise}] {wide_msg}");
     let result = analyze::run(&settings, &Progress(bar.clone()));
     bar.finish_and_clear();
     let done = result?;

@@ -107,6 +107,18 @@ pub fn command_line() -> Vec<String> {
     std::env::args().collect()
 }
 
+/// A progress display on stderr, hidden with `quiet` or when stderr is not a terminal.
+pub(crate) fn progress_bar(quiet: bool, template: &str) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(indicatif::ProgressStyle::with_template(template).expect("valid template"));
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    bar
+}
+
 fn main() -> ExitCode {
     // Rust ignores SIGPIPE, so printing into a closed pipe (`kappa ... | head`) would panic in
     // println!. The default action ends the process quietly, as for other Unix tools; output

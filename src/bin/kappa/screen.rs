@@ -157,7 +157,7 @@ pub fn run(a: &ScreenArgs) -> Outcome {
         csv: a.csv.clone(),
         command_line: crate::command_line(),
     };
-    let bar = crate::analyze::progress_bar(
+    let bar = crate::progress_bar(
         a.quiet,
         "screen [{elapsed_precise}] [{bar:30}] {pos}/{len}, ETA {eta}: {wide_msg}",
     );
