@@ -11,6 +11,9 @@
 //!   about 60 bytes per sample beside the file's bytes);
 //! - [`MAX_LINE_BYTES`]: 64 MiB without a line end (an XML OEM may be one long line).
 //!
+//! A regular file of [`MAP_FROM_BYTES`] or more is mapped into memory instead ([`Bytes`]):
+//! its size bounds it, and each format's reader bounds its lines.
+//!
 //! Reading kappa's own CSV tables back (`accel.csv`, truth files) by column name, every
 //! problem located: [`CsvTable`].
 
@@ -316,15 +319,45 @@ pub fn shown(path: &Path) -> std::path::PathBuf {
     }
 }
 
+/// An input's bytes: read into memory, or a large regular file mapped.
+pub enum Bytes {
+    Owned(Vec<u8>),
+    Mapped(memmap2::Mmap),
+}
+
+impl std::ops::Deref for Bytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Bytes::Owned(v) => v,
+            Bytes::Mapped(m) => m,
+        }
+    }
+}
+
+impl Bytes {
+    /// The bytes as an owned vector (a copy when mapped).
+    pub fn into_vec(self) -> Vec<u8> {
+        match self {
+            Bytes::Owned(v) => v,
+            Bytes::Mapped(m) => m.to_vec(),
+        }
+    }
+}
+
+/// Regular files from this size on are mapped rather than read (no copy, no zeroed pages:
+/// a third of `inspect`'s time on a 123-MB CSV), bytes.
+pub const MAP_FROM_BYTES: u64 = 8 << 20;
+
 /// Reads the whole input at `path` (`-`: standard input) within the bounds above.
-pub fn read_input(path: &Path) -> Result<Vec<u8>, ReadError> {
+pub fn read_input(path: &Path) -> Result<Bytes, ReadError> {
     let io = |source| ReadError::Io {
         path: shown(path),
         source,
     };
     if is_stdin(path) {
         let stdin = std::io::stdin();
-        return read_bounded(path, stdin.lock(), None);
+        return read_bounded(path, stdin.lock(), None).map(Bytes::Owned);
     }
     let file = std::fs::File::open(path).map_err(io)?;
     let meta = file.metadata().map_err(io)?;
@@ -345,12 +378,18 @@ pub fn read_input(path: &Path) -> Result<Vec<u8>, ReadError> {
     {
         return Err(too_large(path, len));
     }
-    read_bounded(path, file, hint)
+    if let Some(len) = hint
+        && len >= MAP_FROM_BYTES
+        && let Some(mapped) = map_file(&file, len)
+    {
+        return Ok(mapped);
+    }
+    read_bounded(path, file, hint).map(Bytes::Owned)
 }
 
 /// Reads a text input (a scenario, a capability, an EOP table) within the bounds above.
 pub fn read_input_text(path: &Path, expected: &str) -> Result<String, ReadError> {
-    let bytes = read_input(path)?;
+    let bytes = read_input(path)?.into_vec();
     String::from_utf8(bytes).map_err(|e| {
         let at = e.utf8_error().valid_up_to();
         let bytes = e.as_bytes();
@@ -379,12 +418,46 @@ fn too_large(path: &Path, len: u64) -> ReadError {
     .into()
 }
 
+/// Runs of bytes without a line end, checked piece by piece as an input is read.
+struct LineBound {
+    /// Bytes since the last line end.
+    run: usize,
+    /// The 1-based line that run is on.
+    lines: usize,
+}
+
+impl LineBound {
+    fn new() -> Self {
+        Self { run: 0, lines: 1 }
+    }
+
+    /// Takes the next piece of the input; an error once a line exceeds [`MAX_LINE_BYTES`].
+    fn feed(&mut self, path: &Path, part: &[u8]) -> Result<(), ReadError> {
+        match memchr::memrchr(b'\n', part) {
+            Some(last) => {
+                let first = memchr::memchr(b'\n', part).unwrap_or(last);
+                if self.run + first > MAX_LINE_BYTES {
+                    return Err(long_line(path, self.lines));
+                }
+                self.lines += memchr::memchr_iter(b'\n', part).count();
+                self.run = part.len() - last - 1;
+            }
+            None => self.run += part.len(),
+        }
+        if self.run > MAX_LINE_BYTES {
+            return Err(long_line(path, self.lines));
+        }
+        Ok(())
+    }
+}
+
+/// The size of the pieces an input is read (and its lines checked) in, bytes.
+const READ_PIECE_BYTES: usize = 1 << 20;
+
 fn read_bounded<R: Read>(path: &Path, mut r: R, hint: Option<u64>) -> Result<Vec<u8>, ReadError> {
     let mut out: Vec<u8> = Vec::with_capacity(hint.map_or(1 << 16, |n| n as usize + 1));
-    let mut chunk = vec![0u8; 1 << 20];
-    // Bytes since the last line end, and the line number it is on.
-    let mut run = 0usize;
-    let mut lines = 1usize;
+    let mut chunk = vec![0u8; READ_PIECE_BYTES];
+    let mut bound = LineBound::new();
     loop {
         let n = match r.read(&mut chunk) {
             Ok(0) => break,
@@ -398,26 +471,24 @@ fn read_bounded<R: Read>(path: &Path, mut r: R, hint: Option<u64>) -> Result<Vec
             }
         };
         let part = &chunk[..n];
-        match memchr::memrchr(b'\n', part) {
-            Some(last) => {
-                let first = memchr::memchr(b'\n', part).unwrap_or(last);
-                if run + first > MAX_LINE_BYTES {
-                    return Err(long_line(path, lines));
-                }
-                lines += memchr::memchr_iter(b'\n', part).count();
-                run = n - last - 1;
-            }
-            None => run += n,
-        }
-        if run > MAX_LINE_BYTES {
-            return Err(long_line(path, lines));
-        }
+        bound.feed(path, part)?;
         if out.len() as u64 + n as u64 > MAX_INPUT_BYTES {
             return Err(too_large(path, out.len() as u64 + n as u64));
         }
         out.extend_from_slice(part);
     }
     Ok(out)
+}
+
+/// A regular file of `len` bytes mapped into memory; `None` when the system will not map
+/// it (the caller then reads it). Its size bounds it; its lines are bounded by each reader
+/// (the tighter per-format bounds), as there is no stream to stop.
+fn map_file(file: &std::fs::File, len: u64) -> Option<Bytes> {
+    // SAFETY: the map is read-only and kappa never writes its inputs. Another process
+    // truncating the file while kappa reads it would end kappa with SIGBUS; the same file
+    // rewritten in place would be read partly old, partly new (as `read` would).
+    let map = unsafe { memmap2::MmapOptions::new().len(len as usize).map(file) }.ok()?;
+    Some(Bytes::Mapped(map))
 }
 
 fn long_line(path: &Path, line: usize) -> ReadError {
@@ -454,5 +525,28 @@ mod tests {
         let text = "x,y\n".repeat(300_000);
         let got = read_bounded(Path::new("t"), text.as_bytes(), None).unwrap();
         assert_eq!(got, text.as_bytes());
+    }
+
+    #[test]
+    fn a_large_file_is_mapped_and_reads_as_its_bytes() {
+        let dir = std::env::temp_dir().join(format!("kappa-map-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("big.csv");
+        // Just above the mapping threshold, ending without a line end.
+        let line = "12345.678,9\n";
+        let mut text = line.repeat(MAP_FROM_BYTES as usize / line.len() + 1);
+        text.push_str("tail");
+        std::fs::write(&path, &text).unwrap();
+        let got = read_input(&path).unwrap();
+        assert!(
+            matches!(got, Bytes::Mapped(_)),
+            "a file of {} bytes is mapped",
+            text.len()
+        );
+        assert_eq!(&got[..], text.as_bytes());
+        let small = dir.join("small.csv");
+        std::fs::write(&small, line).unwrap();
+        assert!(matches!(read_input(&small).unwrap(), Bytes::Owned(_)));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

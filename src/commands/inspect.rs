@@ -59,7 +59,8 @@ pub struct FileSummary {
 /// The summary of one ephemeris.
 pub fn summarise(e: &Ephemeris, gap_factor: GapFactor) -> ObjectSummary {
     let (rmin, rmax) = e.radius_range_km().unwrap_or((0.0, 0.0));
-    let gaps = e.gaps(gap_factor);
+    let step = e.step_stats();
+    let gaps = e.gaps_given(gap_factor, step.as_ref());
     let scale = time::scale_name(e.time_scale());
     ObjectSummary {
         object: e.object.clone(),
@@ -72,7 +73,7 @@ pub fn summarise(e: &Ephemeris, gap_factor: GapFactor) -> ObjectSummary {
         stop_epoch: format!("{} {scale}", e.epoch_text(e.len() - 1, 3)),
         span_s: (e.offsets_ns[e.len() - 1] - e.offsets_ns[0]) as f64 / 1e9,
         samples: e.len(),
-        step: e.step_stats(),
+        step,
         arcs: gaps.len() + 1,
         gaps,
         velocities: e.velocities.is_some(),

@@ -451,23 +451,36 @@ impl Ephemeris {
             .windows(2)
             .map(|w| (i128::from(w[1]) - i128::from(w[0])) as f64 / 1e9)
             .collect();
-        steps.sort_by(f64::total_cmp);
         let n = steps.len();
-        let median = if n % 2 == 1 {
-            steps[n / 2]
+        let (min_s, max_s) = steps
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &d| {
+                (lo.min(d), hi.max(d))
+            });
+        // The median by selection (linear), not a sort: the upper middle, and for an even
+        // count the largest of the lower half beside it.
+        let (lower, &mut upper, _) = steps.select_nth_unstable_by(n / 2, f64::total_cmp);
+        let median_s = if n % 2 == 1 {
+            upper
         } else {
-            0.5 * (steps[n / 2 - 1] + steps[n / 2])
+            let below = lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            0.5 * (below + upper)
         };
         Some(StepStats {
-            min_s: steps[0],
-            median_s: median,
-            max_s: steps[n - 1],
+            min_s,
+            median_s,
+            max_s,
         })
     }
 
     /// Gaps: steps longer than `factor` times the median step.
     pub fn gaps(&self, factor: GapFactor) -> Vec<Gap> {
-        let Some(stats) = self.step_stats() else {
+        self.gaps_given(factor, self.step_stats().as_ref())
+    }
+
+    /// [`Ephemeris::gaps`] with the step statistics already at hand.
+    pub fn gaps_given(&self, factor: GapFactor, stats: Option<&StepStats>) -> Vec<Gap> {
+        let Some(stats) = stats else {
             return Vec::new();
         };
         let limit = factor.get() * stats.median_s;
