@@ -291,7 +291,7 @@ pub fn guard_inputs(out: &Path, inputs: &[PathBuf]) -> Result<(), OutputError> {
 }
 
 /// A file-filling function for [`write_atomic_all`].
-pub type Filler<'a> = Box<dyn FnOnce(&mut fs::File) -> Result<(), OutputError> + 'a>;
+pub type Filler<'a> = Box<dyn FnOnce(&mut fs::File) -> Result<(), OutputError> + Send + 'a>;
 
 /// A [`Filler`] that writes `text` to `path` (an SVG, a JSON report), with the I/O error
 /// located at `path`.
@@ -306,7 +306,7 @@ pub fn text_file(path: &Path, text: String) -> (PathBuf, Filler<'static>) {
 /// Writes one output completely or not at all (see the module docs).
 pub fn write_atomic<F>(path: &Path, fill: F) -> Result<(), OutputError>
 where
-    F: FnOnce(&mut fs::File) -> Result<(), OutputError>,
+    F: FnOnce(&mut fs::File) -> Result<(), OutputError> + Send,
 {
     write_atomic_all(vec![(path.to_path_buf(), Box::new(fill))])
 }
@@ -588,8 +588,10 @@ impl OutputDir {
             "tmp",
         );
         fs::create_dir(&stage_dir).map_err(|e| io_error(&self.shown, e))?;
+        // The files are independent: filled (formatted, written, synced) in parallel.
         let filled = (|| {
-            for (name, fill) in files {
+            use rayon::prelude::*;
+            files.into_par_iter().try_for_each(|(name, fill)| {
                 let path = stage_dir.join(name);
                 let mut f = fs::OpenOptions::new()
                     .write(true)
@@ -598,8 +600,8 @@ impl OutputDir {
                     .map_err(|e| io_error(&self.file(name), e))?;
                 fill(&mut f)?;
                 f.flush().map_err(|e| io_error(&self.file(name), e))?;
-                f.sync_all().map_err(|e| io_error(&self.file(name), e))?;
-            }
+                f.sync_all().map_err(|e| io_error(&self.file(name), e))
+            })?;
             sync_dir(&stage_dir);
             Ok(())
         })();

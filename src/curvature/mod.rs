@@ -14,6 +14,7 @@
 //! a finite radius) the sample is flagged and the value is absent, never NaN.
 
 use nalgebra::{Matrix4, Vector3, Vector4};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::fit::{Derivatives, SmoothTrajectory};
@@ -192,7 +193,7 @@ pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> Curvatu
     };
     let signing = if planar { axis } else { None };
     let mut samples: Vec<CurvatureSample> = d
-        .iter()
+        .par_iter()
         .map(|x| {
             sample(
                 x.t_s,

@@ -1,6 +1,8 @@
 //! The penalised B-spline problem of one arc: the normal equations and the QR factor of their
 //! rows, the refined solve, the trace of the hat matrix and the frequentist variance ratios.
 
+use rayon::prelude::*;
+
 use super::FitError;
 use crate::numeric::banded::{Banded, BandedQr, Ldlt};
 use crate::numeric::bspline::{DEGREE, basis};
@@ -32,7 +34,7 @@ pub(super) const REFINEMENT_FAILURE_SIGMAS: f64 = 1e-2;
 pub(super) struct Normal {
     pub(super) g: Banded,
     pub(super) rhs: [Vec<f64>; 3],
-    pub(super) data: std::cell::OnceCell<BandedQr>,
+    pub(super) data: std::sync::OnceLock<BandedQr>,
 }
 
 /// The smallest pivot, relative to its row's diagonal, at which the LDL^T of the formed
@@ -109,7 +111,7 @@ impl Problem<'_> {
         Normal {
             g,
             rhs,
-            data: std::cell::OnceCell::new(),
+            data: std::sync::OnceLock::new(),
         }
     }
 
@@ -176,9 +178,13 @@ impl Problem<'_> {
     /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
     pub(super) fn solve(&self, normal: &Normal, lambda: f64) -> Result<Solved, FitError> {
         let f = self.factor(normal, lambda)?;
-        let coef = self.solve_with(&f, &normal.g, &normal.rhs, lambda)?;
+        // The coefficients and the trace of the hat matrix are independent.
+        let (coef, tr) = rayon::join(
+            || self.solve_with(&f, &normal.g, &normal.rhs, lambda),
+            || f.selected_inverse().trace_product(&normal.g),
+        );
+        let coef = coef?;
         let rss = self.rss(&coef);
-        let tr = f.selected_inverse().trace_product(&normal.g);
         Ok((coef, f, rss, tr))
     }
 
@@ -196,8 +202,9 @@ impl Problem<'_> {
         rhs: &[Vec<f64>; 3],
         lambda: f64,
     ) -> Result<[Vec<f64>; 3], FitError> {
+        // The three coordinates are independent: solved in parallel.
         let mut coef = rhs.clone();
-        for (d, (c, b)) in coef.iter_mut().zip(rhs).enumerate() {
+        coef.par_iter_mut().zip(rhs.par_iter()).enumerate().try_for_each(|(d, (c, b))| {
             f.solve_in_place(c);
             let size = c
                 .iter()
@@ -235,7 +242,8 @@ impl Problem<'_> {
                     ),
                 });
             }
-        }
+            Ok(())
+        })?;
         Ok(coef)
     }
 

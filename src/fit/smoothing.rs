@@ -2,6 +2,7 @@
 //! the robust reweighting: [`fit_generic`].
 
 use nalgebra::Vector3;
+use rayon::prelude::*;
 
 use super::noise::{check_sigma, difference_noise, median, noise_floor};
 use super::pspline::{Normal, Problem, SampleBasis, Solved, frequentist_ratio, trace};
@@ -101,6 +102,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         Some(s) => (s, NoiseMethod::new(NoiseSource::Given)),
         None => {
             let mut est: Vec<(f64, usize)> = (0..3)
+                .into_par_iter()
                 .filter_map(|d| {
                     difference_noise(&t, &e.positions.iter().map(|r| r[d]).collect::<Vec<_>>())
                 })
@@ -129,6 +131,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
                 Some(s) => (Some(s), NoiseMethod::new(NoiseSource::Given)),
                 None => {
                     let mut est: Vec<(f64, usize)> = (0..3)
+                        .into_par_iter()
                         .filter_map(|d| {
                             difference_noise(&t, &v.iter().map(|x| x[d]).collect::<Vec<_>>())
                         })
@@ -175,7 +178,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         _ => None,
     };
     let basis_cache: Vec<SampleBasis> = u
-        .iter()
+        .par_iter()
         .map(|&x| {
             let (m, b) = basis(x, intervals);
             (m, [b[0], b[1], b[2]])
@@ -225,7 +228,7 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
         mean_km: mean,
         scale_km: scale,
         coef,
-        inverse_band: factor.selected_inverse(),
+        inverse_band: factor.into_selected_inverse(),
         sigma_scaled: sigma_s,
         log10_lambda: log_lambda,
         log10_lambda_position: log_lambda_position,

@@ -142,20 +142,15 @@ impl SmoothTrajectory {
                 vals[d][k] = (0..=DEGREE).map(|r| b[k][r] * c[r]).sum();
             }
         }
-        // Bayesian covariance of the four derivatives: sigma^2 B_k S B_l^T (scaled units).
-        let mut cov_u = Matrix4::zeros();
-        for k in 0..4 {
-            for l in 0..=k {
-                let mut acc = 0.0;
-                for r in 0..=DEGREE {
-                    for s in 0..=DEGREE {
-                        acc += b[k][r] * self.inverse_band.get(m + r, m + s) * b[l][s];
-                    }
-                }
-                cov_u[(k, l)] = acc;
-                cov_u[(l, k)] = acc;
-            }
-        }
+        // Bayesian covariance of the four derivatives: sigma^2 B S B^T (scaled units), S the
+        // block of the selected inverse on the sample's DEGREE + 1 coefficients.
+        let bm = nalgebra::SMatrix::<f64, 4, { DEGREE + 1 }>::from_fn(|k, r| b[k][r]);
+        let block = nalgebra::SMatrix::<f64, { DEGREE + 1 }, { DEGREE + 1 }>::from_fn(|r, s| {
+            self.inverse_band.get(m + r, m + s)
+        });
+        let c = bm * block * bm.transpose();
+        // Exactly symmetric, as a covariance must be (the product rounds each side apart).
+        let cov_u: Matrix4<f64> = (c + c.transpose()) * 0.5;
         let factors = [
             self.scale_km,
             self.scale_km / self.h_s,
@@ -185,5 +180,14 @@ impl SmoothTrajectory {
         self.sample_times_s
             .iter()
             .map(|&t| self.eval(t).expect("sample times are inside the arc"))
+    }
+
+    /// [`SmoothTrajectory::samples`], evaluated in parallel.
+    pub fn samples_par(&self) -> Vec<Derivatives> {
+        use rayon::prelude::*;
+        self.sample_times_s
+            .par_iter()
+            .map(|&t| self.eval(t).expect("sample times are inside the arc"))
+            .collect()
     }
 }

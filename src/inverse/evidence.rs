@@ -2,6 +2,7 @@
 //! model, per sample, with its sigma) and the fundamental-equation split of it.
 
 use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
 
 use super::{AccelSample, AnalyzeSettings, InverseError, SampleFlags};
 use crate::curvature::{self, CurvatureHistory};
@@ -69,20 +70,22 @@ pub(crate) fn evidence(
     let mut d = Vec::with_capacity(e.len());
     let mut windows = Vec::new();
     for f in fits {
-        let part: Vec<Derivatives> = f.samples().collect();
+        let part: Vec<Derivatives> = f.samples_par();
         windows.push((window_of(f, &part), part.len()));
         d.extend(part);
     }
-    let mut hidden = Vec::with_capacity(d.len());
-    let mut sigma = Vec::with_capacity(d.len());
-    for (i, x) in d.iter().enumerate() {
-        let mut h = x.a - known.acceleration(&fitted_context(e, i, x));
-        if let Some(m) = minus {
-            h -= m[i];
-        }
-        hidden.push(h);
-        sigma.push(x.sigma(2));
-    }
+    // The known model at every fitted state, in parallel.
+    let (hidden, sigma): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = d
+        .par_iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let mut h = x.a - known.acceleration(&fitted_context(e, i, x));
+            if let Some(m) = minus {
+                h -= m[i];
+            }
+            (h, x.sigma(2))
+        })
+        .unzip();
     let total: usize = windows.iter().map(|w| w.1).sum();
     let window_s = windows.iter().map(|w| w.0 * w.1 as f64).sum::<f64>() / total as f64;
     Evidence {

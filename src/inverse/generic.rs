@@ -45,6 +45,7 @@
 //! than box averages (on leo-smooth at 1 m, 3.5e-9 against 8.2e-9 km/s^2).
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix5, Vector3};
+use rayon::prelude::*;
 use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal, StudentsT};
 
 use super::attribute::{Attribution, Parameter};
@@ -261,51 +262,54 @@ pub fn analyze_generic(
     );
     observer.stage("curvature");
     let hist = curvature::from_derivatives(&e.object, &e.frame.name, &raw.derivatives);
-    let mut samples = Vec::with_capacity(n);
-    for i in 0..n {
-        let m = frames[i];
-        let man = burns
-            .iter()
-            .position(|b| t[i] >= b.burn.start_s && t[i] <= b.burn.stop_s);
-        let (a, sigma) = match man {
-            Some(k) => {
-                let b = &burns[k];
-                (
-                    m * Vector3::from(b.burn.accel_km_s2),
-                    sigma_from_rtn(&m, &Vector3::from(b.sigma_accel_km_s2)),
-                )
+    // Each sample on its own (the known model, the Frenet frame, the covariances).
+    let samples: Vec<_> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let m = frames[i];
+            let man = burns
+                .iter()
+                .position(|b| t[i] >= b.burn.start_s && t[i] <= b.burn.stop_s);
+            let (a, sigma) = match man {
+                Some(k) => {
+                    let b = &burns[k];
+                    (
+                        m * Vector3::from(b.burn.accel_km_s2),
+                        sigma_from_rtn(&m, &Vector3::from(b.sigma_accel_km_s2)),
+                    )
+                }
+                None => {
+                    // A significant remainder absorbs the parametric part's error (it is the raw
+                    // estimate less that part, averaged), so its covariance is the estimate's.
+                    // Elsewhere the estimate is the parametric part, whose error adds to what
+                    // could remain unseen, the remainder's covariance at its chosen window.
+                    // (The reference-orbit mode takes the parametric part's alone; here its
+                    // insignificant samples of gnss-srp, with constant-rtn retained and the Sun
+                    // and Moon unmodelled, had rms(error/sigma) 2.1 with it.)
+                    let (p, p_cov) = &parametric[i];
+                    let r = &remainder[i].settled;
+                    let rem_cov = m * r.cov * m.transpose();
+                    let cov = if r.significant {
+                        rem_cov
+                    } else {
+                        rem_cov + p_cov
+                    };
+                    (p + m * r.est, cov.diagonal().map(|x| x.max(0.0).sqrt()))
+                }
+            };
+            let flags = SampleFlags {
+                near_manoeuvre: man.is_none() && near[i],
+                arc_end: ends[i],
+                ..SampleFlags::of_curvature(&hist.samples[i])
+            };
+            let mut sample = raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man);
+            if man.is_none() {
+                sample.window_s = Some(remainder[i].window_s);
+                sample.remainder_significant = Some(remainder[i].settled.significant);
             }
-            None => {
-                // A significant remainder absorbs the parametric part's error (it is the raw
-                // estimate less that part, averaged), so its covariance is the estimate's.
-                // Elsewhere the estimate is the parametric part, whose error adds to what
-                // could remain unseen, the remainder's covariance at its chosen window.
-                // (The reference-orbit mode takes the parametric part's alone; here its
-                // insignificant samples of gnss-srp, with constant-rtn retained and the Sun
-                // and Moon unmodelled, had rms(error/sigma) 2.1 with it.)
-                let (p, p_cov) = &parametric[i];
-                let r = &remainder[i].settled;
-                let rem_cov = m * r.cov * m.transpose();
-                let cov = if r.significant {
-                    rem_cov
-                } else {
-                    rem_cov + p_cov
-                };
-                (p + m * r.est, cov.diagonal().map(|x| x.max(0.0).sqrt()))
-            }
-        };
-        let flags = SampleFlags {
-            near_manoeuvre: man.is_none() && near[i],
-            arc_end: ends[i],
-            ..SampleFlags::of_curvature(&hist.samples[i])
-        };
-        let mut sample = raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man);
-        if man.is_none() {
-            sample.window_s = Some(remainder[i].window_s);
-            sample.remainder_significant = Some(remainder[i].settled.significant);
-        }
-        samples.push(sample);
-    }
+            sample
+        })
+        .collect();
     let mut residual = summarise_samples(&samples, |s| {
         s.manoeuvre.is_none() && !s.flags.near_manoeuvre && !s.flags.arc_end
     });

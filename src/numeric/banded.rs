@@ -108,29 +108,23 @@ impl Banded {
     pub fn refinement_residual(rhs: &[f64], g: &Banded, s: f64, p: &Banded, x: &[f64]) -> Vec<f64> {
         let n = g.n;
         let (xh, xl): (Vec<f64>, Vec<f64>) = x.iter().map(|&v| split(v)).unzip();
-        let entry = |m: &Banded, i: usize, j: usize| -> f64 {
-            if i >= j {
-                m.band[i * (m.w + 1) + (i - j)]
-            } else {
-                m.band[j * (m.w + 1) + (j - i)]
-            }
-        };
         (0..n)
             .map(|i| {
                 let mut gx = 0.0;
-                for j in i.saturating_sub(g.w)..(i + g.w + 1).min(n) {
-                    gx += entry(g, i, j) * x[j];
-                }
-                let (mut hi, mut lo) = (0.0, 0.0);
-                for j in i.saturating_sub(p.w)..(i + p.w + 1).min(n) {
-                    let a = entry(p, i, j);
-                    for prod in [a * xh[j], a * xl[j]] {
-                        let (sum, err) = two_sum(hi, prod);
-                        hi = sum;
-                        lo += err;
-                    }
-                }
-                let (px, pe) = two_sum(hi, lo);
+                g.for_row(i, |j, a| gx += a * x[j]);
+                // Two compensated sums, of the products with the high and with the low
+                // halves, side by side (independent chains, twice the throughput of one),
+                // merged exactly at the end: Sum2 of all the terms in another order.
+                let (mut h1, mut l1, mut h2, mut l2) = (0.0, 0.0, 0.0, 0.0);
+                p.for_row(i, |j, a| {
+                    let (s1, e1) = two_sum(h1, a * xh[j]);
+                    let (s2, e2) = two_sum(h2, a * xl[j]);
+                    (h1, h2) = (s1, s2);
+                    l1 += e1;
+                    l2 += e2;
+                });
+                let (hi, e) = two_sum(h1, h2);
+                let (px, pe) = two_sum(hi, e + (l1 + l2));
                 let (spx, sperr) = two_prod(s, px);
                 let sperr = sperr + s * pe;
                 let (r1, e1) = two_sum(rhs[i], -gx);
@@ -138,6 +132,19 @@ impl Banded {
                 r2 + (e1 + e2 - sperr)
             })
             .collect()
+    }
+
+    /// Calls `f(j, A_ij)` along row `i` within the band, j ascending: the row's own entries
+    /// left of the diagonal, then those of the columns' (A is symmetric).
+    #[inline]
+    fn for_row(&self, i: usize, mut f: impl FnMut(usize, f64)) {
+        let (n, w) = (self.n, self.w);
+        for j in i.saturating_sub(w)..i {
+            f(j, self.band[i * (w + 1) + (i - j)]);
+        }
+        for j in i..(i + w + 1).min(n) {
+            f(j, self.band[j * (w + 1) + (j - i)]);
+        }
     }
 
     /// The factorisation A = L D L^T, refused where a pivot is lost to rounding (see
@@ -186,7 +193,13 @@ impl Banded {
                 l[i * (w + 1) + (i - j)] = s / dj;
             }
         }
-        Ok(Ldlt { n, w, l, d })
+        Ok(Ldlt {
+            n,
+            w,
+            l,
+            d,
+            inverse: std::sync::OnceLock::new(),
+        })
     }
 }
 
@@ -223,6 +236,8 @@ pub struct Ldlt {
     pub w: usize,
     l: Vec<f64>,
     d: Vec<f64>,
+    /// The selected inverse, computed once when first asked for.
+    inverse: std::sync::OnceLock<Banded>,
 }
 
 impl Ldlt {
@@ -260,7 +275,21 @@ impl Ldlt {
 
     /// The entries of A^-1 within the band (Takahashi et al. 1973): from the last row up,
     /// S_ij = -sum_{k>i} L_ki S_kj (j > i) and S_ii = 1/d_i - sum_{k>i} L_ki S_ki.
-    pub fn selected_inverse(&self) -> Banded {
+    /// Computed once per factorisation: the trace of the hat matrix and the fit's
+    /// covariances ask for the same one.
+    pub fn selected_inverse(&self) -> &Banded {
+        self.inverse.get_or_init(|| self.compute_selected_inverse())
+    }
+
+    /// [`Ldlt::selected_inverse`], owned.
+    pub fn into_selected_inverse(mut self) -> Banded {
+        match self.inverse.take() {
+            Some(s) => s,
+            None => self.compute_selected_inverse(),
+        }
+    }
+
+    fn compute_selected_inverse(&self) -> Banded {
         let (n, w) = (self.n, self.w);
         let mut s = Banded::zeros(n, w);
         for i in (0..n).rev() {
@@ -454,6 +483,7 @@ impl BandedQr {
             w,
             l,
             d: self.d.clone(),
+            inverse: std::sync::OnceLock::new(),
         })
     }
 }

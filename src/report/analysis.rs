@@ -181,9 +181,16 @@ pub fn write(dir: &OutputDir, a: &AnalysisRecord) -> Result<(), OutputError> {
         count += r.manoeuvres.len();
     }
     let hist: Vec<CurvatureHistory> = a.results.iter().map(|r| r.curvature.clone()).collect();
-    let accel = accel_svg(a, &paths[3])?;
-    let curvature = plot::curvature_svg(&hist, &paths[4])?;
-    let json = serde_json::to_string_pretty(&report_json(a)).expect("JSON of plain data") + "\n";
+    let ((accel, curvature), json) = rayon::join(
+        || {
+            rayon::join(
+                || accel_svg(a, &paths[3]),
+                || plot::curvature_svg(&hist, &paths[4]),
+            )
+        },
+        || serde_json::to_string_pretty(&report_json(a)).expect("JSON of plain data") + "\n",
+    );
+    let (accel, curvature) = (accel?, curvature?);
     let origin = a.arcs[0].origin;
     let (r, o, h) = (a.results, &offsets, &hist);
     let (p0, p1) = (&paths[0], &paths[1]);

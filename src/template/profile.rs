@@ -314,7 +314,7 @@ impl Profile {
             let f = a.ldlt().ok()?;
             let mut c = rhs.clone();
             f.solve_in_place(&mut c);
-            let inv = f.selected_inverse();
+            let inv = f.into_selected_inverse();
             let edf = inv.trace_product(&g);
             let chi2: f64 = rows
                 .iter()
