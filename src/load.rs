@@ -65,6 +65,16 @@ pub struct Loaded {
 /// Reads `path`, picks `options.object` (or keeps every object) and, with
 /// `options.to_inertial`, rotates Earth-fixed states to the GCRF.
 pub fn objects(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
+    let read = read(path, options)?;
+    if options.to_inertial {
+        to_inertial(read, options.eop.as_ref())
+    } else {
+        Ok(read)
+    }
+}
+
+/// Reads `path` and picks `options.object` (or keeps every object), in the file's frames.
+pub fn read(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
     let bytes = crate::input::read_input(path).map_err(IngestError::from)?;
     let shown = crate::input::shown(path);
     let (read, sha256) =
@@ -72,34 +82,80 @@ pub fn objects(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> 
     let read = read?;
     drop(bytes);
     let format = read.format;
-    let mut warnings = read.warnings.clone();
-    let mut notes = Vec::new();
-    let mut chosen = ephemeris::select(read, options.object.as_deref(), &shown)?;
-    if options.to_inertial && chosen.iter().any(|e| e.frame.kind == FrameKind::EarthFixed) {
-        let mut rotated = Vec::with_capacity(chosen.len());
-        for e in &chosen {
-            let (i, note) = e.to_inertial(options.eop.as_ref())?;
-            warnings.extend(note.warnings);
-            if e.frame.kind == FrameKind::EarthFixed {
-                notes.push(format!(
-                    "{}: {} rotated from {} to GCRF",
-                    shown.display(),
-                    e.object,
-                    e.frame.name
-                ));
-            }
-            rotated.push(i);
-        }
-        chosen = rotated;
-    }
+    let warnings = read.warnings.clone();
+    let chosen = ephemeris::select(read, options.object.as_deref(), &shown)?;
     Ok(Loaded {
         path: shown,
         sha256,
         format,
         ephemerides: chosen,
         warnings,
-        notes,
+        notes: Vec::new(),
     })
+}
+
+/// Earth-fixed states of `loaded` rotated to the GCRF with `eop` (a note per object
+/// rotated; the warnings of a missing table).
+pub fn to_inertial(mut loaded: Loaded, eop: Option<&EopTable>) -> Result<Loaded, LoadError> {
+    if !loaded
+        .ephemerides
+        .iter()
+        .any(|e| e.frame.kind == FrameKind::EarthFixed)
+    {
+        return Ok(loaded);
+    }
+    let mut rotated = Vec::with_capacity(loaded.ephemerides.len());
+    for e in &loaded.ephemerides {
+        let (i, note) = e.to_inertial(eop)?;
+        loaded.warnings.extend(note.warnings);
+        if e.frame.kind == FrameKind::EarthFixed {
+            loaded.notes.push(format!(
+                "{}: {} rotated from {} to GCRF",
+                loaded.path.display(),
+                e.object,
+                e.frame.name
+            ));
+        }
+        rotated.push(i);
+    }
+    loaded.ephemerides = rotated;
+    Ok(loaded)
+}
+
+/// The objects of `loaded` in order of first appearance, each with its ephemerides (an
+/// OEM may give one object several segments) and the file's path, hash and format; the
+/// file's warnings and notes stay with the first.
+pub fn by_object(mut loaded: Loaded) -> Vec<Loaded> {
+    let mut out: Vec<Loaded> = Vec::new();
+    let (mut warnings, mut notes) = (
+        std::mem::take(&mut loaded.warnings),
+        std::mem::take(&mut loaded.notes),
+    );
+    for e in std::mem::take(&mut loaded.ephemerides) {
+        match out.iter_mut().find(|l| l.ephemerides[0].object == e.object) {
+            Some(l) => l.ephemerides.push(e),
+            None => out.push(Loaded {
+                path: loaded.path.clone(),
+                sha256: loaded.sha256.clone(),
+                format: loaded.format,
+                ephemerides: vec![e],
+                warnings: std::mem::take(&mut warnings),
+                notes: std::mem::take(&mut notes),
+            }),
+        }
+    }
+    out
+}
+
+/// The object names of `loaded`, each once, in order of first appearance.
+pub fn object_names(loaded: &Loaded) -> Vec<String> {
+    let mut names: Vec<String> = Vec::new();
+    for e in &loaded.ephemerides {
+        if !names.contains(&e.object) {
+            names.push(e.object.clone());
+        }
+    }
+    names
 }
 
 /// [`objects`] for one object, split into arcs at gaps longer than `gap` median steps;
@@ -111,13 +167,10 @@ pub fn arcs(
     gap: GapFactor,
     min_samples: usize,
 ) -> Result<Loaded, LoadError> {
-    let mut loaded = objects(path, options)?;
-    let mut names: Vec<&str> = loaded
-        .ephemerides
-        .iter()
-        .map(|e| e.object.as_str())
-        .collect();
-    names.dedup();
+    // Several objects are refused before any of them is rotated (an SP3 of a constellation
+    // would otherwise warn once per satellite first).
+    let loaded = read(path, options)?;
+    let names = object_names(&loaded);
     if names.len() > 1 {
         return Err(IngestError::ObjectRequired {
             path: loaded.path.clone(),
@@ -125,7 +178,19 @@ pub fn arcs(
         }
         .into());
     }
-    let object = names.first().map(|s| s.to_string()).unwrap_or_default();
+    let loaded = if options.to_inertial {
+        to_inertial(loaded, options.eop.as_ref())?
+    } else {
+        loaded
+    };
+    split(loaded, gap, min_samples)
+}
+
+/// One object's ephemerides `loaded` split into arcs at gaps longer than `gap` median
+/// steps; arcs shorter than `min_samples` are left out with a warning, and none long enough
+/// is an error.
+pub fn split(mut loaded: Loaded, gap: GapFactor, min_samples: usize) -> Result<Loaded, LoadError> {
+    let object = object_names(&loaded).into_iter().next().unwrap_or_default();
     let mut out = Vec::new();
     let mut longest = 0;
     for e in std::mem::take(&mut loaded.ephemerides) {

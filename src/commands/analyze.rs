@@ -58,30 +58,55 @@ pub struct AnalyzeRun {
 pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
     let field = super::read_gravity(s.gravity.as_deref())?;
     // A list is checked before any work; `auto` once the arcs are read.
-    if !dynamics::auto::is_auto(&s.model) {
-        AnalysisModel::parse_with(&s.model, field.as_ref())?;
-    }
-    let out_dir = OutputDir::prepare(&s.out, &OUTPUTS)?;
-    let mut inputs = vec![s.input.clone()];
-    inputs.extend(s.gravity.clone());
-    for n in OUTPUTS {
-        output::guard_inputs(&out_dir.file(n), &inputs)?;
-    }
+    check_model(&s.model, field.as_ref())?;
+    let out_dir = prepare_out(s)?;
     let options = LoadOptions {
         to_inertial: true,
         ..s.load.clone()
     };
     observer.stage("reading the input");
     let loaded = load::arcs(&s.input, &options, s.gap_factor, fit::MIN_SAMPLES)?;
+    analyze_loaded(s, field.as_ref(), loaded, &out_dir, observer)
+}
+
+/// `model` checked now when it is a list (`auto` is resolved once the arcs are read).
+pub fn check_model(model: &str, field: Option<&GravityField>) -> Result<(), Error> {
+    if !dynamics::auto::is_auto(model) {
+        AnalysisModel::parse_with(model, field)?;
+    }
+    Ok(())
+}
+
+/// The output folder of `s` prepared (see [`OutputDir::prepare`]), none of its files an
+/// input.
+pub fn prepare_out(s: &Settings) -> Result<OutputDir, Error> {
+    let out_dir = OutputDir::prepare(&s.out, &OUTPUTS)?;
+    let mut inputs = vec![s.input.clone()];
+    inputs.extend(s.gravity.clone());
+    for n in OUTPUTS {
+        output::guard_inputs(&out_dir.file(n), &inputs)?;
+    }
+    Ok(out_dir)
+}
+
+/// Analyses the arcs of one object (`loaded`, from [`load::arcs`] or [`load::split`]) and
+/// writes `out_dir`.
+pub fn analyze_loaded(
+    s: &Settings,
+    field: Option<&GravityField>,
+    loaded: load::Loaded,
+    out_dir: &OutputDir,
+    observer: &dyn Observer,
+) -> Result<AnalyzeRun, Error> {
     let mut messages = Messages {
         warnings: loaded.warnings,
         notes: loaded.notes,
     };
-    let (choice, model) = choose_model(&s.model, &loaded.ephemerides[0], field.as_ref())?;
+    let (choice, model) = choose_model(&s.model, &loaded.ephemerides[0], field)?;
     messages.extend(super::choice_messages(
         &choice,
         &loaded.ephemerides[0],
-        field.as_ref(),
+        field,
     ));
     let mut settings = s.analysis.clone();
     settings.forced = model.forced.clone();
@@ -101,19 +126,19 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
             &loaded.sha256,
             &arcs,
             s.load.eop.as_ref(),
-            field.as_ref(),
+            field,
         ),
         arcs: &arcs,
         results: &results,
         model: model.known.name(),
         model_spec: &choice.model,
         model_choice: &choice,
-        gravity: field.as_ref(),
+        gravity: field,
         settings: &settings,
         eop: s.load.eop.as_ref(),
     };
     observer.stage("writing the outputs");
-    analysis::write(&out_dir, &record)?;
+    analysis::write(out_dir, &record)?;
     Ok(AnalyzeRun {
         input: loaded.path,
         out: s.out.clone(),

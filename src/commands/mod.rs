@@ -13,6 +13,7 @@ use crate::ephemeris::{Ephemeris, IngestError};
 use crate::output::{self, OutputError};
 
 pub mod analyze;
+pub mod batch;
 pub mod control;
 pub mod convert;
 pub mod curvature;

@@ -1,10 +1,12 @@
-//! `kappa analyze FILE --out DIR`.
+//! `kappa analyze FILE --out DIR`, and the batch `kappa analyze FILE... [--all-objects |
+//! --object ID...] --out DIR [--jobs N] [--resume]`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, ValueEnum};
 use kappa::commands::analyze::{self, Settings};
+use kappa::commands::batch::{self, BatchSettings, Selection};
 use kappa::dynamics::local::LocalFrame;
 use kappa::ephemeris::GapFactor;
 use kappa::inverse::Empirical;
@@ -64,16 +66,32 @@ fn candidates(text: &str) -> Result<Candidates, String> {
 
 #[derive(Args)]
 pub struct AnalyzeArgs {
-    /// Input ephemeris (CSV, CCSDS OEM KVN/XML, SP3; `-`: standard input).
-    file: PathBuf,
-    /// Output directory: accel.csv, curvature.csv, report.json, accel_rtn.svg, curvature.svg.
-    /// Created, or replaced whole when it holds only a previous run's outputs (anything else
-    /// in it is refused before the analysis).
+    /// Input ephemerides (CSV, CCSDS OEM KVN/XML, SP3; `-`: standard input, once). Several
+    /// files make a batch (see --out).
+    #[arg(required = true, num_args = 1..)]
+    files: Vec<PathBuf>,
+    /// Output directory. One file and one object: accel.csv, curvature.csv, report.json,
+    /// accel_rtn.svg, curvature.svg, created, or replaced whole when it holds only a previous
+    /// run's outputs (anything else in it is refused before the analysis). A batch (several
+    /// files, several --object, --all-objects or --resume): DIR/<object>/ with those five
+    /// and object.json for every object, and DIR/summary.csv and DIR/summary.json.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Only this object (id or name); required when the file holds several.
-    #[arg(long, value_name = "ID")]
-    object: Option<String>,
+    /// Only these objects (ids or names, each in some file); one is required when a file
+    /// holds several, unless --all-objects.
+    #[arg(long, value_name = "ID", num_args = 1.., action = clap::ArgAction::Append)]
+    object: Vec<String>,
+    /// Every object of every file (a batch).
+    #[arg(long, conflicts_with = "object")]
+    all_objects: bool,
+    /// Objects analysed at once in a batch (default: the machine's cores); in a single
+    /// analysis, the threads it uses.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    jobs: Option<u32>,
+    /// In a batch, skip objects whose folder is complete and whose object.json matches the
+    /// input's bytes, the object and every setting (a batch even with one file and object).
+    #[arg(long)]
+    resume: bool,
     /// Known forces: two-body, j2, zonal:N, field:N, sun, moon, and srp / drag (their
     /// area-to-mass then estimated in every fit), comma-separated; or auto: the model the
     /// file declares (kappa simulate's `known` comment), else from the orbit: LEO (perigee
@@ -189,10 +207,11 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
     analysis.mass_flow = !a.no_mass_flow;
     analysis.burn_frame = a.burn_frames.0[0];
     analysis.burn_frames = a.burn_frames.0.clone();
+    let batch = a.files.len() > 1 || a.all_objects || a.object.len() > 1 || a.resume;
     let settings = Settings {
-        input: a.file.clone(),
+        input: a.files[0].clone(),
         out: a.out.clone(),
-        load: a.read.load(a.object.clone())?,
+        load: a.read.load(a.object.first().cloned())?,
         gap_factor: a.gap_factor,
         model: a.model.clone(),
         gravity: a.gravity.clone(),
@@ -200,6 +219,15 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
         analysis,
         command_line: crate::command_line(),
     };
+    if batch {
+        return run_batch(a, settings);
+    }
+    if let Some(n) = a.jobs {
+        // The analysis' own threads; the global pool starts only here.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(n as usize)
+            .build_global();
+    }
     let bar = crate::progress_bar(a.quiet, "{spinner} analyze [{elapsed_precise}] {wide_msg}");
     let result = analyze::run(&settings, &Progress(bar.clone()));
     bar.finish_and_clear();
@@ -207,4 +235,81 @@ pub fn run(a: &AnalyzeArgs) -> Outcome {
     tell(&done.messages);
     print!("{done}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// The progress of a batch: a bar over objects with an ETA.
+struct BatchProgress(indicatif::ProgressBar);
+
+impl Observer for BatchProgress {
+    fn arc(&self, done: usize, count: usize) {
+        self.0.set_length(count as u64);
+        self.0.set_position(done as u64);
+    }
+}
+
+/// Warnings of one file beyond this many are counted, not printed (all are in
+/// summary.json).
+const WARNINGS_SHOWN: usize = 5;
+
+fn run_batch(a: &AnalyzeArgs, settings: Settings) -> Outcome {
+    let selection = if a.all_objects {
+        Selection::All
+    } else if a.object.is_empty() {
+        Selection::Single
+    } else {
+        Selection::Only(a.object.clone())
+    };
+    let jobs = a.jobs.map(|n| n as usize).unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let bs = BatchSettings {
+        files: a.files.clone(),
+        selection,
+        out: a.out.clone(),
+        jobs,
+        resume: a.resume,
+        analyze: Settings {
+            load: kappa::load::LoadOptions {
+                object: None,
+                ..settings.load.clone()
+            },
+            ..settings
+        },
+    };
+    let bar = crate::progress_bar(
+        a.quiet,
+        "{spinner} analyze [{elapsed_precise}] [{bar:25}] {pos}/{len} objects, ETA {eta}",
+    );
+    let result = batch::run(&bs, &BatchProgress(bar.clone()));
+    bar.finish_and_clear();
+    let done = match result {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    for (file, m) in &done.messages {
+        for w in m.warnings.iter().take(WARNINGS_SHOWN) {
+            eprintln!("warning: {w}");
+        }
+        if m.warnings.len() > WARNINGS_SHOWN {
+            eprintln!(
+                "warning: {file}: {} more warnings (all in {})",
+                m.warnings.len() - WARNINGS_SHOWN,
+                done.out.join(batch::SUMMARY_OUTPUTS[1]).display()
+            );
+        }
+        for n in &m.notes {
+            eprintln!("note: {n}");
+        }
+    }
+    print!("{}", batch::Table(&done));
+    Ok(if done.failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
 }

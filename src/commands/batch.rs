@@ -1,0 +1,730 @@
+//! `kappa analyze FILE... [--all-objects | --object ID...] --out DIR`: every selected object
+//! of every file analysed on its own, in parallel, each into `DIR/<object>/` (the five
+//! outputs of a single analysis and `object.json`, its summary rows and the hash of what
+//! produced them), and one `DIR/summary.csv` and `DIR/summary.json` over all.
+//!
+//! An object that fails does not stop the others: its row says `error` and why. What is
+//! refused before any work: a file that holds several objects when none was asked for, an
+//! asked-for object that no file holds, two files read from standard input. A file that
+//! cannot be read is a row of its own; when no file can be read the run is an error.
+//!
+//! With `resume`, an object whose folder holds all its outputs and an `object.json` whose
+//! key matches (the same kappa version, input bytes, object and settings) is not analysed
+//! again: its rows are taken from that file. `object.json` is written after the folder, so
+//! an interrupted run leaves the object to be done again, never a stale stamp.
+//!
+//! Folder names: the object's name, with characters other than ASCII letters, digits, `.`,
+//! `-` and `_` replaced by `_`; when two objects of different files would share one, each
+//! gets `<file stem>.<object>` instead.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::analyze::{self, AnalyzeRun, Settings};
+use crate::error::Error;
+use crate::fit;
+use crate::inverse::{Observer, Quiet};
+use crate::load::{self, Loaded};
+use crate::output::{self, OutputDir};
+use crate::report::analysis::OUTPUTS;
+
+/// The files of an object's folder in a batch: the analysis' and `object.json`.
+pub const OBJECT_OUTPUTS: [&str; 6] = [
+    OUTPUTS[0],
+    OUTPUTS[1],
+    OUTPUTS[2],
+    OUTPUTS[3],
+    OUTPUTS[4],
+    OBJECT_STAMP,
+];
+
+/// The object's summary rows and the key of what produced them.
+pub const OBJECT_STAMP: &str = "object.json";
+
+/// The summaries of a batch, in `DIR`.
+pub const SUMMARY_OUTPUTS: [&str; 2] = ["summary.csv", "summary.json"];
+
+/// Which objects of each file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Selection {
+    /// Every object of every file.
+    All,
+    /// The objects with these ids or names (each must be in some file).
+    Only(Vec<String>),
+    /// The only object of each file (a file with several is refused).
+    Single,
+}
+
+/// Settings of a batch analysis.
+#[derive(Debug, Clone)]
+pub struct BatchSettings {
+    pub files: Vec<PathBuf>,
+    pub selection: Selection,
+    /// The batch folder: object folders and the summaries.
+    pub out: PathBuf,
+    /// Objects analysed at once (at least 1).
+    pub jobs: usize,
+    /// Skip objects whose folder is complete and whose key matches.
+    pub resume: bool,
+    /// The analysis of each object (`input`, `out` and `load.object` are set per object).
+    pub analyze: Settings,
+}
+
+/// Whether an object's analysis succeeded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    Ok,
+    Error,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Error => "error",
+        }
+    }
+}
+
+/// One row of the summary: an arc of an object, or an object (or file) that failed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SummaryRow {
+    /// The input as given.
+    pub file: String,
+    /// The object (empty when the file could not be read).
+    pub object: String,
+    /// The object's folder under the batch folder (empty on a read failure).
+    pub folder: String,
+    /// The arc's index within the object (none for a failure).
+    pub arc: Option<usize>,
+    pub samples: usize,
+    /// First and last epoch, ISO 8601 with the time scale.
+    pub start_epoch: String,
+    pub stop_epoch: String,
+    pub span_s: f64,
+    /// The known model used, and why it was chosen.
+    pub model: String,
+    pub model_reason: String,
+    /// Manoeuvres found in the arc.
+    pub manoeuvres: usize,
+    /// The largest delta-V among them, m/s, and its start epoch.
+    pub largest_dv_m_s: Option<f64>,
+    pub largest_dv_epoch: Option<String>,
+    /// The candidate forces retained.
+    pub retained: Vec<String>,
+    /// rms(a / sigma) outside manoeuvres, RTN.
+    pub rms_a_over_sigma_rtn: Option<[f64; 3]>,
+    pub status: Status,
+    /// The error, on a failure.
+    pub message: String,
+    /// What the analysis warned of (the model's adequacy, the frame's rotation).
+    pub warnings: Vec<String>,
+    /// Taken from a previous run (`--resume`).
+    pub resumed: bool,
+}
+
+/// What an object's `object.json` holds.
+#[derive(Debug, Serialize, Deserialize)]
+struct Stamp {
+    key: String,
+    rows: Vec<SummaryRow>,
+}
+
+/// What a batch did.
+pub struct BatchRun {
+    pub out: PathBuf,
+    pub rows: Vec<SummaryRow>,
+    /// Per file, its reader's warnings and notes (once per file, not per object).
+    pub messages: Vec<(String, super::Messages)>,
+    /// Objects analysed, resumed and failed.
+    pub analysed: usize,
+    pub resumed: usize,
+    pub failed: usize,
+}
+
+/// Errors that stop a batch before its work.
+#[derive(Debug, thiserror::Error)]
+pub enum BatchError {
+    #[error("{}: holds several objects ({available}); pass --object ID... or --all-objects", path.display())]
+    SeveralObjects { path: PathBuf, available: String },
+    #[error("no file holds object `{object}`; the files hold: {available}")]
+    NoSuchObject { object: String, available: String },
+    #[error("standard input (`-`) is named {0} times; it can be read once")]
+    StdinTwice(usize),
+    #[error("--jobs must be at least 1")]
+    NoJobs,
+    #[error("no input could be read; the first: {0}")]
+    NothingRead(Box<Error>),
+    #[error("{}: the batch folder is not a folder", .0.display())]
+    NotAFolder(PathBuf),
+    #[error("the thread pool could not start: {0}")]
+    Pool(String),
+    /// Reading the gravity file or the model list, preparing the batch folder.
+    #[error(transparent)]
+    Run(#[from] Error),
+}
+
+/// One object to analyse.
+struct Job {
+    file: usize,
+    shown: String,
+    object: String,
+    folder: String,
+    loaded: Loaded,
+    key: String,
+}
+
+/// Runs the batch: reads every file, selects the objects, analyses them `jobs` at a time
+/// (`progress.arc(done, total)` after each) and writes the summaries.
+pub fn run(s: &BatchSettings, progress: &dyn Observer) -> Result<BatchRun, BatchError> {
+    if s.jobs == 0 {
+        return Err(BatchError::NoJobs);
+    }
+    let stdin = s.files.iter().filter(|f| crate::input::is_stdin(f)).count();
+    if stdin > 1 {
+        return Err(BatchError::StdinTwice(stdin));
+    }
+    let field = super::read_gravity(s.analyze.gravity.as_deref()).map_err(Error::from)?;
+    analyze::check_model(&s.analyze.model, field.as_ref())?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(s.jobs)
+        .build()
+        .map_err(|e| BatchError::Pool(e.to_string()))?;
+    pool.install(|| run_in_pool(s, field.as_ref(), progress))
+}
+
+fn run_in_pool(
+    s: &BatchSettings,
+    field: Option<&crate::dynamics::GravityField>,
+    progress: &dyn Observer,
+) -> Result<BatchRun, BatchError> {
+    // Every file read (in the file's frames: rotations are per object, in the jobs).
+    let options = load::LoadOptions {
+        object: None,
+        to_inertial: false,
+        ..s.analyze.load.clone()
+    };
+    let reads: Vec<Result<Loaded, Error>> = s
+        .files
+        .par_iter()
+        .map(|f| load::read(f, &options).map_err(Error::from))
+        .collect();
+    if reads.iter().all(|r| r.is_err()) {
+        let first = reads.into_iter().find_map(|r| r.err()).expect("a file");
+        return Err(BatchError::NothingRead(Box::new(first)));
+    }
+    // The selection, checked whole before any work.
+    let names: Vec<Vec<String>> = reads
+        .iter()
+        .map(|r| r.as_ref().map(load::object_names).unwrap_or_default())
+        .collect();
+    match &s.selection {
+        Selection::Single => {
+            for (r, n) in reads.iter().zip(&names) {
+                if let (Ok(l), true) = (r, n.len() > 1) {
+                    return Err(BatchError::SeveralObjects {
+                        path: l.path.clone(),
+                        available: n.join(", "),
+                    });
+                }
+            }
+        }
+        Selection::Only(ids) => {
+            for id in ids {
+                let held = reads.iter().flatten().any(|l| {
+                    l.ephemerides
+                        .iter()
+                        .any(|e| &e.object == id || e.object_alias.as_deref() == Some(id))
+                });
+                if !held {
+                    let mut all: Vec<String> = names.iter().flatten().cloned().collect();
+                    all.dedup();
+                    return Err(BatchError::NoSuchObject {
+                        object: id.clone(),
+                        available: all.join(", "),
+                    });
+                }
+            }
+        }
+        Selection::All => {}
+    }
+    if s.out.exists() && !s.out.is_dir() {
+        return Err(BatchError::NotAFolder(s.out.clone()));
+    }
+    std::fs::create_dir_all(&s.out).map_err(|e| {
+        Error::from(output::OutputError::Io {
+            path: s.out.clone(),
+            source: e,
+        })
+    })?;
+    let mut rows: Vec<(usize, usize, SummaryRow)> = Vec::new();
+    let mut messages = Vec::new();
+    let mut jobs: Vec<Job> = Vec::new();
+    for (k, r) in reads.into_iter().enumerate() {
+        let shown = crate::input::shown(&s.files[k]).display().to_string();
+        let loaded = match r {
+            Ok(l) => l,
+            Err(e) => {
+                rows.push((k * 1_000_000, 0, failure(&shown, "", "", &e.to_string())));
+                continue;
+            }
+        };
+        messages.push((
+            shown.clone(),
+            super::Messages {
+                warnings: loaded.warnings.clone(),
+                notes: loaded.notes.clone(),
+            },
+        ));
+        for mut object in load::by_object(loaded) {
+            let e0 = &object.ephemerides[0];
+            let wanted = match &s.selection {
+                Selection::All | Selection::Single => true,
+                Selection::Only(ids) => ids
+                    .iter()
+                    .any(|id| &e0.object == id || e0.object_alias.as_deref() == Some(id)),
+            };
+            if !wanted {
+                continue;
+            }
+            // The file's messages are told once, above.
+            object.warnings.clear();
+            object.notes.clear();
+            let name = e0.object.clone();
+            let key = stamp_key(s, field, &object.sha256, &name);
+            jobs.push(Job {
+                file: k,
+                shown: shown.clone(),
+                folder: String::new(),
+                object: name,
+                loaded: object,
+                key,
+            });
+        }
+    }
+    assign_folders(&mut jobs, &s.files);
+    let total = jobs.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    progress.arc(0, total.max(1));
+    let outcomes: Vec<(usize, Vec<SummaryRow>, bool)> = jobs
+        .into_par_iter()
+        .enumerate()
+        .map(|(order, job)| {
+            let file = job.file;
+            let (job_rows, resumed) = run_job(s, field, job);
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress.arc(n, total.max(1));
+            (file * 1_000_000 + order, job_rows, resumed)
+        })
+        .collect();
+    let (mut analysed, mut resumed, mut failed) = (0, 0, 0);
+    for (order, job_rows, was_resumed) in outcomes {
+        if job_rows.iter().any(|r| r.status == Status::Error) {
+            failed += 1;
+        } else if was_resumed {
+            resumed += 1;
+        } else {
+            analysed += 1;
+        }
+        for (i, r) in job_rows.into_iter().enumerate() {
+            rows.push((order, i, r));
+        }
+    }
+    failed += rows
+        .iter()
+        .filter(|(_, _, r)| r.object.is_empty() && r.status == Status::Error)
+        .count();
+    rows.sort_by_key(|(order, i, _)| (*order, *i));
+    let rows: Vec<SummaryRow> = rows.into_iter().map(|(_, _, r)| r).collect();
+    write_summaries(&s.out, &rows, &messages).map_err(Error::from)?;
+    Ok(BatchRun {
+        out: s.out.clone(),
+        rows,
+        messages,
+        analysed,
+        resumed,
+        failed,
+    })
+}
+
+/// A failure's row.
+fn failure(file: &str, object: &str, folder: &str, message: &str) -> SummaryRow {
+    SummaryRow {
+        file: file.to_string(),
+        object: object.to_string(),
+        folder: folder.to_string(),
+        arc: None,
+        samples: 0,
+        start_epoch: String::new(),
+        stop_epoch: String::new(),
+        span_s: 0.0,
+        model: String::new(),
+        model_reason: String::new(),
+        manoeuvres: 0,
+        largest_dv_m_s: None,
+        largest_dv_epoch: None,
+        retained: Vec::new(),
+        rms_a_over_sigma_rtn: None,
+        status: Status::Error,
+        message: message.to_string(),
+        warnings: Vec::new(),
+        resumed: false,
+    }
+}
+
+/// Folder names: the sanitised object name, or `<file stem>.<object>` where two objects of
+/// different files share one.
+fn assign_folders(jobs: &mut [Job], files: &[PathBuf]) {
+    let plain: Vec<String> = jobs.iter().map(|j| sanitise(&j.object)).collect();
+    let mut count: HashMap<&str, usize> = HashMap::new();
+    for p in &plain {
+        *count.entry(p.as_str()).or_default() += 1;
+    }
+    let names: Vec<String> = jobs
+        .iter()
+        .zip(&plain)
+        .map(|(j, p)| {
+            if count[p.as_str()] > 1 {
+                let stem = files[j.file]
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "stdin".into());
+                format!("{}.{p}", sanitise(&stem))
+            } else {
+                p.clone()
+            }
+        })
+        .collect();
+    for (j, n) in jobs.iter_mut().zip(names) {
+        j.folder = n;
+    }
+}
+
+/// `name` as a folder name: ASCII letters, digits, `.`, `-`, `_`; never empty, `.` or `..`.
+pub fn sanitise(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() || s.chars().all(|c| c == '.') {
+        format!("_{s}")
+    } else {
+        s
+    }
+}
+
+/// The key of an object's result: kappa's version, the input's bytes, the object and every
+/// setting that shapes the analysis (not the output folder or the command line).
+fn stamp_key(
+    s: &BatchSettings,
+    field: Option<&crate::dynamics::GravityField>,
+    input_sha256: &str,
+    object: &str,
+) -> String {
+    let a = &s.analyze;
+    let settings = serde_json::to_string(&a.analysis).unwrap_or_default();
+    let text = format!(
+        "kappa {}\ninput {input_sha256}\nobject {object}\nmodel {}\ngravity {:?}\nmode {:?}\ngap {:?}\nread {:?}\neop {:?}\nanalysis {settings}\n",
+        env!("CARGO_PKG_VERSION"),
+        a.model,
+        field.map(|f| (f.name().to_string(), f.sha256().map(str::to_string))),
+        a.mode,
+        a.gap_factor,
+        a.load.read,
+        a.load.eop.as_ref().map(|e| e.sha256.clone()),
+    );
+    output::sha256_hex(text.as_bytes())
+}
+
+/// Analyses one object (or takes its previous result): its rows, and whether resumed.
+fn run_job(
+    s: &BatchSettings,
+    field: Option<&crate::dynamics::GravityField>,
+    job: Job,
+) -> (Vec<SummaryRow>, bool) {
+    let folder = s.out.join(&job.folder);
+    if s.resume
+        && let Some(rows) = previous(&folder, &job.key)
+    {
+        return (rows, true);
+    }
+    let (shown, object, name) = (job.shown.clone(), job.object.clone(), job.folder.clone());
+    let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        analyse(s, field, job, &folder)
+    }));
+    let rows = match attempt {
+        Ok(Ok(rows)) => rows,
+        Ok(Err(e)) => vec![failure(&shown, &object, &name, &e.to_string())],
+        Err(p) => {
+            let what = p
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| p.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            vec![failure(
+                &shown,
+                &object,
+                &name,
+                &format!("internal error (please report it): {what}"),
+            )]
+        }
+    };
+    (rows, false)
+}
+
+/// The rows of a previous run in `folder` when it is complete and its key is `key`.
+fn previous(folder: &Path, key: &str) -> Option<Vec<SummaryRow>> {
+    if !OBJECT_OUTPUTS.iter().all(|n| folder.join(n).is_file()) {
+        return None;
+    }
+    let text = std::fs::read_to_string(folder.join(OBJECT_STAMP)).ok()?;
+    let stamp: Stamp = serde_json::from_str(&text).ok()?;
+    (stamp.key == key).then(|| {
+        stamp
+            .rows
+            .into_iter()
+            .map(|r| SummaryRow { resumed: true, ..r })
+            .collect()
+    })
+}
+
+fn analyse(
+    s: &BatchSettings,
+    field: Option<&crate::dynamics::GravityField>,
+    job: Job,
+    folder: &Path,
+) -> Result<Vec<SummaryRow>, Error> {
+    let settings = Settings {
+        input: s.files[job.file].clone(),
+        out: folder.to_path_buf(),
+        load: load::LoadOptions {
+            object: Some(job.object.clone()),
+            ..s.analyze.load.clone()
+        },
+        ..s.analyze.clone()
+    };
+    let out_dir = OutputDir::prepare(folder, &OBJECT_OUTPUTS)?;
+    let mut inputs = vec![settings.input.clone()];
+    inputs.extend(settings.gravity.clone());
+    for n in OBJECT_OUTPUTS {
+        output::guard_inputs(&out_dir.file(n), &inputs)?;
+    }
+    let loaded = load::to_inertial(job.loaded, settings.load.eop.as_ref())?;
+    let loaded = load::split(loaded, settings.gap_factor, fit::MIN_SAMPLES)?;
+    let done = analyze::analyze_loaded(&settings, field, loaded, &out_dir, &Quiet)?;
+    let rows = rows_of(&done, &job.shown, &job.folder);
+    let stamp = Stamp {
+        key: job.key,
+        rows: rows.clone(),
+    };
+    let text = serde_json::to_string_pretty(&stamp).expect("JSON of plain data") + "\n";
+    output::write_atomic(&folder.join(OBJECT_STAMP), |f| {
+        use std::io::Write;
+        f.write_all(text.as_bytes())
+            .map_err(|e| output::OutputError::Io {
+                path: folder.join(OBJECT_STAMP),
+                source: e,
+            })
+    })?;
+    Ok(rows)
+}
+
+/// The summary rows of one object's analysis: one per arc.
+pub fn rows_of(done: &AnalyzeRun, file: &str, folder: &str) -> Vec<SummaryRow> {
+    done.arcs
+        .iter()
+        .zip(&done.results)
+        .enumerate()
+        .map(|(k, (arc, r))| {
+            let scale = crate::time::scale_name(arc.time_scale());
+            let largest = r
+                .manoeuvres
+                .iter()
+                .max_by(|a, b| a.delta_v_km_s.total_cmp(&b.delta_v_km_s));
+            SummaryRow {
+                file: file.to_string(),
+                object: arc.object.clone(),
+                folder: folder.to_string(),
+                arc: Some(k),
+                samples: arc.len(),
+                start_epoch: format!("{} {scale}", arc.epoch_text(0, 3)),
+                stop_epoch: format!("{} {scale}", arc.epoch_text(arc.len() - 1, 3)),
+                span_s: arc.t_s(arc.len() - 1) - arc.t_s(0),
+                model: done.model.clone(),
+                model_reason: done.choice.reason.clone(),
+                manoeuvres: r.manoeuvres.len(),
+                largest_dv_m_s: largest.map(|m| m.delta_v_km_s * 1e3),
+                largest_dv_epoch: largest.map(|m| crate::time::format_epoch(m.start_epoch)),
+                retained: r
+                    .attribution
+                    .iter()
+                    .filter(|a| a.retained)
+                    .map(|a| a.model.clone())
+                    .collect(),
+                rms_a_over_sigma_rtn: Some(r.residual.accel_rms_over_sigma_rtn),
+                status: Status::Ok,
+                message: String::new(),
+                warnings: done
+                    .messages
+                    .warnings
+                    .iter()
+                    .cloned()
+                    .chain(
+                        r.residual
+                            .model_warning
+                            .iter()
+                            .map(|w| format!("arc {k}: {w}")),
+                    )
+                    .collect(),
+                resumed: false,
+            }
+        })
+        .collect()
+}
+
+/// The columns of `summary.csv`, in order.
+pub const SUMMARY_COLUMNS: [&str; 22] = [
+    "file",
+    "object",
+    "folder",
+    "arc",
+    "samples",
+    "start_epoch",
+    "stop_epoch",
+    "span_s",
+    "model",
+    "model_reason",
+    "manoeuvres",
+    "largest_dv_m_s",
+    "largest_dv_epoch",
+    "retained",
+    "rms_a_over_sigma_r",
+    "rms_a_over_sigma_t",
+    "rms_a_over_sigma_n",
+    "status",
+    "message",
+    "warnings",
+    "resumed",
+    "kappa_version",
+];
+
+/// `summary.csv` and `summary.json` in `dir`, both or neither.
+fn write_summaries(
+    dir: &Path,
+    rows: &[SummaryRow],
+    messages: &[(String, super::Messages)],
+) -> Result<(), output::OutputError> {
+    let csv_path = dir.join(SUMMARY_OUTPUTS[0]);
+    let json_path = dir.join(SUMMARY_OUTPUTS[1]);
+    let csv = summary_csv(rows);
+    let files: Vec<serde_json::Value> = messages
+        .iter()
+        .map(
+            |(file, m)| serde_json::json!({"file": file, "warnings": m.warnings, "notes": m.notes}),
+        )
+        .collect();
+    let json = serde_json::to_string_pretty(&serde_json::json!({
+        "kappa_version": env!("CARGO_PKG_VERSION"),
+        "files": files,
+        "objects": rows,
+    }))
+    .expect("JSON of plain data")
+        + "\n";
+    let text = |path: PathBuf, t: String| -> (PathBuf, output::Filler<'static>) {
+        let (_, fill) = output::text_file(&path, t);
+        (path, fill)
+    };
+    output::write_atomic_all(vec![text(csv_path, csv), text(json_path, json)])?;
+    Ok(())
+}
+
+/// The summary as CSV text (RFC 4180 quoting; numbers as Rust prints them, shortest
+/// round trip).
+pub fn summary_csv(rows: &[SummaryRow]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(SUMMARY_COLUMNS).expect("in memory");
+    let opt = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
+    for r in rows {
+        let rms = r.rms_a_over_sigma_rtn;
+        w.write_record([
+            r.file.clone(),
+            r.object.clone(),
+            r.folder.clone(),
+            r.arc.map(|a| a.to_string()).unwrap_or_default(),
+            r.samples.to_string(),
+            r.start_epoch.clone(),
+            r.stop_epoch.clone(),
+            r.span_s.to_string(),
+            r.model.clone(),
+            r.model_reason.clone(),
+            r.manoeuvres.to_string(),
+            opt(r.largest_dv_m_s),
+            r.largest_dv_epoch.clone().unwrap_or_default(),
+            r.retained.join(";"),
+            opt(rms.map(|x| x[0])),
+            opt(rms.map(|x| x[1])),
+            opt(rms.map(|x| x[2])),
+            r.status.name().to_string(),
+            r.message.clone(),
+            r.warnings.join(" | "),
+            r.resumed.to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ])
+        .expect("in memory");
+    }
+    String::from_utf8(w.into_inner().expect("in memory")).expect("UTF-8 fields")
+}
+
+/// The console table of a batch: a line per row, then the counts and the files written.
+pub struct Table<'a>(pub &'a BatchRun);
+
+impl std::fmt::Display for Table<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let b = self.0;
+        writeln!(
+            f,
+            "{:<16} {:>3} {:>8} {:<28} {:>3} {:>10} {:<6} message",
+            "object", "arc", "samples", "model", "man", "max dv m/s", "status"
+        )?;
+        for r in &b.rows {
+            let object = if r.object.is_empty() {
+                &r.file
+            } else {
+                &r.object
+            };
+            writeln!(
+                f,
+                "{:<16} {:>3} {:>8} {:<28} {:>3} {:>10} {:<6} {}",
+                object,
+                r.arc.map(|a| a.to_string()).unwrap_or_else(|| "-".into()),
+                r.samples,
+                r.model,
+                r.manoeuvres,
+                r.largest_dv_m_s
+                    .map(|x| format!("{x:.4}"))
+                    .unwrap_or_else(|| "-".into()),
+                if r.resumed { "kept" } else { r.status.name() },
+                r.message
+            )?;
+        }
+        writeln!(
+            f,
+            "{} objects analysed, {} kept from a previous run, {} failed; wrote {}/{{{}}} and a folder per object",
+            b.analysed,
+            b.resumed,
+            b.failed,
+            b.out.display(),
+            SUMMARY_OUTPUTS.join(", ")
+        )
+    }
+}
