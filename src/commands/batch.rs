@@ -261,7 +261,9 @@ fn run_in_pool(
             source: e,
         })
     })?;
-    let mut rows: Vec<(usize, usize, SummaryRow)> = Vec::new();
+    // Each row keyed by (file, object's place among the jobs, arc) for the summary's order.
+    let mut rows: Vec<((usize, usize, usize), SummaryRow)> = Vec::new();
+    let mut unreadable = 0;
     let mut messages = Vec::new();
     let mut jobs: Vec<Job> = Vec::new();
     for (k, r) in reads.into_iter().enumerate() {
@@ -269,7 +271,8 @@ fn run_in_pool(
         let loaded = match r {
             Ok(l) => l,
             Err(e) => {
-                rows.push((k * 1_000_000, 0, failure(&shown, "", "", &e.to_string())));
+                unreadable += 1;
+                rows.push(((k, 0, 0), failure(&shown, "", "", &e.to_string())));
                 continue;
             }
         };
@@ -310,7 +313,7 @@ fn run_in_pool(
     let total = jobs.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     progress.arc(0, total.max(1));
-    let outcomes: Vec<(usize, Vec<SummaryRow>, bool)> = jobs
+    let outcomes: Vec<((usize, usize), Vec<SummaryRow>, bool)> = jobs
         .into_par_iter()
         .enumerate()
         .map(|(order, job)| {
@@ -318,11 +321,11 @@ fn run_in_pool(
             let (job_rows, resumed) = run_job(s, field, job);
             let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress.arc(n, total.max(1));
-            (file * 1_000_000 + order, job_rows, resumed)
+            ((file, order), job_rows, resumed)
         })
         .collect();
-    let (mut analysed, mut resumed, mut failed) = (0, 0, 0);
-    for (order, job_rows, was_resumed) in outcomes {
+    let (mut analysed, mut resumed, mut failed) = (0, 0, unreadable);
+    for ((file, order), job_rows, was_resumed) in outcomes {
         if job_rows.iter().any(|r| r.status == Status::Error) {
             failed += 1;
         } else if was_resumed {
@@ -331,15 +334,11 @@ fn run_in_pool(
             analysed += 1;
         }
         for (i, r) in job_rows.into_iter().enumerate() {
-            rows.push((order, i, r));
+            rows.push(((file, order, i), r));
         }
     }
-    failed += rows
-        .iter()
-        .filter(|(_, _, r)| r.object.is_empty() && r.status == Status::Error)
-        .count();
-    rows.sort_by_key(|(order, i, _)| (*order, *i));
-    let rows: Vec<SummaryRow> = rows.into_iter().map(|(_, _, r)| r).collect();
+    rows.sort_by_key(|(key, _)| *key);
+    let rows: Vec<SummaryRow> = rows.into_iter().map(|(_, r)| r).collect();
     write_summaries(&s.out, &rows, &messages).map_err(Error::from)?;
     Ok(BatchRun {
         out: s.out.clone(),

@@ -152,7 +152,7 @@ fn sigmas(k: &Kinematics, cov: &[Matrix4<f64>; 3], hm: Option<&Vector3<f64>>) ->
 
 /// The history at the trajectory's sample times.
 pub fn history(traj: &SmoothTrajectory) -> CurvatureHistory {
-    let d: Vec<Derivatives> = traj.samples().collect();
+    let d: Vec<Derivatives> = traj.samples_par();
     from_derivatives(&traj.object, &traj.frame.name, &d)
 }
 

@@ -615,7 +615,7 @@ impl<'a> ArcRun<'a> {
         let fits = self.smooth_about(&sol)?;
         // The curvature history of the orbit smoothed about the batch solution (its
         // derivatives only: the best estimate itself comes from the adaptive remainder).
-        let smoothed: Vec<Derivatives> = fits.iter().flat_map(|f| f.samples()).collect();
+        let smoothed: Vec<Derivatives> = fits.iter().flat_map(|f| f.samples_par()).collect();
         let hist = curvature::from_derivatives(&e.object, &e.frame.name, &smoothed);
         let manoeuvres: Vec<Manoeuvre> = sol
             .burns
