@@ -224,6 +224,52 @@ fn refusals_come_before_any_work_with_exit_2() {
         assert!(text(&o.stderr).contains(says), "{}", text(&o.stderr));
         assert!(!out.exists(), "nothing is written before the work");
     }
+    // One file named twice (here by two spellings).
+    let twice = format!(
+        "{}/./{}",
+        real_data().display(),
+        "ESA0OPSRAP_20232390000_01D_15M_ORB.SP3"
+    );
+    let o = kappa(
+        &[
+            "analyze",
+            &sp3(),
+            &twice,
+            "--object",
+            "G13",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        d.path(),
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("are the same file"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!out.exists());
+    // The summaries never over an input.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::copy(&fixture, out.join("summary.csv")).unwrap();
+    let o = kappa(
+        &[
+            "analyze",
+            "summary.csv",
+            &sp3(),
+            "--object",
+            "G13",
+            "--out",
+            ".",
+        ],
+        &out,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert_eq!(
+        std::fs::read(out.join("summary.csv")).unwrap(),
+        std::fs::read(&fixture).unwrap()
+    );
+    std::fs::remove_dir_all(&out).unwrap();
     // --all-objects and --object together are a usage error.
     let o = kappa(
         &[
@@ -272,6 +318,57 @@ fn objects_of_one_name_in_two_files_get_folders_named_by_file() {
             "GRG0MGXFIN_20201770000_01D_15M_ORB.G01"
         ]
     );
+}
+
+#[test]
+fn objects_whose_names_meet_get_distinct_folders() {
+    // Two objects whose names differ only in case and in a character the folder name
+    // replaces, one named as a summary, and the same file name in two folders.
+    let d = tempfile::tempdir().unwrap();
+    let one = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim/geo-rtn-1m.csv");
+    let text_of = |object: &str| {
+        std::fs::read_to_string(&one)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                if l.starts_with("# object:") {
+                    format!("# object: {object}")
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n"
+    };
+    for (dir, object) in [("a", "SAT A"), ("b", "sat/a"), ("c", "summary.csv")] {
+        std::fs::create_dir_all(d.path().join(dir)).unwrap();
+        std::fs::write(d.path().join(dir).join("orbit.csv"), text_of(object)).unwrap();
+    }
+    let o = kappa(
+        &[
+            "analyze",
+            "a/orbit.csv",
+            "b/orbit.csv",
+            "c/orbit.csv",
+            "--all-objects",
+            "--mode",
+            "generic",
+            "--out",
+            "out",
+        ],
+        d.path(),
+    );
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let rows = summary(&d.path().join("out"));
+    let folders: Vec<&str> = rows.iter().map(|r| &r[column("folder")]).collect();
+    assert_eq!(folders, ["orbit.SAT_A", "orbit.sat_a-2", "summary.csv-2"]);
+    for f in folders {
+        assert!(
+            d.path().join("out").join(f).join("object.json").is_file(),
+            "{f}"
+        );
+    }
 }
 
 #[test]

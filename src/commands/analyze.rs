@@ -66,7 +66,9 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
     };
     observer.stage("reading the input");
     let loaded = load::arcs(&s.input, &options, s.gap_factor, fit::MIN_SAMPLES)?;
-    analyze_loaded(s, field.as_ref(), loaded, &out_dir, observer)
+    analyze_loaded(s, field.as_ref(), loaded, &out_dir, observer, &|_| {
+        Vec::new()
+    })
 }
 
 /// `model` checked now when it is a list (`auto` is resolved once the arcs are read).
@@ -89,14 +91,19 @@ pub fn prepare_out(s: &Settings) -> Result<OutputDir, Error> {
     Ok(out_dir)
 }
 
+/// The further files of an object's folder, made from its run (see
+/// [`analysis::write_with`]).
+pub type ExtraFiles<'a> = &'a dyn Fn(&AnalyzeRun) -> Vec<(&'static str, String)>;
+
 /// Analyses the arcs of one object (`loaded`, from [`load::arcs`] or [`load::split`]) and
-/// writes `out_dir`.
+/// writes `out_dir`: the five outputs and the files `extra` makes, as one set.
 pub fn analyze_loaded(
     s: &Settings,
     field: Option<&GravityField>,
     loaded: load::Loaded,
     out_dir: &OutputDir,
     observer: &dyn Observer,
+    extra: ExtraFiles<'_>,
 ) -> Result<AnalyzeRun, Error> {
     let mut messages = Messages {
         warnings: loaded.warnings,
@@ -119,27 +126,7 @@ pub fn analyze_loaded(
             Mode::ReferenceOrbit => inverse::analyze_arc(arc, &model.known, &settings, observer)?,
         });
     }
-    let record = AnalysisRecord {
-        provenance: analysis::provenance(
-            &s.command_line,
-            &loaded.path,
-            &loaded.sha256,
-            &arcs,
-            s.load.eop.as_ref(),
-            field,
-        ),
-        arcs: &arcs,
-        results: &results,
-        model: model.known.name(),
-        model_spec: &choice.model,
-        model_choice: &choice,
-        gravity: field,
-        settings: &settings,
-        eop: s.load.eop.as_ref(),
-    };
-    observer.stage("writing the outputs");
-    analysis::write(out_dir, &record)?;
-    Ok(AnalyzeRun {
+    let run = AnalyzeRun {
         input: loaded.path,
         out: s.out.clone(),
         model: model.known.name(),
@@ -148,7 +135,28 @@ pub fn analyze_loaded(
         arcs,
         results,
         messages,
-    })
+    };
+    let record = AnalysisRecord {
+        provenance: analysis::provenance(
+            &s.command_line,
+            &run.input,
+            &loaded.sha256,
+            &run.arcs,
+            s.load.eop.as_ref(),
+            field,
+        ),
+        arcs: &run.arcs,
+        results: &run.results,
+        model: model.known.name(),
+        model_spec: &run.choice.model,
+        model_choice: &run.choice,
+        gravity: field,
+        settings: &settings,
+        eop: s.load.eop.as_ref(),
+    };
+    observer.stage("writing the outputs");
+    analysis::write_with(out_dir, &record, extra(&run))?;
+    Ok(run)
 }
 
 /// The model of an object whose first arc is `arc`: `requested` resolved

@@ -10,8 +10,8 @@
 //!
 //! With `resume`, an object whose folder holds all its outputs and an `object.json` whose
 //! key matches (the same kappa version, input bytes, object and settings) is not analysed
-//! again: its rows are taken from that file. `object.json` is written after the folder, so
-//! an interrupted run leaves the object to be done again, never a stale stamp.
+//! again: its rows are taken from that file (with the file and folder as given now).
+//! `object.json` is one of the folder's set, swapped in with the outputs or not at all.
 //!
 //! Folder names: the object's name, with characters other than ASCII letters, digits, `.`,
 //! `-` and `_` replaced by `_`; when two objects of different files would share one, each
@@ -161,6 +161,10 @@ pub enum BatchError {
     NothingRead(Box<Error>),
     #[error("{}: the batch folder is not a folder", .0.display())]
     NotAFolder(PathBuf),
+    #[error("{}: a folder where the batch writes its summary", .0.display())]
+    SummaryIsFolder(PathBuf),
+    #[error("{} and {} are the same file; name it once", first.display(), again.display())]
+    FileTwice { first: PathBuf, again: PathBuf },
     #[error("the thread pool could not start: {0}")]
     Pool(String),
     /// Reading the gravity file or the model list, preparing the batch folder.
@@ -187,6 +191,30 @@ pub fn run(s: &BatchSettings, progress: &dyn Observer) -> Result<BatchRun, Batch
     let stdin = s.files.iter().filter(|f| crate::input::is_stdin(f)).count();
     if stdin > 1 {
         return Err(BatchError::StdinTwice(stdin));
+    }
+    // One file named twice would be two jobs on the same objects.
+    let mut seen: Vec<(PathBuf, &PathBuf)> = Vec::new();
+    for f in s.files.iter().filter(|f| !crate::input::is_stdin(f)) {
+        if let Ok(c) = std::fs::canonicalize(f) {
+            if let Some((_, first)) = seen.iter().find(|(x, _)| *x == c) {
+                return Err(BatchError::FileTwice {
+                    first: (*first).clone(),
+                    again: f.clone(),
+                });
+            }
+            seen.push((c, f));
+        }
+    }
+    // The summaries never over an input.
+    let mut inputs = s.files.clone();
+    inputs.extend(s.analyze.gravity.clone());
+    inputs.extend(s.analyze.load.eop.as_ref().map(|e| e.path.clone()));
+    for n in SUMMARY_OUTPUTS {
+        let p = s.out.join(n);
+        output::guard_inputs(&p, &inputs).map_err(Error::from)?;
+        if p.is_dir() {
+            return Err(BatchError::SummaryIsFolder(p));
+        }
     }
     let field = super::read_gravity(s.analyze.gravity.as_deref()).map_err(Error::from)?;
     analyze::check_model(&s.analyze.model, field.as_ref())?;
@@ -375,31 +403,36 @@ fn failure(file: &str, object: &str, folder: &str, message: &str) -> SummaryRow 
     }
 }
 
-/// Folder names: the sanitised object name, or `<file stem>.<object>` where two objects of
-/// different files share one.
+/// Folder names: the sanitised object name, or `<file stem>.<object>` where two objects share
+/// one; then made unique ignoring case (a case-insensitive file system would merge them) and
+/// never a summary's name, by `-2`, `-3`, ... where they still meet.
 fn assign_folders(jobs: &mut [Job], files: &[PathBuf]) {
     let plain: Vec<String> = jobs.iter().map(|j| sanitise(&j.object)).collect();
-    let mut count: HashMap<&str, usize> = HashMap::new();
+    let mut count: HashMap<String, usize> = HashMap::new();
     for p in &plain {
-        *count.entry(p.as_str()).or_default() += 1;
+        *count.entry(p.to_ascii_lowercase()).or_default() += 1;
     }
-    let names: Vec<String> = jobs
+    let mut taken: std::collections::HashSet<String> = SUMMARY_OUTPUTS
         .iter()
-        .zip(&plain)
-        .map(|(j, p)| {
-            if count[p.as_str()] > 1 {
-                let stem = files[j.file]
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| "stdin".into());
-                format!("{}.{p}", sanitise(&stem))
-            } else {
-                p.clone()
-            }
-        })
+        .map(|n| n.to_ascii_lowercase())
         .collect();
-    for (j, n) in jobs.iter_mut().zip(names) {
-        j.folder = n;
+    for (j, p) in jobs.iter_mut().zip(&plain) {
+        let base = if count[&p.to_ascii_lowercase()] > 1 {
+            let stem = files[j.file]
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "stdin".into());
+            format!("{}.{p}", sanitise(&stem))
+        } else {
+            p.clone()
+        };
+        let mut name = base.clone();
+        let mut k = 1;
+        while !taken.insert(name.to_ascii_lowercase()) {
+            k += 1;
+            name = format!("{base}-{k}");
+        }
+        j.folder = name;
     }
 }
 
@@ -455,6 +488,14 @@ fn run_job(
     if s.resume
         && let Some(rows) = previous(&folder, &job.key)
     {
+        let rows = rows
+            .into_iter()
+            .map(|r| SummaryRow {
+                file: job.shown.clone(),
+                folder: job.folder.clone(),
+                ..r
+            })
+            .collect();
         return (rows, true);
     }
     let (shown, object, name) = (job.shown.clone(), job.object.clone(), job.folder.clone());
@@ -520,22 +561,20 @@ fn analyse(
     }
     let loaded = load::to_inertial(job.loaded, settings.load.eop.as_ref())?;
     let loaded = load::split(loaded, settings.gap_factor, fit::MIN_SAMPLES)?;
-    let done = analyze::analyze_loaded(&settings, field, loaded, &out_dir, &Quiet)?;
-    let rows = rows_of(&done, &job.shown, &job.folder);
-    let stamp = Stamp {
-        key: job.key,
-        rows: rows.clone(),
+    let (shown, name, key) = (job.shown.clone(), job.folder.clone(), job.key.clone());
+    // The stamp is one of the set, so that it is swapped in with the outputs or not at all.
+    let stamp = move |run: &AnalyzeRun| {
+        let stamp = Stamp {
+            key: key.clone(),
+            rows: rows_of(run, &shown, &name),
+        };
+        vec![(
+            OBJECT_STAMP,
+            serde_json::to_string_pretty(&stamp).expect("JSON of plain data") + "\n",
+        )]
     };
-    let text = serde_json::to_string_pretty(&stamp).expect("JSON of plain data") + "\n";
-    output::write_atomic(&folder.join(OBJECT_STAMP), |f| {
-        use std::io::Write;
-        f.write_all(text.as_bytes())
-            .map_err(|e| output::OutputError::Io {
-                path: folder.join(OBJECT_STAMP),
-                source: e,
-            })
-    })?;
-    Ok(rows)
+    let done = analyze::analyze_loaded(&settings, field, loaded, &out_dir, &Quiet, &stamp)?;
+    Ok(rows_of(&done, &job.shown, &job.folder))
 }
 
 /// The summary rows of one object's analysis: one per arc.

@@ -171,7 +171,12 @@ pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError>
 }
 
 /// Writes the analysis folder as one set (see [`OutputDir::write`]).
-pub fn write(dir: &OutputDir, a: &AnalysisRecord) -> Result<(), OutputError> {
+/// `extra` adds further text files (name, text) to the same set.
+pub fn write_with(
+    dir: &OutputDir,
+    a: &AnalysisRecord,
+    extra: Vec<(&'static str, String)>,
+) -> Result<(), OutputError> {
     let paths = OUTPUTS.map(|n| dir.file(n));
     // Manoeuvre numbering across arcs.
     let mut offsets = Vec::with_capacity(a.results.len());
@@ -208,5 +213,9 @@ pub fn write(dir: &OutputDir, a: &AnalysisRecord) -> Result<(), OutputError> {
         (OUTPUTS[3], text(3, accel)),
         (OUTPUTS[4], text(4, curvature)),
     ];
+    let mut files = files;
+    for (name, t) in extra {
+        files.push((name, crate::output::text_file(&dir.file(name), t).1));
+    }
     dir.write(files)
 }
