@@ -418,46 +418,12 @@ fn too_large(path: &Path, len: u64) -> ReadError {
     .into()
 }
 
-/// Runs of bytes without a line end, checked piece by piece as an input is read.
-struct LineBound {
-    /// Bytes since the last line end.
-    run: usize,
-    /// The 1-based line that run is on.
-    lines: usize,
-}
-
-impl LineBound {
-    fn new() -> Self {
-        Self { run: 0, lines: 1 }
-    }
-
-    /// Takes the next piece of the input; an error once a line exceeds [`MAX_LINE_BYTES`].
-    fn feed(&mut self, path: &Path, part: &[u8]) -> Result<(), ReadError> {
-        match memchr::memrchr(b'\n', part) {
-            Some(last) => {
-                let first = memchr::memchr(b'\n', part).unwrap_or(last);
-                if self.run + first > MAX_LINE_BYTES {
-                    return Err(long_line(path, self.lines));
-                }
-                self.lines += memchr::memchr_iter(b'\n', part).count();
-                self.run = part.len() - last - 1;
-            }
-            None => self.run += part.len(),
-        }
-        if self.run > MAX_LINE_BYTES {
-            return Err(long_line(path, self.lines));
-        }
-        Ok(())
-    }
-}
-
-/// The size of the pieces an input is read (and its lines checked) in, bytes.
-const READ_PIECE_BYTES: usize = 1 << 20;
-
 fn read_bounded<R: Read>(path: &Path, mut r: R, hint: Option<u64>) -> Result<Vec<u8>, ReadError> {
     let mut out: Vec<u8> = Vec::with_capacity(hint.map_or(1 << 16, |n| n as usize + 1));
-    let mut chunk = vec![0u8; READ_PIECE_BYTES];
-    let mut bound = LineBound::new();
+    let mut chunk = vec![0u8; 1 << 20];
+    // Bytes since the last line end, and the line number it is on.
+    let mut run = 0usize;
+    let mut lines = 1usize;
     loop {
         let n = match r.read(&mut chunk) {
             Ok(0) => break,
@@ -471,7 +437,20 @@ fn read_bounded<R: Read>(path: &Path, mut r: R, hint: Option<u64>) -> Result<Vec
             }
         };
         let part = &chunk[..n];
-        bound.feed(path, part)?;
+        match memchr::memrchr(b'\n', part) {
+            Some(last) => {
+                let first = memchr::memchr(b'\n', part).unwrap_or(last);
+                if run + first > MAX_LINE_BYTES {
+                    return Err(long_line(path, lines));
+                }
+                lines += memchr::memchr_iter(b'\n', part).count();
+                run = n - last - 1;
+            }
+            None => run += n,
+        }
+        if run > MAX_LINE_BYTES {
+            return Err(long_line(path, lines));
+        }
         if out.len() as u64 + n as u64 > MAX_INPUT_BYTES {
             return Err(too_large(path, out.len() as u64 + n as u64));
         }

@@ -59,7 +59,7 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
     let field = super::read_gravity(s.gravity.as_deref())?;
     // A list is checked before any work; `auto` once the arcs are read.
     check_model(&s.model, field.as_ref())?;
-    let out_dir = prepare_out(s)?;
+    let out_dir = prepare_out(s, &OUTPUTS)?;
     let options = LoadOptions {
         to_inertial: true,
         ..s.load.clone()
@@ -79,13 +79,13 @@ pub fn check_model(model: &str, field: Option<&GravityField>) -> Result<(), Erro
     Ok(())
 }
 
-/// The output folder of `s` prepared (see [`OutputDir::prepare`]), none of its files an
-/// input.
-pub fn prepare_out(s: &Settings) -> Result<OutputDir, Error> {
-    let out_dir = OutputDir::prepare(&s.out, &OUTPUTS)?;
+/// The output folder of `s` prepared for the files `names` (see [`OutputDir::prepare`]),
+/// none of them an input.
+pub fn prepare_out(s: &Settings, names: &[&str]) -> Result<OutputDir, Error> {
+    let out_dir = OutputDir::prepare(&s.out, names)?;
     let mut inputs = vec![s.input.clone()];
     inputs.extend(s.gravity.clone());
-    for n in OUTPUTS {
+    for &n in names {
         output::guard_inputs(&out_dir.file(n), &inputs)?;
     }
     Ok(out_dir)

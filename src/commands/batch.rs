@@ -14,8 +14,8 @@
 //! `object.json` is one of the folder's set, swapped in with the outputs or not at all.
 //!
 //! Folder names: the object's name, with characters other than ASCII letters, digits, `.`,
-//! `-` and `_` replaced by `_`; when two objects of different files would share one, each
-//! gets `<file stem>.<object>` instead.
+//! `-` and `_` replaced by `_`; `<file stem>.<object>` where two objects would share one;
+//! then `-2`, `-3`, ... where names still meet ignoring case or are a summary's name.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -28,7 +28,7 @@ use crate::error::Error;
 use crate::fit;
 use crate::inverse::{Observer, Quiet};
 use crate::load::{self, Loaded};
-use crate::output::{self, OutputDir};
+use crate::output;
 use crate::report::analysis::OUTPUTS;
 
 /// The files of an object's folder in a batch: the analysis' and `object.json`.
@@ -263,11 +263,10 @@ fn run_in_pool(
         }
         Selection::Only(ids) => {
             for id in ids {
-                let held = reads.iter().flatten().any(|l| {
-                    l.ephemerides
-                        .iter()
-                        .any(|e| &e.object == id || e.object_alias.as_deref() == Some(id))
-                });
+                let held = reads
+                    .iter()
+                    .flatten()
+                    .any(|l| l.ephemerides.iter().any(|e| e.is_named(id)));
                 if !held {
                     let mut all: Vec<String> = names.iter().flatten().cloned().collect();
                     all.dedup();
@@ -296,7 +295,7 @@ fn run_in_pool(
     let mut jobs: Vec<Job> = Vec::new();
     for (k, r) in reads.into_iter().enumerate() {
         let shown = crate::input::shown(&s.files[k]).display().to_string();
-        let loaded = match r {
+        let mut loaded = match r {
             Ok(l) => l,
             Err(e) => {
                 unreadable += 1;
@@ -304,27 +303,23 @@ fn run_in_pool(
                 continue;
             }
         };
+        // The file's messages are told once, not with its first object.
         messages.push((
             shown.clone(),
             super::Messages {
-                warnings: loaded.warnings.clone(),
-                notes: loaded.notes.clone(),
+                warnings: std::mem::take(&mut loaded.warnings),
+                notes: std::mem::take(&mut loaded.notes),
             },
         ));
-        for mut object in load::by_object(loaded) {
+        for object in load::by_object(loaded) {
             let e0 = &object.ephemerides[0];
             let wanted = match &s.selection {
                 Selection::All | Selection::Single => true,
-                Selection::Only(ids) => ids
-                    .iter()
-                    .any(|id| &e0.object == id || e0.object_alias.as_deref() == Some(id)),
+                Selection::Only(ids) => ids.iter().any(|id| e0.is_named(id)),
             };
             if !wanted {
                 continue;
             }
-            // The file's messages are told once, above.
-            object.warnings.clear();
-            object.notes.clear();
             let name = e0.object.clone();
             let key = stamp_key(s, field, &object.sha256, &name);
             jobs.push(Job {
@@ -493,6 +488,7 @@ fn run_job(
             .map(|r| SummaryRow {
                 file: job.shown.clone(),
                 folder: job.folder.clone(),
+                resumed: true,
                 ..r
             })
             .collect();
@@ -529,13 +525,7 @@ fn previous(folder: &Path, key: &str) -> Option<Vec<SummaryRow>> {
     }
     let text = std::fs::read_to_string(folder.join(OBJECT_STAMP)).ok()?;
     let stamp: Stamp = serde_json::from_str(&text).ok()?;
-    (stamp.key == key).then(|| {
-        stamp
-            .rows
-            .into_iter()
-            .map(|r| SummaryRow { resumed: true, ..r })
-            .collect()
-    })
+    (stamp.key == key).then_some(stamp.rows)
 }
 
 fn analyse(
@@ -553,12 +543,7 @@ fn analyse(
         },
         ..s.analyze.clone()
     };
-    let out_dir = OutputDir::prepare(folder, &OBJECT_OUTPUTS)?;
-    let mut inputs = vec![settings.input.clone()];
-    inputs.extend(settings.gravity.clone());
-    for n in OBJECT_OUTPUTS {
-        output::guard_inputs(&out_dir.file(n), &inputs)?;
-    }
+    let out_dir = analyze::prepare_out(&settings, &OBJECT_OUTPUTS)?;
     let loaded = load::to_inertial(job.loaded, settings.load.eop.as_ref())?;
     let loaded = load::split(loaded, settings.gap_factor, fit::MIN_SAMPLES)?;
     let (shown, name, key) = (job.shown.clone(), job.folder.clone(), job.key.clone());
@@ -678,11 +663,10 @@ fn write_summaries(
     }))
     .expect("JSON of plain data")
         + "\n";
-    let text = |path: PathBuf, t: String| -> (PathBuf, output::Filler<'static>) {
-        let (_, fill) = output::text_file(&path, t);
-        (path, fill)
-    };
-    output::write_atomic_all(vec![text(csv_path, csv), text(json_path, json)])?;
+    output::write_atomic_all(vec![
+        output::text_file(&csv_path, csv),
+        output::text_file(&json_path, json),
+    ])?;
     Ok(())
 }
 

@@ -441,6 +441,11 @@ impl Ephemeris {
             .map(|(_, v)| v.as_str())
     }
 
+    /// Is `id` this object's id or its alias (how `--object` picks it)?
+    pub fn is_named(&self, id: &str) -> bool {
+        self.object == id || self.object_alias.as_deref() == Some(id)
+    }
+
     /// Step statistics; `None` with fewer than two samples.
     pub fn step_stats(&self) -> Option<StepStats> {
         if self.len() < 2 {
@@ -1062,7 +1067,7 @@ pub fn select(
             let chosen: Vec<Ephemeris> = loaded
                 .ephemerides
                 .iter()
-                .filter(|e| e.object == id || e.object_alias.as_deref() == Some(id))
+                .filter(|e| e.is_named(id))
                 .cloned()
                 .collect();
             if chosen.is_empty() {
