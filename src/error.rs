@@ -60,3 +60,24 @@ pub enum Error {
 
 /// Result alias of the crate.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// The located input error (file, line, column, the offending text, what was expected)
+    /// that this error carries, if any.
+    pub fn input(&self) -> Option<&crate::input::InputError> {
+        use crate::frames::FrameError;
+        use crate::input::ReadError;
+        use crate::load::LoadError;
+        match self {
+            Error::Read(ReadError::Input(e)) => Some(e),
+            Error::Ingest(e) | Error::Load(LoadError::Ingest(e)) => e.input(),
+            Error::Frame(FrameError::Eop(e))
+            | Error::Load(LoadError::Frame(FrameError::Eop(e))) => e.input(),
+            Error::Simulate(crate::simulate::SimulateError::Scenario(e))
+            | Error::Control(crate::control::ControlError::Scenario(e))
+            | Error::Score(crate::score::ScoreError::Input(e))
+            | Error::Template(crate::template::TemplateError::Input(e)) => Some(e),
+            _ => None,
+        }
+    }
+}

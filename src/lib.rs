@@ -62,6 +62,7 @@
 //! | 14 | scoring | [`score`] | an analysis' accel.csv and report.json against a simulation's truth |
 //! | 15 | errors | [`error`] | the aggregate of every stage's error (for the command layer) |
 //! | 16 | commands | [`commands`] | the library side of each subcommand |
+//! | 17 | arguments | [`cli`] | the command-line arguments the binary and the Python package share |
 //!
 //! Units: km, s, kg everywhere inside; frames and time scales are explicit
 //! ([`ephemeris::Frame`], [`hifitime::Epoch`]).
@@ -126,5 +127,7 @@ pub mod error;
 
 // The library side of the command line: settings in, outputs written, summaries out.
 pub mod commands;
+
+pub mod cli;
 
 pub use error::{Error, Result};

@@ -34,6 +34,7 @@ const ORDER: &[(&str, usize)] = &[
     ("score", 14),
     ("error", 15),
     ("commands", 16),
+    ("cli", 17),
 ];
 
 fn rank(module: &str) -> Option<usize> {

@@ -43,6 +43,8 @@ pub struct Settings {
 /// What `analyze` did.
 pub struct AnalyzeRun {
     pub input: PathBuf,
+    /// Hex sha256 of the input's bytes.
+    pub sha256: String,
     pub out: PathBuf,
     pub arcs: Vec<Ephemeris>,
     pub results: Vec<ArcAnalysis>,
@@ -51,6 +53,8 @@ pub struct AnalyzeRun {
     /// The model asked for, the one used, and why.
     pub choice: ModelChoice,
     pub false_alarm: f64,
+    /// The analysis settings used (`forced`: the model's estimated forces).
+    pub settings: AnalyzeSettings,
     pub messages: Messages,
 }
 
@@ -105,6 +109,20 @@ pub fn analyze_loaded(
     observer: &dyn Observer,
     extra: ExtraFiles<'_>,
 ) -> Result<AnalyzeRun, Error> {
+    let run = analyze_object(s, field, loaded, observer)?;
+    observer.stage("writing the outputs");
+    analysis::write_with(out_dir, &record(s, field, &run), extra(&run))?;
+    Ok(run)
+}
+
+/// Analyses the arcs of one object (`loaded`, from [`load::arcs`] or [`load::split`]),
+/// writing nothing: [`record`] then gives what the outputs hold.
+pub fn analyze_object(
+    s: &Settings,
+    field: Option<&GravityField>,
+    loaded: load::Loaded,
+    observer: &dyn Observer,
+) -> Result<AnalyzeRun, Error> {
     let mut messages = Messages {
         warnings: loaded.warnings,
         notes: loaded.notes,
@@ -126,37 +144,57 @@ pub fn analyze_loaded(
             Mode::ReferenceOrbit => inverse::analyze_arc(arc, &model.known, &settings, observer)?,
         });
     }
-    let run = AnalyzeRun {
+    Ok(AnalyzeRun {
         input: loaded.path,
+        sha256: loaded.sha256,
         out: s.out.clone(),
         model: model.known.name(),
         choice,
         false_alarm: settings.detect.false_alarm,
+        settings,
         arcs,
         results,
         messages,
-    };
-    let record = AnalysisRecord {
+    })
+}
+
+/// What the outputs of `run` (made with `s` and `field`) hold: `report.json`
+/// ([`analysis::report_json`]), `accel.csv` ([`crate::report::tables::write_accel`]).
+pub(crate) fn record<'a>(
+    s: &'a Settings,
+    field: Option<&'a GravityField>,
+    run: &'a AnalyzeRun,
+) -> AnalysisRecord<'a> {
+    AnalysisRecord {
         provenance: analysis::provenance(
             &s.command_line,
             &run.input,
-            &loaded.sha256,
+            &run.sha256,
             &run.arcs,
             s.load.eop.as_ref(),
             field,
         ),
         arcs: &run.arcs,
         results: &run.results,
-        model: model.known.name(),
+        model: run.model.clone(),
         model_spec: &run.choice.model,
         model_choice: &run.choice,
         gravity: field,
-        settings: &settings,
+        settings: &run.settings,
         eop: s.load.eop.as_ref(),
-    };
-    observer.stage("writing the outputs");
-    analysis::write_with(out_dir, &record, extra(&run))?;
-    Ok(run)
+    }
+}
+
+/// What `report.json` and `accel.csv` of `run` (made with `s` and `field`) hold, in memory,
+/// byte for byte what [`analyze_loaded`] writes.
+pub fn report_and_table(
+    s: &Settings,
+    field: Option<&GravityField>,
+    run: &AnalyzeRun,
+) -> Result<(String, Vec<u8>), Error> {
+    let r = record(s, field, run);
+    let table = analysis::accel_csv(&r, &s.out.join(OUTPUTS[0]))?;
+    Ok((analysis::report_text(&r), table))
 }
 
 /// The model of an object whose first arc is `arc`: `requested` resolved

@@ -398,11 +398,20 @@ fn failure(file: &str, object: &str, folder: &str, message: &str) -> SummaryRow 
     }
 }
 
-/// Folder names: the sanitised object name, or `<file stem>.<object>` where two objects share
-/// one; then made unique ignoring case (a case-insensitive file system would merge them) and
-/// never a summary's name, by `-2`, `-3`, ... where they still meet.
 fn assign_folders(jobs: &mut [Job], files: &[PathBuf]) {
-    let plain: Vec<String> = jobs.iter().map(|j| sanitise(&j.object)).collect();
+    let objects: Vec<(usize, &str)> = jobs.iter().map(|j| (j.file, j.object.as_str())).collect();
+    let names = folder_names(&objects, files);
+    for (j, name) in jobs.iter_mut().zip(names) {
+        j.folder = name;
+    }
+}
+
+/// The folders of a batch's objects, each `(index into files, object name)` in the batch's
+/// order: the sanitised object name, or `<file stem>.<object>` where two objects share one;
+/// then made unique ignoring case (a case-insensitive file system would merge them) and never
+/// a summary's name, by `-2`, `-3`, ... where they still meet.
+pub fn folder_names(objects: &[(usize, &str)], files: &[PathBuf]) -> Vec<String> {
+    let plain: Vec<String> = objects.iter().map(|(_, o)| sanitise(o)).collect();
     let mut count: HashMap<String, usize> = HashMap::new();
     for p in &plain {
         *count.entry(p.to_ascii_lowercase()).or_default() += 1;
@@ -411,9 +420,10 @@ fn assign_folders(jobs: &mut [Job], files: &[PathBuf]) {
         .iter()
         .map(|n| n.to_ascii_lowercase())
         .collect();
-    for (j, p) in jobs.iter_mut().zip(&plain) {
+    let mut out = Vec::with_capacity(objects.len());
+    for ((file, _), p) in objects.iter().zip(&plain) {
         let base = if count[&p.to_ascii_lowercase()] > 1 {
-            let stem = files[j.file]
+            let stem = files[*file]
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "stdin".into());
@@ -427,8 +437,9 @@ fn assign_folders(jobs: &mut [Job], files: &[PathBuf]) {
             k += 1;
             name = format!("{base}-{k}");
         }
-        j.folder = name;
+        out.push(name);
     }
+    out
 }
 
 /// `name` as a folder name: ASCII letters, digits, `.`, `-`, `_`; never empty, `.` or `..`.
@@ -642,7 +653,7 @@ pub const SUMMARY_COLUMNS: [&str; 22] = [
 ];
 
 /// `summary.csv` and `summary.json` in `dir`, both or neither.
-fn write_summaries(
+pub fn write_summaries(
     dir: &Path,
     rows: &[SummaryRow],
     messages: &[(String, super::Messages)],

@@ -80,6 +80,8 @@ pub struct ScreenRun {
     pub capability: Capability,
     /// Feasible first, then infeasible, then errors; each by margin, largest first.
     pub rows: Vec<Row>,
+    /// What `--out` holds (made whether or not it is written).
+    pub report: serde_json::Value,
     pub elapsed_s: f64,
     pub to_stdout: bool,
     pub messages: Messages,
@@ -405,10 +407,10 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
             })
             .collect(),
     };
+    let report = report_json(s, field.as_ref(), &cap, &cap_sha, &rows, elapsed_s);
     let mut files_out: Vec<(PathBuf, output::Filler<'_>)> = Vec::new();
     if let Some(path) = &s.out {
-        let json = report_json(s, field.as_ref(), &cap, &cap_sha, &rows, elapsed_s);
-        let text = serde_json::to_string_pretty(&json).expect("plain data") + "\n";
+        let text = serde_json::to_string_pretty(&report).expect("plain data") + "\n";
         files_out.push(output::text_file(path, text));
     }
     if let Some(path) = &s.csv {
@@ -418,6 +420,7 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
     Ok(ScreenRun {
         capability: cap,
         rows,
+        report,
         elapsed_s,
         to_stdout,
         messages,

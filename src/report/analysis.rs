@@ -170,6 +170,29 @@ pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError>
     )
 }
 
+/// Per arc, the number of its first manoeuvre (manoeuvres are numbered across arcs).
+pub fn manoeuvre_offsets(results: &[ArcAnalysis]) -> Vec<usize> {
+    let mut offsets = Vec::with_capacity(results.len());
+    let mut count = 0;
+    for r in results {
+        offsets.push(count);
+        count += r.manoeuvres.len();
+    }
+    offsets
+}
+
+/// `accel.csv` as bytes (what [`write_with`] writes; `path` names it in errors).
+pub fn accel_csv(a: &AnalysisRecord, path: &Path) -> Result<Vec<u8>, OutputError> {
+    let mut out = Vec::new();
+    tables::write_accel(&mut out, a.results, &manoeuvre_offsets(a.results), path)?;
+    Ok(out)
+}
+
+/// `report.json` as text (what [`write_with`] writes).
+pub fn report_text(a: &AnalysisRecord) -> String {
+    serde_json::to_string_pretty(&report_json(a)).expect("JSON of plain data") + "\n"
+}
+
 /// Writes the analysis folder as one set (see [`OutputDir::write`]).
 /// `extra` adds further text files (name, text) to the same set.
 pub fn write_with(
@@ -178,13 +201,7 @@ pub fn write_with(
     extra: Vec<(&'static str, String)>,
 ) -> Result<(), OutputError> {
     let paths = OUTPUTS.map(|n| dir.file(n));
-    // Manoeuvre numbering across arcs.
-    let mut offsets = Vec::with_capacity(a.results.len());
-    let mut count = 0;
-    for r in a.results {
-        offsets.push(count);
-        count += r.manoeuvres.len();
-    }
+    let offsets = manoeuvre_offsets(a.results);
     let hist: Vec<CurvatureHistory> = a.results.iter().map(|r| r.curvature.clone()).collect();
     let ((accel, curvature), json) = rayon::join(
         || {
@@ -193,7 +210,7 @@ pub fn write_with(
                 || plot::curvature_svg(&hist, &paths[4]),
             )
         },
-        || serde_json::to_string_pretty(&report_json(a)).expect("JSON of plain data") + "\n",
+        || report_text(a),
     );
     let (accel, curvature) = (accel?, curvature?);
     let origin = a.arcs[0].origin;

@@ -7,6 +7,7 @@ pub(crate) mod plot;
 pub(crate) mod provenance;
 pub(crate) mod tables;
 
+pub use analysis::OUTPUTS as ANALYSIS_OUTPUTS;
 pub(crate) use provenance::{gravity_input, gravity_json};
 pub use tables::ACCEL_HEADER;
 

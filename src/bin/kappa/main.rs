@@ -11,7 +11,7 @@ use clap::{CommandFactory, Parser, Subcommand};
 use kappa::commands::Messages;
 
 mod analyze;
-mod args;
+use kappa::cli::args;
 mod control;
 mod convert;
 mod curvature;

@@ -3,12 +3,12 @@
 
 use std::path::PathBuf;
 
+use crate::commands::fit::FitInput;
+use crate::ephemeris::{Format, GapFactor, ReadOptions, VelocityUnits};
+use crate::frames::EopTable;
+use crate::load::LoadOptions;
 use clap::{Args, ValueEnum};
 use hifitime::Epoch;
-use kappa::commands::fit::FitInput;
-use kappa::ephemeris::{Format, GapFactor, ReadOptions, VelocityUnits};
-use kappa::frames::EopTable;
-use kappa::load::LoadOptions;
 
 /// `--gap-factor`: a gap is a step longer than this many median steps, so it is finite and
 /// at least 1 (below 1 every step would be a gap; NaN would switch splitting off).
@@ -86,7 +86,7 @@ pub fn sigma_km_or_auto(text: &str) -> Result<SigmaArg, String> {
 
 /// `--epoch`: an ISO 8601 epoch with a time scale.
 pub fn epoch(text: &str) -> Result<Epoch, String> {
-    kappa::time::parse_epoch_with_scale(text).ok_or_else(|| {
+    crate::time::parse_epoch_with_scale(text).ok_or_else(|| {
         format!(
             "`{text}`: expected an ISO 8601 epoch with a time scale, e.g. \"2024-03-01T00:00:00 UTC\""
         )
@@ -104,7 +104,7 @@ pub fn delimiter(text: &str) -> Result<u8, String> {
 
 /// Whether a refused model list might be right with a `--gravity` file: its degree is out of
 /// the built-in fields' range, which the run checks again against the file in use.
-fn degree_only(e: &kappa::dynamics::ModelSpecError) -> bool {
+fn degree_only(e: &crate::dynamics::ModelSpecError) -> bool {
     e.reason.starts_with("degree must be")
 }
 
@@ -112,10 +112,10 @@ fn degree_only(e: &kappa::dynamics::ModelSpecError) -> bool {
 /// mistake is a command-line error before any work; a degree is checked by the run, against
 /// the `--gravity` file when there is one.
 pub fn model(text: &str) -> Result<String, String> {
-    if kappa::dynamics::auto::is_auto(text) {
+    if crate::dynamics::auto::is_auto(text) {
         return Ok(text.to_string());
     }
-    match kappa::inverse::AnalysisModel::parse(text) {
+    match crate::inverse::AnalysisModel::parse(text) {
         Err(e) if !degree_only(&e) => Err(format!("{e}; or auto")),
         _ => Ok(text.to_string()),
     }
@@ -124,10 +124,10 @@ pub fn model(text: &str) -> Result<String, String> {
 /// `--model` of `fit`, `curvature` and `template` (known dynamics only: nothing is
 /// estimated there), checked as [`model`].
 pub fn known_model(text: &str) -> Result<String, String> {
-    if kappa::dynamics::auto::is_auto(text) {
+    if crate::dynamics::auto::is_auto(text) {
         return Ok(text.to_string());
     }
-    match kappa::dynamics::parse_gravity_models(text) {
+    match crate::dynamics::parse_gravity_models(text) {
         Err(e) if !degree_only(&e) => Err(format!("{e}; or auto")),
         _ => Ok(text.to_string()),
     }
@@ -227,7 +227,7 @@ impl ReadArgs {
     }
 
     /// The EOP table, read now.
-    pub fn eop_table(&self) -> Result<Option<EopTable>, kappa::Error> {
+    pub fn eop_table(&self) -> Result<Option<EopTable>, crate::Error> {
         Ok(match &self.eop {
             Some(p) => Some(EopTable::read(p)?),
             None => None,
@@ -235,7 +235,7 @@ impl ReadArgs {
     }
 
     /// How to load an input: these options, `object`, the EOP table.
-    pub fn load(&self, object: Option<String>) -> Result<LoadOptions, kappa::Error> {
+    pub fn load(&self, object: Option<String>) -> Result<LoadOptions, crate::Error> {
         Ok(LoadOptions {
             read: self.options(),
             object,
@@ -285,18 +285,18 @@ pub struct FitOptions {
 
 impl FitOptions {
     /// The fit of `input` these options ask for.
-    pub fn input(&self, input: PathBuf) -> Result<FitInput, kappa::Error> {
+    pub fn input(&self, input: PathBuf) -> Result<FitInput, crate::Error> {
         Ok(FitInput {
             input,
             load: self.read.load(self.object.clone())?,
             gap_factor: self.gap_factor,
             model: self.model.clone(),
             gravity: self.gravity.clone(),
-            fit: kappa::fit::FitSettings {
+            fit: crate::fit::FitSettings {
                 sigma_km: self.sigma_km,
                 smoothing: match self.smoothing {
-                    SmoothingArg::Ubre => kappa::fit::Smoothing::Ubre,
-                    SmoothingArg::Gcv => kappa::fit::Smoothing::Gcv,
+                    SmoothingArg::Ubre => crate::fit::Smoothing::Ubre,
+                    SmoothingArg::Gcv => crate::fit::Smoothing::Gcv,
                 },
                 ..Default::default()
             },
