@@ -10,7 +10,9 @@ on the cluster behind that address: the same code). Retries, placement and data 
 are Dask's. The rows the tasks return are gathered into one DataFrame and written as
 ``DIR/summary.csv`` and ``DIR/summary.json``, the same files as ``kappa analyze SP3
 --all-objects --out DIR`` (an object that fails is a row with status ``error`` and the
-message, as there). Exit 0 when every object succeeded, 1 when some failed.
+message, as there), and each object's folder holds the same five outputs (not the CLI's
+``object.json``, the stamp of its ``--resume``). Exit 0 when every object succeeded, 1 when
+some failed, 2 when nothing could start (bad settings, an unreadable file).
 """
 
 from __future__ import annotations
@@ -59,7 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     from dask.distributed import Client, LocalCluster  # the scale-out engine
 
     settings = {k: v for k, v in {"model": a.model, "false_alarm": a.false_alarm}.items() if v is not None}
-    objects, messages = kappa.read_with_messages(a.sp3)
+    # What stops the CLI batch before any work stops this too: bad settings, an unreadable
+    # file (exit 2, no summary).
+    try:
+        kappa.check_analyze(**settings)
+        objects, messages = kappa.read_with_messages(a.sp3)
+    except kappa.Error as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     names = [e.object for e in objects]
     if a.object:
         missing = [o for o in a.object if o not in names]

@@ -381,3 +381,59 @@ fn folder_names_are_safe() {
     assert_eq!(sanitise(""), "_");
     assert_eq!(sanitise("a/b\\c"), "a_b_c");
 }
+
+/// `kappa screen` is a batch already (candidate files in parallel, a row per object of each,
+/// failures as rows): `--jobs N` bounds its threads and changes no number; 0 is refused.
+#[test]
+fn screen_jobs_bound_the_threads_and_change_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cap = root.join("fixtures/capability/ion-engine.toml");
+    let cands = [
+        root.join("fixtures/control/leo-log-spiral.toml"),
+        root.join("fixtures/control/circle-hold-j2.toml"),
+    ];
+    let mut tables = Vec::new();
+    for jobs in [None, Some("1")] {
+        let csv = format!("screen-{}.csv", jobs.unwrap_or("default"));
+        let mut args = vec![
+            "screen",
+            "--capability",
+            cap.to_str().unwrap(),
+            "--csv",
+            &csv,
+            "--quiet",
+        ];
+        if let Some(j) = jobs {
+            args.extend(["--jobs", j]);
+        }
+        args.extend(cands.iter().map(|c| c.to_str().unwrap()));
+        let out = kappa(&args, d);
+        assert!(
+            matches!(out.status.code(), Some(0 | 1)),
+            "{}",
+            text(&out.stderr)
+        );
+        tables.push(std::fs::read_to_string(d.join(&csv)).unwrap());
+    }
+    assert_eq!(tables[0], tables[1]);
+    assert_eq!(tables[0].lines().count(), 3, "{}", tables[0]); // header and two candidates
+    let out = kappa(
+        &[
+            "screen",
+            "--capability",
+            cap.to_str().unwrap(),
+            "--jobs",
+            "0",
+            cands[0].to_str().unwrap(),
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("--jobs"),
+        "{}",
+        text(&out.stderr)
+    );
+}

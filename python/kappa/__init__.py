@@ -50,6 +50,7 @@ __all__ = [
     "write_summaries",
     "batch_folders",
     "read_with_messages",
+    "check_analyze",
     "SUMMARY_COLUMNS",
 ]
 
@@ -68,32 +69,29 @@ except ImportError:  # pragma: no cover - exercised only without pandas
 
 def _flag_value(name: str, value: Any) -> list[str]:
     flag = "--" + name.replace("_", "-")
-    if value is None or value is False:
+    if value is None or value is False or value is np.False_:
         return []
-    if value is True:
+    if value is True or value is np.True_:
         return [flag]
+    # `--flag=value`: a value that starts with `-` stays a value; a list repeats the flag.
     if isinstance(value, (list, tuple)):
-        if not value:
-            return []
-        return [flag] + [_text(name, v) for v in value]
-    return [flag, _text(name, value)]
+        return [f"{flag}={_text(name, v)}" for v in value]
+    return [f"{flag}={_text(name, value)}"]
 
 
 def _text(name: str, value: Any) -> str:
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_)):
         raise UsageError(f"{name}: a list of switches is not a setting")
-    if isinstance(value, float):
-        # repr is the shortest text that reads back to the same float: the CLI gets the
-        # very number given.
-        return repr(value)
-    if isinstance(value, (int, str)):
-        return str(value)
+    if isinstance(value, (float, np.floating)):
+        # repr of the Python float is the shortest text that reads back to the same number:
+        # the CLI's parser gets the very value given (np.float64's own repr would not parse).
+        return repr(float(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, str):
+        return value
     if isinstance(value, os.PathLike):
         return os.fspath(value)
-    if isinstance(value, np.floating):
-        return repr(float(value))
-    if isinstance(value, np.integer):
-        return str(int(value))
     raise UsageError(
         f"{name}: {type(value).__name__} is not a setting's value (give a str, a number, a path, True, or a list of them)"
     )
@@ -202,6 +200,11 @@ def read_with_messages(path: PathLike, **settings: Any) -> tuple[list[Ephemeris]
     return [Ephemeris(o) for o in objects], messages
 
 
+#: The settings that say how to read a file (refused beside an already read Ephemeris).
+_READ_SETTINGS = {"format", "epoch", "delimiter", "frame", "center", "sort", "dedupe",
+                  "velocity_units", "object"}
+
+
 class Analysis:
     """What :func:`analyze` found.
 
@@ -254,6 +257,11 @@ def analyze(
     argv = _argv(settings, reserved=("out", "files"))
     native = None
     if isinstance(path_or_ephemeris, Ephemeris):
+        given = sorted(set(settings) & _READ_SETTINGS)
+        if given:
+            raise UsageError(
+                f"{', '.join(given)}: how to read a file; this Ephemeris was read already (give them to kappa.read)"
+            )
         native = path_or_ephemeris._native
         target = native.path
     else:
@@ -344,6 +352,12 @@ def screen(
     return Screening(_kappa.screen(argv))
 
 
+def check_analyze(**settings: Any) -> None:
+    """Checks settings of :func:`analyze` without any work: the parsers, the model list, the
+    gravity and EOP files. Raises as :func:`analyze` would."""
+    _kappa.check_analyze(_argv(settings, reserved=("out", "files")) + ["--out", "<memory>", "--", "<none>"])
+
+
 def batch_folders(files: Sequence[PathLike], objects: Sequence[tuple[int, str]]) -> list[str]:
     """The folder the CLI batch gives each ``(index into files, object)``, in the batch's
     order (file by file, objects in their order of first appearance)."""
@@ -353,6 +367,7 @@ def batch_folders(files: Sequence[PathLike], objects: Sequence[tuple[int, str]])
 def summary_csv(rows: Sequence[dict]) -> str:
     """``summary.csv``'s text for rows (:attr:`Analysis.rows`, concatenated in the batch's
     order), byte for byte as the CLI batch writes it."""
+    # json.dumps writes each float's shortest round-trip text, which kappa reads back exactly.
     return _kappa.summary_csv(json.dumps(list(rows)))
 
 

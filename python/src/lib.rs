@@ -47,6 +47,8 @@ create_exception!(
 enum Failure {
     Run(kappa::Error),
     Usage(String),
+    /// A panic caught at the boundary, or kappa's own output not read back.
+    Internal(String),
 }
 
 impl<E: Into<kappa::Error>> From<E> for Failure {
@@ -60,6 +62,7 @@ type Done<T> = Result<T, Failure>;
 fn raise(py: Python<'_>, f: Failure) -> PyErr {
     match f {
         Failure::Usage(m) => UsageError::new_err(m),
+        Failure::Internal(m) => Error::new_err(m),
         Failure::Run(e) => {
             let message = e.to_string();
             let Some(i) = e.input() else {
@@ -87,6 +90,24 @@ fn raise(py: Python<'_>, f: Failure) -> PyErr {
 
 /// `argv` parsed as the arguments `P` of the subcommand `name`, a refusal as
 /// [`Failure::Usage`] in clap's words.
+/// `f` run with the GIL released and any panic caught: it becomes `kappa.Error` with the
+/// message the CLI batch gives a panicking object ("internal error (please report it): ..."),
+/// never a `PanicException` (a `BaseException`, which `except kappa.Error` would miss).
+fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Done<T> + Send) -> PyResult<T> {
+    let caught = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)));
+    let done = caught.unwrap_or_else(|p| {
+        let what = p
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        Err(Failure::Internal(format!(
+            "internal error (please report it): {what}"
+        )))
+    });
+    done.map_err(|f| raise(py, f))
+}
+
 fn parse<P: clap::Args + clap::FromArgMatches>(name: &'static str, argv: Vec<String>) -> Done<P> {
     let usage = |e: clap::Error| Failure::Usage(e.render().to_string());
     let command = P::augment_args(clap::Command::new(name).no_binary_name(true));
@@ -128,7 +149,7 @@ fn columns(text: &[u8], what: &str) -> Done<Vec<(String, Column)>> {
     let mut r = csv::ReaderBuilder::new()
         .comment(Some(b'#'))
         .from_reader(text);
-    let bad = |e: csv::Error| Failure::Usage(format!("{what}: {e}"));
+    let bad = |e: csv::Error| Failure::Internal(format!("{what} as kappa wrote it: {e}"));
     let names: Vec<String> = r
         .headers()
         .map_err(bad)?
@@ -339,7 +360,7 @@ fn read_objects(argv: Vec<String>) -> Done<(Vec<Loaded>, commands::Messages)> {
 /// `read(argv) -> (list[Ephemeris], messages)`.
 #[pyfunction]
 fn read<'py>(py: Python<'py>, argv: Vec<String>) -> PyResult<(Vec<Ephemeris>, Bound<'py, PyDict>)> {
-    let (objects, m) = py.detach(|| read_objects(argv)).map_err(|f| raise(py, f))?;
+    let (objects, m) = detached(py, || read_objects(argv))?;
     Ok((
         objects
             .into_iter()
@@ -447,6 +468,21 @@ fn run_analyze(argv: Vec<String>, ephemeris: Option<Loaded>, write: bool) -> Don
     })
 }
 
+/// The settings of `argv` checked as [`run_analyze`] checks them before any work.
+fn check_analyze_args(argv: Vec<String>) -> Done<()> {
+    let a: AnalyzeArgs = parse("kappa.analyze", argv)?;
+    let s = a.settings(Vec::new())?;
+    let field = commands::read_gravity(s.gravity.as_deref())?;
+    analyze::check_model(&s.model, field.as_ref())?;
+    Ok(())
+}
+
+/// `check_analyze(argv)`: raises as `analyze` would on its settings, without any work.
+#[pyfunction]
+fn check_analyze(py: Python<'_>, argv: Vec<String>) -> PyResult<()> {
+    detached(py, || check_analyze_args(argv))
+}
+
 /// `analyze(argv, ephemeris=None, write=False) -> dict`: `report` (report.json's text),
 /// `table` (accel.csv's columns), `summary` (the console text), `rows` (summary.csv's rows
 /// as JSON), `file_messages`, `messages`.
@@ -460,9 +496,7 @@ fn py_analyze<'py>(
     write: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let loaded = ephemeris.map(|e| e.loaded.clone());
-    let done = py
-        .detach(|| run_analyze(argv, loaded, write))
-        .map_err(|f| raise(py, f))?;
+    let done = detached(py, || run_analyze(argv, loaded, write))?;
     let d = PyDict::new(py);
     d.set_item("report", done.report)?;
     d.set_item("table", py_columns(py, done.table)?)?;
@@ -562,7 +596,7 @@ fn py_fit<'py>(
     argv: Vec<String>,
     out: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let t = py.detach(|| run_fit(argv, out)).map_err(|f| raise(py, f))?;
+    let t = detached(py, || run_fit(argv, out))?;
     tabled(py, t)
 }
 
@@ -575,9 +609,7 @@ fn py_curvature<'py>(
     argv: Vec<String>,
     out: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let t = py
-        .detach(|| run_curvature(argv, out))
-        .map_err(|f| raise(py, f))?;
+    let t = detached(py, || run_curvature(argv, out))?;
     tabled(py, t)
 }
 
@@ -633,9 +665,7 @@ fn py_simulate<'py>(
     out: Option<PathBuf>,
     truth: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let s = py
-        .detach(|| run_simulate(argv, out, truth))
-        .map_err(|f| raise(py, f))?;
+    let s = detached(py, || run_simulate(argv, out, truth))?;
     let d = PyDict::new(py);
     let e: Vec<Ephemeris> = s
         .ephemerides
@@ -683,7 +713,7 @@ fn run_screen(argv: Vec<String>) -> Done<Screened> {
 #[pyfunction]
 #[pyo3(name = "screen")]
 fn py_screen<'py>(py: Python<'py>, argv: Vec<String>) -> PyResult<Bound<'py, PyDict>> {
-    let s = py.detach(|| run_screen(argv)).map_err(|f| raise(py, f))?;
+    let s = detached(py, || run_screen(argv))?;
     let d = PyDict::new(py);
     d.set_item("report", s.report)?;
     d.set_item("table", py_columns(py, s.table)?)?;
@@ -752,6 +782,7 @@ fn _kappa(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(py_curvature, m)?)?;
     m.add_function(wrap_pyfunction!(py_simulate, m)?)?;
     m.add_function(wrap_pyfunction!(py_screen, m)?)?;
+    m.add_function(wrap_pyfunction!(check_analyze, m)?)?;
     m.add_function(wrap_pyfunction!(batch_folders, m)?)?;
     m.add_function(wrap_pyfunction!(summary_csv, m)?)?;
     m.add_function(wrap_pyfunction!(write_summaries, m)?)?;

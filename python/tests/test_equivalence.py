@@ -102,6 +102,18 @@ def test_settings_are_the_flags(root, cli, tmp_path):
     assert a.report["model"] == json.loads((out / "report.json").read_text())["model"]
 
 
+def test_numpy_numbers_and_lists_are_settings(root, cli, tmp_path):
+    """np.float64 is its float's text; a list repeats its flag (--object a --object b)."""
+    a = kappa.analyze(root / FIXTURE, mode="generic", false_alarm=np.float64(0.01),
+                      object=["leo-burns"])
+    assert a.report["settings"]["detect"]["false_alarm"] == 0.01
+    with pytest.raises(kappa.UsageError, match="one file and one object"):
+        kappa.analyze(root / FIXTURE, object=["leo-burns", "other"])
+    [e] = kappa.read(root / FIXTURE)
+    with pytest.raises(kappa.UsageError, match="read already"):
+        kappa.analyze(e, format="csv")
+
+
 def test_read_matches_the_file(root):
     [e] = kappa.read(root / FIXTURE)
     raw = read_cli_table(root / FIXTURE)
@@ -115,7 +127,7 @@ def test_read_matches_the_file(root):
 def test_read_an_sp3_gives_every_object(shared):
     objects = kappa.read(shared / "GRG0MGXFIN_20201760000_01D_15M_ORB.SP3")
     assert len(objects) == 75  # the header's satellite count
-    assert all(len(e) == 96 and e.time_scale == "GPST" or e.time_scale == "GPS" for e in objects)
+    assert all(len(e) == 96 and e.time_scale in ("GPS", "GPST") for e in objects)
     assert objects[0].object == "E01" and objects[0].frame.startswith("IGb14")
 
 

@@ -102,6 +102,9 @@ pub struct ScreenArgs {
     /// A gap is a step longer than this many median steps (ephemeris candidates).
     #[arg(long, default_value = "10", value_name = "FACTOR", value_parser = gap_factor)]
     pub gap_factor: GapFactor,
+    /// Candidate files screened at once (default: the machine's cores).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub jobs: Option<u32>,
     /// No progress display on stderr (it is also off when stderr is not a terminal).
     #[arg(long)]
     pub quiet: bool,
@@ -143,6 +146,7 @@ impl ScreenArgs {
             out: self.out.clone(),
             csv: self.csv.clone(),
             command_line,
+            jobs: self.jobs.map(|n| n as usize),
         })
     }
 }

@@ -58,6 +58,8 @@ pub struct Settings {
     pub csv: Option<PathBuf>,
     /// The command line, for the report's provenance.
     pub command_line: Vec<String>,
+    /// Candidate files screened at once (at least 1). Default: the machine's cores.
+    pub jobs: Option<usize>,
 }
 
 /// One candidate's outcome.
@@ -316,6 +318,14 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
         .into());
     }
     s.screen.clarabel.validate()?;
+    if s.jobs == Some(0) {
+        return Err(feasibility::FeasibilityError::Override {
+            quantity: "jobs",
+            value: 0.0,
+            expected: "at least 1 candidate file at once",
+        }
+        .into());
+    }
     let field = super::read_gravity(s.gravity.as_deref())?;
     let model = if dynamics::auto::is_auto(&s.model) {
         None
@@ -342,40 +352,55 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
     progress.total(files.len());
     let started = std::time::Instant::now();
     let known = model.as_ref().map(|m| &m.known);
-    let per_file: Vec<Vec<Row>> = files
-        .par_iter()
-        .map(|f| {
-            progress.started(f);
-            let rows = match load_candidates(f, s, known, field.as_ref()) {
-                Ok((cands, sha)) => cands
-                    .into_iter()
-                    .map(|(c, choice)| Row {
-                        name: c.name.clone(),
+    let screen_all = || -> Vec<Vec<Row>> {
+        files
+            .par_iter()
+            .map(|f| {
+                progress.started(f);
+                let rows = match load_candidates(f, s, known, field.as_ref()) {
+                    Ok((cands, sha)) => cands
+                        .into_iter()
+                        .map(|(c, choice)| Row {
+                            name: c.name.clone(),
+                            path: f.clone(),
+                            sha256: sha.clone(),
+                            kind: Some(c.kind),
+                            model_choice: choice,
+                            ..screened(feasibility::screen(&c, &cap, &s.screen))
+                        })
+                        .collect(),
+                    Err(e) => vec![Row {
+                        name: f
+                            .file_stem()
+                            .and_then(|s| s.to_str())
+                            .unwrap_or("")
+                            .to_string(),
                         path: f.clone(),
-                        sha256: sha.clone(),
-                        kind: Some(c.kind),
-                        model_choice: choice,
-                        ..screened(feasibility::screen(&c, &cap, &s.screen))
-                    })
-                    .collect(),
-                Err(e) => vec![Row {
-                    name: f
-                        .file_stem()
-                        .and_then(|s| s.to_str())
-                        .unwrap_or("")
-                        .to_string(),
-                    path: f.clone(),
-                    sha256: String::new(),
-                    kind: None,
-                    outcome: Err(e.to_string()),
-                    solver_status: None,
-                    model_choice: None,
-                }],
-            };
-            progress.finished(f);
-            rows
-        })
-        .collect();
+                        sha256: String::new(),
+                        kind: None,
+                        outcome: Err(e.to_string()),
+                        solver_status: None,
+                        model_choice: None,
+                    }],
+                };
+                progress.finished(f);
+                rows
+            })
+            .collect()
+    };
+    // `jobs`: the candidates' threads (default: rayon's global pool, the machine's cores).
+    let per_file = match s.jobs {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|_| feasibility::FeasibilityError::Override {
+                quantity: "jobs",
+                value: n as f64,
+                expected: "a number of threads the system can start",
+            })?
+            .install(screen_all),
+        None => screen_all(),
+    };
     let elapsed_s = started.elapsed().as_secs_f64();
     let mut rows: Vec<Row> = per_file.into_iter().flatten().collect();
     // Feasible first, then infeasible, then errors; each by margin, largest first.
