@@ -10,7 +10,7 @@ on the cluster behind that address: the same code). Retries, placement and data 
 are Dask's. The rows the tasks return are gathered into one DataFrame and written as
 ``DIR/summary.csv`` and ``DIR/summary.json``, the same files as ``kappa analyze SP3
 --all-objects --out DIR`` (an object that fails is a row with status ``error`` and the
-message, as there), and each object's folder holds the same five outputs (not the CLI's
+message, as there), and each object's folder holds the same six outputs (not the CLI's
 ``object.json``, the stamp of its ``--resume``). Exit 0 when every object succeeded, 1 when
 some failed, 2 when nothing could start (bad settings, an unreadable file).
 """

@@ -200,6 +200,7 @@ fn the_readme_main_command_runs_on_the_shipped_fixture() {
         "report.json",
         "accel_rtn.svg",
         "curvature.svg",
+        "report.html",
     ] {
         assert!(out_dir.join(name).is_file(), "{name} missing");
     }
@@ -268,6 +269,7 @@ fn analyze_in_generic_mode_writes_the_same_outputs() {
         "report.json",
         "accel_rtn.svg",
         "curvature.svg",
+        "report.html",
     ] {
         assert!(dir.path().join("g").join(f).exists(), "{f}");
     }

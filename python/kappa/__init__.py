@@ -249,7 +249,7 @@ def analyze(
     analyze``).
 
     ``path_or_ephemeris``: a file (of one object, or pick one with ``object=ID``) or an
-    :class:`Ephemeris` from :func:`read`. ``out``: a folder to write the CLI's five outputs
+    :class:`Ephemeris` from :func:`read`. ``out``: a folder to write the CLI's six outputs
     into as well (none: nothing is written). Settings: the flags of ``kappa analyze``
     (``model="zonal:6"``, ``false_alarm=1e-3``, ``eop=path``, ``mode="generic"``,
     ``sigma_km=0.001``, ``candidates="srp,drag"``, ...).

@@ -31,3 +31,6 @@ def test_dask_equals_the_cli_batch(root, cli, shared, tmp_path):
     for o in OBJECTS:
         for name in ["accel.csv", "curvature.csv", "accel_rtn.svg", "curvature.svg"]:
             assert (dk / o / name).read_bytes() == (batch / o / name).read_bytes(), (o, name)
+        # report.html but for the line that records the command line.
+        page = lambda d: [l for l in (d / o / "report.html").read_text().splitlines() if "Command line:" not in l]
+        assert page(dk) == page(batch), o

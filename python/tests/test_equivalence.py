@@ -86,6 +86,9 @@ def test_analyze_out_writes_the_cli_files(root, cli_analysis, tmp_path):
     kappa.analyze(root / FIXTURE, out=out)
     for name in ["accel.csv", "curvature.csv", "accel_rtn.svg", "curvature.svg"]:
         assert (out / name).read_bytes() == (cli_analysis / name).read_bytes(), name
+    # report.html too, but for the line that records the command line.
+    page = lambda d: [l for l in (d / "report.html").read_text().splitlines() if "Command line:" not in l]
+    assert page(out) == page(cli_analysis)
     ours = json.loads((out / "report.json").read_text())
     theirs = json.loads((cli_analysis / "report.json").read_text())
     assert without_command_line(ours) == without_command_line(theirs)

@@ -1,5 +1,5 @@
 //! `kappa analyze FILE... [--all-objects | --object ID...] --out DIR`: every selected object
-//! of every file analysed on its own, in parallel, each into `DIR/<object>/` (the five
+//! of every file analysed on its own, in parallel, each into `DIR/<object>/` (the six
 //! outputs of a single analysis and `object.json`, its summary rows and the hash of what
 //! produced them), and one `DIR/summary.csv` and `DIR/summary.json` over all.
 //!
@@ -32,12 +32,13 @@ use crate::output;
 use crate::report::analysis::OUTPUTS;
 
 /// The files of an object's folder in a batch: the analysis' and `object.json`.
-pub const OBJECT_OUTPUTS: [&str; 6] = [
+pub const OBJECT_OUTPUTS: [&str; 7] = [
     OUTPUTS[0],
     OUTPUTS[1],
     OUTPUTS[2],
     OUTPUTS[3],
     OUTPUTS[4],
+    OUTPUTS[5],
     OBJECT_STAMP,
 ];
 

@@ -1,5 +1,6 @@
 //! The outputs of an analysis: `accel.csv`, `curvature.csv`, `report.json`,
-//! `accel_rtn.svg`, `curvature.svg`, written into one folder as one set.
+//! `accel_rtn.svg`, `curvature.svg`, `report.html` (the page of all of them), written into
+//! one folder as one set.
 
 use std::path::Path;
 
@@ -16,12 +17,13 @@ use crate::output::{Filler, OutputDir, OutputError};
 use crate::time;
 
 /// The files of an analysis folder, in the order `report.json` lists them.
-pub const OUTPUTS: [&str; 5] = [
+pub const OUTPUTS: [&str; 6] = [
     "accel.csv",
     "curvature.csv",
     "report.json",
     "accel_rtn.svg",
     "curvature.svg",
+    "report.html",
 ];
 
 /// An analysis as the report writes it.
@@ -145,11 +147,18 @@ pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError>
             "hidden acceleration of {} (RTN, km/s^2; blue: estimate and 1-sigma, grey: raw, orange: manoeuvres)",
             a.arcs[0].object
         ),
+        &format!(
+            "time (h from {})",
+            time::format_calendar(a.arcs[0].origin, 0)
+                + " "
+                + time::scale_name(a.arcs[0].origin.time_scale)
+        ),
         &["radial", "along-track (transverse)", "cross-track (normal)"]
             .iter()
             .enumerate()
             .map(|(j, label)| plot::BandPanel {
                 label: label.to_string(),
+                y_desc: "km/s^2".to_string(),
                 arcs: a
                     .results
                     .iter()
@@ -203,16 +212,24 @@ pub fn write_with(
     let paths = OUTPUTS.map(|n| dir.file(n));
     let offsets = manoeuvre_offsets(a.results);
     let hist: Vec<CurvatureHistory> = a.results.iter().map(|r| r.curvature.clone()).collect();
-    let ((accel, curvature), json) = rayon::join(
+    let ((accel, curvature), value) = rayon::join(
         || {
             rayon::join(
                 || accel_svg(a, &paths[3]),
                 || plot::curvature_svg(&hist, &paths[4]),
             )
         },
-        || report_text(a),
+        || report_json(a),
     );
     let (accel, curvature) = (accel?, curvature?);
+    let json = serde_json::to_string_pretty(&value).expect("JSON of plain data") + "\n";
+    let html = super::html::analysis_html(
+        &value,
+        &[
+            (OUTPUTS[3], accel.as_str()),
+            (OUTPUTS[4], curvature.as_str()),
+        ],
+    );
     let origin = a.arcs[0].origin;
     let (r, o, h) = (a.results, &offsets, &hist);
     let (p0, p1) = (&paths[0], &paths[1]);
@@ -229,6 +246,7 @@ pub fn write_with(
         (OUTPUTS[2], text(2, json)),
         (OUTPUTS[3], text(3, accel)),
         (OUTPUTS[4], text(4, curvature)),
+        (OUTPUTS[5], text(5, html)),
     ];
     let mut files = files;
     for (name, t) in extra {

@@ -3,6 +3,7 @@
 
 pub(crate) mod analysis;
 pub(crate) mod control_plots;
+pub mod html;
 pub(crate) mod plot;
 pub(crate) mod provenance;
 pub(crate) mod tables;

@@ -68,7 +68,10 @@ fn xy_chart<'a, 'b>(
         .y_label_area_size(90)
         .build_cartesian_2d(t.0..t.1.max(t.0 + 1e-9), y.0..y.1)
         .map_err(|e| plot_err(path, e))?;
-    let formatter = |v: &f64| format!("{v:.decimals$e}");
+    // A tick within 1e-9 of the axis' scale from zero is zero (plotters' tick arithmetic
+    // leaves values such as -2.1e-22 there).
+    let scale = y.0.abs().max(y.1.abs());
+    let formatter = move |v: &f64| tick_text(*v, scale, decimals);
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(x_desc).y_label_formatter(&formatter);
     if let Some(d) = y_desc {
@@ -76,6 +79,15 @@ fn xy_chart<'a, 'b>(
     }
     mesh.draw().map_err(|e| plot_err(path, e))?;
     Ok(chart)
+}
+
+/// A y tick's text: `0` within 1e-9 of `scale` from zero, else scientific with `decimals`.
+pub fn tick_text(v: f64, scale: f64, decimals: usize) -> String {
+    if v.abs() <= scale * 1e-9 {
+        "0".to_string()
+    } else {
+        format!("{v:.decimals$e}")
+    }
 }
 
 /// The x range of points (x, value, sigma) and the y range of their 1-sigma band, padded by
@@ -176,7 +188,8 @@ pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, O
                 continue;
             }
             let (t, y) = band_extent(all.iter().copied());
-            let mut chart = time_chart(panel, label, 18, t, y, None, 4, path)?;
+            let unit = if label.contains("1/km") { "1/km" } else { "km" };
+            let mut chart = time_chart(panel, label, 18, t, y, Some(unit), 4, path)?;
             for arc in &data {
                 draw_band(&mut chart, arc, path)?;
             }
@@ -246,6 +259,8 @@ pub fn series_svg(
 /// One panel of [`band_panels_svg`]: a label and per arc the points (t_s, value, sigma, raw).
 pub struct BandPanel {
     pub label: String,
+    /// The y axis' label (quantity and unit).
+    pub y_desc: String,
     pub arcs: Vec<Vec<(f64, f64, f64, f64)>>,
 }
 
@@ -254,6 +269,7 @@ pub struct BandPanel {
 /// the best estimate and its band, so that a large raw excursion does not flatten it.
 pub fn band_panels_svg(
     title: &str,
+    time_axis: &str,
     panels: &[BandPanel],
     shaded_s: &[(f64, f64)],
     path: &Path,
@@ -280,7 +296,17 @@ pub fn band_panels_svg(
             });
             let pad = ((hi - lo) * 0.08).max(hi.abs() * 1e-9).max(1e-300);
             let (lo, hi) = (lo - pad, hi + pad);
-            let mut chart = time_chart(area, &panel.label, 16, (t0, t1), (lo, hi), None, 3, path)?;
+            let mut chart = xy_chart(
+                area,
+                &panel.label,
+                16,
+                time_axis,
+                (t0, t1),
+                (lo, hi),
+                Some(&panel.y_desc),
+                3,
+                path,
+            )?;
             for (a, b) in shaded_s {
                 chart
                     .draw_series(std::iter::once(Rectangle::new(
@@ -365,5 +391,12 @@ mod tests {
         assert!(out.windows(2).all(|w| w[0].0 < w[1].0));
         // Short series are left alone.
         assert_eq!(thin(&pts[..100], |p| p.0, &[&|p| p.1]).len(), 100);
+    }
+
+    #[test]
+    fn a_tick_at_rounding_noise_from_zero_is_zero() {
+        assert_eq!(tick_text(-2.118e-22, 1e-6, 3), "0");
+        assert_eq!(tick_text(2.0e-7, 1e-6, 3), "2.000e-7");
+        assert_eq!(tick_text(0.0, 0.0, 3), "0");
     }
 }
