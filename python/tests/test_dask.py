@@ -26,6 +26,7 @@ def test_dask_equals_the_cli_batch(root, cli, shared, tmp_path):
     # summary.csv byte for byte: every number, the model chosen, the order of the rows.
     assert (dk / "summary.csv").read_bytes() == (batch / "summary.csv").read_bytes()
     assert json.loads((dk / "summary.json").read_text()) == json.loads((batch / "summary.json").read_text())
+    assert (dk / "index.html").read_bytes() == (batch / "index.html").read_bytes()
     rows = json.loads((batch / "summary.json").read_text())["objects"]
     assert [r["object"] for r in rows] == OBJECTS and all(r["status"] == "ok" for r in rows)
     for o in OBJECTS:

@@ -46,7 +46,7 @@ pub const OBJECT_OUTPUTS: [&str; 7] = [
 pub const OBJECT_STAMP: &str = "object.json";
 
 /// The summaries of a batch, in `DIR`.
-pub const SUMMARY_OUTPUTS: [&str; 2] = ["summary.csv", "summary.json"];
+pub const SUMMARY_OUTPUTS: [&str; 3] = ["summary.csv", "summary.json", "index.html"];
 
 /// Which objects of each file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -653,7 +653,7 @@ pub const SUMMARY_COLUMNS: [&str; 22] = [
     "kappa_version",
 ];
 
-/// `summary.csv` and `summary.json` in `dir`, both or neither.
+/// `summary.csv`, `summary.json` and `index.html` in `dir`, all or none.
 pub fn write_summaries(
     dir: &Path,
     rows: &[SummaryRow],
@@ -675,11 +675,113 @@ pub fn write_summaries(
     }))
     .expect("JSON of plain data")
         + "\n";
+    let html = index_html(rows);
     output::write_atomic_all(vec![
         output::text_file(&csv_path, csv),
         output::text_file(&json_path, json),
+        output::text_file(&dir.join(SUMMARY_OUTPUTS[2]), html),
     ])?;
     Ok(())
+}
+
+/// `index.html`: the batch's summary as a table sortable by column (a few lines of inline
+/// script; readable without it), each object linked to its `report.html`.
+pub fn index_html(rows: &[SummaryRow]) -> String {
+    use crate::report::html::{STYLE, escape};
+    let mut h = String::from("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n");
+    h.push_str(&format!(
+        "<title>kappa analyze: {} objects</title>\n<style>{STYLE}body{{max-width:none}}th{{cursor:pointer}}</style></head><body>\n",
+        rows.len()
+    ));
+    let failed = rows.iter().filter(|r| r.status == Status::Error).count();
+    h.push_str(&format!(
+        "<h1>kappa analyze: a batch of {} rows</h1>\n<div class=\"answer\">{} ok, {} failed; {} with manoeuvres. Click a column's heading to sort by it.</div>\n<table id=\"t\">\n<tr>",
+        rows.len(),
+        rows.len() - failed,
+        failed,
+        rows.iter().filter(|r| r.manoeuvres > 0).count()
+    ));
+    for c in [
+        "file",
+        "object",
+        "arc",
+        "samples",
+        "start",
+        "span (h)",
+        "model",
+        "manoeuvres",
+        "largest delta-V (m/s)",
+        "its epoch",
+        "retained",
+        "rms(a/σ) R T N",
+        "status",
+    ] {
+        h.push_str(&format!("<th>{c}</th>"));
+    }
+    h.push_str("</tr>\n");
+    for r in rows {
+        let object = if r.folder.is_empty() || r.status == Status::Error {
+            escape(&r.object)
+        } else {
+            format!(
+                "<a href=\"{}/report.html\">{}</a>",
+                escape(&r.folder),
+                escape(&r.object)
+            )
+        };
+        let rms = r
+            .rms_a_over_sigma_rtn
+            .map(|v| format!("{:.2}, {:.2}, {:.2}", v[0], v[1], v[2]))
+            .unwrap_or_default();
+        let status = match r.status {
+            Status::Ok => "<span class=\"ok\">ok</span>".to_string(),
+            Status::Error => format!("<span class=\"warn\">error</span>: {}", escape(&r.message)),
+        };
+        let cells = [
+            (
+                false,
+                format!(
+                    "<span title=\"{}\">{}</span>",
+                    escape(&r.file),
+                    escape(
+                        &Path::new(&r.file)
+                            .file_name()
+                            .map(|f| f.to_string_lossy().into_owned())
+                            .unwrap_or_else(|| r.file.clone())
+                    )
+                ),
+            ),
+            (false, object),
+            (true, r.arc.map(|a| a.to_string()).unwrap_or_default()),
+            (true, r.samples.to_string()),
+            (false, escape(&r.start_epoch)),
+            (true, format!("{:.2}", r.span_s / 3600.0)),
+            (false, escape(&r.model)),
+            (true, r.manoeuvres.to_string()),
+            (
+                true,
+                r.largest_dv_m_s
+                    .map(|v| format!("{v:.4}"))
+                    .unwrap_or_default(),
+            ),
+            (false, escape(r.largest_dv_epoch.as_deref().unwrap_or(""))),
+            (false, escape(&r.retained.join(", "))),
+            (true, rms),
+            (false, status),
+        ];
+        h.push_str("<tr>");
+        for (numeric, c) in cells {
+            h.push_str(&format!(
+                "<td{}>{c}</td>",
+                if numeric { " class=\"n\"" } else { "" }
+            ));
+        }
+        h.push_str("</tr>\n");
+    }
+    h.push_str("</table>\n");
+    // Sorting: numbers as numbers, the rest as text; a second click reverses.
+    h.push_str("<script>\ndocument.querySelectorAll('#t th').forEach((th,i)=>th.onclick=()=>{const t=th.closest('table'),rows=[...t.rows].slice(1),d=th.dataset.d=th.dataset.d==='1'?'-1':'1',v=r=>r.cells[i].innerText,n=x=>parseFloat(x);rows.sort((a,b)=>{const x=v(a),y=v(b);return (isNaN(n(x))||isNaN(n(y))?x.localeCompare(y):n(x)-n(y))*d});rows.forEach(r=>t.appendChild(r))});\n</script>\n</body></html>\n");
+    h
 }
 
 /// The summary as CSV text (RFC 4180 quoting; numbers as Rust prints them, shortest
