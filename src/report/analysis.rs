@@ -143,10 +143,7 @@ pub fn report_json(a: &AnalysisRecord) -> serde_json::Value {
 /// the manoeuvres.
 pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
     plot::band_panels_svg(
-        &format!(
-            "hidden acceleration of {} (RTN, km/s^2; blue: estimate and 1-sigma, grey: raw, orange: manoeuvres)",
-            a.arcs[0].object
-        ),
+        &format!("hidden acceleration of {} in RTN", a.arcs[0].object),
         &format!(
             "time (h from {})",
             time::format_calendar(a.arcs[0].origin, 0)
@@ -173,7 +170,15 @@ pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError>
             .collect::<Vec<_>>(),
         &a.results
             .iter()
-            .flat_map(|r| r.manoeuvres.iter().map(|m| (m.start_s, m.stop_s)))
+            .flat_map(|r| r.manoeuvres.iter())
+            .enumerate()
+            .map(|(k, m)| {
+                (
+                    m.start_s,
+                    m.stop_s,
+                    format!("#{k} {:.3} m/s", m.delta_v_km_s * 1e3),
+                )
+            })
             .collect::<Vec<_>>(),
         path,
     )

@@ -150,7 +150,23 @@ fn draw_band(
     points: &[(f64, f64, f64)],
     path: &Path,
 ) -> Result<(), OutputError> {
+    draw_band_min(chart, points, 0.0, path)
+}
+
+/// [`draw_band`] with the band at least `min_half` wide on each side (in y units): a sigma
+/// far below a pixel stays visible.
+fn draw_band_min(
+    chart: &mut TimeChart<'_, '_>,
+    points: &[(f64, f64, f64)],
+    min_half: f64,
+    path: &Path,
+) -> Result<(), OutputError> {
     let points = &thin(points, |p| p.0, &[&|p| p.1, &|p| p.1 + p.2, &|p| p.1 - p.2]);
+    let widened: Vec<(f64, f64, f64)> = points
+        .iter()
+        .map(|p| (p.0, p.1, p.2.max(min_half)))
+        .collect();
+    let points = &widened;
     let band: Vec<(f64, f64)> = points
         .iter()
         .map(|p| (p.0, p.1 + p.2))
@@ -271,7 +287,7 @@ pub fn band_panels_svg(
     title: &str,
     time_axis: &str,
     panels: &[BandPanel],
-    shaded_s: &[(f64, f64)],
+    shaded_s: &[(f64, f64, String)],
     path: &Path,
 ) -> Result<String, OutputError> {
     let mut svg = String::new();
@@ -283,6 +299,7 @@ pub fn band_panels_svg(
             .titled(title, ("sans-serif", 20))
             .map_err(|e| plot_err(path, e))?;
         let areas = root.split_evenly((panels.len().max(1), 1));
+        let mut first = true;
         for (area, panel) in areas.iter().zip(panels) {
             let all: Vec<&(f64, f64, f64, f64)> = panel.arcs.iter().flatten().collect();
             if all.is_empty() {
@@ -307,28 +324,73 @@ pub fn band_panels_svg(
                 3,
                 path,
             )?;
-            for (a, b) in shaded_s {
-                chart
+            let orange = RGBColor(255, 165, 0);
+            for (k, (a, b, label)) in shaded_s.iter().enumerate() {
+                let shade = chart
                     .draw_series(std::iter::once(Rectangle::new(
                         [(a / 3600.0, lo), (b / 3600.0, hi)],
-                        RGBColor(255, 165, 0).mix(0.25).filled(),
+                        orange.mix(0.25).filled(),
                     )))
                     .map_err(|e| plot_err(path, e))?;
+                if k == 0 && first {
+                    shade.label("manoeuvre").legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 20, y + 5)], orange.mix(0.4).filled())
+                    });
+                }
+                if first {
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            label.clone(),
+                            (a / 3600.0, hi - (hi - lo) * 0.02),
+                            ("sans-serif", 13).into_font().color(&RGBColor(160, 80, 0)),
+                        )))
+                        .map_err(|e| plot_err(path, e))?;
+                }
             }
-            for arc in &panel.arcs {
+            // A band narrower than a pixel is drawn a pixel wide on each side.
+            let min_half = (hi - lo) / f64::from(area.dim_in_pixel().1.max(1));
+            for (j, arc) in panel.arcs.iter().enumerate() {
                 let clip = |v: f64| v.clamp(lo, hi);
-                chart
+                let grey = RGBColor(150, 150, 150);
+                let raw = chart
                     .draw_series(LineSeries::new(
                         thin(arc, |p| p.0, &[&|p| p.3])
                             .iter()
                             .map(|p| (p.0 / 3600.0, clip(p.3))),
-                        RGBColor(150, 150, 150),
+                        grey,
                     ))
                     .map_err(|e| plot_err(path, e))?;
+                if first && j == 0 {
+                    raw.label("raw estimate")
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+                }
                 let hours: Vec<(f64, f64, f64)> =
                     arc.iter().map(|p| (p.0 / 3600.0, p.1, p.2)).collect();
-                draw_band(&mut chart, &hours, path)?;
+                draw_band_min(&mut chart, &hours, min_half, path)?;
             }
+            if first {
+                // The legend's entries for the estimate and its band (drawn by draw_band).
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                    .map_err(|e| plot_err(path, e))?
+                    .label("estimate")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                    .map_err(|e| plot_err(path, e))?
+                    .label("1-sigma band")
+                    .legend(|(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 20, y + 5)], BLUE.mix(0.2).filled())
+                    });
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperRight)
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(|e| plot_err(path, e))?;
+            }
+            first = false;
         }
         root.present().map_err(|e| plot_err(path, e))?;
     }
