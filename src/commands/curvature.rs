@@ -63,7 +63,10 @@ pub fn run(s: &Settings) -> Result<CurvatureRun, Error> {
         Box::new(move |f| report::tables::write_curvature(f, h, origin, &out)),
     )];
     if let Some(p) = &s.plot {
-        files.push(output::text_file(p, report::plot::curvature_svg(&hist, p)?));
+        files.push(output::text_file(
+            p,
+            report::plot::curvature_svg(&hist, &[], p)?,
+        ));
     }
     output::write_atomic_all(files)?;
     Ok(CurvatureRun {

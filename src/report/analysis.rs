@@ -168,20 +168,26 @@ pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError>
                     .collect(),
             })
             .collect::<Vec<_>>(),
-        &a.results
-            .iter()
-            .flat_map(|r| r.manoeuvres.iter())
-            .enumerate()
-            .map(|(k, m)| {
-                (
-                    m.start_s,
-                    m.stop_s,
-                    format!("#{k} {:.3} m/s", m.delta_v_km_s * 1e3),
-                )
-            })
-            .collect::<Vec<_>>(),
+        &manoeuvre_marks(a.results),
         path,
     )
+}
+
+/// The manoeuvres as the plots mark them: (start s, stop s, "#K dv m/s"), numbered across
+/// arcs.
+pub fn manoeuvre_marks(results: &[ArcAnalysis]) -> Vec<(f64, f64, String)> {
+    results
+        .iter()
+        .flat_map(|r| r.manoeuvres.iter())
+        .enumerate()
+        .map(|(k, m)| {
+            (
+                m.start_s,
+                m.stop_s,
+                format!("#{k} {:.3} m/s", m.delta_v_km_s * 1e3),
+            )
+        })
+        .collect()
 }
 
 /// Per arc, the number of its first manoeuvre (manoeuvres are numbered across arcs).
@@ -221,7 +227,7 @@ pub fn write_with(
         || {
             rayon::join(
                 || accel_svg(a, &paths[3]),
-                || plot::curvature_svg(&hist, &paths[4]),
+                || plot::curvature_svg(&hist, &manoeuvre_marks(a.results), &paths[4]),
             )
         },
         || report_json(a),

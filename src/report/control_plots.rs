@@ -67,7 +67,7 @@ pub fn control_plots(run: &Controlled, dir: &Path) -> Result<Vec<(PathBuf, Strin
         &cpath,
     )?;
     let kpath = dir.join(NAMES[1]);
-    let ksvg = plot::curvature_svg(&[flown_curvature(run)], &kpath)?;
+    let ksvg = plot::curvature_svg(&[flown_curvature(run)], &[], &kpath)?;
     let mut out = vec![(cpath, svg), (kpath, ksvg)];
     if let Some(m) = run.moon {
         let d: Vec<f64> = (0..e.len())

@@ -181,8 +181,48 @@ fn draw_band_min(
     Ok(())
 }
 
-/// Renders the SVG text of the curvature plot (two panels).
-pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, OutputError> {
+/// Above this many samples in one panel a series is drawn as its envelope (see
+/// [`envelope`]): a line through them would be a solid block on a long arc.
+const ENVELOPE_ABOVE: usize = 1500;
+
+/// Columns of an envelope.
+const ENVELOPE_COLUMNS: usize = 500;
+
+/// Per column of equal x range: the mean x, the least and greatest value and the mean
+/// value of the points (x, value) in it, empty columns left out.
+pub fn envelope(points: &[(f64, f64)], columns: usize) -> Vec<(f64, f64, f64, f64)> {
+    let (x0, x1) = points
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let width = (x1 - x0) / columns.max(1) as f64;
+    if points.is_empty() || width.is_nan() || width <= 0.0 {
+        return points.iter().map(|p| (p.0, p.1, p.1, p.1)).collect();
+    }
+    let mut acc: Vec<(usize, f64, f64, f64, f64)> =
+        vec![(0, 0.0, f64::MAX, f64::MIN, 0.0); columns.max(1)];
+    for &(x, v) in points {
+        let k = (((x - x0) / width) as usize).min(acc.len() - 1);
+        let c = &mut acc[k];
+        c.0 += 1;
+        c.1 += x;
+        c.2 = c.2.min(v);
+        c.3 = c.3.max(v);
+        c.4 += v;
+    }
+    acc.into_iter()
+        .filter(|c| c.0 > 0)
+        .map(|c| (c.1 / c.0 as f64, c.2, c.3, c.4 / c.0 as f64))
+        .collect()
+}
+
+/// Renders the SVG text of the curvature plot (two panels), `shaded_s` (start, stop, label)
+/// marked (manoeuvres). A long series is drawn as its envelope per column with the column
+/// means, not as a line.
+pub fn curvature_svg(
+    arcs: &[CurvatureHistory],
+    shaded_s: &[(f64, f64, String)],
+    path: &Path,
+) -> Result<String, OutputError> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (1000, 700)).into_drawing_area();
@@ -206,8 +246,45 @@ pub fn curvature_svg(arcs: &[CurvatureHistory], path: &Path) -> Result<String, O
             let (t, y) = band_extent(all.iter().copied());
             let unit = if label.contains("1/km") { "1/km" } else { "km" };
             let mut chart = time_chart(panel, label, 18, t, y, Some(unit), 4, path)?;
+            let orange = RGBColor(255, 165, 0);
+            for (a, b, text) in shaded_s {
+                // At least 0.3 % of the axis wide: a burn of minutes on a 15-day arc shows.
+                let b_h = (b / 3600.0).max(a / 3600.0 + (t.1 - t.0) * 0.003);
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(a / 3600.0, y.0), (b_h, y.1)],
+                        orange.mix(0.45).filled(),
+                    )))
+                    .map_err(|e| plot_err(path, e))?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        text.clone(),
+                        (
+                            (a / 3600.0).min(t.1 - (t.1 - t.0) * 0.1),
+                            y.1 - (y.1 - y.0) * 0.02,
+                        ),
+                        ("sans-serif", 12).into_font().color(&RGBColor(160, 80, 0)),
+                    )))
+                    .map_err(|e| plot_err(path, e))?;
+            }
             for arc in &data {
-                draw_band(&mut chart, arc, path)?;
+                if arc.len() <= ENVELOPE_ABOVE {
+                    draw_band(&mut chart, arc, path)?;
+                    continue;
+                }
+                let xy: Vec<(f64, f64)> = arc.iter().map(|p| (p.0, p.1)).collect();
+                let env = envelope(&xy, ENVELOPE_COLUMNS);
+                let band: Vec<(f64, f64)> = env
+                    .iter()
+                    .map(|c| (c.0, c.2))
+                    .chain(env.iter().rev().map(|c| (c.0, c.1)))
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.3))))
+                    .map_err(|e| plot_err(path, e))?;
+                chart
+                    .draw_series(LineSeries::new(env.iter().map(|c| (c.0, c.3)), &BLUE))
+                    .map_err(|e| plot_err(path, e))?;
             }
         }
         root.present().map_err(|e| plot_err(path, e))?;
@@ -326,10 +403,12 @@ pub fn band_panels_svg(
             )?;
             let orange = RGBColor(255, 165, 0);
             for (k, (a, b, label)) in shaded_s.iter().enumerate() {
+                // At least 0.3 % of the axis wide: a burn of minutes on a 15-day arc shows.
+                let b_h = (b / 3600.0).max(a / 3600.0 + (t1 - t0) * 0.003);
                 let shade = chart
                     .draw_series(std::iter::once(Rectangle::new(
-                        [(a / 3600.0, lo), (b / 3600.0, hi)],
-                        orange.mix(0.25).filled(),
+                        [(a / 3600.0, lo), (b_h, hi)],
+                        orange.mix(0.35).filled(),
                     )))
                     .map_err(|e| plot_err(path, e))?;
                 if k == 0 && first {
@@ -341,7 +420,11 @@ pub fn band_panels_svg(
                     chart
                         .draw_series(std::iter::once(Text::new(
                             label.clone(),
-                            (a / 3600.0, hi - (hi - lo) * 0.02),
+                            // Kept inside the axis near its right end.
+                            (
+                                (a / 3600.0).min(t1 - (t1 - t0) * 0.1),
+                                hi - (hi - lo) * 0.02,
+                            ),
                             ("sans-serif", 13).into_font().color(&RGBColor(160, 80, 0)),
                         )))
                         .map_err(|e| plot_err(path, e))?;
@@ -384,7 +467,7 @@ pub fn band_panels_svg(
                     });
                 chart
                     .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperRight)
+                    .position(SeriesLabelPosition::UpperLeft)
                     .background_style(WHITE.mix(0.85))
                     .border_style(BLACK)
                     .draw()
@@ -453,6 +536,21 @@ mod tests {
         assert!(out.windows(2).all(|w| w[0].0 < w[1].0));
         // Short series are left alone.
         assert_eq!(thin(&pts[..100], |p| p.0, &[&|p| p.1]).len(), 100);
+    }
+
+    #[test]
+    fn the_envelope_holds_every_extreme_per_column() {
+        // 10 columns over a sine of 20 periods: each column's range holds its points.
+        let pts: Vec<(f64, f64)> = (0..10_000)
+            .map(|i| (i as f64, (i as f64 * 0.01257).sin()))
+            .collect();
+        let env = envelope(&pts, 10);
+        assert_eq!(env.len(), 10);
+        for c in &env {
+            assert!(c.1 <= c.3 && c.3 <= c.2, "{c:?}");
+            assert!(c.1 < -0.99 && c.2 > 0.99, "{c:?}"); // two periods per column
+        }
+        assert!(env.windows(2).all(|w| w[0].0 < w[1].0));
     }
 
     #[test]
