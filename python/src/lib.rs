@@ -95,16 +95,7 @@ fn raise(py: Python<'_>, f: Failure) -> PyErr {
 /// never a `PanicException` (a `BaseException`, which `except kappa.Error` would miss).
 fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> Done<T> + Send) -> PyResult<T> {
     let caught = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)));
-    let done = caught.unwrap_or_else(|p| {
-        let what = p
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| p.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown".into());
-        Err(Failure::Internal(format!(
-            "internal error (please report it): {what}"
-        )))
-    });
+    let done = caught.unwrap_or_else(|p| Err(Failure::Internal(batch::panic_message(&*p))));
     done.map_err(|f| raise(py, f))
 }
 

@@ -194,7 +194,7 @@ pub fn report_and_table(
 ) -> Result<(String, Vec<u8>), Error> {
     let r = record(s, field, run);
     let table = analysis::accel_csv(&r, &s.out.join(OUTPUTS[0]))?;
-    Ok((analysis::report_text(&r), table))
+    Ok((analysis::report_text(&analysis::report_json(&r)), table))
 }
 
 /// The model of an object whose first arc is `arc`: `requested` resolved

@@ -374,6 +374,17 @@ fn run_in_pool(
     })
 }
 
+/// What a caught panic's payload says, as a failure's message: "internal error (please
+/// report it): ...".
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    let what = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown".into());
+    format!("internal error (please report it): {what}")
+}
+
 /// A failure's row.
 fn failure(file: &str, object: &str, folder: &str, message: &str) -> SummaryRow {
     SummaryRow {
@@ -513,19 +524,7 @@ fn run_job(
     let rows = match attempt {
         Ok(Ok(rows)) => rows,
         Ok(Err(e)) => vec![failure(&shown, &object, &name, &e.to_string())],
-        Err(p) => {
-            let what = p
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| p.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown".into());
-            vec![failure(
-                &shown,
-                &object,
-                &name,
-                &format!("internal error (please report it): {what}"),
-            )]
-        }
+        Err(p) => vec![failure(&shown, &object, &name, &panic_message(&*p))],
     };
     (rows, false)
 }

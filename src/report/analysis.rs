@@ -208,9 +208,9 @@ pub fn accel_csv(a: &AnalysisRecord, path: &Path) -> Result<Vec<u8>, OutputError
     Ok(out)
 }
 
-/// `report.json` as text (what [`write_with`] writes).
-pub fn report_text(a: &AnalysisRecord) -> String {
-    serde_json::to_string_pretty(&report_json(a)).expect("JSON of plain data") + "\n"
+/// `report.json`'s text for its value ([`report_json`]), as [`write_with`] writes it.
+pub fn report_text(value: &serde_json::Value) -> String {
+    serde_json::to_string_pretty(value).expect("JSON of plain data") + "\n"
 }
 
 /// Writes the analysis folder as one set (see [`OutputDir::write`]).
@@ -233,7 +233,7 @@ pub fn write_with(
         || report_json(a),
     );
     let (accel, curvature) = (accel?, curvature?);
-    let json = serde_json::to_string_pretty(&value).expect("JSON of plain data") + "\n";
+    let json = report_text(&value);
     let html = super::html::analysis_html(
         &value,
         &[

@@ -181,6 +181,49 @@ fn draw_band_min(
     Ok(())
 }
 
+/// Shades intervals `marks` (start s, stop s, label) over the y range `y` of a chart whose
+/// time axis (hours) spans `x`: each at least 0.3 % of the axis wide (a burn of minutes on a
+/// 15-day arc shows), with its label at the top kept inside the axis when `labels`, and a
+/// legend entry "manoeuvre" when `legend`.
+fn draw_marks(
+    chart: &mut TimeChart<'_, '_>,
+    marks: &[(f64, f64, String)],
+    x: (f64, f64),
+    y: (f64, f64),
+    labels: bool,
+    legend: bool,
+    path: &Path,
+) -> Result<(), OutputError> {
+    let orange = RGBColor(255, 165, 0);
+    for (k, (a, b, label)) in marks.iter().enumerate() {
+        let (a_h, b_h) = (
+            a / 3600.0,
+            (b / 3600.0).max(a / 3600.0 + (x.1 - x.0) * 0.003),
+        );
+        let shade = chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(a_h, y.0), (b_h, y.1)],
+                orange.mix(0.35).filled(),
+            )))
+            .map_err(|e| plot_err(path, e))?;
+        if k == 0 && legend {
+            shade.label("manoeuvre").legend(move |(x, y)| {
+                Rectangle::new([(x, y - 5), (x + 20, y + 5)], orange.mix(0.4).filled())
+            });
+        }
+        if labels {
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    label.clone(),
+                    (a_h.min(x.1 - (x.1 - x.0) * 0.1), y.1 - (y.1 - y.0) * 0.02),
+                    ("sans-serif", 13).into_font().color(&RGBColor(160, 80, 0)),
+                )))
+                .map_err(|e| plot_err(path, e))?;
+        }
+    }
+    Ok(())
+}
+
 /// Above this many samples in one panel a series is drawn as its envelope (see
 /// [`envelope`]): a line through them would be a solid block on a long arc.
 const ENVELOPE_ABOVE: usize = 1500;
@@ -246,27 +289,7 @@ pub fn curvature_svg(
             let (t, y) = band_extent(all.iter().copied());
             let unit = if label.contains("1/km") { "1/km" } else { "km" };
             let mut chart = time_chart(panel, label, 18, t, y, Some(unit), 4, path)?;
-            let orange = RGBColor(255, 165, 0);
-            for (a, b, text) in shaded_s {
-                // At least 0.3 % of the axis wide: a burn of minutes on a 15-day arc shows.
-                let b_h = (b / 3600.0).max(a / 3600.0 + (t.1 - t.0) * 0.003);
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(a / 3600.0, y.0), (b_h, y.1)],
-                        orange.mix(0.45).filled(),
-                    )))
-                    .map_err(|e| plot_err(path, e))?;
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        text.clone(),
-                        (
-                            (a / 3600.0).min(t.1 - (t.1 - t.0) * 0.1),
-                            y.1 - (y.1 - y.0) * 0.02,
-                        ),
-                        ("sans-serif", 12).into_font().color(&RGBColor(160, 80, 0)),
-                    )))
-                    .map_err(|e| plot_err(path, e))?;
-            }
+            draw_marks(&mut chart, shaded_s, t, y, true, false, path)?;
             for arc in &data {
                 if arc.len() <= ENVELOPE_ABOVE {
                     draw_band(&mut chart, arc, path)?;
@@ -401,35 +424,7 @@ pub fn band_panels_svg(
                 3,
                 path,
             )?;
-            let orange = RGBColor(255, 165, 0);
-            for (k, (a, b, label)) in shaded_s.iter().enumerate() {
-                // At least 0.3 % of the axis wide: a burn of minutes on a 15-day arc shows.
-                let b_h = (b / 3600.0).max(a / 3600.0 + (t1 - t0) * 0.003);
-                let shade = chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(a / 3600.0, lo), (b_h, hi)],
-                        orange.mix(0.35).filled(),
-                    )))
-                    .map_err(|e| plot_err(path, e))?;
-                if k == 0 && first {
-                    shade.label("manoeuvre").legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 5), (x + 20, y + 5)], orange.mix(0.4).filled())
-                    });
-                }
-                if first {
-                    chart
-                        .draw_series(std::iter::once(Text::new(
-                            label.clone(),
-                            // Kept inside the axis near its right end.
-                            (
-                                (a / 3600.0).min(t1 - (t1 - t0) * 0.1),
-                                hi - (hi - lo) * 0.02,
-                            ),
-                            ("sans-serif", 13).into_font().color(&RGBColor(160, 80, 0)),
-                        )))
-                        .map_err(|e| plot_err(path, e))?;
-                }
-            }
+            draw_marks(&mut chart, shaded_s, (t0, t1), (lo, hi), first, first, path)?;
             // A band narrower than a pixel is drawn a pixel wide on each side.
             let min_half = (hi - lo) / f64::from(area.dim_in_pixel().1.max(1));
             for (j, arc) in panel.arcs.iter().enumerate() {
