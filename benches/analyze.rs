@@ -134,6 +134,7 @@ fn bench(c: &mut Criterion) {
         mode: Mode::ReferenceOrbit,
         analysis: AnalyzeSettings::default(),
         command_line: vec!["kappa".into(), "analyze".into()],
+        display: Default::default(),
     };
     let first = peak_heap("iss_oem_default_5524", 5524, || {
         analyze::run(&command, &Quiet).unwrap()

@@ -296,10 +296,15 @@ pub type Filler<'a> = Box<dyn FnOnce(&mut fs::File) -> Result<(), OutputError> +
 /// A [`Filler`] that writes `text` to `path` (an SVG, a JSON report), with the I/O error
 /// located at `path`.
 pub fn text_file(path: &Path, text: String) -> (PathBuf, Filler<'static>) {
+    bytes_file(path, text.into_bytes())
+}
+
+/// A [`Filler`] that writes `bytes` to `path` (a PNG), with the I/O error located at `path`.
+pub fn bytes_file(path: &Path, bytes: Vec<u8>) -> (PathBuf, Filler<'static>) {
     let at = path.to_path_buf();
     (
         path.to_path_buf(),
-        Box::new(move |f| f.write_all(text.as_bytes()).map_err(|e| io_error(&at, e))),
+        Box::new(move |f| f.write_all(&bytes).map_err(|e| io_error(&at, e))),
     )
 }
 

@@ -12,13 +12,15 @@ use common::{kappa, real_data, text};
 /// The columns of summary.csv, in order: the contract scripts rely on.
 const COLUMNS: &str = "file,object,folder,arc,samples,start_epoch,stop_epoch,span_s,model,model_reason,manoeuvres,largest_dv_m_s,largest_dv_epoch,retained,rms_a_over_sigma_r,rms_a_over_sigma_t,rms_a_over_sigma_n,status,message,warnings,resumed,kappa_version";
 
-const OBJECT_FILES: [&str; 7] = [
+const OBJECT_FILES: [&str; 9] = [
     "accel.csv",
     "curvature.csv",
     "report.json",
     "accel_rtn.svg",
     "curvature.svg",
     "report.html",
+    "residual.svg",
+    "manoeuvres.svg",
     "object.json",
 ];
 

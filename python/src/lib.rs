@@ -394,7 +394,7 @@ fn run_analyze(argv: Vec<String>, ephemeris: Option<Loaded>, write: bool) -> Don
     let field = commands::read_gravity(s.gravity.as_deref())?;
     analyze::check_model(&s.model, field.as_ref())?;
     let out_dir = if write {
-        Some(analyze::prepare_out(&s, &kappa::report::ANALYSIS_OUTPUTS)?)
+        Some(analyze::prepare_out(&s, &kappa::report::folder_names())?)
     } else {
         None
     };

@@ -30,7 +30,8 @@ def test_dask_equals_the_cli_batch(root, cli, shared, tmp_path):
     rows = json.loads((batch / "summary.json").read_text())["objects"]
     assert [r["object"] for r in rows] == OBJECTS and all(r["status"] == "ok" for r in rows)
     for o in OBJECTS:
-        for name in ["accel.csv", "curvature.csv", "accel_rtn.svg", "curvature.svg"]:
+        for name in ["accel.csv", "curvature.csv", "accel_rtn.svg", "curvature.svg", "residual.svg",
+                 "manoeuvres.svg"]:
             assert (dk / o / name).read_bytes() == (batch / o / name).read_bytes(), (o, name)
         # report.html but for the line that records the command line.
         page = lambda d: [l for l in (d / o / "report.html").read_text().splitlines() if "Command line:" not in l]

@@ -84,7 +84,8 @@ def test_analyze_in_memory_ephemeris_matches_the_cli(root, cli_analysis):
 def test_analyze_out_writes_the_cli_files(root, cli_analysis, tmp_path):
     out = tmp_path / "py"
     kappa.analyze(root / FIXTURE, out=out)
-    for name in ["accel.csv", "curvature.csv", "accel_rtn.svg", "curvature.svg"]:
+    for name in ["accel.csv", "curvature.csv", "accel_rtn.svg", "curvature.svg", "residual.svg",
+                 "manoeuvres.svg"]:
         assert (out / name).read_bytes() == (cli_analysis / name).read_bytes(), name
     # report.html too, but for the line that records the command line.
     page = lambda d: [l for l in (d / "report.html").read_text().splitlines() if "Command line:" not in l]

@@ -101,3 +101,28 @@ def test_report_html_renders_whole_in_chromium(root, cli, tmp_path):
     dark = sum(1 for row in rows[::4] for i in range(0, len(row), bpp * 4) if sum(row[i:i + 3]) < 600)
     total = len(rows[::4]) * (width // 4)
     assert dark > 0.01 * total, (dark, total)
+
+
+def test_screen_page_renders_whole_in_chromium(root, cli, tmp_path):
+    # screen's page: the verdict per candidate and its worst ratio as the JSON report prints
+    # it, the demand-against-capability plots drawn, nothing to load.
+    page, report = tmp_path / "screen.html", tmp_path / "screen.json"
+    r = cli("screen", root / "fixtures/control/leo-log-spiral.toml",
+            root / "fixtures/control/circle-hold-j2.toml",
+            "--capability", root / "fixtures/capability/ion-engine.toml",
+            "--html", page, "--out", report, check=False)
+    assert r.returncode == 1, r.stderr  # both infeasible for a 0.1 N engine
+    dom = browse(page, "--dump-dom")
+    assert dom.returncode == 0, dom.stderr
+    for tag in ["<script", "<link", "<img", "<iframe", "src=", "url("]:
+        assert tag not in dom.stdout, tag
+    data = json.loads(report.read_text(), parse_float=str)
+    for c in data["candidates"]:
+        assert f">{c['name']}<" in dom.stdout and f">{c['margin']}<" in dom.stdout, c["name"]
+    assert dom.stdout.count("<svg") == 2
+    shot = tmp_path / "screen.png"
+    r = browse(page, f"--screenshot={shot}", "--window-size=1100,1800")
+    assert r.returncode == 0 and shot.is_file(), r.stderr
+    width, height, bpp, rows = png_pixels(shot.read_bytes())
+    dark = sum(1 for row in rows[::4] for i in range(0, len(row), bpp * 4) if sum(row[i:i + 3]) < 600)
+    assert dark > 0.01 * len(rows[::4]) * (width // 4), dark

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 
 use super::args::{
-    ReadArgs, SigmaArg, gap_factor, model, non_negative, positive, probability, sigma_km_or_auto,
+    DisplayArgs, ReadArgs, SigmaArg, gap_factor, model, non_negative, positive, probability,
+    sigma_km_or_auto,
 };
 use crate::commands::analyze::Settings;
 use crate::commands::batch::{BatchSettings, Selection};
@@ -68,10 +69,12 @@ pub struct AnalyzeArgs {
     #[arg(required = true, num_args = 1..)]
     pub files: Vec<PathBuf>,
     /// Output directory. One file and one object: accel.csv, curvature.csv, report.json,
-    /// accel_rtn.svg, curvature.svg, created, or replaced whole when it holds only a previous
-    /// run's outputs (anything else in it is refused before the analysis). A batch (several
-    /// files, several --object, --all-objects or --resume): DIR/<object>/ with those five
-    /// and object.json for every object, and DIR/summary.csv and DIR/summary.json.
+    /// accel_rtn.svg, curvature.svg, report.html, residual.svg, manoeuvres.svg (and with
+    /// --plot-format png the plots' PNGs), created, or replaced whole when it holds only a
+    /// previous run's outputs (anything else in it is refused before the analysis). A batch
+    /// (several files, several --object, --all-objects or --resume): DIR/<object>/ with those
+    /// and object.json for every object, and DIR/summary.csv, DIR/summary.json and
+    /// DIR/index.html.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Only these objects (ids or names, each in some file); one is required when a file
@@ -157,6 +160,8 @@ pub struct AnalyzeArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub read: ReadArgs,
+    #[command(flatten)]
+    pub display: DisplayArgs,
 }
 
 impl AnalyzeArgs {
@@ -200,6 +205,7 @@ impl AnalyzeArgs {
             mode,
             analysis,
             command_line,
+            display: self.display.display(),
         })
     }
 

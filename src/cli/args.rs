@@ -7,6 +7,7 @@ use crate::commands::fit::FitInput;
 use crate::ephemeris::{Format, GapFactor, ReadOptions, VelocityUnits};
 use crate::frames::EopTable;
 use crate::load::LoadOptions;
+use crate::report::{AccelUnit, Display};
 use clap::{Args, ValueEnum};
 use hifitime::Epoch;
 
@@ -301,5 +302,45 @@ impl FitOptions {
                 ..Default::default()
             },
         })
+    }
+}
+
+/// `--units`: one of [`AccelUnit::NAMES`].
+pub fn accel_unit(text: &str) -> Result<AccelUnit, String> {
+    AccelUnit::parse(text)
+        .ok_or_else(|| format!("`{text}`: expected one of {}", AccelUnit::NAMES.join(", ")))
+}
+
+/// Plot file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlotFormat {
+    /// SVG only.
+    Svg,
+    /// Each plot also as PNG, beside its SVG (rendered with a built-in font, no system
+    /// library).
+    Png,
+}
+
+/// How plots and the console show the results.
+#[derive(Args, Clone, Debug)]
+pub struct DisplayArgs {
+    /// Acceleration unit of the plots, the console and report.html: auto, km/s2, m/s2,
+    /// um/s2, nm/s2. Files (CSV, JSON) keep km/s^2. auto: the plots and the page in the
+    /// unit that puts the estimate's typical 1-sigma between 0.1 and 100; the console in
+    /// km/s^2.
+    #[arg(long, value_name = "UNIT", default_value = "auto", value_parser = accel_unit)]
+    pub units: AccelUnit,
+    /// Plot files: svg, or png (each plot also as PNG beside its SVG).
+    #[arg(long, value_name = "FORMAT", default_value = "svg", value_enum)]
+    pub plot_format: PlotFormat,
+}
+
+impl DisplayArgs {
+    /// The display these arguments ask for.
+    pub fn display(&self) -> Display {
+        Display {
+            units: self.units,
+            png: self.plot_format == PlotFormat::Png,
+        }
     }
 }

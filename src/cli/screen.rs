@@ -71,6 +71,14 @@ pub struct ScreenArgs {
     /// CSV table, one row per candidate.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// The page (one self-contained HTML file): the verdict per candidate, its worst
+    /// interval, and the demand against the capability over time (the tightest 40).
+    #[arg(long, value_name = "FILE")]
+    pub html: Option<PathBuf>,
+    /// Acceleration unit of the page's plots: auto, km/s2, m/s2, um/s2, nm/s2 (auto: the
+    /// finest in which the demand and the capability stay below 1e4).
+    #[arg(long, value_name = "UNIT", default_value = "auto", value_parser = super::args::accel_unit)]
+    pub units: crate::report::AccelUnit,
     /// Uncertainty-aware check: demand |u| + z sigma <= u_max at this one-sided confidence
     /// (e.g. 0.95), sigma the 1-sigma of the required control from the fit.
     #[arg(long, value_name = "P", value_parser = confidence)]
@@ -145,6 +153,8 @@ impl ScreenArgs {
             gap_factor: self.gap_factor,
             out: self.out.clone(),
             csv: self.csv.clone(),
+            html: self.html.clone(),
+            units: self.units,
             command_line,
             jobs: self.jobs.map(|n| n as usize),
         })

@@ -13,6 +13,7 @@ use crate::inverse::model::AnalysisModel;
 use crate::inverse::{self, AnalyzeSettings, ArcAnalysis, Mode, Observer};
 use crate::load::{self, LoadOptions};
 use crate::output::{self, OutputDir};
+use crate::report::AccelUnit;
 use crate::report::analysis::{self, AnalysisRecord, OUTPUTS};
 use crate::time;
 
@@ -38,6 +39,9 @@ pub struct Settings {
     pub analysis: AnalyzeSettings,
     /// The command line, for the report's provenance.
     pub command_line: Vec<String>,
+    /// How the plots, the page and the console show the results (`--units`,
+    /// `--plot-format`).
+    pub display: crate::report::Display,
 }
 
 /// What `analyze` did.
@@ -56,6 +60,9 @@ pub struct AnalyzeRun {
     /// The analysis settings used (`forced`: the model's estimated forces).
     pub settings: AnalyzeSettings,
     pub messages: Messages,
+    /// How the console shows it (`--units`: auto is km/s^2 here) and whether PNGs were
+    /// written.
+    pub display: crate::report::Display,
 }
 
 /// Checks the output folder, loads the arcs, analyses each and writes the folder.
@@ -63,7 +70,7 @@ pub fn run(s: &Settings, observer: &dyn Observer) -> Result<AnalyzeRun, Error> {
     let field = super::read_gravity(s.gravity.as_deref())?;
     // A list is checked before any work; `auto` once the arcs are read.
     check_model(&s.model, field.as_ref())?;
-    let out_dir = prepare_out(s, &OUTPUTS)?;
+    let out_dir = prepare_out(s, &crate::report::folder_names())?;
     let options = LoadOptions {
         to_inertial: true,
         ..s.load.clone()
@@ -155,6 +162,7 @@ pub fn analyze_object(
         arcs,
         results,
         messages,
+        display: s.display,
     })
 }
 
@@ -182,6 +190,10 @@ pub(crate) fn record<'a>(
         gravity: field,
         settings: &run.settings,
         eop: s.load.eop.as_ref(),
+        display: crate::report::Display {
+            units: s.display.units.settle(analysis::accel_extent(&run.results)),
+            ..s.display
+        },
     }
 }
 
@@ -235,6 +247,12 @@ impl fmt::Display for AnalyzeRun {
             results[0].noise.method,
             results[0].window_s
         )?;
+        // The console's unit: --units, km/s^2 under auto (its columns are read by scripts).
+        let unit = match self.display.units {
+            AccelUnit::Auto => AccelUnit::KmS2,
+            u => u,
+        };
+        let per = unit.per_km_s2();
         let total: usize = results.iter().map(|r| r.manoeuvres.len()).sum();
         writeln!(
             f,
@@ -249,7 +267,7 @@ impl fmt::Display for AnalyzeRun {
                 "arc",
                 "start epoch",
                 "duration s",
-                "|a| km/s^2",
+                format!("|a| {}", unit.symbol()),
                 "dv m/s",
                 "direction RTN",
                 "p"
@@ -267,7 +285,8 @@ impl fmt::Display for AnalyzeRun {
                     format!("{:.1}±{:.1}", m.duration_s, m.sigma_duration_s),
                     format!(
                         "{:.5e}±{:.1e}",
-                        m.mean_accel_km_s2, m.sigma_mean_accel_km_s2
+                        m.mean_accel_km_s2 * per,
+                        m.sigma_mean_accel_km_s2 * per
                     ),
                     format!(
                         "{:.4}±{:.4}",
@@ -315,11 +334,12 @@ impl fmt::Display for AnalyzeRun {
             let s = &r.residual;
             writeln!(
                 f,
-                "residual arc {arc}: position RMS {:.3e} km; hidden accel outside manoeuvres RMS RTN ({:.2e}, {:.2e}, {:.2e}) km/s^2, rms(a/sigma) ({:.2}, {:.2}, {:.2})",
+                "residual arc {arc}: position RMS {:.3e} km; hidden accel outside manoeuvres RMS RTN ({:.2e}, {:.2e}, {:.2e}) {}, rms(a/sigma) ({:.2}, {:.2}, {:.2})",
                 s.position_rms_km,
-                s.accel_rms_rtn_km_s2[0],
-                s.accel_rms_rtn_km_s2[1],
-                s.accel_rms_rtn_km_s2[2],
+                s.accel_rms_rtn_km_s2[0] * per,
+                s.accel_rms_rtn_km_s2[1] * per,
+                s.accel_rms_rtn_km_s2[2] * per,
+                unit.symbol(),
                 s.accel_rms_over_sigma_rtn[0],
                 s.accel_rms_over_sigma_rtn[1],
                 s.accel_rms_over_sigma_rtn[2]
@@ -328,6 +348,10 @@ impl fmt::Display for AnalyzeRun {
                 writeln!(f, "warning: arc {arc}: {w}")?;
             }
         }
-        writeln!(f, "wrote {}/{{{}}}", self.out.display(), OUTPUTS.join(", "))
+        let mut names = OUTPUTS.to_vec();
+        if self.display.png {
+            names.extend(crate::report::PNG_OUTPUTS);
+        }
+        writeln!(f, "wrote {}/{{{}}}", self.out.display(), names.join(", "))
     }
 }

@@ -32,13 +32,15 @@ use crate::output;
 use crate::report::analysis::OUTPUTS;
 
 /// The files of an object's folder in a batch: the analysis' and `object.json`.
-pub const OBJECT_OUTPUTS: [&str; 7] = [
+pub const OBJECT_OUTPUTS: [&str; 9] = [
     OUTPUTS[0],
     OUTPUTS[1],
     OUTPUTS[2],
     OUTPUTS[3],
     OUTPUTS[4],
     OUTPUTS[5],
+    OUTPUTS[6],
+    OUTPUTS[7],
     OBJECT_STAMP,
 ];
 
@@ -484,7 +486,7 @@ fn stamp_key(
     let a = &s.analyze;
     let settings = serde_json::to_string(&a.analysis).unwrap_or_default();
     let text = format!(
-        "kappa {}\ninput {input_sha256}\nobject {object}\nmodel {}\ngravity {:?}\nmode {:?}\ngap {:?}\nread {:?}\neop {:?}\nanalysis {settings}\n",
+        "kappa {}\ninput {input_sha256}\nobject {object}\nmodel {}\ngravity {:?}\nmode {:?}\ngap {:?}\nread {:?}\neop {:?}\ndisplay {:?}\nanalysis {settings}\n",
         env!("CARGO_PKG_VERSION"),
         a.model,
         field.map(|f| (f.name().to_string(), f.sha256().map(str::to_string))),
@@ -492,6 +494,7 @@ fn stamp_key(
         a.gap_factor,
         a.load.read,
         a.load.eop.as_ref().map(|e| e.sha256.clone()),
+        a.display,
     );
     output::sha256_hex(text.as_bytes())
 }
@@ -554,7 +557,9 @@ fn analyse(
         },
         ..s.analyze.clone()
     };
-    let out_dir = analyze::prepare_out(&settings, &OBJECT_OUTPUTS)?;
+    let mut names = OBJECT_OUTPUTS.to_vec();
+    names.extend(crate::report::PNG_OUTPUTS);
+    let out_dir = analyze::prepare_out(&settings, &names)?;
     let loaded = load::to_inertial(job.loaded, settings.load.eop.as_ref())?;
     let loaded = load::split(loaded, settings.gap_factor, fit::MIN_SAMPLES)?;
     let (shown, name, key) = (job.shown.clone(), job.folder.clone(), job.key.clone());

@@ -27,6 +27,8 @@ pub struct Settings {
     pub noise_km: f64,
     /// Seed of that noise (ChaCha8). Default 1.
     pub seed: u64,
+    /// The plots' acceleration unit and PNG renderings (`--units`, `--plot-format`).
+    pub display: report::Display,
 }
 
 /// What `control` did.
@@ -111,7 +113,11 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
             path: dir.clone(),
             source,
         })?;
-        for (path, svg) in report::control_plots::control_plots(&run, dir)? {
+        for (path, svg) in report::control_plots::control_plots(&run, dir, s.display.units)? {
+            if s.display.png {
+                let png = path.with_extension("png");
+                files.push(output::bytes_file(&png, report::raster::png(&svg, &png)?));
+            }
             files.push(output::text_file(&path, svg));
         }
     }

@@ -65,7 +65,14 @@ pub fn run(s: &Settings) -> Result<CurvatureRun, Error> {
     if let Some(p) = &s.plot {
         files.push(output::text_file(
             p,
-            report::plot::curvature_svg(&hist, &[], p)?,
+            report::plot::curvature_svg(
+                &hist,
+                &[],
+                report::plot::TimeAxis {
+                    origin: fitted.origin_stated.then_some(origin),
+                },
+                p,
+            )?,
         ));
     }
     output::write_atomic_all(files)?;

@@ -62,6 +62,8 @@ pub struct Fitted {
     pub integrator: Option<dynamics::IntegratorSettings>,
     /// The model asked for and the one used (with a model).
     pub choice: Option<ModelChoice>,
+    /// Whether the input gave its time origin ([`crate::ephemeris::Ephemeris::origin_stated`]).
+    pub origin_stated: bool,
 }
 
 /// Reads the input, splits it into arcs and fits each: about an orbit of the model when one
@@ -84,6 +86,7 @@ pub fn fit_input(s: &FitInput) -> Result<Fitted, Error> {
         notes: loaded.notes,
     };
     let mut choice = None;
+    let origin_stated = loaded.ephemerides[0].origin_stated;
     let known = match &s.model {
         Some(spec) => {
             let arc = &loaded.ephemerides[0];
@@ -133,6 +136,7 @@ pub fn fit_input(s: &FitInput) -> Result<Fitted, Error> {
         messages,
         integrator: known.is_some().then_some(reference.integrator),
         choice,
+        origin_stated,
     })
 }
 

@@ -14,7 +14,7 @@ use crate::error::Error;
 use crate::feasibility::{self, Candidate, Capability, Method, ScreenSettings, Verdict};
 use crate::inverse::model::AnalysisModel;
 use crate::load::{self, LoadOptions};
-use crate::output;
+use crate::output::{self, OutputError};
 use crate::report::provenance::{InputRecord, Provenance};
 
 /// How the required control of an ephemeris candidate is estimated.
@@ -53,9 +53,13 @@ pub struct Settings {
     /// How to read ephemeris candidates, and which object.
     pub load: LoadOptions,
     pub gap_factor: GapFactor,
-    /// The JSON report and the CSV table.
+    /// The JSON report, the CSV table and the page (report.html: verdicts, worst intervals,
+    /// each candidate's demand against the capability over time).
     pub out: Option<PathBuf>,
     pub csv: Option<PathBuf>,
+    pub html: Option<PathBuf>,
+    /// The page's acceleration unit (auto: by the largest demand or capability).
+    pub units: crate::report::AccelUnit,
     /// The command line, for the report's provenance.
     pub command_line: Vec<String>,
     /// Candidate files screened at once (at least 1). Default: the machine's cores.
@@ -338,7 +342,7 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
         }
         .into());
     }
-    let outputs: Vec<&Path> = [&s.out, &s.csv]
+    let outputs: Vec<&Path> = [&s.out, &s.csv, &s.html]
         .into_iter()
         .flatten()
         .map(PathBuf::as_path)
@@ -441,6 +445,12 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
     if let Some(path) = &s.csv {
         files_out.push(output::text_file(path, table_csv(&rows)));
     }
+    if let Some(path) = &s.html {
+        files_out.push(output::text_file(
+            path,
+            page(&report, &rows, s.units, path)?,
+        ));
+    }
     output::write_atomic_all(files_out)?;
     Ok(ScreenRun {
         capability: cap,
@@ -450,6 +460,65 @@ pub fn run(s: &Settings, progress: &dyn Progress) -> Result<ScreenRun, Error> {
         to_stdout,
         messages,
     })
+}
+
+/// Most candidates the page plots (the tightest first).
+pub const PAGE_PLOTS: usize = 40;
+
+/// The page of a screening: `report` and per candidate, the tightest first (up to
+/// [`PAGE_PLOTS`]), its demand against its capability.
+fn page(
+    report: &serde_json::Value,
+    rows: &[Row],
+    units: crate::report::AccelUnit,
+    path: &Path,
+) -> Result<String, Error> {
+    let mut screened: Vec<(&Row, &Verdict)> = rows
+        .iter()
+        .filter_map(|r| r.outcome.as_ref().ok().map(|v| (r, v)))
+        .collect();
+    screened.sort_by(|a, b| {
+        let m = |v: &Verdict| v.margin.unwrap_or(f64::NEG_INFINITY);
+        m(a.1).total_cmp(&m(b.1))
+    });
+    let extent = screened
+        .iter()
+        .flat_map(|(_, v)| v.demand_km_s2.iter().chain(&v.available_km_s2))
+        .filter(|x| x.is_finite())
+        .fold(f64::NAN, |a, &b| a.max(b));
+    let unit = units.settle(extent);
+    let more = screened.len().saturating_sub(PAGE_PLOTS);
+    let plots: Vec<(String, String)> = screened
+        .par_iter()
+        .take(PAGE_PLOTS)
+        .map(|(r, v)| {
+            let shaded: Vec<(f64, f64, String)> = v
+                .infeasible_intervals
+                .iter()
+                .map(|i| (i.start_s, i.stop_s, String::new()))
+                .collect();
+            let title = format!(
+                "{}: {} (worst ratio {})",
+                r.name,
+                verdict_word(r),
+                v.worst_ratio
+                    .map_or("infinite: direction".to_string(), |w| format!("{w:.4}"))
+            );
+            let svg = crate::report::plot::demand_svg(
+                &title,
+                crate::report::plot::TimeAxis { origin: v.origin },
+                unit,
+                &v.t_s,
+                &v.demand_km_s2,
+                &v.available_km_s2,
+                &v.ratio,
+                &shaded,
+                path,
+            )?;
+            Ok((format!("{} ({})", r.name, r.path.display()), svg))
+        })
+        .collect::<Result<_, OutputError>>()?;
+    Ok(crate::report::html::screen_html(report, &plots, more))
 }
 
 /// A row's outcome and solver status from a screening (name, path, hash and kind to fill).

@@ -274,6 +274,9 @@ pub struct Ephemeris {
     pub comments: Vec<String>,
     /// Whether the time base came from the file's own `t` column.
     pub native_time: bool,
+    /// Whether `origin` is an epoch the input gave (false: a CSV `t` column with no epoch,
+    /// read from J2000 TT), so that plots may show its calendar.
+    pub origin_stated: bool,
     pub source: Source,
 }
 
@@ -365,6 +368,7 @@ impl Ephemeris {
             metadata: Vec::new(),
             comments: Vec::new(),
             native_time: false,
+            origin_stated: true,
             source,
         }
     }
@@ -553,6 +557,7 @@ impl Ephemeris {
             metadata: self.metadata.clone(),
             comments: self.comments.clone(),
             native_time: self.native_time,
+            origin_stated: self.origin_stated,
             source: self.source.clone(),
         }
     }

@@ -396,6 +396,18 @@ pub struct Verdict {
     /// Per sample: the ratio (infinite for a direction failure).
     #[serde(skip)]
     pub ratio: Vec<f64>,
+    /// Per sample: its time, s, the demand |A^+ c| plus the uncertainty margin, km/s^2, and
+    /// the sum of the subsystems' largest accelerations (directions ignored), km/s^2: what
+    /// the report plots.
+    #[serde(skip)]
+    pub t_s: Vec<f64>,
+    #[serde(skip)]
+    pub demand_km_s2: Vec<f64>,
+    #[serde(skip)]
+    pub available_km_s2: Vec<f64>,
+    /// The epoch of t = 0 (the first sample's epoch less its t).
+    #[serde(skip)]
+    pub origin: Option<hifitime::Epoch>,
 }
 
 /// What one sample came to.
@@ -837,14 +849,24 @@ fn verdict(
     }
     let finite = wr.is_finite();
     let feasible = bad.iter().all(Option::is_none);
+    let available: Vec<f64> = limits
+        .iter()
+        .map(|l| {
+            l.engine.as_ref().map_or(0.0, |e| e.radius)
+                + l.sail.as_ref().map_or(0.0, |x| x.radius)
+                + l.tether.as_ref().map_or(0.0, |x| x.radius)
+        })
+        .collect();
+    let demand: Vec<f64> = c
+        .samples
+        .iter()
+        .map(|s| s.prescribed.u_min.norm() + z * s.sigma_km_s2)
+        .collect();
     let magnitude_ratio = c
         .samples
         .iter()
-        .zip(limits)
-        .map(|(s, l)| {
-            let avail = l.engine.as_ref().map_or(0.0, |e| e.radius)
-                + l.sail.as_ref().map_or(0.0, |x| x.radius)
-                + l.tether.as_ref().map_or(0.0, |x| x.radius);
+        .zip(&available)
+        .map(|(s, &avail)| {
             let need = s.prescribed.u_min.norm();
             if need == 0.0 {
                 0.0
@@ -877,6 +899,13 @@ fn verdict(
         z,
         solver,
         ratio,
+        t_s: t.to_vec(),
+        demand_km_s2: demand,
+        available_km_s2: available,
+        origin: c
+            .samples
+            .first()
+            .map(|s| s.epoch - hifitime::Duration::from_seconds(s.t_s)),
     }
 }
 

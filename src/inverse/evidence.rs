@@ -151,6 +151,7 @@ impl Evidence {
             raw_sigma: self.sigma[i],
             raw_rtn: m.transpose() * self.hidden[i],
             raw_sigma_rtn: sigma_to_rtn(m, &self.sigma[i]),
+            oc_rtn_km: m.transpose() * (e.positions[i] - d.r),
             normal_part,
             tangential_part,
             flags,

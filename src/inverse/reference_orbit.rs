@@ -672,6 +672,7 @@ impl<'a> ArcRun<'a> {
             );
             sample.window_s = Some(rem.window_s);
             sample.remainder_significant = Some(rem.significant);
+            sample.oc_rtn_km = self.frames[i].transpose() * (e.positions[i] - sol.r[i]);
             samples.push(sample);
         }
         let residual = self.summarise(&sol, &samples, &remainder, &attribution);

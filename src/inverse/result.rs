@@ -134,6 +134,10 @@ pub struct AccelSample {
     pub raw_rtn: Vector3<f64>,
     /// The raw estimate's 1-sigma along the RTN axes.
     pub raw_sigma_rtn: Vector3<f64>,
+    /// The position residual, observed minus fitted, along the RTN axes, km: against the
+    /// batch solution (known model, burns and retained forces) in the reference-orbit mode,
+    /// against the smoothing fit in the generic mode.
+    pub oc_rtn_km: Vector3<f64>,
     /// The fundamental-equation split of the raw estimate: the part in the normal plane
     /// implied by the observed curvature and the tangential part implied by the observed
     /// speed rate; None where the curvature or the tangent is undefined.

@@ -1,6 +1,7 @@
 //! The outputs of an analysis: `accel.csv`, `curvature.csv`, `report.json`,
-//! `accel_rtn.svg`, `curvature.svg`, `report.html` (the page of all of them), written into
-//! one folder as one set.
+//! `accel_rtn.svg`, `curvature.svg`, `report.html` (the page of all of them),
+//! `residual.svg` and `manoeuvres.svg` (with `--plot-format png` each plot also as PNG),
+//! written into one folder as one set.
 
 use std::path::Path;
 
@@ -17,14 +18,50 @@ use crate::output::{Filler, OutputDir, OutputError};
 use crate::time;
 
 /// The files of an analysis folder, in the order `report.json` lists them.
-pub const OUTPUTS: [&str; 6] = [
+pub const OUTPUTS: [&str; 8] = [
     "accel.csv",
     "curvature.csv",
     "report.json",
     "accel_rtn.svg",
     "curvature.svg",
     "report.html",
+    "residual.svg",
+    "manoeuvres.svg",
 ];
+
+/// The plots' PNG renderings, written with `--plot-format png` beside their SVGs (in the
+/// order of `accel_rtn.svg`, `curvature.svg`, `residual.svg`, `manoeuvres.svg`).
+pub const PNG_OUTPUTS: [&str; 4] = [
+    "accel_rtn.png",
+    "curvature.png",
+    "residual.png",
+    "manoeuvres.png",
+];
+
+/// Every name an analysis folder may hold: [`OUTPUTS`] and [`PNG_OUTPUTS`].
+pub fn folder_names() -> Vec<&'static str> {
+    OUTPUTS.iter().chain(&PNG_OUTPUTS).copied().collect()
+}
+
+/// How the plots, the page and the console show the results.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Display {
+    /// The acceleration unit (`--units`; files keep km/s^2).
+    pub units: plot::AccelUnit,
+    /// Each plot also as PNG (`--plot-format png`).
+    pub png: bool,
+}
+
+/// The largest |estimate| plus its 1-sigma over every sample and RTN axis of `results`,
+/// km/s^2 (what `--units auto` settles on; NaN without samples).
+pub fn accel_extent(results: &[ArcAnalysis]) -> f64 {
+    results
+        .iter()
+        .flat_map(|r| r.samples.iter())
+        .flat_map(|s| (0..3).map(move |j| s.rtn[j].abs() + s.sigma_rtn[j]))
+        .filter(|x| x.is_finite())
+        .fold(f64::NAN, f64::max)
+}
 
 /// An analysis as the report writes it.
 pub struct AnalysisRecord<'a> {
@@ -42,6 +79,28 @@ pub struct AnalysisRecord<'a> {
     pub gravity: Option<&'a GravityField>,
     pub settings: &'a AnalyzeSettings,
     pub eop: Option<&'a EopTable>,
+    /// How plots and the page show it (`units` settled: never auto).
+    pub display: Display,
+}
+
+impl AnalysisRecord<'_> {
+    /// The plots' time axis: the arcs' origin on its calendar, or hours when the input
+    /// gave no epoch.
+    pub fn time_axis(&self) -> plot::TimeAxis {
+        let e0 = &self.arcs[0];
+        plot::TimeAxis {
+            origin: e0.origin_stated.then_some(e0.origin),
+        }
+    }
+
+    /// The names of the files this record writes.
+    pub fn outputs(&self) -> Vec<&'static str> {
+        let mut out = OUTPUTS.to_vec();
+        if self.display.png {
+            out.extend(PNG_OUTPUTS);
+        }
+        out
+    }
 }
 
 /// The provenance of an analysis of `path` (its sha256), with its EOP table.
@@ -125,13 +184,19 @@ pub fn report_json(a: &AnalysisRecord) -> serde_json::Value {
             "origin": time::format_epoch(e0.origin),
         },
         "units": {"acceleration": "km/s^2", "time": "s", "delta_v": "km/s"},
+        "display": {
+            "units": a.display.units.name(),
+            "unit_per_km_s2": a.display.units.per_km_s2(),
+            "symbol": a.display.units.symbol(),
+            "plot_format": if a.display.png { "svg+png" } else { "svg" },
+        },
         "settings": settings,
         "noise": a.results.iter().map(|r| &r.noise).collect::<Vec<_>>(),
         "manoeuvres": manoeuvres,
         "attribution": attribution,
         "residual": a.results.iter().map(|r| &r.residual).collect::<Vec<_>>(),
         "arcs": arc_list,
-        "outputs": OUTPUTS,
+        "outputs": a.outputs(),
     });
     if let serde_json::Value::Object(m) = rest {
         out.extend(m);
@@ -139,35 +204,107 @@ pub fn report_json(a: &AnalysisRecord) -> serde_json::Value {
     serde_json::Value::Object(out)
 }
 
+/// The RTN panels of the best estimate in the display unit: per arc (t_s, value, sigma,
+/// raw), the hidden acceleration's three RTN components.
+fn rtn_panels(a: &AnalysisRecord) -> Vec<plot::BandPanel> {
+    let f = a.display.units.per_km_s2();
+    ["radial", "along-track (transverse)", "cross-track (normal)"]
+        .iter()
+        .enumerate()
+        .map(|(j, label)| plot::BandPanel {
+            label: label.to_string(),
+            y_desc: a.display.units.symbol().to_string(),
+            arcs: a
+                .results
+                .iter()
+                .map(|r| {
+                    r.samples
+                        .iter()
+                        .map(|s| (s.t_s, s.rtn[j] * f, s.sigma_rtn[j] * f, s.raw_rtn[j] * f))
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect()
+}
+
 /// The RTN panels of the hidden acceleration with its 1-sigma band, the raw estimate and
 /// the manoeuvres.
 pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
     plot::band_panels_svg(
         &format!("hidden acceleration of {} in RTN", a.arcs[0].object),
+        a.time_axis(),
+        &rtn_panels(a),
+        &manoeuvre_marks(a.results),
+        path,
+    )
+}
+
+/// One row per manoeuvre of the RTN panels over its span and a margin.
+pub fn zoom_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
+    let marks = manoeuvre_marks(a.results);
+    let more = marks.len().saturating_sub(plot::ZOOM_ROWS);
+    plot::zoom_svg(
         &format!(
-            "time (h from {})",
-            time::format_calendar(a.arcs[0].origin, 0)
-                + " "
-                + time::scale_name(a.arcs[0].origin.time_scale)
+            "manoeuvres of {}: each over its span and a margin{}",
+            a.arcs[0].object,
+            if more > 0 {
+                format!(" (the first {}; {more} more)", plot::ZOOM_ROWS)
+            } else {
+                String::new()
+            }
         ),
-        &["radial", "along-track (transverse)", "cross-track (normal)"]
-            .iter()
-            .enumerate()
-            .map(|(j, label)| plot::BandPanel {
-                label: label.to_string(),
-                y_desc: "km/s^2".to_string(),
-                arcs: a
-                    .results
-                    .iter()
-                    .map(|r| {
-                        r.samples
-                            .iter()
-                            .map(|s| (s.t_s, s.rtn[j], s.sigma_rtn[j], s.raw_rtn[j]))
-                            .collect()
-                    })
-                    .collect(),
-            })
-            .collect::<Vec<_>>(),
+        a.time_axis(),
+        &rtn_panels(a),
+        &marks,
+        path,
+    )
+}
+
+/// The position residual (observed minus fitted, RTN, metres) with each arc's noise level.
+pub fn residual_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
+    let panels: Vec<plot::ResidualPanel> = ["radial", "along-track", "cross-track"]
+        .iter()
+        .enumerate()
+        .map(|(j, label)| plot::ResidualPanel {
+            label: label.to_string(),
+            arcs: a
+                .results
+                .iter()
+                .map(|r| {
+                    r.samples
+                        .iter()
+                        .map(|s| (s.t_s, s.oc_rtn_km[j] * 1e3))
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect();
+    let noise: Vec<(f64, f64, f64)> = a
+        .results
+        .iter()
+        .filter(|r| !r.samples.is_empty())
+        .map(|r| {
+            (
+                r.samples[0].t_s,
+                r.samples[r.samples.len() - 1].t_s,
+                r.noise.sigma_km * 1e3,
+            )
+        })
+        .collect();
+    let fitted = match a.results[0].mode {
+        crate::inverse::Mode::Generic => "the smoothing fit",
+        crate::inverse::Mode::ReferenceOrbit => "the batch solution",
+    };
+    plot::residual_svg(
+        &format!(
+            "position residual of {}: observed minus {fitted}, RTN",
+            a.arcs[0].object
+        ),
+        a.time_axis(),
+        "m",
+        &panels,
+        &noise,
         &manoeuvre_marks(a.results),
         path,
     )
@@ -223,29 +360,46 @@ pub fn write_with(
     let paths = OUTPUTS.map(|n| dir.file(n));
     let offsets = manoeuvre_offsets(a.results);
     let hist: Vec<CurvatureHistory> = a.results.iter().map(|r| r.curvature.clone()).collect();
-    let ((accel, curvature), value) = rayon::join(
+    let marks = manoeuvre_marks(a.results);
+    let ((accel, curvature), ((residual, zoom), value)) = rayon::join(
         || {
             rayon::join(
                 || accel_svg(a, &paths[3]),
-                || plot::curvature_svg(&hist, &manoeuvre_marks(a.results), &paths[4]),
+                || plot::curvature_svg(&hist, &marks, a.time_axis(), &paths[4]),
             )
         },
-        || report_json(a),
+        || {
+            rayon::join(
+                || rayon::join(|| residual_svg(a, &paths[6]), || zoom_svg(a, &paths[7])),
+                || report_json(a),
+            )
+        },
     );
-    let (accel, curvature) = (accel?, curvature?);
+    let (accel, curvature, residual, zoom) = (accel?, curvature?, residual?, zoom?);
     let json = report_text(&value);
-    let html = super::html::analysis_html(
-        &value,
-        &[
-            (OUTPUTS[3], accel.as_str()),
-            (OUTPUTS[4], curvature.as_str()),
-        ],
-    );
+    let plots = [
+        (OUTPUTS[3], accel.as_str()),
+        (OUTPUTS[4], curvature.as_str()),
+        (OUTPUTS[6], residual.as_str()),
+        (OUTPUTS[7], zoom.as_str()),
+    ];
+    // The page: the estimate, each manoeuvre up close, the residual, the curvature.
+    let html = super::html::analysis_html(&value, &[plots[0], plots[3], plots[2], plots[1]]);
+    let pngs: Vec<(&str, Vec<u8>)> = if a.display.png {
+        use rayon::prelude::*;
+        PNG_OUTPUTS
+            .par_iter()
+            .zip(&plots)
+            .map(|(name, (_, svg))| Ok((*name, super::raster::png(svg, &dir.file(name))?)))
+            .collect::<Result<_, OutputError>>()?
+    } else {
+        Vec::new()
+    };
     let origin = a.arcs[0].origin;
     let (r, o, h) = (a.results, &offsets, &hist);
     let (p0, p1) = (&paths[0], &paths[1]);
     let text = |k: usize, t: String| crate::output::text_file(&paths[k], t).1;
-    let files: Vec<(&str, Filler<'_>)> = vec![
+    let mut files: Vec<(&str, Filler<'_>)> = vec![
         (
             OUTPUTS[0],
             Box::new(move |f| tables::write_accel(f, r, o, p0)),
@@ -258,8 +412,12 @@ pub fn write_with(
         (OUTPUTS[3], text(3, accel)),
         (OUTPUTS[4], text(4, curvature)),
         (OUTPUTS[5], text(5, html)),
+        (OUTPUTS[6], text(6, residual)),
+        (OUTPUTS[7], text(7, zoom)),
     ];
-    let mut files = files;
+    for (name, bytes) in pngs {
+        files.push((name, crate::output::bytes_file(&dir.file(name), bytes).1));
+    }
     for (name, t) in extra {
         files.push((name, crate::output::text_file(&dir.file(name), t).1));
     }

@@ -48,15 +48,31 @@ pub fn flown_curvature(run: &Controlled) -> CurvatureHistory {
 }
 
 /// The plots of `run` for the folder `dir`, as (path, SVG text).
-pub fn control_plots(run: &Controlled, dir: &Path) -> Result<Vec<(PathBuf, String)>, OutputError> {
+pub fn control_plots(
+    run: &Controlled,
+    dir: &Path,
+    units: plot::AccelUnit,
+) -> Result<Vec<(PathBuf, String)>, OutputError> {
     let e = &run.ephemeris;
     let t = e.times_s();
-    let comp = |k: usize| run.control.iter().map(|u| u[k]).collect::<Vec<f64>>();
-    let norm: Vec<f64> = run.control.iter().map(|u| u.norm()).collect();
+    let axis = plot::TimeAxis {
+        origin: Some(e.origin),
+    };
+    // Auto: by the control's largest magnitude.
+    let extent = run
+        .control
+        .iter()
+        .map(|u| u.norm())
+        .fold(f64::NAN, f64::max);
+    let units = units.settle(extent);
+    let f = units.per_km_s2();
+    let comp = |k: usize| run.control.iter().map(|u| u[k] * f).collect::<Vec<f64>>();
+    let norm: Vec<f64> = run.control.iter().map(|u| u.norm() * f).collect();
     let cpath = dir.join(NAMES[0]);
     let svg = plot::series_svg(
         "control acceleration",
-        "km/s^2",
+        units.symbol(),
+        axis,
         &t,
         &[
             ("ux", comp(0)),
@@ -67,7 +83,7 @@ pub fn control_plots(run: &Controlled, dir: &Path) -> Result<Vec<(PathBuf, Strin
         &cpath,
     )?;
     let kpath = dir.join(NAMES[1]);
-    let ksvg = plot::curvature_svg(&[flown_curvature(run)], &[], &kpath)?;
+    let ksvg = plot::curvature_svg(&[flown_curvature(run)], &[], axis, &kpath)?;
     let mut out = vec![(cpath, svg), (kpath, ksvg)];
     if let Some(m) = run.moon {
         let d: Vec<f64> = (0..e.len())
@@ -77,6 +93,7 @@ pub fn control_plots(run: &Controlled, dir: &Path) -> Result<Vec<(PathBuf, Strin
         let msvg = plot::series_svg(
             "distance from the Moon's centre",
             "km",
+            axis,
             &t,
             &[("|r - r_moon|", d)],
             &mpath,

@@ -74,13 +74,34 @@ fn epoch_short(text: &str) -> String {
     escape(&format!("{date} {hms}.{tenth} {scale}"))
 }
 
-/// An acceleration in km/s^2 as mm/s^2 for reading.
-fn accel_mm(v: Option<f64>, decimals: usize) -> String {
-    match v.map(|x| x * 1e6) {
+/// An acceleration in km/s^2 in the page's unit (`per` of it in one km/s^2) for reading.
+fn accel_in(v: Option<f64>, per: f64, decimals: usize) -> String {
+    match v.map(|x| x * per) {
+        Some(0.0) => "0".into(),
         Some(x) if x.abs() >= 1e-3 && x.abs() < 1e4 => format!("{x:.decimals$}"),
         Some(x) => format!("{x:.2e}"),
         None => String::new(),
     }
+}
+
+/// The page's acceleration unit from report.json's `display`: its size in one km/s^2 and
+/// its symbol (`km/s²` when absent).
+fn page_unit(report: &Value) -> (f64, String) {
+    let d = &report["display"];
+    match (d["unit_per_km_s2"].as_f64(), d["symbol"].as_str()) {
+        (Some(per), Some(sym)) if per > 0.0 => (per, sym.replace("^2", "²")),
+        _ => (1.0, "km/s²".to_string()),
+    }
+}
+
+/// `value ± sigma` to the decimals that give the sigma two significant digits (at most 9;
+/// `decimals` without a positive sigma).
+fn with_sigma(value: Option<f64>, sigma: Option<f64>, decimals: usize) -> String {
+    let d = match sigma {
+        Some(s) if s.is_finite() && s > 0.0 => (1.0 - s.log10().floor()).clamp(0.0, 9.0) as usize,
+        _ => decimals,
+    };
+    format!("{} ± {}", fixed(value, d), fixed(sigma, d))
 }
 
 fn p_text(p: Option<f64>) -> String {
@@ -158,6 +179,7 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
         .as_array()
         .map(|v| v.iter().collect())
         .unwrap_or_default();
+    let (per, symbol) = page_unit(report);
     let mut h = String::with_capacity(64 * 1024);
     h.push_str("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n");
     h.push_str(&format!(
@@ -213,68 +235,78 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
         h.push_str("<p>None found.</p>\n");
     } else {
         h.push_str("<table>\n");
-        h.push_str(&header(&[
-            "#",
-            "arc",
+        let several_arcs = arcs.len() > 1;
+        let mut names = vec!["#"];
+        if several_arcs {
+            names.push("arc");
+        }
+        let unit_head = format!("|a| ({symbol})");
+        names.extend([
             "start",
             "stop",
             "duration (s)",
             "delta-V (m/s)",
-            "|a| (mm/s²)",
-            "direction (R, T, N)",
-            "frame",
+            unit_head.as_str(),
+            "direction (R, T, N), frame",
             "significance",
-            "p-value",
-        ]));
+        ]);
+        h.push_str(&header(&names));
         for (k, m) in manoeuvres.iter().enumerate() {
             let dir: Vec<String> = m["direction_rtn"]
                 .as_array()
                 .map(|d| d.iter().map(|x| fixed(x.as_f64(), 3)).collect())
                 .unwrap_or_default();
-            h.push_str(&row(&[
-                (true, k.to_string()),
-                (true, exact(&m["arc"])),
-                (false, epoch_short(m["start_epoch"].as_str().unwrap_or(""))),
-                (false, epoch_short(m["stop_epoch"].as_str().unwrap_or(""))),
+            let when =
+                |key: &str| epoch_short(m[key].as_str().unwrap_or("")).replacen(' ', "<br>", 1);
+            let mut cells = vec![(true, k.to_string())];
+            if several_arcs {
+                cells.push((true, exact(&m["arc"])));
+            }
+            cells.extend([
+                (true, when("start_epoch")),
+                (true, when("stop_epoch")),
                 (
                     true,
-                    format!(
-                        "{} ± {}",
-                        fixed(num(&m["duration_s"]), 1),
-                        fixed(num(&m["sigma_duration_s"]), 1)
+                    with_sigma(num(&m["duration_s"]), num(&m["sigma_duration_s"]), 1),
+                ),
+                (
+                    true,
+                    with_sigma(
+                        num(&m["delta_v_km_s"]).map(|x| x * 1e3),
+                        num(&m["sigma_delta_v_km_s"]).map(|x| x * 1e3),
+                        4,
+                    ),
+                ),
+                (
+                    true,
+                    with_sigma(
+                        num(&m["mean_accel_km_s2"]).map(|x| x * per),
+                        num(&m["sigma_mean_accel_km_s2"]).map(|x| x * per),
+                        4,
                     ),
                 ),
                 (
                     true,
                     format!(
-                        "{} ± {}",
-                        fixed(num(&m["delta_v_km_s"]).map(|x| x * 1e3), 4),
-                        fixed(num(&m["sigma_delta_v_km_s"]).map(|x| x * 1e3), 4)
-                    ),
-                ),
-                (
-                    true,
-                    format!(
-                        "{} ± {}",
-                        accel_mm(num(&m["mean_accel_km_s2"]), 4),
-                        accel_mm(num(&m["sigma_mean_accel_km_s2"]), 4)
-                    ),
-                ),
-                (
-                    true,
-                    format!(
-                        "({})<br>± {}°",
+                        "({})<br>± {}° ({})",
                         dir.join(", "),
-                        fixed(num(&m["sigma_direction_deg"]), 3)
+                        fixed(num(&m["sigma_direction_deg"]), 3),
+                        escape(m["frame"].as_str().unwrap_or(""))
                     ),
                 ),
-                (false, escape(m["frame"].as_str().unwrap_or(""))),
                 (
                     true,
-                    format!("{} σ", fixed(num(&m["significance_sigma"]), 1)),
+                    format!(
+                        "{} σ<br>p {}",
+                        fixed(num(&m["significance_sigma"]), 1),
+                        match p_text(num(&m["p_value"])) {
+                            t if t.starts_with('&') => t,
+                            t => format!("= {t}"),
+                        }
+                    ),
                 ),
-                (true, p_text(num(&m["p_value"]))),
-            ]));
+            ]);
+            h.push_str(&row(&cells));
         }
         h.push_str("</table>\n");
         h.push_str(&exact_table(
@@ -361,7 +393,7 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
     h.push_str(&header(&[
         "arc",
         "position RMS (m)",
-        "hidden accel RMS outside manoeuvres, R T N (km/s²)",
+        format!("hidden accel RMS outside manoeuvres, R T N ({symbol})").as_str(),
         "rms(a/σ) R T N",
         "verdict",
     ]));
@@ -385,7 +417,7 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
             h.push_str(&row(&[
                 (true, k.to_string()),
                 (true, fixed(num(&r["position_rms_km"]).map(|x| x * 1e3), 3)),
-                (true, three("accel_rms_rtn_km_s2", &|x| sci(x, 2))),
+                (true, three("accel_rms_rtn_km_s2", &|x| accel_in(x, per, 3))),
                 (true, three("accel_rms_over_sigma_rtn", &|x| fixed(x, 2))),
                 (false, verdict),
             ]));
@@ -447,6 +479,210 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
                 .collect::<Vec<_>>()
                 .join(", "))
             .unwrap_or_default()
+    ));
+    h
+}
+
+/// The worst infeasible interval of a candidate of screen's report (the largest worst
+/// ratio, a direction failure or a spent budget first): its value.
+fn worst_interval(c: &Value) -> Option<&Value> {
+    let key = |i: &Value| i["worst_ratio"].as_f64().unwrap_or(f64::INFINITY);
+    c["infeasible_intervals"]
+        .as_array()?
+        .iter()
+        .max_by(|a, b| key(a).total_cmp(&key(b)))
+}
+
+/// The page of `kappa screen`: `report` is its JSON report's value, `plots` per candidate
+/// (name, SVG of its demand against its capability), inlined in order.
+pub fn screen_html(report: &Value, plots: &[(String, String)], more: usize) -> String {
+    let candidates: Vec<&Value> = report["candidates"]
+        .as_array()
+        .map(|v| v.iter().collect())
+        .unwrap_or_default();
+    let cap = &report["capability"];
+    let summary = &report["summary"];
+    let mut h = String::with_capacity(64 * 1024);
+    h.push_str("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n");
+    h.push_str(&format!(
+        "<title>kappa screen: {} candidates</title>\n<style>{STYLE}</style></head><body>\n",
+        candidates.len()
+    ));
+    let mut systems = Vec::new();
+    if cap["max_thrust_n"].as_f64().unwrap_or(0.0) > 0.0 {
+        systems.push(format!(
+            "an engine of {} N, Isp {} s",
+            escape(&exact(&cap["max_thrust_n"])),
+            escape(&exact(&cap["isp_s"]))
+        ));
+    }
+    if !cap["sail"].is_null() {
+        systems.push("a sail".into());
+    }
+    if !cap["tether"].is_null() {
+        systems.push("an electrodynamic tether".into());
+    }
+    h.push_str(&format!(
+        "<h1>Can this propulsion system fly them?</h1>\n<p>kappa {} screened {} candidate{} against {} on {} kg{}.</p>\n",
+        escape(report["version"].as_str().unwrap_or("")),
+        candidates.len(),
+        if candidates.len() == 1 { "" } else { "s" },
+        if systems.is_empty() { "no propulsion".to_string() } else { systems.join(" and ") },
+        escape(&exact(&cap["mass_kg"])),
+        cap["dv_budget_km_s"]
+            .as_f64()
+            .map(|b| format!(", a delta-V budget of {b} km/s"))
+            .unwrap_or_default(),
+    ));
+    h.push_str(&format!(
+        "<div class=\"answer\"><b>{} of {} feasible</b>; {} infeasible; {} could not be screened.</div>\n",
+        summary["feasible"], summary["candidates"], summary["infeasible"], summary["errors"]
+    ));
+    h.push_str("<h2>Verdicts</h2>\n<table>\n");
+    h.push_str(&header(&[
+        "candidate",
+        "verdict",
+        "margin",
+        "worst ratio",
+        "at",
+        "delta-V (km/s)",
+        "budget left (km/s)",
+        "infeasible intervals",
+        "worst interval",
+    ]));
+    for c in &candidates {
+        let verdict = c["verdict"].as_str().unwrap_or("");
+        let word = match verdict {
+            "feasible" => "<span class=\"ok\">feasible</span>".to_string(),
+            "infeasible" => "<span class=\"warn\">infeasible</span>".to_string(),
+            _ => format!(
+                "<span class=\"warn\">error</span>: {}",
+                escape(c["error"].as_str().unwrap_or(""))
+            ),
+        };
+        let worst = worst_interval(c).map(|i| {
+            let span = num(&i["stop_s"])
+                .zip(num(&i["start_s"]))
+                .map(|(b, a)| b - a);
+            format!(
+                "{} to {} ({} s), {}, worst ratio {}",
+                epoch_short(i["start_epoch"].as_str().unwrap_or("")),
+                epoch_short(i["stop_epoch"].as_str().unwrap_or("")),
+                fixed(span, 1),
+                escape(i["cause"].as_str().unwrap_or("")),
+                i["worst_ratio"]
+                    .as_f64()
+                    .map(|r| format!("{r:.4}"))
+                    .unwrap_or_else(|| "infinite".into())
+            )
+        });
+        h.push_str(&row(&[
+            (false, escape(c["name"].as_str().unwrap_or(""))),
+            (false, word),
+            (true, fixed(num(&c["margin"]), 4)),
+            (
+                true,
+                if verdict == "error" {
+                    String::new()
+                } else {
+                    c["worst_ratio"]
+                        .as_f64()
+                        .map(|r| format!("{r:.4}"))
+                        .unwrap_or_else(|| "direction".into())
+                },
+            ),
+            (false, epoch_short(c["worst_epoch"].as_str().unwrap_or(""))),
+            (true, fixed(num(&c["delta_v_km_s"]), 6)),
+            (true, fixed(num(&c["dv_margin_km_s"]), 6)),
+            (
+                true,
+                c["infeasible_intervals"]
+                    .as_array()
+                    .map(|v| v.len().to_string())
+                    .unwrap_or_default(),
+            ),
+            (false, worst.unwrap_or_default()),
+        ]));
+    }
+    h.push_str("</table>\n");
+    h.push_str(&exact_table(
+        &candidates,
+        &[
+            "name",
+            "verdict",
+            "margin",
+            "worst_ratio",
+            "worst_epoch",
+            "delta_v_km_s",
+            "dv_margin_km_s",
+            "magnitude_ratio",
+        ],
+        "Verdicts",
+    ));
+    h.push_str("<h2>Demand against capability</h2>\n");
+    if more > 0 {
+        h.push_str(&format!(
+            "<p>The {} tightest candidates; {more} more are in the table only.</p>\n",
+            plots.len()
+        ));
+    }
+    for (name, svg) in plots {
+        let body = svg.find("<svg").map(|i| &svg[i..]).unwrap_or(svg);
+        h.push_str(&format!(
+            "<figure>{body}<figcaption>{}</figcaption></figure>\n",
+            escape(name)
+        ));
+    }
+    h.push_str("<h2>Settings</h2>\n<details><summary>the capability and every setting (the JSON report's)</summary><pre>");
+    h.push_str(&escape(
+        &serde_json::to_string_pretty(&serde_json::json!({
+            "capability": cap,
+            "settings": report["settings"],
+        }))
+        .unwrap_or_default(),
+    ));
+    h.push_str("</pre></details>\n");
+    h.push_str(&provenance_html(
+        report["inputs"].as_array(),
+        &report["provenance"],
+        report["version"].as_str().unwrap_or(""),
+    ));
+    h.push_str("</body></html>\n");
+    h
+}
+
+/// The provenance section: the inputs with their sha256, the command line, the version.
+fn provenance_html(inputs: Option<&Vec<Value>>, provenance: &Value, version: &str) -> String {
+    let mut h = String::from("<h2>Provenance</h2>\n<table>\n");
+    h.push_str(&header(&["role", "path", "sha256"]));
+    for i in inputs.into_iter().flatten() {
+        h.push_str(&row(&[
+            (false, escape(i["role"].as_str().unwrap_or(""))),
+            (
+                false,
+                format!("<code>{}</code>", escape(i["path"].as_str().unwrap_or(""))),
+            ),
+            (
+                false,
+                format!(
+                    "<code>{}</code>",
+                    escape(i["sha256"].as_str().unwrap_or(""))
+                ),
+            ),
+        ]));
+    }
+    let line: Vec<String> = provenance["command_line"]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .filter_map(|x| x.as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
+    h.push_str(&format!(
+        "</table>\n<p>Command line: <code>{}</code><br>kappa {}.</p>\n",
+        escape(&line.join(" ")),
+        escape(version)
     ));
     h
 }

@@ -6,9 +6,11 @@ pub(crate) mod control_plots;
 pub mod html;
 pub(crate) mod plot;
 pub(crate) mod provenance;
+pub mod raster;
 pub(crate) mod tables;
 
-pub use analysis::OUTPUTS as ANALYSIS_OUTPUTS;
+pub use analysis::{Display, OUTPUTS as ANALYSIS_OUTPUTS, PNG_OUTPUTS, folder_names};
+pub use plot::AccelUnit;
 pub(crate) use provenance::{gravity_input, gravity_json};
 pub use tables::ACCEL_HEADER;
 

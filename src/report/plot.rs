@@ -4,11 +4,14 @@
 
 use std::path::Path;
 
+use hifitime::Epoch;
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::curvature::CurvatureHistory;
 use crate::output::OutputError;
+use crate::time;
 
 fn plot_err(path: &Path, e: impl std::fmt::Display) -> OutputError {
     OutputError::Unrepresentable {
@@ -18,62 +21,264 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> OutputError {
     }
 }
 
-/// A chart of one drawing area.
-type TimeChart<'a, 'b> =
-    ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
-
-/// The axes every plot here shares: time in hours on x, a value on y with `decimals` in
-/// scientific notation, the mesh drawn.
-#[allow(clippy::too_many_arguments)]
-fn time_chart<'a, 'b>(
-    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
-    caption: &str,
-    caption_size: u32,
-    t: (f64, f64),
-    y: (f64, f64),
-    y_desc: Option<&str>,
-    decimals: usize,
-    path: &Path,
-) -> Result<TimeChart<'a, 'b>, OutputError> {
-    xy_chart(
-        area,
-        caption,
-        caption_size,
-        "time (h)",
-        t,
-        y,
-        y_desc,
-        decimals,
-        path,
-    )
+/// How plots, the console and the page show an acceleration (files keep km/s^2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AccelUnit {
+    /// On plots and the page the finest of m/s^2, µm/s^2, nm/s^2 in which the estimate stays
+    /// below 1e4 ([`AccelUnit::for_extent`]); km/s^2 on the console.
+    #[default]
+    Auto,
+    KmS2,
+    MS2,
+    UmS2,
+    NmS2,
 }
 
-/// [`time_chart`] with any quantity on x.
+impl AccelUnit {
+    /// The names `--units` takes.
+    pub const NAMES: [&'static str; 5] = ["auto", "km/s2", "m/s2", "um/s2", "nm/s2"];
+
+    /// The unit of `name` (one of [`AccelUnit::NAMES`]).
+    pub fn parse(name: &str) -> Option<AccelUnit> {
+        Some(match name {
+            "auto" => AccelUnit::Auto,
+            "km/s2" => AccelUnit::KmS2,
+            "m/s2" => AccelUnit::MS2,
+            "um/s2" => AccelUnit::UmS2,
+            "nm/s2" => AccelUnit::NmS2,
+            _ => return None,
+        })
+    }
+
+    /// Its `--units` name.
+    pub fn name(self) -> &'static str {
+        match self {
+            AccelUnit::Auto => "auto",
+            AccelUnit::KmS2 => "km/s2",
+            AccelUnit::MS2 => "m/s2",
+            AccelUnit::UmS2 => "um/s2",
+            AccelUnit::NmS2 => "nm/s2",
+        }
+    }
+
+    /// Its value in one km/s^2 (auto: km/s^2's, 1).
+    pub fn per_km_s2(self) -> f64 {
+        match self {
+            AccelUnit::Auto | AccelUnit::KmS2 => 1.0,
+            AccelUnit::MS2 => 1e3,
+            AccelUnit::UmS2 => 1e9,
+            AccelUnit::NmS2 => 1e12,
+        }
+    }
+
+    /// Its symbol as labels print it.
+    pub fn symbol(self) -> &'static str {
+        match self {
+            AccelUnit::Auto | AccelUnit::KmS2 => "km/s^2",
+            AccelUnit::MS2 => "m/s^2",
+            AccelUnit::UmS2 => "µm/s^2",
+            AccelUnit::NmS2 => "nm/s^2",
+        }
+    }
+
+    /// The unit auto picks for values reaching `extent_km_s2` (the largest |estimate| plus
+    /// its sigma): the finest of nm/s^2, µm/s^2 and m/s^2 in which they stay below 1e4
+    /// (nm/s^2 below 1e-8 km/s^2, µm/s^2 below 1e-5 km/s^2); m/s^2 for a non-finite extent.
+    pub fn for_extent(extent_km_s2: f64) -> AccelUnit {
+        if !extent_km_s2.is_finite() {
+            AccelUnit::MS2
+        } else if extent_km_s2 < 1e-8 {
+            AccelUnit::NmS2
+        } else if extent_km_s2 < 1e-5 {
+            AccelUnit::UmS2
+        } else {
+            AccelUnit::MS2
+        }
+    }
+
+    /// This unit with auto settled by `extent_km_s2` ([`AccelUnit::for_extent`]).
+    pub fn settle(self, extent_km_s2: f64) -> AccelUnit {
+        match self {
+            AccelUnit::Auto => AccelUnit::for_extent(extent_km_s2),
+            u => u,
+        }
+    }
+}
+
+/// The time axis of a plot. Data are hours from `origin`; with a calendar origin the ticks
+/// sit at round times of its calendar (in its time scale: UTC, GPS, TT...) and read as
+/// dates and times; without one (an input with no epoch) they are hours.
+#[derive(Debug, Clone, Copy)]
+pub struct TimeAxis {
+    pub origin: Option<Epoch>,
+}
+
+/// Tick steps of a calendar axis, s: about 4 to 9 ticks per axis.
+const CALENDAR_STEPS: [f64; 21] = [
+    1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0, 120.0, 300.0, 600.0, 900.0, 1800.0, 3600.0, 7200.0,
+    10800.0, 21600.0, 43200.0, 86400.0, 172800.0, 432000.0, 864000.0,
+];
+
+impl TimeAxis {
+    /// The tick positions (hours from the origin) over `t0..t1` hours, and the step, s.
+    fn ticks(&self, t0: f64, t1: f64) -> (Vec<f64>, f64) {
+        let Some(origin) = self.origin else {
+            let r: RangedCoordf64 = (t0..t1.max(t0 + 1e-9)).into();
+            return (r.key_points(8), 0.0);
+        };
+        let span = ((t1 - t0) * 3600.0).max(1e-6);
+        let step = CALENDAR_STEPS
+            .iter()
+            .copied()
+            .find(|s| span / s <= 8.0)
+            .unwrap_or_else(|| (span / 8.0 / 86400.0).ceil() * 86400.0);
+        let (_, _, _, h, m, s, ns) = origin.to_gregorian(origin.time_scale);
+        let sod = f64::from(h) * 3600.0 + f64::from(m) * 60.0 + f64::from(s) + ns as f64 * 1e-9;
+        let mut k = ((sod + t0 * 3600.0) / step).ceil();
+        let mut out = Vec::new();
+        while out.len() < 64 {
+            let x = (k * step - sod) / 3600.0;
+            if x > t1 + 1e-12 {
+                break;
+            }
+            out.push(x);
+            k += 1.0;
+        }
+        (out, step)
+    }
+
+    /// A tick's text: the calendar time at `hours` from the origin, to the step's precision.
+    fn tick_label(&self, hours: f64, step: f64, span_h: f64) -> String {
+        let Some(origin) = self.origin else {
+            return format!("{}", (hours * 1e6).round() / 1e6);
+        };
+        let at = time::add_ns(origin, (hours * 3.6e12).round() as i64);
+        let text = time::format_calendar_in(at, origin.time_scale, 0);
+        let date = text.get(5..10).unwrap_or("");
+        let hm = text.get(11..16).unwrap_or("");
+        let hms = text.get(11..19).unwrap_or("");
+        if step >= 86400.0 {
+            date.to_string()
+        } else if span_h >= 23.99 {
+            format!("{date} {hm}")
+        } else if step < 60.0 {
+            hms.to_string()
+        } else {
+            hm.to_string()
+        }
+    }
+
+    /// The axis' description.
+    fn desc(&self, t0: f64) -> String {
+        match self.origin {
+            None => "time (h)".into(),
+            Some(origin) => {
+                let at = time::add_ns(origin, (t0 * 3.6e12).round() as i64);
+                let text = time::format_calendar_in(at, origin.time_scale, 0);
+                format!(
+                    "time, {} (from {})",
+                    time::scale_name(origin.time_scale),
+                    text.get(..19).unwrap_or(&text).replace('T', " "),
+                )
+            }
+        }
+    }
+}
+
+/// The x axis of a chart: time, or any quantity with its description.
+#[derive(Clone, Copy)]
+pub enum XAxis<'s> {
+    Time(TimeAxis),
+    Plain(&'s str),
+}
+
+/// An f64 axis with its ticks where we put them (calendar times), labelled by the chart's
+/// formatter.
+#[derive(Clone)]
+struct KeyedAxis {
+    inner: RangedCoordf64,
+    keys: Vec<f64>,
+}
+
+impl Ranged for KeyedAxis {
+    type ValueType = f64;
+    type FormatOption = DefaultFormatting;
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.inner.range()
+    }
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.inner.map(value, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            Vec::new()
+        } else {
+            self.keys.clone()
+        }
+    }
+
+    fn axis_pixel_range(&self, limit: (i32, i32)) -> std::ops::Range<i32> {
+        self.inner.axis_pixel_range(limit)
+    }
+}
+
+/// A chart of one drawing area.
+type TimeChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<KeyedAxis, RangedCoordf64>>;
+
+/// The axes every plot here shares: `x` (time or a quantity) with its ticks, a value on y
+/// with `y_desc`, the mesh drawn; the y ticks printed by [`tick_text`].
 #[allow(clippy::too_many_arguments)]
 fn xy_chart<'a, 'b>(
     area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
     caption: &str,
     caption_size: u32,
-    x_desc: &str,
+    x: XAxis<'_>,
     t: (f64, f64),
     y: (f64, f64),
     y_desc: Option<&str>,
-    decimals: usize,
     path: &Path,
 ) -> Result<TimeChart<'a, 'b>, OutputError> {
+    let t1 = t.1.max(t.0 + 1e-9);
+    let (keys, step, desc, axis) = match x {
+        XAxis::Time(axis) => {
+            let (k, s) = axis.ticks(t.0, t1);
+            (k, s, axis.desc(t.0), Some(axis))
+        }
+        XAxis::Plain(d) => {
+            let r: RangedCoordf64 = (t.0..t1).into();
+            (r.key_points(10), 0.0, d.to_string(), None)
+        }
+    };
     let mut chart = ChartBuilder::on(area)
         .margin(10)
         .caption(caption, ("sans-serif", caption_size))
         .x_label_area_size(35)
         .y_label_area_size(90)
-        .build_cartesian_2d(t.0..t.1.max(t.0 + 1e-9), y.0..y.1)
+        .build_cartesian_2d(
+            KeyedAxis {
+                inner: (t.0..t1).into(),
+                keys,
+            },
+            y.0..y.1,
+        )
         .map_err(|e| plot_err(path, e))?;
     // A tick within 1e-9 of the axis' scale from zero is zero (plotters' tick arithmetic
     // leaves values such as -2.1e-22 there).
     let scale = y.0.abs().max(y.1.abs());
-    let formatter = move |v: &f64| tick_text(*v, scale, decimals);
+    let y_step = (y.1 - y.0) / 10.0;
+    let y_formatter = move |v: &f64| tick_text(*v, scale, y_step);
+    let span_h = t1 - t.0;
+    let x_formatter = move |v: &f64| match axis {
+        Some(a) => a.tick_label(*v, step, span_h),
+        None => tick_text(*v, t.0.abs().max(t1.abs()), (t1 - t.0) / 10.0),
+    };
     let mut mesh = chart.configure_mesh();
-    mesh.x_desc(x_desc).y_label_formatter(&formatter);
+    mesh.x_desc(desc)
+        .x_label_formatter(&x_formatter)
+        .y_label_formatter(&y_formatter);
     if let Some(d) = y_desc {
         mesh.y_desc(d);
     }
@@ -81,12 +286,24 @@ fn xy_chart<'a, 'b>(
     Ok(chart)
 }
 
-/// A y tick's text: `0` within 1e-9 of `scale` from zero, else scientific with `decimals`.
-pub fn tick_text(v: f64, scale: f64, decimals: usize) -> String {
+/// A tick's text for ticks about `step` apart on an axis reaching `scale` from zero: `0`
+/// within 1e-9 of the scale from zero; fixed decimals (as many as the step needs) for a
+/// scale from 0.01 to 1e5; else scientific, with as many digits as the step needs.
+pub fn tick_text(v: f64, scale: f64, step: f64) -> String {
     if v.abs() <= scale * 1e-9 {
-        "0".to_string()
+        return "0".to_string();
+    }
+    let step = if step > 0.0 && step.is_finite() {
+        step
     } else {
-        format!("{v:.decimals$e}")
+        scale.max(f64::MIN_POSITIVE)
+    };
+    if (1e-2..1e5).contains(&scale) {
+        let d = (-step.log10().floor()).clamp(0.0, 9.0) as usize;
+        format!("{v:.d$}")
+    } else {
+        let d = (scale / step).log10().ceil().clamp(1.0, 8.0) as usize;
+        format!("{v:.d$e}")
     }
 }
 
@@ -184,14 +401,14 @@ fn draw_band_min(
 /// Shades intervals `marks` (start s, stop s, label) over the y range `y` of a chart whose
 /// time axis (hours) spans `x`: each at least 0.3 % of the axis wide (a burn of minutes on a
 /// 15-day arc shows), with its label at the top kept inside the axis when `labels`, and a
-/// legend entry "manoeuvre" when `legend`.
+/// legend entry of that name when `legend` names one.
 fn draw_marks(
     chart: &mut TimeChart<'_, '_>,
     marks: &[(f64, f64, String)],
     x: (f64, f64),
     y: (f64, f64),
     labels: bool,
-    legend: bool,
+    legend: Option<&str>,
     path: &Path,
 ) -> Result<(), OutputError> {
     let orange = RGBColor(255, 165, 0);
@@ -206,8 +423,8 @@ fn draw_marks(
                 orange.mix(0.35).filled(),
             )))
             .map_err(|e| plot_err(path, e))?;
-        if k == 0 && legend {
-            shade.label("manoeuvre").legend(move |(x, y)| {
+        if let (0, Some(name)) = (k, legend) {
+            shade.label(name).legend(move |(x, y)| {
                 Rectangle::new([(x, y - 5), (x + 20, y + 5)], orange.mix(0.4).filled())
             });
         }
@@ -264,6 +481,7 @@ pub fn envelope(points: &[(f64, f64)], columns: usize) -> Vec<(f64, f64, f64, f6
 pub fn curvature_svg(
     arcs: &[CurvatureHistory],
     shaded_s: &[(f64, f64, String)],
+    axis: TimeAxis,
     path: &Path,
 ) -> Result<String, OutputError> {
     let mut svg = String::new();
@@ -288,8 +506,8 @@ pub fn curvature_svg(
             }
             let (t, y) = band_extent(all.iter().copied());
             let unit = if label.contains("1/km") { "1/km" } else { "km" };
-            let mut chart = time_chart(panel, label, 18, t, y, Some(unit), 4, path)?;
-            draw_marks(&mut chart, shaded_s, t, y, true, false, path)?;
+            let mut chart = xy_chart(panel, label, 18, XAxis::Time(axis), t, y, Some(unit), path)?;
+            draw_marks(&mut chart, shaded_s, t, y, true, None, path)?;
             for arc in &data {
                 if arc.len() <= ENVELOPE_ABOVE {
                     draw_band(&mut chart, arc, path)?;
@@ -319,6 +537,7 @@ pub fn curvature_svg(
 pub fn series_svg(
     title: &str,
     y_label: &str,
+    axis: TimeAxis,
     t_s: &[f64],
     series: &[(&str, Vec<f64>)],
     path: &Path,
@@ -339,14 +558,14 @@ pub fn series_svg(
         let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
         let (lo, hi) = if lo > hi { (0.0, 1.0) } else { (lo, hi) };
         let pad = ((hi - lo) * 0.05).max(hi.abs() * 1e-9).max(1e-300);
-        let mut chart = time_chart(
+        let mut chart = xy_chart(
             &root,
             title,
             18,
+            XAxis::Time(axis),
             (t0, t1),
             (lo - pad, hi + pad),
             Some(y_label),
-            3,
             path,
         )?;
         let colors = [RED, GREEN, BLUE, BLACK, MAGENTA, CYAN];
@@ -385,7 +604,7 @@ pub struct BandPanel {
 /// the best estimate and its band, so that a large raw excursion does not flatten it.
 pub fn band_panels_svg(
     title: &str,
-    time_axis: &str,
+    axis: TimeAxis,
     panels: &[BandPanel],
     shaded_s: &[(f64, f64, String)],
     path: &Path,
@@ -417,14 +636,21 @@ pub fn band_panels_svg(
                 area,
                 &panel.label,
                 16,
-                time_axis,
+                XAxis::Time(axis),
                 (t0, t1),
                 (lo, hi),
                 Some(&panel.y_desc),
-                3,
                 path,
             )?;
-            draw_marks(&mut chart, shaded_s, (t0, t1), (lo, hi), first, first, path)?;
+            draw_marks(
+                &mut chart,
+                shaded_s,
+                (t0, t1),
+                (lo, hi),
+                first,
+                first.then_some("manoeuvre"),
+                path,
+            )?;
             // A band narrower than a pixel is drawn a pixel wide on each side.
             let min_half = (hi - lo) / f64::from(area.dim_in_pixel().1.max(1));
             for (j, arc) in panel.arcs.iter().enumerate() {
@@ -475,6 +701,360 @@ pub fn band_panels_svg(
     Ok(svg)
 }
 
+/// Most manoeuvres [`zoom_svg`] shows, one row each (the page says how many more).
+pub const ZOOM_ROWS: usize = 12;
+
+/// The span a zoom panel shows about a manoeuvre `a..b` (s) of samples `step_s` apart: the
+/// manoeuvre plus, on each side, its duration, at least 5 minutes and 5 steps.
+pub fn zoom_span(a: f64, b: f64, step_s: f64) -> (f64, f64) {
+    let margin = (b - a).max(300.0).max(5.0 * step_s);
+    (a - margin, b + margin)
+}
+
+/// One row per manoeuvre of `marks` (the first [`ZOOM_ROWS`]), the panels side by side,
+/// each over the manoeuvre's [`zoom_span`]: the estimate with its band, the raw estimate
+/// and the manoeuvre shaded, so that a burn of minutes on a 15-day arc can be read. With
+/// no manoeuvre, a short page saying so.
+pub fn zoom_svg(
+    title: &str,
+    axis: TimeAxis,
+    panels: &[BandPanel],
+    marks: &[(f64, f64, String)],
+    path: &Path,
+) -> Result<String, OutputError> {
+    let mut svg = String::new();
+    {
+        let rows = marks.len().min(ZOOM_ROWS);
+        let height = if rows == 0 {
+            80
+        } else {
+            50 + 260 * rows as u32
+        };
+        let root = SVGBackend::with_string(&mut svg, (1200, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let root = root
+            .titled(title, ("sans-serif", 20))
+            .map_err(|e| plot_err(path, e))?;
+        if rows == 0 {
+            root.draw(&Text::new(
+                "no manoeuvre detected",
+                (20, 10),
+                ("sans-serif", 16).into_font(),
+            ))
+            .map_err(|e| plot_err(path, e))?;
+        }
+        let areas = root.split_evenly((rows.max(1), panels.len().max(1)));
+        // The median step of the first arc.
+        let mut steps: Vec<f64> = panels
+            .first()
+            .and_then(|p| p.arcs.first())
+            .map(|arc| arc.windows(2).map(|w| w[1].0 - w[0].0).collect())
+            .unwrap_or_default();
+        let step = if steps.is_empty() {
+            0.0
+        } else {
+            let mid = steps.len() / 2;
+            *steps.select_nth_unstable_by(mid, f64::total_cmp).1
+        };
+        for (k, (a, b, label)) in marks.iter().take(rows).enumerate() {
+            let (lo_s, hi_s) = zoom_span(*a, *b, step);
+            for (j, panel) in panels.iter().enumerate() {
+                let area = &areas[k * panels.len() + j];
+                let pts: Vec<(f64, f64, f64, f64)> = panel
+                    .arcs
+                    .iter()
+                    .flatten()
+                    .filter(|p| p.0 >= lo_s && p.0 <= hi_s)
+                    .copied()
+                    .collect();
+                if pts.is_empty() {
+                    continue;
+                }
+                let t = (pts[0].0 / 3600.0, pts[pts.len() - 1].0 / 3600.0);
+                let (lo, hi) = pts.iter().fold((f64::MAX, f64::MIN), |(l, h), p| {
+                    (l.min(p.1 - p.2), h.max(p.1 + p.2))
+                });
+                let pad = ((hi - lo) * 0.08).max(hi.abs() * 1e-9).max(1e-300);
+                let y = (lo - pad, hi + pad);
+                let caption = format!("{label}: {}", panel.label);
+                let mut chart = xy_chart(
+                    area,
+                    &caption,
+                    14,
+                    XAxis::Time(axis),
+                    t,
+                    y,
+                    Some(&panel.y_desc),
+                    path,
+                )?;
+                let orange = RGBColor(255, 165, 0);
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(a / 3600.0, y.0), (b / 3600.0, y.1)],
+                        orange.mix(0.35).filled(),
+                    )))
+                    .map_err(|e| plot_err(path, e))?;
+                let grey = RGBColor(150, 150, 150);
+                chart
+                    .draw_series(LineSeries::new(
+                        pts.iter().map(|p| (p.0 / 3600.0, p.3.clamp(y.0, y.1))),
+                        grey,
+                    ))
+                    .map_err(|e| plot_err(path, e))?;
+                let min_half = (y.1 - y.0) / f64::from(area.dim_in_pixel().1.max(1));
+                let hours: Vec<(f64, f64, f64)> =
+                    pts.iter().map(|p| (p.0 / 3600.0, p.1, p.2)).collect();
+                draw_band_min(&mut chart, &hours, min_half, path)?;
+            }
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}
+
+/// One panel of [`residual_svg`]: a label and per arc the points (t_s, value).
+pub struct ResidualPanel {
+    pub label: String,
+    pub arcs: Vec<Vec<(f64, f64)>>,
+}
+
+/// Stacked panels of the position residual (observed minus fitted) in `unit`, each
+/// sample a dot (a long series: its envelope per column with the column means), the noise
+/// level +-sigma of each arc (`noise`: start s, stop s, sigma) dashed in red, manoeuvres
+/// shaded.
+pub fn residual_svg(
+    title: &str,
+    axis: TimeAxis,
+    unit: &str,
+    panels: &[ResidualPanel],
+    noise: &[(f64, f64, f64)],
+    marks: &[(f64, f64, String)],
+    path: &Path,
+) -> Result<String, OutputError> {
+    let mut svg = String::new();
+    {
+        let height = 60 + 280 * panels.len().max(1) as u32;
+        let root = SVGBackend::with_string(&mut svg, (1000, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let root = root
+            .titled(title, ("sans-serif", 20))
+            .map_err(|e| plot_err(path, e))?;
+        let areas = root.split_evenly((panels.len().max(1), 1));
+        let sigma_max = noise.iter().map(|n| n.2).fold(0.0, f64::max);
+        for (k, (area, panel)) in areas.iter().zip(panels).enumerate() {
+            let all: Vec<&(f64, f64)> = panel.arcs.iter().flatten().collect();
+            if all.is_empty() {
+                continue;
+            }
+            let t = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+                (a.min(p.0 / 3600.0), b.max(p.0 / 3600.0))
+            });
+            let top = all
+                .iter()
+                .map(|p| p.1.abs())
+                .fold(3.0 * sigma_max, f64::max)
+                .max(1e-300);
+            let y = (-1.08 * top, 1.08 * top);
+            let desc = format!("O-C ({unit})");
+            let mut chart = xy_chart(
+                area,
+                &panel.label,
+                16,
+                XAxis::Time(axis),
+                t,
+                y,
+                Some(&desc),
+                path,
+            )?;
+            draw_marks(
+                &mut chart,
+                marks,
+                t,
+                y,
+                false,
+                (k == 0).then_some("manoeuvre"),
+                path,
+            )?;
+            let dot = RGBColor(40, 90, 170);
+            for (j, arc) in panel.arcs.iter().enumerate() {
+                let hours: Vec<(f64, f64)> = arc.iter().map(|p| (p.0 / 3600.0, p.1)).collect();
+                let drawn = if hours.len() <= ENVELOPE_ABOVE {
+                    chart
+                        .draw_series(hours.iter().map(|p| Circle::new(*p, 1, dot.filled())))
+                        .map_err(|e| plot_err(path, e))?
+                } else {
+                    let env = envelope(&hours, ENVELOPE_COLUMNS);
+                    let band: Vec<(f64, f64)> = env
+                        .iter()
+                        .map(|c| (c.0, c.2))
+                        .chain(env.iter().rev().map(|c| (c.0, c.1)))
+                        .collect();
+                    chart
+                        .draw_series(std::iter::once(Polygon::new(band, dot.mix(0.4))))
+                        .map_err(|e| plot_err(path, e))?;
+                    chart
+                        .draw_series(LineSeries::new(env.iter().map(|c| (c.0, c.3)), &dot))
+                        .map_err(|e| plot_err(path, e))?
+                };
+                if k == 0 && j == 0 {
+                    drawn
+                        .label("observed - fitted")
+                        .legend(move |(x, y)| Circle::new((x + 10, y), 3, dot.filled()));
+                }
+            }
+            let red = RGBColor(200, 30, 30);
+            for (j, (a, b, sigma)) in noise.iter().enumerate() {
+                for sign in [1.0, -1.0] {
+                    let line = chart
+                        .draw_series(DashedLineSeries::new(
+                            [(a / 3600.0, sign * sigma), (b / 3600.0, sign * sigma)],
+                            6,
+                            4,
+                            red.stroke_width(2),
+                        ))
+                        .map_err(|e| plot_err(path, e))?;
+                    if k == 0 && j == 0 && sign > 0.0 {
+                        let text = tick_text(*sigma, *sigma, sigma / 100.0);
+                        line.label(format!("noise +-1 sigma ({text} {unit})"))
+                            .legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2))
+                            });
+                    }
+                }
+            }
+            if k == 0 {
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(|e| plot_err(path, e))?;
+            }
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}
+
+/// A screened candidate's demand against its capability: above, the demand (|A^+ c| plus
+/// the uncertainty margin) and the largest acceleration the subsystems give together
+/// (directions ignored) in `unit`; below, the ratio of required to available acceleration
+/// (a direction failure, infinite, drawn at the top of the axis) with the limit 1 dashed;
+/// the infeasible intervals (`shaded_s`: start s, stop s, label) shaded in both.
+#[allow(clippy::too_many_arguments)]
+pub fn demand_svg(
+    title: &str,
+    axis: TimeAxis,
+    unit: AccelUnit,
+    t_s: &[f64],
+    demand_km_s2: &[f64],
+    available_km_s2: &[f64],
+    ratio: &[f64],
+    shaded_s: &[(f64, f64, String)],
+    path: &Path,
+) -> Result<String, OutputError> {
+    let mut svg = String::new();
+    if t_s.is_empty() {
+        return Ok(svg);
+    }
+    {
+        let root = SVGBackend::with_string(&mut svg, (1000, 620)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let root = root
+            .titled(title, ("sans-serif", 18))
+            .map_err(|e| plot_err(path, e))?;
+        let panels = root.split_evenly((2, 1));
+        let t = (t_s[0] / 3600.0, t_s[t_s.len() - 1] / 3600.0);
+        let f = unit.per_km_s2();
+        let top = demand_km_s2
+            .iter()
+            .chain(available_km_s2)
+            .filter(|x| x.is_finite())
+            .fold(0.0_f64, |a, &b| a.max(b * f))
+            .max(1e-300);
+        let y = (0.0, top * 1.08);
+        let mut chart = xy_chart(
+            &panels[0],
+            "demand and capability",
+            15,
+            XAxis::Time(axis),
+            t,
+            y,
+            Some(unit.symbol()),
+            path,
+        )?;
+        draw_marks(&mut chart, shaded_s, t, y, false, Some("infeasible"), path)?;
+        let hours = |v: &[f64]| -> Vec<(f64, f64)> {
+            thin(
+                &t_s.iter()
+                    .zip(v)
+                    .map(|(a, b)| (a / 3600.0, (b * f).min(y.1)))
+                    .collect::<Vec<_>>(),
+                |p| p.0,
+                &[&|p| p.1],
+            )
+        };
+        let green = RGBColor(20, 140, 60);
+        chart
+            .draw_series(LineSeries::new(
+                hours(available_km_s2),
+                green.stroke_width(2),
+            ))
+            .map_err(|e| plot_err(path, e))?
+            .label("capability (largest available)")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(2))
+            });
+        chart
+            .draw_series(LineSeries::new(hours(demand_km_s2), &BLUE))
+            .map_err(|e| plot_err(path, e))?
+            .label("demand")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| plot_err(path, e))?;
+        let finite_top = ratio
+            .iter()
+            .filter(|r| r.is_finite())
+            .fold(1.0_f64, |a, &b| a.max(b));
+        let y = (0.0, finite_top * 1.15);
+        let mut chart = xy_chart(
+            &panels[1],
+            "required / available (above 1: infeasible; a direction failure at the top)",
+            15,
+            XAxis::Time(axis),
+            t,
+            y,
+            Some("ratio"),
+            path,
+        )?;
+        draw_marks(&mut chart, shaded_s, t, y, false, None, path)?;
+        let r: Vec<(f64, f64)> = t_s
+            .iter()
+            .zip(ratio)
+            .map(|(a, b)| (a / 3600.0, if b.is_finite() { *b } else { y.1 }))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(thin(&r, |p| p.0, &[&|p| p.1]), &BLUE))
+            .map_err(|e| plot_err(path, e))?;
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(t.0, 1.0), (t.1, 1.0)],
+                6,
+                4,
+                RED.stroke_width(2),
+            ))
+            .map_err(|e| plot_err(path, e))?;
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}
+
 /// One panel of [`xy_panels_svg`]: a caption and points (x, value, sigma).
 pub type XyPanel = (String, Vec<(f64, f64, f64)>);
 
@@ -498,7 +1078,7 @@ pub fn xy_panels_svg(x_desc: &str, panels: &[XyPanel], path: &Path) -> Result<St
                 continue;
             }
             let (x, y) = band_extent(pts.iter());
-            let mut chart = xy_chart(area, label, 18, x_desc, x, y, None, 4, path)?;
+            let mut chart = xy_chart(area, label, 18, XAxis::Plain(x_desc), x, y, None, path)?;
             draw_band(&mut chart, &pts, path)?;
         }
         root.present().map_err(|e| plot_err(path, e))?;
@@ -549,9 +1129,65 @@ mod tests {
     }
 
     #[test]
+    fn auto_units_keep_the_estimate_below_1e4() {
+        // 1e-6 km/s^2 (a 1 mm/s^2 burn) is 1000 µm/s^2; 2e-9 km/s^2 is 2 nm/s^2; 3e-5 km/s^2
+        // would be 3e4 µm/s^2, so it is 0.03 m/s^2.
+        assert_eq!(AccelUnit::for_extent(1e-6), AccelUnit::UmS2);
+        assert_eq!(AccelUnit::for_extent(2e-9), AccelUnit::NmS2);
+        assert_eq!(AccelUnit::for_extent(3e-5), AccelUnit::MS2);
+        assert_eq!(AccelUnit::for_extent(f64::NAN), AccelUnit::MS2);
+        assert_eq!(AccelUnit::KmS2.settle(1e-9), AccelUnit::KmS2);
+        for name in AccelUnit::NAMES {
+            assert_eq!(AccelUnit::parse(name).map(AccelUnit::name), Some(name));
+        }
+        assert_eq!(AccelUnit::parse("mm/s2"), None);
+    }
+
+    #[test]
+    fn calendar_ticks_fall_on_round_times_of_the_origins_scale() {
+        // Origin 2024-03-01 00:40:10 UTC, 0.5 h shown from 0: ticks every 5 min at
+        // 00:45, 00:50, ... (the first 290 s after the origin), labelled HH:MM.
+        let origin = Epoch::from_gregorian(2024, 3, 1, 0, 40, 10, 0, hifitime::TimeScale::UTC);
+        let axis = TimeAxis {
+            origin: Some(origin),
+        };
+        let (ticks, step) = axis.ticks(0.0, 0.5);
+        assert_eq!(step, 300.0);
+        assert!((ticks[0] * 3600.0 - 290.0).abs() < 1e-6, "{ticks:?}");
+        assert_eq!(ticks.len(), 6, "{ticks:?}");
+        assert_eq!(axis.tick_label(ticks[0], step, 0.5), "00:45");
+        assert_eq!(axis.tick_label(ticks[1], step, 0.5), "00:50");
+        // 15 days: ticks at midnight every 2 days from the origin's day, labelled MM-DD.
+        let (ticks, step) = axis.ticks(0.0, 360.0);
+        assert_eq!(step, 172_800.0);
+        assert_eq!(axis.tick_label(ticks[0], step, 360.0), "03-03");
+        assert!(
+            axis.desc(0.0)
+                .starts_with("time, UTC (from 2024-03-01 00:40:10")
+        );
+        // No calendar: hours.
+        let hours = TimeAxis { origin: None };
+        assert_eq!(hours.desc(0.0), "time (h)");
+        assert!(!hours.ticks(0.0, 6.0).0.is_empty());
+    }
+
+    #[test]
+    fn a_zoom_shows_the_manoeuvre_and_at_least_five_steps_each_side() {
+        assert_eq!(zoom_span(1000.0, 1600.0, 10.0), (400.0, 2200.0));
+        assert_eq!(zoom_span(1000.0, 1100.0, 10.0), (700.0, 1400.0));
+        assert_eq!(zoom_span(1000.0, 1100.0, 240.0), (-200.0, 2300.0));
+    }
+
+    #[test]
     fn a_tick_at_rounding_noise_from_zero_is_zero() {
-        assert_eq!(tick_text(-2.118e-22, 1e-6, 3), "0");
-        assert_eq!(tick_text(2.0e-7, 1e-6, 3), "2.000e-7");
-        assert_eq!(tick_text(0.0, 0.0, 3), "0");
+        assert_eq!(tick_text(-2.118e-22, 1e-6, 1e-7), "0");
+        // Scientific below 0.01: as many digits as the step needs.
+        assert_eq!(tick_text(2.0e-7, 1e-6, 1e-7), "2.0e-7");
+        assert_eq!(tick_text(2.5e-7, 1e-6, 5e-9), "2.500e-7");
+        assert_eq!(tick_text(0.0, 0.0, 0.0), "0");
+        // Fixed from 0.01 to 1e5: decimals from the step.
+        assert_eq!(tick_text(6900.5, 6901.0, 0.1), "6900.5");
+        assert_eq!(tick_text(250.0, 500.0, 50.0), "250");
+        assert_eq!(tick_text(-1.5, 3.0, 0.3), "-1.5");
     }
 }

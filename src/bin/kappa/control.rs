@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Args;
+use kappa::cli::args::DisplayArgs;
 use kappa::commands::control::{self, Settings};
 
 use crate::args::non_negative;
@@ -21,7 +22,7 @@ pub struct ControlArgs {
     #[arg(long, value_name = "FILE")]
     control: PathBuf,
     /// Directory for control.svg and curvature.svg (and moon.svg, the distance from the
-    /// Moon, when the scenario has a [moon]).
+    /// Moon, when the scenario has a [moon]); with --plot-format png their PNGs too.
     #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
     /// Write the trajectory as observed: Gaussian noise of this 1-sigma (km) on each position
@@ -31,6 +32,8 @@ pub struct ControlArgs {
     /// Seed of the noise generator (ChaCha8).
     #[arg(long, value_name = "N", default_value_t = 1)]
     seed: u64,
+    #[command(flatten)]
+    display: DisplayArgs,
 }
 
 pub fn run(a: &ControlArgs) -> Outcome {
@@ -41,6 +44,7 @@ pub fn run(a: &ControlArgs) -> Outcome {
         plot: a.plot.clone(),
         noise_km: a.noise_km,
         seed: a.seed,
+        display: a.display.display(),
     })?;
     summary(done.to_stdout, &done);
     Ok(ExitCode::SUCCESS)

@@ -167,6 +167,7 @@ pub fn read(path: &Path, bytes: &[u8], options: &ReadOptions) -> Result<Loaded, 
         frame,
         center,
         origin: base.origin.expect("origin set"),
+        origin_stated: base.origin_stated,
         preamble: &preamble,
         layout: &layout,
     };
@@ -211,6 +212,8 @@ struct Identity<'a> {
     frame: Frame,
     center: Center,
     origin: hifitime::Epoch,
+    /// Whether the file or the options gave the origin (else J2000 TT).
+    origin_stated: bool,
     preamble: &'a Preamble<'a>,
     layout: &'a Layout,
 }
@@ -231,6 +234,7 @@ impl Identity<'_> {
             },
         );
         e.native_time = self.layout.has_t;
+        e.origin_stated = self.origin_stated;
         e.comments = self.preamble.meta.comments.clone();
         e
     }

@@ -19,6 +19,8 @@ pub(super) struct TimeBase {
     /// The ephemeris origin: for `t`, its epoch; for `epoch`, the first row's (`None`
     /// without data rows).
     pub(super) origin: Option<Epoch>,
+    /// Whether the origin is an epoch the file or the options gave (not J2000 TT assumed).
+    pub(super) origin_stated: bool,
     /// For an `epoch` column: the origin and scale all rows must share.
     pub(super) epoch_origin: Option<Epoch>,
     /// Nanoseconds added to every `t` (an origin inside a UTC leap second is held as the
@@ -56,8 +58,10 @@ impl TimeBase {
             let (o, shift) = t_origin(meta, options);
             (Some(o), shift)
         };
+        let origin_stated = layout.has_epoch || options.epoch.is_some() || meta.epoch.is_some();
         Ok(TimeBase {
             origin,
+            origin_stated,
             epoch_origin,
             t_shift_ns,
             first_frame,
