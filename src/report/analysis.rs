@@ -231,11 +231,26 @@ fn rtn_panels(a: &AnalysisRecord) -> Vec<plot::BandPanel> {
 /// The RTN panels of the hidden acceleration with its 1-sigma band, the raw estimate and
 /// the manoeuvres.
 pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
+    let marks = manoeuvre_marks(a.results);
+    let span = (
+        a.arcs[0].t_s(0),
+        a.arcs.last().map_or(0.0, |e| e.t_s(e.len() - 1)),
+    );
+    let focus = plot::focus_outside(&marks, span.0, span.1);
     plot::band_panels_svg(
-        &format!("hidden acceleration of {} in RTN", a.arcs[0].object),
+        &format!(
+            "hidden acceleration of {} in RTN{}",
+            a.arcs[0].object,
+            if focus {
+                " (scaled to the arc between the manoeuvres: each up close in manoeuvres.svg)"
+            } else {
+                ""
+            }
+        ),
         a.time_axis(),
         &rtn_panels(a),
-        &manoeuvre_marks(a.results),
+        &marks,
+        focus,
         path,
     )
 }

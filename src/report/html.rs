@@ -187,7 +187,7 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
         escape(&object)
     ));
     h.push_str(&format!(
-        "<h1>What acted on {}?</h1>\n<p>kappa {} analysed <code>{}</code>: {} samples in {} arc{}, from {} over {:.2} h ({} mode, frame {}).</p>\n",
+        "<h1>What acted on {}?</h1>\n<p>kappa {} analysed <code>{}</code>: {} samples in {} arc{}, from {} over {} ({} mode, frame {}).</p>\n",
         escape(&object),
         escape(report["tool"]["version"].as_str().unwrap_or("")),
         escape(&input),
@@ -195,7 +195,11 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
         arcs.len(),
         if arcs.len() == 1 { "" } else { "s" },
         escape(start),
-        span_s / 3600.0,
+        if span_s > 2.0 * 86400.0 {
+            format!("{:.2} days", span_s / 86400.0)
+        } else {
+            format!("{:.2} h", span_s / 3600.0)
+        },
         escape(report["mode"].as_str().unwrap_or("")),
         escape(report["frame"]["analysis"].as_str().unwrap_or("")),
     ));

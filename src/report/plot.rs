@@ -384,16 +384,22 @@ fn draw_band_min(
         .map(|p| (p.0, p.1, p.2.max(min_half)))
         .collect();
     let points = &widened;
+    // Values beyond the axis are drawn at its ends (an SVG is not clipped to the chart).
+    let y = chart.as_coord_spec().y_spec().range();
+    let clip = |v: f64| v.clamp(y.start, y.end);
     let band: Vec<(f64, f64)> = points
         .iter()
-        .map(|p| (p.0, p.1 + p.2))
-        .chain(points.iter().rev().map(|p| (p.0, p.1 - p.2)))
+        .map(|p| (p.0, clip(p.1 + p.2)))
+        .chain(points.iter().rev().map(|p| (p.0, clip(p.1 - p.2))))
         .collect();
     chart
         .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2))))
         .map_err(|e| plot_err(path, e))?;
     chart
-        .draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.1)), &BLUE))
+        .draw_series(LineSeries::new(
+            points.iter().map(|p| (p.0, clip(p.1))),
+            &BLUE,
+        ))
         .map_err(|e| plot_err(path, e))?;
     Ok(())
 }
@@ -601,12 +607,15 @@ pub struct BandPanel {
 
 /// Renders stacked panels of a best estimate with its 1-sigma band (blue), the raw estimate
 /// (grey) and shaded intervals (orange, e.g. manoeuvres), time in hours. The y range follows
-/// the best estimate and its band, so that a large raw excursion does not flatten it.
+/// the best estimate and its band, so that a large raw excursion does not flatten it; with
+/// `focus` ([`focus_outside`]) only outside the intervals' [`zoom_span`]s, what they hold
+/// drawn clipped at the axis' ends.
 pub fn band_panels_svg(
     title: &str,
     axis: TimeAxis,
     panels: &[BandPanel],
     shaded_s: &[(f64, f64, String)],
+    focus: bool,
     path: &Path,
 ) -> Result<String, OutputError> {
     let mut svg = String::new();
@@ -627,7 +636,19 @@ pub fn band_panels_svg(
             let (t0, t1) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
                 (a.min(p.0 / 3600.0), b.max(p.0 / 3600.0))
             });
-            let (lo, hi) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+            let away = |p: &&&(f64, f64, f64, f64)| {
+                !shaded_s.iter().any(|(a, b, _)| {
+                    let (lo, hi) = zoom_span(*a, *b, 0.0);
+                    p.0 >= lo && p.0 <= hi
+                })
+            };
+            let outside: Vec<&&(f64, f64, f64, f64)> = all.iter().filter(away).collect();
+            let ranged: Vec<&(f64, f64, f64, f64)> = if focus && !outside.is_empty() {
+                outside.into_iter().copied().collect()
+            } else {
+                all.clone()
+            };
+            let (lo, hi) = ranged.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
                 (a.min(p.1 - p.2), b.max(p.1 + p.2))
             });
             let pad = ((hi - lo) * 0.08).max(hi.abs() * 1e-9).max(1e-300);
@@ -699,6 +720,14 @@ pub fn band_panels_svg(
         root.present().map_err(|e| plot_err(path, e))?;
     }
     Ok(svg)
+}
+
+/// Whether a plot of `t0_s..t1_s` should take its y range outside the intervals `marks`:
+/// they cover less than 1 % of it (a reboost on a 15-day arc), so that the estimate between
+/// them can be read, each interval being shown up close by [`zoom_svg`].
+pub fn focus_outside(marks: &[(f64, f64, String)], t0_s: f64, t1_s: f64) -> bool {
+    let covered: f64 = marks.iter().map(|(a, b, _)| b - a).sum();
+    !marks.is_empty() && covered < 0.01 * (t1_s - t0_s)
 }
 
 /// Most manoeuvres [`zoom_svg`] shows, one row each (the page says how many more).
@@ -1169,6 +1198,19 @@ mod tests {
         let hours = TimeAxis { origin: None };
         assert_eq!(hours.desc(0.0), "time (h)");
         assert!(!hours.ticks(0.0, 6.0).0.is_empty());
+    }
+
+    #[test]
+    fn only_manoeuvres_under_one_percent_of_the_arc_leave_its_scale() {
+        // A 210-s reboost on a 15-day arc: the arc's own scale; three 10-min burns on 6 h
+        // (8 %): the burns'.
+        let reboost = [(1000.0, 1210.0, String::new())];
+        assert!(focus_outside(&reboost, 0.0, 15.0 * 86400.0));
+        let burns: Vec<(f64, f64, String)> = (0..3)
+            .map(|k| (k as f64 * 6000.0, k as f64 * 6000.0 + 600.0, String::new()))
+            .collect();
+        assert!(!focus_outside(&burns, 0.0, 21600.0));
+        assert!(!focus_outside(&[], 0.0, 21600.0));
     }
 
     #[test]
