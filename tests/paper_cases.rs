@@ -1,0 +1,259 @@
+//! `docs/paper-cases.md` against the scenarios' own outputs: every kappa figure the page
+//! states is recomputed here from `kappa control` / `kappa gte` on `fixtures/paper/`, formatted
+//! as the page prints it, and must appear in the page, so that the page cannot go stale.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::{kappa, text};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn page() -> String {
+    std::fs::read_to_string(root().join("docs/paper-cases.md")).unwrap()
+}
+
+/// The rows of a kappa CSV (comments skipped) as (header, rows of numbers).
+fn table(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    (header, rows)
+}
+
+fn column(t: &(Vec<String>, Vec<Vec<f64>>), name: &str) -> Vec<f64> {
+    let k = t.0.iter().position(|h| h == name).unwrap();
+    t.1.iter().map(|r| r[k]).collect()
+}
+
+/// A controlled run of `fixtures/paper/NAME.toml`: its summary, trajectory and control.
+struct Run {
+    summary: String,
+    trajectory: (Vec<String>, Vec<Vec<f64>>),
+    control: (Vec<String>, Vec<Vec<f64>>),
+}
+
+impl Run {
+    fn new(name: &str, dir: &Path) -> Run {
+        let scenario: PathBuf = root().join("fixtures/paper").join(format!("{name}.toml"));
+        let (out, ctl) = (format!("{name}.csv"), format!("{name}-control.csv"));
+        let o = kappa(
+            &[
+                "control",
+                scenario.to_str().unwrap(),
+                "--out",
+                &out,
+                "--control",
+                &ctl,
+            ],
+            dir,
+        );
+        assert_eq!(o.status.code(), Some(0), "{name}: {}", text(&o.stderr));
+        Run {
+            summary: text(&o.stdout),
+            trajectory: table(&dir.join(out)),
+            control: table(&dir.join(ctl)),
+        }
+    }
+
+    /// The run's delta-V, km/s (the control history's last `dv`).
+    fn delta_v(&self) -> f64 {
+        *column(&self.control, "dv").last().unwrap()
+    }
+
+    /// The largest |u|, km/s^2.
+    fn u_max(&self) -> f64 {
+        column(&self.control, "u").into_iter().fold(0.0, f64::max)
+    }
+
+    /// |r| of the last state, km.
+    fn final_radius(&self) -> f64 {
+        let r = self.trajectory.1.last().unwrap();
+        (r[1] * r[1] + r[2] * r[2] + r[3] * r[3]).sqrt()
+    }
+
+    /// The delta-V of the phase named `name` (the summary's phase line), km/s.
+    fn phase_dv(&self, name: &str) -> f64 {
+        let line = self
+            .summary
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("phase {name}:")))
+            .unwrap_or_else(|| panic!("no phase {name} in\n{}", self.summary));
+        let after = line.split("delta-V ").nth(1).unwrap();
+        after.split(' ').next().unwrap().parse().unwrap()
+    }
+
+    /// The cumulative delta-V at `t` (linear between samples), km/s.
+    fn dv_at(&self, t: f64) -> f64 {
+        let (ts, dv) = (column(&self.control, "t"), column(&self.control, "dv"));
+        let k = ts.partition_point(|x| *x < t).clamp(1, ts.len() - 1);
+        let f = (t - ts[k - 1]) / (ts[k] - ts[k - 1]);
+        dv[k - 1] + f * (dv[k] - dv[k - 1])
+    }
+}
+
+/// Asserts that the page holds each of `texts`.
+fn holds(page: &str, case: &str, texts: &[String]) {
+    for t in texts {
+        assert!(
+            page.contains(t.as_str()),
+            "docs/paper-cases.md ({case}) should say `{t}` (the scenario's output now)"
+        );
+    }
+}
+
+#[test]
+fn the_gte_cases_print_what_the_page_shows() {
+    let dir = tempfile::tempdir().unwrap();
+    let page = page();
+    for args in [
+        ["--family", "conic", "--e", "0.73"],
+        ["--family", "log-spiral", "--b", "0.1"],
+    ] {
+        let mut all = vec!["gte", "--radius-km", "6578"];
+        all.extend(args);
+        all.extend(["--mu", "398600"]);
+        let o = kappa(&all, dir.path());
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+        let lines: Vec<String> = text(&o.stdout).lines().map(str::to_string).collect();
+        holds(&page, "GTE", &lines);
+    }
+}
+
+#[test]
+fn the_control_cases_state_their_scenarios_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let page = page();
+
+    // LEO to GEO, b = 0.01 and b = 0.1.
+    let s = Run::new("leo-geo-spiral", d);
+    holds(
+        &page,
+        "LEO-GEO spiral",
+        &[
+            format!("It reaches {:.1} km after 857400 s", s.final_radius()),
+            format!("The delta-V is {:.3} km/s", s.delta_v()),
+        ],
+    );
+    let s = Run::new("leo-geo-spiral-b01", d);
+    holds(
+        &page,
+        "LEO-GEO spiral b = 0.1",
+        &[
+            format!("reaches {:.1} km after 86160 s", s.final_radius()),
+            format!("costs {:.3} km/s", s.delta_v()),
+            format!("{:.2e} km/s^2 at departure", column(&s.control, "u")[0]),
+        ],
+    );
+
+    // ED tether spiral.
+    let s = Run::new("ed-tether-spiral", d);
+    holds(
+        &page,
+        "ED tether spiral",
+        &[
+            format!("final radius of {:.1} km", s.final_radius()),
+            format!("a delta-V of {:.3} km/s", s.delta_v()),
+            format!("largest control of {:.2e} km/s^2", s.u_max()),
+        ],
+    );
+
+    // The rendezvous sequence, per phase and in all.
+    let s = Run::new("rpo-hill", d);
+    let mut texts: Vec<String> = [
+        "loiter at 100 km",
+        "spiral 100 to 50 km",
+        "loiter at 50 km",
+        "spiral 50 to 5 km",
+    ]
+    .iter()
+    .map(|p| format!("| {p} ("))
+    .collect();
+    for p in [
+        "loiter at 100 km",
+        "spiral 100 to 50 km",
+        "loiter at 50 km",
+        "spiral 50 to 5 km",
+    ] {
+        texts.push(format!("h) | {:.4} |", s.phase_dv(p)));
+    }
+    texts.push(format!("That is {:.3} km/s in all", s.delta_v()));
+    holds(&page, "RPO", &texts);
+
+    // The GEO cluster's rings: one day each.
+    for ring in [50, 100, 150] {
+        let s = Run::new(&format!("geo-cluster-{ring}m"), d);
+        let t = column(&s.control, "t");
+        assert_eq!(*t.last().unwrap(), 86400.0);
+        holds(
+            &page,
+            "GEO cluster",
+            &[format!(
+                "| {ring} m | {:.5} | {:.2e} |",
+                s.delta_v() * 1e3,
+                s.u_max()
+            )],
+        );
+    }
+
+    // MoonSail capture and departure.
+    let s = Run::new("moonsail-capture", d);
+    let approach = s.phase_dv("approach circle");
+    let end = s
+        .summary
+        .lines()
+        .find(|l| l.contains("phase approach circle:"))
+        .and_then(|l| l.split(" to ").nth(1))
+        .and_then(|x| x.split(' ').next())
+        .and_then(|x| x.parse::<f64>().ok())
+        .unwrap();
+    let last9 = s.dv_at(end) - s.dv_at(end - 9.0 * 3600.0);
+    // The inertial speed at insertion (the page's account of the retrograde capture).
+    let at = s
+        .trajectory
+        .1
+        .iter()
+        .find(|r| (r[0] - end).abs() < 1e-6)
+        .expect("the insertion is a sample");
+    let speed = (at[4] * at[4] + at[5] * at[5] + at[6] * at[6]).sqrt();
+    holds(
+        &page,
+        "MoonSail capture",
+        &[
+            format!("t = {end:.2} s"),
+            format!("moving along +y at {speed:.3} km/s"),
+            format!("let it speed up to\n  {speed:.3} km/s"),
+            format!("{approach:.3} km/s, {last9:.3} km/s of it in the last 9 h"),
+            format!(
+                "{:.0} % of the approach's delta-V",
+                100.0 * last9 / approach
+            ),
+            format!(
+                "| insertion-phase delta-V (48 h) | {:.3} km/s |",
+                s.phase_dv("insertion spiral")
+            ),
+            format!("| total delta-V | {:.3} km/s |", s.delta_v()),
+        ],
+    );
+    let s = Run::new("moonsail-departure", d);
+    holds(
+        &page,
+        "MoonSail departure",
+        &[
+            format!("After a year the vehicle is at {:.1} km", s.final_radius()),
+            format!("The year costs {:.3} km/s", s.delta_v()),
+        ],
+    );
+}
