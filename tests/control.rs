@@ -784,3 +784,150 @@ fn the_moonsail_departure_spiral_follows_its_closed_form_despite_the_moon() {
     );
     assert!(*off.delta_v_km_s.last().unwrap() > 100.0 * dv_free);
 }
+
+/// A 45 deg circular orbit at 700 km under J2 for a day, then `phase`'s tables.
+fn after_a_day_of_j2(phase: &str, extra: &str) -> String {
+    format!(
+        r#"name = "plane-after-j2"
+epoch = "2024-03-01T00:00:00 UTC"
+span_s = 108000.0
+step_s = 600.0
+mass_kg = 300.0
+known = "j2"
+{extra}
+[initial.cartesian]
+position_km = [7078.1363, 0.0, 0.0]
+velocity_km_s = [0.0, 5.306332127728183, 5.306332127728182]
+
+[[phase]]
+name = "free"
+for_s = 86400.0
+
+[[phase]]
+name = "frozen"
+for_s = 21600.0
+{phase}
+[[phase.constraint]]
+type = "hold-plane"
+zeta = 1.0
+omega_rad_s = 0.001
+"#
+    )
+}
+
+#[test]
+fn a_phase_freezes_the_plane_it_starts_in_not_the_initial_one() {
+    // After a day of J2 the node of a 45 deg orbit at 700 km has regressed by
+    // 1.5 n J2 (R/a)^2 cos i = 4.89 deg, which turns the normal by sin i times that, 3.46 deg.
+    // `plane = "phase-start"` holds the plane as it is then: the hold needs no correction
+    // (drift at rounding), the normal stays where J2 left it, 3.46 deg (to 0.1 deg: J2's
+    // short-period terms) from the initial one. The initial plane, held from the same
+    // state, starts that far off and is pulled back: its drift is the whole offset.
+    let path = Path::new("plane.toml");
+    let run = run_controlled(path, &after_a_day_of_j2("plane = \"phase-start\"", "")).unwrap();
+    let e = &run.ephemeris;
+    let v = e.velocities.as_ref().unwrap();
+    let n0 = e.positions[0].cross(&v[0]).normalize();
+    let k_start = e
+        .offsets_ns
+        .iter()
+        .position(|&ns| ns == 86_400_000_000_000)
+        .unwrap();
+    let n_start = e.positions[k_start].cross(&v[k_start]).normalize();
+    let last = e.len() - 1;
+    let n_end = e.positions[last].cross(&v[last]).normalize();
+    let turned = n0.dot(&n_start).clamp(-1.0, 1.0).acos().to_degrees();
+    let expected = 4.89 * 45.0_f64.to_radians().sin();
+    assert!(
+        (turned - expected).abs() < 0.1,
+        "the normal turned by {turned} deg"
+    );
+    let held = n_start.dot(&n_end).clamp(-1.0, 1.0).acos().to_degrees();
+    assert!(held < 1e-6, "the frozen plane moved by {held} deg");
+    let d = run
+        .drift
+        .iter()
+        .find(|d| d.constraint == "hold-plane")
+        .unwrap();
+    assert!(d.max_abs < 1e-6, "{d}");
+    // The initial plane instead: the drift reported is the distance from that plane J2 made,
+    // tens of km or more (at most r sin(3.46 deg) = 426 km, where the state is farthest from
+    // the line of the two planes).
+    let run = run_controlled(path, &after_a_day_of_j2("", "")).unwrap();
+    let d = run
+        .drift
+        .iter()
+        .find(|d| d.constraint == "hold-plane")
+        .unwrap();
+    let offset = 7078.2 * turned.to_radians().sin();
+    assert!(
+        d.max_abs > 10.0 && d.max_abs <= offset,
+        "{d} against {offset} km"
+    );
+    // A given normal: the initial one, given, is the default's run exactly.
+    let given = format!("plane_normal = [{}, {}, {}]", n0.x, n0.y, n0.z);
+    let run_given = run_controlled(path, &after_a_day_of_j2(&given, "")).unwrap();
+    let last = run.ephemeris.len() - 1;
+    assert!((run_given.ephemeris.positions[last] - run.ephemeris.positions[last]).norm() < 1e-6);
+}
+
+#[test]
+fn a_tether_flies_only_its_current_and_reports_what_it_misses() {
+    // The same day, then the frozen plane flown by a 3 km, 1 A tether on 300 kg: its control
+    // is I L (r^ x B) / m with I in [0, 1 A], never larger than I_max L |B| / m (|B| at most
+    // 2 B0 (R/r)^3, the pole's), horizontal (|u . r^| at rounding), and the report counts
+    // the samples where it fell short of the demand.
+    let path = Path::new("tether.toml");
+    let actuator = "[actuator]\ntype = \"tether\"\nlength_m = 3000.0\ncurrent_max_a = 1.0\n";
+    let run = run_controlled(
+        path,
+        &after_a_day_of_j2("plane = \"phase-start\"", actuator),
+    )
+    .unwrap();
+    let current = run
+        .current_a
+        .as_ref()
+        .expect("a tether run records its current");
+    let e = &run.ephemeris;
+    for k in 0..e.len() {
+        assert!(
+            (0.0..=1.0).contains(&current[k]),
+            "sample {k}: {} A",
+            current[k]
+        );
+        let r = e.positions[k];
+        let b_max = 2.0 * 2.9805e-5 * (6371.2 / r.norm()).powi(3);
+        let u = run.control[k];
+        assert!(u.norm() <= current[k] * 3000.0 * b_max / 300.0 * 1e-3 * (1.0 + 1e-12));
+        assert!(u.dot(&r).abs() <= 1e-12 * u.norm() * r.norm() + 1e-300);
+    }
+    // No constraint in the free day: no current, no shortfall there.
+    assert!(current[..144].iter().all(|&i| i == 0.0));
+    let short = run.tether_shortfall().unwrap();
+    assert!(short.short_s > 0.0 && short.worst_km_s2 > 0.0, "{short}");
+    assert!(short.flown_dv_km_s < short.demand_dv_km_s);
+    // Without a tether the demand is flown: the shortfall report is absent.
+    let run = run_controlled(path, &after_a_day_of_j2("plane = \"phase-start\"", "")).unwrap();
+    assert!(run.current_a.is_none() && run.tether_shortfall().is_none());
+}
+
+#[test]
+fn a_tether_outside_its_domain_is_refused_at_its_key() {
+    let path = Path::new("bad.toml");
+    for (actuator, key) in [
+        (
+            "[actuator]\ntype = \"tether\"\nlength_m = -1.0\ncurrent_max_a = 1.0\n",
+            "length_m",
+        ),
+        (
+            "[actuator]\ntype = \"tether\"\nlength_m = 3000.0\ncurrent_max_a = nan\n",
+            "current_max_a",
+        ),
+    ] {
+        let e = run_controlled(path, &after_a_day_of_j2("", actuator))
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains(key), "{e}");
+    }
+}

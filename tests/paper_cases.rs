@@ -47,6 +47,11 @@ struct Run {
 impl Run {
     fn new(name: &str, dir: &Path) -> Run {
         let scenario: PathBuf = root().join("fixtures/paper").join(format!("{name}.toml"));
+        Run::at(&scenario, name, dir)
+    }
+
+    /// The run of the scenario file `scenario`, its outputs named after `name` in `dir`.
+    fn at(scenario: &Path, name: &str, dir: &Path) -> Run {
         let (out, ctl) = (format!("{name}.csv"), format!("{name}-control.csv"));
         let o = kappa(
             &[
@@ -169,6 +174,79 @@ fn the_control_cases_state_their_scenarios_outputs() {
             format!("largest control of {:.2e} km/s^2", s.u_max()),
         ],
     );
+
+    // The ED-tether sequence: flown by the tether (its shortfall line as printed), and with
+    // any acceleration (the same file without its [actuator] table).
+    let s = Run::new("ed-tether-sequence", d);
+    let line = s
+        .summary
+        .lines()
+        .find(|l| l.contains("tether (current within"))
+        .expect("the tether's report");
+    holds(
+        &page,
+        "ED-tether sequence",
+        &[
+            line.to_string(),
+            format!("it ends at {:.1} km", s.final_radius()),
+        ],
+    );
+    let toml =
+        std::fs::read_to_string(root().join("fixtures/paper/ed-tether-sequence.toml")).unwrap();
+    let ideal: String = toml
+        .lines()
+        .filter(|l| {
+            !(l.starts_with("[actuator]")
+                || l.starts_with("type = \"tether\"")
+                || l.starts_with("length_m")
+                || l.starts_with("current_max_a"))
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(d.join("ed-tether-sequence-ideal.toml"), ideal).unwrap();
+    let s = Run::at(&d.join("ed-tether-sequence-ideal.toml"), "ideal", d);
+    let mut texts: Vec<String> = ["free flight", "circularise", "spiral", "hold"]
+        .iter()
+        .map(|p| format!("| {p} | {:.4} |", s.phase_dv(p)))
+        .collect();
+    texts.push(format!("and ends at {:.1} km", s.final_radius()));
+    let spiral: Vec<f64> = column(&s.control, "t")
+        .iter()
+        .zip(column(&s.control, "u"))
+        .filter(|(t, _)| **t > 194_400.0 && **t <= 626_400.0)
+        .map(|(_, u)| u)
+        .collect();
+    texts.push(format!(
+        "control averages\n{:.2e} km/s^2",
+        spiral.iter().sum::<f64>() / spiral.len() as f64
+    ));
+    holds(&page, "ED-tether sequence, any acceleration", &texts);
+    // What screen says of the spiral and of that sequence.
+    let cap = root().join("fixtures/capability/ed-tether.toml");
+    let spiral_file = root().join("fixtures/paper/ed-tether-spiral.toml");
+    let o = kappa(
+        &[
+            "screen",
+            spiral_file.to_str().unwrap(),
+            d.join("ed-tether-sequence-ideal.toml").to_str().unwrap(),
+            "--capability",
+            cap.to_str().unwrap(),
+            "--out",
+            "screen.json",
+        ],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("screen.json")).unwrap()).unwrap();
+    for c in report["candidates"].as_array().unwrap() {
+        let m = c["magnitude_ratio"].as_f64().unwrap();
+        holds(
+            &page,
+            "ED-tether screen",
+            &[format!("magnitude ratio of {m:.2}")],
+        );
+    }
 
     // The rendezvous sequence, per phase and in all.
     let s = Run::new("rpo-hill", d);

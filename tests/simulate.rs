@@ -576,3 +576,72 @@ mu_km3_s2 = {mu_m}
         "{err}"
     );
 }
+
+#[test]
+fn a_hidden_tether_pushes_with_its_current_across_the_field() {
+    // `kappa simulate` with a tether of 3 km carrying 0.5 A on 300 kg: the truth at each
+    // sample is horizontal and perpendicular to the field (to rounding), non-zero, and within
+    // I L 2 B0 (R/r)^3 / m (the dipole's largest |B| at that radius is the pole's).
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = r#"name = "tether"
+epoch = "2024-03-01T00:00:00 UTC"
+span_s = 6000.0
+step_s = 60.0
+mass_kg = 300.0
+[initial.cartesian]
+position_km = [7078.1363, 0.0, 0.0]
+velocity_km_s = [0.0, 5.306332127728183, 5.306332127728182]
+[[hidden]]
+type = "tether"
+length_m = 3000.0
+current_a = 0.5
+"#;
+    std::fs::write(dir.path().join("t.toml"), scenario).unwrap();
+    let out = common::kappa(
+        &[
+            "simulate",
+            "t.toml",
+            "--out",
+            "t.csv",
+            "--truth",
+            "truth.csv",
+            "--velocities",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", common::text(&out.stderr));
+    let eph = &read(&dir.path().join("t.csv"), &ReadOptions::default())
+        .unwrap()
+        .ephemerides[0];
+    let truth = std::fs::read_to_string(dir.path().join("truth.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = truth
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), eph.len());
+    for (k, row) in rows.iter().enumerate() {
+        let a = Vector3::new(row[1], row[2], row[3]);
+        let r = eph.positions[k];
+        let b = kappa::dynamics::magnetic::dipole_field(eph.epoch(k), &r);
+        let bound = 0.5 * 3000.0 * 2.0 * 2.9805e-5 * (6371.2 / r.norm()).powi(3) / 300.0 * 1e-3;
+        assert!(a.norm() <= bound && a.norm() > 0.0, "row {k}: {a}");
+        assert!(
+            a.dot(&r).abs() < 1e-12 * a.norm() * r.norm(),
+            "row {k}: not horizontal"
+        );
+        assert!(
+            a.dot(&b).abs() < 1e-12 * a.norm() * b.norm(),
+            "row {k}: along the field"
+        );
+    }
+    // A tether with no length is refused at its key.
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        scenario.replace("length_m = 3000.0", "length_m = 0.0"),
+    )
+    .unwrap();
+    let out = common::kappa(&["simulate", "bad.toml", "--out", "b.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(common::text(&out.stderr).contains("length_m"));
+}

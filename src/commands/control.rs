@@ -37,6 +37,8 @@ pub struct ControlRun {
     pub control: PathBuf,
     pub run: Controlled,
     pub to_stdout: bool,
+    /// With a tether actuator, where it fell short of the demand.
+    pub tether: Option<control::TetherShortfall>,
 }
 
 impl fmt::Display for ControlRun {
@@ -60,6 +62,9 @@ impl fmt::Display for ControlRun {
         }
         for d in &run.drift {
             writeln!(f, "  {d}")?;
+        }
+        if let Some(t) = self.tether {
+            writeln!(f, "  {t}")?;
         }
         Ok(())
     }
@@ -125,6 +130,7 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
     Ok(ControlRun {
         out: s.out.clone(),
         control: s.control.clone(),
+        tether: run.tether_shortfall(),
         run,
         to_stdout,
     })

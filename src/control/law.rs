@@ -5,7 +5,7 @@
 
 use nalgebra::Vector3;
 
-use super::scenario::{About, ConstraintSpec, Phase, TemplateAxis, radius_profile};
+use super::scenario::{About, Actuator, ConstraintSpec, Phase, TemplateAxis, radius_profile};
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
 use crate::fundamental::constraints::{self, Baumgarte, Rows};
 use crate::fundamental::{Tolerance, solve_rows};
@@ -33,6 +33,20 @@ pub struct ConstraintControl {
     pub tolerance: Tolerance,
     /// The scenario's Moon, for constraints about it.
     pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
+    /// What flies the control; None: the minimum-norm control itself.
+    pub actuator: Option<Actuator>,
+}
+
+/// The control at one state in full: what the constraints demand (the minimum-norm
+/// u = A^+ (b - A a)), what the actuator gives, and, for a tether, its current.
+#[derive(Debug, Clone, Copy)]
+pub struct ControlDetail {
+    pub demand: Vector3<f64>,
+    pub u: Vector3<f64>,
+    pub rank: usize,
+    /// |A (a + u) - b| of the control flown.
+    pub residual: f64,
+    pub current_a: Option<f64>,
 }
 
 /// A state relative to a constraint's centre: position, velocity, the centre's own
@@ -55,7 +69,7 @@ impl ConstraintControl {
             ph.constraint.iter().map(move |c| {
                 let n = match c.about() {
                     About::Moon => ph.moon_normal.unwrap_or(self.normal),
-                    About::Origin => self.normal,
+                    About::Origin => ph.origin_normal.unwrap_or(self.normal),
                 };
                 (c, n)
             })
@@ -232,9 +246,66 @@ impl ConstraintControl {
         &self,
         ctx: &StateContext,
     ) -> ((Vector3<f64>, usize, f64), Rows, Vector3<f64>) {
+        let (d, rows, a) = self.detail_with_rows(ctx);
+        ((d.u, d.rank, d.residual), rows, a)
+    }
+
+    /// The control in full ([`ControlDetail`]) with its rows and the known acceleration.
+    pub fn detail_with_rows(&self, ctx: &StateContext) -> (ControlDetail, Rows, Vector3<f64>) {
         let rows = self.rows(ctx);
         let a = self.known.acceleration(ctx);
-        (solve_rows(&rows, &a, &self.tolerance), rows, a)
+        let (demand, rank, residual) = solve_rows(&rows, &a, &self.tolerance);
+        let detail = match self.actuator {
+            None => ControlDetail {
+                demand,
+                u: demand,
+                rank,
+                residual,
+                current_a: None,
+            },
+            Some(Actuator::Tether {
+                length_m,
+                current_max_a,
+            }) => {
+                // The force of one ampere, then the current whose force best meets the rows
+                // (least squares in the rows' space), within [0, I_max].
+                let b = crate::dynamics::magnetic::dipole_field(ctx.epoch, &ctx.r);
+                let f1 = crate::dynamics::magnetic::tether_accel_per_ampere(
+                    &ctx.r,
+                    &b,
+                    length_m,
+                    ctx.mass_kg,
+                );
+                let (mut num, mut den) = (0.0, 0.0);
+                for (row, &bi) in rows.a.iter().zip(&rows.b) {
+                    let af = (row * f1)[(0, 0)];
+                    num += af * (bi - (row * a)[(0, 0)]);
+                    den += af * af;
+                }
+                let current = if den > 0.0 {
+                    (num / den).clamp(0.0, current_max_a)
+                } else {
+                    0.0
+                };
+                let u = current * f1;
+                let qdd = a + u;
+                let residual = rows
+                    .a
+                    .iter()
+                    .zip(&rows.b)
+                    .map(|(row, &bi)| ((row * qdd)[(0, 0)] - bi).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                ControlDetail {
+                    demand,
+                    u,
+                    rank,
+                    residual,
+                    current_a: Some(current),
+                }
+            }
+        };
+        (detail, rows, a)
     }
 }
 

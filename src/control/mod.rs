@@ -27,8 +27,10 @@ pub(crate) mod write;
 
 pub use law::ConstraintControl;
 pub use phases::{PHASING_TOL_S, PhaseRun};
-pub use run::{Controlled, Drift, run_controlled};
-pub use scenario::{About, ConstraintSpec, ControlScenario, Event, Phase, TemplateAxis};
+pub use run::{Controlled, Drift, TetherShortfall, run_controlled};
+pub use scenario::{
+    About, Actuator, ConstraintSpec, ControlScenario, Event, Phase, PlaneRef, TemplateAxis,
+};
 pub use write::write_control;
 
 use crate::input::InputError;

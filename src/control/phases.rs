@@ -15,7 +15,7 @@ use nalgebra::Vector3;
 
 use super::ControlError;
 use super::law::ConstraintControl;
-use super::scenario::{About, ControlScenario, Event, Phase};
+use super::scenario::{About, ControlScenario, Event, Phase, PlaneRef};
 use crate::dynamics::bodies::KeplerMoon;
 use crate::dynamics::{Dynamics, ForceModel, StateContext};
 use crate::input::{InputError, InputErrorKind};
@@ -109,6 +109,7 @@ pub fn control_law(
         normal,
         tolerance: crate::fundamental::Tolerance::default(),
         moon,
+        actuator: c.actuator,
     }
 }
 
@@ -153,6 +154,28 @@ pub fn resolve(
     let (mut t0, mut y) = (0.0, y0);
     for k in 0..limit {
         let label = phases[k].label(k);
+        // The plane of the phase's constraints about the origin: given, or the orbit's at
+        // the phase's start.
+        if let Some(n) = phases[k].plane_normal {
+            phases[k].origin_normal = Some(Vector3::from(n).normalize());
+        } else if phases[k].plane == PlaneRef::PhaseStart {
+            let (r, v) = (
+                Vector3::new(y[0], y[1], y[2]),
+                Vector3::new(y[3], y[4], y[5]),
+            );
+            let h = r.cross(&v);
+            if h.norm().is_nan() || h.norm() <= 1e-12 * r.norm() * v.norm() {
+                return Err(degenerate(
+                    path,
+                    format!(
+                        "phase {label} at t = {t0} s: |r x v| = {:e} km^2/s",
+                        h.norm()
+                    ),
+                    "motion about the origin at the phase's start (not at rest, not radial): plane = \"phase-start\" holds that orbit's plane",
+                ));
+            }
+            phases[k].origin_normal = Some(h.normalize());
+        }
         if let Some(m) = moon
             && phases[k]
                 .constraint
@@ -247,7 +270,9 @@ pub fn resolve(
         phases[k].end_s = end;
         // The state at the end matters only to a later phase with an event or a Moon.
         let later_needs_state = phases[k + 1..limit].iter().any(|ph| {
-            ph.until_event.is_some() || ph.constraint.iter().any(|c| c.about() == About::Moon)
+            ph.until_event.is_some()
+                || ph.constraint.iter().any(|c| c.about() == About::Moon)
+                || (ph.plane == PlaneRef::PhaseStart && ph.plane_normal.is_none())
         });
         if !later_needs_state {
             t0 = end;

@@ -81,6 +81,98 @@ pub struct Controlled {
     /// The run's Moon (phased, when the scenario asked for it) and what was done.
     pub moon: Option<crate::dynamics::bodies::KeplerMoon>,
     pub notes: Vec<String>,
+    /// What the constraints demand at each output time (the minimum-norm control), km/s^2:
+    /// `control` itself unless an actuator flies it.
+    pub demand: Vec<Vector3<f64>>,
+    /// With a tether actuator, its current at each output time, A.
+    pub current_a: Option<Vec<f64>>,
+    /// What flew the control (`[actuator]`).
+    pub actuator: Option<super::Actuator>,
+}
+
+/// What a tether actuator fell short of, over a run.
+#[derive(Debug, Clone, Copy)]
+pub struct TetherShortfall {
+    /// The largest current the actuator may draw, A.
+    pub current_max_a: f64,
+    /// The mean current, A, and the share of the output times at the limit (to 1e-9 A).
+    pub mean_current_a: f64,
+    pub at_limit: f64,
+    /// The largest |demand - u|, km/s^2, where, and the demand there.
+    pub worst_km_s2: f64,
+    pub worst_t_s: f64,
+    pub worst_demand_km_s2: f64,
+    /// Time during which the tether gave less than 99 % of the demand's size along it, or
+    /// left more than 1 % of the demand unmet: |demand - u| > 0.01 |demand|, s.
+    pub short_s: f64,
+    /// The delta-V the constraints demanded and the delta-V the tether gave, km/s.
+    pub demand_dv_km_s: f64,
+    pub flown_dv_km_s: f64,
+}
+
+impl Controlled {
+    /// With a tether actuator, where and by how much it fell short of the demand.
+    pub fn tether_shortfall(&self) -> Option<TetherShortfall> {
+        let current = self.current_a.as_ref()?;
+        let Some(super::Actuator::Tether { current_max_a, .. }) = self.actuator else {
+            return None;
+        };
+        let t: Vec<f64> = self.ephemeris.times_s();
+        let n = t.len();
+        let gap: Vec<f64> = (0..n)
+            .map(|k| (self.demand[k] - self.control[k]).norm())
+            .collect();
+        let (mut worst, mut wk) = (0.0, 0);
+        for (k, &g) in gap.iter().enumerate() {
+            if g > worst {
+                (worst, wk) = (g, k);
+            }
+        }
+        let short = |k: usize| gap[k] > 0.01 * self.demand[k].norm();
+        let mut short_s = 0.0;
+        let (mut d_dv, mut f_dv) = (0.0, 0.0);
+        for k in 1..n {
+            let dt = t[k] - t[k - 1];
+            if short(k) && short(k - 1) {
+                short_s += dt;
+            }
+            d_dv += 0.5 * (self.demand[k].norm() + self.demand[k - 1].norm()) * dt;
+            f_dv += 0.5 * (self.control[k].norm() + self.control[k - 1].norm()) * dt;
+        }
+        Some(TetherShortfall {
+            current_max_a,
+            mean_current_a: current.iter().sum::<f64>() / n.max(1) as f64,
+            at_limit: current
+                .iter()
+                .filter(|&&i| i >= current_max_a - 1e-9)
+                .count() as f64
+                / n.max(1) as f64,
+            worst_km_s2: worst,
+            worst_t_s: t.get(wk).copied().unwrap_or(0.0),
+            worst_demand_km_s2: self.demand.get(wk).map_or(0.0, |d| d.norm()),
+            short_s,
+            demand_dv_km_s: d_dv,
+            flown_dv_km_s: f_dv,
+        })
+    }
+}
+
+impl std::fmt::Display for TetherShortfall {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "tether (current within [0, {} A]): mean current {:.4} A, at its limit {:.1} % of the samples; short of the demand (by more than 1 %) for {:.0} s; largest shortfall {:.3e} km/s^2 at t = {} s (demand {:.3e} km/s^2); delta-V demanded {:.6} km/s, flown {:.6} km/s",
+            self.current_max_a,
+            self.mean_current_a,
+            100.0 * self.at_limit,
+            self.short_s,
+            self.worst_km_s2,
+            self.worst_t_s,
+            self.worst_demand_km_s2,
+            self.demand_dv_km_s,
+            self.flown_dv_km_s
+        )
+    }
 }
 
 /// Runs a `kappa control` scenario: phases are resolved (and a `[moon]` phased) on the
@@ -187,6 +279,7 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
     let law = phases::control_law(c, run_phases.clone(), normal, moon);
     let (mut u, mut rank, mut residual, mut dv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut rows, mut naturals) = (Vec::new(), Vec::new());
+    let (mut demand, mut current) = (Vec::new(), Vec::new());
     let (world_frame, center) = p.frame_and_center();
     let mut e = Ephemeris::new(
         s.name.clone(),
@@ -206,7 +299,12 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
     let mut u_after_prev = 0.0;
     for (k, (&t, y)) in traj.t_s.iter().zip(&traj.states).enumerate() {
         let ctx = context(t, y);
-        let ((uk, rk, res), rows_k, _) = law.control_with_rows(&ctx);
+        let (detail, rows_k, _) = law.detail_with_rows(&ctx);
+        let (uk, rk, res) = (detail.u, detail.rank, detail.residual);
+        demand.push(detail.demand);
+        if let Some(i) = detail.current_a {
+            current.push(i);
+        }
         let natural =
             p.known.acceleration(&ctx) + p.hidden.acceleration(&ctx) + moon_dyn.acceleration(&ctx);
         let prev = dv.last().copied().unwrap_or(0.0);
@@ -232,19 +330,21 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
     }
     // Every constraint with the window where it is active: the run's throughout, a phase's
     // from the previous phase's end (exclusive) to its own (inclusive).
-    type Window<'a> = (&'a ConstraintSpec, f64, f64, Option<String>);
+    // With the plane each is held about.
+    type Window<'a> = (&'a ConstraintSpec, f64, f64, Option<String>, Vector3<f64>);
     let mut windows: Vec<Window> = c
         .constraints
         .iter()
-        .map(|c| (c, f64::NEG_INFINITY, f64::INFINITY, None))
+        .map(|c| (c, f64::NEG_INFINITY, f64::INFINITY, None, normal))
         .collect();
     let mut from = f64::NEG_INFINITY;
     for (k, ph) in run_phases.iter().enumerate() {
         let label = ph.label(k);
+        let plane = ph.origin_normal.unwrap_or(normal);
         windows.extend(
             ph.constraint
                 .iter()
-                .map(|c| (c, from, ph.end_s, Some(label.clone()))),
+                .map(|c| (c, from, ph.end_s, Some(label.clone()), plane)),
         );
         from = ph.end_s;
     }
@@ -264,7 +364,7 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
     ];
     // The drift each holonomic constraint leaves while it is active.
     let mut drift = Vec::new();
-    for (spec, lo, hi, label) in &windows {
+    for (spec, lo, hi, label, plane) in &windows {
         let (lo, hi) = (*lo, *hi);
         let mut d: Option<Drift> = None;
         for (tk, y) in traj.t_s.iter().zip(&traj.states) {
@@ -278,7 +378,7 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
             {
                 r -= m.state(*tk).0;
             }
-            if let Some((name, unit, phi, zeta, omega)) = spec.violation(&r, &normal, *tk) {
+            if let Some((name, unit, phi, zeta, omega)) = spec.violation(&r, plane, *tk) {
                 let e = d.get_or_insert(Drift {
                     constraint: name,
                     phase: label.clone(),
@@ -302,7 +402,7 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
         }
     }
     // A template evaluated outside its range takes its nearest end: say where that happened.
-    for &(spec, lo, hi, _) in &windows {
+    for &(spec, lo, hi, _, _) in &windows {
         if let ConstraintSpec::Template {
             file,
             offset,
@@ -375,7 +475,7 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
     let mut notes: Vec<String> = moon_note.into_iter().collect();
     // A log spiral entered off the spiral drifts: its constraints fix the curvature and the
     // rate of |h|, not |h| itself, so say so where a window of one starts off it.
-    for &(spec, lo, _, ref label) in &windows {
+    for &(spec, lo, _, ref label, _) in &windows {
         let ConstraintSpec::LogSpiral {
             b, about, gain_1_s, ..
         } = *spec
@@ -422,5 +522,8 @@ pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, C
         phases: phase_runs,
         moon,
         notes,
+        demand,
+        current_a: c.actuator.is_some().then_some(current),
+        actuator: c.actuator,
     })
 }

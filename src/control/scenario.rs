@@ -457,6 +457,37 @@ pub struct Phase {
     /// resolved), the axis of its constraints about the Moon.
     #[serde(skip)]
     pub moon_normal: Option<Vector3<f64>>,
+    /// The plane of the phase's constraints about the origin (`hold-plane`, the axis of its
+    /// planar curvature): `initial` (the initial orbit normal, default) or `phase-start` (the
+    /// orbit normal at the phase's start: a plane frozen where it has regressed to).
+    #[serde(default)]
+    pub plane: PlaneRef,
+    /// A given normal of that plane (the scenario's frame; normalised), instead of `plane`.
+    #[serde(default)]
+    pub plane_normal: Option<[f64; 3]>,
+    /// That normal as resolved (set when the phase is resolved); None: the initial normal.
+    #[serde(skip)]
+    pub origin_normal: Option<Vector3<f64>>,
+}
+
+/// Which plane a phase's constraints about the origin use.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlaneRef {
+    #[default]
+    Initial,
+    PhaseStart,
+}
+
+/// What flies the control (default: any acceleration the constraints ask for).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Actuator {
+    /// An electrodynamic tether along the local vertical whose current the law modulates
+    /// within [0, current_max_a]: the control is I L (r^ x B) / m, its direction set by the
+    /// tether and the dipole field ([`crate::dynamics::magnetic`]); the current is the one
+    /// whose force meets the constraint rows best (least squares), clamped to that range.
+    Tether { length_m: f64, current_max_a: f64 },
 }
 
 impl Phase {
@@ -481,6 +512,8 @@ struct ControlTables {
     constraint: Vec<ConstraintSpec>,
     #[serde(default)]
     phase: Vec<Phase>,
+    #[serde(default)]
+    actuator: Option<Actuator>,
 }
 
 /// A parsed control scenario: the simulation's scenario with its dynamics built, and its
@@ -491,6 +524,8 @@ pub struct ControlScenario {
     pub constraints: Vec<ConstraintSpec>,
     /// Phases, in order (their ends still to be resolved on the run).
     pub phases: Vec<Phase>,
+    /// What flies the control (`[actuator]`); None: any acceleration.
+    pub actuator: Option<Actuator>,
 }
 
 impl ControlScenario {
@@ -577,6 +612,46 @@ impl ControlScenario {
                     .into());
             }
         }
+        if let Some(Actuator::Tether {
+            length_m,
+            current_max_a,
+        }) = tables.actuator
+        {
+            if !(length_m.is_finite() && length_m > 0.0) {
+                let (l, c) = src.find("length_m");
+                return Err(src
+                    .error(l, c, &length_m.to_string(), "length_m > 0 (m)")
+                    .into());
+            }
+            if !(current_max_a.is_finite() && current_max_a >= 0.0) {
+                let (l, c) = src.find("current_max_a");
+                return Err(src
+                    .error(l, c, &current_max_a.to_string(), "current_max_a >= 0 (A)")
+                    .into());
+            }
+            if prepared.scenario.world != crate::simulate::World::Earth {
+                let (l, c) = src.find("[actuator]");
+                return Err(src
+                    .error(l, c, "tether", "a tether in the Earth world (it needs the geomagnetic field at Earth-centred inertial states)")
+                    .into());
+            }
+        }
+        for (k, ph) in tables.phase.iter().enumerate() {
+            if let Some(n) = ph.plane_normal {
+                let norm = Vector3::from(n).norm();
+                if !(norm.is_finite() && norm > 0.0) {
+                    let (l, c) = src.find("plane_normal");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            &format!("{n:?}"),
+                            format!("phase {}: a finite, non-zero plane_normal", ph.label(k)),
+                        )
+                        .into());
+                }
+            }
+        }
         let about_moon = tables
             .constraint
             .iter()
@@ -616,6 +691,7 @@ impl ControlScenario {
             prepared,
             constraints: tables.constraint,
             phases: tables.phase,
+            actuator: tables.actuator,
         })
     }
 }

@@ -10,7 +10,9 @@ use crate::simulate::{integrator_comment, table_header};
 use crate::time;
 
 /// Writes the control history: `t,ux,uy,uz,ur,ut,un,u,dv,rank,residual` (km/s^2, km/s;
-/// u in the scenario's frame and in RTN of the controlled state).
+/// u in the scenario's frame and in RTN of the controlled state), and with a tether actuator
+/// `current_a,demand,shortfall` after them (A; |the minimum-norm demand| and |demand - u|,
+/// km/s^2).
 pub fn write_control<W: Write>(
     out: &mut W,
     run: &Controlled,
@@ -29,7 +31,17 @@ pub fn write_control<W: Write>(
         integrator_comment(&run.integrator, &run.trajectory)
     )
     .map_err(io)?;
-    writeln!(w, "t,ux,uy,uz,ur,ut,un,u,dv,rank,residual").map_err(io)?;
+    let tether = run.current_a.as_ref();
+    writeln!(
+        w,
+        "t,ux,uy,uz,ur,ut,un,u,dv,rank,residual{}",
+        if tether.is_some() {
+            ",current_a,demand,shortfall"
+        } else {
+            ""
+        }
+    )
+    .map_err(io)?;
     let mut b = ryu::Buffer::new();
     let vel = e
         .velocities
@@ -56,6 +68,13 @@ pub fn write_control<W: Write>(
         }
         line.push_str(&format!(",{},", run.rank[k]));
         line.push_str(b.format(run.residual[k]));
+        if let Some(i) = tether {
+            let d = run.demand[k];
+            for x in [i[k], d.norm(), (d - u).norm()] {
+                line.push(',');
+                line.push_str(b.format(x));
+            }
+        }
         writeln!(w, "{line}").map_err(io)?;
     }
     w.flush().map_err(io)

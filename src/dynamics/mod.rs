@@ -20,6 +20,7 @@ pub mod field_file;
 pub mod gravity;
 pub mod kepler;
 pub mod local;
+pub mod magnetic;
 pub mod nongrav;
 pub mod propagate;
 pub mod special;

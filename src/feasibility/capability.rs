@@ -30,7 +30,6 @@ use serde::{Deserialize, Serialize};
 use crate::dynamics::local::LocalFrame;
 use crate::dynamics::nongrav::{Shadow, sunlit_fraction};
 use crate::dynamics::{AU_KM, G0, SOLAR_PRESSURE_1AU};
-use crate::frames::EarthRotation;
 use crate::input::{InputError, TomlSource};
 
 /// A flat solar sail.
@@ -90,29 +89,7 @@ pub struct Capability {
     pub per_axis: Option<PerAxis>,
 }
 
-/// The geomagnetic dipole of IGRF-13 at 2020.0: |B| at the equator on the reference sphere,
-/// T, from g10 = -29404.8 nT, g11 = -1450.9 nT, h11 = 4652.5 nT (Alken et al. 2021).
-pub const DIPOLE_B0_T: f64 = 2.9805e-5;
-/// IGRF-13 2020.0 reference radius, km.
-pub const DIPOLE_REFERENCE_KM: f64 = 6_371.2;
-/// The dipole axis (towards the geomagnetic north pole, 80.65 N, 72.68 W) in ITRS, from the
-/// same coefficients: (-g11, -h11, -g10) / B0.
-pub const DIPOLE_NORTH_ITRS: [f64; 3] = [1450.9 / 29805.0, -4652.5 / 29805.0, 29404.8 / 29805.0];
-
-/// The geomagnetic field of the tilted dipole at an Earth-centred inertial position, T.
-/// The axis is carried from ITRS by the Earth rotation angle only (UT1 = UTC; precession
-/// since J2000, 0.3 degrees by 2024, and polar motion are far below the dipole's own error
-/// of several degrees against the full field).
-pub fn dipole_field(epoch: Epoch, r: &Vector3<f64>) -> Vector3<f64> {
-    let era = EarthRotation::earth_rotation_angle(epoch, &EarthRotation::no_eop_values(epoch));
-    let (s, c) = era.sin_cos();
-    let [x, y, z] = DIPOLE_NORTH_ITRS;
-    let north = Vector3::new(c * x - s * y, s * x + c * y, z);
-    // The dipole moment points to the geomagnetic south: B = B0 (R/r)^3 (north - 3 (north.r) r).
-    let rn = r.norm();
-    let rh = r / rn;
-    DIPOLE_B0_T * (DIPOLE_REFERENCE_KM / rn).powi(3) * (north - 3.0 * north.dot(&rh) * rh)
-}
+use crate::dynamics::magnetic::dipole_field;
 
 /// The achievable set at one sample, km/s^2, for a given mass.
 #[derive(Debug, Clone, PartialEq)]

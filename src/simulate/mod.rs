@@ -252,7 +252,7 @@ pub fn observed(e: &Ephemeris, sigma_km: f64, seed: u64) -> Result<Ephemeris, Si
 /// Runs a prepared scenario.
 pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, SimulateError> {
     let s = &p.scenario;
-    if !s.constraint.is_empty() || !s.phase.is_empty() {
+    if !s.constraint.is_empty() || !s.phase.is_empty() || s.actuator.is_some() {
         return Err(SimulateError::Scenario(Box::new(InputError::new(
             InputErrorKind::Unsupported,
             source,

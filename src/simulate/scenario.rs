@@ -76,6 +76,9 @@ pub enum Hidden {
     },
     /// A Sun-facing flat sail in the CR3BP world (see [`crate::dynamics::special::Cr3bpSail`]).
     Cr3bpSail(crate::dynamics::special::Cr3bpSail),
+    /// An electrodynamic tether along the local vertical with a constant current
+    /// ([`crate::dynamics::magnetic::Tether`]).
+    Tether(crate::dynamics::magnetic::Tether),
 }
 
 /// A scenario file.
@@ -121,6 +124,9 @@ pub struct Scenario {
     /// stage like `constraint`).
     #[serde(default)]
     pub phase: Vec<toml::Value>,
+    /// The `[actuator]` table of a `kappa control` scenario (read by the control stage).
+    #[serde(default)]
+    pub actuator: Option<toml::Value>,
     /// The `[integrator]` table (see [`IntegratorSettings`] for its keys and defaults).
     #[serde(default)]
     pub integrator: IntegratorSettings,
@@ -387,7 +393,11 @@ impl Scenario {
                     }
                     hidden.push(Box::new(Thrust { arcs: arcs.clone() }));
                 }
-                Hidden::Srp(_) | Hidden::Sail(_) | Hidden::Drag(_) | Hidden::Gravity { .. }
+                Hidden::Srp(_)
+                | Hidden::Sail(_)
+                | Hidden::Drag(_)
+                | Hidden::Gravity { .. }
+                | Hidden::Tether(_)
                     if scenario.world != World::Earth =>
                 {
                     let (l, c) = src.find("[[hidden]]");
@@ -410,6 +420,7 @@ impl Scenario {
                     hidden.push(Box::new(*c));
                 }
                 Hidden::Srp(s) => hidden.push(Box::new(*s)),
+                Hidden::Tether(t) => hidden.push(Box::new(*t)),
                 Hidden::Sail(s) => hidden.push(Box::new(*s)),
                 Hidden::Drag(d) => hidden.push(Box::new(*d)),
                 Hidden::ConstantAccel(c) => hidden.push(Box::new(*c)),

@@ -210,6 +210,10 @@ fn hidden_checks(h: &Hidden) -> Vec<Check<'static>> {
             v
         }
         Hidden::Cr3bpSail(c) => vec![finite("sun_angle_deg", c.sun_angle_deg)],
+        Hidden::Tether(t) => vec![
+            positive("length_m", t.length_m),
+            finite("current_a", t.current_a),
+        ],
         Hidden::Gravity { .. } => Vec::new(),
     }
 }
