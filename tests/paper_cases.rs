@@ -122,11 +122,42 @@ fn holds(page: &str, case: &str, texts: &[String]) {
 fn the_gte_cases_print_what_the_page_shows() {
     let dir = tempfile::tempdir().unwrap();
     let page = page();
-    for args in [
-        ["--family", "conic", "--e", "0.73"],
-        ["--family", "log-spiral", "--b", "0.1"],
-    ] {
-        let mut all = vec!["gte", "--radius-km", "6578"];
+    let cases: [&[&str]; 4] = [
+        &["--radius-km", "6578", "--family", "conic", "--e", "0.73"],
+        &[
+            "--radius-km",
+            "6578",
+            "--family",
+            "log-spiral",
+            "--b",
+            "0.1",
+        ],
+        // Between two curves: the Hohmann apogee and the b = 0.1 spiral arriving at GEO.
+        &[
+            "--radius-km",
+            "42164",
+            "--from",
+            "conic",
+            "--from-e",
+            "0.7301",
+            "--from-nu-deg",
+            "180",
+            "--family",
+            "circle",
+        ],
+        &[
+            "--radius-km",
+            "42164",
+            "--from",
+            "log-spiral",
+            "--from-b",
+            "0.1",
+            "--family",
+            "circle",
+        ],
+    ];
+    for args in cases {
+        let mut all = vec!["gte"];
         all.extend(args);
         all.extend(["--mu", "398600"]);
         let o = kappa(&all, dir.path());
@@ -334,4 +365,74 @@ fn the_control_cases_state_their_scenarios_outputs() {
             format!("The year costs {:.3} km/s", s.delta_v()),
         ],
     );
+}
+
+#[test]
+fn the_figs_13_14_view_draws_both_transfers_and_the_geo_circle_on_one_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let f = |n: &str| root().join("fixtures/paper").join(n).display().to_string();
+    for args in [
+        vec![
+            "control",
+            &f("leo-geo-spiral-b01.toml"),
+            "--out",
+            "sp01.csv",
+            "--control",
+            "c.csv",
+        ],
+        vec!["simulate", &f("leo-geo-hohmann.toml"), "--out", "ho.csv"],
+        vec!["simulate", &f("geo-circle.toml"), "--out", "geo.csv"],
+    ] {
+        let o = kappa(&args, d);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", text(&o.stderr));
+    }
+    let o = kappa(
+        &[
+            "curvature",
+            "sp01.csv",
+            "--out",
+            "k.csv",
+            "--plot",
+            "fig.svg",
+            "--with",
+            "ho.csv",
+            "--with",
+            "geo.csv",
+        ],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let svg = std::fs::read_to_string(d.join("fig.svg")).unwrap();
+    // Each input named in the legend of both panels.
+    for name in ["leo-geo-spiral-b01", "leo-geo-hohmann", "geo-circle"] {
+        assert_eq!(svg.matches(&format!(">\n{name}\n<")).count(), 2, "{name}");
+    }
+    // The table holds the first input's history only: its 1437 samples.
+    let k_csv = std::fs::read_to_string(d.join("k.csv")).unwrap();
+    let rows = k_csv.lines().filter(|l| !l.starts_with('#')).count() - 1;
+    assert_eq!(rows, 1437);
+    // The page's numbers: the GEO circle's flat curvature and the Hohmann's extremes.
+    let page = page();
+    let geo = table(&d.join("geo.csv"));
+    let r = geo.1[0][1].hypot(geo.1[0][2]);
+    holds(
+        &page,
+        "Figs. 13-14",
+        &[format!("1/42164 =\n{:.3e} 1/km", 1.0 / r)],
+    );
+    // --with needs --plot.
+    let o = kappa(
+        &[
+            "curvature",
+            "sp01.csv",
+            "--out",
+            "k2.csv",
+            "--with",
+            "ho.csv",
+        ],
+        d,
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!d.join("k2.csv").exists());
 }

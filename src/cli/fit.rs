@@ -39,6 +39,11 @@ pub struct CurvatureArgs {
     /// Also write an SVG plot of curvature and radius of curvature versus time.
     #[arg(long, value_name = "PATH.svg")]
     pub plot: Option<PathBuf>,
+    /// A further ephemeris drawn on the plot beside FILE, each fitted as FILE is and drawn
+    /// in its own colour from its own start (the paper's Figs. 13-14 view: transfers and
+    /// orbits compared); repeat for more. The table holds FILE's history only.
+    #[arg(long = "with", value_name = "FILE", requires = "plot")]
+    pub with: Vec<PathBuf>,
     #[command(flatten)]
     pub fit: FitOptions,
 }
@@ -50,6 +55,11 @@ impl CurvatureArgs {
             input: self.fit.input(self.file.clone())?,
             out: self.out.clone(),
             plot: self.plot.clone(),
+            with: self
+                .with
+                .iter()
+                .map(|f| self.fit.input(f.clone()))
+                .collect::<Result<_, _>>()?,
         })
     }
 }

@@ -18,6 +18,8 @@ pub struct Settings {
     pub out: PathBuf,
     /// An SVG plot of curvature and radius of curvature against time.
     pub plot: Option<PathBuf>,
+    /// Further inputs drawn on the plot beside `input` (`--with`; needs `plot`).
+    pub with: Vec<FitInput>,
 }
 
 /// What `curvature` did.
@@ -52,7 +54,9 @@ impl fmt::Display for CurvatureRun {
 pub fn run(s: &Settings) -> Result<CurvatureRun, Error> {
     let mut outputs = vec![s.out.as_path()];
     outputs.extend(s.plot.as_deref());
-    let to_stdout = guard_outputs(&outputs, &s.input.inputs())?;
+    let mut inputs = s.input.inputs();
+    inputs.extend(s.with.iter().flat_map(FitInput::inputs));
+    let to_stdout = guard_outputs(&outputs, &inputs)?;
     let fitted = fit_input(&s.input)?;
     let hist: Vec<CurvatureHistory> = fitted.fits.iter().map(curvature::history).collect();
     let origin = fitted.fits[0].origin;
@@ -63,8 +67,7 @@ pub fn run(s: &Settings) -> Result<CurvatureRun, Error> {
         Box::new(move |f| report::tables::write_curvature(f, h, origin, &out)),
     )];
     if let Some(p) = &s.plot {
-        files.push(output::text_file(
-            p,
+        let svg = if s.with.is_empty() {
             report::plot::curvature_svg(
                 &hist,
                 &[],
@@ -72,8 +75,21 @@ pub fn run(s: &Settings) -> Result<CurvatureRun, Error> {
                     origin: fitted.origin_stated.then_some(origin),
                 },
                 p,
-            )?,
-        ));
+            )?
+        } else {
+            // Each input from its own start, in its own colour, named by its object.
+            let mut series = vec![(
+                hist.first().map(|h| h.object.clone()).unwrap_or_default(),
+                hist.clone(),
+            )];
+            for w in &s.with {
+                let f = fit_input(w)?;
+                let h: Vec<CurvatureHistory> = f.fits.iter().map(curvature::history).collect();
+                series.push((h.first().map(|h| h.object.clone()).unwrap_or_default(), h));
+            }
+            report::plot::curvature_overlay_svg(&series, p)?
+        };
+        files.push(output::text_file(p, svg));
     }
     output::write_atomic_all(files)?;
     Ok(CurvatureRun {

@@ -1,14 +1,16 @@
-//! `kappa gte`: the Generalized Transfer Equation: the speed and delta-V to leave a circle
-//! on a target curve.
+//! `kappa gte`: the Generalized Transfer Equation: the speed and delta-V to leave a circle,
+//! or any curve flown at its own natural speed, on a target curve.
 
 use std::fmt;
 
-use crate::fundamental::gte::{GteError, Target, Transfer, from_circle};
+use crate::fundamental::gte::{GteError, Target, Transfer, between};
 
 /// Settings of `gte`.
 #[derive(Debug, Clone, Copy)]
 pub struct Settings {
     pub radius_km: f64,
+    /// The departure curve (a circle by default).
+    pub from: Target,
     pub target: Target,
     /// km^3/s^2. Default: the Earth's ([`crate::dynamics::MU_EARTH`]).
     pub mu_km3_s2: f64,
@@ -17,6 +19,7 @@ pub struct Settings {
 /// A transfer and what it leaves.
 #[derive(Debug, Clone, Copy)]
 pub struct GteRun {
+    pub from: Target,
     pub target: Target,
     pub transfer: Transfer,
 }
@@ -24,7 +27,7 @@ pub struct GteRun {
 impl GteRun {
     /// The JSON `--json` prints.
     pub fn json(&self) -> serde_json::Value {
-        serde_json::json!({ "target": self.target, "transfer": self.transfer })
+        serde_json::json!({ "from": self.from, "target": self.target, "transfer": self.transfer })
     }
 }
 
@@ -33,6 +36,7 @@ fn family(t: &Target) -> &'static str {
         Target::Circle => "circle",
         Target::Conic { .. } => "conic",
         Target::LogSpiral { .. } => "log-spiral",
+        Target::Curve { .. } => "curve",
     }
 }
 
@@ -41,8 +45,17 @@ impl fmt::Display for GteRun {
         let t = &self.transfer;
         writeln!(
             f,
-            "departure circle r = {} km: v0 = {:.6} km/s, |a| = {:.6e} km/s^2, kappa0 = {:.6e} 1/km",
-            t.radius_km, t.speed_0_km_s, t.accel_km_s2, t.kappa_0_1_km
+            "departure {} r = {} km: v0 = {:.6} km/s, |a| = {:.6e} km/s^2, kappa0 = {:.6e} 1/km{}",
+            family(&self.from),
+            t.radius_km,
+            t.speed_0_km_s,
+            t.accel_km_s2,
+            t.kappa_0_1_km,
+            if self.from == Target::Circle {
+                String::new()
+            } else {
+                format!(", flight-path angle {:.4} deg", t.gamma_0_deg)
+            }
         )?;
         writeln!(
             f,
@@ -59,10 +72,11 @@ impl fmt::Display for GteRun {
     }
 }
 
-/// The transfer from the circle to the target.
+/// The transfer from the departure curve to the target.
 pub fn run(s: &Settings) -> Result<GteRun, GteError> {
     Ok(GteRun {
+        from: s.from,
         target: s.target,
-        transfer: from_circle(s.mu_km3_s2, s.radius_km, &s.target)?,
+        transfer: between(s.mu_km3_s2, s.radius_km, &s.from, &s.target)?,
     })
 }

@@ -6,6 +6,11 @@
 //!
 //! The result gives the speed change (what the paper's Table 6 prints) and the full vector
 //! delta-V, which also turns the velocity from gamma_0 to gamma_f.
+//!
+//! Any two curves through the point (the paper's eq. 31b): [`between`] leaves a curve flown
+//! naturally (at the speed its own curvature needs, v_0 = sqrt(|a| cos(gamma_0) / kappa_0))
+//! for another; [`Target::Curve`] is any curve given by its curvature and flight-path angle
+//! there.
 
 use serde::Serialize;
 
@@ -20,6 +25,9 @@ pub enum Target {
     Conic { e: f64, nu_deg: f64 },
     /// A logarithmic spiral r = c e^(b theta): kappa = 1 / (r sqrt(1 + b^2)), gamma = atan b.
     LogSpiral { b: f64 },
+    /// Any curve, by its curvature (1/km, > 0: turning toward the centre) and flight-path
+    /// angle (deg, in (-90, 90)) at the meeting point.
+    Curve { kappa_1_km: f64, gamma_deg: f64 },
 }
 
 /// The transfer.
@@ -94,7 +102,43 @@ pub fn target_geometry(target: &Target, r: f64) -> Result<(f64, f64), GteError> 
             check("b", b, true, "a finite spiral growth b")?;
             Ok((1.0 / (r * (1.0 + b * b).sqrt()), b.atan()))
         }
+        Target::Curve {
+            kappa_1_km,
+            gamma_deg,
+        } => {
+            check(
+                "kappa (1/km)",
+                kappa_1_km,
+                kappa_1_km >= 0.0,
+                "a curvature >= 0 (turning toward the centre, as gravity bends a path)",
+            )?;
+            check(
+                "gamma (deg)",
+                gamma_deg,
+                gamma_deg.abs() < 90.0,
+                "a flight-path angle in (-90, 90) deg",
+            )?;
+            Ok((kappa_1_km, gamma_deg.to_radians()))
+        }
     }
+}
+
+/// The transfer at radius `r_km` from the curve `from`, flown at the speed its curvature
+/// needs there, to the curve `to` (eq. 31b: any two curves through the point).
+pub fn between(mu: f64, r_km: f64, from: &Target, to: &Target) -> Result<Transfer, GteError> {
+    check("radius (km)", r_km, r_km > 0.0, "a positive radius")?;
+    check(
+        "mu (km^3/s^2)",
+        mu,
+        mu > 0.0,
+        "a positive gravitational parameter",
+    )?;
+    let (k0, g0) = target_geometry(from, r_km)?;
+    if k0.abs() < 1e-300 {
+        return Err(GteError::Straight);
+    }
+    let v0 = (mu / (r_km * r_km) * g0.cos() / k0).sqrt();
+    transfer(mu, r_km, v0, g0, to)
 }
 
 /// The transfer from a circular orbit of radius `r_km` about a body of parameter `mu`.
@@ -205,6 +249,62 @@ mod tests {
         assert!((t.speed_f_km_s - t.speed_0_km_s).abs() < 1e-12);
         assert!((t.gamma_f_deg - 5.7106).abs() < 1e-3);
         assert!((t.delta_v_km_s - 0.776).abs() < 0.001, "{}", t.delta_v_km_s);
+    }
+
+    #[test]
+    fn between_two_curves_is_the_circle_transfer_from_a_circle_and_reverses() {
+        // From the circle it is from_circle; from the Hohmann ellipse's perigee back to the
+        // circle it is the same burn reversed; a curve given by its numbers is the family's.
+        let hohmann = Target::Conic {
+            e: 0.73,
+            nu_deg: 0.0,
+        };
+        let a = between(MU_PAPER, 6578.0, &Target::Circle, &hohmann).unwrap();
+        assert_eq!(a, from_circle(MU_PAPER, 6578.0, &hohmann).unwrap());
+        let back = between(MU_PAPER, 6578.0, &hohmann, &Target::Circle).unwrap();
+        assert!((back.speed_0_km_s - a.speed_f_km_s).abs() < 1e-12);
+        assert!((back.speed_change_km_s + a.speed_change_km_s).abs() < 1e-12);
+        assert!((back.delta_v_km_s - a.delta_v_km_s).abs() < 1e-12);
+        let (k, g) = target_geometry(&Target::LogSpiral { b: 0.1 }, 6578.0).unwrap();
+        let curve = Target::Curve {
+            kappa_1_km: k,
+            gamma_deg: g.to_degrees(),
+        };
+        let x = between(MU_PAPER, 6578.0, &hohmann, &curve).unwrap();
+        let y = between(MU_PAPER, 6578.0, &hohmann, &Target::LogSpiral { b: 0.1 }).unwrap();
+        assert!((x.delta_v_km_s - y.delta_v_km_s).abs() < 1e-12);
+        // Between two conics through a point on both, off their apsides: the ellipse e = 0.2
+        // met at nu = 90 deg (r = p) and the parabola (e = 1) there: at r = p the parabola's
+        // speed is sqrt(2 mu / r), the ellipse's sqrt(mu (2/r - 1/a)), a = p / (1 - e^2).
+        let r = 7000.0;
+        let ell = Target::Conic {
+            e: 0.2,
+            nu_deg: 90.0,
+        };
+        let par = Target::Conic {
+            e: 1.0,
+            nu_deg: 90.0,
+        };
+        let t = between(MU_PAPER, r, &ell, &par).unwrap();
+        let a_ell = r / (1.0 - 0.04);
+        assert!((t.speed_0_km_s - (MU_PAPER * (2.0 / r - 1.0 / a_ell)).sqrt()).abs() < 1e-9);
+        assert!((t.speed_f_km_s - (2.0 * MU_PAPER / r).sqrt()).abs() < 1e-9);
+        // A curve bending away from the centre, or vertical, is refused with its number.
+        for bad in [
+            Target::Curve {
+                kappa_1_km: -1e-4,
+                gamma_deg: 0.0,
+            },
+            Target::Curve {
+                kappa_1_km: 1e-4,
+                gamma_deg: 90.0,
+            },
+        ] {
+            assert!(matches!(
+                between(MU_PAPER, r, &Target::Circle, &bad),
+                Err(GteError::Invalid { .. })
+            ));
+        }
     }
 
     #[test]

@@ -539,6 +539,94 @@ pub fn curvature_svg(
     Ok(svg)
 }
 
+/// Curvature and radius of curvature of several inputs on one plot (the paper's
+/// Figs. 13-14 view): each series (name, its arcs) in its own colour, time in hours from
+/// its own first sample, a legend naming them.
+pub fn curvature_overlay_svg(
+    series: &[(String, Vec<CurvatureHistory>)],
+    path: &Path,
+) -> Result<String, OutputError> {
+    let colors = [BLUE, RED, RGBColor(20, 140, 60), MAGENTA, BLACK, CYAN];
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1000, 700)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+        let panels = root.split_evenly((2, 1));
+        type Pick = fn(&crate::curvature::CurvatureSample) -> Option<f64>;
+        let picks: [(Pick, &str, &str); 2] = [
+            (|s| s.kappa_1_km, "curvature kappa (1/km)", "1/km"),
+            (|s| s.rho_km, "radius of curvature rho (km)", "km"),
+        ];
+        // The legend where the curves are not: curvature falls outward, its radius rises.
+        let corners = [
+            SeriesLabelPosition::UpperRight,
+            SeriesLabelPosition::LowerRight,
+        ];
+        for ((panel, (pick, label, unit)), corner) in panels.iter().zip(picks).zip(corners) {
+            // Per series, its points (h from its own start, value).
+            let data: Vec<Vec<Vec<(f64, f64)>>> = series
+                .iter()
+                .map(|(_, arcs)| {
+                    let t0 = arcs
+                        .first()
+                        .and_then(|h| h.samples.first())
+                        .map_or(0.0, |s| s.t_s);
+                    arcs.iter()
+                        .map(|h| {
+                            h.samples
+                                .iter()
+                                .filter_map(|s| pick(s).map(|v| ((s.t_s - t0) / 3600.0, v)))
+                                .filter(|p| p.1.is_finite())
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect();
+            let all: Vec<&(f64, f64)> = data.iter().flatten().flatten().collect();
+            if all.is_empty() {
+                continue;
+            }
+            let pts: Vec<(f64, f64, f64)> = all.iter().map(|p| (p.0, p.1, 0.0)).collect();
+            let (t, y) = band_extent(pts.iter());
+            let mut chart = xy_chart(
+                panel,
+                label,
+                18,
+                XAxis::Time(TimeAxis { origin: None }),
+                t,
+                y,
+                Some(unit),
+                path,
+            )?;
+            for (k, ((name, _), arcs)) in series.iter().zip(&data).enumerate() {
+                let c = colors[k % colors.len()];
+                for (j, arc) in arcs.iter().enumerate() {
+                    let drawn = chart
+                        .draw_series(LineSeries::new(
+                            thin(arc, |p| p.0, &[&|p| p.1]),
+                            c.stroke_width(2),
+                        ))
+                        .map_err(|e| plot_err(path, e))?;
+                    if j == 0 {
+                        drawn.label(name.as_str()).legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                        });
+                    }
+                }
+            }
+            chart
+                .configure_series_labels()
+                .position(corner)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| plot_err(path, e))?;
+        }
+        root.present().map_err(|e| plot_err(path, e))?;
+    }
+    Ok(svg)
+}
+
 /// Renders an SVG of named time series (time in hours on x).
 pub fn series_svg(
     title: &str,
