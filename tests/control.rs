@@ -874,7 +874,7 @@ fn a_phase_freezes_the_plane_it_starts_in_not_the_initial_one() {
 #[test]
 fn a_tether_flies_only_its_current_and_reports_what_it_misses() {
     // The same day, then the frozen plane flown by a 3 km, 1 A tether on 300 kg: its control
-    // is I L (r^ x B) / m with I in [0, 1 A], never larger than I_max L |B| / m (|B| at most
+    // is I L (B x r^) / m with I in [0, 1 A], never larger than I_max L |B| / m (|B| at most
     // 2 B0 (R/r)^3, the pole's), horizontal (|u . r^| at rounding), and the report counts
     // the samples where it fell short of the demand.
     let path = Path::new("tether.toml");

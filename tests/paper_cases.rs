@@ -82,6 +82,17 @@ impl Run {
         column(&self.control, "u").into_iter().fold(0.0, f64::max)
     }
 
+    /// |r| of the state at `t` (a sample), km.
+    fn radius_at(&self, t: f64) -> f64 {
+        let r = self
+            .trajectory
+            .1
+            .iter()
+            .find(|r| (r[0] - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no sample at t = {t} s"));
+        (r[1] * r[1] + r[2] * r[2] + r[3] * r[3]).sqrt()
+    }
+
     /// |r| of the last state, km.
     fn final_radius(&self) -> f64 {
         let r = self.trajectory.1.last().unwrap();
@@ -220,6 +231,11 @@ fn the_control_cases_state_their_scenarios_outputs() {
         &[
             line.to_string(),
             format!("it ends at {:.1} km", s.final_radius()),
+            format!(
+                "raised: {:.1} to {:.1} km over the spiral",
+                s.radius_at(194_400.0),
+                s.radius_at(626_400.0)
+            ),
         ],
     );
     let toml =

@@ -200,6 +200,30 @@ fn control_plots_take_the_units_and_pngs() {
 }
 
 #[test]
+fn a_control_png_over_another_output_is_refused_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("p")).unwrap();
+    let scenario = root().join("fixtures/control/circle-hold-j2.toml");
+    let out = kappa(
+        &[
+            "control",
+            scenario.to_str().unwrap(),
+            "--out",
+            "p/control.png",
+            "--control",
+            "c.csv",
+            "--plot",
+            "p",
+            "--plot-format",
+            "png",
+        ],
+        dir.path(),
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(!dir.path().join("c.csv").exists() && !dir.path().join("p/control.png").exists());
+}
+
+#[test]
 fn screen_writes_a_page_with_each_verdict_and_its_demand_against_capability() {
     let dir = tempfile::tempdir().unwrap();
     let c = |p: &str| root().join(p).display().to_string();

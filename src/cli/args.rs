@@ -324,10 +324,10 @@ pub enum PlotFormat {
 /// How plots and the console show the results.
 #[derive(Args, Clone, Debug)]
 pub struct DisplayArgs {
-    /// Acceleration unit of the plots, the console and report.html: auto, km/s2, m/s2,
-    /// um/s2, nm/s2. Files (CSV, JSON) keep km/s^2. auto: the plots and the page in the
-    /// unit that puts the estimate's typical 1-sigma between 0.1 and 100; the console in
-    /// km/s^2.
+    /// Acceleration unit of the plots, report.html and (analyze) the console: auto, km/s2,
+    /// m/s2, um/s2, nm/s2. Files (CSV, JSON) keep km/s^2. auto: the plots and the page in the
+    /// finest of m/s^2, um/s^2 and nm/s^2 in which the largest |estimate| plus its sigma stays
+    /// below 1e4; the console in km/s^2 (control's summary is always km/s^2).
     #[arg(long, value_name = "UNIT", default_value = "auto", value_parser = accel_unit)]
     pub units: AccelUnit,
     /// Plot files: svg, or png (each plot also as PNG beside its SVG).

@@ -87,7 +87,14 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
             // An existing plot folder: its files must not clash with the other outputs. (A
             // folder still to be created holds no other output: those need their folder.)
             Ok(m) if m.is_dir() => {
-                outputs.extend(report::control_plots::NAMES.iter().map(|n| dir.join(n)))
+                outputs.extend(report::control_plots::NAMES.iter().map(|n| dir.join(n)));
+                if s.display.png {
+                    outputs.extend(
+                        report::control_plots::NAMES
+                            .iter()
+                            .map(|n| dir.join(n).with_extension("png")),
+                    );
+                }
             }
             Ok(_) => return Err(OutputError::NotAFolder { path: dir.clone() }.into()),
             Err(_) => {}

@@ -484,7 +484,8 @@ pub enum PlaneRef {
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Actuator {
     /// An electrodynamic tether along the local vertical whose current the law modulates
-    /// within [0, current_max_a]: the control is I L (r^ x B) / m, its direction set by the
+    /// within [0, current_max_a], flowing downwards (the thrust mode of a prograde orbit,
+    /// driven by a power supply): the control is I L (B x r^) / m, its direction set by the
     /// tether and the dipole field ([`crate::dynamics::magnetic`]); the current is the one
     /// whose force meets the constraint rows best (least squares), clamped to that range.
     Tether { length_m: f64, current_max_a: f64 },

@@ -46,10 +46,12 @@ pub fn dipole_field_about(north: &Vector3<f64>, r: &Vector3<f64>) -> Vector3<f64
 }
 
 /// A straight conducting tether along the local vertical (gravity-gradient stabilised),
-/// carrying `current_a` upwards (from the lower end to the upper): the Lorentz force
-/// I L (r^ x B) on the system's mass, the direction set by the tether and the field. A
-/// current driven against the motional EMF (a power supply) raises a prograde orbit; a
-/// negative current is the generator mode, which drags it down.
+/// carrying `current_a` downwards (from the upper end to the lower): the Lorentz force
+/// I (L x B) = I L (B x r^) on the system's mass, the direction set by the tether and the
+/// field. On a prograde orbit (h . n > 0, n the geomagnetic north axis) the motional EMF
+/// (v x B) . r^ = |v| B . h^ > 0 drives current upwards, which drags (the generator mode);
+/// a positive (downward) current is driven against it by a power supply and pushes along
+/// track: the thrust mode. A negative current is the generator mode.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Tether {
@@ -57,8 +59,9 @@ pub struct Tether {
     pub current_a: f64,
 }
 
-/// The acceleration of a vertical tether of `length_m` carrying one ampere upwards, on
-/// `mass_kg`, at `r` (km) in the field `b` (T): L (r^ x B) / m, km/s^2 per A.
+/// The acceleration of a vertical tether of `length_m` carrying one ampere downwards (the
+/// thrust mode of a prograde orbit, see [`Tether`]), on `mass_kg`, at `r` (km) in the field
+/// `b` (T): L (B x r^) / m, km/s^2 per A.
 pub fn tether_accel_per_ampere(
     r: &Vector3<f64>,
     b: &Vector3<f64>,
@@ -66,7 +69,7 @@ pub fn tether_accel_per_ampere(
     mass_kg: f64,
 ) -> Vector3<f64> {
     let up = r / r.norm();
-    length_m * up.cross(b) / mass_kg * 1e-3
+    length_m * b.cross(&up) / mass_kg * 1e-3
 }
 
 impl ForceModel for Tether {
@@ -85,11 +88,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn at_the_magnetic_equator_the_force_is_i_l_b0_r3_westward_of_the_field() {
+    fn at_the_magnetic_equator_the_force_is_i_l_b0_r3_eastward_across_the_field() {
         // An independent closed form: in a pure dipole, at the magnetic equator (r^ . n = 0)
         // the field is B0 (R/r)^3 n, horizontal and northward; a vertical tether carrying I
-        // upwards feels I L B0 (R/r)^3 along r^ x n, horizontal and perpendicular to the
-        // field (westward). 3 km, 1 A, 500 kg at 700 km altitude on the magnetic equator.
+        // downwards (L = -L r^) feels I (L x B) = I L B0 (R/r)^3 along n x r^: horizontal,
+        // perpendicular to the field, eastward, along the velocity of a prograde orbit there.
+        // 3 km, 1 A, 500 kg at 700 km altitude on the magnetic equator.
         let north = Vector3::new(0.1, -0.2, 0.97).normalize();
         let e = north.cross(&Vector3::z()).normalize(); // on the magnetic equator
         let r = 7078.137 * e;
@@ -104,8 +108,12 @@ mod tests {
             "{} vs {expected}",
             a.norm()
         );
-        let dir = e.cross(&north).normalize();
+        let dir = north.cross(&e).normalize();
         assert!((a.normalize() - dir).norm() < 1e-12);
+        // The prograde direction there (h^ = n: r^ x t^ = n with t^ = n x r^) is dir itself:
+        // the downward current pushes the orbit forward, raising it.
+        let t_hat = north.cross(&e);
+        assert!((e.cross(&t_hat) - north).norm() < 1e-12 && a.dot(&t_hat) > 0.0);
         assert!(a.dot(&r).abs() < 1e-12 * a.norm() * r.norm());
         assert!(a.dot(&b).abs() < 1e-12 * a.norm() * b.norm());
         // B at 700 km is 2.174e-5 T: 0.0652 N on 500 kg, 1.304e-7 km/s^2.
@@ -115,7 +123,7 @@ mod tests {
 
     #[test]
     fn over_the_magnetic_pole_a_vertical_tether_feels_nothing() {
-        // There the field is along the vertical: r^ x B = 0.
+        // There the field is along the vertical: B x r^ = 0.
         let north = Vector3::new(0.1, -0.2, 0.97).normalize();
         let r = -7078.137 * north; // above the geomagnetic south pole... either pole
         let b = dipole_field_about(&north, &r);

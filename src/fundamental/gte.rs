@@ -56,9 +56,7 @@ pub enum GteError {
         value: f64,
         expected: &'static str,
     },
-    #[error(
-        "the target curve is straight (kappa_f = 0) where it meets the departure orbit: no finite speed fits it"
-    )]
+    #[error("a curve is straight (kappa = 0) where the two meet: no finite speed flies it there")]
     Straight,
 }
 

@@ -98,9 +98,14 @@ fn page_unit(report: &Value) -> (f64, String) {
 /// `decimals` without a positive sigma).
 fn with_sigma(value: Option<f64>, sigma: Option<f64>, decimals: usize) -> String {
     let d = match sigma {
-        Some(s) if s.is_finite() && s > 0.0 => (1.0 - s.log10().floor()).clamp(0.0, 9.0) as usize,
-        _ => decimals,
+        Some(s) if s.is_finite() && s > 0.0 => 1.0 - s.log10().floor(),
+        _ => decimals as f64,
     };
+    if d > 9.0 {
+        // Too small for fixed decimals: scientific, the sigma to two digits.
+        return format!("{} ± {}", sci(value, 3), sci(sigma, 1));
+    }
+    let d = d.max(0.0) as usize;
     format!("{} ± {}", fixed(value, d), fixed(sigma, d))
 }
 
@@ -709,6 +714,21 @@ mod tests {
             epoch_short("2024-03-01T00:50:01 TT"),
             "2024-03-01 00:50:01.0 TT"
         );
+    }
+
+    #[test]
+    fn a_value_reads_to_two_digits_of_its_sigma() {
+        assert_eq!(with_sigma(Some(1002.8411), Some(3.6288), 4), "1002.8 ± 3.6");
+        assert_eq!(
+            with_sigma(Some(0.6001644), Some(9.8e-6), 4),
+            "0.6001644 ± 0.0000098"
+        );
+        // Beyond 9 decimals: scientific, never a sigma printed as zero.
+        assert_eq!(
+            with_sigma(Some(1.234e-6), Some(3e-11), 4),
+            "1.234e-6 ± 3.0e-11"
+        );
+        assert_eq!(with_sigma(Some(0.5), None, 2), "0.50 ± ");
     }
 
     #[test]

@@ -121,6 +121,9 @@ const CALENDAR_STEPS: [f64; 21] = [
 
 impl TimeAxis {
     /// The tick positions (hours from the origin) over `t0..t1` hours, and the step, s.
+    /// Round times are counted in days of 86400 s from the origin's day: across a UTC leap
+    /// second inside the arc the later ticks fall a second early (their labels are the
+    /// calendar's own, so such a tick reads 23:59 instead of 00:00).
     fn ticks(&self, t0: f64, t1: f64) -> (Vec<f64>, f64) {
         let Some(origin) = self.origin else {
             let r: RangedCoordf64 = (t0..t1.max(t0 + 1e-9)).into();
@@ -905,9 +908,10 @@ pub fn zoom_svg(
                     path,
                 )?;
                 let orange = RGBColor(255, 165, 0);
+                // The manoeuvre's span, within the panel's.
                 chart
                     .draw_series(std::iter::once(Rectangle::new(
-                        [(a / 3600.0, y.0), (b / 3600.0, y.1)],
+                        [((a / 3600.0).max(t.0), y.0), ((b / 3600.0).min(t.1), y.1)],
                         orange.mix(0.35).filled(),
                     )))
                     .map_err(|e| plot_err(path, e))?;
