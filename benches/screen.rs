@@ -78,6 +78,7 @@ fn candidate(n: usize, a_km: f64, span_s: f64, cap: &Capability) -> Candidate {
         frame: "EME2000".into(),
         earth_inertial: true,
         samples,
+        origin_stated: true,
     }
 }
 

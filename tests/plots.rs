@@ -265,6 +265,8 @@ fn screen_writes_a_page_with_each_verdict_and_its_demand_against_capability() {
         );
     }
     assert_eq!(page.matches("<svg").count(), 2, "one plot per candidate");
+    // Scenario candidates have real epochs: the plots read on their UTC calendar.
+    assert!(page.contains("time, UTC (from 2024-03-01 00:00:00)"));
     assert!(page.contains("demand and capability") && page.contains("infeasible"));
     // Nothing to fetch (the SVGs' xmlns is a name, not a resource).
     for tag in ["<script", "<link", "<img", "<iframe", "src=", "url("] {
@@ -286,4 +288,42 @@ fn screen_writes_a_page_with_each_verdict_and_its_demand_against_capability() {
     );
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
     assert!(!dir.path().join("x").exists());
+}
+
+#[test]
+fn screen_plots_a_candidate_without_an_epoch_in_hours() {
+    // The main job's fixture without its `# epoch:` line: no calendar to show (its epochs
+    // would be J2000 TT's), so the demand plot reads in hours.
+    let dir = tempfile::tempdir().unwrap();
+    let body: String = read(Path::new(&fixture()))
+        .lines()
+        .filter(|l| !l.starts_with("# epoch:"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(dir.path().join("t.csv"), body).unwrap();
+    let cap = root().join("fixtures/capability/ion-engine.toml");
+    let out = kappa(
+        &[
+            "screen",
+            "t.csv",
+            "--capability",
+            cap.to_str().unwrap(),
+            "--model",
+            "two-body,zonal:6",
+            "--html",
+            "s.html",
+        ],
+        dir.path(),
+    );
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{}",
+        text(&out.stderr)
+    );
+    let page = read(&dir.path().join("s.html"));
+    assert!(has_text(&page, "time (h)"), "hours");
+    assert!(
+        !page.contains("(from 2000-01-01"),
+        "no J2000 calendar on the plot"
+    );
 }

@@ -50,6 +50,7 @@ fn circular(
         frame: "EME2000".into(),
         earth_inertial: true,
         samples,
+        origin_stated: true,
     }
 }
 

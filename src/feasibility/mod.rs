@@ -184,6 +184,9 @@ pub struct Candidate {
     pub frame: String,
     pub earth_inertial: bool,
     pub samples: Vec<Demand>,
+    /// Whether the samples' epochs are real (false: a CSV `t` column with no epoch, read
+    /// from J2000 TT), so that plots may show their calendar.
+    pub origin_stated: bool,
 }
 
 /// Tolerance of the consistency of prescribed rows, relative to the size of their terms
@@ -905,7 +908,8 @@ fn verdict(
         origin: c
             .samples
             .first()
-            .map(|s| s.epoch - hifitime::Duration::from_seconds(s.t_s)),
+            .filter(|_| c.origin_stated)
+            .map(|s| crate::time::add_ns(s.epoch, -(s.t_s * 1e9).round() as i64)),
     }
 }
 
@@ -944,13 +948,14 @@ fn observed_demand(
     }
 }
 
-fn observed(name: &str, frame: String, samples: Vec<Demand>) -> Candidate {
+fn observed(name: &str, frame: String, samples: Vec<Demand>, origin_stated: bool) -> Candidate {
     Candidate {
         name: name.to_string(),
         kind: CandidateKind::Ephemeris,
         frame,
         earth_inertial: true,
         samples,
+        origin_stated,
     }
 }
 
@@ -1014,6 +1019,7 @@ impl Candidate {
             frame: e.frame.name.clone(),
             earth_inertial: run.earth_inertial,
             samples,
+            origin_stated: true,
         })
     }
 
@@ -1041,7 +1047,12 @@ impl Candidate {
                 ));
             }
         }
-        observed(name, frame, samples)
+        observed(
+            name,
+            frame,
+            samples,
+            arcs.iter().all(|(e, _)| e.origin_stated),
+        )
     }
 
     /// An observed arc (Earth-centred inertial) and its raw estimate: the control must be
@@ -1063,6 +1074,11 @@ impl Candidate {
                 ));
             }
         }
-        observed(name, frame, samples)
+        observed(
+            name,
+            frame,
+            samples,
+            arcs.iter().all(|(e, _)| e.origin_stated),
+        )
     }
 }
