@@ -107,7 +107,8 @@ pub fn prepare_out(s: &Settings, names: &[&str]) -> Result<OutputDir, Error> {
 pub type ExtraFiles<'a> = &'a dyn Fn(&AnalyzeRun) -> Vec<(&'static str, String)>;
 
 /// Analyses the arcs of one object (`loaded`, from [`load::arcs`] or [`load::split`]) and
-/// writes `out_dir`: the six outputs and the files `extra` makes, as one set.
+/// writes `out_dir`: the outputs ([`OUTPUTS`], and the PNGs when asked) and the files
+/// `extra` makes, as one set.
 pub fn analyze_loaded(
     s: &Settings,
     field: Option<&GravityField>,
