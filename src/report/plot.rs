@@ -121,9 +121,6 @@ const CALENDAR_STEPS: [f64; 21] = [
 
 impl TimeAxis {
     /// The tick positions (hours from the origin) over `t0..t1` hours, and the step, s.
-    /// Round times are counted in days of 86400 s from the origin's day: across a UTC leap
-    /// second inside the arc the later ticks fall a second early (their labels are the
-    /// calendar's own, so such a tick reads 23:59 instead of 00:00).
     fn ticks(&self, t0: f64, t1: f64) -> (Vec<f64>, f64) {
         let Some(origin) = self.origin else {
             let r: RangedCoordf64 = (t0..t1.max(t0 + 1e-9)).into();
@@ -135,17 +132,44 @@ impl TimeAxis {
             .copied()
             .find(|s| span / s <= 8.0)
             .unwrap_or_else(|| (span / 8.0 / 86400.0).ceil() * 86400.0);
-        let (_, _, _, h, m, s, ns) = origin.to_gregorian(origin.time_scale);
-        let sod = f64::from(h) * 3600.0 + f64::from(m) * 60.0 + f64::from(s) + ns as f64 * 1e-9;
-        let mut k = ((sod + t0 * 3600.0) / step).ceil();
+        // Round times of each calendar day of the origin's scale, from that day's midnight
+        // (so a day with a UTC leap second is 86401 s long, and the ticks after it stay on
+        // round times), placed at their elapsed time from the origin.
+        let scale = origin.time_scale;
+        let (y, mo, d, ..) = origin.to_gregorian(scale);
+        let first_day = days_from_civil(y, mo, d);
+        let (lo, hi) = (t0 * 3600.0, t1 * 3600.0);
+        let days = ((hi - lo) / 86400.0).ceil() as i64 + 2;
+        let start_day = first_day + (lo / 86400.0).floor() as i64 - 1;
         let mut out = Vec::new();
-        while out.len() < 64 {
-            let x = (k * step - sod) / 3600.0;
-            if x > t1 + 1e-12 {
+        for day in start_day..=start_day + days.min(20_000) {
+            if out.len() >= 64 {
                 break;
             }
-            out.push(x);
-            k += 1.0;
+            let (yy, mm, dd) = civil_from_days(day);
+            let midnight = Epoch::from_gregorian(yy, mm, dd, 0, 0, 0, 0, scale);
+            let Some(at_ns) = time::offset_ns(origin, midnight) else {
+                continue;
+            };
+            let at = at_ns as f64 * 1e-9;
+            if step >= 86400.0 {
+                let every = (step / 86400.0).round() as i64;
+                if (day - first_day).rem_euclid(every.max(1)) == 0
+                    && at >= lo - 1e-6
+                    && at <= hi + 1e-6
+                {
+                    out.push(at / 3600.0);
+                }
+                continue;
+            }
+            let mut j = 0.0;
+            while j * step < 86400.0 && out.len() < 64 {
+                let x = at + j * step;
+                if x >= lo - 1e-6 && x <= hi + 1e-6 {
+                    out.push(x / 3600.0);
+                }
+                j += 1.0;
+            }
         }
         (out, step)
     }
@@ -186,6 +210,30 @@ impl TimeAxis {
             }
         }
     }
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date (Hinnant's days_from_civil).
+fn days_from_civil(y: i32, m: u8, d: u8) -> i64 {
+    let (y, m, d) = (i64::from(y) - i64::from(m <= 2), i64::from(m), i64::from(d));
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// The proleptic Gregorian date of a day since 1970-01-01 (Hinnant's civil_from_days).
+fn civil_from_days(z: i64) -> (i32, u8, u8) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u8;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u8;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y as i32, m, d)
 }
 
 /// The x axis of a chart: time, or any quantity with its description.
@@ -1303,6 +1351,45 @@ mod tests {
             .collect();
         assert!(!focus_outside(&burns, 0.0, 21600.0));
         assert!(!focus_outside(&[], 0.0, 21600.0));
+    }
+
+    #[test]
+    fn calendar_ticks_stay_round_across_a_leap_second() {
+        // 2016-12-31 ends with 23:59:60 UTC. An arc from 12:00 that day over 36 h of elapsed
+        // time (to 2017-01-01 23:59:59): ticks every 6 h at 12:00, 18:00, then 00:00 one
+        // second later than an 86400-s count would put it, 06:00, 12:00, 18:00, each
+        // labelled so; the next midnight is a second past the axis.
+        let origin = Epoch::from_gregorian(2016, 12, 31, 12, 0, 0, 0, hifitime::TimeScale::UTC);
+        let axis = TimeAxis {
+            origin: Some(origin),
+        };
+        let (ticks, step) = axis.ticks(0.0, 36.0);
+        assert_eq!(step, 21_600.0);
+        let labels: Vec<String> = ticks
+            .iter()
+            .map(|&h| axis.tick_label(h, step, 36.0))
+            .collect();
+        assert_eq!(
+            labels,
+            [
+                "12-31 12:00",
+                "12-31 18:00",
+                "01-01 00:00",
+                "01-01 06:00",
+                "01-01 12:00",
+                "01-01 18:00"
+            ]
+        );
+        // The midnight after the leap second is 43201 s after the origin.
+        assert!((ticks[2] * 3600.0 - 43_201.0).abs() < 1e-6, "{ticks:?}");
+        for z in [-1000, 0, 17_000, 20_000, 60_000] {
+            let (y, m, d) = civil_from_days(z);
+            assert_eq!(days_from_civil(y, m, d), z);
+        }
+        assert_eq!(
+            civil_from_days(days_from_civil(2024, 2, 29) + 1),
+            (2024, 3, 1)
+        );
     }
 
     #[test]
