@@ -179,7 +179,10 @@ impl TimeAxis {
         let Some(origin) = self.origin else {
             return format!("{}", (hours * 1e6).round() / 1e6);
         };
-        let at = time::add_ns(origin, (hours * 3.6e12).round() as i64);
+        // Labels show whole seconds at most: half a second added and the text cut is the
+        // nearest second, whatever rounding the tick's hours carry (a tick 1e4 h out is
+        // only known to some ns as f64 hours).
+        let at = time::add_ns(origin, (hours * 3.6e12).round() as i64 + 500_000_000);
         let text = time::format_calendar_in(at, origin.time_scale, 0);
         let date = text.get(5..10).unwrap_or("");
         let hm = text.get(11..16).unwrap_or("");
@@ -1351,6 +1354,26 @@ mod tests {
             .collect();
         assert!(!focus_outside(&burns, 0.0, 21600.0));
         assert!(!focus_outside(&[], 0.0, 21600.0));
+    }
+
+    #[test]
+    fn a_tick_far_from_the_origin_is_labelled_with_its_own_minute() {
+        // 417 days out (10008 h), hours as f64 carry ~1e-12 h of rounding: the label is
+        // still the tick's, 12:00, not 11:59; and in TT (32.184 s off TAI) too.
+        for scale in [hifitime::TimeScale::UTC, hifitime::TimeScale::TT] {
+            let origin = Epoch::from_gregorian(2024, 3, 1, 0, 0, 0, 0, scale);
+            let axis = TimeAxis {
+                origin: Some(origin),
+            };
+            let (ticks, step) = axis.ticks(10_000.0, 10_030.0);
+            assert!(!ticks.is_empty());
+            for &t in &ticks {
+                let label = axis.tick_label(t, step, 30.0);
+                assert!(label.ends_with(":00"), "{label}");
+                let nudged = axis.tick_label(t - 1e-12, step, 30.0);
+                assert_eq!(nudged, label);
+            }
+        }
     }
 
     #[test]
