@@ -23,6 +23,17 @@ fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
+/// Writes the main job's fixture without its `# epoch:` line to `path` (its t then counts
+/// from J2000 TT, no calendar of the data).
+fn write_without_epoch(path: &Path) {
+    let body: String = read(Path::new(&fixture()))
+        .lines()
+        .filter(|l| !l.starts_with("# epoch:"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(path, body).unwrap();
+}
+
 /// Whether an SVG of plotters holds a text element of exactly `t` (plotters writes the
 /// text on its own line).
 fn has_text(svg: &str, t: &str) -> bool {
@@ -130,12 +141,7 @@ fn auto_units_and_a_file_without_an_epoch_plot_in_hours() {
     let dir = tempfile::tempdir().unwrap();
     // The fixture without its `# epoch:` line: t counts from J2000 TT, which is no calendar
     // of the data, so the axis is hours.
-    let body: String = read(Path::new(&fixture()))
-        .lines()
-        .filter(|l| !l.starts_with("# epoch:"))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    std::fs::write(dir.path().join("t.csv"), body).unwrap();
+    write_without_epoch(&dir.path().join("t.csv"));
     let out = kappa(&["analyze", "t.csv", "--out", "a", "--quiet"], dir.path());
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     // Under auto the console stays in km/s^2 (scripts read its columns)...
@@ -295,12 +301,7 @@ fn screen_plots_a_candidate_without_an_epoch_in_hours() {
     // The main job's fixture without its `# epoch:` line: no calendar to show (its epochs
     // would be J2000 TT's), so the demand plot reads in hours.
     let dir = tempfile::tempdir().unwrap();
-    let body: String = read(Path::new(&fixture()))
-        .lines()
-        .filter(|l| !l.starts_with("# epoch:"))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    std::fs::write(dir.path().join("t.csv"), body).unwrap();
+    write_without_epoch(&dir.path().join("t.csv"));
     let cap = root().join("fixtures/capability/ion-engine.toml");
     let out = kappa(
         &[

@@ -124,13 +124,7 @@ pub fn target_geometry(target: &Target, r: f64) -> Result<(f64, f64), GteError> 
 /// The transfer at radius `r_km` from the curve `from`, flown at the speed its curvature
 /// needs there, to the curve `to` (eq. 31b: any two curves through the point).
 pub fn between(mu: f64, r_km: f64, from: &Target, to: &Target) -> Result<Transfer, GteError> {
-    check("radius (km)", r_km, r_km > 0.0, "a positive radius")?;
-    check(
-        "mu (km^3/s^2)",
-        mu,
-        mu > 0.0,
-        "a positive gravitational parameter",
-    )?;
+    // The radius and mu are checked by `transfer`, first, before the speed they give.
     let (k0, g0) = target_geometry(from, r_km)?;
     if k0.abs() < 1e-300 {
         return Err(GteError::Straight);

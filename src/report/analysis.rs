@@ -206,7 +206,7 @@ pub fn report_json(a: &AnalysisRecord) -> serde_json::Value {
 
 /// The RTN panels of the best estimate in the display unit: per arc (t_s, value, sigma,
 /// raw), the hidden acceleration's three RTN components.
-fn rtn_panels(a: &AnalysisRecord) -> Vec<plot::BandPanel> {
+pub fn rtn_panels(a: &AnalysisRecord) -> Vec<plot::BandPanel> {
     let f = a.display.units.per_km_s2();
     ["radial", "along-track (transverse)", "cross-track (normal)"]
         .iter()
@@ -228,15 +228,19 @@ fn rtn_panels(a: &AnalysisRecord) -> Vec<plot::BandPanel> {
         .collect()
 }
 
-/// The RTN panels of the hidden acceleration with its 1-sigma band, the raw estimate and
-/// the manoeuvres.
-pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
-    let marks = manoeuvre_marks(a.results);
+/// The RTN panels of the hidden acceleration ([`rtn_panels`]) with its 1-sigma band, the
+/// raw estimate and the manoeuvres ([`manoeuvre_marks`]).
+pub fn accel_svg(
+    a: &AnalysisRecord,
+    panels: &[plot::BandPanel],
+    marks: &[(f64, f64, String)],
+    path: &Path,
+) -> Result<String, OutputError> {
     let span = (
         a.arcs[0].t_s(0),
         a.arcs.last().map_or(0.0, |e| e.t_s(e.len() - 1)),
     );
-    let focus = plot::focus_outside(&marks, span.0, span.1);
+    let focus = plot::focus_outside(marks, span.0, span.1);
     plot::band_panels_svg(
         &format!(
             "hidden acceleration of {} in RTN{}",
@@ -248,16 +252,20 @@ pub fn accel_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError>
             }
         ),
         a.time_axis(),
-        &rtn_panels(a),
-        &marks,
+        panels,
+        marks,
         focus,
         path,
     )
 }
 
 /// One row per manoeuvre of the RTN panels over its span and a margin.
-pub fn zoom_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
-    let marks = manoeuvre_marks(a.results);
+pub fn zoom_svg(
+    a: &AnalysisRecord,
+    panels: &[plot::BandPanel],
+    marks: &[(f64, f64, String)],
+    path: &Path,
+) -> Result<String, OutputError> {
     let more = marks.len().saturating_sub(plot::ZOOM_ROWS);
     plot::zoom_svg(
         &format!(
@@ -270,14 +278,18 @@ pub fn zoom_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> 
             }
         ),
         a.time_axis(),
-        &rtn_panels(a),
-        &marks,
+        panels,
+        marks,
         path,
     )
 }
 
 /// The position residual (observed minus fitted, RTN, metres) with each arc's noise level.
-pub fn residual_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputError> {
+pub fn residual_svg(
+    a: &AnalysisRecord,
+    marks: &[(f64, f64, String)],
+    path: &Path,
+) -> Result<String, OutputError> {
     let panels: Vec<plot::ResidualPanel> = ["radial", "along-track", "cross-track"]
         .iter()
         .enumerate()
@@ -320,7 +332,7 @@ pub fn residual_svg(a: &AnalysisRecord, path: &Path) -> Result<String, OutputErr
         "m",
         &panels,
         &noise,
-        &manoeuvre_marks(a.results),
+        marks,
         path,
     )
 }
@@ -376,16 +388,23 @@ pub fn write_with(
     let offsets = manoeuvre_offsets(a.results);
     let hist: Vec<CurvatureHistory> = a.results.iter().map(|r| r.curvature.clone()).collect();
     let marks = manoeuvre_marks(a.results);
+    // The RTN panels copy every sample three times: built once for both plots of them.
+    let panels = rtn_panels(a);
     let ((accel, curvature), ((residual, zoom), value)) = rayon::join(
         || {
             rayon::join(
-                || accel_svg(a, &paths[3]),
+                || accel_svg(a, &panels, &marks, &paths[3]),
                 || plot::curvature_svg(&hist, &marks, a.time_axis(), &paths[4]),
             )
         },
         || {
             rayon::join(
-                || rayon::join(|| residual_svg(a, &paths[6]), || zoom_svg(a, &paths[7])),
+                || {
+                    rayon::join(
+                        || residual_svg(a, &marks, &paths[6]),
+                        || zoom_svg(a, &panels, &marks, &paths[7]),
+                    )
+                },
                 || report_json(a),
             )
         },

@@ -447,48 +447,24 @@ pub fn analysis_html(report: &Value, svgs: &[(&str, &str)]) -> String {
     h.push_str(&escape(
         &serde_json::to_string_pretty(&report["settings"]).unwrap_or_default(),
     ));
-    h.push_str("</pre></details>\n<h2>Provenance</h2>\n<table>\n");
-    h.push_str(&header(&["role", "path", "format", "sha256"]));
-    if let Some(inputs) = report["inputs"].as_array() {
-        for i in inputs {
-            h.push_str(&row(&[
-                (false, escape(i["role"].as_str().unwrap_or(""))),
-                (
-                    false,
-                    format!("<code>{}</code>", escape(i["path"].as_str().unwrap_or(""))),
-                ),
-                (false, escape(i["format"].as_str().unwrap_or(""))),
-                (
-                    false,
-                    format!(
-                        "<code>{}</code>",
-                        escape(i["sha256"].as_str().unwrap_or(""))
-                    ),
-                ),
-            ]));
-        }
-    }
-    let line: Vec<String> = report["command_line"]
+    h.push_str("</pre></details>\n");
+    let outputs = report["outputs"]
         .as_array()
         .map(|v| {
             v.iter()
-                .filter_map(|x| x.as_str().map(str::to_string))
-                .collect()
-        })
-        .unwrap_or_default();
-    h.push_str(&format!(
-        "</table>\n<p>Command line: <code>{}</code><br>kappa {}; outputs beside this page: {}.</p>\n</body></html>\n",
-        escape(&line.join(" ")),
-        escape(report["tool"]["version"].as_str().unwrap_or("")),
-        report["outputs"]
-            .as_array()
-            .map(|v| v
-                .iter()
                 .filter_map(|x| x.as_str().map(|s| format!("<code>{}</code>", escape(s))))
                 .collect::<Vec<_>>()
-                .join(", "))
-            .unwrap_or_default()
+                .join(", ")
+        })
+        .unwrap_or_default();
+    h.push_str(&provenance_html(
+        report["inputs"].as_array(),
+        &report["command_line"],
+        report["tool"]["version"].as_str().unwrap_or(""),
+        true,
+        &format!("; outputs beside this page: {outputs}"),
     ));
+    h.push_str("</body></html>\n");
     h
 }
 
@@ -653,43 +629,50 @@ pub fn screen_html(report: &Value, plots: &[(String, String)], more: usize) -> S
     h.push_str("</pre></details>\n");
     h.push_str(&provenance_html(
         report["inputs"].as_array(),
-        &report["provenance"],
+        &report["provenance"]["command_line"],
         report["version"].as_str().unwrap_or(""),
+        false,
+        "",
     ));
     h.push_str("</body></html>\n");
     h
 }
 
-/// The provenance section: the inputs with their sha256, the command line, the version.
-fn provenance_html(inputs: Option<&Vec<Value>>, provenance: &Value, version: &str) -> String {
+/// The provenance section: the inputs (role, path, with `format` their format, sha256),
+/// the command line (`command_line`, an array of words) and the version, `tail` after it.
+fn provenance_html(
+    inputs: Option<&Vec<Value>>,
+    command_line: &Value,
+    version: &str,
+    format: bool,
+    tail: &str,
+) -> String {
     let mut h = String::from("<h2>Provenance</h2>\n<table>\n");
-    h.push_str(&header(&["role", "path", "sha256"]));
+    let names: &[&str] = if format {
+        &["role", "path", "format", "sha256"]
+    } else {
+        &["role", "path", "sha256"]
+    };
+    h.push_str(&header(names));
+    let code =
+        |i: &Value, key: &str| format!("<code>{}</code>", escape(i[key].as_str().unwrap_or("")));
     for i in inputs.into_iter().flatten() {
-        h.push_str(&row(&[
+        let mut cells = vec![
             (false, escape(i["role"].as_str().unwrap_or(""))),
-            (
-                false,
-                format!("<code>{}</code>", escape(i["path"].as_str().unwrap_or(""))),
-            ),
-            (
-                false,
-                format!(
-                    "<code>{}</code>",
-                    escape(i["sha256"].as_str().unwrap_or(""))
-                ),
-            ),
-        ]));
+            (false, code(i, "path")),
+        ];
+        if format {
+            cells.push((false, escape(i["format"].as_str().unwrap_or(""))));
+        }
+        cells.push((false, code(i, "sha256")));
+        h.push_str(&row(&cells));
     }
-    let line: Vec<String> = provenance["command_line"]
+    let line: Vec<&str> = command_line
         .as_array()
-        .map(|v| {
-            v.iter()
-                .filter_map(|x| x.as_str().map(str::to_string))
-                .collect()
-        })
+        .map(|v| v.iter().filter_map(Value::as_str).collect())
         .unwrap_or_default();
     h.push_str(&format!(
-        "</table>\n<p>Command line: <code>{}</code><br>kappa {}.</p>\n",
+        "</table>\n<p>Command line: <code>{}</code><br>kappa {}{tail}.</p>\n",
         escape(&line.join(" ")),
         escape(version)
     ));

@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use hifitime::Epoch;
+use plotters::chart::SeriesAnno;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -535,6 +536,30 @@ pub fn envelope(points: &[(f64, f64)], columns: usize) -> Vec<(f64, f64, f64, f6
         .collect()
 }
 
+/// Draws a long series (x, value) as its [`envelope`] over [`ENVELOPE_COLUMNS`] columns:
+/// the band of each column's extremes in `color` at `alpha`, and the line of its means,
+/// whose series is returned for a legend entry.
+fn draw_envelope<'c, 'a, 'b>(
+    chart: &'c mut TimeChart<'a, 'b>,
+    points: &[(f64, f64)],
+    color: RGBColor,
+    alpha: f64,
+    path: &Path,
+) -> Result<&'c mut SeriesAnno<'a, SVGBackend<'b>>, OutputError> {
+    let env = envelope(points, ENVELOPE_COLUMNS);
+    let band: Vec<(f64, f64)> = env
+        .iter()
+        .map(|c| (c.0, c.2))
+        .chain(env.iter().rev().map(|c| (c.0, c.1)))
+        .collect();
+    chart
+        .draw_series(std::iter::once(Polygon::new(band, color.mix(alpha))))
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .draw_series(LineSeries::new(env.iter().map(|c| (c.0, c.3)), color))
+        .map_err(|e| plot_err(path, e))
+}
+
 /// Renders the SVG text of the curvature plot (two panels), `shaded_s` (start, stop, label)
 /// marked (manoeuvres). A long series is drawn as its envelope per column with the column
 /// means, not as a line.
@@ -574,18 +599,7 @@ pub fn curvature_svg(
                     continue;
                 }
                 let xy: Vec<(f64, f64)> = arc.iter().map(|p| (p.0, p.1)).collect();
-                let env = envelope(&xy, ENVELOPE_COLUMNS);
-                let band: Vec<(f64, f64)> = env
-                    .iter()
-                    .map(|c| (c.0, c.2))
-                    .chain(env.iter().rev().map(|c| (c.0, c.1)))
-                    .collect();
-                chart
-                    .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.3))))
-                    .map_err(|e| plot_err(path, e))?;
-                chart
-                    .draw_series(LineSeries::new(env.iter().map(|c| (c.0, c.3)), &BLUE))
-                    .map_err(|e| plot_err(path, e))?;
+                draw_envelope(&mut chart, &xy, BLUE, 0.3, path)?;
             }
         }
         root.present().map_err(|e| plot_err(path, e))?;
@@ -1055,18 +1069,7 @@ pub fn residual_svg(
                         .draw_series(hours.iter().map(|p| Circle::new(*p, 1, dot.filled())))
                         .map_err(|e| plot_err(path, e))?
                 } else {
-                    let env = envelope(&hours, ENVELOPE_COLUMNS);
-                    let band: Vec<(f64, f64)> = env
-                        .iter()
-                        .map(|c| (c.0, c.2))
-                        .chain(env.iter().rev().map(|c| (c.0, c.1)))
-                        .collect();
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(band, dot.mix(0.4))))
-                        .map_err(|e| plot_err(path, e))?;
-                    chart
-                        .draw_series(LineSeries::new(env.iter().map(|c| (c.0, c.3)), &dot))
-                        .map_err(|e| plot_err(path, e))?
+                    draw_envelope(&mut chart, &hours, dot, 0.4, path)?
                 };
                 if k == 0 && j == 0 {
                     drawn
