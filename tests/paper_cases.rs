@@ -452,3 +452,174 @@ fn the_figs_13_14_view_draws_both_transfers_and_the_geo_circle_on_one_plot() {
     assert_eq!(o.status.code(), Some(2));
     assert!(!d.join("k2.csv").exists());
 }
+
+/// The sail's acceleration (1 + rho) P A / m of the paper's LightSail (35 m^2, 10 kg,
+/// reflectivity 0.999, P = 4.56 uPa), km/s^2.
+const LIGHTSAIL_KM_S2: f64 = (1.0 + 0.999) * 4.56e-6 * 35.0 / 10.0 * 1e-3;
+
+/// The largest distance between a flight (hourly) and its natural arc (10-minute samples:
+/// every sixth is at the flight's times), km.
+fn largest_departure(flight: &Run, natural: &(Vec<String>, Vec<Vec<f64>>)) -> (f64, f64) {
+    let (mut worst, mut at) = (0.0, 0.0);
+    for r in &flight.trajectory.1 {
+        let k = natural
+            .1
+            .iter()
+            .position(|n| (n[0] - r[0]).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no natural sample at t = {} s", r[0]));
+        let n = &natural.1[k];
+        let d = ((r[1] - n[1]).powi(2) + (r[2] - n[2]).powi(2) + (r[3] - n[3]).powi(2)).sqrt();
+        if d > worst {
+            (worst, at) = (d, r[0]);
+        }
+    }
+    (worst, at)
+}
+
+#[test]
+fn the_cislunar_horseshoe_and_resonant_orbits_are_flown_against_the_sail() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let page = page();
+    let cr = kappa::dynamics::special::Cr3bp::earth_moon();
+    let l = cr.length_km;
+    let mu = 1.0 / 82.314;
+    // The Sun's direction in the rotating frame (the sail's sun_angle_deg = 0).
+    let synodic = 1.0 / cr.time_s - std::f64::consts::TAU / (365.25636 * 86400.0);
+    for (name, knots) in [("cr3bp-horseshoe", "8000"), ("cr3bp-resonant-2-1", "4000")] {
+        // The natural arc, and its profile fitted again: the committed template is what
+        // these commands make, byte for byte.
+        let natural = format!("{name}-natural.csv");
+        let toml = root().join(format!("fixtures/paper/{name}-natural.toml"));
+        let o = kappa(&["simulate", toml.to_str().unwrap(), "--out", &natural], d);
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+        let profile = format!("{name}-profile.json");
+        let label = format!("{name}-natural");
+        let o = kappa(
+            &[
+                "template",
+                "fit",
+                &natural,
+                "--family",
+                "profile",
+                "--variable",
+                "arc-length",
+                "--knots",
+                knots,
+                "--label",
+                &label,
+                "--out",
+                &profile,
+            ],
+            d,
+        );
+        assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+        let committed =
+            std::fs::read_to_string(root().join(format!("fixtures/paper/{name}-profile.json")))
+                .unwrap();
+        assert!(
+            std::fs::read_to_string(d.join(&profile)).unwrap() == committed,
+            "fixtures/paper/{name}-profile.json is not what `kappa template fit` makes of the natural arc now"
+        );
+        let nat = table(&d.join(&natural));
+        let sail = Run::new(name, d);
+        let base = Run::new(&format!("{name}-baseline"), d);
+        let (dev, dev_t) = largest_departure(&base, &nat);
+        let (sail_dev, _) = largest_departure(&sail, &nat);
+        let span = *column(&sail.control, "t").last().unwrap();
+        // With the natural speed held, the control cancels the sail: |u| = a_sail up to the
+        // profile's own error, whose delta-V the baseline measures.
+        let excess = (sail.delta_v() - LIGHTSAIL_KM_S2 * span).abs();
+        assert!(
+            excess <= 1.5 * base.delta_v(),
+            "{name}: delta-V {} against the sail's {} (baseline {})",
+            sail.delta_v(),
+            LIGHTSAIL_KM_S2 * span,
+            base.delta_v()
+        );
+        // The two flights follow the same path: the sail's push changes neither.
+        assert!(
+            (sail_dev - dev).abs() < 0.05 * dev,
+            "{name}: {sail_dev} against {dev}"
+        );
+        // Sunward: the share of the samples where the control is within 10 deg of the Sun.
+        let (ux, uy, u, t) = (
+            column(&sail.control, "ux"),
+            column(&sail.control, "uy"),
+            column(&sail.control, "u"),
+            column(&sail.control, "t"),
+        );
+        let sunward = (0..u.len())
+            .filter(|&k| {
+                let th = -synodic * t[k];
+                (ux[k] * th.cos() + uy[k] * th.sin()) / u[k] > 10f64.to_radians().cos()
+            })
+            .count() as f64
+            / u.len() as f64;
+        let above =
+            u.iter().filter(|&&x| x > 1.01 * LIGHTSAIL_KM_S2).count() as f64 / u.len() as f64;
+        holds(
+            &page,
+            name,
+            &[
+                format!("`{name}.toml`: {:.4} km/s", sail.delta_v()),
+                format!("{:.4} km/s of the sail's own", LIGHTSAIL_KM_S2 * span),
+                format!("baseline {:.2} m/s", 1e3 * base.delta_v()),
+                format!(
+                    "within {:.0} km of the natural arc (day {:.1})",
+                    dev,
+                    dev_t / 86400.0
+                ),
+                format!("largest control {:.2e} km/s^2", sail.u_max()),
+                format!("within 10 deg of the Sun at {:.1} %", 100.0 * sunward),
+                format!("above 1.01 times the sail's at {:.1} %", 100.0 * above),
+            ],
+        );
+        // The natural arcs are what the page says they are.
+        let (x, y) = (column(&nat, "x"), column(&nat, "y"));
+        let (xn, yn): (Vec<f64>, Vec<f64>) = (
+            x.iter().map(|v| v / l).collect(),
+            y.iter().map(|v| v / l).collect(),
+        );
+        let moon = |k: usize| ((xn[k] - 1.0 + mu).powi(2) + yn[k].powi(2)).sqrt();
+        let closest = (0..xn.len()).map(moon).fold(f64::INFINITY, f64::min);
+        if name == "cr3bp-horseshoe" {
+            // It turns back 0.400 L from the Moon and is back at its start after one period.
+            assert!((closest - 0.400).abs() < 5e-4, "{closest}");
+            let (x0, y0) = (xn[0], yn[0]);
+            let back = (xn.len() - 12..xn.len())
+                .map(|k| ((xn[k] - x0).powi(2) + (yn[k] - y0).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min);
+            assert!(back * l < 1000.0, "{} km from its start", back * l);
+        } else {
+            // Turns about the Moon before L1, then about the Earth before it is back.
+            let ang = |cx: f64, k: usize| (yn[k]).atan2(xn[k] - cx);
+            let turns = |cx: f64, from: usize, to: usize| {
+                let mut total = 0.0;
+                for k in from + 1..=to {
+                    let mut dth = ang(cx, k) - ang(cx, k - 1);
+                    dth -= std::f64::consts::TAU * (dth / std::f64::consts::TAU).round();
+                    total += dth;
+                }
+                total / std::f64::consts::TAU
+            };
+            let l1 = 0.836_924_888;
+            let out = (1..xn.len()).find(|&k| xn[k] < l1 - 0.03).unwrap();
+            let back = (out..xn.len()).find(|&k| moon(k) < 0.17).unwrap();
+            let (tm, te) = (turns(1.0 - mu, 0, out).abs(), turns(-mu, out, back).abs());
+            assert!(
+                (2.0..3.0).contains(&tm) && (te - 4.0).abs() < 0.05,
+                "{tm} {te}"
+            );
+            holds(
+                &page,
+                name,
+                &[format!(
+                    "leaves through L1 at day {:.1} after {tm:.2} turns about the Moon, turns {te:.2} times about the Earth and is back by the Moon at day {:.1}",
+                    out as f64 / 144.0,
+                    back as f64 / 144.0
+                )],
+            );
+        }
+    }
+}

@@ -645,3 +645,75 @@ current_a = 0.5
     assert_eq!(out.status.code(), Some(2));
     assert!(common::text(&out.stderr).contains("length_m"));
 }
+
+#[test]
+fn a_cr3bp_mass_parameter_is_used_and_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = "world = \"cr3bp\"\nepoch = \"2024-03-01T00:00:00 TT\"\nspan_s = 864000.0\nstep_s = 86400.0\n";
+    let write = |name: &str, extra: &str| {
+        let p = dir.path().join(format!("{name}.toml"));
+        std::fs::write(
+            &p,
+            format!(
+                "name = \"{name}\"\n{body}{extra}[initial.normalised]\nposition = [0.5, 0.8, 0.0]\nvelocity = [0.0, 0.0, 0.0]\n"
+            ),
+        )
+        .unwrap();
+        p
+    };
+    // The same start under two mass parameters: the orbits differ (the Moon pulls harder).
+    let mut finals = Vec::new();
+    for (name, extra) in [
+        ("dflt", ""),
+        ("paper", "[cr3bp]\nmu = 0.012148601695944799\n"),
+    ] {
+        let p = write(name, extra);
+        let out = dir.path().join(format!("{name}.csv"));
+        let o = common::kappa(
+            &[
+                "simulate",
+                p.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            dir.path(),
+        );
+        assert_eq!(o.status.code(), Some(0), "{}", common::text(&o.stderr));
+        finals.push(
+            std::fs::read_to_string(&out)
+                .unwrap()
+                .lines()
+                .last()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    assert_ne!(finals[0], finals[1], "[cr3bp] mu changed nothing");
+    // Outside (0, 0.5], or in another world: refused with the line and what is expected.
+    for (name, extra, expected) in [
+        ("big", "[cr3bp]\nmu = 0.7\n", "[cr3bp] mu in (0, 0.5]"),
+        ("neg", "[cr3bp]\nmu = -0.01\n", "[cr3bp] mu in (0, 0.5]"),
+    ] {
+        let p = write(name, extra);
+        let o = common::kappa(
+            &["simulate", p.to_str().unwrap(), "--out", "x.csv"],
+            dir.path(),
+        );
+        let err = common::text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(expected) && err.contains(":7:"), "{err}");
+    }
+    let p = dir.path().join("earth.toml");
+    std::fs::write(
+        &p,
+        "name = \"e\"\nepoch = \"2024-03-01T00:00:00 UTC\"\nspan_s = 60.0\nstep_s = 60.0\n[cr3bp]\nmu = 0.01\n[initial.cartesian]\nposition_km = [7000.0, 0.0, 0.0]\nvelocity_km_s = [0.0, 7.5, 0.0]\n",
+    )
+    .unwrap();
+    let o = common::kappa(
+        &["simulate", p.to_str().unwrap(), "--out", "y.csv"],
+        dir.path(),
+    );
+    let err = common::text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("[cr3bp] only with world = \"cr3bp\""), "{err}");
+}

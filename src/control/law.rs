@@ -23,6 +23,9 @@ pub fn path_point(ctx: &StateContext) -> crate::template::PathPoint {
 /// The control force: the known dynamics are evaluated to form b - A a.
 pub struct ConstraintControl {
     pub known: Dynamics,
+    /// The world's own dynamics alone (the scenario's known model and its Moon, without the
+    /// hidden forces), for `natural-speed`.
+    pub world: Dynamics,
     /// Constraints active for the whole run.
     pub constraints: Vec<ConstraintSpec>,
     /// Phases: each phase's constraints are active from the previous phase's end (0 for the
@@ -173,6 +176,12 @@ impl ConstraintControl {
                 constraints::angular_momentum_rate(r, v, alpha_km2_s2)
             }
             ConstraintSpec::SpeedRate { km_s2 } => constraints::speed_rate(v, km_s2),
+            ConstraintSpec::NaturalSpeed => {
+                let a = self.world.acceleration(ctx);
+                let vn = v.norm();
+                let along = if vn > 0.0 { v.dot(&a) / vn } else { 0.0 };
+                constraints::speed_rate(v, along)
+            }
             ConstraintSpec::HoldRadius {
                 radius_km,
                 zeta,

@@ -104,6 +104,7 @@ pub fn control_law(
     let natural = p.known.clone().with(&p.hidden).with(&moon_dynamics(moon));
     ConstraintControl {
         known: natural,
+        world: p.known.clone().with(&moon_dynamics(moon)),
         constraints: c.constraints.clone(),
         phases,
         normal,

@@ -50,6 +50,13 @@ pub enum ConstraintSpec {
     AngularMomentumRate { alpha_km2_s2: f64 },
     /// d|v|/dt = value (km/s^2).
     SpeedRate { km_s2: f64 },
+    /// d|v|/dt = v^ . a_world: the speed changes only by the world's own dynamics (the
+    /// scenario's known model and its Moon; in the CR3BP, gravity and the frame's terms),
+    /// whatever the hidden
+    /// forces do. With a curvature template of a natural arc this replays the arc in time as
+    /// well as in shape: on the same path the speed is then the natural one (in the CR3BP,
+    /// the Jacobi integral's), and the control is what cancels the hidden forces.
+    NaturalSpeed,
     /// |r| = radius_km, Baumgarte-stabilised (about the Moon with `about = "moon"`).
     HoldRadius {
         radius_km: f64,
@@ -216,6 +223,7 @@ impl ConstraintSpec {
                 finite("alpha_km2_s2", alpha_km2_s2)
             }
             ConstraintSpec::SpeedRate { km_s2 } => finite("km_s2", km_s2),
+            ConstraintSpec::NaturalSpeed => Ok(()),
             ConstraintSpec::HoldRadius {
                 radius_km,
                 zeta,

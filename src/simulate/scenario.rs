@@ -58,6 +58,15 @@ pub struct HillTarget {
     pub linear: bool,
 }
 
+/// The `[cr3bp]` table: the mass parameter mu = m2 / (m1 + m2), in (0, 0.5]. The units stay
+/// the Earth-Moon ones (L = 384400 km, T = sqrt(L^3 / G(M_E + M_M))): a paper's mu (the
+/// dissertation's 1/82.314) changes the primaries' share of the mass, not the scale.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cr3bpSystem {
+    pub mu: f64,
+}
+
 /// A hidden force of a scenario.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
@@ -112,6 +121,10 @@ pub struct Scenario {
     /// The target of the Hill world.
     #[serde(default)]
     pub hill: Option<HillTarget>,
+    /// The CR3BP world's system (`[cr3bp]` table; default the Earth-Moon system of
+    /// [`Cr3bp::earth_moon`]).
+    #[serde(default)]
+    pub cr3bp: Option<Cr3bpSystem>,
     pub initial: Initial,
     #[serde(default)]
     pub hidden: Vec<Hidden>,
@@ -335,6 +348,25 @@ impl Scenario {
                 Err(src.error(l, c, &v.to_string(), format!("{key} > 0")))
             }
         };
+        for (table, world, given) in [
+            ("[cr3bp]", World::Cr3bp, scenario.cr3bp.is_some()),
+            ("[hill]", World::Hill, scenario.hill.is_some()),
+        ] {
+            if given && scenario.world != world {
+                let (l, c) = src.find(table);
+                return Err(src
+                    .error(
+                        l,
+                        c,
+                        table,
+                        format!(
+                            "{table} only with world = \"{}\"",
+                            table.trim_matches(['[', ']'])
+                        ),
+                    )
+                    .into());
+            }
+        }
         let known: Vec<Box<dyn ForceModel>> = match scenario.world {
             World::Earth => {
                 dynamics::parse_gravity_models_with(&scenario.known, field).map_err(|e| {
@@ -353,7 +385,19 @@ impl Scenario {
                     )
                     .into());
             }
-            World::Cr3bp => vec![Box::new(Cr3bp::earth_moon())],
+            World::Cr3bp => {
+                let mut system = Cr3bp::earth_moon();
+                if let Some(c) = scenario.cr3bp {
+                    if !(c.mu > 0.0 && c.mu <= 0.5) {
+                        let (l, col) = src.find("mu");
+                        return Err(src
+                            .error(l, col, &c.mu.to_string(), "[cr3bp] mu in (0, 0.5]")
+                            .into());
+                    }
+                    system.mu = c.mu;
+                }
+                vec![Box::new(system)]
+            }
             World::Hill => {
                 let Some(h) = scenario.hill else {
                     let (l, c) = src.find("world");
