@@ -931,3 +931,89 @@ fn a_tether_outside_its_domain_is_refused_at_its_key() {
         assert!(e.contains(key), "{e}");
     }
 }
+
+#[test]
+fn a_formation_refuses_what_it_cannot_fly_with_the_line_and_what_is_expected() {
+    let dir = tempfile::tempdir().unwrap();
+    let control = |p: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "control",
+            p.to_str().unwrap(),
+            "--out",
+            "t.csv",
+            "--control",
+            "c.csv",
+        ];
+        args.extend_from_slice(extra);
+        common::kappa(&args, dir.path())
+    };
+    let head = "name = \"f\"\nworld = \"hill\"\nepoch = \"2024-03-01T00:00:00 UTC\"\nspan_s = 600.0\nstep_s = 300.0\n[hill]\ntarget_a_km = 42164.17\n";
+    let cases: [(&str, String, &str); 6] = [
+        (
+            "negative ring",
+            format!("{head}[formation]\nrings_km = [0.05, -0.1]\nspokes = 5\naim_latitude_deg = 30.0\n"),
+            "each finite and > 0 km",
+        ),
+        (
+            "no spokes",
+            format!("{head}[formation]\nrings_km = [0.05]\nspokes = 0\naim_latitude_deg = 30.0\n"),
+            "at least one spoke",
+        ),
+        (
+            "two normals",
+            format!("{head}[formation]\nrings_km = [0.05]\nspokes = 3\naim_latitude_deg = 30.0\nnormal = [0.0, 0.0, 1.0]\n"),
+            "one of aim_latitude_deg",
+        ),
+        (
+            "latitude",
+            format!("{head}[formation]\nrings_km = [0.05]\nspokes = 3\naim_latitude_deg = 95.0\n"),
+            "one of aim_latitude_deg (in [-90, 90])",
+        ),
+        (
+            "with an initial state",
+            format!("{head}[initial.cartesian]\nposition_km = [0.0, 0.1, 0.0]\nvelocity_km_s = [0.0, 0.0, 0.0]\n[formation]\nrings_km = [0.05]\nspokes = 3\naim_latitude_deg = 30.0\n"),
+            "no [initial] table with a [formation]",
+        ),
+        (
+            "earth world",
+            "name = \"f\"\nepoch = \"2024-03-01T00:00:00 UTC\"\nspan_s = 600.0\nstep_s = 300.0\n[formation]\nrings_km = [0.05]\nspokes = 3\naim_latitude_deg = 30.0\n".to_string(),
+            "a [formation] only with world = \"hill\"",
+        ),
+    ];
+    for (what, text, expected) in cases {
+        let p = dir.path().join("f.toml");
+        std::fs::write(&p, text).unwrap();
+        let o = control(&p, &[]);
+        let err = common::text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(
+            err.contains(expected) && err.contains("f.toml:"),
+            "{what}: {err}"
+        );
+        assert!(
+            !dir.path().join("t.csv").exists(),
+            "{what}: an output was written"
+        );
+    }
+    // A formation flies; --plot is refused before anything is written.
+    let p = dir.path().join("ok.toml");
+    std::fs::write(
+        &p,
+        format!("{head}[formation]\nrings_km = [0.05]\nspokes = 3\naim_latitude_deg = 30.0\n"),
+    )
+    .unwrap();
+    let o = control(&p, &["--plot", "pl"]);
+    assert_eq!(o.status.code(), Some(2), "{}", common::text(&o.stderr));
+    assert!(!dir.path().join("t.csv").exists());
+    let o = control(&p, &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", common::text(&o.stderr));
+    let out = common::text(&o.stdout);
+    assert!(out.contains("3 bodies (1 rings x 3 spokes)"), "{out}");
+    let t = std::fs::read_to_string(dir.path().join("t.csv")).unwrap();
+    // 3 output times x 3 bodies after the header.
+    assert_eq!(
+        t.lines().filter(|l| !l.starts_with('#')).count(),
+        1 + 9,
+        "{t}"
+    );
+}

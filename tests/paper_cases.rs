@@ -623,3 +623,141 @@ fn the_cislunar_horseshoe_and_resonant_orbits_are_flown_against_the_sail() {
         }
     }
 }
+
+/// The per-day delta-V of each ring in a formation's summary (`ring R km: delta-V X m/s per
+/// day (N bodies, LO to HI)`): (R, mean, lo, hi).
+fn ring_lines(summary: &str) -> Vec<(f64, f64, f64, f64)> {
+    summary
+        .lines()
+        .filter_map(|l| {
+            let l = l.trim_start().strip_prefix("ring ")?;
+            let (r, rest) = l.split_once(" km: delta-V ")?;
+            let (mean, rest) = rest.split_once(" m/s per day (")?;
+            let (_, rest) = rest.split_once(" bodies, ")?;
+            let (lo, rest) = rest.split_once(" to ")?;
+            let hi = rest.split(')').next()?;
+            Some((
+                r.parse().ok()?,
+                mean.parse().ok()?,
+                lo.parse().ok()?,
+                hi.parse().ok()?,
+            ))
+        })
+        .collect()
+}
+
+#[test]
+fn the_geo_cluster_is_flown_as_one_stacked_system_under_both_readings() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let page = page();
+    // The paper's single constraint, J2 and SRP differential: the cost is linear in R (the
+    // relative dynamics are linear at 150 m to 1e-6) and the spokes stay straight.
+    let diff = Run::new("geo-cluster-15", d);
+    let rings = ring_lines(&diff.summary);
+    assert_eq!(rings.len(), 3, "{}", diff.summary);
+    // Each ring's mean delta-V from the history (bodies 5k to 5k + 4 are ring k), km/s.
+    let ring_dv = |run: &Run| -> Vec<f64> {
+        let (body, dv) = (column(&run.control, "body"), column(&run.control, "dv"));
+        let n = body.len();
+        (0..3)
+            .map(|k| (0..5).map(|j| dv[n - 15 + 5 * k + j]).sum::<f64>() / 5.0)
+            .collect()
+    };
+    let exact = ring_dv(&diff);
+    for (k, &r) in [0.05, 0.10, 0.15].iter().enumerate() {
+        let ratio = exact[k] / r / (exact[0] / 0.05);
+        assert!(
+            (ratio - 1.0).abs() < 1e-6,
+            "{r} km: {} km/s is not linear in R ({ratio})",
+            exact[k]
+        );
+    }
+    let spread: f64 = diff
+        .summary
+        .split("spokes straight to ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap();
+    assert!(spread < 0.01, "spokes spread {spread} deg");
+    assert!(
+        diff.summary.contains("rank 30 to 30 of 45 rows"),
+        "{}",
+        diff.summary
+    );
+    // Absolute: each satellite cancels the whole J2, a_J2 = 3/2 J2 mu R_E^2 / a^4 at the
+    // equator, constant in the Hill frame. By the triangle inequality its day's delta-V is
+    // a_J2 x 1 day to within the rest of its control: the geometry (at most the differential
+    // run's largest) and the SRP (P cr A / m x 1 day).
+    let abs = Run::new("geo-cluster-15-absolute", d);
+    let j2 = kappa::dynamics::gravity::Zonal::new(2).j(2);
+    let (mu, re, a) = (
+        kappa::dynamics::MU_EARTH,
+        kappa::dynamics::R_EARTH,
+        42164.17f64,
+    );
+    let a_j2 = 1.5 * j2 * mu * re * re / a.powi(4);
+    let srp = 4.56e-6 * 1.5 * (1.0 / 100.0) * 1e-3;
+    let day_j2 = a_j2 * 86400.0 * 1e3;
+    let abs_rings = ring_lines(&abs.summary);
+    for (&(r, mean, lo, hi), &(_, _, _, geometry)) in abs_rings.iter().zip(&rings) {
+        let bound = geometry + srp * 86400.0 * 1e3;
+        assert!(
+            (lo - day_j2).abs() <= bound && (hi - day_j2).abs() <= bound,
+            "{r} km: {mean} m/s per day against the J2's {day_j2} (bound {bound})"
+        );
+    }
+    // The paper's single constraint under the absolute reading: the bodies leave their rings.
+    let text = std::fs::read_to_string(root().join("fixtures/paper/geo-cluster-15-absolute.toml"))
+        .unwrap()
+        .replace("hold = \"circle\"", "hold = \"curvature\"");
+    let lost = d.join("abs-curvature.toml");
+    std::fs::write(&lost, text).unwrap();
+    let curv = Run::at(&lost, "abs-curvature", d);
+    assert!(
+        curv.summary.contains("its bodies left it") && curv.summary.contains("nearly stopped"),
+        "{}",
+        curv.summary
+    );
+    // The stacked solver against the one-body one: without J2 and SRP, ring 150 m's spoke 0
+    // starts where geo-cluster-150m.toml does, under the same constraints.
+    let text = std::fs::read_to_string(root().join("fixtures/paper/geo-cluster-15-absolute.toml"))
+        .unwrap()
+        .replace("j2 = true\n", "")
+        .replace("srp = { area_m2 = 1.0, cr = 1.5 }\n", "");
+    let plain = d.join("plain.toml");
+    std::fs::write(&plain, text).unwrap();
+    let stacked = Run::at(&plain, "plain", d);
+    let single = Run::new("geo-cluster-150m", d);
+    let (body, dv) = (
+        column(&stacked.control, "body"),
+        column(&stacked.control, "dv"),
+    );
+    let last_10 = body
+        .iter()
+        .zip(&dv)
+        .filter(|(b, _)| **b == 10.0)
+        .map(|(_, v)| *v)
+        .next_back()
+        .unwrap();
+    // Both integrated at rtol 1e-12: they agree far below the 1e-6 asked.
+    assert!(
+        (last_10 / single.delta_v() - 1.0).abs() < 1e-6,
+        "stacked {last_10} km/s, one body {} km/s",
+        single.delta_v()
+    );
+    let fmt = |x: &(f64, f64, f64, f64)| {
+        format!(
+            "| {:.0} m | {:.5} ({:.5} to {:.5}) |",
+            x.0 * 1e3,
+            x.1,
+            x.2,
+            x.3
+        )
+    };
+    let mut texts: Vec<String> = rings.iter().map(fmt).collect();
+    texts.extend(abs_rings.iter().map(fmt));
+    texts.push(format!("a_J2 x 1 day = {day_j2:.4} m/s"));
+    holds(&page, "GEO cluster, stacked", &texts);
+}

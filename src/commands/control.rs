@@ -31,11 +31,17 @@ pub struct Settings {
     pub display: report::Display,
 }
 
+/// What `control` flew: one body, or a `[formation]` as one stacked system.
+pub enum Flown {
+    Body(Box<Controlled>),
+    Formation(Box<control::formation::FormationRun>),
+}
+
 /// What `control` did.
 pub struct ControlRun {
     pub out: PathBuf,
     pub control: PathBuf,
-    pub run: Controlled,
+    pub flown: Flown,
     pub to_stdout: bool,
     /// With a tether actuator, where it fell short of the demand.
     pub tether: Option<control::TetherShortfall>,
@@ -43,7 +49,19 @@ pub struct ControlRun {
 
 impl fmt::Display for ControlRun {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let run = &self.run;
+        let run = match &self.flown {
+            Flown::Body(run) => run,
+            Flown::Formation(run) => {
+                return writeln!(
+                    f,
+                    "wrote {} and {}: {} states of {} bodies\n{run}",
+                    self.out.display(),
+                    self.control.display(),
+                    run.t_s.len(),
+                    run.bodies.len()
+                );
+            }
+        };
         let worst = run.residual.iter().copied().fold(0.0, f64::max);
         writeln!(
             f,
@@ -105,6 +123,10 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
         std::slice::from_ref(&s.scenario),
     )?;
     let text = crate::input::read_input_text(&s.scenario, "a control scenario (TOML)")?;
+    let prepared = sim::Scenario::parse(&s.scenario, &text)?;
+    if prepared.scenario.formation.is_some() {
+        return formation(s, &prepared, &text, to_stdout);
+    }
     let run = control::run_controlled(&s.scenario, &text)?;
     let written = sim::observed(&run.ephemeris, s.noise_km, s.seed)?;
     let eph = std::slice::from_ref(&written);
@@ -138,7 +160,64 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
         out: s.out.clone(),
         control: s.control.clone(),
         tether: run.tether_shortfall(),
-        run,
+        flown: Flown::Body(Box::new(run)),
+        to_stdout,
+    })
+}
+
+/// A `[formation]` scenario: flown as one stacked system, its trajectory and control
+/// history written together (no plots or noise yet: refused rather than ignored).
+fn formation(
+    s: &Settings,
+    prepared: &sim::Prepared,
+    text: &str,
+    to_stdout: bool,
+) -> Result<ControlRun, Error> {
+    let refuse = |quantity: &'static str, value: f64, expected: &'static str| -> Error {
+        sim::SimulateError::Setting {
+            quantity,
+            value,
+            expected,
+        }
+        .into()
+    };
+    if s.plot.is_some() {
+        return Err(refuse(
+            "--plot with a [formation]",
+            1.0,
+            "no --plot: a formation's plots are not built yet",
+        ));
+    }
+    if s.noise_km != 0.0 {
+        return Err(refuse(
+            "--noise-km with a [formation]",
+            s.noise_km,
+            "no --noise-km: a formation's trajectory is written exact",
+        ));
+    }
+    let run = control::formation::run(prepared, &s.scenario, text)?;
+    let epoch = prepared.scenario.epoch.clone();
+    let run_ref = &run;
+    let (out, ctl) = (s.out.clone(), s.control.clone());
+    let io = |path: PathBuf| move |source| OutputError::Io { path, source };
+    let files: Vec<(PathBuf, Filler<'_>)> = vec![
+        (
+            out.clone(),
+            Box::new(move |f| {
+                control::formation::write_trajectory(f, run_ref, &epoch).map_err(io(out))
+            }),
+        ),
+        (
+            ctl.clone(),
+            Box::new(move |f| control::formation::write_control(f, run_ref).map_err(io(ctl))),
+        ),
+    ];
+    output::write_atomic_all(files)?;
+    Ok(ControlRun {
+        out: s.out.clone(),
+        control: s.control.clone(),
+        tether: None,
+        flown: Flown::Formation(Box::new(run)),
         to_stdout,
     })
 }

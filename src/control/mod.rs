@@ -17,8 +17,10 @@
 //! - `phases`: the phases' ends resolved on the controlled trajectory (events), and a Moon
 //!   phased to a phase's start;
 //! - `run`: the controlled run and what it left (drift, phases as run, notes);
-//! - [`write`]: the control history table.
+//! - [`write`]: the control history table;
+//! - [`formation`]: a `[formation]` of bodies on rings, flown as one stacked system.
 
+pub mod formation;
 pub(crate) mod law;
 pub(crate) mod phases;
 pub(crate) mod run;
@@ -45,6 +47,9 @@ pub enum ControlError {
     /// The simulation underneath: the scenario's own tables, or the integration.
     #[error(transparent)]
     Simulate(#[from] SimulateError),
+    /// A formation's stacked solve failed at a state.
+    #[error("the formation's stacked solve at t = {t_s} s: {what}")]
+    Formation { t_s: f64, what: String },
 }
 
 impl From<InputError> for ControlError {

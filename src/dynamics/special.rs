@@ -236,6 +236,117 @@ impl ForceModel for Hill {
     }
 }
 
+/// How the Hill world's perturbations act (THEORY section 7, the paper's eqs. 42-46).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Reading {
+    /// The node is a satellite that feels the same J2 and SRP: the frame turns at the rate
+    /// of the J2-perturbed circular equatorial orbit, n_J2^2 = n^2 (1 + 3/2 J2 (R/a)^2), whose
+    /// centrifugal term balances the node's own J2, and the SRP counts as the element's minus
+    /// the node's. Only the differences across the formation remain.
+    #[default]
+    Differential,
+    /// The node is a point on the Keplerian circle (the frame turns at n): each element feels
+    /// the whole J2 and SRP acceleration, as the paper's equations write them.
+    Absolute,
+}
+
+/// J2 and solar radiation pressure in the Hill world of [`Hill`] (exact relative dynamics
+/// about a target on a circular equatorial orbit of radius `a_km`), in the Hill axes: added
+/// to [`Hill`]'s acceleration. The frame's x axis points at right ascension
+/// `ra0_rad + rate t` (rate n, or n_J2 in the differential reading), its z axis along the
+/// Earth's pole; the Sun is the analytical ephemeris of [`super::bodies::sun_position`].
+#[derive(Debug, Clone)]
+pub struct HillPerturbations {
+    pub a_km: f64,
+    pub mu: f64,
+    /// J2 about the pole (EGM2008's), when modelled.
+    pub j2: Option<super::gravity::Zonal>,
+    /// Cannonball SRP of the elements (and, in the differential reading, of the node).
+    pub srp: Option<super::nongrav::Srp>,
+    pub reading: Reading,
+    pub ra0_rad: f64,
+}
+
+impl HillPerturbations {
+    /// The Keplerian mean motion n and the frame's rate (n_J2 in the differential reading
+    /// with J2), rad/s.
+    pub fn rates(&self) -> (f64, f64) {
+        let n2 = self.mu / self.a_km.powi(3);
+        let w2 = match (&self.j2, self.reading) {
+            (Some(z), Reading::Differential) => {
+                n2 * (1.0 + 1.5 * z.j(2) * (super::R_EARTH / self.a_km).powi(2))
+            }
+            _ => n2,
+        };
+        (n2.sqrt(), w2.sqrt())
+    }
+
+    /// The perturbing acceleration at the point `p` (Earth-centred, in the rotating axes
+    /// at angle `theta` from the inertial x axis) at the context's time.
+    fn at(&self, ctx: &StateContext, p: &Vector3<f64>, theta: f64) -> Vector3<f64> {
+        let inertial = StateContext {
+            r: rot_z(theta) * p,
+            ..*ctx
+        };
+        let mut a = Vector3::zeros();
+        if let Some(z) = &self.j2 {
+            a += z.acceleration(&inertial);
+        }
+        if let Some(s) = &self.srp {
+            a += s.acceleration(&inertial);
+        }
+        rot_z(-theta) * a
+    }
+}
+
+impl ForceModel for HillPerturbations {
+    fn name(&self) -> String {
+        let mut parts = Vec::new();
+        if self.j2.is_some() {
+            parts.push("j2");
+        }
+        if self.srp.is_some() {
+            parts.push("srp");
+        }
+        format!(
+            "{} ({})",
+            parts.join("+"),
+            match self.reading {
+                Reading::Differential => "differential",
+                Reading::Absolute => "absolute",
+            }
+        )
+    }
+
+    fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
+        let (n, w) = self.rates();
+        let theta = self.ra0_rad + w * ctx.t_s;
+        let p = Vector3::new(self.a_km + ctx.r.x, ctx.r.y, ctx.r.z);
+        let a = self.at(ctx, &p, theta);
+        match self.reading {
+            Reading::Absolute => a,
+            Reading::Differential => {
+                // The node's own perturbation taken out: its J2 is balanced by the faster
+                // frame (the centrifugal and Coriolis terms at w less [`Hill`]'s at n), its
+                // SRP subtracted.
+                let mut node = Vector3::zeros();
+                if let Some(s) = &self.srp {
+                    let target = StateContext {
+                        r: rot_z(theta) * Vector3::new(self.a_km, 0.0, 0.0),
+                        ..*ctx
+                    };
+                    node = rot_z(-theta) * s.acceleration(&target);
+                }
+                let v = &ctx.v;
+                a - node
+                    + (w * w - n * n) * Vector3::new(p.x, p.y, 0.0)
+                    + 2.0 * (w - n) * Vector3::new(v.y, -v.x, 0.0)
+            }
+        }
+    }
+}
+
 /// Coriolis and centrifugal accelerations of a frame rotating uniformly at `omega` (rad/s):
 /// a = -2 w x v - w x (w x r). With w = (0, 0, 7.292115e-5) this turns inertial forces into
 /// those of an Earth-fixed frame (precession, nutation and polar motion neglected).
@@ -308,6 +419,62 @@ pub fn vector_in_local(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_hill_worlds_node_is_balanced_only_in_the_differential_reading() {
+        use crate::dynamics::gravity::Zonal;
+        let a = 42164.17;
+        let ctx = StateContext::from_state(
+            hifitime::Epoch::from_gregorian_utc_at_midnight(2024, 3, 1),
+            3600.0,
+            &[0.0; 6],
+            100.0,
+        );
+        let hill = Hill {
+            a_km: a,
+            mu: MU_EARTH,
+            linear: false,
+        };
+        let srp = crate::dynamics::nongrav::Srp {
+            cr: 1.5,
+            area_to_mass_m2_kg: 0.01,
+            shadow: crate::dynamics::nongrav::Shadow::None,
+        };
+        let p = |reading| HillPerturbations {
+            a_km: a,
+            mu: MU_EARTH,
+            j2: Some(Zonal::new(2)),
+            srp: Some(srp),
+            reading,
+            ra0_rad: 0.0,
+        };
+        // Differential: the node at rest in the frame stays there (its J2 balanced by the
+        // frame's rate n_J2, its SRP subtracted), to rounding of the 2.2e-4 km/s^2 terms.
+        let d = hill.acceleration(&ctx) + p(Reading::Differential).acceleration(&ctx);
+        assert!(d.norm() < 1e-18, "{d:?}");
+        // n_J2^2 = n^2 (1 + 3/2 J2 (R/a)^2).
+        let (n, w) = p(Reading::Differential).rates();
+        let j2 = Zonal::new(2).j(2);
+        assert!(
+            (w * w / (n * n) - 1.0 - 1.5 * j2 * (super::super::R_EARTH / a).powi(2)).abs() < 1e-15
+        );
+        // Absolute: the whole J2 (radial, -3/2 J2 mu R^2 / a^4 on the equator) and the whole SRP
+        // (P cr A/m, scaled by the Sun's distance) remain.
+        let abs = p(Reading::Absolute).acceleration(&ctx);
+        let a_j2 = 1.5 * j2 * MU_EARTH * super::super::R_EARTH.powi(2) / a.powi(4);
+        let with_j2_only = HillPerturbations {
+            srp: None,
+            ..p(Reading::Absolute)
+        }
+        .acceleration(&ctx);
+        assert!((with_j2_only - Vector3::new(-a_j2, 0.0, 0.0)).norm() < 1e-12 * a_j2);
+        let srp_part = (abs - with_j2_only).norm();
+        let p_srp = super::super::SOLAR_PRESSURE_1AU * 1.5 * 0.01 * 1e-3;
+        assert!(
+            (srp_part / p_srp - 1.0).abs() < 0.04,
+            "{srp_part} vs {p_srp}"
+        );
+    }
 
     #[test]
     fn cr3bp_units_round_trip_and_l4_is_an_equilibrium() {

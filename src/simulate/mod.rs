@@ -252,13 +252,17 @@ pub fn observed(e: &Ephemeris, sigma_km: f64, seed: u64) -> Result<Ephemeris, Si
 /// Runs a prepared scenario.
 pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, SimulateError> {
     let s = &p.scenario;
-    if !s.constraint.is_empty() || !s.phase.is_empty() || s.actuator.is_some() {
+    if !s.constraint.is_empty()
+        || !s.phase.is_empty()
+        || s.actuator.is_some()
+        || s.formation.is_some()
+    {
         return Err(SimulateError::Scenario(Box::new(InputError::new(
             InputErrorKind::Unsupported,
             source,
             0,
             None,
-            "[[constraint]] or [[phase]]",
+            "[[constraint]], [[phase]], [actuator] or [formation]",
             "a scenario without constraints for `kappa simulate` (run constrained scenarios with `kappa control`)",
         ))));
     }

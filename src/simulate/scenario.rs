@@ -56,6 +56,28 @@ pub struct HillTarget {
     /// Use the linear Clohessy-Wiltshire equations instead of the exact relative dynamics.
     #[serde(default)]
     pub linear: bool,
+    /// The Earth's J2 (EGM2008) in the relative motion. The target's orbit is equatorial.
+    #[serde(default)]
+    pub j2: bool,
+    /// Cannonball SRP of the chaser (and, in the differential reading, of the target).
+    #[serde(default)]
+    pub srp: Option<HillSrp>,
+    /// How J2 and SRP act: `differential` (default; the target feels them too) or
+    /// `absolute` (each chaser feels the whole of them; the target is a Keplerian point).
+    #[serde(default)]
+    pub perturbations: crate::dynamics::special::Reading,
+    /// Right ascension of the target at the epoch, deg (for the Sun's direction). Default 0.
+    #[serde(default)]
+    pub target_ra_deg: f64,
+}
+
+/// The `[hill.srp]` table: area (m^2) and radiation pressure coefficient; the mass is the
+/// scenario's `mass_kg`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HillSrp {
+    pub area_m2: f64,
+    pub cr: f64,
 }
 
 /// The `[cr3bp]` table: the mass parameter mu = m2 / (m1 + m2), in (0, 0.5]. The units stay
@@ -125,7 +147,14 @@ pub struct Scenario {
     /// [`Cr3bp::earth_moon`]).
     #[serde(default)]
     pub cr3bp: Option<Cr3bpSystem>,
-    pub initial: Initial,
+    /// The initial state (`[initial.cartesian]`, `[initial.keplerian]` or, in the CR3BP,
+    /// `[initial.normalised]`); a `[formation]` places its bodies itself and takes none.
+    #[serde(default)]
+    pub initial: Option<Initial>,
+    /// The `[formation]` table of a `kappa control` scenario in the Hill world (read by
+    /// `control::formation`): its bodies and their rings.
+    #[serde(default)]
+    pub formation: Option<toml::Value>,
     #[serde(default)]
     pub hidden: Vec<Hidden>,
     /// The `[[constraint]]` tables of a `kappa control` scenario, kept as TOML: the control
@@ -406,11 +435,57 @@ impl Scenario {
                         .into());
                 };
                 positive(h.target_a_km, "target_a_km")?;
-                vec![Box::new(Hill {
+                let mut models: Vec<Box<dyn ForceModel>> = vec![Box::new(Hill {
                     a_km: h.target_a_km,
                     mu: MU_EARTH,
                     linear: h.linear,
-                })]
+                })];
+                if h.j2 || h.srp.is_some() {
+                    if h.linear {
+                        let (l, c) = src.find("linear");
+                        return Err(src
+                            .error(
+                                l,
+                                c,
+                                "linear",
+                                "the exact relative dynamics (no `linear`) with j2 or srp",
+                            )
+                            .into());
+                    }
+                    if !h.target_ra_deg.is_finite() {
+                        let (l, c) = src.find("target_ra_deg");
+                        return Err(src
+                            .error(l, c, &h.target_ra_deg.to_string(), "a finite target_ra_deg")
+                            .into());
+                    }
+                    let srp = match h.srp {
+                        Some(s) => {
+                            positive(s.area_m2, "area_m2")?;
+                            if !(s.cr.is_finite() && (0.0..=2.0).contains(&s.cr)) {
+                                let (l, c) = src.find("cr");
+                                return Err(src
+                                    .error(l, c, &s.cr.to_string(), "cr in [0, 2]")
+                                    .into());
+                            }
+                            positive(scenario.mass_kg, "mass_kg")?;
+                            Some(crate::dynamics::nongrav::Srp {
+                                cr: s.cr,
+                                area_to_mass_m2_kg: s.area_m2 / scenario.mass_kg,
+                                shadow: Default::default(),
+                            })
+                        }
+                        None => None,
+                    };
+                    models.push(Box::new(crate::dynamics::special::HillPerturbations {
+                        a_km: h.target_a_km,
+                        mu: MU_EARTH,
+                        j2: h.j2.then(|| crate::dynamics::gravity::Zonal::new(2)),
+                        srp,
+                        reading: h.perturbations,
+                        ra0_rad: h.target_ra_deg.to_radians(),
+                    }));
+                }
+                models
             }
         };
         let mut hidden: Vec<Box<dyn ForceModel>> = Vec::new();
@@ -484,11 +559,46 @@ impl Scenario {
             }
         }
         let (r0, v0) = match &scenario.initial {
-            Initial::Cartesian {
+            None if scenario.formation.is_some() => {
+                if scenario.world != World::Hill {
+                    let (l, c) = src.find("[formation]");
+                    return Err(src
+                        .error(
+                            l,
+                            c,
+                            "[formation]",
+                            "a [formation] only with world = \"hill\"",
+                        )
+                        .into());
+                }
+                (Vector3::zeros(), Vector3::zeros())
+            }
+            Some(_) if scenario.formation.is_some() => {
+                let (l, c) = src.find("[initial");
+                return Err(src
+                    .error(
+                        l,
+                        c,
+                        "[initial]",
+                        "no [initial] table with a [formation] (the formation places its bodies)",
+                    )
+                    .into());
+            }
+            None => {
+                return Err(src
+                    .error(
+                        0,
+                        0,
+                        "",
+                        "an [initial] table (cartesian, keplerian or normalised)",
+                    )
+                    .into());
+            }
+            Some(Initial::Cartesian {
                 position_km,
                 velocity_km_s,
-            } => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
-            Initial::Normalised { position, velocity } => {
+            }) => (Vector3::from(*position_km), Vector3::from(*velocity_km_s)),
+            Some(Initial::Normalised { position, velocity }) => {
                 if scenario.world != World::Cr3bp {
                     let (l, c) = src.find("normalised");
                     return Err(src
@@ -502,7 +612,7 @@ impl Scenario {
                 }
                 Cr3bp::earth_moon().to_km(&Vector3::from(*position), &Vector3::from(*velocity))
             }
-            Initial::Keplerian(el) => el.to_state(MU_EARTH).map_err(|e| {
+            Some(Initial::Keplerian(el)) => el.to_state(MU_EARTH).map_err(|e| {
                 let (l, c) = src.find("keplerian");
                 src.error(l, c, &format!("{el:?}"), e.to_string())
             })?,

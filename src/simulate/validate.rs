@@ -90,10 +90,11 @@ pub(crate) fn numbers(scenario: &Scenario, src: &TomlSource) -> Result<(), Input
         expected: "giving at most 1e7 output samples over span_s (span_s / step_s + 1)",
     });
     match &s.initial {
-        Initial::Cartesian {
+        None => {}
+        Some(Initial::Cartesian {
             position_km,
             velocity_km_s,
-        } => {
+        }) => {
             for x in position_km {
                 checks.push(finite("position_km", *x));
             }
@@ -107,12 +108,12 @@ pub(crate) fn numbers(scenario: &Scenario, src: &TomlSource) -> Result<(), Input
                 expected: "away from the centre (|r| > 0)",
             });
         }
-        Initial::Normalised { position, velocity } => {
+        Some(Initial::Normalised { position, velocity }) => {
             for x in position.iter().chain(velocity) {
                 checks.push(finite("normalised", *x));
             }
         }
-        Initial::Keplerian(el) => {
+        Some(Initial::Keplerian(el)) => {
             for (key, v) in [
                 ("i_deg", el.i_deg),
                 ("raan_deg", el.raan_deg),
