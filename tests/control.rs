@@ -948,7 +948,27 @@ fn a_formation_refuses_what_it_cannot_fly_with_the_line_and_what_is_expected() {
         common::kappa(&args, dir.path())
     };
     let head = "name = \"f\"\nworld = \"hill\"\nepoch = \"2024-03-01T00:00:00 UTC\"\nspan_s = 600.0\nstep_s = 300.0\n[hill]\ntarget_a_km = 42164.17\n";
-    let cases: [(&str, String, &str); 6] = [
+    let cases: [(&str, String, &str); 10] = [
+        (
+            "a ring twice",
+            format!("{head}[formation]\nrings_km = [0.05, 0.1, 0.05]\nspokes = 5\naim_latitude_deg = 30.0\n"),
+            "distinct ring radii",
+        ),
+        (
+            "at rest under curvature",
+            format!("{head}[formation]\nrings_km = [0.05]\nspokes = 5\naim_latitude_deg = 30.0\nrate_rad_s = 0.0\n"),
+            "not 0 with hold = \"curvature\"",
+        ),
+        (
+            "a hidden force",
+            format!("{head}[[hidden]]\ntype = \"constant-accel\"\naccel_km_s2 = [1e-9, 0.0, 0.0]\nframe = \"inertial\"\n[formation]\nrings_km = [0.05]\nspokes = 5\naim_latitude_deg = 30.0\n"),
+            "a [formation] without it",
+        ),
+        (
+            "a reading of nothing",
+            format!("{head}perturbations = \"absolute\"\n[formation]\nrings_km = [0.05]\nspokes = 5\naim_latitude_deg = 30.0\n"),
+            "perturbations only with j2 = true or an srp table",
+        ),
         (
             "negative ring",
             format!("{head}[formation]\nrings_km = [0.05, -0.1]\nspokes = 5\naim_latitude_deg = 30.0\n"),

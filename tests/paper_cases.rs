@@ -680,51 +680,40 @@ fn the_geo_cluster_is_flown_as_one_stacked_system_under_both_readings() {
         .and_then(|s| s.split(' ').next())
         .and_then(|s| s.parse().ok())
         .unwrap();
-    assert!(spread < 0.01, "spokes spread {spread} deg");
+    assert!(spread < 0.002, "spokes spread {spread} deg");
+    // On the rings and in the disk to 1e-13 km (each ring line's largest errors).
+    let errors = |summary: &str, key: &str| -> Vec<f64> {
+        summary
+            .lines()
+            .filter_map(|l| l.split(key).nth(1))
+            .filter_map(|s| s.trim_start().split([' ', ',']).next()?.parse().ok())
+            .collect()
+    };
+    for e in errors(&diff.summary, "largest radius error")
+        .into_iter()
+        .chain(errors(&diff.summary, "out of the disk"))
+    {
+        assert!(e < 1e-13, "{e} km in\n{}", diff.summary);
+    }
+    // The spring eclipse season at GEO: the shadow's boundaries were crossed and located.
+    let crossings: usize = diff
+        .summary
+        .split("; ")
+        .find_map(|s| s.strip_suffix(" shadow crossings located"))
+        .and_then(|s| s.parse().ok())
+        .unwrap();
+    assert!(crossings > 0, "{}", diff.summary);
     assert!(
         diff.summary.contains("rank 30 to 30 of 45 rows"),
         "{}",
         diff.summary
-    );
-    // Absolute: each satellite cancels the whole J2, a_J2 = 3/2 J2 mu R_E^2 / a^4 at the
-    // equator, constant in the Hill frame. By the triangle inequality its day's delta-V is
-    // a_J2 x 1 day to within the rest of its control: the geometry (at most the differential
-    // run's largest) and the SRP (P cr A / m x 1 day).
-    let abs = Run::new("geo-cluster-15-absolute", d);
-    let j2 = kappa::dynamics::gravity::Zonal::new(2).j(2);
-    let (mu, re, a) = (
-        kappa::dynamics::MU_EARTH,
-        kappa::dynamics::R_EARTH,
-        42164.17f64,
-    );
-    let a_j2 = 1.5 * j2 * mu * re * re / a.powi(4);
-    let srp = 4.56e-6 * 1.5 * (1.0 / 100.0) * 1e-3;
-    let day_j2 = a_j2 * 86400.0 * 1e3;
-    let abs_rings = ring_lines(&abs.summary);
-    for (&(r, mean, lo, hi), &(_, _, _, geometry)) in abs_rings.iter().zip(&rings) {
-        let bound = geometry + srp * 86400.0 * 1e3;
-        assert!(
-            (lo - day_j2).abs() <= bound && (hi - day_j2).abs() <= bound,
-            "{r} km: {mean} m/s per day against the J2's {day_j2} (bound {bound})"
-        );
-    }
-    // The paper's single constraint under the absolute reading: the bodies leave their rings.
-    let text = std::fs::read_to_string(root().join("fixtures/paper/geo-cluster-15-absolute.toml"))
-        .unwrap()
-        .replace("hold = \"circle\"", "hold = \"curvature\"");
-    let lost = d.join("abs-curvature.toml");
-    std::fs::write(&lost, text).unwrap();
-    let curv = Run::at(&lost, "abs-curvature", d);
-    assert!(
-        curv.summary.contains("its bodies left it") && curv.summary.contains("nearly stopped"),
-        "{}",
-        curv.summary
     );
     // The stacked solver against the one-body one: without J2 and SRP, ring 150 m's spoke 0
     // starts where geo-cluster-150m.toml does, under the same constraints.
     let text = std::fs::read_to_string(root().join("fixtures/paper/geo-cluster-15-absolute.toml"))
         .unwrap()
         .replace("j2 = true\n", "")
+        .replace("perturbations = \"absolute\"\n", "")
         .replace("srp = { area_m2 = 1.0, cr = 1.5 }\n", "");
     let plain = d.join("plain.toml");
     std::fs::write(&plain, text).unwrap();
@@ -746,6 +735,52 @@ fn the_geo_cluster_is_flown_as_one_stacked_system_under_both_readings() {
         (last_10 / single.delta_v() - 1.0).abs() < 1e-6,
         "stacked {last_10} km/s, one body {} km/s",
         single.delta_v()
+    );
+    // Absolute: each satellite cancels the whole J2, a_J2 = 3/2 J2 mu R_E^2 / a^4 at the
+    // equator, constant in the Hill frame. By the triangle inequality its day's delta-V is
+    // a_J2 x 1 day to within the rest of its control: the geometry (the same hold without
+    // J2 and SRP: the plain run's largest of the ring) and the SRP (P cr A / m x 1 day).
+    let abs = Run::new("geo-cluster-15-absolute", d);
+    let j2 = kappa::dynamics::gravity::Zonal::new(2).j(2);
+    let (mu, re, a) = (
+        kappa::dynamics::MU_EARTH,
+        kappa::dynamics::R_EARTH,
+        42164.17f64,
+    );
+    let a_j2 = 1.5 * j2 * mu * re * re / a.powi(4);
+    let srp = 4.56e-6 * 1.5 * (1.0 / 100.0) * 1e-3;
+    let day_j2 = a_j2 * 86400.0 * 1e3;
+    let abs_rings = ring_lines(&abs.summary);
+    let plain_rings = ring_lines(&stacked.summary);
+    for (&(r, mean, lo, hi), &(_, _, _, geometry)) in abs_rings.iter().zip(&plain_rings) {
+        let bound = geometry + srp * 86400.0 * 1e3;
+        assert!(
+            (lo - day_j2).abs() <= bound && (hi - day_j2).abs() <= bound,
+            "{r} km: {mean} m/s per day against the J2's {day_j2} (bound {bound})"
+        );
+    }
+    // The paper's single constraint under the absolute reading: the bodies leave their rings.
+    let text = std::fs::read_to_string(root().join("fixtures/paper/geo-cluster-15-absolute.toml"))
+        .unwrap()
+        .replace("hold = \"circle\"", "hold = \"curvature\"");
+    let lost = d.join("abs-curvature.toml");
+    std::fs::write(&lost, text).unwrap();
+    let curv = Run::at(&lost, "abs-curvature", d);
+    assert!(
+        curv.summary.contains("its bodies left it") && curv.summary.contains("nearly stopped"),
+        "{}",
+        curv.summary
+    );
+    let left: f64 = curv
+        .summary
+        .lines()
+        .filter_map(|l| l.split("its bodies left it, by up to ").nth(1))
+        .filter_map(|s| s.split(' ').next()?.parse().ok())
+        .fold(0.0, f64::max);
+    holds(
+        &page,
+        "GEO cluster, curvature alone",
+        &[format!("{left:.2} km. kappa reports both")],
     );
     let fmt = |x: &(f64, f64, f64, f64)| {
         format!(

@@ -173,25 +173,26 @@ fn formation(
     text: &str,
     to_stdout: bool,
 ) -> Result<ControlRun, Error> {
-    let refuse = |quantity: &'static str, value: f64, expected: &'static str| -> Error {
-        sim::SimulateError::Setting {
-            quantity,
-            value,
+    let refuse = |found: &str, expected: &str| -> Error {
+        control::ControlError::Scenario(Box::new(crate::input::InputError::new(
+            crate::input::InputErrorKind::Unsupported,
+            &s.scenario,
+            0,
+            None,
+            found,
             expected,
-        }
+        )))
         .into()
     };
     if s.plot.is_some() {
         return Err(refuse(
             "--plot with a [formation]",
-            1.0,
             "no --plot: a formation's plots are not built yet",
         ));
     }
     if s.noise_km != 0.0 {
         return Err(refuse(
             "--noise-km with a [formation]",
-            s.noise_km,
             "no --noise-km: a formation's trajectory is written exact",
         ));
     }

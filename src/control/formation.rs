@@ -28,6 +28,12 @@ use crate::fundamental::{Tolerance, solve};
 use crate::input::TomlSource;
 use crate::simulate::{Prepared, SimulateError, World};
 
+/// Shadow crossings are located to this, s.
+const EVENT_TOL_S: f64 = 1e-6;
+
+/// The most switching-function crossings a run may have.
+const MAX_EVENTS: usize = 10_000;
+
 /// The largest formation: the stacked solve is dense in 3N (an SVD of a 3N x 3N matrix at
 /// every evaluation), so N stays small.
 pub const MAX_BODIES: usize = 64;
@@ -110,6 +116,8 @@ pub struct FormationRun {
     pub residual: Vec<f64>,
     pub steps: usize,
     pub evaluations: usize,
+    /// Switching-function crossings (shadow boundaries) located.
+    pub events: usize,
 }
 
 /// One ring's account over the run.
@@ -271,10 +279,11 @@ impl std::fmt::Display for FormationRun {
         );
         write!(
             f,
-            "  stacked solve: rank {lo} to {hi} of {} rows, largest residual {worst:.3e} km/s^2; spokes straight to {:.3e} deg; {} integrator steps, {} evaluations",
+            "  stacked solve: rank {lo} to {hi} of {} rows, largest residual {worst:.3e} km/s^2; spokes straight to {:.3e} deg; {} shadow crossings located; {} integrator steps, {} evaluations",
             // Three rows a body either way: v x q'' (rank 2), or plane, radius and rate.
             3 * self.bodies.len(),
             self.spoke_spread_deg(),
+            self.events,
             self.steps,
             self.evaluations
         )
@@ -316,11 +325,14 @@ pub fn place(spec: &FormationSpec, normal: &Vector3<f64>, rate: f64) -> Vec<Body
 
 /// The stacked right-hand side: the bodies' natural accelerations and the stacked control.
 struct Stacked<'a> {
+    path: &'a Path,
     known: &'a Dynamics,
     p: &'a Prepared,
     bodies: &'a [Body],
     spec: &'a FormationSpec,
     normal: Vector3<f64>,
+    /// The curvature's axis: the normal, signed as the rate.
+    binormal: Vector3<f64>,
     rate: f64,
     mass: DMatrix<f64>,
     tol: Tolerance,
@@ -337,7 +349,7 @@ impl Stacked<'_> {
     fn rows(&self, body: &Body, r: &Vector3<f64>, v: &Vector3<f64>) -> Rows {
         match self.spec.hold {
             Hold::Curvature => {
-                constraints::curvature_with_binormal(v, 1.0 / body.ring_km, &self.normal)
+                constraints::curvature_with_binormal(v, 1.0 / body.ring_km, &self.binormal)
             }
             Hold::Circle => {
                 let g = Baumgarte {
@@ -380,6 +392,7 @@ impl Stacked<'_> {
         let acc = DVector::from_iterator(3 * n, natural.iter().flat_map(|x| x.iter().copied()));
         let s = solve(&self.mass, &a, &b, &acc, &self.tol).map_err(|source| {
             ControlError::Formation {
+                path: self.path.to_path_buf(),
                 t_s: t,
                 what: source.to_string(),
             }
@@ -456,11 +469,36 @@ fn read_spec(p: &Prepared, path: &Path, text: &str) -> Result<FormationSpec, Con
             "a [formation] in world = \"hill\"",
         ));
     }
+    // What a formation does not fly is refused, not ignored.
+    let s = &p.scenario;
+    for (table, given) in [
+        ("[[constraint]]", !s.constraint.is_empty()),
+        ("[[phase]]", !s.phase.is_empty()),
+        ("[actuator]", s.actuator.is_some()),
+        ("[[hidden]]", !s.hidden.is_empty()),
+    ] {
+        if given {
+            return Err(fail(
+                table,
+                table.into(),
+                "a [formation] without it: the formation's constraints are its hold, and hidden forces, phases and actuators are for one body",
+            ));
+        }
+    }
     if spec.rings_km.is_empty() || spec.rings_km.iter().any(|r| !(r.is_finite() && *r > 0.0)) {
         return Err(fail(
             "rings_km",
             format!("{:?}", spec.rings_km),
             "one or more ring radii, each finite and > 0 km",
+        ));
+    }
+    let mut sorted = spec.rings_km.clone();
+    sorted.sort_by(f64::total_cmp);
+    if sorted.windows(2).any(|w| w[0] == w[1]) {
+        return Err(fail(
+            "rings_km",
+            format!("{:?}", spec.rings_km),
+            "distinct ring radii (a ring listed twice would place bodies on each other)",
         ));
     }
     let n = spec.rings_km.len() * spec.spokes;
@@ -486,9 +524,13 @@ fn read_spec(p: &Prepared, path: &Path, text: &str) -> Result<FormationSpec, Con
         }
     }
     if let Some(w) = spec.rate_rad_s
-        && !w.is_finite()
+        && !(w.is_finite() && (w != 0.0 || spec.hold == Hold::Circle))
     {
-        return Err(fail("rate_rad_s", w.to_string(), "a finite rate_rad_s"));
+        return Err(fail(
+            "rate_rad_s",
+            w.to_string(),
+            "a finite rate_rad_s, not 0 with hold = \"curvature\" (a body at rest has no curvature)",
+        ));
     }
     if !(spec.zeta.is_finite()
         && spec.zeta >= 0.0
@@ -516,17 +558,21 @@ pub fn run(p: &Prepared, path: &Path, text: &str) -> Result<FormationRun, Contro
         (None, Some(v)) => Vector3::from(v).normalize(),
         _ => unreachable!("read_spec checked one of them"),
     };
-    let frame_rate = (crate::dynamics::MU_EARTH / a_km.powi(3)).sqrt();
+    let frame_rate = s.hill.map_or(0.0, |h| h.frame_rate());
     let rate = spec.rate_rad_s.unwrap_or(frame_rate);
     let bodies = place(&spec, &normal, rate);
+    // Curvature about the normal the bodies turn about: +n for a positive rate.
+    let binormal = normal * rate.signum();
     let n = bodies.len();
     let known = p.known.clone().with(&p.hidden);
     let stacked = Stacked {
+        path,
         known: &known,
         p,
         bodies: &bodies,
         spec: &spec,
         normal,
+        binormal,
         rate,
         mass: DMatrix::identity(3 * n, 3 * n) * s.mass_kg,
         tol: Tolerance::default(),
@@ -559,20 +605,67 @@ pub fn run(p: &Prepared, path: &Path, text: &str) -> Result<FormationRun, Contro
         residual: Vec::with_capacity(count),
         steps: 0,
         evaluations: 0,
+        events: 0,
     };
+    let mut advance = |t0: f64, t1: f64, y0: Vec<f64>| -> Result<Vec<f64>, ControlError> {
+        integrator.advance(&rhs, t0, t1, y0).map_err(|source| {
+            rhs.failure
+                .borrow_mut()
+                .take()
+                .unwrap_or(ControlError::Simulate(SimulateError::Integration {
+                    t_s: t0,
+                    source,
+                }))
+        })
+    };
+    // The bodies' switching functions (shadow boundaries): a step that changes the sign of
+    // one is cut at the first crossing, located by bisection to EVENT_TOL_S, as the
+    // one-body driver does.
+    let switches = |t: f64, y: &[f64]| -> Vec<f64> {
+        (0..n)
+            .flat_map(|i| {
+                let ctx = StateContext::from_state(p.epoch, t, &y[6 * i..6 * i + 6], s.mass_kg);
+                known.switching_functions(&ctx)
+            })
+            .collect()
+    };
+    let changed = |a: &[f64], b: &[f64]| a.iter().zip(b).any(|(x, y)| x.signum() != y.signum());
     let mut t = 0.0;
+    let mut events = 0usize;
     for &target in &outputs {
-        if target > t {
-            y = integrator.advance(&rhs, t, target, y).map_err(|source| {
-                rhs.failure
-                    .borrow_mut()
-                    .take()
-                    .unwrap_or(ControlError::Simulate(SimulateError::Integration {
-                        t_s: t,
-                        source,
-                    }))
-            })?;
-            t = target;
+        while target > t {
+            let g0 = switches(t, &y);
+            let y1 = advance(t, target, y.clone())?;
+            if !changed(&g0, &switches(target, &y1)) {
+                (t, y) = (target, y1);
+                break;
+            }
+            events += 1;
+            if events > MAX_EVENTS {
+                return Err(ControlError::Formation {
+                    path: path.to_path_buf(),
+                    t_s: t,
+                    what: format!(
+                        "more than {MAX_EVENTS} shadow crossings: a switching function chatters"
+                    ),
+                });
+            }
+            let (mut lo, mut hi) = (t, target);
+            for _ in 0..64 {
+                if hi - lo <= EVENT_TOL_S {
+                    break;
+                }
+                let mid = 0.5 * (lo + hi);
+                let ym = advance(t, mid, y.clone())?;
+                if changed(&g0, &switches(mid, &ym)) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            // Past the crossing: the next interval starts on the other side of it.
+            y = advance(t, hi, y.clone())?;
+            t = hi;
         }
         let (_, solved) = stacked.solve(t, &y)?;
         let states = (0..n)
@@ -596,6 +689,7 @@ pub fn run(p: &Prepared, path: &Path, text: &str) -> Result<FormationRun, Contro
         run.rank.push(solved.rank);
         run.residual.push(solved.residual);
     }
+    run.events = events;
     run.steps = integrator.steps;
     run.evaluations = integrator.evaluations;
     Ok(run)

@@ -48,8 +48,12 @@ pub enum ControlError {
     #[error(transparent)]
     Simulate(#[from] SimulateError),
     /// A formation's stacked solve failed at a state.
-    #[error("the formation's stacked solve at t = {t_s} s: {what}")]
-    Formation { t_s: f64, what: String },
+    #[error("{}: the formation at t = {t_s} s: {what}", path.display())]
+    Formation {
+        path: std::path::PathBuf,
+        t_s: f64,
+        what: String,
+    },
 }
 
 impl From<InputError> for ControlError {

@@ -282,13 +282,21 @@ impl HillPerturbations {
         (n2.sqrt(), w2.sqrt())
     }
 
-    /// The perturbing acceleration at the point `p` (Earth-centred, in the rotating axes
-    /// at angle `theta` from the inertial x axis) at the context's time.
-    fn at(&self, ctx: &StateContext, p: &Vector3<f64>, theta: f64) -> Vector3<f64> {
-        let inertial = StateContext {
-            r: rot_z(theta) * p,
+    /// The Earth-centred inertial context of the point `p` (Earth-centred, in the rotating
+    /// axes at angle `theta` from the inertial x axis) moving at `v` in those axes.
+    fn inertial(&self, ctx: &StateContext, p: &Vector3<f64>, theta: f64, w: f64) -> StateContext {
+        let m = rot_z(theta);
+        StateContext {
+            r: m * p,
+            v: m * (ctx.v + Vector3::new(-w * p.y, w * p.x, 0.0)),
             ..*ctx
-        };
+        }
+    }
+
+    /// The perturbing acceleration at the point `p` (see [`Self::inertial`]), in the
+    /// rotating axes.
+    fn at(&self, ctx: &StateContext, p: &Vector3<f64>, theta: f64, w: f64) -> Vector3<f64> {
+        let inertial = self.inertial(ctx, p, theta, w);
         let mut a = Vector3::zeros();
         if let Some(z) = &self.j2 {
             a += z.acceleration(&inertial);
@@ -301,6 +309,18 @@ impl HillPerturbations {
 }
 
 impl ForceModel for HillPerturbations {
+    /// The chaser's shadow boundaries (the node's, in the differential reading, are a few
+    /// hundred metres away and cross within a fraction of a second of them).
+    fn switching_functions(&self, ctx: &StateContext) -> Vec<f64> {
+        let Some(s) = &self.srp else {
+            return Vec::new();
+        };
+        let (_, w) = self.rates();
+        let theta = self.ra0_rad + w * ctx.t_s;
+        let p = Vector3::new(self.a_km + ctx.r.x, ctx.r.y, ctx.r.z);
+        s.switching_functions(&self.inertial(ctx, &p, theta, w))
+    }
+
     fn name(&self) -> String {
         let mut parts = Vec::new();
         if self.j2.is_some() {
@@ -323,7 +343,7 @@ impl ForceModel for HillPerturbations {
         let (n, w) = self.rates();
         let theta = self.ra0_rad + w * ctx.t_s;
         let p = Vector3::new(self.a_km + ctx.r.x, ctx.r.y, ctx.r.z);
-        let a = self.at(ctx, &p, theta);
+        let a = self.at(ctx, &p, theta, w);
         match self.reading {
             Reading::Absolute => a,
             Reading::Differential => {

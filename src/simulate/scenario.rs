@@ -65,19 +65,39 @@ pub struct HillTarget {
     /// How J2 and SRP act: `differential` (default; the target feels them too) or
     /// `absolute` (each chaser feels the whole of them; the target is a Keplerian point).
     #[serde(default)]
-    pub perturbations: crate::dynamics::special::Reading,
+    pub perturbations: Option<crate::dynamics::special::Reading>,
     /// Right ascension of the target at the epoch, deg (for the Sun's direction). Default 0.
     #[serde(default)]
-    pub target_ra_deg: f64,
+    pub target_ra_deg: Option<f64>,
+}
+
+impl HillTarget {
+    /// The rate at which the Hill frame turns, rad/s: the target's mean motion n, or with J2
+    /// in the differential reading the J2-perturbed n_J2.
+    pub fn frame_rate(&self) -> f64 {
+        let n2 = MU_EARTH / self.target_a_km.powi(3);
+        let j2 = self.j2
+            && self.perturbations.unwrap_or_default()
+                == crate::dynamics::special::Reading::Differential;
+        if j2 {
+            let z = crate::dynamics::gravity::Zonal::new(2);
+            (n2 * (1.0 + 1.5 * z.j(2) * (crate::dynamics::R_EARTH / self.target_a_km).powi(2)))
+                .sqrt()
+        } else {
+            n2.sqrt()
+        }
+    }
 }
 
 /// The `[hill.srp]` table: area (m^2) and radiation pressure coefficient; the mass is the
-/// scenario's `mass_kg`.
+/// scenario's `mass_kg`; the Earth's shadow (`conical`, default, `cylindrical` or `none`).
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HillSrp {
     pub area_m2: f64,
     pub cr: f64,
+    #[serde(default)]
+    pub shadow: crate::dynamics::nongrav::Shadow,
 }
 
 /// The `[cr3bp]` table: the mass parameter mu = m2 / (m1 + m2), in (0, 0.5]. The units stay
@@ -440,6 +460,24 @@ impl Scenario {
                     mu: MU_EARTH,
                     linear: h.linear,
                 })];
+                if !h.j2 && h.srp.is_none() {
+                    for (key, given) in [
+                        ("perturbations", h.perturbations.is_some()),
+                        ("target_ra_deg", h.target_ra_deg.is_some()),
+                    ] {
+                        if given {
+                            let (l, c) = src.find(key);
+                            return Err(src
+                                .error(
+                                    l,
+                                    c,
+                                    key,
+                                    format!("{key} only with j2 = true or an srp table"),
+                                )
+                                .into());
+                        }
+                    }
+                }
                 if h.j2 || h.srp.is_some() {
                     if h.linear {
                         let (l, c) = src.find("linear");
@@ -452,10 +490,11 @@ impl Scenario {
                             )
                             .into());
                     }
-                    if !h.target_ra_deg.is_finite() {
+                    let ra = h.target_ra_deg.unwrap_or(0.0);
+                    if !ra.is_finite() {
                         let (l, c) = src.find("target_ra_deg");
                         return Err(src
-                            .error(l, c, &h.target_ra_deg.to_string(), "a finite target_ra_deg")
+                            .error(l, c, &ra.to_string(), "a finite target_ra_deg")
                             .into());
                     }
                     let srp = match h.srp {
@@ -471,7 +510,7 @@ impl Scenario {
                             Some(crate::dynamics::nongrav::Srp {
                                 cr: s.cr,
                                 area_to_mass_m2_kg: s.area_m2 / scenario.mass_kg,
-                                shadow: Default::default(),
+                                shadow: s.shadow,
                             })
                         }
                         None => None,
@@ -481,8 +520,8 @@ impl Scenario {
                         mu: MU_EARTH,
                         j2: h.j2.then(|| crate::dynamics::gravity::Zonal::new(2)),
                         srp,
-                        reading: h.perturbations,
-                        ra0_rad: h.target_ra_deg.to_radians(),
+                        reading: h.perturbations.unwrap_or_default(),
+                        ra0_rad: ra.to_radians(),
                     }));
                 }
                 models
