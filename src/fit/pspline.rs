@@ -175,6 +175,29 @@ impl Problem<'_> {
         Ok(f)
     }
 
+    /// The coefficients for lambda and the factorisation, without the RSS and tr H (a
+    /// reweighting pass at a fixed weight needs only the coefficients; [`Problem::complete`]
+    /// adds the two to the last pass's).
+    pub(super) fn coefficients(
+        &self,
+        normal: &Normal,
+        lambda: f64,
+    ) -> Result<([Vec<f64>; 3], Ldlt), FitError> {
+        let f = self.factor(normal, lambda)?;
+        let coef = self.solve_with(&f, &normal.g, &normal.rhs, lambda)?;
+        Ok((coef, f))
+    }
+
+    /// The solve of [`Problem::coefficients`] completed with its RSS (weighted) and tr H: the
+    /// same numbers as [`Problem::solve`] gives.
+    pub(super) fn complete(&self, normal: &Normal, coef: [Vec<f64>; 3], f: Ldlt) -> Solved {
+        let (tr, rss) = rayon::join(
+            || f.selected_inverse().trace_product(&normal.g),
+            || self.rss(&coef),
+        );
+        (coef, f, rss, tr)
+    }
+
     /// Solves for lambda; returns coefficients, factorisation, RSS (weighted), tr H.
     pub(super) fn solve(&self, normal: &Normal, lambda: f64) -> Result<Solved, FitError> {
         let f = self.factor(normal, lambda)?;

@@ -199,10 +199,9 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     let n_obs = (3 * n * if problem.vel.is_some() { 2 } else { 1 }) as f64;
 
     // The position weight, searched once, and the robust reweighting.
-    let (position, log_lambda_position, outliers, reweighting) =
+    let (position, log_lambda_position, outliers, reweighting, normal) =
         weight_and_reweight(&mut problem, settings, sigma_s, n_obs, &t, &e.object)?;
-    // The normal matrix with the final robust weights, and the weights' unit.
-    let normal = problem.normal_matrix();
+    // The weights' unit, with the final robust weights.
     let base_lambda = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
     // Then the weight for the acceleration, where it is searched for.
     let ((coef, factor, rss, tr), log_lambda, lambda_choice) = acceleration_weight(
@@ -281,7 +280,8 @@ fn fit_central_then_whole(
 
 /// The position smoothing weight (searched on the first pass unless given) and the robust
 /// reweighting, for at most [`ROBUST_PASSES`] passes: the solve at the weight, its log10
-/// weight, the outliers and how the reweighting ended.
+/// weight, the outliers, how the reweighting ended, and the normal equations of the final
+/// weights. Only the last pass's solve is completed with its RSS and tr H.
 #[allow(clippy::type_complexity)]
 fn weight_and_reweight(
     problem: &mut Problem,
@@ -290,14 +290,14 @@ fn weight_and_reweight(
     n_obs: f64,
     t: &[f64],
     object: &str,
-) -> Result<(Solved, f64, Vec<Outlier>, Reweighting), FitError> {
+) -> Result<(Solved, f64, Vec<Outlier>, Reweighting, Normal), FitError> {
     let n = problem.u.len();
     let mut outliers = Vec::new();
     let mut searched: Option<f64> = None;
-    let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
+    let (mut coef, mut factor, mut log_lambda);
     let mut pass = 0;
     let mut reweighting;
-    loop {
+    let normal = loop {
         pass += 1;
         let normal = problem.normal_matrix();
         let base = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
@@ -333,9 +333,9 @@ fn weight_and_reweight(
         let mut attempt = 0usize;
         log_lambda = start;
         loop {
-            match problem.solve(&normal, base * 10f64.powf(log_lambda)) {
+            match problem.coefficients(&normal, base * 10f64.powf(log_lambda)) {
                 Ok(v) => {
-                    (coef, factor, rss, tr) = v;
+                    (coef, factor) = v;
                     searched = Some(log_lambda);
                     break;
                 }
@@ -390,11 +390,12 @@ fn weight_and_reweight(
             largest_change,
         };
         if reweighting.settled || pass == ROBUST_PASSES {
-            break;
+            break normal;
         }
         problem.weights = new_w;
-    }
-    Ok(((coef, factor, rss, tr), log_lambda, outliers, reweighting))
+    };
+    let solved = problem.complete(&normal, coef, factor);
+    Ok((solved, log_lambda, outliers, reweighting, normal))
 }
 
 /// The weight for the acceleration (see the module docs) in place of the position choice

@@ -105,10 +105,14 @@ impl Banded {
     /// residual. The products are exact without a fused multiply-add: x is split into two
     /// halves of 26 bits (Veltkamp), and an integer entry below 2^26 times either half is
     /// exact. `g x` has no such cancellation and is summed plainly.
+    ///
+    /// The rows are independent and computed in parallel (each exactly as alone).
     pub fn refinement_residual(rhs: &[f64], g: &Banded, s: f64, p: &Banded, x: &[f64]) -> Vec<f64> {
+        use rayon::prelude::*;
         let n = g.n;
-        let (xh, xl): (Vec<f64>, Vec<f64>) = x.iter().map(|&v| split(v)).unzip();
+        let (xh, xl): (Vec<f64>, Vec<f64>) = x.par_iter().map(|&v| split(v)).unzip();
         (0..n)
+            .into_par_iter()
             .map(|i| {
                 let mut gx = 0.0;
                 g.for_row(i, |j, a| gx += a * x[j]);
