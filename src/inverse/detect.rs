@@ -117,12 +117,13 @@ pub fn detect(
                 .sum()
         })
         .collect();
+    // Order statistics by selection, not a sort: the same elements (a total order).
     let mut free: Vec<f64> = (0..n).filter(|&i| !exclude[i]).map(|i| q[i]).collect();
-    free.sort_by(f64::total_cmp);
     let q25 = if free.is_empty() {
         chi3_q25()
     } else {
-        free[free.len() / 4]
+        let k = free.len() / 4;
+        *free.select_nth_unstable_by(k, f64::total_cmp).1
     };
     let scale = (q25 / chi3_q25()).max(1.0);
     let span = t.last().copied().unwrap_or(0.0) - t.first().copied().unwrap_or(0.0);
@@ -145,10 +146,13 @@ pub fn detect(
         }
     }
     let mut rest: Vec<f64> = (0..n).filter(|&i| quiet[i]).map(|i| q[i] / scale).collect();
-    rest.sort_by(f64::total_cmp);
     let tail = if rest.len() >= 100 {
-        let u = rest[rest.len() * 9 / 10];
-        let ex: Vec<f64> = rest.iter().filter(|x| **x > u).map(|x| x - u).collect();
+        // The 90 % quantile by selection; the excesses above it summed in ascending order,
+        // as from a full sort (only the upper tenth is sorted).
+        let k = rest.len() * 9 / 10;
+        let (_, &mut u, upper) = rest.select_nth_unstable_by(k, f64::total_cmp);
+        upper.sort_by(f64::total_cmp);
+        let ex: Vec<f64> = upper.iter().filter(|x| **x > u).map(|x| x - u).collect();
         let beta = ex.iter().sum::<f64>() / ex.len().max(1) as f64;
         u + beta * (0.1 / per_test_level).ln()
     } else {

@@ -131,15 +131,21 @@ pub fn analyze_generic(
         false_alarm: settings.detect.false_alarm / scales.len() as f64,
         ..settings.detect.clone()
     };
+    // The scales are independent: detected in parallel, then merged finest first.
+    let detections: Vec<detect::Detection> = scales
+        .par_iter()
+        .enumerate()
+        .map(|(j, &len)| {
+            if j == 0 {
+                detect::detect(&t, &raw_rtn, &raw_sig_rtn, raw.window_s, &ends, &per_scale)
+            } else {
+                let (hb, sb, exclude) = series.boxed(len, end_zone, 0..=n - 1);
+                detect::detect(&t, &hb, &sb, len, &exclude, &per_scale)
+            }
+        })
+        .collect();
     let mut found: Vec<(Candidate, f64, f64)> = Vec::new();
-    let mut detections = Vec::new();
-    for (j, &len) in scales.iter().enumerate() {
-        let d = if j == 0 {
-            detect::detect(&t, &raw_rtn, &raw_sig_rtn, raw.window_s, &ends, &per_scale)
-        } else {
-            let (hb, sb, exclude) = series.boxed(len, end_zone, 0..=n - 1);
-            detect::detect(&t, &hb, &sb, len, &exclude, &per_scale)
-        };
+    for (d, &len) in detections.iter().zip(&scales) {
         for c in &d.candidates {
             // A coarser scale adds only what the finer ones did not find (widened by its box).
             let seen = found
@@ -149,7 +155,6 @@ pub fn analyze_generic(
                 found.push((c.clone(), d.tests * scales.len() as f64, d.scale));
             }
         }
-        detections.push(d);
     }
     found.sort_by(|a, b| a.0.start_s.total_cmp(&b.0.start_s));
     let mut burns: Vec<(BurnEstimate, f64, f64, f64)> = Vec::new();
