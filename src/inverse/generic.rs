@@ -552,70 +552,81 @@ fn adaptive_series(
     let sq = |v: &Vector3<f64>| v.component_mul(v);
     let raw = |i: usize| (0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i])));
     let first = |x: f64| s.t.partition_point(|v| *v < x);
-    let mut available = Vec::with_capacity(lens.len() + 1);
-    let mut out = Vec::with_capacity(n);
     // The boxes' first samples at or after their ends, per level: they move forward with the
-    // samples (shifted boxes stay put), so a sweep finds them.
-    let (mut ka, mut kb) = (vec![0usize; lens.len()], vec![0usize; lens.len()]);
-    for i in 0..n {
-        available.clear();
-        if !ends[i] {
-            available.push(raw(i));
-        }
-        for (l, &len) in lens.iter().enumerate() {
-            let (mut a, mut b) = (s.t[i] - 0.5 * len, s.t[i] + 0.5 * len);
-            if ends[i] && a < t0 {
-                (a, b) = (t0, t0 + len);
-            } else if ends[i] && b > t1 {
-                (a, b) = (t1 - len, t1);
-            }
-            if a < t0 || b > t1 {
-                continue;
-            }
-            if ends[i] {
-                (ka[l], kb[l]) = (first(a), first(b));
-            } else {
-                while ka[l] < n && s.t[ka[l]] < a {
-                    ka[l] += 1;
+    // samples (shifted boxes stay put), so a sweep finds them. Chunks of samples run in
+    // parallel, each sweep starting from a search at its chunk's first box (the index the
+    // sweep from the arc's start would have reached).
+    let chunk = 4096;
+    let (lens, unusable) = (&lens, &unusable);
+    (0..n.div_ceil(chunk))
+        .into_par_iter()
+        .flat_map_iter(|c| {
+            let mut available = Vec::with_capacity(lens.len() + 1);
+            let (mut ka, mut kb) = (vec![0usize; lens.len()], vec![0usize; lens.len()]);
+            let mut fresh = vec![true; lens.len()];
+            (c * chunk..((c + 1) * chunk).min(n)).map(move |i| {
+                available.clear();
+                if !ends[i] {
+                    available.push(raw(i));
                 }
-                while kb[l] < n && s.t[kb[l]] < b {
-                    kb[l] += 1;
+                for (l, &len) in lens.iter().enumerate() {
+                    let (mut a, mut b) = (s.t[i] - 0.5 * len, s.t[i] + 0.5 * len);
+                    if ends[i] && a < t0 {
+                        (a, b) = (t0, t0 + len);
+                    } else if ends[i] && b > t1 {
+                        (a, b) = (t1 - len, t1);
+                    }
+                    if a < t0 || b > t1 {
+                        continue;
+                    }
+                    if ends[i] || fresh[l] {
+                        (ka[l], kb[l]) = (first(a), first(b));
+                        fresh[l] = false;
+                    } else {
+                        while ka[l] < n && s.t[ka[l]] < a {
+                            ka[l] += 1;
+                        }
+                        while kb[l] < n && s.t[kb[l]] < b {
+                            kb[l] += 1;
+                        }
+                    }
+                    let (lo, hi) = (ka[l].saturating_sub(1), kb[l].min(n - 1));
+                    if unusable[hi + 1] > unusable[lo] {
+                        continue;
+                    }
+                    let (ia, ib) = (ka[l].min(n - 1), hi);
+                    let w = 0.5 * (s.rate[ia] + s.rate[ib]);
+                    let var = sq(&s.sigma_v[ia])
+                        + sq(&s.sigma_v[ib])
+                        + (sq(&sigma_x[ia]) + sq(&sigma_x[ib])) * (w * w);
+                    let est = (s.cum_near(kb[l], b) - s.cum_near(ka[l], a)) / len;
+                    available.push((l + 1, est, Matrix3::from_diagonal(&(var / (len * len)))));
                 }
-            }
-            let (lo, hi) = (ka[l].saturating_sub(1), kb[l].min(n - 1));
-            if unusable[hi + 1] > unusable[lo] {
-                continue;
-            }
-            let (ia, ib) = (ka[l].min(n - 1), hi);
-            let w = 0.5 * (s.rate[ia] + s.rate[ib]);
-            let var = sq(&s.sigma_v[ia])
-                + sq(&s.sigma_v[ib])
-                + (sq(&sigma_x[ia]) + sq(&sigma_x[ib])) * (w * w);
-            let est = (s.cum_near(kb[l], b) - s.cum_near(ka[l], a)) / len;
-            available.push((l + 1, est, Matrix3::from_diagonal(&(var / (len * len)))));
-        }
-        if available.is_empty() {
-            // An end sample of an arc too short for any box: the raw estimate after all.
-            available.push(raw(i));
-        }
-        let mut choice =
-            super::adaptive::choose_among(&available, settings.kappa).expect("a level");
-        // The rule's bias estimate is the chosen level's difference from the next shorter
-        // ones. A box average's bias grows as T^2 (a'' T^2 / 24), so that difference is
-        // 3/4 of the chosen level's bias: its square is scaled by (4/3)^2. (The local
-        // quadratics of the reference-orbit mode have a T^4 bias: 15/16 of it.)
-        choice.bias2 *= 16.0 / 9.0;
-        let window_s = if choice.level == 0 {
-            s.window_s
-        } else {
-            lens[choice.level - 1]
-        };
-        out.push(SeriesRemainder {
-            settled: super::adaptive::settle(&choice, window_s, span, settings),
-            window_s,
-        });
-    }
-    out
+                if available.is_empty() {
+                    // An end sample of an arc too short for any box: the raw estimate after
+                    // all.
+                    available.push(raw(i));
+                }
+                let mut choice =
+                    super::adaptive::choose_among(&available, settings.kappa).expect("a level");
+                // The rule's bias estimate is the chosen level's difference from the next
+                // shorter ones. A box average's bias grows as T^2 (a'' T^2 / 24), so that
+                // difference is 3/4 of the chosen level's bias: its square is scaled by
+                // (4/3)^2. (The local quadratics of the reference-orbit mode have a T^4 bias:
+                // 15/16 of it.)
+                choice.bias2 *= 16.0 / 9.0;
+                let window_s = if choice.level == 0 {
+                    s.window_s
+                } else {
+                    lens[choice.level - 1]
+                };
+                SeriesRemainder {
+                    settled: super::adaptive::settle(&choice, window_s, span, settings),
+                    window_s,
+                }
+            })
+        })
+        .collect()
 }
 
 /// A box average's ends keep this many raw windows from the arc's ends (see
