@@ -471,7 +471,7 @@ fn running_integral(t: &[f64], h: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
 /// takes the parameters' sigmas as independent (the attribution reports no correlations).
 fn parametric_series(
     attribution: &[Attribution],
-    ctx: &dyn Fn(usize) -> StateContext,
+    ctx: &SampleContext,
     n: usize,
 ) -> Vec<(Vector3<f64>, Matrix3<f64>)> {
     let retained: Vec<(Empirical, &[Parameter])> = attribution
@@ -873,51 +873,59 @@ struct Blocks {
     xty: Vec<DVector<f64>>,
 }
 
-fn accumulate(s: &SeriesFit, ctx: &dyn Fn(usize) -> StateContext, models: &[Empirical]) -> Blocks {
+/// The state context of a sample by its index (shared by threads).
+pub type SampleContext<'a> = dyn Fn(usize) -> StateContext + Sync + 'a;
+
+fn accumulate(s: &SeriesFit, ctx: &SampleContext, models: &[Empirical]) -> Blocks {
     let p: usize = models.iter().map(|m| m.count()).sum();
-    let mut out = Blocks {
-        xtx: Vec::new(),
-        xty: Vec::new(),
-    };
-    let mut current: Option<i64> = None;
     let t0 = s.t.first().copied().unwrap_or(0.0);
-    let mut basis = Vec::with_capacity(p);
-    for i in 0..s.t.len() {
-        if !s.free[i] {
-            continue;
-        }
+    // Each block's samples: from its first free sample to its last (the others skipped).
+    let mut ranges: Vec<std::ops::Range<usize>> = Vec::new();
+    let mut current: Option<i64> = None;
+    for i in (0..s.t.len()).filter(|&i| s.free[i]) {
         let b = ((s.t[i] - t0) / s.block_s).floor() as i64;
-        if current != Some(b) {
-            current = Some(b);
-            out.xtx.push(DMatrix::zeros(p, p));
-            out.xty.push(DVector::zeros(p));
+        match ranges.last_mut() {
+            Some(r) if current == Some(b) => r.end = i + 1,
+            _ => {
+                current = Some(b);
+                ranges.push(i..i + 1);
+            }
         }
-        let c = ctx(i);
-        basis.clear();
-        for m in models {
-            m.basis(&c, &mut basis);
-        }
-        let k = out.xty.len() - 1;
-        for axis in 0..3 {
-            let w = 1.0 / s.sigma[i][axis].max(1e-300);
-            let y = s.h[i][axis] * w;
-            for a in 0..p {
-                let xa = basis[a][axis] * w;
-                out.xty[k][a] += xa * y;
-                for q in 0..=a {
-                    out.xtx[k][(a, q)] += xa * basis[q][axis] * w;
+    }
+    // The blocks are independent: accumulated in parallel, each in sample order.
+    let (xtx, xty) = ranges
+        .into_par_iter()
+        .map(|range| {
+            let mut xtx = DMatrix::zeros(p, p);
+            let mut xty = DVector::zeros(p);
+            let mut basis = Vec::with_capacity(p);
+            for i in range.filter(|&i| s.free[i]) {
+                let c = ctx(i);
+                basis.clear();
+                for m in models {
+                    m.basis(&c, &mut basis);
+                }
+                for axis in 0..3 {
+                    let w = 1.0 / s.sigma[i][axis].max(1e-300);
+                    let y = s.h[i][axis] * w;
+                    for a in 0..p {
+                        let xa = basis[a][axis] * w;
+                        xty[a] += xa * y;
+                        for q in 0..=a {
+                            xtx[(a, q)] += xa * basis[q][axis] * w;
+                        }
+                    }
                 }
             }
-        }
-    }
-    for m in &mut out.xtx {
-        for a in 0..p {
-            for q in 0..a {
-                m[(q, a)] = m[(a, q)];
+            for a in 0..p {
+                for q in 0..a {
+                    xtx[(q, a)] = xtx[(a, q)];
+                }
             }
-        }
-    }
-    out
+            (xtx, xty)
+        })
+        .unzip();
+    Blocks { xtx, xty }
 }
 
 /// A fit of the parameters `cols` (indices into the accumulated set): estimates and their
@@ -965,12 +973,7 @@ const DISPLACEMENT_SAMPLES: usize = 2000;
 /// [`DISPLACEMENT_SAMPLES`] evenly spread) free samples. An upper bound on what it can do to
 /// the positions (a fitted orbit absorbs part of it): below the noise floor it cannot be
 /// significant.
-fn displacement(
-    s: &SeriesFit,
-    ctx: &dyn Fn(usize) -> StateContext,
-    m: Empirical,
-    beta: &[f64],
-) -> f64 {
+fn displacement(s: &SeriesFit, ctx: &SampleContext, m: Empirical, beta: &[f64]) -> f64 {
     let free: Vec<usize> = (0..s.t.len()).filter(|&i| s.free[i]).collect();
     let (Some(&first), Some(&last)) = (free.first(), free.last()) else {
         return 0.0;
@@ -999,7 +1002,7 @@ fn displacement(
 /// nothing about a slow force.) The best such candidate enters first.
 pub fn select_series(
     s: &SeriesFit,
-    ctx: &dyn Fn(usize) -> StateContext,
+    ctx: &SampleContext,
     forced: &[Empirical],
     candidates: &[Empirical],
     level: f64,
