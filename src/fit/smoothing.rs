@@ -359,11 +359,16 @@ fn weight_and_reweight(
         let mut largest_change = 0.0f64;
         outliers.clear();
         let mut new_w = Vec::with_capacity(n);
-        for i in 0..n {
-            let (rp, _) = problem.residuals(&coef, i);
-            // The residual vector's norm in sigmas (chi with 3 degrees of freedom for Gaussian
-            // noise; rotation-invariant, unlike the largest component).
-            let z = (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s;
+        // The residual vector's norm in sigmas (chi with 3 degrees of freedom for Gaussian
+        // noise; rotation-invariant, unlike the largest component), per sample in parallel.
+        let norms: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let (rp, _) = problem.residuals(&coef, i);
+                (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s
+            })
+            .collect();
+        for (i, &z) in norms.iter().enumerate() {
             if z > settings.outlier_sigma {
                 outliers.push(Outlier {
                     index: i,
@@ -488,12 +493,16 @@ fn grid_then_golden(
     tol: f64,
     object: &str,
     what: &str,
-    mut f: impl FnMut(f64) -> Result<f64, FitError>,
+    f: impl Fn(f64) -> Result<f64, FitError> + Sync,
 ) -> Result<f64, FitError> {
-    let mut values = Vec::with_capacity(grid.len());
-    for &x in grid {
-        values.push(f(x)?);
-    }
+    // The grid's points are independent: evaluated in parallel (the first error in grid
+    // order is the one returned, as from a serial scan).
+    let values = grid
+        .par_iter()
+        .map(|&x| f(x))
+        .collect::<Vec<_>>()
+        .into_iter()
+        .collect::<Result<Vec<f64>, FitError>>()?;
     let best = (0..grid.len())
         .min_by(|&a, &b| values[a].total_cmp(&values[b]))
         .unwrap_or(0);
@@ -516,7 +525,8 @@ fn grid_then_golden(
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let mut x1 = hi - phi * (hi - lo);
     let mut x2 = lo + phi * (hi - lo);
-    let (mut f1, mut f2) = (f(x1)?, f(x2)?);
+    let (f1, f2) = rayon::join(|| f(x1), || f(x2));
+    let (mut f1, mut f2) = (f1?, f2?);
     let mut steps = 0;
     loop {
         for (x, v) in [(x1, f1), (x2, f2)] {
