@@ -46,6 +46,9 @@ pub struct Evidence {
     /// a - a_model(r), km/s^2 (inertial), and its 1-sigma per axis.
     pub hidden: Vec<Vector3<f64>>,
     pub sigma: Vec<Vector3<f64>>,
+    /// The known model's acceleration at each fitted state, km/s^2 (inertial): evaluated
+    /// once, for h and for the fundamental-equation split.
+    pub model: Vec<Vector3<f64>>,
     pub window_s: f64,
     pub noise: NoiseEstimate,
 }
@@ -75,15 +78,17 @@ pub(crate) fn evidence(
         d.extend(part);
     }
     // The known model at every fitted state, in parallel.
-    let (hidden, sigma): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = d
+    #[allow(clippy::type_complexity)]
+    let (hidden, (sigma, model)): (Vec<Vector3<f64>>, (Vec<Vector3<f64>>, Vec<Vector3<f64>>)) = d
         .par_iter()
         .enumerate()
         .map(|(i, x)| {
-            let mut h = x.a - known.acceleration(&fitted_context(e, i, x));
+            let model = known.acceleration(&fitted_context(e, i, x));
+            let mut h = x.a - model;
             if let Some(m) = minus {
                 h -= m[i];
             }
-            (h, x.sigma(2))
+            (h, (x.sigma(2), model))
         })
         .unzip();
     let total: usize = windows.iter().map(|w| w.1).sum();
@@ -92,6 +97,7 @@ pub(crate) fn evidence(
         derivatives: d,
         hidden,
         sigma,
+        model,
         window_s,
         noise: fits[0].noise.clone(),
     }
@@ -118,13 +124,13 @@ impl Evidence {
 
     /// The record of sample `i`: the best estimate `best` (a, sigma; inertial axes) in
     /// inertial and RTN axes (`m` the RTN axes), this raw estimate beside it, and the
-    /// fundamental-equation split of the raw estimate.
+    /// fundamental-equation split of the raw estimate (against the known model that made
+    /// it).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn sample(
         &self,
         e: &Ephemeris,
         i: usize,
-        known: &Dynamics,
         hist: &CurvatureHistory,
         m: &Matrix3<f64>,
         best: (Vector3<f64>, Vector3<f64>),
@@ -133,13 +139,8 @@ impl Evidence {
     ) -> AccelSample {
         let (a, sigma) = best;
         let d = &self.derivatives[i];
-        let (normal_part, tangential_part) = fundamental_split(
-            known,
-            &fitted_context(e, i, d),
-            d,
-            &hist.samples[i],
-            &Tolerance::default(),
-        );
+        let (normal_part, tangential_part) =
+            fundamental_split(&self.model[i], d, &hist.samples[i], &Tolerance::default());
         AccelSample {
             t_s: d.t_s,
             epoch: e.epoch(i),
@@ -181,8 +182,7 @@ pub fn fitted_context(e: &Ephemeris, i: usize, d: &Derivatives) -> StateContext 
 /// against the known model at the fitted state; None where the tangent, or for the normal
 /// part the curvature, is undefined.
 fn fundamental_split(
-    known: &Dynamics,
-    ctx: &StateContext,
+    a_model: &Vector3<f64>,
     d: &Derivatives,
     cs: &curvature::CurvatureSample,
     tol: &Tolerance,
@@ -190,12 +190,11 @@ fn fundamental_split(
     let Some(tan) = cs.tangent else {
         return (None, None);
     };
-    let a_model = known.acceleration(ctx);
     let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
     let (u, _, _) = solve_body::<1>(
         &rate,
         &nalgebra::SVector::<f64, 1>::new(tan.dot(&d.a)),
-        &a_model,
+        a_model,
         tol,
     );
     let tangential = Some(u.dot(&tan));
@@ -205,6 +204,6 @@ fn fundamental_split(
     // Shape rows: the normal-plane projector P = I - t t^T, b = P a_obs (the observed
     // kappa |v|^2 N).
     let p = Matrix3::identity() - tan * tan.transpose();
-    let (u, _, _) = solve_body::<3>(&p, &(p * d.a), &a_model, tol);
+    let (u, _, _) = solve_body::<3>(&p, &(p * d.a), a_model, tol);
     (Some(u), tangential)
 }

@@ -307,7 +307,7 @@ pub fn analyze_generic(
                 arc_end: ends[i],
                 ..SampleFlags::of_curvature(&hist.samples[i])
             };
-            let mut sample = raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man);
+            let mut sample = raw.sample(e, i, &hist, &m, (a, sigma), flags, man);
             if man.is_none() {
                 sample.window_s = Some(remainder[i].window_s);
                 sample.remainder_significant = Some(remainder[i].settled.significant);

@@ -663,7 +663,6 @@ impl<'a> ArcRun<'a> {
             let mut sample = self.raw.sample(
                 e,
                 i,
-                self.known,
                 &hist,
                 &self.frames[i],
                 (a, var.map(|x| x.max(0.0).sqrt())),
