@@ -172,7 +172,8 @@ pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> Curvatu
     let (bs, tilt_sigma): (Vec<Vector3<f64>>, Vec<f64>) = d
         .iter()
         .filter_map(|x| {
-            let rms = |k: usize| ((0..3).map(|c| x.cov[c][(k, k)]).sum::<f64>() / 3.0).sqrt();
+            let cov = x.covariances();
+            let rms = |k: usize| ((0..3).map(|c| cov[c][(k, k)]).sum::<f64>() / 3.0).sqrt();
             let sigma = x.v.norm() * rms(2) + x.a.norm() * rms(1);
             let c = x.v.cross(&x.a);
             (c.norm() > 3.0 * sigma).then(|| (c.normalize(), sigma / c.norm()))
@@ -203,7 +204,7 @@ pub fn from_derivatives(object: &str, frame: &str, d: &[Derivatives]) -> Curvatu
                     a: x.a,
                     j: x.j,
                 },
-                Some(&x.cov),
+                Some(&x.covariances()),
                 signing.as_ref(),
             )
         })

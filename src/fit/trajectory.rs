@@ -20,7 +20,7 @@ pub struct Outlier {
     pub sigmas: f64,
 }
 
-/// r, v, a, jerk at one time, with per-coordinate 4x4 covariances of (r, v, a, j).
+/// r, v, a, jerk at one time, with the 4x4 covariance of (r, v, a, j) of each coordinate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Derivatives {
     pub t_s: f64,
@@ -28,18 +28,20 @@ pub struct Derivatives {
     pub v: Vector3<f64>,
     pub a: Vector3<f64>,
     pub j: Vector3<f64>,
-    /// Covariance of (r_c, v_c, a_c, j_c) for each coordinate c; coordinates are independent.
-    pub cov: [Matrix4<f64>; 3],
+    /// Covariance of (r_c, v_c, a_c, j_c), the same for each coordinate c (the coordinates
+    /// are independent, fitted with the same weights); stored once, not three times.
+    pub cov: Matrix4<f64>,
 }
 
 impl Derivatives {
     /// 1-sigma of derivative `order` (0 position .. 3 jerk) for each coordinate.
     pub fn sigma(&self, order: usize) -> Vector3<f64> {
-        Vector3::new(
-            self.cov[0][(order, order)].sqrt(),
-            self.cov[1][(order, order)].sqrt(),
-            self.cov[2][(order, order)].sqrt(),
-        )
+        Vector3::repeat(self.cov[(order, order)].sqrt())
+    }
+
+    /// The covariance of each coordinate, as [`crate::curvature::sample`] takes them.
+    pub fn covariances(&self) -> [Matrix4<f64>; 3] {
+        [self.cov; 3]
     }
 }
 
@@ -171,7 +173,7 @@ impl SmoothTrajectory {
             v: vec(1) + base[1],
             a: vec(2) + base[2],
             j: vec(3) + base[3],
-            cov: [cov, cov, cov],
+            cov,
         })
     }
 
@@ -184,10 +186,19 @@ impl SmoothTrajectory {
 
     /// [`SmoothTrajectory::samples`], evaluated in parallel.
     pub fn samples_par(&self) -> Vec<Derivatives> {
+        let mut out = Vec::with_capacity(self.sample_times_s.len());
+        self.extend_samples_par(&mut out);
+        out
+    }
+
+    /// [`SmoothTrajectory::samples_par`] appended to `out` (no copy through a vector of
+    /// their own).
+    pub fn extend_samples_par(&self, out: &mut Vec<Derivatives>) {
         use rayon::prelude::*;
-        self.sample_times_s
-            .par_iter()
-            .map(|&t| self.eval(t).expect("sample times are inside the arc"))
-            .collect()
+        out.par_extend(
+            self.sample_times_s
+                .par_iter()
+                .map(|&t| self.eval(t).expect("sample times are inside the arc")),
+        );
     }
 }

@@ -70,12 +70,12 @@ pub(crate) fn evidence(
     fits: &[SmoothTrajectory],
     minus: Option<&[Vector3<f64>]>,
 ) -> Evidence {
-    let mut d = Vec::with_capacity(e.len());
+    let mut d: Vec<Derivatives> = Vec::with_capacity(e.len());
     let mut windows = Vec::new();
     for f in fits {
-        let part: Vec<Derivatives> = f.samples_par();
-        windows.push((window_of(f, &part), part.len()));
-        d.extend(part);
+        let from = d.len();
+        f.extend_samples_par(&mut d);
+        windows.push((window_of(f, &d[from..]), d.len() - from));
     }
     // The known model at every fitted state, in parallel.
     #[allow(clippy::type_complexity)]
