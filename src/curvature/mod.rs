@@ -110,10 +110,27 @@ fn scalars(k: &Kinematics, axis: Option<&Vector3<f64>>) -> [f64; 5] {
         Some(ax) if c.dot(ax) < 0.0 => -magnitude,
         _ => magnitude,
     };
-    let tau = c.dot(&k.j) / c.norm_squared();
+    [
+        kappa,
+        torsion(k),
+        k.v.dot(&k.a) / s,
+        areal(k),
+        1.0 / kappa.abs(),
+    ]
+}
+
+/// The torsion of [`scalars`], tau = (v x a) . j / |v x a|^2: the only one of them that the
+/// jerk enters.
+fn torsion(k: &Kinematics) -> f64 {
+    let c = k.v.cross(&k.a);
+    c.dot(&k.j) / c.norm_squared()
+}
+
+/// The alpha of [`scalars`], (r x a) . h / |h| with h = r x v: the only one of them that the
+/// position enters.
+fn areal(k: &Kinematics) -> f64 {
     let h = k.r.cross(&k.v);
-    let alpha = k.r.cross(&k.a).dot(&(h / h.norm()));
-    [kappa, tau, k.v.dot(&k.a) / s, alpha, 1.0 / kappa.abs()]
+    k.r.cross(&k.a).dot(&(h / h.norm()))
 }
 
 /// `k` with derivative `order` (0 r, 1 v, 2 a, 3 j) of coordinate `c` moved by `h`.
@@ -132,13 +149,26 @@ fn perturbed(k: &Kinematics, order: usize, c: usize, h: f64) -> Kinematics {
 /// (gradients by central differences with steps of 1e-6 of each vector's norm).
 fn sigmas(k: &Kinematics, cov: &[Matrix4<f64>; 3], hm: Option<&Vector3<f64>>) -> [f64; 5] {
     let norms = [k.r.norm(), k.v.norm(), k.a.norm(), k.j.norm()];
+    let base = scalars(k, hm);
+    // A moved position changes alpha alone, a moved jerk tau alone: the other scalars keep
+    // their unperturbed values (bit for bit), so only the one is evaluated again.
+    let moved = |order: usize, c: usize, h: f64| -> [f64; 5] {
+        let p = perturbed(k, order, c, h);
+        let mut f = base;
+        match order {
+            0 => f[3] = areal(&p),
+            3 => f[1] = torsion(&p),
+            _ => f = scalars(&p, hm),
+        }
+        f
+    };
     let mut var = [0.0f64; 5];
     for c in 0..3 {
         let mut grad = [Vector4::<f64>::zeros(); 5];
         for order in 0..4 {
             let h = 1e-6 * norms[order].max(1e-300);
-            let fp = scalars(&perturbed(k, order, c, h), hm);
-            let fm = scalars(&perturbed(k, order, c, -h), hm);
+            let fp = moved(order, c, h);
+            let fm = moved(order, c, -h);
             for q in 0..5 {
                 grad[q][order] = (fp[q] - fm[q]) / (2.0 * h);
             }
