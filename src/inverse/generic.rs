@@ -78,6 +78,8 @@ pub fn analyze_generic(
     observer.stage("smoothing fit (generic)");
     let fit = fit_generic(e, &settings.fit)?;
     let raw = evidence(e, known, std::slice::from_ref(&fit), None);
+    // The fit is in the raw estimate now (its noise estimate too): its memory is freed.
+    drop(fit);
     // Every scale and box below is a multiple of the window: it must be a positive length.
     if !(raw.window_s.is_finite() && raw.window_s > 0.0) {
         return Err(InverseError::NoWindow {
@@ -86,7 +88,7 @@ pub fn analyze_generic(
             sigma_km: raw.noise.sigma_km,
         });
     }
-    let floor_km = fit.noise.floor.position_km;
+    let floor_km = raw.noise.floor.position_km;
     let (frames, raw_rtn, raw_sig_rtn) = raw.in_rtn();
     // The ends: within END_WINDOWS windows of either end the spline's acceleration leans on
     // its penalty's null space (quartics) and its bias exceeds the Bayesian sigma. Measured
@@ -265,6 +267,33 @@ pub fn analyze_generic(
         &ends,
         &settings.adaptive,
     );
+    // What neither the known model nor the retained forces explain, on the same samples: the
+    // raw estimate less the parametric part over its sigma, and the adaptive remainder at
+    // its chosen windows over its sigma before the significance test.
+    let mut unexplained = [0.0; 3];
+    let mut rem_ratio = [0.0; 3];
+    let mut count = 0usize;
+    for i in (0..n).filter(|i| free[*i]) {
+        for j in 0..3 {
+            unexplained[j] += (rem_rtn[i][j] / raw_sig_rtn[i][j].max(1e-300)).powi(2);
+            rem_ratio[j] += remainder[i].settled.z[j].powi(2);
+        }
+        count += 1;
+    }
+    let unexplained = unexplained.map(|x| (x / count.max(1) as f64).sqrt());
+    let rem_ratio = rem_ratio.map(|x| (x / count.max(1) as f64).sqrt());
+    // What the per-sample records below do not need is freed before they are built (the
+    // peak of the heap).
+    drop((
+        cum,
+        rem_cum,
+        sigma_x,
+        sigma_v,
+        rate,
+        rem_rtn,
+        raw_rtn,
+        raw_sig_rtn,
+    ));
     observer.stage("curvature");
     let hist = curvature::from_derivatives(&e.object, &e.frame.name, &raw.derivatives);
     // Each sample on its own (the known model, the Frenet frame, the covariances).
@@ -318,25 +347,10 @@ pub fn analyze_generic(
     let mut residual = summarise_samples(&samples, |s| {
         s.manoeuvre.is_none() && !s.flags.near_manoeuvre && !s.flags.arc_end
     });
-    // What neither the known model nor the retained forces explain, on the same samples: the
-    // raw estimate less the parametric part over its sigma, and the adaptive remainder at
-    // its chosen windows over its sigma before the significance test.
-    let mut unexplained = [0.0; 3];
-    let mut rem_ratio = [0.0; 3];
-    let mut count = 0usize;
-    for i in (0..n).filter(|i| free[*i]) {
-        for j in 0..3 {
-            unexplained[j] += (rem_rtn[i][j] / raw_sig_rtn[i][j].max(1e-300)).powi(2);
-            rem_ratio[j] += remainder[i].settled.z[j].powi(2);
-        }
-        count += 1;
-    }
-    let unexplained = unexplained.map(|x| (x / count.max(1) as f64).sqrt());
-    let rem_ratio = rem_ratio.map(|x| (x / count.max(1) as f64).sqrt());
     residual.unexplained_rms_over_sigma_rtn = Some(unexplained);
     residual.remainder_rms_over_sigma_rtn = Some(rem_ratio);
-    residual.position_rms_km = fit.noise.residual_sigma_km;
-    residual.sigma_post_km = fit.noise.residual_sigma_km;
+    residual.position_rms_km = raw.noise.residual_sigma_km;
+    residual.sigma_post_km = raw.noise.residual_sigma_km;
     residual.observations = 3 * n;
     // The best estimate outside manoeuvres is what the known model and the retained forces
     // leave: its rms(a / sigma) is the measure of the model's completeness here.
