@@ -567,18 +567,29 @@ fn adaptive_series(
     let raw = |i: usize| (0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i])));
     let first = |x: f64| s.t.partition_point(|v| *v < x);
     // The boxes' first samples at or after their ends, per level: they move forward with the
-    // samples (shifted boxes stay put), so a sweep finds them. Chunks of samples run in
-    // parallel, each sweep starting from a search at its chunk's first box (the index the
+    // samples (shifted boxes stay put), so a sweep finds them. Runs of samples go in
+    // parallel, each sweep starting from a search at its run's first box (the index the
     // sweep from the arc's start would have reached).
-    let chunk = 4096;
-    let (lens, unusable) = (&lens, &unusable);
-    (0..n.div_ceil(chunk))
+    let levels = lens.len();
+    (0..n)
         .into_par_iter()
-        .flat_map_iter(|c| {
-            let mut available = Vec::with_capacity(lens.len() + 1);
-            let (mut ka, mut kb) = (vec![0usize; lens.len()], vec![0usize; lens.len()]);
-            let mut fresh = vec![true; lens.len()];
-            (c * chunk..((c + 1) * chunk).min(n)).map(move |i| {
+        .with_min_len(4096)
+        .map_init(
+            || {
+                (
+                    Vec::with_capacity(levels + 1),
+                    vec![0usize; levels],
+                    vec![0usize; levels],
+                    usize::MAX,
+                )
+            },
+            |(available, ka, kb, next), i| {
+                // A run continues where the last sample of this thread's left off; else every
+                // level's sweep starts again (usize::MAX: from a search).
+                if *next != i {
+                    ka.fill(usize::MAX);
+                }
+                *next = i + 1;
                 available.clear();
                 if !ends[i] {
                     available.push(raw(i));
@@ -593,9 +604,8 @@ fn adaptive_series(
                     if a < t0 || b > t1 {
                         continue;
                     }
-                    if ends[i] || fresh[l] {
+                    if ends[i] || ka[l] == usize::MAX {
                         (ka[l], kb[l]) = (first(a), first(b));
-                        fresh[l] = false;
                     } else {
                         while ka[l] < n && s.t[ka[l]] < a {
                             ka[l] += 1;
@@ -622,7 +632,7 @@ fn adaptive_series(
                     available.push(raw(i));
                 }
                 let mut choice =
-                    super::adaptive::choose_among(&available, settings.kappa).expect("a level");
+                    super::adaptive::choose_among(available, settings.kappa).expect("a level");
                 // The rule's bias estimate is the chosen level's difference from the next
                 // shorter ones. A box average's bias grows as T^2 (a'' T^2 / 24), so that
                 // difference is 3/4 of the chosen level's bias: its square is scaled by
@@ -638,8 +648,8 @@ fn adaptive_series(
                     settled: super::adaptive::settle(&choice, window_s, span, settings),
                     window_s,
                 }
-            })
-        })
+            },
+        )
         .collect()
 }
 
