@@ -199,10 +199,9 @@ pub fn fit_generic(e: &Ephemeris, settings: &FitSettings) -> Result<SmoothTrajec
     let n_obs = (3 * n * if problem.vel.is_some() { 2 } else { 1 }) as f64;
 
     // The position weight, searched once, and the robust reweighting.
-    let (position, log_lambda_position, outliers, reweighting) =
+    let (position, log_lambda_position, outliers, reweighting, normal) =
         weight_and_reweight(&mut problem, settings, sigma_s, n_obs, &t, &e.object)?;
-    // The normal matrix with the final robust weights, and the weights' unit.
-    let normal = problem.normal_matrix();
+    // The weights' unit, with the final robust weights.
     let base_lambda = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
     // Then the weight for the acceleration, where it is searched for.
     let ((coef, factor, rss, tr), log_lambda, lambda_choice) = acceleration_weight(
@@ -281,7 +280,8 @@ fn fit_central_then_whole(
 
 /// The position smoothing weight (searched on the first pass unless given) and the robust
 /// reweighting, for at most [`ROBUST_PASSES`] passes: the solve at the weight, its log10
-/// weight, the outliers and how the reweighting ended.
+/// weight, the outliers, how the reweighting ended, and the normal equations of the final
+/// weights. Only the last pass's solve is completed with its RSS and tr H.
 #[allow(clippy::type_complexity)]
 fn weight_and_reweight(
     problem: &mut Problem,
@@ -290,14 +290,14 @@ fn weight_and_reweight(
     n_obs: f64,
     t: &[f64],
     object: &str,
-) -> Result<(Solved, f64, Vec<Outlier>, Reweighting), FitError> {
+) -> Result<(Solved, f64, Vec<Outlier>, Reweighting, Normal), FitError> {
     let n = problem.u.len();
     let mut outliers = Vec::new();
     let mut searched: Option<f64> = None;
-    let (mut coef, mut factor, mut rss, mut tr, mut log_lambda);
+    let (mut coef, mut factor, mut log_lambda);
     let mut pass = 0;
     let mut reweighting;
-    loop {
+    let normal = loop {
         pass += 1;
         let normal = problem.normal_matrix();
         let base = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
@@ -333,9 +333,9 @@ fn weight_and_reweight(
         let mut attempt = 0usize;
         log_lambda = start;
         loop {
-            match problem.solve(&normal, base * 10f64.powf(log_lambda)) {
+            match problem.coefficients(&normal, base * 10f64.powf(log_lambda)) {
                 Ok(v) => {
-                    (coef, factor, rss, tr) = v;
+                    (coef, factor) = v;
                     searched = Some(log_lambda);
                     break;
                 }
@@ -359,11 +359,16 @@ fn weight_and_reweight(
         let mut largest_change = 0.0f64;
         outliers.clear();
         let mut new_w = Vec::with_capacity(n);
-        for i in 0..n {
-            let (rp, _) = problem.residuals(&coef, i);
-            // The residual vector's norm in sigmas (chi with 3 degrees of freedom for Gaussian
-            // noise; rotation-invariant, unlike the largest component).
-            let z = (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s;
+        // The residual vector's norm in sigmas (chi with 3 degrees of freedom for Gaussian
+        // noise; rotation-invariant, unlike the largest component), per sample in parallel.
+        let norms: Vec<f64> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let (rp, _) = problem.residuals(&coef, i);
+                (rp[0] * rp[0] + rp[1] * rp[1] + rp[2] * rp[2]).sqrt() / sigma_s
+            })
+            .collect();
+        for (i, &z) in norms.iter().enumerate() {
             if z > settings.outlier_sigma {
                 outliers.push(Outlier {
                     index: i,
@@ -390,11 +395,12 @@ fn weight_and_reweight(
             largest_change,
         };
         if reweighting.settled || pass == ROBUST_PASSES {
-            break;
+            break normal;
         }
         problem.weights = new_w;
-    }
-    Ok(((coef, factor, rss, tr), log_lambda, outliers, reweighting))
+    };
+    let solved = problem.complete(&normal, coef, factor);
+    Ok((solved, log_lambda, outliers, reweighting, normal))
 }
 
 /// The weight for the acceleration (see the module docs) in place of the position choice
@@ -487,12 +493,16 @@ fn grid_then_golden(
     tol: f64,
     object: &str,
     what: &str,
-    mut f: impl FnMut(f64) -> Result<f64, FitError>,
+    f: impl Fn(f64) -> Result<f64, FitError> + Sync,
 ) -> Result<f64, FitError> {
-    let mut values = Vec::with_capacity(grid.len());
-    for &x in grid {
-        values.push(f(x)?);
-    }
+    // The grid's points are independent: evaluated in parallel (the first error in grid
+    // order is the one returned, as from a serial scan).
+    let values = grid
+        .par_iter()
+        .map(|&x| f(x))
+        .collect::<Vec<_>>()
+        .into_iter()
+        .collect::<Result<Vec<f64>, FitError>>()?;
     let best = (0..grid.len())
         .min_by(|&a, &b| values[a].total_cmp(&values[b]))
         .unwrap_or(0);
@@ -515,7 +525,8 @@ fn grid_then_golden(
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let mut x1 = hi - phi * (hi - lo);
     let mut x2 = lo + phi * (hi - lo);
-    let (mut f1, mut f2) = (f(x1)?, f(x2)?);
+    let (f1, f2) = rayon::join(|| f(x1), || f(x2));
+    let (mut f1, mut f2) = (f1?, f2?);
     let mut steps = 0;
     loop {
         for (x, v) in [(x1, f1), (x2, f2)] {

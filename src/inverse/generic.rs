@@ -78,6 +78,8 @@ pub fn analyze_generic(
     observer.stage("smoothing fit (generic)");
     let fit = fit_generic(e, &settings.fit)?;
     let raw = evidence(e, known, std::slice::from_ref(&fit), None);
+    // The fit is in the raw estimate now (its noise estimate too): its memory is freed.
+    drop(fit);
     // Every scale and box below is a multiple of the window: it must be a positive length.
     if !(raw.window_s.is_finite() && raw.window_s > 0.0) {
         return Err(InverseError::NoWindow {
@@ -86,7 +88,7 @@ pub fn analyze_generic(
             sigma_km: raw.noise.sigma_km,
         });
     }
-    let floor_km = fit.noise.floor.position_km;
+    let floor_km = raw.noise.floor.position_km;
     let (frames, raw_rtn, raw_sig_rtn) = raw.in_rtn();
     // The ends: within END_WINDOWS windows of either end the spline's acceleration leans on
     // its penalty's null space (quartics) and its bias exceeds the Bayesian sigma. Measured
@@ -131,15 +133,21 @@ pub fn analyze_generic(
         false_alarm: settings.detect.false_alarm / scales.len() as f64,
         ..settings.detect.clone()
     };
+    // The scales are independent: detected in parallel, then merged finest first.
+    let detections: Vec<detect::Detection> = scales
+        .par_iter()
+        .enumerate()
+        .map(|(j, &len)| {
+            if j == 0 {
+                detect::detect(&t, &raw_rtn, &raw_sig_rtn, raw.window_s, &ends, &per_scale)
+            } else {
+                let (hb, sb, exclude) = series.boxed(len, end_zone, 0..=n - 1);
+                detect::detect(&t, &hb, &sb, len, &exclude, &per_scale)
+            }
+        })
+        .collect();
     let mut found: Vec<(Candidate, f64, f64)> = Vec::new();
-    let mut detections = Vec::new();
-    for (j, &len) in scales.iter().enumerate() {
-        let d = if j == 0 {
-            detect::detect(&t, &raw_rtn, &raw_sig_rtn, raw.window_s, &ends, &per_scale)
-        } else {
-            let (hb, sb, exclude) = series.boxed(len, end_zone, 0..=n - 1);
-            detect::detect(&t, &hb, &sb, len, &exclude, &per_scale)
-        };
+    for (d, &len) in detections.iter().zip(&scales) {
         for c in &d.candidates {
             // A coarser scale adds only what the finer ones did not find (widened by its box).
             let seen = found
@@ -149,7 +157,6 @@ pub fn analyze_generic(
                 found.push((c.clone(), d.tests * scales.len() as f64, d.scale));
             }
         }
-        detections.push(d);
     }
     found.sort_by(|a, b| a.0.start_s.total_cmp(&b.0.start_s));
     let mut burns: Vec<(BurnEstimate, f64, f64, f64)> = Vec::new();
@@ -260,6 +267,33 @@ pub fn analyze_generic(
         &ends,
         &settings.adaptive,
     );
+    // What neither the known model nor the retained forces explain, on the same samples: the
+    // raw estimate less the parametric part over its sigma, and the adaptive remainder at
+    // its chosen windows over its sigma before the significance test.
+    let mut unexplained = [0.0; 3];
+    let mut rem_ratio = [0.0; 3];
+    let mut count = 0usize;
+    for i in (0..n).filter(|i| free[*i]) {
+        for j in 0..3 {
+            unexplained[j] += (rem_rtn[i][j] / raw_sig_rtn[i][j].max(1e-300)).powi(2);
+            rem_ratio[j] += remainder[i].settled.z[j].powi(2);
+        }
+        count += 1;
+    }
+    let unexplained = unexplained.map(|x| (x / count.max(1) as f64).sqrt());
+    let rem_ratio = rem_ratio.map(|x| (x / count.max(1) as f64).sqrt());
+    // What the per-sample records below do not need is freed before they are built (the
+    // peak of the heap).
+    drop((
+        cum,
+        rem_cum,
+        sigma_x,
+        sigma_v,
+        rate,
+        rem_rtn,
+        raw_rtn,
+        raw_sig_rtn,
+    ));
     observer.stage("curvature");
     let hist = curvature::from_derivatives(&e.object, &e.frame.name, &raw.derivatives);
     // Each sample on its own (the known model, the Frenet frame, the covariances).
@@ -302,7 +336,7 @@ pub fn analyze_generic(
                 arc_end: ends[i],
                 ..SampleFlags::of_curvature(&hist.samples[i])
             };
-            let mut sample = raw.sample(e, i, known, &hist, &m, (a, sigma), flags, man);
+            let mut sample = raw.sample(e, i, &hist, &m, (a, sigma), flags, man);
             if man.is_none() {
                 sample.window_s = Some(remainder[i].window_s);
                 sample.remainder_significant = Some(remainder[i].settled.significant);
@@ -313,25 +347,10 @@ pub fn analyze_generic(
     let mut residual = summarise_samples(&samples, |s| {
         s.manoeuvre.is_none() && !s.flags.near_manoeuvre && !s.flags.arc_end
     });
-    // What neither the known model nor the retained forces explain, on the same samples: the
-    // raw estimate less the parametric part over its sigma, and the adaptive remainder at
-    // its chosen windows over its sigma before the significance test.
-    let mut unexplained = [0.0; 3];
-    let mut rem_ratio = [0.0; 3];
-    let mut count = 0usize;
-    for i in (0..n).filter(|i| free[*i]) {
-        for j in 0..3 {
-            unexplained[j] += (rem_rtn[i][j] / raw_sig_rtn[i][j].max(1e-300)).powi(2);
-            rem_ratio[j] += remainder[i].settled.z[j].powi(2);
-        }
-        count += 1;
-    }
-    let unexplained = unexplained.map(|x| (x / count.max(1) as f64).sqrt());
-    let rem_ratio = rem_ratio.map(|x| (x / count.max(1) as f64).sqrt());
     residual.unexplained_rms_over_sigma_rtn = Some(unexplained);
     residual.remainder_rms_over_sigma_rtn = Some(rem_ratio);
-    residual.position_rms_km = fit.noise.residual_sigma_km;
-    residual.sigma_post_km = fit.noise.residual_sigma_km;
+    residual.position_rms_km = raw.noise.residual_sigma_km;
+    residual.sigma_post_km = raw.noise.residual_sigma_km;
     residual.observations = 3 * n;
     // The best estimate outside manoeuvres is what the known model and the retained forces
     // leave: its rms(a / sigma) is the measure of the model's completeness here.
@@ -466,7 +485,7 @@ fn running_integral(t: &[f64], h: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
 /// takes the parameters' sigmas as independent (the attribution reports no correlations).
 fn parametric_series(
     attribution: &[Attribution],
-    ctx: &dyn Fn(usize) -> StateContext,
+    ctx: &SampleContext,
     n: usize,
 ) -> Vec<(Vector3<f64>, Matrix3<f64>)> {
     let retained: Vec<(Empirical, &[Parameter])> = attribution
@@ -547,70 +566,91 @@ fn adaptive_series(
     let sq = |v: &Vector3<f64>| v.component_mul(v);
     let raw = |i: usize| (0, s.h[i], Matrix3::from_diagonal(&sq(&s.sigma[i])));
     let first = |x: f64| s.t.partition_point(|v| *v < x);
-    let mut available = Vec::with_capacity(lens.len() + 1);
-    let mut out = Vec::with_capacity(n);
     // The boxes' first samples at or after their ends, per level: they move forward with the
-    // samples (shifted boxes stay put), so a sweep finds them.
-    let (mut ka, mut kb) = (vec![0usize; lens.len()], vec![0usize; lens.len()]);
-    for i in 0..n {
-        available.clear();
-        if !ends[i] {
-            available.push(raw(i));
-        }
-        for (l, &len) in lens.iter().enumerate() {
-            let (mut a, mut b) = (s.t[i] - 0.5 * len, s.t[i] + 0.5 * len);
-            if ends[i] && a < t0 {
-                (a, b) = (t0, t0 + len);
-            } else if ends[i] && b > t1 {
-                (a, b) = (t1 - len, t1);
-            }
-            if a < t0 || b > t1 {
-                continue;
-            }
-            if ends[i] {
-                (ka[l], kb[l]) = (first(a), first(b));
-            } else {
-                while ka[l] < n && s.t[ka[l]] < a {
-                    ka[l] += 1;
+    // samples (shifted boxes stay put), so a sweep finds them. Runs of samples go in
+    // parallel, each sweep starting from a search at its run's first box (the index the
+    // sweep from the arc's start would have reached).
+    let levels = lens.len();
+    (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map_init(
+            || {
+                (
+                    Vec::with_capacity(levels + 1),
+                    vec![0usize; levels],
+                    vec![0usize; levels],
+                    usize::MAX,
+                )
+            },
+            |(available, ka, kb, next), i| {
+                // A run continues where the last sample of this thread's left off; else every
+                // level's sweep starts again (usize::MAX: from a search).
+                if *next != i {
+                    ka.fill(usize::MAX);
                 }
-                while kb[l] < n && s.t[kb[l]] < b {
-                    kb[l] += 1;
+                *next = i + 1;
+                available.clear();
+                if !ends[i] {
+                    available.push(raw(i));
                 }
-            }
-            let (lo, hi) = (ka[l].saturating_sub(1), kb[l].min(n - 1));
-            if unusable[hi + 1] > unusable[lo] {
-                continue;
-            }
-            let (ia, ib) = (ka[l].min(n - 1), hi);
-            let w = 0.5 * (s.rate[ia] + s.rate[ib]);
-            let var = sq(&s.sigma_v[ia])
-                + sq(&s.sigma_v[ib])
-                + (sq(&sigma_x[ia]) + sq(&sigma_x[ib])) * (w * w);
-            let est = (s.cum_near(kb[l], b) - s.cum_near(ka[l], a)) / len;
-            available.push((l + 1, est, Matrix3::from_diagonal(&(var / (len * len)))));
-        }
-        if available.is_empty() {
-            // An end sample of an arc too short for any box: the raw estimate after all.
-            available.push(raw(i));
-        }
-        let mut choice =
-            super::adaptive::choose_among(&available, settings.kappa).expect("a level");
-        // The rule's bias estimate is the chosen level's difference from the next shorter
-        // ones. A box average's bias grows as T^2 (a'' T^2 / 24), so that difference is
-        // 3/4 of the chosen level's bias: its square is scaled by (4/3)^2. (The local
-        // quadratics of the reference-orbit mode have a T^4 bias: 15/16 of it.)
-        choice.bias2 *= 16.0 / 9.0;
-        let window_s = if choice.level == 0 {
-            s.window_s
-        } else {
-            lens[choice.level - 1]
-        };
-        out.push(SeriesRemainder {
-            settled: super::adaptive::settle(&choice, window_s, span, settings),
-            window_s,
-        });
-    }
-    out
+                for (l, &len) in lens.iter().enumerate() {
+                    let (mut a, mut b) = (s.t[i] - 0.5 * len, s.t[i] + 0.5 * len);
+                    if ends[i] && a < t0 {
+                        (a, b) = (t0, t0 + len);
+                    } else if ends[i] && b > t1 {
+                        (a, b) = (t1 - len, t1);
+                    }
+                    if a < t0 || b > t1 {
+                        continue;
+                    }
+                    if ends[i] || ka[l] == usize::MAX {
+                        (ka[l], kb[l]) = (first(a), first(b));
+                    } else {
+                        while ka[l] < n && s.t[ka[l]] < a {
+                            ka[l] += 1;
+                        }
+                        while kb[l] < n && s.t[kb[l]] < b {
+                            kb[l] += 1;
+                        }
+                    }
+                    let (lo, hi) = (ka[l].saturating_sub(1), kb[l].min(n - 1));
+                    if unusable[hi + 1] > unusable[lo] {
+                        continue;
+                    }
+                    let (ia, ib) = (ka[l].min(n - 1), hi);
+                    let w = 0.5 * (s.rate[ia] + s.rate[ib]);
+                    let var = sq(&s.sigma_v[ia])
+                        + sq(&s.sigma_v[ib])
+                        + (sq(&sigma_x[ia]) + sq(&sigma_x[ib])) * (w * w);
+                    let est = (s.cum_near(kb[l], b) - s.cum_near(ka[l], a)) / len;
+                    available.push((l + 1, est, Matrix3::from_diagonal(&(var / (len * len)))));
+                }
+                if available.is_empty() {
+                    // An end sample of an arc too short for any box: the raw estimate after
+                    // all.
+                    available.push(raw(i));
+                }
+                let mut choice =
+                    super::adaptive::choose_among(available, settings.kappa).expect("a level");
+                // The rule's bias estimate is the chosen level's difference from the next
+                // shorter ones. A box average's bias grows as T^2 (a'' T^2 / 24), so that
+                // difference is 3/4 of the chosen level's bias: its square is scaled by
+                // (4/3)^2. (The local quadratics of the reference-orbit mode have a T^4 bias:
+                // 15/16 of it.)
+                choice.bias2 *= 16.0 / 9.0;
+                let window_s = if choice.level == 0 {
+                    s.window_s
+                } else {
+                    lens[choice.level - 1]
+                };
+                SeriesRemainder {
+                    settled: super::adaptive::settle(&choice, window_s, span, settings),
+                    window_s,
+                }
+            },
+        )
+        .collect()
 }
 
 /// A box average's ends keep this many raw windows from the arc's ends (see
@@ -857,51 +897,59 @@ struct Blocks {
     xty: Vec<DVector<f64>>,
 }
 
-fn accumulate(s: &SeriesFit, ctx: &dyn Fn(usize) -> StateContext, models: &[Empirical]) -> Blocks {
+/// The state context of a sample by its index (shared by threads).
+pub type SampleContext<'a> = dyn Fn(usize) -> StateContext + Sync + 'a;
+
+fn accumulate(s: &SeriesFit, ctx: &SampleContext, models: &[Empirical]) -> Blocks {
     let p: usize = models.iter().map(|m| m.count()).sum();
-    let mut out = Blocks {
-        xtx: Vec::new(),
-        xty: Vec::new(),
-    };
-    let mut current: Option<i64> = None;
     let t0 = s.t.first().copied().unwrap_or(0.0);
-    let mut basis = Vec::with_capacity(p);
-    for i in 0..s.t.len() {
-        if !s.free[i] {
-            continue;
-        }
+    // Each block's samples: from its first free sample to its last (the others skipped).
+    let mut ranges: Vec<std::ops::Range<usize>> = Vec::new();
+    let mut current: Option<i64> = None;
+    for i in (0..s.t.len()).filter(|&i| s.free[i]) {
         let b = ((s.t[i] - t0) / s.block_s).floor() as i64;
-        if current != Some(b) {
-            current = Some(b);
-            out.xtx.push(DMatrix::zeros(p, p));
-            out.xty.push(DVector::zeros(p));
+        match ranges.last_mut() {
+            Some(r) if current == Some(b) => r.end = i + 1,
+            _ => {
+                current = Some(b);
+                ranges.push(i..i + 1);
+            }
         }
-        let c = ctx(i);
-        basis.clear();
-        for m in models {
-            m.basis(&c, &mut basis);
-        }
-        let k = out.xty.len() - 1;
-        for axis in 0..3 {
-            let w = 1.0 / s.sigma[i][axis].max(1e-300);
-            let y = s.h[i][axis] * w;
-            for a in 0..p {
-                let xa = basis[a][axis] * w;
-                out.xty[k][a] += xa * y;
-                for q in 0..=a {
-                    out.xtx[k][(a, q)] += xa * basis[q][axis] * w;
+    }
+    // The blocks are independent: accumulated in parallel, each in sample order.
+    let (xtx, xty) = ranges
+        .into_par_iter()
+        .map(|range| {
+            let mut xtx = DMatrix::zeros(p, p);
+            let mut xty = DVector::zeros(p);
+            let mut basis = Vec::with_capacity(p);
+            for i in range.filter(|&i| s.free[i]) {
+                let c = ctx(i);
+                basis.clear();
+                for m in models {
+                    m.basis(&c, &mut basis);
+                }
+                for axis in 0..3 {
+                    let w = 1.0 / s.sigma[i][axis].max(1e-300);
+                    let y = s.h[i][axis] * w;
+                    for a in 0..p {
+                        let xa = basis[a][axis] * w;
+                        xty[a] += xa * y;
+                        for q in 0..=a {
+                            xtx[(a, q)] += xa * basis[q][axis] * w;
+                        }
+                    }
                 }
             }
-        }
-    }
-    for m in &mut out.xtx {
-        for a in 0..p {
-            for q in 0..a {
-                m[(q, a)] = m[(a, q)];
+            for a in 0..p {
+                for q in 0..a {
+                    xtx[(q, a)] = xtx[(a, q)];
+                }
             }
-        }
-    }
-    out
+            (xtx, xty)
+        })
+        .unzip();
+    Blocks { xtx, xty }
 }
 
 /// A fit of the parameters `cols` (indices into the accumulated set): estimates and their
@@ -949,12 +997,7 @@ const DISPLACEMENT_SAMPLES: usize = 2000;
 /// [`DISPLACEMENT_SAMPLES`] evenly spread) free samples. An upper bound on what it can do to
 /// the positions (a fitted orbit absorbs part of it): below the noise floor it cannot be
 /// significant.
-fn displacement(
-    s: &SeriesFit,
-    ctx: &dyn Fn(usize) -> StateContext,
-    m: Empirical,
-    beta: &[f64],
-) -> f64 {
+fn displacement(s: &SeriesFit, ctx: &SampleContext, m: Empirical, beta: &[f64]) -> f64 {
     let free: Vec<usize> = (0..s.t.len()).filter(|&i| s.free[i]).collect();
     let (Some(&first), Some(&last)) = (free.first(), free.last()) else {
         return 0.0;
@@ -983,7 +1026,7 @@ fn displacement(
 /// nothing about a slow force.) The best such candidate enters first.
 pub fn select_series(
     s: &SeriesFit,
-    ctx: &dyn Fn(usize) -> StateContext,
+    ctx: &SampleContext,
     forced: &[Empirical],
     candidates: &[Empirical],
     level: f64,
