@@ -1029,6 +1029,23 @@ fn a_formation_refuses_what_it_cannot_fly_with_the_line_and_what_is_expected() {
     assert_eq!(o.status.code(), Some(0), "{}", common::text(&o.stderr));
     let out = common::text(&o.stdout);
     assert!(out.contains("3 bodies (1 rings x 3 spokes)"), "{out}");
+    // `screen` takes one body: it says so for a formation.
+    let cap = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/capability/ion-engine.toml");
+    let o = common::kappa(
+        &[
+            "screen",
+            p.to_str().unwrap(),
+            "--capability",
+            cap.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    let err = common::text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("a [formation] is flown by `kappa control` alone"),
+        "{err}"
+    );
     let t = std::fs::read_to_string(dir.path().join("t.csv")).unwrap();
     // 3 output times x 3 bodies after the header.
     assert_eq!(

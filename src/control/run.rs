@@ -187,6 +187,25 @@ pub fn run_controlled(path: &Path, text: &str) -> Result<Controlled, ControlErro
 /// Flies a parsed control scenario (`path` and `text` for messages).
 pub fn run(c: &ControlScenario, path: &Path, text: &str) -> Result<Controlled, ControlError> {
     let p = &c.prepared;
+    if p.scenario.formation.is_some() {
+        let (l, col) = crate::input::TomlSource {
+            path,
+            text,
+            what: "scenario",
+        }
+        .find("[formation]");
+        return Err(ControlError::Scenario(Box::new(InputError::new(
+            InputErrorKind::Unsupported,
+            path,
+            l,
+            Some(crate::input::Column::At {
+                column: col,
+                name: "formation".into(),
+            }),
+            "[formation]",
+            "a one-body scenario: a [formation] is flown by `kappa control` alone (not screened or flown as one body)",
+        ))));
+    }
     if c.constraints.is_empty() && c.phases.iter().all(|ph| ph.constraint.is_empty()) {
         return Err(ControlError::Scenario(Box::new(InputError::new(
             InputErrorKind::MissingColumn,

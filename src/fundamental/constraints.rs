@@ -62,10 +62,19 @@ pub fn angular_momentum_rate(r: &Vector3<f64>, v: &Vector3<f64>, alpha: f64) -> 
     }
 }
 
-/// Speed rate: v_hat . q'' = s_dot.
+/// Speed rate: v_hat . q'' = s_dot. At zero speed the direction is undefined: the row is
+/// then 0 . q'' = s_dot, which no control meets unless s_dot = 0, so the degeneracy shows as
+/// a rank drop and, for s_dot != 0, as the residual |s_dot| (the control history's `rank`
+/// and `residual`), never as a NaN.
 pub fn speed_rate(v: &Vector3<f64>, s_dot: f64) -> Rows {
+    let n = v.norm();
+    let dir = if n > 0.0 && n.is_finite() {
+        v / n
+    } else {
+        Vector3::zeros()
+    };
     Rows {
-        a: vec![v.normalize().transpose()],
+        a: vec![dir.transpose()],
         b: vec![s_dot],
     }
 }
@@ -246,5 +255,24 @@ mod tests {
         assert!((c.b[0] - 0.01 * 125.0).abs() < 1e-15);
         let h = planar_angular_momentum_rate(&Vector3::new(1.0, 2.0, 0.0), 0.0);
         assert_eq!(h.a[0], RowVector3::new(-2.0, 1.0, 0.0));
+    }
+}
+
+#[cfg(test)]
+mod zero_speed {
+    use super::*;
+
+    #[test]
+    fn a_speed_rate_at_rest_is_a_zero_row_not_a_nan() {
+        let rows = speed_rate(&Vector3::zeros(), 1e-6);
+        assert_eq!(rows.a[0], RowVector3::zeros());
+        assert_eq!(rows.b[0], 1e-6);
+        let (u, rank, residual) = crate::fundamental::solve_rows(
+            &rows,
+            &Vector3::zeros(),
+            &crate::fundamental::Tolerance::default(),
+        );
+        assert_eq!((u, rank), (Vector3::zeros(), 0));
+        assert_eq!(residual, 1e-6);
     }
 }
