@@ -33,6 +33,14 @@
 //! conical|cylindrical|none), `drag` (cd, area_to_mass_m2_kg), `constant-accel` (frame,
 //! accel_km_s2, optional start_s, stop_s), `gravity` (spec, e.g. `"sun,moon"`: models that
 //! are real but not "known").
+//!
+//! Worlds (`world`): `earth` (default), `cr3bp` (the Earth-Moon rotating barycentric frame;
+//! `[cr3bp] mu` sets the mass parameter; `[initial.normalised]` takes normalised units) and
+//! `hill` (`[hill]`: `target_a_km`, `linear`, and for the exact dynamics `j2`, `srp` =
+//! {area_m2, cr, shadow}, `perturbations` = differential|absolute, `target_ra_deg`; see
+//! [`crate::dynamics::special::HillPerturbations`]). A Hill scenario may hold a
+//! `[formation]` instead of `[initial]`: `kappa control` flies it
+//! ([`crate::control::formation`]); `simulate` refuses it.
 
 //! The stage is split by idea: `scenario` (the schema and its parsing into [`Prepared`]),
 //! `validate` (the domain of every number), `driver` (the event-locating integration
