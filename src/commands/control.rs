@@ -123,9 +123,13 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
         std::slice::from_ref(&s.scenario),
     )?;
     let text = crate::input::read_input_text(&s.scenario, "a control scenario (TOML)")?;
-    let prepared = sim::Scenario::parse(&s.scenario, &text)?;
-    if prepared.scenario.formation.is_some() {
-        return formation(s, &prepared, &text, to_stdout);
+    // A formation is told by its table alone: the one-body path parses the scenario itself
+    // (and a document that is not TOML gets its located error there).
+    if text
+        .parse::<toml::Table>()
+        .is_ok_and(|t| t.contains_key("formation"))
+    {
+        return formation(s, &text, to_stdout);
     }
     let run = control::run_controlled(&s.scenario, &text)?;
     let written = sim::observed(&run.ephemeris, s.noise_km, s.seed)?;
@@ -167,12 +171,7 @@ pub fn run(s: &Settings) -> Result<ControlRun, Error> {
 
 /// A `[formation]` scenario: flown as one stacked system, its trajectory and control
 /// history written together (no plots or noise yet: refused rather than ignored).
-fn formation(
-    s: &Settings,
-    prepared: &sim::Prepared,
-    text: &str,
-    to_stdout: bool,
-) -> Result<ControlRun, Error> {
+fn formation(s: &Settings, text: &str, to_stdout: bool) -> Result<ControlRun, Error> {
     let refuse = |found: &str, expected: &str| -> Error {
         control::ControlError::Scenario(Box::new(crate::input::InputError::new(
             crate::input::InputErrorKind::Unsupported,
@@ -196,7 +195,8 @@ fn formation(
             "no --noise-km: a formation's trajectory is written exact",
         ));
     }
-    let run = control::formation::run(prepared, &s.scenario, text)?;
+    let prepared = sim::Scenario::parse(&s.scenario, text)?;
+    let run = control::formation::run(&prepared, &s.scenario, text)?;
     let epoch = prepared.scenario.epoch.clone();
     let run_ref = &run;
     let (out, ctl) = (s.out.clone(), s.control.clone());

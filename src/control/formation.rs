@@ -445,20 +445,22 @@ fn read_spec(p: &Prepared, path: &Path, text: &str) -> Result<FormationSpec, Con
         text,
         what: "scenario",
     };
+    let invalid = |why: String| -> ControlError {
+        src.error_at_key(
+            "[formation]",
+            "[formation]",
+            format!("a valid [formation] table{why}"),
+        )
+        .into()
+    };
     let value = p
         .scenario
         .formation
         .clone()
-        .unwrap_or(toml::Value::Boolean(false));
-    let spec: FormationSpec = value.try_into().map_err(|e: toml::de::Error| {
-        let (l, c) = src.find("[formation]");
-        src.error(
-            l,
-            c,
-            "[formation]",
-            format!("a valid [formation] table: {}", e.message()),
-        )
-    })?;
+        .ok_or_else(|| invalid(String::new()))?;
+    let spec: FormationSpec = value
+        .try_into()
+        .map_err(|e: toml::de::Error| invalid(format!(": {}", e.message())))?;
     let fail = |key: &str, found: String, expected: &str| -> ControlError {
         src.error_at_key(key, &found, expected).into()
     };

@@ -251,6 +251,17 @@ pub enum Reading {
     Absolute,
 }
 
+/// The rate at which the Hill frame of a circular equatorial target of radius `a_km` turns,
+/// rad/s: its mean motion n, or in the differential reading with J2 (`j2` != 0) the rate of
+/// the J2-perturbed circle, n_J2^2 = n^2 (1 + 3/2 J2 (R/a)^2).
+pub fn hill_frame_rate(mu: f64, a_km: f64, j2: f64, reading: Reading) -> f64 {
+    let n2 = mu / a_km.powi(3);
+    match reading {
+        Reading::Differential => (n2 * (1.0 + 1.5 * j2 * (super::R_EARTH / a_km).powi(2))).sqrt(),
+        Reading::Absolute => n2.sqrt(),
+    }
+}
+
 /// J2 and solar radiation pressure in the Hill world of [`Hill`] (exact relative dynamics
 /// about a target on a circular equatorial orbit of radius `a_km`), in the Hill axes: added
 /// to [`Hill`]'s acceleration. The frame's x axis points at right ascension
@@ -272,14 +283,11 @@ impl HillPerturbations {
     /// The Keplerian mean motion n and the frame's rate (n_J2 in the differential reading
     /// with J2), rad/s.
     pub fn rates(&self) -> (f64, f64) {
-        let n2 = self.mu / self.a_km.powi(3);
-        let w2 = match (&self.j2, self.reading) {
-            (Some(z), Reading::Differential) => {
-                n2 * (1.0 + 1.5 * z.j(2) * (super::R_EARTH / self.a_km).powi(2))
-            }
-            _ => n2,
-        };
-        (n2.sqrt(), w2.sqrt())
+        let j2 = self.j2.as_ref().map_or(0.0, |z| z.j(2));
+        (
+            (self.mu / self.a_km.powi(3)).sqrt(),
+            hill_frame_rate(self.mu, self.a_km, j2, self.reading),
+        )
     }
 
     /// The Earth-centred inertial context of the point `p` (Earth-centred, in the rotating

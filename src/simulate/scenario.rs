@@ -75,17 +75,17 @@ impl HillTarget {
     /// The rate at which the Hill frame turns, rad/s: the target's mean motion n, or with J2
     /// in the differential reading the J2-perturbed n_J2.
     pub fn frame_rate(&self) -> f64 {
-        let n2 = MU_EARTH / self.target_a_km.powi(3);
-        let j2 = self.j2
-            && self.perturbations.unwrap_or_default()
-                == crate::dynamics::special::Reading::Differential;
-        if j2 {
-            let z = crate::dynamics::gravity::Zonal::new(2);
-            (n2 * (1.0 + 1.5 * z.j(2) * (crate::dynamics::R_EARTH / self.target_a_km).powi(2)))
-                .sqrt()
+        let j2 = if self.j2 {
+            crate::dynamics::gravity::Zonal::new(2).j(2)
         } else {
-            n2.sqrt()
-        }
+            0.0
+        };
+        crate::dynamics::special::hill_frame_rate(
+            MU_EARTH,
+            self.target_a_km,
+            j2,
+            self.perturbations.unwrap_or_default(),
+        )
     }
 }
 
@@ -402,11 +402,9 @@ impl Scenario {
             ("[hill]", World::Hill, scenario.hill.is_some()),
         ] {
             if given && scenario.world != world {
-                let (l, c) = src.find(table);
                 return Err(src
-                    .error(
-                        l,
-                        c,
+                    .error_at_key(
+                        table,
                         table,
                         format!(
                             "{table} only with world = \"{}\"",
@@ -438,9 +436,8 @@ impl Scenario {
                 let mut system = Cr3bp::earth_moon();
                 if let Some(c) = scenario.cr3bp {
                     if !(c.mu > 0.0 && c.mu <= 0.5) {
-                        let (l, col) = src.find("mu");
                         return Err(src
-                            .error(l, col, &c.mu.to_string(), "[cr3bp] mu in (0, 0.5]")
+                            .error_at_key("mu", &c.mu.to_string(), "[cr3bp] mu in (0, 0.5]")
                             .into());
                     }
                     system.mu = c.mu;
@@ -466,11 +463,9 @@ impl Scenario {
                         ("target_ra_deg", h.target_ra_deg.is_some()),
                     ] {
                         if given {
-                            let (l, c) = src.find(key);
                             return Err(src
-                                .error(
-                                    l,
-                                    c,
+                                .error_at_key(
+                                    key,
                                     key,
                                     format!("{key} only with j2 = true or an srp table"),
                                 )
@@ -480,11 +475,9 @@ impl Scenario {
                 }
                 if h.j2 || h.srp.is_some() {
                     if h.linear {
-                        let (l, c) = src.find("linear");
                         return Err(src
-                            .error(
-                                l,
-                                c,
+                            .error_at_key(
+                                "linear",
                                 "linear",
                                 "the exact relative dynamics (no `linear`) with j2 or srp",
                             )
@@ -492,18 +485,20 @@ impl Scenario {
                     }
                     let ra = h.target_ra_deg.unwrap_or(0.0);
                     if !ra.is_finite() {
-                        let (l, c) = src.find("target_ra_deg");
                         return Err(src
-                            .error(l, c, &ra.to_string(), "a finite target_ra_deg")
+                            .error_at_key(
+                                "target_ra_deg",
+                                &ra.to_string(),
+                                "a finite target_ra_deg",
+                            )
                             .into());
                     }
                     let srp = match h.srp {
                         Some(s) => {
                             positive(s.area_m2, "area_m2")?;
                             if !(s.cr.is_finite() && (0.0..=2.0).contains(&s.cr)) {
-                                let (l, c) = src.find("cr");
                                 return Err(src
-                                    .error(l, c, &s.cr.to_string(), "cr in [0, 2]")
+                                    .error_at_key("cr", &s.cr.to_string(), "cr in [0, 2]")
                                     .into());
                             }
                             positive(scenario.mass_kg, "mass_kg")?;
@@ -600,11 +595,9 @@ impl Scenario {
         let (r0, v0) = match &scenario.initial {
             None if scenario.formation.is_some() => {
                 if scenario.world != World::Hill {
-                    let (l, c) = src.find("[formation]");
                     return Err(src
-                        .error(
-                            l,
-                            c,
+                        .error_at_key(
+                            "[formation]",
                             "[formation]",
                             "a [formation] only with world = \"hill\"",
                         )
@@ -613,11 +606,9 @@ impl Scenario {
                 (Vector3::zeros(), Vector3::zeros())
             }
             Some(_) if scenario.formation.is_some() => {
-                let (l, c) = src.find("[initial");
                 return Err(src
-                    .error(
-                        l,
-                        c,
+                    .error_at_key(
+                        "[initial",
                         "[initial]",
                         "no [initial] table with a [formation] (the formation places its bodies)",
                     )
