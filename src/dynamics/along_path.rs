@@ -152,7 +152,7 @@ impl FieldAlongPath {
             full,
             low,
             j2,
-            epoch: path.epoch,
+            epoch: counting(path.epoch),
             step_s,
             pieces,
         }
@@ -318,7 +318,7 @@ impl BodyAlongPath {
             .collect();
         BodyAlongPath {
             body,
-            epoch: path.epoch,
+            epoch: counting(path.epoch),
             t0,
             positions,
         }
@@ -380,17 +380,51 @@ fn lagrange(t: &[f64], p: &[Vector3<f64>], x: f64) -> Vector3<f64> {
     out
 }
 
-/// Lagrange weights of `N` nodes at 0, 1, ..., N - 1, at abscissa `x`.
+/// `epoch` in its counting scale ([`crate::time::counting_scale`]): the tables' time origin,
+/// so that reading the time of a context (in the same scale, [`StateContext::from_state`])
+/// is a subtraction.
+fn counting(epoch: Epoch) -> Epoch {
+    crate::time::in_scale(epoch, crate::time::counting_scale(epoch.time_scale))
+}
+
+/// Lagrange weights of `N` nodes at 0, 1, ..., N - 1, at abscissa `x`: w_k = prod_{m != k}
+/// (x - m) / prod_{m != k} (k - m), the numerators from prefix and suffix products (3N
+/// products, no division; the denominators (-1)^(N-1-k) k! (N-1-k)! are exact in f64).
 fn uniform_weights<const N: usize>(x: f64) -> [f64; N] {
     let mut w = [1.0; N];
+    // Prefix: w_k = prod_{m < k} (x - m).
+    let mut prefix = 1.0;
     for (k, wk) in w.iter_mut().enumerate() {
-        for m in 0..N {
-            if m != k {
-                *wk *= (x - m as f64) / (k as f64 - m as f64);
-            }
-        }
+        *wk = prefix;
+        prefix *= x - k as f64;
+    }
+    // Suffix and denominator.
+    let inverse = const { inverse_denominators::<N>() };
+    let mut suffix = 1.0;
+    for k in (0..N).rev() {
+        w[k] *= suffix * inverse[k];
+        suffix *= x - k as f64;
     }
     w
+}
+
+/// 1 / prod_{m != k, m < N} (k - m) = (-1)^(N-1-k) / (k! (N-1-k)!), for each k.
+const fn inverse_denominators<const N: usize>() -> [f64; N] {
+    let mut out = [0.0; N];
+    let mut k = 0;
+    while k < N {
+        let mut d = 1.0;
+        let mut m = 0;
+        while m < N {
+            if m != k {
+                d *= k as f64 - m as f64;
+            }
+            m += 1;
+        }
+        out[k] = 1.0 / d;
+        k += 1;
+    }
+    out
 }
 
 #[cfg(test)]
@@ -553,6 +587,44 @@ mod tests {
             assert!(worst < 1e-12, "{}: {worst:e}", body.name());
             let outside = crate::time::add_ns(p.epoch, -86_400_000_000_000);
             assert_eq!(table.position(outside), body.position(outside));
+        }
+    }
+
+    /// The weights from prefix and suffix products against the product formula, and
+    /// polynomials of degree below N reproduced: at 201 abscissae over the nodes and half a
+    /// step beyond, the two agree to 1e-14 (the weights are below 50 in size, each product of
+    /// 7 factors rounds at ~1e-15 of it), and sum_k w_k k^j = x^j to 1e-10 relative (j <= 7:
+    /// terms up to 7^7 = 8e5 cancel).
+    #[test]
+    fn lagrange_weights_match_the_product_formula() {
+        const N: usize = 8;
+        for i in 0..=200 {
+            let x = -0.5 + i as f64 * (N as f64) / 200.0;
+            let w = uniform_weights::<N>(x);
+            for (k, wk) in w.iter().enumerate() {
+                let mut direct = 1.0;
+                for m in 0..N {
+                    if m != k {
+                        direct *= (x - m as f64) / (k as f64 - m as f64);
+                    }
+                }
+                assert!(
+                    (wk - direct).abs() <= 1e-14 * direct.abs().max(1.0),
+                    "x {x} k {k}: {wk} vs {direct}"
+                );
+            }
+            for j in 0..N as i32 {
+                let sum: f64 = w
+                    .iter()
+                    .enumerate()
+                    .map(|(k, wk)| wk * (k as f64).powi(j))
+                    .sum();
+                let exact = x.powi(j);
+                assert!(
+                    (sum - exact).abs() <= 1e-10 * exact.abs().max(1.0),
+                    "x {x} j {j}: {sum} vs {exact}"
+                );
+            }
         }
     }
 }

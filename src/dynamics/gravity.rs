@@ -703,10 +703,16 @@ impl ForceModel for Zonal {
 /// hour, which parallel fits at different epochs refilled at every call).
 const ROTATION_NODE_S: f64 = 3600.0;
 
+/// The most nodes [`ROTATION_NODES`] keeps per thread (about 170 days of hours, 0.7 MB): an
+/// analysis integrates the same span again and again (segments, trials, candidates), and a
+/// node's precession-nutation series costs about 1,600 sines and cosines.
+const ROTATION_NODES_KEPT: usize = 4096;
+
 thread_local! {
-    /// The last node's rotation on this thread (a pure function of the node).
-    static ROTATION_NODE: std::cell::Cell<Option<(i64, EarthRotation)>> =
-        const { std::cell::Cell::new(None) };
+    /// The nodes' rotations computed on this thread (each a pure function of its node),
+    /// cleared when it holds [`ROTATION_NODES_KEPT`].
+    static ROTATION_NODES: std::cell::RefCell<std::collections::HashMap<i64, EarthRotation>> =
+        std::cell::RefCell::new(std::collections::HashMap::new());
 }
 
 /// A spherical-harmonic field to degree and order `degree` without its central term,
@@ -790,15 +796,18 @@ impl Field {
 
     fn rotation(&self, epoch: Epoch) -> EarthRotation {
         let node = (epoch.to_tai_seconds() / ROTATION_NODE_S).round() as i64;
-        let mut rot = match ROTATION_NODE.get() {
-            Some((k, r)) if k == node => r,
-            _ => {
-                let at = Epoch::from_tai_seconds(node as f64 * ROTATION_NODE_S);
-                let r = EarthRotation::at(at, &EarthRotation::no_eop_values(at));
-                ROTATION_NODE.set(Some((node, r)));
-                r
+        let mut rot = ROTATION_NODES.with_borrow_mut(|nodes| {
+            if let Some(r) = nodes.get(&node) {
+                return *r;
             }
-        };
+            if nodes.len() >= ROTATION_NODES_KEPT {
+                nodes.clear();
+            }
+            let at = Epoch::from_tai_seconds(node as f64 * ROTATION_NODE_S);
+            let r = EarthRotation::at(at, &EarthRotation::no_eop_values(at));
+            nodes.insert(node, r);
+            r
+        });
         let values = EarthRotation::no_eop_values(epoch);
         rot.era = EarthRotation::earth_rotation_angle(epoch, &values);
         rot

@@ -76,7 +76,9 @@ pub struct StateContext {
 
 impl StateContext {
     /// The context of an integrator state `y` = (r, v, ...) at `t_s` seconds from `epoch`
-    /// (nanosecond-rounded), with the given mass. A state of 9 components carries the arc
+    /// (nanosecond-rounded), with the given mass. Its epoch is that instant in `epoch`'s
+    /// counting scale (TAI for a UTC `epoch`, [`crate::time::add_ns_counting`]): every model
+    /// reads the instant, and one in a counting scale costs no leap-second lookups. A state of 9 components carries the arc
     /// length and the swept angle in `y[7]` and `y[8]` (see [`crate::simulate::State9`]).
     pub fn from_state(epoch: Epoch, t_s: f64, y: &[f64], mass_kg: f64) -> StateContext {
         let (arc_km, angle_rad) = if y.len() >= 9 {
@@ -85,7 +87,7 @@ impl StateContext {
             (0.0, 0.0)
         };
         StateContext {
-            epoch: crate::time::add_ns(epoch, (t_s * 1e9).round() as i64),
+            epoch: crate::time::add_ns_counting(epoch, (t_s * 1e9).round() as i64),
             t_s,
             r: Vector3::new(y[0], y[1], y[2]),
             v: Vector3::new(y[3], y[4], y[5]),

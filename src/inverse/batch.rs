@@ -698,26 +698,31 @@ fn residual_sse(
     emp: &[(Empirical, Vec<f64>)],
     integrator: &IntegratorSettings,
 ) -> Result<f64, InverseError> {
-    let mut sse = 0.0;
-    for (s, seg) in segments.iter().enumerate() {
-        let (times, rel_burns) = segment_times(e, seg, &seg_burns[s]);
-        let positions = propagate_positions(
-            known,
-            e.epoch(seg.start),
-            &seg_x0[s],
-            &times,
-            &rel_burns,
-            emp,
-            &e.object,
-            integrator,
-        )?;
-        sse += positions
-            .iter()
-            .zip(&e.positions[seg.start..seg.end])
-            .map(|(p, o)| (o - p).norm_squared())
-            .sum::<f64>();
-    }
-    Ok(sse)
+    use rayon::prelude::*;
+    // The segments are independent: in parallel, summed in their order.
+    let per_segment: Vec<f64> = segments
+        .par_iter()
+        .enumerate()
+        .map(|(s, seg)| {
+            let (times, rel_burns) = segment_times(e, seg, &seg_burns[s]);
+            let positions = propagate_positions(
+                known,
+                e.epoch(seg.start),
+                &seg_x0[s],
+                &times,
+                &rel_burns,
+                emp,
+                &e.object,
+                integrator,
+            )?;
+            Ok(positions
+                .iter()
+                .zip(&e.positions[seg.start..seg.end])
+                .map(|(p, o)| (o - p).norm_squared())
+                .sum::<f64>())
+        })
+        .collect::<Result<_, InverseError>>()?;
+    Ok(per_segment.iter().sum())
 }
 
 /// A segment's sample times and its burns' edges, s from its first sample.
@@ -904,9 +909,12 @@ pub fn fit(
         let worse = worse || (accepted.is_some() && matches!(evaluated, Some(Err(_))));
         if worse {
             let (point, _, dx) = accepted.as_ref().expect("an accepted point");
-            if halvings == 12 {
-                // No fraction of the Gauss-Newton step lowers the residual: the accepted point
-                // is the minimum to working precision (or a bound of an edge holds).
+            if halvings == 12 || small_step {
+                // No fraction of the Gauss-Newton step lowers the residual, or a step already
+                // within the convergence test (below 1 % of every sigma, or the residual
+                // stalled) raises it: the accepted point is the minimum to working precision
+                // (or a bound of an edge holds). Halving a converged step would only trade
+                // rounding for propagations.
                 (seg_x0, seg_burns, emp) = point.clone();
                 small_step = true;
                 accepted = None;
@@ -1229,63 +1237,137 @@ fn assemble(
     emp_at: usize,
     integrator: &IntegratorSettings,
 ) -> Result<Assembled, InverseError> {
-    let object = e.object.as_str();
+    use rayon::prelude::*;
+    // The segments are independent: each is propagated and its normal equations formed over
+    // its own columns in parallel, then added into the whole system in the segments' order.
+    let parts: Vec<SegmentNormal> = segments
+        .par_iter()
+        .enumerate()
+        .map(|(s, seg)| {
+            segment_normal(
+                e,
+                known,
+                seg,
+                &seg_x0[s],
+                &seg_burns[s],
+                emp,
+                &layouts[s],
+                n,
+                emp_at,
+                integrator,
+            )
+        })
+        .collect::<Result<_, InverseError>>()?;
     let mut normal = DMatrix::<f64>::zeros(n, n);
     let mut rhs_vec = DVector::<f64>::zeros(n);
     let mut sse = 0.0;
     let mut props = Vec::with_capacity(segments.len());
-    for (s, seg) in segments.iter().enumerate() {
-        let epoch = e.epoch(seg.start);
-        let (times, rel_burns) = segment_times(e, seg, &seg_burns[s]);
-        let p = propagate(
-            known, epoch, &seg_x0[s], &times, &rel_burns, emp, 0, object, integrator,
-        )?;
-        let lay = &layouts[s];
-        // Global column indices of this segment's Y = [Phi | S] columns, then edges.
-        let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();
-        for ((a, _, _), flow) in lay.burns.iter().zip(&lay.flows) {
-            index.extend(*a..*a + 3);
-            index.extend(*flow);
-        }
-        index.extend(emp_at..n);
-        let mut cols: Vec<(usize, Vector3<f64>)> = Vec::new();
-        for (k, (x, y)) in p.samples.iter().enumerate() {
-            let i = seg.start + k;
-            let resid = e.positions[i] - Vector3::new(x[0], x[1], x[2]);
-            sse += resid.norm_squared();
-            cols.clear();
-            cols.extend(
-                (0..y.ncols()).map(|c| (index[c], Vector3::new(y[(0, c)], y[(1, c)], y[(2, c)]))),
-            );
-            let phi = y.columns(0, 6);
-            for (b, (_, start, stop)) in lay.burns.iter().enumerate() {
-                let edge_t = [rel_burns[b].start_s, rel_burns[b].stop_s];
-                for (edge, col, sign) in [(0, start, -1.0), (1, stop, 1.0)] {
-                    if let (Some(c), Some(w)) = (col, p.edges[b][edge])
-                        && times[k] > edge_t[edge]
-                    {
-                        let d = phi * w * sign;
-                        cols.push((*c, Vector3::new(d[0], d[1], d[2])));
-                    }
-                }
-            }
-            for (ci, vi) in &cols {
-                rhs_vec[*ci] += vi.dot(&resid);
-                for (cj, vj) in &cols {
-                    if cj <= ci {
-                        normal[(*ci, *cj)] += vi.dot(vj);
-                    }
-                }
+    for part in parts {
+        for (li, &gi) in part.index.iter().enumerate() {
+            rhs_vec[gi] += part.rhs[li];
+            for (lj, &gj) in part.index.iter().enumerate() {
+                normal[(gi, gj)] += part.normal[(li, lj)];
             }
         }
-        props.push(p);
+        sse += part.sse;
+        props.push(part.propagation);
     }
-    for i in 0..n {
+    Ok((normal, rhs_vec, sse, props))
+}
+
+/// One segment's share of the normal equations, over its own columns `index` (global
+/// indices, each once).
+struct SegmentNormal {
+    index: Vec<usize>,
+    normal: DMatrix<f64>,
+    rhs: DVector<f64>,
+    sse: f64,
+    propagation: Propagation,
+}
+
+/// Propagates one segment and forms its normal equations ([`assemble`]).
+#[allow(clippy::too_many_arguments)]
+fn segment_normal(
+    e: &Ephemeris,
+    known: &Dynamics,
+    seg: &Segment,
+    x0: &Vector6<f64>,
+    burns: &[Burn],
+    emp: &[(Empirical, Vec<f64>)],
+    lay: &Layout,
+    n: usize,
+    emp_at: usize,
+    integrator: &IntegratorSettings,
+) -> Result<SegmentNormal, InverseError> {
+    let epoch = e.epoch(seg.start);
+    let (times, rel_burns) = segment_times(e, seg, burns);
+    let p = propagate(
+        known, epoch, x0, &times, &rel_burns, emp, 0, &e.object, integrator,
+    )?;
+    // Local columns: Y = [Phi | S] (the state, the burns' linear columns, the empirical
+    // ones), then the fitted edges.
+    let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();
+    for ((a, _, _), flow) in lay.burns.iter().zip(&lay.flows) {
+        index.extend(*a..*a + 3);
+        index.extend(*flow);
+    }
+    index.extend(emp_at..n);
+    let y_cols = index.len();
+    let mut edge_local: Vec<[Option<usize>; 2]> = Vec::with_capacity(lay.burns.len());
+    for (_, start, stop) in &lay.burns {
+        let mut local = [None, None];
+        for (slot, col) in local.iter_mut().zip([start, stop]) {
+            if let Some(c) = col {
+                index.push(*c);
+                *slot = Some(index.len() - 1);
+            }
+        }
+        edge_local.push(local);
+    }
+    let m = index.len();
+    let mut normal = DMatrix::<f64>::zeros(m, m);
+    let mut rhs = DVector::<f64>::zeros(m);
+    let mut sse = 0.0;
+    let mut cols: Vec<(usize, Vector3<f64>)> = Vec::with_capacity(m);
+    for (k, (x, y)) in p.samples.iter().enumerate() {
+        let i = seg.start + k;
+        let resid = e.positions[i] - Vector3::new(x[0], x[1], x[2]);
+        sse += resid.norm_squared();
+        cols.clear();
+        cols.extend((0..y_cols).map(|c| (c, Vector3::new(y[(0, c)], y[(1, c)], y[(2, c)]))));
+        let phi = y.columns(0, 6);
+        for (b, local) in edge_local.iter().enumerate() {
+            let edge_t = [rel_burns[b].start_s, rel_burns[b].stop_s];
+            for (edge, col, sign) in [(0, local[0], -1.0), (1, local[1], 1.0)] {
+                if let (Some(c), Some(w)) = (col, p.edges[b][edge])
+                    && times[k] > edge_t[edge]
+                {
+                    let d = phi * w * sign;
+                    cols.push((c, Vector3::new(d[0], d[1], d[2])));
+                }
+            }
+        }
+        for (ci, vi) in &cols {
+            rhs[*ci] += vi.dot(&resid);
+            for (cj, vj) in &cols {
+                if cj <= ci {
+                    normal[(*ci, *cj)] += vi.dot(vj);
+                }
+            }
+        }
+    }
+    for i in 0..m {
         for j in 0..i {
             normal[(j, i)] = normal[(i, j)];
         }
     }
-    Ok((normal, rhs_vec, sse, props))
+    Ok(SegmentNormal {
+        index,
+        normal,
+        rhs,
+        sse,
+        propagation: p,
+    })
 }
 
 /// The time unit of the polynomial basis of [`local_sensitivities`], s.

@@ -890,6 +890,15 @@ pub fn elapsed(from: Epoch, to: Epoch) -> Duration {
     to_counting(to, sc) - to_counting(from, sc)
 }
 
+/// The instant `ns` elapsed nanoseconds after `origin`, as an epoch of `origin`'s counting
+/// scale ([`counting_scale`]: TAI for a UTC origin). The same instant as [`add_ns`]'s,
+/// without the conversion back to UTC labels: for the epochs an integrator's right-hand side
+/// reads many times.
+pub fn add_ns_counting(origin: Epoch, ns: i64) -> Epoch {
+    to_counting(origin, counting_scale(origin.time_scale))
+        + Duration::from_total_nanoseconds(i128::from(ns))
+}
+
 /// The epoch `ns` elapsed nanoseconds (in `origin`'s counting scale) after `origin`, in
 /// `origin`'s time scale ([`in_scale`]: for a UTC origin, converted with kappa's leap-second
 /// table, and in TAI when the instant is inside a leap second).
@@ -1196,5 +1205,24 @@ mod tests {
         let b = Epoch::from_gregorian(2007, 4, 5, 12, 0, 0, 0, TimeScale::UTC);
         assert_eq!(offset_ns(a, b), Some((2651 * 86_400 + 1) * 1_000_000_000));
         assert_eq!(add_ns(a, (2651 * 86_400 + 1) * 1_000_000_000), b);
+    }
+
+    /// `add_ns_counting` is `add_ns`'s instant in the counting scale: across the 2005 leap
+    /// second (inside it too) from a UTC origin, every elapsed time from the origin and from
+    /// a third epoch agrees to the nanosecond, and the epoch is TAI.
+    #[test]
+    fn counting_epochs_are_the_same_instants() {
+        let a = Epoch::from_gregorian(2005, 12, 31, 23, 59, 50, 0, TimeScale::UTC);
+        let c = Epoch::from_gregorian(2006, 1, 1, 0, 0, 30, 0, TimeScale::UTC);
+        for s in 0..25 {
+            let ns = s * 1_000_000_000 + 250_000_000;
+            let (utc, tai) = (add_ns(a, ns), add_ns_counting(a, ns));
+            assert_eq!(tai.time_scale, TimeScale::TAI);
+            assert_eq!(offset_ns(a, tai), Some(ns));
+            assert_eq!(offset_ns(a, utc), offset_ns(a, tai));
+            assert_eq!(offset_ns(c, utc), offset_ns(c, tai));
+        }
+        let t = Epoch::from_gregorian(2020, 1, 1, 0, 0, 0, 0, TimeScale::TT);
+        assert_eq!(add_ns_counting(t, 5), add_ns(t, 5));
     }
 }
