@@ -713,6 +713,9 @@ thread_local! {
     /// cleared when it holds [`ROTATION_NODES_KEPT`].
     static ROTATION_NODES: std::cell::RefCell<std::collections::HashMap<i64, EarthRotation>> =
         std::cell::RefCell::new(std::collections::HashMap::new());
+    /// The node read last on this thread (consecutive calls nearly always share it).
+    static ROTATION_LAST: std::cell::Cell<Option<(i64, EarthRotation)>> =
+        const { std::cell::Cell::new(None) };
 }
 
 /// A spherical-harmonic field to degree and order `degree` without its central term,
@@ -796,17 +799,22 @@ impl Field {
 
     fn rotation(&self, epoch: Epoch) -> EarthRotation {
         let node = (epoch.to_tai_seconds() / ROTATION_NODE_S).round() as i64;
-        let mut rot = ROTATION_NODES.with_borrow_mut(|nodes| {
-            if let Some(r) = nodes.get(&node) {
-                return *r;
-            }
-            if nodes.len() >= ROTATION_NODES_KEPT {
-                nodes.clear();
-            }
-            let at = Epoch::from_tai_seconds(node as f64 * ROTATION_NODE_S);
-            let r = EarthRotation::at(at, &EarthRotation::no_eop_values(at));
-            nodes.insert(node, r);
-            r
+        let last = ROTATION_LAST.get().filter(|(k, _)| *k == node);
+        let mut rot = last.map(|(_, r)| r).unwrap_or_else(|| {
+            ROTATION_NODES.with_borrow_mut(|nodes| {
+                if let Some(r) = nodes.get(&node) {
+                    ROTATION_LAST.set(Some((node, *r)));
+                    return *r;
+                }
+                if nodes.len() >= ROTATION_NODES_KEPT {
+                    nodes.clear();
+                }
+                let at = Epoch::from_tai_seconds(node as f64 * ROTATION_NODE_S);
+                let r = EarthRotation::at(at, &EarthRotation::no_eop_values(at));
+                nodes.insert(node, r);
+                ROTATION_LAST.set(Some((node, r)));
+                r
+            })
         });
         let values = EarthRotation::no_eop_values(epoch);
         rot.era = EarthRotation::earth_rotation_angle(epoch, &values);

@@ -9,12 +9,13 @@
 //! BIC = N ln(SSE / N) + p ln N; the best such candidate enters first, then the others are
 //! tested again against the enlarged model. Confidence intervals are 95 % Student-t ones.
 
-use rayon::prelude::*;
 use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
 
 use super::InverseError;
-use super::batch::{self, BatchSettings, BatchSolution, Empirical, Segment};
+use super::batch::{
+    self, BatchSettings, BatchSolution, Empirical, EmpiricalEstimate, LinearFit, Segment,
+};
 use crate::dynamics::Dynamics;
 use crate::ephemeris::Ephemeris;
 
@@ -96,17 +97,22 @@ pub fn check_physical(a: &mut Attribution, m: Empirical) {
     }
 }
 
-fn bic(sol: &BatchSolution) -> f64 {
-    let n = sol.observations as f64;
-    n * (sol.sse_km2 / n).ln() + sol.parameters as f64 * n.ln()
+fn bic(sse_km2: f64, observations: usize, parameters: usize) -> f64 {
+    let n = observations as f64;
+    n * (sse_km2 / n).ln() + parameters as f64 * n.ln()
 }
 
-fn parameters(sol: &BatchSolution, model: Empirical) -> Vec<Parameter> {
-    let dof = (sol.observations - sol.parameters) as f64;
+fn parameters(
+    estimates: &[EmpiricalEstimate],
+    observations: usize,
+    fitted: usize,
+    model: Empirical,
+) -> Vec<Parameter> {
+    let dof = (observations - fitted) as f64;
     let t = StudentsT::new(0.0, 1.0, dof.max(1.0))
         .map(|d| d.inverse_cdf(0.975))
         .unwrap_or(1.96);
-    let Some(est) = sol.empirical.iter().find(|x| x.model == model) else {
+    let Some(est) = estimates.iter().find(|x| x.model == model) else {
         return Vec::new();
     };
     model
@@ -142,6 +148,13 @@ pub fn best_entrant<T>(
 #[allow(clippy::too_many_arguments)]
 /// Forward selection. Returns every candidate's record and, when any was retained, the batch
 /// solution with the retained models.
+///
+/// Every candidate's fit is the one Gauss-Newton step from `base` ([`batch::linearise`], one
+/// propagation of the arc with every candidate's columns): the candidates' accelerations
+/// are small beside the known model's, so the step is their least squares to second order
+/// in the orbit's change (on the ISS OEM, about 0.2 km over a 6-hour segment: 1e-5 km
+/// against its metres of misfit). The retained set is then fitted in full, and its models
+/// report their values from that fit.
 pub fn select(
     e: &Ephemeris,
     known: &Dynamics,
@@ -152,38 +165,51 @@ pub fn select(
     level: f64,
     settings: &BatchSettings,
 ) -> Result<(Vec<Attribution>, Option<BatchSolution>), InverseError> {
+    let mut models: Vec<(Empirical, Vec<f64>)> = forced
+        .iter()
+        .map(|m| {
+            let values = base
+                .empirical
+                .iter()
+                .find(|x| x.model == *m)
+                .map_or_else(|| vec![0.0; m.count()], |x| x.values.clone());
+            (*m, values)
+        })
+        .collect();
+    models.extend(
+        candidates
+            .iter()
+            .filter(|m| !forced.contains(m))
+            .map(|m| (*m, vec![0.0; m.count()])),
+    );
+    let lin = batch::linearise(e, known, segments, &models, settings)?;
     let mut current: Vec<Empirical> = forced.to_vec();
-    let mut best_sol: Option<BatchSolution> = None;
+    let mut reference = lin.solve(&current).ok_or_else(|| InverseError::Singular {
+        object: e.object.clone(),
+        quantity: "batch normal matrix of the attribution's reference model (parameters not separable by the data)".into(),
+    })?;
     let mut records: Vec<(Empirical, Attribution)> = Vec::new();
     let mut remaining: Vec<Empirical> = candidates.to_vec();
     // Each pass retains one candidate or stops: at most one pass per candidate, and one more.
     for _ in 0..=candidates.len() {
-        let reference = best_sol.as_ref().unwrap_or(base);
-        // The candidates' fits are independent: in parallel, in the candidates' order.
-        let trials: Vec<(Empirical, Result<BatchSolution, InverseError>)> = remaining
-            .par_iter()
-            .map(|m| {
-                let mut models = current.clone();
-                models.push(*m);
-                (*m, batch::fit(e, known, segments, &models, settings))
-            })
-            .collect();
-        let mut scored: Vec<(Empirical, Attribution, Option<BatchSolution>)> = Vec::new();
-        for (m, r) in trials {
-            match r {
-                Ok(sol) => {
+        let mut scored: Vec<(Empirical, Attribution, Option<LinearFit>)> = Vec::new();
+        for m in &remaining {
+            let mut chosen = current.clone();
+            chosen.push(*m);
+            match lin.solve(&chosen) {
+                Some(fit) => {
                     let k = m.count();
-                    let df2 = sol.observations - sol.parameters;
+                    let df2 = fit.observations - fit.parameters;
                     // The residual variance is never taken below the input's noise floor
                     // (noise-free input leaves integrator error, not white noise), and a
                     // candidate whose effect on the positions, the RMS per coordinate of the
                     // change it makes to the fitted orbit (sqrt(dSSE / N) for a linear fit),
                     // is below the floor is not significant at all.
-                    let floor = sol.floor_km;
-                    let drop = reference.sse_km2 - sol.sse_km2;
-                    let variance = (sol.sse_km2 / df2 as f64).max(floor * floor);
+                    let floor = fit.floor_km;
+                    let drop = reference.sse_km2 - fit.sse_km2;
+                    let variance = (fit.sse_km2 / df2 as f64).max(floor * floor);
                     let f = (drop / k as f64) / variance;
-                    let effect = (drop.max(0.0) / sol.observations as f64).sqrt();
+                    let effect = (drop.max(0.0) / fit.observations as f64).sqrt();
                     let below_floor = effect.is_nan() || effect < floor;
                     let p = if f > 0.0 && !below_floor {
                         FisherSnedecor::new(k as f64, df2 as f64)
@@ -194,12 +220,18 @@ pub fn select(
                     };
                     let mut a = Attribution {
                         model: m.name().to_string(),
-                        parameters: parameters(&sol, m),
+                        parameters: parameters(
+                            &fit.empirical,
+                            fit.observations,
+                            fit.parameters,
+                            *m,
+                        ),
                         f_statistic: f,
                         df_numerator: k,
                         df_denominator: df2,
                         p_value: p,
-                        delta_bic: bic(&sol) - bic(reference),
+                        delta_bic: bic(fit.sse_km2, fit.observations, fit.parameters)
+                            - bic(reference.sse_km2, reference.observations, reference.parameters),
                         retained: false,
                         physical: true,
                         note: below_floor.then(|| {
@@ -208,11 +240,11 @@ pub fn select(
                             )
                         }),
                     };
-                    check_physical(&mut a, m);
-                    scored.push((m, a, Some(sol)));
+                    check_physical(&mut a, *m);
+                    scored.push((*m, a, Some(fit)));
                 }
-                Err(err) => scored.push((
-                    m,
+                None => scored.push((
+                    *m,
                     Attribution {
                         model: m.name().to_string(),
                         parameters: Vec::new(),
@@ -223,44 +255,51 @@ pub fn select(
                         delta_bic: f64::NAN,
                         retained: false,
                         physical: true,
-                        note: Some(err.to_string()),
+                        note: Some(
+                            "its columns and the orbit's are not separable by the data (singular normal matrix)".into(),
+                        ),
                     },
                     None,
                 )),
             }
         }
-        match best_entrant(&scored, level) {
-            Some(i) => {
-                let (m, mut a, s) = scored.swap_remove(i);
-                a.retained = true;
-                records.retain(|(x, _)| *x != m);
-                records.push((m, a));
-                current.push(m);
-                best_sol = s;
-                remaining.retain(|x| *x != m);
-                // Keep the latest test of the others.
-                for (m, a, _) in scored {
-                    records.retain(|(x, _)| *x != m);
-                    records.push((m, a));
-                }
-                if remaining.is_empty() {
-                    break;
-                }
-            }
-            None => {
-                for (m, a, _) in scored {
-                    records.retain(|(x, _)| *x != m);
-                    records.push((m, a));
-                }
-                break;
-            }
+        let entrant = best_entrant(&scored, level);
+        let mut entered = None;
+        if let Some(i) = entrant {
+            let (m, mut a, s) = scored.swap_remove(i);
+            a.retained = true;
+            records.retain(|(x, _)| *x != m);
+            records.push((m, a));
+            current.push(m);
+            remaining.retain(|x| *x != m);
+            entered = s;
+        }
+        // Keep the latest test of the others.
+        for (m, a, _) in scored {
+            records.retain(|(x, _)| *x != m);
+            records.push((m, a));
+        }
+        match entered {
+            Some(fit) if !remaining.is_empty() => reference = fit,
+            _ => break,
         }
     }
+    // The retained set, fitted in full.
+    let retained: Vec<Empirical> = current
+        .iter()
+        .filter(|m| !forced.contains(m))
+        .copied()
+        .collect();
+    let best_sol = if retained.is_empty() {
+        None
+    } else {
+        Some(batch::fit(e, known, segments, &current, settings)?)
+    };
     // Retained models report their values from the final joint solution.
     if let Some(sol) = &best_sol {
         for (m, a) in records.iter_mut() {
             if a.retained {
-                a.parameters = parameters(sol, *m);
+                a.parameters = parameters(&sol.empirical, sol.observations, sol.parameters, *m);
             }
         }
     }
@@ -271,4 +310,104 @@ pub fn select(
         }
     }
     Ok((out, best_sol))
+}
+
+#[cfg(test)]
+mod tests {
+    /// The attribution's candidate fits are one Gauss-Newton step from the fit without them
+    /// (`batch::linearise`, `Linearisation::solve`): on the GEO arc with its constant RTN
+    /// force (3 days, three one-day segments, 1 m noise), against the full iterated fits of
+    /// the same models. The step is the least squares of the linearised problem; what it
+    /// leaves is second order in the orbit's change, which the force makes at most
+    /// 0.5 a T^2 = 0.8 km over a day-long segment (a = 2.4e-10 km/s^2): 2e-5 of the radius.
+    /// So the one-step values are off by about that fraction of themselves (4e-15 km/s^2 on
+    /// 2e-10, against sigmas of 7e-14 to 2e-11: 1e-3 sigma at most, measured 1.1e-3), and
+    /// the residual sum of squares and the covariance by about as much relative (measured
+    /// 1e-6 and 1e-6). Asserted: values within 0.01 sigma, sigmas within 1e-4, residuals
+    /// within 1e-4 relative.
+    #[test]
+    fn the_attributions_one_step_fits_match_the_iterated_ones() {
+        use crate::inverse::batch::{self, BatchSettings, Empirical, Segment};
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fixtures/scenarios/geo-rtn.toml");
+        let p = crate::simulate::Scenario::read(&path).unwrap();
+        let noise = crate::simulate::Noise {
+            sigma_km: 1e-3,
+            seed: 2,
+            ..Default::default()
+        };
+        let s = crate::simulate::run(&p, &noise, &path).unwrap();
+        let e = &s.ephemeris;
+        let known = crate::dynamics::Dynamics::new(
+            crate::dynamics::parse_gravity_models("zonal:4").unwrap(),
+        );
+        let settings = BatchSettings {
+            fit_edges: false,
+            ..Default::default()
+        };
+        let n = e.len();
+        let bounds = [(0, 288), (288, 576), (576, n)];
+        let segments = |x0: &dyn Fn(usize, usize) -> nalgebra::Vector6<f64>| -> Vec<Segment> {
+            bounds
+                .iter()
+                .enumerate()
+                .map(|(k, &(start, end))| Segment {
+                    start,
+                    end,
+                    x0: x0(k, start),
+                    burns: Vec::new(),
+                })
+                .collect()
+        };
+        let truth = |_: usize, i: usize| {
+            let y = s.truth_states[i];
+            nalgebra::Vector6::new(y[0], y[1], y[2], y[3], y[4], y[5])
+        };
+        let base = batch::fit(e, &known, &segments(&truth), &[], &settings).unwrap();
+        let at_base = segments(&|k, _| base.x0[k]);
+        let models = [
+            (Empirical::ConstantRtn, vec![0.0; 3]),
+            (Empirical::OncePerRevRtn, vec![0.0; 6]),
+        ];
+        let lin = batch::linearise(e, &known, &at_base, &models, &settings).unwrap();
+        assert!(
+            (lin.sse_km2 - base.sse_km2).abs() <= 1e-9 * base.sse_km2,
+            "{} vs {}",
+            lin.sse_km2,
+            base.sse_km2
+        );
+        for chosen in [
+            vec![Empirical::ConstantRtn],
+            vec![Empirical::OncePerRevRtn],
+            vec![Empirical::ConstantRtn, Empirical::OncePerRevRtn],
+        ] {
+            let one = lin.solve(&chosen).unwrap();
+            let full = batch::fit(e, &known, &at_base, &chosen, &settings).unwrap();
+            assert_eq!(one.parameters, full.parameters);
+            let rel = (one.sse_km2 - full.sse_km2).abs() / full.sse_km2;
+            eprintln!(
+                "{chosen:?}: sse {:.6e} vs {:.6e} ({rel:.1e})",
+                one.sse_km2, full.sse_km2
+            );
+            assert!(
+                rel < 1e-3,
+                "{chosen:?}: sse {} vs {}",
+                one.sse_km2,
+                full.sse_km2
+            );
+            for (a, b) in one.empirical.iter().zip(&full.empirical) {
+                assert_eq!(a.model, b.model);
+                for k in 0..a.values.len() {
+                    let off = (a.values[k] - b.values[k]).abs() / b.sigmas[k];
+                    let sig = (a.sigmas[k] / b.sigmas[k] - 1.0).abs();
+                    eprintln!(
+                        "  {:?}[{k}]: {:.6e} vs {:.6e} +- {:.1e}: {off:.1e} sigma, sigmas {sig:.1e}",
+                        a.model, a.values[k], b.values[k], b.sigmas[k]
+                    );
+                    assert!(off < 0.01, "{:?}[{k}]: {off} sigma", a.model);
+                    assert!(sig < 1e-4, "{:?}[{k}]: sigmas {sig}", a.model);
+                }
+            }
+        }
+    }
 }

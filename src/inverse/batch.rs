@@ -340,8 +340,6 @@ pub struct BatchSolution {
     /// A-posteriori sigma of unit weight, km per coordinate: sqrt(sse / (observations -
     /// parameters)), and never below the input's noise floor (`floor_km`).
     pub sigma_post_km: f64,
-    /// The input's noise floor, km ([`crate::fit::NoiseFloor`]).
-    pub floor_km: f64,
     pub iterations: usize,
     /// Whether the convergence test was met (see [`BatchSettings::accept_unconverged`]).
     pub converged: bool,
@@ -573,6 +571,8 @@ fn propagate(
     object: &str,
     settings: &IntegratorSettings,
 ) -> Result<Propagation, InverseError> {
+    let t_end = *times.last().expect("non-empty segment");
+    let settings = &bounded_steps(settings, t_end);
     let mut integrator = Integrator::new(settings).map_err(|source| InverseError::Integration {
         object: object.to_string(),
         t_s: 0.0,
@@ -589,7 +589,6 @@ fn propagate(
     }
     let mut rhs = Rhs::new(known, epoch, burns, empirical, lin, powers);
     // Events: sample times and burn edges, in order.
-    let t_end = *times.last().expect("non-empty segment");
     let edges = rhs.edges(t_end);
     let unpack = |y: &[f64]| {
         (
@@ -646,6 +645,25 @@ fn propagate(
     Ok(out)
 }
 
+/// Accepted steps per largest step of the span that a batch propagation may take
+/// ([`bounded_steps`]).
+const STEPS_PER_MAX_STEP: f64 = 200.0;
+
+/// `settings` with its step count bounded for a propagation over `span_s`: at most
+/// [`STEPS_PER_MAX_STEP`] times the steps of the span at the largest step, and 10,000 more
+/// (a LEO at rtol 1e-12 steps about 30 s against the batch's 300-s largest step: 20 times
+/// margin). A trial point that needs more has gone astray (into the Earth, or a burn of
+/// unbounded acceleration): its propagation ends with an error, which the fit takes for a
+/// rejected step, instead of crawling on for up to `max_steps` (20 million by default,
+/// minutes of the whole field off the path).
+fn bounded_steps(settings: &IntegratorSettings, span_s: f64) -> IntegratorSettings {
+    let bound = STEPS_PER_MAX_STEP * (span_s.abs() / settings.max_step_s).ceil() + 10_000.0;
+    IntegratorSettings {
+        max_steps: settings.max_steps.min(bound as usize),
+        ..*settings
+    }
+}
+
 /// The positions of one segment at its samples (`times` from the segment's start) under
 /// the known model, the burns and the empirical forces: [`propagate`] without the
 /// sensitivities.
@@ -667,9 +685,10 @@ fn propagate_positions(
             source,
         }
     };
+    let t_end = *times.last().expect("non-empty segment");
+    let settings = &bounded_steps(settings, t_end);
     let mut integrator = Integrator::new(settings).map_err(failed(0.0))?;
     let mut rhs = Rhs::new(known, epoch, burns, empirical, 0, 0);
-    let t_end = *times.last().expect("non-empty segment");
     let edges = rhs.edges(t_end);
     let mut out = Vec::with_capacity(times.len());
     let mut y: [f64; 6] = [x0[0], x0[1], x0[2], x0[3], x0[4], x0[5]];
@@ -755,6 +774,182 @@ struct Layout {
     flows: Vec<Option<usize>>,
 }
 
+/// The parameters' layout of each segment, and the count of the segments' parameters (the
+/// empirical ones follow): the state, then per burn its 3 accelerations, its edges when
+/// `fit_edges` and they lie inside the segment, and its mass flow when estimated.
+fn layouts(
+    e: &Ephemeris,
+    segments: &[Segment],
+    seg_burns: &[Vec<Burn>],
+    fit_edges: bool,
+) -> (Vec<Layout>, usize) {
+    let mut layouts = Vec::with_capacity(segments.len());
+    let mut n = 0;
+    for (s, seg) in segments.iter().enumerate() {
+        let (t0, t1) = (e.t_s(seg.start), e.t_s(seg.end - 1));
+        let x0 = n;
+        n += 6;
+        let mut burns = Vec::new();
+        let mut flows = Vec::new();
+        for b in &seg_burns[s] {
+            let a = n;
+            n += 3;
+            let start = (fit_edges && b.start_s > t0).then(|| {
+                n += 1;
+                n - 1
+            });
+            let stop = (fit_edges && b.stop_s < t1).then(|| {
+                n += 1;
+                n - 1
+            });
+            burns.push((a, start, stop));
+            flows.push(b.mass_flow_per_s.map(|_| {
+                n += 1;
+                n - 1
+            }));
+        }
+        layouts.push(Layout { x0, burns, flows });
+    }
+    (layouts, n)
+}
+
+/// The batch linearised at a point: the normal equations J^T J and J^T r of every segment's
+/// parameters (burn edges held) and of the given empirical models' at their given values, and
+/// the residual sum of squares there. A fit of any subset of the models' columns, one
+/// Gauss-Newton step from the point, is then linear algebra ([`Linearisation::solve`]).
+#[derive(Debug, Clone)]
+pub struct Linearisation {
+    pub normal: DMatrix<f64>,
+    pub rhs: DVector<f64>,
+    /// km^2, at the point.
+    pub sse_km2: f64,
+    pub observations: usize,
+    /// The segments' parameters, columns 0..segment_parameters.
+    pub segment_parameters: usize,
+    /// Per model, its first column (its columns follow, [`Empirical::count`]) and its value
+    /// at the point.
+    pub models: Vec<(Empirical, usize, Vec<f64>)>,
+    /// The input's noise floor, km ([`crate::fit::NoiseFloor`]).
+    pub floor_km: f64,
+}
+
+/// A linear fit of a subset of a [`Linearisation`]'s models.
+#[derive(Debug, Clone)]
+pub struct LinearFit {
+    /// The residual sum of squares after the step, km^2: SSE - b^T dx.
+    pub sse_km2: f64,
+    pub observations: usize,
+    /// Parameters of the subset fit (the segments' and the models').
+    pub parameters: usize,
+    pub floor_km: f64,
+    /// The models' values after the step and their 1-sigma (a-posteriori variance, never
+    /// below the floor's).
+    pub empirical: Vec<EmpiricalEstimate>,
+}
+
+/// Linearises the batch at `segments`' states and burns (edges held) with `models` at their
+/// values ([`Linearisation`]).
+pub fn linearise(
+    e: &Ephemeris,
+    known: &Dynamics,
+    segments: &[Segment],
+    models: &[(Empirical, Vec<f64>)],
+    settings: &BatchSettings,
+) -> Result<Linearisation, InverseError> {
+    let seg_x0: Vec<Vector6<f64>> = segments.iter().map(|s| s.x0).collect();
+    let seg_burns: Vec<Vec<Burn>> = segments.iter().map(|s| s.burns.clone()).collect();
+    let (layouts, segment_parameters) = layouts(e, segments, &seg_burns, false);
+    let mut n = segment_parameters;
+    let mut columns = Vec::with_capacity(models.len());
+    for (m, values) in models {
+        columns.push((*m, n, values.clone()));
+        n += m.count();
+    }
+    let observations: usize = segments.iter().map(|s| 3 * (s.end - s.start)).sum();
+    let (normal, rhs, sse, _) = assemble(
+        e,
+        known,
+        segments,
+        &seg_x0,
+        &seg_burns,
+        models,
+        &layouts,
+        n,
+        segment_parameters,
+        &settings.integrator,
+    )?;
+    Ok(Linearisation {
+        normal,
+        rhs,
+        sse_km2: sse,
+        observations,
+        segment_parameters,
+        models: columns,
+        floor_km: crate::fit::noise_floor(e).position_km,
+    })
+}
+
+impl Linearisation {
+    /// The Gauss-Newton step of the segments' parameters and of `chosen` models (the others
+    /// held at their values), solved by Cholesky with column scaling. `None` when the
+    /// subset's normal matrix is singular (a parameter without sensitivity, or columns the
+    /// data do not separate), or when there are no more observations than parameters.
+    pub fn solve(&self, chosen: &[Empirical]) -> Option<LinearFit> {
+        let mut index: Vec<usize> = (0..self.segment_parameters).collect();
+        let mut picked = Vec::with_capacity(chosen.len());
+        for c in chosen {
+            let (m, at, values) = self.models.iter().find(|(m, _, _)| m == c)?;
+            picked.push((*m, index.len(), values));
+            index.extend(*at..at + m.count());
+        }
+        let p = index.len();
+        if self.observations <= p {
+            return None;
+        }
+        let scale: Vec<f64> = index
+            .iter()
+            .map(|&i| {
+                let d = self.normal[(i, i)];
+                if d > 0.0 { 1.0 / d.sqrt() } else { 0.0 }
+            })
+            .collect();
+        if scale.contains(&0.0) {
+            return None;
+        }
+        let scaled = DMatrix::from_fn(p, p, |i, j| {
+            self.normal[(index[i], index[j])] * scale[i] * scale[j]
+        });
+        let g = DVector::from_fn(p, |i, _| self.rhs[index[i]] * scale[i]);
+        let chol = scaled.cholesky()?;
+        let z = chol.solve(&g);
+        let dx = DVector::from_fn(p, |i, _| z[i] * scale[i]);
+        let b = DVector::from_fn(p, |i, _| self.rhs[index[i]]);
+        let sse = (self.sse_km2 - b.dot(&dx)).max(0.0);
+        let variance = (sse / (self.observations - p) as f64).max(self.floor_km * self.floor_km);
+        let inverse = chol.inverse();
+        let empirical = picked
+            .iter()
+            .map(|(m, first, values)| EmpiricalEstimate {
+                model: *m,
+                values: (0..m.count()).map(|k| values[k] + dx[first + k]).collect(),
+                sigmas: (0..m.count())
+                    .map(|k| {
+                        let i = first + k;
+                        (inverse[(i, i)].max(0.0) * variance).sqrt() * scale[i]
+                    })
+                    .collect(),
+            })
+            .collect();
+        Some(LinearFit {
+            sse_km2: sse,
+            observations: self.observations,
+            parameters: p,
+            floor_km: self.floor_km,
+            empirical,
+        })
+    }
+}
+
 /// Fits the batch. `e` must be inertial and Earth-centred; `segments` must tile a
 /// contiguous range of samples in order; `empirical` lists the shared models (with first
 /// guesses, usually zero).
@@ -821,34 +1016,7 @@ pub fn fit(
         .iter()
         .map(|m| (*m, vec![0.0; m.count()]))
         .collect();
-    // Which edges are fitted: inside the segment by more than one sample step.
-    let mut layouts = Vec::with_capacity(segments.len());
-    let mut n = 0;
-    for (s, seg) in segments.iter().enumerate() {
-        let (t0, t1) = (e.t_s(seg.start), e.t_s(seg.end - 1));
-        let x0 = n;
-        n += 6;
-        let mut burns = Vec::new();
-        let mut flows = Vec::new();
-        for b in &seg_burns[s] {
-            let a = n;
-            n += 3;
-            let start = (settings.fit_edges && b.start_s > t0).then(|| {
-                n += 1;
-                n - 1
-            });
-            let stop = (settings.fit_edges && b.stop_s < t1).then(|| {
-                n += 1;
-                n - 1
-            });
-            burns.push((a, start, stop));
-            flows.push(b.mass_flow_per_s.map(|_| {
-                n += 1;
-                n - 1
-            }));
-        }
-        layouts.push(Layout { x0, burns, flows });
-    }
+    let (layouts, mut n) = layouts(e, segments, &seg_burns, settings.fit_edges);
     let emp_at = n;
     n += emp.iter().map(|(m, _)| m.count()).sum::<usize>();
     let observations: usize = segments.iter().map(|s| 3 * (s.end - s.start)).sum();
@@ -1029,7 +1197,6 @@ pub fn fit(
         empirical: Vec::new(),
         segments: segments.iter().map(|s| (s.start, s.end)).collect(),
         sse_km2: sse,
-        floor_km,
         observations,
         parameters: n,
         sigma_post_km,
@@ -1429,4 +1596,24 @@ pub(crate) fn local_sensitivities(
             })
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A batch propagation's step bound: 200 steps per largest step of the span and 10,000
+    /// more (3 h at 300 s: 36 largest steps, 17,200), never above the settings' own.
+    #[test]
+    fn a_propagation_is_bounded_by_its_span() {
+        let settings = BatchSettings::default().integrator;
+        assert_eq!(bounded_steps(&settings, 3.0 * 3600.0).max_steps, 17_200);
+        assert_eq!(bounded_steps(&settings, -3.0 * 3600.0).max_steps, 17_200);
+        let tight = IntegratorSettings {
+            max_steps: 500,
+            ..settings
+        };
+        assert_eq!(bounded_steps(&tight, 86400.0).max_steps, 500);
+        assert_eq!(bounded_steps(&settings, 0.0).max_steps, 10_000);
+    }
 }
