@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix3, Vector3, Vector6};
 use rayon::prelude::*;
-use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
+use statrs::distribution::{ChiSquared, ContinuousCDF, FisherSnedecor, Normal};
 
 use super::adaptive;
 use super::batch::{self, BatchSettings, BatchSolution, Burn, Empirical, Segment};
@@ -78,7 +78,10 @@ pub fn analyze_arc(
         observer.stage(&format!("burn edges, pass {}", pass + 1));
         edges = run.refine_edges(&guesses);
         if let Some(merged) = merge_pieces(&edges, 3.0 * run.dt_s) {
-            edges = run.refine_edges(&merged);
+            let joined = run.refine_edges(&merged);
+            if merge_holds(&edges, &joined, settings.attribution_level) {
+                edges = joined;
+            }
         }
         guesses = edges.iter().map(|x| x.edges).collect();
         observer.stage(&format!("batch fit, pass {}", pass + 1));
@@ -800,6 +803,10 @@ struct Edges {
     frame: LocalFrame,
     /// The acceleration the local fit estimated, in `frame`, km/s^2.
     accel: [f64; 3],
+    /// The local fit of the burn's group: its index among the groups, its residual sum of
+    /// squares (km^2) and its degrees of freedom (None when the fit failed).
+    group: usize,
+    fit: Option<(f64, usize)>,
     /// The mass flow over the ignition mass, 1/s, when the local fits retained one (see
     /// `mass_flow_tested`).
     mass_flow_per_s: Option<f64>,
@@ -841,6 +848,37 @@ fn merge_pieces(edges: &[Edges], gap_s: f64) -> Option<Vec<(f64, f64)>> {
         k = last + 1;
     }
     merged.then_some(out)
+}
+
+/// Whether burns merged by [`merge_pieces`] fit as well as their pieces: the local fits'
+/// pooled residual variance (sum of SSE over sum of degrees of freedom, over each call's
+/// groups) with the merged burns is not above the pieces' by more than the F test at `level`
+/// allows. The merged burns are the pieces' model with fewer parameters over about the same
+/// windows; where they do not fit (on the ISS OEM, pieces whose edge sigmas were long made
+/// one 4-hour burn whose residual was 2,000 times the pieces'), the pieces stand. A fit that
+/// failed on either side keeps the pieces.
+fn merge_holds(pieces: &[Edges], joined: &[Edges], level: f64) -> bool {
+    let pooled = |edges: &[Edges]| -> Option<(f64, usize)> {
+        let mut seen = Vec::new();
+        let (mut sse, mut dof) = (0.0, 0);
+        for e in edges {
+            let (s, d) = e.fit?;
+            if !seen.contains(&e.group) {
+                seen.push(e.group);
+                sse += s;
+                dof += d;
+            }
+        }
+        (dof > 0).then_some((sse, dof))
+    };
+    let (Some((sp, dp)), Some((sj, dj))) = (pooled(pieces), pooled(joined)) else {
+        return false;
+    };
+    let ratio = (sj / dj as f64) / (sp / dp as f64).max(f64::MIN_POSITIVE);
+    let critical = FisherSnedecor::new(dj as f64, dp as f64)
+        .map(|d| d.inverse_cdf(1.0 - level))
+        .unwrap_or(f64::INFINITY);
+    ratio <= critical
 }
 
 /// The adequacy test of a fit's part: the p-value of `chi2` with `dof` degrees of freedom
@@ -1066,6 +1104,8 @@ fn refine_edges(
         };
         match best {
             Some(sol) => out.extend(sol.burns[0].iter().map(|b| Edges {
+                group: k,
+                fit: Some((sol.sse_km2, sol.observations - sol.parameters)),
                 edges: (b.burn.start_s, b.burn.stop_s),
                 covariance: Some(b.covariance),
                 converged: sol.converged,
@@ -1074,6 +1114,8 @@ fn refine_edges(
                 mass_flow_per_s: b.burn.mass_flow_per_s,
             })),
             None => out.extend(group.iter().map(|g| Edges {
+                group: k,
+                fit: None,
                 edges: *g,
                 covariance: None,
                 converged: false,
@@ -1426,6 +1468,59 @@ fn burn_variance(sol: &BatchSolution, i: usize, t: f64) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Merged burns stand only where they fit about as well as their pieces: the pooled
+    /// variance of the groups (each group counted once) within the F test's 1e-3 quantile
+    /// (about 1.07 at 10^4 and 10^4 degrees of freedom). The ISS case: pieces at 3.1e-3 km^2
+    /// over 10^4 degrees of freedom, the merged burn at 5.97: refused. Equal variances (a
+    /// burn that was one burn): merged. A failed fit on either side: the pieces stand.
+    #[test]
+    fn merged_burns_must_fit_as_well_as_their_pieces() {
+        let edge = |group: usize, fit: Option<(f64, usize)>| Edges {
+            edges: (0.0, 1.0),
+            covariance: None,
+            converged: true,
+            frame: LocalFrame::Rtn,
+            accel: [0.0; 3],
+            mass_flow_per_s: None,
+            group,
+            fit,
+        };
+        let pieces = [
+            edge(0, Some((3.1e-3, 10_000))),
+            edge(0, Some((3.1e-3, 10_000))),
+        ];
+        assert!(!merge_holds(
+            &pieces,
+            &[edge(0, Some((5.97, 10_002)))],
+            1e-3
+        ));
+        assert!(merge_holds(
+            &pieces,
+            &[edge(0, Some((3.1e-3, 10_002)))],
+            1e-3
+        ));
+        // 3 % more variance is within the quantile; 10 % is not.
+        assert!(merge_holds(
+            &pieces,
+            &[edge(0, Some((3.2e-3, 10_002)))],
+            1e-3
+        ));
+        assert!(!merge_holds(
+            &pieces,
+            &[edge(0, Some((3.41e-3, 10_002)))],
+            1e-3
+        ));
+        // Two groups pooled: (1e-3 + 2e-3) / (5000 + 5000) against one merged group.
+        let two = [edge(0, Some((1e-3, 5_000))), edge(3, Some((2e-3, 5_000)))];
+        assert!(merge_holds(&two, &[edge(0, Some((3e-3, 10_000)))], 1e-3));
+        assert!(!merge_holds(&two, &[edge(0, None)], 1e-3));
+        assert!(!merge_holds(
+            &[edge(0, None)],
+            &[edge(0, Some((3e-3, 10_000)))],
+            1e-3
+        ));
+    }
 
     #[test]
     fn a_burn_that_fits_like_the_arc_keeps_its_sigmas_and_one_that_does_not_is_widened() {
