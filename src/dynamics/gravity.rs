@@ -698,8 +698,7 @@ impl ForceModel for Zonal {
 /// The step of the [`Field`]'s precession-nutation nodes, s: precession-nutation changes by
 /// < 5e-8 rad in an hour (precession 2.8e-8 rad/h, the 18.6-year nutation 2.8e-8 rad/h at
 /// most), so it is taken at the nearest whole TAI hour (at most 2.5e-8 rad off); the Earth
-/// rotation angle is the node's advanced at the nominal rate over the nanoseconds since it
-/// (era00 is linear in UT1; UT1 - TAI is constant over a node without a leap second). A function of the epoch alone, whatever the
+/// rotation angle is computed at every call. A function of the epoch alone, whatever the
 /// order of the calls and the thread (it was a cache refreshed from the first epoch of each
 /// hour, which parallel fits at different epochs refilled at every call).
 const ROTATION_NODE_S: f64 = 3600.0;
@@ -712,10 +711,10 @@ const ROTATION_NODES_KEPT: usize = 4096;
 thread_local! {
     /// The nodes' rotations computed on this thread (each a pure function of its node),
     /// cleared when it holds [`ROTATION_NODES_KEPT`].
-    static ROTATION_NODES: std::cell::RefCell<std::collections::HashMap<i64, RotationNode>> =
+    static ROTATION_NODES: std::cell::RefCell<std::collections::HashMap<i64, EarthRotation>> =
         std::cell::RefCell::new(std::collections::HashMap::new());
     /// The node read last on this thread (consecutive calls nearly always share it).
-    static ROTATION_LAST: std::cell::Cell<Option<(i64, RotationNode)>> =
+    static ROTATION_LAST: std::cell::Cell<Option<(i64, EarthRotation)>> =
         const { std::cell::Cell::new(None) };
 }
 
@@ -801,7 +800,7 @@ impl Field {
     fn rotation(&self, epoch: Epoch) -> EarthRotation {
         let node = (epoch.to_tai_seconds() / ROTATION_NODE_S).round() as i64;
         let last = ROTATION_LAST.get().filter(|(k, _)| *k == node);
-        let (mut rot, linear) = last.map(|(_, r)| r).unwrap_or_else(|| {
+        let mut rot = last.map(|(_, r)| r).unwrap_or_else(|| {
             ROTATION_NODES.with_borrow_mut(|nodes| {
                 if let Some(r) = nodes.get(&node) {
                     ROTATION_LAST.set(Some((node, *r)));
@@ -810,43 +809,17 @@ impl Field {
                 if nodes.len() >= ROTATION_NODES_KEPT {
                     nodes.clear();
                 }
-                let r = rotation_node(node);
+                let at = Epoch::from_tai_seconds(node as f64 * ROTATION_NODE_S);
+                let r = EarthRotation::at(at, &EarthRotation::no_eop_values(at));
                 nodes.insert(node, r);
                 ROTATION_LAST.set(Some((node, r)));
                 r
             })
         });
-        rot.era = match linear {
-            // UT1 - TAI is constant over the node: the angle advances at the nominal rate
-            // of UT1 from the node's (era00 is linear in UT1), read from the nanoseconds
-            // elapsed since it.
-            Some(at) => {
-                rot.era
-                    + crate::frames::EARTH_ROTATION_RATE_RAD_S
-                        * crate::time::elapsed(at, epoch).to_seconds()
-            }
-            None => {
-                let values = EarthRotation::no_eop_values(epoch);
-                EarthRotation::earth_rotation_angle(epoch, &values)
-            }
-        };
+        let values = EarthRotation::no_eop_values(epoch);
+        rot.era = EarthRotation::earth_rotation_angle(epoch, &values);
         rot
     }
-}
-
-/// A [`Field`]'s Earth rotation at one node: precession-nutation and polar motion, and the
-/// Earth rotation angle at the node's epoch, with that epoch (TAI) when UT1 - TAI (= -(TAI -
-/// UTC), no EOP) is the same over the whole node, 1800 s either side (every node but those
-/// of the hours that hold a leap second, where each call computes its own angle).
-type RotationNode = (EarthRotation, Option<Epoch>);
-
-fn rotation_node(node: i64) -> RotationNode {
-    let at = Epoch::from_tai_seconds(node as f64 * ROTATION_NODE_S);
-    let r = EarthRotation::at(at, &EarthRotation::no_eop_values(at));
-    let leap = |s: i64| crate::time::tai_minus_utc_s(crate::time::add_ns(at, s * 1_000_000_000));
-    let half = (ROTATION_NODE_S / 2.0) as i64 + 1;
-    let constant = leap(-half) == leap(0) && leap(half) == leap(0);
-    (r, constant.then_some(at))
 }
 
 impl ForceModel for Field {
@@ -886,34 +859,6 @@ impl ForceModel for Field {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The field's Earth rotation angle, the node's advanced at the nominal rate, against
-    /// SOFA's era00 at each epoch: over two days every 7,919 s, across node boundaries
-    /// (1800 s either side of each hour) and around the 2016 leap second (whose hour
-    /// computes each angle itself). era00 rounds at ~2 pi 2e-16 x 9,000 days of turns, about
-    /// 1e-11 rad in 2016; the linear advance adds 7e-14 rad at the nanosecond: agreement to
-    /// 1e-10 rad, modulo 2 pi.
-    #[test]
-    fn the_rotation_angle_advances_from_the_node() {
-        let f = Field::new(2);
-        let base = Epoch::from_gregorian(2016, 12, 31, 0, 0, 0, 0, hifitime::TimeScale::UTC);
-        let mut epochs: Vec<Epoch> = (0..22)
-            .map(|k| crate::time::add_ns(base, k * 7_919_000_000_000))
-            .collect();
-        for h in [10i64, 23, 24, 25] {
-            for s in [-1801i64, -1799, 0, 1799, 1801] {
-                epochs.push(crate::time::add_ns(base, (h * 3600 + s) * 1_000_000_000));
-            }
-        }
-        for epoch in epochs {
-            let exact =
-                EarthRotation::earth_rotation_angle(epoch, &EarthRotation::no_eop_values(epoch));
-            let era = f.rotation(epoch).era;
-            let d = (era - exact).rem_euclid(std::f64::consts::TAU);
-            let d = d.min(std::f64::consts::TAU - d);
-            assert!(d < 1e-10, "{epoch}: {era} vs {exact}: {d:e}");
-        }
-    }
 
     /// The closed-form J2 gradient against the central differences of the J2 acceleration
     /// that the partials used before (their truncation and rounding error is below 1e-6 of

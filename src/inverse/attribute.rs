@@ -2,8 +2,11 @@
 //! fitted burns leave.
 //!
 //! Forward selection over the candidate models ([`Empirical`]), each fitted as shared
-//! parameters of the batch (jointly with the segments' initial states and the burns). A
-//! candidate enters when its nested F-test against the current model,
+//! parameters of the batch (jointly with the segments' initial states and the burns): by the
+//! one Gauss-Newton step from the fit without candidates, which one propagation of the arc
+//! with every candidate's columns gives for every subset ([`batch::linearise`]; test
+//! `the_attributions_one_step_fits_match_the_iterated_ones`), and the retained set by a full
+//! fit. A candidate enters when its nested F-test against the current model,
 //! F = ((SSE_0 - SSE_1) / k) / (SSE_1 / (N - p_1)) with k its parameter count, has a p-value
 //! below the level (default 1e-3) and it lowers the Bayesian information criterion
 //! BIC = N ln(SSE / N) + p ln N; the best such candidate enters first, then the others are
