@@ -185,12 +185,37 @@ pub fn select(
             .filter(|m| !forced.contains(m))
             .map(|m| (*m, vec![0.0; m.count()])),
     );
-    let lin = batch::linearise(e, known, segments, &models, settings)?;
+    // Without the linearisation no candidate can be tested: each says why, none is retained
+    // (as when each candidate's own fit failed).
+    let untested = |why: String| {
+        let out = candidates
+            .iter()
+            .map(|m| Attribution {
+                model: m.name().to_string(),
+                parameters: Vec::new(),
+                f_statistic: f64::NAN,
+                df_numerator: m.count(),
+                df_denominator: 0,
+                p_value: 1.0,
+                delta_bic: f64::NAN,
+                retained: false,
+                physical: true,
+                note: Some(why.clone()),
+            })
+            .collect();
+        Ok((out, None))
+    };
+    let lin = match batch::linearise(e, known, segments, &models, settings) {
+        Ok(lin) => lin,
+        Err(err) => return untested(format!("the batch with the candidates' columns: {err}")),
+    };
     let mut current: Vec<Empirical> = forced.to_vec();
-    let mut reference = lin.solve(&current).ok_or_else(|| InverseError::Singular {
-        object: e.object.clone(),
-        quantity: "batch normal matrix of the attribution's reference model (parameters not separable by the data)".into(),
-    })?;
+    let Some(mut reference) = lin.solve(&current) else {
+        return untested(
+            "the reference model's normal matrix is singular (parameters not separable by the data)"
+                .into(),
+        );
+    };
     let mut records: Vec<(Empirical, Attribution)> = Vec::new();
     let mut remaining: Vec<Empirical> = candidates.to_vec();
     // Each pass retains one candidate or stops: at most one pass per candidate, and one more.
@@ -259,7 +284,7 @@ pub fn select(
                         retained: false,
                         physical: true,
                         note: Some(
-                            "its columns and the orbit's are not separable by the data (singular normal matrix)".into(),
+                            "not fitted: its columns and the orbit's are not separable by the data (singular normal matrix), or there are no more observations than parameters".into(),
                         ),
                     },
                     None,
@@ -287,23 +312,49 @@ pub fn select(
             _ => break,
         }
     }
-    // The retained set, fitted in full.
-    let retained: Vec<Empirical> = current
-        .iter()
-        .filter(|m| !forced.contains(m))
-        .copied()
-        .collect();
-    let best_sol = if retained.is_empty() {
-        None
-    } else {
-        Some(batch::fit(e, known, segments, &current, settings)?)
-    };
-    // Retained models report their values from the final joint solution.
-    if let Some(sol) = &best_sol {
-        for (m, a) in records.iter_mut() {
-            if a.retained {
-                a.parameters = parameters(&sol.empirical, sol.observations, sol.parameters, *m);
+    // The retained set, fitted in full; its models report their values from that fit. A
+    // model the full fit puts outside its physical domain leaves the set, and a set whose
+    // full fit fails is dropped whole, each saying why (at most one fit per retained model,
+    // and one more).
+    let mut best_sol = None;
+    for _ in 0..=current.len() {
+        let retained: Vec<Empirical> = current
+            .iter()
+            .filter(|m| !forced.contains(m))
+            .copied()
+            .collect();
+        if retained.is_empty() {
+            break;
+        }
+        let sol = match batch::fit(e, known, segments, &current, settings) {
+            Ok(sol) => sol,
+            Err(err) => {
+                for (m, a) in records.iter_mut() {
+                    if retained.contains(m) {
+                        a.retained = false;
+                        a.note = Some(format!(
+                            "the joint fit of the retained forces failed: {err}"
+                        ));
+                    }
+                }
+                break;
             }
+        };
+        let mut dropped = false;
+        for (m, a) in records.iter_mut() {
+            if retained.contains(m) {
+                a.parameters = parameters(&sol.empirical, sol.observations, sol.parameters, *m);
+                check_physical(a, *m);
+                if !a.physical {
+                    a.retained = false;
+                    current.retain(|x| x != m);
+                    dropped = true;
+                }
+            }
+        }
+        if !dropped {
+            best_sol = Some(sol);
+            break;
         }
     }
     let mut out: Vec<Attribution> = Vec::new();
