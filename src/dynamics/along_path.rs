@@ -152,7 +152,9 @@ impl FieldAlongPath {
             full,
             low,
             j2,
-            epoch: counting(path.epoch),
+            // The origin in the counting scale, as the contexts' epochs
+            // ([`StateContext::from_state`]): reading a context's time is a subtraction.
+            epoch: crate::time::add_ns_counting(path.epoch, 0),
             step_s,
             pieces,
         }
@@ -323,7 +325,9 @@ impl BodyAlongPath {
             .collect();
         BodyAlongPath {
             body,
-            epoch: counting(path.epoch),
+            // The origin in the counting scale, as the contexts' epochs
+            // ([`StateContext::from_state`]): reading a context's time is a subtraction.
+            epoch: crate::time::add_ns_counting(path.epoch, 0),
             t0,
             positions,
         }
@@ -384,13 +388,6 @@ fn lagrange(t: &[f64], p: &[Vector3<f64>], x: f64) -> Vector3<f64> {
         out += pk * w;
     }
     out
-}
-
-/// `epoch` in its counting scale ([`crate::time::counting_scale`]): the tables' time origin,
-/// so that reading the time of a context (in the same scale, [`StateContext::from_state`])
-/// is a subtraction.
-fn counting(epoch: Epoch) -> Epoch {
-    crate::time::in_scale(epoch, crate::time::counting_scale(epoch.time_scale))
 }
 
 /// Lagrange weights of `N` nodes at 0, 1, ..., N - 1, at abscissa `x`: w_k = prod_{m != k}

@@ -54,6 +54,25 @@ pub struct Attribution {
     pub note: Option<String>,
 }
 
+impl Attribution {
+    /// The record of a candidate that could not be tested, saying why: no statistic, p = 1,
+    /// not retained.
+    fn untested(m: Empirical, why: String) -> Attribution {
+        Attribution {
+            model: m.name().to_string(),
+            parameters: Vec::new(),
+            f_statistic: f64::NAN,
+            df_numerator: m.count(),
+            df_denominator: 0,
+            p_value: 1.0,
+            delta_bic: f64::NAN,
+            retained: false,
+            physical: true,
+            note: Some(why),
+        }
+    }
+}
+
 /// The largest Cr A/m (and Cd A/m) attribution retains, m^2/kg: A/m = 0.1 m^2/kg, far above
 /// a spacecraft without a sail (0.005 to 0.03), with Cr = 2 (Cd = 2.5 for drag: 0.25).
 pub const MAX_SRP_CR_AREA_TO_MASS: f64 = 0.2;
@@ -190,18 +209,7 @@ pub fn select(
     let untested = |why: String| {
         let out = candidates
             .iter()
-            .map(|m| Attribution {
-                model: m.name().to_string(),
-                parameters: Vec::new(),
-                f_statistic: f64::NAN,
-                df_numerator: m.count(),
-                df_denominator: 0,
-                p_value: 1.0,
-                delta_bic: f64::NAN,
-                retained: false,
-                physical: true,
-                note: Some(why.clone()),
-            })
+            .map(|m| Attribution::untested(*m, why.clone()))
             .collect();
         Ok((out, None))
     };
@@ -273,20 +281,10 @@ pub fn select(
                 }
                 None => scored.push((
                     *m,
-                    Attribution {
-                        model: m.name().to_string(),
-                        parameters: Vec::new(),
-                        f_statistic: f64::NAN,
-                        df_numerator: m.count(),
-                        df_denominator: 0,
-                        p_value: 1.0,
-                        delta_bic: f64::NAN,
-                        retained: false,
-                        physical: true,
-                        note: Some(
-                            "not fitted: its columns and the orbit's are not separable by the data (singular normal matrix), or there are no more observations than parameters".into(),
-                        ),
-                    },
+                    Attribution::untested(
+                        *m,
+                        "not fitted: its columns and the orbit's are not separable by the data (singular normal matrix), or there are no more observations than parameters".into(),
+                    ),
                     None,
                 )),
             }
