@@ -950,6 +950,9 @@ impl Linearisation {
     }
 }
 
+/// The residual's relative change below which the batch iterations end (see [`fit`]).
+const STALL: f64 = 1e-5;
+
 /// Fits the batch. `e` must be inertial and Earth-centred; `segments` must tile a
 /// contiguous range of samples in order; `empirical` lists the shared models (with first
 /// guesses, usually zero).
@@ -1092,7 +1095,7 @@ pub fn fit(
             fraction *= 0.5;
             (seg_x0, seg_burns, emp) = point.clone();
             let dx = dx * fraction;
-            apply_step(
+            apply_delta_v_step(
                 e,
                 segments,
                 &layouts,
@@ -1109,25 +1112,31 @@ pub fn fit(
         halvings = 0;
         fraction = 1.0;
         // Column scaling, then Cholesky.
-        let scale: Vec<f64> = (0..n)
-            .map(|i| {
-                let d = normal[(i, i)];
-                if d > 0.0 { 1.0 / d.sqrt() } else { 0.0 }
-            })
-            .collect();
-        if let Some(i) = scale.iter().position(|s| *s == 0.0) {
-            return Err(InverseError::Singular {
-                object: object.to_string(),
-                quantity: format!("batch parameter {i} has no sensitivity (no data constrain it)"),
-            });
-        }
-        let scaled = DMatrix::from_fn(n, n, |i, j| normal[(i, j)] * scale[i] * scale[j]);
-        let Some(chol) = scaled.cholesky() else {
-            return Err(InverseError::Singular {
-                object: object.to_string(),
-                quantity: "batch normal matrix (parameters not separable by the data)".into(),
-            });
+        let factor = |normal: &DMatrix<f64>| {
+            let scale: Vec<f64> = (0..n)
+                .map(|i| {
+                    let d = normal[(i, i)];
+                    if d > 0.0 { 1.0 / d.sqrt() } else { 0.0 }
+                })
+                .collect();
+            if let Some(i) = scale.iter().position(|s| *s == 0.0) {
+                return Err(InverseError::Singular {
+                    object: object.to_string(),
+                    quantity: format!(
+                        "batch parameter {i} has no sensitivity (no data constrain it)"
+                    ),
+                });
+            }
+            let scaled = DMatrix::from_fn(n, n, |i, j| normal[(i, j)] * scale[i] * scale[j]);
+            match scaled.cholesky() {
+                Some(chol) => Ok((scale, chol)),
+                None => Err(InverseError::Singular {
+                    object: object.to_string(),
+                    quantity: "batch normal matrix (parameters not separable by the data)".into(),
+                }),
+            }
         };
+        let (scale, chol) = factor(&normal)?;
         // A fit that cannot reach the residual it is compared with stops.
         let abandoned = !small_step
             && settings.abandon_above_km2.zip(accepted_sse).is_some_and(
@@ -1141,22 +1150,41 @@ pub fn fit(
             let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j]);
             break (cov, sse, props);
         }
+        // The step is taken in the burns' delta-V coordinates when edges are free (see
+        // `delta_v_jacobian`): the same least squares, a straighter valley.
+        let m = delta_v_jacobian(&layouts, &seg_burns, n);
+        let transformed = match &m {
+            Some(m) => Some((
+                factor(&(m.transpose() * &normal * m))?,
+                m.transpose() * &rhs_vec,
+            )),
+            None => None,
+        };
+        let ((scale, chol), rhs_vec) = match &transformed {
+            Some(((scale, chol), rhs)) => ((scale, chol), rhs),
+            None => ((&scale, &chol), &rhs_vec),
+        };
         let g = DVector::from_fn(n, |i, _| rhs_vec[i] * scale[i]);
         let z = chol.solve(&g);
         let dx = DVector::from_fn(n, |i, _| z[i] * scale[i]);
         // Every correction below 1 % of its parameter's sigma also counts as converged (with
-        // an imperfect known model the absolute tolerances may be unreachable).
+        // an imperfect known model the absolute tolerances may be unreachable); so does a
+        // step whose predicted fall of the residual (g . dx, the Gauss-Newton model's) is
+        // below the stall test's 1e-5 of it: at the minimum to working precision every
+        // fraction of such a step can raise the residual by rounding, and halving it twelve
+        // times cost the ISS edge fits a third of their propagations.
         let var_post = (sse / (observations - n) as f64).max(floor_km * floor_km);
         let inv = chol.clone().inverse();
-        let below_sigma =
-            (0..n).all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i]);
+        let below_sigma = (0..n)
+            .all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i])
+            || g.dot(&z) <= STALL * sse;
         iterations += 1;
         accepted = Some((
             (seg_x0.clone(), seg_burns.clone(), emp.clone()),
             sse,
             dx.clone(),
         ));
-        let (max_pos, max_edge) = apply_step(
+        let (max_pos, max_edge) = apply_delta_v_step(
             e,
             segments,
             &layouts,
@@ -1169,7 +1197,7 @@ pub fn fit(
         );
         // The residual no longer falls (relative change below 1e-5) also ends the iterations:
         // with model errors the last fractions of a sigma cost many slow steps.
-        let stalled = accepted_sse.is_some_and(|p: f64| (p - sse).abs() <= 1e-5 * sse);
+        let stalled = accepted_sse.is_some_and(|p: f64| (p - sse).abs() <= STALL * sse);
         accepted_sse = Some(sse);
         last_step = (max_pos, max_edge);
         small_step = below_sigma
@@ -1385,6 +1413,98 @@ fn apply_step(
         }
     }
     (max_pos, max_edge)
+}
+
+/// The change of coordinates of a Gauss-Newton step when burn edges are free: each such
+/// burn's acceleration a is replaced by its delta-V coordinate w = a T (T = stop - start, the
+/// initial acceleration's when the burn's mass flows), so that moving an edge at fixed w
+/// keeps the burn's delta-V. Returns M = d(old)/d(new) at the current values (the new
+/// coordinates' columns are the old ones': edges and w in the columns of the edges and of a),
+/// or `None` when no edge is free.
+///
+/// Why: a burn whose edges lie in a sampling gap is seen mostly through its delta-V and its
+/// centroid; its duration trades against its acceleration along a T = const, a hyperbola in
+/// (edges, a), on which Gauss-Newton steps had to be halved six times per iteration and 50
+/// iterations left the ISS reboost's edges minutes from their minimum. In (edges, w) that
+/// valley is a straight line. The least squares, its minimum and the covariance (formed in
+/// the old coordinates) are unchanged.
+fn delta_v_jacobian(layouts: &[Layout], seg_burns: &[Vec<Burn>], n: usize) -> Option<DMatrix<f64>> {
+    let free = |(_, start, stop): &(usize, Option<usize>, Option<usize>)| {
+        start.is_some() || stop.is_some()
+    };
+    if !layouts.iter().any(|l| l.burns.iter().any(free)) {
+        return None;
+    }
+    let mut m = DMatrix::identity(n, n);
+    for (lay, burns) in layouts.iter().zip(seg_burns) {
+        for (cols, b) in lay.burns.iter().zip(burns) {
+            if !free(cols) {
+                continue;
+            }
+            let (a, start, stop) = *cols;
+            let t = b.stop_s - b.start_s;
+            for k in 0..3 {
+                // a = w / (stop - start): da/dw = 1/T, da/dstart = a/T, da/dstop = -a/T.
+                m[(a + k, a + k)] = 1.0 / t;
+                if let Some(c) = start {
+                    m[(a + k, c)] = b.accel_km_s2[k] / t;
+                }
+                if let Some(c) = stop {
+                    m[(a + k, c)] = -b.accel_km_s2[k] / t;
+                }
+            }
+        }
+    }
+    Some(m)
+}
+
+/// [`apply_step`] of a step `dx` in the coordinates of [`delta_v_jacobian`]: the edges
+/// move as in `dx` (within `apply_step`'s bounds), and each free burn's acceleration is
+/// its new delta-V coordinate over its new duration, exactly (not the linearised change).
+#[allow(clippy::too_many_arguments)]
+fn apply_delta_v_step(
+    e: &Ephemeris,
+    segments: &[Segment],
+    layouts: &[Layout],
+    emp_at: usize,
+    settings: &BatchSettings,
+    dx: &DVector<f64>,
+    seg_x0: &mut [Vector6<f64>],
+    seg_burns: &mut [Vec<Burn>],
+    emp: &mut [(Empirical, Vec<f64>)],
+) -> (f64, f64) {
+    let Some(m) = delta_v_jacobian(layouts, seg_burns, dx.len()) else {
+        return apply_step(
+            e, segments, layouts, emp_at, settings, dx, seg_x0, seg_burns, emp,
+        );
+    };
+    let before: Vec<Vec<(f64, [f64; 3])>> = seg_burns
+        .iter()
+        .map(|bs| {
+            bs.iter()
+                .map(|b| (b.stop_s - b.start_s, b.accel_km_s2))
+                .collect()
+        })
+        .collect();
+    let linear = &m * dx;
+    let moved = apply_step(
+        e, segments, layouts, emp_at, settings, &linear, seg_x0, seg_burns, emp,
+    );
+    for (s, lay) in layouts.iter().enumerate() {
+        for (b, cols) in lay.burns.iter().enumerate() {
+            let (a, start, stop) = *cols;
+            if start.is_none() && stop.is_none() {
+                continue;
+            }
+            let (t, accel) = before[s][b];
+            let burn = &mut seg_burns[s][b];
+            let t_new = burn.stop_s - burn.start_s;
+            for k in 0..3 {
+                burn.accel_km_s2[k] = (accel[k] * t + dx[a + k]) / t_new;
+            }
+        }
+    }
+    moved
 }
 
 /// Normal matrix, right-hand side, residual sum of squares and propagations.
@@ -1615,5 +1735,63 @@ mod tests {
         };
         assert_eq!(bounded_steps(&tight, 86400.0).max_steps, 500);
         assert_eq!(bounded_steps(&settings, 0.0).max_steps, 10_000);
+    }
+
+    /// A burn seen only through a 240-s sampling (the ISS OEM's outside its events) and first
+    /// guessed 700 s too wide on each side, so both edges start in sampling gaps, where the
+    /// duration trades against the acceleration. The along-track 10-minute burn of
+    /// `leo-burns` (0.5 N on 500 kg, 9000-9600 s), 1 cm noise, known model the simulator's
+    /// (zonal:6), 2.9 h of samples. The fit must converge within the default 25 iterations:
+    /// measured 9 (with the steps taken in the acceleration's own coordinates: `NotConverged`
+    /// after 25, halving its steps), and find the edges within 4 sigma (measured: start
+    /// 9000.089 +- 0.035 s, stop 9599.988 +- 0.033 s; the start's 2.6 sigma is the constant
+    /// fit of a burn whose mass flows, 2e-4 of its acceleration over the burn).
+    #[test]
+    fn edges_guessed_in_sampling_gaps_converge_to_the_burn() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fixtures/scenarios/leo-burns.toml");
+        let scenario = crate::simulate::Scenario::read(&path).unwrap();
+        let noise = crate::simulate::Noise {
+            sigma_km: 1e-5,
+            seed: 7,
+            ..Default::default()
+        };
+        let sim = crate::simulate::run(&scenario, &noise, &path).unwrap();
+        let full = &sim.ephemeris;
+        let keep: Vec<usize> = (0..full.len())
+            .filter(|&i| {
+                let t = full.t_s(i);
+                (4000.0..=14400.0).contains(&t) && (t as i64) % 240 == 0
+            })
+            .collect();
+        let mut e = full.slice(keep[0], keep[keep.len() - 1] + 1);
+        let pick = |v: &[Vector3<f64>]| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
+        e.positions = pick(&full.positions);
+        e.velocities = full.velocities.as_ref().map(|v| pick(v));
+        e.accelerations = None;
+        e.covariances.clear();
+        e.offsets_ns = keep.iter().map(|&i| full.offsets_ns[i]).collect();
+        e.lines = keep.iter().map(|&i| full.lines[i]).collect();
+        let known = Dynamics::new(crate::dynamics::parse_gravity_models("zonal:6").unwrap());
+        let x = sim.truth_states[keep[0]];
+        let segment = Segment {
+            start: 0,
+            end: e.len(),
+            x0: Vector6::new(x[0], x[1], x[2], x[3], x[4], x[5]),
+            burns: vec![Burn::constant(8300.0, 10300.0, LocalFrame::Rtn, [0.0; 3])],
+        };
+        let sol = fit(&e, &known, &[segment], &[], &BatchSettings::default()).unwrap();
+        assert!(sol.converged);
+        let b = &sol.burns[0][0];
+        for (what, truth, got, sigma) in [
+            ("start", 9000.0, b.burn.start_s, b.sigma_start_s),
+            ("stop", 9600.0, b.burn.stop_s, b.sigma_stop_s),
+        ] {
+            assert!(
+                (got - truth).abs() <= 4.0 * sigma,
+                "{what}: {got} +- {sigma} s against {truth} s ({} iterations)",
+                sol.iterations
+            );
+        }
     }
 }
