@@ -24,7 +24,7 @@
 //!   (degrees 9..40 at 400 km): 1.2e-13 km/s^2. In LEO the step is 9.9 s at degree 40 and
 //!   5.7 s at 70.
 //! - Distance from the path: the table holds the high degrees' gradient at each node too
-//!   (central differences, 100-m steps), and adds it times the distance from the path. The
+//!   (forward differences, 10-m steps), and adds it times the distance from the path. The
 //!   rest is second order: at 400 km, degrees 9..70, 1.3e-14 km/s^2 at 0.3 km, 4.4e-13 at
 //!   1 km and 4e-12 at [`PATH_TOLERANCE_KM`] (3 km), against 2.7e-10 at 1 km without the
 //!   gradient (measured by the test `near_the_path_to_first_order`). A fitted orbit sits
@@ -43,8 +43,8 @@
 //!
 //! ## Cost
 //!
-//! Building the table costs 7 evaluations of the whole field per node (the value and the
-//! gradient), in parallel chunks: at degree 40 in LEO, 8,700 nodes per day of arc, 61,000
+//! Building the table costs 4 evaluations of the whole field per node (the value and the
+//! gradient), in parallel chunks: at degree 40 in LEO, 8,700 nodes per day of arc, 35,000
 //! evaluations of about 4 us.
 //! After it, an evaluation near the path costs the degree-8 field plus the interpolation.
 
@@ -59,8 +59,13 @@ use super::{ForceModel, StateContext};
 pub const NODE_STEP_S: f64 = 10.0;
 /// The largest distance from the path at which the table is used, km.
 pub const PATH_TOLERANCE_KM: f64 = 3.0;
-/// Step of the central differences of the high degrees' gradient at the nodes, km.
-const GRADIENT_STEP_KM: f64 = 0.1;
+/// Step of the forward differences of the high degrees' gradient at the nodes, km. Their
+/// truncation error, h/2 of the second derivative, is ~(N/r)^2 h/2 = 1.7e-7 of a degree-N
+/// term per km of gradient at N = 40 in LEO (terms of at most 1e-8 km/s^2: 2e-15 km/s^2
+/// per km from the path); their rounding, about 1e-17 km/s^2 (the whole field's ~1e-2
+/// km/s^2 in the last digits of the difference full - low) over h, 1e-15 per km. Central
+/// differences at 100 m were as accurate and cost 6 evaluations per node against 3.
+const GRADIENT_STEP_KM: f64 = 0.01;
 /// The largest spacing of samples the path interpolates across, s; a longer gap ends a piece
 /// of the table (the whole field is evaluated inside the gap).
 pub const MAX_SAMPLE_GAP_S: f64 = 300.0;
@@ -196,19 +201,16 @@ impl FieldAlongPath {
                             angle_rad: 0.0,
                         };
                         let at = |c: &StateContext| full.acceleration(c) - low.acceleration(c);
+                        let high = at(&ctx);
                         let mut g = Matrix3::zeros();
                         for axis in 0..3 {
-                            let (mut plus, mut minus) = (ctx, ctx);
+                            let mut plus = ctx;
                             plus.r[axis] += GRADIENT_STEP_KM;
-                            minus.r[axis] -= GRADIENT_STEP_KM;
-                            g.set_column(
-                                axis,
-                                &((at(&plus) - at(&minus)) / (2.0 * GRADIENT_STEP_KM)),
-                            );
+                            g.set_column(axis, &((at(&plus) - high) / GRADIENT_STEP_KM));
                         }
                         Node {
                             r: rk,
-                            high: at(&ctx),
+                            high,
                             gradient: g,
                         }
                     })

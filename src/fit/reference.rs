@@ -546,27 +546,33 @@ pub fn fit_segments(
     // out of every kept sample.
     let overlap_s = (0.5 * period).min(0.25 * segment);
     let index_of = |t: f64| e.offsets_ns.partition_point(|&o| (o as f64) / 1e9 < t);
-    let mut out = Vec::with_capacity(parts);
-    let mut start = 0;
-    for p in 1..=parts {
-        let end = if p == parts {
-            n
-        } else {
-            index_of(e.t_s(0) + span * p as f64 / parts as f64)
-        };
-        let (first, last) = if parts == 1 {
-            (start, end)
-        } else {
-            (
-                index_of(e.t_s(start) - overlap_s),
-                index_of(e.t_s(end - 1) + overlap_s + 1e-6).max(end),
-            )
-        };
-        let mut fit =
-            fit_with_reference(&e.slice(first, last), models, settings, reference_settings)?;
-        fit.keep_samples(start - first, end - first);
-        out.push(fit);
-        start = end;
-    }
-    Ok(out)
+    let ends: Vec<usize> = (1..=parts)
+        .map(|p| {
+            if p == parts {
+                n
+            } else {
+                index_of(e.t_s(0) + span * p as f64 / parts as f64)
+            }
+        })
+        .collect();
+    // The segments are independent: fitted in parallel, kept in order.
+    use rayon::prelude::*;
+    (0..parts)
+        .into_par_iter()
+        .map(|p| {
+            let (start, end) = (if p == 0 { 0 } else { ends[p - 1] }, ends[p]);
+            let (first, last) = if parts == 1 {
+                (start, end)
+            } else {
+                (
+                    index_of(e.t_s(start) - overlap_s),
+                    index_of(e.t_s(end - 1) + overlap_s + 1e-6).max(end),
+                )
+            };
+            let mut fit =
+                fit_with_reference(&e.slice(first, last), models, settings, reference_settings)?;
+            fit.keep_samples(start - first, end - first);
+            Ok(fit)
+        })
+        .collect()
 }
