@@ -1425,7 +1425,7 @@ fn apply_step(
 /// Why: a burn whose edges lie in a sampling gap is seen mostly through its delta-V and its
 /// centroid; its duration trades against its acceleration along a T = const, a hyperbola in
 /// (edges, a), on which Gauss-Newton steps had to be halved six times per iteration and 50
-/// iterations left the ISS reboost's edges minutes from their minimum. In (edges, w) that
+/// iterations left the ISS reboost's start 65 to 85 s from its minimum. In (edges, w) that
 /// valley is a straight line. The least squares, its minimum and the covariance (formed in
 /// the old coordinates) are unchanged.
 fn delta_v_jacobian(layouts: &[Layout], seg_burns: &[Vec<Burn>], n: usize) -> Option<DMatrix<f64>> {
