@@ -207,3 +207,68 @@ fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
     // Along-track, prograde.
     assert!(m.direction_rtn[1] > 0.99, "{:?}", m.direction_rtn);
 }
+
+/// The same reboost with the defaults, from the CLI as a user runs it: `auto` picks the LEO
+/// model (`field:40,sun,moon,tides`) and the attribution runs. The tolerances are the
+/// `field:8` test's: the predicted trajectory's own force model differs from kappa's (drag
+/// is retained at Cd A/m ~0.018 m^2/kg), and that error, not the noise, limits the edges:
+/// the stated sigmas (about 1.4 s on each edge) are the fit's and do not hold it. Measured
+/// at this test's commit: 01:37:09.2 (9.2 s late), 219.8 s, 0.4191 m/s. The page before it
+/// gave 01:35:58.6 and 342.6 s (the edge fits ended unconverged), which this test refuses.
+#[test]
+fn iss_reboost_with_the_default_model_from_the_cli() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::real_data().join("ISS.OEM_J2K_EPH.xml");
+    let out = dir.path().join("out");
+    let run = common::kappa(
+        &[
+            "analyze",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ],
+        dir.path(),
+    );
+    assert!(run.status.success(), "{}", common::text(&run.stderr));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        r["model_spec"], "field:40,sun,moon,tides",
+        "auto's LEO model"
+    );
+    let m = r["manoeuvres"].as_array().unwrap();
+    assert_eq!(m.len(), 1, "the reboost and nothing else: {m:#?}");
+    let m = &m[0];
+    let e = read(&input, &ReadOptions::default())
+        .unwrap()
+        .ephemerides
+        .remove(0);
+    let tig = kappa::time::parse_epoch_with_scale("2022-02-26T01:37:00 UTC").unwrap();
+    let tig_s = kappa::time::elapsed(e.origin, tig).to_seconds();
+    let f = |k: &str| m[k].as_f64().unwrap_or_else(|| panic!("{k}: {}", m[k]));
+    common::assert_close(
+        "reboost start (s)",
+        tig_s,
+        f("start_s"),
+        Tolerance::new(40.0, 0.0),
+    );
+    common::assert_close(
+        "reboost duration (s)",
+        236.869,
+        f("duration_s"),
+        Tolerance::new(60.0, 0.0),
+    );
+    common::assert_close(
+        "reboost delta-V (km/s)",
+        4e-4,
+        f("delta_v_km_s"),
+        Tolerance::new(0.0, 0.10),
+    );
+    assert!(f("p_value") < 1e-3, "p {}", m["p_value"]);
+    assert!(
+        m["direction_rtn"][1].as_f64().unwrap() > 0.99,
+        "along-track: {}",
+        m["direction_rtn"]
+    );
+}
