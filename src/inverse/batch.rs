@@ -1443,6 +1443,11 @@ fn delta_v_jacobian(layouts: &[Layout], seg_burns: &[Vec<Burn>], n: usize) -> Op
             }
             let (a, start, stop) = *cols;
             let t = b.stop_s - b.start_s;
+            if t <= 0.0 {
+                // No delta-V coordinate for a burn without duration (never after a step,
+                // which keeps the edges `min_burn_s` apart): its acceleration stays.
+                continue;
+            }
             for k in 0..3 {
                 // a = w / (stop - start): da/dw = 1/T, da/dstart = a/T, da/dstop = -a/T.
                 m[(a + k, a + k)] = 1.0 / t;
@@ -1499,6 +1504,10 @@ fn apply_delta_v_step(
             let (t, accel) = before[s][b];
             let burn = &mut seg_burns[s][b];
             let t_new = burn.stop_s - burn.start_s;
+            if t <= 0.0 || t_new <= 0.0 {
+                // The linearised change `apply_step` made stands (see `delta_v_jacobian`).
+                continue;
+            }
             for k in 0..3 {
                 burn.accel_km_s2[k] = (accel[k] * t + dx[a + k]) / t_new;
             }
