@@ -25,8 +25,8 @@
 //!   5.7 s at 70.
 //! - Distance from the path: the table holds the high degrees' gradient at each node too
 //!   (forward differences, 10-m steps), and adds it times the distance from the path. The
-//!   rest is second order: at 400 km, degrees 9..70, 1.3e-14 km/s^2 at 0.3 km, 4.4e-13 at
-//!   1 km and 4e-12 at [`PATH_TOLERANCE_KM`] (3 km), against 2.7e-10 at 1 km without the
+//!   rest is second order: at 400 km, degrees 9..70, 1.5e-14 km/s^2 at 0.3 km, 4.5e-13 at
+//!   1 km and 4.3e-12 at [`PATH_TOLERANCE_KM`] (3 km), against 2.7e-10 at 1 km without the
 //!   gradient (measured by the test `near_the_path_to_first_order`). A fitted orbit sits
 //!   within the noise of the observations (metres); kilometres away, where the fit misses a
 //!   burn or has not converged, its misfit is a thousand times the table's error. Farther
@@ -63,8 +63,11 @@ pub const PATH_TOLERANCE_KM: f64 = 3.0;
 /// truncation error, h/2 of the second derivative, is ~(N/r)^2 h/2 = 1.7e-7 of a degree-N
 /// term per km of gradient at N = 40 in LEO (terms of at most 1e-8 km/s^2: 2e-15 km/s^2
 /// per km from the path); their rounding, about 1e-17 km/s^2 (the whole field's ~1e-2
-/// km/s^2 in the last digits of the difference full - low) over h, 1e-15 per km. Central
-/// differences at 100 m were as accurate and cost 6 evaluations per node against 3.
+/// km/s^2 in the last digits of the difference full - low) over h, 1e-15 per km. Both are
+/// far below the second-order rest of the linearisation (module docs): central differences
+/// at 100 m, about 50 times more accurate in the gradient, gave 1.3e-14 / 4.4e-13 / 4e-12
+/// km/s^2 at 0.3 / 1 / 3 km against these 1.5e-14 / 4.5e-13 / 4.3e-12, at 6 evaluations per
+/// node against 3.
 const GRADIENT_STEP_KM: f64 = 0.01;
 /// The largest spacing of samples the path interpolates across, s; a longer gap ends a piece
 /// of the table (the whole field is evaluated inside the gap).

@@ -574,5 +574,8 @@ pub fn fit_segments(
             fit.keep_samples(start - first, end - first);
             Ok(fit)
         })
+        .collect::<Vec<Result<SmoothTrajectory, FitError>>>()
+        // The first failing segment's error, whichever thread met it first.
+        .into_iter()
         .collect()
 }

@@ -1153,13 +1153,13 @@ pub fn fit(
         // The step is taken in the burns' delta-V coordinates when edges are free (see
         // `delta_v_jacobian`): the same least squares, a straighter valley.
         let m = delta_v_jacobian(&layouts, &seg_burns, n);
-        let transformed = match &m {
-            Some(m) => Some((
-                factor(&(m.transpose() * &normal * m))?,
-                m.transpose() * &rhs_vec,
-            )),
-            None => None,
-        };
+        // (Should the transformed matrix not factor, where the old one did, the step is
+        // taken in the old coordinates.)
+        let transformed = m.as_ref().and_then(|m| {
+            factor(&(m.transpose() * &normal * m))
+                .ok()
+                .map(|f| (f, m.transpose() * &rhs_vec))
+        });
         let ((scale, chol), rhs_vec) = match &transformed {
             Some(((scale, chol), rhs)) => ((scale, chol), rhs),
             None => ((&scale, &chol), &rhs_vec),
@@ -1169,15 +1169,17 @@ pub fn fit(
         let dx = DVector::from_fn(n, |i, _| z[i] * scale[i]);
         // Every correction below 1 % of its parameter's sigma also counts as converged (with
         // an imperfect known model the absolute tolerances may be unreachable); so does a
-        // step whose predicted fall of the residual (g . dx, the Gauss-Newton model's) is
-        // below the stall test's 1e-5 of it: at the minimum to working precision every
-        // fraction of such a step can raise the residual by rounding, and halving it twelve
-        // times cost the ISS edge fits a third of their propagations.
+        // step whose predicted fall of the residual (g . z = rhs . dx, the Gauss-Newton
+        // model's) is below 1e-4 n of the variance of unit weight, i.e. a step of 1 % of a
+        // sigma per parameter on average (the same test on the whole step, in the units of
+        // the sigmas, independent of the number of observations): at the minimum to working
+        // precision every fraction of such a step can raise the residual by rounding, and
+        // halving it twelve times cost the ISS edge fits a third of their propagations.
         let var_post = (sse / (observations - n) as f64).max(floor_km * floor_km);
         let inv = chol.clone().inverse();
         let below_sigma = (0..n)
             .all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i])
-            || g.dot(&z) <= STALL * sse;
+            || g.dot(&z) <= 1e-4 * n as f64 * var_post;
         iterations += 1;
         accepted = Some((
             (seg_x0.clone(), seg_burns.clone(), emp.clone()),
@@ -1393,14 +1395,18 @@ fn apply_step(
                 .min(120.0);
             if let Some(c) = start {
                 let step = dx[*c].clamp(-limit, limit);
-                burn.start_s =
-                    (burn.start_s + step).clamp(t0 + 1e-3, burn.stop_s - settings.min_burn_s);
+                // max then min, not clamp: bounds that cross (a burn within `min_burn_s` of
+                // its segment's start) must not panic; the upper bound wins.
+                burn.start_s = (burn.start_s + step)
+                    .max(t0 + 1e-3)
+                    .min(burn.stop_s - settings.min_burn_s);
                 max_edge = max_edge.max(step.abs());
             }
             if let Some(c) = stop {
                 let step = dx[*c].clamp(-limit, limit);
-                burn.stop_s =
-                    (burn.stop_s + step).clamp(burn.start_s + settings.min_burn_s, t1 - 1e-3);
+                burn.stop_s = (burn.stop_s + step)
+                    .max(burn.start_s + settings.min_burn_s)
+                    .min(t1 - 1e-3);
                 max_edge = max_edge.max(step.abs());
             }
         }
@@ -1753,7 +1759,7 @@ mod tests {
     /// (zonal:6), 2.9 h of samples. The fit must converge within the default 25 iterations:
     /// measured 9 (with the steps taken in the acceleration's own coordinates: `NotConverged`
     /// after 25, halving its steps), and find the edges within 4 sigma (measured: start
-    /// 9000.089 +- 0.035 s, stop 9599.988 +- 0.033 s; the start's 2.6 sigma is the constant
+    /// 9000.089 +- 0.035 s, stop 9599.988 +- 0.033 s; the start's 2.5 sigma is the constant
     /// fit of a burn whose mass flows, 2e-4 of its acceleration over the burn).
     #[test]
     fn edges_guessed_in_sampling_gaps_converge_to_the_burn() {
