@@ -212,9 +212,10 @@ fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
 /// model (`field:40,sun,moon,tides`) and the attribution runs. The tolerances are the
 /// `field:8` test's: the predicted trajectory's own force model differs from kappa's (drag
 /// is retained at Cd A/m ~0.018 m^2/kg), and that error, not the noise, limits the edges:
-/// the stated sigmas (about 1.4 s on each edge) are the fit's and do not hold it. Measured
-/// at this test's commit: 01:37:09.2 (9.2 s late), 219.8 s, 0.4191 m/s. The page before it
-/// gave 01:35:58.6 and 342.6 s (the edge fits ended unconverged), which this test refuses.
+/// the stated sigmas (about 2 s on each edge) are the fit's and do not hold it. Measured:
+/// 01:37:03.6 (3.6 s late), 230.2 s, 0.4201 m/s; with a weak candidate of model error in
+/// the reboost's edge window, 01:37:09.2 and 219.8 s; the accuracy page before gave
+/// 01:35:58.6 and 342.6 s (the edge fits ended unconverged), which this test refuses.
 #[test]
 fn iss_reboost_with_the_default_model_from_the_cli() {
     let dir = tempfile::tempdir().unwrap();

@@ -909,7 +909,8 @@ const MAX_WIDENINGS: usize = 1;
 const UNRESOLVED_SAMPLES: usize = 6;
 
 /// Estimates the edges of the burns on windows of `period` either side of each group of
-/// burns whose windows overlap (one batch segment per group, edges free).
+/// burns, a burn joining the group when it starts within `period` of the group's last
+/// burn's end, inside that burn's window (one batch segment per group, edges free).
 fn refine_edges(
     e: &Ephemeris,
     known: &Dynamics,
@@ -926,7 +927,7 @@ fn refine_edges(
     let mut k = 0;
     while k < guesses.len() {
         let mut last = k;
-        while last + 1 < guesses.len() && guesses[last + 1].0 - period <= guesses[last].1 + period {
+        while last + 1 < guesses.len() && guesses[last + 1].0 <= guesses[last].1 + period {
             last += 1;
         }
         // The window is widened past an edge that the fit pins on its end (a burn longer than
