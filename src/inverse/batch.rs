@@ -1043,7 +1043,10 @@ pub fn fit(
         Vec<Vec<Burn>>,
         Vec<(Empirical, Vec<f64>)>,
     );
-    let mut accepted: Option<(Point, f64, DVector<f64>)> = None;
+    // The accepted point, its SSE, and the step from it with the change of coordinates it
+    // was solved in (see `delta_v_jacobian`).
+    type Step = (DVector<f64>, Option<DMatrix<f64>>);
+    let mut accepted: Option<(Point, f64, Step)> = None;
     let mut halvings = 0;
     let mut fraction = 1.0;
     let mut accepted_sse: Option<f64> = None;
@@ -1079,7 +1082,7 @@ pub fn fit(
         });
         let worse = worse || (accepted.is_some() && matches!(evaluated, Some(Err(_))));
         if worse {
-            let (point, _, dx) = accepted.as_ref().expect("an accepted point");
+            let (point, _, (dx, m)) = accepted.as_ref().expect("an accepted point");
             if halvings == 12 || small_step {
                 // No fraction of the Gauss-Newton step lowers the residual, or a step already
                 // within the convergence test (below 1 % of every sigma, or the residual
@@ -1102,6 +1105,7 @@ pub fn fit(
                 emp_at,
                 settings,
                 &dx,
+                m.as_ref(),
                 &mut seg_x0,
                 &mut seg_burns,
                 &mut emp,
@@ -1155,14 +1159,14 @@ pub fn fit(
         let m = delta_v_jacobian(&layouts, &seg_burns, n);
         // (Should the transformed matrix not factor, where the old one did, the step is
         // taken in the old coordinates.)
-        let transformed = m.as_ref().and_then(|m| {
-            factor(&(m.transpose() * &normal * m))
+        let transformed = m.and_then(|m| {
+            factor(&(m.transpose() * &normal * &m))
                 .ok()
-                .map(|f| (f, m.transpose() * &rhs_vec))
+                .map(|f| (f, m.transpose() * &rhs_vec, m))
         });
-        let ((scale, chol), rhs_vec) = match &transformed {
-            Some(((scale, chol), rhs)) => ((scale, chol), rhs),
-            None => ((&scale, &chol), &rhs_vec),
+        let ((scale, chol), rhs_vec, m) = match &transformed {
+            Some(((scale, chol), rhs, m)) => ((scale, chol), rhs, Some(m)),
+            None => ((&scale, &chol), &rhs_vec, None),
         };
         let g = DVector::from_fn(n, |i, _| rhs_vec[i] * scale[i]);
         let z = chol.solve(&g);
@@ -1184,7 +1188,7 @@ pub fn fit(
         accepted = Some((
             (seg_x0.clone(), seg_burns.clone(), emp.clone()),
             sse,
-            dx.clone(),
+            (dx.clone(), m.cloned()),
         ));
         let (max_pos, max_edge) = apply_delta_v_step(
             e,
@@ -1193,6 +1197,7 @@ pub fn fit(
             emp_at,
             settings,
             &dx,
+            m,
             &mut seg_x0,
             &mut seg_burns,
             &mut emp,
@@ -1469,9 +1474,10 @@ fn delta_v_jacobian(layouts: &[Layout], seg_burns: &[Vec<Burn>], n: usize) -> Op
     Some(m)
 }
 
-/// [`apply_step`] of a step `dx` in the coordinates of [`delta_v_jacobian`]: the edges
-/// move as in `dx` (within `apply_step`'s bounds), and each free burn's acceleration is
-/// its new delta-V coordinate over its new duration, exactly (not the linearised change).
+/// [`apply_step`] of a step `dx` solved in the coordinates of `m`, [`delta_v_jacobian`] at
+/// the current values (`None`: the old coordinates): the edges move as in `dx` (within
+/// `apply_step`'s bounds), and each free burn's acceleration is its new delta-V coordinate
+/// over its new duration, exactly (not the linearised change).
 #[allow(clippy::too_many_arguments)]
 fn apply_delta_v_step(
     e: &Ephemeris,
@@ -1480,11 +1486,12 @@ fn apply_delta_v_step(
     emp_at: usize,
     settings: &BatchSettings,
     dx: &DVector<f64>,
+    m: Option<&DMatrix<f64>>,
     seg_x0: &mut [Vector6<f64>],
     seg_burns: &mut [Vec<Burn>],
     emp: &mut [(Empirical, Vec<f64>)],
 ) -> (f64, f64) {
-    let Some(m) = delta_v_jacobian(layouts, seg_burns, dx.len()) else {
+    let Some(m) = m else {
         return apply_step(
             e, segments, layouts, emp_at, settings, dx, seg_x0, seg_burns, emp,
         );
@@ -1497,7 +1504,7 @@ fn apply_delta_v_step(
                 .collect()
         })
         .collect();
-    let linear = &m * dx;
+    let linear = m * dx;
     let moved = apply_step(
         e, segments, layouts, emp_at, settings, &linear, seg_x0, seg_burns, emp,
     );
