@@ -1,8 +1,6 @@
 //! The penalised B-spline problem of one arc: the normal equations and the QR factor of their
 //! rows, the refined solve, the trace of the hat matrix and the frequentist variance ratios.
 
-use rayon::prelude::*;
-
 use super::FitError;
 use crate::numeric::banded::{Banded, BandedQr, Ldlt};
 use crate::numeric::bspline::{DEGREE, basis};
@@ -225,30 +223,56 @@ impl Problem<'_> {
         rhs: &[Vec<f64>; 3],
         lambda: f64,
     ) -> Result<[Vec<f64>; 3], FitError> {
-        // The three coordinates are independent: solved in parallel.
+        // The three coordinates are independent, each refined until its own correction is
+        // small; their substitutions share one sweep through the factor (latency-bound
+        // chains, interleaved: see [`Ldlt::solve_columns`]), and each residual is parallel
+        // over the rows.
         let mut coef = rhs.clone();
-        coef.par_iter_mut().zip(rhs.par_iter()).enumerate().try_for_each(|(d, (c, b))| {
-            f.solve_in_place(c);
-            let size = c
+        {
+            let mut views: Vec<&mut [f64]> = coef.iter_mut().map(|c| c.as_mut_slice()).collect();
+            f.solve_columns(&mut views);
+        }
+        let size: [f64; 3] = std::array::from_fn(|d| {
+            coef[d]
                 .iter()
                 .fold(0.0f64, |m, x| m.max(x.abs()))
-                .max(f64::MIN_POSITIVE);
-            let mut last = f64::INFINITY;
-            for _ in 0..REFINEMENT_STEPS {
-                let mut delta = Banded::refinement_residual(b, g, lambda, &self.penalty, c);
-                f.solve_in_place(&mut delta);
+                .max(f64::MIN_POSITIVE)
+        });
+        let mut last = [f64::INFINITY; 3];
+        let mut active = [true; 3];
+        for _ in 0..REFINEMENT_STEPS {
+            let open: Vec<usize> = (0..3).filter(|d| active[*d]).collect();
+            if open.is_empty() {
+                break;
+            }
+            let mut deltas = Banded::refinement_residuals(
+                &open.iter().map(|&d| rhs[d].as_slice()).collect::<Vec<_>>(),
+                g,
+                lambda,
+                &self.penalty,
+                &open.iter().map(|&d| coef[d].as_slice()).collect::<Vec<_>>(),
+            );
+            {
+                let mut views: Vec<&mut [f64]> =
+                    deltas.iter_mut().map(|c| c.as_mut_slice()).collect();
+                f.solve_columns(&mut views);
+            }
+            for (&d, delta) in open.iter().zip(&deltas) {
                 let worst = delta.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-                c.iter_mut().zip(&delta).for_each(|(x, d)| *x += d);
+                coef[d].iter_mut().zip(delta).for_each(|(x, e)| *x += e);
                 // Each step shrinks the error by ~1e-4 (measured on the LEO fixtures: first
                 // corrections of 1e-5 to 1e-2 of the coefficients, then 1e-9, then 1e-13), so
                 // after a correction of 1e-10 what is left is ~1e-14: nanometres in position.
                 // A step that no longer halves the correction has met the rounding floor.
-                let stalled = worst > 0.5 * last;
-                last = worst;
-                if worst <= REFINEMENT_TOLERANCE * size || stalled {
-                    break;
+                let stalled = worst > 0.5 * last[d];
+                last[d] = worst;
+                if worst <= REFINEMENT_TOLERANCE * size[d] || stalled {
+                    active[d] = false;
                 }
             }
+        }
+        for d in 0..3 {
+            let (last, size) = (last[d], size[d]);
             if !(last <= REFINEMENT_FAILURE * size
                 || last <= REFINEMENT_FAILURE_SIGMAS * self.sigma_scaled)
             {
@@ -265,8 +289,7 @@ impl Problem<'_> {
                     ),
                 });
             }
-            Ok(())
-        })?;
+        }
         Ok(coef)
     }
 

@@ -106,36 +106,119 @@ impl Banded {
     /// halves of 26 bits (Veltkamp), and an integer entry below 2^26 times either half is
     /// exact. `g x` has no such cancellation and is summed plainly.
     ///
-    /// The rows are independent and computed in parallel (each exactly as alone).
+    /// The rows are independent and computed in parallel (each exactly as alone); several
+    /// columns at once: [`Banded::refinement_residuals`], which the fits use (this one
+    /// column is kept for the tests).
+    #[cfg(test)]
     pub fn refinement_residual(rhs: &[f64], g: &Banded, s: f64, p: &Banded, x: &[f64]) -> Vec<f64> {
+        Self::refinement_residuals(&[rhs], g, s, p, &[x]).remove(0)
+    }
+
+    /// [`Banded::refinement_residual`] of several systems with the same `g`, `s` and `p` (the
+    /// coordinates of one fit), each column's value exactly as alone (the same operations in
+    /// the same order), in one sweep over the rows: the matrices' entries are read once for
+    /// all the columns, and the halves of x are split where they are used rather than stored.
+    /// Rows in parallel, in blocks of [`RESIDUAL_BLOCK`].
+    pub fn refinement_residuals(
+        rhs: &[&[f64]],
+        g: &Banded,
+        s: f64,
+        p: &Banded,
+        x: &[&[f64]],
+    ) -> Vec<Vec<f64>> {
+        assert_eq!(rhs.len(), x.len(), "one right-hand side per column");
+        let mut out: Vec<Vec<f64>> = rhs.iter().map(|_| vec![0.0; g.n]).collect();
+        for (start, chunk) in (0..rhs.len()).step_by(3).zip(out.chunks_mut(3)) {
+            let (r, xs) = (
+                &rhs[start..start + chunk.len()],
+                &x[start..start + chunk.len()],
+            );
+            match chunk {
+                [a] => Self::residuals_k(g, s, p, [r[0]], [xs[0]], [&mut a[..]]),
+                [a, b] => Self::residuals_k(
+                    g,
+                    s,
+                    p,
+                    [r[0], r[1]],
+                    [xs[0], xs[1]],
+                    [&mut a[..], &mut b[..]],
+                ),
+                [a, b, c] => Self::residuals_k(
+                    g,
+                    s,
+                    p,
+                    [r[0], r[1], r[2]],
+                    [xs[0], xs[1], xs[2]],
+                    [&mut a[..], &mut b[..], &mut c[..]],
+                ),
+                _ => unreachable!("chunks of at most 3"),
+            }
+        }
+        out
+    }
+
+    /// [`Banded::refinement_residuals`] for K columns into `out`.
+    fn residuals_k<const K: usize>(
+        g: &Banded,
+        s: f64,
+        p: &Banded,
+        rhs: [&[f64]; K],
+        x: [&[f64]; K],
+        out: [&mut [f64]; K],
+    ) {
         use rayon::prelude::*;
         let n = g.n;
-        let (xh, xl): (Vec<f64>, Vec<f64>) = x.par_iter().map(|&v| split(v)).unzip();
-        (0..n)
+        assert!(
+            p.n == n
+                && rhs.iter().chain(&x).all(|c| c.len() == n)
+                && out.iter().all(|c| c.len() == n),
+            "columns of the matrices' order"
+        );
+        // Each output column cut into the same blocks, and the blocks regrouped by row range.
+        let mut blocks: Vec<Vec<&mut [f64]>> = Vec::new();
+        for column in out {
+            for (b, piece) in column.chunks_mut(RESIDUAL_BLOCK).enumerate() {
+                if blocks.len() <= b {
+                    blocks.push(Vec::with_capacity(K));
+                }
+                blocks[b].push(piece);
+            }
+        }
+        blocks
             .into_par_iter()
-            .map(|i| {
-                let mut gx = 0.0;
-                g.for_row(i, |j, a| gx += a * x[j]);
-                // Two compensated sums, of the products with the high and with the low
-                // halves, side by side (independent chains, twice the throughput of one),
-                // merged exactly at the end: Sum2 of all the terms in another order.
-                let (mut h1, mut l1, mut h2, mut l2) = (0.0, 0.0, 0.0, 0.0);
-                p.for_row(i, |j, a| {
-                    let (s1, e1) = two_sum(h1, a * xh[j]);
-                    let (s2, e2) = two_sum(h2, a * xl[j]);
-                    (h1, h2) = (s1, s2);
-                    l1 += e1;
-                    l2 += e2;
-                });
-                let (hi, e) = two_sum(h1, h2);
-                let (px, pe) = two_sum(hi, e + (l1 + l2));
-                let (spx, sperr) = two_prod(s, px);
-                let sperr = sperr + s * pe;
-                let (r1, e1) = two_sum(rhs[i], -gx);
-                let (r2, e2) = two_sum(r1, -spx);
-                r2 + (e1 + e2 - sperr)
-            })
-            .collect()
+            .enumerate()
+            .for_each(|(b, mut pieces)| {
+                let first = b * RESIDUAL_BLOCK;
+                for k in 0..pieces[0].len() {
+                    let i = first + k;
+                    let mut gx = [0.0; K];
+                    g.for_row(i, |j, a| {
+                        for c in 0..K {
+                            gx[c] += a * x[c][j];
+                        }
+                    });
+                    let (mut h1, mut l1, mut h2, mut l2) = ([0.0; K], [0.0; K], [0.0; K], [0.0; K]);
+                    p.for_row(i, |j, a| {
+                        for c in 0..K {
+                            let (xh, xl) = split(x[c][j]);
+                            let (s1, e1) = two_sum(h1[c], a * xh);
+                            let (s2, e2) = two_sum(h2[c], a * xl);
+                            (h1[c], h2[c]) = (s1, s2);
+                            l1[c] += e1;
+                            l2[c] += e2;
+                        }
+                    });
+                    for c in 0..K {
+                        let (hi, e) = two_sum(h1[c], h2[c]);
+                        let (px, pe) = two_sum(hi, e + (l1[c] + l2[c]));
+                        let (spx, sperr) = two_prod(s, px);
+                        let sperr = sperr + s * pe;
+                        let (r1, e1) = two_sum(rhs[c][i], -gx[c]);
+                        let (r2, e2) = two_sum(r1, -spx);
+                        pieces[c][k] = r2 + (e1 + e2 - sperr);
+                    }
+                }
+            });
     }
 
     /// Calls `f(j, A_ij)` along row `i` within the band, j ascending: the row's own entries
@@ -207,6 +290,10 @@ impl Banded {
     }
 }
 
+/// Rows per parallel block of [`Banded::refinement_residuals`]: large enough that a block's
+/// scheduling is negligible against its work (a few microseconds per thousand rows).
+const RESIDUAL_BLOCK: usize = 8192;
+
 /// a + b as an unevaluated sum (sum, error), exactly (Knuth's TwoSum).
 #[inline]
 fn two_sum(a: f64, b: f64) -> (f64, f64) {
@@ -269,6 +356,65 @@ impl Ldlt {
                 s -= self.lij(k, i) * b[k];
             }
             b[i] = s;
+        }
+    }
+
+    /// Solves A x = b in place for several right-hand sides at once: each column exactly as
+    /// [`Ldlt::solve_in_place`] solves it alone (the same operations in the same order, so the
+    /// same bits), in one sweep through the factor. The substitutions are chains of dependent
+    /// multiply-adds, bound by their latency rather than by arithmetic: up to three columns
+    /// interleaved cost about what one does (measured: three columns of 1e6 rows at w = 5 in
+    /// one sweep against three sweeps).
+    pub fn solve_columns(&self, columns: &mut [&mut [f64]]) {
+        for chunk in columns.chunks_mut(3) {
+            match chunk {
+                [a] => self.solve_in_place(a),
+                [a, b] => self.solve_k([&mut **a, &mut **b]),
+                [a, b, c] => self.solve_k([&mut **a, &mut **b, &mut **c]),
+                _ => unreachable!("chunks of at most 3"),
+            }
+        }
+    }
+
+    /// [`Ldlt::solve_columns`] for K columns, each of length n.
+    fn solve_k<const K: usize>(&self, mut b: [&mut [f64]; K]) {
+        let (n, w) = (self.n, self.w);
+        assert!(
+            b.iter().all(|c| c.len() == n),
+            "columns of the factor's order"
+        );
+        let row = w + 1;
+        for i in 0..n {
+            let lo = i.saturating_sub(w);
+            let li = &self.l[i * row..i * row + row];
+            let mut s: [f64; K] = std::array::from_fn(|r| b[r][i]);
+            for k in lo..i {
+                let l = li[i - k];
+                for r in 0..K {
+                    s[r] -= l * b[r][k];
+                }
+            }
+            for r in 0..K {
+                b[r][i] = s[r];
+            }
+        }
+        for i in 0..n {
+            let d = self.d[i];
+            for c in b.iter_mut() {
+                c[i] /= d;
+            }
+        }
+        for i in (0..n).rev() {
+            let mut s: [f64; K] = std::array::from_fn(|r| b[r][i]);
+            for k in (i + 1)..(i + w + 1).min(n) {
+                let l = self.l[k * row + (k - i)];
+                for r in 0..K {
+                    s[r] -= l * b[r][k];
+                }
+            }
+            for r in 0..K {
+                b[r][i] = s[r];
+            }
         }
     }
 
@@ -558,6 +704,82 @@ mod tests {
             a.add(i, i, 2.0 * w as f64 + 1.0 + next());
         }
         a
+    }
+
+    #[test]
+    fn residuals_of_columns_together_match_each_alone_bit_for_bit() {
+        // Blocks of RESIDUAL_BLOCK rows: n spans three blocks, the last one short.
+        let n = 2 * RESIDUAL_BLOCK + 77;
+        let p = crate::numeric::bspline::difference_penalty(n, 5);
+        let g = random_spd(n, 5, 4);
+        for count in 1..=4 {
+            let xs: Vec<Vec<f64>> = (0..count)
+                .map(|c| {
+                    (0..n)
+                        .map(|i| 0.3 + (i as f64 * 1e-3 * (c + 1) as f64).sin())
+                        .collect()
+                })
+                .collect();
+            let rhs: Vec<Vec<f64>> = (0..count)
+                .map(|c| (0..n).map(|i| ((i + c) as f64).cos()).collect())
+                .collect();
+            let together = Banded::refinement_residuals(
+                &rhs.iter().map(|v| v.as_slice()).collect::<Vec<_>>(),
+                &g,
+                1.7e3,
+                &p,
+                &xs.iter().map(|v| v.as_slice()).collect::<Vec<_>>(),
+            );
+            for c in 0..count {
+                let alone = Banded::refinement_residual(&rhs[c], &g, 1.7e3, &p, &xs[c]);
+                for i in 0..n {
+                    assert_eq!(
+                        together[c][i].to_bits(),
+                        alone[i].to_bits(),
+                        "count {count} column {c} row {i}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn solving_columns_together_gives_each_columns_own_solve_bit_for_bit() {
+        // The interleaved sweep does each column's operations in the same order as the
+        // single solve, so equality is exact, for every chunking (1 to 7 columns: chunks of
+        // 3, 2 and 1), and at w = 5 and w = 2 (rows shorter than the band at the start).
+        for (n, w) in [(50, 5), (17, 2)] {
+            let f = random_spd(n, w, 11).ldlt().unwrap();
+            for count in 1..=7 {
+                let mut cols: Vec<Vec<f64>> = (0..count)
+                    .map(|c| {
+                        (0..n)
+                            .map(|i| ((i * (c + 3)) as f64).sin() * 10f64.powi(c as i32))
+                            .collect()
+                    })
+                    .collect();
+                let alone: Vec<Vec<f64>> = cols
+                    .iter()
+                    .map(|c| {
+                        let mut x = c.clone();
+                        f.solve_in_place(&mut x);
+                        x
+                    })
+                    .collect();
+                let mut views: Vec<&mut [f64]> =
+                    cols.iter_mut().map(|c| c.as_mut_slice()).collect();
+                f.solve_columns(&mut views);
+                for (c, (together, own)) in cols.iter().zip(&alone).enumerate() {
+                    for i in 0..n {
+                        assert_eq!(
+                            together[i].to_bits(),
+                            own[i].to_bits(),
+                            "n {n} w {w} count {count} column {c} row {i}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]
