@@ -9,8 +9,8 @@
 //! and Hill frames.
 //!
 //! Uncertainties are propagated linearly from the fit's per-coordinate covariances of
-//! (r, v, a, j), with gradients by central differences (a test checks them against Monte
-//! Carlo). Where a quantity is undefined (speed ~ 0: everything; v x a ~ 0: torsion, N, B and
+//! (r, v, a, j), with gradients in closed form (central differences where those are not
+//! defined; tests check them against each other and against Monte Carlo). Where a quantity is undefined (speed ~ 0: everything; v x a ~ 0: torsion, N, B and
 //! a finite radius) the sample is flagged and the value is absent, never NaN.
 
 use nalgebra::{Matrix4, Vector3, Vector4};
@@ -145,9 +145,86 @@ fn perturbed(k: &Kinematics, order: usize, c: usize, h: f64) -> Kinematics {
     out
 }
 
-/// 1-sigma of the five scalars by linear propagation of per-coordinate covariances
-/// (gradients by central differences with steps of 1e-6 of each vector's norm).
+/// The gradients of the five scalars of [`scalars`] with respect to r, v, a and j, in closed
+/// form (`[q][order]`, order 0 r, 1 v, 2 a, 3 j), where they are defined: v x a and h = r x v
+/// not zero. With c = v x a, s = |v|, u = r x a, h^ = h / |h| and u_perp = u - (u . h^) h^:
+/// - |kappa| = |c| / s^3: d/dv = (a x c^) / s^3 - 3 |c| v / s^5, d/da = (c^ x v) / s^3;
+/// - tau = (c . j) / |c|^2: d/dj = c / |c|^2, d/dv = (a x j) / |c|^2 - 2 (c . j) (a x c) / |c|^4,
+///   d/da = (j x v) / |c|^2 - 2 (c . j) (c x v) / |c|^4;
+/// - speed rate (v . a) / s: d/dv = a / s - (v . a) v / s^3, d/da = v / s;
+/// - alpha = u . h^: d/dr = a x h^ + (v x u_perp) / |h|, d/dv = (u_perp x r) / |h|,
+///   d/da = h^ x r;
+/// - rho = 1 / |kappa|: -grad |kappa| / kappa^2.
+fn gradients(k: &Kinematics, axis: Option<&Vector3<f64>>) -> Option<[[Vector3<f64>; 4]; 5]> {
+    let (r, v, a, j) = (&k.r, &k.v, &k.a, &k.j);
+    let s = v.norm();
+    let c = v.cross(a);
+    let cn = c.norm();
+    let h = r.cross(v);
+    let hn = h.norm();
+    if !(s > 0.0 && cn > 0.0 && hn > 0.0) {
+        return None;
+    }
+    let zero = Vector3::zeros();
+    let ch = c / cn;
+    let s3 = s * s * s;
+    let sign = match axis {
+        Some(ax) if c.dot(ax) < 0.0 => -1.0,
+        _ => 1.0,
+    };
+    let mag = cn / s3;
+    let dk_v = a.cross(&ch) / s3 - 3.0 * cn * v / (s3 * s * s);
+    let dk_a = ch.cross(v) / s3;
+    let c2 = cn * cn;
+    let cj = c.dot(j);
+    let dt_v = a.cross(j) / c2 - 2.0 * cj * a.cross(&c) / (c2 * c2);
+    let dt_a = j.cross(v) / c2 - 2.0 * cj * c.cross(v) / (c2 * c2);
+    let va = v.dot(a);
+    let ds_v = a / s - va * v / s3;
+    let ds_a = v / s;
+    let hh = h / hn;
+    let u = r.cross(a);
+    let u_perp = u - u.dot(&hh) * hh;
+    let da_r = a.cross(&hh) + v.cross(&u_perp) / hn;
+    let da_v = u_perp.cross(r) / hn;
+    let da_a = hh.cross(r);
+    let inv2 = 1.0 / (mag * mag);
+    Some([
+        [zero, sign * dk_v, sign * dk_a, zero],
+        [zero, dt_v, dt_a, c / c2],
+        [zero, ds_v, ds_a, zero],
+        [da_r, da_v, da_a, zero],
+        [zero, -inv2 * dk_v, -inv2 * dk_a, zero],
+    ])
+}
+
+/// 1-sigma of the five scalars by linear propagation of per-coordinate covariances: with the
+/// closed-form [`gradients`] where they are defined, else (straight flight, h = 0) with
+/// central differences (steps of 1e-6 of each vector's norm), which agree with them to about
+/// 1e-9 relative (a test compares the two).
 fn sigmas(k: &Kinematics, cov: &[Matrix4<f64>; 3], hm: Option<&Vector3<f64>>) -> [f64; 5] {
+    match gradients(k, hm) {
+        Some(g) => {
+            let mut var = [0.0f64; 5];
+            for (q, gq) in g.iter().enumerate() {
+                for (c, cv) in cov.iter().enumerate() {
+                    let x = Vector4::new(gq[0][c], gq[1][c], gq[2][c], gq[3][c]);
+                    var[q] += (x.transpose() * cv * x)[(0, 0)];
+                }
+            }
+            var.map(|v| v.max(0.0).sqrt())
+        }
+        None => sigmas_by_differences(k, cov, hm),
+    }
+}
+
+/// [`sigmas`] with gradients by central differences with steps of 1e-6 of each vector's
+/// norm.
+fn sigmas_by_differences(
+    k: &Kinematics,
+    cov: &[Matrix4<f64>; 3],
+    hm: Option<&Vector3<f64>>,
+) -> [f64; 5] {
     let norms = [k.r.norm(), k.v.norm(), k.a.norm(), k.j.norm()];
     let base = scalars(k, hm);
     // A moved position changes alpha alone, a moved jerk tau alone: the other scalars keep
@@ -358,4 +435,74 @@ pub fn sample(
         out.sigma_rho_km = sg.map(|x| x[4]);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_form_sigmas_match_central_differences() {
+        // Central differences at steps of 1e-6 of each vector's norm: truncation ~1e-12 and
+        // rounding ~eps / 1e-6 = 2e-10 relative, so the two agree to ~1e-9; asserted to 1e-7
+        // of each sigma. Cases: a LEO state with a hidden jerk, an eccentric orbit near
+        // perigee, a strongly thrusting arc, a general state signed against the axis; with
+        // correlated (r, v, a, j) covariances, different per coordinate.
+        let cases = [
+            (
+                Vector3::new(7000.0, 100.0, -50.0),
+                Vector3::new(0.1, 7.5, 0.3),
+                Vector3::new(-8.1e-3, -1.2e-4, 5e-5),
+                Vector3::new(-1e-6, -8.6e-6, 2e-7),
+            ),
+            (
+                Vector3::new(6600.0, 0.0, 0.0),
+                Vector3::new(0.0, 10.2, 1.1),
+                Vector3::new(-9.1e-3, 0.0, 0.0),
+                Vector3::new(0.0, -1.4e-5, -1e-6),
+            ),
+            (
+                Vector3::new(-3000.0, 6000.0, 2000.0),
+                Vector3::new(-5.0, -3.0, 4.0),
+                Vector3::new(1e-3, -2e-3, 3e-3),
+                Vector3::new(2e-6, 1e-6, -3e-6),
+            ),
+            (
+                Vector3::new(1.0, 2.0, 3.0),
+                Vector3::new(-0.5, 0.2, 0.1),
+                Vector3::new(0.3, 0.4, -0.2),
+                Vector3::new(0.01, -0.02, 0.03),
+            ),
+        ];
+        let covariance = |scale: f64| {
+            let l = Matrix4::new(
+                1e-3, 0.0, 0.0, 0.0, //
+                2e-7, 1e-6, 0.0, 0.0, //
+                -1e-10, 3e-10, 1e-9, 0.0, //
+                1e-13, -2e-13, 4e-13, 1e-12,
+            ) * scale;
+            l * l.transpose()
+        };
+        let cov = [covariance(1.0), covariance(2.0), covariance(0.5)];
+        for (n, (r, v, a, j)) in cases.iter().enumerate() {
+            let k = Kinematics {
+                r: *r,
+                v: *v,
+                a: *a,
+                j: *j,
+            };
+            let axis = (n == 3).then(|| -k.v.cross(&k.a).normalize());
+            let closed = sigmas(&k, &cov, axis.as_ref());
+            let differences = sigmas_by_differences(&k, &cov, axis.as_ref());
+            assert!(gradients(&k, axis.as_ref()).is_some(), "case {n}: defined");
+            for q in 0..5 {
+                assert!(
+                    (closed[q] - differences[q]).abs() <= 1e-7 * differences[q],
+                    "case {n}, scalar {q}: {} vs {}",
+                    closed[q],
+                    differences[q]
+                );
+            }
+        }
+    }
 }
