@@ -11,8 +11,6 @@ use crate::dynamics::{Dynamics, StateContext};
 use crate::ephemeris::Ephemeris;
 use crate::fit::reference;
 use crate::fit::{Derivatives, NoiseEstimate, SmoothTrajectory};
-use crate::fundamental::solve_body;
-use crate::numeric::Tolerance;
 
 fn rtn_of(r: &Vector3<f64>, v: &Vector3<f64>) -> Matrix3<f64> {
     rtn(r, v).unwrap_or_else(Matrix3::identity)
@@ -139,8 +137,7 @@ impl Evidence {
     ) -> AccelSample {
         let (a, sigma) = best;
         let d = &self.derivatives[i];
-        let (normal_part, tangential_part) =
-            fundamental_split(&self.model[i], d, &hist.samples[i], &Tolerance::default());
+        let (normal_part, tangential_part) = fundamental_split(&self.model[i], d, &hist.samples[i]);
         AccelSample {
             t_s: d.t_s,
             epoch: e.epoch(i),
@@ -181,29 +178,101 @@ pub fn fitted_context(e: &Ephemeris, i: usize, d: &Derivatives) -> StateContext 
 /// observed curvature (normal plane) and the observed speed rate (tangent) each demand
 /// against the known model at the fitted state; None where the tangent, or for the normal
 /// part the curvature, is undefined.
+///
+/// Both constraint sets have orthonormal rows, so u = A^+ (b - A a_model) is in closed form:
+/// the speed-rate row is the unit tangent t (A^+ = t), the shape rows are the normal-plane
+/// projector P = I - t t^T (kappa |v|^2 N = P a_obs, and P^+ = P). With d = a_obs - a_model,
+/// the tangential part is t . d and the normal part P d: what the SVD solve of
+/// [`crate::fundamental::solve_body`] gives to rounding (a test compares them), without
+/// its Jacobi sweeps at every sample.
 fn fundamental_split(
     a_model: &Vector3<f64>,
     d: &Derivatives,
     cs: &curvature::CurvatureSample,
-    tol: &Tolerance,
 ) -> (Option<Vector3<f64>>, Option<f64>) {
     let Some(tan) = cs.tangent else {
         return (None, None);
     };
-    let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
-    let (u, _, _) = solve_body::<1>(
-        &rate,
-        &nalgebra::SVector::<f64, 1>::new(tan.dot(&d.a)),
-        a_model,
-        tol,
-    );
-    let tangential = Some(u.dot(&tan));
+    let demand = d.a - a_model;
+    let along = tan.dot(&demand);
     if cs.flag_straight {
-        return (None, tangential);
+        return (None, Some(along));
     }
-    // Shape rows: the normal-plane projector P = I - t t^T, b = P a_obs (the observed
-    // kappa |v|^2 N).
-    let p = Matrix3::identity() - tan * tan.transpose();
-    let (u, _, _) = solve_body::<3>(&p, &(p * d.a), a_model, tol);
-    (Some(u), tangential)
+    (Some(demand - along * tan), Some(along))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::curvature::Kinematics;
+    use crate::fundamental::solve_body;
+    use crate::numeric::Tolerance;
+    use nalgebra::Matrix4;
+
+    #[test]
+    fn the_closed_form_split_is_the_fundamental_equations_solve() {
+        // The SVD solve of the speed-rate row and of the projector's rows, against the
+        // closed form: equal to rounding, 1e-14 of the accelerations (b - A a_model cancels
+        // them to the demand; a few roundings of the projector's entries and the Jacobi
+        // rotations, each ~1e-16 of them).
+        let cases = [
+            (
+                Vector3::new(7000.0, 100.0, -50.0),
+                Vector3::new(0.1, 7.5, 0.3),
+                Vector3::new(-8.1e-3, -1.2e-4, 5e-5),
+                Vector3::new(-8.1e-3 + 3e-9, -1.2e-4 - 2e-8, 5e-5 + 1e-9),
+            ),
+            (
+                Vector3::new(-3000.0, 6000.0, 2000.0),
+                Vector3::new(-5.0, -3.0, 4.0),
+                Vector3::new(1e-3, -2e-3, 3e-3),
+                Vector3::new(0.0, 0.0, 0.0),
+            ),
+            (
+                Vector3::new(6600.0, 0.0, 0.0),
+                Vector3::new(0.0, 10.2, 1.1),
+                Vector3::new(-9.1e-3, 0.0, 0.0),
+                Vector3::new(-9.2e-3, 1e-5, -1e-5),
+            ),
+        ];
+        for (n, (r, v, a, model)) in cases.iter().enumerate() {
+            let d = Derivatives {
+                t_s: 0.0,
+                r: *r,
+                v: *v,
+                a: *a,
+                j: Vector3::zeros(),
+                cov: Matrix4::identity() * 1e-12,
+            };
+            let k = Kinematics {
+                r: *r,
+                v: *v,
+                a: *a,
+                j: Vector3::zeros(),
+            };
+            let cs = crate::curvature::sample(0.0, &k, None, None);
+            let (normal, along) = fundamental_split(model, &d, &cs);
+            let tan = cs.tangent.unwrap();
+            let tol = Tolerance::default();
+            let rate = nalgebra::SMatrix::<f64, 1, 3>::from_row_slice(tan.as_slice());
+            let (u, _, _) = solve_body::<1>(
+                &rate,
+                &nalgebra::SVector::<f64, 1>::new(tan.dot(a)),
+                model,
+                &tol,
+            );
+            let p = Matrix3::identity() - tan * tan.transpose();
+            let (w, rank, _) = solve_body::<3>(&p, &(p * a), model, &tol);
+            let scale = a.norm().max(model.norm());
+            assert_eq!(rank, 2, "case {n}: the projector has rank 2");
+            assert!(
+                (along.unwrap() - u.dot(&tan)).abs() <= 1e-14 * scale,
+                "case {n} tangent"
+            );
+            assert!(
+                (normal.unwrap() - w).norm() <= 1e-14 * scale,
+                "case {n} normal"
+            );
+        }
+    }
 }
