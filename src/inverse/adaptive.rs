@@ -430,16 +430,24 @@ pub(super) fn choose_among(
 ) -> Option<Choice> {
     let mut chosen = [usize::MAX; 3];
     let mut bias2 = Vector3::zeros();
+    // The test |a - b| <= kappa sqrt(var) compared squared (both sides are non-negative): no
+    // square root per pair of levels, the rule's cost at every sample.
+    let kappa2 = kappa * kappa;
     for (c, pick) in chosen.iter_mut().enumerate() {
         let mut best = f64::INFINITY;
         for (i, (_, a, cov)) in available.iter().enumerate() {
             let s2 = cov[(c, c)].max(0.0);
+            // Only a smaller sigma can be chosen: the agreement is asked of those alone.
+            if s2 >= best {
+                continue;
+            }
             let agrees = available[..i].iter().all(|(_, b, cb)| {
                 let t2 = cb[(c, c)].max(0.0);
                 let var = (t2 - s2).abs().max(1e-3 * (t2 + s2));
-                (a[c] - b[c]).abs() <= kappa * var.sqrt()
+                let d = a[c] - b[c];
+                d * d <= kappa2 * var
             });
-            if agrees && s2 < best {
+            if agrees {
                 best = s2;
                 *pick = i;
                 // The bias the rule let through, estimated from the two next shorter windows:
