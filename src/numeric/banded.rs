@@ -243,21 +243,39 @@ impl Banded {
     /// [`Banded::ldlt`], refused also where a pivot is at most `smallest_relative_pivot` of
     /// its row's diagonal entry.
     pub fn ldlt_with(&self, smallest_relative_pivot: f64) -> Result<Ldlt, NotPositiveDefinite> {
-        let (n, w) = (self.n, self.w);
+        // The smoothing fits' quintic splines have w = 5: that width as a constant lets the
+        // compiler unroll the short loops and drop their bounds checks (the same operations in
+        // the same order: the same bits as any other width's).
+        if self.w == SPLINE_WIDTH {
+            self.ldlt_width(SPLINE_WIDTH, smallest_relative_pivot)
+        } else {
+            self.ldlt_width(self.w, smallest_relative_pivot)
+        }
+    }
+
+    /// [`Banded::ldlt_with`] at the matrix's width `w`, inlined where `w` is a constant.
+    #[inline(always)]
+    fn ldlt_width(
+        &self,
+        w: usize,
+        smallest_relative_pivot: f64,
+    ) -> Result<Ldlt, NotPositiveDefinite> {
+        let n = self.n;
+        debug_assert_eq!(w, self.w);
         let mut l = vec![0.0; n * (w + 1)]; // l[i*(w+1)+k] = L[i][i-k], k >= 1
         let mut d = vec![0.0; n];
         let scale = (0..n)
-            .map(|i| self.get(i, i).abs())
+            .map(|i| self.band[i * (w + 1)].abs())
             .fold(0.0, f64::max)
             .max(f64::MIN_POSITIVE);
         for j in 0..n {
             let lo = j.saturating_sub(w);
-            let mut dj = self.get(j, j);
+            let diagonal = self.band[j * (w + 1)];
+            let mut dj = diagonal;
             for k in lo..j {
                 let ljk = l[j * (w + 1) + (j - k)];
                 dj -= ljk * ljk * d[k];
             }
-            let diagonal = self.get(j, j);
             if dj.is_nan()
                 || dj <= 1e-15 * scale
                 || dj
@@ -273,7 +291,7 @@ impl Banded {
             d[j] = dj;
             for i in (j + 1)..(j + w + 1).min(n) {
                 let lo_i = i.saturating_sub(w);
-                let mut s = self.get(i, j);
+                let mut s = self.band[i * (w + 1) + (i - j)];
                 for k in lo_i.max(lo)..j {
                     s -= l[i * (w + 1) + (i - k)] * l[j * (w + 1) + (j - k)] * d[k];
                 }
@@ -289,6 +307,10 @@ impl Banded {
         })
     }
 }
+
+/// The band width of the smoothing fits' matrices (quintic splines), for which the
+/// factorisation and the solves are compiled with the width a constant.
+const SPLINE_WIDTH: usize = crate::numeric::bspline::DEGREE;
 
 /// Rows per parallel block of [`Banded::refinement_residuals`]: large enough that a block's
 /// scheduling is negligible against its work (a few microseconds per thousand rows).
@@ -376,9 +398,19 @@ impl Ldlt {
         }
     }
 
-    /// [`Ldlt::solve_columns`] for K columns, each of length n.
-    fn solve_k<const K: usize>(&self, mut b: [&mut [f64]; K]) {
-        let (n, w) = (self.n, self.w);
+    /// [`Ldlt::solve_columns`] for K columns, each of length n (at the constant width of the
+    /// splines, see [`Banded::ldlt_with`], where it is theirs).
+    fn solve_k<const K: usize>(&self, b: [&mut [f64]; K]) {
+        if self.w == SPLINE_WIDTH {
+            self.solve_k_width(SPLINE_WIDTH, b)
+        } else {
+            self.solve_k_width(self.w, b)
+        }
+    }
+
+    #[inline(always)]
+    fn solve_k_width<const K: usize>(&self, w: usize, mut b: [&mut [f64]; K]) {
+        let n = self.n;
         assert!(
             b.iter().all(|c| c.len() == n),
             "columns of the factor's order"
