@@ -75,6 +75,8 @@ arcs = [
 "#;
 
 fn bench(c: &mut Criterion) {
+    // The binary's allocator settings, so that the benchmark times what `kappa analyze` does.
+    kappa::cli::allocator::configure_allocator();
     let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
     let settings = AnalyzeSettings::default();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));

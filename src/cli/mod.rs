@@ -7,6 +7,7 @@
 //! thing in both. The other subcommands' arguments live in the binary alone. Nothing here
 //! prints.
 
+pub mod allocator;
 pub mod analyze;
 pub mod args;
 pub mod fit;

@@ -128,6 +128,8 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // Large blocks reused rather than mapped and unmapped per pass (see the function).
+    kappa::cli::allocator::configure_allocator();
     let cli = Cli::parse();
     let outcome = match &cli.command {
         Command::Inspect(a) => inspect::run(a),

@@ -1,0 +1,24 @@
+//! The process's allocator settings for an analysis (glibc's malloc on Linux).
+//!
+//! An analysis allocates and frees arrays of tens of megabytes per pass (a smoothing fit of
+//! 1e6 samples: the normal matrix, its factor and the refinement's vectors, about 250 MB per
+//! robust pass). glibc serves every block above its mmap threshold (at most 32 MB) with a
+//! fresh mapping and unmaps it at free, so each pass faults its pages in again, zeroed by the
+//! kernel, and two threads faulting at once contend for the process's memory lock. With
+//! mmap off for large blocks and the heap's top kept rather than trimmed, freed blocks are
+//! reused. Measured (`examples`-style timing of `analyze_generic` on 1e6 LEO samples,
+//! alternated runs, 2026-12-24): 4.2 to 4.4 s against 5.0 to 5.6 s with glibc's defaults.
+//! The peak of the heap is unchanged; the process keeps its peak until it exits.
+
+/// Applies the settings: the `kappa` binary calls this first (before any thread starts),
+/// and so do the benchmarks, which time what the binary does. A no-op off glibc.
+pub fn configure_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes malloc's parameters; called before other threads exist.
+    unsafe {
+        // No mmap for large blocks: they come from the heaps and return to them when freed.
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        // Never give the heap's top back to the system (the next pass needs it again).
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+    }
+}
