@@ -6,9 +6,11 @@
 //! fresh mapping and unmaps it at free, so each pass faults its pages in again, zeroed by the
 //! kernel, and two threads faulting at once contend for the process's memory lock. With
 //! mmap off for large blocks and the heap's top kept rather than trimmed, freed blocks are
-//! reused. Measured (`examples`-style timing of `analyze_generic` on 1e6 LEO samples,
-//! alternated runs, 2026-12-24): 4.2 to 4.4 s against 5.0 to 5.6 s with glibc's defaults.
-//! The peak of the heap is unchanged; the process keeps its peak until it exits.
+//! reused. Measured on 2026-12-24 (`analyze_generic` on 1e6 LEO samples at 10 s, four runs
+//! in one process, the two settings alternated twice): 3.77 to 4.75 s against 5.48 to
+//! 7.91 s with glibc's defaults; `kappa analyze --mode generic` on the same file: 7.36 s
+//! wall, 2.6 s system, 1.60 GB maximum resident, against 7.79 s, 3.2 s and 1.37 GB. The
+//! peak of the heap is unchanged; the process keeps its high-water mark until it exits.
 
 /// Applies the settings: the `kappa` binary calls this first (before any thread starts),
 /// and so do the benchmarks, which time what the binary does. A no-op off glibc.
