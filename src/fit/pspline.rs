@@ -123,8 +123,7 @@ impl Problem<'_> {
     pub(super) fn factor(&self, normal: &Normal, lambda: f64) -> Result<Ldlt, FitError> {
         if let Ok(f) = normal
             .g
-            .plus_scaled(lambda, &self.penalty)
-            .ldlt_with(LDLT_SAFE_RELATIVE_PIVOT)
+            .ldlt_of_sum(lambda, &self.penalty, LDLT_SAFE_RELATIVE_PIVOT)
         {
             return Ok(f);
         }

@@ -246,66 +246,118 @@ impl Banded {
         // The smoothing fits' quintic splines have w = 5: that width as a constant lets the
         // compiler unroll the short loops and drop their bounds checks (the same operations in
         // the same order: the same bits as any other width's).
+        let band = &self.band;
         if self.w == SPLINE_WIDTH {
-            self.ldlt_width(SPLINE_WIDTH, smallest_relative_pivot)
+            let w1 = SPLINE_WIDTH + 1;
+            ldlt_width(
+                self.n,
+                SPLINE_WIDTH,
+                |i, k| band[i * w1 + k],
+                smallest_relative_pivot,
+            )
         } else {
-            self.ldlt_width(self.w, smallest_relative_pivot)
+            let w1 = self.w + 1;
+            ldlt_width(
+                self.n,
+                self.w,
+                |i, k| band[i * w1 + k],
+                smallest_relative_pivot,
+            )
         }
     }
 
-    /// [`Banded::ldlt_with`] at the matrix's width `w`, inlined where `w` is a constant.
-    #[inline(always)]
-    fn ldlt_width(
+    /// `self.plus_scaled(s, other).ldlt_with(smallest_relative_pivot)` without forming the
+    /// sum: each entry self + s other is made where the elimination reads it, as
+    /// [`Banded::plus_scaled`] makes it (the same bits), and the matrix of the size of the
+    /// band is neither allocated nor written.
+    pub fn ldlt_of_sum(
         &self,
-        w: usize,
+        s: f64,
+        other: &Banded,
         smallest_relative_pivot: f64,
     ) -> Result<Ldlt, NotPositiveDefinite> {
-        let n = self.n;
-        debug_assert_eq!(w, self.w);
-        let mut l = vec![0.0; n * (w + 1)]; // l[i*(w+1)+k] = L[i][i-k], k >= 1
-        let mut d = vec![0.0; n];
-        let scale = (0..n)
-            .map(|i| self.band[i * (w + 1)].abs())
-            .fold(0.0, f64::max)
-            .max(f64::MIN_POSITIVE);
-        for j in 0..n {
-            let lo = j.saturating_sub(w);
-            let diagonal = self.band[j * (w + 1)];
-            let mut dj = diagonal;
-            for k in lo..j {
-                let ljk = l[j * (w + 1) + (j - k)];
-                dj -= ljk * ljk * d[k];
-            }
-            if dj.is_nan()
-                || dj <= 1e-15 * scale
-                || dj
-                    <= (LDLT_PIVOT_EPSILONS * f64::EPSILON).max(smallest_relative_pivot)
-                        * diagonal.abs()
-            {
-                return Err(NotPositiveDefinite {
-                    index: j,
-                    pivot: dj,
-                    relative: dj / diagonal.abs().max(f64::MIN_POSITIVE),
-                });
-            }
-            d[j] = dj;
-            for i in (j + 1)..(j + w + 1).min(n) {
-                let lo_i = i.saturating_sub(w);
-                let mut s = self.band[i * (w + 1) + (i - j)];
-                for k in lo_i.max(lo)..j {
-                    s -= l[i * (w + 1) + (i - k)] * l[j * (w + 1) + (j - k)] * d[k];
+        assert!(
+            other.n == self.n && other.w <= self.w,
+            "a sum within the band"
+        );
+        let (band, extra, ow) = (&self.band, &other.band, other.w);
+        let entry = |w1: usize| {
+            move |i: usize, k: usize| {
+                let g = band[i * w1 + k];
+                if k <= ow {
+                    g + s * extra[i * (ow + 1) + k]
+                } else {
+                    g
                 }
-                l[i * (w + 1) + (i - j)] = s / dj;
             }
+        };
+        if self.w == SPLINE_WIDTH {
+            ldlt_width(
+                self.n,
+                SPLINE_WIDTH,
+                entry(SPLINE_WIDTH + 1),
+                smallest_relative_pivot,
+            )
+        } else {
+            ldlt_width(self.n, self.w, entry(self.w + 1), smallest_relative_pivot)
         }
-        Ok(Ldlt {
-            n,
-            w,
-            l,
-            d,
-            inverse: std::sync::OnceLock::new(),
-        })
     }
+}
+
+/// The LDL^T of the symmetric band matrix of order n and width w whose entry (i, i - k) is
+/// `entry(i, k)` (0 <= k <= min(i, w)), refused at a pivot lost to rounding or at most
+/// `smallest_relative_pivot` of its diagonal ([`Banded::ldlt_with`]); inlined where w is a
+/// constant.
+#[inline(always)]
+fn ldlt_width(
+    n: usize,
+    w: usize,
+    entry: impl Fn(usize, usize) -> f64,
+    smallest_relative_pivot: f64,
+) -> Result<Ldlt, NotPositiveDefinite> {
+    let mut l = vec![0.0; n * (w + 1)]; // l[i*(w+1)+k] = L[i][i-k], k >= 1
+    let mut d = vec![0.0; n];
+    let scale = (0..n)
+        .map(|i| entry(i, 0).abs())
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    for j in 0..n {
+        let lo = j.saturating_sub(w);
+        let diagonal = entry(j, 0);
+        let mut dj = diagonal;
+        for k in lo..j {
+            let ljk = l[j * (w + 1) + (j - k)];
+            dj -= ljk * ljk * d[k];
+        }
+        if dj.is_nan()
+            || dj <= 1e-15 * scale
+            || dj
+                <= (LDLT_PIVOT_EPSILONS * f64::EPSILON).max(smallest_relative_pivot)
+                    * diagonal.abs()
+        {
+            return Err(NotPositiveDefinite {
+                index: j,
+                pivot: dj,
+                relative: dj / diagonal.abs().max(f64::MIN_POSITIVE),
+            });
+        }
+        d[j] = dj;
+        for i in (j + 1)..(j + w + 1).min(n) {
+            let lo_i = i.saturating_sub(w);
+            let mut s = entry(i, i - j);
+            for k in lo_i.max(lo)..j {
+                s -= l[i * (w + 1) + (i - k)] * l[j * (w + 1) + (j - k)] * d[k];
+            }
+            l[i * (w + 1) + (i - j)] = s / dj;
+        }
+    }
+    Ok(Ldlt {
+        n,
+        w,
+        l,
+        d,
+        inverse: std::sync::OnceLock::new(),
+    })
 }
 
 /// The band width of the smoothing fits' matrices (quintic splines), for which the
@@ -772,6 +824,40 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_factor_of_a_sum_is_the_factor_of_the_formed_sum_bit_for_bit() {
+        // G + lambda P formed by plus_scaled then factored, against the entries made where
+        // the elimination reads them: the same pivots and solves, bit for bit, at w = 5 (the
+        // splines' constant width) and w = 7 with a narrower penalty; and the same refusal
+        // (row and pivot) where the sum is indefinite.
+        for (n, w, q) in [(300, 5, 5), (120, 7, 3)] {
+            let g = random_spd(n, w, 21);
+            let p = crate::numeric::bspline::difference_penalty(n, q);
+            for lambda in [0.0, 3.7, 1.2e4] {
+                let formed = g.plus_scaled(lambda, &p).ldlt_with(1e-11).unwrap();
+                let fused = g.ldlt_of_sum(lambda, &p, 1e-11).unwrap();
+                let mut a: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).cos()).collect();
+                let mut b = a.clone();
+                formed.solve_in_place(&mut a);
+                fused.solve_in_place(&mut b);
+                for i in 0..n {
+                    assert_eq!(
+                        formed.pivots()[i].to_bits(),
+                        fused.pivots()[i].to_bits(),
+                        "pivot {i}"
+                    );
+                    assert_eq!(a[i].to_bits(), b[i].to_bits(), "solve {i}");
+                }
+            }
+            let formed = g.plus_scaled(-50.0, &p).ldlt_with(0.0).unwrap_err();
+            let fused = g.ldlt_of_sum(-50.0, &p, 0.0).unwrap_err();
+            assert_eq!(
+                (formed.index, formed.pivot.to_bits()),
+                (fused.index, fused.pivot.to_bits())
+            );
         }
     }
 
