@@ -299,11 +299,7 @@ fn weight_and_reweight(
     let mut reweighting;
     let normal = loop {
         pass += 1;
-        let zt = std::time::Instant::now();
         let normal = problem.normal_matrix();
-        if n > 100000 {
-            eprintln!("ZZ normal {:?}", zt.elapsed());
-        }
         let base = trace(&normal.g) / trace(&problem.penalty).max(f64::MIN_POSITIVE);
         let criterion = |rss: f64, tr: f64| match settings.smoothing {
             Smoothing::Ubre => rss + 2.0 * sigma_s * sigma_s * 3.0 * tr,

@@ -295,9 +295,7 @@ pub fn analyze_generic(
         raw_sig_rtn,
     ));
     observer.stage("curvature");
-    let zt = std::time::Instant::now();
     let hist = curvature::from_derivatives(&e.object, &e.frame.name, &raw.derivatives);
-    eprintln!("ZZ hist {:?}", zt.elapsed());
     // Each sample on its own (the known model, the Frenet frame, the covariances).
     let samples: Vec<_> = (0..n)
         .into_par_iter()
@@ -346,7 +344,6 @@ pub fn analyze_generic(
             sample
         })
         .collect();
-    eprintln!("ZZ samples {:?}", zt.elapsed());
     let mut residual = summarise_samples(&samples, |s| {
         s.manoeuvre.is_none() && !s.flags.near_manoeuvre && !s.flags.arc_end
     });
