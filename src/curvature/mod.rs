@@ -146,8 +146,8 @@ fn perturbed(k: &Kinematics, order: usize, c: usize, h: f64) -> Kinematics {
 }
 
 /// The gradients of the five scalars of [`scalars`] with respect to r, v, a and j, in closed
-/// form (`[q][order]`, order 0 r, 1 v, 2 a, 3 j), where they are defined: v x a and h = r x v
-/// not zero. With c = v x a, s = |v|, u = r x a, h^ = h / |h| and u_perp = u - (u . h^) h^:
+/// form (`[q][order]`, order 0 r, 1 v, 2 a, 3 j), where they are defined: flight not straight
+/// (|v x a| above [`STRAIGHT_SINE`] |v| |a|, the sample's flag) and h = r x v not zero. With c = v x a, s = |v|, u = r x a, h^ = h / |h| and u_perp = u - (u . h^) h^:
 /// - |kappa| = |c| / s^3: d/dv = (a x c^) / s^3 - 3 |c| v / s^5, d/da = (c^ x v) / s^3;
 /// - tau = (c . j) / |c|^2: d/dj = c / |c|^2, d/dv = (a x j) / |c|^2 - 2 (c . j) (a x c) / |c|^4,
 ///   d/da = (j x v) / |c|^2 - 2 (c . j) (c x v) / |c|^4;
@@ -162,7 +162,9 @@ fn gradients(k: &Kinematics, axis: Option<&Vector3<f64>>) -> Option<[[Vector3<f6
     let cn = c.norm();
     let h = r.cross(v);
     let hn = h.norm();
-    if !(s > 0.0 && cn > 0.0 && hn > 0.0) {
+    // Straight flight (the flag's own test): |v x a| is at its kink, where no gradient
+    // describes it; the differences of [`sigmas_by_differences`] serve, as before.
+    if !(s > 0.0 && cn > STRAIGHT_SINE * s * a.norm() && cn > 0.0 && hn > 0.0) {
         return None;
     }
     let zero = Vector3::zeros();

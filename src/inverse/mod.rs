@@ -213,6 +213,13 @@ impl AnalyzeSettings {
                 "a probability strictly between 0 and 1",
             );
         }
+        if !(self.adaptive.kappa.is_finite() && self.adaptive.kappa > 0.0) {
+            return bad(
+                "adaptive-window agreement (sigmas)",
+                self.adaptive.kappa,
+                "a finite number of sigmas > 0",
+            );
+        }
         if !(self.detect.merge_gap_s.is_finite() && self.detect.merge_gap_s >= 0.0) {
             return bad(
                 "detection merge gap (s)",

@@ -114,11 +114,12 @@ impl Banded {
         Self::refinement_residuals(&[rhs], g, s, p, &[x]).remove(0)
     }
 
-    /// [`Banded::refinement_residual`] of several systems with the same `g`, `s` and `p` (the
+    /// The refinement residual (`rhs - g x - s (p x)`, compensated as described for the one
+    /// column of the tests) of several systems with the same `g`, `s` and `p` (the
     /// coordinates of one fit), each column's value exactly as alone (the same operations in
     /// the same order), in one sweep over the rows: the matrices' entries are read once for
     /// all the columns, and the halves of x are split where they are used rather than stored.
-    /// Rows in parallel, in blocks of [`RESIDUAL_BLOCK`].
+    /// Rows in parallel, in blocks of 8192 rows.
     pub fn refinement_residuals(
         rhs: &[&[f64]],
         g: &Banded,
