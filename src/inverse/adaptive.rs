@@ -27,6 +27,8 @@
 //! components at `level`, Bonferroni over the arc's independent windows of that length),
 //! the remainder is set to zero and the best estimate is the parametric part alone.
 
+use std::collections::VecDeque;
+
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -91,9 +93,6 @@ pub struct RemainderSample {
     pub z_rtn: Vector3<f64>,
 }
 
-/// Per level, per sample: a local estimate (RTN) and its covariance; None where no fit.
-type Levels = Vec<Vec<Option<(Vector3<f64>, Matrix3<f64>)>>>;
-
 /// One window's fit: the polynomial coefficients (RTN, per power) about its centre and their
 /// covariance.
 struct WindowFit {
@@ -104,25 +103,127 @@ struct WindowFit {
 }
 
 impl WindowFit {
-    /// The estimate (RTN) and its covariance at time `u_h` (hours from the segment start).
+    /// The estimate (RTN) and its covariance at time `u_h` (hours from the segment start):
+    /// a = sum_k w^k c_k, C_ab = sum_kj w^k w^j cov(c_ka, c_jb), with w the scaled offset
+    /// from the centre (the evaluation row's block structure, not a dense product).
     fn at(&self, u_h: f64, powers: usize) -> (Vector3<f64>, Matrix3<f64>) {
         let w = (u_h - self.centre_h) / self.half_h;
-        let mut l = DMatrix::<f64>::zeros(3, 3 * powers);
+        let mut est = Vector3::zeros();
+        let mut cov = Matrix3::zeros();
         let mut wk = 1.0;
         for k in 0..powers {
             for a in 0..3 {
-                l[(a, 3 * k + a)] = wk;
+                est[a] += wk * self.coef[3 * k + a];
+            }
+            let mut wj = 1.0;
+            for j in 0..powers {
+                let f = wk * wj;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        cov[(a, b)] += f * self.cov[(3 * k + a, 3 * j + b)];
+                    }
+                }
+                wj *= w;
             }
             wk *= w;
         }
-        let x = &l * &self.coef;
-        let c = &l * &self.cov * l.transpose();
-        (
-            Vector3::new(x[0], x[1], x[2]),
-            Matrix3::from_fn(|i, j| c[(i, j)]),
-        )
+        (est, cov)
     }
 }
+
+/// One window length's fits on a grid of centres T/16 apart (every sample for short
+/// windows), shifted inside the segment at its ends: those of the current block of samples
+/// and the one before, made as the sweep over the segment reaches them and dropped behind
+/// it.
+struct Level {
+    /// The centres, hours from the segment start.
+    grid: Vec<f64>,
+    /// The windows' half length, hours.
+    half_h: f64,
+    /// The grid index of `fits[0]`.
+    first: usize,
+    /// The fits at `first..`, None where too few samples or a singular normal matrix.
+    fits: VecDeque<Option<WindowFit>>,
+}
+
+impl Level {
+    /// The grid of a window of `window_h` hours on the sample times `u` (hours).
+    fn new(u: &[f64], window_h: f64) -> Self {
+        let (u0, u1) = (u[0], u[u.len() - 1]);
+        let half = 0.5 * window_h;
+        let step = (window_h / 16.0).max(1e-9);
+        let (c0, c1) = if u1 - u0 <= window_h {
+            let c = 0.5 * (u0 + u1);
+            (c, c)
+        } else {
+            (u0 + half, u1 - half)
+        };
+        let count = if c1 > c0 {
+            (((c1 - c0) / step).ceil() as usize).max(1)
+        } else {
+            0
+        };
+        Level {
+            grid: (0..=count)
+                .map(|m| c0 + (c1 - c0) * m as f64 / count.max(1) as f64)
+                .collect(),
+            half_h: half.min(0.5 * (u1 - u0)),
+            first: 0,
+            fits: VecDeque::new(),
+        }
+    }
+
+    /// The grid index of the fit at or before time `x` (the first where none is before).
+    fn index(&self, x: f64) -> usize {
+        let grid = &self.grid;
+        if grid.len() == 1 {
+            0
+        } else {
+            grid.partition_point(|g| *g <= x).clamp(1, grid.len() - 1) - 1
+        }
+    }
+
+    /// Drops the fits before grid index `lo`; returns the next index to make.
+    fn advance(&mut self, lo: usize) -> usize {
+        while self.first < lo && !self.fits.is_empty() {
+            self.fits.pop_front();
+            self.first += 1;
+        }
+        if self.fits.is_empty() {
+            self.first = lo;
+        }
+        self.first + self.fits.len()
+    }
+
+    /// The fit at grid index `m`, made (see [`Level::advance`]).
+    fn fit(&self, m: usize) -> Option<&WindowFit> {
+        self.fits.get(m.checked_sub(self.first)?)?.as_ref()
+    }
+
+    /// The estimate at time `x` (hours): the fits either side of it interpolated linearly,
+    /// or the one there is; None where neither fitted.
+    fn at(&self, x: f64, powers: usize) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let grid = &self.grid;
+        let m = self.index(x);
+        let (fa, fb) = (self.fit(m), self.fit(m + 1));
+        match (fa, fb) {
+            (Some(fa), Some(fb)) if grid.len() > 1 => {
+                let f = ((x - grid[m]) / (grid[m + 1] - grid[m])).clamp(0.0, 1.0);
+                let (ea, ca) = fa.at(x, powers);
+                let (eb, cb) = fb.at(x, powers);
+                Some((ea * (1.0 - f) + eb * f, ca * (1.0 - f) + cb * f))
+            }
+            (Some(fa), _) => Some(fa.at(x, powers)),
+            (None, Some(fb)) => Some(fb.at(x, powers)),
+            (None, None) => None,
+        }
+    }
+}
+
+/// The samples whose local fits are made in one parallel sweep: the fits held at once are
+/// those of a block per level (about 450 of 0.8 kB each at the default ladder), not the
+/// segment's.
+const BLOCK_SAMPLES: usize = 256;
 
 /// The remainder of a batch solution at every sample it covers, with the noise `sigma_km`
 /// per coordinate.
@@ -144,47 +245,78 @@ pub(crate) fn remainder(
         let t0 = e.t_s(a);
         let u: Vec<f64> = (a..b).map(|i| (e.t_s(i) - t0) / POWER_UNIT_S).collect();
         let y: Vec<Vector3<f64>> = (a..b).map(|i| e.positions[i] - sol.r[at + i - a]).collect();
-        let frames: Vec<Matrix3<f64>> = (0..b - a)
-            .map(|k| rtn(&sol.r[at + k], &sol.v[at + k]).unwrap_or_else(Matrix3::identity))
-            .collect();
         let levels = ladder(
             &u,
             dt * settings.min_window_steps,
             settings.max_window_s,
             powers,
         );
-        let mut per_level: Levels = Vec::new();
-        for &t_window in &levels {
-            per_level.push(level_estimates(
-                &u,
-                &y,
-                &basis,
-                t_window / POWER_UNIT_S,
-                powers,
-                sigma_km,
-            ));
-        }
-        for k in 0..b - a {
-            let Some(choice) = choose(&per_level, k, settings.kappa) else {
-                return Err(InverseError::Singular {
-                    object: e.object.clone(),
-                    quantity: format!(
-                        "every local remainder fit at sample {} (t = {} s)",
-                        a + k,
-                        e.t_s(a + k)
-                    ),
+        // The fits of every level, made block by block and evaluated per sample as the rule
+        // asks (neither stored for the segment nor evaluated per level and sample ahead: that
+        // was the analysis' peak heap, 1.1 kB per sample).
+        let mut fitted: Vec<Level> = levels
+            .iter()
+            .map(|t_window| Level::new(&u, t_window / POWER_UNIT_S))
+            .collect();
+        let mut available = Vec::with_capacity(levels.len());
+        let mut todo = Vec::new();
+        for k0 in (0..b - a).step_by(BLOCK_SAMPLES) {
+            let k1 = (k0 + BLOCK_SAMPLES).min(b - a);
+            todo.clear();
+            for (l, level) in fitted.iter_mut().enumerate() {
+                let lo = level.index(u[k0]);
+                let hi = (level.index(u[k1 - 1]) + 1).min(level.grid.len() - 1);
+                let next = level.advance(lo);
+                todo.extend((next..=hi).map(|m| (l, m)));
+            }
+            let made: Vec<Option<WindowFit>> = todo
+                .par_iter()
+                .map(|&(l, m)| {
+                    let level = &fitted[l];
+                    fit_window(
+                        &u,
+                        &y,
+                        &basis,
+                        level.grid[m],
+                        level.half_h,
+                        powers,
+                        sigma_km,
+                    )
+                })
+                .collect();
+            for (&(l, _), fit) in todo.iter().zip(made) {
+                fitted[l].fits.push_back(fit);
+            }
+            for k in k0..k1 {
+                available.clear();
+                available.extend(
+                    fitted
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(l, level)| level.at(u[k], powers).map(|(x, c)| (l, x, c))),
+                );
+                let Some(choice) = choose_among(&available, settings.kappa) else {
+                    return Err(InverseError::Singular {
+                        object: e.object.clone(),
+                        quantity: format!(
+                            "every local remainder fit at sample {} (t = {} s)",
+                            a + k,
+                            e.t_s(a + k)
+                        ),
+                    });
+                };
+                let window_s = levels[choice.level];
+                let settled = settle(&choice, window_s, span, settings);
+                let i = at + k;
+                let m = rtn(&sol.r[i], &sol.v[i]).unwrap_or_else(Matrix3::identity);
+                out.push(RemainderSample {
+                    a: m * settled.est,
+                    cov: m * settled.cov * m.transpose(),
+                    window_s,
+                    significant: settled.significant,
+                    z_rtn: settled.z,
                 });
-            };
-            let window_s = levels[choice.level];
-            let settled = settle(&choice, window_s, span, settings);
-            let m = frames[k];
-            out.push(RemainderSample {
-                a: m * settled.est,
-                cov: m * settled.cov * m.transpose(),
-                window_s,
-                significant: settled.significant,
-                z_rtn: settled.z,
-            });
+            }
         }
         at += b - a;
     }
@@ -245,63 +377,8 @@ fn ladder(u: &[f64], t_min: f64, max_s: Option<f64>, powers: usize) -> Vec<f64> 
     out
 }
 
-/// The estimates of one window length at every sample: fits at centres T/16 apart (every
-/// sample for short windows), shifted inside the segment at its ends, each evaluated at the
-/// samples between its centre and the next and interpolated linearly.
-fn level_estimates(
-    u: &[f64],
-    y: &[Vector3<f64>],
-    basis: &[DMatrix<f64>],
-    window_h: f64,
-    powers: usize,
-    sigma_km: f64,
-) -> Vec<Option<(Vector3<f64>, Matrix3<f64>)>> {
-    let n = u.len();
-    let (u0, u1) = (u[0], u[n - 1]);
-    let half = 0.5 * window_h;
-    let step = (window_h / 16.0).max(1e-9);
-    // Window centres: a grid from the first admissible centre to the last.
-    let (c0, c1) = if u1 - u0 <= window_h {
-        let c = 0.5 * (u0 + u1);
-        (c, c)
-    } else {
-        (u0 + half, u1 - half)
-    };
-    let count = if c1 > c0 {
-        (((c1 - c0) / step).ceil() as usize).max(1)
-    } else {
-        0
-    };
-    let grid: Vec<f64> = (0..=count)
-        .map(|m| c0 + (c1 - c0) * m as f64 / count.max(1) as f64)
-        .collect();
-    let fits: Vec<Option<WindowFit>> = grid
-        .par_iter()
-        .map(|&c| fit_window(u, y, basis, c, half.min(0.5 * (u1 - u0)), powers, sigma_km))
-        .collect();
-    (0..n)
-        .map(|i| {
-            let x = u[i];
-            let m = if grid.len() == 1 {
-                0
-            } else {
-                grid.partition_point(|g| *g <= x).clamp(1, grid.len() - 1) - 1
-            };
-            let (fa, fb) = (fits[m].as_ref(), fits.get(m + 1).and_then(|f| f.as_ref()));
-            match (fa, fb) {
-                (Some(fa), Some(fb)) if grid.len() > 1 => {
-                    let f = ((x - grid[m]) / (grid[m + 1] - grid[m])).clamp(0.0, 1.0);
-                    let (ea, ca) = fa.at(x, powers);
-                    let (eb, cb) = fb.at(x, powers);
-                    Some((ea * (1.0 - f) + eb * f, ca * (1.0 - f) + cb * f))
-                }
-                (Some(fa), _) => Some(fa.at(x, powers)),
-                (None, Some(fb)) => Some(fb.at(x, powers)),
-                (None, None) => None,
-            }
-        })
-        .collect()
-}
+/// Samples per block of a window's design ([`fit_window`]).
+const WINDOW_BLOCK_SAMPLES: usize = 128;
 
 /// The least-squares fit of the state change and the centred polynomial on the samples
 /// within `half_h` hours of `centre_h`; None when the window holds too few samples or its
@@ -309,11 +386,35 @@ fn level_estimates(
 fn fit_window(
     u: &[f64],
     y: &[Vector3<f64>],
-    basis: &[DMatrix<f64>],
+    basis: &batch::Sensitivities,
     centre_h: f64,
     half_h: f64,
     powers: usize,
     sigma_km: f64,
+) -> Option<WindowFit> {
+    fit_window_in_blocks(
+        u,
+        y,
+        basis,
+        centre_h,
+        half_h,
+        powers,
+        sigma_km,
+        WINDOW_BLOCK_SAMPLES,
+    )
+}
+
+/// [`fit_window`] with its design reduced `block` samples at a time.
+#[allow(clippy::too_many_arguments)]
+fn fit_window_in_blocks(
+    u: &[f64],
+    y: &[Vector3<f64>],
+    basis: &batch::Sensitivities,
+    centre_h: f64,
+    half_h: f64,
+    powers: usize,
+    sigma_km: f64,
+    block: usize,
 ) -> Option<WindowFit> {
     let eps = 1e-9 * half_h.max(1e-9);
     let i0 = u.partition_point(|x| *x < centre_h - half_h - eps);
@@ -329,61 +430,79 @@ fn fit_window(
             *x = binomial(k, q) * (-centre_h).powi((k - q) as i32) / half_h.powi(k as i32);
         }
     }
-    // Re-based on the sample nearest the centre (the columns from the segment's start mix
-    // the state's directions and carry the homogeneous response accumulated since then): the
-    // state columns become Phi(t, t_m) and the forced ones start from zero at t_m.
-    let m = (u.partition_point(|x| *x < centre_h)).clamp(i0, i1 - 1);
-    let phi_m = basis[m].columns(0, 6).into_owned();
-    let inv_m = phi_m.lu().try_inverse()?;
-    let forced_m = &inv_m * basis[m].columns(6, 3 * powers);
-    let rows = 3 * (i1 - i0);
-    let mut design = DMatrix::<f64>::zeros(rows, p);
-    let mut obs = DVector::<f64>::zeros(rows);
-    for i in i0..i1 {
-        let s = &basis[i];
-        let phi = s.fixed_view::<3, 6>(0, 0);
-        let state = phi * &inv_m;
-        let forced = s.view((0, 6), (3, 3 * powers)) - phi * &forced_m;
-        for r in 0..3 {
-            let at = 3 * (i - i0) + r;
-            obs[at] = y[i][r];
-            for c in 0..6 {
-                design[(at, c)] = state[(r, c)];
-            }
-            for k in 0..powers {
-                for a in 0..3 {
-                    let mut v = 0.0;
-                    for (q, w) in mix[k].iter().enumerate().take(k + 1) {
-                        v += w * forced[(r, 3 * q + a)];
+    // Re-based on the anchor sample nearest the centre (the columns from the segment's start
+    // mix the state's directions and carry the homogeneous response accumulated since then):
+    // the state columns become Phi(t, t_m) and the forced ones start from zero at t_m. The
+    // fit is the same whatever t_m (a change of the state's coordinates); near the window
+    // its columns are well conditioned. Anchors are 4 samples apart, the shortest window
+    // holds 10 or more.
+    let m = basis.anchor_near((u.partition_point(|x| *x < centre_h)).clamp(i0, i1 - 1));
+    let full_m = basis.full(m)?;
+    let inv_m = full_m.columns(0, 6).into_owned().lu().try_inverse()?;
+    let forced_m = &inv_m * full_m.columns(6, 3 * powers);
+    // The design [A | obs] reduced to its triangle block by block: Householder QR of the
+    // triangle so far stacked on the next block's rows (the normal equations would square a
+    // condition number that reaches 1e7 on short windows; the whole design at once held 0.8
+    // MB per fit of the 6-h fixture's longest window, 3 MB on a day). The last column
+    // carries Q^T obs.
+    let cols = p + 1;
+    let block_rows = 3 * block;
+    let mut work = DMatrix::<f64>::zeros(cols + block_rows.min(3 * (i1 - i0)), cols);
+    let mut top = 0;
+    let mut at = i0;
+    while at < i1 {
+        let end = (at + block).min(i1);
+        let rows = top + 3 * (end - at);
+        for i in at..end {
+            let s = basis.position(i);
+            let phi = s.fixed_view::<3, 6>(0, 0);
+            let state = phi * &inv_m;
+            let forced = s.view((0, 6), (3, 3 * powers)) - phi * &forced_m;
+            for r in 0..3 {
+                let row = top + 3 * (i - at) + r;
+                work[(row, p)] = y[i][r];
+                for c in 0..6 {
+                    work[(row, c)] = state[(r, c)];
+                }
+                for k in 0..powers {
+                    for a in 0..3 {
+                        let mut v = 0.0;
+                        for (q, w) in mix[k].iter().enumerate().take(k + 1) {
+                            v += w * forced[(r, 3 * q + a)];
+                        }
+                        work[(row, 6 + 3 * k + a)] = v;
                     }
-                    design[(at, 6 + 3 * k + a)] = v;
                 }
             }
         }
+        let tri = work.rows(0, rows).into_owned().qr().unpack_r();
+        top = tri.nrows();
+        work.rows_mut(0, top).copy_from(&tri);
+        at = end;
     }
-    // Column scaling, then Householder QR of the design (the normal equations would square
-    // a condition number that reaches 1e7 on short windows).
+    if top < cols {
+        return None;
+    }
+    // Column scaling of the triangle (its columns have the design's norms), then the
+    // coefficients and their covariance from it.
     let scale: Vec<f64> = (0..p)
         .map(|j| {
-            let d = design.column(j).norm();
+            let d = work.view((0, j), (j + 1, 1)).norm();
             if d > 0.0 { 1.0 / d } else { 0.0 }
         })
         .collect();
     if scale.contains(&0.0) {
         return None;
     }
+    let mut r = work.view((0, 0), (p, p)).into_owned();
     for (j, sc) in scale.iter().enumerate() {
-        design.column_mut(j).scale_mut(*sc);
+        r.column_mut(j).scale_mut(*sc);
     }
-    let qr = design.qr();
-    let r = qr.r();
     if (0..p).any(|j| r[(j, j)].abs() < 1e-12 * r[(0, 0)].abs().max(1e-300)) {
         return None;
     }
-    // Q^T obs by the Householder reflections themselves (forming Q costs as much as the QR).
-    let mut qty = obs;
-    qr.q_tr_mul(&mut qty);
-    let z = r.solve_upper_triangular(&qty.rows(0, p).into_owned())?;
+    let qty = work.view((0, p), (p, 1)).into_owned();
+    let z = r.solve_upper_triangular(&qty)?;
     let r_inv = r.solve_upper_triangular(&DMatrix::identity(p, p))?;
     let inv = &r_inv * r_inv.transpose();
     let q = 3 * powers;
@@ -405,16 +524,6 @@ fn fit_window(
 
 fn binomial(n: usize, k: usize) -> f64 {
     (0..k).fold(1.0, |acc, j| acc * (n - j) as f64 / (j + 1) as f64)
-}
-
-/// Lepski's choice at sample `k`, per RTN component (see [`choose_among`]).
-fn choose(per_level: &Levels, k: usize, kappa: f64) -> Option<Choice> {
-    let available: Vec<(usize, Vector3<f64>, Matrix3<f64>)> = per_level
-        .iter()
-        .enumerate()
-        .filter_map(|(l, level)| level[k].map(|(a, c)| (l, a, c)))
-        .collect();
-    choose_among(&available, kappa)
 }
 
 /// Lepski's choice at one sample, per RTN component, among the estimates `available` there
@@ -526,18 +635,99 @@ mod tests {
         assert!((l[l.len() - 1] - 21600.0).abs() < 1e-6, "{l:?}");
     }
 
+    /// A window's fit does not depend on how its design is reduced: blocks of 128 and of 7
+    /// samples against the whole design at once agree to rounding (1e-9 of the coefficients
+    /// and of the variances: a condition number of ~1e3 at 1e-16 each). The basis: free
+    /// flight (Phi = [[I, tI], [0, I]]) and the responses t^(k+2) / ((k+1)(k+2)) to
+    /// accelerations t^k per axis, on 1000 samples a minute apart (a segment of 16.65 h); the
+    /// observations a quadratic acceleration's response plus a deterministic wiggle.
+    #[test]
+    fn a_window_fit_is_the_same_whatever_its_blocks() {
+        let powers = 3;
+        let cols = 6 + 3 * powers;
+        let n = 1000;
+        let u: Vec<f64> = (0..n).map(|i| i as f64 / 60.0).collect();
+        let mats: Vec<DMatrix<f64>> = u
+            .iter()
+            .map(|&t| {
+                DMatrix::from_fn(6, cols, |i, j| {
+                    if j < 6 {
+                        let (ri, rj) = (i % 3, j % 3);
+                        if ri != rj {
+                            0.0
+                        } else if i < 3 && j >= 3 {
+                            t
+                        } else if (i < 3) == (j < 3) {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    } else {
+                        let (k, axis) = ((j - 6) / 3, (j - 6) % 3);
+                        let k = k as i32;
+                        if i % 3 != axis {
+                            0.0
+                        } else if i < 3 {
+                            t.powi(k + 2) / ((k + 1) * (k + 2)) as f64
+                        } else {
+                            t.powi(k + 1) / (k + 1) as f64
+                        }
+                    }
+                })
+            })
+            .collect();
+        let basis = batch::Sensitivities::from_matrices(cols, &mats);
+        let y: Vec<Vector3<f64>> = u
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| {
+                let wiggle = 1e-3 * ((i * 7919 % 1000) as f64 / 1000.0 - 0.5);
+                Vector3::new(0.1 + 0.02 * t * t, -0.3 * t, 1e-3 * t.powi(4) / 12.0)
+                    + Vector3::repeat(wiggle)
+            })
+            .collect();
+        let fit = |block| {
+            fit_window_in_blocks(&u, &y, &basis, 8.0, 6.0, powers, 1e-3, block).expect("a fit")
+        };
+        let whole = fit(n);
+        for block in [128, 7] {
+            let f = fit(block);
+            for (a, b) in f.coef.iter().zip(whole.coef.iter()) {
+                assert!((a - b).abs() <= 1e-9 * whole.coef.amax(), "{a} {b}");
+            }
+            for (a, b) in f.cov.iter().zip(whole.cov.iter()) {
+                assert!((a - b).abs() <= 1e-9 * whole.cov.amax(), "{a} {b}");
+            }
+        }
+        // The accelerations recovered (km/h^2; coefficients of w^k, w = (u - 8) / 6): along
+        // x the constant 0.04 of 0.02 u^2; along z 1e-3 u^2 = 1e-3 (64 + 96 w + 36 w^2). The
+        // wiggle (1e-3 km peak to peak) leaves up to 2.3e-5 km/h^2 on each (measured).
+        for (i, truth) in [(0, 0.04), (2, 0.064), (5, 0.096), (8, 0.036), (1, 0.0)] {
+            assert!(
+                (whole.coef[i] - truth).abs() < 1e-4,
+                "{i}: {}",
+                whole.coef[i]
+            );
+        }
+    }
+
     #[test]
     fn the_rule_keeps_the_longest_window_that_agrees_with_the_shorter_ones() {
-        let level = |a: f64, s: f64| vec![Some((Vector3::repeat(a), Matrix3::identity() * s * s))];
+        let level = |a: f64, s: f64| (Vector3::repeat(a), Matrix3::identity() * s * s);
         // Consistent up to the third level; the fourth departs from the third by 10 sigma of
         // their difference (sqrt(1 - 0.25)).
-        let levels = vec![
+        let levels = [
             level(0.0, 4.0),
             level(1.0, 2.0),
             level(0.5, 1.0),
             level(10.0, 0.5),
         ];
-        let c = choose(&levels, 0, 4.0).expect("a choice");
+        let available: Vec<_> = levels
+            .iter()
+            .enumerate()
+            .map(|(l, x)| (l, x.0, x.1))
+            .collect();
+        let c = choose_among(&available, 4.0).expect("a choice");
         assert_eq!(c.level, 2);
         assert_eq!(c.est, Vector3::repeat(0.5));
         assert_eq!(c.cov[(0, 0)], 1.0);

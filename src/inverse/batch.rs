@@ -550,15 +550,20 @@ impl<'a> Rhs<'a> {
     }
 }
 
-/// States and sensitivities of one segment at its samples.
+/// States of one segment at its samples, and its burns' edge vectors.
 struct Propagation {
-    /// Per sample: state and [Phi | S] (6 x (6 + lin)).
-    samples: Vec<(Vector6<f64>, DMatrix<f64>)>,
+    /// Per sample: the state.
+    states: Vec<Vector6<f64>>,
     /// Per burn: the edge vectors w = Phi(t_edge)^-1 [0; a_burn] for start and stop (None
     /// when the edge lies outside the segment).
     edges: Vec<[Option<Vector6<f64>>; 2]>,
 }
 
+/// The states at `times` (from `epoch`) and the edge vectors, with the sensitivities
+/// handed to `sink` sample by sample (not stored: 6 x (6 + lin) per sample was the batch
+/// fit's peak heap): `sink(k, y, edges)` gets sample `k`'s integration state, the state then
+/// [Phi | S] row-major (`y[6 + row * (6 + lin) + column]`), and the edge vectors of the
+/// edges passed so far.
 #[allow(clippy::too_many_arguments)]
 fn propagate(
     known: &Dynamics,
@@ -570,6 +575,7 @@ fn propagate(
     powers: usize,
     object: &str,
     settings: &IntegratorSettings,
+    mut sink: impl FnMut(usize, &[f64], &[[Option<Vector6<f64>>; 2]]),
 ) -> Result<Propagation, InverseError> {
     let t_end = *times.last().expect("non-empty segment");
     let settings = &bounded_steps(settings, t_end);
@@ -590,14 +596,8 @@ fn propagate(
     let mut rhs = Rhs::new(known, epoch, burns, empirical, lin, powers);
     // Events: sample times and burn edges, in order.
     let edges = rhs.edges(t_end);
-    let unpack = |y: &[f64]| {
-        (
-            Vector6::from_row_slice(&y[..6]),
-            DMatrix::from_row_slice(6, cols, &y[6..]),
-        )
-    };
     let mut out = Propagation {
-        samples: Vec::with_capacity(times.len()),
+        states: Vec::with_capacity(times.len()),
         edges: vec![[None, None]; burns.len()],
     };
     // From edge to edge in the integrator's own steps, the samples inside by its dense output;
@@ -618,7 +618,10 @@ fn propagate(
                 tb,
                 y,
                 &times[next..k],
-                |_, y| out.samples.push(unpack(y)),
+                |_, y| {
+                    sink(out.states.len(), y, &out.edges);
+                    out.states.push(Vector6::from_row_slice(&y[..6]));
+                },
             )
             .map_err(|source| InverseError::Integration {
                 object: object.to_string(),
@@ -628,8 +631,8 @@ fn propagate(
         next = k;
         t = tb;
         let Some((b, k)) = edge else { continue };
-        let (x, m) = unpack(&y);
-        let phi = Matrix6::from_fn(|i, j| m[(i, j)]);
+        let x = Vector6::from_row_slice(&y[..6]);
+        let phi = Matrix6::from_fn(|i, j| y[6 + i * cols + j]);
         let a = burns[b].accel_at(
             tb,
             &Vector3::new(x[0], x[1], x[2]),
@@ -1296,7 +1299,7 @@ pub fn fit(
     for (s, (seg, p)) in segments.iter().zip(&props).enumerate() {
         let t_seg = e.t_s(seg.start);
         let lay = &layouts[s];
-        for (k, (x, _)) in p.samples.iter().enumerate() {
+        for (k, x) in p.states.iter().enumerate() {
             let i = seg.start + k;
             let t = e.t_s(i);
             let r = Vector3::new(x[0], x[1], x[2]);
@@ -1610,9 +1613,6 @@ fn segment_normal(
 ) -> Result<SegmentNormal, InverseError> {
     let epoch = e.epoch(seg.start);
     let (times, rel_burns) = segment_times(e, seg, burns);
-    let p = propagate(
-        known, epoch, x0, &times, &rel_burns, emp, 0, &e.object, integrator,
-    )?;
     // Local columns: Y = [Phi | S] (the state, the burns' linear columns, the empirical
     // ones), then the fitted edges.
     let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();
@@ -1638,33 +1638,50 @@ fn segment_normal(
     let mut rhs = DVector::<f64>::zeros(m);
     let mut sse = 0.0;
     let mut cols: Vec<(usize, Vector3<f64>)> = Vec::with_capacity(m);
-    for (k, (x, y)) in p.samples.iter().enumerate() {
-        let i = seg.start + k;
-        let resid = e.positions[i] - Vector3::new(x[0], x[1], x[2]);
-        sse += resid.norm_squared();
-        cols.clear();
-        cols.extend((0..y_cols).map(|c| (c, Vector3::new(y[(0, c)], y[(1, c)], y[(2, c)]))));
-        let phi = y.columns(0, 6);
-        for (b, local) in edge_local.iter().enumerate() {
-            let edge_t = [rel_burns[b].start_s, rel_burns[b].stop_s];
-            for (edge, col, sign) in [(0, local[0], -1.0), (1, local[1], 1.0)] {
-                if let (Some(c), Some(w)) = (col, p.edges[b][edge])
-                    && times[k] > edge_t[edge]
-                {
-                    let d = phi * w * sign;
-                    cols.push((c, Vector3::new(d[0], d[1], d[2])));
+    // Accumulated sample by sample as the propagation passes them, from the position rows
+    // of [Phi | S] (and Phi w for the edges passed).
+    let p = propagate(
+        known,
+        epoch,
+        x0,
+        &times,
+        &rel_burns,
+        emp,
+        0,
+        &e.object,
+        integrator,
+        |k, y, edges| {
+            let i = seg.start + k;
+            let resid = e.positions[i] - Vector3::new(y[0], y[1], y[2]);
+            sse += resid.norm_squared();
+            let stride = (y.len() - 6) / 6;
+            let row = |r: usize, c: usize| y[6 + r * stride + c];
+            cols.clear();
+            cols.extend((0..y_cols).map(|c| (c, Vector3::new(row(0, c), row(1, c), row(2, c)))));
+            for (b, local) in edge_local.iter().enumerate() {
+                let edge_t = [rel_burns[b].start_s, rel_burns[b].stop_s];
+                for (edge, col, sign) in [(0, local[0], -1.0), (1, local[1], 1.0)] {
+                    if let (Some(c), Some(w)) = (col, edges[b][edge])
+                        && times[k] > edge_t[edge]
+                    {
+                        // Phi w, its position rows, summed in the order of a column sweep.
+                        let d = Vector3::from_fn(|r, _| {
+                            (1..6).fold(row(r, 0) * w[0], |acc, j| acc + row(r, j) * w[j])
+                        });
+                        cols.push((c, d * sign));
+                    }
                 }
             }
-        }
-        for (ci, vi) in &cols {
-            rhs[*ci] += vi.dot(&resid);
-            for (cj, vj) in &cols {
-                if cj <= ci {
-                    normal[(*ci, *cj)] += vi.dot(vj);
+            for (ci, vi) in &cols {
+                rhs[*ci] += vi.dot(&resid);
+                for (cj, vj) in &cols {
+                    if cj <= ci {
+                        normal[(*ci, *cj)] += vi.dot(vj);
+                    }
                 }
             }
-        }
-    }
+        },
+    )?;
     for i in 0..m {
         for j in 0..i {
             normal[(j, i)] = normal[(i, j)];
@@ -1696,7 +1713,7 @@ pub(crate) fn local_sensitivities(
     s: usize,
     powers: usize,
     integrator: &IntegratorSettings,
-) -> Result<Vec<DMatrix<f64>>, InverseError> {
+) -> Result<Sensitivities, InverseError> {
     let (a, b) = sol.segments[s];
     let t_seg = e.t_s(a);
     let times: Vec<f64> = (a..b).map(|i| e.t_s(i) - t_seg).collect();
@@ -1713,7 +1730,13 @@ pub(crate) fn local_sensitivities(
         .iter()
         .map(|x| (x.model, x.values.clone()))
         .collect();
-    let p = propagate(
+    let cols = 6 + 3 * powers;
+    let mut out = Sensitivities {
+        cols,
+        position: Vec::with_capacity(3 * cols * times.len()),
+        velocity: Vec::with_capacity(3 * cols * times.len().div_ceil(Sensitivities::ANCHOR_STEP)),
+    };
+    propagate(
         known,
         e.epoch(a),
         &sol.x0[s],
@@ -1723,21 +1746,96 @@ pub(crate) fn local_sensitivities(
         powers,
         &e.object,
         integrator,
-    )?;
-    let cols = 6 + 3 * powers;
-    Ok(p.samples
-        .into_iter()
-        .map(|(_, y)| {
-            let first = y.ncols() - 3 * powers;
-            DMatrix::from_fn(6, cols, |i, j| {
-                if j < 6 {
-                    y[(i, j)]
-                } else {
-                    y[(i, first + j - 6)]
+        |k, y, _| {
+            // [Phi | S] row-major after the state; the powers' columns are its last.
+            let y_cols = (y.len() - 6) / 6;
+            let first = y_cols - 3 * powers;
+            let at = |i: usize, j: usize| {
+                let c = if j < 6 { j } else { first + j - 6 };
+                y[6 + i * y_cols + c]
+            };
+            for j in 0..cols {
+                out.position.extend((0..3).map(|i| at(i, j)));
+            }
+            if k.is_multiple_of(Sensitivities::ANCHOR_STEP) {
+                for j in 0..cols {
+                    out.velocity.extend((3..6).map(|i| at(i, j)));
                 }
-            })
-        })
-        .collect())
+            }
+        },
+    )?;
+    Ok(out)
+}
+
+/// The sensitivities of [`local_sensitivities`] of one segment: the position rows at every
+/// sample, the velocity rows (for re-basing the state's columns) at every
+/// [`Sensitivities::ANCHOR_STEP`]-th only: 0.45 kB per sample at the default degree
+/// against 0.72 kB for the whole matrices, the remainder's largest array.
+pub(crate) struct Sensitivities {
+    /// Columns: 6 + 3 powers.
+    cols: usize,
+    /// Per sample, 3 x `cols` column-major.
+    position: Vec<f64>,
+    /// Per anchor sample, 3 x `cols` column-major.
+    velocity: Vec<f64>,
+}
+
+impl Sensitivities {
+    /// Samples from one anchor to the next (the segment's first sample is one).
+    pub(crate) const ANCHOR_STEP: usize = 4;
+
+    /// The number of samples.
+    pub(crate) fn len(&self) -> usize {
+        self.position.len() / (3 * self.cols)
+    }
+
+    /// Sample `k`'s position rows, 3 x (6 + 3 powers).
+    pub(crate) fn position(&self, k: usize) -> nalgebra::DMatrixView<'_, f64> {
+        let n = 3 * self.cols;
+        nalgebra::DMatrixView::from_slice(&self.position[k * n..(k + 1) * n], 3, self.cols)
+    }
+
+    /// The anchor nearest sample `k`.
+    pub(crate) fn anchor_near(&self, k: usize) -> usize {
+        let step = Self::ANCHOR_STEP;
+        ((k + step / 2) / step * step).min((self.len() - 1) / step * step)
+    }
+
+    /// The sensitivities of whole matrices, 6 x `cols` per sample (tests).
+    #[cfg(test)]
+    pub(crate) fn from_matrices(cols: usize, m: &[DMatrix<f64>]) -> Self {
+        let mut out = Sensitivities {
+            cols,
+            position: Vec::new(),
+            velocity: Vec::new(),
+        };
+        for (k, x) in m.iter().enumerate() {
+            for j in 0..cols {
+                out.position.extend((0..3).map(|i| x[(i, j)]));
+            }
+            if k.is_multiple_of(Self::ANCHOR_STEP) {
+                for j in 0..cols {
+                    out.velocity.extend((3..6).map(|i| x[(i, j)]));
+                }
+            }
+        }
+        out
+    }
+
+    /// Anchor sample `k`'s whole matrix, 6 x (6 + 3 powers); None when `k` is not an anchor.
+    pub(crate) fn full(&self, k: usize) -> Option<DMatrix<f64>> {
+        if !k.is_multiple_of(Self::ANCHOR_STEP) || k >= self.len() {
+            return None;
+        }
+        let n = 3 * self.cols;
+        let (p, v) = (
+            self.position(k),
+            &self.velocity[k / Self::ANCHOR_STEP * n..][..n],
+        );
+        Some(DMatrix::from_fn(6, self.cols, |i, j| {
+            if i < 3 { p[(i, j)] } else { v[3 * j + i - 3] }
+        }))
+    }
 }
 
 #[cfg(test)]

@@ -463,6 +463,15 @@ impl<'a> ArcRun<'a> {
         Ok(fits)
     }
 
+    /// The fits about `sol` for their last use: taken from the cache (which is left empty),
+    /// else computed.
+    fn take_smoothed(&self, sol: &BatchSolution) -> Result<Vec<SmoothTrajectory>, InverseError> {
+        match self.smoothed.borrow_mut().take() {
+            Some((k, fits)) if k == orbit_key(sol) => Ok(fits),
+            _ => smooth_about(self.e, sol, self.known, self.settings),
+        }
+    }
+
     /// Stage 5: the residual smoothed about the batch orbit and searched again, away from
     /// the kept burns (a margin either side).
     fn search_remainder(
@@ -615,11 +624,15 @@ impl<'a> ArcRun<'a> {
         detection: Vec<Detection>,
     ) -> Result<ArcAnalysis, InverseError> {
         let (e, n, t) = (self.e, self.t.len(), &self.t);
-        let fits = self.smooth_about(&sol)?;
         // The curvature history of the orbit smoothed about the batch solution (its
-        // derivatives only: the best estimate itself comes from the adaptive remainder).
-        let smoothed: Vec<Derivatives> = fits.iter().flat_map(|f| f.samples_par()).collect();
-        let hist = curvature::from_derivatives(&e.object, &e.frame.name, &smoothed);
+        // derivatives only: the best estimate itself comes from the adaptive remainder). The
+        // fits, their derivatives and the cache go before the remainder's local fits: the
+        // analysis' last use of them, and its peak heap.
+        let hist = {
+            let fits = self.take_smoothed(&sol)?;
+            let smoothed: Vec<Derivatives> = fits.iter().flat_map(|f| f.samples_par()).collect();
+            curvature::from_derivatives(&e.object, &e.frame.name, &smoothed)
+        };
         let manoeuvres: Vec<Manoeuvre> = sol
             .burns
             .iter()
