@@ -384,15 +384,22 @@ impl Integrator {
 /// c2 = h f0 - c1, c3 = c1 - h f1 - c2, from the step's end points and their derivatives),
 /// the crate's P~ satisfies P~(1 - s) = A(1 - s) + s^2 s1^2 (c4 + s (c5 + s1 (c6 + s c7))),
 /// so P(s) = A(s) + P~(1 - s) - A(1 - s), at the cost of one derivative per step with output.
-struct Sampler<'a, F, Y> {
+///
+/// The states at the output times go to `out` as the steps pass them (not collected: a
+/// variational state of 6 x (6 + lin) per sample for a whole segment was the batch fit's
+/// largest array); only the end point goes into the solver's solution.
+struct Sampler<'a, F, Y, O> {
     rhs: &'a F,
     points: &'a [f64],
     next: usize,
     /// The derivative at the last step end, kept for the next step's start.
     derivative: Option<(f64, Y)>,
+    out: &'a mut O,
+    /// The last output time handed to `out` (where a failed integration stopped).
+    last: &'a std::cell::Cell<Option<f64>>,
 }
 
-impl<F: ODE<f64, Y>, Y: State<f64>> Sampler<'_, F, Y> {
+impl<F: ODE<f64, Y>, Y: State<f64>, O> Sampler<'_, F, Y, O> {
     fn derivative(&self, t: f64, y: &Y) -> Y {
         match &self.derivative {
             Some((tc, d)) if *tc == t => d.clone(),
@@ -405,10 +412,11 @@ impl<F: ODE<f64, Y>, Y: State<f64>> Sampler<'_, F, Y> {
     }
 }
 
-impl<F, Y> Solout<f64, Y> for Sampler<'_, F, Y>
+impl<F, Y, O> Solout<f64, Y> for Sampler<'_, F, Y, O>
 where
     Y: State<f64>,
     F: ODE<f64, Y>,
+    O: FnMut(f64, &Y),
 {
     fn solout<I>(
         &mut self,
@@ -460,7 +468,12 @@ where
                     Err(_) => return differential_equations::control::ControlFlag::Terminate,
                 }
             };
-            solution.push(t, y);
+            if k + 1 < self.points.len() {
+                (self.out)(t, &y);
+                self.last.set(Some(t));
+            } else {
+                solution.push(t, y);
+            }
         }
         self.next += inside;
         self.derivative = Some((t_curr, f1));
@@ -476,7 +489,9 @@ impl Integrator {
     /// error the tolerances hold). Returns the state at `t1`, a step end point.
     ///
     /// Against [`Integrator::advance`] once per output time, the steps are not cut at every
-    /// output: a 10-s ephemeris of LEO is integrated in steps of about a minute.
+    /// output: a 10-s ephemeris of LEO is integrated in steps of about a minute. `out` is
+    /// called as the steps pass the times, in order; when the integration fails it has been
+    /// called for the times before the failure (and the error says where it stopped).
     pub fn advance_sampled<Y, F>(
         &mut self,
         rhs: &F,
@@ -500,30 +515,27 @@ impl Integrator {
         }
         let mut points: Vec<f64> = times.iter().copied().filter(|t| *t < t1).collect();
         points.push(t1);
+        let reached = std::cell::Cell::new(None);
         let sampler = Sampler {
             rhs,
             points: &points,
             next: 0,
             derivative: None,
+            out: &mut out,
+            last: &reached,
         };
+        // The output times before t1 have gone to `out` as the steps passed them (on a failure
+        // the caller discards what it got); the solution holds the end point alone.
         let solution = self.solve(rhs, t0, t1, y0, sampler)?;
-        if solution.t.len() != points.len() {
-            return Err(match solution.t.last() {
-                Some(&tl) => IntegrationError::Stopped { t_s: tl, to_s: t1 },
-                None => IntegrationError::NoOutput { from_s: t0 },
-            });
-        }
-        let mut states = solution.y.into_iter();
-        let mut last = None;
-        for (k, t) in solution.t.iter().enumerate() {
-            let y = states.next().expect("one state per time");
-            if k + 1 < points.len() {
-                out(*t, &y);
-            } else {
-                last = Some(y);
+        let last = match (solution.t.last(), solution.y.into_iter().last()) {
+            (Some(&t), Some(y)) if t == t1 => y,
+            _ => {
+                return Err(match reached.get() {
+                    Some(tl) => IntegrationError::Stopped { t_s: tl, to_s: t1 },
+                    None => IntegrationError::NoOutput { from_s: t0 },
+                });
             }
-        }
-        let last = last.expect("the end point");
+        };
         // Output times at t1 itself get the end point.
         for &t in times.iter().filter(|t| **t >= t1) {
             out(t, &last);

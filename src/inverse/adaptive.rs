@@ -132,9 +132,9 @@ impl WindowFit {
 }
 
 /// One window length's fits on a grid of centres T/16 apart (every sample for short
-/// windows), shifted inside the segment at its ends: those of the current block of samples
-/// and the one before, made as the sweep over the segment reaches them and dropped behind
-/// it.
+/// windows), shifted inside the segment at its ends: those the current block of samples
+/// needs (the grid points at and after each of its samples' first), made as the sweep over
+/// the segment reaches them and dropped behind it.
 struct Level {
     /// The centres, hours from the segment start.
     grid: Vec<f64>,
@@ -221,8 +221,8 @@ impl Level {
 }
 
 /// The samples whose local fits are made in one parallel sweep: the fits held at once are
-/// those of a block per level (about 450 of 0.8 kB each at the default ladder), not the
-/// segment's.
+/// those of a block per level (some 500 of 0.8 kB each at the default ladder: about one
+/// per sample at the shortest window, half that at the next, ...), not the segment's.
 const BLOCK_SAMPLES: usize = 256;
 
 /// The remainder of a batch solution at every sample it covers, with the noise `sigma_km`
@@ -434,10 +434,12 @@ fn fit_window_in_blocks(
     // mix the state's directions and carry the homogeneous response accumulated since then):
     // the state columns become Phi(t, t_m) and the forced ones start from zero at t_m. The
     // fit is the same whatever t_m (a change of the state's coordinates); near the window
-    // its columns are well conditioned. Anchors are 4 samples apart, the shortest window
-    // holds 10 or more.
+    // its columns are well conditioned. Anchors are 4 samples apart, a window holds at
+    // least 4 + 2 powers samples (10 at the default degree).
     let m = basis.anchor_near((u.partition_point(|x| *x < centre_h)).clamp(i0, i1 - 1));
-    let full_m = basis.full(m)?;
+    let full_m = basis
+        .full(m)
+        .expect("anchor_near gives an anchor of the segment");
     let inv_m = full_m.columns(0, 6).into_owned().lu().try_inverse()?;
     let forced_m = &inv_m * full_m.columns(6, 3 * powers);
     // The design [A | obs] reduced to its triangle block by block: Householder QR of the
@@ -690,7 +692,9 @@ mod tests {
             fit_window_in_blocks(&u, &y, &basis, 8.0, 6.0, powers, 1e-3, block).expect("a fit")
         };
         let whole = fit(n);
-        for block in [128, 7] {
+        // 128 and 7 leave a partial last block (721 samples); 1 and 5 start from blocks of
+        // fewer rows than columns (3 and 15 against 16).
+        for block in [128, 7, 5, 1] {
             let f = fit(block);
             for (a, b) in f.coef.iter().zip(whole.coef.iter()) {
                 assert!((a - b).abs() <= 1e-9 * whole.coef.amax(), "{a} {b}");

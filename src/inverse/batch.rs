@@ -1822,7 +1822,8 @@ impl Sensitivities {
         out
     }
 
-    /// Anchor sample `k`'s whole matrix, 6 x (6 + 3 powers); None when `k` is not an anchor.
+    /// Anchor sample `k`'s whole matrix, 6 x (6 + 3 powers); None when `k` is not an anchor
+    /// or not a sample.
     pub(crate) fn full(&self, k: usize) -> Option<DMatrix<f64>> {
         if !k.is_multiple_of(Self::ANCHOR_STEP) || k >= self.len() {
             return None;

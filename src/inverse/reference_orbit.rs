@@ -466,9 +466,14 @@ impl<'a> ArcRun<'a> {
     /// The fits about `sol` for their last use: taken from the cache (which is left empty),
     /// else computed.
     fn take_smoothed(&self, sol: &BatchSolution) -> Result<Vec<SmoothTrajectory>, InverseError> {
-        match self.smoothed.borrow_mut().take() {
+        let cached = self.smoothed.borrow_mut().take();
+        match cached {
             Some((k, fits)) if k == orbit_key(sol) => Ok(fits),
-            _ => smooth_about(self.e, sol, self.known, self.settings),
+            // A cache about another orbit goes before the new fits are made.
+            stale => {
+                drop(stale);
+                smooth_about(self.e, sol, self.known, self.settings)
+            }
         }
     }
 
@@ -816,7 +821,7 @@ struct Edges {
     frame: LocalFrame,
     /// The acceleration the local fit estimated, in `frame`, km/s^2.
     accel: [f64; 3],
-    /// The local fit of the burn's group: its index among the groups, its residual sum of
+    /// The local fit of the burn's group: the index of its first burn among the guesses, its residual sum of
     /// squares (km^2) and its degrees of freedom (None when the fit failed).
     group: usize,
     fit: Option<(f64, usize)>,
@@ -933,16 +938,23 @@ fn refine_edges(
     raw_window_s: f64,
     settings: &AnalyzeSettings,
 ) -> Vec<Edges> {
-    let mut out: Vec<Edges> = Vec::with_capacity(guesses.len());
     let n = e.len();
     let t0 = e.t_s(0);
     let t1 = e.t_s(n - 1);
+    let mut groups = Vec::new();
     let mut k = 0;
     while k < guesses.len() {
         let mut last = k;
         while last + 1 < guesses.len() && guesses[last + 1].0 <= guesses[last].1 + period {
             last += 1;
         }
+        groups.push((k, last));
+        k = last + 1;
+    }
+    // The groups are independent (each its own window and fits, from the guesses alone):
+    // fitted in parallel, their edges in the groups' order.
+    let per_group = |&(k, last): &(usize, usize)| -> Vec<Edges> {
+        let mut out: Vec<Edges> = Vec::with_capacity(last + 1 - k);
         // The window is widened past an edge that the fit pins on its end (a burn longer than
         // the detector's first piece of it, e.g. one held inertially that RTN detection saw
         // only in part: its stop at the window's end left the burn unfitted), at most
@@ -1138,9 +1150,15 @@ fn refine_edges(
                 mass_flow_per_s: None,
             })),
         }
-        k = last + 1;
-    }
-    out
+        out
+    };
+    groups
+        .par_iter()
+        .map(per_group)
+        .collect::<Vec<_>>()
+        .into_iter()
+        .flatten()
+        .collect()
 }
 
 /// The mass flow's model choice: kept when beta / sigma exceeds this, sqrt(2), where it
