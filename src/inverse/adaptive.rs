@@ -281,6 +281,7 @@ pub(crate) fn remainder(
                         level.half_h,
                         powers,
                         sigma_km,
+                        WINDOW_BLOCK_SAMPLES,
                     )
                 })
                 .collect();
@@ -377,36 +378,15 @@ fn ladder(u: &[f64], t_min: f64, max_s: Option<f64>, powers: usize) -> Vec<f64> 
     out
 }
 
-/// Samples per block of a window's design ([`fit_window`]).
+/// Samples per block of a window's design in the analysis ([`fit_window`]).
 const WINDOW_BLOCK_SAMPLES: usize = 128;
 
 /// The least-squares fit of the state change and the centred polynomial on the samples
-/// within `half_h` hours of `centre_h`; None when the window holds too few samples or its
-/// normal matrix is singular.
-fn fit_window(
-    u: &[f64],
-    y: &[Vector3<f64>],
-    basis: &batch::Sensitivities,
-    centre_h: f64,
-    half_h: f64,
-    powers: usize,
-    sigma_km: f64,
-) -> Option<WindowFit> {
-    fit_window_in_blocks(
-        u,
-        y,
-        basis,
-        centre_h,
-        half_h,
-        powers,
-        sigma_km,
-        WINDOW_BLOCK_SAMPLES,
-    )
-}
-
-/// [`fit_window`] with its design reduced `block` samples at a time.
+/// within `half_h` hours of `centre_h`, its design reduced `block` samples at a time
+/// ([`WINDOW_BLOCK_SAMPLES`] in the analysis); None when the window holds too few samples or
+/// its normal matrix is singular.
 #[allow(clippy::too_many_arguments)]
-fn fit_window_in_blocks(
+fn fit_window(
     u: &[f64],
     y: &[Vector3<f64>],
     basis: &batch::Sensitivities,
@@ -688,9 +668,7 @@ mod tests {
                     + Vector3::repeat(wiggle)
             })
             .collect();
-        let fit = |block| {
-            fit_window_in_blocks(&u, &y, &basis, 8.0, 6.0, powers, 1e-3, block).expect("a fit")
-        };
+        let fit = |block| fit_window(&u, &y, &basis, 8.0, 6.0, powers, 1e-3, block).expect("a fit");
         let whole = fit(n);
         // 128 and 7 leave a partial last block (721 samples); 1 and 5 start from blocks of
         // fewer rows than columns (3 and 15 against 16).

@@ -1750,18 +1750,10 @@ pub(crate) fn local_sensitivities(
             // [Phi | S] row-major after the state; the powers' columns are its last.
             let y_cols = (y.len() - 6) / 6;
             let first = y_cols - 3 * powers;
-            let at = |i: usize, j: usize| {
+            out.push(k, |i, j| {
                 let c = if j < 6 { j } else { first + j - 6 };
                 y[6 + i * y_cols + c]
-            };
-            for j in 0..cols {
-                out.position.extend((0..3).map(|i| at(i, j)));
-            }
-            if k.is_multiple_of(Sensitivities::ANCHOR_STEP) {
-                for j in 0..cols {
-                    out.velocity.extend((3..6).map(|i| at(i, j)));
-                }
-            }
+            });
         },
     )?;
     Ok(out)
@@ -1810,16 +1802,22 @@ impl Sensitivities {
             velocity: Vec::new(),
         };
         for (k, x) in m.iter().enumerate() {
-            for j in 0..cols {
-                out.position.extend((0..3).map(|i| x[(i, j)]));
-            }
-            if k.is_multiple_of(Self::ANCHOR_STEP) {
-                for j in 0..cols {
-                    out.velocity.extend((3..6).map(|i| x[(i, j)]));
-                }
-            }
+            out.push(k, |i, j| x[(i, j)]);
         }
         out
+    }
+
+    /// Appends sample `k` (the next), whose whole matrix has `entry(row, column)`: its
+    /// position rows, and its velocity rows when it is an anchor.
+    fn push(&mut self, k: usize, entry: impl Fn(usize, usize) -> f64) {
+        for j in 0..self.cols {
+            self.position.extend((0..3).map(|i| entry(i, j)));
+        }
+        if k.is_multiple_of(Self::ANCHOR_STEP) {
+            for j in 0..self.cols {
+                self.velocity.extend((3..6).map(|i| entry(i, j)));
+            }
+        }
     }
 
     /// Anchor sample `k`'s whole matrix, 6 x (6 + 3 powers); None when `k` is not an anchor
