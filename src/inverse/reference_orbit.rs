@@ -67,6 +67,10 @@ pub fn analyze_arc(
         ..run
     };
     let mut guesses: Vec<(f64, f64)> = first.candidates.iter().map(|c| run.edges_of(c)).collect();
+    // Every candidate interval a pass has tested: one found again in the remainder is no
+    // fresh evidence (the pass that tested it kept or dropped it on the same data), and
+    // testing it again repeated that pass' edge searches and fit for nothing.
+    let mut tried: Vec<(f64, f64)> = guesses.clone();
     let mut detections = vec![first];
     let mut solution: Option<BatchSolution> = None;
     let mut edges: Vec<Edges> = Vec::new();
@@ -90,7 +94,13 @@ pub fn analyze_arc(
         // 5. What the burns do not explain.
         observer.stage("remainder smoothing");
         let next = run.search_remainder(&sol, &kept)?;
-        let fresh: Vec<(f64, f64)> = next.candidates.iter().map(|c| run.edges_of(c)).collect();
+        let fresh: Vec<(f64, f64)> = next
+            .candidates
+            .iter()
+            .map(|c| run.edges_of(c))
+            .filter(|g| !tried.iter().any(|t| same_interval(*t, *g)))
+            .collect();
+        tried.extend(&fresh);
         detections.push(next);
         solution = Some(sol);
         if fresh.is_empty() || pass + 1 == settings.max_passes {
@@ -117,6 +127,12 @@ pub fn analyze_arc(
     // 7. The best estimate per sample.
     observer.stage("final smoothing");
     run.best_estimate(sol, attribution, detections)
+}
+
+/// Whether two candidate intervals are the same (to a microsecond, as burns are matched to
+/// their chosen frames).
+fn same_interval(a: (f64, f64), b: (f64, f64)) -> bool {
+    (a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6
 }
 
 /// What the stages of one arc's analysis share: the arc, the model, the settings, the raw
@@ -337,7 +353,7 @@ impl<'a> ArcRun<'a> {
         let frame_of = |a: f64, b: f64| {
             chosen
                 .iter()
-                .find(|((x, y), _)| (x - a).abs() < 1e-6 && (y - b).abs() < 1e-6)
+                .find(|(x, _)| same_interval(*x, (a, b)))
                 .map_or(
                     BurnForm {
                         frame: self.settings.burn_frame,
@@ -1027,7 +1043,10 @@ fn refine_edges(
                         b.stop_s = (centre + 0.5 * step).min(w1);
                     }
                 }
-                starts.push(short);
+                // (A guess of one sample step about its centre already is that start.)
+                if short.burns != segment.burns {
+                    starts.push(short);
+                }
             }
             // The main frame from the guessed interval first; then, in parallel, the other
             // frames and the short start (in the main frame only: a frame is not told apart on
