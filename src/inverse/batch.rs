@@ -1053,22 +1053,37 @@ pub fn fit(
     let mut halvings = 0;
     let mut fraction = 1.0;
     let mut accepted_sse: Option<f64> = None;
+    // Whether the last full Gauss-Newton step was accepted (see `direct` below).
+    let mut full_steps_hold = true;
     let (cov_unit, sse, props) = loop {
         // A trial step is judged on its residual alone (the state without its
-        // sensitivities, a tenth of the cost); the normal equations are formed where it is
-        // accepted.
-        let worse = accepted.as_ref().is_some_and(|(_, prev, _)| {
-            residual_sse(
-                e,
-                known,
-                segments,
-                &seg_x0,
-                &seg_burns,
-                &emp,
-                &settings.integrator,
-            )
-            .map_or(true, |sse| sse > prev * (1.0 + 1e-9) + 1e-18)
-        });
+        // sensitivities, about half the cost of a propagation with them); the normal
+        // equations are formed where it is accepted. In a fit of several segments (an arc,
+        // not an edge search's window), while full steps are being accepted, the trial
+        // would only repeat the propagation that forms them: the step is then evaluated
+        // with its normal equations at once and judged on their residual, like with like
+        // (the accepted point's residual is that propagation's: the state-only one differs
+        // from it by up to 3e-3 of the SSE on the ISS OEM at rtol 1e-12, more than the
+        // decrements near the minimum). On the ISS OEM's 60-segment fits this halved the
+        // batch's time. After a rejected full step, trials again. One-segment fits (the
+        // edge searches) keep their trials: their decisions near the minimum choose among
+        // near-equal edges and frames, and on the ISS OEM the chosen frame changed with
+        // them (inertial to RTN, delta-V 0.4201 to 0.4191 m/s, against a sigma of 1e-4).
+        let direct = full_steps_hold && halvings == 0 && segments.len() > 1;
+        let is_worse = |sse: f64, prev: f64| sse > prev * (1.0 + 1e-9) + 1e-18;
+        let worse = !direct
+            && accepted.as_ref().is_some_and(|(_, prev, _)| {
+                residual_sse(
+                    e,
+                    known,
+                    segments,
+                    &seg_x0,
+                    &seg_burns,
+                    &emp,
+                    &settings.integrator,
+                )
+                .map_or(true, |sse| is_worse(sse, *prev))
+            });
         let evaluated = (!worse).then(|| {
             assemble(
                 e,
@@ -1083,7 +1098,17 @@ pub fn fit(
                 &settings.integrator,
             )
         });
-        let worse = worse || (accepted.is_some() && matches!(evaluated, Some(Err(_))));
+        let worse = worse
+            || accepted
+                .as_ref()
+                .is_some_and(|(_, prev, _)| match &evaluated {
+                    Some(Err(_)) => true,
+                    Some(Ok((_, _, sse, _))) => direct && is_worse(*sse, *prev),
+                    None => false,
+                });
+        if accepted.is_some() && halvings == 0 {
+            full_steps_hold = !worse;
+        }
         if worse {
             let (point, _, (dx, m)) = accepted.as_ref().expect("an accepted point");
             if halvings == 12 || small_step {
