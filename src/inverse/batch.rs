@@ -237,8 +237,10 @@ pub struct BatchSettings {
     pub accept_unconverged: bool,
     /// A residual (km^2) to compare with: a fit that, at the rate its residual fell over
     /// its last step, could not get below it within its remaining iterations even
-    /// [`ABANDON_MARGIN`] times faster ends there, unconverged (the analysis' edge search
-    /// compares a burn's frames by their residuals and drops unconverged fits). Default none.
+    /// [`ABANDON_MARGIN`] times faster ends there, unconverged, and so does a fit with free
+    /// edges whose linear model's minimum is [`ABANDON_PREDICTED`] times it (the analysis'
+    /// edge search compares a burn's frames by their residuals and drops unconverged fits).
+    /// Default none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub abandon_above_km2: Option<f64>,
     /// The integrator of the orbits and their sensitivities. Default: rtol = atol =
@@ -274,6 +276,16 @@ impl Default for BatchSettings {
 /// 6-hour three-burn fixture the inertial-axes fit of the RTN burns, 23 times the RTN fit's
 /// residual, fell by 2e-3 of it per iteration and ran its 50 iterations for nothing.)
 pub const ABANDON_MARGIN: f64 = 10.0;
+
+/// A fit with free edges whose Gauss-Newton model's own minimum from the current point
+/// (the residual less the step's predicted fall, g . z) is this many times
+/// [`BatchSettings::abandon_above_km2`] also ends there, unconverged: the linearised problem
+/// (edges included) cannot get near the residual it is compared with. A margin of 4 leaves
+/// room for the edges' curvature of the residual (the step's prediction is that of the
+/// unclipped step, edges moved at once as far as the linear model asks). (On the 6-hour
+/// three-burn fixture the inertial-axes fit of the RTN burns predicted 19 times the RTN
+/// fit's residual from its first point and ran six iterations before the rate test ended it.)
+pub const ABANDON_PREDICTED: f64 = 4.0;
 
 /// A burn as estimated, with its 1-sigma.
 #[derive(Debug, Clone, Serialize)]
@@ -1169,14 +1181,19 @@ pub fn fit(
             }
         };
         let (scale, chol) = factor(&normal)?;
-        // A fit that cannot reach the residual it is compared with stops.
+        // A fit that cannot reach the residual it is compared with stops: at the rate its
+        // residual falls, or (edges free) by its linear model's minimum.
+        let predicted_min = |target: f64| {
+            let g = DVector::from_fn(n, |i, _| rhs_vec[i] * scale[i]);
+            sse - g.dot(&chol.solve(&g)) > ABANDON_PREDICTED * target
+        };
         let abandoned = !small_step
-            && settings.abandon_above_km2.zip(accepted_sse).is_some_and(
+            && (settings.abandon_above_km2.zip(accepted_sse).is_some_and(
                 |(target, prev): (f64, f64)| {
                     let remaining = settings.max_iterations.saturating_sub(iterations) as f64;
                     sse - target > ABANDON_MARGIN * remaining * (prev - sse).max(0.0)
                 },
-            );
+            ) || (settings.fit_edges && settings.abandon_above_km2.is_some_and(predicted_min)));
         if small_step || abandoned || iterations == settings.max_iterations {
             let inv = chol.inverse();
             let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j]);
@@ -1879,6 +1896,76 @@ mod tests {
         };
         assert_eq!(bounded_steps(&tight, 86400.0).max_steps, 500);
         assert_eq!(bounded_steps(&settings, 0.0).max_steps, 10_000);
+    }
+
+    /// The edge search's abandonment by the linear model's minimum: the along-track
+    /// 10-minute burn of `leo-burns` (9000-9600 s; 1 cm noise, 80 min of 10-s samples,
+    /// known model zonal:6) fitted with free edges in RTN axes, then in inertial axes
+    /// against the RTN fit's residual. Held inertially, a thrust that turns 39 degrees with
+    /// the orbit over the burn leaves metres of misfit against centimetres of noise, which
+    /// the first point's Gauss-Newton model already shows: the inertial fit ends there
+    /// (zero iterations, unconverged), where the rate test alone needs two evaluations. The
+    /// RTN fit against its own residual reaches it and is not abandoned.
+    #[test]
+    fn a_fit_whose_linear_model_cannot_reach_the_target_is_abandoned_at_once() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fixtures/scenarios/leo-burns.toml");
+        let scenario = crate::simulate::Scenario::read(&path).unwrap();
+        let noise = crate::simulate::Noise {
+            sigma_km: 1e-5,
+            seed: 3,
+            ..Default::default()
+        };
+        let sim = crate::simulate::run(&scenario, &noise, &path).unwrap();
+        let full = &sim.ephemeris;
+        let first = (0..full.len()).find(|&i| full.t_s(i) >= 7000.0).unwrap();
+        let last = (0..full.len()).rfind(|&i| full.t_s(i) <= 11800.0).unwrap();
+        let e = full.slice(first, last + 1);
+        let known = Dynamics::new(crate::dynamics::parse_gravity_models("zonal:6").unwrap());
+        let x = sim.truth_states[first];
+        let segment = |frame| Segment {
+            start: 0,
+            end: e.len(),
+            x0: Vector6::new(x[0], x[1], x[2], x[3], x[4], x[5]),
+            burns: vec![Burn::constant(8990.0, 9610.0, frame, [0.0; 3])],
+        };
+        let against = |target| BatchSettings {
+            accept_unconverged: true,
+            abandon_above_km2: target,
+            ..BatchSettings::default()
+        };
+        let rtn = fit(&e, &known, &[segment(LocalFrame::Rtn)], &[], &against(None)).unwrap();
+        assert!(rtn.converged);
+        let target = Some(rtn.sse_km2);
+        let inertial = fit(
+            &e,
+            &known,
+            &[segment(LocalFrame::Inertial)],
+            &[],
+            &against(target),
+        )
+        .unwrap();
+        assert!(
+            !inertial.converged && inertial.iterations == 0,
+            "inertial fit: {} iterations, converged {}, SSE {:e} km^2 against {:e}",
+            inertial.iterations,
+            inertial.converged,
+            inertial.sse_km2,
+            rtn.sse_km2
+        );
+        let again = fit(
+            &e,
+            &known,
+            &[segment(LocalFrame::Rtn)],
+            &[],
+            &against(target),
+        )
+        .unwrap();
+        assert!(
+            again.converged,
+            "the RTN fit against its own residual was abandoned"
+        );
+        assert!((again.sse_km2 - rtn.sse_km2).abs() <= 1e-6 * rtn.sse_km2);
     }
 
     /// A burn seen only through a 240-s sampling (the ISS OEM's outside its events) and first
