@@ -386,10 +386,14 @@ struct Rhs<'a> {
 }
 
 impl Rhs<'_> {
-    /// Known, hidden acceleration and the basis columns of the linear parameters.
-    fn evaluate(&self, ctx: &StateContext) -> (Vector3<f64>, Vector3<f64>, Vec<Vector3<f64>>) {
+    /// Known and hidden acceleration; the basis columns of the linear parameters appended to
+    /// `basis`.
+    fn evaluate(
+        &self,
+        ctx: &StateContext,
+        basis: &mut Vec<Vector3<f64>>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         let known = self.known.acceleration(ctx);
-        let mut basis = Vec::with_capacity(self.lin);
         let mut hidden = Vector3::zeros();
         for (b, on) in self.burns.iter().zip(&self.active) {
             let m = b.frame.axes(&ctx.r, &ctx.v);
@@ -410,7 +414,7 @@ impl Rhs<'_> {
         }
         for (model, values) in self.empirical {
             let at = basis.len();
-            model.basis(ctx, &mut basis);
+            model.basis(ctx, basis);
             for (k, p) in values.iter().enumerate() {
                 hidden += basis[at + k] * *p;
             }
@@ -424,7 +428,7 @@ impl Rhs<'_> {
                 w *= u;
             }
         }
-        (known, hidden, basis)
+        (known, hidden)
     }
 
     /// The gravity gradient of the variational equations: every model's own partials, except
@@ -458,17 +462,18 @@ impl Rhs<'_> {
                 a += m * Vector3::from(b.accel_km_s2) * b.growth(ctx.t_s);
             }
         }
-        let mut basis = Vec::new();
-        for (model, values) in self.empirical {
-            if values.iter().all(|p| *p == 0.0) {
-                continue;
+        crate::dynamics::propagate::with_basis(|basis| {
+            for (model, values) in self.empirical {
+                if values.iter().all(|p| *p == 0.0) {
+                    continue;
+                }
+                basis.clear();
+                model.basis(ctx, basis);
+                for (k, p) in values.iter().enumerate() {
+                    a += basis[k] * *p;
+                }
             }
-            basis.clear();
-            model.basis(ctx, &mut basis);
-            for (k, p) in values.iter().enumerate() {
-                a += basis[k] * *p;
-            }
-        }
+        });
         a
     }
 }
@@ -502,9 +507,8 @@ impl Variational for Rhs<'_> {
         ctx: &StateContext,
         basis: &mut Vec<Vector3<f64>>,
     ) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
-        // The inherent `Rhs::evaluate` (known, hidden, basis), not this trait method.
-        let (known, hidden, columns) = Rhs::evaluate(self, ctx);
-        basis.extend(columns);
+        // The inherent `Rhs::evaluate` (known, hidden; basis appended), not this trait method.
+        let (known, hidden) = Rhs::evaluate(self, ctx, basis);
         let (gr, gv) = self.gradient(ctx);
         (known + hidden, gr, gv)
     }
