@@ -16,6 +16,12 @@ pub(super) type SampleBasis = (usize, [[f64; DEGREE + 1]; 3]);
 /// it has stalled at what the factor resolves). Most solves stop after two or three.
 pub(super) const REFINEMENT_STEPS: usize = 8;
 pub(super) const REFINEMENT_TOLERANCE: f64 = 1e-10;
+/// A correction below this many noise sigmas also ends the refinement: it moves the fit (a
+/// convex combination of the coefficients) by at most that, and its second derivative by at
+/// most 4 / h^2 times it, 1e-4 of the acceleration's sigma for a fit whose window spans ten
+/// knot intervals. Residuals about a reference orbit are a few sigmas in size, where the
+/// relative tolerance asked for 1e-10 of them, a round more than this.
+pub(super) const REFINEMENT_TOLERANCE_SIGMAS: f64 = 1e-7;
 
 /// A solve whose last refinement step still moved the coefficients (and so the fit, a convex
 /// combination of them) by more than REFINEMENT_FAILURE of their size and by more than
@@ -222,6 +228,19 @@ impl Problem<'_> {
         rhs: &[Vec<f64>; 3],
         lambda: f64,
     ) -> Result<[Vec<f64>; 3], FitError> {
+        self.solve_refined(f, g, rhs, lambda, REFINEMENT_TOLERANCE_SIGMAS)
+    }
+
+    /// [`Problem::solve_with`] stopping at corrections below `sigmas` noise sigmas (or its
+    /// relative tolerance).
+    fn solve_refined(
+        &self,
+        f: &Ldlt,
+        g: &Banded,
+        rhs: &[Vec<f64>; 3],
+        lambda: f64,
+        sigmas: f64,
+    ) -> Result<[Vec<f64>; 3], FitError> {
         // The three coordinates are independent, each refined until its own correction is
         // small; their substitutions share one sweep through the factor (latency-bound
         // chains, interleaved: see [`Ldlt::solve_columns`]), and each residual is parallel
@@ -265,7 +284,10 @@ impl Problem<'_> {
                 // A step that no longer halves the correction has met the rounding floor.
                 let stalled = worst > 0.5 * last[d];
                 last[d] = worst;
-                if worst <= REFINEMENT_TOLERANCE * size[d] || stalled {
+                if worst <= REFINEMENT_TOLERANCE * size[d]
+                    || worst <= sigmas * self.sigma_scaled
+                    || stalled
+                {
                     active[d] = false;
                 }
             }
@@ -413,4 +435,90 @@ pub(super) fn frequentist_ratio(problem: &Problem, lambda: f64) -> Result<[f64; 
 
 pub(super) fn trace(b: &Banded) -> f64 {
     (0..b.n).map(|i| b.get(i, i)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::numeric::bspline::{basis, difference_penalty};
+
+    /// The refinement's stop at [`REFINEMENT_TOLERANCE_SIGMAS`]: data the size of residuals
+    /// about a reference orbit (a signal of 3 sigmas plus unit noise, sigma 1 in the scaled
+    /// units), 3000 samples on 600 intervals, at weights from light to heavy (1 to 1e12
+    /// times the data's trace). Against the solve refined to the relative tolerance alone,
+    /// every coefficient within the stated bound, 1e-7 sigma (what is left after a step is
+    /// about 1e-4 of its correction, so the bound holds with room: measured at most 3e-13),
+    /// where the factor's solve alone is not at the heavy weights.
+    #[test]
+    fn the_noise_relative_stop_leaves_the_coefficients_within_its_bound() {
+        let n = 3000;
+        let intervals = 600;
+        let u: Vec<f64> = (0..n)
+            .map(|i| i as f64 * intervals as f64 / (n - 1) as f64)
+            .collect();
+        // Unit-variance noise from a fixed sequence (uniform on +-sqrt(3)).
+        let noise = |i: usize, d: usize| {
+            let x = ((i * 7919 + d * 104_729) % 10_007) as f64 / 10_007.0;
+            (x - 0.5) * 12f64.sqrt()
+        };
+        let y: [Vec<f64>; 3] = std::array::from_fn(|d| {
+            (0..n)
+                .map(|i| 3.0 * (0.01 * u[i] + d as f64).sin() + noise(i, d))
+                .collect()
+        });
+        let problem = Problem {
+            basis: u
+                .iter()
+                .map(|&x| {
+                    let (m, b) = basis(x, intervals);
+                    (m, [b[0], b[1], b[2]])
+                })
+                .collect(),
+            u,
+            y,
+            vel: None,
+            weights: vec![1.0; n],
+            intervals,
+            penalty: difference_penalty(intervals + DEGREE, 5),
+            penalty_order: 5,
+            sigma_scaled: 1.0,
+            object: "test",
+        };
+        let normal = problem.normal_matrix();
+        let unit = trace(&normal.g) / trace(&problem.penalty);
+        for decade in [0, 3, 6, 9, 12] {
+            let lambda = unit * 10f64.powi(decade);
+            let f = problem.factor(&normal, lambda).unwrap();
+            let fast = problem
+                .solve_with(&f, &normal.g, &normal.rhs, lambda)
+                .unwrap();
+            let full = problem
+                .solve_refined(&f, &normal.g, &normal.rhs, lambda, 0.0)
+                .unwrap();
+            let worst = (0..3)
+                .flat_map(|d| fast[d].iter().zip(&full[d]).map(|(a, b)| (a - b).abs()))
+                .fold(0.0f64, f64::max);
+            let mut bare = normal.rhs.clone();
+            {
+                let mut views: Vec<&mut [f64]> =
+                    bare.iter_mut().map(|c| c.as_mut_slice()).collect();
+                f.solve_columns(&mut views);
+            }
+            let unrefined = (0..3)
+                .flat_map(|d| bare[d].iter().zip(&full[d]).map(|(a, b)| (a - b).abs()))
+                .fold(0.0f64, f64::max);
+            // At heavy weights the factor alone misses the bound (measured 2e-7 and 1.5e-4
+            // sigma at 1e9 and 1e12): the data need the refinement the stop must not cut.
+            if decade >= 9 {
+                assert!(
+                    unrefined > REFINEMENT_TOLERANCE_SIGMAS * problem.sigma_scaled,
+                    "lambda 1e{decade} x unit: the unrefined solve already within the bound ({unrefined:e})"
+                );
+            }
+            assert!(
+                worst <= REFINEMENT_TOLERANCE_SIGMAS * problem.sigma_scaled,
+                "lambda 1e{decade} x unit: coefficients differ by {worst:e} sigma"
+            );
+        }
+    }
 }
