@@ -1082,9 +1082,10 @@ pub fn fit(
         // from it by up to 3e-3 of the SSE on the ISS OEM at rtol 1e-12, more than the
         // decrements near the minimum). On the ISS OEM's 60-segment fits this halved the
         // batch's time. After a rejected full step, trials again. One-segment fits (the
-        // edge searches) keep their trials: their decisions near the minimum choose among
-        // near-equal edges and frames, and on the ISS OEM the chosen frame changed with
-        // them (inertial to RTN, delta-V 0.4201 to 0.4191 m/s, against a sigma of 1e-4).
+        // edge searches' windows, and arcs of one segment) keep their trials: an edge
+        // search's decisions near the minimum choose among near-equal edges and frames, and
+        // on the ISS OEM the chosen frame changed with them (inertial to RTN, delta-V 0.4201
+        // to 0.4191 m/s, against a sigma of 1e-4).
         let direct = full_steps_hold && halvings == 0 && segments.len() > 1;
         let is_worse = |sse: f64, prev: f64| sse > prev * (1.0 + 1e-9) + 1e-18;
         let worse = !direct
