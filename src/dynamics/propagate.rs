@@ -588,33 +588,8 @@ impl<V: Variational + ?Sized> VariationalEquations<'_, V> {
             DMatrix::from_row_slice(6, cols, &y[6..6 + 6 * cols]),
         )
     }
-}
 
-impl<V: Variational + ?Sized> ODE<f64, Vec<f64>> for VariationalEquations<'_, V> {
-    fn diff(&self, t: f64, y: &Vec<f64>, d: &mut Vec<f64>) {
-        with_basis(|basis| self.diff_with(t, y, d, basis))
-    }
-}
-
-thread_local! {
-    /// One basis buffer per thread for the right-hand sides: an allocation per stage
-    /// otherwise.
-    static BASIS: std::cell::RefCell<Vec<Vector3<f64>>> =
-        const { std::cell::RefCell::new(Vec::new()) };
-}
-
-/// Runs `f` with this thread's basis buffer, empty (a fresh one should it be in use).
-pub fn with_basis<R>(f: impl FnOnce(&mut Vec<Vector3<f64>>) -> R) -> R {
-    BASIS.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut basis) => {
-            basis.clear();
-            f(&mut basis)
-        }
-        Err(_) => f(&mut Vec::new()),
-    })
-}
-
-impl<V: Variational + ?Sized> VariationalEquations<'_, V> {
+    /// The right-hand side into `d`, with `basis` (empty) for the model's columns.
     fn diff_with(&self, t: f64, y: &[f64], d: &mut [f64], basis: &mut Vec<Vector3<f64>>) {
         let model = self.0;
         let ctx = model.context(t, &y[..6]);
@@ -641,6 +616,30 @@ impl<V: Variational + ?Sized> VariationalEquations<'_, V> {
             }
         }
     }
+}
+
+impl<V: Variational + ?Sized> ODE<f64, Vec<f64>> for VariationalEquations<'_, V> {
+    fn diff(&self, t: f64, y: &Vec<f64>, d: &mut Vec<f64>) {
+        with_basis(|basis| self.diff_with(t, y, d, basis))
+    }
+}
+
+thread_local! {
+    /// One basis buffer per thread for the right-hand sides: an allocation per stage
+    /// otherwise.
+    static BASIS: std::cell::RefCell<Vec<Vector3<f64>>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` with this thread's basis buffer, empty (a fresh one should it be in use).
+pub fn with_basis<R>(f: impl FnOnce(&mut Vec<Vector3<f64>>) -> R) -> R {
+    BASIS.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut basis) => {
+            basis.clear();
+            f(&mut basis)
+        }
+        Err(_) => f(&mut Vec::new()),
+    })
 }
 
 /// A [`Dynamics`] as a [`Variational`] model without parameters: its own partials, at a

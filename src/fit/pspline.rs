@@ -486,6 +486,11 @@ mod tests {
         };
         let normal = problem.normal_matrix();
         let unit = trace(&normal.g) / trace(&problem.penalty);
+        let largest_difference = |a: &[Vec<f64>; 3], b: &[Vec<f64>; 3]| {
+            (0..3)
+                .flat_map(|d| a[d].iter().zip(&b[d]).map(|(x, y)| (x - y).abs()))
+                .fold(0.0f64, f64::max)
+        };
         for decade in [0, 3, 6, 9, 12] {
             let lambda = unit * 10f64.powi(decade);
             let f = problem.factor(&normal, lambda).unwrap();
@@ -495,18 +500,14 @@ mod tests {
             let full = problem
                 .solve_refined(&f, &normal.g, &normal.rhs, lambda, 0.0)
                 .unwrap();
-            let worst = (0..3)
-                .flat_map(|d| fast[d].iter().zip(&full[d]).map(|(a, b)| (a - b).abs()))
-                .fold(0.0f64, f64::max);
+            let worst = largest_difference(&fast, &full);
             let mut bare = normal.rhs.clone();
             {
                 let mut views: Vec<&mut [f64]> =
                     bare.iter_mut().map(|c| c.as_mut_slice()).collect();
                 f.solve_columns(&mut views);
             }
-            let unrefined = (0..3)
-                .flat_map(|d| bare[d].iter().zip(&full[d]).map(|(a, b)| (a - b).abs()))
-                .fold(0.0f64, f64::max);
+            let unrefined = largest_difference(&bare, &full);
             // At heavy weights the factor alone misses the bound (measured 2e-7 and 1.5e-4
             // sigma at 1e9 and 1e12): the data need the refinement the stop must not cut.
             if decade >= 9 {

@@ -380,15 +380,7 @@ mod tests {
     #[test]
     fn the_attributions_one_step_fits_match_the_iterated_ones() {
         use crate::inverse::batch::{self, BatchSettings, Empirical, Segment};
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("fixtures/scenarios/geo-rtn.toml");
-        let p = crate::simulate::Scenario::read(&path).unwrap();
-        let noise = crate::simulate::Noise {
-            sigma_km: 1e-3,
-            seed: 2,
-            ..Default::default()
-        };
-        let s = crate::simulate::run(&p, &noise, &path).unwrap();
+        let s = crate::simulate::fixture_run("geo-rtn", 1e-3, 2);
         let e = &s.ephemeris;
         let known = crate::dynamics::Dynamics::new(
             crate::dynamics::parse_gravity_models("zonal:4").unwrap(),

@@ -1188,7 +1188,7 @@ pub fn fit(
         let (scale, chol) = factor(&normal)?;
         // A fit that cannot reach the residual it is compared with stops: at the rate its
         // residual falls, or (edges free) by its linear model's minimum.
-        let predicted_min = |target: f64| {
+        let out_of_reach = |target: f64| {
             let g = DVector::from_fn(n, |i, _| rhs_vec[i] * scale[i]);
             sse - g.dot(&chol.solve(&g)) > ABANDON_PREDICTED * target
         };
@@ -1198,7 +1198,7 @@ pub fn fit(
                     let remaining = settings.max_iterations.saturating_sub(iterations) as f64;
                     sse - target > ABANDON_MARGIN * remaining * (prev - sse).max(0.0)
                 },
-            ) || (settings.fit_edges && settings.abandon_above_km2.is_some_and(predicted_min)));
+            ) || (settings.fit_edges && settings.abandon_above_km2.is_some_and(out_of_reach)));
         if small_step || abandoned || iterations == settings.max_iterations {
             let inv = chol.inverse();
             let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j]);
@@ -1913,15 +1913,7 @@ mod tests {
     /// RTN fit against its own residual reaches it and is not abandoned.
     #[test]
     fn a_fit_whose_linear_model_cannot_reach_the_target_is_abandoned_at_once() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("fixtures/scenarios/leo-burns.toml");
-        let scenario = crate::simulate::Scenario::read(&path).unwrap();
-        let noise = crate::simulate::Noise {
-            sigma_km: 1e-5,
-            seed: 3,
-            ..Default::default()
-        };
-        let sim = crate::simulate::run(&scenario, &noise, &path).unwrap();
+        let sim = crate::simulate::fixture_run("leo-burns", 1e-5, 3);
         let full = &sim.ephemeris;
         let first = (0..full.len()).find(|&i| full.t_s(i) >= 7000.0).unwrap();
         let last = (0..full.len()).rfind(|&i| full.t_s(i) <= 11800.0).unwrap();
@@ -1984,15 +1976,7 @@ mod tests {
     /// fit of a burn whose mass flows, 2e-4 of its acceleration over the burn).
     #[test]
     fn edges_guessed_in_sampling_gaps_converge_to_the_burn() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("fixtures/scenarios/leo-burns.toml");
-        let scenario = crate::simulate::Scenario::read(&path).unwrap();
-        let noise = crate::simulate::Noise {
-            sigma_km: 1e-5,
-            seed: 7,
-            ..Default::default()
-        };
-        let sim = crate::simulate::run(&scenario, &noise, &path).unwrap();
+        let sim = crate::simulate::fixture_run("leo-burns", 1e-5, 7);
         let full = &sim.ephemeris;
         let keep: Vec<usize> = (0..full.len())
             .filter(|&i| {

@@ -837,8 +837,9 @@ struct Edges {
     frame: LocalFrame,
     /// The acceleration the local fit estimated, in `frame`, km/s^2.
     accel: [f64; 3],
-    /// The local fit of the burn's group: the index of its first burn among the guesses, its residual sum of
-    /// squares (km^2) and its degrees of freedom (None when the fit failed).
+    /// The local fit of the burn's group: the index of its first burn among the guesses,
+    /// its residual sum of squares (km^2) and its degrees of freedom (None when the fit
+    /// failed).
     group: usize,
     fit: Option<(f64, usize)>,
     /// The mass flow over the ignition mass, 1/s, when the local fits retained one (see

@@ -364,3 +364,18 @@ pub fn run(p: &Prepared, noise: &Noise, source: &Path) -> Result<Simulated, Simu
         trajectory: traj,
     })
 }
+
+/// A shipped scenario (`fixtures/scenarios/NAME.toml`) run with position noise `sigma_km`
+/// at `seed`: the unit tests' simulated arcs.
+#[cfg(test)]
+pub(crate) fn fixture_run(name: &str, sigma_km: f64, seed: u64) -> Simulated {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("fixtures/scenarios/{name}.toml"));
+    let scenario = Scenario::read(&path).unwrap();
+    let noise = Noise {
+        sigma_km,
+        seed,
+        ..Default::default()
+    };
+    run(&scenario, &noise, &path).unwrap()
+}
