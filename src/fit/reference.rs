@@ -175,8 +175,12 @@ pub fn fit_reference_orbit(
         // The position correction against its formal sigma (the RMS residual per coordinate
         // as the noise): a step well inside the uncertainty changes nothing measurable. Only
         // once the residual has stopped falling (by 1e-3 relative): before that the RMS is the
-        // first guess's error, not noise, and says nothing of the sigma.
-        let settled = (previous_rms - rms).abs() <= 1e-3 * rms;
+        // first guess's error, not noise, and says nothing of the sigma. Stopped falling is
+        // shown by the last iteration's fall, or by this one's linear model: the step lowers
+        // the SSE by b.dx to first order, and a fall of at most 2e-3 of the SSE is one of the
+        // RMS by at most 1e-3 (the step is then taken by the linear update below, not by
+        // another propagation that would only confirm it).
+        let settled = (previous_rms - rms).abs() <= 1e-3 * rms || b.dot(&dx).abs() <= 2e-3 * sse;
         previous_rms = rms;
         let inverse = chol.inverse();
         let sigma_pos = (0..3)
@@ -189,7 +193,12 @@ pub fn fit_reference_orbit(
         if last_correction < settings.tolerance_km.max(floor_km)
             || (settled && last_correction < 1e-2 * sigma_pos)
         {
-            states = propagate_stm(models, epoch0, &x0, &rel, &settings.integrator)?;
+            // The last step by the transition matrices, x + Phi dx: its error is second
+            // order in a step below the noise floor or 1e-2 of the position's sigma (a
+            // propagation from the corrected state would differ from it by that alone).
+            for (x, phi) in states.iter_mut() {
+                *x += *phi * dx;
+            }
             converged = true;
             break;
         }
@@ -578,4 +587,55 @@ pub fn fit_segments(
         // The first failing segment's error, whichever thread met it first.
         .into_iter()
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::parse_gravity_models;
+
+    #[test]
+    fn the_last_step_by_the_transition_matrices_is_the_propagated_orbit() {
+        // A 6-h coasting LEO with 1 m noise, fitted with its own model (zonal:6).
+        let s = crate::simulate::fixture_run("leo-coast", 1e-3, 7);
+        let e = &s.ephemeris;
+        let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
+        let settings = ReferenceSettings::default();
+        let reference = fit_reference_orbit(e, &known, &settings).unwrap();
+        // The first guess (a P-spline's state) is off by metres: two steps take it to the
+        // minimum and the third's is below 1e-2 sigma, taken by the transition matrices.
+        // One propagation per iteration, none after them to confirm the last step.
+        assert!(
+            reference.iterations <= 3,
+            "{} iterations",
+            reference.iterations
+        );
+        // The same integration from the fitted initial state (Phi(t0) = I: the state at the
+        // first sample is it) against the states the linear update gave: they differ by the
+        // update's second-order term (a step below 1e-2 of a position sigma of ~5e-5 km:
+        // below 1e-12 km) and by the integrator's error, bounded by the noise floor's rtol R
+        // (7.1e-9 km on this orbit). Measured 9.1e-10 km. (A propagation without the
+        // variational equations takes other steps: 4e-8 km from either.)
+        let x0 = Vector6::new(
+            reference.r[0].x,
+            reference.r[0].y,
+            reference.r[0].z,
+            reference.v[0].x,
+            reference.v[0].y,
+            reference.v[0].z,
+        );
+        let rel: Vec<f64> = reference.t_s.iter().map(|t| t - reference.t_s[0]).collect();
+        let epoch0 = add_ns(e.origin, e.offsets_ns[0]);
+        let again = propagate_stm(&known, epoch0, &x0, &rel, &settings.integrator).unwrap();
+        let floor = noise_floor(e).position_km;
+        let worst = again
+            .iter()
+            .zip(&reference.r)
+            .map(|((x, _), r)| (Vector3::new(x[0], x[1], x[2]) - r).norm())
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= floor,
+            "{worst:e} km against the floor {floor:e} km"
+        );
+    }
 }
