@@ -1185,7 +1185,8 @@ pub fn fit(
                 }),
             }
         };
-        let (scale, chol) = factor(&normal)?;
+        let (scale0, chol0) = factor(&normal)?;
+        let (scale, chol) = (&scale0, &chol0);
         // A fit that cannot reach the residual it is compared with stops: at the rate its
         // residual falls, or (edges free) by its linear model's minimum.
         let out_of_reach = |target: f64| {
@@ -1216,7 +1217,7 @@ pub fn fit(
         });
         let ((scale, chol), rhs_vec, m) = match &transformed {
             Some(((scale, chol), rhs, m)) => ((scale, chol), rhs, Some(m)),
-            None => ((&scale, &chol), &rhs_vec, None),
+            None => ((scale, chol), &rhs_vec, None),
         };
         let g = DVector::from_fn(n, |i, _| rhs_vec[i] * scale[i]);
         let z = chol.solve(&g);
@@ -1234,6 +1235,17 @@ pub fn fit(
         let below_sigma = (0..n)
             .all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i])
             || g.dot(&z) <= 1e-4 * n as f64 * var_post;
+        if below_sigma {
+            // Converged at the point just evaluated: its step is below 1 % of every sigma
+            // (or as small on average), so the solution is this point, with its normal
+            // equations and per-sample states, not the point a step further that another
+            // propagation would only confirm (it cost every fit one propagation in three
+            // or four on the ISS OEM).
+            small_step = true;
+            let inv = chol0.inverse();
+            let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale0[i] * scale0[j]);
+            break (cov, sse, props);
+        }
         iterations += 1;
         accepted = Some((
             (seg_x0.clone(), seg_burns.clone(), emp.clone()),
@@ -1963,6 +1975,79 @@ mod tests {
             "the RTN fit against its own residual was abandoned"
         );
         assert!((again.sse_km2 - rtn.sse_km2).abs() <= 1e-6 * rtn.sse_km2);
+    }
+
+    /// A fit that starts where a converged fit ended takes no step: its first evaluation
+    /// shows a step below 1 % of every sigma, and that point, with its normal equations and
+    /// per-sample states, is the solution (no propagation a step further to confirm it).
+    /// Two segments (the arc's fits), the along-track burn of `leo-burns` held, 1 m noise.
+    #[test]
+    fn a_fit_started_at_its_solution_ends_at_its_first_evaluation() {
+        let sim = crate::simulate::fixture_run("leo-burns", 1e-3, 4);
+        let e = &sim.ephemeris;
+        let known = Dynamics::new(crate::dynamics::parse_gravity_models("zonal:6").unwrap());
+        let cut = (0..e.len()).find(|&i| e.t_s(i) >= 7000.0).unwrap();
+        let state = |i: usize| {
+            let x = sim.truth_states[i];
+            Vector6::new(x[0], x[1], x[2], x[3], x[4], x[5])
+        };
+        let settings = BatchSettings {
+            fit_edges: false,
+            ..BatchSettings::default()
+        };
+        let burn = Burn::constant(9000.0, 9600.0, LocalFrame::Rtn, [0.0; 3]);
+        let first = fit(
+            e,
+            &known,
+            &[
+                Segment {
+                    start: 0,
+                    end: cut,
+                    x0: state(0),
+                    burns: vec![],
+                },
+                Segment {
+                    start: cut,
+                    end: e.len(),
+                    x0: state(cut),
+                    burns: vec![burn],
+                },
+            ],
+            &[],
+            &settings,
+        )
+        .unwrap();
+        assert!(first.converged && first.iterations >= 1);
+        let again = fit(
+            e,
+            &known,
+            &[
+                Segment {
+                    start: 0,
+                    end: cut,
+                    x0: first.x0[0],
+                    burns: vec![],
+                },
+                Segment {
+                    start: cut,
+                    end: e.len(),
+                    x0: first.x0[1],
+                    burns: vec![first.burns[1][0].burn],
+                },
+            ],
+            &[],
+            &settings,
+        )
+        .unwrap();
+        assert!(
+            again.converged && again.iterations == 0,
+            "{} iterations from the solution",
+            again.iterations
+        );
+        // The same point: its residual and states are the first fit's (one propagation of
+        // the same initial states, bit for bit the same integration).
+        assert_eq!(again.sse_km2, first.sse_km2);
+        assert_eq!(again.r, first.r);
     }
 
     /// A burn seen only through a 240-s sampling (the ISS OEM's outside its events) and first
