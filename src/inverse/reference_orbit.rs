@@ -168,7 +168,15 @@ struct ArcRun<'a> {
     /// The last residual smoothing about a batch solution, by [`orbit_key`]: the final
     /// smoothing reuses the remainder search's when attribution left the orbit as it was.
     smoothed: std::cell::RefCell<Option<(Vec<f64>, Vec<SmoothTrajectory>)>>,
+    /// The initial state each batch segment (first, end sample) last fitted to: the next
+    /// fit of the same segment starts there (from the raw estimate's smoothed state its
+    /// first Gauss-Newton iteration only corrects that state: on the ISS OEM the residual
+    /// starts at 79 km^2 and falls to 2.3 in one step).
+    fitted_x0: std::cell::RefCell<Vec<SegmentState>>,
 }
+
+/// A batch segment's (first, end) samples and the initial state it was fitted to.
+type SegmentState = ((usize, usize), Vector6<f64>);
 
 impl<'a> ArcRun<'a> {
     fn new(
@@ -201,6 +209,7 @@ impl<'a> ArcRun<'a> {
             burn_frames: std::cell::RefCell::new(Vec::new()),
             dt_s: dt,
             smoothed: std::cell::RefCell::new(None),
+            fitted_x0: std::cell::RefCell::new(Vec::new()),
             raw,
         }
     }
@@ -362,7 +371,25 @@ impl<'a> ArcRun<'a> {
                     |(_, f)| *f,
                 )
         };
-        make_segments(self.e, &self.raw.derivatives, bounds, guesses, &frame_of)
+        let mut segments = make_segments(self.e, &self.raw.derivatives, bounds, guesses, &frame_of);
+        let fitted = self.fitted_x0.borrow();
+        for s in &mut segments {
+            if let Some((_, x0)) = fitted.iter().find(|(k, _)| *k == (s.start, s.end)) {
+                s.x0 = *x0;
+            }
+        }
+        segments
+    }
+
+    /// Records the initial states of a solution's segments (see `fitted_x0`).
+    fn remember_x0(&self, sol: &BatchSolution) {
+        let mut fitted = self.fitted_x0.borrow_mut();
+        for (k, x0) in sol.segments.iter().zip(&sol.x0) {
+            match fitted.iter_mut().find(|(j, _)| j == k) {
+                Some(entry) => entry.1 = *x0,
+                None => fitted.push((*k, *x0)),
+            }
+        }
     }
 
     /// Stage 3: the segments with candidates fitted with the edges held (linear in the burn
@@ -391,6 +418,7 @@ impl<'a> ArcRun<'a> {
             &self.settings.forced,
             &self.held_edges(),
         )?;
+        self.remember_x0(&held);
         Ok(held
             .burns
             .iter()
@@ -449,14 +477,27 @@ impl<'a> ArcRun<'a> {
         edges: &[Edges],
     ) -> Result<BatchSolution, InverseError> {
         let fit = |guesses: &[(f64, f64)]| -> Result<BatchSolution, InverseError> {
+            // Each burn starts from the acceleration its edge search estimated (in the
+            // same frame): from zero the first Gauss-Newton iteration only finds it (on the
+            // ISS OEM the arc's residual starts at 8e3 km^2 and falls to 2.3 in one step).
+            let mut segments = self.segments(bounds, guesses);
+            for b in segments.iter_mut().flat_map(|s| s.burns.iter_mut()) {
+                if let Some(x) = edges
+                    .iter()
+                    .find(|x| same_interval(x.edges, (b.start_s, b.stop_s)) && x.frame == b.frame)
+                {
+                    b.accel_km_s2 = x.accel;
+                }
+            }
             let mut sol = batch::fit(
                 self.e,
                 self.known,
-                &self.segments(bounds, guesses),
+                &segments,
                 &self.settings.forced,
                 &self.held_edges(),
             )?;
             attach_edges(&mut sol, edges);
+            self.remember_x0(&sol);
             Ok(sol)
         };
         let sol = fit(guesses)?;
