@@ -422,44 +422,66 @@ fn fit_window(
         .expect("anchor_near gives an anchor of the segment");
     let inv_m = full_m.columns(0, 6).into_owned().lu().try_inverse()?;
     let forced_m = &inv_m * full_m.columns(6, 3 * powers);
-    // The design [A | obs] reduced to its triangle block by block: Householder QR of the
-    // triangle so far stacked on the next block's rows (the normal equations would square a
-    // condition number that reaches 1e7 on short windows; the whole design at once held 0.8
-    // MB per fit of the 6-h fixture's longest window, 3 MB on a day). The last column
-    // carries Q^T obs.
+    // The re-based, re-centred columns as one change of coordinates T (p x p) of a sample's
+    // raw rows [Phi | S]: the state's Phi inv_m, the power k's sum over q <= k of
+    // mix[k][q] (S_q - Phi forced_m_q) (per axis).
+    let mut change = DMatrix::<f64>::zeros(p, p);
+    change.view_mut((0, 0), (6, 6)).copy_from(&inv_m);
+    for (k, row) in mix.iter().enumerate() {
+        for a in 0..3 {
+            let c = 6 + 3 * k + a;
+            for (q, w) in row.iter().enumerate().take(k + 1) {
+                change[(6 + 3 * q + a, c)] += w;
+                for j in 0..6 {
+                    change[(j, c)] -= w * forced_m[(j, 3 * q + a)];
+                }
+            }
+        }
+    }
+    // The design [A | obs] reduced to its triangle block by block: Householder reflections
+    // of the triangle so far stacked on the next block's rows, in place (the normal
+    // equations would square a condition number that reaches 1e7 on short windows; the
+    // whole design at once held 0.8 MB per fit of the 6-h fixture's longest window, 3 MB on
+    // a day). The last column carries Q^T obs.
     let cols = p + 1;
     let block_rows = 3 * block;
-    let mut work = DMatrix::<f64>::zeros(cols + block_rows.min(3 * (i1 - i0)), cols);
+    let ld = cols + block_rows.min(3 * (i1 - i0));
+    let mut work = DMatrix::<f64>::zeros(ld, cols);
+    let t = change.as_slice();
     let mut top = 0;
     let mut at = i0;
     while at < i1 {
         let end = (at + block).min(i1);
         let rows = top + 3 * (end - at);
+        let data = work.as_mut_slice();
         for i in at..end {
-            let s = basis.position(i);
-            let phi = s.fixed_view::<3, 6>(0, 0);
-            let state = phi * &inv_m;
-            let forced = s.view((0, 6), (3, 3 * powers)) - phi * &forced_m;
-            for r in 0..3 {
-                let row = top + 3 * (i - at) + r;
-                work[(row, p)] = y[i][r];
-                for c in 0..6 {
-                    work[(row, c)] = state[(r, c)];
-                }
-                for k in 0..powers {
-                    for a in 0..3 {
-                        let mut v = 0.0;
-                        for (q, w) in mix[k].iter().enumerate().take(k + 1) {
-                            v += w * forced[(r, 3 * q + a)];
-                        }
-                        work[(row, 6 + 3 * k + a)] = v;
+            // Column-major 3 x p: entry (r, j) at 3 j + r.
+            let s = basis.position_slice(i);
+            let row = top + 3 * (i - at);
+            // T's rows below the state's are zero in the state's columns, and in a power's
+            // column nonzero only on its axis' powers up to its own.
+            for c in 0..p {
+                let tc = &t[c * p..(c + 1) * p];
+                let (k, a) = ((c.max(6) - 6) / 3, (c.max(6) - 6) % 3);
+                for r in 0..3 {
+                    let mut v = 0.0;
+                    for (j, w) in tc[..6].iter().enumerate() {
+                        v += s[3 * j + r] * w;
                     }
+                    if c >= 6 {
+                        for q in 0..=k {
+                            let j = 6 + 3 * q + a;
+                            v += s[3 * j + r] * tc[j];
+                        }
+                    }
+                    data[c * ld + row + r] = v;
                 }
             }
+            for r in 0..3 {
+                data[p * ld + row + r] = y[i][r];
+            }
         }
-        let tri = work.rows(0, rows).into_owned().qr().unpack_r();
-        top = tri.nrows();
-        work.rows_mut(0, top).copy_from(&tri);
+        top = crate::numeric::triangularize(&mut work, rows);
         at = end;
     }
     if top < cols {

@@ -1846,6 +1846,13 @@ impl Sensitivities {
         nalgebra::DMatrixView::from_slice(&self.position[k * n..(k + 1) * n], 3, self.cols)
     }
 
+    /// Sample `k`'s position rows as stored: 3 x (6 + 3 powers) column-major, entry (r, j)
+    /// at 3 j + r.
+    pub(crate) fn position_slice(&self, k: usize) -> &[f64] {
+        let n = 3 * self.cols;
+        &self.position[k * n..(k + 1) * n]
+    }
+
     /// The anchor nearest sample `k`.
     pub(crate) fn anchor_near(&self, k: usize) -> usize {
         let step = Self::ANCHOR_STEP;

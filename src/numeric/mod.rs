@@ -241,8 +241,102 @@ pub fn pseudoinverse(
     Ok((pinv, rank, d.s))
 }
 
+/// The dot product with four running sums (one sum's chain of additions is the loop's
+/// latency bound; four let the additions overlap).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// Reduces the first `rows` rows of `a` to their triangle in place by Householder
+/// reflections (the R of a QR factorisation, its diagonal of either sign, below it zeros);
+/// returns the triangle's rows, min(rows, columns). For the block-wise least squares of tall
+/// designs: the triangle so far stacked on the next block's rows, reduced again, with no
+/// copy and no allocation (nalgebra's QR takes the matrix by value and unpacks R into a new
+/// one).
+pub(crate) fn triangularize(a: &mut DMatrix<f64>, rows: usize) -> usize {
+    let (ld, cols) = a.shape();
+    let rows = rows.min(ld);
+    let data = a.as_mut_slice();
+    for j in 0..cols.min(rows) {
+        let (head, tail) = data.split_at_mut((j + 1) * ld);
+        let x = &mut head[j * ld + j..j * ld + rows];
+        let norm = dot(x, x).sqrt();
+        if norm == 0.0 {
+            continue;
+        }
+        // v = x - alpha e1 with alpha of the sign opposite x0 (no cancellation); then
+        // H = I - 2 v v^T / (v^T v) maps x to alpha e1.
+        let alpha = if x[0] > 0.0 { -norm } else { norm };
+        x[0] -= alpha;
+        let vv = dot(x, x);
+        for c in 0..cols - j - 1 {
+            let col = &mut tail[c * ld + j..c * ld + rows];
+            let s = 2.0 * dot(x, col) / vv;
+            for (y, v) in col.iter_mut().zip(x.iter()) {
+                *y -= s * v;
+            }
+        }
+        x[0] = alpha;
+        x[1..].iter_mut().for_each(|v| *v = 0.0);
+    }
+    rows.min(cols)
+}
+
 #[cfg(test)]
 mod tests {
+
+    /// The in-place triangle is the QR factorisation's R: R^T R = A^T A to rounding, the
+    /// same triangle as nalgebra's QR up to the signs of its rows, and zeros below it; also
+    /// for fewer rows than columns (the triangle is then the rows' trapezoid).
+    #[test]
+    fn the_in_place_triangle_is_the_qr_factorisation_s() {
+        for (rows, cols) in [(40, 16), (16, 16), (5, 16), (1, 3)] {
+            let a = DMatrix::from_fn(rows + 3, cols, |i, j| {
+                ((i * 7919 + j * 104_729) % 1000) as f64 / 500.0 - 1.0
+                    + if i == j { 3.0 } else { 0.0 }
+            });
+            let mut b = a.clone();
+            let top = triangularize(&mut b, rows);
+            assert_eq!(top, rows.min(cols));
+            let used = a.rows(0, rows).into_owned();
+            let r = b.rows(0, top).into_owned();
+            let gram = used.transpose() * &used;
+            let back = r.transpose() * &r;
+            assert!(
+                (&gram - &back).amax() <= 1e-13 * gram.amax(),
+                "{rows}x{cols}"
+            );
+            let reference = used.clone().qr().unpack_r();
+            for i in 0..top {
+                let sign = if (r[(i, i)] > 0.0) == (reference[(i, i)] > 0.0) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                for j in 0..cols {
+                    assert!(
+                        (r[(i, j)] - sign * reference[(i, j)]).abs() <= 1e-13 * gram.amax().sqrt()
+                    );
+                }
+            }
+            assert!(b.rows(top, rows - top).iter().all(|v| *v == 0.0));
+            // The rows past `rows` are left as they were.
+            assert_eq!(b.rows(rows, 3), a.rows(rows, 3));
+        }
+    }
     use super::*;
 
     /// x^2 - 2 on [0, 2]: Illinois converges superlinearly, to 1e-12 in under 20 points.
