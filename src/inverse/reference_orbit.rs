@@ -1345,32 +1345,41 @@ fn smooth_about(
     known: &Dynamics,
     settings: &AnalyzeSettings,
 ) -> Result<Vec<SmoothTrajectory>, InverseError> {
-    let mut out = Vec::new();
-    let mut at = 0;
-    for (a, b) in &sol.segments {
-        let part = e.slice(*a, *b);
-        let k = b - a;
-        let reference = Reference {
-            t_s: part.times_s(),
-            r: sol.r[at..at + k].to_vec(),
-            v: sol.v[at..at + k].to_vec(),
-            a: (at..at + k)
-                .map(|i| sol.a_known[i] + sol.a_hidden[i])
-                .collect(),
-            j: sol.jerk[at..at + k].to_vec(),
-            iterations: sol.iterations,
-            rms_residual_km: sol.sigma_post_km,
-            model: known.name(),
-        };
-        out.push(reference::smooth_residual(
-            &part,
-            reference,
-            &settings.fit,
-            &settings.reference,
-        )?);
-        at += k;
-    }
-    Ok(out)
+    // The segments are independent: smoothed in parallel, kept in order (the first
+    // failing segment's error).
+    let starts: Vec<usize> = sol
+        .segments
+        .iter()
+        .scan(0, |at, (a, b)| {
+            let first = *at;
+            *at += b - a;
+            Some(first)
+        })
+        .collect();
+    sol.segments
+        .par_iter()
+        .zip(&starts)
+        .map(|(&(a, b), &at)| {
+            let part = e.slice(a, b);
+            let k = b - a;
+            let reference = Reference {
+                t_s: part.times_s(),
+                r: sol.r[at..at + k].to_vec(),
+                v: sol.v[at..at + k].to_vec(),
+                a: (at..at + k)
+                    .map(|i| sol.a_known[i] + sol.a_hidden[i])
+                    .collect(),
+                j: sol.jerk[at..at + k].to_vec(),
+                iterations: sol.iterations,
+                rms_residual_km: sol.sigma_post_km,
+                model: known.name(),
+            };
+            reference::smooth_residual(&part, reference, &settings.fit, &settings.reference)
+                .map_err(InverseError::from)
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .collect()
 }
 
 /// Wald statistic of a burn's acceleration and its scan-corrected p-value. A burn whose
