@@ -596,9 +596,11 @@ mod tests {
 
     #[test]
     fn the_last_step_by_the_transition_matrices_is_the_propagated_orbit() {
-        // A 6-h coasting LEO with 1 m noise, fitted with its own model (zonal:6).
-        let s = crate::simulate::fixture_run("leo-coast", 1e-3, 7);
-        let e = &s.ephemeris;
+        // The shipped 6-h coasting LEO with 1 m noise, fitted with its own model (zonal:6).
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim/leo-coast-1m.csv");
+        let read = crate::ephemeris::read(&path, &crate::ephemeris::ReadOptions::default());
+        let e = &read.unwrap().ephemerides[0];
         let known = Dynamics::new(parse_gravity_models("zonal:6").unwrap());
         let settings = ReferenceSettings::default();
         let reference = fit_reference_orbit(e, &known, &settings).unwrap();
@@ -614,8 +616,9 @@ mod tests {
         // first sample is it) against the states the linear update gave: they differ by the
         // update's second-order term (a step below 1e-2 of a position sigma of ~5e-5 km:
         // below 1e-12 km) and by the integrator's error, bounded by the noise floor's rtol R
-        // (7.1e-9 km on this orbit). Measured 9.1e-10 km. (A propagation without the
-        // variational equations takes other steps: 4e-8 km from either.)
+        // (7.1e-9 km on this orbit). Measured 4.2e-10 km. (A propagation without the
+        // variational equations takes other steps: 4e-8 km from either on another noise
+        // realisation of this scenario.)
         let x0 = Vector6::new(
             reference.r[0].x,
             reference.r[0].y,
