@@ -1232,15 +1232,16 @@ pub fn fit(
         // halving it twelve times cost the ISS edge fits a third of their propagations.
         let var_post = (sse / (observations - n) as f64).max(floor_km * floor_km);
         let inv = chol.clone().inverse();
-        let below_sigma = (0..n)
-            .all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i])
-            || g.dot(&z) <= 1e-4 * n as f64 * var_post;
-        if below_sigma {
-            // Converged at the point just evaluated: its step is below 1 % of every sigma
-            // (or as small on average), so the solution is this point, with its normal
-            // equations and per-sample states, not the point a step further that another
-            // propagation would only confirm (it cost every fit one propagation in three
-            // or four on the ISS OEM).
+        let each_below =
+            (0..n).all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i]);
+        let below_sigma = each_below || g.dot(&z) <= 1e-4 * n as f64 * var_post;
+        if each_below {
+            // Converged at the point just evaluated: its step is below 1 % of every sigma,
+            // so the solution is this point, with its normal equations and per-sample
+            // states, not the point a step further that another propagation would only
+            // confirm (it cost every fit one propagation in three or four on the ISS OEM).
+            // A step as small only on average (which bounds a parameter's share by 1 % of
+            // its sigma times sqrt(n)) is still taken, and the fit ends after it.
             small_step = true;
             let inv = chol0.inverse();
             let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale0[i] * scale0[j]);
