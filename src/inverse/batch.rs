@@ -1185,6 +1185,11 @@ pub fn fit(
                 }),
             }
         };
+        // The unit covariance of the parameters from a column-scaled factor.
+        let covariance = |scale: &[f64], chol: &nalgebra::Cholesky<f64, nalgebra::Dyn>| {
+            let inv = chol.inverse();
+            DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j])
+        };
         let (scale0, chol0) = factor(&normal)?;
         let (scale, chol) = (&scale0, &chol0);
         // A fit that cannot reach the residual it is compared with stops: at the rate its
@@ -1201,9 +1206,7 @@ pub fn fit(
                 },
             ) || (settings.fit_edges && settings.abandon_above_km2.is_some_and(out_of_reach)));
         if small_step || abandoned || iterations == settings.max_iterations {
-            let inv = chol.inverse();
-            let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j]);
-            break (cov, sse, props);
+            break (covariance(scale, chol), sse, props);
         }
         // The step is taken in the burns' delta-V coordinates when edges are free (see
         // `delta_v_jacobian`): the same least squares, a straighter valley.
@@ -1243,9 +1246,7 @@ pub fn fit(
             // A step as small only on average (which bounds a parameter's share by 1 % of
             // its sigma times sqrt(n)) is still taken, and the fit ends after it.
             small_step = true;
-            let inv = chol0.inverse();
-            let cov = DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale0[i] * scale0[j]);
-            break (cov, sse, props);
+            break (covariance(&scale0, &chol0), sse, props);
         }
         iterations += 1;
         accepted = Some((

@@ -1346,20 +1346,13 @@ fn smooth_about(
     settings: &AnalyzeSettings,
 ) -> Result<Vec<SmoothTrajectory>, InverseError> {
     // The segments are independent: smoothed in parallel, kept in order (the first
-    // failing segment's error).
-    let starts: Vec<usize> = sol
-        .segments
-        .iter()
-        .scan(0, |at, (a, b)| {
-            let first = *at;
-            *at += b - a;
-            Some(first)
-        })
-        .collect();
+    // failing segment's error). They tile the solution's samples from its first segment's
+    // start.
+    let first = sol.segments.first().map_or(0, |s| s.0);
     sol.segments
         .par_iter()
-        .zip(&starts)
-        .map(|(&(a, b), &at)| {
+        .map(|&(a, b)| {
+            let at = a - first;
             let part = e.slice(a, b);
             let k = b - a;
             let reference = Reference {
