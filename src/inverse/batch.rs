@@ -14,6 +14,9 @@
 //! positions, with the normal matrix column-scaled before its Cholesky factorisation; the
 //! covariance is the inverse normal matrix times the a-posteriori variance of unit weight.
 
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
 use hifitime::Epoch;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
 use serde::Serialize;
@@ -567,6 +570,7 @@ impl<'a> Rhs<'a> {
 }
 
 /// States of one segment at its samples, and its burns' edge vectors.
+#[derive(Debug)]
 struct Propagation {
     /// Per sample: the state.
     states: Vec<Vector6<f64>>,
@@ -896,6 +900,7 @@ pub fn linearise(
         n,
         segment_parameters,
         &settings.integrator,
+        None,
     )?;
     Ok(Linearisation {
         normal,
@@ -982,6 +987,19 @@ pub fn fit(
     empirical: &[Empirical],
     settings: &BatchSettings,
 ) -> Result<BatchSolution, InverseError> {
+    fit_with(e, known, segments, empirical, settings, None)
+}
+
+/// [`fit`], taking the segment evaluations `memo` holds (and recording its own there): the
+/// memo must be one kept for `e` and `known` alone.
+pub(crate) fn fit_with(
+    e: &Ephemeris,
+    known: &Dynamics,
+    segments: &[Segment],
+    empirical: &[Empirical],
+    settings: &BatchSettings,
+    memo: Option<&SegmentMemo>,
+) -> Result<BatchSolution, InverseError> {
     let object = e.object.as_str();
     // A burn without a first guess of its acceleration gives its edges and its mass flow no
     // sensitivity: estimate the accelerations with the edges held and no mass flow first.
@@ -1004,7 +1022,7 @@ pub fn fit(
                 ..seg.clone()
             })
             .collect();
-        let held = fit(
+        let held = fit_with(
             e,
             known,
             &constant,
@@ -1013,6 +1031,7 @@ pub fn fit(
                 fit_edges: false,
                 ..settings.clone()
             },
+            memo,
         )?;
         let seeded: Vec<Segment> = segments
             .iter()
@@ -1030,7 +1049,7 @@ pub fn fit(
                 ..seg.clone()
             })
             .collect();
-        return fit(e, known, &seeded, empirical, settings);
+        return fit_with(e, known, &seeded, empirical, settings, memo);
     }
     let mut seg_x0: Vec<Vector6<f64>> = segments.iter().map(|s| s.x0).collect();
     let mut seg_burns: Vec<Vec<Burn>> = segments.iter().map(|s| s.burns.clone()).collect();
@@ -1113,6 +1132,7 @@ pub fn fit(
                 n,
                 emp_at,
                 &settings.integrator,
+                memo,
             )
         });
         let worse = worse
@@ -1360,7 +1380,7 @@ pub fn fit(
     for (s, (seg, p)) in segments.iter().zip(&props).enumerate() {
         let t_seg = e.t_s(seg.start);
         let lay = &layouts[s];
-        for (k, x) in p.states.iter().enumerate() {
+        for (k, x) in p.propagation.states.iter().enumerate() {
             let i = seg.start + k;
             let t = e.t_s(i);
             let r = Vector3::new(x[0], x[1], x[2]);
@@ -1594,9 +1614,11 @@ fn apply_delta_v_step(
 }
 
 /// Normal matrix, right-hand side, residual sum of squares and propagations.
-type Assembled = (DMatrix<f64>, DVector<f64>, f64, Vec<Propagation>);
+type Assembled = (DMatrix<f64>, DVector<f64>, f64, Vec<Arc<SegmentNormal>>);
 
-/// The normal equations, residual sum of squares and propagations at the current values.
+/// The normal equations, residual sum of squares and segment evaluations at the current
+/// values. A segment the `memo` holds at exactly its values takes the memo's evaluation;
+/// the others are propagated (and, with a memo, recorded in it).
 #[allow(clippy::too_many_arguments)]
 fn assemble(
     e: &Ephemeris,
@@ -1609,15 +1631,23 @@ fn assemble(
     n: usize,
     emp_at: usize,
     integrator: &IntegratorSettings,
+    memo: Option<&SegmentMemo>,
 ) -> Result<Assembled, InverseError> {
     use rayon::prelude::*;
     // The segments are independent: each is propagated and its normal equations formed over
     // its own columns in parallel, then added into the whole system in the segments' order.
-    let parts: Vec<SegmentNormal> = segments
+    let parts: Vec<Arc<SegmentNormal>> = segments
         .par_iter()
         .enumerate()
         .map(|(s, seg)| {
-            segment_normal(
+            let key =
+                memo.map(|_| MemoKey::new(&seg_x0[s], &seg_burns[s], emp, &layouts[s], integrator));
+            if let (Some(memo), Some(key)) = (memo, &key)
+                && let Some(part) = memo.get(seg, key)
+            {
+                return Ok(part);
+            }
+            let part = Arc::new(segment_normal(
                 e,
                 known,
                 seg,
@@ -1628,34 +1658,143 @@ fn assemble(
                 n,
                 emp_at,
                 integrator,
-            )
+            )?);
+            if let (Some(memo), Some(key)) = (memo, key) {
+                memo.put(seg, key, part.clone());
+            }
+            Ok(part)
         })
         .collect::<Result<_, InverseError>>()?;
     let mut normal = DMatrix::<f64>::zeros(n, n);
     let mut rhs_vec = DVector::<f64>::zeros(n);
     let mut sse = 0.0;
-    let mut props = Vec::with_capacity(segments.len());
-    for part in parts {
-        for (li, &gi) in part.index.iter().enumerate() {
+    for (part, lay) in parts.iter().zip(layouts) {
+        let index = local_columns(lay, n, emp_at).0;
+        for (li, &gi) in index.iter().enumerate() {
             rhs_vec[gi] += part.rhs[li];
-            for (lj, &gj) in part.index.iter().enumerate() {
+            for (lj, &gj) in index.iter().enumerate() {
                 normal[(gi, gj)] += part.normal[(li, lj)];
             }
         }
         sse += part.sse;
-        props.push(part.propagation);
     }
-    Ok((normal, rhs_vec, sse, props))
+    Ok((normal, rhs_vec, sse, parts))
 }
 
-/// One segment's share of the normal equations, over its own columns `index` (global
-/// indices, each once).
+/// One segment's share of the normal equations, over its own columns (those of
+/// [`local_columns`], in its order), and its propagation.
+#[derive(Debug)]
 struct SegmentNormal {
-    index: Vec<usize>,
     normal: DMatrix<f64>,
     rhs: DVector<f64>,
     sse: f64,
     propagation: Propagation,
+}
+
+/// A segment's columns in the whole system (each once; the state, the burns' linear
+/// columns and the empirical ones, then the fitted edges), how many of them are the linear
+/// columns of the sensitivities Y = [Phi | S], and per burn the local index of its fitted
+/// edges' columns.
+fn local_columns(
+    lay: &Layout,
+    n: usize,
+    emp_at: usize,
+) -> (Vec<usize>, usize, Vec<[Option<usize>; 2]>) {
+    let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();
+    for ((a, _, _), flow) in lay.burns.iter().zip(&lay.flows) {
+        index.extend(*a..*a + 3);
+        index.extend(*flow);
+    }
+    index.extend(emp_at..n);
+    let y_cols = index.len();
+    let mut edge_local: Vec<[Option<usize>; 2]> = Vec::with_capacity(lay.burns.len());
+    for (_, start, stop) in &lay.burns {
+        let mut local = [None, None];
+        for (slot, col) in local.iter_mut().zip([start, stop]) {
+            if let Some(c) = col {
+                index.push(*c);
+                *slot = Some(index.len() - 1);
+            }
+        }
+        edge_local.push(local);
+    }
+    (index, y_cols, edge_local)
+}
+
+/// What a segment's evaluation depends on beyond the arc's ephemeris and known model: its
+/// initial state, burns, empirical forces at their values, which of its parameters are
+/// estimated, and the integrator's settings.
+#[derive(Debug, Clone, PartialEq)]
+struct MemoKey {
+    x0: Vector6<f64>,
+    burns: Vec<Burn>,
+    emp: Vec<(Empirical, Vec<f64>)>,
+    /// Per burn: whether its mass flow, its start and its stop are estimated.
+    shape: Vec<(bool, bool, bool)>,
+    integrator: IntegratorSettings,
+}
+
+impl MemoKey {
+    fn new(
+        x0: &Vector6<f64>,
+        burns: &[Burn],
+        emp: &[(Empirical, Vec<f64>)],
+        lay: &Layout,
+        integrator: &IntegratorSettings,
+    ) -> Self {
+        MemoKey {
+            x0: *x0,
+            burns: burns.to_vec(),
+            emp: emp.to_vec(),
+            shape: lay
+                .burns
+                .iter()
+                .zip(&lay.flows)
+                .map(|((_, a, b), f)| (f.is_some(), a.is_some(), b.is_some()))
+                .collect(),
+            integrator: *integrator,
+        }
+    }
+}
+
+/// Segment evaluations kept across the batch fits of one arc (one ephemeris and one known
+/// model: the memo's owner sees to it), the last per segment's sample range: a fit that
+/// evaluates a segment at exactly the values a previous fit evaluated it at takes that
+/// evaluation instead of propagating it again. The analysis' passes refit every segment of
+/// the arc, and those away from the burns start at the states their last fit converged at
+/// (on the ISS OEM, 60 segments, one propagation of the arc per pass).
+#[derive(Debug, Default)]
+pub struct SegmentMemo {
+    last: Mutex<HashMap<(usize, usize), MemoEntry>>,
+    /// The evaluations recorded: segments propagated by fits with this memo.
+    #[cfg(test)]
+    recorded: std::sync::atomic::AtomicUsize,
+}
+
+/// A segment's last evaluation and the values it was made at.
+type MemoEntry = (MemoKey, Arc<SegmentNormal>);
+
+impl SegmentMemo {
+    fn get(&self, seg: &Segment, key: &MemoKey) -> Option<Arc<SegmentNormal>> {
+        let map = self.last.lock().unwrap_or_else(|p| p.into_inner());
+        map.get(&(seg.start, seg.end))
+            .filter(|(k, _)| k == key)
+            .map(|(_, part)| part.clone())
+    }
+
+    fn put(&self, seg: &Segment, key: MemoKey, part: Arc<SegmentNormal>) {
+        #[cfg(test)]
+        self.recorded
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let mut map = self.last.lock().unwrap_or_else(|p| p.into_inner());
+        map.insert((seg.start, seg.end), (key, part));
+    }
+
+    /// How many segment propagations the fits with this memo have made.
+    #[cfg(test)]
+    fn propagations(&self) -> usize {
+        self.recorded.load(std::sync::atomic::Ordering::Relaxed)
+    }
 }
 
 /// Propagates one segment and forms its normal equations ([`assemble`]).
@@ -1676,24 +1815,7 @@ fn segment_normal(
     let (times, rel_burns) = segment_times(e, seg, burns);
     // Local columns: Y = [Phi | S] (the state, the burns' linear columns, the empirical
     // ones), then the fitted edges.
-    let mut index: Vec<usize> = (lay.x0..lay.x0 + 6).collect();
-    for ((a, _, _), flow) in lay.burns.iter().zip(&lay.flows) {
-        index.extend(*a..*a + 3);
-        index.extend(*flow);
-    }
-    index.extend(emp_at..n);
-    let y_cols = index.len();
-    let mut edge_local: Vec<[Option<usize>; 2]> = Vec::with_capacity(lay.burns.len());
-    for (_, start, stop) in &lay.burns {
-        let mut local = [None, None];
-        for (slot, col) in local.iter_mut().zip([start, stop]) {
-            if let Some(c) = col {
-                index.push(*c);
-                *slot = Some(index.len() - 1);
-            }
-        }
-        edge_local.push(local);
-    }
+    let (index, y_cols, edge_local) = local_columns(lay, n, emp_at);
     let m = index.len();
     let mut normal = DMatrix::<f64>::zeros(m, m);
     let mut rhs = DVector::<f64>::zeros(m);
@@ -1749,7 +1871,6 @@ fn segment_normal(
         }
     }
     Ok(SegmentNormal {
-        index,
         normal,
         rhs,
         sse,
@@ -2057,6 +2178,65 @@ mod tests {
         // the same initial states, bit for bit the same integration).
         assert_eq!(again.sse_km2, first.sse_km2);
         assert_eq!(again.r, first.r);
+    }
+
+    /// A fit with a [`SegmentMemo`] is the fit without one, bit for bit; a second fit of
+    /// the same segments from the first's solution (what the analysis' next pass does away
+    /// from the burns) finds every evaluation it needs in the memo and propagates nothing.
+    /// The 2-segment fit of `a_fit_started_at_its_solution_ends_at_its_first_evaluation`.
+    #[test]
+    fn a_memo_gives_the_same_fit_and_spares_the_propagations_it_holds() {
+        let sim = crate::simulate::fixture_run("leo-burns", 1e-3, 4);
+        let e = &sim.ephemeris;
+        let known = Dynamics::new(crate::dynamics::parse_gravity_models("zonal:6").unwrap());
+        let cut = (0..e.len()).find(|&i| e.t_s(i) >= 7000.0).unwrap();
+        let state = |i: usize| {
+            let x = sim.truth_states[i];
+            Vector6::new(x[0], x[1], x[2], x[3], x[4], x[5])
+        };
+        let settings = BatchSettings {
+            fit_edges: false,
+            ..BatchSettings::default()
+        };
+        let segments = |x0: [Vector6<f64>; 2], burn: Burn| {
+            vec![
+                Segment {
+                    start: 0,
+                    end: cut,
+                    x0: x0[0],
+                    burns: vec![],
+                },
+                Segment {
+                    start: cut,
+                    end: e.len(),
+                    x0: x0[1],
+                    burns: vec![burn],
+                },
+            ]
+        };
+        let start = segments(
+            [state(0), state(cut)],
+            Burn::constant(9000.0, 9600.0, LocalFrame::Rtn, [0.0; 3]),
+        );
+        let memo = SegmentMemo::default();
+        let plain = fit(e, &known, &start, &[], &settings).unwrap();
+        let first = fit_with(e, &known, &start, &[], &settings, Some(&memo)).unwrap();
+        let same = |a: &BatchSolution, b: &BatchSolution| {
+            assert_eq!(a.x0, b.x0);
+            assert_eq!(a.sse_km2, b.sse_km2);
+            assert_eq!(a.r, b.r);
+            assert_eq!(a.burns[1][0].burn, b.burns[1][0].burn);
+            assert_eq!(a.burns[1][0].covariance, b.burns[1][0].covariance);
+        };
+        same(&plain, &first);
+        let made = memo.propagations();
+        // At least the first evaluation and the one after the first step, per segment.
+        assert!(made >= 4, "{made} propagations recorded");
+        let from = segments([first.x0[0], first.x0[1]], first.burns[1][0].burn);
+        let again = fit_with(e, &known, &from, &[], &settings, Some(&memo)).unwrap();
+        assert_eq!(memo.propagations(), made, "the second fit propagated");
+        let unmemoised = fit(e, &known, &from, &[], &settings).unwrap();
+        same(&unmemoised, &again);
     }
 
     /// A burn seen only through a 240-s sampling (the ISS OEM's outside its events) and first

@@ -173,6 +173,9 @@ struct ArcRun<'a> {
     /// first Gauss-Newton iteration only corrects that state: on the ISS OEM the residual
     /// starts at 79 km^2 and falls to 2.3 in one step).
     fitted_x0: std::cell::RefCell<Vec<SegmentState>>,
+    /// The batch fits' segment evaluations of this arc ([`batch::SegmentMemo`]): a segment
+    /// that starts a pass where it converged in the last is not propagated again.
+    memo: batch::SegmentMemo,
 }
 
 /// A batch segment's (first, end) samples and the initial state it was fitted to.
@@ -210,6 +213,7 @@ impl<'a> ArcRun<'a> {
             dt_s: dt,
             smoothed: std::cell::RefCell::new(None),
             fitted_x0: std::cell::RefCell::new(Vec::new()),
+            memo: batch::SegmentMemo::default(),
             raw,
         }
     }
@@ -411,12 +415,13 @@ impl<'a> ArcRun<'a> {
             return Ok(guesses);
         }
         observer.stage(&format!("burn confirmation, pass {}", pass + 1));
-        let held = batch::fit(
+        let held = batch::fit_with(
             self.e,
             self.known,
             &busy,
             &self.settings.forced,
             &self.held_edges(),
+            Some(&self.memo),
         )?;
         self.remember_x0(&held);
         Ok(held
@@ -489,12 +494,13 @@ impl<'a> ArcRun<'a> {
                     b.accel_km_s2 = x.accel;
                 }
             }
-            let mut sol = batch::fit(
+            let mut sol = batch::fit_with(
                 self.e,
                 self.known,
                 &segments,
                 &self.settings.forced,
                 &self.held_edges(),
+                Some(&self.memo),
             )?;
             attach_edges(&mut sol, edges);
             self.remember_x0(&sol);
