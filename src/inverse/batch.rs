@@ -1445,7 +1445,27 @@ pub(crate) fn fit_with(
     Ok(sol)
 }
 
-/// Applies a Gauss-Newton step; edges move at most a quarter of the burn (and 120 s).
+/// The largest move of a burn's edge in one Gauss-Newton step, s, for a burn of
+/// `duration_s`: a quarter of the burn (at least `min_burn_s`), and at most
+/// [`EDGE_STEP_S`] or a fifth of the burn, whichever is longer. A short burn's edges thus
+/// move at most 120 s a step, as they always did; a long one's at most a fifth of it, so
+/// that a burn growing to hours (a candidate of the known model's error on the ISS OEM,
+/// which the arc's fit then drops) grows by a factor per step, not by 240 s: its local
+/// fits took 35 to 50 steps of 120 s (with a fifth, the RTN fit of the reboost's second
+/// window 24 instead of 35; the ISS OEM's analysis 12.8 s of CPU instead of 13.0, means
+/// of 4 runs alternated), its reboost moved 0.03 s (sigma 1.5 s) and no simulated
+/// fixture's figures moved; with a quarter on every burn its reboost's window chose RTN
+/// over inertial axes and a start 8 s later.
+pub(crate) fn edge_step_limit(duration_s: f64, min_burn_s: f64) -> f64 {
+    (0.25 * duration_s)
+        .max(min_burn_s)
+        .min(EDGE_STEP_S.max(0.2 * duration_s))
+}
+
+/// The largest edge move of a step of a burn up to 600 s long ([`edge_step_limit`]), s.
+const EDGE_STEP_S: f64 = 120.0;
+
+/// Applies a Gauss-Newton step; edges move at most [`edge_step_limit`].
 /// Returns the largest position correction (km) and edge move (s).
 #[allow(clippy::too_many_arguments)]
 fn apply_step(
@@ -1479,9 +1499,7 @@ fn apply_step(
                     MAX_MASS_FRACTION / (burn.stop_s - burn.start_s).max(settings.min_burn_s);
                 *beta = (*beta + dx[c]).clamp(0.0, most);
             }
-            let limit = (0.25 * (burn.stop_s - burn.start_s))
-                .max(settings.min_burn_s)
-                .min(120.0);
+            let limit = edge_step_limit(burn.stop_s - burn.start_s, settings.min_burn_s);
             if let Some(c) = start {
                 let step = dx[*c].clamp(-limit, limit);
                 // max then min, not clamp: bounds that cross (a burn within `min_burn_s` of
@@ -2178,6 +2196,27 @@ mod tests {
         // the same initial states, bit for bit the same integration).
         assert_eq!(again.sse_km2, first.sse_km2);
         assert_eq!(again.r, first.r);
+    }
+
+    /// The edges' trust region: a quarter of a short burn, 120 s from 480 s to 600 s, a
+    /// fifth of a longer one; never below the shortest burn.
+    #[test]
+    fn an_edge_moves_by_a_fraction_of_its_burn_and_by_120_s_at_most_on_short_ones() {
+        let limit = |d: f64| edge_step_limit(d, 1.0);
+        assert_eq!(limit(0.5), 1.0);
+        assert_eq!(limit(240.0), 60.0);
+        assert_eq!(limit(480.0), 120.0);
+        assert_eq!(limit(536.0), 120.0);
+        assert_eq!(limit(600.0), 120.0);
+        assert_eq!(limit(1200.0), 240.0);
+        assert_eq!(limit(7200.0), 1440.0);
+        // Continuous and never shrinking as the burn grows.
+        let mut last = 0.0;
+        for k in 1..20_000 {
+            let l = limit(k as f64);
+            assert!(l >= last, "{l} after {last} at {k} s");
+            last = l;
+        }
     }
 
     /// A fit with a [`SegmentMemo`] is the fit without one, bit for bit; a second fit of
