@@ -175,8 +175,9 @@ pub fn best_entrant<T>(
 /// propagation of the arc with every candidate's columns): the candidates' accelerations
 /// are small beside the known model's, so the step is their least squares to second order
 /// in the orbit's change (on the ISS OEM, about 0.2 km over a 6-hour segment: 1e-5 km
-/// against its metres of misfit). The retained set is then fitted in full, and its models
-/// report their values from that fit.
+/// against its metres of misfit). The retained set is then fitted in full, from its own
+/// step (on the ISS OEM one Gauss-Newton step instead of two), and its models report their
+/// values from that fit.
 pub fn select(
     e: &Ephemeris,
     known: &Dynamics,
@@ -324,7 +325,21 @@ pub fn select(
         if retained.is_empty() {
             break;
         }
-        let sol = match batch::fit(e, known, segments, &current, settings) {
+        // From the set's linearised step (its least squares to second order, see above):
+        // the full fit starts near its minimum instead of at zero, which spares it one
+        // propagation of the arc in three.
+        let fitted = match lin.solve(&current) {
+            Some(step) => {
+                let models: Vec<(Empirical, Vec<f64>)> = step
+                    .empirical
+                    .iter()
+                    .map(|x| (x.model, x.values.clone()))
+                    .collect();
+                batch::fit_from(e, known, &step.segments, &models, settings, None)
+            }
+            None => batch::fit(e, known, segments, &current, settings),
+        };
+        let sol = match fitted {
             Ok(sol) => sol,
             Err(err) => {
                 for (m, a) in records.iter_mut() {
@@ -450,6 +465,34 @@ mod tests {
                     );
                     assert!(off < 0.01, "{:?}[{k}]: {off} sigma", a.model);
                     assert!(sig < 1e-4, "{:?}[{k}]: sigmas {sig}", a.model);
+                }
+            }
+            // The full fit started at the step (`LinearFit::segments` and the models'
+            // values, as `select` starts its retained set) ends where the fit from zero
+            // does, to the fits' own convergence test (1 % of every sigma), in fewer
+            // steps: the step is the least squares to second order (above).
+            let start: Vec<(Empirical, Vec<f64>)> = one
+                .empirical
+                .iter()
+                .map(|x| (x.model, x.values.clone()))
+                .collect();
+            let from_step =
+                batch::fit_from(e, &known, &one.segments, &start, &settings, None).unwrap();
+            assert!(from_step.converged);
+            assert!(
+                from_step.iterations < full.iterations,
+                "{chosen:?}: {} steps from the step, {} from zero",
+                from_step.iterations,
+                full.iterations
+            );
+            for (a, b) in from_step.empirical.iter().zip(&full.empirical) {
+                for k in 0..a.values.len() {
+                    let off = (a.values[k] - b.values[k]).abs() / b.sigmas[k];
+                    assert!(
+                        off < 0.02,
+                        "{:?}[{k}]: {off} sigma from the fit from zero",
+                        a.model
+                    );
                 }
             }
         }

@@ -789,6 +789,7 @@ fn burn_columns(b: &Burn) -> usize {
 }
 
 /// Layout of one segment's parameters in the global vector.
+#[derive(Debug, Clone)]
 struct Layout {
     x0: usize,
     /// Per burn: index of its 3 acceleration columns and of its edge columns (if fitted).
@@ -854,6 +855,11 @@ pub struct Linearisation {
     pub models: Vec<(Empirical, usize, Vec<f64>)>,
     /// The input's noise floor, km ([`crate::fit::NoiseFloor`]).
     pub floor_km: f64,
+    /// The point: the segments (initial states and burns), their columns, and the shortest
+    /// burn (which bounds a mass flow's step, as in [`fit`]).
+    point: Vec<Segment>,
+    layouts: Vec<Layout>,
+    min_burn_s: f64,
 }
 
 /// A linear fit of a subset of a [`Linearisation`]'s models.
@@ -868,6 +874,9 @@ pub struct LinearFit {
     /// The models' values after the step and their 1-sigma (a-posteriori variance, never
     /// below the floor's).
     pub empirical: Vec<EmpiricalEstimate>,
+    /// The segments after the step (their initial states and burns' accelerations and mass
+    /// flows moved with the models): where a full fit of the subset starts ([`fit_from`]).
+    pub segments: Vec<Segment>,
 }
 
 /// Linearises the batch at `segments`' states and burns (edges held) with `models` at their
@@ -910,6 +919,9 @@ pub fn linearise(
         segment_parameters,
         models: columns,
         floor_km: crate::fit::noise_floor(e).position_km,
+        point: segments.to_vec(),
+        layouts,
+        min_burn_s: settings.min_burn_s,
     })
 }
 
@@ -951,6 +963,31 @@ impl Linearisation {
         let sse = (self.sse_km2 - b.dot(&dx)).max(0.0);
         let variance = (sse / (self.observations - p) as f64).max(self.floor_km * self.floor_km);
         let inverse = chol.inverse();
+        // The segments' parameters after the step (columns 0..segment_parameters, first in
+        // `index`), as `apply_step` moves them with the edges held.
+        let segments = self
+            .point
+            .iter()
+            .zip(&self.layouts)
+            .map(|(seg, lay)| {
+                let mut seg = seg.clone();
+                for k in 0..6 {
+                    seg.x0[k] += dx[lay.x0 + k];
+                }
+                for (b, ((a, _, _), flow)) in lay.burns.iter().zip(&lay.flows).enumerate() {
+                    let burn = &mut seg.burns[b];
+                    for k in 0..3 {
+                        burn.accel_km_s2[k] += dx[a + k];
+                    }
+                    if let (Some(c), Some(beta)) = (flow, burn.mass_flow_per_s.as_mut()) {
+                        let most =
+                            MAX_MASS_FRACTION / (burn.stop_s - burn.start_s).max(self.min_burn_s);
+                        *beta = (*beta + dx[*c]).clamp(0.0, most);
+                    }
+                }
+                seg
+            })
+            .collect();
         let empirical = picked
             .iter()
             .map(|(m, first, values)| EmpiricalEstimate {
@@ -970,6 +1007,7 @@ impl Linearisation {
             parameters: p,
             floor_km: self.floor_km,
             empirical,
+            segments,
         })
     }
 }
@@ -1000,6 +1038,22 @@ pub(crate) fn fit_with(
     settings: &BatchSettings,
     memo: Option<&SegmentMemo>,
 ) -> Result<BatchSolution, InverseError> {
+    let zero: Vec<(Empirical, Vec<f64>)> = empirical
+        .iter()
+        .map(|m| (*m, vec![0.0; m.count()]))
+        .collect();
+    fit_from(e, known, segments, &zero, settings, memo)
+}
+
+/// [`fit_with`] from the models' values given (one per model's parameter).
+pub(crate) fn fit_from(
+    e: &Ephemeris,
+    known: &Dynamics,
+    segments: &[Segment],
+    models: &[(Empirical, Vec<f64>)],
+    settings: &BatchSettings,
+    memo: Option<&SegmentMemo>,
+) -> Result<BatchSolution, InverseError> {
     let object = e.object.as_str();
     // A burn without a first guess of its acceleration gives its edges and its mass flow no
     // sensitivity: estimate the accelerations with the edges held and no mass flow first.
@@ -1022,11 +1076,11 @@ pub(crate) fn fit_with(
                 ..seg.clone()
             })
             .collect();
-        let held = fit_with(
+        let held = fit_from(
             e,
             known,
             &constant,
-            empirical,
+            models,
             &BatchSettings {
                 fit_edges: false,
                 ..settings.clone()
@@ -1049,14 +1103,12 @@ pub(crate) fn fit_with(
                 ..seg.clone()
             })
             .collect();
-        return fit_with(e, known, &seeded, empirical, settings, memo);
+        return fit_from(e, known, &seeded, models, settings, memo);
     }
     let mut seg_x0: Vec<Vector6<f64>> = segments.iter().map(|s| s.x0).collect();
     let mut seg_burns: Vec<Vec<Burn>> = segments.iter().map(|s| s.burns.clone()).collect();
-    let mut emp: Vec<(Empirical, Vec<f64>)> = empirical
-        .iter()
-        .map(|m| (*m, vec![0.0; m.count()]))
-        .collect();
+    debug_assert!(models.iter().all(|(m, v)| v.len() == m.count()));
+    let mut emp: Vec<(Empirical, Vec<f64>)> = models.to_vec();
     let (layouts, mut n) = layouts(e, segments, &seg_burns, settings.fit_edges);
     let emp_at = n;
     n += emp.iter().map(|(m, _)| m.count()).sum::<usize>();
