@@ -99,14 +99,39 @@ struct Piece {
     nodes: Vec<Node>,
 }
 
-/// One node of the table.
+/// One node of the table: 64 bytes (120 with the acceleration and its gradient in f64 and
+/// the gradient whole: on the ISS OEM's 15 days at 240-s sampling, 24 nodes per sample, the
+/// table was 2.9 kB of the analysis' 5.1 kB peak heap per sample).
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    /// The path's position.
+    /// The path's position (f64: it is subtracted from the state's).
     r: Vector3<f64>,
-    /// The high degrees' acceleration there and its gradient.
-    high: Vector3<f64>,
-    gradient: Matrix3<f64>,
+    /// The high degrees' acceleration there, km/s^2, in f32: at most 1e-8 km/s^2 (degrees
+    /// 9..70 at 400 km), so rounded to 1e-15, below the table's 1e-13 (module docs).
+    high: [f32; 3],
+    /// Its gradient, 1/s^2, symmetric (the Hessian of a potential, turned into the inertial
+    /// axes): xx, yy, zz, xy, xz, yz, the mean of the forward differences' two estimates of
+    /// each off-diagonal entry, in f32 (at most ~1e-10 1/s^2 times 3 km from the path:
+    /// rounded to 2e-17 km/s^2).
+    gradient: [f32; 6],
+}
+
+impl Node {
+    fn new(r: Vector3<f64>, high: Vector3<f64>, g: Matrix3<f64>) -> Node {
+        let off = |i: usize, j: usize| (0.5 * (g[(i, j)] + g[(j, i)])) as f32;
+        Node {
+            r,
+            high: [high.x as f32, high.y as f32, high.z as f32],
+            gradient: [
+                g[(0, 0)] as f32,
+                g[(1, 1)] as f32,
+                g[(2, 2)] as f32,
+                off(0, 1),
+                off(0, 2),
+                off(1, 2),
+            ],
+        }
+    }
 }
 
 /// The field of degree N > [`TABULATE_ABOVE_DEGREE`] along a [`Path`]: degrees up to
@@ -177,14 +202,8 @@ impl FieldAlongPath {
         let chunk = ((3600.0 / step_s) as usize).max(1);
         // Filled in place, an hour per task: the table at its exact size, once (collecting
         // per-task lists and joining them held it twice, 37 MB for the ISS's 15 days).
-        let mut nodes = vec![
-            Node {
-                r: Vector3::zeros(),
-                high: Vector3::zeros(),
-                gradient: Matrix3::zeros(),
-            };
-            count
-        ];
+        let mut nodes =
+            vec![Node::new(Vector3::zeros(), Vector3::zeros(), Matrix3::zeros()); count];
         nodes
             .par_chunks_mut(chunk)
             .enumerate()
@@ -221,11 +240,7 @@ impl FieldAlongPath {
                         plus.r[axis] += GRADIENT_STEP_KM;
                         g.set_column(axis, &((at(&plus) - high) / GRADIENT_STEP_KM));
                     }
-                    *node = Node {
-                        r: rk,
-                        high,
-                        gradient: g,
-                    };
+                    *node = Node::new(rk, high, g);
                 }
             });
         Piece { t0, nodes }
@@ -251,14 +266,19 @@ impl FieldAlongPath {
             .saturating_sub(TABLE_POINTS / 2)
             .min(count - TABLE_POINTS);
         let w = uniform_weights::<TABLE_POINTS>(x - first as f64);
-        let (mut r, mut a, mut g) = (Vector3::zeros(), Vector3::zeros(), Matrix3::zeros());
+        let (mut r, mut a, mut g) = (Vector3::zeros(), [0.0f64; 3], [0.0f64; 6]);
         for (m, wm) in w.iter().enumerate() {
             let node = &piece.nodes[first + m];
             r += node.r * *wm;
-            a += node.high * *wm;
-            g += node.gradient * *wm;
+            for (x, y) in a.iter_mut().zip(node.high) {
+                *x += f64::from(y) * wm;
+            }
+            for (x, y) in g.iter_mut().zip(node.gradient) {
+                *x += f64::from(y) * wm;
+            }
         }
-        Some((r, a, g))
+        let g = Matrix3::new(g[0], g[3], g[4], g[3], g[1], g[5], g[4], g[5], g[2]);
+        Some((r, Vector3::from(a), g))
     }
 
     /// The high degrees at `ctx` from the table (to first order in the distance from the
@@ -557,6 +577,44 @@ mod tests {
         }
         let zeroth = worst(1.0, false);
         assert!(zeroth > 2e-10, "without the gradient {zeroth:e}");
+    }
+
+    /// A node holds the high degrees' acceleration to f32's relative 6e-8 and their gradient
+    /// as the symmetric mean of the differenced one (a potential's Hessian; the forward
+    /// differences' asymmetry is their truncation error, 1.7e-7 relative); 64 bytes with
+    /// its alignment.
+    #[test]
+    fn a_node_keeps_its_acceleration_in_f32_and_its_gradient_symmetric() {
+        assert_eq!(std::mem::size_of::<Node>(), 64);
+        let high = Vector3::new(3.1e-9, -7.7e-9, 1.3e-10);
+        let g = Matrix3::new(
+            2e-11,
+            3e-12,
+            -4e-12,
+            3.000001e-12,
+            -1e-11,
+            5e-12,
+            -4.000002e-12,
+            5e-12,
+            -1e-11,
+        );
+        let node = Node::new(Vector3::new(7000.0, 0.0, 0.0), high, g);
+        for k in 0..3 {
+            let back = f64::from(node.high[k]);
+            assert!(
+                (back - high[k]).abs() <= 6e-8 * high[k].abs(),
+                "{k}: {back}"
+            );
+        }
+        let sym = 0.5 * (g + g.transpose());
+        let entries = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+        for (x, (i, j)) in node.gradient.iter().zip(entries) {
+            let want = sym[(i, j)];
+            assert!(
+                (f64::from(*x) - want).abs() <= 6e-8 * want.abs(),
+                "({i}, {j})"
+            );
+        }
     }
 
     /// Off the path, in a gap and outside the pieces, the whole field is evaluated exactly.
