@@ -329,14 +329,7 @@ pub fn select(
         // the full fit starts near its minimum instead of at zero, which spares it one
         // propagation of the arc in three.
         let fitted = match lin.solve(&current) {
-            Some(step) => {
-                let models: Vec<(Empirical, Vec<f64>)> = step
-                    .empirical
-                    .iter()
-                    .map(|x| (x.model, x.values.clone()))
-                    .collect();
-                batch::fit_from(e, known, &step.segments, &models, settings, None)
-            }
+            Some(step) => batch::fit_from(e, known, &step.segments, &step.values(), settings, None),
             None => batch::fit(e, known, segments, &current, settings),
         };
         let sol = match fitted {
@@ -471,13 +464,8 @@ mod tests {
             // values, as `select` starts its retained set) ends where the fit from zero
             // does, to the fits' own convergence test (1 % of every sigma), in fewer
             // steps: the step is the least squares to second order (above).
-            let start: Vec<(Empirical, Vec<f64>)> = one
-                .empirical
-                .iter()
-                .map(|x| (x.model, x.values.clone()))
-                .collect();
             let from_step =
-                batch::fit_from(e, &known, &one.segments, &start, &settings, None).unwrap();
+                batch::fit_from(e, &known, &one.segments, &one.values(), &settings, None).unwrap();
             assert!(from_step.converged);
             assert!(
                 from_step.iterations < full.iterations,

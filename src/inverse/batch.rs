@@ -879,6 +879,16 @@ pub struct LinearFit {
     pub segments: Vec<Segment>,
 }
 
+impl LinearFit {
+    /// The models' values after the step, as [`fit_from`] takes them.
+    pub fn values(&self) -> Vec<(Empirical, Vec<f64>)> {
+        self.empirical
+            .iter()
+            .map(|x| (x.model, x.values.clone()))
+            .collect()
+    }
+}
+
 /// Linearises the batch at `segments`' states and burns (edges held) with `models` at their
 /// values ([`Linearisation`]).
 pub fn linearise(
@@ -964,27 +974,15 @@ impl Linearisation {
         let variance = (sse / (self.observations - p) as f64).max(self.floor_km * self.floor_km);
         let inverse = chol.inverse();
         // The segments' parameters after the step (columns 0..segment_parameters, first in
-        // `index`), as `apply_step` moves them with the edges held.
+        // `index`, so `dx` is indexed as the layouts), as a fit moves them with the edges
+        // held.
         let segments = self
             .point
             .iter()
             .zip(&self.layouts)
             .map(|(seg, lay)| {
                 let mut seg = seg.clone();
-                for k in 0..6 {
-                    seg.x0[k] += dx[lay.x0 + k];
-                }
-                for (b, ((a, _, _), flow)) in lay.burns.iter().zip(&lay.flows).enumerate() {
-                    let burn = &mut seg.burns[b];
-                    for k in 0..3 {
-                        burn.accel_km_s2[k] += dx[a + k];
-                    }
-                    if let (Some(c), Some(beta)) = (flow, burn.mass_flow_per_s.as_mut()) {
-                        let most =
-                            MAX_MASS_FRACTION / (burn.stop_s - burn.start_s).max(self.min_burn_s);
-                        *beta = (*beta + dx[*c]).clamp(0.0, most);
-                    }
-                }
+                step_linear(&mut seg.x0, &mut seg.burns, lay, &dx, self.min_burn_s);
                 seg
             })
             .collect();
@@ -1517,6 +1515,32 @@ pub(crate) fn edge_step_limit(duration_s: f64, min_burn_s: f64) -> f64 {
 /// The largest edge move of a step of a burn up to 600 s long ([`edge_step_limit`]), s.
 const EDGE_STEP_S: f64 = 120.0;
 
+/// Applies the step `dx` (indexed as `lay`) to one segment's linear parameters: its initial
+/// state, its burns' accelerations and their mass flows (each a bounded least squares of
+/// one parameter: a step past a bound stops on it, the quadratic's minimum over the
+/// interval). Returns the norm of the position's correction, km.
+fn step_linear(
+    x0: &mut Vector6<f64>,
+    burns: &mut [Burn],
+    lay: &Layout,
+    dx: &DVector<f64>,
+    min_burn_s: f64,
+) -> f64 {
+    for k in 0..6 {
+        x0[k] += dx[lay.x0 + k];
+    }
+    for (burn, ((a, _, _), flow)) in burns.iter_mut().zip(lay.burns.iter().zip(&lay.flows)) {
+        for k in 0..3 {
+            burn.accel_km_s2[k] += dx[a + k];
+        }
+        if let (Some(c), Some(beta)) = (flow, burn.mass_flow_per_s.as_mut()) {
+            let most = MAX_MASS_FRACTION / (burn.stop_s - burn.start_s).max(min_burn_s);
+            *beta = (*beta + dx[*c]).clamp(0.0, most);
+        }
+    }
+    Vector3::new(dx[lay.x0], dx[lay.x0 + 1], dx[lay.x0 + 2]).norm()
+}
+
 /// Applies a Gauss-Newton step; edges move at most [`edge_step_limit`].
 /// Returns the largest position correction (km) and edge move (s).
 #[allow(clippy::too_many_arguments)]
@@ -1534,23 +1558,17 @@ fn apply_step(
     let mut max_pos: f64 = 0.0;
     let mut max_edge: f64 = 0.0;
     for (s, lay) in layouts.iter().enumerate() {
-        for k in 0..6 {
-            seg_x0[s][k] += dx[lay.x0 + k];
-        }
-        max_pos = max_pos.max(Vector3::new(dx[lay.x0], dx[lay.x0 + 1], dx[lay.x0 + 2]).norm());
+        let moved = step_linear(
+            &mut seg_x0[s],
+            &mut seg_burns[s],
+            lay,
+            dx,
+            settings.min_burn_s,
+        );
+        max_pos = max_pos.max(moved);
         let (t0, t1) = (e.t_s(segments[s].start), e.t_s(segments[s].end - 1));
-        for (b, (a, start, stop)) in lay.burns.iter().enumerate() {
+        for (b, (_, start, stop)) in lay.burns.iter().enumerate() {
             let burn = &mut seg_burns[s][b];
-            for k in 0..3 {
-                burn.accel_km_s2[k] += dx[a + k];
-            }
-            if let (Some(c), Some(beta)) = (lay.flows[b], burn.mass_flow_per_s.as_mut()) {
-                // The bounded least squares of one parameter: a step past the bound stops on
-                // it (the quadratic's minimum over the interval).
-                let most =
-                    MAX_MASS_FRACTION / (burn.stop_s - burn.start_s).max(settings.min_burn_s);
-                *beta = (*beta + dx[c]).clamp(0.0, most);
-            }
             let limit = edge_step_limit(burn.stop_s - burn.start_s, settings.min_burn_s);
             if let Some(c) = start {
                 let step = dx[*c].clamp(-limit, limit);
@@ -2177,68 +2195,77 @@ mod tests {
         assert!((again.sse_km2 - rtn.sse_km2).abs() <= 1e-6 * rtn.sse_km2);
     }
 
+    /// The two-segment arc of the tests below: `leo-burns` with 1 m noise, cut at 7000 s,
+    /// its known model (zonal:6), edges held.
+    struct TwoSegmentArc {
+        sim: crate::simulate::Simulated,
+        known: Dynamics,
+        cut: usize,
+        settings: BatchSettings,
+    }
+
+    impl TwoSegmentArc {
+        fn new() -> Self {
+            let sim = crate::simulate::fixture_run("leo-burns", 1e-3, 4);
+            let e = &sim.ephemeris;
+            let cut = (0..e.len()).find(|&i| e.t_s(i) >= 7000.0).unwrap();
+            TwoSegmentArc {
+                known: Dynamics::new(crate::dynamics::parse_gravity_models("zonal:6").unwrap()),
+                cut,
+                settings: BatchSettings {
+                    fit_edges: false,
+                    ..BatchSettings::default()
+                },
+                sim,
+            }
+        }
+
+        /// The true state at sample `i`.
+        fn state(&self, i: usize) -> Vector6<f64> {
+            let x = self.sim.truth_states[i];
+            Vector6::new(x[0], x[1], x[2], x[3], x[4], x[5])
+        }
+
+        /// The two segments from `x0`, `burn` in the second.
+        fn segments(&self, x0: [Vector6<f64>; 2], burn: Burn) -> Vec<Segment> {
+            let end = self.sim.ephemeris.len();
+            vec![
+                Segment {
+                    start: 0,
+                    end: self.cut,
+                    x0: x0[0],
+                    burns: vec![],
+                },
+                Segment {
+                    start: self.cut,
+                    end,
+                    x0: x0[1],
+                    burns: vec![burn],
+                },
+            ]
+        }
+    }
+
     /// A fit that starts where a converged fit ended takes no step: its first evaluation
     /// shows a step below 1 % of every sigma, and that point, with its normal equations and
     /// per-sample states, is the solution (no propagation a step further to confirm it).
     /// Two segments (the arc's fits), the along-track burn of `leo-burns` held, 1 m noise.
     #[test]
     fn a_fit_started_at_its_solution_ends_at_its_first_evaluation() {
-        let sim = crate::simulate::fixture_run("leo-burns", 1e-3, 4);
-        let e = &sim.ephemeris;
-        let known = Dynamics::new(crate::dynamics::parse_gravity_models("zonal:6").unwrap());
-        let cut = (0..e.len()).find(|&i| e.t_s(i) >= 7000.0).unwrap();
-        let state = |i: usize| {
-            let x = sim.truth_states[i];
-            Vector6::new(x[0], x[1], x[2], x[3], x[4], x[5])
-        };
-        let settings = BatchSettings {
-            fit_edges: false,
-            ..BatchSettings::default()
-        };
+        let arc = TwoSegmentArc::new();
+        let (e, known, settings) = (&arc.sim.ephemeris, &arc.known, &arc.settings);
         let burn = Burn::constant(9000.0, 9600.0, LocalFrame::Rtn, [0.0; 3]);
         let first = fit(
             e,
-            &known,
-            &[
-                Segment {
-                    start: 0,
-                    end: cut,
-                    x0: state(0),
-                    burns: vec![],
-                },
-                Segment {
-                    start: cut,
-                    end: e.len(),
-                    x0: state(cut),
-                    burns: vec![burn],
-                },
-            ],
+            known,
+            &arc.segments([arc.state(0), arc.state(arc.cut)], burn),
             &[],
-            &settings,
+            settings,
         )
         .unwrap();
         assert!(first.converged && first.iterations >= 1);
-        let again = fit(
-            e,
-            &known,
-            &[
-                Segment {
-                    start: 0,
-                    end: cut,
-                    x0: first.x0[0],
-                    burns: vec![],
-                },
-                Segment {
-                    start: cut,
-                    end: e.len(),
-                    x0: first.x0[1],
-                    burns: vec![first.burns[1][0].burn],
-                },
-            ],
-            &[],
-            &settings,
-        )
-        .unwrap();
+        let from = arc.segments([first.x0[0], first.x0[1]], first.burns[1][0].burn);
+        let again = fit(e, known, &from, &[], settings).unwrap();
         assert!(
             again.converged && again.iterations == 0,
             "{} iterations from the solution",
@@ -2277,41 +2304,15 @@ mod tests {
     /// The 2-segment fit of `a_fit_started_at_its_solution_ends_at_its_first_evaluation`.
     #[test]
     fn a_memo_gives_the_same_fit_and_spares_the_propagations_it_holds() {
-        let sim = crate::simulate::fixture_run("leo-burns", 1e-3, 4);
-        let e = &sim.ephemeris;
-        let known = Dynamics::new(crate::dynamics::parse_gravity_models("zonal:6").unwrap());
-        let cut = (0..e.len()).find(|&i| e.t_s(i) >= 7000.0).unwrap();
-        let state = |i: usize| {
-            let x = sim.truth_states[i];
-            Vector6::new(x[0], x[1], x[2], x[3], x[4], x[5])
-        };
-        let settings = BatchSettings {
-            fit_edges: false,
-            ..BatchSettings::default()
-        };
-        let segments = |x0: [Vector6<f64>; 2], burn: Burn| {
-            vec![
-                Segment {
-                    start: 0,
-                    end: cut,
-                    x0: x0[0],
-                    burns: vec![],
-                },
-                Segment {
-                    start: cut,
-                    end: e.len(),
-                    x0: x0[1],
-                    burns: vec![burn],
-                },
-            ]
-        };
-        let start = segments(
-            [state(0), state(cut)],
+        let arc = TwoSegmentArc::new();
+        let (e, known, settings) = (&arc.sim.ephemeris, &arc.known, &arc.settings);
+        let start = arc.segments(
+            [arc.state(0), arc.state(arc.cut)],
             Burn::constant(9000.0, 9600.0, LocalFrame::Rtn, [0.0; 3]),
         );
         let memo = SegmentMemo::default();
-        let plain = fit(e, &known, &start, &[], &settings).unwrap();
-        let first = fit_with(e, &known, &start, &[], &settings, Some(&memo)).unwrap();
+        let plain = fit(e, known, &start, &[], settings).unwrap();
+        let first = fit_with(e, known, &start, &[], settings, Some(&memo)).unwrap();
         let same = |a: &BatchSolution, b: &BatchSolution| {
             assert_eq!(a.x0, b.x0);
             assert_eq!(a.sse_km2, b.sse_km2);
@@ -2323,10 +2324,10 @@ mod tests {
         let made = memo.propagations();
         // At least the first evaluation and the one after the first step, per segment.
         assert!(made >= 4, "{made} propagations recorded");
-        let from = segments([first.x0[0], first.x0[1]], first.burns[1][0].burn);
-        let again = fit_with(e, &known, &from, &[], &settings, Some(&memo)).unwrap();
+        let from = arc.segments([first.x0[0], first.x0[1]], first.burns[1][0].burn);
+        let again = fit_with(e, known, &from, &[], settings, Some(&memo)).unwrap();
         assert_eq!(memo.propagations(), made, "the second fit propagated");
-        let unmemoised = fit(e, &known, &from, &[], &settings).unwrap();
+        let unmemoised = fit(e, known, &from, &[], settings).unwrap();
         same(&unmemoised, &again);
     }
 
