@@ -102,9 +102,10 @@ impl Banded {
     /// twice the working precision (Ogita, Rump & Oishi 2005): with a heavy smoothing weight
     /// the penalty's rows, of integer entries up to C(2q, q), cancel to ~1e-9 of their terms
     /// on a smooth x, and in plain arithmetic that rounding is as large as the data's own
-    /// residual. The products are exact without a fused multiply-add: x is split into two
-    /// halves of 26 bits (Veltkamp), and an integer entry below 2^26 times either half is
-    /// exact. `g x` has no such cancellation and is summed plainly.
+    /// residual. The products are made exact by the fused multiply-add where the CPU has one
+    /// (checked at run time: half the instructions of the whole residual), else by splitting
+    /// x into two halves of 26 bits (Veltkamp): an integer entry below 2^26 times either half
+    /// is exact ([`residual_rows`]). `g x` has no such cancellation and is summed plainly.
     ///
     /// The rows are independent and computed in parallel (each exactly as alone); several
     /// columns at once: [`Banded::refinement_residuals`], which the fits use (this one
@@ -185,46 +186,24 @@ impl Banded {
                 blocks[b].push(piece);
             }
         }
+        let fma = fma_available();
         blocks
             .into_par_iter()
             .enumerate()
             .for_each(|(b, mut pieces)| {
                 let first = b * RESIDUAL_BLOCK;
-                for k in 0..pieces[0].len() {
-                    let i = first + k;
-                    let mut gx = [0.0; K];
-                    g.for_row(i, |j, a| {
-                        for c in 0..K {
-                            gx[c] += a * x[c][j];
-                        }
-                    });
-                    let (mut h1, mut l1, mut h2, mut l2) = ([0.0; K], [0.0; K], [0.0; K], [0.0; K]);
-                    p.for_row(i, |j, a| {
-                        for c in 0..K {
-                            let (xh, xl) = split(x[c][j]);
-                            let (s1, e1) = two_sum(h1[c], a * xh);
-                            let (s2, e2) = two_sum(h2[c], a * xl);
-                            (h1[c], h2[c]) = (s1, s2);
-                            l1[c] += e1;
-                            l2[c] += e2;
-                        }
-                    });
-                    for c in 0..K {
-                        let (hi, e) = two_sum(h1[c], h2[c]);
-                        let (px, pe) = two_sum(hi, e + (l1[c] + l2[c]));
-                        let (spx, sperr) = two_prod(s, px);
-                        let sperr = sperr + s * pe;
-                        let (r1, e1) = two_sum(rhs[c][i], -gx[c]);
-                        let (r2, e2) = two_sum(r1, -spx);
-                        pieces[c][k] = r2 + (e1 + e2 - sperr);
-                    }
+                if fma {
+                    // SAFETY: the CPU has FMA (checked at run time by fma_available).
+                    unsafe { residual_rows_fma(g, s, p, &rhs, &x, first, &mut pieces) }
+                } else {
+                    residual_rows::<K, false>(g, s, p, &rhs, &x, first, &mut pieces)
                 }
             });
     }
 
     /// Calls `f(j, A_ij)` along row `i` within the band, j ascending: the row's own entries
     /// left of the diagonal, then those of the columns' (A is symmetric).
-    #[inline]
+    #[inline(always)]
     fn for_row(&self, i: usize, mut f: impl FnMut(usize, f64)) {
         let (n, w) = (self.n, self.w);
         for j in i.saturating_sub(w)..i {
@@ -370,7 +349,7 @@ const SPLINE_WIDTH: usize = crate::numeric::bspline::DEGREE;
 const RESIDUAL_BLOCK: usize = 8192;
 
 /// a + b as an unevaluated sum (sum, error), exactly (Knuth's TwoSum).
-#[inline]
+#[inline(always)]
 fn two_sum(a: f64, b: f64) -> (f64, f64) {
     let s = a + b;
     let bb = s - a;
@@ -393,6 +372,92 @@ fn two_prod(a: f64, b: f64) -> (f64, f64) {
     let (ah, al) = split(a);
     let (bh, bl) = split(b);
     (p, ((ah * bh - p) + ah * bl + al * bh) + al * bl)
+}
+
+/// Whether the residual kernel may use the fused multiply-add for its exact products (every
+/// x86-64 CPU since 2013 and every aarch64 one has it); the split products otherwise.
+fn fma_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        cfg!(any(target_arch = "aarch64", target_feature = "fma"))
+    }
+}
+
+/// [`residual_rows`] compiled with FMA, its exact products one instruction each.
+///
+/// # Safety
+/// The CPU must have FMA ([`fma_available`]).
+#[cfg_attr(target_arch = "x86_64", target_feature(enable = "fma"))]
+unsafe fn residual_rows_fma<const K: usize>(
+    g: &Banded,
+    s: f64,
+    p: &Banded,
+    rhs: &[&[f64]; K],
+    x: &[&[f64]; K],
+    first: usize,
+    pieces: &mut [&mut [f64]],
+) {
+    residual_rows::<K, true>(g, s, p, rhs, x, first, pieces)
+}
+
+/// Rows `first..` (as many as `pieces[0]` holds) of the compensated refinement residual of
+/// [`Banded::refinement_residuals`], K columns. Each product a x_j of p x is made exact as an
+/// unevaluated sum: with `FMA`, a x_j and its rounding error fma(a, x_j, -a x_j) (2 flops);
+/// without, a times the two 26-bit halves of x_j (Veltkamp's split; both products exact for
+/// the penalty's integer entries below 2^26), each half's terms summed apart. Either way the
+/// sum is compensated (TwoSum) and p x comes out as if in twice the working precision; the
+/// two variants agree to the last bit or two of the result, not bit for bit.
+#[inline(always)]
+fn residual_rows<const K: usize, const FMA: bool>(
+    g: &Banded,
+    s: f64,
+    p: &Banded,
+    rhs: &[&[f64]; K],
+    x: &[&[f64]; K],
+    first: usize,
+    pieces: &mut [&mut [f64]],
+) {
+    for k in 0..pieces[0].len() {
+        let i = first + k;
+        let mut gx = [0.0; K];
+        g.for_row(i, |j, a| {
+            for c in 0..K {
+                gx[c] += a * x[c][j];
+            }
+        });
+        let (mut h1, mut l1, mut h2, mut l2) = ([0.0; K], [0.0; K], [0.0; K], [0.0; K]);
+        p.for_row(i, |j, a| {
+            for c in 0..K {
+                if FMA {
+                    let pr = a * x[c][j];
+                    let e = a.mul_add(x[c][j], -pr);
+                    let (s1, e1) = two_sum(h1[c], pr);
+                    h1[c] = s1;
+                    l1[c] += e1 + e;
+                } else {
+                    let (xh, xl) = split(x[c][j]);
+                    let (s1, e1) = two_sum(h1[c], a * xh);
+                    let (s2, e2) = two_sum(h2[c], a * xl);
+                    (h1[c], h2[c]) = (s1, s2);
+                    l1[c] += e1;
+                    l2[c] += e2;
+                }
+            }
+        });
+        for c in 0..K {
+            let (hi, e) = two_sum(h1[c], h2[c]);
+            let (px, pe) = two_sum(hi, e + (l1[c] + l2[c]));
+            let (spx, sperr) = two_prod(s, px);
+            let sperr = sperr + s * pe;
+            let (r1, e1) = two_sum(rhs[c][i], -gx[c]);
+            let (r2, e2) = two_sum(r1, -spx);
+            pieces[c][k] = r2 + (e1 + e2 - sperr);
+        }
+    }
 }
 
 /// An LDL^T factorisation of a banded SPD matrix.
@@ -712,6 +777,28 @@ mod tests {
     use super::*;
     use faer::linalg::solvers::DenseSolveCore;
 
+    /// The residual of one column by the split kernel and, where the CPU has FMA, by the FMA
+    /// kernel (whichever `refinement_residual` does not use is otherwise untested here).
+    fn residuals_by_each_kernel(
+        rhs: &[f64],
+        g: &Banded,
+        s: f64,
+        p: &Banded,
+        x: &[f64],
+    ) -> Vec<(&'static str, Vec<f64>)> {
+        let mut out = Vec::new();
+        let mut r = vec![0.0; g.n];
+        residual_rows::<1, false>(g, s, p, &[rhs], &[x], 0, &mut [&mut r[..]]);
+        out.push(("split", r));
+        if fma_available() {
+            let mut r = vec![0.0; g.n];
+            // SAFETY: fma_available.
+            unsafe { residual_rows_fma::<1>(g, s, p, &[rhs], &[x], 0, &mut [&mut r[..]]) };
+            out.push(("fma", r));
+        }
+        out
+    }
+
     #[test]
     fn refinement_residual_is_exact_on_a_cancelling_penalty() {
         // x: a smooth quartic-plus-sine in [0.3, 1) at full precision, as exact multiples of
@@ -730,18 +817,24 @@ mod tests {
             .collect();
         let x: Vec<f64> = k.iter().map(|v| *v as f64 / scale).collect();
         let g = Banded::zeros(n, 5);
-        let r = Banded::refinement_residual(&vec![0.0; n], &g, 1.0, &p, &x);
+        let mut kernels = residuals_by_each_kernel(&vec![0.0; n], &g, 1.0, &p, &x);
+        kernels.push((
+            "refinement_residual",
+            Banded::refinement_residual(&vec![0.0; n], &g, 1.0, &p, &x),
+        ));
         let mut plain_worst = 0.0f64;
         for i in 0..n {
             let exact: i128 = (i.saturating_sub(5)..(i + 6).min(n))
                 .map(|j| p.get(i, j) as i128 * k[j])
                 .sum();
             let exact = -(exact as f64) / scale;
-            assert!(
-                (r[i] - exact).abs() <= exact.abs() * 2.0 * f64::EPSILON,
-                "row {i}: {} vs {exact}",
-                r[i]
-            );
+            for (name, r) in &kernels {
+                assert!(
+                    (r[i] - exact).abs() <= exact.abs() * 2.0 * f64::EPSILON,
+                    "{name}, row {i}: {} vs {exact}",
+                    r[i]
+                );
+            }
             let plain: f64 = (i.saturating_sub(5)..(i + 6).min(n))
                 .map(|j| p.get(i, j) * x[j])
                 .sum();
