@@ -339,6 +339,36 @@ pub struct BodyAlongPath {
     epoch: Epoch,
     t0: f64,
     positions: Vec<Vector3<f64>>,
+    /// What the table's values are a function of ([`LAST_POSITION`]).
+    key: TableKey,
+}
+
+/// The inputs a [`BodyAlongPath`]'s positions are a function of: its body, its path's epoch
+/// (scale and label) and its first node and length. Two tables with one key hold the same
+/// numbers (the third-body model's and the solid tides' tables of one analysis).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TableKey {
+    body: super::bodies::Body,
+    scale: hifitime::TimeScale,
+    origin: hifitime::Duration,
+    t0_bits: u64,
+    len: usize,
+}
+
+/// A body's position at an epoch, by the key of the table that gave it.
+type LastPosition = Option<(
+    TableKey,
+    hifitime::TimeScale,
+    hifitime::Duration,
+    Vector3<f64>,
+)>;
+
+thread_local! {
+    /// The last position of each body (Sun, Moon) given on this thread: an integrator stage
+    /// asks for it up to four times at one epoch (the body's attraction and its partials, the
+    /// solid tides' acceleration and their partials), each time the same numbers.
+    static LAST_POSITION: std::cell::Cell<[LastPosition; 2]> =
+        const { std::cell::Cell::new([None, None]) };
 }
 
 impl BodyAlongPath {
@@ -355,8 +385,16 @@ impl BodyAlongPath {
                 let tk = t0 + k as f64 * BODY_STEP_S;
                 body.position(crate::time::add_ns(path.epoch, (tk * 1e9).round() as i64))
             })
-            .collect();
+            .collect::<Vec<_>>();
+        let key = TableKey {
+            body: body.body,
+            scale: path.epoch.time_scale,
+            origin: path.epoch.duration,
+            t0_bits: t0.to_bits(),
+            len: positions.len(),
+        };
         BodyAlongPath {
+            key,
             body,
             // The origin in the counting scale, as the contexts' epochs
             // ([`StateContext::from_state`]): reading a context's time is a subtraction.
@@ -371,8 +409,28 @@ impl BodyAlongPath {
         self.body.mu
     }
 
-    /// The body's position at `epoch`, km.
+    /// The body's position at `epoch`, km: the last one given on this thread when it was of
+    /// a table with this one's key at this epoch ([`LAST_POSITION`]), else interpolated.
     pub fn position(&self, epoch: Epoch) -> Vector3<f64> {
+        let slot = match self.key.body {
+            super::bodies::Body::Sun => 0,
+            super::bodies::Body::Moon => 1,
+        };
+        let mut last = LAST_POSITION.get();
+        if let Some((key, scale, at, p)) = last[slot]
+            && key == self.key
+            && scale == epoch.time_scale
+            && at == epoch.duration
+        {
+            return p;
+        }
+        let p = self.interpolate(epoch);
+        last[slot] = Some((self.key, epoch.time_scale, epoch.duration, p));
+        LAST_POSITION.set(last);
+        p
+    }
+
+    fn interpolate(&self, epoch: Epoch) -> Vector3<f64> {
         const POINTS: usize = BODY_POINTS;
         const BEFORE: f64 = (POINTS / 2 - 1) as f64;
         let t = crate::time::elapsed(self.epoch, epoch).to_seconds();
@@ -663,6 +721,53 @@ mod tests {
             let outside = crate::time::add_ns(p.epoch, -86_400_000_000_000);
             assert_eq!(table.position(outside), body.position(outside));
         }
+    }
+
+    /// The last position served again only by a table with the same key at the same epoch:
+    /// a second table of the same body over the same path (the solid tides') gets it, one
+    /// over a shifted path, the other body and the same instant labelled in another scale
+    /// get their own interpolation, bit for bit what a fresh table gives.
+    #[test]
+    fn a_bodys_last_position_serves_only_its_key_and_epoch() {
+        let (p, _) = path(60.0, 3.0 * 86400.0);
+        let mut shifted = p.clone();
+        shifted.times_s.iter_mut().for_each(|t| *t += 1000.0);
+        // The Moon's: its interpolation error (2e-14 of 4e5 km) is above f64's resolution, so
+        // tables over different nodes differ in their last bits and serving one for another
+        // would show.
+        let (moon, twin, other) = (
+            BodyAlongPath::new(ThirdBody::moon(), &p),
+            BodyAlongPath::new(ThirdBody::moon(), &p),
+            BodyAlongPath::new(ThirdBody::moon(), &shifted),
+        );
+        let sun = BodyAlongPath::new(ThirdBody::sun(), &p);
+        assert_eq!(moon.key, twin.key);
+        assert_ne!(moon.key, other.key);
+        let mut differ = 0;
+        for k in 0..50 {
+            let epoch = crate::time::add_ns(p.epoch, (k as f64 * 3709.3 * 1e9).round() as i64);
+            let tai = crate::time::to_tai(epoch);
+            let fresh = moon.interpolate(epoch);
+            assert_eq!(moon.position(epoch), fresh);
+            assert_eq!(twin.position(epoch), fresh, "the twin, from the cache");
+            assert_eq!(
+                other.position(epoch),
+                other.interpolate(epoch),
+                "a shifted path"
+            );
+            assert_eq!(sun.position(epoch), sun.interpolate(epoch), "the Sun");
+            assert_eq!(moon.position(epoch), fresh, "the Moon kept beside the Sun");
+            assert_eq!(
+                moon.position(tai),
+                moon.interpolate(tai),
+                "another scale's label"
+            );
+            differ += usize::from(other.interpolate(epoch) != fresh);
+        }
+        assert!(
+            differ > 25,
+            "the shifted table differs at {differ} of 50 epochs only"
+        );
     }
 
     /// The weights from prefix and suffix products against the product formula, and
