@@ -34,12 +34,39 @@ pub const LOVE_K2: f64 = 0.30;
 
 /// The acceleration at `r` of the tide a body of parameter `mu` (km^3/s^2) at `s` raises.
 pub fn solid_tide_acceleration(mu: f64, s: &Vector3<f64>, r: &Vector3<f64>) -> Vector3<f64> {
-    let (sn, rn) = (s.norm(), r.norm());
-    let (sh, rh) = (s / sn, r / rn);
-    let u = rh.dot(&sh);
-    let r2 = rn * rn;
-    let c = 1.5 * LOVE_K2 * mu * R_EARTH.powi(5) / (sn * sn * sn * r2 * r2);
-    c * ((1.0 - 5.0 * u * u) * rh + 2.0 * u * sh)
+    Raiser::new(mu, s).tide_at(r)
+}
+
+/// What a tide's acceleration needs of the body that raises it, made once per epoch (a
+/// stage evaluates the tide at seven positions: the acceleration and the partials'
+/// differences): its direction, |s|^3 and the factor 1.5 k2 mu R^5.
+#[derive(Debug, Clone, Copy)]
+struct Raiser {
+    direction: Vector3<f64>,
+    cube: f64,
+    factor: f64,
+}
+
+impl Raiser {
+    fn new(mu: f64, s: &Vector3<f64>) -> Raiser {
+        let sn = s.norm();
+        Raiser {
+            direction: s / sn,
+            cube: sn * sn * sn,
+            factor: 1.5 * LOVE_K2 * mu * R_EARTH.powi(5),
+        }
+    }
+
+    /// (3 k2 mu R^5 / (2 |s|^3 |r|^4)) [(1 - 5 u^2) r^ + 2 u s^], u = r^ . s^.
+    fn tide_at(&self, r: &Vector3<f64>) -> Vector3<f64> {
+        let rn = r.norm();
+        let rh = r / rn;
+        let sh = self.direction;
+        let u = rh.dot(&sh);
+        let r2 = rn * rn;
+        let c = self.factor / (self.cube * r2 * r2);
+        c * ((1.0 - 5.0 * u * u) * rh + 2.0 * u * sh)
+    }
 }
 
 /// The solid tide of the Sun and the Moon (model name `tides`), with the bodies' positions of
@@ -48,16 +75,13 @@ pub fn solid_tide_acceleration(mu: f64, s: &Vector3<f64>, r: &Vector3<f64>) -> V
 pub struct SolidTides;
 
 /// The tide of two bodies at their positions.
-fn both(bodies: [(f64, Vector3<f64>); 2], r: &Vector3<f64>) -> Vector3<f64> {
-    bodies
-        .iter()
-        .map(|(mu, s)| solid_tide_acceleration(*mu, s, r))
-        .sum()
+fn both(bodies: &[Raiser; 2], r: &Vector3<f64>) -> Vector3<f64> {
+    bodies.iter().map(|b| b.tide_at(r)).sum()
 }
 
 impl SolidTides {
-    fn bodies(ctx: &StateContext) -> [(f64, Vector3<f64>); 2] {
-        [ThirdBody::sun(), ThirdBody::moon()].map(|b| (b.mu, b.position(ctx.epoch)))
+    fn bodies(ctx: &StateContext) -> [Raiser; 2] {
+        [ThirdBody::sun(), ThirdBody::moon()].map(|b| Raiser::new(b.mu, &b.position(ctx.epoch)))
     }
 }
 
@@ -67,12 +91,12 @@ impl ForceModel for SolidTides {
     }
 
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
-        both(Self::bodies(ctx), &ctx.r)
+        both(&Self::bodies(ctx), &ctx.r)
     }
 
     fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
         let b = Self::bodies(ctx);
-        super::position_partials(&ctx.r, |r| both(b, r))
+        super::position_partials(&ctx.r, |r| both(&b, r))
     }
 
     /// The Sun's and the Moon's positions tabulated over the path's span.
@@ -91,8 +115,8 @@ struct SolidTidesAlongPath {
 }
 
 impl SolidTidesAlongPath {
-    fn bodies(&self, ctx: &StateContext) -> [(f64, Vector3<f64>); 2] {
-        [&self.sun, &self.moon].map(|b| (b.mu(), b.position(ctx.epoch)))
+    fn bodies(&self, ctx: &StateContext) -> [Raiser; 2] {
+        [&self.sun, &self.moon].map(|b| Raiser::new(b.mu(), &b.position(ctx.epoch)))
     }
 }
 
@@ -102,12 +126,12 @@ impl ForceModel for SolidTidesAlongPath {
     }
 
     fn acceleration(&self, ctx: &StateContext) -> Vector3<f64> {
-        both(self.bodies(ctx), &ctx.r)
+        both(&self.bodies(ctx), &ctx.r)
     }
 
     fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
         let b = self.bodies(ctx);
-        super::position_partials(&ctx.r, |r| both(b, r))
+        super::position_partials(&ctx.r, |r| both(&b, r))
     }
 }
 
