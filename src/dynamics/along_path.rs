@@ -367,8 +367,8 @@ thread_local! {
     /// The last position of each body (Sun, Moon) given on this thread: an integrator stage
     /// asks for it up to four times at one epoch (the body's attraction and its partials, the
     /// solid tides' acceleration and their partials), each time the same numbers.
-    static LAST_POSITION: std::cell::Cell<[LastPosition; 2]> =
-        const { std::cell::Cell::new([None, None]) };
+    static LAST_POSITION: std::cell::RefCell<[LastPosition; 2]> =
+        const { std::cell::RefCell::new([None, None]) };
 }
 
 impl BodyAlongPath {
@@ -416,17 +416,22 @@ impl BodyAlongPath {
             super::bodies::Body::Sun => 0,
             super::bodies::Body::Moon => 1,
         };
-        let mut last = LAST_POSITION.get();
-        if let Some((key, scale, at, p)) = last[slot]
-            && key == self.key
-            && scale == epoch.time_scale
-            && at == epoch.duration
-        {
+        // Compared and written in place (a copy of the slots is 180 bytes).
+        let hit = LAST_POSITION.with_borrow(|last| match &last[slot] {
+            Some((key, scale, at, p))
+                if *key == self.key && *scale == epoch.time_scale && *at == epoch.duration =>
+            {
+                Some(*p)
+            }
+            _ => None,
+        });
+        if let Some(p) = hit {
             return p;
         }
         let p = self.interpolate(epoch);
-        last[slot] = Some((self.key, epoch.time_scale, epoch.duration, p));
-        LAST_POSITION.set(last);
+        LAST_POSITION.with_borrow_mut(|last| {
+            last[slot] = Some((self.key, epoch.time_scale, epoch.duration, p));
+        });
         p
     }
 
