@@ -474,7 +474,7 @@ impl SphericalHarmonics {
     }
 
     fn with_scratch<T>(&self, f: impl FnOnce(&mut [[f64; 2]]) -> T) -> T {
-        let len = 3 * (self.degree + 2);
+        let len = 4 * (self.degree + 2);
         SCRATCH.with(|cell| match cell.try_borrow_mut() {
             Ok(mut v) => {
                 if v.len() < len {
@@ -498,67 +498,136 @@ impl SphericalHarmonics {
         let r2 = r.norm_squared();
         let rho = re * re / r2;
         let (x0, y0, z0) = (re * r.x / r2, re * r.y / r2, re * r.z / r2);
-        let (mut sv, mut sw) = (re / r2.sqrt(), 0.0);
-        let (mut ax, mut ay, mut az, mut u) = (0.0, 0.0, 0.0, 0.0);
-        for k in 0..=self.order + 1 {
+        let sectorial = |k: usize, [sv, sw]: [f64; 2]| {
+            let f = self.diag[k];
+            [f * (x0 * sv - y0 * sw), f * (x0 * sw + y0 * sv)]
+        };
+        let kmax = self.order + 1;
+        let mut acc = [0.0f64; 4];
+        // Columns k and k + 1 of V, W (pairs) into their slots of a ring of four, their two
+        // recursions interleaved (each a chain of dependent products: two at once keep the
+        // multipliers busy; every value is made by the same operations as alone), then the
+        // orders m = k - 1 and m = k summed in order, each reading columns m - 1..=m + 1.
+        let mut s_k = [re / r2.sqrt(), 0.0];
+        let mut k = 0;
+        while k <= kmax {
             if k > 0 {
-                let f = self.diag[k];
-                (sv, sw) = (f * (x0 * sv - y0 * sw), f * (x0 * sw + y0 * sv));
+                s_k = sectorial(k, s_k);
             }
-            // Column k (V, W in pairs) into its slot of the ring, from the sectorial value.
-            let col = &mut ring[(k % 3) * rows..(k % 3 + 1) * rows];
-            col[k] = [sv, sw];
+            let pair = k < kmax;
+            let s_next = if pair {
+                sectorial(k + 1, s_k)
+            } else {
+                [0.0; 2]
+            };
+            // k is even: columns k and k + 1 take slots 0 and 1 or 2 and 3.
+            let (x, y) = ring.split_at_mut((k % 4 + 1) * rows);
+            let (a, b) = (&mut x[(k % 4) * rows..], &mut y[..rows]);
+            a[k] = s_k;
             if k < top {
                 let f = self.sub[k] * z0;
-                let (mut p1, mut p2) = ([f * sv, f * sw], [sv, sw]);
-                col[k + 1] = p1;
-                let start = self.rec_start[k];
-                let rec = &self.rec[start..start + (top - k - 1)];
-                for (slot, &(a, b)) in col[k + 2..].iter_mut().zip(rec) {
-                    let (az0, brho) = (a * z0, b * rho);
+                let ra = &self.rec[self.rec_start[k]..];
+                let (mut p1, mut p2) = ([f * s_k[0], f * s_k[1]], s_k);
+                a[k + 1] = p1;
+                if pair {
+                    b[k + 1] = s_next;
+                }
+                let mut n = k + 2;
+                if n <= top {
+                    let (ak, bk) = ra[0];
+                    let (az0, brho) = (ak * z0, bk * rho);
                     let next = [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]];
-                    *slot = next;
+                    a[n] = next;
                     (p2, p1) = (p1, next);
-                }
-            }
-            if k == 0 {
-                continue;
-            }
-            // Order m = k - 1, rows n = first..=degree: it reads rows n + 1 of columns m - 1,
-            // m, m + 1 (and row n of column m for the potential), all in the ring.
-            let m = k - 1;
-            let first = m.max(2);
-            if first > self.degree {
-                continue;
-            }
-            let len = self.degree + 1 - first;
-            let slot = |j: usize, row: usize| &ring[(j % 3) * rows + row..][..len];
-            let terms = &self.terms[self.term_start[m] + first - m..][..len];
-            let (own, mid, hi) = (slot(m, first), slot(m, first + 1), slot(k, first + 1));
-            if m == 0 {
-                for (((t, o), v0), vp) in terms.iter().zip(own).zip(mid).zip(hi) {
-                    ax -= t.cu * vp[0];
-                    ay -= t.cu * vp[1];
-                    az -= t.cz * v0[0];
-                    if POTENTIAL {
-                        u += t.c * o[0];
+                    if pair {
+                        let g = self.sub[k + 1] * z0;
+                        let rb = &self.rec[self.rec_start[k + 1]..];
+                        let (mut q1, mut q2) = ([g * s_next[0], g * s_next[1]], s_next);
+                        b[n] = q1;
+                        n += 1;
+                        for ((slot_a, slot_b), (&(aa, ba), &(ab, bb))) in a[n..=top]
+                            .iter_mut()
+                            .zip(b[n..=top].iter_mut())
+                            .zip(ra[1..].iter().zip(rb))
+                        {
+                            let (az0, brho) = (aa * z0, ba * rho);
+                            let next = [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]];
+                            *slot_a = next;
+                            (p2, p1) = (p1, next);
+                            let (bz0, crho) = (ab * z0, bb * rho);
+                            let nb = [bz0 * q1[0] - crho * q2[0], bz0 * q1[1] - crho * q2[1]];
+                            *slot_b = nb;
+                            (q2, q1) = (q1, nb);
+                        }
+                    } else {
+                        for (slot, &(aa, ba)) in a[n + 1..=top].iter_mut().zip(&ra[1..]) {
+                            let (az0, brho) = (aa * z0, ba * rho);
+                            let next = [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]];
+                            *slot = next;
+                            (p2, p1) = (p1, next);
+                        }
                     }
                 }
-            } else {
-                let lo = slot(m - 1, first + 1);
-                let rows_of_m = terms.iter().zip(own).zip(lo).zip(mid).zip(hi);
-                for ((((t, o), vm), v0), vp) in rows_of_m {
-                    ax += t.cd * vm[0] + t.sd * vm[1] - t.cu * vp[0] - t.su * vp[1];
-                    ay += t.sd * vm[0] - t.cd * vm[1] + t.su * vp[0] - t.cu * vp[1];
-                    az -= t.cz * v0[0] + t.sz * v0[1];
-                    if POTENTIAL {
-                        u += t.c * o[0] + t.s * o[1];
-                    }
+            } else if pair {
+                b[k + 1] = s_next;
+            }
+            if k > 0 {
+                self.order_sum::<POTENTIAL>(ring, rows, k - 1, &mut acc);
+            }
+            if pair {
+                self.order_sum::<POTENTIAL>(ring, rows, k, &mut acc);
+            }
+            // Column k + 1's sectorial value, which the next pair's first step continues.
+            s_k = s_next;
+            k += 2;
+        }
+        let [ax, ay, az, u] = acc;
+        let g = self.gm_km3_s2 / (re * re);
+        (Vector3::new(ax, ay, az) * g, -self.gm_km3_s2 / re * u)
+    }
+
+    /// Order m's terms, rows n = max(m, 2)..=degree, added to (ax, ay, az, u): they read rows
+    /// n + 1 of columns m - 1, m, m + 1 (and row n of column m for the potential) of the ring
+    /// of four.
+    #[inline(always)]
+    fn order_sum<const POTENTIAL: bool>(
+        &self,
+        ring: &[[f64; 2]],
+        rows: usize,
+        m: usize,
+        acc: &mut [f64; 4],
+    ) {
+        let first = m.max(2);
+        if first > self.degree {
+            return;
+        }
+        let [mut ax, mut ay, mut az, mut u] = *acc;
+        let len = self.degree + 1 - first;
+        let slot = |j: usize, row: usize| &ring[(j % 4) * rows + row..][..len];
+        let terms = &self.terms[self.term_start[m] + first - m..][..len];
+        let (own, mid, hi) = (slot(m, first), slot(m, first + 1), slot(m + 1, first + 1));
+        if m == 0 {
+            for (((t, o), v0), vp) in terms.iter().zip(own).zip(mid).zip(hi) {
+                ax -= t.cu * vp[0];
+                ay -= t.cu * vp[1];
+                az -= t.cz * v0[0];
+                if POTENTIAL {
+                    u += t.c * o[0];
+                }
+            }
+        } else {
+            let lo = slot(m - 1, first + 1);
+            let rows_of_m = terms.iter().zip(own).zip(lo).zip(mid).zip(hi);
+            for ((((t, o), vm), v0), vp) in rows_of_m {
+                ax += t.cd * vm[0] + t.sd * vm[1] - t.cu * vp[0] - t.su * vp[1];
+                ay += t.sd * vm[0] - t.cd * vm[1] + t.su * vp[0] - t.cu * vp[1];
+                az -= t.cz * v0[0] + t.sz * v0[1];
+                if POTENTIAL {
+                    u += t.c * o[0] + t.s * o[1];
                 }
             }
         }
-        let g = self.gm_km3_s2 / (re * re);
-        (Vector3::new(ax, ay, az) * g, -self.gm_km3_s2 / re * u)
+        *acc = [ax, ay, az, u];
     }
 }
 
