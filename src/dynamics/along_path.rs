@@ -746,12 +746,18 @@ mod tests {
             BodyAlongPath::new(ThirdBody::moon(), &shifted),
         );
         let sun = BodyAlongPath::new(ThirdBody::sun(), &p);
+        // A table one day shorter: the same nodes, but past its end the series itself.
+        let mut short = p.clone();
+        let keep = short.times_s.partition_point(|t| *t <= 2.0 * 86400.0);
+        short.times_s.truncate(keep);
+        short.positions.truncate(keep);
+        let short = BodyAlongPath::new(ThirdBody::moon(), &short);
         assert_eq!(moon.key, twin.key);
         assert_ne!(moon.key, other.key);
-        let mut differ = 0;
-        for k in 0..50 {
+        assert_ne!(moon.key, short.key);
+        let (mut differ, mut past_short) = (0, 0);
+        for k in 0..70 {
             let epoch = crate::time::add_ns(p.epoch, (k as f64 * 3709.3 * 1e9).round() as i64);
-            let tai = crate::time::to_tai(epoch);
             let fresh = moon.interpolate(epoch);
             assert_eq!(moon.position(epoch), fresh);
             assert_eq!(twin.position(epoch), fresh, "the twin, from the cache");
@@ -760,18 +766,41 @@ mod tests {
                 other.interpolate(epoch),
                 "a shifted path"
             );
+            assert_eq!(
+                moon.position(epoch),
+                fresh,
+                "again, after the shifted table"
+            );
+            assert_eq!(
+                short.position(epoch),
+                short.interpolate(epoch),
+                "a shorter table"
+            );
             assert_eq!(sun.position(epoch), sun.interpolate(epoch), "the Sun");
             assert_eq!(moon.position(epoch), fresh, "the Moon kept beside the Sun");
+            differ += usize::from(other.interpolate(epoch) != fresh);
+            past_short += usize::from(short.interpolate(epoch) != fresh);
+            // One label in two scales (TT and TAI, 32.184 s apart): two instants, neither
+            // served for the other.
+            let (tt, tai) = (
+                Epoch::from_duration(epoch.duration, TimeScale::TT),
+                Epoch::from_duration(epoch.duration, TimeScale::TAI),
+            );
+            assert_eq!(moon.position(tt), moon.interpolate(tt), "a TT label");
             assert_eq!(
                 moon.position(tai),
                 moon.interpolate(tai),
-                "another scale's label"
+                "the same TAI label"
             );
-            differ += usize::from(other.interpolate(epoch) != fresh);
+            assert_ne!(moon.interpolate(tt), moon.interpolate(tai));
         }
         assert!(
-            differ > 25,
-            "the shifted table differs at {differ} of 50 epochs only"
+            differ > 35,
+            "the shifted table differs at {differ} of 70 epochs only"
+        );
+        assert!(
+            past_short > 5,
+            "the shorter table differs at {past_short} epochs only"
         );
     }
 

@@ -290,7 +290,7 @@ struct Term {
 }
 
 thread_local! {
-    /// Work space of [`SphericalHarmonics`]: three columns of V and W, grown once per thread
+    /// Work space of [`SphericalHarmonics`]: four columns of V and W, grown once per thread
     /// to the largest degree met, so that an evaluation allocates nothing.
     static SCRATCH: RefCell<Vec<[f64; 2]>> = const { RefCell::new(Vec::new()) };
 }
@@ -326,9 +326,10 @@ thread_local! {
 /// all m: az = -z (C_bar V_bar_n+1,m + S_bar W_bar_n+1,m),  z = sqrt((2n+1)(n+m+1)(n-m+1) / (2n+3))
 /// ```
 ///
-/// times GM / R^2. Columns are generated in order m = 0, 1, ..., order + 1 and order m's terms
-/// are summed once column m + 1 exists, so only three columns are kept (O(degree) work space,
-/// per thread, grown once: an evaluation allocates nothing). Cost: about 30 floating-point
+/// times GM / R^2. Columns are generated two at a time in order m = 0, 1, ..., order + 1
+/// (their recursions interleaved) and order m's terms are summed once column m + 1 exists, so
+/// only four columns are kept (O(degree) work space, per thread, grown once: an evaluation
+/// allocates nothing). Cost: about 30 floating-point
 /// operations per (n, m), no trigonometry, one square root per evaluation: 0.24 us at degree
 /// 8, 12 us at 70, 37 us at 120 (`cargo bench --bench gravity`, a shared 2-core AMD EPYC).
 ///

@@ -105,7 +105,10 @@ impl Banded {
     /// residual. The products are made exact by the fused multiply-add where the CPU has one
     /// (checked at run time: half the instructions of the whole residual), else by splitting
     /// x into two halves of 26 bits (Veltkamp): an integer entry below 2^26 times either half
-    /// is exact ([`residual_rows`]). `g x` has no such cancellation and is summed plainly.
+    /// is exact ([`residual_rows`]). The two agree to the last bit or two of the residual, not
+    /// bit for bit: a fit's last digits may differ between CPUs with and without FMA (the
+    /// refined solution is the same to the refinement's tolerance). `g x` has no such
+    /// cancellation and is summed plainly.
     ///
     /// The rows are independent and computed in parallel (each exactly as alone); several
     /// columns at once: [`Banded::refinement_residuals`], which the fits use (this one
