@@ -458,7 +458,7 @@ impl Ephemeris {
         let mut steps: Vec<f64> = self
             .offsets_ns
             .windows(2)
-            .map(|w| (i128::from(w[1]) - i128::from(w[0])) as f64 / 1e9)
+            .map(|w| step_s(w[0], w[1]))
             .collect();
         let n = steps.len();
         let (min_s, max_s) = steps
@@ -497,7 +497,7 @@ impl Ephemeris {
             .windows(2)
             .enumerate()
             .filter_map(|(i, w)| {
-                let d = (i128::from(w[1]) - i128::from(w[0])) as f64 / 1e9;
+                let d = step_s(w[0], w[1]);
                 (d > limit).then(|| Gap {
                     after: i,
                     start_s: w[0] as f64 / 1e9,
@@ -755,8 +755,6 @@ impl Ephemeris {
             self.offsets_ns[i],
             self.offsets_ns[i + 1],
         );
-        // In i128: offsets are only known to increase, and may span more than i64 can hold.
-        let step_s = |a: i64, b: i64| (i128::from(b) - i128::from(a)) as f64 / 1e9;
         let (h1, h2) = (step_s(t0, t1), step_s(t1, t2));
         if !(h1 > 0.0 && h2 > 0.0) {
             return None;
@@ -1093,9 +1091,42 @@ pub fn select(
     }
 }
 
+/// Seconds from offset `a` to offset `b` (ns). Offsets are only known to increase and may be
+/// more than i64 apart: the difference in i64 when it fits (a hardware conversion to f64),
+/// else in i128; both round the same integer to the nearest f64, so the value is the same.
+#[inline]
+fn step_s(a: i64, b: i64) -> f64 {
+    match b.checked_sub(a) {
+        Some(d) => d as f64 / 1e9,
+        None => (i128::from(b) - i128::from(a)) as f64 / 1e9,
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_step_in_i64_is_the_step_in_i128() {
+        // Beyond 2^53 ns the conversion rounds; both conversions round alike, and a
+        // difference that overflows i64 takes the i128 path.
+        let wide = |a: i64, b: i64| (i128::from(b) - i128::from(a)) as f64 / 1e9;
+        let values = [
+            i64::MIN,
+            -9_007_199_254_740_993,
+            -1,
+            0,
+            1,
+            10_000_000_000,
+            9_007_199_254_740_993,
+            123_456_789_012_345_677,
+            i64::MAX,
+        ];
+        for a in values {
+            for b in values {
+                assert_eq!(step_s(a, b).to_bits(), wide(a, b).to_bits(), "{a} -> {b}");
+            }
+        }
+    }
 
     #[test]
     fn gap_factor_is_finite_and_at_least_one() {
