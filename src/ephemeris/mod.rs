@@ -455,17 +455,24 @@ impl Ephemeris {
         if self.len() < 2 {
             return None;
         }
-        let mut steps: Vec<f64> = self
-            .offsets_ns
-            .windows(2)
-            .map(|w| step_s(w[0], w[1]))
-            .collect();
-        let n = steps.len();
-        let (min_s, max_s) = steps
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &d| {
-                (lo.min(d), hi.max(d))
+        let t = &self.offsets_ns;
+        let extremes = |(lo, hi): (f64, f64), d: f64| (lo.min(d), hi.max(d));
+        let none = || (f64::INFINITY, f64::NEG_INFINITY);
+        let (min_s, max_s) = (1..t.len())
+            .into_par_iter()
+            .with_min_len(PARALLEL_MIN)
+            .fold(none, |acc, i| extremes(acc, step_s(t[i - 1], t[i])))
+            .reduce(none, |a, b| (a.0.min(b.0), a.1.max(b.1)));
+        // A uniform grid (the common case): every step is the median, and no list is needed.
+        if min_s == max_s {
+            return Some(StepStats {
+                min_s,
+                median_s: min_s,
+                max_s,
             });
+        }
+        let mut steps: Vec<f64> = t.windows(2).map(|w| step_s(w[0], w[1])).collect();
+        let n = steps.len();
         // The median by selection (linear), not a sort: the upper middle, and for an even
         // count the largest of the lower half beside it.
         let (lower, &mut upper, _) = steps.select_nth_unstable_by(n / 2, f64::total_cmp);
@@ -493,6 +500,10 @@ impl Ephemeris {
             return Vec::new();
         };
         let limit = factor.get() * stats.median_s;
+        // No step is longer than the longest.
+        if stats.max_s <= limit {
+            return Vec::new();
+        }
         self.offsets_ns
             .windows(2)
             .enumerate()
@@ -564,15 +575,23 @@ impl Ephemeris {
 
     /// Minimum and maximum of |r|, km.
     pub fn radius_range_km(&self) -> Option<(f64, f64)> {
-        self.positions
-            .iter()
-            .map(|r| r.norm())
-            .fold(None, |acc, r| {
-                Some(match acc {
-                    None => (r, r),
-                    Some((lo, hi)) => (f64::min(lo, r), f64::max(hi, r)),
-                })
+        // The extremes of |r|^2, then their roots (the root is monotonic and |r| is the root
+        // of |r|^2: the same numbers as the extremes of |r|), chunk by chunk in parallel.
+        let (lo, hi) = self
+            .positions
+            .par_chunks(PARALLEL_MIN)
+            .map(|c| {
+                c.iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+                        let n2 = r.norm_squared();
+                        (lo.min(n2), hi.max(n2))
+                    })
             })
+            .reduce(
+                || (f64::INFINITY, f64::NEG_INFINITY),
+                |a, b| (a.0.min(b.0), a.1.max(b.1)),
+            );
+        (!self.positions.is_empty()).then(|| (lo.sqrt(), hi.sqrt()))
     }
 
     /// Error unless there are at least `needed` samples for `purpose`.
@@ -854,17 +873,25 @@ impl Ephemeris {
         }
         let (lo, hi) = EARTH_RADIUS_PLAUSIBLE_KM;
         let (lo2, hi2) = (lo * lo, hi * hi);
+        // Chunks scanned in parallel, each by a plain serial search (rayon's `position_first`
+        // over single items took 6x a serial scan here), the first chunk's hit kept.
         let outside = self
             .positions
-            .par_iter()
-            .with_min_len(PARALLEL_MIN)
-            .position_first(|r| {
-                let n2 = r.norm_squared();
-                (n2 < lo2 || n2 > hi2) && {
-                    let n = n2.sqrt();
-                    n < lo || n > hi
-                }
-            });
+            .par_chunks(PARALLEL_MIN)
+            .enumerate()
+            .filter_map(|(c, chunk)| {
+                chunk
+                    .iter()
+                    .position(|r| {
+                        let n2 = r.norm_squared();
+                        (n2 < lo2 || n2 > hi2) && {
+                            let n = n2.sqrt();
+                            n < lo || n > hi
+                        }
+                    })
+                    .map(|i| c * PARALLEL_MIN + i)
+            })
+            .min();
         if let Some(i) = outside {
             let n = self.positions[i].norm();
             if n < lo {
@@ -1228,6 +1255,85 @@ mod tests {
             let e = orbit(10, 240.0, factor).check_velocities().unwrap_err();
             assert_eq!(e.input().unwrap().line, 2, "{factor}");
         }
+    }
+
+    /// The step statistics, gaps, radius range and radius check (parallel over chunks of
+    /// PARALLEL_MIN samples, with short cuts for a uniform grid) against their definitions
+    /// computed serially, on grids longer than several chunks.
+    #[test]
+    fn summaries_match_their_serial_definitions() {
+        let n = 5 * PARALLEL_MIN + 123;
+        // A pseudo-random walk of steps (10 s +- up to 3 s, a few 200-s gaps) and radii.
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut irregular = sample("walk");
+        let mut t = 0i64;
+        for k in 0..n {
+            let r = 6900.0 + 300.0 * next();
+            let a = next() * std::f64::consts::TAU;
+            irregular.push(
+                t,
+                Vector3::new(r * a.cos(), r * a.sin(), 0.0),
+                None,
+                None,
+                k + 1,
+            );
+            let step = if k % 40_000 == 39_999 {
+                200e9
+            } else {
+                7e9 + 6e9 * next()
+            };
+            t += step as i64;
+        }
+        let uniform = orbit(n, 10.0, 1.0);
+        for e in [&irregular, &uniform] {
+            let mut steps: Vec<f64> = e
+                .offsets_ns
+                .windows(2)
+                .map(|w| (w[1] - w[0]) as f64 / 1e9)
+                .collect();
+            steps.sort_by(f64::total_cmp);
+            let m = steps.len();
+            let median = if m % 2 == 1 {
+                steps[m / 2]
+            } else {
+                0.5 * (steps[m / 2 - 1] + steps[m / 2])
+            };
+            let stats = e.step_stats().unwrap();
+            assert_eq!(stats.min_s, steps[0]);
+            assert_eq!(stats.max_s, steps[m - 1]);
+            assert_eq!(stats.median_s, median);
+            let factor = GapFactor::new(10.0).unwrap();
+            let gaps = e.gaps(factor);
+            let expected: Vec<usize> = e
+                .offsets_ns
+                .windows(2)
+                .enumerate()
+                .filter(|(_, w)| (w[1] - w[0]) as f64 / 1e9 > 10.0 * median)
+                .map(|(i, _)| i)
+                .collect();
+            assert_eq!(gaps.iter().map(|g| g.after).collect::<Vec<_>>(), expected);
+            let radii = e.positions.iter().map(|r| r.norm());
+            let lo = radii.clone().fold(f64::INFINITY, f64::min);
+            let hi = radii.fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!(e.radius_range_km(), Some((lo, hi)));
+        }
+        // The irregular grid has its eight gaps; the uniform one none.
+        assert_eq!(irregular.gaps(GapFactor::DEFAULT).len(), (n - 1) / 40_000);
+        assert!(uniform.gaps(GapFactor::DEFAULT).is_empty());
+        // The radius check names the first implausible sample, not another chunk's.
+        let mut bad = uniform.clone();
+        for i in [3 * PARALLEL_MIN + 5, PARALLEL_MIN + 17, 2 * PARALLEL_MIN] {
+            bad.positions[i] *= 1e3;
+        }
+        let e = bad.check_plausible().unwrap_err();
+        assert_eq!(e.input().unwrap().line, PARALLEL_MIN + 18);
+        assert!(uniform.check_plausible().is_ok());
     }
 
     #[test]
