@@ -29,11 +29,70 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
     }
 }
 
-fn push(line: &mut String, buf: &mut ryu::Buffer, x: Option<f64>) {
-    line.push(',');
+/// A comma and `x` (shortest round-trip digits), or the comma alone for none or non-finite.
+fn push(line: &mut Vec<u8>, buf: &mut ryu::Buffer, x: Option<f64>) {
+    line.push(b',');
     if let Some(v) = x.filter(|v| v.is_finite()) {
-        line.push_str(buf.format(v));
+        line.extend_from_slice(buf.format(v).as_bytes());
     }
+}
+
+/// `n` in decimal, as `n.to_string()` writes it.
+fn push_int(line: &mut Vec<u8>, mut n: usize) {
+    let mut digits = [0u8; 20];
+    let mut k = digits.len();
+    loop {
+        k -= 1;
+        digits[k] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    line.extend_from_slice(&digits[k..]);
+}
+
+/// Rows formatted per batch (the batch being written while the next is formatted).
+const BATCH_ROWS: usize = 1 << 14;
+/// Rows per parallel piece of a batch.
+const PIECE_ROWS: usize = 1 << 11;
+
+/// Writes one line per item of `rows`, made by `line` (without its newline): a batch of rows
+/// formatted in parallel pieces while the previous batch is written, the pieces written in
+/// order, so the bytes are those of a serial loop. A 1e6-row `accel.csv` (600 MB) took 2.5 s
+/// formatted and written a line at a time through an 8-KB buffer, on one core.
+fn write_lines<W: Write + Send, T: Sync>(
+    w: &mut W,
+    rows: &[T],
+    path: &Path,
+    line: impl Fn(&T, &mut Vec<u8>, &mut ryu::Buffer) + Sync,
+) -> Result<(), OutputError> {
+    use rayon::prelude::*;
+    let format = |batch: &[T]| -> Vec<Vec<u8>> {
+        batch
+            .par_chunks(PIECE_ROWS)
+            .map(|piece| {
+                let mut out = Vec::with_capacity(piece.len() * 256);
+                let mut buf = ryu::Buffer::new();
+                for r in piece {
+                    line(r, &mut out, &mut buf);
+                    out.push(b'\n');
+                }
+                out
+            })
+            .collect()
+    };
+    let io = io_err(path);
+    let mut pending: Vec<Vec<u8>> = Vec::new();
+    for batch in rows.chunks(BATCH_ROWS) {
+        let (next, written) = rayon::join(
+            || format(batch),
+            || pending.iter().try_for_each(|p| w.write_all(p)),
+        );
+        written.map_err(&io)?;
+        pending = next;
+    }
+    pending.iter().try_for_each(|p| w.write_all(p)).map_err(&io)
 }
 
 fn header_comments<W: Write>(
@@ -62,7 +121,7 @@ fn header_comments<W: Write>(
 
 /// Writes the fit table of one or more arcs.
 /// `integrator` is the reference orbits' (none for generic fits).
-pub fn write_fit<W: Write>(
+pub fn write_fit<W: Write + Send>(
     out: &mut W,
     arcs: &[SmoothTrajectory],
     integrator: Option<&crate::dynamics::IntegratorSettings>,
@@ -113,33 +172,30 @@ pub fn write_fit<W: Write>(
     }
     header.push_str(",arc");
     writeln!(w, "{header}").map_err(&io)?;
-    let mut buf = ryu::Buffer::new();
-    let mut line = String::with_capacity(512);
     for (k, f) in arcs.iter().enumerate() {
-        for d in f.samples() {
-            line.clear();
-            line.push_str(buf.format(d.t_s));
+        write_lines(&mut w, &f.sample_times_s, path, |&t, line, buf| {
+            let d = f.eval(t).expect("sample times are inside the arc");
+            line.extend_from_slice(buf.format(d.t_s).as_bytes());
             for v in [d.r, d.v, d.a, d.j] {
                 for c in 0..3 {
-                    push(&mut line, &mut buf, Some(v[c]));
+                    push(line, buf, Some(v[c]));
                 }
             }
             for order in 0..4 {
                 let s = d.sigma(order);
                 for c in 0..3 {
-                    push(&mut line, &mut buf, Some(s[c]));
+                    push(line, buf, Some(s[c]));
                 }
             }
-            line.push(',');
-            line.push_str(&k.to_string());
-            writeln!(w, "{line}").map_err(&io)?;
-        }
+            line.push(b',');
+            push_int(line, k);
+        })?;
     }
     w.flush().map_err(&io)
 }
 
 /// Writes the curvature table of one or more arcs.
-pub fn write_curvature<W: Write>(
+pub fn write_curvature<W: Write + Send>(
     out: &mut W,
     arcs: &[CurvatureHistory],
     origin: Epoch,
@@ -169,12 +225,9 @@ pub fn write_curvature<W: Write>(
         .map_err(&io)?;
     }
     writeln!(w, "t,kappa,sigma_kappa,tau,sigma_tau,rho,sigma_rho,speed,speed_rate,sigma_speed_rate,alpha,sigma_alpha,tx,ty,tz,nx,ny,nz,bx,by,bz,flags,arc,r,s,theta,sigma_r").map_err(&io)?;
-    let mut buf = ryu::Buffer::new();
-    let mut line = String::with_capacity(512);
     for (k, h) in arcs.iter().enumerate() {
-        for s in &h.samples {
-            line.clear();
-            line.push_str(buf.format(s.t_s));
+        write_lines(&mut w, &h.samples, path, |s, line, buf| {
+            line.extend_from_slice(buf.format(s.t_s).as_bytes());
             for x in [
                 s.kappa_1_km,
                 s.sigma_kappa_1_km,
@@ -188,23 +241,22 @@ pub fn write_curvature<W: Write>(
                 s.alpha_km2_s2,
                 s.sigma_alpha_km2_s2,
             ] {
-                push(&mut line, &mut buf, x);
+                push(line, buf, x);
             }
             for v in [s.tangent, s.normal, s.binormal] {
                 for c in 0..3 {
-                    push(&mut line, &mut buf, v.map(|v| v[c]));
+                    push(line, buf, v.map(|v| v[c]));
                 }
             }
-            line.push(',');
-            line.push_str(&s.flags());
-            line.push(',');
-            line.push_str(&k.to_string());
+            line.push(b',');
+            line.extend_from_slice(s.flags().as_bytes());
+            line.push(b',');
+            push_int(line, k);
             for x in [s.radius_km, s.arc_km, s.angle_rad] {
-                push(&mut line, &mut buf, Some(x));
+                push(line, buf, Some(x));
             }
-            push(&mut line, &mut buf, s.sigma_radius_km);
-            writeln!(w, "{line}").map_err(&io)?;
-        }
+            push(line, buf, s.sigma_radius_km);
+        })?;
     }
     w.flush().map_err(&io)
 }
@@ -227,7 +279,7 @@ pub const ACCEL_HEADER: &str = "t,ax,ay,az,sigma_ax,sigma_ay,sigma_az,ar,at,an,s
 /// mode, a box average's or the raw estimate's in generic mode) and `remainder` (1 where that
 /// remainder is significant and part of the best estimate, 0 where the best estimate is the
 /// parametric part alone); both empty inside a generic-mode manoeuvre.
-pub fn write_accel<W: Write>(
+pub fn write_accel<W: Write + Send>(
     out: &mut W,
     arcs: &[crate::inverse::ArcAnalysis],
     manoeuvre_offset: &[usize],
@@ -236,12 +288,10 @@ pub fn write_accel<W: Write>(
     let io = io_err(path);
     let mut w = std::io::BufWriter::new(out);
     writeln!(w, "{ACCEL_HEADER}").map_err(&io)?;
-    let mut buf = ryu::Buffer::new();
-    let mut line = String::with_capacity(640);
     for (k, arc) in arcs.iter().enumerate() {
-        for s in &arc.samples {
-            line.clear();
-            line.push_str(buf.format(s.t_s));
+        let scale = arc.origin.time_scale;
+        write_lines(&mut w, &arc.samples, path, |s, line, buf| {
+            line.extend_from_slice(buf.format(s.t_s).as_bytes());
             let sig_rtn = s.sigma_rtn;
             for x in [
                 s.a.x,
@@ -266,7 +316,7 @@ pub fn write_accel<W: Write>(
                 s.raw_rtn.y,
                 s.raw_rtn.z,
             ] {
-                push(&mut line, &mut buf, Some(x));
+                push(line, buf, Some(x));
             }
             for x in [
                 s.normal_part.map(|v| v.x),
@@ -274,28 +324,65 @@ pub fn write_accel<W: Write>(
                 s.normal_part.map(|v| v.z),
                 s.tangential_part,
             ] {
-                push(&mut line, &mut buf, x);
+                push(line, buf, x);
             }
-            line.push(',');
-            line.push_str(&s.flags.to_string());
-            line.push(',');
+            line.push(b',');
+            line.extend_from_slice(s.flags.to_string().as_bytes());
+            line.push(b',');
             if let Some(m) = s.manoeuvre {
-                line.push_str(&(m + manoeuvre_offset[k]).to_string());
+                push_int(line, m + manoeuvre_offset[k]);
             }
-            line.push(',');
-            line.push_str(&k.to_string());
-            line.push(',');
-            line.push_str(&time::format_calendar_in(s.epoch, arc.origin.time_scale, 3));
-            line.push(' ');
-            line.push_str(time::scale_name(arc.origin.time_scale));
-            push(&mut line, &mut buf, s.window_s);
-            line.push(',');
+            line.push(b',');
+            push_int(line, k);
+            line.push(b',');
+            line.extend_from_slice(time::format_calendar_in(s.epoch, scale, 3).as_bytes());
+            line.push(b' ');
+            line.extend_from_slice(time::scale_name(scale).as_bytes());
+            push(line, buf, s.window_s);
+            line.push(b',');
             if let Some(r) = s.remainder_significant {
-                line.push(if r { '1' } else { '0' });
+                line.push(if r { b'1' } else { b'0' });
             }
-            writeln!(w, "{line}").map_err(&io)?;
-        }
+        })?;
     }
     w.flush().map_err(&io)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integers_are_written_as_to_string_writes_them() {
+        for n in [0, 7, 9, 10, 99, 100, 12_345, 1 << 40, usize::MAX] {
+            let mut line = Vec::new();
+            push_int(&mut line, n);
+            assert_eq!(line, n.to_string().into_bytes());
+        }
+    }
+
+    /// Lines formatted in parallel batches come out in order, each once: the same bytes as
+    /// a serial loop, over several batches and a partial last one (and no rows at all).
+    #[test]
+    fn parallel_lines_are_the_serial_lines_in_order() {
+        for n in [0, 1, PIECE_ROWS + 1, 3 * BATCH_ROWS + 5] {
+            let rows: Vec<f64> = (0..n).map(|i| (i as f64).sqrt() * 1e-7).collect();
+            let line = |x: &f64, line: &mut Vec<u8>, buf: &mut ryu::Buffer| {
+                line.extend_from_slice(buf.format(*x).as_bytes());
+                push(line, buf, Some(-x));
+                push(line, buf, (*x > 1e-5).then_some(f64::NAN));
+            };
+            let mut serial = Vec::new();
+            let mut buf = ryu::Buffer::new();
+            for x in &rows {
+                line(x, &mut serial, &mut buf);
+                serial.push(b'\n');
+            }
+            let mut out = Vec::new();
+            write_lines(&mut out, &rows, Path::new("t.csv"), line).unwrap();
+            assert_eq!(out.len(), serial.len(), "{n} rows");
+            assert!(out == serial, "{n} rows");
+        }
+    }
 }
