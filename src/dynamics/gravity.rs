@@ -503,6 +503,11 @@ impl SphericalHarmonics {
             let f = self.diag[k];
             [f * (x0 * sv - y0 * sw), f * (x0 * sw + y0 * sv)]
         };
+        // One step of a column's recursion: row n from rows n - 1 (p1) and n - 2 (p2).
+        let step = |(an, bn): (f64, f64), p1: [f64; 2], p2: [f64; 2]| {
+            let (az0, brho) = (an * z0, bn * rho);
+            [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]]
+        };
         let kmax = self.order + 1;
         let mut acc = [0.0f64; 4];
         // Columns k and k + 1 of V, W (pairs) into their slots of a ring of four, their two
@@ -515,6 +520,8 @@ impl SphericalHarmonics {
             if k > 0 {
                 s_k = sectorial(k, s_k);
             }
+            // A pair's second column exists up to the order (kmax <= top: it always has its
+            // sectorial row).
             let pair = k < kmax;
             let s_next = if pair {
                 sectorial(k + 1, s_k)
@@ -525,19 +532,17 @@ impl SphericalHarmonics {
             let (x, y) = ring.split_at_mut((k % 4 + 1) * rows);
             let (a, b) = (&mut x[(k % 4) * rows..], &mut y[..rows]);
             a[k] = s_k;
+            if pair {
+                b[k + 1] = s_next;
+            }
             if k < top {
                 let f = self.sub[k] * z0;
                 let ra = &self.rec[self.rec_start[k]..];
                 let (mut p1, mut p2) = ([f * s_k[0], f * s_k[1]], s_k);
                 a[k + 1] = p1;
-                if pair {
-                    b[k + 1] = s_next;
-                }
                 let mut n = k + 2;
                 if n <= top {
-                    let (ak, bk) = ra[0];
-                    let (az0, brho) = (ak * z0, bk * rho);
-                    let next = [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]];
+                    let next = step(ra[0], p1, p2);
                     a[n] = next;
                     (p2, p1) = (p1, next);
                     if pair {
@@ -546,31 +551,26 @@ impl SphericalHarmonics {
                         let (mut q1, mut q2) = ([g * s_next[0], g * s_next[1]], s_next);
                         b[n] = q1;
                         n += 1;
-                        for ((slot_a, slot_b), (&(aa, ba), &(ab, bb))) in a[n..=top]
+                        for ((slot_a, slot_b), (&ca, &cb)) in a[n..=top]
                             .iter_mut()
                             .zip(b[n..=top].iter_mut())
                             .zip(ra[1..].iter().zip(rb))
                         {
-                            let (az0, brho) = (aa * z0, ba * rho);
-                            let next = [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]];
+                            let next = step(ca, p1, p2);
                             *slot_a = next;
                             (p2, p1) = (p1, next);
-                            let (bz0, crho) = (ab * z0, bb * rho);
-                            let nb = [bz0 * q1[0] - crho * q2[0], bz0 * q1[1] - crho * q2[1]];
+                            let nb = step(cb, q1, q2);
                             *slot_b = nb;
                             (q2, q1) = (q1, nb);
                         }
                     } else {
-                        for (slot, &(aa, ba)) in a[n + 1..=top].iter_mut().zip(&ra[1..]) {
-                            let (az0, brho) = (aa * z0, ba * rho);
-                            let next = [az0 * p1[0] - brho * p2[0], az0 * p1[1] - brho * p2[1]];
+                        for (slot, &ca) in a[n + 1..=top].iter_mut().zip(&ra[1..]) {
+                            let next = step(ca, p1, p2);
                             *slot = next;
                             (p2, p1) = (p1, next);
                         }
                     }
                 }
-            } else if pair {
-                b[k + 1] = s_next;
             }
             if k > 0 {
                 self.order_sum::<POTENTIAL>(ring, rows, k - 1, &mut acc);
