@@ -232,12 +232,19 @@ impl FieldAlongPath {
                         arc_km: 0.0,
                         angle_rad: 0.0,
                     };
-                    let at = |c: &StateContext| full.acceleration(c) - low.acceleration(c);
-                    let high = at(&ctx);
+                    // full.acceleration(c) - low.acceleration(c) at the node's epoch, the
+                    // Earth's orientation found once for the four positions (each field's
+                    // acceleration is m a_fixed(m^T r) with this m: the same numbers).
+                    let m = full.rotation(ctx.epoch).itrs_to_gcrs();
+                    let at = |r: &Vector3<f64>| {
+                        let fixed = m.transpose() * r;
+                        m * full.acceleration_fixed(&fixed) - m * low.acceleration_fixed(&fixed)
+                    };
+                    let high = at(&ctx.r);
                     let mut g = Matrix3::zeros();
                     for axis in 0..3 {
-                        let mut plus = ctx;
-                        plus.r[axis] += GRADIENT_STEP_KM;
+                        let mut plus = ctx.r;
+                        plus[axis] += GRADIENT_STEP_KM;
                         g.set_column(axis, &((at(&plus) - high) / GRADIENT_STEP_KM));
                     }
                     *node = Node::new(rk, high, g);

@@ -867,7 +867,9 @@ impl Field {
         self.harmonics.potential(&(m.transpose() * ctx.r))
     }
 
-    fn rotation(&self, epoch: Epoch) -> EarthRotation {
+    /// The Earth's orientation at `epoch` (the same for every field: its precession-nutation
+    /// kept per thread and hour, its rotation angle computed at the epoch).
+    pub(crate) fn rotation(&self, epoch: Epoch) -> EarthRotation {
         let node = (epoch.to_tai_seconds() / ROTATION_NODE_S).round() as i64;
         let last = ROTATION_LAST.get().filter(|(k, _)| *k == node);
         let mut rot = last.map(|(_, r)| r).unwrap_or_else(|| {
