@@ -160,7 +160,8 @@ impl FieldAlongPath {
     /// Tabulates `full` minus its degrees up to [`LOW_DEGREE`] along `path`. `low` is the same
     /// field truncated at [`LOW_DEGREE`], `j2` its J2. Pieces need [`PATH_POINTS`] samples
     /// spaced at most [`MAX_SAMPLE_GAP_S`]. The nodes are computed in parallel, in chunks of
-    /// an hour with fields of their own (each field holds its Earth rotation for an hour).
+    /// an hour with fields of their own (the Earth's precession-nutation is cached per thread
+    /// and hour).
     pub fn new(full: Field, low: Field, j2: Zonal, path: &Path) -> FieldAlongPath {
         let n = path.times_s.len().min(path.positions.len());
         let radius = if n == 0 {

@@ -494,13 +494,15 @@ impl Ephemeris {
         self.gaps_given(factor, self.step_stats().as_ref())
     }
 
-    /// [`Ephemeris::gaps`] with the step statistics already at hand.
+    /// [`Ephemeris::gaps`] with the step statistics already at hand: `stats` must be this
+    /// ephemeris' own ([`Ephemeris::step_stats`]; its `max_s` decides whether a scan is
+    /// needed at all).
     pub fn gaps_given(&self, factor: GapFactor, stats: Option<&StepStats>) -> Vec<Gap> {
         let Some(stats) = stats else {
             return Vec::new();
         };
         let limit = factor.get() * stats.median_s;
-        // No step is longer than the longest.
+        // Every step is at most max_s: none exceeds the limit.
         if stats.max_s <= limit {
             return Vec::new();
         }

@@ -72,11 +72,15 @@ fn write_lines<W: Write + Send, T: Sync>(
         batch
             .par_chunks(PIECE_ROWS)
             .map(|piece| {
-                let mut out = Vec::with_capacity(piece.len() * 256);
+                let mut out = Vec::new();
                 let mut buf = ryu::Buffer::new();
-                for r in piece {
+                for (i, r) in piece.iter().enumerate() {
                     line(r, &mut out, &mut buf);
                     out.push(b'\n');
+                    if i == 0 {
+                        // Room for the piece at its first line's length, with a tenth more.
+                        out.reserve(out.len() * (piece.len() + piece.len() / 10));
+                    }
                 }
                 out
             })

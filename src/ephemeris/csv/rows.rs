@@ -557,7 +557,7 @@ pub(super) fn read_rows(
 
 /// `data` split at line boundaries: one piece up to 1 MiB, else sixteen per thread (small
 /// pieces, so that the thread that hashed the file while the other parsed finds work to the
-/// end and the two finish together).
+/// end and the threads finish together).
 fn chunks(data: &[u8]) -> Vec<&[u8]> {
     let threads = rayon::current_num_threads().max(1);
     let nchunks = if data.len() > (1 << 20) {
