@@ -456,13 +456,7 @@ impl Ephemeris {
             return None;
         }
         let t = &self.offsets_ns;
-        let extremes = |(lo, hi): (f64, f64), d: f64| (lo.min(d), hi.max(d));
-        let none = || (f64::INFINITY, f64::NEG_INFINITY);
-        let (min_s, max_s) = (1..t.len())
-            .into_par_iter()
-            .with_min_len(PARALLEL_MIN)
-            .fold(none, |acc, i| extremes(acc, step_s(t[i - 1], t[i])))
-            .reduce(none, |a, b| (a.0.min(b.0), a.1.max(b.1)));
+        let (min_s, max_s) = extremes(1..t.len(), |i| step_s(t[i - 1], t[i]));
         // A uniform grid (the common case): every step is the median, and no list is needed.
         if min_s == max_s {
             return Some(StepStats {
@@ -578,22 +572,10 @@ impl Ephemeris {
     /// Minimum and maximum of |r|, km.
     pub fn radius_range_km(&self) -> Option<(f64, f64)> {
         // The extremes of |r|^2, then their roots (the root is monotonic and |r| is the root
-        // of |r|^2: the same numbers as the extremes of |r|), chunk by chunk in parallel.
-        let (lo, hi) = self
-            .positions
-            .par_chunks(PARALLEL_MIN)
-            .map(|c| {
-                c.iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
-                        let n2 = r.norm_squared();
-                        (lo.min(n2), hi.max(n2))
-                    })
-            })
-            .reduce(
-                || (f64::INFINITY, f64::NEG_INFINITY),
-                |a, b| (a.0.min(b.0), a.1.max(b.1)),
-            );
-        (!self.positions.is_empty()).then(|| (lo.sqrt(), hi.sqrt()))
+        // of |r|^2: the same numbers as the extremes of |r|).
+        let p = &self.positions;
+        let (lo, hi) = extremes(0..p.len(), |i| p[i].norm_squared());
+        (!p.is_empty()).then(|| (lo.sqrt(), hi.sqrt()))
     }
 
     /// Error unless there are at least `needed` samples for `purpose`.
@@ -1118,6 +1100,21 @@ pub fn select(
             Ok(chosen)
         }
     }
+}
+
+/// The least and the greatest of `value(i)` over `range` (NaN-free values; infinity and minus
+/// infinity for an empty range), in parallel pieces of at least [`PARALLEL_MIN`]: min and max
+/// do not depend on the order, so the result is a serial fold's.
+fn extremes(range: std::ops::Range<usize>, value: impl Fn(usize) -> f64 + Sync) -> (f64, f64) {
+    let none = || (f64::INFINITY, f64::NEG_INFINITY);
+    range
+        .into_par_iter()
+        .with_min_len(PARALLEL_MIN)
+        .fold(none, |(lo, hi), i| {
+            let x = value(i);
+            (lo.min(x), hi.max(x))
+        })
+        .reduce(none, |a, b| (a.0.min(b.0), a.1.max(b.1)))
 }
 
 /// Seconds from offset `a` to offset `b` (ns). Offsets are only known to increase and may be

@@ -37,19 +37,9 @@ fn push(line: &mut Vec<u8>, buf: &mut ryu::Buffer, x: Option<f64>) {
     }
 }
 
-/// `n` in decimal, as `n.to_string()` writes it.
-fn push_int(line: &mut Vec<u8>, mut n: usize) {
-    let mut digits = [0u8; 20];
-    let mut k = digits.len();
-    loop {
-        k -= 1;
-        digits[k] = b'0' + (n % 10) as u8;
-        n /= 10;
-        if n == 0 {
-            break;
-        }
-    }
-    line.extend_from_slice(&digits[k..]);
+/// `n` in decimal, as `n.to_string()` writes it (the standard formatter, into the line).
+fn push_int(line: &mut Vec<u8>, n: usize) {
+    write!(line, "{n}").expect("writing to a Vec cannot fail");
 }
 
 /// Rows formatted per batch (the batch being written while the next is formatted).
