@@ -213,7 +213,10 @@ fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
 /// `field:8` test's: the predicted trajectory's own force model differs from kappa's (drag
 /// is retained at Cd A/m ~0.018 m^2/kg), and that error, not the noise, limits the edges:
 /// the stated sigmas (about 2 s on each edge) are the fit's and do not hold it. Measured:
-/// 01:37:01.2 (1.2 s late), 234.6 s, 0.4202 m/s (01:37:03.6, 230.2 s, 0.4201 m/s before the
+/// 01:37:04.1 (4.1 s late), 229.0 s, 0.4201 m/s, the first pass' lone edge fit (the later
+/// passes' candidates of model error all fall); with the last of those passes' estimate
+/// standing, beside its companions, 01:37:01.2, 234.6 s, 0.4202 m/s, which moved by rounding
+/// (01:37:03.6, 230.2 s, 0.4201 m/s before the
 /// fits stopped confirming their last step: the edge fit settled one 2-s sample step away
 /// from a slightly different raw estimate); with a weak candidate of model error in
 /// the reboost's edge window, 01:37:09.2 and 219.8 s (also what a trust region of a

@@ -11,6 +11,7 @@
 //! 4. edges: each group of burns refitted with free edges on a window of one orbital period
 //!    either side, then the whole arc with the edges held there;
 //! 5. the remainder (smoothing about the batch orbit) searched again, up to `max_passes`;
+//!    a pass whose fresh candidates all fall leaves the last pass' solution standing;
 //! 6. attribution (`attribute`) of what is left by forward selection of force models;
 //! 7. the best estimate per sample (the burn inside burns, elsewhere the retained models
 //!    plus the smoothed remainder), the curvature history and the fundamental-equation split

@@ -74,13 +74,15 @@ pub fn analyze_arc(
     let mut detections = vec![first];
     let mut solution: Option<BatchSolution> = None;
     let mut edges: Vec<Edges> = Vec::new();
+    // The candidates the pass adds to the last one's burns (none in the first).
+    let mut fresh: Vec<(f64, f64)> = Vec::new();
     for pass in 0..settings.max_passes.max(1) {
         let bounds = run.segment_bounds(&guesses);
         // 3. Confirmation of the candidates with held edges.
         guesses = run.confirm(&bounds, guesses, pass, observer)?;
         // 4. Their edges on local windows, then the whole arc with the edges held there.
         observer.stage(&format!("burn edges, pass {}", pass + 1));
-        edges = run.refine_edges(&guesses);
+        let edges_before = std::mem::replace(&mut edges, run.refine_edges(&guesses));
         if let Some(merged) = merge_pieces(&edges, 3.0 * run.dt_s) {
             let joined = run.refine_edges(&merged);
             if merge_holds(&edges, &joined, settings.attribution_level) {
@@ -91,10 +93,22 @@ pub fn analyze_arc(
         observer.stage(&format!("batch fit, pass {}", pass + 1));
         let sol = run.fit_held(&bounds, &guesses, &edges)?;
         let kept = burn_intervals(&sol);
+        // A pass whose fresh candidates all fall keeps the burns the last one kept: its
+        // estimates of them are worse, not better (their edges were searched beside
+        // candidates the arc's fit then rejected: on the ISS OEM the reboost's duration went
+        // 229.0 -> 219.5 -> 234.6 s with two and one such companions of model error, which
+        // moved by rounding). The last pass' solution stands, its remainder searched already.
+        if let Some(last) = &solution
+            && adds_nothing(&burn_intervals(last), &kept, &fresh)
+        {
+            run.remember_x0(last);
+            edges = edges_before;
+            break;
+        }
         // 5. What the burns do not explain.
         observer.stage("remainder smoothing");
         let next = run.search_remainder(&sol, &kept)?;
-        let fresh: Vec<(f64, f64)> = next
+        fresh = next
             .candidates
             .iter()
             .map(|c| run.edges_of(c))
@@ -107,7 +121,7 @@ pub fn analyze_arc(
             break;
         }
         guesses = kept;
-        guesses.extend(fresh);
+        guesses.extend(&fresh);
         guesses.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
     let sol = solution.expect("one pass at least");
@@ -800,6 +814,17 @@ fn orbit_key(sol: &BatchSolution) -> Vec<f64> {
         key.extend(&x.values);
     }
     key
+}
+
+/// Whether a pass that added the candidates `fresh` to the last pass' burns `last` and kept
+/// `kept` (each list in time order) kept the same burns: as many, each overlapping its
+/// counterpart, and no fresh candidate inside one (a fresh piece of a burn that the pass
+/// joined to it, as an inertial burn that RTN detection saw in pieces, is a new estimate).
+fn adds_nothing(last: &[(f64, f64)], kept: &[(f64, f64)], fresh: &[(f64, f64)]) -> bool {
+    let overlap = |a: &(f64, f64), b: &(f64, f64)| a.0 < b.1 && b.0 < a.1;
+    last.len() == kept.len()
+        && last.iter().zip(kept).all(|(a, b)| overlap(a, b))
+        && !fresh.iter().any(|f| kept.iter().any(|k| overlap(f, k)))
 }
 
 /// The (start, stop) of every burn of a solution, s.
@@ -1569,6 +1594,35 @@ fn burn_variance(sol: &BatchSolution, i: usize, t: f64) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A pass adds nothing when its fresh candidates fell and the burns are the last pass':
+    /// the ISS OEM's second pass (its reboost re-estimated beside two candidates of model
+    /// error, both dropped). Not when a fresh candidate joined a burn (the inertial fixture's
+    /// second pass: three RTN pieces fitted as one burn over the first's), nor when a burn
+    /// was added or dropped, nor when a burn moved off its last estimate.
+    #[test]
+    fn a_pass_whose_fresh_candidates_fall_adds_nothing() {
+        let reboost = [(1_258_624.1, 1_258_853.1)];
+        let again = [(1_258_629.3, 1_258_848.9)];
+        let fresh = [(1_262_336.9, 1_262_576.9), (1_264_976.9, 1_265_216.9)];
+        assert!(adds_nothing(&reboost, &again, &fresh));
+        assert!(adds_nothing(&reboost, &again, &[]));
+        // The inertial burn: 9,826-11,408 s, then the pieces 4,835-6,995 and 12,005-13,245 s
+        // joined into 3,600-14,400 s.
+        let first = [(9_825.7, 11_408.3)];
+        let joined = [(3_600.0, 14_400.0)];
+        let pieces = [(4_835.0, 6_995.0), (12_005.0, 13_245.0)];
+        assert!(!adds_nothing(&first, &joined, &pieces));
+        // A fresh burn kept; the last one's burn dropped; a burn elsewhere.
+        let two = [reboost[0], fresh[0]];
+        assert!(!adds_nothing(&reboost, &two, &fresh));
+        assert!(!adds_nothing(&two, &reboost, &fresh));
+        assert!(!adds_nothing(
+            &reboost,
+            &[(1_258_900.0, 1_259_100.0)],
+            &fresh
+        ));
+    }
 
     /// Merged burns stand only where they fit about as well as their pieces: the pooled
     /// variance of the groups (each group counted once) within the F test's 1e-3 quantile
