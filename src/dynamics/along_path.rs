@@ -17,15 +17,20 @@
 //!
 //! ## Accuracy
 //!
-//! - Interpolation in time: 6-point Lagrange on a grid of step h = 0.45 / (N n0) (at most
-//!   [`NODE_STEP_S`], [`node_step_s`]): a degree-n term seen from the orbit varies at about
-//!   n times the mean motion n0, and the relative error of the interpolant is about
-//!   (N n0 h)^6 / 720 = 1.2e-5 at the highest degree N, on terms of at most 1e-8 km/s^2
-//!   (degrees 9..40 at 400 km): 1.2e-13 km/s^2. In LEO the step is 9.9 s at degree 40 and
-//!   5.7 s at 70.
+//! - Interpolation in time: 10-point Lagrange on a grid of step h = 0.9 / (N (n0 + w_E))
+//!   (at most [`NODE_STEP_S`], [`node_step_s`]): a degree-n, order-m term seen from the
+//!   orbit varies at up to n times the mean motion n0 plus m times the Earth's rotation
+//!   rate w_E, and the interpolant's error in the central interval is about
+//!   872 (N (n0 + w_E) h)^10 / 10! = 4e-5 of the highest degree N's terms, on terms of at
+//!   most 1e-8 km/s^2 (degrees 9..40 at 400 km): 4e-13 km/s^2. In LEO the step is 18.7 s at
+//!   degree 40 and 10.7 s at 70. Measured on a 400-km orbit at degree 40 (the whole field
+//!   against the table on the path, 4,000 epochs over 3 h, the step varied): 10 points
+//!   at 17.7 / 19.9 s 9e-14 / 2.8e-13 km/s^2; 8 points at 9.9 / 15.5 s 1.6e-14 / 3e-13; 6
+//!   points, kappa's table before, at 9.9 / 13.3 s 2.8e-13 / 1.6e-12. At this step (18.7
+//!   s) the test `on_the_path_the_table_is_the_whole_field` measures 1.5e-13.
 //! - Distance from the path: the table holds the high degrees' gradient at each node too
 //!   (forward differences, 10-m steps), and adds it times the distance from the path. The
-//!   rest is second order: at 400 km, degrees 9..70, 1.5e-14 km/s^2 at 0.3 km, 4.5e-13 at
+//!   rest is second order: at 400 km, degrees 9..70, 2.5e-14 km/s^2 at 0.3 km, 4.6e-13 at
 //!   1 km and 4.3e-12 at [`PATH_TOLERANCE_KM`] (3 km), against 2.7e-10 at 1 km without the
 //!   gradient (measured by the test `near_the_path_to_first_order`). A fitted orbit sits
 //!   within the noise of the observations (metres); kilometres away, where the fit misses a
@@ -33,9 +38,9 @@
 //!   than the tolerance (a data gap, the ends, an orbit far from converged) the whole field
 //!   is evaluated at the state, as without the table: the result never depends on the
 //!   table being right.
-//! - Two fields agree to 7e-13 km/s^2 only: each [`Field`] holds the Earth's
-//!   precession-nutation for an hour (3e-8 rad of drift on J2's 1e-5 km/s^2); the table and
-//!   the whole field differ on the path by that much (measured 2.8e-13 at degree 40).
+//! - Two fields could differ by up to 7e-13 km/s^2: each [`Field`] holds the Earth's
+//!   precession-nutation for an hour (3e-8 rad of drift on J2's 1e-5 km/s^2). Measured,
+//!   less: the 8-point table above at 9.9 s met the whole field to 1.6e-14 on the path.
 //! - The path: the observed positions, interpolated by 8-point Lagrange on the samples
 //!   (relative error ~(n0 dt)^8 / 8!: 3 cm at dt = 300 s, the largest spacing used;
 //!   none beyond [`MAX_SAMPLE_GAP_S`]). Noise on the positions is a distance from the path
@@ -44,7 +49,7 @@
 //! ## Cost
 //!
 //! Building the table costs 4 evaluations of the whole field per node (the value and the
-//! gradient), in parallel chunks: at degree 40 in LEO, 8,700 nodes per day of arc, 35,000
+//! gradient), in parallel chunks: at degree 40 in LEO, 4,600 nodes per day of arc, 18,500
 //! evaluations of about 4 us.
 //! After it, an evaluation near the path costs the degree-8 field plus the interpolation.
 
@@ -56,7 +61,7 @@ use super::gravity::{Field, Zonal};
 use super::{ForceModel, StateContext};
 
 /// The largest grid step of the table, s ([`node_step_s`]).
-pub const NODE_STEP_S: f64 = 10.0;
+pub const NODE_STEP_S: f64 = 20.0;
 /// The largest distance from the path at which the table is used, km.
 pub const PATH_TOLERANCE_KM: f64 = 3.0;
 /// Step of the forward differences of the high degrees' gradient at the nodes, km. Their
@@ -66,8 +71,8 @@ pub const PATH_TOLERANCE_KM: f64 = 3.0;
 /// km/s^2 in the last digits of the difference full - low) over h, 1e-15 per km. Both are
 /// far below the second-order rest of the linearisation (module docs): central differences
 /// at 100 m, about 50 times more accurate in the gradient, gave 1.3e-14 / 4.4e-13 / 4e-12
-/// km/s^2 at 0.3 / 1 / 3 km against these 1.5e-14 / 4.5e-13 / 4.3e-12, at 6 evaluations per
-/// node against 3.
+/// km/s^2 at 0.3 / 1 / 3 km against these 1.5e-14 / 4.5e-13 / 4.3e-12 (both with the
+/// 6-point table of before), at 6 evaluations per node against 3.
 const GRADIENT_STEP_KM: f64 = 0.01;
 /// The largest spacing of samples the path interpolates across, s; a longer gap ends a piece
 /// of the table (the whole field is evaluated inside the gap).
@@ -77,7 +82,7 @@ pub const LOW_DEGREE: usize = 8;
 /// Fields above this degree are tabulated; at or below it the whole field is cheap enough.
 pub const TABULATE_ABOVE_DEGREE: usize = 12;
 /// Points of the Lagrange interpolation in the table.
-const TABLE_POINTS: usize = 6;
+const TABLE_POINTS: usize = 10;
 /// Points of the Lagrange interpolation of the samples.
 const PATH_POINTS: usize = 8;
 
@@ -99,9 +104,10 @@ struct Piece {
     nodes: Vec<Node>,
 }
 
-/// One node of the table: 64 bytes (120 with the acceleration and its gradient in f64 and
+/// One node of the table: 56 bytes (120 with the acceleration and its gradient in f64 and
 /// the gradient whole: on the ISS OEM's 15 days at 240-s sampling, 24 nodes per sample, the
-/// table was 2.9 kB of the analysis' 5.1 kB peak heap per sample).
+/// table was 2.9 kB of the analysis' 5.1 kB peak heap per sample; 13 nodes per sample
+/// now).
 #[derive(Debug, Clone, Copy)]
 struct Node {
     /// The path's position (f64: it is subtracted from the state's).
@@ -109,11 +115,12 @@ struct Node {
     /// The high degrees' acceleration there, km/s^2, in f32: at most 1e-8 km/s^2 (degrees
     /// 9..70 at 400 km), so rounded to 1e-15, below the table's 1e-13 (module docs).
     high: [f32; 3],
-    /// Its gradient, 1/s^2, symmetric (the Hessian of a potential, turned into the inertial
-    /// axes): xx, yy, zz, xy, xz, yz, the mean of the forward differences' two estimates of
-    /// each off-diagonal entry, in f32 (at most ~1e-10 1/s^2 times 3 km from the path:
-    /// rounded to 2e-17 km/s^2).
-    gradient: [f32; 6],
+    /// Its gradient, 1/s^2, symmetric and traceless (the Hessian of a potential that is
+    /// harmonic outside the Earth, turned into the inertial axes): xx, yy, xy, xz, yz, with
+    /// zz = -(xx + yy), the mean of the forward differences' two estimates of each
+    /// off-diagonal entry, in f32 (at most ~1e-10 1/s^2 times 3 km from the path: rounded
+    /// to 2e-17 km/s^2).
+    gradient: [f32; 5],
 }
 
 impl Node {
@@ -125,7 +132,6 @@ impl Node {
             gradient: [
                 g[(0, 0)] as f32,
                 g[(1, 1)] as f32,
-                g[(2, 2)] as f32,
                 off(0, 1),
                 off(0, 2),
                 off(1, 2),
@@ -149,11 +155,13 @@ pub struct FieldAlongPath {
 }
 
 /// The grid step for a field of `degree` on an orbit of mean radius `radius_km`: the
-/// 6-point Lagrange error (N n0 h)^6 / 720 at 1e-5 of the high degrees (N n0 h = 0.45), at
-/// most [`NODE_STEP_S`] and at least 1 s: 10 s at degree 40 in LEO, 5.7 s at 70.
+/// 10-point Lagrange error 872 (N (n0 + w_E) h)^10 / 10! at 4e-5 of the high degrees
+/// (N (n0 + w_E) h = 0.9; module docs), at most [`NODE_STEP_S`] and at least 1 s: 18.7 s
+/// at degree 40 in LEO, 10.7 s at 70.
 pub fn node_step_s(degree: usize, radius_km: f64) -> f64 {
     let n0 = (super::MU_EARTH / radius_km.max(super::R_EARTH).powi(3)).sqrt();
-    (0.45 / (degree as f64 * n0)).clamp(1.0, NODE_STEP_S)
+    let rate = n0 + crate::frames::EARTH_ROTATION_RATE_RAD_S;
+    (0.9 / (degree as f64 * rate)).clamp(1.0, NODE_STEP_S)
 }
 
 impl FieldAlongPath {
@@ -274,7 +282,7 @@ impl FieldAlongPath {
             .saturating_sub(TABLE_POINTS / 2)
             .min(count - TABLE_POINTS);
         let w = uniform_weights::<TABLE_POINTS>(x - first as f64);
-        let (mut r, mut a, mut g) = (Vector3::zeros(), [0.0f64; 3], [0.0f64; 6]);
+        let (mut r, mut a, mut g) = (Vector3::zeros(), [0.0f64; 3], [0.0f64; 5]);
         for (m, wm) in w.iter().enumerate() {
             let node = &piece.nodes[first + m];
             r += node.r * *wm;
@@ -285,7 +293,8 @@ impl FieldAlongPath {
                 *x += f64::from(y) * wm;
             }
         }
-        let g = Matrix3::new(g[0], g[3], g[4], g[3], g[1], g[5], g[4], g[5], g[2]);
+        let zz = -(g[0] + g[1]);
+        let g = Matrix3::new(g[0], g[2], g[3], g[2], g[1], g[4], g[3], g[4], zz);
         Some((r, Vector3::from(a), g))
     }
 
@@ -590,9 +599,8 @@ mod tests {
     }
 
     /// On the path, between nodes and between samples, the table gives the whole field to
-    /// 5e-13 km/s^2 (the Lagrange bound of the module docs, 1.2e-13, plus the two fields'
-    /// Earth rotations, up to 7e-13 apart: measured 2.8e-13), with samples 60 s apart (the
-    /// SP3 spacing) and 10 s apart.
+    /// 5e-13 km/s^2 (the Lagrange estimate of the module docs, 4e-13; measured 1.5e-13 at
+    /// degree 40, 2e-14 at 70), with samples 60 s apart (the SP3 spacing) and 10 s apart.
     #[test]
     fn on_the_path_the_table_is_the_whole_field() {
         for (degree, dt) in [(40, 10.0), (40, 60.0), (70, 60.0)] {
@@ -612,10 +620,10 @@ mod tests {
 
     /// Near the path, to first order: the table's high degrees against the whole field's
     /// minus the low ones, at 400 km, degrees 9..70, on the path and 0.3 to 3 km off it
-    /// ([`PATH_TOLERANCE_KM`]) in four directions. On the path the worst is 7e-13 km/s^2:
-    /// not the table's, the Earth rotation's (each [`Field`] holds its precession-nutation
-    /// for an hour, 3e-8 rad of drift on J2's 1e-5 km/s^2). Off it the linearisation adds
-    /// its second-order rest, measured: the module docs' figures, asserted with 50 % margin.
+    /// ([`PATH_TOLERANCE_KM`]) in four directions. On the path the worst is 1.9e-14 km/s^2
+    /// (asserted below 1e-12, the bound of the two fields' Earth rotations). Off it the
+    /// linearisation adds its second-order rest, measured: the module docs' figures,
+    /// asserted with 50 % margin.
     /// Without the gradient 1 km would cost 2.7e-10.
     #[test]
     fn near_the_path_to_first_order() {
@@ -638,7 +646,7 @@ mod tests {
         };
         let on = worst(0.0, true);
         assert!(on < 1e-12, "on the path: {on:e}");
-        for (dist, bound) in [(0.3, 3e-14), (1.0, 7e-13), (2.99, 6e-12)] {
+        for (dist, bound) in [(0.3, 4e-14), (1.0, 7e-13), (2.99, 6e-12)] {
             let rest = worst(dist, true) - on;
             eprintln!("{dist} km: {rest:e} beyond the on-path {on:e}");
             assert!(
@@ -652,11 +660,12 @@ mod tests {
 
     /// A node holds the high degrees' acceleration to f32's relative 6e-8 and their gradient
     /// as the symmetric mean of the differenced one (a potential's Hessian; the forward
-    /// differences' asymmetry is their truncation error, 1.7e-7 relative); 64 bytes with
-    /// its alignment.
+    /// differences' asymmetry is their truncation error, 1.7e-7 relative) without its zz
+    /// entry, which the trace gives back (the potential is harmonic); 56 bytes with its
+    /// alignment.
     #[test]
     fn a_node_keeps_its_acceleration_in_f32_and_its_gradient_symmetric() {
-        assert_eq!(std::mem::size_of::<Node>(), 64);
+        assert_eq!(std::mem::size_of::<Node>(), 56);
         let high = Vector3::new(3.1e-9, -7.7e-9, 1.3e-10);
         let g = Matrix3::new(
             2e-11,
@@ -678,7 +687,7 @@ mod tests {
             );
         }
         let sym = 0.5 * (g + g.transpose());
-        let entries = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+        let entries = [(0, 0), (1, 1), (0, 1), (0, 2), (1, 2)];
         for (x, (i, j)) in node.gradient.iter().zip(entries) {
             let want = sym[(i, j)];
             assert!(
@@ -686,6 +695,25 @@ mod tests {
                 "({i}, {j})"
             );
         }
+        // Read back through a piece of the table: the whole symmetric matrix, zz from the
+        // trace (the example's is zero).
+        let table = FieldAlongPath {
+            full: fields(12).0,
+            low: fields(12).1,
+            j2: j2(),
+            epoch: Epoch::from_gregorian(2022, 2, 26, 0, 0, 0, 0, TimeScale::UTC),
+            step_s: 1.0,
+            pieces: vec![Piece {
+                t0: 0.0,
+                nodes: vec![node; TABLE_POINTS],
+            }],
+        };
+        let (_, a, back) = table.lookup(2.5).expect("inside the piece");
+        assert!((a - high).norm() <= 6e-8 * high.norm(), "{a}");
+        assert!(
+            (back - sym).norm() <= 1e-7 * sym.norm(),
+            "{back} against {sym}"
+        );
     }
 
     /// Off the path, in a gap and outside the pieces, the whole field is evaluated exactly.
@@ -708,9 +736,9 @@ mod tests {
             assert_eq!(table.acceleration(&c), full.acceleration(&c), "t = {t}");
         }
         // 3 h in two pieces (0..=3540 s and 4200..=10800 s), at the step of degree 40 at
-        // 400 km (9.94 s).
+        // 400 km (18.68 s: 0.9 / (40 (1.1314e-3 + 7.292e-5)) rad/s).
         let h = node_step_s(40, 6778.0);
-        assert!((h - 9.94).abs() < 0.01, "{h}");
+        assert!((h - 18.68).abs() < 0.01, "{h}");
         let count = |span: f64| (span / h).floor() as usize + 1;
         assert_eq!(table.nodes(), count(3540.0) + count(6600.0));
     }
@@ -814,12 +842,12 @@ mod tests {
 
     /// The weights from prefix and suffix products against the product formula, and
     /// polynomials of degree below N reproduced: at 201 abscissae over the nodes and half a
-    /// step beyond, the two agree to 1e-14 (the weights are below 50 in size, each product of
-    /// 7 factors rounds at ~1e-15 of it), and sum_k w_k k^j = x^j to 1e-10 relative (j <= 7:
-    /// terms up to 7^7 = 8e5 cancel).
+    /// step beyond, the two agree to 1e-14 relative (each product of 9 factors rounds at
+    /// ~1e-15 of it), and sum_k w_k k^j = x^j to 16 ulps of the largest of its terms' sum of
+    /// magnitudes (j <= 9: terms up to 9^9 = 4e8 times the weights cancel to x^j).
     #[test]
     fn lagrange_weights_match_the_product_formula() {
-        const N: usize = 8;
+        const N: usize = TABLE_POINTS;
         for i in 0..=200 {
             let x = -0.5 + i as f64 * (N as f64) / 200.0;
             let w = uniform_weights::<N>(x);
@@ -842,8 +870,13 @@ mod tests {
                     .map(|(k, wk)| wk * (k as f64).powi(j))
                     .sum();
                 let exact = x.powi(j);
+                let magnitude: f64 = w
+                    .iter()
+                    .enumerate()
+                    .map(|(k, wk)| (wk * (k as f64).powi(j)).abs())
+                    .sum();
                 assert!(
-                    (sum - exact).abs() <= 1e-10 * exact.abs().max(1.0),
+                    (sum - exact).abs() <= 16.0 * f64::EPSILON * magnitude.max(1.0),
                     "x {x} j {j}: {sum} vs {exact}"
                 );
             }
