@@ -29,6 +29,16 @@ use super::along_path::{BodyAlongPath, Path};
 use super::bodies::ThirdBody;
 use super::{ForceModel, R_EARTH, StateContext};
 
+/// The tide's partials are left out (zero): its gradient, about 5 |a| / |r| (2.4e-13 1/s^2
+/// at 200 km altitude), falls as |r|^-5 like J2's and stays below this fraction of J2's
+/// gradient at every radius (3.3e-5 measured, the test
+/// `the_tides_gradient_is_below_what_the_partials_neglect`), ten times below the degrees
+/// 3..8 (1e-3 of J2's) that the batch's variational equations neglect already
+/// ([`crate::inverse`]): the partials steer Gauss-Newton and the model's jerk, the
+/// residuals use the whole tide. Their central differences took 12 of a stage's 14
+/// evaluations of the tide.
+pub const NEGLECTED_GRADIENT: f64 = 1e-4;
+
 /// The degree-2 Love number of the model, dimensionless.
 pub const LOVE_K2: f64 = 0.30;
 
@@ -94,9 +104,9 @@ impl ForceModel for SolidTides {
         both(&Self::bodies(ctx), &ctx.r)
     }
 
-    fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
-        let b = Self::bodies(ctx);
-        super::position_partials(&ctx.r, |r| both(&b, r))
+    /// Zero ([`NEGLECTED_GRADIENT`]).
+    fn partials(&self, _ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        (Matrix3::zeros(), Matrix3::zeros())
     }
 
     /// The Sun's and the Moon's positions tabulated over the path's span.
@@ -129,9 +139,9 @@ impl ForceModel for SolidTidesAlongPath {
         both(&self.bodies(ctx), &ctx.r)
     }
 
-    fn partials(&self, ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
-        let b = self.bodies(ctx);
-        super::position_partials(&ctx.r, |r| both(&b, r))
+    /// Zero ([`NEGLECTED_GRADIENT`]).
+    fn partials(&self, _ctx: &StateContext) -> (Matrix3<f64>, Matrix3<f64>) {
+        (Matrix3::zeros(), Matrix3::zeros())
     }
 }
 
@@ -167,6 +177,50 @@ mod tests {
             });
             assert!((a - g).norm() <= 1e-6 * a.norm(), "{a} against {g}");
         }
+    }
+
+    /// Sun and Moon where they pull hardest on the bulge's gradient (the state along and
+    /// across their directions), from 200 km altitude to GEO: the central differences of
+    /// the tide (h = 1e-3 km: truncation ~1e-7 relative, rounding 1e-16 |a| / h ~ 1e-23
+    /// /s^2) against J2's closed-form gradient.
+    #[test]
+    fn the_tides_gradient_is_below_what_the_partials_neglect() {
+        let j2 = crate::dynamics::gravity::Zonal::new(2);
+        let (moon, sun) = (
+            Vector3::new(384_400.0, 0.0, 0.0),
+            Vector3::new(1.0e8, 1.1e8, 0.3e8),
+        );
+        let bodies = [Raiser::new(MU_MOON, &moon), Raiser::new(MU_SUN, &sun)];
+        let mut worst: f64 = 0.0;
+        for radius in [R_EARTH + 200.0, 7178.0, 26_560.0, 42_164.0] {
+            for dir in [
+                Vector3::new(1.0, 0.0, 0.0),
+                Vector3::new(0.0, 1.0, 0.0),
+                Vector3::new(0.6, 0.0, 0.8),
+            ] {
+                let r = dir * radius;
+                let (g, gv) = crate::dynamics::position_partials(&r, |x| both(&bodies, x));
+                assert_eq!(gv, Matrix3::zeros());
+                let ratio = g.norm() / j2.j2_gradient(&r).norm();
+                worst = worst.max(ratio);
+            }
+        }
+        assert!(worst < NEGLECTED_GRADIENT, "{worst:e}");
+        // And it is a gradient that the differences see (not zero by accident).
+        assert!(worst > 1e-6, "{worst:e}");
+        let ctx = StateContext {
+            epoch: hifitime::Epoch::from_gregorian_utc_at_midnight(2024, 3, 1),
+            t_s: 0.0,
+            r: Vector3::new(6578.0, 0.0, 0.0),
+            v: Vector3::new(0.0, 7.8, 0.0),
+            mass_kg: 500.0,
+            arc_km: 0.0,
+            angle_rad: 0.0,
+        };
+        assert_eq!(
+            SolidTides.partials(&ctx),
+            (Matrix3::zeros(), Matrix3::zeros())
+        );
     }
 
     #[test]
