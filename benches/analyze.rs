@@ -12,7 +12,8 @@
 //! smoothing, multi-scale detection, burns from the series, attribution with the block
 //! covariance, curvature and the split) on 1e4, 1e5 and 1e6 samples of LEO at 10 s with 1 m
 //! noise and the three 10-minute burns of the fixture, against zonal:6. It prints the peak
-//! heap of one analysis of every case, and per sample.
+//! heap of one analysis of every case, and per sample (for the ISS OEM also of its read
+//! alone).
 //!
 //! Run: `cargo bench --bench analyze` (one group: `cargo bench --bench analyze -- iss`).
 
@@ -138,6 +139,11 @@ fn bench(c: &mut Criterion) {
         command_line: vec!["kappa".into(), "analyze".into()],
         display: Default::default(),
     };
+    // The read alone (the XML's document tree): the part of the run's peak that is the
+    // input's, not the analysis'.
+    peak_heap("iss_oem_read_only_5524", 5524, || {
+        read(&iss, &ReadOptions::default()).unwrap()
+    });
     let first = peak_heap("iss_oem_default_5524", 5524, || {
         analyze::run(&command, &Quiet).unwrap()
     });
