@@ -177,7 +177,18 @@ fn iss_reboost_is_found_with_its_start_duration_and_delta_v_and_nothing_else() {
     let mut settings = kappa::inverse::AnalyzeSettings::default();
     settings.candidates.clear();
     let a = kappa::inverse::analyze_arc(&e, &known, &settings, &kappa::inverse::Quiet).unwrap();
+    // The passes: the first detection, then the remainder's after the first pass, whose
+    // fresh candidates (model error) all fall in the second pass: the first pass' solution
+    // and edge estimates stand (before, a third pass re-estimated the reboost beside such
+    // candidates and its estimate moved with rounding).
+    assert_eq!(
+        a.detection.len(),
+        2,
+        "the first detection and one remainder's"
+    );
     assert_eq!(a.manoeuvres.len(), 1, "{:#?}", a.manoeuvres);
+    let s = a.manoeuvres[0].sigma_duration_s;
+    assert!(s.is_finite() && s > 0.0, "the duration's sigma: {s}");
     assert!(
         a.manoeuvres[0].p_value < settings.detect.false_alarm,
         "a listed manoeuvre passed its test: p {}",

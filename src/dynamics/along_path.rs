@@ -21,9 +21,14 @@
 //!   (at most [`NODE_STEP_S`], [`node_step_s`]): a degree-n, order-m term seen from the
 //!   orbit varies at up to n times the mean motion n0 plus m times the Earth's rotation
 //!   rate w_E, and the interpolant's error in the central interval is about
-//!   872 (N (n0 + w_E) h)^10 / 10! = 4e-5 of the highest degree N's terms, on terms of at
-//!   most 1e-8 km/s^2 (degrees 9..40 at 400 km): 4e-13 km/s^2. In LEO the step is 18.7 s at
-//!   degree 40 and 10.7 s at 70. Measured on a 400-km orbit at degree 40 (the whole field
+//!   872 (N (n0 + w_E) h)^10 / 10! = 8.4e-5 of the highest degree N's terms, on terms of at
+//!   most 1e-8 km/s^2 (degrees 9..40 at 400 km): 8.4e-13 km/s^2, a bound (the highest
+//!   degrees' terms are far below 1e-8). The stencil stays central: within four steps of a
+//!   piece's ends, where it would lean to one side (42,900 (N (n0 + w_E) h)^10 / 10! in the
+//!   last interval, 49 times the central one), the whole field is evaluated instead. The
+//!   rate is the path's largest angular rate, not its mean motion, so that an eccentric
+//!   orbit's perigee sets the step. In LEO the step is 18.7 s at degree 40 and 10.7 s at
+//!   70. Measured on a 400-km orbit at degree 40 (the whole field
 //!   against the table on the path, 4,000 epochs over 3 h, the step varied): 10 points
 //!   at 17.7 / 19.9 s 9e-14 / 2.8e-13 km/s^2; 8 points at 9.9 / 15.5 s 1.6e-14 / 3e-13; 6
 //!   points, kappa's table before, at 9.9 / 13.3 s 2.8e-13 / 1.6e-12. At this step (18.7
@@ -154,14 +159,36 @@ pub struct FieldAlongPath {
     pieces: Vec<Piece>,
 }
 
-/// The grid step for a field of `degree` on an orbit of mean radius `radius_km`: the
-/// 10-point Lagrange error 872 (N (n0 + w_E) h)^10 / 10! at 4e-5 of the high degrees
+/// The grid step for a field of `degree` on a circular orbit of radius `radius_km`: the
+/// 10-point Lagrange error 872 (N (n0 + w_E) h)^10 / 10! at 8.4e-5 of the high degrees
 /// (N (n0 + w_E) h = 0.9; module docs), at most [`NODE_STEP_S`] and at least 1 s: 18.7 s
 /// at degree 40 in LEO, 10.7 s at 70.
 pub fn node_step_s(degree: usize, radius_km: f64) -> f64 {
     let n0 = (super::MU_EARTH / radius_km.max(super::R_EARTH).powi(3)).sqrt();
-    let rate = n0 + crate::frames::EARTH_ROTATION_RATE_RAD_S;
+    step_for_rate(degree, n0)
+}
+
+/// The grid step for a field of `degree` on a path whose angular rate about the Earth's
+/// centre reaches `rate_rad_s` ([`node_step_s`]'s rule with that rate for n0).
+fn step_for_rate(degree: usize, rate_rad_s: f64) -> f64 {
+    let rate = rate_rad_s + crate::frames::EARTH_ROTATION_RATE_RAD_S;
     (0.9 / (degree as f64 * rate)).clamp(1.0, NODE_STEP_S)
+}
+
+/// The largest angular rate of `path` about the Earth's centre, rad/s: the angle between
+/// consecutive positions over their interval, across intervals of at most
+/// [`MAX_SAMPLE_GAP_S`] (the mean rate over each interval: at 300 s near an eccentric
+/// orbit's perigee a little below the peak). None without such an interval.
+fn largest_rate(path: &Path) -> Option<f64> {
+    let n = path.times_s.len().min(path.positions.len());
+    (1..n)
+        .filter_map(|k| {
+            let dt = path.times_s[k] - path.times_s[k - 1];
+            let (a, b) = (&path.positions[k - 1], &path.positions[k]);
+            (dt > 0.0 && dt <= MAX_SAMPLE_GAP_S && a.norm() > 0.0 && b.norm() > 0.0)
+                .then(|| a.cross(b).norm().atan2(a.dot(b)) / dt)
+        })
+        .reduce(f64::max)
 }
 
 impl FieldAlongPath {
@@ -172,12 +199,10 @@ impl FieldAlongPath {
     /// and hour).
     pub fn new(full: Field, low: Field, j2: Zonal, path: &Path) -> FieldAlongPath {
         let n = path.times_s.len().min(path.positions.len());
-        let radius = if n == 0 {
-            super::R_EARTH
-        } else {
-            path.positions[..n].iter().map(|r| r.norm()).sum::<f64>() / n as f64
+        let step_s = match largest_rate(path) {
+            Some(rate) => step_for_rate(full.degree, rate),
+            None => node_step_s(full.degree, super::R_EARTH),
         };
-        let step_s = node_step_s(full.degree, radius);
         let mut pieces = Vec::new();
         let mut start = 0;
         while start < n {
@@ -278,9 +303,11 @@ impl FieldAlongPath {
             return None;
         }
         let i = x.floor() as usize;
-        let first = (i + 1)
-            .saturating_sub(TABLE_POINTS / 2)
-            .min(count - TABLE_POINTS);
+        // The central stencil only (module docs): nodes i + 1 - P/2 ..= i + P/2 inside.
+        if i + 1 < TABLE_POINTS / 2 || i + TABLE_POINTS / 2 >= count {
+            return None;
+        }
+        let first = i + 1 - TABLE_POINTS / 2;
         let w = uniform_weights::<TABLE_POINTS>(x - first as f64);
         let (mut r, mut a, mut g) = (Vector3::zeros(), [0.0f64; 3], [0.0f64; 5]);
         for (m, wm) in w.iter().enumerate() {
@@ -382,8 +409,8 @@ type LastPosition = Option<(
 
 thread_local! {
     /// The last position of each body (Sun, Moon) given on this thread: an integrator stage
-    /// asks for it up to four times at one epoch (the body's attraction and its partials, the
-    /// solid tides' acceleration and their partials), each time the same numbers.
+    /// asks for it up to three times at one epoch (the body's attraction and its partials, the
+    /// solid tides' acceleration), each time the same numbers.
     static LAST_POSITION: std::cell::RefCell<[LastPosition; 2]> =
         const { std::cell::RefCell::new([None, None]) };
 }
@@ -599,8 +626,9 @@ mod tests {
     }
 
     /// On the path, between nodes and between samples, the table gives the whole field to
-    /// 5e-13 km/s^2 (the Lagrange estimate of the module docs, 4e-13; measured 1.5e-13 at
-    /// degree 40, 2e-14 at 70), with samples 60 s apart (the SP3 spacing) and 10 s apart.
+    /// 5e-13 km/s^2 (an empirical bound, over three times the measured 1.5e-13 at degree 40
+    /// and 2e-14 at 70; the module docs' Lagrange bound, 8.4e-13, takes every high degree's
+    /// terms at 1e-8 km/s^2), with samples 60 s apart (the SP3 spacing) and 10 s apart.
     #[test]
     fn on_the_path_the_table_is_the_whole_field() {
         for (degree, dt) in [(40, 10.0), (40, 60.0), (70, 60.0)] {
@@ -705,15 +733,60 @@ mod tests {
             step_s: 1.0,
             pieces: vec![Piece {
                 t0: 0.0,
-                nodes: vec![node; TABLE_POINTS],
+                nodes: vec![node; 2 * TABLE_POINTS],
             }],
         };
-        let (_, a, back) = table.lookup(2.5).expect("inside the piece");
+        let (_, a, back) = table
+            .lookup(TABLE_POINTS as f64 - 0.5)
+            .expect("inside the piece");
         assert!((a - high).norm() <= 6e-8 * high.norm(), "{a}");
         assert!(
             (back - sym).norm() <= 1e-7 * sym.norm(),
             "{back} against {sym}"
         );
+    }
+
+    /// The step follows the path's fastest point: on a 200 x 35,786 km transfer orbit,
+    /// sampled every 10 s, the largest angular rate is the perigee's, h / r_p^2 (to the
+    /// chord's averaging over a sample step, (w dt)^2 / 24 ~ 1e-5 relative), 9.4 times the
+    /// mean motion, and the table's step is the rule's at that rate.
+    #[test]
+    fn an_eccentric_orbits_perigee_sets_the_step() {
+        let earth = crate::dynamics::R_EARTH;
+        let (rp, ra) = (earth + 200.0, earth + 35_786.0);
+        let a = 0.5 * (rp + ra);
+        let e = (ra - rp) / (ra + rp);
+        let n0 = (MU_EARTH / a.powi(3)).sqrt();
+        let at = |t: f64| {
+            // Kepler's equation M = E - e sin E by Newton, from perigee at t = 0.
+            let m = n0 * t;
+            let mut big_e = m;
+            for _ in 0..50 {
+                big_e -= (big_e - e * big_e.sin() - m) / (1.0 - e * big_e.cos());
+            }
+            let b = a * (1.0 - e * e).sqrt();
+            Vector3::new(a * (big_e.cos() - e), b * big_e.sin(), 0.0)
+        };
+        let times_s: Vec<f64> = (-300..=300).map(|k| k as f64 * 10.0).collect();
+        let p = Path {
+            epoch: Epoch::from_gregorian(2022, 2, 26, 0, 0, 0, 0, TimeScale::UTC),
+            positions: times_s.iter().map(|&t| at(t)).collect(),
+            times_s,
+        };
+        let h = (MU_EARTH * a * (1.0 - e * e)).sqrt();
+        let perigee = h / (rp * rp);
+        let rate = largest_rate(&p).expect("samples 10 s apart");
+        assert!(
+            (rate / perigee - 1.0).abs() < 1e-4,
+            "{rate} against {perigee}"
+        );
+        assert!(rate > 9.0 * n0, "the perigee's rate, not the mean motion");
+        // 0.9 / (40 (1.556e-3 + 7.29e-5)) = 13.8 s, below even a circular orbit's at the
+        // perigee radius (its rate is sqrt(1 + e) = 1.32 times the circular one's).
+        let step = step_for_rate(40, rate);
+        let want = 0.9 / (40.0 * (perigee + crate::frames::EARTH_ROTATION_RATE_RAD_S));
+        assert!((step / want - 1.0).abs() < 1e-4, "{step} against {want}");
+        assert!(step < node_step_s(40, rp), "{step}");
     }
 
     /// Off the path, in a gap and outside the pieces, the whole field is evaluated exactly.
@@ -741,6 +814,25 @@ mod tests {
         assert!((h - 18.68).abs() < 0.01, "{h}");
         let count = |span: f64| (span / h).floor() as usize + 1;
         assert_eq!(table.nodes(), count(3540.0) + count(6600.0));
+        // Within four steps of a piece's ends the stencil would lean to one side: the whole
+        // field there; five steps in, the table. The first piece's last node is at
+        // (count - 1) h.
+        let last = (count(3540.0) - 1) as f64 * h;
+        for (t, tabulated) in [
+            (0.5 * h, false),
+            (3.9 * h, false),
+            (4.1 * h, true),
+            (last - 3.9 * h, false),
+            (last - 4.1 * h, true),
+            (4200.0 + 2.0 * h, false),
+            (4200.0 + 4.5 * h, true),
+        ] {
+            let c = ctx(&p, t, at(t));
+            assert_eq!(table.tabulated_high(&c).is_some(), tabulated, "t = {t}");
+            if !tabulated {
+                assert_eq!(table.acceleration(&c), full.acceleration(&c), "t = {t}");
+            }
+        }
     }
 
     /// The tabulated Sun and Moon against their series, at 1,000 times over three days of a

@@ -29,12 +29,13 @@ use super::along_path::{BodyAlongPath, Path};
 use super::bodies::ThirdBody;
 use super::{ForceModel, R_EARTH, StateContext};
 
-/// The tide's partials are left out (zero): its gradient, about 5 |a| / |r| (2.4e-13 1/s^2
-/// at 200 km altitude), falls as |r|^-5 like J2's and stays below this fraction of J2's
-/// gradient at every radius (3.3e-5 measured, the test
-/// `the_tides_gradient_is_below_what_the_partials_neglect`), ten times below the degrees
-/// 3..8 (1e-3 of J2's) that the batch's variational equations neglect already
-/// ([`crate::inverse`]): the partials steer Gauss-Newton and the model's jerk, the
+/// The tide's partials are left out (zero): its gradient, about 5 |a| / |r| (5.7e-13 1/s^2
+/// at 200 km altitude along the line of the Moon at perigee and the Sun), falls as |r|^-5 like
+/// J2's and stays below this fraction of J2's gradient at every radius (5.2e-5 at most,
+/// measured by the test `the_tides_gradient_is_below_what_the_partials_neglect` in that
+/// geometry), twenty times below the degrees 3..8 (1e-3 of J2's) that the batch's
+/// variational equations neglect already ([`crate::inverse`]): the partials steer
+/// Gauss-Newton and the known model's jerk (where they are 3e-8 of the whole gradient), the
 /// residuals use the whole tide. Their central differences took 12 of a stage's 14
 /// evaluations of the tide.
 pub const NEGLECTED_GRADIENT: f64 = 1e-4;
@@ -47,9 +48,8 @@ pub fn solid_tide_acceleration(mu: f64, s: &Vector3<f64>, r: &Vector3<f64>) -> V
     Raiser::new(mu, s).tide_at(r)
 }
 
-/// What a tide's acceleration needs of the body that raises it, made once per epoch (a
-/// stage evaluates the tide at seven positions: the acceleration and the partials'
-/// differences): its direction, |s|^3 and the factor 1.5 k2 mu R^5.
+/// What a tide's acceleration needs of the body that raises it, made once per epoch: its
+/// direction, |s|^3 and the factor 1.5 k2 mu R^5.
 #[derive(Debug, Clone, Copy)]
 struct Raiser {
     direction: Vector3<f64>,
@@ -179,16 +179,18 @@ mod tests {
         }
     }
 
-    /// Sun and Moon where they pull hardest on the bulge's gradient (the state along and
-    /// across their directions), from 200 km altitude to GEO: the central differences of
-    /// the tide (h = 1e-3 km: truncation ~1e-7 relative, rounding 1e-16 |a| / h ~ 1e-23
-    /// /s^2) against J2's closed-form gradient.
+    /// Sun and Moon where they pull hardest on the bulge's gradient (the Moon at perigee,
+    /// the Sun at perihelion in line with it; the state along, across and between their
+    /// direction and the pole), from 200 km altitude to GEO: the central differences of the
+    /// tide (h = 1e-3 km: truncation ~1e-7 relative, rounding 1e-16 |a| / h ~ 1e-23 /s^2)
+    /// against J2's closed-form gradient.
     #[test]
     fn the_tides_gradient_is_below_what_the_partials_neglect() {
         let j2 = crate::dynamics::gravity::Zonal::new(2);
+        // The Moon at perigee and the Sun in line with it (the tides add up), at 1 au.
         let (moon, sun) = (
-            Vector3::new(384_400.0, 0.0, 0.0),
-            Vector3::new(1.0e8, 1.1e8, 0.3e8),
+            Vector3::new(356_400.0, 0.0, 0.0),
+            Vector3::new(1.471e8, 0.0, 0.0),
         );
         let bodies = [Raiser::new(MU_MOON, &moon), Raiser::new(MU_SUN, &sun)];
         let mut worst: f64 = 0.0;
