@@ -757,16 +757,18 @@ mod tests {
         let a = 0.5 * (rp + ra);
         let e = (ra - rp) / (ra + rp);
         let n0 = (MU_EARTH / a.powi(3)).sqrt();
-        let at = |t: f64| {
-            // Kepler's equation M = E - e sin E by Newton, from perigee at t = 0.
-            let m = n0 * t;
-            let mut big_e = m;
-            for _ in 0..50 {
-                big_e -= (big_e - e * big_e.sin() - m) / (1.0 - e * big_e.cos());
-            }
-            let b = a * (1.0 - e * e).sqrt();
-            Vector3::new(a * (big_e.cos() - e), b * big_e.sin(), 0.0)
-        };
+        // Two-body motion from perigee at t = 0.
+        let (r0, v0) = crate::dynamics::kepler::Elements {
+            a_km: a,
+            e,
+            i_deg: 0.0,
+            raan_deg: 0.0,
+            argp_deg: 0.0,
+            nu_deg: 0.0,
+        }
+        .to_state(MU_EARTH)
+        .expect("an ellipse");
+        let at = |t: f64| crate::dynamics::kepler::propagate(&r0, &v0, MU_EARTH, t).0;
         let times_s: Vec<f64> = (-300..=300).map(|k| k as f64 * 10.0).collect();
         let p = Path {
             epoch: Epoch::from_gregorian(2022, 2, 26, 0, 0, 0, 0, TimeScale::UTC),
