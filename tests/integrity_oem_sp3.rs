@@ -369,6 +369,128 @@ fn oem_unknown_keywords_are_refused_with_their_line() {
     check(&e, InputErrorKind::UnknownColumn, 21, "extra");
 }
 
+/// The XML reader reads a stream of events, not a document tree: it keeps the schema's
+/// order (metadata before data) and its counts (one body, one EPOCH), resolves entities,
+/// and refuses what is not well-formed XML at its line, including a file that ends inside a
+/// state or has anything but comments after the root element.
+#[test]
+fn oem_xml_is_read_in_schema_order_and_well_formed() {
+    let two = sv("2024-01-01T00:00:00", 0.0, false) + &sv("2024-01-01T00:01:00", 450.0, false);
+    // Entities and character references in text.
+    let text = xml(XML_META, &two).replacen(
+        "<data>\n",
+        "<data>\n<COMMENT>a &amp; b &lt;c&gt; &#x41;&#66;</COMMENT>\n",
+        1,
+    );
+    let l = load("entities.xml", text.as_bytes());
+    assert!(
+        l.ephemerides[0]
+            .comments
+            .iter()
+            .any(|c| c == "a & b <c> AB"),
+        "{:?}",
+        l.ephemerides[0].comments
+    );
+    // An unknown entity is refused at its line.
+    let e = fails("entity.xml", text.replacen("&amp;", "&nbsp;", 1).as_bytes());
+    check(&e, InputErrorKind::Malformed, 19, "<COMMENT>");
+    // The data before the metadata: refused at the <data> (line 9 once the metadata moved).
+    let meta = format!("<metadata>\n{XML_META}</metadata>\n");
+    let text = xml(XML_META, &two).replacen(&meta, "", 1).replacen(
+        "</data>\n",
+        &format!("</data>\n{meta}"),
+        1,
+    );
+    let e = fails("order.xml", text.as_bytes());
+    check(&e, InputErrorKind::MissingColumn, 9, "data");
+    assert!(e.expected.contains("<metadata>"), "{e}");
+    // A second body (line 24, after the first's end).
+    let text = xml(XML_META, &two).replacen("</body>\n", "</body>\n<body/>\n", 1);
+    let e = fails("bodies.xml", text.as_bytes());
+    check(&e, InputErrorKind::Malformed, 24, "body");
+    // Two EPOCHs in one stateVector (line 20).
+    let text = xml(XML_META, &two).replacen(
+        "<EPOCH>2024-01-01T00:01:00</EPOCH>",
+        "<EPOCH>2024-01-01T00:01:00</EPOCH><EPOCH>2024-01-01T00:01:00</EPOCH>",
+        1,
+    );
+    let e = fails("epochs.xml", text.as_bytes());
+    check(&e, InputErrorKind::Malformed, 20, "EPOCH");
+    // A mismatched end tag, at its line.
+    let text = xml(XML_META, &two).replacen("<X>7000</X>", "<X>7000</Y>", 1);
+    let e = fails("mismatch.xml", text.as_bytes());
+    check(&e, InputErrorKind::Malformed, 19, "<stateVector>");
+    // Text after the root element (line 25).
+    let text = xml(XML_META, &two) + "junk\n";
+    let e = fails("after.xml", text.as_bytes());
+    check(&e, InputErrorKind::Malformed, 25, "junk");
+    // The file ends inside the second state, after its <Y> opened: truncated, and the
+    // message names the element left open and its line.
+    let full = xml(XML_META, &two);
+    let cut = &full[..full.find("<Y>450").unwrap() + 3];
+    let e = fails("cut.xml", cut.as_bytes());
+    assert_eq!(e.kind, InputErrorKind::Truncated, "{e}");
+    assert!(
+        e.to_string().contains("</Y>") && e.to_string().contains("line 20"),
+        "{e}"
+    );
+    // And inside a tag.
+    let cut = &full[..full.find("<Y>450").unwrap() + 2];
+    let e = fails("cut_tag.xml", cut.as_bytes());
+    assert_eq!(e.kind, InputErrorKind::Truncated, "{e}");
+    assert_eq!(e.line, 20, "{e}");
+}
+
+/// The streaming XML reader on every prefix of a document and on the document with each
+/// byte replaced by a character that changes its markup (`<`, `&`, `"`, `/`, a multi-byte
+/// letter): never a panic, never a read of a partial document; each failure a located
+/// error within the text (its line at most the text's last).
+#[test]
+fn oem_xml_prefixes_and_mangled_bytes_fail_located() {
+    let full = xml(
+        XML_META,
+        &(sv("2024-01-01T00:00:00", 0.0, true) + &sv("2024-01-01T00:01:00", 450.0, true)),
+    );
+    let end = full.find("</oem>").unwrap() + "</oem>".len();
+    let lines = |t: &str| t.split('\n').count();
+    let located = |name: &str, text: &str| match read_bytes(
+        Path::new(name),
+        text.as_bytes(),
+        &ReadOptions {
+            format: Some(Format::OemXml),
+            ..Default::default()
+        },
+    ) {
+        Ok(l) => Some(l),
+        Err(IngestError::Input(e)) => {
+            assert!(
+                e.line >= 1 && e.line <= lines(text),
+                "{name}: line {} of {}: {e}",
+                e.line,
+                lines(text)
+            );
+            None
+        }
+        Err(other) => panic!("{name}: expected a located input error, got {other}"),
+    };
+    // (An empty input is refused before any reader, at line 0.)
+    for cut in 1..full.len() {
+        let read = located(&format!("cut{cut}.xml"), &full[..cut]);
+        assert_eq!(read.is_some(), cut >= end, "cut at {cut} of {}", full.len());
+    }
+    for at in 0..full.len() {
+        for c in ["<", "&", "\"", "/", "\u{e9}"] {
+            let mut text = full.clone();
+            text.replace_range(at..at + 1, c);
+            if let Some(l) = located(&format!("mangled{at}.xml"), &text) {
+                // A change that leaves a valid OEM (inside a comment-free value, e.g. the
+                // object's name) still reads one segment of two states.
+                assert_eq!(l.ephemerides.len(), 1, "byte {at} as {c}");
+            }
+        }
+    }
+}
+
 /// CCSDS 502.0 puts every state of a segment within [START_TIME, STOP_TIME], and the
 /// USEABLE_* times within them: a state outside is an error at its line (KVN and XML), a
 /// USEABLE_* time outside at its own line.
