@@ -1256,9 +1256,15 @@ pub(crate) fn fit_from(
             }
         };
         // The unit covariance of the parameters from a column-scaled factor.
+        // (Scaled in place: the parameters' matrices are the batch's largest allocations.)
         let covariance = |scale: &[f64], chol: &nalgebra::Cholesky<f64, nalgebra::Dyn>| {
-            let inv = chol.inverse();
-            DMatrix::from_fn(n, n, |i, j| inv[(i, j)] * scale[i] * scale[j])
+            let mut inv = chol.inverse();
+            for j in 0..n {
+                for i in 0..n {
+                    inv[(i, j)] *= scale[i] * scale[j];
+                }
+            }
+            inv
         };
         let (scale0, chol0) = factor(&normal)?;
         let (scale, chol) = (&scale0, &chol0);
@@ -1288,6 +1294,7 @@ pub(crate) fn fit_from(
                 .ok()
                 .map(|f| (f, m.transpose() * &rhs_vec, m))
         });
+        drop(normal);
         let ((scale, chol), rhs_vec, m) = match &transformed {
             Some(((scale, chol), rhs, m)) => ((scale, chol), rhs, Some(m)),
             None => ((scale, chol), &rhs_vec, None),
@@ -1304,9 +1311,9 @@ pub(crate) fn fit_from(
         // precision every fraction of such a step can raise the residual by rounding, and
         // halving it twelve times cost the ISS edge fits a third of their propagations.
         let var_post = (sse / (observations - n) as f64).max(floor_km * floor_km);
-        let inv = chol.clone().inverse();
+        let inv = inverse_diagonal(chol);
         let each_below =
-            (0..n).all(|i| dx[i].abs() <= 0.01 * (inv[(i, i)] * var_post).sqrt() * scale[i]);
+            (0..n).all(|i| dx[i].abs() <= 0.01 * (inv[i] * var_post).sqrt() * scale[i]);
         let below_sigma = each_below || g.dot(&z) <= 1e-4 * n as f64 * var_post;
         if each_below {
             // Converged at the point just evaluated: its step is below 1 % of every sigma,
@@ -1357,7 +1364,19 @@ pub(crate) fn fit_from(
     let dof = (observations - n) as f64;
     let var_post = (sse / dof).max(floor_km * floor_km);
     let sigma_post_km = var_post.sqrt();
-    let cov = &cov_unit * var_post;
+    // The burns' own blocks of the unit covariance (their position signatures, below), then
+    // the covariance scaled in place (no second n x n matrix beside it).
+    let unit_blocks: Vec<Vec<DMatrix<f64>>> = layouts
+        .iter()
+        .map(|lay| {
+            lay.burns
+                .iter()
+                .map(|(a, _, _)| cov_unit.view((*a, *a), (3, 3)).into_owned())
+                .collect()
+        })
+        .collect();
+    let mut cov = cov_unit;
+    cov *= var_post;
     // Per-sample outputs.
     let total: usize = segments.iter().map(|s| s.end - s.start).sum();
     let mut sol = BatchSolution {
@@ -1400,7 +1419,7 @@ pub(crate) fn fit_from(
                 _ => 0.0,
             });
             // The burn's own position signature, beyond what the other parameters absorb.
-            let block = cov_unit.view((*a, *a), (3, 3)).into_owned();
+            let block = unit_blocks[s][b].clone();
             let acc = DVector::from_column_slice(&seg_burns[s][b].accel_km_s2);
             let energy = block
                 .cholesky()
@@ -1596,6 +1615,34 @@ fn apply_step(
         }
     }
     (max_pos, max_edge)
+}
+
+/// The diagonal of the inverse of a Cholesky-factored matrix A = L L^T, without forming the
+/// inverse: (A^-1)_ii = |L^-1 e_i|^2, each column of L^-1 by forward substitution (n^3 / 6
+/// operations and one vector, where the whole inverse takes n^3 and two n x n matrices).
+fn inverse_diagonal(chol: &nalgebra::Cholesky<f64, nalgebra::Dyn>) -> Vec<f64> {
+    let l = chol.l_dirty();
+    let n = l.nrows();
+    let mut y = vec![0.0; n];
+    (0..n)
+        .map(|i| {
+            y[i..].fill(0.0);
+            y[i] = 1.0;
+            let mut sum = 0.0;
+            for j in i..n {
+                let yj = y[j] / l[(j, j)];
+                y[j] = yj;
+                sum += yj * yj;
+                if yj != 0.0 {
+                    let col = &l.as_slice()[j * n + j + 1..(j + 1) * n];
+                    for (yk, &lkj) in y[j + 1..].iter_mut().zip(col) {
+                        *yk -= lkj * yj;
+                    }
+                }
+            }
+            sum
+        })
+        .collect()
 }
 
 /// The change of coordinates of a Gauss-Newton step when burn edges are free: each such
@@ -2117,6 +2164,32 @@ impl Sensitivities {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The inverse's diagonal from the factor equals the whole inverse's, on an SPD matrix
+    /// as ill-conditioned as the batch's scaled normal matrices get (condition about 1e8):
+    /// within 1e-7 relative, 1e-16 times the condition number and a margin for n = 40.
+    #[test]
+    fn the_inverse_diagonal_from_the_factor_is_the_inverses() {
+        let n = 40;
+        let b = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 13) % 17) as f64 / 17.0 - 0.5);
+        let d = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                10f64.powf(-8.0 * i as f64 / (n - 1) as f64)
+            } else {
+                0.0
+            }
+        });
+        let q = b.clone().qr().q();
+        let a = &q * d * q.transpose();
+        let a = (&a + a.transpose()) * 0.5;
+        let chol = a.clone().cholesky().expect("SPD");
+        let full = chol.inverse();
+        let diag = inverse_diagonal(&chol);
+        for i in 0..n {
+            let rel = (diag[i] - full[(i, i)]).abs() / full[(i, i)];
+            assert!(rel < 1e-7, "{i}: {} against {}", diag[i], full[(i, i)]);
+        }
+    }
 
     /// A batch propagation's step bound: 200 steps per largest step of the span and 10,000
     /// more (3 h at 300 s: 36 largest steps, 17,200), never above the settings' own.
