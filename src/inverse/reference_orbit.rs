@@ -82,7 +82,10 @@ pub fn analyze_arc(
         guesses = run.confirm(&bounds, guesses, pass, observer)?;
         // 4. Their edges on local windows, then the whole arc with the edges held there.
         observer.stage(&format!("burn edges, pass {}", pass + 1));
-        let edges_before = std::mem::replace(&mut edges, run.refine_edges(&guesses));
+        let edges_before = std::mem::replace(
+            &mut edges,
+            distinct_burns(run.refine_edges(&guesses), &guesses),
+        );
         if let Some(merged) = merge_pieces(&edges, 3.0 * run.dt_s) {
             let joined = run.refine_edges(&merged);
             if merge_holds(&edges, &joined, settings.attribution_level) {
@@ -919,6 +922,38 @@ struct Edges {
     mass_flow_per_s: Option<f64>,
 }
 
+/// Edges of different local fits (groups) that overlap describe one burn: a candidate's
+/// window, widened past an edge its fit pinned on the window's end, can take in a
+/// neighbouring burn, and its edges then converge on that burn instead of its own. (On the
+/// ISS OEM a candidate of model error 6,100 s after the reboost did so after a change of
+/// rounding in the edge fits' normal matrix; the arc's fit, given two burns on one interval,
+/// could tell neither apart, dropped both and lost the reboost.) Of overlapping edges, those
+/// that moved least from their guess (`guesses`, one per edge) stand, the others are
+/// dropped; overlaps within one group, fitted together, are left to that fit.
+fn distinct_burns(edges: Vec<Edges>, guesses: &[(f64, f64)]) -> Vec<Edges> {
+    if edges.len() != guesses.len() {
+        return edges;
+    }
+    let moved = |i: usize| {
+        let (e, g) = (edges[i].edges, guesses[i]);
+        (e.0 - g.0).abs() + (e.1 - g.1).abs()
+    };
+    let mut order: Vec<usize> = (0..edges.len()).collect();
+    order.sort_by(|&a, &b| moved(a).total_cmp(&moved(b)).then(a.cmp(&b)));
+    let overlap = |a: (f64, f64), b: (f64, f64)| a.0 < b.1 && b.0 < a.1;
+    let mut keep = vec![false; edges.len()];
+    for &i in &order {
+        keep[i] = !(0..edges.len()).any(|j| {
+            keep[j] && edges[j].group != edges[i].group && overlap(edges[i].edges, edges[j].edges)
+        });
+    }
+    edges
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(e, k)| k.then_some(e))
+        .collect()
+}
+
 /// Merges neighbouring burns that are one burn cut in pieces: the same frame, a gap below
 /// `gap_s` (or below three of their edge sigmas) and accelerations that agree within five
 /// sigmas of their difference on every axis. (A long burn that the RTN detection saw as
@@ -1622,6 +1657,46 @@ mod tests {
             &[(1_258_900.0, 1_259_100.0)],
             &fresh
         ));
+    }
+
+    /// Edges of another group that moved onto a burn are that burn: the ISS OEM's case (the
+    /// reboost's edges refined 0.4 s and 0.7 s from its guess; a candidate of model error
+    /// 6,100 s later, a group of its own, whose edges moved onto the reboost) keeps the
+    /// reboost alone. Overlaps within one group, and edges that do not overlap, stand.
+    #[test]
+    fn a_candidate_whose_edges_moved_onto_another_burn_is_that_burn() {
+        let edge = |group: usize, edges: (f64, f64)| Edges {
+            edges,
+            covariance: None,
+            converged: true,
+            frame: LocalFrame::Rtn,
+            accel: [0.0; 3],
+            mass_flow_per_s: None,
+            group,
+            fit: None,
+        };
+        let guesses = [(1_258_624.06, 1_258_853.07), (1_264_976.87, 1_265_216.87)];
+        let refined = vec![
+            edge(0, (1_258_623.63, 1_258_853.78)),
+            edge(1, (1_258_641.75, 1_258_862.68)),
+        ];
+        let kept = distinct_burns(refined, &guesses);
+        assert_eq!(kept.len(), 1);
+        assert_eq!(kept[0].edges, (1_258_623.63, 1_258_853.78));
+        // The same order of priority whichever comes first in time.
+        let guesses = [(1_000.0, 1_200.0), (9_000.0, 9_300.0)];
+        let refined = vec![edge(0, (8_950.0, 9_250.0)), edge(1, (9_001.0, 9_299.0))];
+        let kept = distinct_burns(refined, &guesses);
+        assert_eq!(kept.len(), 1);
+        assert_eq!(kept[0].group, 1);
+        // One group's overlapping pieces, and disjoint burns, all stand.
+        let refined = vec![edge(0, (1_000.0, 1_300.0)), edge(0, (1_250.0, 1_400.0))];
+        assert_eq!(
+            distinct_burns(refined, &[(1_000.0, 1_200.0), (1_300.0, 1_400.0)]).len(),
+            2
+        );
+        let refined = vec![edge(0, (1_000.0, 1_200.0)), edge(1, (9_000.0, 9_300.0))];
+        assert_eq!(distinct_burns(refined, &guesses).len(), 2);
     }
 
     /// Merged burns stand only where they fit about as well as their pieces: the pooled
