@@ -139,8 +139,8 @@ fn bench(c: &mut Criterion) {
         command_line: vec!["kappa".into(), "analyze".into()],
         display: Default::default(),
     };
-    // The read alone (the XML's document tree): the part of the run's peak that is the
-    // input's, not the analysis'.
+    // The read alone (the file's text and the states: the XML is read as a stream of
+    // events), the part of the run's peak that is the input's, not the analysis'.
     peak_heap("iss_oem_read_only_5524", 5524, || {
         read(&iss, &ReadOptions::default()).unwrap()
     });

@@ -106,7 +106,8 @@ pub struct AnalyzeArgs {
     pub gravity: Option<std::path::PathBuf>,
     /// Evaluate the known model whole at every step (default: a field's degrees above 8 and
     /// the Sun's and Moon's positions tabulated along the observed path, the same to 5e-13
-    /// km/s^2 within 1 km of it; ISS OEM with the default model: 237.5 s CPU against 355.7).
+    /// km/s^2 within 1 km of it; ISS OEM with the default model: 7.4 s CPU against 31.4, the
+    /// reboost's start 4e-5 s apart).
     #[arg(long)]
     pub exact_field: bool,
     /// Position noise, km (1 sigma per coordinate), or `auto` to estimate it.
