@@ -424,6 +424,38 @@ fn oem_xml_is_read_in_schema_order_and_well_formed() {
     let text = xml(XML_META, &two) + "junk\n";
     let e = fails("after.xml", text.as_bytes());
     check(&e, InputErrorKind::Malformed, 25, "junk");
+    // Every event is checked, also where the reader passes over it: a reference between
+    // elements (line 18, after <data>), an attribute given twice on an element that is not
+    // read, `--` inside a comment, a declaration inside the root.
+    for (name, from, to, line) in [
+        ("ref.xml", "<data>\n", "<data>&bogus;\n", 18),
+        ("attr.xml", "<body>", "<body a=\"1\" a=\"2\">", 7),
+        ("comment.xml", "<data>\n", "<data>\n<!-- a -- b -->\n", 19),
+        ("decl.xml", "<body>", "<?xml version=\"1.0\"?><body>", 7),
+    ] {
+        let text = xml(XML_META, &two).replacen(from, to, 1);
+        let e = fails(name, text.as_bytes());
+        assert_eq!(
+            (e.kind, e.line),
+            (InputErrorKind::Malformed, line),
+            "{name}: {e}"
+        );
+    }
+    // Markup that is complete but wrong is malformed, not truncated; a file that ends
+    // inside a reference or a `<!` is truncated.
+    let e = fails(
+        "bang.xml",
+        xml(XML_META, &two)
+            .replacen("<data>\n", "<data>\n<!-x-->\n", 1)
+            .as_bytes(),
+    );
+    assert_eq!(e.kind, InputErrorKind::Malformed, "{e}");
+    let full = xml(XML_META, &two);
+    for tail in ["<COMMENT>a &am", "<!"] {
+        let cut = format!("{}{tail}", &full[..full.find("<stateVector>").unwrap()]);
+        let e = fails("cut_ref.xml", cut.as_bytes());
+        assert_eq!(e.kind, InputErrorKind::Truncated, "{tail}: {e}");
+    }
     // The file ends inside the second state, after its <Y> opened: truncated, and the
     // message names the element left open and its line.
     let full = xml(XML_META, &two);

@@ -18,7 +18,7 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 use quick_xml::Reader;
-use quick_xml::events::{BytesStart, Event};
+use quick_xml::events::{BytesRef, BytesStart, Event};
 
 use super::detect;
 use super::oem::{self, SegmentMeta};
@@ -72,7 +72,12 @@ impl<'a> Xml<'a> {
         Xml {
             path,
             text,
-            reader: Reader::from_str(text),
+            reader: {
+                let mut r = Reader::from_str(text);
+                // `--` inside a comment is not well-formed XML.
+                r.config_mut().check_comments = true;
+                r
+            },
             open: Vec::new(),
             cursor: Cell::new((0, 1)),
         }
@@ -155,14 +160,15 @@ impl<'a> Xml<'a> {
     fn next(&mut self) -> Result<(Event<'a>, usize), InputError> {
         let at = self.reader.buffer_position() as usize;
         let ev = self.reader.read_event().map_err(|e| {
-            let kind = match &e {
-                // Every syntax error but a bad `<!` is the input ending inside markup.
-                quick_xml::Error::Syntax(s)
-                    if !matches!(s, quick_xml::errors::SyntaxError::InvalidBangMarkup) =>
-                {
-                    InputErrorKind::Truncated
-                }
-                _ => InputErrorKind::Malformed,
+            // An error the parser met at the end of the input, or in markup or a reference
+            // that nothing after it closes (no `>` or `;` follows), is the file ending early;
+            // anywhere else the markup is wrong.
+            let from = (self.reader.error_position() as usize).min(self.text.len());
+            let unclosed = memchr::memchr2(b'>', b';', &self.text.as_bytes()[from..]).is_none();
+            let kind = if unclosed || self.reader.buffer_position() as usize >= self.text.len() {
+                InputErrorKind::Truncated
+            } else {
+                InputErrorKind::Malformed
             };
             let why = match std::error::Error::source(&e) {
                 Some(inner) => format!("{e}: {inner}"),
@@ -174,13 +180,36 @@ impl<'a> Xml<'a> {
                 format!("well-formed XML ({why})"),
             )
         })?;
+        // Every event is checked where it stands, whether the reader interprets it or passes
+        // over it: tags (a name, well-formed attributes, none twice), references (known),
+        // declarations (before the root only).
         match &ev {
-            Event::Start(s) => {
+            Event::Start(s) | Event::Empty(s) => {
                 let name = self.name_at(s, at);
-                self.open.push((name, at));
+                if name.is_empty() {
+                    return Err(self.malformed(
+                        InputErrorKind::Malformed,
+                        at,
+                        "well-formed XML (a tag with a name)".into(),
+                    ));
+                }
+                self.check_attributes(s, at)?;
+                if matches!(ev, Event::Start(_)) {
+                    self.open.push((name, at));
+                }
             }
             Event::End(_) => {
                 self.open.pop();
+            }
+            Event::GeneralRef(r) => {
+                self.reference(r, at)?;
+            }
+            Event::Decl(_) | Event::DocType(_) if !self.open.is_empty() => {
+                return Err(self.malformed(
+                    InputErrorKind::Malformed,
+                    at,
+                    "well-formed XML (a declaration only before the root element)".into(),
+                ));
             }
             Event::Eof => {
                 if let Some(&(name, opened)) = self.open.last() {
@@ -197,6 +226,54 @@ impl<'a> Xml<'a> {
             _ => {}
         }
         Ok((ev, at))
+    }
+
+    /// The character a reference stands for: a character reference, or one of the five
+    /// predefined entities (a document type's own entities are not expanded).
+    fn reference(&self, r: &BytesRef, at: usize) -> Result<char, InputError> {
+        let c = match r.resolve_char_ref() {
+            Ok(Some(c)) => Some(c),
+            Ok(None) => match r.as_ref() {
+                "lt" => Some('<'),
+                "gt" => Some('>'),
+                "amp" => Some('&'),
+                "apos" => Some('\''),
+                "quot" => Some('"'),
+                _ => None,
+            },
+            Err(_) => None,
+        };
+        c.ok_or_else(|| {
+            self.malformed(
+                InputErrorKind::Malformed,
+                at,
+                "a predefined entity (&lt; &gt; &amp; &apos; &quot;) or a character reference"
+                    .into(),
+            )
+        })
+    }
+
+    /// Error unless every attribute of the tag at `at` is well-formed, given once, and its
+    /// value's references known.
+    fn check_attributes(&self, s: &BytesStart, at: usize) -> Result<(), InputError> {
+        for a in s.attributes() {
+            let a = a.map_err(|err| {
+                self.malformed(
+                    InputErrorKind::Malformed,
+                    at,
+                    format!("well-formed XML attributes ({err})"),
+                )
+            })?;
+            a.normalized_value(quick_xml::XmlVersion::Implicit1_0)
+                .map_err(|err| {
+                    self.malformed(
+                        InputErrorKind::Malformed,
+                        at,
+                        format!("an attribute value with known entities ({err})"),
+                    )
+                })?;
+        }
+        Ok(())
     }
 
     /// The local name (after any namespace prefix) of the tag starting at `at`, borrowed
@@ -255,13 +332,6 @@ impl<'a> Xml<'a> {
                 (Event::Start(s), at) => return self.elem(&s, at, false).map(Some),
                 (Event::Empty(s), at) => return self.elem(&s, at, true).map(Some),
                 (Event::End(_), _) => return Ok(None),
-                (Event::Decl(_) | Event::DocType(_), at) => {
-                    return Err(self.malformed(
-                        InputErrorKind::Malformed,
-                        at,
-                        format!("an element or text inside <{}>", parent.name),
-                    ));
-                }
                 _ => {}
             }
         }
@@ -286,27 +356,7 @@ impl<'a> Xml<'a> {
                 (Event::Text(t), _) => append(&mut out, t.xml10_content()),
                 (Event::CData(c), _) => append(&mut out, c.xml10_content()),
                 (Event::GeneralRef(r), at) => {
-                    let c = match r.resolve_char_ref() {
-                        Ok(Some(c)) => Some(c),
-                        Ok(None) => match r.as_ref() {
-                            "lt" => Some('<'),
-                            "gt" => Some('>'),
-                            "amp" => Some('&'),
-                            "apos" => Some('\''),
-                            "quot" => Some('"'),
-                            _ => None,
-                        },
-                        Err(_) => None,
-                    };
-                    let Some(c) = c else {
-                        return Err(self.malformed(
-                            InputErrorKind::Malformed,
-                            at,
-                            "a predefined entity (&lt; &gt; &amp; &apos; &quot;) or a \
-                             character reference"
-                                .into(),
-                        ));
-                    };
+                    let c = self.reference(&r, at)?;
                     append(&mut out, Cow::Owned(c.to_string()));
                 }
                 (Event::Start(s) | Event::Empty(s), at) => {
@@ -382,6 +432,13 @@ impl<'a> Xml<'a> {
         let (line, _) = self.pos(e.at);
         oem::parse_number(self.path, &text, line, self.column(e))
     }
+}
+
+/// XML's white space (space, tab, carriage return, line feed; not Unicode's other spaces).
+const XML_SPACE: [char; 4] = [' ', '\t', '\r', '\n'];
+
+fn is_space(text: &str) -> bool {
+    text.trim_matches(XML_SPACE).is_empty()
 }
 
 fn units_for(name: &str) -> &'static [&'static str] {
@@ -461,10 +518,10 @@ fn root<'a>(x: &mut Xml<'a>) -> Result<Elem<'a>, InputError> {
         match x.next()? {
             (Event::Start(s), at) => return x.elem(&s, at, false),
             (Event::Empty(s), at) => return x.elem(&s, at, true),
-            (Event::Text(t), at) if !t.as_ref().trim().is_empty() => {
+            (Event::Text(t), at) if !is_space(t.as_ref()) => {
                 return Err(x.malformed(
                     InputErrorKind::Malformed,
-                    at + (t.len() - t.as_ref().trim_start().len()),
+                    at + (t.len() - t.as_ref().trim_start_matches(XML_SPACE).len()),
                     "well-formed XML (text before the root element)".into(),
                 ));
             }
@@ -492,10 +549,10 @@ fn epilogue(x: &mut Xml) -> Result<(), InputError> {
     loop {
         match x.next()? {
             (Event::Eof, _) => return Ok(()),
-            (Event::Text(t), _) if t.as_ref().trim().is_empty() => {}
+            (Event::Text(t), _) if is_space(t.as_ref()) => {}
             (Event::Comment(_) | Event::PI(_), _) => {}
             (_, at) => {
-                let skip = x.text[at..].len() - x.text[at..].trim_start().len();
+                let skip = x.text[at..].len() - x.text[at..].trim_start_matches(XML_SPACE).len();
                 return Err(x.malformed(
                     InputErrorKind::Malformed,
                     at + skip,
