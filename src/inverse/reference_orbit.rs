@@ -82,12 +82,9 @@ pub fn analyze_arc(
         guesses = run.confirm(&bounds, guesses, pass, observer)?;
         // 4. Their edges on local windows, then the whole arc with the edges held there.
         observer.stage(&format!("burn edges, pass {}", pass + 1));
-        let edges_before = std::mem::replace(
-            &mut edges,
-            distinct_burns(run.refine_edges(&guesses), &guesses),
-        );
+        let edges_before = std::mem::replace(&mut edges, run.refine_distinct(&guesses));
         if let Some(merged) = merge_pieces(&edges, 3.0 * run.dt_s) {
-            let joined = run.refine_edges(&merged);
+            let joined = run.refine_distinct(&merged);
             if merge_holds(&edges, &joined, settings.attribution_level) {
                 edges = joined;
             }
@@ -487,6 +484,37 @@ impl<'a> ArcRun<'a> {
             )
         }));
         edges
+    }
+
+    /// Stage 4's edge search with its burns distinct: edges of different groups that
+    /// overlap describe one burn (see [`distinct_burns`]), which is fitted once more as one
+    /// burn over their union (a long burn whose detected pieces lie more than a period
+    /// apart, one piece's widened window reaching the other, keeps its whole length); what
+    /// still overlaps after that is dropped by [`distinct_burns`].
+    fn refine_distinct(&self, guesses: &[(f64, f64)]) -> Vec<Edges> {
+        let edges = self.refine_edges(guesses);
+        let clusters = overlapping_clusters(&edges);
+        if clusters.is_empty() || edges.len() != guesses.len() {
+            return distinct_burns(edges, guesses);
+        }
+        let unions: Vec<(f64, f64)> = clusters.iter().map(|c| c.1).collect();
+        let clustered: Vec<usize> = clusters.iter().flat_map(|c| c.0.iter().copied()).collect();
+        let mut out: Vec<(Edges, (f64, f64))> = edges
+            .into_iter()
+            .zip(guesses.iter().copied())
+            .enumerate()
+            .filter(|(i, _)| !clustered.contains(i))
+            .map(|(_, x)| x)
+            .collect();
+        // (The refitted burns' groups numbered after the guesses', so that each group's
+        // local fit is still counted once by `merge_holds`.)
+        for (mut e, u) in self.refine_edges(&unions).into_iter().zip(unions) {
+            e.group += guesses.len();
+            out.push((e, u));
+        }
+        out.sort_by(|a, b| a.0.edges.0.total_cmp(&b.0.edges.0));
+        let (edges, guesses): (Vec<Edges>, Vec<(f64, f64)>) = out.into_iter().unzip();
+        distinct_burns(edges, &guesses)
     }
 
     /// Stage 4, second half: the whole arc with the edges held where the local fits put
@@ -922,14 +950,59 @@ struct Edges {
     mass_flow_per_s: Option<f64>,
 }
 
+/// The clusters of edges joined by overlaps between different groups (each cluster's
+/// members, in order, and the union of their intervals); edges that overlap no other group's
+/// are in none.
+fn overlapping_clusters(edges: &[Edges]) -> Vec<(Vec<usize>, (f64, f64))> {
+    let n = edges.len();
+    let mut root: Vec<usize> = (0..n).collect();
+    fn find(root: &mut [usize], mut i: usize) -> usize {
+        while root[i] != i {
+            root[i] = root[root[i]];
+            i = root[i];
+        }
+        i
+    }
+    let overlap = |a: (f64, f64), b: (f64, f64)| a.0 < b.1 && b.0 < a.1;
+    for i in 0..n {
+        for j in i + 1..n {
+            if edges[i].group != edges[j].group && overlap(edges[i].edges, edges[j].edges) {
+                let (a, b) = (find(&mut root, i), find(&mut root, j));
+                root[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    let mut clusters: Vec<(Vec<usize>, (f64, f64))> = Vec::new();
+    for i in 0..n {
+        let r = find(&mut root, i);
+        if r == i {
+            let members: Vec<usize> = (0..n).filter(|&k| find(&mut root, k) == i).collect();
+            if members.len() > 1 {
+                let start = members
+                    .iter()
+                    .map(|&k| edges[k].edges.0)
+                    .fold(f64::INFINITY, f64::min);
+                let stop = members
+                    .iter()
+                    .map(|&k| edges[k].edges.1)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                clusters.push((members, (start, stop)));
+            }
+        }
+    }
+    clusters
+}
+
 /// Edges of different local fits (groups) that overlap describe one burn: a candidate's
 /// window, widened past an edge its fit pinned on the window's end, can take in a
 /// neighbouring burn, and its edges then converge on that burn instead of its own. (On the
 /// ISS OEM a candidate of model error 6,100 s after the reboost did so after a change of
 /// rounding in the edge fits' normal matrix; the arc's fit, given two burns on one interval,
-/// could tell neither apart, dropped both and lost the reboost.) Of overlapping edges, those
-/// that moved least from their guess (`guesses`, one per edge) stand, the others are
-/// dropped; overlaps within one group, fitted together, are left to that fit.
+/// could tell neither apart, dropped both and lost the reboost.) [`ArcRun::refine_distinct`]
+/// fits such a cluster again as one burn over its union; what overlaps still is settled
+/// here: of overlapping edges, those that moved least from their guess (`guesses`, one per
+/// edge) stand, the others are dropped; overlaps within one group, fitted together, are
+/// left to that fit.
 fn distinct_burns(edges: Vec<Edges>, guesses: &[(f64, f64)]) -> Vec<Edges> {
     if edges.len() != guesses.len() {
         return edges;
@@ -1697,6 +1770,33 @@ mod tests {
         );
         let refined = vec![edge(0, (1_000.0, 1_200.0)), edge(1, (9_000.0, 9_300.0))];
         assert_eq!(distinct_burns(refined, &guesses).len(), 2);
+    }
+
+    /// The clusters that are fitted again as one burn: overlaps between groups, chained
+    /// (0 overlaps 1, 1 overlaps 2: one cluster over the union), never within a group alone.
+    #[test]
+    fn overlapping_groups_form_one_cluster_over_their_union() {
+        let edge = |group: usize, edges: (f64, f64)| Edges {
+            edges,
+            covariance: None,
+            converged: true,
+            frame: LocalFrame::Rtn,
+            accel: [0.0; 3],
+            mass_flow_per_s: None,
+            group,
+            fit: None,
+        };
+        let edges = [
+            edge(0, (100.0, 300.0)),
+            edge(1, (250.0, 500.0)),
+            edge(2, (450.0, 900.0)),
+            edge(3, (2_000.0, 2_100.0)),
+            edge(4, (5_000.0, 5_200.0)),
+            edge(4, (5_100.0, 5_300.0)),
+        ];
+        let c = overlapping_clusters(&edges);
+        assert_eq!(c, vec![(vec![0, 1, 2], (100.0, 900.0))]);
+        assert!(overlapping_clusters(&edges[3..]).is_empty());
     }
 
     /// Merged burns stand only where they fit about as well as their pieces: the pooled
