@@ -284,8 +284,8 @@ impl<'a> Xml<'a> {
         full.rsplit(':').next().unwrap_or(full)
     }
 
-    /// An element from its start tag, with its attributes checked (well-formed, none twice).
-    fn elem(&self, s: &BytesStart, at: usize, empty: bool) -> Result<Elem<'a>, InputError> {
+    /// An element from its start tag ([`Xml::next`] checked its attributes already).
+    fn elem(&self, s: &BytesStart, at: usize, empty: bool) -> Elem<'a> {
         let mut e = Elem {
             name: self.name_at(s, at),
             at,
@@ -293,32 +293,17 @@ impl<'a> Xml<'a> {
             version: None,
             units: None,
         };
-        for a in s.attributes() {
-            let a = a.map_err(|err| {
-                self.malformed(
-                    InputErrorKind::Malformed,
-                    at,
-                    format!("well-formed XML attributes ({err})"),
-                )
-            })?;
-            let key = a.key.local_name();
-            let slot = match key.as_ref() {
+        for a in s.attributes().flatten() {
+            let slot = match a.key.local_name().as_ref() {
                 "version" => &mut e.version,
                 "units" => &mut e.units,
                 _ => continue,
             };
-            let value = a
-                .normalized_value(quick_xml::XmlVersion::Implicit1_0)
-                .map_err(|err| {
-                    self.malformed(
-                        InputErrorKind::Malformed,
-                        at,
-                        format!("an attribute value with known entities ({err})"),
-                    )
-                })?;
-            *slot = Some(value.trim().to_string());
+            if let Ok(value) = a.normalized_value(quick_xml::XmlVersion::Implicit1_0) {
+                *slot = Some(value.trim().to_string());
+            }
         }
-        Ok(e)
+        e
     }
 
     /// The next child element of `parent`, or `None` at its end. Text, comments and
@@ -329,8 +314,8 @@ impl<'a> Xml<'a> {
         }
         loop {
             match self.next()? {
-                (Event::Start(s), at) => return self.elem(&s, at, false).map(Some),
-                (Event::Empty(s), at) => return self.elem(&s, at, true).map(Some),
+                (Event::Start(s), at) => return Ok(Some(self.elem(&s, at, false))),
+                (Event::Empty(s), at) => return Ok(Some(self.elem(&s, at, true))),
                 (Event::End(_), _) => return Ok(None),
                 _ => {}
             }
@@ -360,7 +345,7 @@ impl<'a> Xml<'a> {
                     append(&mut out, Cow::Owned(c.to_string()));
                 }
                 (Event::Start(s) | Event::Empty(s), at) => {
-                    let c = self.elem(&s, at, false)?;
+                    let c = self.elem(&s, at, false);
                     return Err(self.err(
                         InputErrorKind::UnknownColumn,
                         &c,
@@ -484,15 +469,12 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
             while x.open.len() >= depth {
                 match x.next()? {
                     (Event::Start(s), at) if found.is_none() && x.name_at(&s, at) == "oem" => {
-                        let e = x.elem(&s, at, false)?;
+                        let e = x.elem(&s, at, false);
                         found = Some(read_oem(&mut x, &e)?);
                     }
                     (Event::Empty(s), at) if found.is_none() && x.name_at(&s, at) == "oem" => {
-                        let e = x.elem(&s, at, true)?;
+                        let e = x.elem(&s, at, true);
                         found = Some(read_oem(&mut x, &e)?);
-                    }
-                    (Event::Start(s) | Event::Empty(s), at) => {
-                        x.elem(&s, at, false)?;
                     }
                     _ => {}
                 }
@@ -516,8 +498,8 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Loaded, IngestError> {
 fn root<'a>(x: &mut Xml<'a>) -> Result<Elem<'a>, InputError> {
     loop {
         match x.next()? {
-            (Event::Start(s), at) => return x.elem(&s, at, false),
-            (Event::Empty(s), at) => return x.elem(&s, at, true),
+            (Event::Start(s), at) => return Ok(x.elem(&s, at, false)),
+            (Event::Empty(s), at) => return Ok(x.elem(&s, at, true)),
             (Event::Text(t), at) if !is_space(t.as_ref()) => {
                 return Err(x.malformed(
                     InputErrorKind::Malformed,

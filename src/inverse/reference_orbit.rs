@@ -143,6 +143,11 @@ pub fn analyze_arc(
     run.best_estimate(sol, attribution, detections)
 }
 
+/// Whether two intervals (start, stop) overlap: share more than an end.
+fn overlap(a: (f64, f64), b: (f64, f64)) -> bool {
+    a.0 < b.1 && b.0 < a.1
+}
+
 /// Whether two candidate intervals are the same (to a microsecond, as burns are matched to
 /// their chosen frames).
 fn same_interval(a: (f64, f64), b: (f64, f64)) -> bool {
@@ -852,10 +857,9 @@ fn orbit_key(sol: &BatchSolution) -> Vec<f64> {
 /// counterpart, and no fresh candidate inside one (a fresh piece of a burn that the pass
 /// joined to it, as an inertial burn that RTN detection saw in pieces, is a new estimate).
 fn adds_nothing(last: &[(f64, f64)], kept: &[(f64, f64)], fresh: &[(f64, f64)]) -> bool {
-    let overlap = |a: &(f64, f64), b: &(f64, f64)| a.0 < b.1 && b.0 < a.1;
     last.len() == kept.len()
-        && last.iter().zip(kept).all(|(a, b)| overlap(a, b))
-        && !fresh.iter().any(|f| kept.iter().any(|k| overlap(f, k)))
+        && last.iter().zip(kept).all(|(a, b)| overlap(*a, *b))
+        && !fresh.iter().any(|f| kept.iter().any(|k| overlap(*f, *k)))
 }
 
 /// The (start, stop) of every burn of a solution, s.
@@ -963,7 +967,6 @@ fn overlapping_clusters(edges: &[Edges]) -> Vec<(Vec<usize>, (f64, f64))> {
         }
         i
     }
-    let overlap = |a: (f64, f64), b: (f64, f64)| a.0 < b.1 && b.0 < a.1;
     for i in 0..n {
         for j in i + 1..n {
             if edges[i].group != edges[j].group && overlap(edges[i].edges, edges[j].edges) {
@@ -1013,7 +1016,6 @@ fn distinct_burns(edges: Vec<Edges>, guesses: &[(f64, f64)]) -> Vec<Edges> {
     };
     let mut order: Vec<usize> = (0..edges.len()).collect();
     order.sort_by(|&a, &b| moved(a).total_cmp(&moved(b)).then(a.cmp(&b)));
-    let overlap = |a: (f64, f64), b: (f64, f64)| a.0 < b.1 && b.0 < a.1;
     let mut keep = vec![false; edges.len()];
     for &i in &order {
         keep[i] = !(0..edges.len()).any(|j| {
@@ -1703,6 +1705,20 @@ fn burn_variance(sol: &BatchSolution, i: usize, t: f64) -> Vector3<f64> {
 mod tests {
     use super::*;
 
+    /// A converged RTN burn over `edges` of local fit `group`, without covariance or fit.
+    fn edge(group: usize, edges: (f64, f64)) -> Edges {
+        Edges {
+            edges,
+            covariance: None,
+            converged: true,
+            frame: LocalFrame::Rtn,
+            accel: [0.0; 3],
+            mass_flow_per_s: None,
+            group,
+            fit: None,
+        }
+    }
+
     /// A pass adds nothing when its fresh candidates fell and the burns are the last pass':
     /// the ISS OEM's second pass (its reboost re-estimated beside two candidates of model
     /// error, both dropped). Not when a fresh candidate joined a burn (the inertial fixture's
@@ -1738,16 +1754,6 @@ mod tests {
     /// reboost alone. Overlaps within one group, and edges that do not overlap, stand.
     #[test]
     fn a_candidate_whose_edges_moved_onto_another_burn_is_that_burn() {
-        let edge = |group: usize, edges: (f64, f64)| Edges {
-            edges,
-            covariance: None,
-            converged: true,
-            frame: LocalFrame::Rtn,
-            accel: [0.0; 3],
-            mass_flow_per_s: None,
-            group,
-            fit: None,
-        };
         let guesses = [(1_258_624.06, 1_258_853.07), (1_264_976.87, 1_265_216.87)];
         let refined = vec![
             edge(0, (1_258_623.63, 1_258_853.78)),
@@ -1776,16 +1782,6 @@ mod tests {
     /// (0 overlaps 1, 1 overlaps 2: one cluster over the union), never within a group alone.
     #[test]
     fn overlapping_groups_form_one_cluster_over_their_union() {
-        let edge = |group: usize, edges: (f64, f64)| Edges {
-            edges,
-            covariance: None,
-            converged: true,
-            frame: LocalFrame::Rtn,
-            accel: [0.0; 3],
-            mass_flow_per_s: None,
-            group,
-            fit: None,
-        };
         let edges = [
             edge(0, (100.0, 300.0)),
             edge(1, (250.0, 500.0)),
@@ -1807,14 +1803,8 @@ mod tests {
     #[test]
     fn merged_burns_must_fit_as_well_as_their_pieces() {
         let edge = |group: usize, fit: Option<(f64, usize)>| Edges {
-            edges: (0.0, 1.0),
-            covariance: None,
-            converged: true,
-            frame: LocalFrame::Rtn,
-            accel: [0.0; 3],
-            mass_flow_per_s: None,
-            group,
             fit,
+            ..edge(group, (0.0, 1.0))
         };
         let pieces = [
             edge(0, Some((3.1e-3, 10_000))),
